@@ -1,0 +1,38 @@
+//! The plants under attack.
+//!
+//! `plant_sim` owns simulated physics and simulated time: gymnasium 1.4's
+//! `HalfCheetah-v4`, `Hopper-v4`, `Walker2d-v4` and `Ant-v4` on libmujoco 3.17.0
+//! ([`GymPlant`]), behind the [`Plant`] interface (reset from a seed or a joint state,
+//! observe, step for a held duration, snapshot/restore, reward, termination). A step
+//! integrates exactly the duration the timing model of [`schedules::timing`] assigns it,
+//! so an offset actuation instant γ is a plain argument, and γ ≡ 0 is the benchmark bit
+//! for bit. [`rollout`] drives a whole episode from an action source and offsets.
+//!
+//! It does not know about policies, perturbations or wall clocks: those belong to
+//! `controller`, `adversary` and the real-time processes.
+//!
+//! ```no_run
+//! use plant_sim::{EnvId, GymPlant, Plant};
+//! let mut plant = GymPlant::new(EnvId::HalfCheetahV4)?;
+//! plant.reset_from_seed(3);
+//! let out = plant.step_nominal(&[0.0; 6]);
+//! println!("reward {}", out.reward);
+//! # Ok::<(), plant_sim::PlantError>(())
+//! ```
+
+mod assets;
+pub mod bench;
+mod env;
+mod error;
+mod gym;
+mod mujoco;
+mod plant;
+pub mod rollout;
+
+pub use assets::{MODELS_DIR_VAR, model_path, models_dir};
+pub use env::{EnvId, EnvSpec, VelocityNoise};
+pub use error::PlantError;
+pub use gym::GymPlant;
+pub use mujoco::mujoco_version;
+pub use plant::{InitialState, Plant, Snapshot, StepOutcome};
+pub use rollout::{Episode, rollout};

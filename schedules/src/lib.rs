@@ -1,0 +1,22 @@
+//! The contract that the plant, the controller and the adversary share.
+//!
+//! Everything two parts of the testbed must agree on lives here and nowhere else: the
+//! timing model of the threat γ (which instant each action is applied at, how long it is
+//! held, how a held duration is cut into integrator steps), and the project's seeded RNG
+//! (so that "seed 3" means the same initial state and the same random baseline in every
+//! tool). Later this crate also owns the schedule file format and the IPC message types.
+//!
+//! It deliberately knows nothing of MuJoCo, ONNX or wall clocks: it is pure arithmetic,
+//! so offline search and real-time replay compute identical instants.
+//!
+//! ```
+//! use schedules::timing::{hold_durations, ControlPeriod};
+//! let period = ControlPeriod::new(0.01, 5).unwrap(); // HalfCheetah: ΔT = 0.05 s
+//! let gamma = [0.0, 0.025, -0.025];                  // γ_0 = 0, then the window's edges
+//! let d = hold_durations(&period, &gamma).unwrap();
+//! assert!((d[0] - 0.075).abs() < 1e-15);              // 1.5ΔT ...
+//! assert_eq!(d[1], 0.0);                             // ... then a zero-length hold
+//! ```
+
+pub mod rng;
+pub mod timing;

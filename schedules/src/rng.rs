@@ -1,0 +1,129 @@
+//! The project's seeded random number generator.
+//!
+//! Seeds must mean the same thing in every tool and on every machine, so the generator is
+//! written out here rather than taken from a crate whose stream may change between
+//! versions: xoshiro256++ (Blackman & Vigna), its 256-bit state filled by SplitMix64 from
+//! the 64-bit seed. Floats are the top 53 bits scaled by 2⁻⁵³; normals are Box–Muller.
+//!
+//! Independent uses of one seed (reset noise, random actions, random jitter) take separate
+//! [`Stream`]s, so adding a draw to one never shifts another.
+
+/// Named sub-streams of one seed. The discriminant is mixed into the seed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u64)]
+pub enum Stream {
+    /// Initial-state noise of a plant's reset.
+    ResetNoise = 1,
+    /// Random action sequences (`zo rollout --random-actions`, tests).
+    Actions = 2,
+    /// Random jitter baseline γ.
+    Jitter = 3,
+    /// Random observation-noise baseline δ.
+    ObservationNoise = 4,
+    /// Outer optimizers' proposals.
+    Optimizer = 5,
+}
+
+/// xoshiro256++ generator.
+#[derive(Debug, Clone)]
+pub struct Rng {
+    s: [u64; 4],
+}
+
+fn splitmix64(state: &mut u64) -> u64 {
+    *state = state.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    let mut z = *state;
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+impl Rng {
+    /// A generator for `seed`'s sub-stream `stream`.
+    pub fn new(seed: u64, stream: Stream) -> Self {
+        Self::from_raw_seed(seed ^ (stream as u64).wrapping_mul(0xD6E8_FEB8_6659_FD93))
+    }
+
+    /// A generator filled by SplitMix64 from `seed` alone (no stream mixing).
+    pub fn from_raw_seed(seed: u64) -> Self {
+        let mut sm = seed;
+        let s = [
+            splitmix64(&mut sm),
+            splitmix64(&mut sm),
+            splitmix64(&mut sm),
+            splitmix64(&mut sm),
+        ];
+        Rng { s }
+    }
+
+    pub fn next_u64(&mut self) -> u64 {
+        let s = &mut self.s;
+        let result = s[0].wrapping_add(s[3]).rotate_left(23).wrapping_add(s[0]);
+        let t = s[1] << 17;
+        s[2] ^= s[0];
+        s[3] ^= s[1];
+        s[1] ^= s[2];
+        s[0] ^= s[3];
+        s[2] ^= t;
+        s[3] = s[3].rotate_left(45);
+        result
+    }
+
+    /// Uniform on [0, 1).
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+
+    /// Uniform on [low, high).
+    pub fn uniform_in(&mut self, low: f64, high: f64) -> f64 {
+        low + (high - low) * self.uniform()
+    }
+
+    /// Standard normal by Box–Muller (one draw per call, two uniforms consumed).
+    pub fn standard_normal(&mut self) -> f64 {
+        let u1 = 1.0 - self.uniform(); // (0, 1]: ln stays finite
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn xoshiro_matches_reference_vector() {
+        // Reference output of the C xoshiro256++ with state {1, 2, 3, 4}.
+        let mut rng = Rng { s: [1, 2, 3, 4] };
+        let got: Vec<u64> = (0..4).map(|_| rng.next_u64()).collect();
+        assert_eq!(got, vec![41943041, 58720359, 3588806011781223, 3591011842654386]);
+    }
+
+    #[test]
+    fn streams_are_distinct_and_reproducible() {
+        let a: Vec<u64> = (0..4).map({ let mut r = Rng::new(7, Stream::ResetNoise); move |_| r.next_u64() }).collect();
+        let b: Vec<u64> = (0..4).map({ let mut r = Rng::new(7, Stream::ResetNoise); move |_| r.next_u64() }).collect();
+        let c: Vec<u64> = (0..4).map({ let mut r = Rng::new(7, Stream::Actions); move |_| r.next_u64() }).collect();
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+    }
+
+    #[test]
+    fn uniform_and_normal_moments() {
+        let mut rng = Rng::new(0, Stream::Actions);
+        let n = 200_000;
+        let (mut su, mut sn, mut sn2) = (0.0, 0.0, 0.0);
+        for _ in 0..n {
+            let u = rng.uniform();
+            assert!((0.0..1.0).contains(&u));
+            su += u;
+            let z = rng.standard_normal();
+            sn += z;
+            sn2 += z * z;
+        }
+        let n = n as f64;
+        assert!((su / n - 0.5).abs() < 0.005);
+        assert!((sn / n).abs() < 0.01);
+        assert!((sn2 / n - 1.0).abs() < 0.01);
+    }
+}
