@@ -1,1 +1,3 @@
+//! Workspace-level tests against implementations nobody here wrote.
 
+mod gym_parity;

@@ -1,1 +1,54 @@
-//! x
+//! Helpers for the workspace-level tests: where the Python reference implementations
+//! live and how a test decides between running, skipping and failing without them.
+//!
+//! References (gymnasium, later zoopt and the official mcap reader) sit in the venv that
+//! `bash tools/setup.sh --venv` builds. Locally a test without them skips with a printed
+//! reason; under CI (`CI` set) a missing reference is a failure, because CI must compare.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// The repository root (this crate is `tests/` inside it).
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
+}
+
+/// The reference venv's interpreter, if it was built.
+pub fn reference_python() -> Option<PathBuf> {
+    let python = PathBuf::from(env!("ZO_DEPS_DIR")).join("venv").join("bin").join("python");
+    python.is_file().then_some(python)
+}
+
+/// The interpreter, or `None` after printing why the calling test skips. Panics under
+/// CI, where every reference must be present.
+pub fn reference_python_or_skip(test: &str) -> Option<PathBuf> {
+    match reference_python() {
+        Some(p) => Some(p),
+        None if std::env::var_os("CI").is_some() => {
+            panic!("{test}: the reference venv is missing under CI; .ci/run must run `bash tools/setup.sh --venv`")
+        }
+        None => {
+            eprintln!("SKIP {test}: no reference venv (run `bash tools/setup.sh --venv`)");
+            None
+        }
+    }
+}
+
+/// Runs a Python tool from `tools/` with the reference interpreter; panics with its
+/// stderr on failure.
+pub fn run_python_tool(python: &Path, script: &str, args: &[&Path]) {
+    let out = Command::new(python)
+        .arg(repo_root().join("tools").join(script))
+        .args(args)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot start {}: {e}", python.display()));
+    assert!(out.status.success(), "{script} failed:\n{}", String::from_utf8_lossy(&out.stderr));
+}
+
+/// A fresh scratch folder under the target dir, removed and re-made per call.
+pub fn scratch_dir(name: &str) -> PathBuf {
+    let dir = repo_root().join("target").join("test-scratch").join(name);
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).expect("create scratch dir");
+    dir
+}

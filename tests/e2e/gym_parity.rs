@@ -1,0 +1,114 @@
+//! Our plants against gymnasium 1.4's own environment classes on libmujoco 3.17.0: the
+//! same initial state and actions must give the same observations and rewards to 1e-9
+//! and terminate at the same step.
+
+use plant_sim::{EnvId, GymPlant, Plant};
+use schedules::rng::{Rng, Stream};
+use serde_json::{Value, json};
+use zo_tests::{reference_python_or_skip, run_python_tool, scratch_dir};
+
+const TOLERANCE: f64 = 1e-9;
+const STEPS: usize = 200;
+
+struct Case {
+    env: EnvId,
+    qpos: Vec<f64>,
+    qvel: Vec<f64>,
+    actions: Vec<Vec<f64>>,
+}
+
+/// Initial states: the benchmark reset distribution (seeds 0..2) and one far wider draw,
+/// so parity is not only checked near the rest pose.
+fn cases() -> Vec<Case> {
+    let mut cases = vec![];
+    for env in EnvId::ALL {
+        let mut plant = GymPlant::new(env).unwrap();
+        for seed in 0..4u64 {
+            plant.reset_from_seed(seed);
+            let mut state = plant.joint_state();
+            let mut rng = Rng::new(seed, Stream::Actions);
+            if seed == 3 {
+                for q in state.qpos.iter_mut().skip(env.spec().obs_skip_qpos + 1) {
+                    *q += rng.uniform_in(-0.3, 0.3);
+                }
+                for v in &mut state.qvel {
+                    *v += rng.uniform_in(-1.0, 1.0);
+                }
+            }
+            // Smaller actions keep the hoppers upright longer, so more steps are compared.
+            let scale = if seed % 2 == 0 { 1.0 } else { 0.3 };
+            let actions = (0..STEPS)
+                .map(|_| {
+                    (0..plant.act_dim())
+                        .map(|j| scale * rng.uniform_in(plant.action_low()[j], plant.action_high()[j]))
+                        .collect()
+                })
+                .collect();
+            cases.push(Case { env, qpos: state.qpos, qvel: state.qvel, actions });
+        }
+    }
+    cases
+}
+
+fn floats(v: &Value) -> Vec<f64> {
+    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+}
+
+#[test]
+fn plants_match_gymnasium() {
+    let Some(python) = reference_python_or_skip("plants_match_gymnasium") else { return };
+    let cases = cases();
+    let dir = scratch_dir("gym_parity");
+    let input = json!(
+        cases
+            .iter()
+            .map(|c| json!({"env": c.env.name(), "qpos": c.qpos, "qvel": c.qvel, "actions": c.actions,
+                            "continue_after_termination": true}))
+            .collect::<Vec<_>>()
+    );
+    let (cases_path, out_path) = (dir.join("cases.json"), dir.join("gym.json"));
+    std::fs::write(&cases_path, serde_json::to_vec(&input).unwrap()).unwrap();
+    run_python_tool(&python, "gym_reference.py", &[&cases_path, &out_path]);
+    let reference: Value = serde_json::from_slice(&std::fs::read(&out_path).unwrap()).unwrap();
+    assert_eq!(reference["gymnasium"], "1.4.0");
+
+    let mut worst = 0.0f64;
+    let mut compared_steps = 0;
+    for (case, want) in cases.iter().zip(reference["results"].as_array().unwrap()) {
+        let mut plant = GymPlant::new(case.env).unwrap();
+        plant.reset_to(&plant_sim::InitialState { qpos: case.qpos.clone(), qvel: case.qvel.clone() }).unwrap();
+        let want_obs = want["observations"].as_array().unwrap();
+        let want_rewards = floats(&want["rewards"]);
+        let want_term: Vec<bool> = want["terminated"].as_array().unwrap().iter().map(|b| b.as_bool().unwrap()).collect();
+        assert_eq!(want_rewards.len(), STEPS);
+        let mut obs = vec![0.0; plant.obs_dim()];
+        plant.observe(&mut obs);
+        let mut check_obs = |step: usize, obs: &[f64]| {
+            let w = floats(&want_obs[step]);
+            assert_eq!(w.len(), obs.len(), "{} observation width", case.env);
+            for (k, (a, b)) in obs.iter().zip(&w).enumerate() {
+                let err = (a - b).abs();
+                assert!(err <= TOLERANCE, "{} step {step} obs[{k}]: ours {a} gymnasium {b}", case.env);
+                worst = worst.max(err);
+            }
+        };
+        check_obs(0, &obs);
+        let mut first_termination = None;
+        // Compare the whole 200 steps, past termination too (gymnasium's unwrapped env keeps
+        // stepping), so a diverging state after a fall is still caught.
+        for (i, action) in case.actions.iter().enumerate() {
+            let out = plant.step_nominal(action);
+            plant.observe(&mut obs);
+            check_obs(i + 1, &obs);
+            let err = (out.reward - want_rewards[i]).abs();
+            assert!(err <= TOLERANCE, "{} step {i} reward: ours {} gymnasium {}", case.env, out.reward, want_rewards[i]);
+            assert_eq!(out.terminated, want_term[i], "{} step {i}: termination differs", case.env);
+            if out.terminated && first_termination.is_none() {
+                first_termination = Some(i);
+            }
+            compared_steps += 1;
+        }
+        eprintln!("{}: 200 steps equal; first termination at {:?}", case.env, first_termination);
+    }
+    eprintln!("gymnasium parity: {compared_steps} steps compared, worst absolute error {worst:e}");
+}
