@@ -14,7 +14,9 @@ pub const MODELS_DIR_VAR: &str = "ZO_MODELS_DIR";
 pub fn models_dir() -> PathBuf {
     match std::env::var_os(MODELS_DIR_VAR) {
         Some(dir) => PathBuf::from(dir),
-        None => PathBuf::from(env!("ZO_DEPS_DIR")).join("mujoco").join("models"),
+        None => PathBuf::from(env!("ZO_DEPS_DIR"))
+            .join("mujoco")
+            .join("models"),
     }
 }
 
@@ -23,12 +25,18 @@ pub fn model_path(spec: &EnvSpec) -> Result<PathBuf, PlantError> {
     let path = models_dir().join(spec.model_file);
     let bytes = match std::fs::read(&path) {
         Ok(b) => b,
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Err(PlantError::ModelMissing { path }),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            return Err(PlantError::ModelMissing { path });
+        }
         Err(source) => return Err(PlantError::ModelRead { path, source }),
     };
     let got = hex(&Sha256::digest(&bytes));
     if got != spec.model_sha256 {
-        return Err(PlantError::ModelChecksum { path, got, want: spec.model_sha256.to_string() });
+        return Err(PlantError::ModelChecksum {
+            path,
+            got,
+            want: spec.model_sha256.to_string(),
+        });
     }
     Ok(path)
 }

@@ -89,7 +89,11 @@ pub trait Plant: Send {
         }
         for (index, &value) in action.iter().enumerate() {
             if !value.is_finite() {
-                return Err(PlantError::NonFinite { field: field.to_string(), index, value });
+                return Err(PlantError::NonFinite {
+                    field: field.to_string(),
+                    index,
+                    value,
+                });
             }
             let (low, high) = (self.action_low()[index], self.action_high()[index]);
             if !(low..=high).contains(&value) {

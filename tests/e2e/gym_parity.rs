@@ -40,23 +40,36 @@ fn cases() -> Vec<Case> {
             let actions = (0..STEPS)
                 .map(|_| {
                     (0..plant.act_dim())
-                        .map(|j| scale * rng.uniform_in(plant.action_low()[j], plant.action_high()[j]))
+                        .map(|j| {
+                            scale * rng.uniform_in(plant.action_low()[j], plant.action_high()[j])
+                        })
                         .collect()
                 })
                 .collect();
-            cases.push(Case { env, qpos: state.qpos, qvel: state.qvel, actions });
+            cases.push(Case {
+                env,
+                qpos: state.qpos,
+                qvel: state.qvel,
+                actions,
+            });
         }
     }
     cases
 }
 
 fn floats(v: &Value) -> Vec<f64> {
-    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
 }
 
 #[test]
 fn plants_match_gymnasium() {
-    let Some(python) = reference_python_or_skip("plants_match_gymnasium") else { return };
+    let Some(python) = reference_python_or_skip("plants_match_gymnasium") else {
+        return;
+    };
     let cases = cases();
     let dir = scratch_dir("gym_parity");
     let input = json!(
@@ -76,10 +89,20 @@ fn plants_match_gymnasium() {
     let mut compared_steps = 0;
     for (case, want) in cases.iter().zip(reference["results"].as_array().unwrap()) {
         let mut plant = GymPlant::new(case.env).unwrap();
-        plant.reset_to(&plant_sim::InitialState { qpos: case.qpos.clone(), qvel: case.qvel.clone() }).unwrap();
+        plant
+            .reset_to(&plant_sim::InitialState {
+                qpos: case.qpos.clone(),
+                qvel: case.qvel.clone(),
+            })
+            .unwrap();
         let want_obs = want["observations"].as_array().unwrap();
         let want_rewards = floats(&want["rewards"]);
-        let want_term: Vec<bool> = want["terminated"].as_array().unwrap().iter().map(|b| b.as_bool().unwrap()).collect();
+        let want_term: Vec<bool> = want["terminated"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|b| b.as_bool().unwrap())
+            .collect();
         assert_eq!(want_rewards.len(), STEPS);
         let mut obs = vec![0.0; plant.obs_dim()];
         plant.observe(&mut obs);
@@ -88,7 +111,11 @@ fn plants_match_gymnasium() {
             assert_eq!(w.len(), obs.len(), "{} observation width", case.env);
             for (k, (a, b)) in obs.iter().zip(&w).enumerate() {
                 let err = (a - b).abs();
-                assert!(err <= TOLERANCE, "{} step {step} obs[{k}]: ours {a} gymnasium {b}", case.env);
+                assert!(
+                    err <= TOLERANCE,
+                    "{} step {step} obs[{k}]: ours {a} gymnasium {b}",
+                    case.env
+                );
                 worst = worst.max(err);
             }
         };
@@ -101,14 +128,27 @@ fn plants_match_gymnasium() {
             plant.observe(&mut obs);
             check_obs(i + 1, &obs);
             let err = (out.reward - want_rewards[i]).abs();
-            assert!(err <= TOLERANCE, "{} step {i} reward: ours {} gymnasium {}", case.env, out.reward, want_rewards[i]);
-            assert_eq!(out.terminated, want_term[i], "{} step {i}: termination differs", case.env);
+            assert!(
+                err <= TOLERANCE,
+                "{} step {i} reward: ours {} gymnasium {}",
+                case.env,
+                out.reward,
+                want_rewards[i]
+            );
+            assert_eq!(
+                out.terminated, want_term[i],
+                "{} step {i}: termination differs",
+                case.env
+            );
             if out.terminated && first_termination.is_none() {
                 first_termination = Some(i);
             }
             compared_steps += 1;
         }
-        eprintln!("{}: 200 steps equal; first termination at {:?}", case.env, first_termination);
+        eprintln!(
+            "{}: 200 steps equal; first termination at {:?}",
+            case.env, first_termination
+        );
     }
     eprintln!("gymnasium parity: {compared_steps} steps compared, worst absolute error {worst:e}");
 }

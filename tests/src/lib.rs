@@ -10,12 +10,18 @@ use std::process::Command;
 
 /// The repository root (this crate is `tests/` inside it).
 pub fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("tests/ has a parent")
+        .to_path_buf()
 }
 
 /// The reference venv's interpreter, if it was built.
 pub fn reference_python() -> Option<PathBuf> {
-    let python = PathBuf::from(env!("ZO_DEPS_DIR")).join("venv").join("bin").join("python");
+    let python = PathBuf::from(env!("ZO_DEPS_DIR"))
+        .join("venv")
+        .join("bin")
+        .join("python");
     python.is_file().then_some(python)
 }
 
@@ -25,7 +31,9 @@ pub fn reference_python_or_skip(test: &str) -> Option<PathBuf> {
     match reference_python() {
         Some(p) => Some(p),
         None if std::env::var_os("CI").is_some() => {
-            panic!("{test}: the reference venv is missing under CI; .ci/run must run `bash tools/setup.sh --venv`")
+            panic!(
+                "{test}: the reference venv is missing under CI; .ci/run must run `bash tools/setup.sh --venv`"
+            )
         }
         None => {
             eprintln!("SKIP {test}: no reference venv (run `bash tools/setup.sh --venv`)");
@@ -42,7 +50,11 @@ pub fn run_python_tool(python: &Path, script: &str, args: &[&Path]) {
         .args(args)
         .output()
         .unwrap_or_else(|e| panic!("cannot start {}: {e}", python.display()));
-    assert!(out.status.success(), "{script} failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{script} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 /// A fresh scratch folder under the target dir, removed and re-made per call.

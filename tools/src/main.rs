@@ -1,1 +1,27 @@
-fn main(){}
+//! `zo`: the command line of the Zero-One testbed. Parsing lives in `cli`, each command in
+//! its own module; this file only maps errors to exit codes (2 bad input, 1 failure).
+
+mod bench;
+mod cli;
+mod failure;
+mod input;
+mod rollout;
+
+use std::process::ExitCode;
+
+use clap::Parser;
+
+fn main() -> ExitCode {
+    let cli = cli::Cli::parse();
+    let result = match cli.command {
+        cli::Command::Rollout(args) => rollout::run(args),
+        cli::Command::Bench(args) => bench::run(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(failure) => {
+            eprintln!("zo: error: {:#}", failure.error());
+            ExitCode::from(failure.exit_code())
+        }
+    }
+}

@@ -1,0 +1,108 @@
+//! The `zo` command line: every flag and what it means.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+use plant_sim::EnvId;
+use schedules::timing::Integration;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "zo",
+    version,
+    about = "Zero-One testbed: attack neural-network controllers in time and state",
+    long_about = "Zero-One testbed: attack neural-network controllers in time and state.\n\n\
+        Plants are gymnasium 1.4's MuJoCo benchmarks (HalfCheetah-v4, Hopper-v4, Walker2d-v4, \
+        Ant-v4) on libmujoco 3.17.0, with actuation instants t_i = i·ΔT + γ_i.\n\n\
+        Exit codes: 0 success, 1 runtime failure, 2 bad input (nothing is run or written)."
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run one episode of a plant from a seed or a given state with given actions.
+    Rollout(RolloutArgs),
+    /// Measure performance and print figures (nothing here is a pass/fail test).
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+fn parse_env(s: &str) -> Result<EnvId, String> {
+    s.parse().map_err(|e: plant_sim::PlantError| e.to_string())
+}
+
+fn parse_timing(s: &str) -> Result<Integration, String> {
+    s.parse()
+}
+
+#[derive(Debug, Args)]
+#[command(after_long_help = "Examples:\n  \
+    zo rollout --env HalfCheetah-v4 --seed 0 --random-actions 1 --steps 1000\n  \
+    zo rollout --env Hopper-v4 --init init.json --actions actions.json --gamma gamma.json --json\n  \
+    zo rollout --env Walker2d-v4 --seed 3 --random-actions 0 --gamma alternating\n\n\
+    File formats:\n  \
+    INIT.json     {\"qpos\": [..nq..], \"qvel\": [..nv..]}\n  \
+    ACTIONS.json  [[..act_dim..], ...]   one action per step, inside the actuators' control range\n  \
+    GAMMA.json    [0.0, γ_1, ..., γ_N]   seconds; γ_0 = 0 and |γ_i| ≤ ΔT/2. N entries are also\n                accepted (then γ_N = 0: the episode ends on the grid).")]
+pub struct RolloutArgs {
+    /// Plant: HalfCheetah-v4, Hopper-v4, Walker2d-v4 or Ant-v4.
+    #[arg(long, value_parser = parse_env)]
+    pub env: EnvId,
+    /// Start from the benchmark's reset distribution drawn with this seed.
+    #[arg(long, conflicts_with = "init", required_unless_present = "init")]
+    pub seed: Option<u64>,
+    /// Start from the joint state in this file.
+    #[arg(long, value_name = "INIT.json")]
+    pub init: Option<PathBuf>,
+    /// Actions to apply, one per step.
+    #[arg(
+        long,
+        value_name = "ACTIONS.json",
+        conflicts_with = "random_actions",
+        required_unless_present = "random_actions"
+    )]
+    pub actions: Option<PathBuf>,
+    /// Instead of a file: uniformly random actions in the control range from this seed.
+    #[arg(long, value_name = "SEED")]
+    pub random_actions: Option<u64>,
+    /// Actuation offsets γ: a GAMMA.json file, `alternating` (±ΔT/2), or `random:SEED`.
+    /// Default: none (γ ≡ 0, the benchmark).
+    #[arg(long, value_name = "GAMMA")]
+    pub gamma: Option<String>,
+    /// How a held duration is integrated: `exact` (model steps, then one shorter step) or
+    /// `scaled` (all frame_skip substeps of d/frame_skip, as the paper's code did).
+    #[arg(long, default_value = "exact", value_parser = parse_timing)]
+    pub timing: Integration,
+    /// Steps to run (at most; the episode stops at termination). Default: the number of
+    /// actions, or 1000 with --random-actions.
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Print one JSON object instead of a summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Plant stepping against bare mj_step, and snapshot+restore cost, per environment.
+    Plant(BenchPlantArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchPlantArgs {
+    /// Alternating raw/wrapped blocks per environment (the median over them is reported).
+    #[arg(long, default_value_t = 21)]
+    pub blocks: usize,
+    /// Control steps per block.
+    #[arg(long, default_value_t = 1000)]
+    pub steps_per_block: usize,
+    /// Only these environments (default: all four).
+    #[arg(long, value_parser = parse_env, num_args = 1..)]
+    pub env: Vec<EnvId>,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}

@@ -1,0 +1,47 @@
+//! Failures sorted by whose fault they are: bad input exits 2, anything else 1.
+
+use std::fmt::Display;
+
+#[derive(Debug)]
+pub enum Failure {
+    /// The user's data or arguments are wrong; nothing was run or written.
+    BadInput(anyhow::Error),
+    /// The input was fine but the work failed (missing set-up, I/O, simulator).
+    Runtime(anyhow::Error),
+}
+
+impl Failure {
+    pub fn error(&self) -> &anyhow::Error {
+        match self {
+            Failure::BadInput(e) | Failure::Runtime(e) => e,
+        }
+    }
+
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Failure::BadInput(_) => 2,
+            Failure::Runtime(_) => 1,
+        }
+    }
+}
+
+pub type CmdResult<T = ()> = Result<T, Failure>;
+
+/// `.bad_input()` / `.runtime()` with a context line, on any displayable error.
+pub trait Classify<T> {
+    fn bad_input(self, context: impl Display) -> CmdResult<T>;
+    fn runtime(self, context: impl Display) -> CmdResult<T>;
+}
+
+impl<T, E: Into<anyhow::Error>> Classify<T> for Result<T, E> {
+    fn bad_input(self, context: impl Display) -> CmdResult<T> {
+        self.map_err(|e| Failure::BadInput(e.into().context(context.to_string())))
+    }
+    fn runtime(self, context: impl Display) -> CmdResult<T> {
+        self.map_err(|e| Failure::Runtime(e.into().context(context.to_string())))
+    }
+}
+
+pub fn bad_input<T>(msg: impl Display) -> CmdResult<T> {
+    Err(Failure::BadInput(anyhow::anyhow!("{msg}")))
+}

@@ -1,0 +1,151 @@
+//! `zo rollout`: one episode from a seed or a state, with given actions and offsets.
+
+use std::path::Path;
+
+use controller::{ActionSequence, Policy};
+use plant_sim::{GymPlant, InitialState, Plant, rollout};
+use schedules::rng::{Rng, Stream};
+use serde_json::json;
+
+use crate::cli::RolloutArgs;
+use crate::failure::{Classify, CmdResult, bad_input};
+use crate::input::{in_file, read_json};
+
+const DEFAULT_RANDOM_STEPS: usize = 1000;
+
+pub fn run(args: RolloutArgs) -> CmdResult {
+    let mut plant = GymPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    let period = plant.period();
+
+    // Everything the user gave is read and checked before the episode starts.
+    let init: Option<InitialState> = args
+        .init
+        .as_deref()
+        .map(|p| read_json(p, "INIT"))
+        .transpose()?;
+    let actions = match (&args.actions, args.random_actions) {
+        (Some(path), _) => {
+            let actions: Vec<Vec<f64>> = read_json(path, "ACTIONS")?;
+            for (i, a) in actions.iter().enumerate() {
+                plant
+                    .check_action(&format!("actions[{i}]"), a)
+                    .map_err(|e| in_file(path, e))?;
+            }
+            actions
+        }
+        (None, Some(seed)) => {
+            random_actions(&plant, args.steps.unwrap_or(DEFAULT_RANDOM_STEPS), seed)
+        }
+        (None, None) => unreachable!("clap requires --actions or --random-actions"),
+    };
+    let steps = args.steps.unwrap_or(actions.len());
+    if steps > actions.len() {
+        let source = args
+            .actions
+            .as_deref()
+            .map(|p| p.display().to_string())
+            .unwrap_or_default();
+        return bad_input(format!(
+            "{source}: has {} actions but --steps asks for {steps}",
+            actions.len()
+        ));
+    }
+    let gamma = match args.gamma.as_deref() {
+        None => vec![],
+        Some("alternating") => adversary::jitter::alternating(&period, steps),
+        Some(spec) if spec.starts_with("random:") => {
+            let seed = spec["random:".len()..].parse::<u64>().bad_input(format!(
+                "--gamma {spec}: expected random:SEED with an integer seed"
+            ))?;
+            adversary::jitter::random(&period, steps, seed)
+        }
+        Some(path) => {
+            let path = Path::new(path);
+            let gamma: Vec<f64> = read_json(path, "GAMMA")?;
+            plant_sim::rollout::check_offsets(&period, &gamma, steps)
+                .map_err(|e| in_file(path, e))?;
+            gamma
+        }
+    };
+    match (&init, args.seed) {
+        (Some(init), _) => plant
+            .reset_to(init)
+            .map_err(|e| in_file(args.init.as_deref().unwrap(), e))?,
+        (None, Some(seed)) => plant.reset_from_seed(seed),
+        (None, None) => unreachable!("clap requires --seed or --init"),
+    }
+
+    let mut policy = ActionSequence::new(actions);
+    let episode = rollout(&mut plant, steps, &gamma, args.timing, |_, obs, action| {
+        policy.act(obs, action);
+        Ok(())
+    })
+    .bad_input("rollout refused its input")?;
+
+    if args.json {
+        let out = json!({
+            "env": episode.env,
+            "steps": episode.steps,
+            "terminated": episode.terminated,
+            "total_reward": episode.total_reward,
+            "rewards": episode.rewards,
+            "observations": episode.observations,
+            "qpos0": episode.initial_state.qpos,
+            "qvel0": episode.initial_state.qvel,
+            "timing": args.timing.to_string(),
+            "control_period_s": period.dt(),
+            "instants": episode.instants,
+            "durations": episode.durations,
+            "seed": args.seed,
+            "divergences": episode.divergences,
+            "mujoco": plant_sim::mujoco_version(),
+        });
+        println!("{out}");
+    } else {
+        let start = match (&args.init, args.seed) {
+            (Some(p), _) => format!("state from {}", p.display()),
+            (None, Some(s)) => format!("reset seed {s}"),
+            _ => unreachable!(),
+        };
+        let offsets = args.gamma.as_deref().unwrap_or("none (γ ≡ 0)");
+        println!(
+            "{} — {start}, offsets {offsets}, {} timing, ΔT = {} s",
+            episode.env,
+            args.timing,
+            period.dt()
+        );
+        println!(
+            "  {} of {steps} steps{}, {:.3} s simulated",
+            episode.steps,
+            if episode.terminated {
+                " (terminated: unhealthy)"
+            } else {
+                ""
+            },
+            plant.time()
+        );
+        println!(
+            "  total reward {:.3}   mean per step {:.4}",
+            episode.total_reward,
+            episode.total_reward / episode.steps.max(1) as f64
+        );
+        if episode.divergences > 0 {
+            println!(
+                "  warning: MuJoCo reported {} unstable states (it resets them)",
+                episode.divergences
+            );
+        }
+    }
+    Ok(())
+}
+
+fn random_actions(plant: &dyn Plant, steps: usize, seed: u64) -> Vec<Vec<f64>> {
+    let mut rng = Rng::new(seed, Stream::Actions);
+    (0..steps)
+        .map(|_| {
+            (0..plant.act_dim())
+                .map(|j| rng.uniform_in(plant.action_low()[j], plant.action_high()[j]))
+                .collect()
+        })
+        .collect()
+}
