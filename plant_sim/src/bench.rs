@@ -9,8 +9,7 @@ use std::time::Instant;
 use schedules::rng::{Rng, Stream};
 use serde::Serialize;
 
-use crate::mujoco::Sim;
-use crate::{EnvId, GymPlant, Plant, PlantError, assets};
+use crate::{EnvId, GymPlant, Plant, PlantError};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct PlantBench {
@@ -33,52 +32,29 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// Benchmarks one environment: `blocks` alternating blocks of `steps_per_block` steps.
-pub fn bench_plant(
-    env: EnvId,
-    blocks: usize,
-    steps_per_block: usize,
-) -> Result<PlantBench, PlantError> {
+pub fn bench_plant(env: EnvId, blocks: usize, steps_per_block: usize) -> Result<PlantBench, PlantError> {
     let mut plant = GymPlant::new(env)?;
-    let path = assets::model_path(env.spec())?;
-    let mut raw = Sim::load(&path).map_err(|msg| PlantError::ModelCompile { path, msg })?;
     let frame_skip = env.spec().frame_skip;
     let mut rng = Rng::new(0, Stream::Actions);
     let actions: Vec<Vec<f64>> = (0..steps_per_block)
-        .map(|_| {
-            (0..plant.act_dim())
-                .map(|j| rng.uniform_in(plant.action_low()[j], plant.action_high()[j]))
-                .collect()
-        })
+        .map(|_| (0..plant.act_dim()).map(|j| rng.uniform_in(plant.action_low()[j], plant.action_high()[j])).collect())
         .collect();
     let mut obs = vec![0.0; plant.obs_dim()];
     let mut snap = plant.new_snapshot();
     let (mut ratios, mut wrapped_s, mut raw_s, mut restore_us) = (vec![], 0.0, 0.0, vec![]);
     let mut sink = 0.0;
-    for _ in 0..blocks {
-        plant.reset_from_seed(0);
-        let start = plant.joint_state();
-        let t = Instant::now();
-        for a in &actions {
-            let out = plant.step_nominal(a);
-            plant.observe(&mut obs);
-            sink += out.reward + obs[0];
-        }
-        let w = t.elapsed().as_secs_f64();
-
-        // Same start as the wrapped loop, so both integrate the same trajectory.
-        raw.reset_data();
-        raw.qpos_mut().copy_from_slice(&start.qpos);
-        raw.qvel_mut().copy_from_slice(&start.qvel);
-        raw.forward();
-        let t = Instant::now();
-        for a in &actions {
-            raw.ctrl_mut().copy_from_slice(a);
-            for _ in 0..frame_skip {
-                raw.step();
-            }
-            sink += raw.qpos()[0];
-        }
-        let r = t.elapsed().as_secs_f64();
+    for block in 0..blocks {
+        // Both loops drive the plant's own mjModel/mjData (so memory layout cannot favour
+        // either) from the same start along the same trajectory; their order alternates.
+        // Both loops drive the plant's own mjModel/mjData (so memory layout cannot favour
+        // either) from the same start along the same trajectory; their order alternates.
+        let (w, r) = if block % 2 == 0 {
+            let w = time_wrapped(&mut plant, &actions, &mut obs, &mut sink);
+            (w, time_bare(&mut plant, &actions, frame_skip, &mut sink))
+        } else {
+            let r = time_bare(&mut plant, &actions, frame_skip, &mut sink);
+            (time_wrapped(&mut plant, &actions, &mut obs, &mut sink), r)
+        };
         ratios.push(w / r);
         wrapped_s += w;
         raw_s += r;
@@ -102,4 +78,29 @@ pub fn bench_plant(
         blocks,
         steps_per_block,
     })
+}
+
+fn time_wrapped(plant: &mut GymPlant, actions: &[Vec<f64>], obs: &mut [f64], sink: &mut f64) -> f64 {
+    plant.reset_from_seed(0);
+    let t = Instant::now();
+    for a in actions {
+        let out = plant.step_nominal(a);
+        plant.observe(obs);
+        *sink += out.reward + obs[0];
+    }
+    t.elapsed().as_secs_f64()
+}
+
+fn time_bare(plant: &mut GymPlant, actions: &[Vec<f64>], frame_skip: u32, sink: &mut f64) -> f64 {
+    plant.reset_from_seed(0);
+    let sim = plant.sim_mut();
+    let t = Instant::now();
+    for a in actions {
+        sim.ctrl_mut().copy_from_slice(a);
+        for _ in 0..frame_skip {
+            sim.step();
+        }
+        *sink += sim.qpos()[0];
+    }
+    t.elapsed().as_secs_f64()
 }

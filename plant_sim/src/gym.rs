@@ -85,6 +85,11 @@ impl GymPlant {
             .collect()
     }
 
+    /// The simulator itself, for benchmarks that compare against bare `mj_step`.
+    pub(crate) fn sim_mut(&mut self) -> &mut Sim {
+        &mut self.sim
+    }
+
     fn progress_coordinate(&self) -> f64 {
         match self.spec.id {
             EnvId::AntV4 => self.sim.xpos()[3 * self.torso],
