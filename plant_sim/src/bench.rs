@@ -32,12 +32,20 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// Benchmarks one environment: `blocks` alternating blocks of `steps_per_block` steps.
-pub fn bench_plant(env: EnvId, blocks: usize, steps_per_block: usize) -> Result<PlantBench, PlantError> {
+pub fn bench_plant(
+    env: EnvId,
+    blocks: usize,
+    steps_per_block: usize,
+) -> Result<PlantBench, PlantError> {
     let mut plant = GymPlant::new(env)?;
     let frame_skip = env.spec().frame_skip;
     let mut rng = Rng::new(0, Stream::Actions);
     let actions: Vec<Vec<f64>> = (0..steps_per_block)
-        .map(|_| (0..plant.act_dim()).map(|j| rng.uniform_in(plant.action_low()[j], plant.action_high()[j])).collect())
+        .map(|_| {
+            (0..plant.act_dim())
+                .map(|j| rng.uniform_in(plant.action_low()[j], plant.action_high()[j]))
+                .collect()
+        })
         .collect();
     let mut obs = vec![0.0; plant.obs_dim()];
     let mut snap = plant.new_snapshot();
@@ -80,7 +88,12 @@ pub fn bench_plant(env: EnvId, blocks: usize, steps_per_block: usize) -> Result<
     })
 }
 
-fn time_wrapped(plant: &mut GymPlant, actions: &[Vec<f64>], obs: &mut [f64], sink: &mut f64) -> f64 {
+fn time_wrapped(
+    plant: &mut GymPlant,
+    actions: &[Vec<f64>],
+    obs: &mut [f64],
+    sink: &mut f64,
+) -> f64 {
     plant.reset_from_seed(0);
     let t = Instant::now();
     for a in actions {

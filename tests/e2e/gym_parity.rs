@@ -4,6 +4,7 @@
 
 use plant_sim::{EnvId, GymPlant, Plant};
 use schedules::rng::{Rng, Stream};
+use schedules::timing::Integration;
 use serde_json::{Value, json};
 use zo_tests::{reference_python_or_skip, run_python_tool, scratch_dir};
 
@@ -151,4 +152,106 @@ fn plants_match_gymnasium() {
         );
     }
     eprintln!("gymnasium parity: {compared_steps} steps compared, worst absolute error {worst:e}");
+}
+
+/// The timing model against a reference written from DESIGN §3 in Python on gymnasium's
+/// env (scaled mode runs gymnasium's own `step` with a stretched timestep), under random
+/// and alternating (zero-length and 2ΔT holds) offsets.
+#[test]
+fn jittered_plants_match_the_python_timing_reference() {
+    let Some(python) =
+        reference_python_or_skip("jittered_plants_match_the_python_timing_reference")
+    else {
+        return;
+    };
+    let mut inputs = vec![];
+    let mut ours = vec![];
+    for env in EnvId::ALL {
+        let mut plant = GymPlant::new(env).unwrap();
+        let half = plant.period().max_offset();
+        for (k, mode) in [Integration::Exact, Integration::Scaled]
+            .into_iter()
+            .enumerate()
+        {
+            for alternating in [false, true] {
+                let seed = 10 + k as u64 + 2 * alternating as u64;
+                let mut rng = Rng::new(seed, Stream::Actions);
+                let actions: Vec<Vec<f64>> = (0..100)
+                    .map(|_| {
+                        (0..plant.act_dim())
+                            .map(|_| 0.3 * rng.uniform_in(-1.0, 1.0))
+                            .collect()
+                    })
+                    .collect();
+                let gamma: Vec<f64> = if alternating {
+                    adversary_free_alternating(half, 100)
+                } else {
+                    std::iter::once(0.0)
+                        .chain((0..100).map(|_| rng.uniform_in(-half, half)))
+                        .collect()
+                };
+                plant.reset_from_seed(seed);
+                let episode = plant_sim::rollout(&mut plant, 100, &gamma, mode, |i, _, a| {
+                    a.copy_from_slice(&actions[i]);
+                    Ok(())
+                })
+                .unwrap();
+                inputs.push(json!({"env": env.name(), "qpos": episode.initial_state.qpos, "qvel": episode.initial_state.qvel,
+                                   "actions": actions[..episode.steps], "gamma": gamma, "timing": mode.to_string()}));
+                ours.push(episode);
+            }
+        }
+    }
+    let dir = scratch_dir("gym_timing_parity");
+    let (cases_path, out_path) = (dir.join("cases.json"), dir.join("ref.json"));
+    std::fs::write(&cases_path, serde_json::to_vec(&inputs).unwrap()).unwrap();
+    run_python_tool(&python, "gym_reference.py", &[&cases_path, &out_path]);
+    let reference: Value = serde_json::from_slice(&std::fs::read(&out_path).unwrap()).unwrap();
+    let mut worst = 0.0f64;
+    for ((episode, want), input) in ours
+        .iter()
+        .zip(reference["results"].as_array().unwrap())
+        .zip(&inputs)
+    {
+        let label = format!("{} {}", episode.env, input["timing"]);
+        let want_rewards = floats(&want["rewards"]);
+        assert_eq!(
+            want_rewards.len(),
+            episode.steps,
+            "{label}: termination step differs"
+        );
+        for (i, (a, b)) in episode.rewards.iter().zip(&want_rewards).enumerate() {
+            assert!(
+                (a - b).abs() <= TOLERANCE,
+                "{label} step {i}: reward {a} vs {b}"
+            );
+            worst = worst.max((a - b).abs());
+        }
+        for (i, (ours, theirs)) in episode
+            .observations
+            .iter()
+            .zip(want["observations"].as_array().unwrap())
+            .enumerate()
+        {
+            for (a, b) in ours.iter().zip(floats(theirs)) {
+                assert!(
+                    (a - b).abs() <= TOLERANCE,
+                    "{label} step {i}: observation {a} vs {b}"
+                );
+                worst = worst.max((a - b).abs());
+            }
+        }
+    }
+    eprintln!(
+        "timing parity: {} jittered episodes, worst absolute error {worst:e}",
+        ours.len()
+    );
+}
+
+/// γ_i = −ΔT/2, +ΔT/2, … written out here rather than taken from `adversary`, so the
+/// reference case does not depend on the code under test.
+fn adversary_free_alternating(half: f64, steps: usize) -> Vec<f64> {
+    std::iter::once(0.0)
+        .chain((1..=steps).map(|i| if i % 2 == 1 { -half } else { half }))
+        .collect()
 }

@@ -8,7 +8,10 @@ use serde_json::{Value, json};
 use zo_tests::{reference_python_or_skip, run_python_tool, scratch_dir};
 
 fn zo(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_zo")).args(args).output().expect("run zo")
+    Command::new(env!("CARGO_BIN_EXE_zo"))
+        .args(args)
+        .output()
+        .expect("run zo")
 }
 
 fn write(dir: &Path, name: &str, content: &str) -> PathBuf {
@@ -18,33 +21,71 @@ fn write(dir: &Path, name: &str, content: &str) -> PathBuf {
 }
 
 fn json_of(out: &Output) -> Value {
-    assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "zo failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     serde_json::from_slice(&out.stdout).expect("zo --json prints one JSON object")
 }
 
 fn floats(v: &Value) -> Vec<f64> {
-    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
 }
 
 /// `zo rollout --json` from a seed, then the same qpos0/qvel0/actions through
 /// gymnasium: same observations, rewards and termination step, for every env.
 #[test]
 fn rollout_json_matches_gymnasium_for_every_env() {
-    let Some(python) = reference_python_or_skip("rollout_json_matches_gymnasium_for_every_env") else { return };
+    let Some(python) = reference_python_or_skip("rollout_json_matches_gymnasium_for_every_env")
+    else {
+        return;
+    };
     let dir = scratch_dir("cli_rollout");
-    let envs = [("HalfCheetah-v4", 6), ("Hopper-v4", 3), ("Walker2d-v4", 6), ("Ant-v4", 8)];
+    let envs = [
+        ("HalfCheetah-v4", 6),
+        ("Hopper-v4", 3),
+        ("Walker2d-v4", 6),
+        ("Ant-v4", 8),
+    ];
     let mut cases = vec![];
     let mut ours = vec![];
     for (k, (env, act_dim)) in envs.iter().enumerate() {
         // Gentle sinusoidal actions keep the hoppers up for a while.
         let actions: Vec<Vec<f64>> = (0..120)
-            .map(|i| (0..*act_dim).map(|j| 0.4 * ((i * (j + 1)) as f64 * 0.1).sin()).collect())
+            .map(|i| {
+                (0..*act_dim)
+                    .map(|j| 0.4 * ((i * (j + 1)) as f64 * 0.1).sin())
+                    .collect()
+            })
             .collect();
-        let path = write(&dir, &format!("actions{k}.json"), &serde_json::to_string(&actions).unwrap());
-        let out = json_of(&zo(&["rollout", "--env", env, "--seed", &k.to_string(), "--actions", path.to_str().unwrap(), "--json"]));
+        let path = write(
+            &dir,
+            &format!("actions{k}.json"),
+            &serde_json::to_string(&actions).unwrap(),
+        );
+        let out = json_of(&zo(&[
+            "rollout",
+            "--env",
+            env,
+            "--seed",
+            &k.to_string(),
+            "--actions",
+            path.to_str().unwrap(),
+            "--json",
+        ]));
         assert_eq!(out["env"], *env);
-        assert_eq!(out["observations"].as_array().unwrap().len(), out["steps"].as_u64().unwrap() as usize + 1);
-        cases.push(json!({"env": env, "qpos": out["qpos0"], "qvel": out["qvel0"], "actions": actions}));
+        assert_eq!(
+            out["observations"].as_array().unwrap().len(),
+            out["steps"].as_u64().unwrap() as usize + 1
+        );
+        cases.push(
+            json!({"env": env, "qpos": out["qpos0"], "qvel": out["qvel0"], "actions": actions}),
+        );
         ours.push(out);
     }
     let (cases_path, ref_path) = (dir.join("cases.json"), dir.join("gym.json"));
@@ -54,12 +95,24 @@ fn rollout_json_matches_gymnasium_for_every_env() {
     for (out, want) in ours.iter().zip(reference["results"].as_array().unwrap()) {
         let env = out["env"].as_str().unwrap();
         let want_steps = want["rewards"].as_array().unwrap().len();
-        assert_eq!(out["steps"].as_u64().unwrap() as usize, want_steps, "{env}: episode length");
-        assert_eq!(out["terminated"].as_bool().unwrap(), *want["terminated"].as_array().unwrap().last().unwrap() == true);
+        assert_eq!(
+            out["steps"].as_u64().unwrap() as usize,
+            want_steps,
+            "{env}: episode length"
+        );
+        assert_eq!(
+            out["terminated"].as_bool().unwrap(),
+            *want["terminated"].as_array().unwrap().last().unwrap() == true
+        );
         for (a, b) in floats(&out["rewards"]).iter().zip(floats(&want["rewards"])) {
             assert!((a - b).abs() <= 1e-9, "{env}: reward {a} vs {b}");
         }
-        for (ra, rb) in out["observations"].as_array().unwrap().iter().zip(want["observations"].as_array().unwrap()) {
+        for (ra, rb) in out["observations"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .zip(want["observations"].as_array().unwrap())
+        {
             for (a, b) in floats(ra).iter().zip(floats(rb)) {
                 assert!((a - b).abs() <= 1e-9, "{env}: observation {a} vs {b}");
             }
@@ -72,19 +125,39 @@ fn rollout_json_matches_gymnasium_for_every_env() {
 #[test]
 fn gamma_file_changes_the_episode_and_is_reported() {
     let dir = scratch_dir("cli_gamma");
-    let actions = write(&dir, "a.json", "[[0.5,0.5,0.5,0.5,0.5,0.5],[0.5,0.5,0.5,0.5,0.5,0.5],[0,0,0,0,0,0]]");
+    let actions = write(
+        &dir,
+        "a.json",
+        "[[0.5,0.5,0.5,0.5,0.5,0.5],[0.5,0.5,0.5,0.5,0.5,0.5],[0,0,0,0,0,0]]",
+    );
     let gamma = write(&dir, "g.json", "[0, 0.025, -0.025, 0]");
     let run = |extra: &[&str]| {
-        let mut args = vec!["rollout", "--env", "HalfCheetah-v4", "--seed", "0", "--actions", actions.to_str().unwrap(), "--json"];
+        let mut args = vec![
+            "rollout",
+            "--env",
+            "HalfCheetah-v4",
+            "--seed",
+            "0",
+            "--actions",
+            actions.to_str().unwrap(),
+            "--json",
+        ];
         args.extend_from_slice(extra);
         json_of(&zo(&args))
     };
     let plain = run(&[]);
     let jittered = run(&["--gamma", gamma.to_str().unwrap()]);
-    assert_eq!(floats(&jittered["durations"]), vec![0.07500000000000001, 0.0, 0.07500000000000001]);
+    assert_eq!(
+        floats(&jittered["durations"]),
+        vec![0.07500000000000001, 0.0, 0.07500000000000001]
+    );
     assert_ne!(plain["observations"], jittered["observations"]);
     let zeros = write(&dir, "z.json", "[0, 0, 0, 0]");
-    assert_eq!(run(&["--gamma", zeros.to_str().unwrap()])["observations"], plain["observations"], "γ ≡ 0 must be the benchmark");
+    assert_eq!(
+        run(&["--gamma", zeros.to_str().unwrap()])["observations"],
+        plain["observations"],
+        "γ ≡ 0 must be the benchmark"
+    );
     let scaled = run(&["--gamma", gamma.to_str().unwrap(), "--timing", "scaled"]);
     assert_eq!(scaled["timing"], "scaled");
     assert_ne!(scaled["observations"], jittered["observations"]);
@@ -97,38 +170,223 @@ fn bad_input_exits_2_with_a_precise_message() {
     let ok3 = write(&dir, "ok3.json", "[[0,0,0],[0,0,0]]");
     let ok3 = ok3.to_str().unwrap();
     let cases: Vec<(Vec<String>, &str)> = vec![
-        (vec!["--env".into(), "Pendulum-v1".into(), "--seed".into(), "0".into(), "--actions".into(), ok3.into()], "unknown environment 'Pendulum-v1'"),
-        (vec!["--env".into(), "Hopper-v4".into(), "--seed".into(), "0".into(), "--actions".into(), write(&dir, "wide.json", "[[0,0,0,0]]").display().to_string()], "actions[0] has 4 entries but Hopper-v4 needs 3"),
-        (vec!["--env".into(), "Hopper-v4".into(), "--seed".into(), "0".into(), "--actions".into(), write(&dir, "nan.json", "[[0,NaN,0]]").display().to_string()], "JSON has no NaN or Infinity"),
-        (vec!["--env".into(), "Hopper-v4".into(), "--seed".into(), "0".into(), "--actions".into(), write(&dir, "range.json", "[[0,0,-1.01]]").display().to_string()], "actions[0][2] = -1.01 is outside the control range [-1, 1]"),
-        (vec!["--env".into(), "Hopper-v4".into(), "--seed".into(), "0".into(), "--actions".into(), write(&dir, "broken.json", "[[0,0,0]").display().to_string()], "not a valid ACTIONS file"),
-        (vec!["--env".into(), "Hopper-v4".into(), "--init".into(), write(&dir, "init.json", r#"{"qpos":[0,0,0,0,0],"qvel":[0,0,0,0,0,0]}"#).display().to_string(), "--actions".into(), ok3.into()], "qpos has 5 entries but Hopper-v4 needs 6"),
-        (vec!["--env".into(), "Hopper-v4".into(), "--init".into(), write(&dir, "init2.json", r#"{"qpos":[0,1.25,0,0,0,0],"qvel":[0,0,0,0,0,0],"extra":1}"#).display().to_string(), "--actions".into(), ok3.into()], "unknown field `extra`"),
-        (vec!["--env".into(), "Hopper-v4".into(), "--seed".into(), "0".into(), "--actions".into(), ok3.into(), "--gamma".into(), write(&dir, "g1.json", "[0, 0.0041]").display().to_string()], "gamma[1] = 0.0041 s lies outside the actuation window ±ΔT/2 = ±0.004 s"),
-        (vec!["--env".into(), "Hopper-v4".into(), "--seed".into(), "0".into(), "--actions".into(), ok3.into(), "--gamma".into(), write(&dir, "g0.json", "[0.001, 0, 0]").display().to_string()], "gamma[0] = 0.001"),
-        (vec!["--env".into(), "Hopper-v4".into(), "--seed".into(), "0".into(), "--actions".into(), ok3.into(), "--gamma".into(), write(&dir, "glen.json", "[0, 0, 0, 0, 0]").display().to_string()], "gamma has 5 entries; a 2-step episode needs 2"),
-        (vec!["--env".into(), "Hopper-v4".into(), "--seed".into(), "0".into(), "--actions".into(), ok3.into(), "--steps".into(), "9".into()], "has 2 actions but --steps asks for 9"),
-        (vec!["--env".into(), "Hopper-v4".into(), "--seed".into(), "0".into(), "--actions".into(), dir.join("missing.json").display().to_string()], "cannot read ACTIONS file"),
-        (vec!["--env".into(), "Hopper-v4".into(), "--seed".into(), "0".into(), "--actions".into(), ok3.into(), "--timing".into(), "fast".into()], "unknown timing mode 'fast'"),
+        (
+            vec![
+                "--env".into(),
+                "Pendulum-v1".into(),
+                "--seed".into(),
+                "0".into(),
+                "--actions".into(),
+                ok3.into(),
+            ],
+            "unknown environment 'Pendulum-v1'",
+        ),
+        (
+            vec![
+                "--env".into(),
+                "Hopper-v4".into(),
+                "--seed".into(),
+                "0".into(),
+                "--actions".into(),
+                write(&dir, "wide.json", "[[0,0,0,0]]")
+                    .display()
+                    .to_string(),
+            ],
+            "actions[0] has 4 entries but Hopper-v4 needs 3",
+        ),
+        (
+            vec![
+                "--env".into(),
+                "Hopper-v4".into(),
+                "--seed".into(),
+                "0".into(),
+                "--actions".into(),
+                write(&dir, "nan.json", "[[0,NaN,0]]").display().to_string(),
+            ],
+            "JSON has no NaN or Infinity",
+        ),
+        (
+            vec![
+                "--env".into(),
+                "Hopper-v4".into(),
+                "--seed".into(),
+                "0".into(),
+                "--actions".into(),
+                write(&dir, "range.json", "[[0,0,-1.01]]")
+                    .display()
+                    .to_string(),
+            ],
+            "actions[0][2] = -1.01 is outside the control range [-1, 1]",
+        ),
+        (
+            vec![
+                "--env".into(),
+                "Hopper-v4".into(),
+                "--seed".into(),
+                "0".into(),
+                "--actions".into(),
+                write(&dir, "broken.json", "[[0,0,0]").display().to_string(),
+            ],
+            "not a valid ACTIONS file",
+        ),
+        (
+            vec![
+                "--env".into(),
+                "Hopper-v4".into(),
+                "--init".into(),
+                write(
+                    &dir,
+                    "init.json",
+                    r#"{"qpos":[0,0,0,0,0],"qvel":[0,0,0,0,0,0]}"#,
+                )
+                .display()
+                .to_string(),
+                "--actions".into(),
+                ok3.into(),
+            ],
+            "qpos has 5 entries but Hopper-v4 needs 6",
+        ),
+        (
+            vec![
+                "--env".into(),
+                "Hopper-v4".into(),
+                "--init".into(),
+                write(
+                    &dir,
+                    "init2.json",
+                    r#"{"qpos":[0,1.25,0,0,0,0],"qvel":[0,0,0,0,0,0],"extra":1}"#,
+                )
+                .display()
+                .to_string(),
+                "--actions".into(),
+                ok3.into(),
+            ],
+            "unknown field `extra`",
+        ),
+        (
+            vec![
+                "--env".into(),
+                "Hopper-v4".into(),
+                "--seed".into(),
+                "0".into(),
+                "--actions".into(),
+                ok3.into(),
+                "--gamma".into(),
+                write(&dir, "g1.json", "[0, 0.0041]").display().to_string(),
+            ],
+            "gamma[1] = 0.0041 s lies outside the actuation window ±ΔT/2 = ±0.004 s",
+        ),
+        (
+            vec![
+                "--env".into(),
+                "Hopper-v4".into(),
+                "--seed".into(),
+                "0".into(),
+                "--actions".into(),
+                ok3.into(),
+                "--gamma".into(),
+                write(&dir, "g0.json", "[0.001, 0, 0]")
+                    .display()
+                    .to_string(),
+            ],
+            "gamma[0] = 0.001",
+        ),
+        (
+            vec![
+                "--env".into(),
+                "Hopper-v4".into(),
+                "--seed".into(),
+                "0".into(),
+                "--actions".into(),
+                ok3.into(),
+                "--gamma".into(),
+                write(&dir, "glen.json", "[0, 0, 0, 0, 0]")
+                    .display()
+                    .to_string(),
+            ],
+            "gamma has 5 entries; a 2-step episode needs 2",
+        ),
+        (
+            vec![
+                "--env".into(),
+                "Hopper-v4".into(),
+                "--seed".into(),
+                "0".into(),
+                "--actions".into(),
+                ok3.into(),
+                "--steps".into(),
+                "9".into(),
+            ],
+            "has 2 actions but --steps asks for 9",
+        ),
+        (
+            vec![
+                "--env".into(),
+                "Hopper-v4".into(),
+                "--seed".into(),
+                "0".into(),
+                "--actions".into(),
+                dir.join("missing.json").display().to_string(),
+            ],
+            "cannot read ACTIONS file",
+        ),
+        (
+            vec![
+                "--env".into(),
+                "Hopper-v4".into(),
+                "--seed".into(),
+                "0".into(),
+                "--actions".into(),
+                ok3.into(),
+                "--timing".into(),
+                "fast".into(),
+            ],
+            "unknown timing mode 'fast'",
+        ),
     ];
     for (args, want) in cases {
         let mut full = vec!["rollout".to_string()];
         full.extend(args);
         let out = zo(&full.iter().map(String::as_str).collect::<Vec<_>>());
         let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{full:?}: expected exit 2, stderr: {stderr}");
-        assert!(stderr.contains(want), "{full:?}: stderr lacks {want:?}:\n{stderr}");
-        assert!(out.stdout.is_empty(), "{full:?}: printed to stdout on bad input");
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{full:?}: expected exit 2, stderr: {stderr}"
+        );
+        assert!(
+            stderr.contains(want),
+            "{full:?}: stderr lacks {want:?}:\n{stderr}"
+        );
+        assert!(
+            out.stdout.is_empty(),
+            "{full:?}: printed to stdout on bad input"
+        );
         assert!(!stderr.contains("panicked"), "{full:?} panicked");
     }
 }
 
 #[test]
 fn bench_plant_prints_figures_as_json() {
-    let out = json_of(&zo(&["bench", "plant", "--env", "Hopper-v4", "--blocks", "2", "--steps-per-block", "50", "--json"]));
+    let out = json_of(&zo(&[
+        "bench",
+        "plant",
+        "--env",
+        "Hopper-v4",
+        "--blocks",
+        "2",
+        "--steps-per-block",
+        "50",
+        "--json",
+    ]));
     let row = &out["plant"][0];
     assert_eq!(row["env"], "Hopper-v4");
-    for key in ["steps_per_s", "raw_steps_per_s", "overhead", "snapshot_restore_us"] {
+    for key in [
+        "steps_per_s",
+        "raw_steps_per_s",
+        "overhead",
+        "snapshot_restore_us",
+    ] {
         assert!(row[key].as_f64().unwrap().is_finite(), "{key}");
     }
     assert!(row["steps_per_s"].as_f64().unwrap() > 0.0);
