@@ -6,10 +6,9 @@
 
 use std::time::Instant;
 
-use schedules::rng::{Rng, Stream};
 use serde::Serialize;
 
-use crate::{EnvId, GymPlant, Plant, PlantError};
+use crate::{EnvId, GymPlant, Plant, PlantError, random_actions};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct PlantBench {
@@ -39,14 +38,7 @@ pub fn bench_plant(
 ) -> Result<PlantBench, PlantError> {
     let mut plant = GymPlant::new(env)?;
     let frame_skip = env.spec().frame_skip;
-    let mut rng = Rng::new(0, Stream::Actions);
-    let actions: Vec<Vec<f64>> = (0..steps_per_block)
-        .map(|_| {
-            (0..plant.act_dim())
-                .map(|j| rng.uniform_in(plant.action_low()[j], plant.action_high()[j]))
-                .collect()
-        })
-        .collect();
+    let actions = random_actions(&plant, steps_per_block, 0);
     let mut obs = vec![0.0; plant.obs_dim()];
     let mut snap = plant.new_snapshot();
     let (mut ratios, mut wrapped_s, mut raw_s, mut restore_us) = (vec![], 0.0, 0.0, vec![]);

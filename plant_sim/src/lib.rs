@@ -34,5 +34,5 @@ pub use env::{EnvId, EnvSpec, VelocityNoise};
 pub use error::PlantError;
 pub use gym::GymPlant;
 pub use mujoco::mujoco_version;
-pub use plant::{InitialState, Plant, Snapshot, StepOutcome};
+pub use plant::{InitialState, Plant, Snapshot, StepOutcome, random_actions};
 pub use rollout::{Episode, rollout};

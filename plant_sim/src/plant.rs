@@ -1,5 +1,6 @@
 //! The `Plant` interface that rollouts, the optimizer and the real-time plant process use.
 
+use schedules::rng::{Rng, Stream};
 use schedules::timing::{ControlPeriod, Integration};
 use serde::{Deserialize, Serialize};
 
@@ -109,4 +110,17 @@ pub trait Plant: Send {
         }
         Ok(())
     }
+}
+
+/// `steps` actions uniform in the plant's control range, from `seed`'s action stream
+/// (what `zo rollout --random-actions SEED` applies).
+pub fn random_actions(plant: &dyn Plant, steps: usize, seed: u64) -> Vec<Vec<f64>> {
+    let mut rng = Rng::new(seed, Stream::Actions);
+    (0..steps)
+        .map(|_| {
+            (0..plant.act_dim())
+                .map(|j| rng.uniform_in(plant.action_low()[j], plant.action_high()[j]))
+                .collect()
+        })
+        .collect()
 }

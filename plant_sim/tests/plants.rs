@@ -1,20 +1,9 @@
 //! Plant behaviour that needs no reference implementation: the timing model's
 //! invariants and snapshot/restore. gymnasium parity lives in the workspace `tests/`.
 
-use plant_sim::{EnvId, GymPlant, InitialState, Plant, PlantError, rollout};
+use plant_sim::{EnvId, GymPlant, InitialState, Plant, PlantError, random_actions, rollout};
 use schedules::rng::{Rng, Stream};
 use schedules::timing::Integration;
-
-fn random_actions(plant: &dyn Plant, n: usize, seed: u64) -> Vec<Vec<f64>> {
-    let mut rng = Rng::new(seed, Stream::Actions);
-    (0..n)
-        .map(|_| {
-            (0..plant.act_dim())
-                .map(|j| rng.uniform_in(plant.action_low()[j], plant.action_high()[j]))
-                .collect()
-        })
-        .collect()
-}
 
 fn random_gamma(plant: &dyn Plant, n: usize, seed: u64) -> Vec<f64> {
     let half = plant.period().max_offset();

@@ -5,8 +5,8 @@
 use plant_sim::{EnvId, GymPlant, Plant};
 use schedules::rng::{Rng, Stream};
 use schedules::timing::Integration;
-use serde_json::{Value, json};
-use zo_tests::{reference_python_or_skip, run_python_tool, scratch_dir};
+use serde_json::json;
+use zo_tests::{floats, gym_reference, reference_python_or_skip};
 
 const TOLERANCE: f64 = 1e-9;
 const STEPS: usize = 200;
@@ -58,21 +58,12 @@ fn cases() -> Vec<Case> {
     cases
 }
 
-fn floats(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
-}
-
 #[test]
 fn plants_match_gymnasium() {
     let Some(python) = reference_python_or_skip("plants_match_gymnasium") else {
         return;
     };
     let cases = cases();
-    let dir = scratch_dir("gym_parity");
     let input = json!(
         cases
             .iter()
@@ -80,15 +71,11 @@ fn plants_match_gymnasium() {
                             "continue_after_termination": true}))
             .collect::<Vec<_>>()
     );
-    let (cases_path, out_path) = (dir.join("cases.json"), dir.join("gym.json"));
-    std::fs::write(&cases_path, serde_json::to_vec(&input).unwrap()).unwrap();
-    run_python_tool(&python, "gym_reference.py", &[&cases_path, &out_path]);
-    let reference: Value = serde_json::from_slice(&std::fs::read(&out_path).unwrap()).unwrap();
-    assert_eq!(reference["gymnasium"], "1.4.0");
+    let reference = gym_reference(&python, "gym_parity", &input);
 
     let mut worst = 0.0f64;
     let mut compared_steps = 0;
-    for (case, want) in cases.iter().zip(reference["results"].as_array().unwrap()) {
+    for (case, want) in cases.iter().zip(&reference) {
         let mut plant = GymPlant::new(case.env).unwrap();
         plant
             .reset_to(&plant_sim::InitialState {
@@ -202,17 +189,9 @@ fn jittered_plants_match_the_python_timing_reference() {
             }
         }
     }
-    let dir = scratch_dir("gym_timing_parity");
-    let (cases_path, out_path) = (dir.join("cases.json"), dir.join("ref.json"));
-    std::fs::write(&cases_path, serde_json::to_vec(&inputs).unwrap()).unwrap();
-    run_python_tool(&python, "gym_reference.py", &[&cases_path, &out_path]);
-    let reference: Value = serde_json::from_slice(&std::fs::read(&out_path).unwrap()).unwrap();
+    let reference = gym_reference(&python, "gym_timing_parity", &json!(inputs));
     let mut worst = 0.0f64;
-    for ((episode, want), input) in ours
-        .iter()
-        .zip(reference["results"].as_array().unwrap())
-        .zip(&inputs)
-    {
+    for ((episode, want), input) in ours.iter().zip(&reference).zip(&inputs) {
         let label = format!("{} {}", episode.env, input["timing"]);
         let want_rewards = floats(&want["rewards"]);
         assert_eq!(

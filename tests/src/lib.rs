@@ -8,6 +8,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use serde_json::Value;
+
 /// The repository root (this crate is `tests/` inside it).
 pub fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -63,4 +65,37 @@ pub fn scratch_dir(name: &str) -> PathBuf {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("create scratch dir");
     dir
+}
+
+/// Runs `tools/gym_reference.py` on `cases` (see its docstring) in scratch folder `name`
+/// and returns its per-case results, after checking it ran gymnasium 1.4.0.
+pub fn gym_reference(python: &Path, name: &str, cases: &Value) -> Vec<Value> {
+    let dir = scratch_dir(name);
+    let (cases_path, out_path) = (dir.join("cases.json"), dir.join("reference.json"));
+    std::fs::write(
+        &cases_path,
+        serde_json::to_vec(cases).expect("cases serialize"),
+    )
+    .expect("write cases");
+    run_python_tool(python, "gym_reference.py", &[&cases_path, &out_path]);
+    let reference: Value =
+        serde_json::from_slice(&std::fs::read(&out_path).expect("read reference output"))
+            .expect("reference output is JSON");
+    assert_eq!(
+        reference["gymnasium"], "1.4.0",
+        "the reference venv has another gymnasium"
+    );
+    reference["results"]
+        .as_array()
+        .expect("results array")
+        .clone()
+}
+
+/// A JSON array of numbers as floats (panics on anything else: test data only).
+pub fn floats(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .expect("array")
+        .iter()
+        .map(|x| x.as_f64().expect("number"))
+        .collect()
 }

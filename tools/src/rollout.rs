@@ -3,8 +3,7 @@
 use std::path::Path;
 
 use controller::{ActionSequence, Policy};
-use plant_sim::{GymPlant, InitialState, Plant, rollout};
-use schedules::rng::{Rng, Stream};
+use plant_sim::{GymPlant, InitialState, Plant, random_actions, rollout};
 use serde_json::json;
 
 use crate::cli::RolloutArgs;
@@ -137,15 +136,4 @@ pub fn run(args: RolloutArgs) -> CmdResult {
         }
     }
     Ok(())
-}
-
-fn random_actions(plant: &dyn Plant, steps: usize, seed: u64) -> Vec<Vec<f64>> {
-    let mut rng = Rng::new(seed, Stream::Actions);
-    (0..steps)
-        .map(|_| {
-            (0..plant.act_dim())
-                .map(|j| rng.uniform_in(plant.action_low()[j], plant.action_high()[j]))
-                .collect()
-        })
-        .collect()
 }

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use serde_json::{Value, json};
-use zo_tests::{reference_python_or_skip, run_python_tool, scratch_dir};
+use zo_tests::{floats, gym_reference, reference_python_or_skip, scratch_dir};
 
 fn zo(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_zo"))
@@ -27,14 +27,6 @@ fn json_of(out: &Output) -> Value {
         String::from_utf8_lossy(&out.stderr)
     );
     serde_json::from_slice(&out.stdout).expect("zo --json prints one JSON object")
-}
-
-fn floats(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
 }
 
 /// `zo rollout --json` from a seed, then the same qpos0/qvel0/actions through
@@ -88,11 +80,8 @@ fn rollout_json_matches_gymnasium_for_every_env() {
         );
         ours.push(out);
     }
-    let (cases_path, ref_path) = (dir.join("cases.json"), dir.join("gym.json"));
-    std::fs::write(&cases_path, serde_json::to_vec(&cases).unwrap()).unwrap();
-    run_python_tool(&python, "gym_reference.py", &[&cases_path, &ref_path]);
-    let reference: Value = serde_json::from_slice(&std::fs::read(&ref_path).unwrap()).unwrap();
-    for (out, want) in ours.iter().zip(reference["results"].as_array().unwrap()) {
+    let reference = gym_reference(&python, "cli_rollout_reference", &json!(cases));
+    for (out, want) in ours.iter().zip(&reference) {
         let env = out["env"].as_str().unwrap();
         let want_steps = want["rewards"].as_array().unwrap().len();
         assert_eq!(
@@ -163,186 +152,111 @@ fn gamma_file_changes_the_episode_and_is_reported() {
     assert_ne!(scaled["observations"], jittered["observations"]);
 }
 
-/// (files, arguments, what stderr must say) — each must exit 2 and print no stdout.
+/// Each case must exit 2, print nothing on stdout, and say what stderr must say.
 #[test]
 fn bad_input_exits_2_with_a_precise_message() {
     let dir = scratch_dir("cli_bad_input");
-    let ok3 = write(&dir, "ok3.json", "[[0,0,0],[0,0,0]]");
-    let ok3 = ok3.to_str().unwrap();
+    let file = |name: &str, content: &str| write(&dir, name, content).display().to_string();
+    let ok = file("ok.json", "[[0,0,0],[0,0,0]]");
+    // Hopper-v4 from seed 0 with `ok`, then the case's own arguments (later ones win).
+    let hopper = |extra: &[&str]| -> Vec<String> {
+        let mut args: Vec<String> = [
+            "--env",
+            "Hopper-v4",
+            "--seed",
+            "0",
+            "--actions",
+            ok.as_str(),
+        ]
+        .map(String::from)
+        .to_vec();
+        if let Some(i) = extra.iter().position(|a| *a == "--actions") {
+            args.truncate(4);
+            args.extend(extra[i..i + 2].iter().map(|s| s.to_string()));
+            args.extend(
+                extra
+                    .iter()
+                    .enumerate()
+                    .filter(|(j, _)| *j != i && *j != i + 1)
+                    .map(|(_, s)| s.to_string()),
+            );
+        } else {
+            args.extend(extra.iter().map(|s| s.to_string()));
+        }
+        args
+    };
+    let with_init = |name: &str, content: &str| -> Vec<String> {
+        [
+            "--env",
+            "Hopper-v4",
+            "--init",
+            &file(name, content),
+            "--actions",
+            &ok,
+        ]
+        .map(String::from)
+        .to_vec()
+    };
     let cases: Vec<(Vec<String>, &str)> = vec![
         (
-            vec![
-                "--env".into(),
-                "Pendulum-v1".into(),
-                "--seed".into(),
-                "0".into(),
-                "--actions".into(),
-                ok3.into(),
-            ],
+            ["--env", "Pendulum-v1", "--seed", "0", "--actions", &ok]
+                .map(String::from)
+                .to_vec(),
             "unknown environment 'Pendulum-v1'",
         ),
         (
-            vec![
-                "--env".into(),
-                "Hopper-v4".into(),
-                "--seed".into(),
-                "0".into(),
-                "--actions".into(),
-                write(&dir, "wide.json", "[[0,0,0,0]]")
-                    .display()
-                    .to_string(),
-            ],
+            hopper(&["--actions", &file("wide.json", "[[0,0,0,0]]")]),
             "actions[0] has 4 entries but Hopper-v4 needs 3",
         ),
         (
-            vec![
-                "--env".into(),
-                "Hopper-v4".into(),
-                "--seed".into(),
-                "0".into(),
-                "--actions".into(),
-                write(&dir, "nan.json", "[[0,NaN,0]]").display().to_string(),
-            ],
+            hopper(&["--actions", &file("nan.json", "[[0,NaN,0]]")]),
             "JSON has no NaN or Infinity",
         ),
         (
-            vec![
-                "--env".into(),
-                "Hopper-v4".into(),
-                "--seed".into(),
-                "0".into(),
-                "--actions".into(),
-                write(&dir, "range.json", "[[0,0,-1.01]]")
-                    .display()
-                    .to_string(),
-            ],
+            hopper(&["--actions", &file("huge.json", "[[0,1e400,0]]")]),
+            "number out of range",
+        ),
+        (
+            hopper(&["--actions", &file("range.json", "[[0,0,-1.01]]")]),
             "actions[0][2] = -1.01 is outside the control range [-1, 1]",
         ),
         (
-            vec![
-                "--env".into(),
-                "Hopper-v4".into(),
-                "--seed".into(),
-                "0".into(),
-                "--actions".into(),
-                write(&dir, "broken.json", "[[0,0,0]").display().to_string(),
-            ],
+            hopper(&["--actions", &file("broken.json", "[[0,0,0]")]),
             "not a valid ACTIONS file",
         ),
         (
-            vec![
-                "--env".into(),
-                "Hopper-v4".into(),
-                "--init".into(),
-                write(
-                    &dir,
-                    "init.json",
-                    r#"{"qpos":[0,0,0,0,0],"qvel":[0,0,0,0,0,0]}"#,
-                )
-                .display()
-                .to_string(),
-                "--actions".into(),
-                ok3.into(),
-            ],
-            "qpos has 5 entries but Hopper-v4 needs 6",
-        ),
-        (
-            vec![
-                "--env".into(),
-                "Hopper-v4".into(),
-                "--init".into(),
-                write(
-                    &dir,
-                    "init2.json",
-                    r#"{"qpos":[0,1.25,0,0,0,0],"qvel":[0,0,0,0,0,0],"extra":1}"#,
-                )
-                .display()
-                .to_string(),
-                "--actions".into(),
-                ok3.into(),
-            ],
-            "unknown field `extra`",
-        ),
-        (
-            vec![
-                "--env".into(),
-                "Hopper-v4".into(),
-                "--seed".into(),
-                "0".into(),
-                "--actions".into(),
-                ok3.into(),
-                "--gamma".into(),
-                write(&dir, "g1.json", "[0, 0.0041]").display().to_string(),
-            ],
-            "gamma[1] = 0.0041 s lies outside the actuation window ±ΔT/2 = ±0.004 s",
-        ),
-        (
-            vec![
-                "--env".into(),
-                "Hopper-v4".into(),
-                "--seed".into(),
-                "0".into(),
-                "--actions".into(),
-                ok3.into(),
-                "--gamma".into(),
-                write(&dir, "g0.json", "[0.001, 0, 0]")
-                    .display()
-                    .to_string(),
-            ],
-            "gamma[0] = 0.001",
-        ),
-        (
-            vec![
-                "--env".into(),
-                "Hopper-v4".into(),
-                "--seed".into(),
-                "0".into(),
-                "--actions".into(),
-                ok3.into(),
-                "--gamma".into(),
-                write(&dir, "glen.json", "[0, 0, 0, 0, 0]")
-                    .display()
-                    .to_string(),
-            ],
-            "gamma has 5 entries; a 2-step episode needs 2",
-        ),
-        (
-            vec![
-                "--env".into(),
-                "Hopper-v4".into(),
-                "--seed".into(),
-                "0".into(),
-                "--actions".into(),
-                ok3.into(),
-                "--steps".into(),
-                "9".into(),
-            ],
-            "has 2 actions but --steps asks for 9",
-        ),
-        (
-            vec![
-                "--env".into(),
-                "Hopper-v4".into(),
-                "--seed".into(),
-                "0".into(),
-                "--actions".into(),
-                dir.join("missing.json").display().to_string(),
-            ],
+            hopper(&["--actions", &dir.join("missing.json").display().to_string()]),
             "cannot read ACTIONS file",
         ),
         (
-            vec![
-                "--env".into(),
-                "Hopper-v4".into(),
-                "--seed".into(),
-                "0".into(),
-                "--actions".into(),
-                ok3.into(),
-                "--timing".into(),
-                "fast".into(),
-            ],
-            "unknown timing mode 'fast'",
+            with_init("short.json", r#"{"qpos":[0,0,0,0,0],"qvel":[0,0,0,0,0,0]}"#),
+            "qpos has 5 entries but Hopper-v4 needs 6",
         ),
+        (
+            with_init(
+                "extra.json",
+                r#"{"qpos":[0,1.25,0,0,0,0],"qvel":[0,0,0,0,0,0],"x":1}"#,
+            ),
+            "unknown field `x`",
+        ),
+        (
+            hopper(&["--gamma", &file("g1.json", "[0, 0.0041]")]),
+            "gamma[1] = 0.0041 s lies outside the actuation window ±ΔT/2 = ±0.004 s",
+        ),
+        (
+            hopper(&["--gamma", &file("g0.json", "[0.001, 0, 0]")]),
+            "gamma[0] = 0.001",
+        ),
+        (
+            hopper(&["--gamma", &file("glen.json", "[0, 0, 0, 0, 0]")]),
+            "gamma has 5 entries; a 2-step episode needs 2",
+        ),
+        (hopper(&["--gamma", "random:x"]), "expected random:SEED"),
+        (
+            hopper(&["--steps", "9"]),
+            "has 2 actions but --steps asks for 9",
+        ),
+        (hopper(&["--timing", "fast"]), "unknown timing mode 'fast'"),
     ];
     for (args, want) in cases {
         let mut full = vec!["rollout".to_string()];
