@@ -1,10 +1,19 @@
 #!/usr/bin/env bash
 # The test command (README, .ci/run): installs MuJoCo and the Python reference venv if
-# they are missing, then runs every test of the workspace. Extra arguments go to
-# `cargo test` (e.g. `bash tools/test.sh -p plant_sim`).
+# they are missing, then runs every test of the workspace and closes with one summary
+# line ("tests: N passed, N failed"). Extra arguments go to `cargo test`
+# (e.g. `bash tools/test.sh -p plant_sim`).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 bash tools/setup.sh --venv
 if [ "$#" -eq 0 ]; then set -- --workspace; fi
-exec cargo test "$@"
+log=$(mktemp)
+trap 'rm -f "$log"' EXIT
+status=0
+cargo test "$@" 2>&1 | tee "$log" || status=$?
+# cargo prints one "test result" line per test binary; the last is often an empty doc-test
+# run, so sum them all for the closing line.
+awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i; if ($(i+1) ~ /^ignored/) s += $i } }
+     END { printf "tests: %d passed, %d failed, %d skipped\n", p, f, s }' "$log"
+exit "$status"
