@@ -26,8 +26,10 @@ GYM_SHA=1cb947c59e7c72d8eabb2c2274c00cd20948e69f8452a9ef4092223be24fdf0e
 MODELS="half_cheetah.xml hopper.xml walker2d.xml ant.xml"
 
 die() {
+  local again="bash tools/setup.sh"
+  [ "$want_venv" = 1 ] && again="$again --venv"
   echo "setup.sh: error: $*" >&2
-  echo "setup.sh: fix: rm -rf '$deps' && bash tools/setup.sh${want_venv:+ --venv}" >&2
+  echo "setup.sh: fix: rm -rf '$deps' && $again" >&2
   exit 1
 }
 
@@ -53,10 +55,14 @@ fetch() { # fetch WHEEL SHA PIP-SPEC
 fetch "$MUJOCO_WHL" "$MUJOCO_SHA" mujoco==3.17.0
 fetch "$GYM_WHL" "$GYM_SHA" gymnasium==1.4.0
 
-# The stamp records what was unpacked from which verified wheel; a mismatch re-unpacks.
+# The stamp records which verified wheels the unpacked files came from, and SHA256SUMS
+# their checksums at unpack time; any mismatch (edited, deleted, half-copied) re-unpacks.
 stamp="$MUJOCO_SHA $GYM_SHA"
-if [ "$(cat "$deps/mujoco/STAMP" 2>/dev/null || true)" != "$stamp" ] \
-   || [ ! -f "$deps/mujoco/lib/libmujoco.so.3.17.0" ]; then
+unpacked_ok() {
+  [ "$(cat "$deps/mujoco/STAMP" 2>/dev/null || true)" = "$stamp" ] &&
+    (cd "$deps/mujoco" && sha256sum --quiet --status -c SHA256SUMS 2>/dev/null)
+}
+if ! unpacked_ok; then
   echo "setup.sh: unpacking libmujoco, headers and MJCF models into $deps/mujoco" >&2
   tmp=$(mktemp -d "$deps/.mujoco.XXXXXX"); chmod 755 "$tmp"
   "$python" - "$deps/wheels/$MUJOCO_WHL" "$deps/wheels/$GYM_WHL" "$tmp" $MODELS <<'PY' || { rm -rf "$tmp"; die "unpacking failed"; }
@@ -82,14 +88,11 @@ PY
   ln -s libmujoco.so.3.17.0 "$tmp/lib/libmujoco.so"
   soname=$(objdump -p "$tmp/lib/libmujoco.so.3.17.0" 2>/dev/null | awk '/SONAME/ {print $2}')
   if [ -n "$soname" ] && [ "$soname" != libmujoco.so.3.17.0 ]; then ln -s libmujoco.so.3.17.0 "$tmp/lib/$soname"; fi
-  (cd "$tmp/models" && sha256sum $MODELS > SHA256SUMS)
+  (cd "$tmp" && sha256sum lib/libmujoco.so.3.17.0 $(for m in $MODELS; do echo "models/$m"; done) > SHA256SUMS)
   echo "$stamp" > "$tmp/STAMP"
   rm -rf "$deps/mujoco"; mv "$tmp" "$deps/mujoco"
+  unpacked_ok || die "files unpacked into $deps/mujoco do not match their checksums"
 fi
-for m in $MODELS; do
-  [ -f "$deps/mujoco/models/$m" ] || die "missing MJCF model $deps/mujoco/models/$m"
-done
-(cd "$deps/mujoco/models" && sha256sum --quiet -c SHA256SUMS) || die "MJCF models in $deps/mujoco/models do not match their checksums"
 
 if [ "$want_venv" = 1 ]; then
   venv="$deps/venv"

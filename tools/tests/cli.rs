@@ -305,3 +305,52 @@ fn bench_plant_prints_figures_as_json() {
     }
     assert!(row["steps_per_s"].as_f64().unwrap() > 0.0);
 }
+
+/// A missing or altered MJCF model is a set-up problem: exit 1, and say what to run.
+#[test]
+fn missing_or_tampered_models_say_what_to_run() {
+    let dir = scratch_dir("cli_models");
+    let run = |models: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_zo"))
+            .args([
+                "rollout",
+                "--env",
+                "Hopper-v4",
+                "--seed",
+                "0",
+                "--random-actions",
+                "0",
+                "--steps",
+                "2",
+            ])
+            .env(plant_sim::MODELS_DIR_VAR, models)
+            .output()
+            .unwrap()
+    };
+    let out = run(&dir);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("hopper.xml is missing; run `bash tools/setup.sh`"),
+        "{stderr}"
+    );
+
+    let original = std::fs::read(plant_sim::models_dir().join("hopper.xml")).unwrap();
+    let mut tampered = original.clone();
+    tampered.extend_from_slice(b"<!-- edited -->");
+    std::fs::write(dir.join("hopper.xml"), tampered).unwrap();
+    let out = run(&dir);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("expected 3ce93a05")
+            && stderr.contains("rm -rf .deps && bash tools/setup.sh"),
+        "{stderr}"
+    );
+
+    std::fs::write(dir.join("hopper.xml"), original).unwrap();
+    assert!(
+        run(&dir).status.success(),
+        "the pinned model copied elsewhere must load"
+    );
+}
