@@ -16,6 +16,8 @@
 //! assert_eq!(a, [0.5]);
 //! ```
 
+pub mod checkpoint;
+
 /// Maps an observation to an action, step by step within one episode.
 pub trait Policy {
     /// Writes the action for `observation` into `action`.
