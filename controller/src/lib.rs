@@ -16,6 +16,7 @@
 //! assert_eq!(a, [0.5]);
 //! ```
 
+pub mod bundle;
 pub mod checkpoint;
 
 /// Maps an observation to an action, step by step within one episode.

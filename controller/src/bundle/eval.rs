@@ -1,0 +1,246 @@
+//! The differentiable evaluator: the bundle's network in f64 with a reverse pass giving
+//! ∂L/∂z for a loss on the output, which PGD needs and tract (inference only) cannot give.
+//!
+//! Recurrent state (h, c) enters a step as a constant: the attack perturbs the current
+//! observation only, so the gradient is taken through this step's LSTM cell alone.
+//! All buffers are allocated once; `forward` and `backward` allocate nothing.
+
+use super::network::{Activation, Layer, Network};
+
+#[derive(Debug, Clone)]
+enum Stage {
+    Dense { inputs: usize, outputs: usize, w: Vec<f64>, b: Vec<f64>, act: Activation },
+    Lstm { inputs: usize, hidden: usize, w: Vec<f64>, r: Vec<f64>, b: Vec<f64> },
+}
+
+/// Per-stage buffers kept from the forward pass for the backward pass.
+#[derive(Debug, Clone)]
+struct Cache {
+    /// The stage's input.
+    x: Vec<f64>,
+    /// Dense: the output after activation. LSTM: gates (i, o, f, ĉ) after activation.
+    y: Vec<f64>,
+    /// LSTM only: the new cell state and its tanh.
+    c_new: Vec<f64>,
+    tanh_c: Vec<f64>,
+    /// Gradient w.r.t. this stage's output (scratch).
+    dy: Vec<f64>,
+    /// LSTM only: gradient w.r.t. the gate pre-activations (scratch).
+    d_gates: Vec<f64>,
+}
+
+/// A network ready to evaluate and differentiate.
+#[derive(Debug, Clone)]
+pub struct Evaluator {
+    pad: Vec<f64>,
+    z_width: usize,
+    stages: Vec<Stage>,
+    caches: Vec<Cache>,
+    output: Vec<f64>,
+    d_input: Vec<f64>,
+    h_prev: Vec<f64>,
+    c_prev: Vec<f64>,
+    h_next: Vec<f64>,
+    c_next: Vec<f64>,
+}
+
+fn sigmoid(x: f64) -> f64 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+fn matvec_add(w: &[f64], b: &[f64], x: &[f64], out: &mut [f64]) {
+    let n = x.len();
+    for (o, (row, bias)) in out.iter_mut().zip(w.chunks_exact(n).zip(b)) {
+        *o = bias + row.iter().zip(x).map(|(a, b)| a * b).sum::<f64>();
+    }
+}
+
+/// out = Wᵀ d, W row-major [rows][cols].
+fn matvec_t(w: &[f64], d: &[f64], out: &mut [f64]) {
+    out.iter_mut().for_each(|o| *o = 0.0);
+    let cols = out.len();
+    for (row, &g) in w.chunks_exact(cols).zip(d) {
+        if g != 0.0 {
+            for (o, a) in out.iter_mut().zip(row) {
+                *o += g * a;
+            }
+        }
+    }
+}
+
+fn widen(v: &[f32]) -> Vec<f64> {
+    v.iter().map(|&x| x as f64).collect()
+}
+
+impl Evaluator {
+    pub fn new(net: &Network) -> Evaluator {
+        let stages: Vec<Stage> = net
+            .layers
+            .iter()
+            .map(|l| match l {
+                Layer::Dense { inputs, outputs, weight, bias, activation } => Stage::Dense {
+                    inputs: *inputs,
+                    outputs: *outputs,
+                    w: widen(weight),
+                    b: widen(bias),
+                    act: *activation,
+                },
+                Layer::Lstm { inputs, hidden, w, r, b } => {
+                    // ONNX adds both bias vectors; fold them once.
+                    let b: Vec<f64> = (0..4 * hidden).map(|k| b[k] as f64 + b[4 * hidden + k] as f64).collect();
+                    Stage::Lstm { inputs: *inputs, hidden: *hidden, w: widen(w), r: widen(r), b }
+                }
+            })
+            .collect();
+        let caches = stages
+            .iter()
+            .map(|s| match s {
+                Stage::Dense { inputs, outputs, .. } => Cache {
+                    x: vec![0.0; *inputs],
+                    y: vec![0.0; *outputs],
+                    c_new: vec![],
+                    tanh_c: vec![],
+                    dy: vec![0.0; *outputs],
+                    d_gates: vec![],
+                },
+                Stage::Lstm { inputs, hidden, .. } => Cache {
+                    x: vec![0.0; *inputs],
+                    y: vec![0.0; 4 * hidden],
+                    c_new: vec![0.0; *hidden],
+                    tanh_c: vec![0.0; *hidden],
+                    dy: vec![0.0; *hidden],
+                    d_gates: vec![0.0; 4 * hidden],
+                },
+            })
+            .collect();
+        let hidden = net.hidden().unwrap_or(0);
+        Evaluator {
+            pad: widen(&net.pad),
+            z_width: net.input_width(),
+            stages,
+            caches,
+            output: vec![0.0; net.output_width()],
+            d_input: vec![0.0; net.input_width() + net.pad.len()],
+            h_prev: vec![0.0; hidden],
+            c_prev: vec![0.0; hidden],
+            h_next: vec![0.0; hidden],
+            c_next: vec![0.0; hidden],
+        }
+    }
+
+    pub fn input_width(&self) -> usize {
+        self.z_width
+    }
+    pub fn output_width(&self) -> usize {
+        self.output.len()
+    }
+    pub fn hidden(&self) -> usize {
+        self.h_prev.len()
+    }
+
+    /// Sets the recurrent state the next `forward` starts from (zeros at episode start).
+    pub fn set_state(&mut self, h: &[f64], c: &[f64]) {
+        self.h_prev.copy_from_slice(h);
+        self.c_prev.copy_from_slice(c);
+    }
+
+    /// The recurrent state after the last `forward`.
+    pub fn next_state(&self) -> (&[f64], &[f64]) {
+        (&self.h_next, &self.c_next)
+    }
+
+    /// Evaluates the network on z (from the state set by [`Evaluator::set_state`]).
+    pub fn forward(&mut self, z: &[f64]) -> &[f64] {
+        assert_eq!(z.len(), self.z_width, "z width");
+        let first = &mut self.caches[0].x;
+        first[..z.len()].copy_from_slice(z);
+        first[z.len()..].copy_from_slice(&self.pad);
+        for k in 0..self.stages.len() {
+            let (done, rest) = self.caches.split_at_mut(k + 1);
+            let cache = &mut done[k];
+            match &self.stages[k] {
+                Stage::Dense { w, b, act, .. } => {
+                    matvec_add(w, b, &cache.x, &mut cache.y);
+                    match act {
+                        Activation::Identity => {}
+                        Activation::Tanh => cache.y.iter_mut().for_each(|v| *v = v.tanh()),
+                        Activation::Relu => cache.y.iter_mut().for_each(|v| *v = v.max(0.0)),
+                        Activation::Sigmoid => cache.y.iter_mut().for_each(|v| *v = sigmoid(*v)),
+                    }
+                }
+                Stage::Lstm { hidden, w, r, b, .. } => {
+                    let h = *hidden;
+                    matvec_add(w, b, &cache.x, &mut cache.y);
+                    for (g, row) in cache.y.iter_mut().zip(r.chunks_exact(h)) {
+                        *g += row.iter().zip(&self.h_prev).map(|(a, b)| a * b).sum::<f64>();
+                    }
+                    let (io, fc) = cache.y.split_at_mut(2 * h);
+                    io.iter_mut().for_each(|v| *v = sigmoid(*v));
+                    let (f, c_hat) = fc.split_at_mut(h);
+                    f.iter_mut().for_each(|v| *v = sigmoid(*v));
+                    c_hat.iter_mut().for_each(|v| *v = v.tanh());
+                    for j in 0..h {
+                        let c = f[j] * self.c_prev[j] + io[j] * c_hat[j];
+                        cache.c_new[j] = c;
+                        cache.tanh_c[j] = c.tanh();
+                        self.h_next[j] = io[h + j] * cache.tanh_c[j];
+                    }
+                    self.c_next.copy_from_slice(&cache.c_new);
+                }
+            }
+            let out: &[f64] = match &self.stages[k] {
+                Stage::Dense { .. } => &done[k].y,
+                Stage::Lstm { .. } => &self.h_next,
+            };
+            match rest.first_mut() {
+                Some(next) => next.x.copy_from_slice(out),
+                None => self.output.copy_from_slice(out),
+            }
+        }
+        &self.output
+    }
+
+    /// ∂L/∂z for the last `forward`, given ∂L/∂output.
+    pub fn backward(&mut self, d_output: &[f64]) -> &[f64] {
+        assert_eq!(d_output.len(), self.output.len(), "output gradient width");
+        let last = self.stages.len() - 1;
+        self.caches[last].dy.copy_from_slice(d_output);
+        for k in (0..self.stages.len()).rev() {
+            let (before, from) = self.caches.split_at_mut(k);
+            let cache = &mut from[0];
+            let d_x: &mut [f64] = match before.last_mut() {
+                Some(prev) => &mut prev.dy,
+                None => &mut self.d_input,
+            };
+            match &self.stages[k] {
+                Stage::Dense { w, act, .. } => {
+                    for (d, y) in cache.dy.iter_mut().zip(&cache.y) {
+                        *d *= match act {
+                            Activation::Identity => 1.0,
+                            Activation::Tanh => 1.0 - y * y,
+                            Activation::Relu => (*y > 0.0) as u8 as f64,
+                            Activation::Sigmoid => y * (1.0 - y),
+                        };
+                    }
+                    matvec_t(w, &cache.dy, d_x);
+                }
+                Stage::Lstm { hidden, w, .. } => {
+                    let h = *hidden;
+                    let gates = &cache.y;
+                    for j in 0..h {
+                        let (i, o, f, c_hat) = (gates[j], gates[h + j], gates[2 * h + j], gates[3 * h + j]);
+                        let d_h = cache.dy[j];
+                        let d_o = d_h * cache.tanh_c[j];
+                        let d_c = d_h * o * (1.0 - cache.tanh_c[j] * cache.tanh_c[j]);
+                        cache.d_gates[j] = d_c * c_hat * i * (1.0 - i);
+                        cache.d_gates[h + j] = d_o * o * (1.0 - o);
+                        cache.d_gates[2 * h + j] = d_c * self.c_prev[j] * f * (1.0 - f);
+                        cache.d_gates[3 * h + j] = d_c * i * (1.0 - c_hat * c_hat);
+                    }
+                    matvec_t(w, &cache.d_gates, d_x);
+                }
+            }
+        }
+        &self.d_input[..self.z_width]
+    }
+}
