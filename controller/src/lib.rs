@@ -16,8 +16,12 @@
 //! assert_eq!(a, [0.5]);
 //! ```
 
+pub mod atla;
 pub mod bundle;
 pub mod checkpoint;
+mod policy;
+
+pub use policy::{BundlePolicy, LearnedAdversary};
 
 /// Maps an observation to an action, step by step within one episode.
 pub trait Policy {
