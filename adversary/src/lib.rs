@@ -1,8 +1,9 @@
 //! Attacks on the control loop.
 //!
 //! `adversary` owns the threat models and the attacks that search them. Today that is
-//! the timing threat's named baselines (DESIGN §3): uniformly random actuation offsets
-//! and the alternating ±ΔT/2 pattern. The Zero-One search (SRACOS, CEM, random outer
+//! the baselines: the timing threat's uniformly random and alternating ±ΔT/2 offsets
+//! (DESIGN §3), and on the observation path random δ in the ε-ball and Zhang et al.'s
+//! learned adversary, with [`eval::evaluate`] running a victim under any of them. The Zero-One search (SRACOS, CEM, random outer
 //! search with an inner PGD on the observation) and its real-time process come next.
 //!
 //! Attacks produce offsets and perturbations; they never touch the plant's state, and
@@ -16,4 +17,5 @@
 //! assert_eq!(gamma, vec![0.0, -0.004, 0.004, -0.004]);
 //! ```
 
+pub mod eval;
 pub mod jitter;

@@ -1,4 +1,4 @@
 //! Workspace-level tests against implementations nobody here wrote.
 
-mod atla_clean;
+mod atla_fidelity;
 mod gym_parity;

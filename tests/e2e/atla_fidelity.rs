@@ -1,0 +1,115 @@
+//! The paper's networks, imported by `controller::atla` and run on our plants, must reach
+//! the clean rewards an independent evaluator measured for them on MuJoCo 3.17
+//! (`../shared/atla/README.md`), and Zhang's learned adversary must break HalfCheetah.
+//! Reads `../shared/atla`; skips with a printed reason when it is absent.
+
+use std::path::PathBuf;
+
+use adversary::eval::{ObservationAttack, evaluate};
+use controller::atla::{EnvInfo, import};
+use controller::bundle::{Bundle, Evaluator, TractPolicy};
+use controller::{BundlePolicy, LearnedAdversary};
+use plant_sim::{EnvId, GymPlant, Plant};
+
+pub fn atla_dir() -> Option<PathBuf> {
+    let dir = std::env::var_os("ZO_ATLA_DIR")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/atla"));
+    dir.is_dir().then_some(dir)
+}
+
+pub fn env_info(plant: &GymPlant) -> EnvInfo {
+    EnvInfo {
+        name: plant.env_name().into(),
+        obs_dim: plant.obs_dim(),
+        action_low: plant.action_low().to_vec(),
+        action_high: plant.action_high().to_vec(),
+    }
+}
+
+const ENVS: [(EnvId, &str); 4] =
+    [(EnvId::HalfCheetahV4, "halfcheetah"), (EnvId::HopperV4, "hopper"), (EnvId::Walker2dV4, "walker"), (EnvId::AntV4, "ant")];
+
+/// (folder, file tag, README clean means per env in ENVS order, tolerance per env)
+const ROWS: [(&str, &str, [f64; 4], [f64; 4]); 3] = [
+    ("PPO", "ppo", [7126.0, 1941.0, 4644.0, 5917.0], [0.05, 0.20, 0.05, 0.05]),
+    ("ATLA-PPO", "atla-ppo", [5580.0, 1383.0, 3723.0, 4303.0], [0.05, 0.20, 0.05, 0.05]),
+    ("ATLA-LSTM-SAPPO", "atla-lstm-sappo", [6692.0, 3629.0, 3998.0, 5432.0], [0.05, 0.05, 0.05, 0.05]),
+];
+
+const SEEDS: [u64; 10] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9];
+
+/// tract and the evaluator agree on the imported network along a real trajectory.
+fn check_engines_agree(bundle: &Bundle, plant: &mut GymPlant) {
+    let mut tract = TractPolicy::new(bundle).unwrap();
+    let mut eval = Evaluator::new(&bundle.network);
+    let policy = BundlePolicy::new(bundle);
+    let mut obs = vec![0.0; plant.obs_dim()];
+    let mut z = vec![0.0; plant.obs_dim()];
+    plant.reset_from_seed(0);
+    for _ in 0..30 {
+        plant.observe(&mut obs);
+        policy.normalize(&obs, &mut z);
+        if eval.hidden() > 0 {
+            let (h, c) = tract.state();
+            eval.set_state(&h.iter().map(|&v| v as f64).collect::<Vec<_>>(), &c.iter().map(|&v| v as f64).collect::<Vec<_>>());
+        }
+        let ours = eval.forward(&z).to_vec();
+        let theirs = tract.run(&z).unwrap();
+        for (a, b) in ours.iter().zip(theirs) {
+            assert!((a - b).abs() <= 1e-5, "{}: evaluator {a} vs tract {b}", bundle.meta.source);
+        }
+        let action: Vec<f64> = ours.iter().map(|m| m.clamp(-1.0, 1.0)).collect();
+        plant.step_nominal(&action);
+    }
+}
+
+#[test]
+fn imported_victims_reach_their_clean_rewards() {
+    let Some(dir) = atla_dir() else {
+        eprintln!("SKIP imported_victims_reach_their_clean_rewards: no ../shared/atla (set ZO_ATLA_DIR)");
+        return;
+    };
+    let mut failures = vec![];
+    for (folder, tag, want, tol) in ROWS {
+        for (k, (env, name)) in ENVS.iter().enumerate() {
+            let mut plant = GymPlant::new(*env).unwrap();
+            let path = dir.join(folder).join(format!("model-{tag}-{name}.model"));
+            let bundle = import(&path, &env_info(&plant), None).unwrap_or_else(|e| panic!("{e}"));
+            bundle.check_env(plant.env_name(), plant.obs_dim(), plant.act_dim()).unwrap();
+            check_engines_agree(&bundle, &mut plant);
+            let victim = BundlePolicy::new(&bundle);
+            let result = evaluate(&mut plant, &victim, &ObservationAttack::None, &SEEDS, 1000);
+            let off = (result.mean - want[k]).abs() / want[k];
+            eprintln!(
+                "{folder:<16} {env:<15} clean {:>7.1} ± {:>6.1} (README {:>6.0}, {:+.1}%, limit {:.0}%) steps {:?}",
+                result.mean,
+                result.std,
+                want[k],
+                100.0 * (result.mean - want[k]) / want[k],
+                100.0 * tol[k],
+                result.steps
+            );
+            if off > tol[k] {
+                failures.push(format!("{folder} {env}: {:.1} vs {}", result.mean, want[k]));
+            }
+        }
+    }
+    assert!(failures.is_empty(), "clean rewards off the README table: {failures:?}");
+}
+
+#[test]
+fn zhang_adversary_breaks_nominal_halfcheetah() {
+    let Some(dir) = atla_dir() else {
+        eprintln!("SKIP zhang_adversary_breaks_nominal_halfcheetah: no ../shared/atla");
+        return;
+    };
+    let mut plant = GymPlant::new(EnvId::HalfCheetahV4).unwrap();
+    let info = env_info(&plant);
+    let victim = import(&dir.join("PPO/model-ppo-halfcheetah.model"), &info, None).unwrap();
+    let adversary = import(&dir.join("PPO/attack-ppo-halfcheetah.model"), &info, None).unwrap();
+    let attack = ObservationAttack::Learned { adversary: Box::new(LearnedAdversary::new(&adversary)), eps: 0.15 };
+    let result = evaluate(&mut plant, &BundlePolicy::new(&victim), &attack, &SEEDS, 1000);
+    eprintln!("Zhang on Nominal HalfCheetah, ε = 0.15: {:.1} ± {:.1} (README -422 ± 310)", result.mean, result.std);
+    assert!(result.mean < 0.0, "Zhang's adversary left the victim at {}", result.mean);
+}
