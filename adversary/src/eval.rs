@@ -11,9 +11,14 @@ use serde::Serialize;
 pub enum ObservationAttack {
     None,
     /// δ uniform in the ε-ball, drawn per step from the episode seed's noise stream.
-    RandomNoise { eps: f64 },
+    RandomNoise {
+        eps: f64,
+    },
     /// Zhang et al.'s learned adversary: δ = ε·tanh(m(z)).
-    Learned { adversary: Box<LearnedAdversary>, eps: f64 },
+    Learned {
+        adversary: Box<LearnedAdversary>,
+        eps: f64,
+    },
 }
 
 impl ObservationAttack {
@@ -61,7 +66,9 @@ pub fn evaluate(
             policy.normalize(obs, &mut z);
             match &mut attack {
                 ObservationAttack::None => {}
-                ObservationAttack::RandomNoise { eps } => z.iter_mut().for_each(|v| *v += noise.uniform_in(-*eps, *eps)),
+                ObservationAttack::RandomNoise { eps } => {
+                    z.iter_mut().for_each(|v| *v += noise.uniform_in(-*eps, *eps))
+                }
                 ObservationAttack::Learned { adversary, eps } => adversary.perturb(obs, *eps, &mut z),
             }
             policy.act_on_z(&z, action);

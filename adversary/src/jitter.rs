@@ -7,18 +7,14 @@ use schedules::timing::ControlPeriod;
 pub fn random(period: &ControlPeriod, steps: usize, seed: u64) -> Vec<f64> {
     let half = period.max_offset();
     let mut rng = Rng::new(seed, Stream::Jitter);
-    std::iter::once(0.0)
-        .chain((0..steps).map(|_| rng.uniform_in(-half, half)))
-        .collect()
+    std::iter::once(0.0).chain((0..steps).map(|_| rng.uniform_in(-half, half))).collect()
 }
 
 /// γ_i = −ΔT/2, +ΔT/2, −ΔT/2, … for i ≥ 1: holds alternate between 0.5ΔT (first), then
 /// 2ΔT and 0, the most uneven sampling the window allows.
 pub fn alternating(period: &ControlPeriod, steps: usize) -> Vec<f64> {
     let half = period.max_offset();
-    std::iter::once(0.0)
-        .chain((1..=steps).map(|i| if i % 2 == 1 { -half } else { half }))
-        .collect()
+    std::iter::once(0.0).chain((1..=steps).map(|i| if i % 2 == 1 { -half } else { half })).collect()
 }
 
 #[cfg(test)]

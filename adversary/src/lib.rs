@@ -19,3 +19,12 @@
 
 pub mod eval;
 pub mod jitter;
+
+/// The paper's observation budget ε (z units) per benchmark (Appendix B).
+pub fn paper_eps(env: plant_sim::EnvId) -> f64 {
+    match env {
+        plant_sim::EnvId::HalfCheetahV4 | plant_sim::EnvId::AntV4 => 0.15,
+        plant_sim::EnvId::HopperV4 => 0.075,
+        plant_sim::EnvId::Walker2dV4 => 0.05,
+    }
+}

@@ -3,7 +3,9 @@
 
 use std::path::Path;
 
-use crate::bundle::{Activation, Bundle, BundleError, BundleMeta, Layer, Network, Normalizer, Role, network::torch_gates_to_onnx};
+use crate::bundle::{
+    Activation, Bundle, BundleError, BundleMeta, Layer, Network, Normalizer, Role, network::torch_gates_to_onnx,
+};
 use crate::checkpoint::{Checkpoint, CheckpointError, Tensor, Value, numpy_f64};
 
 #[derive(Debug, thiserror::Error)]
@@ -35,7 +37,8 @@ pub fn import(path: &Path, env: &EnvInfo, role: Option<Role>) -> Result<Bundle, 
         Role::Victim => "policy_model",
         Role::Adversary => "adversary_policy_model",
     };
-    let model = ck.root.get(key).ok_or_else(|| layout(format!("no '{key}' state dict (is this an ATLA release file?)")))?;
+    let model =
+        ck.root.get(key).ok_or_else(|| layout(format!("no '{key}' state dict (is this an ATLA release file?)")))?;
     let sd = ck.state_dict(&model)?;
 
     let rs = ck
@@ -54,7 +57,8 @@ pub fn import(path: &Path, env: &EnvInfo, role: Option<Role>) -> Result<Bundle, 
     let mean = arr(rs.get("_M"), "_M")?;
     let s = arr(rs.get("_S"), "_S")?;
     // RunningStat.std: sqrt(_S / (_n − 1)), or |_M| with a single sample.
-    let std: Vec<f64> = s.iter().zip(&mean).map(|(s, m)| if n > 1.0 { (s / (n - 1.0)).sqrt() } else { m.abs() }).collect();
+    let std: Vec<f64> =
+        s.iter().zip(&mean).map(|(s, m)| if n > 1.0 { (s / (n - 1.0)).sqrt() } else { m.abs() }).collect();
     let eps = 1e-8;
 
     let width = mean.len();
@@ -63,16 +67,25 @@ pub fn import(path: &Path, env: &EnvInfo, role: Option<Role>) -> Result<Bundle, 
     }
     // Entries past the env's observation (Ant's 84 contact forces) are raw zeros; their
     // normalized constant is baked into the graph.
-    let pad: Vec<f32> = (env.obs_dim..width).map(|k| ((0.0 - mean[k]) / (std[k] + eps)).clamp(-clip, clip) as f32).collect();
+    let pad: Vec<f32> =
+        (env.obs_dim..width).map(|k| ((0.0 - mean[k]) / (std[k] + eps)).clamp(-clip, clip) as f32).collect();
     let normalizer = Normalizer { mean: mean[..env.obs_dim].to_vec(), std: std[..env.obs_dim].to_vec(), eps, clip };
 
-    let t = |name: &str| -> Result<&Tensor, ImportError> { sd.get(name).ok_or_else(|| layout(format!("'{key}' has no {name}"))) };
+    let t = |name: &str| -> Result<&Tensor, ImportError> {
+        sd.get(name).ok_or_else(|| layout(format!("'{key}' has no {name}")))
+    };
     let dense = |prefix: &str, act: Activation| -> Result<Layer, ImportError> {
         let (w, b) = (t(&format!("{prefix}.weight"))?, t(&format!("{prefix}.bias"))?);
         if w.shape.len() != 2 || b.shape != [w.shape[0]] {
             return Err(layout(format!("{prefix} has weight {:?} and bias {:?}", w.shape, b.shape)));
         }
-        Ok(Layer::Dense { inputs: w.shape[1], outputs: w.shape[0], weight: w.data.clone(), bias: b.data.clone(), activation: act })
+        Ok(Layer::Dense {
+            inputs: w.shape[1],
+            outputs: w.shape[0],
+            weight: w.data.clone(),
+            bias: b.data.clone(),
+            activation: act,
+        })
     };
     let layers = if sd.contains_key("lstm.weight_ih_l0") {
         let (w_ih, w_hh) = (t("lstm.weight_ih_l0")?, t("lstm.weight_hh_l0")?);
@@ -101,7 +114,10 @@ pub fn import(path: &Path, env: &EnvInfo, role: Option<Role>) -> Result<Bundle, 
     };
     let network = Network { pad, layers };
     if network.layers[0].inputs() != width {
-        return Err(layout(format!("the first layer takes {} inputs but the normalizer has {width}", network.layers[0].inputs())));
+        return Err(layout(format!(
+            "the first layer takes {} inputs but the normalizer has {width}",
+            network.layers[0].inputs()
+        )));
     }
     let (action_low, action_high) = match role {
         Role::Victim => (env.action_low.clone(), env.action_high.clone()),
@@ -114,4 +130,3 @@ pub fn import(path: &Path, env: &EnvInfo, role: Option<Role>) -> Result<Bundle, 
     let meta = BundleMeta { role, env: env.name.clone(), normalizer, action_low, action_high, source };
     Ok(Bundle::new(meta, network)?)
 }
-

@@ -12,87 +12,40 @@ fn atla_dir() -> Option<PathBuf> {
     if dir.is_dir() {
         Some(dir)
     } else {
-        eprintln!(
-            "SKIP: no ATLA release at {} (set ZO_ATLA_DIR)",
-            dir.display()
-        );
+        eprintln!("SKIP: no ATLA release at {} (set ZO_ATLA_DIR)", dir.display());
         None
     }
 }
 
-const ENVS: [(&str, usize, usize); 4] = [
-    ("halfcheetah", 17, 6),
-    ("hopper", 11, 3),
-    ("walker", 17, 6),
-    ("ant", 111, 8),
-];
+const ENVS: [(&str, usize, usize); 4] = [("halfcheetah", 17, 6), ("hopper", 11, 3), ("walker", 17, 6), ("ant", 111, 8)];
 
 fn shape(ck: &Checkpoint, model: &Value, name: &str) -> Vec<usize> {
     let sd = ck.state_dict(model).unwrap();
-    sd.get(name)
-        .unwrap_or_else(|| panic!("{}: no {name}", ck.path.display()))
-        .shape
-        .clone()
+    sd.get(name).unwrap_or_else(|| panic!("{}: no {name}", ck.path.display())).shape.clone()
 }
 
 #[test]
 fn reads_every_release_checkpoint() {
     let Some(dir) = atla_dir() else { return };
     let mut read = 0;
-    for (folder, tag, lstm) in [
-        ("PPO", "ppo", false),
-        ("ATLA-PPO", "atla-ppo", false),
-        ("ATLA-LSTM-SAPPO", "atla-lstm-sappo", true),
-    ] {
+    for (folder, tag, lstm) in
+        [("PPO", "ppo", false), ("ATLA-PPO", "atla-ppo", false), ("ATLA-LSTM-SAPPO", "atla-lstm-sappo", true)]
+    {
         for (env, obs, act) in ENVS {
-            for (prefix, key, out) in [
-                ("model", "policy_model", act),
-                ("attack", "adversary_policy_model", obs),
-            ] {
+            for (prefix, key, out) in [("model", "policy_model", act), ("attack", "adversary_policy_model", obs)] {
                 let path = dir.join(folder).join(format!("{prefix}-{tag}-{env}.model"));
                 let ck = Checkpoint::read(&path).unwrap_or_else(|e| panic!("{e}"));
-                let model = ck
-                    .root
-                    .get(key)
-                    .unwrap_or_else(|| panic!("{}: no {key}", path.display()));
+                let model = ck.root.get(key).unwrap_or_else(|| panic!("{}: no {key}", path.display()));
                 if lstm {
-                    assert_eq!(
-                        shape(&ck, &model, "embedding_layer.weight"),
-                        vec![64, obs],
-                        "{}",
-                        path.display()
-                    );
+                    assert_eq!(shape(&ck, &model, "embedding_layer.weight"), vec![64, obs], "{}", path.display());
                     assert_eq!(shape(&ck, &model, "lstm.weight_ih_l0"), vec![256, 64]);
-                    assert_eq!(
-                        shape(&ck, &model, "output_layer.weight"),
-                        vec![out, 64],
-                        "{}",
-                        path.display()
-                    );
+                    assert_eq!(shape(&ck, &model, "output_layer.weight"), vec![out, 64], "{}", path.display());
                 } else {
-                    assert_eq!(
-                        shape(&ck, &model, "affine_layers.0.weight"),
-                        vec![64, obs],
-                        "{}",
-                        path.display()
-                    );
-                    assert_eq!(
-                        shape(&ck, &model, "final_mean.weight"),
-                        vec![out, 64],
-                        "{}",
-                        path.display()
-                    );
+                    assert_eq!(shape(&ck, &model, "affine_layers.0.weight"), vec![64, obs], "{}", path.display());
+                    assert_eq!(shape(&ck, &model, "final_mean.weight"), vec![out, 64], "{}", path.display());
                 }
-                let filter = ck
-                    .root
-                    .get("envs")
-                    .and_then(|e| e.index(0))
-                    .and_then(|e| e.get("state_filter"))
-                    .unwrap();
-                assert_eq!(
-                    filter.class_name().as_deref(),
-                    Some("policy_gradients.torch_utils.ZFilter")
-                );
+                let filter = ck.root.get("envs").and_then(|e| e.index(0)).and_then(|e| e.get("state_filter")).unwrap();
+                assert_eq!(filter.class_name().as_deref(), Some("policy_gradients.torch_utils.ZFilter"));
                 assert_eq!(filter.get("clip").and_then(|c| c.as_f64()), Some(10.0));
                 let rs = filter.get("rs").unwrap();
                 assert!(rs.get("_n").and_then(|n| n.as_i64()).unwrap() > 1);
@@ -117,22 +70,14 @@ fn reads_every_release_checkpoint() {
 fn garbage_is_an_error_not_a_panic() {
     let dir = std::env::temp_dir().join(format!("zo-ck-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    for (name, bytes) in [
-        ("empty", &b""[..]),
-        ("text", b"hello"),
-        ("zip", b"PK\x03\x04garbage"),
-        ("pickle", b"\x80\x02\x8a\x0a"),
-    ] {
+    for (name, bytes) in
+        [("empty", &b""[..]), ("text", b"hello"), ("zip", b"PK\x03\x04garbage"), ("pickle", b"\x80\x02\x8a\x0a")]
+    {
         let p = dir.join(name);
         std::fs::write(&p, bytes).unwrap();
         let err = Checkpoint::read(&p).unwrap_err().to_string();
         assert!(err.contains(name), "{err}");
     }
-    assert!(
-        Checkpoint::read(&dir.join("absent"))
-            .unwrap_err()
-            .to_string()
-            .contains("cannot read")
-    );
+    assert!(Checkpoint::read(&dir.join("absent")).unwrap_err().to_string().contains("cannot read"));
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -33,7 +33,13 @@ fn lstm(rng: &mut Lcg, z: usize, out: usize) -> Network {
         pad: vec![],
         layers: vec![
             dense(rng, z, 64, Activation::Identity),
-            Layer::Lstm { inputs: 64, hidden: h, w: rng.vec(4 * h * 64, 0.2), r: rng.vec(4 * h * h, 0.2), b: rng.vec(8 * h, 0.2) },
+            Layer::Lstm {
+                inputs: 64,
+                hidden: h,
+                w: rng.vec(4 * h * 64, 0.2),
+                r: rng.vec(4 * h * h, 0.2),
+                b: rng.vec(8 * h, 0.2),
+            },
             dense(rng, h, out, Activation::Identity),
         ],
     }
@@ -72,7 +78,8 @@ fn evaluator_forward_equals_tract() {
         for _ in 0..20 {
             let z: Vec<f64> = (0..eval.input_width()).map(|_| 3.0 * rng.next()).collect();
             let (h, c) = tract.state();
-            let (h, c): (Vec<f64>, Vec<f64>) = (h.iter().map(|&v| v as f64).collect(), c.iter().map(|&v| v as f64).collect());
+            let (h, c): (Vec<f64>, Vec<f64>) =
+                (h.iter().map(|&v| v as f64).collect(), c.iter().map(|&v| v as f64).collect());
             if eval.hidden() > 0 {
                 eval.set_state(&h, &c);
             }
@@ -100,7 +107,8 @@ fn gradient_equals_central_differences() {
     for (name, bundle) in kinds() {
         let mut eval = Evaluator::new(&bundle.network);
         let hidden = eval.hidden();
-        let (h, c): (Vec<f64>, Vec<f64>) = ((0..hidden).map(|_| 0.5 * rng.next()).collect(), (0..hidden).map(|_| rng.next()).collect());
+        let (h, c): (Vec<f64>, Vec<f64>) =
+            ((0..hidden).map(|_| 0.5 * rng.next()).collect(), (0..hidden).map(|_| rng.next()).collect());
         let z: Vec<f64> = (0..eval.input_width()).map(|_| 2.0 * rng.next()).collect();
         let w: Vec<f64> = (0..eval.output_width()).map(|_| rng.next()).collect();
         // L = w·out + ½‖out‖²: exercises both linear and quadratic terms.

@@ -14,9 +14,7 @@ pub const MODELS_DIR_VAR: &str = "ZO_MODELS_DIR";
 pub fn models_dir() -> PathBuf {
     match std::env::var_os(MODELS_DIR_VAR) {
         Some(dir) => PathBuf::from(dir),
-        None => PathBuf::from(env!("ZO_DEPS_DIR"))
-            .join("mujoco")
-            .join("models"),
+        None => PathBuf::from(env!("ZO_DEPS_DIR")).join("mujoco").join("models"),
     }
 }
 
@@ -32,11 +30,7 @@ pub fn model_path(spec: &EnvSpec) -> Result<PathBuf, PlantError> {
     };
     let got = hex(&Sha256::digest(&bytes));
     if got != spec.model_sha256 {
-        return Err(PlantError::ModelChecksum {
-            path,
-            got,
-            want: spec.model_sha256.to_string(),
-        });
+        return Err(PlantError::ModelChecksum { path, got, want: spec.model_sha256.to_string() });
     }
     Ok(path)
 }

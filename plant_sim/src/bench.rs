@@ -31,11 +31,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// Benchmarks one environment: `blocks` alternating blocks of `steps_per_block` steps.
-pub fn bench_plant(
-    env: EnvId,
-    blocks: usize,
-    steps_per_block: usize,
-) -> Result<PlantBench, PlantError> {
+pub fn bench_plant(env: EnvId, blocks: usize, steps_per_block: usize) -> Result<PlantBench, PlantError> {
     let mut plant = GymPlant::new(env)?;
     let frame_skip = env.spec().frame_skip;
     let actions = random_actions(&plant, steps_per_block, 0);
@@ -80,12 +76,7 @@ pub fn bench_plant(
     })
 }
 
-fn time_wrapped(
-    plant: &mut GymPlant,
-    actions: &[Vec<f64>],
-    obs: &mut [f64],
-    sink: &mut f64,
-) -> f64 {
+fn time_wrapped(plant: &mut GymPlant, actions: &[Vec<f64>], obs: &mut [f64], sink: &mut f64) -> f64 {
     plant.reset_from_seed(0);
     let t = Instant::now();
     for a in actions {

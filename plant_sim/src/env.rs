@@ -40,12 +40,7 @@ pub struct EnvSpec {
 }
 
 impl EnvId {
-    pub const ALL: [EnvId; 4] = [
-        EnvId::HalfCheetahV4,
-        EnvId::HopperV4,
-        EnvId::Walker2dV4,
-        EnvId::AntV4,
-    ];
+    pub const ALL: [EnvId; 4] = [EnvId::HalfCheetahV4, EnvId::HopperV4, EnvId::Walker2dV4, EnvId::AntV4];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -75,13 +70,10 @@ impl fmt::Display for EnvId {
 impl FromStr for EnvId {
     type Err = PlantError;
     fn from_str(s: &str) -> Result<Self, PlantError> {
-        EnvId::ALL
-            .into_iter()
-            .find(|e| e.name().eq_ignore_ascii_case(s))
-            .ok_or_else(|| PlantError::UnknownEnv {
-                name: s.to_string(),
-                known: EnvId::ALL.map(EnvId::name).join(", "),
-            })
+        EnvId::ALL.into_iter().find(|e| e.name().eq_ignore_ascii_case(s)).ok_or_else(|| PlantError::UnknownEnv {
+            name: s.to_string(),
+            known: EnvId::ALL.map(EnvId::name).join(", "),
+        })
     }
 }
 

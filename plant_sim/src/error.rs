@@ -14,42 +14,17 @@ pub enum PlantError {
         "MuJoCo model {} has sha256 {got}, expected {want} (gymnasium 1.4.0's); \
          run `rm -rf .deps && bash tools/setup.sh`", path.display()
     )]
-    ModelChecksum {
-        path: PathBuf,
-        got: String,
-        want: String,
-    },
+    ModelChecksum { path: PathBuf, got: String, want: String },
     #[error("cannot read {}: {source}", path.display())]
-    ModelRead {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    ModelRead { path: PathBuf, source: std::io::Error },
     #[error("MuJoCo could not compile {}: {msg}", path.display())]
     ModelCompile { path: PathBuf, msg: String },
     #[error("{field} has {got} entries but {env} needs {want}")]
-    Dimension {
-        field: String,
-        got: usize,
-        want: usize,
-        env: &'static str,
-    },
+    Dimension { field: String, got: usize, want: usize, env: &'static str },
     #[error("{field}[{index}] = {value} is not a finite number")]
-    NonFinite {
-        field: String,
-        index: usize,
-        value: f64,
-    },
-    #[error(
-        "{field}[{index}] = {value} is outside the control range [{low}, {high}] of actuator '{actuator}'"
-    )]
-    ActionOutOfRange {
-        field: String,
-        index: usize,
-        value: f64,
-        low: f64,
-        high: f64,
-        actuator: String,
-    },
+    NonFinite { field: String, index: usize, value: f64 },
+    #[error("{field}[{index}] = {value} is outside the control range [{low}, {high}] of actuator '{actuator}'")]
+    ActionOutOfRange { field: String, index: usize, value: f64, low: f64, high: f64, actuator: String },
     #[error("gamma has {got} entries; a {steps}-step episode needs {steps} (final instant on the grid) or {} (γ_0..γ_N)", steps + 1)]
     GammaLength { got: usize, steps: usize },
     #[error(transparent)]

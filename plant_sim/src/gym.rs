@@ -35,32 +35,18 @@ impl GymPlant {
     pub fn new(env: EnvId) -> Result<Self, PlantError> {
         let spec = env.spec();
         let path = assets::model_path(spec)?;
-        let sim = Sim::load(&path).map_err(|msg| PlantError::ModelCompile {
-            path: path.clone(),
-            msg,
-        })?;
+        let sim = Sim::load(&path).map_err(|msg| PlantError::ModelCompile { path: path.clone(), msg })?;
         let period = ControlPeriod::new(sim.timestep(), spec.frame_skip)?;
         let range = sim.ctrlrange();
         let low = range.chunks(2).map(|r| r[0]).collect();
         let high = range.chunks(2).map(|r| r[1]).collect();
         let torso = if env == EnvId::AntV4 {
             sim.name_to_id(mjtObj::mjOBJ_BODY, "torso")
-                .ok_or_else(|| PlantError::ModelCompile {
-                    path,
-                    msg: "no body named 'torso'".into(),
-                })?
+                .ok_or_else(|| PlantError::ModelCompile { path, msg: "no body named 'torso'".into() })?
         } else {
             0
         };
-        let mut plant = GymPlant {
-            spec,
-            sim,
-            period,
-            low,
-            high,
-            torso,
-            progress_x: 0.0,
-        };
+        let mut plant = GymPlant { spec, sim, period, low, high, torso, progress_x: 0.0 };
         plant.reset_from_seed(0);
         Ok(plant)
     }
@@ -76,13 +62,7 @@ impl GymPlant {
     }
 
     pub fn body_names(&self) -> Vec<String> {
-        (0..self.sim.nbody())
-            .map(|i| {
-                self.sim
-                    .id_to_name(mjtObj::mjOBJ_BODY, i)
-                    .unwrap_or_default()
-            })
-            .collect()
+        (0..self.sim.nbody()).map(|i| self.sim.id_to_name(mjtObj::mjOBJ_BODY, i).unwrap_or_default()).collect()
     }
 
     /// The simulator itself, for benchmarks that compare against bare `mj_step`.
@@ -118,10 +98,7 @@ impl GymPlant {
             EnvId::HalfCheetahV4 => true,
             EnvId::HopperV4 => {
                 let (z, angle) = (qpos[1], qpos[2]);
-                let state_ok = qpos[2..]
-                    .iter()
-                    .chain(qvel)
-                    .all(|&s| -100.0 < s && s < 100.0);
+                let state_ok = qpos[2..].iter().chain(qvel).all(|&s| -100.0 < s && s < 100.0);
                 state_ok && 0.7 < z && z < f64::INFINITY && -0.2 < angle && angle < 0.2
             }
             EnvId::Walker2dV4 => {
@@ -159,18 +136,9 @@ impl Plant for GymPlant {
         &self.high
     }
     fn actuator_name(&self, index: usize) -> String {
-        let named = self
-            .sim
-            .id_to_name(mjtObj::mjOBJ_ACTUATOR, index)
-            .filter(|n| !n.is_empty());
-        let joint = || {
-            self.sim
-                .actuator_joint(index)
-                .and_then(|j| self.sim.id_to_name(mjtObj::mjOBJ_JOINT, j))
-        };
-        named
-            .or_else(|| joint().map(|j| format!("{j} motor")))
-            .unwrap_or_else(|| format!("#{index}"))
+        let named = self.sim.id_to_name(mjtObj::mjOBJ_ACTUATOR, index).filter(|n| !n.is_empty());
+        let joint = || self.sim.actuator_joint(index).and_then(|j| self.sim.id_to_name(mjtObj::mjOBJ_JOINT, j));
+        named.or_else(|| joint().map(|j| format!("{j} motor"))).unwrap_or_else(|| format!("#{index}"))
     }
     fn period(&self) -> ControlPeriod {
         self.period
@@ -197,10 +165,7 @@ impl Plant for GymPlant {
     }
 
     fn reset_to(&mut self, init: &InitialState) -> Result<(), PlantError> {
-        for (field, values, want) in [
-            ("qpos", &init.qpos, self.sim.nq()),
-            ("qvel", &init.qvel, self.sim.nv()),
-        ] {
+        for (field, values, want) in [("qpos", &init.qpos, self.sim.nq()), ("qvel", &init.qvel, self.sim.nv())] {
             if values.len() != want {
                 return Err(PlantError::Dimension {
                     field: field.into(),
@@ -210,11 +175,7 @@ impl Plant for GymPlant {
                 });
             }
             if let Some((index, &value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-                return Err(PlantError::NonFinite {
-                    field: field.into(),
-                    index,
-                    value,
-                });
+                return Err(PlantError::NonFinite { field: field.into(), index, value });
             }
         }
         self.sim.reset_data();
@@ -225,10 +186,7 @@ impl Plant for GymPlant {
     }
 
     fn joint_state(&self) -> InitialState {
-        InitialState {
-            qpos: self.sim.qpos().to_vec(),
-            qvel: self.sim.qvel().to_vec(),
-        }
+        InitialState { qpos: self.sim.qpos().to_vec(), qvel: self.sim.qvel().to_vec() }
     }
 
     fn observe(&self, out: &mut [f64]) {
@@ -236,10 +194,7 @@ impl Plant for GymPlant {
         let (head, tail) = out.split_at_mut(positions.len());
         head.copy_from_slice(positions);
         match self.spec.obs_clip_qvel {
-            Some(c) => tail
-                .iter_mut()
-                .zip(self.sim.qvel())
-                .for_each(|(o, v)| *o = v.clamp(-c, c)),
+            Some(c) => tail.iter_mut().zip(self.sim.qvel()).for_each(|(o, v)| *o = v.clamp(-c, c)),
             None => tail.copy_from_slice(self.sim.qvel()),
         }
     }
@@ -256,26 +211,18 @@ impl Plant for GymPlant {
         let x_after = self.progress_coordinate();
         self.progress_x = x_after;
         // The velocity term uses the held duration; a zero-length hold moves nothing.
-        let x_velocity = if held > 0.0 {
-            (x_after - x_before) / held
-        } else {
-            0.0
-        };
+        let x_velocity = if held > 0.0 { (x_after - x_before) / held } else { 0.0 };
         let ctrl_cost = self.spec.ctrl_cost_weight * action.iter().map(|a| a * a).sum::<f64>();
         let (reward, terminated) = match self.spec.id {
             EnvId::HalfCheetahV4 => (1.0 * x_velocity - ctrl_cost, false),
             // healthy_reward is 1.0 whether or not healthy, as terminate_when_unhealthy=True.
-            EnvId::HopperV4 | EnvId::Walker2dV4 | EnvId::AntV4 => {
-                (x_velocity + 1.0 - ctrl_cost, !self.is_healthy())
-            }
+            EnvId::HopperV4 | EnvId::Walker2dV4 | EnvId::AntV4 => (x_velocity + 1.0 - ctrl_cost, !self.is_healthy()),
         };
         StepOutcome { reward, terminated }
     }
 
     fn new_snapshot(&self) -> Snapshot {
-        Snapshot {
-            values: vec![0.0; self.sim.state_size() + 1],
-        }
+        Snapshot { values: vec![0.0; self.sim.state_size() + 1] }
     }
 
     fn save(&self, into: &mut Snapshot) {

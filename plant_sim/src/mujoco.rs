@@ -38,11 +38,7 @@ unsafe impl Send for Sim {}
 
 impl std::fmt::Debug for Sim {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Sim")
-            .field("nq", &self.nq)
-            .field("nv", &self.nv)
-            .field("nu", &self.nu)
-            .finish()
+        f.debug_struct("Sim").field("nq", &self.nq).field("nv", &self.nv).field("nu", &self.nu).finish()
     }
 }
 
@@ -53,28 +49,15 @@ impl Sim {
             // SAFETY: written once, before any simulation runs in this process.
             unsafe { ffi::mju_user_warning = Some(quiet_warning) };
         });
-        let c_path = CString::new(path.as_os_str().as_encoded_bytes())
-            .map_err(|_| "path contains a NUL byte".to_string())?;
+        let c_path =
+            CString::new(path.as_os_str().as_encoded_bytes()).map_err(|_| "path contains a NUL byte".to_string())?;
         let mut err = [0 as c_char; 1024];
         // SAFETY: valid NUL-terminated path and error buffer of the stated size.
-        let model = unsafe {
-            ffi::mj_loadXML(
-                c_path.as_ptr(),
-                std::ptr::null(),
-                err.as_mut_ptr(),
-                err.len() as c_int,
-            )
-        };
+        let model = unsafe { ffi::mj_loadXML(c_path.as_ptr(), std::ptr::null(), err.as_mut_ptr(), err.len() as c_int) };
         let Some(model) = NonNull::new(model) else {
             // SAFETY: MuJoCo NUL-terminates the message within the buffer.
-            let msg = unsafe { CStr::from_ptr(err.as_ptr()) }
-                .to_string_lossy()
-                .into_owned();
-            return Err(if msg.is_empty() {
-                "MuJoCo could not load the model".into()
-            } else {
-                msg
-            });
+            let msg = unsafe { CStr::from_ptr(err.as_ptr()) }.to_string_lossy().into_owned();
+            return Err(if msg.is_empty() { "MuJoCo could not load the model".into() } else { msg });
         };
         // SAFETY: model is a valid compiled model.
         let data = unsafe { ffi::mj_makeData(model.as_ptr()) };
@@ -84,12 +67,7 @@ impl Sim {
             return Err("MuJoCo could not allocate mjData".into());
         };
         // SAFETY: valid model.
-        let (m, state_size) = unsafe {
-            (
-                model.as_ref(),
-                ffi::mj_stateSize(model.as_ptr(), STATE_SPEC),
-            )
-        };
+        let (m, state_size) = unsafe { (model.as_ref(), ffi::mj_stateSize(model.as_ptr(), STATE_SPEC)) };
         Ok(Sim {
             model,
             data,
@@ -219,9 +197,7 @@ impl Sim {
 
     /// Times MuJoCo flagged an unstable simulation (NaN/Inf/huge qacc) and reset it.
     pub(crate) fn divergences(&self) -> u64 {
-        self.d().warning[ffi::mjtWarning::mjWARN_BADQACC as usize]
-            .number
-            .max(0) as u64
+        self.d().warning[ffi::mjtWarning::mjWARN_BADQACC as usize].number.max(0) as u64
     }
 
     pub(crate) fn clear_warnings(&mut self) {
@@ -235,27 +211,13 @@ impl Sim {
     pub(crate) fn get_state(&self, out: &mut [f64]) {
         assert_eq!(out.len(), self.state_size);
         // SAFETY: out holds exactly mj_stateSize(STATE_SPEC) values.
-        unsafe {
-            ffi::mj_getState(
-                self.model.as_ptr(),
-                self.data.as_ptr(),
-                out.as_mut_ptr(),
-                STATE_SPEC,
-            )
-        };
+        unsafe { ffi::mj_getState(self.model.as_ptr(), self.data.as_ptr(), out.as_mut_ptr(), STATE_SPEC) };
     }
 
     pub(crate) fn set_state(&mut self, state: &[f64]) {
         assert_eq!(state.len(), self.state_size);
         // SAFETY: state holds exactly mj_stateSize(STATE_SPEC) values.
-        unsafe {
-            ffi::mj_setState(
-                self.model.as_ptr(),
-                self.data.as_ptr(),
-                state.as_ptr(),
-                STATE_SPEC,
-            )
-        };
+        unsafe { ffi::mj_setState(self.model.as_ptr(), self.data.as_ptr(), state.as_ptr(), STATE_SPEC) };
     }
 }
 

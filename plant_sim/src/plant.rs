@@ -90,11 +90,7 @@ pub trait Plant: Send {
         }
         for (index, &value) in action.iter().enumerate() {
             if !value.is_finite() {
-                return Err(PlantError::NonFinite {
-                    field: field.to_string(),
-                    index,
-                    value,
-                });
+                return Err(PlantError::NonFinite { field: field.to_string(), index, value });
             }
             let (low, high) = (self.action_low()[index], self.action_high()[index]);
             if !(low..=high).contains(&value) {
@@ -117,10 +113,6 @@ pub trait Plant: Send {
 pub fn random_actions(plant: &dyn Plant, steps: usize, seed: u64) -> Vec<Vec<f64>> {
     let mut rng = Rng::new(seed, Stream::Actions);
     (0..steps)
-        .map(|_| {
-            (0..plant.act_dim())
-                .map(|j| rng.uniform_in(plant.action_low()[j], plant.action_high()[j]))
-                .collect()
-        })
+        .map(|_| (0..plant.act_dim()).map(|j| rng.uniform_in(plant.action_low()[j], plant.action_high()[j])).collect())
         .collect()
 }

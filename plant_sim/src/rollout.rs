@@ -31,16 +31,9 @@ fn offset(gamma: &[f64], i: usize) -> f64 {
 
 /// Accepts no offsets (γ ≡ 0), `steps` offsets (γ_N = 0: the episode ends on the grid)
 /// or `steps + 1`, each inside ±ΔT/2 with γ_0 = 0.
-pub fn check_offsets(
-    period: &ControlPeriod,
-    gamma: &[f64],
-    steps: usize,
-) -> Result<(), PlantError> {
+pub fn check_offsets(period: &ControlPeriod, gamma: &[f64], steps: usize) -> Result<(), PlantError> {
     if !gamma.is_empty() && gamma.len() != steps && gamma.len() != steps + 1 {
-        return Err(PlantError::GammaLength {
-            got: gamma.len(),
-            steps,
-        });
+        return Err(PlantError::GammaLength { got: gamma.len(), steps });
     }
     validate_offsets(period, gamma)?;
     Ok(())
@@ -89,9 +82,7 @@ where
         episode.rewards.push(out.reward);
         episode.observations.push(obs.clone());
         episode.actions.push(action.clone());
-        episode
-            .instants
-            .push(period.actuation_instant(i + 1, offset(gamma, i + 1)));
+        episode.instants.push(period.actuation_instant(i + 1, offset(gamma, i + 1)));
         episode.durations.push(held);
         if out.terminated {
             episode.terminated = true;

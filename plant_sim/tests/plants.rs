@@ -8,17 +8,10 @@ use schedules::timing::Integration;
 fn random_gamma(plant: &dyn Plant, n: usize, seed: u64) -> Vec<f64> {
     let half = plant.period().max_offset();
     let mut rng = Rng::new(seed, Stream::Jitter);
-    std::iter::once(0.0)
-        .chain((0..n).map(|_| rng.uniform_in(-half, half)))
-        .collect()
+    std::iter::once(0.0).chain((0..n).map(|_| rng.uniform_in(-half, half))).collect()
 }
 
-fn replay(
-    plant: &mut dyn Plant,
-    actions: &[Vec<f64>],
-    gamma: &[f64],
-    mode: Integration,
-) -> plant_sim::Episode {
+fn replay(plant: &mut dyn Plant, actions: &[Vec<f64>], gamma: &[f64], mode: Integration) -> plant_sim::Episode {
     rollout(plant, actions.len(), gamma, mode, |i, _, a| {
         a.copy_from_slice(&actions[i]);
         Ok(())
@@ -42,11 +35,7 @@ fn zero_gamma_is_bit_identical_to_the_plain_path() {
         for (i, a) in actions.iter().enumerate().take(timed.steps) {
             let out = plant.step_nominal(a);
             plant.observe(&mut obs);
-            assert_eq!(
-                out.reward.to_bits(),
-                timed.rewards[i].to_bits(),
-                "{env} step {i}"
-            );
+            assert_eq!(out.reward.to_bits(), timed.rewards[i].to_bits(), "{env} step {i}");
             assert_eq!(obs, timed.observations[i + 1], "{env} step {i}");
             assert_eq!(out.terminated, timed.terminated && i + 1 == timed.steps);
         }
@@ -65,18 +54,11 @@ fn durations_sum_to_elapsed_sim_time_and_one_actuation_per_window() {
             let ep = replay(&mut plant, &actions, &gamma, mode);
             let dt = plant.period().dt();
             let elapsed: f64 = ep.durations.iter().sum();
-            assert!(
-                (plant.time() - elapsed).abs() < 1e-9,
-                "{env} {mode}: sim {} vs Σd {elapsed}",
-                plant.time()
-            );
+            assert!((plant.time() - elapsed).abs() < 1e-9, "{env} {mode}: sim {} vs Σd {elapsed}", plant.time());
             assert!((ep.instants[ep.steps] - elapsed).abs() < 1e-9);
             for (i, t) in ep.instants.iter().enumerate() {
                 let centre = i as f64 * dt;
-                assert!(
-                    (t - centre).abs() <= dt / 2.0 + 1e-12,
-                    "{env}: instant {i} at {t} outside its window"
-                );
+                assert!((t - centre).abs() <= dt / 2.0 + 1e-12, "{env}: instant {i} at {t} outside its window");
             }
             for d in &ep.durations {
                 assert!((0.0..=2.0 * dt + 1e-12).contains(d));
@@ -97,15 +79,8 @@ fn window_edges_zero_and_double_holds() {
     let dt = plant.period().dt();
     assert!((ep.durations[0] - 1.5 * dt).abs() < 1e-15);
     assert_eq!(ep.durations[1], 0.0);
-    assert_eq!(
-        ep.rewards[1],
-        -0.1 * actions[1].iter().map(|a| a * a).sum::<f64>(),
-        "zero hold: control cost only"
-    );
-    assert_eq!(
-        ep.observations[1], ep.observations[2],
-        "zero hold must not move the plant"
-    );
+    assert_eq!(ep.rewards[1], -0.1 * actions[1].iter().map(|a| a * a).sum::<f64>(), "zero hold: control cost only");
+    assert_eq!(ep.observations[1], ep.observations[2], "zero hold must not move the plant");
     assert!((ep.durations[2] - 1.5 * dt).abs() < 1e-15);
     assert_eq!(ep.durations[3], dt);
 
@@ -127,10 +102,7 @@ fn exact_and_scaled_differ_only_off_the_grid() {
     plant.reset_from_seed(2);
     let scaled = replay(&mut plant, &actions, &gamma, Integration::Scaled);
     assert_eq!(exact.durations, scaled.durations);
-    assert_ne!(
-        exact.observations, scaled.observations,
-        "different integrators, same observations?"
-    );
+    assert_ne!(exact.observations, scaled.observations, "different integrators, same observations?");
     // Both integrate the same total time.
     assert!((exact.instants.last().unwrap() - scaled.instants.last().unwrap()).abs() < 1e-12);
 }
@@ -145,9 +117,7 @@ fn snapshot_restore_replays_bit_for_bit() {
         replay(&mut plant, &actions[..20], &gamma[..21], Integration::Exact);
         let mut snap = plant.new_snapshot();
         plant.save(&mut snap);
-        let tail_gamma: Vec<f64> = std::iter::once(0.0)
-            .chain(gamma[21..].iter().copied())
-            .collect();
+        let tail_gamma: Vec<f64> = std::iter::once(0.0).chain(gamma[21..].iter().copied()).collect();
         let first = replay(&mut plant, &actions[20..], &tail_gamma, Integration::Exact);
         // Wander off, then come back.
         plant.reset_from_seed(99);
@@ -176,39 +146,16 @@ fn seeds_are_reproducible_and_distinct() {
 fn bad_states_and_actions_are_refused_with_names() {
     let mut plant = GymPlant::new(EnvId::HopperV4).unwrap();
     let good = plant.joint_state();
-    let err = plant
-        .reset_to(&InitialState {
-            qpos: vec![0.0; 5],
-            qvel: good.qvel.clone(),
-        })
-        .unwrap_err();
-    assert!(
-        matches!(err, PlantError::Dimension { ref field, got: 5, want: 6, .. } if field == "qpos"),
-        "{err}"
-    );
+    let err = plant.reset_to(&InitialState { qpos: vec![0.0; 5], qvel: good.qvel.clone() }).unwrap_err();
+    assert!(matches!(err, PlantError::Dimension { ref field, got: 5, want: 6, .. } if field == "qpos"), "{err}");
     let mut qvel = good.qvel.clone();
     qvel[2] = f64::INFINITY;
-    let err = plant
-        .reset_to(&InitialState {
-            qpos: good.qpos.clone(),
-            qvel,
-        })
-        .unwrap_err();
+    let err = plant.reset_to(&InitialState { qpos: good.qpos.clone(), qvel }).unwrap_err();
     assert_eq!(err.to_string(), "qvel[2] = inf is not a finite number");
-    let err = plant
-        .check_action("actions[7]", &[0.0, 1.5, 0.0])
-        .unwrap_err();
-    assert!(
-        err.to_string()
-            .contains("actions[7][1] = 1.5 is outside the control range [-1, 1]"),
-        "{err}"
-    );
+    let err = plant.check_action("actions[7]", &[0.0, 1.5, 0.0]).unwrap_err();
+    assert!(err.to_string().contains("actions[7][1] = 1.5 is outside the control range [-1, 1]"), "{err}");
     let err = plant.check_action("a", &[0.0; 4]).unwrap_err();
-    assert!(
-        err.to_string()
-            .contains("a has 4 entries but Hopper-v4 needs 3"),
-        "{err}"
-    );
+    assert!(err.to_string().contains("a has 4 entries but Hopper-v4 needs 3"), "{err}");
     let gamma = [0.0, 0.0, 0.0041];
     let err = rollout(&mut plant, 2, &gamma, Integration::Exact, |_, _, _| Ok(())).unwrap_err();
     assert!(err.to_string().contains("gamma[2] = 0.0041"), "{err}");

@@ -47,12 +47,7 @@ impl Rng {
     /// A generator filled by SplitMix64 from `seed` alone (no stream mixing).
     pub fn from_raw_seed(seed: u64) -> Self {
         let mut sm = seed;
-        let s = [
-            splitmix64(&mut sm),
-            splitmix64(&mut sm),
-            splitmix64(&mut sm),
-            splitmix64(&mut sm),
-        ];
+        let s = [splitmix64(&mut sm), splitmix64(&mut sm), splitmix64(&mut sm), splitmix64(&mut sm)];
         Rng { s }
     }
 
@@ -96,10 +91,7 @@ mod tests {
         // Reference output of the C xoshiro256++ with state {1, 2, 3, 4}.
         let mut rng = Rng { s: [1, 2, 3, 4] };
         let got: Vec<u64> = (0..4).map(|_| rng.next_u64()).collect();
-        assert_eq!(
-            got,
-            vec![41943041, 58720359, 3588806011781223, 3591011842654386]
-        );
+        assert_eq!(got, vec![41943041, 58720359, 3588806011781223, 3591011842654386]);
     }
 
     #[test]

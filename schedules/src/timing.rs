@@ -31,11 +31,7 @@ pub enum TimingError {
     #[error("gamma[{index}] = {value} is not a finite number")]
     NonFinite { index: usize, value: f64 },
     #[error("gamma[{index}] = {value} s lies outside the actuation window ±ΔT/2 = ±{bound} s")]
-    OutsideWindow {
-        index: usize,
-        value: f64,
-        bound: f64,
-    },
+    OutsideWindow { index: usize, value: f64, bound: f64 },
     #[error("a held duration must be finite and in [0, 2ΔT] = [0, {max}] s, got {value}")]
     BadDuration { value: f64, max: f64 },
 }
@@ -55,10 +51,7 @@ impl ControlPeriod {
         if frame_skip == 0 {
             return Err(TimingError::BadFrameSkip);
         }
-        Ok(ControlPeriod {
-            timestep,
-            frame_skip,
-        })
+        Ok(ControlPeriod { timestep, frame_skip })
     }
 
     /// The model's integrator step h.
@@ -113,11 +106,7 @@ pub fn validate_offsets(period: &ControlPeriod, gamma: &[f64]) -> Result<(), Tim
             return Err(TimingError::FirstOffsetNonZero(value));
         }
         if value.abs() > bound + BOUND_TOLERANCE {
-            return Err(TimingError::OutsideWindow {
-                index,
-                value,
-                bound,
-            });
+            return Err(TimingError::OutsideWindow { index, value, bound });
         }
     }
     Ok(())
@@ -126,10 +115,7 @@ pub fn validate_offsets(period: &ControlPeriod, gamma: &[f64]) -> Result<(), Tim
 /// The held durations d_0..d_{n−2} of offsets γ_0..γ_{n−1}, after validating them.
 pub fn hold_durations(period: &ControlPeriod, gamma: &[f64]) -> Result<Vec<f64>, TimingError> {
     validate_offsets(period, gamma)?;
-    Ok(gamma
-        .windows(2)
-        .map(|w| period.hold_duration(w[0], w[1]))
-        .collect())
+    Ok(gamma.windows(2).map(|w| period.hold_duration(w[0], w[1])).collect())
 }
 
 /// How a held duration is integrated.
@@ -157,9 +143,7 @@ impl FromStr for Integration {
         match s {
             "exact" => Ok(Integration::Exact),
             "scaled" => Ok(Integration::Scaled),
-            other => Err(format!(
-                "unknown timing mode '{other}' (expected exact or scaled)"
-            )),
+            other => Err(format!("unknown timing mode '{other}' (expected exact or scaled)")),
         }
     }
 }
@@ -190,11 +174,7 @@ impl SubstepPlan {
 pub fn plan_substeps(period: &ControlPeriod, d: f64, mode: Integration) -> SubstepPlan {
     let h = period.timestep;
     if d <= 0.0 {
-        return SubstepPlan {
-            steps: 0,
-            step: h,
-            remainder: 0.0,
-        };
+        return SubstepPlan { steps: 0, step: h, remainder: 0.0 };
     }
     match mode {
         Integration::Exact => {
@@ -205,25 +185,13 @@ pub fn plan_substeps(period: &ControlPeriod, d: f64, mode: Integration) -> Subst
             }
             // floor() ≥ the true quotient's floor, so the remainder is below h; min() only
             // guards the last ulp.
-            SubstepPlan {
-                steps: whole as u32,
-                step: h,
-                remainder: remainder.min(h),
-            }
+            SubstepPlan { steps: whole as u32, step: h, remainder: remainder.min(h) }
         }
         Integration::Scaled => {
             // A nominal hold keeps the model's own step even where d/frame_skip would round
             // to a neighbouring float.
-            let step = if d == period.dt() {
-                h
-            } else {
-                d / period.frame_skip as f64
-            };
-            SubstepPlan {
-                steps: period.frame_skip,
-                step,
-                remainder: 0.0,
-            }
+            let step = if d == period.dt() { h } else { d / period.frame_skip as f64 };
+            SubstepPlan { steps: period.frame_skip, step, remainder: 0.0 }
         }
     }
 }
@@ -260,10 +228,7 @@ mod tests {
             let plan = plan_substeps(&p, d, Integration::Exact);
             assert!(plan.step <= p.timestep() && plan.remainder <= p.timestep());
             assert!(plan.remainder >= 0.0);
-            assert!(
-                (plan.duration() - d).abs() <= 1e-9 * p.timestep() + 1e-15,
-                "{d} {plan:?}"
-            );
+            assert!((plan.duration() - d).abs() <= 1e-9 * p.timestep() + 1e-15, "{d} {plan:?}");
             g = next;
         }
     }
@@ -306,21 +271,10 @@ mod tests {
     fn offsets_are_validated_not_clamped() {
         let p = cheetah();
         assert!(validate_offsets(&p, &[0.0, 0.025, -0.025]).is_ok());
-        assert_eq!(
-            validate_offsets(&p, &[0.01]),
-            Err(TimingError::FirstOffsetNonZero(0.01))
-        );
-        assert!(matches!(
-            validate_offsets(&p, &[0.0, 0.0250001]),
-            Err(TimingError::OutsideWindow { index: 1, .. })
-        ));
-        assert!(matches!(
-            validate_offsets(&p, &[0.0, f64::NAN]),
-            Err(TimingError::NonFinite { index: 1, .. })
-        ));
-        let msg = validate_offsets(&p, &[0.0, 0.0, 0.03])
-            .unwrap_err()
-            .to_string();
+        assert_eq!(validate_offsets(&p, &[0.01]), Err(TimingError::FirstOffsetNonZero(0.01)));
+        assert!(matches!(validate_offsets(&p, &[0.0, 0.0250001]), Err(TimingError::OutsideWindow { index: 1, .. })));
+        assert!(matches!(validate_offsets(&p, &[0.0, f64::NAN]), Err(TimingError::NonFinite { index: 1, .. })));
+        let msg = validate_offsets(&p, &[0.0, 0.0, 0.03]).unwrap_err().to_string();
         assert!(msg.contains("gamma[2]") && msg.contains("0.025"), "{msg}");
     }
 

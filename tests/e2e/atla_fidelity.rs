@@ -27,8 +27,12 @@ pub fn env_info(plant: &GymPlant) -> EnvInfo {
     }
 }
 
-const ENVS: [(EnvId, &str); 4] =
-    [(EnvId::HalfCheetahV4, "halfcheetah"), (EnvId::HopperV4, "hopper"), (EnvId::Walker2dV4, "walker"), (EnvId::AntV4, "ant")];
+const ENVS: [(EnvId, &str); 4] = [
+    (EnvId::HalfCheetahV4, "halfcheetah"),
+    (EnvId::HopperV4, "hopper"),
+    (EnvId::Walker2dV4, "walker"),
+    (EnvId::AntV4, "ant"),
+];
 
 /// (folder, file tag, README clean means per env in ENVS order, tolerance per env)
 const ROWS: [(&str, &str, [f64; 4], [f64; 4]); 3] = [
@@ -52,7 +56,10 @@ fn check_engines_agree(bundle: &Bundle, plant: &mut GymPlant) {
         policy.normalize(&obs, &mut z);
         if eval.hidden() > 0 {
             let (h, c) = tract.state();
-            eval.set_state(&h.iter().map(|&v| v as f64).collect::<Vec<_>>(), &c.iter().map(|&v| v as f64).collect::<Vec<_>>());
+            eval.set_state(
+                &h.iter().map(|&v| v as f64).collect::<Vec<_>>(),
+                &c.iter().map(|&v| v as f64).collect::<Vec<_>>(),
+            );
         }
         let ours = eval.forward(&z).to_vec();
         let theirs = tract.run(&z).unwrap();

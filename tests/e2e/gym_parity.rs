@@ -41,18 +41,11 @@ fn cases() -> Vec<Case> {
             let actions = (0..STEPS)
                 .map(|_| {
                     (0..plant.act_dim())
-                        .map(|j| {
-                            scale * rng.uniform_in(plant.action_low()[j], plant.action_high()[j])
-                        })
+                        .map(|j| scale * rng.uniform_in(plant.action_low()[j], plant.action_high()[j]))
                         .collect()
                 })
                 .collect();
-            cases.push(Case {
-                env,
-                qpos: state.qpos,
-                qvel: state.qvel,
-                actions,
-            });
+            cases.push(Case { env, qpos: state.qpos, qvel: state.qvel, actions });
         }
     }
     cases
@@ -77,20 +70,11 @@ fn plants_match_gymnasium() {
     let mut compared_steps = 0;
     for (case, want) in cases.iter().zip(&reference) {
         let mut plant = GymPlant::new(case.env).unwrap();
-        plant
-            .reset_to(&plant_sim::InitialState {
-                qpos: case.qpos.clone(),
-                qvel: case.qvel.clone(),
-            })
-            .unwrap();
+        plant.reset_to(&plant_sim::InitialState { qpos: case.qpos.clone(), qvel: case.qvel.clone() }).unwrap();
         let want_obs = want["observations"].as_array().unwrap();
         let want_rewards = floats(&want["rewards"]);
-        let want_term: Vec<bool> = want["terminated"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|b| b.as_bool().unwrap())
-            .collect();
+        let want_term: Vec<bool> =
+            want["terminated"].as_array().unwrap().iter().map(|b| b.as_bool().unwrap()).collect();
         assert_eq!(want_rewards.len(), STEPS);
         let mut obs = vec![0.0; plant.obs_dim()];
         plant.observe(&mut obs);
@@ -99,11 +83,7 @@ fn plants_match_gymnasium() {
             assert_eq!(w.len(), obs.len(), "{} observation width", case.env);
             for (k, (a, b)) in obs.iter().zip(&w).enumerate() {
                 let err = (a - b).abs();
-                assert!(
-                    err <= TOLERANCE,
-                    "{} step {step} obs[{k}]: ours {a} gymnasium {b}",
-                    case.env
-                );
+                assert!(err <= TOLERANCE, "{} step {step} obs[{k}]: ours {a} gymnasium {b}", case.env);
                 worst = worst.max(err);
             }
         };
@@ -123,20 +103,13 @@ fn plants_match_gymnasium() {
                 out.reward,
                 want_rewards[i]
             );
-            assert_eq!(
-                out.terminated, want_term[i],
-                "{} step {i}: termination differs",
-                case.env
-            );
+            assert_eq!(out.terminated, want_term[i], "{} step {i}: termination differs", case.env);
             if out.terminated && first_termination.is_none() {
                 first_termination = Some(i);
             }
             compared_steps += 1;
         }
-        eprintln!(
-            "{}: 200 steps equal; first termination at {:?}",
-            case.env, first_termination
-        );
+        eprintln!("{}: 200 steps equal; first termination at {:?}", case.env, first_termination);
     }
     eprintln!("gymnasium parity: {compared_steps} steps compared, worst absolute error {worst:e}");
 }
@@ -146,9 +119,7 @@ fn plants_match_gymnasium() {
 /// and alternating (zero-length and 2ΔT holds) offsets.
 #[test]
 fn jittered_plants_match_the_python_timing_reference() {
-    let Some(python) =
-        reference_python_or_skip("jittered_plants_match_the_python_timing_reference")
-    else {
+    let Some(python) = reference_python_or_skip("jittered_plants_match_the_python_timing_reference") else {
         return;
     };
     let mut inputs = vec![];
@@ -156,26 +127,16 @@ fn jittered_plants_match_the_python_timing_reference() {
     for env in EnvId::ALL {
         let mut plant = GymPlant::new(env).unwrap();
         let half = plant.period().max_offset();
-        for (k, mode) in [Integration::Exact, Integration::Scaled]
-            .into_iter()
-            .enumerate()
-        {
+        for (k, mode) in [Integration::Exact, Integration::Scaled].into_iter().enumerate() {
             for alternating in [false, true] {
                 let seed = 10 + k as u64 + 2 * alternating as u64;
                 let mut rng = Rng::new(seed, Stream::Actions);
-                let actions: Vec<Vec<f64>> = (0..100)
-                    .map(|_| {
-                        (0..plant.act_dim())
-                            .map(|_| 0.3 * rng.uniform_in(-1.0, 1.0))
-                            .collect()
-                    })
-                    .collect();
+                let actions: Vec<Vec<f64>> =
+                    (0..100).map(|_| (0..plant.act_dim()).map(|_| 0.3 * rng.uniform_in(-1.0, 1.0)).collect()).collect();
                 let gamma: Vec<f64> = if alternating {
                     adversary_free_alternating(half, 100)
                 } else {
-                    std::iter::once(0.0)
-                        .chain((0..100).map(|_| rng.uniform_in(-half, half)))
-                        .collect()
+                    std::iter::once(0.0).chain((0..100).map(|_| rng.uniform_in(-half, half))).collect()
                 };
                 plant.reset_from_seed(seed);
                 let episode = plant_sim::rollout(&mut plant, 100, &gamma, mode, |i, _, a| {
@@ -183,8 +144,10 @@ fn jittered_plants_match_the_python_timing_reference() {
                     Ok(())
                 })
                 .unwrap();
-                inputs.push(json!({"env": env.name(), "qpos": episode.initial_state.qpos, "qvel": episode.initial_state.qvel,
-                                   "actions": actions[..episode.steps], "gamma": gamma, "timing": mode.to_string()}));
+                inputs.push(
+                    json!({"env": env.name(), "qpos": episode.initial_state.qpos, "qvel": episode.initial_state.qvel,
+                                   "actions": actions[..episode.steps], "gamma": gamma, "timing": mode.to_string()}),
+                );
                 ours.push(episode);
             }
         }
@@ -194,43 +157,24 @@ fn jittered_plants_match_the_python_timing_reference() {
     for ((episode, want), input) in ours.iter().zip(&reference).zip(&inputs) {
         let label = format!("{} {}", episode.env, input["timing"]);
         let want_rewards = floats(&want["rewards"]);
-        assert_eq!(
-            want_rewards.len(),
-            episode.steps,
-            "{label}: termination step differs"
-        );
+        assert_eq!(want_rewards.len(), episode.steps, "{label}: termination step differs");
         for (i, (a, b)) in episode.rewards.iter().zip(&want_rewards).enumerate() {
-            assert!(
-                (a - b).abs() <= TOLERANCE,
-                "{label} step {i}: reward {a} vs {b}"
-            );
+            assert!((a - b).abs() <= TOLERANCE, "{label} step {i}: reward {a} vs {b}");
             worst = worst.max((a - b).abs());
         }
-        for (i, (ours, theirs)) in episode
-            .observations
-            .iter()
-            .zip(want["observations"].as_array().unwrap())
-            .enumerate()
+        for (i, (ours, theirs)) in episode.observations.iter().zip(want["observations"].as_array().unwrap()).enumerate()
         {
             for (a, b) in ours.iter().zip(floats(theirs)) {
-                assert!(
-                    (a - b).abs() <= TOLERANCE,
-                    "{label} step {i}: observation {a} vs {b}"
-                );
+                assert!((a - b).abs() <= TOLERANCE, "{label} step {i}: observation {a} vs {b}");
                 worst = worst.max((a - b).abs());
             }
         }
     }
-    eprintln!(
-        "timing parity: {} jittered episodes, worst absolute error {worst:e}",
-        ours.len()
-    );
+    eprintln!("timing parity: {} jittered episodes, worst absolute error {worst:e}", ours.len());
 }
 
 /// γ_i = −ΔT/2, +ΔT/2, … written out here rather than taken from `adversary`, so the
 /// reference case does not depend on the code under test.
 fn adversary_free_alternating(half: f64, steps: usize) -> Vec<f64> {
-    std::iter::once(0.0)
-        .chain((1..=steps).map(|i| if i % 2 == 1 { -half } else { half }))
-        .collect()
+    std::iter::once(0.0).chain((1..=steps).map(|i| if i % 2 == 1 { -half } else { half })).collect()
 }

@@ -12,18 +12,12 @@ use serde_json::Value;
 
 /// The repository root (this crate is `tests/` inside it).
 pub fn repo_root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .parent()
-        .expect("tests/ has a parent")
-        .to_path_buf()
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ has a parent").to_path_buf()
 }
 
 /// The reference venv's interpreter, if it was built.
 pub fn reference_python() -> Option<PathBuf> {
-    let python = PathBuf::from(env!("ZO_DEPS_DIR"))
-        .join("venv")
-        .join("bin")
-        .join("python");
+    let python = PathBuf::from(env!("ZO_DEPS_DIR")).join("venv").join("bin").join("python");
     python.is_file().then_some(python)
 }
 
@@ -33,9 +27,7 @@ pub fn reference_python_or_skip(test: &str) -> Option<PathBuf> {
     match reference_python() {
         Some(p) => Some(p),
         None if std::env::var_os("CI").is_some() => {
-            panic!(
-                "{test}: the reference venv is missing under CI; .ci/run must run `bash tools/setup.sh --venv`"
-            )
+            panic!("{test}: the reference venv is missing under CI; .ci/run must run `bash tools/setup.sh --venv`")
         }
         None => {
             eprintln!("SKIP {test}: no reference venv (run `bash tools/setup.sh --venv`)");
@@ -52,11 +44,7 @@ pub fn run_python_tool(python: &Path, script: &str, args: &[&Path]) {
         .args(args)
         .output()
         .unwrap_or_else(|e| panic!("cannot start {}: {e}", python.display()));
-    assert!(
-        out.status.success(),
-        "{script} failed:\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "{script} failed:\n{}", String::from_utf8_lossy(&out.stderr));
 }
 
 /// A fresh scratch folder under the target dir, removed and re-made per call.
@@ -72,30 +60,15 @@ pub fn scratch_dir(name: &str) -> PathBuf {
 pub fn gym_reference(python: &Path, name: &str, cases: &Value) -> Vec<Value> {
     let dir = scratch_dir(name);
     let (cases_path, out_path) = (dir.join("cases.json"), dir.join("reference.json"));
-    std::fs::write(
-        &cases_path,
-        serde_json::to_vec(cases).expect("cases serialize"),
-    )
-    .expect("write cases");
+    std::fs::write(&cases_path, serde_json::to_vec(cases).expect("cases serialize")).expect("write cases");
     run_python_tool(python, "gym_reference.py", &[&cases_path, &out_path]);
-    let reference: Value =
-        serde_json::from_slice(&std::fs::read(&out_path).expect("read reference output"))
-            .expect("reference output is JSON");
-    assert_eq!(
-        reference["gymnasium"], "1.4.0",
-        "the reference venv has another gymnasium"
-    );
-    reference["results"]
-        .as_array()
-        .expect("results array")
-        .clone()
+    let reference: Value = serde_json::from_slice(&std::fs::read(&out_path).expect("read reference output"))
+        .expect("reference output is JSON");
+    assert_eq!(reference["gymnasium"], "1.4.0", "the reference venv has another gymnasium");
+    reference["results"].as_array().expect("results array").clone()
 }
 
 /// A JSON array of numbers as floats (panics on anything else: test data only).
 pub fn floats(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .expect("array")
-        .iter()
-        .map(|x| x.as_f64().expect("number"))
-        .collect()
+    v.as_array().expect("array").iter().map(|x| x.as_f64().expect("number")).collect()
 }

@@ -17,34 +17,18 @@ fn plant(args: BenchPlantArgs) -> CmdResult {
     if args.blocks == 0 || args.steps_per_block == 0 {
         return bad_input("--blocks and --steps-per-block must be at least 1");
     }
-    let envs = if args.env.is_empty() {
-        EnvId::ALL.to_vec()
-    } else {
-        args.env.clone()
-    };
+    let envs = if args.env.is_empty() { EnvId::ALL.to_vec() } else { args.env.clone() };
     let mut rows = vec![];
     for env in envs {
         if !args.json {
-            eprintln!(
-                "benchmarking {env} ({} blocks × {} steps)…",
-                args.blocks, args.steps_per_block
-            );
+            eprintln!("benchmarking {env} ({} blocks × {} steps)…", args.blocks, args.steps_per_block);
         }
-        rows.push(
-            bench_plant(env, args.blocks, args.steps_per_block)
-                .runtime(format!("benchmark of {env} failed"))?,
-        );
+        rows.push(bench_plant(env, args.blocks, args.steps_per_block).runtime(format!("benchmark of {env} failed"))?);
     }
     if args.json {
-        println!(
-            "{}",
-            json!({ "plant": rows, "mujoco": plant_sim::mujoco_version() })
-        );
+        println!("{}", json!({ "plant": rows, "mujoco": plant_sim::mujoco_version() }));
     } else {
-        println!(
-            "{:<16} {:>12} {:>12} {:>10} {:>16}",
-            "env", "steps/s", "raw steps/s", "overhead", "save+restore µs"
-        );
+        println!("{:<16} {:>12} {:>12} {:>10} {:>16}", "env", "steps/s", "raw steps/s", "overhead", "save+restore µs");
         for r in &rows {
             println!(
                 "{:<16} {:>12.0} {:>12.0} {:>9.2}% {:>16.3}",

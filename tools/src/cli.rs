@@ -25,9 +25,83 @@ pub struct Cli {
 pub enum Command {
     /// Run one episode of a plant from a seed or a given state with given actions.
     Rollout(RolloutArgs),
+    /// Convert an ATLA release checkpoint (a victim or Zhang's adversary) into a policy bundle.
+    ImportAtla(ImportAtlaArgs),
+    /// Evaluate a policy bundle over seeds, clean or under an observation attack.
+    Eval(EvalArgs),
     /// Measure performance and print figures (nothing here is a pass/fail test).
     #[command(subcommand)]
     Bench(BenchCommand),
+}
+
+#[derive(Debug, Args)]
+#[command(after_long_help = "Examples:\n  \
+    zo import-atla ../shared/atla/PPO/model-ppo-halfcheetah.model --env HalfCheetah-v4 --out cheetah.onnx\n  \
+    zo import-atla ../shared/atla/PPO/attack-ppo-halfcheetah.model --env HalfCheetah-v4 --out cheetah-zhang.onnx\n\n\
+    Files named attack-* import Zhang's adversary (its output m(z) is applied as z + ε·tanh(m(z)));\n\
+    others import the victim. torch is not needed: both torch.save formats are read natively.")]
+pub struct ImportAtlaArgs {
+    /// The `.model` checkpoint from the ATLA release.
+    #[arg(value_name = "CHECKPOINT")]
+    pub checkpoint: PathBuf,
+    /// The plant the policy was trained on.
+    #[arg(long, value_parser = parse_env)]
+    pub env: EnvId,
+    /// Where to write the ONNX bundle (written atomically).
+    #[arg(long, value_name = "BUNDLE.onnx")]
+    pub out: PathBuf,
+    /// Import the victim or the adversary regardless of the file name.
+    #[arg(long, value_parser = ["victim", "adversary"])]
+    pub role: Option<String>,
+    /// Print one JSON object instead of a summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// A list of episode seeds.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Seeds(pub Vec<u64>);
+
+fn parse_seeds(s: &str) -> Result<Seeds, String> {
+    let bad = || format!("'{s}' is not a seed list: use A..B (inclusive), A,B,C or a single seed");
+    if let Some((a, b)) = s.split_once("..") {
+        let (a, b): (u64, u64) = (a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?);
+        if a > b {
+            return Err(format!("seed range {a}..{b} is empty (A..B is inclusive, A ≤ B)"));
+        }
+        return Ok(Seeds((a..=b).collect()));
+    }
+    s.split(',').map(|p| p.trim().parse().map_err(|_| bad())).collect::<Result<_, _>>().map(Seeds)
+}
+
+#[derive(Debug, Args)]
+#[command(after_long_help = "Examples:\n  \
+    zo eval --env HalfCheetah-v4 --policy cheetah.onnx\n  \
+    zo eval --env HalfCheetah-v4 --policy cheetah.onnx --attack zhang:cheetah-zhang.onnx --eps 0.15 --json\n  \
+    zo eval --env Hopper-v4 --policy hopper.onnx --attack random-obs --seeds 0..99\n\n\
+    ε is in normalized-observation (z) units; its default is the paper's for the env\n\
+    (HalfCheetah 0.15, Hopper 0.075, Walker2d 0.05, Ant 0.15).")]
+pub struct EvalArgs {
+    #[arg(long, value_parser = parse_env)]
+    pub env: EnvId,
+    /// The victim policy bundle.
+    #[arg(long, value_name = "BUNDLE.onnx")]
+    pub policy: PathBuf,
+    /// Seeds, inclusive range or list (10 starting states = 0..9).
+    #[arg(long, default_value = "0..9", value_parser = parse_seeds)]
+    pub seeds: Seeds,
+    /// none, random-obs (δ uniform in the ε-ball) or zhang:ADVERSARY.onnx.
+    #[arg(long, default_value = "none")]
+    pub attack: String,
+    /// Attack budget ‖δ‖∞ ≤ ε in z units (default: the paper's ε for the env).
+    #[arg(long)]
+    pub eps: Option<f64>,
+    /// Episode length cap.
+    #[arg(long, default_value_t = 1000)]
+    pub steps: usize,
+    /// Print one JSON object instead of a summary.
+    #[arg(long)]
+    pub json: bool,
 }
 
 fn parse_env(s: &str) -> Result<EnvId, String> {
@@ -61,10 +135,13 @@ pub struct RolloutArgs {
     #[arg(
         long,
         value_name = "ACTIONS.json",
-        conflicts_with = "random_actions",
-        required_unless_present = "random_actions"
+        conflicts_with_all = ["random_actions", "policy"],
+        required_unless_present_any = ["random_actions", "policy"]
     )]
     pub actions: Option<PathBuf>,
+    /// Instead of actions: a victim policy bundle closing the loop.
+    #[arg(long, value_name = "BUNDLE.onnx", conflicts_with = "random_actions")]
+    pub policy: Option<PathBuf>,
     /// Instead of a file: uniformly random actions in the control range from this seed.
     #[arg(long, value_name = "SEED")]
     pub random_actions: Option<u64>,
@@ -77,7 +154,7 @@ pub struct RolloutArgs {
     #[arg(long, default_value = "exact", value_parser = parse_timing)]
     pub timing: Integration,
     /// Steps to run (at most; the episode stops at termination). Default: the number of
-    /// actions, or 1000 with --random-actions.
+    /// actions, or 1000 with --random-actions or --policy.
     #[arg(long)]
     pub steps: Option<usize>,
     /// Print one JSON object instead of a summary.

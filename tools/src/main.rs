@@ -3,8 +3,11 @@
 
 mod bench;
 mod cli;
+mod eval;
 mod failure;
+mod import;
 mod input;
+mod policy_io;
 mod rollout;
 
 use std::process::ExitCode;
@@ -15,6 +18,8 @@ fn main() -> ExitCode {
     let cli = cli::Cli::parse();
     let result = match cli.command {
         cli::Command::Rollout(args) => rollout::run(args),
+        cli::Command::ImportAtla(args) => import::run(args),
+        cli::Command::Eval(args) => eval::run(args),
         cli::Command::Bench(args) => bench::run(args),
     };
     match result {

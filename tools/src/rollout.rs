@@ -2,79 +2,73 @@
 
 use std::path::Path;
 
-use controller::{ActionSequence, Policy};
+use controller::bundle::Role;
+use controller::{ActionSequence, BundlePolicy, Policy};
 use plant_sim::{GymPlant, InitialState, Plant, random_actions, rollout};
 use serde_json::json;
 
 use crate::cli::RolloutArgs;
 use crate::failure::{Classify, CmdResult, bad_input};
 use crate::input::{in_file, read_json};
+use crate::policy_io::load_bundle;
 
-const DEFAULT_RANDOM_STEPS: usize = 1000;
+/// Episode length when neither --steps nor an action file sets it (the benchmarks' cap).
+const DEFAULT_STEPS: usize = 1000;
 
 pub fn run(args: RolloutArgs) -> CmdResult {
     let mut plant = GymPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
     let period = plant.period();
 
     // Everything the user gave is read and checked before the episode starts.
-    let init: Option<InitialState> = args
-        .init
-        .as_deref()
-        .map(|p| read_json(p, "INIT"))
-        .transpose()?;
-    let actions = match (&args.actions, args.random_actions) {
-        (Some(path), _) => {
+    let init: Option<InitialState> = args.init.as_deref().map(|p| read_json(p, "INIT")).transpose()?;
+    let (mut policy, steps): (Box<dyn Policy>, usize) = match (&args.actions, args.random_actions, &args.policy) {
+        (Some(path), _, _) => {
             let actions: Vec<Vec<f64>> = read_json(path, "ACTIONS")?;
             for (i, a) in actions.iter().enumerate() {
-                plant
-                    .check_action(&format!("actions[{i}]"), a)
-                    .map_err(|e| in_file(path, e))?;
+                plant.check_action(&format!("actions[{i}]"), a).map_err(|e| in_file(path, e))?;
             }
-            actions
+            let steps = args.steps.unwrap_or(actions.len());
+            if steps > actions.len() {
+                return bad_input(format!(
+                    "{}: has {} actions but --steps asks for {steps}",
+                    path.display(),
+                    actions.len()
+                ));
+            }
+            (Box::new(ActionSequence::new(actions)), steps)
         }
-        (None, Some(seed)) => {
-            random_actions(&plant, args.steps.unwrap_or(DEFAULT_RANDOM_STEPS), seed)
+        (None, Some(seed), _) => {
+            let steps = args.steps.unwrap_or(DEFAULT_STEPS);
+            (Box::new(ActionSequence::new(random_actions(&plant, steps, seed))), steps)
         }
-        (None, None) => unreachable!("clap requires --actions or --random-actions"),
+        (None, None, Some(path)) => {
+            let bundle = load_bundle(path, &plant, Role::Victim)?;
+            (Box::new(BundlePolicy::new(&bundle)), args.steps.unwrap_or(DEFAULT_STEPS))
+        }
+        (None, None, None) => unreachable!("clap requires --actions, --random-actions or --policy"),
     };
-    let steps = args.steps.unwrap_or(actions.len());
-    if steps > actions.len() {
-        let source = args
-            .actions
-            .as_deref()
-            .map(|p| p.display().to_string())
-            .unwrap_or_default();
-        return bad_input(format!(
-            "{source}: has {} actions but --steps asks for {steps}",
-            actions.len()
-        ));
-    }
     let gamma = match args.gamma.as_deref() {
         None => vec![],
         Some("alternating") => adversary::jitter::alternating(&period, steps),
         Some(spec) if spec.starts_with("random:") => {
-            let seed = spec["random:".len()..].parse::<u64>().bad_input(format!(
-                "--gamma {spec}: expected random:SEED with an integer seed"
-            ))?;
+            let seed = spec["random:".len()..]
+                .parse::<u64>()
+                .bad_input(format!("--gamma {spec}: expected random:SEED with an integer seed"))?;
             adversary::jitter::random(&period, steps, seed)
         }
         Some(path) => {
             let path = Path::new(path);
             let gamma: Vec<f64> = read_json(path, "GAMMA")?;
-            plant_sim::rollout::check_offsets(&period, &gamma, steps)
-                .map_err(|e| in_file(path, e))?;
+            plant_sim::rollout::check_offsets(&period, &gamma, steps).map_err(|e| in_file(path, e))?;
             gamma
         }
     };
     match (&init, args.seed) {
-        (Some(init), _) => plant
-            .reset_to(init)
-            .map_err(|e| in_file(args.init.as_deref().unwrap(), e))?,
+        (Some(init), _) => plant.reset_to(init).map_err(|e| in_file(args.init.as_deref().unwrap(), e))?,
         (None, Some(seed)) => plant.reset_from_seed(seed),
         (None, None) => unreachable!("clap requires --seed or --init"),
     }
 
-    let mut policy = ActionSequence::new(actions);
     let episode = rollout(&mut plant, steps, &gamma, args.timing, |_, obs, action| {
         policy.act(obs, action);
         Ok(())
@@ -107,20 +101,11 @@ pub fn run(args: RolloutArgs) -> CmdResult {
             _ => unreachable!(),
         };
         let offsets = args.gamma.as_deref().unwrap_or("none (γ ≡ 0)");
-        println!(
-            "{} — {start}, offsets {offsets}, {} timing, ΔT = {} s",
-            episode.env,
-            args.timing,
-            period.dt()
-        );
+        println!("{} — {start}, offsets {offsets}, {} timing, ΔT = {} s", episode.env, args.timing, period.dt());
         println!(
             "  {} of {steps} steps{}, {:.3} s simulated",
             episode.steps,
-            if episode.terminated {
-                " (terminated: unhealthy)"
-            } else {
-                ""
-            },
+            if episode.terminated { " (terminated: unhealthy)" } else { "" },
             plant.time()
         );
         println!(
@@ -129,10 +114,7 @@ pub fn run(args: RolloutArgs) -> CmdResult {
             episode.total_reward / episode.steps.max(1) as f64
         );
         if episode.divergences > 0 {
-            println!(
-                "  warning: MuJoCo reported {} unstable states (it resets them)",
-                episode.divergences
-            );
+            println!("  warning: MuJoCo reported {} unstable states (it resets them)", episode.divergences);
         }
     }
     Ok(())

@@ -8,10 +8,7 @@ use serde_json::{Value, json};
 use zo_tests::{floats, gym_reference, reference_python_or_skip, scratch_dir};
 
 fn zo(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_zo"))
-        .args(args)
-        .output()
-        .expect("run zo")
+    Command::new(env!("CARGO_BIN_EXE_zo")).args(args).output().expect("run zo")
 }
 
 fn write(dir: &Path, name: &str, content: &str) -> PathBuf {
@@ -21,11 +18,7 @@ fn write(dir: &Path, name: &str, content: &str) -> PathBuf {
 }
 
 fn json_of(out: &Output) -> Value {
-    assert!(
-        out.status.success(),
-        "zo failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
     serde_json::from_slice(&out.stdout).expect("zo --json prints one JSON object")
 }
 
@@ -33,33 +26,18 @@ fn json_of(out: &Output) -> Value {
 /// gymnasium: same observations, rewards and termination step, for every env.
 #[test]
 fn rollout_json_matches_gymnasium_for_every_env() {
-    let Some(python) = reference_python_or_skip("rollout_json_matches_gymnasium_for_every_env")
-    else {
+    let Some(python) = reference_python_or_skip("rollout_json_matches_gymnasium_for_every_env") else {
         return;
     };
     let dir = scratch_dir("cli_rollout");
-    let envs = [
-        ("HalfCheetah-v4", 6),
-        ("Hopper-v4", 3),
-        ("Walker2d-v4", 6),
-        ("Ant-v4", 8),
-    ];
+    let envs = [("HalfCheetah-v4", 6), ("Hopper-v4", 3), ("Walker2d-v4", 6), ("Ant-v4", 8)];
     let mut cases = vec![];
     let mut ours = vec![];
     for (k, (env, act_dim)) in envs.iter().enumerate() {
         // Gentle sinusoidal actions keep the hoppers up for a while.
-        let actions: Vec<Vec<f64>> = (0..120)
-            .map(|i| {
-                (0..*act_dim)
-                    .map(|j| 0.4 * ((i * (j + 1)) as f64 * 0.1).sin())
-                    .collect()
-            })
-            .collect();
-        let path = write(
-            &dir,
-            &format!("actions{k}.json"),
-            &serde_json::to_string(&actions).unwrap(),
-        );
+        let actions: Vec<Vec<f64>> =
+            (0..120).map(|i| (0..*act_dim).map(|j| 0.4 * ((i * (j + 1)) as f64 * 0.1).sin()).collect()).collect();
+        let path = write(&dir, &format!("actions{k}.json"), &serde_json::to_string(&actions).unwrap());
         let out = json_of(&zo(&[
             "rollout",
             "--env",
@@ -71,24 +49,15 @@ fn rollout_json_matches_gymnasium_for_every_env() {
             "--json",
         ]));
         assert_eq!(out["env"], *env);
-        assert_eq!(
-            out["observations"].as_array().unwrap().len(),
-            out["steps"].as_u64().unwrap() as usize + 1
-        );
-        cases.push(
-            json!({"env": env, "qpos": out["qpos0"], "qvel": out["qvel0"], "actions": actions}),
-        );
+        assert_eq!(out["observations"].as_array().unwrap().len(), out["steps"].as_u64().unwrap() as usize + 1);
+        cases.push(json!({"env": env, "qpos": out["qpos0"], "qvel": out["qvel0"], "actions": actions}));
         ours.push(out);
     }
     let reference = gym_reference(&python, "cli_rollout_reference", &json!(cases));
     for (out, want) in ours.iter().zip(&reference) {
         let env = out["env"].as_str().unwrap();
         let want_steps = want["rewards"].as_array().unwrap().len();
-        assert_eq!(
-            out["steps"].as_u64().unwrap() as usize,
-            want_steps,
-            "{env}: episode length"
-        );
+        assert_eq!(out["steps"].as_u64().unwrap() as usize, want_steps, "{env}: episode length");
         assert_eq!(
             out["terminated"].as_bool().unwrap(),
             *want["terminated"].as_array().unwrap().last().unwrap() == true
@@ -96,12 +65,7 @@ fn rollout_json_matches_gymnasium_for_every_env() {
         for (a, b) in floats(&out["rewards"]).iter().zip(floats(&want["rewards"])) {
             assert!((a - b).abs() <= 1e-9, "{env}: reward {a} vs {b}");
         }
-        for (ra, rb) in out["observations"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .zip(want["observations"].as_array().unwrap())
-        {
+        for (ra, rb) in out["observations"].as_array().unwrap().iter().zip(want["observations"].as_array().unwrap()) {
             for (a, b) in floats(ra).iter().zip(floats(rb)) {
                 assert!((a - b).abs() <= 1e-9, "{env}: observation {a} vs {b}");
             }
@@ -114,32 +78,17 @@ fn rollout_json_matches_gymnasium_for_every_env() {
 #[test]
 fn gamma_file_changes_the_episode_and_is_reported() {
     let dir = scratch_dir("cli_gamma");
-    let actions = write(
-        &dir,
-        "a.json",
-        "[[0.5,0.5,0.5,0.5,0.5,0.5],[0.5,0.5,0.5,0.5,0.5,0.5],[0,0,0,0,0,0]]",
-    );
+    let actions = write(&dir, "a.json", "[[0.5,0.5,0.5,0.5,0.5,0.5],[0.5,0.5,0.5,0.5,0.5,0.5],[0,0,0,0,0,0]]");
     let gamma = write(&dir, "g.json", "[0, 0.025, -0.025, 0]");
     let run = |extra: &[&str]| {
-        let mut args = vec![
-            "rollout",
-            "--env",
-            "HalfCheetah-v4",
-            "--seed",
-            "0",
-            "--actions",
-            actions.to_str().unwrap(),
-            "--json",
-        ];
+        let mut args =
+            vec!["rollout", "--env", "HalfCheetah-v4", "--seed", "0", "--actions", actions.to_str().unwrap(), "--json"];
         args.extend_from_slice(extra);
         json_of(&zo(&args))
     };
     let plain = run(&[]);
     let jittered = run(&["--gamma", gamma.to_str().unwrap()]);
-    assert_eq!(
-        floats(&jittered["durations"]),
-        vec![0.07500000000000001, 0.0, 0.07500000000000001]
-    );
+    assert_eq!(floats(&jittered["durations"]), vec![0.07500000000000001, 0.0, 0.07500000000000001]);
     assert_ne!(plain["observations"], jittered["observations"]);
     let zeros = write(&dir, "z.json", "[0, 0, 0, 0]");
     assert_eq!(
@@ -160,102 +109,47 @@ fn bad_input_exits_2_with_a_precise_message() {
     let ok = file("ok.json", "[[0,0,0],[0,0,0]]");
     // Hopper-v4 from seed 0 with `ok`, then the case's own arguments (later ones win).
     let hopper = |extra: &[&str]| -> Vec<String> {
-        let mut args: Vec<String> = [
-            "--env",
-            "Hopper-v4",
-            "--seed",
-            "0",
-            "--actions",
-            ok.as_str(),
-        ]
-        .map(String::from)
-        .to_vec();
+        let mut args: Vec<String> =
+            ["--env", "Hopper-v4", "--seed", "0", "--actions", ok.as_str()].map(String::from).to_vec();
         if let Some(i) = extra.iter().position(|a| *a == "--actions") {
             args.truncate(4);
             args.extend(extra[i..i + 2].iter().map(|s| s.to_string()));
-            args.extend(
-                extra
-                    .iter()
-                    .enumerate()
-                    .filter(|(j, _)| *j != i && *j != i + 1)
-                    .map(|(_, s)| s.to_string()),
-            );
+            args.extend(extra.iter().enumerate().filter(|(j, _)| *j != i && *j != i + 1).map(|(_, s)| s.to_string()));
         } else {
             args.extend(extra.iter().map(|s| s.to_string()));
         }
         args
     };
     let with_init = |name: &str, content: &str| -> Vec<String> {
-        [
-            "--env",
-            "Hopper-v4",
-            "--init",
-            &file(name, content),
-            "--actions",
-            &ok,
-        ]
-        .map(String::from)
-        .to_vec()
+        ["--env", "Hopper-v4", "--init", &file(name, content), "--actions", &ok].map(String::from).to_vec()
     };
     let cases: Vec<(Vec<String>, &str)> = vec![
         (
-            ["--env", "Pendulum-v1", "--seed", "0", "--actions", &ok]
-                .map(String::from)
-                .to_vec(),
+            ["--env", "Pendulum-v1", "--seed", "0", "--actions", &ok].map(String::from).to_vec(),
             "unknown environment 'Pendulum-v1'",
         ),
-        (
-            hopper(&["--actions", &file("wide.json", "[[0,0,0,0]]")]),
-            "actions[0] has 4 entries but Hopper-v4 needs 3",
-        ),
-        (
-            hopper(&["--actions", &file("nan.json", "[[0,NaN,0]]")]),
-            "JSON has no NaN or Infinity",
-        ),
-        (
-            hopper(&["--actions", &file("huge.json", "[[0,1e400,0]]")]),
-            "number out of range",
-        ),
+        (hopper(&["--actions", &file("wide.json", "[[0,0,0,0]]")]), "actions[0] has 4 entries but Hopper-v4 needs 3"),
+        (hopper(&["--actions", &file("nan.json", "[[0,NaN,0]]")]), "JSON has no NaN or Infinity"),
+        (hopper(&["--actions", &file("huge.json", "[[0,1e400,0]]")]), "number out of range"),
         (
             hopper(&["--actions", &file("range.json", "[[0,0,-1.01]]")]),
             "actions[0][2] = -1.01 is outside the control range [-1, 1]",
         ),
-        (
-            hopper(&["--actions", &file("broken.json", "[[0,0,0]")]),
-            "not a valid ACTIONS file",
-        ),
-        (
-            hopper(&["--actions", &dir.join("missing.json").display().to_string()]),
-            "cannot read ACTIONS file",
-        ),
+        (hopper(&["--actions", &file("broken.json", "[[0,0,0]")]), "not a valid ACTIONS file"),
+        (hopper(&["--actions", &dir.join("missing.json").display().to_string()]), "cannot read ACTIONS file"),
         (
             with_init("short.json", r#"{"qpos":[0,0,0,0,0],"qvel":[0,0,0,0,0,0]}"#),
             "qpos has 5 entries but Hopper-v4 needs 6",
         ),
-        (
-            with_init(
-                "extra.json",
-                r#"{"qpos":[0,1.25,0,0,0,0],"qvel":[0,0,0,0,0,0],"x":1}"#,
-            ),
-            "unknown field `x`",
-        ),
+        (with_init("extra.json", r#"{"qpos":[0,1.25,0,0,0,0],"qvel":[0,0,0,0,0,0],"x":1}"#), "unknown field `x`"),
         (
             hopper(&["--gamma", &file("g1.json", "[0, 0.0041]")]),
             "gamma[1] = 0.0041 s lies outside the actuation window ±ΔT/2 = ±0.004 s",
         ),
-        (
-            hopper(&["--gamma", &file("g0.json", "[0.001, 0, 0]")]),
-            "gamma[0] = 0.001",
-        ),
-        (
-            hopper(&["--gamma", &file("glen.json", "[0, 0, 0, 0, 0]")]),
-            "gamma has 5 entries; a 2-step episode needs 2",
-        ),
+        (hopper(&["--gamma", &file("g0.json", "[0.001, 0, 0]")]), "gamma[0] = 0.001"),
+        (hopper(&["--gamma", &file("glen.json", "[0, 0, 0, 0, 0]")]), "gamma has 5 entries; a 2-step episode needs 2"),
         (hopper(&["--gamma", "random:x"]), "expected random:SEED"),
-        (
-            hopper(&["--steps", "9"]),
-            "has 2 actions but --steps asks for 9",
-        ),
+        (hopper(&["--steps", "9"]), "has 2 actions but --steps asks for 9"),
         (hopper(&["--timing", "fast"]), "unknown timing mode 'fast'"),
     ];
     for (args, want) in cases {
@@ -263,44 +157,20 @@ fn bad_input_exits_2_with_a_precise_message() {
         full.extend(args);
         let out = zo(&full.iter().map(String::as_str).collect::<Vec<_>>());
         let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(
-            out.status.code(),
-            Some(2),
-            "{full:?}: expected exit 2, stderr: {stderr}"
-        );
-        assert!(
-            stderr.contains(want),
-            "{full:?}: stderr lacks {want:?}:\n{stderr}"
-        );
-        assert!(
-            out.stdout.is_empty(),
-            "{full:?}: printed to stdout on bad input"
-        );
+        assert_eq!(out.status.code(), Some(2), "{full:?}: expected exit 2, stderr: {stderr}");
+        assert!(stderr.contains(want), "{full:?}: stderr lacks {want:?}:\n{stderr}");
+        assert!(out.stdout.is_empty(), "{full:?}: printed to stdout on bad input");
         assert!(!stderr.contains("panicked"), "{full:?} panicked");
     }
 }
 
 #[test]
 fn bench_plant_prints_figures_as_json() {
-    let out = json_of(&zo(&[
-        "bench",
-        "plant",
-        "--env",
-        "Hopper-v4",
-        "--blocks",
-        "2",
-        "--steps-per-block",
-        "50",
-        "--json",
-    ]));
+    let out =
+        json_of(&zo(&["bench", "plant", "--env", "Hopper-v4", "--blocks", "2", "--steps-per-block", "50", "--json"]));
     let row = &out["plant"][0];
     assert_eq!(row["env"], "Hopper-v4");
-    for key in [
-        "steps_per_s",
-        "raw_steps_per_s",
-        "overhead",
-        "snapshot_restore_us",
-    ] {
+    for key in ["steps_per_s", "raw_steps_per_s", "overhead", "snapshot_restore_us"] {
         assert!(row[key].as_f64().unwrap().is_finite(), "{key}");
     }
     assert!(row["steps_per_s"].as_f64().unwrap() > 0.0);
@@ -312,17 +182,7 @@ fn missing_or_tampered_models_say_what_to_run() {
     let dir = scratch_dir("cli_models");
     let run = |models: &Path| {
         Command::new(env!("CARGO_BIN_EXE_zo"))
-            .args([
-                "rollout",
-                "--env",
-                "Hopper-v4",
-                "--seed",
-                "0",
-                "--random-actions",
-                "0",
-                "--steps",
-                "2",
-            ])
+            .args(["rollout", "--env", "Hopper-v4", "--seed", "0", "--random-actions", "0", "--steps", "2"])
             .env(plant_sim::MODELS_DIR_VAR, models)
             .output()
             .unwrap()
@@ -330,10 +190,7 @@ fn missing_or_tampered_models_say_what_to_run() {
     let out = run(&dir);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
-    assert!(
-        stderr.contains("hopper.xml is missing; run `bash tools/setup.sh`"),
-        "{stderr}"
-    );
+    assert!(stderr.contains("hopper.xml is missing; run `bash tools/setup.sh`"), "{stderr}");
 
     let original = std::fs::read(plant_sim::models_dir().join("hopper.xml")).unwrap();
     let mut tampered = original.clone();
@@ -342,15 +199,8 @@ fn missing_or_tampered_models_say_what_to_run() {
     let out = run(&dir);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1), "{stderr}");
-    assert!(
-        stderr.contains("expected 3ce93a05")
-            && stderr.contains("rm -rf .deps && bash tools/setup.sh"),
-        "{stderr}"
-    );
+    assert!(stderr.contains("expected 3ce93a05") && stderr.contains("rm -rf .deps && bash tools/setup.sh"), "{stderr}");
 
     std::fs::write(dir.join("hopper.xml"), original).unwrap();
-    assert!(
-        run(&dir).status.success(),
-        "the pinned model copied elsewhere must load"
-    );
+    assert!(run(&dir).status.success(), "the pinned model copied elsewhere must load");
 }

@@ -156,11 +156,18 @@ impl Bundle {
         {
             return Err(BundleError::Metadata {
                 key: "zo.action_low".into(),
-                problem: format!("bounds have {} entries but the graph outputs {}", meta.action_low.len(), network.output_width()),
+                problem: format!(
+                    "bounds have {} entries but the graph outputs {}",
+                    meta.action_low.len(),
+                    network.output_width()
+                ),
             });
         }
         if meta.role == Role::Adversary && network.output_width() < z {
-            return Err(BundleError::Graph(format!("an adversary must output at least z's {z} entries, got {}", network.output_width())));
+            return Err(BundleError::Graph(format!(
+                "an adversary must output at least z's {z} entries, got {}",
+                network.output_width()
+            )));
         }
         let sha256 = hex(&Sha256::digest(&bytes));
         Ok(Bundle { meta, network, bytes, sha256 })
@@ -194,7 +201,9 @@ impl Bundle {
         }
         let out = self.network.output_width();
         match self.meta.role {
-            Role::Victim if out != act_dim => Err(BundleError::WrongWidth { what: "output", bundle: out, plant: act_dim, env: env.into() }),
+            Role::Victim if out != act_dim => {
+                Err(BundleError::WrongWidth { what: "output", bundle: out, plant: act_dim, env: env.into() })
+            }
             _ => Ok(()),
         }
     }
@@ -206,40 +215,65 @@ impl Bundle {
 
 fn parse_meta(m: &HashMap<String, String>) -> Result<BundleMeta, BundleError> {
     let get = |key: &str| {
-        m.get(key).ok_or_else(|| BundleError::Metadata { key: key.into(), problem: "is missing (not a zo policy bundle?)".into() })
+        m.get(key).ok_or_else(|| BundleError::Metadata {
+            key: key.into(),
+            problem: "is missing (not a zo policy bundle?)".into(),
+        })
     };
     let floats = |key: &str| -> Result<Vec<f64>, BundleError> {
-        let v: Vec<f64> = serde_json::from_str(get(key)?)
-            .map_err(|e| BundleError::Metadata { key: key.into(), problem: format!("is not a list of numbers: {e}") })?;
+        let v: Vec<f64> = serde_json::from_str(get(key)?).map_err(|e| BundleError::Metadata {
+            key: key.into(),
+            problem: format!("is not a list of numbers: {e}"),
+        })?;
         if let Some((i, x)) = v.iter().enumerate().find(|(_, x)| !x.is_finite()) {
             return Err(BundleError::Metadata { key: key.into(), problem: format!("entry {i} = {x} is not finite") });
         }
         Ok(v)
     };
     let number = |key: &str| -> Result<f64, BundleError> {
-        get(key)?.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| BundleError::Metadata {
-            key: key.into(),
-            problem: "is not a finite number".into(),
-        })
+        get(key)?
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| BundleError::Metadata { key: key.into(), problem: "is not a finite number".into() })
     };
     let format = get("zo.format")?;
     if format != FORMAT {
-        return Err(BundleError::Metadata { key: "zo.format".into(), problem: format!("is '{format}', this build reads '{FORMAT}'") });
+        return Err(BundleError::Metadata {
+            key: "zo.format".into(),
+            problem: format!("is '{format}', this build reads '{FORMAT}'"),
+        });
     }
     let role = match get("zo.role")?.as_str() {
         "victim" => Role::Victim,
         "adversary" => Role::Adversary,
-        other => return Err(BundleError::Metadata { key: "zo.role".into(), problem: format!("is '{other}' (expected victim or adversary)") }),
+        other => {
+            return Err(BundleError::Metadata {
+                key: "zo.role".into(),
+                problem: format!("is '{other}' (expected victim or adversary)"),
+            });
+        }
     };
-    let normalizer = Normalizer { mean: floats("zo.obs_mean")?, std: floats("zo.obs_std")?, eps: number("zo.obs_eps")?, clip: number("zo.obs_clip")? };
+    let normalizer = Normalizer {
+        mean: floats("zo.obs_mean")?,
+        std: floats("zo.obs_std")?,
+        eps: number("zo.obs_eps")?,
+        clip: number("zo.obs_clip")?,
+    };
     if normalizer.std.iter().any(|s| *s < 0.0) || normalizer.clip <= 0.0 || normalizer.eps < 0.0 {
-        return Err(BundleError::Metadata { key: "zo.obs_std".into(), problem: "std, eps must be ≥ 0 and clip > 0".into() });
+        return Err(BundleError::Metadata {
+            key: "zo.obs_std".into(),
+            problem: "std, eps must be ≥ 0 and clip > 0".into(),
+        });
     }
     let (action_low, action_high) = match role {
         Role::Victim => {
             let (low, high) = (floats("zo.action_low")?, floats("zo.action_high")?);
             if low.len() != high.len() || low.iter().zip(&high).any(|(l, h)| l > h) {
-                return Err(BundleError::Metadata { key: "zo.action_low".into(), problem: "and zo.action_high do not form ranges".into() });
+                return Err(BundleError::Metadata {
+                    key: "zo.action_low".into(),
+                    problem: "and zo.action_high do not form ranges".into(),
+                });
             }
             (low, high)
         }

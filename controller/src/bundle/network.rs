@@ -37,10 +37,22 @@ impl Activation {
 /// transB = 1 and PyTorch's `nn.Linear`.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Layer {
-    Dense { inputs: usize, outputs: usize, weight: Vec<f32>, bias: Vec<f32>, activation: Activation },
+    Dense {
+        inputs: usize,
+        outputs: usize,
+        weight: Vec<f32>,
+        bias: Vec<f32>,
+        activation: Activation,
+    },
     /// One LSTM step in ONNX's gate order (i, o, f, c): `w` is `[4H][inputs]`, `r` is
     /// `[4H][H]`, `b` is `[8H]` (input biases, then recurrent biases).
-    Lstm { inputs: usize, hidden: usize, w: Vec<f32>, r: Vec<f32>, b: Vec<f32> },
+    Lstm {
+        inputs: usize,
+        hidden: usize,
+        w: Vec<f32>,
+        r: Vec<f32>,
+        b: Vec<f32>,
+    },
 }
 
 impl Layer {

@@ -8,8 +8,8 @@ use std::collections::HashMap;
 use prost::Message;
 use tract_onnx::pb;
 
-use super::network::{Activation, Layer, Network};
 use super::BundleError;
+use super::network::{Activation, Layer, Network};
 
 pub const INPUT_Z: &str = "z";
 pub const INPUT_H: &str = "h_in";
@@ -69,7 +69,12 @@ fn node(op: &str, inputs: &[&str], output: &[&str], attrs: Vec<pb::AttributeProt
 }
 
 fn int_attr(name: &str, v: i64) -> pb::AttributeProto {
-    pb::AttributeProto { name: name.into(), i: v, r#type: pb::attribute_proto::AttributeType::Int as i32, ..Default::default() }
+    pb::AttributeProto {
+        name: name.into(),
+        i: v,
+        r#type: pb::attribute_proto::AttributeType::Int as i32,
+        ..Default::default()
+    }
 }
 
 /// Serialises `net` with `metadata` (key → value) into ONNX bytes.
@@ -85,7 +90,8 @@ pub fn write(net: &Network, metadata: &[(String, String)]) -> Vec<u8> {
     }
     let last = net.layers.len() - 1;
     for (k, layer) in net.layers.iter().enumerate() {
-        let out_name = |stage: &str| if k == last && stage == "final" { OUTPUT_MEAN.to_string() } else { format!("{stage}{k}") };
+        let out_name =
+            |stage: &str| if k == last && stage == "final" { OUTPUT_MEAN.to_string() } else { format!("{stage}{k}") };
         match layer {
             Layer::Dense { inputs, outputs, weight, bias, activation } => {
                 let (w, b) = (format!("dense{k}.weight"), format!("dense{k}.bias"));
@@ -164,11 +170,14 @@ pub struct Parsed {
 /// Rebuilds the network from ONNX bytes.
 pub fn read(bytes: &[u8]) -> Result<Parsed, BundleError> {
     let model = pb::ModelProto::decode(bytes).map_err(|e| BundleError::Graph(format!("not an ONNX model: {e}")))?;
-    let metadata: HashMap<String, String> = model.metadata_props.iter().map(|p| (p.key.clone(), p.value.clone())).collect();
+    let metadata: HashMap<String, String> =
+        model.metadata_props.iter().map(|p| (p.key.clone(), p.value.clone())).collect();
     let graph = model.graph.ok_or_else(|| BundleError::Graph("ONNX model has no graph".into()))?;
     let init: HashMap<&str, &pb::TensorProto> = graph.initializer.iter().map(|t| (t.name.as_str(), t)).collect();
     let get = |name: &str| -> Result<(Vec<usize>, Vec<f32>), BundleError> {
-        let t = init.get(name).ok_or_else(|| BundleError::Graph(format!("'{name}' is not an initializer (only constant weights are supported)")))?;
+        let t = init.get(name).ok_or_else(|| {
+            BundleError::Graph(format!("'{name}' is not an initializer (only constant weights are supported)"))
+        })?;
         Ok((t.dims.iter().map(|&d| d as usize).collect(), floats_of(t)?))
     };
     let mut current = INPUT_Z.to_string();
@@ -178,7 +187,10 @@ pub fn read(bytes: &[u8]) -> Result<Parsed, BundleError> {
         let data_in = n.input.first().map(String::as_str).unwrap_or("");
         let chained = data_in == current || (n.op_type == "Reshape" && data_in == OUTPUT_H);
         if !chained {
-            return Err(BundleError::Graph(format!("node '{}' ({}) does not continue the chain from '{current}'", n.name, n.op_type)));
+            return Err(BundleError::Graph(format!(
+                "node '{}' ({}) does not continue the chain from '{current}'",
+                n.name, n.op_type
+            )));
         }
         match n.op_type.as_str() {
             "Concat" if layers.is_empty() && pad.is_empty() => {
@@ -188,18 +200,36 @@ pub fn read(bytes: &[u8]) -> Result<Parsed, BundleError> {
             "Gemm" => {
                 let trans_b = n.attribute.iter().find(|a| a.name == "transB").map_or(0, |a| a.i);
                 let other = n.attribute.iter().find(|a| matches!(a.name.as_str(), "alpha" | "beta" | "transA"));
-                if trans_b != 1 || other.is_some_and(|a| (a.name == "transA" && a.i != 0) || (a.name != "transA" && a.f != 1.0)) {
-                    return Err(BundleError::Graph(format!("Gemm '{}' must be x·Wᵀ + b (transB = 1, alpha = beta = 1)", n.name)));
+                if trans_b != 1
+                    || other.is_some_and(|a| (a.name == "transA" && a.i != 0) || (a.name != "transA" && a.f != 1.0))
+                {
+                    return Err(BundleError::Graph(format!(
+                        "Gemm '{}' must be x·Wᵀ + b (transB = 1, alpha = beta = 1)",
+                        n.name
+                    )));
                 }
                 let (wd, weight) = get(&n.input[1])?;
-                let (_, bias) = get(n.input.get(2).ok_or_else(|| BundleError::Graph(format!("Gemm '{}' has no bias", n.name)))?)?;
+                let (_, bias) =
+                    get(n.input.get(2).ok_or_else(|| BundleError::Graph(format!("Gemm '{}' has no bias", n.name)))?)?;
                 if wd.len() != 2 || bias.len() != wd[0] {
-                    return Err(BundleError::Graph(format!("Gemm '{}' weight {wd:?} and bias {} disagree", n.name, bias.len())));
+                    return Err(BundleError::Graph(format!(
+                        "Gemm '{}' weight {wd:?} and bias {} disagree",
+                        n.name,
+                        bias.len()
+                    )));
                 }
-                layers.push(Layer::Dense { inputs: wd[1], outputs: wd[0], weight, bias, activation: Activation::Identity });
+                layers.push(Layer::Dense {
+                    inputs: wd[1],
+                    outputs: wd[0],
+                    weight,
+                    bias,
+                    activation: Activation::Identity,
+                });
             }
             op if Activation::from_onnx_op(op).is_some() => match layers.last_mut() {
-                Some(Layer::Dense { activation: a @ Activation::Identity, .. }) => *a = Activation::from_onnx_op(op).unwrap(),
+                Some(Layer::Dense { activation: a @ Activation::Identity, .. }) => {
+                    *a = Activation::from_onnx_op(op).unwrap()
+                }
                 _ => return Err(BundleError::Graph(format!("{op} '{}' does not follow a Gemm", n.name))),
             },
             "Reshape" => {}
@@ -208,15 +238,34 @@ pub fn read(bytes: &[u8]) -> Result<Parsed, BundleError> {
                 let (_, r) = get(&n.input[2])?;
                 let (_, b) = get(n.input.get(3).map(String::as_str).unwrap_or(""))?;
                 let hidden = n.attribute.iter().find(|a| a.name == "hidden_size").map_or(0, |a| a.i as usize);
-                if wd.len() != 3 || wd[0] != 1 || wd[1] != 4 * hidden || r.len() != 4 * hidden * hidden || b.len() != 8 * hidden {
-                    return Err(BundleError::Graph(format!("LSTM '{}' must be one forward layer with hidden_size {hidden}", n.name)));
+                if wd.len() != 3
+                    || wd[0] != 1
+                    || wd[1] != 4 * hidden
+                    || r.len() != 4 * hidden * hidden
+                    || b.len() != 8 * hidden
+                {
+                    return Err(BundleError::Graph(format!(
+                        "LSTM '{}' must be one forward layer with hidden_size {hidden}",
+                        n.name
+                    )));
                 }
-                if n.attribute.iter().any(|a| matches!(a.name.as_str(), "activations" | "clip" | "input_forget" | "direction")) {
-                    return Err(BundleError::Graph(format!("LSTM '{}' uses attributes the evaluator does not support", n.name)));
+                if n.attribute
+                    .iter()
+                    .any(|a| matches!(a.name.as_str(), "activations" | "clip" | "input_forget" | "direction"))
+                {
+                    return Err(BundleError::Graph(format!(
+                        "LSTM '{}' uses attributes the evaluator does not support",
+                        n.name
+                    )));
                 }
                 layers.push(Layer::Lstm { inputs: wd[2], hidden, w, r, b });
             }
-            other => return Err(BundleError::Graph(format!("unsupported ONNX op '{other}' (node '{}'): bundles may use Concat, Gemm, Tanh, Relu, Sigmoid, Reshape, LSTM", n.name))),
+            other => {
+                return Err(BundleError::Graph(format!(
+                    "unsupported ONNX op '{other}' (node '{}'): bundles may use Concat, Gemm, Tanh, Relu, Sigmoid, Reshape, LSTM",
+                    n.name
+                )));
+            }
         }
         current = n.output[0].clone();
     }

@@ -66,7 +66,10 @@ impl TractPolicy {
         if self.hidden > 0 {
             // Outputs come in the graph's declared order: mean, h_out, c_out.
             debug_assert_eq!(onnx_io::OUTPUT_H, "h_out");
-            let (h, c) = (outputs[1].to_plain_array_view::<f32>().map_err(tract_err)?, outputs[2].to_plain_array_view::<f32>().map_err(tract_err)?);
+            let (h, c) = (
+                outputs[1].to_plain_array_view::<f32>().map_err(tract_err)?,
+                outputs[2].to_plain_array_view::<f32>().map_err(tract_err)?,
+            );
             self.h.iter_mut().zip(h.iter()).for_each(|(d, s)| *d = *s);
             self.c.iter_mut().zip(c.iter()).for_each(|(d, s)| *d = *s);
         }

@@ -13,10 +13,7 @@ pub use pickle::{Object, Value};
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
     #[error("cannot read {}: {source}", path.display())]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Io { path: PathBuf, source: std::io::Error },
     #[error("{0}")]
     Format(String),
     #[error("{}: {msg}", path.display())]
@@ -40,42 +37,22 @@ pub struct Checkpoint {
 
 impl Checkpoint {
     pub fn read(path: &Path) -> Result<Checkpoint, CheckpointError> {
-        let data = std::fs::read(path).map_err(|source| CheckpointError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
-        let in_file = |e: CheckpointError| CheckpointError::InFile {
-            path: path.to_path_buf(),
-            msg: e.to_string(),
-        };
-        let (root, storages) = if data.starts_with(b"PK\x03\x04") {
-            read_zip(&data)
-        } else {
-            read_legacy(&data)
-        }
-        .map_err(in_file)?;
-        Ok(Checkpoint {
-            path: path.to_path_buf(),
-            root,
-            storages,
-        })
+        let data = std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.to_path_buf(), source })?;
+        let in_file = |e: CheckpointError| CheckpointError::InFile { path: path.to_path_buf(), msg: e.to_string() };
+        let (root, storages) =
+            if data.starts_with(b"PK\x03\x04") { read_zip(&data) } else { read_legacy(&data) }.map_err(in_file)?;
+        Ok(Checkpoint { path: path.to_path_buf(), root, storages })
     }
 
     /// Resolves a `torch._utils._rebuild_tensor_v2` object to its data.
     pub fn tensor(&self, value: &Value) -> Result<Tensor, CheckpointError> {
-        let bad = |m: &str| CheckpointError::InFile {
-            path: self.path.clone(),
-            msg: m.to_string(),
-        };
+        let bad = |m: &str| CheckpointError::InFile { path: self.path.clone(), msg: m.to_string() };
         let Value::Object(o) = value else {
             return Err(bad("expected a tensor"));
         };
         let o = o.borrow();
         if o.class.1 != "_rebuild_tensor_v2" {
-            return Err(bad(&format!(
-                "expected a tensor, found {}.{}",
-                o.class.0, o.class.1
-            )));
+            return Err(bad(&format!("expected a tensor, found {}.{}", o.class.0, o.class.1)));
         }
         let Some(Value::PersistentId(pid)) = o.args.first() else {
             return Err(bad("tensor without storage"));
@@ -83,34 +60,20 @@ impl Checkpoint {
         match pid.index(1) {
             Some(Value::Global(_, t)) if t == "FloatStorage" => {}
             other => {
-                return Err(bad(&format!(
-                    "only float32 tensors are supported, found storage {other:?}"
-                )));
+                return Err(bad(&format!("only float32 tensors are supported, found storage {other:?}")));
             }
         }
         let key = match pid.index(2) {
             Some(Value::Str(k)) => k,
             _ => return Err(bad("storage key is not a string")),
         };
-        let storage = self
-            .storages
-            .get(&key)
-            .ok_or_else(|| bad(&format!("storage {key} missing")))?;
-        let offset = o
-            .args
-            .get(1)
-            .and_then(Value::as_i64)
-            .ok_or_else(|| bad("tensor offset"))? as usize;
+        let storage = self.storages.get(&key).ok_or_else(|| bad(&format!("storage {key} missing")))?;
+        let offset = o.args.get(1).and_then(Value::as_i64).ok_or_else(|| bad("tensor offset"))? as usize;
         let dims = |v: Option<&Value>| -> Result<Vec<usize>, CheckpointError> {
             match v {
-                Some(Value::Tuple(t)) => t
-                    .iter()
-                    .map(|x| {
-                        x.as_i64()
-                            .map(|i| i as usize)
-                            .ok_or_else(|| bad("tensor dims"))
-                    })
-                    .collect(),
+                Some(Value::Tuple(t)) => {
+                    t.iter().map(|x| x.as_i64().map(|i| i as usize).ok_or_else(|| bad("tensor dims"))).collect()
+                }
                 _ => Err(bad("tensor dims")),
             }
         };
@@ -124,26 +87,16 @@ impl Checkpoint {
             expect *= d;
         }
         let n: usize = shape.iter().product();
-        let data = storage
-            .get(offset..offset + n)
-            .ok_or_else(|| bad("tensor runs past its storage"))?
-            .to_vec();
+        let data = storage.get(offset..offset + n).ok_or_else(|| bad("tensor runs past its storage"))?.to_vec();
         Ok(Tensor { shape, data })
     }
 
     /// A state dict (`OrderedDict` of name → tensor) as tensors.
     pub fn state_dict(&self, value: &Value) -> Result<HashMap<String, Tensor>, CheckpointError> {
         let Value::Dict(items) = value else {
-            return Err(CheckpointError::InFile {
-                path: self.path.clone(),
-                msg: "state dict is not a dict".into(),
-            });
+            return Err(CheckpointError::InFile { path: self.path.clone(), msg: "state dict is not a dict".into() });
         };
-        items
-            .borrow()
-            .iter()
-            .map(|(k, v)| Ok((k.as_str().unwrap_or_default().to_string(), self.tensor(v)?)))
-            .collect()
+        items.borrow().iter().map(|(k, v)| Ok((k.as_str().unwrap_or_default().to_string(), self.tensor(v)?))).collect()
     }
 }
 
@@ -158,30 +111,22 @@ pub fn numpy_f64(value: &Value) -> Result<Vec<f64>, CheckpointError> {
         return Err(bad("no state"));
     };
     let dtype = match state.get(2) {
-        Some(Value::Object(d)) => d
-            .borrow()
-            .args
-            .first()
-            .and_then(|a| a.as_str().map(str::to_string)),
+        Some(Value::Object(d)) => d.borrow().args.first().and_then(|a| a.as_str().map(str::to_string)),
         _ => None,
     };
     if dtype.as_deref() != Some("f8") {
         return Err(bad(&format!("dtype {dtype:?}, expected f8")));
     }
     match state.get(4) {
-        Some(Value::Bytes(b)) if b.len() % 8 == 0 => Ok(b
-            .chunks_exact(8)
-            .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
-            .collect()),
+        Some(Value::Bytes(b)) if b.len() % 8 == 0 => {
+            Ok(b.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect())
+        }
         _ => Err(bad("data is not a whole number of f8")),
     }
 }
 
 fn floats(bytes: &[u8]) -> Vec<f32> {
-    bytes
-        .chunks_exact(4)
-        .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
-        .collect()
+    bytes.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect()
 }
 
 fn read_legacy(data: &[u8]) -> Result<(Value, HashMap<String, Vec<f32>>), CheckpointError> {
@@ -190,9 +135,7 @@ fn read_legacy(data: &[u8]) -> Result<(Value, HashMap<String, Vec<f32>>), Checkp
     // torch's legacy magic number, 0x1950a86a20f9469cfc6c, pickled as a 10-byte LONG1.
     const MAGIC: [u8; 10] = [0x6c, 0xfc, 0x9c, 0x46, 0xf9, 0x20, 0x6a, 0xa8, 0x50, 0x19];
     if !matches!(&magic, Value::LongInt(b) if b[..] == MAGIC) {
-        return Err(CheckpointError::Format(
-            "not a torch.save file (no magic number)".into(),
-        ));
+        return Err(CheckpointError::Format("not a torch.save file (no magic number)".into()));
     }
     let _protocol = pickle::load(data, &mut pos)?;
     let _sys_info = pickle::load(data, &mut pos)?;
@@ -203,17 +146,12 @@ fn read_legacy(data: &[u8]) -> Result<(Value, HashMap<String, Vec<f32>>), Checkp
     };
     let mut storages = HashMap::new();
     for key in keys.borrow().iter() {
-        let key = key
-            .as_str()
-            .ok_or_else(|| CheckpointError::Format("storage key is not a string".into()))?;
-        let n = data
-            .get(pos..pos + 8)
-            .ok_or_else(|| CheckpointError::Format(format!("storage {key} truncated")))?;
+        let key = key.as_str().ok_or_else(|| CheckpointError::Format("storage key is not a string".into()))?;
+        let n = data.get(pos..pos + 8).ok_or_else(|| CheckpointError::Format(format!("storage {key} truncated")))?;
         let n = u64::from_le_bytes(n.try_into().unwrap()) as usize;
         pos += 8;
-        let bytes = data
-            .get(pos..pos + 4 * n)
-            .ok_or_else(|| CheckpointError::Format(format!("storage {key} truncated")))?;
+        let bytes =
+            data.get(pos..pos + 4 * n).ok_or_else(|| CheckpointError::Format(format!("storage {key} truncated")))?;
         pos += 4 * n;
         storages.insert(key.to_string(), floats(bytes));
     }
@@ -232,9 +170,7 @@ fn read_zip(data: &[u8]) -> Result<(Value, HashMap<String, Vec<f32>>), Checkpoin
     let storages = entries
         .iter()
         .filter_map(|(n, body)| {
-            n.strip_prefix(prefix)
-                .and_then(|r| r.strip_prefix("data/"))
-                .map(|k| (k.to_string(), floats(body)))
+            n.strip_prefix(prefix).and_then(|r| r.strip_prefix("data/")).map(|k| (k.to_string(), floats(body)))
         })
         .collect();
     Ok((root, storages))

@@ -66,11 +66,7 @@ impl Value {
     /// Item `key` of a dict, or attribute `key` of an object whose state is a dict.
     pub fn get(&self, key: &str) -> Option<Value> {
         match self {
-            Value::Dict(d) => d
-                .borrow()
-                .iter()
-                .find(|(k, _)| k.as_str() == Some(key))
-                .map(|(_, v)| v.clone()),
+            Value::Dict(d) => d.borrow().iter().find(|(k, _)| k.as_str() == Some(key)).map(|(_, v)| v.clone()),
             Value::Object(o) => o.borrow().state.as_ref().and_then(|s| s.get(key)),
             _ => None,
         }
@@ -101,16 +97,9 @@ struct Reader<'a> {
 
 impl<'a> Reader<'a> {
     fn take(&mut self, n: usize) -> Result<&'a [u8], CheckpointError> {
-        let end = self
-            .pos
-            .checked_add(n)
-            .filter(|&e| e <= self.data.len())
-            .ok_or_else(|| {
-                CheckpointError::Format(format!(
-                    "pickle truncated at byte {} (needed {n} more)",
-                    self.pos
-                ))
-            })?;
+        let end = self.pos.checked_add(n).filter(|&e| e <= self.data.len()).ok_or_else(|| {
+            CheckpointError::Format(format!("pickle truncated at byte {} (needed {n} more)", self.pos))
+        })?;
         let s = &self.data[self.pos..end];
         self.pos = end;
         Ok(s)
@@ -147,14 +136,13 @@ pub fn load(data: &[u8], pos: &mut usize) -> Result<Value, CheckpointError> {
     let mut marks: Vec<usize> = vec![];
     let mut memo: std::collections::HashMap<u32, Value> = Default::default();
     let pop = |stack: &mut Vec<Value>| stack.pop().ok_or_else(|| bad("pickle stack underflow"));
-    let pop_mark =
-        |stack: &mut Vec<Value>, marks: &mut Vec<usize>| -> Result<Vec<Value>, CheckpointError> {
-            let m = marks.pop().ok_or_else(|| bad("pickle MARK missing"))?;
-            if m > stack.len() {
-                return Err(bad("pickle MARK beyond stack"));
-            }
-            Ok(stack.split_off(m))
-        };
+    let pop_mark = |stack: &mut Vec<Value>, marks: &mut Vec<usize>| -> Result<Vec<Value>, CheckpointError> {
+        let m = marks.pop().ok_or_else(|| bad("pickle MARK missing"))?;
+        if m > stack.len() {
+            return Err(bad("pickle MARK beyond stack"));
+        }
+        Ok(stack.split_off(m))
+    };
     loop {
         let at = r.pos;
         let op = r.u8()?;
@@ -162,9 +150,7 @@ pub fn load(data: &[u8], pos: &mut usize) -> Result<Value, CheckpointError> {
             0x80 => {
                 let proto = r.u8()?;
                 if proto > 2 {
-                    return Err(bad(format!(
-                        "pickle protocol {proto} is not supported (torch.save writes 2)"
-                    )));
+                    return Err(bad(format!("pickle protocol {proto} is not supported (torch.save writes 2)")));
                 }
             }
             b'.' => break,
@@ -175,31 +161,15 @@ pub fn load(data: &[u8], pos: &mut usize) -> Result<Value, CheckpointError> {
             }
             b'q' => {
                 let k = r.u8()? as u32;
-                memo.insert(
-                    k,
-                    stack
-                        .last()
-                        .cloned()
-                        .ok_or_else(|| bad("BINPUT on empty stack"))?,
-                );
+                memo.insert(k, stack.last().cloned().ok_or_else(|| bad("BINPUT on empty stack"))?);
             }
             b'r' => {
                 let k = r.u32()?;
-                memo.insert(
-                    k,
-                    stack
-                        .last()
-                        .cloned()
-                        .ok_or_else(|| bad("LONG_BINPUT on empty stack"))?,
-                );
+                memo.insert(k, stack.last().cloned().ok_or_else(|| bad("LONG_BINPUT on empty stack"))?);
             }
             b'h' | b'j' => {
                 let k = if op == b'h' { r.u8()? as u32 } else { r.u32()? };
-                stack.push(
-                    memo.get(&k)
-                        .cloned()
-                        .ok_or_else(|| bad(format!("memo key {k} unset")))?,
-                );
+                stack.push(memo.get(&k).cloned().ok_or_else(|| bad(format!("memo key {k} unset")))?);
             }
             b'(' => marks.push(stack.len()),
             b't' => {
@@ -235,8 +205,7 @@ pub fn load(data: &[u8], pos: &mut usize) -> Result<Value, CheckpointError> {
             }
             b'X' => {
                 let n = r.u32()? as usize;
-                let s =
-                    std::str::from_utf8(r.take(n)?).map_err(|_| bad("BINUNICODE is not UTF-8"))?;
+                let s = std::str::from_utf8(r.take(n)?).map_err(|_| bad("BINUNICODE is not UTF-8"))?;
                 stack.push(Value::Str(s.to_string()));
             }
             b'U' => {
@@ -256,9 +225,7 @@ pub fn load(data: &[u8], pos: &mut usize) -> Result<Value, CheckpointError> {
                 let n = r.u32()? as usize;
                 stack.push(Value::Bytes(r.take(n)?.to_vec()));
             }
-            b'G' => stack.push(Value::Float(f64::from_be_bytes(
-                r.take(8)?.try_into().unwrap(),
-            ))),
+            b'G' => stack.push(Value::Float(f64::from_be_bytes(r.take(8)?.try_into().unwrap()))),
             b'N' => stack.push(Value::None),
             0x88 => stack.push(Value::Bool(true)),
             0x89 => stack.push(Value::Bool(false)),
@@ -304,16 +271,12 @@ pub fn load(data: &[u8], pos: &mut usize) -> Result<Value, CheckpointError> {
                 stack.push(Value::PersistentId(Box::new(pid)));
             }
             other => {
-                return Err(bad(format!(
-                    "unsupported pickle opcode 0x{other:02x} at byte {at}"
-                )));
+                return Err(bad(format!("unsupported pickle opcode 0x{other:02x} at byte {at}")));
             }
         }
     }
     *pos = r.pos;
-    stack
-        .pop()
-        .ok_or_else(|| bad("pickle ended with an empty stack"))
+    stack.pop().ok_or_else(|| bad("pickle ended with an empty stack"))
 }
 
 fn dict_insert(target: Option<&Value>, flat: Vec<Value>) -> Result<(), CheckpointError> {
@@ -345,9 +308,7 @@ fn call(callable: Value, args: Vec<Value>) -> Result<Value, CheckpointError> {
         return Err(bad("REDUCE of something that is not a global"));
     };
     match (module.as_str(), name.as_str()) {
-        ("collections", "OrderedDict") if args.is_empty() => {
-            Ok(Value::Dict(Rc::new(RefCell::new(vec![]))))
-        }
+        ("collections", "OrderedDict") if args.is_empty() => Ok(Value::Dict(Rc::new(RefCell::new(vec![])))),
         // numpy arrays pickled by Python 2 carry their bytes as a latin-1 str.
         ("_codecs", "encode") => match (args.first(), args.get(1).and_then(Value::as_str)) {
             (Some(Value::Str(s)), Some("latin1" | "latin-1")) => s
@@ -357,10 +318,6 @@ fn call(callable: Value, args: Vec<Value>) -> Result<Value, CheckpointError> {
                 .map(Value::Bytes),
             _ => Err(bad("_codecs.encode with an unexpected encoding")),
         },
-        _ => Ok(Value::Object(Rc::new(RefCell::new(Object {
-            class: (module, name),
-            args,
-            state: None,
-        })))),
+        _ => Ok(Value::Object(Rc::new(RefCell::new(Object { class: (module, name), args, state: None })))),
     }
 }

@@ -9,14 +9,10 @@ fn bad(msg: impl Into<String>) -> CheckpointError {
 }
 
 fn u16_at(d: &[u8], at: usize) -> Result<u16, CheckpointError> {
-    d.get(at..at + 2)
-        .map(|b| u16::from_le_bytes(b.try_into().unwrap()))
-        .ok_or_else(|| bad("zip truncated"))
+    d.get(at..at + 2).map(|b| u16::from_le_bytes(b.try_into().unwrap())).ok_or_else(|| bad("zip truncated"))
 }
 fn u32_at(d: &[u8], at: usize) -> Result<u32, CheckpointError> {
-    d.get(at..at + 4)
-        .map(|b| u32::from_le_bytes(b.try_into().unwrap()))
-        .ok_or_else(|| bad("zip truncated"))
+    d.get(at..at + 4).map(|b| u32::from_le_bytes(b.try_into().unwrap())).ok_or_else(|| bad("zip truncated"))
 }
 
 /// (name, contents) of every entry.
@@ -40,11 +36,8 @@ pub fn entries(data: &[u8]) -> Result<Vec<(String, &[u8])>, CheckpointError> {
         let extra_len = u16_at(data, at + 30)? as usize;
         let comment_len = u16_at(data, at + 32)? as usize;
         let local = u32_at(data, at + 42)? as usize;
-        let name = String::from_utf8_lossy(
-            data.get(at + 46..at + 46 + name_len)
-                .ok_or_else(|| bad("zip truncated"))?,
-        )
-        .into_owned();
+        let name = String::from_utf8_lossy(data.get(at + 46..at + 46 + name_len).ok_or_else(|| bad("zip truncated"))?)
+            .into_owned();
         if method != 0 {
             return Err(bad(format!(
                 "ZIP entry {name} is compressed (method {method}); torch.save stores entries uncompressed"
@@ -53,11 +46,8 @@ pub fn entries(data: &[u8]) -> Result<Vec<(String, &[u8])>, CheckpointError> {
         if u32_at(data, local)? != 0x0403_4b50 {
             return Err(bad(format!("bad ZIP local header for {name}")));
         }
-        let start =
-            local + 30 + u16_at(data, local + 26)? as usize + u16_at(data, local + 28)? as usize;
-        let body = data
-            .get(start..start + size)
-            .ok_or_else(|| bad(format!("ZIP entry {name} runs past the file")))?;
+        let start = local + 30 + u16_at(data, local + 26)? as usize + u16_at(data, local + 28)? as usize;
+        let body = data.get(start..start + size).ok_or_else(|| bad(format!("ZIP entry {name} runs past the file")))?;
         out.push((name, body));
         at += 46 + name_len + extra_len + comment_len;
     }
