@@ -1,0 +1,221 @@
+//! `zo import-atla`, `zo eval` and `zo rollout --policy` as a user runs them.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use controller::bundle::Bundle;
+use prost::Message;
+use serde_json::Value;
+use zo_tests::scratch_dir;
+
+fn zo(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_zo")).args(args).output().expect("run zo")
+}
+
+fn atla() -> Option<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/atla");
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        eprintln!("SKIP: no ../shared/atla");
+        None
+    }
+}
+
+fn ok_json(out: Output) -> Value {
+    assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn import(dir: &Path, checkpoint: &Path, env: &str, out: &str) -> PathBuf {
+    let path = dir.join(out);
+    let info = ok_json(zo(&[
+        "import-atla",
+        checkpoint.to_str().unwrap(),
+        "--env",
+        env,
+        "--out",
+        path.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(info["env"], env);
+    path
+}
+
+#[test]
+fn imported_bundles_evaluate_and_drive_rollouts() {
+    let Some(atla) = atla() else { return };
+    let dir = scratch_dir("policy_cli");
+    let victim = import(&dir, &atla.join("PPO/model-ppo-halfcheetah.model"), "HalfCheetah-v4", "hc.onnx");
+    let adversary = import(&dir, &atla.join("PPO/attack-ppo-halfcheetah.model"), "HalfCheetah-v4", "hc-adv.onnx");
+    let lstm = import(&dir, &atla.join("ATLA-LSTM-SAPPO/model-atla-lstm-sappo-hopper.model"), "Hopper-v4", "hop.onnx");
+    let (v, a, l) = (victim.to_str().unwrap(), adversary.to_str().unwrap(), lstm.to_str().unwrap());
+
+    let clean = ok_json(zo(&["eval", "--env", "HalfCheetah-v4", "--policy", v, "--seeds", "0..1", "--json"]));
+    assert_eq!(clean["seeds"], serde_json::json!([0, 1]));
+    assert_eq!(clean["eps"], Value::Null);
+    assert!(clean["mean"].as_f64().unwrap() > 6000.0, "{clean}");
+    let attacked = ok_json(zo(&[
+        "eval",
+        "--env",
+        "HalfCheetah-v4",
+        "--policy",
+        v,
+        "--seeds",
+        "0..1",
+        "--attack",
+        &format!("zhang:{a}"),
+        "--json",
+    ]));
+    assert_eq!(attacked["eps"], 0.15, "the paper's ε is the default");
+    assert!(attacked["mean"].as_f64().unwrap() < 0.0, "{attacked}");
+    let noisy = ok_json(zo(&[
+        "eval",
+        "--env",
+        "HalfCheetah-v4",
+        "--policy",
+        v,
+        "--seeds",
+        "0",
+        "--attack",
+        "random-obs",
+        "--json",
+    ]));
+    assert!(noisy["mean"].as_f64().unwrap() != clean["per_seed"][0].as_f64().unwrap());
+
+    // eval's episode and rollout --policy's are the same episode.
+    let rollout = ok_json(zo(&["rollout", "--env", "HalfCheetah-v4", "--seed", "1", "--policy", v, "--json"]));
+    assert_eq!(rollout["total_reward"], clean["per_seed"][1]);
+    let recurrent =
+        ok_json(zo(&["rollout", "--env", "Hopper-v4", "--seed", "0", "--policy", l, "--steps", "300", "--json"]));
+    assert_eq!(recurrent["steps"], 300, "the LSTM Hopper victim stands for 300 steps: {recurrent}");
+}
+
+#[test]
+fn bad_bundles_exit_2_with_reasons() {
+    let dir = scratch_dir("policy_cli_bad");
+    let garbled = dir.join("garbled.onnx");
+    std::fs::write(&garbled, b"\x08\x07garbage").unwrap();
+    let missing = dir.join("missing.onnx");
+    // A real bundle built here (no ATLA files needed), then variants of it.
+    let net = controller::bundle::Network {
+        pad: vec![],
+        layers: vec![controller::bundle::Layer::Dense {
+            inputs: 17,
+            outputs: 6,
+            weight: vec![0.01; 102],
+            bias: vec![0.0; 6],
+            activation: controller::bundle::Activation::Tanh,
+        }],
+    };
+    let meta = |env: &str| controller::bundle::BundleMeta {
+        role: controller::bundle::Role::Victim,
+        env: env.into(),
+        normalizer: controller::bundle::Normalizer { mean: vec![0.0; 17], std: vec![1.0; 17], eps: 1e-8, clip: 10.0 },
+        action_low: vec![-1.0; 6],
+        action_high: vec![1.0; 6],
+        source: "test".into(),
+    };
+    let good = Bundle::new(meta("HalfCheetah-v4"), net.clone()).unwrap();
+    let good_path = dir.join("good.onnx");
+    good.write(&good_path).unwrap();
+    let wide_path = dir.join("wide.onnx");
+    Bundle::new(meta("Hopper-v4"), net).unwrap().write(&wide_path).unwrap();
+    let mut bare = tract_onnx::pb::ModelProto::decode(&good.bytes[..]).unwrap();
+    bare.metadata_props.clear();
+    let bare_path = dir.join("bare.onnx");
+    std::fs::write(&bare_path, bare.encode_to_vec()).unwrap();
+
+    let p = |x: &Path| x.to_str().unwrap().to_string();
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec!["eval".into(), "--env".into(), "HalfCheetah-v4".into(), "--policy".into(), p(&missing)],
+            "cannot read policy bundle",
+        ),
+        (
+            vec!["eval".into(), "--env".into(), "HalfCheetah-v4".into(), "--policy".into(), p(&garbled)],
+            "not an ONNX model",
+        ),
+        (
+            vec!["eval".into(), "--env".into(), "Hopper-v4".into(), "--policy".into(), p(&good_path)],
+            "bundle is for HalfCheetah-v4 but the plant is Hopper-v4",
+        ),
+        (
+            vec!["eval".into(), "--env".into(), "Hopper-v4".into(), "--policy".into(), p(&wide_path)],
+            "input width is 17 but Hopper-v4 has 11",
+        ),
+        (
+            vec!["eval".into(), "--env".into(), "HalfCheetah-v4".into(), "--policy".into(), p(&bare_path)],
+            "metadata 'zo.format' is missing",
+        ),
+        (
+            vec![
+                "eval".into(),
+                "--env".into(),
+                "HalfCheetah-v4".into(),
+                "--policy".into(),
+                p(&good_path),
+                "--eps".into(),
+                "0".into(),
+                "--attack".into(),
+                "random-obs".into(),
+            ],
+            "must be a finite number > 0",
+        ),
+        (
+            vec![
+                "eval".into(),
+                "--env".into(),
+                "HalfCheetah-v4".into(),
+                "--policy".into(),
+                p(&good_path),
+                "--attack".into(),
+                "pgd".into(),
+            ],
+            "expected none, random-obs or zhang:",
+        ),
+        (
+            vec![
+                "eval".into(),
+                "--env".into(),
+                "HalfCheetah-v4".into(),
+                "--policy".into(),
+                p(&good_path),
+                "--attack".into(),
+                format!("zhang:{}", p(&good_path)),
+            ],
+            "is a victim bundle; this needs an adversary",
+        ),
+        (
+            vec![
+                "rollout".into(),
+                "--env".into(),
+                "HalfCheetah-v4".into(),
+                "--seed".into(),
+                "0".into(),
+                "--policy".into(),
+                p(&garbled),
+            ],
+            "not an ONNX model",
+        ),
+        (
+            vec![
+                "import-atla".into(),
+                p(&garbled),
+                "--env".into(),
+                "HalfCheetah-v4".into(),
+                "--out".into(),
+                p(&dir.join("x.onnx")),
+            ],
+            "import failed",
+        ),
+    ];
+    for (args, want) in cases {
+        let out = zo(&args.iter().map(String::as_str).collect::<Vec<_>>());
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(want), "{args:?}: stderr lacks {want:?}: {stderr}");
+        assert!(out.stdout.is_empty());
+    }
+    assert!(!dir.join("x.onnx").exists(), "a failed import wrote its output");
+}
