@@ -17,6 +17,7 @@
 //! ```
 
 pub mod atla;
+pub mod bench;
 pub mod bundle;
 pub mod checkpoint;
 mod policy;

@@ -4,13 +4,33 @@ use plant_sim::EnvId;
 use plant_sim::bench::bench_plant;
 use serde_json::json;
 
-use crate::cli::{BenchCommand, BenchPlantArgs};
+use crate::cli::{BenchCommand, BenchPlantArgs, BenchPolicyArgs};
 use crate::failure::{Classify, CmdResult, bad_input};
 
 pub fn run(cmd: BenchCommand) -> CmdResult {
     match cmd {
         BenchCommand::Plant(args) => plant(args),
+        BenchCommand::Policy(args) => policy(args),
     }
+}
+
+fn policy(args: BenchPolicyArgs) -> CmdResult {
+    if args.blocks == 0 || args.reps == 0 {
+        return bad_input("--blocks and --reps must be at least 1");
+    }
+    let rows = controller::bench::bench_policies(args.blocks, args.reps).runtime("policy benchmark failed")?;
+    if args.json {
+        println!("{}", json!({ "policy": rows }));
+    } else {
+        println!("{:<16} {:>16} {:>18} {:>22}", "network", "tract fwd µs", "evaluator fwd µs", "evaluator fwd+bwd µs");
+        for r in &rows {
+            println!(
+                "{:<16} {:>16.3} {:>18.3} {:>22.3}",
+                r.network, r.tract_forward_us, r.evaluator_forward_us, r.evaluator_forward_backward_us
+            );
+        }
+    }
+    Ok(())
 }
 
 fn plant(args: BenchPlantArgs) -> CmdResult {

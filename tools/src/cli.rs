@@ -166,6 +166,21 @@ pub struct RolloutArgs {
 pub enum BenchCommand {
     /// Plant stepping against bare mj_step, and snapshot+restore cost, per environment.
     Plant(BenchPlantArgs),
+    /// Policy forward and forward+backward latency: tract against the differentiable evaluator.
+    Policy(BenchPolicyArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct BenchPolicyArgs {
+    /// Timed blocks (the median over them is reported).
+    #[arg(long, default_value_t = 21)]
+    pub blocks: usize,
+    /// Calls per block.
+    #[arg(long, default_value_t = 2000)]
+    pub reps: usize,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
