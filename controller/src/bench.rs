@@ -95,9 +95,7 @@ pub fn bench_policies(blocks: usize, reps: usize) -> Result<Vec<PolicyBench>, Bu
         let bundle = Bundle::new(meta, net)?;
         let inputs: Vec<Vec<f64>> =
             (0..64).map(|k| (0..17).map(|j| ((k * 17 + j) as f64 * 0.37).sin()).collect()).collect();
-        let mut tract = TractPolicy::new(&bundle)?;
         let mut sink = 0.0;
-        let tract_forward_us = time_us(blocks, reps, |i| sink += tract.run(&inputs[i % 64]).expect("tract runs")[0]);
         let mut eval = Evaluator::new(&bundle.network);
         let evaluator_forward_us = time_us(blocks, reps, |i| sink += eval.forward(&inputs[i % 64])[0]);
         let d_out = [1.0, -0.5, 0.25, 0.0, 0.5, -1.0];
@@ -105,6 +103,8 @@ pub fn bench_policies(blocks: usize, reps: usize) -> Result<Vec<PolicyBench>, Bu
             sink += eval.forward(&inputs[i % 64])[0];
             sink += eval.backward(&d_out)[0];
         });
+        let mut tract = TractPolicy::new(&bundle)?;
+        let tract_forward_us = time_us(blocks, reps, |i| sink += tract.run(&inputs[i % 64]).expect("tract runs")[0]);
         std::hint::black_box(sink);
         rows.push(PolicyBench {
             network: name,

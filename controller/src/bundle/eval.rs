@@ -48,10 +48,78 @@ fn sigmoid(x: f64) -> f64 {
     1.0 / (1.0 + (-x).exp())
 }
 
+/// Dot product with eight independent accumulators: the fixed summation order keeps
+/// results identical whichever instruction set runs it, while letting the compiler use
+/// SIMD lanes.
+#[inline(always)]
+fn dot_body(a: &[f64], b: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 8];
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for l in 0..8 {
+            acc[l] += x[l] * y[l];
+        }
+    }
+    let mut s = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
+}
+
+#[inline(always)]
+fn axpy_body(g: f64, row: &[f64], out: &mut [f64]) {
+    for (o, a) in out.iter_mut().zip(row) {
+        *o += g * a;
+    }
+}
+
+// The same bodies compiled for AVX2 (wider lanes, no FMA: fused rounding would change
+// results), chosen at run time.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn dot_avx2(a: &[f64], b: &[f64]) -> f64 {
+    dot_body(a, b)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn axpy_avx2(g: f64, row: &[f64], out: &mut [f64]) {
+    axpy_body(g, row, out)
+}
+
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2.
+        return unsafe { dot_avx2(a, b) };
+    }
+    dot_body(a, b)
+}
+
+#[inline]
+fn axpy(g: f64, row: &[f64], out: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU supports AVX2.
+        return unsafe { axpy_avx2(g, row, out) };
+    }
+    axpy_body(g, row, out)
+}
+
+/// tanh through expm1: about twice as fast as libm's tanh here and exact to a few ulp.
+#[inline]
+fn tanh(x: f64) -> f64 {
+    let e = (2.0 * x.clamp(-20.0, 20.0)).exp_m1();
+    e / (e + 2.0)
+}
+
 fn matvec_add(w: &[f64], b: &[f64], x: &[f64], out: &mut [f64]) {
     let n = x.len();
     for (o, (row, bias)) in out.iter_mut().zip(w.chunks_exact(n).zip(b)) {
-        *o = bias + row.iter().zip(x).map(|(a, b)| a * b).sum::<f64>();
+        *o = bias + dot(row, x);
     }
 }
 
@@ -61,9 +129,7 @@ fn matvec_t(w: &[f64], d: &[f64], out: &mut [f64]) {
     let cols = out.len();
     for (row, &g) in w.chunks_exact(cols).zip(d) {
         if g != 0.0 {
-            for (o, a) in out.iter_mut().zip(row) {
-                *o += g * a;
-            }
+            axpy(g, row, out);
         }
     }
 }
@@ -163,7 +229,7 @@ impl Evaluator {
                     matvec_add(w, b, &cache.x, &mut cache.y);
                     match act {
                         Activation::Identity => {}
-                        Activation::Tanh => cache.y.iter_mut().for_each(|v| *v = v.tanh()),
+                        Activation::Tanh => cache.y.iter_mut().for_each(|v| *v = tanh(*v)),
                         Activation::Relu => cache.y.iter_mut().for_each(|v| *v = v.max(0.0)),
                         Activation::Sigmoid => cache.y.iter_mut().for_each(|v| *v = sigmoid(*v)),
                     }
@@ -172,17 +238,17 @@ impl Evaluator {
                     let h = *hidden;
                     matvec_add(w, b, &cache.x, &mut cache.y);
                     for (g, row) in cache.y.iter_mut().zip(r.chunks_exact(h)) {
-                        *g += row.iter().zip(&self.h_prev).map(|(a, b)| a * b).sum::<f64>();
+                        *g += dot(row, &self.h_prev);
                     }
                     let (io, fc) = cache.y.split_at_mut(2 * h);
                     io.iter_mut().for_each(|v| *v = sigmoid(*v));
                     let (f, c_hat) = fc.split_at_mut(h);
                     f.iter_mut().for_each(|v| *v = sigmoid(*v));
-                    c_hat.iter_mut().for_each(|v| *v = v.tanh());
+                    c_hat.iter_mut().for_each(|v| *v = tanh(*v));
                     for j in 0..h {
                         let c = f[j] * self.c_prev[j] + io[j] * c_hat[j];
                         cache.c_new[j] = c;
-                        cache.tanh_c[j] = c.tanh();
+                        cache.tanh_c[j] = tanh(c);
                         self.h_next[j] = io[h + j] * cache.tanh_c[j];
                     }
                     self.c_next.copy_from_slice(&cache.c_new);

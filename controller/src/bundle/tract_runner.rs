@@ -58,7 +58,9 @@ impl TractPolicy {
             inputs.push(Tensor::from_shape(&[1, 1, self.hidden], &self.h).map_err(tract_err)?.into());
             inputs.push(Tensor::from_shape(&[1, 1, self.hidden], &self.c).map_err(tract_err)?.into());
         }
-        let outputs = self.state.run(inputs).map_err(tract_err)?;
+        let outputs = self.state.run(inputs).map_err(tract_err);
+        clear_upper_vector_state();
+        let outputs = outputs?;
         let mean = outputs[0].to_plain_array_view::<f32>().map_err(tract_err)?;
         for (o, m) in self.output.iter_mut().zip(mean.iter()) {
             *o = *m as f64;
@@ -74,5 +76,18 @@ impl TractPolicy {
             self.c.iter_mut().zip(c.iter()).for_each(|(d, s)| *d = *s);
         }
         Ok(&self.output)
+    }
+}
+
+/// tract's AVX kernels return with the upper halves of the YMM registers dirty; on Intel
+/// CPUs every later SSE-encoded instruction (all of our baseline-x86-64 code, the
+/// evaluator included) then pays a state-transition penalty, measured here as a 7×
+/// slowdown of the evaluator. `vzeroupper` after each call restores full speed.
+fn clear_upper_vector_state() {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        // SAFETY: the CPU supports AVX, so VZEROUPPER exists; it only zeroes the upper
+        // register halves, which no live Rust value occupies between statements.
+        unsafe { std::arch::x86_64::_mm256_zeroupper() };
     }
 }
