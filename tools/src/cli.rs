@@ -29,6 +29,8 @@ pub enum Command {
     ImportAtla(ImportAtlaArgs),
     /// Evaluate a policy bundle over seeds, clean or under an observation attack.
     Eval(EvalArgs),
+    /// Train a victim policy with Augmented Random Search on the plant (writes a bundle).
+    Train(TrainArgs),
     /// Measure performance and print figures (nothing here is a pass/fail test).
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -195,6 +197,46 @@ pub struct BenchPlantArgs {
     #[arg(long, value_parser = parse_env, num_args = 1..)]
     pub env: Vec<EnvId>,
     /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+#[command(after_long_help = "Examples (the shipped default victims):\n  \
+    zo train --env HalfCheetah-v4 --seed 0 --iterations 400 --out victims/halfcheetah.onnx\n  \
+    zo train --env Hopper-v4 --seed 0 --iterations 400 --directions 8 --top 4 --step-size 0.01 --noise 0.025 --out victims/hopper.onnx\n\n\
+    The same seed gives the same bundle for any --threads.")]
+pub struct TrainArgs {
+    #[arg(long, value_parser = parse_env)]
+    pub env: EnvId,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// ARS iterations (each runs 2 × --directions episodes).
+    #[arg(long, default_value_t = 300)]
+    pub iterations: usize,
+    /// Random directions per iteration (N).
+    #[arg(long, default_value_t = 32)]
+    pub directions: usize,
+    /// Best directions used in the update (b).
+    #[arg(long, default_value_t = 4)]
+    pub top: usize,
+    /// Step size α.
+    #[arg(long, default_value_t = 0.02)]
+    pub step_size: f64,
+    /// Exploration noise ν.
+    #[arg(long, default_value_t = 0.03)]
+    pub noise: f64,
+    /// Hidden tanh layer widths (none: a linear policy, as in ARS).
+    #[arg(long, num_args = 0.., value_delimiter = ',')]
+    pub hidden: Vec<usize>,
+    /// Episode length cap.
+    #[arg(long, default_value_t = 1000)]
+    pub steps: usize,
+    /// Worker threads (results do not depend on it).
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    #[arg(long, value_name = "BUNDLE.onnx")]
+    pub out: PathBuf,
     #[arg(long)]
     pub json: bool,
 }

@@ -9,6 +9,7 @@ mod import;
 mod input;
 mod policy_io;
 mod rollout;
+mod train;
 
 use std::process::ExitCode;
 
@@ -20,6 +21,7 @@ fn main() -> ExitCode {
         cli::Command::Rollout(args) => rollout::run(args),
         cli::Command::ImportAtla(args) => import::run(args),
         cli::Command::Eval(args) => eval::run(args),
+        cli::Command::Train(args) => train::run(args),
         cli::Command::Bench(args) => bench::run(args),
     };
     match result {

@@ -219,3 +219,60 @@ fn bad_bundles_exit_2_with_reasons() {
     }
     assert!(!dir.join("x.onnx").exists(), "a failed import wrote its output");
 }
+
+/// ARS training is deterministic: one seed, one bundle, whatever the thread count.
+#[test]
+fn training_is_bit_identical_across_thread_counts() {
+    let dir = scratch_dir("train_threads");
+    let run = |threads: &str| {
+        let out = dir.join(format!("hop{threads}.onnx"));
+        let info = ok_json(zo(&[
+            "train",
+            "--env",
+            "Hopper-v4",
+            "--seed",
+            "3",
+            "--iterations",
+            "3",
+            "--directions",
+            "4",
+            "--top",
+            "2",
+            "--steps",
+            "60",
+            "--threads",
+            threads,
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ]));
+        (info["sha256"].as_str().unwrap().to_string(), std::fs::read(out).unwrap())
+    };
+    let (one, two) = (run("1"), run("2"));
+    assert_eq!(one, two, "--threads 1 and --threads 2 trained different bundles");
+    let three = {
+        let out = dir.join("other.onnx");
+        ok_json(zo(&[
+            "train",
+            "--env",
+            "Hopper-v4",
+            "--seed",
+            "4",
+            "--iterations",
+            "3",
+            "--directions",
+            "4",
+            "--top",
+            "2",
+            "--steps",
+            "60",
+            "--out",
+            out.to_str().unwrap(),
+            "--json",
+        ]))["sha256"]
+            .as_str()
+            .unwrap()
+            .to_string()
+    };
+    assert_ne!(one.0, three, "another seed trained the same bundle");
+}

@@ -1,0 +1,250 @@
+//! `zo train`: Augmented Random Search (Mania, Guy & Recht 2018, "ARS V2-t") on our own
+//! plants, the trainer of the shipped default victims.
+//!
+//! The policy is a = clip(net(z)) with z the bundle normalizer's output, so what is trained
+//! is exactly what the bundle runs. Each iteration perturbs the flat parameter vector θ
+//! along N Gaussian directions δ_k, runs one episode at θ ± νδ_k for each, keeps the b best
+//! directions and steps θ += α/(b·σ_R) Σ (r⁺ − r⁻) δ_k; the normalizer's running mean and
+//! variance absorb every state visited. Episodes are spread over threads by index and
+//! merged in index order, so a seed gives the same bundle for any thread count.
+
+use std::io::IsTerminal;
+use std::time::Instant;
+
+use controller::bundle::{Activation, Bundle, BundleMeta, Layer, Network, Normalizer, Role};
+use controller::{BundlePolicy, Policy};
+use plant_sim::{EnvId, GymPlant, Plant};
+use schedules::rng::{Rng, Stream};
+use serde_json::json;
+
+use crate::cli::TrainArgs;
+use crate::failure::{Classify, CmdResult, bad_input};
+
+/// Shapes of the trained network: `hidden` tanh units per hidden layer (none = linear).
+fn shapes(obs: usize, act: usize, hidden: &[usize]) -> Vec<(usize, usize)> {
+    let widths: Vec<usize> = std::iter::once(obs).chain(hidden.iter().copied()).chain(std::iter::once(act)).collect();
+    widths.windows(2).map(|w| (w[0], w[1])).collect()
+}
+
+fn network(theta: &[f64], shapes: &[(usize, usize)]) -> Network {
+    let mut at = 0;
+    let last = shapes.len() - 1;
+    let layers = shapes
+        .iter()
+        .enumerate()
+        .map(|(k, &(i, o))| {
+            let weight = theta[at..at + i * o].iter().map(|&v| v as f32).collect();
+            at += i * o;
+            let bias = theta[at..at + o].iter().map(|&v| v as f32).collect();
+            at += o;
+            let activation = if k == last { Activation::Identity } else { Activation::Tanh };
+            Layer::Dense { inputs: i, outputs: o, weight, bias, activation }
+        })
+        .collect();
+    Network { pad: vec![], layers }
+}
+
+/// Welford running statistics of observations.
+#[derive(Clone)]
+struct Stats {
+    n: f64,
+    mean: Vec<f64>,
+    m2: Vec<f64>,
+}
+
+impl Stats {
+    fn new(dim: usize) -> Stats {
+        Stats { n: 0.0, mean: vec![0.0; dim], m2: vec![0.0; dim] }
+    }
+    fn push(&mut self, x: &[f64]) {
+        self.n += 1.0;
+        for ((m, s), v) in self.mean.iter_mut().zip(&mut self.m2).zip(x) {
+            let d = v - *m;
+            *m += d / self.n;
+            *s += d * (v - *m);
+        }
+    }
+    /// Chan et al.'s parallel merge.
+    fn merge(&mut self, o: &Stats) {
+        if o.n == 0.0 {
+            return;
+        }
+        let n = self.n + o.n;
+        for k in 0..self.mean.len() {
+            let d = o.mean[k] - self.mean[k];
+            self.m2[k] += o.m2[k] + d * d * self.n * o.n / n;
+            self.mean[k] += d * o.n / n;
+        }
+        self.n = n;
+    }
+    fn normalizer(&self) -> Normalizer {
+        let std = self
+            .m2
+            .iter()
+            .map(|s| if self.n > 1.0 { (s / (self.n - 1.0)).sqrt() } else { 1.0 })
+            .map(|s| if s < 1e-8 { 1.0 } else { s })
+            .collect();
+        Normalizer { mean: self.mean.clone(), std, eps: 1e-8, clip: 10.0 }
+    }
+}
+
+struct Episode {
+    /// Training return (survival bonus removed where the benchmark pays one).
+    shaped: f64,
+    stats: Stats,
+}
+
+fn bundle(
+    env: EnvId,
+    plant: &GymPlant,
+    theta: &[f64],
+    shapes: &[(usize, usize)],
+    norm: Normalizer,
+    source: String,
+) -> Bundle {
+    let meta = BundleMeta {
+        role: Role::Victim,
+        env: env.name().into(),
+        normalizer: norm,
+        action_low: plant.action_low().to_vec(),
+        action_high: plant.action_high().to_vec(),
+        source,
+    };
+    Bundle::new(meta, network(theta, shapes)).expect("a trained network is a valid bundle")
+}
+
+fn run_episode(plant: &mut GymPlant, policy: &mut BundlePolicy, seed: u64, steps: usize, alive_bonus: f64) -> Episode {
+    let mut stats = Stats::new(plant.obs_dim());
+    let mut obs = vec![0.0; plant.obs_dim()];
+    let mut action = vec![0.0; plant.act_dim()];
+    plant.reset_from_seed(seed);
+    policy.reset();
+    let mut shaped = 0.0;
+    for _ in 0..steps {
+        plant.observe(&mut obs);
+        stats.push(&obs);
+        policy.act(&obs, &mut action);
+        let out = plant.step_nominal(&action);
+        shaped += out.reward - alive_bonus;
+        if out.terminated {
+            break;
+        }
+    }
+    Episode { shaped, stats }
+}
+
+pub fn run(args: TrainArgs) -> CmdResult {
+    if args.directions == 0 || args.top == 0 || args.top > args.directions {
+        return bad_input(format!("--top {} must be between 1 and --directions {}", args.top, args.directions));
+    }
+    if !(args.step_size > 0.0 && args.noise > 0.0) {
+        return bad_input("--step-size and --noise must be > 0");
+    }
+    let env = args.env;
+    let threads = args.threads.max(1);
+    let mut plants: Vec<GymPlant> =
+        (0..threads).map(|_| GymPlant::new(env)).collect::<Result<_, _>>().runtime("cannot build the plant")?;
+    let (obs, act) = (plants[0].obs_dim(), plants[0].act_dim());
+    let shapes = shapes(obs, act, &args.hidden);
+    let dim: usize = shapes.iter().map(|(i, o)| i * o + o).sum();
+    let alive_bonus = if env == EnvId::HalfCheetahV4 { 0.0 } else { 1.0 };
+    let mut init = Rng::new(args.seed, Stream::Optimizer);
+    // Linear policies start at zero (as ARS does); hidden layers need symmetry broken.
+    let mut theta: Vec<f64> =
+        if args.hidden.is_empty() { vec![0.0; dim] } else { (0..dim).map(|_| 0.1 * init.standard_normal()).collect() };
+    let mut stats = Stats::new(obs);
+    let started = Instant::now();
+    let show = std::io::stderr().is_terminal() && !args.json;
+    let mut history = vec![];
+    for iter in 0..args.iterations {
+        let norm = stats.normalizer();
+        let mut rng = Rng::from_raw_seed(args.seed.wrapping_mul(1_000_003).wrapping_add(iter as u64));
+        let deltas: Vec<Vec<f64>> =
+            (0..args.directions).map(|_| (0..dim).map(|_| rng.standard_normal()).collect()).collect();
+        let starts: Vec<u64> = (0..args.directions).map(|_| rng.next_u64() % 1_000_000).collect();
+        // Job j: direction j/2, sign + for even j; each thread takes every threads-th job.
+        let jobs = 2 * args.directions;
+        let results: Vec<Vec<(usize, Episode)>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = plants
+                .iter_mut()
+                .enumerate()
+                .map(|(t, plant)| {
+                    let (deltas, starts, theta, shapes, norm) = (&deltas, &starts, &theta, &shapes, &norm);
+                    scope.spawn(move || {
+                        (t..jobs)
+                            .step_by(threads)
+                            .map(|j| {
+                                let sign = if j % 2 == 0 { 1.0 } else { -1.0 };
+                                let k = j / 2;
+                                let params: Vec<f64> =
+                                    theta.iter().zip(&deltas[k]).map(|(p, d)| p + sign * args.noise * d).collect();
+                                let b = bundle(env, plant, &params, shapes, norm.clone(), String::new());
+                                let mut policy = BundlePolicy::new(&b);
+                                (j, run_episode(plant, &mut policy, starts[k], args.steps, alive_bonus))
+                            })
+                            .collect()
+                    })
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().expect("training thread panicked")).collect()
+        });
+        let mut episodes: Vec<Option<Episode>> = (0..jobs).map(|_| None).collect();
+        for (j, e) in results.into_iter().flatten() {
+            episodes[j] = Some(e);
+        }
+        let episodes: Vec<Episode> = episodes.into_iter().map(|e| e.expect("every job ran")).collect();
+        let (plus, minus): (Vec<f64>, Vec<f64>) =
+            (0..args.directions).map(|k| (episodes[2 * k].shaped, episodes[2 * k + 1].shaped)).unzip();
+        let mut order: Vec<usize> = (0..args.directions).collect();
+        order.sort_by(|&a, &b| plus[b].max(minus[b]).total_cmp(&plus[a].max(minus[a])).then(a.cmp(&b)));
+        let top = &order[..args.top];
+        let selected: Vec<f64> = top.iter().flat_map(|&k| [plus[k], minus[k]]).collect();
+        let mean_sel = selected.iter().sum::<f64>() / selected.len() as f64;
+        let sigma = (selected.iter().map(|r| (r - mean_sel).powi(2)).sum::<f64>() / selected.len() as f64).sqrt();
+        let scale = args.step_size / (args.top as f64 * if sigma > 0.0 { sigma } else { 1.0 });
+        for &k in top {
+            let w = scale * (plus[k] - minus[k]);
+            for (p, d) in theta.iter_mut().zip(&deltas[k]) {
+                *p += w * d;
+            }
+        }
+        for e in &episodes {
+            stats.merge(&e.stats);
+        }
+        let mean_shaped = (plus.iter().sum::<f64>() + minus.iter().sum::<f64>()) / jobs as f64;
+        history.push(mean_shaped);
+        if show {
+            eprint!(
+                "\r  iteration {}/{}  mean training return {mean_shaped:>9.1}  {:.0} s   ",
+                iter + 1,
+                args.iterations,
+                started.elapsed().as_secs_f64()
+            );
+        }
+    }
+    if show {
+        eprintln!();
+    }
+    let source = format!(
+        "zo train --env {} --seed {} --iterations {} --directions {} --top {} --step-size {} --noise {} --hidden {:?} (ARS V2-t)",
+        env, args.seed, args.iterations, args.directions, args.top, args.step_size, args.noise, args.hidden
+    );
+    let trained = bundle(env, &plants[0], &theta, &shapes, stats.normalizer(), source);
+    trained.write(&args.out).runtime("cannot write the bundle")?;
+    let wall = started.elapsed().as_secs_f64();
+    if args.json {
+        println!(
+            "{}",
+            json!({"bundle": args.out, "env": env.name(), "seed": args.seed, "iterations": args.iterations,
+                              "wall_s": wall, "training_returns": history, "sha256": trained.sha256})
+        );
+    } else {
+        println!(
+            "wrote {} after {} iterations in {wall:.0} s (sha256 {})",
+            args.out.display(),
+            args.iterations,
+            &trained.sha256[..16]
+        );
+    }
+    Ok(())
+}
