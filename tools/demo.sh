@@ -1,18 +1,25 @@
 #!/usr/bin/env bash
-# The demo (README): installs MuJoCo if missing, builds `zo` in release, and runs the
-# default plant (HalfCheetah-v4) for one 1000-step episode on the benchmark grid and
-# again under the alternating ±ΔT/2 actuation-jitter baseline, printing both summaries.
+# The demo (README): installs MuJoCo if missing, builds `zo` in release, and attacks the
+# shipped default victim (controller/victims/halfcheetah.onnx, HalfCheetah-v4) in time and
+# in state with the baseline attacks, printing one summary per run.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 bash tools/setup.sh
 cargo build --release --quiet -p zo-tools
 zo=target/release/zo
-echo "== clean: benchmark timing (γ ≡ 0) =="
-"$zo" rollout --env HalfCheetah-v4 --seed 0 --random-actions 0 --steps 1000
+victim=controller/victims/halfcheetah.onnx
+echo "== clean: the default victim on the benchmark grid (γ ≡ 0), seeds 0..2 =="
+"$zo" eval --env HalfCheetah-v4 --policy "$victim" --seeds 0..2
 echo
-echo "== timing threat: alternating ±ΔT/2 offsets, same actions =="
-"$zo" rollout --env HalfCheetah-v4 --seed 0 --random-actions 0 --steps 1000 --gamma alternating
+echo "== state threat: random δ in the ε-ball, ε = 0.15 (normalized units) =="
+"$zo" eval --env HalfCheetah-v4 --policy "$victim" --seeds 0..2 --attack random-obs --eps 0.15
 echo
-echo "The plant is driven by random actions here; trained victims and the Zero-One attack"
-echo "arrive with the controller and adversary issues. See 'zo rollout --help'."
+echo "== timing threat: alternating ±ΔT/2 actuation offsets, seed 0 =="
+"$zo" rollout --env HalfCheetah-v4 --seed 0 --policy "$victim" --gamma alternating
+echo
+echo "== timing threat: uniformly random offsets, seed 0 =="
+"$zo" rollout --env HalfCheetah-v4 --seed 0 --policy "$victim" --gamma random:0
+echo
+echo "The Zero-One search (optimized δ and γ schedules) arrives with the adversary issue."
+echo "See 'zo --help', 'zo eval --help', 'zo rollout --help'."

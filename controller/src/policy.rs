@@ -1,31 +1,65 @@
-//! A bundle as a [`Policy`]: normalize, evaluate, clip — with the recurrent state kept
-//! per episode and the normalized input exposed, since δ attacks act on z.
+//! Bundles as step-by-step policies: normalize, evaluate, clip, with the recurrent state
+//! kept per episode and the normalized input exposed, since δ attacks act on z.
 
 use crate::Policy;
 use crate::bundle::{Bundle, BundleMeta, Evaluator, Role};
+
+/// An evaluator plus the recurrent state it carries from step to step.
+#[derive(Debug, Clone)]
+struct Stepper {
+    eval: Evaluator,
+    h: Vec<f64>,
+    c: Vec<f64>,
+}
+
+impl Stepper {
+    fn new(bundle: &Bundle) -> Stepper {
+        let eval = Evaluator::new(&bundle.network);
+        let hidden = eval.hidden();
+        Stepper { eval, h: vec![0.0; hidden], c: vec![0.0; hidden] }
+    }
+
+    /// Loads the current recurrent state into the evaluator.
+    fn at_current_state(&mut self) -> &mut Evaluator {
+        if !self.h.is_empty() {
+            self.eval.set_state(&self.h, &self.c);
+        }
+        &mut self.eval
+    }
+
+    /// Evaluates z and advances the recurrent state.
+    fn step(&mut self, z: &[f64]) -> &[f64] {
+        self.at_current_state().forward(z);
+        if !self.h.is_empty() {
+            let (h, c) = self.eval.next_state();
+            self.h.copy_from_slice(h);
+            self.c.copy_from_slice(c);
+        }
+        self.eval.output()
+    }
+
+    fn reset(&mut self) {
+        self.h.iter_mut().for_each(|v| *v = 0.0);
+        self.c.iter_mut().for_each(|v| *v = 0.0);
+    }
+}
 
 /// A victim bundle run by the differentiable evaluator (no allocation per step).
 #[derive(Debug, Clone)]
 pub struct BundlePolicy {
     meta: BundleMeta,
-    eval: Evaluator,
+    stepper: Stepper,
     z: Vec<f64>,
-    h: Vec<f64>,
-    c: Vec<f64>,
 }
 
 impl BundlePolicy {
     /// Panics if `bundle` is not a victim; callers check [`Bundle::meta`] first.
     pub fn new(bundle: &Bundle) -> BundlePolicy {
         assert_eq!(bundle.meta.role, Role::Victim, "BundlePolicy needs a victim bundle");
-        let eval = Evaluator::new(&bundle.network);
-        let hidden = eval.hidden();
         BundlePolicy {
             meta: bundle.meta.clone(),
-            z: vec![0.0; eval.input_width()],
-            eval,
-            h: vec![0.0; hidden],
-            c: vec![0.0; hidden],
+            stepper: Stepper::new(bundle),
+            z: vec![0.0; bundle.network.input_width()],
         }
     }
 
@@ -40,27 +74,16 @@ impl BundlePolicy {
 
     /// The action for a (possibly perturbed) z, advancing the recurrent state.
     pub fn act_on_z(&mut self, z: &[f64], action: &mut [f64]) {
-        if self.eval.hidden() > 0 {
-            self.eval.set_state(&self.h, &self.c);
-        }
-        let mean = self.eval.forward(z);
+        let mean = self.stepper.step(z);
         for (((a, m), lo), hi) in action.iter_mut().zip(mean).zip(&self.meta.action_low).zip(&self.meta.action_high) {
             *a = m.clamp(*lo, *hi);
-        }
-        if self.eval.hidden() > 0 {
-            let (h, c) = self.eval.next_state();
-            self.h.copy_from_slice(h);
-            self.c.copy_from_slice(c);
         }
     }
 
     /// The evaluator with the current recurrent state loaded, for gradient work that must
     /// not advance the episode (PGD evaluates many candidate z at one step).
     pub fn evaluator_at_current_state(&mut self) -> &mut Evaluator {
-        if self.eval.hidden() > 0 {
-            self.eval.set_state(&self.h, &self.c);
-        }
-        &mut self.eval
+        self.stepper.at_current_state()
     }
 }
 
@@ -73,8 +96,7 @@ impl Policy for BundlePolicy {
     }
 
     fn reset(&mut self) {
-        self.h.iter_mut().for_each(|v| *v = 0.0);
-        self.c.iter_mut().for_each(|v| *v = 0.0);
+        self.stepper.reset();
     }
 }
 
@@ -83,47 +105,32 @@ impl Policy for BundlePolicy {
 #[derive(Debug, Clone)]
 pub struct LearnedAdversary {
     meta: BundleMeta,
-    eval: Evaluator,
+    stepper: Stepper,
     z_adv: Vec<f64>,
-    h: Vec<f64>,
-    c: Vec<f64>,
 }
 
 impl LearnedAdversary {
     /// Panics if `bundle` is not an adversary; callers check [`Bundle::meta`] first.
     pub fn new(bundle: &Bundle) -> LearnedAdversary {
         assert_eq!(bundle.meta.role, Role::Adversary, "LearnedAdversary needs an adversary bundle");
-        let eval = Evaluator::new(&bundle.network);
-        let hidden = eval.hidden();
         LearnedAdversary {
             meta: bundle.meta.clone(),
-            z_adv: vec![0.0; eval.input_width()],
-            eval,
-            h: vec![0.0; hidden],
-            c: vec![0.0; hidden],
+            stepper: Stepper::new(bundle),
+            z_adv: vec![0.0; bundle.network.input_width()],
         }
     }
 
     pub fn reset(&mut self) {
-        self.h.iter_mut().for_each(|v| *v = 0.0);
-        self.c.iter_mut().for_each(|v| *v = 0.0);
+        self.stepper.reset();
     }
 
     /// Adds the attack to the victim's `z` in place (first `z.len()` outputs; an Ant
     /// adversary's outputs for the constant padding are not applied).
     pub fn perturb(&mut self, obs: &[f64], eps: f64, z: &mut [f64]) {
         self.meta.normalizer.apply(obs, &mut self.z_adv);
-        if self.eval.hidden() > 0 {
-            self.eval.set_state(&self.h, &self.c);
-        }
-        let m = self.eval.forward(&self.z_adv);
+        let m = self.stepper.step(&self.z_adv);
         for (zi, mi) in z.iter_mut().zip(m) {
             *zi += eps * mi.tanh();
-        }
-        if self.eval.hidden() > 0 {
-            let (h, c) = self.eval.next_state();
-            self.h.copy_from_slice(h);
-            self.c.copy_from_slice(c);
         }
     }
 }

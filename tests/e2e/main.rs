@@ -1,4 +1,5 @@
 //! Workspace-level tests against implementations nobody here wrote.
 
 mod atla_fidelity;
+
 mod gym_parity;

@@ -224,55 +224,17 @@ fn bad_bundles_exit_2_with_reasons() {
 #[test]
 fn training_is_bit_identical_across_thread_counts() {
     let dir = scratch_dir("train_threads");
-    let run = |threads: &str| {
-        let out = dir.join(format!("hop{threads}.onnx"));
-        let info = ok_json(zo(&[
-            "train",
-            "--env",
-            "Hopper-v4",
-            "--seed",
-            "3",
-            "--iterations",
-            "3",
-            "--directions",
-            "4",
-            "--top",
-            "2",
-            "--steps",
-            "60",
-            "--threads",
-            threads,
-            "--out",
-            out.to_str().unwrap(),
-            "--json",
-        ]));
-        (info["sha256"].as_str().unwrap().to_string(), std::fs::read(out).unwrap())
+    let train = |seed: &str, threads: &str| {
+        let out = dir.join(format!("hop-{seed}-{threads}.onnx"));
+        let args =
+            ["train", "--env", "Hopper-v4", "--seed", seed, "--iterations", "3", "--directions", "4", "--top", "2"];
+        let mut args: Vec<&str> = args.to_vec();
+        let out_str = out.to_str().unwrap().to_string();
+        args.extend(["--steps", "60", "--threads", threads, "--out", &out_str, "--json"]);
+        let info = ok_json(zo(&args));
+        (info["sha256"].as_str().unwrap().to_string(), std::fs::read(&out).unwrap())
     };
-    let (one, two) = (run("1"), run("2"));
+    let (one, two) = (train("3", "1"), train("3", "2"));
     assert_eq!(one, two, "--threads 1 and --threads 2 trained different bundles");
-    let three = {
-        let out = dir.join("other.onnx");
-        ok_json(zo(&[
-            "train",
-            "--env",
-            "Hopper-v4",
-            "--seed",
-            "4",
-            "--iterations",
-            "3",
-            "--directions",
-            "4",
-            "--top",
-            "2",
-            "--steps",
-            "60",
-            "--out",
-            out.to_str().unwrap(),
-            "--json",
-        ]))["sha256"]
-            .as_str()
-            .unwrap()
-            .to_string()
-    };
-    assert_ne!(one.0, three, "another seed trained the same bundle");
+    assert_ne!(one.0, train("4", "2").0, "another seed trained the same bundle");
 }

@@ -215,6 +215,11 @@ impl Evaluator {
         (&self.h_next, &self.c_next)
     }
 
+    /// The output of the last `forward`.
+    pub fn output(&self) -> &[f64] {
+        &self.output
+    }
+
     /// Evaluates the network on z (from the state set by [`Evaluator::set_state`]).
     pub fn forward(&mut self, z: &[f64]) -> &[f64] {
         assert_eq!(z.len(), self.z_width, "z width");
