@@ -1,9 +1,8 @@
 #!/usr/bin/env bash
-# Retrains the default victims shipped in controller/victims/ (ARS V2-t, linear policies,
-# on our own plants; see `zo train --help`). Deterministic: the same seed and settings
-# reproduce the committed bundles byte for byte, whatever --threads is.
-#   HalfCheetah-v4: seed 0, 300 iterations × 64 episodes
-#   Hopper-v4:      seed 0, 1000 iterations × 16 episodes
+# Retrains the default victims shipped in controller/victims/ (ARS V2-t on our own plants;
+# see `zo train --help`). Deterministic: the same seed and settings reproduce the committed
+# bundles byte for byte, whatever --threads is. Wall times measured on the 2-core dev machine.
+#   Hopper-v4:      17→32 tanh→3 MLP, seed 0, 600 iterations × 16 episodes (748 s, sharing the CPU)
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
@@ -12,7 +11,7 @@ cargo build --release --quiet -p zo-tools
 zo=target/release/zo
 mkdir -p controller/victims
 time "$zo" train --env HalfCheetah-v4 --seed 0 --iterations 300 --out controller/victims/halfcheetah.onnx
-time "$zo" train --env Hopper-v4 --seed 0 --iterations 1000 --directions 8 --top 4 --step-size 0.01 --noise 0.025 \
-  --out controller/victims/hopper.onnx
+time "$zo" train --env Hopper-v4 --seed 0 --iterations 600 --directions 8 --top 4 --step-size 0.01 --noise 0.025 \
+  --hidden 32 --out controller/victims/hopper.onnx
 "$zo" eval --env HalfCheetah-v4 --policy controller/victims/halfcheetah.onnx --seeds 0..9
 "$zo" eval --env Hopper-v4 --policy controller/victims/hopper.onnx --seeds 0..9

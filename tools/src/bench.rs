@@ -1,5 +1,6 @@
 //! `zo bench plant`: figures, never pass/fail.
 
+use crate::output::say;
 use plant_sim::EnvId;
 use plant_sim::bench::bench_plant;
 use serde_json::json;
@@ -20,13 +21,16 @@ fn policy(args: BenchPolicyArgs) -> CmdResult {
     }
     let rows = controller::bench::bench_policies(args.blocks, args.reps).runtime("policy benchmark failed")?;
     if args.json {
-        println!("{}", json!({ "policy": rows }));
+        say!("{}", json!({ "policy": rows }));
     } else {
-        println!("{:<16} {:>16} {:>18} {:>22}", "network", "tract fwd µs", "evaluator fwd µs", "evaluator fwd+bwd µs");
+        say!("{:<16} {:>16} {:>18} {:>22}", "network", "tract fwd µs", "evaluator fwd µs", "evaluator fwd+bwd µs");
         for r in &rows {
-            println!(
+            say!(
                 "{:<16} {:>16.3} {:>18.3} {:>22.3}",
-                r.network, r.tract_forward_us, r.evaluator_forward_us, r.evaluator_forward_backward_us
+                r.network,
+                r.tract_forward_us,
+                r.evaluator_forward_us,
+                r.evaluator_forward_backward_us
             );
         }
     }
@@ -46,11 +50,11 @@ fn plant(args: BenchPlantArgs) -> CmdResult {
         rows.push(bench_plant(env, args.blocks, args.steps_per_block).runtime(format!("benchmark of {env} failed"))?);
     }
     if args.json {
-        println!("{}", json!({ "plant": rows, "mujoco": plant_sim::mujoco_version() }));
+        say!("{}", json!({ "plant": rows, "mujoco": plant_sim::mujoco_version() }));
     } else {
-        println!("{:<16} {:>12} {:>12} {:>10} {:>16}", "env", "steps/s", "raw steps/s", "overhead", "save+restore µs");
+        say!("{:<16} {:>12} {:>12} {:>10} {:>16}", "env", "steps/s", "raw steps/s", "overhead", "save+restore µs");
         for r in &rows {
-            println!(
+            say!(
                 "{:<16} {:>12.0} {:>12.0} {:>9.2}% {:>16.3}",
                 r.env,
                 r.steps_per_s,

@@ -1,5 +1,6 @@
 //! `zo eval`: a victim bundle over seeds, clean or under an observation attack.
 
+use crate::output::say;
 use std::path::Path;
 
 use adversary::eval::{ObservationAttack, evaluate};
@@ -42,16 +43,16 @@ pub fn run(args: EvalArgs) -> CmdResult {
             "attack": args.attack, "eps": eps_out, "seeds": result.seeds, "per_seed": result.per_seed,
             "mean": result.mean, "std": result.std, "steps": result.steps,
         });
-        println!("{out}");
+        say!("{out}");
     } else {
         let attack = match eps_out {
             Some(e) => format!("{} at ε = {e}", args.attack),
             None => "no attack".into(),
         };
-        println!("{} — {}, {attack}, {} seeds", args.env, args.policy.display(), result.seeds.len());
-        println!("  mean {:.1} ± {:.1} (std over seeds)", result.mean, result.std);
+        say!("{} — {}, {attack}, {} seeds", args.env, args.policy.display(), result.seeds.len());
+        say!("  mean {:.1} ± {:.1} (std over seeds)", result.mean, result.std);
         for ((s, r), n) in result.seeds.iter().zip(&result.per_seed).zip(&result.steps) {
-            println!("  seed {s:>3}: {r:>9.1} over {n} steps");
+            say!("  seed {s:>3}: {r:>9.1} over {n} steps");
         }
     }
     Ok(())

@@ -1,5 +1,6 @@
 //! `zo import-atla`: an ATLA release checkpoint → a policy bundle.
 
+use crate::output::say;
 use controller::atla::{EnvInfo, import};
 use controller::bundle::Role;
 use plant_sim::{GymPlant, Plant};
@@ -34,9 +35,9 @@ pub fn run(args: ImportAtlaArgs) -> CmdResult {
             "inputs": bundle.network.input_width(), "input_padding": bundle.network.pad.len(),
             "outputs": bundle.network.output_width(), "sha256": bundle.sha256, "source": bundle.meta.source,
         });
-        println!("{out}");
+        say!("{out}");
     } else {
-        println!(
+        say!(
             "wrote {} — {} {role} for {}, {} inputs{}, {} outputs, sha256 {}",
             args.out.display(),
             if recurrent { "LSTM" } else { "MLP" },

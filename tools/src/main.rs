@@ -7,6 +7,7 @@ mod eval;
 mod failure;
 mod import;
 mod input;
+mod output;
 mod policy_io;
 mod rollout;
 mod train;

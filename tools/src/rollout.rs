@@ -1,5 +1,6 @@
 //! `zo rollout`: one episode from a seed or a state, with given actions and offsets.
 
+use crate::output::say;
 use std::path::Path;
 
 use controller::bundle::Role;
@@ -93,7 +94,7 @@ pub fn run(args: RolloutArgs) -> CmdResult {
             "divergences": episode.divergences,
             "mujoco": plant_sim::mujoco_version(),
         });
-        println!("{out}");
+        say!("{out}");
     } else {
         let start = match (&args.init, args.seed) {
             (Some(p), _) => format!("state from {}", p.display()),
@@ -101,20 +102,20 @@ pub fn run(args: RolloutArgs) -> CmdResult {
             _ => unreachable!(),
         };
         let offsets = args.gamma.as_deref().unwrap_or("none (γ ≡ 0)");
-        println!("{} — {start}, offsets {offsets}, {} timing, ΔT = {} s", episode.env, args.timing, period.dt());
-        println!(
+        say!("{} — {start}, offsets {offsets}, {} timing, ΔT = {} s", episode.env, args.timing, period.dt());
+        say!(
             "  {} of {steps} steps{}, {:.3} s simulated",
             episode.steps,
             if episode.terminated { " (terminated: unhealthy)" } else { "" },
             plant.time()
         );
-        println!(
+        say!(
             "  total reward {:.3}   mean per step {:.4}",
             episode.total_reward,
             episode.total_reward / episode.steps.max(1) as f64
         );
         if episode.divergences > 0 {
-            println!("  warning: MuJoCo reported {} unstable states (it resets them)", episode.divergences);
+            say!("  warning: MuJoCo reported {} unstable states (it resets them)", episode.divergences);
         }
     }
     Ok(())

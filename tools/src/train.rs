@@ -8,6 +8,7 @@
 //! variance absorb every state visited. Episodes are spread over threads by index and
 //! merged in index order, so a seed gives the same bundle for any thread count.
 
+use crate::output::say;
 use std::io::IsTerminal;
 use std::time::Instant;
 
@@ -233,13 +234,13 @@ pub fn run(args: TrainArgs) -> CmdResult {
     trained.write(&args.out).runtime("cannot write the bundle")?;
     let wall = started.elapsed().as_secs_f64();
     if args.json {
-        println!(
+        say!(
             "{}",
             json!({"bundle": args.out, "env": env.name(), "seed": args.seed, "iterations": args.iterations,
                               "wall_s": wall, "training_returns": history, "sha256": trained.sha256})
         );
     } else {
-        println!(
+        say!(
             "wrote {} after {} iterations in {wall:.0} s (sha256 {})",
             args.out.display(),
             args.iterations,
