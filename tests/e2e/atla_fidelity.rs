@@ -36,9 +36,10 @@ const ENVS: [(EnvId, &str); 4] = [
 
 /// (folder, file tag, README clean means per env in ENVS order, tolerance per env).
 /// Hopper's MLP victims fall early on MuJoCo 3 (README), hence 20%. ATLA-PPO Walker2d gets
-/// 25%: it falls early from most starts (over seeds 0..49: 3026 ± 1013, only 20 of 50
-/// episodes reach 1000 steps, those average 3964), so the README's 3723 ± 350 from five
-/// starts is not reproducible from ten.
+/// 25%: it falls early from most starts (over seeds 0..49: 3020 ± 1024, only 19 of 50
+/// episodes reach 1000 steps, those average 3954), and which starts fall changes with
+/// last-bit differences in the policy's arithmetic, so the README's 3723 ± 350 from five
+/// starts is not reproducible to 5% from ten.
 const ROWS: [(&str, &str, [f64; 4], [f64; 4]); 3] = [
     ("PPO", "ppo", [7126.0, 1941.0, 4644.0, 5917.0], [0.05, 0.20, 0.05, 0.05]),
     ("ATLA-PPO", "atla-ppo", [5580.0, 1383.0, 3723.0, 4303.0], [0.05, 0.20, 0.25, 0.05]),
