@@ -2,6 +2,7 @@
 # Retrains the default victims shipped in controller/victims/ (ARS V2-t on our own plants;
 # see `zo train --help`). Deterministic: the same seed and settings reproduce the committed
 # bundles byte for byte, whatever --threads is. Wall times measured on the 2-core dev machine.
+#   HalfCheetah-v4: linear policy, seed 0, 300 iterations × 64 episodes (375 s)
 #   Hopper-v4:      17→32 tanh→3 MLP, seed 0, 600 iterations × 16 episodes (748 s, sharing the CPU)
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)

@@ -1,5 +1,6 @@
 //! Workspace-level tests against implementations nobody here wrote.
 
 mod atla_fidelity;
+mod default_victims;
 
 mod gym_parity;
