@@ -127,86 +127,44 @@ fn bad_bundles_exit_2_with_reasons() {
     std::fs::write(&bare_path, bare.encode_to_vec()).unwrap();
 
     let p = |x: &Path| x.to_str().unwrap().to_string();
+    // `zo eval --env ENV --policy BUNDLE EXTRA…`
+    let eval = |env: &str, policy: &Path, extra: &[&str]| -> Vec<String> {
+        let mut args: Vec<String> = ["eval", "--env", env, "--policy"].map(String::from).to_vec();
+        args.push(p(policy));
+        args.extend(extra.iter().map(|s| s.to_string()));
+        args
+    };
+    let zhang_victim = format!("zhang:{}", p(&good_path));
     let cases: Vec<(Vec<String>, &str)> = vec![
+        (eval("HalfCheetah-v4", &missing, &[]), "cannot read policy bundle"),
+        (eval("HalfCheetah-v4", &garbled, &[]), "not an ONNX model"),
+        (eval("Hopper-v4", &good_path, &[]), "bundle is for HalfCheetah-v4 but the plant is Hopper-v4"),
+        (eval("Hopper-v4", &wide_path, &[]), "input width is 17 but Hopper-v4 has 11"),
+        (eval("HalfCheetah-v4", &bare_path, &[]), "metadata 'zo.format' is missing"),
+        (eval("HalfCheetah-v4", &good_path, &["--eps", "0", "--attack", "random-obs"]), "must be a finite number > 0"),
+        (eval("HalfCheetah-v4", &good_path, &["--attack", "pgd"]), "expected none, random-obs or zhang:"),
         (
-            vec!["eval".into(), "--env".into(), "HalfCheetah-v4".into(), "--policy".into(), p(&missing)],
-            "cannot read policy bundle",
-        ),
-        (
-            vec!["eval".into(), "--env".into(), "HalfCheetah-v4".into(), "--policy".into(), p(&garbled)],
-            "not an ONNX model",
-        ),
-        (
-            vec!["eval".into(), "--env".into(), "Hopper-v4".into(), "--policy".into(), p(&good_path)],
-            "bundle is for HalfCheetah-v4 but the plant is Hopper-v4",
-        ),
-        (
-            vec!["eval".into(), "--env".into(), "Hopper-v4".into(), "--policy".into(), p(&wide_path)],
-            "input width is 17 but Hopper-v4 has 11",
-        ),
-        (
-            vec!["eval".into(), "--env".into(), "HalfCheetah-v4".into(), "--policy".into(), p(&bare_path)],
-            "metadata 'zo.format' is missing",
-        ),
-        (
-            vec![
-                "eval".into(),
-                "--env".into(),
-                "HalfCheetah-v4".into(),
-                "--policy".into(),
-                p(&good_path),
-                "--eps".into(),
-                "0".into(),
-                "--attack".into(),
-                "random-obs".into(),
-            ],
-            "must be a finite number > 0",
-        ),
-        (
-            vec![
-                "eval".into(),
-                "--env".into(),
-                "HalfCheetah-v4".into(),
-                "--policy".into(),
-                p(&good_path),
-                "--attack".into(),
-                "pgd".into(),
-            ],
-            "expected none, random-obs or zhang:",
-        ),
-        (
-            vec![
-                "eval".into(),
-                "--env".into(),
-                "HalfCheetah-v4".into(),
-                "--policy".into(),
-                p(&good_path),
-                "--attack".into(),
-                format!("zhang:{}", p(&good_path)),
-            ],
+            eval("HalfCheetah-v4", &good_path, &["--attack", &zhang_victim]),
             "is a victim bundle; this needs an adversary",
         ),
         (
-            vec![
-                "rollout".into(),
-                "--env".into(),
-                "HalfCheetah-v4".into(),
-                "--seed".into(),
-                "0".into(),
-                "--policy".into(),
-                p(&garbled),
-            ],
+            ["rollout", "--env", "HalfCheetah-v4", "--seed", "0", "--policy"]
+                .map(String::from)
+                .into_iter()
+                .chain([p(&garbled)])
+                .collect(),
             "not an ONNX model",
         ),
         (
-            vec![
-                "import-atla".into(),
+            [
+                "import-atla".to_string(),
                 p(&garbled),
                 "--env".into(),
                 "HalfCheetah-v4".into(),
                 "--out".into(),
                 p(&dir.join("x.onnx")),
-            ],
+            ]
+            .to_vec(),
             "import failed",
         ),
     ];
