@@ -3,22 +3,14 @@
 //! (`../shared/atla/README.md`), and Zhang's learned adversary must break HalfCheetah.
 //! Reads `../shared/atla`; skips with a printed reason when it is absent.
 
-use std::path::PathBuf;
-
 use adversary::eval::{ObservationAttack, evaluate};
 use controller::atla::{EnvInfo, import};
 use controller::bundle::{Bundle, Evaluator, TractPolicy};
 use controller::{BundlePolicy, LearnedAdversary};
 use plant_sim::{EnvId, GymPlant, Plant};
+use zo_tests::atla_dir_or_skip;
 
-pub fn atla_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("ZO_ATLA_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/atla"));
-    dir.is_dir().then_some(dir)
-}
-
-pub fn env_info(plant: &GymPlant) -> EnvInfo {
+fn env_info(plant: &GymPlant) -> EnvInfo {
     EnvInfo {
         name: plant.env_name().into(),
         obs_dim: plant.obs_dim(),
@@ -78,10 +70,7 @@ fn check_engines_agree(bundle: &Bundle, plant: &mut GymPlant) {
 
 #[test]
 fn imported_victims_reach_their_clean_rewards() {
-    let Some(dir) = atla_dir() else {
-        eprintln!("SKIP imported_victims_reach_their_clean_rewards: no ../shared/atla (set ZO_ATLA_DIR)");
-        return;
-    };
+    let Some(dir) = atla_dir_or_skip("imported_victims_reach_their_clean_rewards") else { return };
     let mut failures = vec![];
     for (folder, tag, want, tol) in ROWS {
         for (k, (env, name)) in ENVS.iter().enumerate() {
@@ -112,10 +101,7 @@ fn imported_victims_reach_their_clean_rewards() {
 
 #[test]
 fn zhang_adversary_breaks_nominal_halfcheetah() {
-    let Some(dir) = atla_dir() else {
-        eprintln!("SKIP zhang_adversary_breaks_nominal_halfcheetah: no ../shared/atla");
-        return;
-    };
+    let Some(dir) = atla_dir_or_skip("zhang_adversary_breaks_nominal_halfcheetah") else { return };
     let mut plant = GymPlant::new(EnvId::HalfCheetahV4).unwrap();
     let info = env_info(&plant);
     let victim = import(&dir.join("PPO/model-ppo-halfcheetah.model"), &info, None).unwrap();

@@ -72,3 +72,15 @@ pub fn gym_reference(python: &Path, name: &str, cases: &Value) -> Vec<Value> {
 pub fn floats(v: &Value) -> Vec<f64> {
     v.as_array().expect("array").iter().map(|x| x.as_f64().expect("number")).collect()
 }
+
+/// The ATLA release (`$ZO_ATLA_DIR`, else `../shared/atla` beside the repository), or
+/// `None` after printing why the calling test skips.
+pub fn atla_dir_or_skip(test: &str) -> Option<PathBuf> {
+    let dir = std::env::var_os("ZO_ATLA_DIR").map(PathBuf::from).unwrap_or_else(|| repo_root().join("../shared/atla"));
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        eprintln!("SKIP {test}: no ATLA release at {} (set ZO_ATLA_DIR)", dir.display());
+        None
+    }
+}

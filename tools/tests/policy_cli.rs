@@ -6,20 +6,10 @@ use std::process::{Command, Output};
 use controller::bundle::Bundle;
 use prost::Message;
 use serde_json::Value;
-use zo_tests::scratch_dir;
+use zo_tests::{atla_dir_or_skip, scratch_dir};
 
 fn zo(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_zo")).args(args).output().expect("run zo")
-}
-
-fn atla() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/atla");
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!("SKIP: no ../shared/atla");
-        None
-    }
 }
 
 fn ok_json(out: Output) -> Value {
@@ -44,7 +34,7 @@ fn import(dir: &Path, checkpoint: &Path, env: &str, out: &str) -> PathBuf {
 
 #[test]
 fn imported_bundles_evaluate_and_drive_rollouts() {
-    let Some(atla) = atla() else { return };
+    let Some(atla) = atla_dir_or_skip("imported_bundles_evaluate_and_drive_rollouts") else { return };
     let dir = scratch_dir("policy_cli");
     let victim = import(&dir, &atla.join("PPO/model-ppo-halfcheetah.model"), "HalfCheetah-v4", "hc.onnx");
     let adversary = import(&dir, &atla.join("PPO/attack-ppo-halfcheetah.model"), "HalfCheetah-v4", "hc-adv.onnx");
