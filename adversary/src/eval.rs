@@ -1,4 +1,4 @@
-//! Episodes of a victim under an observation attack, over a list of seeds.
+//! Episodes of a victim under a baseline attack, over a list of seeds.
 
 use controller::{BundlePolicy, LearnedAdversary, Policy};
 use plant_sim::{GymPlant, Plant, rollout};
@@ -6,12 +6,15 @@ use schedules::rng::{Rng, Stream};
 use schedules::timing::Integration;
 use serde::Serialize;
 
-/// An attack on the observation path (δ in z space, ‖δ‖∞ ≤ ε).
+use crate::jitter;
+
+/// The attacks the Zero-One search is compared against, under one interface: each one
+/// decides, per seed, the offsets γ and, per step, the perturbation δ (z space).
 #[derive(Debug, Clone)]
-pub enum ObservationAttack {
+pub enum Baseline {
     None,
     /// δ uniform in the ε-ball, drawn per step from the episode seed's noise stream.
-    RandomNoise {
+    RandomObservation {
         eps: f64,
     },
     /// Zhang et al.'s learned adversary: δ = ε·tanh(m(z)).
@@ -19,14 +22,28 @@ pub enum ObservationAttack {
         adversary: Box<LearnedAdversary>,
         eps: f64,
     },
+    /// γ_i uniform in ±ΔT/2, from the episode seed's jitter stream.
+    RandomJitter,
+    /// γ_i = ∓ΔT/2 alternating: the largest gaps the windows allow.
+    AlternatingJitter,
 }
 
-impl ObservationAttack {
+impl Baseline {
     pub fn name(&self) -> &'static str {
         match self {
-            ObservationAttack::None => "none",
-            ObservationAttack::RandomNoise { .. } => "random-obs",
-            ObservationAttack::Learned { .. } => "zhang",
+            Baseline::None => "none",
+            Baseline::RandomObservation { .. } => "random-obs",
+            Baseline::Learned { .. } => "zhang",
+            Baseline::RandomJitter => "random-jitter",
+            Baseline::AlternatingJitter => "alternating-jitter",
+        }
+    }
+
+    /// The observation budget, for the attacks that have one.
+    pub fn eps(&self) -> Option<f64> {
+        match self {
+            Baseline::RandomObservation { eps } | Baseline::Learned { eps, .. } => Some(*eps),
+            _ => None,
         }
     }
 }
@@ -41,45 +58,56 @@ pub struct Evaluation {
     pub std: f64,
 }
 
+impl Evaluation {
+    /// Mean and population std (ddof = 0, numpy's default) of per-seed totals.
+    pub fn from_episodes(seeds: Vec<u64>, per_seed: Vec<f64>, steps: Vec<usize>) -> Evaluation {
+        let n = per_seed.len().max(1) as f64;
+        let mean = per_seed.iter().sum::<f64>() / n;
+        let std = (per_seed.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
+        Evaluation { seeds, per_seed, steps, mean, std }
+    }
+}
+
 /// Runs one episode of at most `max_steps` per seed (reset from that seed) and reports
-/// total rewards. The population std (ddof = 0) is reported, as numpy's default.
+/// total rewards.
 pub fn evaluate(
     plant: &mut GymPlant,
     victim: &BundlePolicy,
-    attack: &ObservationAttack,
+    attack: &Baseline,
     seeds: &[u64],
     max_steps: usize,
 ) -> Evaluation {
     let mut per_seed = vec![];
     let mut steps = vec![];
+    let period = plant.period();
     for &seed in seeds {
         let mut policy = victim.clone();
         policy.reset();
         let mut attack = attack.clone();
-        if let ObservationAttack::Learned { adversary, .. } = &mut attack {
+        if let Baseline::Learned { adversary, .. } = &mut attack {
             adversary.reset();
         }
+        let gamma = match attack {
+            Baseline::RandomJitter => jitter::random(&period, max_steps, seed),
+            Baseline::AlternatingJitter => jitter::alternating(&period, max_steps),
+            _ => vec![],
+        };
         let mut noise = Rng::new(seed, Stream::ObservationNoise);
         let mut z = vec![0.0; plant.obs_dim()];
         plant.reset_from_seed(seed);
-        let episode = rollout(plant, max_steps, &[], Integration::Exact, |_, obs, action| {
+        let episode = rollout(plant, max_steps, &gamma, Integration::Exact, |_, obs, action| {
             policy.normalize(obs, &mut z);
             match &mut attack {
-                ObservationAttack::None => {}
-                ObservationAttack::RandomNoise { eps } => {
-                    z.iter_mut().for_each(|v| *v += noise.uniform_in(-*eps, *eps))
-                }
-                ObservationAttack::Learned { adversary, eps } => adversary.perturb(obs, *eps, &mut z),
+                Baseline::RandomObservation { eps } => z.iter_mut().for_each(|v| *v += noise.uniform_in(-*eps, *eps)),
+                Baseline::Learned { adversary, eps } => adversary.perturb(obs, *eps, &mut z),
+                Baseline::None | Baseline::RandomJitter | Baseline::AlternatingJitter => {}
             }
             policy.act_on_z(&z, action);
             Ok(())
         })
-        .expect("a policy's clipped actions are always valid");
+        .expect("baseline offsets are in their windows and clipped actions are valid");
         per_seed.push(episode.total_reward);
         steps.push(episode.steps);
     }
-    let n = per_seed.len().max(1) as f64;
-    let mean = per_seed.iter().sum::<f64>() / n;
-    let std = (per_seed.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
-    Evaluation { seeds: seeds.to_vec(), per_seed, steps, mean, std }
+    Evaluation::from_episodes(seeds.to_vec(), per_seed, steps)
 }

@@ -17,8 +17,14 @@
 //! assert_eq!(gamma, vec![0.0, -0.004, 0.004, -0.004]);
 //! ```
 
+pub mod bench;
 pub mod eval;
 pub mod jitter;
+pub mod objective;
+pub mod optim;
+pub mod pgd;
+pub mod replay;
+pub mod search;
 
 /// The paper's observation budget ε (z units) per benchmark (Appendix B).
 pub fn paper_eps(env: plant_sim::EnvId) -> f64 {

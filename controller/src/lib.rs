@@ -21,8 +21,9 @@ pub mod bench;
 pub mod bundle;
 pub mod checkpoint;
 mod policy;
+pub mod victims;
 
-pub use policy::{BundlePolicy, LearnedAdversary};
+pub use policy::{BundlePolicy, LearnedAdversary, Memory};
 
 /// Maps an observation to an action, step by step within one episode.
 pub trait Policy {

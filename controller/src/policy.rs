@@ -44,6 +44,14 @@ impl Stepper {
     }
 }
 
+/// A policy's per-episode memory (the LSTM's h and c; empty for feed-forward policies),
+/// saved at a partition start and restored before every candidate rollout.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Memory {
+    h: Vec<f64>,
+    c: Vec<f64>,
+}
+
 /// A victim bundle run by the differentiable evaluator (no allocation per step).
 #[derive(Debug, Clone)]
 pub struct BundlePolicy {
@@ -84,6 +92,23 @@ impl BundlePolicy {
     /// not advance the episode (PGD evaluates many candidate z at one step).
     pub fn evaluator_at_current_state(&mut self) -> &mut Evaluator {
         self.stepper.at_current_state()
+    }
+
+    /// Copies the recurrent state into `into` (reusing its buffers).
+    pub fn save_memory(&self, into: &mut Memory) {
+        into.h.clone_from(&self.stepper.h);
+        into.c.clone_from(&self.stepper.c);
+    }
+
+    /// Restores a state saved by [`BundlePolicy::save_memory`] of the same policy.
+    pub fn restore_memory(&mut self, from: &Memory) {
+        self.stepper.h.copy_from_slice(&from.h);
+        self.stepper.c.copy_from_slice(&from.c);
+    }
+
+    /// The action bounds the policy clips to.
+    pub fn action_bounds(&self) -> (&[f64], &[f64]) {
+        (&self.meta.action_low, &self.meta.action_high)
     }
 }
 

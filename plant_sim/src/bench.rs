@@ -42,8 +42,6 @@ pub fn bench_plant(env: EnvId, blocks: usize, steps_per_block: usize) -> Result<
     for block in 0..blocks {
         // Both loops drive the plant's own mjModel/mjData (so memory layout cannot favour
         // either) from the same start along the same trajectory; their order alternates.
-        // Both loops drive the plant's own mjModel/mjData (so memory layout cannot favour
-        // either) from the same start along the same trajectory; their order alternates.
         let (w, r) = if block % 2 == 0 {
             let w = time_wrapped(&mut plant, &actions, &mut obs, &mut sink);
             (w, time_bare(&mut plant, &actions, frame_skip, &mut sink))
@@ -99,4 +97,28 @@ fn time_bare(plant: &mut GymPlant, actions: &[Vec<f64>], frame_skip: u32, sink: 
         *sink += sim.qpos()[0];
     }
     t.elapsed().as_secs_f64()
+}
+
+/// Seconds for `actions` as frame_skip bare `mj_step`s each, from `init`: the physics floor
+/// other benchmarks compare their per-step cost against.
+pub fn bare_physics_seconds(
+    plant: &mut GymPlant,
+    init: &crate::InitialState,
+    actions: &[Vec<f64>],
+) -> Result<f64, PlantError> {
+    plant.reset_to(init)?;
+    let frame_skip = plant.period().frame_skip();
+    let sim = plant.sim_mut();
+    let mut sink = 0.0;
+    let t = Instant::now();
+    for a in actions {
+        sim.ctrl_mut().copy_from_slice(a);
+        for _ in 0..frame_skip {
+            sim.step();
+        }
+        sink += sim.qpos()[0];
+    }
+    let seconds = t.elapsed().as_secs_f64();
+    std::hint::black_box(sink);
+    Ok(seconds)
 }

@@ -4,7 +4,8 @@
 //! timing model of the threat γ (which instant each action is applied at, how long it is
 //! held, how a held duration is cut into integrator steps), and the project's seeded RNG
 //! (so that "seed 3" means the same initial state and the same random baseline in every
-//! tool). Later this crate also owns the schedule file format and the IPC message types.
+//! tool), and the schedule file format that carries an attack from the offline search to
+//! replay (validated on load, bit-exact round trip). Later it also owns the IPC message types.
 //!
 //! It deliberately knows nothing of MuJoCo, ONNX or wall clocks: it is pure arithmetic,
 //! so offline search and real-time replay compute identical instants.
@@ -19,4 +20,5 @@
 //! ```
 
 pub mod rng;
+pub mod schedule;
 pub mod timing;

@@ -22,6 +22,8 @@ pub enum Stream {
     ObservationNoise = 4,
     /// Outer optimizers' proposals.
     Optimizer = 5,
+    /// PGD's random starting points (`--pgd-start random`).
+    PgdStart = 6,
 }
 
 /// xoshiro256++ generator.
@@ -49,6 +51,23 @@ impl Rng {
         let mut sm = seed;
         let s = [splitmix64(&mut sm), splitmix64(&mut sm), splitmix64(&mut sm), splitmix64(&mut sm)];
         Rng { s }
+    }
+
+    /// A generator for one numbered item of a stream (say partition p, candidate c), so work
+    /// can be handed to any thread without changing what it draws.
+    pub fn keyed(seed: u64, stream: Stream, keys: &[u64]) -> Self {
+        let mut x = seed ^ (stream as u64).wrapping_mul(0xD6E8_FEB8_6659_FD93);
+        for &k in keys {
+            let mut t = x ^ k.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+            x = splitmix64(&mut t);
+        }
+        Self::from_raw_seed(x)
+    }
+
+    /// An integer uniform in 0..n (n > 0), by the multiply-shift method.
+    pub fn below(&mut self, n: usize) -> usize {
+        assert!(n > 0, "below(0)");
+        ((self.next_u64() as u128 * n as u128) >> 64) as usize
     }
 
     pub fn next_u64(&mut self) -> u64 {

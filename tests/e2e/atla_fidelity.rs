@@ -3,7 +3,7 @@
 //! (`../shared/atla/README.md`), and Zhang's learned adversary must break HalfCheetah.
 //! Reads `../shared/atla`; skips with a printed reason when it is absent.
 
-use adversary::eval::{ObservationAttack, evaluate};
+use adversary::eval::{Baseline, evaluate};
 use controller::atla::{EnvInfo, import};
 use controller::bundle::{Bundle, Evaluator, TractPolicy};
 use controller::{BundlePolicy, LearnedAdversary};
@@ -80,7 +80,7 @@ fn imported_victims_reach_their_clean_rewards() {
             bundle.check_env(plant.env_name(), plant.obs_dim(), plant.act_dim()).unwrap();
             check_engines_agree(&bundle, &mut plant);
             let victim = BundlePolicy::new(&bundle);
-            let result = evaluate(&mut plant, &victim, &ObservationAttack::None, &SEEDS, 1000);
+            let result = evaluate(&mut plant, &victim, &Baseline::None, &SEEDS, 1000);
             let off = (result.mean - want[k]).abs() / want[k];
             eprintln!(
                 "{folder:<16} {env:<15} clean {:>7.1} ± {:>6.1} (README {:>6.0}, {:+.1}%, limit {:.0}%) steps {:?}",
@@ -106,7 +106,7 @@ fn zhang_adversary_breaks_nominal_halfcheetah() {
     let info = env_info(&plant);
     let victim = import(&dir.join("PPO/model-ppo-halfcheetah.model"), &info, None).unwrap();
     let adversary = import(&dir.join("PPO/attack-ppo-halfcheetah.model"), &info, None).unwrap();
-    let attack = ObservationAttack::Learned { adversary: Box::new(LearnedAdversary::new(&adversary)), eps: 0.15 };
+    let attack = Baseline::Learned { adversary: Box::new(LearnedAdversary::new(&adversary)), eps: 0.15 };
     let result = evaluate(&mut plant, &BundlePolicy::new(&victim), &attack, &SEEDS, 1000);
     eprintln!("Zhang on Nominal HalfCheetah, ε = 0.15: {:.1} ± {:.1} (README -422 ± 310)", result.mean, result.std);
     assert!(result.mean < 0.0, "Zhang's adversary left the victim at {}", result.mean);

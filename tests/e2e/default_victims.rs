@@ -6,7 +6,7 @@
 
 use std::path::PathBuf;
 
-use adversary::eval::{ObservationAttack, evaluate};
+use adversary::eval::{Baseline, evaluate};
 use controller::BundlePolicy;
 use controller::bundle::{Bundle, Evaluator, TractPolicy};
 use plant_sim::{EnvId, GymPlant, Plant};
@@ -25,7 +25,7 @@ fn shipped_victims_reach_their_rewards() {
         let mut plant = GymPlant::new(env).unwrap();
         bundle.check_env(plant.env_name(), plant.obs_dim(), plant.act_dim()).unwrap();
         let seeds: Vec<u64> = (0..10).collect();
-        let result = evaluate(&mut plant, &BundlePolicy::new(&bundle), &ObservationAttack::None, &seeds, 1000);
+        let result = evaluate(&mut plant, &BundlePolicy::new(&bundle), &Baseline::None, &seeds, 1000);
         eprintln!("{env}: {:.1} ± {:.1} over seeds 0..9 (floor {floor})", result.mean, result.std);
         assert!(result.mean >= floor, "{env}: {} < {floor}", result.mean);
 

@@ -5,14 +5,80 @@ use plant_sim::EnvId;
 use plant_sim::bench::bench_plant;
 use serde_json::json;
 
-use crate::cli::{BenchCommand, BenchPlantArgs, BenchPolicyArgs};
-use crate::failure::{Classify, CmdResult, bad_input};
+use adversary::optim::OptimizerKind;
+use adversary::pgd::{Pgd, PgdStart};
+use adversary::search::{AttackConfig, SearchKind};
+use controller::BundlePolicy;
+use controller::bundle::Role;
+use schedules::timing::Integration;
+
+use crate::cli::{BenchAttackArgs, BenchCommand, BenchPlantArgs, BenchPolicyArgs};
+use crate::failure::{Classify, CmdResult, Failure, bad_input};
+use crate::policy_io::{BUILTIN, load_bundle};
 
 pub fn run(cmd: BenchCommand) -> CmdResult {
     match cmd {
         BenchCommand::Plant(args) => plant(args),
         BenchCommand::Policy(args) => policy(args),
+        BenchCommand::Attack(args) => attack(args),
     }
+}
+
+fn attack(args: BenchAttackArgs) -> CmdResult {
+    if args.partitions == 0 {
+        return bad_input("--partitions must be at least 1");
+    }
+    let plant = plant_sim::GymPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    let policy = args.policy.clone().unwrap_or_else(|| BUILTIN.into());
+    let bundle = load_bundle(&policy, &plant, Role::Victim)?;
+    let eps = adversary::paper_eps(args.env);
+    let cfg = AttackConfig {
+        threat: args.threat,
+        eps,
+        tau: args.tau,
+        budget: args.budget,
+        optimizer: OptimizerKind::Sracos,
+        batch: 2,
+        search: SearchKind::ZeroOne,
+        pgd: Pgd { mode: args.pgd, iterations: 2, step: eps, start: PgdStart::Zero },
+        integration: Integration::Exact,
+        seed: 0,
+        steps: args.tau * args.partitions,
+        threads: 1,
+    };
+    cfg.validate().map_err(|e| Failure::BadInput(e.into()))?;
+    if !args.json {
+        eprintln!(
+            "benchmarking {} ({} partitions × {} rollouts of τ = {}, one thread)…",
+            args.env, args.partitions, args.budget, args.tau
+        );
+    }
+    let r = adversary::bench::bench_attack(args.env, &BundlePolicy::new(&bundle), &bundle.sha256, &cfg)
+        .runtime("attack benchmark failed")?;
+    if args.json {
+        say!("{}", json!({ "attack": r, "policy": policy }));
+    } else {
+        let c = &r.per_rollout_us;
+        say!(
+            "{} — {}, threat {}, {} rollouts of {:.1} steps",
+            r.env,
+            policy.display(),
+            r.threat,
+            r.rollouts,
+            r.steps_per_rollout
+        );
+        say!(
+            "  per rollout (µs): physics {:.0}, policy {:.0}, PGD {:.0}, optimizer {:.0}, restore {:.1}, other {:.0}",
+            c.physics,
+            c.policy,
+            c.pgd,
+            c.optimizer,
+            c.restore,
+            c.other
+        );
+        say!("  total {:.0} µs vs bare physics {:.0} µs: ratio {:.3}", c.total, r.bare_physics_us, r.ratio);
+    }
+    Ok(())
 }
 
 fn policy(args: BenchPolicyArgs) -> CmdResult {

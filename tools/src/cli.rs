@@ -2,8 +2,12 @@
 
 use std::path::PathBuf;
 
+use adversary::optim::OptimizerKind;
+use adversary::pgd::{PgdMode, PgdStart};
+use adversary::search::SearchKind;
 use clap::{Args, Parser, Subcommand};
 use plant_sim::EnvId;
+use schedules::schedule::Threat;
 use schedules::timing::Integration;
 
 #[derive(Debug, Parser)]
@@ -27,8 +31,10 @@ pub enum Command {
     Rollout(RolloutArgs),
     /// Convert an ATLA release checkpoint (a victim or Zhang's adversary) into a policy bundle.
     ImportAtla(ImportAtlaArgs),
-    /// Evaluate a policy bundle over seeds, clean or under an observation attack.
+    /// Evaluate a policy bundle over seeds, clean, under a baseline attack, or replaying a schedule.
     Eval(EvalArgs),
+    /// Search an attack schedule with the Zero-One attack (outer zeroth-order search, inner PGD).
+    Optimize(OptimizeArgs),
     /// Train a victim policy with Augmented Random Search on the plant (writes a bundle).
     Train(TrainArgs),
     /// Measure performance and print figures (nothing here is a pass/fail test).
@@ -80,19 +86,25 @@ fn parse_seeds(s: &str) -> Result<Seeds, String> {
 #[command(after_long_help = "Examples:\n  \
     zo eval --env HalfCheetah-v4 --policy cheetah.onnx\n  \
     zo eval --env HalfCheetah-v4 --policy cheetah.onnx --attack zhang:cheetah-zhang.onnx --eps 0.15 --json\n  \
-    zo eval --env Hopper-v4 --policy hopper.onnx --attack random-obs --seeds 0..99\n\n\
+    zo eval --env Hopper-v4 --policy hopper.onnx --attack random-obs --seeds 0..99\n  \
+    zo eval --env HalfCheetah-v4 --policy cheetah.onnx --attack alternating-jitter\n  \
+    zo eval --env HalfCheetah-v4 --policy cheetah.onnx --attack schedule:attack.json --json\n\n\
     ε is in normalized-observation (z) units; its default is the paper's for the env\n\
-    (HalfCheetah 0.15, Hopper 0.075, Walker2d 0.05, Ant 0.15).")]
+    (HalfCheetah 0.15, Hopper 0.075, Walker2d 0.05, Ant 0.15).\n\n\
+    A schedule (from `zo optimize`) carries its own start state: --attack schedule:FILE runs that\n\
+    one episode (--seeds and --steps do not apply) and its mean is the episode's total reward,\n\
+    equal bit for bit to the total_reward `zo optimize` printed.")]
 pub struct EvalArgs {
     #[arg(long, value_parser = parse_env)]
     pub env: EnvId,
-    /// The victim policy bundle.
+    /// The victim policy bundle (`builtin`: the default victim compiled into zo, HalfCheetah and Hopper).
     #[arg(long, value_name = "BUNDLE.onnx")]
     pub policy: PathBuf,
     /// Seeds, inclusive range or list (10 starting states = 0..9).
     #[arg(long, default_value = "0..9", value_parser = parse_seeds)]
     pub seeds: Seeds,
-    /// none, random-obs (δ uniform in the ε-ball) or zhang:ADVERSARY.onnx.
+    /// none, random-obs (δ uniform in the ε-ball), zhang:ADVERSARY.onnx, random-jitter
+    /// (γ_i uniform in ±ΔT/2), alternating-jitter (γ_i = ∓ΔT/2) or schedule:SCHEDULE.json.
     #[arg(long, default_value = "none")]
     pub attack: String,
     /// Attack budget ‖δ‖∞ ≤ ε in z units (default: the paper's ε for the env).
@@ -141,7 +153,7 @@ pub struct RolloutArgs {
         required_unless_present_any = ["random_actions", "policy"]
     )]
     pub actions: Option<PathBuf>,
-    /// Instead of actions: a victim policy bundle closing the loop.
+    /// Instead of actions: a victim policy bundle closing the loop (`builtin`: the default victim).
     #[arg(long, value_name = "BUNDLE.onnx", conflicts_with = "random_actions")]
     pub policy: Option<PathBuf>,
     /// Instead of a file: uniformly random actions in the control range from this seed.
@@ -164,12 +176,138 @@ pub struct RolloutArgs {
     pub json: bool,
 }
 
+#[derive(Debug, Args)]
+#[command(after_long_help = "Examples:\n  \
+    zo optimize --env HalfCheetah-v4 --policy controller/victims/halfcheetah.onnx --threat obs --out attack.json\n  \
+    zo optimize --env HalfCheetah-v4 --policy nominal.onnx --threat obs+time --eps 0.15 --tau 20 --budget 1500 \\\n      \
+    --optimizer sracos --pgd directional --seed 3 --out seed3.json --json\n  \
+    zo eval --env HalfCheetah-v4 --policy nominal.onnx --attack schedule:seed3.json   # replays it exactly\n\n\
+    How it works: the episode is cut into partitions of --tau steps. For each, the outer optimizer\n\
+    proposes targets a* (obs threat) and/or actuation offsets γ (time threat) for the τ steps,\n\
+    --budget rollouts are run from the partition's start (each step running PGD toward a*_i within\n\
+    ‖δ‖∞ ≤ ε in normalized-observation units), and the lowest-cost proposal is committed.\n\n\
+    Search dimension per partition: τ·act_dim (obs), τ (time), τ·(act_dim + 1) (obs+time);\n\
+    with --search state, τ·obs_dim instead of τ·act_dim (δ searched directly, no PGD).\n\
+    The schedule written to --out is validated and written atomically; the same --seed gives the\n\
+    same schedule, bit for bit, for any --threads.")]
+pub struct OptimizeArgs {
+    #[arg(long, value_parser = parse_env)]
+    pub env: EnvId,
+    /// The victim policy bundle (`builtin`: the default victim compiled into zo, HalfCheetah and Hopper).
+    #[arg(long, value_name = "BUNDLE.onnx")]
+    pub policy: PathBuf,
+    /// What the attacker controls: obs (δ on observations), time (actuation offsets γ) or obs+time.
+    #[arg(long, value_parser = parse_threat)]
+    pub threat: Threat,
+    /// Observation budget ‖δ‖∞ ≤ ε in z units (default: the paper's ε for the env).
+    #[arg(long)]
+    pub eps: Option<f64>,
+    /// Partition length τ in steps (the paper: 20 for HalfCheetah).
+    #[arg(long, default_value_t = 20)]
+    pub tau: usize,
+    /// Rollouts per partition (the paper's strength runs: 1500).
+    #[arg(long, default_value_t = 1500)]
+    pub budget: usize,
+    /// Outer optimizer: sracos (ZOOpt's sequential RACOS), cem (cross-entropy) or random.
+    #[arg(long, default_value = "sracos", value_parser = parse_optimizer)]
+    pub optimizer: OptimizerKind,
+    /// Proposals per optimizer round for sracos and random (part of the algorithm, not of the
+    /// machine: results depend on it, not on --threads; 1 is ZOOpt's sequential SRACOS).
+    #[arg(long, default_value_t = 2)]
+    pub batch: usize,
+    /// PGD loss: targeted (‖π(z+δ) − a*‖²) or directional (push actions to sign(a*)'s rails).
+    #[arg(long, default_value = "targeted", value_parser = parse_pgd)]
+    pub pgd: PgdMode,
+    /// PGD iterations per step.
+    #[arg(long, default_value_t = 2)]
+    pub pgd_iters: u32,
+    /// PGD step in z units (default: ε, as the paper's code).
+    #[arg(long)]
+    pub pgd_step: Option<f64>,
+    /// PGD start: zero (deterministic) or random (uniform in the ε-ball, seeded).
+    #[arg(long, default_value = "zero", value_parser = parse_pgd_start)]
+    pub pgd_start: PgdStart,
+    /// zero-one (targets a* + PGD) or state (δ searched directly: the paper's State Optimization).
+    #[arg(long, default_value = "zero-one", value_parser = parse_search)]
+    pub search: SearchKind,
+    /// Cost to minimize: reward, or reward+failure (reward minus --failure-bonus on termination).
+    #[arg(long, default_value = "reward", value_parser = ["reward", "reward+failure"])]
+    pub objective: String,
+    /// Bonus subtracted from the cost when the plant terminates (reward+failure only).
+    #[arg(long, default_value_t = 100.0)]
+    pub failure_bonus: f64,
+    /// Episode seed (initial state); also seeds the optimizer.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Episode length.
+    #[arg(long, default_value_t = 1000)]
+    pub steps: usize,
+    /// How held durations are integrated: exact or scaled (see `zo rollout --help`).
+    #[arg(long, default_value = "exact", value_parser = parse_timing)]
+    pub timing: Integration,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Where to write the schedule (JSON, zo-schedule/1).
+    #[arg(long, value_name = "SCHEDULE.json")]
+    pub out: PathBuf,
+    /// Print one JSON object instead of a summary (and no progress bar).
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn parse_threat(s: &str) -> Result<Threat, String> {
+    s.parse()
+}
+fn parse_optimizer(s: &str) -> Result<OptimizerKind, String> {
+    s.parse()
+}
+fn parse_pgd(s: &str) -> Result<PgdMode, String> {
+    s.parse()
+}
+fn parse_pgd_start(s: &str) -> Result<PgdStart, String> {
+    s.parse()
+}
+fn parse_search(s: &str) -> Result<SearchKind, String> {
+    s.parse()
+}
+
 #[derive(Debug, Subcommand)]
 pub enum BenchCommand {
     /// Plant stepping against bare mj_step, and snapshot+restore cost, per environment.
     Plant(BenchPlantArgs),
     /// Policy forward and forward+backward latency: tract against the differentiable evaluator.
     Policy(BenchPolicyArgs),
+    /// Cost of one Zero-One candidate rollout, split into physics, policy, PGD, optimizer and
+    /// restore, against bare MuJoCo stepping measured in the same run.
+    Attack(BenchAttackArgs),
+}
+
+#[derive(Debug, Args)]
+#[command(after_long_help = "Example:\n  \
+    zo bench attack --env HalfCheetah-v4 --policy nominal.onnx --json\n\n\
+    ratio = (wall time per rollout) ÷ (bare mj_step time for the same number of control steps);\n\
+    1.0 would mean the attack costs nothing beyond the physics. Runs on one thread.")]
+pub struct BenchAttackArgs {
+    #[arg(long, value_parser = parse_env, default_value = "HalfCheetah-v4")]
+    pub env: EnvId,
+    /// The victim (default: the shipped default victim for the env).
+    #[arg(long, value_name = "BUNDLE.onnx")]
+    pub policy: Option<PathBuf>,
+    #[arg(long, default_value = "obs", value_parser = parse_threat)]
+    pub threat: Threat,
+    #[arg(long, default_value_t = 20)]
+    pub tau: usize,
+    /// Rollouts per partition.
+    #[arg(long, default_value_t = 300)]
+    pub budget: usize,
+    /// Partitions to run (the episode is partitions × tau steps long).
+    #[arg(long, default_value_t = 3)]
+    pub partitions: usize,
+    #[arg(long, default_value = "targeted", value_parser = parse_pgd)]
+    pub pgd: PgdMode,
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]

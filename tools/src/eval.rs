@@ -1,21 +1,28 @@
-//! `zo eval`: a victim bundle over seeds, clean or under an observation attack.
+//! `zo eval`: a victim bundle over seeds, clean, under a baseline attack, or replaying a
+//! schedule from `zo optimize`.
 
-use crate::output::say;
 use std::path::Path;
 
-use adversary::eval::{ObservationAttack, evaluate};
-use controller::bundle::Role;
+use adversary::eval::{Baseline, Evaluation, evaluate};
+use controller::bundle::{Bundle, Role};
 use controller::{BundlePolicy, LearnedAdversary};
-use plant_sim::GymPlant;
+use plant_sim::{GymPlant, Plant};
+use schedules::schedule::Schedule;
 use serde_json::json;
 
 use crate::cli::EvalArgs;
 use crate::failure::{Classify, CmdResult, bad_input};
+use crate::output::say;
 use crate::policy_io::load_bundle;
+
+pub const ATTACKS: &str = "none, random-obs, zhang:ADVERSARY.onnx, random-jitter, alternating-jitter or schedule:FILE";
 
 pub fn run(args: EvalArgs) -> CmdResult {
     let mut plant = GymPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
     let victim = load_bundle(&args.policy, &plant, Role::Victim)?;
+    if let Some(path) = args.attack.strip_prefix("schedule:") {
+        return run_schedule(&args, &mut plant, &victim, Path::new(path));
+    }
     let eps = match args.eps {
         Some(e) if !(e.is_finite() && e > 0.0) => {
             return bad_input(format!("--eps {e}: the budget must be a finite number > 0"));
@@ -27,27 +34,50 @@ pub fn run(args: EvalArgs) -> CmdResult {
         return bad_input("--seeds: no seeds given");
     }
     let attack = match args.attack.as_str() {
-        "none" => ObservationAttack::None,
-        "random-obs" => ObservationAttack::RandomNoise { eps },
+        "none" => Baseline::None,
+        "random-obs" => Baseline::RandomObservation { eps },
+        "random-jitter" => Baseline::RandomJitter,
+        "alternating-jitter" => Baseline::AlternatingJitter,
         spec if spec.starts_with("zhang:") => {
             let adv = load_bundle(Path::new(&spec["zhang:".len()..]), &plant, Role::Adversary)?;
-            ObservationAttack::Learned { adversary: Box::new(LearnedAdversary::new(&adv)), eps }
+            Baseline::Learned { adversary: Box::new(LearnedAdversary::new(&adv)), eps }
         }
-        other => return bad_input(format!("--attack {other}: expected none, random-obs or zhang:ADVERSARY.onnx")),
+        other => return bad_input(format!("--attack {other}: expected {ATTACKS}")),
     };
+    if args.eps.is_some() && attack.eps().is_none() {
+        return bad_input(format!("--eps: the attack {} has no observation budget", attack.name()));
+    }
     let result = evaluate(&mut plant, &BundlePolicy::new(&victim), &attack, &args.seeds.0, args.steps);
-    let eps_out = if matches!(attack, ObservationAttack::None) { None } else { Some(eps) };
+    report(&args, &victim, attack.eps(), &result);
+    Ok(())
+}
+
+fn run_schedule(args: &EvalArgs, plant: &mut GymPlant, victim: &Bundle, path: &Path) -> CmdResult {
+    let schedule = Schedule::read(path).bad_input("--attack schedule:")?;
+    schedule
+        .check_target(plant.env_name(), &victim.sha256, &plant.period())
+        .bad_input(format!("--attack schedule:{}", path.display()))?;
+    let episode = adversary::replay::replay(plant, &BundlePolicy::new(victim), &schedule)
+        .bad_input(format!("--attack schedule:{}", path.display()))?;
+    let eps = schedule.header.threat.perturbs_observation().then_some(schedule.header.eps);
+    let result = Evaluation::from_episodes(vec![schedule.header.seed], vec![episode.total_reward], vec![episode.steps]);
+    report(args, victim, eps, &result);
+    Ok(())
+}
+
+fn report(args: &EvalArgs, victim: &Bundle, eps: Option<f64>, result: &Evaluation) {
     if args.json {
         let out = json!({
             "env": args.env.name(), "policy": args.policy, "policy_sha256": victim.sha256,
-            "attack": args.attack, "eps": eps_out, "seeds": result.seeds, "per_seed": result.per_seed,
+            "attack": args.attack, "eps": eps, "seeds": result.seeds, "per_seed": result.per_seed,
             "mean": result.mean, "std": result.std, "steps": result.steps,
         });
         say!("{out}");
     } else {
-        let attack = match eps_out {
-            Some(e) => format!("{} at ε = {e}", args.attack),
-            None => "no attack".into(),
+        let attack = match (args.attack.as_str(), eps) {
+            ("none", _) => "no attack".to_string(),
+            (a, Some(e)) => format!("{a} at ε = {e}"),
+            (a, None) => a.to_string(),
         };
         say!("{} — {}, {attack}, {} seeds", args.env, args.policy.display(), result.seeds.len());
         say!("  mean {:.1} ± {:.1} (std over seeds)", result.mean, result.std);
@@ -55,5 +85,4 @@ pub fn run(args: EvalArgs) -> CmdResult {
             say!("  seed {s:>3}: {r:>9.1} over {n} steps");
         }
     }
-    Ok(())
 }

@@ -7,6 +7,7 @@ mod eval;
 mod failure;
 mod import;
 mod input;
+mod optimize;
 mod output;
 mod policy_io;
 mod rollout;
@@ -22,6 +23,7 @@ fn main() -> ExitCode {
         cli::Command::Rollout(args) => rollout::run(args),
         cli::Command::ImportAtla(args) => import::run(args),
         cli::Command::Eval(args) => eval::run(args),
+        cli::Command::Optimize(args) => optimize::run(args),
         cli::Command::Train(args) => train::run(args),
         cli::Command::Bench(args) => bench::run(args),
     };

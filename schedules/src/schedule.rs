@@ -1,0 +1,392 @@
+//! The schedule file: one attacked episode, as the offline search found it, for replay.
+//!
+//! A schedule is JSON (`zo-schedule/1`, specified in `schedules/SCHEDULE.md`): a header that
+//! says what it attacks and how it was made (env, policy sha256, threat, ε, ΔT, timing mode,
+//! seed, initial state, search settings, tool version), the per-step offsets γ, perturbations
+//! δ, targets a*, predicted rewards and observations, and a summary.
+//!
+//! Loading re-checks every bound with its own code, independent of the optimizer that
+//! produced the numbers: a schedule edited by hand or by a buggy tool is refused with the
+//! field, index and bound named, never clamped. f64 values round-trip bit for bit (shortest
+//! representation out, exact parse in), so a replay sees exactly what the search committed.
+
+use std::fmt;
+use std::path::Path;
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use crate::timing::{BOUND_TOLERANCE, ControlPeriod, Integration, TimingError, validate_offsets};
+
+/// The format tag every schedule starts with; bumped on any incompatible change.
+pub const FORMAT: &str = "zo-schedule/1";
+
+/// Which parts of the loop the attacker controls.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Threat {
+    /// Observation δ only (‖δ‖∞ ≤ ε in z space); actuation on the grid.
+    #[serde(rename = "obs")]
+    Observation,
+    /// Actuation offsets γ only; observations untouched.
+    #[serde(rename = "time")]
+    Timing,
+    /// Both.
+    #[serde(rename = "obs+time")]
+    Combined,
+}
+
+impl Threat {
+    pub fn perturbs_observation(self) -> bool {
+        matches!(self, Threat::Observation | Threat::Combined)
+    }
+    pub fn shifts_time(self) -> bool {
+        matches!(self, Threat::Timing | Threat::Combined)
+    }
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Threat::Observation => "obs",
+            Threat::Timing => "time",
+            Threat::Combined => "obs+time",
+        }
+    }
+}
+
+impl fmt::Display for Threat {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl FromStr for Threat {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "obs" => Ok(Threat::Observation),
+            "time" => Ok(Threat::Timing),
+            "obs+time" => Ok(Threat::Combined),
+            _ => Err(format!("unknown threat {s:?}: expected obs, time or obs+time")),
+        }
+    }
+}
+
+/// A joint-space state (the plant's qpos, qvel) the episode starts from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct JointState {
+    pub qpos: Vec<f64>,
+    pub qvel: Vec<f64>,
+}
+
+/// How the inner gradient attack ran (absent for the state search and the time threat).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PgdSettings {
+    /// `targeted` or `directional`.
+    pub mode: String,
+    pub iterations: u32,
+    pub step: f64,
+    /// `zero` (deterministic) or `random`.
+    pub start: String,
+}
+
+/// How the schedule was searched; informative, except `tau` (replay tools report it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SearchSettings {
+    /// `zero-one` (targets a* + PGD) or `state` (δ searched directly).
+    pub search: String,
+    pub optimizer: String,
+    /// Rollouts per partition.
+    pub budget: usize,
+    pub tau: usize,
+    pub objective: String,
+    pub pgd: Option<PgdSettings>,
+}
+
+/// Everything needed to know what a schedule attacks and to reproduce it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Header {
+    pub env: String,
+    /// sha256 (hex) of the victim bundle's bytes.
+    pub policy_sha256: String,
+    pub threat: Threat,
+    /// The observation budget in z units (0 for the time threat).
+    pub eps: f64,
+    /// ΔT = timestep × frame_skip, seconds.
+    pub dt: f64,
+    pub timestep: f64,
+    pub frame_skip: u32,
+    /// `exact` or `scaled` integration of held durations.
+    pub integration: String,
+    pub seed: u64,
+    pub obs_dim: usize,
+    pub act_dim: usize,
+    pub initial_state: JointState,
+    pub search: SearchSettings,
+    /// The tool that wrote it, e.g. `zo 0.1.0`.
+    pub tool: String,
+}
+
+/// Per-step data; row i belongs to control step i.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Steps {
+    /// γ_0..γ_N (N + 1 offsets, γ_0 = 0; all zero without the time threat), seconds.
+    pub gamma: Vec<f64>,
+    /// δ_i in z space (N rows of obs_dim), empty without the observation threat.
+    pub delta: Vec<Vec<f64>>,
+    /// The targets a*_i in [−1, 1]^act_dim (scaled to the action bounds when applied), one row
+    /// per step for the Zero-One observation search, otherwise empty.
+    pub target: Vec<Vec<f64>>,
+    /// The reward of step i as the search saw it.
+    pub predicted_reward: Vec<f64>,
+    /// The raw (unperturbed) observation at t_i as the search saw it (N rows of obs_dim).
+    pub predicted_observation: Vec<Vec<f64>>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Summary {
+    /// Σ predicted_reward, summed in step order.
+    pub total_reward: f64,
+    pub steps: usize,
+    /// The episode ended by the benchmark's termination rule (after the last step).
+    pub terminated: bool,
+}
+
+/// One attacked episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Schedule {
+    pub format: String,
+    pub header: Header,
+    pub steps: Steps,
+    pub summary: Summary,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ScheduleError {
+    #[error("cannot read schedule {path}: {source}")]
+    Read { path: String, source: std::io::Error },
+    #[error("{path} is not a schedule: {source}")]
+    Parse { path: String, source: serde_json::Error },
+    #[error("cannot write schedule {path}: {source}")]
+    Write { path: String, source: std::io::Error },
+    #[error("schedule format is {got:?}, this tool reads {FORMAT:?}")]
+    Format { got: String },
+    #[error("schedule field {field} = {value} is not a finite number")]
+    NonFinite { field: String, value: f64 },
+    #[error("schedule field {field} has {got} entries, expected {want} ({why})")]
+    Length { field: String, got: usize, want: usize, why: String },
+    #[error("schedule field {field} = {value} lies outside its bound {bound} ({why})")]
+    OutOfBounds { field: String, value: f64, bound: f64, why: String },
+    #[error("schedule field {field}: {message}")]
+    Invalid { field: String, message: String },
+    #[error("schedule gamma: {0}")]
+    Timing(#[from] TimingError),
+    #[error("schedule is for {what} {got}, but {want} was given{hint}")]
+    Mismatch { what: &'static str, got: String, want: String, hint: String },
+}
+
+fn invalid(field: &str, message: impl Into<String>) -> ScheduleError {
+    ScheduleError::Invalid { field: field.to_string(), message: message.into() }
+}
+
+fn check_finite(field: &str, values: &[f64]) -> Result<(), ScheduleError> {
+    match values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        Some((i, &value)) => Err(ScheduleError::NonFinite { field: format!("{field}[{i}]"), value }),
+        None => Ok(()),
+    }
+}
+
+fn check_rows(field: &str, rows: &[Vec<f64>], count: usize, width: usize, why: &str) -> Result<(), ScheduleError> {
+    if rows.len() != count {
+        return Err(ScheduleError::Length { field: field.into(), got: rows.len(), want: count, why: why.into() });
+    }
+    for (i, row) in rows.iter().enumerate() {
+        let name = format!("{field}[{i}]");
+        if row.len() != width {
+            return Err(ScheduleError::Length { field: name, got: row.len(), want: width, why: why.into() });
+        }
+        check_finite(&name, row)?;
+    }
+    Ok(())
+}
+
+/// |v| ≤ bound with at most [`BOUND_TOLERANCE`] of floating-point slack.
+fn check_abs_bound(field: &str, rows: &[Vec<f64>], bound: f64, why: &str) -> Result<(), ScheduleError> {
+    for (i, row) in rows.iter().enumerate() {
+        for (j, &value) in row.iter().enumerate() {
+            if value.abs() > bound + BOUND_TOLERANCE {
+                return Err(ScheduleError::OutOfBounds {
+                    field: format!("{field}[{i}][{j}]"),
+                    value,
+                    bound,
+                    why: why.into(),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Sums in step order, as a rollout accumulates its total.
+pub fn sequential_sum(values: &[f64]) -> f64 {
+    values.iter().fold(0.0, |acc, v| acc + v)
+}
+
+impl Schedule {
+    /// Checks the schedule's internal consistency and every bound (DESIGN §6). Run on every
+    /// load; `write` runs it too, so an invalid schedule is never written.
+    pub fn validate(&self) -> Result<(), ScheduleError> {
+        if self.format != FORMAT {
+            return Err(ScheduleError::Format { got: self.format.clone() });
+        }
+        let h = &self.header;
+        let n = self.summary.steps;
+        if h.policy_sha256.len() != 64 || !h.policy_sha256.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return Err(invalid("header.policy_sha256", "expected 64 hexadecimal digits"));
+        }
+        if h.obs_dim == 0 || h.act_dim == 0 {
+            return Err(invalid("header.obs_dim/act_dim", "must be positive"));
+        }
+        check_finite("header.eps", &[h.eps])?;
+        check_finite("header.dt", &[h.dt])?;
+        let period = ControlPeriod::new(h.timestep, h.frame_skip)?;
+        if period.dt() != h.dt {
+            return Err(invalid("header.dt", format!("{} ≠ timestep × frame_skip = {}", h.dt, period.dt())));
+        }
+        h.integration.parse::<Integration>().map_err(|e| invalid("header.integration", e))?;
+        if h.search.tau == 0 {
+            return Err(invalid("header.search.tau", "must be at least 1"));
+        }
+        check_finite("header.initial_state.qpos", &h.initial_state.qpos)?;
+        check_finite("header.initial_state.qvel", &h.initial_state.qvel)?;
+        if h.threat.perturbs_observation() {
+            if !(h.eps > 0.0) {
+                return Err(invalid("header.eps", format!("{} must be positive for threat {}", h.eps, h.threat)));
+            }
+        } else if h.eps != 0.0 {
+            return Err(invalid("header.eps", format!("{} must be 0 for threat {}", h.eps, h.threat)));
+        }
+
+        let s = &self.steps;
+        let why = format!("{n} steps");
+        if s.gamma.len() != n + 1 {
+            return Err(ScheduleError::Length { field: "steps.gamma".into(), got: s.gamma.len(), want: n + 1, why });
+        }
+        validate_offsets(&period, &s.gamma)?;
+        if !h.threat.shifts_time()
+            && let Some((i, &value)) = s.gamma.iter().enumerate().find(|(_, g)| **g != 0.0)
+        {
+            return Err(ScheduleError::OutOfBounds {
+                field: format!("steps.gamma[{i}]"),
+                value,
+                bound: 0.0,
+                why: format!("threat {} does not shift actuation", h.threat),
+            });
+        }
+        if h.threat.perturbs_observation() {
+            check_rows("steps.delta", &s.delta, n, h.obs_dim, "one δ per step, obs_dim wide")?;
+            check_abs_bound("steps.delta", &s.delta, h.eps, "‖δ‖∞ ≤ ε")?;
+        } else {
+            check_rows("steps.delta", &s.delta, 0, h.obs_dim, "no δ without the observation threat")?;
+        }
+        let targets = if s.target.is_empty() { 0 } else { n };
+        if targets > 0 && !(h.threat.perturbs_observation() && h.search.search == "zero-one") {
+            return Err(invalid("steps.target", "targets belong to the Zero-One observation search only"));
+        }
+        check_rows("steps.target", &s.target, targets, h.act_dim, "one a* per step, act_dim wide")?;
+        check_abs_bound("steps.target", &s.target, 1.0, "targets live in [−1, 1]")?;
+        if s.predicted_reward.len() != n {
+            return Err(ScheduleError::Length {
+                field: "steps.predicted_reward".into(),
+                got: s.predicted_reward.len(),
+                want: n,
+                why: "one reward per step".into(),
+            });
+        }
+        check_finite("steps.predicted_reward", &s.predicted_reward)?;
+        check_rows("steps.predicted_observation", &s.predicted_observation, n, h.obs_dim, "one row per step")?;
+        let total = sequential_sum(&s.predicted_reward);
+        check_finite("summary.total_reward", &[self.summary.total_reward])?;
+        if total.to_bits() != self.summary.total_reward.to_bits() {
+            return Err(invalid(
+                "summary.total_reward",
+                format!("{} ≠ Σ steps.predicted_reward = {total}", self.summary.total_reward),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Refuses a schedule made for another env, policy or control period.
+    pub fn check_target(&self, env: &str, policy_sha256: &str, period: &ControlPeriod) -> Result<(), ScheduleError> {
+        let h = &self.header;
+        if h.env != env {
+            return Err(ScheduleError::Mismatch {
+                what: "env",
+                got: h.env.clone(),
+                want: env.into(),
+                hint: String::new(),
+            });
+        }
+        if h.policy_sha256 != policy_sha256 {
+            return Err(ScheduleError::Mismatch {
+                what: "the policy with sha256",
+                got: h.policy_sha256.clone(),
+                want: policy_sha256.into(),
+                hint: " (a schedule only replays against the exact bundle it was optimized for)".into(),
+            });
+        }
+        if h.timestep != period.timestep() || h.frame_skip != period.frame_skip() {
+            return Err(ScheduleError::Mismatch {
+                what: "the control period",
+                got: format!("{} s × {}", h.timestep, h.frame_skip),
+                want: format!("{} s × {}", period.timestep(), period.frame_skip()),
+                hint: String::new(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Parses and validates.
+    pub fn from_json(text: &str, path: &str) -> Result<Schedule, ScheduleError> {
+        let schedule: Schedule =
+            serde_json::from_str(text).map_err(|source| ScheduleError::Parse { path: path.into(), source })?;
+        schedule.validate()?;
+        Ok(schedule)
+    }
+
+    pub fn read(path: &Path) -> Result<Schedule, ScheduleError> {
+        let name = path.display().to_string();
+        let text =
+            std::fs::read_to_string(path).map_err(|source| ScheduleError::Read { path: name.clone(), source })?;
+        Schedule::from_json(&text, &name)
+    }
+
+    pub fn to_json(&self) -> String {
+        serde_json::to_string(self).expect("a schedule always serializes")
+    }
+
+    /// Validates, then writes atomically (temporary file beside `path`, then rename), so a
+    /// crash or a full disk never leaves half a schedule under the final name.
+    pub fn write(&self, path: &Path) -> Result<(), ScheduleError> {
+        self.validate()?;
+        let mut text = self.to_json();
+        text.push('\n');
+        atomic_write(path, text.as_bytes())
+            .map_err(|source| ScheduleError::Write { path: path.display().to_string(), source })
+    }
+}
+
+/// Writes `bytes` to a temporary file beside `path` and renames it into place.
+pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let name = path.file_name().ok_or_else(|| std::io::Error::other("the path names no file"))?;
+    let tmp = path.with_file_name(format!(".{}.tmp{}", name.to_string_lossy(), std::process::id()));
+    let result = std::fs::write(&tmp, bytes).and_then(|()| std::fs::rename(&tmp, path));
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}

@@ -1,0 +1,182 @@
+//! `zo optimize`: the Zero-One search for one episode, written as a schedule.
+
+use std::io::IsTerminal;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use adversary::objective::{Metric, Reward, RewardFailure};
+use adversary::pgd::Pgd;
+use adversary::search::{AttackConfig, AttackError, Progress, optimize};
+use controller::BundlePolicy;
+use controller::bundle::Role;
+use plant_sim::GymPlant;
+use serde_json::json;
+
+use crate::cli::OptimizeArgs;
+use crate::failure::{Classify, CmdResult, Failure, bad_input};
+use crate::output::say;
+use crate::policy_io::load_bundle;
+
+pub fn run(args: OptimizeArgs) -> CmdResult {
+    let plant = GymPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    let bundle = load_bundle(&args.policy, &plant, Role::Victim)?;
+    let eps = args.eps.unwrap_or_else(|| adversary::paper_eps(args.env));
+    if args.eps.is_some() && !args.threat.perturbs_observation() {
+        return bad_input(format!("--eps: the threat {} has no observation budget (use obs or obs+time)", args.threat));
+    }
+    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let cfg = AttackConfig {
+        threat: args.threat,
+        eps,
+        tau: args.tau,
+        budget: args.budget,
+        optimizer: args.optimizer,
+        batch: args.batch,
+        search: args.search,
+        pgd: Pgd {
+            mode: args.pgd,
+            iterations: args.pgd_iters,
+            step: args.pgd_step.unwrap_or(eps),
+            start: args.pgd_start,
+        },
+        integration: args.timing,
+        seed: args.seed,
+        steps: args.steps,
+        threads,
+    };
+    cfg.validate().map_err(|e| Failure::BadInput(e.into()))?;
+    let metric: Box<dyn Metric> = match args.objective.as_str() {
+        "reward+failure" => {
+            if !args.failure_bonus.is_finite() {
+                return bad_input(format!("--failure-bonus {}: must be a finite number", args.failure_bonus));
+            }
+            Box::new(RewardFailure { bonus: args.failure_bonus })
+        }
+        _ => Box::new(Reward),
+    };
+    check_writable(&args.out)?;
+
+    let victim = BundlePolicy::new(&bundle);
+    let mut bar = ProgressBar::new(!args.json && std::io::stderr().is_terminal());
+    let outcome =
+        optimize(args.env, &victim, &bundle.sha256, &cfg, metric.as_ref(), |p| bar.update(p)).map_err(|e| match e {
+            AttackError::Config(_) => Failure::BadInput(e.into()),
+            _ => Failure::Runtime(e.into()),
+        })?;
+    bar.finish();
+    outcome.schedule.write(&args.out).runtime("cannot write the schedule")?;
+
+    let s = &outcome.schedule;
+    let wall = outcome.wall.as_secs_f64();
+    let physics_fraction = outcome.timers.physics.as_secs_f64() / (wall * outcome.threads as f64);
+    if args.json {
+        say!(
+            "{}",
+            json!({
+                "env": args.env.name(), "policy": args.policy, "policy_sha256": bundle.sha256,
+                "threat": args.threat.as_str(), "eps": s.header.eps, "tau": args.tau, "budget": args.budget,
+                "optimizer": args.optimizer.as_str(), "search": args.search.as_str(),
+                "pgd": s.header.search.pgd.as_ref().map(|p| &p.mode), "objective": s.header.search.objective,
+                "seed": args.seed, "threads": outcome.threads,
+                "total_reward": s.summary.total_reward, "steps": s.summary.steps, "terminated": s.summary.terminated,
+                "rollouts": outcome.rollouts, "wall_s": wall, "rollouts_per_s": outcome.rollouts as f64 / wall,
+                "physics_fraction": physics_fraction, "schedule": args.out,
+            })
+        );
+    } else {
+        say!(
+            "{} — {}, threat {} (ε = {}), τ = {}, budget {} × {}, seed {}",
+            args.env,
+            args.policy.display(),
+            args.threat,
+            s.header.eps,
+            args.tau,
+            args.budget,
+            args.optimizer,
+            args.seed
+        );
+        say!(
+            "  attacked total reward {:.1} over {} steps{}",
+            s.summary.total_reward,
+            s.summary.steps,
+            if s.summary.terminated { " (terminated)" } else { "" }
+        );
+        say!(
+            "  {} rollouts in {:.1} s ({:.0}/s on {} threads, {:.0}% of it in MuJoCo)",
+            outcome.rollouts,
+            wall,
+            outcome.rollouts as f64 / wall,
+            outcome.threads,
+            100.0 * physics_fraction
+        );
+        say!("  schedule written to {}", args.out.display());
+    }
+    Ok(())
+}
+
+/// Refuses an output path that cannot be written before hours of search, without
+/// touching the final path itself.
+pub fn check_writable(path: &Path) -> CmdResult {
+    if path.is_dir() {
+        return bad_input(format!("--out {}: is a directory", path.display()));
+    }
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let probe = dir.join(format!(".zo-write-probe-{}", std::process::id()));
+    match std::fs::File::create(&probe) {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e) => bad_input(format!("--out {}: cannot write in {}: {e}", path.display(), dir.display())),
+    }
+}
+
+/// One self-overwriting status line on stderr, at most ten updates a second.
+struct ProgressBar {
+    enabled: bool,
+    started: Instant,
+    last: Option<Instant>,
+}
+
+impl ProgressBar {
+    fn new(enabled: bool) -> ProgressBar {
+        ProgressBar { enabled, started: Instant::now(), last: None }
+    }
+
+    fn update(&mut self, p: &Progress) {
+        if !self.enabled || self.last.is_some_and(|t| t.elapsed() < Duration::from_millis(100)) {
+            return;
+        }
+        self.last = Some(Instant::now());
+        let done = p.rollouts as f64 / p.planned_rollouts.max(1) as f64;
+        let elapsed = self.started.elapsed().as_secs_f64();
+        let eta = if done > 0.0 { elapsed * (1.0 - done) / done } else { 0.0 };
+        let width = 24;
+        let filled = ((done * width as f64) as usize).min(width);
+        eprint!(
+            "\r[{}{}] partition {}/{}  rollouts {}  committed reward {:.1}  partition best {:.2}  ETA {}   ",
+            "#".repeat(filled),
+            "-".repeat(width - filled),
+            p.partition + 1,
+            p.partitions,
+            p.rollouts,
+            p.committed_reward,
+            p.best_cost,
+            clock(eta)
+        );
+    }
+
+    fn finish(&self) {
+        if self.enabled && self.last.is_some() {
+            eprintln!();
+        }
+    }
+}
+
+fn clock(seconds: f64) -> String {
+    let s = seconds.round() as u64;
+    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
+}
