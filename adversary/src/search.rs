@@ -409,6 +409,7 @@ pub fn optimize(
         start.index = p;
         start.first_step = p * cfg.tau;
         start.len = cfg.tau.min(cfg.steps - start.first_step);
+        start.gamma = *record.gamma.last().expect("γ_0 is always recorded");
         master.plant.save(&mut start.snapshot);
         master.policy.save_memory(&mut start.memory);
         let dim = ctx.dim(start.len);

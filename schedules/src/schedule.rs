@@ -390,3 +390,149 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     }
     result
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{Rng, Stream};
+
+    /// A valid 3-step HalfCheetah-shaped schedule under the combined threat.
+    fn sample() -> Schedule {
+        let mut rng = Rng::new(9, Stream::Actions);
+        let (n, obs, act, eps) = (3, 4, 2, 0.15);
+        let period = ControlPeriod::new(0.01, 5).unwrap();
+        let row = |rng: &mut Rng, w: usize, b: f64| (0..w).map(|_| rng.uniform_in(-b, b)).collect::<Vec<f64>>();
+        let rewards: Vec<f64> = (0..n).map(|_| rng.uniform_in(-3.0, 3.0)).collect();
+        Schedule {
+            format: FORMAT.into(),
+            header: Header {
+                env: "HalfCheetah-v4".into(),
+                policy_sha256: "ab".repeat(32),
+                threat: Threat::Combined,
+                eps,
+                dt: period.dt(),
+                timestep: 0.01,
+                frame_skip: 5,
+                integration: "exact".into(),
+                seed: 4,
+                obs_dim: obs,
+                act_dim: act,
+                initial_state: JointState { qpos: vec![0.1, -0.2], qvel: vec![1e-300, 5e-324] },
+                search: SearchSettings {
+                    search: "zero-one".into(),
+                    optimizer: "sracos".into(),
+                    budget: 10,
+                    tau: 2,
+                    objective: "reward".into(),
+                    pgd: Some(PgdSettings { mode: "targeted".into(), iterations: 2, step: eps, start: "zero".into() }),
+                },
+                tool: "zo test".into(),
+            },
+            steps: Steps {
+                gamma: vec![0.0, period.max_offset(), -period.max_offset(), 0.0123456789],
+                delta: vec![vec![eps, -eps, 0.0, -0.0], row(&mut rng, obs, eps), row(&mut rng, obs, eps)],
+                target: (0..n).map(|_| row(&mut rng, act, 1.0)).collect(),
+                predicted_reward: rewards.clone(),
+                predicted_observation: (0..n).map(|_| row(&mut rng, obs, 1e6)).collect(),
+            },
+            summary: Summary { total_reward: sequential_sum(&rewards), steps: n, terminated: false },
+        }
+    }
+
+    fn refused(s: &Schedule) -> String {
+        s.validate().expect_err("tampered schedule accepted").to_string()
+    }
+
+    #[test]
+    fn round_trips_bit_for_bit() {
+        let s = sample();
+        s.validate().unwrap();
+        let back = Schedule::from_json(&s.to_json(), "mem").unwrap();
+        assert_eq!(back, s);
+        let bits = |v: &Schedule| v.steps.delta.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&back), bits(&s), "-0.0 and subnormals survive");
+        assert_eq!(back.header.initial_state.qvel[1].to_bits(), 1);
+    }
+
+    #[test]
+    fn writes_atomically_and_reads_back() {
+        let dir = std::env::temp_dir().join(format!("zo-schedule-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("s.json");
+        sample().write(&path).unwrap();
+        assert_eq!(Schedule::read(&path).unwrap(), sample());
+        let leftovers: Vec<_> = std::fs::read_dir(&dir).unwrap().filter_map(|e| e.ok()).collect();
+        assert_eq!(leftovers.len(), 1, "no temporary file left behind");
+        let mut bad = sample();
+        bad.steps.delta[1][0] = 1.0;
+        let other = dir.join("bad.json");
+        assert!(bad.write(&other).is_err());
+        assert!(!other.exists(), "an invalid schedule is never written");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn refuses_every_tampering() {
+        let mut s = sample();
+        s.steps.delta[2][1] = 0.15 + 2e-12;
+        assert!(refused(&s).contains("steps.delta[2][1]"), "{}", refused(&s));
+        let mut s = sample();
+        s.steps.delta[0][0] = 0.15 + 5e-13; // within the 1e-12 float slack
+        s.validate().unwrap();
+        let mut s = sample();
+        s.steps.gamma[2] = -0.025 - 1e-9;
+        assert!(refused(&s).contains("gamma[2]"));
+        let mut s = sample();
+        s.steps.gamma[0] = 1e-3;
+        assert!(refused(&s).contains("gamma[0]"));
+        let mut s = sample();
+        s.steps.target[1][1] = -1.5;
+        assert!(refused(&s).contains("steps.target[1][1]"));
+        let mut s = sample();
+        s.steps.predicted_observation[0][3] = f64::NAN;
+        assert!(refused(&s).contains("not a finite number"));
+        let mut s = sample();
+        s.steps.delta.pop();
+        assert!(refused(&s).contains("steps.delta"));
+        let mut s = sample();
+        s.steps.predicted_reward[0] += 1.0;
+        assert!(refused(&s).contains("summary.total_reward"));
+        let mut s = sample();
+        s.header.eps = 0.0;
+        assert!(refused(&s).contains("header.eps"));
+        let mut s = sample();
+        s.header.threat = Threat::Observation;
+        assert!(refused(&s).contains("does not shift actuation"));
+        let mut s = sample();
+        s.header.dt = 0.0500001;
+        assert!(refused(&s).contains("header.dt"));
+        let mut s = sample();
+        s.format = "zo-schedule/0".into();
+        assert!(refused(&s).contains("format"));
+        let mut s = sample();
+        s.header.policy_sha256 = "xyz".into();
+        assert!(refused(&s).contains("sha256"));
+    }
+
+    #[test]
+    fn parse_errors_name_the_file() {
+        let e = Schedule::from_json("{\"format\": 3}", "x.json").unwrap_err().to_string();
+        assert!(e.contains("x.json"), "{e}");
+        let mut v: serde_json::Value = serde_json::from_str(&sample().to_json()).unwrap();
+        v["header"]["extra"] = 1.into();
+        assert!(Schedule::from_json(&v.to_string(), "y.json").is_err(), "unknown fields are refused");
+    }
+
+    #[test]
+    fn checks_env_policy_and_period() {
+        let s = sample();
+        let period = ControlPeriod::new(0.01, 5).unwrap();
+        s.check_target("HalfCheetah-v4", &"ab".repeat(32), &period).unwrap();
+        assert!(s.check_target("Hopper-v4", &"ab".repeat(32), &period).unwrap_err().to_string().contains("env"));
+        assert!(
+            s.check_target("HalfCheetah-v4", &"cd".repeat(32), &period).unwrap_err().to_string().contains("sha256")
+        );
+        let other = ControlPeriod::new(0.002, 4).unwrap();
+        assert!(s.check_target("HalfCheetah-v4", &"ab".repeat(32), &other).is_err());
+    }
+}

@@ -4,3 +4,4 @@ mod atla_fidelity;
 mod default_victims;
 
 mod gym_parity;
+mod sracos_vs_zoopt;

@@ -1,0 +1,176 @@
+//! The Zero-One search end to end on the built-in victims: real MuJoCo, real bundles.
+
+use adversary::eval::{Baseline, evaluate};
+use adversary::objective::{Reward, RewardFailure};
+use adversary::optim::OptimizerKind;
+use adversary::pgd::{Pgd, PgdMode, PgdScratch, PgdStart};
+use adversary::replay::replay;
+use adversary::search::{AttackConfig, SearchKind, optimize};
+use controller::BundlePolicy;
+use controller::bundle::Bundle;
+use plant_sim::{EnvId, GymPlant};
+use schedules::rng::{Rng, Stream};
+use schedules::schedule::{Schedule, Threat};
+use schedules::timing::Integration;
+
+fn builtin(env: EnvId) -> Bundle {
+    Bundle::from_bytes(controller::victims::builtin(env.name()).unwrap().to_vec()).unwrap()
+}
+
+fn config(threat: Threat) -> AttackConfig {
+    AttackConfig {
+        threat,
+        eps: 0.15,
+        tau: 10,
+        budget: 40,
+        optimizer: OptimizerKind::Sracos,
+        batch: 2,
+        search: SearchKind::ZeroOne,
+        pgd: Pgd { mode: PgdMode::Directional, iterations: 2, step: 0.15, start: PgdStart::Zero },
+        integration: Integration::Exact,
+        seed: 1,
+        steps: 40,
+        threads: 1,
+    }
+}
+
+#[test]
+fn pgd_never_leaves_the_eps_ball() {
+    let mut rng = Rng::new(5, Stream::Actions);
+    for env in [EnvId::HalfCheetahV4, EnvId::HopperV4] {
+        let mut policy = BundlePolicy::new(&builtin(env));
+        let (n, m) = (policy.meta().normalizer.mean.len(), policy.meta().action_low.len());
+        let mut scratch = PgdScratch::new(n, m);
+        let mut delta = vec![0.0; n];
+        for case in 0..1500 {
+            let eps = [1e-6, 0.05, 0.15, 1.0][case % 4];
+            let pgd = Pgd {
+                mode: if case % 2 == 0 { PgdMode::Targeted } else { PgdMode::Directional },
+                iterations: 1 + (case % 7) as u32,
+                step: eps * rng.uniform_in(0.1, 3.0),
+                start: if case % 3 == 0 { PgdStart::Random } else { PgdStart::Zero },
+            };
+            let z: Vec<f64> = (0..n).map(|_| rng.uniform_in(-5.0, 5.0)).collect();
+            let target: Vec<f64> = (0..m).map(|_| rng.uniform_in(-1.0, 1.0)).collect();
+            pgd.perturb(policy.evaluator_at_current_state(), &z, &target, eps, &mut rng, &mut delta, &mut scratch);
+            assert!(delta.iter().all(|d| d.abs() <= eps), "{env} case {case}: δ {delta:?} leaves ‖δ‖∞ ≤ {eps}");
+        }
+    }
+}
+
+#[test]
+fn targeted_pgd_moves_the_action_toward_the_target() {
+    let mut rng = Rng::new(6, Stream::Actions);
+    let mut policy = BundlePolicy::new(&builtin(EnvId::HopperV4));
+    let (n, m) = (11, 3);
+    let mut scratch = PgdScratch::new(n, m);
+    let mut delta = vec![0.0; n];
+    let pgd = Pgd { mode: PgdMode::Targeted, iterations: 5, step: 0.05, start: PgdStart::Zero };
+    let (mut before, mut after) = (0.0, 0.0);
+    for _ in 0..200 {
+        let z: Vec<f64> = (0..n).map(|_| rng.uniform_in(-2.0, 2.0)).collect();
+        let target: Vec<f64> = (0..m).map(|_| rng.uniform_in(-1.0, 1.0)).collect();
+        let dist = |policy: &mut BundlePolicy, x: &[f64]| {
+            let out = policy.evaluator_at_current_state().forward(x);
+            out.iter().zip(&target).map(|(a, t)| (a - t) * (a - t)).sum::<f64>()
+        };
+        before += dist(&mut policy, &z);
+        pgd.perturb(policy.evaluator_at_current_state(), &z, &target, 0.3, &mut rng, &mut delta, &mut scratch);
+        let zs: Vec<f64> = z.iter().zip(&delta).map(|(a, b)| a + b).collect();
+        after += dist(&mut policy, &zs);
+    }
+    assert!(after < 0.8 * before, "PGD barely moved toward the targets: {before} → {after}");
+}
+
+/// The search lowers the reward against the clean episode of the same seed, its schedule
+/// validates, and replaying it reproduces the total bit for bit.
+#[test]
+fn every_threat_lowers_reward_and_replays_exactly() {
+    let env = EnvId::HalfCheetahV4;
+    let bundle = builtin(env);
+    let victim = BundlePolicy::new(&bundle);
+    let mut plant = GymPlant::new(env).unwrap();
+    let clean = evaluate(&mut plant, &victim, &Baseline::None, &[1], 40).mean;
+    for threat in [Threat::Observation, Threat::Timing, Threat::Combined] {
+        let out = optimize(env, &victim, &bundle.sha256, &config(threat), &Reward, |_| {}).unwrap();
+        let s = &out.schedule;
+        s.validate().unwrap();
+        assert_eq!(out.rollouts, 4 * 40);
+        assert!(s.summary.total_reward < clean - 5.0, "{threat}: {} not below clean {clean}", s.summary.total_reward);
+        let episode = replay(&mut plant, &victim, s).unwrap();
+        assert_eq!(episode.total_reward.to_bits(), s.summary.total_reward.to_bits(), "{threat}: replay differs");
+        assert_eq!(episode.rewards, s.steps.predicted_reward);
+        let back = Schedule::from_json(&s.to_json(), "mem").unwrap();
+        assert_eq!(&back, s);
+    }
+}
+
+#[test]
+fn results_do_not_depend_on_the_thread_count() {
+    let env = EnvId::HalfCheetahV4;
+    let bundle = builtin(env);
+    let victim = BundlePolicy::new(&bundle);
+    for (optimizer, start) in [(OptimizerKind::Sracos, PgdStart::Random), (OptimizerKind::Cem, PgdStart::Zero)] {
+        let run = |threads| {
+            let mut cfg = config(Threat::Combined);
+            cfg.optimizer = optimizer;
+            cfg.pgd.start = start;
+            cfg.threads = threads;
+            cfg.batch = 3;
+            optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {}).unwrap().schedule.to_json()
+        };
+        assert_eq!(run(1), run(2), "{optimizer}");
+        assert_eq!(run(2), run(3), "{optimizer}");
+    }
+}
+
+#[test]
+fn state_search_random_search_and_failure_objective_run_on_hopper() {
+    let env = EnvId::HopperV4;
+    let bundle = builtin(env);
+    let victim = BundlePolicy::new(&bundle);
+    let mut plant = GymPlant::new(env).unwrap();
+    let mut cfg = config(Threat::Observation);
+    cfg.eps = 0.075;
+    cfg.steps = 60;
+    cfg.tau = 20;
+    for (search, optimizer) in
+        [(SearchKind::State, OptimizerKind::Sracos), (SearchKind::ZeroOne, OptimizerKind::Random)]
+    {
+        cfg.search = search;
+        cfg.optimizer = optimizer;
+        let out = optimize(env, &victim, &bundle.sha256, &cfg, &RewardFailure { bonus: 100.0 }, |_| {}).unwrap();
+        let s = &out.schedule;
+        assert!(s.steps.target.is_empty() == (search == SearchKind::State));
+        assert_eq!(s.steps.delta.len(), s.summary.steps);
+        assert!(s.header.search.objective.starts_with("reward+failure"));
+        let episode = replay(&mut plant, &victim, s).unwrap();
+        assert_eq!(episode.total_reward.to_bits(), s.summary.total_reward.to_bits());
+        assert_eq!(episode.terminated, s.summary.terminated);
+    }
+}
+
+#[test]
+fn bad_settings_are_refused() {
+    let env = EnvId::HalfCheetahV4;
+    let bundle = builtin(env);
+    let victim = BundlePolicy::new(&bundle);
+    let cases: [(&str, fn(&mut AttackConfig)); 7] = [
+        ("--eps", |c| c.eps = 0.0),
+        ("--eps", |c| c.eps = f64::NAN),
+        ("--tau", |c| c.tau = 0),
+        ("--budget", |c| c.budget = 0),
+        ("--steps", |c| c.steps = 0),
+        ("--pgd-iters", |c| c.pgd.iterations = 0),
+        ("--search state", |c| {
+            c.threat = Threat::Timing;
+            c.search = SearchKind::State
+        }),
+    ];
+    for (flag, tamper) in cases {
+        let mut cfg = config(Threat::Observation);
+        tamper(&mut cfg);
+        let e = optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {}).unwrap_err().to_string();
+        assert!(e.contains(flag), "{flag}: {e}");
+    }
+}
