@@ -19,7 +19,6 @@ use std::time::{Duration, Instant};
 use controller::bundle::Evaluator;
 use controller::{BundlePolicy, Memory, Policy};
 use plant_sim::{EnvId, GymPlant, Plant, PlantError, Snapshot};
-use rayon::prelude::*;
 use schedules::rng::{Rng, Stream};
 use schedules::schedule::{
     FORMAT, Header, JointState, PgdSettings, Schedule, SearchSettings, Steps, Summary, Threat, sequential_sum,
@@ -87,8 +86,6 @@ pub enum AttackError {
     Config(String),
     #[error(transparent)]
     Plant(#[from] PlantError),
-    #[error("cannot start {threads} worker threads: {message}")]
-    Threads { threads: usize, message: String },
 }
 
 impl AttackConfig {
@@ -376,10 +373,6 @@ pub fn optimize(
     let wall = Instant::now();
     let mut master = Worker::new(env, victim)?;
     let mut workers = (0..cfg.threads).map(|_| Worker::new(env, victim)).collect::<Result<Vec<_>, _>>()?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(cfg.threads)
-        .build()
-        .map_err(|e| AttackError::Threads { threads: cfg.threads, message: e.to_string() })?;
     let (low, high) = victim.action_bounds();
     let ctx = Context {
         cfg,
@@ -426,17 +419,26 @@ pub fn optimize(
                     *v = workers[0].rollout(&ctx, &start, u, first + k, None);
                 }
             } else {
+                // One contiguous chunk per worker; this thread runs the first itself. Scoped
+                // threads cost tens of µs per round, against a millisecond of rollouts, and
+                // unlike a work-stealing pool they never fall back to running chunks serially.
                 let chunk = points.len().div_ceil(workers.len());
-                pool.install(|| {
-                    workers
-                        .par_iter_mut()
-                        .zip(points.par_chunks(chunk).zip(values.par_chunks_mut(chunk)))
-                        .enumerate()
-                        .for_each(|(c, (worker, (us, vs)))| {
-                            for (k, (u, v)) in us.iter().zip(vs.iter_mut()).enumerate() {
-                                *v = worker.rollout(&ctx, &start, u, first + c * chunk + k, None);
-                            }
-                        })
+                let (ctx, start) = (&ctx, &start);
+                std::thread::scope(|scope| {
+                    let mut jobs =
+                        workers.iter_mut().zip(points.chunks(chunk).zip(values.chunks_mut(chunk))).enumerate();
+                    let run = |(c, (worker, (us, vs))): (usize, (&mut Worker, (&[Vec<f64>], &mut [f64])))| {
+                        for (k, (u, v)) in us.iter().zip(vs.iter_mut()).enumerate() {
+                            *v = worker.rollout(ctx, start, u, first + c * chunk + k, None);
+                        }
+                    };
+                    let own = jobs.next();
+                    for job in jobs {
+                        scope.spawn(move || run(job));
+                    }
+                    if let Some(job) = own {
+                        run(job);
+                    }
                 });
             }
             rollouts += points.len();

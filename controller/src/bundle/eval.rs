@@ -75,38 +75,58 @@ fn axpy_body(g: f64, row: &[f64], out: &mut [f64]) {
     }
 }
 
-// The same bodies compiled for AVX2 (wider lanes, no FMA: fused rounding would change
-// results), chosen at run time.
+// The dot and axpy loops, whole matrix at a time, compiled for AVX2 and chosen at run time
+// (once per matrix, not per row). Wider lanes, no FMA: fused rounding would change results,
+// and every path sums in the same order, so all of them give identical bits.
+#[inline(always)]
+fn matvec_add_body(w: &[f64], b: &[f64], x: &[f64], out: &mut [f64]) {
+    let n = x.len();
+    for (o, (row, bias)) in out.iter_mut().zip(w.chunks_exact(n).zip(b)) {
+        *o = bias + dot_body(row, x);
+    }
+}
+
+#[inline(always)]
+fn matvec_t_body(w: &[f64], d: &[f64], out: &mut [f64]) {
+    out.iter_mut().for_each(|o| *o = 0.0);
+    let cols = out.len();
+    for (row, &g) in w.chunks_exact(cols).zip(d) {
+        if g != 0.0 {
+            axpy_body(g, row, out);
+        }
+    }
+}
+
+#[inline(always)]
+fn rows_dot_body(r: &[f64], h: &[f64], out: &mut [f64]) {
+    for (g, row) in out.iter_mut().zip(r.chunks_exact(h.len())) {
+        *g += dot_body(row, h);
+    }
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn dot_avx2(a: &[f64], b: &[f64]) -> f64 {
-    dot_body(a, b)
+fn matvec_add_avx2(w: &[f64], b: &[f64], x: &[f64], out: &mut [f64]) {
+    matvec_add_body(w, b, x, out)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn axpy_avx2(g: f64, row: &[f64], out: &mut [f64]) {
-    axpy_body(g, row, out)
+fn matvec_t_avx2(w: &[f64], d: &[f64], out: &mut [f64]) {
+    matvec_t_body(w, d, out)
 }
 
-#[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2.
-        return unsafe { dot_avx2(a, b) };
-    }
-    dot_body(a, b)
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn rows_dot_avx2(r: &[f64], h: &[f64], out: &mut [f64]) {
+    rows_dot_body(r, h, out)
 }
 
-#[inline]
-fn axpy(g: f64, row: &[f64], out: &mut [f64]) {
+fn has_avx2() -> bool {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2.
-        return unsafe { axpy_avx2(g, row, out) };
-    }
-    axpy_body(g, row, out)
+    return std::arch::is_x86_feature_detected!("avx2");
+    #[cfg(not(target_arch = "x86_64"))]
+    false
 }
 
 /// tanh through expm1: about twice as fast as libm's tanh here and exact to a few ulp.
@@ -116,22 +136,34 @@ fn tanh(x: f64) -> f64 {
     e / (e + 2.0)
 }
 
+/// out = W x + b, W row-major [rows][cols].
 fn matvec_add(w: &[f64], b: &[f64], x: &[f64], out: &mut [f64]) {
-    let n = x.len();
-    for (o, (row, bias)) in out.iter_mut().zip(w.chunks_exact(n).zip(b)) {
-        *o = bias + dot(row, x);
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        // SAFETY: the CPU supports AVX2.
+        return unsafe { matvec_add_avx2(w, b, x, out) };
     }
+    matvec_add_body(w, b, x, out)
 }
 
 /// out = Wᵀ d, W row-major [rows][cols].
 fn matvec_t(w: &[f64], d: &[f64], out: &mut [f64]) {
-    out.iter_mut().for_each(|o| *o = 0.0);
-    let cols = out.len();
-    for (row, &g) in w.chunks_exact(cols).zip(d) {
-        if g != 0.0 {
-            axpy(g, row, out);
-        }
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        // SAFETY: the CPU supports AVX2.
+        return unsafe { matvec_t_avx2(w, d, out) };
     }
+    matvec_t_body(w, d, out)
+}
+
+/// out_j += R_j · h for each row R_j of R (the LSTM's recurrent term).
+fn rows_dot_add(r: &[f64], h: &[f64], out: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        // SAFETY: the CPU supports AVX2.
+        return unsafe { rows_dot_avx2(r, h, out) };
+    }
+    rows_dot_body(r, h, out)
 }
 
 fn widen(v: &[f32]) -> Vec<f64> {
@@ -242,9 +274,7 @@ impl Evaluator {
                 Stage::Lstm { hidden, w, r, b, .. } => {
                     let h = *hidden;
                     matvec_add(w, b, &cache.x, &mut cache.y);
-                    for (g, row) in cache.y.iter_mut().zip(r.chunks_exact(h)) {
-                        *g += dot(row, &self.h_prev);
-                    }
+                    rows_dot_add(r, &self.h_prev, &mut cache.y);
                     let (io, fc) = cache.y.split_at_mut(2 * h);
                     io.iter_mut().for_each(|v| *v = sigmoid(*v));
                     let (f, c_hat) = fc.split_at_mut(h);
