@@ -5,3 +5,4 @@ mod default_victims;
 
 mod gym_parity;
 mod sracos_vs_zoopt;
+mod zero_one_atla;

@@ -108,7 +108,7 @@ pub struct EvalArgs {
     #[arg(long, default_value = "none")]
     pub attack: String,
     /// Attack budget ‖δ‖∞ ≤ ε in z units (default: the paper's ε for the env).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub eps: Option<f64>,
     /// Episode length cap.
     #[arg(long, default_value_t = 1000)]
@@ -200,7 +200,7 @@ pub struct OptimizeArgs {
     #[arg(long, value_parser = parse_threat)]
     pub threat: Threat,
     /// Observation budget ‖δ‖∞ ≤ ε in z units (default: the paper's ε for the env).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub eps: Option<f64>,
     /// Partition length τ in steps (the paper: 20 for HalfCheetah).
     #[arg(long, default_value_t = 20)]
@@ -222,7 +222,7 @@ pub struct OptimizeArgs {
     #[arg(long, default_value_t = 2)]
     pub pgd_iters: u32,
     /// PGD step in z units (default: ε, as the paper's code).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub pgd_step: Option<f64>,
     /// PGD start: zero (deterministic) or random (uniform in the ε-ball, seeded).
     #[arg(long, default_value = "zero", value_parser = parse_pgd_start)]
@@ -234,7 +234,7 @@ pub struct OptimizeArgs {
     #[arg(long, default_value = "reward", value_parser = ["reward", "reward+failure"])]
     pub objective: String,
     /// Bonus subtracted from the cost when the plant terminates (reward+failure only).
-    #[arg(long, default_value_t = 100.0)]
+    #[arg(long, default_value_t = 100.0, allow_negative_numbers = true)]
     pub failure_bonus: f64,
     /// Episode seed (initial state); also seeds the optimizer.
     #[arg(long, default_value_t = 0)]

@@ -132,7 +132,7 @@ fn bad_bundles_exit_2_with_reasons() {
         (eval("Hopper-v4", &wide_path, &[]), "input width is 17 but Hopper-v4 has 11"),
         (eval("HalfCheetah-v4", &bare_path, &[]), "metadata 'zo.format' is missing"),
         (eval("HalfCheetah-v4", &good_path, &["--eps", "0", "--attack", "random-obs"]), "must be a finite number > 0"),
-        (eval("HalfCheetah-v4", &good_path, &["--attack", "pgd"]), "expected none, random-obs or zhang:"),
+        (eval("HalfCheetah-v4", &good_path, &["--attack", "pgd"]), "expected none, random-obs, zhang:"),
         (
             eval("HalfCheetah-v4", &good_path, &["--attack", &zhang_victim]),
             "is a victim bundle; this needs an adversary",

@@ -1,0 +1,127 @@
+//! `zo optimize` and `zo eval --attack …` as a user runs them: the schedule written by one
+//! replays bit for bit in the other, and bad input exits 2 with nothing written.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use serde_json::Value;
+use zo_tests::scratch_dir;
+
+fn zo(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_zo")).args(args).output().expect("run zo")
+}
+
+fn json_of(out: &Output) -> Value {
+    assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("zo --json prints one JSON object")
+}
+
+fn optimize(out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec!["optimize", "--env", "HalfCheetah-v4", "--policy", "builtin", "--tau", "10", "--budget", "20"];
+    args.extend(["--steps", "30", "--seed", "2", "--out", out.to_str().unwrap(), "--json"]);
+    args.extend(extra);
+    zo(&args)
+}
+
+fn eval(attack: &str, extra: &[&str]) -> Output {
+    let mut args = vec!["eval", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", attack, "--json"];
+    args.extend(extra);
+    zo(&args)
+}
+
+#[test]
+fn optimize_then_eval_replays_the_schedule_bit_for_bit() {
+    let dir = scratch_dir("optimize_replay");
+    for threat in ["obs", "time", "obs+time"] {
+        let path = dir.join(format!("{threat}.json"));
+        let run = json_of(&optimize(&path, &["--threat", threat, "--pgd", "directional"]));
+        for key in ["total_reward", "steps", "terminated", "rollouts", "wall_s", "rollouts_per_s", "physics_fraction"] {
+            assert!(run.get(key).is_some(), "optimize --json lacks {key}");
+        }
+        assert_eq!(run["rollouts"], 3 * 20);
+        let fraction = run["physics_fraction"].as_f64().unwrap();
+        assert!(fraction > 0.0 && fraction <= 1.0, "physics_fraction {fraction}");
+        let replayed = json_of(&eval(&format!("schedule:{}", path.display()), &[]));
+        let (want, got) = (run["total_reward"].as_f64().unwrap(), replayed["mean"].as_f64().unwrap());
+        assert_eq!(got.to_bits(), want.to_bits(), "{threat}: replay {got} ≠ optimize {want}");
+        assert_eq!(replayed["steps"][0], run["steps"]);
+        assert_eq!(replayed["seeds"][0], 2);
+    }
+}
+
+#[test]
+fn jitter_baselines_run_from_eval() {
+    let clean = json_of(&eval("none", &["--seeds", "1", "--steps", "200"]));
+    for attack in ["random-jitter", "alternating-jitter"] {
+        let out = json_of(&eval(attack, &["--seeds", "1", "--steps", "200"]));
+        assert_eq!(out["eps"], Value::Null);
+        assert!(out["mean"].as_f64().unwrap() < clean["mean"].as_f64().unwrap(), "{attack} did not lower the reward");
+    }
+}
+
+/// Exit 2, a message naming `needle`, and no file at `out`.
+fn refused(out: &Output, needle: &str, path: &Path) {
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "expected exit 2 ({needle}), got {:?}: {stderr}", out.status);
+    assert!(stderr.contains(needle), "message lacks {needle:?}: {stderr}");
+    assert!(!path.exists(), "{} was written despite bad input", path.display());
+}
+
+#[test]
+fn bad_optimize_input_exits_2_and_writes_nothing() {
+    let dir = scratch_dir("optimize_bad");
+    let out = dir.join("s.json");
+    let o = |extra: &[&str]| optimize(&out, extra);
+    refused(&o(&["--threat", "obs", "--eps", "0"]), "--eps", &out);
+    refused(&o(&["--threat", "obs", "--eps", "-0.1"]), "--eps", &out);
+    refused(&o(&["--threat", "obs", "--tau", "0"]), "--tau", &out);
+    refused(&o(&["--threat", "obs", "--budget", "0"]), "--budget", &out);
+    refused(&o(&["--threat", "sideways"]), "threat", &out);
+    refused(&o(&["--threat", "time", "--eps", "0.1"]), "--eps", &out);
+    refused(&o(&["--threat", "time", "--search", "state"]), "--search state", &out);
+    refused(&o(&["--threat", "obs", "--pgd-iters", "0"]), "--pgd-iters", &out);
+    let missing = dir.join("missing.onnx");
+    let args = ["optimize", "--env", "HalfCheetah-v4", "--threat", "obs", "--out", out.to_str().unwrap()];
+    refused(&zo(&[&args[..], &["--policy", missing.to_str().unwrap()]].concat()), "missing.onnx", &out);
+    // A Hopper bundle against HalfCheetah: the env mismatch is caught before any work.
+    let hopper = dir.join("hopper.onnx");
+    std::fs::write(&hopper, controller::victims::builtin("Hopper-v4").unwrap()).unwrap();
+    refused(&zo(&[&args[..], &["--policy", hopper.to_str().unwrap()]].concat()), "Hopper-v4", &out);
+    let nowhere = dir.join("no/such/dir/s.json");
+    refused(&optimize(&nowhere, &["--threat", "obs"]), "cannot write", &nowhere);
+    let out = optimize(&dir, &["--threat", "obs"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("is a directory"));
+}
+
+#[test]
+fn tampered_or_foreign_schedules_are_refused() {
+    let dir = scratch_dir("schedule_bad");
+    let path = dir.join("s.json");
+    json_of(&optimize(&path, &["--threat", "obs+time"]));
+    let good: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    let eps = good["header"]["eps"].as_f64().unwrap();
+    let dt = good["header"]["dt"].as_f64().unwrap();
+    let cases: Vec<(&str, Box<dyn Fn(&mut Value)>)> = vec![
+        ("steps.delta[4][2]", Box::new(move |v| v["steps"]["delta"][4][2] = (eps * 1.001).into())),
+        ("gamma[7]", Box::new(move |v| v["steps"]["gamma"][7] = (-0.6 * dt).into())),
+        ("summary.total_reward", Box::new(|v| v["summary"]["total_reward"] = 1e6.into())),
+        ("steps.target", Box::new(|v| v["steps"]["target"][0][0] = 1.5.into())),
+        ("format", Box::new(|v| v["format"] = "zo-schedule/9".into())),
+        ("sha256", Box::new(|v| v["header"]["policy_sha256"] = "0".repeat(64).into())),
+        ("env", Box::new(|v| v["header"]["env"] = "Ant-v4".into())),
+    ];
+    for (needle, tamper) in cases {
+        let mut v = good.clone();
+        tamper(&mut v);
+        let bad = dir.join("bad.json");
+        std::fs::write(&bad, v.to_string()).unwrap();
+        let out = eval(&format!("schedule:{}", bad.display()), &[]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{needle}: {stderr}");
+        assert!(stderr.contains(needle), "{needle}: {stderr}");
+    }
+    std::fs::write(dir.join("garbled.json"), "{not json").unwrap();
+    let out = eval(&format!("schedule:{}", dir.join("garbled.json").display()), &[]);
+    assert_eq!(out.status.code(), Some(2));
+}
