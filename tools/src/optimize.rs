@@ -84,12 +84,12 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
             })
         );
     } else {
+        let budget = if args.threat.perturbs_observation() { format!(" (ε = {})", s.header.eps) } else { String::new() };
         say!(
-            "{} — {}, threat {} (ε = {}), τ = {}, budget {} × {}, seed {}",
+            "{} — {}, threat {}{budget}, τ = {}, budget {} × {}, seed {}",
             args.env,
             args.policy.display(),
             args.threat,
-            s.header.eps,
             args.tau,
             args.budget,
             args.optimizer,
