@@ -84,7 +84,8 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
             })
         );
     } else {
-        let budget = if args.threat.perturbs_observation() { format!(" (ε = {})", s.header.eps) } else { String::new() };
+        let budget =
+            if args.threat.perturbs_observation() { format!(" (ε = {})", s.header.eps) } else { String::new() };
         say!(
             "{} — {}, threat {}{budget}, τ = {}, budget {} × {}, seed {}",
             args.env,

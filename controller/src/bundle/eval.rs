@@ -104,10 +104,46 @@ fn rows_dot_body(r: &[f64], h: &[f64], out: &mut [f64]) {
     }
 }
 
+/// [`dot_body`] with explicit 4-lane registers: lanes 0–3 and 4–7 of the eight
+/// accumulators, each updated by a multiply then an add exactly as the scalar loop does,
+/// and the same final reduction, so the result has the same bits. (Left to itself the
+/// compiler pairs the accumulators into 2-lane registers with shuffles, twice as slow.)
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn dot_avx2(a: &[f64], b: &[f64]) -> f64 {
+    use std::arch::x86_64::*;
+    let n = a.len().min(b.len());
+    let chunks = n / 8;
+    let mut lo = _mm256_setzero_pd();
+    let mut hi = _mm256_setzero_pd();
+    for c in 0..chunks {
+        let (pa, pb) = (a[8 * c..8 * c + 8].as_ptr(), b[8 * c..8 * c + 8].as_ptr());
+        // SAFETY: both slices hold 8 values from 8c on (bounds-checked by the slicing).
+        unsafe {
+            lo = _mm256_add_pd(lo, _mm256_mul_pd(_mm256_loadu_pd(pa), _mm256_loadu_pd(pb)));
+            hi = _mm256_add_pd(hi, _mm256_mul_pd(_mm256_loadu_pd(pa.add(4)), _mm256_loadu_pd(pb.add(4))));
+        }
+    }
+    let mut acc = [0.0f64; 8];
+    // SAFETY: acc holds 8 values.
+    unsafe {
+        _mm256_storeu_pd(acc.as_mut_ptr(), lo);
+        _mm256_storeu_pd(acc.as_mut_ptr().add(4), hi);
+    }
+    let mut s = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]));
+    for (x, y) in a[8 * chunks..n].iter().zip(&b[8 * chunks..n]) {
+        s += x * y;
+    }
+    s
+}
+
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn matvec_add_avx2(w: &[f64], b: &[f64], x: &[f64], out: &mut [f64]) {
-    matvec_add_body(w, b, x, out)
+    let n = x.len();
+    for (o, (row, bias)) in out.iter_mut().zip(w.chunks_exact(n).zip(b)) {
+        *o = bias + dot_avx2(row, x);
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -119,7 +155,9 @@ fn matvec_t_avx2(w: &[f64], d: &[f64], out: &mut [f64]) {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn rows_dot_avx2(r: &[f64], h: &[f64], out: &mut [f64]) {
-    rows_dot_body(r, h, out)
+    for (g, row) in out.iter_mut().zip(r.chunks_exact(h.len())) {
+        *g += dot_avx2(row, h);
+    }
 }
 
 fn has_avx2() -> bool {
@@ -129,11 +167,71 @@ fn has_avx2() -> bool {
     false
 }
 
-/// tanh through expm1: about twice as fast as libm's tanh here and exact to a few ulp.
-#[inline]
+/// e^y for y ∈ [0, 40] (the caller clamps), without branches or calls so that loops over
+/// it vectorize: y = n·ln2 + r with |r| ≤ ln2/2, e^r by its Taylor series to r¹³ (the next
+/// term is below 5e-18), 2^n assembled from its exponent bits.
+#[inline(always)]
+fn exp_bounded(y: f64) -> f64 {
+    const LN2_HI: f64 = 6.931_471_803_691_238_2e-1;
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    // Adding 1.5·2^52 rounds to an integer, which then sits in the low mantissa bits.
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    let k = y * std::f64::consts::LOG2_E + SHIFT;
+    let n = k - SHIFT;
+    let r = (y - n * LN2_HI) - n * LN2_LO;
+    const INV_FACT: [f64; 14] = [
+        1.0,
+        1.0,
+        1.0 / 2.0,
+        1.0 / 6.0,
+        1.0 / 24.0,
+        1.0 / 120.0,
+        1.0 / 720.0,
+        1.0 / 5040.0,
+        1.0 / 40320.0,
+        1.0 / 362880.0,
+        1.0 / 3628800.0,
+        1.0 / 39916800.0,
+        1.0 / 479001600.0,
+        1.0 / 6227020800.0,
+    ];
+    let mut p = INV_FACT[13];
+    for c in INV_FACT[..13].iter().rev() {
+        p = p * r + c;
+    }
+    let two_n = f64::from_bits((k.to_bits().wrapping_sub(SHIFT.to_bits()).wrapping_add(1023)) << 52);
+    p * two_n
+}
+
+/// tanh(x) = sign(x)·(e^{2|x|} − 1)/(e^{2|x|} + 1), saturated beyond |x| = 20 (where
+/// tanh is 1 to the last bit). Within 1e-15 absolute of libm's tanh (tested); branch-free.
+#[inline(always)]
 fn tanh(x: f64) -> f64 {
-    let e = (2.0 * x.clamp(-20.0, 20.0)).exp_m1();
-    e / (e + 2.0)
+    // Not `min`: a NaN must stay NaN rather than become 20.
+    let a = x.abs();
+    let t = exp_bounded(2.0 * if a > 20.0 { 20.0 } else { a });
+    ((t - 1.0) / (t + 1.0)).copysign(x)
+}
+
+#[inline(always)]
+fn tanh_slice_body(v: &mut [f64]) {
+    v.iter_mut().for_each(|x| *x = tanh(*x));
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn tanh_slice_avx2(v: &mut [f64]) {
+    tanh_slice_body(v)
+}
+
+/// tanh in place over a layer, four lanes at a time where AVX2 is present (same bits).
+fn tanh_slice(v: &mut [f64]) {
+    #[cfg(target_arch = "x86_64")]
+    if has_avx2() {
+        // SAFETY: the CPU supports AVX2.
+        return unsafe { tanh_slice_avx2(v) };
+    }
+    tanh_slice_body(v)
 }
 
 /// out = W x + b, W row-major [rows][cols].
@@ -266,7 +364,7 @@ impl Evaluator {
                     matvec_add(w, b, &cache.x, &mut cache.y);
                     match act {
                         Activation::Identity => {}
-                        Activation::Tanh => cache.y.iter_mut().for_each(|v| *v = tanh(*v)),
+                        Activation::Tanh => tanh_slice(&mut cache.y),
                         Activation::Relu => cache.y.iter_mut().for_each(|v| *v = v.max(0.0)),
                         Activation::Sigmoid => cache.y.iter_mut().for_each(|v| *v = sigmoid(*v)),
                     }
@@ -279,7 +377,7 @@ impl Evaluator {
                     io.iter_mut().for_each(|v| *v = sigmoid(*v));
                     let (f, c_hat) = fc.split_at_mut(h);
                     f.iter_mut().for_each(|v| *v = sigmoid(*v));
-                    c_hat.iter_mut().for_each(|v| *v = tanh(*v));
+                    tanh_slice(c_hat);
                     for j in 0..h {
                         let c = f[j] * self.c_prev[j] + io[j] * c_hat[j];
                         cache.c_new[j] = c;
@@ -343,5 +441,56 @@ impl Evaluator {
             }
         }
         &self.d_input[..self.z_width]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tanh_matches_libm_to_1e_15() {
+        let mut worst: f64 = 0.0;
+        let mut x = -25.0;
+        while x < 25.0 {
+            for v in [x, x * 1e-3, x * 1e-9] {
+                worst = worst.max((tanh(v) - v.tanh()).abs());
+            }
+            x += 0.000_731;
+        }
+        assert!(worst < 1e-15, "worst |Δ| {worst:e}");
+        assert_eq!(tanh(0.0).to_bits(), 0.0f64.to_bits());
+        assert_eq!(tanh(-0.0).to_bits(), (-0.0f64).to_bits());
+        assert_eq!(tanh(1e300), 1.0);
+        assert_eq!(tanh(f64::NEG_INFINITY), -1.0);
+        assert!(tanh(f64::NAN).is_nan());
+    }
+
+    #[test]
+    fn vector_and_scalar_paths_agree_bit_for_bit() {
+        let v: Vec<f64> = (0..1000).map(|i| (i as f64 - 500.0) * 0.0417).collect();
+        let mut a = v.clone();
+        tanh_slice(&mut a);
+        let b: Vec<f64> = v.iter().map(|x| tanh(*x)).collect();
+        assert!(a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()));
+    }
+}
+
+#[cfg(all(test, target_arch = "x86_64"))]
+mod simd_tests {
+    use super::*;
+
+    #[test]
+    fn explicit_avx2_dot_has_the_scalar_bits() {
+        if !has_avx2() {
+            return;
+        }
+        for n in 0..70 {
+            let a: Vec<f64> = (0..n).map(|i| ((i * 7 + 3) as f64).sin() * 1e3).collect();
+            let b: Vec<f64> = (0..n).map(|i| ((i * 5 + 1) as f64).cos() / 7.0).collect();
+            // SAFETY: the CPU supports AVX2.
+            let v = unsafe { dot_avx2(&a, &b) };
+            assert_eq!(v.to_bits(), dot_body(&a, &b).to_bits(), "n = {n}");
+        }
     }
 }
