@@ -22,6 +22,7 @@ pub mod eval;
 pub mod jitter;
 pub mod objective;
 pub mod optim;
+pub mod pacing;
 pub mod pgd;
 pub mod replay;
 pub mod search;

@@ -37,6 +37,8 @@ pub enum Command {
     Optimize(OptimizeArgs),
     /// Train a victim policy with Augmented Random Search on the plant (writes a bundle).
     Train(TrainArgs),
+    /// Measure how precisely this machine realizes periodic instants (wake lateness).
+    Timing(TimingArgs),
     /// Measure performance and print figures (nothing here is a pass/fail test).
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -270,6 +272,36 @@ fn parse_pgd_start(s: &str) -> Result<PgdStart, String> {
 }
 fn parse_search(s: &str) -> Result<SearchKind, String> {
     s.parse()
+}
+
+#[derive(Debug, Args)]
+#[command(after_long_help = "Example:\n  \
+    zo timing --period-us 1000 --periods 100000 --json --plot timing.svg\n\n\
+    Each period the thread sleeps (clock_nanosleep, absolute CLOCK_MONOTONIC deadlines) until\n\
+    --spin-us before its deadline, then spins; lateness = wake time − deadline. A miss is a wake\n\
+    a full period or more late. The thread asks for 1 ns timer slack and SCHED_FIFO (refusals\n\
+    are reported, not fatal); --cpu pins it.")]
+pub struct TimingArgs {
+    /// Period in microseconds.
+    #[arg(long, default_value_t = 1000.0)]
+    pub period_us: f64,
+    /// Number of periods.
+    #[arg(long, default_value_t = 10_000)]
+    pub periods: u64,
+    /// Spin margin before each deadline, µs.
+    #[arg(long, default_value_t = 100.0)]
+    pub spin_us: f64,
+    /// Pin the timing thread to this CPU.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+    /// Do not ask for SCHED_FIFO.
+    #[arg(long)]
+    pub no_fifo: bool,
+    /// Write a histogram of the lateness as SVG.
+    #[arg(long, value_name = "FILE.svg")]
+    pub plot: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Subcommand)]

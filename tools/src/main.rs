@@ -11,6 +11,8 @@ mod optimize;
 mod output;
 mod policy_io;
 mod rollout;
+mod svg;
+mod timing;
 mod train;
 
 use std::process::ExitCode;
@@ -25,6 +27,7 @@ fn main() -> ExitCode {
         cli::Command::Eval(args) => eval::run(args),
         cli::Command::Optimize(args) => optimize::run(args),
         cli::Command::Train(args) => train::run(args),
+        cli::Command::Timing(args) => timing::run(args),
         cli::Command::Bench(args) => bench::run(args),
     };
     match result {
