@@ -12,13 +12,7 @@ use std::time::Duration;
 use hdrhistogram::Histogram;
 use serde::Serialize;
 
-/// Nanoseconds on CLOCK_MONOTONIC (the clock `std::time::Instant` uses on Linux).
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `ts` is a valid timespec to write into.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
+pub use schedules::ipc::monotonic_ns;
 
 /// Sleeps until CLOCK_MONOTONIC reads `deadline_ns` (returns at once if it has passed).
 fn sleep_until(deadline_ns: u64) {
@@ -30,82 +24,7 @@ fn sleep_until(deadline_ns: u64) {
     unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
 }
 
-/// How the calling thread should be tuned for pacing.
-#[derive(Debug, Clone, Copy)]
-pub struct TuningRequest {
-    /// Sleep until this long before each deadline, then spin.
-    pub spin: Duration,
-    pub timer_slack_ns: Option<u64>,
-    /// Pin to this CPU.
-    pub cpu: Option<usize>,
-    /// SCHED_FIFO priority (1–99), if the process may use it.
-    pub fifo_priority: Option<i32>,
-}
-
-impl Default for TuningRequest {
-    fn default() -> Self {
-        TuningRequest { spin: Duration::from_micros(100), timer_slack_ns: Some(1), cpu: None, fifo_priority: Some(50) }
-    }
-}
-
-/// What [`tune_current_thread`] managed to apply.
-#[derive(Debug, Clone, Serialize)]
-pub struct Tuning {
-    pub spin_us: f64,
-    pub timer_slack_ns: Option<u64>,
-    pub cpu: Option<usize>,
-    pub fifo_priority: Option<i32>,
-    /// Requests the kernel refused, with its reason.
-    pub refused: Vec<String>,
-}
-
-fn os_error() -> String {
-    std::io::Error::last_os_error().to_string()
-}
-
-/// Applies what it can of `request` to the calling thread; refusals are reported, not fatal
-/// (an unprivileged user cannot have SCHED_FIFO).
-pub fn tune_current_thread(request: &TuningRequest) -> Tuning {
-    let mut t = Tuning {
-        spin_us: request.spin.as_secs_f64() * 1e6,
-        timer_slack_ns: None,
-        cpu: None,
-        fifo_priority: None,
-        refused: vec![],
-    };
-    if let Some(ns) = request.timer_slack_ns {
-        // SAFETY: PR_SET_TIMERSLACK takes an unsigned long and touches only this thread.
-        if unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, ns as libc::c_ulong, 0, 0, 0) } == 0 {
-            t.timer_slack_ns = Some(ns);
-        } else {
-            t.refused.push(format!("timer slack {ns} ns: {}", os_error()));
-        }
-    }
-    if let Some(cpu) = request.cpu {
-        // SAFETY: a zeroed cpu_set_t is the empty set; CPU_SET stays within it for cpu < 1024.
-        let ok = cpu < 1024
-            && unsafe {
-                let mut set: libc::cpu_set_t = std::mem::zeroed();
-                libc::CPU_SET(cpu, &mut set);
-                libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
-            };
-        if ok {
-            t.cpu = Some(cpu);
-        } else {
-            t.refused.push(format!("affinity to CPU {cpu}: {}", os_error()));
-        }
-    }
-    if let Some(priority) = request.fifo_priority {
-        let param = libc::sched_param { sched_priority: priority };
-        // SAFETY: a valid sched_param for the calling thread (pid 0).
-        if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0 {
-            t.fifo_priority = Some(priority);
-        } else {
-            t.refused.push(format!("SCHED_FIFO priority {priority}: {}", os_error()));
-        }
-    }
-    t
-}
+pub use schedules::ipc::{Tuning, TuningRequest, tune_current_thread};
 
 /// Absolute-deadline periodic waits.
 #[derive(Debug)]

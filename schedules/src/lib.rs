@@ -19,6 +19,8 @@
 //! assert_eq!(d[1], 0.0);                             // ... then a zero-length hold
 //! ```
 
+#[cfg(feature = "ipc")]
+pub mod ipc;
 pub mod rng;
 pub mod schedule;
 pub mod timing;

@@ -37,6 +37,8 @@ pub enum Command {
     Optimize(OptimizeArgs),
     /// Train a victim policy with Augmented Random Search on the plant (writes a bundle).
     Train(TrainArgs),
+    /// Replay a schedule in real time on the three processes (plant_sim, controller, adversary).
+    Replay(ReplayArgs),
     /// Measure how precisely this machine realizes periodic instants (wake lateness).
     Timing(TimingArgs),
     /// Measure performance and print figures (nothing here is a pass/fail test).
@@ -272,6 +274,38 @@ fn parse_pgd_start(s: &str) -> Result<PgdStart, String> {
 }
 fn parse_search(s: &str) -> Result<SearchKind, String> {
     s.parse()
+}
+
+#[derive(Debug, Args)]
+#[command(after_long_help = "Examples:\n  \
+    zo replay --schedule attack.json --policy builtin --speed 0          # lockstep, as fast as possible\n  \
+    zo replay --schedule attack.json --policy nominal.onnx --speed 1 --actuation faithful --json\n\n\
+    Three processes talk over iceoryx2 shared memory: the adversary paces instant i at\n\
+    T0 + t_i/speed, asks plant_sim for the state at t_i, adds δ_i to the normalized observation and\n\
+    releases the controller, whose action plant_sim applies at t_i (ideal) or at its measured\n\
+    arrival (faithful). open-loop + ideal reproduces the offline total reward bit for bit.\n\
+    If any process dies the others are stopped and zo exits 1 naming it.")]
+pub struct ReplayArgs {
+    /// The schedule from `zo optimize`.
+    #[arg(long, value_name = "SCHEDULE.json")]
+    pub schedule: PathBuf,
+    /// The victim bundle the schedule was made for (`builtin`: the default victim).
+    #[arg(long, value_name = "BUNDLE.onnx")]
+    pub policy: PathBuf,
+    /// open-loop (replay δ_i) or closed-loop (PGD online toward the schedule's a*_i).
+    #[arg(long, default_value = "open-loop", value_parser = ["open-loop", "closed-loop"])]
+    pub mode: String,
+    /// ideal (action i applied at t_i) or faithful (at its measured arrival).
+    #[arg(long, default_value = "ideal", value_parser = ["ideal", "faithful"])]
+    pub actuation: String,
+    /// Wall-time scale (50: HalfCheetah's 50 ms period takes 1 ms); 0 = lockstep, as fast as possible.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// The controller's engine: evaluator (f64, the offline arithmetic) or tract (f32 ONNX runtime).
+    #[arg(long, default_value = "evaluator", value_parser = ["evaluator", "tract"])]
+    pub engine: String,
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]

@@ -10,6 +10,7 @@ mod input;
 mod optimize;
 mod output;
 mod policy_io;
+mod replay;
 mod rollout;
 mod svg;
 mod timing;
@@ -28,6 +29,7 @@ fn main() -> ExitCode {
         cli::Command::Optimize(args) => optimize::run(args),
         cli::Command::Train(args) => train::run(args),
         cli::Command::Timing(args) => timing::run(args),
+        cli::Command::Replay(args) => replay::run(args),
         cli::Command::Bench(args) => bench::run(args),
     };
     match result {

@@ -1,0 +1,197 @@
+//! The adversary process: the compromised scheduler and sensor path. It paces the loop on
+//! CLOCK_MONOTONIC (instant i at T0 + t_i/speed, t_i = i·ΔT + γ_i), asks the plant for the
+//! state there, adds δ_i to the victim's normalized observation, and releases the
+//! controller. It ends the run and prints one JSON summary on stdout.
+//!
+//! open-loop replays the schedule's δ_i as recorded; closed-loop runs PGD online toward the
+//! schedule's a*_i on the state actually observed.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use adversary::pacing::{Pacer, Percentiles, TuningRequest, latency_histogram, tune_current_thread};
+use adversary::pgd::{Pgd, PgdScratch};
+use anyhow::bail;
+use clap::Parser;
+use controller::BundlePolicy;
+use controller::bundle::Bundle;
+use schedules::ipc::{Bus, Observation, PlantState, Role, StateRequest, monotonic_ns, pack};
+use schedules::rng::{Rng, Stream};
+use schedules::schedule::Schedule;
+use schedules::timing::ControlPeriod;
+use serde_json::json;
+
+#[derive(Debug, Parser)]
+#[command(name = "adversary", about = "Zero-One testbed: the adversary (scheduler + sensor path) process")]
+struct Args {
+    #[arg(long)]
+    session: String,
+    #[arg(long, value_name = "SCHEDULE.json")]
+    schedule: PathBuf,
+    /// The victim bundle the schedule was made for (its normalizer defines z; its sha256 is checked).
+    #[arg(long, value_name = "BUNDLE.onnx")]
+    policy: PathBuf,
+    /// open-loop (replay δ_i) or closed-loop (PGD toward a*_i online).
+    #[arg(long, default_value = "open-loop", value_parser = ["open-loop", "closed-loop"])]
+    mode: String,
+    /// Wall-time scale; 0 = lockstep as fast as possible.
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// How long to wait for the other processes to appear, and for each answer.
+    #[arg(long, default_value_t = 5.0)]
+    timeout_s: f64,
+}
+
+fn main() -> std::process::ExitCode {
+    match run(Args::parse()) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("adversary: error: {e:#}");
+            std::process::ExitCode::from(1)
+        }
+    }
+}
+
+fn run(args: Args) -> anyhow::Result<()> {
+    let schedule = Schedule::read(&args.schedule)?;
+    let bundle = Bundle::read(&args.policy)?;
+    let h = &schedule.header;
+    let period = ControlPeriod::new(h.timestep, h.frame_skip)?;
+    schedule.check_target(&h.env, &bundle.sha256, &period)?;
+    let closed_loop = args.mode == "closed-loop";
+    if closed_loop && schedule.steps.target.is_empty() {
+        bail!("closed-loop needs the schedule's targets a* (a Zero-One observation schedule)");
+    }
+    let mut victim = BundlePolicy::new(&bundle);
+    let pgd = h.search.pgd.as_ref().map(|p| Pgd {
+        mode: p.mode.parse().unwrap_or(adversary::pgd::PgdMode::Targeted),
+        iterations: p.iterations,
+        step: p.step,
+        start: p.start.parse().unwrap_or(adversary::pgd::PgdStart::Zero),
+    });
+    let (low, high) = (bundle.meta.action_low.clone(), bundle.meta.action_high.clone());
+    let mut scratch = PgdScratch::new(h.obs_dim, h.act_dim);
+    let mut pgd_rng = Rng::new(h.seed, Stream::PgdStart);
+
+    let bus = Bus::join(&args.session, Role::Adversary)?;
+    let wake = bus.wakeup(Role::Adversary)?;
+    let states = bus.inbox::<PlantState>("plant_state")?;
+    let to_controller = bus.outbox::<Observation>("observation", Role::Controller)?;
+    let to_plant = bus.outbox::<StateRequest>("state_request", Role::Plant)?;
+    let timeout = Duration::from_secs_f64(args.timeout_s);
+    let since = Instant::now();
+    while to_plant.readers() == 0 || to_controller.readers() == 0 {
+        if since.elapsed() > timeout {
+            bail!("the plant or the controller did not connect within {:.1} s", args.timeout_s);
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let tuning = tune_current_thread(&TuningRequest::default());
+    let spin = Duration::from_micros(100);
+    // T0 a few ms ahead, so instant 0 is not late by the set-up.
+    let pacer = Pacer::new(Duration::from_millis(5), spin);
+    let t0 = pacer.deadline_ns(1);
+
+    let n = schedule.summary.steps;
+    let (mut total, mut steps, mut terminated, mut misses) = (0.0, 0usize, false, 0u64);
+    let (mut lateness, mut hop, mut actuation) = (latency_histogram(), latency_histogram(), latency_histogram());
+    let mut z = vec![0.0; h.obs_dim];
+    let mut delta = vec![0.0; h.obs_dim];
+    let mut target = vec![0.0; h.act_dim];
+    let mut zs = vec![0.0; h.obs_dim];
+    for i in 0..=n {
+        let gamma = schedule.steps.gamma[i];
+        let planned_ns = if args.speed > 0.0 {
+            t0 + (period.actuation_instant(i, gamma) / args.speed * 1e9) as u64
+        } else {
+            monotonic_ns()
+        };
+        let late = pacer.wait_until(planned_ns);
+        lateness.saturating_record(late.max(1));
+        to_plant.send(StateRequest { seq: i as u64, gamma, t0_ns: t0, stop: 0 })?;
+        let state = loop {
+            if let Some(s) = states.try_recv()? {
+                break s;
+            }
+            if monotonic_ns() - planned_ns > timeout.as_nanos() as u64 {
+                bail!("no state from the plant for {:.1} s: it has stopped or died", args.timeout_s);
+            }
+            wake.wait(Duration::from_millis(50))?;
+        };
+        if state.seq != i as u64 {
+            bail!("protocol error: asked for instant {i}, the plant answered {}", state.seq);
+        }
+        if i > 0 {
+            total += state.reward;
+            steps += 1;
+            misses += state.missed as u64;
+            if state.hop_ns != u64::MAX {
+                hop.saturating_record(state.hop_ns.max(1));
+                actuation.saturating_record(state.actuation_error_ns.max(1));
+            }
+            if state.terminated != 0 {
+                terminated = true;
+                break;
+            }
+        }
+        if i == n {
+            break;
+        }
+        let obs = &state.obs[..state.obs_len as usize];
+        victim.normalize(obs, &mut z);
+        match (closed_loop, &pgd) {
+            (true, Some(pgd)) => {
+                for (((t, a), l), hh) in target.iter_mut().zip(&schedule.steps.target[i]).zip(&low).zip(&high) {
+                    *t = (hh + l) / 2.0 + (hh - l) / 2.0 * a;
+                }
+                pgd.perturb(
+                    victim.evaluator_at_current_state(),
+                    &z,
+                    &target,
+                    h.eps,
+                    &mut pgd_rng,
+                    &mut delta,
+                    &mut scratch,
+                );
+            }
+            _ => match schedule.steps.delta.get(i) {
+                Some(d) => delta.copy_from_slice(d),
+                None => delta.iter_mut().for_each(|d| *d = 0.0),
+            },
+        }
+        for ((s, zi), di) in zs.iter_mut().zip(&z).zip(&delta) {
+            *s = zi + di;
+        }
+        // The victim copy here only tracks recurrent state for closed-loop PGD.
+        let mut shadow = vec![0.0; h.act_dim];
+        victim.act_on_z(&zs, &mut shadow);
+        to_controller.send(Observation {
+            seq: i as u64,
+            stop: 0,
+            z_len: h.obs_dim as u32,
+            z: pack(&zs),
+            release_ns: monotonic_ns(),
+        })?;
+    }
+    to_plant.send(StateRequest { seq: u64::MAX, gamma: 0.0, t0_ns: t0, stop: 1 })?;
+    to_controller.send(Observation {
+        seq: u64::MAX,
+        stop: 1,
+        z_len: 0,
+        z: [0.0; schedules::ipc::MAX_OBS],
+        release_ns: 0,
+    })?;
+    let offline = schedule.summary.total_reward;
+    let out = json!({
+        "env": h.env, "mode": args.mode, "speed": args.speed,
+        "total_reward": total, "offline_reward": offline,
+        "bit_identical": total.to_bits() == offline.to_bits(),
+        "steps": steps, "terminated": terminated, "deadline_misses": misses,
+        "wake_lateness_us": Percentiles::of_ns(&lateness),
+        "hop_latency_us": (hop.len() > 0).then(|| Percentiles::of_ns(&hop)),
+        "actuation_error_us": (actuation.len() > 0).then(|| Percentiles::of_ns(&actuation)),
+        "tuning": tuning,
+    });
+    println!("{out}");
+    Ok(())
+}

@@ -1,0 +1,376 @@
+//! The real-time processes' messages and the iceoryx2 endpoints that carry them.
+//!
+//! Every message is `#[repr(C)]`, fixed-size and `Copy`: it lives in shared memory and is
+//! read in place by the receiving process (zero-copy). Each service is named under a
+//! session (`zo/<session>/<service>`) so concurrent runs never meet, and a run after a
+//! crash starts on fresh names rather than a dead run's segments.
+//!
+//! One step i of the loop, with the adversary as the scheduler:
+//!
+//! 1. adversary → plant: [`StateRequest`] i with γ_i (at wall instant T0 + t_i/speed);
+//! 2. plant → adversary: [`PlantState`] i: it integrates the held action up to t_i and
+//!    sends the observation there, with the reward of step i − 1;
+//! 3. adversary → controller: [`Observation`] i, the perturbed normalized z_i + δ_i;
+//! 4. controller → plant: [`Action`] i, applied from t_i (ideal) or from its arrival
+//!    (faithful).
+//!
+//! Each receiving process blocks on one wake-up event service, which every sender to it
+//! notifies after publishing, so nothing spins while waiting.
+
+use std::time::Duration;
+
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+/// The widest observation (Ant: 27) and action (Ant: 8) a message can carry.
+pub const MAX_OBS: usize = 32;
+pub const MAX_ACT: usize = 8;
+
+/// Adversary → plant: integrate up to instant `seq` (offset `gamma` s) and report the state,
+/// or stop.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("zo::StateRequest")]
+pub struct StateRequest {
+    pub seq: u64,
+    pub gamma: f64,
+    /// Wall-clock origin T0 of the run (CLOCK_MONOTONIC ns): sim time t ↔ T0 + t/speed.
+    pub t0_ns: u64,
+    /// 1: the run is over, exit.
+    pub stop: u8,
+}
+
+/// Plant → adversary: the state at instant `seq`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("zo::PlantState")]
+pub struct PlantState {
+    pub seq: u64,
+    /// Simulated time at which the observation was taken.
+    pub t_sim: f64,
+    /// Reward of step seq − 1 (0 for the first state).
+    pub reward: f64,
+    /// Step seq − 1 ended the episode.
+    pub terminated: u8,
+    /// Step seq − 1 had no action in time and held the one before (deadline miss).
+    pub missed: u8,
+    pub obs_len: u32,
+    pub obs: [f64; MAX_OBS],
+    pub sent_ns: u64,
+    /// For action seq − 1: observation release → action arrival at the plant (ns), and
+    /// arrival − its planned wall instant T0 + t_{seq−1}/speed (ns, 0 if early); both
+    /// `u64::MAX` when it never arrived.
+    pub hop_ns: u64,
+    pub actuation_error_ns: u64,
+}
+
+/// Adversary → controller: the (perturbed) normalized observation of instant `seq`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("zo::Observation")]
+pub struct Observation {
+    pub seq: u64,
+    pub stop: u8,
+    pub z_len: u32,
+    pub z: [f64; MAX_OBS],
+    /// When the adversary released it (CLOCK_MONOTONIC ns).
+    pub release_ns: u64,
+}
+
+/// Controller → plant: the action for instant `seq`.
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("zo::Action")]
+pub struct Action {
+    pub seq: u64,
+    pub act_len: u32,
+    pub action: [f64; MAX_ACT],
+    /// When the observation it answers was released, and when it was sent.
+    pub release_ns: u64,
+    pub sent_ns: u64,
+}
+
+/// The process roles; each has one inbox (wake-up event) named after it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Role {
+    Plant,
+    Controller,
+    Adversary,
+}
+
+impl Role {
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Plant => "plant",
+            Role::Controller => "controller",
+            Role::Adversary => "adversary",
+        }
+    }
+}
+
+/// Service names under a session.
+pub fn service_name(session: &str, service: &str) -> String {
+    format!("zo/{session}/{service}")
+}
+
+#[derive(Debug, thiserror::Error)]
+#[error("iceoryx2 {what}: {message}")]
+pub struct IpcError {
+    pub what: String,
+    pub message: String,
+}
+
+fn ipc_err(what: impl Into<String>) -> impl FnOnce(&dyn std::fmt::Debug) -> IpcError {
+    let what = what.into();
+    move |e| IpcError { what, message: format!("{e:?}") }
+}
+
+/// A process's attachment to a session.
+pub struct Bus {
+    node: Node<ipc::Service>,
+    session: String,
+}
+
+impl std::fmt::Debug for Bus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Bus").field("session", &self.session).finish()
+    }
+}
+
+/// Sends `T` to one role and wakes it.
+pub struct Outbox<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
+    service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+    publisher: Publisher<ipc::Service, T, ()>,
+    notifier: Notifier<ipc::Service>,
+}
+
+impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> std::fmt::Debug for Outbox<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Outbox")
+    }
+}
+
+impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> std::fmt::Debug for Inbox<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Inbox")
+    }
+}
+
+impl std::fmt::Debug for Wakeup {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Wakeup")
+    }
+}
+
+/// Receives `T`, sleeping on this process's wake-up event in between.
+pub struct Inbox<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
+    subscriber: Subscriber<ipc::Service, T, ()>,
+}
+
+/// This process's wake-up event.
+pub struct Wakeup {
+    listener: Listener<ipc::Service>,
+}
+
+impl Bus {
+    pub fn join(session: &str, role: Role) -> Result<Bus, IpcError> {
+        iceoryx2::prelude::set_log_level(LogLevel::Error);
+        let name: NodeName =
+            format!("zo-{session}-{}", role.name()).as_str().try_into().map_err(|e| ipc_err("node name")(&e))?;
+        let node = NodeBuilder::new().name(&name).create::<ipc::Service>().map_err(|e| ipc_err("node")(&e))?;
+        Ok(Bus { node, session: session.to_string() })
+    }
+
+    pub fn session(&self) -> &str {
+        &self.session
+    }
+
+    fn pubsub<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        service: &str,
+    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>, IpcError> {
+        let name = service_name(&self.session, service);
+        let sname: ServiceName = name.as_str().try_into().map_err(|e| ipc_err(format!("service name {name}"))(&e))?;
+        self.node
+            .service_builder(&sname)
+            .publish_subscribe::<T>()
+            .subscriber_max_buffer_size(16)
+            .open_or_create()
+            .map_err(|e| ipc_err(format!("service {name}"))(&e))
+    }
+
+    fn event(&self, role: Role) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+        let name = service_name(&self.session, &format!("{}/wake", role.name()));
+        let sname: ServiceName = name.as_str().try_into().map_err(|e| ipc_err(format!("service name {name}"))(&e))?;
+        self.node.service_builder(&sname).event().open_or_create().map_err(|e| ipc_err(format!("event {name}"))(&e))
+    }
+
+    /// An outbox for messages of `service`, read by `to`.
+    pub fn outbox<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        service: &str,
+        to: Role,
+    ) -> Result<Outbox<T>, IpcError> {
+        let factory = self.pubsub::<T>(service)?;
+        let publisher = factory.publisher_builder().create().map_err(|e| ipc_err(service)(&e))?;
+        let notifier = self.event(to)?.notifier_builder().create().map_err(|e| ipc_err(service)(&e))?;
+        Ok(Outbox { service: factory, publisher, notifier })
+    }
+
+    pub fn inbox<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        service: &str,
+    ) -> Result<Inbox<T>, IpcError> {
+        let subscriber = self.pubsub::<T>(service)?.subscriber_builder().create().map_err(|e| ipc_err(service)(&e))?;
+        Ok(Inbox { subscriber })
+    }
+
+    pub fn wakeup(&self, me: Role) -> Result<Wakeup, IpcError> {
+        let listener = self.event(me)?.listener_builder().create().map_err(|e| ipc_err("wake-up listener")(&e))?;
+        Ok(Wakeup { listener })
+    }
+}
+
+impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
+    /// How many subscribers are connected (the reader has started when this is ≥ 1).
+    pub fn readers(&self) -> usize {
+        self.service.dynamic_config().number_of_subscribers()
+    }
+
+    pub fn send(&self, value: T) -> Result<(), IpcError> {
+        let sample = self.publisher.loan_uninit().map_err(|e| ipc_err("loan")(&e))?;
+        sample.write_payload(value).send().map_err(|e| ipc_err("send")(&e))?;
+        self.notifier.notify().map_err(|e| ipc_err("notify")(&e))?;
+        Ok(())
+    }
+}
+
+impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
+    /// The next message, if one is waiting.
+    pub fn try_recv(&self) -> Result<Option<T>, IpcError> {
+        Ok(self.subscriber.receive().map_err(|e| ipc_err("receive")(&e))?.map(|s| *s))
+    }
+}
+
+impl Wakeup {
+    /// Sleeps until some sender notifies this process or `timeout` passes.
+    pub fn wait(&self, timeout: Duration) -> Result<(), IpcError> {
+        self.listener.timed_wait(|_| {}, timeout).map_err(|e| ipc_err("wait")(&e))?;
+        Ok(())
+    }
+}
+
+/// Waits up to `timeout` for a message in `inbox`, sleeping on `wake` between checks.
+pub fn recv_within<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    inbox: &Inbox<T>,
+    wake: &Wakeup,
+    timeout: Duration,
+) -> Result<Option<T>, IpcError> {
+    let until = std::time::Instant::now() + timeout;
+    loop {
+        if let Some(v) = inbox.try_recv()? {
+            return Ok(Some(v));
+        }
+        let now = std::time::Instant::now();
+        if now >= until {
+            return Ok(None);
+        }
+        wake.wait((until - now).min(Duration::from_millis(100)))?;
+    }
+}
+
+/// Nanoseconds on CLOCK_MONOTONIC, the clock every timestamp in the messages uses (the
+/// one `std::time::Instant` reads on Linux), comparable across processes.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid timespec to write into.
+    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// How the calling thread should be tuned for pacing.
+#[derive(Debug, Clone, Copy)]
+pub struct TuningRequest {
+    /// Sleep until this long before each deadline, then spin.
+    pub spin: Duration,
+    pub timer_slack_ns: Option<u64>,
+    /// Pin to this CPU.
+    pub cpu: Option<usize>,
+    /// SCHED_FIFO priority (1–99), if the process may use it.
+    pub fifo_priority: Option<i32>,
+}
+
+impl Default for TuningRequest {
+    fn default() -> Self {
+        TuningRequest { spin: Duration::from_micros(100), timer_slack_ns: Some(1), cpu: None, fifo_priority: Some(50) }
+    }
+}
+
+/// What [`tune_current_thread`] managed to apply.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Tuning {
+    pub spin_us: f64,
+    pub timer_slack_ns: Option<u64>,
+    pub cpu: Option<usize>,
+    pub fifo_priority: Option<i32>,
+    /// Requests the kernel refused, with its reason.
+    pub refused: Vec<String>,
+}
+
+fn os_error() -> String {
+    std::io::Error::last_os_error().to_string()
+}
+
+/// Applies what it can of `request` to the calling thread; refusals are reported, not fatal
+/// (an unprivileged user cannot have SCHED_FIFO).
+pub fn tune_current_thread(request: &TuningRequest) -> Tuning {
+    let mut t = Tuning {
+        spin_us: request.spin.as_secs_f64() * 1e6,
+        timer_slack_ns: None,
+        cpu: None,
+        fifo_priority: None,
+        refused: vec![],
+    };
+    if let Some(ns) = request.timer_slack_ns {
+        // SAFETY: PR_SET_TIMERSLACK takes an unsigned long and touches only this thread.
+        if unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, ns as libc::c_ulong, 0, 0, 0) } == 0 {
+            t.timer_slack_ns = Some(ns);
+        } else {
+            t.refused.push(format!("timer slack {ns} ns: {}", os_error()));
+        }
+    }
+    if let Some(cpu) = request.cpu {
+        // SAFETY: a zeroed cpu_set_t is the empty set; CPU_SET stays within it for cpu < 1024.
+        let ok = cpu < 1024
+            && unsafe {
+                let mut set: libc::cpu_set_t = std::mem::zeroed();
+                libc::CPU_SET(cpu, &mut set);
+                libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
+            };
+        if ok {
+            t.cpu = Some(cpu);
+        } else {
+            t.refused.push(format!("affinity to CPU {cpu}: {}", os_error()));
+        }
+    }
+    if let Some(priority) = request.fifo_priority {
+        let param = libc::sched_param { sched_priority: priority };
+        // SAFETY: a valid sched_param for the calling thread (pid 0).
+        if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0 {
+            t.fifo_priority = Some(priority);
+        } else {
+            t.refused.push(format!("SCHED_FIFO priority {priority}: {}", os_error()));
+        }
+    }
+    t
+}
+
+/// Copies `src` into a fixed message array, zero-padding the rest.
+pub fn pack<const N: usize>(src: &[f64]) -> [f64; N] {
+    let mut out = [0.0; N];
+    out[..src.len()].copy_from_slice(src);
+    out
+}

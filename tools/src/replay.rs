@@ -1,0 +1,174 @@
+//! `zo replay`: the schedule against the three real-time processes (plant_sim, controller,
+//! adversary) over iceoryx2, supervised: any process dying stops the others.
+
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::time::Duration;
+
+use controller::bundle::Role;
+use plant_sim::{GymPlant, Plant};
+use schedules::schedule::Schedule;
+use serde_json::Value;
+use tokio::process::{Child, Command};
+
+use crate::cli::ReplayArgs;
+use crate::failure::{Classify, CmdResult, Failure, bad_input};
+use crate::output::say;
+use crate::policy_io::load_bundle;
+
+/// The process binaries, beside `zo` itself (cargo builds them into the same folder).
+fn binary(name: &str) -> CmdResult<PathBuf> {
+    let me = std::env::current_exe().runtime("cannot locate the zo executable")?;
+    let path = me.with_file_name(name);
+    if !path.is_file() {
+        return bad_input(format!(
+            "the {name} process binary is missing at {} (build it: cargo build --release -p plant_sim -p controller -p adversary)",
+            path.display()
+        ));
+    }
+    Ok(path)
+}
+
+pub fn run(args: ReplayArgs) -> CmdResult {
+    let schedule = Schedule::read(&args.schedule).bad_input("--schedule")?;
+    let env = schedule.header.env.parse().bad_input("--schedule: header.env")?;
+    let plant = GymPlant::new(env).runtime(format!("cannot build {env}"))?;
+    let bundle = load_bundle(&args.policy, &plant, Role::Victim)?;
+    schedule.check_target(plant.env_name(), &bundle.sha256, &plant.period()).bad_input("--schedule")?;
+    if !(args.speed.is_finite() && args.speed >= 0.0) {
+        return bad_input(format!("--speed {}: must be ≥ 0 (0 = lockstep as fast as possible)", args.speed));
+    }
+    if args.mode == "closed-loop" && schedule.steps.target.is_empty() {
+        return bad_input("--mode closed-loop needs a Zero-One observation schedule (it steers toward its targets a*)");
+    }
+    let bins = [binary("plant_sim")?, binary("controller")?, binary("adversary")?];
+    // A bundle given as `builtin` must reach the processes as a file.
+    let policy_file = if args.policy.as_os_str() == crate::policy_io::BUILTIN {
+        let path = std::env::temp_dir().join(format!("zo-builtin-{}.onnx", std::process::id()));
+        bundle.write(&path).runtime("cannot write the built-in victim for the processes")?;
+        path
+    } else {
+        args.policy.clone()
+    };
+    let session = format!("{}-{}", std::process::id(), schedules::ipc::monotonic_ns() % 1_000_000_000);
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().runtime("cannot start tokio")?;
+    let result = runtime.block_on(supervise(&args, &bins, &policy_file, &session));
+    if args.policy.as_os_str() == crate::policy_io::BUILTIN {
+        let _ = std::fs::remove_file(&policy_file);
+    }
+    let summary = result?;
+    if args.json {
+        say!("{summary}");
+    } else {
+        let f = |k: &str| summary[k].clone();
+        say!(
+            "{} replay of {} ({}, {} actuation, speed {}):",
+            f("mode").as_str().unwrap_or(""),
+            args.schedule.display(),
+            f("env").as_str().unwrap_or(""),
+            args.actuation,
+            args.speed
+        );
+        say!(
+            "  total reward {:.3} (offline {:.3}, bit-identical: {}) over {} steps; deadline misses {}",
+            f("total_reward").as_f64().unwrap_or(f64::NAN),
+            f("offline_reward").as_f64().unwrap_or(f64::NAN),
+            f("bit_identical"),
+            f("steps"),
+            f("deadline_misses")
+        );
+        for key in ["wake_lateness_us", "hop_latency_us", "actuation_error_us"] {
+            let p = &summary[key];
+            if p.is_object() {
+                say!(
+                    "  {key}: p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1}",
+                    p["p50"].as_f64().unwrap_or(0.0),
+                    p["p99"].as_f64().unwrap_or(0.0),
+                    p["p999"].as_f64().unwrap_or(0.0),
+                    p["max"].as_f64().unwrap_or(0.0)
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, session: &str) -> CmdResult<Value> {
+    let speed = args.speed.to_string();
+    let schedule = args.schedule.to_string_lossy().to_string();
+    let policy = policy.to_string_lossy().to_string();
+    let spawn = |bin: &PathBuf, extra: Vec<&str>, piped: bool| -> CmdResult<Child> {
+        let mut c = Command::new(bin);
+        c.args(["--session", session]).args(extra).kill_on_drop(true).stdin(Stdio::null());
+        if piped {
+            c.stdout(Stdio::piped());
+        }
+        c.spawn().runtime(format!("cannot start {}", bin.display()))
+    };
+    let mut plant =
+        spawn(&bins[0], vec!["--schedule", &schedule, "--actuation", &args.actuation, "--speed", &speed], false)?;
+    let mut controller = spawn(&bins[1], vec!["--policy", &policy, "--engine", &args.engine], false)?;
+    let mut adversary = spawn(
+        &bins[2],
+        vec!["--schedule", &schedule, "--policy", &policy, "--mode", &args.mode, "--speed", &speed],
+        true,
+    )?;
+    let mut out = adversary.stdout.take().expect("piped stdout");
+    let reader = tokio::spawn(async move {
+        use tokio::io::AsyncReadExt;
+        let mut s = String::new();
+        let _ = out.read_to_string(&mut s).await;
+        s
+    });
+    let died = |name: &str, status: std::process::ExitStatus| {
+        Failure::Runtime(anyhow::anyhow!("the {name} process exited early ({status}); the others were stopped"))
+    };
+    // A process that exits 0 is done (the plant and the controller end on the adversary's
+    // stop message, possibly before the adversary itself has exited); any other exit is a
+    // failure that stops the rest (kill_on_drop).
+    let (mut plant_done, mut controller_done, mut adversary_done) = (false, false, false);
+    while !adversary_done {
+        tokio::select! {
+            status = adversary.wait(), if !adversary_done => {
+                let status = status.runtime("adversary")?;
+                if !status.success() {
+                    return Err(died("adversary", status));
+                }
+                adversary_done = true;
+            }
+            status = plant.wait(), if !plant_done => {
+                let status = status.runtime("plant_sim")?;
+                if !status.success() {
+                    return Err(died("plant_sim", status));
+                }
+                plant_done = true;
+            }
+            status = controller.wait(), if !controller_done => {
+                let status = status.runtime("controller")?;
+                if !status.success() {
+                    return Err(died("controller", status));
+                }
+                controller_done = true;
+            }
+            _ = tokio::signal::ctrl_c() => {
+                return Err(Failure::Runtime(anyhow::anyhow!("interrupted; all three processes were stopped")));
+            }
+        }
+    }
+    for (name, child, done) in [("plant_sim", &mut plant, plant_done), ("controller", &mut controller, controller_done)]
+    {
+        if done {
+            continue;
+        }
+        match tokio::time::timeout(Duration::from_secs(2), child.wait()).await {
+            Ok(Ok(s)) if s.success() => {}
+            Ok(Ok(s)) => return Err(died(name, s)),
+            _ => {
+                let _ = child.kill().await;
+                return Err(Failure::Runtime(anyhow::anyhow!("the {name} process did not stop after the run")));
+            }
+        }
+    }
+    let text = reader.await.runtime("adversary output")?;
+    serde_json::from_str(text.trim()).runtime("the adversary's summary is not JSON")
+}

@@ -1,0 +1,152 @@
+//! `zo replay`: a schedule from `zo optimize` on the three real processes over iceoryx2.
+//! Open-loop ideal replay reproduces the offline total bit for bit in lockstep and in real
+//! time; a process killed mid-run stops the run with its name; bad input starts nothing.
+//!
+//! The process binaries come from `cargo test --workspace` (each crate's tests build its
+//! binary into the same folder as `zo`).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+use zo_tests::scratch_dir;
+
+fn zo_path() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_zo"))
+}
+
+fn zo(args: &[&str]) -> Output {
+    Command::new(zo_path()).args(args).output().expect("run zo")
+}
+
+fn require_process_binaries() {
+    for name in ["plant_sim", "controller", "adversary"] {
+        let p = zo_path().with_file_name(name);
+        assert!(
+            p.is_file(),
+            "{} is missing: run the workspace's tests (cargo test --workspace) so it is built",
+            p.display()
+        );
+    }
+}
+
+fn json_of(out: &Output) -> Value {
+    assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("one JSON object")
+}
+
+fn schedule(dir: &Path, threat: &str, steps: usize) -> (PathBuf, f64) {
+    let path = dir.join(format!("{threat}.json"));
+    let steps = steps.to_string();
+    let run = json_of(&zo(&[
+        "optimize",
+        "--env",
+        "HalfCheetah-v4",
+        "--policy",
+        "builtin",
+        "--threat",
+        threat,
+        "--tau",
+        "10",
+        "--budget",
+        "12",
+        "--steps",
+        &steps,
+        "--seed",
+        "1",
+        "--out",
+        path.to_str().unwrap(),
+        "--json",
+    ]));
+    (path, run["total_reward"].as_f64().unwrap())
+}
+
+fn replay(schedule: &Path, extra: &[&str]) -> Output {
+    let mut args = vec!["replay", "--schedule", schedule.to_str().unwrap(), "--policy", "builtin", "--json"];
+    args.extend(extra);
+    zo(&args)
+}
+
+#[test]
+fn open_loop_ideal_replay_is_bit_identical_in_lockstep_and_real_time() {
+    require_process_binaries();
+    let dir = scratch_dir("replay_exact");
+    for threat in ["obs+time", "time"] {
+        let (path, offline) = schedule(&dir, threat, 40);
+        for speed in ["0", "20"] {
+            let out = json_of(&replay(&path, &["--speed", speed]));
+            let got = out["total_reward"].as_f64().unwrap();
+            assert_eq!(got.to_bits(), offline.to_bits(), "{threat} at speed {speed}: {got} ≠ offline {offline}");
+            assert_eq!(out["bit_identical"], true);
+            assert_eq!(out["steps"], 40);
+            assert_eq!(out["deadline_misses"], 0, "{threat} at speed {speed}");
+            for key in ["wake_lateness_us", "hop_latency_us", "actuation_error_us"] {
+                assert!(out[key]["p99"].as_f64().is_some(), "{key} missing: {out}");
+            }
+        }
+    }
+}
+
+#[test]
+fn faithful_replay_reports_timing_and_stays_close() {
+    require_process_binaries();
+    let dir = scratch_dir("replay_faithful");
+    let (path, offline) = schedule(&dir, "obs", 30);
+    let out = json_of(&replay(&path, &["--speed", "5", "--actuation", "faithful"]));
+    let got = out["total_reward"].as_f64().unwrap();
+    // Real latency shifts each actuation by tens of µs of a 50 ms period: close, not equal.
+    assert!((got - offline).abs() < 0.05 * offline.abs().max(10.0), "faithful {got} vs offline {offline}");
+    assert!(out["actuation_error_us"]["max"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn a_killed_process_stops_the_run_and_is_named() {
+    require_process_binaries();
+    let dir = scratch_dir("replay_kill");
+    let (path, _) = schedule(&dir, "obs", 200);
+    for victim in ["controller", "plant_sim", "adversary"] {
+        // 200 steps at speed 1 take 10 s; kill one process after 1 s.
+        let mut child = Command::new(zo_path())
+            .args(["replay", "--schedule", path.to_str().unwrap(), "--policy", "builtin", "--speed", "1"])
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(1000));
+        let pattern = format!("{victim} --session {}-", child.id());
+        let killed = Command::new("pkill").args(["-KILL", "-f", &pattern]).status().unwrap();
+        assert!(killed.success(), "no {victim} process found for {pattern}");
+        let t = Instant::now();
+        let out = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(t.elapsed() < Duration::from_secs(2), "{victim}: zo took {:?} to notice", t.elapsed());
+        assert_eq!(out.status.code(), Some(1), "{victim}: {stderr}");
+        assert!(stderr.contains(victim), "{victim}: the message does not name it: {stderr}");
+        let leftovers = Command::new("pgrep").args(["-f", &format!("--session {}-", child.id())]).output().unwrap();
+        assert!(leftovers.stdout.is_empty(), "{victim}: processes left running");
+    }
+    // The next run starts cleanly (fresh session names, no stale shared memory).
+    let (path, offline) = schedule(&dir, "obs", 20);
+    let out = json_of(&replay(&path, &["--speed", "0"]));
+    assert_eq!(out["total_reward"].as_f64().unwrap().to_bits(), offline.to_bits());
+}
+
+#[test]
+fn bad_replay_input_exits_2_before_starting() {
+    let dir = scratch_dir("replay_bad");
+    let (path, _) = schedule(&dir, "obs", 10);
+    let mut v: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    v["steps"]["delta"][3][0] = 1.0.into();
+    let tampered = dir.join("tampered.json");
+    std::fs::write(&tampered, v.to_string()).unwrap();
+    let out = replay(&tampered, &["--speed", "0"]);
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("steps.delta[3][0]"));
+    let hopper = dir.join("hopper.onnx");
+    std::fs::write(&hopper, controller::victims::builtin("Hopper-v4").unwrap()).unwrap();
+    let out = zo(&["replay", "--schedule", path.to_str().unwrap(), "--policy", hopper.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = replay(&path, &["--speed", "-1"]);
+    assert_eq!(out.status.code(), Some(2));
+}
