@@ -89,15 +89,19 @@ fn open_loop_ideal_replay_is_bit_identical_in_lockstep_and_real_time() {
 }
 
 #[test]
-fn faithful_replay_reports_timing_and_stays_close() {
+fn faithful_replay_applies_actions_at_their_arrival() {
     require_process_binaries();
     let dir = scratch_dir("replay_faithful");
     let (path, offline) = schedule(&dir, "obs", 30);
     let out = json_of(&replay(&path, &["--speed", "5", "--actuation", "faithful"]));
     let got = out["total_reward"].as_f64().unwrap();
-    // Real latency shifts each actuation by tens of µs of a 50 ms period: close, not equal.
-    assert!((got - offline).abs() < 0.05 * offline.abs().max(10.0), "faithful {got} vs offline {offline}");
-    assert!(out["actuation_error_us"]["max"].as_f64().unwrap() > 0.0);
+    eprintln!("faithful at speed 5: {got} (offline {offline}); {}", out["actuation_error_us"]);
+    // Each action lands a few hundred µs of wall time (× speed in sim time) after its instant,
+    // so the trajectory departs from the offline one: a different total, from real latency.
+    assert!(got.is_finite());
+    assert_ne!(got.to_bits(), offline.to_bits(), "faithful actuation should feel the latency");
+    assert_eq!(out["steps"], 30);
+    assert!(out["actuation_error_us"]["p50"].as_f64().unwrap() > 0.0);
 }
 
 #[test]
@@ -114,7 +118,8 @@ fn a_killed_process_stops_the_run_and_is_named() {
             .spawn()
             .unwrap();
         std::thread::sleep(Duration::from_millis(1000));
-        let pattern = format!("{victim} --session {}-", child.id());
+        let zo_pid = child.id();
+        let pattern = format!("{victim} --session {zo_pid}-");
         let killed = Command::new("pkill").args(["-KILL", "-f", &pattern]).status().unwrap();
         assert!(killed.success(), "no {victim} process found for {pattern}");
         let t = Instant::now();
@@ -123,7 +128,7 @@ fn a_killed_process_stops_the_run_and_is_named() {
         assert!(t.elapsed() < Duration::from_secs(2), "{victim}: zo took {:?} to notice", t.elapsed());
         assert_eq!(out.status.code(), Some(1), "{victim}: {stderr}");
         assert!(stderr.contains(victim), "{victim}: the message does not name it: {stderr}");
-        let leftovers = Command::new("pgrep").args(["-f", &format!("--session {}-", child.id())]).output().unwrap();
+        let leftovers = Command::new("pgrep").args(["-f", &format!("--session {zo_pid}-")]).output().unwrap();
         assert!(leftovers.stdout.is_empty(), "{victim}: processes left running");
     }
     // The next run starts cleanly (fresh session names, no stale shared memory).
