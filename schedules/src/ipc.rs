@@ -25,9 +25,11 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
-/// The widest observation (Ant: 27) and action (Ant: 8) a message can carry.
+/// The widest observation (Ant: 27) and action (Ant: 8) a message can carry, and the most
+/// bodies (Ant: 14) a pose message can.
 pub const MAX_OBS: usize = 32;
 pub const MAX_ACT: usize = 8;
+pub const MAX_BODIES: usize = 16;
 
 /// Adversary → plant: integrate up to instant `seq` (offset `gamma` s) and report the state,
 /// or stop.
@@ -39,8 +41,25 @@ pub struct StateRequest {
     pub gamma: f64,
     /// Wall-clock origin T0 of the run (CLOCK_MONOTONIC ns): sim time t ↔ T0 + t/speed.
     pub t0_ns: u64,
+    /// The wall instant this request was planned for, and how late it went out (ns).
+    pub planned_ns: u64,
+    pub lateness_ns: u64,
     /// 1: the run is over, exit.
     pub stop: u8,
+}
+
+/// Plant → recorder: every body's world pose at instant `seq` (for Foxglove's 3D panel).
+#[repr(C)]
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("zo::PlantPoses")]
+pub struct PlantPoses {
+    pub seq: u64,
+    pub t_sim: f64,
+    pub bodies: u32,
+    /// x, y, z per body.
+    pub pos: [f64; 3 * MAX_BODIES],
+    /// w, x, y, z (MuJoCo's order) per body.
+    pub quat: [f64; 4 * MAX_BODIES],
 }
 
 /// Plant → adversary: the state at instant `seq`.
@@ -76,6 +95,8 @@ pub struct Observation {
     pub stop: u8,
     pub z_len: u32,
     pub z: [f64; MAX_OBS],
+    /// The perturbation in it: z = z_true + delta.
+    pub delta: [f64; MAX_OBS],
     /// When the adversary released it (CLOCK_MONOTONIC ns).
     pub release_ns: u64,
 }
@@ -99,6 +120,8 @@ pub enum Role {
     Plant,
     Controller,
     Adversary,
+    /// `zo replay --mcap`: listens to every service, sends nothing.
+    Recorder,
 }
 
 impl Role {
@@ -107,6 +130,7 @@ impl Role {
             Role::Plant => "plant",
             Role::Controller => "controller",
             Role::Adversary => "adversary",
+            Role::Recorder => "recorder",
         }
     }
 }
@@ -197,7 +221,7 @@ impl Bus {
         self.node
             .service_builder(&sname)
             .publish_subscribe::<T>()
-            .subscriber_max_buffer_size(16)
+            .subscriber_max_buffer_size(4096)
             .open_or_create()
             .map_err(|e| ipc_err(format!("service {name}"))(&e))
     }
@@ -224,7 +248,12 @@ impl Bus {
         &self,
         service: &str,
     ) -> Result<Inbox<T>, IpcError> {
-        let subscriber = self.pubsub::<T>(service)?.subscriber_builder().create().map_err(|e| ipc_err(service)(&e))?;
+        let subscriber = self
+            .pubsub::<T>(service)?
+            .subscriber_builder()
+            .buffer_size(4096)
+            .create()
+            .map_err(|e| ipc_err(service)(&e))?;
         Ok(Inbox { subscriber })
     }
 

@@ -304,6 +304,9 @@ pub struct ReplayArgs {
     /// The controller's engine: evaluator (f64, the offline arithmetic) or tract (f32 ONNX runtime).
     #[arg(long, default_value = "evaluator", value_parser = ["evaluator", "tract"])]
     pub engine: String,
+    /// Record every message and timing sample to this MCAP file (open it in Foxglove).
+    #[arg(long, value_name = "OUT.mcap")]
+    pub mcap: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
 }

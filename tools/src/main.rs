@@ -10,6 +10,7 @@ mod input;
 mod optimize;
 mod output;
 mod policy_io;
+mod record;
 mod replay;
 mod rollout;
 mod svg;

@@ -8,7 +8,13 @@ use std::time::Duration;
 use controller::bundle::Role;
 use plant_sim::{GymPlant, Plant};
 use schedules::schedule::Schedule;
-use serde_json::Value;
+use serde_json::{Value, json};
+
+use std::collections::BTreeMap;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use crate::record::{RecordSpec, record};
 use tokio::process::{Child, Command};
 
 use crate::cli::ReplayArgs;
@@ -42,6 +48,9 @@ pub fn run(args: ReplayArgs) -> CmdResult {
         return bad_input("--mode closed-loop needs a Zero-One observation schedule (it steers toward its targets a*)");
     }
     let bins = [binary("plant_sim")?, binary("controller")?, binary("adversary")?];
+    if let Some(path) = &args.mcap {
+        crate::optimize::check_writable(path)?;
+    }
     // A bundle given as `builtin` must reach the processes as a file.
     let policy_file = if args.policy.as_os_str() == crate::policy_io::BUILTIN {
         let path = std::env::temp_dir().join(format!("zo-builtin-{}.onnx", std::process::id()));
@@ -51,12 +60,58 @@ pub fn run(args: ReplayArgs) -> CmdResult {
         args.policy.clone()
     };
     let session = format!("{}-{}", std::process::id(), schedules::ipc::monotonic_ns() % 1_000_000_000);
+    let stop = Arc::new(AtomicBool::new(false));
+    let recorder = match &args.mcap {
+        Some(path) => {
+            let mut metadata = BTreeMap::new();
+            for (k, v) in [
+                ("env", plant.env_name().to_string()),
+                ("schedule", args.schedule.display().to_string()),
+                ("policy_sha256", bundle.sha256.clone()),
+                ("mode", args.mode.clone()),
+                ("actuation", args.actuation.clone()),
+                ("speed", args.speed.to_string()),
+                ("engine", args.engine.clone()),
+                ("threat", schedule.header.threat.to_string()),
+                ("tool", format!("zo {}", env!("CARGO_PKG_VERSION"))),
+            ] {
+                metadata.insert(k.to_string(), v);
+            }
+            let spec = RecordSpec {
+                path: path.clone(),
+                session: session.clone(),
+                body_names: plant.body_names(),
+                metadata,
+                schedule_json: std::fs::read(&args.schedule).runtime("cannot read the schedule")?,
+                policy_sha256: bundle.sha256.clone(),
+            };
+            let ready = Arc::new(AtomicBool::new(false));
+            let (stop2, ready2) = (stop.clone(), ready.clone());
+            let handle = std::thread::spawn(move || record(spec, stop2, ready2));
+            while !ready.load(Ordering::SeqCst) && !handle.is_finished() {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            Some(handle)
+        }
+        None => None,
+    };
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().runtime("cannot start tokio")?;
     let result = runtime.block_on(supervise(&args, &bins, &policy_file, &session));
+    stop.store(true, Ordering::SeqCst);
+    let counts = match recorder {
+        Some(h) => Some(
+            h.join()
+                .map_err(|_| Failure::Runtime(anyhow::anyhow!("the MCAP recorder panicked")))?
+                .runtime("cannot write the MCAP file")?,
+        ),
+        None => None,
+    };
     if args.policy.as_os_str() == crate::policy_io::BUILTIN {
         let _ = std::fs::remove_file(&policy_file);
     }
-    let summary = result?;
+    let mut summary = result?;
+    summary["mcap"] = json!(args.mcap);
+    summary["mcap_messages"] = json!(counts);
     if args.json {
         say!("{summary}");
     } else {
@@ -77,6 +132,13 @@ pub fn run(args: ReplayArgs) -> CmdResult {
             f("steps"),
             f("deadline_misses")
         );
+        if let (Some(path), Some(c)) = (&args.mcap, &counts) {
+            say!(
+                "  MCAP: {} ({} messages); open it in Foxglove (File → Open local file), 3D panel frame \"world\"",
+                path.display(),
+                c.values().sum::<u64>()
+            );
+        }
         for key in ["wake_lateness_us", "hop_latency_us", "actuation_error_us"] {
             let p = &summary[key];
             if p.is_object() {

@@ -10,7 +10,20 @@ use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
-use zo_tests::scratch_dir;
+use zo_tests::{reference_python_or_skip, run_python_tool, scratch_dir};
+
+/// The official MCAP reader's view of a file (tools/mcap_check.py), if the venv is there.
+fn read_mcap(test: &str, path: &Path, partial: bool) -> Option<Value> {
+    let python = reference_python_or_skip(test)?;
+    let out = path.with_extension("check.json");
+    let mut args: Vec<&Path> = vec![path, &out];
+    let flag = PathBuf::from("--partial");
+    if partial {
+        args.push(&flag);
+    }
+    run_python_tool(&python, "mcap_check.py", &args);
+    Some(serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap())
+}
 
 fn zo_path() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_zo"))
@@ -89,6 +102,34 @@ fn open_loop_ideal_replay_is_bit_identical_in_lockstep_and_real_time() {
 }
 
 #[test]
+fn replay_writes_an_mcap_the_official_reader_decodes() {
+    require_process_binaries();
+    let dir = scratch_dir("replay_mcap");
+    let (path, _) = schedule(&dir, "obs+time", 25);
+    let mcap = dir.join("run.mcap");
+    let out = json_of(&replay(&path, &["--speed", "10", "--mcap", mcap.to_str().unwrap()]));
+    assert_eq!(out["bit_identical"], true);
+    let Some(check) = read_mcap("replay_writes_an_mcap_the_official_reader_decodes", &mcap, false) else {
+        return;
+    };
+    assert_eq!(check["summary"], true, "{check}");
+    let m = &check["messages"];
+    for (topic, want) in [
+        ("/plant/state", 26),
+        ("/adversary/request", 26),
+        ("/plant/transforms", 26),
+        ("/adversary/observation", 25),
+        ("/controller/action", 25),
+        ("/timing", 25),
+    ] {
+        assert_eq!(m[topic], want, "{topic}: {check}");
+    }
+    assert_eq!(check["schemas"]["/plant/transforms"], "foxglove.FrameTransforms");
+    assert_eq!(check["metadata"]["zo.run"]["threat"], "obs+time");
+    assert_eq!(check["attachments"], serde_json::json!(["schedule.json", "policy.sha256"]));
+}
+
+#[test]
 fn faithful_replay_applies_actions_at_their_arrival() {
     require_process_binaries();
     let dir = scratch_dir("replay_faithful");
@@ -111,8 +152,10 @@ fn a_killed_process_stops_the_run_and_is_named() {
     let (path, _) = schedule(&dir, "obs", 200);
     for victim in ["controller", "plant_sim", "adversary"] {
         // 200 steps at speed 1 take 10 s; kill one process after 1 s.
+        let mcap = dir.join(format!("killed-{victim}.mcap"));
         let mut child = Command::new(zo_path())
             .args(["replay", "--schedule", path.to_str().unwrap(), "--policy", "builtin", "--speed", "1"])
+            .args(["--mcap", mcap.to_str().unwrap()])
             .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::piped())
             .spawn()
@@ -130,6 +173,11 @@ fn a_killed_process_stops_the_run_and_is_named() {
         assert!(stderr.contains(victim), "{victim}: the message does not name it: {stderr}");
         let leftovers = Command::new("pgrep").args(["-f", &format!("--session {zo_pid}-")]).output().unwrap();
         assert!(leftovers.stdout.is_empty(), "{victim}: processes left running");
+        // The recording covers the run up to the fault (about 20 of 200 steps) and is readable.
+        if let Some(check) = read_mcap("a_killed_process_stops_the_run_and_is_named", &mcap, false) {
+            let states = check["messages"]["/plant/state"].as_u64().unwrap_or(0);
+            assert!((5..200).contains(&states), "{victim}: {states} states recorded");
+        }
     }
     // The next run starts cleanly (fresh session names, no stale shared memory).
     let (path, offline) = schedule(&dir, "obs", 20);

@@ -37,6 +37,10 @@ struct Args {
     /// Wall-time scale; 0 = lockstep as fast as possible.
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
+    /// Another listener (zo replay's MCAP recorder) also reads the plant's and the
+    /// controller's inputs: wait for both before starting.
+    #[arg(long)]
+    recorder: bool,
     /// How long to wait for the other processes to appear, and for each answer.
     #[arg(long, default_value_t = 5.0)]
     timeout_s: f64,
@@ -80,7 +84,8 @@ fn run(args: Args) -> anyhow::Result<()> {
     let to_plant = bus.outbox::<StateRequest>("state_request", Role::Plant)?;
     let timeout = Duration::from_secs_f64(args.timeout_s);
     let since = Instant::now();
-    while to_plant.readers() == 0 || to_controller.readers() == 0 {
+    let readers = 1 + args.recorder as usize;
+    while to_plant.readers() < readers || to_controller.readers() < readers {
         if since.elapsed() > timeout {
             bail!("the plant or the controller did not connect within {:.1} s", args.timeout_s);
         }
@@ -108,7 +113,7 @@ fn run(args: Args) -> anyhow::Result<()> {
         };
         let late = pacer.wait_until(planned_ns);
         lateness.saturating_record(late.max(1));
-        to_plant.send(StateRequest { seq: i as u64, gamma, t0_ns: t0, stop: 0 })?;
+        to_plant.send(StateRequest { seq: i as u64, gamma, t0_ns: t0, planned_ns, lateness_ns: late, stop: 0 })?;
         let state = loop {
             if let Some(s) = states.try_recv()? {
                 break s;
@@ -170,17 +175,13 @@ fn run(args: Args) -> anyhow::Result<()> {
             stop: 0,
             z_len: h.obs_dim as u32,
             z: pack(&zs),
+            delta: pack(&delta),
             release_ns: monotonic_ns(),
         })?;
     }
-    to_plant.send(StateRequest { seq: u64::MAX, gamma: 0.0, t0_ns: t0, stop: 1 })?;
-    to_controller.send(Observation {
-        seq: u64::MAX,
-        stop: 1,
-        z_len: 0,
-        z: [0.0; schedules::ipc::MAX_OBS],
-        release_ns: 0,
-    })?;
+    to_plant.send(StateRequest { seq: u64::MAX, gamma: 0.0, t0_ns: t0, planned_ns: 0, lateness_ns: 0, stop: 1 })?;
+    let none = [0.0; schedules::ipc::MAX_OBS];
+    to_controller.send(Observation { seq: u64::MAX, stop: 1, z_len: 0, z: none, delta: none, release_ns: 0 })?;
     let offline = schedule.summary.total_reward;
     let out = json!({
         "env": h.env, "mode": args.mode, "speed": args.speed,

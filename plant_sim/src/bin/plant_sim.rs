@@ -13,8 +13,8 @@ use anyhow::bail;
 use clap::Parser;
 use plant_sim::{EnvId, GymPlant, InitialState, Plant};
 use schedules::ipc::{
-    Action, Bus, MAX_OBS, PlantState, Role, StateRequest, TuningRequest, monotonic_ns, pack, recv_within,
-    tune_current_thread,
+    Action, Bus, MAX_BODIES, MAX_OBS, PlantPoses, PlantState, Role, StateRequest, TuningRequest, monotonic_ns, pack,
+    recv_within, tune_current_thread,
 };
 use schedules::schedule::Schedule;
 use schedules::timing::Integration;
@@ -80,6 +80,8 @@ fn run(args: Args) -> anyhow::Result<()> {
     let bus = Bus::join(&args.session, Role::Plant)?;
     let wake = bus.wakeup(Role::Plant)?;
     let to_adversary = bus.outbox::<PlantState>("plant_state", Role::Adversary)?;
+    let to_recorder = bus.outbox::<PlantPoses>("poses", Role::Recorder)?;
+    let bodies = plant.body_names().len().min(MAX_BODIES);
     let actions = bus.inbox::<Action>("action")?;
     let requests = bus.inbox::<StateRequest>("state_request")?;
     let timeout = Duration::from_secs_f64(args.timeout_s);
@@ -161,6 +163,14 @@ fn run(args: Args) -> anyhow::Result<()> {
             sent_ns: monotonic_ns(),
             hop_ns,
             actuation_error_ns,
+        })?;
+        let (pos, quat) = plant.body_poses();
+        to_recorder.send(PlantPoses {
+            seq: i,
+            t_sim: plant.time(),
+            bodies: bodies as u32,
+            pos: pack(&pos[..3 * bodies]),
+            quat: pack(&quat[..4 * bodies]),
         })?;
         prev_gamma = request.gamma;
     }

@@ -1,0 +1,81 @@
+"""Reads an MCAP file with the official `mcap` reader and checks it, independently of zo.
+
+Usage: mcap_check.py FILE.mcap OUT.json [--partial]
+
+Every message is decoded with its channel's schema: JSON messages are parsed and validated
+against the channel's JSON Schema (jsonschema). Log times must never decrease. Writes
+{"messages": {topic: count}, "schemas": {topic: name}, "metadata": {...}, "attachments":
+[names], "summary": bool, "first_seq": {...}, "last_seq": {...}} to OUT.json. With --partial
+the file may lack its summary (a run cut short), and is read as a stream.
+"""
+import json
+import sys
+
+import jsonschema
+from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
+
+
+def main():
+    path, out = sys.argv[1], sys.argv[2]
+    partial = "--partial" in sys.argv
+    counts, schemas, first, last = {}, {}, {}, {}
+    metadata, attachments = {}, []
+    validators = {}
+    last_log = -1
+    summary = False
+
+    def check(schema, channel, message):
+        nonlocal last_log
+        if schema.encoding != "jsonschema" or channel.message_encoding != "json":
+            raise SystemExit(f"{channel.topic}: unexpected encodings {schema.encoding}/{channel.message_encoding}")
+        if channel.topic not in validators:
+            validators[channel.topic] = jsonschema.Draft7Validator(json.loads(schema.data))
+        value = json.loads(message.data)
+        validators[channel.topic].validate(value)
+        if message.log_time < last_log:
+            raise SystemExit(f"{channel.topic}: log time went backwards")
+        last_log = message.log_time
+        counts[channel.topic] = counts.get(channel.topic, 0) + 1
+        schemas[channel.topic] = schema.name
+        if isinstance(value, dict) and "seq" in value:
+            first.setdefault(channel.topic, value["seq"])
+            last[channel.topic] = value["seq"]
+
+    with open(path, "rb") as f:
+        if partial:
+            from mcap.records import Channel, Message, Schema, Metadata, Attachment, Footer
+            sch, chans = {}, {}
+            try:
+                for record in StreamReader(f, skip_magic=False).records:
+                    if isinstance(record, Schema):
+                        sch[record.id] = record
+                    elif isinstance(record, Channel):
+                        chans[record.id] = record
+                    elif isinstance(record, Message):
+                        c = chans[record.channel_id]
+                        check(sch[c.schema_id], c, record)
+                    elif isinstance(record, Metadata):
+                        metadata[record.name] = dict(record.metadata)
+                    elif isinstance(record, Attachment):
+                        attachments.append(record.name)
+                    elif isinstance(record, Footer):
+                        summary = True
+            except Exception as e:  # a file cut mid-record ends the stream
+                print(f"stream ended: {type(e).__name__}", file=sys.stderr)
+        else:
+            reader = make_reader(f)
+            s = reader.get_summary()
+            summary = s is not None and s.statistics is not None
+            for schema, channel, message in reader.iter_messages(log_time_order=False):
+                check(schema, channel, message)
+            for m in reader.iter_metadata():
+                metadata[m.name] = dict(m.metadata)
+            for a in reader.iter_attachments():
+                attachments.append(a.name)
+    json.dump({"messages": counts, "schemas": schemas, "metadata": metadata, "attachments": attachments,
+               "summary": summary, "first_seq": first, "last_seq": last}, open(out, "w"))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,245 @@
+//! `zo replay --mcap`: a fourth participant that subscribes to every service of the run and
+//! writes what it hears to MCAP for Foxglove (JSON messages with JSON-Schema schemas, which
+//! Foxglove plots without set-up; body poses as `foxglove.FrameTransforms` for the 3D panel).
+//!
+//! The file is chunked and flushed every 100 ms, so if zo itself dies the `.part` file is
+//! readable up to the last flush; a finished run gets its summary section and is renamed
+//! into place.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use mcap::records::MessageHeader;
+use schedules::ipc::{Action, Bus, Inbox, Observation, PlantPoses, PlantState, Role, StateRequest, monotonic_ns};
+use serde_json::{Value, json};
+
+/// Everything the recorder needs besides the bus.
+pub struct RecordSpec {
+    pub path: PathBuf,
+    pub session: String,
+    pub body_names: Vec<String>,
+    pub metadata: BTreeMap<String, String>,
+    pub schedule_json: Vec<u8>,
+    pub policy_sha256: String,
+}
+
+/// Counts per topic, returned when the recording ends.
+pub type Counts = BTreeMap<String, u64>;
+
+const NUM: &str = r#"{"type":"number"}"#;
+
+fn schema_of(title: &str, fields: &[(&str, &str)]) -> Vec<u8> {
+    let props: Vec<String> = fields.iter().map(|(k, t)| format!(r#""{k}":{t}"#)).collect();
+    let required: Vec<String> = fields.iter().map(|(k, _)| format!(r#""{k}""#)).collect();
+    format!(
+        r#"{{"title":"{title}","type":"object","properties":{{{}}},"required":[{}]}}"#,
+        props.join(","),
+        required.join(",")
+    )
+    .into_bytes()
+}
+
+fn numbers() -> String {
+    r#"{"type":"array","items":{"type":"number"}}"#.to_string()
+}
+
+const FRAME_TRANSFORMS: &str = r#"{"title":"foxglove.FrameTransforms","type":"object","properties":{"transforms":{"type":"array","items":{"title":"foxglove.FrameTransform","type":"object","properties":{"timestamp":{"type":"object","title":"time","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}},"parent_frame_id":{"type":"string"},"child_frame_id":{"type":"string"},"translation":{"type":"object","title":"foxglove.Vector3","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}},"rotation":{"type":"object","title":"foxglove.Quaternion","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}}}}},"required":["transforms"]}"#;
+
+struct Topics {
+    writer: mcap::Writer<BufWriter<File>>,
+    ids: BTreeMap<&'static str, u16>,
+    counts: Counts,
+    last_log: u64,
+    epoch_offset: u64,
+}
+
+impl Topics {
+    fn write(&mut self, topic: &'static str, publish_mono: u64, value: &Value) -> anyhow::Result<()> {
+        let now = self.epoch_offset + monotonic_ns();
+        // Log times never go backwards within the file.
+        self.last_log = self.last_log.max(now);
+        let seq = self.counts.entry(topic.to_string()).or_insert(0);
+        *seq += 1;
+        let header = MessageHeader {
+            channel_id: self.ids[topic],
+            sequence: *seq as u32,
+            log_time: self.last_log,
+            publish_time: if publish_mono > 0 { self.epoch_offset + publish_mono } else { self.last_log },
+        };
+        self.writer.write_to_known_channel(&header, value.to_string().as_bytes())?;
+        Ok(())
+    }
+}
+
+fn us(ns: u64) -> Value {
+    if ns == u64::MAX { Value::Null } else { json!(ns as f64 / 1e3) }
+}
+
+/// Records until `stop` is set and the inboxes are drained.
+pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -> anyhow::Result<Counts> {
+    let bus = Bus::join(&spec.session, Role::Recorder)?;
+    let requests: Inbox<StateRequest> = bus.inbox("state_request")?;
+    let states: Inbox<PlantState> = bus.inbox("plant_state")?;
+    let observations: Inbox<Observation> = bus.inbox("observation")?;
+    let actions: Inbox<Action> = bus.inbox("action")?;
+    let poses: Inbox<PlantPoses> = bus.inbox("poses")?;
+    ready.store(true, Ordering::SeqCst);
+
+    let part = spec.path.with_extension("mcap.part");
+    let file = BufWriter::new(File::create(&part)?);
+    let opts = mcap::WriteOptions::new().compression(None).chunk_size(Some(64 * 1024)).profile("zo");
+    let mut writer = opts.create(file)?;
+    let mut ids = BTreeMap::new();
+    let defs: [(&'static str, &str, Vec<u8>); 6] = [
+        (
+            "/adversary/request",
+            "zo.StateRequest",
+            schema_of(
+                "zo.StateRequest",
+                &[("seq", NUM), ("gamma_s", NUM), ("planned_time_s", NUM), ("wake_lateness_us", NUM)],
+            ),
+        ),
+        (
+            "/plant/state",
+            "zo.PlantState",
+            schema_of(
+                "zo.PlantState",
+                &[
+                    ("seq", NUM),
+                    ("t_sim", NUM),
+                    ("reward", NUM),
+                    ("terminated", r#"{"type":"boolean"}"#),
+                    ("deadline_miss", r#"{"type":"boolean"}"#),
+                    ("observation", &numbers()),
+                    ("hop_latency_us", r#"{"type":["number","null"]}"#),
+                    ("actuation_error_us", r#"{"type":["number","null"]}"#),
+                ],
+            ),
+        ),
+        (
+            "/adversary/observation",
+            "zo.Observation",
+            schema_of(
+                "zo.Observation",
+                &[("seq", NUM), ("z", &numbers()), ("delta", &numbers()), ("delta_inf_norm", NUM)],
+            ),
+        ),
+        (
+            "/controller/action",
+            "zo.Action",
+            schema_of("zo.Action", &[("seq", NUM), ("action", &numbers()), ("compute_latency_us", NUM)]),
+        ),
+        ("/plant/transforms", "foxglove.FrameTransforms", FRAME_TRANSFORMS.as_bytes().to_vec()),
+        (
+            "/timing",
+            "zo.Timing",
+            schema_of(
+                "zo.Timing",
+                &[("seq", NUM), ("planned_instant_s", NUM), ("actual_instant_s", r#"{"type":["number","null"]}"#)],
+            ),
+        ),
+    ];
+    for (topic, name, schema) in defs.iter() {
+        let schema_id = writer.add_schema(name, "jsonschema", schema)?;
+        ids.insert(*topic, writer.add_channel(schema_id, topic, "json", &BTreeMap::new())?);
+    }
+    let epoch_now = SystemTime::now().duration_since(UNIX_EPOCH)?.as_nanos() as u64;
+    writer.write_metadata(&mcap::records::Metadata { name: "zo.run".into(), metadata: spec.metadata.clone() })?;
+    let mut t = Topics { writer, ids, counts: Counts::new(), last_log: 0, epoch_offset: epoch_now - monotonic_ns() };
+    let mut last_flush = Instant::now();
+    let mut t0 = 0u64;
+    let mut speed_planned: BTreeMap<u64, u64> = BTreeMap::new();
+    loop {
+        let finishing = stop.load(Ordering::SeqCst);
+        let mut any = false;
+        while let Some(r) = requests.try_recv()? {
+            any = true;
+            if r.stop != 0 {
+                continue;
+            }
+            t0 = r.t0_ns;
+            speed_planned.insert(r.seq, r.planned_ns);
+            let planned_s = (r.planned_ns.saturating_sub(t0)) as f64 * 1e-9;
+            t.write("/adversary/request", r.planned_ns, &json!({"seq": r.seq, "gamma_s": r.gamma, "planned_time_s": planned_s, "wake_lateness_us": r.lateness_ns as f64 / 1e3}))?;
+        }
+        while let Some(s) = states.try_recv()? {
+            any = true;
+            let obs = &s.obs[..s.obs_len as usize];
+            t.write("/plant/state", s.sent_ns, &json!({"seq": s.seq, "t_sim": s.t_sim, "reward": s.reward, "terminated": s.terminated != 0, "deadline_miss": s.missed != 0, "observation": obs, "hop_latency_us": us(s.hop_ns), "actuation_error_us": us(s.actuation_error_ns)}))?;
+            if s.seq > 0 {
+                let planned = speed_planned.get(&(s.seq - 1)).copied().unwrap_or(0);
+                let actual = (s.actuation_error_ns != u64::MAX)
+                    .then(|| (planned + s.actuation_error_ns).saturating_sub(t0) as f64 * 1e-9);
+                t.write("/timing", s.sent_ns, &json!({"seq": s.seq - 1, "planned_instant_s": planned.saturating_sub(t0) as f64 * 1e-9, "actual_instant_s": actual}))?;
+            }
+        }
+        while let Some(o) = observations.try_recv()? {
+            any = true;
+            if o.stop != 0 {
+                continue;
+            }
+            let n = o.z_len as usize;
+            let norm = o.delta[..n].iter().fold(0.0f64, |m, d| m.max(d.abs()));
+            t.write(
+                "/adversary/observation",
+                o.release_ns,
+                &json!({"seq": o.seq, "z": &o.z[..n], "delta": &o.delta[..n], "delta_inf_norm": norm}),
+            )?;
+        }
+        while let Some(a) = actions.try_recv()? {
+            any = true;
+            t.write("/controller/action", a.sent_ns, &json!({"seq": a.seq, "action": &a.action[..a.act_len as usize], "compute_latency_us": a.sent_ns.saturating_sub(a.release_ns) as f64 / 1e3}))?;
+        }
+        while let Some(p) = poses.try_recv()? {
+            any = true;
+            let stamp = t.epoch_offset + monotonic_ns();
+            let transforms: Vec<Value> = (1..p.bodies as usize)
+                .map(|b| {
+                    let (x, q) = (&p.pos[3 * b..3 * b + 3], &p.quat[4 * b..4 * b + 4]);
+                    json!({
+                        "timestamp": {"sec": stamp / 1_000_000_000, "nsec": stamp % 1_000_000_000},
+                        "parent_frame_id": "world",
+                        "child_frame_id": spec.body_names.get(b).cloned().unwrap_or_else(|| format!("body{b}")),
+                        "translation": {"x": x[0], "y": x[1], "z": x[2]},
+                        "rotation": {"x": q[1], "y": q[2], "z": q[3], "w": q[0]},
+                    })
+                })
+                .collect();
+            t.write("/plant/transforms", 0, &json!({ "transforms": transforms }))?;
+        }
+        if last_flush.elapsed() > Duration::from_millis(100) {
+            t.writer.flush()?;
+            last_flush = Instant::now();
+        }
+        if finishing && !any {
+            break;
+        }
+        if !any {
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+    let log_time = t.last_log;
+    t.writer.attach(&mcap::Attachment {
+        log_time,
+        create_time: log_time,
+        name: "schedule.json".into(),
+        media_type: "application/json".into(),
+        data: std::borrow::Cow::Borrowed(&spec.schedule_json),
+    })?;
+    t.writer.attach(&mcap::Attachment {
+        log_time,
+        create_time: log_time,
+        name: "policy.sha256".into(),
+        media_type: "text/plain".into(),
+        data: std::borrow::Cow::Owned(spec.policy_sha256.clone().into_bytes()),
+    })?;
+    t.writer.finish()?;
+    drop(t.writer);
+    std::fs::rename(&part, &spec.path)?;
+    Ok(t.counts)
+}
