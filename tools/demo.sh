@@ -1,14 +1,15 @@
 #!/usr/bin/env bash
 # The demo (README): installs MuJoCo if missing, builds `zo` in release, and attacks the
 # built-in default victim (controller/victims/halfcheetah.onnx, HalfCheetah-v4, compiled
-# into zo as `--policy builtin`): clean, the baselines, then a short Zero-One search in
-# state and in time whose schedule is replayed exactly. Offline; about two minutes here.
+# into zo as `--policy builtin`): clean, the baselines, a short Zero-One search in state and
+# in time, its schedule replayed offline (exactly), then in real time on the three processes
+# over iceoryx2 with an MCAP recording for Foxglove. Offline; about two minutes here.
 # It uses starts where the victim runs well when clean (it flips from seeds 0 and 3).
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 bash tools/setup.sh
-cargo build --release --quiet -p zo-tools
+cargo build --release --quiet -p zo-tools -p plant_sim -p controller -p adversary
 zo=target/release/zo
 out=${ZO_DEMO_DIR:-target/demo}
 mkdir -p "$out"
@@ -28,4 +29,13 @@ echo "== the clean episode over the same 300 steps, then the combined schedule r
 run eval --env HalfCheetah-v4 --policy builtin --seeds 1 --steps 300
 run eval --env HalfCheetah-v4 --policy builtin --attack "schedule:$out/schedule-obs+time.json"
 echo "The replayed total equals the one 'zo optimize' printed, bit for bit (--json shows all digits)."
-echo "Schedules are in $out (format: schedules/SCHEDULE.md). See 'zo optimize --help'."
+echo
+echo "== real time: plant_sim, controller and adversary processes over iceoryx2 shared memory =="
+echo "   (speed 5: each 50 ms control period takes 10 ms of wall time; 300 steps = 3 s)"
+run replay --schedule "$out/schedule-obs+time.json" --policy builtin --speed 5 --mcap "$out/replay.mcap"
+run replay --schedule "$out/schedule-obs+time.json" --policy builtin --speed 5 --actuation faithful
+echo "ideal actuation (each action applied at its scheduled instant) reproduces the offline total bit for"
+echo "bit; faithful applies each action at its measured arrival, so this machine's latency acts on the plant."
+echo "Open $out/replay.mcap in Foxglove (File → Open local file): plot /plant/state.reward or"
+echo "/adversary/observation.delta_inf_norm; the 3D panel shows the bodies' frames under \"world\"."
+echo "Schedules are in $out (format: schedules/SCHEDULE.md). See 'zo optimize --help', 'zo replay --help'."

@@ -54,7 +54,7 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         }
         _ => Box::new(Reward),
     };
-    check_writable(&args.out)?;
+    check_writable("--out", &args.out)?;
 
     let victim = BundlePolicy::new(&bundle);
     let mut bar = ProgressBar::new(!args.json && std::io::stderr().is_terminal());
@@ -117,9 +117,9 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
 
 /// Refuses an output path that cannot be written before hours of search, without
 /// touching the final path itself.
-pub fn check_writable(path: &Path) -> CmdResult {
+pub fn check_writable(flag: &str, path: &Path) -> CmdResult {
     if path.is_dir() {
-        return bad_input(format!("--out {}: is a directory", path.display()));
+        return bad_input(format!("{flag} {}: is a directory", path.display()));
     }
     let dir = match path.parent() {
         Some(d) if !d.as_os_str().is_empty() => d,
@@ -131,7 +131,7 @@ pub fn check_writable(path: &Path) -> CmdResult {
             let _ = std::fs::remove_file(&probe);
             Ok(())
         }
-        Err(e) => bad_input(format!("--out {}: cannot write in {}: {e}", path.display(), dir.display())),
+        Err(e) => bad_input(format!("{flag} {}: cannot write in {}: {e}", path.display(), dir.display())),
     }
 }
 

@@ -49,7 +49,7 @@ pub fn run(args: ReplayArgs) -> CmdResult {
     }
     let bins = [binary("plant_sim")?, binary("controller")?, binary("adversary")?];
     if let Some(path) = &args.mcap {
-        crate::optimize::check_writable(path)?;
+        crate::optimize::check_writable("--mcap", path)?;
     }
     // A bundle given as `builtin` must reach the processes as a file.
     let policy_file = if args.policy.as_os_str() == crate::policy_io::BUILTIN {

@@ -22,7 +22,7 @@ pub fn run(args: TimingArgs) -> CmdResult {
         return bad_input(format!("--spin-us {}: must be in [0, --period-us)", args.spin_us));
     }
     if let Some(plot) = &args.plot {
-        check_writable(plot)?;
+        check_writable("--plot", plot)?;
     }
     let request = TuningRequest {
         spin: Duration::from_secs_f64(args.spin_us * 1e-6),
