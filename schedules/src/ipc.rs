@@ -285,6 +285,14 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
 }
 
 impl Wakeup {
+    /// Consumes notifications already delivered, without blocking. Every receive loop calls
+    /// it: notifications for messages taken without sleeping would otherwise pile up until
+    /// the senders' notify blocks (after about a thousand steps).
+    pub fn drain(&self) -> Result<(), IpcError> {
+        self.listener.try_wait(|_| {}).map_err(|e| ipc_err("drain")(&e))?;
+        Ok(())
+    }
+
     /// Sleeps until some sender notifies this process or `timeout` passes.
     pub fn wait(&self, timeout: Duration) -> Result<(), IpcError> {
         self.listener.timed_wait(|_| {}, timeout).map_err(|e| ipc_err("wait")(&e))?;
@@ -300,6 +308,7 @@ pub fn recv_within<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
 ) -> Result<Option<T>, IpcError> {
     let until = std::time::Instant::now() + timeout;
     loop {
+        wake.drain()?;
         if let Some(v) = inbox.try_recv()? {
             return Ok(Some(v));
         }

@@ -114,9 +114,24 @@ fn run(args: Args) -> anyhow::Result<()> {
         let late = pacer.wait_until(planned_ns);
         lateness.saturating_record(late.max(1));
         to_plant.send(StateRequest { seq: i as u64, gamma, t0_ns: t0, planned_ns, lateness_ns: late, stop: 0 })?;
+        let mut resent = monotonic_ns();
         let state = loop {
+            wake.drain()?;
             if let Some(s) = states.try_recv()? {
                 break s;
+            }
+            // A request sent while a subscriber was still connecting can be lost: ask again
+            // (the plant answers a repeated request with the state it already reported).
+            if monotonic_ns() - resent > 200_000_000 {
+                to_plant.send(StateRequest {
+                    seq: i as u64,
+                    gamma,
+                    t0_ns: t0,
+                    planned_ns,
+                    lateness_ns: late,
+                    stop: 0,
+                })?;
+                resent = monotonic_ns();
             }
             if monotonic_ns() - planned_ns > timeout.as_nanos() as u64 {
                 bail!("no state from the plant for {:.1} s: it has stopped or died", args.timeout_s);

@@ -74,6 +74,7 @@ fn run(args: Args) -> anyhow::Result<()> {
     let mut action = vec![0.0; m];
     let mut since = Instant::now();
     loop {
+        wake.drain()?;
         let Some(o) = observations.try_recv()? else {
             if since.elapsed() > timeout {
                 bail!("no observation from the adversary for {:.1} s: it has stopped or died", args.timeout_s);

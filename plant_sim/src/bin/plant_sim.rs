@@ -90,10 +90,12 @@ fn run(args: Args) -> anyhow::Result<()> {
     let mut latest: Option<(Action, u64)> = None;
     let mut held: Option<Held> = None;
     let mut prev_gamma = 0.0;
+    let mut last_state: Option<PlantState> = None;
     loop {
         // Requests come one at a time; actions may arrive before or after theirs.
         let since = Instant::now();
         let request = loop {
+            wake.drain()?;
             while let Some(a) = actions.try_recv()? {
                 latest = Some((a, monotonic_ns()));
             }
@@ -107,6 +109,11 @@ fn run(args: Args) -> anyhow::Result<()> {
         };
         if request.stop != 0 {
             return Ok(());
+        }
+        if let Some(last) = last_state.filter(|s| s.seq == request.seq) {
+            // The adversary asked again (its first request may race the connection).
+            to_adversary.send(last)?;
+            continue;
         }
         let i = request.seq;
         let (mut reward, mut terminated, mut missed) = (0.0, false, false);
@@ -152,7 +159,7 @@ fn run(args: Args) -> anyhow::Result<()> {
             held = Some(current);
         }
         plant.observe(&mut obs);
-        to_adversary.send(PlantState {
+        let state = PlantState {
             seq: i,
             t_sim: plant.time(),
             reward,
@@ -163,7 +170,9 @@ fn run(args: Args) -> anyhow::Result<()> {
             sent_ns: monotonic_ns(),
             hop_ns,
             actuation_error_ns,
-        })?;
+        };
+        to_adversary.send(state)?;
+        last_state = Some(state);
         let (pos, quat) = plant.body_poses();
         to_recorder.send(PlantPoses {
             seq: i,
