@@ -67,12 +67,15 @@ fn run(args: Args) -> anyhow::Result<()> {
         bail!("closed-loop needs the schedule's targets a* (a Zero-One observation schedule)");
     }
     let mut victim = BundlePolicy::new(&bundle);
-    let pgd = h.search.pgd.as_ref().map(|p| Pgd {
-        mode: p.mode.parse().unwrap_or(adversary::pgd::PgdMode::Targeted),
-        iterations: p.iterations,
-        step: p.step,
-        start: p.start.parse().unwrap_or(adversary::pgd::PgdStart::Zero),
-    });
+    let pgd = match h.search.pgd.as_ref() {
+        Some(p) => Some(Pgd {
+            mode: p.mode.parse().map_err(anyhow::Error::msg)?,
+            iterations: p.iterations,
+            step: p.step,
+            start: p.start.parse().map_err(anyhow::Error::msg)?,
+        }),
+        None => None,
+    };
     let (low, high) = (bundle.meta.action_low.clone(), bundle.meta.action_high.clone());
     let mut scratch = PgdScratch::new(h.obs_dim, h.act_dim);
     let mut pgd_rng = Rng::new(h.seed, Stream::PgdStart);
@@ -104,6 +107,7 @@ fn run(args: Args) -> anyhow::Result<()> {
     let mut delta = vec![0.0; h.obs_dim];
     let mut target = vec![0.0; h.act_dim];
     let mut zs = vec![0.0; h.obs_dim];
+    let mut shadow = vec![0.0; h.act_dim];
     for i in 0..=n {
         let gamma = schedule.steps.gamma[i];
         let planned_ns = if args.speed > 0.0 {
@@ -183,7 +187,6 @@ fn run(args: Args) -> anyhow::Result<()> {
             *s = zi + di;
         }
         // The victim copy here only tracks recurrent state for closed-loop PGD.
-        let mut shadow = vec![0.0; h.act_dim];
         victim.act_on_z(&zs, &mut shadow);
         to_controller.send(Observation {
             seq: i as u64,
