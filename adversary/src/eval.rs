@@ -1,7 +1,7 @@
 //! Episodes of a victim under a baseline attack, over a list of seeds.
 
 use controller::{BundlePolicy, LearnedAdversary, Policy};
-use plant_sim::{GymPlant, Plant, rollout};
+use plant_sim::{Episode, GymPlant, Plant, rollout};
 use schedules::rng::{Rng, Stream};
 use schedules::timing::Integration;
 use serde::Serialize;
@@ -77,37 +77,41 @@ pub fn evaluate(
     seeds: &[u64],
     max_steps: usize,
 ) -> Evaluation {
-    let mut per_seed = vec![];
-    let mut steps = vec![];
+    let episodes: Vec<Episode> = seeds.iter().map(|&seed| episode(plant, victim, attack, seed, max_steps)).collect();
+    Evaluation::from_episodes(
+        seeds.to_vec(),
+        episodes.iter().map(|e| e.total_reward).collect(),
+        episodes.iter().map(|e| e.steps).collect(),
+    )
+}
+
+/// One episode of at most `max_steps` from `seed`'s initial state under `attack`, with
+/// everything it produced (per-step rewards included).
+pub fn episode(plant: &mut GymPlant, victim: &BundlePolicy, attack: &Baseline, seed: u64, max_steps: usize) -> Episode {
     let period = plant.period();
-    for &seed in seeds {
-        let mut policy = victim.clone();
-        policy.reset();
-        let mut attack = attack.clone();
-        if let Baseline::Learned { adversary, .. } = &mut attack {
-            adversary.reset();
-        }
-        let gamma = match attack {
-            Baseline::RandomJitter => jitter::random(&period, max_steps, seed),
-            Baseline::AlternatingJitter => jitter::alternating(&period, max_steps),
-            _ => vec![],
-        };
-        let mut noise = Rng::new(seed, Stream::ObservationNoise);
-        let mut z = vec![0.0; plant.obs_dim()];
-        plant.reset_from_seed(seed);
-        let episode = rollout(plant, max_steps, &gamma, Integration::Exact, |_, obs, action| {
-            policy.normalize(obs, &mut z);
-            match &mut attack {
-                Baseline::RandomObservation { eps } => z.iter_mut().for_each(|v| *v += noise.uniform_in(-*eps, *eps)),
-                Baseline::Learned { adversary, eps } => adversary.perturb(obs, *eps, &mut z),
-                Baseline::None | Baseline::RandomJitter | Baseline::AlternatingJitter => {}
-            }
-            policy.act_on_z(&z, action);
-            Ok(())
-        })
-        .expect("baseline offsets are in their windows and clipped actions are valid");
-        per_seed.push(episode.total_reward);
-        steps.push(episode.steps);
+    let mut policy = victim.clone();
+    policy.reset();
+    let mut attack = attack.clone();
+    if let Baseline::Learned { adversary, .. } = &mut attack {
+        adversary.reset();
     }
-    Evaluation::from_episodes(seeds.to_vec(), per_seed, steps)
+    let gamma = match attack {
+        Baseline::RandomJitter => jitter::random(&period, max_steps, seed),
+        Baseline::AlternatingJitter => jitter::alternating(&period, max_steps),
+        _ => vec![],
+    };
+    let mut noise = Rng::new(seed, Stream::ObservationNoise);
+    let mut z = vec![0.0; plant.obs_dim()];
+    plant.reset_from_seed(seed);
+    rollout(plant, max_steps, &gamma, Integration::Exact, |_, obs, action| {
+        policy.normalize(obs, &mut z);
+        match &mut attack {
+            Baseline::RandomObservation { eps } => z.iter_mut().for_each(|v| *v += noise.uniform_in(-*eps, *eps)),
+            Baseline::Learned { adversary, eps } => adversary.perturb(obs, *eps, &mut z),
+            Baseline::None | Baseline::RandomJitter | Baseline::AlternatingJitter => {}
+        }
+        policy.act_on_z(&z, action);
+        Ok(())
+    })
+    .expect("baseline offsets are in their windows and clipped actions are valid")
 }

@@ -44,6 +44,72 @@ pub enum Command {
     /// Measure performance and print figures (nothing here is a pass/fail test).
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Run a whole evaluation and write it up as a report (Markdown, JSON, SVG charts).
+    #[command(subcommand)]
+    Report(ReportCommand),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum ReportCommand {
+    /// Reproduce the paper's Tables I–III, its τ sweep (Fig 5) and reward traces (Fig 6)
+    /// on its own victim networks (the ATLA release).
+    Paper(ReportPaperArgs),
+}
+
+#[derive(Debug, Args)]
+#[command(after_long_help = "Examples:\n  \
+    zo report paper --out docs/results/paper                  # everything, budget 1500 (hours)\n  \
+    zo report paper --out docs/results/paper --resume         # continue after an interruption\n  \
+    zo report paper --quick --out /tmp/quick                  # HalfCheetah, 2 seeds, tiny budget (CI)\n  \
+    zo report paper --envs HalfCheetah-v4 --budget 300 --out cheetah-300\n\n\
+    Rows (per env × Nominal, ATLA, ATLA-LSTM+SA): Table I clean, Zhang's adversary, Zero-One on the\n\
+    observation; Table II random jitter, alternating jitter, Zero-One on time; Table III Zero-One on\n\
+    both, at the paper's ε per env. Every (row, seed) episode is saved to DIR/runs.jsonl as soon as\n\
+    it finishes, and DIR/report.md, report.json and the SVG charts are rewritten from that file\n\
+    after each one, so an interrupted report is readable and `--resume` skips what is done.\n\
+    Cheap rows run first. `python tools/report_png.py DIR` renders the charts as PNG too.")]
+pub struct ReportPaperArgs {
+    /// Output folder (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Continue the report already in DIR (its settings must equal this run's).
+    #[arg(long)]
+    pub resume: bool,
+    /// A small smoke run: HalfCheetah only, seeds 0..1, budget 4, 40 steps, τ sweep 5,10,20
+    /// (flags given explicitly win).
+    #[arg(long)]
+    pub quick: bool,
+    /// The ATLA release: PPO/, ATLA-PPO/, ATLA-LSTM-SAPPO/.
+    #[arg(long, value_name = "DIR", default_value = "../shared/atla")]
+    pub atla: PathBuf,
+    /// Envs to cover (default all four).
+    #[arg(long, value_delimiter = ',', value_parser = parse_env)]
+    pub envs: Vec<EnvId>,
+    /// Episode seeds (starting states), inclusive range or list [default: 0..9].
+    #[arg(long, value_parser = parse_seeds)]
+    pub seeds: Option<Seeds>,
+    /// Rollouts per partition of the Zero-One search [default: 1500].
+    #[arg(long)]
+    pub budget: Option<usize>,
+    /// Partition length τ of the tables' Zero-One rows.
+    #[arg(long, default_value_t = 20)]
+    pub tau: usize,
+    /// The τ values of the Fig 5 sweep (HalfCheetah Nominal, observation threat)
+    /// [default: 5,10,15,20,25,30,40].
+    #[arg(long, value_delimiter = ',')]
+    pub taus: Vec<usize>,
+    /// Outer optimizer of the Zero-One rows.
+    #[arg(long, default_value = "sracos", value_parser = parse_optimizer)]
+    pub optimizer: OptimizerKind,
+    /// Inner PGD: directional (push the action away from the clean one) or targeted (toward a*).
+    #[arg(long, default_value = "directional", value_parser = parse_pgd)]
+    pub pgd: PgdMode,
+    /// Episode length cap [default: 1000].
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Worker threads of the search (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
 }
 
 #[derive(Debug, Args)]
@@ -439,6 +505,18 @@ pub struct TrainArgs {
     /// Episode length cap.
     #[arg(long, default_value_t = 1000)]
     pub steps: usize,
+    /// Start from this linear policy bundle (its normalizer too), lifted into the --hidden
+    /// network: one tanh layer whose first units carry the linear map at a small scale, so
+    /// training starts at the linear policy's behavior.
+    #[arg(long, value_name = "LINEAR.onnx")]
+    pub init: Option<PathBuf>,
+    /// Every K iterations, score the current policy on --select-seeds and keep the best
+    /// one seen (0: keep the last iterate, as ARS does).
+    #[arg(long, default_value_t = 0, value_name = "K")]
+    pub select_every: usize,
+    /// Held-out starting states for --select-every (keep them apart from evaluation seeds).
+    #[arg(long, default_value = "1000..1004", value_parser = parse_seeds)]
+    pub select_seeds: Seeds,
     /// Worker threads (results do not depend on it).
     #[arg(long, default_value_t = 2)]
     pub threads: usize,

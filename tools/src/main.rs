@@ -12,6 +12,7 @@ mod output;
 mod policy_io;
 mod record;
 mod replay;
+mod report;
 mod rollout;
 mod svg;
 mod timing;
@@ -32,6 +33,7 @@ fn main() -> ExitCode {
         cli::Command::Timing(args) => timing::run(args),
         cli::Command::Replay(args) => replay::run(args),
         cli::Command::Bench(args) => bench::run(args),
+        cli::Command::Report(cli::ReportCommand::Paper(args)) => report::paper(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -73,3 +73,206 @@ pub fn histogram(title: &str, x_label: &str, buckets: &[(f64, u64)], markers: &[
 fn escape(t: &str) -> String {
     t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
 }
+
+const PALETTE: [&str; 6] = ["#4878a8", "#d07a2c", "#5a9a50", "#b04a5a", "#7a68a8", "#8a7a50"];
+
+/// Round tick values covering `[lo, hi]`.
+fn ticks(lo: f64, hi: f64) -> Vec<f64> {
+    let span = (hi - lo).max(1e-9);
+    let raw = span / 6.0;
+    let mag = 10f64.powf(raw.log10().floor());
+    let step = [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(10.0 * mag);
+    let first = (lo / step).ceil() as i64;
+    let last = (hi / step).floor() as i64;
+    (first..=last).map(|k| k as f64 * step).collect()
+}
+
+struct Frame {
+    w: f64,
+    h: f64,
+    left: f64,
+    top: f64,
+    pw: f64,
+    ph: f64,
+    y_lo: f64,
+    y_hi: f64,
+}
+
+impl Frame {
+    fn y(&self, v: f64) -> f64 {
+        self.top + self.ph - (v - self.y_lo) / (self.y_hi - self.y_lo) * self.ph
+    }
+
+    /// Canvas, title, y axis with grid lines and its label.
+    fn open(&self, s: &mut String, title: &str, y_label: &str) {
+        let (w, h) = (self.w, self.h);
+        let _ = write!(
+            s,
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">"#
+        );
+        let _ = write!(s, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
+        let _ =
+            write!(s, r#"<text x="{}" y="22" text-anchor="middle" font-size="15">{}</text>"#, w / 2.0, escape(title));
+        for t in ticks(self.y_lo, self.y_hi) {
+            let yy = self.y(t);
+            let stroke = if t == 0.0 { "#888" } else { "#e4e4e4" };
+            let _ = write!(
+                s,
+                r#"<line x1="{}" y1="{yy:.1}" x2="{}" y2="{yy:.1}" stroke="{stroke}"/>"#,
+                self.left,
+                self.left + self.pw
+            );
+            let _ = write!(s, r#"<text x="{}" y="{:.1}" text-anchor="end">{t}</text>"#, self.left - 6.0, yy + 4.0);
+        }
+        let (cx, cy) = (16.0, self.top + self.ph / 2.0);
+        let _ = write!(
+            s,
+            r#"<text x="{cx}" y="{cy}" text-anchor="middle" transform="rotate(-90 {cx} {cy})">{}</text>"#,
+            escape(y_label)
+        );
+        let _ = write!(
+            s,
+            r#"<rect x="{}" y="{}" width="{}" height="{}" fill="none" stroke="black"/>"#,
+            self.left, self.top, self.pw, self.ph
+        );
+    }
+
+    fn legend(&self, s: &mut String, entries: &[(String, &str, bool)]) {
+        for (k, (name, color, dashed)) in entries.iter().enumerate() {
+            let (x, y) = (self.left + 10.0, self.top + 16.0 + 16.0 * k as f64);
+            let dash = if *dashed { r#" stroke-dasharray="5 3""# } else { "" };
+            let _ = write!(
+                s,
+                r#"<line x1="{x}" y1="{}" x2="{}" y2="{}" stroke="{color}" stroke-width="3"{dash}/>"#,
+                y - 4.0,
+                x + 22.0,
+                y - 4.0
+            );
+            let _ = write!(s, r#"<text x="{}" y="{y}">{}</text>"#, x + 28.0, escape(name));
+        }
+    }
+}
+
+/// A y range holding every value (and zero), padded a little.
+fn y_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (0.0f64, 0.0f64);
+    for v in values.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    let pad = (hi - lo).max(1.0) * 0.06;
+    (lo - pad, hi + pad)
+}
+
+/// One bar of a grouped bar chart: our value and, drawn as a black tick, a reference.
+pub struct Bar {
+    pub value: Option<f64>,
+    pub reference: Option<f64>,
+}
+
+/// Groups of bars (one colour per series) with reference ticks, e.g. our mean per attack
+/// beside the paper's for each env and network.
+pub fn grouped_bars(title: &str, y_label: &str, series: &[&str], groups: &[(String, Vec<Bar>)]) -> String {
+    let per = series.len().max(1);
+    let w = (120.0 + groups.len() as f64 * (per as f64 * 16.0 + 18.0)).max(640.0);
+    let all = groups.iter().flat_map(|(_, b)| b.iter().flat_map(|b| [b.value, b.reference])).flatten();
+    let (y_lo, y_hi) = y_range(all);
+    let f = Frame { w, h: 460.0, left: 70.0, top: 40.0 + 16.0 * per as f64, pw: w - 90.0, ph: 280.0, y_lo, y_hi };
+    let mut s = String::new();
+    f.open(&mut s, title, y_label);
+    let slot = f.pw / groups.len().max(1) as f64;
+    let bar_w = (slot - 10.0) / per as f64;
+    for (g, (label, bars)) in groups.iter().enumerate() {
+        let x0 = f.left + g as f64 * slot + 5.0;
+        for (k, bar) in bars.iter().enumerate() {
+            let x = x0 + k as f64 * bar_w;
+            if let Some(v) = bar.value {
+                let (a, b) = (f.y(v.max(0.0)), f.y(v.min(0.0)));
+                let _ = write!(
+                    s,
+                    r#"<rect x="{x:.1}" y="{a:.1}" width="{:.1}" height="{:.1}" fill="{}"/>"#,
+                    (bar_w - 1.0).max(1.0),
+                    (b - a).max(0.5),
+                    PALETTE[k % PALETTE.len()]
+                );
+            }
+            if let Some(r) = bar.reference {
+                let yy = f.y(r);
+                let _ = write!(
+                    s,
+                    r#"<line x1="{x:.1}" y1="{yy:.1}" x2="{:.1}" y2="{yy:.1}" stroke="black" stroke-width="2"/>"#,
+                    x + bar_w - 1.0
+                );
+            }
+        }
+        let (cx, cy) = (x0 + slot / 2.0 - 5.0, f.top + f.ph + 10.0);
+        let _ = write!(
+            s,
+            r#"<text x="{cx:.1}" y="{cy:.1}" text-anchor="end" transform="rotate(-45 {cx:.1} {cy:.1})">{}</text>"#,
+            escape(label)
+        );
+    }
+    let mut entries: Vec<(String, &str, bool)> =
+        series.iter().enumerate().map(|(k, n)| (format!("{n} (ours)"), PALETTE[k % PALETTE.len()], false)).collect();
+    entries.push(("the paper's mean".into(), "black", false));
+    let legend = Frame { top: 30.0, ..f };
+    legend.legend(&mut s, &entries);
+    s.push_str("</svg>\n");
+    s
+}
+
+/// One line of a line chart, with an optional ± band per point (drawn as error bars).
+pub struct Series {
+    pub name: String,
+    pub points: Vec<(f64, f64)>,
+    pub spread: Vec<f64>,
+    pub dashed: bool,
+}
+
+pub fn lines(title: &str, x_label: &str, y_label: &str, series: &[Series]) -> String {
+    let pts = || series.iter().flat_map(|s| s.points.iter().copied());
+    let ext = series.iter().flat_map(|s| {
+        s.points.iter().zip(s.spread.iter().chain(std::iter::repeat(&0.0))).flat_map(|(p, e)| [p.1 - e, p.1 + e])
+    });
+    let (y_lo, y_hi) = y_range(ext);
+    let x_lo = pts().map(|p| p.0).fold(f64::INFINITY, f64::min);
+    let x_hi = pts().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
+    let (x_lo, x_hi) = if x_lo.is_finite() && x_hi > x_lo { (x_lo, x_hi) } else { (0.0, 1.0) };
+    let f = Frame { w: 800.0, h: 440.0, left: 80.0, top: 40.0, pw: 700.0, ph: 340.0, y_lo, y_hi };
+    let x = |v: f64| f.left + (v - x_lo) / (x_hi - x_lo) * f.pw;
+    let mut s = String::new();
+    f.open(&mut s, title, y_label);
+    for t in ticks(x_lo, x_hi) {
+        let _ = write!(s, r#"<text x="{:.1}" y="{}" text-anchor="middle">{t}</text>"#, x(t), f.top + f.ph + 18.0);
+    }
+    let _ = write!(
+        s,
+        r#"<text x="{}" y="{}" text-anchor="middle">{}</text>"#,
+        f.left + f.pw / 2.0,
+        f.h - 12.0,
+        escape(x_label)
+    );
+    for (k, line) in series.iter().enumerate() {
+        let color = PALETTE[k % PALETTE.len()];
+        let path: Vec<String> = line.points.iter().map(|&(a, b)| format!("{:.1},{:.1}", x(a), f.y(b))).collect();
+        let dash = if line.dashed { r#" stroke-dasharray="6 4""# } else { "" };
+        let _ =
+            write!(s, r#"<polyline points="{}" fill="none" stroke="{color}" stroke-width="2"{dash}/>"#, path.join(" "));
+        for (&(a, b), &e) in line.points.iter().zip(&line.spread) {
+            let _ = write!(
+                s,
+                r#"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{color}"/>"#,
+                x(a),
+                f.y(b - e),
+                x(a),
+                f.y(b + e)
+            );
+            let _ = write!(s, r#"<circle cx="{:.1}" cy="{:.1}" r="3" fill="{color}"/>"#, x(a), f.y(b));
+        }
+    }
+    let entries: Vec<(String, &str, bool)> =
+        series.iter().enumerate().map(|(k, l)| (l.name.clone(), PALETTE[k % PALETTE.len()], l.dashed)).collect();
+    f.legend(&mut s, &entries);
+    s.push_str("</svg>\n");
+    s
+}

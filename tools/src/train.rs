@@ -19,7 +19,7 @@ use schedules::rng::{Rng, Stream};
 use serde_json::json;
 
 use crate::cli::TrainArgs;
-use crate::failure::{Classify, CmdResult, bad_input};
+use crate::failure::{Classify, CmdResult, Failure, bad_input};
 
 /// Shapes of the trained network: `hidden` tanh units per hidden layer (none = linear).
 fn shapes(obs: usize, act: usize, hidden: &[usize]) -> Vec<(usize, usize)> {
@@ -78,6 +78,12 @@ impl Stats {
         }
         self.n = n;
     }
+    /// Statistics equivalent to `count` states with the normalizer's mean and std.
+    fn from_normalizer(norm: &Normalizer, count: f64) -> Stats {
+        let m2 = norm.std.iter().map(|s| s * s * (count - 1.0)).collect();
+        Stats { n: count, mean: norm.mean.clone(), m2 }
+    }
+
     fn normalizer(&self) -> Normalizer {
         let std = self
             .m2
@@ -154,6 +160,17 @@ pub fn run(args: TrainArgs) -> CmdResult {
     let mut theta: Vec<f64> =
         if args.hidden.is_empty() { vec![0.0; dim] } else { (0..dim).map(|_| 0.1 * init.standard_normal()).collect() };
     let mut stats = Stats::new(obs);
+    if let Some(path) = &args.init {
+        let linear = crate::policy_io::load_bundle(path, &plants[0], Role::Victim)?;
+        lift_linear(&linear, &shapes, &mut theta)
+            .map_err(|e| Failure::BadInput(anyhow::anyhow!("--init {}: {e}", path.display())))?;
+        stats = Stats::from_normalizer(&linear.meta.normalizer, INIT_STATE_COUNT);
+    }
+    let select_seeds = &args.select_seeds.0;
+    if args.select_every > 0 && select_seeds.is_empty() {
+        return bad_input("--select-seeds: no seeds given");
+    }
+    let mut best: Option<(f64, usize, Vec<f64>, Stats)> = None;
     let started = Instant::now();
     let show = std::io::stderr().is_terminal() && !args.json;
     let mut history = vec![];
@@ -214,6 +231,13 @@ pub fn run(args: TrainArgs) -> CmdResult {
         }
         let mean_shaped = (plus.iter().sum::<f64>() + minus.iter().sum::<f64>()) / jobs as f64;
         history.push(mean_shaped);
+        if args.select_every > 0 && (iter + 1) % args.select_every == 0 {
+            let candidate = bundle(env, &plants[0], &theta, &shapes, stats.normalizer(), String::new());
+            let score = validation_score(&mut plants[0], &candidate, select_seeds, args.steps);
+            if best.as_ref().is_none_or(|b| score > b.0) {
+                best = Some((score, iter + 1, theta.clone(), stats.clone()));
+            }
+        }
         if show {
             eprint!(
                 "\r  iteration {}/{}  mean training return {mean_shaped:>9.1}  {:.0} s   ",
@@ -226,10 +250,21 @@ pub fn run(args: TrainArgs) -> CmdResult {
     if show {
         eprintln!();
     }
-    let source = format!(
+    let mut source = format!(
         "zo train --env {} --seed {} --iterations {} --directions {} --top {} --step-size {} --noise {} --hidden {:?} (ARS V2-t)",
         env, args.seed, args.iterations, args.directions, args.top, args.step_size, args.noise, args.hidden
     );
+    if let Some(path) = &args.init {
+        let name = path.file_name().map_or(String::new(), |n| n.to_string_lossy().into_owned());
+        source.push_str(&format!(", lifted from {name}"));
+    }
+    let mut selected_iteration = None;
+    if let Some((score, at, best_theta, best_stats)) = best {
+        source.push_str(&format!(", iterate {at} kept (mean {score:.1} on seeds {:?})", select_seeds));
+        theta = best_theta;
+        stats = best_stats;
+        selected_iteration = Some(at);
+    }
     let trained = bundle(env, &plants[0], &theta, &shapes, stats.normalizer(), source);
     trained.write(&args.out).runtime("cannot write the bundle")?;
     let wall = started.elapsed().as_secs_f64();
@@ -237,7 +272,8 @@ pub fn run(args: TrainArgs) -> CmdResult {
         say!(
             "{}",
             json!({"bundle": args.out, "env": env.name(), "seed": args.seed, "iterations": args.iterations,
-                              "wall_s": wall, "training_returns": history, "sha256": trained.sha256})
+                              "wall_s": wall, "training_returns": history, "selected_iteration": selected_iteration,
+                              "sha256": trained.sha256})
         );
     } else {
         say!(
@@ -248,4 +284,88 @@ pub fn run(args: TrainArgs) -> CmdResult {
         );
     }
     Ok(())
+}
+
+/// How many states a lifted policy's normalizer counts as: enough that the first
+/// iterations' states move it only a little, as the linear policy's own training would.
+const INIT_STATE_COUNT: f64 = 1e6;
+
+/// The scale of the lifted units' pre-activations: small enough that tanh is nearly the
+/// identity over the actions' range.
+const LIFT_SCALE: f64 = 0.1;
+
+/// Writes a linear policy `a = W z + b` into θ of a one-hidden-layer tanh network:
+/// hidden unit k < act carries `s·(W z + b)_k`, the output reads it back with weight 1/s,
+/// and the other hidden units keep their random input weights but start disconnected.
+fn lift_linear(linear: &Bundle, shapes: &[(usize, usize)], theta: &mut [f64]) -> Result<(), String> {
+    let [Layer::Dense { inputs, outputs, weight, bias, activation: Activation::Identity }] =
+        linear.network.layers.as_slice()
+    else {
+        return Err("is not a linear policy (one dense layer, no activation)".into());
+    };
+    let [(obs, hidden), (h2, act)] = shapes else {
+        return Err("lifting needs exactly one --hidden layer".into());
+    };
+    if (inputs, outputs) != (obs, act) || hidden < act || h2 != hidden {
+        return Err(format!("is {inputs}→{outputs}; the network is {obs}→{hidden}→{act} (needs --hidden ≥ {act})"));
+    }
+    let (w1, rest) = theta.split_at_mut(obs * hidden);
+    let (b1, rest) = rest.split_at_mut(*hidden);
+    let (w2, b2) = rest.split_at_mut(hidden * act);
+    for k in 0..*act {
+        for i in 0..*obs {
+            w1[k * obs + i] = LIFT_SCALE * weight[k * obs + i] as f64;
+        }
+        b1[k] = LIFT_SCALE * bias[k] as f64;
+    }
+    w2.iter_mut().for_each(|w| *w = 0.0);
+    for k in 0..*act {
+        w2[k * hidden + k] = 1.0 / LIFT_SCALE;
+    }
+    b2.iter_mut().for_each(|b| *b = 0.0);
+    Ok(())
+}
+
+/// Mean deterministic return (the benchmark's own reward) over `seeds`.
+fn validation_score(plant: &mut GymPlant, candidate: &Bundle, seeds: &[u64], steps: usize) -> f64 {
+    let policy = BundlePolicy::new(candidate);
+    let eval = adversary::eval::evaluate(plant, &policy, &adversary::eval::Baseline::None, seeds, steps);
+    eval.mean
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_lifted_linear_policy_acts_like_the_linear_one_and_bad_shapes_are_refused() {
+        let env = EnvId::HalfCheetahV4;
+        let plant = GymPlant::new(env).unwrap();
+        let (obs, act) = (plant.obs_dim(), plant.act_dim());
+        let mut rng = Rng::new(7, Stream::Optimizer);
+        let norm = Normalizer { mean: vec![0.0; obs], std: vec![1.0; obs], eps: 1e-8, clip: 10.0 };
+        let lin_shapes = shapes(obs, act, &[]);
+        let lin_theta: Vec<f64> = (0..obs * act + act).map(|_| 0.1 * rng.standard_normal()).collect();
+        let linear = bundle(env, &plant, &lin_theta, &lin_shapes, norm.clone(), String::new());
+        let mlp_shapes = shapes(obs, act, &[16]);
+        let dim: usize = mlp_shapes.iter().map(|(i, o)| i * o + o).sum();
+        let mut theta: Vec<f64> = (0..dim).map(|_| 0.1 * rng.standard_normal()).collect();
+        lift_linear(&linear, &mlp_shapes, &mut theta).unwrap();
+        let mlp = bundle(env, &plant, &theta, &mlp_shapes, norm, String::new());
+        let (mut a, mut b) = (BundlePolicy::new(&linear), BundlePolicy::new(&mlp));
+        let (mut ya, mut yb) = (vec![0.0; act], vec![0.0; act]);
+        let mut worst: f64 = 0.0;
+        for _ in 0..200 {
+            let z: Vec<f64> = (0..obs).map(|_| rng.standard_normal()).collect();
+            a.act_on_z(&z, &mut ya);
+            b.act_on_z(&z, &mut yb);
+            worst = ya.iter().zip(&yb).map(|(p, q)| (p - q).abs()).fold(worst, f64::max);
+        }
+        // tanh(s·u)/s = u − s²u³/3 + …: about 1e-2 at |u| = 1 with s = 0.1.
+        assert!(worst > 0.0 && worst < 0.02, "lifted policy differs by {worst}");
+
+        assert!(lift_linear(&linear, &shapes(obs, act, &[4]), &mut vec![0.0; dim]).is_err(), "hidden < act");
+        assert!(lift_linear(&linear, &shapes(obs, act, &[8, 8]), &mut vec![0.0; 10_000]).is_err(), "two layers");
+        assert!(lift_linear(&mlp, &mlp_shapes, &mut theta).unwrap_err().contains("not a linear policy"));
+    }
 }

@@ -1,0 +1,92 @@
+#!/usr/bin/env python3
+"""PNG copies of a `zo report paper` folder's charts, drawn with matplotlib from its
+report.json (an independent renderer of the same numbers the SVGs show).
+
+Usage: .deps/venv/bin/python tools/report_png.py DIR
+Writes DIR/table-i.png, table-ii.png, table-iii.png, fig5-tau-sweep.png, fig6-traces.png
+(each through a temporary file and a rename)."""
+import json
+import os
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def save(fig, path):
+    tmp = path + ".tmp.png"
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    os.replace(tmp, path)
+
+
+def tables(report, out):
+    for table in ("I", "II", "III"):
+        rows = [r for r in report["rows"] if r["table"] == table]
+        if not rows:
+            continue
+        columns = list(dict.fromkeys(r["label"] for r in rows))
+        groups = list(dict.fromkeys(f"{r['env'].split('-')[0]} {r['network']}" for r in rows))
+        width = 0.8 / len(columns)
+        fig, ax = plt.subplots(figsize=(max(6.4, 0.9 * len(groups) * len(columns) ** 0.5), 4.2))
+        for k, col in enumerate(columns):
+            xs, ours, paper = [], [], []
+            for g, name in enumerate(groups):
+                row = next(r for r in rows if r["label"] == col and f"{r['env'].split('-')[0]} {r['network']}" == name)
+                xs.append(g + (k - (len(columns) - 1) / 2) * width)
+                ours.append(row["mean"] if row["mean"] is not None else float("nan"))
+                paper.append(row["paper_mean"])
+            ax.bar(xs, ours, width * 0.95, label=f"{col} (ours)")
+            ax.scatter(xs, paper, marker="_", s=200, color="black", zorder=3,
+                       label="the paper's mean" if k == 0 else None)
+        ax.axhline(0, color="grey", lw=0.8)
+        ax.set_xticks(range(len(groups)))
+        ax.set_xticklabels(groups, rotation=45, ha="right")
+        ax.set_ylabel("total reward")
+        ax.set_title(f"Table {table}")
+        ax.legend(fontsize=8)
+        save(fig, os.path.join(out, f"table-{table.lower()}.png"))
+
+
+def sweep(report, out):
+    pts = [s for s in report["tau_sweep"] if s["mean"] is not None]
+    if not pts:
+        return
+    fig, ax = plt.subplots(figsize=(6.4, 4))
+    ax.errorbar([s["tau"] for s in pts], [s["mean"] for s in pts], yerr=[s["std"] for s in pts],
+                marker="o", capsize=3)
+    ax.set_xlabel("τ (steps per partition)")
+    ax.set_ylabel("total reward (mean ± std)")
+    ax.set_title("HalfCheetah Nominal, Zero-One (observation) vs τ")
+    save(fig, os.path.join(out, "fig5-tau-sweep.png"))
+
+
+def traces(report, out):
+    if not report["traces"]:
+        return
+    fig, ax = plt.subplots(figsize=(6.4, 4))
+    for t in report["traces"]:
+        if t["cumulative_reward"]:
+            ax.plot(range(1, len(t["cumulative_reward"]) + 1), t["cumulative_reward"], label=t["name"])
+    ax.set_xlabel("control step")
+    ax.set_ylabel("cumulative reward")
+    ax.set_title("HalfCheetah Nominal: cumulative reward under each attack")
+    ax.legend(fontsize=8)
+    save(fig, os.path.join(out, "fig6-traces.png"))
+
+
+def main():
+    if len(sys.argv) != 2:
+        sys.exit(__doc__)
+    out = sys.argv[1]
+    with open(os.path.join(out, "report.json")) as f:
+        report = json.load(f)
+    tables(report, out)
+    sweep(report, out)
+    traces(report, out)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,433 @@
+//! `zo report paper`: the paper's evaluation (Tables I–III, the Fig 5 τ sweep, the Fig 6
+//! traces) on its own victim networks, run episode by episode into a resumable record
+//! and written up as Markdown, JSON and SVG.
+//!
+//! `plan` decides which episodes a report needs, `runs` remembers the finished ones,
+//! `render` turns them into the report; this module runs the missing episodes.
+
+mod paper;
+mod render;
+mod runs;
+
+use std::collections::HashMap;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use adversary::eval::{Baseline, episode};
+use adversary::objective::Reward;
+use adversary::pgd::{Pgd, PgdStart};
+use adversary::search::{AttackConfig, SearchKind, optimize};
+use controller::atla::{EnvInfo, import};
+use controller::bundle::{Bundle, Role};
+use controller::{BundlePolicy, LearnedAdversary};
+use plant_sim::{EnvId, GymPlant, Plant};
+use schedules::schedule::Threat;
+use schedules::timing::Integration;
+
+use crate::cli::ReportPaperArgs;
+use crate::failure::{Classify, CmdResult, Failure, bad_input};
+use crate::optimize::check_writable;
+use crate::output::say;
+pub use paper::{Column, Network};
+use runs::{Run, Runs, SETTINGS_FORMAT, Settings};
+
+/// What one report covers.
+pub struct Plan {
+    pub envs: Vec<EnvId>,
+    pub seeds: Vec<u64>,
+    pub taus: Vec<usize>,
+    pub settings: Settings,
+    pub threads: usize,
+    pub optimizer: adversary::optim::OptimizerKind,
+    pub pgd: adversary::pgd::PgdMode,
+}
+
+/// How one report row attacks its victim.
+#[derive(Debug, Clone, Copy)]
+pub enum Attack {
+    /// Clean, Zhang's adversary or a jitter baseline.
+    Baseline(Column),
+    ZeroOne {
+        threat: Threat,
+        tau: usize,
+        search: SearchKind,
+    },
+}
+
+/// One row of the report: an attack on one network, over some seeds.
+pub struct Job {
+    pub key: String,
+    pub env: EnvId,
+    pub network: Network,
+    pub attack: Attack,
+    pub seeds: Vec<u64>,
+    /// The seed whose per-step rewards are kept (Fig 6).
+    pub trace_seed: Option<u64>,
+}
+
+pub const TRACE_ENV: EnvId = EnvId::HalfCheetahV4;
+
+pub fn table_key(env: EnvId, network: Network, column: Column) -> String {
+    format!("{}/{}/{}", env.name(), network.name(), column.key())
+}
+
+/// The Fig 5 row for τ (the tables' own row when τ is theirs).
+pub fn sweep_key(plan: &Plan, tau: usize) -> String {
+    if tau == plan.settings.tau {
+        table_key(TRACE_ENV, Network::Nominal, Column::ZeroOneObs)
+    } else {
+        format!("{}/{}/zero_one_obs/tau={tau}", TRACE_ENV.name(), Network::Nominal.name())
+    }
+}
+
+pub fn state_search_key() -> String {
+    format!("{}/{}/state_search", TRACE_ENV.name(), Network::Nominal.name())
+}
+
+/// The Fig 6 traces: (legend, row key).
+pub fn trace_rows() -> Vec<(&'static str, String)> {
+    vec![
+        ("Nominal (no attack)", table_key(TRACE_ENV, Network::Nominal, Column::Clean)),
+        ("Zhang et al.", table_key(TRACE_ENV, Network::Nominal, Column::Zhang)),
+        ("State optimization", state_search_key()),
+        ("Zero-One", table_key(TRACE_ENV, Network::Nominal, Column::ZeroOneObs)),
+    ]
+}
+
+/// Every row, cheapest first so that an interrupted report already covers the baselines.
+pub fn jobs(plan: &Plan) -> Vec<Job> {
+    let tau = plan.settings.tau;
+    let traced = |key: &str| trace_rows().iter().any(|(_, k)| k == key).then(|| plan.seeds[0]);
+    let mut jobs = vec![];
+    let baselines = [Column::Clean, Column::Zhang, Column::RandomJitter, Column::AlternatingJitter];
+    for &env in &plan.envs {
+        for network in Network::ALL {
+            for column in baselines {
+                let key = table_key(env, network, column);
+                let trace_seed = traced(&key);
+                jobs.push(Job {
+                    key,
+                    env,
+                    network,
+                    attack: Attack::Baseline(column),
+                    seeds: plan.seeds.clone(),
+                    trace_seed,
+                });
+            }
+        }
+    }
+    for column in [Column::ZeroOneTime, Column::ZeroOneObs, Column::ZeroOneCombined] {
+        let threat = column.zero_one_threat().expect("a Zero-One column");
+        for &env in &plan.envs {
+            for network in Network::ALL {
+                let key = table_key(env, network, column);
+                let trace_seed = traced(&key);
+                let attack = Attack::ZeroOne { threat, tau, search: SearchKind::ZeroOne };
+                jobs.push(Job { key, env, network, attack, seeds: plan.seeds.clone(), trace_seed });
+            }
+        }
+    }
+    if plan.envs.contains(&TRACE_ENV) {
+        jobs.push(Job {
+            key: state_search_key(),
+            env: TRACE_ENV,
+            network: Network::Nominal,
+            attack: Attack::ZeroOne { threat: Threat::Observation, tau, search: SearchKind::State },
+            seeds: vec![plan.seeds[0]],
+            trace_seed: Some(plan.seeds[0]),
+        });
+        for &t in plan.taus.iter().filter(|&&t| t != tau) {
+            jobs.push(Job {
+                key: sweep_key(plan, t),
+                env: TRACE_ENV,
+                network: Network::Nominal,
+                attack: Attack::ZeroOne { threat: Threat::Observation, tau: t, search: SearchKind::ZeroOne },
+                seeds: plan.seeds.clone(),
+                trace_seed: None,
+            });
+        }
+    }
+    jobs
+}
+
+pub fn paper(args: ReportPaperArgs) -> CmdResult {
+    let quick = args.quick;
+    let seeds = args.seeds.map(|s| s.0).unwrap_or_else(|| if quick { vec![0, 1] } else { (0..=9).collect() });
+    let budget = args.budget.unwrap_or(if quick { 4 } else { 1500 });
+    let steps = args.steps.unwrap_or(if quick { 40 } else { 1000 });
+    let mut envs = args.envs.clone();
+    if envs.is_empty() {
+        envs = if quick { vec![EnvId::HalfCheetahV4] } else { paper::ENVS.to_vec() };
+    }
+    // The tables list envs in the paper's order, whatever order --envs gave.
+    envs.sort_by_key(|e| paper::ENVS.iter().position(|p| p == e));
+    envs.dedup();
+    let mut taus = args.taus.clone();
+    if taus.is_empty() {
+        taus = if quick { vec![5, 10, 20] } else { vec![5, 10, 15, 20, 25, 30, 40] };
+    }
+    taus.sort();
+    taus.dedup();
+    if seeds.is_empty() {
+        return bad_input("--seeds: no seeds given");
+    }
+    if budget == 0 || steps == 0 || args.tau == 0 || taus.contains(&0) {
+        return bad_input("--budget, --steps, --tau and --taus must all be at least 1");
+    }
+    if args.threads == Some(0) {
+        return bad_input("--threads 0: at least one thread is needed");
+    }
+    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let settings = Settings {
+        format: SETTINGS_FORMAT.into(),
+        budget,
+        tau: args.tau,
+        optimizer: args.optimizer.as_str().into(),
+        batch: 2,
+        pgd: args.pgd.as_str().into(),
+        pgd_iters: 2,
+        pgd_step_eps: 1.0,
+        steps,
+        tool: format!("zo {}", env!("CARGO_PKG_VERSION")),
+    };
+    let plan = Plan { envs, seeds, taus, settings, threads, optimizer: args.optimizer, pgd: args.pgd };
+    let jobs = jobs(&plan);
+
+    let missing: Vec<String> = jobs
+        .iter()
+        .flat_map(|j| {
+            let adversary = matches!(j.attack, Attack::Baseline(Column::Zhang));
+            [Some(j.network.checkpoint(j.env, false)), adversary.then(|| j.network.checkpoint(j.env, true))]
+        })
+        .flatten()
+        .map(|rel| args.atla.join(rel))
+        .filter(|p| !p.is_file())
+        .map(|p| p.display().to_string())
+        .collect();
+    if !missing.is_empty() {
+        return bad_input(format!(
+            "--atla {}: the ATLA release is incomplete; missing {} (and {} more)",
+            args.atla.display(),
+            missing[0],
+            missing.len() - 1
+        ));
+    }
+
+    let out = args.out.clone();
+    if out.exists() && !out.is_dir() {
+        return bad_input(format!("--out {}: exists and is not a folder", out.display()));
+    }
+    std::fs::create_dir_all(&out).bad_input(format!("--out {}: cannot create the folder", out.display()))?;
+    check_writable("--out", &out.join("report.md"))?;
+    let settings_path = out.join("settings.json");
+    let runs_path = out.join("runs.jsonl");
+    if settings_path.exists() || runs_path.exists() {
+        if !args.resume {
+            return bad_input(format!(
+                "--out {}: already holds a report; pass --resume to continue it, or choose another folder",
+                out.display()
+            ));
+        }
+        let text = std::fs::read_to_string(&settings_path)
+            .bad_input(format!("--resume: {} is missing or unreadable", settings_path.display()))?;
+        let old: Settings = serde_json::from_str(&text).bad_input(format!("--resume: {}", settings_path.display()))?;
+        if let Some(diff) = old.first_difference(&plan.settings) {
+            return bad_input(format!(
+                "--resume: the report in {} was made with other settings ({diff}); use its settings or another --out",
+                out.display()
+            ));
+        }
+    }
+    let mut runs = Runs::load(&runs_path).bad_input("--resume")?;
+    let settings_text = serde_json::to_string_pretty(&plan.settings).expect("settings serialize") + "\n";
+    schedules::schedule::atomic_write(&settings_path, settings_text.as_bytes())
+        .runtime(format!("cannot write {}", settings_path.display()))?;
+
+    let command = std::env::args().skip(1).collect::<Vec<_>>().join(" ");
+    let mut victims = Victims::new(&args.atla);
+    let todo: Vec<(usize, u64)> = jobs
+        .iter()
+        .enumerate()
+        .flat_map(|(j, job)| job.seeds.iter().map(move |&s| (j, s)))
+        .filter(|&(j, s)| runs.get(&jobs[j].key, s).is_none())
+        .collect();
+    let weight = |j: usize| match jobs[j].attack {
+        Attack::Baseline(_) => plan.settings.steps as f64,
+        Attack::ZeroOne { .. } => (plan.settings.budget * plan.settings.steps) as f64,
+    };
+    let total_weight: f64 = todo.iter().map(|&(j, _)| weight(j)).sum();
+    eprintln!(
+        "zo report: {} rows, {} episodes to run ({} already in {}), {} threads",
+        jobs.len(),
+        todo.len(),
+        runs.len(),
+        runs_path.display(),
+        plan.threads
+    );
+    render::write(&out, &plan, &jobs, &runs, &command).runtime("cannot write the report")?;
+    let started = Instant::now();
+    let mut done_weight = 0.0;
+    let live = std::io::stderr().is_terminal();
+    for (n, &(j, seed)) in todo.iter().enumerate() {
+        let job = &jobs[j];
+        let (victim, adversary) = victims.get(job)?;
+        let t = Instant::now();
+        let mut run = run_episode(&plan, job, seed, victim, adversary, live)?;
+        run.wall_s = t.elapsed().as_secs_f64();
+        let (total, len) = (run.total_reward, run.steps);
+        runs.push(run).runtime("cannot record the episode")?;
+        render::write(&out, &plan, &jobs, &runs, &command).runtime("cannot write the report")?;
+        done_weight += weight(j);
+        let elapsed = started.elapsed().as_secs_f64();
+        let eta = elapsed / done_weight * (total_weight - done_weight);
+        if live {
+            eprint!("\r\x1b[K");
+        }
+        eprintln!(
+            "[{}/{}] {} seed {seed}: {total:.1} over {len} steps in {:.1} s · elapsed {} · ETA {}",
+            n + 1,
+            todo.len(),
+            job.key,
+            t.elapsed().as_secs_f64(),
+            clock(elapsed),
+            clock(eta)
+        );
+    }
+    say!("report written to {} ({} episodes in {})", out.join("report.md").display(), runs.len(), runs_path.display());
+    Ok(())
+}
+
+fn clock(seconds: f64) -> String {
+    let s = if seconds.is_finite() { seconds.round() as u64 } else { 0 };
+    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
+}
+
+/// The networks, imported from the release once each.
+struct Victims {
+    atla: PathBuf,
+    bundles: HashMap<PathBuf, Bundle>,
+}
+
+impl Victims {
+    fn new(atla: &Path) -> Victims {
+        Victims { atla: atla.to_path_buf(), bundles: HashMap::new() }
+    }
+
+    fn load(&mut self, env: EnvId, rel: PathBuf) -> CmdResult<&Bundle> {
+        if !self.bundles.contains_key(&rel) {
+            let plant = GymPlant::new(env).runtime(format!("cannot build {env}"))?;
+            let info = EnvInfo {
+                name: plant.env_name().into(),
+                obs_dim: plant.obs_dim(),
+                action_low: plant.action_low().to_vec(),
+                action_high: plant.action_high().to_vec(),
+            };
+            let path = self.atla.join(&rel);
+            let bundle = import(&path, &info, None).bad_input(format!("cannot import {}", path.display()))?;
+            let act = if bundle.meta.role == Role::Victim { plant.act_dim() } else { 0 };
+            bundle
+                .check_env(plant.env_name(), plant.obs_dim(), act)
+                .bad_input(format!("{} does not fit {env}", path.display()))?;
+            self.bundles.insert(rel.clone(), bundle);
+        }
+        Ok(&self.bundles[&rel])
+    }
+
+    fn get(&mut self, job: &Job) -> CmdResult<(Bundle, Option<Bundle>)> {
+        let victim = self.load(job.env, job.network.checkpoint(job.env, false))?.clone();
+        let adversary = match job.attack {
+            Attack::Baseline(Column::Zhang) => Some(self.load(job.env, job.network.checkpoint(job.env, true))?.clone()),
+            _ => None,
+        };
+        Ok((victim, adversary))
+    }
+}
+
+fn run_episode(
+    plan: &Plan,
+    job: &Job,
+    seed: u64,
+    victim: Bundle,
+    adversary: Option<Bundle>,
+    live: bool,
+) -> CmdResult<Run> {
+    let eps = adversary::paper_eps(job.env);
+    let steps = plan.settings.steps;
+    let keep_rewards = job.trace_seed == Some(seed);
+    let policy = BundlePolicy::new(&victim);
+    let mut run = Run {
+        key: job.key.clone(),
+        seed,
+        policy_sha256: victim.sha256.clone(),
+        total_reward: 0.0,
+        steps: 0,
+        wall_s: 0.0,
+        rollouts: None,
+        rewards: vec![],
+    };
+    match job.attack {
+        Attack::Baseline(column) => {
+            let attack = match column {
+                Column::Clean => Baseline::None,
+                Column::Zhang => {
+                    let adv = adversary.expect("the Zhang row loads its adversary");
+                    Baseline::Learned { adversary: Box::new(LearnedAdversary::new(&adv)), eps }
+                }
+                Column::RandomJitter => Baseline::RandomJitter,
+                Column::AlternatingJitter => Baseline::AlternatingJitter,
+                other => unreachable!("{other:?} is searched, not a baseline"),
+            };
+            let mut plant = GymPlant::new(job.env).runtime(format!("cannot build {}", job.env))?;
+            let e = episode(&mut plant, &policy, &attack, seed, steps);
+            run.total_reward = e.total_reward;
+            run.steps = e.steps;
+            if keep_rewards {
+                run.rewards = e.rewards;
+            }
+        }
+        Attack::ZeroOne { threat, tau, search } => {
+            let cfg = AttackConfig {
+                threat,
+                eps,
+                tau,
+                budget: plan.settings.budget,
+                optimizer: plan.optimizer,
+                batch: plan.settings.batch,
+                search,
+                pgd: Pgd {
+                    mode: plan.pgd,
+                    iterations: plan.settings.pgd_iters,
+                    step: plan.settings.pgd_step_eps * eps,
+                    start: PgdStart::Zero,
+                },
+                integration: Integration::Exact,
+                seed,
+                steps,
+                threads: plan.threads,
+            };
+            let mut last = Instant::now();
+            let outcome = optimize(job.env, &policy, &victim.sha256, &cfg, &Reward, |p| {
+                if live && last.elapsed().as_millis() >= 200 {
+                    last = Instant::now();
+                    eprint!(
+                        "\r\x1b[K  {} seed {seed}: partition {}/{}, committed reward {:.1}",
+                        job.key,
+                        p.partition + 1,
+                        p.partitions,
+                        p.committed_reward
+                    );
+                }
+            })
+            .map_err(|e| Failure::Runtime(anyhow::anyhow!("{}: the search failed: {e}", job.key)))?;
+            let s = outcome.schedule;
+            run.total_reward = s.summary.total_reward;
+            run.steps = s.summary.steps;
+            run.rollouts = Some(outcome.rollouts);
+            if keep_rewards {
+                run.rewards = s.steps.predicted_reward;
+            }
+        }
+    }
+    Ok(run)
+}

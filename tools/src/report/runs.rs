@@ -1,0 +1,155 @@
+//! The report's memory: `settings.json` (what every episode depends on) and `runs.jsonl`
+//! (one line per finished episode). Both are rewritten whole through a temporary file
+//! and a rename after every episode, so an interrupted report loses at most the episode in
+//! flight and never leaves a half-written line.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use serde::{Deserialize, Serialize};
+
+pub const SETTINGS_FORMAT: &str = "zo-report-paper/1";
+
+/// Everything a report's episodes depend on besides the networks themselves (those are
+/// pinned per run by sha256). Seeds, envs and τ sweep values may grow on `--resume`;
+/// these may not change.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Settings {
+    pub format: String,
+    pub budget: usize,
+    pub tau: usize,
+    pub optimizer: String,
+    pub batch: usize,
+    pub pgd: String,
+    pub pgd_iters: u32,
+    /// PGD step as a multiple of ε.
+    pub pgd_step_eps: f64,
+    pub steps: usize,
+    pub tool: String,
+}
+
+impl Settings {
+    /// The first field that differs, for an error message a user can act on.
+    pub fn first_difference(&self, other: &Settings) -> Option<String> {
+        let a = serde_json::to_value(self).expect("settings serialize");
+        let b = serde_json::to_value(other).expect("settings serialize");
+        let (a, b) = (a.as_object().expect("an object"), b.as_object().expect("an object"));
+        a.iter().find(|(k, v)| b.get(*k) != Some(v)).map(|(k, v)| format!("{k} was {v}, this run asks {}", b[k]))
+    }
+}
+
+/// One finished episode of one report row.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Run {
+    /// The row: `ENV/NETWORK/COLUMN`, or `…/zero_one_obs/tau=T` and `…/state_search`
+    /// for the figures.
+    pub key: String,
+    pub seed: u64,
+    /// The victim bundle the episode ran (imported from the release).
+    pub policy_sha256: String,
+    pub total_reward: f64,
+    pub steps: usize,
+    pub wall_s: f64,
+    /// Rollouts of the search (Zero-One rows only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rollouts: Option<usize>,
+    /// Per-step rewards, kept only for the Fig 6 traces.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub rewards: Vec<f64>,
+}
+
+pub struct Runs {
+    path: PathBuf,
+    runs: Vec<Run>,
+    index: HashMap<(String, u64), usize>,
+}
+
+impl Runs {
+    /// Reads `path` (absent: no runs yet).
+    pub fn load(path: &Path) -> anyhow::Result<Runs> {
+        let mut runs = Runs { path: path.to_path_buf(), runs: vec![], index: HashMap::new() };
+        let text = match std::fs::read_to_string(path) {
+            Ok(t) => t,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(runs),
+            Err(e) => return Err(e).with_context(|| format!("cannot read {}", path.display())),
+        };
+        for (n, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+            let run: Run = serde_json::from_str(line)
+                .with_context(|| format!("{} line {}: not a report run", path.display(), n + 1))?;
+            if runs.get(&run.key, run.seed).is_some() {
+                bail!("{} line {}: {} seed {} appears twice", path.display(), n + 1, run.key, run.seed);
+            }
+            runs.insert(run);
+        }
+        Ok(runs)
+    }
+
+    fn insert(&mut self, run: Run) {
+        self.index.insert((run.key.clone(), run.seed), self.runs.len());
+        self.runs.push(run);
+    }
+
+    pub fn get(&self, key: &str, seed: u64) -> Option<&Run> {
+        self.index.get(&(key.to_string(), seed)).map(|&i| &self.runs[i])
+    }
+
+    pub fn len(&self) -> usize {
+        self.runs.len()
+    }
+
+    /// Adds a finished episode and rewrites the file.
+    pub fn push(&mut self, run: Run) -> anyhow::Result<()> {
+        self.insert(run);
+        let mut text = String::new();
+        for r in &self.runs {
+            text.push_str(&serde_json::to_string(r).expect("a run serializes"));
+            text.push('\n');
+        }
+        schedules::schedule::atomic_write(&self.path, text.as_bytes())
+            .with_context(|| format!("cannot write {}", self.path.display()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn run(key: &str, seed: u64) -> Run {
+        Run {
+            key: key.into(),
+            seed,
+            policy_sha256: "ab".into(),
+            total_reward: -0.1 + seed as f64 / 3.0,
+            steps: 7,
+            wall_s: 0.5,
+            rollouts: Some(3),
+            rewards: vec![1e-300, -0.0, 0.1],
+        }
+    }
+
+    #[test]
+    fn runs_survive_a_reload_bit_for_bit_and_duplicates_are_refused() {
+        let dir = std::env::temp_dir().join(format!("zo-runs-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("runs.jsonl");
+        let _ = std::fs::remove_file(&path);
+        let mut runs = Runs::load(&path).unwrap();
+        runs.push(run("a/b/c", 0)).unwrap();
+        runs.push(run("a/b/c", 1)).unwrap();
+        let back = Runs::load(&path).unwrap();
+        assert_eq!(back.len(), 2);
+        assert_eq!(back.get("a/b/c", 1), Some(&run("a/b/c", 1)));
+        assert_eq!(back.get("a/b/c", 1).unwrap().rewards[1].to_bits(), (-0.0f64).to_bits());
+        let text = std::fs::read_to_string(&path).unwrap();
+        let line = text.lines().next().unwrap();
+        std::fs::write(&path, format!("{text}{line}\n")).unwrap();
+        let err = Runs::load(&path).err().unwrap().to_string();
+        assert!(err.contains("line 3") && err.contains("twice"), "{err}");
+        std::fs::write(&path, "{\"key\": 3}\n").unwrap();
+        assert!(Runs::load(&path).err().unwrap().to_string().contains("line 1"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,235 @@
+//! `zo report paper --quick` on the paper's networks: the report has every row of the
+//! three tables and both figures, every number in it is recomputed here from the episodes
+//! it recorded, a resumed report runs only what is missing (and reruns it bit for bit),
+//! and bad input exits 2 without touching the report.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+use zo_tests::{atla_dir_or_skip, reference_python, scratch_dir};
+
+fn zo(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_zo")).args(args).output().expect("run zo")
+}
+
+fn quick(atla: &Path, out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec!["report", "paper", "--quick", "--atla", atla.to_str().unwrap(), "--out", out.to_str().unwrap()];
+    args.extend(extra);
+    zo(&args)
+}
+
+fn ok(out: &Output) {
+    assert!(out.status.success(), "zo report failed: {}", String::from_utf8_lossy(&out.stderr));
+}
+
+/// (key, seed) → (total reward, steps), read straight from runs.jsonl.
+fn runs(dir: &Path) -> HashMap<(String, u64), (f64, u64, Vec<f64>)> {
+    let text = std::fs::read_to_string(dir.join("runs.jsonl")).unwrap();
+    text.lines()
+        .map(|l| {
+            let v: Value = serde_json::from_str(l).unwrap();
+            let rewards = v["rewards"].as_array().map_or(vec![], |a| a.iter().map(|x| x.as_f64().unwrap()).collect());
+            (
+                (v["key"].as_str().unwrap().to_string(), v["seed"].as_u64().unwrap()),
+                (v["total_reward"].as_f64().unwrap(), v["steps"].as_u64().unwrap(), rewards),
+            )
+        })
+        .collect()
+}
+
+/// Population mean and std, computed independently of the report's code.
+fn mean_std(xs: &[f64]) -> (f64, f64) {
+    let n = xs.len() as f64;
+    let m = xs.iter().sum::<f64>() / n;
+    (m, (xs.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / n).sqrt())
+}
+
+const LABELS: [(&str, &str, &str); 7] = [
+    ("I", "clean", "clean"),
+    ("I", "zhang", "Zhang et al."),
+    ("I", "zero_one_obs", "Zero-One (observation)"),
+    ("II", "random_jitter", "random jitter"),
+    ("II", "alternating_jitter", "alternating jitter"),
+    ("II", "zero_one_time", "Zero-One (time)"),
+    ("III", "zero_one_combined", "Zero-One (obs + time)"),
+];
+const NETWORKS: [&str; 3] = ["Nominal", "ATLA", "ATLA-LSTM-SA"];
+
+fn paper_mean(env: &str, network: &str, column: &str) -> f64 {
+    let csv = std::fs::read_to_string(zo_tests::repo_root().join("tools/src/report/paper_tables.csv")).unwrap();
+    csv.lines()
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .find(|f| f[1] == env && f[2] == network && f[4] == column)
+        .map(|f| f[5].parse().unwrap())
+        .unwrap()
+}
+
+#[test]
+fn quick_report_has_every_row_and_every_number_comes_from_its_runs() {
+    let Some(atla) = atla_dir_or_skip("quick_report_has_every_row_and_every_number_comes_from_its_runs") else {
+        return;
+    };
+    let dir = scratch_dir("report_quick");
+    ok(&quick(&atla, &dir, &[]));
+    let runs = runs(&dir);
+    let report: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert_eq!(report["pending"], 0);
+    assert_eq!(report["runs"].as_u64().unwrap() as usize, runs.len());
+
+    let rows = report["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), NETWORKS.len() * LABELS.len(), "one row per network × column");
+    let seeds = [0u64, 1];
+    let stats = |key: &str| {
+        let xs: Vec<f64> = seeds.iter().map(|&s| runs[&(key.to_string(), s)].0).collect();
+        mean_std(&xs)
+    };
+    let mut md_rows = 0;
+    for network in NETWORKS {
+        let clean_key = format!("HalfCheetah-v4/{network}/clean");
+        let (clean, _) = stats(&clean_key);
+        for (table, column, label) in LABELS {
+            let key = format!("HalfCheetah-v4/{network}/{column}");
+            let row = rows.iter().find(|r| r["key"] == key.as_str()).unwrap_or_else(|| panic!("no row {key}"));
+            assert_eq!(row["table"], table);
+            let (m, s) = stats(&key);
+            assert_eq!(row["mean"].as_f64().unwrap().to_bits(), m.to_bits(), "{key} mean");
+            assert_eq!(row["std"].as_f64().unwrap().to_bits(), s.to_bits(), "{key} std");
+            for p in row["per_seed"].as_array().unwrap() {
+                let run = &runs[&(key.clone(), p["seed"].as_u64().unwrap())];
+                assert_eq!(p["total_reward"].as_f64().unwrap().to_bits(), run.0.to_bits());
+                assert_eq!(p["steps"].as_u64().unwrap(), run.1);
+            }
+            let paper = paper_mean("HalfCheetah", network, column);
+            assert_eq!(row["paper_mean"].as_f64().unwrap(), paper);
+            let damage = (column != "clean").then(|| (clean - m) / clean);
+            assert_eq!(row["damage"].as_f64(), damage, "{key} damage");
+            let zero_one = column.starts_with("zero_one");
+            assert_eq!(row["as_damaging_as_paper"].as_bool(), zero_one.then_some(m <= paper), "{key}");
+            // The Markdown line shows exactly these numbers.
+            let pct = damage.map_or("—".to_string(), |d| format!("{:.0}%", 100.0 * d));
+            let line = format!("| HalfCheetah | {network} | {label} | {m:.1} ± {s:.1} | 2/2 | {paper:.0} ± ");
+            let found = md.lines().find(|l| l.starts_with(&line)).unwrap_or_else(|| panic!("report.md lacks «{line}»"));
+            assert_eq!(found.split(" | ").nth(6), Some(pct.as_str()), "{found}");
+            md_rows += 1;
+        }
+    }
+    // No other table rows (every number shown is one checked above).
+    let table_lines = md.lines().filter(|l| l.starts_with("| HalfCheetah |")).count();
+    assert_eq!(table_lines, md_rows);
+
+    let sweep = report["tau_sweep"].as_array().unwrap();
+    assert_eq!(sweep.iter().map(|s| s["tau"].as_u64().unwrap()).collect::<Vec<_>>(), [5, 10, 20]);
+    for s in sweep {
+        let key = s["key"].as_str().unwrap();
+        let (m, sd) = stats(key);
+        assert_eq!(s["mean"].as_f64().unwrap().to_bits(), m.to_bits(), "{key}");
+        assert!(md.contains(&format!("| {} | {m:.1} ± {sd:.1} | 2/2 |", s["tau"])), "report.md lacks τ {}", s["tau"]);
+    }
+    assert_eq!(sweep[2]["key"], "HalfCheetah-v4/Nominal/zero_one_obs", "τ = 20 is Table I's own row");
+
+    let traces = report["traces"].as_array().unwrap();
+    assert_eq!(traces.len(), 4);
+    for t in traces {
+        let run = &runs[&(t["key"].as_str().unwrap().to_string(), 0)];
+        let cumulative: Vec<f64> =
+            t["cumulative_reward"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+        assert_eq!(cumulative.len() as u64, run.1, "{}: one point per step", t["name"]);
+        assert_eq!(run.2.len() as u64, run.1, "{}: per-step rewards kept", t["name"]);
+        let last = *cumulative.last().unwrap();
+        assert!(
+            (last - run.0).abs() <= 1e-9 * run.0.abs().max(1.0),
+            "{}: trace ends at {last}, run {}",
+            t["name"],
+            run.0
+        );
+    }
+
+    for name in ["table-i.svg", "table-ii.svg", "table-iii.svg", "fig5-tau-sweep.svg", "fig6-traces.svg"] {
+        let svg = std::fs::read_to_string(dir.join(name)).unwrap();
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"), "{name} is not an SVG document");
+        assert!(!svg.contains("NaN") && !svg.contains("inf"), "{name} has non-finite coordinates");
+    }
+    let bars = std::fs::read_to_string(dir.join("table-i.svg")).unwrap().matches("<rect").count();
+    assert!(bars >= 2 + 9, "Table I chart has {bars} rects, expected a bar per row");
+
+    // matplotlib, reading report.json, draws the PNG copies.
+    match reference_python() {
+        Some(python) => {
+            let out = Command::new(&python)
+                .arg(zo_tests::repo_root().join("tools/report_png.py"))
+                .arg(&dir)
+                .output()
+                .expect("run report_png.py");
+            assert!(out.status.success(), "report_png.py: {}", String::from_utf8_lossy(&out.stderr));
+            for name in ["table-i.png", "table-ii.png", "table-iii.png", "fig5-tau-sweep.png", "fig6-traces.png"] {
+                let bytes = std::fs::read(dir.join(name)).unwrap();
+                assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "{name} is not a PNG");
+            }
+        }
+        None => println!("skipping the PNG check: no reference venv (bash tools/setup.sh --venv)"),
+    }
+}
+
+fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut files: Vec<_> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
+    files.sort();
+    files.into_iter().map(|p| (p.clone(), std::fs::read(&p).unwrap())).collect()
+}
+
+#[test]
+fn resumed_report_reruns_only_what_is_missing_bit_for_bit_and_bad_input_changes_nothing() {
+    let Some(atla) = atla_dir_or_skip("resumed_report_reruns_only_what_is_missing") else {
+        return;
+    };
+    let dir = scratch_dir("report_resume");
+    ok(&quick(&atla, &dir, &["--threads", "1"]));
+    let full = std::fs::read_to_string(dir.join("runs.jsonl")).unwrap();
+    let before = snapshot(&dir);
+
+    // Not resuming, other settings, a missing release, a bad budget: exit 2, nothing touched.
+    let missing = dir.join("no-such-release");
+    let cases: Vec<(Vec<&str>, &str, &Path)> = vec![
+        (vec![], "--resume", &atla),
+        (vec!["--resume", "--budget", "5"], "budget was 4", &atla),
+        (vec!["--resume"], "no-such-release", &missing),
+        (vec!["--resume", "--budget", "0"], "--budget", &atla),
+        (vec!["--resume", "--seeds", "3..1"], "empty", &atla),
+    ];
+    for (extra, needle, release) in cases {
+        let out = quick(release, &dir, &extra);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{extra:?}: {err}");
+        assert!(err.contains(needle), "{extra:?}: expected «{needle}» in {err}");
+        assert!(snapshot(&dir) == before, "{extra:?} changed the report");
+    }
+
+    // Drop the last three episodes (Fig 5's): a resume reruns exactly those, on 2 threads,
+    // and gets the very same bits.
+    let lines: Vec<&str> = full.lines().collect();
+    let kept = lines[..lines.len() - 3].join("\n") + "\n";
+    std::fs::write(dir.join("runs.jsonl"), &kept).unwrap();
+    let out = quick(&atla, &dir, &["--resume", "--threads", "2"]);
+    ok(&out);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("3 episodes to run"), "{err}");
+    let strip = |t: &str| -> Vec<String> {
+        t.lines()
+            .map(|l| {
+                let mut v: Value = serde_json::from_str(l).unwrap();
+                v.as_object_mut().unwrap().remove("wall_s");
+                v.to_string()
+            })
+            .collect()
+    };
+    let again = std::fs::read_to_string(dir.join("runs.jsonl")).unwrap();
+    assert_eq!(strip(&again), strip(&full), "the rerun episodes differ from the first run's");
+
+    // A finished report resumes to nothing.
+    let out = quick(&atla, &dir, &["--resume"]);
+    ok(&out);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("0 episodes to run"));
+    assert_eq!(std::fs::read_to_string(dir.join("runs.jsonl")).unwrap(), again);
+}
