@@ -3,6 +3,9 @@
 use controller::{BundlePolicy, LearnedAdversary, Policy};
 use plant_sim::{Episode, GymPlant, Plant, rollout};
 use schedules::rng::{Rng, Stream};
+use schedules::schedule::{
+    FORMAT, Header, JointState, Schedule, SearchSettings, Steps, Summary, Threat, sequential_sum,
+};
 use schedules::timing::Integration;
 use serde::Serialize;
 
@@ -88,6 +91,73 @@ pub fn evaluate(
 /// One episode of at most `max_steps` from `seed`'s initial state under `attack`, with
 /// everything it produced (per-step rewards included).
 pub fn episode(plant: &mut GymPlant, victim: &BundlePolicy, attack: &Baseline, seed: u64, max_steps: usize) -> Episode {
+    run(plant, victim, attack, seed, max_steps, |_| {}).0
+}
+
+/// The episode as a schedule (`search: baseline`): the offsets and perturbations the
+/// baseline applied, with the rewards and observations that followed, so the real-time
+/// loop can replay it — or, for the learned adversary, derive δ online and compare.
+pub fn baseline_schedule(
+    plant: &mut GymPlant,
+    victim: &BundlePolicy,
+    policy_sha256: &str,
+    attack: &Baseline,
+    seed: u64,
+    max_steps: usize,
+) -> Schedule {
+    let mut deltas = vec![];
+    let (e, mut gamma) = run(plant, victim, attack, seed, max_steps, |d| deltas.push(d.to_vec()));
+    let period = plant.period();
+    gamma.resize(max_steps + 1, 0.0);
+    gamma.truncate(e.steps + 1);
+    let threat = if attack.eps().is_some() { Threat::Observation } else { Threat::Timing };
+    deltas.truncate(e.steps);
+    Schedule {
+        format: FORMAT.into(),
+        header: Header {
+            env: e.env.into(),
+            policy_sha256: policy_sha256.into(),
+            threat,
+            eps: attack.eps().unwrap_or(0.0),
+            dt: period.dt(),
+            timestep: period.timestep(),
+            frame_skip: period.frame_skip(),
+            integration: Integration::Exact.to_string(),
+            seed,
+            obs_dim: plant.obs_dim(),
+            act_dim: plant.act_dim(),
+            initial_state: JointState { qpos: e.initial_state.qpos.clone(), qvel: e.initial_state.qvel.clone() },
+            search: SearchSettings {
+                search: "baseline".into(),
+                optimizer: attack.name().into(),
+                budget: 0,
+                tau: e.steps.max(1),
+                objective: "none".into(),
+                pgd: None,
+            },
+            tool: format!("zo {}", env!("CARGO_PKG_VERSION")),
+        },
+        summary: Summary { total_reward: sequential_sum(&e.rewards), steps: e.steps, terminated: e.terminated },
+        steps: Steps {
+            gamma,
+            delta: deltas,
+            target: vec![],
+            predicted_reward: e.rewards.clone(),
+            predicted_observation: e.observations[..e.steps].to_vec(),
+        },
+    }
+}
+
+/// The episode and its offsets γ (empty: on the grid); `on_delta` sees each step's δ
+/// for the attacks on the observation.
+fn run(
+    plant: &mut GymPlant,
+    victim: &BundlePolicy,
+    attack: &Baseline,
+    seed: u64,
+    max_steps: usize,
+    mut on_delta: impl FnMut(&[f64]),
+) -> (Episode, Vec<f64>) {
     let period = plant.period();
     let mut policy = victim.clone();
     policy.reset();
@@ -102,16 +172,29 @@ pub fn episode(plant: &mut GymPlant, victim: &BundlePolicy, attack: &Baseline, s
     };
     let mut noise = Rng::new(seed, Stream::ObservationNoise);
     let mut z = vec![0.0; plant.obs_dim()];
+    let mut delta = vec![0.0; plant.obs_dim()];
     plant.reset_from_seed(seed);
-    rollout(plant, max_steps, &gamma, Integration::Exact, |_, obs, action| {
+    let e = rollout(plant, max_steps, &gamma, Integration::Exact, |_, obs, action| {
         policy.normalize(obs, &mut z);
         match &mut attack {
-            Baseline::RandomObservation { eps } => z.iter_mut().for_each(|v| *v += noise.uniform_in(-*eps, *eps)),
-            Baseline::Learned { adversary, eps } => adversary.perturb(obs, *eps, &mut z),
+            Baseline::RandomObservation { eps } => {
+                for (d, v) in delta.iter_mut().zip(z.iter_mut()) {
+                    *d = noise.uniform_in(-*eps, *eps);
+                    *v += *d;
+                }
+                on_delta(&delta);
+            }
+            Baseline::Learned { adversary, eps } => {
+                delta.copy_from_slice(&z);
+                adversary.perturb(obs, *eps, &mut z);
+                delta.iter_mut().zip(&z).for_each(|(d, v)| *d = v - *d);
+                on_delta(&delta);
+            }
             Baseline::None | Baseline::RandomJitter | Baseline::AlternatingJitter => {}
         }
         policy.act_on_z(&z, action);
         Ok(())
     })
-    .expect("baseline offsets are in their windows and clipped actions are valid")
+    .expect("baseline offsets are in their windows and clipped actions are valid");
+    (e, gamma)
 }

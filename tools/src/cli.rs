@@ -39,6 +39,8 @@ pub enum Command {
     Train(TrainArgs),
     /// Replay a schedule in real time on the three processes (plant_sim, controller, adversary).
     Replay(ReplayArgs),
+    /// Run a victim in real time on the three processes, clean or under a baseline attack.
+    Live(LiveArgs),
     /// Measure how precisely this machine realizes periodic instants (wake lateness).
     Timing(TimingArgs),
     /// Measure performance and print figures (nothing here is a pass/fail test).
@@ -107,6 +109,11 @@ pub struct ReportPaperArgs {
     /// Episode length cap [default: 1000].
     #[arg(long)]
     pub steps: Option<usize>,
+    /// The Zero-One rows minimize the reward minus this bonus on the step where Hopper,
+    /// Walker2d or Ant falls (their episodes end there, which is how the paper's attack
+    /// reaches rewards near 0); 0 minimizes the plain reward. HalfCheetah cannot fall.
+    #[arg(long, default_value_t = 100.0)]
+    pub failure_bonus: f64,
     /// Worker threads of the search (default: all cores). Results do not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
@@ -373,6 +380,59 @@ pub struct ReplayArgs {
     /// Record every message and timing sample to this MCAP file (open it in Foxglove).
     #[arg(long, value_name = "OUT.mcap")]
     pub mcap: Option<PathBuf>,
+    #[arg(long)]
+    pub json: bool,
+    /// Set by `zo live --attack zhang:`: the adversary process derives δ online with it.
+    #[arg(skip)]
+    pub learned: Option<PathBuf>,
+    /// Set by `zo live`: what the summary calls the run (default: the schedule's replay).
+    #[arg(skip)]
+    pub title: Option<String>,
+}
+
+#[derive(Debug, Args)]
+#[command(after_long_help = "Examples:\n  \
+    zo live --env HalfCheetah-v4 --policy builtin --attack alternating-jitter --speed 5\n  \
+    zo live --env HalfCheetah-v4 --policy nominal.onnx --attack zhang:nominal-zhang.onnx --actuation faithful --json\n  \
+    zo live --env Hopper-v4 --policy builtin --speed 1 --mcap clean.mcap\n\n\
+    The same three processes as `zo replay`, for an attack with no schedule: the episode from\n\
+    --seed's start runs once offline to fix the baseline's γ and δ (and the reference reward),\n\
+    then in real time. Jitter and random δ do not depend on the state, so the processes replay\n\
+    them; Zhang's adversary runs online in the adversary process on the state it observes.\n\
+    With ideal actuation the real-time total equals the offline one bit for bit.")]
+pub struct LiveArgs {
+    #[arg(long, value_parser = parse_env)]
+    pub env: EnvId,
+    /// The victim bundle (`builtin`: the default victim compiled into zo, HalfCheetah and Hopper).
+    #[arg(long, value_name = "BUNDLE.onnx")]
+    pub policy: PathBuf,
+    /// none, random-obs, zhang:ADVERSARY.onnx, random-jitter or alternating-jitter.
+    #[arg(long, default_value = "none")]
+    pub attack: String,
+    /// Observation budget ‖δ‖∞ ≤ ε in z units (default: the paper's ε for the env).
+    #[arg(long, allow_negative_numbers = true)]
+    pub eps: Option<f64>,
+    /// The episode's starting state (and the random baselines' stream).
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Episode length cap.
+    #[arg(long, default_value_t = 1000)]
+    pub steps: usize,
+    /// ideal (action i applied at t_i) or faithful (at its measured arrival).
+    #[arg(long, default_value = "ideal", value_parser = ["ideal", "faithful"])]
+    pub actuation: String,
+    /// Wall-time scale (50: HalfCheetah's 50 ms period takes 1 ms); 0 = lockstep, as fast as possible.
+    #[arg(long, default_value_t = 1.0)]
+    pub speed: f64,
+    /// The controller's engine: evaluator (f64, the offline arithmetic) or tract (f32 ONNX runtime).
+    #[arg(long, default_value = "evaluator", value_parser = ["evaluator", "tract"])]
+    pub engine: String,
+    /// Record every message and timing sample to this MCAP file (open it in Foxglove).
+    #[arg(long, value_name = "OUT.mcap")]
+    pub mcap: Option<PathBuf>,
+    /// Keep the schedule the run was derived from (zo-schedule/1, `search: baseline`).
+    #[arg(long, value_name = "SCHEDULE.json")]
+    pub save_schedule: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
 }

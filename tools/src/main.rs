@@ -7,6 +7,7 @@ mod eval;
 mod failure;
 mod import;
 mod input;
+mod live;
 mod optimize;
 mod output;
 mod policy_io;
@@ -32,6 +33,7 @@ fn main() -> ExitCode {
         cli::Command::Train(args) => train::run(args),
         cli::Command::Timing(args) => timing::run(args),
         cli::Command::Replay(args) => replay::run(args),
+        cli::Command::Live(args) => live::run(args),
         cli::Command::Bench(args) => bench::run(args),
         cli::Command::Report(cli::ReportCommand::Paper(args)) => report::paper(args),
     };

@@ -116,14 +116,15 @@ pub fn run(args: ReplayArgs) -> CmdResult {
         say!("{summary}");
     } else {
         let f = |k: &str| summary[k].clone();
-        say!(
-            "{} replay of {} ({}, {} actuation, speed {}):",
-            f("mode").as_str().unwrap_or(""),
-            args.schedule.display(),
-            f("env").as_str().unwrap_or(""),
-            args.actuation,
-            args.speed
-        );
+        let title = args.title.clone().unwrap_or_else(|| {
+            format!(
+                "{} replay of {} ({})",
+                f("mode").as_str().unwrap_or(""),
+                args.schedule.display(),
+                f("env").as_str().unwrap_or("")
+            )
+        });
+        say!("{title}, {} actuation, speed {}:", args.actuation, args.speed);
         say!(
             "  total reward {:.3} (offline {:.3}, bit-identical: {}) over {} steps; deadline misses {}",
             f("total_reward").as_f64().unwrap_or(f64::NAN),
@@ -170,11 +171,13 @@ async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, sessio
     let mut plant =
         spawn(&bins[0], vec!["--schedule", &schedule, "--actuation", &args.actuation, "--speed", &speed], false)?;
     let mut controller = spawn(&bins[1], vec!["--policy", &policy, "--engine", &args.engine], false)?;
-    let mut adversary = spawn(
-        &bins[2],
-        vec!["--schedule", &schedule, "--policy", &policy, "--mode", &args.mode, "--speed", &speed],
-        true,
-    )?;
+    let learned = args.learned.as_ref().map(|p| p.to_string_lossy().to_string());
+    let mut adversary_args =
+        vec!["--schedule", &schedule, "--policy", &policy, "--mode", &args.mode, "--speed", &speed];
+    if let Some(path) = &learned {
+        adversary_args.extend(["--learned", path.as_str()]);
+    }
+    let mut adversary = spawn(&bins[2], adversary_args, true)?;
     let mut out = adversary.stdout.take().expect("piped stdout");
     let reader = tokio::spawn(async move {
         use tokio::io::AsyncReadExt;

@@ -194,7 +194,8 @@ fn a_killed_process_stops_the_run_and_is_named() {
         assert!(t.elapsed() < Duration::from_secs(2), "{victim}: zo took {:?} to notice", t.elapsed());
         assert_eq!(out.status.code(), Some(1), "{victim}: {stderr}");
         assert!(stderr.contains(victim), "{victim}: the message does not name it: {stderr}");
-        let leftovers = Command::new("pgrep").args(["-f", &format!("--session {zo_pid}-")]).output().unwrap();
+        let leftovers = Command::new("pgrep").args(["-f", "--", &format!("--session {zo_pid}-")]).output().unwrap();
+        assert_eq!(leftovers.status.code(), Some(1), "pgrep found processes or failed: {leftovers:?}");
         assert!(leftovers.stdout.is_empty(), "{victim}: processes left running");
         // The recording of the run up to the fault (about 20 of 200 steps here; fewer if start-up
         // was slow) is finished and readable by the official reader.
@@ -228,4 +229,124 @@ fn bad_replay_input_exits_2_before_starting() {
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
     let out = replay(&path, &["--speed", "-1"]);
     assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn live_runs_each_baseline_in_real_time_equal_to_offline_bit_for_bit() {
+    let _serial = require_process_binaries();
+    let dir = scratch_dir("live");
+    let mut attacks = vec![("none", "open-loop"), ("random-obs", "open-loop"), ("alternating-jitter", "open-loop")];
+    // Zhang's adversary runs online in the adversary process; it needs the ATLA release.
+    let zhang = zo_tests::atla_dir_or_skip("live_runs_each_baseline (zhang)").map(|atla| {
+        let out = dir.join("zhang.onnx");
+        let model = atla.join("PPO/attack-ppo-halfcheetah.model");
+        let import =
+            zo(&["import-atla", model.to_str().unwrap(), "--env", "HalfCheetah-v4", "--out", out.to_str().unwrap()]);
+        assert!(import.status.success(), "{}", String::from_utf8_lossy(&import.stderr));
+        format!("zhang:{}", out.display())
+    });
+    if let Some(spec) = &zhang {
+        attacks.push((spec.as_str(), "learned"));
+    }
+    let mut totals = vec![];
+    for (attack, mode) in attacks {
+        let saved = dir.join("live-schedule.json");
+        let out = json_of(&zo(&[
+            "live",
+            "--env",
+            "HalfCheetah-v4",
+            "--policy",
+            "builtin",
+            "--attack",
+            attack,
+            "--steps",
+            "60",
+            "--seed",
+            "3",
+            "--speed",
+            "0",
+            "--save-schedule",
+            saved.to_str().unwrap(),
+            "--json",
+        ]));
+        assert_eq!(out["mode"], mode, "{attack}");
+        assert_eq!(out["steps"], 60, "{attack}");
+        assert_eq!(
+            out["bit_identical"], true,
+            "{attack}: live {} vs offline {}",
+            out["total_reward"], out["offline_reward"]
+        );
+        // The schedule the run was derived from is a valid zo-schedule/1 that `zo eval` replays.
+        let eval = json_of(&zo(&[
+            "eval",
+            "--env",
+            "HalfCheetah-v4",
+            "--policy",
+            "builtin",
+            "--attack",
+            &format!("schedule:{}", saved.display()),
+            "--json",
+        ]));
+        assert_eq!(eval["mean"], out["offline_reward"], "{attack}");
+        totals.push(out["total_reward"].as_f64().unwrap());
+    }
+    assert!(totals[1..].iter().all(|&t| t < totals[0]), "every attack lowers the clean reward: {totals:?}");
+
+    for (args, needle) in [
+        (vec!["--attack", "bogus"], "--attack bogus"),
+        (vec!["--attack", "random-jitter", "--eps", "0.1"], "--eps"),
+        (vec!["--attack", "zhang:/no/such/adversary.onnx"], "adversary.onnx"),
+        (vec!["--steps", "0"], "--steps 0"),
+    ] {
+        let mut full = vec!["live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--speed", "0"];
+        full.extend(args.iter().copied());
+        let out = zo(&full);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn sigint_stops_all_three_processes_and_leaves_a_finished_mcap() {
+    let _serial = require_process_binaries();
+    let dir = scratch_dir("live_sigint");
+    let mcap = dir.join("interrupted.mcap");
+    let _ = std::fs::remove_file(&mcap);
+    // 1000 steps at speed 1 would take 50 s.
+    let mut child = Command::new(zo_path())
+        .args(["live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--speed", "1"])
+        .args(["--mcap", mcap.to_str().unwrap()])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let zo_pid = child.id();
+    let session = format!("--session {zo_pid}-");
+    let running = || {
+        let out = Command::new("pgrep").args(["-f", "--", &session]).output().unwrap();
+        assert!(matches!(out.status.code(), Some(0 | 1)), "pgrep failed: {}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stdout).lines().count()
+    };
+    let t = Instant::now();
+    while running() < 3 {
+        assert!(t.elapsed() < Duration::from_secs(10), "the three processes did not start");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(800));
+    let sent = Command::new("kill").args(["-INT", &zo_pid.to_string()]).status().unwrap();
+    assert!(sent.success());
+    let t = Instant::now();
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(t.elapsed() < Duration::from_secs(2), "zo took {:?} to stop", t.elapsed());
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("interrupted"), "{stderr}");
+    assert_eq!(running(), 0, "processes left running after SIGINT");
+    assert!(!mcap.with_extension("mcap.part").exists(), "the recording was not finished");
+    if let Some(check) = read_mcap("sigint_stops_all_three_processes", &mcap, false) {
+        let states = check["messages"]["/plant/state"].as_u64().unwrap_or(0);
+        assert!(states > 0 && states < 1000, "{states} states recorded");
+        assert_eq!(check["summary"], true);
+    }
 }

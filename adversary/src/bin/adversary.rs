@@ -4,7 +4,8 @@
 //! controller. It ends the run and prints one JSON summary on stdout.
 //!
 //! open-loop replays the schedule's δ_i as recorded; closed-loop runs PGD online toward the
-//! schedule's a*_i on the state actually observed.
+//! schedule's a*_i on the state actually observed; `--learned` runs Zhang et al.'s learned
+//! adversary online on that state.
 
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -13,8 +14,8 @@ use adversary::pacing::{Pacer, Percentiles, TuningRequest, latency_histogram, tu
 use adversary::pgd::{Pgd, PgdScratch};
 use anyhow::bail;
 use clap::Parser;
-use controller::BundlePolicy;
 use controller::bundle::Bundle;
+use controller::{BundlePolicy, LearnedAdversary};
 use schedules::ipc::{Bus, Observation, PlantState, Role, StateRequest, monotonic_ns, pack};
 use schedules::rng::{Rng, Stream};
 use schedules::schedule::Schedule;
@@ -41,6 +42,10 @@ struct Args {
     /// controller's inputs: wait for both before starting.
     #[arg(long)]
     recorder: bool,
+    /// Derive δ_i online with this learned adversary (Zhang et al.: z* = z + ε·tanh(m(z)) on
+    /// the state observed) instead of replaying the schedule's δ; the schedule gives ε and γ.
+    #[arg(long, value_name = "ADVERSARY.onnx")]
+    learned: Option<PathBuf>,
     /// How long to wait for the other processes to appear, and for each answer.
     #[arg(long, default_value_t = 5.0)]
     timeout_s: f64,
@@ -66,6 +71,20 @@ fn run(args: Args) -> anyhow::Result<()> {
     if closed_loop && schedule.steps.target.is_empty() {
         bail!("closed-loop needs the schedule's targets a* (a Zero-One observation schedule)");
     }
+    let mut learned = match &args.learned {
+        Some(path) => {
+            let adv = Bundle::read(path)?;
+            if adv.meta.role != controller::bundle::Role::Adversary {
+                bail!("{}: is not an adversary bundle", path.display());
+            }
+            adv.check_env(&h.env, h.obs_dim, 0)?;
+            if !h.threat.perturbs_observation() {
+                bail!("--learned needs a schedule with an observation budget (threat obs)");
+            }
+            Some(LearnedAdversary::new(&adv))
+        }
+        None => None,
+    };
     let mut victim = BundlePolicy::new(&bundle);
     let pgd = match h.search.pgd.as_ref() {
         Some(p) => Some(Pgd {
@@ -163,8 +182,15 @@ fn run(args: Args) -> anyhow::Result<()> {
         }
         let obs = &state.obs[..state.obs_len as usize];
         victim.normalize(obs, &mut z);
-        match (closed_loop, &pgd) {
-            (true, Some(pgd)) => {
+        match (&mut learned, closed_loop, &pgd) {
+            (Some(adv), _, _) => {
+                zs.copy_from_slice(&z);
+                adv.perturb(obs, h.eps, &mut zs);
+                for ((d, s), zi) in delta.iter_mut().zip(&zs).zip(&z) {
+                    *d = s - zi;
+                }
+            }
+            (None, true, Some(pgd)) => {
                 for (((t, a), l), hh) in target.iter_mut().zip(&schedule.steps.target[i]).zip(&low).zip(&high) {
                     *t = (hh + l) / 2.0 + (hh - l) / 2.0 * a;
                 }
@@ -177,14 +203,15 @@ fn run(args: Args) -> anyhow::Result<()> {
                     &mut delta,
                     &mut scratch,
                 );
+                add(&z, &delta, &mut zs);
             }
-            _ => match schedule.steps.delta.get(i) {
-                Some(d) => delta.copy_from_slice(d),
-                None => delta.iter_mut().for_each(|d| *d = 0.0),
-            },
-        }
-        for ((s, zi), di) in zs.iter_mut().zip(&z).zip(&delta) {
-            *s = zi + di;
+            _ => {
+                match schedule.steps.delta.get(i) {
+                    Some(d) => delta.copy_from_slice(d),
+                    None => delta.iter_mut().for_each(|d| *d = 0.0),
+                }
+                add(&z, &delta, &mut zs);
+            }
         }
         // The victim copy here only tracks recurrent state for closed-loop PGD.
         victim.act_on_z(&zs, &mut shadow);
@@ -201,8 +228,9 @@ fn run(args: Args) -> anyhow::Result<()> {
     let none = [0.0; schedules::ipc::MAX_OBS];
     to_controller.send(Observation { seq: u64::MAX, stop: 1, z_len: 0, z: none, delta: none, release_ns: 0 })?;
     let offline = schedule.summary.total_reward;
+    let mode = if learned.is_some() { "learned" } else { args.mode.as_str() };
     let out = json!({
-        "env": h.env, "mode": args.mode, "speed": args.speed,
+        "env": h.env, "mode": mode, "speed": args.speed,
         "total_reward": total, "offline_reward": offline,
         "bit_identical": total.to_bits() == offline.to_bits(),
         "steps": steps, "terminated": terminated, "deadline_misses": misses,
@@ -213,4 +241,11 @@ fn run(args: Args) -> anyhow::Result<()> {
     });
     println!("{out}");
     Ok(())
+}
+
+/// z* = z + δ, the one way every replayed δ is applied (as the offline search did).
+fn add(z: &[f64], delta: &[f64], out: &mut [f64]) {
+    for ((s, zi), di) in out.iter_mut().zip(z).zip(delta) {
+        *s = zi + di;
+    }
 }

@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use adversary::eval::{Baseline, episode};
-use adversary::objective::Reward;
+use adversary::objective::{Metric, Reward, RewardFailure};
 use adversary::pgd::{Pgd, PgdStart};
 use adversary::search::{AttackConfig, SearchKind, optimize};
 use controller::atla::{EnvInfo, import};
@@ -117,17 +117,23 @@ pub fn jobs(plan: &Plan) -> Vec<Job> {
             }
         }
     }
-    for column in [Column::ZeroOneTime, Column::ZeroOneObs, Column::ZeroOneCombined] {
-        let threat = column.zero_one_threat().expect("a Zero-One column");
-        for &env in &plan.envs {
-            for network in Network::ALL {
-                let key = table_key(env, network, column);
-                let trace_seed = traced(&key);
-                let attack = Attack::ZeroOne { threat, tau, search: SearchKind::ZeroOne };
-                jobs.push(Job { key, env, network, attack, seeds: plan.seeds.clone(), trace_seed });
+    // Ant's searches cost about four HalfCheetah ones (its physics), so they come last,
+    // after the figures.
+    let searched = |jobs: &mut Vec<Job>, envs: &[EnvId]| {
+        for column in [Column::ZeroOneTime, Column::ZeroOneObs, Column::ZeroOneCombined] {
+            let threat = column.zero_one_threat().expect("a Zero-One column");
+            for &env in envs {
+                for network in Network::ALL {
+                    let key = table_key(env, network, column);
+                    let trace_seed = traced(&key);
+                    let attack = Attack::ZeroOne { threat, tau, search: SearchKind::ZeroOne };
+                    jobs.push(Job { key, env, network, attack, seeds: plan.seeds.clone(), trace_seed });
+                }
             }
         }
-    }
+    };
+    let (last, first): (Vec<EnvId>, Vec<EnvId>) = plan.envs.iter().partition(|&&e| e == EnvId::AntV4);
+    searched(&mut jobs, &first);
     if plan.envs.contains(&TRACE_ENV) {
         jobs.push(Job {
             key: state_search_key(),
@@ -148,6 +154,7 @@ pub fn jobs(plan: &Plan) -> Vec<Job> {
             });
         }
     }
+    searched(&mut jobs, &last);
     jobs
 }
 
@@ -175,6 +182,9 @@ pub fn paper(args: ReportPaperArgs) -> CmdResult {
     if budget == 0 || steps == 0 || args.tau == 0 || taus.contains(&0) {
         return bad_input("--budget, --steps, --tau and --taus must all be at least 1");
     }
+    if !(args.failure_bonus.is_finite() && args.failure_bonus >= 0.0) {
+        return bad_input(format!("--failure-bonus {}: must be a finite number ≥ 0", args.failure_bonus));
+    }
     if args.threads == Some(0) {
         return bad_input("--threads 0: at least one thread is needed");
     }
@@ -189,6 +199,7 @@ pub fn paper(args: ReportPaperArgs) -> CmdResult {
         pgd_iters: 2,
         pgd_step_eps: 1.0,
         steps,
+        failure_bonus: args.failure_bonus,
         tool: format!("zo {}", env!("CARGO_PKG_VERSION")),
     };
     let plan = Plan { envs, seeds, taus, settings, threads, optimizer: args.optimizer, pgd: args.pgd };
@@ -407,7 +418,11 @@ fn run_episode(
                 threads: plan.threads,
             };
             let mut last = Instant::now();
-            let outcome = optimize(job.env, &policy, &victim.sha256, &cfg, &Reward, |p| {
+            // HalfCheetah cannot fall; elsewhere falling is what ends an episode's reward.
+            let bonus = if job.env == EnvId::HalfCheetahV4 { 0.0 } else { plan.settings.failure_bonus };
+            let metric: Box<dyn Metric> =
+                if bonus == 0.0 { Box::new(Reward) } else { Box::new(RewardFailure { bonus }) };
+            let outcome = optimize(job.env, &policy, &victim.sha256, &cfg, metric.as_ref(), |p| {
                 if live && last.elapsed().as_millis() >= 200 {
                     last = Instant::now();
                     eprint!(

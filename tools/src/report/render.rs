@@ -70,8 +70,8 @@ pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) 
         "Victims: the paper's own networks (ATLA release, imported by `zo import-atla`), MuJoCo 3.17 with \
          gymnasium 1.4 `-v4` semantics, episodes of at most {} steps from seeds {}. Zero-One search: \
          {} outer optimizer, budget {} rollouts per partition, τ = {}, {} PGD ({} iterations, step = {}·ε), \
-         ε per env as in the paper (HalfCheetah 0.15, Hopper 0.075, Walker2d 0.05, Ant 0.15). \
-         Mean ± std (population, over seeds). Damage = (clean − attacked) / clean, with each side's own \
+         ε per env as in the paper (HalfCheetah 0.15, Hopper 0.075, Walker2d 0.05, Ant 0.15); the search \
+         minimizes the reward{}. Mean ± std (population, over seeds). Damage = (clean − attacked) / clean, with each side's own \
          clean reward. {} episodes recorded.\n",
         st.steps,
         seed_list(seeds),
@@ -81,6 +81,11 @@ pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) 
         st.pgd,
         st.pgd_iters,
         st.pgd_step_eps,
+        if st.failure_bonus > 0.0 {
+            format!(", minus {} on the step where Hopper, Walker2d or Ant falls", st.failure_bonus)
+        } else {
+            String::new()
+        },
         runs.len()
     );
 

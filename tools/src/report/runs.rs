@@ -27,6 +27,9 @@ pub struct Settings {
     /// PGD step as a multiple of ε.
     pub pgd_step_eps: f64,
     pub steps: usize,
+    /// The search's objective: the reward, minus this bonus on the step where an env that
+    /// can fall (Hopper, Walker2d, Ant) terminates. 0: the plain reward everywhere.
+    pub failure_bonus: f64,
     pub tool: String,
 }
 
