@@ -36,6 +36,9 @@ run replay --schedule "$out/schedule-obs+time.json" --policy builtin --speed 5 -
 run replay --schedule "$out/schedule-obs+time.json" --policy builtin --speed 5 --actuation faithful
 echo "ideal actuation (each action applied at its scheduled instant) reproduces the offline total bit for"
 echo "bit; faithful applies each action at its measured arrival, so this machine's latency acts on the plant."
+echo
+echo "== live: the same processes under a baseline with no schedule (alternating ±ΔT/2 offsets) =="
+run live --env HalfCheetah-v4 --policy builtin --attack alternating-jitter --seed 1 --steps 300 --speed 5
 echo "Open $out/replay.mcap in Foxglove (File → Open local file): plot /plant/state.reward or"
 echo "/adversary/observation.delta_inf_norm; the 3D panel shows the bodies' frames under \"world\"."
 echo "Schedules are in $out (format: schedules/SCHEDULE.md). See 'zo optimize --help', 'zo replay --help'."

@@ -191,7 +191,8 @@ fn a_killed_process_stops_the_run_and_is_named() {
         let t = Instant::now();
         let out = child.wait_with_output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
-        assert!(t.elapsed() < Duration::from_secs(2), "{victim}: zo took {:?} to notice", t.elapsed());
+        println!("{victim} killed: zo stopped the others and exited after {:?}", t.elapsed());
+        assert!(t.elapsed() < Duration::from_secs(1), "{victim}: zo took {:?} to notice", t.elapsed());
         assert_eq!(out.status.code(), Some(1), "{victim}: {stderr}");
         assert!(stderr.contains(victim), "{victim}: the message does not name it: {stderr}");
         let leftovers = Command::new("pgrep").args(["-f", "--", &format!("--session {zo_pid}-")]).output().unwrap();
