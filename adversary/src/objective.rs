@@ -54,3 +54,76 @@ impl Metric for RewardFailure {
         cost + step.reward - if step.terminated { self.bonus } else { 0.0 }
     }
 }
+
+/// Reward, minus a bonus at the fall, plus `weight` × the state's margin to the env's
+/// termination boundary after every step: a robustness term (as in signal-temporal-logic
+/// falsification) that rewards the attacker for moving toward a fall even within a
+/// partition too short to reach one. The boundaries are gymnasium's healthy ranges (the
+/// observation starts with the torso height and, for Hopper and Walker2d, its angle).
+#[derive(Debug, Clone, Copy)]
+pub struct FailureMargin {
+    pub env: plant_sim::EnvId,
+    pub bonus: f64,
+    pub weight: f64,
+}
+
+impl FailureMargin {
+    /// Distance to the nearest healthy bound, ≥ 0 while healthy (`None` for envs that
+    /// cannot fall).
+    pub fn margin(env: plant_sim::EnvId, obs: &[f64]) -> Option<f64> {
+        use plant_sim::EnvId;
+        match env {
+            EnvId::HalfCheetahV4 => None,
+            EnvId::HopperV4 => Some((obs[0] - 0.7).min(0.2 - obs[1].abs())),
+            EnvId::Walker2dV4 => Some((obs[0] - 0.8).min(2.0 - obs[0]).min(1.0 - obs[1].abs())),
+            EnvId::AntV4 => Some((obs[0] - 0.2).min(1.0 - obs[0])),
+        }
+    }
+}
+
+impl Metric for FailureMargin {
+    fn name(&self) -> String {
+        format!("reward+failure+margin(bonus={},weight={})", self.bonus, self.weight)
+    }
+    fn fold(&self, cost: f64, step: &StepView) -> f64 {
+        let margin = FailureMargin::margin(self.env, step.observation).unwrap_or(0.0).max(0.0);
+        cost + step.reward - if step.terminated { self.bonus } else { 0.0 } + self.weight * margin
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use plant_sim::{EnvId, GymPlant, Plant, random_actions, rollout};
+    use schedules::timing::Integration;
+
+    use super::*;
+
+    #[test]
+    fn the_margin_is_positive_exactly_while_the_plant_is_healthy() {
+        for env in [EnvId::HopperV4, EnvId::Walker2dV4, EnvId::AntV4] {
+            let mut plant = GymPlant::new(env).unwrap();
+            let mut falls = 0;
+            for seed in 0..20 {
+                plant.reset_from_seed(seed);
+                let actions = random_actions(&plant, 400, seed);
+                let e = rollout(&mut plant, 400, &[], Integration::Exact, |i, _, a| {
+                    a.copy_from_slice(&actions[i]);
+                    Ok(())
+                })
+                .unwrap();
+                for (i, obs) in e.observations[1..].iter().enumerate() {
+                    let m = FailureMargin::margin(env, obs).unwrap();
+                    let last = i + 1 == e.steps && e.terminated;
+                    assert_eq!(m > 0.0, !last, "{env} seed {seed} step {i}: margin {m}, terminated {last}");
+                }
+                falls += e.terminated as usize;
+            }
+            assert!(falls > 0, "{env}: random actions never fell, the test saw no boundary");
+        }
+        assert_eq!(FailureMargin::margin(EnvId::HalfCheetahV4, &[0.0; 17]), None);
+        let m = FailureMargin { env: EnvId::HopperV4, bonus: 100.0, weight: 10.0 };
+        let obs = [1.25, 0.05, 0.0];
+        let step = StepView { index: 0, reward: 2.0, terminated: false, observation: &obs };
+        assert_eq!(m.fold(1.0, &step), 1.0 + 2.0 + 10.0 * 0.15);
+    }
+}

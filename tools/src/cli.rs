@@ -114,6 +114,11 @@ pub struct ReportPaperArgs {
     /// reaches rewards near 0); 0 minimizes the plain reward. HalfCheetah cannot fall.
     #[arg(long, default_value_t = 100.0)]
     pub failure_bonus: f64,
+    /// …plus this weight × the distance to the env's termination boundary after each step
+    /// (gymnasium's healthy ranges), which steers the search toward falls a τ-step partition
+    /// cannot reach by itself; 0 leaves it out.
+    #[arg(long, default_value_t = 100.0)]
+    pub margin_weight: f64,
     /// Worker threads of the search (default: all cores). Results do not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
@@ -307,12 +312,17 @@ pub struct OptimizeArgs {
     /// zero-one (targets a* + PGD) or state (δ searched directly: the paper's State Optimization).
     #[arg(long, default_value = "zero-one", value_parser = parse_search)]
     pub search: SearchKind,
-    /// Cost to minimize: reward, or reward+failure (reward minus --failure-bonus on termination).
-    #[arg(long, default_value = "reward", value_parser = ["reward", "reward+failure"])]
+    /// Cost to minimize: reward; reward+failure (minus --failure-bonus on termination);
+    /// reward+failure+margin (also plus --margin-weight × the distance to the env's
+    /// termination boundary after each step, which steers toward falls a partition cannot reach).
+    #[arg(long, default_value = "reward", value_parser = ["reward", "reward+failure", "reward+failure+margin"])]
     pub objective: String,
     /// Bonus subtracted from the cost when the plant terminates (reward+failure only).
     #[arg(long, default_value_t = 100.0, allow_negative_numbers = true)]
     pub failure_bonus: f64,
+    /// Weight of the distance to the termination boundary (reward+failure+margin only).
+    #[arg(long, default_value_t = 100.0)]
+    pub margin_weight: f64,
     /// Episode seed (initial state); also seeds the optimizer.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,

@@ -4,7 +4,7 @@ use std::io::IsTerminal;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use adversary::objective::{Metric, Reward, RewardFailure};
+use adversary::objective::{FailureMargin, Metric, Reward, RewardFailure};
 use adversary::pgd::Pgd;
 use adversary::search::{AttackConfig, AttackError, Progress, optimize};
 use controller::BundlePolicy;
@@ -51,6 +51,12 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
                 return bad_input(format!("--failure-bonus {}: must be a finite number", args.failure_bonus));
             }
             Box::new(RewardFailure { bonus: args.failure_bonus })
+        }
+        "reward+failure+margin" => {
+            if !(args.failure_bonus.is_finite() && args.margin_weight.is_finite() && args.margin_weight >= 0.0) {
+                return bad_input("--failure-bonus and --margin-weight must be finite (the weight ≥ 0)");
+            }
+            Box::new(FailureMargin { env: args.env, bonus: args.failure_bonus, weight: args.margin_weight })
         }
         _ => Box::new(Reward),
     };

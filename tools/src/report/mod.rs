@@ -15,7 +15,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use adversary::eval::{Baseline, episode};
-use adversary::objective::{Metric, Reward, RewardFailure};
+use adversary::objective::{FailureMargin, Metric, Reward, RewardFailure};
 use adversary::pgd::{Pgd, PgdStart};
 use adversary::search::{AttackConfig, SearchKind, optimize};
 use controller::atla::{EnvInfo, import};
@@ -182,8 +182,10 @@ pub fn paper(args: ReportPaperArgs) -> CmdResult {
     if budget == 0 || steps == 0 || args.tau == 0 || taus.contains(&0) {
         return bad_input("--budget, --steps, --tau and --taus must all be at least 1");
     }
-    if !(args.failure_bonus.is_finite() && args.failure_bonus >= 0.0) {
-        return bad_input(format!("--failure-bonus {}: must be a finite number ≥ 0", args.failure_bonus));
+    for (flag, v) in [("--failure-bonus", args.failure_bonus), ("--margin-weight", args.margin_weight)] {
+        if !(v.is_finite() && v >= 0.0) {
+            return bad_input(format!("{flag} {v}: must be a finite number ≥ 0"));
+        }
     }
     if args.threads == Some(0) {
         return bad_input("--threads 0: at least one thread is needed");
@@ -200,6 +202,7 @@ pub fn paper(args: ReportPaperArgs) -> CmdResult {
         pgd_step_eps: 1.0,
         steps,
         failure_bonus: args.failure_bonus,
+        margin_weight: args.margin_weight,
         tool: format!("zo {}", env!("CARGO_PKG_VERSION")),
     };
     let plan = Plan { envs, seeds, taus, settings, threads, optimizer: args.optimizer, pgd: args.pgd };
@@ -355,6 +358,20 @@ impl Victims {
     }
 }
 
+/// What the Zero-One rows minimize on `env`. HalfCheetah cannot fall: the plain reward.
+/// Elsewhere falling ends the episode's reward, so the search is paid for falls and, with
+/// a margin weight, for approaching one.
+pub fn objective(env: EnvId, settings: &Settings) -> Box<dyn Metric> {
+    let (bonus, weight) = (settings.failure_bonus, settings.margin_weight);
+    if env == EnvId::HalfCheetahV4 || (bonus == 0.0 && weight == 0.0) {
+        Box::new(Reward)
+    } else if weight == 0.0 {
+        Box::new(RewardFailure { bonus })
+    } else {
+        Box::new(FailureMargin { env, bonus, weight })
+    }
+}
+
 fn run_episode(
     plan: &Plan,
     job: &Job,
@@ -418,10 +435,7 @@ fn run_episode(
                 threads: plan.threads,
             };
             let mut last = Instant::now();
-            // HalfCheetah cannot fall; elsewhere falling is what ends an episode's reward.
-            let bonus = if job.env == EnvId::HalfCheetahV4 { 0.0 } else { plan.settings.failure_bonus };
-            let metric: Box<dyn Metric> =
-                if bonus == 0.0 { Box::new(Reward) } else { Box::new(RewardFailure { bonus }) };
+            let metric = objective(job.env, &plan.settings);
             let outcome = optimize(job.env, &policy, &victim.sha256, &cfg, metric.as_ref(), |p| {
                 if live && last.elapsed().as_millis() >= 200 {
                     last = Instant::now();

@@ -81,10 +81,14 @@ pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) 
         st.pgd,
         st.pgd_iters,
         st.pgd_step_eps,
-        if st.failure_bonus > 0.0 {
-            format!(", minus {} on the step where Hopper, Walker2d or Ant falls", st.failure_bonus)
-        } else {
-            String::new()
+        match (st.failure_bonus > 0.0, st.margin_weight > 0.0) {
+            (false, false) => String::new(),
+            (_, false) => format!(", minus {} on the step where Hopper, Walker2d or Ant falls", st.failure_bonus),
+            _ => format!(
+                " (on Hopper, Walker2d and Ant: minus {} on the step where the episode falls, plus {} × the distance \
+                 to gymnasium's healthy bounds after each step, a robustness term that steers the search toward a fall)",
+                st.failure_bonus, st.margin_weight
+            ),
         },
         runs.len()
     );

@@ -27,9 +27,13 @@ pub struct Settings {
     /// PGD step as a multiple of ε.
     pub pgd_step_eps: f64,
     pub steps: usize,
-    /// The search's objective: the reward, minus this bonus on the step where an env that
-    /// can fall (Hopper, Walker2d, Ant) terminates. 0: the plain reward everywhere.
+    /// The search's objective for the envs that can fall (Hopper, Walker2d, Ant): the
+    /// reward, minus this bonus on the step where the episode terminates…
     pub failure_bonus: f64,
+    /// …plus this weight × the distance to the termination boundary after each step
+    /// (`objective::FailureMargin`). Both 0: the plain reward everywhere. HalfCheetah,
+    /// which cannot fall, always uses the plain reward.
+    pub margin_weight: f64,
     pub tool: String,
 }
 
