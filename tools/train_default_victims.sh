@@ -2,7 +2,10 @@
 # Retrains the default victims shipped in controller/victims/ (ARS V2-t on our own plants;
 # see `zo train --help`). Deterministic: the same seed and settings reproduce the committed
 # bundles byte for byte, whatever --threads is. Wall times measured on the 2-core dev machine.
-#   HalfCheetah-v4: linear policy, seed 0, 300 iterations × 64 episodes (375 s)
+#   HalfCheetah-v4: a linear policy (seed 0, 300 iterations × 64 episodes, 375 s), lifted into a
+#                   17→64 tanh→6 MLP and trained on (seed 1, 240 iterations at 1/10 the step and
+#                   noise, keeping the best of every 5th iterate on held-out starts 1000..1019;
+#                   653 s while another job held both cores)
 #   Hopper-v4:      17→32 tanh→3 MLP, seed 0, 600 iterations × 16 episodes (748 s, sharing the CPU)
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -11,7 +14,11 @@ bash tools/setup.sh
 cargo build --release --quiet -p zo-tools
 zo=target/release/zo
 mkdir -p controller/victims
-time "$zo" train --env HalfCheetah-v4 --seed 0 --iterations 300 --out controller/victims/halfcheetah.onnx
+mkdir -p controller/victims/linear
+time "$zo" train --env HalfCheetah-v4 --seed 0 --iterations 300 --out controller/victims/linear/halfcheetah.onnx
+time "$zo" train --env HalfCheetah-v4 --seed 1 --hidden 64 --init controller/victims/linear/halfcheetah.onnx \
+  --iterations 240 --step-size 0.002 --noise 0.003 --select-every 5 --select-seeds 1000..1019 \
+  --out controller/victims/halfcheetah.onnx
 time "$zo" train --env Hopper-v4 --seed 0 --iterations 600 --directions 8 --top 4 --step-size 0.01 --noise 0.025 \
   --hidden 32 --out controller/victims/hopper.onnx
 "$zo" eval --env HalfCheetah-v4 --policy controller/victims/halfcheetah.onnx --seeds 0..9

@@ -1,8 +1,7 @@
 //! The victims shipped in `controller/victims/` (trained by `tools/train_default_victims.sh`)
-//! must keep the rewards the README reports over seeds 0..9 (HalfCheetah 4494, Hopper 3205),
-//! and tract must agree with the evaluator that produced them. The HalfCheetah floor is
-//! 4000, below the 5000 target, which the shipped linear ARS policy misses: it
-//! runs at ~5600 from 8 of 10 starts and flips from the other two.
+//! must keep the rewards the README reports over seeds 0..9 (HalfCheetah 6001, Hopper 3205;
+//! the floors are the targets, 5000 and 2000), and tract must agree with the
+//! evaluator that produced them.
 
 use std::path::PathBuf;
 
@@ -19,7 +18,7 @@ fn shipped(name: &str) -> Bundle {
 #[test]
 fn shipped_victims_reach_their_rewards() {
     for (env, file, floor) in
-        [(EnvId::HalfCheetahV4, "halfcheetah.onnx", 4000.0), (EnvId::HopperV4, "hopper.onnx", 2000.0)]
+        [(EnvId::HalfCheetahV4, "halfcheetah.onnx", 5000.0), (EnvId::HopperV4, "hopper.onnx", 2000.0)]
     {
         let bundle = shipped(file);
         let mut plant = GymPlant::new(env).unwrap();

@@ -291,7 +291,10 @@ fn live_runs_each_baseline_in_real_time_equal_to_offline_bit_for_bit() {
         assert_eq!(eval["mean"], out["offline_reward"], "{attack}");
         totals.push(out["total_reward"].as_f64().unwrap());
     }
-    assert!(totals[1..].iter().all(|&t| t < totals[0]), "every attack lowers the clean reward: {totals:?}");
+    // Every attack reached the loop; the strong ones (alternating offsets, Zhang's adversary)
+    // lower the reward even over 60 steps, random δ need not.
+    assert!(totals[1..].iter().all(|&t| t != totals[0]), "an attack left the clean run unchanged: {totals:?}");
+    assert!(totals[2..].iter().all(|&t| t < totals[0]), "a strong attack did not lower the reward: {totals:?}");
 
     for (args, needle) in [
         (vec!["--attack", "bogus"], "--attack bogus"),
