@@ -14,12 +14,12 @@ zo=target/release/zo
 out=${ZO_DEMO_DIR:-target/demo}
 mkdir -p "$out"
 run() { echo "\$ zo $*"; "$zo" "$@"; echo; }
-echo "== clean: the default victim on the benchmark grid (γ ≡ 0), seeds 1, 2, 4 =="
-run eval --env HalfCheetah-v4 --policy builtin --seeds 1,2,4
+echo "== clean: the default victim on the benchmark grid (γ ≡ 0), seeds 0..9 =="
+run eval --env HalfCheetah-v4 --policy builtin --seeds 0..9
 echo "== baselines: random δ in the ε-ball (ε = 0.15, normalized units), then actuation jitter =="
-run eval --env HalfCheetah-v4 --policy builtin --seeds 1,2,4 --attack random-obs --eps 0.15
-run eval --env HalfCheetah-v4 --policy builtin --seeds 1,2,4 --attack random-jitter
-run eval --env HalfCheetah-v4 --policy builtin --seeds 1,2,4 --attack alternating-jitter
+run eval --env HalfCheetah-v4 --policy builtin --seeds 0..9 --attack random-obs --eps 0.15
+run eval --env HalfCheetah-v4 --policy builtin --seeds 0..9 --attack random-jitter
+run eval --env HalfCheetah-v4 --policy builtin --seeds 0..9 --attack alternating-jitter
 echo "== Zero-One attack, seed 1, 300 steps (τ = 20, 200 rollouts per partition) =="
 for threat in obs time obs+time; do
   run optimize --env HalfCheetah-v4 --policy builtin --threat "$threat" --pgd directional \
