@@ -125,15 +125,19 @@ fn replay_writes_an_mcap_the_official_reader_decodes() {
     };
     assert_eq!(check["summary"], true, "{check}");
     let m = &check["messages"];
-    for (topic, want) in [
-        ("/plant/state", 26),
-        ("/adversary/request", 26),
-        ("/plant/transforms", 26),
-        ("/adversary/observation", 25),
-        ("/controller/action", 25),
-        ("/timing", 25),
-    ] {
+    for (topic, want) in [("/adversary/observation", 25), ("/controller/action", 25), ("/timing", 25)] {
         assert_eq!(m[topic], want, "{topic}: {check}");
+    }
+    // One state per instant 0..=25 — plus, on a loaded machine, a request the adversary
+    // resent after 200 ms without an answer and the plant's repeated answer to it: real
+    // messages, so the recording holds them too.
+    for topic in ["/plant/state", "/adversary/request", "/plant/transforms"] {
+        let n = m[topic].as_u64().unwrap();
+        assert!((26..=28).contains(&n), "{topic}: {n} messages: {check}");
+    }
+    for topic in ["/plant/state", "/adversary/request"] {
+        assert_eq!(check["first_seq"][topic], 0, "{topic}: {check}");
+        assert_eq!(check["last_seq"][topic], 25, "{topic}: {check}");
     }
     assert_eq!(check["schemas"]["/plant/transforms"], "foxglove.FrameTransforms");
     assert_eq!(check["metadata"]["zo.run"]["threat"], "obs+time");
