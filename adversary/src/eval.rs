@@ -186,7 +186,7 @@ fn run(
             }
             Baseline::Learned { adversary, eps } => {
                 delta.copy_from_slice(&z);
-                adversary.perturb(obs, *eps, &mut z);
+                adversary.perturb(*eps, &mut z);
                 delta.iter_mut().zip(&z).for_each(|(d, v)| *d = v - *d);
                 on_delta(&delta);
             }

@@ -125,11 +125,10 @@ impl Policy for BundlePolicy {
     }
 }
 
-/// Zhang et al.'s learned adversary: z* = z + ε·tanh(m(z_adv)), where z_adv is the raw
-/// observation under the adversary's own normalizer.
+/// Zhang et al.'s learned adversary: z* = z + ε·tanh(m(z)), with z the victim's
+/// normalized observation.
 #[derive(Debug, Clone)]
 pub struct LearnedAdversary {
-    meta: BundleMeta,
     stepper: Stepper,
     z_adv: Vec<f64>,
 }
@@ -138,11 +137,7 @@ impl LearnedAdversary {
     /// Panics if `bundle` is not an adversary; callers check [`Bundle::meta`] first.
     pub fn new(bundle: &Bundle) -> LearnedAdversary {
         assert_eq!(bundle.meta.role, Role::Adversary, "LearnedAdversary needs an adversary bundle");
-        LearnedAdversary {
-            meta: bundle.meta.clone(),
-            stepper: Stepper::new(bundle),
-            z_adv: vec![0.0; bundle.network.input_width()],
-        }
+        LearnedAdversary { stepper: Stepper::new(bundle), z_adv: vec![0.0; bundle.network.input_width()] }
     }
 
     pub fn reset(&mut self) {
@@ -151,8 +146,11 @@ impl LearnedAdversary {
 
     /// Adds the attack to the victim's `z` in place (first `z.len()` outputs; an Ant
     /// adversary's outputs for the constant padding are not applied).
-    pub fn perturb(&mut self, obs: &[f64], eps: f64, z: &mut [f64]) {
-        self.meta.normalizer.apply(obs, &mut self.z_adv);
+    pub fn perturb(&mut self, eps: f64, z: &mut [f64]) {
+        // The adversary reads the victim's own z (ATLA: z* = z + ε·tanh(m(z))); the
+        // normalizer saved with the attack checkpoint kept updating during its training
+        // and is not what it saw at test time (with it, Hopper Nominal scored 1050, not 589).
+        self.z_adv.copy_from_slice(z);
         let m = self.stepper.step(&self.z_adv);
         for (zi, mi) in z.iter_mut().zip(m) {
             *zi += eps * mi.tanh();

@@ -111,3 +111,19 @@ fn zhang_adversary_breaks_nominal_halfcheetah() {
     eprintln!("Zhang on Nominal HalfCheetah, ε = 0.15: {:.1} ± {:.1} (README -422 ± 310)", result.mean, result.std);
     assert!(result.mean < 0.0, "Zhang's adversary left the victim at {}", result.mean);
 }
+
+/// Hopper's adversary is the sensitive case for how the adversary reads the state: fed the
+/// victim's z (as ATLA does) it reproduces the README's 589 ± 22 closely; fed the state under
+/// the normalizer saved in the attack checkpoint it scored 1050.
+#[test]
+fn zhang_adversary_on_nominal_hopper_matches_the_readme() {
+    let Some(dir) = atla_dir_or_skip("zhang_adversary_on_nominal_hopper_matches_the_readme") else { return };
+    let mut plant = GymPlant::new(EnvId::HopperV4).unwrap();
+    let info = env_info(&plant);
+    let victim = import(&dir.join("PPO/model-ppo-hopper.model"), &info, None).unwrap();
+    let adversary = import(&dir.join("PPO/attack-ppo-hopper.model"), &info, None).unwrap();
+    let attack = Baseline::Learned { adversary: Box::new(LearnedAdversary::new(&adversary)), eps: 0.075 };
+    let result = evaluate(&mut plant, &BundlePolicy::new(&victim), &attack, &[0, 1, 2, 3, 4], 1000);
+    eprintln!("Zhang on Nominal Hopper, ε = 0.075: {:.1} ± {:.1} (README 589 ± 22)", result.mean, result.std);
+    assert!((result.mean - 589.0).abs() <= 0.1 * 589.0, "Zhang on Hopper: {} vs the README's 589", result.mean);
+}

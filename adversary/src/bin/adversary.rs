@@ -185,7 +185,7 @@ fn run(args: Args) -> anyhow::Result<()> {
         match (&mut learned, closed_loop, &pgd) {
             (Some(adv), _, _) => {
                 zs.copy_from_slice(&z);
-                adv.perturb(obs, h.eps, &mut zs);
+                adv.perturb(h.eps, &mut zs);
                 for ((d, s), zi) in delta.iter_mut().zip(&zs).zip(&z) {
                     *d = s - zi;
                 }
