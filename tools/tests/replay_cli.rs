@@ -295,10 +295,40 @@ fn live_runs_each_baseline_in_real_time_equal_to_offline_bit_for_bit() {
         assert_eq!(eval["mean"], out["offline_reward"], "{attack}");
         totals.push(out["total_reward"].as_f64().unwrap());
     }
-    // Every attack reached the loop; the strong ones (alternating offsets, Zhang's adversary)
-    // lower the reward even over 60 steps, random δ need not.
+    // Every attack reached the loop; alternating offsets lower the reward even over 60 steps
+    // (random δ need not, nor Zhang's adversary on a victim it was not trained against).
     assert!(totals[1..].iter().all(|&t| t != totals[0]), "an attack left the clean run unchanged: {totals:?}");
-    assert!(totals[2..].iter().all(|&t| t < totals[0]), "a strong attack did not lower the reward: {totals:?}");
+    assert!(totals[2] < totals[0], "alternating offsets did not lower the reward: {totals:?}");
+    // On the victim it was trained against, Zhang's adversary does.
+    if let (Some(spec), Some(atla)) = (&zhang, zo_tests::atla_dir_or_skip("live (zhang on its victim)")) {
+        let victim = dir.join("nominal.onnx");
+        let model = atla.join("PPO/model-ppo-halfcheetah.model");
+        let import =
+            zo(&["import-atla", model.to_str().unwrap(), "--env", "HalfCheetah-v4", "--out", victim.to_str().unwrap()]);
+        assert!(import.status.success(), "{}", String::from_utf8_lossy(&import.stderr));
+        let run = |attack: &str| {
+            let out = json_of(&zo(&[
+                "live",
+                "--env",
+                "HalfCheetah-v4",
+                "--policy",
+                victim.to_str().unwrap(),
+                "--attack",
+                attack,
+                "--steps",
+                "60",
+                "--seed",
+                "3",
+                "--speed",
+                "0",
+                "--json",
+            ]));
+            assert_eq!(out["bit_identical"], true, "{attack}");
+            out["total_reward"].as_f64().unwrap()
+        };
+        let (clean, attacked) = (run("none"), run(spec));
+        assert!(attacked < clean, "Zhang on its own victim: {attacked} vs clean {clean}");
+    }
 
     for (args, needle) in [
         (vec!["--attack", "bogus"], "--attack bogus"),
