@@ -33,16 +33,9 @@ pub fn run(args: EvalArgs) -> CmdResult {
     if args.seeds.0.is_empty() {
         return bad_input("--seeds: no seeds given");
     }
-    let attack = match args.attack.as_str() {
-        "none" => Baseline::None,
-        "random-obs" => Baseline::RandomObservation { eps },
-        "random-jitter" => Baseline::RandomJitter,
-        "alternating-jitter" => Baseline::AlternatingJitter,
-        spec if spec.starts_with("zhang:") => {
-            let adv = load_bundle(Path::new(&spec["zhang:".len()..]), &plant, Role::Adversary)?;
-            Baseline::Learned { adversary: Box::new(LearnedAdversary::new(&adv)), eps }
-        }
-        other => return bad_input(format!("--attack {other}: expected {ATTACKS}")),
+    let attack = match baseline(&args.attack, eps, &plant) {
+        Some(parsed) => parsed?,
+        None => return bad_input(format!("--attack {}: expected {ATTACKS}", args.attack)),
     };
     if args.eps.is_some() && attack.eps().is_none() {
         return bad_input(format!("--eps: the attack {} has no observation budget", attack.name()));
@@ -50,6 +43,24 @@ pub fn run(args: EvalArgs) -> CmdResult {
     let result = evaluate(&mut plant, &BundlePolicy::new(&victim), &attack, &args.seeds.0, args.steps);
     report(&args, &victim, attack.eps(), &result);
     Ok(())
+}
+
+/// The baseline an `--attack` value names (`None`: not a baseline), loading Zhang's
+/// adversary bundle for `zhang:FILE`.
+pub fn baseline(spec: &str, eps: f64, plant: &GymPlant) -> Option<CmdResult<Baseline>> {
+    Some(Ok(match spec {
+        "none" => Baseline::None,
+        "random-obs" => Baseline::RandomObservation { eps },
+        "random-jitter" => Baseline::RandomJitter,
+        "alternating-jitter" => Baseline::AlternatingJitter,
+        _ => {
+            let path = spec.strip_prefix("zhang:")?;
+            return Some(
+                load_bundle(Path::new(path), plant, Role::Adversary)
+                    .map(|adv| Baseline::Learned { adversary: Box::new(LearnedAdversary::new(&adv)), eps }),
+            );
+        }
+    }))
 }
 
 fn run_schedule(args: &EvalArgs, plant: &mut GymPlant, victim: &Bundle, path: &Path) -> CmdResult {

@@ -2,11 +2,11 @@
 //! episode runs once offline to fix the baseline's offsets and perturbations (and the
 //! reward to compare against), then goes through `zo replay`'s machinery.
 
-use std::path::Path;
+use std::path::PathBuf;
 
-use adversary::eval::{Baseline, baseline_schedule};
+use adversary::eval::baseline_schedule;
+use controller::BundlePolicy;
 use controller::bundle::Role;
-use controller::{BundlePolicy, LearnedAdversary};
 use plant_sim::GymPlant;
 
 use crate::cli::{LiveArgs, ReplayArgs};
@@ -29,20 +29,12 @@ pub fn run(args: LiveArgs) -> CmdResult {
     if args.steps == 0 {
         return bad_input("--steps 0: the episode needs at least one step");
     }
-    let mut learned = None;
-    let attack = match args.attack.as_str() {
-        "none" => Baseline::None,
-        "random-obs" => Baseline::RandomObservation { eps },
-        "random-jitter" => Baseline::RandomJitter,
-        "alternating-jitter" => Baseline::AlternatingJitter,
-        spec if spec.starts_with("zhang:") => {
-            let path = Path::new(&spec["zhang:".len()..]);
-            let adv = load_bundle(path, &plant, Role::Adversary)?;
-            learned = Some(path.to_path_buf());
-            Baseline::Learned { adversary: Box::new(LearnedAdversary::new(&adv)), eps }
-        }
-        other => return bad_input(format!("--attack {other}: expected {ATTACKS}")),
+    let attack = match crate::eval::baseline(&args.attack, eps, &plant) {
+        Some(parsed) => parsed?,
+        None => return bad_input(format!("--attack {}: expected {ATTACKS}", args.attack)),
     };
+    // The adversary process loads Zhang's bundle itself, to run it online.
+    let learned = args.attack.strip_prefix("zhang:").map(PathBuf::from);
     if args.eps.is_some() && attack.eps().is_none() {
         return bad_input(format!("--eps: the attack {} has no observation budget", attack.name()));
     }
