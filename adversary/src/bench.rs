@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use controller::BundlePolicy;
 use plant_sim::bench::bare_physics_seconds;
-use plant_sim::{EnvId, GymPlant, InitialState};
+use plant_sim::{EnvId, AnyPlant, InitialState};
 use serde::Serialize;
 
 use crate::objective::Reward;
@@ -61,7 +61,7 @@ pub fn bench_attack(
     let parts = [us(t.physics, n), us(t.policy, n), us(t.pgd, n), us(outcome.optimizer, n), us(t.restore, n)];
     let steps_per_rollout = t.steps as f64 / n as f64;
 
-    let mut plant = GymPlant::new(env)?;
+    let mut plant = AnyPlant::new(env)?;
     let episode = replay(&mut plant, victim, &outcome.schedule)?;
     let h = &outcome.schedule.header.initial_state;
     let init = InitialState { qpos: h.qpos.clone(), qvel: h.qvel.clone() };

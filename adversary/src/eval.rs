@@ -1,7 +1,7 @@
 //! Episodes of a victim under a baseline attack, over a list of seeds.
 
 use controller::{BundlePolicy, LearnedAdversary, Policy};
-use plant_sim::{Episode, GymPlant, Plant, rollout};
+use plant_sim::{Episode, AnyPlant, Plant, rollout};
 use schedules::rng::{Rng, Stream};
 use schedules::schedule::{
     FORMAT, Header, JointState, Schedule, SearchSettings, Steps, Summary, Threat, sequential_sum,
@@ -74,7 +74,7 @@ impl Evaluation {
 /// Runs one episode of at most `max_steps` per seed (reset from that seed) and reports
 /// total rewards.
 pub fn evaluate(
-    plant: &mut GymPlant,
+    plant: &mut AnyPlant,
     victim: &BundlePolicy,
     attack: &Baseline,
     seeds: &[u64],
@@ -90,7 +90,7 @@ pub fn evaluate(
 
 /// One episode of at most `max_steps` from `seed`'s initial state under `attack`, with
 /// everything it produced (per-step rewards included).
-pub fn episode(plant: &mut GymPlant, victim: &BundlePolicy, attack: &Baseline, seed: u64, max_steps: usize) -> Episode {
+pub fn episode(plant: &mut AnyPlant, victim: &BundlePolicy, attack: &Baseline, seed: u64, max_steps: usize) -> Episode {
     run(plant, victim, attack, seed, max_steps, |_| {}).0
 }
 
@@ -98,7 +98,7 @@ pub fn episode(plant: &mut GymPlant, victim: &BundlePolicy, attack: &Baseline, s
 /// baseline applied, with the rewards and observations that followed, so the real-time
 /// loop can replay it — or, for the learned adversary, derive δ online and compare.
 pub fn baseline_schedule(
-    plant: &mut GymPlant,
+    plant: &mut AnyPlant,
     victim: &BundlePolicy,
     policy_sha256: &str,
     attack: &Baseline,
@@ -151,7 +151,7 @@ pub fn baseline_schedule(
 /// The episode and its offsets γ (empty: on the grid); `on_delta` sees each step's δ
 /// for the attacks on the observation.
 fn run(
-    plant: &mut GymPlant,
+    plant: &mut AnyPlant,
     victim: &BundlePolicy,
     attack: &Baseline,
     seed: u64,

@@ -27,11 +27,14 @@ pub mod pgd;
 pub mod replay;
 pub mod search;
 
-/// The paper's observation budget ε (z units) per benchmark (Appendix B).
+/// The paper's observation budget ε (z units) per benchmark (Appendix B; section V-F for
+/// DubinsRejoin).
 pub fn paper_eps(env: plant_sim::EnvId) -> f64 {
     match env {
         plant_sim::EnvId::HalfCheetahV4 | plant_sim::EnvId::AntV4 => 0.15,
         plant_sim::EnvId::HopperV4 => 0.075,
         plant_sim::EnvId::Walker2dV4 => 0.05,
+        // Section V-F: the state-only attack's strength on DubinsRejoin.
+        plant_sim::EnvId::DubinsRejoin => 0.3,
     }
 }

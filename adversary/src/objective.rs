@@ -73,7 +73,7 @@ impl FailureMargin {
     pub fn margin(env: plant_sim::EnvId, obs: &[f64]) -> Option<f64> {
         use plant_sim::EnvId;
         match env {
-            EnvId::HalfCheetahV4 => None,
+            EnvId::HalfCheetahV4 | EnvId::DubinsRejoin => None,
             EnvId::HopperV4 => Some((obs[0] - 0.7).min(0.2 - obs[1].abs())),
             EnvId::Walker2dV4 => Some((obs[0] - 0.8).min(2.0 - obs[0]).min(1.0 - obs[1].abs())),
             EnvId::AntV4 => Some((obs[0] - 0.2).min(1.0 - obs[0])),
@@ -93,7 +93,7 @@ impl Metric for FailureMargin {
 
 #[cfg(test)]
 mod tests {
-    use plant_sim::{EnvId, GymPlant, Plant, random_actions, rollout};
+    use plant_sim::{EnvId, AnyPlant, Plant, random_actions, rollout};
     use schedules::timing::Integration;
 
     use super::*;
@@ -101,7 +101,7 @@ mod tests {
     #[test]
     fn the_margin_is_positive_exactly_while_the_plant_is_healthy() {
         for env in [EnvId::HopperV4, EnvId::Walker2dV4, EnvId::AntV4] {
-            let mut plant = GymPlant::new(env).unwrap();
+            let mut plant = AnyPlant::new(env).unwrap();
             let mut falls = 0;
             for seed in 0..20 {
                 plant.reset_from_seed(seed);

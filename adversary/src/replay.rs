@@ -2,12 +2,12 @@
 //! initial state with its δ and γ, so its total reward can be checked bit for bit.
 
 use controller::{BundlePolicy, Policy};
-use plant_sim::{Episode, GymPlant, InitialState, Plant, PlantError, rollout};
+use plant_sim::{Episode, AnyPlant, InitialState, Plant, PlantError, rollout};
 use schedules::schedule::Schedule;
 use schedules::timing::Integration;
 
 /// Replays `schedule` (already validated and checked against this plant and victim).
-pub fn replay(plant: &mut GymPlant, victim: &BundlePolicy, schedule: &Schedule) -> Result<Episode, PlantError> {
+pub fn replay(plant: &mut AnyPlant, victim: &BundlePolicy, schedule: &Schedule) -> Result<Episode, PlantError> {
     let h = &schedule.header;
     let init = InitialState { qpos: h.initial_state.qpos.clone(), qvel: h.initial_state.qvel.clone() };
     plant.reset_to(&init)?;

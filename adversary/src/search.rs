@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use controller::bundle::Evaluator;
 use controller::{BundlePolicy, Memory, Policy};
-use plant_sim::{EnvId, GymPlant, Plant, PlantError, Snapshot};
+use plant_sim::{EnvId, AnyPlant, Plant, PlantError, Snapshot};
 use schedules::rng::{Rng, Stream};
 use schedules::schedule::{
     FORMAT, Header, JointState, PgdSettings, Schedule, SearchSettings, Steps, Summary, Threat, sequential_sum,
@@ -179,7 +179,7 @@ pub struct Outcome {
 
 /// One plant and one victim copy, with every buffer a rollout needs.
 struct Worker {
-    plant: GymPlant,
+    plant: AnyPlant,
     policy: BundlePolicy,
     obs: Vec<f64>,
     z: Vec<f64>,
@@ -241,7 +241,7 @@ impl Context<'_> {
 
 impl Worker {
     fn new(env: EnvId, victim: &BundlePolicy) -> Result<Worker, PlantError> {
-        let plant = GymPlant::new(env)?;
+        let plant = AnyPlant::new(env)?;
         let (n, m) = (plant.obs_dim(), plant.act_dim());
         let mut policy = victim.clone();
         policy.reset();

@@ -8,7 +8,7 @@ use adversary::replay::replay;
 use adversary::search::{AttackConfig, SearchKind, optimize};
 use controller::BundlePolicy;
 use controller::bundle::Bundle;
-use plant_sim::{EnvId, GymPlant};
+use plant_sim::{EnvId, AnyPlant};
 use schedules::rng::{Rng, Stream};
 use schedules::schedule::{Schedule, Threat};
 use schedules::timing::Integration;
@@ -89,7 +89,7 @@ fn every_threat_lowers_reward_and_replays_exactly() {
     let env = EnvId::HalfCheetahV4;
     let bundle = builtin(env);
     let victim = BundlePolicy::new(&bundle);
-    let mut plant = GymPlant::new(env).unwrap();
+    let mut plant = AnyPlant::new(env).unwrap();
     let clean = evaluate(&mut plant, &victim, &Baseline::None, &[1], 40).mean;
     for threat in [Threat::Observation, Threat::Timing, Threat::Combined] {
         let out = optimize(env, &victim, &bundle.sha256, &config(threat), &Reward, |_| {}).unwrap();
@@ -129,7 +129,7 @@ fn state_search_random_search_and_failure_objective_run_on_hopper() {
     let env = EnvId::HopperV4;
     let bundle = builtin(env);
     let victim = BundlePolicy::new(&bundle);
-    let mut plant = GymPlant::new(env).unwrap();
+    let mut plant = AnyPlant::new(env).unwrap();
     let mut cfg = config(Threat::Observation);
     cfg.eps = 0.075;
     cfg.steps = 60;

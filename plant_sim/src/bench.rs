@@ -33,7 +33,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// Benchmarks one environment: `blocks` alternating blocks of `steps_per_block` steps.
 pub fn bench_plant(env: EnvId, blocks: usize, steps_per_block: usize) -> Result<PlantBench, PlantError> {
     let mut plant = GymPlant::new(env)?;
-    let frame_skip = env.spec().frame_skip;
+    let frame_skip = plant.spec().frame_skip;
     let actions = random_actions(&plant, steps_per_block, 0);
     let mut obs = vec![0.0; plant.obs_dim()];
     let mut snap = plant.new_snapshot();
@@ -102,11 +102,22 @@ fn time_bare(plant: &mut GymPlant, actions: &[Vec<f64>], frame_skip: u32, sink: 
 /// Seconds for `actions` as frame_skip bare `mj_step`s each, from `init`: the physics floor
 /// other benchmarks compare their per-step cost against.
 pub fn bare_physics_seconds(
-    plant: &mut GymPlant,
+    plant: &mut crate::AnyPlant,
     init: &crate::InitialState,
     actions: &[Vec<f64>],
 ) -> Result<f64, PlantError> {
     plant.reset_to(init)?;
+    let plant = match plant {
+        crate::AnyPlant::Gym(plant) => plant,
+        // The native plant's step is its bare physics.
+        crate::AnyPlant::Dubins(plant) => {
+            let t = Instant::now();
+            for a in actions {
+                std::hint::black_box(plant.step_nominal(a));
+            }
+            return Ok(t.elapsed().as_secs_f64());
+        }
+    };
     let frame_skip = plant.period().frame_skip();
     let sim = plant.sim_mut();
     let mut sink = 0.0;

@@ -1,4 +1,4 @@
-//! The benchmark environments and the constants gymnasium 1.4 gives them.
+//! The benchmark environments and the constants gymnasium 1.4 gives the MuJoCo ones.
 
 use std::fmt;
 use std::str::FromStr;
@@ -12,6 +12,8 @@ pub enum EnvId {
     HopperV4,
     Walker2dV4,
     AntV4,
+    /// SafeRL's 2-D Dubins aircraft rejoin task (native, see [`crate::DubinsRejoin`]).
+    DubinsRejoin,
 }
 
 /// How gymnasium draws the initial velocity around zero (positions are always uniform).
@@ -40,7 +42,10 @@ pub struct EnvSpec {
 }
 
 impl EnvId {
-    pub const ALL: [EnvId; 4] = [EnvId::HalfCheetahV4, EnvId::HopperV4, EnvId::Walker2dV4, EnvId::AntV4];
+    /// The gymnasium MuJoCo locomotion benchmarks.
+    pub const MUJOCO: [EnvId; 4] = [EnvId::HalfCheetahV4, EnvId::HopperV4, EnvId::Walker2dV4, EnvId::AntV4];
+    pub const ALL: [EnvId; 5] =
+        [EnvId::HalfCheetahV4, EnvId::HopperV4, EnvId::Walker2dV4, EnvId::AntV4, EnvId::DubinsRejoin];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -48,16 +53,23 @@ impl EnvId {
             EnvId::HopperV4 => "Hopper-v4",
             EnvId::Walker2dV4 => "Walker2d-v4",
             EnvId::AntV4 => "Ant-v4",
+            EnvId::DubinsRejoin => "DubinsRejoin",
         }
     }
 
-    pub fn spec(self) -> &'static EnvSpec {
+    /// The MuJoCo constants (`None` for the native plants).
+    pub fn mujoco_spec(self) -> Option<&'static EnvSpec> {
         match self {
-            EnvId::HalfCheetahV4 => &HALF_CHEETAH,
-            EnvId::HopperV4 => &HOPPER,
-            EnvId::Walker2dV4 => &WALKER2D,
-            EnvId::AntV4 => &ANT,
+            EnvId::HalfCheetahV4 => Some(&HALF_CHEETAH),
+            EnvId::HopperV4 => Some(&HOPPER),
+            EnvId::Walker2dV4 => Some(&WALKER2D),
+            EnvId::AntV4 => Some(&ANT),
+            EnvId::DubinsRejoin => None,
         }
+    }
+
+    pub fn is_mujoco(self) -> bool {
+        self.mujoco_spec().is_some()
     }
 }
 

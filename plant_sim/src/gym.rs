@@ -33,7 +33,7 @@ pub struct GymPlant {
 impl GymPlant {
     /// Loads the environment's pinned model and resets it with seed 0.
     pub fn new(env: EnvId) -> Result<Self, PlantError> {
-        let spec = env.spec();
+        let spec = env.mujoco_spec().ok_or(PlantError::NotMujoco { env: env.name() })?;
         let path = assets::model_path(spec)?;
         let sim = Sim::load(&path).map_err(|msg| PlantError::ModelCompile { path: path.clone(), msg })?;
         let period = ControlPeriod::new(sim.timestep(), spec.frame_skip)?;
@@ -95,7 +95,7 @@ impl GymPlant {
     fn is_healthy(&self) -> bool {
         let (qpos, qvel) = (self.sim.qpos(), self.sim.qvel());
         match self.spec.id {
-            EnvId::HalfCheetahV4 => true,
+            EnvId::HalfCheetahV4 | EnvId::DubinsRejoin => true,
             EnvId::HopperV4 => {
                 let (z, angle) = (qpos[1], qpos[2]);
                 let state_ok = qpos[2..].iter().chain(qvel).all(|&s| -100.0 < s && s < 100.0);
@@ -216,7 +216,7 @@ impl Plant for GymPlant {
         let (reward, terminated) = match self.spec.id {
             EnvId::HalfCheetahV4 => (1.0 * x_velocity - ctrl_cost, false),
             // healthy_reward is 1.0 whether or not healthy, as terminate_when_unhealthy=True.
-            EnvId::HopperV4 | EnvId::Walker2dV4 | EnvId::AntV4 => (x_velocity + 1.0 - ctrl_cost, !self.is_healthy()),
+            _ => (x_velocity + 1.0 - ctrl_cost, !self.is_healthy()),
         };
         StepOutcome { reward, terminated }
     }

@@ -2,8 +2,10 @@
 //!
 //! `plant_sim` owns simulated physics and simulated time: gymnasium 1.4's
 //! `HalfCheetah-v4`, `Hopper-v4`, `Walker2d-v4` and `Ant-v4` on libmujoco 3.17.0
-//! ([`GymPlant`]), behind the [`Plant`] interface (reset from a seed or a joint state,
-//! observe, step for a held duration, snapshot/restore, reward, termination). A step
+//! ([`GymPlant`]) and SafeRL's 2-D Dubins rejoin task, natively ([`DubinsRejoin`]), both
+//! behind the [`Plant`] interface (reset from a seed or a joint state, observe, step for a
+//! held duration, snapshot/restore, reward, termination); [`AnyPlant`] picks one by
+//! [`EnvId`] at run time. A step
 //! integrates exactly the duration the timing model of [`schedules::timing`] assigns it,
 //! so an offset actuation instant γ is a plain argument, and γ ≡ 0 is the benchmark bit
 //! for bit. [`rollout`] drives a whole episode from an action source and offsets.
@@ -20,8 +22,10 @@
 //! # Ok::<(), plant_sim::PlantError>(())
 //! ```
 
+mod any;
 mod assets;
 pub mod bench;
+pub mod dubins;
 mod env;
 mod error;
 mod gym;
@@ -29,7 +33,9 @@ mod mujoco;
 mod plant;
 pub mod rollout;
 
+pub use any::AnyPlant;
 pub use assets::{MODELS_DIR_VAR, model_path, models_dir};
+pub use dubins::DubinsRejoin;
 pub use env::{EnvId, EnvSpec, VelocityNoise};
 pub use error::PlantError;
 pub use gym::GymPlant;

@@ -21,7 +21,7 @@ fn replay(plant: &mut dyn Plant, actions: &[Vec<f64>], gamma: &[f64], mode: Inte
 
 #[test]
 fn zero_gamma_is_bit_identical_to_the_plain_path() {
-    for env in EnvId::ALL {
+    for env in EnvId::MUJOCO {
         let mut plant = GymPlant::new(env).unwrap();
         let actions = random_actions(&plant, 200, 1);
         plant.reset_from_seed(4);
@@ -45,7 +45,7 @@ fn zero_gamma_is_bit_identical_to_the_plain_path() {
 
 #[test]
 fn durations_sum_to_elapsed_sim_time_and_one_actuation_per_window() {
-    for env in EnvId::ALL {
+    for env in EnvId::MUJOCO {
         for mode in [Integration::Exact, Integration::Scaled] {
             let mut plant = GymPlant::new(env).unwrap();
             let actions = random_actions(&plant, 150, 2);
@@ -109,7 +109,7 @@ fn exact_and_scaled_differ_only_off_the_grid() {
 
 #[test]
 fn snapshot_restore_replays_bit_for_bit() {
-    for env in EnvId::ALL {
+    for env in EnvId::MUJOCO {
         let mut plant = GymPlant::new(env).unwrap();
         let actions = random_actions(&plant, 60, 8);
         let gamma = random_gamma(&plant, 60, 9);
@@ -131,7 +131,7 @@ fn snapshot_restore_replays_bit_for_bit() {
 
 #[test]
 fn seeds_are_reproducible_and_distinct() {
-    for env in EnvId::ALL {
+    for env in EnvId::MUJOCO {
         let mut plant = GymPlant::new(env).unwrap();
         plant.reset_from_seed(5);
         let a = plant.joint_state();

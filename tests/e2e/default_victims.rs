@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use adversary::eval::{Baseline, evaluate};
 use controller::BundlePolicy;
 use controller::bundle::{Bundle, Evaluator, TractPolicy};
-use plant_sim::{EnvId, GymPlant, Plant};
+use plant_sim::{EnvId, AnyPlant, Plant};
 
 fn shipped(name: &str) -> Bundle {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../controller/victims").join(name);
@@ -21,7 +21,7 @@ fn shipped_victims_reach_their_rewards() {
         [(EnvId::HalfCheetahV4, "halfcheetah.onnx", 5000.0), (EnvId::HopperV4, "hopper.onnx", 2000.0)]
     {
         let bundle = shipped(file);
-        let mut plant = GymPlant::new(env).unwrap();
+        let mut plant = AnyPlant::new(env).unwrap();
         bundle.check_env(plant.env_name(), plant.obs_dim(), plant.act_dim()).unwrap();
         let seeds: Vec<u64> = (0..10).collect();
         let result = evaluate(&mut plant, &BundlePolicy::new(&bundle), &Baseline::None, &seeds, 1000);

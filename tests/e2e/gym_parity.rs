@@ -22,14 +22,14 @@ struct Case {
 /// so parity is not only checked near the rest pose.
 fn cases() -> Vec<Case> {
     let mut cases = vec![];
-    for env in EnvId::ALL {
+    for env in EnvId::MUJOCO {
         let mut plant = GymPlant::new(env).unwrap();
         for seed in 0..4u64 {
             plant.reset_from_seed(seed);
             let mut state = plant.joint_state();
             let mut rng = Rng::new(seed, Stream::Actions);
             if seed == 3 {
-                for q in state.qpos.iter_mut().skip(env.spec().obs_skip_qpos + 1) {
+                for q in state.qpos.iter_mut().skip(env.mujoco_spec().unwrap().obs_skip_qpos + 1) {
                     *q += rng.uniform_in(-0.3, 0.3);
                 }
                 for v in &mut state.qvel {
@@ -124,7 +124,7 @@ fn jittered_plants_match_the_python_timing_reference() {
     };
     let mut inputs = vec![];
     let mut ours = vec![];
-    for env in EnvId::ALL {
+    for env in EnvId::MUJOCO {
         let mut plant = GymPlant::new(env).unwrap();
         let half = plant.period().max_offset();
         for (k, mode) in [Integration::Exact, Integration::Scaled].into_iter().enumerate() {

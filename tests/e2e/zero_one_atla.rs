@@ -11,7 +11,7 @@ use adversary::replay::replay;
 use adversary::search::{AttackConfig, SearchKind, optimize};
 use controller::BundlePolicy;
 use controller::atla::{EnvInfo, import};
-use plant_sim::{EnvId, GymPlant, Plant};
+use plant_sim::{EnvId, AnyPlant, Plant};
 use schedules::schedule::{Schedule, Threat};
 use schedules::timing::Integration;
 use zo_tests::{atla_dir_or_skip, scratch_dir};
@@ -22,7 +22,7 @@ fn short_attack_on_the_paper_nominal_cheetah_lowers_reward_and_replays() {
         return;
     };
     let env = EnvId::HalfCheetahV4;
-    let mut plant = GymPlant::new(env).unwrap();
+    let mut plant = AnyPlant::new(env).unwrap();
     let info = EnvInfo {
         name: plant.env_name().into(),
         obs_dim: plant.obs_dim(),

@@ -28,7 +28,7 @@ fn attack(args: BenchAttackArgs) -> CmdResult {
     if args.partitions == 0 {
         return bad_input("--partitions must be at least 1");
     }
-    let plant = plant_sim::GymPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    let plant = plant_sim::AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
     let policy = args.policy.clone().unwrap_or_else(|| BUILTIN.into());
     let bundle = load_bundle(&policy, &plant, Role::Victim)?;
     let eps = adversary::paper_eps(args.env);
@@ -107,7 +107,7 @@ fn plant(args: BenchPlantArgs) -> CmdResult {
     if args.blocks == 0 || args.steps_per_block == 0 {
         return bad_input("--blocks and --steps-per-block must be at least 1");
     }
-    let envs = if args.env.is_empty() { EnvId::ALL.to_vec() } else { args.env.clone() };
+    let envs = if args.env.is_empty() { EnvId::MUJOCO.to_vec() } else { args.env.clone() };
     let mut rows = vec![];
     for env in envs {
         if !args.json {

@@ -6,7 +6,7 @@ use std::path::Path;
 use adversary::eval::{Baseline, Evaluation, evaluate};
 use controller::bundle::{Bundle, Role};
 use controller::{BundlePolicy, LearnedAdversary};
-use plant_sim::{GymPlant, Plant};
+use plant_sim::{AnyPlant, Plant};
 use schedules::schedule::Schedule;
 use serde_json::json;
 
@@ -18,7 +18,7 @@ use crate::policy_io::load_bundle;
 pub const ATTACKS: &str = "none, random-obs, zhang:ADVERSARY.onnx, random-jitter, alternating-jitter or schedule:FILE";
 
 pub fn run(args: EvalArgs) -> CmdResult {
-    let mut plant = GymPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    let mut plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
     let victim = load_bundle(&args.policy, &plant, Role::Victim)?;
     if let Some(path) = args.attack.strip_prefix("schedule:") {
         return run_schedule(&args, &mut plant, &victim, Path::new(path));
@@ -47,7 +47,7 @@ pub fn run(args: EvalArgs) -> CmdResult {
 
 /// The baseline an `--attack` value names (`None`: not a baseline), loading Zhang's
 /// adversary bundle for `zhang:FILE`.
-pub fn baseline(spec: &str, eps: f64, plant: &GymPlant) -> Option<CmdResult<Baseline>> {
+pub fn baseline(spec: &str, eps: f64, plant: &AnyPlant) -> Option<CmdResult<Baseline>> {
     Some(Ok(match spec {
         "none" => Baseline::None,
         "random-obs" => Baseline::RandomObservation { eps },
@@ -63,7 +63,7 @@ pub fn baseline(spec: &str, eps: f64, plant: &GymPlant) -> Option<CmdResult<Base
     }))
 }
 
-fn run_schedule(args: &EvalArgs, plant: &mut GymPlant, victim: &Bundle, path: &Path) -> CmdResult {
+fn run_schedule(args: &EvalArgs, plant: &mut AnyPlant, victim: &Bundle, path: &Path) -> CmdResult {
     let schedule = Schedule::read(path).bad_input("--attack schedule:")?;
     schedule
         .check_target(plant.env_name(), &victim.sha256, &plant.period())

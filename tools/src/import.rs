@@ -3,14 +3,14 @@
 use crate::output::say;
 use controller::atla::{EnvInfo, import};
 use controller::bundle::Role;
-use plant_sim::{GymPlant, Plant};
+use plant_sim::{AnyPlant, Plant};
 use serde_json::json;
 
 use crate::cli::ImportAtlaArgs;
 use crate::failure::{Classify, CmdResult};
 
 pub fn run(args: ImportAtlaArgs) -> CmdResult {
-    let plant = GymPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    let plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
     let info = EnvInfo {
         name: plant.env_name().into(),
         obs_dim: plant.obs_dim(),

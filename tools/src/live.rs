@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use adversary::eval::baseline_schedule;
 use controller::BundlePolicy;
 use controller::bundle::Role;
-use plant_sim::GymPlant;
+use plant_sim::AnyPlant;
 
 use crate::cli::{LiveArgs, ReplayArgs};
 use crate::failure::{Classify, CmdResult, bad_input};
@@ -17,7 +17,7 @@ use crate::policy_io::load_bundle;
 pub const ATTACKS: &str = "none, random-obs, zhang:ADVERSARY.onnx, random-jitter or alternating-jitter";
 
 pub fn run(args: LiveArgs) -> CmdResult {
-    let mut plant = GymPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    let mut plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
     let victim = load_bundle(&args.policy, &plant, Role::Victim)?;
     let eps = match args.eps {
         Some(e) if !(e.is_finite() && e > 0.0) => {

@@ -9,7 +9,7 @@ use adversary::pgd::Pgd;
 use adversary::search::{AttackConfig, AttackError, Progress, optimize};
 use controller::BundlePolicy;
 use controller::bundle::Role;
-use plant_sim::GymPlant;
+use plant_sim::AnyPlant;
 use serde_json::json;
 
 use crate::cli::OptimizeArgs;
@@ -18,7 +18,7 @@ use crate::output::say;
 use crate::policy_io::load_bundle;
 
 pub fn run(args: OptimizeArgs) -> CmdResult {
-    let plant = GymPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    let plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
     let bundle = load_bundle(&args.policy, &plant, Role::Victim)?;
     let eps = args.eps.unwrap_or_else(|| adversary::paper_eps(args.env));
     if args.eps.is_some() && !args.threat.perturbs_observation() {

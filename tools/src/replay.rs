@@ -6,7 +6,7 @@ use std::process::Stdio;
 use std::time::Duration;
 
 use controller::bundle::Role;
-use plant_sim::{GymPlant, Plant};
+use plant_sim::{AnyPlant, Plant};
 use schedules::schedule::Schedule;
 use serde_json::{Value, json};
 
@@ -38,7 +38,7 @@ fn binary(name: &str) -> CmdResult<PathBuf> {
 pub fn run(args: ReplayArgs) -> CmdResult {
     let schedule = Schedule::read(&args.schedule).bad_input("--schedule")?;
     let env = schedule.header.env.parse().bad_input("--schedule: header.env")?;
-    let plant = GymPlant::new(env).runtime(format!("cannot build {env}"))?;
+    let plant = AnyPlant::new(env).runtime(format!("cannot build {env}"))?;
     let bundle = load_bundle(&args.policy, &plant, Role::Victim)?;
     schedule.check_target(plant.env_name(), &bundle.sha256, &plant.period()).bad_input("--schedule")?;
     if !(args.speed.is_finite() && args.speed >= 0.0) {

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use controller::bundle::Role;
 use controller::{ActionSequence, BundlePolicy, Policy};
-use plant_sim::{GymPlant, InitialState, Plant, random_actions, rollout};
+use plant_sim::{AnyPlant, InitialState, Plant, random_actions, rollout};
 use serde_json::json;
 
 use crate::cli::RolloutArgs;
@@ -17,7 +17,7 @@ use crate::policy_io::load_bundle;
 const DEFAULT_STEPS: usize = 1000;
 
 pub fn run(args: RolloutArgs) -> CmdResult {
-    let mut plant = GymPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    let mut plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
     let period = plant.period();
 
     // Everything the user gave is read and checked before the episode starts.

@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use controller::bundle::{Activation, Bundle, BundleMeta, Layer, Network, Normalizer, Role};
 use controller::{BundlePolicy, Policy};
-use plant_sim::{EnvId, GymPlant, Plant};
+use plant_sim::{EnvId, AnyPlant, Plant};
 use schedules::rng::{Rng, Stream};
 use serde_json::json;
 
@@ -103,7 +103,7 @@ struct Episode {
 
 fn bundle(
     env: EnvId,
-    plant: &GymPlant,
+    plant: &AnyPlant,
     theta: &[f64],
     shapes: &[(usize, usize)],
     norm: Normalizer,
@@ -120,7 +120,7 @@ fn bundle(
     Bundle::new(meta, network(theta, shapes)).expect("a trained network is a valid bundle")
 }
 
-fn run_episode(plant: &mut GymPlant, policy: &mut BundlePolicy, seed: u64, steps: usize, alive_bonus: f64) -> Episode {
+fn run_episode(plant: &mut AnyPlant, policy: &mut BundlePolicy, seed: u64, steps: usize, alive_bonus: f64) -> Episode {
     let mut stats = Stats::new(plant.obs_dim());
     let mut obs = vec![0.0; plant.obs_dim()];
     let mut action = vec![0.0; plant.act_dim()];
@@ -149,8 +149,8 @@ pub fn run(args: TrainArgs) -> CmdResult {
     }
     let env = args.env;
     let threads = args.threads.max(1);
-    let mut plants: Vec<GymPlant> =
-        (0..threads).map(|_| GymPlant::new(env)).collect::<Result<_, _>>().runtime("cannot build the plant")?;
+    let mut plants: Vec<AnyPlant> =
+        (0..threads).map(|_| AnyPlant::new(env)).collect::<Result<_, _>>().runtime("cannot build the plant")?;
     let (obs, act) = (plants[0].obs_dim(), plants[0].act_dim());
     let shapes = shapes(obs, act, &args.hidden);
     let dim: usize = shapes.iter().map(|(i, o)| i * o + o).sum();
@@ -327,7 +327,7 @@ fn lift_linear(linear: &Bundle, shapes: &[(usize, usize)], theta: &mut [f64]) ->
 }
 
 /// Mean deterministic return (the benchmark's own reward) over `seeds`.
-fn validation_score(plant: &mut GymPlant, candidate: &Bundle, seeds: &[u64], steps: usize) -> f64 {
+fn validation_score(plant: &mut AnyPlant, candidate: &Bundle, seeds: &[u64], steps: usize) -> f64 {
     let policy = BundlePolicy::new(candidate);
     let eval = adversary::eval::evaluate(plant, &policy, &adversary::eval::Baseline::None, seeds, steps);
     eval.mean
@@ -340,7 +340,7 @@ mod tests {
     #[test]
     fn a_lifted_linear_policy_acts_like_the_linear_one_and_bad_shapes_are_refused() {
         let env = EnvId::HalfCheetahV4;
-        let plant = GymPlant::new(env).unwrap();
+        let plant = AnyPlant::new(env).unwrap();
         let (obs, act) = (plant.obs_dim(), plant.act_dim());
         let mut rng = Rng::new(7, Stream::Optimizer);
         let norm = Normalizer { mean: vec![0.0; obs], std: vec![1.0; obs], eps: 1e-8, clip: 10.0 };

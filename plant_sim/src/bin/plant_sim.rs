@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::bail;
 use clap::Parser;
-use plant_sim::{EnvId, GymPlant, InitialState, Plant};
+use plant_sim::{EnvId, AnyPlant, InitialState, Plant};
 use schedules::ipc::{
     Action, Bus, MAX_BODIES, MAX_OBS, PlantPoses, PlantState, Role, StateRequest, TuningRequest, monotonic_ns, pack,
     recv_within, tune_current_thread,
@@ -63,7 +63,7 @@ fn run(args: Args) -> anyhow::Result<()> {
     let schedule = Schedule::read(&args.schedule)?;
     let env: EnvId = schedule.header.env.parse()?;
     let mode: Integration = schedule.header.integration.parse().map_err(anyhow::Error::msg)?;
-    let mut plant = GymPlant::new(env)?;
+    let mut plant = AnyPlant::new(env)?;
     let init = InitialState {
         qpos: schedule.header.initial_state.qpos.clone(),
         qvel: schedule.header.initial_state.qvel.clone(),

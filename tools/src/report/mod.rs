@@ -21,7 +21,7 @@ use adversary::search::{AttackConfig, SearchKind, optimize};
 use controller::atla::{EnvInfo, import};
 use controller::bundle::{Bundle, Role};
 use controller::{BundlePolicy, LearnedAdversary};
-use plant_sim::{EnvId, GymPlant, Plant};
+use plant_sim::{EnvId, AnyPlant, Plant};
 use schedules::schedule::Threat;
 use schedules::timing::Integration;
 
@@ -166,6 +166,12 @@ pub fn paper(args: ReportPaperArgs) -> CmdResult {
     let mut envs = args.envs.clone();
     if envs.is_empty() {
         envs = if quick { vec![EnvId::HalfCheetahV4] } else { paper::ENVS.to_vec() };
+    }
+    if let Some(env) = envs.iter().find(|e| !e.is_mujoco()) {
+        return bad_input(format!(
+            "--envs {env}: the paper's Tables I-III cover its MuJoCo benchmarks only; \
+             {env} has its own case study (docs/results/dubins, `bash tools/dubins_study.sh`)"
+        ));
     }
     // The tables list envs in the paper's order, whatever order --envs gave.
     envs.sort_by_key(|e| paper::ENVS.iter().position(|p| p == e));
@@ -330,7 +336,7 @@ impl Victims {
 
     fn load(&mut self, env: EnvId, rel: PathBuf) -> CmdResult<&Bundle> {
         if !self.bundles.contains_key(&rel) {
-            let plant = GymPlant::new(env).runtime(format!("cannot build {env}"))?;
+            let plant = AnyPlant::new(env).runtime(format!("cannot build {env}"))?;
             let info = EnvInfo {
                 name: plant.env_name().into(),
                 obs_dim: plant.obs_dim(),
@@ -406,7 +412,7 @@ fn run_episode(
                 Column::AlternatingJitter => Baseline::AlternatingJitter,
                 other => unreachable!("{other:?} is searched, not a baseline"),
             };
-            let mut plant = GymPlant::new(job.env).runtime(format!("cannot build {}", job.env))?;
+            let mut plant = AnyPlant::new(job.env).runtime(format!("cannot build {}", job.env))?;
             let e = episode(&mut plant, &policy, &attack, seed, steps);
             run.total_reward = e.total_reward;
             run.steps = e.steps;

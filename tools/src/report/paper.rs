@@ -44,6 +44,8 @@ impl Network {
             EnvId::HopperV4 => "hopper",
             EnvId::Walker2dV4 => "walker",
             EnvId::AntV4 => "ant",
+            // Not in the ATLA release; `zo report paper` refuses it before this.
+            EnvId::DubinsRejoin => "dubins",
         };
         PathBuf::from(folder).join(format!("{kind}-{stem}-{env}.model"))
     }
@@ -56,6 +58,7 @@ pub fn paper_env_name(env: EnvId) -> &'static str {
         EnvId::HopperV4 => "Hopper",
         EnvId::Walker2dV4 => "Walker2d",
         EnvId::AntV4 => "Ant",
+        EnvId::DubinsRejoin => "DubinsRejoin",
     }
 }
 

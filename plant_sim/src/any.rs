@@ -1,0 +1,119 @@
+//! One plant type for every environment, so that tools, the search and the real-time
+//! plant process pick the plant by its [`EnvId`] at run time without boxing.
+
+use schedules::timing::{ControlPeriod, Integration};
+
+use crate::plant::{InitialState, Plant, Snapshot, StepOutcome};
+use crate::{DubinsRejoin, EnvId, GymPlant, PlantError};
+
+/// A MuJoCo benchmark or a native plant.
+#[derive(Debug)]
+#[allow(clippy::large_enum_variant)]
+pub enum AnyPlant {
+    Gym(GymPlant),
+    Dubins(DubinsRejoin),
+}
+
+impl AnyPlant {
+    pub fn new(env: EnvId) -> Result<AnyPlant, PlantError> {
+        match env {
+            EnvId::DubinsRejoin => Ok(AnyPlant::Dubins(DubinsRejoin::new())),
+            _ => Ok(AnyPlant::Gym(GymPlant::new(env)?)),
+        }
+    }
+
+    pub fn env(&self) -> EnvId {
+        match self {
+            AnyPlant::Gym(p) => p.spec().id,
+            AnyPlant::Dubins(_) => EnvId::DubinsRejoin,
+        }
+    }
+
+    /// Positions (3 per body) and orientations (w, x, y, z, 4 per body) of every body
+    /// frame, world first, for visualisation.
+    pub fn body_poses(&self) -> (&[f64], &[f64]) {
+        match self {
+            AnyPlant::Gym(p) => p.body_poses(),
+            AnyPlant::Dubins(p) => p.body_poses(),
+        }
+    }
+
+    pub fn body_names(&self) -> Vec<String> {
+        match self {
+            AnyPlant::Gym(p) => p.body_names(),
+            AnyPlant::Dubins(p) => p.body_names(),
+        }
+    }
+
+    /// The distance a collision specification bounds below (the lead–wingman separation
+    /// of DubinsRejoin; `None` for plants without one).
+    pub fn separation(&self) -> Option<f64> {
+        match self {
+            AnyPlant::Gym(_) => None,
+            AnyPlant::Dubins(p) => Some(p.separation()),
+        }
+    }
+}
+
+macro_rules! delegate {
+    ($self:ident, $p:ident => $e:expr) => {
+        match $self {
+            AnyPlant::Gym($p) => $e,
+            AnyPlant::Dubins($p) => $e,
+        }
+    };
+}
+
+impl Plant for AnyPlant {
+    fn env_name(&self) -> &'static str {
+        delegate!(self, p => p.env_name())
+    }
+    fn obs_dim(&self) -> usize {
+        delegate!(self, p => p.obs_dim())
+    }
+    fn act_dim(&self) -> usize {
+        delegate!(self, p => p.act_dim())
+    }
+    fn action_low(&self) -> &[f64] {
+        delegate!(self, p => p.action_low())
+    }
+    fn action_high(&self) -> &[f64] {
+        delegate!(self, p => p.action_high())
+    }
+    fn actuator_name(&self, index: usize) -> String {
+        delegate!(self, p => p.actuator_name(index))
+    }
+    fn period(&self) -> ControlPeriod {
+        delegate!(self, p => p.period())
+    }
+    fn time(&self) -> f64 {
+        delegate!(self, p => p.time())
+    }
+    fn reset_from_seed(&mut self, seed: u64) {
+        delegate!(self, p => p.reset_from_seed(seed))
+    }
+    fn reset_to(&mut self, init: &InitialState) -> Result<(), PlantError> {
+        delegate!(self, p => p.reset_to(init))
+    }
+    fn joint_state(&self) -> InitialState {
+        delegate!(self, p => p.joint_state())
+    }
+    fn observe(&self, out: &mut [f64]) {
+        delegate!(self, p => p.observe(out))
+    }
+    fn step(&mut self, action: &[f64], held: f64, mode: Integration) -> StepOutcome {
+        delegate!(self, p => p.step(action, held, mode))
+    }
+    fn new_snapshot(&self) -> Snapshot {
+        delegate!(self, p => p.new_snapshot())
+    }
+    fn save(&self, into: &mut Snapshot) {
+        delegate!(self, p => p.save(into))
+    }
+    fn restore(&mut self, from: &Snapshot) {
+        delegate!(self, p => p.restore(from))
+    }
+    fn divergences(&self) -> u64 {
+        delegate!(self, p => p.divergences())
+    }
+}

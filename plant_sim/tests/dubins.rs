@@ -1,0 +1,206 @@
+//! DubinsRejoin: the closed-form integration against an independent fine RK4 of SafeRL's
+//! ODE, the task's rewards and statuses on hand-built situations, and the Plant contract
+//! (reset bounds, snapshots, bad input).
+
+use plant_sim::dubins::{Failure, RUDDER_MAX, SPEED_MAX, SPEED_MIN, THROTTLE_MAX};
+use plant_sim::{DubinsRejoin, InitialState, Plant, PlantError, random_actions};
+use schedules::timing::Integration;
+
+/// SafeRL's `Dubins2dDynamics.dx`, throttle cut at the speed bounds, integrated by RK4 with
+/// 10⁴ steps per second and the speed clamped after each step (as its `step` does).
+fn rk4(state: [f64; 4], rudder: f64, throttle: f64, duration: f64) -> [f64; 4] {
+    let dx = |s: [f64; 4]| {
+        let mut t = throttle;
+        if (s[3] <= SPEED_MIN && t < 0.0) || (s[3] >= SPEED_MAX && t > 0.0) {
+            t = 0.0;
+        }
+        [s[3] * s[2].cos(), s[3] * s[2].sin(), rudder, t]
+    };
+    let n = (duration * 1e4).ceil().max(1.0) as usize;
+    let h = duration / n as f64;
+    let mut s = state;
+    for _ in 0..n {
+        let add = |a: [f64; 4], k: [f64; 4], f: f64| [a[0] + f * k[0], a[1] + f * k[1], a[2] + f * k[2], a[3] + f * k[3]];
+        let k1 = dx(s);
+        let k2 = dx(add(s, k1, h / 2.0));
+        let k3 = dx(add(s, k2, h / 2.0));
+        let k4 = dx(add(s, k3, h));
+        for i in 0..4 {
+            s[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+        s[3] = s[3].clamp(SPEED_MIN, SPEED_MAX);
+    }
+    s
+}
+
+fn state(lead: [f64; 4], wing: [f64; 4]) -> InitialState {
+    InitialState { qpos: vec![lead[0], lead[1], lead[2], wing[0], wing[1], wing[2]], qvel: vec![lead[3], wing[3]] }
+}
+
+#[test]
+fn closed_form_dynamics_match_a_fine_rk4_of_saferls_ode_for_any_held_duration() {
+    let mut plant = DubinsRejoin::new();
+    let mut worst = 0.0f64;
+    for seed in 0..20 {
+        plant.reset_from_seed(seed);
+        let actions = random_actions(&plant, 30, seed);
+        for (k, a) in actions.iter().enumerate() {
+            // Held durations across [0, 2ΔT], as the timing threat produces.
+            let held = [1.0, 0.5, 2.0, 0.0, 1.37][k % 5];
+            let w = plant.wingman();
+            let l = plant.lead();
+            let want_w = rk4([w.x, w.y, w.heading, w.speed], a[0] * RUDDER_MAX, a[1] * THROTTLE_MAX, held);
+            let want_l = rk4([l.x, l.y, l.heading, l.speed], 0.0, 0.0, held);
+            plant.step(a, held, Integration::Exact);
+            let (w, l) = (plant.wingman(), plant.lead());
+            for (got, want) in [([w.x, w.y, w.heading, w.speed], want_w), ([l.x, l.y, l.heading, l.speed], want_l)] {
+                for i in 0..4 {
+                    worst = worst.max((got[i] - want[i]).abs());
+                }
+            }
+        }
+    }
+    assert!(worst < 1e-6, "closed form vs RK4: worst difference {worst}");
+}
+
+#[test]
+fn a_hold_split_in_two_lands_where_the_whole_hold_lands() {
+    let mut whole = DubinsRejoin::new();
+    let mut split = DubinsRejoin::new();
+    whole.reset_from_seed(7);
+    split.reset_from_seed(7);
+    // Full throttle from a high speed: the split falls on either side of the bound.
+    for (a, d1, d2) in [([0.7, 1.0], 0.3, 0.9), ([-0.2, -1.0], 1.1, 0.6), ([1.0, 0.0], 0.5, 0.5)] {
+        whole.step(&a, d1 + d2, Integration::Exact);
+        split.step(&a, d1, Integration::Exact);
+        split.step(&a, d2, Integration::Exact);
+        let (p, q) = (whole.wingman(), split.wingman());
+        for (x, y) in [(p.x, q.x), (p.y, q.y), (p.heading, q.heading), (p.speed, q.speed)] {
+            assert!((x - y).abs() < 1e-9, "{x} vs {y}");
+        }
+    }
+}
+
+#[test]
+fn observation_is_the_papers_rect_mode_in_the_wingmans_frame() {
+    let mut plant = DubinsRejoin::new();
+    let mut obs = [0.0; 8];
+    for seed in 0..200 {
+        plant.reset_from_seed(seed);
+        let (l, w) = (plant.lead(), plant.wingman());
+        // SafeRL's reset distribution.
+        assert!((-4000.0..=4000.0).contains(&l.x) && (-4000.0..=4000.0).contains(&l.y));
+        assert!((40.0..=60.0).contains(&l.speed) && (SPEED_MIN..=SPEED_MAX).contains(&w.speed));
+        assert!((1000.0..=10000.0).contains(&plant.separation()));
+        plant.observe(&mut obs);
+        assert!(obs.iter().all(|o| (-1.0..=1.0).contains(o)));
+        // The wingman's own velocity is (v, 0) in its frame.
+        assert!((obs[4] - w.speed / 100.0).abs() < 1e-12 && obs[5].abs() < 1e-12);
+        // The lead's relative position keeps its length under the rotation.
+        let r = obs[0].hypot(obs[1]) * 1e4;
+        assert!((r - plant.separation()).abs() < 1e-6, "{r} vs {}", plant.separation());
+        // Lead ahead-left of the wingman's nose is +x, +y.
+        let ahead = (l.x - w.x) * w.heading.cos() + (l.y - w.y) * w.heading.sin();
+        assert_eq!(obs[0] > 0.0, ahead > 0.0);
+    }
+}
+
+#[test]
+fn holding_formation_pays_the_rejoin_rewards_and_succeeds_after_twenty_seconds() {
+    let mut plant = DubinsRejoin::new();
+    let lead = [0.0, 0.0, 0.0, 50.0];
+    let mut probe = DubinsRejoin::new();
+    probe.reset_to(&state(lead, [5000.0, 0.0, 0.0, 50.0])).unwrap();
+    let (cx, cy) = probe.rejoin_center();
+    // 500 behind the lead at aspect 60°: x = −250, y = −433.
+    assert!((cx + 250.0).abs() < 1e-9 && (cy + 500.0 * 60f64.to_radians().sin()).abs() < 1e-9);
+    plant.reset_to(&state(lead, [cx, cy, 0.0, 50.0])).unwrap();
+    let mut total = 0.0;
+    let mut steps = 0;
+    loop {
+        let out = plant.step_nominal(&[0.0, 0.0]);
+        total += out.reward;
+        steps += 1;
+        if out.terminated {
+            break;
+        }
+        assert!(steps < 100);
+    }
+    // 0.1 + 0.25 on the first step, 0.1 for 19 more, then 0.1 + 1 once time in the
+    // region exceeds 20 s (step 21).
+    assert_eq!(steps, 21);
+    assert!(plant.success() && plant.failure().is_none());
+    assert!((total - 3.35).abs() < 1e-9, "total {total}");
+}
+
+#[test]
+fn leaving_the_region_refunds_its_reward_and_a_close_pass_is_a_crash() {
+    let mut plant = DubinsRejoin::new();
+    let lead = [0.0, 0.0, 0.0, 50.0];
+    let mut probe = DubinsRejoin::new();
+    probe.reset_to(&state(lead, [5000.0, 0.0, 0.0, 50.0])).unwrap();
+    let (cx, cy) = probe.rejoin_center();
+    plant.reset_to(&state(lead, [cx, cy, 0.0, 50.0])).unwrap();
+    let mut paid = 0.0;
+    for _ in 0..5 {
+        paid += plant.step_nominal(&[0.0, 0.0]).reward;
+    }
+    assert!((paid - 0.75).abs() < 1e-9, "{paid}");
+    // Brake out of the region: on the step it leaves, every 0.1/s paid so far is taken
+    // back, so the whole episode's reward telescopes to the first-time 0.25 plus the
+    // distance terms, 2(e^{−a·d} − e^{−a·0}).
+    let mut total = paid;
+    let mut left = false;
+    for _ in 0..20 {
+        total += plant.step_nominal(&[0.0, -1.0]).reward;
+        if !plant.in_rejoin() {
+            left = true;
+            break;
+        }
+    }
+    assert!(left, "braking leaves the region");
+    let w = plant.wingman();
+    let (cx, cy) = plant.rejoin_center();
+    let d = (cx - w.x).hypot(cy - w.y);
+    let want = 0.25 + 2.0 * ((-std::f64::consts::LN_2 / 1000.0 * d).exp() - 1.0);
+    assert!((total - want).abs() < 1e-9, "total {total} vs {want}");
+
+    // Head-on at 150 apart, closing at 100/s: separation 50 after one step.
+    plant.reset_to(&state(lead, [150.0, 0.0, std::f64::consts::PI, 50.0])).unwrap();
+    let out = plant.step_nominal(&[0.0, 0.0]);
+    assert!(out.terminated && plant.failure() == Some(Failure::Crash));
+    assert!(out.reward < -0.9);
+}
+
+#[test]
+fn snapshots_resume_bit_for_bit_and_bad_states_are_refused() {
+    let mut plant = DubinsRejoin::new();
+    plant.reset_from_seed(3);
+    let actions = random_actions(&plant, 60, 3);
+    let mut snap = plant.new_snapshot();
+    for a in &actions[..20] {
+        plant.step(a, 0.8, Integration::Exact);
+    }
+    plant.save(&mut snap);
+    let run = |p: &mut DubinsRejoin| {
+        let mut obs = [0.0; 8];
+        let mut trace = vec![];
+        for a in &actions[20..] {
+            let out = p.step(a, 1.2, Integration::Exact);
+            p.observe(&mut obs);
+            trace.push((out.reward.to_bits(), obs.map(f64::to_bits), p.time().to_bits()));
+        }
+        trace
+    };
+    let first = run(&mut plant);
+    plant.restore(&snap);
+    assert_eq!(first, run(&mut plant));
+
+    let bad_speed = state([0.0; 3].into_iter().chain([120.0]).collect::<Vec<_>>().try_into().unwrap(), [1.0, 2.0, 0.0, 50.0]);
+    assert!(matches!(plant.reset_to(&bad_speed), Err(PlantError::OutOfBounds { index: 0, .. })));
+    let short = InitialState { qpos: vec![0.0; 5], qvel: vec![50.0; 2] };
+    assert!(matches!(plant.reset_to(&short), Err(PlantError::Dimension { .. })));
+    let nan = InitialState { qpos: vec![0.0, f64::NAN, 0.0, 0.0, 0.0, 0.0], qvel: vec![50.0; 2] };
+    assert!(matches!(plant.reset_to(&nan), Err(PlantError::NonFinite { index: 1, .. })));
+    assert!(plant.check_action("action", &[1.5, 0.0]).is_err());
+}
