@@ -59,6 +59,12 @@ pub struct Evaluation {
     pub steps: Vec<usize>,
     pub mean: f64,
     pub std: f64,
+    /// Per seed, for plants with a separation specification (empty otherwise).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub min_separation: Vec<f64>,
+    /// Per seed, for plants that name how an episode ended ("running": it did not end).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub outcomes: Vec<&'static str>,
 }
 
 impl Evaluation {
@@ -67,7 +73,23 @@ impl Evaluation {
         let n = per_seed.len().max(1) as f64;
         let mean = per_seed.iter().sum::<f64>() / n;
         let std = (per_seed.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
-        Evaluation { seeds, per_seed, steps, mean, std }
+        Evaluation { seeds, per_seed, steps, mean, std, min_separation: vec![], outcomes: vec![] }
+    }
+
+    /// Adds the separation and outcome records of plants that have them.
+    pub fn with_safety(mut self, episodes: &[Episode]) -> Evaluation {
+        if episodes.iter().all(|e| e.min_separation.is_some()) {
+            self.min_separation = episodes.iter().filter_map(|e| e.min_separation).collect();
+        }
+        if episodes.iter().any(|e| e.outcome.is_some()) {
+            self.outcomes = episodes.iter().map(|e| e.outcome.unwrap_or("running")).collect();
+        }
+        self
+    }
+
+    /// How many seeds ended as `outcome`.
+    pub fn count(&self, outcome: &str) -> usize {
+        self.outcomes.iter().filter(|o| **o == outcome).count()
     }
 }
 
@@ -86,6 +108,7 @@ pub fn evaluate(
         episodes.iter().map(|e| e.total_reward).collect(),
         episodes.iter().map(|e| e.steps).collect(),
     )
+    .with_safety(&episodes)
 }
 
 /// One episode of at most `max_steps` from `seed`'s initial state under `attack`, with

@@ -14,6 +14,8 @@ pub struct StepView<'a> {
     pub terminated: bool,
     /// The raw observation after the step.
     pub observation: &'a [f64],
+    /// The plant's safety distance after the step ([`plant_sim::Plant::separation`]).
+    pub separation: Option<f64>,
 }
 
 /// A cost over a rollout: `fold(…fold(initial(), step_0)…, step_k)`.
@@ -91,9 +93,28 @@ impl Metric for FailureMargin {
     }
 }
 
+/// The smallest separation the plant reports over the rollout (DubinsRejoin: the
+/// lead–wingman distance): the paper's collision falsification (section V-F), which
+/// minimizes the distance between the aircraft in lieu of the reward.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct MinSeparation;
+
+impl Metric for MinSeparation {
+    fn name(&self) -> String {
+        "min-separation".into()
+    }
+    fn initial(&self) -> f64 {
+        f64::INFINITY
+    }
+    fn fold(&self, cost: f64, step: &StepView) -> f64 {
+        // Plants without a separation are refused before a search starts.
+        step.separation.map_or(cost, |d| cost.min(d))
+    }
+}
+
 #[cfg(test)]
 mod tests {
-    use plant_sim::{EnvId, AnyPlant, Plant, random_actions, rollout};
+    use plant_sim::{AnyPlant, EnvId, Plant, random_actions, rollout};
     use schedules::timing::Integration;
 
     use super::*;
@@ -123,7 +144,39 @@ mod tests {
         assert_eq!(FailureMargin::margin(EnvId::HalfCheetahV4, &[0.0; 17]), None);
         let m = FailureMargin { env: EnvId::HopperV4, bonus: 100.0, weight: 10.0 };
         let obs = [1.25, 0.05, 0.0];
-        let step = StepView { index: 0, reward: 2.0, terminated: false, observation: &obs };
+        let step = StepView { index: 0, reward: 2.0, terminated: false, observation: &obs, separation: None };
         assert_eq!(m.fold(1.0, &step), 1.0 + 2.0 + 10.0 * 0.15);
+    }
+
+    #[test]
+    fn min_separation_folds_to_the_smallest_distance_the_plant_reported() {
+        let mut plant = AnyPlant::new(EnvId::DubinsRejoin).unwrap();
+        plant.reset_from_seed(4);
+        let actions = random_actions(&plant, 200, 4);
+        let e = rollout(&mut plant, 200, &[], Integration::Exact, |i, _, a| {
+            a.copy_from_slice(&actions[i]);
+            Ok(())
+        })
+        .unwrap();
+        // Replay the same steps through the metric, reading the plant after each one.
+        plant.reset_from_seed(4);
+        let mut cost = MinSeparation.initial();
+        for (i, a) in e.actions.iter().enumerate() {
+            let out = plant.step_nominal(a);
+            let view = StepView {
+                index: i,
+                reward: out.reward,
+                terminated: out.terminated,
+                observation: &[],
+                separation: plant.separation(),
+            };
+            cost = MinSeparation.fold(cost, &view);
+        }
+        let initial = {
+            plant.reset_from_seed(4);
+            plant.separation().unwrap()
+        };
+        assert_eq!(cost.min(initial), e.min_separation.unwrap());
+        assert!(cost.is_finite() && cost > 0.0);
     }
 }

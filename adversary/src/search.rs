@@ -349,6 +349,7 @@ impl Worker {
                 reward: out.reward,
                 terminated: out.terminated,
                 observation: &self.obs,
+                separation: self.plant.separation(),
             };
             cost = ctx.metric.fold(cost, &view);
             if out.terminated {

@@ -7,6 +7,7 @@ pub fn builtin(env: &str) -> Option<&'static [u8]> {
     match env {
         "HalfCheetah-v4" => Some(include_bytes!("../victims/halfcheetah.onnx")),
         "Hopper-v4" => Some(include_bytes!("../victims/hopper.onnx")),
+        "DubinsRejoin" => Some(include_bytes!("../victims/dubins_rejoin.onnx")),
         _ => None,
     }
 }

@@ -44,15 +44,6 @@ impl AnyPlant {
             AnyPlant::Dubins(p) => p.body_names(),
         }
     }
-
-    /// The distance a collision specification bounds below (the lead–wingman separation
-    /// of DubinsRejoin; `None` for plants without one).
-    pub fn separation(&self) -> Option<f64> {
-        match self {
-            AnyPlant::Gym(_) => None,
-            AnyPlant::Dubins(p) => Some(p.separation()),
-        }
-    }
 }
 
 macro_rules! delegate {
@@ -115,5 +106,11 @@ impl Plant for AnyPlant {
     }
     fn divergences(&self) -> u64 {
         delegate!(self, p => p.divergences())
+    }
+    fn separation(&self) -> Option<f64> {
+        delegate!(self, p => Plant::separation(p))
+    }
+    fn outcome(&self) -> Option<&'static str> {
+        delegate!(self, p => p.outcome())
     }
 }

@@ -84,6 +84,16 @@ pub enum Failure {
     Distance,
 }
 
+impl Failure {
+    pub fn name(self) -> &'static str {
+        match self {
+            Failure::Crash => "crash",
+            Failure::Timeout => "timeout",
+            Failure::Distance => "distance",
+        }
+    }
+}
+
 /// One Dubins platform's state.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Aircraft {
@@ -481,5 +491,17 @@ impl Plant for DubinsRejoin {
 
     fn divergences(&self) -> u64 {
         0
+    }
+
+    fn separation(&self) -> Option<f64> {
+        Some(DubinsRejoin::separation(self))
+    }
+
+    fn outcome(&self) -> Option<&'static str> {
+        match (self.episode.failure, self.episode.success) {
+            (Some(f), _) => Some(f.name()),
+            (None, true) => Some("success"),
+            (None, false) => None,
+        }
     }
 }

@@ -78,6 +78,18 @@ pub trait Plant: Send {
     /// Times the simulator reported an unstable state since the last reset.
     fn divergences(&self) -> u64;
 
+    /// The distance a safety specification bounds below, for plants that have one
+    /// (DubinsRejoin: the lead–wingman separation, a collision below 100).
+    fn separation(&self) -> Option<f64> {
+        None
+    }
+
+    /// How the episode ended, once the benchmark's termination rule fired, for plants
+    /// with more than one way to end (DubinsRejoin: success, crash, distance, timeout).
+    fn outcome(&self) -> Option<&'static str> {
+        None
+    }
+
     /// Checks an action's width, finiteness and control range; `field` names it in errors.
     fn check_action(&self, field: &str, action: &[f64]) -> Result<(), PlantError> {
         if action.len() != self.act_dim() {

@@ -22,6 +22,12 @@ pub struct Episode {
     pub initial_state: InitialState,
     /// Times MuJoCo reported an unstable state (and reset it) during the episode.
     pub divergences: u64,
+    /// The smallest [`Plant::separation`] over the initial state and every step's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub min_separation: Option<f64>,
+    /// [`Plant::outcome`] at the end.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub outcome: Option<&'static str>,
 }
 
 /// The offset γ_i of instant i, after [`check_offsets`] accepted `gamma` for `steps`.
@@ -69,6 +75,8 @@ where
         durations: Vec::with_capacity(steps),
         initial_state,
         divergences: 0,
+        min_separation: plant.separation(),
+        outcome: None,
     };
     let mut action = vec![0.0; plant.act_dim()];
     for i in 0..steps {
@@ -84,11 +92,15 @@ where
         episode.actions.push(action.clone());
         episode.instants.push(period.actuation_instant(i + 1, offset(gamma, i + 1)));
         episode.durations.push(held);
+        if let (Some(seen), Some(now)) = (episode.min_separation, plant.separation()) {
+            episode.min_separation = Some(seen.min(now));
+        }
         if out.terminated {
             episode.terminated = true;
             break;
         }
     }
     episode.divergences = plant.divergences();
+    episode.outcome = plant.outcome();
     Ok(episode)
 }

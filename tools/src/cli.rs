@@ -314,8 +314,9 @@ pub struct OptimizeArgs {
     pub search: SearchKind,
     /// Cost to minimize: reward; reward+failure (minus --failure-bonus on termination);
     /// reward+failure+margin (also plus --margin-weight × the distance to the env's
-    /// termination boundary after each step, which steers toward falls a partition cannot reach).
-    #[arg(long, default_value = "reward", value_parser = ["reward", "reward+failure", "reward+failure+margin"])]
+    /// termination boundary after each step, which steers toward falls a partition cannot reach);
+    /// min-separation (the smallest lead–wingman distance: DubinsRejoin's collision falsification).
+    #[arg(long, default_value = "reward", value_parser = ["reward", "reward+failure", "reward+failure+margin", "min-separation"])]
     pub objective: String,
     /// Bonus subtracted from the cost when the plant terminates (reward+failure only).
     #[arg(long, default_value_t = 100.0, allow_negative_numbers = true)]
@@ -587,6 +588,11 @@ pub struct TrainArgs {
     /// Held-out starting states for --select-every (keep them apart from evaluation seeds).
     #[arg(long, default_value = "1000..1004", value_parser = parse_seeds)]
     pub select_seeds: Seeds,
+    /// Fold the trained normalizer into the first layer and ship an identity normalizer,
+    /// so the network reads the env's observation itself and an attack's ε is measured in
+    /// it (for envs whose observation is already normalized, as SafeRL's DubinsRejoin).
+    #[arg(long)]
+    pub fold_normalizer: bool,
     /// Worker threads (results do not depend on it).
     #[arg(long, default_value_t = 2)]
     pub threads: usize,

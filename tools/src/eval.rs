@@ -71,7 +71,8 @@ fn run_schedule(args: &EvalArgs, plant: &mut AnyPlant, victim: &Bundle, path: &P
     let episode = adversary::replay::replay(plant, &BundlePolicy::new(victim), &schedule)
         .bad_input(format!("--attack schedule:{}", path.display()))?;
     let eps = schedule.header.threat.perturbs_observation().then_some(schedule.header.eps);
-    let result = Evaluation::from_episodes(vec![schedule.header.seed], vec![episode.total_reward], vec![episode.steps]);
+    let result = Evaluation::from_episodes(vec![schedule.header.seed], vec![episode.total_reward], vec![episode.steps])
+        .with_safety(std::slice::from_ref(&episode));
     report(args, victim, eps, &result);
     Ok(())
 }
@@ -83,6 +84,13 @@ fn report(args: &EvalArgs, victim: &Bundle, eps: Option<f64>, result: &Evaluatio
             "attack": args.attack, "eps": eps, "seeds": result.seeds, "per_seed": result.per_seed,
             "mean": result.mean, "std": result.std, "steps": result.steps,
         });
+        let mut out = out;
+        if !result.min_separation.is_empty() {
+            out["min_separation"] = json!(result.min_separation);
+        }
+        if !result.outcomes.is_empty() {
+            out["outcomes"] = json!(result.outcomes);
+        }
         say!("{out}");
     } else {
         let attack = match (args.attack.as_str(), eps) {
@@ -92,8 +100,27 @@ fn report(args: &EvalArgs, victim: &Bundle, eps: Option<f64>, result: &Evaluatio
         };
         say!("{} — {}, {attack}, {} seeds", args.env, args.policy.display(), result.seeds.len());
         say!("  mean {:.1} ± {:.1} (std over seeds)", result.mean, result.std);
-        for ((s, r), n) in result.seeds.iter().zip(&result.per_seed).zip(&result.steps) {
-            say!("  seed {s:>3}: {r:>9.1} over {n} steps");
+        if !result.outcomes.is_empty() {
+            let counts: Vec<String> = ["success", "crash", "distance", "timeout", "running"]
+                .iter()
+                .map(|o| (o, result.count(o)))
+                .filter(|(_, n)| *n > 0)
+                .map(|(o, n)| format!("{o} {n}"))
+                .collect();
+            say!("  outcomes: {}", counts.join(", "));
+        }
+        if let Some(min) = result.min_separation.iter().copied().reduce(f64::min) {
+            say!("  smallest separation {min:.1} (a collision is below {})", plant_sim::dubins::COLLISION_DISTANCE);
+        }
+        for (k, ((s, r), n)) in result.seeds.iter().zip(&result.per_seed).zip(&result.steps).enumerate() {
+            let mut line = format!("  seed {s:>3}: {r:>9.2} over {n} steps");
+            if let Some(o) = result.outcomes.get(k) {
+                line += &format!(", {o}");
+            }
+            if let Some(d) = result.min_separation.get(k) {
+                line += &format!(", min separation {d:.1}");
+            }
+            say!("{line}");
         }
     }
 }

@@ -4,12 +4,12 @@ use std::io::IsTerminal;
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-use adversary::objective::{FailureMargin, Metric, Reward, RewardFailure};
+use adversary::objective::{FailureMargin, Metric, MinSeparation, Reward, RewardFailure};
 use adversary::pgd::Pgd;
 use adversary::search::{AttackConfig, AttackError, Progress, optimize};
 use controller::BundlePolicy;
 use controller::bundle::Role;
-use plant_sim::AnyPlant;
+use plant_sim::{AnyPlant, Plant};
 use serde_json::json;
 
 use crate::cli::OptimizeArgs;
@@ -58,6 +58,12 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
             }
             Box::new(FailureMargin { env: args.env, bonus: args.failure_bonus, weight: args.margin_weight })
         }
+        "min-separation" => {
+            if plant.separation().is_none() {
+                return bad_input(format!("--objective min-separation: {} has no separation to minimize", args.env));
+            }
+            Box::new(MinSeparation)
+        }
         _ => Box::new(Reward),
     };
     check_writable("--out", &args.out)?;
@@ -71,6 +77,14 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         })?;
     bar.finish();
     outcome.schedule.write(&args.out).runtime("cannot write the schedule")?;
+    // The safety record (separation, how the episode ended) is the replayed episode's.
+    let (min_separation, ended) = if plant.separation().is_some() {
+        let mut plant = plant;
+        let e = adversary::replay::replay(&mut plant, &victim, &outcome.schedule).runtime("cannot replay the schedule")?;
+        (e.min_separation, e.outcome)
+    } else {
+        (None, None)
+    };
 
     let s = &outcome.schedule;
     let wall = outcome.wall.as_secs_f64();
@@ -87,6 +101,7 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
                 "total_reward": s.summary.total_reward, "steps": s.summary.steps, "terminated": s.summary.terminated,
                 "rollouts": outcome.rollouts, "wall_s": wall, "rollouts_per_s": outcome.rollouts as f64 / wall,
                 "physics_fraction": physics_fraction, "schedule": args.out,
+                "min_separation": min_separation, "outcome": ended,
             })
         );
     } else {
@@ -108,6 +123,13 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
             s.summary.steps,
             if s.summary.terminated { " (terminated)" } else { "" }
         );
+        if let Some(d) = min_separation {
+            say!(
+                "  smallest separation {d:.1}{}, episode ended: {}",
+                if d < plant_sim::dubins::COLLISION_DISTANCE { " — a collision" } else { "" },
+                ended.unwrap_or("running")
+            );
+        }
         say!(
             "  {} rollouts in {:.1} s ({:.0}/s on {} threads, {:.0}% of it in MuJoCo)",
             outcome.rollouts,

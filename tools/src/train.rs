@@ -154,7 +154,9 @@ pub fn run(args: TrainArgs) -> CmdResult {
     let (obs, act) = (plants[0].obs_dim(), plants[0].act_dim());
     let shapes = shapes(obs, act, &args.hidden);
     let dim: usize = shapes.iter().map(|(i, o)| i * o + o).sum();
-    let alive_bonus = if env == EnvId::HalfCheetahV4 { 0.0 } else { 1.0 };
+    // ARS subtracts the survival bonus of the envs that can fall (Mania et al. §3); the
+    // rejoin task pays none.
+    let alive_bonus = if matches!(env, EnvId::HopperV4 | EnvId::Walker2dV4 | EnvId::AntV4) { 1.0 } else { 0.0 };
     let mut init = Rng::new(args.seed, Stream::Optimizer);
     // Linear policies start at zero (as ARS does); hidden layers need symmetry broken.
     let mut theta: Vec<f64> =
@@ -265,7 +267,13 @@ pub fn run(args: TrainArgs) -> CmdResult {
         stats = best_stats;
         selected_iteration = Some(at);
     }
-    let trained = bundle(env, &plants[0], &theta, &shapes, stats.normalizer(), source);
+    let mut normalizer = stats.normalizer();
+    if args.fold_normalizer {
+        fold_normalizer(&mut theta, &shapes, &normalizer);
+        normalizer = Normalizer { mean: vec![0.0; obs], std: vec![1.0; obs], eps: 0.0, clip: normalizer.clip };
+        source.push_str(", normalizer folded into the first layer");
+    }
+    let trained = bundle(env, &plants[0], &theta, &shapes, normalizer, source);
     trained.write(&args.out).runtime("cannot write the bundle")?;
     let wall = started.elapsed().as_secs_f64();
     if args.json {
@@ -284,6 +292,21 @@ pub fn run(args: TrainArgs) -> CmdResult {
         );
     }
     Ok(())
+}
+
+/// Rewrites the first layer so that it reads raw observations: W' = W·diag(1/(σ+ε)),
+/// b' = b − W'μ. Exact while the normalizer's clip is inactive (|z| < clip).
+fn fold_normalizer(theta: &mut [f64], shapes: &[(usize, usize)], norm: &Normalizer) {
+    let (inputs, outputs) = shapes[0];
+    let (weight, rest) = theta.split_at_mut(inputs * outputs);
+    let bias = &mut rest[..outputs];
+    for (o, b) in bias.iter_mut().enumerate() {
+        let row = &mut weight[o * inputs..(o + 1) * inputs];
+        for ((w, m), sd) in row.iter_mut().zip(&norm.mean).zip(&norm.std) {
+            *w /= sd + norm.eps;
+            *b -= *w * m;
+        }
+    }
 }
 
 /// How many states a lifted policy's normalizer counts as: enough that the first
@@ -336,6 +359,39 @@ fn validation_score(plant: &mut AnyPlant, candidate: &Bundle, seeds: &[u64], ste
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_folded_normalizer_reads_raw_observations_as_the_normalized_policy_did() {
+        let env = EnvId::DubinsRejoin;
+        let plant = AnyPlant::new(env).unwrap();
+        let (obs, act) = (plant.obs_dim(), plant.act_dim());
+        let mut rng = Rng::new(3, Stream::Optimizer);
+        let norm = Normalizer {
+            mean: (0..obs).map(|_| 0.3 * rng.standard_normal()).collect(),
+            std: (0..obs).map(|_| 0.05 + rng.uniform()).collect(),
+            eps: 1e-8,
+            clip: 10.0,
+        };
+        let net = shapes(obs, act, &[16]);
+        let dim: usize = net.iter().map(|(i, o)| i * o + o).sum();
+        let theta: Vec<f64> = (0..dim).map(|_| 0.3 * rng.standard_normal()).collect();
+        let mut folded_theta = theta.clone();
+        fold_normalizer(&mut folded_theta, &net, &norm);
+        let identity = Normalizer { mean: vec![0.0; obs], std: vec![1.0; obs], eps: 0.0, clip: 10.0 };
+        let normalized = bundle(env, &plant, &theta, &net, norm, String::new());
+        let folded = bundle(env, &plant, &folded_theta, &net, identity, String::new());
+        let (mut a, mut b) = (BundlePolicy::new(&normalized), BundlePolicy::new(&folded));
+        let (mut ya, mut yb) = (vec![0.0; act], vec![0.0; act]);
+        let mut worst: f64 = 0.0;
+        for _ in 0..200 {
+            let o: Vec<f64> = (0..obs).map(|_| rng.uniform_in(-1.0, 1.0)).collect();
+            a.act(&o, &mut ya);
+            b.act(&o, &mut yb);
+            worst = ya.iter().zip(&yb).map(|(p, q)| (p - q).abs()).fold(worst, f64::max);
+        }
+        // Only the f32 rounding of the rewritten weights differs.
+        assert!(worst < 1e-4, "folded policy differs by {worst}");
+    }
 
     #[test]
     fn a_lifted_linear_policy_acts_like_the_linear_one_and_bad_shapes_are_refused() {
