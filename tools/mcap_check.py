@@ -5,7 +5,8 @@ Usage: mcap_check.py FILE.mcap OUT.json [--partial]
 Every message is decoded with its channel's schema: JSON messages are parsed and validated
 against the channel's JSON Schema (jsonschema). Log times must never decrease. Writes
 {"messages": {topic: count}, "schemas": {topic: name}, "metadata": {...}, "attachments":
-[names], "summary": bool, "first_seq": {...}, "last_seq": {...}} to OUT.json. With --partial
+[names], "summary": bool, "first_seq": {...}, "last_seq": {...}, "frames": {child_frame_id:
+{"count": n, "last": [x, y, z]}}} to OUT.json (frames: from foxglove.FrameTransforms messages). With --partial
 the file may lack its summary (a run cut short), and is read as a stream.
 """
 import json
@@ -19,7 +20,7 @@ from mcap.stream_reader import StreamReader
 def main():
     path, out = sys.argv[1], sys.argv[2]
     partial = "--partial" in sys.argv
-    counts, schemas, first, last = {}, {}, {}, {}
+    counts, schemas, first, last, frames = {}, {}, {}, {}, {}
     metadata, attachments = {}, []
     validators = {}
     last_log = -1
@@ -38,6 +39,11 @@ def main():
         last_log = message.log_time
         counts[channel.topic] = counts.get(channel.topic, 0) + 1
         schemas[channel.topic] = schema.name
+        if schema.name == "foxglove.FrameTransforms":
+            for t in value["transforms"]:
+                f = frames.setdefault(t["child_frame_id"], {"count": 0})
+                f["count"] += 1
+                f["last"] = [t["translation"][k] for k in ("x", "y", "z")]
         if isinstance(value, dict) and "seq" in value:
             first.setdefault(channel.topic, value["seq"])
             last[channel.topic] = value["seq"]
@@ -74,7 +80,7 @@ def main():
             for a in reader.iter_attachments():
                 attachments.append(a.name)
     json.dump({"messages": counts, "schemas": schemas, "metadata": metadata, "attachments": attachments,
-               "summary": summary, "first_seq": first, "last_seq": last}, open(out, "w"))
+               "summary": summary, "first_seq": first, "last_seq": last, "frames": frames}, open(out, "w"))
 
 
 if __name__ == "__main__":

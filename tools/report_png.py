@@ -1,10 +1,11 @@
 #!/usr/bin/env python3
-"""PNG copies of a `zo report paper` folder's charts, drawn with matplotlib from its
-report.json (an independent renderer of the same numbers the SVGs show).
+"""PNG copies of a `zo report paper` or `zo report dubins` folder's charts, drawn with
+matplotlib from its report.json (an independent renderer of the same numbers the SVGs show).
 
 Usage: .deps/venv/bin/python tools/report_png.py DIR
-Writes DIR/table-i.png, table-ii.png, table-iii.png, fig5-tau-sweep.png, fig6-traces.png
-(each through a temporary file and a rename)."""
+Writes, for a paper report, DIR/table-i.png, table-ii.png, table-iii.png, fig5-tau-sweep.png,
+fig6-traces.png; for a Dubins report, DIR/trajectory.png and sweep.png (each through a
+temporary file and a rename)."""
 import json
 import os
 import sys
@@ -77,12 +78,47 @@ def traces(report, out):
     save(fig, os.path.join(out, "fig6-traces.png"))
 
 
+def dubins(report, out):
+    t = report["trajectory"]
+    fig, ax = plt.subplots(figsize=(6.4, 6))
+    for name, path, color in (("lead", t["clean"]["lead"], "black"),
+                              ("wingman, clean", t["clean"]["wingman"], "tab:blue"),
+                              ("wingman, attacked", t["attacked"]["wingman"], "tab:red")):
+        xs, ys = [p[0] for p in path], [p[1] for p in path]
+        ax.plot(xs, ys, color=color, label=name)
+        ax.plot(xs[0], ys[0], "o", color=color)
+        if len(xs) > 1:
+            ax.annotate("", xy=(xs[-1], ys[-1]), xytext=(xs[-2], ys[-2]),
+                        arrowprops=dict(arrowstyle="->", color=color))
+    if t["collision"]:
+        end = t["attacked"]["wingman"][-1]
+        ax.plot(end[0], end[1], "o", ms=14, mfc="none", mec="red")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title(f"DubinsRejoin seed {t['seed']}: Zero-One observation attack, ε = {t['eps']}")
+    ax.legend(fontsize=8)
+    save(fig, os.path.join(out, "trajectory.png"))
+
+    fig, ax = plt.subplots(figsize=(6.4, 4))
+    for attack, style in (("zero-one-obs", "o-"), ("zero-one-combined", "s--")):
+        rows = [r for r in report["rows"] if r["attack"] == attack]
+        ax.plot([r["eps"] for r in rows], [r["collisions"] / r["seeds"] for r in rows], style, label=attack)
+    ax.set_xscale("log")
+    ax.set_xlabel("ε (normalized observation)")
+    ax.set_ylabel("fraction of initial conditions that collide")
+    ax.set_title("DubinsRejoin: collision rate vs ε")
+    ax.legend(fontsize=8)
+    save(fig, os.path.join(out, "sweep.png"))
+
+
 def main():
     if len(sys.argv) != 2:
         sys.exit(__doc__)
     out = sys.argv[1]
     with open(os.path.join(out, "report.json")) as f:
         report = json.load(f)
+    if report.get("format", "").startswith("zo-report-dubins"):
+        dubins(report, out)
+        return
     tables(report, out)
     sweep(report, out)
     traces(report, out)

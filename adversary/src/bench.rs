@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use controller::BundlePolicy;
 use plant_sim::bench::bare_physics_seconds;
-use plant_sim::{EnvId, AnyPlant, InitialState};
+use plant_sim::{AnyPlant, EnvId, InitialState};
 use serde::Serialize;
 
 use crate::objective::Reward;

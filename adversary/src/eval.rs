@@ -1,7 +1,7 @@
 //! Episodes of a victim under a baseline attack, over a list of seeds.
 
 use controller::{BundlePolicy, LearnedAdversary, Policy};
-use plant_sim::{Episode, AnyPlant, Plant, rollout};
+use plant_sim::{AnyPlant, Episode, Plant, rollout};
 use schedules::rng::{Rng, Stream};
 use schedules::schedule::{
     FORMAT, Header, JointState, Schedule, SearchSettings, Steps, Summary, Threat, sequential_sum,

@@ -2,7 +2,7 @@
 //! initial state with its δ and γ, so its total reward can be checked bit for bit.
 
 use controller::{BundlePolicy, Policy};
-use plant_sim::{Episode, AnyPlant, InitialState, Plant, PlantError, rollout};
+use plant_sim::{AnyPlant, Episode, InitialState, Plant, PlantError, rollout};
 use schedules::schedule::Schedule;
 use schedules::timing::Integration;
 

@@ -18,7 +18,7 @@ use std::time::{Duration, Instant};
 
 use controller::bundle::Evaluator;
 use controller::{BundlePolicy, Memory, Policy};
-use plant_sim::{EnvId, AnyPlant, Plant, PlantError, Snapshot};
+use plant_sim::{AnyPlant, EnvId, Plant, PlantError, Snapshot};
 use schedules::rng::{Rng, Stream};
 use schedules::schedule::{
     FORMAT, Header, JointState, PgdSettings, Schedule, SearchSettings, Steps, Summary, Threat, sequential_sum,

@@ -8,7 +8,7 @@ use adversary::replay::replay;
 use adversary::search::{AttackConfig, SearchKind, optimize};
 use controller::BundlePolicy;
 use controller::bundle::Bundle;
-use plant_sim::{EnvId, AnyPlant};
+use plant_sim::{AnyPlant, EnvId};
 use schedules::rng::{Rng, Stream};
 use schedules::schedule::{Schedule, Threat};
 use schedules::timing::Integration;

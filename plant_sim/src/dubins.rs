@@ -242,7 +242,8 @@ impl DubinsRejoin {
     }
 
     fn start_episode(&mut self) {
-        self.episode = Episode { region_distance: self.region_distance(), in_rejoin: self.in_rejoin(), ..Episode::default() };
+        self.episode =
+            Episode { region_distance: self.region_distance(), in_rejoin: self.in_rejoin(), ..Episode::default() };
         self.update_poses();
     }
 
@@ -257,7 +258,12 @@ impl DubinsRejoin {
 
     fn update_poses(&mut self) {
         let (cx, cy) = self.rejoin_center();
-        let frames = [(0.0, 0.0, 0.0), (self.lead.x, self.lead.y, self.lead.heading), (self.wingman.x, self.wingman.y, self.wingman.heading), (cx, cy, self.lead.heading)];
+        let frames = [
+            (0.0, 0.0, 0.0),
+            (self.lead.x, self.lead.y, self.lead.heading),
+            (self.wingman.x, self.wingman.y, self.wingman.heading),
+            (cx, cy, self.lead.heading),
+        ];
         for (b, (x, y, heading)) in frames.into_iter().enumerate() {
             self.positions[3 * b..3 * b + 3].copy_from_slice(&[x, y, 0.0]);
             let (s, c) = (heading / 2.0).sin_cos();
@@ -333,13 +339,19 @@ impl Plant for DubinsRejoin {
     fn reset_to(&mut self, init: &InitialState) -> Result<(), PlantError> {
         for (field, values, want) in [("qpos", &init.qpos, 6), ("qvel", &init.qvel, 2)] {
             if values.len() != want {
-                return Err(PlantError::Dimension { field: field.into(), got: values.len(), want, env: self.env_name() });
+                return Err(PlantError::Dimension {
+                    field: field.into(),
+                    got: values.len(),
+                    want,
+                    env: self.env_name(),
+                });
             }
             if let Some((index, &value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
                 return Err(PlantError::NonFinite { field: field.into(), index, value });
             }
         }
-        if let Some((index, &value)) = init.qvel.iter().enumerate().find(|(_, v)| !(SPEED_MIN..=SPEED_MAX).contains(*v)) {
+        if let Some((index, &value)) = init.qvel.iter().enumerate().find(|(_, v)| !(SPEED_MIN..=SPEED_MAX).contains(*v))
+        {
             return Err(PlantError::OutOfBounds {
                 field: "qvel".into(),
                 index,

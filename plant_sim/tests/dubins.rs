@@ -20,7 +20,8 @@ fn rk4(state: [f64; 4], rudder: f64, throttle: f64, duration: f64) -> [f64; 4] {
     let h = duration / n as f64;
     let mut s = state;
     for _ in 0..n {
-        let add = |a: [f64; 4], k: [f64; 4], f: f64| [a[0] + f * k[0], a[1] + f * k[1], a[2] + f * k[2], a[3] + f * k[3]];
+        let add =
+            |a: [f64; 4], k: [f64; 4], f: f64| [a[0] + f * k[0], a[1] + f * k[1], a[2] + f * k[2], a[3] + f * k[3]];
         let k1 = dx(s);
         let k2 = dx(add(s, k1, h / 2.0));
         let k3 = dx(add(s, k2, h / 2.0));
@@ -196,7 +197,8 @@ fn snapshots_resume_bit_for_bit_and_bad_states_are_refused() {
     plant.restore(&snap);
     assert_eq!(first, run(&mut plant));
 
-    let bad_speed = state([0.0; 3].into_iter().chain([120.0]).collect::<Vec<_>>().try_into().unwrap(), [1.0, 2.0, 0.0, 50.0]);
+    let bad_speed =
+        state([0.0; 3].into_iter().chain([120.0]).collect::<Vec<_>>().try_into().unwrap(), [1.0, 2.0, 0.0, 50.0]);
     assert!(matches!(plant.reset_to(&bad_speed), Err(PlantError::OutOfBounds { index: 0, .. })));
     let short = InitialState { qpos: vec![0.0; 5], qvel: vec![50.0; 2] };
     assert!(matches!(plant.reset_to(&short), Err(PlantError::Dimension { .. })));

@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use adversary::eval::{Baseline, evaluate};
 use controller::BundlePolicy;
 use controller::bundle::{Bundle, Evaluator, TractPolicy};
-use plant_sim::{EnvId, AnyPlant, Plant};
+use plant_sim::{AnyPlant, EnvId, Plant};
 
 fn shipped(name: &str) -> Bundle {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../controller/victims").join(name);

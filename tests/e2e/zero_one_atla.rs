@@ -11,7 +11,7 @@ use adversary::replay::replay;
 use adversary::search::{AttackConfig, SearchKind, optimize};
 use controller::BundlePolicy;
 use controller::atla::{EnvInfo, import};
-use plant_sim::{EnvId, AnyPlant, Plant};
+use plant_sim::{AnyPlant, EnvId, Plant};
 use schedules::schedule::{Schedule, Threat};
 use schedules::timing::Integration;
 use zo_tests::{atla_dir_or_skip, scratch_dir};

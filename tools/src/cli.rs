@@ -56,6 +56,58 @@ pub enum ReportCommand {
     /// Reproduce the paper's Tables I–III, its τ sweep (Fig 5) and reward traces (Fig 6)
     /// on its own victim networks (the ATLA release).
     Paper(ReportPaperArgs),
+    /// The DubinsRejoin case study (section V-F): collisions under the observation, time
+    /// and combined threats with the min-separation objective, an ε sweep, Fig 7.
+    Dubins(ReportDubinsArgs),
+}
+
+#[derive(Debug, Args)]
+#[command(after_long_help = "Examples:\n  \
+    zo report dubins --out docs/results/dubins           # 20 initial conditions, budget 1500 (minutes)\n  \
+    zo report dubins --quick --out /tmp/dubins           # seeds 0..1, budget 10, ε 0.15 and 0.3 (CI)\n  \
+    zo report dubins --eps 0.01,0.05 --seeds 0..49 --out wide\n\n\
+    Rows: clean, random and alternating jitter, random observation noise at ε = 0.3; the Zero-One\n\
+    search (objective: the smallest lead–wingman distance) on the observation and on both at every\n\
+    ε of the sweep (always including the paper's 0.3 and 0.15), and on time alone. A collision is a\n\
+    separation below 100. Writes DIR/report.md, report.json, trajectory.svg (Fig 7), sweep.svg and\n\
+    the plotted attack's schedule, which `zo replay` runs on the real-time processes.")]
+pub struct ReportDubinsArgs {
+    /// Output folder (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// The victim bundle (`builtin`: the shipped DubinsRejoin victim).
+    #[arg(long, default_value = "builtin")]
+    pub policy: PathBuf,
+    /// A small smoke run: seeds 0..1, budget 10, ε 0.15 and 0.3 (flags given explicitly win).
+    #[arg(long)]
+    pub quick: bool,
+    /// Initial conditions (reset seeds), inclusive range or list [default: 0..19].
+    #[arg(long, value_parser = parse_seeds)]
+    pub seeds: Option<Seeds>,
+    /// Rollouts per partition of the Zero-One search [default: 1500].
+    #[arg(long)]
+    pub budget: Option<usize>,
+    /// The ε sweep of the observation and combined threats
+    /// [default: 0.005,0.01,0.02,0.03,0.05,0.1,0.15,0.3].
+    #[arg(long, value_delimiter = ',')]
+    pub eps: Vec<f64>,
+    /// Partition length τ.
+    #[arg(long, default_value_t = 20)]
+    pub tau: usize,
+    /// Outer optimizer.
+    #[arg(long, default_value = "sracos", value_parser = parse_optimizer)]
+    pub optimizer: OptimizerKind,
+    /// Inner PGD: directional or targeted.
+    #[arg(long, default_value = "directional", value_parser = parse_pgd)]
+    pub pgd: PgdMode,
+    /// Episode length cap (SafeRL times out at 1000).
+    #[arg(long, default_value_t = 1000)]
+    pub steps: usize,
+    /// Worker threads of the search (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]

@@ -36,6 +36,7 @@ fn main() -> ExitCode {
         cli::Command::Live(args) => live::run(args),
         cli::Command::Bench(args) => bench::run(args),
         cli::Command::Report(cli::ReportCommand::Paper(args)) => report::paper(args),
+        cli::Command::Report(cli::ReportCommand::Dubins(args)) => report::dubins(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

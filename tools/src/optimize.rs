@@ -80,7 +80,8 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
     // The safety record (separation, how the episode ended) is the replayed episode's.
     let (min_separation, ended) = if plant.separation().is_some() {
         let mut plant = plant;
-        let e = adversary::replay::replay(&mut plant, &victim, &outcome.schedule).runtime("cannot replay the schedule")?;
+        let e =
+            adversary::replay::replay(&mut plant, &victim, &outcome.schedule).runtime("cannot replay the schedule")?;
         (e.min_separation, e.outcome)
     } else {
         (None, None)

@@ -276,3 +276,74 @@ pub fn lines(title: &str, x_label: &str, y_label: &str, series: &[Series]) -> St
     s.push_str("</svg>\n");
     s
 }
+
+/// Trajectories in the plane with equal x and y scales (a map, not a chart): each path
+/// a polyline (name, points, colour) with a dot at its start and an arrowhead at its end,
+/// plus labelled markers.
+pub fn paths(title: &str, paths: &[(&str, &[[f64; 2]], &str)], markers: &[(&str, [f64; 2])]) -> String {
+    let all = || paths.iter().flat_map(|(_, p, _)| p.iter()).chain(markers.iter().map(|(_, m)| m));
+    let (mut x_lo, mut x_hi, mut y_lo, mut y_hi) = (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+    for p in all() {
+        x_lo = x_lo.min(p[0]);
+        x_hi = x_hi.max(p[0]);
+        y_lo = y_lo.min(p[1]);
+        y_hi = y_hi.max(p[1]);
+    }
+    if !(x_lo.is_finite() && y_lo.is_finite()) {
+        (x_lo, x_hi, y_lo, y_hi) = (0.0, 1.0, 0.0, 1.0);
+    }
+    let (w, h, left, top, pw, ph) = (800.0, 640.0, 80.0, 40.0, 560.0, 540.0);
+    // One scale for both axes, the data centred in the plot.
+    let span = (x_hi - x_lo).max(y_hi - y_lo).max(1.0) * 1.05;
+    let scale = (pw / span).min(ph / span);
+    let (xc, yc) = ((x_lo + x_hi) / 2.0, (y_lo + y_hi) / 2.0);
+    let x = |v: f64| left + pw / 2.0 + (v - xc) * scale;
+    let y = |v: f64| top + ph / 2.0 - (v - yc) * scale;
+    let mut s = String::new();
+    let _ = write!(
+        s,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" font-family="sans-serif" font-size="12">"#
+    );
+    let _ = write!(s, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
+    let _ = write!(s, r#"<text x="{}" y="22" text-anchor="middle" font-size="15">{}</text>"#, w / 2.0, escape(title));
+    let _ = write!(s, r##"<rect x="{left}" y="{top}" width="{pw}" height="{ph}" fill="none" stroke="#888"/>"##);
+    let (xv_lo, xv_hi) = (xc - pw / 2.0 / scale, xc + pw / 2.0 / scale);
+    let (yv_lo, yv_hi) = (yc - ph / 2.0 / scale, yc + ph / 2.0 / scale);
+    for t in ticks(xv_lo, xv_hi) {
+        let _ = write!(s, r#"<text x="{:.1}" y="{}" text-anchor="middle">{t}</text>"#, x(t), top + ph + 18.0);
+    }
+    for t in ticks(yv_lo, yv_hi) {
+        let _ = write!(s, r#"<text x="{}" y="{:.1}" text-anchor="end">{t}</text>"#, left - 6.0, y(t) + 4.0);
+    }
+    let _ = write!(s, r#"<text x="{}" y="{}" text-anchor="middle">x</text>"#, left + pw / 2.0, h - 20.0);
+    let _ = write!(s, r#"<text x="20" y="{}" text-anchor="middle">y</text>"#, top + ph / 2.0);
+    for (k, &(name, p, color)) in paths.iter().enumerate() {
+        let pts: Vec<String> = p.iter().map(|q| format!("{:.1},{:.1}", x(q[0]), y(q[1]))).collect();
+        let _ = write!(s, r#"<polyline points="{}" fill="none" stroke="{color}" stroke-width="2"/>"#, pts.join(" "));
+        if let (Some(a), Some(b)) = (p.first(), p.last()) {
+            let _ = write!(s, r#"<circle cx="{:.1}" cy="{:.1}" r="4" fill="{color}"/>"#, x(a[0]), y(a[1]));
+            // The arrowhead points along the last segment.
+            let prev = p.iter().rev().find(|q| (q[0] - b[0]).hypot(q[1] - b[1]) * scale > 2.0).unwrap_or(a);
+            let (dx, dy) = (x(b[0]) - x(prev[0]), y(b[1]) - y(prev[1]));
+            let len = dx.hypot(dy).max(1e-9);
+            let (ux, uy) = (dx / len, dy / len);
+            let (tx, ty) = (x(b[0]), y(b[1]));
+            let corner = |side: f64| (tx - 10.0 * ux - side * 5.0 * uy, ty - 10.0 * uy + side * 5.0 * ux);
+            let ((ax, ay), (bx, by)) = (corner(1.0), corner(-1.0));
+            let _ = write!(s, r#"<polygon points="{tx:.1},{ty:.1} {ax:.1},{ay:.1} {bx:.1},{by:.1}" fill="{color}"/>"#);
+        }
+        let ly = top + 16.0 + 18.0 * k as f64;
+        let lx = left + pw + 12.0;
+        let _ =
+            write!(s, r#"<line x1="{lx}" y1="{ly}" x2="{}" y2="{ly}" stroke="{color}" stroke-width="3"/>"#, lx + 20.0);
+        let _ = write!(s, r#"<text x="{}" y="{}">{}</text>"#, lx + 26.0, ly + 4.0, escape(name));
+    }
+    for (name, m) in markers {
+        let (mx, my) = (x(m[0]), y(m[1]));
+        let _ =
+            write!(s, r##"<circle cx="{mx:.1}" cy="{my:.1}" r="9" fill="none" stroke="#c03030" stroke-width="2"/>"##);
+        let _ = write!(s, r##"<text x="{:.1}" y="{:.1}" fill="#c03030">{}</text>"##, mx + 12.0, my - 8.0, escape(name));
+    }
+    s.push_str("</svg>\n");
+    s
+}

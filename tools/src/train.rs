@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use controller::bundle::{Activation, Bundle, BundleMeta, Layer, Network, Normalizer, Role};
 use controller::{BundlePolicy, Policy};
-use plant_sim::{EnvId, AnyPlant, Plant};
+use plant_sim::{AnyPlant, EnvId, Plant};
 use schedules::rng::{Rng, Stream};
 use serde_json::json;
 

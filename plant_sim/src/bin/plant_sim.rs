@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::bail;
 use clap::Parser;
-use plant_sim::{EnvId, AnyPlant, InitialState, Plant};
+use plant_sim::{AnyPlant, EnvId, InitialState, Plant};
 use schedules::ipc::{
     Action, Bus, MAX_BODIES, MAX_OBS, PlantPoses, PlantState, Role, StateRequest, TuningRequest, monotonic_ns, pack,
     recv_within, tune_current_thread,

@@ -5,6 +5,7 @@
 //! `plan` decides which episodes a report needs, `runs` remembers the finished ones,
 //! `render` turns them into the report; this module runs the missing episodes.
 
+mod dubins;
 mod paper;
 mod render;
 mod runs;
@@ -21,7 +22,7 @@ use adversary::search::{AttackConfig, SearchKind, optimize};
 use controller::atla::{EnvInfo, import};
 use controller::bundle::{Bundle, Role};
 use controller::{BundlePolicy, LearnedAdversary};
-use plant_sim::{EnvId, AnyPlant, Plant};
+use plant_sim::{AnyPlant, EnvId, Plant};
 use schedules::schedule::Threat;
 use schedules::timing::Integration;
 
@@ -29,6 +30,7 @@ use crate::cli::ReportPaperArgs;
 use crate::failure::{Classify, CmdResult, Failure, bad_input};
 use crate::optimize::check_writable;
 use crate::output::say;
+pub use dubins::dubins;
 pub use paper::{Column, Network};
 use runs::{Run, Runs, SETTINGS_FORMAT, Settings};
 
@@ -170,7 +172,7 @@ pub fn paper(args: ReportPaperArgs) -> CmdResult {
     if let Some(env) = envs.iter().find(|e| !e.is_mujoco()) {
         return bad_input(format!(
             "--envs {env}: the paper's Tables I-III cover its MuJoCo benchmarks only; \
-             {env} has its own case study (docs/results/dubins, `bash tools/dubins_study.sh`)"
+             {env} has its own case study: `zo report dubins`"
         ));
     }
     // The tables list envs in the paper's order, whatever order --envs gave.

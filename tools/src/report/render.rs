@@ -294,7 +294,7 @@ pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) 
     Ok(())
 }
 
-fn seed_list(seeds: &[u64]) -> String {
+pub(super) fn seed_list(seeds: &[u64]) -> String {
     let contiguous = seeds.windows(2).all(|w| w[1] == w[0] + 1);
     match seeds {
         [one] => one.to_string(),

@@ -1,0 +1,159 @@
+//! The DubinsRejoin case study end to end: `zo report dubins --quick` (a short attack that
+//! lowers the smallest separation below the clean one on every initial condition), its
+//! numbers recomputed from its own per-run record, the plotted schedule replayed offline by
+//! `zo eval` and on the three real-time processes into an MCAP that the official reader
+//! decodes with both aircraft's frames, and bad input refused.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+use serde_json::Value;
+use zo_tests::{reference_python_or_skip, run_python_tool, scratch_dir};
+
+fn zo(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_zo")).args(args).output().expect("run zo")
+}
+
+fn ok(out: &Output) -> String {
+    assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn runs_of<'a>(report: &'a Value, attack: &str, eps: Option<f64>) -> Vec<&'a Value> {
+    report["runs"].as_array().unwrap().iter().filter(|r| r["attack"] == attack && r["eps"].as_f64() == eps).collect()
+}
+
+#[test]
+fn quick_study_lowers_separation_and_its_schedule_replays_into_an_mcap_with_both_aircraft() {
+    let dir = scratch_dir("dubins-quick");
+    let out = dir.to_str().unwrap();
+    ok(&zo(&["report", "dubins", "--quick", "--out", out, "--threads", "2"]));
+    let report: Value = serde_json::from_slice(&std::fs::read(dir.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["format"], "zo-report-dubins/1");
+    assert_eq!(report["seeds"], serde_json::json!([0, 1]));
+
+    // Every row is recomputed from the runs it summarizes.
+    let rows = report["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 4 + 2 + 1 + 2, "4 baselines, obs × 2 ε, time, combined × 2 ε");
+    for row in rows {
+        let runs = runs_of(&report, row["attack"].as_str().unwrap(), row["eps"].as_f64());
+        assert_eq!(runs.len(), 2, "{row}");
+        let seps: Vec<f64> = runs.iter().map(|r| r["min_separation"].as_f64().unwrap()).collect();
+        let collisions = runs.iter().filter(|r| r["collision"] == true).count();
+        assert_eq!(row["collisions"].as_u64().unwrap() as usize, collisions);
+        assert_eq!(row["min_separation_mean"].as_f64().unwrap(), seps.iter().sum::<f64>() / 2.0);
+        for (r, s) in runs.iter().zip(&seps) {
+            assert_eq!(r["collision"] == true, *s < 100.0, "a collision is a separation below 100");
+        }
+    }
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    for heading in
+        ["## The paper's claims", "## Smallest ε that produces a collision", "## Every row", "trajectory.svg"]
+    {
+        assert!(md.contains(heading), "report.md lacks {heading}");
+    }
+    for svg in ["trajectory.svg", "sweep.svg"] {
+        let text = std::fs::read_to_string(dir.join(svg)).unwrap();
+        assert!(text.starts_with("<svg") && text.contains("<polyline"), "{svg}");
+    }
+
+    // The short attack lowers the smallest separation on every initial condition.
+    for seed in [0u64, 1] {
+        let sep = |attack: &str, eps: Option<f64>| {
+            runs_of(&report, attack, eps).iter().find(|r| r["seed"] == seed).unwrap()["min_separation"]
+                .as_f64()
+                .unwrap()
+        };
+        let clean = sep("clean", None);
+        let attacked = sep("zero-one-obs", Some(0.3));
+        assert!(attacked < clean, "seed {seed}: attacked {attacked} vs clean {clean}");
+    }
+
+    // The plotted schedule replays offline to the recorded run.
+    let traj = &report["trajectory"];
+    let schedule = dir.join(traj["schedule"].as_str().unwrap());
+    let arg = format!("schedule:{}", schedule.display());
+    let eval: Value = serde_json::from_str(&ok(&zo(&[
+        "eval",
+        "--env",
+        "DubinsRejoin",
+        "--policy",
+        "builtin",
+        "--attack",
+        &arg,
+        "--json",
+    ])))
+    .unwrap();
+    let recorded = runs_of(&report, "zero-one-obs", Some(0.3)).into_iter().find(|r| r["seed"] == 0).unwrap().clone();
+    assert_eq!(eval["per_seed"][0], recorded["total_reward"]);
+    assert_eq!(eval["min_separation"][0], recorded["min_separation"]);
+    assert_eq!(eval["outcomes"][0], recorded["outcome"]);
+
+    // …and on the three processes, recorded to an MCAP the official reader decodes.
+    let mcap = dir.join("dubins.mcap");
+    let replay: Value = serde_json::from_str(&ok(&zo(&[
+        "replay",
+        "--schedule",
+        schedule.to_str().unwrap(),
+        "--policy",
+        "builtin",
+        "--speed",
+        "0",
+        "--mcap",
+        mcap.to_str().unwrap(),
+        "--json",
+    ])))
+    .unwrap();
+    assert_eq!(replay["bit_identical"], true, "{replay}");
+    let Some(python) = reference_python_or_skip("dubins mcap") else { return };
+    let check = dir.join("dubins.check.json");
+    run_python_tool(&python, "mcap_check.py", &[&mcap, &check]);
+    let seen: Value = serde_json::from_slice(&std::fs::read(&check).unwrap()).unwrap();
+    let steps = recorded["steps"].as_u64().unwrap();
+    for (frame, path) in [("lead", &traj["attacked"]["lead"]), ("wingman", &traj["attacked"]["wingman"])] {
+        let f = &seen["frames"][frame];
+        assert!(f["count"].as_u64().unwrap() > steps, "{frame}: {f}");
+        let want = path.as_array().unwrap().last().unwrap();
+        for k in 0..2 {
+            let (got, want) = (f["last"][k].as_f64().unwrap(), want[k].as_f64().unwrap());
+            assert!((got - want).abs() < 1e-6, "{frame}[{k}]: MCAP {got} vs offline {want}");
+        }
+    }
+    assert!(seen["frames"]["rejoin_region"]["count"].as_u64().unwrap() > 0);
+}
+
+#[test]
+fn bad_input_is_refused_with_exit_2_and_writes_nothing() {
+    let dir = scratch_dir("dubins-bad");
+    let out: PathBuf = dir.join("never");
+    let o = out.to_str().unwrap();
+    for args in [
+        vec!["report", "dubins", "--out", o, "--eps", "-0.1"],
+        vec!["report", "dubins", "--out", o, "--budget", "0"],
+        vec!["report", "dubins", "--out", o, "--seeds", "3..1"],
+    ] {
+        let r = zo(&args);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {}", String::from_utf8_lossy(&r.stderr));
+        assert!(!out.exists(), "{args:?} created {}", out.display());
+    }
+    let r = zo(&["report", "paper", "--envs", "DubinsRejoin", "--out", o]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("own case study"));
+    let sched = dir.join("x.json");
+    let r = zo(&[
+        "optimize",
+        "--env",
+        "HalfCheetah-v4",
+        "--policy",
+        "builtin",
+        "--threat",
+        "obs",
+        "--objective",
+        "min-separation",
+        "--out",
+        sched.to_str().unwrap(),
+    ]);
+    assert_eq!(r.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("no separation"));
+    assert!(!sched.exists());
+}
