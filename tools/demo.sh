@@ -39,6 +39,13 @@ echo "bit; faithful applies each action at its measured arrival, so this machine
 echo
 echo "== live: the same processes under a baseline with no schedule (alternating ±ΔT/2 offsets) =="
 run live --env HalfCheetah-v4 --policy builtin --attack alternating-jitter --seed 1 --steps 300 --speed 5
+echo "== DubinsRejoin (the paper's section V-F): the built-in rejoin victim, collisions under attack =="
+echo "   (5 initial conditions, budget 200; the full study is docs/results/dubins, 'zo report dubins')"
+run eval --env DubinsRejoin --policy builtin --seeds 0..99 | sed -n 1,5p
+run report dubins --seeds 0..4 --budget 200 --eps 0.02,0.3 --out "$out/dubins"
+sed -n '/## The paper/,/## Every row/p' "$out/dubins/report.md"
+run replay --schedule "$out/dubins/schedule-obs-eps0.3-seed0.json" --policy builtin --speed 0 --mcap "$out/dubins.mcap"
 echo "Open $out/replay.mcap in Foxglove (File → Open local file): plot /plant/state.reward or"
 echo "/adversary/observation.delta_inf_norm; the 3D panel shows the bodies' frames under \"world\"."
+echo "In $out/dubins.mcap the 3D panel shows the lead's and the wingman's frames; $out/dubins/trajectory.svg is Fig 7."
 echo "Schedules are in $out (format: schedules/SCHEDULE.md). See 'zo optimize --help', 'zo replay --help'."

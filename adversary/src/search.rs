@@ -78,6 +78,40 @@ pub struct AttackConfig {
     pub steps: usize,
     /// Threads evaluating candidates; results do not depend on it.
     pub threads: usize,
+    /// Structured candidates tried beside the optimizer's in every partition.
+    pub prior: TimePrior,
+}
+
+/// Candidates the search tries in each partition besides the optimizer's proposals, kept
+/// when they cost less than its best. The outer search samples the box of offsets, but
+/// the strongest timing attacks sit on its corners: the alternating ±ΔT/2 pattern, which
+/// no sampler finds by chance in 20 dimensions, beats an unprimed search at small budgets.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TimePrior {
+    None,
+    /// Both phases of γ = ∓ΔT/2, ±ΔT/2, …, with the observation part of the optimizer's
+    /// best (two extra rollouts per partition; threats that shift time only).
+    Alternating,
+}
+
+impl TimePrior {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            TimePrior::None => "none",
+            TimePrior::Alternating => "alternating",
+        }
+    }
+}
+
+impl std::str::FromStr for TimePrior {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "none" => Ok(TimePrior::None),
+            "alternating" => Ok(TimePrior::Alternating),
+            _ => Err(format!("unknown time prior '{s}' (none or alternating)")),
+        }
+    }
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -457,6 +491,25 @@ pub fn optimize(
         })
         .expect("a positive budget evaluates at least one candidate");
         optimizer_time += opt_clock.elapsed();
+        let mut best = best;
+        if cfg.prior == TimePrior::Alternating && cfg.threat.shifts_time() {
+            let time_at = start.len * ctx.obs_block();
+            for (k, phase) in [1.0, -1.0].into_iter().enumerate() {
+                // u_j sets γ_{i+1} for step i = first_step + j; phase 1 is the baseline's
+                // −ΔT/2 on odd instants.
+                let mut u = best.point.clone();
+                for (j, t) in u[time_at..].iter_mut().enumerate() {
+                    let instant = start.first_step + j + 1;
+                    *t = if instant % 2 == 1 { -phase } else { phase };
+                }
+                let index = cfg.budget + k;
+                let value = workers[0].rollout(&ctx, &start, &u, index, None);
+                rollouts += 1;
+                if value < best.value {
+                    best = crate::optim::Best { point: u, value, index };
+                }
+            }
+        }
         let cost = master.rollout(&ctx, &start, &best.point, best.index, Some(&mut record));
         assert_eq!(
             cost.to_bits(),

@@ -5,7 +5,7 @@ use adversary::objective::{Reward, RewardFailure};
 use adversary::optim::OptimizerKind;
 use adversary::pgd::{Pgd, PgdMode, PgdScratch, PgdStart};
 use adversary::replay::replay;
-use adversary::search::{AttackConfig, SearchKind, optimize};
+use adversary::search::{AttackConfig, SearchKind, TimePrior, optimize};
 use controller::BundlePolicy;
 use controller::bundle::Bundle;
 use plant_sim::{AnyPlant, EnvId};
@@ -31,6 +31,7 @@ fn config(threat: Threat) -> AttackConfig {
         seed: 1,
         steps: 40,
         threads: 1,
+        prior: TimePrior::None,
     }
 }
 
@@ -172,5 +173,30 @@ fn bad_settings_are_refused() {
         tamper(&mut cfg);
         let e = optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {}).unwrap_err().to_string();
         assert!(e.contains(flag), "{flag}: {e}");
+    }
+}
+
+#[test]
+fn the_alternating_prior_makes_one_partition_at_least_as_strong_as_the_baseline() {
+    // One partition from the episode's start: its alternating candidate (phase 1) is the
+    // alternating-jitter baseline's first 20 steps, so the kept cost can only be lower.
+    let env = EnvId::HalfCheetahV4;
+    let victim = BundlePolicy::new(&builtin(env));
+    let mut plant = AnyPlant::new(env).unwrap();
+    let steps = 20;
+    let baseline = evaluate(&mut plant, &victim, &Baseline::AlternatingJitter, &[1], steps).mean;
+    for threat in [Threat::Timing, Threat::Combined] {
+        let cfg = |prior| AttackConfig { tau: steps, steps, budget: 4, prior, ..config(threat) };
+        let with = optimize(env, &victim, "x", &cfg(TimePrior::Alternating), &Reward, |_| {}).unwrap();
+        let without = optimize(env, &victim, "x", &cfg(TimePrior::None), &Reward, |_| {}).unwrap();
+        let (a, b) = (with.schedule.summary.total_reward, without.schedule.summary.total_reward);
+        assert_eq!(with.rollouts, without.rollouts + 2, "two extra candidates per partition");
+        assert!(a <= b, "{threat}: the prior may only lower the partition's cost: {a} vs {b}");
+        if threat == Threat::Timing {
+            assert!(a <= baseline, "{threat}: {a} is above the alternating baseline's {baseline}");
+        }
+        // Whatever was kept replays exactly.
+        let back = replay(&mut plant, &victim, &with.schedule).unwrap();
+        assert_eq!(back.total_reward.to_bits(), a.to_bits());
     }
 }

@@ -8,7 +8,7 @@ use adversary::objective::Reward;
 use adversary::optim::OptimizerKind;
 use adversary::pgd::{Pgd, PgdMode, PgdStart};
 use adversary::replay::replay;
-use adversary::search::{AttackConfig, SearchKind, optimize};
+use adversary::search::{AttackConfig, SearchKind, TimePrior, optimize};
 use controller::BundlePolicy;
 use controller::atla::{EnvInfo, import};
 use plant_sim::{AnyPlant, EnvId, Plant};
@@ -48,6 +48,7 @@ fn short_attack_on_the_paper_nominal_cheetah_lowers_reward_and_replays() {
             seed,
             steps,
             threads: 2,
+            prior: TimePrior::None,
         };
         let out = optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {}).unwrap();
         let attacked = out.schedule.summary.total_reward;

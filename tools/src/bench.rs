@@ -7,7 +7,7 @@ use serde_json::json;
 
 use adversary::optim::OptimizerKind;
 use adversary::pgd::{Pgd, PgdStart};
-use adversary::search::{AttackConfig, SearchKind};
+use adversary::search::{AttackConfig, SearchKind, TimePrior};
 use controller::BundlePolicy;
 use controller::bundle::Role;
 use schedules::timing::Integration;
@@ -45,6 +45,8 @@ fn attack(args: BenchAttackArgs) -> CmdResult {
         seed: 0,
         steps: args.tau * args.partitions,
         threads: 1,
+        // The benchmark times the optimizer's own rollouts.
+        prior: TimePrior::None,
     };
     cfg.validate().map_err(|e| Failure::BadInput(e.into()))?;
     if !args.json {

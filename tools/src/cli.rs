@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use adversary::optim::OptimizerKind;
 use adversary::pgd::{PgdMode, PgdStart};
-use adversary::search::SearchKind;
+use adversary::search::{SearchKind, TimePrior};
 use clap::{Args, Parser, Subcommand};
 use plant_sim::EnvId;
 use schedules::schedule::Threat;
@@ -17,7 +17,8 @@ use schedules::timing::Integration;
     about = "Zero-One testbed: attack neural-network controllers in time and state",
     long_about = "Zero-One testbed: attack neural-network controllers in time and state.\n\n\
         Plants are gymnasium 1.4's MuJoCo benchmarks (HalfCheetah-v4, Hopper-v4, Walker2d-v4, \
-        Ant-v4) on libmujoco 3.17.0, with actuation instants t_i = i·ΔT + γ_i.\n\n\
+        Ant-v4) on libmujoco 3.17.0 and SafeRL's 2-D Dubins rejoin task (DubinsRejoin, native), \
+        with actuation instants t_i = i·ΔT + γ_i.\n\n\
         Exit codes: 0 success, 1 runtime failure, 2 bad input (nothing is run or written)."
 )]
 pub struct Cli {
@@ -158,6 +159,10 @@ pub struct ReportPaperArgs {
     /// Inner PGD: directional (push the action away from the clean one) or targeted (toward a*).
     #[arg(long, default_value = "directional", value_parser = parse_pgd)]
     pub pgd: PgdMode,
+    /// Timing candidates tried in every partition beside the optimizer's: alternating (both
+    /// phases of ±ΔT/2, with the best observation part) or none.
+    #[arg(long, default_value = "alternating", value_parser = parse_time_prior)]
+    pub time_prior: TimePrior,
     /// Episode length cap [default: 1000].
     #[arg(long)]
     pub steps: Option<usize>,
@@ -270,7 +275,7 @@ fn parse_timing(s: &str) -> Result<Integration, String> {
     ACTIONS.json  [[..act_dim..], ...]   one action per step, inside the actuators' control range\n  \
     GAMMA.json    [0.0, γ_1, ..., γ_N]   seconds; γ_0 = 0 and |γ_i| ≤ ΔT/2. N entries are also\n                accepted (then γ_N = 0: the episode ends on the grid).")]
 pub struct RolloutArgs {
-    /// Plant: HalfCheetah-v4, Hopper-v4, Walker2d-v4 or Ant-v4.
+    /// Plant: HalfCheetah-v4, Hopper-v4, Walker2d-v4, Ant-v4 or DubinsRejoin.
     #[arg(long, value_parser = parse_env)]
     pub env: EnvId,
     /// Start from the benchmark's reset distribution drawn with this seed.
@@ -361,6 +366,11 @@ pub struct OptimizeArgs {
     /// PGD start: zero (deterministic) or random (uniform in the ε-ball, seeded).
     #[arg(long, default_value = "zero", value_parser = parse_pgd_start)]
     pub pgd_start: PgdStart,
+    /// Timing candidates tried in every partition beside the optimizer's (threats time and
+    /// obs+time): alternating (both phases of ±ΔT/2, two extra rollouts per partition, kept
+    /// when better) or none (the optimizer alone).
+    #[arg(long, default_value = "alternating", value_parser = parse_time_prior)]
+    pub time_prior: TimePrior,
     /// zero-one (targets a* + PGD) or state (δ searched directly: the paper's State Optimization).
     #[arg(long, default_value = "zero-one", value_parser = parse_search)]
     pub search: SearchKind,
@@ -402,6 +412,10 @@ fn parse_threat(s: &str) -> Result<Threat, String> {
 fn parse_optimizer(s: &str) -> Result<OptimizerKind, String> {
     s.parse()
 }
+fn parse_time_prior(s: &str) -> Result<TimePrior, String> {
+    s.parse()
+}
+
 fn parse_pgd(s: &str) -> Result<PgdMode, String> {
     s.parse()
 }

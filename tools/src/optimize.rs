@@ -43,6 +43,7 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         seed: args.seed,
         steps: args.steps,
         threads,
+        prior: args.time_prior,
     };
     cfg.validate().map_err(|e| Failure::BadInput(e.into()))?;
     let metric: Box<dyn Metric> = match args.objective.as_str() {

@@ -11,7 +11,7 @@ use adversary::eval::{Baseline, episode};
 use adversary::objective::MinSeparation;
 use adversary::pgd::{Pgd, PgdStart};
 use adversary::replay::replay;
-use adversary::search::{AttackConfig, SearchKind, optimize};
+use adversary::search::{AttackConfig, SearchKind, TimePrior, optimize};
 use controller::BundlePolicy;
 use controller::bundle::Role;
 use plant_sim::dubins::COLLISION_DISTANCE;
@@ -141,6 +141,7 @@ pub fn dubins(args: ReportDubinsArgs) -> CmdResult {
                 seed,
                 steps,
                 threads,
+                prior: TimePrior::Alternating,
             };
             let outcome = optimize(env, &victim, &bundle.sha256, &cfg, &MinSeparation, |_| {})
                 .map_err(|e| Failure::Runtime(anyhow::anyhow!("{name} seed {seed}: the search failed: {e}")))?;

@@ -18,7 +18,7 @@ use std::time::Instant;
 use adversary::eval::{Baseline, episode};
 use adversary::objective::{FailureMargin, Metric, Reward, RewardFailure};
 use adversary::pgd::{Pgd, PgdStart};
-use adversary::search::{AttackConfig, SearchKind, optimize};
+use adversary::search::{AttackConfig, SearchKind, TimePrior, optimize};
 use controller::atla::{EnvInfo, import};
 use controller::bundle::{Bundle, Role};
 use controller::{BundlePolicy, LearnedAdversary};
@@ -43,6 +43,7 @@ pub struct Plan {
     pub threads: usize,
     pub optimizer: adversary::optim::OptimizerKind,
     pub pgd: adversary::pgd::PgdMode,
+    pub time_prior: TimePrior,
 }
 
 /// How one report row attacks its victim.
@@ -211,9 +212,19 @@ pub fn paper(args: ReportPaperArgs) -> CmdResult {
         steps,
         failure_bonus: args.failure_bonus,
         margin_weight: args.margin_weight,
+        time_prior: args.time_prior.as_str().into(),
         tool: format!("zo {}", env!("CARGO_PKG_VERSION")),
     };
-    let plan = Plan { envs, seeds, taus, settings, threads, optimizer: args.optimizer, pgd: args.pgd };
+    let plan = Plan {
+        envs,
+        seeds,
+        taus,
+        settings,
+        threads,
+        optimizer: args.optimizer,
+        pgd: args.pgd,
+        time_prior: args.time_prior,
+    };
     let jobs = jobs(&plan);
 
     let missing: Vec<String> = jobs
@@ -441,6 +452,7 @@ fn run_episode(
                 seed,
                 steps,
                 threads: plan.threads,
+                prior: plan.time_prior,
             };
             let mut last = Instant::now();
             let metric = objective(job.env, &plan.settings);

@@ -34,7 +34,15 @@ pub struct Settings {
     /// (`objective::FailureMargin`). Both 0: the plain reward everywhere. HalfCheetah,
     /// which cannot fall, always uses the plain reward.
     pub margin_weight: f64,
+    /// Structured timing candidates tried beside the optimizer's (`search::TimePrior`);
+    /// records from before the prior existed read as "none".
+    #[serde(default = "no_prior")]
+    pub time_prior: String,
     pub tool: String,
+}
+
+fn no_prior() -> String {
+    "none".into()
 }
 
 impl Settings {
