@@ -7,10 +7,10 @@ use adversary::eval::{Baseline, evaluate};
 use controller::atla::{EnvInfo, import};
 use controller::bundle::{Bundle, Evaluator, TractPolicy};
 use controller::{BundlePolicy, LearnedAdversary};
-use plant_sim::{EnvId, GymPlant, Plant};
+use plant_sim::{EnvId, AnyPlant, Plant};
 use zo_tests::atla_dir_or_skip;
 
-fn env_info(plant: &GymPlant) -> EnvInfo {
+fn env_info(plant: &AnyPlant) -> EnvInfo {
     EnvInfo {
         name: plant.env_name().into(),
         obs_dim: plant.obs_dim(),
@@ -41,7 +41,7 @@ const ROWS: [(&str, &str, [f64; 4], [f64; 4]); 3] = [
 const SEEDS: [u64; 10] = [0, 1, 2, 3, 4, 5, 6, 7, 8, 9];
 
 /// tract and the evaluator agree on the imported network along a real trajectory.
-fn check_engines_agree(bundle: &Bundle, plant: &mut GymPlant) {
+fn check_engines_agree(bundle: &Bundle, plant: &mut AnyPlant) {
     let mut tract = TractPolicy::new(bundle).unwrap();
     let mut eval = Evaluator::new(&bundle.network);
     let policy = BundlePolicy::new(bundle);
@@ -74,7 +74,7 @@ fn imported_victims_reach_their_clean_rewards() {
     let mut failures = vec![];
     for (folder, tag, want, tol) in ROWS {
         for (k, (env, name)) in ENVS.iter().enumerate() {
-            let mut plant = GymPlant::new(*env).unwrap();
+            let mut plant = AnyPlant::new(*env).unwrap();
             let path = dir.join(folder).join(format!("model-{tag}-{name}.model"));
             let bundle = import(&path, &env_info(&plant), None).unwrap_or_else(|e| panic!("{e}"));
             bundle.check_env(plant.env_name(), plant.obs_dim(), plant.act_dim()).unwrap();
@@ -102,7 +102,7 @@ fn imported_victims_reach_their_clean_rewards() {
 #[test]
 fn zhang_adversary_breaks_nominal_halfcheetah() {
     let Some(dir) = atla_dir_or_skip("zhang_adversary_breaks_nominal_halfcheetah") else { return };
-    let mut plant = GymPlant::new(EnvId::HalfCheetahV4).unwrap();
+    let mut plant = AnyPlant::new(EnvId::HalfCheetahV4).unwrap();
     let info = env_info(&plant);
     let victim = import(&dir.join("PPO/model-ppo-halfcheetah.model"), &info, None).unwrap();
     let adversary = import(&dir.join("PPO/attack-ppo-halfcheetah.model"), &info, None).unwrap();
@@ -118,7 +118,7 @@ fn zhang_adversary_breaks_nominal_halfcheetah() {
 #[test]
 fn zhang_adversary_on_nominal_hopper_matches_the_readme() {
     let Some(dir) = atla_dir_or_skip("zhang_adversary_on_nominal_hopper_matches_the_readme") else { return };
-    let mut plant = GymPlant::new(EnvId::HopperV4).unwrap();
+    let mut plant = AnyPlant::new(EnvId::HopperV4).unwrap();
     let info = env_info(&plant);
     let victim = import(&dir.join("PPO/model-ppo-hopper.model"), &info, None).unwrap();
     let adversary = import(&dir.join("PPO/attack-ppo-hopper.model"), &info, None).unwrap();

@@ -2,7 +2,7 @@
 //! same initial state and actions must give the same observations and rewards to 1e-9
 //! and terminate at the same step.
 
-use plant_sim::{EnvId, GymPlant, Plant};
+use plant_sim::{EnvId, AnyPlant, Plant};
 use schedules::rng::{Rng, Stream};
 use schedules::timing::Integration;
 use serde_json::json;
@@ -23,7 +23,7 @@ struct Case {
 fn cases() -> Vec<Case> {
     let mut cases = vec![];
     for env in EnvId::MUJOCO {
-        let mut plant = GymPlant::new(env).unwrap();
+        let mut plant = AnyPlant::new(env).unwrap();
         for seed in 0..4u64 {
             plant.reset_from_seed(seed);
             let mut state = plant.joint_state();
@@ -69,7 +69,7 @@ fn plants_match_gymnasium() {
     let mut worst = 0.0f64;
     let mut compared_steps = 0;
     for (case, want) in cases.iter().zip(&reference) {
-        let mut plant = GymPlant::new(case.env).unwrap();
+        let mut plant = AnyPlant::new(case.env).unwrap();
         plant.reset_to(&plant_sim::InitialState { qpos: case.qpos.clone(), qvel: case.qvel.clone() }).unwrap();
         let want_obs = want["observations"].as_array().unwrap();
         let want_rewards = floats(&want["rewards"]);
@@ -125,7 +125,7 @@ fn jittered_plants_match_the_python_timing_reference() {
     let mut inputs = vec![];
     let mut ours = vec![];
     for env in EnvId::MUJOCO {
-        let mut plant = GymPlant::new(env).unwrap();
+        let mut plant = AnyPlant::new(env).unwrap();
         let half = plant.period().max_offset();
         for (k, mode) in [Integration::Exact, Integration::Scaled].into_iter().enumerate() {
             for alternating in [false, true] {

@@ -180,7 +180,7 @@ fn a_killed_process_stops_the_run_and_is_named() {
     for victim in ["controller", "plant_sim", "adversary"] {
         // 200 steps at speed 1 take 10 s; kill one process after 1 s.
         let mcap = dir.join(format!("killed-{victim}.mcap"));
-        let mut child = Command::new(zo_path())
+        let child = Command::new(zo_path())
             .args(["replay", "--schedule", path.to_str().unwrap(), "--policy", "builtin", "--speed", "1"])
             .args(["--mcap", mcap.to_str().unwrap()])
             .stdout(std::process::Stdio::piped())
@@ -352,7 +352,7 @@ fn sigint_stops_all_three_processes_and_leaves_a_finished_mcap() {
     let mcap = dir.join("interrupted.mcap");
     let _ = std::fs::remove_file(&mcap);
     // 1000 steps at speed 1 would take 50 s.
-    let mut child = Command::new(zo_path())
+    let child = Command::new(zo_path())
         .args(["live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--speed", "1"])
         .args(["--mcap", mcap.to_str().unwrap()])
         .stdout(std::process::Stdio::piped())
