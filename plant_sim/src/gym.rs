@@ -208,7 +208,11 @@ impl Plant for GymPlant {
         if plan.remainder > 0.0 {
             self.integrate(1, plan.remainder);
         }
-        let x_after = self.progress_coordinate();
+        // A zero-length hold moves nothing. Reading the coordinate anyway would read Ant's
+        // xpos, derived data that a restored snapshot does not refresh: it would still hold
+        // whatever this plant simulated before the restore.
+        let moved = plan.steps > 0 || plan.remainder > 0.0;
+        let x_after = if moved { self.progress_coordinate() } else { x_before };
         self.progress_x = x_after;
         // The velocity term uses the held duration; a zero-length hold moves nothing.
         let x_velocity = if held > 0.0 { (x_after - x_before) / held } else { 0.0 };

@@ -130,6 +130,34 @@ fn snapshot_restore_replays_bit_for_bit() {
 }
 
 #[test]
+fn a_zero_length_hold_right_after_a_restore_does_not_depend_on_what_ran_before() {
+    // A partition that starts with γ = +ΔT/2 followed by −ΔT/2 holds its first action for
+    // 0 s; the reward must not read derived data left over from another rollout.
+    for env in EnvId::MUJOCO {
+        let mut plant = GymPlant::new(env).unwrap();
+        let actions = random_actions(&plant, 30, 4);
+        plant.reset_from_seed(5);
+        for a in &actions[..10] {
+            plant.step_nominal(a);
+        }
+        let mut snap = plant.new_snapshot();
+        plant.save(&mut snap);
+        let mut outcomes = vec![];
+        for detour in [0usize, 7, 19] {
+            plant.restore(&snap);
+            for a in &actions[10..10 + detour] {
+                plant.step_nominal(a);
+            }
+            plant.restore(&snap);
+            let zero = plant.step(&actions[10], 0.0, Integration::Exact);
+            let next = plant.step(&actions[11], plant.period().dt() * 2.0, Integration::Exact);
+            outcomes.push((zero.reward.to_bits(), next.reward.to_bits()));
+        }
+        assert!(outcomes.windows(2).all(|w| w[0] == w[1]), "{env}: {outcomes:?}");
+    }
+}
+
+#[test]
 fn seeds_are_reproducible_and_distinct() {
     for env in EnvId::MUJOCO {
         let mut plant = GymPlant::new(env).unwrap();
