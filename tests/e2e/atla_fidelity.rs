@@ -7,7 +7,7 @@ use adversary::eval::{Baseline, evaluate};
 use controller::atla::{EnvInfo, import};
 use controller::bundle::{Bundle, Evaluator, TractPolicy};
 use controller::{BundlePolicy, LearnedAdversary};
-use plant_sim::{EnvId, AnyPlant, Plant};
+use plant_sim::{AnyPlant, EnvId, Plant};
 use zo_tests::atla_dir_or_skip;
 
 fn env_info(plant: &AnyPlant) -> EnvInfo {

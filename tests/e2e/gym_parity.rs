@@ -2,7 +2,7 @@
 //! same initial state and actions must give the same observations and rewards to 1e-9
 //! and terminate at the same step.
 
-use plant_sim::{EnvId, AnyPlant, Plant};
+use plant_sim::{AnyPlant, EnvId, Plant};
 use schedules::rng::{Rng, Stream};
 use schedules::timing::Integration;
 use serde_json::json;

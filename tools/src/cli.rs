@@ -445,6 +445,21 @@ pub struct ReplayArgs {
     /// open-loop (replay δ_i) or closed-loop (PGD online toward the schedule's a*_i).
     #[arg(long, default_value = "open-loop", value_parser = ["open-loop", "closed-loop"])]
     pub mode: String,
+    #[command(flatten)]
+    pub real_time: RealTimeArgs,
+    #[arg(long)]
+    pub json: bool,
+    /// Set by `zo live --attack zhang:`: the adversary process derives δ online with it.
+    #[arg(skip)]
+    pub learned: Option<PathBuf>,
+    /// Set by `zo live`: what the summary calls the run (default: the schedule's replay).
+    #[arg(skip)]
+    pub title: Option<String>,
+}
+
+/// How the three real-time processes run (shared by `zo replay` and `zo live`).
+#[derive(Debug, Clone, Args)]
+pub struct RealTimeArgs {
     /// ideal (action i applied at t_i) or faithful (at its measured arrival).
     #[arg(long, default_value = "ideal", value_parser = ["ideal", "faithful"])]
     pub actuation: String,
@@ -457,14 +472,6 @@ pub struct ReplayArgs {
     /// Record every message and timing sample to this MCAP file (open it in Foxglove).
     #[arg(long, value_name = "OUT.mcap")]
     pub mcap: Option<PathBuf>,
-    #[arg(long)]
-    pub json: bool,
-    /// Set by `zo live --attack zhang:`: the adversary process derives δ online with it.
-    #[arg(skip)]
-    pub learned: Option<PathBuf>,
-    /// Set by `zo live`: what the summary calls the run (default: the schedule's replay).
-    #[arg(skip)]
-    pub title: Option<String>,
 }
 
 #[derive(Debug, Args)]
@@ -495,18 +502,8 @@ pub struct LiveArgs {
     /// Episode length cap.
     #[arg(long, default_value_t = 1000)]
     pub steps: usize,
-    /// ideal (action i applied at t_i) or faithful (at its measured arrival).
-    #[arg(long, default_value = "ideal", value_parser = ["ideal", "faithful"])]
-    pub actuation: String,
-    /// Wall-time scale (50: HalfCheetah's 50 ms period takes 1 ms); 0 = lockstep, as fast as possible.
-    #[arg(long, default_value_t = 1.0)]
-    pub speed: f64,
-    /// The controller's engine: evaluator (f64, the offline arithmetic) or tract (f32 ONNX runtime).
-    #[arg(long, default_value = "evaluator", value_parser = ["evaluator", "tract"])]
-    pub engine: String,
-    /// Record every message and timing sample to this MCAP file (open it in Foxglove).
-    #[arg(long, value_name = "OUT.mcap")]
-    pub mcap: Option<PathBuf>,
+    #[command(flatten)]
+    pub real_time: RealTimeArgs,
     /// Keep the schedule the run was derived from (zo-schedule/1, `search: baseline`).
     #[arg(long, value_name = "SCHEDULE.json")]
     pub save_schedule: Option<PathBuf>,

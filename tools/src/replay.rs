@@ -41,14 +41,14 @@ pub fn run(args: ReplayArgs) -> CmdResult {
     let plant = AnyPlant::new(env).runtime(format!("cannot build {env}"))?;
     let bundle = load_bundle(&args.policy, &plant, Role::Victim)?;
     schedule.check_target(plant.env_name(), &bundle.sha256, &plant.period()).bad_input("--schedule")?;
-    if !(args.speed.is_finite() && args.speed >= 0.0) {
-        return bad_input(format!("--speed {}: must be ≥ 0 (0 = lockstep as fast as possible)", args.speed));
+    if !(args.real_time.speed.is_finite() && args.real_time.speed >= 0.0) {
+        return bad_input(format!("--speed {}: must be ≥ 0 (0 = lockstep as fast as possible)", args.real_time.speed));
     }
     if args.mode == "closed-loop" && schedule.steps.target.is_empty() {
         return bad_input("--mode closed-loop needs a Zero-One observation schedule (it steers toward its targets a*)");
     }
     let bins = [binary("plant_sim")?, binary("controller")?, binary("adversary")?];
-    if let Some(path) = &args.mcap {
+    if let Some(path) = &args.real_time.mcap {
         crate::optimize::check_writable("--mcap", path)?;
     }
     // A bundle given as `builtin` must reach the processes as a file.
@@ -61,7 +61,7 @@ pub fn run(args: ReplayArgs) -> CmdResult {
     };
     let session = format!("{}-{}", std::process::id(), schedules::ipc::monotonic_ns() % 1_000_000_000);
     let stop = Arc::new(AtomicBool::new(false));
-    let recorder = match &args.mcap {
+    let recorder = match &args.real_time.mcap {
         Some(path) => {
             let mut metadata = BTreeMap::new();
             for (k, v) in [
@@ -69,9 +69,9 @@ pub fn run(args: ReplayArgs) -> CmdResult {
                 ("schedule", args.schedule.display().to_string()),
                 ("policy_sha256", bundle.sha256.clone()),
                 ("mode", args.mode.clone()),
-                ("actuation", args.actuation.clone()),
-                ("speed", args.speed.to_string()),
-                ("engine", args.engine.clone()),
+                ("actuation", args.real_time.actuation.clone()),
+                ("speed", args.real_time.speed.to_string()),
+                ("engine", args.real_time.engine.clone()),
                 ("threat", schedule.header.threat.to_string()),
                 ("tool", format!("zo {}", env!("CARGO_PKG_VERSION"))),
             ] {
@@ -110,7 +110,7 @@ pub fn run(args: ReplayArgs) -> CmdResult {
         let _ = std::fs::remove_file(&policy_file);
     }
     let mut summary = result?;
-    summary["mcap"] = json!(args.mcap);
+    summary["mcap"] = json!(args.real_time.mcap);
     summary["mcap_messages"] = json!(counts);
     if args.json {
         say!("{summary}");
@@ -124,7 +124,7 @@ pub fn run(args: ReplayArgs) -> CmdResult {
                 f("env").as_str().unwrap_or("")
             )
         });
-        say!("{title}, {} actuation, speed {}:", args.actuation, args.speed);
+        say!("{title}, {} actuation, speed {}:", args.real_time.actuation, args.real_time.speed);
         say!(
             "  total reward {:.3} (offline {:.3}, bit-identical: {}) over {} steps; deadline misses {}",
             f("total_reward").as_f64().unwrap_or(f64::NAN),
@@ -133,7 +133,7 @@ pub fn run(args: ReplayArgs) -> CmdResult {
             f("steps"),
             f("deadline_misses")
         );
-        if let (Some(path), Some(c)) = (&args.mcap, &counts) {
+        if let (Some(path), Some(c)) = (&args.real_time.mcap, &counts) {
             say!(
                 "  MCAP: {} ({} messages); open it in Foxglove (File → Open local file), 3D panel frame \"world\"",
                 path.display(),
@@ -157,7 +157,7 @@ pub fn run(args: ReplayArgs) -> CmdResult {
 }
 
 async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, session: &str) -> CmdResult<Value> {
-    let speed = args.speed.to_string();
+    let speed = args.real_time.speed.to_string();
     let schedule = args.schedule.to_string_lossy().to_string();
     let policy = policy.to_string_lossy().to_string();
     let spawn = |bin: &PathBuf, extra: Vec<&str>, piped: bool| -> CmdResult<Child> {
@@ -168,9 +168,12 @@ async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, sessio
         }
         c.spawn().runtime(format!("cannot start {}", bin.display()))
     };
-    let mut plant =
-        spawn(&bins[0], vec!["--schedule", &schedule, "--actuation", &args.actuation, "--speed", &speed], false)?;
-    let mut controller = spawn(&bins[1], vec!["--policy", &policy, "--engine", &args.engine], false)?;
+    let mut plant = spawn(
+        &bins[0],
+        vec!["--schedule", &schedule, "--actuation", &args.real_time.actuation, "--speed", &speed],
+        false,
+    )?;
+    let mut controller = spawn(&bins[1], vec!["--policy", &policy, "--engine", &args.real_time.engine], false)?;
     let learned = args.learned.as_ref().map(|p| p.to_string_lossy().to_string());
     let mut adversary_args =
         vec!["--schedule", &schedule, "--policy", &policy, "--mode", &args.mode, "--speed", &speed];

@@ -236,6 +236,15 @@ fn bad_replay_input_exits_2_before_starting() {
     assert_eq!(out.status.code(), Some(2));
 }
 
+/// Imports a HalfCheetah checkpoint of the ATLA release into a bundle at `out`.
+fn import_cheetah(atla: &Path, checkpoint: &str, out: &Path) -> PathBuf {
+    let model = atla.join(checkpoint);
+    let import =
+        zo(&["import-atla", model.to_str().unwrap(), "--env", "HalfCheetah-v4", "--out", out.to_str().unwrap()]);
+    assert!(import.status.success(), "{}", String::from_utf8_lossy(&import.stderr));
+    out.to_path_buf()
+}
+
 #[test]
 fn live_runs_each_baseline_in_real_time_equal_to_offline_bit_for_bit() {
     let _serial = require_process_binaries();
@@ -243,11 +252,7 @@ fn live_runs_each_baseline_in_real_time_equal_to_offline_bit_for_bit() {
     let mut attacks = vec![("none", "open-loop"), ("random-obs", "open-loop"), ("alternating-jitter", "open-loop")];
     // Zhang's adversary runs online in the adversary process; it needs the ATLA release.
     let zhang = zo_tests::atla_dir_or_skip("live_runs_each_baseline (zhang)").map(|atla| {
-        let out = dir.join("zhang.onnx");
-        let model = atla.join("PPO/attack-ppo-halfcheetah.model");
-        let import =
-            zo(&["import-atla", model.to_str().unwrap(), "--env", "HalfCheetah-v4", "--out", out.to_str().unwrap()]);
-        assert!(import.status.success(), "{}", String::from_utf8_lossy(&import.stderr));
+        let out = import_cheetah(&atla, "PPO/attack-ppo-halfcheetah.model", &dir.join("zhang.onnx"));
         format!("zhang:{}", out.display())
     });
     if let Some(spec) = &zhang {
@@ -301,11 +306,7 @@ fn live_runs_each_baseline_in_real_time_equal_to_offline_bit_for_bit() {
     assert!(totals[2] < totals[0], "alternating offsets did not lower the reward: {totals:?}");
     // On the victim it was trained against, Zhang's adversary does.
     if let (Some(spec), Some(atla)) = (&zhang, zo_tests::atla_dir_or_skip("live (zhang on its victim)")) {
-        let victim = dir.join("nominal.onnx");
-        let model = atla.join("PPO/model-ppo-halfcheetah.model");
-        let import =
-            zo(&["import-atla", model.to_str().unwrap(), "--env", "HalfCheetah-v4", "--out", victim.to_str().unwrap()]);
-        assert!(import.status.success(), "{}", String::from_utf8_lossy(&import.stderr));
+        let victim = import_cheetah(&atla, "PPO/model-ppo-halfcheetah.model", &dir.join("nominal.onnx"));
         let run = |attack: &str| {
             let out = json_of(&zo(&[
                 "live",
