@@ -170,7 +170,7 @@ struct Episode {
 }
 
 /// The lead's, the wingman's and the task's state, in the order a snapshot stores them.
-const SNAPSHOT_LEN: usize = 8 + 10;
+const SNAPSHOT_LEN: usize = 8 + 9;
 
 /// The DubinsRejoin plant.
 #[derive(Debug, Clone)]
@@ -337,19 +337,7 @@ impl Plant for DubinsRejoin {
     /// `qpos` = lead (x, y, heading), wingman (x, y, heading); `qvel` = lead and wingman
     /// speeds (within [10, 100]).
     fn reset_to(&mut self, init: &InitialState) -> Result<(), PlantError> {
-        for (field, values, want) in [("qpos", &init.qpos, 6), ("qvel", &init.qvel, 2)] {
-            if values.len() != want {
-                return Err(PlantError::Dimension {
-                    field: field.into(),
-                    got: values.len(),
-                    want,
-                    env: self.env_name(),
-                });
-            }
-            if let Some((index, &value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-                return Err(PlantError::NonFinite { field: field.into(), index, value });
-            }
-        }
+        init.check(self.env_name(), 6, 2)?;
         if let Some((index, &value)) = init.qvel.iter().enumerate().find(|(_, v)| !(SPEED_MIN..=SPEED_MAX).contains(*v))
         {
             return Err(PlantError::OutOfBounds {
@@ -474,7 +462,6 @@ impl Plant for DubinsRejoin {
             e.region_distance,
             failure,
             f64::from(u8::from(e.success)),
-            0.0,
         ]);
     }
 

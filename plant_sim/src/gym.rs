@@ -165,19 +165,7 @@ impl Plant for GymPlant {
     }
 
     fn reset_to(&mut self, init: &InitialState) -> Result<(), PlantError> {
-        for (field, values, want) in [("qpos", &init.qpos, self.sim.nq()), ("qvel", &init.qvel, self.sim.nv())] {
-            if values.len() != want {
-                return Err(PlantError::Dimension {
-                    field: field.into(),
-                    got: values.len(),
-                    want,
-                    env: self.env_name(),
-                });
-            }
-            if let Some((index, &value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
-                return Err(PlantError::NonFinite { field: field.into(), index, value });
-            }
-        }
+        init.check(self.env_name(), self.sim.nq(), self.sim.nv())?;
         self.sim.reset_data();
         self.sim.qpos_mut().copy_from_slice(&init.qpos);
         self.sim.qvel_mut().copy_from_slice(&init.qvel);

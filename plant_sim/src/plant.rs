@@ -14,6 +14,21 @@ pub struct InitialState {
     pub qvel: Vec<f64>,
 }
 
+impl InitialState {
+    /// Checks the widths (`nq` positions, `nv` velocities) and finiteness for `env`.
+    pub fn check(&self, env: &'static str, nq: usize, nv: usize) -> Result<(), PlantError> {
+        for (field, values, want) in [("qpos", &self.qpos, nq), ("qvel", &self.qvel, nv)] {
+            if values.len() != want {
+                return Err(PlantError::Dimension { field: field.into(), got: values.len(), want, env });
+            }
+            if let Some((index, &value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                return Err(PlantError::NonFinite { field: field.into(), index, value });
+            }
+        }
+        Ok(())
+    }
+}
+
 /// What one control step yields besides the new observation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepOutcome {
