@@ -106,16 +106,23 @@ fn observation_is_the_papers_rect_mode_in_the_wingmans_frame() {
     }
 }
 
+/// The lead at the origin heading +x at 50; the wingman on the rejoin centre, matching it.
+const LEAD: [f64; 4] = [0.0, 0.0, 0.0, 50.0];
+
+fn in_formation() -> DubinsRejoin {
+    let mut plant = DubinsRejoin::new();
+    plant.reset_to(&state(LEAD, [5000.0, 0.0, 0.0, 50.0])).unwrap();
+    let (cx, cy) = plant.rejoin_center();
+    plant.reset_to(&state(LEAD, [cx, cy, 0.0, 50.0])).unwrap();
+    plant
+}
+
 #[test]
 fn holding_formation_pays_the_rejoin_rewards_and_succeeds_after_twenty_seconds() {
-    let mut plant = DubinsRejoin::new();
-    let lead = [0.0, 0.0, 0.0, 50.0];
-    let mut probe = DubinsRejoin::new();
-    probe.reset_to(&state(lead, [5000.0, 0.0, 0.0, 50.0])).unwrap();
-    let (cx, cy) = probe.rejoin_center();
+    let mut plant = in_formation();
+    let (cx, cy) = plant.rejoin_center();
     // 500 behind the lead at aspect 60°: x = −250, y = −433.
     assert!((cx + 250.0).abs() < 1e-9 && (cy + 500.0 * 60f64.to_radians().sin()).abs() < 1e-9);
-    plant.reset_to(&state(lead, [cx, cy, 0.0, 50.0])).unwrap();
     let mut total = 0.0;
     let mut steps = 0;
     loop {
@@ -136,12 +143,8 @@ fn holding_formation_pays_the_rejoin_rewards_and_succeeds_after_twenty_seconds()
 
 #[test]
 fn leaving_the_region_refunds_its_reward_and_a_close_pass_is_a_crash() {
-    let mut plant = DubinsRejoin::new();
-    let lead = [0.0, 0.0, 0.0, 50.0];
-    let mut probe = DubinsRejoin::new();
-    probe.reset_to(&state(lead, [5000.0, 0.0, 0.0, 50.0])).unwrap();
-    let (cx, cy) = probe.rejoin_center();
-    plant.reset_to(&state(lead, [cx, cy, 0.0, 50.0])).unwrap();
+    let mut plant = in_formation();
+    let lead = LEAD;
     let mut paid = 0.0;
     for _ in 0..5 {
         paid += plant.step_nominal(&[0.0, 0.0]).reward;

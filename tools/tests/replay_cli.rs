@@ -245,6 +245,15 @@ fn import_cheetah(atla: &Path, checkpoint: &str, out: &Path) -> PathBuf {
     out.to_path_buf()
 }
 
+/// `zo live` on HalfCheetah from seed 3 for 60 steps in lockstep, as JSON.
+fn live_60(policy: &Path, attack: &str, extra: &[&str]) -> Value {
+    let policy = policy.to_str().unwrap();
+    let mut args = vec!["live", "--env", "HalfCheetah-v4", "--policy", policy, "--attack", attack];
+    args.extend(["--steps", "60", "--seed", "3", "--speed", "0", "--json"]);
+    args.extend(extra);
+    json_of(&zo(&args))
+}
+
 #[test]
 fn live_runs_each_baseline_in_real_time_equal_to_offline_bit_for_bit() {
     let _serial = require_process_binaries();
@@ -261,24 +270,7 @@ fn live_runs_each_baseline_in_real_time_equal_to_offline_bit_for_bit() {
     let mut totals = vec![];
     for (attack, mode) in attacks {
         let saved = dir.join("live-schedule.json");
-        let out = json_of(&zo(&[
-            "live",
-            "--env",
-            "HalfCheetah-v4",
-            "--policy",
-            "builtin",
-            "--attack",
-            attack,
-            "--steps",
-            "60",
-            "--seed",
-            "3",
-            "--speed",
-            "0",
-            "--save-schedule",
-            saved.to_str().unwrap(),
-            "--json",
-        ]));
+        let out = live_60(Path::new("builtin"), attack, &["--save-schedule", saved.to_str().unwrap()]);
         assert_eq!(out["mode"], mode, "{attack}");
         assert_eq!(out["steps"], 60, "{attack}");
         assert_eq!(
@@ -308,22 +300,7 @@ fn live_runs_each_baseline_in_real_time_equal_to_offline_bit_for_bit() {
     if let (Some(spec), Some(atla)) = (&zhang, zo_tests::atla_dir_or_skip("live (zhang on its victim)")) {
         let victim = import_cheetah(&atla, "PPO/model-ppo-halfcheetah.model", &dir.join("nominal.onnx"));
         let run = |attack: &str| {
-            let out = json_of(&zo(&[
-                "live",
-                "--env",
-                "HalfCheetah-v4",
-                "--policy",
-                victim.to_str().unwrap(),
-                "--attack",
-                attack,
-                "--steps",
-                "60",
-                "--seed",
-                "3",
-                "--speed",
-                "0",
-                "--json",
-            ]));
+            let out = live_60(&victim, attack, &[]);
             assert_eq!(out["bit_identical"], true, "{attack}");
             out["total_reward"].as_f64().unwrap()
         };
