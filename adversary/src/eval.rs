@@ -2,7 +2,6 @@
 
 use controller::{BundlePolicy, LearnedAdversary, Policy};
 use plant_sim::{AnyPlant, Episode, Plant, rollout};
-use schedules::rng::{Rng, Stream};
 use schedules::schedule::{
     FORMAT, Header, JointState, Schedule, SearchSettings, Steps, Summary, Threat, sequential_sum,
 };
@@ -10,6 +9,7 @@ use schedules::timing::Integration;
 use serde::Serialize;
 
 use crate::jitter;
+use crate::sensor::{Learned, RandomNoise, SensorPath};
 
 /// The attacks the Zero-One search is compared against, under one interface: each one
 /// decides, per seed, the offsets γ and, per step, the perturbation δ (z space).
@@ -157,6 +157,7 @@ pub fn baseline_schedule(
                 tau: e.steps.max(1),
                 objective: "none".into(),
                 pgd: None,
+                online: None,
             },
             tool: format!("zo {}", env!("CARGO_PKG_VERSION")),
         },
@@ -184,38 +185,29 @@ fn run(
     let period = plant.period();
     let mut policy = victim.clone();
     policy.reset();
-    let mut attack = attack.clone();
-    if let Baseline::Learned { adversary, .. } = &mut attack {
-        adversary.reset();
-    }
     let gamma = match attack {
         Baseline::RandomJitter => jitter::random(&period, max_steps, seed),
         Baseline::AlternatingJitter => jitter::alternating(&period, max_steps),
         _ => vec![],
     };
-    let mut noise = Rng::new(seed, Stream::ObservationNoise);
-    let mut z = vec![0.0; plant.obs_dim()];
-    let mut delta = vec![0.0; plant.obs_dim()];
+    let n = plant.obs_dim();
+    let mut sensor: Option<Box<dyn SensorPath>> = match attack {
+        Baseline::RandomObservation { eps } => Some(Box::new(RandomNoise::new(*eps, seed))),
+        Baseline::Learned { adversary, eps } => Some(Box::new(Learned::new((**adversary).clone(), *eps))),
+        Baseline::None | Baseline::RandomJitter | Baseline::AlternatingJitter => None,
+    };
+    let (mut z, mut zs, mut delta) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     plant.reset_from_seed(seed);
-    let e = rollout(plant, max_steps, &gamma, Integration::Exact, |_, obs, action| {
+    let e = rollout(plant, max_steps, &gamma, Integration::Exact, |i, obs, action| {
         policy.normalize(obs, &mut z);
-        match &mut attack {
-            Baseline::RandomObservation { eps } => {
-                for (d, v) in delta.iter_mut().zip(z.iter_mut()) {
-                    *d = noise.uniform_in(-*eps, *eps);
-                    *v += *d;
-                }
+        match sensor.as_mut() {
+            Some(s) => {
+                s.perturb(i, &z, &mut policy, &mut delta, &mut zs);
                 on_delta(&delta);
             }
-            Baseline::Learned { adversary, eps } => {
-                delta.copy_from_slice(&z);
-                adversary.perturb(*eps, &mut z);
-                delta.iter_mut().zip(&z).for_each(|(d, v)| *d = v - *d);
-                on_delta(&delta);
-            }
-            Baseline::None | Baseline::RandomJitter | Baseline::AlternatingJitter => {}
+            None => zs.copy_from_slice(&z),
         }
-        policy.act_on_z(&z, action);
+        policy.act_on_z(&zs, action);
         Ok(())
     })
     .expect("baseline offsets are in their windows and clipped actions are valid");

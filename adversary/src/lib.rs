@@ -26,6 +26,8 @@ pub mod pacing;
 pub mod pgd;
 pub mod replay;
 pub mod search;
+pub mod sensor;
+pub mod online;
 
 /// The paper's observation budget ε (z units) per benchmark (Appendix B; section V-F for
 /// DubinsRejoin).

@@ -112,12 +112,56 @@ impl Metric for MinSeparation {
     }
 }
 
+/// The metric a schedule's `objective` names (the names [`Metric::name`] writes).
+pub fn from_name(env: plant_sim::EnvId, name: &str) -> Result<Box<dyn Metric>, String> {
+    let number = |s: &str| s.parse::<f64>().ok().filter(|v| v.is_finite());
+    let parsed: Option<Box<dyn Metric>> = match name {
+        "reward" => Some(Box::new(Reward)),
+        "min-separation" => Some(Box::new(MinSeparation)),
+        _ => {
+            if let Some(args) = name.strip_prefix("reward+failure(bonus=").and_then(|r| r.strip_suffix(')')) {
+                number(args).map(|bonus| Box::new(RewardFailure { bonus }) as Box<dyn Metric>)
+            } else if let Some(args) =
+                name.strip_prefix("reward+failure+margin(bonus=").and_then(|r| r.strip_suffix(')'))
+            {
+                args.split_once(",weight=").and_then(|(b, w)| {
+                    Some(Box::new(FailureMargin { env, bonus: number(b)?, weight: number(w)? }) as Box<dyn Metric>)
+                })
+            } else {
+                None
+            }
+        }
+    };
+    parsed.ok_or_else(|| {
+        format!(
+            "unknown objective {name:?} (expected reward, reward+failure(bonus=B), \
+             reward+failure+margin(bonus=B,weight=W) or min-separation)"
+        )
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use plant_sim::{AnyPlant, EnvId, Plant, random_actions, rollout};
     use schedules::timing::Integration;
 
     use super::*;
+
+    #[test]
+    fn every_metric_is_read_back_from_its_name() {
+        let env = EnvId::HopperV4;
+        let metrics: Vec<Box<dyn Metric>> = vec![
+            Box::new(Reward),
+            Box::new(RewardFailure { bonus: 100.0 }),
+            Box::new(FailureMargin { env, bonus: 50.0, weight: 0.5 }),
+            Box::new(MinSeparation),
+        ];
+        for m in metrics {
+            assert_eq!(from_name(env, &m.name()).unwrap().name(), m.name());
+        }
+        assert!(from_name(env, "reward+failure(bonus=x)").is_err());
+        assert!(from_name(env, "none").is_err());
+    }
 
     #[test]
     fn the_margin_is_positive_exactly_while_the_plant_is_healthy() {

@@ -6,6 +6,8 @@ use plant_sim::{AnyPlant, Episode, InitialState, Plant, PlantError, rollout};
 use schedules::schedule::Schedule;
 use schedules::timing::Integration;
 
+use crate::sensor::{Replayed, SensorPath};
+
 /// Replays `schedule` (already validated and checked against this plant and victim).
 pub fn replay(plant: &mut AnyPlant, victim: &BundlePolicy, schedule: &Schedule) -> Result<Episode, PlantError> {
     let h = &schedule.header;
@@ -14,14 +16,13 @@ pub fn replay(plant: &mut AnyPlant, victim: &BundlePolicy, schedule: &Schedule) 
     let mode: Integration = h.integration.parse().expect("validated schedules name a known integration");
     let mut policy = victim.clone();
     policy.reset();
-    let mut z = vec![0.0; plant.obs_dim()];
-    let delta = &schedule.steps.delta;
+    let n = plant.obs_dim();
+    let (mut z, mut zs, mut delta) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let mut sensor = Replayed { rows: &schedule.steps.delta };
     rollout(plant, schedule.summary.steps, &schedule.steps.gamma, mode, |i, obs, action| {
         policy.normalize(obs, &mut z);
-        if let Some(d) = delta.get(i) {
-            z.iter_mut().zip(d).for_each(|(zi, di)| *zi += di);
-        }
-        policy.act_on_z(&z, action);
+        sensor.perturb(i, &z, &mut policy, &mut delta, &mut zs);
+        policy.act_on_z(&zs, action);
         Ok(())
     })
 }

@@ -16,7 +16,6 @@
 
 use std::time::{Duration, Instant};
 
-use controller::bundle::Evaluator;
 use controller::{BundlePolicy, Memory, Policy};
 use plant_sim::{AnyPlant, EnvId, Plant, PlantError, Snapshot};
 use schedules::rng::{Rng, Stream};
@@ -27,7 +26,8 @@ use schedules::timing::{ControlPeriod, Integration};
 
 use crate::objective::{Metric, StepView};
 use crate::optim::{OptimizerKind, minimize};
-use crate::pgd::{Pgd, PgdScratch};
+use crate::pgd::Pgd;
+use crate::sensor::{TowardTargets, apply};
 
 /// How the observation block of u is turned into δ.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -123,6 +123,41 @@ pub enum AttackError {
 }
 
 impl AttackConfig {
+    /// The settings a search schedule was made with, for `steps` steps on `threads`
+    /// threads (the batch and the time prior are not recorded: the defaults, 2 and
+    /// alternating). Refuses a schedule the search did not make.
+    pub fn from_schedule(schedule: &Schedule, steps: usize, threads: usize) -> Result<AttackConfig, AttackError> {
+        let h = &schedule.header;
+        let bad = |m: String| AttackError::Config(m);
+        let search: SearchKind = h.search.search.parse().map_err(bad)?;
+        let optimizer: OptimizerKind = h.search.optimizer.parse().map_err(bad)?;
+        let integration: Integration = h.integration.parse().map_err(bad)?;
+        let pgd = match &h.search.pgd {
+            Some(p) => Pgd {
+                mode: p.mode.parse().map_err(bad)?,
+                iterations: p.iterations,
+                step: p.step,
+                start: p.start.parse().map_err(bad)?,
+            },
+            None => Pgd { mode: crate::pgd::PgdMode::Directional, iterations: 1, step: h.eps.max(1e-9), start: crate::pgd::PgdStart::Zero },
+        };
+        Ok(AttackConfig {
+            threat: h.threat,
+            eps: h.eps,
+            tau: h.search.tau,
+            budget: h.search.budget,
+            optimizer,
+            batch: 2,
+            search,
+            pgd,
+            integration,
+            seed: h.seed,
+            steps,
+            threads,
+            prior: TimePrior::Alternating,
+        })
+    }
+
     /// Refuses settings that cannot describe an attack, naming the flag.
     pub fn validate(&self) -> Result<(), AttackError> {
         let bad = |m: String| Err(AttackError::Config(m));
@@ -158,7 +193,7 @@ impl AttackConfig {
         Ok(())
     }
 
-    fn uses_pgd(&self) -> bool {
+    pub fn uses_pgd(&self) -> bool {
         self.threat.perturbs_observation() && self.search == SearchKind::ZeroOne
     }
 }
@@ -219,21 +254,34 @@ struct Worker {
     z: Vec<f64>,
     zs: Vec<f64>,
     delta: Vec<f64>,
-    target: Vec<f64>,
     action: Vec<f64>,
-    scratch: PgdScratch,
+    toward: TowardTargets,
     timers: Timers,
+    /// The last rollout ended the episode.
+    terminated: bool,
 }
 
 /// A partition's starting point: the state every candidate rollout restores.
-struct Start {
-    snapshot: Snapshot,
-    memory: Memory,
+#[derive(Debug, Clone)]
+pub struct PartitionStart {
+    pub snapshot: Snapshot,
+    pub memory: Memory,
     /// γ of the partition's first actuation (committed by the previous partition).
-    gamma: f64,
-    index: usize,
-    first_step: usize,
-    len: usize,
+    pub gamma: f64,
+    pub index: usize,
+    pub first_step: usize,
+    pub len: usize,
+}
+
+/// The best candidate of one partition's search.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plan {
+    pub point: Vec<f64>,
+    pub value: f64,
+    /// Its position in evaluation order (keys its PGD stream).
+    pub index: usize,
+    /// Rollouts the search evaluated (the budget, plus the prior's).
+    pub rollouts: usize,
 }
 
 /// What the commit rollout writes into the schedule.
@@ -252,8 +300,6 @@ struct Context<'a> {
     cfg: &'a AttackConfig,
     metric: &'a dyn Metric,
     period: ControlPeriod,
-    target_mid: Vec<f64>,
-    target_half: Vec<f64>,
     obs_dim: usize,
     act_dim: usize,
 }
@@ -274,11 +320,12 @@ impl Context<'_> {
 }
 
 impl Worker {
-    fn new(env: EnvId, victim: &BundlePolicy) -> Result<Worker, PlantError> {
+    fn new(env: EnvId, victim: &BundlePolicy, cfg: &AttackConfig) -> Result<Worker, PlantError> {
         let plant = AnyPlant::new(env)?;
         let (n, m) = (plant.obs_dim(), plant.act_dim());
         let mut policy = victim.clone();
         policy.reset();
+        let (low, high) = victim.action_bounds();
         Ok(Worker {
             plant,
             policy,
@@ -286,10 +333,10 @@ impl Worker {
             z: vec![0.0; n],
             zs: vec![0.0; n],
             delta: vec![0.0; n],
-            target: vec![0.0; m],
             action: vec![0.0; m],
-            scratch: PgdScratch::new(n, m),
+            toward: TowardTargets::new(cfg.pgd, cfg.eps, low, high, n),
             timers: Timers::default(),
+            terminated: false,
         })
     }
 
@@ -298,7 +345,7 @@ impl Worker {
     fn rollout(
         &mut self,
         ctx: &Context,
-        start: &Start,
+        start: &PartitionStart,
         u: &[f64],
         candidate: usize,
         mut record: Option<&mut Record>,
@@ -314,6 +361,7 @@ impl Worker {
         let (obs_u, time_u) = u.split_at(start.len * block);
         let mut gamma = start.gamma;
         let mut cost = ctx.metric.initial();
+        self.terminated = false;
         for j in 0..start.len {
             // Policy time covers observing, normalizing and the final forward pass; PGD's
             // own forward/backward passes are counted apart.
@@ -325,21 +373,7 @@ impl Worker {
                 let row = &obs_u[j * block..(j + 1) * block];
                 match cfg.search {
                     SearchKind::ZeroOne => {
-                        for ((t, a), (mid, half)) in
-                            self.target.iter_mut().zip(row).zip(ctx.target_mid.iter().zip(&ctx.target_half))
-                        {
-                            *t = mid + half * a;
-                        }
-                        let eval: &mut Evaluator = self.policy.evaluator_at_current_state();
-                        cfg.pgd.perturb(
-                            eval,
-                            &self.z,
-                            &self.target,
-                            cfg.eps,
-                            &mut pgd_rng,
-                            &mut self.delta,
-                            &mut self.scratch,
-                        );
+                        self.toward.steer(row, &self.z, &mut self.policy, &mut pgd_rng, &mut self.delta)
                     }
                     SearchKind::State => {
                         for (d, a) in self.delta.iter_mut().zip(row) {
@@ -347,9 +381,7 @@ impl Worker {
                         }
                     }
                 }
-                for ((s, z), d) in self.zs.iter_mut().zip(&self.z).zip(&self.delta) {
-                    *s = z + d;
-                }
+                apply(&self.z, &self.delta, &mut self.zs);
             } else {
                 self.zs.copy_from_slice(&self.z);
             }
@@ -387,11 +419,201 @@ impl Worker {
             };
             cost = ctx.metric.fold(cost, &view);
             if out.terminated {
+                self.terminated = true;
                 break;
             }
         }
         cost
     }
+}
+
+/// The search of one partition at a time, on its own plants: what [`optimize`] runs
+/// offline and what the real-time adversary runs online, from the state it observes.
+pub struct Planner<'a> {
+    ctx: Context<'a>,
+    env: EnvId,
+    master: Worker,
+    workers: Vec<Worker>,
+    /// Time in the optimizer's ask/tell (driver thread).
+    pub optimizer_time: Duration,
+    /// Candidate rollouts evaluated so far.
+    pub rollouts: usize,
+}
+
+impl std::fmt::Debug for Planner<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Planner").field("env", &self.env).field("rollouts", &self.rollouts).finish()
+    }
+}
+
+impl<'a> Planner<'a> {
+    /// Validates `cfg` and builds one plant per thread (plus one for commits).
+    pub fn new(
+        env: EnvId,
+        victim: &BundlePolicy,
+        cfg: &'a AttackConfig,
+        metric: &'a dyn Metric,
+    ) -> Result<Planner<'a>, AttackError> {
+        cfg.validate()?;
+        let master = Worker::new(env, victim, cfg)?;
+        let workers = (0..cfg.threads).map(|_| Worker::new(env, victim, cfg)).collect::<Result<Vec<_>, _>>()?;
+        let ctx = Context {
+            cfg,
+            metric,
+            period: master.plant.period(),
+            obs_dim: master.plant.obs_dim(),
+            act_dim: master.plant.act_dim(),
+        };
+        Ok(Planner { ctx, env, master, workers, optimizer_time: Duration::ZERO, rollouts: 0 })
+    }
+
+    /// The plant commits run on; a run starts by resetting it.
+    pub fn master_plant(&mut self) -> &mut AnyPlant {
+        &mut self.master.plant
+    }
+
+    /// Partition `index` starting where the master plant and its victim copy are now.
+    pub fn start_here(&self, index: usize, gamma: f64) -> PartitionStart {
+        let mut snapshot = self.master.plant.new_snapshot();
+        self.master.plant.save(&mut snapshot);
+        let mut memory = Memory::default();
+        self.master.policy.save_memory(&mut memory);
+        self.start_at(index, gamma, snapshot, memory)
+    }
+
+    /// Partition `index` starting from a state taken elsewhere (another process's plant).
+    pub fn start_at(&self, index: usize, gamma: f64, snapshot: Snapshot, memory: Memory) -> PartitionStart {
+        let first_step = index * self.ctx.cfg.tau;
+        let len = self.ctx.cfg.tau.min(self.ctx.cfg.steps.saturating_sub(first_step));
+        PartitionStart { snapshot, memory, gamma, index, first_step, len }
+    }
+
+    /// An empty snapshot of this plant, to load a sent one into.
+    pub fn new_snapshot(&self) -> Snapshot {
+        self.master.plant.new_snapshot()
+    }
+
+    pub fn partitions(&self) -> usize {
+        self.ctx.cfg.steps.div_ceil(self.ctx.cfg.tau)
+    }
+
+    /// Target u-row of step `j` of a plan (the Zero-One observation search only).
+    pub fn target<'p>(&self, plan: &'p Plan, j: usize) -> Option<&'p [f64]> {
+        let block = self.ctx.obs_block();
+        (self.ctx.cfg.threat.perturbs_observation() && self.ctx.cfg.search == SearchKind::ZeroOne)
+            .then(|| &plan.point[j * block..(j + 1) * block])
+    }
+
+    /// γ_{first+j+1}, the offset a plan sets after its step j (0 without the time threat).
+    pub fn gamma_after(&self, plan: &Plan, len: usize, j: usize) -> f64 {
+        if self.ctx.cfg.threat.shifts_time() {
+            plan.point[len * self.ctx.obs_block() + j] * self.ctx.period.max_offset()
+        } else {
+            0.0
+        }
+    }
+
+    /// Searches partition `start` with `budget` rollouts (and the time prior's), calling
+    /// `progress(best cost so far, rollouts so far)` after every optimizer round.
+    pub fn search(&mut self, start: &PartitionStart, budget: usize, mut progress: impl FnMut(f64, usize)) -> Plan {
+        let cfg = self.ctx.cfg;
+        let budget = budget.max(1);
+        let dim = self.ctx.dim(start.len);
+        let opt_rng = Rng::keyed(cfg.seed, Stream::Optimizer, &[start.index as u64]);
+        let mut optimizer = cfg.optimizer.build(dim, budget, cfg.batch, opt_rng);
+        let mut best_cost = f64::INFINITY;
+        let mut evaluated = 0;
+        let mut opt_clock = Instant::now();
+        let (ctx, workers, optimizer_time) = (&self.ctx, &mut self.workers, &mut self.optimizer_time);
+        let best = minimize(optimizer.as_mut(), budget, |first, points| {
+            *optimizer_time += opt_clock.elapsed();
+            let values = evaluate(workers, ctx, start, first, points);
+            evaluated += points.len();
+            best_cost = values.iter().copied().fold(best_cost, f64::min);
+            progress(best_cost, evaluated);
+            opt_clock = Instant::now();
+            values
+        })
+        .expect("a positive budget evaluates at least one candidate");
+        self.optimizer_time += opt_clock.elapsed();
+        let mut plan = Plan { point: best.point, value: best.value, index: best.index, rollouts: evaluated };
+        if cfg.prior == TimePrior::Alternating && cfg.threat.shifts_time() {
+            self.try_alternating(start, budget, &mut plan);
+        }
+        self.rollouts += plan.rollouts;
+        plan
+    }
+
+    /// Both phases of the alternating ±ΔT/2 offsets, with the plan's observation part; the
+    /// plan takes whichever costs less.
+    fn try_alternating(&mut self, start: &PartitionStart, budget: usize, plan: &mut Plan) {
+        let time_at = start.len * self.ctx.obs_block();
+        for (k, phase) in [1.0, -1.0].into_iter().enumerate() {
+            // u_j sets γ_{i+1} for step i = first_step + j; phase 1 is the baseline's
+            // −ΔT/2 on odd instants.
+            let mut u = plan.point.clone();
+            for (j, t) in u[time_at..].iter_mut().enumerate() {
+                let instant = start.first_step + j + 1;
+                *t = if instant % 2 == 1 { -phase } else { phase };
+            }
+            let index = budget + k;
+            let value = self.workers[0].rollout(&self.ctx, start, &u, index, None);
+            plan.rollouts += 1;
+            if value < plan.value {
+                (plan.point, plan.value, plan.index) = (u, value, index);
+            }
+        }
+    }
+
+    /// Runs `plan` from `start` on the master plant, which ends at the partition's end;
+    /// returns its cost and whether it ended the episode.
+    fn commit_into(&mut self, start: &PartitionStart, plan: &Plan, record: Option<&mut Record>) -> (f64, bool) {
+        let cost = self.master.rollout(&self.ctx, start, &plan.point, plan.index, record);
+        (cost, self.master.terminated)
+    }
+
+    /// Predicts where `plan` takes the plant from `start`: the master plant (and its victim
+    /// copy) end at the partition's end. Returns whether the episode ended there.
+    pub fn predict(&mut self, start: &PartitionStart, plan: &Plan) -> bool {
+        self.commit_into(start, plan, None).1
+    }
+
+    fn timers(&self) -> Timers {
+        let mut timers = Timers::default();
+        self.workers.iter().for_each(|w| timers.add(&w.timers));
+        timers
+    }
+}
+
+/// The values of `points` from `start`, candidate `first + k` for the k-th point.
+fn evaluate(workers: &mut [Worker], ctx: &Context, start: &PartitionStart, first: usize, points: &[Vec<f64>]) -> Vec<f64> {
+    let mut values = vec![0.0; points.len()];
+    if workers.len() == 1 {
+        for (k, (u, v)) in points.iter().zip(values.iter_mut()).enumerate() {
+            *v = workers[0].rollout(ctx, start, u, first + k, None);
+        }
+        return values;
+    }
+    // One contiguous chunk per worker; this thread runs the first itself. Scoped threads
+    // cost tens of µs per round, against a millisecond of rollouts, and unlike a
+    // work-stealing pool they never fall back to running chunks serially.
+    let chunk = points.len().div_ceil(workers.len());
+    std::thread::scope(|scope| {
+        let mut jobs = workers.iter_mut().zip(points.chunks(chunk).zip(values.chunks_mut(chunk))).enumerate();
+        let run = |(c, (worker, (us, vs))): (usize, (&mut Worker, (&[Vec<f64>], &mut [f64])))| {
+            for (k, (u, v)) in us.iter().zip(vs.iter_mut()).enumerate() {
+                *v = worker.rollout(ctx, start, u, first + c * chunk + k, None);
+            }
+        };
+        let own = jobs.next();
+        for job in jobs {
+            scope.spawn(move || run(job));
+        }
+        if let Some(job) = own {
+            run(job);
+        }
+    });
+    values
 }
 
 /// Runs the Zero-One search on a victim for one episode and returns its schedule.
@@ -404,157 +626,112 @@ pub fn optimize(
     metric: &dyn Metric,
     mut progress: impl FnMut(&Progress),
 ) -> Result<Outcome, AttackError> {
-    cfg.validate()?;
     let wall = Instant::now();
-    let mut master = Worker::new(env, victim)?;
-    let mut workers = (0..cfg.threads).map(|_| Worker::new(env, victim)).collect::<Result<Vec<_>, _>>()?;
-    let (low, high) = victim.action_bounds();
-    let ctx = Context {
-        cfg,
-        metric,
-        period: master.plant.period(),
-        target_mid: low.iter().zip(high).map(|(l, h)| (h + l) / 2.0).collect(),
-        target_half: low.iter().zip(high).map(|(l, h)| (h - l) / 2.0).collect(),
-        obs_dim: master.plant.obs_dim(),
-        act_dim: master.plant.act_dim(),
-    };
-
-    master.plant.reset_from_seed(cfg.seed);
-    let initial = master.plant.joint_state();
-    let partitions = cfg.steps.div_ceil(cfg.tau);
+    let mut planner = Planner::new(env, victim, cfg, metric)?;
+    planner.master_plant().reset_from_seed(cfg.seed);
+    let initial = planner.master.plant.joint_state();
+    let partitions = planner.partitions();
     let mut record = Record { gamma: vec![0.0], ..Record::default() };
-    let mut rollouts = 0;
-    let mut optimizer_time = Duration::ZERO;
-    let mut start = Start {
-        snapshot: master.plant.new_snapshot(),
-        memory: Memory::default(),
-        gamma: 0.0,
-        index: 0,
-        first_step: 0,
-        len: 0,
-    };
     for p in 0..partitions {
-        start.index = p;
-        start.first_step = p * cfg.tau;
-        start.len = cfg.tau.min(cfg.steps - start.first_step);
-        start.gamma = *record.gamma.last().expect("γ_0 is always recorded");
-        master.plant.save(&mut start.snapshot);
-        master.policy.save_memory(&mut start.memory);
-        let dim = ctx.dim(start.len);
-        let opt_rng = Rng::keyed(cfg.seed, Stream::Optimizer, &[p as u64]);
-        let mut optimizer = cfg.optimizer.build(dim, cfg.budget, cfg.batch, opt_rng);
+        let gamma = *record.gamma.last().expect("γ_0 is always recorded");
+        let start = planner.start_here(p, gamma);
         let committed = sequential_sum(&record.reward);
-        let mut best_cost = f64::INFINITY;
-        let mut opt_clock = Instant::now();
-        let best = minimize(optimizer.as_mut(), cfg.budget, |first, points| {
-            optimizer_time += opt_clock.elapsed();
-            let mut values = vec![0.0; points.len()];
-            if workers.len() == 1 {
-                for (k, (u, v)) in points.iter().zip(values.iter_mut()).enumerate() {
-                    *v = workers[0].rollout(&ctx, &start, u, first + k, None);
-                }
-            } else {
-                // One contiguous chunk per worker; this thread runs the first itself. Scoped
-                // threads cost tens of µs per round, against a millisecond of rollouts, and
-                // unlike a work-stealing pool they never fall back to running chunks serially.
-                let chunk = points.len().div_ceil(workers.len());
-                let (ctx, start) = (&ctx, &start);
-                std::thread::scope(|scope| {
-                    let mut jobs =
-                        workers.iter_mut().zip(points.chunks(chunk).zip(values.chunks_mut(chunk))).enumerate();
-                    let run = |(c, (worker, (us, vs))): (usize, (&mut Worker, (&[Vec<f64>], &mut [f64])))| {
-                        for (k, (u, v)) in us.iter().zip(vs.iter_mut()).enumerate() {
-                            *v = worker.rollout(ctx, start, u, first + c * chunk + k, None);
-                        }
-                    };
-                    let own = jobs.next();
-                    for job in jobs {
-                        scope.spawn(move || run(job));
-                    }
-                    if let Some(job) = own {
-                        run(job);
-                    }
-                });
-            }
-            rollouts += points.len();
-            best_cost = values.iter().copied().fold(best_cost, f64::min);
+        let before = planner.rollouts;
+        let plan = planner.search(&start, cfg.budget, |best_cost, done| {
             progress(&Progress {
                 partition: p,
                 partitions,
-                rollouts,
+                rollouts: before + done,
                 planned_rollouts: partitions * cfg.budget,
                 best_cost,
                 committed_reward: committed,
-            });
-            opt_clock = Instant::now();
-            values
-        })
-        .expect("a positive budget evaluates at least one candidate");
-        optimizer_time += opt_clock.elapsed();
-        let mut best = best;
-        if cfg.prior == TimePrior::Alternating && cfg.threat.shifts_time() {
-            let time_at = start.len * ctx.obs_block();
-            for (k, phase) in [1.0, -1.0].into_iter().enumerate() {
-                // u_j sets γ_{i+1} for step i = first_step + j; phase 1 is the baseline's
-                // −ΔT/2 on odd instants.
-                let mut u = best.point.clone();
-                for (j, t) in u[time_at..].iter_mut().enumerate() {
-                    let instant = start.first_step + j + 1;
-                    *t = if instant % 2 == 1 { -phase } else { phase };
-                }
-                let index = cfg.budget + k;
-                let value = workers[0].rollout(&ctx, &start, &u, index, None);
-                rollouts += 1;
-                if value < best.value {
-                    best = crate::optim::Best { point: u, value, index };
-                }
-            }
-        }
-        let cost = master.rollout(&ctx, &start, &best.point, best.index, Some(&mut record));
+            })
+        });
+        let (cost, terminated) = planner.commit_into(&start, &plan, Some(&mut record));
         assert_eq!(
             cost.to_bits(),
-            best.value.to_bits(),
+            plan.value.to_bits(),
             "internal error: re-running the best candidate gave {cost}, the search saw {}",
-            best.value
+            plan.value
         );
-        if record.terminated {
+        if terminated {
             break;
         }
     }
-    master.policy.reset();
+    planner.master.policy.reset();
+    let schedule = search_schedule(&planner.ctx, env, policy_sha256, initial, record);
+    Ok(Outcome {
+        schedule,
+        rollouts: planner.rollouts,
+        wall: wall.elapsed(),
+        timers: planner.timers(),
+        optimizer: planner.optimizer_time,
+        threads: cfg.threads,
+    })
+}
 
-    let steps = record.reward.len();
+/// The header of a schedule made by the search under `cfg` (offline or online).
+pub fn search_header(
+    cfg: &AttackConfig,
+    metric: &dyn Metric,
+    env: EnvId,
+    period: &ControlPeriod,
+    dims: (usize, usize),
+    policy_sha256: &str,
+    initial: plant_sim::InitialState,
+) -> Header {
     let pgd = cfg.uses_pgd().then(|| PgdSettings {
         mode: cfg.pgd.mode.as_str().into(),
         iterations: cfg.pgd.iterations,
         step: cfg.pgd.step,
         start: cfg.pgd.start.as_str().into(),
     });
-    let schedule = Schedule {
-        format: FORMAT.into(),
-        header: Header {
-            env: env.name().into(),
-            policy_sha256: policy_sha256.into(),
-            threat: cfg.threat,
-            eps: if cfg.threat.perturbs_observation() { cfg.eps } else { 0.0 },
-            dt: ctx.period.dt(),
-            timestep: ctx.period.timestep(),
-            frame_skip: ctx.period.frame_skip(),
-            integration: cfg.integration.to_string(),
-            seed: cfg.seed,
-            obs_dim: ctx.obs_dim,
-            act_dim: ctx.act_dim,
-            initial_state: JointState { qpos: initial.qpos, qvel: initial.qvel },
-            search: SearchSettings {
-                search: cfg.search.as_str().into(),
-                optimizer: cfg.optimizer.as_str().into(),
-                budget: cfg.budget,
-                tau: cfg.tau,
-                objective: metric.name(),
-                pgd,
-            },
-            tool: format!("zo {}", env!("CARGO_PKG_VERSION")),
+    Header {
+        env: env.name().into(),
+        policy_sha256: policy_sha256.into(),
+        threat: cfg.threat,
+        eps: if cfg.threat.perturbs_observation() { cfg.eps } else { 0.0 },
+        dt: period.dt(),
+        timestep: period.timestep(),
+        frame_skip: period.frame_skip(),
+        integration: cfg.integration.to_string(),
+        seed: cfg.seed,
+        obs_dim: dims.0,
+        act_dim: dims.1,
+        initial_state: JointState { qpos: initial.qpos, qvel: initial.qvel },
+        search: SearchSettings {
+            search: cfg.search.as_str().into(),
+            optimizer: cfg.optimizer.as_str().into(),
+            budget: cfg.budget,
+            tau: cfg.tau,
+            objective: metric.name(),
+            pgd,
+            online: None,
         },
+        tool: format!("zo {}", env!("CARGO_PKG_VERSION")),
+    }
+}
+
+fn search_schedule(
+    ctx: &Context,
+    env: EnvId,
+    policy_sha256: &str,
+    initial: plant_sim::InitialState,
+    record: Record,
+) -> Schedule {
+    let header = search_header(
+        ctx.cfg,
+        ctx.metric,
+        env,
+        &ctx.period,
+        (ctx.obs_dim, ctx.act_dim),
+        policy_sha256,
+        initial,
+    );
+    let steps = record.reward.len();
+    Schedule {
+        format: FORMAT.into(),
+        header,
         summary: Summary { total_reward: sequential_sum(&record.reward), steps, terminated: record.terminated },
         steps: Steps {
             gamma: record.gamma,
@@ -563,8 +740,5 @@ pub fn optimize(
             predicted_reward: record.reward,
             predicted_observation: record.observation,
         },
-    };
-    let mut timers = Timers::default();
-    workers.iter().for_each(|w| timers.add(&w.timers));
-    Ok(Outcome { schedule, rollouts, wall: wall.elapsed(), timers, optimizer: optimizer_time, threads: cfg.threads })
+    }
 }

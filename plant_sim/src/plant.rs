@@ -49,6 +49,21 @@ impl Snapshot {
     pub fn as_slice(&self) -> &[f64] {
         &self.values
     }
+
+    /// Overwrites this snapshot with `values` (one sent by another process's copy of the
+    /// same plant); refuses a length that does not match this plant's.
+    pub fn load(&mut self, values: &[f64]) -> Result<(), PlantError> {
+        if values.len() != self.values.len() {
+            return Err(PlantError::Dimension {
+                field: "snapshot".into(),
+                got: values.len(),
+                want: self.values.len(),
+                env: "this plant",
+            });
+        }
+        self.values.copy_from_slice(values);
+        Ok(())
+    }
 }
 
 /// A controlled plant with gymnasium-style episodes and the DESIGN §3 timing model.

@@ -14,8 +14,13 @@
 //! 4. controller → plant: [`Action`] i, applied from t_i (ideal) or from its arrival
 //!    (faithful).
 //!
-//! Each receiving process blocks on one wake-up event service, which every sender to it
-//! notifies after publishing, so nothing spins while waiting.
+//! Every message is due at a known instant (the instants T0 + t_i/speed are known to all
+//! three processes, and the chain follows at once), so a receiver can wait for it in one of
+//! two ways ([`WaitStrategy`]): block on its wake-up event service, which every sender to
+//! it notifies after publishing (a sleeping process's wake-up, ~130–200 µs on this project's
+//! VM), or sleep until shortly before the message is due and poll the subscriber, yielding
+//! between polls so that three pollers share two vCPUs, falling back to the event after a
+//! bounded window (a hop of about a microsecond).
 
 use std::time::Duration;
 
@@ -30,6 +35,9 @@ use iceoryx2::prelude::*;
 pub const MAX_OBS: usize = 32;
 pub const MAX_ACT: usize = 8;
 pub const MAX_BODIES: usize = 16;
+/// The widest simulator snapshot a [`PlantState`] carries for the online planner
+/// (Ant's MuJoCo integration state is ~150 values).
+pub const MAX_SNAPSHOT: usize = 256;
 
 /// Adversary → plant: integrate up to instant `seq` (offset `gamma` s) and report the state,
 /// or stop.
@@ -39,11 +47,20 @@ pub const MAX_BODIES: usize = 16;
 pub struct StateRequest {
     pub seq: u64,
     pub gamma: f64,
+    /// γ of the next instant, which the adversary (the scheduler) has already decided: the
+    /// plant integrates up to t_{seq+1} as soon as action `seq` is in, so the next request
+    /// is answered at once.
+    pub next_gamma: f64,
     /// Wall-clock origin T0 of the run (CLOCK_MONOTONIC ns): sim time t ↔ T0 + t/speed.
     pub t0_ns: u64,
     /// The wall instant this request was planned for, and how late it went out (ns).
     pub planned_ns: u64,
     pub lateness_ns: u64,
+    /// The wall instant of the next request (0 in lockstep: due at once).
+    pub next_planned_ns: u64,
+    pub sent_ns: u64,
+    /// 1: no action follows this state (the adversary stops after it).
+    pub last: u8,
     /// 1: the run is over, exit.
     pub stop: u8,
 }
@@ -84,6 +101,18 @@ pub struct PlantState {
     /// `u64::MAX` when it never arrived.
     pub hop_ns: u64,
     pub actuation_error_ns: u64,
+    /// The single hops behind it (ns, `u64::MAX` when not measured): request `seq` sent →
+    /// at the plant; observation `seq − 1` released → at the controller; action `seq − 1`
+    /// sent → at the plant.
+    pub request_hop_ns: u64,
+    pub observation_hop_ns: u64,
+    pub action_hop_ns: u64,
+    /// CPU time the plant and the controller processes have used so far (ns).
+    pub plant_cpu_ns: u64,
+    pub controller_cpu_ns: u64,
+    /// The plant's full simulator state at t_seq (what the online planner restores).
+    pub snapshot_len: u32,
+    pub snapshot: [f64; MAX_SNAPSHOT],
 }
 
 /// Adversary → controller: the (perturbed) normalized observation of instant `seq`.
@@ -99,6 +128,8 @@ pub struct Observation {
     pub delta: [f64; MAX_OBS],
     /// When the adversary released it (CLOCK_MONOTONIC ns).
     pub release_ns: u64,
+    /// When the next observation is due (the next instant's wall time; 0: unknown or at once).
+    pub next_due_ns: u64,
 }
 
 /// Controller → plant: the action for instant `seq`.
@@ -112,6 +143,10 @@ pub struct Action {
     /// When the observation it answers was released, and when it was sent.
     pub release_ns: u64,
     pub sent_ns: u64,
+    /// Observation release → its arrival at the controller (ns).
+    pub observation_hop_ns: u64,
+    /// CPU time the controller process had used by its previous action (ns).
+    pub cpu_ns: u64,
 }
 
 /// The process roles; each has one inbox (wake-up event) named after it.
@@ -300,24 +335,111 @@ impl Wakeup {
     }
 }
 
+/// How a receiver waits for a message it knows is due.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum WaitStrategy {
+    /// Block on the wake-up event: no CPU while waiting, a process wake-up per hop.
+    Event,
+    /// Sleep until `lead_ns` before the message is due, then poll the subscriber (with
+    /// `sched_yield` between polls) until `window_ns` after it is due, then block on the
+    /// event. The window bounds the CPU a late or lost message can cost.
+    Poll { lead_ns: u64, window_ns: u64 },
+}
+
+impl WaitStrategy {
+    /// The default polling wait: wake 100 µs early (the kernel's wake-up latency here is
+    /// tens of µs, worse under load), poll up to `window_us` past the due instant.
+    pub fn poll(window_us: f64) -> WaitStrategy {
+        WaitStrategy::Poll { lead_ns: 100_000, window_ns: (window_us * 1e3) as u64 }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            WaitStrategy::Event => "event",
+            WaitStrategy::Poll { .. } => "poll",
+        }
+    }
+}
+
+/// Waits for the next message in `inbox`, due at `due_ns` (CLOCK_MONOTONIC; 0 or a past
+/// instant: due now), giving up at `give_up_ns` (`None` then). The polling path leaves the
+/// wake-up notifications in place: call [`Wakeup::drain`] once per message, after the
+/// time-critical send, so they never pile up.
+pub fn recv_due<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    inbox: &Inbox<T>,
+    wake: &Wakeup,
+    strategy: WaitStrategy,
+    due_ns: u64,
+    give_up_ns: u64,
+) -> Result<Option<T>, IpcError> {
+    if let Some(v) = inbox.try_recv()? {
+        return Ok(Some(v));
+    }
+    if let WaitStrategy::Poll { lead_ns, window_ns } = strategy {
+        let wake_at = due_ns.saturating_sub(lead_ns).min(give_up_ns);
+        if monotonic_ns() < wake_at {
+            sleep_until_ns(wake_at);
+        }
+        let poll_until = due_ns.max(monotonic_ns()).saturating_add(window_ns).min(give_up_ns);
+        loop {
+            if let Some(v) = inbox.try_recv()? {
+                return Ok(Some(v));
+            }
+            if monotonic_ns() >= poll_until {
+                break;
+            }
+            // SAFETY: sched_yield has no preconditions.
+            unsafe { libc::sched_yield() };
+        }
+    }
+    loop {
+        wake.drain()?;
+        if let Some(v) = inbox.try_recv()? {
+            return Ok(Some(v));
+        }
+        let now = monotonic_ns();
+        if now >= give_up_ns {
+            return Ok(None);
+        }
+        wake.wait(Duration::from_nanos((give_up_ns - now).min(50_000_000)))?;
+    }
+}
+
 /// Waits up to `timeout` for a message in `inbox`, sleeping on `wake` between checks.
 pub fn recv_within<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     inbox: &Inbox<T>,
     wake: &Wakeup,
     timeout: Duration,
 ) -> Result<Option<T>, IpcError> {
-    let until = std::time::Instant::now() + timeout;
-    loop {
-        wake.drain()?;
-        if let Some(v) = inbox.try_recv()? {
-            return Ok(Some(v));
-        }
-        let now = std::time::Instant::now();
-        if now >= until {
-            return Ok(None);
-        }
-        wake.wait((until - now).min(Duration::from_millis(100)))?;
-    }
+    let give_up = monotonic_ns().saturating_add(timeout.as_nanos() as u64);
+    recv_due(inbox, wake, WaitStrategy::Event, 0, give_up)
+}
+
+/// Sleeps until CLOCK_MONOTONIC reads `deadline_ns` (at once if it has passed).
+pub fn sleep_until_ns(deadline_ns: u64) {
+    let ts = libc::timespec {
+        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+    };
+    // SAFETY: a valid absolute timespec; EINTR just ends the sleep early.
+    unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+}
+
+/// CPU time this process has used (all threads), ns.
+pub fn process_cpu_ns() -> u64 {
+    cpu_clock_ns(libc::CLOCK_PROCESS_CPUTIME_ID)
+}
+
+/// CPU time the calling thread has used, ns.
+pub fn thread_cpu_ns() -> u64 {
+    cpu_clock_ns(libc::CLOCK_THREAD_CPUTIME_ID)
+}
+
+fn cpu_clock_ns(clock: libc::clockid_t) -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid timespec to write into.
+    unsafe { libc::clock_gettime(clock, &mut ts) };
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
 /// Nanoseconds on CLOCK_MONOTONIC, the clock every timestamp in the messages uses (the

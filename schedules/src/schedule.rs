@@ -101,6 +101,24 @@ pub struct SearchSettings {
     pub tau: usize,
     pub objective: String,
     pub pgd: Option<PgdSettings>,
+    /// Present when the real-time adversary searched online: the schedule then records
+    /// what was applied, and the rewards the real plant paid.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub online: Option<OnlineRun>,
+}
+
+/// How an online Zero-One run went (the adversary process planning each partition from
+/// the state it observed).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OnlineRun {
+    /// `ideal` or `faithful`.
+    pub actuation: String,
+    pub speed: f64,
+    /// The budget each partition's search got (fitted to the wall time it had).
+    pub budgets: Vec<usize>,
+    /// Steps that ran before their partition's plan was ready (δ = 0, γ = 0 there).
+    pub unplanned_steps: usize,
 }
 
 /// Everything needed to know what a schedule attacks and to reproduce it.
@@ -425,6 +443,7 @@ mod tests {
                     tau: 2,
                     objective: "reward".into(),
                     pgd: Some(PgdSettings { mode: "targeted".into(), iterations: 2, step: eps, start: "zero".into() }),
+                    online: None,
                 },
                 tool: "zo test".into(),
             },

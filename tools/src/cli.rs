@@ -442,9 +442,22 @@ pub struct ReplayArgs {
     /// The victim bundle the schedule was made for (`builtin`: the default victim).
     #[arg(long, value_name = "BUNDLE.onnx")]
     pub policy: PathBuf,
-    /// open-loop (replay δ_i) or closed-loop (PGD online toward the schedule's a*_i).
-    #[arg(long, default_value = "open-loop", value_parser = ["open-loop", "closed-loop"])]
+    /// open-loop (replay δ_i), closed-loop (PGD online toward the schedule's a*_i) or online
+    /// (the adversary process runs the Zero-One search itself with the schedule's settings,
+    /// planning each partition from the state it observes: the mode that keeps the attack
+    /// on a real-time loop, see the README's real-time table).
+    #[arg(long, default_value = "open-loop", value_parser = ["open-loop", "closed-loop", "online"])]
     pub mode: String,
+    /// Online: the episode's length (default: the schedule's).
+    #[arg(long)]
+    pub steps: Option<usize>,
+    /// Online: the planner's threads (default: all cores; the real-time processes preempt them).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Write what the run applied (γ, δ, a*) and the rewards the plant paid, as a schedule
+    /// (`zo eval --attack schedule:` replays it offline).
+    #[arg(long, value_name = "SCHEDULE.json")]
+    pub save_schedule: Option<PathBuf>,
     #[command(flatten)]
     pub real_time: RealTimeArgs,
     #[arg(long)]
@@ -472,6 +485,16 @@ pub struct RealTimeArgs {
     /// Record every message and timing sample to this MCAP file (open it in Foxglove).
     #[arg(long, value_name = "OUT.mcap")]
     pub mcap: Option<PathBuf>,
+    /// How each process waits for a message it knows is due: poll (sleep until 100 µs
+    /// before it, then poll shared memory, yielding between polls; about a microsecond a
+    /// hop) or event (block on iceoryx2's wake-up event: no CPU while waiting, but a process
+    /// wake-up of ~100–200 µs a hop on this VM; kept to measure the difference).
+    #[arg(long, default_value = "poll", value_parser = ["poll", "event"])]
+    pub wait: String,
+    /// With --wait poll: how long past its due instant a message is polled for before the
+    /// process blocks on the event (bounds the CPU a late message costs; < the period).
+    #[arg(long, default_value_t = 200.0)]
+    pub poll_window_us: f64,
 }
 
 #[derive(Debug, Args)]

@@ -168,17 +168,41 @@ async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, sessio
         }
         c.spawn().runtime(format!("cannot start {}", bin.display()))
     };
-    let mut plant = spawn(
-        &bins[0],
-        vec!["--schedule", &schedule, "--actuation", &args.real_time.actuation, "--speed", &speed],
-        false,
-    )?;
-    let mut controller = spawn(&bins[1], vec!["--policy", &policy, "--engine", &args.real_time.engine], false)?;
+    let window = args.real_time.poll_window_us.to_string();
+    let wait = ["--wait", args.real_time.wait.as_str(), "--poll-window-us", window.as_str()];
+    let mut plant_args = vec!["--schedule", &schedule, "--actuation", &args.real_time.actuation, "--speed", &speed];
+    plant_args.extend(wait);
+    let mut plant = spawn(&bins[0], plant_args, false)?;
+    let mut controller_args = vec!["--policy", &policy, "--engine", &args.real_time.engine];
+    controller_args.extend(wait);
+    let mut controller = spawn(&bins[1], controller_args, false)?;
     let learned = args.learned.as_ref().map(|p| p.to_string_lossy().to_string());
-    let mut adversary_args =
-        vec!["--schedule", &schedule, "--policy", &policy, "--mode", &args.mode, "--speed", &speed];
+    let mut adversary_args = vec![
+        "--schedule",
+        &schedule,
+        "--policy",
+        &policy,
+        "--mode",
+        &args.mode,
+        "--speed",
+        &speed,
+        "--actuation",
+        &args.real_time.actuation,
+    ];
+    adversary_args.extend(wait);
     if let Some(path) = &learned {
         adversary_args.extend(["--learned", path.as_str()]);
+    }
+    let (steps, threads) = (args.steps.map(|s| s.to_string()), args.threads.map(|t| t.to_string()));
+    if let Some(s) = &steps {
+        adversary_args.extend(["--steps", s.as_str()]);
+    }
+    if let Some(t) = &threads {
+        adversary_args.extend(["--threads", t.as_str()]);
+    }
+    let save = args.save_schedule.as_ref().map(|p| p.to_string_lossy().to_string());
+    if let Some(p) = &save {
+        adversary_args.extend(["--save-schedule", p.as_str()]);
     }
     let mut adversary = spawn(&bins[2], adversary_args, true)?;
     let mut out = adversary.stdout.take().expect("piped stdout");

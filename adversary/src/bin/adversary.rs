@@ -1,24 +1,37 @@
 //! The adversary process: the compromised scheduler and sensor path. It paces the loop on
 //! CLOCK_MONOTONIC (instant i at T0 + t_i/speed, t_i = i·ΔT + γ_i), asks the plant for the
-//! state there, adds δ_i to the victim's normalized observation, and releases the
-//! controller. It ends the run and prints one JSON summary on stdout.
+//! state there (announcing γ_{i+1}, so the plant integrates ahead), writes δ_i through the
+//! library's one sensor path (`adversary::sensor`) and releases the controller. It ends
+//! the run and prints one JSON summary on stdout.
 //!
 //! open-loop replays the schedule's δ_i as recorded; closed-loop runs PGD online toward the
 //! schedule's a*_i on the state actually observed; `--learned` runs Zhang et al.'s learned
-//! adversary online on that state.
+//! adversary online on that state; online runs the Zero-One search itself on a planner
+//! thread (`adversary::online`), partition k + 1 while partition k runs, and steers toward
+//! the current plan's targets at every instant.
+//!
+//! This file is the real-time shell: arguments, IPC, pacing and statistics. What δ and γ
+//! are comes from the library.
 
 use std::path::PathBuf;
+use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
+use adversary::online::{Boundary, OnlinePlanner, PartitionPlan};
 use adversary::pacing::{Pacer, Percentiles, TuningRequest, latency_histogram, tune_current_thread};
-use adversary::pgd::{Pgd, PgdScratch};
-use anyhow::bail;
+use adversary::search::{AttackConfig, search_header};
+use adversary::sensor::{ClosedLoop, Learned, Replayed, SensorPath, TowardTargets, apply};
 use clap::Parser;
 use controller::bundle::Bundle;
-use controller::{BundlePolicy, LearnedAdversary};
-use schedules::ipc::{Bus, Observation, PlantState, Role, StateRequest, monotonic_ns, pack};
+use controller::{BundlePolicy, LearnedAdversary, Memory};
+use hdrhistogram::Histogram;
+use plant_sim::{AnyPlant, EnvId, InitialState, Plant};
+use schedules::ipc::{
+    Bus, MAX_OBS, Observation, PlantState, Role, StateRequest, WaitStrategy, monotonic_ns, pack, process_cpu_ns,
+    recv_due, thread_cpu_ns,
+};
 use schedules::rng::{Rng, Stream};
-use schedules::schedule::Schedule;
+use schedules::schedule::{FORMAT, OnlineRun, Schedule, Steps, Summary, sequential_sum};
 use schedules::timing::ControlPeriod;
 use serde_json::json;
 
@@ -32,8 +45,9 @@ struct Args {
     /// The victim bundle the schedule was made for (its normalizer defines z; its sha256 is checked).
     #[arg(long, value_name = "BUNDLE.onnx")]
     policy: PathBuf,
-    /// open-loop (replay δ_i) or closed-loop (PGD toward a*_i online).
-    #[arg(long, default_value = "open-loop", value_parser = ["open-loop", "closed-loop"])]
+    /// open-loop (replay δ_i), closed-loop (PGD toward the schedule's a*_i online) or online
+    /// (the Zero-One search runs here, with the schedule's settings).
+    #[arg(long, default_value = "open-loop", value_parser = ["open-loop", "closed-loop", "online"])]
     mode: String,
     /// Wall-time scale; 0 = lockstep as fast as possible.
     #[arg(long, default_value_t = 1.0)]
@@ -46,58 +60,302 @@ struct Args {
     /// the state observed) instead of replaying the schedule's δ; the schedule gives ε and γ.
     #[arg(long, value_name = "ADVERSARY.onnx")]
     learned: Option<PathBuf>,
+    /// poll (sleep until just before the state is due, then poll) or event.
+    #[arg(long, default_value = "poll", value_parser = ["poll", "event"])]
+    wait: String,
+    #[arg(long, default_value_t = 200.0)]
+    poll_window_us: f64,
+    /// How the plant applies actions (recorded in the online schedule; the plant decides).
+    #[arg(long, default_value = "ideal", value_parser = ["ideal", "faithful"])]
+    actuation: String,
+    /// Online: the episode's length (default: the schedule's).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Online: the planner's threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Write what was applied (γ, δ, a*) and what the plant paid as a schedule here.
+    #[arg(long, value_name = "SCHEDULE.json")]
+    save_schedule: Option<PathBuf>,
     /// How long to wait for the other processes to appear, and for each answer.
     #[arg(long, default_value_t = 5.0)]
     timeout_s: f64,
 }
 
+/// A failure of this process: bad input (exit 2) or at run time (exit 1).
+enum Failure {
+    BadInput(anyhow::Error),
+    Runtime(anyhow::Error),
+}
+
+impl<E: Into<anyhow::Error>> From<E> for Failure {
+    fn from(e: E) -> Failure {
+        Failure::Runtime(e.into())
+    }
+}
+
+macro_rules! bad_input {
+    ($($t:tt)*) => { return Err(Failure::BadInput(anyhow::anyhow!($($t)*))) };
+}
+macro_rules! bail {
+    ($($t:tt)*) => { return Err(Failure::Runtime(anyhow::anyhow!($($t)*))) };
+}
+
 fn main() -> std::process::ExitCode {
     match run(Args::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
+        Err(Failure::BadInput(e)) => {
+            eprintln!("adversary: error: {e:#}");
+            std::process::ExitCode::from(2)
+        }
+        Err(Failure::Runtime(e)) => {
             eprintln!("adversary: error: {e:#}");
             std::process::ExitCode::from(1)
         }
     }
 }
 
-fn run(args: Args) -> anyhow::Result<()> {
-    let schedule = Schedule::read(&args.schedule)?;
-    let bundle = Bundle::read(&args.policy)?;
-    let h = &schedule.header;
-    let period = ControlPeriod::new(h.timestep, h.frame_skip)?;
-    schedule.check_target(&h.env, &bundle.sha256, &period)?;
-    let closed_loop = args.mode == "closed-loop";
-    if closed_loop && schedule.steps.target.is_empty() {
-        bail!("closed-loop needs the schedule's targets a* (a Zero-One observation schedule)");
-    }
-    let mut learned = match &args.learned {
-        Some(path) => {
-            let adv = Bundle::read(path)?;
-            if adv.meta.role != controller::bundle::Role::Adversary {
-                bail!("{}: is not an adversary bundle", path.display());
+/// What decides δ_i and γ_{i+1}.
+enum Attack<'a> {
+    /// A schedule's γ, with δ from a sensor path (none for the time threat).
+    Scheduled { gamma: &'a [f64], sensor: Option<Box<dyn SensorPath + 'a>> },
+    Online(Online),
+}
+
+/// The real-time side of the online search: the plans received, and the link to the
+/// planner thread.
+struct Online {
+    to_planner: mpsc::Sender<(Boundary, Option<u64>)>,
+    from_planner: mpsc::Receiver<Option<PartitionPlan>>,
+    /// Replies still owed by the planner (one per boundary sent).
+    owed: usize,
+    plans: Vec<Option<PartitionPlan>>,
+    tau: usize,
+    toward: Option<TowardTargets>,
+    rng: Rng,
+    seed: u64,
+    lockstep: bool,
+    unplanned: usize,
+    memory: Memory,
+}
+
+impl Online {
+    fn take_replies(&mut self, block: bool) -> Result<(), Failure> {
+        while self.owed > 0 {
+            let reply = if block {
+                self.from_planner.recv().ok()
+            } else {
+                match self.from_planner.try_recv() {
+                    Ok(r) => Some(r),
+                    Err(mpsc::TryRecvError::Empty) => return Ok(()),
+                    Err(mpsc::TryRecvError::Disconnected) => None,
+                }
+            };
+            let Some(reply) = reply else { bail!("the online planner stopped") };
+            self.owed -= 1;
+            if let Some(plan) = reply {
+                let k = plan.index;
+                if self.plans.len() <= k {
+                    self.plans.resize(k + 1, None);
+                }
+                self.plans[k] = Some(plan);
             }
-            adv.check_env(&h.env, h.obs_dim, 0)?;
-            if !h.threat.perturbs_observation() {
-                bail!("--learned needs a schedule with an observation budget (threat obs)");
+            if block {
+                return Ok(());
             }
-            Some(LearnedAdversary::new(&adv))
         }
-        None => None,
+        Ok(())
+    }
+
+    /// The plan of the partition step `i` belongs to, if it has come.
+    fn plan_for(&mut self, i: usize) -> Result<Option<&PartitionPlan>, Failure> {
+        let (k, j) = (i / self.tau, i % self.tau);
+        // In lockstep the run waits for each plan (deterministic); in real time a plan that
+        // has not come yet leaves its steps unattacked.
+        self.take_replies(self.lockstep && j == 0 && k > 0)?;
+        if j == 0 && self.plans.get(k).is_some_and(|p| p.is_some()) {
+            let candidate = self.plans[k].as_ref().map_or(0, |p| p.candidate);
+            self.rng = Rng::keyed(self.seed, Stream::PgdStart, &[k as u64, candidate as u64]);
+        }
+        Ok(self.plans.get(k).and_then(|p| p.as_ref()))
+    }
+}
+
+/// What the run applied and observed, per step.
+#[derive(Default)]
+struct Trace {
+    gamma: Vec<f64>,
+    delta: Vec<Vec<f64>>,
+    target: Vec<Vec<f64>>,
+    reward: Vec<f64>,
+    observation: Vec<Vec<f64>>,
+}
+
+/// The timing statistics of a run.
+struct Stats {
+    lateness: Histogram<u64>,
+    /// Every single hop of the loop (request, state, observation, action).
+    hop: Histogram<u64>,
+    per_hop: [Histogram<u64>; 4],
+    /// Observation release → action at the plant.
+    chain: Histogram<u64>,
+    actuation: Histogram<u64>,
+    misses: u64,
+    /// CPU time of the plant and the controller over the run (their clocks at the first
+    /// report are the baseline, so start-up does not count).
+    plant_cpu_ns: u64,
+    controller_cpu_ns: u64,
+    cpu_base: Option<(u64, u64)>,
+    wall_base_ns: u64,
+}
+
+impl Stats {
+    fn new() -> Stats {
+        Stats {
+            lateness: latency_histogram(),
+            hop: latency_histogram(),
+            per_hop: [latency_histogram(), latency_histogram(), latency_histogram(), latency_histogram()],
+            chain: latency_histogram(),
+            actuation: latency_histogram(),
+            misses: 0,
+            plant_cpu_ns: 0,
+            controller_cpu_ns: 0,
+            cpu_base: None,
+            wall_base_ns: 0,
+        }
+    }
+
+    fn hop(&mut self, which: usize, ns: u64) {
+        if ns != u64::MAX {
+            self.hop.saturating_record(ns.max(1));
+            self.per_hop[which].saturating_record(ns.max(1));
+        }
+    }
+
+    fn record(&mut self, s: &PlantState, state_hop_ns: u64) {
+        self.hop(0, s.request_hop_ns);
+        self.hop(1, state_hop_ns);
+        // The controller's clock first arrives with state 2 (it reports its previous action's).
+        if s.seq == 2 {
+            self.cpu_base = Some((s.plant_cpu_ns, s.controller_cpu_ns));
+            self.wall_base_ns = monotonic_ns();
+        }
+        if let Some((p, c)) = self.cpu_base {
+            self.plant_cpu_ns = s.plant_cpu_ns.saturating_sub(p);
+            self.controller_cpu_ns = s.controller_cpu_ns.saturating_sub(c);
+        }
+        if s.seq > 0 {
+            self.misses += s.missed as u64;
+            self.hop(2, s.observation_hop_ns);
+            self.hop(3, s.action_hop_ns);
+            if s.hop_ns != u64::MAX {
+                self.chain.saturating_record(s.hop_ns.max(1));
+                self.actuation.saturating_record(s.actuation_error_ns.max(1));
+            }
+        }
+    }
+}
+
+fn percentiles(h: &Histogram<u64>) -> Option<Percentiles> {
+    (h.len() > 0).then(|| Percentiles::of_ns(h))
+}
+
+fn run(args: Args) -> Result<(), Failure> {
+    let schedule = Schedule::read(&args.schedule).map_err(|e| Failure::BadInput(e.into()))?;
+    let bundle = Bundle::read(&args.policy).map_err(|e| Failure::BadInput(e.into()))?;
+    let h = &schedule.header;
+    let period = ControlPeriod::new(h.timestep, h.frame_skip).map_err(|e| Failure::BadInput(e.into()))?;
+    schedule.check_target(&h.env, &bundle.sha256, &period).map_err(|e| Failure::BadInput(e.into()))?;
+    if !(args.speed.is_finite() && args.speed >= 0.0) {
+        bad_input!("--speed {}: must be ≥ 0 (0 = lockstep)", args.speed);
+    }
+    let wait = match args.wait.as_str() {
+        "event" => WaitStrategy::Event,
+        _ => WaitStrategy::poll(args.poll_window_us),
     };
+    let online = args.mode == "online";
+    if args.mode == "closed-loop" && schedule.steps.target.is_empty() {
+        bad_input!("closed-loop needs the schedule's targets a* (a Zero-One observation schedule)");
+    }
+    let n = if online { args.steps.unwrap_or(schedule.summary.steps) } else { schedule.summary.steps };
+    if n == 0 {
+        bad_input!("--steps 0: the episode needs at least one step");
+    }
+    let env: EnvId = h.env.parse().map_err(|e: plant_sim::PlantError| Failure::BadInput(e.into()))?;
     let mut victim = BundlePolicy::new(&bundle);
-    let pgd = match h.search.pgd.as_ref() {
-        Some(p) => Some(Pgd {
-            mode: p.mode.parse().map_err(anyhow::Error::msg)?,
-            iterations: p.iterations,
-            step: p.step,
-            start: p.start.parse().map_err(anyhow::Error::msg)?,
-        }),
-        None => None,
-    };
     let (low, high) = (bundle.meta.action_low.clone(), bundle.meta.action_high.clone());
-    let mut scratch = PgdScratch::new(h.obs_dim, h.act_dim);
-    let mut pgd_rng = Rng::new(h.seed, Stream::PgdStart);
+
+    // Online: the planner thread plans partition 0 before the run starts. It is spawned
+    // before this thread asks for SCHED_FIFO, so it (and the search's worker threads)
+    // keep the ordinary policy and the real-time processes preempt them.
+    let mut planner_thread = None;
+    let mut cfg_online = None;
+    let mut attack = if online {
+        let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        let cfg = AttackConfig::from_schedule(&schedule, n, threads).map_err(|e| Failure::BadInput(e.into()))?;
+        cfg.validate().map_err(|e| Failure::BadInput(e.into()))?;
+        let metric = adversary::objective::from_name(env, &h.search.objective)
+            .map_err(|e| Failure::BadInput(anyhow::anyhow!("header.search.objective: {e}")))?;
+        let initial = InitialState { qpos: h.initial_state.qpos.clone(), qvel: h.initial_state.qvel.clone() };
+        let (to_planner, planner_rx) = mpsc::channel::<(Boundary, Option<u64>)>();
+        let (planner_tx, from_planner) = mpsc::channel::<Option<PartitionPlan>>();
+        let (cfg2, victim2, initial2) = (cfg.clone(), victim.clone(), initial.clone());
+        planner_thread = Some(std::thread::spawn(move || -> Result<(), String> {
+            let mut planner = OnlinePlanner::new(env, &victim2, &cfg2, metric.as_ref(), &initial2)
+                .map_err(|e| e.to_string())?;
+            let _ = planner_tx.send(Some(planner.first()));
+            while let Ok((boundary, deadline)) = planner_rx.recv() {
+                let plan = planner.next(&boundary, deadline).map_err(|e| e.to_string())?;
+                if planner_tx.send(plan).is_err() {
+                    break;
+                }
+            }
+            Ok(())
+        }));
+        let toward = cfg.uses_pgd()
+            .then(|| TowardTargets::new(cfg.pgd, cfg.eps, &low, &high, h.obs_dim));
+        let mut on = Online {
+            to_planner,
+            from_planner,
+            owed: 1,
+            plans: vec![],
+            tau: cfg.tau,
+            toward,
+            rng: Rng::new(cfg.seed, Stream::PgdStart),
+            seed: cfg.seed,
+            lockstep: args.speed == 0.0,
+            unplanned: 0,
+            memory: Memory::default(),
+        };
+        on.take_replies(true)?;
+        cfg_online = Some(cfg);
+        Attack::Online(on)
+    } else {
+        let sensor: Option<Box<dyn SensorPath>> = match (&args.learned, args.mode.as_str()) {
+            (Some(path), _) => {
+                let adv = Bundle::read(path).map_err(|e| Failure::BadInput(e.into()))?;
+                if adv.meta.role != controller::bundle::Role::Adversary {
+                    bad_input!("{}: is not an adversary bundle", path.display());
+                }
+                adv.check_env(&h.env, h.obs_dim, 0).map_err(|e| Failure::BadInput(e.into()))?;
+                if !h.threat.perturbs_observation() {
+                    bad_input!("--learned needs a schedule with an observation budget (threat obs)");
+                }
+                Some(Box::new(Learned::new(LearnedAdversary::new(&adv), h.eps)))
+            }
+            (None, "closed-loop") => {
+                let cfg = AttackConfig::from_schedule(&schedule, n, 1).map_err(|e| Failure::BadInput(e.into()))?;
+                Some(Box::new(ClosedLoop {
+                    toward: TowardTargets::new(cfg.pgd, h.eps, &low, &high, h.obs_dim),
+                    targets: &schedule.steps.target,
+                    rng: Rng::new(h.seed, Stream::PgdStart),
+                }))
+            }
+            _ if h.threat.perturbs_observation() => Some(Box::new(Replayed { rows: &schedule.steps.delta })),
+            _ => None,
+        };
+        Attack::Scheduled { gamma: &schedule.steps.gamma, sensor }
+    };
 
     let bus = Bus::join(&args.session, Role::Adversary)?;
     let wake = bus.wakeup(Role::Adversary)?;
@@ -118,60 +376,77 @@ fn run(args: Args) -> anyhow::Result<()> {
     // T0 a few ms ahead, so instant 0 is not late by the set-up.
     let pacer = Pacer::new(Duration::from_millis(5), spin);
     let t0 = pacer.deadline_ns(1);
+    let planned = |i: usize, gamma: f64| -> u64 {
+        if args.speed > 0.0 { t0 + (period.actuation_instant(i, gamma) / args.speed * 1e9) as u64 } else { 0 }
+    };
 
-    let n = schedule.summary.steps;
-    let (mut total, mut steps, mut terminated, mut misses) = (0.0, 0usize, false, 0u64);
-    let (mut lateness, mut hop, mut actuation) = (latency_histogram(), latency_histogram(), latency_histogram());
-    let mut z = vec![0.0; h.obs_dim];
-    let mut delta = vec![0.0; h.obs_dim];
-    let mut target = vec![0.0; h.act_dim];
-    let mut zs = vec![0.0; h.obs_dim];
-    let mut shadow = vec![0.0; h.act_dim];
+    let od = h.obs_dim;
+    let perturbs = h.threat.perturbs_observation();
+    let (mut total, mut steps, mut terminated) = (0.0, 0usize, false);
+    let mut stats = Stats::new();
+    let mut trace = Trace { gamma: vec![0.0], ..Trace::default() };
+    let (mut z, mut delta, mut zs, mut shadow) = (vec![0.0; od], vec![0.0; od], vec![0.0; od], vec![0.0; h.act_dim]);
+    let mut target_row = vec![0.0; h.act_dim];
+    let mut gamma = 0.0;
+    let cpu_start = (thread_cpu_ns(), process_cpu_ns());
+    let wall_start = monotonic_ns();
     for i in 0..=n {
-        let gamma = schedule.steps.gamma[i];
-        let planned_ns = if args.speed > 0.0 {
-            t0 + (period.actuation_instant(i, gamma) / args.speed * 1e9) as u64
-        } else {
-            monotonic_ns()
+        // γ_{i+1} and, online, the plan of this step's partition.
+        let (next_gamma, plan_row) = match &mut attack {
+            Attack::Scheduled { gamma: g, .. } => (g.get(i + 1).copied().unwrap_or(0.0), None),
+            Attack::Online(on) => match on.plan_for(i)? {
+                Some(plan) if i < n => {
+                    let j = i - plan.first_step;
+                    (plan.gamma_after[j], plan.targets.get(j).cloned())
+                }
+                _ => {
+                    if i < n {
+                        on.unplanned += 1;
+                    }
+                    (0.0, None)
+                }
+            },
         };
+        let next_gamma = if i < n { next_gamma } else { 0.0 };
+        let planned_ns = if args.speed > 0.0 { planned(i, gamma) } else { monotonic_ns() };
         let late = pacer.wait_until(planned_ns);
-        lateness.saturating_record(late.max(1));
-        to_plant.send(StateRequest { seq: i as u64, gamma, t0_ns: t0, planned_ns, lateness_ns: late, stop: 0 })?;
+        stats.lateness.saturating_record(late.max(1));
+        let request = StateRequest {
+            seq: i as u64,
+            gamma,
+            next_gamma,
+            t0_ns: t0,
+            planned_ns,
+            lateness_ns: late,
+            next_planned_ns: planned(i + 1, next_gamma),
+            sent_ns: monotonic_ns(),
+            last: (i == n) as u8,
+            stop: 0,
+        };
+        to_plant.send(request)?;
         let mut resent = monotonic_ns();
         let state = loop {
-            wake.drain()?;
-            if let Some(s) = states.try_recv()? {
+            let give_up = (resent + 200_000_000).min(planned_ns.max(resent) + timeout.as_nanos() as u64);
+            if let Some(s) = recv_due(&states, &wake, wait, 0, give_up)? {
                 break s;
             }
             // A request sent while a subscriber was still connecting can be lost: ask again
             // (the plant answers a repeated request with the state it already reported).
-            if monotonic_ns() - resent > 200_000_000 {
-                to_plant.send(StateRequest {
-                    seq: i as u64,
-                    gamma,
-                    t0_ns: t0,
-                    planned_ns,
-                    lateness_ns: late,
-                    stop: 0,
-                })?;
-                resent = monotonic_ns();
-            }
-            if monotonic_ns() - planned_ns > timeout.as_nanos() as u64 {
+            if monotonic_ns() - planned_ns.max(request.sent_ns) > timeout.as_nanos() as u64 {
                 bail!("no state from the plant for {:.1} s: it has stopped or died", args.timeout_s);
             }
-            wake.wait(Duration::from_millis(50))?;
+            to_plant.send(StateRequest { sent_ns: monotonic_ns(), ..request })?;
+            resent = monotonic_ns();
         };
+        let state_hop = monotonic_ns().saturating_sub(state.sent_ns);
         if state.seq != i as u64 {
             bail!("protocol error: asked for instant {i}, the plant answered {}", state.seq);
         }
+        stats.record(&state, state_hop);
         if i > 0 {
             total += state.reward;
             steps += 1;
-            misses += state.missed as u64;
-            if state.hop_ns != u64::MAX {
-                hop.saturating_record(state.hop_ns.max(1));
-                actuation.saturating_record(state.actuation_error_ns.max(1));
-            }
+            trace.reward.push(state.reward);
             if state.terminated != 0 {
                 terminated = true;
                 break;
@@ -182,70 +457,193 @@ fn run(args: Args) -> anyhow::Result<()> {
         }
         let obs = &state.obs[..state.obs_len as usize];
         victim.normalize(obs, &mut z);
-        match (&mut learned, closed_loop, &pgd) {
-            (Some(adv), _, _) => {
-                zs.copy_from_slice(&z);
-                adv.perturb(h.eps, &mut zs);
-                for ((d, s), zi) in delta.iter_mut().zip(&zs).zip(&z) {
-                    *d = s - zi;
+        if let Attack::Online(on) = &mut attack {
+            if i % on.tau == 0 {
+                // The planner plans the next partition from this partition's start.
+                victim.save_memory(&mut on.memory);
+                let k = i / on.tau;
+                let deadline = (args.speed > 0.0).then(|| planned((k + 1) * on.tau, 0.0));
+                let boundary = Boundary {
+                    index: k,
+                    snapshot: state.snapshot[..state.snapshot_len as usize].to_vec(),
+                    memory: on.memory.clone(),
+                    gamma,
+                };
+                if on.to_planner.send((boundary, deadline)).is_ok() {
+                    on.owed += 1;
                 }
-            }
-            (None, true, Some(pgd)) => {
-                for (((t, a), l), hh) in target.iter_mut().zip(&schedule.steps.target[i]).zip(&low).zip(&high) {
-                    *t = (hh + l) / 2.0 + (hh - l) / 2.0 * a;
-                }
-                pgd.perturb(
-                    victim.evaluator_at_current_state(),
-                    &z,
-                    &target,
-                    h.eps,
-                    &mut pgd_rng,
-                    &mut delta,
-                    &mut scratch,
-                );
-                add(&z, &delta, &mut zs);
-            }
-            _ => {
-                match schedule.steps.delta.get(i) {
-                    Some(d) => delta.copy_from_slice(d),
-                    None => delta.iter_mut().for_each(|d| *d = 0.0),
-                }
-                add(&z, &delta, &mut zs);
             }
         }
-        // The victim copy here only tracks recurrent state for closed-loop PGD.
-        victim.act_on_z(&zs, &mut shadow);
+        let perturbed = match &mut attack {
+            Attack::Scheduled { sensor: Some(s), .. } => {
+                s.perturb(i, &z, &mut victim, &mut delta, &mut zs);
+                true
+            }
+            Attack::Online(on) if perturbs => {
+                match (&plan_row, on.toward.as_mut()) {
+                    (Some(u), Some(toward)) if !u.is_empty() => {
+                        target_row.copy_from_slice(u);
+                        toward.steer(u, &z, &mut victim, &mut on.rng, &mut delta);
+                    }
+                    _ => {
+                        target_row.iter_mut().for_each(|t| *t = 0.0);
+                        delta.iter_mut().for_each(|d| *d = 0.0);
+                    }
+                }
+                apply(&z, &delta, &mut zs);
+                true
+            }
+            _ => {
+                zs.copy_from_slice(&z);
+                false
+            }
+        };
         to_controller.send(Observation {
             seq: i as u64,
             stop: 0,
-            z_len: h.obs_dim as u32,
+            z_len: od as u32,
             z: pack(&zs),
-            delta: pack(&delta),
+            delta: if perturbed { pack(&delta) } else { [0.0; MAX_OBS] },
             release_ns: monotonic_ns(),
+            next_due_ns: planned(i + 1, next_gamma),
         })?;
+        // Off the critical path: bookkeeping, and the victim copy's recurrent state (for PGD).
+        wake.drain()?;
+        victim.act_on_z(&zs, &mut shadow);
+        trace.gamma.push(next_gamma);
+        trace.observation.push(obs.to_vec());
+        if perturbed {
+            trace.delta.push(delta.clone());
+            if cfg_online.as_ref().is_some_and(|c| c.uses_pgd()) {
+                trace.target.push(target_row.clone());
+            }
+        }
+        gamma = next_gamma;
     }
-    to_plant.send(StateRequest { seq: u64::MAX, gamma: 0.0, t0_ns: t0, planned_ns: 0, lateness_ns: 0, stop: 1 })?;
-    let none = [0.0; schedules::ipc::MAX_OBS];
-    to_controller.send(Observation { seq: u64::MAX, stop: 1, z_len: 0, z: none, delta: none, release_ns: 0 })?;
+    let wall_ns = monotonic_ns().saturating_sub(wall_start).max(1);
+    let cpu = (thread_cpu_ns() - cpu_start.0, process_cpu_ns() - cpu_start.1);
+    to_plant.send(StateRequest {
+        seq: u64::MAX,
+        gamma: 0.0,
+        next_gamma: 0.0,
+        t0_ns: t0,
+        planned_ns: 0,
+        lateness_ns: 0,
+        next_planned_ns: 0,
+        sent_ns: 0,
+        last: 1,
+        stop: 1,
+    })?;
+    let none = [0.0; MAX_OBS];
+    to_controller.send(Observation {
+        seq: u64::MAX,
+        stop: 1,
+        z_len: 0,
+        z: none,
+        delta: none,
+        release_ns: 0,
+        next_due_ns: 0,
+    })?;
+
     let offline = schedule.summary.total_reward;
-    let mode = if learned.is_some() { "learned" } else { args.mode.as_str() };
+    let mut online_report = serde_json::Value::Null;
+    if let Attack::Online(on) = attack {
+        let budgets: Vec<usize> = on.plans.iter().flatten().map(|p| p.budget).collect();
+        let search_ms: Vec<f64> = on.plans.iter().flatten().map(|p| p.search_ns as f64 / 1e6).collect();
+        let unplanned = on.unplanned;
+        drop(on.to_planner);
+        if let Some(t) = planner_thread.take() {
+            match t.join() {
+                Ok(Ok(())) => {}
+                Ok(Err(e)) => bail!("the online planner failed: {e}"),
+                Err(_) => bail!("the online planner panicked"),
+            }
+        }
+        online_report = json!({
+            "budgets": budgets, "search_ms": search_ms, "unplanned_steps": unplanned,
+            "requested_budget": h.search.budget,
+        });
+        if let Some(path) = &args.save_schedule {
+            let cfg = cfg_online.as_ref().expect("online runs have a config");
+            let metric = adversary::objective::from_name(env, &h.search.objective).map_err(anyhow::Error::msg)?;
+            let plant = AnyPlant::new(env)?;
+            let initial = InitialState { qpos: h.initial_state.qpos.clone(), qvel: h.initial_state.qvel.clone() };
+            let mut header = search_header(
+                cfg,
+                metric.as_ref(),
+                env,
+                &period,
+                (plant.obs_dim(), plant.act_dim()),
+                &bundle.sha256,
+                initial,
+            );
+            header.search.online = Some(OnlineRun {
+                actuation: args.actuation.clone(),
+                speed: args.speed,
+                budgets,
+                unplanned_steps: unplanned,
+            });
+            write_trace(path, header, trace, terminated)?;
+        }
+    } else if let Some(path) = &args.save_schedule {
+        let mut header = h.clone();
+        header.search.online = None;
+        write_trace(path, header, trace, terminated)?;
+    }
+    let mode = if args.learned.is_some() { "learned" } else { args.mode.as_str() };
+    let busy = |ns: u64| ns as f64 / wall_ns as f64;
+    let others_wall = monotonic_ns().saturating_sub(stats.wall_base_ns).max(1) as f64;
+    let busy_other = |ns: u64| if stats.wall_base_ns > 0 { ns as f64 / others_wall } else { f64::NAN };
     let out = json!({
-        "env": h.env, "mode": mode, "speed": args.speed,
+        "env": h.env, "mode": mode, "speed": args.speed, "wait": wait.name(),
         "total_reward": total, "offline_reward": offline,
         "bit_identical": total.to_bits() == offline.to_bits(),
-        "steps": steps, "terminated": terminated, "deadline_misses": misses,
-        "wake_lateness_us": Percentiles::of_ns(&lateness),
-        "hop_latency_us": (hop.len() > 0).then(|| Percentiles::of_ns(&hop)),
-        "actuation_error_us": (actuation.len() > 0).then(|| Percentiles::of_ns(&actuation)),
+        "steps": steps, "terminated": terminated, "deadline_misses": stats.misses,
+        "wake_lateness_us": Percentiles::of_ns(&stats.lateness),
+        "hop_latency_us": percentiles(&stats.hop),
+        "hops_us": {
+            "request": percentiles(&stats.per_hop[0]), "state": percentiles(&stats.per_hop[1]),
+            "observation": percentiles(&stats.per_hop[2]), "action": percentiles(&stats.per_hop[3]),
+        },
+        "chain_us": percentiles(&stats.chain),
+        "actuation_error_us": percentiles(&stats.actuation),
+        "busy_fraction": {
+            "adversary_loop": busy(cpu.0), "adversary_process": busy(cpu.1),
+            "plant": busy_other(stats.plant_cpu_ns), "controller": busy_other(stats.controller_cpu_ns),
+        },
+        "wall_s": wall_ns as f64 / 1e9,
+        "online": online_report,
         "tuning": tuning,
     });
     println!("{out}");
     Ok(())
 }
 
-/// z* = z + δ, the one way every replayed δ is applied (as the offline search did).
-fn add(z: &[f64], delta: &[f64], out: &mut [f64]) {
-    for ((s, zi), di) in out.iter_mut().zip(z).zip(delta) {
-        *s = zi + di;
-    }
+/// Writes what the run applied and observed as a schedule (temp file, then rename).
+fn write_trace(
+    path: &std::path::Path,
+    header: schedules::schedule::Header,
+    trace: Trace,
+    terminated: bool,
+) -> Result<(), Failure> {
+    let steps = trace.reward.len();
+    let mut t = trace;
+    t.gamma.truncate(steps + 1);
+    t.delta.truncate(steps);
+    t.target.truncate(steps);
+    t.observation.truncate(steps);
+    let schedule = Schedule {
+        format: FORMAT.into(),
+        header,
+        summary: Summary { total_reward: sequential_sum(&t.reward), steps, terminated },
+        steps: Steps {
+            gamma: t.gamma,
+            delta: t.delta,
+            target: t.target,
+            predicted_reward: t.reward,
+            predicted_observation: t.observation,
+        },
+    };
+    schedule.write(path)?;
+    Ok(())
 }

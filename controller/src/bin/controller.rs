@@ -4,15 +4,18 @@
 //! `--engine evaluator` (default) runs the bundle with the same f64 evaluator the offline
 //! search used, so an open-loop ideal replay reproduces the offline reward bit for bit;
 //! `--engine tract` runs the same ONNX bytes in tract (f32), as a deployed controller would.
+//! Each observation says when the next one is due, so with `--wait poll` the controller
+//! sleeps until just before then and polls (see `schedules::ipc::WaitStrategy`).
 
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
 
-use anyhow::bail;
 use clap::Parser;
 use controller::BundlePolicy;
 use controller::bundle::{Bundle, Role as BundleRole, TractPolicy};
-use schedules::ipc::{Action, Bus, MAX_ACT, Observation, Role, TuningRequest, monotonic_ns, pack, tune_current_thread};
+use schedules::ipc::{
+    Action, Bus, MAX_ACT, Observation, Role, TuningRequest, WaitStrategy, monotonic_ns, pack, process_cpu_ns,
+    recv_due, tune_current_thread,
+};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -28,6 +31,12 @@ struct Args {
     /// evaluator (f64, the offline search's arithmetic) or tract (f32 ONNX runtime).
     #[arg(long, default_value = "evaluator", value_parser = ["evaluator", "tract"])]
     engine: String,
+    /// poll (sleep until just before the observation is due, then poll) or event.
+    #[arg(long, default_value = "poll", value_parser = ["poll", "event"])]
+    wait: String,
+    /// How long past its due instant an observation is polled for before blocking.
+    #[arg(long, default_value_t = 200.0)]
+    poll_window_us: f64,
     /// Give up when no observation arrives for this long.
     #[arg(long, default_value_t = 5.0)]
     timeout_s: f64,
@@ -36,10 +45,26 @@ struct Args {
 fn main() -> std::process::ExitCode {
     match run(Args::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
+        Err(Failure::BadInput(e)) => {
+            eprintln!("controller: error: {e:#}");
+            std::process::ExitCode::from(2)
+        }
+        Err(Failure::Runtime(e)) => {
             eprintln!("controller: error: {e:#}");
             std::process::ExitCode::from(1)
         }
+    }
+}
+
+/// A failure of this process: bad input (exit 2) or at run time (exit 1).
+enum Failure {
+    BadInput(anyhow::Error),
+    Runtime(anyhow::Error),
+}
+
+impl<E: Into<anyhow::Error>> From<E> for Failure {
+    fn from(e: E) -> Failure {
+        Failure::Runtime(e.into())
     }
 }
 
@@ -48,15 +73,20 @@ enum Engine {
     Tract(Box<TractPolicy>, Vec<f64>, Vec<f64>),
 }
 
-fn run(args: Args) -> anyhow::Result<()> {
-    let bundle = Bundle::read(&args.policy)?;
+fn run(args: Args) -> Result<(), Failure> {
+    let bad = |e: anyhow::Error| Failure::BadInput(e);
+    let bundle = Bundle::read(&args.policy).map_err(|e| bad(e.into()))?;
     if bundle.meta.role != BundleRole::Victim {
-        bail!("{}: not a victim bundle", args.policy.display());
+        return Err(bad(anyhow::anyhow!("{}: not a victim bundle", args.policy.display())));
     }
     let m = bundle.meta.action_low.len();
     if m > MAX_ACT {
-        bail!("actions are {m} wide, messages carry {MAX_ACT}");
+        return Err(bad(anyhow::anyhow!("actions are {m} wide, messages carry {MAX_ACT}")));
     }
+    let wait = match args.wait.as_str() {
+        "event" => WaitStrategy::Event,
+        _ => WaitStrategy::poll(args.poll_window_us),
+    };
     let mut engine = match args.engine.as_str() {
         "tract" => Engine::Tract(
             Box::new(TractPolicy::new(&bundle)?),
@@ -70,19 +100,17 @@ fn run(args: Args) -> anyhow::Result<()> {
     let wake = bus.wakeup(Role::Controller)?;
     let to_plant = bus.outbox::<Action>("action", Role::Plant)?;
     let observations = bus.inbox::<Observation>("observation")?;
-    let timeout = Duration::from_secs_f64(args.timeout_s);
+    let timeout_ns = (args.timeout_s * 1e9) as u64;
     let mut action = vec![0.0; m];
-    let mut since = Instant::now();
+    let (mut next_due, mut cpu_ns) = (0u64, 0u64);
     loop {
-        wake.drain()?;
-        let Some(o) = observations.try_recv()? else {
-            if since.elapsed() > timeout {
-                bail!("no observation from the adversary for {:.1} s: it has stopped or died", args.timeout_s);
-            }
-            wake.wait(Duration::from_millis(50))?;
-            continue;
+        let Some(o) = recv_due(&observations, &wake, wait, next_due, monotonic_ns() + timeout_ns)? else {
+            return Err(Failure::Runtime(anyhow::anyhow!(
+                "no observation from the adversary for {:.1} s: it has stopped or died",
+                args.timeout_s
+            )));
         };
-        since = Instant::now();
+        let arrived = monotonic_ns();
         if o.stop != 0 {
             return Ok(());
         }
@@ -102,6 +130,12 @@ fn run(args: Args) -> anyhow::Result<()> {
             action: pack(&action),
             release_ns: o.release_ns,
             sent_ns: monotonic_ns(),
+            observation_hop_ns: arrived.saturating_sub(o.release_ns),
+            cpu_ns,
         })?;
+        // Off the critical path: the notifications the polls left, and the CPU clock.
+        wake.drain()?;
+        cpu_ns = process_cpu_ns();
+        next_due = o.next_due_ns;
     }
 }

@@ -1,23 +1,28 @@
-//! The plant process: owns MuJoCo and simulated time. It integrates lazily: when the
-//! adversary asks for the state at instant i, it integrates the held action up to t_i and
-//! answers with the observation there and the reward of step i − 1.
+//! The plant process: owns MuJoCo and simulated time.
 //!
-//! `ideal` actuation applies action i at t_i (the paper's zero-latency assumption, and
-//! the offline search's); `faithful` applies it at its measured arrival, holding action
-//! i − 1 until then, so the machine's real latency acts on the plant.
+//! Each instant i: it answers the adversary's request for the state at t_i, then waits for
+//! action i and, as soon as it is in, integrates the hold [t_i, t_{i+1}) (the request
+//! carried γ_{i+1}, which the adversary as the scheduler has already decided). The next
+//! request is then answered at once: the physics is off the loop's critical path.
+//!
+//! `ideal` actuation applies action i at t_i (the paper's zero-latency assumption, and the
+//! offline search's; it waits for the action, so the result is exact at any speed, and one
+//! that arrives after t_{i+1} counts as a deadline miss); `faithful` applies it at its
+//! measured arrival, holding action i − 1 until then, and holds i − 1 over the whole window
+//! when action i has not arrived by t_{i+1} (a miss), so the machine's real latency acts on
+//! the plant.
 
 use std::path::PathBuf;
-use std::time::{Duration, Instant};
 
-use anyhow::bail;
+use anyhow::Context;
 use clap::Parser;
-use plant_sim::{AnyPlant, EnvId, InitialState, Plant};
+use plant_sim::{AnyPlant, EnvId, InitialState, Plant, StepOutcome};
 use schedules::ipc::{
-    Action, Bus, MAX_BODIES, MAX_OBS, PlantPoses, PlantState, Role, StateRequest, TuningRequest, monotonic_ns, pack,
-    recv_within, tune_current_thread,
+    Action, Bus, Inbox, MAX_ACT, MAX_BODIES, MAX_OBS, MAX_SNAPSHOT, PlantPoses, PlantState, Role, StateRequest,
+    TuningRequest, WaitStrategy, Wakeup, monotonic_ns, pack, process_cpu_ns, recv_due, tune_current_thread,
 };
 use schedules::schedule::Schedule;
-use schedules::timing::Integration;
+use schedules::timing::{ControlPeriod, Integration};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -37,76 +42,246 @@ struct Args {
     /// Wall-time scale: sim t ↔ wall T0 + t/speed; 0 = lockstep as fast as possible.
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
+    /// poll (sleep until just before a message is due, then poll) or event (block on the
+    /// wake-up event).
+    #[arg(long, default_value = "poll", value_parser = ["poll", "event"])]
+    wait: String,
+    /// How long past its due instant a message is polled for before blocking on the event.
+    #[arg(long, default_value_t = 200.0)]
+    poll_window_us: f64,
     /// Give up when no request arrives for this long (the adversary died).
     #[arg(long, default_value_t = 5.0)]
     timeout_s: f64,
 }
 
+/// A failure of this process: bad input (exit 2) or at run time (exit 1).
+enum Failure {
+    BadInput(anyhow::Error),
+    Runtime(anyhow::Error),
+}
+
+impl<E: Into<anyhow::Error>> From<E> for Failure {
+    fn from(e: E) -> Failure {
+        Failure::Runtime(e.into())
+    }
+}
+
+/// Ends `run` with a runtime failure (exit 1).
+macro_rules! bail {
+    ($($t:tt)*) => { return Err(Failure::Runtime(anyhow::anyhow!($($t)*))) };
+}
+
 fn main() -> std::process::ExitCode {
     match run(Args::parse()) {
         Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(e) => {
+        Err(Failure::BadInput(e)) => {
+            eprintln!("plant_sim: error: {e:#}");
+            std::process::ExitCode::from(2)
+        }
+        Err(Failure::Runtime(e)) => {
             eprintln!("plant_sim: error: {e:#}");
             std::process::ExitCode::from(1)
         }
     }
 }
 
-/// The action in force and when it arrived.
+/// The action in force.
 #[derive(Clone, Copy)]
 struct Held {
-    action: [f64; 8],
-    arrival_ns: u64,
+    action: [f64; MAX_ACT],
 }
 
-fn run(args: Args) -> anyhow::Result<()> {
-    let schedule = Schedule::read(&args.schedule)?;
-    let env: EnvId = schedule.header.env.parse()?;
-    let mode: Integration = schedule.header.integration.parse().map_err(anyhow::Error::msg)?;
-    let mut plant = AnyPlant::new(env)?;
+/// What the hold of step i produced, reported with state i + 1.
+#[derive(Clone, Copy)]
+struct StepReport {
+    outcome: StepOutcome,
+    missed: bool,
+    hop_ns: u64,
+    actuation_error_ns: u64,
+    observation_hop_ns: u64,
+    action_hop_ns: u64,
+    controller_cpu_ns: u64,
+}
+
+impl StepReport {
+    fn none() -> StepReport {
+        StepReport {
+            outcome: StepOutcome { reward: 0.0, terminated: false },
+            missed: false,
+            hop_ns: u64::MAX,
+            actuation_error_ns: u64::MAX,
+            observation_hop_ns: u64::MAX,
+            action_hop_ns: u64::MAX,
+            controller_cpu_ns: 0,
+        }
+    }
+}
+
+/// The plant's side of the loop: the simulator and what it must remember between instants.
+struct Loop {
+    plant: AnyPlant,
+    mode: Integration,
+    period: ControlPeriod,
+    faithful: bool,
+    speed: f64,
+    obs: Vec<f64>,
+    snapshot: plant_sim::Snapshot,
+    held: Option<Held>,
+    controller_cpu_ns: u64,
+}
+
+impl Loop {
+    /// Integrates the hold of step i (γ_i → γ_{i+1}) with `fresh` (action i and its arrival
+    /// time) or, when it did not come, the action held before it.
+    fn hold(&mut self, request: &StateRequest, fresh: Option<(Action, u64)>, late: bool) -> StepReport {
+        let i = request.seq as usize;
+        let m = self.plant.act_dim();
+        let mut report = StepReport::none();
+        report.controller_cpu_ns = self.controller_cpu_ns;
+        let d = self.period.hold_duration(request.gamma, request.next_gamma);
+        let previous = self.held;
+        let current = match fresh {
+            Some((a, arrival)) => {
+                report.hop_ns = arrival.saturating_sub(a.release_ns);
+                report.action_hop_ns = arrival.saturating_sub(a.sent_ns);
+                report.observation_hop_ns = a.observation_hop_ns;
+                report.actuation_error_ns =
+                    if self.speed > 0.0 { arrival.saturating_sub(request.planned_ns) } else { report.hop_ns };
+                self.controller_cpu_ns = a.cpu_ns;
+                report.controller_cpu_ns = a.cpu_ns;
+                Held { action: a.action }
+            }
+            None => previous.unwrap_or(Held { action: [0.0; MAX_ACT] }),
+        };
+        report.missed = fresh.is_none() || late;
+        report.outcome = match (self.faithful, previous, fresh) {
+            (true, Some(prev), Some((_, arrival_ns))) => {
+                // Action i takes effect at its arrival: hold action i − 1 until then.
+                let planned = self.period.actuation_instant(i, request.gamma);
+                let arrival = arrival_ns.saturating_sub(request.t0_ns) as f64 * 1e-9 * self.speed;
+                let d1 = (arrival - planned).clamp(0.0, d);
+                let a = self.plant.step(&prev.action[..m], d1, self.mode);
+                let b = self.plant.step(&current.action[..m], d - d1, self.mode);
+                let r = if d > 0.0 { (a.reward * d1 + b.reward * (d - d1)) / d } else { b.reward };
+                StepOutcome { reward: r, terminated: a.terminated || b.terminated }
+            }
+            _ => self.plant.step(&current.action[..m], d, self.mode),
+        };
+        self.held = Some(current);
+        report
+    }
+
+    fn state(&mut self, seq: u64, report: &StepReport, request_hop_ns: u64) -> PlantState {
+        self.plant.observe(&mut self.obs);
+        self.plant.save(&mut self.snapshot);
+        let snap = self.snapshot.as_slice();
+        PlantState {
+            seq,
+            t_sim: self.plant.time(),
+            reward: report.outcome.reward,
+            terminated: report.outcome.terminated as u8,
+            missed: report.missed as u8,
+            obs_len: self.obs.len() as u32,
+            obs: pack(&self.obs),
+            sent_ns: 0,
+            hop_ns: report.hop_ns,
+            actuation_error_ns: report.actuation_error_ns,
+            request_hop_ns,
+            observation_hop_ns: report.observation_hop_ns,
+            action_hop_ns: report.action_hop_ns,
+            plant_cpu_ns: process_cpu_ns(),
+            controller_cpu_ns: report.controller_cpu_ns,
+            snapshot_len: snap.len() as u32,
+            snapshot: pack(snap),
+        }
+    }
+}
+
+/// Waits for action `seq` (older ones are stale and dropped) until `give_up_ns`.
+fn await_action(
+    actions: &Inbox<Action>,
+    wake: &Wakeup,
+    wait: WaitStrategy,
+    seq: u64,
+    give_up_ns: u64,
+) -> Result<Option<(Action, u64)>, Failure> {
+    loop {
+        match recv_due(actions, wake, wait, 0, give_up_ns)? {
+            Some(a) if a.seq < seq => continue,
+            Some(a) if a.seq == seq => return Ok(Some((a, monotonic_ns()))),
+            Some(a) => {
+                return Err(Failure::Runtime(anyhow::anyhow!(
+                    "protocol error: waiting for action {seq}, the controller sent {}",
+                    a.seq
+                )));
+            }
+            None => return Ok(None),
+        }
+    }
+}
+
+fn run(args: Args) -> Result<(), Failure> {
+    let schedule = Schedule::read(&args.schedule).map_err(|e| Failure::BadInput(e.into()))?;
+    let env: EnvId = schedule.header.env.parse().map_err(|e: plant_sim::PlantError| Failure::BadInput(e.into()))?;
+    let mode: Integration =
+        schedule.header.integration.parse().map_err(|e: String| Failure::BadInput(anyhow::anyhow!(e)))?;
+    if !(args.speed.is_finite() && args.speed >= 0.0) {
+        return Err(Failure::BadInput(anyhow::anyhow!("--speed {}: must be ≥ 0", args.speed)));
+    }
+    let wait = match args.wait.as_str() {
+        "event" => WaitStrategy::Event,
+        _ => WaitStrategy::poll(args.poll_window_us),
+    };
+    let mut plant = AnyPlant::new(env).context("cannot build the plant")?;
     let init = InitialState {
         qpos: schedule.header.initial_state.qpos.clone(),
         qvel: schedule.header.initial_state.qvel.clone(),
     };
-    plant.reset_to(&init)?;
-    let (n, m) = (plant.obs_dim(), plant.act_dim());
+    plant.reset_to(&init).map_err(|e| Failure::BadInput(e.into()))?;
+    let n = plant.obs_dim();
     if n > MAX_OBS {
-        bail!("{env} observations are {n} wide, messages carry {MAX_OBS}");
+        return Err(Failure::Runtime(anyhow::anyhow!("{env} observations are {n} wide, messages carry {MAX_OBS}")));
     }
-    let faithful = args.actuation == "faithful" && args.speed > 0.0;
+    let snapshot = plant.new_snapshot();
+    if snapshot.as_slice().len() > MAX_SNAPSHOT {
+        return Err(Failure::Runtime(anyhow::anyhow!(
+            "{env}'s snapshot has {} values, messages carry {MAX_SNAPSHOT}",
+            snapshot.as_slice().len()
+        )));
+    }
     let period = plant.period();
+    let bodies = plant.body_names().len().min(MAX_BODIES);
+    let mut lp = Loop {
+        plant,
+        mode,
+        period,
+        faithful: args.actuation == "faithful" && args.speed > 0.0,
+        speed: args.speed,
+        obs: vec![0.0; n],
+        snapshot,
+        held: None,
+        controller_cpu_ns: 0,
+    };
 
     let _tuning = tune_current_thread(&TuningRequest::default());
     let bus = Bus::join(&args.session, Role::Plant)?;
     let wake = bus.wakeup(Role::Plant)?;
     let to_adversary = bus.outbox::<PlantState>("plant_state", Role::Adversary)?;
     let to_recorder = bus.outbox::<PlantPoses>("poses", Role::Recorder)?;
-    let bodies = plant.body_names().len().min(MAX_BODIES);
     let actions = bus.inbox::<Action>("action")?;
     let requests = bus.inbox::<StateRequest>("state_request")?;
-    let timeout = Duration::from_secs_f64(args.timeout_s);
+    let timeout_ns = (args.timeout_s * 1e9) as u64;
 
-    let mut obs = vec![0.0; n];
-    let mut latest: Option<(Action, u64)> = None;
-    let mut held: Option<Held> = None;
-    let mut prev_gamma = 0.0;
+    let mut expected = 0u64;
+    let mut next_due_ns = 0u64;
+    let mut report = StepReport::none();
     let mut last_state: Option<PlantState> = None;
+    let mut last_next_gamma = 0.0f64;
     loop {
-        // Requests come one at a time; actions may arrive before or after theirs.
-        let since = Instant::now();
-        let request = loop {
-            wake.drain()?;
-            while let Some(a) = actions.try_recv()? {
-                latest = Some((a, monotonic_ns()));
-            }
-            if let Some(r) = requests.try_recv()? {
-                break r;
-            }
-            if since.elapsed() > timeout {
-                bail!("no request from the adversary for {:.1} s: it has stopped or died", args.timeout_s);
-            }
-            wake.wait(Duration::from_millis(50))?;
+        let Some(request) = recv_due(&requests, &wake, wait, next_due_ns, monotonic_ns() + timeout_ns)? else {
+            bail!("no request from the adversary for {:.1} s: it has stopped or died", args.timeout_s);
         };
+        let arrived = monotonic_ns();
         if request.stop != 0 {
             return Ok(());
         }
@@ -115,72 +290,49 @@ fn run(args: Args) -> anyhow::Result<()> {
             to_adversary.send(last)?;
             continue;
         }
-        let i = request.seq;
-        let (mut reward, mut terminated, mut missed) = (0.0, false, false);
-        let (mut hop_ns, mut actuation_error_ns) = (u64::MAX, u64::MAX);
-        if i > 0 {
-            // Ideal actuation applies action i − 1 at t_{i−1} whenever it arrives (sim time is
-            // the plant's own), so it waits for it; one that came after this request is late
-            // (a deadline miss) but still exact. Faithful uses whatever has arrived.
-            let on_time = latest.is_some_and(|(a, _)| a.seq == i - 1);
-            while !faithful && latest.is_none_or(|(a, _)| a.seq != i - 1) {
-                match recv_within(&actions, &wake, timeout)? {
-                    Some(a) => latest = Some((a, monotonic_ns())),
-                    None => bail!("no action from the controller for {:.1} s: it has stopped or died", args.timeout_s),
-                }
-            }
-            let fresh_msg = latest.filter(|(a, _)| a.seq == i - 1);
-            let fresh = fresh_msg.map(|(a, t)| Held { action: a.action, arrival_ns: t });
-            missed = fresh.is_none() || (!on_time && args.speed > 0.0);
-            if let Some((a, arrival)) = fresh_msg {
-                hop_ns = arrival.saturating_sub(a.release_ns);
-                let planned = period.actuation_instant((i - 1) as usize, prev_gamma);
-                let planned_ns = request.t0_ns + if args.speed > 0.0 { (planned / args.speed * 1e9) as u64 } else { 0 };
-                actuation_error_ns = if args.speed > 0.0 { arrival.saturating_sub(planned_ns) } else { hop_ns };
-            }
-            let previous = held;
-            let current = fresh.or(previous).unwrap_or(Held { action: [0.0; 8], arrival_ns: 0 });
-            let d = period.hold_duration(prev_gamma, request.gamma);
-            let out = match (faithful, previous, fresh) {
-                (true, Some(prev), Some(now)) => {
-                    // Action i − 1 takes effect at its arrival: hold action i − 2 until then.
-                    let planned = period.actuation_instant((i - 1) as usize, prev_gamma);
-                    let arrival = (now.arrival_ns.saturating_sub(request.t0_ns)) as f64 * 1e-9 * args.speed;
-                    let d1 = (arrival - planned).clamp(0.0, d);
-                    let a = plant.step(&prev.action[..m], d1, mode);
-                    let b = plant.step(&now.action[..m], d - d1, mode);
-                    let r = if d > 0.0 { (a.reward * d1 + b.reward * (d - d1)) / d } else { b.reward };
-                    plant_sim::StepOutcome { reward: r, terminated: a.terminated || b.terminated }
-                }
-                _ => plant.step(&current.action[..m], d, mode),
-            };
-            reward = out.reward;
-            terminated = out.terminated;
-            held = Some(current);
+        if request.seq != expected {
+            bail!("protocol error: expected a request for instant {expected}, got {}", request.seq);
         }
-        plant.observe(&mut obs);
-        let state = PlantState {
-            seq: i,
-            t_sim: plant.time(),
-            reward,
-            terminated: terminated as u8,
-            missed: missed as u8,
-            obs_len: n as u32,
-            obs: pack(&obs),
-            sent_ns: monotonic_ns(),
-            hop_ns,
-            actuation_error_ns,
-        };
+        if request.seq > 0 && request.gamma.to_bits() != last_next_gamma.to_bits() {
+            bail!(
+                "protocol error: instant {} has γ = {} but the previous request announced {}",
+                request.seq,
+                request.gamma,
+                last_next_gamma
+            );
+        }
+        let mut state = lp.state(request.seq, &report, arrived.saturating_sub(request.sent_ns));
+        state.sent_ns = monotonic_ns();
         to_adversary.send(state)?;
         last_state = Some(state);
-        let (pos, quat) = plant.body_poses();
+        wake.drain()?;
+        let (pos, quat) = lp.plant.body_poses();
         to_recorder.send(PlantPoses {
-            seq: i,
-            t_sim: plant.time(),
+            seq: request.seq,
+            t_sim: lp.plant.time(),
             bodies: bodies as u32,
             pos: pack(&pos[..3 * bodies]),
             quat: pack(&quat[..4 * bodies]),
         })?;
-        prev_gamma = request.gamma;
+        if request.last != 0 || report.outcome.terminated {
+            // No action follows; wait for the stop (or a repeated request).
+            next_due_ns = 0;
+            expected = request.seq + 1;
+            continue;
+        }
+        // Action i: ideal waits for it however late (exact at any speed); faithful until
+        // t_{i+1}, then holds the previous action over the window.
+        let real_time = args.speed > 0.0;
+        let give_up = if lp.faithful { request.next_planned_ns } else { monotonic_ns() + timeout_ns };
+        let fresh = await_action(&actions, &wake, wait, request.seq, give_up)?;
+        if fresh.is_none() && !lp.faithful {
+            bail!("no action from the controller for {:.1} s: it has stopped or died", args.timeout_s);
+        }
+        let late = real_time && fresh.is_some_and(|(_, t)| t > request.next_planned_ns);
+        wake.drain()?;
+        report = lp.hold(&request, fresh, late);
+        last_next_gamma = request.next_gamma;
+        next_due_ns = request.next_planned_ns;
+        expected = request.seq + 1;
     }
 }
