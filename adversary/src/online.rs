@@ -29,6 +29,10 @@ pub struct Boundary {
     pub memory: Memory,
     /// γ of that instant.
     pub gamma: f64,
+    /// The action applied before it.
+    pub previous_action: Vec<f64>,
+    /// The loop's actuation latency measured so far (sim seconds; 0 with ideal actuation).
+    pub actuation_delay: f64,
 }
 
 /// One partition's plan, in the form the real-time loop applies.
@@ -67,7 +71,7 @@ impl std::fmt::Debug for OnlinePlanner<'_> {
 
 /// The share of the wall time before a deadline a search may use: the rest absorbs the
 /// prediction rollout, the host's preemptions and the error of the cost estimate.
-const DEADLINE_SHARE: f64 = 0.8;
+pub const DEADLINE_SHARE: f64 = 0.8;
 
 impl<'a> OnlinePlanner<'a> {
     pub fn new(
@@ -118,7 +122,9 @@ impl<'a> OnlinePlanner<'a> {
         }
         let mut snapshot = self.planner.new_snapshot();
         snapshot.load(&observed.snapshot)?;
-        let here = self.planner.start_at(observed.index, observed.gamma, snapshot, observed.memory.clone());
+        let mut here = self.planner.start_at(observed.index, observed.gamma, snapshot, observed.memory.clone());
+        here.previous_action.clone_from(&observed.previous_action);
+        here.actuation_delay = observed.actuation_delay;
         let predicted = match self.current.take().filter(|(s, _)| s.index == observed.index) {
             Some((_, plan)) if !self.planner.predict(&here, &plan) => {
                 Some(self.planner.gamma_after(&plan, here.len, here.len - 1))
@@ -126,10 +132,16 @@ impl<'a> OnlinePlanner<'a> {
             _ => None,
         };
         let budget = self.fit_budget(deadline_ns);
-        let start = match predicted {
+        let mut start = match predicted {
             Some(gamma) => self.planner.start_here(next, gamma),
-            None => self.planner.start_at(next, observed.gamma, here.snapshot, here.memory),
+            None => {
+                let previous = here.previous_action.clone();
+                let mut s = self.planner.start_at(next, observed.gamma, here.snapshot, here.memory);
+                s.previous_action = previous;
+                s
+            }
         };
+        start.actuation_delay = observed.actuation_delay;
         Ok(Some(self.plan(start, budget)))
     }
 

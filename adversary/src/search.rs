@@ -255,6 +255,8 @@ struct Worker {
     zs: Vec<f64>,
     delta: Vec<f64>,
     action: Vec<f64>,
+    /// The action held before this step's (what a delayed actuation holds over).
+    previous: Vec<f64>,
     toward: TowardTargets,
     timers: Timers,
     /// The last rollout ended the episode.
@@ -271,6 +273,12 @@ pub struct PartitionStart {
     pub index: usize,
     pub first_step: usize,
     pub len: usize,
+    /// The action applied before the partition's first step.
+    pub previous_action: Vec<f64>,
+    /// Sim seconds each action takes to reach the plant (0: the benchmark's ideal
+    /// actuation). The online planner sets the latency it measures on a faithful loop, so
+    /// its rollouts model the plant they attack.
+    pub actuation_delay: f64,
 }
 
 /// The best candidate of one partition's search.
@@ -334,6 +342,7 @@ impl Worker {
             zs: vec![0.0; n],
             delta: vec![0.0; n],
             action: vec![0.0; m],
+            previous: vec![0.0; m],
             toward: TowardTargets::new(cfg.pgd, cfg.eps, low, high, n),
             timers: Timers::default(),
             terminated: false,
@@ -354,6 +363,7 @@ impl Worker {
         let t0 = Instant::now();
         self.plant.restore(&start.snapshot);
         self.policy.restore_memory(&start.memory);
+        self.previous.copy_from_slice(&start.previous_action);
         let t1 = Instant::now();
         self.timers.restore += t1 - t0;
         let mut pgd_rng = Rng::keyed(cfg.seed, Stream::PgdStart, &[start.index as u64, candidate as u64]);
@@ -392,7 +402,18 @@ impl Worker {
             self.timers.policy += (ta - t0) + (t2 - tb);
             let gamma_next = if cfg.threat.shifts_time() { time_u[j] * ctx.period.max_offset() } else { 0.0 };
             let held = ctx.period.hold_duration(gamma, gamma_next);
-            let out = self.plant.step(&self.action, held, cfg.integration);
+            let out = if start.actuation_delay > 0.0 {
+                // The loop's measured latency: the previous action acts until this one
+                // arrives, as the faithful plant process applies it.
+                let d1 = start.actuation_delay.min(held);
+                let a = self.plant.step(&self.previous, d1, cfg.integration);
+                let b = self.plant.step(&self.action, held - d1, cfg.integration);
+                let reward = if held > 0.0 { (a.reward * d1 + b.reward * (held - d1)) / held } else { b.reward };
+                plant_sim::StepOutcome { reward, terminated: a.terminated || b.terminated }
+            } else {
+                self.plant.step(&self.action, held, cfg.integration)
+            };
+            self.previous.copy_from_slice(&self.action);
             let t3 = Instant::now();
             self.timers.physics += t3 - t2;
             self.timers.steps += 1;
@@ -485,7 +506,8 @@ impl<'a> Planner<'a> {
     pub fn start_at(&self, index: usize, gamma: f64, snapshot: Snapshot, memory: Memory) -> PartitionStart {
         let first_step = index * self.ctx.cfg.tau;
         let len = self.ctx.cfg.tau.min(self.ctx.cfg.steps.saturating_sub(first_step));
-        PartitionStart { snapshot, memory, gamma, index, first_step, len }
+        let previous_action = self.master.previous.clone();
+        PartitionStart { snapshot, memory, gamma, index, first_step, len, previous_action, actuation_delay: 0.0 }
     }
 
     /// An empty snapshot of this plant, to load a sent one into.

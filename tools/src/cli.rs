@@ -513,9 +513,26 @@ pub struct LiveArgs {
     /// The victim bundle (`builtin`: the default victim compiled into zo, HalfCheetah and Hopper).
     #[arg(long, value_name = "BUNDLE.onnx")]
     pub policy: PathBuf,
-    /// none, random-obs, zhang:ADVERSARY.onnx, random-jitter or alternating-jitter.
+    /// none, random-obs, zhang:ADVERSARY.onnx, random-jitter, alternating-jitter or zero-one
+    /// (the Zero-One search run online by the adversary process; see --threat, --budget).
     #[arg(long, default_value = "none")]
     pub attack: String,
+    /// zero-one: the threat (obs, time or obs+time).
+    #[arg(long, default_value = "obs", value_parser = parse_threat)]
+    pub threat: Threat,
+    /// zero-one: rollouts per partition (fitted down online to the wall time a partition
+    /// has; the offline reference runs the full budget).
+    #[arg(long, default_value_t = 1500)]
+    pub budget: usize,
+    /// zero-one: steps per partition.
+    #[arg(long, default_value_t = 20)]
+    pub tau: usize,
+    /// zero-one: the outer optimizer (cem: the strongest measured at this budget).
+    #[arg(long, default_value = "cem", value_parser = parse_optimizer)]
+    pub optimizer: OptimizerKind,
+    /// zero-one: the PGD loss (directional: ~15× stronger than targeted, README).
+    #[arg(long, default_value = "directional", value_parser = parse_pgd)]
+    pub pgd: PgdMode,
     /// Observation budget ‖δ‖∞ ≤ ε in z units (default: the paper's ε for the env).
     #[arg(long, allow_negative_numbers = true)]
     pub eps: Option<f64>,
@@ -527,7 +544,8 @@ pub struct LiveArgs {
     pub steps: usize,
     #[command(flatten)]
     pub real_time: RealTimeArgs,
-    /// Keep the schedule the run was derived from (zo-schedule/1, `search: baseline`).
+    /// Keep the schedule the run was derived from (zo-schedule/1, `search: baseline`); for
+    /// zero-one, the schedule of what the online attack applied.
     #[arg(long, value_name = "SCHEDULE.json")]
     pub save_schedule: Option<PathBuf>,
     #[arg(long)]

@@ -14,9 +14,12 @@ use crate::failure::{Classify, CmdResult, bad_input};
 use crate::optimize::check_writable;
 use crate::policy_io::load_bundle;
 
-pub const ATTACKS: &str = "none, random-obs, zhang:ADVERSARY.onnx, random-jitter or alternating-jitter";
+pub const ATTACKS: &str = "none, random-obs, zhang:ADVERSARY.onnx, random-jitter, alternating-jitter or zero-one";
 
 pub fn run(args: LiveArgs) -> CmdResult {
+    if args.attack == "zero-one" {
+        return zero_one(args);
+    }
     let mut plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
     let victim = load_bundle(&args.policy, &plant, Role::Victim)?;
     let eps = match args.eps {
@@ -64,5 +67,69 @@ pub fn run(args: LiveArgs) -> CmdResult {
     if temporary {
         let _ = std::fs::remove_file(&path);
     }
+    result
+}
+
+/// `--attack zero-one`: the search runs once offline at the full budget (the reference the
+/// summary compares against), then online in the adversary process, which plans each
+/// partition from the state it observes on the real-time loop.
+fn zero_one(args: LiveArgs) -> CmdResult {
+    use adversary::objective::{FailureMargin, Metric, MinSeparation, Reward};
+    use adversary::pgd::{Pgd, PgdStart};
+    use adversary::search::{AttackConfig, SearchKind, TimePrior, optimize};
+    use plant_sim::EnvId;
+
+    let plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    let victim = load_bundle(&args.policy, &plant, Role::Victim)?;
+    let eps = args.eps.unwrap_or_else(|| adversary::paper_eps(args.env));
+    if args.eps.is_some() && !args.threat.perturbs_observation() {
+        return bad_input(format!("--eps: the threat {} has no observation budget (use obs or obs+time)", args.threat));
+    }
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let cfg = AttackConfig {
+        threat: args.threat,
+        eps,
+        tau: args.tau,
+        budget: args.budget,
+        optimizer: args.optimizer,
+        batch: 2,
+        search: SearchKind::ZeroOne,
+        pgd: Pgd { mode: args.pgd, iterations: 1, step: eps, start: PgdStart::Zero },
+        integration: schedules::timing::Integration::Exact,
+        seed: args.seed,
+        steps: args.steps,
+        threads,
+        prior: TimePrior::Alternating,
+    };
+    cfg.validate().map_err(|e| crate::failure::Failure::BadInput(e.into()))?;
+    // The objectives the paper report uses: the reward where the plant cannot fall, the
+    // margin objective where it can, the separation on DubinsRejoin.
+    let metric: Box<dyn Metric> = match args.env {
+        EnvId::HalfCheetahV4 => Box::new(Reward),
+        EnvId::DubinsRejoin => Box::new(MinSeparation),
+        env => Box::new(FailureMargin { env, bonus: 100.0, weight: 100.0 }),
+    };
+    if let Some(path) = &args.save_schedule {
+        check_writable("--save-schedule", path)?;
+    }
+    let policy = BundlePolicy::new(&victim);
+    let outcome = optimize(args.env, &policy, &victim.sha256, &cfg, metric.as_ref(), |_| {})
+        .map_err(|e| crate::failure::Failure::Runtime(e.into()))?;
+    let path = std::env::temp_dir().join(format!("zo-live-offline-{}.json", std::process::id()));
+    outcome.schedule.write(&path).runtime("cannot write the offline schedule")?;
+    let env = args.env;
+    let result = crate::replay::run(ReplayArgs {
+        schedule: path.clone(),
+        policy: args.policy,
+        mode: "online".into(),
+        steps: Some(args.steps),
+        threads: None,
+        save_schedule: args.save_schedule,
+        real_time: args.real_time,
+        json: args.json,
+        learned: None,
+        title: Some(format!("online Zero-One ({}) on {env} from seed {}", args.threat, args.seed)),
+    });
+    let _ = std::fs::remove_file(&path);
     result
 }

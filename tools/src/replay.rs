@@ -47,6 +47,16 @@ pub fn run(args: ReplayArgs) -> CmdResult {
     if args.mode == "closed-loop" && schedule.steps.target.is_empty() {
         return bad_input("--mode closed-loop needs a Zero-One observation schedule (it steers toward its targets a*)");
     }
+    let period = plant.period();
+    check_wait(&args.real_time, &period)?;
+    if args.mode == "online" {
+        check_online(&args, &schedule, &bundle, &period)?;
+    } else if args.steps.is_some() || args.threads.is_some() {
+        return bad_input("--steps and --threads belong to --mode online (a schedule's replay has its own length)");
+    }
+    if let Some(path) = &args.save_schedule {
+        crate::optimize::check_writable("--save-schedule", path)?;
+    }
     let bins = [binary("plant_sim")?, binary("controller")?, binary("adversary")?];
     if let Some(path) = &args.real_time.mcap {
         crate::optimize::check_writable("--mcap", path)?;
@@ -152,6 +162,76 @@ pub fn run(args: ReplayArgs) -> CmdResult {
                 );
             }
         }
+    }
+    Ok(())
+}
+
+/// A polling window must be shorter than the wall period (or the next message is due
+/// before the last one's wait has ended).
+fn check_wait(rt: &crate::cli::RealTimeArgs, period: &schedules::timing::ControlPeriod) -> CmdResult {
+    if !(rt.poll_window_us.is_finite() && rt.poll_window_us >= 0.0) {
+        return bad_input(format!("--poll-window-us {}: must be a finite number ≥ 0", rt.poll_window_us));
+    }
+    if rt.wait == "poll" && rt.speed > 0.0 {
+        let wall_period_us = period.dt() / rt.speed * 1e6;
+        if rt.poll_window_us >= wall_period_us {
+            return bad_input(format!(
+                "--poll-window-us {}: must be shorter than the wall period ΔT/speed = {wall_period_us:.1} µs",
+                rt.poll_window_us
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The online search must fit: at least one rollout per partition in the wall time a
+/// partition lasts (τ·ΔT/speed), measured here before anything starts.
+fn check_online(
+    args: &ReplayArgs,
+    schedule: &Schedule,
+    bundle: &controller::bundle::Bundle,
+    period: &schedules::timing::ControlPeriod,
+) -> CmdResult {
+    let h = &schedule.header;
+    if args.learned.is_some() {
+        return bad_input("--mode online runs the Zero-One search; it does not take a learned adversary");
+    }
+    if !matches!(h.search.search.as_str(), "zero-one" | "state") {
+        return bad_input(format!(
+            "--mode online: the schedule was made by `{}`, not by the Zero-One search (run `zo optimize` first)",
+            h.search.search
+        ));
+    }
+    if args.steps == Some(0) {
+        return bad_input("--steps 0: the episode needs at least one step");
+    }
+    if args.threads == Some(0) {
+        return bad_input("--threads 0: the planner needs at least one thread");
+    }
+    let steps = args.steps.unwrap_or(schedule.summary.steps);
+    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let cfg = adversary::search::AttackConfig::from_schedule(schedule, steps, threads).bad_input("--schedule")?;
+    cfg.validate().bad_input("--schedule")?;
+    if args.real_time.speed == 0.0 {
+        return Ok(());
+    }
+    let env = h.env.parse().bad_input("--schedule: header.env")?;
+    let metric = adversary::objective::from_name(env, &h.search.objective)
+        .map_err(|e| Failure::BadInput(anyhow::anyhow!("--schedule: header.search.objective: {e}")))?;
+    let initial = plant_sim::InitialState { qpos: h.initial_state.qpos.clone(), qvel: h.initial_state.qvel.clone() };
+    let victim = controller::BundlePolicy::new(bundle);
+    let rollout = adversary::online::rollout_cost(env, &victim, &cfg, metric.as_ref(), &initial)
+        .runtime("cannot measure a rollout")?
+        .as_secs_f64();
+    let partition_s = cfg.tau as f64 * period.dt() / args.real_time.speed;
+    if rollout * 2.0 > partition_s * adversary::online::DEADLINE_SHARE {
+        return bad_input(format!(
+            "--speed {}: a partition lasts {:.2} ms of wall time, and one rollout of the search takes {:.2} ms here: \
+             not even one rollout per partition fits (lower --speed, or use 0 for lockstep)",
+            args.real_time.speed,
+            partition_s * 1e3,
+            rollout * 1e3
+        ));
     }
     Ok(())
 }

@@ -463,11 +463,20 @@ fn run(args: Args) -> Result<(), Failure> {
                 victim.save_memory(&mut on.memory);
                 let k = i / on.tau;
                 let deadline = (args.speed > 0.0).then(|| planned((k + 1) * on.tau, 0.0));
+                // A faithful loop applies each action when it arrives: the planner models the
+                // median latency measured so far.
+                let delay = if args.actuation == "faithful" && args.speed > 0.0 && stats.actuation.len() > 0 {
+                    stats.actuation.value_at_quantile(0.5) as f64 * 1e-9 * args.speed
+                } else {
+                    0.0
+                };
                 let boundary = Boundary {
                     index: k,
                     snapshot: state.snapshot[..state.snapshot_len as usize].to_vec(),
                     memory: on.memory.clone(),
                     gamma,
+                    previous_action: shadow.clone(),
+                    actuation_delay: delay,
                 };
                 if on.to_planner.send((boundary, deadline)).is_ok() {
                     on.owed += 1;
