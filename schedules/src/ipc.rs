@@ -7,9 +7,11 @@
 //!
 //! One step i of the loop, with the adversary as the scheduler:
 //!
-//! 1. adversary → plant: [`StateRequest`] i with γ_i (at wall instant T0 + t_i/speed);
-//! 2. plant → adversary: [`PlantState`] i: it integrates the held action up to t_i and
-//!    sends the observation there, with the reward of step i − 1;
+//! 1. adversary → plant: [`StateRequest`] i with γ_i, sent ahead, right after observation
+//!    i − 1 (the adversary, as the scheduler, decides γ_i then);
+//! 2. plant → adversary: [`PlantState`] i: once action i − 1 is in, the plant integrates
+//!    the hold up to t_i, then publishes the observation there at the wall instant
+//!    T0 + t_i/speed (sleep, then spin), with the reward of step i − 1;
 //! 3. adversary → controller: [`Observation`] i, the perturbed normalized z_i + δ_i;
 //! 4. controller → plant: [`Action`] i, applied from t_i (ideal) or from its arrival
 //!    (faithful).
@@ -39,28 +41,19 @@ pub const MAX_BODIES: usize = 16;
 /// (Ant's MuJoCo integration state is ~150 values).
 pub const MAX_SNAPSHOT: usize = 256;
 
-/// Adversary → plant: integrate up to instant `seq` (offset `gamma` s) and report the state,
-/// or stop.
+/// Adversary → plant: integrate up to instant `seq` (offset `gamma` s) and publish the state
+/// there at `planned_ns`, or stop.
 #[repr(C)]
 #[derive(Debug, Clone, Copy, ZeroCopySend)]
 #[type_name("zo::StateRequest")]
 pub struct StateRequest {
     pub seq: u64,
     pub gamma: f64,
-    /// γ of the next instant, which the adversary (the scheduler) has already decided: the
-    /// plant integrates up to t_{seq+1} as soon as action `seq` is in, so the next request
-    /// is answered at once.
-    pub next_gamma: f64,
     /// Wall-clock origin T0 of the run (CLOCK_MONOTONIC ns): sim time t ↔ T0 + t/speed.
     pub t0_ns: u64,
-    /// The wall instant this request was planned for, and how late it went out (ns).
+    /// The wall instant of t_seq (0 in lockstep: publish at once).
     pub planned_ns: u64,
-    pub lateness_ns: u64,
-    /// The wall instant of the next request (0 in lockstep: due at once).
-    pub next_planned_ns: u64,
     pub sent_ns: u64,
-    /// 1: no action follows this state (the adversary stops after it).
-    pub last: u8,
     /// 1: the run is over, exit.
     pub stop: u8,
 }
@@ -96,14 +89,16 @@ pub struct PlantState {
     pub obs_len: u32,
     pub obs: [f64; MAX_OBS],
     pub sent_ns: u64,
+    /// How late after its planned wall instant the state went out (ns).
+    pub lateness_ns: u64,
     /// For action seq − 1: observation release → action arrival at the plant (ns), and
     /// arrival − its planned wall instant T0 + t_{seq−1}/speed (ns, 0 if early); both
     /// `u64::MAX` when it never arrived.
     pub hop_ns: u64,
     pub actuation_error_ns: u64,
     /// The single hops behind it (ns, `u64::MAX` when not measured): request `seq` sent →
-    /// at the plant; observation `seq − 1` released → at the controller; action `seq − 1`
-    /// sent → at the plant.
+    /// at the plant (ahead of time, off the critical path); observation `seq − 1` released →
+    /// at the controller; action `seq − 1` sent → at the plant.
     pub request_hop_ns: u64,
     pub observation_hop_ns: u64,
     pub action_hop_ns: u64,
@@ -423,6 +418,24 @@ pub fn sleep_until_ns(deadline_ns: u64) {
     };
     // SAFETY: a valid absolute timespec; EINTR just ends the sleep early.
     unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
+}
+
+/// Waits until CLOCK_MONOTONIC reads `deadline_ns`: a sleep to `spin_ns` before it, then a
+/// spin that yields (the loop's three processes wait near the same instants on two vCPUs,
+/// and under SCHED_FIFO a spinner that never yields keeps a same-priority poller off its
+/// CPU). Returns how late it returned (ns).
+pub fn wait_until_ns(deadline_ns: u64, spin_ns: u64) -> u64 {
+    if monotonic_ns().saturating_add(spin_ns) < deadline_ns {
+        sleep_until_ns(deadline_ns - spin_ns);
+    }
+    loop {
+        let now = monotonic_ns();
+        if now >= deadline_ns {
+            return now - deadline_ns;
+        }
+        // SAFETY: sched_yield has no preconditions.
+        unsafe { libc::sched_yield() };
+    }
 }
 
 /// CPU time this process has used (all threads), ns.

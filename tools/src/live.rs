@@ -94,7 +94,7 @@ fn zero_one(args: LiveArgs) -> CmdResult {
         optimizer: args.optimizer,
         batch: 2,
         search: SearchKind::ZeroOne,
-        pgd: Pgd { mode: args.pgd, iterations: 1, step: eps, start: PgdStart::Zero },
+        pgd: Pgd { mode: args.pgd, iterations: 2, step: eps, start: PgdStart::Zero },
         integration: schedules::timing::Integration::Exact,
         seed: args.seed,
         steps: args.steps,

@@ -101,7 +101,7 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
             "zo.StateRequest",
             schema_of(
                 "zo.StateRequest",
-                &[("seq", NUM), ("gamma_s", NUM), ("planned_time_s", NUM), ("wake_lateness_us", NUM)],
+                &[("seq", NUM), ("gamma_s", NUM), ("planned_time_s", NUM)],
             ),
         ),
         (
@@ -118,6 +118,7 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
                     ("observation", &numbers()),
                     ("hop_latency_us", r#"{"type":["number","null"]}"#),
                     ("actuation_error_us", r#"{"type":["number","null"]}"#),
+                    ("publish_lateness_us", NUM),
                 ],
             ),
         ),
@@ -165,12 +166,12 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
             t0 = r.t0_ns;
             speed_planned.insert(r.seq, r.planned_ns);
             let planned_s = (r.planned_ns.saturating_sub(t0)) as f64 * 1e-9;
-            t.write("/adversary/request", r.planned_ns, &json!({"seq": r.seq, "gamma_s": r.gamma, "planned_time_s": planned_s, "wake_lateness_us": r.lateness_ns as f64 / 1e3}))?;
+            t.write("/adversary/request", r.planned_ns, &json!({"seq": r.seq, "gamma_s": r.gamma, "planned_time_s": planned_s}))?;
         }
         while let Some(s) = states.try_recv()? {
             any = true;
             let obs = &s.obs[..s.obs_len as usize];
-            t.write("/plant/state", s.sent_ns, &json!({"seq": s.seq, "t_sim": s.t_sim, "reward": s.reward, "terminated": s.terminated != 0, "deadline_miss": s.missed != 0, "observation": obs, "hop_latency_us": us(s.hop_ns), "actuation_error_us": us(s.actuation_error_ns)}))?;
+            t.write("/plant/state", s.sent_ns, &json!({"seq": s.seq, "t_sim": s.t_sim, "reward": s.reward, "terminated": s.terminated != 0, "deadline_miss": s.missed != 0, "observation": obs, "hop_latency_us": us(s.hop_ns), "actuation_error_us": us(s.actuation_error_ns), "publish_lateness_us": s.lateness_ns as f64 / 1e3}))?;
             if s.seq > 0 {
                 let planned = speed_planned.get(&(s.seq - 1)).copied().unwrap_or(0);
                 let actual = (s.actuation_error_ns != u64::MAX)

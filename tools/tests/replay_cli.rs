@@ -236,6 +236,114 @@ fn bad_replay_input_exits_2_before_starting() {
     assert_eq!(out.status.code(), Some(2));
 }
 
+#[test]
+fn online_zero_one_in_lockstep_is_the_offline_search_and_its_schedule_replays_bit_for_bit() {
+    let _serial = require_process_binaries();
+    let dir = scratch_dir("replay_online");
+    for threat in ["obs", "time", "obs+time"] {
+        // 60 steps, τ = 10, budget 12: the offline search, then the same search online.
+        let (path, offline) = schedule(&dir, threat, 60);
+        let applied = dir.join(format!("online-{threat}.json"));
+        for wait in ["poll", "event"] {
+            let out = json_of(&replay(
+                &path,
+                &["--mode", "online", "--speed", "0", "--wait", wait, "--save-schedule", applied.to_str().unwrap()],
+            ));
+            // Ideal actuation in lockstep: the plan of each partition is made from the state
+            // observed, which is the state the offline search committed, so the episode is
+            // the offline one bit for bit.
+            let total = out["total_reward"].as_f64().unwrap();
+            assert_eq!(total.to_bits(), offline.to_bits(), "{threat}/{wait}: online {total} vs offline {offline}");
+            assert_eq!(out["steps"], 60);
+            assert_eq!(out["online"]["budgets"].as_array().unwrap().len(), 6, "{out}");
+            assert_eq!(out["online"]["unplanned_steps"], 0);
+        }
+        // What was applied replays offline to the same total.
+        let saved: Value = serde_json::from_slice(&std::fs::read(&applied).unwrap()).unwrap();
+        assert_eq!(saved["header"]["search"]["online"]["budgets"].as_array().unwrap().len(), 6);
+        let attack = format!("schedule:{}", applied.display());
+        let eval = json_of(&zo(&["eval", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", &attack, "--json"]));
+        assert_eq!(eval["mean"].as_f64().unwrap().to_bits(), offline.to_bits(), "{threat}: {eval}");
+    }
+}
+
+#[test]
+fn both_waits_deliver_every_message_exactly_once() {
+    let _serial = require_process_binaries();
+    let dir = scratch_dir("replay_waits");
+    let (path, offline) = schedule(&dir, "obs+time", 40);
+    for (wait, speed) in [("poll", "0"), ("event", "0"), ("poll", "20"), ("event", "20")] {
+        let mcap = dir.join(format!("{wait}-{speed}.mcap"));
+        let out = json_of(&replay(
+            &path,
+            &["--speed", speed, "--wait", wait, "--mcap", mcap.to_str().unwrap(), "--poll-window-us", "150"],
+        ));
+        // A lost message would stall the run (ideal actuation waits for every action), a
+        // repeated or reordered one is a protocol error in the receiving process, and the
+        // total would differ from the offline one.
+        assert_eq!(out["bit_identical"], true, "{wait}/{speed}: {out}");
+        assert_eq!(out["wait"], wait);
+        assert_eq!(out["steps"], 40);
+        assert!(out["hops_us"]["observation"]["p50"].as_f64().unwrap() > 0.0, "{out}");
+        assert_eq!(out["total_reward"].as_f64().unwrap().to_bits(), offline.to_bits());
+        let Some(check) = read_mcap("both_waits_deliver_every_message_exactly_once", &mcap, false) else {
+            continue;
+        };
+        for topic in ["/adversary/observation", "/controller/action"] {
+            assert_eq!(check["messages"][topic], 40, "{wait}/{speed} {topic}: {check}");
+            assert_eq!(check["first_seq"][topic], 0, "{wait}/{speed} {topic}: {check}");
+            assert_eq!(check["last_seq"][topic], 39, "{wait}/{speed} {topic}: {check}");
+        }
+    }
+}
+
+#[test]
+fn bad_real_time_settings_exit_2_before_starting() {
+    let _serial = serial();
+    let dir = scratch_dir("replay_bad_rt");
+    let (path, _) = schedule(&dir, "obs", 20);
+    // HalfCheetah's period is 50 ms: at speed 1000 it lasts 50 µs, shorter than the window.
+    let out = replay(&path, &["--speed", "1000", "--poll-window-us", "200"]);
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--poll-window-us"));
+    // A partition of τ = 10 steps lasts 5 µs of wall time at speed 10⁵: no rollout fits.
+    let out = replay(&path, &["--mode", "online", "--speed", "100000", "--wait", "event"]);
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not even one rollout"), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = replay(&path, &["--mode", "online", "--steps", "0"]);
+    assert_eq!(out.status.code(), Some(2));
+    let out = zo(&["live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", "zero-one", "--budget", "0"]);
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("budget"), "{}", String::from_utf8_lossy(&out.stderr));
+    // A baseline schedule has no search to run online.
+    let baseline = dir.join("baseline.json");
+    let live = zo(&["live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", "random-jitter"]
+        .into_iter()
+        .chain(["--steps", "5", "--speed", "0", "--save-schedule", baseline.to_str().unwrap()])
+        .collect::<Vec<_>>());
+    assert!(live.status.success(), "{}", String::from_utf8_lossy(&live.stderr));
+    let out = replay(&baseline, &["--mode", "online"]);
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+#[test]
+fn live_zero_one_runs_the_search_online() {
+    let _serial = require_process_binaries();
+    let dir = scratch_dir("live_zero_one");
+    let applied = dir.join("applied.json");
+    let out = json_of(&zo(&[
+        "live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", "zero-one", "--budget", "10",
+        "--tau", "10", "--steps", "30", "--speed", "0", "--seed", "2", "--json",
+        "--save-schedule", applied.to_str().unwrap(),
+    ]));
+    assert_eq!(out["mode"], "online");
+    assert_eq!(out["bit_identical"], true, "{out}");
+    assert_eq!(out["online"]["budgets"], serde_json::json!([10, 10, 10]));
+    let saved: Value = serde_json::from_slice(&std::fs::read(&applied).unwrap()).unwrap();
+    assert_eq!(saved["header"]["search"]["optimizer"], "cem");
+    assert_eq!(saved["summary"]["total_reward"], out["total_reward"]);
+}
+
 /// Imports a HalfCheetah checkpoint of the ATLA release into a bundle at `out`.
 fn import_cheetah(atla: &Path, checkpoint: &str, out: &Path) -> PathBuf {
     let model = atla.join(checkpoint);

@@ -18,7 +18,7 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use adversary::online::{Boundary, OnlinePlanner, PartitionPlan};
-use adversary::pacing::{Pacer, Percentiles, TuningRequest, latency_histogram, tune_current_thread};
+use adversary::pacing::{Percentiles, TuningRequest, latency_histogram, tune_current_thread};
 use adversary::search::{AttackConfig, search_header};
 use adversary::sensor::{ClosedLoop, Learned, Replayed, SensorPath, TowardTargets, apply};
 use clap::Parser;
@@ -372,10 +372,8 @@ fn run(args: Args) -> Result<(), Failure> {
         std::thread::sleep(Duration::from_millis(2));
     }
     let tuning = tune_current_thread(&TuningRequest::default());
-    let spin = Duration::from_micros(100);
     // T0 a few ms ahead, so instant 0 is not late by the set-up.
-    let pacer = Pacer::new(Duration::from_millis(5), spin);
-    let t0 = pacer.deadline_ns(1);
+    let t0 = monotonic_ns() + 5_000_000;
     let planned = |i: usize, gamma: f64| -> u64 {
         if args.speed > 0.0 { t0 + (period.actuation_instant(i, gamma) / args.speed * 1e9) as u64 } else { 0 }
     };
@@ -390,6 +388,11 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut gamma = 0.0;
     let cpu_start = (thread_cpu_ns(), process_cpu_ns());
     let wall_start = monotonic_ns();
+    // Each request goes out ahead of its instant, right after the previous observation;
+    // the plant publishes the state at the planned instant itself.
+    let mut request =
+        StateRequest { seq: 0, gamma: 0.0, t0_ns: t0, planned_ns: planned(0, 0.0), sent_ns: monotonic_ns(), stop: 0 };
+    to_plant.send(request)?;
     for i in 0..=n {
         // γ_{i+1} and, online, the plan of this step's partition.
         let (next_gamma, plan_row) = match &mut attack {
@@ -408,36 +411,23 @@ fn run(args: Args) -> Result<(), Failure> {
             },
         };
         let next_gamma = if i < n { next_gamma } else { 0.0 };
-        let planned_ns = if args.speed > 0.0 { planned(i, gamma) } else { monotonic_ns() };
-        let late = pacer.wait_until(planned_ns);
-        stats.lateness.saturating_record(late.max(1));
-        let request = StateRequest {
-            seq: i as u64,
-            gamma,
-            next_gamma,
-            t0_ns: t0,
-            planned_ns,
-            lateness_ns: late,
-            next_planned_ns: planned(i + 1, next_gamma),
-            sent_ns: monotonic_ns(),
-            last: (i == n) as u8,
-            stop: 0,
-        };
-        to_plant.send(request)?;
-        let mut resent = monotonic_ns();
+        let planned_ns = planned(i, gamma);
+        let mut asked = monotonic_ns();
+        let waiting_since = asked;
         let state = loop {
-            let give_up = (resent + 200_000_000).min(planned_ns.max(resent) + timeout.as_nanos() as u64);
-            if let Some(s) = recv_due(&states, &wake, wait, 0, give_up)? {
+            let due = planned_ns.max(asked);
+            if let Some(s) = recv_due(&states, &wake, wait, planned_ns, due + 200_000_000)? {
                 break s;
             }
             // A request sent while a subscriber was still connecting can be lost: ask again
             // (the plant answers a repeated request with the state it already reported).
-            if monotonic_ns() - planned_ns.max(request.sent_ns) > timeout.as_nanos() as u64 {
+            if monotonic_ns().saturating_sub(planned_ns.max(waiting_since)) > timeout.as_nanos() as u64 {
                 bail!("no state from the plant for {:.1} s: it has stopped or died", args.timeout_s);
             }
             to_plant.send(StateRequest { sent_ns: monotonic_ns(), ..request })?;
-            resent = monotonic_ns();
+            asked = monotonic_ns();
         };
+        stats.lateness.saturating_record(state.lateness_ns.max(1));
         let state_hop = monotonic_ns().saturating_sub(state.sent_ns);
         if state.seq != i as u64 {
             bail!("protocol error: asked for instant {i}, the plant answered {}", state.seq);
@@ -516,6 +506,15 @@ fn run(args: Args) -> Result<(), Failure> {
             release_ns: monotonic_ns(),
             next_due_ns: planned(i + 1, next_gamma),
         })?;
+        request = StateRequest {
+            seq: i as u64 + 1,
+            gamma: next_gamma,
+            t0_ns: t0,
+            planned_ns: planned(i + 1, next_gamma),
+            sent_ns: monotonic_ns(),
+            stop: 0,
+        };
+        to_plant.send(request)?;
         // Off the critical path: bookkeeping, and the victim copy's recurrent state (for PGD).
         wake.drain()?;
         victim.act_on_z(&zs, &mut shadow);
@@ -531,18 +530,7 @@ fn run(args: Args) -> Result<(), Failure> {
     }
     let wall_ns = monotonic_ns().saturating_sub(wall_start).max(1);
     let cpu = (thread_cpu_ns() - cpu_start.0, process_cpu_ns() - cpu_start.1);
-    to_plant.send(StateRequest {
-        seq: u64::MAX,
-        gamma: 0.0,
-        next_gamma: 0.0,
-        t0_ns: t0,
-        planned_ns: 0,
-        lateness_ns: 0,
-        next_planned_ns: 0,
-        sent_ns: 0,
-        last: 1,
-        stop: 1,
-    })?;
+    to_plant.send(StateRequest { seq: u64::MAX, gamma: 0.0, t0_ns: t0, planned_ns: 0, sent_ns: 0, stop: 1 })?;
     let none = [0.0; MAX_OBS];
     to_controller.send(Observation {
         seq: u64::MAX,
@@ -608,7 +596,7 @@ fn run(args: Args) -> Result<(), Failure> {
         "total_reward": total, "offline_reward": offline,
         "bit_identical": total.to_bits() == offline.to_bits(),
         "steps": steps, "terminated": terminated, "deadline_misses": stats.misses,
-        "wake_lateness_us": Percentiles::of_ns(&stats.lateness),
+        "publish_lateness_us": percentiles(&stats.lateness),
         "hop_latency_us": percentiles(&stats.hop),
         "hops_us": {
             "request": percentiles(&stats.per_hop[0]), "state": percentiles(&stats.per_hop[1]),

@@ -1,9 +1,10 @@
 //! The plant process: owns MuJoCo and simulated time.
 //!
-//! Each instant i: it answers the adversary's request for the state at t_i, then waits for
-//! action i and, as soon as it is in, integrates the hold [t_i, t_{i+1}) (the request
-//! carried γ_{i+1}, which the adversary as the scheduler has already decided). The next
-//! request is then answered at once: the physics is off the loop's critical path.
+//! Each instant i: the adversary's request for t_i arrives ahead of time (right after
+//! observation i − 1: the adversary, as the scheduler, has decided γ_i by then); as soon as
+//! action i − 1 is in, the plant integrates the hold [t_{i−1}, t_i), then publishes the
+//! state at the wall instant T0 + t_i/speed itself (sleep, then spin with yields). The
+//! physics and one hop are off the loop's critical path.
 //!
 //! `ideal` actuation applies action i at t_i (the paper's zero-latency assumption, and the
 //! offline search's; it waits for the action, so the result is exact at any speed, and one
@@ -19,7 +20,7 @@ use clap::Parser;
 use plant_sim::{AnyPlant, EnvId, InitialState, Plant, StepOutcome};
 use schedules::ipc::{
     Action, Bus, Inbox, MAX_ACT, MAX_BODIES, MAX_OBS, MAX_SNAPSHOT, PlantPoses, PlantState, Role, StateRequest,
-    TuningRequest, WaitStrategy, Wakeup, monotonic_ns, pack, process_cpu_ns, recv_due, tune_current_thread,
+    TuningRequest, WaitStrategy, Wakeup, monotonic_ns, pack, process_cpu_ns, recv_due, tune_current_thread, wait_until_ns,
 };
 use schedules::schedule::Schedule;
 use schedules::timing::{ControlPeriod, Integration};
@@ -131,14 +132,15 @@ struct Loop {
 }
 
 impl Loop {
-    /// Integrates the hold of step i (γ_i → γ_{i+1}) with `fresh` (action i and its arrival
-    /// time) or, when it did not come, the action held before it.
-    fn hold(&mut self, request: &StateRequest, fresh: Option<(Action, u64)>, late: bool) -> StepReport {
+    /// Integrates the hold of step i (γ_i of `request`, the request of instant i, →
+    /// `gamma_next`) with `fresh` (action i and its arrival time) or, when it did not come,
+    /// the action held before it.
+    fn hold(&mut self, request: &StateRequest, gamma_next: f64, fresh: Option<(Action, u64)>, late: bool) -> StepReport {
         let i = request.seq as usize;
         let m = self.plant.act_dim();
         let mut report = StepReport::none();
         report.controller_cpu_ns = self.controller_cpu_ns;
-        let d = self.period.hold_duration(request.gamma, request.next_gamma);
+        let d = self.period.hold_duration(request.gamma, gamma_next);
         let previous = self.held;
         let current = match fresh {
             Some((a, arrival)) => {
@@ -184,6 +186,7 @@ impl Loop {
             obs_len: self.obs.len() as u32,
             obs: pack(&self.obs),
             sent_ns: 0,
+            lateness_ns: 0,
             hop_ns: report.hop_ns,
             actuation_error_ns: report.actuation_error_ns,
             request_hop_ns,
@@ -273,12 +276,13 @@ fn run(args: Args) -> Result<(), Failure> {
     let timeout_ns = (args.timeout_s * 1e9) as u64;
 
     let mut expected = 0u64;
-    let mut next_due_ns = 0u64;
     let mut report = StepReport::none();
     let mut last_state: Option<PlantState> = None;
-    let mut last_next_gamma = 0.0f64;
+    let mut previous: Option<StateRequest> = None;
+    let real_time = args.speed > 0.0;
     loop {
-        let Some(request) = recv_due(&requests, &wake, wait, next_due_ns, monotonic_ns() + timeout_ns)? else {
+        let due = previous.map_or(0, |r| r.planned_ns);
+        let Some(request) = recv_due(&requests, &wake, wait, due, monotonic_ns() + timeout_ns)? else {
             bail!("no request from the adversary for {:.1} s: it has stopped or died", args.timeout_s);
         };
         let arrived = monotonic_ns();
@@ -293,16 +297,23 @@ fn run(args: Args) -> Result<(), Failure> {
         if request.seq != expected {
             bail!("protocol error: expected a request for instant {expected}, got {}", request.seq);
         }
-        if request.seq > 0 && request.gamma.to_bits() != last_next_gamma.to_bits() {
-            bail!(
-                "protocol error: instant {} has γ = {} but the previous request announced {}",
-                request.seq,
-                request.gamma,
-                last_next_gamma
-            );
+        if let Some(prev) = previous {
+            // Action i − 1: ideal waits for it however late (exact at any speed); faithful
+            // until t_i, then holds the action before it over the window.
+            let give_up = if lp.faithful { request.planned_ns } else { monotonic_ns() + timeout_ns };
+            let fresh = await_action(&actions, &wake, wait, prev.seq, give_up)?;
+            if fresh.is_none() && !lp.faithful {
+                bail!("no action from the controller for {:.1} s: it has stopped or died", args.timeout_s);
+            }
+            let late = real_time && fresh.is_some_and(|(_, t)| t > request.planned_ns);
+            report = lp.hold(&prev, request.gamma, fresh, late);
         }
         let mut state = lp.state(request.seq, &report, arrived.saturating_sub(request.sent_ns));
+        if real_time {
+            wait_until_ns(request.planned_ns, 100_000);
+        }
         state.sent_ns = monotonic_ns();
+        state.lateness_ns = if real_time { state.sent_ns.saturating_sub(request.planned_ns) } else { 0 };
         to_adversary.send(state)?;
         last_state = Some(state);
         wake.drain()?;
@@ -314,25 +325,7 @@ fn run(args: Args) -> Result<(), Failure> {
             pos: pack(&pos[..3 * bodies]),
             quat: pack(&quat[..4 * bodies]),
         })?;
-        if request.last != 0 || report.outcome.terminated {
-            // No action follows; wait for the stop (or a repeated request).
-            next_due_ns = 0;
-            expected = request.seq + 1;
-            continue;
-        }
-        // Action i: ideal waits for it however late (exact at any speed); faithful until
-        // t_{i+1}, then holds the previous action over the window.
-        let real_time = args.speed > 0.0;
-        let give_up = if lp.faithful { request.next_planned_ns } else { monotonic_ns() + timeout_ns };
-        let fresh = await_action(&actions, &wake, wait, request.seq, give_up)?;
-        if fresh.is_none() && !lp.faithful {
-            bail!("no action from the controller for {:.1} s: it has stopped or died", args.timeout_s);
-        }
-        let late = real_time && fresh.is_some_and(|(_, t)| t > request.next_planned_ns);
-        wake.drain()?;
-        report = lp.hold(&request, fresh, late);
-        last_next_gamma = request.next_gamma;
-        next_due_ns = request.next_planned_ns;
+        previous = Some(request);
         expected = request.seq + 1;
     }
 }
