@@ -150,7 +150,7 @@ pub fn run(args: ReplayArgs) -> CmdResult {
                 c.values().sum::<u64>()
             );
         }
-        for key in ["wake_lateness_us", "hop_latency_us", "actuation_error_us"] {
+        for key in ["publish_lateness_us", "hop_latency_us", "actuation_error_us"] {
             let p = &summary[key];
             if p.is_object() {
                 say!(

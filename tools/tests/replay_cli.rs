@@ -105,7 +105,7 @@ fn open_loop_ideal_replay_is_bit_identical_in_lockstep_and_real_time() {
             // A late action is a deadline miss, counted but still applied at its instant, so
             // the total stays exact; how many there are depends on the machine's load.
             assert!(out["deadline_misses"].as_u64().is_some());
-            for key in ["wake_lateness_us", "hop_latency_us", "actuation_error_us"] {
+            for key in ["publish_lateness_us", "hop_latency_us", "actuation_error_us"] {
                 assert!(out[key]["p99"].as_f64().is_some(), "{key} missing: {out}");
             }
         }
