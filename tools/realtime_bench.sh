@@ -11,7 +11,8 @@
 # Settings by environment variable (defaults in brackets): SEEDS [0 1 2], MATRIX_SEEDS [0]
 # (the seeds that run the whole matrix; the others run the faithful poll rows only), THREAT
 # [obs], BUDGET [1500], OPTIMIZER [cem], PGD [directional], TAU [20], STEPS [1000], SPEED [1],
-# OBJECTIVE [reward], EXTRA (more `zo optimize` flags).
+# OBJECTIVE [reward], EXTRA (more `zo optimize` flags), ROWS (the rows of the other seeds, as
+# MODE:ACTUATION:WAIT words).
 set -euo pipefail
 if [ "$#" -ne 4 ]; then
   echo "usage: bash tools/realtime_bench.sh ZO VICTIM.onnx ENV OUT_DIR" >&2
@@ -35,7 +36,7 @@ for seed in $SEEDS; do
     --out "$schedule" --json $EXTRA > "$out/offline-$seed.out"
   clean=$("$zo" eval --env "$env" --policy "$victim" --attack none --seeds "$seed" --steps "$STEPS" --json |
     python3 -c "import json,sys; print(json.load(sys.stdin)['mean'])")
-  rows="open-loop:faithful:poll closed-loop:faithful:poll online:faithful:poll"
+  rows=${ROWS:-"open-loop:faithful:poll closed-loop:faithful:poll online:faithful:poll"}
   if [[ " $MATRIX_SEEDS " == *" $seed "* ]]; then
     rows=""
     for mode in open-loop closed-loop online; do
