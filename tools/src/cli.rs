@@ -495,6 +495,11 @@ pub struct RealTimeArgs {
     /// process blocks on the event (bounds the CPU a late message costs; < the period).
     #[arg(long, default_value_t = 200.0)]
     pub poll_window_us: f64,
+    /// Pin the processes' real-time threads: PLANT,ADVERSARY,CONTROLLER CPU numbers (e.g.
+    /// 0,1,1), or none (the default: on this project's 2-vCPU VM pinning measured no better,
+    /// since a switch between two processes sharing a vCPU costs tens of µs either way).
+    #[arg(long, default_value = "none")]
+    pub pin: String,
 }
 
 #[derive(Debug, Args)]

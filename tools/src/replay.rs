@@ -248,13 +248,23 @@ async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, sessio
         }
         c.spawn().runtime(format!("cannot start {}", bin.display()))
     };
+    let pins: Vec<String> = match args.real_time.pin.as_str() {
+        "none" => vec![],
+        list => list.split(',').map(str::to_string).collect(),
+    };
     let window = args.real_time.poll_window_us.to_string();
     let wait = ["--wait", args.real_time.wait.as_str(), "--poll-window-us", window.as_str()];
     let mut plant_args = vec!["--schedule", &schedule, "--actuation", &args.real_time.actuation, "--speed", &speed];
     plant_args.extend(wait);
+    if let Some(cpu) = pins.first() {
+        plant_args.extend(["--cpu", cpu.as_str()]);
+    }
     let mut plant = spawn(&bins[0], plant_args, false)?;
     let mut controller_args = vec!["--policy", &policy, "--engine", &args.real_time.engine];
     controller_args.extend(wait);
+    if let Some(cpu) = pins.get(2) {
+        controller_args.extend(["--cpu", cpu.as_str()]);
+    }
     let mut controller = spawn(&bins[1], controller_args, false)?;
     let learned = args.learned.as_ref().map(|p| p.to_string_lossy().to_string());
     let mut adversary_args = vec![
@@ -270,6 +280,9 @@ async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, sessio
         &args.real_time.actuation,
     ];
     adversary_args.extend(wait);
+    if let Some(cpu) = pins.get(1) {
+        adversary_args.extend(["--cpu", cpu.as_str()]);
+    }
     if let Some(path) = &learned {
         adversary_args.extend(["--learned", path.as_str()]);
     }

@@ -77,6 +77,9 @@ struct Args {
     /// Write what was applied (γ, δ, a*) and what the plant paid as a schedule here.
     #[arg(long, value_name = "SCHEDULE.json")]
     save_schedule: Option<PathBuf>,
+    /// Pin the real-time thread to this CPU.
+    #[arg(long)]
+    cpu: Option<usize>,
     /// How long to wait for the other processes to appear, and for each answer.
     #[arg(long, default_value_t = 5.0)]
     timeout_s: f64,
@@ -371,7 +374,7 @@ fn run(args: Args) -> Result<(), Failure> {
         }
         std::thread::sleep(Duration::from_millis(2));
     }
-    let tuning = tune_current_thread(&TuningRequest::default());
+    let tuning = tune_current_thread(&TuningRequest { cpu: args.cpu, ..TuningRequest::default() });
     // T0 a few ms ahead, so instant 0 is not late by the set-up.
     let t0 = monotonic_ns() + 5_000_000;
     let planned = |i: usize, gamma: f64| -> u64 {

@@ -37,6 +37,9 @@ struct Args {
     /// How long past its due instant an observation is polled for before blocking.
     #[arg(long, default_value_t = 200.0)]
     poll_window_us: f64,
+    /// Pin the real-time thread to this CPU.
+    #[arg(long)]
+    cpu: Option<usize>,
     /// Give up when no observation arrives for this long.
     #[arg(long, default_value_t = 5.0)]
     timeout_s: f64,
@@ -95,7 +98,7 @@ fn run(args: Args) -> Result<(), Failure> {
         ),
         _ => Engine::Evaluator(Box::new(BundlePolicy::new(&bundle))),
     };
-    let _tuning = tune_current_thread(&TuningRequest::default());
+    let _tuning = tune_current_thread(&TuningRequest { cpu: args.cpu, ..TuningRequest::default() });
     let bus = Bus::join(&args.session, Role::Controller)?;
     let wake = bus.wakeup(Role::Controller)?;
     let to_plant = bus.outbox::<Action>("action", Role::Plant)?;

@@ -50,6 +50,9 @@ struct Args {
     /// How long past its due instant a message is polled for before blocking on the event.
     #[arg(long, default_value_t = 200.0)]
     poll_window_us: f64,
+    /// Pin the real-time thread to this CPU.
+    #[arg(long)]
+    cpu: Option<usize>,
     /// Give up when no request arrives for this long (the adversary died).
     #[arg(long, default_value_t = 5.0)]
     timeout_s: f64,
@@ -266,7 +269,7 @@ fn run(args: Args) -> Result<(), Failure> {
         controller_cpu_ns: 0,
     };
 
-    let _tuning = tune_current_thread(&TuningRequest::default());
+    let _tuning = tune_current_thread(&TuningRequest { cpu: args.cpu, ..TuningRequest::default() });
     let bus = Bus::join(&args.session, Role::Plant)?;
     let wake = bus.wakeup(Role::Plant)?;
     let to_adversary = bus.outbox::<PlantState>("plant_state", Role::Adversary)?;
