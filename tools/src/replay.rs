@@ -172,6 +172,12 @@ fn check_wait(rt: &crate::cli::RealTimeArgs, period: &schedules::timing::Control
     if !(rt.poll_window_us.is_finite() && rt.poll_window_us >= 0.0) {
         return bad_input(format!("--poll-window-us {}: must be a finite number ≥ 0", rt.poll_window_us));
     }
+    if rt.pin != "none" {
+        let cpus: Vec<Option<usize>> = rt.pin.split(',').map(|c| c.trim().parse().ok()).collect();
+        if cpus.len() != 3 || cpus.iter().any(Option::is_none) {
+            return bad_input(format!("--pin {}: expected three CPU numbers PLANT,ADVERSARY,CONTROLLER or none", rt.pin));
+        }
+    }
     if rt.wait == "poll" && rt.speed > 0.0 {
         let wall_period_us = period.dt() / rt.speed * 1e6;
         if rt.poll_window_us >= wall_period_us {
