@@ -550,6 +550,7 @@ fn run(args: Args) -> Result<(), Failure> {
     if let Attack::Online(on) = attack {
         let budgets: Vec<usize> = on.plans.iter().flatten().map(|p| p.budget).collect();
         let search_ms: Vec<f64> = on.plans.iter().flatten().map(|p| p.search_ns as f64 / 1e6).collect();
+        let predicted: Vec<f64> = on.plans.iter().flatten().map(|p| p.predicted_cost).collect();
         let unplanned = on.unplanned;
         drop(on.to_planner);
         if let Some(t) = planner_thread.take() {
@@ -560,7 +561,7 @@ fn run(args: Args) -> Result<(), Failure> {
             }
         }
         online_report = json!({
-            "budgets": budgets, "search_ms": search_ms, "unplanned_steps": unplanned,
+            "budgets": budgets, "search_ms": search_ms, "predicted_cost": predicted, "unplanned_steps": unplanned,
             "requested_budget": h.search.budget,
         });
         if let Some(path) = &args.save_schedule {
