@@ -286,6 +286,12 @@ async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, sessio
         &args.real_time.actuation,
     ];
     adversary_args.extend(wait);
+    if args.real_time.mcap.is_some() {
+        // The recorder subscribes to the adversary's services too: without this, a recorder
+        // that connected first would count as the controller and observation 0 could go out
+        // before the controller listens (the run then stalls on a lost first action).
+        adversary_args.push("--recorder");
+    }
     if let Some(cpu) = pins.get(1) {
         adversary_args.extend(["--cpu", cpu.as_str()]);
     }

@@ -419,8 +419,11 @@ fn run(args: Args) -> Result<(), Failure> {
         let waiting_since = asked;
         let state = loop {
             let due = planned_ns.max(asked);
-            if let Some(s) = recv_due(&states, &wake, wait, planned_ns, due + 200_000_000)? {
-                break s;
+            match recv_due(&states, &wake, wait, planned_ns, due + 200_000_000)? {
+                // The plant's answer to a request resent for an earlier instant: stale.
+                Some(s) if s.seq < i as u64 => continue,
+                Some(s) => break s,
+                None => {}
             }
             // A request sent while a subscriber was still connecting can be lost: ask again
             // (the plant answers a repeated request with the state it already reported).
