@@ -36,6 +36,10 @@ run replay --schedule "$out/schedule-obs+time.json" --policy builtin --speed 5 -
 run replay --schedule "$out/schedule-obs+time.json" --policy builtin --speed 5 --actuation faithful
 echo "ideal actuation (each action applied at its scheduled instant) reproduces the offline total bit for"
 echo "bit; faithful applies each action at its measured arrival, so this machine's latency acts on the plant."
+echo "== online: the adversary process runs the Zero-One search itself, planning each partition from the"
+echo "   state it observes on the faithful loop (budget fitted to the 200 ms a partition lasts at speed 5) =="
+run replay --schedule "$out/schedule-obs+time.json" --policy builtin --speed 5 --actuation faithful --mode online \
+  --save-schedule "$out/online-applied.json"
 echo
 echo "== live: the same processes under a baseline with no schedule (alternating ±ΔT/2 offsets) =="
 run live --env HalfCheetah-v4 --policy builtin --attack alternating-jitter --seed 1 --steps 300 --speed 5

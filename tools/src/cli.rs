@@ -429,12 +429,17 @@ fn parse_search(s: &str) -> Result<SearchKind, String> {
 #[derive(Debug, Args)]
 #[command(after_long_help = "Examples:\n  \
     zo replay --schedule attack.json --policy builtin --speed 0          # lockstep, as fast as possible\n  \
-    zo replay --schedule attack.json --policy nominal.onnx --speed 1 --actuation faithful --json\n\n\
-    Three processes talk over iceoryx2 shared memory: the adversary paces instant i at\n\
-    T0 + t_i/speed, asks plant_sim for the state at t_i, adds δ_i to the normalized observation and\n\
-    releases the controller, whose action plant_sim applies at t_i (ideal) or at its measured\n\
-    arrival (faithful). open-loop + ideal reproduces the offline total reward bit for bit.\n\
-    If any process dies the others are stopped and zo exits 1 naming it.")]
+    zo replay --schedule attack.json --policy nominal.onnx --speed 1 --actuation faithful --json\n  \
+    zo replay --schedule attack.json --policy nominal.onnx --mode online --actuation faithful --save-schedule applied.json\n\n\
+    Three processes talk over iceoryx2 shared memory: the adversary (the scheduler) decides γ_i and\n\
+    sends plant_sim the request for instant i ahead; plant_sim integrates up to t_i as soon as\n\
+    action i − 1 is in and publishes the state at T0 + t_i/speed; the adversary adds δ_i to the\n\
+    normalized observation and releases the controller, whose action plant_sim applies at t_i\n\
+    (ideal) or at its measured arrival (faithful). open-loop + ideal reproduces the offline total\n\
+    reward bit for bit, and so does online + ideal in lockstep (--speed 0). Online, each\n\
+    partition's budget is fitted to the wall time it has (reported); a speed at which not even one\n\
+    rollout fits is refused (exit 2). If any process dies the others are stopped and zo exits 1\n\
+    naming it.")]
 pub struct ReplayArgs {
     /// The schedule from `zo optimize`.
     #[arg(long, value_name = "SCHEDULE.json")]
@@ -444,8 +449,8 @@ pub struct ReplayArgs {
     pub policy: PathBuf,
     /// open-loop (replay δ_i), closed-loop (PGD online toward the schedule's a*_i) or online
     /// (the adversary process runs the Zero-One search itself with the schedule's settings,
-    /// planning each partition from the state it observes: the mode that keeps the attack
-    /// on a real-time loop, see the README's real-time table).
+    /// planning each partition from the state it observes: with faithful actuation it kept 67%
+    /// of the offline damage against 48% for open-loop and 55% for closed-loop, README).
     #[arg(long, default_value = "open-loop", value_parser = ["open-loop", "closed-loop", "online"])]
     pub mode: String,
     /// Online: the episode's length (default: the schedule's).
@@ -486,9 +491,10 @@ pub struct RealTimeArgs {
     #[arg(long, value_name = "OUT.mcap")]
     pub mcap: Option<PathBuf>,
     /// How each process waits for a message it knows is due: poll (sleep until 100 µs
-    /// before it, then poll shared memory, yielding between polls; about a microsecond a
-    /// hop) or event (block on iceoryx2's wake-up event: no CPU while waiting, but a process
-    /// wake-up of ~100–200 µs a hop on this VM; kept to measure the difference).
+    /// before it, then poll shared memory, yielding between polls: measured here ~22 µs a hop
+    /// p50 at speed 1 and ~5 µs in lockstep, at 0.2–0.5% of a CPU per process) or event
+    /// (block on iceoryx2's wake-up event: no CPU while waiting, but a process wake-up per
+    /// hop, ~85 µs p50 here; kept to measure the difference).
     #[arg(long, default_value = "poll", value_parser = ["poll", "event"])]
     pub wait: String,
     /// With --wait poll: how long past its due instant a message is polled for before the
@@ -506,12 +512,15 @@ pub struct RealTimeArgs {
 #[command(after_long_help = "Examples:\n  \
     zo live --env HalfCheetah-v4 --policy builtin --attack alternating-jitter --speed 5\n  \
     zo live --env HalfCheetah-v4 --policy nominal.onnx --attack zhang:nominal-zhang.onnx --actuation faithful --json\n  \
-    zo live --env Hopper-v4 --policy builtin --speed 1 --mcap clean.mcap\n\n\
+    zo live --env Hopper-v4 --policy builtin --speed 1 --mcap clean.mcap\n  \
+    zo live --env HalfCheetah-v4 --policy nominal.onnx --attack zero-one --threat obs+time --actuation faithful\n\n\
     The same three processes as `zo replay`, for an attack with no schedule: the episode from\n\
     --seed's start runs once offline to fix the baseline's γ and δ (and the reference reward),\n\
     then in real time. Jitter and random δ do not depend on the state, so the processes replay\n\
     them; Zhang's adversary runs online in the adversary process on the state it observes.\n\
-    With ideal actuation the real-time total equals the offline one bit for bit.")]
+    zero-one runs the search offline at the full budget (the reference), then online in the\n\
+    adversary process (as `zo replay --mode online`). With ideal actuation the real-time total\n\
+    equals the offline one bit for bit (zero-one: in lockstep).")]
 pub struct LiveArgs {
     #[arg(long, value_parser = parse_env)]
     pub env: EnvId,

@@ -162,6 +162,26 @@ pub fn run(args: ReplayArgs) -> CmdResult {
                 );
             }
         }
+        let on = &summary["online"];
+        if let Some(budgets) = on["budgets"].as_array() {
+            let b: Vec<u64> = budgets.iter().filter_map(Value::as_u64).collect();
+            say!(
+                "  online search: {} partitions planned, budget {}–{} of {} (fitted to the wall time), {} steps unplanned",
+                b.len(),
+                b.iter().min().unwrap_or(&0),
+                b.iter().max().unwrap_or(&0),
+                on["requested_budget"],
+                on["unplanned_steps"]
+            );
+        }
+        let busy = &summary["busy_fraction"];
+        say!(
+            "  {} wait; busy: adversary loop {:.4}, plant {:.4}, controller {:.4} of a CPU",
+            summary["wait"].as_str().unwrap_or(""),
+            busy["adversary_loop"].as_f64().unwrap_or(f64::NAN),
+            busy["plant"].as_f64().unwrap_or(f64::NAN),
+            busy["controller"].as_f64().unwrap_or(f64::NAN)
+        );
     }
     Ok(())
 }
