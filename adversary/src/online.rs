@@ -18,11 +18,15 @@ use plant_sim::{EnvId, InitialState, Plant};
 use crate::objective::Metric;
 use crate::search::{AttackConfig, AttackError, PartitionStart, Plan, Planner};
 
-/// The state observed at a partition's first instant, sent to the planner.
+/// A state observed in the running partition, sent to the planner: at its first instant
+/// (`offset` 0: plan the next partition), or later (refine the next partition's plan from a
+/// nearer prediction of its start).
 #[derive(Debug, Clone)]
 pub struct Boundary {
-    /// The partition it starts.
+    /// The partition it belongs to.
     pub index: usize,
+    /// Steps into that partition.
+    pub offset: usize,
     /// The plant's full simulator state there (as its process sent it).
     pub snapshot: Vec<f64>,
     /// The victim's recurrent state there (before it acts).
@@ -51,6 +55,9 @@ pub struct PartitionPlan {
     pub predicted_cost: f64,
     /// Wall time its search took (ns).
     pub search_ns: u64,
+    /// Set when the plan was refined from a later observation: the budget of that second
+    /// search (`budget` stays the first's), and whether its plan replaced the first.
+    pub refined: Option<(usize, bool)>,
 }
 
 /// Plans partitions one after another as their starting states come in.
@@ -58,9 +65,13 @@ pub struct OnlinePlanner<'a> {
     planner: Planner<'a>,
     cfg: &'a AttackConfig,
     /// The plan of the partition now running, with the start it was planned from.
-    current: Option<(PartitionStart, Plan)>,
+    running: Option<(PartitionStart, Plan)>,
+    /// The plan of the next partition, once made.
+    upcoming: Option<(PartitionStart, Plan)>,
     /// Measured wall time of one rollout (ns), from the last search.
     rollout_ns: f64,
+    /// The budget of the last full search.
+    last_budget: usize,
 }
 
 impl std::fmt::Debug for OnlinePlanner<'_> {
@@ -83,7 +94,7 @@ impl<'a> OnlinePlanner<'a> {
     ) -> Result<OnlinePlanner<'a>, AttackError> {
         let mut planner = Planner::new(env, victim, cfg, metric)?;
         planner.master_plant().reset_to(initial)?;
-        Ok(OnlinePlanner { planner, cfg, current: None, rollout_ns: 0.0 })
+        Ok(OnlinePlanner { planner, cfg, running: None, upcoming: None, rollout_ns: 0.0, last_budget: 0 })
     }
 
     /// Partition 0, planned from the initial state with the full budget (before the run
@@ -125,8 +136,9 @@ impl<'a> OnlinePlanner<'a> {
         let mut here = self.planner.start_at(observed.index, observed.gamma, snapshot, observed.memory.clone());
         here.previous_action.clone_from(&observed.previous_action);
         here.actuation_delay = observed.actuation_delay;
-        let predicted = match self.current.take().filter(|(s, _)| s.index == observed.index) {
-            Some((_, plan)) if !self.planner.predict(&here, &plan) => {
+        self.running = self.upcoming.take().filter(|(s, _)| s.index == observed.index);
+        let predicted = match self.running.as_ref().map(|(_, plan)| plan.clone()) {
+            Some(plan) if !self.planner.predict(&here, &plan) => {
                 Some(self.planner.gamma_after(&plan, here.len, here.len - 1))
             }
             _ => None,
@@ -148,14 +160,67 @@ impl<'a> OnlinePlanner<'a> {
     fn plan(&mut self, start: PartitionStart, budget: usize) -> PartitionPlan {
         let clock = Instant::now();
         let plan = self.planner.search(&start, budget, |_, _| {});
+        self.last_budget = budget;
         let search_ns = clock.elapsed().as_nanos() as u64;
         self.rollout_ns = search_ns as f64 / plan.rollouts.max(1) as f64;
-        let targets = match self.planner.target(&plan, 0) {
-            Some(_) => (0..start.len).map(|j| self.planner.target(&plan, j).unwrap_or(&[]).to_vec()).collect(),
+        let mut out = self.describe(&start, &plan, budget);
+        out.search_ns = search_ns;
+        self.upcoming = Some((start, plan));
+        out
+    }
+
+    /// Refines the next partition's plan from a state observed `observed.offset` steps into
+    /// the running one: the rest of the running plan from there predicts the next start more
+    /// nearly; the plan made from the older prediction is re-scored there, a new search runs
+    /// with the budget that fits before `deadline_ns`, and the better of the two is kept.
+    /// `None`: nothing to refine (no plans, the prediction ends the episode, or no time).
+    pub fn refine(&mut self, observed: &Boundary, deadline_ns: Option<u64>) -> Result<Option<PartitionPlan>, AttackError> {
+        let next = observed.index + 1;
+        let (Some((run_start, run_plan)), Some((up_start, up_plan))) = (&self.running, &self.upcoming) else {
+            return Ok(None);
+        };
+        if run_start.index != observed.index || up_start.index != next || observed.offset >= run_start.len {
+            return Ok(None);
+        }
+        let (run_len, up_plan) = (run_start.len, up_plan.clone());
+        let tail = self.planner.tail(run_plan, run_len, observed.offset);
+        let mut snapshot = self.planner.new_snapshot();
+        snapshot.load(&observed.snapshot)?;
+        let mut here = self.planner.start_at(observed.index, observed.gamma, snapshot, observed.memory.clone());
+        here.first_step += observed.offset;
+        here.len = run_len - observed.offset;
+        here.previous_action.clone_from(&observed.previous_action);
+        here.actuation_delay = observed.actuation_delay;
+        if self.planner.predict(&here, &tail) {
+            return Ok(None);
+        }
+        let gamma = self.planner.gamma_after(&tail, here.len, here.len - 1);
+        let mut start = self.planner.start_here(next, gamma);
+        start.actuation_delay = observed.actuation_delay;
+        let clock = Instant::now();
+        let old = Plan { value: self.planner.cost(&start, &up_plan), ..up_plan };
+        let budget = self.fit_budget(deadline_ns);
+        let rescored = clock.elapsed().as_nanos() as u64;
+        let (plan, replaced) = if deadline_ns.is_none_or(|d| d > schedules::ipc::monotonic_ns()) && budget > 1 {
+            let fresh = self.planner.search(&start, budget, |_, _| {});
+            if fresh.value < old.value { (fresh, true) } else { (old, false) }
+        } else {
+            (old, false)
+        };
+        let mut out = self.describe(&start, &plan, self.last_budget);
+        out.search_ns = clock.elapsed().as_nanos() as u64 + rescored;
+        out.refined = Some((budget, replaced));
+        self.upcoming = Some((start, plan));
+        Ok(Some(out))
+    }
+
+    fn describe(&self, start: &PartitionStart, plan: &Plan, budget: usize) -> PartitionPlan {
+        let targets = match self.planner.target(plan, 0) {
+            Some(_) => (0..start.len).map(|j| self.planner.target(plan, j).unwrap_or(&[]).to_vec()).collect(),
             None => vec![],
         };
-        let gamma_after = (0..start.len).map(|j| self.planner.gamma_after(&plan, start.len, j)).collect();
-        let out = PartitionPlan {
+        let gamma_after = (0..start.len).map(|j| self.planner.gamma_after(plan, start.len, j)).collect();
+        PartitionPlan {
             index: start.index,
             first_step: start.first_step,
             targets,
@@ -163,10 +228,9 @@ impl<'a> OnlinePlanner<'a> {
             candidate: plan.index,
             budget,
             predicted_cost: plan.value,
-            search_ns,
-        };
-        self.current = Some((start, plan));
-        out
+            search_ns: 0,
+            refined: None,
+        }
     }
 }
 

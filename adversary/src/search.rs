@@ -600,6 +600,24 @@ impl<'a> Planner<'a> {
         self.commit_into(start, plan, None).1
     }
 
+    /// The cost of `plan` from `start` (one rollout, on the first worker).
+    pub fn cost(&mut self, start: &PartitionStart, plan: &Plan) -> f64 {
+        self.rollouts += 1;
+        self.workers[0].rollout(&self.ctx, start, &plan.point, plan.index, None)
+    }
+
+    /// The part of a `len`-step plan from its step `from` on, as a plan of `len − from` steps
+    /// (what is left of a partition observed partway through it).
+    pub fn tail(&self, plan: &Plan, len: usize, from: usize) -> Plan {
+        let block = self.ctx.obs_block();
+        let (obs, time) = plan.point.split_at(len * block);
+        let mut point = obs[from * block..].to_vec();
+        if !time.is_empty() {
+            point.extend_from_slice(&time[from..]);
+        }
+        Plan { point, ..plan.clone() }
+    }
+
     fn timers(&self) -> Timers {
         let mut timers = Timers::default();
         self.workers.iter().for_each(|w| timers.add(&w.timers));

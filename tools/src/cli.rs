@@ -456,6 +456,11 @@ pub struct ReplayArgs {
     /// Online: the episode's length (default: the schedule's).
     #[arg(long)]
     pub steps: Option<usize>,
+    /// Online on a faithful loop: do not refine the next partition's plan from the state
+    /// observed three quarters into the running one (the refinement re-scores the plan on the
+    /// nearer prediction and searches again in the time left, keeping the better).
+    #[arg(long)]
+    pub no_refine: bool,
     /// Online: the planner's threads (default: all cores; the real-time processes preempt them).
     #[arg(long)]
     pub threads: Option<usize>,

@@ -306,6 +306,9 @@ async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, sessio
         &args.real_time.actuation,
     ];
     adversary_args.extend(wait);
+    if args.no_refine {
+        adversary_args.push("--no-refine");
+    }
     if args.real_time.mcap.is_some() {
         // The recorder subscribes to the adversary's services too: without this, a recorder
         // that connected first would count as the controller and observation 0 could go out

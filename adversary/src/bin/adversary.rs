@@ -71,6 +71,10 @@ struct Args {
     /// Online: the episode's length (default: the schedule's).
     #[arg(long)]
     steps: Option<usize>,
+    /// Online on a faithful loop: do not refine the next partition's plan from the state
+    /// observed three quarters into the running one.
+    #[arg(long)]
+    no_refine: bool,
     /// Online: the planner's threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -140,6 +144,9 @@ struct Online {
     lockstep: bool,
     unplanned: usize,
     memory: Memory,
+    /// The step of each partition whose observed state refines the next partition's plan
+    /// (faithful real time only: elsewhere the prediction is exact).
+    refine_at: Option<usize>,
 }
 
 impl Online {
@@ -162,9 +169,6 @@ impl Online {
                     self.plans.resize(k + 1, None);
                 }
                 self.plans[k] = Some(plan);
-            }
-            if block {
-                return Ok(());
             }
         }
         Ok(())
@@ -308,7 +312,12 @@ fn run(args: Args) -> Result<(), Failure> {
                 .map_err(|e| e.to_string())?;
             let _ = planner_tx.send(Some(planner.first()));
             while let Ok((boundary, deadline)) = planner_rx.recv() {
-                let plan = planner.next(&boundary, deadline).map_err(|e| e.to_string())?;
+                let plan = if boundary.offset == 0 {
+                    planner.next(&boundary, deadline)
+                } else {
+                    planner.refine(&boundary, deadline)
+                };
+                let plan = plan.map_err(|e| e.to_string())?;
                 if planner_tx.send(plan).is_err() {
                     break;
                 }
@@ -329,6 +338,8 @@ fn run(args: Args) -> Result<(), Failure> {
             lockstep: args.speed == 0.0,
             unplanned: 0,
             memory: Memory::default(),
+            refine_at: (!args.no_refine && args.actuation == "faithful" && args.speed > 0.0 && cfg.tau >= 4)
+                .then(|| cfg.tau - cfg.tau / 4),
         };
         on.take_replies(true)?;
         cfg_online = Some(cfg);
@@ -454,7 +465,8 @@ fn run(args: Args) -> Result<(), Failure> {
         let obs = &state.obs[..state.obs_len as usize];
         victim.normalize(obs, &mut z);
         if let Attack::Online(on) = &mut attack {
-            if i % on.tau == 0 {
+            let offset = i % on.tau;
+            if offset == 0 || Some(offset) == on.refine_at {
                 // The planner plans the next partition from this partition's start.
                 victim.save_memory(&mut on.memory);
                 let k = i / on.tau;
@@ -468,6 +480,7 @@ fn run(args: Args) -> Result<(), Failure> {
                 };
                 let boundary = Boundary {
                     index: k,
+                    offset,
                     snapshot: state.snapshot[..state.snapshot_len as usize].to_vec(),
                     memory: on.memory.clone(),
                     gamma,
@@ -554,6 +567,7 @@ fn run(args: Args) -> Result<(), Failure> {
         let budgets: Vec<usize> = on.plans.iter().flatten().map(|p| p.budget).collect();
         let search_ms: Vec<f64> = on.plans.iter().flatten().map(|p| p.search_ns as f64 / 1e6).collect();
         let predicted: Vec<f64> = on.plans.iter().flatten().map(|p| p.predicted_cost).collect();
+        let refined: Vec<Option<(usize, bool)>> = on.plans.iter().flatten().map(|p| p.refined).collect();
         let unplanned = on.unplanned;
         drop(on.to_planner);
         if let Some(t) = planner_thread.take() {
@@ -564,7 +578,7 @@ fn run(args: Args) -> Result<(), Failure> {
             }
         }
         online_report = json!({
-            "budgets": budgets, "search_ms": search_ms, "predicted_cost": predicted, "unplanned_steps": unplanned,
+            "budgets": budgets, "search_ms": search_ms, "predicted_cost": predicted, "refined": refined, "unplanned_steps": unplanned,
             "requested_budget": h.search.budget,
         });
         if let Some(path) = &args.save_schedule {
