@@ -268,6 +268,32 @@ fn online_zero_one_in_lockstep_is_the_offline_search_and_its_schedule_replays_bi
 }
 
 #[test]
+fn online_on_a_faithful_loop_refines_its_plans_and_reports_the_budgets() {
+    let _serial = require_process_binaries();
+    let dir = scratch_dir("replay_online_faithful");
+    let (path, _) = schedule(&dir, "obs", 60);
+    let applied = dir.join("applied.json");
+    // Speed 5: a 10-step partition lasts 100 ms of wall time, enough for budget 12.
+    let args = ["--mode", "online", "--speed", "5", "--actuation", "faithful"];
+    let out = json_of(&replay(&path, &[&args[..], &["--save-schedule", applied.to_str().unwrap()]].concat()));
+    assert_eq!(out["steps"], 60, "{out}");
+    let refined = out["online"]["refined"].as_array().unwrap();
+    assert_eq!(refined.len(), 6, "{out}");
+    // Partition 0 is planned before the run; each later one is refined from the state seen
+    // three quarters into the one before (unless the machine left no time for it).
+    assert!(refined[0].is_null(), "{out}");
+    assert!(refined[1..].iter().any(|r| r.is_array()), "{out}");
+    for b in out["online"]["budgets"].as_array().unwrap() {
+        assert_eq!(b, 12, "{out}");
+    }
+    let saved: Value = serde_json::from_slice(&std::fs::read(&applied).unwrap()).unwrap();
+    assert_eq!(saved["header"]["search"]["online"]["actuation"], "faithful");
+    assert_eq!(saved["summary"]["total_reward"], out["total_reward"]);
+    let plain = json_of(&replay(&path, &[&args[..], &["--no-refine"]].concat()));
+    assert!(plain["online"]["refined"].as_array().unwrap().iter().all(Value::is_null), "{plain}");
+}
+
+#[test]
 fn both_waits_deliver_every_message_exactly_once() {
     let _serial = require_process_binaries();
     let dir = scratch_dir("replay_waits");

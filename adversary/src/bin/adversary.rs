@@ -144,9 +144,9 @@ struct Online {
     lockstep: bool,
     unplanned: usize,
     memory: Memory,
-    /// The step of each partition whose observed state refines the next partition's plan
+    /// The steps of each partition whose observed states refine the next partition's plan
     /// (faithful real time only: elsewhere the prediction is exact).
-    refine_at: Option<usize>,
+    refine_at: Vec<usize>,
 }
 
 impl Online {
@@ -338,8 +338,13 @@ fn run(args: Args) -> Result<(), Failure> {
             lockstep: args.speed == 0.0,
             unplanned: 0,
             memory: Memory::default(),
-            refine_at: (!args.no_refine && args.actuation == "faithful" && args.speed > 0.0 && cfg.tau >= 4)
-                .then(|| cfg.tau - cfg.tau / 4),
+            refine_at: if !args.no_refine && args.actuation == "faithful" && args.speed > 0.0 && cfg.tau >= 4 {
+                // Three quarters in: time for a second search. A second refinement two steps
+                // before the end measured no better (74% kept either way, seeds 0..2).
+                vec![cfg.tau - cfg.tau / 4]
+            } else {
+                vec![]
+            },
         };
         on.take_replies(true)?;
         cfg_online = Some(cfg);
@@ -466,7 +471,7 @@ fn run(args: Args) -> Result<(), Failure> {
         victim.normalize(obs, &mut z);
         if let Attack::Online(on) = &mut attack {
             let offset = i % on.tau;
-            if offset == 0 || Some(offset) == on.refine_at {
+            if offset == 0 || on.refine_at.contains(&offset) {
                 // The planner plans the next partition from this partition's start.
                 victim.save_memory(&mut on.memory);
                 let k = i / on.tau;
