@@ -252,3 +252,219 @@ pub fn rollout_cost(
     let plan = planner.search(&start, probe.budget, |_, _| {});
     Ok(clock.elapsed() / plan.rollouts.max(1) as u32)
 }
+
+/// Why the real-time side lost its planner.
+#[derive(Debug, thiserror::Error)]
+pub enum LinkError {
+    #[error("the online planner stopped")]
+    Stopped,
+    #[error("the online planner failed: {0}")]
+    Failed(String),
+    #[error("the online planner panicked")]
+    Panicked,
+}
+
+/// What an online run's planning did, per partition (the latest plan of each).
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct LinkReport {
+    pub budgets: Vec<usize>,
+    pub search_ms: Vec<f64>,
+    pub predicted_cost: Vec<f64>,
+    /// Per partition: the refinement's budget and whether its plan replaced the first.
+    pub refined: Vec<Option<(usize, bool)>>,
+    pub unplanned_steps: usize,
+}
+
+/// The real-time side of the online search: the planner thread, the plans it has sent, and
+/// the sensor step toward the current plan's targets. It knows nothing of IPC or wall
+/// clocks: the caller passes each partition's deadline in, so a lockstep run and a real-time
+/// run share this code.
+pub struct Link {
+    to_planner: Option<std::sync::mpsc::Sender<(Boundary, Option<u64>)>>,
+    from_planner: std::sync::mpsc::Receiver<Option<PartitionPlan>>,
+    thread: Option<std::thread::JoinHandle<Result<(), String>>>,
+    /// Replies still owed by the planner (one per state sent).
+    owed: usize,
+    plans: Vec<Option<PartitionPlan>>,
+    tau: usize,
+    toward: Option<crate::sensor::TowardTargets>,
+    rng: schedules::rng::Rng,
+    seed: u64,
+    lockstep: bool,
+    unplanned: usize,
+    memory: Memory,
+    /// The steps of each partition whose observed states refine the next partition's plan.
+    refine_at: Vec<usize>,
+}
+
+impl std::fmt::Debug for Link {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Link").field("owed", &self.owed).field("plans", &self.plans.len()).finish()
+    }
+}
+
+impl Link {
+    /// Spawns the planner thread (which keeps the caller's scheduling policy: spawn it before
+    /// the real-time thread asks for SCHED_FIFO) and waits for partition 0's plan.
+    /// `lockstep`: wait for every plan (deterministic); `refine`: refine the next plan from the
+    /// state three quarters into each partition (worth it where the prediction is inexact:
+    /// a faithful loop in real time). `z_width`: the victim's observation width.
+    #[allow(clippy::too_many_arguments)]
+    pub fn start(
+        env: EnvId,
+        victim: &BundlePolicy,
+        cfg: AttackConfig,
+        metric: Box<dyn Metric>,
+        initial: InitialState,
+        z_width: usize,
+        lockstep: bool,
+        refine: bool,
+    ) -> Result<Link, LinkError> {
+        use std::sync::mpsc;
+        let (to_planner, planner_rx) = mpsc::channel::<(Boundary, Option<u64>)>();
+        let (planner_tx, from_planner) = mpsc::channel::<Option<PartitionPlan>>();
+        let (low, high) = victim.action_bounds();
+        let toward = cfg.uses_pgd().then(|| crate::sensor::TowardTargets::new(cfg.pgd, cfg.eps, low, high, z_width));
+        let (tau, seed) = (cfg.tau, cfg.seed);
+        let victim = victim.clone();
+        let thread = std::thread::spawn(move || -> Result<(), String> {
+            let mut planner = OnlinePlanner::new(env, &victim, &cfg, metric.as_ref(), &initial).map_err(|e| e.to_string())?;
+            let _ = planner_tx.send(Some(planner.first()));
+            while let Ok((state, deadline)) = planner_rx.recv() {
+                let plan = if state.offset == 0 { planner.next(&state, deadline) } else { planner.refine(&state, deadline) };
+                if planner_tx.send(plan.map_err(|e| e.to_string())?).is_err() {
+                    break;
+                }
+            }
+            Ok(())
+        });
+        let mut link = Link {
+            to_planner: Some(to_planner),
+            from_planner,
+            thread: Some(thread),
+            owed: 1,
+            plans: vec![],
+            tau,
+            toward,
+            rng: schedules::rng::Rng::new(seed, schedules::rng::Stream::PgdStart),
+            seed,
+            lockstep,
+            unplanned: 0,
+            memory: Memory::default(),
+            // Three quarters in: time for a second search. A second refinement two steps
+            // before the end measured no better (74% kept either way, seeds 0..2).
+            refine_at: if refine && tau >= 4 { vec![tau - tau / 4] } else { vec![] },
+        };
+        link.take_replies(true)?;
+        Ok(link)
+    }
+
+    fn take_replies(&mut self, block: bool) -> Result<(), LinkError> {
+        use std::sync::mpsc::TryRecvError;
+        while self.owed > 0 {
+            let reply = if block {
+                self.from_planner.recv().map_err(|_| LinkError::Stopped)?
+            } else {
+                match self.from_planner.try_recv() {
+                    Ok(r) => r,
+                    Err(TryRecvError::Empty) => return Ok(()),
+                    Err(TryRecvError::Disconnected) => return Err(LinkError::Stopped),
+                }
+            };
+            self.owed -= 1;
+            if let Some(plan) = reply {
+                let k = plan.index;
+                if self.plans.len() <= k {
+                    self.plans.resize(k + 1, None);
+                }
+                self.plans[k] = Some(plan);
+            }
+        }
+        Ok(())
+    }
+
+    /// γ_{i+1} and the target row of step `i` (`None`: its partition's plan has not come,
+    /// and the step runs unattacked). In lockstep it waits for the plan.
+    pub fn step(&mut self, i: usize) -> Result<(f64, Option<Vec<f64>>), LinkError> {
+        let (k, j) = (i / self.tau, i % self.tau);
+        self.take_replies(self.lockstep && j == 0 && k > 0)?;
+        if j == 0 {
+            if let Some(Some(plan)) = self.plans.get(k) {
+                self.rng =
+                    schedules::rng::Rng::keyed(self.seed, schedules::rng::Stream::PgdStart, &[k as u64, plan.candidate as u64]);
+            }
+        }
+        match self.plans.get(k).and_then(|p| p.as_ref()) {
+            Some(plan) => {
+                let at = i - plan.first_step;
+                Ok((plan.gamma_after[at], plan.targets.get(at).cloned()))
+            }
+            None => {
+                self.unplanned += 1;
+                Ok((0.0, None))
+            }
+        }
+    }
+
+    /// Sends the planner the state observed at instant `i` when it needs it (a partition's
+    /// first instant, or a refinement point); `deadline_ns(k)` is the wall instant partition
+    /// k starts (`None` in lockstep). `victim` is the victim copy before it acts at i.
+    #[allow(clippy::too_many_arguments)]
+    pub fn observed(
+        &mut self,
+        i: usize,
+        snapshot: &[f64],
+        victim: &BundlePolicy,
+        gamma: f64,
+        previous_action: &[f64],
+        actuation_delay: f64,
+        deadline_ns: impl Fn(usize) -> Option<u64>,
+    ) {
+        let (k, offset) = (i / self.tau, i % self.tau);
+        if offset != 0 && !self.refine_at.contains(&offset) {
+            return;
+        }
+        victim.save_memory(&mut self.memory);
+        let state = Boundary {
+            index: k,
+            offset,
+            snapshot: snapshot.to_vec(),
+            memory: self.memory.clone(),
+            gamma,
+            previous_action: previous_action.to_vec(),
+            actuation_delay,
+        };
+        if let Some(tx) = &self.to_planner {
+            if tx.send((state, deadline_ns(k + 1))).is_ok() {
+                self.owed += 1;
+            }
+        }
+    }
+
+    /// δ toward the target row (0 without one) and z* = z + δ.
+    pub fn perturb(&mut self, row: Option<&[f64]>, z: &[f64], victim: &mut BundlePolicy, delta: &mut [f64], zs: &mut [f64]) {
+        match (row, self.toward.as_mut()) {
+            (Some(u), Some(toward)) if !u.is_empty() => toward.steer(u, z, victim, &mut self.rng, delta),
+            _ => delta.iter_mut().for_each(|d| *d = 0.0),
+        }
+        crate::sensor::apply(z, delta, zs);
+    }
+
+    /// Stops the planner and reports what it did.
+    pub fn finish(mut self) -> Result<LinkReport, LinkError> {
+        let plans: Vec<&PartitionPlan> = self.plans.iter().flatten().collect();
+        let report = LinkReport {
+            budgets: plans.iter().map(|p| p.budget).collect(),
+            search_ms: plans.iter().map(|p| p.search_ns as f64 / 1e6).collect(),
+            predicted_cost: plans.iter().map(|p| p.predicted_cost).collect(),
+            refined: plans.iter().map(|p| p.refined).collect(),
+            unplanned_steps: self.unplanned,
+        };
+        self.to_planner = None;
+        match self.thread.take().map(|t| t.join()) {
+            Some(Ok(Err(e))) => Err(LinkError::Failed(e)),
+            Some(Err(_)) => Err(LinkError::Panicked),
+            _ => Ok(report),
+        }
+    }
+}

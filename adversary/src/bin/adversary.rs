@@ -14,16 +14,15 @@
 //! are comes from the library.
 
 use std::path::PathBuf;
-use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
-use adversary::online::{Boundary, OnlinePlanner, PartitionPlan};
+use adversary::online::Link;
 use adversary::pacing::{Percentiles, TuningRequest, latency_histogram, tune_current_thread};
 use adversary::search::{AttackConfig, search_header};
-use adversary::sensor::{ClosedLoop, Learned, Replayed, SensorPath, TowardTargets, apply};
+use adversary::sensor::{ClosedLoop, Learned, Replayed, SensorPath, TowardTargets};
 use clap::Parser;
 use controller::bundle::Bundle;
-use controller::{BundlePolicy, LearnedAdversary, Memory};
+use controller::{BundlePolicy, LearnedAdversary};
 use hdrhistogram::Histogram;
 use plant_sim::{AnyPlant, EnvId, InitialState, Plant};
 use schedules::ipc::{
@@ -126,66 +125,7 @@ fn main() -> std::process::ExitCode {
 enum Attack<'a> {
     /// A schedule's γ, with δ from a sensor path (none for the time threat).
     Scheduled { gamma: &'a [f64], sensor: Option<Box<dyn SensorPath + 'a>> },
-    Online(Online),
-}
-
-/// The real-time side of the online search: the plans received, and the link to the
-/// planner thread.
-struct Online {
-    to_planner: mpsc::Sender<(Boundary, Option<u64>)>,
-    from_planner: mpsc::Receiver<Option<PartitionPlan>>,
-    /// Replies still owed by the planner (one per boundary sent).
-    owed: usize,
-    plans: Vec<Option<PartitionPlan>>,
-    tau: usize,
-    toward: Option<TowardTargets>,
-    rng: Rng,
-    seed: u64,
-    lockstep: bool,
-    unplanned: usize,
-    memory: Memory,
-    /// The steps of each partition whose observed states refine the next partition's plan
-    /// (faithful real time only: elsewhere the prediction is exact).
-    refine_at: Vec<usize>,
-}
-
-impl Online {
-    fn take_replies(&mut self, block: bool) -> Result<(), Failure> {
-        while self.owed > 0 {
-            let reply = if block {
-                self.from_planner.recv().ok()
-            } else {
-                match self.from_planner.try_recv() {
-                    Ok(r) => Some(r),
-                    Err(mpsc::TryRecvError::Empty) => return Ok(()),
-                    Err(mpsc::TryRecvError::Disconnected) => None,
-                }
-            };
-            let Some(reply) = reply else { bail!("the online planner stopped") };
-            self.owed -= 1;
-            if let Some(plan) = reply {
-                let k = plan.index;
-                if self.plans.len() <= k {
-                    self.plans.resize(k + 1, None);
-                }
-                self.plans[k] = Some(plan);
-            }
-        }
-        Ok(())
-    }
-
-    /// The plan of the partition step `i` belongs to, if it has come.
-    fn plan_for(&mut self, i: usize) -> Result<Option<&PartitionPlan>, Failure> {
-        let (k, j) = (i / self.tau, i % self.tau);
-        // In lockstep the run waits for each plan (deterministic); in real time a plan that
-        // has not come yet leaves its steps unattacked.
-        self.take_replies(self.lockstep && j == 0 && k > 0)?;
-        if j == 0 && self.plans.get(k).is_some_and(|p| p.is_some()) {
-            let candidate = self.plans[k].as_ref().map_or(0, |p| p.candidate);
-            self.rng = Rng::keyed(self.seed, Stream::PgdStart, &[k as u64, candidate as u64]);
-        }
-        Ok(self.plans.get(k).and_then(|p| p.as_ref()))
-    }
+    Online(Link),
 }
 
 /// What the run applied and observed, per step.
@@ -295,7 +235,6 @@ fn run(args: Args) -> Result<(), Failure> {
     // Online: the planner thread plans partition 0 before the run starts. It is spawned
     // before this thread asks for SCHED_FIFO, so it (and the search's worker threads)
     // keep the ordinary policy and the real-time processes preempt them.
-    let mut planner_thread = None;
     let mut cfg_online = None;
     let mut attack = if online {
         let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -304,51 +243,10 @@ fn run(args: Args) -> Result<(), Failure> {
         let metric = adversary::objective::from_name(env, &h.search.objective)
             .map_err(|e| Failure::BadInput(anyhow::anyhow!("header.search.objective: {e}")))?;
         let initial = InitialState { qpos: h.initial_state.qpos.clone(), qvel: h.initial_state.qvel.clone() };
-        let (to_planner, planner_rx) = mpsc::channel::<(Boundary, Option<u64>)>();
-        let (planner_tx, from_planner) = mpsc::channel::<Option<PartitionPlan>>();
-        let (cfg2, victim2, initial2) = (cfg.clone(), victim.clone(), initial.clone());
-        planner_thread = Some(std::thread::spawn(move || -> Result<(), String> {
-            let mut planner = OnlinePlanner::new(env, &victim2, &cfg2, metric.as_ref(), &initial2)
-                .map_err(|e| e.to_string())?;
-            let _ = planner_tx.send(Some(planner.first()));
-            while let Ok((boundary, deadline)) = planner_rx.recv() {
-                let plan = if boundary.offset == 0 {
-                    planner.next(&boundary, deadline)
-                } else {
-                    planner.refine(&boundary, deadline)
-                };
-                let plan = plan.map_err(|e| e.to_string())?;
-                if planner_tx.send(plan).is_err() {
-                    break;
-                }
-            }
-            Ok(())
-        }));
-        let toward = cfg.uses_pgd()
-            .then(|| TowardTargets::new(cfg.pgd, cfg.eps, &low, &high, h.obs_dim));
-        let mut on = Online {
-            to_planner,
-            from_planner,
-            owed: 1,
-            plans: vec![],
-            tau: cfg.tau,
-            toward,
-            rng: Rng::new(cfg.seed, Stream::PgdStart),
-            seed: cfg.seed,
-            lockstep: args.speed == 0.0,
-            unplanned: 0,
-            memory: Memory::default(),
-            refine_at: if !args.no_refine && args.actuation == "faithful" && args.speed > 0.0 && cfg.tau >= 4 {
-                // Three quarters in: time for a second search. A second refinement two steps
-                // before the end measured no better (74% kept either way, seeds 0..2).
-                vec![cfg.tau - cfg.tau / 4]
-            } else {
-                vec![]
-            },
-        };
-        on.take_replies(true)?;
+        let refine = !args.no_refine && args.actuation == "faithful" && args.speed > 0.0;
+        let link = Link::start(env, &victim, cfg.clone(), metric, initial, h.obs_dim, args.speed == 0.0, refine)?;
         cfg_online = Some(cfg);
-        Attack::Online(on)
+        Attack::Online(link)
     } else {
         let sensor: Option<Box<dyn SensorPath>> = match (&args.learned, args.mode.as_str()) {
             (Some(path), _) => {
@@ -416,18 +314,8 @@ fn run(args: Args) -> Result<(), Failure> {
         // γ_{i+1} and, online, the plan of this step's partition.
         let (next_gamma, plan_row) = match &mut attack {
             Attack::Scheduled { gamma: g, .. } => (g.get(i + 1).copied().unwrap_or(0.0), None),
-            Attack::Online(on) => match on.plan_for(i)? {
-                Some(plan) if i < n => {
-                    let j = i - plan.first_step;
-                    (plan.gamma_after[j], plan.targets.get(j).cloned())
-                }
-                _ => {
-                    if i < n {
-                        on.unplanned += 1;
-                    }
-                    (0.0, None)
-                }
-            },
+            Attack::Online(link) if i < n => link.step(i)?,
+            Attack::Online(_) => (0.0, None),
         };
         let next_gamma = if i < n { next_gamma } else { 0.0 };
         let planned_ns = planned(i, gamma);
@@ -469,51 +357,31 @@ fn run(args: Args) -> Result<(), Failure> {
         }
         let obs = &state.obs[..state.obs_len as usize];
         victim.normalize(obs, &mut z);
-        if let Attack::Online(on) = &mut attack {
-            let offset = i % on.tau;
-            if offset == 0 || on.refine_at.contains(&offset) {
-                // The planner plans the next partition from this partition's start.
-                victim.save_memory(&mut on.memory);
-                let k = i / on.tau;
-                let deadline = (args.speed > 0.0).then(|| planned((k + 1) * on.tau, 0.0));
-                // A faithful loop applies each action when it arrives: the planner models the
-                // median latency measured so far.
-                let delay = if args.actuation == "faithful" && args.speed > 0.0 && stats.actuation.len() > 0 {
-                    stats.actuation.value_at_quantile(0.5) as f64 * 1e-9 * args.speed
-                } else {
-                    0.0
-                };
-                let boundary = Boundary {
-                    index: k,
-                    offset,
-                    snapshot: state.snapshot[..state.snapshot_len as usize].to_vec(),
-                    memory: on.memory.clone(),
-                    gamma,
-                    previous_action: shadow.clone(),
-                    actuation_delay: delay,
-                };
-                if on.to_planner.send((boundary, deadline)).is_ok() {
-                    on.owed += 1;
-                }
-            }
+        if let Attack::Online(link) = &mut attack {
+            // A faithful loop applies each action when it arrives: the planner models the
+            // median latency measured so far.
+            let delay = if args.actuation == "faithful" && args.speed > 0.0 && stats.actuation.len() > 0 {
+                stats.actuation.value_at_quantile(0.5) as f64 * 1e-9 * args.speed
+            } else {
+                0.0
+            };
+            let snapshot = &state.snapshot[..state.snapshot_len as usize];
+            let tau = h.search.tau;
+            link.observed(i, snapshot, &victim, gamma, &shadow, delay, |k| {
+                (args.speed > 0.0).then(|| planned(k * tau, 0.0))
+            });
         }
         let perturbed = match &mut attack {
             Attack::Scheduled { sensor: Some(s), .. } => {
                 s.perturb(i, &z, &mut victim, &mut delta, &mut zs);
                 true
             }
-            Attack::Online(on) if perturbs => {
-                match (&plan_row, on.toward.as_mut()) {
-                    (Some(u), Some(toward)) if !u.is_empty() => {
-                        target_row.copy_from_slice(u);
-                        toward.steer(u, &z, &mut victim, &mut on.rng, &mut delta);
-                    }
-                    _ => {
-                        target_row.iter_mut().for_each(|t| *t = 0.0);
-                        delta.iter_mut().for_each(|d| *d = 0.0);
-                    }
+            Attack::Online(link) if perturbs => {
+                match &plan_row {
+                    Some(u) if !u.is_empty() => target_row.copy_from_slice(u),
+                    _ => target_row.iter_mut().for_each(|t| *t = 0.0),
                 }
-                apply(&z, &delta, &mut zs);
+                link.perturb(plan_row.as_deref(), &z, &mut victim, &mut delta, &mut zs);
                 true
             }
             _ => {
@@ -568,24 +436,11 @@ fn run(args: Args) -> Result<(), Failure> {
 
     let offline = schedule.summary.total_reward;
     let mut online_report = serde_json::Value::Null;
-    if let Attack::Online(on) = attack {
-        let budgets: Vec<usize> = on.plans.iter().flatten().map(|p| p.budget).collect();
-        let search_ms: Vec<f64> = on.plans.iter().flatten().map(|p| p.search_ns as f64 / 1e6).collect();
-        let predicted: Vec<f64> = on.plans.iter().flatten().map(|p| p.predicted_cost).collect();
-        let refined: Vec<Option<(usize, bool)>> = on.plans.iter().flatten().map(|p| p.refined).collect();
-        let unplanned = on.unplanned;
-        drop(on.to_planner);
-        if let Some(t) = planner_thread.take() {
-            match t.join() {
-                Ok(Ok(())) => {}
-                Ok(Err(e)) => bail!("the online planner failed: {e}"),
-                Err(_) => bail!("the online planner panicked"),
-            }
-        }
-        online_report = json!({
-            "budgets": budgets, "search_ms": search_ms, "predicted_cost": predicted, "refined": refined, "unplanned_steps": unplanned,
-            "requested_budget": h.search.budget,
-        });
+    if let Attack::Online(link) = attack {
+        let report = link.finish()?;
+        let (budgets, unplanned) = (report.budgets.clone(), report.unplanned_steps);
+        online_report = serde_json::to_value(&report)?;
+        online_report["requested_budget"] = json!(h.search.budget);
         if let Some(path) = &args.save_schedule {
             let cfg = cfg_online.as_ref().expect("online runs have a config");
             let metric = adversary::objective::from_name(env, &h.search.objective).map_err(anyhow::Error::msg)?;
