@@ -1,9 +1,12 @@
 //! Policies: whatever turns an observation into an action.
 //!
 //! `controller` owns the [`Policy`] interface that rollouts, the optimizer and the
-//! real-time controller process call, and the policies themselves. Today that is the
-//! open-loop [`ActionSequence`] (replaying a recorded list of actions, as
-//! `zo rollout --actions` does); ONNX policy bundles with exact gradients come next.
+//! real-time controller process call, and the policies themselves: the open-loop
+//! [`ActionSequence`] (replaying a recorded list of actions, as `zo rollout --actions`
+//! does); ONNX policy bundles ([`bundle`]: writer, reader, tract runner and the
+//! differentiable f64 evaluator PGD takes gradients from) run as [`BundlePolicy`]; Zhang et
+//! al.'s [`LearnedAdversary`]; the torch-free checkpoint reader and ATLA importer
+//! ([`checkpoint`], [`atla`]); and the built-in default victims ([`victims`]).
 //!
 //! A policy knows nothing of plants, perturbations or IPC: it sees one observation at a
 //! time and keeps whatever per-episode memory it needs (reset by [`Policy::reset`]).

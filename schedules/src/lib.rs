@@ -4,10 +4,11 @@
 //! timing model of the threat γ (which instant each action is applied at, how long it is
 //! held, how a held duration is cut into integrator steps), and the project's seeded RNG
 //! (so that "seed 3" means the same initial state and the same random baseline in every
-//! tool), and the schedule file format that carries an attack from the offline search to
-//! replay (validated on load, bit-exact round trip). Later it also owns the IPC message types.
+//! tool), the schedule file format that carries an attack from the offline search to
+//! replay (validated on load, bit-exact round trip), and, behind the `ipc` feature, the
+//! real-time processes' message types, iceoryx2 endpoints and waits (`ipc`).
 //!
-//! It deliberately knows nothing of MuJoCo, ONNX or wall clocks: it is pure arithmetic,
+//! Apart from `ipc` it knows nothing of MuJoCo, ONNX or wall clocks: it is pure arithmetic,
 //! so offline search and real-time replay compute identical instants.
 //!
 //! ```

@@ -236,7 +236,7 @@ fn parse_seeds(s: &str) -> Result<Seeds, String> {
 pub struct EvalArgs {
     #[arg(long, value_parser = parse_env)]
     pub env: EnvId,
-    /// The victim policy bundle (`builtin`: the default victim compiled into zo, HalfCheetah and Hopper).
+    /// The victim policy bundle (`builtin`: the default victim compiled into zo: HalfCheetah, Hopper and DubinsRejoin).
     #[arg(long, value_name = "BUNDLE.onnx")]
     pub policy: PathBuf,
     /// Seeds, inclusive range or list (10 starting states = 0..9).
@@ -332,7 +332,7 @@ pub struct RolloutArgs {
 pub struct OptimizeArgs {
     #[arg(long, value_parser = parse_env)]
     pub env: EnvId,
-    /// The victim policy bundle (`builtin`: the default victim compiled into zo, HalfCheetah and Hopper).
+    /// The victim policy bundle (`builtin`: the default victim compiled into zo: HalfCheetah, Hopper and DubinsRejoin).
     #[arg(long, value_name = "BUNDLE.onnx")]
     pub policy: PathBuf,
     /// What the attacker controls: obs (δ on observations), time (actuation offsets γ) or obs+time.
@@ -529,7 +529,7 @@ pub struct RealTimeArgs {
 pub struct LiveArgs {
     #[arg(long, value_parser = parse_env)]
     pub env: EnvId,
-    /// The victim bundle (`builtin`: the default victim compiled into zo, HalfCheetah and Hopper).
+    /// The victim bundle (`builtin`: the default victim compiled into zo: HalfCheetah, Hopper and DubinsRejoin).
     #[arg(long, value_name = "BUNDLE.onnx")]
     pub policy: PathBuf,
     /// none, random-obs, zhang:ADVERSARY.onnx, random-jitter, alternating-jitter or zero-one

@@ -2,8 +2,9 @@
 //! traces) on its own victim networks, run episode by episode into a resumable record
 //! and written up as Markdown, JSON and SVG.
 //!
-//! `plan` decides which episodes a report needs, `runs` remembers the finished ones,
-//! `render` turns them into the report; this module runs the missing episodes.
+//! `paper` holds the paper's published tables, `runs` remembers the finished episodes,
+//! `render` turns them into the report, `dubins` is the section V-F study; this module runs
+//! the missing episodes.
 
 mod dubins;
 mod paper;
