@@ -19,8 +19,8 @@ use crate::objective::Metric;
 use crate::search::{AttackConfig, AttackError, PartitionStart, Plan, Planner};
 
 /// A state observed in the running partition, sent to the planner: at its first instant
-/// (`offset` 0: plan the next partition), or later (refine the next partition's plan from a
-/// nearer prediction of its start).
+/// (`offset` 0: plan the next partition), or halfway (refine the next partition's plan from
+/// a nearer prediction of its start).
 #[derive(Debug, Clone)]
 pub struct Boundary {
     /// The partition it belongs to.
@@ -307,8 +307,8 @@ impl Link {
     /// Spawns the planner thread (which keeps the caller's scheduling policy: spawn it before
     /// the real-time thread asks for SCHED_FIFO) and waits for partition 0's plan.
     /// `lockstep`: wait for every plan (deterministic); `refine`: refine the next plan from the
-    /// state three quarters into each partition (worth it where the prediction is inexact:
-    /// a faithful loop in real time). `z_width`: the victim's observation width.
+    /// state halfway into each partition (worth it where the prediction is inexact: a
+    /// faithful loop in real time). `z_width`: the victim's observation width.
     #[allow(clippy::too_many_arguments)]
     pub fn start(
         env: EnvId,
@@ -351,9 +351,10 @@ impl Link {
             lockstep,
             unplanned: 0,
             memory: Memory::default(),
-            // Three quarters in: time for a second search. A second refinement two steps
-            // before the end measured no better (74% kept either way, seeds 0..2).
-            refine_at: if refine && tau >= 4 { vec![tau - tau / 4] } else { vec![] },
+            // Halfway in: measured best of a quarter, a half and three quarters in (72%, 77%,
+            // 74% of the offline damage kept, HalfCheetah seeds 0..2, README); a second
+            // refinement two steps before the end added nothing.
+            refine_at: if refine && tau >= 4 { vec![tau / 2] } else { vec![] },
         };
         link.take_replies(true)?;
         Ok(link)

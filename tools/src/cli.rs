@@ -457,7 +457,7 @@ pub struct ReplayArgs {
     #[arg(long)]
     pub steps: Option<usize>,
     /// Online on a faithful loop: do not refine the next partition's plan from the state
-    /// observed three quarters into the running one (the refinement re-scores the plan on the
+    /// observed halfway into the running one (the refinement re-scores the plan on the
     /// nearer prediction and searches again in the time left, keeping the better).
     #[arg(long)]
     pub no_refine: bool,

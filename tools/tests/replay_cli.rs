@@ -280,7 +280,7 @@ fn online_on_a_faithful_loop_refines_its_plans_and_reports_the_budgets() {
     let refined = out["online"]["refined"].as_array().unwrap();
     assert_eq!(refined.len(), 6, "{out}");
     // Partition 0 is planned before the run; each later one is refined from the state seen
-    // three quarters into the one before (unless the machine left no time for it).
+    // halfway into the one before (unless the machine left no time for it).
     assert!(refined[0].is_null(), "{out}");
     assert!(refined[1..].iter().any(|r| r.is_array()), "{out}");
     for b in out["online"]["budgets"].as_array().unwrap() {

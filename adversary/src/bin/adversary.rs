@@ -71,7 +71,7 @@ struct Args {
     #[arg(long)]
     steps: Option<usize>,
     /// Online on a faithful loop: do not refine the next partition's plan from the state
-    /// observed three quarters into the running one.
+    /// observed halfway into the running one.
     #[arg(long)]
     no_refine: bool,
     /// Online: the planner's threads (default: all cores).
