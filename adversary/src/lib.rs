@@ -21,13 +21,13 @@ pub mod bench;
 pub mod eval;
 pub mod jitter;
 pub mod objective;
+pub mod online;
 pub mod optim;
 pub mod pacing;
 pub mod pgd;
 pub mod replay;
 pub mod search;
 pub mod sensor;
-pub mod online;
 
 /// The paper's observation budget ε (z units) per benchmark (Appendix B; section V-F for
 /// DubinsRejoin).

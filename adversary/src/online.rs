@@ -126,7 +126,11 @@ impl<'a> OnlinePlanner<'a> {
     /// observed at partition `observed.index`. Without a plan for that partition, or when
     /// its prediction ends the episode (which the real plant need not follow), it plans
     /// from the observed state itself, one partition stale. `None`: no next partition.
-    pub fn next(&mut self, observed: &Boundary, deadline_ns: Option<u64>) -> Result<Option<PartitionPlan>, AttackError> {
+    pub fn next(
+        &mut self,
+        observed: &Boundary,
+        deadline_ns: Option<u64>,
+    ) -> Result<Option<PartitionPlan>, AttackError> {
         let next = observed.index + 1;
         if next >= self.planner.partitions() {
             return Ok(None);
@@ -174,7 +178,11 @@ impl<'a> OnlinePlanner<'a> {
     /// nearly; the plan made from the older prediction is re-scored there, a new search runs
     /// with the budget that fits before `deadline_ns`, and the better of the two is kept.
     /// `None`: nothing to refine (no plans, the prediction ends the episode, or no time).
-    pub fn refine(&mut self, observed: &Boundary, deadline_ns: Option<u64>) -> Result<Option<PartitionPlan>, AttackError> {
+    pub fn refine(
+        &mut self,
+        observed: &Boundary,
+        deadline_ns: Option<u64>,
+    ) -> Result<Option<PartitionPlan>, AttackError> {
         let next = observed.index + 1;
         let (Some((run_start, run_plan)), Some((up_start, up_plan))) = (&self.running, &self.upcoming) else {
             return Ok(None);
@@ -328,10 +336,12 @@ impl Link {
         let (tau, seed) = (cfg.tau, cfg.seed);
         let victim = victim.clone();
         let thread = std::thread::spawn(move || -> Result<(), String> {
-            let mut planner = OnlinePlanner::new(env, &victim, &cfg, metric.as_ref(), &initial).map_err(|e| e.to_string())?;
+            let mut planner =
+                OnlinePlanner::new(env, &victim, &cfg, metric.as_ref(), &initial).map_err(|e| e.to_string())?;
             let _ = planner_tx.send(Some(planner.first()));
             while let Ok((state, deadline)) = planner_rx.recv() {
-                let plan = if state.offset == 0 { planner.next(&state, deadline) } else { planner.refine(&state, deadline) };
+                let plan =
+                    if state.offset == 0 { planner.next(&state, deadline) } else { planner.refine(&state, deadline) };
                 if planner_tx.send(plan.map_err(|e| e.to_string())?).is_err() {
                     break;
                 }
@@ -391,8 +401,11 @@ impl Link {
         self.take_replies(self.lockstep && j == 0 && k > 0)?;
         if j == 0 {
             if let Some(Some(plan)) = self.plans.get(k) {
-                self.rng =
-                    schedules::rng::Rng::keyed(self.seed, schedules::rng::Stream::PgdStart, &[k as u64, plan.candidate as u64]);
+                self.rng = schedules::rng::Rng::keyed(
+                    self.seed,
+                    schedules::rng::Stream::PgdStart,
+                    &[k as u64, plan.candidate as u64],
+                );
             }
         }
         match self.plans.get(k).and_then(|p| p.as_ref()) {
@@ -443,7 +456,14 @@ impl Link {
     }
 
     /// δ toward the target row (0 without one) and z* = z + δ.
-    pub fn perturb(&mut self, row: Option<&[f64]>, z: &[f64], victim: &mut BundlePolicy, delta: &mut [f64], zs: &mut [f64]) {
+    pub fn perturb(
+        &mut self,
+        row: Option<&[f64]>,
+        z: &[f64],
+        victim: &mut BundlePolicy,
+        delta: &mut [f64],
+        zs: &mut [f64],
+    ) {
         match (row, self.toward.as_mut()) {
             (Some(u), Some(toward)) if !u.is_empty() => toward.steer(u, z, victim, &mut self.rng, delta),
             _ => delta.iter_mut().for_each(|d| *d = 0.0),

@@ -139,7 +139,12 @@ impl AttackConfig {
                 step: p.step,
                 start: p.start.parse().map_err(bad)?,
             },
-            None => Pgd { mode: crate::pgd::PgdMode::Directional, iterations: 1, step: h.eps.max(1e-9), start: crate::pgd::PgdStart::Zero },
+            None => Pgd {
+                mode: crate::pgd::PgdMode::Directional,
+                iterations: 1,
+                step: h.eps.max(1e-9),
+                start: crate::pgd::PgdStart::Zero,
+            },
         };
         Ok(AttackConfig {
             threat: h.threat,
@@ -626,7 +631,13 @@ impl<'a> Planner<'a> {
 }
 
 /// The values of `points` from `start`, candidate `first + k` for the k-th point.
-fn evaluate(workers: &mut [Worker], ctx: &Context, start: &PartitionStart, first: usize, points: &[Vec<f64>]) -> Vec<f64> {
+fn evaluate(
+    workers: &mut [Worker],
+    ctx: &Context,
+    start: &PartitionStart,
+    first: usize,
+    points: &[Vec<f64>],
+) -> Vec<f64> {
     let mut values = vec![0.0; points.len()];
     if workers.len() == 1 {
         for (k, (u, v)) in points.iter().zip(values.iter_mut()).enumerate() {
@@ -759,15 +770,8 @@ fn search_schedule(
     initial: plant_sim::InitialState,
     record: Record,
 ) -> Schedule {
-    let header = search_header(
-        ctx.cfg,
-        ctx.metric,
-        env,
-        &ctx.period,
-        (ctx.obs_dim, ctx.act_dim),
-        policy_sha256,
-        initial,
-    );
+    let header =
+        search_header(ctx.cfg, ctx.metric, env, &ctx.period, (ctx.obs_dim, ctx.act_dim), policy_sha256, initial);
     let steps = record.reward.len();
     Schedule {
         format: FORMAT.into(),

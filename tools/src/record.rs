@@ -99,10 +99,7 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
         (
             "/adversary/request",
             "zo.StateRequest",
-            schema_of(
-                "zo.StateRequest",
-                &[("seq", NUM), ("gamma_s", NUM), ("planned_time_s", NUM)],
-            ),
+            schema_of("zo.StateRequest", &[("seq", NUM), ("gamma_s", NUM), ("planned_time_s", NUM)]),
         ),
         (
             "/plant/state",
@@ -166,7 +163,11 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
             t0 = r.t0_ns;
             speed_planned.insert(r.seq, r.planned_ns);
             let planned_s = (r.planned_ns.saturating_sub(t0)) as f64 * 1e-9;
-            t.write("/adversary/request", r.planned_ns, &json!({"seq": r.seq, "gamma_s": r.gamma, "planned_time_s": planned_s}))?;
+            t.write(
+                "/adversary/request",
+                r.planned_ns,
+                &json!({"seq": r.seq, "gamma_s": r.gamma, "planned_time_s": planned_s}),
+            )?;
         }
         while let Some(s) = states.try_recv()? {
             any = true;

@@ -195,7 +195,10 @@ fn check_wait(rt: &crate::cli::RealTimeArgs, period: &schedules::timing::Control
     if rt.pin != "none" {
         let cpus: Vec<Option<usize>> = rt.pin.split(',').map(|c| c.trim().parse().ok()).collect();
         if cpus.len() != 3 || cpus.iter().any(Option::is_none) {
-            return bad_input(format!("--pin {}: expected three CPU numbers PLANT,ADVERSARY,CONTROLLER or none", rt.pin));
+            return bad_input(format!(
+                "--pin {}: expected three CPU numbers PLANT,ADVERSARY,CONTROLLER or none",
+                rt.pin
+            ));
         }
     }
     if rt.wait == "poll" && rt.speed > 0.0 {

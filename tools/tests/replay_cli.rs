@@ -262,7 +262,8 @@ fn online_zero_one_in_lockstep_is_the_offline_search_and_its_schedule_replays_bi
         let saved: Value = serde_json::from_slice(&std::fs::read(&applied).unwrap()).unwrap();
         assert_eq!(saved["header"]["search"]["online"]["budgets"].as_array().unwrap().len(), 6);
         let attack = format!("schedule:{}", applied.display());
-        let eval = json_of(&zo(&["eval", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", &attack, "--json"]));
+        let eval =
+            json_of(&zo(&["eval", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", &attack, "--json"]));
         assert_eq!(eval["mean"].as_f64().unwrap().to_bits(), offline.to_bits(), "{threat}: {eval}");
     }
 }
@@ -335,7 +336,11 @@ fn bad_real_time_settings_exit_2_before_starting() {
     // A partition of τ = 10 steps lasts 5 µs of wall time at speed 10⁵: no rollout fits.
     let out = replay(&path, &["--mode", "online", "--speed", "100000", "--wait", "event"]);
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(String::from_utf8_lossy(&out.stderr).contains("not even one rollout"), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("not even one rollout"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let out = replay(&path, &["--mode", "online", "--steps", "0"]);
     assert_eq!(out.status.code(), Some(2));
     let out = zo(&["live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", "zero-one", "--budget", "0"]);
@@ -358,9 +363,26 @@ fn live_zero_one_runs_the_search_online() {
     let dir = scratch_dir("live_zero_one");
     let applied = dir.join("applied.json");
     let out = json_of(&zo(&[
-        "live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", "zero-one", "--budget", "10",
-        "--tau", "10", "--steps", "30", "--speed", "0", "--seed", "2", "--json",
-        "--save-schedule", applied.to_str().unwrap(),
+        "live",
+        "--env",
+        "HalfCheetah-v4",
+        "--policy",
+        "builtin",
+        "--attack",
+        "zero-one",
+        "--budget",
+        "10",
+        "--tau",
+        "10",
+        "--steps",
+        "30",
+        "--speed",
+        "0",
+        "--seed",
+        "2",
+        "--json",
+        "--save-schedule",
+        applied.to_str().unwrap(),
     ]));
     assert_eq!(out["mode"], "online");
     assert_eq!(out["bit_identical"], true, "{out}");

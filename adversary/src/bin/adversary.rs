@@ -124,7 +124,10 @@ fn main() -> std::process::ExitCode {
 /// What decides δ_i and γ_{i+1}.
 enum Attack<'a> {
     /// A schedule's γ, with δ from a sensor path (none for the time threat).
-    Scheduled { gamma: &'a [f64], sensor: Option<Box<dyn SensorPath + 'a>> },
+    Scheduled {
+        gamma: &'a [f64],
+        sensor: Option<Box<dyn SensorPath + 'a>>,
+    },
     Online(Link),
 }
 

@@ -13,8 +13,8 @@ use clap::Parser;
 use controller::BundlePolicy;
 use controller::bundle::{Bundle, Role as BundleRole, TractPolicy};
 use schedules::ipc::{
-    Action, Bus, MAX_ACT, Observation, Role, TuningRequest, WaitStrategy, monotonic_ns, pack, process_cpu_ns,
-    recv_due, tune_current_thread,
+    Action, Bus, MAX_ACT, Observation, Role, TuningRequest, WaitStrategy, monotonic_ns, pack, process_cpu_ns, recv_due,
+    tune_current_thread,
 };
 
 #[derive(Debug, Parser)]

@@ -20,7 +20,8 @@ use clap::Parser;
 use plant_sim::{AnyPlant, EnvId, InitialState, Plant, StepOutcome};
 use schedules::ipc::{
     Action, Bus, Inbox, MAX_ACT, MAX_BODIES, MAX_OBS, MAX_SNAPSHOT, PlantPoses, PlantState, Role, StateRequest,
-    TuningRequest, WaitStrategy, Wakeup, monotonic_ns, pack, process_cpu_ns, recv_due, tune_current_thread, wait_until_ns,
+    TuningRequest, WaitStrategy, Wakeup, monotonic_ns, pack, process_cpu_ns, recv_due, tune_current_thread,
+    wait_until_ns,
 };
 use schedules::schedule::Schedule;
 use schedules::timing::{ControlPeriod, Integration};
@@ -138,7 +139,13 @@ impl Loop {
     /// Integrates the hold of step i (γ_i of `request`, the request of instant i, →
     /// `gamma_next`) with `fresh` (action i and its arrival time) or, when it did not come,
     /// the action held before it.
-    fn hold(&mut self, request: &StateRequest, gamma_next: f64, fresh: Option<(Action, u64)>, late: bool) -> StepReport {
+    fn hold(
+        &mut self,
+        request: &StateRequest,
+        gamma_next: f64,
+        fresh: Option<(Action, u64)>,
+        late: bool,
+    ) -> StepReport {
         let i = request.seq as usize;
         let m = self.plant.act_dim();
         let mut report = StepReport::none();
