@@ -104,11 +104,6 @@ impl<'a> OnlinePlanner<'a> {
         self.plan(start, self.cfg.budget)
     }
 
-    /// The wall time one rollout has taken (ns, 0 before the first search).
-    pub fn rollout_ns(&self) -> f64 {
-        self.rollout_ns
-    }
-
     /// The budget that fits before `deadline_ns` (CLOCK_MONOTONIC; `None`: the full one).
     pub fn fit_budget(&self, deadline_ns: Option<u64>) -> usize {
         match deadline_ns {

@@ -32,26 +32,12 @@ pub struct Pacer {
     start_ns: u64,
     period_ns: u64,
     spin_ns: u64,
-    yielding: bool,
 }
 
 impl Pacer {
     /// Deadlines start one period from now.
     pub fn new(period: Duration, spin: Duration) -> Pacer {
-        Pacer {
-            start_ns: monotonic_ns(),
-            period_ns: period.as_nanos() as u64,
-            spin_ns: spin.as_nanos() as u64,
-            yielding: false,
-        }
-    }
-
-    /// Spins with `sched_yield` instead of a CPU hint: the real-time loop's three processes
-    /// all wait near the same instants on two vCPUs, and under SCHED_FIFO a spinner that
-    /// never yields keeps a same-priority poller off its CPU until the deadline.
-    pub fn yielding(mut self) -> Pacer {
-        self.yielding = true;
-        self
+        Pacer { start_ns: monotonic_ns(), period_ns: period.as_nanos() as u64, spin_ns: spin.as_nanos() as u64 }
     }
 
     pub fn start_ns(&self) -> u64 {
@@ -73,12 +59,7 @@ impl Pacer {
             if now >= deadline_ns {
                 return now - deadline_ns;
             }
-            if self.yielding {
-                // SAFETY: sched_yield has no preconditions.
-                unsafe { libc::sched_yield() };
-            } else {
-                std::hint::spin_loop();
-            }
+            std::hint::spin_loop();
         }
     }
 }

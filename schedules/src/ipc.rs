@@ -400,16 +400,6 @@ pub fn recv_due<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     }
 }
 
-/// Waits up to `timeout` for a message in `inbox`, sleeping on `wake` between checks.
-pub fn recv_within<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
-    inbox: &Inbox<T>,
-    wake: &Wakeup,
-    timeout: Duration,
-) -> Result<Option<T>, IpcError> {
-    let give_up = monotonic_ns().saturating_add(timeout.as_nanos() as u64);
-    recv_due(inbox, wake, WaitStrategy::Event, 0, give_up)
-}
-
 /// Sleeps until CLOCK_MONOTONIC reads `deadline_ns` (at once if it has passed).
 pub fn sleep_until_ns(deadline_ns: u64) {
     let ts = libc::timespec {

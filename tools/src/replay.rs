@@ -285,11 +285,12 @@ async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, sessio
     let wait = ["--wait", args.real_time.wait.as_str(), "--poll-window-us", window.as_str()];
     let mut plant_args = vec!["--schedule", &schedule, "--actuation", &args.real_time.actuation, "--speed", &speed];
     plant_args.extend(wait);
-    // Online in lockstep, the loop waits for each partition's search, which can take longer
-    // than the processes' default 5 s silence limit (a dead process is caught here anyway).
+    // Online, the run waits for partition 0's search before it starts (and in lockstep for
+    // every partition's), which can take longer than the processes' default 5 s silence limit;
+    // a dead process is caught by this supervisor anyway.
     let patient = ["--timeout-s", "3600"];
-    let lockstep_online = args.mode == "online" && args.real_time.speed == 0.0;
-    if lockstep_online {
+    let online = args.mode == "online";
+    if online {
         plant_args.extend(patient);
     }
     if let Some(cpu) = pins.first() {
@@ -298,7 +299,7 @@ async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, sessio
     let mut plant = spawn(&bins[0], plant_args, false)?;
     let mut controller_args = vec!["--policy", &policy, "--engine", &args.real_time.engine];
     controller_args.extend(wait);
-    if lockstep_online {
+    if online {
         controller_args.extend(patient);
     }
     if let Some(cpu) = pins.get(2) {
