@@ -22,6 +22,8 @@
 
 #[cfg(feature = "ipc")]
 pub mod ipc;
+#[cfg(feature = "ipc")]
+pub mod process;
 pub mod rng;
 pub mod schedule;
 pub mod timing;

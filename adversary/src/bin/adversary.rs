@@ -26,9 +26,10 @@ use controller::{BundlePolicy, LearnedAdversary};
 use hdrhistogram::Histogram;
 use plant_sim::{AnyPlant, EnvId, InitialState, Plant};
 use schedules::ipc::{
-    Bus, MAX_OBS, Observation, PlantState, Role, StateRequest, WaitStrategy, monotonic_ns, pack, process_cpu_ns,
-    recv_due, thread_cpu_ns,
+    Bus, MAX_OBS, Observation, PlantState, Role, StateRequest, monotonic_ns, pack, process_cpu_ns, recv_due,
+    thread_cpu_ns,
 };
+use schedules::process::Failure;
 use schedules::rng::{Rng, Stream};
 use schedules::schedule::{FORMAT, OnlineRun, Schedule, Steps, Summary, sequential_sum};
 use schedules::timing::ControlPeriod;
@@ -88,18 +89,6 @@ struct Args {
     timeout_s: f64,
 }
 
-/// A failure of this process: bad input (exit 2) or at run time (exit 1).
-enum Failure {
-    BadInput(anyhow::Error),
-    Runtime(anyhow::Error),
-}
-
-impl<E: Into<anyhow::Error>> From<E> for Failure {
-    fn from(e: E) -> Failure {
-        Failure::Runtime(e.into())
-    }
-}
-
 macro_rules! bad_input {
     ($($t:tt)*) => { return Err(Failure::BadInput(anyhow::anyhow!($($t)*))) };
 }
@@ -108,17 +97,7 @@ macro_rules! bail {
 }
 
 fn main() -> std::process::ExitCode {
-    match run(Args::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(Failure::BadInput(e)) => {
-            eprintln!("adversary: error: {e:#}");
-            std::process::ExitCode::from(2)
-        }
-        Err(Failure::Runtime(e)) => {
-            eprintln!("adversary: error: {e:#}");
-            std::process::ExitCode::from(1)
-        }
-    }
+    schedules::process::exit("adversary", run(Args::parse()))
 }
 
 /// What decides δ_i and γ_{i+1}.
@@ -219,10 +198,7 @@ fn run(args: Args) -> Result<(), Failure> {
     if !(args.speed.is_finite() && args.speed >= 0.0) {
         bad_input!("--speed {}: must be ≥ 0 (0 = lockstep)", args.speed);
     }
-    let wait = match args.wait.as_str() {
-        "event" => WaitStrategy::Event,
-        _ => WaitStrategy::poll(args.poll_window_us),
-    };
+    let wait = schedules::process::wait_strategy(&args.wait, args.poll_window_us);
     let online = args.mode == "online";
     if args.mode == "closed-loop" && schedule.steps.target.is_empty() {
         bad_input!("closed-loop needs the schedule's targets a* (a Zero-One observation schedule)");

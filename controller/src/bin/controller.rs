@@ -13,9 +13,10 @@ use clap::Parser;
 use controller::BundlePolicy;
 use controller::bundle::{Bundle, Role as BundleRole, TractPolicy};
 use schedules::ipc::{
-    Action, Bus, MAX_ACT, Observation, Role, TuningRequest, WaitStrategy, monotonic_ns, pack, process_cpu_ns, recv_due,
+    Action, Bus, MAX_ACT, Observation, Role, TuningRequest, monotonic_ns, pack, process_cpu_ns, recv_due,
     tune_current_thread,
 };
+use schedules::process::Failure;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -46,29 +47,7 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    match run(Args::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(Failure::BadInput(e)) => {
-            eprintln!("controller: error: {e:#}");
-            std::process::ExitCode::from(2)
-        }
-        Err(Failure::Runtime(e)) => {
-            eprintln!("controller: error: {e:#}");
-            std::process::ExitCode::from(1)
-        }
-    }
-}
-
-/// A failure of this process: bad input (exit 2) or at run time (exit 1).
-enum Failure {
-    BadInput(anyhow::Error),
-    Runtime(anyhow::Error),
-}
-
-impl<E: Into<anyhow::Error>> From<E> for Failure {
-    fn from(e: E) -> Failure {
-        Failure::Runtime(e.into())
-    }
+    schedules::process::exit("controller", run(Args::parse()))
 }
 
 enum Engine {
@@ -86,10 +65,7 @@ fn run(args: Args) -> Result<(), Failure> {
     if m > MAX_ACT {
         return Err(bad(anyhow::anyhow!("actions are {m} wide, messages carry {MAX_ACT}")));
     }
-    let wait = match args.wait.as_str() {
-        "event" => WaitStrategy::Event,
-        _ => WaitStrategy::poll(args.poll_window_us),
-    };
+    let wait = schedules::process::wait_strategy(&args.wait, args.poll_window_us);
     let mut engine = match args.engine.as_str() {
         "tract" => Engine::Tract(
             Box::new(TractPolicy::new(&bundle)?),

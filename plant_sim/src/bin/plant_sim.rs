@@ -23,6 +23,7 @@ use schedules::ipc::{
     TuningRequest, WaitStrategy, Wakeup, monotonic_ns, pack, process_cpu_ns, recv_due, tune_current_thread,
     wait_until_ns,
 };
+use schedules::process::Failure;
 use schedules::schedule::Schedule;
 use schedules::timing::{ControlPeriod, Integration};
 
@@ -59,35 +60,13 @@ struct Args {
     timeout_s: f64,
 }
 
-/// A failure of this process: bad input (exit 2) or at run time (exit 1).
-enum Failure {
-    BadInput(anyhow::Error),
-    Runtime(anyhow::Error),
-}
-
-impl<E: Into<anyhow::Error>> From<E> for Failure {
-    fn from(e: E) -> Failure {
-        Failure::Runtime(e.into())
-    }
-}
-
 /// Ends `run` with a runtime failure (exit 1).
 macro_rules! bail {
     ($($t:tt)*) => { return Err(Failure::Runtime(anyhow::anyhow!($($t)*))) };
 }
 
 fn main() -> std::process::ExitCode {
-    match run(Args::parse()) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(Failure::BadInput(e)) => {
-            eprintln!("plant_sim: error: {e:#}");
-            std::process::ExitCode::from(2)
-        }
-        Err(Failure::Runtime(e)) => {
-            eprintln!("plant_sim: error: {e:#}");
-            std::process::ExitCode::from(1)
-        }
-    }
+    schedules::process::exit("plant_sim", run(Args::parse()))
 }
 
 /// The action in force.
@@ -241,10 +220,7 @@ fn run(args: Args) -> Result<(), Failure> {
     if !(args.speed.is_finite() && args.speed >= 0.0) {
         return Err(Failure::BadInput(anyhow::anyhow!("--speed {}: must be ≥ 0", args.speed)));
     }
-    let wait = match args.wait.as_str() {
-        "event" => WaitStrategy::Event,
-        _ => WaitStrategy::poll(args.poll_window_us),
-    };
+    let wait = schedules::process::wait_strategy(&args.wait, args.poll_window_us);
     let mut plant = AnyPlant::new(env).context("cannot build the plant")?;
     let init = InitialState {
         qpos: schedule.header.initial_state.qpos.clone(),
