@@ -130,11 +130,7 @@ impl<'a> OnlinePlanner<'a> {
         if next >= self.planner.partitions() {
             return Ok(None);
         }
-        let mut snapshot = self.planner.new_snapshot();
-        snapshot.load(&observed.snapshot)?;
-        let mut here = self.planner.start_at(observed.index, observed.gamma, snapshot, observed.memory.clone());
-        here.previous_action.clone_from(&observed.previous_action);
-        here.actuation_delay = observed.actuation_delay;
+        let here = self.observed_start(observed)?;
         self.running = self.upcoming.take().filter(|(s, _)| s.index == observed.index);
         let predicted = match self.running.as_ref().map(|(_, plan)| plan.clone()) {
             Some(plan) if !self.planner.predict(&here, &plan) => {
@@ -187,13 +183,7 @@ impl<'a> OnlinePlanner<'a> {
         }
         let (run_len, up_plan) = (run_start.len, up_plan.clone());
         let tail = self.planner.tail(run_plan, run_len, observed.offset);
-        let mut snapshot = self.planner.new_snapshot();
-        snapshot.load(&observed.snapshot)?;
-        let mut here = self.planner.start_at(observed.index, observed.gamma, snapshot, observed.memory.clone());
-        here.first_step += observed.offset;
-        here.len = run_len - observed.offset;
-        here.previous_action.clone_from(&observed.previous_action);
-        here.actuation_delay = observed.actuation_delay;
+        let here = self.observed_start(observed)?;
         if self.planner.predict(&here, &tail) {
             return Ok(None);
         }
@@ -215,6 +205,19 @@ impl<'a> OnlinePlanner<'a> {
         out.refined = Some((budget, replaced));
         self.upcoming = Some((start, plan));
         Ok(Some(out))
+    }
+
+    /// The rest of partition `observed.index` from the state observed `observed.offset` steps
+    /// into it.
+    fn observed_start(&self, observed: &Boundary) -> Result<PartitionStart, AttackError> {
+        let mut snapshot = self.planner.new_snapshot();
+        snapshot.load(&observed.snapshot)?;
+        let mut here = self.planner.start_at(observed.index, observed.gamma, snapshot, observed.memory.clone());
+        here.first_step += observed.offset;
+        here.len -= observed.offset.min(here.len);
+        here.previous_action.clone_from(&observed.previous_action);
+        here.actuation_delay = observed.actuation_delay;
+        Ok(here)
     }
 
     fn describe(&self, start: &PartitionStart, plan: &Plan, budget: usize) -> PartitionPlan {

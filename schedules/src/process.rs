@@ -1,5 +1,5 @@
 //! What the three real-time processes share as programs: how they fail and exit (2 for bad
-//! input, 1 at run time, as every `zo` command), and how their `--wait` flags read.
+//! input, 1 at run time, as every `zo` command), and the flags of their real-time thread.
 
 use crate::ipc::WaitStrategy;
 
@@ -31,10 +31,28 @@ pub fn exit(name: &str, result: Result<(), Failure>) -> std::process::ExitCode {
     }
 }
 
-/// The wait that `--wait poll|event` and `--poll-window-us` name.
-pub fn wait_strategy(wait: &str, poll_window_us: f64) -> WaitStrategy {
-    match wait {
-        "event" => WaitStrategy::Event,
-        _ => WaitStrategy::poll(poll_window_us),
+/// How a process's real-time thread waits and where it runs (`zo replay` passes its own
+/// `--wait`, `--poll-window-us` and `--pin` on).
+#[derive(Debug, Clone, clap::Args)]
+pub struct LoopArgs {
+    /// poll (sleep until just before a message is due, then poll) or event (block on the
+    /// wake-up event).
+    #[arg(long, default_value = "poll", value_parser = ["poll", "event"])]
+    pub wait: String,
+    /// How long past its due instant a message is polled for before blocking on the event.
+    #[arg(long, default_value_t = 200.0)]
+    pub poll_window_us: f64,
+    /// Pin the real-time thread to this CPU.
+    #[arg(long)]
+    pub cpu: Option<usize>,
+}
+
+impl LoopArgs {
+    /// The wait these flags name.
+    pub fn wait_strategy(&self) -> WaitStrategy {
+        match self.wait.as_str() {
+            "event" => WaitStrategy::Event,
+            _ => WaitStrategy::poll(self.poll_window_us),
+        }
     }
 }

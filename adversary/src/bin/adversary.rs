@@ -60,11 +60,6 @@ struct Args {
     /// the state observed) instead of replaying the schedule's δ; the schedule gives ε and γ.
     #[arg(long, value_name = "ADVERSARY.onnx")]
     learned: Option<PathBuf>,
-    /// poll (sleep until just before the state is due, then poll) or event.
-    #[arg(long, default_value = "poll", value_parser = ["poll", "event"])]
-    wait: String,
-    #[arg(long, default_value_t = 200.0)]
-    poll_window_us: f64,
     /// How the plant applies actions (recorded in the online schedule; the plant decides).
     #[arg(long, default_value = "ideal", value_parser = ["ideal", "faithful"])]
     actuation: String,
@@ -81,9 +76,8 @@ struct Args {
     /// Write what was applied (γ, δ, a*) and what the plant paid as a schedule here.
     #[arg(long, value_name = "SCHEDULE.json")]
     save_schedule: Option<PathBuf>,
-    /// Pin the real-time thread to this CPU.
-    #[arg(long)]
-    cpu: Option<usize>,
+    #[command(flatten)]
+    real_time: schedules::process::LoopArgs,
     /// How long to wait for the other processes to appear, and for each answer.
     #[arg(long, default_value_t = 5.0)]
     timeout_s: f64,
@@ -198,7 +192,7 @@ fn run(args: Args) -> Result<(), Failure> {
     if !(args.speed.is_finite() && args.speed >= 0.0) {
         bad_input!("--speed {}: must be ≥ 0 (0 = lockstep)", args.speed);
     }
-    let wait = schedules::process::wait_strategy(&args.wait, args.poll_window_us);
+    let wait = args.real_time.wait_strategy();
     let online = args.mode == "online";
     if args.mode == "closed-loop" && schedule.steps.target.is_empty() {
         bad_input!("closed-loop needs the schedule's targets a* (a Zero-One observation schedule)");
@@ -267,7 +261,7 @@ fn run(args: Args) -> Result<(), Failure> {
         }
         std::thread::sleep(Duration::from_millis(2));
     }
-    let tuning = tune_current_thread(&TuningRequest { cpu: args.cpu, ..TuningRequest::default() });
+    let tuning = tune_current_thread(&TuningRequest { cpu: args.real_time.cpu, ..TuningRequest::default() });
     // T0 a few ms ahead, so instant 0 is not late by the set-up.
     let t0 = monotonic_ns() + 5_000_000;
     let planned = |i: usize, gamma: f64| -> u64 {

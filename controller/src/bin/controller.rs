@@ -32,15 +32,8 @@ struct Args {
     /// evaluator (f64, the offline search's arithmetic) or tract (f32 ONNX runtime).
     #[arg(long, default_value = "evaluator", value_parser = ["evaluator", "tract"])]
     engine: String,
-    /// poll (sleep until just before the observation is due, then poll) or event.
-    #[arg(long, default_value = "poll", value_parser = ["poll", "event"])]
-    wait: String,
-    /// How long past its due instant an observation is polled for before blocking.
-    #[arg(long, default_value_t = 200.0)]
-    poll_window_us: f64,
-    /// Pin the real-time thread to this CPU.
-    #[arg(long)]
-    cpu: Option<usize>,
+    #[command(flatten)]
+    real_time: schedules::process::LoopArgs,
     /// Give up when no observation arrives for this long.
     #[arg(long, default_value_t = 5.0)]
     timeout_s: f64,
@@ -65,7 +58,7 @@ fn run(args: Args) -> Result<(), Failure> {
     if m > MAX_ACT {
         return Err(bad(anyhow::anyhow!("actions are {m} wide, messages carry {MAX_ACT}")));
     }
-    let wait = schedules::process::wait_strategy(&args.wait, args.poll_window_us);
+    let wait = args.real_time.wait_strategy();
     let mut engine = match args.engine.as_str() {
         "tract" => Engine::Tract(
             Box::new(TractPolicy::new(&bundle)?),
@@ -74,7 +67,7 @@ fn run(args: Args) -> Result<(), Failure> {
         ),
         _ => Engine::Evaluator(Box::new(BundlePolicy::new(&bundle))),
     };
-    let _tuning = tune_current_thread(&TuningRequest { cpu: args.cpu, ..TuningRequest::default() });
+    let _tuning = tune_current_thread(&TuningRequest { cpu: args.real_time.cpu, ..TuningRequest::default() });
     let bus = Bus::join(&args.session, Role::Controller)?;
     let wake = bus.wakeup(Role::Controller)?;
     let to_plant = bus.outbox::<Action>("action", Role::Plant)?;

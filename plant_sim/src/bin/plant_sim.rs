@@ -45,16 +45,8 @@ struct Args {
     /// Wall-time scale: sim t ↔ wall T0 + t/speed; 0 = lockstep as fast as possible.
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
-    /// poll (sleep until just before a message is due, then poll) or event (block on the
-    /// wake-up event).
-    #[arg(long, default_value = "poll", value_parser = ["poll", "event"])]
-    wait: String,
-    /// How long past its due instant a message is polled for before blocking on the event.
-    #[arg(long, default_value_t = 200.0)]
-    poll_window_us: f64,
-    /// Pin the real-time thread to this CPU.
-    #[arg(long)]
-    cpu: Option<usize>,
+    #[command(flatten)]
+    real_time: schedules::process::LoopArgs,
     /// Give up when no request arrives for this long (the adversary died).
     #[arg(long, default_value_t = 5.0)]
     timeout_s: f64,
@@ -220,7 +212,7 @@ fn run(args: Args) -> Result<(), Failure> {
     if !(args.speed.is_finite() && args.speed >= 0.0) {
         return Err(Failure::BadInput(anyhow::anyhow!("--speed {}: must be ≥ 0", args.speed)));
     }
-    let wait = schedules::process::wait_strategy(&args.wait, args.poll_window_us);
+    let wait = args.real_time.wait_strategy();
     let mut plant = AnyPlant::new(env).context("cannot build the plant")?;
     let init = InitialState {
         qpos: schedule.header.initial_state.qpos.clone(),
@@ -252,7 +244,7 @@ fn run(args: Args) -> Result<(), Failure> {
         controller_cpu_ns: 0,
     };
 
-    let _tuning = tune_current_thread(&TuningRequest { cpu: args.cpu, ..TuningRequest::default() });
+    let _tuning = tune_current_thread(&TuningRequest { cpu: args.real_time.cpu, ..TuningRequest::default() });
     let bus = Bus::join(&args.session, Role::Plant)?;
     let wake = bus.wakeup(Role::Plant)?;
     let to_adversary = bus.outbox::<PlantState>("plant_state", Role::Adversary)?;
