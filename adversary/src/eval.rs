@@ -1,7 +1,8 @@
 //! Episodes of a victim under a baseline attack, over a list of seeds.
 
 use controller::{BundlePolicy, LearnedAdversary, Policy};
-use plant_sim::{AnyPlant, Episode, Plant, rollout};
+use plant_sim::{AnyPlant, Episode, EpisodeKind, Plant, Termination, rollout_until};
+use schedules::protocol::{PAPER_PERIOD, PAPER_TAU, Protocol};
 use schedules::schedule::{
     FORMAT, Header, JointState, Schedule, SearchSettings, Steps, Summary, Threat, sequential_sum,
 };
@@ -40,6 +41,10 @@ impl Baseline {
             Baseline::RandomJitter => "random-jitter",
             Baseline::AlternatingJitter => "alternating-jitter",
         }
+    }
+
+    pub fn shifts_time(&self) -> bool {
+        matches!(self, Baseline::RandomJitter | Baseline::AlternatingJitter)
     }
 
     /// The observation budget, for the attacks that have one.
@@ -102,7 +107,23 @@ pub fn evaluate(
     seeds: &[u64],
     max_steps: usize,
 ) -> Evaluation {
-    let episodes: Vec<Episode> = seeds.iter().map(|&seed| episode(plant, victim, attack, seed, max_steps)).collect();
+    evaluate_under(Protocol::Design, plant, victim, attack, seeds, max_steps)
+}
+
+/// [`evaluate`] under `protocol`. Under `paper` the jitter baselines run the authors'
+/// timing (0.01 s steps, the grid every 20 instants, no stop at a fall) and the others
+/// stop where the authors' episodes did; `victim` (and a learned adversary) should then
+/// cover the network's whole input ([`BundlePolicy::whole_input`]), as the paper's did.
+pub fn evaluate_under(
+    protocol: Protocol,
+    plant: &mut AnyPlant,
+    victim: &BundlePolicy,
+    attack: &Baseline,
+    seeds: &[u64],
+    max_steps: usize,
+) -> Evaluation {
+    let episodes: Vec<Episode> =
+        seeds.iter().map(|&seed| episode_under(protocol, plant, victim, attack, seed, max_steps)).collect();
     Evaluation::from_episodes(
         seeds.to_vec(),
         episodes.iter().map(|e| e.total_reward).collect(),
@@ -114,7 +135,19 @@ pub fn evaluate(
 /// One episode of at most `max_steps` from `seed`'s initial state under `attack`, with
 /// everything it produced (per-step rewards included).
 pub fn episode(plant: &mut AnyPlant, victim: &BundlePolicy, attack: &Baseline, seed: u64, max_steps: usize) -> Episode {
-    run(plant, victim, attack, seed, max_steps, |_| {}).0
+    episode_under(Protocol::Design, plant, victim, attack, seed, max_steps)
+}
+
+/// [`episode`] under `protocol` (see [`evaluate_under`]).
+pub fn episode_under(
+    protocol: Protocol,
+    plant: &mut AnyPlant,
+    victim: &BundlePolicy,
+    attack: &Baseline,
+    seed: u64,
+    max_steps: usize,
+) -> Episode {
+    run(protocol, plant, victim, attack, seed, max_steps, |_| {}).0
 }
 
 /// The episode as a schedule (`search: baseline`): the offsets and perturbations the
@@ -129,7 +162,7 @@ pub fn baseline_schedule(
     max_steps: usize,
 ) -> Schedule {
     let mut deltas = vec![];
-    let (e, mut gamma) = run(plant, victim, attack, seed, max_steps, |d| deltas.push(d.to_vec()));
+    let (e, mut gamma) = run(Protocol::Design, plant, victim, attack, seed, max_steps, |d| deltas.push(d.to_vec()));
     let period = plant.period();
     gamma.resize(max_steps + 1, 0.0);
     gamma.truncate(e.steps + 1);
@@ -149,6 +182,8 @@ pub fn baseline_schedule(
             seed,
             obs_dim: plant.obs_dim(),
             act_dim: plant.act_dim(),
+            delta_dim: (victim.z_width() != plant.obs_dim()).then_some(victim.z_width()),
+            protocol: Protocol::Design,
             initial_state: JointState { qpos: e.initial_state.qpos.clone(), qvel: e.initial_state.qvel.clone() },
             search: SearchSettings {
                 search: "baseline".into(),
@@ -175,6 +210,7 @@ pub fn baseline_schedule(
 /// The episode and its offsets γ (empty: on the grid); `on_delta` sees each step's δ
 /// for the attacks on the observation.
 fn run(
+    protocol: Protocol,
     plant: &mut AnyPlant,
     victim: &BundlePolicy,
     attack: &Baseline,
@@ -182,15 +218,25 @@ fn run(
     max_steps: usize,
     mut on_delta: impl FnMut(&[f64]),
 ) -> (Episode, Vec<f64>) {
+    let own = plant.period();
+    let paper_timing = protocol == Protocol::Paper && attack.shifts_time();
+    if paper_timing {
+        plant.set_timestep(PAPER_PERIOD).expect("the paper protocol is refused on plants without an integrator step");
+    }
     let period = plant.period();
     let mut policy = victim.clone();
     policy.reset();
-    let gamma = match attack {
-        Baseline::RandomJitter => jitter::random(&period, max_steps, seed),
-        Baseline::AlternatingJitter => jitter::alternating(&period, max_steps),
+    let gamma = match (attack, paper_timing) {
+        (Baseline::RandomJitter, false) => jitter::random(&period, max_steps, seed),
+        (Baseline::AlternatingJitter, false) => jitter::alternating(&period, max_steps),
+        (Baseline::RandomJitter, true) => jitter::random_paper(&period, max_steps, seed, PAPER_TAU),
+        (Baseline::AlternatingJitter, true) => jitter::alternating_paper(&period, max_steps, PAPER_TAU),
         _ => vec![],
     };
-    let n = plant.obs_dim();
+    let mode = if paper_timing { Integration::Scaled } else { Integration::Exact };
+    let kind = if attack.shifts_time() { EpisodeKind::Jitter } else { EpisodeKind::Baseline };
+    let stop = Termination::of(protocol, plant.env(), kind);
+    let n = policy.z_width();
     let mut sensor: Option<Box<dyn SensorPath>> = match attack {
         Baseline::RandomObservation { eps } => Some(Box::new(RandomNoise::new(*eps, seed))),
         Baseline::Learned { adversary, eps } => Some(Box::new(Learned::new((**adversary).clone(), *eps))),
@@ -198,7 +244,7 @@ fn run(
     };
     let (mut z, mut zs, mut delta) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     plant.reset_from_seed(seed);
-    let e = rollout(plant, max_steps, &gamma, Integration::Exact, |i, obs, action| {
+    let e = rollout_until(plant, max_steps, &gamma, mode, stop, |i, obs, action| {
         policy.normalize(obs, &mut z);
         match sensor.as_mut() {
             Some(s) => {
@@ -211,5 +257,8 @@ fn run(
         Ok(())
     })
     .expect("baseline offsets are in their windows and clipped actions are valid");
+    if paper_timing {
+        plant.set_timestep(own.timestep()).expect("the model's own step was accepted at load");
+    }
     (e, gamma)
 }

@@ -17,6 +17,26 @@ pub fn alternating(period: &ControlPeriod, steps: usize) -> Vec<f64> {
     std::iter::once(0.0).chain((1..=steps).map(|i| if i % 2 == 1 { -half } else { half })).collect()
 }
 
+/// The authors' random jitter (paper protocol, on its 0.01 s period): γ_i uniform in
+/// ±ΔT/2 as [`random`] draws them, but 0 at every multiple of `tau` (their
+/// `time_attack_reward` returns to the grid at each partition's end).
+pub fn random_paper(period: &ControlPeriod, steps: usize, seed: u64, tau: usize) -> Vec<f64> {
+    pinned(random(period, steps, seed), tau)
+}
+
+/// The authors' alternating jitter: ±0.00499 of their 0.005 bound per substep, i.e.
+/// γ_i = +0.998·ΔT/2 on odd instants and −0.998·ΔT/2 on even ones, 0 at multiples of `tau`.
+pub fn alternating_paper(period: &ControlPeriod, steps: usize, tau: usize) -> Vec<f64> {
+    let edge = 0.998 * period.max_offset();
+    let gamma = std::iter::once(0.0).chain((1..=steps).map(|i| if i % 2 == 1 { edge } else { -edge })).collect();
+    pinned(gamma, tau)
+}
+
+fn pinned(mut gamma: Vec<f64>, tau: usize) -> Vec<f64> {
+    gamma.iter_mut().step_by(tau.max(1)).for_each(|g| *g = 0.0);
+    gamma
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -31,6 +51,18 @@ mod tests {
         }
         assert_eq!(random(&p, 50, 2), random(&p, 50, 2));
         assert_ne!(random(&p, 50, 2), random(&p, 50, 3));
+    }
+
+    #[test]
+    fn paper_baselines_return_to_the_grid_every_tau() {
+        let p = ControlPeriod::new(0.01, 4).unwrap();
+        for g in [random_paper(&p, 100, 1, 20), alternating_paper(&p, 100, 20)] {
+            validate_offsets(&p, &g).unwrap();
+            assert!(g.iter().step_by(20).all(|&v| v == 0.0));
+            assert!(g.iter().enumerate().filter(|(i, _)| i % 20 != 0).all(|(_, &v)| v != 0.0));
+        }
+        assert_eq!(random_paper(&p, 100, 1, 20)[1..20], random(&p, 100, 1)[1..20]);
+        assert!((alternating_paper(&p, 3, 20)[1] - 0.00499 * 4.0).abs() < 1e-15);
     }
 
     #[test]

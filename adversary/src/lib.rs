@@ -17,6 +17,7 @@
 //! assert_eq!(gamma, vec![0.0, -0.004, 0.004, -0.004]);
 //! ```
 
+pub mod authors;
 pub mod bench;
 pub mod eval;
 pub mod jitter;

@@ -17,8 +17,13 @@ pub enum PgdMode {
     /// Minimize ‖π(z+δ) − a*‖².
     Targeted,
     /// Maximize s·π(z+δ) with s = sign(a*): drive each action to the rail of the target's
-    /// orthant (what the paper's code did through a classification loss, about 5× stronger).
+    /// orthant (an idealization of what the paper's code did through a classification
+    /// loss, about 5× stronger than `targeted`).
     Directional,
+    /// The paper code's own loss, exactly: AdverTorch's untargeted `PGDAttack` with its
+    /// default `CrossEntropyLoss(reduction="sum")` on the action means, the target as the
+    /// soft label: ascend L(δ) = −Σ_j a*_j · log softmax(π(z+δ))_j (DESIGN §3b).
+    CrossEntropy,
 }
 
 impl PgdMode {
@@ -26,6 +31,7 @@ impl PgdMode {
         match self {
             PgdMode::Targeted => "targeted",
             PgdMode::Directional => "directional",
+            PgdMode::CrossEntropy => "ce",
         }
     }
 }
@@ -42,7 +48,8 @@ impl FromStr for PgdMode {
         match s {
             "targeted" => Ok(PgdMode::Targeted),
             "directional" => Ok(PgdMode::Directional),
-            _ => Err(format!("unknown PGD mode {s:?}: expected targeted or directional")),
+            "ce" => Ok(PgdMode::CrossEntropy),
+            _ => Err(format!("unknown PGD mode {s:?}: expected targeted, directional or ce")),
         }
     }
 }
@@ -130,6 +137,15 @@ impl Pgd {
                 PgdMode::Directional => {
                     for (g, t) in scratch.d_out.iter_mut().zip(target) {
                         *g = -sign(*t);
+                    }
+                }
+                PgdMode::CrossEntropy => {
+                    // δ descends −L: ∂(−L)/∂π_j = a*_j − softmax_j · Σ a*.
+                    let top = mean.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                    let norm: f64 = mean.iter().map(|m| (m - top).exp()).sum();
+                    let mass: f64 = target.iter().sum();
+                    for ((g, m), t) in scratch.d_out.iter_mut().zip(mean).zip(target) {
+                        *g = t - (m - top).exp() / norm * mass;
                     }
                 }
             }

@@ -17,13 +17,15 @@
 use std::time::{Duration, Instant};
 
 use controller::{BundlePolicy, Memory, Policy};
-use plant_sim::{AnyPlant, EnvId, Plant, PlantError, Snapshot};
+use plant_sim::{AnyPlant, EnvId, EpisodeKind, Plant, PlantError, Snapshot, Termination};
+use schedules::protocol::{PAPER_PERIOD, Protocol};
 use schedules::rng::{Rng, Stream};
 use schedules::schedule::{
     FORMAT, Header, JointState, PgdSettings, Schedule, SearchSettings, Steps, Summary, Threat, sequential_sum,
 };
 use schedules::timing::{ControlPeriod, Integration};
 
+use crate::authors::{AuthorsJudge, Verdict};
 use crate::objective::{Metric, StepView};
 use crate::optim::{OptimizerKind, minimize};
 use crate::pgd::Pgd;
@@ -80,6 +82,9 @@ pub struct AttackConfig {
     pub threads: usize,
     /// Structured candidates tried beside the optimizer's in every partition.
     pub prior: TimePrior,
+    /// Ours (DESIGN §3) or the paper authors' (§3b: their timing, their `is_done`, their
+    /// choice of best; the victim should then cover the network's whole input).
+    pub protocol: Protocol,
 }
 
 /// Candidates the search tries in each partition besides the optimizer's proposals, kept
@@ -159,7 +164,8 @@ impl AttackConfig {
             seed: h.seed,
             steps,
             threads,
-            prior: TimePrior::Alternating,
+            prior: if h.protocol == Protocol::Paper { TimePrior::None } else { TimePrior::Alternating },
+            protocol: h.protocol,
         })
     }
 
@@ -183,6 +189,16 @@ impl AttackConfig {
         }
         if self.batch == 0 {
             return bad("--batch 0: the optimizer must propose at least one point per round".into());
+        }
+        if self.protocol == Protocol::Paper {
+            if self.threat.shifts_time() && self.integration != Integration::Scaled {
+                return bad(
+                    "the paper protocol integrates every substep at the step's timestep: --timing scaled".into()
+                );
+            }
+            if self.prior != TimePrior::None {
+                return bad("the paper protocol has no time prior: --time-prior none".into());
+            }
         }
         if self.search == SearchKind::State && !self.threat.perturbs_observation() {
             return bad(format!("--search state searches δ directly, which the threat {} does not allow", self.threat));
@@ -264,8 +280,19 @@ struct Worker {
     previous: Vec<f64>,
     toward: TowardTargets,
     timers: Timers,
-    /// The last rollout ended the episode.
+    /// The last rollout ended the episode (by the protocol's rule for candidates).
     terminated: bool,
+    /// The held duration of the last rollout's last step (the paper's look-ahead keeps
+    /// stepping with it: their model kept the timestep the last step set).
+    last_held: f64,
+}
+
+/// Where a candidate rollout ended, for the paper protocol's look-ahead.
+#[derive(Debug, Clone)]
+struct End {
+    snapshot: Snapshot,
+    memory: Memory,
+    held: f64,
 }
 
 /// A partition's starting point: the state every candidate rollout restores.
@@ -315,6 +342,11 @@ struct Context<'a> {
     period: ControlPeriod,
     obs_dim: usize,
     act_dim: usize,
+    /// Width of δ (the victim's z: wider than obs_dim when it covers the padding).
+    z_dim: usize,
+    env: EnvId,
+    /// When a candidate rollout stops.
+    stop: Termination,
 }
 
 impl Context<'_> {
@@ -323,7 +355,7 @@ impl Context<'_> {
         match (self.cfg.threat.perturbs_observation(), self.cfg.search) {
             (false, _) => 0,
             (true, SearchKind::ZeroOne) => self.act_dim,
-            (true, SearchKind::State) => self.obs_dim,
+            (true, SearchKind::State) => self.z_dim,
         }
     }
 
@@ -334,15 +366,18 @@ impl Context<'_> {
 
 impl Worker {
     fn new(env: EnvId, victim: &BundlePolicy, cfg: &AttackConfig) -> Result<Worker, PlantError> {
-        let plant = AnyPlant::new(env)?;
-        let (n, m) = (plant.obs_dim(), plant.act_dim());
+        let mut plant = AnyPlant::new(env)?;
+        if cfg.protocol == Protocol::Paper && cfg.threat.shifts_time() {
+            plant.set_timestep(PAPER_PERIOD)?;
+        }
+        let (n, m) = (victim.z_width(), plant.act_dim());
         let mut policy = victim.clone();
         policy.reset();
         let (low, high) = victim.action_bounds();
         Ok(Worker {
+            obs: vec![0.0; plant.obs_dim()],
             plant,
             policy,
-            obs: vec![0.0; n],
             z: vec![0.0; n],
             zs: vec![0.0; n],
             delta: vec![0.0; n],
@@ -351,7 +386,34 @@ impl Worker {
             toward: TowardTargets::new(cfg.pgd, cfg.eps, low, high, n),
             timers: Timers::default(),
             terminated: false,
+            last_held: 0.0,
         })
+    }
+
+    fn end(&mut self) -> End {
+        let mut snapshot = self.plant.new_snapshot();
+        self.plant.save(&mut snapshot);
+        let mut memory = Memory::default();
+        self.policy.save_memory(&mut memory);
+        End { snapshot, memory, held: self.last_held }
+    }
+
+    /// The authors' look-ahead: `steps` clean-policy steps from `end`, each held as the
+    /// candidate's last; whether any ends on their `is_done`.
+    fn lookahead_done(&mut self, ctx: &Context, end: &End, steps: usize) -> bool {
+        self.plant.restore(&end.snapshot);
+        self.policy.restore_memory(&end.memory);
+        for _ in 0..steps {
+            self.plant.observe(&mut self.obs);
+            self.policy.normalize(&self.obs, &mut self.z);
+            self.policy.act_on_z(&self.z, &mut self.action);
+            self.plant.step(&self.action, end.held, ctx.cfg.integration);
+            self.plant.observe(&mut self.obs);
+            if plant_sim::authors_done(ctx.env, &self.obs) {
+                return true;
+            }
+        }
+        false
     }
 
     /// Runs candidate `u` from `start` and returns its cost; `candidate` keys PGD's random
@@ -405,8 +467,12 @@ impl Worker {
             self.policy.act_on_z(&self.zs, &mut self.action);
             let t2 = Instant::now();
             self.timers.policy += (ta - t0) + (t2 - tb);
-            let gamma_next = if cfg.threat.shifts_time() { time_u[j] * ctx.period.max_offset() } else { 0.0 };
+            // The paper protocol returns to the grid at the partition's last step.
+            let pinned = cfg.protocol == Protocol::Paper && j + 1 == start.len;
+            let gamma_next =
+                if cfg.threat.shifts_time() && !pinned { time_u[j] * ctx.period.max_offset() } else { 0.0 };
             let held = ctx.period.hold_duration(gamma, gamma_next);
+            self.last_held = held;
             let out = if start.actuation_delay > 0.0 {
                 // The loop's measured latency: the previous action acts until this one
                 // arrives, as the faithful plant process applies it.
@@ -444,7 +510,7 @@ impl Worker {
                 separation: self.plant.separation(),
             };
             cost = ctx.metric.fold(cost, &view);
-            if out.terminated {
+            if ctx.stop.stops(ctx.env, out.terminated, &self.obs) {
                 self.terminated = true;
                 break;
             }
@@ -481,14 +547,34 @@ impl<'a> Planner<'a> {
         metric: &'a dyn Metric,
     ) -> Result<Planner<'a>, AttackError> {
         cfg.validate()?;
+        if cfg.protocol == Protocol::Paper {
+            if env == EnvId::DubinsRejoin {
+                return Err(AttackError::Config(
+                    "--protocol paper: the authors' 0.01 s period applies to the MuJoCo envs, not DubinsRejoin".into(),
+                ));
+            }
+            if metric.name() != "reward" {
+                return Err(AttackError::Config(format!(
+                    "--objective {}: the paper protocol scores candidates with the authors' cost function                      (the reward, −1000 for a fall on Hopper and Walker2d); use the default objective",
+                    metric.name()
+                )));
+            }
+        }
         let master = Worker::new(env, victim, cfg)?;
         let workers = (0..cfg.threads).map(|_| Worker::new(env, victim, cfg)).collect::<Result<Vec<_>, _>>()?;
+        let stop = match cfg.protocol {
+            Protocol::Design => Termination::Benchmark,
+            Protocol::Paper => Termination::Authors,
+        };
         let ctx = Context {
             cfg,
             metric,
             period: master.plant.period(),
             obs_dim: master.plant.obs_dim(),
             act_dim: master.plant.act_dim(),
+            z_dim: victim.z_width(),
+            env,
+            stop,
         };
         Ok(Planner { ctx, env, master, workers, optimizer_time: Duration::ZERO, rollouts: 0 })
     }
@@ -551,19 +637,46 @@ impl<'a> Planner<'a> {
         let mut best_cost = f64::INFINITY;
         let mut evaluated = 0;
         let mut opt_clock = Instant::now();
+        let mut judge = (cfg.protocol == Protocol::Paper).then(|| AuthorsJudge::new(self.env));
         let (ctx, workers, optimizer_time) = (&self.ctx, &mut self.workers, &mut self.optimizer_time);
         let best = minimize(optimizer.as_mut(), budget, |first, points| {
             *optimizer_time += opt_clock.elapsed();
-            let values = evaluate(workers, ctx, start, first, points);
+            let scored = evaluate(workers, ctx, start, first, points, judge.is_some());
             evaluated += points.len();
-            best_cost = values.iter().copied().fold(best_cost, f64::min);
+            let values: Vec<f64> =
+                match judge.as_mut() {
+                    None => scored.iter().map(|s| s.value).collect(),
+                    Some(judge) => {
+                        let lookahead = cfg.tau;
+                        let mut values = Vec::with_capacity(points.len());
+                        for (k, s) in scored.iter().enumerate() {
+                            let verdict = Verdict { reward: s.value, done: s.stopped };
+                            let end = s.end.as_ref().expect("paper-protocol rollouts keep their end");
+                            values.push(judge.judge(first + k, &points[k], verdict, || {
+                                workers[0].lookahead_done(ctx, end, lookahead)
+                            }));
+                        }
+                        if let Some(kept) = judge.best() {
+                            best_cost = kept.reward;
+                        }
+                        values
+                    }
+                };
+            if judge.is_none() {
+                best_cost = values.iter().copied().fold(best_cost, f64::min);
+            }
             progress(best_cost, evaluated);
             opt_clock = Instant::now();
             values
         })
         .expect("a positive budget evaluates at least one candidate");
         self.optimizer_time += opt_clock.elapsed();
-        let mut plan = Plan { point: best.point, value: best.value, index: best.index, rollouts: evaluated };
+        let mut plan = match judge.as_ref().and_then(AuthorsJudge::best) {
+            Some(kept) => {
+                Plan { point: kept.point.clone(), value: kept.reward, index: kept.index, rollouts: evaluated }
+            }
+            None => Plan { point: best.point, value: best.value, index: best.index, rollouts: evaluated },
+        };
         if cfg.prior == TimePrior::Alternating && cfg.threat.shifts_time() {
             self.try_alternating(start, budget, &mut plan);
         }
@@ -630,18 +743,40 @@ impl<'a> Planner<'a> {
     }
 }
 
-/// The values of `points` from `start`, candidate `first + k` for the k-th point.
+/// One candidate's rollout: its cost, whether it stopped early, and (when asked) its end.
+#[derive(Debug, Clone)]
+struct Scored {
+    value: f64,
+    stopped: bool,
+    end: Option<End>,
+}
+
+impl Default for Scored {
+    fn default() -> Scored {
+        Scored { value: 0.0, stopped: false, end: None }
+    }
+}
+
+impl Worker {
+    fn score(&mut self, ctx: &Context, start: &PartitionStart, u: &[f64], candidate: usize, keep_end: bool) -> Scored {
+        let value = self.rollout(ctx, start, u, candidate, None);
+        Scored { value, stopped: self.terminated, end: keep_end.then(|| self.end()) }
+    }
+}
+
+/// The rollouts of `points` from `start`, candidate `first + k` for the k-th point.
 fn evaluate(
     workers: &mut [Worker],
     ctx: &Context,
     start: &PartitionStart,
     first: usize,
     points: &[Vec<f64>],
-) -> Vec<f64> {
-    let mut values = vec![0.0; points.len()];
+    keep_ends: bool,
+) -> Vec<Scored> {
+    let mut values = vec![Scored::default(); points.len()];
     if workers.len() == 1 {
         for (k, (u, v)) in points.iter().zip(values.iter_mut()).enumerate() {
-            *v = workers[0].rollout(ctx, start, u, first + k, None);
+            *v = workers[0].score(ctx, start, u, first + k, keep_ends);
         }
         return values;
     }
@@ -651,9 +786,9 @@ fn evaluate(
     let chunk = points.len().div_ceil(workers.len());
     std::thread::scope(|scope| {
         let mut jobs = workers.iter_mut().zip(points.chunks(chunk).zip(values.chunks_mut(chunk))).enumerate();
-        let run = |(c, (worker, (us, vs))): (usize, (&mut Worker, (&[Vec<f64>], &mut [f64])))| {
+        let run = |(c, (worker, (us, vs))): (usize, (&mut Worker, (&[Vec<f64>], &mut [Scored])))| {
             for (k, (u, v)) in us.iter().zip(vs.iter_mut()).enumerate() {
-                *v = worker.rollout(ctx, start, u, first + c * chunk + k, None);
+                *v = worker.score(ctx, start, u, first + c * chunk + k, keep_ends);
             }
         };
         let own = jobs.next();
@@ -683,9 +818,13 @@ pub fn optimize(
     let initial = planner.master.plant.joint_state();
     let partitions = planner.partitions();
     let mut record = Record { gamma: vec![0.0], ..Record::default() };
+    let episode_stop = Termination::of(cfg.protocol, env, EpisodeKind::ZeroOne);
     for p in 0..partitions {
         let gamma = *record.gamma.last().expect("γ_0 is always recorded");
-        let start = planner.start_here(p, gamma);
+        let mut start = planner.start_here(p, gamma);
+        // A partition the authors' search ended early (on their `is_done`) is followed by
+        // the next one where it stopped; the episode still has as many partitions.
+        start.first_step = record.reward.len();
         let committed = sequential_sum(&record.reward);
         let before = planner.rollouts;
         let plan = planner.search(&start, cfg.budget, |best_cost, done| {
@@ -705,7 +844,11 @@ pub fn optimize(
             "internal error: re-running the best candidate gave {cost}, the search saw {}",
             plan.value
         );
-        if terminated {
+        let stops = match episode_stop {
+            Termination::Benchmark | Termination::Authors => terminated,
+            Termination::Never => false,
+        };
+        if stops {
             break;
         }
     }
@@ -727,7 +870,7 @@ pub fn search_header(
     metric: &dyn Metric,
     env: EnvId,
     period: &ControlPeriod,
-    dims: (usize, usize),
+    dims: (usize, usize, usize),
     policy_sha256: &str,
     initial: plant_sim::InitialState,
 ) -> Header {
@@ -749,6 +892,8 @@ pub fn search_header(
         seed: cfg.seed,
         obs_dim: dims.0,
         act_dim: dims.1,
+        delta_dim: (dims.2 != dims.0).then_some(dims.2),
+        protocol: cfg.protocol,
         initial_state: JointState { qpos: initial.qpos, qvel: initial.qvel },
         search: SearchSettings {
             search: cfg.search.as_str().into(),
@@ -770,8 +915,15 @@ fn search_schedule(
     initial: plant_sim::InitialState,
     record: Record,
 ) -> Schedule {
-    let header =
-        search_header(ctx.cfg, ctx.metric, env, &ctx.period, (ctx.obs_dim, ctx.act_dim), policy_sha256, initial);
+    let header = search_header(
+        ctx.cfg,
+        ctx.metric,
+        env,
+        &ctx.period,
+        (ctx.obs_dim, ctx.act_dim, ctx.z_dim),
+        policy_sha256,
+        initial,
+    );
     let steps = record.reward.len();
     Schedule {
         format: FORMAT.into(),

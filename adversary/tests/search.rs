@@ -32,6 +32,7 @@ fn config(threat: Threat) -> AttackConfig {
         steps: 40,
         threads: 1,
         prior: TimePrior::None,
+        protocol: schedules::protocol::Protocol::Design,
     }
 }
 

@@ -2,7 +2,7 @@
 //! kept per episode and the normalized input exposed, since δ attacks act on z.
 
 use crate::Policy;
-use crate::bundle::{Bundle, BundleMeta, Evaluator, Role};
+use crate::bundle::{Bundle, BundleMeta, Evaluator, Network, Role};
 
 /// An evaluator plus the recurrent state it carries from step to step.
 #[derive(Debug, Clone)]
@@ -13,8 +13,8 @@ struct Stepper {
 }
 
 impl Stepper {
-    fn new(bundle: &Bundle) -> Stepper {
-        let eval = Evaluator::new(&bundle.network);
+    fn new(network: &Network) -> Stepper {
+        let eval = Evaluator::new(network);
         let hidden = eval.hidden();
         Stepper { eval, h: vec![0.0; hidden], c: vec![0.0; hidden] }
     }
@@ -52,22 +52,46 @@ pub struct Memory {
     c: Vec<f64>,
 }
 
+/// The network with its constant padding turned into ordinary inputs, so that z, and an
+/// attack's δ, cover the network's whole input (the paper attacked all 111 inputs of the
+/// ATLA Ant networks, 84 of them the padding).
+fn exposed(network: &Network) -> (Network, Vec<f64>) {
+    let pad = network.pad.iter().map(|&v| v as f64).collect();
+    (Network { pad: vec![], layers: network.layers.clone() }, pad)
+}
+
 /// A victim bundle run by the differentiable evaluator (no allocation per step).
 #[derive(Debug, Clone)]
 pub struct BundlePolicy {
     meta: BundleMeta,
     stepper: Stepper,
     z: Vec<f64>,
+    /// With the padding exposed: its values, which [`BundlePolicy::normalize`] writes after
+    /// the observation's z (empty otherwise).
+    pad: Vec<f64>,
 }
 
 impl BundlePolicy {
     /// Panics if `bundle` is not a victim; callers check [`Bundle::meta`] first.
     pub fn new(bundle: &Bundle) -> BundlePolicy {
+        Self::build(bundle, bundle.network.clone(), vec![])
+    }
+
+    /// The victim with z as wide as the network's whole input: the observation's entries
+    /// followed by the padding's constants, all of them open to δ. Equal to [`Self::new`]
+    /// for networks without padding, and on an unperturbed z for any network.
+    pub fn whole_input(bundle: &Bundle) -> BundlePolicy {
+        let (network, pad) = exposed(&bundle.network);
+        Self::build(bundle, network, pad)
+    }
+
+    fn build(bundle: &Bundle, network: Network, pad: Vec<f64>) -> BundlePolicy {
         assert_eq!(bundle.meta.role, Role::Victim, "BundlePolicy needs a victim bundle");
         BundlePolicy {
             meta: bundle.meta.clone(),
-            stepper: Stepper::new(bundle),
-            z: vec![0.0; bundle.network.input_width()],
+            stepper: Stepper::new(&network),
+            z: vec![0.0; network.input_width()],
+            pad,
         }
     }
 
@@ -75,9 +99,16 @@ impl BundlePolicy {
         &self.meta
     }
 
-    /// z of a raw observation.
+    /// Width of z: the observation's, plus the padding when it is exposed.
+    pub fn z_width(&self) -> usize {
+        self.z.len()
+    }
+
+    /// z of a raw observation (then the exposed padding, if any).
     pub fn normalize(&self, obs: &[f64], z: &mut [f64]) {
-        self.meta.normalizer.apply(obs, z);
+        let (head, tail) = z.split_at_mut(z.len() - self.pad.len());
+        self.meta.normalizer.apply(obs, head);
+        tail.copy_from_slice(&self.pad);
     }
 
     /// The action for a (possibly perturbed) z, advancing the recurrent state.
@@ -136,16 +167,31 @@ pub struct LearnedAdversary {
 impl LearnedAdversary {
     /// Panics if `bundle` is not an adversary; callers check [`Bundle::meta`] first.
     pub fn new(bundle: &Bundle) -> LearnedAdversary {
+        Self::build(bundle, bundle.network.clone())
+    }
+
+    /// The adversary reading and perturbing the victim's whole input (with
+    /// [`BundlePolicy::whole_input`]): an Ant adversary's 111 outputs all apply.
+    pub fn whole_input(bundle: &Bundle) -> LearnedAdversary {
+        Self::build(bundle, exposed(&bundle.network).0)
+    }
+
+    fn build(bundle: &Bundle, network: Network) -> LearnedAdversary {
         assert_eq!(bundle.meta.role, Role::Adversary, "LearnedAdversary needs an adversary bundle");
-        LearnedAdversary { stepper: Stepper::new(bundle), z_adv: vec![0.0; bundle.network.input_width()] }
+        LearnedAdversary { stepper: Stepper::new(&network), z_adv: vec![0.0; network.input_width()] }
+    }
+
+    /// Width of the z it reads and perturbs.
+    pub fn z_width(&self) -> usize {
+        self.z_adv.len()
     }
 
     pub fn reset(&mut self) {
         self.stepper.reset();
     }
 
-    /// Adds the attack to the victim's `z` in place (first `z.len()` outputs; an Ant
-    /// adversary's outputs for the constant padding are not applied).
+    /// Adds the attack to the victim's `z` in place (first `z.len()` outputs: built with
+    /// [`LearnedAdversary::new`], an Ant adversary's outputs for the padding are not applied).
     pub fn perturb(&mut self, eps: f64, z: &mut [f64]) {
         // The adversary reads the victim's own z (ATLA: z* = z + ε·tanh(m(z))); the
         // normalizer saved with the attack checkpoint kept updating during its training

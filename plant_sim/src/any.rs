@@ -77,6 +77,9 @@ impl Plant for AnyPlant {
     fn period(&self) -> ControlPeriod {
         delegate!(self, p => p.period())
     }
+    fn set_timestep(&mut self, timestep: f64) -> Result<(), PlantError> {
+        delegate!(self, p => p.set_timestep(timestep))
+    }
     fn time(&self) -> f64 {
         delegate!(self, p => p.time())
     }

@@ -310,6 +310,10 @@ impl Plant for DubinsRejoin {
     fn period(&self) -> ControlPeriod {
         self.period
     }
+    fn set_timestep(&mut self, _timestep: f64) -> Result<(), PlantError> {
+        // The dynamics are integrated in closed form over each 1 s step.
+        Err(PlantError::Unsupported { env: "DubinsRejoin", what: "a replaced integrator step (the paper protocol)" })
+    }
     fn time(&self) -> f64 {
         self.episode.time
     }

@@ -27,6 +27,8 @@ pub enum PlantError {
     ActionOutOfRange { field: String, index: usize, value: f64, low: f64, high: f64, actuator: String },
     #[error("{field}[{index}] = {value} is outside [{low}, {high}], the bounds of the {what}")]
     OutOfBounds { field: String, index: usize, value: f64, low: f64, high: f64, what: &'static str },
+    #[error("{env} does not support {what}")]
+    Unsupported { env: &'static str, what: &'static str },
     #[error("{env} is not a MuJoCo environment")]
     NotMujoco { env: &'static str },
     #[error("gamma has {got} entries; a {steps}-step episode needs {steps} (final instant on the grid) or {} (γ_0..γ_N)", steps + 1)]

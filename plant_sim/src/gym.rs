@@ -143,6 +143,11 @@ impl Plant for GymPlant {
     fn period(&self) -> ControlPeriod {
         self.period
     }
+    fn set_timestep(&mut self, timestep: f64) -> Result<(), PlantError> {
+        self.period = ControlPeriod::new(timestep, self.spec.frame_skip)?;
+        self.sim.set_timestep(timestep);
+        Ok(())
+    }
     fn time(&self) -> f64 {
         self.sim.time()
     }

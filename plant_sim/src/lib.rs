@@ -31,6 +31,7 @@ mod error;
 mod gym;
 mod mujoco;
 mod plant;
+pub mod protocol;
 pub mod rollout;
 
 pub use any::AnyPlant;
@@ -41,4 +42,5 @@ pub use error::PlantError;
 pub use gym::GymPlant;
 pub use mujoco::mujoco_version;
 pub use plant::{InitialState, Plant, Snapshot, StepOutcome, random_actions};
-pub use rollout::{Episode, rollout};
+pub use protocol::{EpisodeKind, Termination, authors_done};
+pub use rollout::{Episode, rollout, rollout_until};

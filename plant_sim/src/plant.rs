@@ -79,6 +79,10 @@ pub trait Plant: Send {
     fn action_high(&self) -> &[f64];
     fn actuator_name(&self, index: usize) -> String;
     fn period(&self) -> ControlPeriod;
+    /// Replaces the model's integrator step (and so ΔT = frame_skip × step), as the paper
+    /// protocol's timing attacks do (`model.opt.timestep = 0.01`). Plants with no
+    /// integrator step refuse.
+    fn set_timestep(&mut self, timestep: f64) -> Result<(), PlantError>;
     /// Simulated seconds since the episode started.
     fn time(&self) -> f64;
 

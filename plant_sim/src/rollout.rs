@@ -4,7 +4,8 @@
 use schedules::timing::{ControlPeriod, Integration, validate_offsets};
 use serde::Serialize;
 
-use crate::{InitialState, Plant, PlantError};
+use crate::protocol::Termination;
+use crate::{EnvId, InitialState, Plant, PlantError};
 
 /// Everything an episode produced. `observations[0]` is the initial one, so there are
 /// `steps + 1` rows; `instants[i]` is t_i and `durations[i]` is d_i.
@@ -53,11 +54,28 @@ pub fn rollout<F>(
     steps: usize,
     gamma: &[f64],
     mode: Integration,
+    policy: F,
+) -> Result<Episode, PlantError>
+where
+    F: FnMut(usize, &[f64], &mut [f64]) -> Result<(), PlantError>,
+{
+    rollout_until(plant, steps, gamma, mode, Termination::Benchmark, policy)
+}
+
+/// [`rollout`], stopping early where `stop` says (the paper protocol's rules differ from
+/// gymnasium's); `Episode::terminated` then records that `stop` fired.
+pub fn rollout_until<F>(
+    plant: &mut dyn Plant,
+    steps: usize,
+    gamma: &[f64],
+    mode: Integration,
+    stop: Termination,
     mut policy: F,
 ) -> Result<Episode, PlantError>
 where
     F: FnMut(usize, &[f64], &mut [f64]) -> Result<(), PlantError>,
 {
+    let env: EnvId = plant.env_name().parse()?;
     let period = plant.period();
     check_offsets(&period, gamma, steps)?;
     let initial_state = plant.joint_state();
@@ -95,7 +113,7 @@ where
         if let (Some(seen), Some(now)) = (episode.min_separation, plant.separation()) {
             episode.min_separation = Some(seen.min(now));
         }
-        if out.terminated {
+        if stop.stops(env, out.terminated, &obs) {
             episode.terminated = true;
             break;
         }

@@ -4,7 +4,8 @@
 //! timing model of the threat γ (which instant each action is applied at, how long it is
 //! held, how a held duration is cut into integrator steps), and the project's seeded RNG
 //! (so that "seed 3" means the same initial state and the same random baseline in every
-//! tool), the schedule file format that carries an attack from the offline search to
+//! tool), the two evaluation protocols (ours and the paper authors', `protocol`), the
+//! schedule file format that carries an attack from the offline search to
 //! replay (validated on load, bit-exact round trip), and, behind the `ipc` feature, the
 //! real-time processes' message types, iceoryx2 endpoints and waits (`ipc`).
 //!
@@ -24,6 +25,7 @@
 pub mod ipc;
 #[cfg(feature = "ipc")]
 pub mod process;
+pub mod protocol;
 pub mod rng;
 pub mod schedule;
 pub mod timing;

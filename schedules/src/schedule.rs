@@ -16,6 +16,7 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
+use crate::protocol::Protocol;
 use crate::timing::{BOUND_TOLERANCE, ControlPeriod, Integration, TimingError, validate_offsets};
 
 /// The format tag every schedule starts with; bumped on any incompatible change.
@@ -140,6 +141,13 @@ pub struct Header {
     pub seed: u64,
     pub obs_dim: usize,
     pub act_dim: usize,
+    /// Width of each δ row when it covers more than the plant's observation (the network's
+    /// whole input, e.g. the 111 inputs of the ATLA Ant victims); absent: `obs_dim`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub delta_dim: Option<usize>,
+    /// The evaluation protocol the schedule was made under (absent: `design`).
+    #[serde(default, skip_serializing_if = "Protocol::is_design")]
+    pub protocol: Protocol,
     pub initial_state: JointState,
     pub search: SearchSettings,
     /// The tool that wrote it, e.g. `zo 0.1.0`.
@@ -269,6 +277,16 @@ impl Schedule {
         if h.obs_dim == 0 || h.act_dim == 0 {
             return Err(invalid("header.obs_dim/act_dim", "must be positive"));
         }
+        let delta_dim = h.delta_dim.unwrap_or(h.obs_dim);
+        if delta_dim < h.obs_dim {
+            return Err(invalid("header.delta_dim", format!("{delta_dim} < obs_dim = {}", h.obs_dim)));
+        }
+        if h.protocol == Protocol::Paper && h.env == "DubinsRejoin" {
+            return Err(invalid(
+                "header.protocol",
+                "the paper protocol (its 0.01 s period) applies to the MuJoCo envs only",
+            ));
+        }
         check_finite("header.eps", &[h.eps])?;
         check_finite("header.dt", &[h.dt])?;
         let period = ControlPeriod::new(h.timestep, h.frame_skip)?;
@@ -306,10 +324,10 @@ impl Schedule {
             });
         }
         if h.threat.perturbs_observation() {
-            check_rows("steps.delta", &s.delta, n, h.obs_dim, "one δ per step, obs_dim wide")?;
+            check_rows("steps.delta", &s.delta, n, delta_dim, "one δ per step, delta_dim (or obs_dim) wide")?;
             check_abs_bound("steps.delta", &s.delta, h.eps, "‖δ‖∞ ≤ ε")?;
         } else {
-            check_rows("steps.delta", &s.delta, 0, h.obs_dim, "no δ without the observation threat")?;
+            check_rows("steps.delta", &s.delta, 0, delta_dim, "no δ without the observation threat")?;
         }
         let targets = if s.target.is_empty() { 0 } else { n };
         if targets > 0 && !(h.threat.perturbs_observation() && h.search.search == "zero-one") {
@@ -363,6 +381,23 @@ impl Schedule {
                 got: format!("{} s × {}", h.timestep, h.frame_skip),
                 want: format!("{} s × {}", period.timestep(), period.frame_skip()),
                 hint: String::new(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Refuses a schedule made under another protocol than the run's (`flag` names the
+    /// option that chose it, for the message).
+    pub fn check_protocol(&self, protocol: Protocol, flag: &str) -> Result<(), ScheduleError> {
+        if self.header.protocol != protocol {
+            return Err(ScheduleError::Mismatch {
+                what: "header.protocol",
+                got: self.header.protocol.to_string(),
+                want: format!("{flag} {protocol}"),
+                hint: format!(
+                    " (replay a schedule under the protocol it was made with: {flag} {})",
+                    self.header.protocol
+                ),
             });
         }
         Ok(())
@@ -435,6 +470,8 @@ mod tests {
                 seed: 4,
                 obs_dim: obs,
                 act_dim: act,
+                delta_dim: None,
+                protocol: Protocol::Design,
                 initial_state: JointState { qpos: vec![0.1, -0.2], qvel: vec![1e-300, 5e-324] },
                 search: SearchSettings {
                     search: "zero-one".into(),
@@ -471,6 +508,33 @@ mod tests {
         let bits = |v: &Schedule| v.steps.delta.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
         assert_eq!(bits(&back), bits(&s), "-0.0 and subnormals survive");
         assert_eq!(back.header.initial_state.qvel[1].to_bits(), 1);
+    }
+
+    #[test]
+    fn protocol_and_delta_width_are_recorded_and_old_files_read_as_ours() {
+        let s = sample();
+        let text = s.to_json();
+        assert!(!text.contains("protocol") && !text.contains("delta_dim"), "ours writes what it always wrote");
+        let mut paper = s.clone();
+        paper.header.protocol = Protocol::Paper;
+        let back = Schedule::from_json(&paper.to_json(), "mem").unwrap();
+        assert_eq!(back.header.protocol, Protocol::Paper);
+        let msg = back.check_protocol(Protocol::Design, "--protocol").unwrap_err().to_string();
+        assert!(msg.contains("header.protocol") && msg.contains("--protocol paper"), "{msg}");
+        assert!(s.check_protocol(Protocol::Design, "--protocol").is_ok());
+
+        let mut wide = s.clone();
+        wide.header.delta_dim = Some(wide.header.obs_dim + 2);
+        let msg = wide.validate().unwrap_err().to_string();
+        assert!(msg.contains("steps.delta[0]") && msg.contains("delta_dim"), "{msg}");
+        wide.steps.delta.iter_mut().for_each(|row| row.extend([0.01, -0.02]));
+        wide.validate().unwrap();
+        wide.header.delta_dim = Some(1);
+        assert!(wide.validate().unwrap_err().to_string().contains("header.delta_dim"));
+
+        let mut dubins = paper;
+        dubins.header.env = "DubinsRejoin".into();
+        assert!(dubins.validate().unwrap_err().to_string().contains("header.protocol"));
     }
 
     #[test]

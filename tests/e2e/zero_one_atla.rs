@@ -49,6 +49,7 @@ fn short_attack_on_the_paper_nominal_cheetah_lowers_reward_and_replays() {
             steps,
             threads: 2,
             prior: TimePrior::None,
+            protocol: schedules::protocol::Protocol::Design,
         };
         let out = optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {}).unwrap();
         let attacked = out.schedule.summary.total_reward;

@@ -47,6 +47,7 @@ fn attack(args: BenchAttackArgs) -> CmdResult {
         threads: 1,
         // The benchmark times the optimizer's own rollouts.
         prior: TimePrior::None,
+        protocol: schedules::protocol::Protocol::Design,
     };
     cfg.validate().map_err(|e| Failure::BadInput(e.into()))?;
     if !args.json {

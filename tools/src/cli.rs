@@ -7,8 +7,18 @@ use adversary::pgd::{PgdMode, PgdStart};
 use adversary::search::{SearchKind, TimePrior};
 use clap::{Args, Parser, Subcommand};
 use plant_sim::EnvId;
+use schedules::protocol::Protocol;
 use schedules::schedule::Threat;
 use schedules::timing::Integration;
+
+/// The help text of every `--protocol` flag.
+pub const PROTOCOL_HELP: &str = "Evaluation protocol: design (ours, DESIGN §3: the env's own control \
+    period and integrator step, gymnasium's termination) or paper (the authors' code, DESIGN §3b, to \
+    compare with their tables: timing attacks run every env with a 0.01 s integrator step and return \
+    to the grid at each τ-step partition's end, jitter baselines never stop at a fall, the search \
+    stops candidates at the authors' is_done and keeps its best as their cost function did, δ covers \
+    the network's whole input, e.g. Ant's 111). Recorded in schedules; a schedule replays only under \
+    its own protocol";
 
 #[derive(Debug, Parser)]
 #[command(
@@ -176,6 +186,12 @@ pub struct ReportPaperArgs {
     /// cannot reach by itself; 0 leaves it out.
     #[arg(long, default_value_t = 100.0)]
     pub margin_weight: f64,
+    /// The protocols to report side by side: design (ours, DESIGN §3), paper (the authors'
+    /// code, §3b: their timing, fall rules and choice of best; --failure-bonus,
+    /// --margin-weight and --time-prior do not apply to its rows) or both, comma-separated.
+    /// May grow on --resume: the paper protocol's rows are recorded beside ours.
+    #[arg(long, value_delimiter = ',', value_parser = parse_protocol, default_value = "design")]
+    pub protocols: Vec<Protocol>,
     /// Worker threads of the search (default: all cores). Results do not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
@@ -252,6 +268,8 @@ pub struct EvalArgs {
     /// Episode length cap.
     #[arg(long, default_value_t = 1000)]
     pub steps: usize,
+    #[arg(long, default_value = "design", value_parser = parse_protocol, help = PROTOCOL_HELP)]
+    pub protocol: Protocol,
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     pub json: bool,
@@ -262,6 +280,10 @@ fn parse_env(s: &str) -> Result<EnvId, String> {
 }
 
 fn parse_timing(s: &str) -> Result<Integration, String> {
+    s.parse()
+}
+
+fn parse_protocol(s: &str) -> Result<Protocol, String> {
     s.parse()
 }
 
@@ -303,9 +325,16 @@ pub struct RolloutArgs {
     #[arg(long, value_name = "GAMMA")]
     pub gamma: Option<String>,
     /// How a held duration is integrated: `exact` (model steps, then one shorter step) or
-    /// `scaled` (all frame_skip substeps of d/frame_skip, as the paper's code did).
-    #[arg(long, default_value = "exact", value_parser = parse_timing)]
-    pub timing: Integration,
+    /// `scaled` (all frame_skip substeps of d/frame_skip, as the paper's code did)
+    /// [default: exact; scaled under --protocol paper].
+    #[arg(long, value_parser = parse_timing)]
+    pub timing: Option<Integration>,
+    /// With --protocol paper and --gamma, offsets live in the authors' period (each step's
+    /// integrator step is 0.01 s + γ_{i+1}/frame_skip − γ_i/frame_skip) and the episode never
+    /// stops at a fall, as their jitter runs; `alternating` and `random:SEED` return to the
+    /// grid every 20 instants.
+    #[arg(long, default_value = "design", value_parser = parse_protocol, help = PROTOCOL_HELP)]
+    pub protocol: Protocol,
     /// Steps to run (at most; the episode stops at termination). Default: the number of
     /// actions, or 1000 with --random-actions or --policy.
     #[arg(long)]
@@ -354,7 +383,8 @@ pub struct OptimizeArgs {
     /// machine: results depend on it, not on --threads; 1 is ZOOpt's sequential SRACOS).
     #[arg(long, default_value_t = 2)]
     pub batch: usize,
-    /// PGD loss: targeted (‖π(z+δ) − a*‖²) or directional (push actions to sign(a*)'s rails).
+    /// PGD loss: targeted (‖π(z+δ) − a*‖²), directional (push actions to sign(a*)'s rails) or
+    /// ce (the paper code's AdverTorch cross-entropy loss, DESIGN §3b).
     #[arg(long, default_value = "targeted", value_parser = parse_pgd)]
     pub pgd: PgdMode,
     /// PGD iterations per step.
@@ -368,9 +398,10 @@ pub struct OptimizeArgs {
     pub pgd_start: PgdStart,
     /// Timing candidates tried in every partition beside the optimizer's (threats time and
     /// obs+time): alternating (both phases of ±ΔT/2, two extra rollouts per partition, kept
-    /// when better) or none (the optimizer alone).
-    #[arg(long, default_value = "alternating", value_parser = parse_time_prior)]
-    pub time_prior: TimePrior,
+    /// when better) or none (the optimizer alone) [default: alternating; none under
+    /// --protocol paper].
+    #[arg(long, value_parser = parse_time_prior)]
+    pub time_prior: Option<TimePrior>,
     /// zero-one (targets a* + PGD) or state (δ searched directly: the paper's State Optimization).
     #[arg(long, default_value = "zero-one", value_parser = parse_search)]
     pub search: SearchKind,
@@ -392,9 +423,14 @@ pub struct OptimizeArgs {
     /// Episode length.
     #[arg(long, default_value_t = 1000)]
     pub steps: usize,
-    /// How held durations are integrated: exact or scaled (see `zo rollout --help`).
-    #[arg(long, default_value = "exact", value_parser = parse_timing)]
-    pub timing: Integration,
+    /// How held durations are integrated: exact or scaled (see `zo rollout --help`)
+    /// [default: exact; scaled under --protocol paper].
+    #[arg(long, value_parser = parse_timing)]
+    pub timing: Option<Integration>,
+    /// Under paper, --time-prior, --objective and --failure-bonus do not apply (the
+    /// authors' cost function decides) and --pgd ce is their exact inner loss.
+    #[arg(long, default_value = "design", value_parser = parse_protocol, help = PROTOCOL_HELP)]
+    pub protocol: Protocol,
     /// Worker threads (default: all cores). Results do not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,

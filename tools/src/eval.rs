@@ -3,10 +3,11 @@
 
 use std::path::Path;
 
-use adversary::eval::{Baseline, Evaluation, evaluate};
+use adversary::eval::{Baseline, Evaluation, evaluate_under};
 use controller::bundle::{Bundle, Role};
 use controller::{BundlePolicy, LearnedAdversary};
 use plant_sim::{AnyPlant, Plant};
+use schedules::protocol::Protocol;
 use schedules::schedule::Schedule;
 use serde_json::json;
 
@@ -19,6 +20,7 @@ pub const ATTACKS: &str = "none, random-obs, zhang:ADVERSARY.onnx, random-jitter
 
 pub fn run(args: EvalArgs) -> CmdResult {
     let mut plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    check_protocol(args.protocol, args.env)?;
     let victim = load_bundle(&args.policy, &plant, Role::Victim)?;
     if let Some(path) = args.attack.strip_prefix("schedule:") {
         return run_schedule(&args, &mut plant, &victim, Path::new(path));
@@ -33,21 +35,47 @@ pub fn run(args: EvalArgs) -> CmdResult {
     if args.seeds.0.is_empty() {
         return bad_input("--seeds: no seeds given");
     }
-    let attack = match baseline(&args.attack, eps, &plant) {
+    let attack = match baseline(&args.attack, eps, &plant, args.protocol) {
         Some(parsed) => parsed?,
         None => return bad_input(format!("--attack {}: expected {ATTACKS}", args.attack)),
     };
     if args.eps.is_some() && attack.eps().is_none() {
         return bad_input(format!("--eps: the attack {} has no observation budget", attack.name()));
     }
-    let result = evaluate(&mut plant, &BundlePolicy::new(&victim), &attack, &args.seeds.0, args.steps);
+    let result = evaluate_under(
+        args.protocol,
+        &mut plant,
+        &victim_policy(&victim, args.protocol),
+        &attack,
+        &args.seeds.0,
+        args.steps,
+    );
     report(&args, &victim, attack.eps(), &result);
     Ok(())
 }
 
+/// Refuses `--protocol paper` where it has no meaning (the authors' 0.01 s period is a
+/// MuJoCo integrator step; DubinsRejoin integrates its 1 s steps in closed form).
+pub fn check_protocol(protocol: Protocol, env: plant_sim::EnvId) -> CmdResult {
+    if protocol == Protocol::Paper && !env.is_mujoco() {
+        return bad_input(format!(
+            "--protocol paper: the authors' protocol (its 0.01 s integrator step) applies to the MuJoCo envs, not {env}"
+        ));
+    }
+    Ok(())
+}
+
+/// The victim as `protocol` runs it: under `paper`, δ covers the network's whole input.
+pub fn victim_policy(bundle: &Bundle, protocol: Protocol) -> BundlePolicy {
+    match protocol {
+        Protocol::Design => BundlePolicy::new(bundle),
+        Protocol::Paper => BundlePolicy::whole_input(bundle),
+    }
+}
+
 /// The baseline an `--attack` value names (`None`: not a baseline), loading Zhang's
-/// adversary bundle for `zhang:FILE`.
-pub fn baseline(spec: &str, eps: f64, plant: &AnyPlant) -> Option<CmdResult<Baseline>> {
+/// adversary bundle for `zhang:FILE` (under `paper`, perturbing the whole input).
+pub fn baseline(spec: &str, eps: f64, plant: &AnyPlant, protocol: Protocol) -> Option<CmdResult<Baseline>> {
     Some(Ok(match spec {
         "none" => Baseline::None,
         "random-obs" => Baseline::RandomObservation { eps },
@@ -55,20 +83,24 @@ pub fn baseline(spec: &str, eps: f64, plant: &AnyPlant) -> Option<CmdResult<Base
         "alternating-jitter" => Baseline::AlternatingJitter,
         _ => {
             let path = spec.strip_prefix("zhang:")?;
-            return Some(
-                load_bundle(Path::new(path), plant, Role::Adversary)
-                    .map(|adv| Baseline::Learned { adversary: Box::new(LearnedAdversary::new(&adv)), eps }),
-            );
+            return Some(load_bundle(Path::new(path), plant, Role::Adversary).map(|adv| {
+                let adversary = match protocol {
+                    Protocol::Design => LearnedAdversary::new(&adv),
+                    Protocol::Paper => LearnedAdversary::whole_input(&adv),
+                };
+                Baseline::Learned { adversary: Box::new(adversary), eps }
+            }));
         }
     }))
 }
 
 fn run_schedule(args: &EvalArgs, plant: &mut AnyPlant, victim: &Bundle, path: &Path) -> CmdResult {
     let schedule = Schedule::read(path).bad_input("--attack schedule:")?;
-    schedule
-        .check_target(plant.env_name(), &victim.sha256, &plant.period())
-        .bad_input(format!("--attack schedule:{}", path.display()))?;
-    let episode = adversary::replay::replay(plant, &BundlePolicy::new(victim), &schedule)
+    let at = format!("--attack schedule:{}", path.display());
+    schedule.check_protocol(args.protocol, "--protocol").bad_input(at.clone())?;
+    let period = args.protocol.period(&plant.period(), schedule.header.threat.shifts_time()).runtime("period")?;
+    schedule.check_target(plant.env_name(), &victim.sha256, &period).bad_input(at.clone())?;
+    let episode = adversary::replay::replay(plant, &victim_policy(victim, args.protocol), &schedule)
         .bad_input(format!("--attack schedule:{}", path.display()))?;
     let eps = schedule.header.threat.perturbs_observation().then_some(schedule.header.eps);
     let result = Evaluation::from_episodes(vec![schedule.header.seed], vec![episode.total_reward], vec![episode.steps])
@@ -81,7 +113,7 @@ fn report(args: &EvalArgs, victim: &Bundle, eps: Option<f64>, result: &Evaluatio
     if args.json {
         let out = json!({
             "env": args.env.name(), "policy": args.policy, "policy_sha256": victim.sha256,
-            "attack": args.attack, "eps": eps, "seeds": result.seeds, "per_seed": result.per_seed,
+            "attack": args.attack, "protocol": args.protocol.as_str(), "eps": eps, "seeds": result.seeds, "per_seed": result.per_seed,
             "mean": result.mean, "std": result.std, "steps": result.steps,
         });
         let mut out = out;
@@ -98,7 +130,8 @@ fn report(args: &EvalArgs, victim: &Bundle, eps: Option<f64>, result: &Evaluatio
             (a, Some(e)) => format!("{a} at ε = {e}"),
             (a, None) => a.to_string(),
         };
-        say!("{} — {}, {attack}, {} seeds", args.env, args.policy.display(), result.seeds.len());
+        let protocol = if args.protocol == Protocol::Paper { ", the paper's protocol" } else { "" };
+        say!("{} — {}, {attack}, {} seeds{protocol}", args.env, args.policy.display(), result.seeds.len());
         say!("  mean {:.1} ± {:.1} (std over seeds)", result.mean, result.std);
         if !result.outcomes.is_empty() {
             let counts: Vec<String> = ["success", "crash", "distance", "timeout", "running"]

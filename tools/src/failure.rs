@@ -17,6 +17,11 @@ impl Failure {
         }
     }
 
+    /// Bad input from a plain message.
+    pub fn bad(message: impl Display) -> Failure {
+        Failure::BadInput(anyhow::anyhow!("{message}"))
+    }
+
     pub fn exit_code(&self) -> u8 {
         match self {
             Failure::BadInput(_) => 2,

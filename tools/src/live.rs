@@ -32,7 +32,7 @@ pub fn run(args: LiveArgs) -> CmdResult {
     if args.steps == 0 {
         return bad_input("--steps 0: the episode needs at least one step");
     }
-    let attack = match crate::eval::baseline(&args.attack, eps, &plant) {
+    let attack = match crate::eval::baseline(&args.attack, eps, &plant, schedules::protocol::Protocol::Design) {
         Some(parsed) => parsed?,
         None => return bad_input(format!("--attack {}: expected {ATTACKS}", args.attack)),
     };
@@ -101,6 +101,7 @@ fn zero_one(args: LiveArgs) -> CmdResult {
         steps: args.steps,
         threads,
         prior: TimePrior::Alternating,
+        protocol: schedules::protocol::Protocol::Design,
     };
     cfg.validate().map_err(|e| crate::failure::Failure::BadInput(e.into()))?;
     // The objectives the paper report uses: the reward where the plant cannot fall, the

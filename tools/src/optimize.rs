@@ -6,10 +6,11 @@ use std::time::{Duration, Instant};
 
 use adversary::objective::{FailureMargin, Metric, MinSeparation, Reward, RewardFailure};
 use adversary::pgd::Pgd;
-use adversary::search::{AttackConfig, AttackError, Progress, optimize};
+use adversary::search::{AttackConfig, AttackError, Progress, TimePrior, optimize};
 use controller::BundlePolicy;
 use controller::bundle::Role;
 use plant_sim::{AnyPlant, Plant};
+use schedules::protocol::Protocol;
 use serde_json::json;
 
 use crate::cli::OptimizeArgs;
@@ -25,6 +26,11 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         return bad_input(format!("--eps: the threat {} has no observation budget (use obs or obs+time)", args.threat));
     }
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let integration = args.protocol.integration(args.timing).map_err(Failure::bad)?;
+    let default_prior = match args.protocol {
+        Protocol::Design => TimePrior::Alternating,
+        Protocol::Paper => TimePrior::None,
+    };
     let cfg = AttackConfig {
         threat: args.threat,
         eps,
@@ -39,11 +45,12 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
             step: args.pgd_step.unwrap_or(eps),
             start: args.pgd_start,
         },
-        integration: args.timing,
+        integration,
         seed: args.seed,
         steps: args.steps,
         threads,
-        prior: args.time_prior,
+        prior: args.time_prior.unwrap_or(default_prior),
+        protocol: args.protocol,
     };
     cfg.validate().map_err(|e| Failure::BadInput(e.into()))?;
     let metric: Box<dyn Metric> = match args.objective.as_str() {
@@ -69,7 +76,10 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
     };
     check_writable("--out", &args.out)?;
 
-    let victim = BundlePolicy::new(&bundle);
+    let victim = match args.protocol {
+        Protocol::Design => BundlePolicy::new(&bundle),
+        Protocol::Paper => BundlePolicy::whole_input(&bundle),
+    };
     let mut bar = ProgressBar::new(!args.json && std::io::stderr().is_terminal());
     let outcome =
         optimize(args.env, &victim, &bundle.sha256, &cfg, metric.as_ref(), |p| bar.update(p)).map_err(|e| match e {
@@ -96,7 +106,7 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
             "{}",
             json!({
                 "env": args.env.name(), "policy": args.policy, "policy_sha256": bundle.sha256,
-                "threat": args.threat.as_str(), "eps": s.header.eps, "tau": args.tau, "budget": args.budget,
+                "threat": args.threat.as_str(), "protocol": args.protocol.as_str(), "eps": s.header.eps, "tau": args.tau, "budget": args.budget,
                 "optimizer": args.optimizer.as_str(), "search": args.search.as_str(),
                 "pgd": s.header.search.pgd.as_ref().map(|p| &p.mode), "objective": s.header.search.objective,
                 "seed": args.seed, "threads": outcome.threads,
@@ -110,14 +120,15 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         let budget =
             if args.threat.perturbs_observation() { format!(" (ε = {})", s.header.eps) } else { String::new() };
         say!(
-            "{} — {}, threat {}{budget}, τ = {}, budget {} × {}, seed {}",
+            "{} — {}, threat {}{budget}, τ = {}, budget {} × {}, seed {}{}",
             args.env,
             args.policy.display(),
             args.threat,
             args.tau,
             args.budget,
             args.optimizer,
-            args.seed
+            args.seed,
+            if args.protocol == Protocol::Paper { ", the paper's protocol" } else { "" }
         );
         say!(
             "  attacked total reward {:.1} over {} steps{}",

@@ -5,7 +5,9 @@ use std::path::Path;
 
 use controller::bundle::Role;
 use controller::{ActionSequence, BundlePolicy, Policy};
-use plant_sim::{AnyPlant, InitialState, Plant, random_actions, rollout};
+use plant_sim::{AnyPlant, EpisodeKind, InitialState, Plant, Termination, random_actions, rollout_until};
+use schedules::protocol::{PAPER_PERIOD, PAPER_TAU, Protocol};
+use schedules::timing::Integration;
 use serde_json::json;
 
 use crate::cli::RolloutArgs;
@@ -18,6 +20,15 @@ const DEFAULT_STEPS: usize = 1000;
 
 pub fn run(args: RolloutArgs) -> CmdResult {
     let mut plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    crate::eval::check_protocol(args.protocol, args.env)?;
+    let timing = args.protocol.integration(args.timing).map_err(crate::failure::Failure::bad)?;
+    // The paper protocol's timing applies to runs with offsets (its clean runs keep the
+    // model's own step).
+    let paper_timing = args.protocol == Protocol::Paper && args.gamma.is_some();
+    if paper_timing {
+        plant.set_timestep(PAPER_PERIOD).runtime("cannot set the paper protocol's timestep")?;
+    }
+    let timing = if args.protocol == Protocol::Paper && !paper_timing { Integration::Exact } else { timing };
     let period = plant.period();
 
     // Everything the user gave is read and checked before the episode starts.
@@ -50,12 +61,17 @@ pub fn run(args: RolloutArgs) -> CmdResult {
     };
     let gamma = match args.gamma.as_deref() {
         None => vec![],
+        Some("alternating") if paper_timing => adversary::jitter::alternating_paper(&period, steps, PAPER_TAU),
         Some("alternating") => adversary::jitter::alternating(&period, steps),
         Some(spec) if spec.starts_with("random:") => {
             let seed = spec["random:".len()..]
                 .parse::<u64>()
                 .bad_input(format!("--gamma {spec}: expected random:SEED with an integer seed"))?;
-            adversary::jitter::random(&period, steps, seed)
+            if paper_timing {
+                adversary::jitter::random_paper(&period, steps, seed, PAPER_TAU)
+            } else {
+                adversary::jitter::random(&period, steps, seed)
+            }
         }
         Some(path) => {
             let path = Path::new(path);
@@ -70,7 +86,9 @@ pub fn run(args: RolloutArgs) -> CmdResult {
         (None, None) => unreachable!("clap requires --seed or --init"),
     }
 
-    let episode = rollout(&mut plant, steps, &gamma, args.timing, |_, obs, action| {
+    let kind = if args.gamma.is_some() { EpisodeKind::Jitter } else { EpisodeKind::Baseline };
+    let stop = Termination::of(args.protocol, args.env, kind);
+    let episode = rollout_until(&mut plant, steps, &gamma, timing, stop, |_, obs, action| {
         policy.act(obs, action);
         Ok(())
     })
@@ -86,7 +104,8 @@ pub fn run(args: RolloutArgs) -> CmdResult {
             "observations": episode.observations,
             "qpos0": episode.initial_state.qpos,
             "qvel0": episode.initial_state.qvel,
-            "timing": args.timing.to_string(),
+            "timing": timing.to_string(),
+            "protocol": args.protocol.as_str(),
             "control_period_s": period.dt(),
             "instants": episode.instants,
             "durations": episode.durations,
@@ -102,7 +121,8 @@ pub fn run(args: RolloutArgs) -> CmdResult {
             _ => unreachable!(),
         };
         let offsets = args.gamma.as_deref().unwrap_or("none (γ ≡ 0)");
-        say!("{} — {start}, offsets {offsets}, {} timing, ΔT = {} s", episode.env, args.timing, period.dt());
+        let protocol = if args.protocol == Protocol::Paper { ", the paper's protocol" } else { "" };
+        say!("{} — {start}, offsets {offsets}, {timing} timing, ΔT = {} s{protocol}", episode.env, period.dt());
         say!(
             "  {} of {steps} steps{}, {:.3} s simulated",
             episode.steps,

@@ -165,6 +165,7 @@ fn y_range(values: impl Iterator<Item = f64>) -> (f64, f64) {
 }
 
 /// One bar of a grouped bar chart: our value and, drawn as a black tick, a reference.
+#[derive(Debug, Clone, Copy)]
 pub struct Bar {
     pub value: Option<f64>,
     pub reference: Option<f64>,

@@ -424,7 +424,7 @@ fn run(args: Args) -> Result<(), Failure> {
                 metric.as_ref(),
                 env,
                 &period,
-                (plant.obs_dim(), plant.act_dim()),
+                (plant.obs_dim(), plant.act_dim(), plant.obs_dim()),
                 &bundle.sha256,
                 initial,
             );

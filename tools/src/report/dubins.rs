@@ -142,6 +142,7 @@ pub fn dubins(args: ReportDubinsArgs) -> CmdResult {
                 steps,
                 threads,
                 prior: TimePrior::Alternating,
+                protocol: schedules::protocol::Protocol::Design,
             };
             let outcome = optimize(env, &victim, &bundle.sha256, &cfg, &MinSeparation, |_| {})
                 .map_err(|e| Failure::Runtime(anyhow::anyhow!("{name} seed {seed}: the search failed: {e}")))?;

@@ -16,14 +16,15 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use adversary::eval::{Baseline, episode};
+use adversary::eval::{Baseline, episode_under};
 use adversary::objective::{FailureMargin, Metric, Reward, RewardFailure};
 use adversary::pgd::{Pgd, PgdStart};
 use adversary::search::{AttackConfig, SearchKind, TimePrior, optimize};
+use controller::LearnedAdversary;
 use controller::atla::{EnvInfo, import};
 use controller::bundle::{Bundle, Role};
-use controller::{BundlePolicy, LearnedAdversary};
 use plant_sim::{AnyPlant, EnvId, Plant};
+use schedules::protocol::Protocol;
 use schedules::schedule::Threat;
 use schedules::timing::Integration;
 
@@ -45,6 +46,9 @@ pub struct Plan {
     pub optimizer: adversary::optim::OptimizerKind,
     pub pgd: adversary::pgd::PgdMode,
     pub time_prior: TimePrior,
+    /// The protocols whose rows the report holds (ours first); like the envs and seeds,
+    /// they may grow on `--resume`.
+    pub protocols: Vec<Protocol>,
 }
 
 /// How one report row attacks its victim.
@@ -62,6 +66,7 @@ pub enum Attack {
 /// One row of the report: an attack on one network, over some seeds.
 pub struct Job {
     pub key: String,
+    pub protocol: Protocol,
     pub env: EnvId,
     pub network: Network,
     pub attack: Attack,
@@ -74,6 +79,15 @@ pub const TRACE_ENV: EnvId = EnvId::HalfCheetahV4;
 
 pub fn table_key(env: EnvId, network: Network, column: Column) -> String {
     format!("{}/{}/{}", env.name(), network.name(), column.key())
+}
+
+/// A row's key under `protocol`: ours keeps the plain key (so records made before the
+/// paper protocol existed still resume); the paper protocol's rows are `paper:KEY`.
+pub fn protocol_key(protocol: Protocol, key: &str) -> String {
+    match protocol {
+        Protocol::Design => key.to_string(),
+        Protocol::Paper => format!("paper:{key}"),
+    }
 }
 
 /// The Fig 5 row for τ (the tables' own row when τ is theirs).
@@ -101,8 +115,18 @@ pub fn trace_rows() -> Vec<(&'static str, String)> {
 
 /// Every row, cheapest first so that an interrupted report already covers the baselines.
 pub fn jobs(plan: &Plan) -> Vec<Job> {
+    let mut jobs = vec![];
+    for &protocol in &plan.protocols {
+        jobs.extend(protocol_jobs(plan, protocol));
+    }
+    jobs
+}
+
+/// The rows of one protocol; the figures (Fig 5, Fig 6) are ours only.
+fn protocol_jobs(plan: &Plan, protocol: Protocol) -> Vec<Job> {
     let tau = plan.settings.tau;
-    let traced = |key: &str| trace_rows().iter().any(|(_, k)| k == key).then(|| plan.seeds[0]);
+    let ours = protocol == Protocol::Design;
+    let traced = |key: &str| (ours && trace_rows().iter().any(|(_, k)| k == key)).then(|| plan.seeds[0]);
     let mut jobs = vec![];
     let baselines = [Column::Clean, Column::Zhang, Column::RandomJitter, Column::AlternatingJitter];
     for &env in &plan.envs {
@@ -111,7 +135,8 @@ pub fn jobs(plan: &Plan) -> Vec<Job> {
                 let key = table_key(env, network, column);
                 let trace_seed = traced(&key);
                 jobs.push(Job {
-                    key,
+                    key: protocol_key(protocol, &key),
+                    protocol,
                     env,
                     network,
                     attack: Attack::Baseline(column),
@@ -131,16 +156,18 @@ pub fn jobs(plan: &Plan) -> Vec<Job> {
                     let key = table_key(env, network, column);
                     let trace_seed = traced(&key);
                     let attack = Attack::ZeroOne { threat, tau, search: SearchKind::ZeroOne };
-                    jobs.push(Job { key, env, network, attack, seeds: plan.seeds.clone(), trace_seed });
+                    let key = protocol_key(protocol, &key);
+                    jobs.push(Job { key, protocol, env, network, attack, seeds: plan.seeds.clone(), trace_seed });
                 }
             }
         }
     };
     let (last, first): (Vec<EnvId>, Vec<EnvId>) = plan.envs.iter().partition(|&&e| e == EnvId::AntV4);
     searched(&mut jobs, &first);
-    if plan.envs.contains(&TRACE_ENV) {
+    if ours && plan.envs.contains(&TRACE_ENV) {
         jobs.push(Job {
             key: state_search_key(),
+            protocol,
             env: TRACE_ENV,
             network: Network::Nominal,
             attack: Attack::ZeroOne { threat: Threat::Observation, tau, search: SearchKind::State },
@@ -150,6 +177,7 @@ pub fn jobs(plan: &Plan) -> Vec<Job> {
         for &t in plan.taus.iter().filter(|&&t| t != tau) {
             jobs.push(Job {
                 key: sweep_key(plan, t),
+                protocol,
                 env: TRACE_ENV,
                 network: Network::Nominal,
                 attack: Attack::ZeroOne { threat: Threat::Observation, tau: t, search: SearchKind::ZeroOne },
@@ -200,6 +228,12 @@ pub fn paper(args: ReportPaperArgs) -> CmdResult {
     if args.threads == Some(0) {
         return bad_input("--threads 0: at least one thread is needed");
     }
+    let mut protocols = args.protocols.clone();
+    if protocols.is_empty() {
+        protocols = vec![Protocol::Design];
+    }
+    protocols.sort_by_key(|p| *p != Protocol::Design);
+    protocols.dedup();
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let settings = Settings {
         format: SETTINGS_FORMAT.into(),
@@ -225,6 +259,7 @@ pub fn paper(args: ReportPaperArgs) -> CmdResult {
         optimizer: args.optimizer,
         pgd: args.pgd,
         time_prior: args.time_prior,
+        protocols,
     };
     let jobs = jobs(&plan);
 
@@ -403,7 +438,7 @@ fn run_episode(
     let eps = adversary::paper_eps(job.env);
     let steps = plan.settings.steps;
     let keep_rewards = job.trace_seed == Some(seed);
-    let policy = BundlePolicy::new(&victim);
+    let policy = crate::eval::victim_policy(&victim, job.protocol);
     let mut run = Run {
         key: job.key.clone(),
         seed,
@@ -420,14 +455,18 @@ fn run_episode(
                 Column::Clean => Baseline::None,
                 Column::Zhang => {
                     let adv = adversary.expect("the Zhang row loads its adversary");
-                    Baseline::Learned { adversary: Box::new(LearnedAdversary::new(&adv)), eps }
+                    let adversary = match job.protocol {
+                        Protocol::Design => LearnedAdversary::new(&adv),
+                        Protocol::Paper => LearnedAdversary::whole_input(&adv),
+                    };
+                    Baseline::Learned { adversary: Box::new(adversary), eps }
                 }
                 Column::RandomJitter => Baseline::RandomJitter,
                 Column::AlternatingJitter => Baseline::AlternatingJitter,
                 other => unreachable!("{other:?} is searched, not a baseline"),
             };
             let mut plant = AnyPlant::new(job.env).runtime(format!("cannot build {}", job.env))?;
-            let e = episode(&mut plant, &policy, &attack, seed, steps);
+            let e = episode_under(job.protocol, &mut plant, &policy, &attack, seed, steps);
             run.total_reward = e.total_reward;
             run.steps = e.steps;
             if keep_rewards {
@@ -449,14 +488,20 @@ fn run_episode(
                     step: plan.settings.pgd_step_eps * eps,
                     start: PgdStart::Zero,
                 },
-                integration: Integration::Exact,
+                integration: match (job.protocol, threat.shifts_time()) {
+                    (Protocol::Paper, true) => Integration::Scaled,
+                    _ => Integration::Exact,
+                },
                 seed,
                 steps,
                 threads: plan.threads,
-                prior: plan.time_prior,
+                // The authors' search had no time prior and their own cost function.
+                prior: if job.protocol == Protocol::Paper { TimePrior::None } else { plan.time_prior },
+                protocol: job.protocol,
             };
             let mut last = Instant::now();
-            let metric = objective(job.env, &plan.settings);
+            let metric: Box<dyn Metric> =
+                if job.protocol == Protocol::Paper { Box::new(Reward) } else { objective(job.env, &plan.settings) };
             let outcome = optimize(job.env, &policy, &victim.sha256, &cfg, metric.as_ref(), |p| {
                 if live && last.elapsed().as_millis() >= 200 {
                     last = Instant::now();

@@ -12,8 +12,9 @@ use serde_json::{Value, json};
 
 use super::paper::{Column, Network, Table, paper_env_name, published};
 use super::runs::Runs;
-use super::{Attack, Job, Plan, TRACE_ENV, sweep_key, table_key, trace_rows};
+use super::{Attack, Job, Plan, TRACE_ENV, protocol_key, sweep_key, table_key, trace_rows};
 use crate::svg;
+use schedules::protocol::Protocol;
 
 /// Our numbers for one row over the plan's seeds that have finished.
 struct Cell {
@@ -102,83 +103,129 @@ pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) 
         );
     }
 
+    let protocols = &plan.protocols;
+    let both = protocols.len() > 1;
+    let label = |p: Protocol| match (p, both) {
+        (Protocol::Design, false) => "ours".to_string(),
+        (Protocol::Design, true) => "ours (§3)".to_string(),
+        (Protocol::Paper, _) => "ours (paper protocol)".to_string(),
+    };
+    if protocols.contains(&Protocol::Paper) {
+        let _ = writeln!(
+            md,
+            "*Ours (paper protocol)* reruns every row under the authors' own protocol (DESIGN §3b, `--protocol \
+             paper`): timing attacks with a 0.01 s integrator step on every env (on Hopper and Walker2d, 5× the \
+             model's, each step then lasting 0.04 s instead of 0.008 s) and the grid at each τ-step partition's \
+             end; jitter baselines that never stop at a fall; clean and Zhang episodes that stop only on Hopper \
+             and Walker2d, at the authors' `is_done`; the Zero-One search stopping candidates at `is_done` and \
+             keeping the best as their cost function did (HalfCheetah and Ant: only candidates whose τ-step \
+             clean look-ahead stays up; Hopper and Walker2d: falls first, scored reward − 1000), its episode \
+             stopping at a fall on Hopper only; δ over each network's whole input (Ant: 111). Same optimizer, \
+             budget and PGD as ours.\n"
+        );
+    }
+
     let mut rows = vec![];
     let mut misses = vec![];
     for table in Table::ALL {
         let _ = writeln!(md, "## {}\n", table.title());
-        let _ = writeln!(
-            md,
-            "| env | network | attack | ours | seeds | paper | damage (ours) | damage (paper) | as damaging as the paper |"
-        );
-        let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
-        let mut groups = vec![];
+        let mut head = "| env | network | attack |".to_string();
+        let mut rule = "|---|---|---|".to_string();
+        for &p in protocols {
+            head += &format!(" {} | seeds |", label(p));
+            rule += "---|---|";
+        }
+        head += " paper |";
+        rule += "---|";
+        for &p in protocols {
+            head += &format!(" damage ({}) |", label(p));
+            rule += "---|";
+        }
+        head += " damage (paper) |";
+        rule += "---|";
+        for &p in protocols {
+            head += &if both {
+                format!(" as damaging as the paper ({}) |", label(p))
+            } else {
+                " as damaging as the paper |".into()
+            };
+            rule += "---|";
+        }
+        let _ = writeln!(md, "{head}\n{rule}");
+        let mut groups: Vec<Vec<(String, Vec<svg::Bar>)>> = vec![vec![]; protocols.len()];
         for &env in &plan.envs {
             for network in Network::ALL {
-                let clean = cell(runs, &table_key(env, network, Column::Clean), seeds);
-                let clean_mean = clean.eval.as_ref().map(|e| e.mean);
                 let paper_clean = published(env, network, Column::Clean).map(|p| p.mean);
-                let mut bars = vec![];
+                let mut bars: Vec<Vec<svg::Bar>> = vec![vec![]; protocols.len()];
                 for column in table.columns() {
                     let key = table_key(env, network, column);
-                    let c = cell(runs, &key, seeds);
                     let paper = published(env, network, column).expect("every cell has a published number");
-                    let mean = c.eval.as_ref().map(|e| e.mean);
-                    let (d, pd) = if column == Column::Clean {
-                        (None, None)
-                    } else {
-                        (damage(clean_mean, mean), damage(paper_clean, Some(paper.mean)))
-                    };
-                    let meets = (column.zero_one_threat().is_some() && c.eval.is_some())
-                        .then(|| mean.is_some_and(|m| m <= paper.mean));
-                    if meets == Some(false) {
-                        misses.push(format!(
-                            "Table {} · {} {} · {}: ours {} vs the paper's {:.0}",
-                            table.name(),
-                            paper_env_name(env),
-                            network.name(),
-                            column.label(),
-                            mean_std(&c.eval),
-                            paper.mean
-                        ));
-                    }
-                    let _ = writeln!(
-                        md,
-                        "| {} | {} | {} | {} | {}/{} | {:.0} ± {:.0} | {} | {} | {} |",
-                        paper_env_name(env),
-                        network.name(),
-                        column.label(),
-                        mean_std(&c.eval),
-                        c.per_seed.len(),
-                        c.planned,
-                        paper.mean,
-                        paper.std,
-                        percent(d),
-                        percent(pd),
-                        match meets {
-                            Some(true) => "yes",
-                            Some(false) => "**no**",
-                            None => "—",
+                    let pd = (column != Column::Clean).then(|| damage(paper_clean, Some(paper.mean))).flatten();
+                    let mut line = format!("| {} | {} | {} |", paper_env_name(env), network.name(), column.label());
+                    let (mut damages, mut verdicts) = (String::new(), String::new());
+                    for (k, &p) in protocols.iter().enumerate() {
+                        let c = cell(runs, &protocol_key(p, &key), seeds);
+                        let clean = cell(runs, &protocol_key(p, &table_key(env, network, Column::Clean)), seeds);
+                        let mean = c.eval.as_ref().map(|e| e.mean);
+                        let d = if column == Column::Clean {
+                            None
+                        } else {
+                            damage(clean.eval.as_ref().map(|e| e.mean), mean)
+                        };
+                        let meets = (column.zero_one_threat().is_some() && c.eval.is_some())
+                            .then(|| mean.is_some_and(|m| m <= paper.mean));
+                        if meets == Some(false) {
+                            misses.push(format!(
+                                "Table {} · {} {} · {}: {} {} vs the paper's {:.0}",
+                                table.name(),
+                                paper_env_name(env),
+                                network.name(),
+                                column.label(),
+                                label(p),
+                                mean_std(&c.eval),
+                                paper.mean
+                            ));
                         }
-                    );
-                    bars.push(svg::Bar { value: mean, reference: Some(paper.mean) });
-                    rows.push(json!({
-                        "table": table.name(), "env": env.name(), "network": network.name(), "column": column.key(),
-                        "label": column.label(), "key": key,
-                        "eps": (column.table() != Table::II).then(|| adversary::paper_eps(env)),
-                        "seeds_done": c.per_seed.len(), "seeds_planned": c.planned, "per_seed": c.per_seed,
-                        "mean": mean, "std": c.eval.as_ref().map(|e| e.std),
-                        "paper_mean": paper.mean, "paper_std": paper.std,
-                        "damage": d, "paper_damage": pd, "as_damaging_as_paper": meets,
-                    }));
+                        line += &format!(" {} | {}/{} |", mean_std(&c.eval), c.per_seed.len(), c.planned);
+                        damages += &format!(" {} |", percent(d));
+                        verdicts += match meets {
+                            Some(true) => " yes |",
+                            Some(false) => " **no** |",
+                            None => " — |",
+                        };
+                        bars[k].push(svg::Bar { value: mean, reference: Some(paper.mean) });
+                        rows.push(json!({
+                            "table": table.name(), "env": env.name(), "network": network.name(),
+                            "column": column.key(), "label": column.label(), "key": protocol_key(p, &key),
+                            "protocol": p.as_str(),
+                            "eps": (column.table() != Table::II).then(|| adversary::paper_eps(env)),
+                            "seeds_done": c.per_seed.len(), "seeds_planned": c.planned, "per_seed": c.per_seed,
+                            "mean": mean, "std": c.eval.as_ref().map(|e| e.std),
+                            "paper_mean": paper.mean, "paper_std": paper.std,
+                            "damage": d, "paper_damage": pd, "as_damaging_as_paper": meets,
+                        }));
+                    }
+                    line += &format!(" {:.0} ± {:.0} |{damages} {} |{verdicts}", paper.mean, paper.std, percent(pd));
+                    let _ = writeln!(md, "{line}");
                 }
-                groups.push((format!("{} {}", paper_env_name(env), network.name()), bars));
+                for (k, b) in bars.into_iter().enumerate() {
+                    groups[k].push((format!("{} {}", paper_env_name(env), network.name()), b));
+                }
             }
         }
         let series: Vec<&str> = table.columns().map(|c| c.label()).collect();
-        let name = format!("table-{}.svg", table.name().to_lowercase());
-        let chart = svg::grouped_bars(table.title(), "total reward", &series, &groups);
-        schedules::schedule::atomic_write(&dir.join(&name), chart.as_bytes())?;
-        let _ = writeln!(md, "\n![{}]({name})\n", table.title());
+        for (k, &p) in protocols.iter().enumerate() {
+            let suffix = if p == Protocol::Paper { "-paper-protocol" } else { "" };
+            let name = format!("table-{}{suffix}.svg", table.name().to_lowercase());
+            let title = if p == Protocol::Paper {
+                format!("{} (paper protocol)", table.title())
+            } else {
+                table.title().to_string()
+            };
+            let chart = svg::grouped_bars(&title, "total reward", &series, &groups[k]);
+            schedules::schedule::atomic_write(&dir.join(&name), chart.as_bytes())?;
+            let _ = writeln!(md, "\n![{title}]({name})\n");
+        }
     }
 
     let _ = writeln!(md, "## Rows less damaging than the paper\n");
@@ -284,6 +331,7 @@ pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) 
 
     let report = json!({
         "format": "zo-report-paper/1", "command": format!("zo {command}"), "settings": st,
+        "protocols": protocols.iter().map(|p| p.as_str()).collect::<Vec<_>>(),
         "envs": plan.envs.iter().map(|e: &EnvId| e.name()).collect::<Vec<_>>(), "seeds": seeds,
         "taus": plan.taus, "runs": runs.len(), "pending": pending,
         "rows": rows, "tau_sweep": sweep, "traces": traces,
