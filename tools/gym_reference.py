@@ -11,10 +11,20 @@ Input (JSON file): [{"env": "Hopper-v4", "qpos": [...], "qvel": [...],
 With "gamma", step i holds its action for d_i = dt + g[i+1] - g[i] (DESIGN.md section 3),
 written here from the definition, independently of the Rust code:
 - "scaled": the model timestep is set to d_i / frame_skip and gymnasium's own env.step
-  runs, so its reward already uses dt = d_i;
+  runs, so its reward already uses dt = d_i (d_i = 0 runs it at timestep 0, with the
+  velocity term 0);
 - "exact": floor(d_i / h) MuJoCo steps of h, then one step of the remainder, on the env's
   model and data; the observation is the env's own _get_obs, and the reward is the env's
   formula with dt = d_i, evaluated from its own helpers.
+With "protocol": "paper" (and "gamma", "tau"), the case runs the paper authors' timing
+loop instead (DESIGN section 3b; their optimization_attack.py), written from their code:
+period = 0.01 s; at step i, start = (i % tau + 1) * period and the timestep is
+start - elapsed + gamma[i+1] / frame_skip (zo's gamma is frame_skip times the authors'
+offset), or start - elapsed at each partition's last step, where elapsed resets; the
+env's model.opt.timestep is set to it and gymnasium's own env.step runs (all frame_skip
+substeps at that timestep). A zero timestep (below 1e-12 after the accumulation's
+rounding) makes gymnasium's velocity 0/0; there the reward is the env's formula with
+velocity 0, as zo defines it.
 Output (JSON file): [{"observations": [[...], ...]   # initial one first
                       "rewards": [...], "terminated": [bool per step]}]
 """
@@ -37,9 +47,30 @@ def run(case):
     obs = [env._get_obs().tolist()]
     rewards, terminated = [], []
     gamma = case.get("gamma")
+    paper = case.get("protocol") == "paper"
+    elapsed = 0.0
     for i, action in enumerate(case["actions"]):
         action = np.array(action, dtype=np.float64)
-        if gamma is None:
+        if paper:
+            tau, period = case["tau"], 0.01
+            start = (i % tau + 1) * period
+            if (i + 1) % tau == 0:
+                timestep = start - elapsed
+                elapsed = 0.0
+            else:
+                timestep = start - elapsed + gamma[i + 1] / env.frame_skip
+                elapsed += timestep
+            if abs(timestep) < 1e-12:
+                # A hold that is zero exactly (the offsets on opposite bounds) comes out of
+                # the accumulation as +-1e-18; that is rounding, not time to integrate.
+                timestep = 0.0
+            env.model.opt.timestep = timestep
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # 0/0 velocity of a zero timestep
+                o, r, term, _, _ = env.step(action)
+            if timestep == 0.0:
+                r = still_reward(env, case["env"], action)
+        elif gamma is None:
             o, r, term, _, _ = env.step(action)
         else:
             d = env.dt + gamma[i + 1] - gamma[i]
@@ -59,12 +90,24 @@ def x_of(env, name):
     return float(env.data.qpos[0])
 
 
+def still_reward(env, name, action):
+    """The env's reward for a step that moved nothing (velocity 0)."""
+    if name == "HalfCheetah-v4":
+        return -env.control_cost(action)
+    return env.healthy_reward - env.control_cost(action)
+
+
 def held_step(env, name, action, d, timing):
     h = env.model.opt.timestep
-    if timing == "scaled" and d > 0:
+    if timing == "scaled":
+        # A zero-length hold still runs gymnasium's frame_skip substeps, at timestep 0.
         env.model.opt.timestep = h if d == env.dt else d / env.frame_skip
-        o, r, term, _, _ = env.step(action)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # 0/0 velocity of a zero timestep
+            o, r, term, _, _ = env.step(action)
         env.model.opt.timestep = h
+        if d == 0:
+            r = still_reward(env, name, action)
         return o, r, term
     x_before = x_of(env, name)
     env.data.ctrl[:] = action

@@ -173,8 +173,13 @@ impl SubstepPlan {
 /// integrator steps.
 pub fn plan_substeps(period: &ControlPeriod, d: f64, mode: Integration) -> SubstepPlan {
     let h = period.timestep;
-    if d <= 0.0 {
-        return SubstepPlan { steps: 0, step: h, remainder: 0.0 };
+    match mode {
+        // The paper's code ran its frame_skip substeps whatever the timestep, 0 included:
+        // MuJoCo's step then moves nothing but refreshes the derived quantities (Ant's
+        // reward reads one), so a zero-length hold is frame_skip steps of 0 s.
+        Integration::Scaled if d <= 0.0 => return SubstepPlan { steps: period.frame_skip, step: 0.0, remainder: 0.0 },
+        _ if d <= 0.0 => return SubstepPlan { steps: 0, step: h, remainder: 0.0 },
+        _ => {}
     }
     match mode {
         Integration::Exact => {
