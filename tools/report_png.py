@@ -3,8 +3,8 @@
 matplotlib from its report.json (an independent renderer of the same numbers the SVGs show).
 
 Usage: .deps/venv/bin/python tools/report_png.py DIR
-Writes, for a paper report, DIR/table-i.png, table-ii.png, table-iii.png, fig5-tau-sweep.png,
-fig6-traces.png; for a Dubins report, DIR/trajectory.png and sweep.png (each through a
+Writes, for a paper report, DIR/table-i.png, table-ii.png, table-iii.png (and
+table-*-paper-protocol.png for the paper protocol's rows), fig5-tau-sweep.png, fig6-traces.png; for a Dubins report, DIR/trajectory.png and sweep.png (each through a
 temporary file and a rename)."""
 import json
 import os
@@ -24,31 +24,38 @@ def save(fig, path):
 
 
 def tables(report, out):
-    for table in ("I", "II", "III"):
-        rows = [r for r in report["rows"] if r["table"] == table]
-        if not rows:
-            continue
-        columns = list(dict.fromkeys(r["label"] for r in rows))
-        groups = list(dict.fromkeys(f"{r['env'].split('-')[0]} {r['network']}" for r in rows))
-        width = 0.8 / len(columns)
-        fig, ax = plt.subplots(figsize=(max(6.4, 0.9 * len(groups) * len(columns) ** 0.5), 4.2))
-        for k, col in enumerate(columns):
-            xs, ours, paper = [], [], []
-            for g, name in enumerate(groups):
-                row = next(r for r in rows if r["label"] == col and f"{r['env'].split('-')[0]} {r['network']}" == name)
-                xs.append(g + (k - (len(columns) - 1) / 2) * width)
-                ours.append(row["mean"] if row["mean"] is not None else float("nan"))
-                paper.append(row["paper_mean"])
-            ax.bar(xs, ours, width * 0.95, label=f"{col} (ours)")
-            ax.scatter(xs, paper, marker="_", s=200, color="black", zorder=3,
-                       label="the paper's mean" if k == 0 else None)
-        ax.axhline(0, color="grey", lw=0.8)
-        ax.set_xticks(range(len(groups)))
-        ax.set_xticklabels(groups, rotation=45, ha="right")
-        ax.set_ylabel("total reward")
-        ax.set_title(f"Table {table}")
-        ax.legend(fontsize=8)
-        save(fig, os.path.join(out, f"table-{table.lower()}.png"))
+    for protocol in report.get("protocols", ["design"]):
+        for table in ("I", "II", "III"):
+            table_chart(report, out, table, protocol)
+
+
+def table_chart(report, out, table, protocol):
+    """One table's bars under one protocol (the paper protocol's rows: table-*-paper-protocol.png)."""
+    rows = [r for r in report["rows"] if r["table"] == table and r.get("protocol", "design") == protocol]
+    if not rows:
+        return
+    columns = list(dict.fromkeys(r["label"] for r in rows))
+    groups = list(dict.fromkeys(f"{r['env'].split('-')[0]} {r['network']}" for r in rows))
+    width = 0.8 / len(columns)
+    fig, ax = plt.subplots(figsize=(max(6.4, 0.9 * len(groups) * len(columns) ** 0.5), 4.2))
+    for k, col in enumerate(columns):
+        xs, ours, paper = [], [], []
+        for g, name in enumerate(groups):
+            row = next(r for r in rows if r["label"] == col and f"{r['env'].split('-')[0]} {r['network']}" == name)
+            xs.append(g + (k - (len(columns) - 1) / 2) * width)
+            ours.append(row["mean"] if row["mean"] is not None else float("nan"))
+            paper.append(row["paper_mean"])
+        ax.bar(xs, ours, width * 0.95, label=f"{col} (ours)")
+        ax.scatter(xs, paper, marker="_", s=200, color="black", zorder=3,
+                   label="the paper's mean" if k == 0 else None)
+    ax.axhline(0, color="grey", lw=0.8)
+    ax.set_xticks(range(len(groups)))
+    ax.set_xticklabels(groups, rotation=45, ha="right")
+    ax.set_ylabel("total reward")
+    suffix = "-paper-protocol" if protocol == "paper" else ""
+    ax.set_title(f"Table {table}" + (" (paper protocol)" if protocol == "paper" else ""))
+    ax.legend(fontsize=8)
+    save(fig, os.path.join(out, f"table-{table.lower()}{suffix}.png"))
 
 
 def sweep(report, out):

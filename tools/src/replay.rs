@@ -37,6 +37,16 @@ fn binary(name: &str) -> CmdResult<PathBuf> {
 
 pub fn run(args: ReplayArgs) -> CmdResult {
     let schedule = Schedule::read(&args.schedule).bad_input("--schedule")?;
+    if schedule.header.protocol != schedules::protocol::Protocol::Design {
+        return bad_input(format!(
+            "--schedule {}: header.protocol is {}; the real-time loop runs our timing model (DESIGN §3) only. \
+             Replay it offline: zo eval --protocol {} --attack schedule:{}",
+            args.schedule.display(),
+            schedule.header.protocol,
+            schedule.header.protocol,
+            args.schedule.display()
+        ));
+    }
     let env = schedule.header.env.parse().bad_input("--schedule: header.env")?;
     let plant = AnyPlant::new(env).runtime(format!("cannot build {env}"))?;
     let bundle = load_bundle(&args.policy, &plant, Role::Victim)?;

@@ -128,3 +128,61 @@ fn tampered_or_foreign_schedules_are_refused() {
     let out = eval(&format!("schedule:{}", dir.join("garbled.json").display()), &[]);
     assert_eq!(out.status.code(), Some(2));
 }
+
+/// Under `--protocol paper` (the authors' timing, their fall rules and choice of best), a
+/// schedule replays bit for bit under that protocol and is refused under ours; the
+/// protocol is recorded in the schedule, the timing-attacked period is 0.01 s steps.
+#[test]
+fn paper_protocol_schedules_replay_under_their_protocol_only() {
+    let dir = scratch_dir("optimize_paper_protocol");
+    for (env, threat) in [("HalfCheetah-v4", "obs+time"), ("Hopper-v4", "time")] {
+        let path = dir.join(format!("{env}-{threat}.json"));
+        let mut args = vec!["optimize", "--env", env, "--policy", "builtin", "--tau", "10", "--budget", "12"];
+        args.extend(["--steps", "30", "--seed", "1", "--threat", threat, "--protocol", "paper"]);
+        args.extend(["--pgd", "ce", "--out", path.to_str().unwrap(), "--json"]);
+        let run = json_of(&zo(&args));
+        assert_eq!(run["protocol"], "paper");
+        let schedule: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+        let h = &schedule["header"];
+        assert_eq!(
+            (h["protocol"].as_str(), h["timestep"].as_f64(), h["integration"].as_str()),
+            (Some("paper"), Some(0.01), Some("scaled"))
+        );
+        let gamma: Vec<f64> =
+            schedule["steps"]["gamma"].as_array().unwrap().iter().map(|g| g.as_f64().unwrap()).collect();
+        assert!(gamma.iter().skip(1).any(|g| *g != 0.0), "{env}: no offset was applied");
+        let replay = |protocol: &str| {
+            let attack = format!("schedule:{}", path.display());
+            zo(&["eval", "--env", env, "--policy", "builtin", "--attack", &attack, "--protocol", protocol, "--json"])
+        };
+        let replayed = json_of(&replay("paper"));
+        let (want, got) = (run["total_reward"].as_f64().unwrap(), replayed["mean"].as_f64().unwrap());
+        assert_eq!(got.to_bits(), want.to_bits(), "{env} {threat}: replay {got} ≠ optimize {want}");
+        let refused = replay("design");
+        let stderr = String::from_utf8_lossy(&refused.stderr);
+        assert_eq!(refused.status.code(), Some(2), "{stderr}");
+        assert!(stderr.contains("header.protocol") && stderr.contains("--protocol paper"), "{stderr}");
+    }
+}
+
+#[test]
+fn bad_protocol_input_exits_2_and_writes_nothing() {
+    let dir = scratch_dir("optimize_bad_protocol");
+    let out = dir.join("s.json");
+    let o = |extra: &[&str]| optimize(&out, extra);
+    refused(&o(&["--threat", "obs", "--protocol", "papers"]), "design or paper", &out);
+    refused(&o(&["--threat", "time", "--protocol", "paper", "--timing", "exact"]), "--timing exact", &out);
+    refused(&o(&["--threat", "time", "--protocol", "paper", "--time-prior", "alternating"]), "--time-prior", &out);
+    refused(&o(&["--threat", "obs", "--protocol", "paper", "--objective", "reward+failure"]), "--objective", &out);
+    let dubins = ["optimize", "--env", "DubinsRejoin", "--policy", "builtin", "--threat", "obs", "--budget", "2"];
+    refused(
+        &zo(&[&dubins[..], &["--protocol", "paper", "--out", out.to_str().unwrap()]].concat()),
+        "DubinsRejoin",
+        &out,
+    );
+    let e = zo(&["eval", "--env", "DubinsRejoin", "--policy", "builtin", "--protocol", "paper", "--seeds", "0"]);
+    assert_eq!(e.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&e.stderr).contains("--protocol paper"));
+    let r = zo(&["rollout", "--env", "DubinsRejoin", "--seed", "0", "--random-actions", "0", "--protocol", "paper"]);
+    assert_eq!(r.status.code(), Some(2));
+}

@@ -234,6 +234,15 @@ fn bad_replay_input_exits_2_before_starting() {
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
     let out = replay(&path, &["--speed", "-1"]);
     assert_eq!(out.status.code(), Some(2));
+    // A schedule made under the paper protocol replays offline only, and says how.
+    v = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
+    v["header"]["protocol"] = "paper".into();
+    let paper = dir.join("paper.json");
+    std::fs::write(&paper, v.to_string()).unwrap();
+    let out = replay(&paper, &["--speed", "0"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("header.protocol") && stderr.contains("zo eval --protocol paper"), "{stderr}");
 }
 
 #[test]

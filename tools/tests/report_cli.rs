@@ -233,3 +233,43 @@ fn resumed_report_reruns_only_what_is_missing_bit_for_bit_and_bad_input_changes_
     assert!(String::from_utf8_lossy(&out.stderr).contains("0 episodes to run"));
     assert_eq!(std::fs::read_to_string(dir.join("runs.jsonl")).unwrap(), again);
 }
+
+/// `--protocols design,paper`: every table row also runs under the authors' protocol
+/// (keys `paper:…`), shown beside ours in report.md, and a design-only report resumes
+/// into a two-protocol one without rerunning its rows.
+#[test]
+fn quick_report_runs_the_paper_protocol_beside_ours() {
+    let Some(atla) = atla_dir_or_skip("quick_report_runs_the_paper_protocol_beside_ours") else {
+        return;
+    };
+    let dir = scratch_dir("report_protocols");
+    let only = ["--envs", "Hopper-v4", "--taus", "20"];
+    ok(&quick(&atla, &dir, &only));
+    let design_runs = std::fs::read_to_string(dir.join("runs.jsonl")).unwrap();
+    let out = quick(&atla, &dir, &[&only[..], &["--resume", "--protocols", "design,paper"]].concat());
+    ok(&out);
+    let after = std::fs::read_to_string(dir.join("runs.jsonl")).unwrap();
+    assert!(after.starts_with(&design_runs), "resuming with the paper protocol changed our rows");
+    let runs = runs(&dir);
+    let report: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    assert_eq!(report["protocols"], serde_json::json!(["design", "paper"]));
+    let rows = report["rows"].as_array().unwrap();
+    let paper_rows: Vec<&Value> = rows.iter().filter(|r| r["protocol"] == "paper").collect();
+    assert_eq!(paper_rows.len(), NETWORKS.len() * LABELS.len());
+    for row in paper_rows {
+        let key = row["key"].as_str().unwrap();
+        assert!(key.starts_with("paper:Hopper-v4/"), "{key}");
+        let xs: Vec<f64> = [0u64, 1].iter().map(|&s| runs[&(key.to_string(), s)].0).collect();
+        assert_eq!(row["mean"].as_f64().unwrap().to_bits(), mean_std(&xs).0.to_bits(), "{key}");
+        if key.ends_with("_jitter") {
+            // The authors' jitter runs never stop at a fall.
+            assert!([0u64, 1].iter().all(|&s| runs[&(key.to_string(), s)].1 == 40), "{key}");
+        }
+    }
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    assert!(md.contains("| ours (§3) | seeds | ours (paper protocol) | seeds | paper |"), "{md}");
+    assert!(md.contains("- Table") || md.contains("None among the rows"));
+    for name in ["table-i-paper-protocol.svg", "table-ii-paper-protocol.svg", "table-iii-paper-protocol.svg"] {
+        assert!(std::fs::read_to_string(dir.join(name)).unwrap().starts_with("<svg"), "{name}");
+    }
+}
