@@ -29,6 +29,18 @@ pub const PROTOCOL_HELP: &str = "Evaluation protocol: design (ours, DESIGN §3: 
         Plants are gymnasium 1.4's MuJoCo benchmarks (HalfCheetah-v4, Hopper-v4, Walker2d-v4, \
         Ant-v4) on libmujoco 3.17.0 and SafeRL's 2-D Dubins rejoin task (DubinsRejoin, native), \
         with actuation instants t_i = i·ΔT + γ_i.\n\n\
+        Two evaluation protocols (--protocol). design, the default everywhere, is our timing \
+        model (DESIGN §3): γ_i ∈ [−ΔT/2, ΔT/2] shifts the actuation instant inside the env's own \
+        control period, a held duration is integrated with the model's own step, and an episode \
+        ends where gymnasium's termination rule fires. It is the physically consistent one.\n\n\
+        paper reproduces the authors' code (DESIGN §3b) so their tables compare like for like: a \
+        timing attack runs every env with a 0.01 s integrator step (Hopper and Walker2d: 5× their \
+        own, each step lasting 0.04 s instead of 0.008 s, which alone makes the robot fall within \
+        ~10 steps) and returns to the grid at each τ-step partition's end; the jitter baselines \
+        never stop at a fall (so a fallen Hopper still collects ~1000); the Zero-One search stops \
+        candidates at the authors' is_done and keeps its best as their cost function did; δ covers \
+        each network's whole input (Ant: 111). Their Hopper and Walker2d rows of Tables II–III \
+        (rewards 4–8 and −46–1 for Zero-One) are this protocol's falls, not the attack's.\n\n\
         Exit codes: 0 success, 1 runtime failure, 2 bad input (nothing is run or written)."
 )]
 pub struct Cli {
