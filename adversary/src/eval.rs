@@ -4,7 +4,7 @@ use controller::{BundlePolicy, LearnedAdversary, Policy};
 use plant_sim::{AnyPlant, Episode, EpisodeKind, Plant, Termination, rollout_until};
 use schedules::protocol::{PAPER_PERIOD, PAPER_TAU, Protocol};
 use schedules::schedule::{
-    FORMAT, Header, JointState, Schedule, SearchSettings, Steps, Summary, Threat, sequential_sum,
+    FORMAT, Header, JointState, Schedule, SearchMethod, SearchSettings, Steps, Summary, Threat, sequential_sum,
 };
 use schedules::timing::Integration;
 use serde::Serialize;
@@ -178,7 +178,7 @@ pub fn baseline_schedule(
             dt: period.dt(),
             timestep: period.timestep(),
             frame_skip: period.frame_skip(),
-            integration: Integration::Exact.to_string(),
+            integration: Integration::Exact,
             seed,
             obs_dim: plant.obs_dim(),
             act_dim: plant.act_dim(),
@@ -186,7 +186,7 @@ pub fn baseline_schedule(
             protocol: Protocol::Design,
             initial_state: JointState { qpos: e.initial_state.qpos.clone(), qvel: e.initial_state.qvel.clone() },
             search: SearchSettings {
-                search: "baseline".into(),
+                search: SearchMethod::Baseline,
                 optimizer: attack.name().into(),
                 budget: 0,
                 tau: e.steps.max(1),

@@ -5,83 +5,9 @@
 //! each entry to [−ε, ε], the projection AdverTorch's `LinfPGDAttack` uses. The clamp is
 //! the whole projection, so no iterate, and no returned δ, can leave the ball.
 
-use std::fmt;
-use std::str::FromStr;
-
 use controller::bundle::Evaluator;
 use schedules::rng::Rng;
-
-/// The loss PGD descends.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PgdMode {
-    /// Minimize ‖π(z+δ) − a*‖².
-    Targeted,
-    /// Maximize s·π(z+δ) with s = sign(a*): drive each action to the rail of the target's
-    /// orthant (an idealization of what the paper's code did through a classification
-    /// loss, about 5× stronger than `targeted`).
-    Directional,
-    /// The paper code's own loss, exactly: AdverTorch's untargeted `PGDAttack` with its
-    /// default `CrossEntropyLoss(reduction="sum")` on the action means, the target as the
-    /// soft label: ascend L(δ) = −Σ_j a*_j · log softmax(π(z+δ))_j (DESIGN §3b).
-    CrossEntropy,
-}
-
-impl PgdMode {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            PgdMode::Targeted => "targeted",
-            PgdMode::Directional => "directional",
-            PgdMode::CrossEntropy => "ce",
-        }
-    }
-}
-
-impl fmt::Display for PgdMode {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-impl FromStr for PgdMode {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "targeted" => Ok(PgdMode::Targeted),
-            "directional" => Ok(PgdMode::Directional),
-            "ce" => Ok(PgdMode::CrossEntropy),
-            _ => Err(format!("unknown PGD mode {s:?}: expected targeted, directional or ce")),
-        }
-    }
-}
-
-/// Where the first iterate starts.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PgdStart {
-    /// δ = 0: deterministic, the default.
-    Zero,
-    /// δ uniform in the ε-ball (AdverTorch's `rand_init`), from a seeded stream.
-    Random,
-}
-
-impl PgdStart {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            PgdStart::Zero => "zero",
-            PgdStart::Random => "random",
-        }
-    }
-}
-
-impl FromStr for PgdStart {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "zero" => Ok(PgdStart::Zero),
-            "random" => Ok(PgdStart::Random),
-            _ => Err(format!("unknown PGD start {s:?}: expected zero or random")),
-        }
-    }
-}
+pub use schedules::schedule::{PgdMode, PgdStart};
 
 /// PGD settings. `step` is in z units; the paper's code used 2 iterations of step ε.
 #[derive(Debug, Clone, Copy, PartialEq)]

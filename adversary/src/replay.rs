@@ -5,7 +5,6 @@ use controller::{BundlePolicy, Policy};
 use plant_sim::{AnyPlant, Episode, InitialState, Plant, PlantError, Termination, rollout_until};
 use schedules::protocol::Protocol;
 use schedules::schedule::Schedule;
-use schedules::timing::Integration;
 
 use crate::sensor::{Replayed, SensorPath};
 
@@ -31,7 +30,7 @@ pub fn replay(plant: &mut AnyPlant, victim: &BundlePolicy, schedule: &Schedule) 
         plant.set_timestep(h.timestep)?;
     }
     plant.reset_to(&init)?;
-    let mode: Integration = h.integration.parse().expect("validated schedules name a known integration");
+    let mode = h.integration;
     let stop = if h.protocol == Protocol::Paper { Termination::Never } else { Termination::Benchmark };
     let mut policy = victim.clone();
     policy.reset();

@@ -21,7 +21,8 @@ use plant_sim::{AnyPlant, EnvId, EpisodeKind, Plant, PlantError, Snapshot, Termi
 use schedules::protocol::{PAPER_PERIOD, Protocol};
 use schedules::rng::{Rng, Stream};
 use schedules::schedule::{
-    FORMAT, Header, JointState, PgdSettings, Schedule, SearchSettings, Steps, Summary, Threat, sequential_sum,
+    FORMAT, Header, JointState, PgdSettings, Schedule, SearchMethod, SearchSettings, Steps, Summary, Threat,
+    sequential_sum,
 };
 use schedules::timing::{ControlPeriod, Integration};
 
@@ -31,31 +32,22 @@ use crate::optim::{OptimizerKind, minimize};
 use crate::pgd::Pgd;
 use crate::sensor::{TowardTargets, apply};
 
-/// How the observation block of u is turned into δ.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SearchKind {
-    /// Targets a* and PGD (the Zero-One attack).
-    ZeroOne,
-    /// δ searched directly (the paper's State Optimization baseline).
-    State,
-}
-
-impl SearchKind {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            SearchKind::ZeroOne => "zero-one",
-            SearchKind::State => "state",
-        }
+schedules::named_enum! {
+    /// How the observation block of u is turned into δ.
+    "search", pub enum SearchKind {
+        /// Targets a* and PGD (the Zero-One attack).
+        ZeroOne = "zero-one",
+        /// δ searched directly (the paper's State Optimization baseline).
+        State = "state",
     }
 }
 
-impl std::str::FromStr for SearchKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "zero-one" => Ok(SearchKind::ZeroOne),
-            "state" => Ok(SearchKind::State),
-            _ => Err(format!("unknown search {s:?}: expected zero-one or state")),
+impl SearchKind {
+    /// How a schedule records it.
+    pub fn method(self) -> SearchMethod {
+        match self {
+            SearchKind::ZeroOne => SearchMethod::ZeroOne,
+            SearchKind::State => SearchMethod::State,
         }
     }
 }
@@ -87,35 +79,16 @@ pub struct AttackConfig {
     pub protocol: Protocol,
 }
 
-/// Candidates the search tries in each partition besides the optimizer's proposals, kept
-/// when they cost less than its best. The outer search samples the box of offsets, but
-/// the strongest timing attacks sit on its corners: the alternating ±ΔT/2 pattern, which
-/// no sampler finds by chance in 20 dimensions, beats an unprimed search at small budgets.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum TimePrior {
-    None,
-    /// Both phases of γ = ∓ΔT/2, ±ΔT/2, …, with the observation part of the optimizer's
-    /// best (two extra rollouts per partition; threats that shift time only).
-    Alternating,
-}
-
-impl TimePrior {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            TimePrior::None => "none",
-            TimePrior::Alternating => "alternating",
-        }
-    }
-}
-
-impl std::str::FromStr for TimePrior {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "none" => Ok(TimePrior::None),
-            "alternating" => Ok(TimePrior::Alternating),
-            _ => Err(format!("unknown time prior '{s}' (none or alternating)")),
-        }
+schedules::named_enum! {
+    /// Candidates the search tries in each partition besides the optimizer's proposals, kept
+    /// when they cost less than its best. The outer search samples the box of offsets, but
+    /// the strongest timing attacks sit on its corners: the alternating ±ΔT/2 pattern, which
+    /// no sampler finds by chance in 20 dimensions, beats an unprimed search at small budgets.
+    "time prior", pub enum TimePrior {
+        None = "none",
+        /// Both phases of γ = ∓ΔT/2, ±ΔT/2, …, with the observation part of the optimizer's
+        /// best (two extra rollouts per partition; threats that shift time only).
+        Alternating = "alternating",
     }
 }
 
@@ -133,17 +106,17 @@ impl AttackConfig {
     /// alternating). Refuses a schedule the search did not make.
     pub fn from_schedule(schedule: &Schedule, steps: usize, threads: usize) -> Result<AttackConfig, AttackError> {
         let h = &schedule.header;
-        let bad = |m: String| AttackError::Config(m);
-        let search: SearchKind = h.search.search.parse().map_err(bad)?;
-        let optimizer: OptimizerKind = h.search.optimizer.parse().map_err(bad)?;
-        let integration: Integration = h.integration.parse().map_err(bad)?;
+        let search = match h.search.search {
+            SearchMethod::ZeroOne => SearchKind::ZeroOne,
+            SearchMethod::State => SearchKind::State,
+            SearchMethod::Baseline => {
+                return Err(AttackError::Config("a baseline's schedule was not made by the search".into()));
+            }
+        };
+        let optimizer: OptimizerKind = h.search.optimizer.parse().map_err(AttackError::Config)?;
+        let integration = h.integration;
         let pgd = match &h.search.pgd {
-            Some(p) => Pgd {
-                mode: p.mode.parse().map_err(bad)?,
-                iterations: p.iterations,
-                step: p.step,
-                start: p.start.parse().map_err(bad)?,
-            },
+            Some(p) => Pgd { mode: p.mode, iterations: p.iterations, step: p.step, start: p.start },
             None => Pgd {
                 mode: crate::pgd::PgdMode::Directional,
                 iterations: 1,
@@ -874,11 +847,11 @@ pub fn search_header(
     policy_sha256: &str,
     initial: plant_sim::InitialState,
 ) -> Header {
-    let pgd = cfg.uses_pgd().then(|| PgdSettings {
-        mode: cfg.pgd.mode.as_str().into(),
+    let pgd = cfg.uses_pgd().then_some(PgdSettings {
+        mode: cfg.pgd.mode,
         iterations: cfg.pgd.iterations,
         step: cfg.pgd.step,
-        start: cfg.pgd.start.as_str().into(),
+        start: cfg.pgd.start,
     });
     Header {
         env: env.name().into(),
@@ -888,7 +861,7 @@ pub fn search_header(
         dt: period.dt(),
         timestep: period.timestep(),
         frame_skip: period.frame_skip(),
-        integration: cfg.integration.to_string(),
+        integration: cfg.integration,
         seed: cfg.seed,
         obs_dim: dims.0,
         act_dim: dims.1,
@@ -896,7 +869,7 @@ pub fn search_header(
         protocol: cfg.protocol,
         initial_state: JointState { qpos: initial.qpos, qvel: initial.qvel },
         search: SearchSettings {
-            search: cfg.search.as_str().into(),
+            search: cfg.search.method(),
             optimizer: cfg.optimizer.as_str().into(),
             budget: cfg.budget,
             tau: cfg.tau,

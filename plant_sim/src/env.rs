@@ -1,19 +1,15 @@
 //! The benchmark environments and the constants gymnasium 1.4 gives the MuJoCo ones.
 
-use std::fmt;
-use std::str::FromStr;
-
-use crate::PlantError;
-
-/// A benchmark plant by its gymnasium id.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum EnvId {
-    HalfCheetahV4,
-    HopperV4,
-    Walker2dV4,
-    AntV4,
-    /// SafeRL's 2-D Dubins aircraft rejoin task (native, see [`crate::DubinsRejoin`]).
-    DubinsRejoin,
+schedules::named_enum! {
+    /// A benchmark plant by its gymnasium id.
+    "environment", pub enum EnvId {
+        HalfCheetahV4 = "HalfCheetah-v4",
+        HopperV4 = "Hopper-v4",
+        Walker2dV4 = "Walker2d-v4",
+        AntV4 = "Ant-v4",
+        /// SafeRL's 2-D Dubins aircraft rejoin task (native, see [`crate::DubinsRejoin`]).
+        DubinsRejoin = "DubinsRejoin",
+    }
 }
 
 /// How gymnasium draws the initial velocity around zero (positions are always uniform).
@@ -44,17 +40,10 @@ pub struct EnvSpec {
 impl EnvId {
     /// The gymnasium MuJoCo locomotion benchmarks.
     pub const MUJOCO: [EnvId; 4] = [EnvId::HalfCheetahV4, EnvId::HopperV4, EnvId::Walker2dV4, EnvId::AntV4];
-    pub const ALL: [EnvId; 5] =
-        [EnvId::HalfCheetahV4, EnvId::HopperV4, EnvId::Walker2dV4, EnvId::AntV4, EnvId::DubinsRejoin];
 
+    /// The gymnasium id (`as_str`).
     pub fn name(self) -> &'static str {
-        match self {
-            EnvId::HalfCheetahV4 => "HalfCheetah-v4",
-            EnvId::HopperV4 => "Hopper-v4",
-            EnvId::Walker2dV4 => "Walker2d-v4",
-            EnvId::AntV4 => "Ant-v4",
-            EnvId::DubinsRejoin => "DubinsRejoin",
-        }
+        self.as_str()
     }
 
     /// The MuJoCo constants (`None` for the native plants).
@@ -70,22 +59,6 @@ impl EnvId {
 
     pub fn is_mujoco(self) -> bool {
         self.mujoco_spec().is_some()
-    }
-}
-
-impl fmt::Display for EnvId {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
-    }
-}
-
-impl FromStr for EnvId {
-    type Err = PlantError;
-    fn from_str(s: &str) -> Result<Self, PlantError> {
-        EnvId::ALL.into_iter().find(|e| e.name().eq_ignore_ascii_case(s)).ok_or_else(|| PlantError::UnknownEnv {
-            name: s.to_string(),
-            known: EnvId::ALL.map(EnvId::name).join(", "),
-        })
     }
 }
 

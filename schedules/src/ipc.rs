@@ -341,6 +341,37 @@ pub enum WaitStrategy {
     Poll { lead_ns: u64, window_ns: u64 },
 }
 
+crate::named_enum! {
+    /// How a process waits for a message it knows is due (`--wait`; [`WaitStrategy`] adds
+    /// the polling parameters).
+    "wait", pub enum WaitKind {
+        Poll = "poll",
+        Event = "event",
+    }
+}
+
+crate::named_enum! {
+    /// How the adversary process derives δ and γ during a replay (`--mode`).
+    "replay mode", pub enum ReplayMode {
+        /// Replay the schedule's δ_i and γ_i.
+        OpenLoop = "open-loop",
+        /// PGD online toward the schedule's a*_i on the state observed.
+        ClosedLoop = "closed-loop",
+        /// The Zero-One search run online with the schedule's settings.
+        Online = "online",
+    }
+}
+
+crate::named_enum! {
+    /// What runs the victim network in the controller process (`--engine`).
+    "engine", pub enum EngineKind {
+        /// The differentiable evaluator (f64, the offline arithmetic).
+        Evaluator = "evaluator",
+        /// tract, the f32 ONNX runtime.
+        Tract = "tract",
+    }
+}
+
 impl WaitStrategy {
     /// The default polling wait: wake 100 µs early (the kernel's wake-up latency here is
     /// tens of µs, worse under load), poll up to `window_us` past the due instant.
@@ -348,11 +379,15 @@ impl WaitStrategy {
         WaitStrategy::Poll { lead_ns: 100_000, window_ns: (window_us * 1e3) as u64 }
     }
 
-    pub fn name(self) -> &'static str {
+    pub fn kind(self) -> WaitKind {
         match self {
-            WaitStrategy::Event => "event",
-            WaitStrategy::Poll { .. } => "poll",
+            WaitStrategy::Event => WaitKind::Event,
+            WaitStrategy::Poll { .. } => WaitKind::Poll,
         }
+    }
+
+    pub fn name(self) -> &'static str {
+        self.kind().as_str()
     }
 }
 

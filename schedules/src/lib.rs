@@ -23,6 +23,7 @@
 
 #[cfg(feature = "ipc")]
 pub mod ipc;
+pub mod names;
 #[cfg(feature = "ipc")]
 pub mod process;
 pub mod protocol;

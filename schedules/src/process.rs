@@ -1,7 +1,7 @@
 //! What the three real-time processes share as programs: how they fail and exit (2 for bad
 //! input, 1 at run time, as every `zo` command), and the flags of their real-time thread.
 
-use crate::ipc::WaitStrategy;
+use crate::ipc::{WaitKind, WaitStrategy};
 
 /// A process's failure: bad input (exit 2, nothing started) or at run time (exit 1).
 #[derive(Debug)]
@@ -37,8 +37,8 @@ pub fn exit(name: &str, result: Result<(), Failure>) -> std::process::ExitCode {
 pub struct LoopArgs {
     /// poll (sleep until just before a message is due, then poll) or event (block on the
     /// wake-up event).
-    #[arg(long, default_value = "poll", value_parser = ["poll", "event"])]
-    pub wait: String,
+    #[arg(long, default_value_t = WaitKind::Poll)]
+    pub wait: WaitKind,
     /// How long past its due instant a message is polled for before blocking on the event.
     #[arg(long, default_value_t = 200.0)]
     pub poll_window_us: f64,
@@ -50,9 +50,9 @@ pub struct LoopArgs {
 impl LoopArgs {
     /// The wait these flags name.
     pub fn wait_strategy(&self) -> WaitStrategy {
-        match self.wait.as_str() {
-            "event" => WaitStrategy::Event,
-            _ => WaitStrategy::poll(self.poll_window_us),
+        match self.wait {
+            WaitKind::Event => WaitStrategy::Event,
+            WaitKind::Poll => WaitStrategy::poll(self.poll_window_us),
         }
     }
 }

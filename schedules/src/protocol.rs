@@ -14,11 +14,6 @@
 //! The env-specific rules of the paper protocol (its `is_done`, when an episode stops)
 //! live with the plants (`plant_sim::protocol`); this module holds what schedules record.
 
-use std::fmt;
-use std::str::FromStr;
-
-use serde::{Deserialize, Serialize};
-
 use crate::timing::{ControlPeriod, Integration, TimingError};
 
 /// The authors' `period`: the integrator step of every timing-attacked env step.
@@ -28,25 +23,19 @@ pub const PAPER_PERIOD: f64 = 0.01;
 /// offset to the grid as their Zero-One search does.
 pub const PAPER_TAU: usize = 20;
 
-/// Which evaluation protocol a run follows.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Protocol {
-    /// DESIGN §3: the env's own period and integrator step (the default everywhere).
-    #[default]
-    Design,
-    /// DESIGN §3b: the paper authors' code, reproduced to compare with their tables.
-    Paper,
+crate::named_enum! {
+    /// Which evaluation protocol a run follows.
+    #[derive(Default)]
+    "protocol", pub enum Protocol {
+        /// DESIGN §3: the env's own period and integrator step (the default everywhere).
+        #[default]
+        Design = "design",
+        /// DESIGN §3b: the paper authors' code, reproduced to compare with their tables.
+        Paper = "paper",
+    }
 }
 
 impl Protocol {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Protocol::Design => "design",
-            Protocol::Paper => "paper",
-        }
-    }
-
     pub fn is_design(&self) -> bool {
         *self == Protocol::Design
     }
@@ -70,23 +59,6 @@ impl Protocol {
                 "--timing {other} with --protocol paper: the paper protocol integrates every substep at the \
                  step's timestep (scaled); drop --timing or use --protocol design"
             )),
-        }
-    }
-}
-
-impl fmt::Display for Protocol {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-impl FromStr for Protocol {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "design" => Ok(Protocol::Design),
-            "paper" => Ok(Protocol::Paper),
-            other => Err(format!("unknown protocol '{other}' (expected design or paper)")),
         }
     }
 }
@@ -118,6 +90,6 @@ mod tests {
             assert_eq!(p.as_str().parse::<Protocol>(), Ok(p));
             assert_eq!(serde_json::to_string(&p).unwrap(), format!("\"{p}\""));
         }
-        assert!("papers".parse::<Protocol>().unwrap_err().contains("design or paper"));
+        assert!("papers".parse::<Protocol>().unwrap_err().contains("design, paper"));
     }
 }

@@ -10,9 +10,7 @@
 //! field, index and bound named, never clamped. f64 values round-trip bit for bit (shortest
 //! representation out, exact parse in), so a replay sees exactly what the search committed.
 
-use std::fmt;
 use std::path::Path;
-use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
@@ -22,18 +20,16 @@ use crate::timing::{BOUND_TOLERANCE, ControlPeriod, Integration, TimingError, va
 /// The format tag every schedule starts with; bumped on any incompatible change.
 pub const FORMAT: &str = "zo-schedule/1";
 
-/// Which parts of the loop the attacker controls.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum Threat {
-    /// Observation δ only (‖δ‖∞ ≤ ε in z space); actuation on the grid.
-    #[serde(rename = "obs")]
-    Observation,
-    /// Actuation offsets γ only; observations untouched.
-    #[serde(rename = "time")]
-    Timing,
-    /// Both.
-    #[serde(rename = "obs+time")]
-    Combined,
+crate::named_enum! {
+    /// Which parts of the loop the attacker controls.
+    "threat", pub enum Threat {
+        /// Observation δ only (‖δ‖∞ ≤ ε in z space); actuation on the grid.
+        Observation = "obs",
+        /// Actuation offsets γ only; observations untouched.
+        Timing = "time",
+        /// Both.
+        Combined = "obs+time",
+    }
 }
 
 impl Threat {
@@ -42,31 +38,6 @@ impl Threat {
     }
     pub fn shifts_time(self) -> bool {
         matches!(self, Threat::Timing | Threat::Combined)
-    }
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Threat::Observation => "obs",
-            Threat::Timing => "time",
-            Threat::Combined => "obs+time",
-        }
-    }
-}
-
-impl fmt::Display for Threat {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-impl FromStr for Threat {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "obs" => Ok(Threat::Observation),
-            "time" => Ok(Threat::Timing),
-            "obs+time" => Ok(Threat::Combined),
-            _ => Err(format!("unknown threat {s:?}: expected obs, time or obs+time")),
-        }
     }
 }
 
@@ -78,24 +49,60 @@ pub struct JointState {
     pub qvel: Vec<f64>,
 }
 
+crate::named_enum! {
+    /// The loss the inner PGD descends (`adversary::pgd`).
+    "PGD mode", pub enum PgdMode {
+        /// Minimize ‖π(z+δ) − a*‖².
+        Targeted = "targeted",
+        /// Maximize s·π(z+δ) with s = sign(a*): drive each action to the rail of the target's
+        /// orthant (an idealization of what the paper's code did through a classification
+        /// loss, about 5× stronger than `targeted`).
+        Directional = "directional",
+        /// The paper code's own loss, exactly: AdverTorch's untargeted `PGDAttack` with its
+        /// default `CrossEntropyLoss(reduction="sum")` on the action means, the target as the
+        /// soft label: ascend L(δ) = −Σ_j a*_j · log softmax(π(z+δ))_j (DESIGN §3b).
+        CrossEntropy = "ce",
+    }
+}
+
+crate::named_enum! {
+    /// Where PGD's first iterate starts.
+    "PGD start", pub enum PgdStart {
+        /// δ = 0: deterministic, the default.
+        Zero = "zero",
+        /// δ uniform in the ε-ball (AdverTorch's `rand_init`), from a seeded stream.
+        Random = "random",
+    }
+}
+
+crate::named_enum! {
+    /// How a schedule was made (`adversary::search::SearchKind` names the two searches).
+    "search", pub enum SearchMethod {
+        /// Targets a* and PGD (the Zero-One attack).
+        ZeroOne = "zero-one",
+        /// δ searched directly (the paper's State Optimization baseline).
+        State = "state",
+        /// Not searched: a baseline's episode (jitter, noise, Zhang's adversary).
+        Baseline = "baseline",
+    }
+}
+
 /// How the inner gradient attack ran (absent for the state search and the time threat).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PgdSettings {
-    /// `targeted` or `directional`.
-    pub mode: String,
+    pub mode: PgdMode,
     pub iterations: u32,
     pub step: f64,
-    /// `zero` (deterministic) or `random`.
-    pub start: String,
+    pub start: PgdStart,
 }
 
 /// How the schedule was searched; informative, except `tau` (replay tools report it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SearchSettings {
-    /// `zero-one` (targets a* + PGD) or `state` (δ searched directly).
-    pub search: String,
+    pub search: SearchMethod,
+    /// The optimizer's name, or the baseline's for `search: baseline`.
     pub optimizer: String,
     /// Rollouts per partition.
     pub budget: usize,
@@ -108,13 +115,22 @@ pub struct SearchSettings {
     pub online: Option<OnlineRun>,
 }
 
+crate::named_enum! {
+    /// When the plant applies an action (`--actuation`).
+    "actuation", pub enum Actuation {
+        /// At its instant t_i, however late it was computed (the benchmark's semantics).
+        Ideal = "ideal",
+        /// At its measured arrival; the previous action is held until then.
+        Faithful = "faithful",
+    }
+}
+
 /// How an online Zero-One run went (the adversary process planning each partition from
 /// the state it observed).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct OnlineRun {
-    /// `ideal` or `faithful`.
-    pub actuation: String,
+    pub actuation: Actuation,
     pub speed: f64,
     /// The budget each partition's search got (fitted to the wall time it had).
     pub budgets: Vec<usize>,
@@ -136,8 +152,7 @@ pub struct Header {
     pub dt: f64,
     pub timestep: f64,
     pub frame_skip: u32,
-    /// `exact` or `scaled` integration of held durations.
-    pub integration: String,
+    pub integration: Integration,
     pub seed: u64,
     pub obs_dim: usize,
     pub act_dim: usize,
@@ -293,7 +308,6 @@ impl Schedule {
         if period.dt() != h.dt {
             return Err(invalid("header.dt", format!("{} ≠ timestep × frame_skip = {}", h.dt, period.dt())));
         }
-        h.integration.parse::<Integration>().map_err(|e| invalid("header.integration", e))?;
         if h.search.tau == 0 {
             return Err(invalid("header.search.tau", "must be at least 1"));
         }
@@ -330,7 +344,7 @@ impl Schedule {
             check_rows("steps.delta", &s.delta, 0, delta_dim, "no δ without the observation threat")?;
         }
         let targets = if s.target.is_empty() { 0 } else { n };
-        if targets > 0 && !(h.threat.perturbs_observation() && h.search.search == "zero-one") {
+        if targets > 0 && !(h.threat.perturbs_observation() && h.search.search == SearchMethod::ZeroOne) {
             return Err(invalid("steps.target", "targets belong to the Zero-One observation search only"));
         }
         check_rows("steps.target", &s.target, targets, h.act_dim, "one a* per step, act_dim wide")?;
@@ -466,7 +480,7 @@ mod tests {
                 dt: period.dt(),
                 timestep: 0.01,
                 frame_skip: 5,
-                integration: "exact".into(),
+                integration: Integration::Exact,
                 seed: 4,
                 obs_dim: obs,
                 act_dim: act,
@@ -474,12 +488,12 @@ mod tests {
                 protocol: Protocol::Design,
                 initial_state: JointState { qpos: vec![0.1, -0.2], qvel: vec![1e-300, 5e-324] },
                 search: SearchSettings {
-                    search: "zero-one".into(),
+                    search: SearchMethod::ZeroOne,
                     optimizer: "sracos".into(),
                     budget: 10,
                     tau: 2,
                     objective: "reward".into(),
-                    pgd: Some(PgdSettings { mode: "targeted".into(), iterations: 2, step: eps, start: "zero".into() }),
+                    pgd: Some(PgdSettings { mode: PgdMode::Targeted, iterations: 2, step: eps, start: PgdStart::Zero }),
                     online: None,
                 },
                 tool: "zo test".into(),

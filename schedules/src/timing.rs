@@ -9,9 +9,6 @@
 //! code: all frame_skip substeps stretched to d/frame_skip). γ ≡ 0 takes the model's own
 //! step frame_skip times in both modes, which is the benchmark bit for bit.
 
-use std::fmt;
-use std::str::FromStr;
-
 /// How far a γ may lie outside ±ΔT/2 and still count as on the bound (floating-point
 /// slack for offsets computed as sums, not a modelling tolerance).
 pub const BOUND_TOLERANCE: f64 = 1e-12;
@@ -118,33 +115,15 @@ pub fn hold_durations(period: &ControlPeriod, gamma: &[f64]) -> Result<Vec<f64>,
     Ok(gamma.windows(2).map(|w| period.hold_duration(w[0], w[1])).collect())
 }
 
-/// How a held duration is integrated.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Integration {
-    /// Whole model steps, then one step of the remainder (never longer than the model's).
-    #[default]
-    Exact,
-    /// All frame_skip substeps of length d/frame_skip (the paper's code).
-    Scaled,
-}
-
-impl fmt::Display for Integration {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(match self {
-            Integration::Exact => "exact",
-            Integration::Scaled => "scaled",
-        })
-    }
-}
-
-impl FromStr for Integration {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "exact" => Ok(Integration::Exact),
-            "scaled" => Ok(Integration::Scaled),
-            other => Err(format!("unknown timing mode '{other}' (expected exact or scaled)")),
-        }
+crate::named_enum! {
+    /// How a held duration is integrated.
+    #[derive(Default)]
+    "timing mode", pub enum Integration {
+        /// Whole model steps, then one step of the remainder (never longer than the model's).
+        #[default]
+        Exact = "exact",
+        /// All frame_skip substeps of length d/frame_skip (the paper's code).
+        Scaled = "scaled",
     }
 }
 

@@ -7,8 +7,9 @@ use adversary::pgd::{PgdMode, PgdStart};
 use adversary::search::{SearchKind, TimePrior};
 use clap::{Args, Parser, Subcommand};
 use plant_sim::EnvId;
+use schedules::ipc::{EngineKind, ReplayMode, WaitKind};
 use schedules::protocol::Protocol;
-use schedules::schedule::Threat;
+use schedules::schedule::{Actuation, Threat};
 use schedules::timing::Integration;
 
 /// The help text of every `--protocol` flag.
@@ -118,10 +119,10 @@ pub struct ReportDubinsArgs {
     #[arg(long, default_value_t = 20)]
     pub tau: usize,
     /// Outer optimizer.
-    #[arg(long, default_value = "sracos", value_parser = parse_optimizer)]
+    #[arg(long, default_value = "sracos")]
     pub optimizer: OptimizerKind,
     /// Inner PGD: directional or targeted.
-    #[arg(long, default_value = "directional", value_parser = parse_pgd)]
+    #[arg(long, default_value = "directional")]
     pub pgd: PgdMode,
     /// Episode length cap (SafeRL times out at 1000).
     #[arg(long, default_value_t = 1000)]
@@ -160,7 +161,7 @@ pub struct ReportPaperArgs {
     #[arg(long, value_name = "DIR", default_value = "../shared/atla")]
     pub atla: PathBuf,
     /// Envs to cover (default all four).
-    #[arg(long, value_delimiter = ',', value_parser = parse_env)]
+    #[arg(long, value_delimiter = ',')]
     pub envs: Vec<EnvId>,
     /// Episode seeds (starting states), inclusive range or list [default: 0..9].
     #[arg(long, value_parser = parse_seeds)]
@@ -176,14 +177,14 @@ pub struct ReportPaperArgs {
     #[arg(long, value_delimiter = ',')]
     pub taus: Vec<usize>,
     /// Outer optimizer of the Zero-One rows.
-    #[arg(long, default_value = "sracos", value_parser = parse_optimizer)]
+    #[arg(long, default_value = "sracos")]
     pub optimizer: OptimizerKind,
     /// Inner PGD: directional (push the action away from the clean one) or targeted (toward a*).
-    #[arg(long, default_value = "directional", value_parser = parse_pgd)]
+    #[arg(long, default_value = "directional")]
     pub pgd: PgdMode,
     /// Timing candidates tried in every partition beside the optimizer's: alternating (both
     /// phases of ±ΔT/2, with the best observation part) or none.
-    #[arg(long, default_value = "alternating", value_parser = parse_time_prior)]
+    #[arg(long, default_value = "alternating")]
     pub time_prior: TimePrior,
     /// Episode length cap [default: 1000].
     #[arg(long)]
@@ -202,7 +203,7 @@ pub struct ReportPaperArgs {
     /// code, §3b: their timing, fall rules and choice of best; --failure-bonus,
     /// --margin-weight and --time-prior do not apply to its rows) or both, comma-separated.
     /// May grow on --resume: the paper protocol's rows are recorded beside ours.
-    #[arg(long, value_delimiter = ',', value_parser = parse_protocol, default_value = "design")]
+    #[arg(long, value_delimiter = ',', default_value = "design")]
     pub protocols: Vec<Protocol>,
     /// Worker threads of the search (default: all cores). Results do not depend on it.
     #[arg(long)]
@@ -220,7 +221,7 @@ pub struct ImportAtlaArgs {
     #[arg(value_name = "CHECKPOINT")]
     pub checkpoint: PathBuf,
     /// The plant the policy was trained on.
-    #[arg(long, value_parser = parse_env)]
+    #[arg(long)]
     pub env: EnvId,
     /// Where to write the ONNX bundle (written atomically).
     #[arg(long, value_name = "BUNDLE.onnx")]
@@ -262,7 +263,7 @@ fn parse_seeds(s: &str) -> Result<Seeds, String> {
     one episode (--seeds and --steps do not apply) and its mean is the episode's total reward,\n\
     equal bit for bit to the total_reward `zo optimize` printed.")]
 pub struct EvalArgs {
-    #[arg(long, value_parser = parse_env)]
+    #[arg(long)]
     pub env: EnvId,
     /// The victim policy bundle (`builtin`: the default victim compiled into zo: HalfCheetah, Hopper and DubinsRejoin).
     #[arg(long, value_name = "BUNDLE.onnx")]
@@ -280,23 +281,11 @@ pub struct EvalArgs {
     /// Episode length cap.
     #[arg(long, default_value_t = 1000)]
     pub steps: usize,
-    #[arg(long, default_value = "design", value_parser = parse_protocol, help = PROTOCOL_HELP)]
+    #[arg(long, default_value = "design", help = PROTOCOL_HELP)]
     pub protocol: Protocol,
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     pub json: bool,
-}
-
-fn parse_env(s: &str) -> Result<EnvId, String> {
-    s.parse().map_err(|e: plant_sim::PlantError| e.to_string())
-}
-
-fn parse_timing(s: &str) -> Result<Integration, String> {
-    s.parse()
-}
-
-fn parse_protocol(s: &str) -> Result<Protocol, String> {
-    s.parse()
 }
 
 #[derive(Debug, Args)]
@@ -310,7 +299,7 @@ fn parse_protocol(s: &str) -> Result<Protocol, String> {
     GAMMA.json    [0.0, γ_1, ..., γ_N]   seconds; γ_0 = 0 and |γ_i| ≤ ΔT/2. N entries are also\n                accepted (then γ_N = 0: the episode ends on the grid).")]
 pub struct RolloutArgs {
     /// Plant: HalfCheetah-v4, Hopper-v4, Walker2d-v4, Ant-v4 or DubinsRejoin.
-    #[arg(long, value_parser = parse_env)]
+    #[arg(long)]
     pub env: EnvId,
     /// Start from the benchmark's reset distribution drawn with this seed.
     #[arg(long, conflicts_with = "init", required_unless_present = "init")]
@@ -339,13 +328,13 @@ pub struct RolloutArgs {
     /// How a held duration is integrated: `exact` (model steps, then one shorter step) or
     /// `scaled` (all frame_skip substeps of d/frame_skip, as the paper's code did)
     /// [default: exact; scaled under --protocol paper].
-    #[arg(long, value_parser = parse_timing)]
+    #[arg(long)]
     pub timing: Option<Integration>,
     /// With --protocol paper and --gamma, offsets live in the authors' period (each step's
     /// integrator step is 0.01 s + γ_{i+1}/frame_skip − γ_i/frame_skip) and the episode never
     /// stops at a fall, as their jitter runs; `alternating` and `random:SEED` return to the
     /// grid every 20 instants.
-    #[arg(long, default_value = "design", value_parser = parse_protocol, help = PROTOCOL_HELP)]
+    #[arg(long, default_value = "design", help = PROTOCOL_HELP)]
     pub protocol: Protocol,
     /// Steps to run (at most; the episode stops at termination). Default: the number of
     /// actions, or 1000 with --random-actions or --policy.
@@ -371,13 +360,13 @@ pub struct RolloutArgs {
     The schedule written to --out is validated and written atomically; the same --seed gives the\n\
     same schedule, bit for bit, for any --threads.")]
 pub struct OptimizeArgs {
-    #[arg(long, value_parser = parse_env)]
+    #[arg(long)]
     pub env: EnvId,
     /// The victim policy bundle (`builtin`: the default victim compiled into zo: HalfCheetah, Hopper and DubinsRejoin).
     #[arg(long, value_name = "BUNDLE.onnx")]
     pub policy: PathBuf,
     /// What the attacker controls: obs (δ on observations), time (actuation offsets γ) or obs+time.
-    #[arg(long, value_parser = parse_threat)]
+    #[arg(long)]
     pub threat: Threat,
     /// Observation budget ‖δ‖∞ ≤ ε in z units (default: the paper's ε for the env).
     #[arg(long, allow_negative_numbers = true)]
@@ -389,7 +378,7 @@ pub struct OptimizeArgs {
     #[arg(long, default_value_t = 1500)]
     pub budget: usize,
     /// Outer optimizer: sracos (ZOOpt's sequential RACOS), cem (cross-entropy) or random.
-    #[arg(long, default_value = "sracos", value_parser = parse_optimizer)]
+    #[arg(long, default_value = "sracos")]
     pub optimizer: OptimizerKind,
     /// Proposals per optimizer round for sracos and random (part of the algorithm, not of the
     /// machine: results depend on it, not on --threads; 1 is ZOOpt's sequential SRACOS).
@@ -397,7 +386,7 @@ pub struct OptimizeArgs {
     pub batch: usize,
     /// PGD loss: targeted (‖π(z+δ) − a*‖²), directional (push actions to sign(a*)'s rails) or
     /// ce (the paper code's AdverTorch cross-entropy loss, DESIGN §3b).
-    #[arg(long, default_value = "targeted", value_parser = parse_pgd)]
+    #[arg(long, default_value = "targeted")]
     pub pgd: PgdMode,
     /// PGD iterations per step.
     #[arg(long, default_value_t = 2)]
@@ -406,16 +395,16 @@ pub struct OptimizeArgs {
     #[arg(long, allow_negative_numbers = true)]
     pub pgd_step: Option<f64>,
     /// PGD start: zero (deterministic) or random (uniform in the ε-ball, seeded).
-    #[arg(long, default_value = "zero", value_parser = parse_pgd_start)]
+    #[arg(long, default_value = "zero")]
     pub pgd_start: PgdStart,
     /// Timing candidates tried in every partition beside the optimizer's (threats time and
     /// obs+time): alternating (both phases of ±ΔT/2, two extra rollouts per partition, kept
     /// when better) or none (the optimizer alone) [default: alternating; none under
     /// --protocol paper].
-    #[arg(long, value_parser = parse_time_prior)]
+    #[arg(long)]
     pub time_prior: Option<TimePrior>,
     /// zero-one (targets a* + PGD) or state (δ searched directly: the paper's State Optimization).
-    #[arg(long, default_value = "zero-one", value_parser = parse_search)]
+    #[arg(long, default_value = "zero-one")]
     pub search: SearchKind,
     /// Cost to minimize: reward; reward+failure (minus --failure-bonus on termination);
     /// reward+failure+margin (also plus --margin-weight × the distance to the env's
@@ -437,11 +426,11 @@ pub struct OptimizeArgs {
     pub steps: usize,
     /// How held durations are integrated: exact or scaled (see `zo rollout --help`)
     /// [default: exact; scaled under --protocol paper].
-    #[arg(long, value_parser = parse_timing)]
+    #[arg(long)]
     pub timing: Option<Integration>,
     /// Under paper, --time-prior, --objective and --failure-bonus do not apply (the
     /// authors' cost function decides) and --pgd ce is their exact inner loss.
-    #[arg(long, default_value = "design", value_parser = parse_protocol, help = PROTOCOL_HELP)]
+    #[arg(long, default_value = "design", help = PROTOCOL_HELP)]
     pub protocol: Protocol,
     /// Worker threads (default: all cores). Results do not depend on it.
     #[arg(long)]
@@ -452,26 +441,6 @@ pub struct OptimizeArgs {
     /// Print one JSON object instead of a summary (and no progress bar).
     #[arg(long)]
     pub json: bool,
-}
-
-fn parse_threat(s: &str) -> Result<Threat, String> {
-    s.parse()
-}
-fn parse_optimizer(s: &str) -> Result<OptimizerKind, String> {
-    s.parse()
-}
-fn parse_time_prior(s: &str) -> Result<TimePrior, String> {
-    s.parse()
-}
-
-fn parse_pgd(s: &str) -> Result<PgdMode, String> {
-    s.parse()
-}
-fn parse_pgd_start(s: &str) -> Result<PgdStart, String> {
-    s.parse()
-}
-fn parse_search(s: &str) -> Result<SearchKind, String> {
-    s.parse()
 }
 
 #[derive(Debug, Args)]
@@ -499,8 +468,8 @@ pub struct ReplayArgs {
     /// (the adversary process runs the Zero-One search itself with the schedule's settings,
     /// planning each partition from the state it observes: with faithful actuation it kept 67%
     /// of the offline damage against 48% for open-loop and 55% for closed-loop, README).
-    #[arg(long, default_value = "open-loop", value_parser = ["open-loop", "closed-loop", "online"])]
-    pub mode: String,
+    #[arg(long, default_value_t = ReplayMode::OpenLoop)]
+    pub mode: ReplayMode,
     /// Online: the episode's length (default: the schedule's).
     #[arg(long)]
     pub steps: Option<usize>,
@@ -532,14 +501,14 @@ pub struct ReplayArgs {
 #[derive(Debug, Clone, Args)]
 pub struct RealTimeArgs {
     /// ideal (action i applied at t_i) or faithful (at its measured arrival).
-    #[arg(long, default_value = "ideal", value_parser = ["ideal", "faithful"])]
-    pub actuation: String,
+    #[arg(long, default_value_t = Actuation::Ideal)]
+    pub actuation: Actuation,
     /// Wall-time scale (50: HalfCheetah's 50 ms period takes 1 ms); 0 = lockstep, as fast as possible.
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
     /// The controller's engine: evaluator (f64, the offline arithmetic) or tract (f32 ONNX runtime).
-    #[arg(long, default_value = "evaluator", value_parser = ["evaluator", "tract"])]
-    pub engine: String,
+    #[arg(long, default_value_t = EngineKind::Evaluator)]
+    pub engine: EngineKind,
     /// Record every message and timing sample to this MCAP file (open it in Foxglove).
     #[arg(long, value_name = "OUT.mcap")]
     pub mcap: Option<PathBuf>,
@@ -548,8 +517,8 @@ pub struct RealTimeArgs {
     /// p50 at speed 1 and ~5 µs in lockstep, at 0.2–0.5% of a CPU per process) or event
     /// (block on iceoryx2's wake-up event: no CPU while waiting, but a process wake-up per
     /// hop, ~85 µs p50 here; kept to measure the difference).
-    #[arg(long, default_value = "poll", value_parser = ["poll", "event"])]
-    pub wait: String,
+    #[arg(long, default_value_t = WaitKind::Poll)]
+    pub wait: WaitKind,
     /// With --wait poll: how long past its due instant a message is polled for before the
     /// process blocks on the event (bounds the CPU a late message costs; < the period).
     #[arg(long, default_value_t = 200.0)]
@@ -575,7 +544,7 @@ pub struct RealTimeArgs {
     adversary process (as `zo replay --mode online`). With ideal actuation the real-time total\n\
     equals the offline one bit for bit (zero-one: in lockstep).")]
 pub struct LiveArgs {
-    #[arg(long, value_parser = parse_env)]
+    #[arg(long)]
     pub env: EnvId,
     /// The victim bundle (`builtin`: the default victim compiled into zo: HalfCheetah, Hopper and DubinsRejoin).
     #[arg(long, value_name = "BUNDLE.onnx")]
@@ -585,7 +554,7 @@ pub struct LiveArgs {
     #[arg(long, default_value = "none")]
     pub attack: String,
     /// zero-one: the threat (obs, time or obs+time).
-    #[arg(long, default_value = "obs", value_parser = parse_threat)]
+    #[arg(long, default_value = "obs")]
     pub threat: Threat,
     /// zero-one: rollouts per partition (fitted down online to the wall time a partition
     /// has; the offline reference runs the full budget).
@@ -595,10 +564,10 @@ pub struct LiveArgs {
     #[arg(long, default_value_t = 20)]
     pub tau: usize,
     /// zero-one: the outer optimizer (cem: the strongest measured at this budget).
-    #[arg(long, default_value = "cem", value_parser = parse_optimizer)]
+    #[arg(long, default_value = "cem")]
     pub optimizer: OptimizerKind,
     /// zero-one: the PGD loss (directional: ~15× stronger than targeted, README).
-    #[arg(long, default_value = "directional", value_parser = parse_pgd)]
+    #[arg(long, default_value = "directional")]
     pub pgd: PgdMode,
     /// Observation budget ‖δ‖∞ ≤ ε in z units (default: the paper's ε for the env).
     #[arg(long, allow_negative_numbers = true)]
@@ -666,12 +635,12 @@ pub enum BenchCommand {
     ratio = (wall time per rollout) ÷ (bare mj_step time for the same number of control steps);\n\
     1.0 would mean the attack costs nothing beyond the physics. Runs on one thread.")]
 pub struct BenchAttackArgs {
-    #[arg(long, value_parser = parse_env, default_value = "HalfCheetah-v4")]
+    #[arg(long, default_value = "HalfCheetah-v4")]
     pub env: EnvId,
     /// The victim (default: the shipped default victim for the env).
     #[arg(long, value_name = "BUNDLE.onnx")]
     pub policy: Option<PathBuf>,
-    #[arg(long, default_value = "obs", value_parser = parse_threat)]
+    #[arg(long, default_value = "obs")]
     pub threat: Threat,
     #[arg(long, default_value_t = 20)]
     pub tau: usize,
@@ -681,7 +650,7 @@ pub struct BenchAttackArgs {
     /// Partitions to run (the episode is partitions × tau steps long).
     #[arg(long, default_value_t = 3)]
     pub partitions: usize,
-    #[arg(long, default_value = "targeted", value_parser = parse_pgd)]
+    #[arg(long, default_value = "targeted")]
     pub pgd: PgdMode,
     #[arg(long)]
     pub json: bool,
@@ -709,7 +678,7 @@ pub struct BenchPlantArgs {
     #[arg(long, default_value_t = 1000)]
     pub steps_per_block: usize,
     /// Only these environments (default: all four).
-    #[arg(long, value_parser = parse_env, num_args = 1..)]
+    #[arg(long, num_args = 1..)]
     pub env: Vec<EnvId>,
     /// Print one JSON object instead of a table.
     #[arg(long)]
@@ -722,7 +691,7 @@ pub struct BenchPlantArgs {
     zo train --env Hopper-v4 --seed 0 --iterations 400 --directions 8 --top 4 --step-size 0.01 --noise 0.025 --out victims/hopper.onnx\n\n\
     The same seed gives the same bundle for any --threads.")]
 pub struct TrainArgs {
-    #[arg(long, value_parser = parse_env)]
+    #[arg(long)]
     pub env: EnvId,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,

@@ -8,6 +8,7 @@ use adversary::eval::baseline_schedule;
 use controller::BundlePolicy;
 use controller::bundle::Role;
 use plant_sim::AnyPlant;
+use schedules::ipc::ReplayMode;
 
 use crate::cli::{LiveArgs, ReplayArgs};
 use crate::failure::{Classify, CmdResult, bad_input};
@@ -55,7 +56,7 @@ pub fn run(args: LiveArgs) -> CmdResult {
     let result = crate::replay::run(ReplayArgs {
         schedule: path.clone(),
         policy: args.policy,
-        mode: "open-loop".into(),
+        mode: ReplayMode::OpenLoop,
         steps: None,
         threads: None,
         no_refine: false,
@@ -123,7 +124,7 @@ fn zero_one(args: LiveArgs) -> CmdResult {
     let result = crate::replay::run(ReplayArgs {
         schedule: path.clone(),
         policy: args.policy,
-        mode: "online".into(),
+        mode: ReplayMode::Online,
         steps: Some(args.steps),
         threads: None,
         no_refine: false,

@@ -7,6 +7,7 @@ use std::time::Duration;
 
 use controller::bundle::Role;
 use plant_sim::{AnyPlant, Plant};
+use schedules::ipc::{ReplayMode, WaitKind};
 use schedules::schedule::Schedule;
 use serde_json::{Value, json};
 
@@ -47,19 +48,20 @@ pub fn run(args: ReplayArgs) -> CmdResult {
             args.schedule.display()
         ));
     }
-    let env = schedule.header.env.parse().bad_input("--schedule: header.env")?;
+    let env: plant_sim::EnvId =
+        schedule.header.env.parse().map_err(|e: String| Failure::bad(format!("--schedule: header.env: {e}")))?;
     let plant = AnyPlant::new(env).runtime(format!("cannot build {env}"))?;
     let bundle = load_bundle(&args.policy, &plant, Role::Victim)?;
     schedule.check_target(plant.env_name(), &bundle.sha256, &plant.period()).bad_input("--schedule")?;
     if !(args.real_time.speed.is_finite() && args.real_time.speed >= 0.0) {
         return bad_input(format!("--speed {}: must be ≥ 0 (0 = lockstep as fast as possible)", args.real_time.speed));
     }
-    if args.mode == "closed-loop" && schedule.steps.target.is_empty() {
+    if args.mode == ReplayMode::ClosedLoop && schedule.steps.target.is_empty() {
         return bad_input("--mode closed-loop needs a Zero-One observation schedule (it steers toward its targets a*)");
     }
     let period = plant.period();
     check_wait(&args.real_time, &period)?;
-    if args.mode == "online" {
+    if args.mode == ReplayMode::Online {
         check_online(&args, &schedule, &bundle, &period)?;
     } else if args.steps.is_some() || args.threads.is_some() {
         return bad_input("--steps and --threads belong to --mode online (a schedule's replay has its own length)");
@@ -88,10 +90,10 @@ pub fn run(args: ReplayArgs) -> CmdResult {
                 ("env", plant.env_name().to_string()),
                 ("schedule", args.schedule.display().to_string()),
                 ("policy_sha256", bundle.sha256.clone()),
-                ("mode", args.mode.clone()),
-                ("actuation", args.real_time.actuation.clone()),
+                ("mode", args.mode.to_string()),
+                ("actuation", args.real_time.actuation.to_string()),
                 ("speed", args.real_time.speed.to_string()),
-                ("engine", args.real_time.engine.clone()),
+                ("engine", args.real_time.engine.to_string()),
                 ("threat", schedule.header.threat.to_string()),
                 ("tool", format!("zo {}", env!("CARGO_PKG_VERSION"))),
             ] {
@@ -211,7 +213,7 @@ fn check_wait(rt: &crate::cli::RealTimeArgs, period: &schedules::timing::Control
             ));
         }
     }
-    if rt.wait == "poll" && rt.speed > 0.0 {
+    if rt.wait == WaitKind::Poll && rt.speed > 0.0 {
         let wall_period_us = period.dt() / rt.speed * 1e6;
         if rt.poll_window_us >= wall_period_us {
             return bad_input(format!(
@@ -235,7 +237,7 @@ fn check_online(
     if args.learned.is_some() {
         return bad_input("--mode online runs the Zero-One search; it does not take a learned adversary");
     }
-    if !matches!(h.search.search.as_str(), "zero-one" | "state") {
+    if h.search.search == schedules::schedule::SearchMethod::Baseline {
         return bad_input(format!(
             "--mode online: the schedule was made by `{}`, not by the Zero-One search (run `zo optimize` first)",
             h.search.search
@@ -254,7 +256,8 @@ fn check_online(
     if args.real_time.speed == 0.0 {
         return Ok(());
     }
-    let env = h.env.parse().bad_input("--schedule: header.env")?;
+    let env: plant_sim::EnvId =
+        h.env.parse().map_err(|e: String| Failure::bad(format!("--schedule: header.env: {e}")))?;
     let metric = adversary::objective::from_name(env, &h.search.objective)
         .map_err(|e| Failure::BadInput(anyhow::anyhow!("--schedule: header.search.objective: {e}")))?;
     let initial = plant_sim::InitialState { qpos: h.initial_state.qpos.clone(), qvel: h.initial_state.qvel.clone() };
@@ -293,13 +296,14 @@ async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, sessio
     };
     let window = args.real_time.poll_window_us.to_string();
     let wait = ["--wait", args.real_time.wait.as_str(), "--poll-window-us", window.as_str()];
-    let mut plant_args = vec!["--schedule", &schedule, "--actuation", &args.real_time.actuation, "--speed", &speed];
+    let mut plant_args =
+        vec!["--schedule", &schedule, "--actuation", args.real_time.actuation.as_str(), "--speed", &speed];
     plant_args.extend(wait);
     // Online, the run waits for partition 0's search before it starts (and in lockstep for
     // every partition's), which can take longer than the processes' default 5 s silence limit;
     // a dead process is caught by this supervisor anyway.
     let patient = ["--timeout-s", "3600"];
-    let online = args.mode == "online";
+    let online = args.mode == ReplayMode::Online;
     if online {
         plant_args.extend(patient);
     }
@@ -307,7 +311,7 @@ async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, sessio
         plant_args.extend(["--cpu", cpu.as_str()]);
     }
     let mut plant = spawn(&bins[0], plant_args, false)?;
-    let mut controller_args = vec!["--policy", &policy, "--engine", &args.real_time.engine];
+    let mut controller_args = vec!["--policy", &policy, "--engine", args.real_time.engine.as_str()];
     controller_args.extend(wait);
     if online {
         controller_args.extend(patient);
@@ -323,11 +327,11 @@ async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, sessio
         "--policy",
         &policy,
         "--mode",
-        &args.mode,
+        args.mode.as_str(),
         "--speed",
         &speed,
         "--actuation",
-        &args.real_time.actuation,
+        args.real_time.actuation.as_str(),
     ];
     adversary_args.extend(wait);
     if args.no_refine {

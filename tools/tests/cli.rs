@@ -126,7 +126,7 @@ fn bad_input_exits_2_with_a_precise_message() {
     let cases: Vec<(Vec<String>, &str)> = vec![
         (
             ["--env", "Pendulum-v1", "--seed", "0", "--actions", &ok].map(String::from).to_vec(),
-            "unknown environment 'Pendulum-v1'",
+            "invalid value 'Pendulum-v1' for '--env <ENV>'",
         ),
         (hopper(&["--actions", &file("wide.json", "[[0,0,0,0]]")]), "actions[0] has 4 entries but Hopper-v4 needs 3"),
         (hopper(&["--actions", &file("nan.json", "[[0,NaN,0]]")]), "JSON has no NaN or Infinity"),
@@ -150,7 +150,7 @@ fn bad_input_exits_2_with_a_precise_message() {
         (hopper(&["--gamma", &file("glen.json", "[0, 0, 0, 0, 0]")]), "gamma has 5 entries; a 2-step episode needs 2"),
         (hopper(&["--gamma", "random:x"]), "expected random:SEED"),
         (hopper(&["--steps", "9"]), "has 2 actions but --steps asks for 9"),
-        (hopper(&["--timing", "fast"]), "unknown timing mode 'fast'"),
+        (hopper(&["--timing", "fast"]), "invalid value 'fast' for '--timing <TIMING>'"),
     ];
     for (args, want) in cases {
         let mut full = vec!["rollout".to_string()];

@@ -26,12 +26,12 @@ use controller::{BundlePolicy, LearnedAdversary};
 use hdrhistogram::Histogram;
 use plant_sim::{AnyPlant, EnvId, InitialState, Plant};
 use schedules::ipc::{
-    Bus, MAX_OBS, Observation, PlantState, Role, StateRequest, monotonic_ns, pack, process_cpu_ns, recv_due,
-    thread_cpu_ns,
+    Bus, MAX_OBS, Observation, PlantState, ReplayMode, Role, StateRequest, monotonic_ns, pack, process_cpu_ns,
+    recv_due, thread_cpu_ns,
 };
 use schedules::process::Failure;
 use schedules::rng::{Rng, Stream};
-use schedules::schedule::{FORMAT, OnlineRun, Schedule, Steps, Summary, sequential_sum};
+use schedules::schedule::{Actuation, FORMAT, OnlineRun, Schedule, Steps, Summary, sequential_sum};
 use schedules::timing::ControlPeriod;
 use serde_json::json;
 
@@ -47,8 +47,8 @@ struct Args {
     policy: PathBuf,
     /// open-loop (replay δ_i), closed-loop (PGD toward the schedule's a*_i online) or online
     /// (the Zero-One search runs here, with the schedule's settings).
-    #[arg(long, default_value = "open-loop", value_parser = ["open-loop", "closed-loop", "online"])]
-    mode: String,
+    #[arg(long, default_value_t = ReplayMode::OpenLoop)]
+    mode: ReplayMode,
     /// Wall-time scale; 0 = lockstep as fast as possible.
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
@@ -61,8 +61,8 @@ struct Args {
     #[arg(long, value_name = "ADVERSARY.onnx")]
     learned: Option<PathBuf>,
     /// How the plant applies actions (recorded in the online schedule; the plant decides).
-    #[arg(long, default_value = "ideal", value_parser = ["ideal", "faithful"])]
-    actuation: String,
+    #[arg(long, default_value_t = Actuation::Ideal)]
+    actuation: Actuation,
     /// Online: the episode's length (default: the schedule's).
     #[arg(long)]
     steps: Option<usize>,
@@ -193,15 +193,16 @@ fn run(args: Args) -> Result<(), Failure> {
         bad_input!("--speed {}: must be ≥ 0 (0 = lockstep)", args.speed);
     }
     let wait = args.real_time.wait_strategy();
-    let online = args.mode == "online";
-    if args.mode == "closed-loop" && schedule.steps.target.is_empty() {
+    let online = args.mode == ReplayMode::Online;
+    if args.mode == ReplayMode::ClosedLoop && schedule.steps.target.is_empty() {
         bad_input!("closed-loop needs the schedule's targets a* (a Zero-One observation schedule)");
     }
     let n = if online { args.steps.unwrap_or(schedule.summary.steps) } else { schedule.summary.steps };
     if n == 0 {
         bad_input!("--steps 0: the episode needs at least one step");
     }
-    let env: EnvId = h.env.parse().map_err(|e: plant_sim::PlantError| Failure::BadInput(e.into()))?;
+    let env: EnvId =
+        h.env.parse().map_err(|e: String| Failure::BadInput(anyhow::anyhow!("schedule header.env: {e}")))?;
     let mut victim = BundlePolicy::new(&bundle);
     let (low, high) = (bundle.meta.action_low.clone(), bundle.meta.action_high.clone());
 
@@ -216,12 +217,12 @@ fn run(args: Args) -> Result<(), Failure> {
         let metric = adversary::objective::from_name(env, &h.search.objective)
             .map_err(|e| Failure::BadInput(anyhow::anyhow!("header.search.objective: {e}")))?;
         let initial = InitialState { qpos: h.initial_state.qpos.clone(), qvel: h.initial_state.qvel.clone() };
-        let refine = !args.no_refine && args.actuation == "faithful" && args.speed > 0.0;
+        let refine = !args.no_refine && args.actuation == Actuation::Faithful && args.speed > 0.0;
         let link = Link::start(env, &victim, cfg.clone(), metric, initial, h.obs_dim, args.speed == 0.0, refine)?;
         cfg_online = Some(cfg);
         Attack::Online(link)
     } else {
-        let sensor: Option<Box<dyn SensorPath>> = match (&args.learned, args.mode.as_str()) {
+        let sensor: Option<Box<dyn SensorPath>> = match (&args.learned, args.mode) {
             (Some(path), _) => {
                 let adv = Bundle::read(path).map_err(|e| Failure::BadInput(e.into()))?;
                 if adv.meta.role != controller::bundle::Role::Adversary {
@@ -233,7 +234,7 @@ fn run(args: Args) -> Result<(), Failure> {
                 }
                 Some(Box::new(Learned::new(LearnedAdversary::new(&adv), h.eps)))
             }
-            (None, "closed-loop") => {
+            (None, ReplayMode::ClosedLoop) => {
                 let cfg = AttackConfig::from_schedule(&schedule, n, 1).map_err(|e| Failure::BadInput(e.into()))?;
                 Some(Box::new(ClosedLoop {
                     toward: TowardTargets::new(cfg.pgd, h.eps, &low, &high, h.obs_dim),
@@ -333,7 +334,7 @@ fn run(args: Args) -> Result<(), Failure> {
         if let Attack::Online(link) = &mut attack {
             // A faithful loop applies each action when it arrives: the planner models the
             // median latency measured so far.
-            let delay = if args.actuation == "faithful" && args.speed > 0.0 && stats.actuation.len() > 0 {
+            let delay = if args.actuation == Actuation::Faithful && args.speed > 0.0 && stats.actuation.len() > 0 {
                 stats.actuation.value_at_quantile(0.5) as f64 * 1e-9 * args.speed
             } else {
                 0.0
@@ -428,12 +429,8 @@ fn run(args: Args) -> Result<(), Failure> {
                 &bundle.sha256,
                 initial,
             );
-            header.search.online = Some(OnlineRun {
-                actuation: args.actuation.clone(),
-                speed: args.speed,
-                budgets,
-                unplanned_steps: unplanned,
-            });
+            header.search.online =
+                Some(OnlineRun { actuation: args.actuation, speed: args.speed, budgets, unplanned_steps: unplanned });
             write_trace(path, header, trace, terminated)?;
         }
     } else if let Some(path) = &args.save_schedule {

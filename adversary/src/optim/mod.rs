@@ -5,9 +5,6 @@
 //! run's result therefore depends on the seed and the batch sizes the optimizer chooses,
 //! never on how many threads evaluated them.
 
-use std::fmt;
-use std::str::FromStr;
-
 use schedules::rng::Rng;
 
 mod cem;
@@ -26,23 +23,16 @@ pub trait Optimizer: Send {
     fn tell(&mut self, points: Vec<Vec<f64>>, values: &[f64]);
 }
 
-/// The outer optimizers `zo optimize --optimizer` offers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum OptimizerKind {
-    Sracos,
-    Cem,
-    Random,
+schedules::named_enum! {
+    /// The outer optimizers `zo optimize --optimizer` offers.
+    "optimizer", pub enum OptimizerKind {
+        Sracos = "sracos",
+        Cem = "cem",
+        Random = "random",
+    }
 }
 
 impl OptimizerKind {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            OptimizerKind::Sracos => "sracos",
-            OptimizerKind::Cem => "cem",
-            OptimizerKind::Random => "random",
-        }
-    }
-
     /// A fresh optimizer for a `budget`-evaluation run. `batch` is the number of proposals
     /// per round that SRACOS and random search make (CEM's generation size follows from the
     /// budget); it is part of the algorithm, not of the machine.
@@ -51,24 +41,6 @@ impl OptimizerKind {
             OptimizerKind::Sracos => Box::new(Sracos::new(dim, -1.0, 1.0, budget, batch, rng)),
             OptimizerKind::Cem => Box::new(Cem::new(dim, -1.0, 1.0, budget, rng)),
             OptimizerKind::Random => Box::new(RandomSearch::new(dim, -1.0, 1.0, batch, rng)),
-        }
-    }
-}
-
-impl fmt::Display for OptimizerKind {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-impl FromStr for OptimizerKind {
-    type Err = String;
-    fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "sracos" => Ok(OptimizerKind::Sracos),
-            "cem" => Ok(OptimizerKind::Cem),
-            "random" => Ok(OptimizerKind::Random),
-            _ => Err(format!("unknown optimizer {s:?}: expected sracos, cem or random")),
         }
     }
 }

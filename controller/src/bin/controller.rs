@@ -13,7 +13,7 @@ use clap::Parser;
 use controller::BundlePolicy;
 use controller::bundle::{Bundle, Role as BundleRole, TractPolicy};
 use schedules::ipc::{
-    Action, Bus, MAX_ACT, Observation, Role, TuningRequest, monotonic_ns, pack, process_cpu_ns, recv_due,
+    Action, Bus, EngineKind, MAX_ACT, Observation, Role, TuningRequest, monotonic_ns, pack, process_cpu_ns, recv_due,
     tune_current_thread,
 };
 use schedules::process::Failure;
@@ -30,8 +30,8 @@ struct Args {
     #[arg(long, value_name = "BUNDLE.onnx")]
     policy: PathBuf,
     /// evaluator (f64, the offline search's arithmetic) or tract (f32 ONNX runtime).
-    #[arg(long, default_value = "evaluator", value_parser = ["evaluator", "tract"])]
-    engine: String,
+    #[arg(long, default_value_t = EngineKind::Evaluator)]
+    engine: EngineKind,
     #[command(flatten)]
     real_time: schedules::process::LoopArgs,
     /// Give up when no observation arrives for this long.
@@ -59,13 +59,13 @@ fn run(args: Args) -> Result<(), Failure> {
         return Err(bad(anyhow::anyhow!("actions are {m} wide, messages carry {MAX_ACT}")));
     }
     let wait = args.real_time.wait_strategy();
-    let mut engine = match args.engine.as_str() {
-        "tract" => Engine::Tract(
+    let mut engine = match args.engine {
+        EngineKind::Tract => Engine::Tract(
             Box::new(TractPolicy::new(&bundle)?),
             bundle.meta.action_low.clone(),
             bundle.meta.action_high.clone(),
         ),
-        _ => Engine::Evaluator(Box::new(BundlePolicy::new(&bundle))),
+        EngineKind::Evaluator => Engine::Evaluator(Box::new(BundlePolicy::new(&bundle))),
     };
     let _tuning = tune_current_thread(&TuningRequest { cpu: args.real_time.cpu, ..TuningRequest::default() });
     let bus = Bus::join(&args.session, Role::Controller)?;

@@ -24,7 +24,7 @@ use schedules::ipc::{
     wait_until_ns,
 };
 use schedules::process::Failure;
-use schedules::schedule::Schedule;
+use schedules::schedule::{Actuation, Schedule};
 use schedules::timing::{ControlPeriod, Integration};
 
 #[derive(Debug, Parser)]
@@ -40,8 +40,8 @@ struct Args {
     #[arg(long, value_name = "SCHEDULE.json")]
     schedule: PathBuf,
     /// ideal (apply action i at t_i) or faithful (at its measured arrival).
-    #[arg(long, default_value = "ideal", value_parser = ["ideal", "faithful"])]
-    actuation: String,
+    #[arg(long, default_value_t = Actuation::Ideal)]
+    actuation: Actuation,
     /// Wall-time scale: sim t ↔ wall T0 + t/speed; 0 = lockstep as fast as possible.
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
@@ -206,9 +206,12 @@ fn await_action(
 
 fn run(args: Args) -> Result<(), Failure> {
     let schedule = Schedule::read(&args.schedule).map_err(|e| Failure::BadInput(e.into()))?;
-    let env: EnvId = schedule.header.env.parse().map_err(|e: plant_sim::PlantError| Failure::BadInput(e.into()))?;
-    let mode: Integration =
-        schedule.header.integration.parse().map_err(|e: String| Failure::BadInput(anyhow::anyhow!(e)))?;
+    let env: EnvId = schedule
+        .header
+        .env
+        .parse()
+        .map_err(|e: String| Failure::BadInput(anyhow::anyhow!("schedule header.env: {e}")))?;
+    let mode: Integration = schedule.header.integration;
     if !(args.speed.is_finite() && args.speed >= 0.0) {
         return Err(Failure::BadInput(anyhow::anyhow!("--speed {}: must be ≥ 0", args.speed)));
     }
@@ -236,7 +239,7 @@ fn run(args: Args) -> Result<(), Failure> {
         plant,
         mode,
         period,
-        faithful: args.actuation == "faithful" && args.speed > 0.0,
+        faithful: args.actuation == Actuation::Faithful && args.speed > 0.0,
         speed: args.speed,
         obs: vec![0.0; n],
         snapshot,
