@@ -165,9 +165,69 @@ impl Role {
     }
 }
 
-/// Service names under a session.
+crate::named_enum! {
+    /// Every stream of the real-time loop, named once: the name is the MCAP topic a
+    /// recording writes it under and, below the session, the iceoryx2 service that carries
+    /// it (`zo/<session>/adversary/request`, …). [`Channel`] ties each carried one to its
+    /// payload type.
+    "topic", pub enum Topic {
+        /// The adversary asks the plant for the state at the next instant ([`StateRequest`]).
+        Request = "/adversary/request",
+        /// The plant's state at an instant ([`PlantState`]).
+        PlantState = "/plant/state",
+        /// The (perturbed) observation released to the controller ([`Observation`]).
+        Observation = "/adversary/observation",
+        /// The controller's action ([`Action`]).
+        Action = "/controller/action",
+        /// Body poses for the recorder ([`PlantPoses`]), recorded as Foxglove frame transforms.
+        Transforms = "/plant/transforms",
+        /// Planned against actual actuation instants: derived by the recorder, not carried.
+        Timing = "/timing",
+    }
+}
+
+/// A stream the processes exchange: its topic and the message type it carries.
+pub trait Channel {
+    const TOPIC: Topic;
+    type Payload: std::fmt::Debug + ZeroCopySend + Copy + 'static;
+}
+
+macro_rules! channel {
+    ($(#[$meta:meta])* $name:ident: $topic:ident => $payload:ty) => {
+        $(#[$meta])*
+        #[derive(Debug, Clone, Copy)]
+        pub enum $name {}
+        impl Channel for $name {
+            const TOPIC: Topic = Topic::$topic;
+            type Payload = $payload;
+        }
+    };
+}
+
+channel!(
+    /// The adversary's requests to the plant.
+    Requests: Request => StateRequest
+);
+channel!(
+    /// The plant's states, to the adversary.
+    States: PlantState => PlantState
+);
+channel!(
+    /// The observations the adversary releases to the controller.
+    Observations: Observation => Observation
+);
+channel!(
+    /// The controller's actions, to the plant.
+    Actions: Action => Action
+);
+channel!(
+    /// The plant's body poses, to the recorder.
+    Poses: Transforms => PlantPoses
+);
+
+/// The iceoryx2 service of `service` (a topic, or a wake-up event) under a session.
 pub fn service_name(session: &str, service: &str) -> String {
-    format!("zo/{session}/{service}")
+    format!("zo/{session}/{}", service.trim_start_matches('/'))
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -262,24 +322,20 @@ impl Bus {
         self.node.service_builder(&sname).event().open_or_create().map_err(|e| ipc_err(format!("event {name}"))(&e))
     }
 
-    /// An outbox for messages of `service`, read by `to`.
-    pub fn outbox<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
-        &self,
-        service: &str,
-        to: Role,
-    ) -> Result<Outbox<T>, IpcError> {
-        let factory = self.pubsub::<T>(service)?;
+    /// An outbox for channel `C`'s messages, read by `to`.
+    pub fn outbox<C: Channel>(&self, to: Role) -> Result<Outbox<C::Payload>, IpcError> {
+        let service = C::TOPIC.as_str();
+        let factory = self.pubsub::<C::Payload>(service)?;
         let publisher = factory.publisher_builder().create().map_err(|e| ipc_err(service)(&e))?;
         let notifier = self.event(to)?.notifier_builder().create().map_err(|e| ipc_err(service)(&e))?;
         Ok(Outbox { service: factory, publisher, notifier })
     }
 
-    pub fn inbox<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
-        &self,
-        service: &str,
-    ) -> Result<Inbox<T>, IpcError> {
+    /// An inbox for channel `C`'s messages.
+    pub fn inbox<C: Channel>(&self) -> Result<Inbox<C::Payload>, IpcError> {
+        let service = C::TOPIC.as_str();
         let subscriber = self
-            .pubsub::<T>(service)?
+            .pubsub::<C::Payload>(service)?
             .subscriber_builder()
             .buffer_size(4096)
             .create()

@@ -15,7 +15,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use mcap::records::MessageHeader;
-use schedules::ipc::{Action, Bus, Inbox, Observation, PlantPoses, PlantState, Role, StateRequest, monotonic_ns};
+use schedules::ipc::{
+    Action, Actions, Bus, Inbox, Observation, Observations, PlantPoses, PlantState, Poses, Requests, Role,
+    StateRequest, States, Topic, monotonic_ns,
+};
 use serde_json::{Value, json};
 
 /// Everything the recorder needs besides the bus.
@@ -59,7 +62,8 @@ struct Topics {
 }
 
 impl Topics {
-    fn write(&mut self, topic: &'static str, publish_mono: u64, value: &Value) -> anyhow::Result<()> {
+    fn write(&mut self, topic: Topic, publish_mono: u64, value: &Value) -> anyhow::Result<()> {
+        let topic = topic.as_str();
         let now = self.epoch_offset + monotonic_ns();
         // Log times never go backwards within the file.
         self.last_log = self.last_log.max(now);
@@ -83,11 +87,11 @@ fn us(ns: u64) -> Value {
 /// Records until `stop` is set and the inboxes are drained.
 pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -> anyhow::Result<Counts> {
     let bus = Bus::join(&spec.session, Role::Recorder)?;
-    let requests: Inbox<StateRequest> = bus.inbox("state_request")?;
-    let states: Inbox<PlantState> = bus.inbox("plant_state")?;
-    let observations: Inbox<Observation> = bus.inbox("observation")?;
-    let actions: Inbox<Action> = bus.inbox("action")?;
-    let poses: Inbox<PlantPoses> = bus.inbox("poses")?;
+    let requests: Inbox<StateRequest> = bus.inbox::<Requests>()?;
+    let states: Inbox<PlantState> = bus.inbox::<States>()?;
+    let observations: Inbox<Observation> = bus.inbox::<Observations>()?;
+    let actions: Inbox<Action> = bus.inbox::<Actions>()?;
+    let poses: Inbox<PlantPoses> = bus.inbox::<Poses>()?;
     ready.store(true, Ordering::SeqCst);
 
     let part = spec.path.with_extension("mcap.part");
@@ -95,14 +99,14 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
     let opts = mcap::WriteOptions::new().compression(None).chunk_size(Some(64 * 1024)).profile("zo");
     let mut writer = opts.create(file)?;
     let mut ids = BTreeMap::new();
-    let defs: [(&'static str, &str, Vec<u8>); 6] = [
+    let defs: [(Topic, &str, Vec<u8>); 6] = [
         (
-            "/adversary/request",
+            Topic::Request,
             "zo.StateRequest",
             schema_of("zo.StateRequest", &[("seq", NUM), ("gamma_s", NUM), ("planned_time_s", NUM)]),
         ),
         (
-            "/plant/state",
+            Topic::PlantState,
             "zo.PlantState",
             schema_of(
                 "zo.PlantState",
@@ -120,7 +124,7 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
             ),
         ),
         (
-            "/adversary/observation",
+            Topic::Observation,
             "zo.Observation",
             schema_of(
                 "zo.Observation",
@@ -128,13 +132,13 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
             ),
         ),
         (
-            "/controller/action",
+            Topic::Action,
             "zo.Action",
             schema_of("zo.Action", &[("seq", NUM), ("action", &numbers()), ("compute_latency_us", NUM)]),
         ),
-        ("/plant/transforms", "foxglove.FrameTransforms", FRAME_TRANSFORMS.as_bytes().to_vec()),
+        (Topic::Transforms, "foxglove.FrameTransforms", FRAME_TRANSFORMS.as_bytes().to_vec()),
         (
-            "/timing",
+            Topic::Timing,
             "zo.Timing",
             schema_of(
                 "zo.Timing",
@@ -144,7 +148,7 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
     ];
     for (topic, name, schema) in defs.iter() {
         let schema_id = writer.add_schema(name, "jsonschema", schema)?;
-        ids.insert(*topic, writer.add_channel(schema_id, topic, "json", &BTreeMap::new())?);
+        ids.insert(topic.as_str(), writer.add_channel(schema_id, topic.as_str(), "json", &BTreeMap::new())?);
     }
     let epoch_now = SystemTime::now().duration_since(UNIX_EPOCH)?.as_nanos() as u64;
     writer.write_metadata(&mcap::records::Metadata { name: "zo.run".into(), metadata: spec.metadata.clone() })?;
@@ -164,7 +168,7 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
             speed_planned.insert(r.seq, r.planned_ns);
             let planned_s = (r.planned_ns.saturating_sub(t0)) as f64 * 1e-9;
             t.write(
-                "/adversary/request",
+                Topic::Request,
                 r.planned_ns,
                 &json!({"seq": r.seq, "gamma_s": r.gamma, "planned_time_s": planned_s}),
             )?;
@@ -172,12 +176,12 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
         while let Some(s) = states.try_recv()? {
             any = true;
             let obs = &s.obs[..s.obs_len as usize];
-            t.write("/plant/state", s.sent_ns, &json!({"seq": s.seq, "t_sim": s.t_sim, "reward": s.reward, "terminated": s.terminated != 0, "deadline_miss": s.missed != 0, "observation": obs, "hop_latency_us": us(s.hop_ns), "actuation_error_us": us(s.actuation_error_ns), "publish_lateness_us": s.lateness_ns as f64 / 1e3}))?;
+            t.write(Topic::PlantState, s.sent_ns, &json!({"seq": s.seq, "t_sim": s.t_sim, "reward": s.reward, "terminated": s.terminated != 0, "deadline_miss": s.missed != 0, "observation": obs, "hop_latency_us": us(s.hop_ns), "actuation_error_us": us(s.actuation_error_ns), "publish_lateness_us": s.lateness_ns as f64 / 1e3}))?;
             if s.seq > 0 {
                 let planned = speed_planned.get(&(s.seq - 1)).copied().unwrap_or(0);
                 let actual = (s.actuation_error_ns != u64::MAX)
                     .then(|| (planned + s.actuation_error_ns).saturating_sub(t0) as f64 * 1e-9);
-                t.write("/timing", s.sent_ns, &json!({"seq": s.seq - 1, "planned_instant_s": planned.saturating_sub(t0) as f64 * 1e-9, "actual_instant_s": actual}))?;
+                t.write(Topic::Timing, s.sent_ns, &json!({"seq": s.seq - 1, "planned_instant_s": planned.saturating_sub(t0) as f64 * 1e-9, "actual_instant_s": actual}))?;
             }
         }
         while let Some(o) = observations.try_recv()? {
@@ -188,14 +192,14 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
             let n = o.z_len as usize;
             let norm = o.delta[..n].iter().fold(0.0f64, |m, d| m.max(d.abs()));
             t.write(
-                "/adversary/observation",
+                Topic::Observation,
                 o.release_ns,
                 &json!({"seq": o.seq, "z": &o.z[..n], "delta": &o.delta[..n], "delta_inf_norm": norm}),
             )?;
         }
         while let Some(a) = actions.try_recv()? {
             any = true;
-            t.write("/controller/action", a.sent_ns, &json!({"seq": a.seq, "action": &a.action[..a.act_len as usize], "compute_latency_us": a.sent_ns.saturating_sub(a.release_ns) as f64 / 1e3}))?;
+            t.write(Topic::Action, a.sent_ns, &json!({"seq": a.seq, "action": &a.action[..a.act_len as usize], "compute_latency_us": a.sent_ns.saturating_sub(a.release_ns) as f64 / 1e3}))?;
         }
         while let Some(p) = poses.try_recv()? {
             any = true;
@@ -212,7 +216,7 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
                     })
                 })
                 .collect();
-            t.write("/plant/transforms", 0, &json!({ "transforms": transforms }))?;
+            t.write(Topic::Transforms, 0, &json!({ "transforms": transforms }))?;
         }
         if last_flush.elapsed() > Duration::from_millis(100) {
             t.writer.flush()?;

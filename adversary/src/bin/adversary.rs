@@ -26,8 +26,8 @@ use controller::{BundlePolicy, LearnedAdversary};
 use hdrhistogram::Histogram;
 use plant_sim::{AnyPlant, EnvId, InitialState, Plant};
 use schedules::ipc::{
-    Bus, MAX_OBS, Observation, PlantState, ReplayMode, Role, StateRequest, monotonic_ns, pack, process_cpu_ns,
-    recv_due, thread_cpu_ns,
+    Bus, MAX_OBS, Observation, Observations, PlantState, ReplayMode, Requests, Role, StateRequest, States,
+    monotonic_ns, pack, process_cpu_ns, recv_due, thread_cpu_ns,
 };
 use schedules::process::Failure;
 use schedules::rng::{Rng, Stream};
@@ -250,9 +250,9 @@ fn run(args: Args) -> Result<(), Failure> {
 
     let bus = Bus::join(&args.session, Role::Adversary)?;
     let wake = bus.wakeup(Role::Adversary)?;
-    let states = bus.inbox::<PlantState>("plant_state")?;
-    let to_controller = bus.outbox::<Observation>("observation", Role::Controller)?;
-    let to_plant = bus.outbox::<StateRequest>("state_request", Role::Plant)?;
+    let states = bus.inbox::<States>()?;
+    let to_controller = bus.outbox::<Observations>(Role::Controller)?;
+    let to_plant = bus.outbox::<Requests>(Role::Plant)?;
     let timeout = Duration::from_secs_f64(args.timeout_s);
     let since = Instant::now();
     let readers = 1 + args.recorder as usize;

@@ -13,8 +13,8 @@ use clap::Parser;
 use controller::BundlePolicy;
 use controller::bundle::{Bundle, Role as BundleRole, TractPolicy};
 use schedules::ipc::{
-    Action, Bus, EngineKind, MAX_ACT, Observation, Role, TuningRequest, monotonic_ns, pack, process_cpu_ns, recv_due,
-    tune_current_thread,
+    Action, Actions, Bus, EngineKind, MAX_ACT, Observations, Role, TuningRequest, monotonic_ns, pack, process_cpu_ns,
+    recv_due, tune_current_thread,
 };
 use schedules::process::Failure;
 
@@ -70,8 +70,8 @@ fn run(args: Args) -> Result<(), Failure> {
     let _tuning = tune_current_thread(&TuningRequest { cpu: args.real_time.cpu, ..TuningRequest::default() });
     let bus = Bus::join(&args.session, Role::Controller)?;
     let wake = bus.wakeup(Role::Controller)?;
-    let to_plant = bus.outbox::<Action>("action", Role::Plant)?;
-    let observations = bus.inbox::<Observation>("observation")?;
+    let to_plant = bus.outbox::<Actions>(Role::Plant)?;
+    let observations = bus.inbox::<Observations>()?;
     let timeout_ns = (args.timeout_s * 1e9) as u64;
     let mut action = vec![0.0; m];
     let (mut next_due, mut cpu_ns) = (0u64, 0u64);

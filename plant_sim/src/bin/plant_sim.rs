@@ -19,9 +19,9 @@ use anyhow::Context;
 use clap::Parser;
 use plant_sim::{AnyPlant, EnvId, InitialState, Plant, StepOutcome};
 use schedules::ipc::{
-    Action, Bus, Inbox, MAX_ACT, MAX_BODIES, MAX_OBS, MAX_SNAPSHOT, PlantPoses, PlantState, Role, StateRequest,
-    TuningRequest, WaitStrategy, Wakeup, monotonic_ns, pack, process_cpu_ns, recv_due, tune_current_thread,
-    wait_until_ns,
+    Action, Actions, Bus, Inbox, MAX_ACT, MAX_BODIES, MAX_OBS, MAX_SNAPSHOT, PlantPoses, PlantState, Poses, Requests,
+    Role, StateRequest, States, TuningRequest, WaitStrategy, Wakeup, monotonic_ns, pack, process_cpu_ns, recv_due,
+    tune_current_thread, wait_until_ns,
 };
 use schedules::process::Failure;
 use schedules::schedule::{Actuation, Schedule};
@@ -250,10 +250,10 @@ fn run(args: Args) -> Result<(), Failure> {
     let _tuning = tune_current_thread(&TuningRequest { cpu: args.real_time.cpu, ..TuningRequest::default() });
     let bus = Bus::join(&args.session, Role::Plant)?;
     let wake = bus.wakeup(Role::Plant)?;
-    let to_adversary = bus.outbox::<PlantState>("plant_state", Role::Adversary)?;
-    let to_recorder = bus.outbox::<PlantPoses>("poses", Role::Recorder)?;
-    let actions = bus.inbox::<Action>("action")?;
-    let requests = bus.inbox::<StateRequest>("state_request")?;
+    let to_adversary = bus.outbox::<States>(Role::Adversary)?;
+    let to_recorder = bus.outbox::<Poses>(Role::Recorder)?;
+    let actions = bus.inbox::<Actions>()?;
+    let requests = bus.inbox::<Requests>()?;
     let timeout_ns = (args.timeout_s * 1e9) as u64;
 
     let mut expected = 0u64;
