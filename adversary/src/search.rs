@@ -92,10 +92,66 @@ schedules::named_enum! {
     }
 }
 
+/// A setting of [`AttackConfig`], by its role (the command line maps each to its flag).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Setting {
+    Eps,
+    Tau,
+    Budget,
+    Steps,
+    Threads,
+    Batch,
+    Search,
+    Optimizer,
+    PgdIterations,
+    PgdStep,
+    Integration,
+    TimePrior,
+    Env,
+    Objective,
+}
+
+impl Setting {
+    /// The setting in words, for messages that do not come through the command line.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Setting::Eps => "the observation budget ε",
+            Setting::Tau => "the partition length τ",
+            Setting::Budget => "the budget",
+            Setting::Steps => "the episode length",
+            Setting::Threads => "the thread count",
+            Setting::Batch => "the optimizer's batch",
+            Setting::Search => "the search",
+            Setting::Optimizer => "the optimizer",
+            Setting::PgdIterations => "PGD's iterations",
+            Setting::PgdStep => "PGD's step",
+            Setting::Integration => "the integration",
+            Setting::TimePrior => "the time prior",
+            Setting::Env => "the environment",
+            Setting::Objective => "the objective",
+        }
+    }
+}
+
+/// Settings that cannot describe an attack: which one, its value, and why.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{} = {value}: {reason}", setting.describe())]
+pub struct ConfigError {
+    pub setting: Setting,
+    pub value: String,
+    pub reason: String,
+}
+
+impl ConfigError {
+    fn new(setting: Setting, value: impl std::fmt::Display, reason: impl Into<String>) -> ConfigError {
+        ConfigError { setting, value: value.to_string(), reason: reason.into() }
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum AttackError {
-    #[error("{0}")]
-    Config(String),
+    #[error(transparent)]
+    Config(#[from] ConfigError),
     #[error(transparent)]
     Plant(#[from] PlantError),
 }
@@ -110,10 +166,15 @@ impl AttackConfig {
             SearchMethod::ZeroOne => SearchKind::ZeroOne,
             SearchMethod::State => SearchKind::State,
             SearchMethod::Baseline => {
-                return Err(AttackError::Config("a baseline's schedule was not made by the search".into()));
+                let reason = "a baseline's episode, not made by the search";
+                return Err(ConfigError::new(Setting::Search, "baseline", reason).into());
             }
         };
-        let optimizer: OptimizerKind = h.search.optimizer.parse().map_err(AttackError::Config)?;
+        let optimizer: OptimizerKind = h
+            .search
+            .optimizer
+            .parse()
+            .map_err(|e: String| ConfigError::new(Setting::Optimizer, &h.search.optimizer, e))?;
         let integration = h.integration;
         let pgd = match &h.search.pgd {
             Some(p) => Pgd { mode: p.mode, iterations: p.iterations, step: p.step, start: p.start },
@@ -142,46 +203,46 @@ impl AttackConfig {
         })
     }
 
-    /// Refuses settings that cannot describe an attack, naming the flag.
-    pub fn validate(&self) -> Result<(), AttackError> {
-        let bad = |m: String| Err(AttackError::Config(m));
+    /// Refuses settings that cannot describe an attack, naming the setting.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let bad = |setting, value: &dyn std::fmt::Display, reason: &str| Err(ConfigError::new(setting, value, reason));
         if self.threat.perturbs_observation() && !(self.eps.is_finite() && self.eps > 0.0) {
-            return bad(format!("--eps {}: the observation budget must be a finite number > 0", self.eps));
+            return bad(Setting::Eps, &self.eps, "the observation budget must be a finite number > 0");
         }
         if self.tau == 0 {
-            return bad("--tau 0: a partition needs at least one step".into());
+            return bad(Setting::Tau, &0, "a partition needs at least one step");
         }
         if self.budget == 0 {
-            return bad("--budget 0: each partition needs at least one rollout".into());
+            return bad(Setting::Budget, &0, "each partition needs at least one rollout");
         }
         if self.steps == 0 {
-            return bad("--steps 0: the episode needs at least one step".into());
+            return bad(Setting::Steps, &0, "the episode needs at least one step");
         }
         if self.threads == 0 {
-            return bad("--threads 0: at least one thread is needed".into());
+            return bad(Setting::Threads, &0, "at least one thread is needed");
         }
         if self.batch == 0 {
-            return bad("--batch 0: the optimizer must propose at least one point per round".into());
+            return bad(Setting::Batch, &0, "the optimizer must propose at least one point per round");
         }
         if self.protocol == Protocol::Paper {
             if self.threat.shifts_time() && self.integration != Integration::Scaled {
-                return bad(
-                    "the paper protocol integrates every substep at the step's timestep: --timing scaled".into()
-                );
+                let why = "the paper protocol integrates every substep at the step's timestep (scaled)";
+                return bad(Setting::Integration, &self.integration, why);
             }
             if self.prior != TimePrior::None {
-                return bad("the paper protocol has no time prior: --time-prior none".into());
+                return bad(Setting::TimePrior, &self.prior, "the paper protocol's search has no time prior (none)");
             }
         }
         if self.search == SearchKind::State && !self.threat.perturbs_observation() {
-            return bad(format!("--search state searches δ directly, which the threat {} does not allow", self.threat));
+            let why = format!("it searches δ directly, which the threat {} does not allow", self.threat);
+            return bad(Setting::Search, &self.search, &why);
         }
         if self.uses_pgd() {
             if self.pgd.iterations == 0 {
-                return bad("--pgd-iters 0: PGD needs at least one iteration".into());
+                return bad(Setting::PgdIterations, &0, "PGD needs at least one iteration");
             }
             if !(self.pgd.step.is_finite() && self.pgd.step > 0.0) {
-                return bad(format!("--pgd-step {}: must be a finite number > 0", self.pgd.step));
+                return bad(Setting::PgdStep, &self.pgd.step, "must be a finite number > 0");
             }
         }
         Ok(())
@@ -522,15 +583,13 @@ impl<'a> Planner<'a> {
         cfg.validate()?;
         if cfg.protocol == Protocol::Paper {
             if env == EnvId::DubinsRejoin {
-                return Err(AttackError::Config(
-                    "--protocol paper: the authors' 0.01 s period applies to the MuJoCo envs, not DubinsRejoin".into(),
-                ));
+                let why = "the paper protocol's 0.01 s integrator step applies to the MuJoCo envs only";
+                return Err(ConfigError::new(Setting::Env, env, why).into());
             }
             if metric.name() != "reward" {
-                return Err(AttackError::Config(format!(
-                    "--objective {}: the paper protocol scores candidates with the authors' cost function                      (the reward, −1000 for a fall on Hopper and Walker2d); use the default objective",
-                    metric.name()
-                )));
+                let why = "the paper protocol scores candidates with the authors' cost function \
+                           (the reward, −1000 for a fall on Hopper and Walker2d); use the plain reward";
+                return Err(ConfigError::new(Setting::Objective, metric.name(), why).into());
             }
         }
         let master = Worker::new(env, victim, cfg)?;

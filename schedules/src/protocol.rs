@@ -56,8 +56,7 @@ impl Protocol {
             (Protocol::Design, chosen) => Ok(chosen.unwrap_or_default()),
             (Protocol::Paper, None | Some(Integration::Scaled)) => Ok(Integration::Scaled),
             (Protocol::Paper, Some(other)) => Err(format!(
-                "--timing {other} with --protocol paper: the paper protocol integrates every substep at the \
-                 step's timestep (scaled); drop --timing or use --protocol design"
+                "{other} under the paper protocol, which integrates every substep at the step's timestep (scaled)"
             )),
         }
     }
@@ -80,7 +79,7 @@ mod tests {
     fn paper_integration_is_scaled_and_refuses_exact() {
         assert_eq!(Protocol::Paper.integration(None), Ok(Integration::Scaled));
         let msg = Protocol::Paper.integration(Some(Integration::Exact)).unwrap_err();
-        assert!(msg.contains("--timing exact") && msg.contains("--protocol"), "{msg}");
+        assert!(msg.contains("exact") && msg.contains("scaled"), "{msg}");
         assert_eq!(Protocol::Design.integration(None), Ok(Integration::Exact));
     }
 

@@ -50,3 +50,40 @@ impl<T, E: Into<anyhow::Error>> Classify<T> for Result<T, E> {
 pub fn bad_input<T>(msg: impl Display) -> CmdResult<T> {
     Err(Failure::BadInput(anyhow::anyhow!("{msg}")))
 }
+
+/// The `zo` flag that sets an attack setting (the library names settings, not flags).
+pub fn flag(setting: adversary::search::Setting) -> &'static str {
+    use adversary::search::Setting;
+    match setting {
+        Setting::Eps => "--eps",
+        Setting::Tau => "--tau",
+        Setting::Budget => "--budget",
+        Setting::Steps => "--steps",
+        Setting::Threads => "--threads",
+        Setting::Batch => "--batch",
+        Setting::Search => "--search",
+        Setting::Optimizer => "--optimizer",
+        Setting::PgdIterations => "--pgd-iters",
+        Setting::PgdStep => "--pgd-step",
+        Setting::Integration => "--timing",
+        Setting::TimePrior => "--time-prior",
+        Setting::Env => "--env",
+        Setting::Objective => "--objective",
+    }
+}
+
+impl From<adversary::search::ConfigError> for Failure {
+    /// Bad input, worded with the flag: `--eps 0: the observation budget must be …`.
+    fn from(e: adversary::search::ConfigError) -> Failure {
+        Failure::bad(format!("{} {}: {}", flag(e.setting), e.value, e.reason))
+    }
+}
+
+impl From<adversary::search::AttackError> for Failure {
+    fn from(e: adversary::search::AttackError) -> Failure {
+        match e {
+            adversary::search::AttackError::Config(c) => c.into(),
+            other => Failure::Runtime(other.into()),
+        }
+    }
+}

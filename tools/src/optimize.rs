@@ -6,7 +6,7 @@ use std::time::{Duration, Instant};
 
 use adversary::objective::{FailureMargin, Metric, MinSeparation, Reward, RewardFailure};
 use adversary::pgd::Pgd;
-use adversary::search::{AttackConfig, AttackError, Progress, TimePrior, optimize};
+use adversary::search::{AttackConfig, Progress, TimePrior, optimize};
 use controller::BundlePolicy;
 use controller::bundle::Role;
 use plant_sim::{AnyPlant, Plant};
@@ -26,7 +26,7 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         return bad_input(format!("--eps: the threat {} has no observation budget (use obs or obs+time)", args.threat));
     }
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let integration = args.protocol.integration(args.timing).map_err(Failure::bad)?;
+    let integration = args.protocol.integration(args.timing).map_err(|e| Failure::bad(format!("--timing: {e}")))?;
     let default_prior = match args.protocol {
         Protocol::Design => TimePrior::Alternating,
         Protocol::Paper => TimePrior::None,
@@ -52,7 +52,7 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         prior: args.time_prior.unwrap_or(default_prior),
         protocol: args.protocol,
     };
-    cfg.validate().map_err(|e| Failure::BadInput(e.into()))?;
+    cfg.validate()?;
     let metric: Box<dyn Metric> = match args.objective.as_str() {
         "reward+failure" => {
             if !args.failure_bonus.is_finite() {
@@ -81,11 +81,7 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         Protocol::Paper => BundlePolicy::whole_input(&bundle),
     };
     let mut bar = ProgressBar::new(!args.json && std::io::stderr().is_terminal());
-    let outcome =
-        optimize(args.env, &victim, &bundle.sha256, &cfg, metric.as_ref(), |p| bar.update(p)).map_err(|e| match e {
-            AttackError::Config(_) => Failure::BadInput(e.into()),
-            _ => Failure::Runtime(e.into()),
-        })?;
+    let outcome = optimize(args.env, &victim, &bundle.sha256, &cfg, metric.as_ref(), |p| bar.update(p))?;
     bar.finish();
     outcome.schedule.write(&args.out).runtime("cannot write the schedule")?;
     // The safety record (separation, how the episode ended) is the replayed episode's.

@@ -21,7 +21,8 @@ const DEFAULT_STEPS: usize = 1000;
 pub fn run(args: RolloutArgs) -> CmdResult {
     let mut plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
     crate::eval::check_protocol(args.protocol, args.env)?;
-    let timing = args.protocol.integration(args.timing).map_err(crate::failure::Failure::bad)?;
+    let timing =
+        args.protocol.integration(args.timing).map_err(|e| crate::failure::Failure::bad(format!("--timing: {e}")))?;
     // The paper protocol's timing applies to runs with offsets (its clean runs keep the
     // model's own step).
     let paper_timing = args.protocol == Protocol::Paper && args.gamma.is_some();
