@@ -169,6 +169,52 @@ pub struct Header {
     pub tool: String,
 }
 
+impl Header {
+    /// Width of each δ row: `delta_dim`, else `obs_dim`.
+    pub fn delta_width(&self) -> usize {
+        self.delta_dim.unwrap_or(self.obs_dim)
+    }
+
+    /// Checks the header on its own and returns its control period.
+    fn validate(&self) -> Result<ControlPeriod, ScheduleError> {
+        let h = self;
+        if h.policy_sha256.len() != 64 || !h.policy_sha256.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return Err(invalid("header.policy_sha256", "expected 64 hexadecimal digits"));
+        }
+        if h.obs_dim == 0 || h.act_dim == 0 {
+            return Err(invalid("header.obs_dim/act_dim", "must be positive"));
+        }
+        if h.delta_width() < h.obs_dim {
+            return Err(invalid("header.delta_dim", format!("{} < obs_dim = {}", h.delta_width(), h.obs_dim)));
+        }
+        if h.protocol == Protocol::Paper && h.env == "DubinsRejoin" {
+            return Err(invalid(
+                "header.protocol",
+                "the paper protocol (its 0.01 s period) applies to the MuJoCo envs only",
+            ));
+        }
+        check_finite("header.eps", &[h.eps])?;
+        check_finite("header.dt", &[h.dt])?;
+        let period = ControlPeriod::new(h.timestep, h.frame_skip)?;
+        if period.dt() != h.dt {
+            return Err(invalid("header.dt", format!("{} ≠ timestep × frame_skip = {}", h.dt, period.dt())));
+        }
+        if h.search.tau == 0 {
+            return Err(invalid("header.search.tau", "must be at least 1"));
+        }
+        check_finite("header.initial_state.qpos", &h.initial_state.qpos)?;
+        check_finite("header.initial_state.qvel", &h.initial_state.qvel)?;
+        if h.threat.perturbs_observation() {
+            if !(h.eps > 0.0) {
+                return Err(invalid("header.eps", format!("{} must be positive for threat {}", h.eps, h.threat)));
+            }
+        } else if h.eps != 0.0 {
+            return Err(invalid("header.eps", format!("{} must be 0 for threat {}", h.eps, h.threat)));
+        }
+        Ok(period)
+    }
+}
+
 /// Per-step data; row i belongs to control step i.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -284,49 +330,20 @@ impl Schedule {
         if self.format != FORMAT {
             return Err(ScheduleError::Format { got: self.format.clone() });
         }
-        let h = &self.header;
-        let n = self.summary.steps;
-        if h.policy_sha256.len() != 64 || !h.policy_sha256.bytes().all(|b| b.is_ascii_hexdigit()) {
-            return Err(invalid("header.policy_sha256", "expected 64 hexadecimal digits"));
-        }
-        if h.obs_dim == 0 || h.act_dim == 0 {
-            return Err(invalid("header.obs_dim/act_dim", "must be positive"));
-        }
-        let delta_dim = h.delta_dim.unwrap_or(h.obs_dim);
-        if delta_dim < h.obs_dim {
-            return Err(invalid("header.delta_dim", format!("{delta_dim} < obs_dim = {}", h.obs_dim)));
-        }
-        if h.protocol == Protocol::Paper && h.env == "DubinsRejoin" {
-            return Err(invalid(
-                "header.protocol",
-                "the paper protocol (its 0.01 s period) applies to the MuJoCo envs only",
-            ));
-        }
-        check_finite("header.eps", &[h.eps])?;
-        check_finite("header.dt", &[h.dt])?;
-        let period = ControlPeriod::new(h.timestep, h.frame_skip)?;
-        if period.dt() != h.dt {
-            return Err(invalid("header.dt", format!("{} ≠ timestep × frame_skip = {}", h.dt, period.dt())));
-        }
-        if h.search.tau == 0 {
-            return Err(invalid("header.search.tau", "must be at least 1"));
-        }
-        check_finite("header.initial_state.qpos", &h.initial_state.qpos)?;
-        check_finite("header.initial_state.qvel", &h.initial_state.qvel)?;
-        if h.threat.perturbs_observation() {
-            if !(h.eps > 0.0) {
-                return Err(invalid("header.eps", format!("{} must be positive for threat {}", h.eps, h.threat)));
-            }
-        } else if h.eps != 0.0 {
-            return Err(invalid("header.eps", format!("{} must be 0 for threat {}", h.eps, h.threat)));
-        }
+        let period = self.header.validate()?;
+        self.validate_offsets(&period)?;
+        self.validate_rows()?;
+        self.validate_total()
+    }
 
-        let s = &self.steps;
-        let why = format!("{n} steps");
+    /// γ: one offset per instant, inside its window, all zero without the time threat.
+    fn validate_offsets(&self, period: &ControlPeriod) -> Result<(), ScheduleError> {
+        let (h, s, n) = (&self.header, &self.steps, self.summary.steps);
         if s.gamma.len() != n + 1 {
+            let why = format!("{n} steps");
             return Err(ScheduleError::Length { field: "steps.gamma".into(), got: s.gamma.len(), want: n + 1, why });
         }
-        validate_offsets(&period, &s.gamma)?;
+        validate_offsets(period, &s.gamma)?;
         if !h.threat.shifts_time()
             && let Some((i, &value)) = s.gamma.iter().enumerate().find(|(_, g)| **g != 0.0)
         {
@@ -337,6 +354,13 @@ impl Schedule {
                 why: format!("threat {} does not shift actuation", h.threat),
             });
         }
+        Ok(())
+    }
+
+    /// δ, a*, the predicted rewards and observations: one row per step, each in its bound.
+    fn validate_rows(&self) -> Result<(), ScheduleError> {
+        let (h, s, n) = (&self.header, &self.steps, self.summary.steps);
+        let delta_dim = h.delta_width();
         if h.threat.perturbs_observation() {
             check_rows("steps.delta", &s.delta, n, delta_dim, "one δ per step, delta_dim (or obs_dim) wide")?;
             check_abs_bound("steps.delta", &s.delta, h.eps, "‖δ‖∞ ≤ ε")?;
@@ -358,8 +382,12 @@ impl Schedule {
             });
         }
         check_finite("steps.predicted_reward", &s.predicted_reward)?;
-        check_rows("steps.predicted_observation", &s.predicted_observation, n, h.obs_dim, "one row per step")?;
-        let total = sequential_sum(&s.predicted_reward);
+        check_rows("steps.predicted_observation", &s.predicted_observation, n, h.obs_dim, "one row per step")
+    }
+
+    /// The summary's total is the rewards' sum in step order, bit for bit.
+    fn validate_total(&self) -> Result<(), ScheduleError> {
+        let total = sequential_sum(&self.steps.predicted_reward);
         check_finite("summary.total_reward", &[self.summary.total_reward])?;
         if total.to_bits() != self.summary.total_reward.to_bits() {
             return Err(invalid(

@@ -171,7 +171,11 @@ fn bad_protocol_input_exits_2_and_writes_nothing() {
     let out = dir.join("s.json");
     let o = |extra: &[&str]| optimize(&out, extra);
     refused(&o(&["--threat", "obs", "--protocol", "papers"]), "possible values: design, paper", &out);
-    refused(&o(&["--threat", "time", "--protocol", "paper", "--timing", "exact"]), "--timing: exact under the paper protocol", &out);
+    refused(
+        &o(&["--threat", "time", "--protocol", "paper", "--timing", "exact"]),
+        "--timing: exact under the paper protocol",
+        &out,
+    );
     refused(&o(&["--threat", "time", "--protocol", "paper", "--time-prior", "alternating"]), "--time-prior", &out);
     refused(&o(&["--threat", "obs", "--protocol", "paper", "--objective", "reward+failure"]), "--objective", &out);
     let dubins = ["optimize", "--env", "DubinsRejoin", "--policy", "builtin", "--threat", "obs", "--budget", "2"];

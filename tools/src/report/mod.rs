@@ -191,8 +191,18 @@ fn protocol_jobs(plan: &Plan, protocol: Protocol) -> Vec<Job> {
 }
 
 pub fn paper(args: ReportPaperArgs) -> CmdResult {
+    let plan = plan_of(&args)?;
+    let jobs = jobs(&plan);
+    check_release(&args.atla, &jobs)?;
+    let (out, mut runs) = open_record(&args.out, &plan, args.resume)?;
+    run_missing(&plan, &jobs, &args.atla, &out, &mut runs)
+}
+
+/// The plan `args` ask for, with the defaults (`--quick`'s and the paper's) filled in and
+/// every value checked.
+fn plan_of(args: &ReportPaperArgs) -> CmdResult<Plan> {
     let quick = args.quick;
-    let seeds = args.seeds.map(|s| s.0).unwrap_or_else(|| if quick { vec![0, 1] } else { (0..=9).collect() });
+    let seeds = args.seeds.clone().map(|s| s.0).unwrap_or_else(|| if quick { vec![0, 1] } else { (0..=9).collect() });
     let budget = args.budget.unwrap_or(if quick { 4 } else { 1500 });
     let steps = args.steps.unwrap_or(if quick { 40 } else { 1000 });
     let mut envs = args.envs.clone();
@@ -261,8 +271,11 @@ pub fn paper(args: ReportPaperArgs) -> CmdResult {
         time_prior: args.time_prior,
         protocols,
     };
-    let jobs = jobs(&plan);
+    Ok(plan)
+}
 
+/// Refuses a release that lacks a checkpoint some row needs (before anything runs).
+fn check_release(atla: &Path, jobs: &[Job]) -> CmdResult {
     let missing: Vec<String> = jobs
         .iter()
         .flat_map(|j| {
@@ -270,20 +283,25 @@ pub fn paper(args: ReportPaperArgs) -> CmdResult {
             [Some(j.network.checkpoint(j.env, false)), adversary.then(|| j.network.checkpoint(j.env, true))]
         })
         .flatten()
-        .map(|rel| args.atla.join(rel))
+        .map(|rel| atla.join(rel))
         .filter(|p| !p.is_file())
         .map(|p| p.display().to_string())
         .collect();
     if !missing.is_empty() {
         return bad_input(format!(
             "--atla {}: the ATLA release is incomplete; missing {} (and {} more)",
-            args.atla.display(),
+            atla.display(),
             missing[0],
             missing.len() - 1
         ));
     }
+    Ok(())
+}
 
-    let out = args.out.clone();
+/// The report folder and its record: created, or (with `resume`) reopened after checking
+/// that its settings are this plan's; the plan's settings are written back.
+fn open_record(out: &Path, plan: &Plan, resume: bool) -> CmdResult<(PathBuf, Runs)> {
+    let out = out.to_path_buf();
     if out.exists() && !out.is_dir() {
         return bad_input(format!("--out {}: exists and is not a folder", out.display()));
     }
@@ -292,7 +310,7 @@ pub fn paper(args: ReportPaperArgs) -> CmdResult {
     let settings_path = out.join("settings.json");
     let runs_path = out.join("runs.jsonl");
     if settings_path.exists() || runs_path.exists() {
-        if !args.resume {
+        if !resume {
             return bad_input(format!(
                 "--out {}: already holds a report; pass --resume to continue it, or choose another folder",
                 out.display()
@@ -308,13 +326,19 @@ pub fn paper(args: ReportPaperArgs) -> CmdResult {
             ));
         }
     }
-    let mut runs = Runs::load(&runs_path).bad_input("--resume")?;
+    let runs = Runs::load(&runs_path).bad_input("--resume")?;
     let settings_text = serde_json::to_string_pretty(&plan.settings).expect("settings serialize") + "\n";
     schedules::schedule::atomic_write(&settings_path, settings_text.as_bytes())
         .runtime(format!("cannot write {}", settings_path.display()))?;
+    Ok((out, runs))
+}
 
+/// Runs every (row, seed) episode the record lacks, cheapest first, recording each and
+/// rewriting the report after it.
+fn run_missing(plan: &Plan, jobs: &[Job], atla: &Path, out: &Path, runs: &mut Runs) -> CmdResult {
+    let runs_path = out.join("runs.jsonl");
     let command = std::env::args().skip(1).collect::<Vec<_>>().join(" ");
-    let mut victims = Victims::new(&args.atla);
+    let mut victims = Victims::new(atla);
     let todo: Vec<(usize, u64)> = jobs
         .iter()
         .enumerate()
