@@ -11,7 +11,6 @@ use controller::bundle::Bundle;
 use plant_sim::{AnyPlant, EnvId};
 use schedules::rng::{Rng, Stream};
 use schedules::schedule::{Schedule, Threat};
-use schedules::timing::Integration;
 
 fn builtin(env: EnvId) -> Bundle {
     Bundle::from_bytes(controller::victims::builtin(env.name()).unwrap().to_vec()).unwrap()
@@ -19,20 +18,13 @@ fn builtin(env: EnvId) -> Bundle {
 
 fn config(threat: Threat) -> AttackConfig {
     AttackConfig {
-        threat,
-        eps: 0.15,
         tau: 10,
         budget: 40,
-        optimizer: OptimizerKind::Sracos,
-        batch: 2,
-        search: SearchKind::ZeroOne,
-        pgd: Pgd { mode: PgdMode::Directional, iterations: 2, step: 0.15, start: PgdStart::Zero },
-        integration: Integration::Exact,
         seed: 1,
         steps: 40,
         threads: 1,
         prior: TimePrior::None,
-        protocol: schedules::protocol::Protocol::Design,
+        ..AttackConfig::defaults(threat, 0.15)
     }
 }
 

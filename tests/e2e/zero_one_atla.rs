@@ -5,15 +5,12 @@
 
 use adversary::eval::{Baseline, evaluate};
 use adversary::objective::Reward;
-use adversary::optim::OptimizerKind;
-use adversary::pgd::{Pgd, PgdMode, PgdStart};
 use adversary::replay::replay;
-use adversary::search::{AttackConfig, SearchKind, TimePrior, optimize};
+use adversary::search::{AttackConfig, TimePrior, optimize};
 use controller::BundlePolicy;
 use controller::atla::{EnvInfo, import};
 use plant_sim::{AnyPlant, EnvId, Plant};
 use schedules::schedule::{Schedule, Threat};
-use schedules::timing::Integration;
 use zo_tests::{atla_dir_or_skip, scratch_dir};
 
 #[test]
@@ -36,20 +33,12 @@ fn short_attack_on_the_paper_nominal_cheetah_lowers_reward_and_replays() {
     let scratch = scratch_dir("zero_one_atla");
     for threat in [Threat::Observation, Threat::Timing, Threat::Combined] {
         let cfg = AttackConfig {
-            threat,
-            eps: 0.15,
-            tau: 20,
             budget: 40,
-            optimizer: OptimizerKind::Sracos,
-            batch: 2,
-            search: SearchKind::ZeroOne,
-            pgd: Pgd { mode: PgdMode::Directional, iterations: 2, step: 0.15, start: PgdStart::Zero },
-            integration: Integration::Exact,
             seed,
             steps,
             threads: 2,
             prior: TimePrior::None,
-            protocol: schedules::protocol::Protocol::Design,
+            ..AttackConfig::defaults(threat, 0.15)
         };
         let out = optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {}).unwrap();
         let attacked = out.schedule.summary.total_reward;

@@ -5,15 +5,13 @@ use plant_sim::EnvId;
 use plant_sim::bench::bench_plant;
 use serde_json::json;
 
-use adversary::optim::OptimizerKind;
-use adversary::pgd::{Pgd, PgdStart};
-use adversary::search::{AttackConfig, SearchKind, TimePrior};
+use adversary::pgd::Pgd;
+use adversary::search::{AttackConfig, TimePrior};
 use controller::BundlePolicy;
 use controller::bundle::Role;
-use schedules::timing::Integration;
 
 use crate::cli::{BenchAttackArgs, BenchCommand, BenchPlantArgs, BenchPolicyArgs};
-use crate::failure::{Classify, CmdResult, Failure, bad_input};
+use crate::failure::{Classify, CmdResult, bad_input};
 use crate::policy_io::{BUILTIN, load_bundle};
 
 pub fn run(cmd: BenchCommand) -> CmdResult {
@@ -32,24 +30,18 @@ fn attack(args: BenchAttackArgs) -> CmdResult {
     let policy = args.policy.clone().unwrap_or_else(|| BUILTIN.into());
     let bundle = load_bundle(&policy, &plant, Role::Victim)?;
     let eps = adversary::paper_eps(args.env);
+    let defaults = AttackConfig::defaults(args.threat, eps);
     let cfg = AttackConfig {
-        threat: args.threat,
-        eps,
         tau: args.tau,
         budget: args.budget,
-        optimizer: OptimizerKind::Sracos,
-        batch: 2,
-        search: SearchKind::ZeroOne,
-        pgd: Pgd { mode: args.pgd, iterations: 2, step: eps, start: PgdStart::Zero },
-        integration: Integration::Exact,
-        seed: 0,
+        pgd: Pgd { mode: args.pgd, ..defaults.pgd },
         steps: args.tau * args.partitions,
         threads: 1,
         // The benchmark times the optimizer's own rollouts.
         prior: TimePrior::None,
-        protocol: schedules::protocol::Protocol::Design,
+        ..defaults
     };
-    cfg.validate().map_err(|e| Failure::BadInput(e.into()))?;
+    cfg.validate()?;
     if !args.json {
         eprintln!(
             "benchmarking {} ({} partitions × {} rollouts of τ = {}, one thread)…",

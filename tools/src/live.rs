@@ -77,8 +77,8 @@ pub fn run(args: LiveArgs) -> CmdResult {
 /// partition from the state it observes on the real-time loop.
 fn zero_one(args: LiveArgs) -> CmdResult {
     use adversary::objective::{FailureMargin, Metric, MinSeparation, Reward};
-    use adversary::pgd::{Pgd, PgdStart};
-    use adversary::search::{AttackConfig, SearchKind, TimePrior, optimize};
+    use adversary::pgd::Pgd;
+    use adversary::search::{AttackConfig, optimize};
     use plant_sim::EnvId;
 
     let plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
@@ -87,24 +87,17 @@ fn zero_one(args: LiveArgs) -> CmdResult {
     if args.eps.is_some() && !args.threat.perturbs_observation() {
         return bad_input(format!("--eps: the threat {} has no observation budget (use obs or obs+time)", args.threat));
     }
-    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let defaults = AttackConfig::defaults(args.threat, eps);
     let cfg = AttackConfig {
-        threat: args.threat,
-        eps,
         tau: args.tau,
         budget: args.budget,
         optimizer: args.optimizer,
-        batch: 2,
-        search: SearchKind::ZeroOne,
-        pgd: Pgd { mode: args.pgd, iterations: 2, step: eps, start: PgdStart::Zero },
-        integration: schedules::timing::Integration::Exact,
+        pgd: Pgd { mode: args.pgd, ..defaults.pgd },
         seed: args.seed,
         steps: args.steps,
-        threads,
-        prior: TimePrior::Alternating,
-        protocol: schedules::protocol::Protocol::Design,
+        ..defaults
     };
-    cfg.validate().map_err(|e| crate::failure::Failure::BadInput(e.into()))?;
+    cfg.validate()?;
     // The objectives the paper report uses: the reward where the plant cannot fall, the
     // margin objective where it can, the separation on DubinsRejoin.
     let metric: Box<dyn Metric> = match args.env {
