@@ -115,20 +115,20 @@ impl Setting {
     /// The setting in words, for messages that do not come through the command line.
     pub fn describe(self) -> &'static str {
         match self {
-            Setting::Eps => "the observation budget ε",
-            Setting::Tau => "the partition length τ",
-            Setting::Budget => "the budget",
-            Setting::Steps => "the episode length",
-            Setting::Threads => "the thread count",
-            Setting::Batch => "the optimizer's batch",
-            Setting::Search => "the search",
-            Setting::Optimizer => "the optimizer",
-            Setting::PgdIterations => "PGD's iterations",
-            Setting::PgdStep => "PGD's step",
-            Setting::Integration => "the integration",
-            Setting::TimePrior => "the time prior",
-            Setting::Env => "the environment",
-            Setting::Objective => "the objective",
+            Setting::Eps => "ε",
+            Setting::Tau => "τ",
+            Setting::Budget => "budget",
+            Setting::Steps => "steps",
+            Setting::Threads => "threads",
+            Setting::Batch => "batch",
+            Setting::Search => "search",
+            Setting::Optimizer => "optimizer",
+            Setting::PgdIterations => "PGD iterations",
+            Setting::PgdStep => "PGD step",
+            Setting::Integration => "integration",
+            Setting::TimePrior => "time prior",
+            Setting::Env => "env",
+            Setting::Objective => "objective",
         }
     }
 }

@@ -5,7 +5,7 @@ use adversary::objective::{Reward, RewardFailure};
 use adversary::optim::OptimizerKind;
 use adversary::pgd::{Pgd, PgdMode, PgdScratch, PgdStart};
 use adversary::replay::replay;
-use adversary::search::{AttackConfig, SearchKind, TimePrior, optimize};
+use adversary::search::{AttackConfig, AttackError, SearchKind, Setting, TimePrior, optimize};
 use controller::BundlePolicy;
 use controller::bundle::Bundle;
 use plant_sim::{AnyPlant, EnvId};
@@ -149,23 +149,28 @@ fn bad_settings_are_refused() {
     let env = EnvId::HalfCheetahV4;
     let bundle = builtin(env);
     let victim = BundlePolicy::new(&bundle);
-    let cases: [(&str, fn(&mut AttackConfig)); 7] = [
-        ("--eps", |c| c.eps = 0.0),
-        ("--eps", |c| c.eps = f64::NAN),
-        ("--tau", |c| c.tau = 0),
-        ("--budget", |c| c.budget = 0),
-        ("--steps", |c| c.steps = 0),
-        ("--pgd-iters", |c| c.pgd.iterations = 0),
-        ("--search state", |c| {
+    let cases: [(Setting, &str, fn(&mut AttackConfig)); 7] = [
+        (Setting::Eps, "0", |c| c.eps = 0.0),
+        (Setting::Eps, "NaN", |c| c.eps = f64::NAN),
+        (Setting::Tau, "0", |c| c.tau = 0),
+        (Setting::Budget, "0", |c| c.budget = 0),
+        (Setting::Steps, "0", |c| c.steps = 0),
+        (Setting::PgdIterations, "0", |c| c.pgd.iterations = 0),
+        (Setting::Search, "state", |c| {
             c.threat = Threat::Timing;
             c.search = SearchKind::State
         }),
     ];
-    for (flag, tamper) in cases {
+    for (setting, value, tamper) in cases {
         let mut cfg = config(Threat::Observation);
         tamper(&mut cfg);
-        let e = optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {}).unwrap_err().to_string();
-        assert!(e.contains(flag), "{flag}: {e}");
+        match optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {}) {
+            Err(AttackError::Config(e)) => {
+                assert_eq!((e.setting, e.value.as_str()), (setting, value), "{e}");
+                assert!(e.to_string().starts_with(setting.describe()), "{e}");
+            }
+            other => panic!("{setting:?}: expected a configuration error, got {other:?}"),
+        }
     }
 }
 
