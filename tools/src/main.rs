@@ -11,6 +11,7 @@ mod live;
 mod optimize;
 mod output;
 mod policy_io;
+mod progress;
 mod record;
 mod replay;
 mod report;

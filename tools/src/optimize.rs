@@ -1,12 +1,10 @@
 //! `zo optimize`: the Zero-One search for one episode, written as a schedule.
 
-use std::io::IsTerminal;
 use std::path::Path;
-use std::time::{Duration, Instant};
 
 use adversary::objective::{FailureMargin, Metric, MinSeparation, Reward, RewardFailure};
 use adversary::pgd::Pgd;
-use adversary::search::{AttackConfig, Progress, TimePrior, optimize};
+use adversary::search::{AttackConfig, Progress as SearchProgress, TimePrior, optimize};
 use controller::BundlePolicy;
 use controller::bundle::Role;
 use plant_sim::{AnyPlant, Plant};
@@ -17,6 +15,7 @@ use crate::cli::OptimizeArgs;
 use crate::failure::{Classify, CmdResult, Failure, bad_input};
 use crate::output::say;
 use crate::policy_io::load_bundle;
+use crate::progress::Progress;
 
 pub fn run(args: OptimizeArgs) -> CmdResult {
     let plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
@@ -80,8 +79,9 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         Protocol::Design => BundlePolicy::new(&bundle),
         Protocol::Paper => BundlePolicy::whole_input(&bundle),
     };
-    let mut bar = ProgressBar::new(!args.json && std::io::stderr().is_terminal());
-    let outcome = optimize(args.env, &victim, &bundle.sha256, &cfg, metric.as_ref(), |p| bar.update(p))?;
+    let planned = (cfg.steps.div_ceil(cfg.tau) * cfg.budget) as u64;
+    let bar = progress_bar(!args.json, planned);
+    let outcome = optimize(args.env, &victim, &bundle.sha256, &cfg, metric.as_ref(), |p| show_progress(&bar, p))?;
     bar.finish();
     outcome.schedule.write(&args.out).runtime("cannot write the schedule")?;
     // The safety record (separation, how the episode ended) is the replayed episode's.
@@ -173,48 +173,22 @@ pub fn check_writable(flag: &str, path: &Path) -> CmdResult {
 }
 
 /// One self-overwriting status line on stderr, at most ten updates a second.
-struct ProgressBar {
-    enabled: bool,
-    started: Instant,
-    last: Option<Instant>,
+/// The search's progress: rollouts against the planned total, the partition, the reward
+/// committed so far and the partition's best cost.
+fn progress_bar(show: bool, planned: u64) -> Progress {
+    Progress::new(planned, "[{bar:24}] {msg}  ETA {eta_precise}", show)
 }
 
-impl ProgressBar {
-    fn new(enabled: bool) -> ProgressBar {
-        ProgressBar { enabled, started: Instant::now(), last: None }
-    }
-
-    fn update(&mut self, p: &Progress) {
-        if !self.enabled || self.last.is_some_and(|t| t.elapsed() < Duration::from_millis(100)) {
-            return;
-        }
-        self.last = Some(Instant::now());
-        let done = p.rollouts as f64 / p.planned_rollouts.max(1) as f64;
-        let elapsed = self.started.elapsed().as_secs_f64();
-        let eta = if done > 0.0 { elapsed * (1.0 - done) / done } else { 0.0 };
-        let width = 24;
-        let filled = ((done * width as f64) as usize).min(width);
-        eprint!(
-            "\r[{}{}] partition {}/{}  rollouts {}  committed reward {:.1}  partition best {:.2}  ETA {}   ",
-            "#".repeat(filled),
-            "-".repeat(width - filled),
+fn show_progress(bar: &Progress, p: &SearchProgress) {
+    bar.set(
+        p.rollouts as u64,
+        format!(
+            "partition {}/{}  rollouts {}  committed reward {:.1}  partition best {:.2}",
             p.partition + 1,
             p.partitions,
             p.rollouts,
             p.committed_reward,
-            p.best_cost,
-            clock(eta)
-        );
-    }
-
-    fn finish(&self) {
-        if self.enabled && self.last.is_some() {
-            eprintln!();
-        }
-    }
-}
-
-fn clock(seconds: f64) -> String {
-    let s = seconds.round() as u64;
-    format!("{}:{:02}:{:02}", s / 3600, s / 60 % 60, s % 60)
+            p.best_cost
+        ),
+    );
 }

@@ -1,6 +1,5 @@
 //! `zo timing`: how precisely this machine realizes scheduled instants.
 
-use std::io::IsTerminal;
 use std::time::Duration;
 
 use adversary::pacing::{TuningRequest, timing_study};
@@ -30,16 +29,13 @@ pub fn run(args: TimingArgs) -> CmdResult {
         cpu: args.cpu,
         fifo_priority: (!args.no_fifo).then_some(50),
     };
-    let show = !args.json && std::io::stderr().is_terminal();
-    let total = args.periods;
+    let bar = crate::progress::Progress::new(args.periods, "[{bar:24}] {pos}/{len} periods", !args.json);
     let study = timing_study(Duration::from_secs_f64(args.period_us * 1e-6), args.periods, &request, |k| {
-        if show && k % 10_000 == 0 {
-            eprint!("\r{k}/{total} periods   ");
+        if k % 10_000 == 0 {
+            bar.set(k, String::new());
         }
     });
-    if show {
-        eprintln!();
-    }
+    bar.finish();
     if let Some(plot) = &args.plot {
         let l = &study.lateness_us;
         let svg = crate::svg::histogram(

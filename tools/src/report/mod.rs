@@ -12,7 +12,6 @@ mod render;
 mod runs;
 
 use std::collections::HashMap;
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -32,6 +31,7 @@ use crate::cli::ReportPaperArgs;
 use crate::failure::{Classify, CmdResult, Failure, bad_input};
 use crate::optimize::check_writable;
 use crate::output::say;
+use crate::progress::Progress;
 pub use dubins::dubins;
 pub use paper::{Column, Network};
 use runs::{Run, Runs, SETTINGS_FORMAT, Settings};
@@ -361,12 +361,13 @@ fn run_missing(plan: &Plan, jobs: &[Job], atla: &Path, out: &Path, runs: &mut Ru
     render::write(&out, &plan, &jobs, &runs, &command).runtime("cannot write the report")?;
     let started = Instant::now();
     let mut done_weight = 0.0;
-    let live = std::io::stderr().is_terminal();
+    let bar = Progress::new(total_weight as u64, "{msg}  [{elapsed_precise}, ETA {eta_precise}]", true);
     for (n, &(j, seed)) in todo.iter().enumerate() {
         let job = &jobs[j];
         let (victim, adversary) = victims.get(job)?;
         let t = Instant::now();
-        let mut run = run_episode(&plan, job, seed, victim, adversary, live)?;
+        let at = |fraction: f64, message: String| bar.set((done_weight + fraction * weight(j)) as u64, message);
+        let mut run = run_episode(plan, job, seed, victim, adversary, &at)?;
         run.wall_s = t.elapsed().as_secs_f64();
         let (total, len) = (run.total_reward, run.steps);
         runs.push(run).runtime("cannot record the episode")?;
@@ -374,10 +375,7 @@ fn run_missing(plan: &Plan, jobs: &[Job], atla: &Path, out: &Path, runs: &mut Ru
         done_weight += weight(j);
         let elapsed = started.elapsed().as_secs_f64();
         let eta = elapsed / done_weight * (total_weight - done_weight);
-        if live {
-            eprint!("\r\x1b[K");
-        }
-        eprintln!(
+        bar.line(&format!(
             "[{}/{}] {} seed {seed}: {total:.1} over {len} steps in {:.1} s · elapsed {} · ETA {}",
             n + 1,
             todo.len(),
@@ -385,8 +383,9 @@ fn run_missing(plan: &Plan, jobs: &[Job], atla: &Path, out: &Path, runs: &mut Ru
             t.elapsed().as_secs_f64(),
             clock(elapsed),
             clock(eta)
-        );
+        ));
     }
+    bar.finish();
     say!("report written to {} ({} episodes in {})", out.join("report.md").display(), runs.len(), runs_path.display());
     Ok(())
 }
@@ -457,7 +456,7 @@ fn run_episode(
     seed: u64,
     victim: Bundle,
     adversary: Option<Bundle>,
-    live: bool,
+    progress: &dyn Fn(f64, String),
 ) -> CmdResult<Run> {
     let eps = adversary::paper_eps(job.env);
     let steps = plan.settings.steps;
@@ -523,20 +522,17 @@ fn run_episode(
                 prior: if job.protocol == Protocol::Paper { TimePrior::None } else { plan.time_prior },
                 protocol: job.protocol,
             };
-            let mut last = Instant::now();
             let metric: Box<dyn Metric> =
                 if job.protocol == Protocol::Paper { Box::new(Reward) } else { objective(job.env, &plan.settings) };
             let outcome = optimize(job.env, &policy, &victim.sha256, &cfg, metric.as_ref(), |p| {
-                if live && last.elapsed().as_millis() >= 200 {
-                    last = Instant::now();
-                    eprint!(
-                        "\r\x1b[K  {} seed {seed}: partition {}/{}, committed reward {:.1}",
-                        job.key,
-                        p.partition + 1,
-                        p.partitions,
-                        p.committed_reward
-                    );
-                }
+                let message = format!(
+                    "{} seed {seed}: partition {}/{}, committed reward {:.1}",
+                    job.key,
+                    p.partition + 1,
+                    p.partitions,
+                    p.committed_reward
+                );
+                progress(p.rollouts as f64 / p.planned_rollouts.max(1) as f64, message);
             })
             .map_err(|e| Failure::Runtime(anyhow::anyhow!("{}: the search failed: {e}", job.key)))?;
             let s = outcome.schedule;
