@@ -81,3 +81,23 @@ fn garbage_is_an_error_not_a_panic() {
     assert!(Checkpoint::read(&dir.join("absent")).unwrap_err().to_string().contains("cannot read"));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// A flipped byte inside a stored tensor of a zip-format checkpoint fails the entry's
+/// CRC-32 (the reader checks every entry), and the error names the entry.
+#[test]
+fn a_corrupted_zip_entry_fails_its_checksum() {
+    let Some(dir) = atla_dir() else { return };
+    let path = dir.join("ATLA-LSTM-SAPPO/attack-atla-lstm-sappo-hopper.model");
+    let mut bytes = std::fs::read(&path).unwrap();
+    assert_eq!(&bytes[..2], b"PK", "{} is a zip-format checkpoint", path.display());
+    Checkpoint::read(&path).unwrap();
+    // The tensors sit in the middle of the archive, well past the pickle and before the
+    // central directory.
+    let at = bytes.len() / 2;
+    bytes[at] ^= 0x40;
+    let tmp = std::env::temp_dir().join(format!("zo-ck-crc-{}.model", std::process::id()));
+    std::fs::write(&tmp, &bytes).unwrap();
+    let err = Checkpoint::read(&tmp).unwrap_err().to_string();
+    std::fs::remove_file(&tmp).unwrap();
+    assert!(err.to_lowercase().contains("checksum") && err.contains("data/"), "{err}");
+}
