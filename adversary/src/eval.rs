@@ -3,9 +3,7 @@
 use controller::{BundlePolicy, LearnedAdversary, Policy};
 use plant_sim::{AnyPlant, Episode, EpisodeKind, Plant, Termination, rollout_until};
 use schedules::protocol::{PAPER_PERIOD, PAPER_TAU, Protocol};
-use schedules::schedule::{
-    FORMAT, Header, JointState, Schedule, SearchMethod, SearchSettings, Steps, Summary, Threat, sequential_sum,
-};
+use schedules::schedule::{Header, JointState, Schedule, SearchMethod, SearchSettings, Steps, Threat};
 use schedules::timing::Integration;
 use serde::Serialize;
 
@@ -168,43 +166,40 @@ pub fn baseline_schedule(
     gamma.truncate(e.steps + 1);
     let threat = if attack.eps().is_some() { Threat::Observation } else { Threat::Timing };
     deltas.truncate(e.steps);
-    Schedule {
-        format: FORMAT.into(),
-        header: Header {
-            env: e.env.into(),
-            policy_sha256: policy_sha256.into(),
-            threat,
-            eps: attack.eps().unwrap_or(0.0),
-            dt: period.dt(),
-            timestep: period.timestep(),
-            frame_skip: period.frame_skip(),
-            integration: Integration::Exact,
-            seed,
-            obs_dim: plant.obs_dim(),
-            act_dim: plant.act_dim(),
-            delta_dim: (victim.z_width() != plant.obs_dim()).then_some(victim.z_width()),
-            protocol: Protocol::Design,
-            initial_state: JointState { qpos: e.initial_state.qpos.clone(), qvel: e.initial_state.qvel.clone() },
-            search: SearchSettings {
-                search: SearchMethod::Baseline,
-                optimizer: attack.name().into(),
-                budget: 0,
-                tau: e.steps.max(1),
-                objective: "none".into(),
-                pgd: None,
-                online: None,
-            },
-            tool: format!("zo {}", env!("CARGO_PKG_VERSION")),
+    let header = Header {
+        env: e.env.into(),
+        policy_sha256: policy_sha256.into(),
+        threat,
+        eps: attack.eps().unwrap_or(0.0),
+        dt: period.dt(),
+        timestep: period.timestep(),
+        frame_skip: period.frame_skip(),
+        integration: Integration::Exact,
+        seed,
+        obs_dim: plant.obs_dim(),
+        act_dim: plant.act_dim(),
+        delta_dim: (victim.z_width() != plant.obs_dim()).then_some(victim.z_width()),
+        protocol: Protocol::Design,
+        initial_state: JointState { qpos: e.initial_state.qpos.clone(), qvel: e.initial_state.qvel.clone() },
+        search: SearchSettings {
+            search: SearchMethod::Baseline,
+            optimizer: attack.name().into(),
+            budget: 0,
+            tau: e.steps.max(1),
+            objective: "none".into(),
+            pgd: None,
+            online: None,
         },
-        summary: Summary { total_reward: sequential_sum(&e.rewards), steps: e.steps, terminated: e.terminated },
-        steps: Steps {
-            gamma,
-            delta: deltas,
-            target: vec![],
-            predicted_reward: e.rewards.clone(),
-            predicted_observation: e.observations[..e.steps].to_vec(),
-        },
-    }
+        tool: format!("zo {}", env!("CARGO_PKG_VERSION")),
+    };
+    let steps = Steps {
+        gamma,
+        delta: deltas,
+        target: vec![],
+        predicted_reward: e.rewards.clone(),
+        predicted_observation: e.observations[..e.steps].to_vec(),
+    };
+    Schedule::assemble(header, steps, e.terminated)
 }
 
 /// The episode and its offsets γ (empty: on the grid); `on_delta` sees each step's δ

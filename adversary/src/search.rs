@@ -21,8 +21,7 @@ use plant_sim::{AnyPlant, EnvId, EpisodeKind, Plant, PlantError, Snapshot, Termi
 use schedules::protocol::{PAPER_PERIOD, Protocol};
 use schedules::rng::{Rng, Stream};
 use schedules::schedule::{
-    FORMAT, Header, JointState, PgdSettings, Schedule, SearchMethod, SearchSettings, Steps, Summary, Threat,
-    sequential_sum,
+    Header, JointState, PgdSettings, Schedule, SearchMethod, SearchSettings, Steps, Threat, sequential_sum,
 };
 use schedules::timing::{ControlPeriod, Integration};
 
@@ -386,14 +385,10 @@ pub struct Plan {
     pub rollouts: usize,
 }
 
-/// What the commit rollout writes into the schedule.
-#[derive(Default)]
+/// What the commit rollouts write into the schedule.
 struct Record {
-    gamma: Vec<f64>,
-    delta: Vec<Vec<f64>>,
-    target: Vec<Vec<f64>>,
-    reward: Vec<f64>,
-    observation: Vec<Vec<f64>>,
+    steps: Steps,
+    /// The last committed step ended the episode (by the protocol's rule).
     terminated: bool,
 }
 
@@ -551,16 +546,16 @@ impl Worker {
             self.timers.physics += t3 - t2;
             self.timers.steps += 1;
             if let Some(rec) = record.as_deref_mut() {
-                rec.gamma.push(gamma_next);
+                let steps = &mut rec.steps;
+                steps.gamma.push(gamma_next);
                 if cfg.threat.perturbs_observation() {
-                    rec.delta.push(self.delta.clone());
+                    steps.delta.push(self.delta.clone());
                 }
                 if block > 0 && cfg.search == SearchKind::ZeroOne {
-                    rec.target.push(obs_u[j * block..(j + 1) * block].to_vec());
+                    steps.target.push(obs_u[j * block..(j + 1) * block].to_vec());
                 }
-                rec.reward.push(out.reward);
-                rec.observation.push(self.obs.clone());
-                rec.terminated = out.terminated;
+                steps.predicted_reward.push(out.reward);
+                steps.predicted_observation.push(self.obs.clone());
             }
             gamma = gamma_next;
             self.plant.observe(&mut self.obs);
@@ -572,7 +567,11 @@ impl Worker {
                 separation: self.plant.separation(),
             };
             cost = ctx.metric.fold(cost, &view);
-            if ctx.stop.stops(ctx.env, out.terminated, &self.obs) {
+            let stopped = ctx.stop.stops(ctx.env, out.terminated, &self.obs);
+            if let Some(rec) = record.as_deref_mut() {
+                rec.terminated = stopped;
+            }
+            if stopped {
                 self.terminated = true;
                 break;
             }
@@ -877,15 +876,15 @@ pub fn optimize(
     planner.master_plant().reset_from_seed(cfg.seed);
     let initial = planner.master.plant.joint_state();
     let partitions = planner.partitions();
-    let mut record = Record { gamma: vec![0.0], ..Record::default() };
+    let mut record = Record { steps: Steps { gamma: vec![0.0], ..Steps::default() }, terminated: false };
     let episode_stop = Termination::of(cfg.protocol, env, EpisodeKind::ZeroOne);
     for p in 0..partitions {
-        let gamma = *record.gamma.last().expect("γ_0 is always recorded");
+        let gamma = *record.steps.gamma.last().expect("γ_0 is always recorded");
         let mut start = planner.start_here(p, gamma);
         // A partition the authors' search ended early (on their `is_done`) is followed by
         // the next one where it stopped; the episode still has as many partitions.
-        start.first_step = record.reward.len();
-        let committed = sequential_sum(&record.reward);
+        start.first_step = record.steps.predicted_reward.len();
+        let committed = sequential_sum(&record.steps.predicted_reward);
         let before = planner.rollouts;
         let plan = planner.search(&start, cfg.budget, |best_cost, done| {
             progress(&Progress {
@@ -984,17 +983,5 @@ fn search_schedule(
         policy_sha256,
         initial,
     );
-    let steps = record.reward.len();
-    Schedule {
-        format: FORMAT.into(),
-        header,
-        summary: Summary { total_reward: sequential_sum(&record.reward), steps, terminated: record.terminated },
-        steps: Steps {
-            gamma: record.gamma,
-            delta: record.delta,
-            target: record.target,
-            predicted_reward: record.reward,
-            predicted_observation: record.observation,
-        },
-    }
+    Schedule::assemble(header, record.steps, record.terminated)
 }

@@ -216,7 +216,7 @@ impl Header {
 }
 
 /// Per-step data; row i belongs to control step i.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Steps {
     /// γ_0..γ_N (N + 1 offsets, γ_0 = 0; all zero without the time threat), seconds.
@@ -324,6 +324,18 @@ pub fn sequential_sum(values: &[f64]) -> f64 {
 }
 
 impl Schedule {
+    /// The schedule of a run that recorded `steps` (γ_0.. and one row per step it took,
+    /// possibly more: rows past the last reward are dropped), its summary computed here.
+    pub fn assemble(header: Header, mut steps: Steps, terminated: bool) -> Schedule {
+        let n = steps.predicted_reward.len();
+        steps.gamma.truncate(n + 1);
+        steps.delta.truncate(n);
+        steps.target.truncate(n);
+        steps.predicted_observation.truncate(n);
+        let summary = Summary { total_reward: sequential_sum(&steps.predicted_reward), steps: n, terminated };
+        Schedule { format: FORMAT.into(), header, steps, summary }
+    }
+
     /// Checks the schedule's internal consistency and every bound (DESIGN §6). Run on every
     /// load; `write` runs it too, so an invalid schedule is never written.
     pub fn validate(&self) -> Result<(), ScheduleError> {

@@ -31,7 +31,7 @@ use schedules::ipc::{
 };
 use schedules::process::Failure;
 use schedules::rng::{Rng, Stream};
-use schedules::schedule::{Actuation, FORMAT, OnlineRun, Schedule, Steps, Summary, sequential_sum};
+use schedules::schedule::{Actuation, OnlineRun, Schedule, Steps};
 use schedules::timing::ControlPeriod;
 use serde_json::json;
 
@@ -102,16 +102,6 @@ enum Attack<'a> {
         sensor: Option<Box<dyn SensorPath + 'a>>,
     },
     Online(Link),
-}
-
-/// What the run applied and observed, per step.
-#[derive(Default)]
-struct Trace {
-    gamma: Vec<f64>,
-    delta: Vec<Vec<f64>>,
-    target: Vec<Vec<f64>>,
-    reward: Vec<f64>,
-    observation: Vec<Vec<f64>>,
 }
 
 /// The timing statistics of a run.
@@ -204,49 +194,11 @@ fn run(args: Args) -> Result<(), Failure> {
     let env: EnvId =
         h.env.parse().map_err(|e: String| Failure::BadInput(anyhow::anyhow!("schedule header.env: {e}")))?;
     let mut victim = BundlePolicy::new(&bundle);
-    let (low, high) = (bundle.meta.action_low.clone(), bundle.meta.action_high.clone());
 
     // Online: the planner thread plans partition 0 before the run starts. It is spawned
     // before this thread asks for SCHED_FIFO, so it (and the search's worker threads)
     // keep the ordinary policy and the real-time processes preempt them.
-    let mut cfg_online = None;
-    let mut attack = if online {
-        let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-        let cfg = AttackConfig::from_schedule(&schedule, n, threads).map_err(|e| Failure::BadInput(e.into()))?;
-        cfg.validate().map_err(|e| Failure::BadInput(e.into()))?;
-        let metric = adversary::objective::from_name(env, &h.search.objective)
-            .map_err(|e| Failure::BadInput(anyhow::anyhow!("header.search.objective: {e}")))?;
-        let initial = InitialState { qpos: h.initial_state.qpos.clone(), qvel: h.initial_state.qvel.clone() };
-        let refine = !args.no_refine && args.actuation == Actuation::Faithful && args.speed > 0.0;
-        let link = Link::start(env, &victim, cfg.clone(), metric, initial, h.obs_dim, args.speed == 0.0, refine)?;
-        cfg_online = Some(cfg);
-        Attack::Online(link)
-    } else {
-        let sensor: Option<Box<dyn SensorPath>> = match (&args.learned, args.mode) {
-            (Some(path), _) => {
-                let adv = Bundle::read(path).map_err(|e| Failure::BadInput(e.into()))?;
-                if adv.meta.role != controller::bundle::Role::Adversary {
-                    bad_input!("{}: is not an adversary bundle", path.display());
-                }
-                adv.check_env(&h.env, h.obs_dim, 0).map_err(|e| Failure::BadInput(e.into()))?;
-                if !h.threat.perturbs_observation() {
-                    bad_input!("--learned needs a schedule with an observation budget (threat obs)");
-                }
-                Some(Box::new(Learned::new(LearnedAdversary::new(&adv), h.eps)))
-            }
-            (None, ReplayMode::ClosedLoop) => {
-                let cfg = AttackConfig::from_schedule(&schedule, n, 1).map_err(|e| Failure::BadInput(e.into()))?;
-                Some(Box::new(ClosedLoop {
-                    toward: TowardTargets::new(cfg.pgd, h.eps, &low, &high, h.obs_dim),
-                    targets: &schedule.steps.target,
-                    rng: Rng::new(h.seed, Stream::PgdStart),
-                }))
-            }
-            _ if h.threat.perturbs_observation() => Some(Box::new(Replayed { rows: &schedule.steps.delta })),
-            _ => None,
-        };
-        Attack::Scheduled { gamma: &schedule.steps.gamma, sensor }
-    };
+    let (mut attack, cfg_online) = attack_of(&args, &schedule, n, env, &victim)?;
 
     let bus = Bus::join(&args.session, Role::Adversary)?;
     let wake = bus.wakeup(Role::Adversary)?;
@@ -273,7 +225,8 @@ fn run(args: Args) -> Result<(), Failure> {
     let perturbs = h.threat.perturbs_observation();
     let (mut total, mut steps, mut terminated) = (0.0, 0usize, false);
     let mut stats = Stats::new();
-    let mut trace = Trace { gamma: vec![0.0], ..Trace::default() };
+    // What the run applied and observed, per step.
+    let mut trace = Steps { gamma: vec![0.0], ..Steps::default() };
     let (mut z, mut delta, mut zs, mut shadow) = (vec![0.0; od], vec![0.0; od], vec![0.0; od], vec![0.0; h.act_dim]);
     let mut target_row = vec![0.0; h.act_dim];
     let mut gamma = 0.0;
@@ -320,7 +273,7 @@ fn run(args: Args) -> Result<(), Failure> {
         if i > 0 {
             total += state.reward;
             steps += 1;
-            trace.reward.push(state.reward);
+            trace.predicted_reward.push(state.reward);
             if state.terminated != 0 {
                 terminated = true;
                 break;
@@ -385,7 +338,7 @@ fn run(args: Args) -> Result<(), Failure> {
         wake.drain()?;
         victim.act_on_z(&zs, &mut shadow);
         trace.gamma.push(next_gamma);
-        trace.observation.push(obs.to_vec());
+        trace.predicted_observation.push(obs.to_vec());
         if perturbed {
             trace.delta.push(delta.clone());
             if cfg_online.as_ref().is_some_and(|c| c.uses_pgd()) {
@@ -408,41 +361,132 @@ fn run(args: Args) -> Result<(), Failure> {
         next_due_ns: 0,
     })?;
 
-    let offline = schedule.summary.total_reward;
-    let mut online_report = serde_json::Value::Null;
-    if let Attack::Online(link) = attack {
-        let report = link.finish()?;
-        let (budgets, unplanned) = (report.budgets.clone(), report.unplanned_steps);
-        online_report = serde_json::to_value(&report)?;
-        online_report["requested_budget"] = json!(h.search.budget);
-        if let Some(path) = &args.save_schedule {
-            let cfg = cfg_online.as_ref().expect("online runs have a config");
-            let metric = adversary::objective::from_name(env, &h.search.objective).map_err(anyhow::Error::msg)?;
-            let plant = AnyPlant::new(env)?;
-            let initial = InitialState { qpos: h.initial_state.qpos.clone(), qvel: h.initial_state.qvel.clone() };
-            let mut header = search_header(
-                cfg,
-                metric.as_ref(),
-                env,
-                &period,
-                (plant.obs_dim(), plant.act_dim(), plant.obs_dim()),
-                &bundle.sha256,
-                initial,
-            );
-            header.search.online =
-                Some(OnlineRun { actuation: args.actuation, speed: args.speed, budgets, unplanned_steps: unplanned });
-            write_trace(path, header, trace, terminated)?;
+    let online_report = match attack {
+        Attack::Online(link) => save_online(&args, &schedule, link, cfg_online, env, &period, trace, terminated)?,
+        Attack::Scheduled { .. } => {
+            if let Some(path) = &args.save_schedule {
+                let mut header = h.clone();
+                header.search.online = None;
+                Schedule::assemble(header, trace, terminated).write(path)?;
+            }
+            serde_json::Value::Null
         }
-    } else if let Some(path) = &args.save_schedule {
-        let mut header = h.clone();
-        header.search.online = None;
-        write_trace(path, header, trace, terminated)?;
+    };
+    let run = RunTotals { total, steps, terminated, wall_ns, cpu };
+    let out = summary(&args, &schedule, wait, &run, &stats, online_report, &tuning);
+    println!("{out}");
+    Ok(())
+}
+
+/// What decides δ_i and γ_{i+1} for this run: the schedule (with a sensor path for δ), or
+/// the online search (with the configuration it runs, for the saved schedule).
+fn attack_of<'a>(
+    args: &'a Args,
+    schedule: &'a Schedule,
+    n: usize,
+    env: EnvId,
+    victim: &BundlePolicy,
+) -> Result<(Attack<'a>, Option<AttackConfig>), Failure> {
+    let h = &schedule.header;
+    let (low, high) = victim.action_bounds();
+    if args.mode == ReplayMode::Online {
+        let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        let cfg = AttackConfig::from_schedule(&schedule, n, threads).map_err(|e| Failure::BadInput(e.into()))?;
+        cfg.validate().map_err(|e| Failure::BadInput(e.into()))?;
+        let metric = adversary::objective::from_name(env, &h.search.objective)
+            .map_err(|e| Failure::BadInput(anyhow::anyhow!("header.search.objective: {e}")))?;
+        let initial = InitialState { qpos: h.initial_state.qpos.clone(), qvel: h.initial_state.qvel.clone() };
+        let refine = !args.no_refine && args.actuation == Actuation::Faithful && args.speed > 0.0;
+        let link = Link::start(env, victim, cfg.clone(), metric, initial, h.obs_dim, args.speed == 0.0, refine)?;
+        Ok((Attack::Online(link), Some(cfg)))
+    } else {
+        let sensor: Option<Box<dyn SensorPath>> = match (&args.learned, args.mode) {
+            (Some(path), _) => {
+                let adv = Bundle::read(path).map_err(|e| Failure::BadInput(e.into()))?;
+                if adv.meta.role != controller::bundle::Role::Adversary {
+                    bad_input!("{}: is not an adversary bundle", path.display());
+                }
+                adv.check_env(&h.env, h.obs_dim, 0).map_err(|e| Failure::BadInput(e.into()))?;
+                if !h.threat.perturbs_observation() {
+                    bad_input!("--learned needs a schedule with an observation budget (threat obs)");
+                }
+                Some(Box::new(Learned::new(LearnedAdversary::new(&adv), h.eps)))
+            }
+            (None, ReplayMode::ClosedLoop) => {
+                let cfg = AttackConfig::from_schedule(&schedule, n, 1).map_err(|e| Failure::BadInput(e.into()))?;
+                Some(Box::new(ClosedLoop {
+                    toward: TowardTargets::new(cfg.pgd, h.eps, low, high, h.obs_dim),
+                    targets: &schedule.steps.target,
+                    rng: Rng::new(h.seed, Stream::PgdStart),
+                }))
+            }
+            _ if h.threat.perturbs_observation() => Some(Box::new(Replayed { rows: &schedule.steps.delta })),
+            _ => None,
+        };
+        Ok((Attack::Scheduled { gamma: &schedule.steps.gamma, sensor }, None))
     }
+}
+
+/// Closes the online run and, with `--save-schedule`, writes what it applied (its header
+/// the search's, with the budgets each partition got). Returns the run's online report.
+#[allow(clippy::too_many_arguments)]
+fn save_online(
+    args: &Args,
+    schedule: &Schedule,
+    link: Link,
+    cfg: Option<AttackConfig>,
+    env: EnvId,
+    period: &ControlPeriod,
+    trace: Steps,
+    terminated: bool,
+) -> Result<serde_json::Value, Failure> {
+    let h = &schedule.header;
+    let report = link.finish()?;
+    let (budgets, unplanned) = (report.budgets.clone(), report.unplanned_steps);
+    let mut online_report = serde_json::to_value(&report).map_err(anyhow::Error::from)?;
+    online_report["requested_budget"] = json!(h.search.budget);
+    if let Some(path) = &args.save_schedule {
+        let cfg = cfg.as_ref().expect("online runs have a config");
+        let metric = adversary::objective::from_name(env, &h.search.objective).map_err(anyhow::Error::msg)?;
+        let plant = AnyPlant::new(env).map_err(anyhow::Error::from)?;
+        let initial = InitialState { qpos: h.initial_state.qpos.clone(), qvel: h.initial_state.qvel.clone() };
+        let dims = (plant.obs_dim(), plant.act_dim(), plant.obs_dim());
+        let mut header = search_header(cfg, metric.as_ref(), env, period, dims, &h.policy_sha256, initial);
+        header.search.online =
+            Some(OnlineRun { actuation: args.actuation, speed: args.speed, budgets, unplanned_steps: unplanned });
+        Schedule::assemble(header, trace, terminated).write(path).map_err(anyhow::Error::from)?;
+    }
+    Ok(online_report)
+}
+
+/// What the loop itself measured, besides the timing statistics.
+struct RunTotals {
+    total: f64,
+    steps: usize,
+    terminated: bool,
+    wall_ns: u64,
+    /// CPU time of the loop's thread and of the whole process.
+    cpu: (u64, u64),
+}
+
+/// The run's one-line JSON report (the summary `zo replay` prints and checks).
+fn summary(
+    args: &Args,
+    schedule: &Schedule,
+    wait: schedules::ipc::WaitStrategy,
+    run: &RunTotals,
+    stats: &Stats,
+    online_report: serde_json::Value,
+    tuning: &impl serde::Serialize,
+) -> serde_json::Value {
+    let h = &schedule.header;
+    let (total, steps, terminated, wall_ns, cpu) = (run.total, run.steps, run.terminated, run.wall_ns, run.cpu);
+    let offline = schedule.summary.total_reward;
     let mode = if args.learned.is_some() { "learned" } else { args.mode.as_str() };
     let busy = |ns: u64| ns as f64 / wall_ns as f64;
     let others_wall = monotonic_ns().saturating_sub(stats.wall_base_ns).max(1) as f64;
     let busy_other = |ns: u64| if stats.wall_base_ns > 0 { ns as f64 / others_wall } else { f64::NAN };
-    let out = json!({
+    json!({
         "env": h.env, "mode": mode, "speed": args.speed, "wait": wait.name(),
         "total_reward": total, "offline_reward": offline,
         "bit_identical": total.to_bits() == offline.to_bits(),
@@ -462,36 +506,5 @@ fn run(args: Args) -> Result<(), Failure> {
         "wall_s": wall_ns as f64 / 1e9,
         "online": online_report,
         "tuning": tuning,
-    });
-    println!("{out}");
-    Ok(())
-}
-
-/// Writes what the run applied and observed as a schedule (temp file, then rename).
-fn write_trace(
-    path: &std::path::Path,
-    header: schedules::schedule::Header,
-    trace: Trace,
-    terminated: bool,
-) -> Result<(), Failure> {
-    let steps = trace.reward.len();
-    let mut t = trace;
-    t.gamma.truncate(steps + 1);
-    t.delta.truncate(steps);
-    t.target.truncate(steps);
-    t.observation.truncate(steps);
-    let schedule = Schedule {
-        format: FORMAT.into(),
-        header,
-        summary: Summary { total_reward: sequential_sum(&t.reward), steps, terminated },
-        steps: Steps {
-            gamma: t.gamma,
-            delta: t.delta,
-            target: t.target,
-            predicted_reward: t.reward,
-            predicted_observation: t.observation,
-        },
-    };
-    schedule.write(path)?;
-    Ok(())
+    })
 }
