@@ -31,7 +31,7 @@ use schedules::ipc::{
 };
 use schedules::process::Failure;
 use schedules::rng::{Rng, Stream};
-use schedules::schedule::{Actuation, OnlineRun, Schedule, Steps};
+use schedules::schedule::{Actuation, Header, OnlineRun, Schedule, Steps};
 use schedules::timing::ControlPeriod;
 use serde_json::json;
 
@@ -102,6 +102,107 @@ enum Attack<'a> {
         sensor: Option<Box<dyn SensorPath + 'a>>,
     },
     Online(Link),
+}
+
+/// The adversary's work at each instant, apart from pacing and IPC (copper-rs's split of a
+/// task from its runtime): the offsets to request, the observation to release, and the
+/// record of what was applied.
+struct Task<'a> {
+    attack: Attack<'a>,
+    /// The victim's copy: it normalizes z and carries the recurrent state PGD reads.
+    victim: BundlePolicy,
+    perturbs: bool,
+    records_targets: bool,
+    /// γ of the current instant.
+    gamma: f64,
+    z: Vec<f64>,
+    delta: Vec<f64>,
+    zs: Vec<f64>,
+    shadow: Vec<f64>,
+    target_row: Vec<f64>,
+    /// What the run applied and observed, per step.
+    trace: Steps,
+}
+
+impl<'a> Task<'a> {
+    fn new(attack: Attack<'a>, victim: BundlePolicy, h: &Header, records_targets: bool) -> Task<'a> {
+        let (od, m) = (h.obs_dim, h.act_dim);
+        Task {
+            attack,
+            victim,
+            perturbs: h.threat.perturbs_observation(),
+            records_targets,
+            gamma: 0.0,
+            z: vec![0.0; od],
+            delta: vec![0.0; od],
+            zs: vec![0.0; od],
+            shadow: vec![0.0; m],
+            target_row: vec![0.0; m],
+            trace: Steps { gamma: vec![0.0], ..Steps::default() },
+        }
+    }
+
+    /// γ_{i+1} and, online, the plan row of step i (0 and none past the last step).
+    fn offsets(&mut self, i: usize, n: usize) -> Result<(f64, Option<Vec<f64>>), Failure> {
+        if i >= n {
+            return Ok((0.0, None));
+        }
+        Ok(match &mut self.attack {
+            Attack::Scheduled { gamma, .. } => (gamma.get(i + 1).copied().unwrap_or(0.0), None),
+            Attack::Online(link) => link.step(i)?,
+        })
+    }
+
+    /// Derives the observation the controller is shown at instant i (into `zs`, with
+    /// `delta`) from the plant's state; returns whether δ was applied. Online, the
+    /// planner also learns the state (`delay`: the actuation latency it should model).
+    fn observe(
+        &mut self,
+        i: usize,
+        state: &PlantState,
+        plan_row: Option<&[f64]>,
+        delay: f64,
+        partition_instant: impl Fn(usize) -> Option<u64>,
+    ) -> bool {
+        let obs = &state.obs[..state.obs_len as usize];
+        self.victim.normalize(obs, &mut self.z);
+        if let Attack::Online(link) = &mut self.attack {
+            let snapshot = &state.snapshot[..state.snapshot_len as usize];
+            link.observed(i, snapshot, &self.victim, self.gamma, &self.shadow, delay, partition_instant);
+        }
+        match &mut self.attack {
+            Attack::Scheduled { sensor: Some(s), .. } => {
+                s.perturb(i, &self.z, &mut self.victim, &mut self.delta, &mut self.zs);
+                true
+            }
+            Attack::Online(link) if self.perturbs => {
+                match plan_row {
+                    Some(u) if !u.is_empty() => self.target_row.copy_from_slice(u),
+                    _ => self.target_row.iter_mut().for_each(|t| *t = 0.0),
+                }
+                link.perturb(plan_row, &self.z, &mut self.victim, &mut self.delta, &mut self.zs);
+                true
+            }
+            _ => {
+                self.zs.copy_from_slice(&self.z);
+                false
+            }
+        }
+    }
+
+    /// After the observation went out: advance the victim copy and record the step.
+    fn released(&mut self, obs: &[f64], next_gamma: f64, perturbed: bool) {
+        self.victim.act_on_z(&self.zs, &mut self.shadow);
+        self.trace.gamma.push(next_gamma);
+        self.trace.predicted_observation.push(obs.to_vec());
+        if perturbed {
+            self.trace.delta.push(self.delta.clone());
+            if self.records_targets {
+                self.trace.target.push(self.target_row.clone());
+            }
+        }
+        self.gamma = next_gamma;
+    }
 }
 
 /// The timing statistics of a run.
@@ -193,12 +294,12 @@ fn run(args: Args) -> Result<(), Failure> {
     }
     let env: EnvId =
         h.env.parse().map_err(|e: String| Failure::BadInput(anyhow::anyhow!("schedule header.env: {e}")))?;
-    let mut victim = BundlePolicy::new(&bundle);
+    let victim = BundlePolicy::new(&bundle);
 
     // Online: the planner thread plans partition 0 before the run starts. It is spawned
     // before this thread asks for SCHED_FIFO, so it (and the search's worker threads)
     // keep the ordinary policy and the real-time processes preempt them.
-    let (mut attack, cfg_online) = attack_of(&args, &schedule, n, env, &victim)?;
+    let (attack, cfg_online) = attack_of(&args, &schedule, n, env, &victim)?;
 
     let bus = Bus::join(&args.session, Role::Adversary)?;
     let wake = bus.wakeup(Role::Adversary)?;
@@ -222,14 +323,10 @@ fn run(args: Args) -> Result<(), Failure> {
     };
 
     let od = h.obs_dim;
-    let perturbs = h.threat.perturbs_observation();
     let (mut total, mut steps, mut terminated) = (0.0, 0usize, false);
     let mut stats = Stats::new();
-    // What the run applied and observed, per step.
-    let mut trace = Steps { gamma: vec![0.0], ..Steps::default() };
-    let (mut z, mut delta, mut zs, mut shadow) = (vec![0.0; od], vec![0.0; od], vec![0.0; od], vec![0.0; h.act_dim]);
-    let mut target_row = vec![0.0; h.act_dim];
-    let mut gamma = 0.0;
+    let records_targets = cfg_online.as_ref().is_some_and(|c| c.uses_pgd());
+    let mut task = Task::new(attack, victim, h, records_targets);
     let cpu_start = (thread_cpu_ns(), process_cpu_ns());
     let wall_start = monotonic_ns();
     // Each request goes out ahead of its instant, right after the previous observation;
@@ -238,14 +335,8 @@ fn run(args: Args) -> Result<(), Failure> {
         StateRequest { seq: 0, gamma: 0.0, t0_ns: t0, planned_ns: planned(0, 0.0), sent_ns: monotonic_ns(), stop: 0 };
     to_plant.send(request)?;
     for i in 0..=n {
-        // γ_{i+1} and, online, the plan of this step's partition.
-        let (next_gamma, plan_row) = match &mut attack {
-            Attack::Scheduled { gamma: g, .. } => (g.get(i + 1).copied().unwrap_or(0.0), None),
-            Attack::Online(link) if i < n => link.step(i)?,
-            Attack::Online(_) => (0.0, None),
-        };
-        let next_gamma = if i < n { next_gamma } else { 0.0 };
-        let planned_ns = planned(i, gamma);
+        let (next_gamma, plan_row) = task.offsets(i, n)?;
+        let planned_ns = planned(i, task.gamma);
         let mut asked = monotonic_ns();
         let waiting_since = asked;
         let state = loop {
@@ -273,7 +364,7 @@ fn run(args: Args) -> Result<(), Failure> {
         if i > 0 {
             total += state.reward;
             steps += 1;
-            trace.predicted_reward.push(state.reward);
+            task.trace.predicted_reward.push(state.reward);
             if state.terminated != 0 {
                 terminated = true;
                 break;
@@ -282,46 +373,22 @@ fn run(args: Args) -> Result<(), Failure> {
         if i == n {
             break;
         }
-        let obs = &state.obs[..state.obs_len as usize];
-        victim.normalize(obs, &mut z);
-        if let Attack::Online(link) = &mut attack {
-            // A faithful loop applies each action when it arrives: the planner models the
-            // median latency measured so far.
-            let delay = if args.actuation == Actuation::Faithful && args.speed > 0.0 && stats.actuation.len() > 0 {
-                stats.actuation.value_at_quantile(0.5) as f64 * 1e-9 * args.speed
-            } else {
-                0.0
-            };
-            let snapshot = &state.snapshot[..state.snapshot_len as usize];
-            let tau = h.search.tau;
-            link.observed(i, snapshot, &victim, gamma, &shadow, delay, |k| {
-                (args.speed > 0.0).then(|| planned(k * tau, 0.0))
-            });
-        }
-        let perturbed = match &mut attack {
-            Attack::Scheduled { sensor: Some(s), .. } => {
-                s.perturb(i, &z, &mut victim, &mut delta, &mut zs);
-                true
-            }
-            Attack::Online(link) if perturbs => {
-                match &plan_row {
-                    Some(u) if !u.is_empty() => target_row.copy_from_slice(u),
-                    _ => target_row.iter_mut().for_each(|t| *t = 0.0),
-                }
-                link.perturb(plan_row.as_deref(), &z, &mut victim, &mut delta, &mut zs);
-                true
-            }
-            _ => {
-                zs.copy_from_slice(&z);
-                false
-            }
+        // A faithful loop applies each action when it arrives: the online planner models
+        // the median latency measured so far.
+        let delay = if args.actuation == Actuation::Faithful && args.speed > 0.0 && stats.actuation.len() > 0 {
+            stats.actuation.value_at_quantile(0.5) as f64 * 1e-9 * args.speed
+        } else {
+            0.0
         };
+        let tau = h.search.tau;
+        let perturbed =
+            task.observe(i, &state, plan_row.as_deref(), delay, |k| (args.speed > 0.0).then(|| planned(k * tau, 0.0)));
         to_controller.send(Observation {
             seq: i as u64,
             stop: 0,
             z_len: od as u32,
-            z: pack(&zs),
-            delta: if perturbed { pack(&delta) } else { [0.0; MAX_OBS] },
+            z: pack(&task.zs),
+            delta: if perturbed { pack(&task.delta) } else { [0.0; MAX_OBS] },
             release_ns: monotonic_ns(),
             next_due_ns: planned(i + 1, next_gamma),
         })?;
@@ -336,17 +403,9 @@ fn run(args: Args) -> Result<(), Failure> {
         to_plant.send(request)?;
         // Off the critical path: bookkeeping, and the victim copy's recurrent state (for PGD).
         wake.drain()?;
-        victim.act_on_z(&zs, &mut shadow);
-        trace.gamma.push(next_gamma);
-        trace.predicted_observation.push(obs.to_vec());
-        if perturbed {
-            trace.delta.push(delta.clone());
-            if cfg_online.as_ref().is_some_and(|c| c.uses_pgd()) {
-                trace.target.push(target_row.clone());
-            }
-        }
-        gamma = next_gamma;
+        task.released(&state.obs[..state.obs_len as usize], next_gamma, perturbed);
     }
+    let (attack, trace) = (task.attack, task.trace);
     let wall_ns = monotonic_ns().saturating_sub(wall_start).max(1);
     let cpu = (thread_cpu_ns() - cpu_start.0, process_cpu_ns() - cpu_start.1);
     to_plant.send(StateRequest { seq: u64::MAX, gamma: 0.0, t0_ns: t0, planned_ns: 0, sent_ns: 0, stop: 1 })?;
