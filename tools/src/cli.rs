@@ -161,7 +161,7 @@ pub struct ReportPaperArgs {
     #[arg(long, value_name = "DIR", default_value = "../shared/atla")]
     pub atla: PathBuf,
     /// Envs to cover (default all four).
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', ignore_case = true)]
     pub envs: Vec<EnvId>,
     /// Episode seeds (starting states), inclusive range or list [default: 0..9].
     #[arg(long, value_parser = parse_seeds)]
@@ -221,7 +221,7 @@ pub struct ImportAtlaArgs {
     #[arg(value_name = "CHECKPOINT")]
     pub checkpoint: PathBuf,
     /// The plant the policy was trained on.
-    #[arg(long)]
+    #[arg(long, ignore_case = true)]
     pub env: EnvId,
     /// Where to write the ONNX bundle (written atomically).
     #[arg(long, value_name = "BUNDLE.onnx")]
@@ -263,7 +263,7 @@ fn parse_seeds(s: &str) -> Result<Seeds, String> {
     one episode (--seeds and --steps do not apply) and its mean is the episode's total reward,\n\
     equal bit for bit to the total_reward `zo optimize` printed.")]
 pub struct EvalArgs {
-    #[arg(long)]
+    #[arg(long, ignore_case = true)]
     pub env: EnvId,
     /// The victim policy bundle (`builtin`: the default victim compiled into zo: HalfCheetah, Hopper and DubinsRejoin).
     #[arg(long, value_name = "BUNDLE.onnx")]
@@ -299,7 +299,7 @@ pub struct EvalArgs {
     GAMMA.json    [0.0, γ_1, ..., γ_N]   seconds; γ_0 = 0 and |γ_i| ≤ ΔT/2. N entries are also\n                accepted (then γ_N = 0: the episode ends on the grid).")]
 pub struct RolloutArgs {
     /// Plant: HalfCheetah-v4, Hopper-v4, Walker2d-v4, Ant-v4 or DubinsRejoin.
-    #[arg(long)]
+    #[arg(long, ignore_case = true)]
     pub env: EnvId,
     /// Start from the benchmark's reset distribution drawn with this seed.
     #[arg(long, conflicts_with = "init", required_unless_present = "init")]
@@ -360,7 +360,7 @@ pub struct RolloutArgs {
     The schedule written to --out is validated and written atomically; the same --seed gives the\n\
     same schedule, bit for bit, for any --threads.")]
 pub struct OptimizeArgs {
-    #[arg(long)]
+    #[arg(long, ignore_case = true)]
     pub env: EnvId,
     /// The victim policy bundle (`builtin`: the default victim compiled into zo: HalfCheetah, Hopper and DubinsRejoin).
     #[arg(long, value_name = "BUNDLE.onnx")]
@@ -544,7 +544,7 @@ pub struct RealTimeArgs {
     adversary process (as `zo replay --mode online`). With ideal actuation the real-time total\n\
     equals the offline one bit for bit (zero-one: in lockstep).")]
 pub struct LiveArgs {
-    #[arg(long)]
+    #[arg(long, ignore_case = true)]
     pub env: EnvId,
     /// The victim bundle (`builtin`: the default victim compiled into zo: HalfCheetah, Hopper and DubinsRejoin).
     #[arg(long, value_name = "BUNDLE.onnx")]
@@ -635,7 +635,7 @@ pub enum BenchCommand {
     ratio = (wall time per rollout) ÷ (bare mj_step time for the same number of control steps);\n\
     1.0 would mean the attack costs nothing beyond the physics. Runs on one thread.")]
 pub struct BenchAttackArgs {
-    #[arg(long, default_value = "HalfCheetah-v4")]
+    #[arg(long, default_value = "HalfCheetah-v4", ignore_case = true)]
     pub env: EnvId,
     /// The victim (default: the shipped default victim for the env).
     #[arg(long, value_name = "BUNDLE.onnx")]
@@ -678,7 +678,7 @@ pub struct BenchPlantArgs {
     #[arg(long, default_value_t = 1000)]
     pub steps_per_block: usize,
     /// Only these environments (default: all four).
-    #[arg(long, num_args = 1..)]
+    #[arg(long, num_args = 1.., ignore_case = true)]
     pub env: Vec<EnvId>,
     /// Print one JSON object instead of a table.
     #[arg(long)]
@@ -691,7 +691,7 @@ pub struct BenchPlantArgs {
     zo train --env Hopper-v4 --seed 0 --iterations 400 --directions 8 --top 4 --step-size 0.01 --noise 0.025 --out victims/hopper.onnx\n\n\
     The same seed gives the same bundle for any --threads.")]
 pub struct TrainArgs {
-    #[arg(long)]
+    #[arg(long, ignore_case = true)]
     pub env: EnvId,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
