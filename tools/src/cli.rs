@@ -377,16 +377,20 @@ pub struct OptimizeArgs {
     /// Rollouts per partition (the paper's strength runs: 1500).
     #[arg(long, default_value_t = 1500)]
     pub budget: usize,
-    /// Outer optimizer: sracos (ZOOpt's sequential RACOS), cem (cross-entropy) or random.
-    #[arg(long, default_value = "sracos")]
-    pub optimizer: OptimizerKind,
+    /// Outer optimizer: sracos (ZOOpt's sequential RACOS), cem (cross-entropy) or random
+    /// [default: the strongest measured for the threat (README, HalfCheetah Nominal, budget
+    /// 1500, 10 seeds): cem for obs (−1447 ± 313 against sracos's −1207 ± 354) and obs+time
+    /// (−1649 against −974), sracos for time (−346 ± 142)].
+    #[arg(long)]
+    pub optimizer: Option<OptimizerKind>,
     /// Proposals per optimizer round for sracos and random (part of the algorithm, not of the
     /// machine: results depend on it, not on --threads; 1 is ZOOpt's sequential SRACOS).
     #[arg(long, default_value_t = 2)]
     pub batch: usize,
-    /// PGD loss: targeted (‖π(z+δ) − a*‖²), directional (push actions to sign(a*)'s rails) or
-    /// ce (the paper code's AdverTorch cross-entropy loss, DESIGN §3b).
-    #[arg(long, default_value = "targeted")]
+    /// PGD loss: directional (push actions to sign(a*)'s rails: the strongest measured, about
+    /// 15× targeted's damage, README), targeted (‖π(z+δ) − a*‖²) or ce (the paper code's
+    /// AdverTorch cross-entropy loss, DESIGN §3b).
+    #[arg(long, default_value = "directional")]
     pub pgd: PgdMode,
     /// PGD iterations per step.
     #[arg(long, default_value_t = 2)]

@@ -3,12 +3,14 @@
 use std::path::Path;
 
 use adversary::objective::{FailureMargin, Metric, MinSeparation, Reward, RewardFailure};
+use adversary::optim::OptimizerKind;
 use adversary::pgd::Pgd;
 use adversary::search::{AttackConfig, Progress as SearchProgress, TimePrior, optimize};
 use controller::BundlePolicy;
 use controller::bundle::Role;
 use plant_sim::{AnyPlant, Plant};
 use schedules::protocol::Protocol;
+use schedules::schedule::Threat;
 use serde_json::json;
 
 use crate::cli::OptimizeArgs;
@@ -35,7 +37,10 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         eps,
         tau: args.tau,
         budget: args.budget,
-        optimizer: args.optimizer,
+        optimizer: args.optimizer.unwrap_or(match args.threat {
+            Threat::Timing => OptimizerKind::Sracos,
+            Threat::Observation | Threat::Combined => OptimizerKind::Cem,
+        }),
         batch: args.batch,
         search: args.search,
         pgd: Pgd {
@@ -103,7 +108,7 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
             json!({
                 "env": args.env.name(), "policy": args.policy, "policy_sha256": bundle.sha256,
                 "threat": args.threat.as_str(), "protocol": args.protocol.as_str(), "eps": s.header.eps, "tau": args.tau, "budget": args.budget,
-                "optimizer": args.optimizer.as_str(), "search": args.search.as_str(),
+                "optimizer": cfg.optimizer.as_str(), "search": args.search.as_str(),
                 "pgd": s.header.search.pgd.as_ref().map(|p| &p.mode), "objective": s.header.search.objective,
                 "seed": args.seed, "threads": outcome.threads,
                 "total_reward": s.summary.total_reward, "steps": s.summary.steps, "terminated": s.summary.terminated,
@@ -122,7 +127,7 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
             args.threat,
             args.tau,
             args.budget,
-            args.optimizer,
+            cfg.optimizer,
             args.seed,
             if args.protocol == Protocol::Paper { ", the paper's protocol" } else { "" }
         );
