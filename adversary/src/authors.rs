@@ -50,8 +50,8 @@ impl AuthorsJudge {
         AuthorsJudge { safety_critical, best_reward: 1e10, best: None }
     }
 
-    /// Whether a candidate with this verdict would run the look-ahead (so callers run it
-    /// only when it decides something).
+    /// Whether [`AuthorsJudge::judge`] runs the look-ahead for a candidate with this verdict
+    /// (HalfCheetah and Ant, a not-done candidate that beats the best reward).
     pub fn wants_lookahead(&self, v: &Verdict) -> bool {
         !self.safety_critical && !v.done && v.reward < self.best_reward
     }
@@ -63,7 +63,7 @@ impl AuthorsJudge {
         let keep = |best: &mut Option<Kept>| *best = Some(Kept { index, point: point.to_vec(), reward: v.reward });
         if v.reward < self.best_reward && !v.done {
             let take =
-                if self.safety_critical { self.best.is_none() } else { !lookahead_done() || self.best.is_none() };
+                if self.wants_lookahead(&v) { !lookahead_done() || self.best.is_none() } else { self.best.is_none() };
             if take {
                 self.best_reward = v.reward;
                 keep(&mut self.best);
