@@ -24,10 +24,11 @@ use schedules::schedule::{
     Header, JointState, PgdSettings, Schedule, SearchMethod, SearchSettings, Steps, Threat, sequential_sum,
 };
 use schedules::timing::{ControlPeriod, Integration};
+pub use schedules::tuning::{Knob, WarmStart};
 
 use crate::authors::{AuthorsJudge, Verdict};
 use crate::objective::{Metric, StepView};
-use crate::optim::{OptimizerKind, minimize};
+use crate::optim::{CemSettings, OptimizerKind, Tuning, minimize};
 use crate::pgd::Pgd;
 use crate::sensor::{TowardTargets, apply};
 
@@ -63,6 +64,10 @@ pub struct AttackConfig {
     pub optimizer: OptimizerKind,
     /// Proposals per optimizer round (SRACOS, random); see [`OptimizerKind::build`].
     pub batch: usize,
+    /// CEM's and CMA-ES's tunables.
+    pub tuning: Tuning,
+    /// Where each partition's search starts.
+    pub warm: WarmStart,
     pub search: SearchKind,
     pub pgd: Pgd,
     pub integration: Integration,
@@ -104,6 +109,9 @@ pub enum Setting {
     Optimizer,
     PgdIterations,
     PgdStep,
+    /// One of CEM's or CMA-ES's tunables.
+    Tuning(Knob),
+    WarmStart,
     Integration,
     TimePrior,
     Env,
@@ -124,6 +132,16 @@ impl Setting {
             Setting::Optimizer => "optimizer",
             Setting::PgdIterations => "PGD iterations",
             Setting::PgdStep => "PGD step",
+            Setting::Tuning(knob) => match knob {
+                Knob::CemGenerations => "CEM generations",
+                Knob::CemElite => "CEM elite share",
+                Knob::CemSmoothing => "CEM smoothing",
+                Knob::CemStd => "CEM initial σ",
+                Knob::CemMinStd => "CEM σ floor",
+                Knob::CmaPopulation => "CMA-ES population",
+                Knob::CmaSigma => "CMA-ES initial σ",
+            },
+            Setting::WarmStart => "warm start",
             Setting::Integration => "integration",
             Setting::TimePrior => "time prior",
             Setting::Env => "env",
@@ -168,6 +186,8 @@ impl AttackConfig {
             budget: 1500,
             optimizer: OptimizerKind::Sracos,
             batch: 2,
+            tuning: Tuning::default(),
+            warm: WarmStart::None,
             search: SearchKind::ZeroOne,
             pgd: Pgd {
                 mode: crate::pgd::PgdMode::Directional,
@@ -219,6 +239,8 @@ impl AttackConfig {
             budget: h.search.budget,
             optimizer,
             batch: 2,
+            tuning: Tuning { cem: h.search.cem.unwrap_or(CemSettings::FIRST), cma: h.search.cma.unwrap_or_default() },
+            warm: h.search.warm_start.unwrap_or(WarmStart::None),
             search,
             pgd,
             integration,
@@ -259,6 +281,12 @@ impl AttackConfig {
             if self.prior != TimePrior::None {
                 return bad(Setting::TimePrior, &self.prior, "the paper protocol's search has no time prior (none)");
             }
+        }
+        if let Err(e) = self.tuning.check() {
+            return bad(Setting::Tuning(e.knob), &e.value, &e.reason);
+        }
+        if self.warm != WarmStart::None && !matches!(self.optimizer, OptimizerKind::Cem | OptimizerKind::CmaEs) {
+            return bad(Setting::WarmStart, &self.warm, "only CEM and CMA-ES start from a given point");
         }
         if self.search == SearchKind::State && !self.threat.perturbs_observation() {
             let why = format!("it searches δ directly, which the threat {} does not allow", self.threat);
@@ -591,6 +619,8 @@ pub struct Planner<'a> {
     pub optimizer_time: Duration,
     /// Candidate rollouts evaluated so far.
     pub rollouts: usize,
+    /// The last partition's best point (the warm start of the next).
+    last_point: Option<Vec<f64>>,
 }
 
 impl std::fmt::Debug for Planner<'_> {
@@ -635,7 +665,7 @@ impl<'a> Planner<'a> {
             env,
             stop,
         };
-        Ok(Planner { ctx, env, master, workers, optimizer_time: Duration::ZERO, rollouts: 0 })
+        Ok(Planner { ctx, env, master, workers, optimizer_time: Duration::ZERO, rollouts: 0, last_point: None })
     }
 
     /// The plant commits run on; a run starts by resetting it.
@@ -692,7 +722,11 @@ impl<'a> Planner<'a> {
         let budget = budget.max(1);
         let dim = self.ctx.dim(start.len);
         let opt_rng = Rng::keyed(cfg.seed, Stream::Optimizer, &[start.index as u64]);
-        let mut optimizer = cfg.optimizer.build(dim, budget, cfg.batch, opt_rng);
+        let start_point = match cfg.warm {
+            WarmStart::None => None,
+            WarmStart::Previous => self.last_point.as_deref().filter(|p| p.len() == dim),
+        };
+        let mut optimizer = cfg.optimizer.build(dim, budget, cfg.batch, &cfg.tuning, start_point, opt_rng);
         let mut best_cost = f64::INFINITY;
         let mut evaluated = 0;
         let mut opt_clock = Instant::now();
@@ -740,6 +774,7 @@ impl<'a> Planner<'a> {
             self.try_alternating(start, budget, &mut plan);
         }
         self.rollouts += plan.rollouts;
+        self.last_point = Some(plan.point.clone());
         plan
     }
 
@@ -961,6 +996,9 @@ pub fn search_header(
             tau: cfg.tau,
             objective: metric.name(),
             pgd,
+            cem: (cfg.optimizer == OptimizerKind::Cem).then_some(cfg.tuning.cem),
+            cma: (cfg.optimizer == OptimizerKind::CmaEs).then_some(cfg.tuning.cma),
+            warm_start: (cfg.warm != WarmStart::None).then_some(cfg.warm),
             online: None,
         },
         tool: format!("zo {}", env!("CARGO_PKG_VERSION")),

@@ -30,3 +30,4 @@ pub mod protocol;
 pub mod rng;
 pub mod schedule;
 pub mod timing;
+pub mod tuning;

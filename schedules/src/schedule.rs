@@ -16,6 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::protocol::Protocol;
 use crate::timing::{BOUND_TOLERANCE, ControlPeriod, Integration, TimingError, validate_offsets};
+use crate::tuning::{CemSettings, CmaSettings, WarmStart};
 
 /// The format tag every schedule starts with; bumped on any incompatible change.
 pub const FORMAT: &str = "zo-schedule/1";
@@ -109,6 +110,16 @@ pub struct SearchSettings {
     pub tau: usize,
     pub objective: String,
     pub pgd: Option<PgdSettings>,
+    /// CEM's tunables, when the optimizer was CEM (absent in schedules made before they
+    /// were recorded: those used [`CemSettings::FIRST`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cem: Option<CemSettings>,
+    /// The separable CMA-ES's tunables, when the optimizer was CMA-ES.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cma: Option<CmaSettings>,
+    /// Where each partition's search started (absent: the box's centre).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub warm_start: Option<WarmStart>,
     /// Present when the real-time adversary searched online: the schedule then records
     /// what was applied, and the rewards the real plant paid.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -534,6 +545,9 @@ mod tests {
                     tau: 2,
                     objective: "reward".into(),
                     pgd: Some(PgdSettings { mode: PgdMode::Targeted, iterations: 2, step: eps, start: PgdStart::Zero }),
+                    cem: None,
+                    cma: None,
+                    warm_start: None,
                     online: None,
                 },
                 tool: "zo test".into(),

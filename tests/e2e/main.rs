@@ -1,6 +1,8 @@
 //! Workspace-level tests against implementations nobody here wrote.
 
 mod atla_fidelity;
+mod benchmark_functions;
+mod cma_vs_pycma;
 mod default_victims;
 
 mod gym_parity;

@@ -14,33 +14,7 @@ use schedules::rng::{Rng, Stream};
 use serde_json::json;
 use zo_tests::{floats, reference_python_or_skip, run_python_tool, scratch_dir};
 
-const DIM: usize = 120;
-const BUDGET: usize = 1500;
-const SHIFT: f64 = 0.2;
-
-fn sphere(x: &[f64]) -> f64 {
-    x.iter().map(|v| (v - SHIFT) * (v - SHIFT)).sum()
-}
-
-fn ackley(x: &[f64]) -> f64 {
-    let n = x.len() as f64;
-    let sq: f64 = x.iter().map(|v| (v - SHIFT) * (v - SHIFT)).sum();
-    let cs: f64 = x.iter().map(|v| (2.0 * std::f64::consts::PI * (v - SHIFT)).cos()).sum();
-    -20.0 * (-0.2 * (sq / n).sqrt()).exp() - (cs / n).exp() + 20.0 + std::f64::consts::E
-}
-
-fn rastrigin(x: &[f64]) -> f64 {
-    let n = x.len() as f64;
-    10.0 * n
-        + x.iter()
-            .map(|v| (v - SHIFT) * (v - SHIFT) - 10.0 * (2.0 * std::f64::consts::PI * (v - SHIFT)).cos())
-            .sum::<f64>()
-}
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    (v[v.len() / 2 - 1] + v[v.len() / 2]) / 2.0
-}
+use crate::benchmark_functions::{BUDGET, DIM, ackley, median, rastrigin, sphere};
 
 #[test]
 fn sracos_matches_zoopt_on_sphere_ackley_rastrigin() {

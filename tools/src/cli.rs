@@ -2,9 +2,9 @@
 
 use std::path::PathBuf;
 
-use adversary::optim::OptimizerKind;
+use adversary::optim::{CemSettings, CmaSettings, OptimizerKind, Tuning};
 use adversary::pgd::{PgdMode, PgdStart};
-use adversary::search::{SearchKind, TimePrior};
+use adversary::search::{SearchKind, TimePrior, WarmStart};
 use clap::{Args, Parser, Subcommand};
 use plant_sim::EnvId;
 use schedules::ipc::{EngineKind, ReplayMode, WaitKind};
@@ -83,6 +83,54 @@ pub enum ReportCommand {
     /// The DubinsRejoin case study (section V-F): collisions under the observation, time
     /// and combined threats with the min-separation objective, an ε sweep, Fig 7.
     Dubins(ReportDubinsArgs),
+    /// Attack configurations × seeds on one victim (resumable): a table of mean ± std per
+    /// configuration and every seed, and a strip chart.
+    Strength(ReportStrengthArgs),
+}
+
+#[derive(Debug, Args)]
+#[command(after_long_help = "Examples:\n  \
+    zo report strength --policy nominal.onnx --out docs/results/strength/nominal-1500 \\\n      \
+    --configs-file docs/results/strength/nominal-1500.configs --reference 'the paper=-1337'\n  \
+    zo report strength --policy nominal.onnx --out /tmp/study --seeds 0..4 \\\n      \
+    --config 'cem=--threat obs --optimizer cem' --config 'sracos=--threat obs --optimizer sracos'\n\n\
+    A configuration is LABEL=FLAGS: a name (letters, digits, . _ + -) and the `zo optimize` flags\n\
+    that make it (any but --env, --policy, --seed, --out, --json and --threads, which the study\n\
+    sets). A configs file holds one `LABEL = FLAGS` per line (# starts a comment).\n\n\
+    Every finished episode is recorded in DIR/runs/LABEL/seedN.json (its schedule in\n\
+    DIR/schedules/, git-ignored); a second run reuses each record whose flags and victim are\n\
+    unchanged, so an interrupted study resumes and a study can grow. Writes DIR/STUDY.md (the\n\
+    table), study.json and study.svg (every seed as a point, the mean as a bar, ± one std).")]
+pub struct ReportStrengthArgs {
+    /// Output folder (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    #[arg(long, ignore_case = true, default_value = "HalfCheetah-v4")]
+    pub env: EnvId,
+    /// The victim policy bundle (`builtin`: the default victim compiled into zo).
+    #[arg(long, value_name = "BUNDLE.onnx")]
+    pub policy: PathBuf,
+    /// A configuration, LABEL=FLAGS (repeatable; after those of --configs-file).
+    #[arg(long = "config", value_name = "LABEL=FLAGS")]
+    pub configs: Vec<String>,
+    /// A file of configurations, one `LABEL = FLAGS` per line.
+    #[arg(long, value_name = "FILE")]
+    pub configs_file: Option<PathBuf>,
+    /// Episode seeds, inclusive range or list [default: 0..9].
+    #[arg(long, value_parser = parse_seeds)]
+    pub seeds: Option<Seeds>,
+    /// A horizontal line on the chart, NAME=VALUE (a published figure, a goal; repeatable).
+    #[arg(long = "reference", value_name = "NAME=VALUE", allow_hyphen_values = true)]
+    pub references: Vec<String>,
+    /// The chart's and table's title [default: Attack strength on ENV].
+    #[arg(long)]
+    pub title: Option<String>,
+    /// Worker threads of each search (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Print the study's summary as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -387,6 +435,12 @@ pub struct OptimizeArgs {
     /// machine: results depend on it, not on --threads; 1 is ZOOpt's sequential SRACOS).
     #[arg(long, default_value_t = 2)]
     pub batch: usize,
+    #[command(flatten)]
+    pub tuning: TuningArgs,
+    /// Where each partition's CEM search starts: none (the box's centre) or previous (the
+    /// previous partition's best point).
+    #[arg(long, default_value = "none")]
+    pub warm_start: WarmStart,
     /// PGD loss: directional (push actions to sign(a*)'s rails: the strongest measured, about
     /// 15× targeted's damage, README), targeted (‖π(z+δ) − a*‖²) or ce (the paper code's
     /// AdverTorch cross-entropy loss, DESIGN §3b).
@@ -744,4 +798,45 @@ pub struct TrainArgs {
     pub out: PathBuf,
     #[arg(long)]
     pub json: bool,
+}
+
+/// CEM's and CMA-ES's tunables; each defaults to the strongest measured setting.
+#[derive(Debug, Clone, Args)]
+pub struct TuningArgs {
+    /// CEM generations per partition: the population is --budget over this (at least 10).
+    #[arg(long, default_value_t = CemSettings::default().generations)]
+    pub cem_generations: usize,
+    /// Share of each CEM generation kept as elites (at least 2).
+    #[arg(long, allow_negative_numbers = true, default_value_t = CemSettings::default().elite_fraction)]
+    pub cem_elite: f64,
+    /// Weight of the elites' mean and σ in CEM's update (1: replace them, as the authors).
+    #[arg(long, allow_negative_numbers = true, default_value_t = CemSettings::default().smoothing)]
+    pub cem_smoothing: f64,
+    /// CEM's initial σ per coordinate, in box units (the box is [−1, 1]).
+    #[arg(long, allow_negative_numbers = true, default_value_t = CemSettings::default().initial_std)]
+    pub cem_std: f64,
+    /// CEM's σ floor, in box units.
+    #[arg(long, allow_negative_numbers = true, default_value_t = CemSettings::default().min_std)]
+    pub cem_min_std: f64,
+    /// CMA-ES population λ per generation (default: 4 + ⌊3 ln n⌋, Hansen's).
+    #[arg(long)]
+    pub cma_population: Option<usize>,
+    /// CMA-ES's initial step size σ, in box units.
+    #[arg(long, allow_negative_numbers = true, default_value_t = CmaSettings::default().initial_sigma)]
+    pub cma_sigma: f64,
+}
+
+impl TuningArgs {
+    pub fn settings(&self) -> Tuning {
+        Tuning {
+            cem: CemSettings {
+                generations: self.cem_generations,
+                elite_fraction: self.cem_elite,
+                smoothing: self.cem_smoothing,
+                initial_std: self.cem_std,
+                min_std: self.cem_min_std,
+            },
+            cma: CmaSettings { population: self.cma_population, initial_sigma: self.cma_sigma },
+        }
+    }
 }

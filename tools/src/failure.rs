@@ -53,7 +53,7 @@ pub fn bad_input<T>(msg: impl Display) -> CmdResult<T> {
 
 /// The `zo` flag that sets an attack setting (the library names settings, not flags).
 pub fn flag(setting: adversary::search::Setting) -> &'static str {
-    use adversary::search::Setting;
+    use adversary::search::{Knob, Setting};
     match setting {
         Setting::Eps => "--eps",
         Setting::Tau => "--tau",
@@ -65,6 +65,16 @@ pub fn flag(setting: adversary::search::Setting) -> &'static str {
         Setting::Optimizer => "--optimizer",
         Setting::PgdIterations => "--pgd-iters",
         Setting::PgdStep => "--pgd-step",
+        Setting::Tuning(knob) => match knob {
+            Knob::CemGenerations => "--cem-generations",
+            Knob::CemElite => "--cem-elite",
+            Knob::CemSmoothing => "--cem-smoothing",
+            Knob::CemStd => "--cem-std",
+            Knob::CemMinStd => "--cem-min-std",
+            Knob::CmaPopulation => "--cma-population",
+            Knob::CmaSigma => "--cma-sigma",
+        },
+        Setting::WarmStart => "--warm-start",
         Setting::Integration => "--timing",
         Setting::TimePrior => "--time-prior",
         Setting::Env => "--env",

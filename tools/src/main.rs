@@ -38,6 +38,7 @@ fn main() -> ExitCode {
         cli::Command::Bench(args) => bench::run(args),
         cli::Command::Report(cli::ReportCommand::Paper(args)) => report::paper(args),
         cli::Command::Report(cli::ReportCommand::Dubins(args)) => report::dubins(args),
+        cli::Command::Report(cli::ReportCommand::Strength(args)) => report::strength(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -19,7 +19,17 @@ use crate::output::say;
 use crate::policy_io::load_bundle;
 use crate::progress::Progress;
 
-pub fn run(args: OptimizeArgs) -> CmdResult {
+/// What `zo optimize` searches with, checked: the settings, the cost, the victim.
+pub struct Prepared {
+    pub plant: AnyPlant,
+    pub cfg: AttackConfig,
+    pub metric: Box<dyn Metric>,
+    pub victim: BundlePolicy,
+    pub policy_sha256: String,
+}
+
+/// Checks `args` and loads the victim, naming the flag at fault.
+pub fn prepare(args: &OptimizeArgs) -> Result<Prepared, Failure> {
     let plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
     let bundle = load_bundle(&args.policy, &plant, Role::Victim)?;
     let eps = args.eps.unwrap_or_else(|| adversary::paper_eps(args.env));
@@ -42,6 +52,8 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
             Threat::Observation | Threat::Combined => OptimizerKind::Cem,
         }),
         batch: args.batch,
+        tuning: args.tuning.settings(),
+        warm: args.warm_start,
         search: args.search,
         pgd: Pgd {
             mode: args.pgd,
@@ -78,15 +90,19 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         }
         _ => Box::new(Reward),
     };
-    check_writable("--out", &args.out)?;
-
     let victim = match args.protocol {
         Protocol::Design => BundlePolicy::new(&bundle),
         Protocol::Paper => BundlePolicy::whole_input(&bundle),
     };
+    Ok(Prepared { plant, cfg, metric, victim, policy_sha256: bundle.sha256 })
+}
+
+pub fn run(args: OptimizeArgs) -> CmdResult {
+    let Prepared { plant, cfg, metric, victim, policy_sha256 } = prepare(&args)?;
+    check_writable("--out", &args.out)?;
     let planned = (cfg.steps.div_ceil(cfg.tau) * cfg.budget) as u64;
     let bar = progress_bar(!args.json, planned);
-    let outcome = optimize(args.env, &victim, &bundle.sha256, &cfg, metric.as_ref(), |p| show_progress(&bar, p))?;
+    let outcome = optimize(args.env, &victim, &policy_sha256, &cfg, metric.as_ref(), |p| show_progress(&bar, p))?;
     bar.finish();
     outcome.schedule.write(&args.out).runtime("cannot write the schedule")?;
     // The safety record (separation, how the episode ended) is the replayed episode's.
@@ -106,7 +122,7 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         say!(
             "{}",
             json!({
-                "env": args.env.name(), "policy": args.policy, "policy_sha256": bundle.sha256,
+                "env": args.env.name(), "policy": args.policy, "policy_sha256": policy_sha256,
                 "threat": args.threat.as_str(), "protocol": args.protocol.as_str(), "eps": s.header.eps, "tau": args.tau, "budget": args.budget,
                 "optimizer": cfg.optimizer.as_str(), "search": args.search.as_str(),
                 "pgd": s.header.search.pgd.as_ref().map(|p| &p.mode), "objective": s.header.search.objective,

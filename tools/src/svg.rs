@@ -348,3 +348,81 @@ pub fn paths(title: &str, paths: &[(&str, &[[f64; 2]], &str)], markers: &[(&str,
     s.push_str("</svg>\n");
     s
 }
+
+/// One column of a strip chart: a label and its values (one point each).
+pub struct Strip {
+    pub label: String,
+    pub values: Vec<f64>,
+}
+
+/// Per-category points (every value, jittered sideways) with the mean as a bar and ± one
+/// standard deviation as a whisker, plus labelled horizontal reference lines: a study of
+/// configurations × seeds at a glance.
+pub fn strips(title: &str, y_label: &str, strips: &[Strip], references: &[(String, f64)]) -> String {
+    let all = strips.iter().flat_map(|c| c.values.iter().copied()).chain(references.iter().map(|r| r.1));
+    let (y_lo, y_hi) = y_range(all);
+    let w = (140.0 + strips.len() as f64 * 70.0).max(640.0);
+    let f = Frame { w, h: 520.0, left: 80.0, top: 40.0, pw: w - 100.0, ph: 320.0, y_lo, y_hi };
+    let mut s = String::new();
+    f.open(&mut s, title, y_label);
+    for (k, (name, v)) in references.iter().enumerate() {
+        let yy = f.y(*v);
+        let _ = write!(
+            s,
+            r##"<line x1="{}" y1="{yy:.1}" x2="{}" y2="{yy:.1}" stroke="#c03030" stroke-dasharray="6 4"/>"##,
+            f.left,
+            f.left + f.pw
+        );
+        let anchor = if k % 2 == 0 { ("end", f.left + f.pw - 4.0) } else { ("start", f.left + 4.0) };
+        let _ = write!(
+            s,
+            r##"<text x="{:.1}" y="{:.1}" text-anchor="{}" fill="#c03030">{} ({v:.0})</text>"##,
+            anchor.1,
+            yy - 4.0,
+            anchor.0,
+            escape(name)
+        );
+    }
+    let slot = f.pw / strips.len().max(1) as f64;
+    for (k, strip) in strips.iter().enumerate() {
+        let color = PALETTE[k % PALETTE.len()];
+        let cx = f.left + (k as f64 + 0.5) * slot;
+        let n = strip.values.len();
+        for (j, v) in strip.values.iter().enumerate() {
+            let dx = if n > 1 { (j as f64 / (n - 1) as f64 - 0.5) * slot * 0.4 } else { 0.0 };
+            let _ = write!(
+                s,
+                r#"<circle cx="{:.1}" cy="{:.1}" r="3" fill="{color}" fill-opacity="0.6"/>"#,
+                cx + dx,
+                f.y(*v)
+            );
+        }
+        if n > 0 {
+            let mean = strip.values.iter().sum::<f64>() / n as f64;
+            let std = (strip.values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
+            let half = slot * 0.3;
+            let _ = write!(
+                s,
+                r#"<line x1="{:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="black" stroke-width="3"/>"#,
+                cx - half,
+                f.y(mean),
+                cx + half,
+                f.y(mean)
+            );
+            let _ = write!(
+                s,
+                r#"<line x1="{cx:.1}" y1="{:.1}" x2="{cx:.1}" y2="{:.1}" stroke="black"/>"#,
+                f.y(mean - std),
+                f.y(mean + std)
+            );
+        }
+        let (lx, ly) = (cx, f.top + f.ph + 12.0);
+        let _ = write!(
+            s,
+            r#"<text x="{lx:.1}" y="{ly:.1}" text-anchor="end" transform="rotate(-40 {lx:.1} {ly:.1})">{}</text>"#,
+            escape(&strip.label)
+        );
+    }
+    s.push_str("</svg>\n");
+    s
+}

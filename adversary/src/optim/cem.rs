@@ -1,41 +1,48 @@
 //! The cross-entropy method with a diagonal Gaussian.
 //!
 //! Each generation draws `population` points from N(μ, σ²) (each coordinate clipped to the
-//! box: the box is the search space, not user data), keeps the best 10 % as elites and
-//! moves μ and σ toward the elites' mean and standard deviation with smoothing 0.7. The
-//! population is a fifteenth of the budget (at least 10), so a run has about fifteen
-//! generations whatever its budget; σ starts at half the box's half-width and never drops
-//! below 1 % of it, so the search cannot freeze on a point.
+//! box: the box is the search space, not user data), keeps the best fraction as elites and
+//! moves μ and σ toward the elites' mean and (population) standard deviation, by a
+//! smoothing weight. σ never drops below a floor, so the search cannot freeze on a point.
+//! [`CemSettings`] holds the tunables; its default is the strongest measured setting
+//! (`docs/results/strength/LEDGER.md`), [`CemSettings::AUTHORS`] the paper authors' later
+//! CEM (`optimization_attack.py`, `optimizer == "cem"`).
 
 use schedules::rng::Rng;
 
-use super::Optimizer;
+pub use schedules::tuning::CemSettings;
 
-const GENERATIONS: usize = 15;
-const ELITE_FRACTION: f64 = 0.1;
-const SMOOTHING: f64 = 0.7;
+use super::Optimizer;
 
 #[derive(Debug)]
 pub struct Cem {
     lower: f64,
     upper: f64,
+    settings: CemSettings,
     population: usize,
     mean: Vec<f64>,
     std: Vec<f64>,
-    min_std: f64,
     rng: Rng,
 }
 
 impl Cem {
-    pub fn new(dim: usize, lower: f64, upper: f64, budget: usize, rng: Rng) -> Cem {
-        let half = (upper - lower) / 2.0;
+    /// CEM over `[−1, 1]^dim` from μ = `start` (the box's centre when `None`).
+    pub fn new(dim: usize, budget: usize, settings: CemSettings, start: Option<&[f64]>, rng: Rng) -> Cem {
+        let (lower, upper) = (-1.0, 1.0);
+        let mean = match start {
+            Some(s) => {
+                assert_eq!(s.len(), dim, "warm start of the wrong dimension");
+                s.to_vec()
+            }
+            None => vec![0.0; dim],
+        };
         Cem {
             lower,
             upper,
-            population: (budget / GENERATIONS).max(10),
-            mean: vec![lower + half; dim],
-            std: vec![half / 2.0; dim],
-            min_std: half / 100.0,
+            population: settings.population(budget),
+            settings,
+            mean,
+            std: vec![settings.initial_std; dim],
             rng,
         }
     }
@@ -57,13 +64,14 @@ impl Optimizer for Cem {
     fn tell(&mut self, points: Vec<Vec<f64>>, values: &[f64]) {
         let mut order: Vec<usize> = (0..points.len()).collect();
         order.sort_by(|&a, &b| values[a].total_cmp(&values[b]));
-        let elites = ((points.len() as f64 * ELITE_FRACTION).ceil() as usize).max(1);
+        let elites = ((points.len() as f64 * self.settings.elite_fraction).round() as usize).clamp(2, points.len());
         let n = elites as f64;
+        let w = self.settings.smoothing;
         for d in 0..self.mean.len() {
             let mean = order[..elites].iter().map(|&i| points[i][d]).sum::<f64>() / n;
             let var = order[..elites].iter().map(|&i| (points[i][d] - mean).powi(2)).sum::<f64>() / n;
-            self.mean[d] = SMOOTHING * mean + (1.0 - SMOOTHING) * self.mean[d];
-            self.std[d] = (SMOOTHING * var.sqrt() + (1.0 - SMOOTHING) * self.std[d]).max(self.min_std);
+            self.mean[d] = w * mean + (1.0 - w) * self.mean[d];
+            self.std[d] = (w * var.sqrt() + (1.0 - w) * self.std[d]).max(self.settings.min_std);
         }
     }
 }

@@ -8,10 +8,12 @@
 use schedules::rng::Rng;
 
 mod cem;
+mod cmaes;
 mod random;
 mod sracos;
 
-pub use cem::Cem;
+pub use cem::{Cem, CemSettings};
+pub use cmaes::{CmaSettings, SepCmaEs};
 pub use random::RandomSearch;
 pub use sracos::Sracos;
 
@@ -28,20 +30,48 @@ schedules::named_enum! {
     "optimizer", pub enum OptimizerKind {
         Sracos = "sracos",
         Cem = "cem",
+        /// Separable CMA-ES.
+        CmaEs = "cma-es",
         Random = "random",
     }
 }
 
 impl OptimizerKind {
-    /// A fresh optimizer for a `budget`-evaluation run. `batch` is the number of proposals
-    /// per round that SRACOS and random search make (CEM's generation size follows from the
-    /// budget); it is part of the algorithm, not of the machine.
-    pub fn build(self, dim: usize, budget: usize, batch: usize, rng: Rng) -> Box<dyn Optimizer> {
+    /// A fresh optimizer for a `budget`-evaluation run over `[−1, 1]^dim`. `batch` is the
+    /// number of proposals per round that SRACOS and random search make (CEM's generation
+    /// size follows from the budget); it is part of the algorithm, not of the machine.
+    /// `start`, when given, is where CEM and CMA-ES centre their first generation (the
+    /// others ignore it).
+    pub fn build(
+        self,
+        dim: usize,
+        budget: usize,
+        batch: usize,
+        tuning: &Tuning,
+        start: Option<&[f64]>,
+        rng: Rng,
+    ) -> Box<dyn Optimizer> {
         match self {
             OptimizerKind::Sracos => Box::new(Sracos::new(dim, -1.0, 1.0, budget, batch, rng)),
-            OptimizerKind::Cem => Box::new(Cem::new(dim, -1.0, 1.0, budget, rng)),
+            OptimizerKind::Cem => Box::new(Cem::new(dim, budget, tuning.cem, start, rng)),
+            OptimizerKind::CmaEs => Box::new(SepCmaEs::new(dim, tuning.cma, start, rng)),
             OptimizerKind::Random => Box::new(RandomSearch::new(dim, -1.0, 1.0, batch, rng)),
         }
+    }
+}
+
+/// The tunables of the optimizers that have any beyond the budget and batch.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Tuning {
+    pub cem: CemSettings,
+    pub cma: CmaSettings,
+}
+
+impl Tuning {
+    /// Why the settings cannot run, if they cannot.
+    pub fn check(&self) -> Result<(), schedules::tuning::TuningError> {
+        self.cem.check()?;
+        self.cma.check()
     }
 }
 

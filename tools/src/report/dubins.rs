@@ -135,6 +135,9 @@ pub fn dubins(args: ReportDubinsArgs) -> CmdResult {
                 budget,
                 optimizer: args.optimizer,
                 batch: 2,
+                // The committed report was made with the first CEM; resuming it must not mix.
+                tuning: adversary::optim::Tuning { cem: adversary::optim::CemSettings::FIRST, ..Default::default() },
+                warm: adversary::search::WarmStart::None,
                 search: SearchKind::ZeroOne,
                 pgd: Pgd { mode: args.pgd, iterations: 2, step: eps.unwrap_or(PAPER_OBS_EPS), start: PgdStart::Zero },
                 integration: Integration::Exact,

@@ -3,13 +3,14 @@
 //! and written up as Markdown, JSON and SVG.
 //!
 //! `paper` holds the paper's published tables, `runs` remembers the finished episodes,
-//! `render` turns them into the report, `dubins` is the section V-F study; this module runs
-//! the missing episodes.
+//! `render` turns them into the report, `dubins` is the section V-F study, `strength` the
+//! configurations × seeds study; this module runs the missing episodes.
 
 mod dubins;
 mod paper;
 mod render;
 mod runs;
+mod strength;
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -35,6 +36,7 @@ use crate::progress::Progress;
 pub use dubins::dubins;
 pub use paper::{Column, Network};
 use runs::{Run, Runs, SETTINGS_FORMAT, Settings};
+pub use strength::strength;
 
 /// What one report covers.
 pub struct Plan {
@@ -504,6 +506,9 @@ fn run_episode(
                 budget: plan.settings.budget,
                 optimizer: plan.optimizer,
                 batch: plan.settings.batch,
+                // The committed report was made with the first CEM; resuming it must not mix.
+                tuning: adversary::optim::Tuning { cem: adversary::optim::CemSettings::FIRST, ..Default::default() },
+                warm: adversary::search::WarmStart::None,
                 search,
                 pgd: Pgd {
                     mode: plan.pgd,

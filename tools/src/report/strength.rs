@@ -1,0 +1,381 @@
+//! `zo report strength`: attack configurations × seeds on one victim, resumable, written up
+//! as a table (mean ± std per configuration, every seed) and a strip chart.
+//!
+//! A configuration is a label and the `zo optimize` flags that make it (`cem-authors =
+//! --threat obs --optimizer cem`); the study owns --env, --policy, --seed and --out. Each
+//! finished episode leaves a record, `DIR/runs/LABEL/seedN.json`, and its schedule,
+//! `DIR/schedules/LABEL-seedN.json`; a second run reuses every record whose flags and
+//! victim are unchanged, so an interrupted study resumes where it stopped and a study can
+//! grow by configurations or seeds.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use adversary::search::optimize;
+use clap::Parser;
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+
+use crate::cli::{OptimizeArgs, ReportStrengthArgs};
+use crate::failure::{Classify, CmdResult, Failure, bad_input};
+use crate::optimize::{Prepared, prepare};
+use crate::output::say;
+use crate::progress::Progress;
+use crate::svg;
+
+use schedules::schedule::atomic_write;
+
+/// Flags a configuration may not set: the study sets them per run.
+const OWNED_FLAGS: [&str; 6] = ["--env", "--policy", "--seed", "--out", "--json", "--threads"];
+
+/// One configuration of the study.
+#[derive(Debug, Clone)]
+struct Config {
+    label: String,
+    /// The `zo optimize` flags, as given (whitespace-normalized).
+    flags: String,
+}
+
+/// What one finished episode leaves behind.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Record {
+    format: String,
+    label: String,
+    flags: String,
+    env: String,
+    policy_sha256: String,
+    seed: u64,
+    total_reward: f64,
+    steps: usize,
+    terminated: bool,
+    rollouts: usize,
+    wall_s: f64,
+    threads: usize,
+    /// What the flags resolved to, as the schedule's header records it.
+    optimizer: String,
+    budget: usize,
+}
+
+const RECORD_FORMAT: &str = "zo-strength-run/1";
+
+/// Parses `clap` arguments of `zo optimize` from a configuration's flags.
+#[derive(Debug, Parser)]
+#[command(name = "--config", no_binary_name = true)]
+struct ConfigFlags {
+    #[command(flatten)]
+    optimize: OptimizeArgs,
+}
+
+pub fn strength(args: ReportStrengthArgs) -> CmdResult {
+    let mut configs = Vec::new();
+    if let Some(file) = &args.configs_file {
+        let text =
+            std::fs::read_to_string(file).bad_input(format!("--configs-file {}: cannot read", file.display()))?;
+        for (n, line) in text.lines().enumerate() {
+            let line = line.split('#').next().unwrap_or("").trim();
+            if line.is_empty() {
+                continue;
+            }
+            configs.push(parse_config(line).map_err(|e| Failure::bad(format!("{}:{}: {e}", file.display(), n + 1)))?);
+        }
+    }
+    for c in &args.configs {
+        configs.push(parse_config(c).map_err(|e| Failure::bad(format!("--config '{c}': {e}")))?);
+    }
+    if configs.is_empty() {
+        return bad_input("no configurations: give --config LABEL=FLAGS or --configs-file FILE");
+    }
+    for (i, c) in configs.iter().enumerate() {
+        if configs[..i].iter().any(|o| o.label == c.label) {
+            return bad_input(format!("configuration label '{}' is given twice", c.label));
+        }
+    }
+    let references = args
+        .references
+        .iter()
+        .map(|r| parse_reference(r).map_err(|e| Failure::bad(format!("--reference '{r}': {e}"))))
+        .collect::<Result<Vec<_>, _>>()?;
+    let seeds = args.seeds.clone().map(|s| s.0).unwrap_or_else(|| (0..10).collect());
+
+    // Every configuration is checked (flags, victim, settings) before anything runs.
+    let mut prepared = Vec::with_capacity(configs.len());
+    for c in &configs {
+        let optimize_args = optimize_args(&args, c, seeds[0], Path::new("unused.json"))?;
+        let p = prepare(&optimize_args).map_err(|e| match e {
+            Failure::BadInput(e) => Failure::bad(format!("configuration '{}': {e:#}", c.label)),
+            other => other,
+        })?;
+        prepared.push(p.policy_sha256.clone());
+    }
+    for sub in ["runs", "schedules"] {
+        std::fs::create_dir_all(args.out.join(sub))
+            .runtime(format!("--out {}: cannot create {sub}/", args.out.display()))?;
+    }
+    atomic_write(
+        &args.out.join(".gitignore"),
+        b"# Schedules are large; the records in runs/ are the study.\nschedules/\n",
+    )
+    .runtime("cannot write .gitignore")?;
+
+    let mut todo = Vec::new();
+    let mut records: Vec<Vec<Option<Record>>> = vec![vec![None; seeds.len()]; configs.len()];
+    for (k, c) in configs.iter().enumerate() {
+        for (j, &seed) in seeds.iter().enumerate() {
+            match read_record(&record_path(&args.out, &c.label, seed)) {
+                Some(r) if r.flags == c.flags && r.policy_sha256 == prepared[k] && r.env == args.env.name() => {
+                    records[k][j] = Some(r)
+                }
+                Some(_) => {
+                    say!("{} seed {seed}: its flags or victim changed since it ran; running it again", c.label);
+                    todo.push((k, j));
+                }
+                None => todo.push((k, j)),
+            }
+        }
+    }
+    let reused = configs.len() * seeds.len() - todo.len();
+    say!(
+        "strength study: {} configurations × {} seeds on {} ({}), {} to run, {reused} already done",
+        configs.len(),
+        seeds.len(),
+        args.env,
+        args.policy.display(),
+        todo.len()
+    );
+
+    let started = Instant::now();
+    let bar = Progress::new(todo.len() as u64, "[{bar:24}] {pos}/{len} episodes  {msg}  ETA {eta}", !args.json);
+    for (n, &(k, j)) in todo.iter().enumerate() {
+        let (c, seed) = (&configs[k], seeds[j]);
+        let schedule_path = args.out.join("schedules").join(format!("{}-seed{seed}.json", c.label));
+        let optimize_args = optimize_args(&args, c, seed, &schedule_path)?;
+        let Prepared { cfg, metric, victim, policy_sha256, .. } = prepare(&optimize_args)?;
+        bar.set(n as u64, format!("{} seed {seed}", c.label));
+        let outcome = optimize(args.env, &victim, &policy_sha256, &cfg, metric.as_ref(), |p| {
+            bar.set(
+                n as u64,
+                format!(
+                    "{} seed {seed}: partition {}/{}, reward so far {:.0}",
+                    c.label,
+                    p.partition + 1,
+                    p.partitions,
+                    p.committed_reward
+                ),
+            )
+        })
+        .map_err(|e| Failure::Runtime(anyhow::anyhow!("{} seed {seed}: the search failed: {e}", c.label)))?;
+        outcome.schedule.write(&schedule_path).runtime("cannot write a schedule")?;
+        let s = &outcome.schedule;
+        let record = Record {
+            format: RECORD_FORMAT.into(),
+            label: c.label.clone(),
+            flags: c.flags.clone(),
+            env: args.env.name().into(),
+            policy_sha256,
+            seed,
+            total_reward: s.summary.total_reward,
+            steps: s.summary.steps,
+            terminated: s.summary.terminated,
+            rollouts: outcome.rollouts,
+            wall_s: outcome.wall.as_secs_f64(),
+            threads: outcome.threads,
+            optimizer: s.header.search.optimizer.clone(),
+            budget: s.header.search.budget,
+        };
+        let path = record_path(&args.out, &c.label, seed);
+        std::fs::create_dir_all(path.parent().expect("a record has a folder")).runtime("cannot create runs/LABEL")?;
+        let text = serde_json::to_string_pretty(&record).expect("a record serializes");
+        atomic_write(&path, text.as_bytes()).runtime("cannot write a run record")?;
+        bar.line(&format!(
+            "{:<24} seed {seed:>3}: total reward {:>9.1}  ({:.0} s)",
+            c.label, record.total_reward, record.wall_s
+        ));
+        records[k][j] = Some(record);
+    }
+    bar.finish();
+
+    let summary = write_up(&args, &configs, &seeds, &records, &references)?;
+    if args.json {
+        say!("{summary}");
+    } else {
+        say!(
+            "wrote {}/STUDY.md, study.json and study.svg ({} episodes run in {:.0} s)",
+            args.out.display(),
+            todo.len(),
+            started.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}
+
+/// `LABEL = FLAGS` (or `LABEL=FLAGS`).
+fn parse_config(text: &str) -> Result<Config, String> {
+    let (label, flags) = text.split_once('=').ok_or("expected LABEL=FLAGS, e.g. cem=--threat obs --optimizer cem")?;
+    let label = label.trim();
+    if label.is_empty() || !label.chars().all(|c| c.is_ascii_alphanumeric() || "._+-".contains(c)) {
+        return Err(format!("label '{label}': use letters, digits and . _ + - only (it names files)"));
+    }
+    let tokens: Vec<&str> = flags.split_whitespace().collect();
+    if let Some(owned) = tokens.iter().find(|t| OWNED_FLAGS.contains(&t.split('=').next().unwrap_or(t))) {
+        return Err(format!("{owned} is set by the study for every run (see `zo report strength --help`)"));
+    }
+    Ok(Config { label: label.into(), flags: tokens.join(" ") })
+}
+
+/// `NAME=VALUE`: a horizontal line on the chart (a published figure, a goal).
+fn parse_reference(text: &str) -> Result<(String, f64), String> {
+    let (name, value) = text.rsplit_once('=').ok_or("expected NAME=VALUE, e.g. 'the paper=-1337'")?;
+    let value: f64 = value.trim().parse().map_err(|_| format!("'{}' is not a number", value.trim()))?;
+    if !value.is_finite() {
+        return Err("the value must be finite".into());
+    }
+    Ok((name.trim().into(), value))
+}
+
+/// The `zo optimize` arguments of one run of `config`.
+fn optimize_args(args: &ReportStrengthArgs, config: &Config, seed: u64, out: &Path) -> Result<OptimizeArgs, Failure> {
+    let mut argv: Vec<String> = vec![
+        "--env".into(),
+        args.env.name().into(),
+        "--policy".into(),
+        args.policy.display().to_string(),
+        "--seed".into(),
+        seed.to_string(),
+        "--out".into(),
+        out.display().to_string(),
+    ];
+    if let Some(t) = args.threads {
+        argv.extend(["--threads".into(), t.to_string()]);
+    }
+    argv.extend(config.flags.split_whitespace().map(String::from));
+    ConfigFlags::try_parse_from(&argv)
+        .map(|c| c.optimize)
+        .map_err(|e| Failure::bad(format!("configuration '{}': {}", config.label, e.render().to_string().trim())))
+}
+
+fn record_path(dir: &Path, label: &str, seed: u64) -> PathBuf {
+    dir.join("runs").join(label).join(format!("seed{seed}.json"))
+}
+
+fn read_record(path: &Path) -> Option<Record> {
+    let text = std::fs::read_to_string(path).ok()?;
+    serde_json::from_str::<Record>(&text).ok().filter(|r| r.format == RECORD_FORMAT)
+}
+
+fn mean_std(values: &[f64]) -> (f64, f64) {
+    let n = values.len().max(1) as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    (mean, (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt())
+}
+
+/// Writes STUDY.md, study.json and study.svg; returns the JSON summary.
+fn write_up(
+    args: &ReportStrengthArgs,
+    configs: &[Config],
+    seeds: &[u64],
+    records: &[Vec<Option<Record>>],
+    references: &[(String, f64)],
+) -> Result<serde_json::Value, Failure> {
+    let title = args.title.clone().unwrap_or_else(|| format!("Attack strength on {}", args.env));
+    let mut md = format!(
+        "# {title}\n\nVictim `{}` ({}), seeds {}. Total reward over the episode (lower: a stronger attack); \
+         std is the population standard deviation over seeds.\n\n\
+         | configuration | `zo optimize` flags | n | mean ± std | best | worst |\n|---|---|---|---|---|---|\n",
+        args.policy.display(),
+        args.env,
+        seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(",")
+    );
+    let mut strips = Vec::new();
+    let mut rows = Vec::new();
+    for (c, recs) in configs.iter().zip(records) {
+        let values: Vec<f64> = recs.iter().flatten().map(|r| r.total_reward).collect();
+        let (mean, std) = mean_std(&values);
+        let best = values.iter().copied().fold(f64::INFINITY, f64::min);
+        let worst = values.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if values.is_empty() {
+            let _ = writeln!(md, "| {} | `{}` | 0 | — | — | — |", c.label, c.flags);
+        } else {
+            let _ = writeln!(
+                md,
+                "| {} | `{}` | {} | {mean:.0} ± {std:.0} | {best:.0} | {worst:.0} |",
+                c.label,
+                c.flags,
+                values.len()
+            );
+        }
+        rows.push(json!({
+            "label": c.label, "flags": c.flags, "n": values.len(),
+            "mean": (!values.is_empty()).then_some(mean), "std": (!values.is_empty()).then_some(std),
+            "runs": recs.iter().flatten().map(|r| json!({"seed": r.seed, "total_reward": r.total_reward,
+                "wall_s": r.wall_s, "rollouts": r.rollouts})).collect::<Vec<_>>(),
+        }));
+        strips.push(svg::Strip { label: c.label.clone(), values });
+    }
+    let _ = writeln!(md, "\n![{title}](study.svg)\n\n## Every seed\n");
+    let _ = writeln!(
+        md,
+        "| configuration | {} |\n|---|{}",
+        seeds.iter().map(|s| format!("seed {s}")).collect::<Vec<_>>().join(" | "),
+        "---|".repeat(seeds.len())
+    );
+    for (c, recs) in configs.iter().zip(records) {
+        let cells: Vec<String> =
+            recs.iter().map(|r| r.as_ref().map_or("—".into(), |r| format!("{:.0}", r.total_reward))).collect();
+        let _ = writeln!(md, "| {} | {} |", c.label, cells.join(" | "));
+    }
+    if !references.is_empty() {
+        let _ = writeln!(md, "\nReference lines: {}.", {
+            let r: Vec<String> = references.iter().map(|(n, v)| format!("{n} {v}")).collect();
+            r.join("; ")
+        });
+    }
+    let _ = writeln!(
+        md,
+        "\nRe-run or extend (records are reused): `zo report strength --env {} --policy {} --out {} --seeds {} {}`",
+        args.env,
+        args.policy.display(),
+        args.out.display(),
+        seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(","),
+        match &args.configs_file {
+            Some(f) => format!("--configs-file {}", f.display()),
+            None => configs.iter().map(|c| format!("--config '{}={}'", c.label, c.flags)).collect::<Vec<_>>().join(" "),
+        }
+    );
+    let chart = svg::strips(&title, "total reward", &strips, references);
+    let summary = json!({
+        "format": "zo-report-strength/1", "env": args.env.name(), "policy": args.policy, "seeds": seeds,
+        "configurations": rows,
+        "references": references.iter().map(|(n, v)| json!({"name": n, "value": v})).collect::<Vec<_>>(),
+    });
+    let write = |name: &str, bytes: &[u8]| {
+        atomic_write(&args.out.join(name), bytes).runtime(format!("cannot write {}/{name}", args.out.display()))
+    };
+    write("STUDY.md", md.as_bytes())?;
+    write("study.svg", chart.as_bytes())?;
+    write("study.json", serde_json::to_string_pretty(&summary).expect("json").as_bytes())?;
+    Ok(summary)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn configurations_parse_and_refuse_the_flags_the_study_owns() {
+        let c = parse_config("cem-authors =  --threat obs   --optimizer cem").unwrap();
+        assert_eq!((c.label.as_str(), c.flags.as_str()), ("cem-authors", "--threat obs --optimizer cem"));
+        assert!(parse_config("no flags here").unwrap_err().contains("LABEL=FLAGS"));
+        assert!(parse_config("a/b=--threat obs").unwrap_err().contains("names files"));
+        assert!(parse_config("x=--threat obs --seed 3").unwrap_err().contains("--seed is set by the study"));
+        assert!(parse_config("x=--threat obs --out=f.json").unwrap_err().contains("--out"));
+    }
+
+    #[test]
+    fn references_need_a_finite_number() {
+        assert_eq!(parse_reference("the paper=-1337").unwrap(), ("the paper".into(), -1337.0));
+        assert!(parse_reference("goal").is_err());
+        assert!(parse_reference("goal=abc").unwrap_err().contains("not a number"));
+        assert!(parse_reference("goal=inf").is_err());
+    }
+}
