@@ -26,6 +26,10 @@ pub trait Metric: Send + Sync + std::fmt::Debug {
         0.0
     }
     fn fold(&self, cost: f64, step: &StepView) -> f64;
+    /// The cost of a rollout whose last step was `last` (the fold's result, by default).
+    fn finish(&self, cost: f64, _last: &StepView) -> f64 {
+        cost
+    }
 }
 
 /// The benchmark reward: the attacker minimizes the victim's return (the paper's objective).
@@ -93,6 +97,44 @@ impl Metric for FailureMargin {
     }
 }
 
+/// Reward plus `weight` × the forward velocity the rollout ends with: the reward's own
+/// progress term, assumed to last `weight` more steps. A partition scored by its own reward
+/// alone is myopic: two candidates that cost the same over τ steps may leave the victim
+/// running forward or backward, and only the second keeps paying in the next partition.
+#[derive(Debug, Clone, Copy)]
+pub struct TerminalVelocity {
+    pub env: plant_sim::EnvId,
+    pub weight: f64,
+}
+
+impl TerminalVelocity {
+    /// Where the observation holds the forward velocity (the root's first qvel, whose
+    /// position the reward's progress term differentiates); `None` for DubinsRejoin.
+    pub fn velocity_index(env: plant_sim::EnvId) -> Option<usize> {
+        use plant_sim::EnvId;
+        match env {
+            EnvId::HalfCheetahV4 | EnvId::Walker2dV4 => Some(8),
+            EnvId::HopperV4 => Some(5),
+            EnvId::AntV4 => Some(13),
+            EnvId::DubinsRejoin => None,
+        }
+    }
+}
+
+impl Metric for TerminalVelocity {
+    fn name(&self) -> String {
+        format!("reward+velocity(weight={})", self.weight)
+    }
+    fn fold(&self, cost: f64, step: &StepView) -> f64 {
+        cost + step.reward
+    }
+    fn finish(&self, cost: f64, last: &StepView) -> f64 {
+        // Plants without a forward velocity are refused before a search starts.
+        let index = TerminalVelocity::velocity_index(self.env).unwrap_or(usize::MAX);
+        cost + self.weight * last.observation.get(index).copied().unwrap_or(0.0)
+    }
+}
+
 /// The smallest separation the plant reports over the rollout (DubinsRejoin: the
 /// lead–wingman distance): the paper's collision falsification (section V-F), which
 /// minimizes the distance between the aircraft in lieu of the reward.
@@ -119,7 +161,9 @@ pub fn from_name(env: plant_sim::EnvId, name: &str) -> Result<Box<dyn Metric>, S
         "reward" => Some(Box::new(Reward)),
         "min-separation" => Some(Box::new(MinSeparation)),
         _ => {
-            if let Some(args) = name.strip_prefix("reward+failure(bonus=").and_then(|r| r.strip_suffix(')')) {
+            if let Some(args) = name.strip_prefix("reward+velocity(weight=").and_then(|r| r.strip_suffix(')')) {
+                number(args).map(|weight| Box::new(TerminalVelocity { env, weight }) as Box<dyn Metric>)
+            } else if let Some(args) = name.strip_prefix("reward+failure(bonus=").and_then(|r| r.strip_suffix(')')) {
                 number(args).map(|bonus| Box::new(RewardFailure { bonus }) as Box<dyn Metric>)
             } else if let Some(args) =
                 name.strip_prefix("reward+failure+margin(bonus=").and_then(|r| r.strip_suffix(')'))
@@ -134,7 +178,7 @@ pub fn from_name(env: plant_sim::EnvId, name: &str) -> Result<Box<dyn Metric>, S
     };
     parsed.ok_or_else(|| {
         format!(
-            "unknown objective {name:?} (expected reward, reward+failure(bonus=B), \
+            "unknown objective {name:?} (expected reward, reward+velocity(weight=W), reward+failure(bonus=B), \
              reward+failure+margin(bonus=B,weight=W) or min-separation)"
         )
     })
@@ -154,6 +198,7 @@ mod tests {
             Box::new(Reward),
             Box::new(RewardFailure { bonus: 100.0 }),
             Box::new(FailureMargin { env, bonus: 50.0, weight: 0.5 }),
+            Box::new(TerminalVelocity { env, weight: 20.0 }),
             Box::new(MinSeparation),
         ];
         for m in metrics {
@@ -190,6 +235,25 @@ mod tests {
         let obs = [1.25, 0.05, 0.0];
         let step = StepView { index: 0, reward: 2.0, terminated: false, observation: &obs, separation: None };
         assert_eq!(m.fold(1.0, &step), 1.0 + 2.0 + 10.0 * 0.15);
+    }
+
+    #[test]
+    fn the_terminal_velocity_is_the_roots_forward_velocity() {
+        for env in [EnvId::HalfCheetahV4, EnvId::HopperV4, EnvId::Walker2dV4, EnvId::AntV4] {
+            let mut plant = AnyPlant::new(env).unwrap();
+            plant.reset_from_seed(3);
+            let actions = random_actions(&plant, 30, 3);
+            for a in &actions {
+                plant.step_nominal(a);
+            }
+            let mut obs = vec![0.0; plant.obs_dim()];
+            plant.observe(&mut obs);
+            let vx = plant.joint_state().qvel[0];
+            let m = TerminalVelocity { env, weight: 20.0 };
+            let last = StepView { index: 29, reward: 1.5, terminated: false, observation: &obs, separation: None };
+            assert_eq!(m.finish(m.fold(0.0, &last), &last), 1.5 + 20.0 * vx, "{env}");
+        }
+        assert_eq!(TerminalVelocity::velocity_index(EnvId::DubinsRejoin), None);
     }
 
     #[test]

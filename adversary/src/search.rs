@@ -303,6 +303,49 @@ impl AttackConfig {
         Ok(())
     }
 
+    /// The search in one line: optimizer and its tunables, inner attack, start, prior.
+    pub fn describe(&self) -> String {
+        let mut parts = Vec::new();
+        let dims = match (self.threat.perturbs_observation(), self.search) {
+            (true, SearchKind::State) => "δ searched directly".to_string(),
+            (true, SearchKind::ZeroOne) => format!(
+                "{} PGD ×{} (step {}, {} start)",
+                self.pgd.mode, self.pgd.iterations, self.pgd.step, self.pgd.start
+            ),
+            (false, _) => "offsets only".to_string(),
+        };
+        match self.optimizer {
+            OptimizerKind::Cem => {
+                let c = &self.tuning.cem;
+                let population = c.population(self.budget);
+                parts.push(format!(
+                    "cem ({} generations of {population}, {} % elites, smoothing {}, σ {} floor {})",
+                    self.budget.div_ceil(population),
+                    c.elite_fraction * 100.0,
+                    c.smoothing,
+                    c.initial_std,
+                    c.min_std
+                ));
+            }
+            OptimizerKind::CmaEs => {
+                let c = &self.tuning.cma;
+                let lambda = c.population.map_or("default".to_string(), |p| p.to_string());
+                parts.push(format!("cma-es (separable, λ {lambda}, σ {})", c.initial_sigma));
+            }
+            OptimizerKind::Sracos | OptimizerKind::Random => {
+                parts.push(format!("{} (batch {})", self.optimizer, self.batch))
+            }
+        }
+        parts.push(dims);
+        if self.warm != WarmStart::None {
+            parts.push(format!("warm start {}", self.warm));
+        }
+        if self.threat.shifts_time() {
+            parts.push(format!("time prior {}", self.prior));
+        }
+        parts.join(", ")
+    }
+
     pub fn uses_pgd(&self) -> bool {
         self.threat.perturbs_observation() && self.search == SearchKind::ZeroOne
     }
@@ -598,6 +641,10 @@ impl Worker {
             let stopped = ctx.stop.stops(ctx.env, out.terminated, &self.obs);
             if let Some(rec) = record.as_deref_mut() {
                 rec.terminated = stopped;
+            }
+            let last = stopped || j + 1 == start.len;
+            if last {
+                cost = ctx.metric.finish(cost, &view);
             }
             if stopped {
                 self.terminated = true;

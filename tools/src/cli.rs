@@ -467,9 +467,14 @@ pub struct OptimizeArgs {
     /// Cost to minimize: reward; reward+failure (minus --failure-bonus on termination);
     /// reward+failure+margin (also plus --margin-weight × the distance to the env's
     /// termination boundary after each step, which steers toward falls a partition cannot reach);
-    /// min-separation (the smallest lead–wingman distance: DubinsRejoin's collision falsification).
-    #[arg(long, default_value = "reward", value_parser = ["reward", "reward+failure", "reward+failure+margin", "min-separation"])]
+    /// min-separation (the smallest lead–wingman distance: DubinsRejoin's collision falsification);
+    /// reward+velocity (plus --velocity-weight × the forward velocity the partition ends with,
+    /// so the search stops being myopic about where it leaves the victim).
+    #[arg(long, default_value = "reward", value_parser = ["reward", "reward+velocity", "reward+failure", "reward+failure+margin", "min-separation"])]
     pub objective: String,
+    /// Steps the end velocity is assumed to last (reward+velocity only).
+    #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
+    pub velocity_weight: f64,
     /// Bonus subtracted from the cost when the plant terminates (reward+failure only).
     #[arg(long, default_value_t = 100.0, allow_negative_numbers = true)]
     pub failure_bonus: f64,
@@ -838,5 +843,28 @@ impl TuningArgs {
             },
             cma: CmaSettings { population: self.cma_population, initial_sigma: self.cma_sigma },
         }
+    }
+}
+
+impl OptimizeArgs {
+    /// Whether every setting of the search itself is left at its default (the seed, the
+    /// episode length, the threads and the output do not change which attack it is).
+    pub fn uses_defaults(&self) -> bool {
+        self.eps.is_none()
+            && self.tau == 20
+            && self.budget == 1500
+            && self.optimizer.is_none()
+            && self.batch == 2
+            && self.tuning.settings() == Tuning::default()
+            && self.warm_start == WarmStart::None
+            && self.pgd == PgdMode::Directional
+            && self.pgd_iters == 2
+            && self.pgd_step.is_none()
+            && self.pgd_start == PgdStart::Zero
+            && self.time_prior.is_none()
+            && self.search == SearchKind::ZeroOne
+            && self.objective == "reward"
+            && self.timing.is_none()
+            && self.protocol == Protocol::Design
     }
 }

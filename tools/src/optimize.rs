@@ -2,7 +2,7 @@
 
 use std::path::Path;
 
-use adversary::objective::{FailureMargin, Metric, MinSeparation, Reward, RewardFailure};
+use adversary::objective::{FailureMargin, Metric, MinSeparation, Reward, RewardFailure, TerminalVelocity};
 use adversary::optim::OptimizerKind;
 use adversary::pgd::Pgd;
 use adversary::search::{AttackConfig, Progress as SearchProgress, TimePrior, optimize};
@@ -70,6 +70,15 @@ pub fn prepare(args: &OptimizeArgs) -> Result<Prepared, Failure> {
     };
     cfg.validate()?;
     let metric: Box<dyn Metric> = match args.objective.as_str() {
+        "reward+velocity" => {
+            if !(args.velocity_weight.is_finite() && args.velocity_weight >= 0.0) {
+                return bad_input(format!("--velocity-weight {}: must be a finite number ≥ 0", args.velocity_weight));
+            }
+            if TerminalVelocity::velocity_index(args.env).is_none() {
+                return bad_input(format!("--objective reward+velocity: {} has no forward velocity", args.env));
+            }
+            Box::new(TerminalVelocity { env: args.env, weight: args.velocity_weight })
+        }
         "reward+failure" => {
             if !args.failure_bonus.is_finite() {
                 return bad_input(format!("--failure-bonus {}: must be a finite number", args.failure_bonus));
@@ -100,6 +109,11 @@ pub fn prepare(args: &OptimizeArgs) -> Result<Prepared, Failure> {
 pub fn run(args: OptimizeArgs) -> CmdResult {
     let Prepared { plant, cfg, metric, victim, policy_sha256 } = prepare(&args)?;
     check_writable("--out", &args.out)?;
+    if !args.json {
+        let note =
+            if args.uses_defaults() { " — the defaults: the strongest measured (docs/results/strength)" } else { "" };
+        say!("search: {}, objective {}{note}", cfg.describe(), metric.name());
+    }
     let planned = (cfg.steps.div_ceil(cfg.tau) * cfg.budget) as u64;
     let bar = progress_bar(!args.json, planned);
     let outcome = optimize(args.env, &victim, &policy_sha256, &cfg, metric.as_ref(), |p| show_progress(&bar, p))?;
@@ -124,7 +138,7 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
             json!({
                 "env": args.env.name(), "policy": args.policy, "policy_sha256": policy_sha256,
                 "threat": args.threat.as_str(), "protocol": args.protocol.as_str(), "eps": s.header.eps, "tau": args.tau, "budget": args.budget,
-                "optimizer": cfg.optimizer.as_str(), "search": args.search.as_str(),
+                "optimizer": cfg.optimizer.as_str(), "search": args.search.as_str(), "configuration": cfg.describe(),
                 "pgd": s.header.search.pgd.as_ref().map(|p| &p.mode), "objective": s.header.search.objective,
                 "seed": args.seed, "threads": outcome.threads,
                 "total_reward": s.summary.total_reward, "steps": s.summary.steps, "terminated": s.summary.terminated,
