@@ -5,7 +5,7 @@ use adversary::objective::{Reward, RewardFailure};
 use adversary::optim::OptimizerKind;
 use adversary::pgd::{Pgd, PgdMode, PgdScratch, PgdStart};
 use adversary::replay::replay;
-use adversary::search::{AttackConfig, AttackError, SearchKind, Setting, TimePrior, optimize};
+use adversary::search::{AttackConfig, AttackError, SearchKind, Setting, TimePrior, WarmStart, optimize};
 use controller::BundlePolicy;
 use controller::bundle::Bundle;
 use plant_sim::{AnyPlant, EnvId};
@@ -104,18 +104,49 @@ fn results_do_not_depend_on_the_thread_count() {
     let env = EnvId::HalfCheetahV4;
     let bundle = builtin(env);
     let victim = BundlePolicy::new(&bundle);
-    for (optimizer, start) in [(OptimizerKind::Sracos, PgdStart::Random), (OptimizerKind::Cem, PgdStart::Zero)] {
+    let cases = [
+        (OptimizerKind::Sracos, PgdStart::Random, WarmStart::None),
+        (OptimizerKind::Cem, PgdStart::Zero, WarmStart::None),
+        (OptimizerKind::Cem, PgdStart::Zero, WarmStart::Previous),
+        (OptimizerKind::CmaEs, PgdStart::Random, WarmStart::Previous),
+    ];
+    for (optimizer, start, warm) in cases {
         let run = |threads| {
             let mut cfg = config(Threat::Combined);
             cfg.optimizer = optimizer;
+            cfg.warm = warm;
             cfg.pgd.start = start;
             cfg.threads = threads;
             cfg.batch = 3;
             optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {}).unwrap().schedule.to_json()
         };
-        assert_eq!(run(1), run(2), "{optimizer}");
-        assert_eq!(run(2), run(3), "{optimizer}");
+        assert_eq!(run(1), run(2), "{optimizer} {warm}");
+        assert_eq!(run(2), run(3), "{optimizer} {warm}");
     }
+}
+
+#[test]
+fn a_warm_start_changes_the_search_and_a_terminal_velocity_changes_the_cost() {
+    let env = EnvId::HalfCheetahV4;
+    let bundle = builtin(env);
+    let victim = BundlePolicy::new(&bundle);
+    let mut cfg = config(Threat::Observation);
+    cfg.optimizer = OptimizerKind::Cem;
+    let cold = optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {}).unwrap().schedule;
+    cfg.warm = WarmStart::Previous;
+    let warm = optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {}).unwrap().schedule;
+    let first = cfg.tau;
+    assert_eq!(cold.steps.target[..first], warm.steps.target[..first], "the first partition has nothing to start from");
+    assert_ne!(cold.steps.target[first..], warm.steps.target[first..], "the warm start was ignored");
+    cfg.warm = WarmStart::None;
+    let metric = adversary::objective::TerminalVelocity { env, weight: 5.0 };
+    let ahead = optimize(env, &victim, &bundle.sha256, &cfg, &metric, |_| {}).unwrap().schedule;
+    assert_eq!(ahead.header.search.objective, "reward+velocity(weight=5)");
+    assert_ne!(ahead.steps.target, cold.steps.target, "the end velocity changed no choice");
+    // What the schedule predicts is still the plain reward, replayed bit for bit.
+    let mut plant = AnyPlant::new(env).unwrap();
+    let e = replay(&mut plant, &victim, &ahead).unwrap();
+    assert_eq!(e.total_reward.to_bits(), ahead.summary.total_reward.to_bits());
 }
 
 #[test]

@@ -70,6 +70,71 @@ fn refused(out: &Output, needle: &str, path: &Path) {
     assert!(!path.exists(), "{} was written despite bad input", path.display());
 }
 
+/// Only the required flags: the header line says so and the schedule records the strongest
+/// measured configuration (CEM with the authors' tunables, directional PGD ×2 of step ε).
+#[test]
+fn the_defaults_are_announced_and_recorded_in_the_schedule_header() {
+    let dir = scratch_dir("optimize_defaults");
+    let path = dir.join("s.json");
+    let out = zo(&[
+        "optimize",
+        "--env",
+        "HalfCheetah-v4",
+        "--policy",
+        "builtin",
+        "--threat",
+        "obs",
+        "--steps",
+        "3",
+        "--out",
+        path.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(stdout.contains("the defaults: the strongest measured"), "{stdout}");
+    assert!(stdout.contains("cem (15 generations of 100, 15 % elites"), "{stdout}");
+    let header: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let search = &header["header"]["search"];
+    assert_eq!(search["optimizer"], "cem");
+    assert_eq!(search["budget"], 1500);
+    assert_eq!(search["objective"], "reward");
+    let cem = &search["cem"];
+    assert_eq!((cem["generations"].as_u64(), cem["elite_fraction"].as_f64()), (Some(15), Some(0.15)));
+    assert_eq!((cem["smoothing"].as_f64(), cem["min_std"].as_f64()), (Some(1.0), Some(0.04)));
+    assert_eq!(search["pgd"]["mode"], "directional");
+    assert_eq!(search["pgd"]["iterations"], 2);
+    assert!(search.get("warm_start").is_none() && search.get("cma").is_none());
+
+    // Any search setting changed: no claim to be the defaults; CMA-ES records its own.
+    let out = zo(&[
+        "optimize",
+        "--env",
+        "HalfCheetah-v4",
+        "--policy",
+        "builtin",
+        "--threat",
+        "obs",
+        "--steps",
+        "3",
+        "--budget",
+        "20",
+        "--optimizer",
+        "cma-es",
+        "--warm-start",
+        "previous",
+        "--out",
+        path.to_str().unwrap(),
+    ]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(!String::from_utf8_lossy(&out.stdout).contains("the defaults"));
+    let header: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    let search = &header["header"]["search"];
+    assert_eq!(search["optimizer"], "cma-es");
+    assert_eq!(search["cma"]["initial_sigma"], 0.5);
+    assert_eq!(search["warm_start"], "previous");
+    assert!(search.get("cem").is_none());
+}
+
 #[test]
 fn bad_optimize_input_exits_2_and_writes_nothing() {
     let dir = scratch_dir("optimize_bad");
@@ -83,6 +148,18 @@ fn bad_optimize_input_exits_2_and_writes_nothing() {
     refused(&o(&["--threat", "time", "--eps", "0.1"]), "--eps", &out);
     refused(&o(&["--threat", "time", "--search", "state"]), "--search state", &out);
     refused(&o(&["--threat", "obs", "--pgd-iters", "0"]), "--pgd-iters", &out);
+    refused(&o(&["--threat", "obs", "--cem-elite", "0"]), "--cem-elite 0", &out);
+    refused(&o(&["--threat", "obs", "--cem-smoothing", "1.5"]), "--cem-smoothing 1.5", &out);
+    refused(&o(&["--threat", "obs", "--cem-min-std", "0.9"]), "--cem-min-std 0.9", &out);
+    refused(&o(&["--threat", "obs", "--cem-generations", "0"]), "--cem-generations 0", &out);
+    refused(&o(&["--threat", "obs", "--optimizer", "cma-es", "--cma-sigma", "-1"]), "--cma-sigma -1", &out);
+    refused(&o(&["--threat", "obs", "--optimizer", "cma-es", "--cma-population", "1"]), "--cma-population 1", &out);
+    refused(&o(&["--threat", "obs", "--optimizer", "sracos", "--warm-start", "previous"]), "--warm-start", &out);
+    refused(
+        &o(&["--threat", "obs", "--objective", "reward+velocity", "--velocity-weight", "-2"]),
+        "--velocity-weight",
+        &out,
+    );
     let missing = dir.join("missing.onnx");
     let args = ["optimize", "--env", "HalfCheetah-v4", "--threat", "obs", "--out", out.to_str().unwrap()];
     refused(&zo(&[&args[..], &["--policy", missing.to_str().unwrap()]].concat()), "missing.onnx", &out);

@@ -75,3 +75,37 @@ impl Optimizer for Cem {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use schedules::rng::Stream;
+
+    use super::*;
+
+    #[test]
+    fn the_first_generation_is_centred_on_the_start_and_clipped_to_the_box() {
+        let start = [0.9, -0.5, 0.0];
+        let settings = CemSettings { initial_std: 0.1, ..CemSettings::AUTHORS };
+        let mut cem = Cem::new(3, 15_000, settings, Some(&start), Rng::new(1, Stream::Optimizer));
+        let points = cem.ask(usize::MAX);
+        assert_eq!(points.len(), 1000);
+        for (d, s) in start.iter().enumerate() {
+            let mean = points.iter().map(|p| p[d]).sum::<f64>() / points.len() as f64;
+            // Clipping at 1 pulls the first coordinate's mean a little below 0.9.
+            assert!((mean - s).abs() < 0.02, "coordinate {d}: mean {mean}, start {s}");
+        }
+        assert!(points.iter().flatten().all(|x| (-1.0..=1.0).contains(x)));
+    }
+
+    #[test]
+    fn the_update_follows_the_elites_and_keeps_the_floor() {
+        let settings =
+            CemSettings { generations: 1, elite_fraction: 0.2, smoothing: 1.0, initial_std: 0.5, min_std: 0.3 };
+        let mut cem = Cem::new(1, 10, settings, None, Rng::new(2, Stream::Optimizer));
+        let points: Vec<Vec<f64>> = (0..10).map(|k| vec![k as f64 / 10.0]).collect();
+        let values: Vec<f64> = (0..10).map(|k| -(k as f64)).collect();
+        cem.tell(points, &values);
+        // Elites: the two best (0.9 and 0.8); their std 0.05 is under the floor.
+        assert!((cem.mean[0] - 0.85).abs() < 1e-12 && cem.std[0] == 0.3);
+    }
+}

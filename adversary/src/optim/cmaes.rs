@@ -142,3 +142,27 @@ impl Optimizer for SepCmaEs {
         self.sigma = self.sigma.min(4.0);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use schedules::rng::Stream;
+
+    use super::super::minimize;
+    use super::*;
+
+    fn sphere(x: &[f64]) -> f64 {
+        x.iter().map(|v| (v - 0.3).powi(2)).sum()
+    }
+
+    #[test]
+    fn it_converges_on_a_small_sphere_and_repeats_itself() {
+        let run = |budget| {
+            let mut es = SepCmaEs::new(10, CmaSettings::default(), None, Rng::new(7, Stream::Optimizer));
+            minimize(&mut es, budget, |_, pts| pts.iter().map(|p| sphere(p)).collect()).unwrap()
+        };
+        let best = run(3000);
+        assert!(best.value < 1e-8, "sphere after 3000 evaluations: {}", best.value);
+        // A budget that ends mid-generation (the last batch is short) is still deterministic.
+        assert_eq!(run(1003), run(1003));
+    }
+}
