@@ -135,6 +135,27 @@ impl Metric for TerminalVelocity {
     }
 }
 
+/// Reward plus `penalty` for every step the plant spends flipped, by the paper authors'
+/// rule (`is_done`: HalfCheetah's pitch at or past −0.8 rad). HalfCheetah never terminates,
+/// and a cheetah on its back pays only its control cost (about −0.4 a step) for the rest of
+/// the episode, while one held in a backward gait pays −2: a search scoring partitions by
+/// their own reward flips it because the flip's partition is cheap, and loses the episode.
+#[derive(Debug, Clone, Copy)]
+pub struct Upright {
+    pub env: plant_sim::EnvId,
+    pub penalty: f64,
+}
+
+impl Metric for Upright {
+    fn name(&self) -> String {
+        format!("reward+upright(penalty={})", self.penalty)
+    }
+    fn fold(&self, cost: f64, step: &StepView) -> f64 {
+        let flipped = plant_sim::authors_done(self.env, step.observation);
+        cost + step.reward + if flipped { self.penalty } else { 0.0 }
+    }
+}
+
 /// The smallest separation the plant reports over the rollout (DubinsRejoin: the
 /// lead–wingman distance): the paper's collision falsification (section V-F), which
 /// minimizes the distance between the aircraft in lieu of the reward.
@@ -161,7 +182,9 @@ pub fn from_name(env: plant_sim::EnvId, name: &str) -> Result<Box<dyn Metric>, S
         "reward" => Some(Box::new(Reward)),
         "min-separation" => Some(Box::new(MinSeparation)),
         _ => {
-            if let Some(args) = name.strip_prefix("reward+velocity(weight=").and_then(|r| r.strip_suffix(')')) {
+            if let Some(args) = name.strip_prefix("reward+upright(penalty=").and_then(|r| r.strip_suffix(')')) {
+                number(args).map(|penalty| Box::new(Upright { env, penalty }) as Box<dyn Metric>)
+            } else if let Some(args) = name.strip_prefix("reward+velocity(weight=").and_then(|r| r.strip_suffix(')')) {
                 number(args).map(|weight| Box::new(TerminalVelocity { env, weight }) as Box<dyn Metric>)
             } else if let Some(args) = name.strip_prefix("reward+failure(bonus=").and_then(|r| r.strip_suffix(')')) {
                 number(args).map(|bonus| Box::new(RewardFailure { bonus }) as Box<dyn Metric>)
@@ -178,7 +201,7 @@ pub fn from_name(env: plant_sim::EnvId, name: &str) -> Result<Box<dyn Metric>, S
     };
     parsed.ok_or_else(|| {
         format!(
-            "unknown objective {name:?} (expected reward, reward+velocity(weight=W), reward+failure(bonus=B), \
+            "unknown objective {name:?} (expected reward, reward+upright(penalty=P), reward+velocity(weight=W), reward+failure(bonus=B), \
              reward+failure+margin(bonus=B,weight=W) or min-separation)"
         )
     })
@@ -199,6 +222,7 @@ mod tests {
             Box::new(RewardFailure { bonus: 100.0 }),
             Box::new(FailureMargin { env, bonus: 50.0, weight: 0.5 }),
             Box::new(TerminalVelocity { env, weight: 20.0 }),
+            Box::new(Upright { env: EnvId::HalfCheetahV4, penalty: 10.0 }),
             Box::new(MinSeparation),
         ];
         for m in metrics {

@@ -469,9 +469,13 @@ pub struct OptimizeArgs {
     /// termination boundary after each step, which steers toward falls a partition cannot reach);
     /// min-separation (the smallest lead–wingman distance: DubinsRejoin's collision falsification);
     /// reward+velocity (plus --velocity-weight × the forward velocity the partition ends with,
-    /// so the search stops being myopic about where it leaves the victim).
-    #[arg(long, default_value = "reward", value_parser = ["reward", "reward+velocity", "reward+failure", "reward+failure+margin", "min-separation"])]
+    /// so the search stops being myopic about where it leaves the victim); reward+upright
+    /// (HalfCheetah: plus --upright-penalty for every step spent flipped, pitch ≤ −0.8 rad).
+    #[arg(long, default_value = "reward", value_parser = ["reward", "reward+upright", "reward+velocity", "reward+failure", "reward+failure+margin", "min-separation"])]
     pub objective: String,
+    /// Cost of each step the cheetah spends flipped (reward+upright only).
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
+    pub upright_penalty: f64,
     /// Steps the end velocity is assumed to last (reward+velocity only).
     #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
     pub velocity_weight: f64,

@@ -2,13 +2,13 @@
 
 use std::path::Path;
 
-use adversary::objective::{FailureMargin, Metric, MinSeparation, Reward, RewardFailure, TerminalVelocity};
+use adversary::objective::{FailureMargin, Metric, MinSeparation, Reward, RewardFailure, TerminalVelocity, Upright};
 use adversary::optim::OptimizerKind;
 use adversary::pgd::Pgd;
 use adversary::search::{AttackConfig, Progress as SearchProgress, TimePrior, optimize};
 use controller::BundlePolicy;
 use controller::bundle::Role;
-use plant_sim::{AnyPlant, Plant};
+use plant_sim::{AnyPlant, EnvId, Plant};
 use schedules::protocol::Protocol;
 use schedules::schedule::Threat;
 use serde_json::json;
@@ -70,6 +70,18 @@ pub fn prepare(args: &OptimizeArgs) -> Result<Prepared, Failure> {
     };
     cfg.validate()?;
     let metric: Box<dyn Metric> = match args.objective.as_str() {
+        "reward+upright" => {
+            if !(args.upright_penalty.is_finite() && args.upright_penalty >= 0.0) {
+                return bad_input(format!("--upright-penalty {}: must be a finite number ≥ 0", args.upright_penalty));
+            }
+            if args.env != EnvId::HalfCheetahV4 {
+                return bad_input(format!(
+                    "--objective reward+upright: {} terminates when it falls; use reward+failure",
+                    args.env
+                ));
+            }
+            Box::new(Upright { env: args.env, penalty: args.upright_penalty })
+        }
         "reward+velocity" => {
             if !(args.velocity_weight.is_finite() && args.velocity_weight >= 0.0) {
                 return bad_input(format!("--velocity-weight {}: must be a finite number ≥ 0", args.velocity_weight));
