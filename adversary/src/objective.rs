@@ -156,6 +156,26 @@ impl Metric for Upright {
     }
 }
 
+/// [`Upright`] and [`TerminalVelocity`] together: the flip penalty per flipped step, and
+/// the end velocity times `weight`.
+#[derive(Debug, Clone, Copy)]
+pub struct UprightVelocity {
+    pub upright: Upright,
+    pub velocity: TerminalVelocity,
+}
+
+impl Metric for UprightVelocity {
+    fn name(&self) -> String {
+        format!("reward+upright+velocity(penalty={},weight={})", self.upright.penalty, self.velocity.weight)
+    }
+    fn fold(&self, cost: f64, step: &StepView) -> f64 {
+        self.upright.fold(cost, step)
+    }
+    fn finish(&self, cost: f64, last: &StepView) -> f64 {
+        self.velocity.finish(cost, last)
+    }
+}
+
 /// The smallest separation the plant reports over the rollout (DubinsRejoin: the
 /// lead–wingman distance): the paper's collision falsification (section V-F), which
 /// minimizes the distance between the aircraft in lieu of the reward.
@@ -182,7 +202,14 @@ pub fn from_name(env: plant_sim::EnvId, name: &str) -> Result<Box<dyn Metric>, S
         "reward" => Some(Box::new(Reward)),
         "min-separation" => Some(Box::new(MinSeparation)),
         _ => {
-            if let Some(args) = name.strip_prefix("reward+upright(penalty=").and_then(|r| r.strip_suffix(')')) {
+            if let Some(args) = name.strip_prefix("reward+upright+velocity(penalty=").and_then(|r| r.strip_suffix(')'))
+            {
+                args.split_once(",weight=").and_then(|(p, w)| {
+                    let upright = Upright { env, penalty: number(p)? };
+                    let velocity = TerminalVelocity { env, weight: number(w)? };
+                    Some(Box::new(UprightVelocity { upright, velocity }) as Box<dyn Metric>)
+                })
+            } else if let Some(args) = name.strip_prefix("reward+upright(penalty=").and_then(|r| r.strip_suffix(')')) {
                 number(args).map(|penalty| Box::new(Upright { env, penalty }) as Box<dyn Metric>)
             } else if let Some(args) = name.strip_prefix("reward+velocity(weight=").and_then(|r| r.strip_suffix(')')) {
                 number(args).map(|weight| Box::new(TerminalVelocity { env, weight }) as Box<dyn Metric>)
@@ -201,7 +228,8 @@ pub fn from_name(env: plant_sim::EnvId, name: &str) -> Result<Box<dyn Metric>, S
     };
     parsed.ok_or_else(|| {
         format!(
-            "unknown objective {name:?} (expected reward, reward+upright(penalty=P), reward+velocity(weight=W), reward+failure(bonus=B), \
+            "unknown objective {name:?} (expected reward, reward+upright(penalty=P), reward+velocity(weight=W), \
+             reward+upright+velocity(penalty=P,weight=W), reward+failure(bonus=B), \
              reward+failure+margin(bonus=B,weight=W) or min-separation)"
         )
     })
@@ -223,6 +251,10 @@ mod tests {
             Box::new(FailureMargin { env, bonus: 50.0, weight: 0.5 }),
             Box::new(TerminalVelocity { env, weight: 20.0 }),
             Box::new(Upright { env: EnvId::HalfCheetahV4, penalty: 10.0 }),
+            Box::new(UprightVelocity {
+                upright: Upright { env: EnvId::HalfCheetahV4, penalty: 10.0 },
+                velocity: TerminalVelocity { env: EnvId::HalfCheetahV4, weight: 5.0 },
+            }),
             Box::new(MinSeparation),
         ];
         for m in metrics {

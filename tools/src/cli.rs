@@ -470,8 +470,9 @@ pub struct OptimizeArgs {
     /// min-separation (the smallest lead–wingman distance: DubinsRejoin's collision falsification);
     /// reward+velocity (plus --velocity-weight × the forward velocity the partition ends with,
     /// so the search stops being myopic about where it leaves the victim); reward+upright
-    /// (HalfCheetah: plus --upright-penalty for every step spent flipped, pitch ≤ −0.8 rad).
-    #[arg(long, default_value = "reward", value_parser = ["reward", "reward+upright", "reward+velocity", "reward+failure", "reward+failure+margin", "min-separation"])]
+    /// (HalfCheetah: plus --upright-penalty for every step spent flipped, pitch ≤ −0.8 rad);
+    /// reward+upright+velocity (both).
+    #[arg(long, default_value = "reward", value_parser = ["reward", "reward+upright", "reward+velocity", "reward+upright+velocity", "reward+failure", "reward+failure+margin", "min-separation"])]
     pub objective: String,
     /// Cost of each step the cheetah spends flipped (reward+upright only).
     #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]

@@ -2,7 +2,9 @@
 
 use std::path::Path;
 
-use adversary::objective::{FailureMargin, Metric, MinSeparation, Reward, RewardFailure, TerminalVelocity, Upright};
+use adversary::objective::{
+    FailureMargin, Metric, MinSeparation, Reward, RewardFailure, TerminalVelocity, Upright, UprightVelocity,
+};
 use adversary::optim::OptimizerKind;
 use adversary::pgd::Pgd;
 use adversary::search::{AttackConfig, Progress as SearchProgress, TimePrior, optimize};
@@ -70,26 +72,29 @@ pub fn prepare(args: &OptimizeArgs) -> Result<Prepared, Failure> {
     };
     cfg.validate()?;
     let metric: Box<dyn Metric> = match args.objective.as_str() {
-        "reward+upright" => {
-            if !(args.upright_penalty.is_finite() && args.upright_penalty >= 0.0) {
+        "reward+upright" | "reward+velocity" | "reward+upright+velocity" => {
+            let upright = args.objective.contains("upright");
+            let velocity = args.objective.contains("velocity");
+            if upright && !(args.upright_penalty.is_finite() && args.upright_penalty >= 0.0) {
                 return bad_input(format!("--upright-penalty {}: must be a finite number ≥ 0", args.upright_penalty));
             }
-            if args.env != EnvId::HalfCheetahV4 {
-                return bad_input(format!(
-                    "--objective reward+upright: {} terminates when it falls; use reward+failure",
-                    args.env
-                ));
+            if upright && args.env != EnvId::HalfCheetahV4 {
+                let why = "terminates when it falls; use reward+failure";
+                return bad_input(format!("--objective {}: {} {why}", args.objective, args.env));
             }
-            Box::new(Upright { env: args.env, penalty: args.upright_penalty })
-        }
-        "reward+velocity" => {
-            if !(args.velocity_weight.is_finite() && args.velocity_weight >= 0.0) {
+            if velocity && !(args.velocity_weight.is_finite() && args.velocity_weight >= 0.0) {
                 return bad_input(format!("--velocity-weight {}: must be a finite number ≥ 0", args.velocity_weight));
             }
-            if TerminalVelocity::velocity_index(args.env).is_none() {
-                return bad_input(format!("--objective reward+velocity: {} has no forward velocity", args.env));
+            if velocity && TerminalVelocity::velocity_index(args.env).is_none() {
+                return bad_input(format!("--objective {}: {} has no forward velocity", args.objective, args.env));
             }
-            Box::new(TerminalVelocity { env: args.env, weight: args.velocity_weight })
+            let u = Upright { env: args.env, penalty: args.upright_penalty };
+            let v = TerminalVelocity { env: args.env, weight: args.velocity_weight };
+            match (upright, velocity) {
+                (true, true) => Box::new(UprightVelocity { upright: u, velocity: v }),
+                (true, false) => Box::new(u),
+                _ => Box::new(v),
+            }
         }
         "reward+failure" => {
             if !args.failure_bonus.is_finite() {
