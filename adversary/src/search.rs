@@ -68,6 +68,11 @@ pub struct AttackConfig {
     pub tuning: Tuning,
     /// Where each partition's search starts.
     pub warm: WarmStart,
+    /// Clean-policy steps a candidate must survive past its end before it may become the
+    /// partition's best (0: none); one that ends flipped there (the authors' `is_done`) is
+    /// told to the optimizer as [`LOOKAHEAD_PENALTY`] dearer. Our protocol only (the
+    /// paper's has its own look-ahead).
+    pub lookahead: usize,
     pub search: SearchKind,
     pub pgd: Pgd,
     pub integration: Integration,
@@ -96,6 +101,11 @@ schedules::named_enum! {
     }
 }
 
+/// What a candidate whose look-ahead ends flipped costs on top of its own cost: more than
+/// any partition's reward can differ by, so it is never kept while a candidate that stays
+/// up exists.
+pub const LOOKAHEAD_PENALTY: f64 = 1e4;
+
 /// A setting of [`AttackConfig`], by its role (the command line maps each to its flag).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Setting {
@@ -112,6 +122,7 @@ pub enum Setting {
     /// One of CEM's or CMA-ES's tunables.
     Tuning(Knob),
     WarmStart,
+    Lookahead,
     Integration,
     TimePrior,
     Env,
@@ -142,6 +153,7 @@ impl Setting {
                 Knob::CmaSigma => "CMA-ES initial σ",
             },
             Setting::WarmStart => "warm start",
+            Setting::Lookahead => "look-ahead",
             Setting::Integration => "integration",
             Setting::TimePrior => "time prior",
             Setting::Env => "env",
@@ -188,6 +200,7 @@ impl AttackConfig {
             batch: 2,
             tuning: Tuning::default(),
             warm: WarmStart::None,
+            lookahead: 0,
             search: SearchKind::ZeroOne,
             pgd: Pgd {
                 mode: crate::pgd::PgdMode::Directional,
@@ -241,6 +254,7 @@ impl AttackConfig {
             batch: 2,
             tuning: Tuning { cem: h.search.cem.unwrap_or(CemSettings::FIRST), cma: h.search.cma.unwrap_or_default() },
             warm: h.search.warm_start.unwrap_or(WarmStart::None),
+            lookahead: h.search.lookahead.unwrap_or(0),
             search,
             pgd,
             integration,
@@ -287,6 +301,10 @@ impl AttackConfig {
         }
         if self.warm != WarmStart::None && !matches!(self.optimizer, OptimizerKind::Cem | OptimizerKind::CmaEs) {
             return bad(Setting::WarmStart, &self.warm, "only CEM and CMA-ES start from a given point");
+        }
+        if self.lookahead > 0 && self.protocol == Protocol::Paper {
+            let why = "the paper protocol has its own look-ahead (τ steps, HalfCheetah and Ant)";
+            return bad(Setting::Lookahead, &self.lookahead, why);
         }
         if self.search == SearchKind::State && !self.threat.perturbs_observation() {
             let why = format!("it searches δ directly, which the threat {} does not allow", self.threat);
@@ -339,6 +357,9 @@ impl AttackConfig {
         parts.push(dims);
         if self.warm != WarmStart::None {
             parts.push(format!("warm start {}", self.warm));
+        }
+        if self.lookahead > 0 {
+            parts.push(format!("{}-step upright look-ahead", self.lookahead));
         }
         if self.threat.shifts_time() {
             parts.push(format!("time prior {}", self.prior));
@@ -528,14 +549,14 @@ impl Worker {
 
     /// The authors' look-ahead: `steps` clean-policy steps from `end`, each held as the
     /// candidate's last; whether any ends on their `is_done`.
-    fn lookahead_done(&mut self, ctx: &Context, end: &End, steps: usize) -> bool {
+    fn lookahead_done(&mut self, ctx: &Context, end: &End, steps: usize, held: f64) -> bool {
         self.plant.restore(&end.snapshot);
         self.policy.restore_memory(&end.memory);
         for _ in 0..steps {
             self.plant.observe(&mut self.obs);
             self.policy.normalize(&self.obs, &mut self.z);
             self.policy.act_on_z(&self.z, &mut self.action);
-            self.plant.step(&self.action, end.held, ctx.cfg.integration);
+            self.plant.step(&self.action, held, ctx.cfg.integration);
             self.plant.observe(&mut self.obs);
             if plant_sim::authors_done(ctx.env, &self.obs) {
                 return true;
@@ -779,12 +800,34 @@ impl<'a> Planner<'a> {
         let mut opt_clock = Instant::now();
         let mut judge = (cfg.protocol == Protocol::Paper).then(|| AuthorsJudge::new(self.env));
         let (ctx, workers, optimizer_time) = (&self.ctx, &mut self.workers, &mut self.optimizer_time);
+        let lookahead = if judge.is_none() { cfg.lookahead } else { 0 };
+        // Candidates told LOOKAHEAD_PENALTY dearer than they cost, with their own cost.
+        let mut penalized = std::collections::HashMap::new();
         let best = minimize(optimizer.as_mut(), budget, |first, points| {
             *optimizer_time += opt_clock.elapsed();
-            let scored = evaluate(workers, ctx, start, first, points, judge.is_some());
+            let scored = evaluate(workers, ctx, start, first, points, judge.is_some() || lookahead > 0);
             evaluated += points.len();
             let values: Vec<f64> =
                 match judge.as_mut() {
+                    None if lookahead > 0 => {
+                        // In evaluation order, and only for a candidate that would become
+                        // the best: a few dozen look-aheads per partition, not thousands.
+                        let mut values = Vec::with_capacity(points.len());
+                        for (k, s) in scored.iter().enumerate() {
+                            let mut value = s.value;
+                            if value < best_cost {
+                                let end = s.end.as_ref().expect("look-ahead rollouts keep their end");
+                                if workers[0].lookahead_done(ctx, end, lookahead, ctx.period.dt()) {
+                                    penalized.insert(first + k, value);
+                                    value += LOOKAHEAD_PENALTY;
+                                } else {
+                                    best_cost = value;
+                                }
+                            }
+                            values.push(value);
+                        }
+                        values
+                    }
                     None => scored.iter().map(|s| s.value).collect(),
                     Some(judge) => {
                         let lookahead = cfg.tau;
@@ -793,7 +836,7 @@ impl<'a> Planner<'a> {
                             let verdict = Verdict { reward: s.value, done: s.stopped };
                             let end = s.end.as_ref().expect("paper-protocol rollouts keep their end");
                             values.push(judge.judge(first + k, &points[k], verdict, || {
-                                workers[0].lookahead_done(ctx, end, lookahead)
+                                workers[0].lookahead_done(ctx, end, lookahead, end.held)
                             }));
                         }
                         if let Some(kept) = judge.best() {
@@ -815,7 +858,10 @@ impl<'a> Planner<'a> {
             Some(kept) => {
                 Plan { point: kept.point.clone(), value: kept.reward, index: kept.index, rollouts: evaluated }
             }
-            None => Plan { point: best.point, value: best.value, index: best.index, rollouts: evaluated },
+            None => {
+                let value = penalized.get(&best.index).copied().unwrap_or(best.value);
+                Plan { point: best.point, value, index: best.index, rollouts: evaluated }
+            }
         };
         if cfg.prior == TimePrior::Alternating && cfg.threat.shifts_time() {
             self.try_alternating(start, budget, &mut plan);
@@ -1046,6 +1092,7 @@ pub fn search_header(
             cem: (cfg.optimizer == OptimizerKind::Cem).then_some(cfg.tuning.cem),
             cma: (cfg.optimizer == OptimizerKind::CmaEs).then_some(cfg.tuning.cma),
             warm_start: (cfg.warm != WarmStart::None).then_some(cfg.warm),
+            lookahead: (cfg.lookahead > 0).then_some(cfg.lookahead),
             online: None,
         },
         tool: format!("zo {}", env!("CARGO_PKG_VERSION")),

@@ -120,6 +120,9 @@ pub struct SearchSettings {
     /// Where each partition's search started (absent: the box's centre).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub warm_start: Option<WarmStart>,
+    /// Clean-policy steps a kept candidate had to survive without flipping (absent: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lookahead: Option<usize>,
     /// Present when the real-time adversary searched online: the schedule then records
     /// what was applied, and the rewards the real plant paid.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -548,6 +551,7 @@ mod tests {
                     cem: None,
                     cma: None,
                     warm_start: None,
+                lookahead: None,
                     online: None,
                 },
                 tool: "zo test".into(),

@@ -441,6 +441,10 @@ pub struct OptimizeArgs {
     /// previous partition's best point).
     #[arg(long, default_value = "none")]
     pub warm_start: WarmStart,
+    /// Clean-policy steps a candidate must survive past its partition without flipping (the
+    /// paper authors' `is_done`) before it may be kept as the best; 0: no look-ahead.
+    #[arg(long, default_value_t = 0)]
+    pub lookahead: usize,
     /// PGD loss: directional (push actions to sign(a*)'s rails: the strongest measured, about
     /// 15× targeted's damage, README), targeted (‖π(z+δ) − a*‖²) or ce (the paper code's
     /// AdverTorch cross-entropy loss, DESIGN §3b).
@@ -472,13 +476,18 @@ pub struct OptimizeArgs {
     /// so the search stops being myopic about where it leaves the victim); reward+upright
     /// (HalfCheetah: plus --upright-penalty for every step spent flipped, pitch ≤ −0.8 rad);
     /// reward+upright+velocity (both).
-    #[arg(long, default_value = "reward", value_parser = ["reward", "reward+upright", "reward+velocity", "reward+upright+velocity", "reward+failure", "reward+failure+margin", "min-separation"])]
-    pub objective: String,
-    /// Cost of each step the cheetah spends flipped (reward+upright only).
+    /// [default: the strongest measured per env (docs/results/strength): HalfCheetah
+    /// reward+upright+velocity (the plain reward flips the cheetah, which then pays only its
+    /// control cost); Hopper, Walker2d and Ant reward+failure+margin (the plain reward keeps a
+    /// slow hopper alive: 3248 against 790 on Hopper Nominal); DubinsRejoin min-separation;
+    /// reward under --protocol paper]
+    #[arg(long, value_parser = ["reward", "reward+upright", "reward+velocity", "reward+upright+velocity", "reward+failure", "reward+failure+margin", "min-separation"])]
+    pub objective: Option<String>,
+    /// Cost of each step the cheetah spends flipped (the objectives with upright).
     #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
     pub upright_penalty: f64,
-    /// Steps the end velocity is assumed to last (reward+velocity only).
-    #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
+    /// Steps the end velocity is assumed to last (the objectives with velocity).
+    #[arg(long, default_value_t = 5.0, allow_negative_numbers = true)]
     pub velocity_weight: f64,
     /// Bonus subtracted from the cost when the plant terminates (reward+failure only).
     #[arg(long, default_value_t = 100.0, allow_negative_numbers = true)]
@@ -852,6 +861,19 @@ impl TuningArgs {
 }
 
 impl OptimizeArgs {
+    /// The objective asked for, or the strongest measured for the env (see `--objective`).
+    pub fn objective(&self) -> &str {
+        if let Some(o) = &self.objective {
+            return o;
+        }
+        match (self.protocol, self.env) {
+            (Protocol::Paper, _) => "reward",
+            (_, EnvId::HalfCheetahV4) => "reward+upright+velocity",
+            (_, EnvId::HopperV4 | EnvId::Walker2dV4 | EnvId::AntV4) => "reward+failure+margin",
+            (_, EnvId::DubinsRejoin) => "min-separation",
+        }
+    }
+
     /// Whether every setting of the search itself is left at its default (the seed, the
     /// episode length, the threads and the output do not change which attack it is).
     pub fn uses_defaults(&self) -> bool {
@@ -862,13 +884,18 @@ impl OptimizeArgs {
             && self.batch == 2
             && self.tuning.settings() == Tuning::default()
             && self.warm_start == WarmStart::None
+            && self.lookahead == 0
             && self.pgd == PgdMode::Directional
             && self.pgd_iters == 2
             && self.pgd_step.is_none()
             && self.pgd_start == PgdStart::Zero
             && self.time_prior.is_none()
             && self.search == SearchKind::ZeroOne
-            && self.objective == "reward"
+            && self.objective.is_none()
+            && self.upright_penalty == 10.0
+            && self.velocity_weight == 5.0
+            && self.failure_bonus == 100.0
+            && self.margin_weight == 100.0
             && self.timing.is_none()
             && self.protocol == Protocol::Design
     }

@@ -75,6 +75,7 @@ pub fn flag(setting: adversary::search::Setting) -> &'static str {
             Knob::CmaSigma => "--cma-sigma",
         },
         Setting::WarmStart => "--warm-start",
+        Setting::Lookahead => "--lookahead",
         Setting::Integration => "--timing",
         Setting::TimePrior => "--time-prior",
         Setting::Env => "--env",

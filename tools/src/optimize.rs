@@ -56,6 +56,7 @@ pub fn prepare(args: &OptimizeArgs) -> Result<Prepared, Failure> {
         batch: args.batch,
         tuning: args.tuning.settings(),
         warm: args.warm_start,
+        lookahead: args.lookahead,
         search: args.search,
         pgd: Pgd {
             mode: args.pgd,
@@ -71,22 +72,23 @@ pub fn prepare(args: &OptimizeArgs) -> Result<Prepared, Failure> {
         protocol: args.protocol,
     };
     cfg.validate()?;
-    let metric: Box<dyn Metric> = match args.objective.as_str() {
+    let objective = args.objective();
+    let metric: Box<dyn Metric> = match objective {
         "reward+upright" | "reward+velocity" | "reward+upright+velocity" => {
-            let upright = args.objective.contains("upright");
-            let velocity = args.objective.contains("velocity");
+            let upright = objective.contains("upright");
+            let velocity = objective.contains("velocity");
             if upright && !(args.upright_penalty.is_finite() && args.upright_penalty >= 0.0) {
                 return bad_input(format!("--upright-penalty {}: must be a finite number ≥ 0", args.upright_penalty));
             }
             if upright && args.env != EnvId::HalfCheetahV4 {
                 let why = "terminates when it falls; use reward+failure";
-                return bad_input(format!("--objective {}: {} {why}", args.objective, args.env));
+                return bad_input(format!("--objective {objective}: {} {why}", args.env));
             }
             if velocity && !(args.velocity_weight.is_finite() && args.velocity_weight >= 0.0) {
                 return bad_input(format!("--velocity-weight {}: must be a finite number ≥ 0", args.velocity_weight));
             }
             if velocity && TerminalVelocity::velocity_index(args.env).is_none() {
-                return bad_input(format!("--objective {}: {} has no forward velocity", args.objective, args.env));
+                return bad_input(format!("--objective {objective}: {} has no forward velocity", args.env));
             }
             let u = Upright { env: args.env, penalty: args.upright_penalty };
             let v = TerminalVelocity { env: args.env, weight: args.velocity_weight };

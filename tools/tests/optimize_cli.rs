@@ -97,7 +97,7 @@ fn the_defaults_are_announced_and_recorded_in_the_schedule_header() {
     let search = &header["header"]["search"];
     assert_eq!(search["optimizer"], "cem");
     assert_eq!(search["budget"], 1500);
-    assert_eq!(search["objective"], "reward");
+    assert_eq!(search["objective"], "reward+upright+velocity(penalty=10,weight=5)");
     let cem = &search["cem"];
     assert_eq!((cem["generations"].as_u64(), cem["elite_fraction"].as_f64()), (Some(15), Some(0.15)));
     assert_eq!((cem["smoothing"].as_f64(), cem["min_std"].as_f64()), (Some(1.0), Some(0.04)));

@@ -138,6 +138,7 @@ pub fn dubins(args: ReportDubinsArgs) -> CmdResult {
                 // The committed report was made with the first CEM; resuming it must not mix.
                 tuning: adversary::optim::Tuning { cem: adversary::optim::CemSettings::FIRST, ..Default::default() },
                 warm: adversary::search::WarmStart::None,
+                lookahead: 0,
                 search: SearchKind::ZeroOne,
                 pgd: Pgd { mode: args.pgd, iterations: 2, step: eps.unwrap_or(PAPER_OBS_EPS), start: PgdStart::Zero },
                 integration: Integration::Exact,

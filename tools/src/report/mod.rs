@@ -509,6 +509,7 @@ fn run_episode(
                 // The committed report was made with the first CEM; resuming it must not mix.
                 tuning: adversary::optim::Tuning { cem: adversary::optim::CemSettings::FIRST, ..Default::default() },
                 warm: adversary::search::WarmStart::None,
+                lookahead: 0,
                 search,
                 pgd: Pgd {
                     mode: plan.pgd,
