@@ -191,7 +191,7 @@ pub fn baseline_schedule(
             cem: None,
             cma: None,
             warm_start: None,
-                lookahead: None,
+            lookahead: None,
             online: None,
         },
         tool: format!("zo {}", env!("CARGO_PKG_VERSION")),

@@ -807,44 +807,43 @@ impl<'a> Planner<'a> {
             *optimizer_time += opt_clock.elapsed();
             let scored = evaluate(workers, ctx, start, first, points, judge.is_some() || lookahead > 0);
             evaluated += points.len();
-            let values: Vec<f64> =
-                match judge.as_mut() {
-                    None if lookahead > 0 => {
-                        // In evaluation order, and only for a candidate that would become
-                        // the best: a few dozen look-aheads per partition, not thousands.
-                        let mut values = Vec::with_capacity(points.len());
-                        for (k, s) in scored.iter().enumerate() {
-                            let mut value = s.value;
-                            if value < best_cost {
-                                let end = s.end.as_ref().expect("look-ahead rollouts keep their end");
-                                if workers[0].lookahead_done(ctx, end, lookahead, ctx.period.dt()) {
-                                    penalized.insert(first + k, value);
-                                    value += LOOKAHEAD_PENALTY;
-                                } else {
-                                    best_cost = value;
-                                }
+            let values: Vec<f64> = match judge.as_mut() {
+                None if lookahead > 0 => {
+                    // In evaluation order, and only for a candidate that would become
+                    // the best: a few dozen look-aheads per partition, not thousands.
+                    let mut values = Vec::with_capacity(points.len());
+                    for (k, s) in scored.iter().enumerate() {
+                        let mut value = s.value;
+                        if value < best_cost {
+                            let end = s.end.as_ref().expect("look-ahead rollouts keep their end");
+                            if workers[0].lookahead_done(ctx, end, lookahead, ctx.period.dt()) {
+                                penalized.insert(first + k, value);
+                                value += LOOKAHEAD_PENALTY;
+                            } else {
+                                best_cost = value;
                             }
-                            values.push(value);
                         }
-                        values
+                        values.push(value);
                     }
-                    None => scored.iter().map(|s| s.value).collect(),
-                    Some(judge) => {
-                        let lookahead = cfg.tau;
-                        let mut values = Vec::with_capacity(points.len());
-                        for (k, s) in scored.iter().enumerate() {
-                            let verdict = Verdict { reward: s.value, done: s.stopped };
-                            let end = s.end.as_ref().expect("paper-protocol rollouts keep their end");
-                            values.push(judge.judge(first + k, &points[k], verdict, || {
-                                workers[0].lookahead_done(ctx, end, lookahead, end.held)
-                            }));
-                        }
-                        if let Some(kept) = judge.best() {
-                            best_cost = kept.reward;
-                        }
-                        values
+                    values
+                }
+                None => scored.iter().map(|s| s.value).collect(),
+                Some(judge) => {
+                    let lookahead = cfg.tau;
+                    let mut values = Vec::with_capacity(points.len());
+                    for (k, s) in scored.iter().enumerate() {
+                        let verdict = Verdict { reward: s.value, done: s.stopped };
+                        let end = s.end.as_ref().expect("paper-protocol rollouts keep their end");
+                        values.push(judge.judge(first + k, &points[k], verdict, || {
+                            workers[0].lookahead_done(ctx, end, lookahead, end.held)
+                        }));
                     }
-                };
+                    if let Some(kept) = judge.best() {
+                        best_cost = kept.reward;
+                    }
+                    values
+                }
+            };
             if judge.is_none() {
                 best_cost = values.iter().copied().fold(best_cost, f64::min);
             }

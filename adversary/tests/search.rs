@@ -110,11 +110,12 @@ fn results_do_not_depend_on_the_thread_count() {
         (OptimizerKind::Cem, PgdStart::Zero, WarmStart::Previous),
         (OptimizerKind::CmaEs, PgdStart::Random, WarmStart::Previous),
     ];
-    for (optimizer, start, warm) in cases {
+    for (k, (optimizer, start, warm)) in cases.into_iter().enumerate() {
         let run = |threads| {
             let mut cfg = config(Threat::Combined);
             cfg.optimizer = optimizer;
             cfg.warm = warm;
+            cfg.lookahead = [0, 0, 5, 5][k];
             cfg.pgd.start = start;
             cfg.threads = threads;
             cfg.batch = 3;
@@ -147,6 +148,35 @@ fn a_warm_start_changes_the_search_and_a_terminal_velocity_changes_the_cost() {
     let mut plant = AnyPlant::new(env).unwrap();
     let e = replay(&mut plant, &victim, &ahead).unwrap();
     assert_eq!(e.total_reward.to_bits(), ahead.summary.total_reward.to_bits());
+}
+
+/// A search that flips the cheetah (the plain reward, a large ε), with and without the
+/// look-ahead: with it, candidates that end up flipped are not kept while one stays up, so
+/// the episode spends fewer steps flipped, and the schedule still replays bit for bit.
+#[test]
+fn the_lookahead_keeps_only_candidates_that_stay_up() {
+    let env = EnvId::HalfCheetahV4;
+    let bundle = builtin(env);
+    let victim = BundlePolicy::new(&bundle);
+    let flipped = |s: &Schedule| s.steps.predicted_observation.iter().filter(|o| o[1] <= -0.8).count();
+    let mut cfg = AttackConfig { eps: 3.0, tau: 10, budget: 30, steps: 300, seed: 0, ..config(Threat::Observation) };
+    cfg.optimizer = OptimizerKind::Cem;
+    cfg.pgd.step = cfg.eps;
+    let metric = Reward;
+    let free = optimize(env, &victim, &bundle.sha256, &cfg, &metric, |_| {}).unwrap().schedule;
+    cfg.lookahead = 20;
+    let careful = optimize(env, &victim, &bundle.sha256, &cfg, &metric, |_| {}).unwrap().schedule;
+    assert_eq!(careful.header.search.lookahead, Some(20));
+    assert!(flipped(&free) > 0, "the test needs a search that flips the cheetah");
+    assert!(
+        flipped(&careful) < flipped(&free),
+        "look-ahead {} flipped steps, without {}",
+        flipped(&careful),
+        flipped(&free)
+    );
+    let mut plant = AnyPlant::new(env).unwrap();
+    let e = replay(&mut plant, &victim, &careful).unwrap();
+    assert_eq!(e.total_reward.to_bits(), careful.summary.total_reward.to_bits());
 }
 
 #[test]

@@ -551,7 +551,7 @@ mod tests {
                     cem: None,
                     cma: None,
                     warm_start: None,
-                lookahead: None,
+                    lookahead: None,
                     online: None,
                 },
                 tool: "zo test".into(),
