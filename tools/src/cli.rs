@@ -442,9 +442,12 @@ pub struct OptimizeArgs {
     #[arg(long, default_value = "none")]
     pub warm_start: WarmStart,
     /// Clean-policy steps a candidate must survive past its partition without flipping (the
-    /// paper authors' `is_done`) before it may be kept as the best; 0: no look-ahead.
-    #[arg(long, default_value_t = 0)]
-    pub lookahead: usize,
+    /// paper authors' `is_done`) before it may be kept as the best; 0: no look-ahead
+    /// [default: τ on HalfCheetah (a flip the partition cannot see yet still costs the rest
+    /// of the episode: −2550 against −2414 over seeds 0..4), 0 elsewhere and under --protocol
+    /// paper, which has its own].
+    #[arg(long)]
+    pub lookahead: Option<usize>,
     /// PGD loss: directional (push actions to sign(a*)'s rails: the strongest measured, about
     /// 15× targeted's damage, README), targeted (‖π(z+δ) − a*‖²) or ce (the paper code's
     /// AdverTorch cross-entropy loss, DESIGN §3b).
@@ -461,7 +464,9 @@ pub struct OptimizeArgs {
     pub pgd_start: PgdStart,
     /// Timing candidates tried in every partition beside the optimizer's (threats time and
     /// obs+time): alternating (both phases of ±ΔT/2, two extra rollouts per partition, kept
-    /// when better) or none (the optimizer alone) [default: alternating; none under
+    /// when better) or none (the optimizer alone) [default: alternating (Hopper's time attack:
+    /// 719 with it, 1538 without, budget 200), but none for HalfCheetah's time threat (−244
+    /// without it, +336 with it: the pattern wins partitions and loses the episode) and under
     /// --protocol paper].
     #[arg(long)]
     pub time_prior: Option<TimePrior>,
@@ -861,6 +866,15 @@ impl TuningArgs {
 }
 
 impl OptimizeArgs {
+    /// The look-ahead asked for, or the strongest measured for the env (see `--lookahead`).
+    pub fn lookahead(&self) -> usize {
+        match (self.lookahead, self.protocol, self.env) {
+            (Some(n), _, _) => n,
+            (None, Protocol::Design, EnvId::HalfCheetahV4) => self.tau,
+            (None, _, _) => 0,
+        }
+    }
+
     /// The objective asked for, or the strongest measured for the env (see `--objective`).
     pub fn objective(&self) -> &str {
         if let Some(o) = &self.objective {
@@ -884,7 +898,7 @@ impl OptimizeArgs {
             && self.batch == 2
             && self.tuning.settings() == Tuning::default()
             && self.warm_start == WarmStart::None
-            && self.lookahead == 0
+            && self.lookahead.is_none()
             && self.pgd == PgdMode::Directional
             && self.pgd_iters == 2
             && self.pgd_step.is_none()

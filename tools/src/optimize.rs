@@ -40,9 +40,14 @@ pub fn prepare(args: &OptimizeArgs) -> Result<Prepared, Failure> {
     }
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let integration = args.protocol.integration(args.timing).map_err(|e| Failure::bad(format!("--timing: {e}")))?;
-    let default_prior = match args.protocol {
-        Protocol::Design => TimePrior::Alternating,
-        Protocol::Paper => TimePrior::None,
+    // Measured: the prior turns Hopper's time attack from 1538 into 719 (budget 200), and
+    // HalfCheetah's from −244 into +336 (budget 1500, seeds 0..2): on the cheetah the
+    // alternating pattern wins partitions and loses the episode. With the observation threat
+    // beside it, it is rarely kept (under 2 % of the instants) and the attack is the
+    // strongest measured (obs+time −2890, seeds 0..4).
+    let default_prior = match (args.protocol, args.env, args.threat) {
+        (Protocol::Paper, _, _) | (_, EnvId::HalfCheetahV4, Threat::Timing) => TimePrior::None,
+        _ => TimePrior::Alternating,
     };
     let cfg = AttackConfig {
         threat: args.threat,
@@ -56,7 +61,7 @@ pub fn prepare(args: &OptimizeArgs) -> Result<Prepared, Failure> {
         batch: args.batch,
         tuning: args.tuning.settings(),
         warm: args.warm_start,
-        lookahead: args.lookahead,
+        lookahead: args.lookahead(),
         search: args.search,
         pgd: Pgd {
             mode: args.pgd,
