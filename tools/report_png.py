@@ -1,11 +1,11 @@
 #!/usr/bin/env python3
-"""PNG copies of a `zo report paper` or `zo report dubins` folder's charts, drawn with
+"""PNG copies of a `zo report paper`, `zo report dubins` or `zo report strength` folder's charts, drawn with
 matplotlib from its report.json (an independent renderer of the same numbers the SVGs show).
 
 Usage: .deps/venv/bin/python tools/report_png.py DIR
 Writes, for a paper report, DIR/table-i.png, table-ii.png, table-iii.png (and
 table-*-paper-protocol.png for the paper protocol's rows), fig5-tau-sweep.png, fig6-traces.png; for a Dubins report, DIR/trajectory.png and sweep.png (each through a
-temporary file and a rename)."""
+temporary file and a rename); for a strength study (study.json), DIR/study.png."""
 import json
 import os
 import sys
@@ -117,10 +117,38 @@ def dubins(report, out):
     save(fig, os.path.join(out, "sweep.png"))
 
 
+def strength(study, out):
+    """Every seed as a point, the mean as a bar, ± one std as a whisker, reference lines."""
+    configs = study["configurations"]
+    fig, ax = plt.subplots(figsize=(max(6.4, 0.55 * len(configs) + 2), 4.6))
+    for k, c in enumerate(configs):
+        values = [r["total_reward"] for r in c["runs"]]
+        if not values:
+            continue
+        n = len(values)
+        xs = [k + (j / (n - 1) - 0.5) * 0.4 if n > 1 else k for j in range(n)]
+        ax.scatter(xs, values, s=14, alpha=0.6)
+        ax.hlines(c["mean"], k - 0.3, k + 0.3, color="black", lw=2.5)
+        ax.vlines(k, c["mean"] - c["std"], c["mean"] + c["std"], color="black", lw=1)
+    for r in study.get("references", []):
+        ax.axhline(r["value"], color="#c03030", ls="--", lw=1)
+        ax.annotate(f"{r['name']} ({r['value']:.0f})", (len(configs) - 0.5, r["value"]), color="#c03030",
+                    fontsize=8, ha="right", va="bottom")
+    ax.set_xticks(range(len(configs)))
+    ax.set_xticklabels([c["label"] for c in configs], rotation=40, ha="right")
+    ax.set_ylabel("total reward")
+    ax.axhline(0, color="grey", lw=0.8)
+    save(fig, os.path.join(out, "study.png"))
+
+
 def main():
     if len(sys.argv) != 2:
         sys.exit(__doc__)
     out = sys.argv[1]
+    if os.path.exists(os.path.join(out, "study.json")):
+        with open(os.path.join(out, "study.json")) as f:
+            strength(json.load(f), out)
+        return
     with open(os.path.join(out, "report.json")) as f:
         report = json.load(f)
     if report.get("format", "").startswith("zo-report-dubins"):
