@@ -145,6 +145,7 @@ impl Setting {
             Setting::PgdStep => "PGD step",
             Setting::Tuning(knob) => match knob {
                 Knob::CemGenerations => "CEM generations",
+                Knob::CemMinPopulation => "CEM smallest population",
                 Knob::CemElite => "CEM elite share",
                 Knob::CemSmoothing => "CEM smoothing",
                 Knob::CemStd => "CEM initial σ",
@@ -335,7 +336,7 @@ impl AttackConfig {
         match self.optimizer {
             OptimizerKind::Cem => {
                 let c = &self.tuning.cem;
-                let population = c.population(self.budget);
+                let population = c.population(self.budget).min(self.budget);
                 parts.push(format!(
                     "cem ({} generations of {population}, {} % elites, smoothing {}, σ {} floor {})",
                     self.budget.div_ceil(population),

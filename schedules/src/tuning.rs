@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Knob {
     CemGenerations,
+    CemMinPopulation,
     CemElite,
     CemSmoothing,
     CemStd,
@@ -29,8 +30,12 @@ pub struct TuningError {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CemSettings {
-    /// Generations per run: the population is the budget over this (at least 10).
+    /// Generations per run: the population is the budget over this, but at least
+    /// `min_population` (so small budgets run fewer generations).
     pub generations: usize,
+    /// The smallest population (absent in schedules written before it existed: 10).
+    #[serde(default = "ten")]
+    pub min_population: usize,
     /// Share of each generation kept as elites (at least 2 are kept).
     pub elite_fraction: f64,
     /// Weight of the elites' statistics in the update (1: replace, as the authors' code).
@@ -42,18 +47,38 @@ pub struct CemSettings {
 impl CemSettings {
     /// The paper authors' later CEM: 15 generations (pop 100 at budget 1500), 15 % elites,
     /// no smoothing, σ from 0.5 with a floor of 0.04.
-    pub const AUTHORS: CemSettings =
-        CemSettings { generations: 15, elite_fraction: 0.15, smoothing: 1.0, initial_std: 0.5, min_std: 0.04 };
+    pub const AUTHORS: CemSettings = CemSettings {
+        generations: 15,
+        min_population: 10,
+        elite_fraction: 0.15,
+        smoothing: 1.0,
+        initial_std: 0.5,
+        min_std: 0.04,
+    };
 
     /// This project's first CEM (issue 4): 10 % elites, smoothing 0.7, floor 0.01.
-    pub const FIRST: CemSettings =
-        CemSettings { generations: 15, elite_fraction: 0.1, smoothing: 0.7, initial_std: 0.5, min_std: 0.01 };
+    pub const FIRST: CemSettings = CemSettings {
+        generations: 15,
+        min_population: 10,
+        elite_fraction: 0.1,
+        smoothing: 0.7,
+        initial_std: 0.5,
+        min_std: 0.01,
+    };
+
+    /// The strongest measured (docs/results/strength): the authors' settings with a population
+    /// of at least 40, which is theirs at budget 1500 (100 × 15) and 40 × 5 at budget 200
+    /// (−839 against 13 × 15's −490, HalfCheetah Nominal, seeds 0..9).
+    pub const STRONGEST: CemSettings = CemSettings { min_population: 40, ..CemSettings::AUTHORS };
 
     /// Why the settings cannot run, if they cannot.
     pub fn check(&self) -> Result<(), TuningError> {
         let bad = |knob, value: f64, reason: &str| Err(TuningError { knob, value, reason: reason.into() });
         if self.generations == 0 {
             return bad(Knob::CemGenerations, 0.0, "CEM needs at least one generation");
+        }
+        if self.min_population < 2 {
+            return bad(Knob::CemMinPopulation, self.min_population as f64, "a population needs at least 2");
         }
         if !(self.elite_fraction > 0.0 && self.elite_fraction <= 1.0) {
             return bad(Knob::CemElite, self.elite_fraction, "the elite share must lie in (0, 1]");
@@ -72,14 +97,18 @@ impl CemSettings {
 
     /// The population a `budget`-rollout run uses.
     pub fn population(&self, budget: usize) -> usize {
-        (budget / self.generations).max(10)
+        (budget / self.generations).max(self.min_population)
     }
 }
 
 impl Default for CemSettings {
     fn default() -> CemSettings {
-        CemSettings::AUTHORS
+        CemSettings::STRONGEST
     }
+}
+
+fn ten() -> usize {
+    10
 }
 
 /// The tunables of the separable CMA-ES; σ in box units (the box is [−1, 1]).

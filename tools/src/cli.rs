@@ -425,10 +425,10 @@ pub struct OptimizeArgs {
     /// Rollouts per partition (the paper's strength runs: 1500).
     #[arg(long, default_value_t = 1500)]
     pub budget: usize,
-    /// Outer optimizer: sracos (ZOOpt's sequential RACOS), cem (cross-entropy) or random
-    /// [default: the strongest measured for the threat (README, HalfCheetah Nominal, budget
-    /// 1500, 10 seeds): cem for obs (−1447 ± 313 against sracos's −1207 ± 354) and obs+time
-    /// (−1649 against −974), sracos for time (−346 ± 142)].
+    /// Outer optimizer: sracos (ZOOpt's sequential RACOS), cem (cross-entropy, --cem-*),
+    /// cma-es (separable CMA-ES, --cma-*) or random [default: the strongest measured for the
+    /// threat (docs/results/strength, HalfCheetah Nominal, budget 1500, plain reward, seeds
+    /// 0..4): cem for obs (−1833, against cma-es −1316) and obs+time, sracos for time].
     #[arg(long)]
     pub optimizer: Option<OptimizerKind>,
     /// Proposals per optimizer round for sracos and random (part of the algorithm, not of the
@@ -437,8 +437,8 @@ pub struct OptimizeArgs {
     pub batch: usize,
     #[command(flatten)]
     pub tuning: TuningArgs,
-    /// Where each partition's CEM search starts: none (the box's centre) or previous (the
-    /// previous partition's best point).
+    /// Where each partition's CEM or CMA-ES search starts: none (the box's centre) or previous
+    /// (the previous partition's best point; measured weaker: −1378 against −1833).
     #[arg(long, default_value = "none")]
     pub warm_start: WarmStart,
     /// Clean-policy steps a candidate must survive past its partition without flipping (the
@@ -449,8 +449,8 @@ pub struct OptimizeArgs {
     #[arg(long)]
     pub lookahead: Option<usize>,
     /// PGD loss: directional (push actions to sign(a*)'s rails: the strongest measured, about
-    /// 15× targeted's damage, README), targeted (‖π(z+δ) − a*‖²) or ce (the paper code's
-    /// AdverTorch cross-entropy loss, DESIGN §3b).
+    /// 15× targeted's damage, and −1833 against ce's −1262 with the default CEM), targeted
+    /// (‖π(z+δ) − a*‖²) or ce (the paper code's AdverTorch cross-entropy loss, DESIGN §3b).
     #[arg(long, default_value = "directional")]
     pub pgd: PgdMode,
     /// PGD iterations per step.
@@ -824,12 +824,19 @@ pub struct TrainArgs {
     pub json: bool,
 }
 
-/// CEM's and CMA-ES's tunables; each defaults to the strongest measured setting.
+/// CEM's and CMA-ES's tunables; each defaults to the strongest measured setting (CEM: the
+/// paper authors' later settings, −1833 against this project's first CEM's −1432, budget
+/// 1500, seeds 0..4; docs/results/strength).
 #[derive(Debug, Clone, Args)]
 pub struct TuningArgs {
-    /// CEM generations per partition: the population is --budget over this (at least 10).
+    /// CEM generations per partition: the population is --budget over this (at least 10;
+    /// measured at 1500: 15 −1833, 10 −1583, 20 −1275).
     #[arg(long, default_value_t = CemSettings::default().generations)]
     pub cem_generations: usize,
+    /// CEM's smallest population: small budgets run fewer, larger generations (measured at
+    /// budget 200: 40 × 5 −839, 13 × 15 −490).
+    #[arg(long, default_value_t = CemSettings::default().min_population)]
+    pub cem_min_population: usize,
     /// Share of each CEM generation kept as elites (at least 2).
     #[arg(long, allow_negative_numbers = true, default_value_t = CemSettings::default().elite_fraction)]
     pub cem_elite: f64,
@@ -855,6 +862,7 @@ impl TuningArgs {
         Tuning {
             cem: CemSettings {
                 generations: self.cem_generations,
+                min_population: self.cem_min_population,
                 elite_fraction: self.cem_elite,
                 smoothing: self.cem_smoothing,
                 initial_std: self.cem_std,
@@ -870,7 +878,7 @@ impl OptimizeArgs {
     pub fn lookahead(&self) -> usize {
         match (self.lookahead, self.protocol, self.env) {
             (Some(n), _, _) => n,
-            (None, Protocol::Design, EnvId::HalfCheetahV4) => self.tau,
+            (None, Protocol::Design, EnvId::HalfCheetahV4) if self.threat != Threat::Timing => self.tau,
             (None, _, _) => 0,
         }
     }
@@ -882,6 +890,8 @@ impl OptimizeArgs {
         }
         match (self.protocol, self.env) {
             (Protocol::Paper, _) => "reward",
+            // The time threat alone: −315 with the plain reward, −11 with these (seeds 0..4).
+            (_, EnvId::HalfCheetahV4) if self.threat == Threat::Timing => "reward",
             (_, EnvId::HalfCheetahV4) => "reward+upright+velocity",
             (_, EnvId::HopperV4 | EnvId::Walker2dV4 | EnvId::AntV4) => "reward+failure+margin",
             (_, EnvId::DubinsRejoin) => "min-separation",

@@ -67,6 +67,7 @@ pub fn flag(setting: adversary::search::Setting) -> &'static str {
         Setting::PgdStep => "--pgd-step",
         Setting::Tuning(knob) => match knob {
             Knob::CemGenerations => "--cem-generations",
+            Knob::CemMinPopulation => "--cem-min-population",
             Knob::CemElite => "--cem-elite",
             Knob::CemSmoothing => "--cem-smoothing",
             Knob::CemStd => "--cem-std",

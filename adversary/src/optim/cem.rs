@@ -99,8 +99,14 @@ mod tests {
 
     #[test]
     fn the_update_follows_the_elites_and_keeps_the_floor() {
-        let settings =
-            CemSettings { generations: 1, elite_fraction: 0.2, smoothing: 1.0, initial_std: 0.5, min_std: 0.3 };
+        let settings = CemSettings {
+            generations: 1,
+            min_population: 10,
+            elite_fraction: 0.2,
+            smoothing: 1.0,
+            initial_std: 0.5,
+            min_std: 0.3,
+        };
         let mut cem = Cem::new(1, 10, settings, None, Rng::new(2, Stream::Optimizer));
         let points: Vec<Vec<f64>> = (0..10).map(|k| vec![k as f64 / 10.0]).collect();
         let values: Vec<f64> = (0..10).map(|k| -(k as f64)).collect();
