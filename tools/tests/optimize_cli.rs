@@ -38,9 +38,9 @@ fn optimize_then_eval_replays_the_schedule_bit_for_bit() {
         for key in ["total_reward", "steps", "terminated", "rollouts", "wall_s", "rollouts_per_s", "physics_fraction"] {
             assert!(run.get(key).is_some(), "optimize --json lacks {key}");
         }
-        // Three partitions of 20 rollouts, plus the alternating prior's two for the threats
-        // that shift time.
-        let prior = if threat == "obs" { 0 } else { 2 };
+        // Three partitions of 20 rollouts, plus the alternating prior's two for obs+time (on
+        // HalfCheetah the time threat alone runs without the prior by default).
+        let prior = if threat == "obs+time" { 2 } else { 0 };
         assert_eq!(run["rollouts"], 3 * (20 + prior));
         let fraction = run["physics_fraction"].as_f64().unwrap();
         assert!(fraction > 0.0 && fraction <= 1.0, "physics_fraction {fraction}");
