@@ -192,6 +192,7 @@ pub fn baseline_schedule(
             cma: None,
             warm_start: None,
             lookahead: None,
+            time_prior: None,
             online: None,
         },
         tool: format!("zo {}", env!("CARGO_PKG_VERSION")),

@@ -24,7 +24,7 @@ use schedules::schedule::{
     Header, JointState, PgdSettings, Schedule, SearchMethod, SearchSettings, Steps, Threat, sequential_sum,
 };
 use schedules::timing::{ControlPeriod, Integration};
-pub use schedules::tuning::{Knob, WarmStart};
+pub use schedules::tuning::{Knob, TimePrior, WarmStart};
 
 use crate::authors::{AuthorsJudge, Verdict};
 use crate::objective::{Metric, StepView};
@@ -86,19 +86,6 @@ pub struct AttackConfig {
     /// Ours (DESIGN §3) or the paper authors' (§3b: their timing, their `is_done`, their
     /// choice of best; the victim should then cover the network's whole input).
     pub protocol: Protocol,
-}
-
-schedules::named_enum! {
-    /// Candidates the search tries in each partition besides the optimizer's proposals, kept
-    /// when they cost less than its best. The outer search samples the box of offsets, but
-    /// the strongest timing attacks sit on its corners: the alternating ±ΔT/2 pattern, which
-    /// no sampler finds by chance in 20 dimensions, beats an unprimed search at small budgets.
-    "time prior", pub enum TimePrior {
-        None = "none",
-        /// Both phases of γ = ∓ΔT/2, ±ΔT/2, …, with the observation part of the optimizer's
-        /// best (two extra rollouts per partition; threats that shift time only).
-        Alternating = "alternating",
-    }
 }
 
 /// What a candidate whose look-ahead ends flipped costs on top of its own cost: more than
@@ -219,8 +206,7 @@ impl AttackConfig {
     }
 
     /// The settings a search schedule was made with, for `steps` steps on `threads`
-    /// threads (the batch and the time prior are not recorded: the defaults, 2 and
-    /// alternating). Refuses a schedule the search did not make.
+    /// threads (the batch is not recorded: the default, 2). Refuses a schedule the search did not make.
     pub fn from_schedule(schedule: &Schedule, steps: usize, threads: usize) -> Result<AttackConfig, AttackError> {
         let h = &schedule.header;
         let search = match h.search.search {
@@ -262,7 +248,12 @@ impl AttackConfig {
             seed: h.seed,
             steps,
             threads,
-            prior: if h.protocol == Protocol::Paper { TimePrior::None } else { TimePrior::Alternating },
+            // Schedules made before the prior was recorded used these.
+            prior: h.search.time_prior.unwrap_or(if h.protocol == Protocol::Paper {
+                TimePrior::None
+            } else {
+                TimePrior::Alternating
+            }),
             protocol: h.protocol,
         })
     }
@@ -1093,6 +1084,7 @@ pub fn search_header(
             cma: (cfg.optimizer == OptimizerKind::CmaEs).then_some(cfg.tuning.cma),
             warm_start: (cfg.warm != WarmStart::None).then_some(cfg.warm),
             lookahead: (cfg.lookahead > 0).then_some(cfg.lookahead),
+            time_prior: cfg.threat.shifts_time().then_some(cfg.prior),
             online: None,
         },
         tool: format!("zo {}", env!("CARGO_PKG_VERSION")),

@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::protocol::Protocol;
 use crate::timing::{BOUND_TOLERANCE, ControlPeriod, Integration, TimingError, validate_offsets};
-use crate::tuning::{CemSettings, CmaSettings, WarmStart};
+use crate::tuning::{CemSettings, CmaSettings, TimePrior, WarmStart};
 
 /// The format tag every schedule starts with; bumped on any incompatible change.
 pub const FORMAT: &str = "zo-schedule/1";
@@ -123,6 +123,10 @@ pub struct SearchSettings {
     /// Clean-policy steps a kept candidate had to survive without flipping (absent: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lookahead: Option<usize>,
+    /// The timing candidates tried beside the optimizer's (threats that shift time; absent
+    /// in older files: alternating under our protocol, none under the paper's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_prior: Option<TimePrior>,
     /// Present when the real-time adversary searched online: the schedule then records
     /// what was applied, and the rewards the real plant paid.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -552,6 +556,7 @@ mod tests {
                     cma: None,
                     warm_start: None,
                     lookahead: None,
+                    time_prior: None,
                     online: None,
                 },
                 tool: "zo test".into(),

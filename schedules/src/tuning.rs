@@ -151,3 +151,16 @@ crate::named_enum! {
         Previous = "previous",
     }
 }
+
+crate::named_enum! {
+    /// Candidates the search tries in each partition besides the optimizer's proposals, kept
+    /// when they cost less than its best. The outer search samples the box of offsets, but
+    /// the strongest timing attacks sit on its corners: the alternating ±ΔT/2 pattern, which
+    /// no sampler finds by chance in 20 dimensions, beats an unprimed search at small budgets.
+    "time prior", pub enum TimePrior {
+        None = "none",
+        /// Both phases of γ = ∓ΔT/2, ±ΔT/2, …, with the observation part of the optimizer's
+        /// best (two extra rollouts per partition; threats that shift time only).
+        Alternating = "alternating",
+    }
+}
