@@ -489,10 +489,10 @@ pub struct OptimizeArgs {
     #[arg(long, value_parser = ["reward", "reward+upright", "reward+velocity", "reward+upright+velocity", "reward+failure", "reward+failure+margin", "min-separation"])]
     pub objective: Option<String>,
     /// Cost of each step the cheetah spends flipped (the objectives with upright).
-    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = crate::strongest::UPRIGHT_PENALTY, allow_negative_numbers = true)]
     pub upright_penalty: f64,
     /// Steps the end velocity is assumed to last (the objectives with velocity).
-    #[arg(long, default_value_t = 5.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = crate::strongest::VELOCITY_WEIGHT, allow_negative_numbers = true)]
     pub velocity_weight: f64,
     /// Bonus subtracted from the cost when the plant terminates (reward+failure only).
     #[arg(long, default_value_t = 100.0, allow_negative_numbers = true)]
@@ -876,26 +876,12 @@ impl TuningArgs {
 impl OptimizeArgs {
     /// The look-ahead asked for, or the strongest measured for the env (see `--lookahead`).
     pub fn lookahead(&self) -> usize {
-        match (self.lookahead, self.protocol, self.env) {
-            (Some(n), _, _) => n,
-            (None, Protocol::Design, EnvId::HalfCheetahV4) if self.threat != Threat::Timing => self.tau,
-            (None, _, _) => 0,
-        }
+        self.lookahead.unwrap_or_else(|| crate::strongest::lookahead(self.protocol, self.env, self.threat, self.tau))
     }
 
     /// The objective asked for, or the strongest measured for the env (see `--objective`).
     pub fn objective(&self) -> &str {
-        if let Some(o) = &self.objective {
-            return o;
-        }
-        match (self.protocol, self.env) {
-            (Protocol::Paper, _) => "reward",
-            // The time threat alone: −315 with the plain reward, −11 with these (seeds 0..4).
-            (_, EnvId::HalfCheetahV4) if self.threat == Threat::Timing => "reward",
-            (_, EnvId::HalfCheetahV4) => "reward+upright+velocity",
-            (_, EnvId::HopperV4 | EnvId::Walker2dV4 | EnvId::AntV4) => "reward+failure+margin",
-            (_, EnvId::DubinsRejoin) => "min-separation",
-        }
+        self.objective.as_deref().unwrap_or_else(|| crate::strongest::objective(self.protocol, self.env, self.threat))
     }
 
     /// Whether every setting of the search itself is left at its default (the seed, the
@@ -916,10 +902,10 @@ impl OptimizeArgs {
             && self.time_prior.is_none()
             && self.search == SearchKind::ZeroOne
             && self.objective.is_none()
-            && self.upright_penalty == 10.0
-            && self.velocity_weight == 5.0
-            && self.failure_bonus == 100.0
-            && self.margin_weight == 100.0
+            && self.upright_penalty == crate::strongest::UPRIGHT_PENALTY
+            && self.velocity_weight == crate::strongest::VELOCITY_WEIGHT
+            && self.failure_bonus == crate::strongest::FAILURE_BONUS
+            && self.margin_weight == crate::strongest::MARGIN_WEIGHT
             && self.timing.is_none()
             && self.protocol == Protocol::Design
     }

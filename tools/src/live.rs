@@ -76,10 +76,8 @@ pub fn run(args: LiveArgs) -> CmdResult {
 /// summary compares against), then online in the adversary process, which plans each
 /// partition from the state it observes on the real-time loop.
 fn zero_one(args: LiveArgs) -> CmdResult {
-    use adversary::objective::{FailureMargin, Metric, MinSeparation, Reward};
     use adversary::pgd::Pgd;
     use adversary::search::{AttackConfig, optimize};
-    use plant_sim::EnvId;
 
     let plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
     let victim = load_bundle(&args.policy, &plant, Role::Victim)?;
@@ -88,6 +86,7 @@ fn zero_one(args: LiveArgs) -> CmdResult {
         return bad_input(format!("--eps: the threat {} has no observation budget (use obs or obs+time)", args.threat));
     }
     let defaults = AttackConfig::defaults(args.threat, eps);
+    let design = schedules::protocol::Protocol::Design;
     let cfg = AttackConfig {
         tau: args.tau,
         budget: args.budget,
@@ -95,16 +94,14 @@ fn zero_one(args: LiveArgs) -> CmdResult {
         pgd: Pgd { mode: args.pgd, ..defaults.pgd },
         seed: args.seed,
         steps: args.steps,
+        lookahead: crate::strongest::lookahead(design, args.env, args.threat, args.tau),
+        prior: crate::strongest::time_prior(design, args.env, args.threat),
         ..defaults
     };
     cfg.validate()?;
-    // The objectives the paper report uses: the reward where the plant cannot fall, the
-    // margin objective where it can, the separation on DubinsRejoin.
-    let metric: Box<dyn Metric> = match args.env {
-        EnvId::HalfCheetahV4 => Box::new(Reward),
-        EnvId::DubinsRejoin => Box::new(MinSeparation),
-        env => Box::new(FailureMargin { env, bonus: 100.0, weight: 100.0 }),
-    };
+    // The strongest objective measured for the env, as `zo optimize` uses by default.
+    let objective = crate::strongest::objective(design, args.env, args.threat);
+    let metric = crate::optimize::metric(&plant, objective, &crate::optimize::Terms::STRONGEST)?;
     if let Some(path) = &args.save_schedule {
         check_writable("--save-schedule", path)?;
     }

@@ -16,6 +16,7 @@ mod record;
 mod replay;
 mod report;
 mod rollout;
+mod strongest;
 mod svg;
 mod timing;
 mod train;

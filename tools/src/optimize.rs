@@ -5,14 +5,12 @@ use std::path::Path;
 use adversary::objective::{
     FailureMargin, Metric, MinSeparation, Reward, RewardFailure, TerminalVelocity, Upright, UprightVelocity,
 };
-use adversary::optim::OptimizerKind;
 use adversary::pgd::Pgd;
-use adversary::search::{AttackConfig, Progress as SearchProgress, TimePrior, optimize};
+use adversary::search::{AttackConfig, Progress as SearchProgress, optimize};
 use controller::BundlePolicy;
 use controller::bundle::Role;
 use plant_sim::{AnyPlant, EnvId, Plant};
 use schedules::protocol::Protocol;
-use schedules::schedule::Threat;
 use serde_json::json;
 
 use crate::cli::OptimizeArgs;
@@ -40,24 +38,13 @@ pub fn prepare(args: &OptimizeArgs) -> Result<Prepared, Failure> {
     }
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let integration = args.protocol.integration(args.timing).map_err(|e| Failure::bad(format!("--timing: {e}")))?;
-    // Measured: the prior turns Hopper's time attack from 1538 into 719 (budget 200), and
-    // HalfCheetah's from −244 into +336 (budget 1500, seeds 0..2): on the cheetah the
-    // alternating pattern wins partitions and loses the episode. With the observation threat
-    // beside it, it is rarely kept (under 2 % of the instants) and the attack is the
-    // strongest measured (obs+time −2890, seeds 0..4).
-    let default_prior = match (args.protocol, args.env, args.threat) {
-        (Protocol::Paper, _, _) | (_, EnvId::HalfCheetahV4, Threat::Timing) => TimePrior::None,
-        _ => TimePrior::Alternating,
-    };
+    let default_prior = crate::strongest::time_prior(args.protocol, args.env, args.threat);
     let cfg = AttackConfig {
         threat: args.threat,
         eps,
         tau: args.tau,
         budget: args.budget,
-        optimizer: args.optimizer.unwrap_or(match args.threat {
-            Threat::Timing => OptimizerKind::Sracos,
-            Threat::Observation | Threat::Combined => OptimizerKind::Cem,
-        }),
+        optimizer: args.optimizer.unwrap_or_else(|| crate::strongest::optimizer(args.threat)),
         batch: args.batch,
         tuning: args.tuning.settings(),
         warm: args.warm_start,
@@ -77,26 +64,61 @@ pub fn prepare(args: &OptimizeArgs) -> Result<Prepared, Failure> {
         protocol: args.protocol,
     };
     cfg.validate()?;
-    let objective = args.objective();
+    let terms = Terms {
+        upright_penalty: args.upright_penalty,
+        velocity_weight: args.velocity_weight,
+        failure_bonus: args.failure_bonus,
+        margin_weight: args.margin_weight,
+    };
+    let metric = metric(&plant, args.objective(), &terms)?;
+    let victim = match args.protocol {
+        Protocol::Design => BundlePolicy::new(&bundle),
+        Protocol::Paper => BundlePolicy::whole_input(&bundle),
+    };
+    Ok(Prepared { plant, cfg, metric, victim, policy_sha256: bundle.sha256 })
+}
+
+/// The weights of an objective's terms (each flag's value; [`Terms::STRONGEST`] when a
+/// command takes none).
+pub struct Terms {
+    pub upright_penalty: f64,
+    pub velocity_weight: f64,
+    pub failure_bonus: f64,
+    pub margin_weight: f64,
+}
+
+impl Terms {
+    pub const STRONGEST: Terms = Terms {
+        upright_penalty: crate::strongest::UPRIGHT_PENALTY,
+        velocity_weight: crate::strongest::VELOCITY_WEIGHT,
+        failure_bonus: crate::strongest::FAILURE_BONUS,
+        margin_weight: crate::strongest::MARGIN_WEIGHT,
+    };
+}
+
+/// The objective named `objective` (an `--objective` value) on `plant`'s env, or bad input
+/// naming the flag at fault.
+pub fn metric(plant: &AnyPlant, objective: &str, terms: &Terms) -> Result<Box<dyn Metric>, Failure> {
+    let env = plant.env();
     let metric: Box<dyn Metric> = match objective {
         "reward+upright" | "reward+velocity" | "reward+upright+velocity" => {
             let upright = objective.contains("upright");
             let velocity = objective.contains("velocity");
-            if upright && !(args.upright_penalty.is_finite() && args.upright_penalty >= 0.0) {
-                return bad_input(format!("--upright-penalty {}: must be a finite number ≥ 0", args.upright_penalty));
+            if upright && !(terms.upright_penalty.is_finite() && terms.upright_penalty >= 0.0) {
+                return bad_input(format!("--upright-penalty {}: must be a finite number ≥ 0", terms.upright_penalty));
             }
-            if upright && args.env != EnvId::HalfCheetahV4 {
+            if upright && env != EnvId::HalfCheetahV4 {
                 let why = "terminates when it falls; use reward+failure";
-                return bad_input(format!("--objective {objective}: {} {why}", args.env));
+                return bad_input(format!("--objective {objective}: {} {why}", env));
             }
-            if velocity && !(args.velocity_weight.is_finite() && args.velocity_weight >= 0.0) {
-                return bad_input(format!("--velocity-weight {}: must be a finite number ≥ 0", args.velocity_weight));
+            if velocity && !(terms.velocity_weight.is_finite() && terms.velocity_weight >= 0.0) {
+                return bad_input(format!("--velocity-weight {}: must be a finite number ≥ 0", terms.velocity_weight));
             }
-            if velocity && TerminalVelocity::velocity_index(args.env).is_none() {
-                return bad_input(format!("--objective {objective}: {} has no forward velocity", args.env));
+            if velocity && TerminalVelocity::velocity_index(env).is_none() {
+                return bad_input(format!("--objective {objective}: {} has no forward velocity", env));
             }
-            let u = Upright { env: args.env, penalty: args.upright_penalty };
-            let v = TerminalVelocity { env: args.env, weight: args.velocity_weight };
+            let u = Upright { env: env, penalty: terms.upright_penalty };
+            let v = TerminalVelocity { env: env, weight: terms.velocity_weight };
             match (upright, velocity) {
                 (true, true) => Box::new(UprightVelocity { upright: u, velocity: v }),
                 (true, false) => Box::new(u),
@@ -104,30 +126,26 @@ pub fn prepare(args: &OptimizeArgs) -> Result<Prepared, Failure> {
             }
         }
         "reward+failure" => {
-            if !args.failure_bonus.is_finite() {
-                return bad_input(format!("--failure-bonus {}: must be a finite number", args.failure_bonus));
+            if !terms.failure_bonus.is_finite() {
+                return bad_input(format!("--failure-bonus {}: must be a finite number", terms.failure_bonus));
             }
-            Box::new(RewardFailure { bonus: args.failure_bonus })
+            Box::new(RewardFailure { bonus: terms.failure_bonus })
         }
         "reward+failure+margin" => {
-            if !(args.failure_bonus.is_finite() && args.margin_weight.is_finite() && args.margin_weight >= 0.0) {
+            if !(terms.failure_bonus.is_finite() && terms.margin_weight.is_finite() && terms.margin_weight >= 0.0) {
                 return bad_input("--failure-bonus and --margin-weight must be finite (the weight ≥ 0)");
             }
-            Box::new(FailureMargin { env: args.env, bonus: args.failure_bonus, weight: args.margin_weight })
+            Box::new(FailureMargin { env: env, bonus: terms.failure_bonus, weight: terms.margin_weight })
         }
         "min-separation" => {
             if plant.separation().is_none() {
-                return bad_input(format!("--objective min-separation: {} has no separation to minimize", args.env));
+                return bad_input(format!("--objective min-separation: {} has no separation to minimize", env));
             }
             Box::new(MinSeparation)
         }
         _ => Box::new(Reward),
     };
-    let victim = match args.protocol {
-        Protocol::Design => BundlePolicy::new(&bundle),
-        Protocol::Paper => BundlePolicy::whole_input(&bundle),
-    };
-    Ok(Prepared { plant, cfg, metric, victim, policy_sha256: bundle.sha256 })
+    Ok(metric)
 }
 
 pub fn run(args: OptimizeArgs) -> CmdResult {
