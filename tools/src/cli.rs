@@ -453,13 +453,15 @@ pub struct OptimizeArgs {
     /// (‖π(z+δ) − a*‖²) or ce (the paper code's AdverTorch cross-entropy loss, DESIGN §3b).
     #[arg(long, default_value = "directional")]
     pub pgd: PgdMode,
-    /// PGD iterations per step.
+    /// PGD iterations per step (the paper's code: 2 of step ε; the authors measured 1 as
+    /// strong as 2, −1557 against −1564).
     #[arg(long, default_value_t = 2)]
     pub pgd_iters: u32,
     /// PGD step in z units (default: ε, as the paper's code).
     #[arg(long, allow_negative_numbers = true)]
     pub pgd_step: Option<f64>,
-    /// PGD start: zero (deterministic) or random (uniform in the ε-ball, seeded).
+    /// PGD start: zero (deterministic; the authors measured it stronger than random) or
+    /// random (uniform in the ε-ball, seeded).
     #[arg(long, default_value = "zero")]
     pub pgd_start: PgdStart,
     /// Timing candidates tried in every partition beside the optimizer's (threats time and
@@ -482,8 +484,9 @@ pub struct OptimizeArgs {
     /// (HalfCheetah: plus --upright-penalty for every step spent flipped, pitch ≤ −0.8 rad);
     /// reward+upright+velocity (both).
     /// [default: the strongest measured per env (docs/results/strength): HalfCheetah
-    /// reward+upright+velocity (the plain reward flips the cheetah, which then pays only its
-    /// control cost); Hopper, Walker2d and Ant reward+failure+margin (the plain reward keeps a
+    /// reward+upright+velocity for obs and obs+time (the plain reward flips the cheetah, which
+    /// then pays only its control cost: −2550 against −1833 at budget 1500, seeds 0..4) and the
+    /// plain reward for its time threat (−315 against −11); Hopper, Walker2d and Ant reward+failure+margin (the plain reward keeps a
     /// slow hopper alive: 3248 against 790 on Hopper Nominal); DubinsRejoin min-separation;
     /// reward under --protocol paper]
     #[arg(long, value_parser = ["reward", "reward+upright", "reward+velocity", "reward+upright+velocity", "reward+failure", "reward+failure+margin", "min-separation"])]
