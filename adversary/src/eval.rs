@@ -193,6 +193,7 @@ pub fn baseline_schedule(
             warm_start: None,
             lookahead: None,
             time_prior: None,
+            batch: None,
             online: None,
         },
         tool: format!("zo {}", env!("CARGO_PKG_VERSION")),

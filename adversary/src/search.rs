@@ -206,7 +206,7 @@ impl AttackConfig {
     }
 
     /// The settings a search schedule was made with, for `steps` steps on `threads`
-    /// threads (the batch is not recorded: the default, 2). Refuses a schedule the search did not make.
+    /// threads. Refuses a schedule the search did not make.
     pub fn from_schedule(schedule: &Schedule, steps: usize, threads: usize) -> Result<AttackConfig, AttackError> {
         let h = &schedule.header;
         let search = match h.search.search {
@@ -238,7 +238,7 @@ impl AttackConfig {
             tau: h.search.tau,
             budget: h.search.budget,
             optimizer,
-            batch: 2,
+            batch: h.search.batch.unwrap_or(2),
             tuning: Tuning { cem: h.search.cem.unwrap_or(CemSettings::FIRST), cma: h.search.cma.unwrap_or_default() },
             warm: h.search.warm_start.unwrap_or(WarmStart::None),
             lookahead: h.search.lookahead.unwrap_or(0),
@@ -1085,6 +1085,7 @@ pub fn search_header(
             warm_start: (cfg.warm != WarmStart::None).then_some(cfg.warm),
             lookahead: (cfg.lookahead > 0).then_some(cfg.lookahead),
             time_prior: cfg.threat.shifts_time().then_some(cfg.prior),
+            batch: matches!(cfg.optimizer, OptimizerKind::Sracos | OptimizerKind::Random).then_some(cfg.batch),
             online: None,
         },
         tool: format!("zo {}", env!("CARGO_PKG_VERSION")),

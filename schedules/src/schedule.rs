@@ -127,6 +127,9 @@ pub struct SearchSettings {
     /// in older files: alternating under our protocol, none under the paper's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub time_prior: Option<TimePrior>,
+    /// Proposals per SRACOS or random-search round (absent: 2).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub batch: Option<usize>,
     /// Present when the real-time adversary searched online: the schedule then records
     /// what was applied, and the rewards the real plant paid.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -557,6 +560,7 @@ mod tests {
                     warm_start: None,
                     lookahead: None,
                     time_prior: None,
+                    batch: None,
                     online: None,
                 },
                 tool: "zo test".into(),

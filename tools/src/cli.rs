@@ -432,9 +432,11 @@ pub struct OptimizeArgs {
     #[arg(long)]
     pub optimizer: Option<OptimizerKind>,
     /// Proposals per optimizer round for sracos and random (part of the algorithm, not of the
-    /// machine: results depend on it, not on --threads; 1 is ZOOpt's sequential SRACOS).
-    #[arg(long, default_value_t = 2)]
-    pub batch: usize,
+    /// machine: results depend on it, not on --threads; 1 is ZOOpt's sequential SRACOS)
+    /// [default: 1 for the time threat (−419 ± 225 against 2's −346 ± 142, HalfCheetah
+    /// Nominal, budget 1500, seeds 0..9), 2 elsewhere, so both cores evaluate].
+    #[arg(long)]
+    pub batch: Option<usize>,
     #[command(flatten)]
     pub tuning: TuningArgs,
     /// Where each partition's CEM or CMA-ES search starts: none (the box's centre) or previous
@@ -894,7 +896,7 @@ impl OptimizeArgs {
             && self.tau == 20
             && self.budget == 1500
             && self.optimizer.is_none()
-            && self.batch == 2
+            && self.batch.is_none()
             && self.tuning.settings() == Tuning::default()
             && self.warm_start == WarmStart::None
             && self.lookahead.is_none()

@@ -96,6 +96,7 @@ fn zero_one(args: LiveArgs) -> CmdResult {
         steps: args.steps,
         lookahead: crate::strongest::lookahead(design, args.env, args.threat, args.tau),
         prior: crate::strongest::time_prior(design, args.env, args.threat),
+        batch: crate::strongest::batch(args.threat),
         ..defaults
     };
     cfg.validate()?;

@@ -45,7 +45,7 @@ pub fn prepare(args: &OptimizeArgs) -> Result<Prepared, Failure> {
         tau: args.tau,
         budget: args.budget,
         optimizer: args.optimizer.unwrap_or_else(|| crate::strongest::optimizer(args.threat)),
-        batch: args.batch,
+        batch: args.batch.unwrap_or_else(|| crate::strongest::batch(args.threat)),
         tuning: args.tuning.settings(),
         warm: args.warm_start,
         lookahead: args.lookahead(),

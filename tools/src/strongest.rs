@@ -57,3 +57,13 @@ pub fn time_prior(protocol: Protocol, env: EnvId, threat: Threat) -> TimePrior {
         _ => TimePrior::Alternating,
     }
 }
+
+/// Proposals per SRACOS round: ZOOpt's sequential algorithm (1) for the time threat (−419 ±
+/// 225 against −346 ± 142 with 2, budget 1500, seeds 0..9: about one standard error), 2
+/// elsewhere so both cores evaluate.
+pub fn batch(threat: Threat) -> usize {
+    match threat {
+        Threat::Timing => 1,
+        Threat::Observation | Threat::Combined => 2,
+    }
+}
