@@ -181,21 +181,7 @@ pub fn baseline_schedule(
         delta_dim: (victim.z_width() != plant.obs_dim()).then_some(victim.z_width()),
         protocol: Protocol::Design,
         initial_state: JointState { qpos: e.initial_state.qpos.clone(), qvel: e.initial_state.qvel.clone() },
-        search: SearchSettings {
-            search: SearchMethod::Baseline,
-            optimizer: attack.name().into(),
-            budget: 0,
-            tau: e.steps.max(1),
-            objective: "none".into(),
-            pgd: None,
-            cem: None,
-            cma: None,
-            warm_start: None,
-            lookahead: None,
-            time_prior: None,
-            batch: None,
-            online: None,
-        },
+        search: SearchSettings::new(SearchMethod::Baseline, &attack.name(), 0, e.steps.max(1), "none"),
         tool: format!("zo {}", env!("CARGO_PKG_VERSION")),
     };
     let steps = Steps {

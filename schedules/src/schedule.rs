@@ -136,6 +136,27 @@ pub struct SearchSettings {
     pub online: Option<OnlineRun>,
 }
 
+impl SearchSettings {
+    /// The settings every search records, with each optional one absent.
+    pub fn new(search: SearchMethod, optimizer: &str, budget: usize, tau: usize, objective: &str) -> SearchSettings {
+        SearchSettings {
+            search,
+            optimizer: optimizer.into(),
+            budget,
+            tau,
+            objective: objective.into(),
+            pgd: None,
+            cem: None,
+            cma: None,
+            warm_start: None,
+            lookahead: None,
+            time_prior: None,
+            batch: None,
+            online: None,
+        }
+    }
+}
+
 crate::named_enum! {
     /// When the plant applies an action (`--actuation`).
     "actuation", pub enum Actuation {
@@ -549,19 +570,8 @@ mod tests {
                 protocol: Protocol::Design,
                 initial_state: JointState { qpos: vec![0.1, -0.2], qvel: vec![1e-300, 5e-324] },
                 search: SearchSettings {
-                    search: SearchMethod::ZeroOne,
-                    optimizer: "sracos".into(),
-                    budget: 10,
-                    tau: 2,
-                    objective: "reward".into(),
                     pgd: Some(PgdSettings { mode: PgdMode::Targeted, iterations: 2, step: eps, start: PgdStart::Zero }),
-                    cem: None,
-                    cma: None,
-                    warm_start: None,
-                    lookahead: None,
-                    time_prior: None,
-                    batch: None,
-                    online: None,
+                    ..SearchSettings::new(SearchMethod::ZeroOne, "sracos", 10, 2, "reward")
                 },
                 tool: "zo test".into(),
             },
