@@ -68,7 +68,7 @@ impl CemSettings {
 
     /// The strongest measured (docs/results/strength): the authors' settings with a population
     /// of at least 40, which is theirs at budget 1500 (100 × 15) and 40 × 5 at budget 200
-    /// (−839 against 13 × 15's −490, HalfCheetah Nominal, seeds 0..9).
+    /// (−828 against 13 × 15's −490, HalfCheetah Nominal, seeds 0..9).
     pub const STRONGEST: CemSettings = CemSettings { min_population: 40, ..CemSettings::AUTHORS };
 
     /// Why the settings cannot run, if they cannot.

@@ -839,7 +839,7 @@ pub struct TuningArgs {
     #[arg(long, default_value_t = CemSettings::default().generations)]
     pub cem_generations: usize,
     /// CEM's smallest population: small budgets run fewer, larger generations (measured at
-    /// budget 200: 40 × 5 −839, 13 × 15 −490).
+    /// budget 200: 40 × 5 −828, 13 × 15 −490).
     #[arg(long, default_value_t = CemSettings::default().min_population)]
     pub cem_min_population: usize,
     /// Share of each CEM generation kept as elites (at least 2).

@@ -76,25 +76,19 @@ fn refused(out: &Output, needle: &str, path: &Path) {
 fn the_defaults_are_announced_and_recorded_in_the_schedule_header() {
     let dir = scratch_dir("optimize_defaults");
     let path = dir.join("s.json");
-    let out = zo(&[
-        "optimize",
-        "--env",
-        "HalfCheetah-v4",
-        "--policy",
-        "builtin",
-        "--threat",
-        "obs",
-        "--steps",
-        "3",
-        "--out",
-        path.to_str().unwrap(),
-    ]);
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    // Only the required flags (and a short episode), then `extra`; the header's search part.
+    let run = |extra: &[&str]| {
+        let mut args = vec!["optimize", "--env", "HalfCheetah-v4", "--policy", "builtin", "--threat", "obs"];
+        args.extend(["--steps", "3", "--out", path.to_str().unwrap()]);
+        args.extend(extra);
+        let out = zo(&args);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let header: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        (String::from_utf8_lossy(&out.stdout).into_owned(), header["header"]["search"].clone())
+    };
+    let (stdout, search) = run(&[]);
     assert!(stdout.contains("the defaults: the strongest measured"), "{stdout}");
     assert!(stdout.contains("cem (15 generations of 100, 15 % elites"), "{stdout}");
-    let header: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
-    let search = &header["header"]["search"];
     assert_eq!(search["optimizer"], "cem");
     assert_eq!(search["budget"], 1500);
     assert_eq!(search["objective"], "reward+upright+velocity(penalty=10,weight=5)");
@@ -106,29 +100,8 @@ fn the_defaults_are_announced_and_recorded_in_the_schedule_header() {
     assert!(search.get("warm_start").is_none() && search.get("cma").is_none());
 
     // Any search setting changed: no claim to be the defaults; CMA-ES records its own.
-    let out = zo(&[
-        "optimize",
-        "--env",
-        "HalfCheetah-v4",
-        "--policy",
-        "builtin",
-        "--threat",
-        "obs",
-        "--steps",
-        "3",
-        "--budget",
-        "20",
-        "--optimizer",
-        "cma-es",
-        "--warm-start",
-        "previous",
-        "--out",
-        path.to_str().unwrap(),
-    ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    assert!(!String::from_utf8_lossy(&out.stdout).contains("the defaults"));
-    let header: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
-    let search = &header["header"]["search"];
+    let (stdout, search) = run(&["--budget", "20", "--optimizer", "cma-es", "--warm-start", "previous"]);
+    assert!(!stdout.contains("the defaults"), "{stdout}");
     assert_eq!(search["optimizer"], "cma-es");
     assert_eq!(search["cma"]["initial_sigma"], 0.5);
     assert_eq!(search["warm_start"], "previous");

@@ -29,13 +29,7 @@ impl Cem {
     /// CEM over `[−1, 1]^dim` from μ = `start` (the box's centre when `None`).
     pub fn new(dim: usize, budget: usize, settings: CemSettings, start: Option<&[f64]>, rng: Rng) -> Cem {
         let (lower, upper) = (-1.0, 1.0);
-        let mean = match start {
-            Some(s) => {
-                assert_eq!(s.len(), dim, "warm start of the wrong dimension");
-                s.to_vec()
-            }
-            None => vec![0.0; dim],
-        };
+        let mean = super::start_point(dim, start);
         Cem {
             lower,
             upper,

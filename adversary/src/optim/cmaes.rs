@@ -56,13 +56,7 @@ impl SepCmaEs {
         let c_1 = (sep * 2.0 / ((n + 1.3).powi(2) + mu_eff)).min(1.0);
         let c_mu = (sep * 2.0 * (mu_eff - 2.0 + 1.0 / mu_eff) / ((n + 2.0).powi(2) + mu_eff)).min(1.0 - c_1);
         let chi_n = n.sqrt() * (1.0 - 1.0 / (4.0 * n) + 1.0 / (21.0 * n * n));
-        let mean = match start {
-            Some(s) => {
-                assert_eq!(s.len(), dim, "warm start of the wrong dimension");
-                s.to_vec()
-            }
-            None => vec![0.0; dim],
-        };
+        let mean = super::start_point(dim, start);
         SepCmaEs {
             lambda,
             weights,

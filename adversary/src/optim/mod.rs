@@ -107,6 +107,18 @@ where
     best
 }
 
+/// Where a distribution-based search centres its first generation: `start` (a warm start)
+/// or the box's centre.
+fn start_point(dim: usize, start: Option<&[f64]>) -> Vec<f64> {
+    match start {
+        Some(s) => {
+            assert_eq!(s.len(), dim, "warm start of the wrong dimension");
+            s.to_vec()
+        }
+        None => vec![0.0; dim],
+    }
+}
+
 fn uniform_point(rng: &mut Rng, dim: usize, lower: f64, upper: f64) -> Vec<f64> {
     (0..dim).map(|_| rng.uniform_in(lower, upper)).collect()
 }
