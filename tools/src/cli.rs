@@ -193,7 +193,7 @@ pub struct ReportDubinsArgs {
     both, at the paper's ε per env. Every (row, seed) episode is saved to DIR/runs.jsonl as soon as\n\
     it finishes, and DIR/report.md, report.json and the SVG charts are rewritten from that file\n\
     after each one, so an interrupted report is readable and `--resume` skips what is done.\n\
-    Cheap rows run first. `python tools/report_png.py DIR` renders the charts as PNG too.")]
+    Cheap rows run first. Every chart is written as SVG and as PNG.")]
 pub struct ReportPaperArgs {
     /// Output folder (created if missing).
     #[arg(long, value_name = "DIR")]
@@ -698,8 +698,8 @@ pub struct TimingArgs {
     /// Do not ask for SCHED_FIFO.
     #[arg(long)]
     pub no_fifo: bool,
-    /// Write a histogram of the lateness as SVG.
-    #[arg(long, value_name = "FILE.svg")]
+    /// Write a histogram of the lateness: SVG or PNG, as the file's extension says.
+    #[arg(long, value_name = "FILE.svg|FILE.png")]
     pub plot: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,

@@ -2,6 +2,7 @@
 //! its own module; this file only maps errors to exit codes (2 bad input, 1 failure).
 
 mod bench;
+mod chart;
 mod cli;
 mod eval;
 mod failure;
@@ -17,7 +18,6 @@ mod replay;
 mod report;
 mod rollout;
 mod strongest;
-mod svg;
 mod timing;
 mod train;
 

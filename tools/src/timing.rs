@@ -21,6 +21,10 @@ pub fn run(args: TimingArgs) -> CmdResult {
         return bad_input(format!("--spin-us {}: must be in [0, --period-us)", args.spin_us));
     }
     if let Some(plot) = &args.plot {
+        let ext = plot.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+        if !matches!(ext.as_deref(), Some("svg" | "png")) {
+            return bad_input(format!("--plot {}: the extension picks the format, .svg or .png", plot.display()));
+        }
         check_writable("--plot", plot)?;
     }
     let request = TuningRequest {
@@ -38,13 +42,13 @@ pub fn run(args: TimingArgs) -> CmdResult {
     bar.finish();
     if let Some(plot) = &args.plot {
         let l = &study.lateness_us;
-        let svg = crate::svg::histogram(
-            &format!("Wake lateness, {} periods of {} µs", study.periods, study.period_us),
-            "lateness after the deadline (µs)",
-            &study.buckets,
-            &[("p50", l.p50), ("p99", l.p99), ("p99.9", l.p999)],
-        );
-        schedules::schedule::atomic_write(plot, svg.as_bytes()).runtime(format!("cannot write {}", plot.display()))?;
+        let chart = crate::chart::Chart::Histogram {
+            title: format!("Wake lateness, {} periods of {} µs", study.periods, study.period_us),
+            x_label: "lateness after the deadline (µs)".into(),
+            buckets: study.buckets.clone(),
+            markers: vec![("p50".into(), l.p50), ("p99".into(), l.p99), ("p99.9".into(), l.p999)],
+        };
+        chart.write_file(plot).runtime(format!("cannot write {}", plot.display()))?;
     }
     if args.json {
         say!("{}", json!({ "timing": study, "plot": args.plot }));

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use serde_json::Value;
-use zo_tests::{atla_dir_or_skip, reference_python, scratch_dir};
+use zo_tests::{atla_dir_or_skip, scratch_dir};
 
 fn zo(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_zo")).args(args).output().expect("run zo")
@@ -155,21 +155,11 @@ fn quick_report_has_every_row_and_every_number_comes_from_its_runs() {
     let bars = std::fs::read_to_string(dir.join("table-i.svg")).unwrap().matches("<rect").count();
     assert!(bars >= 2 + 9, "Table I chart has {bars} rects, expected a bar per row");
 
-    // matplotlib, reading report.json, draws the PNG copies.
-    match reference_python() {
-        Some(python) => {
-            let out = Command::new(&python)
-                .arg(zo_tests::repo_root().join("tools/report_png.py"))
-                .arg(&dir)
-                .output()
-                .expect("run report_png.py");
-            assert!(out.status.success(), "report_png.py: {}", String::from_utf8_lossy(&out.stderr));
-            for name in ["table-i.png", "table-ii.png", "table-iii.png", "fig5-tau-sweep.png", "fig6-traces.png"] {
-                let bytes = std::fs::read(dir.join(name)).unwrap();
-                assert!(bytes.starts_with(b"\x89PNG\r\n\x1a\n"), "{name} is not a PNG");
-            }
-        }
-        None => println!("skipping the PNG check: no reference venv (bash tools/setup.sh --venv)"),
+    // Every chart has its PNG copy beside the SVG, drawn from the same data with text.
+    for name in ["table-i.png", "table-ii.png", "table-iii.png", "fig5-tau-sweep.png", "fig6-traces.png"] {
+        let (w, h, dark) = png_ink(&dir.join(name));
+        assert!(w >= 800 && h >= 600, "{name} is {w}×{h}");
+        assert!(dark > 2000, "{name} has {dark} dark pixels: no text or axes drawn");
     }
 }
 
@@ -272,4 +262,15 @@ fn quick_report_runs_the_paper_protocol_beside_ours() {
     for name in ["table-i-paper-protocol.svg", "table-ii-paper-protocol.svg", "table-iii-paper-protocol.svg"] {
         assert!(std::fs::read_to_string(dir.join(name)).unwrap().starts_with("<svg"), "{name}");
     }
+}
+
+/// A PNG's size and its count of dark pixels (text, axes), read with the `png` crate.
+fn png_ink(path: &std::path::Path) -> (u32, u32, usize) {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file)).read_info().expect("a PNG");
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).expect("one frame");
+    let channels = info.color_type.samples();
+    let dark = buf[..info.buffer_size()].chunks(channels).filter(|p| p.iter().take(3).all(|&v| v < 96)).count();
+    (info.width, info.height, dark)
 }

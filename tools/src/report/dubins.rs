@@ -22,11 +22,11 @@ use serde::Serialize;
 use serde_json::json;
 
 use super::render::seed_list;
+use crate::chart::{self, Chart, Path2};
 use crate::cli::ReportDubinsArgs;
 use crate::failure::{Classify, CmdResult, Failure, bad_input};
 use crate::output::say;
 use crate::policy_io::load_bundle;
-use crate::svg;
 
 pub const FORMAT: &str = "zo-report-dubins/1";
 /// The paper's strengths: collisions for all trials at ε = 0.3 on the observation alone,
@@ -422,18 +422,17 @@ fn write(dir: &Path, w: &Written) -> anyhow::Result<()> {
         "\n## Trajectory (Fig 7)\n\n![trajectories](trajectory.svg)\n\nSeed {}: lead, clean wingman, and the wingman under the \
          Zero-One observation attack at ε = {PAPER_OBS_EPS}. The attacked run is `{}`; replay it on the three real-time \
          processes with an MCAP for Foxglove:\n\n    zo replay --schedule {}/{} --policy {} --speed 0 --mcap dubins.mcap\n\n\
-         (the 3D panel shows frames `lead`, `wingman` and `rejoin_region`). PNG copies: `python tools/report_png.py {}`.\n",
+         (the 3D panel shows frames `lead`, `wingman` and `rejoin_region`). Every chart is also written as PNG beside its SVG.\n",
         w.seeds[0],
         w.schedule_name,
         dir.display(),
         w.schedule_name,
         w.policy,
-        dir.display()
     );
 
-    let sweep: Vec<svg::Series> = ["zero-one-obs", "zero-one-combined"]
+    let sweep: Vec<chart::Series> = ["zero-one-obs", "zero-one-combined"]
         .iter()
-        .map(|a| svg::Series {
+        .map(|a| chart::Series {
             name: label(a).into(),
             points: rows
                 .iter()
@@ -442,30 +441,34 @@ fn write(dir: &Path, w: &Written) -> anyhow::Result<()> {
                 .collect(),
             spread: vec![],
             dashed: *a == "zero-one-combined",
+            marked: true,
         })
         .collect();
-    let sweep_svg = svg::lines(
-        "DubinsRejoin: collision rate vs ε",
-        "ε (normalized observation)",
-        "fraction of initial conditions that collide",
-        &sweep,
-    );
+    // The ε grid spans decades: a log axis, as the paper's sweep is read.
+    let sweep_chart = Chart::Lines {
+        title: "DubinsRejoin: collision rate vs ε".into(),
+        x_label: "ε (normalized observation)".into(),
+        y_label: "fraction of initial conditions that collide".into(),
+        series: sweep,
+        log_x: true,
+    };
     let (cx, cy) = last(&w.attacked_path.wingman);
     let collided = w
         .runs
         .iter()
         .any(|r| r.attack == "zero-one-obs" && r.eps == Some(PAPER_OBS_EPS) && r.seed == w.seeds[0] && r.collision);
     let markers: Vec<(&str, [f64; 2])> = if collided { vec![("collision", [cx, cy])] } else { vec![] };
-    let trajectory_svg = svg::paths(
-        &format!("DubinsRejoin seed {}: Zero-One observation attack, ε = {PAPER_OBS_EPS}", w.seeds[0]),
-        &[
-            // The paper's Fig 7 colours: lead black, clean wingman blue, attacked red.
-            ("lead", &w.clean_path.lead, "#222222"),
-            ("wingman, clean", &w.clean_path.wingman, "#4878a8"),
-            ("wingman, attacked", &w.attacked_path.wingman, "#c03030"),
+    let path = |name: &str, points: &[[f64; 2]], color| Path2 { name: name.into(), points: points.to_vec(), color };
+    let trajectory_chart = Chart::Map {
+        title: format!("DubinsRejoin seed {}: Zero-One observation attack, ε = {PAPER_OBS_EPS}", w.seeds[0]),
+        // The paper's Fig 7 colours: lead black, clean wingman blue, attacked red.
+        paths: vec![
+            path("lead", &w.clean_path.lead, chart::RGBColor(0x22, 0x22, 0x22)),
+            path("wingman, clean", &w.clean_path.wingman, chart::PALETTE[0]),
+            path("wingman, attacked", &w.attacked_path.wingman, chart::ALERT),
         ],
-        &markers,
-    );
+        markers: markers.into_iter().map(|(n, p)| (n.to_string(), p)).collect(),
+    };
     let report = json!({
         "format": FORMAT, "command": format!("zo {}", w.command), "policy": w.policy, "policy_sha256": w.sha256,
         "seeds": w.seeds, "budget": w.budget, "tau": w.tau, "optimizer": w.optimizer, "pgd": w.pgd,
@@ -474,8 +477,8 @@ fn write(dir: &Path, w: &Written) -> anyhow::Result<()> {
         "trajectory": {"seed": w.seeds[0], "eps": PAPER_OBS_EPS, "schedule": w.schedule_name,
                        "clean": w.clean_path, "attacked": w.attacked_path, "collision": collided},
     });
-    atomic_write(&dir.join("sweep.svg"), sweep_svg.as_bytes())?;
-    atomic_write(&dir.join("trajectory.svg"), trajectory_svg.as_bytes())?;
+    sweep_chart.write(dir, "sweep")?;
+    trajectory_chart.write(dir, "trajectory")?;
     atomic_write(&dir.join("report.json"), (serde_json::to_string_pretty(&report)? + "\n").as_bytes())?;
     atomic_write(&dir.join("report.md"), md.as_bytes())?;
     Ok(())

@@ -13,7 +13,7 @@ use serde_json::{Value, json};
 use super::paper::{Column, Network, Table, paper_env_name, published};
 use super::runs::Runs;
 use super::{Attack, Job, Plan, TRACE_ENV, protocol_key, sweep_key, table_key, trace_rows};
-use crate::svg;
+use crate::chart::{self, Chart};
 use schedules::protocol::Protocol;
 
 /// Our numbers for one row over the plan's seeds that have finished.
@@ -152,11 +152,11 @@ pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) 
             rule += "---|";
         }
         let _ = writeln!(md, "{head}\n{rule}");
-        let mut groups: Vec<Vec<(String, Vec<svg::Bar>)>> = vec![vec![]; protocols.len()];
+        let mut groups: Vec<Vec<(String, Vec<chart::Bar>)>> = vec![vec![]; protocols.len()];
         for &env in &plan.envs {
             for network in Network::ALL {
                 let paper_clean = published(env, network, Column::Clean).map(|p| p.mean);
-                let mut bars: Vec<Vec<svg::Bar>> = vec![vec![]; protocols.len()];
+                let mut bars: Vec<Vec<chart::Bar>> = vec![vec![]; protocols.len()];
                 for column in table.columns() {
                     let key = table_key(env, network, column);
                     let paper = published(env, network, column).expect("every cell has a published number");
@@ -193,7 +193,7 @@ pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) 
                             Some(false) => " **no** |",
                             None => " — |",
                         };
-                        bars[k].push(svg::Bar { value: mean, reference: Some(paper.mean) });
+                        bars[k].push(chart::Bar { value: mean, reference: Some(paper.mean) });
                         rows.push(json!({
                             "table": table.name(), "env": env.name(), "network": network.name(),
                             "column": column.key(), "label": column.label(), "key": protocol_key(p, &key),
@@ -216,15 +216,20 @@ pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) 
         let series: Vec<&str> = table.columns().map(|c| c.label()).collect();
         for (k, &p) in protocols.iter().enumerate() {
             let suffix = if p == Protocol::Paper { "-paper-protocol" } else { "" };
-            let name = format!("table-{}{suffix}.svg", table.name().to_lowercase());
+            let stem = format!("table-{}{suffix}", table.name().to_lowercase());
             let title = if p == Protocol::Paper {
                 format!("{} (paper protocol)", table.title())
             } else {
                 table.title().to_string()
             };
-            let chart = svg::grouped_bars(&title, "total reward", &series, &groups[k]);
-            schedules::schedule::atomic_write(&dir.join(&name), chart.as_bytes())?;
-            let _ = writeln!(md, "\n![{title}]({name})\n");
+            let bars = Chart::Bars {
+                title: title.clone(),
+                y_label: "total reward".into(),
+                series: series.iter().map(|s| s.to_string()).collect(),
+                groups: std::mem::take(&mut groups[k]),
+            };
+            bars.write(dir, &stem)?;
+            let _ = writeln!(md, "\n![{title}]({stem}.svg)\n");
         }
     }
 
@@ -261,13 +266,14 @@ pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) 
                 "per_seed": c.per_seed, "mean": c.eval.as_ref().map(|e| e.mean), "std": c.eval.as_ref().map(|e| e.std),
             }));
         }
-        let chart = svg::lines(
-            "HalfCheetah Nominal under Zero-One (observation) vs partition length τ",
-            "τ (steps per partition)",
-            "total reward (mean ± std over seeds)",
-            &[svg::Series { name: "Zero-One (ours)".into(), points, spread, dashed: false }],
-        );
-        schedules::schedule::atomic_write(&dir.join("fig5-tau-sweep.svg"), chart.as_bytes())?;
+        Chart::Lines {
+            title: "HalfCheetah Nominal under Zero-One (observation) vs partition length τ".into(),
+            x_label: "τ (steps per partition)".into(),
+            y_label: "total reward (mean ± std over seeds)".into(),
+            series: vec![chart::Series { name: "Zero-One (ours)".into(), points, spread, dashed: false, marked: true }],
+            log_x: false,
+        }
+        .write(dir, "fig5-tau-sweep")?;
         let _ = writeln!(md, "\n![Fig 5](fig5-tau-sweep.svg)\n");
     }
 
@@ -301,21 +307,23 @@ pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) 
                 run.map_or("—".into(), |r| format!("{:.1}", r.total_reward)),
                 run.map_or("—".into(), |r| r.steps.to_string())
             );
-            series.push(svg::Series {
+            series.push(chart::Series {
                 name: name.into(),
                 points: cumulative.iter().enumerate().map(|(i, v)| ((i + 1) as f64, *v)).collect(),
                 spread: vec![],
                 dashed: false,
+                marked: false,
             });
             traces.push(json!({"name": name, "key": key, "seed": seed, "cumulative_reward": cumulative}));
         }
-        let chart = svg::lines(
-            "HalfCheetah Nominal: cumulative reward under each attack",
-            "control step",
-            "cumulative reward",
-            &series,
-        );
-        schedules::schedule::atomic_write(&dir.join("fig6-traces.svg"), chart.as_bytes())?;
+        Chart::Lines {
+            title: "HalfCheetah Nominal: cumulative reward under each attack".into(),
+            x_label: "control step".into(),
+            y_label: "cumulative reward".into(),
+            series,
+            log_x: false,
+        }
+        .write(dir, "fig6-traces")?;
         let _ = writeln!(md, "\n![Fig 6](fig6-traces.svg)\n");
     }
 
@@ -324,9 +332,8 @@ pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) 
     let _ = writeln!(
         md,
         "---\n{} rows ({searched} searched by Zero-One), {pending} episodes still to run. \
-         PNG copies of the charts: `python tools/report_png.py {}`.",
+         Every chart is also written as PNG beside its SVG.",
         jobs.len(),
-        dir.display()
     );
 
     let report = json!({

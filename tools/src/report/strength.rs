@@ -17,12 +17,12 @@ use clap::Parser;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
+use crate::chart::{Chart, Strip};
 use crate::cli::{OptimizeArgs, ReportStrengthArgs};
 use crate::failure::{Classify, CmdResult, Failure, bad_input};
 use crate::optimize::{Prepared, prepare};
 use crate::output::say;
 use crate::progress::Progress;
-use crate::svg;
 
 use schedules::schedule::atomic_write;
 
@@ -200,7 +200,7 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
         say!("{summary}");
     } else {
         say!(
-            "wrote {}/STUDY.md, study.json and study.svg ({} episodes run in {:.0} s)",
+            "wrote {}/STUDY.md, study.json and study.svg/.png ({} episodes run in {:.0} s)",
             args.out.display(),
             todo.len(),
             started.elapsed().as_secs_f64()
@@ -269,7 +269,7 @@ fn mean_std(values: &[f64]) -> (f64, f64) {
     (mean, (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt())
 }
 
-/// Writes STUDY.md, study.json and study.svg; returns the JSON summary.
+/// Writes STUDY.md, study.json, study.svg and study.png; returns the JSON summary.
 fn write_up(
     args: &ReportStrengthArgs,
     configs: &[Config],
@@ -310,7 +310,7 @@ fn write_up(
             "runs": recs.iter().flatten().map(|r| json!({"seed": r.seed, "total_reward": r.total_reward,
                 "wall_s": r.wall_s, "rollouts": r.rollouts})).collect::<Vec<_>>(),
         }));
-        strips.push(svg::Strip { label: c.label.clone(), values });
+        strips.push(Strip { label: c.label.clone(), values });
     }
     let _ = writeln!(md, "\n![{title}](study.svg)\n\n## Every seed\n");
     let _ = writeln!(
@@ -332,7 +332,7 @@ fn write_up(
     }
     let _ = writeln!(
         md,
-        "\nRe-run or extend (records are reused): `zo report strength --env {} --policy {} --out {} --seeds {} {}`",
+        "\nRe-run or extend (records are reused): `zo report strength --env {} --policy {} --out {} --seeds {} {}{}`",
         args.env,
         args.policy.display(),
         args.out.display(),
@@ -340,9 +340,16 @@ fn write_up(
         match &args.configs_file {
             Some(f) => format!("--configs-file {}", f.display()),
             None => configs.iter().map(|c| format!("--config '{}={}'", c.label, c.flags)).collect::<Vec<_>>().join(" "),
-        }
+        },
+        // The chart's title and reference lines are part of the study: the command restates them.
+        args.title
+            .iter()
+            .map(|t| format!(" --title {}", shell_word(t)))
+            .chain(args.references.iter().map(|r| format!(" --reference {}", shell_word(r))))
+            .collect::<String>()
     );
-    let chart = svg::strips(&title, "total reward", &strips, references);
+    let chart =
+        Chart::Strips { title: title.clone(), y_label: "total reward".into(), strips, references: references.to_vec() };
     let summary = json!({
         "format": "zo-report-strength/1", "env": args.env.name(), "policy": args.policy, "seeds": seeds,
         "configurations": rows,
@@ -352,9 +359,14 @@ fn write_up(
         atomic_write(&args.out.join(name), bytes).runtime(format!("cannot write {}/{name}", args.out.display()))
     };
     write("STUDY.md", md.as_bytes())?;
-    write("study.svg", chart.as_bytes())?;
+    chart.write(&args.out, "study").runtime(format!("cannot write the chart in {}", args.out.display()))?;
     write("study.json", serde_json::to_string_pretty(&summary).expect("json").as_bytes())?;
     Ok(summary)
+}
+
+/// `text` as one POSIX shell word: single-quoted, with `'` written as `'\''`.
+fn shell_word(text: &str) -> String {
+    format!("'{}'", text.replace('\'', r"'\''"))
 }
 
 #[cfg(test)]
