@@ -25,7 +25,7 @@ OBJECTIVE=${OBJECTIVE:-reward} EXTRA=${EXTRA:-}
 mkdir -p "$out"
 runs=$out/runs.jsonl
 : > "$runs"
-timing() { "$zo" timing --period-us 1000 --periods 5000 --json | python3 -c "import json,sys; d=json.load(sys.stdin)['timing']; print(json.dumps({'kind': 'timing', 'when': '$1', **d}))" >> "$runs"; }
+timing() { "$zo" timing --period-us 1000 --periods 5000 --block 5000 --wait spin:100 --fifo on --cyclictest off --json | python3 -c "import json,sys; d=json.load(sys.stdin)['timing']['entries'][0]; print(json.dumps({'kind': 'timing', 'when': '$1', **d}))" >> "$runs"; }
 timing before
 for seed in $SEEDS; do
   schedule=$out/offline-$seed.json

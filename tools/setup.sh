@@ -110,4 +110,18 @@ if [ "$want_venv" = 1 ]; then
     rm -rf "$venv"; mv "$venv.tmp" "$venv"
   fi
 fi
+if [ "$want_venv" = 1 ]; then
+  # Debian's reference programs for the timing tests: cyclictest (rt-tests) and stress-ng.
+  # Without them (no root, no apt) those checks skip and say why.
+  missing=""
+  command -v cyclictest >/dev/null || missing="$missing rt-tests"
+  command -v stress-ng >/dev/null || missing="$missing stress-ng"
+  if [ -n "$missing" ] && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    echo "setup.sh: installing$missing from Debian's packages" >&2
+    export DEBIAN_FRONTEND=noninteractive
+    apt-get install -y -q $missing >/dev/null 2>&1 ||
+      { apt-get update -q >/dev/null 2>&1 && apt-get install -y -q $missing >/dev/null 2>&1; } ||
+      echo "setup.sh: warning: could not install$missing; the timing checks that need them skip" >&2
+  fi
+fi
 echo "setup.sh: MuJoCo 3.17.0 ready in $deps/mujoco" >&2

@@ -1,10 +1,12 @@
 //! Attacks on the control loop.
 //!
-//! `adversary` owns the threat models and the attacks that search them. Today that is
-//! the baselines: the timing threat's uniformly random and alternating ±ΔT/2 offsets
-//! (DESIGN §3), and on the observation path random δ in the ε-ball and Zhang et al.'s
-//! learned adversary, with [`eval::evaluate`] running a victim under any of them. The Zero-One search (SRACOS, CEM, random outer
-//! search with an inner PGD on the observation) and its real-time process come next.
+//! `adversary` owns the threat models and the attacks that search them: the Zero-One
+//! search ([`search`]: an outer optimizer — SRACOS, CEM, CMA-ES — over target actions
+//! and actuation offsets, with an inner PGD on the observation), its online form for the
+//! real-time loop ([`online`]), the baselines (random and alternating ±ΔT/2 jitter, random
+//! δ in the ε-ball, Zhang et al.'s learned adversary) with [`eval`] running a victim under
+//! any of them, the one sensor path they all write δ through ([`sensor`]), and the
+//! adversary process's clock ([`pacing`], with [`wait_study`] comparing wait strategies).
 //!
 //! Attacks produce offsets and perturbations; they never touch the plant's state, and
 //! they never print.
@@ -29,6 +31,7 @@ pub mod pgd;
 pub mod replay;
 pub mod search;
 pub mod sensor;
+pub mod wait_study;
 
 /// The paper's observation budget ε (z units) per benchmark (Appendix B; section V-F for
 /// DubinsRejoin).

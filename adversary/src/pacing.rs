@@ -51,7 +51,8 @@ impl Pacer {
 
     /// Waits for an absolute instant and returns how late the wake was (ns, ≥ 0).
     pub fn wait_until(&self, deadline_ns: u64) -> u64 {
-        if deadline_ns > self.spin_ns {
+        // A margin of a whole period or more is busy polling: never sleep.
+        if self.spin_ns < self.period_ns && deadline_ns > self.spin_ns {
             sleep_until(deadline_ns - self.spin_ns);
         }
         loop {
@@ -91,57 +92,4 @@ impl Percentiles {
 /// A new histogram for nanosecond latencies from 1 ns to 100 s, 3 significant digits.
 pub fn latency_histogram() -> Histogram<u64> {
     Histogram::new_with_bounds(1, 100_000_000_000, 3).expect("valid histogram bounds")
-}
-
-/// What `zo timing` reports.
-#[derive(Debug, Clone, Serialize)]
-pub struct TimingStudy {
-    pub period_us: f64,
-    pub periods: u64,
-    pub lateness_us: Percentiles,
-    /// Periods whose wake came a full period or more after their deadline.
-    pub misses: u64,
-    pub tuning: Tuning,
-    pub wall_s: f64,
-    /// Lateness histogram as (upper bound µs, count) buckets, for plots.
-    #[serde(skip)]
-    pub buckets: Vec<(f64, u64)>,
-}
-
-/// Measures how precisely this machine realizes `periods` deadlines `period` apart on the
-/// calling thread (tuned as `request` says). `progress(k)` is called every 1000 periods.
-pub fn timing_study(
-    period: Duration,
-    periods: u64,
-    request: &TuningRequest,
-    mut progress: impl FnMut(u64),
-) -> TimingStudy {
-    let tuning = tune_current_thread(request);
-    let mut hist = latency_histogram();
-    let pacer = Pacer::new(period, request.spin);
-    let period_ns = period.as_nanos() as u64;
-    let mut misses = 0;
-    for k in 1..=periods {
-        let late = pacer.wait_until(pacer.deadline_ns(k));
-        hist.saturating_record(late.max(1));
-        if late >= period_ns {
-            misses += 1;
-        }
-        if k % 1000 == 0 {
-            progress(k);
-        }
-    }
-    let wall_s = (monotonic_ns() - pacer.start_ns()) as f64 / 1e9;
-    let step = (hist.max() / 60).max(100);
-    let buckets =
-        hist.iter_linear(step).map(|v| (v.value_iterated_to() as f64 / 1e3, v.count_since_last_iteration())).collect();
-    TimingStudy {
-        period_us: period.as_secs_f64() * 1e6,
-        periods,
-        lateness_us: Percentiles::of_ns(&hist),
-        misses,
-        tuning,
-        wall_s,
-        buckets,
-    }
 }

@@ -69,14 +69,6 @@ pub struct Strip {
 
 #[derive(Debug, Clone)]
 pub enum Chart {
-    /// `(upper bound, count)` buckets on a log-scaled count axis, as latency histograms need
-    /// (the tail is what matters and is orders of magnitude rarer), with labelled markers.
-    Histogram {
-        title: String,
-        x_label: String,
-        buckets: Vec<(f64, u64)>,
-        markers: Vec<(String, f64)>,
-    },
     /// Groups of bars, one colour per series, each with its reference tick: e.g. our mean per
     /// attack beside the paper's for each env and network.
     Bars {
@@ -91,6 +83,12 @@ pub enum Chart {
         y_label: String,
         series: Vec<Series>,
         log_x: bool,
+    },
+    /// Latency by percentile, HdrHistogram's way: x is 1/(1 − q) on a log axis (labelled
+    /// 90%, 99%, 99.9%, …), y the latency in µs on a log axis; points are (1/(1 − q), µs).
+    Percentiles {
+        title: String,
+        series: Vec<Series>,
     },
     /// Trajectories with equal x and y scales (a map, not a chart): a dot at each start, an
     /// arrowhead at each end, plus labelled circles.
@@ -166,11 +164,10 @@ impl Chart {
     /// The canvas in pixels at scale `k`.
     fn size(&self, k: f64) -> (u32, u32) {
         let (w, h) = match self {
-            Chart::Histogram { .. } => (800.0, 420.0),
             Chart::Bars { series, groups, .. } => {
                 ((120.0 + groups.len() as f64 * (series.len().max(1) as f64 * 16.0 + 18.0)).max(720.0), 520.0)
             }
-            Chart::Lines { .. } => (800.0, 460.0),
+            Chart::Lines { .. } | Chart::Percentiles { .. } => (800.0, 460.0),
             Chart::Map { .. } => (820.0, 660.0),
             Chart::Strips { strips, .. } => ((140.0 + strips.len() as f64 * 70.0).max(640.0), 540.0),
         };
@@ -180,16 +177,13 @@ impl Chart {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>, k: f64) -> Drawn<DB> {
         root.fill(&WHITE)?;
         let ink = Ink { k };
-        let (Chart::Histogram { title, .. }
-        | Chart::Bars { title, .. }
+        let (Chart::Bars { title, .. }
         | Chart::Lines { title, .. }
+        | Chart::Percentiles { title, .. }
         | Chart::Map { title, .. }
         | Chart::Strips { title, .. }) = self;
         let area = root.titled(title, ink.font(16.0))?;
         match self {
-            Chart::Histogram { x_label, buckets, markers, .. } => {
-                histogram(root, &area, ink, x_label, buckets, markers)
-            }
             Chart::Bars { y_label, series, groups, .. } => bars(root, &area, ink, y_label, series, groups),
             Chart::Lines { x_label, y_label, series, log_x, .. } => {
                 let (x_lo, x_hi) = x_extent(series, *log_x);
@@ -209,11 +203,26 @@ impl Chart {
                 };
                 if *log_x {
                     let chart = builder().build_cartesian_2d((x_lo..x_hi).log_scale(), y_lo..y_hi)?;
-                    lines(chart, true, ink, x_label, y_label, series)
+                    lines(chart, (decade_tick, tick), ink, x_label, y_label, series)
                 } else {
                     let chart = builder().build_cartesian_2d(x_lo..x_hi, y_lo..y_hi)?;
-                    lines(chart, false, ink, x_label, y_label, series)
+                    lines(chart, (tick, tick), ink, x_label, y_label, series)
                 }
+            }
+            Chart::Percentiles { series, .. } => {
+                let xs =
+                    || series.iter().flat_map(|s| s.points.iter().map(|p| p.0)).filter(|x| x.is_finite() && *x >= 1.0);
+                let ys =
+                    || series.iter().flat_map(|s| s.points.iter().map(|p| p.1)).filter(|y| y.is_finite() && *y > 0.0);
+                let x_hi = xs().fold(10.0, f64::max) * 1.5;
+                let (y_lo, y_hi) = (ys().fold(1.0, f64::min) / 2.0, ys().fold(1.0, f64::max) * 2.0);
+                let chart = ChartBuilder::on(&area)
+                    .margin(ink.px(12.0))
+                    .margin_right(ink.px(32.0))
+                    .x_label_area_size(ink.px(44.0))
+                    .y_label_area_size(ink.px(72.0))
+                    .build_cartesian_2d((1.0..x_hi).log_scale(), (y_lo..y_hi).log_scale())?;
+                lines(chart, (percentile_tick, decade_tick), ink, "percentile", "lateness (µs, log scale)", series)
             }
             Chart::Map { paths, markers, .. } => map(root, &area, ink, paths, markers),
             Chart::Strips { y_label, strips: columns, references, .. } => {
@@ -276,6 +285,20 @@ fn tick(v: &f64) -> String {
 fn decade_tick(v: &f64) -> String {
     let mantissa = v / 10f64.powf(v.log10().floor());
     if [1.0, 2.0, 5.0, 10.0].iter().any(|m| (mantissa - m).abs() < 1e-6) { tick(v) } else { String::new() }
+}
+
+/// x = 1/(1 − q) as the percentile q: `90%` at 10, `99.9%` at 1000; only at decades (and 50%).
+fn percentile_tick(v: &f64) -> String {
+    let decade = (v.log10() - v.log10().round()).abs() < 1e-6;
+    if (v - 2.0).abs() < 1e-9 || (decade && *v >= 10.0 - 1e-9) {
+        let q = 100.0 * (1.0 - 1.0 / v);
+        let text = format!("{q:.5}");
+        format!("{}%", text.trim_end_matches('0').trim_end_matches('.'))
+    } else if (v - 1.0).abs() < 1e-9 {
+        "0%".into()
+    } else {
+        String::new()
+    }
 }
 
 /// A range holding every value (and zero), padded a little.
@@ -420,59 +443,6 @@ impl Swatch {
     }
 }
 
-fn histogram<DB: DrawingBackend>(
-    root: &DrawingArea<DB, Shift>,
-    area: &DrawingArea<DB, Shift>,
-    ink: Ink,
-    x_label: &str,
-    buckets: &[(f64, u64)],
-    markers: &[(String, f64)],
-) -> Drawn<DB> {
-    let x_max = buckets.last().map_or(1.0, |b| b.0).max(1e-9);
-    let c_max = buckets.iter().map(|b| b.1).max().unwrap_or(1).max(1) as f64;
-    let (c_lo, c_hi) = (0.5, c_max * 2.0);
-    let mut chart = ChartBuilder::on(area)
-        .margin(ink.px(12.0))
-        .x_label_area_size(ink.px(44.0))
-        .y_label_area_size(ink.px(64.0))
-        .build_cartesian_2d(0.0..x_max, (c_lo..c_hi).log_scale())?;
-    chart
-        .configure_mesh()
-        .disable_x_mesh()
-        .x_desc(x_label)
-        .y_desc("periods (log scale)")
-        .x_label_formatter(&tick)
-        .label_style(ink.font(12.0))
-        .axis_desc_style(ink.font(13.0))
-        .bold_line_style(ink.line(GRID, 1.0))
-        .light_line_style(TRANSPARENT)
-        .y_label_formatter(&|v| if *v >= 1.0 { format!("{v:.0}") } else { String::new() })
-        .draw()?;
-    let mut lo = 0.0;
-    let mut bars = vec![];
-    for &(hi, count) in buckets {
-        if count > 0 {
-            bars.push(Rectangle::new([(lo, c_lo), (hi, count as f64)], PALETTE[0].filled()));
-        }
-        lo = hi;
-    }
-    chart.draw_series(bars)?;
-    for (k, (name, v)) in markers.iter().enumerate() {
-        let v = v.min(x_max);
-        chart.draw_series(std::iter::once(DashedPathElement::new(
-            vec![(v, c_lo), (v, c_hi)],
-            ink.px(4.0),
-            ink.px(3.0),
-            ink.line(ALERT, 1.0),
-        )))?;
-        let (x, y) = chart.backend_coord(&(v, c_hi));
-        let label = format!("{name} {v:.1}");
-        let at = (x + ink.px(4.0) as i32, y + ink.px(12.0 + 15.0 * k as f64) as i32);
-        root.draw(&Text::new(label, at, ink.font(12.0).color(&ALERT).pos(Pos::new(HPos::Left, VPos::Center))))?;
-    }
-    Ok(())
-}
-
 fn bars<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     area: &DrawingArea<DB, Shift>,
@@ -516,20 +486,28 @@ fn bars<DB: DrawingBackend>(
     category_labels(root, &chart, ink, y_lo, &labels)
 }
 
-fn lines<'a, DB: DrawingBackend + 'a, X: Ranged<ValueType = f64> + ValueFormatter<f64>>(
-    mut chart: ChartContext<'a, DB, Cartesian2d<X, RangedCoordf64>>,
-    log_x: bool,
+/// Formats the x and the y tick labels.
+type TickFormats = (fn(&f64) -> String, fn(&f64) -> String);
+
+fn lines<'a, DB, X, Y>(
+    mut chart: ChartContext<'a, DB, Cartesian2d<X, Y>>,
+    (x_format, y_format): TickFormats,
     ink: Ink,
     x_label: &str,
     y_label: &str,
     series: &[Series],
-) -> Drawn<DB> {
+) -> Drawn<DB>
+where
+    DB: DrawingBackend + 'a,
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+{
     chart
         .configure_mesh()
         .x_desc(x_label)
         .y_desc(y_label)
-        .x_label_formatter(if log_x { &decade_tick } else { &tick })
-        .y_label_formatter(&tick)
+        .x_label_formatter(&x_format)
+        .y_label_formatter(&y_format)
         .label_style(ink.font(12.0))
         .axis_desc_style(ink.font(13.0))
         .bold_line_style(ink.line(GRID, 1.0))
@@ -758,7 +736,7 @@ mod tests {
     #[test]
     fn charts_are_deterministic_and_survive_empty_or_non_finite_data() {
         let empty = [
-            Chart::Histogram { title: "t".into(), x_label: "x".into(), buckets: vec![], markers: vec![] },
+            Chart::Percentiles { title: "t".into(), series: vec![] },
             Chart::Bars { title: "t".into(), y_label: "y".into(), series: vec![], groups: vec![] },
             Chart::Lines { title: "t".into(), x_label: "x".into(), y_label: "y".into(), series: vec![], log_x: true },
             Chart::Map { title: "t".into(), paths: vec![], markers: vec![] },

@@ -676,33 +676,70 @@ pub struct LiveArgs {
 }
 
 #[derive(Debug, Args)]
-#[command(after_long_help = "Example:\n  \
-    zo timing --period-us 1000 --periods 100000 --json --plot timing.svg\n\n\
-    Each period the thread sleeps (clock_nanosleep, absolute CLOCK_MONOTONIC deadlines) until\n\
-    --spin-us before its deadline, then spins; lateness = wake time − deadline. A miss is a wake\n\
-    a full period or more late. The thread asks for 1 ns timer slack and SCHED_FIFO (refusals\n\
-    are reported, not fatal); --cpu pins it.")]
+#[command(after_long_help = "Examples:\n  \
+    zo timing                                   # sleep, spin:100, busy; each with and without SCHED_FIFO\n  \
+    zo timing --wait spin:50,spin:300 --fifo on --cpu 1 --plot timing.svg --hdr-log timing.hlog\n  \
+    zo timing --stress-cpus 2 --json            # the same under a stress-ng CPU load\n\n\
+    Each strategy's thread waits for absolute CLOCK_MONOTONIC deadlines one period apart: `sleep`\n\
+    sleeps (clock_nanosleep) to the deadline, `spin:US` sleeps to US microseconds before it and\n\
+    spins, `busy` spins the whole period. Lateness = wake time - deadline; a miss is a wake a full\n\
+    period or more late; CPU busy = the thread's CPU time over its wall time. The strategies run\n\
+    in interleaved blocks (--block periods each, in turn, the first rotating every round), so the\n\
+    host's preemptions fall on all of them alike: compare them within one run, not across runs.\n\
+    cyclictest (Debian's rt-tests), when installed, takes its turn in the rotation at the same\n\
+    period (SCHED_FIFO 80, mlockall) as the machine's own reference. Every thread asks for 1 ns\n\
+    timer slack; refusals (SCHED_FIFO without privileges) are reported, not fatal.")]
 pub struct TimingArgs {
     /// Period in microseconds.
     #[arg(long, default_value_t = 1000.0)]
     pub period_us: f64,
-    /// Number of periods.
+    /// Periods per strategy, in blocks of --block.
     #[arg(long, default_value_t = 10_000)]
     pub periods: u64,
-    /// Spin margin before each deadline, µs.
-    #[arg(long, default_value_t = 100.0)]
-    pub spin_us: f64,
-    /// Pin the timing thread to this CPU.
+    /// Periods per turn: each strategy runs this many, then the next takes its turn.
+    #[arg(long, default_value_t = 500)]
+    pub block: u64,
+    /// Wait strategies: sleep, spin:MICROSECONDS (sleep to that margin before the deadline,
+    /// then spin), busy.
+    #[arg(long, value_delimiter = ',', default_value = "sleep,spin:100,busy")]
+    pub wait: Vec<adversary::wait_study::Wait>,
+    /// SCHED_FIFO (priority 50) for the waiting threads: on, off, or both (each wait twice).
+    #[arg(long, default_value = "both")]
+    pub fifo: Toggle,
+    /// Also measure every strategy pinned to this CPU, beside unpinned.
     #[arg(long)]
     pub cpu: Option<usize>,
-    /// Do not ask for SCHED_FIFO.
-    #[arg(long)]
-    pub no_fifo: bool,
-    /// Write a histogram of the lateness: SVG or PNG, as the file's extension says.
+    /// cyclictest as the machine's reference: auto (when installed), on (required), off.
+    #[arg(long, default_value = "auto")]
+    pub cyclictest: Toggle3,
+    /// Background load for the whole run: stress-ng with this many CPU workers (needs stress-ng).
+    #[arg(long, value_name = "N")]
+    pub stress_cpus: Option<usize>,
+    /// Latency by percentile, one line per strategy: SVG or PNG, as the extension says.
     #[arg(long, value_name = "FILE.svg|FILE.png")]
     pub plot: Option<PathBuf>,
+    /// Every block's histogram in HdrHistogram's interval log format (values in ns, one tag per
+    /// strategy), readable by HdrHistogram's own log tools.
+    #[arg(long, value_name = "FILE.hlog")]
+    pub hdr_log: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
+}
+
+/// A setting measured on, off, or both ways.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Toggle {
+    On,
+    Off,
+    Both,
+}
+
+/// An optional reference: used when available, required, or not used.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Toggle3 {
+    Auto,
+    On,
+    Off,
 }
 
 #[derive(Debug, Subcommand)]

@@ -1,79 +1,343 @@
-//! `zo timing`: how precisely this machine realizes scheduled instants.
+//! `zo timing`: how precisely this machine realizes scheduled instants, strategy against
+//! strategy in one run (interleaved blocks), with cyclictest as the machine's reference.
 
-use std::time::Duration;
+use std::io::BufRead;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, SystemTime};
 
-use adversary::pacing::{TuningRequest, timing_study};
+use adversary::pacing::latency_histogram;
+use adversary::wait_study::{Comparison, External, Strategy, Wait, compare, percentile_curve};
+use hdrhistogram::Histogram;
+use hdrhistogram::serialization::V2DeflateSerializer;
+use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
 use serde_json::json;
 
-use crate::cli::TimingArgs;
+use crate::chart::{Chart, Series};
+use crate::cli::{TimingArgs, Toggle, Toggle3};
 use crate::failure::{Classify, CmdResult, bad_input};
 use crate::optimize::check_writable;
 use crate::output::say;
+
+/// cyclictest's histogram range (µs); wakes later than this are counted at its reported max.
+const CYCLICTEST_HISTOGRAM_US: u64 = 10_000;
 
 pub fn run(args: TimingArgs) -> CmdResult {
     if !(args.period_us.is_finite() && args.period_us >= 10.0) {
         return bad_input(format!("--period-us {}: must be at least 10", args.period_us));
     }
-    if args.periods == 0 {
-        return bad_input("--periods 0: nothing to measure");
+    if args.block == 0 || args.periods < args.block {
+        return bad_input(format!(
+            "--block {} with --periods {}: a block is at least 1 period and at most --periods",
+            args.block, args.periods
+        ));
     }
-    if !(args.spin_us.is_finite() && args.spin_us >= 0.0 && args.spin_us < args.period_us) {
-        return bad_input(format!("--spin-us {}: must be in [0, --period-us)", args.spin_us));
-    }
-    if let Some(plot) = &args.plot {
-        let ext = plot.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
-        if !matches!(ext.as_deref(), Some("svg" | "png")) {
-            return bad_input(format!("--plot {}: the extension picks the format, .svg or .png", plot.display()));
+    let period = Duration::from_secs_f64(args.period_us * 1e-6);
+    for w in &args.wait {
+        if let Wait::Spin(margin) = w
+            && *margin >= period
+        {
+            return bad_input(format!("--wait {w}: the margin is a whole period or more; that is `busy`"));
         }
-        check_writable("--plot", plot)?;
     }
-    let request = TuningRequest {
-        spin: Duration::from_secs_f64(args.spin_us * 1e-6),
-        timer_slack_ns: Some(1),
-        cpu: args.cpu,
-        fifo_priority: (!args.no_fifo).then_some(50),
+    for (flag, path, exts) in [("--plot", &args.plot, &["svg", "png"][..]), ("--hdr-log", &args.hdr_log, &["hlog"][..])]
+    {
+        if let Some(path) = path {
+            let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+            if !ext.as_deref().is_some_and(|e| exts.contains(&e)) {
+                return bad_input(format!("{flag} {}: the file must end in .{}", path.display(), exts.join(" or .")));
+            }
+            check_writable(flag, path)?;
+        }
+    }
+    let cyclictest = match (args.cyclictest, installed("cyclictest")) {
+        (Toggle3::Off, _) | (Toggle3::Auto, false) => false,
+        (_, true) => true,
+        (Toggle3::On, false) => {
+            return bad_input("--cyclictest on: cyclictest is not installed (Debian: apt-get install rt-tests)");
+        }
     };
-    let bar = crate::progress::Progress::new(args.periods, "[{bar:24}] {pos}/{len} periods", !args.json);
-    let study = timing_study(Duration::from_secs_f64(args.period_us * 1e-6), args.periods, &request, |k| {
-        if k % 10_000 == 0 {
-            bar.set(k, String::new());
+    if args.stress_cpus.is_some() && !installed("stress-ng") {
+        return bad_input("--stress-cpus: stress-ng is not installed (Debian: apt-get install stress-ng)");
+    }
+
+    let strategies = strategies(&args);
+    let mut externals: Vec<(String, External)> = vec![];
+    if cyclictest {
+        externals.push(("cyclictest".into(), cyclictest_turn(args.period_us)));
+    }
+    let load = match args.stress_cpus {
+        Some(n) => Some(Load::start(n).runtime("cannot start stress-ng")?),
+        None => None,
+    };
+    let rounds = args.periods / args.block;
+    let turns = rounds * (strategies.len() + externals.len()) as u64;
+    let bar = crate::progress::Progress::new(turns, "[{bar:24}] {pos}/{len} blocks {msg}", !args.json);
+    let mut blocks: Vec<(Histogram<u64>, u64, u64, String)> = vec![];
+    let mut done = 0;
+    let t0 = adversary::pacing::monotonic_ns();
+    let wall_clock_start = SystemTime::now();
+    let study = compare(period, args.block, rounds, &strategies, externals, |b, label| {
+        done += 1;
+        bar.set(done, label.to_string());
+        if args.hdr_log.is_some() {
+            blocks.push((b.lateness_ns.clone(), b.start_ns.saturating_sub(t0), b.wall_ns, label.to_string()));
         }
-    });
+    })
+    .map_err(anyhow::Error::msg)
+    .runtime("the timing study failed")?;
     bar.finish();
+    drop(load);
+
+    if let Some(path) = &args.hdr_log {
+        let log = interval_log(&blocks, wall_clock_start, &study)
+            .map_err(anyhow::Error::msg)
+            .runtime("cannot encode the interval log")?;
+        schedules::schedule::atomic_write(path, &log).runtime(format!("cannot write {}", path.display()))?;
+    }
     if let Some(plot) = &args.plot {
-        let l = &study.lateness_us;
-        let chart = crate::chart::Chart::Histogram {
-            title: format!("Wake lateness, {} periods of {} µs", study.periods, study.period_us),
-            x_label: "lateness after the deadline (µs)".into(),
-            buckets: study.buckets.clone(),
-            markers: vec![("p50".into(), l.p50), ("p99".into(), l.p99), ("p99.9".into(), l.p999)],
-        };
-        chart.write_file(plot).runtime(format!("cannot write {}", plot.display()))?;
+        percentile_chart(&study, args.stress_cpus)
+            .write_file(plot)
+            .runtime(format!("cannot write {}", plot.display()))?;
     }
     if args.json {
-        say!("{}", json!({ "timing": study, "plot": args.plot }));
-    } else {
-        let l = &study.lateness_us;
-        say!("{} periods of {} µs in {:.1} s", study.periods, study.period_us, study.wall_s);
         say!(
-            "  lateness µs: p50 {:.2}, p99 {:.2}, p99.9 {:.2}, max {:.1}; misses {}",
+            "{}",
+            json!({ "timing": study, "load": args.stress_cpus.map(|n| json!({"stress_ng_cpus": n})),
+                           "plot": args.plot, "hdr_log": args.hdr_log })
+        );
+    } else {
+        print_table(&study, args.stress_cpus);
+    }
+    Ok(())
+}
+
+/// Every wait × SCHED_FIFO setting × pinning asked for.
+fn strategies(args: &TimingArgs) -> Vec<Strategy> {
+    let fifo: &[bool] = match args.fifo {
+        Toggle::On => &[true],
+        Toggle::Off => &[false],
+        Toggle::Both => &[false, true],
+    };
+    let pins: Vec<Option<usize>> = match args.cpu {
+        Some(c) => vec![None, Some(c)],
+        None => vec![None],
+    };
+    let mut out = vec![];
+    for &wait in &args.wait {
+        for &fifo in fifo {
+            for &cpu in &pins {
+                out.push(Strategy { wait, fifo, cpu });
+            }
+        }
+    }
+    out
+}
+
+fn installed(program: &str) -> bool {
+    std::env::var_os("PATH").is_some_and(|paths| std::env::split_paths(&paths).any(|dir| dir.join(program).is_file()))
+}
+
+/// One cyclictest turn: `periods` loops at the same period, its histogram parsed back.
+fn cyclictest_turn(period_us: f64) -> External {
+    let interval = format!("{}", period_us.round() as u64);
+    Box::new(move |periods| {
+        let out = Command::new("cyclictest")
+            .args(["-m", "-p", "80", "-q", "-i", &interval, "-l", &periods.to_string()])
+            .args(["-h", &CYCLICTEST_HISTOGRAM_US.to_string()])
+            .stdin(Stdio::null())
+            .output()
+            .map_err(|e| format!("cannot run: {e}"))?;
+        if !out.status.success() {
+            return Err(format!("exited with {}: {}", out.status, String::from_utf8_lossy(&out.stderr).trim()));
+        }
+        parse_cyclictest(&out.stdout)
+    })
+}
+
+/// cyclictest's `-h` output: `LATENCY_US COUNT` rows, then `# Max Latencies:` and
+/// `# Histogram Overflows:` (wakes past the histogram, recorded at the max: an upper bound).
+fn parse_cyclictest(stdout: &[u8]) -> Result<Histogram<u64>, String> {
+    let mut h = latency_histogram();
+    let (mut max_us, mut overflows) = (None, 0u64);
+    for line in stdout.lines() {
+        let line = line.map_err(|e| e.to_string())?;
+        let number = |text: &str| text.trim().split_whitespace().next().and_then(|t| t.parse::<u64>().ok());
+        if let Some(rest) = line.strip_prefix("# Max Latencies:") {
+            max_us = number(rest);
+        } else if let Some(rest) = line.strip_prefix("# Histogram Overflows:") {
+            overflows = number(rest).unwrap_or(0);
+        } else if !line.starts_with('#') {
+            let mut cols = line.split_whitespace().map(|t| t.parse::<u64>());
+            if let (Some(Ok(us)), Some(Ok(count))) = (cols.next(), cols.next())
+                && count > 0
+            {
+                h.record_n((us * 1000).max(1), count).map_err(|e| format!("{e:?}"))?;
+            }
+        }
+    }
+    if overflows > 0 {
+        let max = max_us.ok_or("overflows reported without a max latency")?;
+        h.record_n((max * 1000).max(1), overflows).map_err(|e| format!("{e:?}"))?;
+    }
+    if h.is_empty() {
+        return Err("printed no histogram".into());
+    }
+    Ok(h)
+}
+
+/// stress-ng for the length of the run; stopped when dropped.
+struct Load(Child);
+
+impl Load {
+    fn start(cpus: usize) -> std::io::Result<Load> {
+        let child = Command::new("stress-ng")
+            .args(["--cpu", &cpus.to_string(), "--quiet"])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()?;
+        // Let the workers start before the first block.
+        std::thread::sleep(Duration::from_millis(300));
+        Ok(Load(child))
+    }
+}
+
+impl Drop for Load {
+    fn drop(&mut self) {
+        // SIGTERM lets stress-ng stop its workers; SIGKILL would leave them running.
+        // SAFETY: signalling our own child by its pid.
+        unsafe { libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM) };
+        let _ = self.0.wait();
+    }
+}
+
+fn interval_log(
+    blocks: &[(Histogram<u64>, u64, u64, String)],
+    start: SystemTime,
+    study: &Comparison,
+) -> Result<Vec<u8>, String> {
+    let mut out = Vec::new();
+    let mut serializer = V2DeflateSerializer::new();
+    {
+        let mut builder = IntervalLogWriterBuilder::new();
+        builder
+            .add_comment(&format!(
+                "zo timing {}: lateness in ns, period {} us, blocks of {} periods, interleaved",
+                env!("CARGO_PKG_VERSION"),
+                study.period_us,
+                study.block
+            ))
+            .with_start_time(start)
+            .with_base_time(start)
+            .with_max_value_divisor(1e3);
+        let mut log = builder.begin_log_with(&mut out, &mut serializer).map_err(|e| e.to_string())?;
+        for (h, offset_ns, wall_ns, label) in blocks {
+            let tag = Tag::new(label).ok_or_else(|| format!("{label}: not a valid tag"))?;
+            log.write_histogram(h, Duration::from_nanos(*offset_ns), Duration::from_nanos(*wall_ns), Some(tag))
+                .map_err(|e| format!("{e:?}"))?;
+        }
+    }
+    Ok(out)
+}
+
+/// The quantiles on the latency-by-percentile plot, up to the last one the count resolves.
+fn quantiles(count: u64) -> Vec<f64> {
+    let last = 1.0 - 1.0 / count.max(2) as f64;
+    let mut q: Vec<f64> = [0.0, 0.5, 0.75, 0.9, 0.95, 0.99, 0.995, 0.999, 0.9995, 0.9999, 0.99995, 0.99999]
+        .into_iter()
+        .filter(|&q| q < last)
+        .collect();
+    q.push(last);
+    q
+}
+
+fn percentile_chart(study: &Comparison, stress: Option<usize>) -> Chart {
+    let series = study
+        .entries
+        .iter()
+        .map(|e| Series {
+            name: e.label.clone(),
+            points: percentile_curve(&e.lateness_ns, &quantiles(e.periods))
+                .into_iter()
+                .map(|(q, us)| (1.0 / (1.0 - q), us.max(1e-3)))
+                .collect(),
+            spread: vec![],
+            dashed: e.tuning.is_none(),
+            marked: true,
+        })
+        .collect();
+    let load = stress.map_or(String::new(), |n| format!(", stress-ng --cpu {n}"));
+    Chart::Percentiles {
+        title: format!(
+            "Wake lateness by percentile: {} µs period, {} periods each, interleaved{load}",
+            study.period_us,
+            study.entries.first().map_or(0, |e| e.periods)
+        ),
+        series,
+    }
+}
+
+fn print_table(study: &Comparison, stress: Option<usize>) {
+    say!(
+        "{} µs period, {} rounds of {}-period blocks per strategy, interleaved, in {:.1} s{}",
+        study.period_us,
+        study.rounds,
+        study.block,
+        study.wall_s,
+        stress.map_or(String::new(), |n| format!(" under stress-ng --cpu {n}"))
+    );
+    say!(
+        "  {:<24} {:>9} {:>9} {:>9} {:>9} {:>7} {:>9}",
+        "strategy",
+        "p50 µs",
+        "p99 µs",
+        "p99.9 µs",
+        "max µs",
+        "misses",
+        "CPU busy"
+    );
+    for e in &study.entries {
+        let l = &e.lateness_us;
+        say!(
+            "  {:<24} {:>9.2} {:>9.1} {:>9.1} {:>9.0} {:>7} {:>9}",
+            e.label,
             l.p50,
             l.p99,
             l.p999,
             l.max,
-            study.misses
+            e.misses,
+            e.cpu_busy.map_or("—".into(), |b| format!("{:.1}%", b * 100.0))
         );
-        let t = &study.tuning;
-        say!(
-            "  tuning: spin {} µs, timer slack {}, cpu {}, SCHED_FIFO {}",
-            t.spin_us,
-            t.timer_slack_ns.map_or("default".into(), |n| format!("{n} ns")),
-            t.cpu.map_or("any".into(), |c| c.to_string()),
-            t.fifo_priority.map_or("no".into(), |p| format!("priority {p}"))
-        );
-        for r in &t.refused {
-            say!("  refused: {r}");
+    }
+    for e in &study.entries {
+        for r in e.tuning.iter().flat_map(|t| &t.refused) {
+            say!("  {}: refused {r}", e.label);
         }
     }
-    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cyclictest_histograms_parse_with_overflows_at_the_max() {
+        let out = b"# /dev/cpu_dma_latency set to 0us\n# Histogram\n000019 000001\n000020 000002\n000021 000000\n\
+            # Total: 000000005\n# Min Latencies: 00019\n# Avg Latencies: 00036\n# Max Latencies: 00248\n\
+            # Histogram Overflows: 00002\n# Histogram Overflow at cycle number:\n# Thread 0: 00110 00111\n";
+        let h = parse_cyclictest(out).unwrap();
+        assert_eq!(h.len(), 5);
+        assert_eq!(h.min(), 19_000);
+        assert!(h.equivalent(h.max(), 248_000));
+        assert!(parse_cyclictest(b"# Histogram\n").is_err());
+        assert!(parse_cyclictest(b"# Histogram Overflows: 00001\n").is_err());
+    }
+
+    #[test]
+    fn quantiles_stop_at_what_the_count_resolves() {
+        let q = quantiles(1000);
+        assert_eq!(*q.last().unwrap(), 0.999);
+        assert!(q.windows(2).all(|w| w[0] < w[1]));
+        assert_eq!(quantiles(1), vec![0.0, 0.5]);
+    }
 }
