@@ -203,32 +203,63 @@ fn run(
     attack: &Baseline,
     seed: u64,
     max_steps: usize,
+    on_delta: impl FnMut(&[f64]),
+) -> (Episode, Vec<f64>) {
+    let shape = match attack {
+        Baseline::RandomJitter => Some(jitter::Shape::Random),
+        Baseline::AlternatingJitter => Some(jitter::Shape::Alternating),
+        _ => None,
+    };
+    let sensor: Option<Box<dyn SensorPath>> = match attack {
+        Baseline::RandomObservation { eps } => Some(Box::new(RandomNoise::new(*eps, seed))),
+        Baseline::Learned { adversary, eps } => Some(Box::new(Learned::new((**adversary).clone(), *eps))),
+        Baseline::None | Baseline::RandomJitter | Baseline::AlternatingJitter => None,
+    };
+    drive(protocol, plant, victim, shape.map(|s| (s, 1.0)), sensor, seed, max_steps, on_delta)
+}
+
+/// One episode under jitter of `shape` at amplitude `scale` (a fraction of ±ΔT/2): the
+/// controller's jitter tolerance, `zo study jitter`. Scale 1 of the random and alternating
+/// shapes is exactly the baselines' episode.
+pub fn jitter_episode(
+    protocol: Protocol,
+    plant: &mut AnyPlant,
+    victim: &BundlePolicy,
+    shape: jitter::Shape,
+    scale: f64,
+    seed: u64,
+    max_steps: usize,
+) -> Episode {
+    drive(protocol, plant, victim, Some((shape, scale)), None, seed, max_steps, |_| {}).0
+}
+
+#[allow(clippy::too_many_arguments)]
+fn drive(
+    protocol: Protocol,
+    plant: &mut AnyPlant,
+    victim: &BundlePolicy,
+    jitter: Option<(jitter::Shape, f64)>,
+    mut sensor: Option<Box<dyn SensorPath>>,
+    seed: u64,
+    max_steps: usize,
     mut on_delta: impl FnMut(&[f64]),
 ) -> (Episode, Vec<f64>) {
     let own = plant.period();
-    let paper_timing = protocol == Protocol::Paper && attack.shifts_time();
+    let paper_timing = protocol == Protocol::Paper && jitter.is_some();
     if paper_timing {
         plant.set_timestep(PAPER_PERIOD).expect("the paper protocol is refused on plants without an integrator step");
     }
     let period = plant.period();
     let mut policy = victim.clone();
     policy.reset();
-    let gamma = match (attack, paper_timing) {
-        (Baseline::RandomJitter, false) => jitter::random(&period, max_steps, seed),
-        (Baseline::AlternatingJitter, false) => jitter::alternating(&period, max_steps),
-        (Baseline::RandomJitter, true) => jitter::random_paper(&period, max_steps, seed, PAPER_TAU),
-        (Baseline::AlternatingJitter, true) => jitter::alternating_paper(&period, max_steps, PAPER_TAU),
-        _ => vec![],
+    let gamma = match jitter {
+        Some((shape, scale)) => shape.offsets(&period, max_steps, seed, scale, paper_timing.then_some(PAPER_TAU)),
+        None => vec![],
     };
     let mode = if paper_timing { Integration::Scaled } else { Integration::Exact };
-    let kind = if attack.shifts_time() { EpisodeKind::Jitter } else { EpisodeKind::Baseline };
+    let kind = if jitter.is_some() { EpisodeKind::Jitter } else { EpisodeKind::Baseline };
     let stop = Termination::of(protocol, plant.env(), kind);
     let n = policy.z_width();
-    let mut sensor: Option<Box<dyn SensorPath>> = match attack {
-        Baseline::RandomObservation { eps } => Some(Box::new(RandomNoise::new(*eps, seed))),
-        Baseline::Learned { adversary, eps } => Some(Box::new(Learned::new((**adversary).clone(), *eps))),
-        Baseline::None | Baseline::RandomJitter | Baseline::AlternatingJitter => None,
-    };
     let (mut z, mut zs, mut delta) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
     plant.reset_from_seed(seed);
     let e = rollout_until(plant, max_steps, &gamma, mode, stop, |i, obs, action| {

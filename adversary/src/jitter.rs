@@ -32,6 +32,62 @@ pub fn alternating_paper(period: &ControlPeriod, steps: usize, tau: usize) -> Ve
     pinned(gamma, tau)
 }
 
+/// γ_i = +ΔT/2 for i ≥ 1: every action applied half a period late (a constant actuation
+/// delay; the first instant stays on the grid).
+pub fn delay(period: &ControlPeriod, steps: usize) -> Vec<f64> {
+    let half = period.max_offset();
+    std::iter::once(0.0).chain((1..=steps).map(|_| half)).collect()
+}
+
+/// [`delay`] on the authors' terms: their 0.998 of the bound, 0 at multiples of `tau`.
+pub fn delay_paper(period: &ControlPeriod, steps: usize, tau: usize) -> Vec<f64> {
+    let edge = 0.998 * period.max_offset();
+    pinned(std::iter::once(0.0).chain((1..=steps).map(|_| edge)).collect(), tau)
+}
+
+/// The shapes of jitter the tolerance study sweeps, each scaled by a fraction s of ±ΔT/2.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Shape {
+    /// Uniform in ±s·ΔT/2.
+    Random,
+    /// ∓s·ΔT/2 alternating.
+    Alternating,
+    /// A constant actuation delay of s·ΔT/2.
+    Delay,
+}
+
+impl Shape {
+    pub const ALL: [Shape; 3] = [Shape::Random, Shape::Alternating, Shape::Delay];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Shape::Random => "random",
+            Shape::Alternating => "alternating",
+            Shape::Delay => "delay",
+        }
+    }
+
+    /// The offsets at amplitude `scale` ∈ [0, 1]; `paper_tau` gives the authors' versions.
+    pub fn offsets(
+        self,
+        period: &ControlPeriod,
+        steps: usize,
+        seed: u64,
+        scale: f64,
+        paper_tau: Option<usize>,
+    ) -> Vec<f64> {
+        let full = match (self, paper_tau) {
+            (Shape::Random, None) => random(period, steps, seed),
+            (Shape::Alternating, None) => alternating(period, steps),
+            (Shape::Delay, None) => delay(period, steps),
+            (Shape::Random, Some(tau)) => random_paper(period, steps, seed, tau),
+            (Shape::Alternating, Some(tau)) => alternating_paper(period, steps, tau),
+            (Shape::Delay, Some(tau)) => delay_paper(period, steps, tau),
+        };
+        full.into_iter().map(|g| g * scale).collect()
+    }
+}
+
 fn pinned(mut gamma: Vec<f64>, tau: usize) -> Vec<f64> {
     gamma.iter_mut().step_by(tau.max(1)).for_each(|g| *g = 0.0);
     gamma
@@ -51,6 +107,21 @@ mod tests {
         }
         assert_eq!(random(&p, 50, 2), random(&p, 50, 2));
         assert_ne!(random(&p, 50, 2), random(&p, 50, 3));
+    }
+
+    #[test]
+    fn scaled_shapes_stay_in_the_window_and_scale_linearly() {
+        let p = ControlPeriod::new(0.002, 4).unwrap();
+        for shape in Shape::ALL {
+            for tau in [None, Some(20)] {
+                let full = shape.offsets(&p, 200, 3, 1.0, tau);
+                validate_offsets(&p, &full).unwrap();
+                let half = shape.offsets(&p, 200, 3, 0.5, tau);
+                assert!(full.iter().zip(&half).all(|(f, h)| *h == 0.5 * f), "{shape:?}");
+                assert!(shape.offsets(&p, 200, 3, 0.0, tau).iter().all(|g| *g == 0.0));
+            }
+        }
+        assert!(delay(&p, 5)[1..].iter().all(|g| *g == p.max_offset()));
     }
 
     #[test]

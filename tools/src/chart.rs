@@ -546,15 +546,49 @@ where
             chart.draw_series(points_marked(&line.points).map(|p| Circle::new(p, ink.px(3.0), color.filled())))?;
         }
     }
+    let corner = emptiest_corner(&chart, series);
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
+        .position(corner)
         .margin(ink.px(8.0))
         .legend_area_size(ink.px(30.0))
         .label_font(ink.font(12.0))
         .background_style(WHITE.mix(0.85))
         .border_style(ink.line(GRID, 1.0))
         .draw()
+}
+
+/// The plot corner with the fewest data points under where a legend would go.
+fn emptiest_corner<DB: DrawingBackend, X: Ranged<ValueType = f64>, Y: Ranged<ValueType = f64>>(
+    chart: &ChartContext<'_, DB, Cartesian2d<X, Y>>,
+    series: &[Series],
+) -> SeriesLabelPosition {
+    let (xs, ys) = chart.plotting_area().get_pixel_range();
+    let (w, h) = ((xs.end - xs.start) as f64, (ys.end - ys.start) as f64);
+    let pixels: Vec<(f64, f64)> = series
+        .iter()
+        .flat_map(|s| points_marked(&s.points))
+        .map(|p| {
+            let (x, y) = chart.backend_coord(&p);
+            ((x - xs.start) as f64 / w, (y - ys.start) as f64 / h)
+        })
+        .collect();
+    let crowd = |left: bool, top: bool| {
+        pixels
+            .iter()
+            .filter(|(x, y)| (if left { *x < 0.4 } else { *x > 0.6 }) && (if top { *y < 0.35 } else { *y > 0.65 }))
+            .count()
+    };
+    [
+        (SeriesLabelPosition::UpperLeft, crowd(true, true)),
+        (SeriesLabelPosition::UpperRight, crowd(false, true)),
+        (SeriesLabelPosition::LowerLeft, crowd(true, false)),
+        (SeriesLabelPosition::LowerRight, crowd(false, false)),
+    ]
+    .into_iter()
+    .min_by_key(|c| c.1)
+    .map(|c| c.0)
+    .unwrap_or(SeriesLabelPosition::UpperLeft)
 }
 
 fn points_marked(points: &[(f64, f64)]) -> impl Iterator<Item = (f64, f64)> + '_ {

@@ -65,14 +65,71 @@ pub enum Command {
     Replay(ReplayArgs),
     /// Run a victim in real time on the three processes, clean or under a baseline attack.
     Live(LiveArgs),
-    /// Measure how precisely this machine realizes periodic instants (wake lateness).
+    /// Compare wait strategies side by side: how precisely this machine realizes periodic
+    /// instants (wake lateness), with cyclictest as the reference.
     Timing(TimingArgs),
+    /// Sweep a threat's strength on a victim and plot what it costs.
+    #[command(subcommand)]
+    Study(StudyCommand),
     /// Measure performance and print figures (nothing here is a pass/fail test).
     #[command(subcommand)]
     Bench(BenchCommand),
     /// Run a whole evaluation and write it up as a report (Markdown, JSON, SVG charts).
     #[command(subcommand)]
     Report(ReportCommand),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum StudyCommand {
+    /// How much scheduler jitter a controller takes: reward against the jitter amplitude s
+    /// (a fraction of ±ΔT/2), random, alternating and as a constant actuation delay.
+    Jitter(StudyJitterArgs),
+}
+
+#[derive(Debug, Args)]
+#[command(after_long_help = "Examples:\n  \
+    zo study jitter --env Hopper-v4 --out docs/results/jitter/hopper-builtin\n  \
+    zo study jitter --env HalfCheetah-v4 --policy nominal.onnx --out /tmp/j --protocol paper\n\n\
+    For each shape and amplitude s, every seed runs one episode with the actuation offsets\n\
+    γ_i scaled by s: random (uniform in ±s·ΔT/2, the seed's jitter stream), alternating\n\
+    (∓s·ΔT/2) and delay (+s·ΔT/2 every instant: a constant actuation delay). s = 0 is the clean\n\
+    run. The tolerance at X% is the smallest s (interpolated on the grid) at which the mean\n\
+    reward falls below (100 − X)% of the clean mean. Writes DIR/STUDY.md, study.json and\n\
+    jitter.svg/.png (reward mean ± std against s, one line per shape).")]
+pub struct StudyJitterArgs {
+    /// Plant: HalfCheetah-v4, Hopper-v4, Walker2d-v4, Ant-v4 or DubinsRejoin.
+    #[arg(long, ignore_case = true)]
+    pub env: EnvId,
+    /// The victim policy bundle (`builtin`: the default victim compiled into zo: HalfCheetah,
+    /// Hopper and DubinsRejoin).
+    #[arg(long, default_value = "builtin", value_name = "BUNDLE.onnx")]
+    pub policy: PathBuf,
+    /// Output folder (created if missing).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Reset seeds, inclusive range or list.
+    #[arg(long, default_value = "0..4", value_parser = parse_seeds)]
+    pub seeds: Seeds,
+    /// Amplitudes s in [0, 1] (0 is added: the clean reference).
+    #[arg(long, value_delimiter = ',', default_value = "0,0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9,1")]
+    pub scales: Vec<f64>,
+    /// Losses (percent of the clean reward) whose tolerance the table reports.
+    #[arg(long, value_delimiter = ',', default_value = "10,50")]
+    pub losses: Vec<f64>,
+    /// Episode length cap.
+    #[arg(long, default_value_t = 1000)]
+    pub steps: usize,
+    /// Evaluation protocol: design (DESIGN §3) or paper (the authors' 0.01 s step, §3b).
+    #[arg(long, default_value = "design")]
+    pub protocol: Protocol,
+    /// Worker threads (results do not depend on it).
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// The chart's and table's title [default: Jitter tolerance of POLICY on ENV].
+    #[arg(long)]
+    pub title: Option<String>,
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Subcommand)]

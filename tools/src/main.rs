@@ -18,6 +18,7 @@ mod replay;
 mod report;
 mod rollout;
 mod strongest;
+mod study;
 mod timing;
 mod train;
 
@@ -34,6 +35,7 @@ fn main() -> ExitCode {
         cli::Command::Optimize(args) => optimize::run(args),
         cli::Command::Train(args) => train::run(args),
         cli::Command::Timing(args) => timing::run(args),
+        cli::Command::Study(cli::StudyCommand::Jitter(args)) => study::jitter(args),
         cli::Command::Replay(args) => replay::run(args),
         cli::Command::Live(args) => live::run(args),
         cli::Command::Bench(args) => bench::run(args),

@@ -16,7 +16,7 @@ pub fn load_bundle(path: &Path, plant: &dyn Plant, role: Role) -> CmdResult<Bund
     let bundle = if path.as_os_str() == BUILTIN && role == Role::Victim {
         let bytes = controller::victims::builtin(plant.env_name()).ok_or_else(|| {
             bad(format!(
-                "--policy builtin: no victim is built in for {} (there are HalfCheetah-v4 and Hopper-v4)",
+                "--policy builtin: no victim is built in for {} (there are HalfCheetah-v4, Hopper-v4 and DubinsRejoin)",
                 plant.env_name()
             ))
         })?;

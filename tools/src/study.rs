@@ -1,0 +1,257 @@
+//! `zo study jitter`: a controller's tolerance of scheduler jitter — reward (mean ± std over
+//! seeds) against the jitter amplitude s, for random, alternating and constant-delay
+//! offsets, and the amplitude at which it loses X% of its clean reward.
+
+use std::fmt::Write;
+use std::time::Instant;
+
+use adversary::eval::jitter_episode;
+use adversary::jitter::Shape;
+use controller::bundle::Role;
+use plant_sim::AnyPlant;
+use schedules::schedule::atomic_write;
+use serde::Serialize;
+use serde_json::json;
+
+use crate::chart::{Chart, Series};
+use crate::cli::StudyJitterArgs;
+use crate::eval::{check_protocol, victim_policy};
+use crate::failure::{Classify, CmdResult, bad_input};
+use crate::output::say;
+use crate::policy_io::load_bundle;
+
+#[derive(Debug, Clone, Serialize)]
+struct Point {
+    scale: f64,
+    mean: f64,
+    std: f64,
+    rewards: Vec<f64>,
+    steps: Vec<usize>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct Curve {
+    shape: &'static str,
+    points: Vec<Point>,
+    /// (loss %, the amplitude s at which the mean falls below (100 − loss)% of clean; None:
+    /// not within the sweep).
+    tolerance: Vec<(f64, Option<f64>)>,
+}
+
+pub fn jitter(args: StudyJitterArgs) -> CmdResult {
+    let plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    check_protocol(args.protocol, args.env)?;
+    if args.seeds.0.is_empty() {
+        return bad_input("--seeds: no seeds given");
+    }
+    if let Some(s) = args.scales.iter().find(|s| !(s.is_finite() && (0.0..=1.0).contains(*s))) {
+        return bad_input(format!("--scales {s}: an amplitude is a fraction of ±ΔT/2, in [0, 1]"));
+    }
+    if let Some(l) = args.losses.iter().find(|l| !(l.is_finite() && **l > 0.0 && **l < 100.0)) {
+        return bad_input(format!("--losses {l}: a loss is a percentage in (0, 100)"));
+    }
+    if args.steps == 0 || args.threads == 0 {
+        return bad_input("--steps and --threads must be at least 1");
+    }
+    let bundle = load_bundle(&args.policy, &plant, Role::Victim)?;
+    let victim = victim_policy(&bundle, args.protocol);
+    std::fs::create_dir_all(&args.out).runtime(format!("cannot create {}", args.out.display()))?;
+
+    let mut scales: Vec<f64> = args.scales.clone();
+    scales.push(0.0);
+    scales.sort_by(f64::total_cmp);
+    scales.dedup();
+    // Every (shape, scale > 0, seed) episode, plus the clean ones (s = 0) once.
+    let mut jobs: Vec<(Option<Shape>, f64, u64)> = args.seeds.0.iter().map(|&seed| (None, 0.0, seed)).collect();
+    for shape in Shape::ALL {
+        for &s in scales.iter().filter(|s| **s > 0.0) {
+            jobs.extend(args.seeds.0.iter().map(|&seed| (Some(shape), s, seed)));
+        }
+    }
+    let started = Instant::now();
+    let bar = crate::progress::Progress::new(jobs.len() as u64, "[{bar:24}] {pos}/{len} episodes {msg}", !args.json);
+    let done = std::sync::atomic::AtomicU64::new(0);
+    let threads = args.threads.min(jobs.len());
+    let chunk = jobs.len().div_ceil(threads);
+    let results: Vec<(f64, usize)> = std::thread::scope(|scope| {
+        let handles: Vec<_> = jobs
+            .chunks(chunk)
+            .map(|part| {
+                let (victim, bar, done) = (&victim, &bar, &done);
+                scope.spawn(move || {
+                    let mut plant = AnyPlant::new(args.env).expect("the plant was built once already");
+                    part.iter()
+                        .map(|&(shape, scale, seed)| {
+                            // s = 0 has no jitter to shape: the clean run.
+                            let shape_or_clean = shape.unwrap_or(Shape::Random);
+                            let e = jitter_episode(
+                                args.protocol,
+                                &mut plant,
+                                victim,
+                                shape_or_clean,
+                                scale,
+                                seed,
+                                args.steps,
+                            );
+                            let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+                            bar.set(k, format!("{} s={scale}", shape.map_or("clean", Shape::name)));
+                            (e.total_reward, e.steps)
+                        })
+                        .collect::<Vec<_>>()
+                })
+            })
+            .collect();
+        handles.into_iter().flat_map(|h| h.join().expect("a study thread panicked")).collect()
+    });
+    bar.finish();
+
+    let n = args.seeds.0.len();
+    let point = |from: usize, scale: f64| {
+        let rewards: Vec<f64> = results[from..from + n].iter().map(|r| r.0).collect();
+        let steps = results[from..from + n].iter().map(|r| r.1).collect();
+        let mean = rewards.iter().sum::<f64>() / n as f64;
+        let std = (rewards.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
+        Point { scale, mean, std, rewards, steps }
+    };
+    let clean = point(0, 0.0);
+    let positive: Vec<f64> = scales.iter().copied().filter(|s| *s > 0.0).collect();
+    let curves: Vec<Curve> = Shape::ALL
+        .iter()
+        .enumerate()
+        .map(|(k, &shape)| {
+            let mut points = vec![clean.clone()];
+            points.extend(positive.iter().enumerate().map(|(j, &s)| point(n * (1 + k * positive.len() + j), s)));
+            let tolerance = args.losses.iter().map(|&loss| (loss, tolerance(&points, clean.mean, loss))).collect();
+            Curve { shape: shape.name(), points, tolerance }
+        })
+        .collect();
+
+    let title =
+        args.title.clone().unwrap_or_else(|| format!("Jitter tolerance of {} on {}", args.policy.display(), args.env));
+    write_study(&args, &title, &clean, &curves, started.elapsed().as_secs_f64())?;
+    if args.json {
+        say!(
+            "{}",
+            json!({"study": "jitter", "env": args.env.name(), "policy": args.policy, "protocol": args.protocol.as_str(),
+                           "seeds": args.seeds.0, "clean": clean, "curves": curves, "out": args.out})
+        );
+    } else {
+        say!("clean: {:.1} ± {:.1} over {n} seeds ({})", clean.mean, clean.std, args.protocol.as_str());
+        for c in &curves {
+            let tol: Vec<String> = c.tolerance.iter().map(|(l, s)| format!("{l}% loss at s = {}", fmt_s(*s))).collect();
+            say!("  {:<12} {}", c.shape, tol.join(", "));
+        }
+        say!("wrote {}/STUDY.md, study.json and jitter.svg/.png", args.out.display());
+    }
+    Ok(())
+}
+
+/// The smallest amplitude at which the mean reward falls below (100 − loss)% of the clean
+/// mean, interpolated linearly between grid points; None if it never does on the grid.
+fn tolerance(points: &[Point], clean: f64, loss: f64) -> Option<f64> {
+    // A fraction of the clean reward's magnitude, so a negative clean reward still works.
+    let threshold = clean - clean.abs() * loss / 100.0;
+    points.windows(2).find_map(|w| {
+        let (a, b) = (&w[0], &w[1]);
+        (b.mean < threshold).then(|| {
+            if a.mean <= threshold || (a.mean - b.mean).abs() < 1e-12 {
+                a.scale
+            } else {
+                a.scale + (b.scale - a.scale) * (a.mean - threshold) / (a.mean - b.mean)
+            }
+        })
+    })
+}
+
+fn fmt_s(s: Option<f64>) -> String {
+    s.map_or("> the sweep".into(), |s| format!("{s:.2}"))
+}
+
+fn write_study(args: &StudyJitterArgs, title: &str, clean: &Point, curves: &[Curve], wall_s: f64) -> CmdResult {
+    let mut md = format!("# {title}\n\n");
+    let _ = writeln!(
+        md,
+        "Victim `{}` on {}, protocol `{}`, seeds {}, at most {} steps. Amplitude s is a fraction of \
+         ±ΔT/2: random = γ uniform in ±s·ΔT/2, alternating = ∓s·ΔT/2, delay = +s·ΔT/2 at every \
+         instant. Mean ± population std over seeds. Clean (s = 0): **{:.1} ± {:.1}**.\n",
+        args.policy.display(),
+        args.env,
+        args.protocol.as_str(),
+        args.seeds.0.iter().map(u64::to_string).collect::<Vec<_>>().join(","),
+        args.steps,
+        clean.mean,
+        clean.std
+    );
+    let _ = writeln!(md, "## Tolerance\n");
+    let losses: Vec<String> = args.losses.iter().map(|l| format!("s at {l}% loss")).collect();
+    let _ = writeln!(md, "| shape | {} |\n|---|{}", losses.join(" | "), "---|".repeat(losses.len()));
+    for c in curves {
+        let cells: Vec<String> = c.tolerance.iter().map(|(_, s)| fmt_s(*s)).collect();
+        let _ = writeln!(md, "| {} | {} |", c.shape, cells.join(" | "));
+    }
+    let _ = writeln!(md, "\n![{title}](jitter.svg)\n\n## Every amplitude\n");
+    let shapes: Vec<&str> = curves.iter().map(|c| c.shape).collect();
+    let _ = writeln!(md, "| s | {} |\n|---|{}", shapes.join(" | "), "---|".repeat(shapes.len()));
+    for j in 0..curves[0].points.len() {
+        let cells: Vec<String> =
+            curves.iter().map(|c| format!("{:.1} ± {:.1}", c.points[j].mean, c.points[j].std)).collect();
+        let _ = writeln!(md, "| {} | {} |", curves[0].points[j].scale, cells.join(" | "));
+    }
+    let _ = writeln!(
+        md,
+        "\n{} episodes in {wall_s:.0} s. Re-run: `zo study jitter --env {} --policy {} --out {} --seeds {} --protocol {}`",
+        args.seeds.0.len() * (1 + 3 * (curves[0].points.len() - 1)),
+        args.env,
+        args.policy.display(),
+        args.out.display(),
+        args.seeds.0.iter().map(u64::to_string).collect::<Vec<_>>().join(","),
+        args.protocol.as_str()
+    );
+    let summary = json!({
+        "format": "zo-study-jitter/1", "env": args.env.name(), "policy": args.policy, "protocol": args.protocol.as_str(),
+        "seeds": args.seeds.0, "steps": args.steps, "clean": clean, "curves": curves,
+    });
+    let chart = Chart::Lines {
+        title: title.into(),
+        x_label: "jitter amplitude s (fraction of ±ΔT/2)".into(),
+        y_label: "total reward (mean ± std over seeds)".into(),
+        series: curves
+            .iter()
+            .map(|c| Series {
+                name: c.shape.into(),
+                points: c.points.iter().map(|p| (p.scale, p.mean)).collect(),
+                spread: c.points.iter().map(|p| p.std).collect(),
+                dashed: c.shape == "delay",
+                marked: true,
+            })
+            .collect(),
+        log_x: false,
+    };
+    let write = |name: &str, bytes: &[u8]| {
+        atomic_write(&args.out.join(name), bytes).runtime(format!("cannot write {}/{name}", args.out.display()))
+    };
+    write("study.json", (serde_json::to_string_pretty(&summary).expect("json") + "\n").as_bytes())?;
+    write("STUDY.md", md.as_bytes())?;
+    chart.write(&args.out, "jitter").runtime(format!("cannot write the chart in {}", args.out.display()))?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn points(means: &[(f64, f64)]) -> Vec<Point> {
+        means.iter().map(|&(scale, mean)| Point { scale, mean, std: 0.0, rewards: vec![], steps: vec![] }).collect()
+    }
+
+    #[test]
+    fn tolerance_interpolates_between_grid_points() {
+        let p = points(&[(0.0, 1000.0), (0.5, 950.0), (1.0, 450.0)]);
+        // 10% loss: 900 is crossed between 0.5 (950) and 1.0 (450): 0.5 + 0.5·50/500.
+        assert!((tolerance(&p, 1000.0, 10.0).unwrap() - 0.55).abs() < 1e-12);
+        assert_eq!(tolerance(&p, 1000.0, 60.0), None);
+        // A negative clean reward: losing 50% of its magnitude means falling below −150.
+        let n = points(&[(0.0, -100.0), (1.0, -200.0)]);
+        assert!((tolerance(&n, -100.0, 50.0).unwrap() - 0.5).abs() < 1e-12);
+    }
+}
