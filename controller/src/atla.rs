@@ -29,8 +29,18 @@ pub struct EnvInfo {
 
 /// Imports `path`. `role = None` picks the adversary for `attack-*` files, else the victim.
 pub fn import(path: &Path, env: &EnvInfo, role: Option<Role>) -> Result<Bundle, ImportError> {
+    import_checkpoint(Checkpoint::read(path)?, path, env, role)
+}
+
+/// [`import`] of a checkpoint already read (`path` names it, and its file name picks the role
+/// when `role` is None).
+pub fn import_checkpoint(
+    ck: Checkpoint,
+    path: &Path,
+    env: &EnvInfo,
+    role: Option<Role>,
+) -> Result<Bundle, ImportError> {
     let layout = |msg: String| ImportError::Layout { path: path.to_path_buf(), msg };
-    let ck = Checkpoint::read(path)?;
     let is_attack_file = path.file_name().is_some_and(|n| n.to_string_lossy().starts_with("attack-"));
     let role = role.unwrap_or(if is_attack_file { Role::Adversary } else { Role::Victim });
     let key = match role {

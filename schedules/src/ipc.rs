@@ -144,6 +144,75 @@ pub struct Action {
     pub cpu_ns: u64,
 }
 
+/// A message whose length field claims more entries than its array holds: what a peer of
+/// another build, or a corrupted segment, would send. Readers get this, never a panic.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{message} seq {seq}: {field} = {len} exceeds the message's capacity {capacity}")]
+pub struct MessageError {
+    pub message: &'static str,
+    pub seq: u64,
+    pub field: &'static str,
+    pub len: u64,
+    pub capacity: usize,
+}
+
+fn prefix<'a, T>(
+    message: &'static str,
+    seq: u64,
+    field: &'static str,
+    data: &'a [T],
+    len: u64,
+) -> Result<&'a [T], MessageError> {
+    data.get(..len as usize).filter(|_| len <= data.len() as u64).ok_or(MessageError {
+        message,
+        seq,
+        field,
+        len,
+        capacity: data.len(),
+    })
+}
+
+impl PlantState {
+    /// The observation's `obs_len` entries.
+    pub fn observation(&self) -> Result<&[f64], MessageError> {
+        prefix("PlantState", self.seq, "obs_len", &self.obs, self.obs_len.into())
+    }
+
+    /// The simulator snapshot's `snapshot_len` entries.
+    pub fn snapshot_state(&self) -> Result<&[f64], MessageError> {
+        prefix("PlantState", self.seq, "snapshot_len", &self.snapshot, self.snapshot_len.into())
+    }
+}
+
+impl Observation {
+    /// The perturbed observation's `z_len` entries.
+    pub fn perturbed(&self) -> Result<&[f64], MessageError> {
+        prefix("Observation", self.seq, "z_len", &self.z, self.z_len.into())
+    }
+
+    /// The perturbation's `z_len` entries.
+    pub fn perturbation(&self) -> Result<&[f64], MessageError> {
+        prefix("Observation", self.seq, "z_len", &self.delta, self.z_len.into())
+    }
+}
+
+impl Action {
+    /// The action's `act_len` entries.
+    pub fn values(&self) -> Result<&[f64], MessageError> {
+        prefix("Action", self.seq, "act_len", &self.action, self.act_len.into())
+    }
+}
+
+impl PlantPoses {
+    /// Positions (x, y, z) and orientations (w, x, y, z) of the `bodies` bodies.
+    pub fn body_poses(&self) -> Result<(&[f64], &[f64]), MessageError> {
+        let n = u64::from(self.bodies);
+        let pos = prefix("PlantPoses", self.seq, "bodies", &self.pos, n.saturating_mul(3))?;
+        let quat = prefix("PlantPoses", self.seq, "bodies", &self.quat, n.saturating_mul(4))?;
+        Ok((pos, quat))
+    }
+}
+
 /// The process roles; each has one inbox (wake-up event) named after it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Role {

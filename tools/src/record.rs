@@ -175,10 +175,10 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
         }
         while let Some(s) = states.try_recv()? {
             any = true;
-            let obs = &s.obs[..s.obs_len as usize];
+            let obs = s.observation()?;
             t.write(Topic::PlantState, s.sent_ns, &json!({"seq": s.seq, "t_sim": s.t_sim, "reward": s.reward, "terminated": s.terminated != 0, "deadline_miss": s.missed != 0, "observation": obs, "hop_latency_us": us(s.hop_ns), "actuation_error_us": us(s.actuation_error_ns), "publish_lateness_us": s.lateness_ns as f64 / 1e3}))?;
             if s.seq > 0 {
-                let planned = speed_planned.get(&(s.seq - 1)).copied().unwrap_or(0);
+                let planned = speed_planned.remove(&(s.seq - 1)).unwrap_or(0);
                 let actual = (s.actuation_error_ns != u64::MAX)
                     .then(|| (planned + s.actuation_error_ns).saturating_sub(t0) as f64 * 1e-9);
                 t.write(Topic::Timing, s.sent_ns, &json!({"seq": s.seq - 1, "planned_instant_s": planned.saturating_sub(t0) as f64 * 1e-9, "actual_instant_s": actual}))?;
@@ -189,24 +189,25 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
             if o.stop != 0 {
                 continue;
             }
-            let n = o.z_len as usize;
-            let norm = o.delta[..n].iter().fold(0.0f64, |m, d| m.max(d.abs()));
+            let (z, delta) = (o.perturbed()?, o.perturbation()?);
+            let norm = delta.iter().fold(0.0f64, |m, d| m.max(d.abs()));
             t.write(
                 Topic::Observation,
                 o.release_ns,
-                &json!({"seq": o.seq, "z": &o.z[..n], "delta": &o.delta[..n], "delta_inf_norm": norm}),
+                &json!({"seq": o.seq, "z": z, "delta": delta, "delta_inf_norm": norm}),
             )?;
         }
         while let Some(a) = actions.try_recv()? {
             any = true;
-            t.write(Topic::Action, a.sent_ns, &json!({"seq": a.seq, "action": &a.action[..a.act_len as usize], "compute_latency_us": a.sent_ns.saturating_sub(a.release_ns) as f64 / 1e3}))?;
+            t.write(Topic::Action, a.sent_ns, &json!({"seq": a.seq, "action": a.values()?, "compute_latency_us": a.sent_ns.saturating_sub(a.release_ns) as f64 / 1e3}))?;
         }
         while let Some(p) = poses.try_recv()? {
             any = true;
             let stamp = t.epoch_offset + monotonic_ns();
+            let (positions, orientations) = p.body_poses()?;
             let transforms: Vec<Value> = (1..p.bodies as usize)
                 .map(|b| {
-                    let (x, q) = (&p.pos[3 * b..3 * b + 3], &p.quat[4 * b..4 * b + 4]);
+                    let (x, q) = (&positions[3 * b..3 * b + 3], &orientations[4 * b..4 * b + 4]);
                     json!({
                         "timestamp": {"sec": stamp / 1_000_000_000, "nsec": stamp % 1_000_000_000},
                         "parent_frame_id": "world",

@@ -26,8 +26,8 @@ use controller::{BundlePolicy, LearnedAdversary};
 use hdrhistogram::Histogram;
 use plant_sim::{AnyPlant, EnvId, InitialState, Plant};
 use schedules::ipc::{
-    Bus, MAX_OBS, Observation, Observations, PlantState, ReplayMode, Requests, Role, StateRequest, States,
-    monotonic_ns, pack, process_cpu_ns, recv_due, thread_cpu_ns,
+    Bus, MAX_OBS, MessageError, Observation, Observations, PlantState, ReplayMode, Requests, Role, StateRequest,
+    States, monotonic_ns, pack, process_cpu_ns, recv_due, thread_cpu_ns,
 };
 use schedules::process::Failure;
 use schedules::rng::{Rng, Stream};
@@ -159,15 +159,14 @@ impl<'a> Task<'a> {
     fn observe(
         &mut self,
         i: usize,
-        state: &PlantState,
+        obs: &[f64],
+        snapshot: &[f64],
         plan_row: Option<&[f64]>,
         delay: f64,
         partition_instant: impl Fn(usize) -> Option<u64>,
     ) -> bool {
-        let obs = &state.obs[..state.obs_len as usize];
         self.victim.normalize(obs, &mut self.z);
         if let Attack::Online(link) = &mut self.attack {
-            let snapshot = &state.snapshot[..state.snapshot_len as usize];
             link.observed(i, snapshot, &self.victim, self.gamma, &self.shadow, delay, partition_instant);
         }
         match &mut self.attack {
@@ -360,6 +359,9 @@ fn run(args: Args) -> Result<(), Failure> {
         if state.seq != i as u64 {
             bail!("protocol error: asked for instant {i}, the plant answered {}", state.seq);
         }
+        // A malformed message is bad input from a peer: exit 2 with what was wrong.
+        let malformed = |e: MessageError| Failure::BadInput(e.into());
+        let (obs, snapshot) = (state.observation().map_err(malformed)?, state.snapshot_state().map_err(malformed)?);
         stats.record(&state, state_hop);
         if i > 0 {
             total += state.reward;
@@ -381,8 +383,9 @@ fn run(args: Args) -> Result<(), Failure> {
             0.0
         };
         let tau = h.search.tau;
-        let perturbed =
-            task.observe(i, &state, plan_row.as_deref(), delay, |k| (args.speed > 0.0).then(|| planned(k * tau, 0.0)));
+        let perturbed = task.observe(i, obs, snapshot, plan_row.as_deref(), delay, |k| {
+            (args.speed > 0.0).then(|| planned(k * tau, 0.0))
+        });
         to_controller.send(Observation {
             seq: i as u64,
             stop: 0,
@@ -403,7 +406,7 @@ fn run(args: Args) -> Result<(), Failure> {
         to_plant.send(request)?;
         // Off the critical path: bookkeeping, and the victim copy's recurrent state (for PGD).
         wake.drain()?;
-        task.released(&state.obs[..state.obs_len as usize], next_gamma, perturbed);
+        task.released(obs, next_gamma, perturbed);
     }
     let (attack, trace) = (task.attack, task.trace);
     let wall_ns = monotonic_ns().saturating_sub(wall_start).max(1);

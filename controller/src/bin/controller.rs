@@ -86,7 +86,7 @@ fn run(args: Args) -> Result<(), Failure> {
         if o.stop != 0 {
             return Ok(());
         }
-        let z = &o.z[..o.z_len as usize];
+        let z = o.perturbed().map_err(|e| Failure::BadInput(e.into()))?;
         match &mut engine {
             Engine::Evaluator(p) => p.act_on_z(z, &mut action),
             Engine::Tract(t, lo, hi) => {

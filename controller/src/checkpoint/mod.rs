@@ -38,6 +38,12 @@ pub struct Checkpoint {
 impl Checkpoint {
     pub fn read(path: &Path) -> Result<Checkpoint, CheckpointError> {
         let data = std::fs::read(path).map_err(|source| CheckpointError::Io { path: path.to_path_buf(), source })?;
+        Checkpoint::from_bytes(&data, path)
+    }
+
+    /// A checkpoint from its bytes; `path` only names it in errors.
+    pub fn from_bytes(data: &[u8], path: &Path) -> Result<Checkpoint, CheckpointError> {
+        let data = data.to_vec();
         let in_file = |e: CheckpointError| CheckpointError::InFile { path: path.to_path_buf(), msg: e.to_string() };
         let (root, storages) =
             if data.starts_with(b"PK\x03\x04") { read_zip(&data) } else { read_legacy(&data) }.map_err(in_file)?;
@@ -68,12 +74,18 @@ impl Checkpoint {
             _ => return Err(bad("storage key is not a string")),
         };
         let storage = self.storages.get(&key).ok_or_else(|| bad(&format!("storage {key} missing")))?;
-        let offset = o.args.get(1).and_then(Value::as_i64).ok_or_else(|| bad("tensor offset"))? as usize;
+        let offset = o
+            .args
+            .get(1)
+            .and_then(Value::as_i64)
+            .and_then(|i| usize::try_from(i).ok())
+            .ok_or_else(|| bad("tensor offset"))?;
         let dims = |v: Option<&Value>| -> Result<Vec<usize>, CheckpointError> {
             match v {
-                Some(Value::Tuple(t)) => {
-                    t.iter().map(|x| x.as_i64().map(|i| i as usize).ok_or_else(|| bad("tensor dims"))).collect()
-                }
+                Some(Value::Tuple(t)) => t
+                    .iter()
+                    .map(|x| x.as_i64().and_then(|i| usize::try_from(i).ok()).ok_or_else(|| bad("tensor dims")))
+                    .collect(),
                 _ => Err(bad("tensor dims")),
             }
         };
@@ -84,10 +96,14 @@ impl Checkpoint {
             if *d > 1 && *s != expect {
                 return Err(bad("non-contiguous tensors are not supported"));
             }
-            expect *= d;
+            expect = expect.checked_mul(*d).ok_or_else(|| bad("tensor dims overflow"))?;
         }
-        let n: usize = shape.iter().product();
-        let data = storage.get(offset..offset + n).ok_or_else(|| bad("tensor runs past its storage"))?.to_vec();
+        let n = shape.iter().try_fold(1usize, |n, d| n.checked_mul(*d)).ok_or_else(|| bad("tensor dims overflow"))?;
+        let data = offset
+            .checked_add(n)
+            .and_then(|end| storage.get(offset..end))
+            .ok_or_else(|| bad("tensor runs past its storage"))?
+            .to_vec();
         Ok(Tensor { shape, data })
     }
 
@@ -148,11 +164,16 @@ fn read_legacy(data: &[u8]) -> Result<(Value, HashMap<String, Vec<f32>>), Checkp
     for key in keys.borrow().iter() {
         let key = key.as_str().ok_or_else(|| CheckpointError::Format("storage key is not a string".into()))?;
         let n = data.get(pos..pos + 8).ok_or_else(|| CheckpointError::Format(format!("storage {key} truncated")))?;
-        let n = u64::from_le_bytes(n.try_into().unwrap()) as usize;
+        let n = u64::from_le_bytes(n.try_into().unwrap());
         pos += 8;
-        let bytes =
-            data.get(pos..pos + 4 * n).ok_or_else(|| CheckpointError::Format(format!("storage {key} truncated")))?;
-        pos += 4 * n;
+        // A count from the file: checked, so a corrupt one is an error, not an overflow.
+        let bytes = usize::try_from(n)
+            .ok()
+            .and_then(|n| n.checked_mul(4))
+            .and_then(|len| pos.checked_add(len))
+            .and_then(|end| data.get(pos..end))
+            .ok_or_else(|| CheckpointError::Format(format!("storage {key} truncated")))?;
+        pos += bytes.len();
         storages.insert(key.to_string(), floats(bytes));
     }
     Ok((root, storages))
