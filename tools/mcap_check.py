@@ -6,7 +6,8 @@ Every message is decoded with its channel's schema: JSON messages are parsed and
 against the channel's JSON Schema (jsonschema). Log times must never decrease. Writes
 {"messages": {topic: count}, "schemas": {topic: name}, "metadata": {...}, "attachments":
 [names], "summary": bool, "first_seq": {...}, "last_seq": {...}, "frames": {child_frame_id:
-{"count": n, "last": [x, y, z]}}} to OUT.json (frames: from foxglove.FrameTransforms messages). With --partial
+{"count": n, "last": [x, y, z]}}, "scene": [{"id", "frame_id", "primitives": {kind: n}}]} to
+OUT.json (frames: from foxglove.FrameTransforms messages; scene: from foxglove.SceneUpdate). With --partial
 the file may lack its summary (a run cut short), and is read as a stream.
 """
 import json
@@ -20,7 +21,7 @@ from mcap.stream_reader import StreamReader
 def main():
     path, out = sys.argv[1], sys.argv[2]
     partial = "--partial" in sys.argv
-    counts, schemas, first, last, frames = {}, {}, {}, {}, {}
+    counts, schemas, first, last, frames, scene = {}, {}, {}, {}, {}, []
     metadata, attachments = {}, []
     validators = {}
     last_log = -1
@@ -39,6 +40,10 @@ def main():
         last_log = message.log_time
         counts[channel.topic] = counts.get(channel.topic, 0) + 1
         schemas[channel.topic] = schema.name
+        if schema.name == "foxglove.SceneUpdate":
+            for e in value["entities"]:
+                scene.append({"id": e["id"], "frame_id": e["frame_id"],
+                              "primitives": {k: len(e[k]) for k in ("cubes", "spheres", "cylinders", "arrows", "lines")}})
         if schema.name == "foxglove.FrameTransforms":
             for t in value["transforms"]:
                 f = frames.setdefault(t["child_frame_id"], {"count": 0})
@@ -80,7 +85,8 @@ def main():
             for a in reader.iter_attachments():
                 attachments.append(a.name)
     json.dump({"messages": counts, "schemas": schemas, "metadata": metadata, "attachments": attachments,
-               "summary": summary, "first_seq": first, "last_seq": last, "frames": frames}, open(out, "w"))
+               "summary": summary, "first_seq": first, "last_seq": last, "frames": frames, "scene": scene},
+              open(out, "w"))
 
 
 if __name__ == "__main__":

@@ -44,6 +44,14 @@ impl AnyPlant {
             AnyPlant::Dubins(p) => p.body_names(),
         }
     }
+
+    /// The plant's look, part by part, each fixed in one of [`Self::body_names`]'s frames.
+    pub fn visuals(&self) -> Vec<crate::scene::Visual> {
+        match self {
+            AnyPlant::Gym(p) => p.visuals(),
+            AnyPlant::Dubins(p) => p.visuals(),
+        }
+    }
 }
 
 macro_rules! delegate {

@@ -256,6 +256,26 @@ impl DubinsRejoin {
         ["world", "lead", "wingman", "rejoin_region"].map(String::from).to_vec()
     }
 
+    /// Both aircraft as arrows along their headings, the rejoin region, and the collision
+    /// radius around the lead (frames as in [`Self::body_names`]).
+    pub fn visuals(&self) -> Vec<crate::scene::Visual> {
+        use crate::scene::{Shape, Visual};
+        let part = |name: &str, body, shape, rgba| Visual {
+            name: name.into(),
+            body,
+            shape,
+            pos: [0.0; 3],
+            quat: [1.0, 0.0, 0.0, 0.0],
+            rgba,
+        };
+        vec![
+            part("lead", 1, Shape::Arrow { length: 400.0, width: 120.0 }, [0.13, 0.13, 0.13, 1.0]),
+            part("wingman", 2, Shape::Arrow { length: 400.0, width: 120.0 }, [0.28, 0.47, 0.66, 1.0]),
+            part("rejoin_region", 3, Shape::Circle { radius: REJOIN_RADIUS }, [0.35, 0.6, 0.31, 1.0]),
+            part("collision_radius", 1, Shape::Circle { radius: COLLISION_DISTANCE }, [0.75, 0.19, 0.19, 1.0]),
+        ]
+    }
+
     fn update_poses(&mut self) {
         let (cx, cy) = self.rejoin_center();
         let frames = [

@@ -61,6 +61,11 @@ impl GymPlant {
         (self.sim.xpos(), self.sim.xquat())
     }
 
+    /// Every geom of the model, to draw the robot (see [`crate::scene`]).
+    pub fn visuals(&self) -> Vec<crate::scene::Visual> {
+        self.sim.visuals()
+    }
+
     pub fn body_names(&self) -> Vec<String> {
         (0..self.sim.nbody()).map(|i| self.sim.id_to_name(mjtObj::mjOBJ_BODY, i).unwrap_or_default()).collect()
     }

@@ -33,6 +33,7 @@ mod mujoco;
 mod plant;
 pub mod protocol;
 pub mod rollout;
+pub mod scene;
 
 pub use any::AnyPlant;
 pub use assets::{MODELS_DIR_VAR, model_path, models_dir};

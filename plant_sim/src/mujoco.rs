@@ -13,6 +13,8 @@ use std::sync::Once;
 
 use mujoco_rs::mujoco_c as ffi;
 
+use crate::scene::{Shape, UNBOUNDED_PLANE_HALF, Visual};
+
 /// The integration state: everything `mj_step` reads that is not derived (time, qpos,
 /// qvel, act, warm start, controls, applied forces, mocap, user data, plugin state).
 const STATE_SPEC: c_int = ffi::mjtState::mjSTATE_INTEGRATION as c_int;
@@ -155,6 +157,63 @@ impl Sim {
     pub(crate) fn ctrlrange(&self) -> &[f64] {
         // SAFETY: 2·nu entries.
         unsafe { std::slice::from_raw_parts(self.m().actuator_ctrlrange, 2 * self.nu) }
+    }
+
+    /// Every geom as a [`Visual`]: its type, size, pose in its body's frame and colour (the
+    /// material's when it has one, as MuJoCo's renderer does).
+    pub(crate) fn visuals(&self) -> Vec<Visual> {
+        let m = self.m();
+        let n = m.ngeom as usize;
+        // SAFETY: the geom arrays hold ngeom entries of the documented widths, mat_rgba 4·nmat.
+        let (kind, body, mat, size, pos, quat, rgba, mat_rgba) = unsafe {
+            (
+                std::slice::from_raw_parts(m.geom_type, n),
+                std::slice::from_raw_parts(m.geom_bodyid, n),
+                std::slice::from_raw_parts(m.geom_matid, n),
+                std::slice::from_raw_parts(m.geom_size, 3 * n),
+                std::slice::from_raw_parts(m.geom_pos, 3 * n),
+                std::slice::from_raw_parts(m.geom_quat, 4 * n),
+                std::slice::from_raw_parts(m.geom_rgba, 4 * n),
+                std::slice::from_raw_parts(m.mat_rgba, 4 * m.nmat as usize),
+            )
+        };
+        (0..n)
+            .map(|g| {
+                let s = &size[3 * g..3 * g + 3];
+                let shape = match kind[g] {
+                    k if k == ffi::mjtGeom::mjGEOM_PLANE as c_int => {
+                        let half = |v: f64| if v > 0.0 { v } else { UNBOUNDED_PLANE_HALF };
+                        Shape::Plane { half: [half(s[0]), half(s[1])] }
+                    }
+                    k if k == ffi::mjtGeom::mjGEOM_SPHERE as c_int => Shape::Sphere { radius: s[0] },
+                    k if k == ffi::mjtGeom::mjGEOM_CAPSULE as c_int => {
+                        Shape::Capsule { radius: s[0], half_length: s[1] }
+                    }
+                    k if k == ffi::mjtGeom::mjGEOM_ELLIPSOID as c_int => Shape::Ellipsoid { radii: [s[0], s[1], s[2]] },
+                    k if k == ffi::mjtGeom::mjGEOM_CYLINDER as c_int => {
+                        Shape::Cylinder { radius: s[0], half_length: s[1] }
+                    }
+                    // Boxes, and the types the shipped models do not use (meshes, height
+                    // fields: MuJoCo's size is then their bounding box's half-extents).
+                    _ => Shape::Box { half: [s[0], s[1], s[2]] },
+                };
+                let color = match usize::try_from(mat[g]) {
+                    Ok(id) if 4 * id + 4 <= mat_rgba.len() => &mat_rgba[4 * id..4 * id + 4],
+                    _ => &rgba[4 * g..4 * g + 4],
+                };
+                Visual {
+                    name: self
+                        .id_to_name(ffi::mjtObj::mjOBJ_GEOM, g)
+                        .filter(|n| !n.is_empty())
+                        .unwrap_or(format!("geom{g}")),
+                    body: body[g] as usize,
+                    shape,
+                    pos: [pos[3 * g], pos[3 * g + 1], pos[3 * g + 2]],
+                    quat: [quat[4 * g], quat[4 * g + 1], quat[4 * g + 2], quat[4 * g + 3]],
+                    rgba: [color[0], color[1], color[2], color[3]],
+                }
+            })
+            .collect()
     }
 
     pub(crate) fn name_to_id(&self, kind: ffi::mjtObj, name: &str) -> Option<usize> {

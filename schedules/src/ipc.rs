@@ -697,3 +697,34 @@ pub fn pack<const N: usize>(src: &[f64]) -> [f64; N] {
     out[..src.len()].copy_from_slice(src);
     out
 }
+
+#[cfg(test)]
+mod message_tests {
+    use super::*;
+
+    #[test]
+    fn length_fields_are_checked_against_the_arrays() {
+        // SAFETY: all-zero bytes are a valid value of these integer/float structs.
+        let mut s: PlantState = unsafe { std::mem::zeroed() };
+        for (len, ok) in [(0, true), (MAX_OBS as u32, true), (MAX_OBS as u32 + 1, false), (u32::MAX, false)] {
+            s.obs_len = len;
+            assert_eq!(s.observation().is_ok(), ok, "obs_len {len}");
+        }
+        s.snapshot_len = MAX_SNAPSHOT as u32 + 1;
+        let e = s.snapshot_state().unwrap_err();
+        assert_eq!(e.to_string(), "PlantState seq 0: snapshot_len = 257 exceeds the message's capacity 256");
+        let mut a: Action = unsafe { std::mem::zeroed() };
+        a.act_len = 3;
+        assert_eq!(a.values().unwrap().len(), 3);
+        a.act_len = MAX_ACT as u32 + 1;
+        assert!(a.values().is_err());
+        let mut p: PlantPoses = unsafe { std::mem::zeroed() };
+        p.bodies = MAX_BODIES as u32;
+        assert_eq!(p.body_poses().unwrap().0.len(), 3 * MAX_BODIES);
+        p.bodies = u32::MAX;
+        assert!(p.body_poses().is_err());
+        let mut o: Observation = unsafe { std::mem::zeroed() };
+        o.z_len = MAX_OBS as u32 + 1;
+        assert!(o.perturbed().is_err() && o.perturbation().is_err());
+    }
+}

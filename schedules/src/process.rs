@@ -16,6 +16,19 @@ impl<E: Into<anyhow::Error>> From<E> for Failure {
     }
 }
 
+/// Asks the kernel to end this process when its parent dies: `zo` supervises the three
+/// processes, and if it is killed outright (SIGKILL, no chance to stop them) they must not
+/// run on. A process whose parent is already gone exits at once.
+pub fn die_with_parent() {
+    let parent = std::os::unix::process::parent_id();
+    // SAFETY: PR_SET_PDEATHSIG takes a signal number and affects only this process.
+    unsafe { libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0) };
+    // The parent may have died before the call took effect.
+    if std::os::unix::process::parent_id() != parent {
+        std::process::exit(1);
+    }
+}
+
 /// Prints a failure as `NAME: error: …` with its cause chain and maps it to the exit code.
 pub fn exit(name: &str, result: Result<(), Failure>) -> std::process::ExitCode {
     match result {

@@ -10,7 +10,9 @@
 //!
 //! CI runs `ZO_FUZZ_CASES` cases per target (default 2000); a long campaign:
 //! `ZO_FUZZ_CASES=200000 ZO_FUZZ_SEED=7 cargo test --release -p zo-tests --test fuzz -- --nocapture`.
-//! A failing input is written under the scratch folder with its case number and seed.
+//! A failing input is written under the scratch folder with its case number and seed; once
+//! fixed, it goes into `tests/fuzz/regressions/` (named after its target), which every
+//! campaign of that target runs first.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::panic::AssertUnwindSafe;
@@ -255,9 +257,21 @@ fn victims() -> Vec<Vec<u8>> {
         .collect()
 }
 
+/// Inputs a campaign once failed on (now fixed), run first on every campaign of their kind.
+fn regressions(prefix: &str) -> Vec<Vec<u8>> {
+    let dir = repo_root().join("tests/fuzz/regressions");
+    let mut files: Vec<PathBuf> =
+        std::fs::read_dir(&dir).map(|d| d.flatten().map(|e| e.path()).collect()).unwrap_or_default();
+    files.retain(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with(prefix)));
+    files.sort();
+    files.iter().map(|p| read(p)).collect()
+}
+
 #[test]
 fn bundle_reader_and_policy() {
-    campaign("bundle", &victims(), false, |bytes| {
+    let mut seeds = victims();
+    seeds.extend(regressions("bundle-"));
+    campaign("bundle", &seeds, false, |bytes| {
         let Ok(bundle) = Bundle::from_bytes(bytes.to_vec()) else { return false };
         // An accepted bundle must also build and run: one step from a zero observation.
         let obs = vec![0.0; bundle.meta.normalizer.mean.len()];

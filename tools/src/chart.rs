@@ -17,14 +17,18 @@ pub use plotters::style::RGBColor;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use plotters::style::{FontStyle, FontTransform, register_font};
 
-/// Series colours, in order (colour-blind-safe enough, and distinct in grey).
-pub const PALETTE: [RGBColor; 6] = [
+/// Series colours, in order; a line chart with more series than colours dashes the rest.
+pub const PALETTE: [RGBColor; 10] = [
     RGBColor(0x48, 0x78, 0xa8),
     RGBColor(0xd0, 0x7a, 0x2c),
     RGBColor(0x5a, 0x9a, 0x50),
     RGBColor(0xb0, 0x4a, 0x5a),
     RGBColor(0x7a, 0x68, 0xa8),
     RGBColor(0x8a, 0x7a, 0x50),
+    RGBColor(0xd8, 0x7c, 0xb8),
+    RGBColor(0x70, 0x70, 0x70),
+    RGBColor(0xa8, 0xa8, 0x28),
+    RGBColor(0x28, 0xa8, 0xb8),
 ];
 /// Reference lines, thresholds and markers.
 pub const ALERT: RGBColor = RGBColor(0xc0, 0x30, 0x30);
@@ -516,14 +520,15 @@ where
     for (k, line) in series.iter().enumerate() {
         let color = PALETTE[k % PALETTE.len()];
         let style = ink.line(color, 1.5);
+        let line_dashed = line.dashed || k >= PALETTE.len();
         let points: Vec<(f64, f64)> =
             line.points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
-        let drawn = if line.dashed {
+        let drawn = if line_dashed {
             chart.draw_series(DashedLineSeries::new(points, ink.px(6.0), ink.px(4.0), style))?
         } else {
             chart.draw_series(LineSeries::new(points, style))?
         };
-        let dashed = line.dashed;
+        let dashed = line_dashed;
         drawn.label(line.name.clone()).legend(move |(x, y)| {
             if dashed {
                 DashedPathElement::new(

@@ -772,9 +772,10 @@ pub struct TimingArgs {
     /// Background load for the whole run: stress-ng with this many CPU workers (needs stress-ng).
     #[arg(long, value_name = "N")]
     pub stress_cpus: Option<usize>,
-    /// Latency by percentile, one line per strategy: SVG or PNG, as the extension says.
+    /// Latency by percentile, one line per strategy: SVG or PNG, as the extension says
+    /// (repeat for both).
     #[arg(long, value_name = "FILE.svg|FILE.png")]
-    pub plot: Option<PathBuf>,
+    pub plot: Vec<PathBuf>,
     /// Every block's histogram in HdrHistogram's interval log format (values in ns, one tag per
     /// strategy), readable by HdrHistogram's own log tools.
     #[arg(long, value_name = "FILE.hlog")]

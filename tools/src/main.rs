@@ -17,6 +17,7 @@ mod record;
 mod replay;
 mod report;
 mod rollout;
+mod scene;
 mod strongest;
 mod study;
 mod timing;

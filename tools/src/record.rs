@@ -26,6 +26,8 @@ pub struct RecordSpec {
     pub path: PathBuf,
     pub session: String,
     pub body_names: Vec<String>,
+    /// The plant's look, written once as `/scene` (a `foxglove.SceneUpdate`).
+    pub visuals: Vec<plant_sim::scene::Visual>,
     pub metadata: BTreeMap<String, String>,
     pub schedule_json: Vec<u8>,
     pub policy_sha256: String,
@@ -63,7 +65,10 @@ struct Topics {
 
 impl Topics {
     fn write(&mut self, topic: Topic, publish_mono: u64, value: &Value) -> anyhow::Result<()> {
-        let topic = topic.as_str();
+        self.write_to(topic.as_str(), publish_mono, value)
+    }
+
+    fn write_to(&mut self, topic: &'static str, publish_mono: u64, value: &Value) -> anyhow::Result<()> {
         let now = self.epoch_offset + monotonic_ns();
         // Log times never go backwards within the file.
         self.last_log = self.last_log.max(now);
@@ -150,9 +155,14 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
         let schema_id = writer.add_schema(name, "jsonschema", schema)?;
         ids.insert(topic.as_str(), writer.add_channel(schema_id, topic.as_str(), "json", &BTreeMap::new())?);
     }
+    let scene_schema = writer.add_schema(crate::scene::SCHEMA_NAME, "jsonschema", crate::scene::schema().as_bytes())?;
+    ids.insert(crate::scene::TOPIC, writer.add_channel(scene_schema, crate::scene::TOPIC, "json", &BTreeMap::new())?);
     let epoch_now = SystemTime::now().duration_since(UNIX_EPOCH)?.as_nanos() as u64;
     writer.write_metadata(&mcap::records::Metadata { name: "zo.run".into(), metadata: spec.metadata.clone() })?;
     let mut t = Topics { writer, ids, counts: Counts::new(), last_log: 0, epoch_offset: epoch_now - monotonic_ns() };
+    // The robot, once: every entity is frame-locked to a body frame the transforms move.
+    let scene = crate::scene::scene_update(&spec.visuals, &spec.body_names, epoch_now);
+    t.write_to(crate::scene::TOPIC, 0, &scene)?;
     let mut last_flush = Instant::now();
     let mut t0 = 0u64;
     let mut speed_planned: BTreeMap<u64, u64> = BTreeMap::new();
@@ -211,7 +221,7 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
                     json!({
                         "timestamp": {"sec": stamp / 1_000_000_000, "nsec": stamp % 1_000_000_000},
                         "parent_frame_id": "world",
-                        "child_frame_id": spec.body_names.get(b).cloned().unwrap_or_else(|| format!("body{b}")),
+                        "child_frame_id": crate::scene::frame_name(&spec.body_names, b),
                         "translation": {"x": x[0], "y": x[1], "z": x[2]},
                         "rotation": {"x": q[1], "y": q[2], "z": q[3], "w": q[0]},
                     })

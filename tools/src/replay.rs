@@ -103,6 +103,7 @@ pub fn run(args: ReplayArgs) -> CmdResult {
                 path: path.clone(),
                 session: session.clone(),
                 body_names: plant.body_names(),
+                visuals: plant.visuals(),
                 metadata,
                 schedule_json: std::fs::read(&args.schedule).runtime("cannot read the schedule")?,
                 policy_sha256: bundle.sha256.clone(),

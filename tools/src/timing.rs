@@ -39,9 +39,9 @@ pub fn run(args: TimingArgs) -> CmdResult {
             return bad_input(format!("--wait {w}: the margin is a whole period or more; that is `busy`"));
         }
     }
-    for (flag, path, exts) in [("--plot", &args.plot, &["svg", "png"][..]), ("--hdr-log", &args.hdr_log, &["hlog"][..])]
-    {
-        if let Some(path) = path {
+    let files = args.plot.iter().map(|p| ("--plot", p, &["svg", "png"][..]));
+    for (flag, path, exts) in files.chain(args.hdr_log.iter().map(|p| ("--hdr-log", p, &["hlog"][..]))) {
+        {
             let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
             if !ext.as_deref().is_some_and(|e| exts.contains(&e)) {
                 return bad_input(format!("{flag} {}: the file must end in .{}", path.display(), exts.join(" or .")));
@@ -94,10 +94,9 @@ pub fn run(args: TimingArgs) -> CmdResult {
             .runtime("cannot encode the interval log")?;
         schedules::schedule::atomic_write(path, &log).runtime(format!("cannot write {}", path.display()))?;
     }
-    if let Some(plot) = &args.plot {
-        percentile_chart(&study, args.stress_cpus)
-            .write_file(plot)
-            .runtime(format!("cannot write {}", plot.display()))?;
+    let chart = percentile_chart(&study, args.stress_cpus);
+    for plot in &args.plot {
+        chart.write_file(plot).runtime(format!("cannot write {}", plot.display()))?;
     }
     if args.json {
         say!(

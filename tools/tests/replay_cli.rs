@@ -140,6 +140,26 @@ fn replay_writes_an_mcap_the_official_reader_decodes() {
         assert_eq!(check["last_seq"][topic], 25, "{topic}: {check}");
     }
     assert_eq!(check["schemas"]["/plant/transforms"], "foxglove.FrameTransforms");
+    // The robot: one scene entity per MuJoCo geom, written once, each in a frame the
+    // transform tree has.
+    assert_eq!(m["/scene"], 1, "{check}");
+    assert_eq!(check["schemas"]["/scene"], "foxglove.SceneUpdate");
+    let plant = plant_sim::AnyPlant::new(plant_sim::EnvId::HalfCheetahV4).unwrap();
+    let geoms: Vec<String> = plant.visuals().iter().map(|v| v.name.clone()).collect();
+    let scene = check["scene"].as_array().unwrap();
+    let ids: Vec<String> =
+        scene.iter().map(|e| e["id"].as_str().unwrap().rsplit('/').next().unwrap().to_string()).collect();
+    assert_eq!(ids, geoms, "the scene's entities are not the model's geoms");
+    for e in scene {
+        let frame = e["frame_id"].as_str().unwrap();
+        assert!(frame == "world" || check["frames"].get(frame).is_some(), "{frame} is not in the transform tree");
+        let drawn: u64 = e["primitives"].as_object().unwrap().values().map(|n| n.as_u64().unwrap()).sum();
+        assert!(drawn >= 1, "{e}");
+    }
+    // HalfCheetah's limbs are capsules: a cylinder and two end spheres each.
+    let capsules =
+        scene.iter().filter(|e| e["primitives"]["cylinders"] == 1 && e["primitives"]["spheres"] == 2).count();
+    assert!(capsules >= 6, "{capsules} capsules drawn");
     assert_eq!(check["metadata"]["zo.run"]["threat"], "obs+time");
     assert_eq!(check["attachments"], serde_json::json!(["schedule.json", "policy.sha256"]));
 }
@@ -485,6 +505,48 @@ fn live_runs_each_baseline_in_real_time_equal_to_offline_bit_for_bit() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(needle), "{args:?}: {err}");
+    }
+}
+
+#[test]
+fn a_killed_zo_leaves_a_readable_recording_and_no_processes() {
+    let _serial = require_process_binaries();
+    let dir = scratch_dir("live_sigkill");
+    let mcap = dir.join("cut.mcap");
+    let part = mcap.with_extension("mcap.part");
+    let _ = std::fs::remove_file(&part);
+    let mut child = Command::new(zo_path())
+        .args(["live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--speed", "1"])
+        .args(["--mcap", mcap.to_str().unwrap()])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let session = format!("--session {}-", child.id());
+    let running = || {
+        let out = Command::new("pgrep").args(["-f", "--", &session]).output().unwrap();
+        String::from_utf8_lossy(&out.stdout).lines().count()
+    };
+    let t = Instant::now();
+    while running() < 3 {
+        assert!(t.elapsed() < Duration::from_secs(10), "the three processes did not start");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(1200));
+    child.kill().unwrap(); // SIGKILL: zo gets no chance to stop anything or finish the file
+    child.wait().unwrap();
+    let t = Instant::now();
+    while running() > 0 {
+        assert!(t.elapsed() < Duration::from_secs(2), "processes still running after zo was killed");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert!(part.exists() && !mcap.exists(), "a killed run leaves its .part file");
+    // Everything up to the last 100 ms flush reads back, the scene included.
+    if let Some(check) = read_mcap("a_killed_zo_leaves_a_readable_recording", &part, true) {
+        let states = check["messages"]["/plant/state"].as_u64().unwrap_or(0);
+        assert!(states > 5 && states < 1000, "{states} states recorded: {check}");
+        assert_eq!(check["messages"]["/scene"], 1, "{check}");
+        assert_eq!(check["summary"], false);
     }
 }
 

@@ -91,6 +91,7 @@ macro_rules! bail {
 }
 
 fn main() -> std::process::ExitCode {
+    schedules::process::die_with_parent();
     schedules::process::exit("adversary", run(Args::parse()))
 }
 

@@ -40,6 +40,7 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
+    schedules::process::die_with_parent();
     schedules::process::exit("controller", run(Args::parse()))
 }
 

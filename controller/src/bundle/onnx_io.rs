@@ -178,8 +178,21 @@ pub fn read(bytes: &[u8]) -> Result<Parsed, BundleError> {
         let t = init.get(name).ok_or_else(|| {
             BundleError::Graph(format!("'{name}' is not an initializer (only constant weights are supported)"))
         })?;
-        Ok((t.dims.iter().map(|&d| d as usize).collect(), floats_of(t)?))
+        // Dims and data come from the file: negative dims, or data that is not their product,
+        // are errors here rather than a panic in the evaluator.
+        let dims: Vec<usize> = t
+            .dims
+            .iter()
+            .map(|&d| usize::try_from(d))
+            .collect::<Result<_, _>>()
+            .map_err(|_| BundleError::Graph(format!("'{name}' has a negative dimension {:?}", t.dims)))?;
+        let data = floats_of(t)?;
+        if dims.iter().try_fold(1usize, |n, d| n.checked_mul(*d)) != Some(data.len()) {
+            return Err(BundleError::Graph(format!("'{name}' has dims {dims:?} but {} values", data.len())));
+        }
+        Ok((dims, data))
     };
+    let input = |n: &pb::NodeProto, k: usize| n.input.get(k).map(String::as_str).unwrap_or("").to_string();
     let mut current = INPUT_Z.to_string();
     let mut pad = vec![];
     let mut layers: Vec<Layer> = vec![];
@@ -208,7 +221,7 @@ pub fn read(bytes: &[u8]) -> Result<Parsed, BundleError> {
                         n.name
                     )));
                 }
-                let (wd, weight) = get(&n.input[1])?;
+                let (wd, weight) = get(&input(n, 1))?;
                 let (_, bias) =
                     get(n.input.get(2).ok_or_else(|| BundleError::Graph(format!("Gemm '{}' has no bias", n.name)))?)?;
                 if wd.len() != 2 || bias.len() != wd[0] {
@@ -234,13 +247,20 @@ pub fn read(bytes: &[u8]) -> Result<Parsed, BundleError> {
             },
             "Reshape" => {}
             "LSTM" => {
-                let (wd, w) = get(&n.input[1])?;
-                let (_, r) = get(&n.input[2])?;
+                let (wd, w) = get(&input(n, 1))?;
+                let (_, r) = get(&input(n, 2))?;
                 let (_, b) = get(n.input.get(3).map(String::as_str).unwrap_or(""))?;
-                let hidden = n.attribute.iter().find(|a| a.name == "hidden_size").map_or(0, |a| a.i as usize);
+                let hidden = n
+                    .attribute
+                    .iter()
+                    .find(|a| a.name == "hidden_size")
+                    .and_then(|a| usize::try_from(a.i).ok())
+                    .filter(|&h| h <= 1 << 16)
+                    .unwrap_or(0);
                 if wd.len() != 3
                     || wd[0] != 1
                     || wd[1] != 4 * hidden
+                    || w.len() != 4 * hidden * wd[2]
                     || r.len() != 4 * hidden * hidden
                     || b.len() != 8 * hidden
                 {
@@ -267,7 +287,11 @@ pub fn read(bytes: &[u8]) -> Result<Parsed, BundleError> {
                 )));
             }
         }
-        current = n.output[0].clone();
+        current = n
+            .output
+            .first()
+            .cloned()
+            .ok_or_else(|| BundleError::Graph(format!("node '{}' ({}) has no output", n.name, n.op_type)))?;
     }
     if current != OUTPUT_MEAN || layers.is_empty() {
         return Err(BundleError::Graph(format!("the chain ends at '{current}', not at output '{OUTPUT_MEAN}'")));

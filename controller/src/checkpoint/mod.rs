@@ -66,7 +66,8 @@ impl Checkpoint {
         match pid.index(1) {
             Some(Value::Global(_, t)) if t == "FloatStorage" => {}
             other => {
-                return Err(bad(&format!("only float32 tensors are supported, found storage {other:?}")));
+                let found = other.map_or("nothing".to_string(), |v| v.kind());
+                return Err(bad(&format!("only float32 tensors are supported, found storage {found}")));
             }
         }
         let key = match pid.index(2) {
@@ -195,4 +196,81 @@ fn read_zip(data: &[u8]) -> Result<(Value, HashMap<String, Vec<f32>>), Checkpoin
         })
         .collect();
     Ok((root, storages))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A legacy torch.save stream up to its storage list (one key, "0"), by hand.
+    fn legacy_head() -> Vec<u8> {
+        let mut d = vec![0x80, 2, 0x8a, 10, 0x6c, 0xfc, 0x9c, 0x46, 0xf9, 0x20, 0x6a, 0xa8, 0x50, 0x19, b'.'];
+        d.extend([0x80, 2, b'K', 7, b'.']); // protocol
+        d.extend([0x80, 2, b'}', b'.']); // sys_info
+        d.extend([0x80, 2, b'}', b'.']); // root
+        d.extend([0x80, 2, b']', b'X', 1, 0, 0, 0, b'0', b'a', b'.']); // storage keys ["0"]
+        d
+    }
+
+    #[test]
+    fn storage_counts_from_the_file_are_checked_not_trusted() {
+        let mut ok = legacy_head();
+        ok.extend(2u64.to_le_bytes());
+        ok.extend(1.5f32.to_le_bytes());
+        ok.extend((-2.0f32).to_le_bytes());
+        let ck = Checkpoint::from_bytes(&ok, Path::new("t.model")).unwrap();
+        assert_eq!(ck.storages["0"], vec![1.5, -2.0]);
+        // Found by tests/fuzz: a count whose byte length overflows `pos + 4·n`.
+        for n in [u64::MAX, u64::MAX / 2, 1 << 62] {
+            let mut bad = legacy_head();
+            bad.extend(n.to_le_bytes());
+            let err = Checkpoint::from_bytes(&bad, Path::new("t.model")).unwrap_err().to_string();
+            assert!(err.contains("storage 0 truncated"), "{n}: {err}");
+        }
+    }
+
+    #[test]
+    fn deep_nesting_is_refused_without_overflowing_the_stack() {
+        // Found by tests/fuzz: TUPLE1 after TUPLE1 nests one level per byte.
+        let mut deep = vec![0x80, 2, b'N'];
+        deep.extend(std::iter::repeat_n(0x85u8, 500_000));
+        deep.push(b'.');
+        let err = pickle::load(&deep, &mut 0).unwrap_err().to_string();
+        assert!(err.contains("nests deeper than 1000"), "{err}");
+        // A list holding itself is fine to read (and to drop: it only leaks).
+        let cyclic = [0x80, 2, b']', b'q', 0, b'h', 0, b'a', b'.'];
+        assert!(matches!(pickle::load(&cyclic, &mut 0), Ok(Value::List(_))));
+        let mut shallow = vec![0x80, 2, b'N'];
+        shallow.extend(std::iter::repeat_n(0x85u8, 999));
+        shallow.push(b'.');
+        assert!(pickle::load(&shallow, &mut 0).is_ok());
+    }
+
+    #[test]
+    fn tensor_dims_and_offsets_are_checked() {
+        let ck = Checkpoint {
+            path: PathBuf::from("t.model"),
+            root: Value::None,
+            storages: HashMap::from([("0".to_string(), vec![1.0; 6])]),
+        };
+        let tensor = |offset: i64, shape: Vec<i64>| {
+            let pid = Value::PersistentId(Box::new(Value::Tuple(vec![
+                Value::Str("storage".into()),
+                Value::Global("torch".into(), "FloatStorage".into()),
+                Value::Str("0".into()),
+            ])));
+            let dims = |v: &[i64]| Value::Tuple(v.iter().map(|&i| Value::Int(i)).collect());
+            let stride: Vec<i64> = vec![1; shape.len()];
+            Value::Object(std::rc::Rc::new(std::cell::RefCell::new(Object {
+                class: ("torch._utils".into(), "_rebuild_tensor_v2".into()),
+                args: vec![pid, Value::Int(offset), dims(&shape), dims(&stride)],
+                state: None,
+            })))
+        };
+        assert_eq!(ck.tensor(&tensor(0, vec![6])).unwrap().data.len(), 6);
+        // Found by tests/fuzz: negative or overflowing dims and offsets.
+        for (offset, shape) in [(-1, vec![2]), (0, vec![-3]), (0, vec![1 << 40, 1 << 40]), (i64::MAX, vec![2])] {
+            assert!(ck.tensor(&tensor(offset, shape.clone())).is_err(), "offset {offset}, shape {shape:?}");
+        }
+    }
 }

@@ -81,6 +81,25 @@ impl Value {
         }
     }
 
+    /// What kind of value this is, for error messages (never the value itself: it may be
+    /// cyclic, and `Debug` would not end).
+    pub fn kind(&self) -> String {
+        match self {
+            Value::None => "None".into(),
+            Value::Bool(_) => "a bool".into(),
+            Value::Int(_) | Value::LongInt(_) => "an int".into(),
+            Value::Float(_) => "a float".into(),
+            Value::Str(_) => "a str".into(),
+            Value::Bytes(_) => "bytes".into(),
+            Value::Tuple(_) => "a tuple".into(),
+            Value::List(_) => "a list".into(),
+            Value::Dict(_) => "a dict".into(),
+            Value::Global(m, n) => format!("{m}.{n}"),
+            Value::Object(o) => format!("a {}.{} object", o.borrow().class.0, o.borrow().class.1),
+            Value::PersistentId(_) => "a persistent id".into(),
+        }
+    }
+
     /// The class of an object, as `module.name`.
     pub fn class_name(&self) -> Option<String> {
         match self {
@@ -129,12 +148,127 @@ fn bad(msg: impl Into<String>) -> CheckpointError {
     CheckpointError::Format(msg.into())
 }
 
+/// Values nest at most this deep. Dropping a value recurses once per level, and a crafted
+/// pickle nests one level per byte (`TUPLE1` after `TUPLE1`): without a bound, a file of a
+/// few hundred kB overflows the stack. Real checkpoints nest a handful of levels.
+pub const MAX_DEPTH: usize = 1000;
+
 /// Runs one pickle starting at `data[*pos]`, advancing `*pos` past its STOP.
 pub fn load(data: &[u8], pos: &mut usize) -> Result<Value, CheckpointError> {
-    let mut r = Reader { data, pos: *pos };
     let mut stack: Vec<Value> = vec![];
-    let mut marks: Vec<usize> = vec![];
     let mut memo: std::collections::HashMap<u32, Value> = Default::default();
+    let result = run(data, pos, &mut stack, &mut memo);
+    // Everything the machine built, whether it finished or not, must be shallow enough to
+    // drop by recursion; if not, it is taken apart without recursing.
+    let mut built: Vec<&Value> = stack.iter().chain(memo.values()).collect();
+    if let Ok(root) = &result {
+        built.push(root);
+    }
+    if deepest(&built) > MAX_DEPTH {
+        let everything = stack.drain(..).chain(memo.drain().map(|(_, v)| v)).chain(result.into_iter());
+        dismantle(everything.collect());
+        return Err(bad(format!("pickle nests deeper than {MAX_DEPTH} levels")));
+    }
+    result
+}
+
+/// The deepest nesting among `values` (shared containers counted once, cycles cut),
+/// without recursion.
+fn deepest(values: &[&Value]) -> usize {
+    use std::collections::HashMap;
+    // Depth of a container already measured, by address (nothing moves while we look).
+    let mut known: HashMap<*const (), usize> = HashMap::new();
+    let address = |v: &Value| -> Option<*const ()> {
+        match v {
+            Value::List(l) => Some(Rc::as_ptr(l) as *const ()),
+            Value::Dict(d) => Some(Rc::as_ptr(d) as *const ()),
+            Value::Object(o) => Some(Rc::as_ptr(o) as *const ()),
+            Value::Tuple(_) | Value::PersistentId(_) => Some(v as *const Value as *const ()),
+            _ => None,
+        }
+    };
+    let mut max = 0;
+    for &root in values {
+        // Post-order: (value, children listed yet?).
+        let mut work: Vec<(&Value, bool)> = vec![(root, false)];
+        let mut in_progress: std::collections::HashSet<*const ()> = Default::default();
+        while let Some((v, expanded)) = work.pop() {
+            let Some(a) = address(v) else { continue };
+            if known.contains_key(&a) {
+                continue;
+            }
+            let children = children_of(v);
+            if !expanded {
+                if !in_progress.insert(a) {
+                    continue; // a cycle: dropping it never recurses through it
+                }
+                work.push((v, true));
+                // SAFETY of the raw lifetimes below: the children live inside `v`, which
+                // outlives this loop; RefCell contents are not mutated while we look.
+                for c in children {
+                    work.push((unsafe { &*c }, false));
+                }
+            } else {
+                let d = 1 + children
+                    .iter()
+                    .filter_map(|&c| address(unsafe { &*c }).and_then(|ca| known.get(&ca).copied()))
+                    .max()
+                    .unwrap_or(0);
+                known.insert(a, d);
+                in_progress.remove(&a);
+                max = max.max(d);
+            }
+        }
+    }
+    max
+}
+
+/// Pointers to the values directly inside `v`.
+fn children_of(v: &Value) -> Vec<*const Value> {
+    match v {
+        Value::Tuple(items) => items.iter().map(|c| c as *const Value).collect(),
+        Value::List(l) => l.borrow().iter().map(|c| c as *const Value).collect(),
+        Value::Dict(d) => d.borrow().iter().flat_map(|(k, v)| [k as *const Value, v as *const Value]).collect(),
+        Value::Object(o) => {
+            let o = o.borrow();
+            o.args.iter().map(|c| c as *const Value).chain(o.state.iter().map(|c| c as *const Value)).collect()
+        }
+        Value::PersistentId(b) => vec![&**b as *const Value],
+        _ => vec![],
+    }
+}
+
+/// Drops values of any depth without recursing: containers are emptied onto a work list.
+fn dismantle(mut work: Vec<Value>) {
+    while let Some(v) = work.pop() {
+        match v {
+            Value::Tuple(items) => work.extend(items),
+            Value::List(l) => work.extend(std::mem::take(&mut *l.borrow_mut())),
+            Value::Dict(d) => {
+                for (k, v) in std::mem::take(&mut *d.borrow_mut()) {
+                    work.push(k);
+                    work.push(v);
+                }
+            }
+            Value::Object(o) => {
+                let mut o = o.borrow_mut();
+                work.extend(std::mem::take(&mut o.args));
+                work.extend(o.state.take());
+            }
+            Value::PersistentId(b) => work.push(*b),
+            _ => {}
+        }
+    }
+}
+
+fn run(
+    data: &[u8],
+    pos: &mut usize,
+    stack: &mut Vec<Value>,
+    memo: &mut std::collections::HashMap<u32, Value>,
+) -> Result<Value, CheckpointError> {
+    let mut r = Reader { data, pos: *pos };
+    let mut marks: Vec<usize> = vec![];
     let pop = |stack: &mut Vec<Value>| stack.pop().ok_or_else(|| bad("pickle stack underflow"));
     let pop_mark = |stack: &mut Vec<Value>, marks: &mut Vec<usize>| -> Result<Vec<Value>, CheckpointError> {
         let m = marks.pop().ok_or_else(|| bad("pickle MARK missing"))?;
@@ -173,7 +307,7 @@ pub fn load(data: &[u8], pos: &mut usize) -> Result<Value, CheckpointError> {
             }
             b'(' => marks.push(stack.len()),
             b't' => {
-                let items = pop_mark(&mut stack, &mut marks)?;
+                let items = pop_mark(stack, &mut marks)?;
                 stack.push(Value::Tuple(items));
             }
             b')' => stack.push(Value::Tuple(vec![])),
@@ -232,32 +366,32 @@ pub fn load(data: &[u8], pos: &mut usize) -> Result<Value, CheckpointError> {
             b'}' => stack.push(Value::Dict(Rc::new(RefCell::new(vec![])))),
             b']' => stack.push(Value::List(Rc::new(RefCell::new(vec![])))),
             b's' => {
-                let v = pop(&mut stack)?;
-                let k = pop(&mut stack)?;
+                let v = pop(stack)?;
+                let k = pop(stack)?;
                 dict_insert(stack.last(), vec![k, v])?;
             }
             b'u' => {
-                let items = pop_mark(&mut stack, &mut marks)?;
+                let items = pop_mark(stack, &mut marks)?;
                 dict_insert(stack.last(), items)?;
             }
             b'a' => {
-                let v = pop(&mut stack)?;
+                let v = pop(stack)?;
                 list_extend(stack.last(), vec![v])?;
             }
             b'e' => {
-                let items = pop_mark(&mut stack, &mut marks)?;
+                let items = pop_mark(stack, &mut marks)?;
                 list_extend(stack.last(), items)?;
             }
             b'R' | 0x81 => {
-                let args = pop(&mut stack)?;
-                let callable = pop(&mut stack)?;
+                let args = pop(stack)?;
+                let callable = pop(stack)?;
                 let Value::Tuple(args) = args else {
                     return Err(bad("REDUCE/NEWOBJ arguments are not a tuple"));
                 };
                 stack.push(call(callable, args)?);
             }
             b'b' => {
-                let state = pop(&mut stack)?;
+                let state = pop(stack)?;
                 match stack.last() {
                     Some(Value::Object(o)) => o.borrow_mut().state = Some(state),
                     // An OrderedDict's BUILD sets instance attributes (torch: `_metadata`),
@@ -267,7 +401,7 @@ pub fn load(data: &[u8], pos: &mut usize) -> Result<Value, CheckpointError> {
                 }
             }
             b'Q' => {
-                let pid = pop(&mut stack)?;
+                let pid = pop(stack)?;
                 stack.push(Value::PersistentId(Box::new(pid)));
             }
             other => {

@@ -58,6 +58,7 @@ macro_rules! bail {
 }
 
 fn main() -> std::process::ExitCode {
+    schedules::process::die_with_parent();
     schedules::process::exit("plant_sim", run(Args::parse()))
 }
 
