@@ -7,7 +7,8 @@ against the channel's JSON Schema (jsonschema). Log times must never decrease. W
 {"messages": {topic: count}, "schemas": {topic: name}, "metadata": {...}, "attachments":
 [names], "summary": bool, "first_seq": {...}, "last_seq": {...}, "frames": {child_frame_id:
 {"count": n, "last": [x, y, z]}}, "scene": [{"id", "frame_id", "primitives": {kind: n}}]} to
-OUT.json (frames: from foxglove.FrameTransforms messages; scene: from foxglove.SceneUpdate). With --partial
+OUT.json (frames: from foxglove.FrameTransforms messages; scene: from foxglove.SceneUpdate;
+plus "fields": {topic: the first message's keys}). With --partial
 the file may lack its summary (a run cut short), and is read as a stream.
 """
 import json
@@ -21,7 +22,7 @@ from mcap.stream_reader import StreamReader
 def main():
     path, out = sys.argv[1], sys.argv[2]
     partial = "--partial" in sys.argv
-    counts, schemas, first, last, frames, scene = {}, {}, {}, {}, {}, []
+    counts, schemas, first, last, frames, scene, fields = {}, {}, {}, {}, {}, [], {}
     metadata, attachments = {}, []
     validators = {}
     last_log = -1
@@ -39,6 +40,8 @@ def main():
             raise SystemExit(f"{channel.topic}: log time went backwards")
         last_log = message.log_time
         counts[channel.topic] = counts.get(channel.topic, 0) + 1
+        if isinstance(value, dict):
+            fields.setdefault(channel.topic, sorted(value))
         schemas[channel.topic] = schema.name
         if schema.name == "foxglove.SceneUpdate":
             for e in value["entities"]:
@@ -85,7 +88,8 @@ def main():
             for a in reader.iter_attachments():
                 attachments.append(a.name)
     json.dump({"messages": counts, "schemas": schemas, "metadata": metadata, "attachments": attachments,
-               "summary": summary, "first_seq": first, "last_seq": last, "frames": frames, "scene": scene},
+               "summary": summary, "first_seq": first, "last_seq": last, "frames": frames, "scene": scene,
+               "fields": fields},
               open(out, "w"))
 
 

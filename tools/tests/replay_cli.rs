@@ -156,6 +156,27 @@ fn replay_writes_an_mcap_the_official_reader_decodes() {
         let drawn: u64 = e["primitives"].as_object().unwrap().values().map(|n| n.as_u64().unwrap()).sum();
         assert!(drawn >= 1, "{e}");
     }
+    // The shipped Foxglove layout plots fields this recording has.
+    let layout: Value =
+        serde_json::from_str(&std::fs::read_to_string(zo_tests::repo_root().join("docs/foxglove/zo-layout.json")).unwrap())
+            .unwrap();
+    let mut paths = vec![];
+    for panel in layout["configById"].as_object().unwrap().values() {
+        paths.extend(panel["paths"].as_array().into_iter().flatten().map(|p| p["value"].as_str().unwrap().to_string()));
+        paths.extend(panel["topicPath"].as_str().map(|t| format!("{t}.")));
+        for topic in panel["topics"].as_object().into_iter().flat_map(|t| t.keys()) {
+            paths.push(format!("{topic}."));
+        }
+    }
+    assert!(paths.len() >= 8, "{paths:?}");
+    for path in paths {
+        let (topic, field) = path.split_once('.').unwrap();
+        assert!(m.get(topic).is_some(), "the layout names {topic}, which the recording lacks");
+        if !field.is_empty() {
+            let fields = check["fields"][topic].as_array().unwrap();
+            assert!(fields.iter().any(|f| f == field), "the layout plots {path}: {topic} has {fields:?}");
+        }
+    }
     // HalfCheetah's limbs are capsules: a cylinder and two end spheres each.
     let capsules =
         scene.iter().filter(|e| e["primitives"]["cylinders"] == 1 && e["primitives"]["spheres"] == 2).count();
