@@ -633,7 +633,7 @@ impl Default for TuningRequest {
 }
 
 /// What [`tune_current_thread`] managed to apply.
-#[derive(Debug, Clone, serde::Serialize)]
+#[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct Tuning {
     pub spin_us: f64,
     pub timer_slack_ns: Option<u64>,

@@ -780,6 +780,9 @@ pub struct TimingArgs {
     /// strategy), readable by HdrHistogram's own log tools.
     #[arg(long, value_name = "FILE.hlog")]
     pub hdr_log: Option<PathBuf>,
+    /// Measure nothing: redraw --plot from an interval log a past run wrote (--hdr-log).
+    #[arg(long, value_name = "FILE.hlog", conflicts_with = "hdr_log")]
+    pub replot: Option<PathBuf>,
     #[arg(long)]
     pub json: bool,
 }

@@ -31,6 +31,9 @@ pub fn run(args: TimingArgs) -> CmdResult {
             args.block, args.periods
         ));
     }
+    if let Some(log) = &args.replot {
+        return replot(log, &args);
+    }
     let period = Duration::from_secs_f64(args.period_us * 1e-6);
     for w in &args.wait {
         if let Wait::Spin(margin) = w
@@ -107,6 +110,82 @@ pub fn run(args: TimingArgs) -> CmdResult {
     } else {
         print_table(&study, args.stress_cpus);
     }
+    Ok(())
+}
+
+/// Redraws the percentile plot from an interval log: every tag's intervals summed, in the
+/// order the tags first appear (the run's order).
+fn replot(path: &std::path::Path, args: &TimingArgs) -> CmdResult {
+    use base64::Engine;
+    use hdrhistogram::serialization::Deserializer;
+    use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
+    if args.plot.is_empty() {
+        return bad_input("--replot: give --plot FILE.svg or FILE.png to draw");
+    }
+    for plot in &args.plot {
+        let ext = plot.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+        if !matches!(ext.as_deref(), Some("svg" | "png")) {
+            return bad_input(format!("--plot {}: the file must end in .svg or .png", plot.display()));
+        }
+        check_writable("--plot", plot)?;
+    }
+    let bytes = std::fs::read(path).bad_input(format!("--replot {}: cannot read", path.display()))?;
+    let text = String::from_utf8_lossy(&bytes);
+    // The period and block size, from the comment `zo timing` writes first.
+    let period_us = text
+        .lines()
+        .find_map(|l| l.split("period ").nth(1).and_then(|r| r.split(' ').next()).and_then(|v| v.parse::<f64>().ok()))
+        .unwrap_or(args.period_us);
+    let mut tags: Vec<(String, Histogram<u64>)> = vec![];
+    let mut deserializer = Deserializer::new();
+    for entry in IntervalLogIterator::new(&bytes) {
+        let entry = entry.map_err(|e| anyhow::anyhow!("{e:?}")).bad_input(format!("--replot {}", path.display()))?;
+        let LogEntry::Interval(interval) = entry else { continue };
+        let tag = interval.tag().map_or("untagged".to_string(), |t| t.as_str().to_string());
+        let raw = base64::engine::general_purpose::STANDARD
+            .decode(interval.encoded_histogram())
+            .map_err(anyhow::Error::msg)
+            .bad_input(format!("--replot {}: an interval is not base64", path.display()))?;
+        let h: Histogram<u64> = deserializer
+            .deserialize(&mut std::io::Cursor::new(raw))
+            .map_err(|e| anyhow::anyhow!("{e:?}"))
+            .bad_input(format!("--replot {}: an interval does not decode", path.display()))?;
+        match tags.iter_mut().find(|(t, _)| *t == tag) {
+            Some((_, acc)) => acc.add(&h).map_err(|e| anyhow::anyhow!("{e:?}")).runtime("cannot add the intervals")?,
+            None => {
+                let mut acc = latency_histogram();
+                acc.add(&h).map_err(|e| anyhow::anyhow!("{e:?}")).runtime("cannot add the intervals")?;
+                tags.push((tag, acc));
+            }
+        }
+    }
+    if tags.is_empty() {
+        return bad_input(format!("--replot {}: no intervals in the log", path.display()));
+    }
+    let study = Comparison {
+        period_us,
+        block: 0,
+        rounds: 0,
+        wall_s: 0.0,
+        entries: tags
+            .into_iter()
+            .map(|(label, h)| adversary::wait_study::EntryResult {
+                periods: h.len(),
+                lateness_us: adversary::pacing::Percentiles::of_ns(&h),
+                misses: 0,
+                cpu_busy: None,
+                // The external reference (cyclictest) is the one dashed line.
+                tuning: (label != "cyclictest").then(adversary::pacing::Tuning::default),
+                label,
+                lateness_ns: h,
+            })
+            .collect(),
+    };
+    let chart = percentile_chart(&study, None);
+    for plot in &args.plot {
+        chart.write_file(plot).runtime(format!("cannot write {}", plot.display()))?;
+    }
+    say!("redrew {} strategies from {}", study.entries.len(), path.display());
     Ok(())
 }
 
@@ -326,7 +405,7 @@ mod tests {
             # Histogram Overflows: 00002\n# Histogram Overflow at cycle number:\n# Thread 0: 00110 00111\n";
         let h = parse_cyclictest(out).unwrap();
         assert_eq!(h.len(), 5);
-        assert_eq!(h.min(), 19_000);
+        assert!(h.equivalent(h.min(), 19_000));
         assert!(h.equivalent(h.max(), 248_000));
         assert!(parse_cyclictest(b"# Histogram\n").is_err());
         assert!(parse_cyclictest(b"# Histogram Overflows: 00001\n").is_err());

@@ -157,9 +157,10 @@ fn replay_writes_an_mcap_the_official_reader_decodes() {
         assert!(drawn >= 1, "{e}");
     }
     // The shipped Foxglove layout plots fields this recording has.
-    let layout: Value =
-        serde_json::from_str(&std::fs::read_to_string(zo_tests::repo_root().join("docs/foxglove/zo-layout.json")).unwrap())
-            .unwrap();
+    let layout: Value = serde_json::from_str(
+        &std::fs::read_to_string(zo_tests::repo_root().join("docs/foxglove/zo-layout.json")).unwrap(),
+    )
+    .unwrap();
     let mut paths = vec![];
     for panel in layout["configById"].as_object().unwrap().values() {
         paths.extend(panel["paths"].as_array().into_iter().flatten().map(|p| p["value"].as_str().unwrap().to_string()));

@@ -62,6 +62,13 @@ fn strategies_run_interleaved_and_the_interval_log_reads_back() {
         assert!(svg.contains(label), "the plot's legend lacks {label}");
     }
 
+    // The log alone redraws the plot (no measuring).
+    let replot = dir.join("replot.png");
+    let out = zo(&["--replot", log.to_str().unwrap(), "--plot", replot.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("redrew {} strategies", want.len())));
+    assert!(std::fs::read(&replot).unwrap().starts_with(b"\x89PNG"));
+
     // HdrHistogram's Python port reads the log: one interval per block, tagged, and the
     // per-tag totals equal what zo reported.
     let Some(python) = reference_python_or_skip("timing interval log") else { return };
