@@ -158,7 +158,7 @@ pub fn run(args: ReplayArgs) -> CmdResult {
         );
         if let (Some(path), Some(c)) = (&args.real_time.mcap, &counts) {
             say!(
-                "  MCAP: {} ({} messages); open it in Foxglove (File → Open local file), 3D panel frame \"world\"",
+                "  MCAP: {} ({} messages, the robot on /scene); open it in Foxglove with the layout docs/foxglove/zo-layout.json",
                 path.display(),
                 c.values().sum::<u64>()
             );
