@@ -656,6 +656,11 @@ pub struct RealTimeArgs {
     /// Record every message and timing sample to this MCAP file (open it in Foxglove).
     #[arg(long, value_name = "OUT.mcap")]
     pub mcap: Option<PathBuf>,
+    /// Serve the run live over Foxglove's WebSocket protocol while it runs (in Foxglove: Open
+    /// connection → Foxglove WebSocket); the address defaults to 127.0.0.1:8765, port 0 picks
+    /// a free one (printed). The same topics as the MCAP; both can be asked for at once.
+    #[arg(long, value_name = "HOST:PORT", num_args = 0..=1, default_missing_value = crate::live_view::DEFAULT_ADDR)]
+    pub foxglove: Option<String>,
     /// How each process waits for a message it knows is due: poll (sleep until 100 µs
     /// before it, then poll shared memory, yielding between polls: measured here ~22 µs a hop
     /// p50 at speed 1 and ~5 µs in lockstep, at 0.2–0.5% of a CPU per process) or event

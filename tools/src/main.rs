@@ -9,6 +9,7 @@ mod failure;
 mod import;
 mod input;
 mod live;
+mod live_view;
 mod optimize;
 mod output;
 mod policy_io;

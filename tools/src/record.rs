@@ -23,7 +23,10 @@ use serde_json::{Value, json};
 
 /// Everything the recorder needs besides the bus.
 pub struct RecordSpec {
-    pub path: PathBuf,
+    /// The MCAP file (None: serve live only).
+    pub path: Option<PathBuf>,
+    /// Serve the run over Foxglove's WebSocket protocol on this HOST:PORT.
+    pub live: Option<String>,
     pub session: String,
     pub body_names: Vec<String>,
     /// The plant's look, written once as `/scene` (a `foxglove.SceneUpdate`).
@@ -56,7 +59,8 @@ fn numbers() -> String {
 const FRAME_TRANSFORMS: &str = r#"{"title":"foxglove.FrameTransforms","type":"object","properties":{"transforms":{"type":"array","items":{"title":"foxglove.FrameTransform","type":"object","properties":{"timestamp":{"type":"object","title":"time","properties":{"sec":{"type":"integer","minimum":0},"nsec":{"type":"integer","minimum":0,"maximum":999999999}}},"parent_frame_id":{"type":"string"},"child_frame_id":{"type":"string"},"translation":{"type":"object","title":"foxglove.Vector3","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"}}},"rotation":{"type":"object","title":"foxglove.Quaternion","properties":{"x":{"type":"number"},"y":{"type":"number"},"z":{"type":"number"},"w":{"type":"number"}}}}}}},"required":["transforms"]}"#;
 
 struct Topics {
-    writer: mcap::Writer<BufWriter<File>>,
+    writer: Option<mcap::Writer<BufWriter<File>>>,
+    live: Option<crate::live_view::LiveView>,
     ids: BTreeMap<&'static str, u16>,
     counts: Counts,
     last_log: u64,
@@ -75,12 +79,18 @@ impl Topics {
         let seq = self.counts.entry(topic.to_string()).or_insert(0);
         *seq += 1;
         let header = MessageHeader {
-            channel_id: self.ids[topic],
+            channel_id: self.ids.get(topic).copied().unwrap_or(0),
             sequence: *seq as u32,
             log_time: self.last_log,
             publish_time: if publish_mono > 0 { self.epoch_offset + publish_mono } else { self.last_log },
         };
-        self.writer.write_to_known_channel(&header, value.to_string().as_bytes())?;
+        let bytes = value.to_string();
+        if let Some(writer) = &mut self.writer {
+            writer.write_to_known_channel(&header, bytes.as_bytes())?;
+        }
+        if let Some(live) = &self.live {
+            live.log(topic, bytes.as_bytes(), header.log_time);
+        }
         Ok(())
     }
 }
@@ -97,12 +107,16 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
     let observations: Inbox<Observation> = bus.inbox::<Observations>()?;
     let actions: Inbox<Action> = bus.inbox::<Actions>()?;
     let poses: Inbox<PlantPoses> = bus.inbox::<Poses>()?;
-    ready.store(true, Ordering::SeqCst);
 
-    let part = spec.path.with_extension("mcap.part");
-    let file = BufWriter::new(File::create(&part)?);
-    let opts = mcap::WriteOptions::new().compression(None).chunk_size(Some(64 * 1024)).profile("zo");
-    let mut writer = opts.create(file)?;
+    let part = spec.path.as_ref().map(|p| p.with_extension("mcap.part"));
+    let mut writer = match &part {
+        Some(part) => {
+            let file = BufWriter::new(File::create(part)?);
+            let opts = mcap::WriteOptions::new().compression(None).chunk_size(Some(64 * 1024)).profile("zo");
+            Some(opts.create(file)?)
+        }
+        None => None,
+    };
     let mut ids = BTreeMap::new();
     let defs: [(Topic, &str, Vec<u8>); 6] = [
         (
@@ -151,18 +165,43 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
             ),
         ),
     ];
-    for (topic, name, schema) in defs.iter() {
-        let schema_id = writer.add_schema(name, "jsonschema", schema)?;
-        ids.insert(topic.as_str(), writer.add_channel(schema_id, topic.as_str(), "json", &BTreeMap::new())?);
+    let mut channels: Vec<(&'static str, &str, Vec<u8>)> =
+        defs.iter().map(|(topic, name, schema)| (topic.as_str(), *name, schema.clone())).collect();
+    channels.push((crate::scene::TOPIC, crate::scene::SCHEMA_NAME, crate::scene::schema().into_bytes()));
+    if let Some(writer) = &mut writer {
+        for (topic, name, schema) in &channels {
+            let schema_id = writer.add_schema(name, "jsonschema", schema)?;
+            ids.insert(*topic, writer.add_channel(schema_id, topic, "json", &BTreeMap::new())?);
+        }
     }
-    let scene_schema = writer.add_schema(crate::scene::SCHEMA_NAME, "jsonschema", crate::scene::schema().as_bytes())?;
-    ids.insert(crate::scene::TOPIC, writer.add_channel(scene_schema, crate::scene::TOPIC, "json", &BTreeMap::new())?);
+    let live = match &spec.live {
+        Some(addr) => {
+            let topics: Vec<(String, String, Vec<u8>)> =
+                channels.iter().map(|(t, n, s)| (t.to_string(), n.to_string(), s.clone())).collect();
+            let view = crate::live_view::LiveView::start(addr, &topics)?;
+            let host = crate::live_view::parse_addr(addr).map_err(anyhow::Error::msg)?.0;
+            eprintln!(
+                "foxglove: serving ws://{host}:{} (in Foxglove: Open connection → Foxglove WebSocket)",
+                view.port()
+            );
+            Some(view)
+        }
+        None => None,
+    };
+    // Subscribed, and serving if asked: the processes may start.
+    ready.store(true, Ordering::SeqCst);
     let epoch_now = SystemTime::now().duration_since(UNIX_EPOCH)?.as_nanos() as u64;
-    writer.write_metadata(&mcap::records::Metadata { name: "zo.run".into(), metadata: spec.metadata.clone() })?;
-    let mut t = Topics { writer, ids, counts: Counts::new(), last_log: 0, epoch_offset: epoch_now - monotonic_ns() };
+    if let Some(writer) = &mut writer {
+        writer.write_metadata(&mcap::records::Metadata { name: "zo.run".into(), metadata: spec.metadata.clone() })?;
+    }
+    let mut t =
+        Topics { writer, live, ids, counts: Counts::new(), last_log: 0, epoch_offset: epoch_now - monotonic_ns() };
     // The robot, once: every entity is frame-locked to a body frame the transforms move.
     let scene = crate::scene::scene_update(&spec.visuals, &spec.body_names, epoch_now);
     t.write_to(crate::scene::TOPIC, 0, &scene)?;
+    // A live client may connect at any time and streams do not replay: the scene is sent
+    // to it again every second (the MCAP holds it once).
+    let mut scene_sent = Instant::now();
     let mut last_flush = Instant::now();
     let mut t0 = 0u64;
     let mut speed_planned: BTreeMap<u64, u64> = BTreeMap::new();
@@ -230,8 +269,16 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
             t.write(Topic::Transforms, 0, &json!({ "transforms": transforms }))?;
         }
         if last_flush.elapsed() > Duration::from_millis(100) {
-            t.writer.flush()?;
+            if let Some(writer) = &mut t.writer {
+                writer.flush()?;
+            }
             last_flush = Instant::now();
+        }
+        if let Some(live) = &t.live
+            && scene_sent.elapsed() > Duration::from_secs(1)
+        {
+            live.log(crate::scene::TOPIC, scene.to_string().as_bytes(), t.epoch_offset + monotonic_ns());
+            scene_sent = Instant::now();
         }
         if finishing && !any {
             break;
@@ -240,23 +287,26 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
             std::thread::sleep(Duration::from_micros(200));
         }
     }
+    let (Some(mut writer), Some(part), Some(path)) = (t.writer.take(), part, spec.path.as_ref()) else {
+        return Ok(t.counts);
+    };
     let log_time = t.last_log;
-    t.writer.attach(&mcap::Attachment {
+    writer.attach(&mcap::Attachment {
         log_time,
         create_time: log_time,
         name: "schedule.json".into(),
         media_type: "application/json".into(),
         data: std::borrow::Cow::Borrowed(&spec.schedule_json),
     })?;
-    t.writer.attach(&mcap::Attachment {
+    writer.attach(&mcap::Attachment {
         log_time,
         create_time: log_time,
         name: "policy.sha256".into(),
         media_type: "text/plain".into(),
         data: std::borrow::Cow::Owned(spec.policy_sha256.clone().into_bytes()),
     })?;
-    t.writer.finish()?;
-    drop(t.writer);
-    std::fs::rename(&part, &spec.path)?;
+    writer.finish()?;
+    drop(writer);
+    std::fs::rename(&part, path)?;
     Ok(t.counts)
 }

@@ -73,6 +73,9 @@ pub fn run(args: ReplayArgs) -> CmdResult {
     if let Some(path) = &args.real_time.mcap {
         crate::optimize::check_writable("--mcap", path)?;
     }
+    if let Some(addr) = &args.real_time.foxglove {
+        crate::live_view::parse_addr(addr).map_err(|e| Failure::BadInput(anyhow::anyhow!(e)))?;
+    }
     // A bundle given as `builtin` must reach the processes as a file.
     let policy_file = if args.policy.as_os_str() == crate::policy_io::BUILTIN {
         let path = std::env::temp_dir().join(format!("zo-builtin-{}.onnx", std::process::id()));
@@ -83,8 +86,9 @@ pub fn run(args: ReplayArgs) -> CmdResult {
     };
     let session = format!("{}-{}", std::process::id(), schedules::ipc::monotonic_ns() % 1_000_000_000);
     let stop = Arc::new(AtomicBool::new(false));
-    let recorder = match &args.real_time.mcap {
-        Some(path) => {
+    let recorder = match (&args.real_time.mcap, &args.real_time.foxglove) {
+        (None, None) => None,
+        (path, live) => {
             let mut metadata = BTreeMap::new();
             for (k, v) in [
                 ("env", plant.env_name().to_string()),
@@ -101,6 +105,7 @@ pub fn run(args: ReplayArgs) -> CmdResult {
             }
             let spec = RecordSpec {
                 path: path.clone(),
+                live: live.clone(),
                 session: session.clone(),
                 body_names: plant.body_names(),
                 visuals: plant.visuals(),
@@ -114,9 +119,14 @@ pub fn run(args: ReplayArgs) -> CmdResult {
             while !ready.load(Ordering::SeqCst) && !handle.is_finished() {
                 std::thread::sleep(Duration::from_millis(1));
             }
+            if !ready.load(Ordering::SeqCst) {
+                // It failed before the run: say why (a port in use, an unwritable file) and start nothing.
+                let failed = handle.join().map_err(|_| Failure::Runtime(anyhow::anyhow!("the recorder panicked")))?;
+                let err = failed.err().unwrap_or_else(|| anyhow::anyhow!("the recorder ended at start"));
+                return Err(Failure::Runtime(err.context("cannot start the recorder")));
+            }
             Some(handle)
         }
-        None => None,
     };
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().runtime("cannot start tokio")?;
     let result = runtime.block_on(supervise(&args, &bins, &policy_file, &session));
@@ -124,8 +134,8 @@ pub fn run(args: ReplayArgs) -> CmdResult {
     let counts = match recorder {
         Some(h) => Some(
             h.join()
-                .map_err(|_| Failure::Runtime(anyhow::anyhow!("the MCAP recorder panicked")))?
-                .runtime("cannot write the MCAP file")?,
+                .map_err(|_| Failure::Runtime(anyhow::anyhow!("the recorder panicked")))?
+                .runtime("the recorder (MCAP / Foxglove live view) failed")?,
         ),
         None => None,
     };
@@ -338,7 +348,7 @@ async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, sessio
     if args.no_refine {
         adversary_args.push("--no-refine");
     }
-    if args.real_time.mcap.is_some() {
+    if args.real_time.mcap.is_some() || args.real_time.foxglove.is_some() {
         // The recorder subscribes to the adversary's services too: without this, a recorder
         // that connected first would count as the controller and observation 0 could go out
         // before the controller listens (the run then stalls on a lost first action).

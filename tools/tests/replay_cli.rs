@@ -394,6 +394,11 @@ fn bad_real_time_settings_exit_2_before_starting() {
     );
     let out = replay(&path, &["--mode", "online", "--steps", "0"]);
     assert_eq!(out.status.code(), Some(2));
+    for addr in ["nohost", "127.0.0.1:99999", ":8765"] {
+        let out = replay(&path, &["--foxglove", addr]);
+        assert_eq!(out.status.code(), Some(2), "--foxglove {addr}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(String::from_utf8_lossy(&out.stderr).contains("--foxglove"));
+    }
     let out = zo(&["live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", "zero-one", "--budget", "0"]);
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(String::from_utf8_lossy(&out.stderr).contains("budget"), "{}", String::from_utf8_lossy(&out.stderr));
@@ -614,4 +619,90 @@ fn sigint_stops_all_three_processes_and_leaves_a_finished_mcap() {
         assert!(states > 0 && states < 1000, "{states} states recorded");
         assert_eq!(check["summary"], true);
     }
+}
+
+/// Starts `zo live` on Hopper at speed 1 with `--foxglove 127.0.0.1:0` and `extra`, and
+/// returns it with the ws:// address it printed (port 0: a free one).
+fn live_with_foxglove(steps: &str, extra: &[&str]) -> (std::process::Child, String) {
+    let mut child = Command::new(zo_path())
+        .args(["live", "--env", "Hopper-v4", "--policy", "builtin", "--steps", steps, "--speed", "1"])
+        .args(["--foxglove", "127.0.0.1:0", "--json"])
+        .args(extra)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut stderr = std::io::BufReader::new(child.stderr.take().unwrap());
+    let mut url = None;
+    let t = Instant::now();
+    while url.is_none() && t.elapsed() < Duration::from_secs(20) {
+        let mut line = String::new();
+        if std::io::BufRead::read_line(&mut stderr, &mut line).unwrap() == 0 {
+            break;
+        }
+        url = line.split_whitespace().find(|w| w.starts_with("ws://")).map(str::to_string);
+    }
+    (child, url.expect("zo printed no ws:// address"))
+}
+
+/// The independent client's report after it got at least the given messages per topic.
+fn foxglove_client(python: &Path, url: &str, wants: &[&str]) -> Value {
+    let client = Command::new(python)
+        .arg(zo_tests::repo_root().join("tools/foxglove_ws_client.py"))
+        .arg(url)
+        .args(wants)
+        .args(["--timeout", "15"])
+        .output()
+        .unwrap();
+    let got: Value = serde_json::from_slice(&client.stdout)
+        .unwrap_or_else(|e| panic!("client printed no report ({e}): {}", String::from_utf8_lossy(&client.stderr)));
+    assert!(client.status.success(), "too few messages: {got}");
+    got
+}
+
+#[test]
+fn foxglove_live_view_serves_the_run_while_the_mcap_is_written() {
+    let _serial = require_process_binaries();
+    let Some(python) = reference_python_or_skip("foxglove_live_view") else { return };
+    let dir = scratch_dir("live_foxglove");
+    let mcap = dir.join("live.mcap");
+    let _ = std::fs::remove_file(&mcap);
+    // 1500 steps of 8 ms: 12 s, time enough to connect and subscribe.
+    let (child, url) = live_with_foxglove("1500", &["--mcap", mcap.to_str().unwrap()]);
+    let got = foxglove_client(
+        &python,
+        &url,
+        &["/plant/state=50", "/scene=1", "/plant/transforms=10", "/adversary/observation=10"],
+    );
+    assert_eq!(got["server"], "zo");
+    let state = &got["last"]["/plant/state"];
+    assert!(state["reward"].is_number() && state["observation"].as_array().unwrap().len() == 11, "{state}");
+    // The scene a live client gets is the robot: one entity per Hopper geom.
+    let plant = plant_sim::AnyPlant::new(plant_sim::EnvId::HopperV4).unwrap();
+    assert_eq!(got["last"]["/scene"]["entities"].as_array().unwrap().len(), plant.visuals().len());
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success());
+    let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["steps"], 1500);
+    assert_eq!(summary["bit_identical"], true);
+    // The MCAP asked for at the same time is complete.
+    if let Some(check) = read_mcap("foxglove_live_view", &mcap, false) {
+        assert_eq!(check["summary"], true);
+        assert_eq!(check["messages"]["/controller/action"], 1500);
+        assert_eq!(check["messages"]["/scene"], 1);
+    }
+}
+
+#[test]
+fn foxglove_live_view_alone_needs_no_mcap() {
+    let _serial = require_process_binaries();
+    let Some(python) = reference_python_or_skip("foxglove_live_view_alone") else { return };
+    let (child, url) = live_with_foxglove("600", &[]);
+    let got = foxglove_client(&python, &url, &["/plant/state=20", "/scene=1"]);
+    assert_eq!(got["last"]["/plant/state"]["observation"].as_array().unwrap().len(), 11);
+    let out = child.wait_with_output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(summary["steps"], 600);
+    assert!(summary["mcap"].is_null());
 }

@@ -1,0 +1,71 @@
+#!/usr/bin/env python3
+"""A minimal Foxglove WebSocket protocol client (foxglove.websocket.v1, which the SDK now
+names foxglove.sdk.v1: channel advertisements with inline schemas), written from the protocol's spec with the `websockets` package, independently of the Foxglove SDK that serves
+`zo replay/live --foxglove`: connects, waits for the channels it is asked for to be
+advertised, subscribes, and decodes the binary message frames (opcode 1, subscription id,
+timestamp, JSON payload).
+
+Usage: foxglove_ws_client.py ws://HOST:PORT TOPIC[=N] ... [--timeout S]
+Prints {"server": name, "advertised": [topics], "received": {topic: count},
+"last": {topic: decoded message}}; exits 1 if a topic got fewer than N messages (default 1).
+"""
+import asyncio
+import json
+import struct
+import sys
+
+import websockets
+
+
+async def main():
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    timeout = 20.0
+    if "--timeout" in sys.argv:
+        timeout = float(sys.argv[sys.argv.index("--timeout") + 1])
+        args = [a for a in args if a != sys.argv[sys.argv.index("--timeout") + 1]]
+    url, wanted = args[0], {}
+    for spec in args[1:]:
+        topic, _, n = spec.partition("=")
+        wanted[topic] = int(n or 1)
+    server, advertised, channels, subs = None, [], {}, {}
+    received, last = {t: 0 for t in wanted}, {}
+    deadline = asyncio.get_event_loop().time() + timeout
+    async with websockets.connect(url, subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"], max_size=None) as ws:
+        while asyncio.get_event_loop().time() < deadline:
+            if all(received[t] >= n for t, n in wanted.items()):
+                break
+            try:
+                frame = await asyncio.wait_for(ws.recv(), timeout=max(0.1, deadline - asyncio.get_event_loop().time()))
+            except asyncio.TimeoutError:
+                break
+            if isinstance(frame, str):
+                msg = json.loads(frame)
+                if msg.get("op") == "serverInfo":
+                    server = msg.get("name")
+                elif msg.get("op") == "advertise":
+                    new = []
+                    for c in msg["channels"]:
+                        advertised.append(c["topic"])
+                        channels[c["id"]] = c
+                        if c["topic"] in wanted and c["topic"] not in subs.values():
+                            sub_id = len(subs) + 1
+                            subs[sub_id] = c["topic"]
+                            new.append({"id": sub_id, "channelId": c["id"]})
+                    if new:
+                        await ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
+            else:
+                opcode = frame[0]
+                if opcode != 1:
+                    continue
+                sub_id, _timestamp = struct.unpack_from("<IQ", frame, 1)
+                topic = subs.get(sub_id)
+                if topic is None:
+                    continue
+                last[topic] = json.loads(frame[13:])
+                received[topic] += 1
+    print(json.dumps({"server": server, "advertised": advertised, "received": received, "last": last}))
+    sys.exit(0 if all(received[t] >= n for t, n in wanted.items()) else 1)
+
+
+if __name__ == "__main__":
+    asyncio.run(main())
