@@ -202,6 +202,7 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
     // A live client may connect at any time and streams do not replay: the scene is sent
     // to it again every second (the MCAP holds it once).
     let mut scene_sent = Instant::now();
+    let mut trails = crate::scene::Trails::new(&spec.visuals, &spec.body_names);
     let mut last_flush = Instant::now();
     let mut t0 = 0u64;
     let mut speed_planned: BTreeMap<u64, u64> = BTreeMap::new();
@@ -267,6 +268,11 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
                 })
                 .collect();
             t.write(Topic::Transforms, 0, &json!({ "transforms": transforms }))?;
+            if !trails.is_empty()
+                && let Some(update) = trails.push(positions, stamp)
+            {
+                t.write_to(crate::scene::TOPIC, 0, &update)?;
+            }
         }
         if last_flush.elapsed() > Duration::from_millis(100) {
             if let Some(writer) = &mut t.writer {

@@ -172,6 +172,67 @@ pub fn scene_update(visuals: &[Visual], body_names: &[String], stamp_ns: u64) ->
     json!({"deletions": [], "entities": entities})
 }
 
+/// The paths vehicles (bodies drawn as arrows: DubinsRejoin's aircraft) have flown so
+/// far, as world-frame line strips in their colours, replacing the previous trail entities
+/// (same ids).
+#[derive(Debug, Default)]
+pub struct Trails {
+    bodies: Vec<(usize, String, [f32; 4])>,
+    points: Vec<Vec<[f64; 3]>>,
+}
+
+/// How many poses between two trail updates (each update resends the whole path).
+pub const TRAIL_EVERY: usize = 5;
+
+impl Trails {
+    pub fn new(visuals: &[Visual], body_names: &[String]) -> Trails {
+        let bodies: Vec<(usize, String, [f32; 4])> = visuals
+            .iter()
+            .filter(|v| matches!(v.shape, Shape::Arrow { .. }))
+            .map(|v| (v.body, frame_name(body_names, v.body), v.rgba))
+            .collect();
+        let points = vec![vec![]; bodies.len()];
+        Trails { bodies, points }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.bodies.is_empty()
+    }
+
+    /// Adds the bodies' positions (3 per body, world first); every [`TRAIL_EVERY`] poses,
+    /// returns the SceneUpdate that draws the trails so far.
+    pub fn push(&mut self, positions: &[f64], stamp_ns: u64) -> Option<Value> {
+        for ((body, _, _), path) in self.bodies.iter().zip(&mut self.points) {
+            if let Some(p) = positions.get(3 * body..3 * body + 3) {
+                path.push([p[0], p[1], p[2]]);
+            }
+        }
+        if self.points.first().is_none_or(|p| p.len() % TRAIL_EVERY != 1) {
+            return None;
+        }
+        let entities: Vec<Value> = self
+            .bodies
+            .iter()
+            .zip(&self.points)
+            .map(|((_, name, rgba), path)| {
+                let color = json!({"r": rgba[0], "g": rgba[1], "b": rgba[2], "a": 0.8});
+                // type 0: LINE_STRIP.
+                let line = json!({"type": 0, "pose": pose([0.0; 3], [1.0, 0.0, 0.0, 0.0]), "thickness": 2.0,
+                                  "scale_invariant": true, "points": path.iter().map(|p| v3(*p)).collect::<Vec<_>>(),
+                                  "color": color, "colors": [], "indices": []});
+                json!({
+                    "timestamp": {"sec": stamp_ns / 1_000_000_000, "nsec": stamp_ns % 1_000_000_000},
+                    "frame_id": "world", "id": format!("trail/{name}"), "lifetime": {"sec": 0, "nsec": 0},
+                    "frame_locked": false, "metadata": [{"key": "trail", "value": name}],
+                    "cubes": [], "spheres": [], "cylinders": [], "arrows": [], "lines": [line],
+                    "triangles": [], "texts": [], "models": [],
+                })
+            })
+            .collect();
+        Some(json!({"deletions": [], "entities": entities}))
+    }
+}
+
 /// The transform tree's name for body `b` (as `/plant/transforms` publishes it).
 pub fn frame_name(body_names: &[String], b: usize) -> String {
     body_names.get(b).filter(|n| !n.is_empty()).cloned().unwrap_or_else(|| format!("body{b}"))

@@ -706,3 +706,26 @@ fn foxglove_live_view_alone_needs_no_mcap() {
     assert_eq!(summary["steps"], 600);
     assert!(summary["mcap"].is_null());
 }
+
+#[test]
+fn a_dubins_recording_draws_both_aircraft_the_circles_and_their_trails() {
+    let _serial = require_process_binaries();
+    let dir = scratch_dir("replay_dubins_scene");
+    let mcap = dir.join("dubins.mcap");
+    let schedule = zo_tests::repo_root().join("docs/results/dubins/schedule-obs-eps0.3-seed0.json");
+    let out = json_of(&replay(&schedule, &["--speed", "0", "--mcap", mcap.to_str().unwrap()]));
+    assert_eq!(out["bit_identical"], true);
+    let Some(check) = read_mcap("a_dubins_recording_draws", &mcap, false) else { return };
+    let scene = check["scene"].as_array().unwrap();
+    let ids: Vec<&str> = scene.iter().map(|e| e["id"].as_str().unwrap()).collect();
+    assert_eq!(&ids[..4], ["lead/lead", "wingman/wingman", "rejoin_region/rejoin_region", "lead/collision_radius"]);
+    assert_eq!(scene[0]["primitives"]["arrows"], 1);
+    assert_eq!(scene[2]["primitives"]["lines"], 1);
+    // The trails: world-frame line strips for both aircraft, updated as they fly.
+    let trails = ids.iter().filter(|i| i.starts_with("trail/")).count();
+    assert!(trails >= 4 && trails % 2 == 0, "{ids:?}");
+    for e in scene {
+        let frame = e["frame_id"].as_str().unwrap();
+        assert!(frame == "world" || check["frames"].get(frame).is_some(), "{frame} is not in the transform tree");
+    }
+}
