@@ -76,3 +76,54 @@ impl Drop for LiveView {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn addresses_parse_or_name_the_problem() {
+        assert_eq!(parse_addr("127.0.0.1:0").unwrap(), ("127.0.0.1".to_string(), 0));
+        assert_eq!(parse_addr("[::1]:8765").unwrap(), ("::1".to_string(), 8765));
+        for bad in ["localhost", ":1", "h:65536", "h:x"] {
+            assert!(parse_addr(bad).unwrap_err().starts_with("--foxglove"), "{bad}");
+        }
+    }
+
+    /// What protobuf (the SDK's encoding) would save over our JSON on the largest per-step
+    /// message: one pose per body. A size comparison, printed for the README; no timing.
+    #[test]
+    fn transforms_as_protobuf_against_our_json() {
+        use foxglove::Encode;
+        use foxglove::messages::{FrameTransform, FrameTransforms, Quaternion, Timestamp, Vector3};
+        let bodies = ["torso", "thigh", "leg", "foot"]; // Hopper's
+        let (x, q) = ([0.123456789012345, -0.0012345678901, 1.2345678901234], [0.99987654321, 0.0, 0.01571234567, 0.0]);
+        let json: Vec<serde_json::Value> = bodies
+            .iter()
+            .map(|b| {
+                serde_json::json!({
+                    "timestamp": {"sec": 1_797_320_006u64, "nsec": 156_123_456u64}, "parent_frame_id": "world",
+                    "child_frame_id": b, "translation": {"x": x[0], "y": x[1], "z": x[2]},
+                    "rotation": {"x": q[1], "y": q[2], "z": q[3], "w": q[0]},
+                })
+            })
+            .collect();
+        let json = serde_json::json!({ "transforms": json }).to_string();
+        let proto = FrameTransforms {
+            transforms: bodies
+                .iter()
+                .map(|b| FrameTransform {
+                    timestamp: Some(Timestamp::new(1_797_320_006, 156_123_456)),
+                    parent_frame_id: "world".into(),
+                    child_frame_id: (*b).into(),
+                    translation: Some(Vector3 { x: x[0], y: x[1], z: x[2] }),
+                    rotation: Some(Quaternion { x: q[1], y: q[2], z: q[3], w: q[0] }),
+                })
+                .collect(),
+        };
+        let mut buf = Vec::new();
+        proto.encode(&mut buf).unwrap();
+        println!("Hopper transforms: JSON {} bytes, protobuf {} bytes", json.len(), buf.len());
+        assert!(buf.len() < json.len());
+    }
+}
