@@ -31,6 +31,9 @@ pub struct RecordSpec {
     pub body_names: Vec<String>,
     /// The plant's look, written once as `/scene` (a `foxglove.SceneUpdate`).
     pub visuals: Vec<plant_sim::scene::Visual>,
+    /// Every body's pose at each instant of the offline episode (positions, quaternions):
+    /// drawn as a translucent ghost in frames `ghost/BODY` beside the run.
+    pub predicted: Vec<(Vec<f64>, Vec<f64>)>,
     pub metadata: BTreeMap<String, String>,
     pub schedule_json: Vec<u8>,
     pub policy_sha256: String,
@@ -197,7 +200,11 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
     let mut t =
         Topics { writer, live, ids, counts: Counts::new(), last_log: 0, epoch_offset: epoch_now - monotonic_ns() };
     // The robot, once: every entity is frame-locked to a body frame the transforms move.
-    let scene = crate::scene::scene_update(&spec.visuals, &spec.body_names, epoch_now);
+    let mut scene = crate::scene::scene_update(&spec.visuals, &spec.body_names, epoch_now);
+    if !spec.predicted.is_empty() {
+        let ghost = crate::scene::ghost_entities(&spec.visuals, &spec.body_names, epoch_now);
+        scene["entities"].as_array_mut().expect("entities").extend(ghost);
+    }
     t.write_to(crate::scene::TOPIC, 0, &scene)?;
     // A live client may connect at any time and streams do not replay: the scene is sent
     // to it again every second (the MCAP holds it once).
@@ -255,18 +262,29 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
             any = true;
             let stamp = t.epoch_offset + monotonic_ns();
             let (positions, orientations) = p.body_poses()?;
-            let transforms: Vec<Value> = (1..p.bodies as usize)
+            let transform = |frame: String, x: &[f64], q: &[f64]| {
+                json!({
+                    "timestamp": {"sec": stamp / 1_000_000_000, "nsec": stamp % 1_000_000_000},
+                    "parent_frame_id": "world",
+                    "child_frame_id": frame,
+                    "translation": {"x": x[0], "y": x[1], "z": x[2]},
+                    "rotation": {"x": q[1], "y": q[2], "z": q[3], "w": q[0]},
+                })
+            };
+            let mut transforms: Vec<Value> = (1..p.bodies as usize)
                 .map(|b| {
                     let (x, q) = (&positions[3 * b..3 * b + 3], &orientations[4 * b..4 * b + 4]);
-                    json!({
-                        "timestamp": {"sec": stamp / 1_000_000_000, "nsec": stamp % 1_000_000_000},
-                        "parent_frame_id": "world",
-                        "child_frame_id": crate::scene::frame_name(&spec.body_names, b),
-                        "translation": {"x": x[0], "y": x[1], "z": x[2]},
-                        "rotation": {"x": q[1], "y": q[2], "z": q[3], "w": q[0]},
-                    })
+                    transform(crate::scene::frame_name(&spec.body_names, b), x, q)
                 })
                 .collect();
+            // The ghost: where the offline episode had each body at this instant (it holds
+            // its last pose once the real run goes on past it).
+            if let Some((gx, gq)) = spec.predicted.get(p.seq as usize).or(spec.predicted.last()) {
+                for b in 1..(p.bodies as usize).min(gx.len() / 3).min(gq.len() / 4) {
+                    let frame = crate::scene::ghost_frame(&crate::scene::frame_name(&spec.body_names, b));
+                    transforms.push(transform(frame, &gx[3 * b..3 * b + 3], &gq[4 * b..4 * b + 4]));
+                }
+            }
             t.write(Topic::Transforms, 0, &json!({ "transforms": transforms }))?;
             if !trails.is_empty()
                 && let Some(update) = trails.push(positions, stamp)

@@ -23,6 +23,32 @@ use crate::failure::{Classify, CmdResult, Failure, bad_input};
 use crate::output::say;
 use crate::policy_io::load_bundle;
 
+/// Every body's pose (positions, quaternions) at each instant of the schedule's offline
+/// episode: what the recording shows as the predicted trajectory's ghost. The episode is
+/// replayed offline, then its actions and holds are applied again from the initial state,
+/// which reproduces it bit for bit while the poses can be read between steps.
+fn predicted_poses(
+    plant: &mut AnyPlant,
+    bundle: &controller::bundle::Bundle,
+    schedule: &Schedule,
+) -> anyhow::Result<Vec<(Vec<f64>, Vec<f64>)>> {
+    let victim = controller::BundlePolicy::new(bundle);
+    let episode = adversary::replay::replay(plant, &victim, schedule)?;
+    let h = &schedule.header;
+    let init = plant_sim::InitialState { qpos: h.initial_state.qpos.clone(), qvel: h.initial_state.qvel.clone() };
+    plant.reset_to(&init)?;
+    let pose = |p: &AnyPlant| {
+        let (x, q) = p.body_poses();
+        (x.to_vec(), q.to_vec())
+    };
+    let mut poses = vec![pose(plant)];
+    for (action, held) in episode.actions.iter().zip(&episode.durations) {
+        plant.step(action, *held, h.integration);
+        poses.push(pose(plant));
+    }
+    Ok(poses)
+}
+
 /// The process binaries, beside `zo` itself (cargo builds them into the same folder).
 fn binary(name: &str) -> CmdResult<PathBuf> {
     let me = std::env::current_exe().runtime("cannot locate the zo executable")?;
@@ -50,7 +76,7 @@ pub fn run(args: ReplayArgs) -> CmdResult {
     }
     let env: plant_sim::EnvId =
         schedule.header.env.parse().map_err(|e: String| Failure::bad(format!("--schedule: header.env: {e}")))?;
-    let plant = AnyPlant::new(env).runtime(format!("cannot build {env}"))?;
+    let mut plant = AnyPlant::new(env).runtime(format!("cannot build {env}"))?;
     let bundle = load_bundle(&args.policy, &plant, Role::Victim)?;
     schedule.check_target(plant.env_name(), &bundle.sha256, &plant.period()).bad_input("--schedule")?;
     if !(args.real_time.speed.is_finite() && args.real_time.speed >= 0.0) {
@@ -103,9 +129,12 @@ pub fn run(args: ReplayArgs) -> CmdResult {
             ] {
                 metadata.insert(k.to_string(), v);
             }
+            let predicted = predicted_poses(&mut plant, &bundle, &schedule)
+                .runtime("cannot replay the schedule offline for the predicted trajectory")?;
             let spec = RecordSpec {
                 path: path.clone(),
                 live: live.clone(),
+                predicted,
                 session: session.clone(),
                 body_names: plant.body_names(),
                 visuals: plant.visuals(),

@@ -172,6 +172,31 @@ pub fn scene_update(visuals: &[Visual], body_names: &[String], stamp_ns: u64) ->
     json!({"deletions": [], "entities": entities})
 }
 
+/// The frame of a body's ghost (its pose in the offline-predicted episode).
+pub fn ghost_frame(body_frame: &str) -> String {
+    format!("ghost/{body_frame}")
+}
+
+/// How opaque the ghost is: present, but plainly not the robot.
+const GHOST_ALPHA: f32 = 0.3;
+
+/// A translucent copy of every visual on a moving body, in the bodies' ghost frames.
+pub fn ghost_entities(visuals: &[Visual], body_names: &[String], stamp_ns: u64) -> Vec<Value> {
+    visuals
+        .iter()
+        .filter(|v| v.body != 0)
+        .map(|v| {
+            let ghost = Visual { rgba: [v.rgba[0], v.rgba[1], v.rgba[2], GHOST_ALPHA], ..v.clone() };
+            let mut e = entity(&ghost, &ghost_frame(&frame_name(body_names, v.body)), stamp_ns);
+            e["metadata"]
+                .as_array_mut()
+                .expect("metadata")
+                .push(json!({"key": "ghost", "value": "offline prediction"}));
+            e
+        })
+        .collect()
+}
+
 /// The paths vehicles (bodies drawn as arrows: DubinsRejoin's aircraft) have flown so
 /// far, as world-frame line strips in their colours, replacing the previous trail entities
 /// (same ids).

@@ -147,9 +147,17 @@ fn replay_writes_an_mcap_the_official_reader_decodes() {
     let plant = plant_sim::AnyPlant::new(plant_sim::EnvId::HalfCheetahV4).unwrap();
     let geoms: Vec<String> = plant.visuals().iter().map(|v| v.name.clone()).collect();
     let scene = check["scene"].as_array().unwrap();
+    let (ghosts, robot): (Vec<&Value>, Vec<&Value>) =
+        scene.iter().partition(|e| e["id"].as_str().unwrap().starts_with("ghost/"));
     let ids: Vec<String> =
-        scene.iter().map(|e| e["id"].as_str().unwrap().rsplit('/').next().unwrap().to_string()).collect();
+        robot.iter().map(|e| e["id"].as_str().unwrap().rsplit('/').next().unwrap().to_string()).collect();
     assert_eq!(ids, geoms, "the scene's entities are not the model's geoms");
+    // The offline prediction's ghost: every geom on a moving body again, in ghost frames the
+    // transforms move with the predicted poses.
+    let moving = plant.visuals().iter().filter(|v| v.body != 0).count();
+    assert_eq!(ghosts.len(), moving);
+    assert!(ghosts.iter().all(|g| g["frame_id"].as_str().unwrap().starts_with("ghost/")));
+    assert!(check["frames"].get("ghost/torso").is_some(), "{}", check["frames"]);
     for e in scene {
         let frame = e["frame_id"].as_str().unwrap();
         assert!(frame == "world" || check["frames"].get(frame).is_some(), "{frame} is not in the transform tree");
@@ -623,7 +631,7 @@ fn sigint_stops_all_three_processes_and_leaves_a_finished_mcap() {
 
 /// Starts `zo live` on Hopper at speed 1 with `--foxglove 127.0.0.1:0` and `extra`, and
 /// returns it with the ws:// address it printed (port 0: a free one).
-fn live_with_foxglove(steps: &str, extra: &[&str]) -> (std::process::Child, String) {
+fn live_with_foxglove(steps: &str, extra: &[&str]) -> (std::process::Child, String, std::thread::JoinHandle<String>) {
     let mut child = Command::new(zo_path())
         .args(["live", "--env", "Hopper-v4", "--policy", "builtin", "--steps", steps, "--speed", "1"])
         .args(["--foxglove", "127.0.0.1:0", "--json"])
@@ -642,7 +650,13 @@ fn live_with_foxglove(steps: &str, extra: &[&str]) -> (std::process::Child, Stri
         }
         url = line.split_whitespace().find(|w| w.starts_with("ws://")).map(str::to_string);
     }
-    (child, url.expect("zo printed no ws:// address"))
+    // Keep draining stderr (a closed pipe would fail zo's next message), for diagnostics.
+    let rest = std::thread::spawn(move || {
+        let mut text = String::new();
+        let _ = std::io::Read::read_to_string(&mut stderr, &mut text);
+        text
+    });
+    (child, url.expect("zo printed no ws:// address"), rest)
 }
 
 /// The independent client's report after it got at least the given messages per topic.
@@ -668,7 +682,7 @@ fn foxglove_live_view_serves_the_run_while_the_mcap_is_written() {
     let mcap = dir.join("live.mcap");
     let _ = std::fs::remove_file(&mcap);
     // 1500 steps of 8 ms: 12 s, time enough to connect and subscribe.
-    let (child, url) = live_with_foxglove("1500", &["--mcap", mcap.to_str().unwrap()]);
+    let (child, url, stderr) = live_with_foxglove("1500", &["--mcap", mcap.to_str().unwrap()]);
     let got = foxglove_client(
         &python,
         &url,
@@ -679,9 +693,11 @@ fn foxglove_live_view_serves_the_run_while_the_mcap_is_written() {
     assert!(state["reward"].is_number() && state["observation"].as_array().unwrap().len() == 11, "{state}");
     // The scene a live client gets is the robot: one entity per Hopper geom.
     let plant = plant_sim::AnyPlant::new(plant_sim::EnvId::HopperV4).unwrap();
-    assert_eq!(got["last"]["/scene"]["entities"].as_array().unwrap().len(), plant.visuals().len());
+    let entities = got["last"]["/scene"]["entities"].as_array().unwrap();
+    let robot = entities.iter().filter(|e| !e["id"].as_str().unwrap().starts_with("ghost/")).count();
+    assert_eq!(robot, plant.visuals().len());
     let out = child.wait_with_output().unwrap();
-    assert!(out.status.success());
+    assert!(out.status.success(), "{}", stderr.join().unwrap());
     let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(summary["steps"], 1500);
     assert_eq!(summary["bit_identical"], true);
@@ -697,11 +713,11 @@ fn foxglove_live_view_serves_the_run_while_the_mcap_is_written() {
 fn foxglove_live_view_alone_needs_no_mcap() {
     let _serial = require_process_binaries();
     let Some(python) = reference_python_or_skip("foxglove_live_view_alone") else { return };
-    let (child, url) = live_with_foxglove("600", &[]);
+    let (child, url, stderr) = live_with_foxglove("600", &[]);
     let got = foxglove_client(&python, &url, &["/plant/state=20", "/scene=1"]);
     assert_eq!(got["last"]["/plant/state"]["observation"].as_array().unwrap().len(), 11);
     let out = child.wait_with_output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "{}", stderr.join().unwrap());
     let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(summary["steps"], 600);
     assert!(summary["mcap"].is_null());
