@@ -23,6 +23,9 @@ use crate::failure::{Classify, CmdResult, Failure, bad_input};
 use crate::output::say;
 use crate::policy_io::load_bundle;
 
+/// Runs longer than this get no ghost of the predicted trajectory.
+const GHOST_MAX_STEPS: usize = 100_000;
+
 /// Every body's pose (positions, quaternions) at each instant of the schedule's offline
 /// episode: what the recording shows as the predicted trajectory's ghost. The episode is
 /// replayed offline, then its actions and holds are applied again from the initial state,
@@ -129,8 +132,14 @@ pub fn run(args: ReplayArgs) -> CmdResult {
             ] {
                 metadata.insert(k.to_string(), v);
             }
-            let predicted = predicted_poses(&mut plant, &bundle, &schedule)
-                .runtime("cannot replay the schedule offline for the predicted trajectory")?;
+            // The ghost keeps every instant's poses in memory (~300 bytes a step on Hopper):
+            // drawn for episodes, not for soak-length runs.
+            let predicted = if schedule.summary.steps <= GHOST_MAX_STEPS {
+                predicted_poses(&mut plant, &bundle, &schedule)
+                    .runtime("cannot replay the schedule offline for the predicted trajectory")?
+            } else {
+                vec![]
+            };
             let spec = RecordSpec {
                 path: path.clone(),
                 live: live.clone(),
