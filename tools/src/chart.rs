@@ -493,6 +493,31 @@ fn bars<DB: DrawingBackend>(
 /// Formats the x and the y tick labels.
 type TickFormats = (fn(&f64) -> String, fn(&f64) -> String);
 
+/// Both axes described and labelled, light grid lines: every chart's frame but the
+/// category charts' (which label their x slots themselves).
+fn mesh<
+    DB: DrawingBackend,
+    X: Ranged<ValueType = f64> + ValueFormatter<f64>,
+    Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
+>(
+    chart: &mut ChartContext<'_, DB, Cartesian2d<X, Y>>,
+    ink: Ink,
+    (x_label, y_label): (&str, &str),
+    (x_format, y_format): TickFormats,
+) -> Drawn<DB> {
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .x_label_formatter(&x_format)
+        .y_label_formatter(&y_format)
+        .label_style(ink.font(12.0))
+        .axis_desc_style(ink.font(13.0))
+        .bold_line_style(ink.line(GRID, 1.0))
+        .light_line_style(TRANSPARENT)
+        .draw()
+}
+
 fn lines<'a, DB, X, Y>(
     mut chart: ChartContext<'a, DB, Cartesian2d<X, Y>>,
     (x_format, y_format): TickFormats,
@@ -506,17 +531,7 @@ where
     X: Ranged<ValueType = f64> + ValueFormatter<f64>,
     Y: Ranged<ValueType = f64> + ValueFormatter<f64>,
 {
-    chart
-        .configure_mesh()
-        .x_desc(x_label)
-        .y_desc(y_label)
-        .x_label_formatter(&x_format)
-        .y_label_formatter(&y_format)
-        .label_style(ink.font(12.0))
-        .axis_desc_style(ink.font(13.0))
-        .bold_line_style(ink.line(GRID, 1.0))
-        .light_line_style(TRANSPARENT)
-        .draw()?;
+    mesh(&mut chart, ink, (x_label, y_label), (x_format, y_format))?;
     for (k, line) in series.iter().enumerate() {
         let color = PALETTE[k % PALETTE.len()];
         let style = ink.line(color, 1.5);
@@ -633,17 +648,7 @@ fn map<DB: DrawingBackend>(
         .x_label_area_size(x_room)
         .y_label_area_size(y_room)
         .build_cartesian_2d(xc - hx..xc + hx, yc - hy..yc + hy)?;
-    chart
-        .configure_mesh()
-        .x_desc("x")
-        .y_desc("y")
-        .x_label_formatter(&tick)
-        .y_label_formatter(&tick)
-        .label_style(ink.font(12.0))
-        .axis_desc_style(ink.font(13.0))
-        .bold_line_style(ink.line(GRID, 1.0))
-        .light_line_style(TRANSPARENT)
-        .draw()?;
+    mesh(&mut chart, ink, ("x", "y"), (tick, tick))?;
     for path in paths {
         let style = ink.line(path.color, 2.0);
         chart.draw_series(LineSeries::new(path.points.iter().map(|p| (p[0], p[1])), style))?;
