@@ -773,7 +773,7 @@ pub struct TimingArgs {
     pub cpu: Option<usize>,
     /// cyclictest as the machine's reference: auto (when installed), on (required), off.
     #[arg(long, default_value = "auto")]
-    pub cyclictest: Toggle3,
+    pub cyclictest: WhenInstalled,
     /// Background load for the whole run: stress-ng with this many CPU workers (needs stress-ng).
     #[arg(long, value_name = "N")]
     pub stress_cpus: Option<usize>,
@@ -802,7 +802,7 @@ pub enum Toggle {
 
 /// An optional reference: used when available, required, or not used.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Toggle3 {
+pub enum WhenInstalled {
     Auto,
     On,
     Off,

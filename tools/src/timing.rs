@@ -13,7 +13,7 @@ use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
 use serde_json::json;
 
 use crate::chart::{Chart, Series};
-use crate::cli::{TimingArgs, Toggle, Toggle3};
+use crate::cli::{TimingArgs, Toggle, WhenInstalled};
 use crate::failure::{Classify, CmdResult, bad_input};
 use crate::optimize::check_writable;
 use crate::output::say;
@@ -53,9 +53,9 @@ pub fn run(args: TimingArgs) -> CmdResult {
         }
     }
     let cyclictest = match (args.cyclictest, installed("cyclictest")) {
-        (Toggle3::Off, _) | (Toggle3::Auto, false) => false,
+        (WhenInstalled::Off, _) | (WhenInstalled::Auto, false) => false,
         (_, true) => true,
-        (Toggle3::On, false) => {
+        (WhenInstalled::On, false) => {
             return bad_input("--cyclictest on: cyclictest is not installed (Debian: apt-get install rt-tests)");
         }
     };

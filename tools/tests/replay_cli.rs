@@ -543,6 +543,22 @@ fn live_runs_each_baseline_in_real_time_equal_to_offline_bit_for_bit() {
     }
 }
 
+/// How many of the run's processes (started by the zo with this pid) are running.
+fn session_processes(zo_pid: u32) -> usize {
+    let out = Command::new("pgrep").args(["-f", "--", &format!("--session {zo_pid}-")]).output().unwrap();
+    assert!(matches!(out.status.code(), Some(0 | 1)), "pgrep failed: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).lines().count()
+}
+
+/// Waits (up to 10 s) until the run's three processes are up.
+fn wait_for_the_three(zo_pid: u32) {
+    let t = Instant::now();
+    while session_processes(zo_pid) < 3 {
+        assert!(t.elapsed() < Duration::from_secs(10), "the three processes did not start");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
 #[test]
 fn a_killed_zo_leaves_a_readable_recording_and_no_processes() {
     let _serial = require_process_binaries();
@@ -557,16 +573,9 @@ fn a_killed_zo_leaves_a_readable_recording_and_no_processes() {
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    let session = format!("--session {}-", child.id());
-    let running = || {
-        let out = Command::new("pgrep").args(["-f", "--", &session]).output().unwrap();
-        String::from_utf8_lossy(&out.stdout).lines().count()
-    };
-    let t = Instant::now();
-    while running() < 3 {
-        assert!(t.elapsed() < Duration::from_secs(10), "the three processes did not start");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let zo_pid = child.id();
+    let running = || session_processes(zo_pid);
+    wait_for_the_three(zo_pid);
     std::thread::sleep(Duration::from_millis(1200));
     child.kill().unwrap(); // SIGKILL: zo gets no chance to stop anything or finish the file
     child.wait().unwrap();
@@ -600,17 +609,8 @@ fn sigint_stops_all_three_processes_and_leaves_a_finished_mcap() {
         .spawn()
         .unwrap();
     let zo_pid = child.id();
-    let session = format!("--session {zo_pid}-");
-    let running = || {
-        let out = Command::new("pgrep").args(["-f", "--", &session]).output().unwrap();
-        assert!(matches!(out.status.code(), Some(0 | 1)), "pgrep failed: {}", String::from_utf8_lossy(&out.stderr));
-        String::from_utf8_lossy(&out.stdout).lines().count()
-    };
-    let t = Instant::now();
-    while running() < 3 {
-        assert!(t.elapsed() < Duration::from_secs(10), "the three processes did not start");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let running = || session_processes(zo_pid);
+    wait_for_the_three(zo_pid);
     std::thread::sleep(Duration::from_millis(800));
     let sent = Command::new("kill").args(["-INT", &zo_pid.to_string()]).status().unwrap();
     assert!(sent.success());
