@@ -1,43 +1,45 @@
-//! SafeRL's 2-D Dubins aircraft rejoin task (act3-ace/SafeRL,
-//! `configs/rejoin/rejoin_continuous_default.yaml`), natively, without MuJoCo.
+//! SafeRL's 2-D Dubins aircraft rejoin task as the paper ran it (act3-ace/SafeRL,
+//! `configs/rejoin/rejoin_default.yaml`, observation mode `rect`), natively, without MuJoCo.
 //!
-//! Two coplanar Dubins platforms (x, y, heading θ, speed v ∈ [10, 100]): the lead flies
-//! straight at constant speed, the wingman is the agent with a rudder (heading rate, ±6°/s)
-//! and a throttle (acceleration, ±10 /s²). The goal is the rejoin region, a circle of
-//! radius 150 whose centre sits 500 from the lead at aspect angle 60° (polar angle
-//! 180° + 60° in the lead's frame) and turns with the lead.
+//! Two coplanar Dubins platforms (x, y, heading θ, speed v ∈ [200, 400]): the lead flies
+//! straight at constant speed, the wingman is the agent with a rudder (heading rate,
+//! ±0.174533 rad/s) and a throttle (acceleration, ±96.5 /s²). The goal is the rejoin
+//! region, a circle of radius 150 whose centre sits 500 from the lead at aspect angle 60°
+//! (polar angle 180° + 60° in the lead's frame) and turns with the lead.
 //!
 //! Facts kept from SafeRL, with the file each comes from:
 //! - dynamics (`aerospace/models/dubins/platforms.py`): ẋ = v cos θ, ẏ = v sin θ, θ̇ =
-//!   rudder, v̇ = throttle, the throttle cut to zero at a speed bound. SafeRL hands this
-//!   to an ODE solver; the controls are constant over a hold, so we integrate it in closed
-//!   form (speed piecewise linear, position the exact integral), for any held duration.
-//! - actions (`rescale: true` continuous actuators): the policy's action is in [−1, 1]²
-//!   and scales to the actuators' bounds.
+//!   rudder, v̇ = throttle, the throttle cut to zero at a speed bound and the speed clamped
+//!   to its bounds after the step. The wingman integrates with `solve_ivp`'s RK45 at its
+//!   default tolerances (`integration_method: RK45`), reproduced step for step in
+//!   [`crate::rk45`]; the lead with SafeRL's default forward Euler (exact for its straight,
+//!   unaccelerated flight). A step held for d seconds integrates over d, as SafeRL's
+//!   `step_size` = d would.
+//! - actions (`environment/models/platforms.py`, `rescale: true` continuous actuators):
+//!   the policy's action is clipped to [−1, 1]² and mapped to the bounds as
+//!   low + (a + 1)(high − low)/2.
 //! - observation (`aerospace/tasks/rejoin/processors.py`, `DubinsObservationProcessor`,
-//!   reference = wingman): wingman→lead and wingman→rejoin-centre vectors, the wingman's
-//!   and the lead's velocities, all rotated into the wingman's frame; the paper's 8-dim
-//!   `rect` mode (positions / 10000, velocities / 100, clipped to [−1, 1]). SafeRL's
-//!   `magnorm` mode is 12-dim in 2-D (magnitude plus unit vector per quantity); the paper
-//!   (Table IV: state dimension 8; Appendix B: "rect norm") used `rect`.
-//! - rewards (same file and `environment/tasks/processor/reward.py`): 0.1 per second in
-//!   the region (refunded in full on leaving it), 0.25 the first time in, the exponential
-//!   distance change 2(e^{−a·d} − e^{−a·d_prev}) to the region centre with a = ln 2 / 1000,
-//!   −1 on failure, +1 on success.
+//!   reference = wingman, mode `rect`): wingman→lead and wingman→rejoin-centre vectors, the
+//!   wingman's and the lead's velocities, all rotated into the wingman's frame, positions
+//!   / 1000 and velocities / 400, clipped to [−1, 1]. The paper (Table IV: state dimension
+//!   8; Appendix B: "rect norm") used `rect`; the config's own `magnorm` is 12-dim.
+//! - rewards (same file, `environment/tasks/processor/reward.py`,
+//!   `aerospace/tasks/docking/processors.py`), summed in the config's order: 0.1 per
+//!   second in the region (refunded in full on leaving it), 0.25 the first time in, the
+//!   exponential distance change 2(e^{−a·d} − e^{−a·d_prev}) to the region centre with
+//!   a = ln 2 / 5000, −1 on failure, and on success 1 + (1 − t/1000) with t the elapsed
+//!   time.
 //! - statuses and the episode's end (`DubinsFailureStatus`, `DubinsSuccessStatus`,
-//!   `environment/tasks/env.py`): failure on separation < 100 (crash), ≥ 40000
-//!   (distance) or the timeout, success after more than 20 s continuously in the region;
-//!   the episode ends on either.
+//!   `environment/tasks/env.py`): failure on separation < 100 (crash), elapsed time
+//!   > 1000 s (timeout: step 1001 at 1 s per step) or separation ≥ 40000 (distance),
+//!   checked in that order; success after more than 20 s continuously in the region; the
+//!   episode ends on either. Every status that accumulates time uses the held duration.
 //! - initial conditions (`RandBoundsInitializer`, `WingmanPolarInitializer`): the lead
-//!   uniform in [−4000, 4000]², heading in [0, 2π), speed in [40, 60]; the wingman at a
-//!   radius in [1000, 10000] and an angle in [0, 2π) around it, heading in [0, 2π), speed
-//!   in [10, 100].
+//!   uniform in [5000, 10000]², heading in [0, 2π), speed in [250, 300]; the wingman at a
+//!   radius in [5000, 10000] and an angle in [0, 2π) around it, heading in [0, 2π), speed
+//!   in [200, 400].
 //!
-//! One deliberate difference: SafeRL times out when its elapsed time exceeds 1000 s
-//! (step 1001); here the timeout is step 1000, so that an episode is at most 1000 steps
-//! as in the MuJoCo benchmarks, whatever the jitter does to elapsed time. Every status
-//! that accumulates time (time in the region, the per-second reward) uses the held
-//! duration of the step, so the timing threat changes them as it would change time.
+//! `tests/e2e/saferl_parity.rs` runs SafeRL's own code on the same states and actions.
 
 use std::f64::consts::{LN_2, PI};
 
@@ -49,32 +51,41 @@ use crate::{EnvId, PlantError};
 
 /// SafeRL's `step_size`: one control step is one simulated second.
 pub const STEP_SECONDS: f64 = 1.0;
-pub const SPEED_MIN: f64 = 10.0;
-pub const SPEED_MAX: f64 = 100.0;
-/// The rudder's bound (heading rate, rad/s): 6°/s.
-pub const RUDDER_MAX: f64 = 6.0 * PI / 180.0;
+/// Both platforms' `v_min` and `v_max`.
+pub const SPEED_MIN: f64 = 200.0;
+pub const SPEED_MAX: f64 = 400.0;
+/// The rudder's bound (heading rate, rad/s), as the config writes it (10°/s).
+pub const RUDDER_MAX: f64 = 0.174533;
 /// The throttle's bound (acceleration, per s²).
-pub const THROTTLE_MAX: f64 = 10.0;
+pub const THROTTLE_MAX: f64 = 96.5;
 /// Separation below which the aircraft have collided (SafeRL's `safety_margin.aircraft`).
 pub const COLLISION_DISTANCE: f64 = 100.0;
 /// Separation at or beyond which the wingman has been lost (`max_goal_distance`).
 pub const MAX_DISTANCE: f64 = 40_000.0;
-pub const TIMEOUT_STEPS: u64 = 1000;
+/// Elapsed seconds beyond which the episode times out (`timeout`, compared with `>`).
+pub const TIMEOUT_SECONDS: f64 = 1000.0;
 pub const REJOIN_RADIUS: f64 = 150.0;
 pub const REJOIN_OFFSET: f64 = 500.0;
 /// The region's aspect angle behind the lead, degrees.
 pub const REJOIN_ASPECT_DEG: f64 = 60.0;
 /// Continuous seconds in the region that count as a rejoin (`success_time`).
 pub const SUCCESS_SECONDS: f64 = 20.0;
+/// The lead's initial box (both coordinates), heading range and speeds; the wingman's
+/// radius around it and speeds (the initializers of `rejoin_default.yaml`).
+pub const LEAD_POSITION: (f64, f64) = (5000.0, 10_000.0);
+pub const LEAD_SPEED: (f64, f64) = (250.0, 300.0);
+pub const WINGMAN_RADIUS: (f64, f64) = (5000.0, 10_000.0);
+pub const WINGMAN_SPEED: (f64, f64) = (SPEED_MIN, SPEED_MAX);
 const REWARD_IN_REJOIN_PER_SECOND: f64 = 0.1;
 const REWARD_FIRST_REJOIN: f64 = 0.25;
 const DISTANCE_REWARD_SCALE: f64 = 2.0;
-const DISTANCE_REWARD_PIVOT: f64 = 1000.0;
-const POSITION_SCALE: f64 = 10_000.0;
-const VELOCITY_SCALE: f64 = 100.0;
-/// Below this |ω·T| the closed-form turn divides by a vanishing ω; a second-order
-/// expansion is exact to far below the double's resolution there.
-const STRAIGHT_TURN: f64 = 1e-6;
+const DISTANCE_REWARD_PIVOT: f64 = 5000.0;
+const SUCCESS_REWARD: f64 = 1.0;
+/// The success reward's time bonus: 1 − t / this (`SuccessRewardProcessor.timeout`).
+const SUCCESS_REWARD_TIMEOUT: f64 = 1000.0;
+const FAILURE_REWARD: f64 = -1.0;
+const POSITION_SCALE: f64 = 1000.0;
+const VELOCITY_SCALE: f64 = 400.0;
 
 /// Why an episode failed, as SafeRL names it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -104,52 +115,55 @@ pub struct Aircraft {
 }
 
 impl Aircraft {
-    /// Holds (heading rate `omega`, acceleration `accel`) for `duration` seconds, exactly:
-    /// the speed ramps until it meets a bound (where SafeRL cuts the throttle), then stays.
-    fn advance(&mut self, omega: f64, accel: f64, duration: f64) {
-        let to_bound = if accel > 0.0 {
-            ((SPEED_MAX - self.speed) / accel).max(0.0)
-        } else if accel < 0.0 {
-            ((SPEED_MIN - self.speed) / accel).max(0.0)
-        } else {
-            f64::INFINITY
-        };
-        let ramp = duration.min(to_bound);
-        self.segment(omega, accel, ramp);
-        if ramp < duration {
-            self.speed = if accel > 0.0 { SPEED_MAX } else { SPEED_MIN };
-            self.segment(omega, 0.0, duration - ramp);
-        }
+    fn vector(&self) -> [f64; 4] {
+        [self.x, self.y, self.heading, self.speed]
     }
 
-    /// ∫₀ᵀ (v₀ + a·t)(cos θ(t), sin θ(t)) dt with θ(t) = θ₀ + ω·t.
-    fn segment(&mut self, omega: f64, accel: f64, t: f64) {
-        if t <= 0.0 {
-            return;
-        }
-        let (v0, th0) = (self.speed, self.heading);
-        let th1 = th0 + omega * t;
-        let (s0, c0) = th0.sin_cos();
-        let (dx, dy) = if (omega * t).abs() < STRAIGHT_TURN {
-            let lin = v0 * t + 0.5 * accel * t * t;
-            let quad = omega * (0.5 * v0 * t * t + accel * t * t * t / 3.0);
-            (c0 * lin - s0 * quad, s0 * lin + c0 * quad)
-        } else {
-            let (s1, c1) = th1.sin_cos();
-            let v1 = v0 + accel * t;
-            let w2 = omega * omega;
-            ((v1 * s1 - v0 * s0) / omega + accel * (c1 - c0) / w2, (v0 * c0 - v1 * c1) / omega + accel * (s1 - s0) / w2)
+    fn from_vector(v: [f64; 4]) -> Aircraft {
+        Aircraft { x: v[0], y: v[1], heading: v[2], speed: v[3] }
+    }
+
+    /// `Dubins2dDynamics.step` with forward Euler (the lead's default): one derivative
+    /// times the held duration, then the speed clamped.
+    fn advance_euler(&mut self, rudder: f64, throttle: f64, duration: f64) {
+        let y = self.vector();
+        let dx = derivative(&y, rudder, throttle);
+        *self = Aircraft::from_vector(std::array::from_fn(|i| y[i] + duration * dx[i]));
+        self.speed = self.speed.clamp(SPEED_MIN, SPEED_MAX);
+    }
+
+    /// `Dubins2dDynamics.step` with `integration_method: RK45` (the wingman's). A step the
+    /// solver gives up on (only non-finite controls do that) keeps the state it reached, as
+    /// SafeRL keeps `sol.y[:, -1]`; the caller counts it as a divergence.
+    fn advance_rk45(&mut self, rudder: f64, throttle: f64, duration: f64) -> bool {
+        let (y, gave_up) = match crate::rk45::solve(|y| derivative(y, rudder, throttle), self.vector(), duration) {
+            Ok((y, _)) => (y, false),
+            Err(stop) => (stop.y, true),
         };
-        self.x += dx;
-        self.y += dy;
-        self.heading = th1;
-        self.speed = (v0 + accel * t).clamp(SPEED_MIN, SPEED_MAX);
+        *self = Aircraft::from_vector(y);
+        self.speed = self.speed.clamp(SPEED_MIN, SPEED_MAX);
+        gave_up
     }
 
     fn velocity(&self) -> (f64, f64) {
         let (s, c) = self.heading.sin_cos();
         (self.speed * c, self.speed * s)
     }
+}
+
+/// `Dubins2dDynamics.dx`: the throttle is cut at a speed bound it pushes against.
+fn derivative(y: &[f64; 4], rudder: f64, throttle: f64) -> [f64; 4] {
+    let (heading, v) = (y[2], y[3]);
+    let throttle =
+        if (v <= SPEED_MIN && throttle < 0.0) || (v >= SPEED_MAX && throttle > 0.0) { 0.0 } else { throttle };
+    [v * heading.cos(), v * heading.sin(), rudder, throttle]
+}
+
+/// `ActionPreprocessorContinuousRescale` with `post_activation: clip`: [−1, 1] onto
+/// [−bound, bound], in SafeRL's order of operations.
+fn rescale(action: f64, bound: f64) -> f64 {
+    let (low, high) = (-bound, bound);
+    low + (action.clamp(-1.0, 1.0) + 1.0) * (high - low) / 2.0
 }
 
 /// The task's bookkeeping beside the two aircraft (SafeRL's status and reward processors'
@@ -182,6 +196,8 @@ pub struct DubinsRejoin {
     /// World, lead, wingman, rejoin centre: positions (3 each) and quaternions (w, x, y, z).
     positions: [f64; 12],
     quaternions: [f64; 16],
+    /// Steps whose wingman integration gave up (non-finite actions).
+    divergences: u64,
 }
 
 const LOW: [f64; 2] = [-1.0, -1.0];
@@ -197,6 +213,7 @@ impl DubinsRejoin {
             period,
             positions: [0.0; 12],
             quaternions: [0.0; 16],
+            divergences: 0,
         };
         plant.reset_from_seed(0);
         plant
@@ -331,7 +348,7 @@ impl Plant for DubinsRejoin {
         self.period
     }
     fn set_timestep(&mut self, _timestep: f64) -> Result<(), PlantError> {
-        // The dynamics are integrated in closed form over each 1 s step.
+        // SafeRL integrates each held duration with its own solver: there is no substep.
         Err(PlantError::Unsupported { env: "DubinsRejoin", what: "a replaced integrator step (the paper protocol)" })
     }
     fn time(&self) -> f64 {
@@ -343,23 +360,24 @@ impl Plant for DubinsRejoin {
         let tau = 2.0 * PI;
         self.lead = Aircraft {
             heading: rng.uniform_in(0.0, tau),
-            speed: rng.uniform_in(40.0, 60.0),
-            x: rng.uniform_in(-4000.0, 4000.0),
-            y: rng.uniform_in(-4000.0, 4000.0),
+            speed: rng.uniform_in(LEAD_SPEED.0, LEAD_SPEED.1),
+            x: rng.uniform_in(LEAD_POSITION.0, LEAD_POSITION.1),
+            y: rng.uniform_in(LEAD_POSITION.0, LEAD_POSITION.1),
         };
-        let radius = rng.uniform_in(1000.0, 10_000.0);
+        let radius = rng.uniform_in(WINGMAN_RADIUS.0, WINGMAN_RADIUS.1);
         let angle = rng.uniform_in(0.0, tau);
         self.wingman = Aircraft {
             x: self.lead.x + radius * angle.cos(),
             y: self.lead.y + radius * angle.sin(),
             heading: rng.uniform_in(0.0, tau),
-            speed: rng.uniform_in(SPEED_MIN, SPEED_MAX),
+            speed: rng.uniform_in(WINGMAN_SPEED.0, WINGMAN_SPEED.1),
         };
         self.start_episode();
     }
 
     /// `qpos` = lead (x, y, heading), wingman (x, y, heading); `qvel` = lead and wingman
-    /// speeds (within [10, 100]).
+    /// speeds. Any finite positions and headings are accepted (a user may start anywhere);
+    /// speeds must lie within the platforms' [200, 400], which SafeRL's dynamics assume.
     fn reset_to(&mut self, init: &InitialState) -> Result<(), PlantError> {
         init.check(self.env_name(), 6, 2)?;
         if let Some((index, &value)) = init.qvel.iter().enumerate().find(|(_, v)| !(SPEED_MIN..=SPEED_MAX).contains(*v))
@@ -402,11 +420,14 @@ impl Plant for DubinsRejoin {
         }
     }
 
-    /// `mode` does not matter: the closed form is exact for every held duration.
+    /// `mode` does not matter: SafeRL's integrators (RK45 for the wingman, Euler for the
+    /// lead) run over the held duration whatever the MuJoCo plants would do.
     fn step(&mut self, action: &[f64], held: f64, _mode: Integration) -> StepOutcome {
         debug_assert_eq!(action.len(), 2);
-        self.lead.advance(0.0, 0.0, held);
-        self.wingman.advance(action[0] * RUDDER_MAX, action[1] * THROTTLE_MAX, held);
+        self.lead.advance_euler(0.0, 0.0, held);
+        if self.wingman.advance_rk45(rescale(action[0], RUDDER_MAX), rescale(action[1], THROTTLE_MAX), held) {
+            self.divergences += 1;
+        }
 
         let was_in = self.episode.in_rejoin;
         let after = self.region_distance();
@@ -419,7 +440,7 @@ impl Plant for DubinsRejoin {
         ep.rejoin_time = if now_in { ep.rejoin_time + held } else { 0.0 };
         ep.failure = if separation < COLLISION_DISTANCE {
             Some(Failure::Crash)
-        } else if ep.steps >= TIMEOUT_STEPS {
+        } else if ep.time > TIMEOUT_SECONDS {
             Some(Failure::Timeout)
         } else if separation >= MAX_DISTANCE {
             Some(Failure::Distance)
@@ -428,13 +449,14 @@ impl Plant for DubinsRejoin {
         };
         ep.success = ep.rejoin_time > SUCCESS_SECONDS;
 
+        // The reward processors in the config's order, each adding its step value.
         let mut reward = 0.0;
         if now_in && was_in {
             let paid = REWARD_IN_REJOIN_PER_SECOND * held;
             ep.rejoin_paid += paid;
             reward += paid;
         } else if !now_in && was_in {
-            reward -= ep.rejoin_paid;
+            reward += -ep.rejoin_paid;
             ep.rejoin_paid = 0.0;
         }
         if now_in && !ep.first_rejoin_paid {
@@ -446,10 +468,10 @@ impl Plant for DubinsRejoin {
         let a = LN_2 / DISTANCE_REWARD_PIVOT;
         reward += DISTANCE_REWARD_SCALE * ((-a * after).exp() - (-a * before).exp());
         if ep.failure.is_some() {
-            reward -= 1.0;
+            reward += FAILURE_REWARD;
         }
         if ep.success {
-            reward += 1.0;
+            reward += SUCCESS_REWARD + (1.0 - ep.time / SUCCESS_REWARD_TIMEOUT);
         }
         let terminated = ep.failure.is_some() || ep.success;
         self.update_poses();
@@ -513,7 +535,7 @@ impl Plant for DubinsRejoin {
     }
 
     fn divergences(&self) -> u64 {
-        0
+        self.divergences
     }
 
     fn separation(&self) -> Option<f64> {

@@ -32,6 +32,7 @@ mod gym;
 mod mujoco;
 mod plant;
 pub mod protocol;
+pub mod rk45;
 pub mod rollout;
 pub mod scene;
 

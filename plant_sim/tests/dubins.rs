@@ -1,6 +1,6 @@
-//! DubinsRejoin: the closed-form integration against an independent fine RK4 of SafeRL's
-//! ODE, the task's rewards and statuses on hand-built situations, and the Plant contract
-//! (reset bounds, snapshots, bad input).
+//! DubinsRejoin: the RK45 integration against an independent fine RK4 of SafeRL's ODE, the
+//! task's rewards and statuses on hand-built situations, and the Plant contract (reset
+//! bounds, snapshots, bad input). Parity with SafeRL's own code: tests/e2e/saferl_parity.rs.
 
 use plant_sim::dubins::{Failure, RUDDER_MAX, SPEED_MAX, SPEED_MIN, THROTTLE_MAX};
 use plant_sim::{DubinsRejoin, InitialState, Plant, PlantError, random_actions};
@@ -39,47 +39,52 @@ fn state(lead: [f64; 4], wing: [f64; 4]) -> InitialState {
 }
 
 #[test]
-fn closed_form_dynamics_match_a_fine_rk4_of_saferls_ode_for_any_held_duration() {
+fn rk45_dynamics_stay_within_solve_ivps_tolerance_of_a_fine_rk4_for_any_held_duration() {
     let mut plant = DubinsRejoin::new();
+    // In units of solve_ivp's own yardstick, atol + rtol·|y|, on steps that stay clear of
+    // the speed bounds; on steps where the throttle cut-off kinks the ODE mid-step, the
+    // error estimate cannot see the kink and SafeRL's answer is off by metres (measured:
+    // 62 m at most here, with holds up to 2 s), which the plant reproduces, not fixes.
     let mut worst = 0.0f64;
+    let mut worst_kinked = 0.0f64;
     for seed in 0..20 {
         plant.reset_from_seed(seed);
         let actions = random_actions(&plant, 30, seed);
         for (k, a) in actions.iter().enumerate() {
             // Held durations across [0, 2ΔT], as the timing threat produces.
             let held = [1.0, 0.5, 2.0, 0.0, 1.37][k % 5];
-            let w = plant.wingman();
-            let l = plant.lead();
-            let want_w = rk4([w.x, w.y, w.heading, w.speed], a[0] * RUDDER_MAX, a[1] * THROTTLE_MAX, held);
+            let before = (plant.wingman(), plant.lead());
+            let (w, l) = before;
+            // SafeRL's rescaling of [−1, 1] onto the bounds, then its ODE.
+            let rudder = -RUDDER_MAX + (a[0] + 1.0) * (2.0 * RUDDER_MAX) / 2.0;
+            let throttle = -THROTTLE_MAX + (a[1] + 1.0) * (2.0 * THROTTLE_MAX) / 2.0;
+            let want_w = rk4([w.x, w.y, w.heading, w.speed], rudder, throttle, held);
             let want_l = rk4([l.x, l.y, l.heading, l.speed], 0.0, 0.0, held);
+            let kinked = !(SPEED_MIN..=SPEED_MAX).contains(&(w.speed + throttle * held))
+                || (w.speed <= SPEED_MIN && throttle < 0.0)
+                || (w.speed >= SPEED_MAX && throttle > 0.0);
             plant.step(a, held, Integration::Exact);
             let (w, l) = (plant.wingman(), plant.lead());
             for (got, want) in [([w.x, w.y, w.heading, w.speed], want_w), ([l.x, l.y, l.heading, l.speed], want_l)] {
                 for i in 0..4 {
-                    worst = worst.max((got[i] - want[i]).abs());
+                    let error = (got[i] - want[i]).abs();
+                    if kinked {
+                        worst_kinked = worst_kinked.max(error);
+                    } else {
+                        worst = worst.max(error / (1e-6 + 1e-3 * want[i].abs()));
+                    }
                 }
+            }
+            if held == 0.0 {
+                assert_eq!(before, (w, l), "a zero hold moves nothing");
             }
         }
     }
-    assert!(worst < 1e-6, "closed form vs RK4: worst difference {worst}");
-}
-
-#[test]
-fn a_hold_split_in_two_lands_where_the_whole_hold_lands() {
-    let mut whole = DubinsRejoin::new();
-    let mut split = DubinsRejoin::new();
-    whole.reset_from_seed(7);
-    split.reset_from_seed(7);
-    // Full throttle from a high speed: the split falls on either side of the bound.
-    for (a, d1, d2) in [([0.7, 1.0], 0.3, 0.9), ([-0.2, -1.0], 1.1, 0.6), ([1.0, 0.0], 0.5, 0.5)] {
-        whole.step(&a, d1 + d2, Integration::Exact);
-        split.step(&a, d1, Integration::Exact);
-        split.step(&a, d2, Integration::Exact);
-        let (p, q) = (whole.wingman(), split.wingman());
-        for (x, y) in [(p.x, q.x), (p.y, q.y), (p.heading, q.heading), (p.speed, q.speed)] {
-            assert!((x - y).abs() < 1e-9, "{x} vs {y}");
-        }
-    }
+    println!(
+        "RK45 vs a fine RK4: {worst:.3e} of the tolerance clear of the bounds, {worst_kinked:.2} m at most across one"
+    );
+    assert!(worst < 1.0, "RK45 vs a fine RK4: worst error {worst} of solve_ivp's tolerance");
+    assert!(worst_kinked < 100.0, "RK45 vs a fine RK4 across a speed bound: {worst_kinked}");
 }
 
 #[test]
@@ -89,31 +94,32 @@ fn observation_is_the_papers_rect_mode_in_the_wingmans_frame() {
     for seed in 0..200 {
         plant.reset_from_seed(seed);
         let (l, w) = (plant.lead(), plant.wingman());
-        // SafeRL's reset distribution.
-        assert!((-4000.0..=4000.0).contains(&l.x) && (-4000.0..=4000.0).contains(&l.y));
-        assert!((40.0..=60.0).contains(&l.speed) && (SPEED_MIN..=SPEED_MAX).contains(&w.speed));
-        assert!((1000.0..=10000.0).contains(&plant.separation()));
+        // rejoin_default.yaml's initializers.
+        assert!((5000.0..=10000.0).contains(&l.x) && (5000.0..=10000.0).contains(&l.y));
+        assert!((250.0..=300.0).contains(&l.speed) && (SPEED_MIN..=SPEED_MAX).contains(&w.speed));
+        assert!((5000.0 - 1e-9..=10000.0 + 1e-9).contains(&plant.separation()));
         plant.observe(&mut obs);
         assert!(obs.iter().all(|o| (-1.0..=1.0).contains(o)));
-        // The wingman's own velocity is (v, 0) in its frame.
-        assert!((obs[4] - w.speed / 100.0).abs() < 1e-12 && obs[5].abs() < 1e-12);
-        // The lead's relative position keeps its length under the rotation.
-        let r = obs[0].hypot(obs[1]) * 1e4;
-        assert!((r - plant.separation()).abs() < 1e-6, "{r} vs {}", plant.separation());
-        // Lead ahead-left of the wingman's nose is +x, +y.
+        // The wingman's own velocity is (v, 0) in its frame, over 400.
+        assert!((obs[4] - w.speed / 400.0).abs() < 1e-12 && obs[5].abs() < 1e-12);
+        // The lead's velocity keeps its length under the rotation.
+        assert!((obs[6].hypot(obs[7]) * 400.0 - l.speed).abs() < 1e-9);
+        // Lead ahead of the wingman's nose is +x (positions / 1000, clipped: 5 km saturates).
         let ahead = (l.x - w.x) * w.heading.cos() + (l.y - w.y) * w.heading.sin();
         assert_eq!(obs[0] > 0.0, ahead > 0.0);
+        let (rx, ry) = (ahead / 1000.0, ((l.y - w.y) * w.heading.cos() - (l.x - w.x) * w.heading.sin()) / 1000.0);
+        assert!((obs[0] - rx.clamp(-1.0, 1.0)).abs() < 1e-12 && (obs[1] - ry.clamp(-1.0, 1.0)).abs() < 1e-12);
     }
 }
 
-/// The lead at the origin heading +x at 50; the wingman on the rejoin centre, matching it.
-const LEAD: [f64; 4] = [0.0, 0.0, 0.0, 50.0];
+/// The lead at the origin heading +x at 250; the wingman on the rejoin centre, matching it.
+const LEAD: [f64; 4] = [0.0, 0.0, 0.0, 250.0];
 
 fn in_formation() -> DubinsRejoin {
     let mut plant = DubinsRejoin::new();
-    plant.reset_to(&state(LEAD, [5000.0, 0.0, 0.0, 50.0])).unwrap();
+    plant.reset_to(&state(LEAD, [5000.0, 0.0, 0.0, 250.0])).unwrap();
     let (cx, cy) = plant.rejoin_center();
-    plant.reset_to(&state(LEAD, [cx, cy, 0.0, 50.0])).unwrap();
+    plant.reset_to(&state(LEAD, [cx, cy, 0.0, 250.0])).unwrap();
     plant
 }
 
@@ -134,11 +140,11 @@ fn holding_formation_pays_the_rejoin_rewards_and_succeeds_after_twenty_seconds()
         }
         assert!(steps < 100);
     }
-    // 0.1 + 0.25 on the first step, 0.1 for 19 more, then 0.1 + 1 once time in the
-    // region exceeds 20 s (step 21).
+    // 0.1 + 0.25 on the first step, 0.1 for 19 more, then 0.1 + 1 + (1 − 21/1000) once
+    // time in the region exceeds 20 s (step 21).
     assert_eq!(steps, 21);
     assert!(plant.success() && plant.failure().is_none());
-    assert!((total - 3.35).abs() < 1e-9, "total {total}");
+    assert!((total - (2.1 + 0.25 + 1.0 + 0.979)).abs() < 1e-9, "total {total}");
 }
 
 #[test]
@@ -166,11 +172,11 @@ fn leaving_the_region_refunds_its_reward_and_a_close_pass_is_a_crash() {
     let w = plant.wingman();
     let (cx, cy) = plant.rejoin_center();
     let d = (cx - w.x).hypot(cy - w.y);
-    let want = 0.25 + 2.0 * ((-std::f64::consts::LN_2 / 1000.0 * d).exp() - 1.0);
+    let want = 0.25 + 2.0 * ((-std::f64::consts::LN_2 / 5000.0 * d).exp() - 1.0);
     assert!((total - want).abs() < 1e-9, "total {total} vs {want}");
 
-    // Head-on at 150 apart, closing at 100/s: separation 50 after one step.
-    plant.reset_to(&state(lead, [150.0, 0.0, std::f64::consts::PI, 50.0])).unwrap();
+    // Head-on at 450 apart, closing at 450/s: separation 0 after one step.
+    plant.reset_to(&state(lead, [450.0, 0.0, std::f64::consts::PI, 200.0])).unwrap();
     let out = plant.step_nominal(&[0.0, 0.0]);
     assert!(out.terminated && plant.failure() == Some(Failure::Crash));
     assert!(out.reward < -0.9);
@@ -201,11 +207,11 @@ fn snapshots_resume_bit_for_bit_and_bad_states_are_refused() {
     assert_eq!(first, run(&mut plant));
 
     let bad_speed =
-        state([0.0; 3].into_iter().chain([120.0]).collect::<Vec<_>>().try_into().unwrap(), [1.0, 2.0, 0.0, 50.0]);
+        state([0.0; 3].into_iter().chain([120.0]).collect::<Vec<_>>().try_into().unwrap(), [1.0, 2.0, 0.0, 250.0]);
     assert!(matches!(plant.reset_to(&bad_speed), Err(PlantError::OutOfBounds { index: 0, .. })));
-    let short = InitialState { qpos: vec![0.0; 5], qvel: vec![50.0; 2] };
+    let short = InitialState { qpos: vec![0.0; 5], qvel: vec![250.0; 2] };
     assert!(matches!(plant.reset_to(&short), Err(PlantError::Dimension { .. })));
-    let nan = InitialState { qpos: vec![0.0, f64::NAN, 0.0, 0.0, 0.0, 0.0], qvel: vec![50.0; 2] };
+    let nan = InitialState { qpos: vec![0.0, f64::NAN, 0.0, 0.0, 0.0, 0.0], qvel: vec![250.0; 2] };
     assert!(matches!(plant.reset_to(&nan), Err(PlantError::NonFinite { index: 1, .. })));
     assert!(plant.check_action("action", &[1.5, 0.0]).is_err());
 }

@@ -7,5 +7,6 @@ mod default_victims;
 
 mod gym_parity;
 mod paper_protocol;
+mod saferl_parity;
 mod sracos_vs_zoopt;
 mod zero_one_atla;

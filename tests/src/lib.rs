@@ -84,3 +84,17 @@ pub fn atla_dir_or_skip(test: &str) -> Option<PathBuf> {
         None
     }
 }
+
+/// SafeRL's source (`$SAFERL_ROOT`, else `../shared/reference/saferl` beside the
+/// repository), or `None` after printing why the calling test skips.
+pub fn saferl_dir_or_skip(test: &str) -> Option<PathBuf> {
+    let dir = std::env::var_os("SAFERL_ROOT")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo_root().join("../shared/reference/saferl"));
+    if dir.join("configs/rejoin/rejoin_default.yaml").is_file() {
+        Some(dir)
+    } else {
+        eprintln!("SKIP {test}: no SafeRL source at {} (set SAFERL_ROOT)", dir.display());
+        None
+    }
+}

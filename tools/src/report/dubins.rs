@@ -349,7 +349,7 @@ fn write(dir: &Path, w: &Written) -> anyhow::Result<()> {
          Victim: `{}` (sha256 `{}`), {} initial conditions (seeds {}), SafeRL's reset distribution.\n\
          Search: Zero-One, objective **min-separation** (the smallest lead–wingman distance; a\n\
          collision is below {COLLISION_DISTANCE}), {} × budget {} per partition, τ = {}, PGD {} (2 iterations of ε).\n\
-         ε is in SafeRL's normalized `rect` observation (positions / 10000, velocities / 100).\n\n\
+         ε is in SafeRL's normalized `rect` observation (positions / 1000, velocities / 400, clipped to ±1).\n\n\
          Command: `zo {}` ({:.0} s).\n\n",
         w.policy,
         &w.sha256[..16],
