@@ -7,6 +7,11 @@ set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 bash tools/setup.sh --venv
+# A fresh debug build of every test binary takes ~2.5 GB (line tables only; see Cargo.toml).
+free_kb=$(df -Pk "$root" | awk 'NR == 2 { print $4 }')
+if [ "${free_kb:-0}" -lt 4000000 ]; then
+  echo "test.sh: warning: only $((free_kb / 1024)) MB free under $root; the build needs ~2.5 GB" >&2
+fi
 if [ "$#" -eq 0 ]; then set -- --workspace; fi
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT

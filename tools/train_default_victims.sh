@@ -8,9 +8,9 @@
 #                   653 s while another job held both cores)
 #   Hopper-v4:      17→32 tanh→3 MLP, seed 0, 600 iterations × 16 episodes (748 s, sharing the CPU)
 #   DubinsRejoin:   8→64 tanh→2 MLP, seed 1, 1000 iterations × 64 episodes, best of every 20th iterate
-#                   on held-out starts 1000..1099 (13-21 s), the normalizer then folded into the first
-#                   layer (so ε is in SafeRL's own normalized observation); success 99 of seeds 0..99
-#                   (1 crash), 98 of 100..199 (2 crashes)
+#                   on held-out starts 1000..1099 (7 s), the normalizer then folded into the first
+#                   layer (so ε is in SafeRL's own normalized observation); SafeRL's rejoin_default
+#                   task: success 99 of seeds 0..99 (1 crash), 100 of 100..199
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"

@@ -157,3 +157,39 @@ fn bad_input_is_refused_with_exit_2_and_writes_nothing() {
     assert!(String::from_utf8_lossy(&r.stderr).contains("no separation"));
     assert!(!sched.exists());
 }
+
+/// The plant's own bad input: a speed outside SafeRL's [200, 400], an action outside
+/// [−1, 1], and a policy for another plant (a wrong-width observation) exit 2 naming it.
+#[test]
+fn dubins_states_actions_and_policies_outside_the_task_exit_2() {
+    let dir = scratch_dir("dubins-bad-plant");
+    let write = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let slow = write("slow.json", r#"{"qpos":[7000,7000,0,1000,0,0],"qvel":[150,250]}"#);
+    let steer = write("steer.json", "[[1.5, 0]]");
+    let still = write("still.json", "[[0, 0]]");
+    let hopper = zo_tests::repo_root().join("controller/victims/hopper.onnx");
+    for (args, want) in [
+        (
+            vec!["rollout", "--env", "DubinsRejoin", "--init", &slow, "--actions", &still],
+            "qvel[0] = 150 is outside [200, 400]",
+        ),
+        (
+            vec!["rollout", "--env", "DubinsRejoin", "--seed", "0", "--actions", &steer],
+            "actions[0][0] = 1.5 is outside",
+        ),
+        (
+            vec!["eval", "--env", "DubinsRejoin", "--policy", hopper.to_str().unwrap(), "--seeds", "0"],
+            "is for Hopper-v4 but the plant is DubinsRejoin",
+        ),
+    ] {
+        let r = zo(&args);
+        let stderr = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(want), "{args:?}: stderr lacks {want:?}: {stderr}");
+        assert!(r.stdout.is_empty() && !stderr.contains("panicked"), "{args:?}");
+    }
+}
