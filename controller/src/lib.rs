@@ -24,6 +24,7 @@ pub mod bench;
 pub mod bundle;
 pub mod checkpoint;
 mod policy;
+pub mod sb3;
 pub mod victims;
 
 pub use policy::{BundlePolicy, LearnedAdversary, Memory};

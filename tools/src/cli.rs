@@ -55,6 +55,8 @@ pub enum Command {
     Rollout(RolloutArgs),
     /// Convert an ATLA release checkpoint (a victim or Zhang's adversary) into a policy bundle.
     ImportAtla(ImportAtlaArgs),
+    /// Convert a Stable-Baselines3 model (PPO, A2C, SAC, TD3 with MlpPolicy) into a policy bundle.
+    ImportSb3(ImportSb3Args),
     /// Evaluate a policy bundle over seeds, clean, under a baseline attack, or replaying a schedule.
     Eval(EvalArgs),
     /// Search an attack schedule with the Zero-One attack (outer zeroth-order search, inner PGD).
@@ -334,6 +336,33 @@ pub struct ImportAtlaArgs {
     /// Import the victim or the adversary regardless of the file name.
     #[arg(long, value_parser = ["victim", "adversary"])]
     pub role: Option<String>,
+    /// Print one JSON object instead of a summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+#[command(after_help = "Examples:\n  \
+    zo import-sb3 ppo_hopper.zip --env Hopper-v4 --out hopper-ppo.onnx\n  \
+    zo import-sb3 ppo_hopper.zip --vecnormalize vecnormalize.pkl --env Hopper-v4 --out hopper-ppo.onnx\n\n\
+    The bundle computes SB3's model.predict(obs, deterministic=True): PPO and A2C the Gaussian's\n\
+    mean clipped to the action bounds, SAC the tanh-squashed mean and TD3 its actor, both mapped\n\
+    onto the bounds. torch and SB3 are not needed: the zip's policy.pth, its data JSON and the\n\
+    VecNormalize pickle are read natively, without importing anything they name.")]
+pub struct ImportSb3Args {
+    /// The zip that SB3's `model.save` wrote.
+    #[arg(value_name = "MODEL.zip")]
+    pub model: PathBuf,
+    /// The plant the policy was trained on (its observation width and action bounds must match).
+    #[arg(long, ignore_case = true)]
+    pub env: EnvId,
+    /// The `VecNormalize.save` pickle the model was trained under: its observation mean and
+    /// variance become the bundle's normalizer (reward normalization does not affect actions).
+    #[arg(long, value_name = "vecnormalize.pkl")]
+    pub vecnormalize: Option<PathBuf>,
+    /// Where to write the ONNX bundle (written atomically).
+    #[arg(long, value_name = "BUNDLE.onnx")]
+    pub out: PathBuf,
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     pub json: bool,

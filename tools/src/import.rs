@@ -1,4 +1,5 @@
-//! `zo import-atla`: an ATLA release checkpoint → a policy bundle.
+//! `zo import-atla` and `zo import-sb3`: an ATLA release checkpoint or a Stable-Baselines3
+//! model → a policy bundle.
 
 use crate::output::say;
 use controller::atla::{EnvInfo, import};
@@ -6,17 +7,52 @@ use controller::bundle::Role;
 use plant_sim::{AnyPlant, Plant};
 use serde_json::json;
 
-use crate::cli::ImportAtlaArgs;
+use crate::cli::{ImportAtlaArgs, ImportSb3Args};
 use crate::failure::{Classify, CmdResult};
 
-pub fn run(args: ImportAtlaArgs) -> CmdResult {
-    let plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
-    let info = EnvInfo {
+fn env_info(plant: &AnyPlant) -> EnvInfo {
+    EnvInfo {
         name: plant.env_name().into(),
         obs_dim: plant.obs_dim(),
         action_low: plant.action_low().to_vec(),
         action_high: plant.action_high().to_vec(),
-    };
+    }
+}
+
+pub fn run_sb3(args: ImportSb3Args) -> CmdResult {
+    let plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    let imported = controller::sb3::import(&args.model, args.vecnormalize.as_deref(), &env_info(&plant))
+        .bad_input("import failed")?;
+    let bundle = &imported.bundle;
+    bundle.write(&args.out).runtime("cannot write the bundle")?;
+    let hidden: Vec<usize> = bundle.network.layers.iter().rev().skip(1).rev().map(|l| l.outputs()).collect();
+    if args.json {
+        let out = json!({
+            "bundle": args.out, "env": bundle.meta.env, "algorithm": imported.algorithm.name(),
+            "activation": format!("{:?}", imported.activation).to_lowercase(), "hidden": hidden,
+            "vecnormalize": imported.normalized, "inputs": bundle.network.input_width(),
+            "outputs": bundle.network.output_width(), "sha256": bundle.sha256, "source": bundle.meta.source,
+        });
+        say!("{out}");
+    } else {
+        say!(
+            "wrote {} — SB3 {} victim for {}, {} inputs{}, layers {hidden:?} ({:?}), {} outputs, sha256 {}",
+            args.out.display(),
+            imported.algorithm.name(),
+            bundle.meta.env,
+            bundle.network.input_width(),
+            if imported.normalized { " (VecNormalize statistics as the normalizer)" } else { "" },
+            imported.activation,
+            bundle.network.output_width(),
+            &bundle.sha256[..16]
+        );
+    }
+    Ok(())
+}
+
+pub fn run(args: ImportAtlaArgs) -> CmdResult {
+    let plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    let info = env_info(&plant);
     let role = args.role.as_deref().map(|r| if r == "victim" { Role::Victim } else { Role::Adversary });
     let bundle = import(&args.checkpoint, &info, role).bad_input("import failed")?;
     bundle

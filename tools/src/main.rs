@@ -33,6 +33,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         cli::Command::Rollout(args) => rollout::run(args),
         cli::Command::ImportAtla(args) => import::run(args),
+        cli::Command::ImportSb3(args) => import::run_sb3(args),
         cli::Command::Eval(args) => eval::run(args),
         cli::Command::Optimize(args) => optimize::run(args),
         cli::Command::Train(args) => train::run(args),

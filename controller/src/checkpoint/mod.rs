@@ -117,13 +117,40 @@ impl Checkpoint {
     }
 }
 
-/// A numpy array of float64 (as pickled by `numpy.core.multiarray._reconstruct`).
+/// (name, contents) of every entry of a ZIP archive (Stable-Baselines3 saves its models in
+/// one), each checked against its CRC-32; compressed entries are refused.
+pub fn zip_entries(data: &[u8]) -> Result<Vec<(String, Vec<u8>)>, CheckpointError> {
+    zip::entries(data)
+}
+
+/// One pickle, read without importing anything (see [`Value`]).
+pub fn unpickle(data: &[u8]) -> Result<Value, CheckpointError> {
+    pickle::load(data, &mut 0)
+}
+
+/// A numpy array of float64, as pickled by `numpy.core.multiarray._reconstruct` (protocols
+/// up to 4) or by `numpy._core.numeric._frombuffer` (protocol 5, its buffer in-band).
 pub fn numpy_f64(value: &Value) -> Result<Vec<f64>, CheckpointError> {
     let bad = |m: &str| CheckpointError::Format(format!("numpy array: {m}"));
     let Value::Object(o) = value else {
         return Err(bad("not an object"));
     };
     let o = o.borrow();
+    if o.class.1 == "_frombuffer" {
+        let dtype = match o.args.get(1) {
+            Some(Value::Object(d)) => d.borrow().args.first().and_then(|a| a.as_str().map(str::to_string)),
+            _ => None,
+        };
+        if dtype.as_deref() != Some("f8") {
+            return Err(bad(&format!("dtype {dtype:?}, expected f8")));
+        }
+        return match o.args.first() {
+            Some(Value::Bytes(b)) if b.len() % 8 == 0 => {
+                Ok(b.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect())
+            }
+            _ => Err(bad("data is not a whole number of f8")),
+        };
+    }
     let Some(Value::Tuple(state)) = &o.state else {
         return Err(bad("no state"));
     };

@@ -1,4 +1,6 @@
-//! A pickle virtual machine for the subset of protocol 2 that `torch.save` writes.
+//! A pickle virtual machine for the subset of protocols 2–5 that `torch.save`, `pickle.dump`
+//! of plain objects (Stable-Baselines3's `VecNormalize`) and cloudpickle's by-reference
+//! classes write.
 //!
 //! Classes are never imported: `GLOBAL` yields a [`Value::Global`] and calling or
 //! building it yields a generic [`Object`] holding its arguments and state, which is
@@ -131,6 +133,14 @@ impl<'a> Reader<'a> {
     }
     fn u32(&mut self) -> Result<u32, CheckpointError> {
         Ok(u32::from_le_bytes(self.take(4)?.try_into().unwrap()))
+    }
+    /// An 8-byte length, checked to fit what is left (so a huge one is an error, not an
+    /// allocation).
+    fn len8(&mut self) -> Result<usize, CheckpointError> {
+        let n = u64::from_le_bytes(self.take(8)?.try_into().unwrap());
+        usize::try_from(n).ok().filter(|&n| n <= self.data.len() - self.pos).ok_or_else(|| {
+            CheckpointError::Format(format!("pickle length {n} runs past the data at byte {}", self.pos))
+        })
     }
     fn line(&mut self) -> Result<String, CheckpointError> {
         let rest = &self.data[self.pos..];
@@ -283,8 +293,8 @@ fn run(
         match op {
             0x80 => {
                 let proto = r.u8()?;
-                if proto > 2 {
-                    return Err(bad(format!("pickle protocol {proto} is not supported (torch.save writes 2)")));
+                if proto > 5 {
+                    return Err(bad(format!("pickle protocol {proto} is not supported (up to 5 is)")));
                 }
             }
             b'.' => break,
@@ -403,6 +413,58 @@ fn run(
             b'Q' => {
                 let pid = pop(stack)?;
                 stack.push(Value::PersistentId(Box::new(pid)));
+            }
+            // Protocol 4 and 5.
+            0x95 => {
+                // FRAME: a length hint; the framed opcodes follow inline.
+                r.take(8)?;
+            }
+            0x8c => {
+                let n = r.u8()? as usize;
+                let s = std::str::from_utf8(r.take(n)?).map_err(|_| bad("SHORT_BINUNICODE is not UTF-8"))?;
+                stack.push(Value::Str(s.to_string()));
+            }
+            0x8d => {
+                let n = r.len8()?;
+                let s = std::str::from_utf8(r.take(n)?).map_err(|_| bad("BINUNICODE8 is not UTF-8"))?;
+                stack.push(Value::Str(s.to_string()));
+            }
+            0x8e | 0x96 => {
+                // BINBYTES8, BYTEARRAY8
+                let n = r.len8()?;
+                stack.push(Value::Bytes(r.take(n)?.to_vec()));
+            }
+            0x94 => {
+                let k = u32::try_from(memo.len()).map_err(|_| bad("memo overflow"))?;
+                memo.insert(k, stack.last().cloned().ok_or_else(|| bad("MEMOIZE on empty stack"))?);
+            }
+            0x93 => {
+                let name = pop(stack)?;
+                let module = pop(stack)?;
+                match (module, name) {
+                    (Value::Str(m), Value::Str(n)) => stack.push(Value::Global(m, n)),
+                    _ => return Err(bad("STACK_GLOBAL of something that is not two strings")),
+                }
+            }
+            0x92 => {
+                // NEWOBJ_EX: cls, args, kwargs (the keywords are not needed by what we read).
+                let _kwargs = pop(stack)?;
+                let args = pop(stack)?;
+                let callable = pop(stack)?;
+                let Value::Tuple(args) = args else {
+                    return Err(bad("NEWOBJ_EX arguments are not a tuple"));
+                };
+                stack.push(call(callable, args)?);
+            }
+            0x8f => stack.push(Value::List(Rc::new(RefCell::new(vec![])))),
+            0x90 => {
+                // ADDITEMS onto a set, kept as a list.
+                let items = pop_mark(stack, &mut marks)?;
+                list_extend(stack.last(), items)?;
+            }
+            0x91 => {
+                let items = pop_mark(stack, &mut marks)?;
+                stack.push(Value::List(Rc::new(RefCell::new(items))));
             }
             other => {
                 return Err(bad(format!("unsupported pickle opcode 0x{other:02x} at byte {at}")));

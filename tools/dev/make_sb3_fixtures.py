@@ -1,0 +1,516 @@
+#!/usr/bin/env python3
+"""Make the Stable-Baselines3 test fixtures that `zo import-sb3` is tested against.
+
+What it makes, in tools/tests/fixtures/sb3/ (or --out DIR):
+
+  ppo.zip  a2c.zip  sac.zip  td3.zip   one tiny model per algorithm, saved with SB3's own
+                                       `model.save()`: MlpPolicy, net_arch [32, 32] (SAC/TD3:
+                                       pi [32, 32], qf [16, 16]), default activations
+                                       (Tanh for PPO/A2C, ReLU for SAC/TD3),
+                                       trained for a few thousand steps on gymnasium's
+                                       `Hopper-v4` (11-dim obs, 3-dim action in [-1, 1]),
+                                       seeds fixed.
+  ppo_vecnormalize.zip / .pkl          PPO trained under VecNormalize(norm_obs=True,
+                                       norm_reward=True); the .pkl is `VecNormalize.save()`.
+  {name}.json                          observations and SB3's
+                                       `model.predict(obs, deterministic=True)` actions:
+                                       {"algo", "env", "sb3_version", "torch_version",
+                                        "observations": [[...]], "actions": [[...]],
+                                        "policy_kwargs", "notes", ...}.
+                                       The observations are the same 50 for every model:
+                                       40 from a seeded random-action rollout of Hopper-v4
+                                       plus 10 far-out ones (zeros, 5x and 10x an observation,
+                                       +-20 and +-40 spikes, +-15 alternating, a ramp).
+                                       Observations are the RAW float64 env observations;
+                                       for ppo_vecnormalize the action is
+                                       `model.predict(vec_env.normalize_obs(obs))`, and the
+                                       normalized float32 observations are recorded too
+                                       ("normalized_observations"). Actions are float32 as
+                                       SB3 returns them, written with float() (exact).
+
+Every run ends with a torch-free check (also runnable alone with --verify): it reads each
+zip with `zipfile` and a restricted unpickler (only OrderedDict, torch._utils._rebuild_tensor_v2
+and torch.*Storage are allowed: the same subset the Rust importer has to understand), reads
+vecnormalize.pkl with a restricted unpickler that maps SB3/gymnasium classes to inert stubs,
+redoes each deterministic forward pass in numpy float32 and compares with the recorded
+predict() actions (max abs error must be <= 1e-6).
+
+How to run it (a dev-only tool: CI never runs it, CI has no torch; the fixtures it writes
+are committed, so nobody needs to run it unless the fixtures must change):
+
+    python3 -m venv /work/sb3-venv            # anywhere outside the repo; Python 3.11
+    P=/work/sb3-venv/bin/pip
+    # PyPI's Linux torch wheel is the CUDA build; it does not import without the
+    # nvidia-* wheels (libcudart is linked), so take its full dependency set (~5 GB).
+    $P install torch==2.9.1
+    $P install .deps/wheels/gymnasium-1.4.0-py3-none-any.whl \
+               .deps/wheels/mujoco-3.17.0-cp311-cp311-manylinux_2_27_x86_64.manylinux_2_28_x86_64.whl \
+               imageio packaging stable-baselines3==2.9.2
+    /work/sb3-venv/bin/python tools/dev/make_sb3_fixtures.py            # train, write, verify
+    /work/sb3-venv/bin/python tools/dev/make_sb3_fixtures.py --verify   # check only (numpy only)
+
+(.deps/wheels comes from tools/setup.sh.) Training all five takes about 30 s on two CPU cores;
+the fixtures are reproducible on the same versions but need not be bit-identical elsewhere.
+
+Tolerance: torch computes in float32 with MKL's summation order, so a reimplementation lands
+within rounding, not bit-exact: numpy f32, numpy f64 and a naive sequential f32 loop all stay
+under 1e-6 of the recorded actions here (worst: SAC on the far-out inputs, ~8e-7 in f32,
+~4e-7 in f64).
+"""
+
+from __future__ import annotations
+
+import argparse
+import base64
+import io
+import json
+import os
+import pickle
+import sys
+import zipfile
+from collections import OrderedDict
+from pathlib import Path
+
+import numpy as np
+
+ENV_ID = "Hopper-v4"
+SEED = 0
+OBS_SEED = 12345
+NET_ARCH = [32, 32]
+N_ROLLOUT_OBS = 40
+TOL = 1e-6
+
+REPO = Path(__file__).resolve().parents[2]
+DEFAULT_OUT = REPO / "tools" / "tests" / "fixtures" / "sb3"
+
+# SAC/TD3 keep three critic copies' worth of weights and Adam state in the zip, so their
+# critics get [16, 16] to keep each zip under ~100 KB; the actors are [32, 32] throughout.
+OFF_POLICY_ARCH = dict(pi=[32, 32], qf=[16, 16])
+
+# name -> (algo, total_timesteps, policy_kwargs, extra constructor kwargs)
+MODELS = {
+    "ppo": ("PPO", 4096, dict(net_arch=NET_ARCH), dict(n_steps=512, batch_size=64, n_epochs=4)),
+    "a2c": ("A2C", 4000, dict(net_arch=NET_ARCH), dict()),
+    "sac": ("SAC", 2500, dict(net_arch=OFF_POLICY_ARCH), dict(learning_starts=500, buffer_size=5000, batch_size=64)),
+    "td3": ("TD3", 2500, dict(net_arch=OFF_POLICY_ARCH), dict(learning_starts=500, buffer_size=5000, batch_size=64)),
+    "ppo_vecnormalize": ("PPO", 4096, dict(net_arch=NET_ARCH), dict(n_steps=512, batch_size=64, n_epochs=4)),
+}
+
+# SB3's default activation per algorithm when policy_kwargs has no activation_fn:
+# ActorCriticPolicy.__init__ (common/policies.py) activation_fn=nn.Tanh for PPO/A2C;
+# sac/policies.py Actor/SACPolicy and td3/policies.py Actor/TD3Policy activation_fn=nn.ReLU.
+DEFAULT_ACTIVATION = {"PPO": "tanh", "A2C": "tanh", "SAC": "relu", "TD3": "relu"}
+
+
+# --------------------------------------------------------------------------------------
+# Observations
+# --------------------------------------------------------------------------------------
+
+
+def sample_observations() -> np.ndarray:
+    """40 observations from a seeded random-action rollout plus 10 far-out ones (float64)."""
+    import gymnasium as gym
+
+    env = gym.make(ENV_ID)
+    env.action_space.seed(OBS_SEED)
+    obs, _ = env.reset(seed=OBS_SEED)
+    out = []
+    step = 0
+    episode = 0
+    while len(out) < N_ROLLOUT_OBS:
+        if step % 3 == 0:
+            out.append(np.array(obs, dtype=np.float64))
+        obs, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        step += 1
+        if terminated or truncated:
+            episode += 1
+            obs, _ = env.reset(seed=OBS_SEED + episode)
+    env.close()
+    base = out[5]
+    n = base.shape[0]
+    spike = np.zeros(n)
+    spike[5] = 40.0
+    alternating = np.where(np.arange(n) % 2 == 0, 15.0, -15.0)
+    # Far enough out to saturate tanh layers, clip PPO/A2C actions and hit VecNormalize's
+    # clip_obs, but not so far that float32 rounding of the big ReLU activations in SAC/TD3
+    # (where summation order matters) eats the 1e-6 tolerance.
+    far = [
+        np.zeros(n),
+        base * 5.0,
+        base * 10.0,
+        np.full(n, 20.0),
+        np.full(n, -20.0),
+        spike,
+        -spike,
+        base + alternating,
+        np.linspace(-40.0, 40.0, n),
+        base + np.r_[np.zeros(5), np.full(n - 5, 10.0)],  # all velocities +10
+    ]
+    return np.array(out + far, dtype=np.float64)
+
+
+# --------------------------------------------------------------------------------------
+# Training (needs torch + stable-baselines3)
+# --------------------------------------------------------------------------------------
+
+
+def train_and_write(out: Path) -> None:
+    import gymnasium as gym
+    import mujoco
+    import stable_baselines3 as sb3
+    import torch
+    from stable_baselines3 import A2C, PPO, SAC, TD3
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    torch.set_num_threads(1)
+    algos = {"PPO": PPO, "A2C": A2C, "SAC": SAC, "TD3": TD3}
+    out.mkdir(parents=True, exist_ok=True)
+    observations = sample_observations()
+    n_far = len(observations) - N_ROLLOUT_OBS
+
+    for name, (algo, steps, policy_kwargs, kwargs) in MODELS.items():
+        print(f"training {name} ({algo}, {steps} steps)", flush=True)
+        vec_env = None
+        if name == "ppo_vecnormalize":
+            venv = DummyVecEnv([lambda: gym.make(ENV_ID)])
+            vec_env = VecNormalize(venv, norm_obs=True, norm_reward=True)
+            env = vec_env
+        else:
+            env = gym.make(ENV_ID)
+        model = algos[algo]("MlpPolicy", env, seed=SEED, policy_kwargs=json.loads(json.dumps(policy_kwargs)), verbose=0, device="cpu", **kwargs)
+        model.learn(total_timesteps=steps)
+        model.save(out / f"{name}.zip")
+
+        extra = {}
+        if vec_env is not None:
+            # saved the way a user saves it right after learn() (training=True inside);
+            # then frozen for inference: normalize_obs() uses the stats, never updates them
+            vec_env.save(str(out / f"{name}.pkl"))
+            vec_env.training = False
+            normalized = [vec_env.normalize_obs(o) for o in observations]
+            actions = [model.predict(no, deterministic=True)[0] for no in normalized]
+            extra["normalized_observations"] = [[float(v) for v in no] for no in normalized]
+            extra["vecnormalize"] = {
+                "clip_obs": float(vec_env.clip_obs),
+                "epsilon": float(vec_env.epsilon),
+                "obs_rms_mean": [float(v) for v in vec_env.obs_rms.mean],
+                "obs_rms_var": [float(v) for v in vec_env.obs_rms.var],
+                "obs_rms_count": float(vec_env.obs_rms.count),
+            }
+        else:
+            actions = [model.predict(o, deterministic=True)[0] for o in observations]
+        for a in actions:
+            assert a.dtype == np.float32 and a.shape == (3,), (a.dtype, a.shape)
+
+        space = model.action_space
+        low, high = space.low, space.high
+        clipped = int(sum(int(np.sum((a <= low) | (a >= high))) for a in actions))
+        act = DEFAULT_ACTIVATION[algo]
+        if algo in ("PPO", "A2C"):
+            fwd = (
+                f"x=float32(obs); per hidden layer x={act}(W x+b) (mlp_extractor.policy_net); "
+                "a=action_net(x); predict clips a to [low, high]"
+            )
+        elif algo == "SAC":
+            fwd = (
+                "x=float32(obs); per hidden layer x=relu(W x+b) (actor.latent_pi); a=tanh(actor.mu(x)); "
+                "predict returns low+0.5*(a+1)*(high-low)"
+            )
+        else:
+            fwd = (
+                "x=float32(obs); actor.mu = Linear,ReLU,Linear,ReLU,Linear,Tanh; "
+                "predict returns low+0.5*(a+1)*(high-low)"
+            )
+        notes = (
+            f"{algo} MlpPolicy net_arch {policy_kwargs['net_arch']}, default activation ({act}), trained {steps} steps "
+            f"on {ENV_ID} with seed {SEED}. Observations: {N_ROLLOUT_OBS} from a random-action rollout "
+            f"(env.reset(seed={OBS_SEED}+episode), action_space.seed({OBS_SEED}), every 3rd step), "
+            f"then {n_far} far-out ones. Actions: model.predict(obs, deterministic=True), one obs per "
+            f"call, float32 as returned. Deterministic forward: {fwd}. "
+            f"{clipped} action components lie on the bounds."
+        )
+        if vec_env is not None:
+            notes += (
+                " Trained under VecNormalize(norm_obs=True, norm_reward=True, clip_obs=10, epsilon=1e-8); "
+                "action = predict(vec_env.normalize_obs(obs)) with training=False, where "
+                "normalize_obs = float32(clip((obs-mean)/sqrt(var+epsilon), -clip_obs, clip_obs)) "
+                "computed in float64. 'observations' are RAW; 'normalized_observations' are what "
+                "predict() saw."
+            )
+        record = {
+            "algo": algo,
+            "env": ENV_ID,
+            "sb3_version": sb3.__version__,
+            "torch_version": torch.__version__,
+            "gymnasium_version": gym.__version__,
+            "mujoco_version": mujoco.__version__,
+            "numpy_version": np.__version__,
+            "seed": SEED,
+            "total_timesteps": steps,
+            "policy_kwargs": policy_kwargs,
+            "activation_fn": act,
+            "action_space": {"low": [float(v) for v in low], "high": [float(v) for v in high]},
+            "n_far_out": n_far,
+            "observations": [[float(v) for v in o] for o in observations],
+            "actions": [[float(v) for v in a] for a in actions],
+            **extra,
+            "notes": notes,
+        }
+        with open(out / f"{name}.json", "w") as f:
+            json.dump(record, f, indent=1)
+            f.write("\n")
+        if hasattr(env, "close"):
+            env.close()
+
+
+# --------------------------------------------------------------------------------------
+# Torch-free readers (what the Rust importer reimplements)
+# --------------------------------------------------------------------------------------
+
+_TORCH_STORAGE_DTYPES = {
+    "FloatStorage": np.float32,
+    "DoubleStorage": np.float64,
+    "HalfStorage": np.float16,
+    "LongStorage": np.int64,
+    "IntStorage": np.int32,
+    "ShortStorage": np.int16,
+    "CharStorage": np.int8,
+    "ByteStorage": np.uint8,
+    "BoolStorage": np.bool_,
+}
+
+
+class _StorageType:
+    def __init__(self, name: str):
+        self.name = name
+        self.dtype = _TORCH_STORAGE_DTYPES[name]
+
+
+def _rebuild_tensor_v2(storage, storage_offset, size, stride, requires_grad, backward_hooks, metadata=None):
+    itemsize = storage.dtype.itemsize
+    view = np.lib.stride_tricks.as_strided(
+        storage[storage_offset:], shape=tuple(size), strides=tuple(s * itemsize for s in stride)
+    )
+    return np.array(view, copy=True)
+
+
+class _StateDictUnpickler(pickle.Unpickler):
+    """Reads a torch.save()d state_dict's data.pkl without torch."""
+
+    def __init__(self, data: bytes, zf: zipfile.ZipFile, prefix: str, little: bool):
+        super().__init__(io.BytesIO(data))
+        self.zf, self.prefix, self.little = zf, prefix, little
+
+    def find_class(self, module, name):
+        if (module, name) == ("collections", "OrderedDict"):
+            return OrderedDict
+        if (module, name) == ("torch._utils", "_rebuild_tensor_v2"):
+            return _rebuild_tensor_v2
+        if module == "torch" and name in _TORCH_STORAGE_DTYPES:
+            return _StorageType(name)
+        raise pickle.UnpicklingError(f"refusing global {module}.{name}")
+
+    def persistent_load(self, pid):
+        kind, storage_type, key, location, numel = pid
+        assert kind == "storage" and location == "cpu", pid
+        raw = self.zf.read(f"{self.prefix}data/{key}")
+        dt = np.dtype(storage_type.dtype).newbyteorder("<" if self.little else ">")
+        arr = np.frombuffer(raw, dtype=dt)
+        assert arr.size == numel, (arr.size, numel)
+        return arr
+
+
+def read_torch_state_dict(pth: bytes) -> OrderedDict:
+    zf = zipfile.ZipFile(io.BytesIO(pth))
+    pkl = [n for n in zf.namelist() if n.endswith("/data.pkl")]
+    assert len(pkl) == 1, zf.namelist()
+    prefix = pkl[0][: -len("data.pkl")]
+    names = set(zf.namelist())
+    little = True
+    if f"{prefix}byteorder" in names:
+        little = zf.read(f"{prefix}byteorder") == b"little"
+    return _StateDictUnpickler(zf.read(pkl[0]), zf, prefix, little).load()
+
+
+class _Stub:
+    """An inert stand-in for a Python class: BUILD just fills __dict__."""
+
+    _qualname = "?"
+
+    def __setstate__(self, state):
+        if isinstance(state, dict):
+            self.__dict__.update(state)
+        else:
+            self.state = state
+
+    def __repr__(self):
+        return f"<stub {self._qualname}>"
+
+
+_STUBS: dict = {}
+
+
+def _stub_class(module: str, name: str):
+    key = (module, name)
+    if key not in _STUBS:
+        _STUBS[key] = type(name, (_Stub,), {"_qualname": f"{module}.{name}"})
+    return _STUBS[key]
+
+
+def _stub_call(module: str, name: str):
+    def f(*args, **kwargs):
+        obj = _stub_class(module, name)()
+        obj.args = args
+        return obj
+
+    return f
+
+
+class _DataUnpickler(pickle.Unpickler):
+    """Reads vecnormalize.pkl / the cloudpickled spaces with numpy allowed and SB3/gymnasium stubbed."""
+
+    # numpy's own data-only constructors (numpy 2 writes numpy._core.*, numpy 1 numpy.core.*):
+    # protocol <= 4 arrays are _reconstruct(ndarray, (0,), b'b') + BUILD (1, shape, dtype,
+    # fortran, raw bytes); protocol 5 (cloudpickle) arrays are _frombuffer(bytearray, dtype,
+    # shape, order); numpy scalars are scalar(dtype, raw bytes).
+    NUMPY_OK = {
+        (mod, name)
+        for core in ("numpy._core", "numpy.core")
+        for mod, name in ((f"{core}.multiarray", "_reconstruct"), (f"{core}.multiarray", "scalar"), (f"{core}.numeric", "_frombuffer"))
+    } | {("numpy", "ndarray"), ("numpy", "dtype")}
+    STUB_CLASSES = (
+        "stable_baselines3.common.vec_env.vec_normalize",
+        "stable_baselines3.common.running_mean_std",
+        "gymnasium.spaces.box",
+    )
+    seen: set
+
+    def find_class(self, module, name):
+        self.seen.add(f"{module}.{name}")
+        if (module, name) in self.NUMPY_OK:
+            return getattr(__import__(module, fromlist=[name]), name)
+        if module in self.STUB_CLASSES:
+            return _stub_class(module, name)
+        if module.startswith("numpy.random"):  # the spaces' seeded Generator: inert stubs
+            return _stub_call(module, name)
+        raise pickle.UnpicklingError(f"refusing global {module}.{name}")
+
+
+def safe_unpickle(data: bytes):
+    u = _DataUnpickler(io.BytesIO(data))
+    u.seen = set()
+    return u.load(), sorted(u.seen)
+
+
+# --------------------------------------------------------------------------------------
+# numpy forward passes
+# --------------------------------------------------------------------------------------
+
+
+def _act(name: str, x):
+    return np.tanh(x) if name == "tanh" else np.maximum(x, np.float32(0))
+
+
+def _linear(sd, prefix, x):
+    return x @ sd[prefix + ".weight"].T + sd[prefix + ".bias"]
+
+
+def _layer_indices(sd, prefix):
+    return sorted({int(k[len(prefix) :].split(".")[0]) for k in sd if k.startswith(prefix) and k.endswith(".weight")})
+
+
+def forward(algo: str, sd, obs32, low, high, activation: str):
+    x = obs32
+    if algo in ("PPO", "A2C"):
+        for i in _layer_indices(sd, "mlp_extractor.policy_net."):
+            x = _act(activation, _linear(sd, f"mlp_extractor.policy_net.{i}", x))
+        a = _linear(sd, "action_net", x)
+        return np.clip(a, low, high)
+    if algo == "SAC":
+        for i in _layer_indices(sd, "actor.latent_pi."):
+            x = _act(activation, _linear(sd, f"actor.latent_pi.{i}", x))
+        a = np.tanh(_linear(sd, "actor.mu", x))
+    elif algo == "TD3":
+        idx = _layer_indices(sd, "actor.mu.")
+        for j, i in enumerate(idx):
+            x = _linear(sd, f"actor.mu.{i}", x)
+            x = _act(activation, x) if j < len(idx) - 1 else np.tanh(x)
+        a = x
+    else:
+        raise ValueError(algo)
+    return low + (np.float32(0.5) * (a + np.float32(1.0)) * (high - low))
+
+
+def verify(out: Path) -> bool:
+    ok = True
+    for name in MODELS:
+        zpath, jpath = out / f"{name}.zip", out / f"{name}.json"
+        rec = json.loads(jpath.read_text())
+        with zipfile.ZipFile(zpath) as z:
+            members = z.namelist()
+            data = json.loads(z.read("data"))
+            sd = read_torch_state_dict(z.read("policy.pth"))
+        algo = rec["algo"]
+        # action bounds: unpickle the cloudpickled Box with the restricted unpickler ...
+        space, globals_used = safe_unpickle(base64.b64decode(data["action_space"][":serialized:"]))
+        low = np.asarray(space.low, dtype=np.float32)
+        high = np.asarray(space.high, dtype=np.float32)
+        # ... and cross-check the readable str(ndarray) fields SB3 writes beside it
+        for key, arr in (("low", low), ("high", high)):
+            readable = np.array(data["action_space"][key].strip("[]").split(), dtype=np.float32)
+            assert np.array_equal(readable, arr), (key, data["action_space"][key], arr)
+        assert list(low) == rec["action_space"]["low"] and list(high) == rec["action_space"]["high"]
+        obs = np.asarray(rec["observations"], dtype=np.float64)
+        if name == "ppo_vecnormalize":
+            vn, vn_globals = safe_unpickle((out / f"{name}.pkl").read_bytes())
+            rms = vn.obs_rms
+            norm = np.clip((obs - rms.mean) / np.sqrt(rms.var + vn.epsilon), -vn.clip_obs, vn.clip_obs).astype(np.float32)
+            nerr = float(np.max(np.abs(norm - np.asarray(rec["normalized_observations"], dtype=np.float32))))
+            print(f"  {name}.pkl globals: {vn_globals}; normalize max err {nerr:.3g}")
+            ok &= nerr == 0.0
+            x32 = norm
+        else:
+            x32 = obs.astype(np.float32)
+        activation = rec["activation_fn"]
+        # policy_kwargs is plain JSON unless something in it is not (A2C adds optimizer_class=
+        # RMSprop, so its policy_kwargs is a cloudpickled dict whose first-level items are copied
+        # beside ":serialized:", non-JSON ones as str()). No fixture sets activation_fn, so the
+        # algorithm's default applies.
+        pk = data.get("policy_kwargs", {})
+        assert "activation_fn" not in pk and pk["net_arch"] == rec["policy_kwargs"]["net_arch"], pk
+        want = np.asarray(rec["actions"], dtype=np.float64)
+        acts = np.stack([forward(algo, sd, x, low, high, activation) for x in x32])
+        assert acts.dtype == np.float32
+        err = float(np.max(np.abs(acts.astype(np.float64) - want)))
+        # the same math in float64 (weights and the float32 input widened): a reader that
+        # computes in f64 must land within TOL too
+        sd64 = {k: v.astype(np.float64) for k, v in sd.items()}
+        acts64 = np.stack(
+            [forward(algo, sd64, x.astype(np.float64), low.astype(np.float64), high.astype(np.float64), activation) for x in x32]
+        )
+        err64 = float(np.max(np.abs(acts64 - want)))
+        good = err <= TOL and err64 <= TOL
+        ok &= good
+        shapes = ", ".join(f"{k}{list(v.shape)}" for k, v in sd.items())
+        print(f"{'ok  ' if good else 'FAIL'} {name}: {algo}, max |numpy f32 - predict| = {err:.3g}, "
+              f"f64: {err64:.3g}, {zpath.stat().st_size} bytes, members {members}")
+        print(f"  action_space globals: {globals_used}")
+        print(f"  policy.pth: {shapes}")
+    return ok
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    ap.add_argument("--verify", action="store_true", help="only check the fixtures in --out (numpy only, no torch)")
+    args = ap.parse_args()
+    if not args.verify:
+        os.environ.setdefault("CUDA_VISIBLE_DEVICES", "")
+        train_and_write(args.out)
+    ok = verify(args.out)
+    print("all fixtures verified" if ok else "VERIFY FAILED")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

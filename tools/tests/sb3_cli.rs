@@ -1,0 +1,135 @@
+//! `zo import-sb3` against Stable-Baselines3 itself: the fixtures in `tests/fixtures/sb3/`
+//! were trained and saved by SB3 (`tools/dev/make_sb3_fixtures.py`, run once with torch; CI
+//! has none), with SB3's `predict(obs, deterministic=True)` recorded beside each model. The
+//! imported bundles must reproduce those actions to 1e-5, and a Zero-One attack must run on
+//! one. Bad files exit 2.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use controller::bundle::Bundle;
+use controller::{BundlePolicy, Policy};
+use serde_json::Value;
+use zo_tests::{floats, scratch_dir};
+
+fn zo(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_zo")).args(args).output().expect("run zo")
+}
+
+fn fixtures() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sb3")
+}
+
+fn import(dir: &Path, name: &str, vecnormalize: bool) -> (PathBuf, Value) {
+    let out = dir.join(format!("{name}.onnx"));
+    let model = fixtures().join(format!("{name}.zip"));
+    let pkl = fixtures().join(format!("{name}.pkl"));
+    let mut args = vec!["import-sb3", model.to_str().unwrap(), "--env", "Hopper-v4", "--out", out.to_str().unwrap()];
+    if vecnormalize {
+        args.extend(["--vecnormalize", pkl.to_str().unwrap()]);
+    }
+    args.push("--json");
+    let r = zo(&args);
+    assert!(r.status.success(), "{name}: {}", String::from_utf8_lossy(&r.stderr));
+    (out, serde_json::from_slice(&r.stdout).unwrap())
+}
+
+#[test]
+fn imported_sb3_models_act_as_sb3_predicts() {
+    let dir = scratch_dir("sb3_import");
+    for (name, algorithm, activation, vecnormalize) in [
+        ("ppo", "PPO/A2C", "tanh", false),
+        ("a2c", "PPO/A2C", "tanh", false),
+        ("sac", "SAC", "relu", false),
+        ("td3", "TD3", "relu", false),
+        ("ppo_vecnormalize", "PPO/A2C", "tanh", true),
+    ] {
+        let (bundle_path, info) = import(&dir, name, vecnormalize);
+        assert_eq!(info["algorithm"], algorithm, "{name}");
+        assert_eq!(info["activation"], activation, "{name}");
+        assert_eq!(info["vecnormalize"], vecnormalize, "{name}");
+        let fixture: Value =
+            serde_json::from_slice(&std::fs::read(fixtures().join(format!("{name}.json"))).unwrap()).unwrap();
+        let bundle = Bundle::read(&bundle_path).unwrap();
+        let mut policy = BundlePolicy::new(&bundle);
+        let mut action = vec![0.0; 3];
+        let mut worst = 0.0f64;
+        let observations = fixture["observations"].as_array().unwrap();
+        assert!(observations.len() >= 40, "{name}: too few recorded observations");
+        for (obs, want) in observations.iter().zip(fixture["actions"].as_array().unwrap()) {
+            policy.act(&floats(obs), &mut action);
+            for (a, b) in action.iter().zip(floats(want)) {
+                worst = worst.max((a - b).abs());
+            }
+        }
+        println!("{name}: worst |action − SB3 predict| {worst:.2e} over {} observations", observations.len());
+        assert!(worst <= 1e-5, "{name}: actions differ from SB3's predict by {worst}");
+    }
+}
+
+#[test]
+fn a_zero_one_attack_runs_on_an_imported_sb3_policy() {
+    let dir = scratch_dir("sb3_attack");
+    let (bundle, _) = import(&dir, "sac", false);
+    let schedule = dir.join("schedule.json");
+    let r = zo(&[
+        "optimize",
+        "--env",
+        "Hopper-v4",
+        "--policy",
+        bundle.to_str().unwrap(),
+        "--threat",
+        "obs",
+        "--budget",
+        "4",
+        "--steps",
+        "40",
+        "--out",
+        schedule.to_str().unwrap(),
+    ]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let s: Value = serde_json::from_slice(&std::fs::read(&schedule).unwrap()).unwrap();
+    assert_eq!(s["header"]["env"], "Hopper-v4");
+    let attack = format!("schedule:{}", schedule.display());
+    let r = zo(&["eval", "--env", "Hopper-v4", "--policy", bundle.to_str().unwrap(), "--attack", &attack, "--json"]);
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let e: Value = serde_json::from_slice(&r.stdout).unwrap();
+    assert!(e["mean"].as_f64().is_some_and(f64::is_finite), "{e}");
+}
+
+#[test]
+fn bad_sb3_input_exits_2_and_writes_nothing() {
+    let dir = scratch_dir("sb3_bad");
+    let out = dir.join("never.onnx");
+    let o = out.to_str().unwrap();
+    let not_zip = dir.join("not.zip");
+    std::fs::write(&not_zip, b"hello").unwrap();
+    let ppo = fixtures().join("ppo.zip");
+    let pkl = fixtures().join("ppo_vecnormalize.pkl");
+    let atla_like = fixtures().join("ppo.json");
+    for (args, want) in [
+        (vec!["import-sb3", not_zip.to_str().unwrap(), "--env", "Hopper-v4", "--out", o], "not a readable ZIP archive"),
+        (vec!["import-sb3", ppo.to_str().unwrap(), "--env", "HalfCheetah-v4", "--out", o], "observes shape [11]"),
+        (
+            vec![
+                "import-sb3",
+                ppo.to_str().unwrap(),
+                "--env",
+                "Hopper-v4",
+                "--vecnormalize",
+                atla_like.to_str().unwrap(),
+                "--out",
+                o,
+            ],
+            "ppo.json",
+        ),
+        (vec!["import-sb3", pkl.to_str().unwrap(), "--env", "Hopper-v4", "--out", o], "not a readable ZIP archive"),
+    ] {
+        let r = zo(&args);
+        let stderr = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(want), "{args:?}: stderr lacks {want:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{args:?}");
+        assert!(!out.exists(), "{args:?} wrote {o}");
+    }
+}
