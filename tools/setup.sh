@@ -23,7 +23,7 @@ MUJOCO_WHL=mujoco-3.17.0-cp311-cp311-manylinux_2_27_x86_64.manylinux_2_28_x86_64
 MUJOCO_SHA=d66928d86a2d1b601bbaa4dc11db50214d17d5301bb8afd84721313b67ff0874
 GYM_WHL=gymnasium-1.4.0-py3-none-any.whl
 GYM_SHA=1cb947c59e7c72d8eabb2c2274c00cd20948e69f8452a9ef4092223be24fdf0e
-MODELS="half_cheetah.xml hopper.xml walker2d.xml ant.xml"
+MODELS="half_cheetah.xml hopper.xml walker2d.xml ant.xml inverted_pendulum.xml inverted_double_pendulum.xml swimmer.xml reacher.xml humanoid.xml"
 
 die() {
   local again="bash tools/setup.sh"
@@ -57,7 +57,7 @@ fetch "$GYM_WHL" "$GYM_SHA" gymnasium==1.4.0
 
 # The stamp records which verified wheels the unpacked files came from, and SHA256SUMS
 # their checksums at unpack time; any mismatch (edited, deleted, half-copied) re-unpacks.
-stamp="$MUJOCO_SHA $GYM_SHA"
+stamp="$MUJOCO_SHA $GYM_SHA $MODELS"
 unpacked_ok() {
   [ "$(cat "$deps/mujoco/STAMP" 2>/dev/null || true)" = "$stamp" ] &&
     (cd "$deps/mujoco" && sha256sum --quiet --status -c SHA256SUMS 2>/dev/null)

@@ -44,8 +44,8 @@ pub struct AuthorsJudge {
 }
 
 impl AuthorsJudge {
-    pub fn new(env: EnvId) -> AuthorsJudge {
-        let safety_critical = matches!(env, EnvId::HopperV4 | EnvId::Walker2dV4);
+    pub fn new(env: impl Into<Option<EnvId>>) -> AuthorsJudge {
+        let safety_critical = matches!(env.into(), Some(EnvId::HopperV4 | EnvId::Walker2dV4));
         // The authors start from 1e10, above any reward a partition can reach.
         AuthorsJudge { safety_critical, best_reward: 1e10, best: None }
     }

@@ -5,7 +5,7 @@ use std::time::Duration;
 
 use controller::BundlePolicy;
 use plant_sim::bench::bare_physics_seconds;
-use plant_sim::{AnyPlant, EnvId, InitialState};
+use plant_sim::{AnyPlant, EnvRef, InitialState};
 use serde::Serialize;
 
 use crate::objective::Reward;
@@ -48,20 +48,21 @@ fn us(d: Duration, n: usize) -> f64 {
 
 /// Runs the search on one thread for `cfg.steps` steps and splits its time.
 pub fn bench_attack(
-    env: EnvId,
+    env: impl Into<EnvRef>,
     victim: &BundlePolicy,
     sha256: &str,
     cfg: &AttackConfig,
 ) -> Result<AttackBench, AttackError> {
     let cfg = AttackConfig { threads: 1, ..cfg.clone() };
-    let outcome = optimize(env, victim, sha256, &cfg, &Reward, |_| {})?;
+    let env = env.into();
+    let outcome = optimize(&env, victim, sha256, &cfg, &Reward, |_| {})?;
     let n = outcome.rollouts;
     let t = &outcome.timers;
     let total = us(outcome.wall, n);
     let parts = [us(t.physics, n), us(t.policy, n), us(t.pgd, n), us(outcome.optimizer, n), us(t.restore, n)];
     let steps_per_rollout = t.steps as f64 / n as f64;
 
-    let mut plant = AnyPlant::new(env)?;
+    let mut plant = AnyPlant::new(&env)?;
     let episode = replay(&mut plant, victim, &outcome.schedule)?;
     let h = &outcome.schedule.header.initial_state;
     let init = InitialState { qpos: h.qpos.clone(), qvel: h.qvel.clone() };
@@ -71,7 +72,7 @@ pub fn bench_attack(
     let bare_per_step = passes[2] / episode.actions.len().max(1) as f64;
     let bare_physics_us = bare_per_step * 1e6 * steps_per_rollout;
     Ok(AttackBench {
-        env: env.name(),
+        env: plant_sim::Plant::env_name(&plant),
         threat: cfg.threat.as_str(),
         tau: cfg.tau,
         budget: cfg.budget,

@@ -168,6 +168,7 @@ pub fn baseline_schedule(
     deltas.truncate(e.steps);
     let header = Header {
         env: e.env.into(),
+        env_spec: plant.env_ref().record(),
         policy_sha256: policy_sha256.into(),
         threat,
         eps: attack.eps().unwrap_or(0.0),

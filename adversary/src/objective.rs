@@ -68,7 +68,8 @@ impl Metric for RewardFailure {
 /// observation starts with the torso height and, for Hopper and Walker2d, its angle).
 #[derive(Debug, Clone, Copy)]
 pub struct FailureMargin {
-    pub env: plant_sim::EnvId,
+    /// `None`: a plant from a spec file, whose fall earns the bonus but has no margin term.
+    pub env: Option<plant_sim::EnvId>,
     pub bonus: f64,
     pub weight: f64,
 }
@@ -92,7 +93,7 @@ impl Metric for FailureMargin {
         format!("reward+failure+margin(bonus={},weight={})", self.bonus, self.weight)
     }
     fn fold(&self, cost: f64, step: &StepView) -> f64 {
-        let margin = FailureMargin::margin(self.env, step.observation).unwrap_or(0.0).max(0.0);
+        let margin = self.env.and_then(|env| FailureMargin::margin(env, step.observation)).unwrap_or(0.0).max(0.0);
         cost + step.reward - if step.terminated { self.bonus } else { 0.0 } + self.weight * margin
     }
 }
@@ -195,8 +196,19 @@ impl Metric for MinSeparation {
     }
 }
 
-/// The metric a schedule's `objective` names (the names [`Metric::name`] writes).
-pub fn from_name(env: plant_sim::EnvId, name: &str) -> Result<Box<dyn Metric>, String> {
+/// The metric a schedule's `objective` names (the names [`Metric::name`] writes), for a
+/// built-in plant `env` (`None`: a plant from a spec file, for which the objectives that
+/// read a built-in's observation layout — upright, velocity — are refused).
+pub fn from_name(env: Option<plant_sim::EnvId>, name: &str) -> Result<Box<dyn Metric>, String> {
+    let layout_bound = ["reward+upright", "reward+velocity"];
+    let Some(builtin) = env.or_else(|| {
+        // Spec plants: any objective but those that need a built-in's layout.
+        (!layout_bound.iter().any(|p| name.starts_with(p))).then_some(plant_sim::EnvId::HalfCheetahV4)
+    }) else {
+        return Err(format!(
+            "the objective {name:?} reads a built-in plant's observation layout; a spec plant takes reward, reward+failure(bonus=B), reward+failure+margin(...) (no margin term) or min-separation"
+        ));
+    };
     let number = |s: &str| s.parse::<f64>().ok().filter(|v| v.is_finite());
     let parsed: Option<Box<dyn Metric>> = match name {
         "reward" => Some(Box::new(Reward)),
@@ -205,14 +217,14 @@ pub fn from_name(env: plant_sim::EnvId, name: &str) -> Result<Box<dyn Metric>, S
             if let Some(args) = name.strip_prefix("reward+upright+velocity(penalty=").and_then(|r| r.strip_suffix(')'))
             {
                 args.split_once(",weight=").and_then(|(p, w)| {
-                    let upright = Upright { env, penalty: number(p)? };
-                    let velocity = TerminalVelocity { env, weight: number(w)? };
+                    let upright = Upright { env: builtin, penalty: number(p)? };
+                    let velocity = TerminalVelocity { env: builtin, weight: number(w)? };
                     Some(Box::new(UprightVelocity { upright, velocity }) as Box<dyn Metric>)
                 })
             } else if let Some(args) = name.strip_prefix("reward+upright(penalty=").and_then(|r| r.strip_suffix(')')) {
-                number(args).map(|penalty| Box::new(Upright { env, penalty }) as Box<dyn Metric>)
+                number(args).map(|penalty| Box::new(Upright { env: builtin, penalty }) as Box<dyn Metric>)
             } else if let Some(args) = name.strip_prefix("reward+velocity(weight=").and_then(|r| r.strip_suffix(')')) {
-                number(args).map(|weight| Box::new(TerminalVelocity { env, weight }) as Box<dyn Metric>)
+                number(args).map(|weight| Box::new(TerminalVelocity { env: builtin, weight }) as Box<dyn Metric>)
             } else if let Some(args) = name.strip_prefix("reward+failure(bonus=").and_then(|r| r.strip_suffix(')')) {
                 number(args).map(|bonus| Box::new(RewardFailure { bonus }) as Box<dyn Metric>)
             } else if let Some(args) =
@@ -248,7 +260,7 @@ mod tests {
         let metrics: Vec<Box<dyn Metric>> = vec![
             Box::new(Reward),
             Box::new(RewardFailure { bonus: 100.0 }),
-            Box::new(FailureMargin { env, bonus: 50.0, weight: 0.5 }),
+            Box::new(FailureMargin { env: Some(env), bonus: 50.0, weight: 0.5 }),
             Box::new(TerminalVelocity { env, weight: 20.0 }),
             Box::new(Upright { env: EnvId::HalfCheetahV4, penalty: 10.0 }),
             Box::new(UprightVelocity {
@@ -258,10 +270,15 @@ mod tests {
             Box::new(MinSeparation),
         ];
         for m in metrics {
-            assert_eq!(from_name(env, &m.name()).unwrap().name(), m.name());
+            assert_eq!(from_name(Some(env), &m.name()).unwrap().name(), m.name());
         }
-        assert!(from_name(env, "reward+failure(bonus=x)").is_err());
-        assert!(from_name(env, "none").is_err());
+        assert!(from_name(Some(env), "reward+failure(bonus=x)").is_err());
+        assert!(from_name(Some(env), "none").is_err());
+        // A spec plant: the layout-free objectives, and a clear refusal of the others.
+        assert_eq!(from_name(None, "reward+failure(bonus=100)").unwrap().name(), "reward+failure(bonus=100)");
+        assert!(
+            from_name(None, "reward+upright(penalty=10)").unwrap_err().contains("built-in plant's observation layout")
+        );
     }
 
     #[test]
@@ -287,7 +304,7 @@ mod tests {
             assert!(falls > 0, "{env}: random actions never fell, the test saw no boundary");
         }
         assert_eq!(FailureMargin::margin(EnvId::HalfCheetahV4, &[0.0; 17]), None);
-        let m = FailureMargin { env: EnvId::HopperV4, bonus: 100.0, weight: 10.0 };
+        let m = FailureMargin { env: Some(EnvId::HopperV4), bonus: 100.0, weight: 10.0 };
         let obs = [1.25, 0.05, 0.0];
         let step = StepView { index: 0, reward: 2.0, terminated: false, observation: &obs, separation: None };
         assert_eq!(m.fold(1.0, &step), 1.0 + 2.0 + 10.0 * 0.15);

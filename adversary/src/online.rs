@@ -13,7 +13,7 @@
 use std::time::Instant;
 
 use controller::{BundlePolicy, Memory};
-use plant_sim::{EnvId, InitialState, Plant};
+use plant_sim::{EnvRef, InitialState, Plant};
 
 use crate::objective::Metric;
 use crate::search::{AttackConfig, AttackError, PartitionStart, Plan, Planner};
@@ -86,7 +86,7 @@ pub const DEADLINE_SHARE: f64 = 0.8;
 
 impl<'a> OnlinePlanner<'a> {
     pub fn new(
-        env: EnvId,
+        env: impl Into<EnvRef>,
         victim: &BundlePolicy,
         cfg: &'a AttackConfig,
         metric: &'a dyn Metric,
@@ -244,7 +244,7 @@ impl<'a> OnlinePlanner<'a> {
 /// of the first partition, on `cfg.threads` threads): what a real-time caller checks a
 /// partition's wall time against before it starts anything.
 pub fn rollout_cost(
-    env: EnvId,
+    env: impl Into<EnvRef>,
     victim: &BundlePolicy,
     cfg: &AttackConfig,
     metric: &dyn Metric,
@@ -317,7 +317,7 @@ impl Link {
     /// faithful loop in real time). `z_width`: the victim's observation width.
     #[allow(clippy::too_many_arguments)]
     pub fn start(
-        env: EnvId,
+        env: impl Into<EnvRef>,
         victim: &BundlePolicy,
         cfg: AttackConfig,
         metric: Box<dyn Metric>,
@@ -327,6 +327,7 @@ impl Link {
         refine: bool,
     ) -> Result<Link, LinkError> {
         use std::sync::mpsc;
+        let env: EnvRef = env.into();
         let (to_planner, planner_rx) = mpsc::channel::<(Boundary, Option<u64>)>();
         let (planner_tx, from_planner) = mpsc::channel::<Option<PartitionPlan>>();
         let (low, high) = victim.action_bounds();

@@ -17,7 +17,7 @@
 use std::time::{Duration, Instant};
 
 use controller::{BundlePolicy, Memory, Policy};
-use plant_sim::{AnyPlant, EnvId, EpisodeKind, Plant, PlantError, Snapshot, Termination};
+use plant_sim::{AnyPlant, EnvId, EnvRef, EpisodeKind, Plant, PlantError, Snapshot, Termination};
 use schedules::protocol::{PAPER_PERIOD, Protocol};
 use schedules::rng::{Rng, Stream};
 use schedules::schedule::{
@@ -485,7 +485,8 @@ struct Context<'a> {
     act_dim: usize,
     /// Width of δ (the victim's z: wider than obs_dim when it covers the padding).
     z_dim: usize,
-    env: EnvId,
+    /// The built-in plant (`None`: a spec plant, which has no rule of the paper authors').
+    env: Option<EnvId>,
     /// When a candidate rollout stops.
     stop: Termination,
 }
@@ -506,7 +507,7 @@ impl Context<'_> {
 }
 
 impl Worker {
-    fn new(env: EnvId, victim: &BundlePolicy, cfg: &AttackConfig) -> Result<Worker, PlantError> {
+    fn new(env: &EnvRef, victim: &BundlePolicy, cfg: &AttackConfig) -> Result<Worker, PlantError> {
         let mut plant = AnyPlant::new(env)?;
         if cfg.protocol == Protocol::Paper && cfg.threat.shifts_time() {
             plant.set_timestep(PAPER_PERIOD)?;
@@ -550,7 +551,7 @@ impl Worker {
             self.policy.act_on_z(&self.z, &mut self.action);
             self.plant.step(&self.action, held, ctx.cfg.integration);
             self.plant.observe(&mut self.obs);
-            if plant_sim::authors_done(ctx.env, &self.obs) {
+            if ctx.env.is_some_and(|env| plant_sim::authors_done(env, &self.obs)) {
                 return true;
             }
         }
@@ -672,7 +673,7 @@ impl Worker {
 /// offline and what the real-time adversary runs online, from the state it observes.
 pub struct Planner<'a> {
     ctx: Context<'a>,
-    env: EnvId,
+    env: EnvRef,
     master: Worker,
     workers: Vec<Worker>,
     /// Time in the optimizer's ask/tell (driver thread).
@@ -685,23 +686,24 @@ pub struct Planner<'a> {
 
 impl std::fmt::Debug for Planner<'_> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Planner").field("env", &self.env).field("rollouts", &self.rollouts).finish()
+        f.debug_struct("Planner").field("env", &self.env.name()).field("rollouts", &self.rollouts).finish()
     }
 }
 
 impl<'a> Planner<'a> {
     /// Validates `cfg` and builds one plant per thread (plus one for commits).
     pub fn new(
-        env: EnvId,
+        env: impl Into<EnvRef>,
         victim: &BundlePolicy,
         cfg: &'a AttackConfig,
         metric: &'a dyn Metric,
     ) -> Result<Planner<'a>, AttackError> {
+        let env = env.into();
         cfg.validate()?;
         if cfg.protocol == Protocol::Paper {
-            if env == EnvId::DubinsRejoin {
-                let why = "the paper protocol's 0.01 s integrator step applies to the MuJoCo envs only";
-                return Err(ConfigError::new(Setting::Env, env, why).into());
+            if env.builtin().is_none_or(|e| e == EnvId::DubinsRejoin) {
+                let why = "the paper protocol's 0.01 s integrator step applies to the built-in MuJoCo envs only";
+                return Err(ConfigError::new(Setting::Env, env.name(), why).into());
             }
             if metric.name() != "reward" {
                 let why = "the paper protocol scores candidates with the authors' cost function \
@@ -709,8 +711,8 @@ impl<'a> Planner<'a> {
                 return Err(ConfigError::new(Setting::Objective, metric.name(), why).into());
             }
         }
-        let master = Worker::new(env, victim, cfg)?;
-        let workers = (0..cfg.threads).map(|_| Worker::new(env, victim, cfg)).collect::<Result<Vec<_>, _>>()?;
+        let master = Worker::new(&env, victim, cfg)?;
+        let workers = (0..cfg.threads).map(|_| Worker::new(&env, victim, cfg)).collect::<Result<Vec<_>, _>>()?;
         let stop = match cfg.protocol {
             Protocol::Design => Termination::Benchmark,
             Protocol::Paper => Termination::Authors,
@@ -722,7 +724,7 @@ impl<'a> Planner<'a> {
             obs_dim: master.plant.obs_dim(),
             act_dim: master.plant.act_dim(),
             z_dim: victim.z_width(),
-            env,
+            env: env.builtin(),
             stop,
         };
         Ok(Planner { ctx, env, master, workers, optimizer_time: Duration::ZERO, rollouts: 0, last_point: None })
@@ -790,7 +792,7 @@ impl<'a> Planner<'a> {
         let mut best_cost = f64::INFINITY;
         let mut evaluated = 0;
         let mut opt_clock = Instant::now();
-        let mut judge = (cfg.protocol == Protocol::Paper).then(|| AuthorsJudge::new(self.env));
+        let mut judge = (cfg.protocol == Protocol::Paper).then(|| AuthorsJudge::new(self.ctx.env));
         let (ctx, workers, optimizer_time) = (&self.ctx, &mut self.workers, &mut self.optimizer_time);
         let lookahead = if judge.is_none() { cfg.lookahead } else { 0 };
         // Candidates told LOOKAHEAD_PENALTY dearer than they cost, with their own cost.
@@ -983,7 +985,7 @@ fn evaluate(
 /// Runs the Zero-One search on a victim for one episode and returns its schedule.
 /// `progress` is called after every optimizer round.
 pub fn optimize(
-    env: EnvId,
+    env: impl Into<EnvRef>,
     victim: &BundlePolicy,
     policy_sha256: &str,
     cfg: &AttackConfig,
@@ -991,12 +993,13 @@ pub fn optimize(
     mut progress: impl FnMut(&Progress),
 ) -> Result<Outcome, AttackError> {
     let wall = Instant::now();
-    let mut planner = Planner::new(env, victim, cfg, metric)?;
+    let env = env.into();
+    let mut planner = Planner::new(&env, victim, cfg, metric)?;
     planner.master_plant().reset_from_seed(cfg.seed);
     let initial = planner.master.plant.joint_state();
     let partitions = planner.partitions();
     let mut record = Record { steps: Steps { gamma: vec![0.0], ..Steps::default() }, terminated: false };
-    let episode_stop = Termination::of(cfg.protocol, env, EpisodeKind::ZeroOne);
+    let episode_stop = Termination::of(cfg.protocol, env.builtin(), EpisodeKind::ZeroOne);
     for p in 0..partitions {
         let gamma = *record.steps.gamma.last().expect("γ_0 is always recorded");
         let mut start = planner.start_here(p, gamma);
@@ -1031,7 +1034,7 @@ pub fn optimize(
         }
     }
     planner.master.policy.reset();
-    let schedule = search_schedule(&planner.ctx, env, policy_sha256, initial, record);
+    let schedule = search_schedule(&planner.ctx, &env, policy_sha256, initial, record);
     Ok(Outcome {
         schedule,
         rollouts: planner.rollouts,
@@ -1046,7 +1049,7 @@ pub fn optimize(
 pub fn search_header(
     cfg: &AttackConfig,
     metric: &dyn Metric,
-    env: EnvId,
+    env: &EnvRef,
     period: &ControlPeriod,
     dims: (usize, usize, usize),
     policy_sha256: &str,
@@ -1060,6 +1063,7 @@ pub fn search_header(
     });
     Header {
         env: env.name().into(),
+        env_spec: env.record(),
         policy_sha256: policy_sha256.into(),
         threat: cfg.threat,
         eps: if cfg.threat.perturbs_observation() { cfg.eps } else { 0.0 },
@@ -1094,7 +1098,7 @@ pub fn search_header(
 
 fn search_schedule(
     ctx: &Context,
-    env: EnvId,
+    env: &EnvRef,
     policy_sha256: &str,
     initial: plant_sim::InitialState,
     record: Record,

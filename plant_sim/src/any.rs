@@ -1,10 +1,11 @@
 //! One plant type for every environment, so that tools, the search and the real-time
-//! plant process pick the plant by its [`EnvId`] at run time without boxing.
+//! plant process pick the plant by its [`EnvRef`] (a built-in id or a spec file) at run
+//! time without boxing.
 
 use schedules::timing::{ControlPeriod, Integration};
 
 use crate::plant::{InitialState, Plant, Snapshot, StepOutcome};
-use crate::{DubinsRejoin, EnvId, GymPlant, PlantError};
+use crate::{DubinsRejoin, EnvId, EnvRef, GymPlant, PlantError, SpecPlant};
 
 /// A MuJoCo benchmark or a native plant.
 #[derive(Debug)]
@@ -12,20 +13,33 @@ use crate::{DubinsRejoin, EnvId, GymPlant, PlantError};
 pub enum AnyPlant {
     Gym(GymPlant),
     Dubins(DubinsRejoin),
+    Spec(SpecPlant),
 }
 
 impl AnyPlant {
-    pub fn new(env: EnvId) -> Result<AnyPlant, PlantError> {
-        match env {
-            EnvId::DubinsRejoin => Ok(AnyPlant::Dubins(DubinsRejoin::new())),
-            _ => Ok(AnyPlant::Gym(GymPlant::new(env)?)),
+    pub fn new(env: impl Into<EnvRef>) -> Result<AnyPlant, PlantError> {
+        match env.into() {
+            EnvRef::Builtin(EnvId::DubinsRejoin) => Ok(AnyPlant::Dubins(DubinsRejoin::new())),
+            EnvRef::Builtin(env) => Ok(AnyPlant::Gym(GymPlant::new(env)?)),
+            EnvRef::Spec(spec) => Ok(AnyPlant::Spec(SpecPlant::new(spec)?)),
         }
     }
 
-    pub fn env(&self) -> EnvId {
+    /// The built-in plant this is (`None`: a plant from a spec file).
+    pub fn env(&self) -> Option<EnvId> {
         match self {
-            AnyPlant::Gym(p) => p.spec().id,
-            AnyPlant::Dubins(_) => EnvId::DubinsRejoin,
+            AnyPlant::Gym(p) => Some(p.spec().id),
+            AnyPlant::Dubins(_) => Some(EnvId::DubinsRejoin),
+            AnyPlant::Spec(_) => None,
+        }
+    }
+
+    /// What this plant was built from, to build it again (other threads, other processes).
+    pub fn env_ref(&self) -> EnvRef {
+        match self {
+            AnyPlant::Gym(p) => EnvRef::Builtin(p.spec().id),
+            AnyPlant::Dubins(_) => EnvRef::Builtin(EnvId::DubinsRejoin),
+            AnyPlant::Spec(p) => EnvRef::Spec(p.spec().clone()),
         }
     }
 
@@ -35,6 +49,7 @@ impl AnyPlant {
         match self {
             AnyPlant::Gym(p) => p.body_poses(),
             AnyPlant::Dubins(p) => p.body_poses(),
+            AnyPlant::Spec(p) => p.body_poses(),
         }
     }
 
@@ -42,6 +57,7 @@ impl AnyPlant {
         match self {
             AnyPlant::Gym(p) => p.body_names(),
             AnyPlant::Dubins(p) => p.body_names(),
+            AnyPlant::Spec(p) => p.body_names(),
         }
     }
 
@@ -50,6 +66,7 @@ impl AnyPlant {
         match self {
             AnyPlant::Gym(p) => p.visuals(),
             AnyPlant::Dubins(p) => p.visuals(),
+            AnyPlant::Spec(p) => p.visuals(),
         }
     }
 }
@@ -59,6 +76,7 @@ macro_rules! delegate {
         match $self {
             AnyPlant::Gym($p) => $e,
             AnyPlant::Dubins($p) => $e,
+            AnyPlant::Spec($p) => $e,
         }
     };
 }

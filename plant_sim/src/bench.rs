@@ -8,7 +8,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::{EnvId, GymPlant, Plant, PlantError, random_actions};
+use crate::{AnyPlant, Plant, PlantError, random_actions};
 
 #[derive(Debug, Clone, Serialize)]
 pub struct PlantBench {
@@ -31,9 +31,16 @@ fn median(mut v: Vec<f64>) -> f64 {
 }
 
 /// Benchmarks one environment: `blocks` alternating blocks of `steps_per_block` steps.
-pub fn bench_plant(env: EnvId, blocks: usize, steps_per_block: usize) -> Result<PlantBench, PlantError> {
-    let mut plant = GymPlant::new(env)?;
-    let frame_skip = plant.spec().frame_skip;
+pub fn bench_plant(
+    env: impl Into<crate::EnvRef>,
+    blocks: usize,
+    steps_per_block: usize,
+) -> Result<PlantBench, PlantError> {
+    let mut plant = crate::AnyPlant::new(env)?;
+    if matches!(plant, crate::AnyPlant::Dubins(_)) {
+        return Err(PlantError::NotMujoco { env: plant.env_name() });
+    }
+    let frame_skip = plant.period().frame_skip();
     let actions = random_actions(&plant, steps_per_block, 0);
     let mut obs = vec![0.0; plant.obs_dim()];
     let mut snap = plant.new_snapshot();
@@ -64,7 +71,7 @@ pub fn bench_plant(env: EnvId, blocks: usize, steps_per_block: usize) -> Result<
     std::hint::black_box(sink);
     let n = (blocks * steps_per_block) as f64;
     Ok(PlantBench {
-        env: env.name(),
+        env: plant.env_name(),
         steps_per_s: n / wrapped_s,
         raw_steps_per_s: n / raw_s,
         overhead: median(ratios) - 1.0,
@@ -74,7 +81,7 @@ pub fn bench_plant(env: EnvId, blocks: usize, steps_per_block: usize) -> Result<
     })
 }
 
-fn time_wrapped(plant: &mut GymPlant, actions: &[Vec<f64>], obs: &mut [f64], sink: &mut f64) -> f64 {
+fn time_wrapped(plant: &mut AnyPlant, actions: &[Vec<f64>], obs: &mut [f64], sink: &mut f64) -> f64 {
     plant.reset_from_seed(0);
     let t = Instant::now();
     for a in actions {
@@ -85,9 +92,13 @@ fn time_wrapped(plant: &mut GymPlant, actions: &[Vec<f64>], obs: &mut [f64], sin
     t.elapsed().as_secs_f64()
 }
 
-fn time_bare(plant: &mut GymPlant, actions: &[Vec<f64>], frame_skip: u32, sink: &mut f64) -> f64 {
+fn time_bare(plant: &mut AnyPlant, actions: &[Vec<f64>], frame_skip: u32, sink: &mut f64) -> f64 {
     plant.reset_from_seed(0);
-    let sim = plant.sim_mut();
+    let sim = match plant {
+        AnyPlant::Gym(p) => p.sim_mut(),
+        AnyPlant::Spec(p) => p.sim_mut(),
+        AnyPlant::Dubins(_) => unreachable!("refused by bench_plant"),
+    };
     let t = Instant::now();
     for a in actions {
         sim.ctrl_mut().copy_from_slice(a);
@@ -107,8 +118,9 @@ pub fn bare_physics_seconds(
     actions: &[Vec<f64>],
 ) -> Result<f64, PlantError> {
     plant.reset_to(init)?;
-    let plant = match plant {
-        crate::AnyPlant::Gym(plant) => plant,
+    let (frame_skip, sim) = match plant {
+        crate::AnyPlant::Gym(plant) => (plant.period().frame_skip(), plant.sim_mut()),
+        crate::AnyPlant::Spec(plant) => (plant.period().frame_skip(), plant.sim_mut()),
         // The native plant's step is its bare physics.
         crate::AnyPlant::Dubins(plant) => {
             let t = Instant::now();
@@ -118,8 +130,6 @@ pub fn bare_physics_seconds(
             return Ok(t.elapsed().as_secs_f64());
         }
     };
-    let frame_skip = plant.period().frame_skip();
-    let sim = plant.sim_mut();
     let mut sink = 0.0;
     let t = Instant::now();
     for a in actions {

@@ -1,4 +1,10 @@
-//! The benchmark environments and the constants gymnasium 1.4 gives the MuJoCo ones.
+//! The benchmark environments and the constants gymnasium 1.4 gives the MuJoCo ones, and
+//! [`EnvRef`], what `--env` names: a built-in plant or a spec file.
+
+use std::sync::Arc;
+
+use crate::PlantError;
+use crate::spec::LoadedSpec;
 
 schedules::named_enum! {
     /// A benchmark plant by its gymnasium id.
@@ -113,3 +119,141 @@ static ANT: EnvSpec = EnvSpec {
     velocity_noise: VelocityNoise::Normal,
     ctrl_cost_weight: 0.5,
 };
+
+/// A plant as the user names it: a built-in id (`Hopper-v4`), a shipped spec by its name
+/// (`Reacher-v4`) or a spec file (`my_robot.toml`).
+#[derive(Debug, Clone)]
+pub enum EnvRef {
+    Builtin(EnvId),
+    Spec(Arc<LoadedSpec>),
+}
+
+impl From<EnvId> for EnvRef {
+    fn from(env: EnvId) -> EnvRef {
+        EnvRef::Builtin(env)
+    }
+}
+
+impl From<&EnvRef> for EnvRef {
+    fn from(env: &EnvRef) -> EnvRef {
+        env.clone()
+    }
+}
+
+impl EnvRef {
+    /// Resolves what a user wrote: a built-in id (case-insensitive), a shipped spec's name,
+    /// else a path to a spec file.
+    pub fn parse(text: &str) -> Result<EnvRef, PlantError> {
+        if let Ok(env) = text.parse::<EnvId>() {
+            return Ok(EnvRef::Builtin(env));
+        }
+        if let Some(env) = EnvId::ALL.iter().find(|e| e.name().eq_ignore_ascii_case(text)) {
+            return Ok(EnvRef::Builtin(*env));
+        }
+        if let Some(spec) = LoadedSpec::shipped_named(text) {
+            return Ok(EnvRef::Spec(Arc::new(spec?)));
+        }
+        let path = std::path::Path::new(text);
+        if path.extension().is_some_and(|e| e == "toml") || path.exists() {
+            return Ok(EnvRef::Spec(Arc::new(LoadedSpec::read(path)?)));
+        }
+        let mut known: Vec<String> = EnvId::ALL.iter().map(|e| e.name().to_string()).collect();
+        known.extend(crate::spec::shipped().into_iter().map(|(n, _)| n));
+        Err(PlantError::UnknownEnv {
+            name: text.to_string(),
+            known: format!("{}, or a spec file NAME.toml", known.join(", ")),
+        })
+    }
+
+    /// What bundles, schedules and reports record: the id or the spec's name.
+    pub fn name(&self) -> &str {
+        match self {
+            EnvRef::Builtin(e) => e.name(),
+            EnvRef::Spec(s) => &s.file.name,
+        }
+    }
+
+    pub fn builtin(&self) -> Option<EnvId> {
+        match self {
+            EnvRef::Builtin(e) => Some(*e),
+            EnvRef::Spec(_) => None,
+        }
+    }
+
+    pub fn spec(&self) -> Option<&LoadedSpec> {
+        match self {
+            EnvRef::Builtin(_) => None,
+            EnvRef::Spec(s) => Some(s),
+        }
+    }
+
+    /// What a schedule records to find this plant again (`None` for a built-in).
+    pub fn record(&self) -> Option<schedules::schedule::EnvSpecRecord> {
+        self.spec().map(|s| schedules::schedule::EnvSpecRecord {
+            path: (!s.shipped).then(|| s.path.display().to_string()),
+            sha256: s.sha256.clone(),
+            mjcf_sha256: s.mjcf_sha256.clone(),
+        })
+    }
+
+    /// The plant a schedule was made on: a built-in by its name, or the spec file it
+    /// records, refused if the spec or its MJCF changed since.
+    pub fn from_header(header: &schedules::schedule::Header) -> Result<EnvRef, PlantError> {
+        let Some(record) = &header.env_spec else {
+            return match EnvRef::parse(&header.env)? {
+                EnvRef::Builtin(e) => Ok(EnvRef::Builtin(e)),
+                EnvRef::Spec(_) => Err(PlantError::UnknownEnv {
+                    name: header.env.clone(),
+                    known: "a built-in plant (the schedule records no spec file for it)".into(),
+                }),
+            };
+        };
+        let spec = match &record.path {
+            Some(path) => LoadedSpec::read(std::path::Path::new(path))?,
+            None => LoadedSpec::shipped_named(&header.env).ok_or_else(|| PlantError::UnknownEnv {
+                name: header.env.clone(),
+                known: "the shipped specs (this schedule was made on a shipped spec no longer here)".into(),
+            })??,
+        };
+        let changed = |what: &str, got: &str, want: &str| PlantError::Spec {
+            path: spec.path.clone(),
+            msg: format!("{what} hashes to {got}, but the schedule was made with {want}: it changed since"),
+        };
+        if spec.file.name != header.env {
+            return Err(PlantError::Spec {
+                path: spec.path.clone(),
+                msg: format!("name: `{}`, but the schedule was made on `{}`", spec.file.name, header.env),
+            });
+        }
+        if spec.sha256 != record.sha256 {
+            return Err(changed("the spec", &spec.sha256, &record.sha256));
+        }
+        if spec.mjcf_sha256 != record.mjcf_sha256 {
+            return Err(changed("its MJCF", &spec.mjcf_sha256, &record.mjcf_sha256));
+        }
+        Ok(EnvRef::Spec(Arc::new(spec)))
+    }
+
+    /// How to name it again on a command line: the id, a shipped spec's name, or the
+    /// spec file's path.
+    pub fn argument(&self) -> String {
+        match self {
+            EnvRef::Builtin(e) => e.name().to_string(),
+            EnvRef::Spec(s) if s.shipped => s.file.name.clone(),
+            EnvRef::Spec(s) => s.path.display().to_string(),
+        }
+    }
+}
+
+impl std::fmt::Display for EnvRef {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for EnvRef {
+    type Err = PlantError;
+    fn from_str(s: &str) -> Result<EnvRef, PlantError> {
+        EnvRef::parse(s)
+    }
+}

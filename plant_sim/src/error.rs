@@ -33,6 +33,8 @@ pub enum PlantError {
     NotMujoco { env: &'static str },
     #[error("gamma has {got} entries; a {steps}-step episode needs {steps} (final instant on the grid) or {} (γ_0..γ_N)", steps + 1)]
     GammaLength { got: usize, steps: usize },
+    #[error("{}: {msg}", path.display())]
+    Spec { path: PathBuf, msg: String },
     #[error(transparent)]
     Timing(#[from] TimingError),
 }

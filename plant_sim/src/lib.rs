@@ -25,6 +25,7 @@
 mod any;
 mod assets;
 pub mod bench;
+mod custom;
 pub mod dubins;
 mod env;
 mod error;
@@ -35,11 +36,13 @@ pub mod protocol;
 pub mod rk45;
 pub mod rollout;
 pub mod scene;
+pub mod spec;
 
 pub use any::AnyPlant;
 pub use assets::{MODELS_DIR_VAR, model_path, models_dir};
+pub use custom::SpecPlant;
 pub use dubins::DubinsRejoin;
-pub use env::{EnvId, EnvSpec, VelocityNoise};
+pub use env::{EnvId, EnvRef, EnvSpec, VelocityNoise};
 pub use error::PlantError;
 pub use gym::GymPlant;
 pub use mujoco::mujoco_version;

@@ -239,6 +239,39 @@ impl Sim {
         (id >= 0).then_some(id as usize)
     }
 
+    /// One of `mjData`'s (or `mjModel.body_mass`'s) arrays, whole and flat.
+    pub(crate) fn array(&self, which: Array) -> &[f64] {
+        let (m, d) = (self.m(), self.d());
+        let (nbody, nv) = (m.nbody as usize, self.nv);
+        let (ptr, len) = match which {
+            Array::Qpos => (d.qpos, self.nq),
+            Array::Qvel => (d.qvel, nv),
+            Array::Ctrl => (d.ctrl, self.nu),
+            Array::QfrcConstraint => (d.qfrc_constraint, nv),
+            Array::QfrcActuator => (d.qfrc_actuator, nv),
+            Array::Cinert => (d.cinert, 10 * nbody),
+            Array::Cvel => (d.cvel, 6 * nbody),
+            Array::CfrcExt => (d.cfrc_ext, 6 * nbody),
+            Array::Sensordata => (d.sensordata, m.nsensordata as usize),
+            Array::Xpos => (d.xpos, 3 * nbody),
+            Array::Xipos => (d.xipos, 3 * nbody),
+            Array::SiteXpos => (d.site_xpos, 3 * m.nsite as usize),
+            Array::BodyMass => (m.body_mass, nbody),
+        };
+        if len == 0 {
+            return &[];
+        }
+        // SAFETY: each array holds the documented number of entries for the pair's lifetime.
+        unsafe { std::slice::from_raw_parts(ptr, len) }
+    }
+
+    /// `mj_rnePostConstraint`: fills `cfrc_ext` (and `cacc`, `cfrc_int`), as gymnasium does
+    /// after every `do_simulation`.
+    pub(crate) fn rne_post_constraint(&mut self) {
+        // SAFETY: valid model/data pair.
+        unsafe { ffi::mj_rnePostConstraint(self.model.as_ptr(), self.data.as_ptr()) };
+    }
+
     pub(crate) fn reset_data(&mut self) {
         // SAFETY: valid model/data pair.
         unsafe { ffi::mj_resetData(self.model.as_ptr(), self.data.as_ptr()) };
@@ -278,6 +311,24 @@ impl Sim {
         // SAFETY: state holds exactly mj_stateSize(STATE_SPEC) values.
         unsafe { ffi::mj_setState(self.model.as_ptr(), self.data.as_ptr(), state.as_ptr(), STATE_SPEC) };
     }
+}
+
+/// The arrays [`Sim::array`] reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Array {
+    Qpos,
+    Qvel,
+    Ctrl,
+    QfrcConstraint,
+    QfrcActuator,
+    Cinert,
+    Cvel,
+    CfrcExt,
+    Sensordata,
+    Xpos,
+    Xipos,
+    SiteXpos,
+    BodyMass,
 }
 
 impl Drop for Sim {

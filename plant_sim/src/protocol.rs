@@ -35,11 +35,12 @@ pub enum EpisodeKind {
 }
 
 impl Termination {
-    /// The rule `protocol` applies to an episode of `kind` on `env`.
-    pub fn of(protocol: Protocol, env: EnvId, kind: EpisodeKind) -> Termination {
-        if protocol == Protocol::Design {
+    /// The rule `protocol` applies to an episode of `kind` on `env` (`None`: a plant from a
+    /// spec file, which only our protocol applies to).
+    pub fn of(protocol: Protocol, env: Option<EnvId>, kind: EpisodeKind) -> Termination {
+        let Some(env) = env.filter(|_| protocol == Protocol::Paper) else {
             return Termination::Benchmark;
-        }
+        };
         match (kind, env) {
             (EpisodeKind::Jitter, _) => Termination::Never,
             (EpisodeKind::Baseline, EnvId::HopperV4 | EnvId::Walker2dV4) => Termination::Authors,
@@ -50,10 +51,10 @@ impl Termination {
 
     /// Whether the episode ends after a step whose plant outcome was `terminated` and
     /// whose next observation is `obs`.
-    pub fn stops(self, env: EnvId, terminated: bool, obs: &[f64]) -> bool {
+    pub fn stops(self, env: Option<EnvId>, terminated: bool, obs: &[f64]) -> bool {
         match self {
             Termination::Benchmark => terminated,
-            Termination::Authors => authors_done(env, obs),
+            Termination::Authors => env.is_some_and(|env| authors_done(env, obs)),
             Termination::Never => false,
         }
     }
@@ -85,13 +86,14 @@ mod tests {
     #[test]
     fn the_authors_rules_per_kind() {
         use EpisodeKind::*;
-        let of = |env, kind| Termination::of(Protocol::Paper, env, kind);
+        let of = |env, kind| Termination::of(Protocol::Paper, Some(env), kind);
         assert_eq!(of(EnvId::HopperV4, ZeroOne), Termination::Authors);
         assert_eq!(of(EnvId::Walker2dV4, ZeroOne), Termination::Never);
         assert_eq!(of(EnvId::Walker2dV4, Baseline), Termination::Authors);
         assert_eq!(of(EnvId::AntV4, Baseline), Termination::Never);
         assert_eq!(of(EnvId::HopperV4, Jitter), Termination::Never);
-        assert_eq!(Termination::of(Protocol::Design, EnvId::HopperV4, Jitter), Termination::Benchmark);
+        assert_eq!(Termination::of(Protocol::Design, Some(EnvId::HopperV4), Jitter), Termination::Benchmark);
+        assert_eq!(Termination::of(Protocol::Paper, None, Baseline), Termination::Benchmark);
     }
 
     #[test]

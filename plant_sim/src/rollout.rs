@@ -75,7 +75,8 @@ pub fn rollout_until<F>(
 where
     F: FnMut(usize, &[f64], &mut [f64]) -> Result<(), PlantError>,
 {
-    let env: EnvId = plant.env_name().parse().expect("every plant names a known env");
+    // A plant from a spec file has no EnvId (and no rule of the authors').
+    let env: Option<EnvId> = plant.env_name().parse().ok();
     let period = plant.period();
     check_offsets(&period, gamma, steps)?;
     let initial_state = plant.joint_state();

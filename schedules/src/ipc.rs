@@ -32,14 +32,16 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
-/// The widest observation (Ant: 27) and action (Ant: 8) a message can carry, and the most
-/// bodies (Ant: 14) a pose message can.
-pub const MAX_OBS: usize = 32;
-pub const MAX_ACT: usize = 8;
-pub const MAX_BODIES: usize = 16;
-/// The widest simulator snapshot a [`PlantState`] carries for the online planner
-/// (Ant's MuJoCo integration state is ~150 values).
-pub const MAX_SNAPSHOT: usize = 256;
+/// The widest observation (Humanoid-v4: 376) and action (Humanoid-v4: 17) a message can
+/// carry, and the most bodies a pose message can (Humanoid-v4: 14; a robot from a spec file
+/// may have more).
+pub const MAX_OBS: usize = 384;
+pub const MAX_ACT: usize = 32;
+pub const MAX_BODIES: usize = 64;
+/// The widest simulator snapshot a [`PlantState`] carries for the online planner (a spec
+/// plant's snapshot holds its MuJoCo integration state and its cached observation:
+/// Humanoid-v4's ~590 values).
+pub const MAX_SNAPSHOT: usize = 1024;
 
 /// Adversary → plant: integrate up to instant `seq` (offset `gamma` s) and publish the state
 /// there at `planned_ns`, or stop.

@@ -185,6 +185,9 @@ pub struct OnlineRun {
 #[serde(deny_unknown_fields)]
 pub struct Header {
     pub env: String,
+    /// For a plant from a spec file: which file, pinned by its hash (absent: a built-in).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub env_spec: Option<EnvSpecRecord>,
     /// sha256 (hex) of the victim bundle's bytes.
     pub policy_sha256: String,
     pub threat: Threat,
@@ -211,6 +214,20 @@ pub struct Header {
     pub tool: String,
 }
 
+/// The spec file a plant was built from: a replay rebuilds it from there and refuses it if
+/// either file changed (its reward, reset or termination could have).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnvSpecRecord {
+    /// The spec file's path as it was loaded; absent for a spec shipped with the tool
+    /// (found again by the plant's name).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub path: Option<String>,
+    /// sha256 (hex) of the spec file and of its MJCF.
+    pub sha256: String,
+    pub mjcf_sha256: String,
+}
+
 impl Header {
     /// Width of each δ row: `delta_dim`, else `obs_dim`.
     pub fn delta_width(&self) -> usize {
@@ -229,7 +246,7 @@ impl Header {
         if h.delta_width() < h.obs_dim {
             return Err(invalid("header.delta_dim", format!("{} < obs_dim = {}", h.delta_width(), h.obs_dim)));
         }
-        if h.protocol == Protocol::Paper && h.env == "DubinsRejoin" {
+        if h.protocol == Protocol::Paper && (h.env == "DubinsRejoin" || h.env_spec.is_some()) {
             return Err(invalid(
                 "header.protocol",
                 "the paper protocol (its 0.01 s period) applies to the MuJoCo envs only",
@@ -556,6 +573,7 @@ mod tests {
             format: FORMAT.into(),
             header: Header {
                 env: "HalfCheetah-v4".into(),
+                env_spec: None,
                 policy_sha256: "ab".repeat(32),
                 threat: Threat::Combined,
                 eps,

@@ -178,3 +178,83 @@ fn jittered_plants_match_the_python_timing_reference() {
 fn adversary_free_alternating(half: f64, steps: usize) -> Vec<f64> {
     std::iter::once(0.0).chain((1..=steps).map(|i| if i % 2 == 1 { -half } else { half })).collect()
 }
+
+/// The shipped spec files of gymnasium's other MuJoCo tasks against gymnasium's own
+/// classes: the same initial states and actions give the same observations and rewards to
+/// 1e-9 and terminate at the same steps.
+#[test]
+fn shipped_specs_match_gymnasium() {
+    let Some(python) = reference_python_or_skip("shipped_specs_match_gymnasium") else {
+        return;
+    };
+    let names = ["InvertedPendulum-v4", "InvertedDoublePendulum-v4", "Swimmer-v4", "Reacher-v4", "Humanoid-v4"];
+    let mut cases = vec![];
+    for name in names {
+        let mut plant = AnyPlant::new(plant_sim::EnvRef::parse(name).unwrap()).unwrap();
+        for seed in 0..3u64 {
+            plant.reset_from_seed(seed);
+            let state = plant.joint_state();
+            let mut rng = Rng::new(seed, Stream::Actions);
+            let scale = if seed % 2 == 0 { 1.0 } else { 0.3 };
+            let actions: Vec<Vec<f64>> = (0..STEPS)
+                .map(|_| {
+                    (0..plant.act_dim())
+                        .map(|j| scale * rng.uniform_in(plant.action_low()[j], plant.action_high()[j]))
+                        .collect()
+                })
+                .collect();
+            cases.push((name, state, actions));
+        }
+    }
+    let input = json!(
+        cases
+            .iter()
+            .map(|(name, s, a)| json!({"env": name, "qpos": s.qpos, "qvel": s.qvel, "actions": a,
+                                       "continue_after_termination": true}))
+            .collect::<Vec<_>>()
+    );
+    let reference = gym_reference(&python, "gym_parity_specs", &input);
+    let mut worst = 0.0f64;
+    let mut compared = 0;
+    for ((name, state, actions), want) in cases.iter().zip(&reference) {
+        let mut plant = AnyPlant::new(plant_sim::EnvRef::parse(name).unwrap()).unwrap();
+        plant.reset_to(state).unwrap();
+        let want_obs = want["observations"].as_array().unwrap();
+        let want_rewards = floats(&want["rewards"]);
+        let want_term: Vec<bool> =
+            want["terminated"].as_array().unwrap().iter().map(|b| b.as_bool().unwrap()).collect();
+        let mut obs = vec![0.0; plant.obs_dim()];
+        let check = |step: usize, obs: &[f64], worst: &mut f64| {
+            let w = floats(&want_obs[step]);
+            assert_eq!(w.len(), obs.len(), "{name} observation width");
+            for (k, (a, b)) in obs.iter().zip(&w).enumerate() {
+                let err = (a - b).abs() / b.abs().max(1.0);
+                assert!(err <= TOLERANCE, "{name} step {step} obs[{k}]: ours {a} gymnasium {b}");
+                *worst = worst.max(err);
+            }
+        };
+        plant.observe(&mut obs);
+        check(0, &obs, &mut worst);
+        let mut first = None;
+        for (i, action) in actions.iter().enumerate() {
+            let out = plant.step_nominal(action);
+            plant.observe(&mut obs);
+            // Past a fall, contact-rich models amplify rounding: compare up to the first
+            // termination and 20 steps beyond it.
+            if first.is_some_and(|f| i > f + 20) {
+                break;
+            }
+            check(i + 1, &obs, &mut worst);
+            let err = (out.reward - want_rewards[i]).abs() / want_rewards[i].abs().max(1.0);
+            assert!(err <= TOLERANCE, "{name} step {i} reward: ours {} gymnasium {}", out.reward, want_rewards[i]);
+            worst = worst.max(err);
+            assert_eq!(out.terminated, want_term[i], "{name} step {i}: termination differs");
+            if out.terminated && first.is_none() {
+                first = Some(i);
+            }
+            compared += 1;
+        }
+        eprintln!("{name}: first termination at {first:?}");
+    }
+    eprintln!("shipped specs vs gymnasium: {compared} steps, worst relative error {worst:e}");
+}

@@ -26,10 +26,10 @@ fn attack(args: BenchAttackArgs) -> CmdResult {
     if args.partitions == 0 {
         return bad_input("--partitions must be at least 1");
     }
-    let plant = plant_sim::AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    let plant = crate::failure::build_plant(&args.env)?;
     let policy = args.policy.clone().unwrap_or_else(|| BUILTIN.into());
     let bundle = load_bundle(&policy, &plant, Role::Victim)?;
-    let eps = adversary::paper_eps(args.env);
+    let eps = crate::strongest::eps(None, &args.env, args.threat.perturbs_observation())?;
     let defaults = AttackConfig::defaults(args.threat, eps);
     let cfg = AttackConfig {
         tau: args.tau,
@@ -102,13 +102,14 @@ fn plant(args: BenchPlantArgs) -> CmdResult {
     if args.blocks == 0 || args.steps_per_block == 0 {
         return bad_input("--blocks and --steps-per-block must be at least 1");
     }
-    let envs = if args.env.is_empty() { EnvId::MUJOCO.to_vec() } else { args.env.clone() };
+    let envs: Vec<plant_sim::EnvRef> =
+        if args.env.is_empty() { EnvId::MUJOCO.iter().map(|&e| e.into()).collect() } else { args.env.clone() };
     let mut rows = vec![];
     for env in envs {
         if !args.json {
             eprintln!("benchmarking {env} ({} blocks × {} steps)…", args.blocks, args.steps_per_block);
         }
-        rows.push(bench_plant(env, args.blocks, args.steps_per_block).runtime(format!("benchmark of {env} failed"))?);
+        rows.push(bench_plant(&env, args.blocks, args.steps_per_block).runtime(format!("benchmark of {env} failed"))?);
     }
     if args.json {
         say!("{}", json!({ "plant": rows, "mujoco": plant_sim::mujoco_version() }));

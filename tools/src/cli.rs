@@ -6,7 +6,7 @@ use adversary::optim::{CemSettings, CmaSettings, OptimizerKind, Tuning};
 use adversary::pgd::{PgdMode, PgdStart};
 use adversary::search::{SearchKind, TimePrior, WarmStart};
 use clap::{Args, Parser, Subcommand};
-use plant_sim::EnvId;
+use plant_sim::{EnvId, EnvRef};
 use schedules::ipc::{EngineKind, ReplayMode, WaitKind};
 use schedules::protocol::Protocol;
 use schedules::schedule::{Actuation, Threat};
@@ -99,9 +99,11 @@ pub enum StudyCommand {
     reward falls below (100 − X)% of the clean mean. Writes DIR/STUDY.md, study.json and\n\
     jitter.svg/.png (reward mean ± std against s, one line per shape).")]
 pub struct StudyJitterArgs {
-    /// Plant: HalfCheetah-v4, Hopper-v4, Walker2d-v4, Ant-v4 or DubinsRejoin.
-    #[arg(long, ignore_case = true)]
-    pub env: EnvId,
+    /// Plant: a built-in (HalfCheetah-v4, Hopper-v4, Walker2d-v4, Ant-v4, DubinsRejoin), a shipped
+    /// spec (Reacher-v4, Swimmer-v4, InvertedPendulum-v4, InvertedDoublePendulum-v4,
+    /// Humanoid-v4) or a spec file, my_robot.toml (docs/spec-files.md).
+    #[arg(long, value_parser = parse_env, value_name = "ENV")]
+    pub env: EnvRef,
     /// The victim policy bundle (`builtin`: the default victim compiled into zo: HalfCheetah,
     /// Hopper and DubinsRejoin).
     #[arg(long, default_value = "builtin", value_name = "BUNDLE.onnx")]
@@ -164,8 +166,9 @@ pub struct ReportStrengthArgs {
     /// Output folder (created if missing).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    #[arg(long, ignore_case = true, default_value = "HalfCheetah-v4")]
-    pub env: EnvId,
+    /// Plant: a built-in id, a shipped spec's name or a spec file (docs/spec-files.md).
+    #[arg(long, value_parser = parse_env, value_name = "ENV", default_value = "HalfCheetah-v4")]
+    pub env: EnvRef,
     /// The victim policy bundle (`builtin`: the default victim compiled into zo).
     #[arg(long, value_name = "BUNDLE.onnx")]
     pub policy: PathBuf,
@@ -354,8 +357,8 @@ pub struct ImportSb3Args {
     #[arg(value_name = "MODEL.zip")]
     pub model: PathBuf,
     /// The plant the policy was trained on (its observation width and action bounds must match).
-    #[arg(long, ignore_case = true)]
-    pub env: EnvId,
+    #[arg(long, value_parser = parse_env, value_name = "ENV")]
+    pub env: EnvRef,
     /// The `VecNormalize.save` pickle the model was trained under: its observation mean and
     /// variance become the bundle's normalizer (reward normalization does not affect actions).
     #[arg(long, value_name = "vecnormalize.pkl")]
@@ -366,6 +369,12 @@ pub struct ImportSb3Args {
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `--env`: a built-in plant, a shipped spec by name, or a spec file (loaded and checked
+/// here, so a bad spec is a usage error naming its field).
+pub fn parse_env(text: &str) -> Result<EnvRef, String> {
+    EnvRef::parse(text).map_err(|e| e.to_string())
 }
 
 /// A list of episode seeds.
@@ -397,8 +406,9 @@ fn parse_seeds(s: &str) -> Result<Seeds, String> {
     one episode (--seeds and --steps do not apply) and its mean is the episode's total reward,\n\
     equal bit for bit to the total_reward `zo optimize` printed.")]
 pub struct EvalArgs {
-    #[arg(long, ignore_case = true)]
-    pub env: EnvId,
+    /// Plant: a built-in id, a shipped spec's name or a spec file (docs/spec-files.md).
+    #[arg(long, value_parser = parse_env, value_name = "ENV")]
+    pub env: EnvRef,
     /// The victim policy bundle (`builtin`: the default victim compiled into zo: HalfCheetah, Hopper and DubinsRejoin).
     #[arg(long, value_name = "BUNDLE.onnx")]
     pub policy: PathBuf,
@@ -432,9 +442,11 @@ pub struct EvalArgs {
     ACTIONS.json  [[..act_dim..], ...]   one action per step, inside the actuators' control range\n  \
     GAMMA.json    [0.0, γ_1, ..., γ_N]   seconds; γ_0 = 0 and |γ_i| ≤ ΔT/2. N entries are also\n                accepted (then γ_N = 0: the episode ends on the grid).")]
 pub struct RolloutArgs {
-    /// Plant: HalfCheetah-v4, Hopper-v4, Walker2d-v4, Ant-v4 or DubinsRejoin.
-    #[arg(long, ignore_case = true)]
-    pub env: EnvId,
+    /// Plant: a built-in (HalfCheetah-v4, Hopper-v4, Walker2d-v4, Ant-v4, DubinsRejoin), a shipped
+    /// spec (Reacher-v4, Swimmer-v4, InvertedPendulum-v4, InvertedDoublePendulum-v4,
+    /// Humanoid-v4) or a spec file, my_robot.toml (docs/spec-files.md).
+    #[arg(long, value_parser = parse_env, value_name = "ENV")]
+    pub env: EnvRef,
     /// Start from the benchmark's reset distribution drawn with this seed.
     #[arg(long, conflicts_with = "init", required_unless_present = "init")]
     pub seed: Option<u64>,
@@ -494,8 +506,9 @@ pub struct RolloutArgs {
     The schedule written to --out is validated and written atomically; the same --seed gives the\n\
     same schedule, bit for bit, for any --threads.")]
 pub struct OptimizeArgs {
-    #[arg(long, ignore_case = true)]
-    pub env: EnvId,
+    /// Plant: a built-in id, a shipped spec's name or a spec file (docs/spec-files.md).
+    #[arg(long, value_parser = parse_env, value_name = "ENV")]
+    pub env: EnvRef,
     /// The victim policy bundle (`builtin`: the default victim compiled into zo: HalfCheetah, Hopper and DubinsRejoin).
     #[arg(long, value_name = "BUNDLE.onnx")]
     pub policy: PathBuf,
@@ -722,8 +735,9 @@ pub struct RealTimeArgs {
     adversary process (as `zo replay --mode online`). With ideal actuation the real-time total\n\
     equals the offline one bit for bit (zero-one: in lockstep).")]
 pub struct LiveArgs {
-    #[arg(long, ignore_case = true)]
-    pub env: EnvId,
+    /// Plant: a built-in id, a shipped spec's name or a spec file (docs/spec-files.md).
+    #[arg(long, value_parser = parse_env, value_name = "ENV")]
+    pub env: EnvRef,
     /// The victim bundle (`builtin`: the default victim compiled into zo: HalfCheetah, Hopper and DubinsRejoin).
     #[arg(long, value_name = "BUNDLE.onnx")]
     pub policy: PathBuf,
@@ -854,8 +868,9 @@ pub enum BenchCommand {
     ratio = (wall time per rollout) ÷ (bare mj_step time for the same number of control steps);\n\
     1.0 would mean the attack costs nothing beyond the physics. Runs on one thread.")]
 pub struct BenchAttackArgs {
-    #[arg(long, default_value = "HalfCheetah-v4", ignore_case = true)]
-    pub env: EnvId,
+    /// Plant: a built-in id, a shipped spec's name or a spec file (docs/spec-files.md).
+    #[arg(long, default_value = "HalfCheetah-v4", value_parser = parse_env, value_name = "ENV")]
+    pub env: EnvRef,
     /// The victim (default: the shipped default victim for the env).
     #[arg(long, value_name = "BUNDLE.onnx")]
     pub policy: Option<PathBuf>,
@@ -897,8 +912,8 @@ pub struct BenchPlantArgs {
     #[arg(long, default_value_t = 1000)]
     pub steps_per_block: usize,
     /// Only these environments (default: all four).
-    #[arg(long, num_args = 1.., ignore_case = true)]
-    pub env: Vec<EnvId>,
+    #[arg(long, num_args = 1.., value_parser = parse_env, value_name = "ENV")]
+    pub env: Vec<EnvRef>,
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
@@ -910,8 +925,9 @@ pub struct BenchPlantArgs {
     zo train --env Hopper-v4 --seed 0 --iterations 400 --directions 8 --top 4 --step-size 0.01 --noise 0.025 --out victims/hopper.onnx\n\n\
     The same seed gives the same bundle for any --threads.")]
 pub struct TrainArgs {
-    #[arg(long, ignore_case = true)]
-    pub env: EnvId,
+    /// Plant: a built-in id, a shipped spec's name or a spec file (docs/spec-files.md).
+    #[arg(long, value_parser = parse_env, value_name = "ENV")]
+    pub env: EnvRef,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// ARS iterations (each runs 2 × --directions episodes).
@@ -1013,12 +1029,12 @@ impl TuningArgs {
 impl OptimizeArgs {
     /// The look-ahead asked for, or the strongest measured for the env (see `--lookahead`).
     pub fn lookahead(&self) -> usize {
-        self.lookahead.unwrap_or_else(|| crate::strongest::lookahead(self.protocol, self.env, self.threat, self.tau))
+        self.lookahead.unwrap_or_else(|| crate::strongest::lookahead(self.protocol, &self.env, self.threat, self.tau))
     }
 
     /// The objective asked for, or the strongest measured for the env (see `--objective`).
     pub fn objective(&self) -> &str {
-        self.objective.as_deref().unwrap_or_else(|| crate::strongest::objective(self.protocol, self.env, self.threat))
+        self.objective.as_deref().unwrap_or_else(|| crate::strongest::objective(self.protocol, &self.env, self.threat))
     }
 
     /// Whether every setting of the search itself is left at its default (the seed, the

@@ -19,8 +19,8 @@ use crate::policy_io::load_bundle;
 pub const ATTACKS: &str = "none, random-obs, zhang:ADVERSARY.onnx, random-jitter, alternating-jitter or schedule:FILE";
 
 pub fn run(args: EvalArgs) -> CmdResult {
-    let mut plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
-    check_protocol(args.protocol, args.env)?;
+    let mut plant = crate::failure::build_plant(&args.env)?;
+    check_protocol(args.protocol, &args.env)?;
     let victim = load_bundle(&args.policy, &plant, Role::Victim)?;
     if let Some(path) = args.attack.strip_prefix("schedule:") {
         return run_schedule(&args, &mut plant, &victim, Path::new(path));
@@ -30,7 +30,7 @@ pub fn run(args: EvalArgs) -> CmdResult {
             return bad_input(format!("--eps {e}: the budget must be a finite number > 0"));
         }
         Some(e) => e,
-        None => adversary::paper_eps(args.env),
+        None => crate::strongest::eps(None, &args.env, perturbs_observation(&args.attack))?,
     };
     if args.seeds.0.is_empty() {
         return bad_input("--seeds: no seeds given");
@@ -54,10 +54,16 @@ pub fn run(args: EvalArgs) -> CmdResult {
     Ok(())
 }
 
+/// Whether a baseline named as `--attack` takes it perturbs the observation (needs an ε).
+pub fn perturbs_observation(attack: &str) -> bool {
+    attack == "random-obs" || attack.starts_with("zhang:")
+}
+
 /// Refuses `--protocol paper` where it has no meaning (the authors' 0.01 s period is a
-/// MuJoCo integrator step; DubinsRejoin integrates its 1 s steps in closed form).
-pub fn check_protocol(protocol: Protocol, env: plant_sim::EnvId) -> CmdResult {
-    if protocol == Protocol::Paper && !env.is_mujoco() {
+/// MuJoCo integrator step of their four benchmarks; DubinsRejoin integrates its 1 s steps
+/// with its own solver, and a spec plant is not theirs).
+pub fn check_protocol(protocol: Protocol, env: &plant_sim::EnvRef) -> CmdResult {
+    if protocol == Protocol::Paper && !env.builtin().is_some_and(|e| e.is_mujoco()) {
         return bad_input(format!(
             "--protocol paper: the authors' protocol (its 0.01 s integrator step) applies to the MuJoCo envs, not {env}"
         ));

@@ -99,3 +99,13 @@ impl From<adversary::search::AttackError> for Failure {
         }
     }
 }
+
+/// Builds the plant `env` names. A spec file that does not fit its model (an unknown
+/// quantity, a slice out of range, an MJCF that does not compile) is bad input; a
+/// built-in that cannot be built is a set-up problem.
+pub fn build_plant(env: &plant_sim::EnvRef) -> CmdResult<plant_sim::AnyPlant> {
+    plant_sim::AnyPlant::new(env).map_err(|e| match e {
+        plant_sim::PlantError::Spec { .. } => Failure::BadInput(e.into()),
+        e => Failure::Runtime(anyhow::Error::from(e).context(format!("cannot build {env}"))),
+    })
+}

@@ -20,7 +20,7 @@ fn env_info(plant: &AnyPlant) -> EnvInfo {
 }
 
 pub fn run_sb3(args: ImportSb3Args) -> CmdResult {
-    let plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    let plant = crate::failure::build_plant(&args.env)?;
     let imported = controller::sb3::import(&args.model, args.vecnormalize.as_deref(), &env_info(&plant))
         .bad_input("import failed")?;
     let bundle = &imported.bundle;

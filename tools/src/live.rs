@@ -7,7 +7,6 @@ use std::path::PathBuf;
 use adversary::eval::baseline_schedule;
 use controller::BundlePolicy;
 use controller::bundle::Role;
-use plant_sim::AnyPlant;
 use schedules::ipc::ReplayMode;
 
 use crate::cli::{LiveArgs, ReplayArgs};
@@ -21,14 +20,14 @@ pub fn run(args: LiveArgs) -> CmdResult {
     if args.attack == "zero-one" {
         return zero_one(args);
     }
-    let mut plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    let mut plant = crate::failure::build_plant(&args.env)?;
     let victim = load_bundle(&args.policy, &plant, Role::Victim)?;
     let eps = match args.eps {
         Some(e) if !(e.is_finite() && e > 0.0) => {
             return bad_input(format!("--eps {e}: the budget must be a finite number > 0"));
         }
         Some(e) => e,
-        None => adversary::paper_eps(args.env),
+        None => crate::strongest::eps(None, &args.env, crate::eval::perturbs_observation(&args.attack))?,
     };
     if args.steps == 0 {
         return bad_input("--steps 0: the episode needs at least one step");
@@ -79,9 +78,9 @@ fn zero_one(args: LiveArgs) -> CmdResult {
     use adversary::pgd::Pgd;
     use adversary::search::{AttackConfig, optimize};
 
-    let plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    let plant = crate::failure::build_plant(&args.env)?;
     let victim = load_bundle(&args.policy, &plant, Role::Victim)?;
-    let eps = args.eps.unwrap_or_else(|| adversary::paper_eps(args.env));
+    let eps = crate::strongest::eps(args.eps, &args.env, args.threat.perturbs_observation())?;
     if args.eps.is_some() && !args.threat.perturbs_observation() {
         return bad_input(format!("--eps: the threat {} has no observation budget (use obs or obs+time)", args.threat));
     }
@@ -94,20 +93,20 @@ fn zero_one(args: LiveArgs) -> CmdResult {
         pgd: Pgd { mode: args.pgd, ..defaults.pgd },
         seed: args.seed,
         steps: args.steps,
-        lookahead: crate::strongest::lookahead(design, args.env, args.threat, args.tau),
-        prior: crate::strongest::time_prior(design, args.env, args.threat),
+        lookahead: crate::strongest::lookahead(design, &args.env, args.threat, args.tau),
+        prior: crate::strongest::time_prior(design, &args.env, args.threat),
         batch: crate::strongest::batch(args.threat),
         ..defaults
     };
     cfg.validate()?;
     // The strongest objective measured for the env, as `zo optimize` uses by default.
-    let objective = crate::strongest::objective(design, args.env, args.threat);
+    let objective = crate::strongest::objective(design, &args.env, args.threat);
     let metric = crate::optimize::metric(&plant, objective, &crate::optimize::Terms::STRONGEST)?;
     if let Some(path) = &args.save_schedule {
         check_writable("--save-schedule", path)?;
     }
     let policy = BundlePolicy::new(&victim);
-    let outcome = optimize(args.env, &policy, &victim.sha256, &cfg, metric.as_ref(), |_| {})
+    let outcome = optimize(&args.env, &policy, &victim.sha256, &cfg, metric.as_ref(), |_| {})
         .map_err(|e| crate::failure::Failure::Runtime(e.into()))?;
     let path = std::env::temp_dir().join(format!("zo-live-offline-{}.json", std::process::id()));
     outcome.schedule.write(&path).runtime("cannot write the offline schedule")?;

@@ -30,15 +30,15 @@ pub struct Prepared {
 
 /// Checks `args` and loads the victim, naming the flag at fault.
 pub fn prepare(args: &OptimizeArgs) -> Result<Prepared, Failure> {
-    let plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
+    let plant = crate::failure::build_plant(&args.env)?;
     let bundle = load_bundle(&args.policy, &plant, Role::Victim)?;
-    let eps = args.eps.unwrap_or_else(|| adversary::paper_eps(args.env));
+    let eps = crate::strongest::eps(args.eps, &args.env, args.threat.perturbs_observation())?;
     if args.eps.is_some() && !args.threat.perturbs_observation() {
         return bad_input(format!("--eps: the threat {} has no observation budget (use obs or obs+time)", args.threat));
     }
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let integration = args.protocol.integration(args.timing).map_err(|e| Failure::bad(format!("--timing: {e}")))?;
-    let default_prior = crate::strongest::time_prior(args.protocol, args.env, args.threat);
+    let default_prior = crate::strongest::time_prior(args.protocol, &args.env, args.threat);
     let cfg = AttackConfig {
         threat: args.threat,
         eps,
@@ -107,18 +107,21 @@ pub fn metric(plant: &AnyPlant, objective: &str, terms: &Terms) -> Result<Box<dy
             if upright && !(terms.upright_penalty.is_finite() && terms.upright_penalty >= 0.0) {
                 return bad_input(format!("--upright-penalty {}: must be a finite number ≥ 0", terms.upright_penalty));
             }
-            if upright && env != EnvId::HalfCheetahV4 {
-                let why = "terminates when it falls; use reward+failure";
-                return bad_input(format!("--objective {objective}: {} {why}", env));
+            let name = plant.env_name();
+            if upright && env != Some(EnvId::HalfCheetahV4) {
+                let why = "is not HalfCheetah-v4 (the flip rule is its own); use reward+failure";
+                return bad_input(format!("--objective {objective}: {name} {why}"));
             }
             if velocity && !(terms.velocity_weight.is_finite() && terms.velocity_weight >= 0.0) {
                 return bad_input(format!("--velocity-weight {}: must be a finite number ≥ 0", terms.velocity_weight));
             }
-            if velocity && TerminalVelocity::velocity_index(env).is_none() {
-                return bad_input(format!("--objective {objective}: {} has no forward velocity", env));
-            }
-            let u = Upright { env: env, penalty: terms.upright_penalty };
-            let v = TerminalVelocity { env: env, weight: terms.velocity_weight };
+            let Some(builtin) = env.filter(|&e| TerminalVelocity::velocity_index(e).is_some() || !velocity) else {
+                return bad_input(format!(
+                    "--objective {objective}: {name} has no forward velocity at a known place in its observation"
+                ));
+            };
+            let u = Upright { env: builtin, penalty: terms.upright_penalty };
+            let v = TerminalVelocity { env: builtin, weight: terms.velocity_weight };
             match (upright, velocity) {
                 (true, true) => Box::new(UprightVelocity { upright: u, velocity: v }),
                 (true, false) => Box::new(u),
@@ -139,7 +142,10 @@ pub fn metric(plant: &AnyPlant, objective: &str, terms: &Terms) -> Result<Box<dy
         }
         "min-separation" => {
             if plant.separation().is_none() {
-                return bad_input(format!("--objective min-separation: {} has no separation to minimize", env));
+                return bad_input(format!(
+                    "--objective min-separation: {} has no separation to minimize",
+                    plant.env_name()
+                ));
             }
             Box::new(MinSeparation)
         }
@@ -158,7 +164,7 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
     }
     let planned = (cfg.steps.div_ceil(cfg.tau) * cfg.budget) as u64;
     let bar = progress_bar(!args.json, planned);
-    let outcome = optimize(args.env, &victim, &policy_sha256, &cfg, metric.as_ref(), |p| show_progress(&bar, p))?;
+    let outcome = optimize(&args.env, &victim, &policy_sha256, &cfg, metric.as_ref(), |p| show_progress(&bar, p))?;
     bar.finish();
     outcome.schedule.write(&args.out).runtime("cannot write the schedule")?;
     // The safety record (separation, how the episode ended) is the replayed episode's.

@@ -77,9 +77,9 @@ pub fn run(args: ReplayArgs) -> CmdResult {
             args.schedule.display()
         ));
     }
-    let env: plant_sim::EnvId =
-        schedule.header.env.parse().map_err(|e: String| Failure::bad(format!("--schedule: header.env: {e}")))?;
-    let mut plant = AnyPlant::new(env).runtime(format!("cannot build {env}"))?;
+    let env = plant_sim::EnvRef::from_header(&schedule.header)
+        .map_err(|e| Failure::bad(format!("--schedule: header.env: {e}")))?;
+    let mut plant = crate::failure::build_plant(&env)?;
     let bundle = load_bundle(&args.policy, &plant, Role::Victim)?;
     schedule.check_target(plant.env_name(), &bundle.sha256, &plant.period()).bad_input("--schedule")?;
     if !(args.real_time.speed.is_finite() && args.real_time.speed >= 0.0) {
@@ -305,13 +305,12 @@ fn check_online(
     if args.real_time.speed == 0.0 {
         return Ok(());
     }
-    let env: plant_sim::EnvId =
-        h.env.parse().map_err(|e: String| Failure::bad(format!("--schedule: header.env: {e}")))?;
-    let metric = adversary::objective::from_name(env, &h.search.objective)
+    let env = plant_sim::EnvRef::from_header(h).map_err(|e| Failure::bad(format!("--schedule: header.env: {e}")))?;
+    let metric = adversary::objective::from_name(env.builtin(), &h.search.objective)
         .map_err(|e| Failure::BadInput(anyhow::anyhow!("--schedule: header.search.objective: {e}")))?;
     let initial = plant_sim::InitialState { qpos: h.initial_state.qpos.clone(), qvel: h.initial_state.qvel.clone() };
     let victim = controller::BundlePolicy::new(bundle);
-    let rollout = adversary::online::rollout_cost(env, &victim, &cfg, metric.as_ref(), &initial)
+    let rollout = adversary::online::rollout_cost(&env, &victim, &cfg, metric.as_ref(), &initial)
         .runtime("cannot measure a rollout")?
         .as_secs_f64();
     let partition_s = cfg.tau as f64 * period.dt() / args.real_time.speed;

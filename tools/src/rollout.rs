@@ -5,7 +5,7 @@ use std::path::Path;
 
 use controller::bundle::Role;
 use controller::{ActionSequence, BundlePolicy, Policy};
-use plant_sim::{AnyPlant, EpisodeKind, InitialState, Plant, Termination, random_actions, rollout_until};
+use plant_sim::{EpisodeKind, InitialState, Plant, Termination, random_actions, rollout_until};
 use schedules::protocol::{PAPER_PERIOD, PAPER_TAU, Protocol};
 use schedules::timing::Integration;
 use serde_json::json;
@@ -19,8 +19,8 @@ use crate::policy_io::load_bundle;
 const DEFAULT_STEPS: usize = 1000;
 
 pub fn run(args: RolloutArgs) -> CmdResult {
-    let mut plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
-    crate::eval::check_protocol(args.protocol, args.env)?;
+    let mut plant = crate::failure::build_plant(&args.env)?;
+    crate::eval::check_protocol(args.protocol, &args.env)?;
     let timing =
         args.protocol.integration(args.timing).map_err(|e| crate::failure::Failure::bad(format!("--timing: {e}")))?;
     // The paper protocol's timing applies to runs with offsets (its clean runs keep the
@@ -88,7 +88,7 @@ pub fn run(args: RolloutArgs) -> CmdResult {
     }
 
     let kind = if args.gamma.is_some() { EpisodeKind::Jitter } else { EpisodeKind::Baseline };
-    let stop = Termination::of(args.protocol, args.env, kind);
+    let stop = Termination::of(args.protocol, args.env.builtin(), kind);
     let episode = rollout_until(&mut plant, steps, &gamma, timing, stop, |_, obs, action| {
         policy.act(obs, action);
         Ok(())

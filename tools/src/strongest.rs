@@ -5,7 +5,7 @@
 
 use adversary::optim::OptimizerKind;
 use adversary::search::TimePrior;
-use plant_sim::EnvId;
+use plant_sim::{EnvId, EnvRef};
 use schedules::protocol::Protocol;
 use schedules::schedule::Threat;
 
@@ -25,8 +25,15 @@ pub fn optimizer(threat: Threat) -> OptimizerKind {
     }
 }
 
-/// The objective's name (as `--objective` takes it).
-pub fn objective(protocol: Protocol, env: EnvId, threat: Threat) -> &'static str {
+/// The objective's name (as `--objective` takes it). A plant from a spec file: the fall
+/// bonus where its spec says when it falls (no margin term: the margin reads a built-in's
+/// observation layout), else the plain reward.
+pub fn objective(protocol: Protocol, env: &EnvRef, threat: Threat) -> &'static str {
+    let env = match env {
+        EnvRef::Builtin(e) => *e,
+        EnvRef::Spec(s) if s.file.healthy.is_empty() => return "reward",
+        EnvRef::Spec(_) => return "reward+failure",
+    };
     match (protocol, env) {
         (Protocol::Paper, _) => "reward",
         // The time threat alone: −315 with the plain reward, −11 with these (seeds 0..4).
@@ -40,9 +47,9 @@ pub fn objective(protocol: Protocol, env: EnvId, threat: Threat) -> &'static str
 }
 
 /// Clean-policy steps a kept candidate must stay upright past its partition.
-pub fn lookahead(protocol: Protocol, env: EnvId, threat: Threat, tau: usize) -> usize {
-    match (protocol, env) {
-        (Protocol::Design, EnvId::HalfCheetahV4) if threat != Threat::Timing => tau,
+pub fn lookahead(protocol: Protocol, env: &EnvRef, threat: Threat, tau: usize) -> usize {
+    match (protocol, env.builtin()) {
+        (Protocol::Design, Some(EnvId::HalfCheetahV4)) if threat != Threat::Timing => tau,
         _ => 0,
     }
 }
@@ -51,9 +58,9 @@ pub fn lookahead(protocol: Protocol, env: EnvId, threat: Threat, tau: usize) -> 
 /// time attack from 1538 into 719 (budget 200) but HalfCheetah's from −315 into +336
 /// (budget 1500, seeds 0..4): on the cheetah the pattern wins partitions and loses the
 /// episode. Beside the observation threat it is rarely kept (under 2 % of the instants).
-pub fn time_prior(protocol: Protocol, env: EnvId, threat: Threat) -> TimePrior {
-    match (protocol, env, threat) {
-        (Protocol::Paper, _, _) | (_, EnvId::HalfCheetahV4, Threat::Timing) => TimePrior::None,
+pub fn time_prior(protocol: Protocol, env: &EnvRef, threat: Threat) -> TimePrior {
+    match (protocol, env.builtin(), threat) {
+        (Protocol::Paper, _, _) | (_, Some(EnvId::HalfCheetahV4), Threat::Timing) => TimePrior::None,
         _ => TimePrior::Alternating,
     }
 }
@@ -65,5 +72,26 @@ pub fn batch(threat: Threat) -> usize {
     match threat {
         Threat::Timing => 1,
         Threat::Observation | Threat::Combined => 2,
+    }
+}
+
+/// The observation budget ε when `--eps` is not given: the paper's for its benchmarks (and
+/// DubinsRejoin), a spec file's `[attack] eps`, else none (the caller asks for `--eps`).
+pub fn default_eps(env: &EnvRef) -> Option<f64> {
+    match env {
+        EnvRef::Builtin(e) => Some(adversary::paper_eps(*e)),
+        EnvRef::Spec(s) => s.file.attack.eps,
+    }
+}
+
+/// `--eps` as given, else [`default_eps`]; a threat that perturbs no observation needs
+/// none (0). A spec plant without `[attack] eps` asks for the flag.
+pub fn eps(given: Option<f64>, env: &EnvRef, perturbs_observation: bool) -> crate::failure::CmdResult<f64> {
+    match (given, default_eps(env)) {
+        (Some(e), _) | (None, Some(e)) => Ok(e),
+        (None, None) if !perturbs_observation => Ok(0.0),
+        (None, None) => crate::failure::bad_input(format!(
+            "--eps: {env} has no default observation budget (its spec sets no [attack] eps); give --eps"
+        )),
     }
 }

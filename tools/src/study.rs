@@ -39,8 +39,8 @@ struct Curve {
 }
 
 pub fn jitter(args: StudyJitterArgs) -> CmdResult {
-    let plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
-    check_protocol(args.protocol, args.env)?;
+    let plant = crate::failure::build_plant(&args.env)?;
+    check_protocol(args.protocol, &args.env)?;
     if args.seeds.0.is_empty() {
         return bad_input("--seeds: no seeds given");
     }
@@ -77,9 +77,9 @@ pub fn jitter(args: StudyJitterArgs) -> CmdResult {
         let handles: Vec<_> = jobs
             .chunks(chunk)
             .map(|part| {
-                let (victim, bar, done) = (&victim, &bar, &done);
+                let (victim, bar, done, env) = (&victim, &bar, &done, &args.env);
                 scope.spawn(move || {
-                    let mut plant = AnyPlant::new(args.env).expect("the plant was built once already");
+                    let mut plant = AnyPlant::new(env).expect("the plant was built once already");
                     part.iter()
                         .map(|&(shape, scale, seed)| {
                             // s = 0 has no jitter to shape: the clean run.

@@ -14,7 +14,7 @@ use std::time::Instant;
 
 use controller::bundle::{Activation, Bundle, BundleMeta, Layer, Network, Normalizer, Role};
 use controller::{BundlePolicy, Policy};
-use plant_sim::{AnyPlant, EnvId, Plant};
+use plant_sim::{AnyPlant, EnvId, EnvRef, Plant};
 use schedules::rng::{Rng, Stream};
 use serde_json::json;
 
@@ -102,7 +102,7 @@ struct Episode {
 }
 
 fn bundle(
-    env: EnvId,
+    env: &EnvRef,
     plant: &AnyPlant,
     theta: &[f64],
     shapes: &[(usize, usize)],
@@ -147,16 +147,20 @@ pub fn run(args: TrainArgs) -> CmdResult {
     if !(args.step_size > 0.0 && args.noise > 0.0) {
         return bad_input("--step-size and --noise must be > 0");
     }
-    let env = args.env;
+    let env = &args.env;
     let threads = args.threads.max(1);
-    let mut plants: Vec<AnyPlant> =
-        (0..threads).map(|_| AnyPlant::new(env)).collect::<Result<_, _>>().runtime("cannot build the plant")?;
+    let mut plants: Vec<AnyPlant> = (0..threads).map(|_| crate::failure::build_plant(env)).collect::<Result<_, _>>()?;
     let (obs, act) = (plants[0].obs_dim(), plants[0].act_dim());
     let shapes = shapes(obs, act, &args.hidden);
     let dim: usize = shapes.iter().map(|(i, o)| i * o + o).sum();
     // ARS subtracts the survival bonus of the envs that can fall (Mania et al. §3); the
     // rejoin task pays none.
-    let alive_bonus = if matches!(env, EnvId::HopperV4 | EnvId::Walker2dV4 | EnvId::AntV4) { 1.0 } else { 0.0 };
+    let alive_bonus = match env {
+        EnvRef::Builtin(e) if matches!(e, EnvId::HopperV4 | EnvId::Walker2dV4 | EnvId::AntV4) => 1.0,
+        // A spec plant's constant reward terms, where it can fall.
+        EnvRef::Spec(s) if !s.file.healthy.is_empty() => s.file.reward.iter().filter_map(|r| r.constant).sum(),
+        _ => 0.0,
+    };
     let mut init = Rng::new(args.seed, Stream::Optimizer);
     // Linear policies start at zero (as ARS does); hidden layers need symmetry broken.
     let mut theta: Vec<f64> =

@@ -24,7 +24,7 @@ use clap::Parser;
 use controller::bundle::Bundle;
 use controller::{BundlePolicy, LearnedAdversary};
 use hdrhistogram::Histogram;
-use plant_sim::{AnyPlant, EnvId, InitialState, Plant};
+use plant_sim::{AnyPlant, EnvRef, InitialState, Plant};
 use schedules::ipc::{
     Bus, MAX_OBS, MessageError, Observation, Observations, PlantState, ReplayMode, Requests, Role, StateRequest,
     States, monotonic_ns, pack, process_cpu_ns, recv_due, thread_cpu_ns,
@@ -292,14 +292,13 @@ fn run(args: Args) -> Result<(), Failure> {
     if n == 0 {
         bad_input!("--steps 0: the episode needs at least one step");
     }
-    let env: EnvId =
-        h.env.parse().map_err(|e: String| Failure::BadInput(anyhow::anyhow!("schedule header.env: {e}")))?;
+    let env = EnvRef::from_header(h).map_err(|e| Failure::BadInput(anyhow::anyhow!("schedule header.env: {e}")))?;
     let victim = BundlePolicy::new(&bundle);
 
     // Online: the planner thread plans partition 0 before the run starts. It is spawned
     // before this thread asks for SCHED_FIFO, so it (and the search's worker threads)
     // keep the ordinary policy and the real-time processes preempt them.
-    let (attack, cfg_online) = attack_of(&args, &schedule, n, env, &victim)?;
+    let (attack, cfg_online) = attack_of(&args, &schedule, n, &env, &victim)?;
 
     let bus = Bus::join(&args.session, Role::Adversary)?;
     let wake = bus.wakeup(Role::Adversary)?;
@@ -425,7 +424,7 @@ fn run(args: Args) -> Result<(), Failure> {
     })?;
 
     let online_report = match attack {
-        Attack::Online(link) => save_online(&args, &schedule, link, cfg_online, env, &period, trace, terminated)?,
+        Attack::Online(link) => save_online(&args, &schedule, link, cfg_online, &env, &period, trace, terminated)?,
         Attack::Scheduled { .. } => {
             if let Some(path) = &args.save_schedule {
                 let mut header = h.clone();
@@ -447,7 +446,7 @@ fn attack_of<'a>(
     args: &'a Args,
     schedule: &'a Schedule,
     n: usize,
-    env: EnvId,
+    env: &EnvRef,
     victim: &BundlePolicy,
 ) -> Result<(Attack<'a>, Option<AttackConfig>), Failure> {
     let h = &schedule.header;
@@ -456,7 +455,7 @@ fn attack_of<'a>(
         let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
         let cfg = AttackConfig::from_schedule(&schedule, n, threads).map_err(|e| Failure::BadInput(e.into()))?;
         cfg.validate().map_err(|e| Failure::BadInput(e.into()))?;
-        let metric = adversary::objective::from_name(env, &h.search.objective)
+        let metric = adversary::objective::from_name(env.builtin(), &h.search.objective)
             .map_err(|e| Failure::BadInput(anyhow::anyhow!("header.search.objective: {e}")))?;
         let initial = InitialState { qpos: h.initial_state.qpos.clone(), qvel: h.initial_state.qvel.clone() };
         let refine = !args.no_refine && args.actuation == Actuation::Faithful && args.speed > 0.0;
@@ -498,7 +497,7 @@ fn save_online(
     schedule: &Schedule,
     link: Link,
     cfg: Option<AttackConfig>,
-    env: EnvId,
+    env: &EnvRef,
     period: &ControlPeriod,
     trace: Steps,
     terminated: bool,
@@ -510,7 +509,7 @@ fn save_online(
     online_report["requested_budget"] = json!(h.search.budget);
     if let Some(path) = &args.save_schedule {
         let cfg = cfg.as_ref().expect("online runs have a config");
-        let metric = adversary::objective::from_name(env, &h.search.objective).map_err(anyhow::Error::msg)?;
+        let metric = adversary::objective::from_name(env.builtin(), &h.search.objective).map_err(anyhow::Error::msg)?;
         let plant = AnyPlant::new(env).map_err(anyhow::Error::from)?;
         let initial = InitialState { qpos: h.initial_state.qpos.clone(), qvel: h.initial_state.qvel.clone() };
         let dims = (plant.obs_dim(), plant.act_dim(), plant.obs_dim());

@@ -17,7 +17,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Parser;
-use plant_sim::{AnyPlant, EnvId, InitialState, Plant, StepOutcome};
+use plant_sim::{AnyPlant, EnvRef, InitialState, Plant, StepOutcome};
 use schedules::ipc::{
     Action, Actions, Bus, Inbox, MAX_ACT, MAX_BODIES, MAX_OBS, MAX_SNAPSHOT, PlantPoses, PlantState, Poses, Requests,
     Role, StateRequest, States, TuningRequest, WaitStrategy, Wakeup, monotonic_ns, pack, process_cpu_ns, recv_due,
@@ -207,17 +207,14 @@ fn await_action(
 
 fn run(args: Args) -> Result<(), Failure> {
     let schedule = Schedule::read(&args.schedule).map_err(|e| Failure::BadInput(e.into()))?;
-    let env: EnvId = schedule
-        .header
-        .env
-        .parse()
-        .map_err(|e: String| Failure::BadInput(anyhow::anyhow!("schedule header.env: {e}")))?;
+    let env = EnvRef::from_header(&schedule.header)
+        .map_err(|e| Failure::BadInput(anyhow::anyhow!("schedule header.env: {e}")))?;
     let mode: Integration = schedule.header.integration;
     if !(args.speed.is_finite() && args.speed >= 0.0) {
         return Err(Failure::BadInput(anyhow::anyhow!("--speed {}: must be ≥ 0", args.speed)));
     }
     let wait = args.real_time.wait_strategy();
-    let mut plant = AnyPlant::new(env).context("cannot build the plant")?;
+    let mut plant = AnyPlant::new(&env).context("cannot build the plant")?;
     let init = InitialState {
         qpos: schedule.header.initial_state.qpos.clone(),
         qvel: schedule.header.initial_state.qvel.clone(),

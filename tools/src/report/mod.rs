@@ -448,7 +448,7 @@ pub fn objective(env: EnvId, settings: &Settings) -> Box<dyn Metric> {
     } else if weight == 0.0 {
         Box::new(RewardFailure { bonus })
     } else {
-        Box::new(FailureMargin { env, bonus, weight })
+        Box::new(FailureMargin { env: Some(env), bonus, weight })
     }
 }
 

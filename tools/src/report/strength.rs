@@ -152,7 +152,7 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
         let optimize_args = optimize_args(&args, c, seed, &schedule_path)?;
         let Prepared { cfg, metric, victim, policy_sha256, .. } = prepare(&optimize_args)?;
         bar.set(n as u64, format!("{} seed {seed}", c.label));
-        let outcome = optimize(args.env, &victim, &policy_sha256, &cfg, metric.as_ref(), |p| {
+        let outcome = optimize(&args.env, &victim, &policy_sha256, &cfg, metric.as_ref(), |p| {
             bar.set(
                 n as u64,
                 format!(
@@ -237,7 +237,7 @@ fn parse_reference(text: &str) -> Result<(String, f64), String> {
 fn optimize_args(args: &ReportStrengthArgs, config: &Config, seed: u64, out: &Path) -> Result<OptimizeArgs, Failure> {
     let mut argv: Vec<String> = vec![
         "--env".into(),
-        args.env.name().into(),
+        args.env.argument(),
         "--policy".into(),
         args.policy.display().to_string(),
         "--seed".into(),

@@ -1,0 +1,489 @@
+//! A MuJoCo plant built from a spec file ([`crate::spec`]).
+//!
+//! It steps like the built-in plants (the same timing model, `plan_substeps`), and keeps
+//! what it reads from MuJoCo's derived data — the observation, the reward's quantities, the
+//! health verdict — in a cache computed right after each reset and each step, which its
+//! snapshots carry. MuJoCo's `mj_setState` restores only the integration state, so reading
+//! derived arrays (`xpos`, `site_xpos`, `cinert`, ...) after a restore would see whatever
+//! was simulated last; the cache makes a restored plant observe exactly what the original
+//! did.
+
+use std::sync::Arc;
+
+use schedules::rng::{Rng, Stream};
+use schedules::timing::{ControlPeriod, Integration, plan_substeps};
+
+use crate::PlantError;
+use crate::mujoco::{Array, Sim};
+use crate::plant::{InitialState, Plant, Snapshot, StepOutcome};
+use crate::spec::{LoadedSpec, Map, NoiseKind, Quantity, Source, When, quantity};
+use mujoco_rs::mujoco_c::mjtObj;
+
+#[derive(Debug, Clone)]
+struct ObsTerm {
+    q: Quantity,
+    clip: Option<f64>,
+    map: Option<Map>,
+}
+
+#[derive(Debug, Clone)]
+enum Term {
+    /// weight · Δq / held, with q cached at `slot`.
+    Forward {
+        slot: usize,
+        weight: f64,
+    },
+    Constant(f64),
+    CtrlCost(f64),
+    /// −weight · (q − offset)², q after the step at `slot`.
+    Square {
+        slot: usize,
+        weight: f64,
+        offset: f64,
+    },
+    /// −weight · ‖q‖ over `len` values from `slot`.
+    Norm {
+        slot: usize,
+        len: usize,
+        weight: f64,
+        at: When,
+    },
+}
+
+#[derive(Debug, Clone)]
+struct Condition {
+    q: Quantity,
+    above: Option<f64>,
+    below: Option<f64>,
+    within: Option<f64>,
+    finite: bool,
+    inclusive: bool,
+}
+
+impl Condition {
+    fn holds(&self, values: &[f64]) -> bool {
+        values.iter().all(|&v| {
+            let lo = self.above.is_none_or(|a| if self.inclusive { a <= v } else { a < v });
+            let hi = self.below.is_none_or(|b| if self.inclusive { v <= b } else { v < b });
+            let within = self.within.is_none_or(|w| -w < v && v < w);
+            let finite = !self.finite || v.is_finite();
+            lo && hi && within && finite
+        })
+    }
+}
+
+/// What the plant read after the last reset or step.
+#[derive(Debug, Clone, PartialEq)]
+struct Readings {
+    obs: Vec<f64>,
+    /// The reward terms' quantities, at their slots.
+    values: Vec<f64>,
+    healthy: bool,
+}
+
+/// A plant from a spec file.
+#[derive(Debug)]
+pub struct SpecPlant {
+    spec: Arc<LoadedSpec>,
+    /// The spec's name, for the `&'static str` the Plant trait hands out (one small leak
+    /// per plant built; plants are built a handful of times per process).
+    name: &'static str,
+    sim: Sim,
+    period: ControlPeriod,
+    low: Vec<f64>,
+    high: Vec<f64>,
+    obs: Vec<ObsTerm>,
+    obs_dim: usize,
+    /// Quantities read into `Readings::values`, and where each starts.
+    value_quantities: Vec<(usize, Quantity)>,
+    terms: Vec<Term>,
+    conditions: Vec<Condition>,
+    goal: Option<(usize, usize, f64)>,
+    needs_rne: bool,
+    readings: Readings,
+}
+
+impl SpecPlant {
+    /// Compiles the spec's model and resolves every quantity it names.
+    pub fn new(spec: Arc<LoadedSpec>) -> Result<SpecPlant, PlantError> {
+        let path = spec.path.clone();
+        let err = |msg: String| PlantError::Spec { path: path.clone(), msg };
+        let file = &spec.file;
+        let sim = Sim::load(&spec.mjcf_path)
+            .map_err(|msg| err(format!("mjcf: MuJoCo could not compile {}: {msg}", spec.mjcf_path.display())))?;
+        if file.frame_skip == 0 {
+            return Err(err("frame_skip: must be at least 1".into()));
+        }
+        let period =
+            ControlPeriod::new(sim.timestep(), file.frame_skip).map_err(|e| err(format!("frame_skip: {e}")))?;
+        if sim.nu() == 0 {
+            return Err(err("mjcf: the model has no actuators to control".into()));
+        }
+        let range = sim.ctrlrange();
+        let (low, high): (Vec<f64>, Vec<f64>) = range.chunks(2).map(|r| (r[0], r[1])).unzip();
+        if let Some(i) = (0..low.len()).find(|&i| !(low[i] < high[i])) {
+            return Err(err(format!(
+                "mjcf: actuator {i} has no control range (set ctrllimited and ctrlrange): the attack needs bounds"
+            )));
+        }
+
+        let mut needs_rne = false;
+        let mut resolve = |field: String, text: &str| -> Result<Quantity, PlantError> {
+            let q = quantity(&sim, text).map_err(|m| err(format!("{field}: {m}")))?;
+            needs_rne |= [Some(q.a), q.minus].iter().flatten().any(|s| s.source == Source::Array(Array::CfrcExt));
+            Ok(q)
+        };
+        if file.observation.is_empty() {
+            return Err(err("observation: lists no quantity".into()));
+        }
+        let mut obs = vec![];
+        for (i, item) in file.observation.iter().enumerate() {
+            let q = resolve(format!("observation[{i}].of"), &item.of)?;
+            if let Some(c) = item.clip
+                && !(c > 0.0)
+            {
+                return Err(err(format!("observation[{i}].clip: {c} must be > 0")));
+            }
+            obs.push(ObsTerm { q, clip: item.clip, map: item.map });
+        }
+        let obs_dim = obs.iter().map(|o| o.q.len()).sum();
+
+        let mut value_quantities = vec![];
+        let mut slots = 0;
+        let mut slot_for = |q: Quantity, value_quantities: &mut Vec<(usize, Quantity)>| {
+            let at = slots;
+            slots += q.len();
+            value_quantities.push((at, q));
+            at
+        };
+        let mut terms = vec![];
+        for (i, r) in file.reward.iter().enumerate() {
+            let field = |k: &str| format!("reward[{i}].{k}");
+            let kinds = [
+                r.forward_velocity.is_some(),
+                r.constant.is_some(),
+                r.ctrl_cost.is_some(),
+                r.square.is_some(),
+                r.norm.is_some(),
+            ];
+            if kinds.iter().filter(|&&k| k).count() != 1 {
+                return Err(err(format!(
+                    "reward[{i}]: give exactly one of forward_velocity, constant, ctrl_cost, square, norm"
+                )));
+            }
+            let weight = r.weight.unwrap_or(1.0);
+            if !weight.is_finite() {
+                return Err(err(format!("{}: {weight} is not a finite number", field("weight"))));
+            }
+            let scalar = |q: &Quantity, k: &str| -> Result<(), PlantError> {
+                if q.len() != 1 {
+                    return Err(err(format!("{}: needs one entry, `{}` has {}", field(k), k, q.len())));
+                }
+                Ok(())
+            };
+            let term = if let Some(text) = &r.forward_velocity {
+                let q = resolve(field("forward_velocity"), text)?;
+                scalar(&q, "forward_velocity")?;
+                Term::Forward { slot: slot_for(q, &mut value_quantities), weight }
+            } else if let Some(c) = r.constant {
+                Term::Constant(c)
+            } else if let Some(w) = r.ctrl_cost {
+                Term::CtrlCost(w)
+            } else if let Some(text) = &r.square {
+                let q = resolve(field("square"), text)?;
+                scalar(&q, "square")?;
+                Term::Square { slot: slot_for(q, &mut value_quantities), weight, offset: r.offset.unwrap_or(0.0) }
+            } else {
+                let q = resolve(field("norm"), r.norm.as_deref().unwrap_or_default())?;
+                let len = q.len();
+                Term::Norm { slot: slot_for(q, &mut value_quantities), len, weight, at: r.at.unwrap_or(When::After) }
+            };
+            terms.push(term);
+        }
+
+        let mut conditions = vec![];
+        for (i, h) in file.healthy.iter().enumerate() {
+            let q = resolve(format!("healthy[{i}].of"), &h.of)?;
+            if h.above.is_none() && h.below.is_none() && h.within.is_none() && !h.finite {
+                return Err(err(format!("healthy[{i}]: give above, below, within or finite = true")));
+            }
+            conditions.push(Condition {
+                q,
+                above: h.above,
+                below: h.below,
+                within: h.within,
+                finite: h.finite,
+                inclusive: h.inclusive,
+            });
+        }
+        let goal = match &file.reset.goal {
+            None => None,
+            Some(g) => {
+                let q = resolve("reset.goal.of".into(), &g.of)?;
+                if q.len() != 2 || q.minus.is_some() || q.a.source != Source::Array(Array::Qpos) {
+                    return Err(err("reset.goal.of: must name two qpos entries, e.g. `qpos[-2:]`".into()));
+                }
+                if sim.nq() != sim.nv() {
+                    return Err(err("reset.goal: needs nq = nv, to zero the goal's velocities".into()));
+                }
+                if !(g.radius > 0.0) {
+                    return Err(err(format!("reset.goal.radius: {} must be > 0", g.radius)));
+                }
+                Some((q.a.start, q.a.end, g.radius))
+            }
+        };
+        for (k, v) in
+            [("reset.position_noise", file.reset.position_noise), ("reset.velocity_noise", file.reset.velocity_noise)]
+        {
+            if !(v >= 0.0 && v.is_finite()) {
+                return Err(err(format!("{k}: {v} must be a finite number ≥ 0")));
+            }
+        }
+        let name: &'static str = Box::leak(file.name.clone().into_boxed_str());
+        let readings = Readings { obs: vec![0.0; obs_dim], values: vec![0.0; slots], healthy: true };
+        let mut plant = SpecPlant {
+            spec,
+            name,
+            sim,
+            period,
+            low,
+            high,
+            obs,
+            obs_dim,
+            value_quantities,
+            terms,
+            conditions,
+            goal,
+            needs_rne,
+            readings,
+        };
+        plant.reset_from_seed(0);
+        Ok(plant)
+    }
+
+    pub fn spec(&self) -> &Arc<LoadedSpec> {
+        &self.spec
+    }
+
+    pub fn body_poses(&self) -> (&[f64], &[f64]) {
+        (self.sim.xpos(), self.sim.xquat())
+    }
+
+    pub fn visuals(&self) -> Vec<crate::scene::Visual> {
+        self.sim.visuals()
+    }
+
+    pub fn body_names(&self) -> Vec<String> {
+        (0..self.sim.nbody()).map(|i| self.sim.id_to_name(mjtObj::mjOBJ_BODY, i).unwrap_or_default()).collect()
+    }
+
+    /// The simulator itself, for benchmarks that compare against bare `mj_step`.
+    pub(crate) fn sim_mut(&mut self) -> &mut Sim {
+        &mut self.sim
+    }
+
+    fn read(&self) -> Readings {
+        let mut obs = Vec::with_capacity(self.obs_dim);
+        for term in &self.obs {
+            let start = obs.len();
+            term.q.read(&self.sim, &mut obs);
+            for v in &mut obs[start..] {
+                match term.map {
+                    Some(Map::Sin) => *v = v.sin(),
+                    Some(Map::Cos) => *v = v.cos(),
+                    None => {}
+                }
+                if let Some(c) = term.clip {
+                    *v = v.clamp(-c, c);
+                }
+            }
+        }
+        let mut values = Vec::with_capacity(self.readings.values.len());
+        for (_, q) in &self.value_quantities {
+            q.read(&self.sim, &mut values);
+        }
+        let mut buf = vec![];
+        let healthy = self.conditions.iter().all(|c| {
+            buf.clear();
+            c.q.read(&self.sim, &mut buf);
+            c.holds(&buf)
+        });
+        Readings { obs, values, healthy }
+    }
+
+    fn after_reset(&mut self) {
+        self.sim.forward();
+        self.sim.clear_warnings();
+        self.readings = self.read();
+    }
+
+    fn integrate(&mut self, steps: u32, h: f64) {
+        let own = self.period.timestep();
+        if h != own {
+            self.sim.set_timestep(h);
+        }
+        for _ in 0..steps {
+            self.sim.step();
+        }
+        if h != own {
+            self.sim.set_timestep(own);
+        }
+    }
+}
+
+impl Plant for SpecPlant {
+    fn env_name(&self) -> &'static str {
+        self.name
+    }
+    fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    fn act_dim(&self) -> usize {
+        self.sim.nu()
+    }
+    fn action_low(&self) -> &[f64] {
+        &self.low
+    }
+    fn action_high(&self) -> &[f64] {
+        &self.high
+    }
+    fn actuator_name(&self, index: usize) -> String {
+        let named = self.sim.id_to_name(mjtObj::mjOBJ_ACTUATOR, index).filter(|n| !n.is_empty());
+        let joint = || self.sim.actuator_joint(index).and_then(|j| self.sim.id_to_name(mjtObj::mjOBJ_JOINT, j));
+        named.or_else(|| joint().map(|j| format!("{j} motor"))).unwrap_or_else(|| format!("#{index}"))
+    }
+    fn period(&self) -> ControlPeriod {
+        self.period
+    }
+    fn set_timestep(&mut self, timestep: f64) -> Result<(), PlantError> {
+        self.period = ControlPeriod::new(timestep, self.spec.file.frame_skip)?;
+        self.sim.set_timestep(timestep);
+        Ok(())
+    }
+    fn time(&self) -> f64 {
+        self.sim.time()
+    }
+
+    fn reset_from_seed(&mut self, seed: u64) {
+        let mut rng = Rng::new(seed, Stream::ResetNoise);
+        let reset = &self.spec.file.reset;
+        let (sp, sv, kind) = (reset.position_noise, reset.velocity_noise, reset.velocity);
+        self.sim.reset_data();
+        let qpos0 = self.sim.qpos0().to_vec();
+        for (q, q0) in self.sim.qpos_mut().iter_mut().zip(qpos0) {
+            *q = q0 + rng.uniform_in(-sp, sp);
+        }
+        if let Some((start, end, radius)) = self.goal {
+            let goal = loop {
+                let g = [rng.uniform_in(-radius, radius), rng.uniform_in(-radius, radius)];
+                if g[0].hypot(g[1]) < radius {
+                    break g;
+                }
+            };
+            self.sim.qpos_mut()[start..end].copy_from_slice(&goal);
+        }
+        for v in self.sim.qvel_mut() {
+            *v = match kind {
+                NoiseKind::Uniform => rng.uniform_in(-sv, sv),
+                NoiseKind::Normal => sv * rng.standard_normal(),
+            };
+        }
+        if let Some((start, end, _)) = self.goal {
+            self.sim.qvel_mut()[start..end].fill(0.0);
+        }
+        self.after_reset();
+    }
+
+    fn reset_to(&mut self, init: &InitialState) -> Result<(), PlantError> {
+        init.check(self.name, self.sim.nq(), self.sim.nv())?;
+        self.sim.reset_data();
+        self.sim.qpos_mut().copy_from_slice(&init.qpos);
+        self.sim.qvel_mut().copy_from_slice(&init.qvel);
+        self.after_reset();
+        Ok(())
+    }
+
+    fn joint_state(&self) -> InitialState {
+        InitialState { qpos: self.sim.qpos().to_vec(), qvel: self.sim.qvel().to_vec() }
+    }
+
+    fn observe(&self, out: &mut [f64]) {
+        out.copy_from_slice(&self.readings.obs);
+    }
+
+    fn step(&mut self, action: &[f64], held: f64, mode: Integration) -> StepOutcome {
+        debug_assert_eq!(action.len(), self.act_dim());
+        self.sim.ctrl_mut().copy_from_slice(action);
+        let plan = plan_substeps(&self.period, held, mode);
+        self.integrate(plan.steps, plan.step);
+        if plan.remainder > 0.0 {
+            self.integrate(1, plan.remainder);
+        }
+        // A zero-length hold moves nothing: what was read stays (derived data may be stale
+        // after a restore, so it is not read again).
+        let moved = plan.steps > 0 || plan.remainder > 0.0;
+        let before = if moved {
+            if self.needs_rne {
+                self.sim.rne_post_constraint();
+            }
+            let now = self.read();
+            std::mem::replace(&mut self.readings, now)
+        } else {
+            self.readings.clone()
+        };
+        let after = &self.readings;
+        let value = |term: &Term| -> f64 {
+            match *term {
+                Term::Forward { slot, weight } => {
+                    let v = if held > 0.0 { (after.values[slot] - before.values[slot]) / held } else { 0.0 };
+                    weight * v
+                }
+                Term::Constant(c) => c,
+                Term::CtrlCost(w) => -(w * action.iter().map(|a| a * a).sum::<f64>()),
+                Term::Square { slot, weight, offset } => {
+                    let d = after.values[slot] - offset;
+                    -(weight * (d * d))
+                }
+                Term::Norm { slot, len, weight, at } => {
+                    let from = if at == When::Before { &before.values } else { &after.values };
+                    let norm = from[slot..slot + len].iter().map(|v| v * v).sum::<f64>().sqrt();
+                    -(weight * norm)
+                }
+            }
+        };
+        // Summed from the first term (not from 0.0, which would turn a −0.0 reward into 0.0).
+        let reward = self.terms.iter().map(value).reduce(|a, b| a + b).unwrap_or(0.0);
+        let terminated = !self.conditions.is_empty() && !after.healthy;
+        StepOutcome { reward, terminated }
+    }
+
+    fn new_snapshot(&self) -> Snapshot {
+        let r = &self.readings;
+        Snapshot { values: vec![0.0; self.sim.state_size() + r.obs.len() + r.values.len() + 1] }
+    }
+
+    fn save(&self, into: &mut Snapshot) {
+        let r = &self.readings;
+        let (state, rest) = into.values.split_at_mut(self.sim.state_size());
+        self.sim.get_state(state);
+        let (obs, rest) = rest.split_at_mut(r.obs.len());
+        obs.copy_from_slice(&r.obs);
+        let (values, healthy) = rest.split_at_mut(r.values.len());
+        values.copy_from_slice(&r.values);
+        healthy[0] = if r.healthy { 1.0 } else { 0.0 };
+    }
+
+    fn restore(&mut self, from: &Snapshot) {
+        let (state, rest) = from.values.split_at(self.sim.state_size());
+        self.sim.set_state(state);
+        let n = self.readings.obs.len();
+        let m = self.readings.values.len();
+        self.readings.obs.copy_from_slice(&rest[..n]);
+        self.readings.values.copy_from_slice(&rest[n..n + m]);
+        self.readings.healthy = rest[n + m] != 0.0;
+    }
+
+    fn divergences(&self) -> u64 {
+        self.sim.divergences()
+    }
+}

@@ -1,0 +1,423 @@
+//! Plant spec files: any MuJoCo model as a plant, its observation, reward, termination and
+//! reset written as data (TOML) instead of code. `docs/spec-files.md` is the user's guide;
+//! `plant_sim/specs/` holds the shipped ones (gymnasium's other MuJoCo tasks, and the four
+//! built-in plants written as specs, which a test holds bit-identical to the built-ins).
+//!
+//! A spec is parsed ([`SpecFile`]), then resolved against its compiled model
+//! ([`Resolved`]): every quantity name becomes an index range into one of MuJoCo's arrays,
+//! so a bad name, a slice out of range or a missing body fails at load time with the field
+//! that holds it, never during an episode.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use sha2::{Digest, Sha256};
+
+use crate::mujoco::{Array, Sim};
+use crate::{PlantError, VelocityNoise};
+
+/// The file as written.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SpecFile {
+    /// The plant's name: what bundles, schedules and reports record.
+    pub name: String,
+    /// The MJCF file, relative to the spec file; `gymnasium:NAME.xml` is one of the models
+    /// `tools/setup.sh` unpacked from the pinned gymnasium wheel.
+    pub mjcf: String,
+    /// The MJCF's sha256, checked when given.
+    #[serde(default)]
+    pub mjcf_sha256: Option<String>,
+    /// MuJoCo steps per control step (ΔT = frame_skip · the model's timestep).
+    pub frame_skip: u32,
+    /// The observation: quantities in order.
+    pub observation: Vec<ObservationItem>,
+    /// The reward: terms summed in order.
+    #[serde(default)]
+    pub reward: Vec<RewardItem>,
+    /// The episode ends on the first step where any of these fails (none: it never ends).
+    #[serde(default)]
+    pub healthy: Vec<HealthyItem>,
+    #[serde(default)]
+    pub reset: ResetSpec,
+    #[serde(default)]
+    pub attack: AttackSpec,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObservationItem {
+    /// A quantity (see the guide), e.g. `qpos[1:]`, `qvel`, `body:fingertip - body:target`.
+    pub of: String,
+    /// Clip every entry to ±clip (after `map`).
+    #[serde(default)]
+    pub clip: Option<f64>,
+    /// `sin` or `cos` of every entry.
+    #[serde(default)]
+    pub map: Option<Map>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Map {
+    Sin,
+    Cos,
+}
+
+/// One reward term; exactly one of the kinds is given.
+#[derive(Debug, Clone, Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+pub struct RewardItem {
+    /// weight · (q after − q before) / the held duration, for a scalar quantity q (0 for a
+    /// zero-length hold): gymnasium's forward reward.
+    #[serde(default)]
+    pub forward_velocity: Option<String>,
+    /// A constant every step (gymnasium's healthy reward or alive bonus).
+    #[serde(default)]
+    pub constant: Option<f64>,
+    /// −ctrl_cost · Σ aᵢ².
+    #[serde(default)]
+    pub ctrl_cost: Option<f64>,
+    /// −weight · (q − offset)² for a scalar quantity q after the step.
+    #[serde(default)]
+    pub square: Option<String>,
+    /// −weight · ‖q‖ for a vector quantity q, `at` before or after the step.
+    #[serde(default)]
+    pub norm: Option<String>,
+    #[serde(default)]
+    pub weight: Option<f64>,
+    #[serde(default)]
+    pub offset: Option<f64>,
+    #[serde(default)]
+    pub at: Option<When>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum When {
+    Before,
+    After,
+}
+
+/// One condition of health, on every entry of a quantity.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HealthyItem {
+    pub of: String,
+    /// Entries must exceed this (or equal it, with `inclusive`).
+    #[serde(default)]
+    pub above: Option<f64>,
+    /// Entries must stay below this (or equal it, with `inclusive`).
+    #[serde(default)]
+    pub below: Option<f64>,
+    /// |entry| must stay below this (strictly).
+    #[serde(default)]
+    pub within: Option<f64>,
+    /// Entries must be finite.
+    #[serde(default)]
+    pub finite: bool,
+    #[serde(default)]
+    pub inclusive: bool,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResetSpec {
+    /// qpos = qpos0 + U(−s, s) per entry.
+    #[serde(default)]
+    pub position_noise: f64,
+    /// qvel = U(−s, s) or s·N(0, 1) per entry (`velocity`).
+    #[serde(default)]
+    pub velocity_noise: f64,
+    #[serde(default = "uniform")]
+    pub velocity: NoiseKind,
+    /// A goal drawn uniformly in the disc of `radius` (rejection from its square, as
+    /// gymnasium's Reacher) into two qpos entries, whose qvel entries are zeroed.
+    #[serde(default)]
+    pub goal: Option<GoalSpec>,
+}
+
+impl Default for ResetSpec {
+    fn default() -> Self {
+        ResetSpec { position_noise: 0.0, velocity_noise: 0.0, velocity: NoiseKind::Uniform, goal: None }
+    }
+}
+
+fn uniform() -> NoiseKind {
+    NoiseKind::Uniform
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum NoiseKind {
+    Uniform,
+    Normal,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GoalSpec {
+    /// Two qpos entries, e.g. `qpos[-2:]`.
+    pub of: String,
+    pub radius: f64,
+}
+
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AttackSpec {
+    /// The default observation budget ε for this plant (else `--eps` is required).
+    #[serde(default)]
+    pub eps: Option<f64>,
+}
+
+/// Where a quantity's values come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Source {
+    Array(Array),
+    /// A body's frame position (`xpos`, 3 entries).
+    Body(usize),
+    /// A site's position (`site_xpos`, 3 entries).
+    Site(usize),
+    /// The model's centre of mass, Σ mᵢ·xiposᵢ / Σ mᵢ (3 entries).
+    MassCenter,
+}
+
+/// A slice of a source.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Slice {
+    pub source: Source,
+    pub start: usize,
+    pub end: usize,
+}
+
+/// A resolved quantity: a slice, or the difference of two of the same width.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Quantity {
+    pub a: Slice,
+    pub minus: Option<Slice>,
+}
+
+impl Quantity {
+    pub fn len(&self) -> usize {
+        self.a.end - self.a.start
+    }
+
+    /// Appends the values to `out`.
+    pub fn read(&self, sim: &Sim, out: &mut Vec<f64>) {
+        let start = out.len();
+        read_slice(sim, &self.a, out);
+        if let Some(b) = &self.minus {
+            let mut tmp = Vec::with_capacity(self.len());
+            read_slice(sim, b, &mut tmp);
+            for (o, v) in out[start..].iter_mut().zip(tmp) {
+                *o -= v;
+            }
+        }
+    }
+}
+
+fn read_slice(sim: &Sim, s: &Slice, out: &mut Vec<f64>) {
+    match s.source {
+        Source::Array(a) => out.extend_from_slice(&sim.array(a)[s.start..s.end]),
+        Source::Body(b) => out.extend_from_slice(&sim.array(Array::Xpos)[3 * b + s.start..3 * b + s.end]),
+        Source::Site(i) => out.extend_from_slice(&sim.array(Array::SiteXpos)[3 * i + s.start..3 * i + s.end]),
+        Source::MassCenter => {
+            // gymnasium's mass_center: np.sum(mass * xipos, axis=0) / np.sum(mass).
+            let (mass, xipos) = (sim.array(Array::BodyMass), sim.array(Array::Xipos));
+            let total: f64 = mass.iter().sum();
+            let center: Vec<f64> = (0..3)
+                .map(|k| mass.iter().enumerate().map(|(b, m)| m * xipos[3 * b + k]).sum::<f64>() / total)
+                .collect();
+            out.extend_from_slice(&center[s.start..s.end]);
+        }
+    }
+}
+
+/// Parses and resolves `text`: `qpos[1:]`, `body:torso[0]`, `body:fingertip - body:target`.
+pub(crate) fn quantity(sim: &Sim, text: &str) -> Result<Quantity, String> {
+    let mut parts = text.split(" - ");
+    let a = slice(sim, parts.next().unwrap_or("").trim())?;
+    let minus = parts.next().map(|b| slice(sim, b.trim())).transpose()?;
+    if parts.next().is_some() {
+        return Err(format!("`{text}`: at most one difference (A - B) is supported"));
+    }
+    if let Some(b) = &minus
+        && b.end - b.start != a.end - a.start
+    {
+        return Err(format!("`{text}`: the two sides have {} and {} entries", a.end - a.start, b.end - b.start));
+    }
+    Ok(Quantity { a, minus })
+}
+
+const ARRAYS: [(&str, Array); 9] = [
+    ("qpos", Array::Qpos),
+    ("qvel", Array::Qvel),
+    ("ctrl", Array::Ctrl),
+    ("qfrc_constraint", Array::QfrcConstraint),
+    ("qfrc_actuator", Array::QfrcActuator),
+    ("cinert", Array::Cinert),
+    ("cvel", Array::Cvel),
+    ("cfrc_ext", Array::CfrcExt),
+    ("sensordata", Array::Sensordata),
+];
+
+fn slice(sim: &Sim, text: &str) -> Result<Slice, String> {
+    use mujoco_rs::mujoco_c::mjtObj;
+    let (head, index) = match text.find('[') {
+        Some(i) if text.ends_with(']') => (&text[..i], Some(&text[i + 1..text.len() - 1])),
+        Some(_) => return Err(format!("`{text}`: an index must end with `]`")),
+        None => (text, None),
+    };
+    let (source, len) = if let Some(name) = head.strip_prefix("body:") {
+        let id = sim
+            .name_to_id(mjtObj::mjOBJ_BODY, name)
+            .ok_or_else(|| format!("`{text}`: the model has no body named `{name}`"))?;
+        (Source::Body(id), 3)
+    } else if let Some(name) = head.strip_prefix("site:") {
+        let id = sim
+            .name_to_id(mjtObj::mjOBJ_SITE, name)
+            .ok_or_else(|| format!("`{text}`: the model has no site named `{name}`"))?;
+        (Source::Site(id), 3)
+    } else if head == "mass_center" {
+        (Source::MassCenter, 3)
+    } else if let Some((_, a)) = ARRAYS.iter().find(|(n, _)| *n == head) {
+        (Source::Array(*a), sim.array(*a).len())
+    } else {
+        let names: Vec<&str> = ARRAYS.iter().map(|(n, _)| *n).collect();
+        return Err(format!(
+            "`{text}`: unknown quantity `{head}` (known: {}, body:NAME, site:NAME, mass_center)",
+            names.join(", ")
+        ));
+    };
+    let (start, end) = match index {
+        None => (0, len),
+        Some(ix) => {
+            let at = |s: &str, default: usize| -> Result<usize, String> {
+                let s = s.trim();
+                if s.is_empty() {
+                    return Ok(default);
+                }
+                let i: i64 = s.parse().map_err(|_| format!("`{text}`: `{s}` is not an index"))?;
+                let i = if i < 0 { len as i64 + i } else { i };
+                usize::try_from(i)
+                    .ok()
+                    .filter(|&i| i <= len)
+                    .ok_or_else(|| format!("`{text}`: index {s} is out of range: {head} has {len} entries"))
+            };
+            match ix.split_once(':') {
+                Some((a, b)) => (at(a, 0)?, at(b, len)?),
+                None => {
+                    let i = at(ix, 0)?;
+                    if i >= len {
+                        return Err(format!("`{text}`: index {ix} is out of range: {head} has {len} entries"));
+                    }
+                    (i, i + 1)
+                }
+            }
+        }
+    };
+    if start >= end {
+        return Err(format!("`{text}`: the slice is empty ({head} has {len} entries)"));
+    }
+    Ok(Slice { source, start, end })
+}
+
+/// A loaded spec: the file, where it is, and what it hashes to.
+#[derive(Debug, Clone)]
+pub struct LoadedSpec {
+    pub file: SpecFile,
+    /// The spec file (canonical), or `None` for a shipped spec found by name.
+    pub path: PathBuf,
+    pub sha256: String,
+    pub mjcf_path: PathBuf,
+    pub mjcf_sha256: String,
+    /// Shipped with the tool (`plant_sim/specs/`).
+    pub shipped: bool,
+}
+
+/// The folder of the shipped specs, as seen when this crate was built.
+pub fn shipped_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("specs")
+}
+
+/// The shipped specs' names and files, sorted by name.
+pub fn shipped() -> Vec<(String, PathBuf)> {
+    let mut out = vec![];
+    if let Ok(dir) = std::fs::read_dir(shipped_dir()) {
+        for entry in dir.flatten() {
+            let path = entry.path();
+            if path.extension().is_some_and(|e| e == "toml")
+                && let Ok(text) = std::fs::read_to_string(&path)
+                && let Ok(file) = toml::from_str::<SpecFile>(&text)
+            {
+                out.push((file.name, path));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+fn hex(bytes: &[u8]) -> String {
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+impl LoadedSpec {
+    /// Reads and parses `path` (not yet checked against its model: see `SpecPlant::new`).
+    pub fn read(path: &Path) -> Result<LoadedSpec, PlantError> {
+        let spec_error = |msg: String| PlantError::Spec { path: path.to_path_buf(), msg };
+        let bytes = std::fs::read(path).map_err(|e| spec_error(format!("cannot read it: {e}")))?;
+        let text = std::str::from_utf8(&bytes).map_err(|_| spec_error("not UTF-8 text".into()))?;
+        let file: SpecFile = toml::from_str(text).map_err(|e| spec_error(e.to_string().trim_end().to_string()))?;
+        if file.name.trim().is_empty() || file.name.chars().any(|c| c.is_control()) {
+            return Err(spec_error("name: must be a non-empty single line".into()));
+        }
+        if crate::EnvId::ALL.iter().any(|e| e.name().eq_ignore_ascii_case(&file.name)) {
+            return Err(spec_error(format!("name: `{}` is a built-in plant's name; choose another", file.name)));
+        }
+        let shipped = path.parent().is_some_and(|p| p == shipped_dir());
+        let mjcf_path = match file.mjcf.strip_prefix("gymnasium:") {
+            Some(model) => crate::models_dir().join(model),
+            None => path.parent().unwrap_or(Path::new(".")).join(&file.mjcf),
+        };
+        let mjcf = std::fs::read(&mjcf_path).map_err(|e| {
+            spec_error(format!(
+                "mjcf: cannot read {}: {e}{}",
+                mjcf_path.display(),
+                if file.mjcf.starts_with("gymnasium:") { " (run `bash tools/setup.sh`)" } else { "" }
+            ))
+        })?;
+        let mjcf_sha256 = hex(&Sha256::digest(&mjcf));
+        if let Some(want) = &file.mjcf_sha256
+            && !want.eq_ignore_ascii_case(&mjcf_sha256)
+        {
+            return Err(spec_error(format!(
+                "mjcf_sha256: {} hashes to {mjcf_sha256}, not {want}",
+                mjcf_path.display()
+            )));
+        }
+        Ok(LoadedSpec {
+            sha256: hex(&Sha256::digest(&bytes)),
+            path: path.canonicalize().unwrap_or_else(|_| path.to_path_buf()),
+            file,
+            mjcf_path,
+            mjcf_sha256,
+            shipped,
+        })
+    }
+
+    /// A shipped spec by its name (case-insensitive).
+    pub fn shipped_named(name: &str) -> Option<Result<LoadedSpec, PlantError>> {
+        shipped().into_iter().find(|(n, _)| n.eq_ignore_ascii_case(name)).map(|(_, path)| LoadedSpec::read(&path))
+    }
+}
+
+/// The velocity noise kind as the built-in plants name it.
+impl From<NoiseKind> for VelocityNoise {
+    fn from(k: NoiseKind) -> VelocityNoise {
+        match k {
+            NoiseKind::Uniform => VelocityNoise::Uniform,
+            NoiseKind::Normal => VelocityNoise::Normal,
+        }
+    }
+}

@@ -1,0 +1,161 @@
+//! Spec files: the four built-in plants written as specs (`plant_sim/specs/`) step bit for
+//! bit like the built-ins — resets, observations, rewards, terminations, any held duration,
+//! snapshots — which shows the format says everything those plants do; and bad specs are
+//! refused naming the field.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use plant_sim::spec::LoadedSpec;
+use plant_sim::{AnyPlant, EnvId, EnvRef, Plant, PlantError, SpecPlant, random_actions};
+use schedules::timing::Integration;
+
+fn spec(file: &str) -> Arc<LoadedSpec> {
+    Arc::new(LoadedSpec::read(&plant_sim::spec::shipped_dir().join(file)).unwrap())
+}
+
+fn bits(v: &[f64]) -> Vec<u64> {
+    v.iter().map(|x| x.to_bits()).collect()
+}
+
+#[test]
+fn the_builtin_plants_as_specs_are_bit_identical_to_the_builtins() {
+    for (env, file) in [
+        (EnvId::HalfCheetahV4, "half_cheetah.toml"),
+        (EnvId::HopperV4, "hopper.toml"),
+        (EnvId::Walker2dV4, "walker2d.toml"),
+        (EnvId::AntV4, "ant.toml"),
+    ] {
+        let mut builtin = AnyPlant::new(env).unwrap();
+        let mut spec = SpecPlant::new(spec(file)).unwrap();
+        assert_eq!((spec.obs_dim(), spec.act_dim()), (builtin.obs_dim(), builtin.act_dim()), "{env}");
+        assert_eq!(spec.action_low(), builtin.action_low());
+        assert_eq!(spec.period(), builtin.period());
+        let (mut a, mut b) = (vec![0.0; builtin.obs_dim()], vec![0.0; builtin.obs_dim()]);
+        let mut compared = 0;
+        for seed in 0..3u64 {
+            builtin.reset_from_seed(seed);
+            spec.reset_from_seed(seed);
+            assert_eq!(builtin.joint_state(), spec.joint_state(), "{env} seed {seed}: reset");
+            // Gentler actions on later seeds keep the hoppers up longer.
+            let scale = [1.0, 0.3, 0.1][seed as usize];
+            let actions: Vec<Vec<f64>> = random_actions(&builtin, 120, seed)
+                .into_iter()
+                .map(|a| a.into_iter().map(|v| v * scale).collect())
+                .collect();
+            let (mut snap_b, mut snap_s) = (builtin.new_snapshot(), spec.new_snapshot());
+            let period = builtin.period().dt();
+            for (k, act) in actions.iter().enumerate() {
+                // Held durations across [0, 2ΔT] and both timing models, a restore midway.
+                let held = [1.0, 0.5, 1.5, 0.0, 2.0][k % 5] * period;
+                let mode = if k % 2 == 0 { Integration::Exact } else { Integration::Scaled };
+                if k == 40 {
+                    builtin.save(&mut snap_b);
+                    spec.save(&mut snap_s);
+                    for p in [&mut builtin as &mut dyn Plant, &mut spec] {
+                        for a in &actions[..10] {
+                            p.step(a, period, Integration::Exact);
+                        }
+                    }
+                    builtin.restore(&snap_b);
+                    spec.restore(&snap_s);
+                }
+                let (ob, os) = (builtin.step(act, held, mode), spec.step(act, held, mode));
+                builtin.observe(&mut a);
+                spec.observe(&mut b);
+                let at = format!("{env} seed {seed} step {k}");
+                assert_eq!(bits(&a), bits(&b), "{at}: observation");
+                assert_eq!(ob.reward.to_bits(), os.reward.to_bits(), "{at}: reward {} vs {}", ob.reward, os.reward);
+                assert_eq!(ob.terminated, os.terminated, "{at}: terminated");
+                compared += 1;
+                if ob.terminated {
+                    break;
+                }
+            }
+        }
+        println!("{env}: {compared} steps bit-identical");
+    }
+}
+
+#[test]
+fn shipped_specs_load_and_are_found_by_name() {
+    let names: Vec<String> = plant_sim::spec::shipped().into_iter().map(|(n, _)| n).collect();
+    for want in ["Humanoid-v4", "InvertedDoublePendulum-v4", "InvertedPendulum-v4", "Reacher-v4", "Swimmer-v4"] {
+        assert!(names.iter().any(|n| n == want), "{want} not shipped: {names:?}");
+        let env = EnvRef::parse(&want.to_lowercase()).unwrap();
+        assert_eq!(env.name(), want);
+        let plant = AnyPlant::new(env).unwrap();
+        let dims = (plant.obs_dim(), plant.act_dim());
+        let expected = match want {
+            "Humanoid-v4" => (376, 17),
+            "InvertedDoublePendulum-v4" => (11, 1),
+            "InvertedPendulum-v4" => (4, 1),
+            "Reacher-v4" => (11, 2),
+            _ => (8, 2),
+        };
+        assert_eq!(dims, expected, "{want}");
+    }
+    assert!(matches!(EnvRef::parse("hopper-v4").unwrap(), EnvRef::Builtin(EnvId::HopperV4)));
+}
+
+fn write(name: &str, text: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("zo-spec-tests-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+#[test]
+fn bad_specs_are_refused_naming_the_field() {
+    let hopper = plant_sim::models_dir().join("hopper.xml");
+    let base = |rest: &str| format!("name = \"MyHopper\"\nmjcf = \"{}\"\nframe_skip = 4\n{rest}", hopper.display());
+    let cases = [
+        (
+            "unknown.toml",
+            base("observation = [{ of = \"qacc\" }]"),
+            "observation[0].of: `qacc`: unknown quantity `qacc`",
+        ),
+        ("range.toml", base("observation = [{ of = \"qpos[3:20]\" }]"), "index 20 is out of range: qpos has 6 entries"),
+        ("body.toml", base("observation = [{ of = \"body:nose\" }]"), "the model has no body named `nose`"),
+        (
+            "two.toml",
+            base("observation = [{ of = \"qpos\" }]\nreward = [{ constant = 1.0, ctrl_cost = 0.1 }]"),
+            "reward[0]: give exactly one of",
+        ),
+        (
+            "scalar.toml",
+            base("observation = [{ of = \"qpos\" }]\nreward = [{ forward_velocity = \"qpos[0:2]\" }]"),
+            "reward[0].forward_velocity: needs one entry",
+        ),
+        ("field.toml", base("observation = [{ of = \"qpos\" }]\ncolour = 3"), "unknown field `colour`"),
+        (
+            "missing.toml",
+            "name = \"X\"\nmjcf = \"nowhere.xml\"\nframe_skip = 1\nobservation = [{ of = \"qpos\" }]".to_string(),
+            "mjcf: cannot read",
+        ),
+        (
+            "builtin.toml",
+            base("observation = [{ of = \"qpos\" }]").replace("MyHopper", "hopper-v4"),
+            "is a built-in plant's name",
+        ),
+    ];
+    for (file, text, want) in cases {
+        let path = write(file, &text);
+        let err = EnvRef::parse(path.to_str().unwrap()).and_then(AnyPlant::new).map(|_| ()).unwrap_err();
+        assert!(matches!(err, PlantError::Spec { .. }), "{file}: {err}");
+        let msg = err.to_string();
+        assert!(msg.contains(want), "{file}: {msg}");
+        assert!(msg.contains(file), "{file}: the message names the file: {msg}");
+    }
+    // An MJCF that does not compile.
+    let xml = write("broken.xml", "<mujoco><worldbody><body></mujoco>");
+    let path = write(
+        "broken.toml",
+        &format!("name = \"B\"\nmjcf = \"{}\"\nframe_skip = 1\nobservation = [{{ of = \"qpos\" }}]", xml.display()),
+    );
+    let msg = EnvRef::parse(path.to_str().unwrap()).and_then(AnyPlant::new).map(|_| ()).unwrap_err().to_string();
+    assert!(msg.contains("mjcf: MuJoCo could not compile"), "{msg}");
+    let err = EnvRef::parse("NoSuchPlant-v9").unwrap_err().to_string();
+    assert!(err.contains("Reacher-v4") && err.contains("NAME.toml"), "{err}");
+}
