@@ -1,0 +1,157 @@
+//! A user's own robot as a spec file, end to end through `zo`: train a victim on it, attack
+//! it, replay the attack offline and on the three real-time processes (bit-identical, with
+//! the robot's scene in the MCAP), import a Stable-Baselines3 policy for it; a changed spec
+//! is refused by the replay, and bad specs exit 2 naming the field.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use serde_json::Value;
+use zo_tests::scratch_dir;
+
+fn zo(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_zo")).args(args).output().expect("run zo")
+}
+
+fn ok_json(out: Output) -> Value {
+    assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).expect("one JSON object")
+}
+
+/// A hopper of the user's own: gymnasium's MJCF copied beside the spec, its own name, a
+/// taller healthy band and a default ε.
+fn my_robot(dir: &Path) -> PathBuf {
+    std::fs::copy(plant_sim::models_dir().join("hopper.xml"), dir.join("my_robot.xml")).unwrap();
+    let spec = dir.join("my_robot.toml");
+    std::fs::write(
+        &spec,
+        r#"name = "MyHopper"
+mjcf = "my_robot.xml"
+frame_skip = 4
+observation = [{ of = "qpos[1:]" }, { of = "qvel", clip = 10.0 }]
+reward = [{ forward_velocity = "qpos[0]" }, { constant = 1.0 }, { ctrl_cost = 1e-3 }]
+healthy = [{ of = "qpos[1]", above = 0.6 }, { of = "qpos[2]", above = -0.3, below = 0.3 }]
+
+[reset]
+position_noise = 5e-3
+velocity_noise = 5e-3
+
+[attack]
+eps = 0.075
+"#,
+    )
+    .unwrap();
+    spec
+}
+
+#[test]
+fn a_spec_plant_trains_is_attacked_and_replays_bit_identically_in_real_time() {
+    let dir = scratch_dir("spec_cli");
+    let spec = my_robot(&dir);
+    let s = spec.to_str().unwrap();
+    let bundle = dir.join("victim.onnx");
+    let b = bundle.to_str().unwrap();
+    let trained = ok_json(zo(&["train", "--env", s, "--iterations", "3", "--directions", "4", "--out", b, "--json"]));
+    assert_eq!(trained["env"], "MyHopper");
+
+    let schedule = dir.join("attack.json");
+    let sched = schedule.to_str().unwrap();
+    let out = zo(&[
+        "optimize", "--env", s, "--policy", b, "--threat", "obs+time", "--budget", "4", "--steps", "40", "--out",
+        sched, "--json",
+    ]);
+    let optimized = ok_json(out);
+    let header: Value = serde_json::from_slice(&std::fs::read(&schedule).unwrap()).unwrap();
+    let h = &header["header"];
+    assert_eq!(h["env"], "MyHopper");
+    assert_eq!(h["eps"], 0.075, "the spec's default ε");
+    assert_eq!(h["search"]["objective"].as_str().unwrap(), "reward+failure(bonus=100)");
+    assert_eq!(h["env_spec"]["path"].as_str().unwrap(), spec.canonicalize().unwrap().to_str().unwrap());
+    assert_eq!(h["env_spec"]["sha256"].as_str().unwrap().len(), 64);
+
+    let attack = format!("schedule:{sched}");
+    let eval = ok_json(zo(&["eval", "--env", s, "--policy", b, "--attack", &attack, "--json"]));
+    assert_eq!(eval["mean"].as_f64().unwrap().to_bits(), optimized["total_reward"].as_f64().unwrap().to_bits());
+
+    let mcap = dir.join("replay.mcap");
+    let replay = ok_json(zo(&[
+        "replay",
+        "--schedule",
+        sched,
+        "--policy",
+        b,
+        "--speed",
+        "0",
+        "--mcap",
+        mcap.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(replay["bit_identical"], true, "{replay}");
+    assert!(std::fs::metadata(&mcap).unwrap().len() > 1000);
+
+    // The spec changes: its schedule no longer describes it.
+    let text = std::fs::read_to_string(&spec).unwrap().replace("above = 0.6", "above = 0.5");
+    std::fs::write(&spec, text).unwrap();
+    let r = zo(&["replay", "--schedule", sched, "--policy", b, "--speed", "0"]);
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("changed since"), "{stderr}");
+}
+
+#[test]
+fn an_sb3_policy_imports_for_a_spec_plant() {
+    let dir = scratch_dir("spec_cli_sb3");
+    let spec = my_robot(&dir);
+    let out = dir.join("ppo.onnx");
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sb3/ppo.zip");
+    let info = ok_json(zo(&[
+        "import-sb3",
+        model.to_str().unwrap(),
+        "--env",
+        spec.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]));
+    assert_eq!(info["env"], "MyHopper");
+    let e = ok_json(zo(&["eval", "--env", spec.to_str().unwrap(), "--policy", out.to_str().unwrap(), "--json"]));
+    assert!(e["mean"].as_f64().unwrap().is_finite());
+}
+
+#[test]
+fn bad_specs_exit_2_naming_the_field() {
+    let dir = scratch_dir("spec_cli_bad");
+    let spec = my_robot(&dir);
+    let text = std::fs::read_to_string(&spec).unwrap();
+    let variant = |name: &str, from: &str, to: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text.replace(from, to)).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let cases = [
+        (variant("q.toml", "qpos[1:]", "qpos[1:40]"), "observation[0].of: `qpos[1:40]`: index 40 is out of range"),
+        (variant("u.toml", "{ of = \"qvel\", clip = 10.0 }", "{ of = \"qacc\" }"), "unknown quantity `qacc`"),
+        (variant("m.toml", "my_robot.xml", "missing.xml"), "mjcf: cannot read"),
+        (variant("t.toml", "frame_skip = 4", "frame_skip = \"four\""), "frame_skip"),
+        (dir.join("absent.toml").to_str().unwrap().to_string(), "cannot read it"),
+    ];
+    for (path, want) in cases {
+        for args in [
+            vec!["rollout", "--env", &path, "--seed", "0", "--random-actions", "0"],
+            vec!["eval", "--env", &path, "--policy", "x.onnx"],
+        ] {
+            let r = zo(&args);
+            let stderr = String::from_utf8_lossy(&r.stderr);
+            assert_eq!(r.status.code(), Some(2), "{args:?}: {stderr}");
+            assert!(stderr.contains(want), "{args:?}: stderr lacks {want:?}: {stderr}");
+            assert!(!stderr.contains("panicked"), "{args:?}");
+        }
+    }
+    // A model that does not compile is refused when the plant is built, also with exit 2.
+    std::fs::write(dir.join("broken.xml"), "<mujoco><worldbody><body></mujoco>").unwrap();
+    let broken = variant("b.toml", "my_robot.xml", "broken.xml");
+    let r = zo(&["rollout", "--env", &broken, "--seed", "0", "--random-actions", "0"]);
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("mjcf: MuJoCo could not compile"), "{stderr}");
+}
