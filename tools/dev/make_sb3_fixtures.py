@@ -499,11 +499,200 @@ def verify(out: Path) -> bool:
     return ok
 
 
+# --------------------------------------------------------------------------------------
+# --tutorial: a reasonably good PPO Hopper controller for the README tutorial
+# --------------------------------------------------------------------------------------
+
+TUTORIAL_OUT = REPO / "docs" / "tutorial"
+TUTORIAL_NAME = "ppo_hopper"
+TUTORIAL_NET_ARCH = [64, 64]
+TUTORIAL_CHECKPOINT_EVERY = 50_000
+TUTORIAL_EVAL_SEEDS = (0, 1, 2, 3, 4)
+TUTORIAL_N_OBS = 20
+TUTORIAL_STEPS = 1_500_000
+TUTORIAL_MINUTES = 25.0
+TUTORIAL_HPARAMS = "sb3"
+# rl-zoo's Hopper PPO numbers (without its VecNormalize / ReLU / [256, 256] / log_std_init);
+# --tutorial-hparams zoo picks them, the default is SB3's own PPO defaults.
+ZOO_HOPPER_PPO = dict(
+    n_steps=512, batch_size=32, gamma=0.999, learning_rate=9.80828e-05, ent_coef=0.00229519,
+    clip_range=0.2, n_epochs=5, gae_lambda=0.99, max_grad_norm=0.7, vf_coef=0.835671,
+)
+
+
+def evaluate_policy_seeds(model, seeds=TUTORIAL_EVAL_SEEDS) -> list:
+    """One episode per seed: env.reset(seed=s), predict(deterministic=True) until done."""
+    import gymnasium as gym
+
+    env = gym.make(ENV_ID)
+    returns = []
+    for s in seeds:
+        obs, _ = env.reset(seed=s)
+        total, done = 0.0, False
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, reward, terminated, truncated, _ = env.step(action)
+            total += float(reward)
+            done = terminated or truncated
+        returns.append(total)
+    env.close()
+    return returns
+
+
+def train_tutorial(out: Path, total_timesteps: int, hparams: str, max_minutes: float) -> None:
+    import time
+
+    import gymnasium as gym
+    import mujoco
+    import stable_baselines3 as sb3
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    torch.set_num_threads(1)
+    out.mkdir(parents=True, exist_ok=True)
+    zpath, jpath = out / f"{TUTORIAL_NAME}.zip", out / f"{TUTORIAL_NAME}.json"
+    kwargs = dict(ZOO_HOPPER_PPO) if hparams == "zoo" else {}
+    policy_kwargs = dict(net_arch=TUTORIAL_NET_ARCH)
+    t0 = time.time()
+    history = []
+    best = {"mean": -np.inf}
+
+    class Checkpoints(BaseCallback):
+        """Every TUTORIAL_CHECKPOINT_EVERY steps: evaluate on seeds 0..4, keep (save) the best."""
+
+        def _on_step(self) -> bool:
+            n = self.num_timesteps
+            if n % TUTORIAL_CHECKPOINT_EVERY == 0:
+                rets = evaluate_policy_seeds(self.model)
+                mean, std = float(np.mean(rets)), float(np.std(rets))
+                history.append({"timesteps": n, "eval_mean": mean, "eval_std": std, "wall_s": round(time.time() - t0, 1)})
+                mark = ""
+                if mean > best["mean"]:
+                    best.update(mean=mean, std=std, returns=rets, timesteps=n)
+                    self.model.save(zpath)
+                    mark = "  * best, saved"
+                print(f"{n:>8} steps {time.time() - t0:7.1f}s  eval {mean:8.1f} +- {std:6.1f}  {[round(r, 1) for r in rets]}{mark}", flush=True)
+            if time.time() - t0 > max_minutes * 60:
+                print(f"wall-time cap ({max_minutes} min) reached at {n} steps", flush=True)
+                return False
+            return True
+
+    env = gym.make(ENV_ID)
+    model = PPO("MlpPolicy", env, seed=SEED, policy_kwargs=policy_kwargs, verbose=0, device="cpu", **kwargs)
+    print(f"training tutorial PPO on {ENV_ID}: hparams {hparams} {kwargs}, up to {total_timesteps} steps / {max_minutes} min", flush=True)
+    model.learn(total_timesteps=total_timesteps, callback=Checkpoints())
+    env.close()
+    wall = time.time() - t0
+    trained = int(model.num_timesteps)
+
+    # Everything below comes from the saved file, as a user would load it.
+    best_model = PPO.load(zpath, device="cpu")
+    rets = evaluate_policy_seeds(best_model)
+    assert rets == best["returns"], (rets, best["returns"])
+    env = gym.make(ENV_ID)
+    obs, _ = env.reset(seed=0)
+    observations, actions = [], []
+    for _ in range(TUTORIAL_N_OBS):
+        action, _ = best_model.predict(obs, deterministic=True)
+        assert action.dtype == np.float32 and action.shape == (3,), (action.dtype, action.shape)
+        observations.append([float(v) for v in obs])
+        actions.append([float(v) for v in action])
+        obs, _, terminated, truncated, _ = env.step(action)
+        assert not (terminated or truncated)
+    env.close()
+    hp = {
+        k: (float(v) if isinstance(v, float) else v)
+        for k, v in dict(
+            n_steps=best_model.n_steps, batch_size=best_model.batch_size, n_epochs=best_model.n_epochs,
+            gamma=best_model.gamma, gae_lambda=best_model.gae_lambda,
+            learning_rate=best_model.learning_rate, clip_range=float(best_model.clip_range(1.0)),
+            ent_coef=best_model.ent_coef, vf_coef=best_model.vf_coef, max_grad_norm=best_model.max_grad_norm,
+            normalize_advantage=best_model.normalize_advantage, use_sde=best_model.use_sde,
+        ).items()
+    }
+    record = {
+        "algo": "PPO",
+        "env": ENV_ID,
+        "sb3_version": sb3.__version__,
+        "torch_version": torch.__version__,
+        "gymnasium_version": gym.__version__,
+        "mujoco_version": mujoco.__version__,
+        "numpy_version": np.__version__,
+        "seed": SEED,
+        "policy_kwargs": policy_kwargs,
+        "activation_fn": "tanh",
+        "vecnormalize": False,
+        "hyperparameters_source": "rl-zoo Hopper PPO" if hparams == "zoo" else "SB3 PPO defaults",
+        "hyperparameters": hp,
+        "timesteps": best["timesteps"],
+        "timesteps_trained": trained,
+        "train_wall_s": round(wall, 1),
+        "eval_seeds": list(TUTORIAL_EVAL_SEEDS),
+        "eval_mean": best["mean"],
+        "eval_std": best["std"],
+        "eval_returns": best["returns"],
+        "checkpoints": history,
+        "observations": observations,
+        "actions": actions,
+        "notes": (
+            f"PPO('MlpPolicy', gymnasium.make('{ENV_ID}'), seed={SEED}, policy_kwargs={policy_kwargs}) "
+            f"({'rl-zoo Hopper hyperparameters' if hparams == 'zoo' else 'SB3 defaults'}, no VecNormalize), "
+            f"checkpointed every {TUTORIAL_CHECKPOINT_EVERY} steps; this is the best checkpoint "
+            f"(at {best['timesteps']} steps) by the mean return of one deterministic episode per seed "
+            f"(env.reset(seed=s), s in {list(TUTORIAL_EVAL_SEEDS)}, predict(deterministic=True)); "
+            f"eval_returns are per seed in that order. 'observations' are the first {TUTORIAL_N_OBS} "
+            "observations of the deterministic seed-0 rollout of this policy (raw float64), 'actions' "
+            "predict(obs, deterministic=True) for each (float32, clipped to [-1, 1])."
+        ),
+    }
+    with open(jpath, "w") as f:
+        json.dump(record, f, indent=1)
+        f.write("\n")
+    print(f"best checkpoint: {best['timesteps']} steps, eval {best['mean']:.1f} +- {best['std']:.1f}; "
+          f"trained {trained} steps in {wall:.0f} s; {zpath} {zpath.stat().st_size} bytes", flush=True)
+
+
+def verify_tutorial(out: Path) -> bool:
+    """Torch-free: the zip's policy.pth forward pass in numpy reproduces the recorded actions."""
+    zpath, jpath = out / f"{TUTORIAL_NAME}.zip", out / f"{TUTORIAL_NAME}.json"
+    rec = json.loads(jpath.read_text())
+    with zipfile.ZipFile(zpath) as z:
+        data = json.loads(z.read("data"))
+        sd = read_torch_state_dict(z.read("policy.pth"))
+    space, _ = safe_unpickle(base64.b64decode(data["action_space"][":serialized:"]))
+    low = np.asarray(space.low, dtype=np.float32)
+    high = np.asarray(space.high, dtype=np.float32)
+    x32 = np.asarray(rec["observations"], dtype=np.float64).astype(np.float32)
+    acts = np.stack([forward("PPO", sd, x, low, high, "tanh") for x in x32])
+    err = float(np.max(np.abs(acts.astype(np.float64) - np.asarray(rec["actions"], dtype=np.float64))))
+    good = err <= TOL
+    shapes = ", ".join(f"{k}{list(v.shape)}" for k, v in sd.items())
+    print(f"{'ok  ' if good else 'FAIL'} {TUTORIAL_NAME}: max |numpy f32 - predict| = {err:.3g}, "
+          f"{zpath.stat().st_size} bytes zip, {jpath.stat().st_size} bytes json, eval {rec['eval_mean']:.1f} "
+          f"+- {rec['eval_std']:.1f} at {rec['timesteps']} steps")
+    print(f"  policy.pth: {shapes}")
+    return good
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=DEFAULT_OUT)
     ap.add_argument("--verify", action="store_true", help="only check the fixtures in --out (numpy only, no torch)")
+    ap.add_argument("--tutorial", action="store_true", help="make docs/tutorial/ppo_hopper.{zip,json} instead (see the docstring)")
+    ap.add_argument("--tutorial-steps", type=int, default=TUTORIAL_STEPS)
+    ap.add_argument("--tutorial-minutes", type=float, default=TUTORIAL_MINUTES, help="wall-time cap on the training")
+    ap.add_argument("--tutorial-hparams", choices=("sb3", "zoo"), default=TUTORIAL_HPARAMS)
     args = ap.parse_args()
+    if args.tutorial:
+        out = TUTORIAL_OUT if args.out == DEFAULT_OUT else args.out
+        if not args.verify:
+            os.environ.setdefault("CUDA_VISIBLE_DEVICES", "")
+            os.environ.setdefault("OMP_NUM_THREADS", "1")
+            train_tutorial(out, args.tutorial_steps, args.tutorial_hparams, args.tutorial_minutes)
+        ok = verify_tutorial(out)
+        print("tutorial model verified" if ok else "VERIFY FAILED")
+        return 0 if ok else 1
     if not args.verify:
         os.environ.setdefault("CUDA_VISIBLE_DEVICES", "")
         train_and_write(args.out)

@@ -366,7 +366,7 @@ mod tests {
 
     #[test]
     fn a_folded_normalizer_reads_raw_observations_as_the_normalized_policy_did() {
-        let env = EnvId::DubinsRejoin;
+        let env = &EnvRef::from(EnvId::DubinsRejoin);
         let plant = AnyPlant::new(env).unwrap();
         let (obs, act) = (plant.obs_dim(), plant.act_dim());
         let mut rng = Rng::new(3, Stream::Optimizer);
@@ -399,7 +399,7 @@ mod tests {
 
     #[test]
     fn a_lifted_linear_policy_acts_like_the_linear_one_and_bad_shapes_are_refused() {
-        let env = EnvId::HalfCheetahV4;
+        let env = &EnvRef::from(EnvId::HalfCheetahV4);
         let plant = AnyPlant::new(env).unwrap();
         let (obs, act) = (plant.obs_dim(), plant.act_dim());
         let mut rng = Rng::new(7, Stream::Optimizer);
