@@ -77,9 +77,22 @@ pub struct Imported {
 /// Imports `model` (an SB3 `.zip`), folding `vecnormalize`'s observation statistics into the
 /// normalizer when given.
 pub fn import(model: &Path, vecnormalize: Option<&Path>, env: &EnvInfo) -> Result<Imported, Sb3Error> {
+    let read = |path: &Path| std::fs::read(path).map_err(|source| Sb3Error::Io { path: path.to_path_buf(), source });
+    let bytes = read(model)?;
+    let statistics = vecnormalize.map(|p| read(p).map(|b| (b, p))).transpose()?;
+    import_bytes(&bytes, model, statistics.as_ref().map(|(b, p)| (b.as_slice(), *p)), env)
+}
+
+/// [`import`] of bytes already read: the zip (`model` names it in errors) and the
+/// VecNormalize pickle with its name.
+pub fn import_bytes(
+    bytes: &[u8],
+    model: &Path,
+    vecnormalize: Option<(&[u8], &Path)>,
+    env: &EnvInfo,
+) -> Result<Imported, Sb3Error> {
     let layout = |msg: String| Sb3Error::Layout { path: model.to_path_buf(), msg };
-    let bytes = std::fs::read(model).map_err(|source| Sb3Error::Io { path: model.to_path_buf(), source })?;
-    let entries = crate::checkpoint::zip_entries(&bytes).map_err(|e| layout(e.to_string()))?;
+    let entries = crate::checkpoint::zip_entries(bytes).map_err(|e| layout(e.to_string()))?;
     let entry = |name: &str| -> Result<&[u8], Sb3Error> {
         entries
             .iter()
@@ -192,7 +205,7 @@ pub fn import(model: &Path, vecnormalize: Option<&Path>, env: &EnvInfo) -> Resul
     }
 
     let normalizer = match vecnormalize {
-        Some(path) => vec_normalizer(path, env.obs_dim)?,
+        Some((bytes, path)) => vec_normalizer(bytes, path, env.obs_dim)?,
         None => Normalizer { mean: vec![0.0; env.obs_dim], std: vec![1.0; env.obs_dim], eps: 0.0, clip: f64::MAX },
     };
     let source = format!(
@@ -200,7 +213,10 @@ pub fn import(model: &Path, vecnormalize: Option<&Path>, env: &EnvInfo) -> Resul
         algorithm.name(),
         model.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
         vecnormalize
-            .map(|p| format!(" with {}", p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()))
+            .map(|(_, p)| format!(
+                " with {}",
+                p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
+            ))
             .unwrap_or_default()
     );
     let meta = BundleMeta {
@@ -271,10 +287,9 @@ fn action_bounds(space: &serde_json::Value) -> Result<(Vec<f64>, Vec<f64>), Stri
 }
 
 /// A `VecNormalize` pickle's observation statistics as a normalizer.
-fn vec_normalizer(path: &Path, obs_dim: usize) -> Result<Normalizer, Sb3Error> {
+fn vec_normalizer(bytes: &[u8], path: &Path, obs_dim: usize) -> Result<Normalizer, Sb3Error> {
     let layout = |msg: String| Sb3Error::Layout { path: path.to_path_buf(), msg };
-    let bytes = std::fs::read(path).map_err(|source| Sb3Error::Io { path: path.to_path_buf(), source })?;
-    let root = crate::checkpoint::unpickle(&bytes).map_err(|e| layout(e.to_string()))?;
+    let root = crate::checkpoint::unpickle(bytes).map_err(|e| layout(e.to_string()))?;
     if root.class_name().is_none_or(|c| !c.ends_with("VecNormalize")) {
         return Err(layout(format!("expected a pickled VecNormalize, found {}", root.kind())));
     }

@@ -714,7 +714,13 @@ mod message_tests {
         }
         s.snapshot_len = MAX_SNAPSHOT as u32 + 1;
         let e = s.snapshot_state().unwrap_err();
-        assert_eq!(e.to_string(), format!("PlantState seq 0: snapshot_len = {} exceeds the message's capacity {MAX_SNAPSHOT}", MAX_SNAPSHOT + 1));
+        assert_eq!(
+            e.to_string(),
+            format!(
+                "PlantState seq 0: snapshot_len = {} exceeds the message's capacity {MAX_SNAPSHOT}",
+                MAX_SNAPSHOT + 1
+            )
+        );
         let mut a: Action = unsafe { std::mem::zeroed() };
         a.act_len = 3;
         assert_eq!(a.values().unwrap().len(), 3);

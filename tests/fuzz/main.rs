@@ -1,6 +1,8 @@
 //! Mutation fuzzing of every reader that takes user data or a peer's bytes: schedules
 //! (JSON), policy bundles (ONNX protobuf) and the policies built from them, torch.save
-//! checkpoints (pickle, zip) through the ATLA import, and the IPC messages. Each target
+//! checkpoints (pickle, zip) through the ATLA import, Stable-Baselines3 zips and
+//! VecNormalize pickles through the SB3 import, plant spec files (TOML) through the plant
+//! they build, and the IPC messages. Each target
 //! starts from valid files (the committed schedule and built-in victims; the ATLA release
 //! when present) and applies seeded mutations — bit flips, interesting integers, deleted,
 //! duplicated and inserted ranges, truncation, and for JSON swapped tokens and extreme
@@ -311,6 +313,50 @@ fn checkpoint_reader_and_atla_import() {
         let Ok(ck) = Checkpoint::from_bytes(bytes, Path::new("fuzz.model")) else { return false };
         // Past the pickle and zip layers: the ATLA layout, its tensors and the bundle they make.
         controller::atla::import_checkpoint(ck, Path::new("model-fuzz.model"), &hopper, None).is_ok()
+    });
+}
+
+#[test]
+fn sb3_import() {
+    let fixtures = repo_root().join("tools/tests/fixtures/sb3");
+    let hopper = controller::atla::EnvInfo {
+        name: "Hopper-v4".into(),
+        obs_dim: 11,
+        action_low: vec![-1.0; 3],
+        action_high: vec![1.0; 3],
+    };
+    let zips: Vec<Vec<u8>> =
+        ["ppo.zip", "sac.zip", "td3.zip", "a2c.zip"].iter().map(|f| read(&fixtures.join(f))).collect();
+    campaign("sb3-zip", &zips, false, |bytes| {
+        controller::sb3::import_bytes(bytes, Path::new("fuzz.zip"), None, &hopper).is_ok()
+    });
+    let model = read(&fixtures.join("ppo_vecnormalize.zip"));
+    let pkl = vec![read(&fixtures.join("ppo_vecnormalize.pkl"))];
+    campaign("sb3-vecnormalize", &pkl, false, |bytes| {
+        let stats = Some((bytes, Path::new("fuzz.pkl")));
+        controller::sb3::import_bytes(&model, Path::new("fuzz.zip"), stats, &hopper).is_ok()
+    });
+}
+
+#[test]
+fn spec_files_and_their_plants() {
+    use plant_sim::Plant;
+    let dir = repo_root().join("target/test-scratch/fuzz-spec");
+    std::fs::create_dir_all(&dir).unwrap();
+    let specs = plant_sim::spec::shipped_dir();
+    let seeds: Vec<Vec<u8>> =
+        ["hopper.toml", "reacher.toml", "inverted_double_pendulum.toml"].iter().map(|f| read(&specs.join(f))).collect();
+    let path = dir.join("fuzz.toml");
+    campaign("spec", &seeds, false, |bytes| {
+        std::fs::write(&path, bytes).unwrap();
+        let Ok(spec) = plant_sim::spec::LoadedSpec::read(&path) else { return false };
+        let Ok(mut plant) = plant_sim::SpecPlant::new(std::sync::Arc::new(spec)) else { return false };
+        // A plant that loads must step and observe without panicking.
+        let action = vec![0.0; plant.act_dim()];
+        let mut obs = vec![0.0; plant.obs_dim()];
+        plant.step(&action, plant.period().dt(), schedules::timing::Integration::Exact);
+        plant.observe(&mut obs);
+        true
     });
 }
 
