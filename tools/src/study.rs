@@ -201,7 +201,7 @@ fn write_study(args: &StudyJitterArgs, title: &str, clean: &Point, curves: &[Cur
         md,
         "\n{} episodes in {wall_s:.0} s. Re-run: `zo study jitter --env {} --policy {} --out {} --seeds {} --protocol {}`",
         args.seeds.0.len() * (1 + 3 * (curves[0].points.len() - 1)),
-        args.env,
+        args.env.argument(),
         args.policy.display(),
         args.out.display(),
         args.seeds.0.iter().map(u64::to_string).collect::<Vec<_>>().join(","),

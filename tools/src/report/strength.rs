@@ -333,7 +333,7 @@ fn write_up(
     let _ = writeln!(
         md,
         "\nRe-run or extend (records are reused): `zo report strength --env {} --policy {} --out {} --seeds {} {}{}`",
-        args.env,
+        shell_word(&args.env.argument()),
         args.policy.display(),
         args.out.display(),
         seeds.iter().map(u64::to_string).collect::<Vec<_>>().join(","),
