@@ -114,10 +114,11 @@ fn plant(args: BenchPlantArgs) -> CmdResult {
     if args.json {
         say!("{}", json!({ "plant": rows, "mujoco": plant_sim::mujoco_version() }));
     } else {
-        say!("{:<16} {:>12} {:>12} {:>10} {:>16}", "env", "steps/s", "raw steps/s", "overhead", "save+restore µs");
+        let w = rows.iter().map(|r| r.env.len()).max().unwrap_or(0).max(16);
+        say!("{:<w$} {:>12} {:>12} {:>10} {:>16}", "env", "steps/s", "raw steps/s", "overhead", "save+restore µs");
         for r in &rows {
             say!(
-                "{:<16} {:>12.0} {:>12.0} {:>9.2}% {:>16.3}",
+                "{:<w$} {:>12.0} {:>12.0} {:>9.2}% {:>16.3}",
                 r.env,
                 r.steps_per_s,
                 r.raw_steps_per_s,
