@@ -116,6 +116,8 @@ if [ "$want_venv" = 1 ]; then
   missing=""
   command -v cyclictest >/dev/null || missing="$missing rt-tests"
   command -v stress-ng >/dev/null || missing="$missing stress-ng"
+  # GNU parallel: the sharded-report test runs the shards through it.
+  command -v parallel >/dev/null || missing="$missing parallel"
   if [ -n "$missing" ] && [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
     echo "setup.sh: installing$missing from Debian's packages" >&2
     export DEBIAN_FRONTEND=noninteractive

@@ -141,6 +141,9 @@ pub enum ReportCommand {
     /// Reproduce the paper's Tables I–III, its τ sweep (Fig 5) and reward traces (Fig 6)
     /// on its own victim networks (the ATLA release).
     Paper(ReportPaperArgs),
+    /// Fold the records of `zo report paper --shard` runs into one report, identical to a
+    /// single-process run of the same settings.
+    Merge(ReportMergeArgs),
     /// The DubinsRejoin case study (section V-F): collisions under the observation, time
     /// and combined threats with the min-separation objective, an ε sweep, Fig 7.
     Dubins(ReportDubinsArgs),
@@ -255,11 +258,16 @@ pub struct ReportDubinsArgs {
     both, at the paper's ε per env. Every (row, seed) episode is saved to DIR/runs.jsonl as soon as\n\
     it finishes, and DIR/report.md, report.json and the SVG charts are rewritten from that file\n\
     after each one, so an interrupted report is readable and `--resume` skips what is done.\n\
-    Cheap rows run first. Every chart is written as SVG and as PNG.")]
+    Cheap rows run first. Every chart is written as SVG and as PNG.\n\n\
+    On many machines: `--plan` lists the episodes (stable ids, with their cost), `--shard i/N`\n\
+    runs every N-th of them into its own DIR (or `--only ID,...` the ones named), and\n\
+    `zo report merge DIR... --out OUT` folds the records into one report. tools/report_slurm.sbatch\n\
+    (a Slurm job array) and tools/report_parallel.sh (GNU parallel over ssh hosts) do both.")]
 pub struct ReportPaperArgs {
     /// Output folder (created if missing).
     #[arg(long, value_name = "DIR")]
-    pub out: PathBuf,
+    #[arg(required_unless_present = "plan")]
+    pub out: Option<PathBuf>,
     /// Continue the report already in DIR (its settings must equal this run's).
     #[arg(long)]
     pub resume: bool,
@@ -318,6 +326,56 @@ pub struct ReportPaperArgs {
     /// Worker threads of the search (default: all cores). Results do not depend on it.
     #[arg(long)]
     pub threads: Option<usize>,
+    /// List the report's episodes (id, row, seed, relative cost) and run nothing.
+    #[arg(long)]
+    pub plan: bool,
+    /// Run only shard i of N (1 ≤ i ≤ N): every N-th episode of the --plan list, starting
+    /// at the i-th, into this DIR's own record (merge the shards with `zo report merge`).
+    #[arg(long, value_name = "i/N", value_parser = parse_shard, conflicts_with = "only")]
+    pub shard: Option<Shard>,
+    /// Run only these episodes (ids from --plan, comma-separated).
+    #[arg(long, value_name = "ID", value_delimiter = ',')]
+    pub only: Vec<String>,
+    /// With --plan: one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `--shard i/N`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    /// 1-based.
+    pub index: usize,
+    pub count: usize,
+}
+
+fn parse_shard(text: &str) -> Result<Shard, String> {
+    let (i, n) = text.split_once('/').ok_or("expected i/N, e.g. 1/4")?;
+    let (index, count) = (
+        i.trim().parse::<usize>().map_err(|_| format!("{i:?} is not a shard number"))?,
+        n.trim().parse::<usize>().map_err(|_| format!("{n:?} is not a shard count"))?,
+    );
+    if count == 0 || index == 0 || index > count {
+        return Err(format!("shard {index} of {count}: need 1 ≤ i ≤ N"));
+    }
+    Ok(Shard { index, count })
+}
+
+#[derive(Debug, Args)]
+#[command(after_long_help = "Examples:\n  \
+    zo report merge shard-1 shard-2 shard-3 --out docs/results/paper-1500\n\n\
+    Every DIR must hold a record of the same report (settings.json and plan.json equal: the first\n\
+    field that differs is named); an episode recorded in two DIRs must agree. OUT gets the union\n\
+    of the records in the report's own order and the report rendered from them: report.md,\n\
+    report.json and the charts are byte for byte those of one `zo report paper` run; runs.jsonl\n\
+    differs only in the per-episode wall times. Episodes no shard ran are listed as pending.")]
+pub struct ReportMergeArgs {
+    /// The shards' report folders.
+    #[arg(value_name = "DIR", required = true, num_args = 1..)]
+    pub dirs: Vec<PathBuf>,
+    /// The merged report's folder (created; must not hold a report yet).
+    #[arg(long, value_name = "OUT")]
+    pub out: PathBuf,
 }
 
 #[derive(Debug, Args)]

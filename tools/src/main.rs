@@ -43,6 +43,7 @@ fn main() -> ExitCode {
         cli::Command::Live(args) => live::run(args),
         cli::Command::Bench(args) => bench::run(args),
         cli::Command::Report(cli::ReportCommand::Paper(args)) => report::paper(args),
+        cli::Command::Report(cli::ReportCommand::Merge(args)) => report::merge(args),
         cli::Command::Report(cli::ReportCommand::Dubins(args)) => report::dubins(args),
         cli::Command::Report(cli::ReportCommand::Strength(args)) => report::strength(args),
     };

@@ -274,3 +274,83 @@ fn png_ink(path: &std::path::Path) -> (u32, u32, usize) {
     let dark = buf[..info.buffer_size()].chunks(channels).filter(|p| p.iter().take(3).all(|&v| v < 96)).count();
     (info.width, info.height, dark)
 }
+
+/// The `--quick` report as 2 shards run by GNU parallel on this machine and merged equals
+/// the one-process report byte for byte (every file but the wall times in runs.jsonl);
+/// shards of other settings are refused naming the field.
+#[test]
+fn sharded_report_merged_equals_the_one_process_report() {
+    let Some(atla) = atla_dir_or_skip("sharded_report_merged_equals_the_one_process_report") else {
+        return;
+    };
+    let Ok(parallel) = Command::new("parallel").arg("--version").output() else {
+        if std::env::var_os("CI").is_some() {
+            panic!("GNU parallel is missing under CI; tools/setup.sh --venv installs it from Debian's packages");
+        }
+        eprintln!("SKIP sharded_report_merged_equals_the_one_process_report: GNU parallel is not installed");
+        return;
+    };
+    assert!(String::from_utf8_lossy(&parallel.stdout).contains("GNU parallel"));
+    let dir = scratch_dir("report_shards");
+    let one = dir.join("one");
+    ok(&quick(&atla, &one, &[]));
+
+    // The episode list: stable ids, every one in exactly one shard.
+    let plan: Value = serde_json::from_slice(&zo(&["report", "paper", "--quick", "--plan", "--json"]).stdout).unwrap();
+    let ids: Vec<&str> = plan["episodes"].as_array().unwrap().iter().map(|e| e["id"].as_str().unwrap()).collect();
+    assert!(ids.len() > 40 && ids.iter().collect::<std::collections::HashSet<_>>().len() == ids.len());
+
+    let zo_bin = env!("CARGO_BIN_EXE_zo");
+    let shard = |i: &str| dir.join(format!("shard-{i}"));
+    let template = format!(
+        "{zo_bin} report paper --quick --atla {} --shard {{}}/2 --threads 1 --out {}/shard-{{}}",
+        atla.display(),
+        dir.display()
+    );
+    let run = Command::new("parallel").args(["--will-cite", "-j", "2", &template, ":::", "1", "2"]).output().unwrap();
+    assert!(run.status.success(), "parallel: {}", String::from_utf8_lossy(&run.stderr));
+    let merged = dir.join("merged");
+    let m = zo(&[
+        "report",
+        "merge",
+        shard("1").to_str().unwrap(),
+        shard("2").to_str().unwrap(),
+        "--out",
+        merged.to_str().unwrap(),
+    ]);
+    ok(&m);
+    let mut compared = 0;
+    for entry in std::fs::read_dir(&one).unwrap() {
+        let name = entry.unwrap().file_name();
+        if name == "runs.jsonl" {
+            continue;
+        }
+        let (a, b) = (std::fs::read(one.join(&name)).unwrap(), std::fs::read(merged.join(&name)).unwrap());
+        assert!(a == b, "{name:?} differs between the one-process report and the merged shards");
+        compared += 1;
+    }
+    assert!(compared >= 10, "only {compared} files compared");
+    // The records hold the same episodes with the same results.
+    assert_eq!(runs(&one), runs(&merged));
+
+    // A shard made with another budget is refused, naming the field; nothing is written.
+    let other = dir.join("other");
+    ok(&quick(&atla, &other, &["--budget", "3", "--only", ids[0]]));
+    let refused = dir.join("refused");
+    let r = zo(&[
+        "report",
+        "merge",
+        shard("1").to_str().unwrap(),
+        other.to_str().unwrap(),
+        "--out",
+        refused.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&r.stderr);
+    assert_eq!(r.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("budget was 4, this run asks 3"), "{stderr}");
+    assert!(!refused.exists());
+    for bad in [vec!["--shard", "3/2"], vec!["--shard", "0/2"], vec!["--only", "no/such@0"]] {
+        let r = quick(&atla, &dir.join("bad"), &bad);
+        assert_eq!(r.status.code(), Some(2), "{bad:?}: {}", String::from_utf8_lossy(&r.stderr));
+    }
+}

@@ -28,14 +28,14 @@ use schedules::protocol::Protocol;
 use schedules::schedule::Threat;
 use schedules::timing::Integration;
 
-use crate::cli::ReportPaperArgs;
+use crate::cli::{ReportMergeArgs, ReportPaperArgs, Shard};
 use crate::failure::{Classify, CmdResult, Failure, bad_input};
 use crate::optimize::check_writable;
 use crate::output::say;
 use crate::progress::Progress;
 pub use dubins::dubins;
 pub use paper::{Column, Network};
-use runs::{Run, Runs, SETTINGS_FORMAT, Settings};
+use runs::{PlanRecord, Run, Runs, SETTINGS_FORMAT, Settings};
 pub use strength::strength;
 
 /// What one report covers.
@@ -192,12 +192,206 @@ fn protocol_jobs(plan: &Plan, protocol: Protocol) -> Vec<Job> {
     jobs
 }
 
+/// Every episode of the report, in its own order: (job index, seed, id).
+pub fn episodes(jobs: &[Job]) -> Vec<(usize, u64, String)> {
+    jobs.iter()
+        .enumerate()
+        .flat_map(|(j, job)| job.seeds.iter().map(move |&s| (j, s, episode_id(&job.key, s))))
+        .collect()
+}
+
+/// An episode's stable id: its row and seed.
+pub fn episode_id(key: &str, seed: u64) -> String {
+    format!("{key}@{seed}")
+}
+
+/// The episode's relative cost: its steps, times the budget for a search.
+fn episode_weight(plan: &Plan, job: &Job) -> usize {
+    match job.attack {
+        Attack::Baseline(_) => plan.settings.steps,
+        Attack::ZeroOne { .. } => plan.settings.budget * plan.settings.steps,
+    }
+}
+
+/// The command that makes this report in one process (no folder, threads or shard: the
+/// report's text must not depend on them, so that merged shards equal a single run).
+pub fn canonical_command(plan: &Plan) -> String {
+    let st = &plan.settings;
+    let join = |v: Vec<String>| v.join(",");
+    format!(
+        "report paper --envs {} --seeds {} --budget {} --steps {} --tau {} --taus {} --optimizer {} --pgd {} \
+         --time-prior {} --failure-bonus {} --margin-weight {} --protocols {}",
+        join(plan.envs.iter().map(|e| e.name().to_string()).collect()),
+        render::seed_list(&plan.seeds),
+        st.budget,
+        st.steps,
+        st.tau,
+        join(plan.taus.iter().map(|t| t.to_string()).collect()),
+        st.optimizer,
+        st.pgd,
+        st.time_prior,
+        st.failure_bonus,
+        st.margin_weight,
+        join(plan.protocols.iter().map(|p| p.as_str().to_string()).collect()),
+    )
+}
+
 pub fn paper(args: ReportPaperArgs) -> CmdResult {
     let plan = plan_of(&args)?;
     let jobs = jobs(&plan);
+    if args.plan {
+        return print_plan(&plan, &jobs, args.json);
+    }
+    let wanted = selection(&jobs, args.shard, &args.only)?;
     check_release(&args.atla, &jobs)?;
-    let (out, mut runs) = open_record(&args.out, &plan, args.resume)?;
-    run_missing(&plan, &jobs, &args.atla, &out, &mut runs)
+    let out = args.out.as_deref().expect("clap requires --out without --plan");
+    let (out, mut runs) = open_record(out, &plan, args.resume)?;
+    run_missing(&plan, &jobs, &args.atla, &out, &mut runs, &wanted)
+}
+
+/// Which episodes this process runs (by id), from `--shard` or `--only`.
+fn selection(
+    jobs: &[Job],
+    shard: Option<Shard>,
+    only: &[String],
+) -> CmdResult<Option<std::collections::HashSet<String>>> {
+    let all = episodes(jobs);
+    if let Some(Shard { index, count }) = shard {
+        return Ok(Some(
+            all.into_iter().enumerate().filter(|(n, _)| n % count == index - 1).map(|(_, e)| e.2).collect(),
+        ));
+    }
+    if only.is_empty() {
+        return Ok(None);
+    }
+    let known: std::collections::HashSet<&str> = all.iter().map(|e| e.2.as_str()).collect();
+    if let Some(id) = only.iter().find(|id| !known.contains(id.as_str())) {
+        return bad_input(format!("--only {id}: no such episode in this report (`--plan` lists them)"));
+    }
+    Ok(Some(only.iter().cloned().collect()))
+}
+
+fn print_plan(plan: &Plan, jobs: &[Job], json: bool) -> CmdResult {
+    let list = episodes(jobs);
+    let total: usize = list.iter().map(|(j, _, _)| episode_weight(plan, &jobs[*j])).sum();
+    if json {
+        let episodes: Vec<serde_json::Value> = list
+            .iter()
+            .enumerate()
+            .map(|(n, (j, seed, id))| {
+                serde_json::json!({"index": n, "id": id, "row": jobs[*j].key, "seed": seed,
+                                   "cost": episode_weight(plan, &jobs[*j])})
+            })
+            .collect();
+        say!(
+            "{}",
+            serde_json::json!({"command": format!("zo {}", canonical_command(plan)), "episodes": episodes, "total_cost": total})
+        );
+        return Ok(());
+    }
+    say!("# zo {}", canonical_command(plan));
+    say!("# {} episodes; cost = steps (× budget for a search), {total} in all", list.len());
+    say!("{:>5}  {:>12}  id", "index", "cost");
+    for (n, (j, _, id)) in list.iter().enumerate() {
+        say!("{n:>5}  {:>12}  {id}", episode_weight(plan, &jobs[*j]));
+    }
+    Ok(())
+}
+
+/// `zo report merge`: the shards' records folded into one report.
+pub fn merge(args: ReportMergeArgs) -> CmdResult {
+    let mut first: Option<(PathBuf, Settings, PlanRecord)> = None;
+    let mut records = vec![];
+    for dir in &args.dirs {
+        let read = |name: &str| -> CmdResult<String> {
+            std::fs::read_to_string(dir.join(name))
+                .bad_input(format!("{}: no {name} (is this a `zo report paper` folder?)", dir.display()))
+        };
+        let settings: Settings =
+            serde_json::from_str(&read("settings.json")?).bad_input(format!("{}/settings.json", dir.display()))?;
+        let plan: PlanRecord =
+            serde_json::from_str(&read("plan.json")?).bad_input(format!("{}/plan.json", dir.display()))?;
+        if let Some((d0, s0, p0)) = &first {
+            if let Some(diff) = s0.first_difference(&settings) {
+                return bad_input(format!("{}: its settings differ from {}'s ({diff})", dir.display(), d0.display()));
+            }
+            if let Some(diff) = p0.first_difference(&plan) {
+                return bad_input(format!("{}: its plan differs from {}'s ({diff})", dir.display(), d0.display()));
+            }
+        } else {
+            first = Some((dir.clone(), settings, plan));
+        }
+        records.push((dir.clone(), Runs::load(&dir.join("runs.jsonl")).bad_input(format!("{}", dir.display()))?));
+    }
+    let (_, settings, record) = first.expect("clap requires at least one DIR");
+    let plan = record.plan(settings).bad_input(format!("{}/plan.json", args.dirs[0].display()))?;
+    let jobs = jobs(&plan);
+    let all = episodes(&jobs);
+    let known: std::collections::HashSet<(&str, u64)> =
+        all.iter().map(|(j, s, _)| (jobs[*j].key.as_str(), *s)).collect();
+    for (dir, runs) in &records {
+        if let Some(r) = runs.iter().find(|r| !known.contains(&(r.key.as_str(), r.seed))) {
+            return bad_input(format!(
+                "{}: records {} which is not in the report's plan",
+                dir.display(),
+                episode_id(&r.key, r.seed)
+            ));
+        }
+    }
+    let mut merged = vec![];
+    for (j, seed, id) in &all {
+        let mut found: Option<(&PathBuf, &Run)> = None;
+        for (dir, runs) in &records {
+            if let Some(run) = runs.get(&jobs[*j].key, *seed) {
+                match found {
+                    Some((d0, r0)) if !r0.same_result(run) => {
+                        return bad_input(format!(
+                            "{id}: {} and {} recorded different results (not shards of one report?)",
+                            d0.display(),
+                            dir.display()
+                        ));
+                    }
+                    Some(_) => {}
+                    None => found = Some((dir, run)),
+                }
+            }
+        }
+        if let Some((_, run)) = found {
+            merged.push(run.clone());
+        }
+    }
+    let out = &args.out;
+    if out.join("settings.json").exists() || out.join("runs.jsonl").exists() {
+        return bad_input(format!("--out {}: already holds a report; choose another folder", out.display()));
+    }
+    std::fs::create_dir_all(out).bad_input(format!("--out {}: cannot create the folder", out.display()))?;
+    write_plan_files(out, &plan)?;
+    let runs = Runs::create(&out.join("runs.jsonl"), merged).runtime("cannot write the merged record")?;
+    render::write(out, &plan, &jobs, &runs, &canonical_command(&plan)).runtime("cannot write the report")?;
+    let pending = all.len() - runs.len();
+    say!(
+        "merged {} folders: {} of {} episodes{}; report written to {}",
+        args.dirs.len(),
+        runs.len(),
+        all.len(),
+        if pending > 0 { format!(" ({pending} still to run)") } else { String::new() },
+        out.join("report.md").display()
+    );
+    Ok(())
+}
+
+/// `settings.json` and `plan.json`: what the record's episodes depend on, and which rows
+/// and seeds it covers.
+fn write_plan_files(out: &Path, plan: &Plan) -> CmdResult {
+    for (name, text) in [
+        ("settings.json", serde_json::to_string_pretty(&plan.settings).expect("settings serialize")),
+        ("plan.json", serde_json::to_string_pretty(&PlanRecord::of(plan)).expect("the plan serializes")),
+    ] {
+        let path = out.join(name);
+        schedules::schedule::atomic_write(&path, (text + "\n").as_bytes())
+            .runtime(format!("cannot write {}", path.display()))?;
+    }
+    Ok(())
 }
 
 /// The plan `args` ask for, with the defaults (`--quick`'s and the paper's) filled in and
@@ -329,23 +523,29 @@ fn open_record(out: &Path, plan: &Plan, resume: bool) -> CmdResult<(PathBuf, Run
         }
     }
     let runs = Runs::load(&runs_path).bad_input("--resume")?;
-    let settings_text = serde_json::to_string_pretty(&plan.settings).expect("settings serialize") + "\n";
-    schedules::schedule::atomic_write(&settings_path, settings_text.as_bytes())
-        .runtime(format!("cannot write {}", settings_path.display()))?;
+    write_plan_files(&out, plan)?;
     Ok((out, runs))
 }
 
 /// Runs every (row, seed) episode the record lacks, cheapest first, recording each and
 /// rewriting the report after it.
-fn run_missing(plan: &Plan, jobs: &[Job], atla: &Path, out: &Path, runs: &mut Runs) -> CmdResult {
+fn run_missing(
+    plan: &Plan,
+    jobs: &[Job],
+    atla: &Path,
+    out: &Path,
+    runs: &mut Runs,
+    wanted: &Option<std::collections::HashSet<String>>,
+) -> CmdResult {
     let runs_path = out.join("runs.jsonl");
-    let command = std::env::args().skip(1).collect::<Vec<_>>().join(" ");
+    let command = canonical_command(plan);
     let mut victims = Victims::new(atla);
     let todo: Vec<(usize, u64)> = jobs
         .iter()
         .enumerate()
         .flat_map(|(j, job)| job.seeds.iter().map(move |&s| (j, s)))
         .filter(|&(j, s)| runs.get(&jobs[j].key, s).is_none())
+        .filter(|&(j, s)| wanted.as_ref().is_none_or(|w| w.contains(&episode_id(&jobs[j].key, s))))
         .collect();
     let weight = |j: usize| match jobs[j].attack {
         Attack::Baseline(_) => plan.settings.steps as f64,

@@ -55,6 +55,57 @@ impl Settings {
     }
 }
 
+/// Which rows and seeds a report covers (`plan.json`): with `settings.json`, all that
+/// `zo report merge` needs to render the report its shards belong to.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlanRecord {
+    pub envs: Vec<String>,
+    pub seeds: Vec<u64>,
+    pub taus: Vec<usize>,
+    pub protocols: Vec<String>,
+}
+
+impl PlanRecord {
+    pub fn of(plan: &super::Plan) -> PlanRecord {
+        PlanRecord {
+            envs: plan.envs.iter().map(|e| e.name().to_string()).collect(),
+            seeds: plan.seeds.clone(),
+            taus: plan.taus.clone(),
+            protocols: plan.protocols.iter().map(|p| p.as_str().to_string()).collect(),
+        }
+    }
+
+    /// The plan back, with `settings` (threads: this machine's, which results do not
+    /// depend on).
+    pub fn plan(&self, settings: Settings) -> anyhow::Result<super::Plan> {
+        let parse = |what: &str, v: &str| anyhow::anyhow!("{what} {v:?} is not known to this zo");
+        Ok(super::Plan {
+            envs: self.envs.iter().map(|e| e.parse().map_err(|_| parse("env", e))).collect::<Result<_, _>>()?,
+            seeds: self.seeds.clone(),
+            taus: self.taus.clone(),
+            protocols: self
+                .protocols
+                .iter()
+                .map(|p| p.parse().map_err(|_| parse("protocol", p)))
+                .collect::<Result<_, _>>()?,
+            optimizer: settings.optimizer.parse().map_err(|_| parse("optimizer", &settings.optimizer))?,
+            pgd: settings.pgd.parse().map_err(|_| parse("pgd", &settings.pgd))?,
+            time_prior: settings.time_prior.parse().map_err(|_| parse("time_prior", &settings.time_prior))?,
+            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            settings,
+        })
+    }
+
+    /// The first field that differs.
+    pub fn first_difference(&self, other: &PlanRecord) -> Option<String> {
+        let a = serde_json::to_value(self).expect("a plan serializes");
+        let b = serde_json::to_value(other).expect("a plan serializes");
+        let (a, b) = (a.as_object().expect("an object"), b.as_object().expect("an object"));
+        a.iter().find(|(k, v)| b.get(*k) != Some(v)).map(|(k, v)| format!("{k} is {v} there, {} here", b[k]))
+    }
+}
+
 /// One finished episode of one report row.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -74,6 +125,13 @@ pub struct Run {
     /// Per-step rewards, kept only for the Fig 6 traces.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub rewards: Vec<f64>,
+}
+
+impl Run {
+    /// The same episode result, whatever it cost to compute (the wall time).
+    pub fn same_result(&self, other: &Run) -> bool {
+        Run { wall_s: 0.0, ..self.clone() } == Run { wall_s: 0.0, ..other.clone() }
+    }
 }
 
 pub struct Runs {
@@ -115,9 +173,21 @@ impl Runs {
         self.runs.len()
     }
 
-    /// Adds a finished episode and rewrites the file.
-    pub fn push(&mut self, run: Run) -> anyhow::Result<()> {
-        self.insert(run);
+    pub fn iter(&self) -> impl Iterator<Item = &Run> {
+        self.runs.iter()
+    }
+
+    /// A record of `runs` at `path`, written once.
+    pub fn create(path: &Path, runs: Vec<Run>) -> anyhow::Result<Runs> {
+        let mut record = Runs { path: path.to_path_buf(), runs: vec![], index: HashMap::new() };
+        for run in runs {
+            record.insert(run);
+        }
+        record.save()?;
+        Ok(record)
+    }
+
+    fn save(&self) -> anyhow::Result<()> {
         let mut text = String::new();
         for r in &self.runs {
             text.push_str(&serde_json::to_string(r).expect("a run serializes"));
@@ -125,6 +195,12 @@ impl Runs {
         }
         schedules::schedule::atomic_write(&self.path, text.as_bytes())
             .with_context(|| format!("cannot write {}", self.path.display()))
+    }
+
+    /// Adds a finished episode and rewrites the file.
+    pub fn push(&mut self, run: Run) -> anyhow::Result<()> {
+        self.insert(run);
+        self.save()
     }
 }
 
