@@ -40,9 +40,9 @@ eps = 0.075
 TOML
 zo rollout --env "$out/my_robot.toml" --seed 0 --random-actions 0 --steps 50
 
-# 2. Your controller: a Stable-Baselines3 model.save zip (here a small PPO trained on
-#    gymnasium's Hopper-v4, whose observation the spec reproduces), imported torch-free.
-zo import-sb3 tools/tests/fixtures/sb3/ppo.zip --env "$out/my_robot.toml" --out "$out/ppo.onnx"
+# 2. Your controller: a Stable-Baselines3 model.save zip (here SB3's PPO trained 1.4M steps
+#    on gymnasium's Hopper-v4, whose observation the spec reproduces), imported torch-free.
+zo import-sb3 docs/tutorial/ppo_hopper.zip --env "$out/my_robot.toml" --out "$out/ppo.onnx"
 zo eval --env "$out/my_robot.toml" --policy "$out/ppo.onnx" --seeds 0..9
 
 # 3. The attack: the Zero-One search over observations and actuation times, offline.
@@ -51,7 +51,7 @@ zo optimize --env "$out/my_robot.toml" --policy "$out/ppo.onnx" --threat obs+tim
 zo eval --env "$out/my_robot.toml" --policy "$out/ppo.onnx" --attack "schedule:$out/attack.json"
 
 # 4. The same attack on the three real-time processes, recorded for Foxglove.
-zo replay --schedule "$out/attack.json" --policy "$out/ppo.onnx" --speed 4 --mcap "$out/attack.mcap"
+zo replay --schedule "$out/attack.json" --policy "$out/ppo.onnx" --speed 1 --mcap "$out/attack.mcap"
 
 # 5. A report: how much scheduler jitter this controller takes.
 zo study jitter --env "$out/my_robot.toml" --policy "$out/ppo.onnx" --out "$out/jitter"

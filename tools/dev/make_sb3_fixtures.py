@@ -52,6 +52,33 @@ are committed, so nobody needs to run it unless the fixtures must change):
 (.deps/wheels comes from tools/setup.sh.) Training all five takes about 30 s on two CPU cores;
 the fixtures are reproducible on the same versions but need not be bit-identical elsewhere.
 
+--tutorial: the README tutorial's "your own" SB3 controller, in docs/tutorial/ (or --out DIR):
+
+  ppo_hopper.zip   PPO("MlpPolicy", gymnasium.make("Hopper-v4"), seed=0,
+                   policy_kwargs=dict(net_arch=[64, 64])): default Tanh, no VecNormalize,
+                   SB3's PPO defaults otherwise (n_steps 2048, batch 64, 10 epochs, gamma 0.99,
+                   lr 3e-4; --tutorial-hparams zoo takes rl-zoo's Hopper numbers instead: they
+                   train worse without its VecNormalize, 578 vs 2285 by 300k steps here).
+                   Up to 1.5M steps (--tutorial-steps) or 25 min (--tutorial-minutes); every 50k
+                   steps the policy is evaluated, one episode per seed 0..4 (env.reset(seed=s),
+                   predict(deterministic=True)), and the best checkpoint is model.save()d as is
+                   (optimizer state included, ~155 KB).
+  ppo_hopper.json  {sb3_version, torch_version, ..., hyperparameters, timesteps (of the best
+                   checkpoint), eval_mean, eval_std, eval_returns (per seed), checkpoints (every
+                   evaluation), observations (the first 20 of the saved policy's deterministic
+                   seed-0 rollout, raw float64), actions (predict(obs, deterministic=True), f32)}.
+
+    OMP_NUM_THREADS=1 /work/sb3-venv/bin/python tools/dev/make_sb3_fixtures.py --tutorial
+    /work/sb3-venv/bin/python tools/dev/make_sb3_fixtures.py --tutorial --verify   # numpy only
+
+Here (one CPU thread, torch 2.9.1, SB3 2.9.2, gymnasium 1.4.0, mujoco 3.17.0) it ran the full
+1.5M steps in 1129 s (~19 min, evaluations included, ~1330 steps/s); the best checkpoint is at
+1.4M steps with eval 3581.8 +- 10.5 (per seed 3584.7, 3586.6, 3597.2, 3573.5, 3567.2, all five
+episodes the full 1000 steps). Evaluations swing a lot between checkpoints (e.g. 3525 at 700k,
+127 at 550k, 1592 at 1.3M), hence keep-the-best. Seeded and single-threaded, a rerun on the same
+versions reproduced a pilot run's evaluations exactly. Ends with the same torch-free forward pass
+check as the fixtures (max |numpy f32 - predict| 1.8e-7 here).
+
 Tolerance: torch computes in float32 with MKL's summation order, so a reimplementation lands
 within rounding, not bit-exact: numpy f32, numpy f64 and a naive sequential f32 loop all stay
 under 1e-6 of the recorded actions here (worst: SAC on the far-out inputs, ~8e-7 in f32,
