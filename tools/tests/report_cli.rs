@@ -322,7 +322,8 @@ fn sharded_report_merged_equals_the_one_process_report() {
     let mut compared = 0;
     for entry in std::fs::read_dir(&one).unwrap() {
         let name = entry.unwrap().file_name();
-        if name == "runs.jsonl" {
+        // The record and the cost sheet hold wall times; everything else follows from the results.
+        if name == "runs.jsonl" || name == "COST.md" {
             continue;
         }
         let (a, b) = (std::fs::read(one.join(&name)).unwrap(), std::fs::read(merged.join(&name)).unwrap());

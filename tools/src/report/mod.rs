@@ -671,6 +671,7 @@ fn run_episode(
         total_reward: 0.0,
         steps: 0,
         wall_s: 0.0,
+        threads: Some(plan.threads),
         rollouts: None,
         rewards: vec![],
     };

@@ -119,6 +119,9 @@ pub struct Run {
     pub total_reward: f64,
     pub steps: usize,
     pub wall_s: f64,
+    /// The worker threads that wall time was spent on (absent in records before it was kept).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub threads: Option<usize>,
     /// Rollouts of the search (Zero-One rows only).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rollouts: Option<usize>,
@@ -130,7 +133,7 @@ pub struct Run {
 impl Run {
     /// The same episode result, whatever it cost to compute (the wall time).
     pub fn same_result(&self, other: &Run) -> bool {
-        Run { wall_s: 0.0, ..self.clone() } == Run { wall_s: 0.0, ..other.clone() }
+        Run { wall_s: 0.0, threads: None, ..self.clone() } == Run { wall_s: 0.0, threads: None, ..other.clone() }
     }
 }
 
@@ -216,6 +219,7 @@ mod tests {
             total_reward: -0.1 + seed as f64 / 3.0,
             steps: 7,
             wall_s: 0.5,
+            threads: Some(2),
             rollouts: Some(3),
             rewards: vec![1e-300, -0.0, 0.1],
         }
