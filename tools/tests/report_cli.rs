@@ -209,7 +209,9 @@ fn resumed_report_reruns_only_what_is_missing_bit_for_bit_and_bad_input_changes_
         t.lines()
             .map(|l| {
                 let mut v: Value = serde_json::from_str(l).unwrap();
+                // What the episode cost (its wall time, its threads) is not its result.
                 v.as_object_mut().unwrap().remove("wall_s");
+                v.as_object_mut().unwrap().remove("threads");
                 v.to_string()
             })
             .collect()
