@@ -27,6 +27,20 @@ pub struct EnvInfo {
     pub action_high: Vec<f64>,
 }
 
+/// A torch `nn.Linear` (`PREFIX.weight` [out, in], `PREFIX.bias` [out]) as a dense layer.
+pub(crate) fn dense_layer(prefix: &str, w: &Tensor, b: &Tensor, activation: Activation) -> Result<Layer, String> {
+    if w.shape.len() != 2 || b.shape != [w.shape[0]] {
+        return Err(format!("{prefix} has weight {:?} and bias {:?}", w.shape, b.shape));
+    }
+    Ok(Layer::Dense {
+        inputs: w.shape[1],
+        outputs: w.shape[0],
+        weight: w.data.clone(),
+        bias: b.data.clone(),
+        activation,
+    })
+}
+
 /// Imports `path`. `role = None` picks the adversary for `attack-*` files, else the victim.
 pub fn import(path: &Path, env: &EnvInfo, role: Option<Role>) -> Result<Bundle, ImportError> {
     import_checkpoint(Checkpoint::read(path)?, path, env, role)
@@ -85,17 +99,7 @@ pub fn import_checkpoint(
         sd.get(name).ok_or_else(|| layout(format!("'{key}' has no {name}")))
     };
     let dense = |prefix: &str, act: Activation| -> Result<Layer, ImportError> {
-        let (w, b) = (t(&format!("{prefix}.weight"))?, t(&format!("{prefix}.bias"))?);
-        if w.shape.len() != 2 || b.shape != [w.shape[0]] {
-            return Err(layout(format!("{prefix} has weight {:?} and bias {:?}", w.shape, b.shape)));
-        }
-        Ok(Layer::Dense {
-            inputs: w.shape[1],
-            outputs: w.shape[0],
-            weight: w.data.clone(),
-            bias: b.data.clone(),
-            activation: act,
-        })
+        dense_layer(prefix, t(&format!("{prefix}.weight"))?, t(&format!("{prefix}.bias"))?, act).map_err(layout)
     };
     let layers = if sd.contains_key("lstm.weight_ih_l0") {
         let (w_ih, w_hh) = (t("lstm.weight_ih_l0")?, t("lstm.weight_hh_l0")?);

@@ -148,16 +148,7 @@ pub fn import_bytes(
     };
     let dense = |prefix: &str, activation: Activation| -> Result<Layer, Sb3Error> {
         let (w, b) = (tensor(&format!("{prefix}.weight"))?, tensor(&format!("{prefix}.bias"))?);
-        if w.shape.len() != 2 || b.shape != [w.shape[0]] {
-            return Err(layout(format!("{prefix} has weight {:?} and bias {:?}", w.shape, b.shape)));
-        }
-        Ok(Layer::Dense {
-            inputs: w.shape[1],
-            outputs: w.shape[0],
-            weight: w.data.clone(),
-            bias: b.data.clone(),
-            activation,
-        })
+        crate::atla::dense_layer(prefix, w, b, activation).map_err(layout)
     };
     // nn.Sequential numbering: Linear at 0, activation at 1, Linear at 2, ...
     let sequential = |prefix: &str, activation: Activation| -> Result<Vec<Layer>, Sb3Error> {

@@ -17,7 +17,6 @@ use crate::PlantError;
 use crate::mujoco::{Array, Sim};
 use crate::plant::{InitialState, Plant, Snapshot, StepOutcome};
 use crate::spec::{LoadedSpec, Map, NoiseKind, Quantity, Source, When, quantity};
-use mujoco_rs::mujoco_c::mjtObj;
 
 #[derive(Debug, Clone)]
 struct ObsTerm {
@@ -274,7 +273,7 @@ impl SpecPlant {
     }
 
     pub fn body_names(&self) -> Vec<String> {
-        (0..self.sim.nbody()).map(|i| self.sim.id_to_name(mjtObj::mjOBJ_BODY, i).unwrap_or_default()).collect()
+        self.sim.body_names()
     }
 
     /// The simulator itself, for benchmarks that compare against bare `mj_step`.
@@ -316,19 +315,6 @@ impl SpecPlant {
         self.sim.clear_warnings();
         self.readings = self.read();
     }
-
-    fn integrate(&mut self, steps: u32, h: f64) {
-        let own = self.period.timestep();
-        if h != own {
-            self.sim.set_timestep(h);
-        }
-        for _ in 0..steps {
-            self.sim.step();
-        }
-        if h != own {
-            self.sim.set_timestep(own);
-        }
-    }
 }
 
 impl Plant for SpecPlant {
@@ -348,9 +334,7 @@ impl Plant for SpecPlant {
         &self.high
     }
     fn actuator_name(&self, index: usize) -> String {
-        let named = self.sim.id_to_name(mjtObj::mjOBJ_ACTUATOR, index).filter(|n| !n.is_empty());
-        let joint = || self.sim.actuator_joint(index).and_then(|j| self.sim.id_to_name(mjtObj::mjOBJ_JOINT, j));
-        named.or_else(|| joint().map(|j| format!("{j} motor"))).unwrap_or_else(|| format!("#{index}"))
+        self.sim.actuator_label(index)
     }
     fn period(&self) -> ControlPeriod {
         self.period
@@ -415,9 +399,10 @@ impl Plant for SpecPlant {
         debug_assert_eq!(action.len(), self.act_dim());
         self.sim.ctrl_mut().copy_from_slice(action);
         let plan = plan_substeps(&self.period, held, mode);
-        self.integrate(plan.steps, plan.step);
+        let own = self.period.timestep();
+        self.sim.integrate(own, plan.steps, plan.step);
         if plan.remainder > 0.0 {
-            self.integrate(1, plan.remainder);
+            self.sim.integrate(own, 1, plan.remainder);
         }
         // A zero-length hold moves nothing: what was read stays (derived data may be stale
         // after a restore, so it is not read again).

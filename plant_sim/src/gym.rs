@@ -67,7 +67,7 @@ impl GymPlant {
     }
 
     pub fn body_names(&self) -> Vec<String> {
-        (0..self.sim.nbody()).map(|i| self.sim.id_to_name(mjtObj::mjOBJ_BODY, i).unwrap_or_default()).collect()
+        self.sim.body_names()
     }
 
     /// The simulator itself, for benchmarks that compare against bare `mj_step`.
@@ -79,21 +79,6 @@ impl GymPlant {
         match self.spec.id {
             EnvId::AntV4 => self.sim.xpos()[3 * self.torso],
             _ => self.sim.qpos()[0],
-        }
-    }
-
-    /// Integrates the current controls for `steps` steps of `h` (restoring the model's
-    /// own step afterwards if it had to change).
-    fn integrate(&mut self, steps: u32, h: f64) {
-        let own = self.period.timestep();
-        if h != own {
-            self.sim.set_timestep(h);
-        }
-        for _ in 0..steps {
-            self.sim.step();
-        }
-        if h != own {
-            self.sim.set_timestep(own);
         }
     }
 
@@ -141,9 +126,7 @@ impl Plant for GymPlant {
         &self.high
     }
     fn actuator_name(&self, index: usize) -> String {
-        let named = self.sim.id_to_name(mjtObj::mjOBJ_ACTUATOR, index).filter(|n| !n.is_empty());
-        let joint = || self.sim.actuator_joint(index).and_then(|j| self.sim.id_to_name(mjtObj::mjOBJ_JOINT, j));
-        named.or_else(|| joint().map(|j| format!("{j} motor"))).unwrap_or_else(|| format!("#{index}"))
+        self.sim.actuator_label(index)
     }
     fn period(&self) -> ControlPeriod {
         self.period
@@ -202,9 +185,10 @@ impl Plant for GymPlant {
         self.sim.ctrl_mut().copy_from_slice(action);
         let x_before = self.progress_x;
         let plan = plan_substeps(&self.period, held, mode);
-        self.integrate(plan.steps, plan.step);
+        let own = self.period.timestep();
+        self.sim.integrate(own, plan.steps, plan.step);
         if plan.remainder > 0.0 {
-            self.integrate(1, plan.remainder);
+            self.sim.integrate(own, 1, plan.remainder);
         }
         // A zero-length hold moves nothing. Reading the coordinate anyway would read Ant's
         // xpos, derived data that a restored snapshot does not refresh: it would still hold

@@ -216,6 +216,33 @@ impl Sim {
             .collect()
     }
 
+    /// Every body's name, world first (empty for unnamed bodies).
+    pub(crate) fn body_names(&self) -> Vec<String> {
+        (0..self.nbody()).map(|i| self.id_to_name(ffi::mjtObj::mjOBJ_BODY, i).unwrap_or_default()).collect()
+    }
+
+    /// An actuator's name, else "JOINT motor" after the joint it drives (gymnasium's models
+    /// leave most actuators unnamed), else its index.
+    pub(crate) fn actuator_label(&self, index: usize) -> String {
+        let named = self.id_to_name(ffi::mjtObj::mjOBJ_ACTUATOR, index).filter(|n| !n.is_empty());
+        let joint = || self.actuator_joint(index).and_then(|j| self.id_to_name(ffi::mjtObj::mjOBJ_JOINT, j));
+        named.or_else(|| joint().map(|j| format!("{j} motor"))).unwrap_or_else(|| format!("#{index}"))
+    }
+
+    /// Integrates the current controls for `steps` steps of `h`, restoring the timestep
+    /// `own` afterwards if `h` differs (the exact timing model's remainder step).
+    pub(crate) fn integrate(&mut self, own: f64, steps: u32, h: f64) {
+        if h != own {
+            self.set_timestep(h);
+        }
+        for _ in 0..steps {
+            self.step();
+        }
+        if h != own {
+            self.set_timestep(own);
+        }
+    }
+
     pub(crate) fn name_to_id(&self, kind: ffi::mjtObj, name: &str) -> Option<usize> {
         let c = CString::new(name).ok()?;
         // SAFETY: valid model and NUL-terminated name.
