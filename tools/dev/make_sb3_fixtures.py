@@ -134,6 +134,17 @@ DEFAULT_ACTIVATION = {"PPO": "tanh", "A2C": "tanh", "SAC": "relu", "TD3": "relu"
 # --------------------------------------------------------------------------------------
 
 
+
+def library_versions(sb3, torch, gym, mujoco):
+    """The versions a fixture was made with, recorded beside it."""
+    return {
+        "sb3_version": sb3.__version__,
+        "torch_version": torch.__version__,
+        "gymnasium_version": gym.__version__,
+        "mujoco_version": mujoco.__version__,
+        "numpy_version": np.__version__,
+    }
+
 def sample_observations() -> np.ndarray:
     """40 observations from a seeded random-action rollout plus 10 far-out ones (float64)."""
     import gymnasium as gym
@@ -267,11 +278,7 @@ def train_and_write(out: Path) -> None:
         record = {
             "algo": algo,
             "env": ENV_ID,
-            "sb3_version": sb3.__version__,
-            "torch_version": torch.__version__,
-            "gymnasium_version": gym.__version__,
-            "mujoco_version": mujoco.__version__,
-            "numpy_version": np.__version__,
+            **library_versions(sb3, torch, gym, mujoco),
             "seed": SEED,
             "total_timesteps": steps,
             "policy_kwargs": policy_kwargs,
@@ -641,11 +648,7 @@ def train_tutorial(out: Path, total_timesteps: int, hparams: str, max_minutes: f
     record = {
         "algo": "PPO",
         "env": ENV_ID,
-        "sb3_version": sb3.__version__,
-        "torch_version": torch.__version__,
-        "gymnasium_version": gym.__version__,
-        "mujoco_version": mujoco.__version__,
-        "numpy_version": np.__version__,
+        **library_versions(sb3, torch, gym, mujoco),
         "seed": SEED,
         "policy_kwargs": policy_kwargs,
         "activation_fn": "tanh",

@@ -237,7 +237,8 @@ pub struct ReportDubinsArgs {
     /// Inner PGD: directional or targeted.
     #[arg(long, default_value = "directional")]
     pub pgd: PgdMode,
-    /// Episode length cap (SafeRL times out at 1000).
+    /// Episode length cap (SafeRL times out once more than 1000 s have elapsed: step 1001 at
+    /// 1 s a step, sooner when the timing threat lengthens the holds).
     #[arg(long, default_value_t = 1000)]
     pub steps: usize,
     /// Worker threads of the search (default: all cores). Results do not depend on it.
