@@ -6,8 +6,10 @@ with an MCAP, then the run is checked, independently of zo:
 - every stream's messages, read back with the official `mcap` reader, carry consecutive
   sequence numbers (the payload's `seq` and the MCAP record's own `sequence`): nothing
   lost, nothing repeated; the per-topic counts match the steps run; the summary is there;
-- every process's resident memory (VmRSS from /proc, sampled every 2 s) is reported at the
-  start and the end: a leak shows as growth;
+- every process's memory stays flat: its anonymous resident memory (RssAnon from /proc,
+  which leaves out the shared-memory segments and file pages; sampled every 2 s) may not
+  grow by more than --max-growth-kib between the first sample after the warm-up (the first
+  10 s or 15 % of the run, whichever is longer) and the last sample before the end;
 - the episode ran all its steps.
 
 Usage: .deps/venv/bin/python tools/soak.py [--seconds 600] [--out DIR] [--zo target/release/zo]
@@ -40,11 +42,11 @@ def children(pid):
     return out
 
 
-def rss_kib(pid):
+def rss_kib(pid, field="RssAnon"):
     try:
         with open(f"/proc/{pid}/status") as f:
             for line in f:
-                if line.startswith("VmRSS:"):
+                if line.startswith(field + ":"):
                     return int(line.split()[1])
     except OSError:
         return None
@@ -97,6 +99,8 @@ def main():
     ap.add_argument("--seconds", type=float, default=600.0)
     ap.add_argument("--out", default="/tmp/zo-soak")
     ap.add_argument("--zo", default="target/release/zo")
+    ap.add_argument("--max-growth-kib", type=int, default=2048,
+                    help="the most any process's RssAnon may grow after the warm-up (KiB)")
     args = ap.parse_args()
     steps = int(round(args.seconds * 1000))  # 8 ms periods at speed 8: 1 ms of wall time each
     os.makedirs(args.out, exist_ok=True)
@@ -128,12 +132,21 @@ def main():
               "live": {k: result.get(k) for k in ("steps", "terminated", "deadline_misses", "wall_s", "bit_identical",
                                                   "hop_latency_us", "actuation_error_us")},
               "mcap_bytes": os.path.getsize(mcap) if os.path.exists(mcap) else None}
-    # RSS: the first sample with all three processes up (after start-up), and the last.
+    # RssAnon: the first sample with every process up after the warm-up, and the last one
+    # before the run's end (which writes its outputs).
+    warm_up = max(10.0, 0.15 * args.seconds)
     full = [s for s in samples if all(p in s for p in PROCESSES)]
-    if len(full) >= 2:
-        first, last = full[0], full[-1]
+    steady = [s for s in full if s["t_s"] >= warm_up][:-1] or full
+    report["rss_samples_kib"] = samples
+    if len(steady) >= 2:
+        first, last = steady[0], steady[-1]
         report["rss_kib"] = {p: {"start": first[p], "end": last[p], "growth": last[p] - first[p]} for p in PROCESSES}
         report["rss_window_s"] = [first["t_s"], last["t_s"]]
+        for p in PROCESSES:
+            growth = last[p] - first[p]
+            if growth > args.max_growth_kib:
+                failures.append(f"{p}: RssAnon grew by {growth} KiB in {last['t_s'] - first['t_s']:.0f} s "
+                                f"(at most {args.max_growth_kib})")
     else:
         failures.append("too few memory samples (the run ended within seconds)")
     if result:

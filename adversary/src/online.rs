@@ -259,6 +259,26 @@ pub fn rollout_cost(
     Ok(clock.elapsed() / plan.rollouts.max(1) as u32)
 }
 
+/// What the run's report keeps of a partition's plan.
+#[derive(Debug, Clone, Copy)]
+struct PlanSummary {
+    budget: usize,
+    search_ns: u64,
+    predicted_cost: f64,
+    refined: Option<(usize, bool)>,
+}
+
+impl PlanSummary {
+    fn of(plan: &PartitionPlan) -> PlanSummary {
+        PlanSummary {
+            budget: plan.budget,
+            search_ns: plan.search_ns,
+            predicted_cost: plan.predicted_cost,
+            refined: plan.refined,
+        }
+    }
+}
+
 /// Why the real-time side lost its planner.
 #[derive(Debug, thiserror::Error)]
 pub enum LinkError {
@@ -266,8 +286,8 @@ pub enum LinkError {
     Stopped,
     #[error("the online planner failed: {0}")]
     Failed(String),
-    #[error("the online planner panicked")]
-    Panicked,
+    #[error("the online planner panicked: {0}")]
+    Panicked(String),
 }
 
 /// What an online run's planning did, per partition (the latest plan of each).
@@ -291,7 +311,11 @@ pub struct Link {
     thread: Option<std::thread::JoinHandle<Result<(), String>>>,
     /// Replies still owed by the planner (one per state sent).
     owed: usize,
-    plans: Vec<Option<PartitionPlan>>,
+    /// The plans of the running partition and later ones; earlier ones are dropped as the
+    /// run moves on (an hour at 1 kHz is 180 000 partitions), leaving their summaries.
+    plans: std::collections::BTreeMap<usize, PartitionPlan>,
+    /// Per partition, what its latest plan cost and predicted (the run's report).
+    summaries: Vec<Option<PlanSummary>>,
     tau: usize,
     toward: Option<crate::sensor::TowardTargets>,
     rng: schedules::rng::Rng,
@@ -352,7 +376,8 @@ impl Link {
             from_planner,
             thread: Some(thread),
             owed: 1,
-            plans: vec![],
+            plans: Default::default(),
+            summaries: vec![],
             tau,
             toward,
             rng: schedules::rng::Rng::new(seed, schedules::rng::Stream::PgdStart),
@@ -373,21 +398,25 @@ impl Link {
         use std::sync::mpsc::TryRecvError;
         while self.owed > 0 {
             let reply = if block {
-                self.from_planner.recv().map_err(|_| LinkError::Stopped)?
+                match self.from_planner.recv() {
+                    Ok(r) => r,
+                    Err(_) => return Err(self.why_stopped()),
+                }
             } else {
                 match self.from_planner.try_recv() {
                     Ok(r) => r,
                     Err(TryRecvError::Empty) => return Ok(()),
-                    Err(TryRecvError::Disconnected) => return Err(LinkError::Stopped),
+                    Err(TryRecvError::Disconnected) => return Err(self.why_stopped()),
                 }
             };
             self.owed -= 1;
             if let Some(plan) = reply {
                 let k = plan.index;
-                if self.plans.len() <= k {
-                    self.plans.resize(k + 1, None);
+                if self.summaries.len() <= k {
+                    self.summaries.resize(k + 1, None);
                 }
-                self.plans[k] = Some(plan);
+                self.summaries[k] = Some(PlanSummary::of(&plan));
+                self.plans.insert(k, plan);
             }
         }
         Ok(())
@@ -399,7 +428,9 @@ impl Link {
         let (k, j) = (i / self.tau, i % self.tau);
         self.take_replies(self.lockstep && j == 0 && k > 0)?;
         if j == 0 {
-            if let Some(Some(plan)) = self.plans.get(k) {
+            // Partitions before k never run again.
+            self.plans = self.plans.split_off(&k);
+            if let Some(plan) = self.plans.get(&k) {
                 self.rng = schedules::rng::Rng::keyed(
                     self.seed,
                     schedules::rng::Stream::PgdStart,
@@ -407,7 +438,7 @@ impl Link {
                 );
             }
         }
-        match self.plans.get(k).and_then(|p| p.as_ref()) {
+        match self.plans.get(&k) {
             Some(plan) => {
                 let at = i - plan.first_step;
                 Ok((plan.gamma_after[at], plan.targets.get(at).cloned()))
@@ -470,9 +501,19 @@ impl Link {
         crate::sensor::apply(z, delta, zs);
     }
 
+    /// Why the planner thread hung up: its error or its panic's message, which a user needs
+    /// more than "it stopped".
+    fn why_stopped(&mut self) -> LinkError {
+        match self.thread.take().map(|t| t.join()) {
+            Some(Ok(Err(e))) => LinkError::Failed(e),
+            Some(Err(panic)) => LinkError::Panicked(panic_message(panic.as_ref())),
+            _ => LinkError::Stopped,
+        }
+    }
+
     /// Stops the planner and reports what it did.
     pub fn finish(mut self) -> Result<LinkReport, LinkError> {
-        let plans: Vec<&PartitionPlan> = self.plans.iter().flatten().collect();
+        let plans: Vec<&PlanSummary> = self.summaries.iter().flatten().collect();
         let report = LinkReport {
             budgets: plans.iter().map(|p| p.budget).collect(),
             search_ms: plans.iter().map(|p| p.search_ns as f64 / 1e6).collect(),
@@ -483,8 +524,16 @@ impl Link {
         self.to_planner = None;
         match self.thread.take().map(|t| t.join()) {
             Some(Ok(Err(e))) => Err(LinkError::Failed(e)),
-            Some(Err(_)) => Err(LinkError::Panicked),
+            Some(Err(panic)) => Err(LinkError::Panicked(panic_message(panic.as_ref()))),
             _ => Ok(report),
         }
+    }
+}
+
+fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
+    match (panic.downcast_ref::<&str>(), panic.downcast_ref::<String>()) {
+        (Some(s), _) => (*s).to_string(),
+        (_, Some(s)) => s.clone(),
+        _ => "no message".to_string(),
     }
 }

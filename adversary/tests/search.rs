@@ -9,6 +9,7 @@ use adversary::search::{AttackConfig, AttackError, SearchKind, Setting, TimePrio
 use controller::BundlePolicy;
 use controller::bundle::Bundle;
 use plant_sim::{AnyPlant, EnvId};
+use schedules::protocol::Protocol;
 use schedules::rng::{Rng, Stream};
 use schedules::schedule::{Schedule, Threat};
 
@@ -257,5 +258,44 @@ fn the_alternating_prior_makes_one_partition_at_least_as_strong_as_the_baseline(
         // Whatever was kept replays exactly.
         let back = replay(&mut plant, &victim, &with.schedule).unwrap();
         assert_eq!(back.total_reward.to_bits(), a.to_bits());
+    }
+}
+
+/// Every optimizer under every threat and protocol, through the whole search (look-ahead,
+/// the alternating prior, the paper protocol's judge), at every small budget and at each
+/// population boundary: the episode runs to the end and the schedule validates. The online
+/// planner's fitted budgets take the same path (`Planner::search`), down to 1.
+#[test]
+fn the_search_runs_to_the_end_at_every_budget() {
+    let env = EnvId::HalfCheetahV4;
+    let bundle = builtin(env);
+    let victim = BundlePolicy::new(&bundle);
+    let mut budgets: Vec<usize> = (1..=45).collect();
+    budgets.extend([59, 60, 61, 79, 80, 81, 101, 121]);
+    for protocol in [Protocol::Design, Protocol::Paper] {
+        for threat in [Threat::Observation, Threat::Timing, Threat::Combined] {
+            for optimizer in [OptimizerKind::Sracos, OptimizerKind::Cem, OptimizerKind::CmaEs, OptimizerKind::Random] {
+                for (k, &budget) in budgets.iter().enumerate() {
+                    let mut cfg = AttackConfig {
+                        tau: 1 + k % 3,
+                        steps: 3,
+                        budget,
+                        optimizer,
+                        protocol,
+                        batch: 1 + k % 2,
+                        prior: if k % 2 == 0 { TimePrior::Alternating } else { TimePrior::None },
+                        ..config(threat)
+                    };
+                    if protocol == Protocol::Design && k % 3 == 0 {
+                        cfg.lookahead = cfg.tau;
+                    }
+                    let what = format!("{protocol:?} {threat} {optimizer} budget {budget} τ {}", cfg.tau);
+                    let out = optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {})
+                        .unwrap_or_else(|e| panic!("{what}: {e}"));
+                    out.schedule.validate().unwrap_or_else(|e| panic!("{what}: {e}"));
+                    assert_eq!(out.schedule.summary.steps, 3, "{what}");
+                }
+            }
+        }
     }
 }

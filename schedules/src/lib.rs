@@ -22,6 +22,8 @@
 //! ```
 
 #[cfg(feature = "ipc")]
+pub mod floor;
+#[cfg(feature = "ipc")]
 pub mod ipc;
 pub mod names;
 #[cfg(feature = "ipc")]
@@ -29,5 +31,6 @@ pub mod process;
 pub mod protocol;
 pub mod rng;
 pub mod schedule;
+pub mod spool;
 pub mod timing;
 pub mod tuning;

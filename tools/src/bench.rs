@@ -19,6 +19,8 @@ pub fn run(cmd: BenchCommand) -> CmdResult {
         BenchCommand::Plant(args) => plant(args),
         BenchCommand::Policy(args) => policy(args),
         BenchCommand::Attack(args) => attack(args),
+        BenchCommand::Realtime(args) => crate::bench_realtime::realtime(args),
+        BenchCommand::FloorMember(args) => crate::bench_realtime::floor_member(args),
     }
 }
 

@@ -919,6 +919,54 @@ pub enum BenchCommand {
     /// Cost of one Zero-One candidate rollout, split into physics, policy, PGD, optimizer and
     /// restore, against bare MuJoCo stepping measured in the same run.
     Attack(BenchAttackArgs),
+    /// The real-time loop's hops and actuation error at 1 kHz, 125 Hz and 20 Hz, each beside
+    /// the machine's floor for the same design measured in the same minute.
+    Realtime(BenchRealtimeArgs),
+    /// One member of a floor ring (`zo bench realtime` starts three).
+    #[command(hide = true)]
+    FloorMember(BenchFloorMemberArgs),
+}
+
+#[derive(Debug, Args)]
+#[command(after_long_help = "Examples:\n  \
+    zo bench realtime            # ~4 minutes: 1 kHz × 5000, 125 Hz × 1000, 20 Hz × 1000 instants\n  \
+    zo bench realtime --quick    # seconds: the same runs, short\n  \
+    zo bench realtime --rates 1000 --json\n\n\
+    Per rate, in the same minute: a ring of three processes passing a token with the loop's waits\n\
+    (sleep to 100 µs before the due instant, then poll, yielding) over plain shared memory, the\n\
+    same ring over iceoryx2 with the loop's message types (loaned and read in place, no event),\n\
+    then the loop (`zo live`, built-in victim, clean, faithful actuation). Ratios loop ÷ floor:\n\
+    hops against hops, the loop's actuation error against the ring's chain of three hops.\n\
+    Goal: ≤ 1.5 at p50 and ≤ 2 at p99. Run it on an idle machine: anything beside it moves both.")]
+pub struct BenchRealtimeArgs {
+    /// Only these rates (Hz; of 1000, 125, 20).
+    #[arg(long, value_delimiter = ',', value_name = "HZ,...")]
+    pub rates: Option<Vec<u32>>,
+    /// Instants per run (default per rate: 5000 at 1 kHz, 1000 at 125 and 20 Hz).
+    #[arg(long)]
+    pub instants: Option<usize>,
+    /// Short runs (300, 60 and 20 instants): checks the bench runs, measures little.
+    #[arg(long)]
+    pub quick: bool,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct BenchFloorMemberArgs {
+    #[arg(long)]
+    pub transport: schedules::floor::Transport,
+    #[arg(long)]
+    pub session: String,
+    #[arg(long)]
+    pub period_ns: u64,
+    #[arg(long)]
+    pub instants: u64,
+    #[arg(long)]
+    pub t0_ns: u64,
+    #[arg(long)]
+    pub member: usize,
 }
 
 #[derive(Debug, Args)]

@@ -2,6 +2,7 @@
 //! its own module; this file only maps errors to exit codes (2 bad input, 1 failure).
 
 mod bench;
+mod bench_realtime;
 mod chart;
 mod cli;
 mod eval;

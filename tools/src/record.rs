@@ -115,7 +115,10 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
     let mut writer = match &part {
         Some(part) => {
             let file = BufWriter::new(File::create(part)?);
-            let opts = mcap::WriteOptions::new().compression(None).chunk_size(Some(64 * 1024)).profile("zo");
+            // The writer keeps an index entry (~300 B) per chunk for the summary: 1 MiB chunks
+            // (at most one per 100 ms flush at 1 kHz) keep zo's memory flat on long runs, where
+            // 64 KiB chunks grew it by 2 MB in 3 minutes.
+            let opts = mcap::WriteOptions::new().compression(None).chunk_size(Some(1 << 20)).profile("zo");
             Some(opts.create(file)?)
         }
         None => None,

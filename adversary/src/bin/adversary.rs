@@ -31,7 +31,8 @@ use schedules::ipc::{
 };
 use schedules::process::Failure;
 use schedules::rng::{Rng, Stream};
-use schedules::schedule::{Actuation, Header, OnlineRun, Schedule, Steps};
+use schedules::schedule::{Actuation, Header, OnlineRun, Schedule};
+use schedules::spool::StepSpool;
 use schedules::timing::ControlPeriod;
 use serde_json::json;
 
@@ -121,14 +122,30 @@ struct Task<'a> {
     zs: Vec<f64>,
     shadow: Vec<f64>,
     target_row: Vec<f64>,
-    /// What the run applied and observed, per step.
-    trace: Steps,
+    /// What the run applied and observed, per step, on disk while the run lasts (memory
+    /// stays flat); only with `--save-schedule`, the one use of it.
+    trace: Option<StepSpool>,
 }
 
 impl<'a> Task<'a> {
-    fn new(attack: Attack<'a>, victim: BundlePolicy, h: &Header, records_targets: bool) -> Task<'a> {
+    fn new(
+        attack: Attack<'a>,
+        victim: BundlePolicy,
+        h: &Header,
+        records_targets: bool,
+        save_to: Option<&std::path::Path>,
+    ) -> Result<Task<'a>, Failure> {
         let (od, m) = (h.obs_dim, h.act_dim);
-        Task {
+        let trace = match save_to {
+            Some(path) => {
+                let mut spool = StepSpool::beside(path, od, m)
+                    .map_err(|e| anyhow::anyhow!("{}: cannot keep the run's record beside it: {e}", path.display()))?;
+                spool.push_gamma(0.0).map_err(anyhow::Error::from)?;
+                Some(spool)
+            }
+            None => None,
+        };
+        Ok(Task {
             attack,
             victim,
             perturbs: h.threat.perturbs_observation(),
@@ -139,8 +156,8 @@ impl<'a> Task<'a> {
             zs: vec![0.0; od],
             shadow: vec![0.0; m],
             target_row: vec![0.0; m],
-            trace: Steps { gamma: vec![0.0], ..Steps::default() },
-        }
+            trace,
+        })
     }
 
     /// γ_{i+1} and, online, the plan row of step i (0 and none past the last step).
@@ -191,17 +208,23 @@ impl<'a> Task<'a> {
     }
 
     /// After the observation went out: advance the victim copy and record the step.
-    fn released(&mut self, obs: &[f64], next_gamma: f64, perturbed: bool) {
+    fn released(&mut self, obs: &[f64], next_gamma: f64, perturbed: bool) -> std::io::Result<()> {
         self.victim.act_on_z(&self.zs, &mut self.shadow);
-        self.trace.gamma.push(next_gamma);
-        self.trace.predicted_observation.push(obs.to_vec());
+        self.gamma = next_gamma;
+        let Some(trace) = self.trace.as_mut() else { return Ok(()) };
+        trace.push_gamma(next_gamma)?;
+        trace.push_observation(obs)?;
         if perturbed {
-            self.trace.delta.push(self.delta.clone());
+            trace.push_delta(&self.delta)?;
             if self.records_targets {
-                self.trace.target.push(self.target_row.clone());
+                trace.push_target(&self.target_row)?;
             }
         }
-        self.gamma = next_gamma;
+        Ok(())
+    }
+
+    fn record_reward(&mut self, reward: f64) -> std::io::Result<()> {
+        self.trace.as_mut().map_or(Ok(()), |t| t.push_reward(reward))
     }
 }
 
@@ -325,7 +348,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let (mut total, mut steps, mut terminated) = (0.0, 0usize, false);
     let mut stats = Stats::new();
     let records_targets = cfg_online.as_ref().is_some_and(|c| c.uses_pgd());
-    let mut task = Task::new(attack, victim, h, records_targets);
+    let mut task = Task::new(attack, victim, h, records_targets, args.save_schedule.as_deref())?;
     let cpu_start = (thread_cpu_ns(), process_cpu_ns());
     let wall_start = monotonic_ns();
     // Each request goes out ahead of its instant, right after the previous observation;
@@ -366,7 +389,7 @@ fn run(args: Args) -> Result<(), Failure> {
         if i > 0 {
             total += state.reward;
             steps += 1;
-            task.trace.predicted_reward.push(state.reward);
+            task.record_reward(state.reward).map_err(spool_failed)?;
             if state.terminated != 0 {
                 terminated = true;
                 break;
@@ -406,7 +429,7 @@ fn run(args: Args) -> Result<(), Failure> {
         to_plant.send(request)?;
         // Off the critical path: bookkeeping, and the victim copy's recurrent state (for PGD).
         wake.drain()?;
-        task.released(obs, next_gamma, perturbed);
+        task.released(obs, next_gamma, perturbed).map_err(spool_failed)?;
     }
     let (attack, trace) = (task.attack, task.trace);
     let wall_ns = monotonic_ns().saturating_sub(wall_start).max(1);
@@ -429,7 +452,8 @@ fn run(args: Args) -> Result<(), Failure> {
             if let Some(path) = &args.save_schedule {
                 let mut header = h.clone();
                 header.search.online = None;
-                Schedule::assemble(header, trace, terminated).write(path)?;
+                let steps = trace.expect("a spool with --save-schedule").into_steps().map_err(spool_failed)?;
+                Schedule::assemble(header, steps, terminated).write(path)?;
             }
             serde_json::Value::Null
         }
@@ -499,7 +523,7 @@ fn save_online(
     cfg: Option<AttackConfig>,
     env: &EnvRef,
     period: &ControlPeriod,
-    trace: Steps,
+    trace: Option<StepSpool>,
     terminated: bool,
 ) -> Result<serde_json::Value, Failure> {
     let h = &schedule.header;
@@ -516,9 +540,14 @@ fn save_online(
         let mut header = search_header(cfg, metric.as_ref(), env, period, dims, &h.policy_sha256, initial);
         header.search.online =
             Some(OnlineRun { actuation: args.actuation, speed: args.speed, budgets, unplanned_steps: unplanned });
-        Schedule::assemble(header, trace, terminated).write(path).map_err(anyhow::Error::from)?;
+        let steps = trace.expect("a spool with --save-schedule").into_steps().map_err(spool_failed)?;
+        Schedule::assemble(header, steps, terminated).write(path).map_err(anyhow::Error::from)?;
     }
     Ok(online_report)
+}
+
+fn spool_failed(e: std::io::Error) -> Failure {
+    Failure::Runtime(anyhow::anyhow!("--save-schedule: writing the run's record failed: {e}"))
 }
 
 /// What the loop itself measured, besides the timing statistics.

@@ -58,7 +58,13 @@ impl Optimizer for Cem {
     fn tell(&mut self, points: Vec<Vec<f64>>, values: &[f64]) {
         let mut order: Vec<usize> = (0..points.len()).collect();
         order.sort_by(|&a, &b| values[a].total_cmp(&values[b]));
-        let elites = ((points.len() as f64 * self.settings.elite_fraction).round() as usize).clamp(2, points.len());
+        // At least two elites, so σ learns a spread, except from the one point a budget's
+        // remainder can leave for the last generation (its update is then never used).
+        let n_points = points.len();
+        if n_points == 0 {
+            return;
+        }
+        let elites = ((n_points as f64 * self.settings.elite_fraction).round() as usize).max(2).min(n_points);
         let n = elites as f64;
         let w = self.settings.smoothing;
         for d in 0..self.mean.len() {

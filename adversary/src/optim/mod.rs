@@ -122,3 +122,61 @@ fn start_point(dim: usize, start: Option<&[f64]>) -> Vec<f64> {
 fn uniform_point(rng: &mut Rng, dim: usize, lower: f64, upper: f64) -> Vec<f64> {
     (0..dim).map(|_| rng.uniform_in(lower, upper)).collect()
 }
+
+#[cfg(test)]
+mod tests {
+    use schedules::rng::Stream;
+    use schedules::tuning::{CemSettings, CmaSettings};
+
+    use super::*;
+
+    /// The budgets where a run's shape changes: small ones, each population's edges (CEM's
+    /// budget/15 and its floors of 10 and 40, CMA-ES's λ), SRACOS's train-size thresholds.
+    fn edge_budgets() -> Vec<usize> {
+        let mut budgets: Vec<usize> = (1..=130).collect();
+        for edge in [150, 200, 400, 600, 601, 1000, 1500] {
+            budgets.extend([edge - 1, edge, edge + 1]);
+        }
+        budgets.sort_unstable();
+        budgets.dedup();
+        budgets
+    }
+
+    /// No optimizer panics, asks for an empty or oversized batch, leaves the box or misses
+    /// the budget, at any budget, dimension or tuning `zo optimize` accepts.
+    #[test]
+    fn every_optimizer_runs_every_budget_to_the_end() {
+        let cems = [CemSettings::STRONGEST, CemSettings::AUTHORS, CemSettings::FIRST, CemSettings {
+            generations: 1000,
+            min_population: 2,
+            elite_fraction: 1e-9,
+            ..CemSettings::AUTHORS
+        }];
+        let cmas = [CmaSettings::default(), CmaSettings { population: Some(2), initial_sigma: 3.0 }];
+        let budgets = edge_budgets();
+        for kind in [OptimizerKind::Sracos, OptimizerKind::Cem, OptimizerKind::CmaEs, OptimizerKind::Random] {
+            for dim in [1, 2, 7, 61] {
+                for (t, &budget) in budgets.iter().enumerate() {
+                    let tuning = Tuning { cem: cems[t % cems.len()], cma: cmas[t % cmas.len()] };
+                    tuning.check().unwrap();
+                    let batch = 1 + t % 3;
+                    let start = vec![0.9; dim];
+                    let start = (t % 2 == 0).then_some(start.as_slice());
+                    let rng = Rng::keyed(t as u64, Stream::Optimizer, &[dim as u64]);
+                    let mut optimizer = kind.build(dim, budget, batch, &tuning, start, rng);
+                    let mut evaluated = 0;
+                    let best = minimize(optimizer.as_mut(), budget, |_, points| {
+                        evaluated += points.len();
+                        for p in points {
+                            assert!(p.len() == dim && p.iter().all(|x| (-1.0..=1.0).contains(x)), "{kind:?} {p:?}");
+                        }
+                        // Ties and a constant stretch exercise the sorts and the elite cut.
+                        points.iter().map(|p| (p[0] * 4.0).round()).collect()
+                    });
+                    assert_eq!(evaluated, budget, "{kind:?}, dim {dim}, budget {budget}");
+                    assert!(best.is_some_and(|b| b.index < budget));
+                }
+            }
+        }
+    }
+}

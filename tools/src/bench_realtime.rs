@@ -1,0 +1,233 @@
+//! `zo bench realtime`: the real-time loop against the machine's floor for its design, at
+//! each rate, in one invocation. Per rate, interleaved in the same minute: the floor ring
+//! over plain shared memory, the floor ring over iceoryx2 with the loop's message types
+//! (`schedules::floor`, three `zo bench floor-member` processes), then the loop itself
+//! (`zo live`, the three real processes, faithful actuation). It prints each figure and
+//! the ratios loop ÷ floor; the goal is ≤ 1.5 at p50 and ≤ 2 at p99 for hops, and for the
+//! loop's actuation error against the floor's chain of three hops. Figures, never pass/fail.
+
+use std::process::{Command, Stdio};
+
+use schedules::floor::{MemberSamples, Ring, Transport};
+use serde::Serialize;
+use serde_json::{Value, json};
+
+use crate::cli::{BenchFloorMemberArgs, BenchRealtimeArgs};
+use crate::failure::{CmdResult, Classify, Failure, bad_input};
+use crate::output::say;
+
+/// One rate: what runs the loop there (a built-in victim, at a speed that gives the rate).
+#[derive(Debug, Clone, Copy)]
+struct Rate {
+    hz: u32,
+    env: &'static str,
+    speed: f64,
+    instants: usize,
+    quick_instants: usize,
+}
+
+/// Hopper's ΔT is 8 ms (125 Hz at speed 1, 1 kHz at speed 8), HalfCheetah's 50 ms (20 Hz).
+const RATES: [Rate; 3] = [
+    Rate { hz: 1000, env: "Hopper-v4", speed: 8.0, instants: 5000, quick_instants: 300 },
+    Rate { hz: 125, env: "Hopper-v4", speed: 1.0, instants: 1000, quick_instants: 60 },
+    Rate { hz: 20, env: "HalfCheetah-v4", speed: 1.0, instants: 1000, quick_instants: 20 },
+];
+
+/// Percentiles of a set of samples (µs).
+#[derive(Debug, Clone, Copy, Serialize)]
+struct Pct {
+    p50: f64,
+    p99: f64,
+    p999: f64,
+    max: f64,
+}
+
+fn percentiles_ns(samples: &[u64]) -> Option<Pct> {
+    if samples.is_empty() {
+        return None;
+    }
+    let mut s = samples.to_vec();
+    s.sort_unstable();
+    let at = |q: f64| s[((s.len() as f64 * q) as usize).min(s.len() - 1)] as f64 / 1e3;
+    Some(Pct { p50: at(0.5), p99: at(0.99), p999: at(0.999), max: s[s.len() - 1] as f64 / 1e3 })
+}
+
+/// A floor ring's figures.
+#[derive(Debug, Clone, Serialize)]
+struct Floor {
+    transport: &'static str,
+    hop_us: Pct,
+    chain_us: Pct,
+}
+
+pub fn realtime(args: BenchRealtimeArgs) -> CmdResult {
+    let rates: Vec<Rate> = match &args.rates {
+        None => RATES.to_vec(),
+        Some(list) => list
+            .iter()
+            .map(|&hz| {
+                RATES.iter().copied().find(|r| r.hz == hz).ok_or_else(|| {
+                    Failure::bad(format!("--rates {hz}: the bench runs 1000, 125 or 20 (Hz: Hopper at speed 8 and 1, HalfCheetah at 1)"))
+                })
+            })
+            .collect::<CmdResult<_>>()?,
+    };
+    if args.instants == Some(0) {
+        return bad_input("--instants 0: each run needs at least one instant");
+    }
+    let zo = std::env::current_exe().runtime("cannot find the zo executable to run the processes")?;
+    let mut rows = vec![];
+    for rate in rates {
+        let instants = args.instants.unwrap_or(if args.quick { rate.quick_instants } else { rate.instants });
+        let period_ns = (1e9 / rate.hz as f64) as u64;
+        if !args.json {
+            eprintln!("{} Hz: floor rings (shm, iceoryx2), then the loop ({}, speed {}), {instants} instants each…", rate.hz, rate.env, rate.speed);
+        }
+        let shm = floor(&zo, Transport::SharedMemory, period_ns, instants)?;
+        let iox = floor(&zo, Transport::Iceoryx2, period_ns, instants)?;
+        let looped = run_loop(&zo, &rate, instants)?;
+        rows.push(row(&rate, instants, &shm, &iox, &looped));
+    }
+    if args.json {
+        say!("{}", json!({ "realtime": rows }));
+    } else {
+        say!("{}", table(&rows));
+    }
+    Ok(())
+}
+
+/// One rate's figures and ratios.
+fn row(rate: &Rate, instants: usize, shm: &Floor, iox: &Floor, looped: &Value) -> Value {
+    let pct = |v: &Value| (v["p50"].as_f64().unwrap_or(f64::NAN), v["p99"].as_f64().unwrap_or(f64::NAN));
+    let (hop50, hop99) = pct(&looped["hop_latency_us"]);
+    let (act50, act99) = pct(&looped["actuation_error_us"]);
+    let ratios = |f: &Floor| {
+        json!({
+            "hop": [hop50 / f.hop_us.p50, hop99 / f.hop_us.p99],
+            "actuation_vs_chain": [act50 / f.chain_us.p50, act99 / f.chain_us.p99],
+        })
+    };
+    json!({
+        "rate_hz": rate.hz, "env": rate.env, "speed": rate.speed, "instants": instants,
+        "loop": {
+            "hop_us": looped["hop_latency_us"], "actuation_error_us": looped["actuation_error_us"],
+            "hops_us": looped["hops_us"], "deadline_misses": looped["deadline_misses"],
+            "steps": looped["steps"], "busy_fraction": looped["busy_fraction"],
+        },
+        "floor_shm": shm, "floor_iceoryx2": iox,
+        "loop_over_shm": ratios(shm), "loop_over_iceoryx2": ratios(iox),
+    })
+}
+
+fn table(rows: &[Value]) -> String {
+    let f = |v: &Value, k: &str| v[k].as_f64().map_or("–".into(), |x| format!("{x:.1}"));
+    let pair = |v: &Value| format!("{} / {}", f(v, "p50"), f(v, "p99"));
+    let ratio = |v: &Value| {
+        let r = |i: usize| v[i].as_f64().map_or("–".into(), |x| format!("{x:.2}"));
+        format!("{} / {}", r(0), r(1))
+    };
+    let mut out = String::from(
+        "| rate | loop hop p50 / p99 µs | floor hop iceoryx2 / shm p50 | hop ÷ iceoryx2 floor (p50 / p99) | hop ÷ shm floor | loop actuation error p50 / p99 µs | floor chain iceoryx2 / shm p50 | actuation ÷ iceoryx2 chain | actuation ÷ shm chain | misses |\n|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        out.push_str(&format!(
+            "| {} Hz ({}, speed {}) | {} | {} / {} | {} | {} | {} | {} / {} | {} | {} | {} |\n",
+            r["rate_hz"],
+            r["env"].as_str().unwrap_or(""),
+            r["speed"],
+            pair(&r["loop"]["hop_us"]),
+            f(&r["floor_iceoryx2"]["hop_us"], "p50"),
+            f(&r["floor_shm"]["hop_us"], "p50"),
+            ratio(&r["loop_over_iceoryx2"]["hop"]),
+            ratio(&r["loop_over_shm"]["hop"]),
+            pair(&r["loop"]["actuation_error_us"]),
+            f(&r["floor_iceoryx2"]["chain_us"], "p50"),
+            f(&r["floor_shm"]["chain_us"], "p50"),
+            ratio(&r["loop_over_iceoryx2"]["actuation_vs_chain"]),
+            ratio(&r["loop_over_shm"]["actuation_vs_chain"]),
+            r["loop"]["deadline_misses"],
+        ));
+    }
+    out.push_str("\nGoal: loop ÷ floor ≤ 1.5 at p50 and ≤ 2 at p99 (hops; actuation error against the floor's chain of three hops).");
+    out
+}
+
+/// The floor ring at `period_ns` for `instants`, its three members as processes.
+fn floor(zo: &std::path::Path, transport: Transport, period_ns: u64, instants: usize) -> CmdResult<Floor> {
+    let session = format!("bench{}{}", std::process::id(), schedules::ipc::monotonic_ns() % 1_000_000);
+    if transport == Transport::SharedMemory {
+        schedules::floor::create_shm(&session).runtime("cannot create the floor ring's shared memory")?;
+    }
+    // Far enough ahead for three processes to start and connect.
+    let t0_ns = schedules::ipc::monotonic_ns() + 500_000_000;
+    let children: Vec<_> = (0..3)
+        .map(|m| {
+            Command::new(zo)
+                .args(["bench", "floor-member", "--transport", transport.as_str(), "--session", &session])
+                .args(["--period-ns", &period_ns.to_string(), "--instants", &instants.to_string()])
+                .args(["--t0-ns", &t0_ns.to_string(), "--member", &m.to_string()])
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+        })
+        .collect::<Result<_, _>>()
+        .runtime("cannot start the floor ring's processes")?;
+    let outputs: Vec<_> = children.into_iter().map(|c| c.wait_with_output()).collect::<Result<_, _>>().runtime("floor ring")?;
+    let _ = std::fs::remove_file(schedules::floor::shm_path(&session));
+    let mut hops = vec![];
+    let mut chains = vec![];
+    for (m, out) in outputs.iter().enumerate() {
+        if !out.status.success() {
+            return Err(Failure::Runtime(anyhow::anyhow!(
+                "floor ring member {m} ({transport}) failed: {}",
+                String::from_utf8_lossy(&out.stderr).trim()
+            )));
+        }
+        let s: MemberSamples = serde_json::from_slice(&out.stdout).runtime("floor ring member's samples")?;
+        hops.extend(s.hops);
+        chains.extend(s.chains);
+    }
+    let none = || Failure::Runtime(anyhow::anyhow!("the floor ring measured nothing"));
+    Ok(Floor {
+        transport: transport.as_str(),
+        hop_us: percentiles_ns(&hops).ok_or_else(none)?,
+        chain_us: percentiles_ns(&chains).ok_or_else(none)?,
+    })
+}
+
+/// The loop itself: `zo live` on the rate's built-in victim, clean, faithful actuation.
+fn run_loop(zo: &std::path::Path, rate: &Rate, instants: usize) -> CmdResult<Value> {
+    let out = Command::new(zo)
+        .args(["live", "--env", rate.env, "--policy", "builtin", "--actuation", "faithful"])
+        .args(["--speed", &rate.speed.to_string(), "--steps", &instants.to_string(), "--json"])
+        .stdin(Stdio::null())
+        .output()
+        .runtime("cannot run zo live")?;
+    if !out.status.success() {
+        return Err(Failure::Runtime(anyhow::anyhow!(
+            "zo live at {} Hz failed: {}",
+            rate.hz,
+            String::from_utf8_lossy(&out.stderr).trim()
+        )));
+    }
+    serde_json::from_slice(&out.stdout).runtime("zo live's summary")
+}
+
+/// `zo bench floor-member`: one member of a floor ring (started by `zo bench realtime`).
+pub fn floor_member(args: BenchFloorMemberArgs) -> CmdResult {
+    if args.member > 2 {
+        return bad_input(format!("--member {}: a ring has members 0, 1 and 2", args.member));
+    }
+    let ring = Ring {
+        transport: args.transport,
+        session: args.session,
+        period_ns: args.period_ns,
+        instants: args.instants,
+        t0_ns: args.t0_ns,
+    };
+    // The loop's processes ask for the same (refused without the privilege, as theirs).
+    let _ = schedules::ipc::tune_current_thread(&schedules::ipc::TuningRequest::default());
+    let samples = schedules::floor::run_member(&ring, args.member).runtime("floor ring")?;
+    say!("{}", serde_json::to_string(&samples).expect("samples serialize"));
+    Ok(())
+}
