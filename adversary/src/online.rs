@@ -195,7 +195,9 @@ impl<'a> OnlinePlanner<'a> {
         let budget = self.fit_budget(deadline_ns);
         let rescored = clock.elapsed().as_nanos() as u64;
         let (plan, replaced) = if deadline_ns.is_none_or(|d| d > schedules::ipc::monotonic_ns()) && budget > 1 {
-            let fresh = self.planner.search(&start, budget, |_, _| {});
+            let warm = std::env::var_os("ZO_EXPERIMENT_WARM").is_some();
+            let from = warm.then_some(old.point.as_slice());
+            let fresh = self.planner.search_from(&start, budget, from, |_, _| {});
             if fresh.value < old.value { (fresh, true) } else { (old, false) }
         } else {
             (old, false)
@@ -257,6 +259,17 @@ pub fn rollout_cost(
     let clock = Instant::now();
     let plan = planner.search(&start, probe.budget, |_, _| {});
     Ok(clock.elapsed() / plan.rollouts.max(1) as u32)
+}
+
+/// The offsets into a τ-step partition at which `refinements` refinements observe the
+/// state: evenly spaced, distinct, past 0 (fewer when τ is short).
+fn refinement_points(tau: usize, refinements: usize) -> Vec<usize> {
+    if tau < 4 {
+        return vec![];
+    }
+    let mut at: Vec<usize> = (1..=refinements).map(|j| j * tau / (refinements + 1)).filter(|&o| o > 0).collect();
+    at.dedup();
+    at
 }
 
 /// What the run's report keeps of a partition's plan.
@@ -336,9 +349,10 @@ impl std::fmt::Debug for Link {
 impl Link {
     /// Spawns the planner thread (which keeps the caller's scheduling policy: spawn it before
     /// the real-time thread asks for SCHED_FIFO) and waits for partition 0's plan.
-    /// `lockstep`: wait for every plan (deterministic); `refine`: refine the next plan from the
-    /// state halfway into each partition (worth it where the prediction is inexact: a
-    /// faithful loop in real time). `z_width`: the victim's observation width.
+    /// `lockstep`: wait for every plan (deterministic); `refinements`: how many times to
+    /// refine the next plan, from states at evenly spaced points of each partition (1:
+    /// halfway; worth it where the prediction is inexact: a faithful loop in real time).
+    /// `z_width`: the victim's observation width.
     #[allow(clippy::too_many_arguments)]
     pub fn start(
         env: impl Into<EnvRef>,
@@ -348,7 +362,7 @@ impl Link {
         initial: InitialState,
         z_width: usize,
         lockstep: bool,
-        refine: bool,
+        refinements: usize,
     ) -> Result<Link, LinkError> {
         use std::sync::mpsc;
         let env: EnvRef = env.into();
@@ -388,7 +402,7 @@ impl Link {
             // Halfway in: measured best of a quarter, a half and three quarters in (72%, 77%,
             // 74% of the offline damage kept, HalfCheetah seeds 0..2, README); a second
             // refinement two steps before the end added nothing.
-            refine_at: if refine && tau >= 4 { vec![tau / 2] } else { vec![] },
+            refine_at: refinement_points(tau, refinements),
         };
         link.take_replies(true)?;
         Ok(link)
@@ -451,8 +465,8 @@ impl Link {
     }
 
     /// Sends the planner the state observed at instant `i` when it needs it (a partition's
-    /// first instant, or a refinement point); `deadline_ns(k)` is the wall instant partition
-    /// k starts (`None` in lockstep). `victim` is the victim copy before it acts at i.
+    /// first instant, or a refinement point); `deadline_ns(k, j)` is the wall instant of step j
+    /// of partition k (`None` in lockstep). `victim` is the victim copy before it acts at i.
     #[allow(clippy::too_many_arguments)]
     pub fn observed(
         &mut self,
@@ -462,7 +476,7 @@ impl Link {
         gamma: f64,
         previous_action: &[f64],
         actuation_delay: f64,
-        deadline_ns: impl Fn(usize) -> Option<u64>,
+        deadline_ns: impl Fn(usize, usize) -> Option<u64>,
     ) {
         let (k, offset) = (i / self.tau, i % self.tau);
         if offset != 0 && !self.refine_at.contains(&offset) {
@@ -478,8 +492,15 @@ impl Link {
             previous_action: previous_action.to_vec(),
             actuation_delay,
         };
+        // Each search must end by the point the next is asked for, or it queues behind and
+        // overruns into the partition it plans (up to 49 steps unplanned per 1000 measured,
+        // HalfCheetah Nominal at speed 1, when the first search took the whole partition).
+        let deadline = match self.refine_at.iter().find(|&&at| at > offset) {
+            Some(&at) => deadline_ns(k, at),
+            None => deadline_ns(k + 1, 0),
+        };
         if let Some(tx) = &self.to_planner {
-            if tx.send((state, deadline_ns(k + 1))).is_ok() {
+            if tx.send((state, deadline)).is_ok() {
                 self.owed += 1;
             }
         }

@@ -779,14 +779,27 @@ impl<'a> Planner<'a> {
 
     /// Searches partition `start` with `budget` rollouts (and the time prior's), calling
     /// `progress(best cost so far, rollouts so far)` after every optimizer round.
-    pub fn search(&mut self, start: &PartitionStart, budget: usize, mut progress: impl FnMut(f64, usize)) -> Plan {
+    pub fn search(&mut self, start: &PartitionStart, budget: usize, progress: impl FnMut(f64, usize)) -> Plan {
+        self.search_from(start, budget, None, progress)
+    }
+
+    /// [`Planner::search`], CEM's and CMA-ES's first generation centred on `from` when given
+    /// (an earlier plan for the same partition: the search continues it), else as `cfg.warm`.
+    pub fn search_from(
+        &mut self,
+        start: &PartitionStart,
+        budget: usize,
+        from: Option<&[f64]>,
+        mut progress: impl FnMut(f64, usize),
+    ) -> Plan {
         let cfg = self.ctx.cfg;
         let budget = budget.max(1);
         let dim = self.ctx.dim(start.len);
         let opt_rng = Rng::keyed(cfg.seed, Stream::Optimizer, &[start.index as u64]);
-        let start_point = match cfg.warm {
-            WarmStart::None => None,
-            WarmStart::Previous => self.last_point.as_deref().filter(|p| p.len() == dim),
+        let start_point = match (from, cfg.warm) {
+            (Some(p), _) => Some(p).filter(|p| p.len() == dim),
+            (None, WarmStart::None) => None,
+            (None, WarmStart::Previous) => self.last_point.as_deref().filter(|p| p.len() == dim),
         };
         let mut optimizer = cfg.optimizer.build(dim, budget, cfg.batch, &cfg.tuning, start_point, opt_rng);
         let mut best_cost = f64::INFINITY;

@@ -12,6 +12,7 @@ use plant_sim::{AnyPlant, EnvId};
 use schedules::protocol::Protocol;
 use schedules::rng::{Rng, Stream};
 use schedules::schedule::{Schedule, Threat};
+use schedules::timing::Integration;
 
 fn builtin(env: EnvId) -> Bundle {
     Bundle::from_bytes(controller::victims::builtin(env.name()).unwrap().to_vec()).unwrap()
@@ -283,11 +284,19 @@ fn the_search_runs_to_the_end_at_every_budget() {
                         optimizer,
                         protocol,
                         batch: 1 + k % 2,
-                        prior: if k % 2 == 0 { TimePrior::Alternating } else { TimePrior::None },
+                        // The paper protocol has no time prior (refused).
+                        prior: if k % 2 == 0 && protocol == Protocol::Design {
+                            TimePrior::Alternating
+                        } else {
+                            TimePrior::None
+                        },
                         ..config(threat)
                     };
                     if protocol == Protocol::Design && k % 3 == 0 {
                         cfg.lookahead = cfg.tau;
+                    }
+                    if protocol == Protocol::Paper {
+                        cfg.integration = Integration::Scaled;
                     }
                     let what = format!("{protocol:?} {threat} {optimizer} budget {budget} τ {}", cfg.tau);
                     let out = optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {})

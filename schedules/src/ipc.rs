@@ -358,7 +358,16 @@ pub struct Inbox<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
 /// This process's wake-up event.
 pub struct Wakeup {
     listener: Listener<ipc::Service>,
+    /// Messages taken since the last drain ([`Wakeup::drain_now_and_then`]).
+    undrained: std::cell::Cell<u32>,
 }
+
+/// Messages a polling receiver takes between drains of its wake-up event. A notifier makes
+/// its system call only when the listener was drained since its last notification, so
+/// draining every message cost three `sendto` and three `recvfrom` per instant; never
+/// draining let notifications pile up until the senders blocked (~1000 steps, measured
+/// when the drain was added). Every 32nd message bounds the pile at 32.
+const DRAIN_EVERY: u32 = 32;
 
 impl Bus {
     pub fn join(session: &str, role: Role) -> Result<Bus, IpcError> {
@@ -416,7 +425,7 @@ impl Bus {
 
     pub fn wakeup(&self, me: Role) -> Result<Wakeup, IpcError> {
         let listener = self.event(me)?.listener_builder().create().map_err(|e| ipc_err("wake-up listener")(&e))?;
-        Ok(Wakeup { listener })
+        Ok(Wakeup { listener, undrained: std::cell::Cell::new(0) })
     }
 }
 
@@ -427,17 +436,65 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Outbox<T> {
     }
 
     pub fn send(&self, value: T) -> Result<(), IpcError> {
+        self.loan(value)?.send()
+    }
+
+    /// `value` written into shared memory now, sent later by [`Loan::send`]: a sender whose
+    /// message is due at an instant writes it (thousands of bytes) before the wait, and only
+    /// stamps the send time after it, so the copy is not part of the hop.
+    pub fn loan(&self, value: T) -> Result<Loan<'_, T>, IpcError> {
         let sample = self.publisher.loan_uninit().map_err(|e| ipc_err("loan")(&e))?;
-        sample.write_payload(value).send().map_err(|e| ipc_err("send")(&e))?;
+        Ok(Loan { sample: sample.write_payload(value), notifier: &self.notifier })
+    }
+}
+
+/// A message in shared memory, not yet sent: change it in place, then [`Loan::send`].
+pub struct Loan<'a, T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
+    sample: iceoryx2::sample_mut::SampleMut<ipc::Service, T, ()>,
+    notifier: &'a Notifier<ipc::Service>,
+}
+
+impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> std::fmt::Debug for Loan<'_, T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("Loan")
+    }
+}
+
+impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> std::ops::Deref for Loan<'_, T> {
+    type Target = T;
+    fn deref(&self) -> &T {
+        self.sample.payload()
+    }
+}
+
+impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> std::ops::DerefMut for Loan<'_, T> {
+    fn deref_mut(&mut self) -> &mut T {
+        self.sample.payload_mut()
+    }
+}
+
+impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Loan<'_, T> {
+    /// Publishes the message, then wakes its receiver if it sleeps on its event.
+    pub fn send(self) -> Result<(), IpcError> {
+        self.sample.send().map_err(|e| ipc_err("send")(&e))?;
         self.notifier.notify().map_err(|e| ipc_err("notify")(&e))?;
         Ok(())
     }
 }
 
+/// A received message read in place in shared memory (no copy of its full capacity): it
+/// holds its slot until dropped.
+pub type Received<T> = iceoryx2::sample::Sample<ipc::Service, T, ()>;
+
 impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
-    /// The next message, if one is waiting.
+    /// The next message, if one is waiting (copied out).
     pub fn try_recv(&self) -> Result<Option<T>, IpcError> {
-        Ok(self.subscriber.receive().map_err(|e| ipc_err("receive")(&e))?.map(|s| *s))
+        Ok(self.try_recv_in_place()?.map(|s| *s))
+    }
+
+    /// The next message, if one is waiting, read in place.
+    pub fn try_recv_in_place(&self) -> Result<Option<Received<T>>, IpcError> {
+        self.subscriber.receive().map_err(|e| ipc_err("receive")(&e))
     }
 }
 
@@ -446,7 +503,19 @@ impl Wakeup {
     /// it: notifications for messages taken without sleeping would otherwise pile up until
     /// the senders' notify blocks (after about a thousand steps).
     pub fn drain(&self) -> Result<(), IpcError> {
+        self.undrained.set(0);
         self.listener.try_wait(|_| {}).map_err(|e| ipc_err("drain")(&e))?;
+        Ok(())
+    }
+
+    /// [`Wakeup::drain`] every [`DRAIN_EVERY`]th call: what a receive loop calls once per
+    /// message, after its time-critical send.
+    pub fn drain_now_and_then(&self) -> Result<(), IpcError> {
+        let n = self.undrained.get() + 1;
+        if n >= DRAIN_EVERY {
+            return self.drain();
+        }
+        self.undrained.set(n);
         Ok(())
     }
 
@@ -520,8 +589,8 @@ impl WaitStrategy {
 
 /// Waits for the next message in `inbox`, due at `due_ns` (CLOCK_MONOTONIC; 0 or a past
 /// instant: due now), giving up at `give_up_ns` (`None` then). The polling path leaves the
-/// wake-up notifications in place: call [`Wakeup::drain`] once per message, after the
-/// time-critical send, so they never pile up.
+/// wake-up notifications in place: call [`Wakeup::drain_now_and_then`] once per message,
+/// after the time-critical send, so they never pile up.
 pub fn recv_due<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     inbox: &Inbox<T>,
     wake: &Wakeup,
@@ -529,7 +598,19 @@ pub fn recv_due<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     due_ns: u64,
     give_up_ns: u64,
 ) -> Result<Option<T>, IpcError> {
-    if let Some(v) = inbox.try_recv()? {
+    Ok(recv_due_in_place(inbox, wake, strategy, due_ns, give_up_ns)?.map(|s| *s))
+}
+
+/// [`recv_due`], the message read in place: for messages of thousands of bytes, of which
+/// the receiver reads the few its lengths name.
+pub fn recv_due_in_place<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+    inbox: &Inbox<T>,
+    wake: &Wakeup,
+    strategy: WaitStrategy,
+    due_ns: u64,
+    give_up_ns: u64,
+) -> Result<Option<Received<T>>, IpcError> {
+    if let Some(v) = inbox.try_recv_in_place()? {
         return Ok(Some(v));
     }
     if let WaitStrategy::Poll { lead_ns, window_ns } = strategy {
@@ -539,7 +620,7 @@ pub fn recv_due<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         }
         let poll_until = due_ns.max(monotonic_ns()).saturating_add(window_ns).min(give_up_ns);
         loop {
-            if let Some(v) = inbox.try_recv()? {
+            if let Some(v) = inbox.try_recv_in_place()? {
                 return Ok(Some(v));
             }
             if monotonic_ns() >= poll_until {
@@ -551,7 +632,7 @@ pub fn recv_due<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
     }
     loop {
         wake.drain()?;
-        if let Some(v) = inbox.try_recv()? {
+        if let Some(v) = inbox.try_recv_in_place()? {
             return Ok(Some(v));
         }
         let now = monotonic_ns();

@@ -723,6 +723,10 @@ pub struct ReplayArgs {
     /// nearer prediction and searches again in the time left, keeping the better).
     #[arg(long)]
     pub no_refine: bool,
+    /// Online on a faithful loop: how many times to refine the next partition's plan, from
+    /// states observed at evenly spaced points of the running one (1: halfway).
+    #[arg(long, default_value_t = 1)]
+    pub refinements: usize,
     /// Online: the planner's threads (default: all cores; the real-time processes preempt them).
     #[arg(long)]
     pub threads: Option<usize>,

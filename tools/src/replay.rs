@@ -197,12 +197,14 @@ pub fn run(args: ReplayArgs) -> CmdResult {
         });
         say!("{title}, {} actuation, speed {}:", args.real_time.actuation, args.real_time.speed);
         say!(
-            "  total reward {:.3} (offline {:.3}, bit-identical: {}) over {} steps; deadline misses {}",
+            "  total reward {:.3} (offline {:.3}, bit-identical: {}) over {} steps; deadline misses {}, \
+             instants the timing attack moved before an action could arrive {}",
             f("total_reward").as_f64().unwrap_or(f64::NAN),
             f("offline_reward").as_f64().unwrap_or(f64::NAN),
             f("bit_identical"),
             f("steps"),
-            f("deadline_misses")
+            f("deadline_misses"),
+            f("unreachable_instants")
         );
         if let (Some(path), Some(c)) = (&args.real_time.mcap, &counts) {
             say!(
@@ -385,6 +387,8 @@ async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, sessio
     if args.no_refine {
         adversary_args.push("--no-refine");
     }
+    let refinements = args.refinements.to_string();
+    adversary_args.extend(["--refinements", refinements.as_str()]);
     if args.real_time.mcap.is_some() || args.real_time.foxglove.is_some() {
         // The recorder subscribes to the adversary's services too: without this, a recorder
         // that connected first would count as the controller and observation 0 could go out

@@ -745,3 +745,59 @@ fn a_dubins_recording_draws_both_aircraft_the_circles_and_their_trails() {
         assert!(frame == "world" || check["frames"].get(frame).is_some(), "{frame} is not in the transform tree");
     }
 }
+
+/// The online attack at the settings a user gets: `zo optimize` with only --env --policy
+/// --threat (budget 1500, CEM, the look-ahead), replayed online on a faithful loop at speed
+/// 1, where each search's budget is fitted to the wall time a partition has — remainders a
+/// CEM generation once could not take. The episode runs to the end; no latency is asserted.
+#[test]
+fn online_at_speed_1_with_the_defaults_runs_to_the_end() {
+    let _serial = require_process_binaries();
+    let dir = scratch_dir("replay_online_defaults");
+    let path = dir.join("defaults.json");
+    let p = path.to_str().unwrap();
+    let args = ["optimize", "--env", "HalfCheetah-v4", "--policy", "builtin", "--threat", "obs", "--steps", "60"];
+    json_of(&zo(&[&args[..], &["--seed", "0", "--out", p, "--json"]].concat()));
+    let applied = dir.join("applied.json");
+    let run = ["--mode", "online", "--actuation", "faithful", "--speed", "1", "--save-schedule"];
+    let out = json_of(&replay(&path, &[&run[..], &[applied.to_str().unwrap()]].concat()));
+    assert_eq!(out["steps"], 60, "{out}");
+    let budgets = out["online"]["budgets"].as_array().unwrap();
+    assert_eq!(budgets.len(), 3, "{out}");
+    assert!(budgets.iter().all(|b| (1..=1500).contains(&b.as_u64().unwrap())), "{out}");
+    // The record the adversary spooled to disk during the run is the schedule it wrote, and
+    // nothing of the spool is left beside it.
+    let saved: Value = serde_json::from_slice(&std::fs::read(&applied).unwrap()).unwrap();
+    assert_eq!(saved["summary"]["steps"], 60);
+    assert_eq!(saved["summary"]["total_reward"], out["total_reward"]);
+    assert_eq!(saved["steps"]["target"].as_array().unwrap().len(), 60);
+    let leftovers: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.file_name().to_string_lossy().into_owned()))
+        .filter(|n| n.starts_with('.'))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+/// `zo bench realtime --quick`: the floor rings (shared memory and iceoryx2, three
+/// processes each) and the loop at each rate run, and every ratio is a number.
+#[test]
+fn bench_realtime_quick_runs_every_rate() {
+    let _serial = require_process_binaries();
+    let out = json_of(&zo(&["bench", "realtime", "--quick", "--json"]));
+    let rows = out["realtime"].as_array().unwrap();
+    assert_eq!(rows.iter().map(|r| r["rate_hz"].as_u64().unwrap()).collect::<Vec<_>>(), [1000, 125, 20]);
+    for r in rows {
+        for floor in ["floor_shm", "floor_iceoryx2"] {
+            assert!(r[floor]["hop_us"]["p50"].as_f64().unwrap() > 0.0, "{r}");
+            assert!(r[floor]["chain_us"]["p50"].as_f64().unwrap() > 0.0, "{r}");
+        }
+        for ratio in ["loop_over_shm", "loop_over_iceoryx2"] {
+            for k in ["hop", "actuation_vs_chain"] {
+                assert!(r[ratio][k].as_array().unwrap().iter().all(|v| v.as_f64().is_some_and(f64::is_finite)), "{r}");
+            }
+        }
+    }
+    let bad = zo(&["bench", "realtime", "--rates", "50"]);
+    assert_eq!(bad.status.code(), Some(2), "{}", String::from_utf8_lossy(&bad.stderr));
+}

@@ -27,7 +27,7 @@ use hdrhistogram::Histogram;
 use plant_sim::{AnyPlant, EnvRef, InitialState, Plant};
 use schedules::ipc::{
     Bus, MAX_OBS, MessageError, Observation, Observations, PlantState, ReplayMode, Requests, Role, StateRequest,
-    States, monotonic_ns, pack, process_cpu_ns, recv_due, thread_cpu_ns,
+    States, monotonic_ns, pack, process_cpu_ns, recv_due_in_place, thread_cpu_ns,
 };
 use schedules::process::Failure;
 use schedules::rng::{Rng, Stream};
@@ -71,6 +71,10 @@ struct Args {
     /// observed halfway into the running one.
     #[arg(long)]
     no_refine: bool,
+    /// Online on a faithful loop: refine the next partition's plan this many times, from
+    /// states observed at evenly spaced points of the running partition.
+    #[arg(long, default_value_t = 1)]
+    refinements: usize,
     /// Online: the planner's threads (default: all cores).
     #[arg(long)]
     threads: Option<usize>,
@@ -181,7 +185,7 @@ impl<'a> Task<'a> {
         snapshot: &[f64],
         plan_row: Option<&[f64]>,
         delay: f64,
-        partition_instant: impl Fn(usize) -> Option<u64>,
+        partition_instant: impl Fn(usize, usize) -> Option<u64>,
     ) -> bool {
         self.victim.normalize(obs, &mut self.z);
         if let Attack::Online(link) = &mut self.attack {
@@ -238,6 +242,10 @@ struct Stats {
     chain: Histogram<u64>,
     actuation: Histogram<u64>,
     misses: u64,
+    /// Held actions the timing attack left no time to arrive (its instant came sooner after
+    /// the observation's release than the loop's fastest observation → plant chain so far):
+    /// counted apart from `misses`, which are the loop's own lateness.
+    unreachable: u64,
     /// CPU time of the plant and the controller over the run (their clocks at the first
     /// report are the baseline, so start-up does not count).
     plant_cpu_ns: u64,
@@ -255,6 +263,7 @@ impl Stats {
             chain: latency_histogram(),
             actuation: latency_histogram(),
             misses: 0,
+            unreachable: 0,
             plant_cpu_ns: 0,
             controller_cpu_ns: 0,
             cpu_base: None,
@@ -269,7 +278,9 @@ impl Stats {
         }
     }
 
-    fn record(&mut self, s: &PlantState, state_hop_ns: u64) {
+    /// `window_ns`: the wall time action `s.seq − 1` had, from its observation's release to
+    /// the instant it was due at the plant (0 when the instant came first).
+    fn record(&mut self, s: &PlantState, state_hop_ns: u64, window_ns: u64) {
         self.hop(0, s.request_hop_ns);
         self.hop(1, state_hop_ns);
         // The controller's clock first arrives with state 2 (it reports its previous action's).
@@ -282,7 +293,14 @@ impl Stats {
             self.controller_cpu_ns = s.controller_cpu_ns.saturating_sub(c);
         }
         if s.seq > 0 {
-            self.misses += s.missed as u64;
+            if s.missed != 0 {
+                let fastest = if self.chain.len() > 0 { self.chain.min() } else { 1 };
+                if window_ns < fastest {
+                    self.unreachable += 1;
+                } else {
+                    self.misses += 1;
+                }
+            }
             self.hop(2, s.observation_hop_ns);
             self.hop(3, s.action_hop_ns);
             if s.hop_ns != u64::MAX {
@@ -356,6 +374,7 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut request =
         StateRequest { seq: 0, gamma: 0.0, t0_ns: t0, planned_ns: planned(0, 0.0), sent_ns: monotonic_ns(), stop: 0 };
     to_plant.send(request)?;
+    let mut last_release_ns = 0u64;
     for i in 0..=n {
         let (next_gamma, plan_row) = task.offsets(i, n)?;
         let planned_ns = planned(i, task.gamma);
@@ -363,7 +382,8 @@ fn run(args: Args) -> Result<(), Failure> {
         let waiting_since = asked;
         let state = loop {
             let due = planned_ns.max(asked);
-            match recv_due(&states, &wake, wait, planned_ns, due + 200_000_000)? {
+            // Read in place: of its 11 KB, the loop reads the observation and snapshot prefixes.
+            match recv_due_in_place(&states, &wake, wait, planned_ns, due + 200_000_000)? {
                 // The plant's answer to a request resent for an earlier instant: stale.
                 Some(s) if s.seq < i as u64 => continue,
                 Some(s) => break s,
@@ -385,7 +405,7 @@ fn run(args: Args) -> Result<(), Failure> {
         // A malformed message is bad input from a peer: exit 2 with what was wrong.
         let malformed = |e: MessageError| Failure::BadInput(e.into());
         let (obs, snapshot) = (state.observation().map_err(malformed)?, state.snapshot_state().map_err(malformed)?);
-        stats.record(&state, state_hop);
+        stats.record(&state, state_hop, planned_ns.saturating_sub(last_release_ns));
         if i > 0 {
             total += state.reward;
             steps += 1;
@@ -406,18 +426,22 @@ fn run(args: Args) -> Result<(), Failure> {
             0.0
         };
         let tau = h.search.tau;
-        let perturbed = task.observe(i, obs, snapshot, plan_row.as_deref(), delay, |k| {
-            (args.speed > 0.0).then(|| planned(k * tau, 0.0))
+        let perturbed = task.observe(i, obs, snapshot, plan_row.as_deref(), delay, |k, j| {
+            (args.speed > 0.0).then(|| planned(k * tau + j, 0.0))
         });
-        to_controller.send(Observation {
+        // Written into shared memory first; the release instant is stamped just before it goes.
+        let mut observation = to_controller.loan(Observation {
             seq: i as u64,
             stop: 0,
             z_len: od as u32,
             z: pack(&task.zs),
             delta: if perturbed { pack(&task.delta) } else { [0.0; MAX_OBS] },
-            release_ns: monotonic_ns(),
+            release_ns: 0,
             next_due_ns: planned(i + 1, next_gamma),
         })?;
+        observation.release_ns = monotonic_ns();
+        last_release_ns = observation.release_ns;
+        observation.send()?;
         request = StateRequest {
             seq: i as u64 + 1,
             gamma: next_gamma,
@@ -428,7 +452,7 @@ fn run(args: Args) -> Result<(), Failure> {
         };
         to_plant.send(request)?;
         // Off the critical path: bookkeeping, and the victim copy's recurrent state (for PGD).
-        wake.drain()?;
+        wake.drain_now_and_then()?;
         task.released(obs, next_gamma, perturbed).map_err(spool_failed)?;
     }
     let (attack, trace) = (task.attack, task.trace);
@@ -482,7 +506,8 @@ fn attack_of<'a>(
         let metric = adversary::objective::from_name(env.builtin(), &h.search.objective)
             .map_err(|e| Failure::BadInput(anyhow::anyhow!("header.search.objective: {e}")))?;
         let initial = InitialState { qpos: h.initial_state.qpos.clone(), qvel: h.initial_state.qvel.clone() };
-        let refine = !args.no_refine && args.actuation == Actuation::Faithful && args.speed > 0.0;
+        let faithful_real_time = args.actuation == Actuation::Faithful && args.speed > 0.0;
+        let refine = if args.no_refine || !faithful_real_time { 0 } else { args.refinements };
         let link = Link::start(env, victim, cfg.clone(), metric, initial, h.obs_dim, args.speed == 0.0, refine)?;
         Ok((Attack::Online(link), Some(cfg)))
     } else {
@@ -582,6 +607,7 @@ fn summary(
         "total_reward": total, "offline_reward": offline,
         "bit_identical": total.to_bits() == offline.to_bits(),
         "steps": steps, "terminated": terminated, "deadline_misses": stats.misses,
+        "unreachable_instants": stats.unreachable,
         "publish_lateness_us": percentiles(&stats.lateness),
         "hop_latency_us": percentiles(&stats.hop),
         "hops_us": {

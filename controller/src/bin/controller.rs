@@ -14,7 +14,7 @@ use controller::BundlePolicy;
 use controller::bundle::{Bundle, Role as BundleRole, TractPolicy};
 use schedules::ipc::{
     Action, Actions, Bus, EngineKind, MAX_ACT, Observations, Role, TuningRequest, monotonic_ns, pack, process_cpu_ns,
-    recv_due, tune_current_thread,
+    recv_due_in_place, tune_current_thread,
 };
 use schedules::process::Failure;
 
@@ -77,7 +77,8 @@ fn run(args: Args) -> Result<(), Failure> {
     let mut action = vec![0.0; m];
     let (mut next_due, mut cpu_ns) = (0u64, 0u64);
     loop {
-        let Some(o) = recv_due(&observations, &wake, wait, next_due, monotonic_ns() + timeout_ns)? else {
+        // Read in place: of its 6 KB, the controller reads the z prefix.
+        let Some(o) = recv_due_in_place(&observations, &wake, wait, next_due, monotonic_ns() + timeout_ns)? else {
             return Err(Failure::Runtime(anyhow::anyhow!(
                 "no observation from the adversary for {:.1} s: it has stopped or died",
                 args.timeout_s
@@ -107,7 +108,7 @@ fn run(args: Args) -> Result<(), Failure> {
             cpu_ns,
         })?;
         // Off the critical path: the notifications the polls left, and the CPU clock.
-        wake.drain()?;
+        wake.drain_now_and_then()?;
         cpu_ns = process_cpu_ns();
         next_due = o.next_due_ns;
     }

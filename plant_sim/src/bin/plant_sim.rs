@@ -182,6 +182,12 @@ impl Loop {
     }
 }
 
+/// A state's send time, and how late that is after its planned instant (0 in lockstep).
+fn stamps(real_time: bool, planned_ns: u64) -> (u64, u64) {
+    let now = monotonic_ns();
+    (now, if real_time { now.saturating_sub(planned_ns) } else { 0 })
+}
+
 /// Waits for action `seq` (older ones are stale and dropped) until `give_up_ns`.
 fn await_action(
     actions: &Inbox<Action>,
@@ -287,15 +293,18 @@ fn run(args: Args) -> Result<(), Failure> {
             let late = real_time && fresh.is_some_and(|(_, t)| t > request.planned_ns);
             report = lp.hold(&prev, request.gamma, fresh, late);
         }
+        // Written into shared memory before the wait: only the stamps go in after it.
         let mut state = lp.state(request.seq, &report, arrived.saturating_sub(request.sent_ns));
+        let mut loan = to_adversary.loan(state)?;
         if real_time {
             wait_until_ns(request.planned_ns, 100_000);
         }
-        state.sent_ns = monotonic_ns();
-        state.lateness_ns = if real_time { state.sent_ns.saturating_sub(request.planned_ns) } else { 0 };
-        to_adversary.send(state)?;
+        (loan.sent_ns, loan.lateness_ns) = stamps(real_time, request.planned_ns);
+        let (sent_ns, lateness_ns) = (loan.sent_ns, loan.lateness_ns);
+        loan.send()?;
+        (state.sent_ns, state.lateness_ns) = (sent_ns, lateness_ns);
         last_state = Some(state);
-        wake.drain()?;
+        wake.drain_now_and_then()?;
         let (pos, quat) = lp.plant.body_poses();
         to_recorder.send(PlantPoses {
             seq: request.seq,
