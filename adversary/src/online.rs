@@ -195,9 +195,10 @@ impl<'a> OnlinePlanner<'a> {
         let budget = self.fit_budget(deadline_ns);
         let rescored = clock.elapsed().as_nanos() as u64;
         let (plan, replaced) = if deadline_ns.is_none_or(|d| d > schedules::ipc::monotonic_ns()) && budget > 1 {
-            let warm = std::env::var_os("ZO_EXPERIMENT_WARM").is_some();
-            let from = warm.then_some(old.point.as_slice());
-            let fresh = self.planner.search_from(&start, budget, from, |_, _| {});
+            // The search continues the plan it may replace (CEM's and CMA-ES's first generation
+            // centred on it): 81% of the offline damage kept with 9 refinements, against 73%
+            // when each refinement started afresh (HalfCheetah Nominal, seeds 0..2, README).
+            let fresh = self.planner.search_from(&start, budget, Some(old.point.as_slice()), |_, _| {});
             if fresh.value < old.value { (fresh, true) } else { (old, false) }
         } else {
             (old, false)
@@ -260,6 +261,11 @@ pub fn rollout_cost(
     let plan = planner.search(&start, probe.budget, |_, _| {});
     Ok(clock.elapsed() / plan.rollouts.max(1) as u32)
 }
+
+/// How many times a faithful real-time run refines each partition's plan by default: the
+/// best measured (HalfCheetah Nominal, seeds 0..2 twice, 81% of the offline damage kept
+/// against 68% with one refinement halfway; 3: 78%, 5: 76%, 19: 79%).
+pub const REFINEMENTS: usize = 9;
 
 /// The offsets into a τ-step partition at which `refinements` refinements observe the
 /// state: evenly spaced, distinct, past 0 (fewer when τ is short).
@@ -399,9 +405,6 @@ impl Link {
             lockstep,
             unplanned: 0,
             memory: Memory::default(),
-            // Halfway in: measured best of a quarter, a half and three quarters in (72%, 77%,
-            // 74% of the offline damage kept, HalfCheetah seeds 0..2, README); a second
-            // refinement two steps before the end added nothing.
             refine_at: refinement_points(tau, refinements),
         };
         link.take_replies(true)?;

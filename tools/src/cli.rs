@@ -724,8 +724,11 @@ pub struct ReplayArgs {
     #[arg(long)]
     pub no_refine: bool,
     /// Online on a faithful loop: how many times to refine the next partition's plan, from
-    /// states observed at evenly spaced points of the running one (1: halfway).
-    #[arg(long, default_value_t = 1)]
+    /// states observed at evenly spaced points of the running one; each refinement predicts
+    /// the partition's start from a nearer state and continues the plan from there, keeping
+    /// the better. Measured on HalfCheetah Nominal (seeds 0..2, speed 1): 9 (every 2 steps of
+    /// τ = 20) kept 81% of the offline damage, 3 kept 78%, 1 (halfway) 68%, 19 79%.
+    #[arg(long, default_value_t = adversary::online::REFINEMENTS)]
     pub refinements: usize,
     /// Online: the planner's threads (default: all cores; the real-time processes preempt them).
     #[arg(long)]

@@ -16,7 +16,7 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use adversary::online::Link;
+use adversary::online::{Link, REFINEMENTS};
 use adversary::pacing::{Percentiles, TuningRequest, latency_histogram, tune_current_thread};
 use adversary::search::{AttackConfig, search_header};
 use adversary::sensor::{ClosedLoop, Learned, Replayed, SensorPath, TowardTargets};
@@ -72,8 +72,9 @@ struct Args {
     #[arg(long)]
     no_refine: bool,
     /// Online on a faithful loop: refine the next partition's plan this many times, from
-    /// states observed at evenly spaced points of the running partition.
-    #[arg(long, default_value_t = 1)]
+    /// states observed at evenly spaced points of the running partition (each refinement
+    /// continues the plan from a nearer prediction of the partition's start).
+    #[arg(long, default_value_t = REFINEMENTS)]
     refinements: usize,
     /// Online: the planner's threads (default: all cores).
     #[arg(long)]
