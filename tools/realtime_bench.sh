@@ -10,18 +10,18 @@
 #
 # Settings by environment variable (defaults in brackets): SEEDS [0 1 2], MATRIX_SEEDS [0]
 # (the seeds that run the whole matrix; the others run the faithful poll rows only), THREAT
-# [obs], BUDGET [1500], OPTIMIZER [cem], PGD [directional], TAU [20], STEPS [1000], SPEED [1],
-# OBJECTIVE [reward], EXTRA (more `zo optimize` flags), ROWS (the rows of the other seeds, as
-# MODE:ACTUATION:WAIT words).
+# [obs], STEPS [1000], SPEED [1], EXTRA (`zo optimize` flags; none: its defaults, the strongest
+# measured configuration), ROWS (the rows of the other seeds, as MODE:ACTUATION:WAIT words).
+# The README's figures come from tools/realtime_check.py (the faithful poll rows); this script
+# is the whole mode × actuation × wait matrix.
 set -euo pipefail
 if [ "$#" -ne 4 ]; then
   echo "usage: bash tools/realtime_bench.sh ZO VICTIM.onnx ENV OUT_DIR" >&2
   exit 2
 fi
 zo=$1 victim=$2 env=$3 out=$4
-SEEDS=${SEEDS:-"0 1 2"} MATRIX_SEEDS=${MATRIX_SEEDS:-"0"} THREAT=${THREAT:-obs} BUDGET=${BUDGET:-1500}
-OPTIMIZER=${OPTIMIZER:-cem} PGD=${PGD:-directional} TAU=${TAU:-20} STEPS=${STEPS:-1000} SPEED=${SPEED:-1}
-OBJECTIVE=${OBJECTIVE:-reward} EXTRA=${EXTRA:-}
+SEEDS=${SEEDS:-"0 1 2"} MATRIX_SEEDS=${MATRIX_SEEDS:-"0"} THREAT=${THREAT:-obs}
+STEPS=${STEPS:-1000} SPEED=${SPEED:-1} EXTRA=${EXTRA:-}
 mkdir -p "$out"
 runs=$out/runs.jsonl
 : > "$runs"
@@ -29,10 +29,9 @@ timing() { "$zo" timing --period-us 1000 --periods 5000 --block 5000 --wait spin
 timing before
 for seed in $SEEDS; do
   schedule=$out/offline-$seed.json
-  echo "seed $seed: offline search (budget $BUDGET, $OPTIMIZER + $PGD, threat $THREAT)" >&2
+  echo "seed $seed: offline search (threat $THREAT, zo optimize's defaults ${EXTRA:+and $EXTRA})" >&2
   # shellcheck disable=SC2086
-  "$zo" optimize --env "$env" --policy "$victim" --threat "$THREAT" --tau "$TAU" --budget "$BUDGET" \
-    --optimizer "$OPTIMIZER" --pgd "$PGD" --objective "$OBJECTIVE" --steps "$STEPS" --seed "$seed" \
+  "$zo" optimize --env "$env" --policy "$victim" --threat "$THREAT" --steps "$STEPS" --seed "$seed" \
     --out "$schedule" --json $EXTRA > "$out/offline-$seed.out"
   clean=$("$zo" eval --env "$env" --policy "$victim" --attack none --seeds "$seed" --steps "$STEPS" --json |
     python3 -c "import json,sys; print(json.load(sys.stdin)['mean'])")

@@ -196,7 +196,7 @@ impl<'a> OnlinePlanner<'a> {
         let rescored = clock.elapsed().as_nanos() as u64;
         let (plan, replaced) = if deadline_ns.is_none_or(|d| d > schedules::ipc::monotonic_ns()) && budget > 1 {
             // The search continues the plan it may replace (CEM's and CMA-ES's first generation
-            // centred on it): 81% of the offline damage kept with 9 refinements, against 73%
+            // centred on it): 80% of the offline damage kept with 9 refinements, against 73%
             // when each refinement started afresh (HalfCheetah Nominal, seeds 0..2, README).
             let fresh = self.planner.search_from(&start, budget, Some(old.point.as_slice()), |_, _| {});
             if fresh.value < old.value { (fresh, true) } else { (old, false) }
@@ -263,7 +263,7 @@ pub fn rollout_cost(
 }
 
 /// How many times a faithful real-time run refines each partition's plan by default: the
-/// best measured (HalfCheetah Nominal, seeds 0..2 twice, 81% of the offline damage kept
+/// best measured (HalfCheetah Nominal, seeds 0..2, nine runs, 80% of the offline damage kept
 /// against 68% with one refinement halfway; 3: 78%, 5: 76%, 19: 79%).
 pub const REFINEMENTS: usize = 9;
 

@@ -711,8 +711,9 @@ pub struct ReplayArgs {
     pub policy: PathBuf,
     /// open-loop (replay δ_i), closed-loop (PGD online toward the schedule's a*_i) or online
     /// (the adversary process runs the Zero-One search itself with the schedule's settings,
-    /// planning each partition from the state it observes: with faithful actuation it kept 67%
-    /// of the offline damage against 48% for open-loop and 55% for closed-loop, README).
+    /// planning each partition from the state it observes: with faithful actuation at speed 1
+    /// it kept 78% (obs) and 81% (obs+time) of the offline damage on the paper's HalfCheetah
+    /// network, against 33% for open-loop and 63% for closed-loop, README).
     #[arg(long, default_value_t = ReplayMode::OpenLoop)]
     pub mode: ReplayMode,
     /// Online: the episode's length (default: the schedule's).
@@ -727,7 +728,7 @@ pub struct ReplayArgs {
     /// states observed at evenly spaced points of the running one; each refinement predicts
     /// the partition's start from a nearer state and continues the plan from there, keeping
     /// the better. Measured on HalfCheetah Nominal (seeds 0..2, speed 1): 9 (every 2 steps of
-    /// τ = 20) kept 81% of the offline damage, 3 kept 78%, 1 (halfway) 68%, 19 79%.
+    /// τ = 20) kept 80% of the offline damage over nine runs, 3 kept 78%, 1 (halfway) 68%, 19 79%.
     #[arg(long, default_value_t = adversary::online::REFINEMENTS)]
     pub refinements: usize,
     /// Online: the planner's threads (default: all cores; the real-time processes preempt them).

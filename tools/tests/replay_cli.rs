@@ -333,8 +333,9 @@ fn online_on_a_faithful_loop_refines_its_plans_and_reports_the_budgets() {
     let dir = scratch_dir("replay_online_faithful");
     let (path, _) = schedule(&dir, "obs", 60);
     let applied = dir.join("applied.json");
-    // Speed 5: a 10-step partition lasts 100 ms of wall time, enough for budget 12.
-    let args = ["--mode", "online", "--speed", "5", "--actuation", "faithful"];
+    // Speed 5: a 10-step partition lasts 100 ms of wall time; with one refinement halfway the
+    // first search has 50 ms, enough for budget 12.
+    let args = ["--mode", "online", "--speed", "5", "--actuation", "faithful", "--refinements", "1"];
     let out = json_of(&replay(&path, &[&args[..], &["--save-schedule", applied.to_str().unwrap()]].concat()));
     assert_eq!(out["steps"], 60, "{out}");
     let refined = out["online"]["refined"].as_array().unwrap();
