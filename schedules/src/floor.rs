@@ -87,7 +87,14 @@ impl SharedSlots {
         let len = MEMBERS * SLOT_BYTES;
         // SAFETY: a shared read-write mapping of a file at least `len` bytes long.
         let base = unsafe {
-            libc::mmap(std::ptr::null_mut(), len, libc::PROT_READ | libc::PROT_WRITE, libc::MAP_SHARED, file.as_raw_fd(), 0)
+            libc::mmap(
+                std::ptr::null_mut(),
+                len,
+                libc::PROT_READ | libc::PROT_WRITE,
+                libc::MAP_SHARED,
+                file.as_raw_fd(),
+                0,
+            )
         };
         if base == libc::MAP_FAILED {
             return Err(err(format!("mmap: {}", std::io::Error::last_os_error())));

@@ -13,7 +13,7 @@ use serde::Serialize;
 use serde_json::{Value, json};
 
 use crate::cli::{BenchFloorMemberArgs, BenchRealtimeArgs};
-use crate::failure::{CmdResult, Classify, Failure, bad_input};
+use crate::failure::{Classify, CmdResult, Failure, bad_input};
 use crate::output::say;
 
 /// One rate: what runs the loop there (a built-in victim, at a speed that gives the rate).
@@ -67,7 +67,9 @@ pub fn realtime(args: BenchRealtimeArgs) -> CmdResult {
             .iter()
             .map(|&hz| {
                 RATES.iter().copied().find(|r| r.hz == hz).ok_or_else(|| {
-                    Failure::bad(format!("--rates {hz}: the bench runs 1000, 125 or 20 (Hz: Hopper at speed 8 and 1, HalfCheetah at 1)"))
+                    Failure::bad(format!(
+                        "--rates {hz}: the bench runs 1000, 125 or 20 (Hz: Hopper at speed 8 and 1, HalfCheetah at 1)"
+                    ))
                 })
             })
             .collect::<CmdResult<_>>()?,
@@ -81,7 +83,10 @@ pub fn realtime(args: BenchRealtimeArgs) -> CmdResult {
         let instants = args.instants.unwrap_or(if args.quick { rate.quick_instants } else { rate.instants });
         let period_ns = (1e9 / rate.hz as f64) as u64;
         if !args.json {
-            eprintln!("{} Hz: floor rings (shm, iceoryx2), then the loop ({}, speed {}), {instants} instants each…", rate.hz, rate.env, rate.speed);
+            eprintln!(
+                "{} Hz: floor rings (shm, iceoryx2), then the loop ({}, speed {}), {instants} instants each…",
+                rate.hz, rate.env, rate.speed
+            );
         }
         let shm = floor(&zo, Transport::SharedMemory, period_ns, instants)?;
         let iox = floor(&zo, Transport::Iceoryx2, period_ns, instants)?;
@@ -172,7 +177,8 @@ fn floor(zo: &std::path::Path, transport: Transport, period_ns: u64, instants: u
         })
         .collect::<Result<_, _>>()
         .runtime("cannot start the floor ring's processes")?;
-    let outputs: Vec<_> = children.into_iter().map(|c| c.wait_with_output()).collect::<Result<_, _>>().runtime("floor ring")?;
+    let outputs: Vec<_> =
+        children.into_iter().map(|c| c.wait_with_output()).collect::<Result<_, _>>().runtime("floor ring")?;
     let _ = std::fs::remove_file(schedules::floor::shm_path(&session));
     let mut hops = vec![];
     let mut chains = vec![];

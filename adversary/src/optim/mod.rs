@@ -146,12 +146,12 @@ mod tests {
     /// the budget, at any budget, dimension or tuning `zo optimize` accepts.
     #[test]
     fn every_optimizer_runs_every_budget_to_the_end() {
-        let cems = [CemSettings::STRONGEST, CemSettings::AUTHORS, CemSettings::FIRST, CemSettings {
-            generations: 1000,
-            min_population: 2,
-            elite_fraction: 1e-9,
-            ..CemSettings::AUTHORS
-        }];
+        let cems = [
+            CemSettings::STRONGEST,
+            CemSettings::AUTHORS,
+            CemSettings::FIRST,
+            CemSettings { generations: 1000, min_population: 2, elite_fraction: 1e-9, ..CemSettings::AUTHORS },
+        ];
         let cmas = [CmaSettings::default(), CmaSettings { population: Some(2), initial_sigma: 3.0 }];
         let budgets = edge_budgets();
         for kind in [OptimizerKind::Sracos, OptimizerKind::Cem, OptimizerKind::CmaEs, OptimizerKind::Random] {
