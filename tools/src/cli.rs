@@ -937,7 +937,7 @@ pub enum BenchCommand {
 
 #[derive(Debug, Args)]
 #[command(after_long_help = "Examples:\n  \
-    zo bench realtime            # ~4 minutes: 1 kHz × 5000, 125 Hz × 1000, 20 Hz × 1000 instants\n  \
+    zo bench realtime            # ~3 minutes: 1 kHz × 5000, 125 Hz × 1000, 20 Hz × 1000 instants\n  \
     zo bench realtime --quick    # seconds: the same runs, short\n  \
     zo bench realtime --rates 1000 --json\n\n\
     Per rate, in the same minute: a ring of three processes passing a token with the loop's waits\n\
