@@ -19,8 +19,8 @@ use crate::objective::Metric;
 use crate::search::{AttackConfig, AttackError, PartitionStart, Plan, Planner};
 
 /// A state observed in the running partition, sent to the planner: at its first instant
-/// (`offset` 0: plan the next partition), or halfway (refine the next partition's plan from
-/// a nearer prediction of its start).
+/// (`offset` 0: plan the next partition), or at a refinement point (refine the next
+/// partition's plan from a nearer prediction of its start).
 #[derive(Debug, Clone)]
 pub struct Boundary {
     /// The partition it belongs to.
@@ -273,7 +273,10 @@ fn refinement_points(tau: usize, refinements: usize) -> Vec<usize> {
     if tau < 4 {
         return vec![];
     }
-    let mut at: Vec<usize> = (1..=refinements).map(|j| j * tau / (refinements + 1)).filter(|&o| o > 0).collect();
+    // Past τ − 2 a refinement has no step left to search in before the plan is read.
+    let refinements = refinements.min(tau);
+    let mut at: Vec<usize> =
+        (1..=refinements).map(|j| j * tau / (refinements + 1)).filter(|&o| o > 0 && o < tau - 1).collect();
     at.dedup();
     at
 }
@@ -333,8 +336,11 @@ pub struct Link {
     /// The plans of the running partition and later ones; earlier ones are dropped as the
     /// run moves on (an hour at 1 kHz is 180 000 partitions), leaving their summaries.
     plans: std::collections::BTreeMap<usize, PartitionPlan>,
-    /// Per partition, what its latest plan cost and predicted (the run's report).
+    /// Per partition, what its latest plan cost and predicted (the run's report; ~48 bytes a
+    /// partition).
     summaries: Vec<Option<PlanSummary>>,
+    /// The partition now running.
+    current: usize,
     tau: usize,
     toward: Option<crate::sensor::TowardTargets>,
     rng: schedules::rng::Rng,
@@ -398,6 +404,7 @@ impl Link {
             owed: 1,
             plans: Default::default(),
             summaries: vec![],
+            current: 0,
             tau,
             toward,
             rng: schedules::rng::Rng::new(seed, schedules::rng::Stream::PgdStart),
@@ -429,6 +436,10 @@ impl Link {
             self.owed -= 1;
             if let Some(plan) = reply {
                 let k = plan.index;
+                // A plan that came after its partition began to run is not what ran there.
+                if k < self.current {
+                    continue;
+                }
                 if self.summaries.len() <= k {
                     self.summaries.resize(k + 1, None);
                 }
@@ -446,6 +457,7 @@ impl Link {
         self.take_replies(self.lockstep && j == 0 && k > 0)?;
         if j == 0 {
             // Partitions before k never run again.
+            self.current = k;
             self.plans = self.plans.split_off(&k);
             if let Some(plan) = self.plans.get(&k) {
                 self.rng = schedules::rng::Rng::keyed(
@@ -498,9 +510,11 @@ impl Link {
         // Each search must end by the point the next is asked for, or it queues behind and
         // overruns into the partition it plans (up to 49 steps unplanned per 1000 measured,
         // HalfCheetah Nominal at speed 1, when the first search took the whole partition).
+        // The next partition's plan is read at the top of its first step, right after the
+        // partition's last observation went out: its deadline is the instant of that step.
         let deadline = match self.refine_at.iter().find(|&&at| at > offset) {
             Some(&at) => deadline_ns(k, at),
-            None => deadline_ns(k + 1, 0),
+            None => deadline_ns(k, self.tau - 1),
         };
         if let Some(tx) = &self.to_planner {
             if tx.send((state, deadline)).is_ok() {

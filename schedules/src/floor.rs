@@ -120,6 +120,10 @@ impl Drop for SharedSlots {
     }
 }
 
+/// How long past its due instant a member waits for a token before it gives up (a member
+/// that died, or a machine stalled for seconds).
+const GIVE_UP_NS: u64 = 2_000_000_000;
+
 /// The loop's wait for a token due at `due_ns`: sleep to [`LEAD_NS`] before it, then poll.
 fn poll_until<T>(due_ns: u64, mut poll: impl FnMut() -> Result<Option<T>, IpcError>) -> Result<T, IpcError> {
     let wake_at = due_ns.saturating_sub(LEAD_NS);
@@ -129,6 +133,10 @@ fn poll_until<T>(due_ns: u64, mut poll: impl FnMut() -> Result<Option<T>, IpcErr
     loop {
         if let Some(v) = poll()? {
             return Ok(v);
+        }
+        if monotonic_ns() > due_ns.saturating_add(GIVE_UP_NS) {
+            let message = "no token 2 s past its due instant: another member stopped".into();
+            return Err(IpcError { what: "floor ring".into(), message });
         }
         // SAFETY: sched_yield has no preconditions.
         unsafe { libc::sched_yield() };

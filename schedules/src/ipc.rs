@@ -364,9 +364,9 @@ pub struct Wakeup {
 
 /// Messages a polling receiver takes between drains of its wake-up event. A notifier makes
 /// its system call only when the listener was drained since its last notification, so
-/// draining every message cost three `sendto` and three `recvfrom` per instant; never
-/// draining let notifications pile up until the senders blocked (~1000 steps, measured
-/// when the drain was added). Every 32nd message bounds the pile at 32.
+/// draining every message cost three `sendto` and three `recvfrom` per instant. Never
+/// draining blocked the senders after ~1000 steps when the drain was added (an earlier
+/// iceoryx2); draining every 32nd message keeps a drain in every run of messages.
 const DRAIN_EVERY: u32 = 32;
 
 impl Bus {

@@ -2,13 +2,14 @@
 //! memory stays flat however long it runs (an hour at 1 kHz is 3.6 million rows).
 //!
 //! Each column of [`Steps`] goes to its own file of little-endian f64s (bit-exact, no text
-//! formatting on the loop's thread), in a hidden folder beside the schedule it will become.
-//! [`StepSpool::into_steps`] reads them back for the one write at the end; the folder is
-//! removed then, or when the spool is dropped (an error, a panic).
+//! formatting on the loop's thread), made in a hidden folder beside the schedule it will
+//! become and unlinked at once: only the open handles keep them, so a process that is
+//! killed (zo SIGKILLs its children when the run fails) leaves nothing behind.
+//! [`StepSpool::into_steps`] reads them back for the one write at the end.
 
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Read, Write};
-use std::path::{Path, PathBuf};
+use std::io::{BufWriter, Read, Seek, Write};
+use std::path::Path;
 
 use crate::schedule::Steps;
 
@@ -17,7 +18,6 @@ const COLUMNS: [&str; 5] = ["gamma", "delta", "target", "predicted_reward", "pre
 
 #[derive(Debug)]
 pub struct StepSpool {
-    dir: PathBuf,
     files: Vec<BufWriter<File>>,
     /// Rows pushed per column (a scalar column's rows are its values).
     rows: [usize; 5],
@@ -29,20 +29,18 @@ impl StepSpool {
     /// δ and observations and `act_dim` for targets.
     pub fn beside(schedule: &Path, obs_dim: usize, act_dim: usize) -> std::io::Result<StepSpool> {
         let name = schedule.file_name().ok_or_else(|| std::io::Error::other("the path names no file"))?;
+        // Beside the output, so it is on the disk the schedule goes to (not a small tmpfs).
         let dir = schedule.with_file_name(format!(".{}.steps{}", name.to_string_lossy(), std::process::id()));
         std::fs::create_dir_all(&dir)?;
-        let files = COLUMNS
-            .iter()
-            .map(|c| File::create(dir.join(c)).map(|f| BufWriter::with_capacity(1 << 16, f)))
-            .collect::<std::io::Result<Vec<_>>>();
-        let files = match files {
-            Ok(f) => f,
-            Err(e) => {
-                let _ = std::fs::remove_dir_all(&dir);
-                return Err(e);
-            }
+        let open = |c: &str| -> std::io::Result<BufWriter<File>> {
+            let path = dir.join(c);
+            let file = std::fs::OpenOptions::new().read(true).write(true).create_new(true).open(&path)?;
+            std::fs::remove_file(&path)?;
+            Ok(BufWriter::with_capacity(1 << 16, file))
         };
-        Ok(StepSpool { dir, files, rows: [0; 5], widths: [1, obs_dim, act_dim, 1, obs_dim] })
+        let files = COLUMNS.iter().map(|c| open(c)).collect::<std::io::Result<Vec<_>>>();
+        let _ = std::fs::remove_dir_all(&dir);
+        Ok(StepSpool { files: files?, rows: [0; 5], widths: [1, obs_dim, act_dim, 1, obs_dim] })
     }
 
     fn push(&mut self, column: usize, row: &[f64]) -> std::io::Result<()> {
@@ -81,13 +79,17 @@ impl StepSpool {
 
     /// Everything pushed, as [`Steps`]; the spool's folder is gone afterwards.
     pub fn into_steps(mut self) -> std::io::Result<Steps> {
-        for f in &mut self.files {
+        let mut columns = Vec::with_capacity(COLUMNS.len());
+        for (c, f) in self.files.iter_mut().enumerate() {
             f.flush()?;
+            let file = f.get_mut();
+            file.rewind()?;
+            let mut bytes = Vec::with_capacity(self.rows[c] * self.widths[c] * 8);
+            file.read_to_end(&mut bytes)?;
+            columns.push(bytes);
         }
         let column = |c: usize| -> std::io::Result<Vec<f64>> {
-            let mut bytes = Vec::with_capacity(self.rows[c] * self.widths[c] * 8);
-            BufReader::new(File::open(self.dir.join(COLUMNS[c]))?).read_to_end(&mut bytes)?;
-            Ok(bytes.chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes"))).collect())
+            Ok(columns[c].chunks_exact(8).map(|b| f64::from_le_bytes(b.try_into().expect("8 bytes"))).collect())
         };
         let rows = |c: usize| -> std::io::Result<Vec<Vec<f64>>> {
             Ok(column(c)?.chunks(self.widths[c].max(1)).map(<[f64]>::to_vec).take(self.rows[c]).collect())
@@ -99,12 +101,6 @@ impl StepSpool {
             predicted_reward: column(3)?,
             predicted_observation: rows(4)?,
         })
-    }
-}
-
-impl Drop for StepSpool {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.dir);
     }
 }
 
@@ -129,9 +125,9 @@ mod tests {
         }
         assert!(spool.push_delta(&[1.0]).is_err());
         assert_eq!(spool.steps(), 1000);
-        let spool_dir = spool.dir.clone();
+        // Nothing of the spool is on disk under any name, even while it is open.
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
         let steps = spool.into_steps().unwrap();
-        assert!(!spool_dir.exists());
         assert_eq!(steps.gamma.len(), 1001);
         assert_eq!(steps.delta.len(), 1000);
         assert!(steps.delta.iter().all(|r| r.iter().zip(&odd).all(|(a, b)| a.to_bits() == b.to_bits())));

@@ -163,12 +163,24 @@ fn floor(zo: &std::path::Path, transport: Transport, period_ns: u64, instants: u
     if transport == Transport::SharedMemory {
         schedules::floor::create_shm(&session).runtime("cannot create the floor ring's shared memory")?;
     }
+    let result = run_ring(zo, transport, &session, period_ns, instants);
+    let _ = std::fs::remove_file(schedules::floor::shm_path(&session));
+    result
+}
+
+fn run_ring(
+    zo: &std::path::Path,
+    transport: Transport,
+    session: &str,
+    period_ns: u64,
+    instants: usize,
+) -> CmdResult<Floor> {
     // Far enough ahead for three processes to start and connect.
     let t0_ns = schedules::ipc::monotonic_ns() + 500_000_000;
     let children: Vec<_> = (0..3)
         .map(|m| {
             Command::new(zo)
-                .args(["bench", "floor-member", "--transport", transport.as_str(), "--session", &session])
+                .args(["bench", "floor-member", "--transport", transport.as_str(), "--session", session])
                 .args(["--period-ns", &period_ns.to_string(), "--instants", &instants.to_string()])
                 .args(["--t0-ns", &t0_ns.to_string(), "--member", &m.to_string()])
                 .stdout(Stdio::piped())
@@ -179,7 +191,6 @@ fn floor(zo: &std::path::Path, transport: Transport, period_ns: u64, instants: u
         .runtime("cannot start the floor ring's processes")?;
     let outputs: Vec<_> =
         children.into_iter().map(|c| c.wait_with_output()).collect::<Result<_, _>>().runtime("floor ring")?;
-    let _ = std::fs::remove_file(schedules::floor::shm_path(&session));
     let mut hops = vec![];
     let mut chains = vec![];
     for (m, out) in outputs.iter().enumerate() {

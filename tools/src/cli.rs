@@ -712,16 +712,15 @@ pub struct ReplayArgs {
     /// open-loop (replay δ_i), closed-loop (PGD online toward the schedule's a*_i) or online
     /// (the adversary process runs the Zero-One search itself with the schedule's settings,
     /// planning each partition from the state it observes: with faithful actuation at speed 1
-    /// it kept 78% (obs) and 81% (obs+time) of the offline damage on the paper's HalfCheetah
-    /// network, against 33% for open-loop and 63% for closed-loop, README).
+    /// it kept 78% (obs) and 80% (obs+time) of the offline damage on the paper's HalfCheetah
+    /// network, against 51% for open-loop and 59% for closed-loop, README).
     #[arg(long, default_value_t = ReplayMode::OpenLoop)]
     pub mode: ReplayMode,
     /// Online: the episode's length (default: the schedule's).
     #[arg(long)]
     pub steps: Option<usize>,
-    /// Online on a faithful loop: do not refine the next partition's plan from the state
-    /// observed halfway into the running one (the refinement re-scores the plan on the
-    /// nearer prediction and searches again in the time left, keeping the better).
+    /// Online on a faithful loop: do not refine the next partition's plan from states
+    /// observed in the running one (as --refinements 0; see --refinements).
     #[arg(long)]
     pub no_refine: bool,
     /// Online on a faithful loop: how many times to refine the next partition's plan, from

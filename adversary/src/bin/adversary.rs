@@ -67,8 +67,8 @@ struct Args {
     /// Online: the episode's length (default: the schedule's).
     #[arg(long)]
     steps: Option<usize>,
-    /// Online on a faithful loop: do not refine the next partition's plan from the state
-    /// observed halfway into the running one.
+    /// Online on a faithful loop: do not refine the next partition's plan from states
+    /// observed in the running one (as --refinements 0).
     #[arg(long)]
     no_refine: bool,
     /// Online on a faithful loop: refine the next partition's plan this many times, from
