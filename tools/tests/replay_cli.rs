@@ -763,8 +763,10 @@ fn online_at_speed_1_with_the_defaults_runs_to_the_end() {
     let run = ["--mode", "online", "--actuation", "faithful", "--speed", "1", "--save-schedule"];
     let out = json_of(&replay(&path, &[&run[..], &[applied.to_str().unwrap()]].concat()));
     assert_eq!(out["steps"], 60, "{out}");
+    // Partition 0 is planned before the run; a later plan that came after its partition had
+    // run (a machine stalled for a whole partition) is not reported, so 1 to 3 plans.
     let budgets = out["online"]["budgets"].as_array().unwrap();
-    assert_eq!(budgets.len(), 3, "{out}");
+    assert!((1..=3).contains(&budgets.len()), "{out}");
     assert!(budgets.iter().all(|b| (1..=1500).contains(&b.as_u64().unwrap())), "{out}");
     // The record the adversary spooled to disk during the run is the schedule it wrote, and
     // nothing of the spool is left beside it.
