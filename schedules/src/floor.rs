@@ -1,5 +1,5 @@
 //! The machine's floor for the real-time loop's design: three processes passing a token
-//! round a ring with the loop's own waits (sleep to [`LEAD_NS`] before the due instant, then
+//! round a ring with the loop's own waits (sleep to [`crate::ipc::POLL_LEAD_NS`] before the due instant, then
 //! poll with `sched_yield`), paced at the loop's period, doing no work per hop. What the
 //! loop measures above this is the loop's own cost; what this measures is the machine's.
 //!
@@ -17,11 +17,12 @@ use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
-use crate::ipc::{Action, IpcError, Observation, PlantState, monotonic_ns, sleep_until_ns};
+use crate::ipc::{
+    Action, IpcError, Observation, POLL_LEAD_NS, PlantState, monotonic_ns, sleep_until_ns, wait_until_ns,
+};
 
-/// How long before a due instant a member stops sleeping and starts polling: the loop's
-/// polling wait's lead ([`crate::ipc::WaitStrategy::poll`]).
-pub const LEAD_NS: u64 = 100_000;
+/// How long before a due instant a member stops sleeping and starts polling: the loop's.
+const LEAD_NS: u64 = POLL_LEAD_NS;
 
 crate::named_enum! {
     /// What carries the floor probe's token.
@@ -161,7 +162,7 @@ fn run_shm(ring: &Ring, member: usize) -> Result<MemberSamples, IpcError> {
         let (seq, sent) = slots.slot(member);
         if member == 0 {
             // The publisher waits out the due instant itself, as the plant does.
-            poll_until(due, || Ok((monotonic_ns() >= due).then_some(())))?;
+            wait_until_ns(due, LEAD_NS);
             let (to_seq, to_sent) = slots.slot(next);
             to_sent.store(monotonic_ns(), Ordering::Relaxed);
             to_seq.store(k, Ordering::Release);
@@ -277,7 +278,7 @@ impl<I: Token, O: Token> Hop<I, O> {
         for k in 1..=ring.instants {
             let due = ring.t0_ns + k * ring.period_ns;
             if member == 0 {
-                poll_until(due, || Ok((monotonic_ns() >= due).then_some(())))?;
+                wait_until_ns(due, LEAD_NS);
                 self.send(k)?;
             }
             let sent = poll_until(due, || self.receive(k))?;

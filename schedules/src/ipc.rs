@@ -526,6 +526,10 @@ impl Wakeup {
     }
 }
 
+/// How long before a due message the polling wait stops sleeping: the kernel's wake-up
+/// latency here is tens of µs, worse under load.
+pub const POLL_LEAD_NS: u64 = 100_000;
+
 /// How a receiver waits for a message it knows is due.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum WaitStrategy {
@@ -572,7 +576,7 @@ impl WaitStrategy {
     /// The default polling wait: wake 100 µs early (the kernel's wake-up latency here is
     /// tens of µs, worse under load), poll up to `window_us` past the due instant.
     pub fn poll(window_us: f64) -> WaitStrategy {
-        WaitStrategy::Poll { lead_ns: 100_000, window_ns: (window_us * 1e3) as u64 }
+        WaitStrategy::Poll { lead_ns: POLL_LEAD_NS, window_ns: (window_us * 1e3) as u64 }
     }
 
     pub fn kind(self) -> WaitKind {

@@ -8,6 +8,7 @@
 
 use std::process::{Command, Stdio};
 
+use adversary::pacing::Percentiles;
 use schedules::floor::{MemberSamples, Ring, Transport};
 use serde::Serialize;
 use serde_json::{Value, json};
@@ -33,31 +34,19 @@ const RATES: [Rate; 3] = [
     Rate { hz: 20, env: "HalfCheetah-v4", speed: 1.0, instants: 1000, quick_instants: 20 },
 ];
 
-/// Percentiles of a set of samples (µs).
-#[derive(Debug, Clone, Copy, Serialize)]
-struct Pct {
-    p50: f64,
-    p99: f64,
-    p999: f64,
-    max: f64,
-}
-
-fn percentiles_ns(samples: &[u64]) -> Option<Pct> {
-    if samples.is_empty() {
-        return None;
-    }
-    let mut s = samples.to_vec();
-    s.sort_unstable();
-    let at = |q: f64| s[((s.len() as f64 * q) as usize).min(s.len() - 1)] as f64 / 1e3;
-    Some(Pct { p50: at(0.5), p99: at(0.99), p999: at(0.999), max: s[s.len() - 1] as f64 / 1e3 })
+/// Percentiles of a set of samples (ns in, µs out), as the loop's summaries report them.
+fn percentiles_ns(samples: &[u64]) -> Option<Percentiles> {
+    let mut h = adversary::pacing::latency_histogram();
+    samples.iter().for_each(|&v| h.saturating_record(v.max(1)));
+    (!samples.is_empty()).then(|| Percentiles::of_ns(&h))
 }
 
 /// A floor ring's figures.
 #[derive(Debug, Clone, Serialize)]
 struct Floor {
     transport: &'static str,
-    hop_us: Pct,
-    chain_us: Pct,
+    hop_us: Percentiles,
+    chain_us: Percentiles,
 }
 
 pub fn realtime(args: BenchRealtimeArgs) -> CmdResult {
