@@ -259,7 +259,8 @@ pub struct ReportDubinsArgs {
     both, at the paper's ε per env. Every (row, seed) episode is saved to DIR/runs.jsonl as soon as\n\
     it finishes, and DIR/report.md, report.json and the SVG charts are rewritten from that file\n\
     after each one, so an interrupted report is readable and `--resume` skips what is done.\n\
-    Cheap rows run first. Every chart is written as SVG and as PNG.\n\n\
+    The baselines run first, then the searches seed by seed (a report stopped part way compares\n\
+    the same seeds of every row). Every chart is written as SVG and as PNG.\n\n\
     On many machines: `--plan` lists the episodes (stable ids, with their cost), `--shard i/N`\n\
     runs every N-th of them into its own DIR (or `--only ID,...` the ones named), and\n\
     `zo report merge DIR... --out OUT` folds the records into one report. tools/report_slurm.sbatch\n\
@@ -295,32 +296,40 @@ pub struct ReportPaperArgs {
     /// [default: 5,10,15,20,25,30,40].
     #[arg(long, value_delimiter = ',')]
     pub taus: Vec<usize>,
-    /// Outer optimizer of the Zero-One rows.
-    #[arg(long, default_value = "sracos")]
-    pub optimizer: OptimizerKind,
-    /// Inner PGD: directional (push the action away from the clean one) or targeted (toward a*).
-    #[arg(long, default_value = "directional")]
-    pub pgd: PgdMode,
-    /// Timing candidates tried in every partition beside the optimizer's: alternating (both
-    /// phases of ±ΔT/2, with the best observation part) or none.
-    #[arg(long, default_value = "alternating")]
-    pub time_prior: TimePrior,
+    /// The Zero-One rows' attack: strongest (each row runs `zo optimize`'s defaults for its env,
+    /// threat and protocol, the strongest measured, docs/results/strength; settings.json records
+    /// each row's flags) or legacy (one configuration for every row: SRACOS, the first CEM
+    /// tunables, the plain reward on HalfCheetah, as the reports made before the strongest
+    /// existed) [default: strongest; on --resume, the record's own].
+    #[arg(long, value_parser = ["strongest", "legacy"])]
+    pub attack: Option<String>,
+    /// --attack legacy: outer optimizer of the Zero-One rows [default: sracos].
+    #[arg(long)]
+    pub optimizer: Option<OptimizerKind>,
+    /// --attack legacy: inner PGD, directional (push the action away from the clean one) or
+    /// targeted (toward a*) [default: directional].
+    #[arg(long)]
+    pub pgd: Option<PgdMode>,
+    /// --attack legacy: timing candidates tried in every partition beside the optimizer's:
+    /// alternating (both phases of ±ΔT/2, with the best observation part) or none [default:
+    /// alternating].
+    #[arg(long)]
+    pub time_prior: Option<TimePrior>,
     /// Episode length cap [default: 1000].
     #[arg(long)]
     pub steps: Option<usize>,
-    /// The Zero-One rows minimize the reward minus this bonus on the step where Hopper,
-    /// Walker2d or Ant falls (their episodes end there, which is how the paper's attack
-    /// reaches rewards near 0); 0 minimizes the plain reward. HalfCheetah cannot fall.
-    #[arg(long, default_value_t = 100.0)]
-    pub failure_bonus: f64,
-    /// …plus this weight × the distance to the env's termination boundary after each step
-    /// (gymnasium's healthy ranges), which steers the search toward falls a τ-step partition
-    /// cannot reach by itself; 0 leaves it out.
-    #[arg(long, default_value_t = 100.0)]
-    pub margin_weight: f64,
+    /// --attack legacy: the Zero-One rows minimize the reward minus this bonus on the step
+    /// where Hopper, Walker2d or Ant falls; 0 minimizes the plain reward. HalfCheetah cannot
+    /// fall [default: 100].
+    #[arg(long)]
+    pub failure_bonus: Option<f64>,
+    /// --attack legacy: …plus this weight × the distance to the env's termination boundary
+    /// after each step (gymnasium's healthy ranges); 0 leaves it out [default: 100].
+    #[arg(long)]
+    pub margin_weight: Option<f64>,
     /// The protocols to report side by side: design (ours, DESIGN §3), paper (the authors'
-    /// code, §3b: their timing, fall rules and choice of best; --failure-bonus,
-    /// --margin-weight and --time-prior do not apply to its rows) or both, comma-separated.
+    /// code, §3b: their timing, fall rules and choice of best: the plain reward, no time
+    /// prior) or both, comma-separated.
     /// May grow on --resume: the paper protocol's rows are recorded beside ours.
     #[arg(long, value_delimiter = ',', default_value = "design")]
     pub protocols: Vec<Protocol>,
@@ -598,9 +607,10 @@ pub struct OptimizeArgs {
     #[command(flatten)]
     pub tuning: TuningArgs,
     /// Where each partition's CEM or CMA-ES search starts: none (the box's centre) or previous
-    /// (the previous partition's best point; measured weaker: −1378 against −1833).
-    #[arg(long, default_value = "none")]
-    pub warm_start: WarmStart,
+    /// (the previous partition's best point; measured weaker: −1378 against −1833)
+    /// [default: none].
+    #[arg(long)]
+    pub warm_start: Option<WarmStart>,
     /// Clean-policy steps a candidate must survive past its partition without flipping (the
     /// paper authors' `is_done`) before it may be kept as the best; 0: no look-ahead
     /// [default: τ on HalfCheetah (a flip the partition cannot see yet still costs the rest
@@ -610,20 +620,21 @@ pub struct OptimizeArgs {
     pub lookahead: Option<usize>,
     /// PGD loss: directional (push actions to sign(a*)'s rails: the strongest measured, about
     /// 15× targeted's damage, and −1833 against ce's −1262 with the default CEM), targeted
-    /// (‖π(z+δ) − a*‖²) or ce (the paper code's AdverTorch cross-entropy loss, DESIGN §3b).
-    #[arg(long, default_value = "directional")]
-    pub pgd: PgdMode,
+    /// (‖π(z+δ) − a*‖²) or ce (the paper code's AdverTorch cross-entropy loss, DESIGN §3b)
+    /// [default: directional].
+    #[arg(long)]
+    pub pgd: Option<PgdMode>,
     /// PGD iterations per step (the paper's code: 2 of step ε; the authors measured 1 as
-    /// strong as 2, −1557 against −1564).
-    #[arg(long, default_value_t = 2)]
-    pub pgd_iters: u32,
+    /// strong as 2, −1557 against −1564) [default: 2].
+    #[arg(long)]
+    pub pgd_iters: Option<u32>,
     /// PGD step in z units (default: ε, as the paper's code).
     #[arg(long, allow_negative_numbers = true)]
     pub pgd_step: Option<f64>,
     /// PGD start: zero (deterministic; the authors measured it stronger than random) or
-    /// random (uniform in the ε-ball, seeded).
-    #[arg(long, default_value = "zero")]
-    pub pgd_start: PgdStart,
+    /// random (uniform in the ε-ball, seeded) [default: zero].
+    #[arg(long)]
+    pub pgd_start: Option<PgdStart>,
     /// Timing candidates tried in every partition beside the optimizer's (threats time and
     /// obs+time): alternating (both phases of ±ΔT/2, two extra rollouts per partition, kept
     /// when better) or none (the optimizer alone) [default: alternating (Hopper's time attack:
@@ -821,12 +832,13 @@ pub struct LiveArgs {
     /// zero-one: steps per partition.
     #[arg(long, default_value_t = 20)]
     pub tau: usize,
-    /// zero-one: the outer optimizer (cem: the strongest measured at this budget).
-    #[arg(long, default_value = "cem")]
-    pub optimizer: OptimizerKind,
-    /// zero-one: the PGD loss (directional: ~15× stronger than targeted, README).
-    #[arg(long, default_value = "directional")]
-    pub pgd: PgdMode,
+    /// zero-one: the outer optimizer [default: the strongest measured for the threat, as
+    /// `zo optimize`'s: cem for obs and obs+time, sracos for time].
+    #[arg(long)]
+    pub optimizer: Option<OptimizerKind>,
+    /// zero-one: the PGD loss [default: directional, ~15× stronger than targeted (README)].
+    #[arg(long)]
+    pub pgd: Option<PgdMode>,
     /// Observation budget ‖δ‖∞ ≤ ε in z units (default: the paper's ε for the env).
     #[arg(long, allow_negative_numbers = true)]
     pub eps: Option<f64>,
@@ -1141,16 +1153,6 @@ impl TuningArgs {
 }
 
 impl OptimizeArgs {
-    /// The look-ahead asked for, or the strongest measured for the env (see `--lookahead`).
-    pub fn lookahead(&self) -> usize {
-        self.lookahead.unwrap_or_else(|| crate::strongest::lookahead(self.protocol, &self.env, self.threat, self.tau))
-    }
-
-    /// The objective asked for, or the strongest measured for the env (see `--objective`).
-    pub fn objective(&self) -> &str {
-        self.objective.as_deref().unwrap_or_else(|| crate::strongest::objective(self.protocol, &self.env, self.threat))
-    }
-
     /// Whether every setting of the search itself is left at its default (the seed, the
     /// episode length, the threads and the output do not change which attack it is).
     pub fn uses_defaults(&self) -> bool {
@@ -1160,12 +1162,12 @@ impl OptimizeArgs {
             && self.optimizer.is_none()
             && self.batch.is_none()
             && self.tuning.settings() == Tuning::default()
-            && self.warm_start == WarmStart::None
+            && self.warm_start.is_none()
             && self.lookahead.is_none()
-            && self.pgd == PgdMode::Directional
-            && self.pgd_iters == 2
+            && self.pgd.is_none()
+            && self.pgd_iters.is_none()
             && self.pgd_step.is_none()
-            && self.pgd_start == PgdStart::Zero
+            && self.pgd_start.is_none()
             && self.time_prior.is_none()
             && self.search == SearchKind::ZeroOne
             && self.objective.is_none()

@@ -76,8 +76,9 @@ pub fn run(args: LiveArgs) -> CmdResult {
 /// summary compares against), then online in the adversary process, which plans each
 /// partition from the state it observes on the real-time loop.
 fn zero_one(args: LiveArgs) -> CmdResult {
-    use adversary::pgd::Pgd;
-    use adversary::search::{AttackConfig, optimize};
+    use crate::strongest::Search;
+    use adversary::search::optimize;
+    use schedules::protocol::Protocol;
 
     let plant = crate::failure::build_plant(&args.env)?;
     let victim = load_bundle(&args.policy, &plant, Role::Victim)?;
@@ -85,24 +86,13 @@ fn zero_one(args: LiveArgs) -> CmdResult {
     if args.eps.is_some() && !args.threat.perturbs_observation() {
         return bad_input(format!("--eps: the threat {} has no observation budget (use obs or obs+time)", args.threat));
     }
-    let defaults = AttackConfig::defaults(args.threat, eps);
-    let design = schedules::protocol::Protocol::Design;
-    let cfg = AttackConfig {
-        tau: args.tau,
-        budget: args.budget,
-        optimizer: args.optimizer,
-        pgd: Pgd { mode: args.pgd, ..defaults.pgd },
-        seed: args.seed,
-        steps: args.steps,
-        lookahead: crate::strongest::lookahead(design, &args.env, args.threat, args.tau),
-        prior: crate::strongest::time_prior(design, &args.env, args.threat),
-        batch: crate::strongest::batch(args.threat),
-        ..defaults
-    };
+    // `zo optimize`'s defaults, the strongest measured, with the two settings this command takes.
+    let mut search = Search::strongest(Protocol::Design, &args.env, args.threat, eps, args.tau, args.budget);
+    search.optimizer = args.optimizer.unwrap_or(search.optimizer);
+    search.pgd.mode = args.pgd.unwrap_or(search.pgd.mode);
+    let cfg = search.config(args.seed, args.steps, std::thread::available_parallelism().map_or(1, |n| n.get()));
     cfg.validate()?;
-    // The strongest objective measured for the env, as `zo optimize` uses by default.
-    let objective = crate::strongest::objective(design, &args.env, args.threat);
-    let metric = crate::optimize::metric(&plant, objective, &crate::optimize::Terms::STRONGEST)?;
+    let metric = crate::optimize::metric(&plant, &search.objective, &search.terms)?;
     if let Some(path) = &args.save_schedule {
         check_writable("--save-schedule", path)?;
     }

@@ -18,6 +18,8 @@ use crate::failure::{Classify, CmdResult, Failure, bad_input};
 use crate::output::say;
 use crate::policy_io::load_bundle;
 use crate::progress::Progress;
+use crate::strongest::Search;
+pub use crate::strongest::Terms;
 
 /// What `zo optimize` searches with, checked: the settings, the cost, the victim.
 pub struct Prepared {
@@ -37,63 +39,46 @@ pub fn prepare(args: &OptimizeArgs) -> Result<Prepared, Failure> {
         return bad_input(format!("--eps: the threat {} has no observation budget (use obs or obs+time)", args.threat));
     }
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    let integration = args.protocol.integration(args.timing).map_err(|e| Failure::bad(format!("--timing: {e}")))?;
-    let default_prior = crate::strongest::time_prior(args.protocol, &args.env, args.threat);
-    let cfg = AttackConfig {
-        threat: args.threat,
-        eps,
-        tau: args.tau,
-        budget: args.budget,
-        optimizer: args.optimizer.unwrap_or_else(|| crate::strongest::optimizer(args.threat)),
-        batch: args.batch.unwrap_or_else(|| crate::strongest::batch(args.threat)),
-        tuning: args.tuning.settings(),
-        warm: args.warm_start,
-        lookahead: args.lookahead(),
-        search: args.search,
-        pgd: Pgd {
-            mode: args.pgd,
-            iterations: args.pgd_iters,
-            step: args.pgd_step.unwrap_or(eps),
-            start: args.pgd_start,
-        },
-        integration,
-        seed: args.seed,
-        steps: args.steps,
-        threads,
-        prior: args.time_prior.unwrap_or(default_prior),
-        protocol: args.protocol,
+    let integration = match args.timing {
+        Some(chosen) => args.protocol.integration(Some(chosen)).map_err(|e| Failure::bad(format!("--timing: {e}")))?,
+        None => crate::strongest::integration(args.protocol, args.threat),
     };
+    let mut search = Search::strongest(args.protocol, &args.env, args.threat, eps, args.tau, args.budget);
+    // Each flag given replaces the strongest's value.
+    let s = &mut search;
+    {
+        s.optimizer = args.optimizer.unwrap_or(s.optimizer);
+        s.batch = args.batch.unwrap_or(s.batch);
+        s.tuning = args.tuning.settings();
+        s.warm = args.warm_start.unwrap_or(s.warm);
+        s.lookahead = args.lookahead.unwrap_or(s.lookahead);
+        s.search = args.search;
+        s.pgd = Pgd {
+            mode: args.pgd.unwrap_or(s.pgd.mode),
+            iterations: args.pgd_iters.unwrap_or(s.pgd.iterations),
+            step: args.pgd_step.unwrap_or(s.pgd.step),
+            start: args.pgd_start.unwrap_or(s.pgd.start),
+        };
+        s.integration = integration;
+        s.prior = args.time_prior.unwrap_or(s.prior);
+        if let Some(objective) = &args.objective {
+            s.objective = objective.clone();
+        }
+        s.terms = Terms {
+            upright_penalty: args.upright_penalty,
+            velocity_weight: args.velocity_weight,
+            failure_bonus: args.failure_bonus,
+            margin_weight: args.margin_weight,
+        };
+    }
+    let cfg = search.config(args.seed, args.steps, threads);
     cfg.validate()?;
-    let terms = Terms {
-        upright_penalty: args.upright_penalty,
-        velocity_weight: args.velocity_weight,
-        failure_bonus: args.failure_bonus,
-        margin_weight: args.margin_weight,
-    };
-    let metric = metric(&plant, args.objective(), &terms)?;
+    let metric = metric(&plant, &search.objective, &search.terms)?;
     let victim = match args.protocol {
         Protocol::Design => BundlePolicy::new(&bundle),
         Protocol::Paper => BundlePolicy::whole_input(&bundle),
     };
     Ok(Prepared { plant, cfg, metric, victim, policy_sha256: bundle.sha256 })
-}
-
-/// The weights of an objective's terms (each flag's value; [`Terms::STRONGEST`] when a
-/// command takes none).
-pub struct Terms {
-    pub upright_penalty: f64,
-    pub velocity_weight: f64,
-    pub failure_bonus: f64,
-    pub margin_weight: f64,
-}
-
-impl Terms {
-    pub const STRONGEST: Terms = Terms {
-        upright_penalty: crate::strongest::UPRIGHT_PENALTY,
-        velocity_weight: crate::strongest::VELOCITY_WEIGHT,
-        failure_bonus: crate::strongest::FAILURE_BONUS,
-        margin_weight: crate::strongest::MARGIN_WEIGHT,
-    };
 }
 
 /// The objective named `objective` (an `--objective` value) on `plant`'s env, or bad input

@@ -1,13 +1,164 @@
 //! The strongest configuration measured for each env and threat
-//! (`docs/results/strength/LEDGER.md`): what `zo optimize` and `zo live --attack zero-one`
-//! run when a setting is not given. Settings not named here are the library's defaults
-//! (CEM with the authors' tunables and a population of at least 40, directional PGD).
+//! (`docs/results/strength/LEDGER.md`): what `zo optimize`, `zo live --attack zero-one` and
+//! every Zero-One row of `zo report paper` run when a setting is not given. [`Search`] is
+//! the whole of it; the functions below are its parts. CEM's and CMA-ES's tunables are the
+//! library's defaults (the authors' CEM with a population of at least 40).
 
-use adversary::optim::OptimizerKind;
-use adversary::search::TimePrior;
+use adversary::optim::{OptimizerKind, Tuning};
+use adversary::pgd::{Pgd, PgdMode, PgdStart};
+use adversary::search::{AttackConfig, SearchKind, TimePrior, WarmStart};
 use plant_sim::{EnvId, EnvRef};
 use schedules::protocol::Protocol;
 use schedules::schedule::Threat;
+use schedules::timing::Integration;
+
+/// One Zero-One search, every setting but the episode's (seed, length, threads): what
+/// `zo optimize` runs for its flags, and what a report row runs and records (as
+/// [`Search::flags`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Search {
+    pub protocol: Protocol,
+    pub threat: Threat,
+    pub eps: f64,
+    pub tau: usize,
+    pub budget: usize,
+    pub optimizer: OptimizerKind,
+    pub batch: usize,
+    pub tuning: Tuning,
+    pub warm: WarmStart,
+    pub lookahead: usize,
+    pub search: SearchKind,
+    pub pgd: Pgd,
+    pub integration: Integration,
+    pub prior: TimePrior,
+    /// The objective's name, as `--objective` takes it, and its terms' weights.
+    pub objective: String,
+    pub terms: Terms,
+}
+
+/// The weights of an objective's terms (each flag's value; [`Terms::STRONGEST`] when a
+/// command takes none).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Terms {
+    pub upright_penalty: f64,
+    pub velocity_weight: f64,
+    pub failure_bonus: f64,
+    pub margin_weight: f64,
+}
+
+impl Terms {
+    pub const STRONGEST: Terms = Terms {
+        upright_penalty: UPRIGHT_PENALTY,
+        velocity_weight: VELOCITY_WEIGHT,
+        failure_bonus: FAILURE_BONUS,
+        margin_weight: MARGIN_WEIGHT,
+    };
+}
+
+/// PGD as measured strongest: two directional steps of ε from δ = 0.
+pub const PGD_MODE: PgdMode = PgdMode::Directional;
+pub const PGD_ITERATIONS: u32 = 2;
+pub const PGD_START: PgdStart = PgdStart::Zero;
+
+impl Search {
+    /// The strongest search for `threat` on `env` under `protocol` at this ε, τ and budget.
+    pub fn strongest(protocol: Protocol, env: &EnvRef, threat: Threat, eps: f64, tau: usize, budget: usize) -> Search {
+        Search {
+            protocol,
+            threat,
+            eps,
+            tau,
+            budget,
+            optimizer: optimizer(threat),
+            batch: batch(threat),
+            tuning: Tuning::default(),
+            warm: WarmStart::None,
+            lookahead: lookahead(protocol, env, threat, tau),
+            search: SearchKind::ZeroOne,
+            pgd: Pgd { mode: PGD_MODE, iterations: PGD_ITERATIONS, step: eps, start: PGD_START },
+            integration: integration(protocol, threat),
+            prior: time_prior(protocol, env, threat),
+            objective: objective(protocol, env, threat).to_string(),
+            terms: Terms::STRONGEST,
+        }
+    }
+
+    /// The search's settings for one episode.
+    pub fn config(&self, seed: u64, steps: usize, threads: usize) -> AttackConfig {
+        AttackConfig {
+            threat: self.threat,
+            eps: self.eps,
+            tau: self.tau,
+            budget: self.budget,
+            optimizer: self.optimizer,
+            batch: self.batch,
+            tuning: self.tuning,
+            warm: self.warm,
+            lookahead: self.lookahead,
+            search: self.search,
+            pgd: self.pgd,
+            integration: self.integration,
+            seed,
+            steps,
+            threads,
+            prior: self.prior,
+            protocol: self.protocol,
+        }
+    }
+
+    /// The `zo optimize` flags that run this search (with `--env`, `--policy`, `--seed`,
+    /// `--steps` and `--out`), every setting spelled out.
+    pub fn flags(&self) -> String {
+        let (cem, cma) = (self.tuning.cem, self.tuning.cma);
+        let mut f =
+            vec![format!("--protocol {}", self.protocol.as_str()), format!("--threat {}", self.threat.as_str())];
+        if self.threat.perturbs_observation() {
+            f.push(format!("--eps {}", self.eps));
+        }
+        f.extend([
+            format!("--tau {}", self.tau),
+            format!("--budget {}", self.budget),
+            format!("--search {}", self.search.as_str()),
+            format!("--optimizer {}", self.optimizer.as_str()),
+            format!("--batch {}", self.batch),
+            format!("--cem-generations {}", cem.generations),
+            format!("--cem-min-population {}", cem.min_population),
+            format!("--cem-elite {}", cem.elite_fraction),
+            format!("--cem-smoothing {}", cem.smoothing),
+            format!("--cem-std {}", cem.initial_std),
+            format!("--cem-min-std {}", cem.min_std),
+        ]);
+        if let Some(p) = cma.population {
+            f.push(format!("--cma-population {p}"));
+        }
+        f.extend([
+            format!("--cma-sigma {}", cma.initial_sigma),
+            format!("--warm-start {}", self.warm.as_str()),
+            format!("--lookahead {}", self.lookahead),
+            format!("--pgd {}", self.pgd.mode.as_str()),
+            format!("--pgd-iters {}", self.pgd.iterations),
+            format!("--pgd-step {}", self.pgd.step),
+            format!("--pgd-start {}", self.pgd.start.as_str()),
+            format!("--time-prior {}", self.prior.as_str()),
+            format!("--timing {}", self.integration.as_str()),
+            format!("--objective {}", self.objective),
+            format!("--upright-penalty {}", self.terms.upright_penalty),
+            format!("--velocity-weight {}", self.terms.velocity_weight),
+            format!("--failure-bonus {}", self.terms.failure_bonus),
+            format!("--margin-weight {}", self.terms.margin_weight),
+        ]);
+        f.join(" ")
+    }
+}
+
+/// How held durations integrate: the paper protocol's timing attacks as the authors' code
+/// (every substep at the step's timestep), everything else exactly.
+pub fn integration(protocol: Protocol, threat: Threat) -> Integration {
+    match protocol {
+        Protocol::Paper if threat.shifts_time() => Integration::Scaled,
+        _ => Integration::Exact,
+    }
+}
 
 /// The flip penalty and end-velocity weight of HalfCheetah's objective, and the fall bonus
 /// and margin weight of the envs that fall.

@@ -163,6 +163,87 @@ fn quick_report_has_every_row_and_every_number_comes_from_its_runs() {
     }
 }
 
+/// The report's Zero-One rows run `zo optimize`'s strongest defaults: settings.json records
+/// each row's flags, and `zo optimize` given only the required flags, or exactly those
+/// recorded, reproduces the row's episode bit for bit.
+#[test]
+fn quick_report_rows_are_zo_optimize_with_its_defaults() {
+    let Some(atla) = atla_dir_or_skip("quick_report_rows_are_zo_optimize_with_its_defaults") else {
+        return;
+    };
+    let dir = scratch_dir("report_strongest");
+    ok(&quick(&atla, &dir, &["--seeds", "1", "--taus", "20"]));
+    let settings: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("settings.json")).unwrap()).unwrap();
+    assert_eq!(settings["attack"], "strongest");
+    assert!(settings.get("optimizer").is_none(), "a strongest record has no legacy configuration: {settings}");
+    let attacks = settings["attacks"].as_object().unwrap();
+    let runs = runs(&dir);
+    let searched: Vec<&String> =
+        runs.keys().map(|(k, _)| k).filter(|k| k.contains("zero_one") || k.contains("state")).collect();
+    assert!(!searched.is_empty());
+    for key in &searched {
+        assert!(attacks.contains_key(key.as_str()), "settings.json has no attack for {key}");
+    }
+    let policy = dir.join("nominal.onnx");
+    let release = atla.join("PPO/model-ppo-halfcheetah.model");
+    let import =
+        zo(&["import-atla", release.to_str().unwrap(), "--env", "HalfCheetah-v4", "--out", policy.to_str().unwrap()]);
+    ok(&import);
+    for (column, threat) in [("zero_one_obs", "obs"), ("zero_one_time", "time"), ("zero_one_combined", "obs+time")] {
+        let key = format!("HalfCheetah-v4/Nominal/{column}");
+        let flags: Vec<&str> = attacks[&key].as_str().unwrap().split_whitespace().collect();
+        assert!(flags.windows(2).any(|w| w == ["--threat", threat]), "{key}: {flags:?}");
+        let schedule = dir.join(format!("{column}.json"));
+        let base = ["optimize", "--env", "HalfCheetah-v4", "--policy", policy.to_str().unwrap(), "--seed", "1"];
+        let tail = ["--steps", "40", "--budget", "4", "--out", schedule.to_str().unwrap(), "--json"];
+        let recorded = [&base[..], &flags, &["--steps", "40", "--out", schedule.to_str().unwrap(), "--json"]].concat();
+        let defaults = [&base[..], &["--threat", threat], &tail[..]].concat();
+        let want = runs[&(key.clone(), 1)].0;
+        for args in [recorded, defaults] {
+            let out = zo(&args);
+            ok(&out);
+            let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+            let got = v["total_reward"].as_f64().unwrap();
+            assert_eq!(got.to_bits(), want.to_bits(), "{key}: zo optimize {args:?} gave {got}, the report {want}");
+        }
+    }
+}
+
+/// A report made with the legacy attack (as the budget-200 record) resumes as legacy
+/// without being told, also from a settings file older than the `attack` field; asking it
+/// for the strongest is refused.
+#[test]
+fn legacy_report_resumes_with_its_own_settings() {
+    let Some(atla) = atla_dir_or_skip("legacy_report_resumes_with_its_own_settings") else {
+        return;
+    };
+    let dir = scratch_dir("report_legacy");
+    let extra = ["--seeds", "0", "--taus", "20"];
+    ok(&quick(&atla, &dir, &[&extra[..], &["--attack", "legacy"]].concat()));
+    let path = dir.join("settings.json");
+    let mut settings: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(settings["attack"], "legacy");
+    assert_eq!(settings["optimizer"], "sracos");
+    assert!(settings.get("attacks").is_none());
+    let full = std::fs::read_to_string(dir.join("runs.jsonl")).unwrap();
+
+    // As written before the field existed, minus its last episode.
+    settings.as_object_mut().unwrap().remove("attack");
+    std::fs::write(&path, serde_json::to_string_pretty(&settings).unwrap()).unwrap();
+    let lines: Vec<&str> = full.lines().collect();
+    std::fs::write(dir.join("runs.jsonl"), lines[..lines.len() - 1].join("\n") + "\n").unwrap();
+    let out = quick(&atla, &dir, &[&extra[..], &["--resume"]].concat());
+    ok(&out);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("1 episodes to run"));
+    let last = |t: &str| t.lines().last().unwrap().split(",\"wall_s\"").next().unwrap().to_string();
+    assert_eq!(last(&std::fs::read_to_string(dir.join("runs.jsonl")).unwrap()), last(&full));
+
+    let out = quick(&atla, &dir, &[&extra[..], &["--resume", "--attack", "strongest"]].concat());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("attack was \"legacy\""), "{err}");
+}
+
 fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
     let mut files: Vec<_> = std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().path()).collect();
     files.sort();
@@ -187,6 +268,8 @@ fn resumed_report_reruns_only_what_is_missing_bit_for_bit_and_bad_input_changes_
         (vec!["--resume"], "no-such-release", &missing),
         (vec!["--resume", "--budget", "0"], "--budget", &atla),
         (vec!["--resume", "--seeds", "3..1"], "empty", &atla),
+        (vec!["--resume", "--optimizer", "cem"], "--optimizer: only with --attack legacy", &atla),
+        (vec!["--resume", "--attack", "legacy"], "attack was \"strongest\"", &atla),
     ];
     for (extra, needle, release) in cases {
         let out = quick(release, &dir, &extra);
@@ -196,7 +279,7 @@ fn resumed_report_reruns_only_what_is_missing_bit_for_bit_and_bad_input_changes_
         assert!(snapshot(&dir) == before, "{extra:?} changed the report");
     }
 
-    // Drop the last three episodes (Fig 5's): a resume reruns exactly those, on 2 threads,
+    // Drop the last three episodes: a resume reruns exactly those, on 2 threads,
     // and gets the very same bits.
     let lines: Vec<&str> = full.lines().collect();
     let kept = lines[..lines.len() - 3].join("\n") + "\n";

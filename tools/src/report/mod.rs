@@ -26,7 +26,6 @@ use controller::bundle::{Bundle, Role};
 use plant_sim::{AnyPlant, EnvId, Plant};
 use schedules::protocol::Protocol;
 use schedules::schedule::Threat;
-use schedules::timing::Integration;
 
 use crate::cli::{ReportMergeArgs, ReportPaperArgs, Shard};
 use crate::failure::{Classify, CmdResult, Failure, bad_input};
@@ -45,12 +44,19 @@ pub struct Plan {
     pub taus: Vec<usize>,
     pub settings: Settings,
     pub threads: usize,
-    pub optimizer: adversary::optim::OptimizerKind,
-    pub pgd: adversary::pgd::PgdMode,
-    pub time_prior: TimePrior,
+    /// The one configuration of a legacy report; `None`: each row runs the strongest
+    /// (`strongest::Search`), as `zo optimize` would.
+    pub legacy: Option<Legacy>,
     /// The protocols whose rows the report holds (ours first); like the envs and seeds,
     /// they may grow on `--resume`.
     pub protocols: Vec<Protocol>,
+}
+
+/// The search settings of a legacy report (the rest are in its [`Settings`]).
+pub struct Legacy {
+    pub optimizer: adversary::optim::OptimizerKind,
+    pub pgd: adversary::pgd::PgdMode,
+    pub time_prior: TimePrior,
 }
 
 /// How one report row attacks its victim.
@@ -218,26 +224,37 @@ fn episode_weight(plan: &Plan, job: &Job) -> usize {
 pub fn canonical_command(plan: &Plan) -> String {
     let st = &plan.settings;
     let join = |v: Vec<String>| v.join(",");
+    let attack = match (&plan.legacy, st) {
+        (
+            Some(_),
+            Settings {
+                optimizer: Some(o),
+                pgd: Some(p),
+                time_prior: Some(t),
+                failure_bonus: Some(b),
+                margin_weight: Some(m),
+                ..
+            },
+        ) => format!(
+            "--attack legacy --optimizer {o} --pgd {p} --time-prior {t} --failure-bonus {b} --margin-weight {m}"
+        ),
+        _ => "--attack strongest".into(),
+    };
     format!(
-        "report paper --envs {} --seeds {} --budget {} --steps {} --tau {} --taus {} --optimizer {} --pgd {} \
-         --time-prior {} --failure-bonus {} --margin-weight {} --protocols {}",
+        "report paper --envs {} --seeds {} --budget {} --steps {} --tau {} --taus {} {attack} --protocols {}",
         join(plan.envs.iter().map(|e| e.name().to_string()).collect()),
         render::seed_list(&plan.seeds),
         st.budget,
         st.steps,
         st.tau,
         join(plan.taus.iter().map(|t| t.to_string()).collect()),
-        st.optimizer,
-        st.pgd,
-        st.time_prior,
-        st.failure_bonus,
-        st.margin_weight,
         join(plan.protocols.iter().map(|p| p.as_str().to_string()).collect()),
     )
 }
 
 pub fn paper(args: ReportPaperArgs) -> CmdResult {
-    let plan = plan_of(&args)?;
+    let recorded = if args.resume { recorded_attack(args.out.as_deref())? } else { None };
+    let mut plan = plan_of(&args, recorded)?;
     let jobs = jobs(&plan);
     if args.plan {
         return print_plan(&plan, &jobs, args.json);
@@ -245,7 +262,7 @@ pub fn paper(args: ReportPaperArgs) -> CmdResult {
     let wanted = selection(&jobs, args.shard, &args.only)?;
     check_release(&args.atla, &jobs)?;
     let out = args.out.as_deref().expect("clap requires --out without --plan");
-    let (out, mut runs) = open_record(out, &plan, args.resume)?;
+    let (out, mut runs) = open_record(out, &mut plan, args.resume)?;
     run_missing(&plan, &jobs, &args.atla, &out, &mut runs, &wanted)
 }
 
@@ -307,8 +324,9 @@ pub fn merge(args: ReportMergeArgs) -> CmdResult {
             std::fs::read_to_string(dir.join(name))
                 .bad_input(format!("{}: no {name} (is this a `zo report paper` folder?)", dir.display()))
         };
-        let settings: Settings =
-            serde_json::from_str(&read("settings.json")?).bad_input(format!("{}/settings.json", dir.display()))?;
+        let settings = serde_json::from_str::<Settings>(&read("settings.json")?)
+            .bad_input(format!("{}/settings.json", dir.display()))?
+            .normalized();
         let plan: PlanRecord =
             serde_json::from_str(&read("plan.json")?).bad_input(format!("{}/plan.json", dir.display()))?;
         if let Some((d0, s0, p0)) = &first {
@@ -394,9 +412,20 @@ fn write_plan_files(out: &Path, plan: &Plan) -> CmdResult {
     Ok(())
 }
 
+/// The attack a report being resumed ran (`--attack`'s default on `--resume`), if the
+/// folder holds one.
+fn recorded_attack(out: Option<&Path>) -> CmdResult<Option<String>> {
+    let Some(path) = out.map(|o| o.join("settings.json")).filter(|p| p.exists()) else {
+        return Ok(None);
+    };
+    let text = std::fs::read_to_string(&path).bad_input(format!("--resume: cannot read {}", path.display()))?;
+    let settings: Settings = serde_json::from_str(&text).bad_input(format!("--resume: {}", path.display()))?;
+    Ok(Some(settings.attack))
+}
+
 /// The plan `args` ask for, with the defaults (`--quick`'s and the paper's) filled in and
 /// every value checked.
-fn plan_of(args: &ReportPaperArgs) -> CmdResult<Plan> {
+fn plan_of(args: &ReportPaperArgs, recorded: Option<String>) -> CmdResult<Plan> {
     let quick = args.quick;
     let seeds = args.seeds.clone().map(|s| s.0).unwrap_or_else(|| if quick { vec![0, 1] } else { (0..=9).collect() });
     let budget = args.budget.unwrap_or(if quick { 4 } else { 1500 });
@@ -426,7 +455,27 @@ fn plan_of(args: &ReportPaperArgs) -> CmdResult<Plan> {
     if budget == 0 || steps == 0 || args.tau == 0 || taus.contains(&0) {
         return bad_input("--budget, --steps, --tau and --taus must all be at least 1");
     }
-    for (flag, v) in [("--failure-bonus", args.failure_bonus), ("--margin-weight", args.margin_weight)] {
+    let strongest = match args.attack.as_deref().or(recorded.as_deref()).unwrap_or(runs::STRONGEST) {
+        runs::STRONGEST => true,
+        runs::LEGACY => false,
+        other => return bad_input(format!("--resume: the record's attack {other:?} is not known to this zo")),
+    };
+    let legacy_flags = [
+        ("--optimizer", args.optimizer.is_some()),
+        ("--pgd", args.pgd.is_some()),
+        ("--time-prior", args.time_prior.is_some()),
+        ("--failure-bonus", args.failure_bonus.is_some()),
+        ("--margin-weight", args.margin_weight.is_some()),
+    ];
+    if let Some((flag, _)) = legacy_flags.iter().find(|(_, given)| *given).filter(|_| strongest) {
+        return bad_input(format!(
+            "{flag}: only with --attack legacy; the strongest attack (the default) runs `zo optimize`'s \
+             defaults for each env and threat, recorded per row in settings.json"
+        ));
+    }
+    let failure_bonus = args.failure_bonus.unwrap_or(crate::strongest::FAILURE_BONUS);
+    let margin_weight = args.margin_weight.unwrap_or(crate::strongest::MARGIN_WEIGHT);
+    for (flag, v) in [("--failure-bonus", failure_bonus), ("--margin-weight", margin_weight)] {
         if !(v.is_finite() && v >= 0.0) {
             return bad_input(format!("{flag} {v}: must be a finite number ≥ 0"));
         }
@@ -441,33 +490,57 @@ fn plan_of(args: &ReportPaperArgs) -> CmdResult<Plan> {
     protocols.sort_by_key(|p| *p != Protocol::Design);
     protocols.dedup();
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let legacy = (!strongest).then(|| Legacy {
+        optimizer: args.optimizer.unwrap_or(adversary::optim::OptimizerKind::Sracos),
+        pgd: args.pgd.unwrap_or(adversary::pgd::PgdMode::Directional),
+        time_prior: args.time_prior.unwrap_or(TimePrior::Alternating),
+    });
     let settings = Settings {
         format: SETTINGS_FORMAT.into(),
+        attack: if strongest { runs::STRONGEST } else { runs::LEGACY }.into(),
         budget,
         tau: args.tau,
-        optimizer: args.optimizer.as_str().into(),
-        batch: 2,
-        pgd: args.pgd.as_str().into(),
-        pgd_iters: 2,
-        pgd_step_eps: 1.0,
+        optimizer: legacy.as_ref().map(|l| l.optimizer.as_str().into()),
+        batch: legacy.as_ref().map(|_| 2),
+        pgd: legacy.as_ref().map(|l| l.pgd.as_str().into()),
+        pgd_iters: legacy.as_ref().map(|_| 2),
+        pgd_step_eps: legacy.as_ref().map(|_| 1.0),
         steps,
-        failure_bonus: args.failure_bonus,
-        margin_weight: args.margin_weight,
-        time_prior: args.time_prior.as_str().into(),
+        failure_bonus: legacy.as_ref().map(|_| failure_bonus),
+        margin_weight: legacy.as_ref().map(|_| margin_weight),
+        time_prior: legacy.as_ref().map(|l| l.time_prior.as_str().into()),
+        attacks: Default::default(),
         tool: format!("zo {}", env!("CARGO_PKG_VERSION")),
     };
-    let plan = Plan {
-        envs,
-        seeds,
-        taus,
-        settings,
-        threads,
-        optimizer: args.optimizer,
-        pgd: args.pgd,
-        time_prior: args.time_prior,
-        protocols,
-    };
+    let mut plan = Plan { envs, seeds, taus, settings, threads, legacy, protocols };
+    if strongest {
+        plan.settings.attacks = jobs(&plan)
+            .iter()
+            .filter_map(|job| match job.attack {
+                Attack::ZeroOne { threat, tau, search } => {
+                    Some((job.key.clone(), strongest_search(&plan, job, threat, tau, search).flags()))
+                }
+                Attack::Baseline(_) => None,
+            })
+            .collect();
+    }
     Ok(plan)
+}
+
+/// The strongest search for one Zero-One row: `zo optimize`'s defaults for its env, threat
+/// and protocol, at the report's budget and the row's τ.
+pub(super) fn strongest_search(
+    plan: &Plan,
+    job: &Job,
+    threat: Threat,
+    tau: usize,
+    search: SearchKind,
+) -> crate::strongest::Search {
+    let eps = adversary::paper_eps(job.env);
+    let env = plant_sim::EnvRef::Builtin(job.env);
+    let mut s = crate::strongest::Search::strongest(job.protocol, &env, threat, eps, tau, plan.settings.budget);
+    s.search = search;
+    s
 }
 
 /// Refuses a release that lacks a checkpoint some row needs (before anything runs).
@@ -496,7 +569,7 @@ fn check_release(atla: &Path, jobs: &[Job]) -> CmdResult {
 
 /// The report folder and its record: created, or (with `resume`) reopened after checking
 /// that its settings are this plan's; the plan's settings are written back.
-fn open_record(out: &Path, plan: &Plan, resume: bool) -> CmdResult<(PathBuf, Runs)> {
+fn open_record(out: &Path, plan: &mut Plan, resume: bool) -> CmdResult<(PathBuf, Runs)> {
     let out = out.to_path_buf();
     if out.exists() && !out.is_dir() {
         return bad_input(format!("--out {}: exists and is not a folder", out.display()));
@@ -514,12 +587,18 @@ fn open_record(out: &Path, plan: &Plan, resume: bool) -> CmdResult<(PathBuf, Run
         }
         let text = std::fs::read_to_string(&settings_path)
             .bad_input(format!("--resume: {} is missing or unreadable", settings_path.display()))?;
-        let old: Settings = serde_json::from_str(&text).bad_input(format!("--resume: {}", settings_path.display()))?;
+        let old: Settings = serde_json::from_str::<Settings>(&text)
+            .bad_input(format!("--resume: {}", settings_path.display()))?
+            .normalized();
         if let Some(diff) = old.first_difference(&plan.settings) {
             return bad_input(format!(
                 "--resume: the report in {} was made with other settings ({diff}); use its settings or another --out",
                 out.display()
             ));
+        }
+        // Rows this run does not cover keep the attack they were recorded with.
+        for (row, flags) in old.attacks {
+            plan.settings.attacks.entry(row).or_insert(flags);
         }
     }
     let runs = Runs::load(&runs_path).bad_input("--resume")?;
@@ -527,7 +606,7 @@ fn open_record(out: &Path, plan: &Plan, resume: bool) -> CmdResult<(PathBuf, Run
     Ok((out, runs))
 }
 
-/// Runs every (row, seed) episode the record lacks, cheapest first, recording each and
+/// Runs every (row, seed) episode the record lacks, the baselines first, recording each and
 /// rewriting the report after it.
 fn run_missing(
     plan: &Plan,
@@ -547,6 +626,10 @@ fn run_missing(
         .filter(|&(j, s)| runs.get(&jobs[j].key, s).is_none())
         .filter(|&(j, s)| wanted.as_ref().is_none_or(|w| w.contains(&episode_id(&jobs[j].key, s))))
         .collect();
+    // The baselines first, then the searches seed by seed: a report stopped part way holds
+    // the same seeds of every row, which it can already compare.
+    let mut todo = todo;
+    todo.sort_by_key(|&(j, seed)| (matches!(jobs[j].attack, Attack::ZeroOne { .. }), seed, j));
     let weight = |j: usize| match jobs[j].attack {
         Attack::Baseline(_) => plan.settings.steps as f64,
         Attack::ZeroOne { .. } => (plan.settings.budget * plan.settings.steps) as f64,
@@ -638,11 +721,11 @@ impl Victims {
     }
 }
 
-/// What the Zero-One rows minimize on `env`. HalfCheetah cannot fall: the plain reward.
-/// Elsewhere falling ends the episode's reward, so the search is paid for falls and, with
-/// a margin weight, for approaching one.
-pub fn objective(env: EnvId, settings: &Settings) -> Box<dyn Metric> {
-    let (bonus, weight) = (settings.failure_bonus, settings.margin_weight);
+/// What a legacy report's Zero-One rows minimize on `env`. HalfCheetah cannot fall: the
+/// plain reward. Elsewhere falling ends the episode's reward, so the search is paid for falls
+/// and, with a margin weight, for approaching one.
+fn legacy_objective(env: EnvId, settings: &Settings) -> Box<dyn Metric> {
+    let (bonus, weight) = (settings.failure_bonus.unwrap_or(0.0), settings.margin_weight.unwrap_or(0.0));
     if env == EnvId::HalfCheetahV4 || (bonus == 0.0 && weight == 0.0) {
         Box::new(Reward)
     } else if weight == 0.0 {
@@ -650,6 +733,49 @@ pub fn objective(env: EnvId, settings: &Settings) -> Box<dyn Metric> {
     } else {
         Box::new(FailureMargin { env: Some(env), bonus, weight })
     }
+}
+
+/// A legacy report's search for one Zero-One row: the one configuration of its settings.
+fn legacy_config(
+    plan: &Plan,
+    legacy: &Legacy,
+    job: &Job,
+    seed: u64,
+    threat: Threat,
+    tau: usize,
+    search: SearchKind,
+) -> (AttackConfig, Box<dyn Metric>) {
+    let st = &plan.settings;
+    let eps = adversary::paper_eps(job.env);
+    let cfg = AttackConfig {
+        threat,
+        eps,
+        tau,
+        budget: st.budget,
+        optimizer: legacy.optimizer,
+        batch: st.batch.unwrap_or(2),
+        // The legacy records were made with the first CEM; resuming one must not mix.
+        tuning: adversary::optim::Tuning { cem: adversary::optim::CemSettings::FIRST, ..Default::default() },
+        warm: adversary::search::WarmStart::None,
+        lookahead: 0,
+        search,
+        pgd: Pgd {
+            mode: legacy.pgd,
+            iterations: st.pgd_iters.unwrap_or(2),
+            step: st.pgd_step_eps.unwrap_or(1.0) * eps,
+            start: PgdStart::Zero,
+        },
+        integration: crate::strongest::integration(job.protocol, threat),
+        seed,
+        steps: st.steps,
+        threads: plan.threads,
+        // The authors' search had no time prior and their own cost function.
+        prior: if job.protocol == Protocol::Paper { TimePrior::None } else { legacy.time_prior },
+        protocol: job.protocol,
+    };
+    let metric: Box<dyn Metric> =
+        if job.protocol == Protocol::Paper { Box::new(Reward) } else { legacy_objective(job.env, st) };
+    (cfg, metric)
 }
 
 fn run_episode(
@@ -700,37 +826,15 @@ fn run_episode(
             }
         }
         Attack::ZeroOne { threat, tau, search } => {
-            let cfg = AttackConfig {
-                threat,
-                eps,
-                tau,
-                budget: plan.settings.budget,
-                optimizer: plan.optimizer,
-                batch: plan.settings.batch,
-                // The committed report was made with the first CEM; resuming it must not mix.
-                tuning: adversary::optim::Tuning { cem: adversary::optim::CemSettings::FIRST, ..Default::default() },
-                warm: adversary::search::WarmStart::None,
-                lookahead: 0,
-                search,
-                pgd: Pgd {
-                    mode: plan.pgd,
-                    iterations: plan.settings.pgd_iters,
-                    step: plan.settings.pgd_step_eps * eps,
-                    start: PgdStart::Zero,
-                },
-                integration: match (job.protocol, threat.shifts_time()) {
-                    (Protocol::Paper, true) => Integration::Scaled,
-                    _ => Integration::Exact,
-                },
-                seed,
-                steps,
-                threads: plan.threads,
-                // The authors' search had no time prior and their own cost function.
-                prior: if job.protocol == Protocol::Paper { TimePrior::None } else { plan.time_prior },
-                protocol: job.protocol,
+            let (cfg, metric) = match &plan.legacy {
+                Some(legacy) => legacy_config(plan, legacy, job, seed, threat, tau, search),
+                None => {
+                    let s = strongest_search(plan, job, threat, tau, search);
+                    let plant = AnyPlant::new(job.env).runtime(format!("cannot build {}", job.env))?;
+                    let metric = crate::optimize::metric(&plant, &s.objective, &s.terms)?;
+                    (s.config(seed, steps, plan.threads), metric)
+                }
             };
-            let metric: Box<dyn Metric> =
-                if job.protocol == Protocol::Paper { Box::new(Reward) } else { objective(job.env, &plan.settings) };
             let outcome = optimize(job.env, &policy, &victim.sha256, &cfg, metric.as_ref(), |p| {
                 let message = format!(
                     "{} seed {seed}: partition {}/{}, committed reward {:.1}",

@@ -16,6 +16,68 @@ use super::{Attack, Job, Plan, TRACE_ENV, protocol_key, sweep_key, table_key, tr
 use crate::chart::{self, Chart};
 use schedules::protocol::Protocol;
 
+/// How the Zero-One rows search: the legacy report's one configuration, or the strongest's
+/// per env and threat (each row's flags are in settings.json).
+fn search_description(plan: &Plan, jobs: &[Job]) -> String {
+    let st = &plan.settings;
+    let Some(legacy) = &plan.legacy else {
+        let mut rows = vec![];
+        for job in jobs {
+            let Attack::ZeroOne { threat, tau, search } = job.attack else { continue };
+            if tau != st.tau || search != adversary::search::SearchKind::ZeroOne {
+                continue;
+            }
+            let s = super::strongest_search(plan, job, threat, tau, search);
+            let lookahead = if s.lookahead > 0 { format!("{} steps", s.lookahead) } else { "none".into() };
+            let row = format!(
+                "| {} | {} | {} | {} × {} | {} | {lookahead} | {} |",
+                job.protocol.as_str(),
+                job.env,
+                threat,
+                s.optimizer,
+                s.batch,
+                s.objective,
+                s.prior.as_str()
+            );
+            if !rows.contains(&row) {
+                rows.push(row);
+            }
+        }
+        return format!(
+            "Zero-One search: each row runs `zo optimize`'s defaults for its env, threat and protocol, the \
+             strongest configuration measured (`docs/results/strength`; every row's `zo optimize` flags are in \
+             [`settings.json`](settings.json)), budget {} rollouts per partition, τ = {}, directional PGD (2 \
+             iterations, step ε), CEM with the authors' tunables and a population of at least 40:\n\n\
+             | protocol | env | threat | optimizer × batch | objective | look-ahead | time prior |\n\
+             |---|---|---|---|---|---|---|\n{}",
+            st.budget,
+            st.tau,
+            rows.join("\n")
+        );
+    };
+    let (bonus, weight) = (st.failure_bonus.unwrap_or(0.0), st.margin_weight.unwrap_or(0.0));
+    format!(
+        "Zero-One search (the legacy attack, one configuration for every row): {} outer optimizer, budget {} \
+         rollouts per partition, τ = {}, {} PGD ({} iterations, step = {}·ε); the search minimizes the \
+         reward{}.",
+        legacy.optimizer,
+        st.budget,
+        st.tau,
+        legacy.pgd,
+        st.pgd_iters.unwrap_or(2),
+        st.pgd_step_eps.unwrap_or(1.0),
+        match (bonus > 0.0, weight > 0.0) {
+            (false, false) => String::new(),
+            (_, false) => format!(", minus {bonus} on the step where Hopper, Walker2d or Ant falls"),
+            _ => format!(
+                " (on Hopper, Walker2d and Ant: minus {bonus} on the step where the episode falls, plus {weight} × \
+                 the distance to gymnasium's healthy bounds after each step, a robustness term that steers the \
+                 search toward a fall)"
+            ),
+        },
+    )
+}
+
 /// Our numbers for one row over the plan's seeds that have finished.
 struct Cell {
     eval: Option<Evaluation>,
@@ -133,31 +195,15 @@ pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) 
     let _ = writeln!(
         md,
         "Victims: the paper's own networks (ATLA release, imported by `zo import-atla`), MuJoCo 3.17 with \
-         gymnasium 1.4 `-v4` semantics, episodes of at most {} steps from seeds {}. Zero-One search: \
-         {} outer optimizer, budget {} rollouts per partition, τ = {}, {} PGD ({} iterations, step = {}·ε), \
-         ε per env as in the paper (HalfCheetah 0.15, Hopper 0.075, Walker2d 0.05, Ant 0.15); the search \
-         minimizes the reward{}. Mean ± std (population, over seeds). Damage = (clean − attacked) / clean, with each side's own \
-         clean reward. {} episodes recorded.\n",
+         gymnasium 1.4 `-v4` semantics, episodes of at most {} steps from seeds {}; ε per env as in the \
+         paper (HalfCheetah 0.15, Hopper 0.075, Walker2d 0.05, Ant 0.15). Mean ± std (population, over \
+         seeds). Damage = (clean − attacked) / clean, with each side's own clean reward. {} episodes \
+         recorded.\n\n{}\n",
         st.steps,
         seed_list(seeds),
-        st.optimizer,
-        st.budget,
-        st.tau,
-        st.pgd,
-        st.pgd_iters,
-        st.pgd_step_eps,
-        match (st.failure_bonus > 0.0, st.margin_weight > 0.0) {
-            (false, false) => String::new(),
-            (_, false) => format!(", minus {} on the step where Hopper, Walker2d or Ant falls", st.failure_bonus),
-            _ => format!(
-                " (on Hopper, Walker2d and Ant: minus {} on the step where the episode falls, plus {} × the distance \
-                 to gymnasium's healthy bounds after each step, a robustness term that steers the search toward a fall)",
-                st.failure_bonus, st.margin_weight
-            ),
-        },
-        runs.len()
+        runs.len(),
+        search_description(plan, jobs),
     );
-
     if st.steps < 1000 || st.budget < 1500 {
         let _ = writeln!(
             md,

@@ -3,7 +3,7 @@
 //! and a rename after every episode, so an interrupted report loses at most the episode in
 //! flight and never leaves a half-written line.
 
-use std::collections::HashMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
@@ -18,40 +18,82 @@ pub const SETTINGS_FORMAT: &str = "zo-report-paper/1";
 #[serde(deny_unknown_fields)]
 pub struct Settings {
     pub format: String,
+    /// Which attack the Zero-One rows run: "strongest" (`zo optimize`'s defaults for each
+    /// env and threat, spelled out per row in `attacks`) or "legacy" (one configuration for
+    /// every row, the fields below; the records made before the strongest existed).
+    #[serde(default = "legacy")]
+    pub attack: String,
     pub budget: usize,
     pub tau: usize,
-    pub optimizer: String,
-    pub batch: usize,
-    pub pgd: String,
-    pub pgd_iters: u32,
+    // The legacy attack's one configuration (absent from a strongest record).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub optimizer: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub batch: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pgd: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pgd_iters: Option<u32>,
     /// PGD step as a multiple of ε.
-    pub pgd_step_eps: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pgd_step_eps: Option<f64>,
     pub steps: usize,
     /// The search's objective for the envs that can fall (Hopper, Walker2d, Ant): the
     /// reward, minus this bonus on the step where the episode terminates…
-    pub failure_bonus: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failure_bonus: Option<f64>,
     /// …plus this weight × the distance to the termination boundary after each step
     /// (`objective::FailureMargin`). Both 0: the plain reward everywhere. HalfCheetah,
     /// which cannot fall, always uses the plain reward.
-    pub margin_weight: f64,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub margin_weight: Option<f64>,
     /// Structured timing candidates tried beside the optimizer's (`search::TimePrior`);
-    /// records from before the prior existed read as "none".
-    #[serde(default = "no_prior")]
-    pub time_prior: String,
+    /// legacy records from before the prior existed read as "none".
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_prior: Option<String>,
+    /// Each Zero-One row's search as the `zo optimize` flags that run it (with `--env`,
+    /// `--policy`, `--seed`, `--steps`), by row key; the strongest attack only.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub attacks: BTreeMap<String, String>,
     pub tool: String,
 }
 
-fn no_prior() -> String {
-    "none".into()
+pub const STRONGEST: &str = "strongest";
+pub const LEGACY: &str = "legacy";
+
+fn legacy() -> String {
+    LEGACY.into()
 }
 
 impl Settings {
-    /// The first field that differs, for an error message a user can act on.
+    /// A settings file as read: a legacy record without a time prior ran none.
+    pub fn normalized(mut self) -> Settings {
+        if self.attack == LEGACY && self.time_prior.is_none() {
+            self.time_prior = Some("none".into());
+        }
+        self
+    }
+
+    /// The first field that differs, for an error message a user can act on. Rows either
+    /// side lacks are no difference (a resumed report may cover more or fewer rows).
     pub fn first_difference(&self, other: &Settings) -> Option<String> {
         let a = serde_json::to_value(self).expect("settings serialize");
         let b = serde_json::to_value(other).expect("settings serialize");
         let (a, b) = (a.as_object().expect("an object"), b.as_object().expect("an object"));
-        a.iter().find(|(k, v)| b.get(*k) != Some(v)).map(|(k, v)| format!("{k} was {v}, this run asks {}", b[k]))
+        let key_set = a.keys().chain(b.keys()).filter(|k| *k != "attacks");
+        let mut keys: Vec<&String> = key_set.collect();
+        keys.sort();
+        keys.dedup();
+        let shown = |v: Option<&serde_json::Value>| v.map_or("absent".to_string(), |v| v.to_string());
+        if let Some(k) = keys.into_iter().find(|k| a.get(*k) != b.get(*k)) {
+            return Some(format!("{k} was {}, this run asks {}", shown(a.get(k)), shown(b.get(k))));
+        }
+        self.attacks.iter().find_map(|(row, flags)| match other.attacks.get(row) {
+            Some(theirs) if theirs != flags => {
+                Some(format!("the attack of {row} was `{flags}`, this run asks `{theirs}`"))
+            }
+            _ => None,
+        })
     }
 }
 
@@ -89,9 +131,22 @@ impl PlanRecord {
                 .iter()
                 .map(|p| p.parse().map_err(|_| parse("protocol", p)))
                 .collect::<Result<_, _>>()?,
-            optimizer: settings.optimizer.parse().map_err(|_| parse("optimizer", &settings.optimizer))?,
-            pgd: settings.pgd.parse().map_err(|_| parse("pgd", &settings.pgd))?,
-            time_prior: settings.time_prior.parse().map_err(|_| parse("time_prior", &settings.time_prior))?,
+            legacy: match settings.attack.as_str() {
+                STRONGEST => None,
+                LEGACY => {
+                    let field = |name: &str, v: &Option<String>| {
+                        v.clone().ok_or_else(|| anyhow::anyhow!("a legacy record without its {name}"))
+                    };
+                    let (optimizer, pgd) = (field("optimizer", &settings.optimizer)?, field("pgd", &settings.pgd)?);
+                    let prior = field("time_prior", &settings.time_prior)?;
+                    Some(super::Legacy {
+                        optimizer: optimizer.parse().map_err(|_| parse("optimizer", &optimizer))?,
+                        pgd: pgd.parse().map_err(|_| parse("pgd", &pgd))?,
+                        time_prior: prior.parse().map_err(|_| parse("time_prior", &prior))?,
+                    })
+                }
+                other => anyhow::bail!("attack {other:?} is not known to this zo (strongest or legacy)"),
+            },
             threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
             settings,
         })
