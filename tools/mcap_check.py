@@ -2,21 +2,34 @@
 
 Usage: mcap_check.py FILE.mcap OUT.json [--partial]
 
-Every message is decoded with its channel's schema: JSON messages are parsed and validated
-against the channel's JSON Schema (jsonschema). Log times must never decrease. Writes
+Every message is decoded with its channel's schema: protobuf messages (the recordings since
+format zo-recording/2) by the official `mcap-protobuf-support` decoder from the schema the
+file embeds, and each `foxglove.*` message also by Foxglove's own classes
+(`foxglove-schemas-protobuf`), which must read it back to the very bytes; JSON messages (the
+older recordings) are parsed and validated against the channel's JSON Schema (jsonschema).
+Log times must never decrease. Writes
 {"messages": {topic: count}, "schemas": {topic: name}, "metadata": {...}, "attachments":
 [names], "summary": bool, "first_seq": {...}, "last_seq": {...}, "frames": {child_frame_id:
 {"count": n, "last": [x, y, z]}}, "scene": [{"id", "frame_id", "primitives": {kind: n}}]} to
 OUT.json (frames: from foxglove.FrameTransforms messages; scene: from foxglove.SceneUpdate;
-plus "fields": {topic: the first message's keys}). With --partial
+plus "fields": {topic: its message's field names}; "encodings": {topic: message encoding}). With --partial
 the file may lack its summary (a run cut short), and is read as a stream.
 """
 import json
 import sys
 
 import jsonschema
+from google.protobuf.json_format import MessageToDict
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
+from mcap_protobuf.decoder import DecoderFactory
+
+
+def official_class(name):
+    """Foxglove's own protobuf class for a foxglove.* schema name."""
+    import importlib
+    short = name.split(".", 1)[1]
+    return getattr(importlib.import_module(f"foxglove_schemas_protobuf.{short}_pb2"), short)
 
 
 def main():
@@ -28,25 +41,46 @@ def main():
     last_log = -1
     summary = False
 
+    decoders, encodings = {}, {}
+
+    def decode(schema, channel, data):
+        """The message as a dict, and its field names."""
+        if schema.encoding == "jsonschema" and channel.message_encoding == "json":
+            if channel.topic not in validators:
+                validators[channel.topic] = jsonschema.Draft7Validator(json.loads(schema.data))
+            value = json.loads(data)
+            validators[channel.topic].validate(value)
+            return value, sorted(value) if isinstance(value, dict) else []
+        if schema.encoding == "protobuf" and channel.message_encoding == "protobuf":
+            if channel.topic not in decoders:
+                decoders[channel.topic] = DecoderFactory().decoder_for("protobuf", schema)
+            msg = decoders[channel.topic](data)
+            if schema.name.startswith("foxglove."):
+                official = official_class(schema.name).FromString(data)
+                if official.SerializeToString() != data:
+                    raise SystemExit(f"{channel.topic}: Foxglove's {schema.name} does not read the message back")
+            value = MessageToDict(msg, preserving_proto_field_name=True, always_print_fields_with_no_presence=True)
+            for f in msg.DESCRIPTOR.fields:
+                # JSON mapping writes 64-bit integers as strings.
+                if f.name in value and f.type in (f.TYPE_UINT64, f.TYPE_INT64) and not isinstance(value[f.name], list):
+                    value[f.name] = int(value[f.name])
+            return value, sorted(f.name for f in msg.DESCRIPTOR.fields)
+        raise SystemExit(f"{channel.topic}: unexpected encodings {schema.encoding}/{channel.message_encoding}")
+
     def check(schema, channel, message):
         nonlocal last_log
-        if schema.encoding != "jsonschema" or channel.message_encoding != "json":
-            raise SystemExit(f"{channel.topic}: unexpected encodings {schema.encoding}/{channel.message_encoding}")
-        if channel.topic not in validators:
-            validators[channel.topic] = jsonschema.Draft7Validator(json.loads(schema.data))
-        value = json.loads(message.data)
-        validators[channel.topic].validate(value)
+        value, names = decode(schema, channel, message.data)
+        encodings[channel.topic] = channel.message_encoding
         if message.log_time < last_log:
             raise SystemExit(f"{channel.topic}: log time went backwards")
         last_log = message.log_time
         counts[channel.topic] = counts.get(channel.topic, 0) + 1
-        if isinstance(value, dict):
-            fields.setdefault(channel.topic, sorted(value))
+        fields.setdefault(channel.topic, names)
         schemas[channel.topic] = schema.name
         if schema.name == "foxglove.SceneUpdate":
             for e in value["entities"]:
                 scene.append({"id": e["id"], "frame_id": e["frame_id"],
-                              "primitives": {k: len(e[k]) for k in ("cubes", "spheres", "cylinders", "arrows", "lines")}})
+                              "primitives": {k: len(e.get(k, [])) for k in ("cubes", "spheres", "cylinders", "arrows", "lines")}})
         if schema.name == "foxglove.FrameTransforms":
             for t in value["transforms"]:
                 f = frames.setdefault(t["child_frame_id"], {"count": 0})
@@ -89,7 +123,7 @@ def main():
                 attachments.append(a.name)
     json.dump({"messages": counts, "schemas": schemas, "metadata": metadata, "attachments": attachments,
                "summary": summary, "first_seq": first, "last_seq": last, "frames": frames, "scene": scene,
-               "fields": fields},
+               "fields": fields, "encodings": encodings},
               open(out, "w"))
 
 

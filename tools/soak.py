@@ -23,6 +23,7 @@ import sys
 import time
 
 from mcap.reader import make_reader
+from mcap_protobuf.decoder import DecoderFactory
 
 PROCESSES = ("zo", "plant_sim", "controller", "adversary")
 
@@ -61,22 +62,32 @@ def name_of(pid):
         return None
 
 
+def seq_of(schema, channel, data, decoders):
+    """The payload's `seq`, if it has one: protobuf (zo-recording/2) or JSON (older files)."""
+    if channel.message_encoding == "json":
+        value = json.loads(data)
+        return value.get("seq") if isinstance(value, dict) else None
+    if channel.topic not in decoders:
+        decoders[channel.topic] = DecoderFactory().decoder_for(channel.message_encoding, schema)
+    message = decoders[channel.topic](data)
+    return message.seq if "seq" in message.DESCRIPTOR.fields_by_name else None
+
+
 def check_mcap(path, steps):
     """Per topic: message count, payload seq gaps and repeats, MCAP sequence gaps."""
-    topics = {}
+    topics, decoders = {}, {}
     with open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
-        for _schema, channel, message in reader.iter_messages(log_time_order=False):
+        for schema, channel, message in reader.iter_messages(log_time_order=False):
             t = topics.setdefault(channel.topic, {"count": 0, "seq_gaps": 0, "seq_repeats": 0,
                                                   "record_sequence_gaps": 0, "first_seq": None, "last_seq": None})
             t["count"] += 1
             if t.get("_record") is not None and message.sequence != t["_record"] + 1:
                 t["record_sequence_gaps"] += 1
             t["_record"] = message.sequence
-            value = json.loads(message.data)
-            if isinstance(value, dict) and "seq" in value:
-                seq = value["seq"]
+            seq = seq_of(schema, channel, message.data, decoders)
+            if seq is not None:
                 if t["last_seq"] is not None:
                     if seq == t["last_seq"]:
                         t["seq_repeats"] += 1

@@ -778,7 +778,7 @@ pub struct RealTimeArgs {
     /// Serve the run live over Foxglove's WebSocket protocol while it runs (in Foxglove: Open
     /// connection → Foxglove WebSocket); the address defaults to 127.0.0.1:8765, port 0 picks
     /// a free one (printed). The same topics as the MCAP; both can be asked for at once.
-    #[arg(long, value_name = "HOST:PORT", num_args = 0..=1, default_missing_value = crate::live_view::DEFAULT_ADDR)]
+    #[arg(long, value_name = "HOST:PORT", num_args = 0..=1, default_missing_value = zo_recording::live::DEFAULT_ADDR)]
     pub foxglove: Option<String>,
     /// How each process waits for a message it knows is due: poll (sleep until 100 µs
     /// before it, then poll shared memory, yielding between polls: measured here ~22 µs a hop

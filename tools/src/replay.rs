@@ -15,8 +15,8 @@ use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use crate::record::{RecordSpec, record};
 use tokio::process::{Child, Command};
+use zo_recording::{RecordSpec, record};
 
 use crate::cli::ReplayArgs;
 use crate::failure::{Classify, CmdResult, Failure, bad_input};
@@ -103,7 +103,7 @@ pub fn run(args: ReplayArgs) -> CmdResult {
         crate::optimize::check_writable("--mcap", path)?;
     }
     if let Some(addr) = &args.real_time.foxglove {
-        crate::live_view::parse_addr(addr).map_err(|e| Failure::BadInput(anyhow::anyhow!(e)))?;
+        zo_recording::live::parse_addr(addr).map_err(|e| Failure::BadInput(anyhow::anyhow!(e)))?;
     }
     // A bundle given as `builtin` must reach the processes as a file.
     let policy_file = if args.policy.as_os_str() == crate::policy_io::BUILTIN {

@@ -1,0 +1,281 @@
+//! The recorder: a fourth participant that subscribes to every service of the run and logs
+//! what it hears into one Foxglove SDK context — the MCAP file and, if asked, the live
+//! server are that context's sinks, fed by the same log calls.
+//!
+//! The file's chunks are zstd-compressed and closed every [`FLUSH_EVERY`], so if zo itself
+//! dies the `.part` file is readable up to the last flush; a finished run gets its summary
+//! section and attachments and is renamed into place.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use foxglove::messages::{FrameTransform, FrameTransforms, Quaternion, SceneUpdate, Vector3};
+use foxglove::{Channel, Context, Encode, McapAttachment, McapCompression, McapWriteOptions, PartialMetadata};
+use schedules::ipc::{
+    Action, Actions, Bus, Inbox, Observation, Observations, PlantPoses, PlantState, Poses, Requests, Role,
+    StateRequest, States, Topic, monotonic_ns,
+};
+
+use crate::live::LiveServer;
+use crate::messages;
+use crate::scene;
+
+/// Everything the recorder needs besides the bus.
+#[derive(Debug)]
+pub struct RecordSpec {
+    /// The MCAP file (None: serve live only).
+    pub path: Option<PathBuf>,
+    /// Serve the run over Foxglove's WebSocket protocol on this HOST:PORT.
+    pub live: Option<String>,
+    pub session: String,
+    pub body_names: Vec<String>,
+    /// The plant's look, written once as `/scene` (a `foxglove.SceneUpdate`).
+    pub visuals: Vec<plant_sim::scene::Visual>,
+    /// Every body's pose at each instant of the offline episode (positions, quaternions):
+    /// drawn as a translucent ghost in frames `ghost/BODY` beside the run.
+    pub predicted: Vec<(Vec<f64>, Vec<f64>)>,
+    pub metadata: BTreeMap<String, String>,
+    pub schedule_json: Vec<u8>,
+    pub policy_sha256: String,
+}
+
+/// Counts per topic, returned when the recording ends.
+pub type Counts = BTreeMap<String, u64>;
+
+/// How often the file's open chunk is closed and written out: what a killed zo can lose.
+pub const FLUSH_EVERY: Duration = Duration::from_millis(100);
+
+/// The largest chunk before it is closed early. The writer keeps an index entry per chunk
+/// for the summary; at most one chunk a flush keeps zo's memory flat on long runs.
+const CHUNK_SIZE: u64 = 1 << 20;
+
+/// The MCAP writer's settings: zstd chunks (measured against lz4 and none in
+/// `zo bench recording`, README).
+pub fn write_options(compression: Option<McapCompression>) -> McapWriteOptions {
+    McapWriteOptions::new().compression(compression).chunk_size(Some(CHUNK_SIZE)).profile("zo")
+}
+
+/// One typed channel per topic, all in the recorder's context.
+struct Channels {
+    request: Channel<messages::StateRequest>,
+    state: Channel<messages::PlantState>,
+    observation: Channel<messages::Observation>,
+    action: Channel<messages::Action>,
+    timing: Channel<messages::Timing>,
+    transforms: Channel<FrameTransforms>,
+    scene: Channel<SceneUpdate>,
+}
+
+impl Channels {
+    fn new(ctx: &Arc<Context>) -> Channels {
+        Channels {
+            request: ctx.channel_builder(Topic::Request.as_str()).build(),
+            state: ctx.channel_builder(Topic::PlantState.as_str()).build(),
+            observation: ctx.channel_builder(Topic::Observation.as_str()).build(),
+            action: ctx.channel_builder(Topic::Action.as_str()).build(),
+            timing: ctx.channel_builder(Topic::Timing.as_str()).build(),
+            transforms: ctx.channel_builder(Topic::Transforms.as_str()).build(),
+            scene: ctx.channel_builder(scene::TOPIC).build(),
+        }
+    }
+}
+
+/// Log times (never decreasing within the file) and the message counts.
+struct Clock {
+    counts: Counts,
+    last_log: u64,
+    epoch_offset: u64,
+}
+
+impl Clock {
+    fn log<T: Encode>(&mut self, channel: &Channel<T>, message: &T) {
+        self.last_log = self.last_log.max(self.epoch_offset + monotonic_ns());
+        *self.counts.entry(channel.topic().to_string()).or_insert(0) += 1;
+        channel.log_with_meta(message, PartialMetadata { log_time: Some(self.last_log) });
+    }
+}
+
+fn us(ns: u64) -> Option<f64> {
+    (ns != u64::MAX).then(|| ns as f64 / 1e3)
+}
+
+/// Records until `stop` is set and the inboxes are drained.
+pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -> anyhow::Result<Counts> {
+    let bus = Bus::join(&spec.session, Role::Recorder)?;
+    let requests: Inbox<StateRequest> = bus.inbox::<Requests>()?;
+    let states: Inbox<PlantState> = bus.inbox::<States>()?;
+    let observations: Inbox<Observation> = bus.inbox::<Observations>()?;
+    let actions: Inbox<Action> = bus.inbox::<Actions>()?;
+    let poses: Inbox<PlantPoses> = bus.inbox::<Poses>()?;
+
+    let ctx = Context::new();
+    let part = spec.path.as_ref().map(|p| p.with_extension("mcap.part"));
+    let file = match &part {
+        Some(part) => {
+            let options = write_options(Some(McapCompression::Zstd));
+            Some(ctx.mcap_writer_with_options(options).create(BufWriter::new(File::create(part)?))?)
+        }
+        None => None,
+    };
+    let ch = Channels::new(&ctx);
+    let mut live = match &spec.live {
+        Some(addr) => {
+            let server = LiveServer::start(&ctx, addr)?;
+            let host = crate::live::parse_addr(addr).map_err(anyhow::Error::msg)?.0;
+            eprintln!(
+                "foxglove: serving ws://{host}:{} (in Foxglove: Open connection → Foxglove WebSocket)",
+                server.port()
+            );
+            Some(server)
+        }
+        None => None,
+    };
+    // Subscribed, and serving if asked: the processes may start.
+    ready.store(true, Ordering::SeqCst);
+    let epoch_now = SystemTime::now().duration_since(UNIX_EPOCH)?.as_nanos() as u64;
+    if let Some(file) = &file {
+        file.write_metadata("zo.recording", BTreeMap::from([("format".to_string(), crate::FORMAT.to_string())]))?;
+        file.write_metadata("zo.run", spec.metadata.clone())?;
+    }
+    let mut clock = Clock { counts: Counts::new(), last_log: 0, epoch_offset: epoch_now - monotonic_ns() };
+    // The robot, once: every entity is frame-locked to a body frame the transforms move.
+    let mut look = scene::scene_update(&spec.visuals, &spec.body_names, epoch_now);
+    if !spec.predicted.is_empty() {
+        look.entities.extend(scene::ghost_entities(&spec.visuals, &spec.body_names, epoch_now));
+    }
+    clock.log(&ch.scene, &look);
+    // A live client may connect at any time and streams do not replay: with a live view the
+    // scene is sent again every second (to the file too: the sinks share their channels).
+    let mut scene_sent = Instant::now();
+    let mut trails = scene::Trails::new(&spec.visuals, &spec.body_names);
+    let mut last_flush = Instant::now();
+    let mut t0 = 0u64;
+    let mut speed_planned: BTreeMap<u64, u64> = BTreeMap::new();
+    loop {
+        let finishing = stop.load(Ordering::SeqCst);
+        let mut any = false;
+        while let Some(r) = requests.try_recv()? {
+            any = true;
+            if r.stop != 0 {
+                continue;
+            }
+            t0 = r.t0_ns;
+            speed_planned.insert(r.seq, r.planned_ns);
+            let planned_time_s = (r.planned_ns.saturating_sub(t0)) as f64 * 1e-9;
+            clock.log(&ch.request, &messages::StateRequest { seq: r.seq, gamma_s: r.gamma, planned_time_s });
+        }
+        while let Some(s) = states.try_recv()? {
+            any = true;
+            let state = messages::PlantState {
+                seq: s.seq,
+                t_sim: s.t_sim,
+                reward: s.reward,
+                terminated: s.terminated != 0,
+                deadline_miss: s.missed != 0,
+                observation: s.observation()?.to_vec(),
+                hop_latency_us: us(s.hop_ns),
+                actuation_error_us: us(s.actuation_error_ns),
+                publish_lateness_us: s.lateness_ns as f64 / 1e3,
+            };
+            clock.log(&ch.state, &state);
+            if s.seq > 0 {
+                let planned = speed_planned.remove(&(s.seq - 1)).unwrap_or(0);
+                let actual_instant_s = (s.actuation_error_ns != u64::MAX)
+                    .then(|| (planned + s.actuation_error_ns).saturating_sub(t0) as f64 * 1e-9);
+                let planned_instant_s = planned.saturating_sub(t0) as f64 * 1e-9;
+                clock.log(&ch.timing, &messages::Timing { seq: s.seq - 1, planned_instant_s, actual_instant_s });
+            }
+        }
+        while let Some(o) = observations.try_recv()? {
+            any = true;
+            if o.stop != 0 {
+                continue;
+            }
+            let (z, delta) = (o.perturbed()?.to_vec(), o.perturbation()?.to_vec());
+            let delta_inf_norm = delta.iter().fold(0.0f64, |m, d| m.max(d.abs()));
+            clock.log(&ch.observation, &messages::Observation { seq: o.seq, z, delta, delta_inf_norm });
+        }
+        while let Some(a) = actions.try_recv()? {
+            any = true;
+            let compute_latency_us = a.sent_ns.saturating_sub(a.release_ns) as f64 / 1e3;
+            clock.log(&ch.action, &messages::Action { seq: a.seq, action: a.values()?.to_vec(), compute_latency_us });
+        }
+        while let Some(p) = poses.try_recv()? {
+            any = true;
+            let stamp = clock.epoch_offset + monotonic_ns();
+            let (positions, orientations) = p.body_poses()?;
+            let transform = |frame: String, x: &[f64], q: &[f64]| FrameTransform {
+                timestamp: Some(scene::timestamp(stamp)),
+                parent_frame_id: "world".into(),
+                child_frame_id: frame,
+                translation: Some(Vector3 { x: x[0], y: x[1], z: x[2] }),
+                rotation: Some(Quaternion { x: q[1], y: q[2], z: q[3], w: q[0] }),
+            };
+            let mut transforms: Vec<FrameTransform> = (1..p.bodies as usize)
+                .map(|b| {
+                    let (x, q) = (&positions[3 * b..3 * b + 3], &orientations[4 * b..4 * b + 4]);
+                    transform(scene::frame_name(&spec.body_names, b), x, q)
+                })
+                .collect();
+            // The ghost: where the offline episode had each body at this instant (it holds
+            // its last pose once the real run goes on past it).
+            if let Some((gx, gq)) = spec.predicted.get(p.seq as usize).or(spec.predicted.last()) {
+                for b in 1..(p.bodies as usize).min(gx.len() / 3).min(gq.len() / 4) {
+                    let frame = scene::ghost_frame(&scene::frame_name(&spec.body_names, b));
+                    transforms.push(transform(frame, &gx[3 * b..3 * b + 3], &gq[4 * b..4 * b + 4]));
+                }
+            }
+            clock.log(&ch.transforms, &FrameTransforms { transforms });
+            if !trails.is_empty()
+                && let Some(update) = trails.push(positions, stamp)
+            {
+                clock.log(&ch.scene, &update);
+            }
+        }
+        if last_flush.elapsed() > FLUSH_EVERY {
+            if let Some(file) = &file {
+                file.flush()?;
+            }
+            last_flush = Instant::now();
+        }
+        if live.is_some() && scene_sent.elapsed() > Duration::from_secs(1) {
+            clock.log(&ch.scene, &look);
+            scene_sent = Instant::now();
+        }
+        if finishing && !any {
+            break;
+        }
+        if !any {
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+    if let Some(server) = &mut live {
+        server.stop();
+    }
+    let (Some(file), Some(part), Some(path)) = (file, part, spec.path.as_ref()) else {
+        return Ok(clock.counts);
+    };
+    let log_time = clock.last_log;
+    for (name, media_type, data) in [
+        ("schedule.json", "application/json", spec.schedule_json.clone()),
+        ("policy.sha256", "text/plain", spec.policy_sha256.clone().into_bytes()),
+    ] {
+        file.attach(&McapAttachment {
+            log_time,
+            create_time: log_time,
+            name: name.into(),
+            media_type: media_type.into(),
+            data: std::borrow::Cow::Owned(data),
+        })?;
+    }
+    let mut writer = file.close()?;
+    std::io::Write::flush(&mut writer)?;
+    drop(writer);
+    std::fs::rename(&part, path)?;
+    Ok(clock.counts)
+}
