@@ -3,18 +3,38 @@
 names foxglove.sdk.v1: channel advertisements with inline schemas), written from the protocol's spec with the `websockets` package, independently of the Foxglove SDK that serves
 `zo replay/live --foxglove`: connects, waits for the channels it is asked for to be
 advertised, subscribes, and decodes the binary message frames (opcode 1, subscription id,
-timestamp, JSON payload).
+timestamp, payload): protobuf payloads with the official protobuf runtime from the schema
+the channel advertises (a base64 FileDescriptorSet), JSON payloads as JSON.
 
-Usage: foxglove_ws_client.py ws://HOST:PORT TOPIC[=N] ... [--timeout S]
-Prints {"server": name, "advertised": [topics], "received": {topic: count},
-"last": {topic: decoded message}}; exits 1 if a topic got fewer than N messages (default 1).
+Usage: foxglove_ws_client.py ws://HOST:PORT TOPIC[=N] ... [--timeout S] [--until-close]
+Prints {"server": name, "subprotocol": the one agreed, "advertised": [topics], "received":
+{topic: count}, "last": {topic: decoded message}, "close": {"code": n} or null}; with
+--until-close it reads on until the server ends the connection, and "close" is null when the
+server ended it without a close frame. Exits 1 if a topic got fewer than N messages (default 1).
 """
 import asyncio
+import base64
 import json
 import struct
 import sys
 
 import websockets
+from google.protobuf.json_format import MessageToDict
+from mcap.records import Schema
+from mcap_protobuf.decoder import DecoderFactory
+
+
+def decoder(channel):
+    """bytes → dict for an advertised channel."""
+    if channel.get("encoding") == "json":
+        return json.loads
+    schema = Schema(id=channel["id"], name=channel["schemaName"], encoding=channel["schemaEncoding"],
+                    data=base64.b64decode(channel["schema"]))
+    decode = DecoderFactory().decoder_for(channel["encoding"], schema)
+    if decode is None:
+        raise SystemExit(f"{channel['topic']}: cannot decode {channel['encoding']}/{channel['schemaEncoding']}")
+    return lambda data: MessageToDict(decode(data), preserving_proto_field_name=True,
+                                      always_print_fields_with_no_presence=True)
 
 
 async def main():
@@ -28,15 +48,20 @@ async def main():
         topic, _, n = spec.partition("=")
         wanted[topic] = int(n or 1)
     server, advertised, channels, subs = None, [], {}, {}
-    received, last = {t: 0 for t in wanted}, {}
+    received, last, decoders, close = {t: 0 for t in wanted}, {}, {}, None
+    until_close = "--until-close" in sys.argv
     deadline = asyncio.get_event_loop().time() + timeout
     async with websockets.connect(url, subprotocols=["foxglove.sdk.v1", "foxglove.websocket.v1"], max_size=None) as ws:
+        subprotocol = ws.subprotocol
         while asyncio.get_event_loop().time() < deadline:
-            if all(received[t] >= n for t, n in wanted.items()):
+            if all(received[t] >= n for t, n in wanted.items()) and not until_close:
                 break
             try:
                 frame = await asyncio.wait_for(ws.recv(), timeout=max(0.1, deadline - asyncio.get_event_loop().time()))
             except asyncio.TimeoutError:
+                break
+            except websockets.exceptions.ConnectionClosed as e:
+                close = {"code": e.rcvd.code} if e.rcvd is not None else None
                 break
             if isinstance(frame, str):
                 msg = json.loads(frame)
@@ -50,6 +75,7 @@ async def main():
                         if c["topic"] in wanted and c["topic"] not in subs.values():
                             sub_id = len(subs) + 1
                             subs[sub_id] = c["topic"]
+                            decoders[sub_id] = decoder(c)
                             new.append({"id": sub_id, "channelId": c["id"]})
                     if new:
                         await ws.send(json.dumps({"op": "subscribe", "subscriptions": new}))
@@ -61,9 +87,10 @@ async def main():
                 topic = subs.get(sub_id)
                 if topic is None:
                     continue
-                last[topic] = json.loads(frame[13:])
+                last[topic] = decoders[sub_id](bytes(frame[13:]))
                 received[topic] += 1
-    print(json.dumps({"server": server, "advertised": advertised, "received": received, "last": last}))
+    print(json.dumps({"server": server, "subprotocol": subprotocol, "advertised": advertised, "received": received,
+                      "last": last, "close": close}))
     sys.exit(0 if all(received[t] >= n for t, n in wanted.items()) else 1)
 
 

@@ -12,7 +12,9 @@ Log times must never decrease. Writes
 [names], "summary": bool, "first_seq": {...}, "last_seq": {...}, "frames": {child_frame_id:
 {"count": n, "last": [x, y, z]}}, "scene": [{"id", "frame_id", "primitives": {kind: n}}]} to
 OUT.json (frames: from foxglove.FrameTransforms messages; scene: from foxglove.SceneUpdate;
-plus "fields": {topic: its message's field names}; "encodings": {topic: message encoding}). With --partial
+plus "fields": {topic: its message's field names}; "encodings": {topic: message encoding};
+"schedule": the schedule attachment's header and summary, decompressed if it is
+`schedule.json.zst`). With --partial
 the file may lack its summary (a run cut short), and is read as a stream.
 """
 import json
@@ -36,7 +38,7 @@ def main():
     path, out = sys.argv[1], sys.argv[2]
     partial = "--partial" in sys.argv
     counts, schemas, first, last, frames, scene, fields = {}, {}, {}, {}, {}, [], {}
-    metadata, attachments = {}, []
+    metadata, attachments, schedule = {}, [], None
     validators = {}
     last_log = -1
     summary = False
@@ -121,9 +123,16 @@ def main():
                 metadata[m.name] = dict(m.metadata)
             for a in reader.iter_attachments():
                 attachments.append(a.name)
+                if a.name.startswith("schedule.json"):
+                    data = a.data
+                    if a.name.endswith(".zst"):
+                        import zstandard
+                        data = zstandard.ZstdDecompressor().decompress(data)
+                    s = json.loads(data)
+                    schedule = {"header": s.get("header"), "summary": s.get("summary")}
     json.dump({"messages": counts, "schemas": schemas, "metadata": metadata, "attachments": attachments,
                "summary": summary, "first_seq": first, "last_seq": last, "frames": frames, "scene": scene,
-               "fields": fields, "encodings": encodings},
+               "fields": fields, "encodings": encodings, "schedule": schedule},
               open(out, "w"))
 
 

@@ -170,7 +170,8 @@ fn replay_writes_an_mcap_the_official_reader_decodes() {
     )
     .unwrap();
     let mut paths = vec![];
-    for panel in layout["configById"].as_object().unwrap().values() {
+    for (id, panel) in layout["configById"].as_object().unwrap() {
+        assert!(panel.get("title").is_none(), "{id}: Foxglove reads a panel's title from foxglovePanelTitle");
         paths.extend(panel["paths"].as_array().into_iter().flatten().map(|p| p["value"].as_str().unwrap().to_string()));
         paths.extend(panel["topicPath"].as_str().map(|t| format!("{t}.")));
         for topic in panel["topics"].as_object().into_iter().flat_map(|t| t.keys()) {
@@ -191,7 +192,16 @@ fn replay_writes_an_mcap_the_official_reader_decodes() {
         scene.iter().filter(|e| e["primitives"]["cylinders"] == 1 && e["primitives"]["spheres"] == 2).count();
     assert!(capsules >= 6, "{capsules} capsules drawn");
     assert_eq!(check["metadata"]["zo.run"]["threat"], "obs+time");
-    assert_eq!(check["attachments"], serde_json::json!(["schedule.json", "policy.sha256"]));
+    assert_eq!(check["metadata"]["zo.recording"]["format"], zo_recording::FORMAT);
+    // Every message protobuf, with schemas derived from the types (read back by the
+    // official decoder, and the foxglove.* ones by Foxglove's own classes, in mcap_check.py).
+    for (topic, encoding) in check["encodings"].as_object().unwrap() {
+        assert_eq!(encoding, "protobuf", "{topic}");
+    }
+    assert_eq!(check["attachments"], serde_json::json!(["schedule.json.zst", "policy.sha256"]));
+    // The attachment is the schedule replayed (zstd-compressed: MCAP leaves attachments raw).
+    let schedule: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(check["schedule"]["summary"], schedule["summary"]);
 }
 
 /// A full-length episode: wake-up notifications must not pile up (they once blocked the
@@ -666,7 +676,8 @@ fn foxglove_client(python: &Path, url: &str, wants: &[&str]) -> Value {
         .arg(zo_tests::repo_root().join("tools/foxglove_ws_client.py"))
         .arg(url)
         .args(wants)
-        .args(["--timeout", "15"])
+        // Read on until the run ends: the server must say goodbye with a close frame.
+        .args(["--timeout", "60", "--until-close"])
         .output()
         .unwrap();
     let got: Value = serde_json::from_slice(&client.stdout)
@@ -690,6 +701,9 @@ fn foxglove_live_view_serves_the_run_while_the_mcap_is_written() {
         &["/plant/state=50", "/scene=1", "/plant/transforms=10", "/adversary/observation=10"],
     );
     assert_eq!(got["server"], "zo");
+    assert_eq!(got["subprotocol"], "foxglove.sdk.v1", "{got}");
+    // A close frame arrived (the SDK's carries no status code: 1005 on the client's side).
+    assert!(got["close"]["code"].is_u64(), "the server ended without a close frame: {got}");
     let state = &got["last"]["/plant/state"];
     assert!(state["reward"].is_number() && state["observation"].as_array().unwrap().len() == 11, "{state}");
     // The scene a live client gets is the robot: one entity per Hopper geom.
@@ -706,7 +720,8 @@ fn foxglove_live_view_serves_the_run_while_the_mcap_is_written() {
     if let Some(check) = read_mcap("foxglove_live_view", &mcap, false) {
         assert_eq!(check["summary"], true);
         assert_eq!(check["messages"]["/controller/action"], 1500);
-        assert_eq!(check["messages"]["/scene"], 1);
+        // The scene, and its resends for live clients that join late (the sinks share it).
+        assert!(check["messages"]["/scene"].as_u64().unwrap() >= 1);
     }
 }
 

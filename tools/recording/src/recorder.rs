@@ -4,7 +4,8 @@
 //!
 //! The file's chunks are zstd-compressed and closed every [`FLUSH_EVERY`], so if zo itself
 //! dies the `.part` file is readable up to the last flush; a finished run gets its summary
-//! section and attachments and is renamed into place.
+//! section and attachments (the schedule as `schedule.json.zst`, the policy's sha256) and is
+//! renamed into place.
 
 use std::collections::BTreeMap;
 use std::fs::File;
@@ -50,15 +51,24 @@ pub type Counts = BTreeMap<String, u64>;
 /// How often the file's open chunk is closed and written out: what a killed zo can lose.
 pub const FLUSH_EVERY: Duration = Duration::from_millis(100);
 
+/// How long the recorder sleeps when every inbox is empty. Nothing waits on it (the inboxes
+/// hold 4096 messages, 4 s at 1 kHz), so it wakes rarely: polling every 200 µs cost 10% of a
+/// core at 20 Hz.
+const IDLE_SLEEP: Duration = Duration::from_millis(2);
+
 /// The largest chunk before it is closed early. The writer keeps an index entry per chunk
 /// for the summary; at most one chunk a flush keeps zo's memory flat on long runs.
 const CHUNK_SIZE: u64 = 1 << 20;
 
-/// The MCAP writer's settings: zstd chunks (measured against lz4 and none in
-/// `zo bench recording`, README).
+/// The MCAP writer's settings. zstd, measured on a 1 kHz Hopper soak's own messages (README):
+/// 12.0 MB per 20 s against lz4's 14.6 and none's 26.1, for 40% more compression time than
+/// lz4 (both a small share of the recorder's core).
 pub fn write_options(compression: Option<McapCompression>) -> McapWriteOptions {
     McapWriteOptions::new().compression(compression).chunk_size(Some(CHUNK_SIZE)).profile("zo")
 }
+
+/// The schedule attachment's zstd level: written once, at the end, so a strong one.
+const SCHEDULE_ZSTD_LEVEL: i32 = 19;
 
 /// One typed channel per topic, all in the recorder's context.
 struct Channels {
@@ -251,7 +261,7 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
             break;
         }
         if !any {
-            std::thread::sleep(Duration::from_micros(200));
+            std::thread::sleep(IDLE_SLEEP);
         }
     }
     if let Some(server) = &mut live {
@@ -261,8 +271,11 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
         return Ok(clock.counts);
     };
     let log_time = clock.last_log;
+    // MCAP leaves attachments uncompressed, and a long run's schedule is as large as its
+    // messages (4.8 MB of a 20 s, 1 kHz recording's 16.8): it goes in as a zstd frame.
+    let schedule = zstd::bulk::compress(&spec.schedule_json, SCHEDULE_ZSTD_LEVEL)?;
     for (name, media_type, data) in [
-        ("schedule.json", "application/json", spec.schedule_json.clone()),
+        ("schedule.json.zst", "application/zstd", schedule),
         ("policy.sha256", "text/plain", spec.policy_sha256.clone().into_bytes()),
     ] {
         file.attach(&McapAttachment {

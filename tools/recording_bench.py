@@ -1,0 +1,83 @@
+#!/usr/bin/env python3
+"""The recorder's cost, measured side by side: `zo live` on the built-in victim with and
+without `--mcap`, at 20 Hz (HalfCheetah-v4 at speed 1) and 1 kHz (Hopper-v4 at speed 8), the
+runs of each rate back to back. Per run: zo's own CPU time (its /proc stat, children not
+counted: the recorder is a thread of zo, the loop's three processes are its children), the
+loop's hop latency and actuation error percentiles (zo's summary), and the recording's size
+per simulated and per wall second. Run it on an idle machine.
+
+Usage: .deps/venv/bin/python tools/recording_bench.py [--seconds 20] [--zo target/release/zo] [--out DIR]
+Prints a Markdown table and writes DIR/recording_bench.json.
+"""
+import argparse
+import json
+import os
+import subprocess
+import time
+
+RATES = {"20 Hz": ("HalfCheetah-v4", 1, 0.05), "1 kHz": ("Hopper-v4", 8, 0.001)}
+
+
+def cpu_s(pid):
+    """utime + stime of `pid` itself, in seconds (None once it is gone)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except OSError:
+        return None
+
+
+def run(zo, env, speed, steps, mcap):
+    cmd = [zo, "live", "--env", env, "--policy", "builtin", "--speed", str(speed), "--steps", str(steps), "--json"]
+    if mcap:
+        cmd += ["--mcap", mcap]
+    started = time.monotonic()
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    last = 0.0
+    while p.poll() is None:
+        c = cpu_s(p.pid)
+        last = c if c is not None else last
+        time.sleep(0.05)
+    out, err = p.communicate()
+    if p.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} exited {p.returncode}: {err}")
+    s = json.loads(out)
+    return {"cpu_s": last, "wall_s": time.monotonic() - started, "loop_wall_s": s.get("wall_s"),
+            "hop_latency_us": s.get("hop_latency_us"), "actuation_error_us": s.get("actuation_error_us"),
+            "deadline_misses": s.get("deadline_misses"), "steps": s.get("steps"),
+            "mcap_bytes": os.path.getsize(mcap) if mcap else None}
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seconds", type=float, default=20.0, help="wall seconds per run")
+    ap.add_argument("--zo", default="target/release/zo")
+    ap.add_argument("--out", default="/tmp/zo-recording-bench")
+    args = ap.parse_args()
+    os.makedirs(args.out, exist_ok=True)
+    rows = {}
+    for rate, (env, speed, period) in RATES.items():
+        steps = int(round(args.seconds / period))
+        mcap = os.path.join(args.out, f"{env}.mcap")
+        off = run(args.zo, env, speed, steps, None)
+        on = run(args.zo, env, speed, steps, mcap)
+        sim_s = steps * period * speed
+        rows[rate] = {"env": env, "speed": speed, "steps": steps, "off": off, "on": on,
+                      "recorder_core_share": (on["cpu_s"] - off["cpu_s"]) / on["loop_wall_s"],
+                      "bytes_per_sim_s": on["mcap_bytes"] / sim_s, "bytes_per_wall_s": on["mcap_bytes"] / on["loop_wall_s"]}
+    with open(os.path.join(args.out, "recording_bench.json"), "w") as f:
+        json.dump(rows, f, indent=1)
+    print("| rate | zo CPU off / on (s) | recorder, share of a core | hop p50 / p99 µs off → on | "
+          "actuation error p50 / p99 µs off → on | MCAP per simulated s | per wall s |")
+    print("|---|---|---|---|---|---|---|")
+    for rate, r in rows.items():
+        pct = lambda run, k: f"{run[k]['p50']:.1f} / {run[k]['p99']:.1f}"
+        print(f"| {rate} | {r['off']['cpu_s']:.2f} / {r['on']['cpu_s']:.2f} | {100 * r['recorder_core_share']:.1f}% | "
+              f"{pct(r['off'], 'hop_latency_us')} → {pct(r['on'], 'hop_latency_us')} | "
+              f"{pct(r['off'], 'actuation_error_us')} → {pct(r['on'], 'actuation_error_us')} | "
+              f"{r['bytes_per_sim_s'] / 1e3:.0f} kB | {r['bytes_per_wall_s'] / 1e3:.0f} kB |")
+
+
+if __name__ == "__main__":
+    main()
