@@ -1,17 +1,18 @@
 #!/usr/bin/env python3
 """The recorder's cost, measured side by side: `zo live` on the built-in victim with and
-without `--mcap`, at 20 Hz (HalfCheetah-v4 at speed 1) and 1 kHz (Hopper-v4 at speed 8), the
-runs of each rate back to back. Per run: zo's own CPU time (its /proc stat, children not
+without `--mcap`, at 20 Hz (HalfCheetah-v4 at speed 1) and 1 kHz (Hopper-v4 at speed 8), off
+and on alternating --repeats times per rate; each figure is the median over the repeats. Per run: zo's own CPU time (its /proc stat, children not
 counted: the recorder is a thread of zo, the loop's three processes are its children), the
 loop's hop latency and actuation error percentiles (zo's summary), and the recording's size
 per simulated and per wall second. Run it on an idle machine.
 
-Usage: .deps/venv/bin/python tools/recording_bench.py [--seconds 20] [--zo target/release/zo] [--out DIR]
+Usage: .deps/venv/bin/python tools/recording_bench.py [--seconds 20] [--repeats 3] [--zo target/release/zo] [--out DIR]
 Prints a Markdown table and writes DIR/recording_bench.json.
 """
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import time
 
@@ -52,6 +53,7 @@ def run(zo, env, speed, steps, mcap):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="wall seconds per run")
+    ap.add_argument("--repeats", type=int, default=3, help="off/on pairs per rate")
     ap.add_argument("--zo", default="target/release/zo")
     ap.add_argument("--out", default="/tmp/zo-recording-bench")
     args = ap.parse_args()
@@ -60,12 +62,21 @@ def main():
     for rate, (env, speed, period) in RATES.items():
         steps = int(round(args.seconds / period))
         mcap = os.path.join(args.out, f"{env}.mcap")
-        off = run(args.zo, env, speed, steps, None)
-        on = run(args.zo, env, speed, steps, mcap)
+        pairs = [(run(args.zo, env, speed, steps, None), run(args.zo, env, speed, steps, mcap))
+                 for _ in range(args.repeats)]
+        med = statistics.median
+        pick = lambda side, k: med(p[side][k] for p in pairs)
+        pct = lambda side, k: {q: med(p[side][k][q] for p in pairs) for q in ("p50", "p99")}
+        summary = {side: {"cpu_s": pick(i, "cpu_s"), "loop_wall_s": pick(i, "loop_wall_s"),
+                          "hop_latency_us": pct(i, "hop_latency_us"), "actuation_error_us": pct(i, "actuation_error_us"),
+                          "deadline_misses": pick(i, "deadline_misses")} for i, side in enumerate(("off", "on"))}
+        off, on = summary["off"], summary["on"]
         sim_s = steps * period * speed
-        rows[rate] = {"env": env, "speed": speed, "steps": steps, "off": off, "on": on,
-                      "recorder_core_share": (on["cpu_s"] - off["cpu_s"]) / on["loop_wall_s"],
-                      "bytes_per_sim_s": on["mcap_bytes"] / sim_s, "bytes_per_wall_s": on["mcap_bytes"] / on["loop_wall_s"]}
+        size = med(p[1]["mcap_bytes"] for p in pairs)
+        rows[rate] = {"env": env, "speed": speed, "steps": steps, "repeats": args.repeats, "off": off, "on": on,
+                      "runs": pairs,
+                      "recorder_core_share": med((p[1]["cpu_s"] - p[0]["cpu_s"]) / p[1]["loop_wall_s"] for p in pairs),
+                      "bytes_per_sim_s": size / sim_s, "bytes_per_wall_s": size / on["loop_wall_s"]}
     with open(os.path.join(args.out, "recording_bench.json"), "w") as f:
         json.dump(rows, f, indent=1)
     print("| rate | zo CPU off / on (s) | recorder, share of a core | hop p50 / p99 µs off → on | "

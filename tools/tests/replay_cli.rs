@@ -165,6 +165,29 @@ fn replay_writes_an_mcap_the_official_reader_decodes() {
         assert!(drawn >= 1, "{e}");
     }
     // The shipped Foxglove layout plots fields this recording has.
+    check_layout(&check);
+    // HalfCheetah's limbs are capsules: a cylinder and two end spheres each.
+    let capsules =
+        scene.iter().filter(|e| e["primitives"]["cylinders"] == 1 && e["primitives"]["spheres"] == 2).count();
+    assert!(capsules >= 6, "{capsules} capsules drawn");
+    assert_eq!(check["metadata"]["zo.run"]["threat"], "obs+time");
+    assert_eq!(check["metadata"]["zo.recording"]["format"], zo_recording::FORMAT);
+    // Every message protobuf, with schemas derived from the types (read back by the
+    // official decoder, and the foxglove.* ones by Foxglove's own classes, in mcap_check.py).
+    for (topic, encoding) in check["encodings"].as_object().unwrap() {
+        assert_eq!(encoding, "protobuf", "{topic}");
+    }
+    assert_eq!(check["attachments"], serde_json::json!(["schedule.json.zst", "policy.sha256"]));
+    // The attachment is the schedule replayed (zstd-compressed: MCAP leaves attachments raw).
+    let schedule: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    assert_eq!(check["schedule"]["summary"], schedule["summary"]);
+}
+
+/// The shipped Foxglove layout against a recording (as mcap_check.py read it): Foxglove's own
+/// panel-title key, and every topic and message path it names present in the recording's
+/// schemas.
+fn check_layout(check: &Value) {
+    let m = &check["messages"];
     let layout: Value = serde_json::from_str(
         &std::fs::read_to_string(zo_tests::repo_root().join("docs/foxglove/zo-layout.json")).unwrap(),
     )
@@ -187,21 +210,6 @@ fn replay_writes_an_mcap_the_official_reader_decodes() {
             assert!(fields.iter().any(|f| f == field), "the layout plots {path}: {topic} has {fields:?}");
         }
     }
-    // HalfCheetah's limbs are capsules: a cylinder and two end spheres each.
-    let capsules =
-        scene.iter().filter(|e| e["primitives"]["cylinders"] == 1 && e["primitives"]["spheres"] == 2).count();
-    assert!(capsules >= 6, "{capsules} capsules drawn");
-    assert_eq!(check["metadata"]["zo.run"]["threat"], "obs+time");
-    assert_eq!(check["metadata"]["zo.recording"]["format"], zo_recording::FORMAT);
-    // Every message protobuf, with schemas derived from the types (read back by the
-    // official decoder, and the foxglove.* ones by Foxglove's own classes, in mcap_check.py).
-    for (topic, encoding) in check["encodings"].as_object().unwrap() {
-        assert_eq!(encoding, "protobuf", "{topic}");
-    }
-    assert_eq!(check["attachments"], serde_json::json!(["schedule.json.zst", "policy.sha256"]));
-    // The attachment is the schedule replayed (zstd-compressed: MCAP leaves attachments raw).
-    let schedule: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
-    assert_eq!(check["schedule"]["summary"], schedule["summary"]);
 }
 
 /// A full-length episode: wake-up notifications must not pile up (they once blocked the
@@ -760,6 +768,8 @@ fn a_dubins_recording_draws_both_aircraft_the_circles_and_their_trails() {
         let frame = e["frame_id"].as_str().unwrap();
         assert!(frame == "world" || check["frames"].get(frame).is_some(), "{frame} is not in the transform tree");
     }
+    // The layout holds for the other plant family too.
+    check_layout(&check);
 }
 
 /// The online attack at the settings a user gets: `zo optimize` with only --env --policy

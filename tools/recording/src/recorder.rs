@@ -63,12 +63,22 @@ const CHUNK_SIZE: u64 = 1 << 20;
 /// The MCAP writer's settings. zstd, measured on a 1 kHz Hopper soak's own messages (README):
 /// 12.0 MB per 20 s against lz4's 14.6 and none's 26.1, for 40% more compression time than
 /// lz4 (both a small share of the recorder's core).
+///
+/// zstd compresses in the recorder's own thread (`compression_threads(0)`): the writer's
+/// default starts a worker per physical core, whose hand-offs every message competed with the
+/// loop's processes for this machine's two cores.
 pub fn write_options(compression: Option<McapCompression>) -> McapWriteOptions {
-    McapWriteOptions::new().compression(compression).chunk_size(Some(CHUNK_SIZE)).profile("zo")
+    McapWriteOptions::new()
+        .compression(compression)
+        .compression_threads(0)
+        .chunk_size(Some(CHUNK_SIZE))
+        .profile("zo")
 }
 
-/// The schedule attachment's zstd level: written once, at the end, so a strong one.
-const SCHEDULE_ZSTD_LEVEL: i32 = 19;
+/// The schedule attachment's zstd level: the default. Level 19 packed a 10 000-step schedule
+/// 2 MB → 0.25 MB but took a fifth of zo's CPU over the run, and long runs' schedules are
+/// hundreds of MB.
+const SCHEDULE_ZSTD_LEVEL: i32 = 3;
 
 /// One typed channel per topic, all in the recorder's context.
 struct Channels {
