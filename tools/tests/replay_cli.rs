@@ -772,6 +772,23 @@ fn a_dubins_recording_draws_both_aircraft_the_circles_and_their_trails() {
     check_layout(&check);
 }
 
+/// A recording of format 1 (JSON messages with JSON Schemas, before zo-recording/2: the one
+/// committed with the DubinsRejoin study) still reads: every message decoded and validated.
+#[test]
+fn a_json_recording_of_format_1_still_reads() {
+    let dir = scratch_dir("mcap_format_1");
+    let old = dir.join("format-1.mcap");
+    std::fs::copy(zo_tests::repo_root().join("docs/results/dubins/replay-obs-eps0.3-seed0.mcap"), &old).unwrap();
+    let Some(check) = read_mcap("a_json_recording_of_format_1_still_reads", &old, false) else { return };
+    assert_eq!(check["summary"], true);
+    assert!(check["metadata"].get("zo.recording").is_none(), "format 1 has no version record");
+    for (topic, encoding) in check["encodings"].as_object().unwrap() {
+        assert_eq!(encoding, "json", "{topic}");
+    }
+    assert_eq!(check["messages"]["/plant/state"], 21, "{check}");
+    assert!(check["schedule"]["summary"]["total_reward"].is_number(), "{check}");
+}
+
 /// The online attack at the settings a user gets: `zo optimize` with only --env --policy
 /// --threat (budget 1500, CEM, the look-ahead), replayed online on a faithful loop at speed
 /// 1, where each search's budget is fitted to the wall time a partition has — remainders a

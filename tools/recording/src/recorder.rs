@@ -68,11 +68,7 @@ const CHUNK_SIZE: u64 = 1 << 20;
 /// default starts a worker per physical core, whose hand-offs every message competed with the
 /// loop's processes for this machine's two cores.
 pub fn write_options(compression: Option<McapCompression>) -> McapWriteOptions {
-    McapWriteOptions::new()
-        .compression(compression)
-        .compression_threads(0)
-        .chunk_size(Some(CHUNK_SIZE))
-        .profile("zo")
+    McapWriteOptions::new().compression(compression).compression_threads(0).chunk_size(Some(CHUNK_SIZE)).profile("zo")
 }
 
 /// The schedule attachment's zstd level: the default. Level 19 packed a 10 000-step schedule
