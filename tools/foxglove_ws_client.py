@@ -33,8 +33,16 @@ def decoder(channel):
     decode = DecoderFactory().decoder_for(channel["encoding"], schema)
     if decode is None:
         raise SystemExit(f"{channel['topic']}: cannot decode {channel['encoding']}/{channel['schemaEncoding']}")
-    return lambda data: MessageToDict(decode(data), preserving_proto_field_name=True,
-                                      always_print_fields_with_no_presence=True)
+
+    def to_dict(data):
+        msg = decode(data)
+        value = MessageToDict(msg, preserving_proto_field_name=True, always_print_fields_with_no_presence=True)
+        for f in msg.DESCRIPTOR.fields:
+            # JSON mapping writes 64-bit integers as strings.
+            if f.name in value and f.type in (f.TYPE_UINT64, f.TYPE_INT64) and not isinstance(value[f.name], list):
+                value[f.name] = int(value[f.name])
+        return value
+    return to_dict
 
 
 async def main():

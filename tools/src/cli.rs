@@ -681,7 +681,8 @@ pub struct OptimizeArgs {
     #[arg(long, default_value_t = 1000)]
     pub steps: usize,
     /// How held durations are integrated: exact or scaled (see `zo rollout --help`)
-    /// [default: exact; scaled under --protocol paper].
+    /// [default: exact; scaled under --protocol paper for the threats that shift time, which
+    /// it requires there].
     #[arg(long)]
     pub timing: Option<Integration>,
     /// Under paper, --time-prior, --objective and --failure-bonus do not apply (the
@@ -1162,12 +1163,12 @@ impl OptimizeArgs {
             && self.optimizer.is_none()
             && self.batch.is_none()
             && self.tuning.settings() == Tuning::default()
-            && self.warm_start.is_none()
+            && self.warm_start.is_none_or(|w| w == WarmStart::None)
             && self.lookahead.is_none()
-            && self.pgd.is_none()
-            && self.pgd_iters.is_none()
+            && self.pgd.is_none_or(|p| p == crate::strongest::PGD_MODE)
+            && self.pgd_iters.is_none_or(|i| i == crate::strongest::PGD_ITERATIONS)
             && self.pgd_step.is_none()
-            && self.pgd_start.is_none()
+            && self.pgd_start.is_none_or(|p| p == crate::strongest::PGD_START)
             && self.time_prior.is_none()
             && self.search == SearchKind::ZeroOne
             && self.objective.is_none()

@@ -39,7 +39,9 @@ pub fn prepare(args: &OptimizeArgs) -> Result<Prepared, Failure> {
         return bad_input(format!("--eps: the threat {} has no observation budget (use obs or obs+time)", args.threat));
     }
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    // The paper protocol fixes the integration only where time shifts (`cfg.validate`).
     let integration = match args.timing {
+        Some(chosen) if !args.threat.shifts_time() => chosen,
         Some(chosen) => args.protocol.integration(Some(chosen)).map_err(|e| Failure::bad(format!("--timing: {e}")))?,
         None => crate::strongest::integration(args.protocol, args.threat),
     };

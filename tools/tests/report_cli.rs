@@ -172,7 +172,7 @@ fn quick_report_rows_are_zo_optimize_with_its_defaults() {
         return;
     };
     let dir = scratch_dir("report_strongest");
-    ok(&quick(&atla, &dir, &["--seeds", "1", "--taus", "20"]));
+    ok(&quick(&atla, &dir, &["--seeds", "1", "--taus", "20", "--protocols", "design,paper"]));
     let settings: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("settings.json")).unwrap()).unwrap();
     assert_eq!(settings["attack"], "strongest");
     assert!(settings.get("optimizer").is_none(), "a strongest record has no legacy configuration: {settings}");
@@ -189,15 +189,17 @@ fn quick_report_rows_are_zo_optimize_with_its_defaults() {
     let import =
         zo(&["import-atla", release.to_str().unwrap(), "--env", "HalfCheetah-v4", "--out", policy.to_str().unwrap()]);
     ok(&import);
-    for (column, threat) in [("zero_one_obs", "obs"), ("zero_one_time", "time"), ("zero_one_combined", "obs+time")] {
-        let key = format!("HalfCheetah-v4/Nominal/{column}");
+    let rows = [("zero_one_obs", "obs"), ("zero_one_time", "time"), ("zero_one_combined", "obs+time")];
+    for ((column, threat), protocol) in rows.iter().flat_map(|r| [(*r, "design"), (*r, "paper")]) {
+        let prefix = if protocol == "paper" { "paper:" } else { "" };
+        let key = format!("{prefix}HalfCheetah-v4/Nominal/{column}");
         let flags: Vec<&str> = attacks[&key].as_str().unwrap().split_whitespace().collect();
         assert!(flags.windows(2).any(|w| w == ["--threat", threat]), "{key}: {flags:?}");
         let schedule = dir.join(format!("{column}.json"));
         let base = ["optimize", "--env", "HalfCheetah-v4", "--policy", policy.to_str().unwrap(), "--seed", "1"];
         let tail = ["--steps", "40", "--budget", "4", "--out", schedule.to_str().unwrap(), "--json"];
         let recorded = [&base[..], &flags, &["--steps", "40", "--out", schedule.to_str().unwrap(), "--json"]].concat();
-        let defaults = [&base[..], &["--threat", threat], &tail[..]].concat();
+        let defaults = [&base[..], &["--threat", threat, "--protocol", protocol], &tail[..]].concat();
         let want = runs[&(key.clone(), 1)].0;
         for args in [recorded, defaults] {
             let out = zo(&args);

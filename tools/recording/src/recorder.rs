@@ -276,6 +276,8 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
     let (Some(file), Some(part), Some(path)) = (file, part, spec.path.as_ref()) else {
         return Ok(clock.counts);
     };
+    // The SDK reports a failed message write only to its log: a last flush surfaces it.
+    file.flush()?;
     let log_time = clock.last_log;
     // MCAP leaves attachments uncompressed, and a long run's schedule is as large as its
     // messages (4.8 MB of a 20 s, 1 kHz recording's 16.8): it goes in as a zstd frame.
