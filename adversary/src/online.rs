@@ -312,16 +312,8 @@ pub enum LinkError {
     Panicked(String),
 }
 
-/// What an online run's planning did, per partition (the latest plan of each).
-#[derive(Debug, Clone, Default, serde::Serialize)]
-pub struct LinkReport {
-    pub budgets: Vec<usize>,
-    pub search_ms: Vec<f64>,
-    pub predicted_cost: Vec<f64>,
-    /// Per partition: the refinement's budget and whether its plan replaced the first.
-    pub refined: Vec<Option<(usize, bool)>>,
-    pub unplanned_steps: usize,
-}
+/// What an online run's planning did (the summary's `online` part).
+pub use schedules::summary::OnlineReport as LinkReport;
 
 /// The real-time side of the online search: the planner thread, the plans it has sent, and
 /// the sensor step toward the current plan's targets. It knows nothing of IPC or wall
@@ -347,6 +339,8 @@ pub struct Link {
     seed: u64,
     lockstep: bool,
     unplanned: usize,
+    /// The budget the schedule's search ran at, for the report.
+    requested_budget: usize,
     memory: Memory,
     /// The steps of each partition whose observed states refine the next partition's plan.
     refine_at: Vec<usize>,
@@ -382,7 +376,7 @@ impl Link {
         let (planner_tx, from_planner) = mpsc::channel::<Option<PartitionPlan>>();
         let (low, high) = victim.action_bounds();
         let toward = cfg.uses_pgd().then(|| crate::sensor::TowardTargets::new(cfg.pgd, cfg.eps, low, high, z_width));
-        let (tau, seed) = (cfg.tau, cfg.seed);
+        let (tau, seed, requested_budget) = (cfg.tau, cfg.seed, cfg.budget);
         let victim = victim.clone();
         let thread = std::thread::spawn(move || -> Result<(), String> {
             let mut planner =
@@ -411,6 +405,7 @@ impl Link {
             seed,
             lockstep,
             unplanned: 0,
+            requested_budget,
             memory: Memory::default(),
             refine_at: refinement_points(tau, refinements),
         };
@@ -553,6 +548,7 @@ impl Link {
     pub fn finish(mut self) -> Result<LinkReport, LinkError> {
         let plans: Vec<&PlanSummary> = self.summaries.iter().flatten().collect();
         let report = LinkReport {
+            requested_budget: self.requested_budget,
             budgets: plans.iter().map(|p| p.budget).collect(),
             search_ms: plans.iter().map(|p| p.search_ns as f64 / 1e6).collect(),
             predicted_cost: plans.iter().map(|p| p.predicted_cost).collect(),

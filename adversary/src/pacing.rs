@@ -10,7 +10,6 @@
 use std::time::Duration;
 
 use hdrhistogram::Histogram;
-use serde::Serialize;
 
 pub use schedules::ipc::monotonic_ns;
 
@@ -65,27 +64,17 @@ impl Pacer {
     }
 }
 
-/// Percentiles of a latency histogram, in µs.
-#[derive(Debug, Clone, Copy, Serialize)]
-pub struct Percentiles {
-    pub p50: f64,
-    pub p99: f64,
-    pub p999: f64,
-    pub max: f64,
-    pub mean: f64,
-}
+pub use schedules::summary::Percentiles;
 
-impl Percentiles {
-    /// From a histogram of nanoseconds.
-    pub fn of_ns(h: &Histogram<u64>) -> Percentiles {
-        let us = |v: u64| v as f64 / 1e3;
-        Percentiles {
-            p50: us(h.value_at_quantile(0.5)),
-            p99: us(h.value_at_quantile(0.99)),
-            p999: us(h.value_at_quantile(0.999)),
-            max: us(h.max()),
-            mean: h.mean() / 1e3,
-        }
+/// The percentiles of a histogram of nanoseconds, in µs.
+pub fn percentiles_us(h: &Histogram<u64>) -> Percentiles {
+    let us = |v: u64| v as f64 / 1e3;
+    Percentiles {
+        p50: us(h.value_at_quantile(0.5)),
+        p99: us(h.value_at_quantile(0.99)),
+        p999: us(h.value_at_quantile(0.999)),
+        max: us(h.max()),
+        mean: h.mean() / 1e3,
     }
 }
 

@@ -205,7 +205,7 @@ pub fn compare(
         entries.push(EntryResult {
             label: s.label(),
             periods: 0,
-            lateness_us: Percentiles::of_ns(&latency_histogram()),
+            lateness_us: crate::pacing::percentiles_us(&latency_histogram()),
             misses: 0,
             cpu_busy: Some(0.0),
             tuning: Some(tuning),
@@ -217,7 +217,7 @@ pub fn compare(
         entries.push(EntryResult {
             label: label.clone(),
             periods: 0,
-            lateness_us: Percentiles::of_ns(&latency_histogram()),
+            lateness_us: crate::pacing::percentiles_us(&latency_histogram()),
             misses: 0,
             cpu_busy: None,
             tuning: None,
@@ -257,7 +257,7 @@ pub fn compare(
         entries[k].cpu_busy = Some(if wall > 0 { cpu as f64 / wall as f64 } else { 0.0 });
     }
     for e in &mut entries {
-        e.lateness_us = Percentiles::of_ns(&e.lateness_ns);
+        e.lateness_us = crate::pacing::percentiles_us(&e.lateness_ns);
     }
     Ok(Comparison { period_us: period.as_secs_f64() * 1e6, block, rounds, wall_s, entries })
 }

@@ -720,15 +720,7 @@ impl Default for TuningRequest {
 }
 
 /// What [`tune_current_thread`] managed to apply.
-#[derive(Debug, Clone, Default, serde::Serialize)]
-pub struct Tuning {
-    pub spin_us: f64,
-    pub timer_slack_ns: Option<u64>,
-    pub cpu: Option<usize>,
-    pub fifo_priority: Option<i32>,
-    /// Requests the kernel refused, with its reason.
-    pub refused: Vec<String>,
-}
+pub use crate::summary::ThreadTuning as Tuning;
 
 fn os_error() -> String {
     std::io::Error::last_os_error().to_string()

@@ -32,5 +32,6 @@ pub mod protocol;
 pub mod rng;
 pub mod schedule;
 pub mod spool;
+pub mod summary;
 pub mod timing;
 pub mod tuning;

@@ -38,7 +38,7 @@ const RATES: [Rate; 3] = [
 fn percentiles_ns(samples: &[u64]) -> Option<Percentiles> {
     let mut h = adversary::pacing::latency_histogram();
     samples.iter().for_each(|&v| h.saturating_record(v.max(1)));
-    (!samples.is_empty()).then(|| Percentiles::of_ns(&h))
+    (!samples.is_empty()).then(|| adversary::pacing::percentiles_us(&h))
 }
 
 /// A floor ring's figures.

@@ -9,12 +9,12 @@ use controller::bundle::Role;
 use plant_sim::{AnyPlant, Plant};
 use schedules::ipc::{ReplayMode, WaitKind};
 use schedules::schedule::Schedule;
-use serde_json::{Value, json};
 
 use std::collections::BTreeMap;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use schedules::summary::RunSummary;
 use tokio::process::{Child, Command};
 use zo_recording::{RecordSpec, record};
 
@@ -180,73 +180,75 @@ pub fn run(args: ReplayArgs) -> CmdResult {
     if args.policy.as_os_str() == crate::policy_io::BUILTIN {
         let _ = std::fs::remove_file(&policy_file);
     }
-    let mut summary = result?;
-    summary["mcap"] = json!(args.real_time.mcap);
-    summary["mcap_messages"] = json!(counts);
+    let summary = result?;
     if args.json {
-        say!("{summary}");
+        let out = ReplayReport { run: &summary, mcap: args.real_time.mcap.as_deref(), mcap_messages: counts.as_ref() };
+        say!("{}", serde_json::to_string(&out).expect("the report serializes"));
     } else {
-        let f = |k: &str| summary[k].clone();
-        let title = args.title.clone().unwrap_or_else(|| {
-            format!(
-                "{} replay of {} ({})",
-                f("mode").as_str().unwrap_or(""),
-                args.schedule.display(),
-                f("env").as_str().unwrap_or("")
-            )
-        });
-        say!("{title}, {} actuation, speed {}:", args.real_time.actuation, args.real_time.speed);
-        say!(
-            "  total reward {:.3} (offline {:.3}, bit-identical: {}) over {} steps; deadline misses {}, \
-             instants the timing attack moved before an action could arrive {}",
-            f("total_reward").as_f64().unwrap_or(f64::NAN),
-            f("offline_reward").as_f64().unwrap_or(f64::NAN),
-            f("bit_identical"),
-            f("steps"),
-            f("deadline_misses"),
-            f("unreachable_instants")
-        );
-        if let (Some(path), Some(c)) = (&args.real_time.mcap, &counts) {
-            say!(
-                "  MCAP: {} ({} messages, the robot on /scene); open it in Foxglove with the layout docs/foxglove/zo-layout.json",
-                path.display(),
-                c.values().sum::<u64>()
-            );
-        }
-        for key in ["publish_lateness_us", "hop_latency_us", "actuation_error_us"] {
-            let p = &summary[key];
-            if p.is_object() {
-                say!(
-                    "  {key}: p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1}",
-                    p["p50"].as_f64().unwrap_or(0.0),
-                    p["p99"].as_f64().unwrap_or(0.0),
-                    p["p999"].as_f64().unwrap_or(0.0),
-                    p["max"].as_f64().unwrap_or(0.0)
-                );
-            }
-        }
-        let on = &summary["online"];
-        if let Some(budgets) = on["budgets"].as_array() {
-            let b: Vec<u64> = budgets.iter().filter_map(Value::as_u64).collect();
-            say!(
-                "  online search: {} partitions planned, budget {}–{} of {} (fitted to the wall time), {} steps unplanned",
-                b.len(),
-                b.iter().min().unwrap_or(&0),
-                b.iter().max().unwrap_or(&0),
-                on["requested_budget"],
-                on["unplanned_steps"]
-            );
-        }
-        let busy = &summary["busy_fraction"];
-        say!(
-            "  {} wait; busy: adversary loop {:.4}, plant {:.4}, controller {:.4} of a CPU",
-            summary["wait"].as_str().unwrap_or(""),
-            busy["adversary_loop"].as_f64().unwrap_or(f64::NAN),
-            busy["plant"].as_f64().unwrap_or(f64::NAN),
-            busy["controller"].as_f64().unwrap_or(f64::NAN)
-        );
+        print_summary(&args, &summary, counts.as_ref());
     }
     Ok(())
+}
+
+/// What `zo replay --json` prints: the adversary's summary and the recording's counts.
+#[derive(serde::Serialize)]
+struct ReplayReport<'a> {
+    #[serde(flatten)]
+    run: &'a RunSummary,
+    mcap: Option<&'a Path>,
+    mcap_messages: Option<&'a zo_recording::Counts>,
+}
+
+fn print_summary(args: &ReplayArgs, s: &RunSummary, counts: Option<&zo_recording::Counts>) {
+    let title =
+        args.title.clone().unwrap_or_else(|| format!("{} replay of {} ({})", s.mode, args.schedule.display(), s.env));
+    say!("{title}, {} actuation, speed {}:", args.real_time.actuation, args.real_time.speed);
+    say!(
+        "  total reward {:.3} (offline {:.3}, bit-identical: {}) over {} steps; deadline misses {}, \
+         instants the timing attack moved before an action could arrive {}",
+        s.total_reward,
+        s.offline_reward,
+        s.bit_identical,
+        s.steps,
+        s.deadline_misses,
+        s.unreachable_instants
+    );
+    if let (Some(path), Some(c)) = (&args.real_time.mcap, counts) {
+        say!(
+            "  MCAP: {} ({} messages, the robot on /scene); open it in Foxglove with the layout docs/foxglove/zo-layout.json",
+            path.display(),
+            c.values().sum::<u64>()
+        );
+    }
+    for (key, p) in [
+        ("publish_lateness_us", s.publish_lateness_us),
+        ("hop_latency_us", s.hop_latency_us),
+        ("actuation_error_us", s.actuation_error_us),
+    ] {
+        if let Some(p) = p {
+            say!("  {key}: p50 {:.1}, p99 {:.1}, p99.9 {:.1}, max {:.1}", p.p50, p.p99, p.p999, p.max);
+        }
+    }
+    if let Some(on) = &s.online {
+        let b = &on.budgets;
+        say!(
+            "  online search: {} partitions planned, budget {}–{} of {} (fitted to the wall time), {} steps unplanned",
+            b.len(),
+            b.iter().min().unwrap_or(&0),
+            b.iter().max().unwrap_or(&0),
+            on.requested_budget,
+            on.unplanned_steps
+        );
+    }
+    let busy = &s.busy_fraction;
+    let share = |f: Option<f64>| f.map_or("—".to_string(), |f| format!("{f:.4}"));
+    say!(
+        "  {} wait; busy: adversary loop {:.4}, plant {}, controller {} of a CPU",
+        s.wait,
+        busy.adversary_loop,
+        share(busy.plant),
+        share(busy.controller)
+    );
 }
 
 /// A polling window must be shorter than the wall period (or the next message is due
@@ -328,7 +330,7 @@ fn check_online(
     Ok(())
 }
 
-async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, session: &str) -> CmdResult<Value> {
+async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, session: &str) -> CmdResult<RunSummary> {
     let speed = args.real_time.speed.to_string();
     let schedule = args.schedule.to_string_lossy().to_string();
     let policy = policy.to_string_lossy().to_string();
@@ -470,5 +472,5 @@ async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, sessio
         }
     }
     let text = reader.await.runtime("adversary output")?;
-    serde_json::from_str(text.trim()).runtime("the adversary's summary is not JSON")
+    serde_json::from_str(text.trim()).runtime("the adversary's summary does not read as one")
 }

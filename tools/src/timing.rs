@@ -171,7 +171,7 @@ fn replot(path: &std::path::Path, args: &TimingArgs) -> CmdResult {
             .into_iter()
             .map(|(label, h)| adversary::wait_study::EntryResult {
                 periods: h.len(),
-                lateness_us: adversary::pacing::Percentiles::of_ns(&h),
+                lateness_us: adversary::pacing::percentiles_us(&h),
                 misses: 0,
                 cpu_busy: None,
                 // The external reference (cyclictest) is the one dashed line.

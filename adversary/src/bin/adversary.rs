@@ -33,8 +33,8 @@ use schedules::process::Failure;
 use schedules::rng::{Rng, Stream};
 use schedules::schedule::{Actuation, Header, OnlineRun, Schedule};
 use schedules::spool::StepSpool;
+use schedules::summary::{BusyFraction, HopPercentiles, OnlineReport, RunSummary};
 use schedules::timing::ControlPeriod;
-use serde_json::json;
 
 #[derive(Debug, Parser)]
 #[command(name = "adversary", about = "Zero-One testbed: the adversary (scheduler + sensor path) process")]
@@ -313,7 +313,7 @@ impl Stats {
 }
 
 fn percentiles(h: &Histogram<u64>) -> Option<Percentiles> {
-    (h.len() > 0).then(|| Percentiles::of_ns(h))
+    (h.len() > 0).then(|| adversary::pacing::percentiles_us(h))
 }
 
 fn run(args: Args) -> Result<(), Failure> {
@@ -472,7 +472,9 @@ fn run(args: Args) -> Result<(), Failure> {
     })?;
 
     let online_report = match attack {
-        Attack::Online(link) => save_online(&args, &schedule, link, cfg_online, &env, &period, trace, terminated)?,
+        Attack::Online(link) => {
+            Some(save_online(&args, &schedule, link, cfg_online, &env, &period, trace, terminated)?)
+        }
         Attack::Scheduled { .. } => {
             if let Some(path) = &args.save_schedule {
                 let mut header = h.clone();
@@ -480,12 +482,12 @@ fn run(args: Args) -> Result<(), Failure> {
                 let steps = trace.expect("a spool with --save-schedule").into_steps().map_err(spool_failed)?;
                 Schedule::assemble(header, steps, terminated).write(path)?;
             }
-            serde_json::Value::Null
+            None
         }
     };
     let run = RunTotals { total, steps, terminated, wall_ns, cpu };
-    let out = summary(&args, &schedule, wait, &run, &stats, online_report, &tuning);
-    println!("{out}");
+    let out = summary(&args, &schedule, wait, &run, &stats, online_report, tuning);
+    println!("{}", serde_json::to_string(&out).map_err(anyhow::Error::from)?);
     Ok(())
 }
 
@@ -551,12 +553,10 @@ fn save_online(
     period: &ControlPeriod,
     trace: Option<StepSpool>,
     terminated: bool,
-) -> Result<serde_json::Value, Failure> {
+) -> Result<OnlineReport, Failure> {
     let h = &schedule.header;
     let report = link.finish()?;
     let (budgets, unplanned) = (report.budgets.clone(), report.unplanned_steps);
-    let mut online_report = serde_json::to_value(&report).map_err(anyhow::Error::from)?;
-    online_report["requested_budget"] = json!(h.search.budget);
     if let Some(path) = &args.save_schedule {
         let cfg = cfg.as_ref().expect("online runs have a config");
         let metric = adversary::objective::from_name(env.builtin(), &h.search.objective).map_err(anyhow::Error::msg)?;
@@ -569,7 +569,7 @@ fn save_online(
         let steps = trace.expect("a spool with --save-schedule").into_steps().map_err(spool_failed)?;
         Schedule::assemble(header, steps, terminated).write(path).map_err(anyhow::Error::from)?;
     }
-    Ok(online_report)
+    Ok(report)
 }
 
 fn spool_failed(e: std::io::Error) -> Failure {
@@ -593,36 +593,46 @@ fn summary(
     wait: schedules::ipc::WaitStrategy,
     run: &RunTotals,
     stats: &Stats,
-    online_report: serde_json::Value,
-    tuning: &impl serde::Serialize,
-) -> serde_json::Value {
+    online: Option<OnlineReport>,
+    tuning: schedules::summary::ThreadTuning,
+) -> RunSummary {
     let h = &schedule.header;
     let (total, steps, terminated, wall_ns, cpu) = (run.total, run.steps, run.terminated, run.wall_ns, run.cpu);
     let offline = schedule.summary.total_reward;
     let mode = if args.learned.is_some() { "learned" } else { args.mode.as_str() };
     let busy = |ns: u64| ns as f64 / wall_ns as f64;
     let others_wall = monotonic_ns().saturating_sub(stats.wall_base_ns).max(1) as f64;
-    let busy_other = |ns: u64| if stats.wall_base_ns > 0 { ns as f64 / others_wall } else { f64::NAN };
-    json!({
-        "env": h.env, "mode": mode, "speed": args.speed, "wait": wait.name(),
-        "total_reward": total, "offline_reward": offline,
-        "bit_identical": total.to_bits() == offline.to_bits(),
-        "steps": steps, "terminated": terminated, "deadline_misses": stats.misses,
-        "unreachable_instants": stats.unreachable,
-        "publish_lateness_us": percentiles(&stats.lateness),
-        "hop_latency_us": percentiles(&stats.hop),
-        "hops_us": {
-            "request": percentiles(&stats.per_hop[0]), "state": percentiles(&stats.per_hop[1]),
-            "observation": percentiles(&stats.per_hop[2]), "action": percentiles(&stats.per_hop[3]),
+    let busy_other = |ns: u64| (stats.wall_base_ns > 0).then(|| ns as f64 / others_wall);
+    RunSummary {
+        env: h.env.clone(),
+        mode: mode.into(),
+        speed: args.speed,
+        wait: wait.name().into(),
+        total_reward: total,
+        offline_reward: offline,
+        bit_identical: total.to_bits() == offline.to_bits(),
+        steps,
+        terminated,
+        deadline_misses: stats.misses,
+        unreachable_instants: stats.unreachable,
+        publish_lateness_us: percentiles(&stats.lateness),
+        hop_latency_us: percentiles(&stats.hop),
+        hops_us: HopPercentiles {
+            request: percentiles(&stats.per_hop[0]),
+            state: percentiles(&stats.per_hop[1]),
+            observation: percentiles(&stats.per_hop[2]),
+            action: percentiles(&stats.per_hop[3]),
         },
-        "chain_us": percentiles(&stats.chain),
-        "actuation_error_us": percentiles(&stats.actuation),
-        "busy_fraction": {
-            "adversary_loop": busy(cpu.0), "adversary_process": busy(cpu.1),
-            "plant": busy_other(stats.plant_cpu_ns), "controller": busy_other(stats.controller_cpu_ns),
+        chain_us: percentiles(&stats.chain),
+        actuation_error_us: percentiles(&stats.actuation),
+        busy_fraction: BusyFraction {
+            adversary_loop: busy(cpu.0),
+            adversary_process: busy(cpu.1),
+            plant: busy_other(stats.plant_cpu_ns),
+            controller: busy_other(stats.controller_cpu_ns),
         },
-        "wall_s": wall_ns as f64 / 1e9,
-        "online": online_report,
-        "tuning": tuning,
-    })
+        wall_s: wall_ns as f64 / 1e9,
+        online,
+        tuning,
+    }
 }
