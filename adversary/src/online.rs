@@ -60,10 +60,27 @@ pub struct PartitionPlan {
     pub refined: Option<(usize, bool)>,
 }
 
+/// Where the online planner reads the time (ns): CLOCK_MONOTONIC in a run, the deadlines'
+/// clock; a test's own clock in tests.
+pub trait Clock: Send {
+    fn now_ns(&self) -> u64;
+}
+
+/// CLOCK_MONOTONIC, the clock the real-time loop's deadlines are on.
+#[derive(Debug, Default, Clone, Copy)]
+pub struct Monotonic;
+
+impl Clock for Monotonic {
+    fn now_ns(&self) -> u64 {
+        schedules::ipc::monotonic_ns()
+    }
+}
+
 /// Plans partitions one after another as their starting states come in.
 pub struct OnlinePlanner<'a> {
     planner: Planner<'a>,
     cfg: &'a AttackConfig,
+    clock: Box<dyn Clock>,
     /// The plan of the partition now running, with the start it was planned from.
     running: Option<(PartitionStart, Plan)>,
     /// The plan of the next partition, once made.
@@ -94,7 +111,26 @@ impl<'a> OnlinePlanner<'a> {
     ) -> Result<OnlinePlanner<'a>, AttackError> {
         let mut planner = Planner::new(env, victim, cfg, metric)?;
         planner.master_plant().reset_to(initial)?;
-        Ok(OnlinePlanner { planner, cfg, running: None, upcoming: None, rollout_ns: 0.0, last_budget: 0 })
+        Ok(OnlinePlanner {
+            planner,
+            cfg,
+            clock: Box::new(Monotonic),
+            running: None,
+            upcoming: None,
+            rollout_ns: 0.0,
+            last_budget: 0,
+        })
+    }
+
+    /// The planner reading the time from `clock` (deadlines are on the same clock).
+    pub fn with_clock(mut self, clock: impl Clock + 'static) -> OnlinePlanner<'a> {
+        self.clock = Box::new(clock);
+        self
+    }
+
+    /// The measured wall time of one rollout (ns) from the last search.
+    pub fn rollout_ns(&self) -> f64 {
+        self.rollout_ns
     }
 
     /// Partition 0, planned from the initial state with the full budget (before the run
@@ -104,12 +140,12 @@ impl<'a> OnlinePlanner<'a> {
         self.plan(start, self.cfg.budget)
     }
 
-    /// The budget that fits before `deadline_ns` (CLOCK_MONOTONIC; `None`: the full one).
+    /// The budget that fits before `deadline_ns` (on the planner's clock; `None`: the full one).
     pub fn fit_budget(&self, deadline_ns: Option<u64>) -> usize {
         match deadline_ns {
             None => self.cfg.budget,
             Some(deadline) => {
-                let left = deadline.saturating_sub(schedules::ipc::monotonic_ns()) as f64;
+                let left = deadline.saturating_sub(self.clock.now_ns()) as f64;
                 // One rollout goes to the prediction before the search starts.
                 let fits = (left * DEADLINE_SHARE / self.rollout_ns.max(1.0)) as usize;
                 fits.saturating_sub(1).clamp(1, self.cfg.budget)
@@ -153,10 +189,10 @@ impl<'a> OnlinePlanner<'a> {
     }
 
     fn plan(&mut self, start: PartitionStart, budget: usize) -> PartitionPlan {
-        let clock = Instant::now();
+        let began = self.clock.now_ns();
         let plan = self.planner.search(&start, budget, |_, _| {});
         self.last_budget = budget;
-        let search_ns = clock.elapsed().as_nanos() as u64;
+        let search_ns = self.clock.now_ns().saturating_sub(began);
         self.rollout_ns = search_ns as f64 / plan.rollouts.max(1) as f64;
         let mut out = self.describe(&start, &plan, budget);
         out.search_ns = search_ns;
@@ -190,11 +226,10 @@ impl<'a> OnlinePlanner<'a> {
         let gamma = self.planner.gamma_after(&tail, here.len, here.len - 1);
         let mut start = self.planner.start_here(next, gamma);
         start.actuation_delay = observed.actuation_delay;
-        let clock = Instant::now();
+        let began = self.clock.now_ns();
         let old = Plan { value: self.planner.cost(&start, &up_plan), ..up_plan };
         let budget = self.fit_budget(deadline_ns);
-        let rescored = clock.elapsed().as_nanos() as u64;
-        let (plan, replaced) = if deadline_ns.is_none_or(|d| d > schedules::ipc::monotonic_ns()) && budget > 1 {
+        let (plan, replaced) = if deadline_ns.is_none_or(|d| d > self.clock.now_ns()) && budget > 1 {
             // The search continues the plan it may replace (CEM's and CMA-ES's first generation
             // centred on it): 80% of the offline damage kept with 9 refinements, against 73%
             // when each refinement started afresh (HalfCheetah Nominal, seeds 0..2, README).
@@ -204,7 +239,7 @@ impl<'a> OnlinePlanner<'a> {
             (old, false)
         };
         let mut out = self.describe(&start, &plan, self.last_budget);
-        out.search_ns = clock.elapsed().as_nanos() as u64 + rescored;
+        out.search_ns = self.clock.now_ns().saturating_sub(began);
         out.refined = Some((budget, replaced));
         self.upcoming = Some((start, plan));
         Ok(Some(out))

@@ -308,3 +308,42 @@ fn the_search_runs_to_the_end_at_every_budget() {
         }
     }
 }
+
+/// A clock a test sets: the online planner's time is a parameter.
+#[derive(Clone, Default)]
+struct TestClock(std::sync::Arc<std::sync::atomic::AtomicU64>);
+
+impl adversary::online::Clock for TestClock {
+    fn now_ns(&self) -> u64 {
+        self.0.load(std::sync::atomic::Ordering::SeqCst)
+    }
+}
+
+/// The online planner fits each budget to the time left before a deadline on the clock it
+/// is given: with time standing still a search takes 0 ns, and the budget is what 80% of
+/// the time left buys at the 1 ns floor a rollout is costed at, less the prediction's
+/// rollout, within [1, budget].
+#[test]
+fn the_online_planner_fits_budgets_on_the_clock_it_is_given() {
+    use adversary::online::OnlinePlanner;
+    use plant_sim::Plant;
+    let bundle = builtin(EnvId::HopperV4);
+    let victim = BundlePolicy::new(&bundle);
+    let cfg = AttackConfig { budget: 200, ..config(Threat::Observation) };
+    let mut plant = AnyPlant::new(EnvId::HopperV4).unwrap();
+    plant.reset_from_seed(cfg.seed);
+    let initial = plant.joint_state();
+    let clock = TestClock::default();
+    clock.0.store(1_000_000, std::sync::atomic::Ordering::SeqCst);
+    let mut planner =
+        OnlinePlanner::new(EnvId::HopperV4, &victim, &cfg, &Reward, &initial).unwrap().with_clock(clock.clone());
+    let first = planner.first();
+    assert_eq!(first.search_ns, 0, "the search read the test's clock, which stood still");
+    assert_eq!(planner.rollout_ns(), 0.0);
+    let now = 1_000_000;
+    assert_eq!(planner.fit_budget(None), 200);
+    assert_eq!(planner.fit_budget(Some(now + 10)), 7, "8 rollouts fit, one goes to the prediction");
+    assert_eq!(planner.fit_budget(Some(now + 1_000_000)), 200, "clamped to the budget");
+    assert_eq!(planner.fit_budget(Some(now)), 1, "a deadline now still gets one rollout");
+    assert_eq!(planner.fit_budget(Some(now - 5)), 1, "and so does one already past");
+}
