@@ -6,7 +6,8 @@ counted: the recorder is a thread of zo, the loop's three processes are its chil
 loop's hop latency and actuation error percentiles (zo's summary), and the recording's size
 per simulated and per wall second. Run it on an idle machine.
 
-Usage: .deps/venv/bin/python tools/recording_bench.py [--seconds 20] [--repeats 3] [--zo target/release/zo] [--out DIR]
+Usage: .deps/venv/bin/python tools/recording_bench.py [--seconds 20] [--repeats 3] [--rates "20 Hz,1 kHz"]
+       [--zo target/release/zo] [--out DIR]
 Prints a Markdown table and writes DIR/recording_bench.json.
 """
 import argparse
@@ -54,12 +55,16 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seconds", type=float, default=20.0, help="wall seconds per run")
     ap.add_argument("--repeats", type=int, default=3, help="off/on pairs per rate")
+    ap.add_argument("--rates", default=",".join(RATES), help="comma-separated: " + ", ".join(RATES))
     ap.add_argument("--zo", default="target/release/zo")
     ap.add_argument("--out", default="/tmp/zo-recording-bench")
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
     rows = {}
-    for rate, (env, speed, period) in RATES.items():
+    for rate in args.rates.split(","):
+        if rate not in RATES:
+            raise SystemExit(f"--rates {rate}: not one of {', '.join(RATES)}")
+        env, speed, period = RATES[rate]
         steps = int(round(args.seconds / period))
         mcap = os.path.join(args.out, f"{env}.mcap")
         pairs = [(run(args.zo, env, speed, steps, None), run(args.zo, env, speed, steps, mcap))
