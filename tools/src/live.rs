@@ -88,8 +88,8 @@ fn zero_one(args: LiveArgs) -> CmdResult {
     }
     // `zo optimize`'s defaults, the strongest measured, with the two settings this command takes.
     let mut search = Search::strongest(Protocol::Design, &args.env, args.threat, eps, args.tau, args.budget);
-    search.optimizer = args.optimizer.unwrap_or(search.optimizer);
-    search.pgd.mode = args.pgd.unwrap_or(search.pgd.mode);
+    search.attack.optimizer = args.optimizer.unwrap_or(search.attack.optimizer);
+    search.attack.pgd.mode = args.pgd.unwrap_or(search.attack.pgd.mode);
     let cfg = search.config(args.seed, args.steps, std::thread::available_parallelism().map_or(1, |n| n.get()));
     cfg.validate()?;
     let metric = crate::optimize::metric(&plant, &search.objective, &search.terms)?;

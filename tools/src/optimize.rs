@@ -47,32 +47,32 @@ pub fn prepare(args: &OptimizeArgs) -> Result<Prepared, Failure> {
     };
     let mut search = Search::strongest(args.protocol, &args.env, args.threat, eps, args.tau, args.budget);
     // Each flag given replaces the strongest's value.
-    let s = &mut search;
     {
-        s.optimizer = args.optimizer.unwrap_or(s.optimizer);
-        s.batch = args.batch.unwrap_or(s.batch);
-        s.tuning = args.tuning.settings();
-        s.warm = args.warm_start.unwrap_or(s.warm);
-        s.lookahead = args.lookahead.unwrap_or(s.lookahead);
-        s.search = args.search;
-        s.pgd = Pgd {
-            mode: args.pgd.unwrap_or(s.pgd.mode),
-            iterations: args.pgd_iters.unwrap_or(s.pgd.iterations),
-            step: args.pgd_step.unwrap_or(s.pgd.step),
-            start: args.pgd_start.unwrap_or(s.pgd.start),
+        let a = &mut search.attack;
+        a.optimizer = args.optimizer.unwrap_or(a.optimizer);
+        a.batch = args.batch.unwrap_or(a.batch);
+        a.tuning = args.tuning.settings();
+        a.warm = args.warm_start.unwrap_or(a.warm);
+        a.lookahead = args.lookahead.unwrap_or(a.lookahead);
+        a.search = args.search;
+        a.pgd = Pgd {
+            mode: args.pgd.unwrap_or(a.pgd.mode),
+            iterations: args.pgd_iters.unwrap_or(a.pgd.iterations),
+            step: args.pgd_step.unwrap_or(a.pgd.step),
+            start: args.pgd_start.unwrap_or(a.pgd.start),
         };
-        s.integration = integration;
-        s.prior = args.time_prior.unwrap_or(s.prior);
-        if let Some(objective) = &args.objective {
-            s.objective = objective.clone();
-        }
-        s.terms = Terms {
-            upright_penalty: args.upright_penalty,
-            velocity_weight: args.velocity_weight,
-            failure_bonus: args.failure_bonus,
-            margin_weight: args.margin_weight,
-        };
+        a.integration = integration;
+        a.prior = args.time_prior.unwrap_or(a.prior);
     }
+    if let Some(objective) = &args.objective {
+        search.objective = objective.clone();
+    }
+    search.terms = Terms {
+        upright_penalty: args.upright_penalty,
+        velocity_weight: args.velocity_weight,
+        failure_bonus: args.failure_bonus,
+        margin_weight: args.margin_weight,
+    };
     let cfg = search.config(args.seed, args.steps, threads);
     cfg.validate()?;
     let metric = metric(&plant, &search.objective, &search.terms)?;

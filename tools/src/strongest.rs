@@ -12,25 +12,13 @@ use schedules::protocol::Protocol;
 use schedules::schedule::Threat;
 use schedules::timing::Integration;
 
-/// One Zero-One search, every setting but the episode's (seed, length, threads): what
-/// `zo optimize` runs for its flags, and what a report row runs and records (as
-/// [`Search::flags`]).
-#[derive(Debug, Clone, PartialEq)]
+/// One Zero-One search and its objective: what `zo optimize` runs for its flags, and what a
+/// report row runs and records (as [`Search::flags`]).
+#[derive(Debug, Clone)]
 pub struct Search {
-    pub protocol: Protocol,
-    pub threat: Threat,
-    pub eps: f64,
-    pub tau: usize,
-    pub budget: usize,
-    pub optimizer: OptimizerKind,
-    pub batch: usize,
-    pub tuning: Tuning,
-    pub warm: WarmStart,
-    pub lookahead: usize,
-    pub search: SearchKind,
-    pub pgd: Pgd,
-    pub integration: Integration,
-    pub prior: TimePrior,
+    /// Every setting of the search; the episode's own (seed, length, threads) are given to
+    /// [`Search::config`].
+    pub attack: AttackConfig,
     /// The objective's name, as `--objective` takes it, and its terms' weights.
     pub objective: String,
     pub terms: Terms,
@@ -63,8 +51,7 @@ pub const PGD_START: PgdStart = PgdStart::Zero;
 impl Search {
     /// The strongest search for `threat` on `env` under `protocol` at this ε, τ and budget.
     pub fn strongest(protocol: Protocol, env: &EnvRef, threat: Threat, eps: f64, tau: usize, budget: usize) -> Search {
-        Search {
-            protocol,
+        let attack = AttackConfig {
             threat,
             eps,
             tau,
@@ -77,50 +64,36 @@ impl Search {
             search: SearchKind::ZeroOne,
             pgd: Pgd { mode: PGD_MODE, iterations: PGD_ITERATIONS, step: eps, start: PGD_START },
             integration: integration(protocol, threat),
+            // The episode's: set by `config`.
+            seed: 0,
+            steps: 0,
+            threads: 1,
             prior: time_prior(protocol, env, threat),
-            objective: objective(protocol, env, threat).to_string(),
-            terms: Terms::STRONGEST,
-        }
+            protocol,
+        };
+        Search { attack, objective: objective(protocol, env, threat).to_string(), terms: Terms::STRONGEST }
     }
 
     /// The search's settings for one episode.
     pub fn config(&self, seed: u64, steps: usize, threads: usize) -> AttackConfig {
-        AttackConfig {
-            threat: self.threat,
-            eps: self.eps,
-            tau: self.tau,
-            budget: self.budget,
-            optimizer: self.optimizer,
-            batch: self.batch,
-            tuning: self.tuning,
-            warm: self.warm,
-            lookahead: self.lookahead,
-            search: self.search,
-            pgd: self.pgd,
-            integration: self.integration,
-            seed,
-            steps,
-            threads,
-            prior: self.prior,
-            protocol: self.protocol,
-        }
+        AttackConfig { seed, steps, threads, ..self.attack.clone() }
     }
 
     /// The `zo optimize` flags that run this search (with `--env`, `--policy`, `--seed`,
     /// `--steps` and `--out`), every setting spelled out.
     pub fn flags(&self) -> String {
-        let (cem, cma) = (self.tuning.cem, self.tuning.cma);
-        let mut f =
-            vec![format!("--protocol {}", self.protocol.as_str()), format!("--threat {}", self.threat.as_str())];
-        if self.threat.perturbs_observation() {
-            f.push(format!("--eps {}", self.eps));
+        let a = &self.attack;
+        let (cem, cma) = (a.tuning.cem, a.tuning.cma);
+        let mut f = vec![format!("--protocol {}", a.protocol.as_str()), format!("--threat {}", a.threat.as_str())];
+        if a.threat.perturbs_observation() {
+            f.push(format!("--eps {}", a.eps));
         }
         f.extend([
-            format!("--tau {}", self.tau),
-            format!("--budget {}", self.budget),
-            format!("--search {}", self.search.as_str()),
-            format!("--optimizer {}", self.optimizer.as_str()),
-            format!("--batch {}", self.batch),
+            format!("--tau {}", a.tau),
+            format!("--budget {}", a.budget),
+            format!("--search {}", a.search.as_str()),
+            format!("--optimizer {}", a.optimizer.as_str()),
+            format!("--batch {}", a.batch),
             format!("--cem-generations {}", cem.generations),
             format!("--cem-min-population {}", cem.min_population),
             format!("--cem-elite {}", cem.elite_fraction),
@@ -133,14 +106,14 @@ impl Search {
         }
         f.extend([
             format!("--cma-sigma {}", cma.initial_sigma),
-            format!("--warm-start {}", self.warm.as_str()),
-            format!("--lookahead {}", self.lookahead),
-            format!("--pgd {}", self.pgd.mode.as_str()),
-            format!("--pgd-iters {}", self.pgd.iterations),
-            format!("--pgd-step {}", self.pgd.step),
-            format!("--pgd-start {}", self.pgd.start.as_str()),
-            format!("--time-prior {}", self.prior.as_str()),
-            format!("--timing {}", self.integration.as_str()),
+            format!("--warm-start {}", a.warm.as_str()),
+            format!("--lookahead {}", a.lookahead),
+            format!("--pgd {}", a.pgd.mode.as_str()),
+            format!("--pgd-iters {}", a.pgd.iterations),
+            format!("--pgd-step {}", a.pgd.step),
+            format!("--pgd-start {}", a.pgd.start.as_str()),
+            format!("--time-prior {}", a.prior.as_str()),
+            format!("--timing {}", a.integration.as_str()),
             format!("--objective {}", self.objective),
             format!("--upright-penalty {}", self.terms.upright_penalty),
             format!("--velocity-weight {}", self.terms.velocity_weight),

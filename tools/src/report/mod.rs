@@ -539,7 +539,7 @@ pub(super) fn strongest_search(
     let eps = adversary::paper_eps(job.env);
     let env = plant_sim::EnvRef::Builtin(job.env);
     let mut s = crate::strongest::Search::strongest(job.protocol, &env, threat, eps, tau, plan.settings.budget);
-    s.search = search;
+    s.attack.search = search;
     s
 }
 

@@ -28,16 +28,17 @@ fn search_description(plan: &Plan, jobs: &[Job]) -> String {
                 continue;
             }
             let s = super::strongest_search(plan, job, threat, tau, search);
-            let lookahead = if s.lookahead > 0 { format!("{} steps", s.lookahead) } else { "none".into() };
+            let lookahead =
+                if s.attack.lookahead > 0 { format!("{} steps", s.attack.lookahead) } else { "none".into() };
             let row = format!(
                 "| {} | {} | {} | {} × {} | {} | {lookahead} | {} |",
                 job.protocol.as_str(),
                 job.env,
                 threat,
-                s.optimizer,
-                s.batch,
+                s.attack.optimizer,
+                s.attack.batch,
                 s.objective,
-                s.prior.as_str()
+                s.attack.prior.as_str()
             );
             if !rows.contains(&row) {
                 rows.push(row);
