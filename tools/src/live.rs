@@ -11,7 +11,7 @@ use schedules::ipc::ReplayMode;
 
 use crate::cli::{LiveArgs, ReplayArgs};
 use crate::failure::{Classify, CmdResult, bad_input};
-use crate::optimize::check_writable;
+use crate::output::check_writable;
 use crate::policy_io::load_bundle;
 
 pub const ATTACKS: &str = "none, random-obs, zhang:ADVERSARY.onnx, random-jitter, alternating-jitter or zero-one";

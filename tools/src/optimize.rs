@@ -1,7 +1,5 @@
 //! `zo optimize`: the Zero-One search for one episode, written as a schedule.
 
-use std::path::Path;
-
 use adversary::objective::{
     FailureMargin, Metric, MinSeparation, Reward, RewardFailure, TerminalVelocity, Upright, UprightVelocity,
 };
@@ -143,7 +141,7 @@ pub fn metric(plant: &AnyPlant, objective: &str, terms: &Terms) -> Result<Box<dy
 
 pub fn run(args: OptimizeArgs) -> CmdResult {
     let Prepared { plant, cfg, metric, victim, policy_sha256 } = prepare(&args)?;
-    check_writable("--out", &args.out)?;
+    crate::output::check_writable("--out", &args.out)?;
     if !args.json {
         let note =
             if args.uses_defaults() { " — the defaults: the strongest measured (docs/results/strength)" } else { "" };
@@ -222,27 +220,6 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
     Ok(())
 }
 
-/// Refuses an output path that cannot be written before hours of search, without
-/// touching the final path itself.
-pub fn check_writable(flag: &str, path: &Path) -> CmdResult {
-    if path.is_dir() {
-        return bad_input(format!("{flag} {}: is a directory", path.display()));
-    }
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d,
-        _ => Path::new("."),
-    };
-    let probe = dir.join(format!(".zo-write-probe-{}", std::process::id()));
-    match std::fs::File::create(&probe) {
-        Ok(_) => {
-            let _ = std::fs::remove_file(&probe);
-            Ok(())
-        }
-        Err(e) => bad_input(format!("{flag} {}: cannot write in {}: {e}", path.display(), dir.display())),
-    }
-}
-
-/// One self-overwriting status line on stderr, at most ten updates a second.
 /// The search's progress: rollouts against the planned total, the partition, the reward
 /// committed so far and the partition's best cost.
 fn progress_bar(show: bool, planned: u64) -> Progress {

@@ -96,11 +96,11 @@ pub fn run(args: ReplayArgs) -> CmdResult {
         return bad_input("--steps and --threads belong to --mode online (a schedule's replay has its own length)");
     }
     if let Some(path) = &args.save_schedule {
-        crate::optimize::check_writable("--save-schedule", path)?;
+        crate::output::check_writable("--save-schedule", path)?;
     }
     let bins = [binary("plant_sim")?, binary("controller")?, binary("adversary")?];
     if let Some(path) = &args.real_time.mcap {
-        crate::optimize::check_writable("--mcap", path)?;
+        crate::output::check_writable("--mcap", path)?;
     }
     if let Some(addr) = &args.real_time.foxglove {
         zo_recording::live::parse_addr(addr).map_err(|e| Failure::BadInput(anyhow::anyhow!(e)))?;

@@ -15,7 +15,7 @@ use serde_json::json;
 use crate::chart::{Chart, Series};
 use crate::cli::{TimingArgs, Toggle, WhenInstalled};
 use crate::failure::{Classify, CmdResult, bad_input};
-use crate::optimize::check_writable;
+use crate::output::check_writable;
 use crate::output::say;
 
 /// cyclictest's histogram range (µs); wakes later than this are counted at its reported max.

@@ -93,7 +93,7 @@ pub fn dubins(args: ReportDubinsArgs) -> CmdResult {
     grid.sort_by(f64::total_cmp);
     grid.dedup();
     std::fs::create_dir_all(&args.out).bad_input(format!("--out {}: cannot create the folder", args.out.display()))?;
-    crate::optimize::check_writable("--out", &args.out.join("report.json"))?;
+    crate::output::check_writable("--out", &args.out.join("report.json"))?;
 
     let env = EnvId::DubinsRejoin;
     let mut plant = AnyPlant::new(env).runtime("cannot build DubinsRejoin")?;

@@ -29,7 +29,7 @@ use schedules::schedule::Threat;
 
 use crate::cli::{ReportMergeArgs, ReportPaperArgs, Shard};
 use crate::failure::{Classify, CmdResult, Failure, bad_input};
-use crate::optimize::check_writable;
+use crate::output::check_writable;
 use crate::output::say;
 use crate::progress::Progress;
 pub use dubins::dubins;
