@@ -70,12 +70,18 @@ pub struct Evaluation {
     pub outcomes: Vec<&'static str>,
 }
 
+/// Mean and population standard deviation (ddof = 0, numpy's default) of `values`, summed
+/// in order (0 and 0 for none): the one formula every table and chart uses.
+pub fn mean_std(values: &[f64]) -> (f64, f64) {
+    let n = values.len().max(1) as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    (mean, (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt())
+}
+
 impl Evaluation {
-    /// Mean and population std (ddof = 0, numpy's default) of per-seed totals.
+    /// Mean and population std of per-seed totals ([`mean_std`]).
     pub fn from_episodes(seeds: Vec<u64>, per_seed: Vec<f64>, steps: Vec<usize>) -> Evaluation {
-        let n = per_seed.len().max(1) as f64;
-        let mean = per_seed.iter().sum::<f64>() / n;
-        let std = (per_seed.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
+        let (mean, std) = mean_std(&per_seed);
         Evaluation { seeds, per_seed, steps, mean, std, min_separation: vec![], outcomes: vec![] }
     }
 

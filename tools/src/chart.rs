@@ -725,8 +725,7 @@ fn strips<DB: DrawingBackend>(
             Circle::new((c + dx, v), ink.px(3.0), color.mix(0.65).filled())
         }))?;
         if count > 0 {
-            let mean = column.values.iter().sum::<f64>() / count as f64;
-            let std = (column.values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / count as f64).sqrt();
+            let (mean, std) = adversary::eval::mean_std(&column.values);
             chart.draw_series([
                 PathElement::new(vec![(c - 0.3, mean), (c + 0.3, mean)], ink.line(BLACK, 3.0)),
                 PathElement::new(vec![(c, mean - std), (c, mean + std)], ink.line(BLACK, 1.0)),

@@ -109,8 +109,7 @@ pub fn jitter(args: StudyJitterArgs) -> CmdResult {
     let point = |from: usize, scale: f64| {
         let rewards: Vec<f64> = results[from..from + n].iter().map(|r| r.0).collect();
         let steps = results[from..from + n].iter().map(|r| r.1).collect();
-        let mean = rewards.iter().sum::<f64>() / n as f64;
-        let std = (rewards.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
+        let (mean, std) = adversary::eval::mean_std(&rewards);
         Point { scale, mean, std, rewards, steps }
     };
     let clean = point(0, 0.0);

@@ -223,8 +223,7 @@ pub fn run(args: TrainArgs) -> CmdResult {
         order.sort_by(|&a, &b| plus[b].max(minus[b]).total_cmp(&plus[a].max(minus[a])).then(a.cmp(&b)));
         let top = &order[..args.top];
         let selected: Vec<f64> = top.iter().flat_map(|&k| [plus[k], minus[k]]).collect();
-        let mean_sel = selected.iter().sum::<f64>() / selected.len() as f64;
-        let sigma = (selected.iter().map(|r| (r - mean_sel).powi(2)).sum::<f64>() / selected.len() as f64).sqrt();
+        let (_, sigma) = adversary::eval::mean_std(&selected);
         let scale = args.step_size / (args.top as f64 * if sigma > 0.0 { sigma } else { 1.0 });
         for &k in top {
             let w = scale * (plus[k] - minus[k]);

@@ -278,8 +278,8 @@ fn rows(runs: &[Run]) -> Vec<Row> {
         .map(|(attack, eps)| {
             let of: Vec<&Run> = runs.iter().filter(|r| r.attack == attack && r.eps == eps).collect();
             let n = of.len() as f64;
-            let reward_mean = of.iter().map(|r| r.total_reward).sum::<f64>() / n;
-            let reward_std = (of.iter().map(|r| (r.total_reward - reward_mean).powi(2)).sum::<f64>() / n).sqrt();
+            let rewards: Vec<f64> = of.iter().map(|r| r.total_reward).collect();
+            let (reward_mean, reward_std) = adversary::eval::mean_std(&rewards);
             Row {
                 attack,
                 eps,

@@ -263,11 +263,7 @@ fn read_record(path: &Path) -> Option<Record> {
     serde_json::from_str::<Record>(&text).ok().filter(|r| r.format == RECORD_FORMAT)
 }
 
-fn mean_std(values: &[f64]) -> (f64, f64) {
-    let n = values.len().max(1) as f64;
-    let mean = values.iter().sum::<f64>() / n;
-    (mean, (values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt())
-}
+use adversary::eval::mean_std;
 
 /// Writes STUDY.md, study.json, study.svg and study.png; returns the JSON summary.
 fn write_up(
