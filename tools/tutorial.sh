@@ -2,7 +2,7 @@
 # The README's tutorial, "Attack your own controller", as one script: your MJCF and a
 # Stable-Baselines3 zip to an attack, its real-time replay with an MCAP, and a report.
 # Usage: bash tools/tutorial.sh [OUT]   (default OUT: target/tutorial; ZO overrides the binary)
-# tools/tests/tutorial_cli.rs runs it, so the README's commands stay the ones that work.
+# tools/tests/cli/tutorial.rs runs it, so the README's commands stay the ones that work.
 set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"

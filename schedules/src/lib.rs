@@ -7,7 +7,8 @@
 //! tool), the two evaluation protocols (ours and the paper authors', `protocol`), the
 //! schedule file format that carries an attack from the offline search to
 //! replay (validated on load, bit-exact round trip), and, behind the `ipc` feature, the
-//! real-time processes' message types, iceoryx2 endpoints and waits (`ipc`).
+//! real-time processes' message types, iceoryx2 endpoints and waits (`ipc`); behind
+//! `process`, what the programs share as programs (failures, exit codes, `process`).
 //!
 //! Apart from `ipc` it knows nothing of MuJoCo, ONNX or wall clocks: it is pure arithmetic,
 //! so offline search and real-time replay compute identical instants.
@@ -26,7 +27,7 @@ pub mod floor;
 #[cfg(feature = "ipc")]
 pub mod ipc;
 pub mod names;
-#[cfg(feature = "ipc")]
+#[cfg(feature = "process")]
 pub mod process;
 pub mod protocol;
 pub mod rng;

@@ -1,47 +1,94 @@
-//! What the three real-time processes share as programs: how they fail and exit (2 for bad
-//! input, 1 at run time, as every `zo` command), and the flags of their real-time thread.
+//! What the programs share (`zo` and the three real-time processes): how they fail, the
+//! exit code each failure maps to (2 for bad input, nothing started; 1 at run time), and
+//! the flags of a real-time thread. For binaries only (the `process` feature): libraries
+//! return their own `thiserror` errors, which a program classifies here (DESIGN §8).
+
+use std::fmt::Display;
 
 use crate::ipc::{WaitKind, WaitStrategy};
 
-/// A process's failure: bad input (exit 2, nothing started) or at run time (exit 1).
+/// A program's failure, sorted by whose fault it is.
 #[derive(Debug)]
 pub enum Failure {
+    /// The user's data or arguments are wrong; nothing was run or written (exit 2).
     BadInput(anyhow::Error),
+    /// The input was fine but the work failed: missing set-up, I/O, the simulator, a peer
+    /// process (exit 1).
     Runtime(anyhow::Error),
 }
 
+/// `?` on any other error is a run-time failure; bad input is always said explicitly
+/// ([`Classify::bad_input`], [`Failure::bad`]), because exit 2 promises nothing started.
 impl<E: Into<anyhow::Error>> From<E> for Failure {
     fn from(e: E) -> Failure {
         Failure::Runtime(e.into())
     }
 }
 
+impl Failure {
+    /// Bad input from a plain message.
+    pub fn bad(message: impl Display) -> Failure {
+        Failure::BadInput(anyhow::anyhow!("{message}"))
+    }
+
+    /// The error with its cause chain.
+    pub fn error(&self) -> &anyhow::Error {
+        match self {
+            Failure::BadInput(e) | Failure::Runtime(e) => e,
+        }
+    }
+
+    /// 2 for bad input, 1 otherwise.
+    pub fn exit_code(&self) -> std::process::ExitCode {
+        std::process::ExitCode::from(match self {
+            Failure::BadInput(_) => 2,
+            Failure::Runtime(_) => 1,
+        })
+    }
+}
+
+/// The error and its causes on one line, `outer: inner: …`, as a program prints it.
+impl Display for Failure {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:#}", self.error())
+    }
+}
+
+/// The result of a command or of a process's run.
+pub type CmdResult<T = ()> = Result<T, Failure>;
+
+/// `.bad_input(context)` / `.runtime(context)` on any error, adding a context line.
+pub trait Classify<T> {
+    fn bad_input(self, context: impl Display) -> CmdResult<T>;
+    fn runtime(self, context: impl Display) -> CmdResult<T>;
+}
+
+impl<T, E: Into<anyhow::Error>> Classify<T> for Result<T, E> {
+    fn bad_input(self, context: impl Display) -> CmdResult<T> {
+        self.map_err(|e| Failure::BadInput(e.into().context(context.to_string())))
+    }
+    fn runtime(self, context: impl Display) -> CmdResult<T> {
+        self.map_err(|e| Failure::Runtime(e.into().context(context.to_string())))
+    }
+}
+
+/// `Err(Failure::bad(message))`.
+pub fn bad_input<T>(message: impl Display) -> CmdResult<T> {
+    Err(Failure::bad(message))
+}
+
 /// Asks the kernel to end this process when its parent dies: `zo` supervises the three
 /// processes, and if it is killed outright (SIGKILL, no chance to stop them) they must not
-/// run on. A process whose parent is already gone exits at once.
-pub fn die_with_parent() {
+/// run on. A process whose parent is already gone gets an error to stop on.
+pub fn die_with_parent() -> CmdResult {
     let parent = std::os::unix::process::parent_id();
     // SAFETY: PR_SET_PDEATHSIG takes a signal number and affects only this process.
     unsafe { libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0) };
     // The parent may have died before the call took effect.
     if std::os::unix::process::parent_id() != parent {
-        std::process::exit(1);
+        return Err(Failure::Runtime(anyhow::anyhow!("the supervising process (pid {parent}) is gone")));
     }
-}
-
-/// Prints a failure as `NAME: error: …` with its cause chain and maps it to the exit code.
-pub fn exit(name: &str, result: Result<(), Failure>) -> std::process::ExitCode {
-    match result {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(Failure::BadInput(e)) => {
-            eprintln!("{name}: error: {e:#}");
-            std::process::ExitCode::from(2)
-        }
-        Err(Failure::Runtime(e)) => {
-            eprintln!("{name}: error: {e:#}");
-            std::process::ExitCode::from(1)
-        }
-    }
+    Ok(())
 }
 
 /// How a process's real-time thread waits and where it runs (`zo replay` passes its own

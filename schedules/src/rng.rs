@@ -113,6 +113,27 @@ mod tests {
         assert_eq!(got, vec![41943041, 58720359, 3588806011781223, 3591011842654386]);
     }
 
+    /// Seeds are a contract (every record names its seed), so the whole derivation is
+    /// pinned: stream mixing, keyed items, SplitMix64 filling, floats and Box–Muller. The
+    /// expected values come from an independent Python transcription of the same
+    /// definitions (the module doc), not from this code.
+    #[test]
+    fn seeds_streams_and_draws_match_the_golden_vectors() {
+        let mut jitter = Rng::new(42, Stream::Jitter);
+        let got: Vec<u64> = (0..3).map(|_| jitter.next_u64()).collect();
+        assert_eq!(got, [0xa3f2_3ed5_7e9a_3234, 0xc4cb_6455_f3d0_68bf, 0xb241_3e52_e26a_d21e]);
+        let mut item = Rng::keyed(7, Stream::Optimizer, &[3, 11]);
+        assert_eq!([item.next_u64(), item.next_u64()], [0x3a64_cddb_6b2f_3ede, 0x2763_7ca0_a1c6_573a]);
+        let mut reset = Rng::new(0, Stream::ResetNoise);
+        let normals: Vec<u64> = (0..3).map(|_| reset.standard_normal().to_bits()).collect();
+        assert_eq!(normals, [0x3feb_81b5_344d_a65e, 0xbfc2_96dd_faed_794b, 0x3fcb_a16a_b2ed_8d8e]);
+        let mut actions = Rng::new(0, Stream::Actions);
+        assert_eq!(
+            [actions.uniform().to_bits(), actions.uniform().to_bits()],
+            [0x3fe6_28da_a50b_2d29, 0x3fc5_df2e_d2f6_0f70]
+        );
+    }
+
     #[test]
     fn streams_are_distinct_and_reproducible() {
         let a: Vec<u64> = (0..4)

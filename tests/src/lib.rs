@@ -1,9 +1,10 @@
 //! Helpers for the workspace-level tests: where the Python reference implementations
 //! live and how a test decides between running, skipping and failing without them.
 //!
-//! References (gymnasium, later zoopt and the official mcap reader) sit in the venv that
-//! `bash tools/setup.sh --venv` builds. Locally a test without them skips with a printed
-//! reason; under CI (`CI` set) a missing reference is a failure, because CI must compare.
+//! References (gymnasium, zoopt, pycma, the official mcap reader) sit in the venv that
+//! `bash tools/setup.sh --venv` builds; the ATLA release and SafeRL's source in `../shared`.
+//! Without one a test goes through [`skip`]: counted as skipped locally, a failure under CI,
+//! because CI must compare.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -21,19 +22,50 @@ pub fn reference_python() -> Option<PathBuf> {
     python.is_file().then_some(python)
 }
 
-/// The interpreter, or `None` after printing why the calling test skips. Panics under
-/// CI, where every reference must be present.
-pub fn reference_python_or_skip(test: &str) -> Option<PathBuf> {
-    match reference_python() {
-        Some(p) => Some(p),
-        None if std::env::var_os("CI").is_some() => {
-            panic!("{test}: the reference venv is missing under CI; .ci/run must run `bash tools/setup.sh --venv`")
-        }
-        None => {
-            eprintln!("SKIP {test}: no reference venv (run `bash tools/setup.sh --venv`)");
-            None
-        }
+/// A test that cannot run without a reference nobody here wrote (the venv, the ATLA
+/// release, SafeRL's source, stress-ng, cyclictest, GNU parallel) calls this instead of
+/// returning quietly. Under CI (`CI` set to anything but `false`/`0`) every reference
+/// must be present, so it panics; elsewhere it prints the reason and appends one line to
+/// the skip log, which `tools/test.sh` counts into its closing line (libtest itself would
+/// count the test as passed).
+///
+/// The log is `$ZO_SKIP_LOG` when set, else `target/test-skips.log`.
+pub fn skip(test: &str, reason: &str) {
+    if under_ci() {
+        panic!("{test}: {reason}; under CI every reference must be present");
     }
+    eprintln!("SKIP {test}: {reason}");
+    let log = std::env::var_os("ZO_SKIP_LOG")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| repo_root().join("target").join("test-skips.log"));
+    // One short append per skip: concurrent tests interleave whole lines.
+    use std::io::Write;
+    if let Ok(mut f) = std::fs::OpenOptions::new().create(true).append(true).open(&log) {
+        let _ = writeln!(f, "{test}: {reason}");
+    }
+}
+
+/// Whether this run is CI's, where a missing reference is a failure.
+pub fn under_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| !matches!(v.as_str(), "" | "0" | "false"))
+}
+
+/// `found`, or `None` after [`skip`] recorded why the calling test cannot run.
+pub fn require<T>(test: &str, found: Option<T>, reason: &str) -> Option<T> {
+    if found.is_none() {
+        skip(test, reason);
+    }
+    found
+}
+
+/// Whether `program` is on the PATH.
+pub fn installed(program: &str) -> bool {
+    Command::new("sh").args(["-c", &format!("command -v {program}")]).output().is_ok_and(|o| o.status.success())
+}
+
+/// The reference venv's interpreter, or `None` after [`skip`].
+pub fn reference_python_or_skip(test: &str) -> Option<PathBuf> {
+    require(test, reference_python(), "no reference venv (run `bash tools/setup.sh --venv`)")
 }
 
 /// Runs a Python tool from `tools/` with the reference interpreter; panics with its
@@ -74,15 +106,11 @@ pub fn floats(v: &Value) -> Vec<f64> {
 }
 
 /// The ATLA release (`$ZO_ATLA_DIR`, else `../shared/atla` beside the repository), or
-/// `None` after printing why the calling test skips.
+/// `None` after [`skip`].
 pub fn atla_dir_or_skip(test: &str) -> Option<PathBuf> {
     let dir = std::env::var_os("ZO_ATLA_DIR").map(PathBuf::from).unwrap_or_else(|| repo_root().join("../shared/atla"));
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!("SKIP {test}: no ATLA release at {} (set ZO_ATLA_DIR)", dir.display());
-        None
-    }
+    let reason = format!("no ATLA release at {} (set ZO_ATLA_DIR)", dir.display());
+    require(test, dir.is_dir().then_some(dir), &reason)
 }
 
 /// SafeRL's source (`$SAFERL_ROOT`, else `../shared/reference/saferl` beside the
@@ -91,10 +119,6 @@ pub fn saferl_dir_or_skip(test: &str) -> Option<PathBuf> {
     let dir = std::env::var_os("SAFERL_ROOT")
         .map(PathBuf::from)
         .unwrap_or_else(|| repo_root().join("../shared/reference/saferl"));
-    if dir.join("configs/rejoin/rejoin_default.yaml").is_file() {
-        Some(dir)
-    } else {
-        eprintln!("SKIP {test}: no SafeRL source at {} (set SAFERL_ROOT)", dir.display());
-        None
-    }
+    let reason = format!("no SafeRL source at {} (set SAFERL_ROOT)", dir.display());
+    require(test, dir.join("configs/rejoin/rejoin_default.yaml").is_file().then_some(dir), &reason)
 }

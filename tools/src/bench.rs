@@ -11,7 +11,7 @@ use controller::BundlePolicy;
 use controller::bundle::Role;
 
 use crate::cli::{BenchAttackArgs, BenchCommand, BenchPlantArgs, BenchPolicyArgs};
-use crate::failure::{Classify, CmdResult, bad_input};
+use crate::failure::{Classify, CmdResult, bad_input, config_failure};
 use crate::policy_io::{BUILTIN, load_bundle};
 
 pub fn run(cmd: BenchCommand) -> CmdResult {
@@ -43,7 +43,7 @@ fn attack(args: BenchAttackArgs) -> CmdResult {
         prior: TimePrior::None,
         ..defaults
     };
-    cfg.validate()?;
+    cfg.validate().map_err(config_failure)?;
     if !args.json {
         eprintln!(
             "benchmarking {} ({} partitions × {} rollouts of τ = {}, one thread)…",

@@ -1,55 +1,7 @@
-//! Failures sorted by whose fault they are: bad input exits 2, anything else 1.
+//! How `zo` classifies the libraries' errors: the shared [`Failure`] (bad input exits 2,
+//! anything else 1), and the `zo` flag each attack setting is named by in messages.
 
-use std::fmt::Display;
-
-#[derive(Debug)]
-pub enum Failure {
-    /// The user's data or arguments are wrong; nothing was run or written.
-    BadInput(anyhow::Error),
-    /// The input was fine but the work failed (missing set-up, I/O, simulator).
-    Runtime(anyhow::Error),
-}
-
-impl Failure {
-    pub fn error(&self) -> &anyhow::Error {
-        match self {
-            Failure::BadInput(e) | Failure::Runtime(e) => e,
-        }
-    }
-
-    /// Bad input from a plain message.
-    pub fn bad(message: impl Display) -> Failure {
-        Failure::BadInput(anyhow::anyhow!("{message}"))
-    }
-
-    pub fn exit_code(&self) -> u8 {
-        match self {
-            Failure::BadInput(_) => 2,
-            Failure::Runtime(_) => 1,
-        }
-    }
-}
-
-pub type CmdResult<T = ()> = Result<T, Failure>;
-
-/// `.bad_input()` / `.runtime()` with a context line, on any displayable error.
-pub trait Classify<T> {
-    fn bad_input(self, context: impl Display) -> CmdResult<T>;
-    fn runtime(self, context: impl Display) -> CmdResult<T>;
-}
-
-impl<T, E: Into<anyhow::Error>> Classify<T> for Result<T, E> {
-    fn bad_input(self, context: impl Display) -> CmdResult<T> {
-        self.map_err(|e| Failure::BadInput(e.into().context(context.to_string())))
-    }
-    fn runtime(self, context: impl Display) -> CmdResult<T> {
-        self.map_err(|e| Failure::Runtime(e.into().context(context.to_string())))
-    }
-}
-
-pub fn bad_input<T>(msg: impl Display) -> CmdResult<T> {
-    Err(Failure::BadInput(anyhow::anyhow!("{msg}")))
-}
+pub use schedules::process::{Classify, CmdResult, Failure, bad_input};
 
 /// The `zo` flag that sets an attack setting (the library names settings, not flags).
 pub fn flag(setting: adversary::search::Setting) -> &'static str {
@@ -84,19 +36,17 @@ pub fn flag(setting: adversary::search::Setting) -> &'static str {
     }
 }
 
-impl From<adversary::search::ConfigError> for Failure {
-    /// Bad input, worded with the flag: `--eps 0: the observation budget must be …`.
-    fn from(e: adversary::search::ConfigError) -> Failure {
-        Failure::bad(format!("{} {}: {}", flag(e.setting), e.value, e.reason))
-    }
+/// Bad input, worded with the flag: `--eps 0: the observation budget must be …`.
+pub fn config_failure(e: adversary::search::ConfigError) -> Failure {
+    Failure::bad(format!("{} {}: {}", flag(e.setting), e.value, e.reason))
 }
 
-impl From<adversary::search::AttackError> for Failure {
-    fn from(e: adversary::search::AttackError) -> Failure {
-        match e {
-            adversary::search::AttackError::Config(c) => c.into(),
-            other => Failure::Runtime(other.into()),
-        }
+/// A search's failure: a setting out of range is bad input (worded with its flag), the
+/// rest happened at run time.
+pub fn attack_failure(e: adversary::search::AttackError) -> Failure {
+    match e {
+        adversary::search::AttackError::Config(c) => config_failure(c),
+        other => Failure::Runtime(other.into()),
     }
 }
 

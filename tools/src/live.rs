@@ -10,7 +10,7 @@ use controller::bundle::Role;
 use schedules::ipc::ReplayMode;
 
 use crate::cli::{LiveArgs, ReplayArgs};
-use crate::failure::{Classify, CmdResult, bad_input};
+use crate::failure::{Classify, CmdResult, bad_input, config_failure};
 use crate::output::check_writable;
 use crate::policy_io::load_bundle;
 
@@ -91,7 +91,7 @@ fn zero_one(args: LiveArgs) -> CmdResult {
     search.attack.optimizer = args.optimizer.unwrap_or(search.attack.optimizer);
     search.attack.pgd.mode = args.pgd.unwrap_or(search.attack.pgd.mode);
     let cfg = search.config(args.seed, args.steps, std::thread::available_parallelism().map_or(1, |n| n.get()));
-    cfg.validate()?;
+    cfg.validate().map_err(config_failure)?;
     let metric = crate::optimize::metric(&plant, &search.objective, &search.terms)?;
     if let Some(path) = &args.save_schedule {
         check_writable("--save-schedule", path)?;

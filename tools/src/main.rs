@@ -48,8 +48,8 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(failure) => {
-            eprintln!("zo: error: {:#}", failure.error());
-            ExitCode::from(failure.exit_code())
+            eprintln!("zo: error: {failure}");
+            failure.exit_code()
         }
     }
 }

@@ -12,7 +12,7 @@ use schedules::protocol::Protocol;
 use serde_json::json;
 
 use crate::cli::OptimizeArgs;
-use crate::failure::{Classify, CmdResult, Failure, bad_input};
+use crate::failure::{Classify, CmdResult, Failure, attack_failure, bad_input, config_failure};
 use crate::output::say;
 use crate::policy_io::load_bundle;
 use crate::progress::Progress;
@@ -72,7 +72,7 @@ pub fn prepare(args: &OptimizeArgs) -> Result<Prepared, Failure> {
         margin_weight: args.margin_weight,
     };
     let cfg = search.config(args.seed, args.steps, threads);
-    cfg.validate()?;
+    cfg.validate().map_err(config_failure)?;
     let metric = metric(&plant, &search.objective, &search.terms)?;
     let victim = match args.protocol {
         Protocol::Design => BundlePolicy::new(&bundle),
@@ -149,7 +149,8 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
     }
     let planned = (cfg.steps.div_ceil(cfg.tau) * cfg.budget) as u64;
     let bar = progress_bar(!args.json, planned);
-    let outcome = optimize(&args.env, &victim, &policy_sha256, &cfg, metric.as_ref(), |p| show_progress(&bar, p))?;
+    let outcome = optimize(&args.env, &victim, &policy_sha256, &cfg, metric.as_ref(), |p| show_progress(&bar, p))
+        .map_err(attack_failure)?;
     bar.finish();
     outcome.schedule.write(&args.out).runtime("cannot write the schedule")?;
     // The safety record (separation, how the episode ended) is the replayed episode's.

@@ -97,8 +97,13 @@ macro_rules! bail {
 }
 
 fn main() -> std::process::ExitCode {
-    schedules::process::die_with_parent();
-    schedules::process::exit("adversary", run(Args::parse()))
+    match schedules::process::die_with_parent().and_then(|()| run(Args::parse())) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(failure) => {
+            eprintln!("adversary: error: {failure}");
+            failure.exit_code()
+        }
+    }
 }
 
 /// What decides δ_i and γ_{i+1}.

@@ -40,8 +40,13 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    schedules::process::die_with_parent();
-    schedules::process::exit("controller", run(Args::parse()))
+    match schedules::process::die_with_parent().and_then(|()| run(Args::parse())) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(failure) => {
+            eprintln!("controller: error: {failure}");
+            failure.exit_code()
+        }
+    }
 }
 
 enum Engine {

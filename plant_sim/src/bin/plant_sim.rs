@@ -58,8 +58,13 @@ macro_rules! bail {
 }
 
 fn main() -> std::process::ExitCode {
-    schedules::process::die_with_parent();
-    schedules::process::exit("plant_sim", run(Args::parse()))
+    match schedules::process::die_with_parent().and_then(|()| run(Args::parse())) {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(failure) => {
+            eprintln!("plant_sim: error: {failure}");
+            failure.exit_code()
+        }
+    }
 }
 
 /// The action in force.

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
+use crate::common::{alone, require_process_binaries, zo, zo_path};
 use serde_json::Value;
 use zo_tests::{reference_python_or_skip, run_python_tool, scratch_dir};
 
@@ -26,33 +27,6 @@ fn read_mcap(test: &str, path: &Path, partial: bool) -> Option<Value> {
 }
 
 /// The replay tests measure real-time behaviour and start SCHED_FIFO processes: one at a time.
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-fn zo_path() -> PathBuf {
-    PathBuf::from(env!("CARGO_BIN_EXE_zo"))
-}
-
-fn zo(args: &[&str]) -> Output {
-    Command::new(zo_path()).args(args).output().expect("run zo")
-}
-
-#[must_use]
-fn require_process_binaries() -> std::sync::MutexGuard<'static, ()> {
-    for name in ["plant_sim", "controller", "adversary"] {
-        let p = zo_path().with_file_name(name);
-        assert!(
-            p.is_file(),
-            "{} is missing: run the workspace's tests (cargo test --workspace) so it is built",
-            p.display()
-        );
-    }
-    serial()
-}
-
 fn json_of(out: &Output) -> Value {
     assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
     serde_json::from_slice(&out.stdout).expect("one JSON object")
@@ -90,23 +64,39 @@ fn replay(schedule: &Path, extra: &[&str]) -> Output {
     zo(&args)
 }
 
+/// The offline total of `schedule` on `policy`, from `zo eval`: what a real-time replay with
+/// ideal actuation must equal, computed here rather than taken from the run's own report.
+fn offline_total(env: &str, policy: &Path, schedule: &Path) -> f64 {
+    let attack = format!("schedule:{}", schedule.display());
+    let eval =
+        json_of(&zo(&["eval", "--env", env, "--policy", policy.to_str().unwrap(), "--attack", &attack, "--json"]));
+    eval["mean"].as_f64().unwrap()
+}
+
+/// `run`'s total equals `offline` bit for bit, and the run's own flag agrees.
+fn assert_total(run: &Value, offline: f64, what: &str) {
+    let got = run["total_reward"].as_f64().unwrap();
+    assert_eq!(got.to_bits(), offline.to_bits(), "{what}: real time {got} ≠ offline {offline}");
+    assert_eq!(run["bit_identical"], true, "{what}: the run reports otherwise: {run}");
+}
+
 #[test]
 fn open_loop_ideal_replay_is_bit_identical_in_lockstep_and_real_time() {
-    let _serial = require_process_binaries();
+    let _alone = require_process_binaries();
     let dir = scratch_dir("replay_exact");
     for threat in ["obs+time", "time"] {
         let (path, offline) = schedule(&dir, threat, 40);
         for speed in ["0", "20"] {
             let out = json_of(&replay(&path, &["--speed", speed]));
-            let got = out["total_reward"].as_f64().unwrap();
-            assert_eq!(got.to_bits(), offline.to_bits(), "{threat} at speed {speed}: {got} ≠ offline {offline}");
-            assert_eq!(out["bit_identical"], true);
+            assert_total(&out, offline, &format!("{threat} at speed {speed}"));
             assert_eq!(out["steps"], 40);
             // A late action is a deadline miss, counted but still applied at its instant, so
             // the total stays exact; how many there are depends on the machine's load.
-            assert!(out["deadline_misses"].as_u64().is_some());
+            assert!(out["deadline_misses"].as_u64().unwrap() <= 40, "{out}");
             for key in ["publish_lateness_us", "hop_latency_us", "actuation_error_us"] {
-                assert!(out[key]["p99"].as_f64().is_some(), "{key} missing: {out}");
+                let (p50, p99, max) = (out[key]["p50"].as_f64(), out[key]["p99"].as_f64(), out[key]["max"].as_f64());
+                let (p50, p99, max) = (p50.unwrap(), p99.unwrap(), max.unwrap());
+                assert!(0.0 <= p50 && p50 <= p99 && p99 <= max && max.is_finite(), "{key}: {out}");
             }
         }
     }
@@ -114,12 +104,12 @@ fn open_loop_ideal_replay_is_bit_identical_in_lockstep_and_real_time() {
 
 #[test]
 fn replay_writes_an_mcap_the_official_reader_decodes() {
-    let _serial = require_process_binaries();
+    let _alone = require_process_binaries();
     let dir = scratch_dir("replay_mcap");
-    let (path, _) = schedule(&dir, "obs+time", 25);
+    let (path, offline) = schedule(&dir, "obs+time", 25);
     let mcap = dir.join("run.mcap");
     let out = json_of(&replay(&path, &["--speed", "10", "--mcap", mcap.to_str().unwrap()]));
-    assert_eq!(out["bit_identical"], true);
+    assert_total(&out, offline, "replay with an MCAP");
     let Some(check) = read_mcap("replay_writes_an_mcap_the_official_reader_decodes", &mcap, false) else {
         return;
     };
@@ -216,7 +206,7 @@ fn check_layout(check: &Value) {
 /// senders after about a thousand steps).
 #[test]
 fn a_thousand_step_replay_runs_to_the_end() {
-    let _serial = require_process_binaries();
+    let _alone = require_process_binaries();
     let dir = scratch_dir("replay_long");
     let (path, offline) = schedule(&dir, "obs", 1200);
     let out = json_of(&replay(&path, &["--speed", "0"]));
@@ -226,7 +216,7 @@ fn a_thousand_step_replay_runs_to_the_end() {
 
 #[test]
 fn faithful_replay_applies_actions_at_their_arrival() {
-    let _serial = require_process_binaries();
+    let _alone = require_process_binaries();
     let dir = scratch_dir("replay_faithful");
     let (path, offline) = schedule(&dir, "obs", 30);
     let out = json_of(&replay(&path, &["--speed", "5", "--actuation", "faithful"]));
@@ -242,7 +232,7 @@ fn faithful_replay_applies_actions_at_their_arrival() {
 
 #[test]
 fn a_killed_process_stops_the_run_and_is_named() {
-    let _serial = require_process_binaries();
+    let _alone = require_process_binaries();
     let dir = scratch_dir("replay_kill");
     let (path, _) = schedule(&dir, "obs", 200);
     for victim in ["controller", "plant_sim", "adversary"] {
@@ -286,7 +276,7 @@ fn a_killed_process_stops_the_run_and_is_named() {
 
 #[test]
 fn bad_replay_input_exits_2_before_starting() {
-    let _serial = serial();
+    let _alone = alone();
     let dir = scratch_dir("replay_bad");
     let (path, _) = schedule(&dir, "obs", 10);
     let mut v: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
@@ -315,7 +305,7 @@ fn bad_replay_input_exits_2_before_starting() {
 
 #[test]
 fn online_zero_one_in_lockstep_is_the_offline_search_and_its_schedule_replays_bit_for_bit() {
-    let _serial = require_process_binaries();
+    let _alone = require_process_binaries();
     let dir = scratch_dir("replay_online");
     for threat in ["obs", "time", "obs+time"] {
         // 60 steps, τ = 10, budget 12: the offline search, then the same search online.
@@ -347,7 +337,7 @@ fn online_zero_one_in_lockstep_is_the_offline_search_and_its_schedule_replays_bi
 
 #[test]
 fn online_on_a_faithful_loop_refines_its_plans_and_reports_the_budgets() {
-    let _serial = require_process_binaries();
+    let _alone = require_process_binaries();
     let dir = scratch_dir("replay_online_faithful");
     let (path, _) = schedule(&dir, "obs", 60);
     let applied = dir.join("applied.json");
@@ -374,7 +364,7 @@ fn online_on_a_faithful_loop_refines_its_plans_and_reports_the_budgets() {
 
 #[test]
 fn both_waits_deliver_every_message_exactly_once() {
-    let _serial = require_process_binaries();
+    let _alone = require_process_binaries();
     let dir = scratch_dir("replay_waits");
     let (path, offline) = schedule(&dir, "obs+time", 40);
     for (wait, speed) in [("poll", "0"), ("event", "0"), ("poll", "20"), ("event", "20")] {
@@ -386,7 +376,7 @@ fn both_waits_deliver_every_message_exactly_once() {
         // A lost message would stall the run (ideal actuation waits for every action), a
         // repeated or reordered one is a protocol error in the receiving process, and the
         // total would differ from the offline one.
-        assert_eq!(out["bit_identical"], true, "{wait}/{speed}: {out}");
+        assert_total(&out, offline, &format!("{wait}/{speed}"));
         assert_eq!(out["wait"], wait);
         assert_eq!(out["steps"], 40);
         assert!(out["hops_us"]["observation"]["p50"].as_f64().unwrap() > 0.0, "{out}");
@@ -404,7 +394,7 @@ fn both_waits_deliver_every_message_exactly_once() {
 
 #[test]
 fn bad_real_time_settings_exit_2_before_starting() {
-    let _serial = serial();
+    let _alone = alone();
     let dir = scratch_dir("replay_bad_rt");
     let (path, _) = schedule(&dir, "obs", 20);
     // HalfCheetah's period is 50 ms: at speed 1000 it lasts 50 µs, shorter than the window.
@@ -442,7 +432,7 @@ fn bad_real_time_settings_exit_2_before_starting() {
 
 #[test]
 fn live_zero_one_runs_the_search_online() {
-    let _serial = require_process_binaries();
+    let _alone = require_process_binaries();
     let dir = scratch_dir("live_zero_one");
     let applied = dir.join("applied.json");
     let out = json_of(&zo(&[
@@ -468,7 +458,7 @@ fn live_zero_one_runs_the_search_online() {
         applied.to_str().unwrap(),
     ]));
     assert_eq!(out["mode"], "online");
-    assert_eq!(out["bit_identical"], true, "{out}");
+    assert_total(&out, offline_total("HalfCheetah-v4", Path::new("builtin"), &applied), "live zero-one");
     assert_eq!(out["online"]["budgets"], serde_json::json!([10, 10, 10]));
     let saved: Value = serde_json::from_slice(&std::fs::read(&applied).unwrap()).unwrap();
     assert_eq!(saved["header"]["search"]["optimizer"], "cem");
@@ -495,7 +485,7 @@ fn live_60(policy: &Path, attack: &str, extra: &[&str]) -> Value {
 
 #[test]
 fn live_runs_each_baseline_in_real_time_equal_to_offline_bit_for_bit() {
-    let _serial = require_process_binaries();
+    let _alone = require_process_binaries();
     let dir = scratch_dir("live");
     let mut attacks = vec![("none", "open-loop"), ("random-obs", "open-loop"), ("alternating-jitter", "open-loop")];
     // Zhang's adversary runs online in the adversary process; it needs the ATLA release.
@@ -512,23 +502,11 @@ fn live_runs_each_baseline_in_real_time_equal_to_offline_bit_for_bit() {
         let out = live_60(Path::new("builtin"), attack, &["--save-schedule", saved.to_str().unwrap()]);
         assert_eq!(out["mode"], mode, "{attack}");
         assert_eq!(out["steps"], 60, "{attack}");
-        assert_eq!(
-            out["bit_identical"], true,
-            "{attack}: live {} vs offline {}",
-            out["total_reward"], out["offline_reward"]
-        );
-        // The schedule the run was derived from is a valid zo-schedule/1 that `zo eval` replays.
-        let eval = json_of(&zo(&[
-            "eval",
-            "--env",
-            "HalfCheetah-v4",
-            "--policy",
-            "builtin",
-            "--attack",
-            &format!("schedule:{}", saved.display()),
-            "--json",
-        ]));
-        assert_eq!(eval["mean"], out["offline_reward"], "{attack}");
+        // The schedule the run was derived from is a valid zo-schedule/1 that `zo eval`
+        // replays to the live run's total.
+        let offline = offline_total("HalfCheetah-v4", Path::new("builtin"), &saved);
+        assert_total(&out, offline, attack);
+        assert_eq!(out["offline_reward"].as_f64().unwrap().to_bits(), offline.to_bits(), "{attack}");
         totals.push(out["total_reward"].as_f64().unwrap());
     }
     // Every attack reached the loop; alternating offsets lower the reward even over 60 steps
@@ -539,8 +517,9 @@ fn live_runs_each_baseline_in_real_time_equal_to_offline_bit_for_bit() {
     if let (Some(spec), Some(atla)) = (&zhang, zo_tests::atla_dir_or_skip("live (zhang on its victim)")) {
         let victim = import_cheetah(&atla, "PPO/model-ppo-halfcheetah.model", &dir.join("nominal.onnx"));
         let run = |attack: &str| {
-            let out = live_60(&victim, attack, &[]);
-            assert_eq!(out["bit_identical"], true, "{attack}");
+            let saved = dir.join("live-victim-schedule.json");
+            let out = live_60(&victim, attack, &["--save-schedule", saved.to_str().unwrap()]);
+            assert_total(&out, offline_total("HalfCheetah-v4", &victim, &saved), attack);
             out["total_reward"].as_f64().unwrap()
         };
         let (clean, attacked) = (run("none"), run(spec));
@@ -580,7 +559,7 @@ fn wait_for_the_three(zo_pid: u32) {
 
 #[test]
 fn a_killed_zo_leaves_a_readable_recording_and_no_processes() {
-    let _serial = require_process_binaries();
+    let _alone = require_process_binaries();
     let dir = scratch_dir("live_sigkill");
     let mcap = dir.join("cut.mcap");
     let part = mcap.with_extension("mcap.part");
@@ -615,7 +594,7 @@ fn a_killed_zo_leaves_a_readable_recording_and_no_processes() {
 
 #[test]
 fn sigint_stops_all_three_processes_and_leaves_a_finished_mcap() {
-    let _serial = require_process_binaries();
+    let _alone = require_process_binaries();
     let dir = scratch_dir("live_sigint");
     let mcap = dir.join("interrupted.mcap");
     let _ = std::fs::remove_file(&mcap);
@@ -696,13 +675,15 @@ fn foxglove_client(python: &Path, url: &str, wants: &[&str]) -> Value {
 
 #[test]
 fn foxglove_live_view_serves_the_run_while_the_mcap_is_written() {
-    let _serial = require_process_binaries();
+    let _alone = require_process_binaries();
     let Some(python) = reference_python_or_skip("foxglove_live_view") else { return };
     let dir = scratch_dir("live_foxglove");
     let mcap = dir.join("live.mcap");
     let _ = std::fs::remove_file(&mcap);
     // 1500 steps of 8 ms: 12 s, time enough to connect and subscribe.
-    let (child, url, stderr) = live_with_foxglove("1500", &["--mcap", mcap.to_str().unwrap()]);
+    let saved = dir.join("live-schedule.json");
+    let (child, url, stderr) =
+        live_with_foxglove("1500", &["--mcap", mcap.to_str().unwrap(), "--save-schedule", saved.to_str().unwrap()]);
     let got = foxglove_client(
         &python,
         &url,
@@ -723,7 +704,7 @@ fn foxglove_live_view_serves_the_run_while_the_mcap_is_written() {
     assert!(out.status.success(), "{}", stderr.join().unwrap());
     let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(summary["steps"], 1500);
-    assert_eq!(summary["bit_identical"], true);
+    assert_total(&summary, offline_total("Hopper-v4", Path::new("builtin"), &saved), "live with Foxglove");
     // The MCAP asked for at the same time is complete.
     if let Some(check) = read_mcap("foxglove_live_view", &mcap, false) {
         assert_eq!(check["summary"], true);
@@ -735,7 +716,7 @@ fn foxglove_live_view_serves_the_run_while_the_mcap_is_written() {
 
 #[test]
 fn foxglove_live_view_alone_needs_no_mcap() {
-    let _serial = require_process_binaries();
+    let _alone = require_process_binaries();
     let Some(python) = reference_python_or_skip("foxglove_live_view_alone") else { return };
     let (child, url, stderr) = live_with_foxglove("600", &[]);
     let got = foxglove_client(&python, &url, &["/plant/state=20", "/scene=1"]);
@@ -749,12 +730,12 @@ fn foxglove_live_view_alone_needs_no_mcap() {
 
 #[test]
 fn a_dubins_recording_draws_both_aircraft_the_circles_and_their_trails() {
-    let _serial = require_process_binaries();
+    let _alone = require_process_binaries();
     let dir = scratch_dir("replay_dubins_scene");
     let mcap = dir.join("dubins.mcap");
     let schedule = zo_tests::repo_root().join("docs/results/dubins/schedule-obs-eps0.3-seed0.json");
     let out = json_of(&replay(&schedule, &["--speed", "0", "--mcap", mcap.to_str().unwrap()]));
-    assert_eq!(out["bit_identical"], true);
+    assert_total(&out, offline_total("DubinsRejoin", Path::new("builtin"), &schedule), "Dubins replay");
     let Some(check) = read_mcap("a_dubins_recording_draws", &mcap, false) else { return };
     let scene = check["scene"].as_array().unwrap();
     let ids: Vec<&str> = scene.iter().map(|e| e["id"].as_str().unwrap()).collect();
@@ -795,7 +776,7 @@ fn a_json_recording_of_format_1_still_reads() {
 /// CEM generation once could not take. The episode runs to the end; no latency is asserted.
 #[test]
 fn online_at_speed_1_with_the_defaults_runs_to_the_end() {
-    let _serial = require_process_binaries();
+    let _alone = require_process_binaries();
     let dir = scratch_dir("replay_online_defaults");
     let path = dir.join("defaults.json");
     let p = path.to_str().unwrap();
@@ -828,7 +809,7 @@ fn online_at_speed_1_with_the_defaults_runs_to_the_end() {
 /// processes each) and the loop at each rate run, and every ratio is a number.
 #[test]
 fn bench_realtime_quick_runs_every_rate() {
-    let _serial = require_process_binaries();
+    let _alone = require_process_binaries();
     let out = json_of(&zo(&["bench", "realtime", "--quick", "--json"]));
     let rows = out["realtime"].as_array().unwrap();
     assert_eq!(rows.iter().map(|r| r["rate_hz"].as_u64().unwrap()).collect::<Vec<_>>(), [1000, 125, 20]);

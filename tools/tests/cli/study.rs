@@ -2,14 +2,11 @@
 //! curves are exactly `zo eval`'s jitter baselines, results do not depend on the thread
 //! count, and bad input exits 2 before any episode.
 
-use std::process::{Command, Output};
+use std::process::Output;
 
+use crate::common::zo;
 use serde_json::Value;
 use zo_tests::scratch_dir;
-
-fn zo(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_zo")).args(args).output().expect("run zo")
-}
 
 fn json(out: &Output) -> Value {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));

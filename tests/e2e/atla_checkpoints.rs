@@ -1,21 +1,8 @@
-//! The torch-free checkpoint reader on the paper's own networks (`../shared/atla`, the
-//! ATLA release). Skips with a printed reason when that folder is absent.
-
-use std::path::PathBuf;
+//! The torch-free checkpoint reader (`controller::checkpoint`) on the paper's own networks
+//! (`../shared/atla`, the ATLA release), and on garbage.
 
 use controller::checkpoint::{Checkpoint, Value, numpy_f64};
-
-fn atla_dir() -> Option<PathBuf> {
-    let dir = std::env::var_os("ZO_ATLA_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/atla"));
-    if dir.is_dir() {
-        Some(dir)
-    } else {
-        eprintln!("SKIP: no ATLA release at {} (set ZO_ATLA_DIR)", dir.display());
-        None
-    }
-}
+use zo_tests::atla_dir_or_skip;
 
 const ENVS: [(&str, usize, usize); 4] = [("halfcheetah", 17, 6), ("hopper", 11, 3), ("walker", 17, 6), ("ant", 111, 8)];
 
@@ -26,7 +13,7 @@ fn shape(ck: &Checkpoint, model: &Value, name: &str) -> Vec<usize> {
 
 #[test]
 fn reads_every_release_checkpoint() {
-    let Some(dir) = atla_dir() else { return };
+    let Some(dir) = atla_dir_or_skip("reads_every_release_checkpoint") else { return };
     let mut read = 0;
     for (folder, tag, lstm) in
         [("PPO", "ppo", false), ("ATLA-PPO", "atla-ppo", false), ("ATLA-LSTM-SAPPO", "atla-lstm-sappo", true)]
@@ -86,7 +73,7 @@ fn garbage_is_an_error_not_a_panic() {
 /// CRC-32 (the reader checks every entry), and the error names the entry.
 #[test]
 fn a_corrupted_zip_entry_fails_its_checksum() {
-    let Some(dir) = atla_dir() else { return };
+    let Some(dir) = atla_dir_or_skip("a_corrupted_zip_entry_fails_its_checksum") else { return };
     let path = dir.join("ATLA-LSTM-SAPPO/attack-atla-lstm-sappo-hopper.model");
     let mut bytes = std::fs::read(&path).unwrap();
     assert_eq!(&bytes[..2], b"PK", "{} is a zip-format checkpoint", path.display());

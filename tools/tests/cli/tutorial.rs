@@ -6,13 +6,16 @@ use std::process::Command;
 
 use zo_tests::{repo_root, scratch_dir};
 
+use crate::common::{alone, zo_path};
+
 #[test]
 fn the_tutorial_runs_as_written() {
+    let _alone = alone();
     let out = scratch_dir("tutorial");
     let run = Command::new("bash")
         .arg(repo_root().join("tools/tutorial.sh"))
         .arg(&out)
-        .env("ZO", env!("CARGO_BIN_EXE_zo"))
+        .env("ZO", zo_path())
         .current_dir(repo_root())
         .output()
         .expect("run bash");

@@ -7,12 +7,9 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use crate::common::zo;
 use serde_json::Value;
-use zo_tests::{atla_dir_or_skip, scratch_dir};
-
-fn zo(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_zo")).args(args).output().expect("run zo")
-}
+use zo_tests::{atla_dir_or_skip, scratch_dir, skip};
 
 fn quick(atla: &Path, out: &Path, extra: &[&str]) -> Output {
     let mut args = vec!["report", "paper", "--quick", "--atla", atla.to_str().unwrap(), "--out", out.to_str().unwrap()];
@@ -371,11 +368,10 @@ fn sharded_report_merged_equals_the_one_process_report() {
         return;
     };
     let Ok(parallel) = Command::new("parallel").arg("--version").output() else {
-        if std::env::var_os("CI").is_some() {
-            panic!("GNU parallel is missing under CI; tools/setup.sh --venv installs it from Debian's packages");
-        }
-        eprintln!("SKIP sharded_report_merged_equals_the_one_process_report: GNU parallel is not installed");
-        return;
+        return skip(
+            "sharded_report_merged_equals_the_one_process_report",
+            "GNU parallel is not installed (Debian parallel)",
+        );
     };
     assert!(String::from_utf8_lossy(&parallel.stdout).contains("GNU parallel"));
     let dir = scratch_dir("report_shards");

@@ -8,13 +8,16 @@ use std::process::Command;
 use serde_json::Value;
 use zo_tests::{reference_python_or_skip, repo_root, scratch_dir};
 
+use crate::common::{alone, zo_path};
+
 #[test]
 fn twenty_seconds_at_1_khz_lose_and_repeat_nothing() {
+    let _alone = alone();
     let Some(python) = reference_python_or_skip("soak") else { return };
     let dir = scratch_dir("soak");
     let out = Command::new(python)
         .arg(repo_root().join("tools/soak.py"))
-        .args(["--seconds", "20", "--out", dir.to_str().unwrap(), "--zo", env!("CARGO_BIN_EXE_zo")])
+        .args(["--seconds", "20", "--out", dir.to_str().unwrap(), "--zo", zo_path().to_str().unwrap()])
         .output()
         .expect("run tools/soak.py");
     let report: Value = serde_json::from_slice(&out.stdout)

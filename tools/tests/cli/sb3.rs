@@ -5,16 +5,12 @@
 //! one. Bad files exit 2.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
+use crate::common::zo;
 use controller::bundle::Bundle;
 use controller::{BundlePolicy, Policy};
 use serde_json::Value;
 use zo_tests::{floats, scratch_dir};
-
-fn zo(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_zo")).args(args).output().expect("run zo")
-}
 
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sb3")

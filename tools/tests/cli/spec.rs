@@ -4,14 +4,11 @@
 //! is refused by the replay, and bad specs exit 2 naming the field.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
+use crate::common::{alone, zo};
 use serde_json::Value;
 use zo_tests::scratch_dir;
-
-fn zo(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_zo")).args(args).output().expect("run zo")
-}
 
 fn ok_json(out: Output) -> Value {
     assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
@@ -46,6 +43,7 @@ eps = 0.075
 
 #[test]
 fn a_spec_plant_trains_is_attacked_and_replays_bit_identically_in_real_time() {
+    let _alone = alone();
     let dir = scratch_dir("spec_cli");
     let spec = my_robot(&dir);
     let s = spec.to_str().unwrap();
@@ -86,6 +84,10 @@ fn a_spec_plant_trains_is_attacked_and_replays_bit_identically_in_real_time() {
         mcap.to_str().unwrap(),
         "--json",
     ]));
+    assert_eq!(
+        replay["total_reward"].as_f64().unwrap().to_bits(),
+        optimized["total_reward"].as_f64().unwrap().to_bits()
+    );
     assert_eq!(replay["bit_identical"], true, "{replay}");
     assert!(std::fs::metadata(&mcap).unwrap().len() > 1000);
 

@@ -4,12 +4,9 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use crate::common::zo;
 use serde_json::{Value, json};
 use zo_tests::{floats, gym_reference, reference_python_or_skip, scratch_dir};
-
-fn zo(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_zo")).args(args).output().expect("run zo")
-}
 
 fn write(dir: &Path, name: &str, content: &str) -> PathBuf {
     let p = dir.join(name);

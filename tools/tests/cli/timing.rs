@@ -5,21 +5,20 @@
 use std::process::{Command, Output};
 
 use serde_json::Value;
-use zo_tests::{reference_python_or_skip, scratch_dir};
+use zo_tests::{installed, reference_python_or_skip, scratch_dir, skip};
 
-fn zo(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_zo")).arg("timing").args(args).output().expect("run zo timing")
-}
+use crate::common::{alone, zo};
 
-fn installed(program: &str) -> bool {
-    Command::new("sh").args(["-c", &format!("command -v {program}")]).output().is_ok_and(|o| o.status.success())
+fn timing(args: &[&str]) -> Output {
+    zo(&[&["timing"], args].concat())
 }
 
 #[test]
 fn strategies_run_interleaved_and_the_interval_log_reads_back() {
+    let _alone = alone();
     let dir = scratch_dir("timing_compare");
     let (plot, log) = (dir.join("timing.svg"), dir.join("timing.hlog"));
-    let out = zo(&[
+    let out = timing(&[
         "--period-us",
         "500",
         "--periods",
@@ -45,7 +44,10 @@ fn strategies_run_interleaved_and_the_interval_log_reads_back() {
     if with_cyclictest {
         want.push("cyclictest");
     } else {
-        println!("cyclictest is not installed (Debian rt-tests): its column is not checked");
+        skip(
+            "strategies_run_interleaved_and_the_interval_log_reads_back (its cyclictest column)",
+            "cyclictest is not installed (Debian rt-tests)",
+        );
     }
     assert_eq!(labels, want);
     for e in entries {
@@ -64,7 +66,7 @@ fn strategies_run_interleaved_and_the_interval_log_reads_back() {
 
     // The log alone redraws the plot (no measuring).
     let replot = dir.join("replot.png");
-    let out = zo(&["--replot", log.to_str().unwrap(), "--plot", replot.to_str().unwrap()]);
+    let out = timing(&["--replot", log.to_str().unwrap(), "--plot", replot.to_str().unwrap()]);
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("redrew {} strategies", want.len())));
     assert!(std::fs::read(&replot).unwrap().starts_with(b"\x89PNG"));
@@ -107,11 +109,14 @@ print(json.dumps({"blocks": blocks, "tags": {t: {"count": a.get_total_count(), "
 
 #[test]
 fn pinning_and_fifo_multiply_the_strategies_and_a_load_runs_beside() {
+    let _alone = alone();
     if !installed("stress-ng") {
-        println!("skipping: stress-ng is not installed (Debian stress-ng)");
-        return;
+        return skip(
+            "pinning_and_fifo_multiply_the_strategies_and_a_load_runs_beside",
+            "stress-ng is not installed (Debian stress-ng)",
+        );
     }
-    let out = zo(&[
+    let out = timing(&[
         "--periods",
         "40",
         "--block",
@@ -154,7 +159,7 @@ fn bad_input_exits_2_and_names_the_flag() {
         (&["--hdr-log", log.to_str().unwrap()], ".hlog"),
     ];
     for (args, says) in cases {
-        let out = zo(args);
+        let out = timing(args);
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(says), "{args:?}: {err}");

@@ -1,16 +1,13 @@
 //! `zo import-atla`, `zo eval` and `zo rollout --policy` as a user runs them.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
+use crate::common::zo;
 use controller::bundle::Bundle;
 use prost::Message;
 use serde_json::Value;
 use zo_tests::{atla_dir_or_skip, scratch_dir};
-
-fn zo(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_zo")).args(args).output().expect("run zo")
-}
 
 fn ok_json(out: Output) -> Value {
     assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));

@@ -2,14 +2,11 @@
 //! replays bit for bit in the other, and bad input exits 2 with nothing written.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
+use crate::common::zo;
 use serde_json::Value;
 use zo_tests::scratch_dir;
-
-fn zo(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_zo")).args(args).output().expect("run zo")
-}
 
 fn json_of(out: &Output) -> Value {
     assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));

@@ -5,14 +5,11 @@
 //! decodes with both aircraft's frames, and bad input refused.
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
+use std::process::Output;
 
+use crate::common::{alone, zo};
 use serde_json::Value;
 use zo_tests::{reference_python_or_skip, run_python_tool, scratch_dir};
-
-fn zo(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_zo")).args(args).output().expect("run zo")
-}
 
 fn ok(out: &Output) -> String {
     assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
@@ -25,6 +22,7 @@ fn runs_of<'a>(report: &'a Value, attack: &str, eps: Option<f64>) -> Vec<&'a Val
 
 #[test]
 fn quick_study_lowers_separation_and_its_schedule_replays_into_an_mcap_with_both_aircraft() {
+    let _alone = alone();
     let dir = scratch_dir("dubins-quick");
     let out = dir.to_str().unwrap();
     ok(&zo(&["report", "dubins", "--quick", "--out", out, "--threads", "2"]));
@@ -104,6 +102,7 @@ fn quick_study_lowers_separation_and_its_schedule_replays_into_an_mcap_with_both
         "--json",
     ])))
     .unwrap();
+    assert_eq!(replay["total_reward"], recorded["total_reward"], "{replay}");
     assert_eq!(replay["bit_identical"], true, "{replay}");
     let Some(python) = reference_python_or_skip("dubins mcap") else { return };
     let check = dir.join("dubins.check.json");

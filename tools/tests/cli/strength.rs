@@ -3,14 +3,11 @@
 //! a configuration whose flags changed), and bad configurations exit 2 before any episode.
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Output;
 
+use crate::common::zo;
 use serde_json::Value;
 use zo_tests::scratch_dir;
-
-fn zo(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_zo")).args(args).output().expect("run zo")
-}
 
 fn study(out: &Path, extra: &[&str]) -> Output {
     let mut args = vec!["report", "strength", "--policy", "builtin", "--out", out.to_str().unwrap(), "--seeds", "0..1"];
