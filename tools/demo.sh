@@ -9,7 +9,11 @@ set -euo pipefail
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 cd "$root"
 bash tools/setup.sh
-cargo build --release --quiet -p zo-tools -p plant_sim -p controller -p adversary
+# A fresh build is about ten minutes on two cores: cargo's own progress shows it (a bar on
+# a terminal, one "Compiling" line per crate otherwise); an up-to-date build prints one line.
+echo "== building zo and the three real-time processes (release) =="
+cargo build --release -p zo-tools -p plant_sim -p controller -p adversary
+echo
 zo=target/release/zo
 out=${ZO_DEMO_DIR:-target/demo}
 mkdir -p "$out"

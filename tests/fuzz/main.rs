@@ -36,9 +36,11 @@ struct Guarded;
 unsafe impl GlobalAlloc for Guarded {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         if layout.size() > ALLOCATION_LIMIT {
-            let msg = format!("fuzz: refused an allocation of {} bytes (limit {ALLOCATION_LIMIT})\n", layout.size());
-            // SAFETY: writing a byte buffer to stderr; no allocation on this path.
-            unsafe { libc_write(msg.as_ptr(), msg.len()) };
+            // Inside the allocator nothing may allocate: the message is built on the stack.
+            let mut msg = [0u8; 96];
+            let len = refusal_message(layout.size(), &mut msg);
+            // SAFETY: writing `len` initialized bytes of a stack buffer to stderr.
+            unsafe { libc_write(msg.as_ptr(), len) };
             return std::ptr::null_mut();
         }
         // SAFETY: same layout contract as the caller's.
@@ -49,6 +51,43 @@ unsafe impl GlobalAlloc for Guarded {
         // SAFETY: ptr came from System.alloc with this layout.
         unsafe { System.dealloc(ptr, layout) }
     }
+}
+
+/// Writes "fuzz: refused an allocation of N bytes (limit L)\n" into `buf` without
+/// allocating; returns its length.
+fn refusal_message(size: usize, buf: &mut [u8; 96]) -> usize {
+    fn put(buf: &mut [u8; 96], at: &mut usize, bytes: &[u8]) {
+        buf[*at..*at + bytes.len()].copy_from_slice(bytes);
+        *at += bytes.len();
+    }
+    fn put_number(buf: &mut [u8; 96], at: &mut usize, mut n: usize) {
+        let mut digits = [0u8; 20];
+        let mut i = digits.len();
+        loop {
+            i -= 1;
+            digits[i] = b'0' + (n % 10) as u8;
+            n /= 10;
+            if n == 0 {
+                break;
+            }
+        }
+        put(buf, at, &digits[i..]);
+    }
+    let mut at = 0;
+    put(buf, &mut at, b"fuzz: refused an allocation of ");
+    put_number(buf, &mut at, size);
+    put(buf, &mut at, b" bytes (limit ");
+    put_number(buf, &mut at, ALLOCATION_LIMIT);
+    put(buf, &mut at, b")\n");
+    at
+}
+
+#[test]
+fn the_refusal_message_is_written_without_allocating() {
+    let mut buf = [0u8; 96];
+    let len = refusal_message(usize::MAX, &mut buf);
+    let text = std::str::from_utf8(&buf[..len]).unwrap();
+    assert_eq!(text, format!("fuzz: refused an allocation of {} bytes (limit {ALLOCATION_LIMIT})\n", usize::MAX));
 }
 
 unsafe extern "C" {
