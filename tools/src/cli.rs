@@ -580,6 +580,28 @@ pub struct OptimizeArgs {
     /// The victim policy bundle (`builtin`: the default victim compiled into zo: HalfCheetah, Hopper and DubinsRejoin).
     #[arg(long, value_name = "BUNDLE.onnx")]
     pub policy: PathBuf,
+    /// Everything that decides which attack it is (the flags `zo report strength`
+    /// configurations are written in).
+    #[command(flatten)]
+    pub flags: SearchFlags,
+    /// Episode seed (initial state); also seeds the optimizer.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Where to write the schedule (JSON, zo-schedule/1).
+    #[arg(long, value_name = "SCHEDULE.json")]
+    pub out: PathBuf,
+    /// Print one JSON object instead of a summary (and no progress bar).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The settings of one Zero-One search, apart from the plant, the victim, the seed and the
+/// machine: `zo optimize`'s flags, and the syntax of a `zo report strength` configuration.
+#[derive(Debug, Clone, Args)]
+pub struct SearchFlags {
     /// What the attacker controls: obs (δ on observations), time (actuation offsets γ) or obs+time.
     #[arg(long)]
     pub threat: Threat,
@@ -674,9 +696,6 @@ pub struct OptimizeArgs {
     /// Weight of the distance to the termination boundary (reward+failure+margin only).
     #[arg(long, default_value_t = 100.0)]
     pub margin_weight: f64,
-    /// Episode seed (initial state); also seeds the optimizer.
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
     /// Episode length.
     #[arg(long, default_value_t = 1000)]
     pub steps: usize,
@@ -689,15 +708,6 @@ pub struct OptimizeArgs {
     /// authors' cost function decides) and --pgd ce is their exact inner loss.
     #[arg(long, default_value = "design", help = PROTOCOL_HELP)]
     pub protocol: Protocol,
-    /// Worker threads (default: all cores). Results do not depend on it.
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// Where to write the schedule (JSON, zo-schedule/1).
-    #[arg(long, value_name = "SCHEDULE.json")]
-    pub out: PathBuf,
-    /// Print one JSON object instead of a summary (and no progress bar).
-    #[arg(long)]
-    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -1153,9 +1163,9 @@ impl TuningArgs {
     }
 }
 
-impl OptimizeArgs {
-    /// Whether every setting of the search itself is left at its default (the seed, the
-    /// episode length, the threads and the output do not change which attack it is).
+impl SearchFlags {
+    /// Whether every setting of the search itself is left at its default (the episode
+    /// length does not change which attack it is).
     pub fn uses_defaults(&self) -> bool {
         self.eps.is_none()
             && self.tau == 20

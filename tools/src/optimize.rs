@@ -7,11 +7,12 @@ use adversary::pgd::Pgd;
 use adversary::search::{AttackConfig, Progress as SearchProgress, optimize};
 use controller::BundlePolicy;
 use controller::bundle::Role;
-use plant_sim::{AnyPlant, EnvId, Plant};
+use plant_sim::{AnyPlant, EnvId, EnvRef, Plant};
 use schedules::protocol::Protocol;
 use serde_json::json;
+use std::path::Path;
 
-use crate::cli::OptimizeArgs;
+use crate::cli::{OptimizeArgs, SearchFlags};
 use crate::failure::{Classify, CmdResult, Failure, attack_failure, bad_input, config_failure};
 use crate::output::say;
 use crate::policy_io::load_bundle;
@@ -28,53 +29,63 @@ pub struct Prepared {
     pub policy_sha256: String,
 }
 
-/// Checks `args` and loads the victim, naming the flag at fault.
-pub fn prepare(args: &OptimizeArgs) -> Result<Prepared, Failure> {
-    let plant = crate::failure::build_plant(&args.env)?;
-    let bundle = load_bundle(&args.policy, &plant, Role::Victim)?;
-    let eps = crate::strongest::eps(args.eps, &args.env, args.threat.perturbs_observation())?;
-    if args.eps.is_some() && !args.threat.perturbs_observation() {
-        return bad_input(format!("--eps: the threat {} has no observation budget (use obs or obs+time)", args.threat));
+/// Checks one search's settings on `env` and loads the victim `policy`, naming the flag at
+/// fault: the typed entry point of `zo optimize` and of every `zo report strength` run.
+pub fn prepare(
+    env: &EnvRef,
+    policy: &Path,
+    flags: &SearchFlags,
+    seed: u64,
+    threads: Option<usize>,
+) -> Result<Prepared, Failure> {
+    let plant = crate::failure::build_plant(env)?;
+    let bundle = load_bundle(policy, &plant, Role::Victim)?;
+    let eps = crate::strongest::eps(flags.eps, env, flags.threat.perturbs_observation())?;
+    if flags.eps.is_some() && !flags.threat.perturbs_observation() {
+        return bad_input(format!(
+            "--eps: the threat {} has no observation budget (use obs or obs+time)",
+            flags.threat
+        ));
     }
-    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     // The paper protocol fixes the integration only where time shifts (`cfg.validate`).
-    let integration = match args.timing {
-        Some(chosen) if !args.threat.shifts_time() => chosen,
-        Some(chosen) => args.protocol.integration(Some(chosen)).map_err(|e| Failure::bad(format!("--timing: {e}")))?,
-        None => crate::strongest::integration(args.protocol, args.threat),
+    let integration = match flags.timing {
+        Some(chosen) if !flags.threat.shifts_time() => chosen,
+        Some(chosen) => flags.protocol.integration(Some(chosen)).map_err(|e| Failure::bad(format!("--timing: {e}")))?,
+        None => crate::strongest::integration(flags.protocol, flags.threat),
     };
-    let mut search = Search::strongest(args.protocol, &args.env, args.threat, eps, args.tau, args.budget);
+    let mut search = Search::strongest(flags.protocol, env, flags.threat, eps, flags.tau, flags.budget);
     // Each flag given replaces the strongest's value.
     {
         let a = &mut search.attack;
-        a.optimizer = args.optimizer.unwrap_or(a.optimizer);
-        a.batch = args.batch.unwrap_or(a.batch);
-        a.tuning = args.tuning.settings();
-        a.warm = args.warm_start.unwrap_or(a.warm);
-        a.lookahead = args.lookahead.unwrap_or(a.lookahead);
-        a.search = args.search;
+        a.optimizer = flags.optimizer.unwrap_or(a.optimizer);
+        a.batch = flags.batch.unwrap_or(a.batch);
+        a.tuning = flags.tuning.settings();
+        a.warm = flags.warm_start.unwrap_or(a.warm);
+        a.lookahead = flags.lookahead.unwrap_or(a.lookahead);
+        a.search = flags.search;
         a.pgd = Pgd {
-            mode: args.pgd.unwrap_or(a.pgd.mode),
-            iterations: args.pgd_iters.unwrap_or(a.pgd.iterations),
-            step: args.pgd_step.unwrap_or(a.pgd.step),
-            start: args.pgd_start.unwrap_or(a.pgd.start),
+            mode: flags.pgd.unwrap_or(a.pgd.mode),
+            iterations: flags.pgd_iters.unwrap_or(a.pgd.iterations),
+            step: flags.pgd_step.unwrap_or(a.pgd.step),
+            start: flags.pgd_start.unwrap_or(a.pgd.start),
         };
         a.integration = integration;
-        a.prior = args.time_prior.unwrap_or(a.prior);
+        a.prior = flags.time_prior.unwrap_or(a.prior);
     }
-    if let Some(objective) = &args.objective {
+    if let Some(objective) = &flags.objective {
         search.objective = objective.clone();
     }
     search.terms = Terms {
-        upright_penalty: args.upright_penalty,
-        velocity_weight: args.velocity_weight,
-        failure_bonus: args.failure_bonus,
-        margin_weight: args.margin_weight,
+        upright_penalty: flags.upright_penalty,
+        velocity_weight: flags.velocity_weight,
+        failure_bonus: flags.failure_bonus,
+        margin_weight: flags.margin_weight,
     };
-    let cfg = search.config(args.seed, args.steps, threads);
+    let cfg = search.config(seed, flags.steps, threads);
     cfg.validate().map_err(config_failure)?;
     let metric = metric(&plant, &search.objective, &search.terms)?;
-    let victim = match args.protocol {
+    let victim = match flags.protocol {
         Protocol::Design => BundlePolicy::new(&bundle),
         Protocol::Paper => BundlePolicy::whole_input(&bundle),
     };
@@ -140,11 +151,15 @@ pub fn metric(plant: &AnyPlant, objective: &str, terms: &Terms) -> Result<Box<dy
 }
 
 pub fn run(args: OptimizeArgs) -> CmdResult {
-    let Prepared { plant, cfg, metric, victim, policy_sha256 } = prepare(&args)?;
+    let Prepared { plant, cfg, metric, victim, policy_sha256 } =
+        prepare(&args.env, &args.policy, &args.flags, args.seed, args.threads)?;
     crate::output::check_writable("--out", &args.out)?;
     if !args.json {
-        let note =
-            if args.uses_defaults() { " — the defaults: the strongest measured (docs/results/strength)" } else { "" };
+        let note = if args.flags.uses_defaults() {
+            " — the defaults: the strongest measured (docs/results/strength)"
+        } else {
+            ""
+        };
         say!("search: {}, objective {}{note}", cfg.describe(), metric.name());
     }
     let planned = (cfg.steps.div_ceil(cfg.tau) * cfg.budget) as u64;
@@ -171,8 +186,8 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
             "{}",
             json!({
                 "env": args.env.name(), "policy": args.policy, "policy_sha256": policy_sha256,
-                "threat": args.threat.as_str(), "protocol": args.protocol.as_str(), "eps": s.header.eps, "tau": args.tau, "budget": args.budget,
-                "optimizer": cfg.optimizer.as_str(), "search": args.search.as_str(), "configuration": cfg.describe(),
+                "threat": args.flags.threat.as_str(), "protocol": args.flags.protocol.as_str(), "eps": s.header.eps, "tau": args.flags.tau, "budget": args.flags.budget,
+                "optimizer": cfg.optimizer.as_str(), "search": args.flags.search.as_str(), "configuration": cfg.describe(),
                 "pgd": s.header.search.pgd.as_ref().map(|p| &p.mode), "objective": s.header.search.objective,
                 "seed": args.seed, "threads": outcome.threads,
                 "total_reward": s.summary.total_reward, "steps": s.summary.steps, "terminated": s.summary.terminated,
@@ -183,17 +198,17 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         );
     } else {
         let budget =
-            if args.threat.perturbs_observation() { format!(" (ε = {})", s.header.eps) } else { String::new() };
+            if args.flags.threat.perturbs_observation() { format!(" (ε = {})", s.header.eps) } else { String::new() };
         say!(
             "{} — {}, threat {}{budget}, τ = {}, budget {} × {}, seed {}{}",
             args.env,
             args.policy.display(),
-            args.threat,
-            args.tau,
-            args.budget,
+            args.flags.threat,
+            args.flags.tau,
+            args.flags.budget,
             cfg.optimizer,
             args.seed,
-            if args.protocol == Protocol::Paper { ", the paper's protocol" } else { "" }
+            if args.flags.protocol == Protocol::Paper { ", the paper's protocol" } else { "" }
         );
         say!(
             "  attacked total reward {:.1} over {} steps{}",

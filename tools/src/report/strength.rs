@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::json;
 
 use crate::chart::{Chart, Strip};
-use crate::cli::{OptimizeArgs, ReportStrengthArgs};
+use crate::cli::{ReportStrengthArgs, SearchFlags};
 use crate::failure::{Classify, CmdResult, Failure, bad_input};
 use crate::optimize::{Prepared, prepare};
 use crate::output::say;
@@ -35,6 +35,8 @@ struct Config {
     label: String,
     /// The `zo optimize` flags, as given (whitespace-normalized).
     flags: String,
+    /// The same flags, parsed.
+    search: SearchFlags,
 }
 
 /// What one finished episode leaves behind.
@@ -59,12 +61,12 @@ struct Record {
 
 const RECORD_FORMAT: &str = "zo-strength-run/1";
 
-/// Parses `clap` arguments of `zo optimize` from a configuration's flags.
+/// A configuration's flags, in `zo optimize`'s syntax (the user writes them so).
 #[derive(Debug, Parser)]
 #[command(name = "--config", no_binary_name = true)]
 struct ConfigFlags {
     #[command(flatten)]
-    optimize: OptimizeArgs,
+    search: SearchFlags,
 }
 
 pub fn strength(args: ReportStrengthArgs) -> CmdResult {
@@ -101,8 +103,7 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
     // Every configuration is checked (flags, victim, settings) before anything runs.
     let mut prepared = Vec::with_capacity(configs.len());
     for c in &configs {
-        let optimize_args = optimize_args(&args, c, seeds[0], Path::new("unused.json"))?;
-        let p = prepare(&optimize_args).map_err(|e| match e {
+        let p = prepare(&args.env, &args.policy, &c.search, seeds[0], args.threads).map_err(|e| match e {
             Failure::BadInput(e) => Failure::bad(format!("configuration '{}': {e:#}", c.label)),
             other => other,
         })?;
@@ -149,8 +150,8 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
     for (n, &(k, j)) in todo.iter().enumerate() {
         let (c, seed) = (&configs[k], seeds[j]);
         let schedule_path = args.out.join("schedules").join(format!("{}-seed{seed}.json", c.label));
-        let optimize_args = optimize_args(&args, c, seed, &schedule_path)?;
-        let Prepared { cfg, metric, victim, policy_sha256, .. } = prepare(&optimize_args)?;
+        let Prepared { cfg, metric, victim, policy_sha256, .. } =
+            prepare(&args.env, &args.policy, &c.search, seed, args.threads)?;
         bar.set(n as u64, format!("{} seed {seed}", c.label));
         let outcome = optimize(&args.env, &victim, &policy_sha256, &cfg, metric.as_ref(), |p| {
             bar.set(
@@ -220,7 +221,8 @@ fn parse_config(text: &str) -> Result<Config, String> {
     if let Some(owned) = tokens.iter().find(|t| OWNED_FLAGS.contains(&t.split('=').next().unwrap_or(t))) {
         return Err(format!("{owned} is set by the study for every run (see `zo report strength --help`)"));
     }
-    Ok(Config { label: label.into(), flags: tokens.join(" ") })
+    let search = ConfigFlags::try_parse_from(&tokens).map_err(|e| e.render().to_string().trim().to_string())?.search;
+    Ok(Config { label: label.into(), flags: tokens.join(" "), search })
 }
 
 /// `NAME=VALUE`: a horizontal line on the chart (a published figure, a goal).
@@ -231,27 +233,6 @@ fn parse_reference(text: &str) -> Result<(String, f64), String> {
         return Err("the value must be finite".into());
     }
     Ok((name.trim().into(), value))
-}
-
-/// The `zo optimize` arguments of one run of `config`.
-fn optimize_args(args: &ReportStrengthArgs, config: &Config, seed: u64, out: &Path) -> Result<OptimizeArgs, Failure> {
-    let mut argv: Vec<String> = vec![
-        "--env".into(),
-        args.env.argument(),
-        "--policy".into(),
-        args.policy.display().to_string(),
-        "--seed".into(),
-        seed.to_string(),
-        "--out".into(),
-        out.display().to_string(),
-    ];
-    if let Some(t) = args.threads {
-        argv.extend(["--threads".into(), t.to_string()]);
-    }
-    argv.extend(config.flags.split_whitespace().map(String::from));
-    ConfigFlags::try_parse_from(&argv)
-        .map(|c| c.optimize)
-        .map_err(|e| Failure::bad(format!("configuration '{}': {}", config.label, e.render().to_string().trim())))
 }
 
 fn record_path(dir: &Path, label: &str, seed: u64) -> PathBuf {
