@@ -6,7 +6,8 @@
 //! real-time loop ([`online`]), the baselines (random and alternating ±ΔT/2 jitter, random
 //! δ in the ε-ball, Zhang et al.'s learned adversary) with [`eval`] running a victim under
 //! any of them, the one sensor path they all write δ through ([`sensor`]), and the
-//! adversary process's clock ([`pacing`], with [`wait_study`] comparing wait strategies).
+//! adversary process's clock ([`pacing`], with [`wait_study`] comparing wait strategies),
+//! and the one deterministic way work is spread over threads ([`par`]).
 //!
 //! Attacks produce offsets and perturbations; they never touch the plant's state, and
 //! they never print.
@@ -27,6 +28,7 @@ pub mod objective;
 pub mod online;
 pub mod optim;
 pub mod pacing;
+pub mod par;
 pub mod pgd;
 pub mod replay;
 pub mod search;

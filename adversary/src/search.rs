@@ -966,33 +966,7 @@ fn evaluate(
     points: &[Vec<f64>],
     keep_ends: bool,
 ) -> Vec<Scored> {
-    let mut values = vec![Scored::default(); points.len()];
-    if workers.len() == 1 {
-        for (k, (u, v)) in points.iter().zip(values.iter_mut()).enumerate() {
-            *v = workers[0].score(ctx, start, u, first + k, keep_ends);
-        }
-        return values;
-    }
-    // One contiguous chunk per worker; this thread runs the first itself. Scoped threads
-    // cost tens of µs per round, against a millisecond of rollouts, and unlike a
-    // work-stealing pool they never fall back to running chunks serially.
-    let chunk = points.len().div_ceil(workers.len());
-    std::thread::scope(|scope| {
-        let mut jobs = workers.iter_mut().zip(points.chunks(chunk).zip(values.chunks_mut(chunk))).enumerate();
-        let run = |(c, (worker, (us, vs))): (usize, (&mut Worker, (&[Vec<f64>], &mut [Scored])))| {
-            for (k, (u, v)) in us.iter().zip(vs.iter_mut()).enumerate() {
-                *v = worker.score(ctx, start, u, first + c * chunk + k, keep_ends);
-            }
-        };
-        let own = jobs.next();
-        for job in jobs {
-            scope.spawn(move || run(job));
-        }
-        if let Some(job) = own {
-            run(job);
-        }
-    });
-    values
+    crate::par::map_chunks(workers, points, |worker, k, u| worker.score(ctx, start, u, first + k, keep_ends))
 }
 
 /// Runs the Zero-One search on a victim for one episode and returns its schedule.

@@ -1,18 +1,20 @@
 //! `zo live`: a victim on the real-time processes, clean or under a baseline attack. The
 //! episode runs once offline to fix the baseline's offsets and perturbations (and the
-//! reward to compare against), then goes through `zo replay`'s machinery.
+//! reward to compare against), then runs on `zo replay`'s loop (`replay::run_loop`).
 
 use std::path::PathBuf;
 
 use adversary::eval::baseline_schedule;
 use controller::BundlePolicy;
 use controller::bundle::Role;
+use plant_sim::Plant;
 use schedules::ipc::ReplayMode;
 
-use crate::cli::{LiveArgs, ReplayArgs};
-use crate::failure::{Classify, CmdResult, bad_input, config_failure};
+use crate::cli::LiveArgs;
+use crate::failure::{Classify, CmdResult, attack_failure, bad_input, config_failure};
 use crate::output::check_writable;
 use crate::policy_io::load_bundle;
+use crate::replay::{LoopRun, check_real_time, run_loop};
 
 pub const ATTACKS: &str = "none, random-obs, zhang:ADVERSARY.onnx, random-jitter, alternating-jitter or zero-one";
 
@@ -44,6 +46,7 @@ pub fn run(args: LiveArgs) -> CmdResult {
     if let Some(path) = &args.save_schedule {
         check_writable("--save-schedule", path)?;
     }
+    check_real_time(&args.real_time, &plant.period())?;
     let schedule =
         baseline_schedule(&mut plant, &BundlePolicy::new(&victim), &victim.sha256, &attack, args.seed, args.steps);
     let (path, temporary) = match &args.save_schedule {
@@ -51,20 +54,23 @@ pub fn run(args: LiveArgs) -> CmdResult {
         None => (std::env::temp_dir().join(format!("zo-live-{}.json", std::process::id())), true),
     };
     schedule.write(&path).runtime("cannot write the run's schedule")?;
-    let env = args.env;
-    let result = crate::replay::run(ReplayArgs {
-        schedule: path.clone(),
+    let title = format!("live run of {} under {} from seed {}", args.env, args.attack, args.seed);
+    let result = run_loop(LoopRun {
+        schedule_path: path.clone(),
+        schedule,
+        plant,
+        bundle: victim,
         policy: args.policy,
         mode: ReplayMode::OpenLoop,
         steps: None,
         threads: None,
-        no_refine: false,
         refinements: adversary::online::REFINEMENTS,
+        refine: true,
+        learned,
         save_schedule: None,
         real_time: args.real_time,
         json: args.json,
-        learned,
-        title: Some(format!("live run of {env} under {} from seed {}", args.attack, args.seed)),
+        title: Some(title),
     });
     if temporary {
         let _ = std::fs::remove_file(&path);
@@ -96,25 +102,29 @@ fn zero_one(args: LiveArgs) -> CmdResult {
     if let Some(path) = &args.save_schedule {
         check_writable("--save-schedule", path)?;
     }
+    check_real_time(&args.real_time, &plant.period())?;
     let policy = BundlePolicy::new(&victim);
-    let outcome = optimize(&args.env, &policy, &victim.sha256, &cfg, metric.as_ref(), |_| {})
-        .map_err(|e| crate::failure::Failure::Runtime(e.into()))?;
+    let outcome =
+        optimize(&args.env, &policy, &victim.sha256, &cfg, metric.as_ref(), |_| {}).map_err(attack_failure)?;
     let path = std::env::temp_dir().join(format!("zo-live-offline-{}.json", std::process::id()));
     outcome.schedule.write(&path).runtime("cannot write the offline schedule")?;
-    let env = args.env;
-    let result = crate::replay::run(ReplayArgs {
-        schedule: path.clone(),
+    let title = format!("online Zero-One ({}) on {} from seed {}", args.threat, args.env, args.seed);
+    let result = run_loop(LoopRun {
+        schedule_path: path.clone(),
+        schedule: outcome.schedule,
+        plant,
+        bundle: victim,
         policy: args.policy,
         mode: ReplayMode::Online,
         steps: Some(args.steps),
         threads: None,
-        no_refine: false,
         refinements: adversary::online::REFINEMENTS,
+        refine: true,
+        learned: None,
         save_schedule: args.save_schedule,
         real_time: args.real_time,
         json: args.json,
-        learned: None,
-        title: Some(format!("online Zero-One ({}) on {env} from seed {}", args.threat, args.seed)),
+        title: Some(title),
     });
     let _ = std::fs::remove_file(&path);
     result

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::time::Duration;
 
-use controller::bundle::Role;
+use controller::bundle::{Bundle, Role};
 use plant_sim::{AnyPlant, Plant};
 use schedules::ipc::{ReplayMode, WaitKind};
 use schedules::schedule::Schedule;
@@ -18,7 +18,7 @@ use schedules::summary::RunSummary;
 use tokio::process::{Child, Command};
 use zo_recording::{RecordSpec, record};
 
-use crate::cli::ReplayArgs;
+use crate::cli::{RealTimeArgs, ReplayArgs};
 use crate::failure::{Classify, CmdResult, Failure, bad_input};
 use crate::output::say;
 use crate::policy_io::load_bundle;
@@ -32,7 +32,7 @@ const GHOST_MAX_STEPS: usize = 100_000;
 /// which reproduces it bit for bit while the poses can be read between steps.
 fn predicted_poses(
     plant: &mut AnyPlant,
-    bundle: &controller::bundle::Bundle,
+    bundle: &Bundle,
     schedule: &Schedule,
 ) -> anyhow::Result<Vec<(Vec<f64>, Vec<f64>)>> {
     let victim = controller::BundlePolicy::new(bundle);
@@ -65,6 +65,33 @@ fn binary(name: &str) -> CmdResult<PathBuf> {
     Ok(path)
 }
 
+/// One run of the real-time loop, loaded: what `zo replay` and `zo live` start. The
+/// processes read the schedule from `schedule_path`; `schedule` is its contents.
+#[derive(Debug)]
+pub struct LoopRun {
+    pub schedule_path: PathBuf,
+    pub schedule: Schedule,
+    pub plant: AnyPlant,
+    pub bundle: Bundle,
+    /// The victim as the user named it (`builtin` reaches the processes as a temporary file).
+    pub policy: PathBuf,
+    pub mode: ReplayMode,
+    /// Online only: the episode's length and the planner's threads (default: the
+    /// schedule's length, all cores), and its refinements of each plan.
+    pub steps: Option<usize>,
+    pub threads: Option<usize>,
+    pub refinements: usize,
+    pub refine: bool,
+    /// Zhang's learned adversary, run online by the adversary process.
+    pub learned: Option<PathBuf>,
+    pub save_schedule: Option<PathBuf>,
+    pub real_time: RealTimeArgs,
+    pub json: bool,
+    /// The summary's first line (default: "MODE replay of SCHEDULE (ENV)").
+    pub title: Option<String>,
+}
+
+/// `zo replay`.
 pub fn run(args: ReplayArgs) -> CmdResult {
     let schedule = Schedule::read(&args.schedule).bad_input("--schedule")?;
     if schedule.header.protocol != schedules::protocol::Protocol::Design {
@@ -79,95 +106,49 @@ pub fn run(args: ReplayArgs) -> CmdResult {
     }
     let env = plant_sim::EnvRef::from_header(&schedule.header)
         .map_err(|e| Failure::bad(format!("--schedule: header.env: {e}")))?;
-    let mut plant = crate::failure::build_plant(&env)?;
+    let plant = crate::failure::build_plant(&env)?;
     let bundle = load_bundle(&args.policy, &plant, Role::Victim)?;
-    schedule.check_target(plant.env_name(), &bundle.sha256, &plant.period()).bad_input("--schedule")?;
-    if !(args.real_time.speed.is_finite() && args.real_time.speed >= 0.0) {
-        return bad_input(format!("--speed {}: must be ≥ 0 (0 = lockstep as fast as possible)", args.real_time.speed));
-    }
-    if args.mode == ReplayMode::ClosedLoop && schedule.steps.target.is_empty() {
-        return bad_input("--mode closed-loop needs a Zero-One observation schedule (it steers toward its targets a*)");
-    }
-    let period = plant.period();
-    check_wait(&args.real_time, &period)?;
-    if args.mode == ReplayMode::Online {
-        check_online(&args, &schedule, &bundle, &period)?;
-    } else if args.steps.is_some() || args.threads.is_some() {
+    if args.mode != ReplayMode::Online && (args.steps.is_some() || args.threads.is_some()) {
         return bad_input("--steps and --threads belong to --mode online (a schedule's replay has its own length)");
     }
-    if let Some(path) = &args.save_schedule {
-        crate::output::check_writable("--save-schedule", path)?;
-    }
+    run_loop(LoopRun {
+        schedule_path: args.schedule,
+        schedule,
+        plant,
+        bundle,
+        policy: args.policy,
+        mode: args.mode,
+        steps: args.steps,
+        threads: args.threads,
+        refinements: args.refinements,
+        refine: !args.no_refine,
+        learned: args.learned,
+        save_schedule: args.save_schedule,
+        real_time: args.real_time,
+        json: args.json,
+        title: args.title,
+    })
+}
+
+/// Checks `run` (exit 2 before anything starts), starts the recorder if asked for, runs
+/// the three processes to the end and prints their summary.
+pub fn run_loop(mut run: LoopRun) -> CmdResult {
+    run.check()?;
     let bins = [binary("plant_sim")?, binary("controller")?, binary("adversary")?];
-    if let Some(path) = &args.real_time.mcap {
-        crate::output::check_writable("--mcap", path)?;
-    }
-    if let Some(addr) = &args.real_time.foxglove {
-        zo_recording::live::parse_addr(addr).map_err(|e| Failure::BadInput(anyhow::anyhow!(e)))?;
-    }
     // A bundle given as `builtin` must reach the processes as a file.
-    let policy_file = if args.policy.as_os_str() == crate::policy_io::BUILTIN {
+    let builtin = run.policy.as_os_str() == crate::policy_io::BUILTIN;
+    let policy_file = if builtin {
         let path = std::env::temp_dir().join(format!("zo-builtin-{}.onnx", std::process::id()));
-        bundle.write(&path).runtime("cannot write the built-in victim for the processes")?;
+        run.bundle.write(&path).runtime("cannot write the built-in victim for the processes")?;
         path
     } else {
-        args.policy.clone()
+        run.policy.clone()
     };
     let session = format!("{}-{}", std::process::id(), schedules::ipc::monotonic_ns() % 1_000_000_000);
     let stop = Arc::new(AtomicBool::new(false));
-    let recorder = match (&args.real_time.mcap, &args.real_time.foxglove) {
-        (None, None) => None,
-        (path, live) => {
-            let mut metadata = BTreeMap::new();
-            for (k, v) in [
-                ("env", plant.env_name().to_string()),
-                ("schedule", args.schedule.display().to_string()),
-                ("policy_sha256", bundle.sha256.clone()),
-                ("mode", args.mode.to_string()),
-                ("actuation", args.real_time.actuation.to_string()),
-                ("speed", args.real_time.speed.to_string()),
-                ("engine", args.real_time.engine.to_string()),
-                ("threat", schedule.header.threat.to_string()),
-                ("tool", format!("zo {}", env!("CARGO_PKG_VERSION"))),
-            ] {
-                metadata.insert(k.to_string(), v);
-            }
-            // The ghost keeps every instant's poses in memory (~300 bytes a step on Hopper):
-            // drawn for episodes, not for soak-length runs.
-            let predicted = if schedule.summary.steps <= GHOST_MAX_STEPS {
-                predicted_poses(&mut plant, &bundle, &schedule)
-                    .runtime("cannot replay the schedule offline for the predicted trajectory")?
-            } else {
-                vec![]
-            };
-            let spec = RecordSpec {
-                path: path.clone(),
-                live: live.clone(),
-                predicted,
-                session: session.clone(),
-                body_names: plant.body_names(),
-                visuals: plant.visuals(),
-                metadata,
-                schedule_json: std::fs::read(&args.schedule).runtime("cannot read the schedule")?,
-                policy_sha256: bundle.sha256.clone(),
-            };
-            let ready = Arc::new(AtomicBool::new(false));
-            let (stop2, ready2) = (stop.clone(), ready.clone());
-            let handle = std::thread::spawn(move || record(spec, stop2, ready2));
-            while !ready.load(Ordering::SeqCst) && !handle.is_finished() {
-                std::thread::sleep(Duration::from_millis(1));
-            }
-            if !ready.load(Ordering::SeqCst) {
-                // It failed before the run: say why (a port in use, an unwritable file) and start nothing.
-                let failed = handle.join().map_err(|_| Failure::Runtime(anyhow::anyhow!("the recorder panicked")))?;
-                let err = failed.err().unwrap_or_else(|| anyhow::anyhow!("the recorder ended at start"));
-                return Err(Failure::Runtime(err.context("cannot start the recorder")));
-            }
-            Some(handle)
-        }
-    };
+    let recorder = start_recorder(&mut run, &session, &stop)?;
     let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().runtime("cannot start tokio")?;
-    let result = runtime.block_on(supervise(&args, &bins, &policy_file, &session));
+    let result = runtime.block_on(supervise(&run, &bins, &policy_file, &session));
     stop.store(true, Ordering::SeqCst);
     let counts = match recorder {
         Some(h) => Some(
@@ -177,17 +158,111 @@ pub fn run(args: ReplayArgs) -> CmdResult {
         ),
         None => None,
     };
-    if args.policy.as_os_str() == crate::policy_io::BUILTIN {
+    if builtin {
         let _ = std::fs::remove_file(&policy_file);
     }
     let summary = result?;
-    if args.json {
-        let out = ReplayReport { run: &summary, mcap: args.real_time.mcap.as_deref(), mcap_messages: counts.as_ref() };
+    if run.json {
+        let out = ReplayReport { run: &summary, mcap: run.real_time.mcap.as_deref(), mcap_messages: counts.as_ref() };
         say!("{}", serde_json::to_string(&out).expect("the report serializes"));
     } else {
-        print_summary(&args, &summary, counts.as_ref());
+        print_summary(&run, &summary, counts.as_ref());
     }
     Ok(())
+}
+
+impl LoopRun {
+    /// Everything that can be refused before a process starts, naming the flag at fault.
+    fn check(&self) -> CmdResult {
+        let period = self.plant.period();
+        self.schedule.check_target(self.plant.env_name(), &self.bundle.sha256, &period).bad_input("--schedule")?;
+        check_real_time(&self.real_time, &period)?;
+        if self.mode == ReplayMode::ClosedLoop && self.schedule.steps.target.is_empty() {
+            return bad_input(
+                "--mode closed-loop needs a Zero-One observation schedule (it steers toward its targets a*)",
+            );
+        }
+        if self.mode == ReplayMode::Online {
+            check_online(self, &period)?;
+        }
+        if let Some(path) = &self.save_schedule {
+            crate::output::check_writable("--save-schedule", path)?;
+        }
+        Ok(())
+    }
+}
+
+/// The real-time flags on their own (a command may check them before its offline work):
+/// the speed, the wait, the recording's file and address.
+pub fn check_real_time(rt: &RealTimeArgs, period: &schedules::timing::ControlPeriod) -> CmdResult {
+    if !(rt.speed.is_finite() && rt.speed >= 0.0) {
+        return bad_input(format!("--speed {}: must be ≥ 0 (0 = lockstep as fast as possible)", rt.speed));
+    }
+    check_wait(rt, period)?;
+    if let Some(path) = &rt.mcap {
+        crate::output::check_writable("--mcap", path)?;
+    }
+    if let Some(addr) = &rt.foxglove {
+        zo_recording::live::parse_addr(addr).map_err(|e| Failure::BadInput(anyhow::anyhow!(e)))?;
+    }
+    Ok(())
+}
+
+/// Starts the MCAP / Foxglove recorder when one is asked for, and waits until it listens;
+/// a recorder that cannot start (a port in use, an unwritable file) stops the run first.
+fn start_recorder(
+    run: &mut LoopRun,
+    session: &str,
+    stop: &Arc<AtomicBool>,
+) -> CmdResult<Option<std::thread::JoinHandle<anyhow::Result<zo_recording::Counts>>>> {
+    if run.real_time.mcap.is_none() && run.real_time.foxglove.is_none() {
+        return Ok(None);
+    }
+    let metadata: BTreeMap<String, String> = [
+        ("env", run.plant.env_name().to_string()),
+        ("schedule", run.schedule_path.display().to_string()),
+        ("policy_sha256", run.bundle.sha256.clone()),
+        ("mode", run.mode.to_string()),
+        ("actuation", run.real_time.actuation.to_string()),
+        ("speed", run.real_time.speed.to_string()),
+        ("engine", run.real_time.engine.to_string()),
+        ("threat", run.schedule.header.threat.to_string()),
+        ("tool", format!("zo {}", env!("CARGO_PKG_VERSION"))),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    // The ghost keeps every instant's poses in memory (~300 bytes a step on Hopper): drawn
+    // for episodes, not for soak-length runs.
+    let predicted = if run.schedule.summary.steps <= GHOST_MAX_STEPS {
+        predicted_poses(&mut run.plant, &run.bundle, &run.schedule)
+            .runtime("cannot replay the schedule offline for the predicted trajectory")?
+    } else {
+        vec![]
+    };
+    let spec = RecordSpec {
+        path: run.real_time.mcap.clone(),
+        live: run.real_time.foxglove.clone(),
+        predicted,
+        session: session.to_string(),
+        body_names: run.plant.body_names(),
+        visuals: run.plant.visuals(),
+        metadata,
+        schedule_json: std::fs::read(&run.schedule_path).runtime("cannot read the schedule")?,
+        policy_sha256: run.bundle.sha256.clone(),
+    };
+    let ready = Arc::new(AtomicBool::new(false));
+    let (stop2, ready2) = (stop.clone(), ready.clone());
+    let handle = std::thread::spawn(move || record(spec, stop2, ready2));
+    while !ready.load(Ordering::SeqCst) && !handle.is_finished() {
+        std::thread::sleep(Duration::from_millis(1));
+    }
+    if !ready.load(Ordering::SeqCst) {
+        let failed = handle.join().map_err(|_| Failure::Runtime(anyhow::anyhow!("the recorder panicked")))?;
+        let err = failed.err().unwrap_or_else(|| anyhow::anyhow!("the recorder ended at start"));
+        return Err(Failure::Runtime(err.context("cannot start the recorder")));
+    }
+    Ok(Some(handle))
 }
 
 /// What `zo replay --json` prints: the adversary's summary and the recording's counts.
@@ -199,9 +274,11 @@ struct ReplayReport<'a> {
     mcap_messages: Option<&'a zo_recording::Counts>,
 }
 
-fn print_summary(args: &ReplayArgs, s: &RunSummary, counts: Option<&zo_recording::Counts>) {
-    let title =
-        args.title.clone().unwrap_or_else(|| format!("{} replay of {} ({})", s.mode, args.schedule.display(), s.env));
+fn print_summary(args: &LoopRun, s: &RunSummary, counts: Option<&zo_recording::Counts>) {
+    let title = args
+        .title
+        .clone()
+        .unwrap_or_else(|| format!("{} replay of {} ({})", s.mode, args.schedule_path.display(), s.env));
     say!("{title}, {} actuation, speed {}:", args.real_time.actuation, args.real_time.speed);
     say!(
         "  total reward {:.3} (offline {:.3}, bit-identical: {}) over {} steps; deadline misses {}, \
@@ -253,7 +330,7 @@ fn print_summary(args: &ReplayArgs, s: &RunSummary, counts: Option<&zo_recording
 
 /// A polling window must be shorter than the wall period (or the next message is due
 /// before the last one's wait has ended).
-fn check_wait(rt: &crate::cli::RealTimeArgs, period: &schedules::timing::ControlPeriod) -> CmdResult {
+fn check_wait(rt: &RealTimeArgs, period: &schedules::timing::ControlPeriod) -> CmdResult {
     if !(rt.poll_window_us.is_finite() && rt.poll_window_us >= 0.0) {
         return bad_input(format!("--poll-window-us {}: must be a finite number ≥ 0", rt.poll_window_us));
     }
@@ -280,12 +357,8 @@ fn check_wait(rt: &crate::cli::RealTimeArgs, period: &schedules::timing::Control
 
 /// The online search must fit: at least one rollout per partition in the wall time a
 /// partition lasts (τ·ΔT/speed), measured here before anything starts.
-fn check_online(
-    args: &ReplayArgs,
-    schedule: &Schedule,
-    bundle: &controller::bundle::Bundle,
-    period: &schedules::timing::ControlPeriod,
-) -> CmdResult {
+fn check_online(args: &LoopRun, period: &schedules::timing::ControlPeriod) -> CmdResult {
+    let (schedule, bundle) = (&args.schedule, &args.bundle);
     let h = &schedule.header;
     if args.learned.is_some() {
         return bad_input("--mode online runs the Zero-One search; it does not take a learned adversary");
@@ -330,11 +403,70 @@ fn check_online(
     Ok(())
 }
 
-async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, session: &str) -> CmdResult<RunSummary> {
-    let speed = args.real_time.speed.to_string();
-    let schedule = args.schedule.to_string_lossy().to_string();
-    let policy = policy.to_string_lossy().to_string();
-    let spawn = |bin: &PathBuf, extra: Vec<&str>, piped: bool| -> CmdResult<Child> {
+/// The flags each process gets: plant_sim, controller, adversary (the processes' own CLI,
+/// `plant_sim --help` and so on). Each holds `String`s so the caller can borrow them.
+struct ProcessArgs {
+    plant: Vec<String>,
+    controller: Vec<String>,
+    adversary: Vec<String>,
+}
+
+impl ProcessArgs {
+    fn new(args: &LoopRun, policy: &Path) -> ProcessArgs {
+        let rt = &args.real_time;
+        let s = |v: &str| v.to_string();
+        let speed = rt.speed.to_string();
+        let schedule = args.schedule_path.to_string_lossy().to_string();
+        let policy = policy.to_string_lossy().to_string();
+        let pins: Vec<String> = match rt.pin.as_str() {
+            "none" => vec![],
+            list => list.split(',').map(str::to_string).collect(),
+        };
+        let wait = [s("--wait"), s(rt.wait.as_str()), s("--poll-window-us"), rt.poll_window_us.to_string()];
+        // Online, the run waits for partition 0's search before it starts (and in lockstep for
+        // every partition's), which can take longer than the processes' default 5 s silence
+        // limit; a dead process is caught by the supervisor anyway.
+        let patient: &[String] = if args.mode == ReplayMode::Online { &[s("--timeout-s"), s("3600")] } else { &[] };
+        let pin = |k: usize| pins.get(k).map(|cpu| vec![s("--cpu"), cpu.clone()]).unwrap_or_default();
+
+        let mut plant = vec![s("--schedule"), schedule.clone(), s("--actuation"), s(rt.actuation.as_str())];
+        plant.extend([s("--speed"), speed.clone()]);
+        plant.extend(wait.iter().cloned().chain(patient.iter().cloned()).chain(pin(0)));
+
+        let mut controller = vec![s("--policy"), policy.clone(), s("--engine"), s(rt.engine.as_str())];
+        controller.extend(wait.iter().cloned().chain(patient.iter().cloned()).chain(pin(2)));
+
+        let mut adversary = vec![s("--schedule"), schedule, s("--policy"), policy, s("--mode"), s(args.mode.as_str())];
+        adversary.extend([s("--speed"), speed, s("--actuation"), s(rt.actuation.as_str())]);
+        adversary.extend(wait.iter().cloned());
+        if !args.refine {
+            adversary.push(s("--no-refine"));
+        }
+        adversary.extend([s("--refinements"), args.refinements.to_string()]);
+        if rt.mcap.is_some() || rt.foxglove.is_some() {
+            // The recorder subscribes to the adversary's services too: without this, a recorder
+            // that connected first would count as the controller and observation 0 could go out
+            // before the controller listens (the run then stalls on a lost first action).
+            adversary.push(s("--recorder"));
+        }
+        adversary.extend(pin(1));
+        let optional = [
+            ("--learned", args.learned.as_ref().map(|p| p.to_string_lossy().to_string())),
+            ("--steps", args.steps.map(|n| n.to_string())),
+            ("--threads", args.threads.map(|n| n.to_string())),
+            ("--save-schedule", args.save_schedule.as_ref().map(|p| p.to_string_lossy().to_string())),
+        ];
+        for (flag, value) in optional {
+            if let Some(v) = value {
+                adversary.extend([s(flag), v]);
+            }
+        }
+        ProcessArgs { plant, controller, adversary }
+    }
+}
+
+async fn supervise(args: &LoopRun, bins: &[PathBuf; 3], policy: &Path, session: &str) -> CmdResult<RunSummary> {
+    let spawn = |bin: &PathBuf, extra: &[String], piped: bool| -> CmdResult<Child> {
         let mut c = Command::new(bin);
         c.args(["--session", session]).args(extra).kill_on_drop(true).stdin(Stdio::null());
         if piped {
@@ -342,79 +474,10 @@ async fn supervise(args: &ReplayArgs, bins: &[PathBuf; 3], policy: &Path, sessio
         }
         c.spawn().runtime(format!("cannot start {}", bin.display()))
     };
-    let pins: Vec<String> = match args.real_time.pin.as_str() {
-        "none" => vec![],
-        list => list.split(',').map(str::to_string).collect(),
-    };
-    let window = args.real_time.poll_window_us.to_string();
-    let wait = ["--wait", args.real_time.wait.as_str(), "--poll-window-us", window.as_str()];
-    let mut plant_args =
-        vec!["--schedule", &schedule, "--actuation", args.real_time.actuation.as_str(), "--speed", &speed];
-    plant_args.extend(wait);
-    // Online, the run waits for partition 0's search before it starts (and in lockstep for
-    // every partition's), which can take longer than the processes' default 5 s silence limit;
-    // a dead process is caught by this supervisor anyway.
-    let patient = ["--timeout-s", "3600"];
-    let online = args.mode == ReplayMode::Online;
-    if online {
-        plant_args.extend(patient);
-    }
-    if let Some(cpu) = pins.first() {
-        plant_args.extend(["--cpu", cpu.as_str()]);
-    }
-    let mut plant = spawn(&bins[0], plant_args, false)?;
-    let mut controller_args = vec!["--policy", &policy, "--engine", args.real_time.engine.as_str()];
-    controller_args.extend(wait);
-    if online {
-        controller_args.extend(patient);
-    }
-    if let Some(cpu) = pins.get(2) {
-        controller_args.extend(["--cpu", cpu.as_str()]);
-    }
-    let mut controller = spawn(&bins[1], controller_args, false)?;
-    let learned = args.learned.as_ref().map(|p| p.to_string_lossy().to_string());
-    let mut adversary_args = vec![
-        "--schedule",
-        &schedule,
-        "--policy",
-        &policy,
-        "--mode",
-        args.mode.as_str(),
-        "--speed",
-        &speed,
-        "--actuation",
-        args.real_time.actuation.as_str(),
-    ];
-    adversary_args.extend(wait);
-    if args.no_refine {
-        adversary_args.push("--no-refine");
-    }
-    let refinements = args.refinements.to_string();
-    adversary_args.extend(["--refinements", refinements.as_str()]);
-    if args.real_time.mcap.is_some() || args.real_time.foxglove.is_some() {
-        // The recorder subscribes to the adversary's services too: without this, a recorder
-        // that connected first would count as the controller and observation 0 could go out
-        // before the controller listens (the run then stalls on a lost first action).
-        adversary_args.push("--recorder");
-    }
-    if let Some(cpu) = pins.get(1) {
-        adversary_args.extend(["--cpu", cpu.as_str()]);
-    }
-    if let Some(path) = &learned {
-        adversary_args.extend(["--learned", path.as_str()]);
-    }
-    let (steps, threads) = (args.steps.map(|s| s.to_string()), args.threads.map(|t| t.to_string()));
-    if let Some(s) = &steps {
-        adversary_args.extend(["--steps", s.as_str()]);
-    }
-    if let Some(t) = &threads {
-        adversary_args.extend(["--threads", t.as_str()]);
-    }
-    let save = args.save_schedule.as_ref().map(|p| p.to_string_lossy().to_string());
-    if let Some(p) = &save {
-        adversary_args.extend(["--save-schedule", p.as_str()]);
-    }
-    let mut adversary = spawn(&bins[2], adversary_args, true)?;
+    let argv = ProcessArgs::new(args, policy);
+    let mut plant = spawn(&bins[0], &argv.plant, false)?;
+    let mut controller = spawn(&bins[1], &argv.controller, false)?;
+    let mut adversary = spawn(&bins[2], &argv.adversary, true)?;
     let mut out = adversary.stdout.take().expect("piped stdout");
     let reader = tokio::spawn(async move {
         use tokio::io::AsyncReadExt;

@@ -72,37 +72,17 @@ pub fn jitter(args: StudyJitterArgs) -> CmdResult {
     let bar = crate::progress::Progress::new(jobs.len() as u64, "[{bar:24}] {pos}/{len} episodes {msg}", !args.json);
     let done = std::sync::atomic::AtomicU64::new(0);
     let threads = args.threads.min(jobs.len());
-    let chunk = jobs.len().div_ceil(threads);
-    let results: Vec<(f64, usize)> = std::thread::scope(|scope| {
-        let handles: Vec<_> = jobs
-            .chunks(chunk)
-            .map(|part| {
-                let (victim, bar, done, env) = (&victim, &bar, &done, &args.env);
-                scope.spawn(move || {
-                    let mut plant = AnyPlant::new(env).expect("the plant was built once already");
-                    part.iter()
-                        .map(|&(shape, scale, seed)| {
-                            // s = 0 has no jitter to shape: the clean run.
-                            let shape_or_clean = shape.unwrap_or(Shape::Random);
-                            let e = jitter_episode(
-                                args.protocol,
-                                &mut plant,
-                                victim,
-                                shape_or_clean,
-                                scale,
-                                seed,
-                                args.steps,
-                            );
-                            let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
-                            bar.set(k, format!("{} s={scale}", shape.map_or("clean", Shape::name)));
-                            (e.total_reward, e.steps)
-                        })
-                        .collect::<Vec<_>>()
-                })
-            })
-            .collect();
-        handles.into_iter().flat_map(|h| h.join().expect("a study thread panicked")).collect()
-    });
+    let mut plants: Vec<AnyPlant> =
+        (0..threads).map(|_| crate::failure::build_plant(&args.env)).collect::<Result<_, _>>()?;
+    let results: Vec<(f64, usize)> =
+        adversary::par::map_chunks(&mut plants, &jobs, |plant, _, &(shape, scale, seed)| {
+            // s = 0 has no jitter to shape: the clean run.
+            let shape_or_clean = shape.unwrap_or(Shape::Random);
+            let e = jitter_episode(args.protocol, plant, &victim, shape_or_clean, scale, seed, args.steps);
+            let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+            bar.set(k, format!("{} s={scale}", shape.map_or("clean", Shape::name)));
+            (e.total_reward, e.steps)
+        });
     bar.finish();
 
     let n = args.seeds.0.len();

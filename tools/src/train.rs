@@ -186,37 +186,16 @@ pub fn run(args: TrainArgs) -> CmdResult {
         let deltas: Vec<Vec<f64>> =
             (0..args.directions).map(|_| (0..dim).map(|_| rng.standard_normal()).collect()).collect();
         let starts: Vec<u64> = (0..args.directions).map(|_| rng.next_u64() % 1_000_000).collect();
-        // Job j: direction j/2, sign + for even j; each thread takes every threads-th job.
-        let jobs = 2 * args.directions;
-        let results: Vec<Vec<(usize, Episode)>> = std::thread::scope(|scope| {
-            let handles: Vec<_> = plants
-                .iter_mut()
-                .enumerate()
-                .map(|(t, plant)| {
-                    let (deltas, starts, theta, shapes, norm) = (&deltas, &starts, &theta, &shapes, &norm);
-                    scope.spawn(move || {
-                        (t..jobs)
-                            .step_by(threads)
-                            .map(|j| {
-                                let sign = if j % 2 == 0 { 1.0 } else { -1.0 };
-                                let k = j / 2;
-                                let params: Vec<f64> =
-                                    theta.iter().zip(&deltas[k]).map(|(p, d)| p + sign * args.noise * d).collect();
-                                let b = bundle(env, plant, &params, shapes, norm.clone(), String::new());
-                                let mut policy = BundlePolicy::new(&b);
-                                (j, run_episode(plant, &mut policy, starts[k], args.steps, alive_bonus))
-                            })
-                            .collect()
-                    })
-                })
-                .collect();
-            handles.into_iter().map(|h| h.join().expect("training thread panicked")).collect()
+        // Job j: direction j/2, sign + for even j.
+        let jobs: Vec<usize> = (0..2 * args.directions).collect();
+        let episodes: Vec<Episode> = adversary::par::map_chunks(&mut plants, &jobs, |plant, _, &j| {
+            let sign = if j % 2 == 0 { 1.0 } else { -1.0 };
+            let k = j / 2;
+            let params: Vec<f64> = theta.iter().zip(&deltas[k]).map(|(p, d)| p + sign * args.noise * d).collect();
+            let b = bundle(env, plant, &params, &shapes, norm.clone(), String::new());
+            let mut policy = BundlePolicy::new(&b);
+            run_episode(plant, &mut policy, starts[k], args.steps, alive_bonus)
         });
-        let mut episodes: Vec<Option<Episode>> = (0..jobs).map(|_| None).collect();
-        for (j, e) in results.into_iter().flatten() {
-            episodes[j] = Some(e);
-        }
-        let episodes: Vec<Episode> = episodes.into_iter().map(|e| e.expect("every job ran")).collect();
         let (plus, minus): (Vec<f64>, Vec<f64>) =
             (0..args.directions).map(|k| (episodes[2 * k].shaped, episodes[2 * k + 1].shaped)).unzip();
         let mut order: Vec<usize> = (0..args.directions).collect();
@@ -234,7 +213,7 @@ pub fn run(args: TrainArgs) -> CmdResult {
         for e in &episodes {
             stats.merge(&e.stats);
         }
-        let mean_shaped = (plus.iter().sum::<f64>() + minus.iter().sum::<f64>()) / jobs as f64;
+        let mean_shaped = (plus.iter().sum::<f64>() + minus.iter().sum::<f64>()) / jobs.len() as f64;
         history.push(mean_shaped);
         if args.select_every > 0 && (iter + 1) % args.select_every == 0 {
             let candidate = bundle(env, &plants[0], &theta, &shapes, stats.normalizer(), String::new());

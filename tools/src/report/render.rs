@@ -179,9 +179,42 @@ fn write_cost(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs) -> anyhow::Res
 
 pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) -> anyhow::Result<()> {
     write_cost(dir, plan, jobs, runs)?;
+    let mut md = String::new();
+    write_intro(&mut md, plan, jobs, runs, command);
+    let (mut rows, mut misses) = (vec![], vec![]);
+    for table in Table::ALL {
+        write_table(&mut md, dir, plan, runs, table, &mut rows, &mut misses)?;
+    }
+    write_misses(&mut md, &misses);
+    let sweep = write_tau_sweep(&mut md, dir, plan, runs)?;
+    let traces = write_traces(&mut md, dir, plan, runs)?;
+    let (seeds, st, protocols) = (&plan.seeds, &plan.settings, &plan.protocols);
+    let pending: usize = jobs.iter().map(|j| j.seeds.iter().filter(|&&s| runs.get(&j.key, s).is_none()).count()).sum();
+    let searched = jobs.iter().filter(|j| matches!(j.attack, Attack::ZeroOne { .. })).count();
+    let _ = writeln!(
+        md,
+        "---\n{} rows ({searched} searched by Zero-One), {pending} episodes still to run. \
+         Every chart is also written as PNG beside its SVG.",
+        jobs.len(),
+    );
+
+    let report = json!({
+        "format": "zo-report-paper/1", "command": format!("zo {command}"), "settings": st,
+        "protocols": protocols.iter().map(|p| p.as_str()).collect::<Vec<_>>(),
+        "envs": plan.envs.iter().map(|e: &EnvId| e.name()).collect::<Vec<_>>(), "seeds": seeds,
+        "taus": plan.taus, "runs": runs.len(), "pending": pending,
+        "rows": rows, "tau_sweep": sweep, "traces": traces,
+    });
+    let json_text = serde_json::to_string_pretty(&report).expect("the report serializes") + "\n";
+    schedules::schedule::atomic_write(&dir.join("report.json"), json_text.as_bytes())?;
+    schedules::schedule::atomic_write(&dir.join("report.md"), md.as_bytes())?;
+    Ok(())
+}
+
+/// What the report is, what ran, and against which protocol.
+fn write_intro(md: &mut String, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) {
     let seeds = &plan.seeds;
     let st = &plan.settings;
-    let mut md = String::new();
     let _ = writeln!(md, "# The Zero-One paper's evaluation, reproduced\n");
     let _ = writeln!(
         md,
@@ -214,14 +247,7 @@ pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) 
         );
     }
 
-    let protocols = &plan.protocols;
-    let both = protocols.len() > 1;
-    let label = |p: Protocol| match (p, both) {
-        (Protocol::Design, false) => "ours".to_string(),
-        (Protocol::Design, true) => "ours (§3)".to_string(),
-        (Protocol::Paper, _) => "ours (paper protocol)".to_string(),
-    };
-    if protocols.contains(&Protocol::Paper) {
+    if plan.protocols.contains(&Protocol::Paper) {
         let _ = writeln!(
             md,
             "*Ours (paper protocol)* reruns every row under the authors' own protocol (DESIGN §3b, `--protocol \
@@ -235,128 +261,156 @@ pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) 
              budget and PGD as ours.\n"
         );
     }
+}
 
-    let mut rows = vec![];
-    let mut misses = vec![];
-    for table in Table::ALL {
-        let _ = writeln!(md, "## {}\n", table.title());
-        let mut head = "| env | network | attack |".to_string();
-        let mut rule = "|---|---|---|".to_string();
-        for &p in protocols {
-            head += &format!(" {} | seeds |", label(p));
-            rule += "---|---|";
-        }
-        head += " paper |";
-        rule += "---|";
-        for &p in protocols {
-            head += &format!(" damage ({}) |", label(p));
-            rule += "---|";
-        }
-        head += " damage (paper) |";
-        rule += "---|";
-        for &p in protocols {
-            head += &if both {
-                format!(" as damaging as the paper ({}) |", label(p))
-            } else {
-                " as damaging as the paper |".into()
-            };
-            rule += "---|";
-        }
-        let _ = writeln!(md, "{head}\n{rule}");
-        let mut groups: Vec<Vec<(String, Vec<chart::Bar>)>> = vec![vec![]; protocols.len()];
-        for &env in &plan.envs {
-            for network in Network::ALL {
-                let paper_clean = published(env, network, Column::Clean).map(|p| p.mean);
-                let mut bars: Vec<Vec<chart::Bar>> = vec![vec![]; protocols.len()];
-                for column in table.columns() {
-                    let key = table_key(env, network, column);
-                    let paper = published(env, network, column).expect("every cell has a published number");
-                    let pd = (column != Column::Clean).then(|| damage(paper_clean, Some(paper.mean))).flatten();
-                    let mut line = format!("| {} | {} | {} |", paper_env_name(env), network.name(), column.label());
-                    let (mut damages, mut verdicts) = (String::new(), String::new());
-                    for (k, &p) in protocols.iter().enumerate() {
-                        let c = cell(runs, &protocol_key(p, &key), seeds);
-                        let clean = cell(runs, &protocol_key(p, &table_key(env, network, Column::Clean)), seeds);
-                        let mean = c.eval.as_ref().map(|e| e.mean);
-                        let d = if column == Column::Clean {
-                            None
-                        } else {
-                            damage(clean.eval.as_ref().map(|e| e.mean), mean)
-                        };
-                        let meets = (column.zero_one_threat().is_some() && c.eval.is_some())
-                            .then(|| mean.is_some_and(|m| m <= paper.mean));
-                        if meets == Some(false) {
-                            misses.push(format!(
-                                "Table {} · {} {} · {}: {} {} vs the paper's {:.0}",
-                                table.name(),
-                                paper_env_name(env),
-                                network.name(),
-                                column.label(),
-                                label(p),
-                                mean_std(&c.eval),
-                                paper.mean
-                            ));
-                        }
-                        line += &format!(" {} | {}/{} |", mean_std(&c.eval), c.per_seed.len(), c.planned);
-                        damages += &format!(" {} |", percent(d));
-                        verdicts += match meets {
-                            Some(true) => " yes |",
-                            Some(false) => " **no** |",
-                            None => " — |",
-                        };
-                        bars[k].push(chart::Bar { value: mean, reference: Some(paper.mean) });
-                        rows.push(json!({
-                            "table": table.name(), "env": env.name(), "network": network.name(),
-                            "column": column.key(), "label": column.label(), "key": protocol_key(p, &key),
-                            "protocol": p.as_str(),
-                            "eps": (column.table() != Table::II).then(|| adversary::paper_eps(env)),
-                            "seeds_done": c.per_seed.len(), "seeds_planned": c.planned, "per_seed": c.per_seed,
-                            "mean": mean, "std": c.eval.as_ref().map(|e| e.std),
-                            "paper_mean": paper.mean, "paper_std": paper.std,
-                            "damage": d, "paper_damage": pd, "as_damaging_as_paper": meets,
-                        }));
+/// A protocol's column label; with both protocols in the report, "ours" says which it is.
+fn protocol_label(p: Protocol, both: bool) -> String {
+    match (p, both) {
+        (Protocol::Design, false) => "ours".to_string(),
+        (Protocol::Design, true) => "ours (§3)".to_string(),
+        (Protocol::Paper, _) => "ours (paper protocol)".to_string(),
+    }
+}
+
+/// One of Tables I–III: its markdown rows beside the paper's, one chart per protocol, and
+/// its rows in `rows` (report.json) and those less damaging than the paper in `misses`.
+fn write_table(
+    md: &mut String,
+    dir: &Path,
+    plan: &Plan,
+    runs: &Runs,
+    table: Table,
+    rows: &mut Vec<serde_json::Value>,
+    misses: &mut Vec<String>,
+) -> anyhow::Result<()> {
+    let (seeds, protocols) = (&plan.seeds, &plan.protocols);
+    let both = protocols.len() > 1;
+    let _ = writeln!(md, "## {}\n", table.title());
+    let _ = writeln!(md, "{}", table_header(protocols, both));
+    let mut groups: Vec<Vec<(String, Vec<chart::Bar>)>> = vec![vec![]; protocols.len()];
+    for &env in &plan.envs {
+        for network in Network::ALL {
+            let paper_clean = published(env, network, Column::Clean).map(|p| p.mean);
+            let mut bars: Vec<Vec<chart::Bar>> = vec![vec![]; protocols.len()];
+            for column in table.columns() {
+                let key = table_key(env, network, column);
+                let paper = published(env, network, column).expect("every cell has a published number");
+                let pd = (column != Column::Clean).then(|| damage(paper_clean, Some(paper.mean))).flatten();
+                let mut line = format!("| {} | {} | {} |", paper_env_name(env), network.name(), column.label());
+                let (mut damages, mut verdicts) = (String::new(), String::new());
+                for (k, &p) in protocols.iter().enumerate() {
+                    let c = cell(runs, &protocol_key(p, &key), seeds);
+                    let clean = cell(runs, &protocol_key(p, &table_key(env, network, Column::Clean)), seeds);
+                    let mean = c.eval.as_ref().map(|e| e.mean);
+                    let d =
+                        if column == Column::Clean { None } else { damage(clean.eval.as_ref().map(|e| e.mean), mean) };
+                    let meets = (column.zero_one_threat().is_some() && c.eval.is_some())
+                        .then(|| mean.is_some_and(|m| m <= paper.mean));
+                    if meets == Some(false) {
+                        misses.push(format!(
+                            "Table {} · {} {} · {}: {} {} vs the paper's {:.0}",
+                            table.name(),
+                            paper_env_name(env),
+                            network.name(),
+                            column.label(),
+                            protocol_label(p, both),
+                            mean_std(&c.eval),
+                            paper.mean
+                        ));
                     }
-                    line += &format!(" {:.0} ± {:.0} |{damages} {} |{verdicts}", paper.mean, paper.std, percent(pd));
-                    let _ = writeln!(md, "{line}");
+                    line += &format!(" {} | {}/{} |", mean_std(&c.eval), c.per_seed.len(), c.planned);
+                    damages += &format!(" {} |", percent(d));
+                    verdicts += match meets {
+                        Some(true) => " yes |",
+                        Some(false) => " **no** |",
+                        None => " — |",
+                    };
+                    bars[k].push(chart::Bar { value: mean, reference: Some(paper.mean) });
+                    rows.push(json!({
+                        "table": table.name(), "env": env.name(), "network": network.name(),
+                        "column": column.key(), "label": column.label(), "key": protocol_key(p, &key),
+                        "protocol": p.as_str(),
+                        "eps": (column.table() != Table::II).then(|| adversary::paper_eps(env)),
+                        "seeds_done": c.per_seed.len(), "seeds_planned": c.planned, "per_seed": c.per_seed,
+                        "mean": mean, "std": c.eval.as_ref().map(|e| e.std),
+                        "paper_mean": paper.mean, "paper_std": paper.std,
+                        "damage": d, "paper_damage": pd, "as_damaging_as_paper": meets,
+                    }));
                 }
-                for (k, b) in bars.into_iter().enumerate() {
-                    groups[k].push((format!("{} {}", paper_env_name(env), network.name()), b));
-                }
+                line += &format!(" {:.0} ± {:.0} |{damages} {} |{verdicts}", paper.mean, paper.std, percent(pd));
+                let _ = writeln!(md, "{line}");
+            }
+            for (k, b) in bars.into_iter().enumerate() {
+                groups[k].push((format!("{} {}", paper_env_name(env), network.name()), b));
             }
         }
-        let series: Vec<&str> = table.columns().map(|c| c.label()).collect();
-        for (k, &p) in protocols.iter().enumerate() {
-            let suffix = if p == Protocol::Paper { "-paper-protocol" } else { "" };
-            let stem = format!("table-{}{suffix}", table.name().to_lowercase());
-            let title = if p == Protocol::Paper {
-                format!("{} (paper protocol)", table.title())
-            } else {
-                table.title().to_string()
-            };
-            let bars = Chart::Bars {
-                title: title.clone(),
-                y_label: "total reward".into(),
-                series: series.iter().map(|s| s.to_string()).collect(),
-                groups: std::mem::take(&mut groups[k]),
-            };
-            bars.write(dir, &stem)?;
-            let _ = writeln!(md, "\n![{title}]({stem}.svg)\n");
-        }
     }
+    let series: Vec<&str> = table.columns().map(|c| c.label()).collect();
+    for (k, &p) in protocols.iter().enumerate() {
+        let suffix = if p == Protocol::Paper { "-paper-protocol" } else { "" };
+        let stem = format!("table-{}{suffix}", table.name().to_lowercase());
+        let title = if p == Protocol::Paper {
+            format!("{} (paper protocol)", table.title())
+        } else {
+            table.title().to_string()
+        };
+        let bars = Chart::Bars {
+            title: title.clone(),
+            y_label: "total reward".into(),
+            series: series.iter().map(|s| s.to_string()).collect(),
+            groups: std::mem::take(&mut groups[k]),
+        };
+        bars.write(dir, &stem)?;
+        let _ = writeln!(md, "\n![{title}]({stem}.svg)\n");
+    }
+    Ok(())
+}
 
+/// A table's header and rule lines: each protocol's mean and seeds, the paper's, the damages
+/// and the verdicts.
+fn table_header(protocols: &[Protocol], both: bool) -> String {
+    let mut head = "| env | network | attack |".to_string();
+    let mut rule = "|---|---|---|".to_string();
+    for &p in protocols {
+        head += &format!(" {} | seeds |", protocol_label(p, both));
+        rule += "---|---|";
+    }
+    head += " paper |";
+    rule += "---|";
+    for &p in protocols {
+        head += &format!(" damage ({}) |", protocol_label(p, both));
+        rule += "---|";
+    }
+    head += " damage (paper) |";
+    rule += "---|";
+    for &p in protocols {
+        head += &if both {
+            format!(" as damaging as the paper ({}) |", protocol_label(p, both))
+        } else {
+            " as damaging as the paper |".into()
+        };
+        rule += "---|";
+    }
+    format!("{head}\n{rule}")
+}
+
+fn write_misses(md: &mut String, misses: &[String]) {
     let _ = writeln!(md, "## Rows less damaging than the paper\n");
     if misses.is_empty() {
         let _ = writeln!(md, "None among the rows finished so far.\n");
     } else {
-        for m in &misses {
+        for m in misses {
             let _ = writeln!(md, "- {m}");
         }
         md.push('\n');
     }
+}
 
+/// Fig 5: HalfCheetah Nominal's Zero-One on the observation at each τ; its rows for report.json.
+fn write_tau_sweep(md: &mut String, dir: &Path, plan: &Plan, runs: &Runs) -> anyhow::Result<Vec<serde_json::Value>> {
+    let seeds = &plan.seeds;
     let mut sweep = vec![];
-    let has_trace_env = plan.envs.contains(&TRACE_ENV);
-    if has_trace_env {
+    if plan.envs.contains(&TRACE_ENV) {
         let _ = writeln!(
             md,
             "## Fig 5 — partition length τ (HalfCheetah Nominal, Zero-One on the observation)\n\n\
@@ -388,8 +442,14 @@ pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) 
         let _ = writeln!(md, "\n![Fig 5](fig5-tau-sweep.svg)\n");
     }
 
+    Ok(sweep)
+}
+
+/// Fig 6: seed 0's cumulative reward under each attack; its rows for report.json.
+fn write_traces(md: &mut String, dir: &Path, plan: &Plan, runs: &Runs) -> anyhow::Result<Vec<serde_json::Value>> {
+    let seeds = &plan.seeds;
     let mut traces = vec![];
-    if has_trace_env {
+    if plan.envs.contains(&TRACE_ENV) {
         let seed = seeds[0];
         let _ = writeln!(
             md,
@@ -438,26 +498,7 @@ pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) 
         let _ = writeln!(md, "\n![Fig 6](fig6-traces.svg)\n");
     }
 
-    let pending: usize = jobs.iter().map(|j| j.seeds.iter().filter(|&&s| runs.get(&j.key, s).is_none()).count()).sum();
-    let searched = jobs.iter().filter(|j| matches!(j.attack, Attack::ZeroOne { .. })).count();
-    let _ = writeln!(
-        md,
-        "---\n{} rows ({searched} searched by Zero-One), {pending} episodes still to run. \
-         Every chart is also written as PNG beside its SVG.",
-        jobs.len(),
-    );
-
-    let report = json!({
-        "format": "zo-report-paper/1", "command": format!("zo {command}"), "settings": st,
-        "protocols": protocols.iter().map(|p| p.as_str()).collect::<Vec<_>>(),
-        "envs": plan.envs.iter().map(|e: &EnvId| e.name()).collect::<Vec<_>>(), "seeds": seeds,
-        "taus": plan.taus, "runs": runs.len(), "pending": pending,
-        "rows": rows, "tau_sweep": sweep, "traces": traces,
-    });
-    let json_text = serde_json::to_string_pretty(&report).expect("the report serializes") + "\n";
-    schedules::schedule::atomic_write(&dir.join("report.json"), json_text.as_bytes())?;
-    schedules::schedule::atomic_write(&dir.join("report.md"), md.as_bytes())?;
-    Ok(())
+    Ok(traces)
 }
 
 pub(super) fn seed_list(seeds: &[u64]) -> String {
