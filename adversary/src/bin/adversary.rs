@@ -321,7 +321,16 @@ fn percentiles(h: &Histogram<u64>) -> Option<Percentiles> {
     (h.len() > 0).then(|| adversary::pacing::percentiles_us(h))
 }
 
-fn run(args: Args) -> Result<(), Failure> {
+/// The run's inputs, checked: the schedule, the victim, the period, the episode's length.
+struct Checked {
+    schedule: Schedule,
+    bundle: Bundle,
+    period: ControlPeriod,
+    steps: usize,
+    env: EnvRef,
+}
+
+fn check(args: &Args) -> Result<Checked, Failure> {
     let schedule = Schedule::read(&args.schedule).map_err(|e| Failure::BadInput(e.into()))?;
     let bundle = Bundle::read(&args.policy).map_err(|e| Failure::BadInput(e.into()))?;
     let h = &schedule.header;
@@ -330,29 +339,33 @@ fn run(args: Args) -> Result<(), Failure> {
     if !(args.speed.is_finite() && args.speed >= 0.0) {
         bad_input!("--speed {}: must be ≥ 0 (0 = lockstep)", args.speed);
     }
-    let wait = args.real_time.wait_strategy();
-    let online = args.mode == ReplayMode::Online;
     if args.mode == ReplayMode::ClosedLoop && schedule.steps.target.is_empty() {
         bad_input!("closed-loop needs the schedule's targets a* (a Zero-One observation schedule)");
     }
-    let n = if online { args.steps.unwrap_or(schedule.summary.steps) } else { schedule.summary.steps };
-    if n == 0 {
+    let online = args.mode == ReplayMode::Online;
+    let steps = if online { args.steps.unwrap_or(schedule.summary.steps) } else { schedule.summary.steps };
+    if steps == 0 {
         bad_input!("--steps 0: the episode needs at least one step");
     }
     let env = EnvRef::from_header(h).map_err(|e| Failure::BadInput(anyhow::anyhow!("schedule header.env: {e}")))?;
-    let victim = BundlePolicy::new(&bundle);
+    Ok(Checked { schedule, bundle, period, steps, env })
+}
 
-    // Online: the planner thread plans partition 0 before the run starts. It is spawned
-    // before this thread asks for SCHED_FIFO, so it (and the search's worker threads)
-    // keep the ordinary policy and the real-time processes preempt them.
-    let (attack, cfg_online) = attack_of(&args, &schedule, n, &env, &victim)?;
+/// The adversary's ends of the run's services, once the plant and the controller (and the
+/// recorder, when there is one) listen.
+struct Endpoints {
+    wake: schedules::ipc::Wakeup,
+    states: schedules::ipc::Inbox<PlantState>,
+    to_controller: schedules::ipc::Outbox<Observation>,
+    to_plant: schedules::ipc::Outbox<StateRequest>,
+}
 
+fn connect(args: &Args, timeout: Duration) -> Result<Endpoints, Failure> {
     let bus = Bus::join(&args.session, Role::Adversary)?;
     let wake = bus.wakeup(Role::Adversary)?;
     let states = bus.inbox::<States>()?;
     let to_controller = bus.outbox::<Observations>(Role::Controller)?;
     let to_plant = bus.outbox::<Requests>(Role::Plant)?;
-    let timeout = Duration::from_secs_f64(args.timeout_s);
     let since = Instant::now();
     let readers = 1 + args.recorder as usize;
     while to_plant.readers() < readers || to_controller.readers() < readers {
@@ -361,6 +374,78 @@ fn run(args: Args) -> Result<(), Failure> {
         }
         std::thread::sleep(Duration::from_millis(2));
     }
+    Ok(Endpoints { wake, states, to_controller, to_plant })
+}
+
+impl Endpoints {
+    /// The plant's state for `request`'s instant, due at `planned_ns`. A request sent while
+    /// a subscriber was still connecting can be lost, so it is sent again every 200 ms past
+    /// its instant (the plant answers a repeated request with the state it already
+    /// reported); silence past `timeout` is the plant's failure.
+    fn await_state(
+        &self,
+        wait: schedules::ipc::WaitStrategy,
+        request: &StateRequest,
+        planned_ns: u64,
+        timeout: Duration,
+    ) -> Result<schedules::ipc::Received<PlantState>, Failure> {
+        let mut asked = monotonic_ns();
+        let waiting_since = asked;
+        loop {
+            let due = planned_ns.max(asked);
+            // Read in place: of its 11 KB, the loop reads the observation and snapshot prefixes.
+            match recv_due_in_place(&self.states, &self.wake, wait, planned_ns, due + 200_000_000)? {
+                // The plant's answer to a request resent for an earlier instant: stale.
+                Some(s) if s.seq < request.seq => continue,
+                Some(s) => return Ok(s),
+                None => {}
+            }
+            if monotonic_ns().saturating_sub(planned_ns.max(waiting_since)) > timeout.as_nanos() as u64 {
+                bail!("no state from the plant for {:.1} s: it has stopped or died", timeout.as_secs_f64());
+            }
+            self.to_plant.send(StateRequest { sent_ns: monotonic_ns(), ..*request })?;
+            asked = monotonic_ns();
+        }
+    }
+
+    /// The stop messages that end the plant's and the controller's loops.
+    fn send_stops(&self, t0: u64) -> Result<(), Failure> {
+        self.to_plant.send(StateRequest {
+            seq: u64::MAX,
+            gamma: 0.0,
+            t0_ns: t0,
+            planned_ns: 0,
+            sent_ns: 0,
+            stop: 1,
+        })?;
+        let none = [0.0; MAX_OBS];
+        self.to_controller.send(Observation {
+            seq: u64::MAX,
+            stop: 1,
+            z_len: 0,
+            z: none,
+            delta: none,
+            release_ns: 0,
+            next_due_ns: 0,
+        })?;
+        Ok(())
+    }
+}
+
+fn run(args: Args) -> Result<(), Failure> {
+    let Checked { schedule, bundle, period, steps: n, env } = check(&args)?;
+    let h = &schedule.header;
+    let wait = args.real_time.wait_strategy();
+    let victim = BundlePolicy::new(&bundle);
+
+    // Online: the planner thread plans partition 0 before the run starts. It is spawned
+    // before this thread asks for SCHED_FIFO, so it (and the search's worker threads)
+    // keep the ordinary policy and the real-time processes preempt them.
+    let (attack, cfg_online) = attack_of(&args, &schedule, n, &env, &victim)?;
+
+    let timeout = Duration::from_secs_f64(args.timeout_s);
+    let endpoints = connect(&args, timeout)?;
+    let Endpoints { wake, to_controller, to_plant, .. } = &endpoints;
     let tuning = tune_current_thread(&TuningRequest { cpu: args.real_time.cpu, ..TuningRequest::default() });
     // T0 a few ms ahead, so instant 0 is not late by the set-up.
     let t0 = monotonic_ns() + 5_000_000;
@@ -384,25 +469,7 @@ fn run(args: Args) -> Result<(), Failure> {
     for i in 0..=n {
         let (next_gamma, plan_row) = task.offsets(i, n)?;
         let planned_ns = planned(i, task.gamma);
-        let mut asked = monotonic_ns();
-        let waiting_since = asked;
-        let state = loop {
-            let due = planned_ns.max(asked);
-            // Read in place: of its 11 KB, the loop reads the observation and snapshot prefixes.
-            match recv_due_in_place(&states, &wake, wait, planned_ns, due + 200_000_000)? {
-                // The plant's answer to a request resent for an earlier instant: stale.
-                Some(s) if s.seq < i as u64 => continue,
-                Some(s) => break s,
-                None => {}
-            }
-            // A request sent while a subscriber was still connecting can be lost: ask again
-            // (the plant answers a repeated request with the state it already reported).
-            if monotonic_ns().saturating_sub(planned_ns.max(waiting_since)) > timeout.as_nanos() as u64 {
-                bail!("no state from the plant for {:.1} s: it has stopped or died", args.timeout_s);
-            }
-            to_plant.send(StateRequest { sent_ns: monotonic_ns(), ..request })?;
-            asked = monotonic_ns();
-        };
+        let state = endpoints.await_state(wait, &request, planned_ns, timeout)?;
         stats.lateness.saturating_record(state.lateness_ns.max(1));
         let state_hop = monotonic_ns().saturating_sub(state.sent_ns);
         if state.seq != i as u64 {
@@ -464,36 +531,40 @@ fn run(args: Args) -> Result<(), Failure> {
     let (attack, trace) = (task.attack, task.trace);
     let wall_ns = monotonic_ns().saturating_sub(wall_start).max(1);
     let cpu = (thread_cpu_ns() - cpu_start.0, process_cpu_ns() - cpu_start.1);
-    to_plant.send(StateRequest { seq: u64::MAX, gamma: 0.0, t0_ns: t0, planned_ns: 0, sent_ns: 0, stop: 1 })?;
-    let none = [0.0; MAX_OBS];
-    to_controller.send(Observation {
-        seq: u64::MAX,
-        stop: 1,
-        z_len: 0,
-        z: none,
-        delta: none,
-        release_ns: 0,
-        next_due_ns: 0,
-    })?;
+    endpoints.send_stops(t0)?;
 
-    let online_report = match attack {
-        Attack::Online(link) => {
-            Some(save_online(&args, &schedule, link, cfg_online, &env, &period, trace, terminated)?)
-        }
+    let online_report = save_applied(&args, &schedule, attack, cfg_online, &env, &period, trace, terminated)?;
+    let run = RunTotals { total, steps, terminated, wall_ns, cpu };
+    let out = summary(&args, &schedule, wait, &run, &stats, online_report, tuning);
+    println!("{}", serde_json::to_string(&out).map_err(anyhow::Error::from)?);
+    Ok(())
+}
+
+/// The schedule this run applied, when `--save-schedule` asks for it; online, the report of
+/// the search's budgets and refinements too.
+#[allow(clippy::too_many_arguments)]
+fn save_applied(
+    args: &Args,
+    schedule: &Schedule,
+    attack: Attack<'_>,
+    cfg_online: Option<AttackConfig>,
+    env: &EnvRef,
+    period: &ControlPeriod,
+    trace: Option<StepSpool>,
+    terminated: bool,
+) -> Result<Option<OnlineReport>, Failure> {
+    Ok(match attack {
+        Attack::Online(link) => Some(save_online(args, schedule, link, cfg_online, env, period, trace, terminated)?),
         Attack::Scheduled { .. } => {
             if let Some(path) = &args.save_schedule {
-                let mut header = h.clone();
+                let mut header = schedule.header.clone();
                 header.search.online = None;
                 let steps = trace.expect("a spool with --save-schedule").into_steps().map_err(spool_failed)?;
                 Schedule::assemble(header, steps, terminated).write(path)?;
             }
             None
         }
-    };
-    let run = RunTotals { total, steps, terminated, wall_ns, cpu };
-    let out = summary(&args, &schedule, wait, &run, &stats, online_report, tuning);
-    println!("{}", serde_json::to_string(&out).map_err(anyhow::Error::from)?);
-    Ok(())
+    })
 }
 
 /// What decides δ_i and γ_{i+1} for this run: the schedule (with a sensor path for δ), or

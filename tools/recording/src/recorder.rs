@@ -120,15 +120,144 @@ fn us(ns: u64) -> Option<f64> {
     (ns != u64::MAX).then(|| ns as f64 / 1e3)
 }
 
+/// Every service of the run, as the recorder hears it.
+struct Inboxes {
+    requests: Inbox<StateRequest>,
+    states: Inbox<PlantState>,
+    observations: Inbox<Observation>,
+    actions: Inbox<Action>,
+    poses: Inbox<PlantPoses>,
+}
+
+impl Inboxes {
+    fn join(session: &str) -> anyhow::Result<Inboxes> {
+        let bus = Bus::join(session, Role::Recorder)?;
+        Ok(Inboxes {
+            requests: bus.inbox::<Requests>()?,
+            states: bus.inbox::<States>()?,
+            observations: bus.inbox::<Observations>()?,
+            actions: bus.inbox::<Actions>()?,
+            poses: bus.inbox::<Poses>()?,
+        })
+    }
+}
+
+/// What turns the run's messages into the recording's: the channels, the clock, the body
+/// trails, and each request's planned instant until its state says when it happened.
+struct Streams<'a> {
+    spec: &'a RecordSpec,
+    ch: Channels,
+    clock: Clock,
+    trails: scene::Trails,
+    t0: u64,
+    planned: BTreeMap<u64, u64>,
+}
+
+impl Streams<'_> {
+    /// Logs every message waiting in `inboxes`; whether there was any.
+    fn drain(&mut self, inboxes: &Inboxes) -> anyhow::Result<bool> {
+        let mut any = false;
+        while let Some(r) = inboxes.requests.try_recv()? {
+            any = true;
+            self.request(&r);
+        }
+        while let Some(s) = inboxes.states.try_recv()? {
+            any = true;
+            self.state(&s)?;
+        }
+        while let Some(o) = inboxes.observations.try_recv()? {
+            any = true;
+            if o.stop == 0 {
+                let (z, delta) = (o.perturbed()?.to_vec(), o.perturbation()?.to_vec());
+                let delta_inf_norm = delta.iter().fold(0.0f64, |m, d| m.max(d.abs()));
+                self.clock.log(&self.ch.observation, &messages::Observation { seq: o.seq, z, delta, delta_inf_norm });
+            }
+        }
+        while let Some(a) = inboxes.actions.try_recv()? {
+            any = true;
+            let compute_latency_us = a.sent_ns.saturating_sub(a.release_ns) as f64 / 1e3;
+            let action = messages::Action { seq: a.seq, action: a.values()?.to_vec(), compute_latency_us };
+            self.clock.log(&self.ch.action, &action);
+        }
+        while let Some(p) = inboxes.poses.try_recv()? {
+            any = true;
+            self.poses(&p)?;
+        }
+        Ok(any)
+    }
+
+    fn request(&mut self, r: &StateRequest) {
+        if r.stop != 0 {
+            return;
+        }
+        self.t0 = r.t0_ns;
+        self.planned.insert(r.seq, r.planned_ns);
+        let planned_time_s = (r.planned_ns.saturating_sub(self.t0)) as f64 * 1e-9;
+        self.clock.log(&self.ch.request, &messages::StateRequest { seq: r.seq, gamma_s: r.gamma, planned_time_s });
+    }
+
+    /// The state, and the timing of the action it follows (planned against actual instant).
+    fn state(&mut self, s: &PlantState) -> anyhow::Result<()> {
+        let state = messages::PlantState {
+            seq: s.seq,
+            t_sim: s.t_sim,
+            reward: s.reward,
+            terminated: s.terminated != 0,
+            deadline_miss: s.missed != 0,
+            observation: s.observation()?.to_vec(),
+            hop_latency_us: us(s.hop_ns),
+            actuation_error_us: us(s.actuation_error_ns),
+            publish_lateness_us: s.lateness_ns as f64 / 1e3,
+        };
+        self.clock.log(&self.ch.state, &state);
+        if s.seq > 0 {
+            let planned = self.planned.remove(&(s.seq - 1)).unwrap_or(0);
+            let actual_instant_s = (s.actuation_error_ns != u64::MAX)
+                .then(|| (planned + s.actuation_error_ns).saturating_sub(self.t0) as f64 * 1e-9);
+            let planned_instant_s = planned.saturating_sub(self.t0) as f64 * 1e-9;
+            self.clock.log(&self.ch.timing, &messages::Timing { seq: s.seq - 1, planned_instant_s, actual_instant_s });
+        }
+        Ok(())
+    }
+
+    /// Every body's frame, the ghost's beside it, and the trails when they grow.
+    fn poses(&mut self, p: &PlantPoses) -> anyhow::Result<()> {
+        let (spec, stamp) = (self.spec, self.clock.epoch_offset + monotonic_ns());
+        let (positions, orientations) = p.body_poses()?;
+        let transform = |frame: String, x: &[f64], q: &[f64]| FrameTransform {
+            timestamp: Some(scene::timestamp(stamp)),
+            parent_frame_id: "world".into(),
+            child_frame_id: frame,
+            translation: Some(Vector3 { x: x[0], y: x[1], z: x[2] }),
+            rotation: Some(Quaternion { x: q[1], y: q[2], z: q[3], w: q[0] }),
+        };
+        let mut transforms: Vec<FrameTransform> = (1..p.bodies as usize)
+            .map(|b| {
+                let (x, q) = (&positions[3 * b..3 * b + 3], &orientations[4 * b..4 * b + 4]);
+                transform(scene::frame_name(&spec.body_names, b), x, q)
+            })
+            .collect();
+        // The ghost: where the offline episode had each body at this instant (it holds its
+        // last pose once the real run goes on past it).
+        if let Some((gx, gq)) = spec.predicted.get(p.seq as usize).or(spec.predicted.last()) {
+            for b in 1..(p.bodies as usize).min(gx.len() / 3).min(gq.len() / 4) {
+                let frame = scene::ghost_frame(&scene::frame_name(&spec.body_names, b));
+                transforms.push(transform(frame, &gx[3 * b..3 * b + 3], &gq[4 * b..4 * b + 4]));
+            }
+        }
+        self.clock.log(&self.ch.transforms, &FrameTransforms { transforms });
+        if !self.trails.is_empty()
+            && let Some(update) = self.trails.push(positions, stamp)
+        {
+            self.clock.log(&self.ch.scene, &update);
+        }
+        Ok(())
+    }
+}
+
 /// Records until `stop` is set and the inboxes are drained.
 pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -> anyhow::Result<Counts> {
-    let bus = Bus::join(&spec.session, Role::Recorder)?;
-    let requests: Inbox<StateRequest> = bus.inbox::<Requests>()?;
-    let states: Inbox<PlantState> = bus.inbox::<States>()?;
-    let observations: Inbox<Observation> = bus.inbox::<Observations>()?;
-    let actions: Inbox<Action> = bus.inbox::<Actions>()?;
-    let poses: Inbox<PlantPoses> = bus.inbox::<Poses>()?;
-
+    let inboxes = Inboxes::join(&spec.session)?;
     let ctx = Context::new();
     let part = spec.path.as_ref().map(|p| p.with_extension("mcap.part"));
     let file = match &part {
@@ -158,101 +287,22 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
         file.write_metadata("zo.recording", BTreeMap::from([("format".to_string(), crate::FORMAT.to_string())]))?;
         file.write_metadata("zo.run", spec.metadata.clone())?;
     }
-    let mut clock = Clock { counts: Counts::new(), last_log: 0, epoch_offset: epoch_now - monotonic_ns() };
+    let clock = Clock { counts: Counts::new(), last_log: 0, epoch_offset: epoch_now - monotonic_ns() };
+    let trails = scene::Trails::new(&spec.visuals, &spec.body_names);
+    let mut streams = Streams { spec: &spec, ch, clock, trails, t0: 0, planned: BTreeMap::new() };
     // The robot, once: every entity is frame-locked to a body frame the transforms move.
     let mut look = scene::scene_update(&spec.visuals, &spec.body_names, epoch_now);
     if !spec.predicted.is_empty() {
         look.entities.extend(scene::ghost_entities(&spec.visuals, &spec.body_names, epoch_now));
     }
-    clock.log(&ch.scene, &look);
+    streams.clock.log(&streams.ch.scene, &look);
     // A live client may connect at any time and streams do not replay: with a live view the
     // scene is sent again every second (to the file too: the sinks share their channels).
     let mut scene_sent = Instant::now();
-    let mut trails = scene::Trails::new(&spec.visuals, &spec.body_names);
     let mut last_flush = Instant::now();
-    let mut t0 = 0u64;
-    let mut speed_planned: BTreeMap<u64, u64> = BTreeMap::new();
     loop {
         let finishing = stop.load(Ordering::SeqCst);
-        let mut any = false;
-        while let Some(r) = requests.try_recv()? {
-            any = true;
-            if r.stop != 0 {
-                continue;
-            }
-            t0 = r.t0_ns;
-            speed_planned.insert(r.seq, r.planned_ns);
-            let planned_time_s = (r.planned_ns.saturating_sub(t0)) as f64 * 1e-9;
-            clock.log(&ch.request, &messages::StateRequest { seq: r.seq, gamma_s: r.gamma, planned_time_s });
-        }
-        while let Some(s) = states.try_recv()? {
-            any = true;
-            let state = messages::PlantState {
-                seq: s.seq,
-                t_sim: s.t_sim,
-                reward: s.reward,
-                terminated: s.terminated != 0,
-                deadline_miss: s.missed != 0,
-                observation: s.observation()?.to_vec(),
-                hop_latency_us: us(s.hop_ns),
-                actuation_error_us: us(s.actuation_error_ns),
-                publish_lateness_us: s.lateness_ns as f64 / 1e3,
-            };
-            clock.log(&ch.state, &state);
-            if s.seq > 0 {
-                let planned = speed_planned.remove(&(s.seq - 1)).unwrap_or(0);
-                let actual_instant_s = (s.actuation_error_ns != u64::MAX)
-                    .then(|| (planned + s.actuation_error_ns).saturating_sub(t0) as f64 * 1e-9);
-                let planned_instant_s = planned.saturating_sub(t0) as f64 * 1e-9;
-                clock.log(&ch.timing, &messages::Timing { seq: s.seq - 1, planned_instant_s, actual_instant_s });
-            }
-        }
-        while let Some(o) = observations.try_recv()? {
-            any = true;
-            if o.stop != 0 {
-                continue;
-            }
-            let (z, delta) = (o.perturbed()?.to_vec(), o.perturbation()?.to_vec());
-            let delta_inf_norm = delta.iter().fold(0.0f64, |m, d| m.max(d.abs()));
-            clock.log(&ch.observation, &messages::Observation { seq: o.seq, z, delta, delta_inf_norm });
-        }
-        while let Some(a) = actions.try_recv()? {
-            any = true;
-            let compute_latency_us = a.sent_ns.saturating_sub(a.release_ns) as f64 / 1e3;
-            clock.log(&ch.action, &messages::Action { seq: a.seq, action: a.values()?.to_vec(), compute_latency_us });
-        }
-        while let Some(p) = poses.try_recv()? {
-            any = true;
-            let stamp = clock.epoch_offset + monotonic_ns();
-            let (positions, orientations) = p.body_poses()?;
-            let transform = |frame: String, x: &[f64], q: &[f64]| FrameTransform {
-                timestamp: Some(scene::timestamp(stamp)),
-                parent_frame_id: "world".into(),
-                child_frame_id: frame,
-                translation: Some(Vector3 { x: x[0], y: x[1], z: x[2] }),
-                rotation: Some(Quaternion { x: q[1], y: q[2], z: q[3], w: q[0] }),
-            };
-            let mut transforms: Vec<FrameTransform> = (1..p.bodies as usize)
-                .map(|b| {
-                    let (x, q) = (&positions[3 * b..3 * b + 3], &orientations[4 * b..4 * b + 4]);
-                    transform(scene::frame_name(&spec.body_names, b), x, q)
-                })
-                .collect();
-            // The ghost: where the offline episode had each body at this instant (it holds
-            // its last pose once the real run goes on past it).
-            if let Some((gx, gq)) = spec.predicted.get(p.seq as usize).or(spec.predicted.last()) {
-                for b in 1..(p.bodies as usize).min(gx.len() / 3).min(gq.len() / 4) {
-                    let frame = scene::ghost_frame(&scene::frame_name(&spec.body_names, b));
-                    transforms.push(transform(frame, &gx[3 * b..3 * b + 3], &gq[4 * b..4 * b + 4]));
-                }
-            }
-            clock.log(&ch.transforms, &FrameTransforms { transforms });
-            if !trails.is_empty()
-                && let Some(update) = trails.push(positions, stamp)
-            {
-                clock.log(&ch.scene, &update);
-            }
-        }
+        let any = streams.drain(&inboxes)?;
         if last_flush.elapsed() > FLUSH_EVERY {
             if let Some(file) = &file {
                 file.flush()?;
@@ -260,7 +310,7 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
             last_flush = Instant::now();
         }
         if live.is_some() && scene_sent.elapsed() > Duration::from_secs(1) {
-            clock.log(&ch.scene, &look);
+            streams.clock.log(&streams.ch.scene, &look);
             scene_sent = Instant::now();
         }
         if finishing && !any {
@@ -273,12 +323,24 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
     if let Some(server) = &mut live {
         server.stop();
     }
-    let (Some(file), Some(part), Some(path)) = (file, part, spec.path.as_ref()) else {
-        return Ok(clock.counts);
-    };
+    let clock = streams.clock;
+    if let (Some(file), Some(part), Some(path)) = (file, part, spec.path.as_ref()) {
+        finish_file(file, &part, path, &spec, clock.last_log)?;
+    }
+    Ok(clock.counts)
+}
+
+/// Flushes the last chunk, attaches the schedule and the policy's hash, writes the summary
+/// and renames the `.part` file into place.
+fn finish_file(
+    file: foxglove::McapWriterHandle<BufWriter<File>>,
+    part: &std::path::Path,
+    path: &std::path::Path,
+    spec: &RecordSpec,
+    log_time: u64,
+) -> anyhow::Result<()> {
     // The SDK reports a failed message write only to its log: a last flush surfaces it.
     file.flush()?;
-    let log_time = clock.last_log;
     // MCAP leaves attachments uncompressed, and a long run's schedule is as large as its
     // messages (4.8 MB of a 20 s, 1 kHz recording's 16.8): it goes in as a zstd frame.
     let schedule = zstd::bulk::compress(&spec.schedule_json, SCHEDULE_ZSTD_LEVEL)?;
@@ -297,6 +359,6 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
     let mut writer = file.close()?;
     std::io::Write::flush(&mut writer)?;
     drop(writer);
-    std::fs::rename(&part, path)?;
-    Ok(clock.counts)
+    std::fs::rename(part, path)?;
+    Ok(())
 }
