@@ -18,6 +18,7 @@
 //! `actor.mu`, squashed by tanh and mapped onto the bounds (`unscale_action`); TD3:
 //! `actor.mu`, an MLP ending in Tanh, mapped onto the bounds the same way.
 
+use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use base64::Engine;
@@ -105,53 +106,99 @@ pub fn import_bytes(
     let policy = Checkpoint::from_bytes(entry("policy.pth")?, &model.join("policy.pth"))?;
     let sd = policy.state_dict(&policy.root)?;
 
-    let algorithm = if sd.contains_key("mlp_extractor.policy_net.0.weight") || sd.contains_key("action_net.weight") {
+    let algorithm = algorithm_of(&sd).map_err(layout)?;
+    if sd.keys().any(|k| k.starts_with("mlp_extractor.shared_net")) {
+        return Err(layout("shared actor-critic layers (SB3 < 1.8) are not supported".into()));
+    }
+    let activation = activation(&data, algorithm).map_err(layout)?;
+
+    let (low, high) = check_spaces(&data, env).map_err(layout)?;
+
+    let layers = policy_layers(&sd, algorithm, activation, &low, &high).map_err(layout)?;
+
+    let normalizer = match vecnormalize {
+        Some((bytes, path)) => vec_normalizer(bytes, path, env.obs_dim)?,
+        None => Normalizer { mean: vec![0.0; env.obs_dim], std: vec![1.0; env.obs_dim], eps: 0.0, clip: f64::MAX },
+    };
+    let source = format!(
+        "Stable-Baselines3 {} model {}{}",
+        algorithm.name(),
+        model.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+        vecnormalize
+            .map(|(_, p)| format!(
+                " with {}",
+                p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
+            ))
+            .unwrap_or_default()
+    );
+    let meta = BundleMeta {
+        role: Role::Victim,
+        env: env.name.clone(),
+        normalizer,
+        action_low: env.action_low.clone(),
+        action_high: env.action_high.clone(),
+        source,
+    };
+    let network = Network { pad: vec![], layers };
+    let bundle = Bundle::new(meta, network)?;
+    Ok(Imported { bundle, algorithm, activation, normalized: vecnormalize.is_some() })
+}
+
+/// Which algorithm's actor the state dict holds, from its keys.
+fn algorithm_of(sd: &HashMap<String, Tensor>) -> Result<Algorithm, String> {
+    Ok(if sd.contains_key("mlp_extractor.policy_net.0.weight") || sd.contains_key("action_net.weight") {
         Algorithm::ActorCritic
     } else if sd.contains_key("actor.latent_pi.0.weight") || sd.contains_key("actor.mu.weight") {
         Algorithm::Sac
     } else if sd.contains_key("actor.mu.0.weight") {
         Algorithm::Td3
     } else {
-        return Err(layout("the state dict is none of PPO/A2C, SAC or TD3 with MlpPolicy".into()));
-    };
-    if sd.keys().any(|k| k.starts_with("mlp_extractor.shared_net")) {
-        return Err(layout("shared actor-critic layers (SB3 < 1.8) are not supported".into()));
-    }
-    let activation = activation(&data, algorithm).map_err(layout)?;
+        return Err("the state dict is none of PPO/A2C, SAC or TD3 with MlpPolicy".into());
+    })
+}
 
+/// The model's spaces, from `data`'s readable fields, against the env's: its action bounds.
+fn check_spaces(data: &serde_json::Value, env: &EnvInfo) -> Result<(Vec<f64>, Vec<f64>), String> {
     // The spaces, from their readable fields.
-    let obs_shape = shape(&data["observation_space"]).map_err(|m| layout(format!("observation_space: {m}")))?;
-    let (low, high) = action_bounds(&data["action_space"]).map_err(|m| layout(format!("action_space: {m}")))?;
+    let obs_shape = shape(&data["observation_space"]).map_err(|m| format!("observation_space: {m}"))?;
+    let (low, high) = action_bounds(&data["action_space"]).map_err(|m| format!("action_space: {m}"))?;
     if obs_shape != [env.obs_dim] {
-        return Err(layout(format!(
-            "the model observes shape {obs_shape:?} but {} observes {}",
-            env.name, env.obs_dim
-        )));
+        return Err(format!("the model observes shape {obs_shape:?} but {} observes {}", env.name, env.obs_dim));
     }
     if low.len() != env.action_low.len() {
-        return Err(layout(format!(
+        return Err(format!(
             "the model acts with {} actions but {} takes {}",
             low.len(),
             env.name,
             env.action_low.len()
-        )));
+        ));
     }
     if let Some(i) = (0..low.len()).find(|&i| low[i] != env.action_low[i] || high[i] != env.action_high[i]) {
-        return Err(layout(format!(
+        return Err(format!(
             "action {i}: the model's bounds [{}, {}] are not {}'s [{}, {}]",
             low[i], high[i], env.name, env.action_low[i], env.action_high[i]
-        )));
+        ));
     }
+    Ok((low, high))
+}
 
-    let tensor = |name: &str| -> Result<&Tensor, Sb3Error> {
-        sd.get(name).ok_or_else(|| layout(format!("the state dict has no {name}")))
-    };
-    let dense = |prefix: &str, activation: Activation| -> Result<Layer, Sb3Error> {
+/// The actor as dense layers: the hidden stack, the output layer with its squash, and for
+/// SAC and TD3 the affine map of [−1, 1] onto the action bounds.
+fn policy_layers(
+    sd: &HashMap<String, Tensor>,
+    algorithm: Algorithm,
+    activation: Activation,
+    low: &[f64],
+    high: &[f64],
+) -> Result<Vec<Layer>, String> {
+    let tensor =
+        |name: &str| -> Result<&Tensor, String> { sd.get(name).ok_or_else(|| format!("the state dict has no {name}")) };
+    let dense = |prefix: &str, activation: Activation| -> Result<Layer, String> {
         let (w, b) = (tensor(&format!("{prefix}.weight"))?, tensor(&format!("{prefix}.bias"))?);
-        crate::atla::dense_layer(prefix, w, b, activation).map_err(layout)
+        crate::atla::dense_layer(prefix, w, b, activation)
     };
     // nn.Sequential numbering: Linear at 0, activation at 1, Linear at 2, ...
-    let sequential = |prefix: &str, activation: Activation| -> Result<Vec<Layer>, Sb3Error> {
+    let sequential = |prefix: &str, activation: Activation| -> Result<Vec<Layer>, String> {
         let mut layers = vec![];
         let mut k = 0;
         while sd.contains_key(&format!("{prefix}.{k}.weight")) {
@@ -181,7 +228,7 @@ pub fn import_bytes(
         }
     };
     if layers.is_empty() {
-        return Err(layout("the policy network has no layers".into()));
+        return Err("the policy network has no layers".into());
     }
     // SAC and TD3 squash into [−1, 1] and `unscale_action` maps that onto the bounds:
     // low + ½(a + 1)(high − low), a diagonal affine layer (left out for [−1, 1] itself).
@@ -194,33 +241,7 @@ pub fn import_bytes(
         let bias = (0..n).map(|i| (low[i] + 0.5 * (high[i] - low[i])) as f32).collect();
         layers.push(Layer::Dense { inputs: n, outputs: n, weight, bias, activation: Activation::Identity });
     }
-
-    let normalizer = match vecnormalize {
-        Some((bytes, path)) => vec_normalizer(bytes, path, env.obs_dim)?,
-        None => Normalizer { mean: vec![0.0; env.obs_dim], std: vec![1.0; env.obs_dim], eps: 0.0, clip: f64::MAX },
-    };
-    let source = format!(
-        "Stable-Baselines3 {} model {}{}",
-        algorithm.name(),
-        model.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
-        vecnormalize
-            .map(|(_, p)| format!(
-                " with {}",
-                p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default()
-            ))
-            .unwrap_or_default()
-    );
-    let meta = BundleMeta {
-        role: Role::Victim,
-        env: env.name.clone(),
-        normalizer,
-        action_low: env.action_low.clone(),
-        action_high: env.action_high.clone(),
-        source,
-    };
-    let network = Network { pad: vec![], layers };
-    let bundle = Bundle::new(meta, network)?;
-    Ok(Imported { bundle, algorithm, activation, normalized: vecnormalize.is_some() })
+    Ok(layers)
 }
 
 /// `policy_kwargs["activation_fn"]`, or the algorithm's default.

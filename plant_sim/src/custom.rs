@@ -102,6 +102,131 @@ pub struct SpecPlant {
     readings: Readings,
 }
 
+/// Turns a spec file's quantities into the model's slices while `SpecPlant::new` reads it:
+/// each error names the field, and the values the reward reads get their slots.
+struct Resolver<'a> {
+    sim: &'a Sim,
+    path: &'a std::path::Path,
+    /// Whether a quantity reads the external contact forces (`cfrc_ext`, computed on demand).
+    needs_rne: bool,
+    value_quantities: Vec<(usize, Quantity)>,
+    slots: usize,
+}
+
+impl Resolver<'_> {
+    fn err(&self, msg: String) -> PlantError {
+        PlantError::Spec { path: self.path.to_path_buf(), msg }
+    }
+
+    fn resolve(&mut self, field: String, text: &str) -> Result<Quantity, PlantError> {
+        let q = quantity(self.sim, text).map_err(|m| self.err(format!("{field}: {m}")))?;
+        self.needs_rne |= [Some(q.a), q.minus].iter().flatten().any(|s| s.source == Source::Array(Array::CfrcExt));
+        Ok(q)
+    }
+
+    /// A slot in the values read after each step, for a quantity the reward uses.
+    fn slot(&mut self, q: Quantity) -> usize {
+        let at = self.slots;
+        self.slots += q.len();
+        self.value_quantities.push((at, q));
+        at
+    }
+
+    fn observation(&mut self, items: &[crate::spec::ObservationItem]) -> Result<Vec<ObsTerm>, PlantError> {
+        if items.is_empty() {
+            return Err(self.err("observation: lists no quantity".into()));
+        }
+        let mut obs = vec![];
+        for (i, item) in items.iter().enumerate() {
+            let q = self.resolve(format!("observation[{i}].of"), &item.of)?;
+            if let Some(c) = item.clip
+                && !(c > 0.0)
+            {
+                return Err(self.err(format!("observation[{i}].clip: {c} must be > 0")));
+            }
+            obs.push(ObsTerm { q, clip: item.clip, map: item.map });
+        }
+        Ok(obs)
+    }
+
+    fn reward_term(&mut self, i: usize, r: &crate::spec::RewardItem) -> Result<Term, PlantError> {
+        let field = |k: &str| format!("reward[{i}].{k}");
+        let kinds = [
+            r.forward_velocity.is_some(),
+            r.constant.is_some(),
+            r.ctrl_cost.is_some(),
+            r.square.is_some(),
+            r.norm.is_some(),
+        ];
+        if kinds.iter().filter(|&&k| k).count() != 1 {
+            return Err(self
+                .err(format!("reward[{i}]: give exactly one of forward_velocity, constant, ctrl_cost, square, norm")));
+        }
+        let weight = r.weight.unwrap_or(1.0);
+        if !weight.is_finite() {
+            return Err(self.err(format!("{}: {weight} is not a finite number", field("weight"))));
+        }
+        let scalar = |me: &Self, q: &Quantity, k: &str| -> Result<(), PlantError> {
+            if q.len() != 1 {
+                return Err(me.err(format!("{}: needs one entry, `{}` has {}", field(k), k, q.len())));
+            }
+            Ok(())
+        };
+        Ok(if let Some(text) = &r.forward_velocity {
+            let q = self.resolve(field("forward_velocity"), text)?;
+            scalar(self, &q, "forward_velocity")?;
+            Term::Forward { slot: self.slot(q), weight }
+        } else if let Some(c) = r.constant {
+            Term::Constant(c)
+        } else if let Some(w) = r.ctrl_cost {
+            Term::CtrlCost(w)
+        } else if let Some(text) = &r.square {
+            let q = self.resolve(field("square"), text)?;
+            scalar(self, &q, "square")?;
+            Term::Square { slot: self.slot(q), weight, offset: r.offset.unwrap_or(0.0) }
+        } else {
+            let q = self.resolve(field("norm"), r.norm.as_deref().unwrap_or_default())?;
+            let len = q.len();
+            Term::Norm { slot: self.slot(q), len, weight, at: r.at.unwrap_or(When::After) }
+        })
+    }
+
+    fn conditions(&mut self, items: &[crate::spec::HealthyItem]) -> Result<Vec<Condition>, PlantError> {
+        let mut conditions = vec![];
+        for (i, h) in items.iter().enumerate() {
+            let q = self.resolve(format!("healthy[{i}].of"), &h.of)?;
+            if h.above.is_none() && h.below.is_none() && h.within.is_none() && !h.finite {
+                return Err(self.err(format!("healthy[{i}]: give above, below, within or finite = true")));
+            }
+            conditions.push(Condition {
+                q,
+                above: h.above,
+                below: h.below,
+                within: h.within,
+                finite: h.finite,
+                inclusive: h.inclusive,
+            });
+        }
+        Ok(conditions)
+    }
+
+    /// A goal drawn at reset (Reacher's target): two qpos entries and a radius.
+    fn goal(&mut self, goal: Option<&crate::spec::GoalSpec>) -> Result<Option<(usize, usize, f64)>, PlantError> {
+        let Some(g) = goal else { return Ok(None) };
+        let q = self.resolve("reset.goal.of".into(), &g.of)?;
+        if q.len() != 2 || q.minus.is_some() || q.a.source != Source::Array(Array::Qpos) {
+            return Err(self.err("reset.goal.of: must name two qpos entries, e.g. `qpos[-2:]`".into()));
+        }
+        if self.sim.nq() != self.sim.nv() {
+            return Err(self.err("reset.goal: needs nq = nv, to zero the goal's velocities".into()));
+        }
+        if !(g.radius > 0.0) {
+            return Err(self.err(format!("reset.goal.radius: {} must be > 0", g.radius)));
+        }
+        Ok(Some((q.a.start, q.a.end, g.radius)))
+    }
+}
+
 impl SpecPlant {
     /// Compiles the spec's model and resolves every quantity it names.
     pub fn new(spec: Arc<LoadedSpec>) -> Result<SpecPlant, PlantError> {
@@ -125,112 +250,12 @@ impl SpecPlant {
                 "mjcf: actuator {i} has no control range (set ctrllimited and ctrlrange): the attack needs bounds"
             )));
         }
-
-        let mut needs_rne = false;
-        let mut resolve = |field: String, text: &str| -> Result<Quantity, PlantError> {
-            let q = quantity(&sim, text).map_err(|m| err(format!("{field}: {m}")))?;
-            needs_rne |= [Some(q.a), q.minus].iter().flatten().any(|s| s.source == Source::Array(Array::CfrcExt));
-            Ok(q)
-        };
-        if file.observation.is_empty() {
-            return Err(err("observation: lists no quantity".into()));
-        }
-        let mut obs = vec![];
-        for (i, item) in file.observation.iter().enumerate() {
-            let q = resolve(format!("observation[{i}].of"), &item.of)?;
-            if let Some(c) = item.clip
-                && !(c > 0.0)
-            {
-                return Err(err(format!("observation[{i}].clip: {c} must be > 0")));
-            }
-            obs.push(ObsTerm { q, clip: item.clip, map: item.map });
-        }
+        let mut r = Resolver { sim: &sim, path: &spec.path, needs_rne: false, value_quantities: vec![], slots: 0 };
+        let obs = r.observation(&file.observation)?;
         let obs_dim = obs.iter().map(|o| o.q.len()).sum();
-
-        let mut value_quantities = vec![];
-        let mut slots = 0;
-        let mut slot_for = |q: Quantity, value_quantities: &mut Vec<(usize, Quantity)>| {
-            let at = slots;
-            slots += q.len();
-            value_quantities.push((at, q));
-            at
-        };
-        let mut terms = vec![];
-        for (i, r) in file.reward.iter().enumerate() {
-            let field = |k: &str| format!("reward[{i}].{k}");
-            let kinds = [
-                r.forward_velocity.is_some(),
-                r.constant.is_some(),
-                r.ctrl_cost.is_some(),
-                r.square.is_some(),
-                r.norm.is_some(),
-            ];
-            if kinds.iter().filter(|&&k| k).count() != 1 {
-                return Err(err(format!(
-                    "reward[{i}]: give exactly one of forward_velocity, constant, ctrl_cost, square, norm"
-                )));
-            }
-            let weight = r.weight.unwrap_or(1.0);
-            if !weight.is_finite() {
-                return Err(err(format!("{}: {weight} is not a finite number", field("weight"))));
-            }
-            let scalar = |q: &Quantity, k: &str| -> Result<(), PlantError> {
-                if q.len() != 1 {
-                    return Err(err(format!("{}: needs one entry, `{}` has {}", field(k), k, q.len())));
-                }
-                Ok(())
-            };
-            let term = if let Some(text) = &r.forward_velocity {
-                let q = resolve(field("forward_velocity"), text)?;
-                scalar(&q, "forward_velocity")?;
-                Term::Forward { slot: slot_for(q, &mut value_quantities), weight }
-            } else if let Some(c) = r.constant {
-                Term::Constant(c)
-            } else if let Some(w) = r.ctrl_cost {
-                Term::CtrlCost(w)
-            } else if let Some(text) = &r.square {
-                let q = resolve(field("square"), text)?;
-                scalar(&q, "square")?;
-                Term::Square { slot: slot_for(q, &mut value_quantities), weight, offset: r.offset.unwrap_or(0.0) }
-            } else {
-                let q = resolve(field("norm"), r.norm.as_deref().unwrap_or_default())?;
-                let len = q.len();
-                Term::Norm { slot: slot_for(q, &mut value_quantities), len, weight, at: r.at.unwrap_or(When::After) }
-            };
-            terms.push(term);
-        }
-
-        let mut conditions = vec![];
-        for (i, h) in file.healthy.iter().enumerate() {
-            let q = resolve(format!("healthy[{i}].of"), &h.of)?;
-            if h.above.is_none() && h.below.is_none() && h.within.is_none() && !h.finite {
-                return Err(err(format!("healthy[{i}]: give above, below, within or finite = true")));
-            }
-            conditions.push(Condition {
-                q,
-                above: h.above,
-                below: h.below,
-                within: h.within,
-                finite: h.finite,
-                inclusive: h.inclusive,
-            });
-        }
-        let goal = match &file.reset.goal {
-            None => None,
-            Some(g) => {
-                let q = resolve("reset.goal.of".into(), &g.of)?;
-                if q.len() != 2 || q.minus.is_some() || q.a.source != Source::Array(Array::Qpos) {
-                    return Err(err("reset.goal.of: must name two qpos entries, e.g. `qpos[-2:]`".into()));
-                }
-                if sim.nq() != sim.nv() {
-                    return Err(err("reset.goal: needs nq = nv, to zero the goal's velocities".into()));
-                }
-                if !(g.radius > 0.0) {
-                    return Err(err(format!("reset.goal.radius: {} must be > 0", g.radius)));
-                }
-                Some((q.a.start, q.a.end, g.radius))
-            }
-        };
+        let terms = file.reward.iter().enumerate().map(|(i, term)| r.reward_term(i, term)).collect::<Result<_, _>>()?;
+        let conditions = r.conditions(&file.healthy)?;
+        let goal = r.goal(file.reset.goal.as_ref())?;
         for (k, v) in
             [("reset.position_noise", file.reset.position_noise), ("reset.velocity_noise", file.reset.velocity_noise)]
         {
@@ -238,6 +263,7 @@ impl SpecPlant {
                 return Err(err(format!("{k}: {v} must be a finite number ≥ 0")));
             }
         }
+        let Resolver { needs_rne, value_quantities, slots, .. } = r;
         let name: &'static str = Box::leak(file.name.clone().into_boxed_str());
         let readings = Readings { obs: vec![0.0; obs_dim], values: vec![0.0; slots], healthy: true };
         let mut plant = SpecPlant {

@@ -5,9 +5,9 @@ use std::path::Path;
 
 use controller::bundle::Role;
 use controller::{ActionSequence, BundlePolicy, Policy};
-use plant_sim::{EpisodeKind, InitialState, Plant, Termination, random_actions, rollout_until};
+use plant_sim::{AnyPlant, EpisodeKind, InitialState, Plant, Termination, random_actions, rollout_until};
 use schedules::protocol::{PAPER_PERIOD, PAPER_TAU, Protocol};
-use schedules::timing::Integration;
+use schedules::timing::{ControlPeriod, Integration};
 use serde_json::json;
 
 use crate::cli::RolloutArgs;
@@ -34,7 +34,29 @@ pub fn run(args: RolloutArgs) -> CmdResult {
 
     // Everything the user gave is read and checked before the episode starts.
     let init: Option<InitialState> = args.init.as_deref().map(|p| read_json(p, "INIT")).transpose()?;
-    let (mut policy, steps): (Box<dyn Policy>, usize) = match (&args.actions, args.random_actions, &args.policy) {
+    let (mut policy, steps) = policy_of(&args, &plant)?;
+    let gamma = offsets_of(&args, &period, steps, paper_timing)?;
+    match (&init, args.seed) {
+        (Some(init), _) => plant.reset_to(init).map_err(|e| in_file(args.init.as_deref().unwrap(), e))?,
+        (None, Some(seed)) => plant.reset_from_seed(seed),
+        (None, None) => unreachable!("clap requires --seed or --init"),
+    }
+
+    let kind = if args.gamma.is_some() { EpisodeKind::Jitter } else { EpisodeKind::Baseline };
+    let stop = Termination::of(args.protocol, args.env.builtin(), kind);
+    let episode = rollout_until(&mut plant, steps, &gamma, timing, stop, |_, obs, action| {
+        policy.act(obs, action);
+        Ok(())
+    })
+    .bad_input("rollout refused its input")?;
+
+    print_episode(&args, &episode, timing, &period, steps, plant.time());
+    Ok(())
+}
+
+/// What acts: the action file, seeded random actions or the policy bundle; and how many steps.
+fn policy_of(args: &RolloutArgs, plant: &AnyPlant) -> CmdResult<(Box<dyn Policy>, usize)> {
+    Ok(match (&args.actions, args.random_actions, &args.policy) {
         (Some(path), _, _) => {
             let actions: Vec<Vec<f64>> = read_json(path, "ACTIONS")?;
             for (i, a) in actions.iter().enumerate() {
@@ -52,49 +74,51 @@ pub fn run(args: RolloutArgs) -> CmdResult {
         }
         (None, Some(seed), _) => {
             let steps = args.steps.unwrap_or(DEFAULT_STEPS);
-            (Box::new(ActionSequence::new(random_actions(&plant, steps, seed))), steps)
+            (Box::new(ActionSequence::new(random_actions(plant, steps, seed))), steps)
         }
         (None, None, Some(path)) => {
-            let bundle = load_bundle(path, &plant, Role::Victim)?;
+            let bundle = load_bundle(path, plant, Role::Victim)?;
             (Box::new(BundlePolicy::new(&bundle)), args.steps.unwrap_or(DEFAULT_STEPS))
         }
         (None, None, None) => unreachable!("clap requires --actions, --random-actions or --policy"),
-    };
-    let gamma = match args.gamma.as_deref() {
+    })
+}
+
+/// The offsets γ `--gamma` names: none, alternating, random:SEED or a file (checked
+/// against the period).
+fn offsets_of(args: &RolloutArgs, period: &ControlPeriod, steps: usize, paper_timing: bool) -> CmdResult<Vec<f64>> {
+    Ok(match args.gamma.as_deref() {
         None => vec![],
-        Some("alternating") if paper_timing => adversary::jitter::alternating_paper(&period, steps, PAPER_TAU),
-        Some("alternating") => adversary::jitter::alternating(&period, steps),
+        Some("alternating") if paper_timing => adversary::jitter::alternating_paper(period, steps, PAPER_TAU),
+        Some("alternating") => adversary::jitter::alternating(period, steps),
         Some(spec) if spec.starts_with("random:") => {
             let seed = spec["random:".len()..]
                 .parse::<u64>()
                 .bad_input(format!("--gamma {spec}: expected random:SEED with an integer seed"))?;
             if paper_timing {
-                adversary::jitter::random_paper(&period, steps, seed, PAPER_TAU)
+                adversary::jitter::random_paper(period, steps, seed, PAPER_TAU)
             } else {
-                adversary::jitter::random(&period, steps, seed)
+                adversary::jitter::random(period, steps, seed)
             }
         }
         Some(path) => {
             let path = Path::new(path);
             let gamma: Vec<f64> = read_json(path, "GAMMA")?;
-            plant_sim::rollout::check_offsets(&period, &gamma, steps).map_err(|e| in_file(path, e))?;
+            plant_sim::rollout::check_offsets(period, &gamma, steps).map_err(|e| in_file(path, e))?;
             gamma
         }
-    };
-    match (&init, args.seed) {
-        (Some(init), _) => plant.reset_to(init).map_err(|e| in_file(args.init.as_deref().unwrap(), e))?,
-        (None, Some(seed)) => plant.reset_from_seed(seed),
-        (None, None) => unreachable!("clap requires --seed or --init"),
-    }
-
-    let kind = if args.gamma.is_some() { EpisodeKind::Jitter } else { EpisodeKind::Baseline };
-    let stop = Termination::of(args.protocol, args.env.builtin(), kind);
-    let episode = rollout_until(&mut plant, steps, &gamma, timing, stop, |_, obs, action| {
-        policy.act(obs, action);
-        Ok(())
     })
-    .bad_input("rollout refused its input")?;
+}
 
+/// The episode as `--json` or as three lines for a person.
+fn print_episode(
+    args: &RolloutArgs,
+    episode: &plant_sim::rollout::Episode,
+    timing: Integration,
+    period: &ControlPeriod,
+    steps: usize,
+    simulated_s: f64,
+) {
     if args.json {
         let out = json!({
             "env": episode.env,
@@ -128,7 +152,7 @@ pub fn run(args: RolloutArgs) -> CmdResult {
             "  {} of {steps} steps{}, {:.3} s simulated",
             episode.steps,
             if episode.terminated { " (terminated: unhealthy)" } else { "" },
-            plant.time()
+            simulated_s
         );
         say!(
             "  total reward {:.3}   mean per step {:.4}",
@@ -139,5 +163,4 @@ pub fn run(args: RolloutArgs) -> CmdResult {
             say!("  warning: MuJoCo reported {} unstable states (it resets them)", episode.divergences);
         }
     }
-    Ok(())
 }

@@ -140,6 +140,47 @@ fn run_episode(plant: &mut AnyPlant, policy: &mut BundlePolicy, seed: u64, steps
     Episode { shaped, stats }
 }
 
+/// ARS subtracts the survival bonus of the envs that can fall (Mania et al. §3): what a
+/// training return leaves out. The rejoin task pays none; a spec plant that can fall, its
+/// constant reward terms.
+fn alive_bonus(env: &EnvRef) -> f64 {
+    match env {
+        EnvRef::Builtin(e) if matches!(e, EnvId::HopperV4 | EnvId::Walker2dV4 | EnvId::AntV4) => 1.0,
+        EnvRef::Spec(s) if !s.file.healthy.is_empty() => s.file.reward.iter().filter_map(|r| r.constant).sum(),
+        _ => 0.0,
+    }
+}
+
+/// One ARS V2-t step: the `top` directions by max(r⁺, r⁻) (ties by index), θ += α/(b·σ_R)
+/// Σ (r⁺ − r⁻) δ_k, σ_R the population std of the selected returns.
+fn ars_update(theta: &mut [f64], deltas: &[Vec<f64>], plus: &[f64], minus: &[f64], top: usize, step_size: f64) {
+    let mut order: Vec<usize> = (0..plus.len()).collect();
+    order.sort_by(|&a, &b| plus[b].max(minus[b]).total_cmp(&plus[a].max(minus[a])).then(a.cmp(&b)));
+    let top = &order[..top];
+    let selected: Vec<f64> = top.iter().flat_map(|&k| [plus[k], minus[k]]).collect();
+    let (_, sigma) = adversary::eval::mean_std(&selected);
+    let scale = step_size / (top.len() as f64 * if sigma > 0.0 { sigma } else { 1.0 });
+    for &k in top {
+        let w = scale * (plus[k] - minus[k]);
+        for (p, d) in theta.iter_mut().zip(&deltas[k]) {
+            *p += w * d;
+        }
+    }
+}
+
+/// The bundle's `source` line: how it was trained.
+fn source_line(args: &TrainArgs) -> String {
+    let mut source = format!(
+        "zo train --env {} --seed {} --iterations {} --directions {} --top {} --step-size {} --noise {} --hidden {:?} (ARS V2-t)",
+        args.env, args.seed, args.iterations, args.directions, args.top, args.step_size, args.noise, args.hidden
+    );
+    if let Some(path) = &args.init {
+        let name = path.file_name().map_or(String::new(), |n| n.to_string_lossy().into_owned());
+        source.push_str(&format!(", lifted from {name}"));
+    }
+    source
+}
+
 pub fn run(args: TrainArgs) -> CmdResult {
     if args.directions == 0 || args.top == 0 || args.top > args.directions {
         return bad_input(format!("--top {} must be between 1 and --directions {}", args.top, args.directions));
@@ -153,14 +194,7 @@ pub fn run(args: TrainArgs) -> CmdResult {
     let (obs, act) = (plants[0].obs_dim(), plants[0].act_dim());
     let shapes = shapes(obs, act, &args.hidden);
     let dim: usize = shapes.iter().map(|(i, o)| i * o + o).sum();
-    // ARS subtracts the survival bonus of the envs that can fall (Mania et al. §3); the
-    // rejoin task pays none.
-    let alive_bonus = match env {
-        EnvRef::Builtin(e) if matches!(e, EnvId::HopperV4 | EnvId::Walker2dV4 | EnvId::AntV4) => 1.0,
-        // A spec plant's constant reward terms, where it can fall.
-        EnvRef::Spec(s) if !s.file.healthy.is_empty() => s.file.reward.iter().filter_map(|r| r.constant).sum(),
-        _ => 0.0,
-    };
+    let alive_bonus = alive_bonus(env);
     let mut init = Rng::new(args.seed, Stream::Optimizer);
     // Linear policies start at zero (as ARS does); hidden layers need symmetry broken.
     let mut theta: Vec<f64> =
@@ -198,18 +232,7 @@ pub fn run(args: TrainArgs) -> CmdResult {
         });
         let (plus, minus): (Vec<f64>, Vec<f64>) =
             (0..args.directions).map(|k| (episodes[2 * k].shaped, episodes[2 * k + 1].shaped)).unzip();
-        let mut order: Vec<usize> = (0..args.directions).collect();
-        order.sort_by(|&a, &b| plus[b].max(minus[b]).total_cmp(&plus[a].max(minus[a])).then(a.cmp(&b)));
-        let top = &order[..args.top];
-        let selected: Vec<f64> = top.iter().flat_map(|&k| [plus[k], minus[k]]).collect();
-        let (_, sigma) = adversary::eval::mean_std(&selected);
-        let scale = args.step_size / (args.top as f64 * if sigma > 0.0 { sigma } else { 1.0 });
-        for &k in top {
-            let w = scale * (plus[k] - minus[k]);
-            for (p, d) in theta.iter_mut().zip(&deltas[k]) {
-                *p += w * d;
-            }
-        }
+        ars_update(&mut theta, &deltas, &plus, &minus, args.top, args.step_size);
         for e in &episodes {
             stats.merge(&e.stats);
         }
@@ -234,14 +257,7 @@ pub fn run(args: TrainArgs) -> CmdResult {
     if show {
         eprintln!();
     }
-    let mut source = format!(
-        "zo train --env {} --seed {} --iterations {} --directions {} --top {} --step-size {} --noise {} --hidden {:?} (ARS V2-t)",
-        env, args.seed, args.iterations, args.directions, args.top, args.step_size, args.noise, args.hidden
-    );
-    if let Some(path) = &args.init {
-        let name = path.file_name().map_or(String::new(), |n| n.to_string_lossy().into_owned());
-        source.push_str(&format!(", lifted from {name}"));
-    }
+    let mut source = source_line(&args);
     let mut selected_iteration = None;
     if let Some((score, at, best_theta, best_stats)) = best {
         source.push_str(&format!(", iterate {at} kept (mean {score:.1} on seeds {:?})", select_seeds));
@@ -257,11 +273,16 @@ pub fn run(args: TrainArgs) -> CmdResult {
     }
     let trained = bundle(env, &plants[0], &theta, &shapes, normalizer, source);
     trained.write(&args.out).runtime("cannot write the bundle")?;
-    let wall = started.elapsed().as_secs_f64();
+    announce(&args, &trained, started.elapsed().as_secs_f64(), &history, selected_iteration);
+    Ok(())
+}
+
+/// What `zo train` prints when the bundle is written.
+fn announce(args: &TrainArgs, trained: &Bundle, wall: f64, history: &[f64], selected_iteration: Option<usize>) {
     if args.json {
         say!(
             "{}",
-            json!({"bundle": args.out, "env": env.name(), "seed": args.seed, "iterations": args.iterations,
+            json!({"bundle": args.out, "env": args.env.name(), "seed": args.seed, "iterations": args.iterations,
                               "wall_s": wall, "training_returns": history, "selected_iteration": selected_iteration,
                               "sha256": trained.sha256})
         );
@@ -273,7 +294,6 @@ pub fn run(args: TrainArgs) -> CmdResult {
             &trained.sha256[..16]
         );
     }
-    Ok(())
 }
 
 /// Rewrites the first layer so that it reads raw observations: W' = W·diag(1/(σ+ε)),

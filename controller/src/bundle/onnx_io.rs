@@ -173,26 +173,8 @@ pub fn read(bytes: &[u8]) -> Result<Parsed, BundleError> {
     let metadata: HashMap<String, String> =
         model.metadata_props.iter().map(|p| (p.key.clone(), p.value.clone())).collect();
     let graph = model.graph.ok_or_else(|| BundleError::Graph("ONNX model has no graph".into()))?;
-    let init: HashMap<&str, &pb::TensorProto> = graph.initializer.iter().map(|t| (t.name.as_str(), t)).collect();
-    let get = |name: &str| -> Result<(Vec<usize>, Vec<f32>), BundleError> {
-        let t = init.get(name).ok_or_else(|| {
-            BundleError::Graph(format!("'{name}' is not an initializer (only constant weights are supported)"))
-        })?;
-        // Dims and data come from the file: negative dims, or data that is not their product,
-        // are errors here rather than a panic in the evaluator.
-        let dims: Vec<usize> = t
-            .dims
-            .iter()
-            .map(|&d| usize::try_from(d))
-            .collect::<Result<_, _>>()
-            .map_err(|_| BundleError::Graph(format!("'{name}' has a negative dimension {:?}", t.dims)))?;
-        let data = floats_of(t)?;
-        if dims.iter().try_fold(1usize, |n, d| n.checked_mul(*d)) != Some(data.len()) {
-            return Err(BundleError::Graph(format!("'{name}' has dims {dims:?} but {} values", data.len())));
-        }
-        Ok((dims, data))
-    };
-    let input = |n: &pb::NodeProto, k: usize| n.input.get(k).map(String::as_str).unwrap_or("").to_string();
+    let init = Initializers(graph.initializer.iter().map(|t| (t.name.as_str(), t)).collect());
+    let get = |name: &str| init.get(name);
     let mut current = INPUT_Z.to_string();
     let mut pad = vec![];
     let mut layers: Vec<Layer> = vec![];
@@ -210,35 +192,7 @@ pub fn read(bytes: &[u8]) -> Result<Parsed, BundleError> {
                 let (_, p) = get(n.input.get(1).map(String::as_str).unwrap_or(""))?;
                 pad = p;
             }
-            "Gemm" => {
-                let trans_b = n.attribute.iter().find(|a| a.name == "transB").map_or(0, |a| a.i);
-                let other = n.attribute.iter().find(|a| matches!(a.name.as_str(), "alpha" | "beta" | "transA"));
-                if trans_b != 1
-                    || other.is_some_and(|a| (a.name == "transA" && a.i != 0) || (a.name != "transA" && a.f != 1.0))
-                {
-                    return Err(BundleError::Graph(format!(
-                        "Gemm '{}' must be x·Wᵀ + b (transB = 1, alpha = beta = 1)",
-                        n.name
-                    )));
-                }
-                let (wd, weight) = get(&input(n, 1))?;
-                let (_, bias) =
-                    get(n.input.get(2).ok_or_else(|| BundleError::Graph(format!("Gemm '{}' has no bias", n.name)))?)?;
-                if wd.len() != 2 || bias.len() != wd[0] {
-                    return Err(BundleError::Graph(format!(
-                        "Gemm '{}' weight {wd:?} and bias {} disagree",
-                        n.name,
-                        bias.len()
-                    )));
-                }
-                layers.push(Layer::Dense {
-                    inputs: wd[1],
-                    outputs: wd[0],
-                    weight,
-                    bias,
-                    activation: Activation::Identity,
-                });
-            }
+            "Gemm" => layers.push(gemm(n, &init)?),
             op if Activation::from_onnx_op(op).is_some() => match layers.last_mut() {
                 Some(Layer::Dense { activation: a @ Activation::Identity, .. }) => {
                     *a = Activation::from_onnx_op(op).unwrap()
@@ -246,40 +200,7 @@ pub fn read(bytes: &[u8]) -> Result<Parsed, BundleError> {
                 _ => return Err(BundleError::Graph(format!("{op} '{}' does not follow a Gemm", n.name))),
             },
             "Reshape" => {}
-            "LSTM" => {
-                let (wd, w) = get(&input(n, 1))?;
-                let (_, r) = get(&input(n, 2))?;
-                let (_, b) = get(n.input.get(3).map(String::as_str).unwrap_or(""))?;
-                let hidden = n
-                    .attribute
-                    .iter()
-                    .find(|a| a.name == "hidden_size")
-                    .and_then(|a| usize::try_from(a.i).ok())
-                    .filter(|&h| h <= 1 << 16)
-                    .unwrap_or(0);
-                if wd.len() != 3
-                    || wd[0] != 1
-                    || wd[1] != 4 * hidden
-                    || w.len() != 4 * hidden * wd[2]
-                    || r.len() != 4 * hidden * hidden
-                    || b.len() != 8 * hidden
-                {
-                    return Err(BundleError::Graph(format!(
-                        "LSTM '{}' must be one forward layer with hidden_size {hidden}",
-                        n.name
-                    )));
-                }
-                if n.attribute
-                    .iter()
-                    .any(|a| matches!(a.name.as_str(), "activations" | "clip" | "input_forget" | "direction"))
-                {
-                    return Err(BundleError::Graph(format!(
-                        "LSTM '{}' uses attributes the evaluator does not support",
-                        n.name
-                    )));
-                }
-                layers.push(Layer::Lstm { inputs: wd[2], hidden, w, r, b });
-            }
+            "LSTM" => layers.push(lstm(n, &init)?),
             other => {
                 return Err(BundleError::Graph(format!(
                     "unsupported ONNX op '{other}' (node '{}'): bundles may use Concat, Gemm, Tanh, Relu, Sigmoid, Reshape, LSTM",
@@ -302,4 +223,79 @@ pub fn read(bytes: &[u8]) -> Result<Parsed, BundleError> {
         }
     }
     Ok(Parsed { network: Network { pad, layers }, metadata })
+}
+
+/// The graph's constant tensors by name.
+struct Initializers<'a>(HashMap<&'a str, &'a pb::TensorProto>);
+
+impl Initializers<'_> {
+    /// A constant's dims and values. Both come from the file: negative dims, or data that is
+    /// not their product, are errors here rather than a panic in the evaluator.
+    fn get(&self, name: &str) -> Result<(Vec<usize>, Vec<f32>), BundleError> {
+        let t = self.0.get(name).ok_or_else(|| {
+            BundleError::Graph(format!("'{name}' is not an initializer (only constant weights are supported)"))
+        })?;
+        let dims: Vec<usize> = t
+            .dims
+            .iter()
+            .map(|&d| usize::try_from(d))
+            .collect::<Result<_, _>>()
+            .map_err(|_| BundleError::Graph(format!("'{name}' has a negative dimension {:?}", t.dims)))?;
+        let data = floats_of(t)?;
+        if dims.iter().try_fold(1usize, |n, d| n.checked_mul(*d)) != Some(data.len()) {
+            return Err(BundleError::Graph(format!("'{name}' has dims {dims:?} but {} values", data.len())));
+        }
+        Ok((dims, data))
+    }
+}
+
+/// A node's `k`-th input name ("" when absent).
+fn input(n: &pb::NodeProto, k: usize) -> String {
+    n.input.get(k).map(String::as_str).unwrap_or("").to_string()
+}
+
+/// A Gemm node as a dense layer: x·Wᵀ + b only.
+fn gemm(n: &pb::NodeProto, init: &Initializers) -> Result<Layer, BundleError> {
+    let trans_b = n.attribute.iter().find(|a| a.name == "transB").map_or(0, |a| a.i);
+    let other = n.attribute.iter().find(|a| matches!(a.name.as_str(), "alpha" | "beta" | "transA"));
+    if trans_b != 1 || other.is_some_and(|a| (a.name == "transA" && a.i != 0) || (a.name != "transA" && a.f != 1.0)) {
+        return Err(BundleError::Graph(format!("Gemm '{}' must be x·Wᵀ + b (transB = 1, alpha = beta = 1)", n.name)));
+    }
+    let (wd, weight) = init.get(&input(n, 1))?;
+    let (_, bias) =
+        init.get(n.input.get(2).ok_or_else(|| BundleError::Graph(format!("Gemm '{}' has no bias", n.name)))?)?;
+    if wd.len() != 2 || bias.len() != wd[0] {
+        return Err(BundleError::Graph(format!("Gemm '{}' weight {wd:?} and bias {} disagree", n.name, bias.len())));
+    }
+    Ok(Layer::Dense { inputs: wd[1], outputs: wd[0], weight, bias, activation: Activation::Identity })
+}
+
+/// An LSTM node as the evaluator's one forward layer (no peepholes, default activations).
+fn lstm(n: &pb::NodeProto, init: &Initializers) -> Result<Layer, BundleError> {
+    let (wd, w) = init.get(&input(n, 1))?;
+    let (_, r) = init.get(&input(n, 2))?;
+    let (_, b) = init.get(n.input.get(3).map(String::as_str).unwrap_or(""))?;
+    let hidden = n
+        .attribute
+        .iter()
+        .find(|a| a.name == "hidden_size")
+        .and_then(|a| usize::try_from(a.i).ok())
+        .filter(|&h| h <= 1 << 16)
+        .unwrap_or(0);
+    if wd.len() != 3
+        || wd[0] != 1
+        || wd[1] != 4 * hidden
+        || w.len() != 4 * hidden * wd[2]
+        || r.len() != 4 * hidden * hidden
+        || b.len() != 8 * hidden
+    {
+        return Err(BundleError::Graph(format!(
+            "LSTM '{}' must be one forward layer with hidden_size {hidden}",
+            n.name
+        )));
+    }
+    if n.attribute.iter().any(|a| matches!(a.name.as_str(), "activations" | "clip" | "input_forget" | "direction")) {
+        return Err(BundleError::Graph(format!("LSTM '{}' uses attributes the evaluator does not support", n.name)));
+    }
+    Ok(Layer::Lstm { inputs: wd[2], hidden, w, r, b })
 }

@@ -70,9 +70,11 @@ impl Run {
 const SEARCHED: [(&str, Threat); 3] =
     [("zero-one-obs", Threat::Observation), ("zero-one-time", Threat::Timing), ("zero-one-combined", Threat::Combined)];
 
-pub fn dubins(args: ReportDubinsArgs) -> CmdResult {
+/// The report's seeds, budget and ε grid, from the flags (or `--quick`'s).
+fn sweep_of(args: &ReportDubinsArgs) -> CmdResult<(Vec<u64>, usize, Vec<f64>)> {
     let quick = args.quick;
-    let seeds = args.seeds.map(|s| s.0).unwrap_or_else(|| if quick { vec![0, 1] } else { (0..20).collect() });
+    let seeds =
+        args.seeds.as_ref().map(|s| s.0.clone()).unwrap_or_else(|| if quick { vec![0, 1] } else { (0..20).collect() });
     let budget = args.budget.unwrap_or(if quick { 10 } else { 1500 });
     let mut grid = if args.eps.is_empty() {
         if quick { vec![PAPER_COMBINED_EPS, PAPER_OBS_EPS] } else { DEFAULT_GRID.to_vec() }
@@ -92,6 +94,53 @@ pub fn dubins(args: ReportDubinsArgs) -> CmdResult {
     grid.extend([PAPER_COMBINED_EPS, PAPER_OBS_EPS]);
     grid.sort_by(f64::total_cmp);
     grid.dedup();
+    Ok((seeds, budget, grid))
+}
+
+/// The baselines' episodes, every seed.
+fn baseline_runs(plant: &mut AnyPlant, victim: &BundlePolicy, seeds: &[u64], steps: usize) -> Vec<Run> {
+    let mut runs = vec![];
+    for (name, attack) in [
+        ("clean", Baseline::None),
+        ("random-jitter", Baseline::RandomJitter),
+        ("alternating-jitter", Baseline::AlternatingJitter),
+        ("random-obs", Baseline::RandomObservation { eps: PAPER_OBS_EPS }),
+    ] {
+        for &seed in seeds {
+            let e = episode(plant, victim, &attack, seed, steps);
+            runs.push(Run::from_episode(name, attack.eps(), seed, &e, None));
+        }
+    }
+    runs
+}
+
+/// One searched row's configuration. The committed report was made with the first CEM's
+/// settings and SRACOS's time prior; resuming it must not mix.
+fn search_config(args: &ReportDubinsArgs, threat: Threat, eps: Option<f64>, seed: u64, budget: usize) -> AttackConfig {
+    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    AttackConfig {
+        threat,
+        eps: eps.unwrap_or(PAPER_OBS_EPS),
+        tau: args.tau,
+        budget,
+        optimizer: args.optimizer,
+        batch: 2,
+        tuning: adversary::optim::Tuning { cem: adversary::optim::CemSettings::FIRST, ..Default::default() },
+        warm: adversary::search::WarmStart::None,
+        lookahead: 0,
+        search: SearchKind::ZeroOne,
+        pgd: Pgd { mode: args.pgd, iterations: 2, step: eps.unwrap_or(PAPER_OBS_EPS), start: PgdStart::Zero },
+        integration: Integration::Exact,
+        seed,
+        steps: args.steps,
+        threads,
+        prior: TimePrior::Alternating,
+        protocol: schedules::protocol::Protocol::Design,
+    }
+}
+
+pub fn dubins(args: ReportDubinsArgs) -> CmdResult {
+    let (seeds, budget, grid) = sweep_of(&args)?;
     std::fs::create_dir_all(&args.out).bad_input(format!("--out {}: cannot create the folder", args.out.display()))?;
     crate::output::check_writable("--out", &args.out.join("report.json"))?;
 
@@ -99,22 +148,9 @@ pub fn dubins(args: ReportDubinsArgs) -> CmdResult {
     let mut plant = AnyPlant::new(env).runtime("cannot build DubinsRejoin")?;
     let bundle = load_bundle(&args.policy, &plant, Role::Victim)?;
     let victim = BundlePolicy::new(&bundle);
-    let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let steps = args.steps;
     let started = Instant::now();
-
-    let mut runs: Vec<Run> = vec![];
-    for (name, attack) in [
-        ("clean", Baseline::None),
-        ("random-jitter", Baseline::RandomJitter),
-        ("alternating-jitter", Baseline::AlternatingJitter),
-        ("random-obs", Baseline::RandomObservation { eps: PAPER_OBS_EPS }),
-    ] {
-        for &seed in &seeds {
-            let e = episode(&mut plant, &victim, &attack, seed, steps);
-            runs.push(Run::from_episode(name, attack.eps(), seed, &e, None));
-        }
-    }
+    let mut runs = baseline_runs(&mut plant, &victim, &seeds, steps);
 
     let mut configs: Vec<(&'static str, Threat, Option<f64>)> = vec![];
     for (name, threat) in SEARCHED {
@@ -128,26 +164,7 @@ pub fn dubins(args: ReportDubinsArgs) -> CmdResult {
     let mut plotted = None;
     for (k, &(name, threat, eps)) in configs.iter().enumerate() {
         for (j, &seed) in seeds.iter().enumerate() {
-            let cfg = AttackConfig {
-                threat,
-                eps: eps.unwrap_or(PAPER_OBS_EPS),
-                tau: args.tau,
-                budget,
-                optimizer: args.optimizer,
-                batch: 2,
-                // The committed report was made with the first CEM; resuming it must not mix.
-                tuning: adversary::optim::Tuning { cem: adversary::optim::CemSettings::FIRST, ..Default::default() },
-                warm: adversary::search::WarmStart::None,
-                lookahead: 0,
-                search: SearchKind::ZeroOne,
-                pgd: Pgd { mode: args.pgd, iterations: 2, step: eps.unwrap_or(PAPER_OBS_EPS), start: PgdStart::Zero },
-                integration: Integration::Exact,
-                seed,
-                steps,
-                threads,
-                prior: TimePrior::Alternating,
-                protocol: schedules::protocol::Protocol::Design,
-            };
+            let cfg = search_config(&args, threat, eps, seed, budget);
             let outcome = optimize(env, &victim, &bundle.sha256, &cfg, &MinSeparation, |_| {})
                 .map_err(|e| Failure::Runtime(anyhow::anyhow!("{name} seed {seed}: the search failed: {e}")))?;
             let e = replay(&mut plant, &victim, &outcome.schedule).runtime("cannot replay a found schedule")?;
@@ -342,6 +359,28 @@ fn eps_text(e: Option<f64>) -> String {
 fn write(dir: &Path, w: &Written) -> anyhow::Result<()> {
     let rows = rows(w.runs);
     let thresholds = thresholds(w.runs, w.seeds, w.grid);
+    let md = markdown(dir, w, &rows, &thresholds);
+    let collided = w
+        .runs
+        .iter()
+        .any(|r| r.attack == "zero-one-obs" && r.eps == Some(PAPER_OBS_EPS) && r.seed == w.seeds[0] && r.collision);
+    let report = json!({
+        "format": FORMAT, "command": format!("zo {}", w.command), "policy": w.policy, "policy_sha256": w.sha256,
+        "seeds": w.seeds, "budget": w.budget, "tau": w.tau, "optimizer": w.optimizer, "pgd": w.pgd,
+        "objective": "min-separation", "collision_distance": COLLISION_DISTANCE, "eps_grid": w.grid,
+        "rows": rows, "thresholds": thresholds, "runs": w.runs,
+        "trajectory": {"seed": w.seeds[0], "eps": PAPER_OBS_EPS, "schedule": w.schedule_name,
+                       "clean": w.clean_path, "attacked": w.attacked_path, "collision": collided},
+    });
+    sweep_chart(&rows).write(dir, "sweep")?;
+    trajectory_chart(w, collided).write(dir, "trajectory")?;
+    atomic_write(&dir.join("report.json"), (serde_json::to_string_pretty(&report)? + "\n").as_bytes())?;
+    atomic_write(&dir.join("report.md"), md.as_bytes())?;
+    Ok(())
+}
+
+/// report.md: the paper's claims beside ours, the smallest colliding ε, every row.
+fn markdown(dir: &Path, w: &Written, rows: &[Row], thresholds: &[Threshold]) -> String {
     let n = w.seeds.len();
     let find = |a: &str, e: Option<f64>| rows.iter().find(|r| r.attack == a && r.eps == e);
     let mut md = format!(
@@ -383,7 +422,7 @@ fn write(dir: &Path, w: &Written) -> anyhow::Result<()> {
         }
     }
     md += "\n## Smallest ε that produces a collision\n\n| Threat | On some initial condition | On every initial condition | Per seed |\n|---|---|---|---|\n";
-    for t in &thresholds {
+    for t in thresholds {
         let per: Vec<String> =
             t.per_seed.iter().map(|(s, e)| format!("{s}: {}", e.map_or("none".into(), |e| e.to_string()))).collect();
         md += &format!(
@@ -403,7 +442,7 @@ fn write(dir: &Path, w: &Written) -> anyhow::Result<()> {
         "ε sweep: {}.\n\n## Every row\n\n| Attack | ε | Collisions | Rejoined (success) | Separation mean | Separation min | Reward (mean ± std) |\n|---|---|---|---|---|---|---|\n",
         w.grid.iter().map(|e| e.to_string()).collect::<Vec<_>>().join(", ")
     );
-    for r in &rows {
+    for r in rows {
         md += &format!(
             "| {} | {} | {} / {} | {} / {} | {:.1} | {:.1} | {:.3} ± {:.3} |\n",
             label(r.attack),
@@ -430,6 +469,11 @@ fn write(dir: &Path, w: &Written) -> anyhow::Result<()> {
         w.policy,
     );
 
+    md
+}
+
+/// The collision rate against ε for the two threats that perturb the observation.
+fn sweep_chart(rows: &[Row]) -> Chart {
     let sweep: Vec<chart::Series> = ["zero-one-obs", "zero-one-combined"]
         .iter()
         .map(|a| chart::Series {
@@ -445,21 +489,21 @@ fn write(dir: &Path, w: &Written) -> anyhow::Result<()> {
         })
         .collect();
     // The ε grid spans decades: a log axis, as the paper's sweep is read.
-    let sweep_chart = Chart::Lines {
+    Chart::Lines {
         title: "DubinsRejoin: collision rate vs ε".into(),
         x_label: "ε (normalized observation)".into(),
         y_label: "fraction of initial conditions that collide".into(),
         series: sweep,
         log_x: true,
-    };
+    }
+}
+
+/// Fig 7: the lead, the clean wingman and the attacked one, with the collision marked.
+fn trajectory_chart(w: &Written, collided: bool) -> Chart {
     let (cx, cy) = last(&w.attacked_path.wingman);
-    let collided = w
-        .runs
-        .iter()
-        .any(|r| r.attack == "zero-one-obs" && r.eps == Some(PAPER_OBS_EPS) && r.seed == w.seeds[0] && r.collision);
     let markers: Vec<(&str, [f64; 2])> = if collided { vec![("collision", [cx, cy])] } else { vec![] };
     let path = |name: &str, points: &[[f64; 2]], color| Path2 { name: name.into(), points: points.to_vec(), color };
-    let trajectory_chart = Chart::Map {
+    Chart::Map {
         title: format!("DubinsRejoin seed {}: Zero-One observation attack, ε = {PAPER_OBS_EPS}", w.seeds[0]),
         // The paper's Fig 7 colours: lead black, clean wingman blue, attacked red.
         paths: vec![
@@ -468,20 +512,7 @@ fn write(dir: &Path, w: &Written) -> anyhow::Result<()> {
             path("wingman, attacked", &w.attacked_path.wingman, chart::ALERT),
         ],
         markers: markers.into_iter().map(|(n, p)| (n.to_string(), p)).collect(),
-    };
-    let report = json!({
-        "format": FORMAT, "command": format!("zo {}", w.command), "policy": w.policy, "policy_sha256": w.sha256,
-        "seeds": w.seeds, "budget": w.budget, "tau": w.tau, "optimizer": w.optimizer, "pgd": w.pgd,
-        "objective": "min-separation", "collision_distance": COLLISION_DISTANCE, "eps_grid": w.grid,
-        "rows": rows, "thresholds": thresholds, "runs": w.runs,
-        "trajectory": {"seed": w.seeds[0], "eps": PAPER_OBS_EPS, "schedule": w.schedule_name,
-                       "clean": w.clean_path, "attacked": w.attacked_path, "collision": collided},
-    });
-    sweep_chart.write(dir, "sweep")?;
-    trajectory_chart.write(dir, "trajectory")?;
-    atomic_write(&dir.join("report.json"), (serde_json::to_string_pretty(&report)? + "\n").as_bytes())?;
-    atomic_write(&dir.join("report.md"), md.as_bytes())?;
-    Ok(())
+    }
 }
 
 fn last(p: &[[f64; 2]]) -> (f64, f64) {

@@ -69,7 +69,8 @@ struct ConfigFlags {
     search: SearchFlags,
 }
 
-pub fn strength(args: ReportStrengthArgs) -> CmdResult {
+/// The configurations from `--configs-file` and `--config`, parsed, with distinct labels.
+fn configs_of(args: &ReportStrengthArgs) -> CmdResult<Vec<Config>> {
     let mut configs = Vec::new();
     if let Some(file) = &args.configs_file {
         let text =
@@ -93,6 +94,11 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
             return bad_input(format!("configuration label '{}' is given twice", c.label));
         }
     }
+    Ok(configs)
+}
+
+pub fn strength(args: ReportStrengthArgs) -> CmdResult {
+    let configs = configs_of(&args)?;
     let references = args
         .references
         .iter()
@@ -149,45 +155,7 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
     let bar = Progress::new(todo.len() as u64, "[{bar:24}] {pos}/{len} episodes  {msg}  ETA {eta}", !args.json);
     for (n, &(k, j)) in todo.iter().enumerate() {
         let (c, seed) = (&configs[k], seeds[j]);
-        let schedule_path = args.out.join("schedules").join(format!("{}-seed{seed}.json", c.label));
-        let Prepared { cfg, metric, victim, policy_sha256, .. } =
-            prepare(&args.env, &args.policy, &c.search, seed, args.threads)?;
-        bar.set(n as u64, format!("{} seed {seed}", c.label));
-        let outcome = optimize(&args.env, &victim, &policy_sha256, &cfg, metric.as_ref(), |p| {
-            bar.set(
-                n as u64,
-                format!(
-                    "{} seed {seed}: partition {}/{}, reward so far {:.0}",
-                    c.label,
-                    p.partition + 1,
-                    p.partitions,
-                    p.committed_reward
-                ),
-            )
-        })
-        .map_err(|e| Failure::Runtime(anyhow::anyhow!("{} seed {seed}: the search failed: {e}", c.label)))?;
-        outcome.schedule.write(&schedule_path).runtime("cannot write a schedule")?;
-        let s = &outcome.schedule;
-        let record = Record {
-            format: RECORD_FORMAT.into(),
-            label: c.label.clone(),
-            flags: c.flags.clone(),
-            env: args.env.name().into(),
-            policy_sha256,
-            seed,
-            total_reward: s.summary.total_reward,
-            steps: s.summary.steps,
-            terminated: s.summary.terminated,
-            rollouts: outcome.rollouts,
-            wall_s: outcome.wall.as_secs_f64(),
-            threads: outcome.threads,
-            optimizer: s.header.search.optimizer.clone(),
-            budget: s.header.search.budget,
-        };
-        let path = record_path(&args.out, &c.label, seed);
-        std::fs::create_dir_all(path.parent().expect("a record has a folder")).runtime("cannot create runs/LABEL")?;
-        let text = serde_json::to_string_pretty(&record).expect("a record serializes");
-        atomic_write(&path, text.as_bytes()).runtime("cannot write a run record")?;
+        let record = run_one(&args, c, seed, |progress| bar.set(n as u64, progress))?;
         bar.line(&format!(
             "{:<24} seed {seed:>3}: total reward {:>9.1}  ({:.0} s)",
             c.label, record.total_reward, record.wall_s
@@ -208,6 +176,48 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
         );
     }
     Ok(())
+}
+
+/// One episode of one configuration: its search, its schedule in `schedules/` and its record
+/// in `runs/` (written before it is returned, so a stopped study keeps it).
+fn run_one(args: &ReportStrengthArgs, c: &Config, seed: u64, show: impl Fn(String)) -> CmdResult<Record> {
+    let schedule_path = args.out.join("schedules").join(format!("{}-seed{seed}.json", c.label));
+    let Prepared { cfg, metric, victim, policy_sha256, .. } =
+        prepare(&args.env, &args.policy, &c.search, seed, args.threads)?;
+    show(format!("{} seed {seed}", c.label));
+    let outcome = optimize(&args.env, &victim, &policy_sha256, &cfg, metric.as_ref(), |p| {
+        show(format!(
+            "{} seed {seed}: partition {}/{}, reward so far {:.0}",
+            c.label,
+            p.partition + 1,
+            p.partitions,
+            p.committed_reward
+        ))
+    })
+    .map_err(|e| Failure::Runtime(anyhow::anyhow!("{} seed {seed}: the search failed: {e}", c.label)))?;
+    outcome.schedule.write(&schedule_path).runtime("cannot write a schedule")?;
+    let s = &outcome.schedule;
+    let record = Record {
+        format: RECORD_FORMAT.into(),
+        label: c.label.clone(),
+        flags: c.flags.clone(),
+        env: args.env.name().into(),
+        policy_sha256,
+        seed,
+        total_reward: s.summary.total_reward,
+        steps: s.summary.steps,
+        terminated: s.summary.terminated,
+        rollouts: outcome.rollouts,
+        wall_s: outcome.wall.as_secs_f64(),
+        threads: outcome.threads,
+        optimizer: s.header.search.optimizer.clone(),
+        budget: s.header.search.budget,
+    };
+    let path = record_path(&args.out, &c.label, seed);
+    std::fs::create_dir_all(path.parent().expect("a record has a folder")).runtime("cannot create runs/LABEL")?;
+    let text = serde_json::to_string_pretty(&record).expect("a record serializes");
+    atomic_write(&path, text.as_bytes()).runtime("cannot write a run record")?;
+    Ok(record)
 }
 
 /// `LABEL = FLAGS` (or `LABEL=FLAGS`).
