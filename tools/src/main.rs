@@ -1,30 +1,11 @@
-//! `zo`: the command line of the Zero-One testbed. Parsing lives in `cli`, each command in
-//! its own module; this file only maps errors to exit codes (2 bad input, 1 failure).
-
-mod bench;
-mod bench_realtime;
-mod chart;
-mod cli;
-mod eval;
-mod failure;
-mod import;
-mod input;
-mod live;
-mod optimize;
-mod output;
-mod policy_io;
-mod progress;
-mod replay;
-mod report;
-mod rollout;
-mod strongest;
-mod study;
-mod timing;
-mod train;
+//! `zo`: the command line of the Zero-One testbed. It parses (`zo_tools::cli`) and calls the
+//! command's entry point in the `zo_tools` library; this file only maps errors to exit
+//! codes (2 bad input, 1 failure).
 
 use std::process::ExitCode;
 
 use clap::Parser;
+use zo_tools::{bench, cli, eval, import, live, optimize, replay, report, rollout, study, timing, train};
 
 fn main() -> ExitCode {
     let cli = cli::Cli::parse();

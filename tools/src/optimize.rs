@@ -92,6 +92,17 @@ pub fn prepare(
     Ok(Prepared { plant, cfg, metric, victim, policy_sha256: bundle.sha256 })
 }
 
+impl std::fmt::Debug for Prepared {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Prepared")
+            .field("plant", &self.plant.env_name())
+            .field("cfg", &self.cfg)
+            .field("metric", &self.metric.name())
+            .field("policy_sha256", &self.policy_sha256)
+            .finish_non_exhaustive()
+    }
+}
+
 /// The objective named `objective` (an `--objective` value) on `plant`'s env, or bad input
 /// naming the flag at fault.
 pub fn metric(plant: &AnyPlant, objective: &str, terms: &Terms) -> Result<Box<dyn Metric>, Failure> {

@@ -38,6 +38,7 @@ use runs::{PlanRecord, Run, Runs, SETTINGS_FORMAT, Settings};
 pub use strength::strength;
 
 /// What one report covers.
+#[derive(Debug)]
 pub struct Plan {
     pub envs: Vec<EnvId>,
     pub seeds: Vec<u64>,
@@ -53,6 +54,7 @@ pub struct Plan {
 }
 
 /// The search settings of a legacy report (the rest are in its [`Settings`]).
+#[derive(Debug)]
 pub struct Legacy {
     pub optimizer: adversary::optim::OptimizerKind,
     pub pgd: adversary::pgd::PgdMode,
@@ -72,6 +74,7 @@ pub enum Attack {
 }
 
 /// One row of the report: an attack on one network, over some seeds.
+#[derive(Debug)]
 pub struct Job {
     pub key: String,
     pub protocol: Protocol,
