@@ -5,13 +5,13 @@
 use schedules::timing::{ControlPeriod, Integration};
 
 use crate::plant::{InitialState, Plant, Snapshot, StepOutcome};
-use crate::{DubinsRejoin, EnvId, EnvRef, GymPlant, PlantError, SpecPlant};
+use crate::{DubinsRejoin, EnvId, EnvRef, PlantError, SpecPlant};
 
-/// A MuJoCo benchmark or a native plant.
+/// A MuJoCo plant (a built-in benchmark or a user's spec, both run from a spec) or the
+/// native Dubins rejoin.
 #[derive(Debug)]
 #[allow(clippy::large_enum_variant)]
 pub enum AnyPlant {
-    Gym(GymPlant),
     Dubins(DubinsRejoin),
     Spec(SpecPlant),
 }
@@ -20,7 +20,7 @@ impl AnyPlant {
     pub fn new(env: impl Into<EnvRef>) -> Result<AnyPlant, PlantError> {
         match env.into() {
             EnvRef::Builtin(EnvId::DubinsRejoin) => Ok(AnyPlant::Dubins(DubinsRejoin::new())),
-            EnvRef::Builtin(env) => Ok(AnyPlant::Gym(GymPlant::new(env)?)),
+            EnvRef::Builtin(env) => Ok(AnyPlant::Spec(SpecPlant::builtin(env)?)),
             EnvRef::Spec(spec) => Ok(AnyPlant::Spec(SpecPlant::new(spec)?)),
         }
     }
@@ -28,18 +28,16 @@ impl AnyPlant {
     /// The built-in plant this is (`None`: a plant from a spec file).
     pub fn env(&self) -> Option<EnvId> {
         match self {
-            AnyPlant::Gym(p) => Some(p.spec().id),
             AnyPlant::Dubins(_) => Some(EnvId::DubinsRejoin),
-            AnyPlant::Spec(_) => None,
+            AnyPlant::Spec(p) => p.builtin_env(),
         }
     }
 
     /// What this plant was built from, to build it again (other threads, other processes).
     pub fn env_ref(&self) -> EnvRef {
         match self {
-            AnyPlant::Gym(p) => EnvRef::Builtin(p.spec().id),
             AnyPlant::Dubins(_) => EnvRef::Builtin(EnvId::DubinsRejoin),
-            AnyPlant::Spec(p) => EnvRef::Spec(p.spec().clone()),
+            AnyPlant::Spec(p) => p.builtin_env().map_or_else(|| EnvRef::Spec(p.spec().clone()), EnvRef::Builtin),
         }
     }
 
@@ -47,7 +45,6 @@ impl AnyPlant {
     /// frame, world first, for visualisation.
     pub fn body_poses(&self) -> (&[f64], &[f64]) {
         match self {
-            AnyPlant::Gym(p) => p.body_poses(),
             AnyPlant::Dubins(p) => p.body_poses(),
             AnyPlant::Spec(p) => p.body_poses(),
         }
@@ -55,7 +52,6 @@ impl AnyPlant {
 
     pub fn body_names(&self) -> Vec<String> {
         match self {
-            AnyPlant::Gym(p) => p.body_names(),
             AnyPlant::Dubins(p) => p.body_names(),
             AnyPlant::Spec(p) => p.body_names(),
         }
@@ -64,7 +60,6 @@ impl AnyPlant {
     /// The plant's look, part by part, each fixed in one of [`Self::body_names`]'s frames.
     pub fn visuals(&self) -> Vec<crate::scene::Visual> {
         match self {
-            AnyPlant::Gym(p) => p.visuals(),
             AnyPlant::Dubins(p) => p.visuals(),
             AnyPlant::Spec(p) => p.visuals(),
         }
@@ -74,7 +69,6 @@ impl AnyPlant {
 macro_rules! delegate {
     ($self:ident, $p:ident => $e:expr) => {
         match $self {
-            AnyPlant::Gym($p) => $e,
             AnyPlant::Dubins($p) => $e,
             AnyPlant::Spec($p) => $e,
         }

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use sha2::{Digest, Sha256};
 
-use crate::{EnvSpec, PlantError};
+use crate::{BuiltinModel, PlantError};
 
 /// Runtime override of the models folder (for installs outside the source tree).
 pub const MODELS_DIR_VAR: &str = "ZO_MODELS_DIR";
@@ -19,7 +19,7 @@ pub fn models_dir() -> PathBuf {
 }
 
 /// The verified path of an environment's model file.
-pub fn model_path(spec: &EnvSpec) -> Result<PathBuf, PlantError> {
+pub fn model_path(spec: &BuiltinModel) -> Result<PathBuf, PlantError> {
     let path = models_dir().join(spec.model_file);
     let bytes = match std::fs::read(&path) {
         Ok(b) => b,

@@ -95,7 +95,6 @@ fn time_wrapped(plant: &mut AnyPlant, actions: &[Vec<f64>], obs: &mut [f64], sin
 fn time_bare(plant: &mut AnyPlant, actions: &[Vec<f64>], frame_skip: u32, sink: &mut f64) -> f64 {
     plant.reset_from_seed(0);
     let sim = match plant {
-        AnyPlant::Gym(p) => p.sim_mut(),
         AnyPlant::Spec(p) => p.sim_mut(),
         AnyPlant::Dubins(_) => unreachable!("refused by bench_plant"),
     };
@@ -119,7 +118,6 @@ pub fn bare_physics_seconds(
 ) -> Result<f64, PlantError> {
     plant.reset_to(init)?;
     let (frame_skip, sim) = match plant {
-        crate::AnyPlant::Gym(plant) => (plant.period().frame_skip(), plant.sim_mut()),
         crate::AnyPlant::Spec(plant) => (plant.period().frame_skip(), plant.sim_mut()),
         // The native plant's step is its bare physics.
         crate::AnyPlant::Dubins(plant) => {

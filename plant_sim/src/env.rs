@@ -1,5 +1,5 @@
-//! The benchmark environments and the constants gymnasium 1.4 gives the MuJoCo ones, and
-//! [`EnvRef`], what `--env` names: a built-in plant or a spec file.
+//! The benchmark environments (the MuJoCo ones: gymnasium 1.4's model and the shipped spec
+//! that describes it), and [`EnvRef`], what `--env` names: a built-in plant or a spec file.
 
 use std::sync::Arc;
 
@@ -18,29 +18,19 @@ schedules::named_enum! {
     }
 }
 
-/// How gymnasium draws the initial velocity around zero (positions are always uniform).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum VelocityNoise {
-    Uniform,
-    Normal,
-}
-
-/// Constants of one environment class (gymnasium/envs/mujoco/*_v4.py).
+/// A built-in MuJoCo plant: gymnasium 1.4's model file, pinned by its hash, and the shipped
+/// spec file (`plant_sim/specs/`, embedded here) that says everything else — observation,
+/// reward, health, reset. The built-in plant *is* that spec ([`crate::SpecPlant`]); the
+/// parity tests hold it to gymnasium's own class.
 #[derive(Debug, Clone, Copy)]
-pub struct EnvSpec {
+pub struct BuiltinModel {
     pub id: EnvId,
     pub model_file: &'static str,
     /// sha256 of the model file in the gymnasium 1.4.0 wheel.
     pub model_sha256: &'static str,
-    pub frame_skip: u32,
-    pub obs_dim: usize,
-    /// Leading qpos entries left out of the observation (the global x, or x and y).
-    pub obs_skip_qpos: usize,
-    /// Hopper and Walker2d clip the observed qvel to ±10.
-    pub obs_clip_qvel: Option<f64>,
-    pub reset_noise_scale: f64,
-    pub velocity_noise: VelocityNoise,
-    pub ctrl_cost_weight: f64,
+    /// The shipped spec's file name, and its text.
+    pub spec_file: &'static str,
+    pub spec_toml: &'static str,
 }
 
 impl EnvId {
@@ -52,8 +42,8 @@ impl EnvId {
         self.as_str()
     }
 
-    /// The MuJoCo constants (`None` for the native plants).
-    pub fn mujoco_spec(self) -> Option<&'static EnvSpec> {
+    /// The model and spec of a MuJoCo plant (`None` for the native plants).
+    pub fn model(self) -> Option<&'static BuiltinModel> {
         match self {
             EnvId::HalfCheetahV4 => Some(&HALF_CHEETAH),
             EnvId::HopperV4 => Some(&HOPPER),
@@ -64,60 +54,40 @@ impl EnvId {
     }
 
     pub fn is_mujoco(self) -> bool {
-        self.mujoco_spec().is_some()
+        self.model().is_some()
     }
 }
 
-static HALF_CHEETAH: EnvSpec = EnvSpec {
+static HALF_CHEETAH: BuiltinModel = BuiltinModel {
     id: EnvId::HalfCheetahV4,
     model_file: "half_cheetah.xml",
     model_sha256: "11797a5d69e8ac955e89ca6fdd3a0087f1c990094fda401ac51420de1b6c5494",
-    frame_skip: 5,
-    obs_dim: 17,
-    obs_skip_qpos: 1,
-    obs_clip_qvel: None,
-    reset_noise_scale: 0.1,
-    velocity_noise: VelocityNoise::Normal,
-    ctrl_cost_weight: 0.1,
+    spec_file: "half_cheetah.toml",
+    spec_toml: include_str!("../specs/half_cheetah.toml"),
 };
 
-static HOPPER: EnvSpec = EnvSpec {
+static HOPPER: BuiltinModel = BuiltinModel {
     id: EnvId::HopperV4,
     model_file: "hopper.xml",
     model_sha256: "3ce93a055ffdcd83c0c701d2400768e40d2cbb9532f3c4ae33377c27f8b39f9e",
-    frame_skip: 4,
-    obs_dim: 11,
-    obs_skip_qpos: 1,
-    obs_clip_qvel: Some(10.0),
-    reset_noise_scale: 5e-3,
-    velocity_noise: VelocityNoise::Uniform,
-    ctrl_cost_weight: 1e-3,
+    spec_file: "hopper.toml",
+    spec_toml: include_str!("../specs/hopper.toml"),
 };
 
-static WALKER2D: EnvSpec = EnvSpec {
+static WALKER2D: BuiltinModel = BuiltinModel {
     id: EnvId::Walker2dV4,
     model_file: "walker2d.xml",
     model_sha256: "ac13373c7ac9003a5311c4704b314ed11149b3dd7600bbc02770487300f9ad2d",
-    frame_skip: 4,
-    obs_dim: 17,
-    obs_skip_qpos: 1,
-    obs_clip_qvel: Some(10.0),
-    reset_noise_scale: 5e-3,
-    velocity_noise: VelocityNoise::Uniform,
-    ctrl_cost_weight: 1e-3,
+    spec_file: "walker2d.toml",
+    spec_toml: include_str!("../specs/walker2d.toml"),
 };
 
-static ANT: EnvSpec = EnvSpec {
+static ANT: BuiltinModel = BuiltinModel {
     id: EnvId::AntV4,
     model_file: "ant.xml",
     model_sha256: "cd5f83ef0ea35b0969e65d360c5bacd5b74ccaef6b27e4433b5168c605e3e2be",
-    frame_skip: 5,
-    obs_dim: 27,
-    obs_skip_qpos: 2,
-    obs_clip_qvel: None,
-    reset_noise_scale: 0.1,
-    velocity_noise: VelocityNoise::Normal,
-    ctrl_cost_weight: 0.5,
+    spec_file: "ant.toml",
+    spec_toml: include_str!("../specs/ant.toml"),
 };
 
 /// A plant as the user names it: a built-in id (`Hopper-v4`), a shipped spec by its name

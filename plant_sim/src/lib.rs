@@ -1,8 +1,9 @@
 //! The plants under attack.
 //!
 //! `plant_sim` owns simulated physics and simulated time: gymnasium 1.4's
-//! `HalfCheetah-v4`, `Hopper-v4`, `Walker2d-v4` and `Ant-v4` on libmujoco 3.17.0
-//! ([`GymPlant`]) and SafeRL's 2-D Dubins rejoin task, natively ([`DubinsRejoin`]), both
+//! `HalfCheetah-v4`, `Hopper-v4`, `Walker2d-v4` and `Ant-v4` on libmujoco 3.17.0, each
+//! its shipped spec file run by [`SpecPlant`] (as any robot a user describes is), and
+//! SafeRL's 2-D Dubins rejoin task, natively ([`DubinsRejoin`]), both
 //! behind the [`Plant`] interface (reset from a seed or a joint state, observe, step for a
 //! held duration, snapshot/restore, reward, termination); [`AnyPlant`] picks one by
 //! [`EnvId`] at run time. A step
@@ -14,8 +15,8 @@
 //! `controller`, `adversary` and the real-time processes.
 //!
 //! ```no_run
-//! use plant_sim::{EnvId, GymPlant, Plant};
-//! let mut plant = GymPlant::new(EnvId::HalfCheetahV4)?;
+//! use plant_sim::{AnyPlant, EnvId, Plant};
+//! let mut plant = AnyPlant::new(EnvId::HalfCheetahV4)?;
 //! plant.reset_from_seed(3);
 //! let out = plant.step_nominal(&[0.0; 6]);
 //! println!("reward {}", out.reward);
@@ -25,11 +26,9 @@
 mod any;
 mod assets;
 pub mod bench;
-mod custom;
 pub mod dubins;
 mod env;
 mod error;
-mod gym;
 mod mujoco;
 mod plant;
 pub mod protocol;
@@ -37,15 +36,15 @@ pub mod rk45;
 pub mod rollout;
 pub mod scene;
 pub mod spec;
+mod spec_plant;
 
 pub use any::AnyPlant;
 pub use assets::{MODELS_DIR_VAR, model_path, models_dir};
-pub use custom::SpecPlant;
 pub use dubins::DubinsRejoin;
-pub use env::{EnvId, EnvRef, EnvSpec, VelocityNoise};
+pub use env::{BuiltinModel, EnvId, EnvRef};
 pub use error::PlantError;
-pub use gym::GymPlant;
 pub use mujoco::mujoco_version;
 pub use plant::{InitialState, Plant, Snapshot, StepOutcome, random_actions};
 pub use protocol::{EpisodeKind, Termination, authors_done};
 pub use rollout::{Episode, rollout, rollout_until};
+pub use spec_plant::SpecPlant;

@@ -13,8 +13,8 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
 
+use crate::PlantError;
 use crate::mujoco::{Array, Sim};
-use crate::{PlantError, VelocityNoise};
 
 /// The file as written.
 #[derive(Debug, Clone, Deserialize)]
@@ -406,18 +406,23 @@ impl LoadedSpec {
         })
     }
 
+    /// A built-in plant's spec, from the text embedded in this crate, on its verified model.
+    pub fn builtin(model: &crate::BuiltinModel, mjcf_path: PathBuf) -> Result<LoadedSpec, PlantError> {
+        let path = shipped_dir().join(model.spec_file);
+        let file: SpecFile = toml::from_str(model.spec_toml)
+            .map_err(|e| PlantError::Spec { path: path.clone(), msg: e.to_string().trim_end().to_string() })?;
+        Ok(LoadedSpec {
+            sha256: hex(&Sha256::digest(model.spec_toml.as_bytes())),
+            path,
+            file,
+            mjcf_path,
+            mjcf_sha256: model.model_sha256.to_string(),
+            shipped: true,
+        })
+    }
+
     /// A shipped spec by its name (case-insensitive).
     pub fn shipped_named(name: &str) -> Option<Result<LoadedSpec, PlantError>> {
         shipped().into_iter().find(|(n, _)| n.eq_ignore_ascii_case(name)).map(|(_, path)| LoadedSpec::read(&path))
-    }
-}
-
-/// The velocity noise kind as the built-in plants name it.
-impl From<NoiseKind> for VelocityNoise {
-    fn from(k: NoiseKind) -> VelocityNoise {
-        match k {
-            NoiseKind::Uniform => VelocityNoise::Uniform,
-            NoiseKind::Normal => VelocityNoise::Normal,
-        }
     }
 }

@@ -18,6 +18,12 @@ struct Case {
     actions: Vec<Vec<f64>>,
 }
 
+/// The leading qpos entries an env leaves out of its observation (the global x, or x and y):
+/// the wide draw keeps them, so the torso starts where gymnasium's would.
+fn observed_from(env: EnvId) -> usize {
+    if env == EnvId::AntV4 { 2 } else { 1 }
+}
+
 /// Initial states: the benchmark reset distribution (seeds 0..2) and one far wider draw,
 /// so parity is not only checked near the rest pose.
 fn cases() -> Vec<Case> {
@@ -29,7 +35,7 @@ fn cases() -> Vec<Case> {
             let mut state = plant.joint_state();
             let mut rng = Rng::new(seed, Stream::Actions);
             if seed == 3 {
-                for q in state.qpos.iter_mut().skip(env.mujoco_spec().unwrap().obs_skip_qpos + 1) {
+                for q in state.qpos.iter_mut().skip(observed_from(env) + 1) {
                     *q += rng.uniform_in(-0.3, 0.3);
                 }
                 for v in &mut state.qvel {

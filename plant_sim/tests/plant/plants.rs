@@ -1,7 +1,7 @@
 //! Plant behaviour that needs no reference implementation: the timing model's
 //! invariants and snapshot/restore. gymnasium parity lives in the workspace `tests/`.
 
-use plant_sim::{EnvId, GymPlant, InitialState, Plant, PlantError, random_actions, rollout};
+use plant_sim::{AnyPlant, EnvId, InitialState, Plant, PlantError, random_actions, rollout};
 use schedules::rng::{Rng, Stream};
 use schedules::timing::Integration;
 
@@ -22,7 +22,7 @@ fn replay(plant: &mut dyn Plant, actions: &[Vec<f64>], gamma: &[f64], mode: Inte
 #[test]
 fn zero_gamma_is_bit_identical_to_the_plain_path() {
     for env in EnvId::MUJOCO {
-        let mut plant = GymPlant::new(env).unwrap();
+        let mut plant = AnyPlant::new(env).unwrap();
         let actions = random_actions(&plant, 200, 1);
         plant.reset_from_seed(4);
         let timed = replay(&mut plant, &actions, &vec![0.0; 201], Integration::Exact);
@@ -47,7 +47,7 @@ fn zero_gamma_is_bit_identical_to_the_plain_path() {
 fn durations_sum_to_elapsed_sim_time_and_one_actuation_per_window() {
     for env in EnvId::MUJOCO {
         for mode in [Integration::Exact, Integration::Scaled] {
-            let mut plant = GymPlant::new(env).unwrap();
+            let mut plant = AnyPlant::new(env).unwrap();
             let actions = random_actions(&plant, 150, 2);
             let gamma = random_gamma(&plant, 150, 3);
             plant.reset_from_seed(1);
@@ -69,7 +69,7 @@ fn durations_sum_to_elapsed_sim_time_and_one_actuation_per_window() {
 
 #[test]
 fn window_edges_zero_and_double_holds() {
-    let mut plant = GymPlant::new(EnvId::HalfCheetahV4).unwrap();
+    let mut plant = AnyPlant::new(EnvId::HalfCheetahV4).unwrap();
     let half = plant.period().max_offset();
     let actions = random_actions(&plant, 4, 5);
     // t_1 = ΔT + ΔT/2, t_2 = 2ΔT − ΔT/2 = t_1: holds of 1.5ΔT, 0, 1.5ΔT, then ΔT on the grid.
@@ -94,7 +94,7 @@ fn window_edges_zero_and_double_holds() {
 
 #[test]
 fn exact_and_scaled_differ_only_off_the_grid() {
-    let mut plant = GymPlant::new(EnvId::HopperV4).unwrap();
+    let mut plant = AnyPlant::new(EnvId::HopperV4).unwrap();
     let actions = random_actions(&plant, 50, 6);
     let gamma = random_gamma(&plant, 50, 7);
     plant.reset_from_seed(2);
@@ -110,7 +110,7 @@ fn exact_and_scaled_differ_only_off_the_grid() {
 #[test]
 fn snapshot_restore_replays_bit_for_bit() {
     for env in EnvId::MUJOCO {
-        let mut plant = GymPlant::new(env).unwrap();
+        let mut plant = AnyPlant::new(env).unwrap();
         let actions = random_actions(&plant, 60, 8);
         let gamma = random_gamma(&plant, 60, 9);
         plant.reset_from_seed(3);
@@ -134,7 +134,7 @@ fn a_zero_length_hold_right_after_a_restore_does_not_depend_on_what_ran_before()
     // A partition that starts with γ = +ΔT/2 followed by −ΔT/2 holds its first action for
     // 0 s; the reward must not read derived data left over from another rollout.
     for env in EnvId::MUJOCO {
-        let mut plant = GymPlant::new(env).unwrap();
+        let mut plant = AnyPlant::new(env).unwrap();
         let actions = random_actions(&plant, 30, 4);
         plant.reset_from_seed(5);
         for a in &actions[..10] {
@@ -160,7 +160,7 @@ fn a_zero_length_hold_right_after_a_restore_does_not_depend_on_what_ran_before()
 #[test]
 fn seeds_are_reproducible_and_distinct() {
     for env in EnvId::MUJOCO {
-        let mut plant = GymPlant::new(env).unwrap();
+        let mut plant = AnyPlant::new(env).unwrap();
         plant.reset_from_seed(5);
         let a = plant.joint_state();
         plant.reset_from_seed(5);
@@ -172,7 +172,7 @@ fn seeds_are_reproducible_and_distinct() {
 
 #[test]
 fn bad_states_and_actions_are_refused_with_names() {
-    let mut plant = GymPlant::new(EnvId::HopperV4).unwrap();
+    let mut plant = AnyPlant::new(EnvId::HopperV4).unwrap();
     let good = plant.joint_state();
     let err = plant.reset_to(&InitialState { qpos: vec![0.0; 5], qvel: good.qvel.clone() }).unwrap_err();
     assert!(matches!(err, PlantError::Dimension { ref field, got: 5, want: 6, .. } if field == "qpos"), "{err}");

@@ -1,7 +1,8 @@
-//! Spec files: the four built-in plants written as specs (`plant_sim/specs/`) step bit for
-//! bit like the built-ins — resets, observations, rewards, terminations, any held duration,
-//! snapshots — which shows the format says everything those plants do; and bad specs are
-//! refused naming the field.
+//! Spec files: the four built-in MuJoCo plants are their shipped specs (`plant_sim/specs/`,
+//! embedded in the crate and run by `SpecPlant`; tests/e2e/gym_parity.rs holds them to
+//! gymnasium's own classes), the same file read from disk as a user's spec steps bit for bit
+//! like the built-in — resets, observations, rewards, terminations, any held duration,
+//! snapshots — and bad specs are refused naming the field.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -19,7 +20,7 @@ fn bits(v: &[f64]) -> Vec<u64> {
 }
 
 #[test]
-fn the_builtin_plants_as_specs_are_bit_identical_to_the_builtins() {
+fn the_builtin_plants_are_their_shipped_specs_and_step_as_the_files_do() {
     for (env, file) in [
         (EnvId::HalfCheetahV4, "half_cheetah.toml"),
         (EnvId::HopperV4, "hopper.toml"),
@@ -28,6 +29,11 @@ fn the_builtin_plants_as_specs_are_bit_identical_to_the_builtins() {
     ] {
         let mut builtin = AnyPlant::new(env).unwrap();
         let mut spec = SpecPlant::new(spec(file)).unwrap();
+        // Named as the built-in, not as the file (schedules and reports say `Hopper-v4`).
+        assert_eq!((builtin.env_name(), builtin.env()), (env.name(), Some(env)));
+        assert!(matches!(builtin.env_ref(), EnvRef::Builtin(e) if e == env));
+        let AnyPlant::Spec(inner) = &builtin else { panic!("{env} is not run from its spec") };
+        assert_eq!(inner.spec().sha256, spec.spec().sha256, "{env}: the embedded spec is not {file}");
         assert_eq!((spec.obs_dim(), spec.act_dim()), (builtin.obs_dim(), builtin.act_dim()), "{env}");
         assert_eq!(spec.action_low(), builtin.action_low());
         assert_eq!(spec.period(), builtin.period());

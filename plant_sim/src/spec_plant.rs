@@ -13,10 +13,10 @@ use std::sync::Arc;
 use schedules::rng::{Rng, Stream};
 use schedules::timing::{ControlPeriod, Integration, plan_substeps};
 
-use crate::PlantError;
 use crate::mujoco::{Array, Sim};
 use crate::plant::{InitialState, Plant, Snapshot, StepOutcome};
 use crate::spec::{LoadedSpec, Map, NoiseKind, Quantity, Source, When, quantity};
+use crate::{EnvId, PlantError};
 
 #[derive(Debug, Clone)]
 struct ObsTerm {
@@ -100,6 +100,8 @@ pub struct SpecPlant {
     goal: Option<(usize, usize, f64)>,
     needs_rne: bool,
     readings: Readings,
+    /// The built-in plant this spec is (`HalfCheetah-v4`, …), named as such.
+    builtin: Option<EnvId>,
 }
 
 /// Turns a spec file's quantities into the model's slices while `SpecPlant::new` reads it:
@@ -281,9 +283,26 @@ impl SpecPlant {
             goal,
             needs_rne,
             readings,
+            builtin: None,
         };
         plant.reset_from_seed(0);
         Ok(plant)
+    }
+
+    /// The built-in MuJoCo plant `env`: its pinned model (checked against its hash) run by
+    /// its shipped spec.
+    pub fn builtin(env: EnvId) -> Result<SpecPlant, PlantError> {
+        let model = env.model().ok_or(PlantError::NotMujoco { env: env.name() })?;
+        let mjcf_path = crate::assets::model_path(model)?;
+        let mut plant = SpecPlant::new(Arc::new(LoadedSpec::builtin(model, mjcf_path)?))?;
+        plant.name = env.name();
+        plant.builtin = Some(env);
+        Ok(plant)
+    }
+
+    /// The built-in plant this is (`None`: a user's spec).
+    pub fn builtin_env(&self) -> Option<EnvId> {
+        self.builtin
     }
 
     pub fn spec(&self) -> &Arc<LoadedSpec> {
