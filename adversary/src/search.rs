@@ -366,7 +366,7 @@ impl AttackConfig {
 
 /// Where a run stands, for progress displays.
 #[derive(Debug, Clone, Copy)]
-pub struct Progress {
+pub struct SearchProgress {
     pub partition: usize,
     pub partitions: usize,
     /// Rollouts evaluated so far in the whole run.
@@ -977,7 +977,7 @@ pub fn optimize(
     policy_sha256: &str,
     cfg: &AttackConfig,
     metric: &dyn Metric,
-    mut progress: impl FnMut(&Progress),
+    mut progress: impl FnMut(&SearchProgress),
 ) -> Result<Outcome, AttackError> {
     let wall = Instant::now();
     let env = env.into();
@@ -996,7 +996,7 @@ pub fn optimize(
         let committed = sequential_sum(&record.steps.predicted_reward);
         let before = planner.rollouts;
         let plan = planner.search(&start, cfg.budget, |best_cost, done| {
-            progress(&Progress {
+            progress(&SearchProgress {
                 partition: p,
                 partitions,
                 rollouts: before + done,

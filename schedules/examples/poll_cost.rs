@@ -1,11 +1,11 @@
 //! What an empty poll of an iceoryx2 subscriber costs here (`cargo run --release -p schedules
 //! --example poll_cost --features ipc`): the polling wait's floor.
-use schedules::ipc::{Actions, Bus, Role, monotonic_ns};
+use schedules::ipc::{Actions, Bus, Participant, monotonic_ns};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let session = format!("pollcost-{}", std::process::id());
-    let bus = Bus::join(&session, Role::Controller)?;
-    let _out = bus.outbox::<Actions>(Role::Plant)?;
+    let bus = Bus::join(&session, Participant::Controller)?;
+    let _out = bus.outbox::<Actions>(Participant::Plant)?;
     let inbox = bus.inbox::<Actions>()?;
     for _ in 0..3 {
         let n = 100_000;

@@ -215,9 +215,10 @@ impl PlantPoses {
     }
 }
 
-/// The process roles; each has one inbox (wake-up event) named after it.
+/// The run's participants (the three processes and the recorder); each has one inbox
+/// (wake-up event) named after it. (A bundle's `Role`, victim or adversary, is another thing.)
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Role {
+pub enum Participant {
     Plant,
     Controller,
     Adversary,
@@ -225,13 +226,13 @@ pub enum Role {
     Recorder,
 }
 
-impl Role {
+impl Participant {
     pub fn name(self) -> &'static str {
         match self {
-            Role::Plant => "plant",
-            Role::Controller => "controller",
-            Role::Adversary => "adversary",
-            Role::Recorder => "recorder",
+            Participant::Plant => "plant",
+            Participant::Controller => "controller",
+            Participant::Adversary => "adversary",
+            Participant::Recorder => "recorder",
         }
     }
 }
@@ -370,7 +371,7 @@ pub struct Wakeup {
 const DRAIN_EVERY: u32 = 32;
 
 impl Bus {
-    pub fn join(session: &str, role: Role) -> Result<Bus, IpcError> {
+    pub fn join(session: &str, role: Participant) -> Result<Bus, IpcError> {
         iceoryx2::prelude::set_log_level(LogLevel::Error);
         let name: NodeName =
             format!("zo-{session}-{}", role.name()).as_str().try_into().map_err(|e| ipc_err("node name")(&e))?;
@@ -396,14 +397,17 @@ impl Bus {
             .map_err(|e| ipc_err(format!("service {name}"))(&e))
     }
 
-    fn event(&self, role: Role) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+    fn event(
+        &self,
+        role: Participant,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
         let name = service_name(&self.session, &format!("{}/wake", role.name()));
         let sname: ServiceName = name.as_str().try_into().map_err(|e| ipc_err(format!("service name {name}"))(&e))?;
         self.node.service_builder(&sname).event().open_or_create().map_err(|e| ipc_err(format!("event {name}"))(&e))
     }
 
     /// An outbox for channel `C`'s messages, read by `to`.
-    pub fn outbox<C: Channel>(&self, to: Role) -> Result<Outbox<C::Payload>, IpcError> {
+    pub fn outbox<C: Channel>(&self, to: Participant) -> Result<Outbox<C::Payload>, IpcError> {
         let service = C::TOPIC.as_str();
         let factory = self.pubsub::<C::Payload>(service)?;
         let publisher = factory.publisher_builder().create().map_err(|e| ipc_err(service)(&e))?;
@@ -423,7 +427,7 @@ impl Bus {
         Ok(Inbox { subscriber })
     }
 
-    pub fn wakeup(&self, me: Role) -> Result<Wakeup, IpcError> {
+    pub fn wakeup(&self, me: Participant) -> Result<Wakeup, IpcError> {
         let listener = self.event(me)?.listener_builder().create().map_err(|e| ipc_err("wake-up listener")(&e))?;
         Ok(Wakeup { listener, undrained: std::cell::Cell::new(0) })
     }

@@ -4,7 +4,7 @@ use adversary::objective::{
     FailureMargin, Metric, MinSeparation, Reward, RewardFailure, TerminalVelocity, Upright, UprightVelocity,
 };
 use adversary::pgd::Pgd;
-use adversary::search::{AttackConfig, Progress as SearchProgress, optimize};
+use adversary::search::{AttackConfig, SearchProgress, optimize};
 use controller::BundlePolicy;
 use controller::bundle::Role;
 use plant_sim::{AnyPlant, EnvId, EnvRef, Plant};

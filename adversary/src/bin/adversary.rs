@@ -26,7 +26,7 @@ use controller::{BundlePolicy, LearnedAdversary};
 use hdrhistogram::Histogram;
 use plant_sim::{AnyPlant, EnvRef, InitialState, Plant};
 use schedules::ipc::{
-    Bus, MAX_OBS, MessageError, Observation, Observations, PlantState, ReplayMode, Requests, Role, StateRequest,
+    Bus, MAX_OBS, MessageError, Observation, Observations, Participant, PlantState, ReplayMode, Requests, StateRequest,
     States, monotonic_ns, pack, process_cpu_ns, recv_due_in_place, thread_cpu_ns,
 };
 use schedules::process::Failure;
@@ -361,11 +361,11 @@ struct Endpoints {
 }
 
 fn connect(args: &Args, timeout: Duration) -> Result<Endpoints, Failure> {
-    let bus = Bus::join(&args.session, Role::Adversary)?;
-    let wake = bus.wakeup(Role::Adversary)?;
+    let bus = Bus::join(&args.session, Participant::Adversary)?;
+    let wake = bus.wakeup(Participant::Adversary)?;
     let states = bus.inbox::<States>()?;
-    let to_controller = bus.outbox::<Observations>(Role::Controller)?;
-    let to_plant = bus.outbox::<Requests>(Role::Plant)?;
+    let to_controller = bus.outbox::<Observations>(Participant::Controller)?;
+    let to_plant = bus.outbox::<Requests>(Participant::Plant)?;
     let since = Instant::now();
     let readers = 1 + args.recorder as usize;
     while to_plant.readers() < readers || to_controller.readers() < readers {

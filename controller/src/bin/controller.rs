@@ -13,8 +13,8 @@ use clap::Parser;
 use controller::BundlePolicy;
 use controller::bundle::{Bundle, Role as BundleRole, TractPolicy};
 use schedules::ipc::{
-    Action, Actions, Bus, EngineKind, MAX_ACT, Observations, Role, TuningRequest, monotonic_ns, pack, process_cpu_ns,
-    recv_due_in_place, tune_current_thread,
+    Action, Actions, Bus, EngineKind, MAX_ACT, Observations, Participant, TuningRequest, monotonic_ns, pack,
+    process_cpu_ns, recv_due_in_place, tune_current_thread,
 };
 use schedules::process::Failure;
 
@@ -74,9 +74,9 @@ fn run(args: Args) -> Result<(), Failure> {
         EngineKind::Evaluator => Engine::Evaluator(Box::new(BundlePolicy::new(&bundle))),
     };
     let _tuning = tune_current_thread(&TuningRequest { cpu: args.real_time.cpu, ..TuningRequest::default() });
-    let bus = Bus::join(&args.session, Role::Controller)?;
-    let wake = bus.wakeup(Role::Controller)?;
-    let to_plant = bus.outbox::<Actions>(Role::Plant)?;
+    let bus = Bus::join(&args.session, Participant::Controller)?;
+    let wake = bus.wakeup(Participant::Controller)?;
+    let to_plant = bus.outbox::<Actions>(Participant::Plant)?;
     let observations = bus.inbox::<Observations>()?;
     let timeout_ns = (args.timeout_s * 1e9) as u64;
     let mut action = vec![0.0; m];

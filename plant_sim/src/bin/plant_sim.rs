@@ -19,9 +19,9 @@ use anyhow::Context;
 use clap::Parser;
 use plant_sim::{AnyPlant, EnvRef, InitialState, Plant, StepOutcome};
 use schedules::ipc::{
-    Action, Actions, Bus, Inbox, MAX_ACT, MAX_BODIES, MAX_OBS, MAX_SNAPSHOT, PlantPoses, PlantState, Poses, Requests,
-    Role, StateRequest, States, TuningRequest, WaitStrategy, Wakeup, monotonic_ns, pack, process_cpu_ns, recv_due,
-    tune_current_thread, wait_until_ns,
+    Action, Actions, Bus, Inbox, MAX_ACT, MAX_BODIES, MAX_OBS, MAX_SNAPSHOT, Participant, PlantPoses, PlantState,
+    Poses, Requests, StateRequest, States, TuningRequest, WaitStrategy, Wakeup, monotonic_ns, pack, process_cpu_ns,
+    recv_due, tune_current_thread, wait_until_ns,
 };
 use schedules::process::Failure;
 use schedules::schedule::{Actuation, Schedule};
@@ -257,10 +257,10 @@ fn run(args: Args) -> Result<(), Failure> {
     };
 
     let _tuning = tune_current_thread(&TuningRequest { cpu: args.real_time.cpu, ..TuningRequest::default() });
-    let bus = Bus::join(&args.session, Role::Plant)?;
-    let wake = bus.wakeup(Role::Plant)?;
-    let to_adversary = bus.outbox::<States>(Role::Adversary)?;
-    let to_recorder = bus.outbox::<Poses>(Role::Recorder)?;
+    let bus = Bus::join(&args.session, Participant::Plant)?;
+    let wake = bus.wakeup(Participant::Plant)?;
+    let to_adversary = bus.outbox::<States>(Participant::Adversary)?;
+    let to_recorder = bus.outbox::<Poses>(Participant::Recorder)?;
     let actions = bus.inbox::<Actions>()?;
     let requests = bus.inbox::<Requests>()?;
     let timeout_ns = (args.timeout_s * 1e9) as u64;

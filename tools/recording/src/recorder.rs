@@ -18,7 +18,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use foxglove::messages::{FrameTransform, FrameTransforms, Quaternion, SceneUpdate, Vector3};
 use foxglove::{Channel, Context, Encode, McapAttachment, McapCompression, McapWriteOptions, PartialMetadata};
 use schedules::ipc::{
-    Action, Actions, Bus, Inbox, Observation, Observations, PlantPoses, PlantState, Poses, Requests, Role,
+    Action, Actions, Bus, Inbox, Observation, Observations, Participant, PlantPoses, PlantState, Poses, Requests,
     StateRequest, States, Topic, monotonic_ns,
 };
 
@@ -131,7 +131,7 @@ struct Inboxes {
 
 impl Inboxes {
     fn join(session: &str) -> anyhow::Result<Inboxes> {
-        let bus = Bus::join(session, Role::Recorder)?;
+        let bus = Bus::join(session, Participant::Recorder)?;
         Ok(Inboxes {
             requests: bus.inbox::<Requests>()?,
             states: bus.inbox::<States>()?,
