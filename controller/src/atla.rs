@@ -27,6 +27,12 @@ pub struct EnvInfo {
     pub action_high: Vec<f64>,
 }
 
+impl EnvInfo {
+    pub fn new(name: &str, obs_dim: usize, action_low: &[f64], action_high: &[f64]) -> EnvInfo {
+        EnvInfo { name: name.into(), obs_dim, action_low: action_low.to_vec(), action_high: action_high.to_vec() }
+    }
+}
+
 /// A torch `nn.Linear` (`PREFIX.weight` [out, in], `PREFIX.bias` [out]) as a dense layer.
 pub(crate) fn dense_layer(prefix: &str, w: &Tensor, b: &Tensor, activation: Activation) -> Result<Layer, String> {
     if w.shape.len() != 2 || b.shape != [w.shape[0]] {

@@ -58,37 +58,28 @@ impl EnvId {
     }
 }
 
-static HALF_CHEETAH: BuiltinModel = BuiltinModel {
-    id: EnvId::HalfCheetahV4,
-    model_file: "half_cheetah.xml",
-    model_sha256: "11797a5d69e8ac955e89ca6fdd3a0087f1c990094fda401ac51420de1b6c5494",
-    spec_file: "half_cheetah.toml",
-    spec_toml: include_str!("../specs/half_cheetah.toml"),
-};
+/// A built-in MuJoCo plant from its file stem (`half_cheetah`: the model `half_cheetah.xml`,
+/// the spec `specs/half_cheetah.toml`) and its model's hash.
+macro_rules! builtin_model {
+    ($id:ident, $stem:literal, $sha256:literal) => {
+        BuiltinModel {
+            id: EnvId::$id,
+            model_file: concat!($stem, ".xml"),
+            model_sha256: $sha256,
+            spec_file: concat!($stem, ".toml"),
+            spec_toml: include_str!(concat!("../specs/", $stem, ".toml")),
+        }
+    };
+}
 
-static HOPPER: BuiltinModel = BuiltinModel {
-    id: EnvId::HopperV4,
-    model_file: "hopper.xml",
-    model_sha256: "3ce93a055ffdcd83c0c701d2400768e40d2cbb9532f3c4ae33377c27f8b39f9e",
-    spec_file: "hopper.toml",
-    spec_toml: include_str!("../specs/hopper.toml"),
-};
-
-static WALKER2D: BuiltinModel = BuiltinModel {
-    id: EnvId::Walker2dV4,
-    model_file: "walker2d.xml",
-    model_sha256: "ac13373c7ac9003a5311c4704b314ed11149b3dd7600bbc02770487300f9ad2d",
-    spec_file: "walker2d.toml",
-    spec_toml: include_str!("../specs/walker2d.toml"),
-};
-
-static ANT: BuiltinModel = BuiltinModel {
-    id: EnvId::AntV4,
-    model_file: "ant.xml",
-    model_sha256: "cd5f83ef0ea35b0969e65d360c5bacd5b74ccaef6b27e4433b5168c605e3e2be",
-    spec_file: "ant.toml",
-    spec_toml: include_str!("../specs/ant.toml"),
-};
+static HALF_CHEETAH: BuiltinModel =
+    builtin_model!(HalfCheetahV4, "half_cheetah", "11797a5d69e8ac955e89ca6fdd3a0087f1c990094fda401ac51420de1b6c5494");
+static HOPPER: BuiltinModel =
+    builtin_model!(HopperV4, "hopper", "3ce93a055ffdcd83c0c701d2400768e40d2cbb9532f3c4ae33377c27f8b39f9e");
+static WALKER2D: BuiltinModel =
+    builtin_model!(Walker2dV4, "walker2d", "ac13373c7ac9003a5311c4704b314ed11149b3dd7600bbc02770487300f9ad2d");
+static ANT: BuiltinModel =
+    builtin_model!(AntV4, "ant", "cd5f83ef0ea35b0969e65d360c5bacd5b74ccaef6b27e4433b5168c605e3e2be");
 
 /// A plant as the user names it: a built-in id (`Hopper-v4`), a shipped spec by its name
 /// (`Reacher-v4`) or a spec file (`my_robot.toml`).

@@ -11,12 +11,7 @@ use plant_sim::{AnyPlant, EnvId, Plant};
 use zo_tests::atla_dir_or_skip;
 
 fn env_info(plant: &AnyPlant) -> EnvInfo {
-    EnvInfo {
-        name: plant.env_name().into(),
-        obs_dim: plant.obs_dim(),
-        action_low: plant.action_low().to_vec(),
-        action_high: plant.action_high().to_vec(),
-    }
+    EnvInfo::new(plant.env_name(), plant.obs_dim(), plant.action_low(), plant.action_high())
 }
 
 const ENVS: [(EnvId, &str); 4] = [

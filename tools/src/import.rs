@@ -11,12 +11,7 @@ use crate::cli::{ImportAtlaArgs, ImportSb3Args};
 use crate::failure::{Classify, CmdResult};
 
 fn env_info(plant: &AnyPlant) -> EnvInfo {
-    EnvInfo {
-        name: plant.env_name().into(),
-        obs_dim: plant.obs_dim(),
-        action_low: plant.action_low().to_vec(),
-        action_high: plant.action_high().to_vec(),
-    }
+    EnvInfo::new(plant.env_name(), plant.obs_dim(), plant.action_low(), plant.action_high())
 }
 
 pub fn run_sb3(args: ImportSb3Args) -> CmdResult {

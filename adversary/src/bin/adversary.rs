@@ -97,13 +97,9 @@ macro_rules! bail {
 }
 
 fn main() -> std::process::ExitCode {
-    match schedules::process::die_with_parent().and_then(|()| run(Args::parse())) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(failure) => {
-            eprintln!("adversary: error: {failure}");
-            failure.exit_code()
-        }
-    }
+    let result = schedules::process::die_with_parent().and_then(|()| run(Args::parse()));
+    let result = result.inspect_err(|failure| eprintln!("adversary: error: {failure}"));
+    result.map_or_else(|failure| failure.exit_code(), |()| std::process::ExitCode::SUCCESS)
 }
 
 /// What decides δ_i and γ_{i+1}.

@@ -40,13 +40,9 @@ struct Args {
 }
 
 fn main() -> std::process::ExitCode {
-    match schedules::process::die_with_parent().and_then(|()| run(Args::parse())) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(failure) => {
-            eprintln!("controller: error: {failure}");
-            failure.exit_code()
-        }
-    }
+    let result = schedules::process::die_with_parent().and_then(|()| run(Args::parse()));
+    let result = result.inspect_err(|failure| eprintln!("controller: error: {failure}"));
+    result.map_or_else(|failure| failure.exit_code(), |()| std::process::ExitCode::SUCCESS)
 }
 
 enum Engine {

@@ -58,13 +58,9 @@ macro_rules! bail {
 }
 
 fn main() -> std::process::ExitCode {
-    match schedules::process::die_with_parent().and_then(|()| run(Args::parse())) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
-        Err(failure) => {
-            eprintln!("plant_sim: error: {failure}");
-            failure.exit_code()
-        }
-    }
+    let result = schedules::process::die_with_parent().and_then(|()| run(Args::parse()));
+    let result = result.inspect_err(|failure| eprintln!("plant_sim: error: {failure}"));
+    result.map_or_else(|failure| failure.exit_code(), |()| std::process::ExitCode::SUCCESS)
 }
 
 /// The action in force.
