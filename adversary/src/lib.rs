@@ -7,7 +7,8 @@
 //! δ in the ε-ball, Zhang et al.'s learned adversary) with [`eval`] running a victim under
 //! any of them, the one sensor path they all write δ through ([`sensor`]), and the
 //! adversary process's clock ([`pacing`], with [`wait_study`] comparing wait strategies),
-//! and the one deterministic way work is spread over threads ([`par`]).
+//! the one deterministic way work is spread over threads ([`par`]), and the strongest
+//! configuration measured per env and threat, the attack's defaults ([`strongest`]).
 //!
 //! Attacks produce offsets and perturbations; they never touch the plant's state, and
 //! they never print.
@@ -33,6 +34,7 @@ pub mod pgd;
 pub mod replay;
 pub mod search;
 pub mod sensor;
+pub mod strongest;
 pub mod wait_study;
 
 /// The paper's observation budget ε (z units) per benchmark (Appendix B; section V-F for

@@ -174,37 +174,6 @@ pub enum AttackError {
 }
 
 impl AttackConfig {
-    /// The Zero-One search on `threat` at budget `eps` with every other setting at its
-    /// default: τ = 20, 1500 rollouts per partition, SRACOS in batches of 2, two iterations
-    /// of directional PGD of step ε from δ = 0, exact integration, the alternating time
-    /// prior, our protocol, seed 0, 1000 steps, a thread per core. Callers override fields.
-    pub fn defaults(threat: Threat, eps: f64) -> AttackConfig {
-        AttackConfig {
-            threat,
-            eps,
-            tau: 20,
-            budget: 1500,
-            optimizer: OptimizerKind::Sracos,
-            batch: 2,
-            tuning: Tuning::default(),
-            warm: WarmStart::None,
-            lookahead: 0,
-            search: SearchKind::ZeroOne,
-            pgd: Pgd {
-                mode: crate::pgd::PgdMode::Directional,
-                iterations: 2,
-                step: eps,
-                start: crate::pgd::PgdStart::Zero,
-            },
-            integration: Integration::Exact,
-            seed: 0,
-            steps: 1000,
-            threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
-            prior: TimePrior::Alternating,
-            protocol: Protocol::Design,
-        }
-    }
-
     /// The settings a search schedule was made with, for `steps` steps on `threads`
     /// threads. Refuses a schedule the search did not make.
     pub fn from_schedule(schedule: &Schedule, steps: usize, threads: usize) -> Result<AttackConfig, AttackError> {

@@ -18,15 +18,17 @@ fn builtin(env: EnvId) -> Bundle {
     Bundle::from_bytes(controller::victims::builtin(env.name()).unwrap().to_vec()).unwrap()
 }
 
+/// A short search on HalfCheetah: the strongest configuration's PGD and settings, with SRACOS
+/// in pairs, no look-ahead and no time prior, which the tests below assume.
 fn config(threat: Threat) -> AttackConfig {
+    let env = EnvId::HalfCheetahV4.into();
+    let strongest = adversary::strongest::Search::strongest(Protocol::Design, &env, threat, 0.15, 10, 40);
     AttackConfig {
-        tau: 10,
-        budget: 40,
-        seed: 1,
-        steps: 40,
-        threads: 1,
+        optimizer: OptimizerKind::Sracos,
+        batch: 2,
+        lookahead: 0,
         prior: TimePrior::None,
-        ..AttackConfig::defaults(threat, 0.15)
+        ..strongest.config(1, 40, 1)
     }
 }
 

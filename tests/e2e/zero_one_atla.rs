@@ -5,11 +5,13 @@
 
 use adversary::eval::{Baseline, evaluate};
 use adversary::objective::Reward;
+use adversary::optim::OptimizerKind;
 use adversary::replay::replay;
 use adversary::search::{AttackConfig, TimePrior, optimize};
 use controller::BundlePolicy;
 use controller::atla::{EnvInfo, import};
 use plant_sim::{AnyPlant, EnvId, Plant};
+use schedules::protocol::Protocol;
 use schedules::schedule::{Schedule, Threat};
 use zo_tests::{atla_dir_or_skip, scratch_dir};
 
@@ -32,13 +34,14 @@ fn short_attack_on_the_paper_nominal_cheetah_lowers_reward_and_replays() {
     let clean = evaluate(&mut plant, &victim, &Baseline::None, &[seed], steps).mean;
     let scratch = scratch_dir("zero_one_atla");
     for threat in [Threat::Observation, Threat::Timing, Threat::Combined] {
+        // SRACOS in pairs without look-ahead or time prior: the short search this test sizes.
+        let strongest = adversary::strongest::Search::strongest(Protocol::Design, &env.into(), threat, 0.15, 20, 40);
         let cfg = AttackConfig {
-            budget: 40,
-            seed,
-            steps,
-            threads: 2,
+            optimizer: OptimizerKind::Sracos,
+            batch: 2,
+            lookahead: 0,
             prior: TimePrior::None,
-            ..AttackConfig::defaults(threat, 0.15)
+            ..strongest.config(seed, steps, 2)
         };
         let out = optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {}).unwrap();
         let attacked = out.schedule.summary.total_reward;

@@ -9,6 +9,7 @@ use adversary::pgd::Pgd;
 use adversary::search::{AttackConfig, TimePrior};
 use controller::BundlePolicy;
 use controller::bundle::Role;
+use schedules::protocol::Protocol;
 
 use crate::cli::{BenchAttackArgs, BenchCommand, BenchPlantArgs, BenchPolicyArgs};
 use crate::failure::{Classify, CmdResult, bad_input, config_failure};
@@ -32,13 +33,12 @@ fn attack(args: BenchAttackArgs) -> CmdResult {
     let policy = args.policy.clone().unwrap_or_else(|| BUILTIN.into());
     let bundle = load_bundle(&policy, &plant, Role::Victim)?;
     let eps = crate::strongest::eps(None, &args.env, args.threat.perturbs_observation())?;
-    let defaults = AttackConfig::defaults(args.threat, eps);
+    // The search `zo optimize` runs by default, on one thread, for the given partitions.
+    let strongest =
+        crate::strongest::Search::strongest(Protocol::Design, &args.env, args.threat, eps, args.tau, args.budget);
+    let defaults = strongest.config(0, args.tau * args.partitions, 1);
     let cfg = AttackConfig {
-        tau: args.tau,
-        budget: args.budget,
         pgd: Pgd { mode: args.pgd, ..defaults.pgd },
-        steps: args.tau * args.partitions,
-        threads: 1,
         // The benchmark times the optimizer's own rollouts.
         prior: TimePrior::None,
         ..defaults

@@ -1,0 +1,210 @@
+//! The strongest configuration measured for each env and threat
+//! (`docs/results/strength/LEDGER.md`), the one source of the attack's defaults: what
+//! `zo optimize`, `zo live --attack zero-one`, `zo bench attack`, the adversary process's
+//! tests and every Zero-One row of `zo report paper` run when a setting is not given. [`Search`] is
+//! the whole of it; the functions below are its parts. CEM's and CMA-ES's tunables are the
+//! library's defaults (the authors' CEM with a population of at least 40).
+
+use crate::optim::{OptimizerKind, Tuning};
+use crate::pgd::{Pgd, PgdMode, PgdStart};
+use crate::search::{AttackConfig, SearchKind, TimePrior, WarmStart};
+use plant_sim::{EnvId, EnvRef};
+use schedules::protocol::Protocol;
+use schedules::schedule::Threat;
+use schedules::timing::Integration;
+
+/// One Zero-One search and its objective: what `zo optimize` runs for its flags, and what a
+/// report row runs and records (as [`Search::flags`]).
+#[derive(Debug, Clone)]
+pub struct Search {
+    /// Every setting of the search; the episode's own (seed, length, threads) are given to
+    /// [`Search::config`].
+    pub attack: AttackConfig,
+    /// The objective's name, as `--objective` takes it, and its terms' weights.
+    pub objective: String,
+    pub terms: Terms,
+}
+
+/// The weights of an objective's terms (each flag's value; [`Terms::STRONGEST`] when a
+/// command takes none).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Terms {
+    pub upright_penalty: f64,
+    pub velocity_weight: f64,
+    pub failure_bonus: f64,
+    pub margin_weight: f64,
+}
+
+impl Terms {
+    pub const STRONGEST: Terms = Terms {
+        upright_penalty: UPRIGHT_PENALTY,
+        velocity_weight: VELOCITY_WEIGHT,
+        failure_bonus: FAILURE_BONUS,
+        margin_weight: MARGIN_WEIGHT,
+    };
+}
+
+/// PGD as measured strongest: two directional steps of ε from δ = 0.
+pub const PGD_MODE: PgdMode = PgdMode::Directional;
+pub const PGD_ITERATIONS: u32 = 2;
+pub const PGD_START: PgdStart = PgdStart::Zero;
+
+impl Search {
+    /// The strongest search for `threat` on `env` under `protocol` at this ε, τ and budget.
+    pub fn strongest(protocol: Protocol, env: &EnvRef, threat: Threat, eps: f64, tau: usize, budget: usize) -> Search {
+        let attack = AttackConfig {
+            threat,
+            eps,
+            tau,
+            budget,
+            optimizer: optimizer(threat),
+            batch: batch(threat),
+            tuning: Tuning::default(),
+            warm: WarmStart::None,
+            lookahead: lookahead(protocol, env, threat, tau),
+            search: SearchKind::ZeroOne,
+            pgd: Pgd { mode: PGD_MODE, iterations: PGD_ITERATIONS, step: eps, start: PGD_START },
+            integration: integration(protocol, threat),
+            // The episode's: set by `config`.
+            seed: 0,
+            steps: 0,
+            threads: 1,
+            prior: time_prior(protocol, env, threat),
+            protocol,
+        };
+        Search { attack, objective: objective(protocol, env, threat).to_string(), terms: Terms::STRONGEST }
+    }
+
+    /// The search's settings for one episode.
+    pub fn config(&self, seed: u64, steps: usize, threads: usize) -> AttackConfig {
+        AttackConfig { seed, steps, threads, ..self.attack.clone() }
+    }
+
+    /// The `zo optimize` flags that run this search (with `--env`, `--policy`, `--seed`,
+    /// `--steps` and `--out`), every setting spelled out.
+    pub fn flags(&self) -> String {
+        let a = &self.attack;
+        let (cem, cma) = (a.tuning.cem, a.tuning.cma);
+        let mut f = vec![format!("--protocol {}", a.protocol.as_str()), format!("--threat {}", a.threat.as_str())];
+        if a.threat.perturbs_observation() {
+            f.push(format!("--eps {}", a.eps));
+        }
+        f.extend([
+            format!("--tau {}", a.tau),
+            format!("--budget {}", a.budget),
+            format!("--search {}", a.search.as_str()),
+            format!("--optimizer {}", a.optimizer.as_str()),
+            format!("--batch {}", a.batch),
+            format!("--cem-generations {}", cem.generations),
+            format!("--cem-min-population {}", cem.min_population),
+            format!("--cem-elite {}", cem.elite_fraction),
+            format!("--cem-smoothing {}", cem.smoothing),
+            format!("--cem-std {}", cem.initial_std),
+            format!("--cem-min-std {}", cem.min_std),
+        ]);
+        if let Some(p) = cma.population {
+            f.push(format!("--cma-population {p}"));
+        }
+        f.extend([
+            format!("--cma-sigma {}", cma.initial_sigma),
+            format!("--warm-start {}", a.warm.as_str()),
+            format!("--lookahead {}", a.lookahead),
+            format!("--pgd {}", a.pgd.mode.as_str()),
+            format!("--pgd-iters {}", a.pgd.iterations),
+            format!("--pgd-step {}", a.pgd.step),
+            format!("--pgd-start {}", a.pgd.start.as_str()),
+            format!("--time-prior {}", a.prior.as_str()),
+            format!("--timing {}", a.integration.as_str()),
+            format!("--objective {}", self.objective),
+            format!("--upright-penalty {}", self.terms.upright_penalty),
+            format!("--velocity-weight {}", self.terms.velocity_weight),
+            format!("--failure-bonus {}", self.terms.failure_bonus),
+            format!("--margin-weight {}", self.terms.margin_weight),
+        ]);
+        f.join(" ")
+    }
+}
+
+/// How held durations integrate: the paper protocol's timing attacks as the authors' code
+/// (every substep at the step's timestep), everything else exactly.
+pub fn integration(protocol: Protocol, threat: Threat) -> Integration {
+    match protocol {
+        Protocol::Paper if threat.shifts_time() => Integration::Scaled,
+        _ => Integration::Exact,
+    }
+}
+
+/// The flip penalty and end-velocity weight of HalfCheetah's objective, and the fall bonus
+/// and margin weight of the envs that fall.
+pub const UPRIGHT_PENALTY: f64 = 10.0;
+pub const VELOCITY_WEIGHT: f64 = 5.0;
+pub const FAILURE_BONUS: f64 = 100.0;
+pub const MARGIN_WEIGHT: f64 = 100.0;
+
+/// The outer optimizer: CEM where the search has targets to find (obs −1833 against
+/// cma-es −1316 and SRACOS's −1207, budget 1500), SRACOS for offsets alone.
+pub fn optimizer(threat: Threat) -> OptimizerKind {
+    match threat {
+        Threat::Timing => OptimizerKind::Sracos,
+        Threat::Observation | Threat::Combined => OptimizerKind::Cem,
+    }
+}
+
+/// The objective's name (as `--objective` takes it). A plant from a spec file: the fall
+/// bonus where its spec says when it falls (no margin term: the margin reads a built-in's
+/// observation layout), else the plain reward.
+pub fn objective(protocol: Protocol, env: &EnvRef, threat: Threat) -> &'static str {
+    let env = match env {
+        EnvRef::Builtin(e) => *e,
+        EnvRef::Spec(s) if s.file.healthy.is_empty() => return "reward",
+        EnvRef::Spec(_) => return "reward+failure",
+    };
+    match (protocol, env) {
+        (Protocol::Paper, _) => "reward",
+        // The time threat alone: −315 with the plain reward, −11 with these (seeds 0..4).
+        (_, EnvId::HalfCheetahV4) if threat == Threat::Timing => "reward",
+        // The plain reward flips the cheetah, which then pays only its control cost.
+        (_, EnvId::HalfCheetahV4) => "reward+upright+velocity",
+        // The plain reward keeps a slow hopper alive (Hopper Nominal: 3248 against 790).
+        (_, EnvId::HopperV4 | EnvId::Walker2dV4 | EnvId::AntV4) => "reward+failure+margin",
+        (_, EnvId::DubinsRejoin) => "min-separation",
+    }
+}
+
+/// Clean-policy steps a kept candidate must stay upright past its partition.
+pub fn lookahead(protocol: Protocol, env: &EnvRef, threat: Threat, tau: usize) -> usize {
+    match (protocol, env.builtin()) {
+        (Protocol::Design, Some(EnvId::HalfCheetahV4)) if threat != Threat::Timing => tau,
+        _ => 0,
+    }
+}
+
+/// The timing candidates tried beside the optimizer's. The alternating prior turns Hopper's
+/// time attack from 1538 into 719 (budget 200) but HalfCheetah's from −315 into +336
+/// (budget 1500, seeds 0..4): on the cheetah the pattern wins partitions and loses the
+/// episode. Beside the observation threat it is rarely kept (under 2 % of the instants).
+pub fn time_prior(protocol: Protocol, env: &EnvRef, threat: Threat) -> TimePrior {
+    match (protocol, env.builtin(), threat) {
+        (Protocol::Paper, _, _) | (_, Some(EnvId::HalfCheetahV4), Threat::Timing) => TimePrior::None,
+        _ => TimePrior::Alternating,
+    }
+}
+
+/// Proposals per SRACOS round: ZOOpt's sequential algorithm (1) for the time threat (−419 ±
+/// 225 against −346 ± 142 with 2, budget 1500, seeds 0..9: about one standard error), 2
+/// elsewhere so both cores evaluate.
+pub fn batch(threat: Threat) -> usize {
+    match threat {
+        Threat::Timing => 1,
+        Threat::Observation | Threat::Combined => 2,
+    }
+}
+
+/// The observation budget ε when `--eps` is not given: the paper's for its benchmarks (and
+/// DubinsRejoin), a spec file's `[attack] eps`, else none (the caller asks for `--eps`).
+pub fn default_eps(env: &EnvRef) -> Option<f64> {
+    match env {
+        EnvRef::Builtin(e) => Some(crate::paper_eps(*e)),
+        EnvRef::Spec(s) => s.file.attack.eps,
+    }
+}
