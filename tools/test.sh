@@ -15,6 +15,9 @@ free_kb=$(df -Pk "$root" | awk 'NR == 2 { print $4 }')
 if [ "${free_kb:-0}" -lt 4000000 ]; then
   echo "test.sh: warning: only $((free_kb / 1024)) MB free under $root; the build needs ~2.5 GB" >&2
 fi
+# A CI machine builds once from a fresh clone: incremental caches (~0.7 GB of target/)
+# would never be read again.
+case "${CI:-}" in "" | 0 | false) ;; *) export CARGO_INCREMENTAL="${CARGO_INCREMENTAL:-0}" ;; esac
 if [ "$#" -eq 0 ]; then set -- --workspace; fi
 log=$(mktemp)
 skips=$(mktemp)
