@@ -22,7 +22,7 @@ const ENVS: [(EnvId, &str); 4] = [
 ];
 
 /// (folder, file tag, README clean means per env in ENVS order, tolerance per env).
-/// Hopper's MLP victims fall early on MuJoCo 3 (README), hence 20%. ATLA-PPO Walker2d gets
+/// Hopper's MLP victims fall early from some starts (on MuJoCo 2.3.7 too), hence 20%. ATLA-PPO Walker2d gets
 /// 25%: it falls early from most starts (over seeds 0..49: 3020 ± 1024, only 19 of 50
 /// episodes reach 1000 steps, those average 3954), and which starts fall changes with
 /// last-bit differences in the policy's arithmetic, so the README's 3723 ± 350 from five
