@@ -29,7 +29,8 @@ cargo test "$@" 2>&1 | tee "$log" || status=$?
 # run, so sum them all for the closing line.
 # libtest counts a skipped test as passed; the skip log says which those were.
 sed 's/^/skipped: /' "$skips"
-n_skipped=$(wc -l < "$skips")
+# A test counts once (by its name, the line's first word), whichever of its parts skipped.
+n_skipped=$(sed 's/[ :(].*//' "$skips" | sort -u | wc -l)
 awk -v k="$n_skipped" '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i; if ($(i+1) ~ /^ignored/) s += $i } }
      END { printf "tests: %d passed, %d failed, %d skipped\n", p - k, f, s + k }' "$log"
 exit "$status"

@@ -232,6 +232,13 @@ impl Resolver<'_> {
 impl SpecPlant {
     /// Compiles the spec's model and resolves every quantity it names.
     pub fn new(spec: Arc<LoadedSpec>) -> Result<SpecPlant, PlantError> {
+        // The plant trait names plants with a `&'static str`: a user's spec gets one leaked
+        // copy of its name per plant built.
+        let name: &'static str = Box::leak(spec.file.name.clone().into_boxed_str());
+        SpecPlant::named(spec, name)
+    }
+
+    fn named(spec: Arc<LoadedSpec>, name: &'static str) -> Result<SpecPlant, PlantError> {
         let path = spec.path.clone();
         let err = |msg: String| PlantError::Spec { path: path.clone(), msg };
         let file = &spec.file;
@@ -266,7 +273,6 @@ impl SpecPlant {
             }
         }
         let Resolver { needs_rne, value_quantities, slots, .. } = r;
-        let name: &'static str = Box::leak(file.name.clone().into_boxed_str());
         let readings = Readings { obs: vec![0.0; obs_dim], values: vec![0.0; slots], healthy: true };
         let mut plant = SpecPlant {
             spec,
@@ -294,8 +300,12 @@ impl SpecPlant {
     pub fn builtin(env: EnvId) -> Result<SpecPlant, PlantError> {
         let model = env.model().ok_or(PlantError::NotMujoco { env: env.name() })?;
         let mjcf_path = crate::assets::model_path(model)?;
-        let mut plant = SpecPlant::new(Arc::new(LoadedSpec::builtin(model, mjcf_path)?))?;
-        plant.name = env.name();
+        let spec = Arc::new(LoadedSpec::builtin(model, mjcf_path.clone())?);
+        // The model passed its hash and the spec is ours: a failure here is the set-up's.
+        let mut plant = SpecPlant::named(spec, env.name()).map_err(|e| match e {
+            PlantError::Spec { msg, .. } => PlantError::ModelCompile { path: mjcf_path, msg },
+            other => other,
+        })?;
         plant.builtin = Some(env);
         Ok(plant)
     }

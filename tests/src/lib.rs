@@ -27,7 +27,8 @@ pub fn reference_python() -> Option<PathBuf> {
 /// returning quietly. Under CI (`CI` set to anything but `false`/`0`) every reference
 /// must be present, so it panics; elsewhere it prints the reason and appends one line to
 /// the skip log, which `tools/test.sh` counts into its closing line (libtest itself would
-/// count the test as passed).
+/// count the test as passed). `test` starts with the test function's name (a parenthesis
+/// may say which part skipped): a test counts once however many of its parts skip.
 ///
 /// The log is `$ZO_SKIP_LOG` when set, else `target/test-skips.log`.
 pub fn skip(test: &str, reason: &str) {
@@ -38,10 +39,10 @@ pub fn skip(test: &str, reason: &str) {
     let log = std::env::var_os("ZO_SKIP_LOG")
         .map(PathBuf::from)
         .unwrap_or_else(|| repo_root().join("target").join("test-skips.log"));
-    // One short append per skip: concurrent tests interleave whole lines.
+    // One write of the whole line per skip (O_APPEND): concurrent tests interleave whole lines.
     use std::io::Write;
     if let Ok(mut f) = std::fs::OpenOptions::new().create(true).append(true).open(&log) {
-        let _ = writeln!(f, "{test}: {reason}");
+        let _ = f.write_all(format!("{test}: {reason}\n").as_bytes());
     }
 }
 

@@ -9,7 +9,7 @@
 use std::cell::Cell;
 use std::path::PathBuf;
 use std::process::{Command, Output};
-use std::sync::{RwLock, RwLockWriteGuard};
+use std::sync::{RwLock, RwLockReadGuard, RwLockWriteGuard};
 
 static LOOP: RwLock<()> = RwLock::new(());
 
@@ -32,6 +32,12 @@ pub fn zo(args: &[&str]) -> Output {
         let _shared = LOOP.read().unwrap_or_else(|e| e.into_inner());
         run()
     }
+}
+
+/// The shared side of the lock, for a test that starts `zo` processes some other way (GNU
+/// parallel's shards): no real-time test runs while it is held.
+pub fn shared() -> RwLockReadGuard<'static, ()> {
+    LOOP.read().unwrap_or_else(|e| e.into_inner())
 }
 
 /// Exclusive use of the machine for one test: no other test's `zo` runs until it drops.

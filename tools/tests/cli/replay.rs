@@ -489,8 +489,9 @@ fn live_runs_each_baseline_in_real_time_equal_to_offline_bit_for_bit() {
     let dir = scratch_dir("live");
     let mut attacks = vec![("none", "open-loop"), ("random-obs", "open-loop"), ("alternating-jitter", "open-loop")];
     // Zhang's adversary runs online in the adversary process; it needs the ATLA release.
-    let zhang = zo_tests::atla_dir_or_skip("live_runs_each_baseline (zhang)").map(|atla| {
-        let out = import_cheetah(&atla, "PPO/attack-ppo-halfcheetah.model", &dir.join("zhang.onnx"));
+    let atla = zo_tests::atla_dir_or_skip("live_runs_each_baseline_in_real_time_equal_to_offline_bit_for_bit (Zhang)");
+    let zhang = atla.as_ref().map(|atla| {
+        let out = import_cheetah(atla, "PPO/attack-ppo-halfcheetah.model", &dir.join("zhang.onnx"));
         format!("zhang:{}", out.display())
     });
     if let Some(spec) = &zhang {
@@ -514,7 +515,7 @@ fn live_runs_each_baseline_in_real_time_equal_to_offline_bit_for_bit() {
     assert!(totals[1..].iter().all(|&t| t != totals[0]), "an attack left the clean run unchanged: {totals:?}");
     assert!(totals[2] < totals[0], "alternating offsets did not lower the reward: {totals:?}");
     // On the victim it was trained against, Zhang's adversary does.
-    if let (Some(spec), Some(atla)) = (&zhang, zo_tests::atla_dir_or_skip("live (zhang on its victim)")) {
+    if let (Some(spec), Some(atla)) = (&zhang, &atla) {
         let victim = import_cheetah(&atla, "PPO/model-ppo-halfcheetah.model", &dir.join("nominal.onnx"));
         let run = |attack: &str| {
             let saved = dir.join("live-victim-schedule.json");

@@ -390,7 +390,10 @@ fn sharded_report_merged_equals_the_one_process_report() {
         atla.display(),
         dir.display()
     );
-    let run = Command::new("parallel").args(["--will-cite", "-j", "2", &template, ":::", "1", "2"]).output().unwrap();
+    let run = {
+        let _shared = crate::common::shared();
+        Command::new("parallel").args(["--will-cite", "-j", "2", &template, ":::", "1", "2"]).output().unwrap()
+    };
     assert!(run.status.success(), "parallel: {}", String::from_utf8_lossy(&run.stderr));
     let merged = dir.join("merged");
     let m = zo(&[
