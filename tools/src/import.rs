@@ -15,6 +15,7 @@ fn env_info(plant: &AnyPlant) -> EnvInfo {
 }
 
 pub fn run_sb3(args: ImportSb3Args) -> CmdResult {
+    crate::output::check_writable("--out", &args.out)?;
     let plant = crate::failure::build_plant(&args.env)?;
     let imported = controller::sb3::import(&args.model, args.vecnormalize.as_deref(), &env_info(&plant))
         .bad_input("import failed")?;
@@ -46,6 +47,7 @@ pub fn run_sb3(args: ImportSb3Args) -> CmdResult {
 }
 
 pub fn run(args: ImportAtlaArgs) -> CmdResult {
+    crate::output::check_writable("--out", &args.out)?;
     let plant = AnyPlant::new(args.env).runtime(format!("cannot build {}", args.env))?;
     let info = env_info(&plant);
     let role = args.role.as_deref().map(|r| if r == "victim" { Role::Victim } else { Role::Adversary });

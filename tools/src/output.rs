@@ -26,6 +26,18 @@ pub(crate) use say;
 
 /// Refuses an output path that cannot be written before hours of work start, without
 /// touching the final path itself (every command that writes a file calls it first).
+/// An output folder, created if missing and checked writable, or bad input naming the flag:
+/// every command that writes a folder refuses an unwritable one (exit 2) before any work.
+pub fn prepare_out_dir(flag: &str, dir: &Path) -> CmdResult {
+    if dir.exists() && !dir.is_dir() {
+        return bad_input(format!("{flag} {}: exists and is not a folder", dir.display()));
+    }
+    if let Err(e) = std::fs::create_dir_all(dir) {
+        return bad_input(format!("{flag} {}: cannot create the folder: {e}", dir.display()));
+    }
+    check_writable(flag, &dir.join(".probe"))
+}
+
 pub fn check_writable(flag: &str, path: &Path) -> CmdResult {
     if path.is_dir() {
         return bad_input(format!("{flag} {}: is a directory", path.display()));

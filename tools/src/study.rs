@@ -55,7 +55,7 @@ pub fn jitter(args: StudyJitterArgs) -> CmdResult {
     }
     let bundle = load_bundle(&args.policy, &plant, Role::Victim)?;
     let victim = victim_policy(&bundle, args.protocol);
-    std::fs::create_dir_all(&args.out).runtime(format!("cannot create {}", args.out.display()))?;
+    crate::output::prepare_out_dir("--out", &args.out)?;
 
     let mut scales: Vec<f64> = args.scales.clone();
     scales.push(0.0);

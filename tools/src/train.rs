@@ -188,6 +188,7 @@ pub fn run(args: TrainArgs) -> CmdResult {
     if !(args.step_size > 0.0 && args.noise > 0.0) {
         return bad_input("--step-size and --noise must be > 0");
     }
+    crate::output::check_writable("--out", &args.out)?;
     let env = &args.env;
     let threads = args.threads.max(1);
     let mut plants: Vec<AnyPlant> = (0..threads).map(|_| crate::failure::build_plant(env)).collect::<Result<_, _>>()?;

@@ -141,8 +141,7 @@ fn search_config(args: &ReportDubinsArgs, threat: Threat, eps: Option<f64>, seed
 
 pub fn dubins(args: ReportDubinsArgs) -> CmdResult {
     let (seeds, budget, grid) = sweep_of(&args)?;
-    std::fs::create_dir_all(&args.out).bad_input(format!("--out {}: cannot create the folder", args.out.display()))?;
-    crate::output::check_writable("--out", &args.out.join("report.json"))?;
+    crate::output::prepare_out_dir("--out", &args.out)?;
 
     let env = EnvId::DubinsRejoin;
     let mut plant = AnyPlant::new(env).runtime("cannot build DubinsRejoin")?;

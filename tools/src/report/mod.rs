@@ -29,7 +29,6 @@ use schedules::schedule::Threat;
 
 use crate::cli::{ReportMergeArgs, ReportPaperArgs, Shard};
 use crate::failure::{Classify, CmdResult, Failure, bad_input};
-use crate::output::check_writable;
 use crate::output::say;
 use crate::progress::Progress;
 pub use dubins::dubins;
@@ -385,7 +384,7 @@ pub fn merge(args: ReportMergeArgs) -> CmdResult {
     if out.join("settings.json").exists() || out.join("runs.jsonl").exists() {
         return bad_input(format!("--out {}: already holds a report; choose another folder", out.display()));
     }
-    std::fs::create_dir_all(out).bad_input(format!("--out {}: cannot create the folder", out.display()))?;
+    crate::output::prepare_out_dir("--out", out)?;
     write_plan_files(out, &plan)?;
     let runs = Runs::create(&out.join("runs.jsonl"), merged).runtime("cannot write the merged record")?;
     render::write(out, &plan, &jobs, &runs, &canonical_command(&plan)).runtime("cannot write the report")?;
@@ -574,11 +573,7 @@ fn check_release(atla: &Path, jobs: &[Job]) -> CmdResult {
 /// that its settings are this plan's; the plan's settings are written back.
 fn open_record(out: &Path, plan: &mut Plan, resume: bool) -> CmdResult<(PathBuf, Runs)> {
     let out = out.to_path_buf();
-    if out.exists() && !out.is_dir() {
-        return bad_input(format!("--out {}: exists and is not a folder", out.display()));
-    }
-    std::fs::create_dir_all(&out).bad_input(format!("--out {}: cannot create the folder", out.display()))?;
-    check_writable("--out", &out.join("report.md"))?;
+    crate::output::prepare_out_dir("--out", &out)?;
     let settings_path = out.join("settings.json");
     let runs_path = out.join("runs.jsonl");
     if settings_path.exists() || runs_path.exists() {

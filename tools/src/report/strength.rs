@@ -115,6 +115,7 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
         })?;
         prepared.push(p.policy_sha256.clone());
     }
+    crate::output::prepare_out_dir("--out", &args.out)?;
     for sub in ["runs", "schedules"] {
         std::fs::create_dir_all(args.out.join(sub))
             .runtime(format!("--out {}: cannot create {sub}/", args.out.display()))?;

@@ -201,3 +201,106 @@ fn missing_or_tampered_models_say_what_to_run() {
     std::fs::write(dir.join("hopper.xml"), original).unwrap();
     assert!(run(&dir).status.success(), "the pinned model copied elsewhere must load");
 }
+
+/// One exit-code rule (DESIGN §8): every command that writes a file or a folder refuses an
+/// unwritable one with exit 2, naming the flag, before any work (so within seconds even for
+/// the commands that would train or search for minutes).
+#[test]
+fn every_command_refuses_an_unwritable_output_with_exit_2_before_working() {
+    let u = "/proc/zo-unwritable";
+    let atla =
+        zo_tests::atla_dir_or_skip("every_command_refuses_an_unwritable_output_with_exit_2_before_working (ATLA rows)");
+    let fixtures = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sb3");
+    let schedule = zo_tests::repo_root().join("docs/results/dubins/schedule-obs-eps0.3-seed0.json");
+    let mut cases: Vec<(Vec<String>, &str)> = vec![];
+    let mut case = |args: &[&str], flag: &'static str| cases.push((args.iter().map(|a| a.to_string()).collect(), flag));
+    case(
+        &[
+            "optimize",
+            "--env",
+            "HalfCheetah-v4",
+            "--policy",
+            "builtin",
+            "--threat",
+            "obs",
+            "--out",
+            &format!("{u}/s.json"),
+        ],
+        "--out",
+    );
+    case(&["train", "--env", "Hopper-v4", "--iterations", "200", "--out", &format!("{u}/h.onnx")], "--out");
+    let sb3 = fixtures.join("ppo.zip");
+    case(&["import-sb3", sb3.to_str().unwrap(), "--env", "Hopper-v4", "--out", &format!("{u}/p.onnx")], "--out");
+    case(&["study", "jitter", "--env", "Hopper-v4", "--policy", "builtin", "--out", u], "--out");
+    case(&["report", "dubins", "--quick", "--out", u], "--out");
+    case(
+        &[
+            "report",
+            "strength",
+            "--env",
+            "HalfCheetah-v4",
+            "--policy",
+            "builtin",
+            "--config",
+            "a=--threat obs",
+            "--out",
+            u,
+        ],
+        "--out",
+    );
+    case(
+        &["replay", "--schedule", schedule.to_str().unwrap(), "--policy", "builtin", "--mcap", &format!("{u}/r.mcap")],
+        "--mcap",
+    );
+    case(
+        &[
+            "replay",
+            "--schedule",
+            schedule.to_str().unwrap(),
+            "--policy",
+            "builtin",
+            "--save-schedule",
+            &format!("{u}/r.json"),
+        ],
+        "--save-schedule",
+    );
+    case(&["live", "--env", "Hopper-v4", "--policy", "builtin", "--mcap", &format!("{u}/l.mcap")], "--mcap");
+    case(
+        &[
+            "live",
+            "--env",
+            "Hopper-v4",
+            "--policy",
+            "builtin",
+            "--attack",
+            "zero-one",
+            "--save-schedule",
+            &format!("{u}/l.json"),
+        ],
+        "--save-schedule",
+    );
+    case(&["timing", "--plot", &format!("{u}/t.svg")], "--plot");
+    case(&["timing", "--hdr-log", &format!("{u}/t.hlog")], "--hdr-log");
+    if let Some(atla) = &atla {
+        let hopper = atla.join("PPO/model-ppo-hopper.model");
+        case(
+            &["import-atla", hopper.to_str().unwrap(), "--env", "Hopper-v4", "--out", &format!("{u}/a.onnx")],
+            "--out",
+        );
+        case(&["report", "paper", "--quick", "--atla", atla.to_str().unwrap(), "--out", u], "--out");
+    }
+    for (args, flag) in &cases {
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        let started = std::time::Instant::now();
+        let out = zo(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "zo {}: {err}", args.join(" "));
+        assert!(err.contains(&format!("{flag} {u}")), "zo {}: the message does not name {flag}: {err}", args.join(" "));
+        assert!(
+            started.elapsed().as_secs_f64() < 20.0,
+            "zo {}: refused only after {:?}",
+            args.join(" "),
+            started.elapsed()
+        );
+    }
+}
