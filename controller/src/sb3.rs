@@ -29,7 +29,8 @@ use crate::checkpoint::{Checkpoint, CheckpointError, Tensor, Value, numpy_f64};
 
 #[derive(Debug, thiserror::Error)]
 pub enum Sb3Error {
-    #[error("cannot read {}: {source}", path.display())]
+    // The OS error is the source, printed once by whoever prints the chain.
+    #[error("cannot read {}", path.display())]
     Io { path: PathBuf, source: std::io::Error },
     #[error(transparent)]
     Checkpoint(#[from] CheckpointError),
@@ -93,13 +94,30 @@ pub fn import_bytes(
     env: &EnvInfo,
 ) -> Result<Imported, Sb3Error> {
     let layout = |msg: String| Sb3Error::Layout { path: model.to_path_buf(), msg };
-    let entries = crate::checkpoint::zip_entries(bytes).map_err(|e| layout(e.to_string()))?;
+    let entries = crate::checkpoint::zip_entries(bytes).map_err(|e| {
+        // It starts as a zip but has no end record: cut short (a copy or download stopped).
+        if bytes.starts_with(b"PK\x03\x04") && !bytes.windows(4).any(|w| w == b"PK\x05\x06") {
+            layout(format!(
+                "the zip is truncated: it has no end record ({} bytes); copy the model file again",
+                bytes.len()
+            ))
+        } else {
+            layout(e.to_string())
+        }
+    })?;
     let entry = |name: &str| -> Result<&[u8], Sb3Error> {
-        entries
-            .iter()
-            .find(|(n, _)| n == name)
-            .map(|(_, b)| b.as_slice())
-            .ok_or_else(|| layout(format!("no `{name}` in the zip (is this a Stable-Baselines3 model.save file?)")))
+        entries.iter().find(|(n, _)| n == name).map(|(_, b)| b.as_slice()).ok_or_else(|| {
+            // A zip cut short loses its end record; the last one left is the inner torch
+            // archive's (policy.pth is itself a zip), so its entries are all that is seen.
+            let inner = entries.iter().any(|(n, _)| n.ends_with("/data.pkl"));
+            layout(if inner {
+                "the zip is truncated: its end record is missing (only the torch archive stored inside it \
+                     was found); copy the model file again"
+                    .to_string()
+            } else {
+                format!("no `{name}` in the zip (is this a Stable-Baselines3 model.save file?)")
+            })
+        })
     };
     let data: serde_json::Value =
         serde_json::from_slice(entry("data")?).map_err(|e| layout(format!("`data` is not JSON: {e}")))?;
@@ -159,9 +177,25 @@ fn algorithm_of(sd: &HashMap<String, Tensor>) -> Result<Algorithm, String> {
 
 /// The model's spaces, from `data`'s readable fields, against the env's: its action bounds.
 fn check_spaces(data: &serde_json::Value, env: &EnvInfo) -> Result<(Vec<f64>, Vec<f64>), String> {
+    // Only flat Box spaces map onto a plant's observation and action vectors: say which
+    // space a model has when it has another.
+    let kind = |space: &str| data[space][":type:"].as_str().unwrap_or("").to_string();
+    for (space, what) in [("observation_space", "observations"), ("action_space", "actions")] {
+        let t = kind(space);
+        if let Some(other) =
+            ["Discrete", "MultiDiscrete", "MultiBinary", "Dict", "Tuple"].iter().find(|k| t.contains(&format!(".{k}'")))
+        {
+            return Err(format!("{space}: {other} {what} are not supported (only continuous Box spaces are)"));
+        }
+    }
     // The spaces, from their readable fields.
     let obs_shape = shape(&data["observation_space"]).map_err(|m| format!("observation_space: {m}"))?;
     let (low, high) = action_bounds(&data["action_space"]).map_err(|m| format!("action_space: {m}"))?;
+    if obs_shape.len() > 1 {
+        return Err(format!(
+            "observation_space: shape {obs_shape:?} is an image (CnnPolicy): only flat vector observations are supported"
+        ));
+    }
     if obs_shape != [env.obs_dim] {
         return Err(format!("the model observes shape {obs_shape:?} but {} observes {}", env.name, env.obs_dim));
     }

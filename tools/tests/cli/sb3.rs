@@ -137,3 +137,57 @@ fn bad_sb3_input_exits_2_and_writes_nothing() {
         assert!(!out.exists(), "{args:?} wrote {o}");
     }
 }
+
+/// Inputs that used to get a misleading message: a file that is not there (the OS error once),
+/// a zip cut short (truncation, not "no data"), a Discrete action space (unsupported, not "no
+/// readable low").
+#[test]
+fn unsupported_or_damaged_sb3_models_are_named_for_what_they_are() {
+    let dir = scratch_dir("sb3_named");
+    let out = dir.join("never.onnx");
+    let o = out.to_str().unwrap();
+    let ppo = fixtures().join("ppo.zip");
+    // Cut short two ways: mid-way (no end record at all), and just past policy.pth, itself a
+    // zip, whose end record is then the last one in the file.
+    let bytes = std::fs::read(&ppo).unwrap();
+    let inner_end = bytes.windows(4).position(|w| w == b"PK\x05\x06").unwrap() + 22;
+    assert!(inner_end < bytes.len() - 22, "the fixture's first end record is policy.pth's");
+    let (cut, cut_inner) = (dir.join("cut.zip"), dir.join("cut-inner.zip"));
+    std::fs::write(&cut, &bytes[..bytes.len() / 3]).unwrap();
+    std::fs::write(&cut_inner, &bytes[..inner_end]).unwrap();
+    let missing = dir.join("absent.zip");
+    let mut cases = vec![
+        (cut.clone(), "the zip is truncated"),
+        (cut_inner.clone(), "the zip is truncated"),
+        (missing.clone(), "No such file or directory"),
+    ];
+    // A Discrete policy, made from the PPO fixture by rewriting its `data` (SB3 would refuse
+    // to train this network on a Discrete space; the importer reads `data` first).
+    let discrete = dir.join("discrete.zip");
+    if let Some(python) =
+        zo_tests::reference_python_or_skip("unsupported_or_damaged_sb3_models_are_named_for_what_they_are (Discrete)")
+    {
+        let script = "import json, sys, zipfile\n\
+            src, dst = zipfile.ZipFile(sys.argv[1]), zipfile.ZipFile(sys.argv[2], 'w')\n\
+            for n in src.namelist():\n\
+            \x20   b = src.read(n)\n\
+            \x20   if n == 'data':\n\
+            \x20       d = json.loads(b); d['action_space'][':type:'] = \"<class 'gymnasium.spaces.discrete.Discrete'>\"; b = json.dumps(d).encode()\n\
+            \x20   dst.writestr(n, b)\n\
+            dst.close()\n";
+        let made = std::process::Command::new(python)
+            .args(["-c", script, ppo.to_str().unwrap(), discrete.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(made.status.success(), "{}", String::from_utf8_lossy(&made.stderr));
+        cases.push((discrete.clone(), "action_space: Discrete actions are not supported"));
+    }
+    for (model, want) in cases {
+        let r = zo(&["import-sb3", model.to_str().unwrap(), "--env", "Hopper-v4", "--out", o]);
+        let stderr = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{}: {stderr}", model.display());
+        assert!(stderr.contains(want), "{}: stderr lacks {want:?}: {stderr}", model.display());
+        assert!(stderr.matches("No such file").count() <= 1, "{}: the OS error twice: {stderr}", model.display());
+        assert!(!out.exists());
+    }
+}
