@@ -175,12 +175,40 @@ fn unsupported_or_damaged_sb3_models_are_named_for_what_they_are() {
             \x20       d = json.loads(b); d['action_space'][':type:'] = \"<class 'gymnasium.spaces.discrete.Discrete'>\"; b = json.dumps(d).encode()\n\
             \x20   dst.writestr(n, b)\n\
             dst.close()\n";
-        let made = std::process::Command::new(python)
+        let made = std::process::Command::new(&python)
             .args(["-c", script, ppo.to_str().unwrap(), discrete.to_str().unwrap()])
             .output()
             .unwrap();
         assert!(made.status.success(), "{}", String::from_utf8_lossy(&made.stderr));
         cases.push((discrete.clone(), "action_space: Discrete actions are not supported"));
+        // Repacked with deflate (SB3 loads it): the same bundle as from the stored original.
+        let deflated_dir = dir.join("deflated");
+        std::fs::create_dir_all(&deflated_dir).unwrap();
+        let deflated = deflated_dir.join("ppo.zip");
+        let repack = "import sys, zipfile\n\
+            src, dst = zipfile.ZipFile(sys.argv[1]), zipfile.ZipFile(sys.argv[2], 'w', zipfile.ZIP_DEFLATED)\n\
+            [dst.writestr(n, src.read(n)) for n in src.namelist()]\n\
+            dst.close()\n";
+        let made = std::process::Command::new(&python)
+            .args(["-c", repack, ppo.to_str().unwrap(), deflated.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(made.status.success(), "{}", String::from_utf8_lossy(&made.stderr));
+        let import = |model: &Path, out: &Path| -> Value {
+            let r = zo(&[
+                "import-sb3",
+                model.to_str().unwrap(),
+                "--env",
+                "Hopper-v4",
+                "--out",
+                out.to_str().unwrap(),
+                "--json",
+            ]);
+            assert!(r.status.success(), "{}: {}", model.display(), String::from_utf8_lossy(&r.stderr));
+            serde_json::from_slice(&r.stdout).unwrap()
+        };
+        let (a, b) = (import(&ppo, &dir.join("stored.onnx")), import(&deflated, &dir.join("deflated.onnx")));
+        assert_eq!(a["sha256"], b["sha256"], "deflate changed the bundle: {a} vs {b}");
     }
     for (model, want) in cases {
         let r = zo(&["import-sb3", model.to_str().unwrap(), "--env", "Hopper-v4", "--out", o]);
