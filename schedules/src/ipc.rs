@@ -255,6 +255,9 @@ crate::named_enum! {
         Transforms = "/plant/transforms",
         /// Planned against actual actuation instants: derived by the recorder, not carried.
         Timing = "/timing",
+        /// The controller's hello to the plant ([`crate::contract::ControllerHello`]), once
+        /// at connect: carried, not recorded.
+        Hello = "/controller/hello",
     }
 }
 
@@ -269,12 +272,14 @@ macro_rules! channel {
         $(#[$meta])*
         #[derive(Debug, Clone, Copy)]
         pub enum $name {}
-        impl Channel for $name {
-            const TOPIC: Topic = Topic::$topic;
+        impl $crate::ipc::Channel for $name {
+            const TOPIC: $crate::ipc::Topic = $crate::ipc::Topic::$topic;
             type Payload = $payload;
         }
     };
 }
+
+pub(crate) use channel;
 
 channel!(
     /// The adversary's requests to the plant.

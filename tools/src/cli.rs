@@ -780,9 +780,18 @@ pub struct RealTimeArgs {
     /// Wall-time scale (50: HalfCheetah's 50 ms period takes 1 ms); 0 = lockstep, as fast as possible.
     #[arg(long, default_value_t = 1.0)]
     pub speed: f64,
-    /// The controller's engine: evaluator (f64, the offline arithmetic) or tract (f32 ONNX runtime).
-    #[arg(long, default_value_t = EngineKind::Evaluator)]
-    pub engine: EngineKind,
+    /// The built-in controller's engine: evaluator (f64, the offline arithmetic; the default)
+    /// or tract (f32 ONNX runtime).
+    #[arg(long)]
+    pub engine: Option<EngineKind>,
+    /// Run this program as the controller instead of the built-in one: a command line (run
+    /// by /bin/sh, so quotes work) whose process keeps the contract in schedules/IPC.md. It
+    /// gets the session and the widths in ZO_* environment variables and is supervised like
+    /// the built-in controller: exiting before the run's end, hanging past the silence limit
+    /// or sending a malformed action stops the run (exit 1) naming it. Examples:
+    /// examples/controllers/python and examples/controllers/c.
+    #[arg(long, value_name = "'PROGRAM ARGS…'")]
+    pub controller_cmd: Option<String>,
     /// Record every message and timing sample to this MCAP file (open it in Foxglove).
     #[arg(long, value_name = "OUT.mcap")]
     pub mcap: Option<PathBuf>,

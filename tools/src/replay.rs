@@ -7,7 +7,7 @@ use std::time::Duration;
 
 use controller::bundle::{Bundle, Role};
 use plant_sim::{AnyPlant, Plant};
-use schedules::ipc::{ReplayMode, WaitKind};
+use schedules::ipc::{EngineKind, ReplayMode, WaitKind};
 use schedules::schedule::Schedule;
 
 use std::collections::BTreeMap;
@@ -199,6 +199,16 @@ pub fn check_real_time(rt: &RealTimeArgs, period: &schedules::timing::ControlPer
         return bad_input(format!("--speed {}: must be ≥ 0 (0 = lockstep as fast as possible)", rt.speed));
     }
     check_wait(rt, period)?;
+    if let Some(cmd) = &rt.controller_cmd {
+        if cmd.trim().is_empty() {
+            return bad_input("--controller-cmd: an empty command line");
+        }
+        if rt.engine.is_some() {
+            return bad_input(
+                "--engine chooses the built-in controller's engine; --controller-cmd replaces that controller (give one of them)",
+            );
+        }
+    }
     if let Some(path) = &rt.mcap {
         crate::output::check_writable("--mcap", path)?;
     }
@@ -225,7 +235,7 @@ fn start_recorder(
         ("mode", run.mode.to_string()),
         ("actuation", run.real_time.actuation.to_string()),
         ("speed", run.real_time.speed.to_string()),
-        ("engine", run.real_time.engine.to_string()),
+        ("controller", controller_label(&run.real_time)),
         ("threat", run.schedule.header.threat.to_string()),
         ("tool", format!("zo {}", env!("CARGO_PKG_VERSION"))),
     ]
@@ -433,12 +443,18 @@ impl ProcessArgs {
         plant.extend([s("--speed"), speed.clone()]);
         plant.extend(wait.iter().cloned().chain(patient.iter().cloned()).chain(pin(0)));
 
-        let mut controller = vec![s("--policy"), policy.clone(), s("--engine"), s(rt.engine.as_str())];
+        let engine = rt.engine.unwrap_or(EngineKind::Evaluator);
+        let mut controller = vec![s("--policy"), policy.clone(), s("--engine"), s(engine.as_str())];
         controller.extend(wait.iter().cloned().chain(patient.iter().cloned()).chain(pin(2)));
+        plant.extend([s("--controller-name"), controller_label(rt)]);
 
         let mut adversary = vec![s("--schedule"), schedule, s("--policy"), policy, s("--mode"), s(args.mode.as_str())];
         adversary.extend([s("--speed"), speed, s("--actuation"), s(rt.actuation.as_str())]);
         adversary.extend(wait.iter().cloned());
+        // The adversary waits on the plant, the plant on the controller: the adversary's
+        // silence limit is longer, so that a silent controller is named by the plant first.
+        let adversary_timeout = if args.mode == ReplayMode::Online { 3602.0 } else { DEFAULT_TIMEOUT_S + 2.0 };
+        adversary.extend([s("--timeout-s"), adversary_timeout.to_string()]);
         if !args.refine {
             adversary.push(s("--no-refine"));
         }
@@ -465,75 +481,176 @@ impl ProcessArgs {
     }
 }
 
+/// The processes' silence limit (their `--timeout-s` default): how long one waits for
+/// the message it is owed before it names the peer and stops the run.
+const DEFAULT_TIMEOUT_S: f64 = 5.0;
+
+/// What the run's messages call the controller: its command line, or ours.
+fn controller_label(rt: &RealTimeArgs) -> String {
+    rt.controller_cmd.clone().unwrap_or_else(|| "controller".to_string())
+}
+
+/// A started process: its name in messages, and the last line it wrote to stderr (each
+/// line is passed on to ours as it comes).
+struct Proc {
+    name: String,
+    child: Child,
+    last_line: Arc<std::sync::Mutex<String>>,
+}
+
+impl Proc {
+    fn spawn(name: String, mut command: Command) -> CmdResult<Proc> {
+        command.kill_on_drop(true).stdin(Stdio::null()).stderr(Stdio::piped());
+        let mut child = command.spawn().runtime(format!("cannot start {name}"))?;
+        let last_line = Arc::new(std::sync::Mutex::new(String::new()));
+        let (err, last) = (child.stderr.take().expect("piped stderr"), last_line.clone());
+        tokio::spawn(async move {
+            use tokio::io::AsyncBufReadExt;
+            let mut lines = tokio::io::BufReader::new(err).lines();
+            while let Ok(Some(line)) = lines.next_line().await {
+                eprintln!("{line}");
+                if !line.trim().is_empty() {
+                    *last.lock().expect("stderr line") = line;
+                }
+            }
+        });
+        Ok(Proc { name, child, last_line })
+    }
+
+    /// The failure of a process that ended with `status` while the run needed it, with
+    /// the last thing it said (its error line, when it wrote one).
+    async fn failed(&self, status: std::process::ExitStatus, what: &str) -> Failure {
+        // The stderr forwarder may be a line behind the exit.
+        tokio::time::sleep(Duration::from_millis(50)).await;
+        let said = self.last_line.lock().expect("stderr line").clone();
+        let said = if said.is_empty() { String::new() } else { format!(": {said}") };
+        Failure::Runtime(anyhow::anyhow!("the {} {what} ({status}); the others were stopped{said}", self.name))
+    }
+}
+
+/// The controller process: the built-in binary, or the user's program run by /bin/sh
+/// with the contract's environment (`schedules::contract`).
+fn controller_command(args: &LoopRun, bin: &Path, argv: &[String], policy: &Path, session: &str) -> Command {
+    use schedules::contract as c;
+    let rt = &args.real_time;
+    let Some(cmd) = &rt.controller_cmd else {
+        let mut command = Command::new(bin);
+        command.args(["--session", session]).args(argv);
+        return command;
+    };
+    let mut command = Command::new("/bin/sh");
+    // exec: the program itself is the supervised child (its exit status, its pid).
+    command.arg("-c").arg(format!("exec {cmd}"));
+    let pins: Vec<&str> = rt.pin.split(',').collect();
+    let vars = [
+        (c::ENV_SESSION, session.to_string()),
+        (c::ENV_CONTRACT_VERSION, c::CONTRACT_VERSION.to_string()),
+        (c::ENV_OBS_WIDTH, args.plant.obs_dim().to_string()),
+        (c::ENV_ACT_WIDTH, args.plant.act_dim().to_string()),
+        (c::ENV_POLICY, policy.display().to_string()),
+        (c::ENV_WAIT, rt.wait.as_str().to_string()),
+        (c::ENV_POLL_WINDOW_US, rt.poll_window_us.to_string()),
+        (c::ENV_TIMEOUT_S, if args.mode == ReplayMode::Online { 3600.0 } else { DEFAULT_TIMEOUT_S }.to_string()),
+        (c::ENV_CONTROLLER_NAME, cmd.clone()),
+    ];
+    command.envs(vars);
+    match pins.get(2) {
+        Some(cpu) if rt.pin != "none" => command.env(c::ENV_CPU, cpu.trim()),
+        _ => command.env_remove(c::ENV_CPU),
+    };
+    // SAFETY: prctl is async-signal-safe; the closure touches nothing else.
+    unsafe {
+        command.pre_exec(|| {
+            // As the built-in processes do: the controller ends with zo, even on SIGKILL.
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0);
+            Ok(())
+        });
+    }
+    command
+}
+
 async fn supervise(args: &LoopRun, bins: &[PathBuf; 3], policy: &Path, session: &str) -> CmdResult<RunSummary> {
-    let spawn = |bin: &PathBuf, extra: &[String], piped: bool| -> CmdResult<Child> {
-        let mut c = Command::new(bin);
-        c.args(["--session", session]).args(extra).kill_on_drop(true).stdin(Stdio::null());
-        if piped {
-            c.stdout(Stdio::piped());
-        }
-        c.spawn().runtime(format!("cannot start {}", bin.display()))
-    };
     let argv = ProcessArgs::new(args, policy);
-    let mut plant = spawn(&bins[0], &argv.plant, false)?;
-    let mut controller = spawn(&bins[1], &argv.controller, false)?;
-    let mut adversary = spawn(&bins[2], &argv.adversary, true)?;
-    let mut out = adversary.stdout.take().expect("piped stdout");
-    let reader = tokio::spawn(async move {
-        use tokio::io::AsyncReadExt;
-        let mut s = String::new();
-        let _ = out.read_to_string(&mut s).await;
-        s
-    });
-    let died = |name: &str, status: std::process::ExitStatus| {
-        Failure::Runtime(anyhow::anyhow!("the {name} process exited early ({status}); the others were stopped"))
+    let own = |bin: &PathBuf, extra: &[String]| {
+        let mut c = Command::new(bin);
+        c.args(["--session", session]).args(extra);
+        c
     };
-    // A process that exits 0 is done (the plant and the controller end on the adversary's
-    // stop message, possibly before the adversary itself has exited); any other exit is a
-    // failure that stops the rest (kill_on_drop).
-    let (mut plant_done, mut controller_done, mut adversary_done) = (false, false, false);
-    while !adversary_done {
-        tokio::select! {
-            status = adversary.wait(), if !adversary_done => {
-                let status = status.runtime("adversary")?;
-                if !status.success() {
-                    return Err(died("adversary", status));
-                }
-                adversary_done = true;
+    let plant = Proc::spawn("plant_sim process".into(), own(&bins[0], &argv.plant))?;
+    let controller_name = match &args.real_time.controller_cmd {
+        Some(cmd) => format!("controller `{cmd}`"),
+        None => "controller process".to_string(),
+    };
+    let controller =
+        Proc::spawn(controller_name, controller_command(args, &bins[1], &argv.controller, policy, session))?;
+    let mut adversary_cmd = own(&bins[2], &argv.adversary);
+    adversary_cmd.stdout(Stdio::piped());
+    let mut adversary = Proc::spawn("adversary process".into(), adversary_cmd)?;
+    let out = adversary.child.stdout.take().expect("piped stdout");
+    let stopping = Arc::new(AtomicBool::new(false));
+    let seen = stopping.clone();
+    let reader = tokio::spawn(async move {
+        use tokio::io::AsyncBufReadExt;
+        let mut lines = tokio::io::BufReader::new(out).lines();
+        let mut summary = String::new();
+        while let Ok(Some(line)) = lines.next_line().await {
+            if line == "stopping" {
+                seen.store(true, Ordering::SeqCst);
+            } else {
+                summary = line;
             }
-            status = plant.wait(), if !plant_done => {
-                let status = status.runtime("plant_sim")?;
-                if !status.success() {
-                    return Err(died("plant_sim", status));
-                }
-                plant_done = true;
-            }
-            status = controller.wait(), if !controller_done => {
-                let status = status.runtime("controller")?;
-                if !status.success() {
-                    return Err(died("controller", status));
-                }
-                controller_done = true;
-            }
+        }
+        summary
+    });
+    let mut procs = [plant, controller, adversary];
+    let mut done = [false; 3];
+    // A process that exits 0 after the adversary has said it is stopping is done (the plant
+    // and the controller end on its stop messages, possibly before it has exited); any
+    // other exit stops the rest (kill_on_drop).
+    while !done[2] {
+        let [p, c, a] = &mut procs;
+        let (k, status) = tokio::select! {
+            s = a.child.wait(), if !done[2] => (2, s),
+            s = p.child.wait(), if !done[0] => (0, s),
+            s = c.child.wait(), if !done[1] => (1, s),
             _ = tokio::signal::ctrl_c() => {
                 return Err(Failure::Runtime(anyhow::anyhow!("interrupted; all three processes were stopped")));
             }
+        };
+        let status = status.runtime(procs[k].name.clone())?;
+        if !status.success() {
+            return Err(procs[k].failed(status, "exited early").await);
         }
+        if k != 2 && !stopped(&stopping).await {
+            return Err(procs[k].failed(status, "exited before the run's end").await);
+        }
+        done[k] = true;
     }
-    for (name, child, done) in [("plant_sim", &mut plant, plant_done), ("controller", &mut controller, controller_done)]
-    {
-        if done {
+    for k in 0..2 {
+        if done[k] {
             continue;
         }
-        match tokio::time::timeout(Duration::from_secs(2), child.wait()).await {
+        match tokio::time::timeout(Duration::from_secs(2), procs[k].child.wait()).await {
             Ok(Ok(s)) if s.success() => {}
-            Ok(Ok(s)) => return Err(died(name, s)),
+            Ok(Ok(s)) => return Err(procs[k].failed(s, "failed at the run's end").await),
             _ => {
-                let _ = child.kill().await;
-                return Err(Failure::Runtime(anyhow::anyhow!("the {name} process did not stop after the run")));
+                let _ = procs[k].child.kill().await;
+                return Err(Failure::Runtime(anyhow::anyhow!("the {} did not stop after the run", procs[k].name)));
             }
         }
     }
     let text = reader.await.runtime("adversary output")?;
     serde_json::from_str(text.trim()).runtime("the adversary's summary does not read as one")
+}
+
+/// Whether the adversary has said it is stopping the run, allowing its stdout line a
+/// moment to be read (a process it stopped can exit before the line is through the pipe).
+async fn stopped(stopping: &AtomicBool) -> bool {
+    for _ in 0..20 {
+        if stopping.load(Ordering::SeqCst) {
+            return true;
+        }
+        tokio::time::sleep(Duration::from_millis(10)).await;
+    }
+    false
 }

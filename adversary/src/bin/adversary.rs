@@ -356,6 +356,9 @@ struct Endpoints {
     to_plant: schedules::ipc::Outbox<StateRequest>,
 }
 
+/// The line the adversary prints on stdout as it stops the run, before its summary.
+const STOPPING_LINE: &str = "stopping";
+
 fn connect(args: &Args, timeout: Duration) -> Result<Endpoints, Failure> {
     let bus = Bus::join(&args.session, Participant::Adversary)?;
     let wake = bus.wakeup(Participant::Adversary)?;
@@ -527,6 +530,10 @@ fn run(args: Args) -> Result<(), Failure> {
     let (attack, trace) = (task.attack, task.trace);
     let wall_ns = monotonic_ns().saturating_sub(wall_start).max(1);
     let cpu = (thread_cpu_ns() - cpu_start.0, process_cpu_ns() - cpu_start.1);
+    // Said before the stops go out: a controller that exits after this line has ended
+    // with the run, one that exits before it has left early (zo's supervisor reads it).
+    println!("{STOPPING_LINE}");
+    std::io::Write::flush(&mut std::io::stdout()).map_err(anyhow::Error::from)?;
     endpoints.send_stops(t0)?;
 
     let online_report = save_applied(&args, &schedule, attack, cfg_online, &env, &period, trace, terminated)?;

@@ -12,10 +12,8 @@ use std::path::PathBuf;
 use clap::Parser;
 use controller::BundlePolicy;
 use controller::bundle::{Bundle, Role as BundleRole, TractPolicy};
-use schedules::ipc::{
-    Action, Actions, Bus, EngineKind, MAX_ACT, Observations, Participant, TuningRequest, monotonic_ns, pack,
-    process_cpu_ns, recv_due_in_place, tune_current_thread,
-};
+use schedules::contract::{ControllerLink, LinkConfig};
+use schedules::ipc::{EngineKind, MAX_ACT, TuningRequest, tune_current_thread};
 use schedules::process::Failure;
 
 #[derive(Debug, Parser)]
@@ -37,6 +35,9 @@ struct Args {
     /// Give up when no observation arrives for this long.
     #[arg(long, default_value_t = 5.0)]
     timeout_s: f64,
+    /// The name its hello gives the plant (for the run's messages).
+    #[arg(long, default_value = "controller")]
+    name: String,
 }
 
 fn main() -> std::process::ExitCode {
@@ -70,26 +71,19 @@ fn run(args: Args) -> Result<(), Failure> {
         EngineKind::Evaluator => Engine::Evaluator(Box::new(BundlePolicy::new(&bundle))),
     };
     let _tuning = tune_current_thread(&TuningRequest { cpu: args.real_time.cpu, ..TuningRequest::default() });
-    let bus = Bus::join(&args.session, Participant::Controller)?;
-    let wake = bus.wakeup(Participant::Controller)?;
-    let to_plant = bus.outbox::<Actions>(Participant::Plant)?;
-    let observations = bus.inbox::<Observations>()?;
-    let timeout_ns = (args.timeout_s * 1e9) as u64;
+    let mut link = ControllerLink::connect(LinkConfig {
+        session: args.session.clone(),
+        name: args.name.clone(),
+        obs_width: bundle.network.input_width(),
+        act_width: m,
+        wait,
+        timeout: std::time::Duration::from_secs_f64(args.timeout_s),
+    })
+    .map_err(anyhow::Error::from)?;
     let mut action = vec![0.0; m];
-    let (mut next_due, mut cpu_ns) = (0u64, 0u64);
-    loop {
-        // Read in place: of its 6 KB, the controller reads the z prefix.
-        let Some(o) = recv_due_in_place(&observations, &wake, wait, next_due, monotonic_ns() + timeout_ns)? else {
-            return Err(Failure::Runtime(anyhow::anyhow!(
-                "no observation from the adversary for {:.1} s: it has stopped or died",
-                args.timeout_s
-            )));
-        };
-        let arrived = monotonic_ns();
-        if o.stop != 0 {
-            return Ok(());
-        }
-        let z = o.perturbed().map_err(|e| Failure::BadInput(e.into()))?;
+    // Read in place: of its 6 KB, the controller reads the z prefix.
+    while let Some(delivered) = link.next_or_silence().map_err(anyhow::Error::from)? {
+        let z = delivered.observation.perturbed().map_err(|e| Failure::BadInput(e.into()))?;
         match &mut engine {
             Engine::Evaluator(p) => p.act_on_z(z, &mut action),
             Engine::Tract(t, lo, hi) => {
@@ -99,18 +93,8 @@ fn run(args: Args) -> Result<(), Failure> {
                 }
             }
         }
-        to_plant.send(Action {
-            seq: o.seq,
-            act_len: m as u32,
-            action: pack(&action),
-            release_ns: o.release_ns,
-            sent_ns: monotonic_ns(),
-            observation_hop_ns: arrived.saturating_sub(o.release_ns),
-            cpu_ns,
-        })?;
-        // Off the critical path: the notifications the polls left, and the CPU clock.
-        wake.drain_now_and_then()?;
-        cpu_ns = process_cpu_ns();
-        next_due = o.next_due_ns;
+        drop(delivered);
+        link.send(&action).map_err(anyhow::Error::from)?;
     }
+    Ok(())
 }

@@ -18,6 +18,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Parser;
 use plant_sim::{AnyPlant, EnvRef, InitialState, Plant, StepOutcome};
+use schedules::contract::{Arrival, CONTRACT_VERSION, ContractError, Hellos, check_action, check_hello};
 use schedules::ipc::{
     Action, Actions, Bus, Inbox, MAX_ACT, MAX_BODIES, MAX_OBS, MAX_SNAPSHOT, Participant, PlantPoses, PlantState,
     Poses, Requests, StateRequest, States, TuningRequest, WaitStrategy, Wakeup, monotonic_ns, pack, process_cpu_ns,
@@ -47,9 +48,14 @@ struct Args {
     speed: f64,
     #[command(flatten)]
     real_time: schedules::process::LoopArgs,
-    /// Give up when no request arrives for this long (the adversary died).
+    /// Give up when no request arrives for this long (the adversary died), or no action
+    /// (the controller hangs or died).
     #[arg(long, default_value_t = 5.0)]
     timeout_s: f64,
+    /// What the run's messages call the controller (`zo replay --controller-cmd` passes its
+    /// command line).
+    #[arg(long, default_value = "controller")]
+    controller_name: String,
 }
 
 /// Ends `run` with a runtime failure (exit 1).
@@ -189,26 +195,53 @@ fn stamps(real_time: bool, planned_ns: u64) -> (u64, u64) {
     (now, if real_time { now.saturating_sub(planned_ns) } else { 0 })
 }
 
-/// Waits for action `seq` (older ones are stale and dropped) until `give_up_ns`.
-fn await_action(
-    actions: &Inbox<Action>,
-    wake: &Wakeup,
-    wait: WaitStrategy,
-    seq: u64,
-    give_up_ns: u64,
-) -> Result<Option<(Action, u64)>, Failure> {
-    loop {
-        match recv_due(actions, wake, wait, 0, give_up_ns)? {
-            Some(a) if a.seq < seq => continue,
-            Some(a) if a.seq == seq => return Ok(Some((a, monotonic_ns()))),
-            Some(a) => {
-                return Err(Failure::Runtime(anyhow::anyhow!(
-                    "protocol error: waiting for action {seq}, the controller sent {}",
-                    a.seq
-                )));
+/// The controller as the plant hears it: its actions, checked against the contract
+/// (`schedules::contract`), and when it was last heard from.
+struct ControllerInbox {
+    actions: Inbox<Action>,
+    name: String,
+    act_width: usize,
+    last_seq: Option<u64>,
+    last_heard_ns: u64,
+}
+
+impl ControllerInbox {
+    fn broke(&self, e: ContractError) -> Failure {
+        Failure::Runtime(anyhow::anyhow!("the controller `{}` broke the contract: {e}", self.name))
+    }
+
+    /// Waits for action `seq` until `give_up_ns`; an earlier observation's answer arriving
+    /// late is dropped (faithful actuation already held the action before it).
+    fn await_action(
+        &mut self,
+        wake: &Wakeup,
+        wait: WaitStrategy,
+        seq: u64,
+        give_up_ns: u64,
+    ) -> Result<Option<(Action, u64)>, Failure> {
+        while let Some(a) = recv_due(&self.actions, wake, wait, 0, give_up_ns)? {
+            let arrived = monotonic_ns();
+            let verdict = check_action(&a, self.act_width, self.last_seq, seq).map_err(|e| self.broke(e))?;
+            self.last_seq = Some(a.seq);
+            self.last_heard_ns = arrived;
+            if verdict == Arrival::Current {
+                return Ok(Some((a, arrived)));
             }
-            None => return Ok(None),
         }
+        Ok(None)
+    }
+
+    /// Waits for the controller's hello and checks it against the plant's widths.
+    fn await_hello(&self, bus: &Bus, wake: &Wakeup, obs_width: usize, timeout_s: f64) -> Result<(), Failure> {
+        let hellos = bus.inbox::<Hellos>()?;
+        let give_up = monotonic_ns() + (timeout_s * 1e9) as u64;
+        let Some(hello) = recv_due(&hellos, wake, WaitStrategy::Event, 0, give_up)? else {
+            bail!(
+                "the controller `{}` did not connect within {timeout_s:.1} s (no hello; contract version {CONTRACT_VERSION}, schedules/IPC.md)",
+                self.name
+            );
+        };
+        check_hello(&hello, obs_width, self.act_width).map_err(|e| self.broke(e))
     }
 }
 
@@ -257,9 +290,17 @@ fn run(args: Args) -> Result<(), Failure> {
     let wake = bus.wakeup(Participant::Plant)?;
     let to_adversary = bus.outbox::<States>(Participant::Adversary)?;
     let to_recorder = bus.outbox::<Poses>(Participant::Recorder)?;
-    let actions = bus.inbox::<Actions>()?;
+    let mut controller = ControllerInbox {
+        actions: bus.inbox::<Actions>()?,
+        name: args.controller_name.clone(),
+        act_width: lp.plant.act_dim(),
+        last_seq: None,
+        last_heard_ns: 0,
+    };
     let requests = bus.inbox::<Requests>()?;
     let timeout_ns = (args.timeout_s * 1e9) as u64;
+    controller.await_hello(&bus, &wake, n, args.timeout_s)?;
+    controller.last_heard_ns = monotonic_ns();
 
     let mut expected = 0u64;
     let mut report = StepReport::none();
@@ -287,9 +328,15 @@ fn run(args: Args) -> Result<(), Failure> {
             // Action i − 1: ideal waits for it however late (exact at any speed); faithful
             // until t_i, then holds the action before it over the window.
             let give_up = if lp.faithful { request.planned_ns } else { monotonic_ns() + timeout_ns };
-            let fresh = await_action(&actions, &wake, wait, prev.seq, give_up)?;
-            if fresh.is_none() && !lp.faithful {
-                bail!("no action from the controller for {:.1} s: it has stopped or died", args.timeout_s);
+            let fresh = controller.await_action(&wake, wait, prev.seq, give_up)?;
+            // Faithful actuation holds the last action through a miss, but not forever.
+            let silent = monotonic_ns().saturating_sub(controller.last_heard_ns) > timeout_ns;
+            if fresh.is_none() && (!lp.faithful || silent) {
+                bail!(
+                    "no action from the controller `{}` for {:.1} s: it hangs, or has stopped",
+                    controller.name,
+                    args.timeout_s
+                );
             }
             let late = real_time && fresh.is_some_and(|(_, t)| t > request.planned_ns);
             report = lp.hold(&prev, request.gamma, fresh, late);
