@@ -362,6 +362,7 @@ impl ControllerLink {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::ipc::Channel;
 
     fn action(seq: u64, values: &[f64]) -> Action {
         Action {
@@ -408,5 +409,117 @@ mod tests {
         // A long name is cut at a character boundary.
         let long = ControllerHello::new(1, 1, &"é".repeat(40));
         assert_eq!(long.name(), "é".repeat(32));
+    }
+
+    /// (field, offset, size) of each named field, in declaration order.
+    macro_rules! layout {
+        ($t:ty, $($field:ident),+) => {{
+            // SAFETY: all-zero bytes are a valid value of these integer/float structs.
+            let v: $t = unsafe { std::mem::zeroed() };
+            vec![$((stringify!($field).to_string(), std::mem::offset_of!($t, $field), std::mem::size_of_val(&v.$field))),+]
+        }};
+    }
+
+    /// A message's type name, size, alignment and (field, offset, size) rows.
+    type Layout = (String, usize, usize, Vec<(String, usize, usize)>);
+
+    /// The tables of IPC.md's "### `zo::NAME` (N bytes, alignment A)" sections.
+    fn documented() -> Vec<Layout> {
+        let doc = include_str!("../IPC.md");
+        let mut out = vec![];
+        for section in doc.split("\n### `").skip(1) {
+            let (head, body) = section.split_once('\n').unwrap();
+            let (name, rest) = head.split_once("` (").unwrap();
+            let nums: Vec<usize> =
+                rest.split(|c: char| !c.is_ascii_digit()).filter(|t| !t.is_empty()).map(|t| t.parse().unwrap()).collect();
+            let rows = body
+                .lines()
+                .filter(|l| l.starts_with("| `"))
+                .map(|l| {
+                    let cells: Vec<&str> = l.split('|').map(|c| c.trim().trim_matches('`')).collect();
+                    (cells[1].to_string(), cells[3].parse().unwrap(), cells[4].parse().unwrap())
+                })
+                .collect();
+            out.push((name.to_string(), nums[0], nums[1], rows));
+        }
+        out
+    }
+
+    fn type_name<T: ZeroCopySend>() -> &'static str {
+        // SAFETY: type_name has no preconditions; it is unsafe only to implement.
+        unsafe { <T as ZeroCopySend>::type_name() }
+    }
+
+    #[test]
+    fn ipc_md_matches_the_types() {
+        let compiled = [
+            (
+                type_name::<ControllerHello>(),
+                size_of::<ControllerHello>(),
+                align_of::<ControllerHello>(),
+                layout!(ControllerHello, contract_version, obs_width, act_width, pid, name),
+            ),
+            (
+                type_name::<Observation>(),
+                size_of::<Observation>(),
+                align_of::<Observation>(),
+                layout!(Observation, seq, stop, z_len, z, delta, release_ns, next_due_ns),
+            ),
+            (
+                type_name::<Action>(),
+                size_of::<Action>(),
+                align_of::<Action>(),
+                layout!(Action, seq, act_len, action, release_ns, sent_ns, observation_hop_ns, cpu_ns),
+            ),
+        ];
+        let doc = documented();
+        assert_eq!(doc.len(), compiled.len(), "IPC.md documents {} messages", doc.len());
+        for ((name, size, align, fields), (dname, dsize, dalign, dfields)) in compiled.iter().zip(&doc) {
+            assert_eq!((*name, *size, *align), (dname.as_str(), *dsize, *dalign), "IPC.md's {dname} heading");
+            assert_eq!(fields, dfields, "IPC.md's {name} table");
+        }
+        let text = include_str!("../IPC.md");
+        for constant in [
+            format!("# The controller contract (version {CONTRACT_VERSION})"),
+            format!("`CONTRACT_VERSION = {CONTRACT_VERSION}`"),
+            format!("`MAX_OBS = {MAX_OBS}`"),
+            format!("`MAX_ACT = {MAX_ACT}`"),
+            format!("`NAME_BYTES = {NAME_BYTES}`"),
+            format!("`subscriber_max_buffer_size = {}`", crate::ipc::SUBSCRIBER_BUFFER),
+            format!("`buffer_size = {}`", crate::ipc::SUBSCRIBER_BUFFER),
+            format!("`zo-<session>-{}`", Participant::Controller.name()),
+            format!("every {}nd message", crate::ipc::DRAIN_EVERY),
+            "100 µs before the due".to_string(),
+        ] {
+            assert!(text.contains(&constant), "IPC.md does not say {constant}");
+        }
+        assert_eq!(crate::ipc::POLL_LEAD_NS, 100_000);
+        // The services a controller touches, as the Rust side names them.
+        for (service, payload) in [
+            (Hellos::TOPIC.as_str(), type_name::<ControllerHello>()),
+            (Observations::TOPIC.as_str(), type_name::<Observation>()),
+            (Actions::TOPIC.as_str(), type_name::<Action>()),
+        ] {
+            let row = format!("| `{}` | publish-subscribe | `{payload}` |", service.trim_start_matches('/'));
+            assert!(text.contains(&row), "IPC.md has no row {row}");
+            assert_eq!(crate::ipc::service_name("S", service), format!("zo/S/{}", service.trim_start_matches('/')));
+        }
+        for who in [Participant::Controller, Participant::Plant] {
+            assert!(text.contains(&format!("| `{}/wake` | event |", who.name())), "IPC.md: {}/wake", who.name());
+        }
+        for var in [
+            ENV_SESSION,
+            ENV_CONTRACT_VERSION,
+            ENV_OBS_WIDTH,
+            ENV_ACT_WIDTH,
+            ENV_POLICY,
+            ENV_WAIT,
+            ENV_POLL_WINDOW_US,
+            ENV_TIMEOUT_S,
+            ENV_CPU,
+            ENV_CONTROLLER_NAME,
+        ] {
+            assert!(text.contains(&format!("| `{var}` |")), "IPC.md does not document {var}");
+        }
     }
 }

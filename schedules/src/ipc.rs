@@ -319,6 +319,11 @@ fn ipc_err(what: impl Into<String>) -> impl FnOnce(&dyn std::fmt::Debug) -> IpcE
     move |e| IpcError { what, message: format!("{e:?}") }
 }
 
+/// Every publish-subscribe service's `subscriber_max_buffer_size`, and every subscriber's
+/// buffer: deep enough that a subscriber never loses a message of a run. Every participant
+/// must open the services with it (schedules/IPC.md).
+pub const SUBSCRIBER_BUFFER: usize = 4096;
+
 /// A process's attachment to a session.
 pub struct Bus {
     node: Node<ipc::Service>,
@@ -373,7 +378,7 @@ pub struct Wakeup {
 /// draining every message cost three `sendto` and three `recvfrom` per instant. Never
 /// draining blocked the senders after ~1000 steps when the drain was added (an earlier
 /// iceoryx2); draining every 32nd message keeps a drain in every run of messages.
-const DRAIN_EVERY: u32 = 32;
+pub const DRAIN_EVERY: u32 = 32;
 
 impl Bus {
     pub fn join(session: &str, role: Participant) -> Result<Bus, IpcError> {
@@ -397,7 +402,7 @@ impl Bus {
         self.node
             .service_builder(&sname)
             .publish_subscribe::<T>()
-            .subscriber_max_buffer_size(4096)
+            .subscriber_max_buffer_size(SUBSCRIBER_BUFFER)
             .open_or_create()
             .map_err(|e| ipc_err(format!("service {name}"))(&e))
     }
@@ -426,7 +431,7 @@ impl Bus {
         let subscriber = self
             .pubsub::<C::Payload>(service)?
             .subscriber_builder()
-            .buffer_size(4096)
+            .buffer_size(SUBSCRIBER_BUFFER)
             .create()
             .map_err(|e| ipc_err(service)(&e))?;
         Ok(Inbox { subscriber })

@@ -236,6 +236,13 @@ fn start_recorder(
         ("actuation", run.real_time.actuation.to_string()),
         ("speed", run.real_time.speed.to_string()),
         ("controller", controller_label(&run.real_time)),
+        (
+            "engine",
+            match run.real_time.controller_cmd {
+                Some(_) => "external".to_string(),
+                None => run.real_time.engine.unwrap_or(EngineKind::Evaluator).to_string(),
+            },
+        ),
         ("threat", run.schedule.header.threat.to_string()),
         ("tool", format!("zo {}", env!("CARGO_PKG_VERSION"))),
     ]
@@ -518,13 +525,20 @@ impl Proc {
     }
 
     /// The failure of a process that ended with `status` while the run needed it, with
-    /// the last thing it said (its error line, when it wrote one).
+    /// the last thing it said: a process of ours that stopped the run says why in its
+    /// error line (`plant_sim: error: the controller … broke the contract: …`).
     async fn failed(&self, status: std::process::ExitStatus, what: &str) -> Failure {
         // The stderr forwarder may be a line behind the exit.
         tokio::time::sleep(Duration::from_millis(50)).await;
         let said = self.last_line.lock().expect("stderr line").clone();
-        let said = if said.is_empty() { String::new() } else { format!(": {said}") };
-        Failure::Runtime(anyhow::anyhow!("the {} {what} ({status}); the others were stopped{said}", self.name))
+        let reason = said.split_once(": error: ").map(|(_, why)| why.to_string());
+        Failure::Runtime(match reason {
+            Some(why) if status.code() == Some(1) => {
+                anyhow::anyhow!("the {} stopped the run: {why}; the others were stopped", self.name)
+            }
+            _ if said.is_empty() => anyhow::anyhow!("the {} {what} ({status}); the others were stopped", self.name),
+            _ => anyhow::anyhow!("the {} {what} ({status}); the others were stopped. Its last words: {said}", self.name),
+        })
     }
 }
 

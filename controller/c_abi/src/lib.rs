@@ -106,14 +106,19 @@ unsafe fn link_mut<'a>(link: *mut ZoLink) -> Result<&'a mut ZoLink, String> {
 }
 
 /// The observation width (z's entries) and the action width of the run; -1 for NULL.
+///
+/// # Safety
+/// `link` is NULL or a live link.
 #[unsafe(no_mangle)]
-pub extern "C" fn zo_obs_width(link: *const ZoLink) -> c_int {
+pub unsafe extern "C" fn zo_obs_width(link: *const ZoLink) -> c_int {
     // SAFETY: NULL or a live link (the header's contract).
     unsafe { link.as_ref() }.map_or(-1, |l| l.link.config().obs_width as c_int)
 }
 
+/// # Safety
+/// `link` is NULL or a live link.
 #[unsafe(no_mangle)]
-pub extern "C" fn zo_act_width(link: *const ZoLink) -> c_int {
+pub unsafe extern "C" fn zo_act_width(link: *const ZoLink) -> c_int {
     // SAFETY: NULL or a live link (the header's contract).
     unsafe { link.as_ref() }.map_or(-1, |l| l.link.config().act_width as c_int)
 }

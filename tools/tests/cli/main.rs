@@ -5,6 +5,7 @@
 mod common;
 
 mod commands;
+mod controllers;
 mod dubins;
 mod optimize;
 mod policy;

@@ -1,0 +1,254 @@
+//! `--controller-cmd`: the user's own controller process in the loop, keeping the contract
+//! of schedules/IPC.md. The Python example (official iceoryx2 bindings, numpy float64)
+//! reproduces the offline total bit for bit; the C example builds with `cc` against the C
+//! ABI and completes a Hopper replay; a controller that breaks the contract in any of the
+//! ways the plant checks stops the run with exit 1 naming it, and nothing is left running.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+use crate::common::{require_process_binaries, zo, zo_path};
+use serde_json::Value;
+use zo_tests::{reference_python_or_skip, repo_root, scratch_dir};
+
+fn json_of(out: &Output) -> Value {
+    assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
+    let text = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("not one JSON object ({e}): {text}"))
+}
+
+fn optimize(dir: &Path, env: &str, threat: &str, steps: usize) -> PathBuf {
+    let path = dir.join(format!("{env}-{threat}.json"));
+    let steps = steps.to_string();
+    let args = ["--tau", "10", "--budget", "12", "--steps", &steps, "--seed", "2", "--out", path.to_str().unwrap()];
+    let mut all = vec!["optimize", "--env", env, "--policy", "builtin", "--threat", threat, "--json"];
+    all.extend(args);
+    json_of(&zo(&all));
+    path
+}
+
+/// The offline total of `schedule` on the built-in victim, from `zo eval`.
+fn offline_total(env: &str, schedule: &Path) -> f64 {
+    let attack = format!("schedule:{}", schedule.display());
+    json_of(&zo(&["eval", "--env", env, "--policy", "builtin", "--attack", &attack, "--json"]))["mean"]
+        .as_f64()
+        .unwrap()
+}
+
+fn replay_with(schedule: &Path, controller: &str, extra: &[&str]) -> Output {
+    let mut args = vec!["replay", "--schedule", schedule.to_str().unwrap(), "--policy", "builtin", "--json"];
+    args.extend(["--controller-cmd", controller]);
+    args.extend(extra);
+    zo(&args)
+}
+
+fn python_controller(python: &Path) -> String {
+    let script = repo_root().join("examples/controllers/python/zo_controller.py");
+    format!("'{}' '{}'", python.display(), script.display())
+}
+
+#[test]
+fn python_controller_replays_the_builtin_victim_bit_for_bit_with_a_complete_mcap() {
+    let test = "python_controller_replays_the_builtin_victim_bit_for_bit_with_a_complete_mcap";
+    let Some(python) = reference_python_or_skip(test) else { return };
+    let _alone = require_process_binaries();
+    let dir = scratch_dir("controller_python");
+    // A full episode: HalfCheetah's 1000 steps, in lockstep, recorded.
+    let path = optimize(&dir, "HalfCheetah-v4", "obs+time", 1000);
+    let offline = offline_total("HalfCheetah-v4", &path);
+    let mcap = dir.join("python.mcap");
+    let controller = python_controller(&python);
+    let run = json_of(&replay_with(&path, &controller, &["--speed", "0", "--mcap", mcap.to_str().unwrap()]));
+    let total = run["total_reward"].as_f64().unwrap();
+    assert_eq!(total.to_bits(), offline.to_bits(), "the Python controller: {total} ≠ offline {offline}");
+    assert_eq!(run["bit_identical"], true, "{run}");
+    assert_eq!(run["steps"], 1000);
+    let check_out = dir.join("python.check.json");
+    zo_tests::run_python_tool(&python, "mcap_check.py", &[&mcap, &check_out]);
+    let check: Value = serde_json::from_slice(&std::fs::read(&check_out).unwrap()).unwrap();
+    assert_eq!(check["summary"], true, "{check}");
+    for topic in ["/adversary/observation", "/controller/action", "/timing"] {
+        assert_eq!(check["messages"][topic], 1000, "{topic}: {check}");
+    }
+    assert_eq!(check["metadata"]["zo.run"]["controller"], controller.as_str(), "{}", check["metadata"]);
+    // In real time too (ideal actuation waits for each action: exact at any speed).
+    let short = optimize(&dir, "HalfCheetah-v4", "obs", 60);
+    let offline = offline_total("HalfCheetah-v4", &short);
+    let run = json_of(&replay_with(&short, &controller, &["--speed", "20"]));
+    assert_eq!(run["total_reward"].as_f64().unwrap().to_bits(), offline.to_bits(), "at speed 20: {run}");
+    // zo live takes the same flag.
+    let live = zo(&[
+        "live",
+        "--env",
+        "HalfCheetah-v4",
+        "--policy",
+        "builtin",
+        "--attack",
+        "random-jitter",
+        "--steps",
+        "80",
+        "--speed",
+        "0",
+        "--json",
+        "--controller-cmd",
+        &controller,
+    ]);
+    let live = json_of(&live);
+    assert_eq!(live["bit_identical"], true, "zo live with the Python controller: {live}");
+}
+
+#[test]
+fn the_python_controller_refuses_another_contract_version() {
+    let Some(python) = reference_python_or_skip("the_python_controller_refuses_another_contract_version") else {
+        return;
+    };
+    let out = Command::new(&python)
+        .arg(repo_root().join("examples/controllers/python/zo_controller.py"))
+        .arg("--policy")
+        .arg(repo_root().join("controller/victims/halfcheetah.onnx"))
+        .envs(contract_env("2"))
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("zo speaks contract version 2; this controller speaks version 1"), "{err}");
+}
+
+/// The environment zo gives a controller, with contract version `version`, for a session
+/// nobody runs.
+fn contract_env(version: &str) -> Vec<(&'static str, String)> {
+    use schedules::contract as c;
+    vec![
+        (c::ENV_SESSION, format!("nobody-{}", std::process::id())),
+        (c::ENV_CONTRACT_VERSION, version.to_string()),
+        (c::ENV_OBS_WIDTH, "11".into()),
+        (c::ENV_ACT_WIDTH, "3".into()),
+        (c::ENV_WAIT, "poll".into()),
+        (c::ENV_POLL_WINDOW_US, "200".into()),
+        (c::ENV_TIMEOUT_S, "1".into()),
+    ]
+}
+
+#[test]
+fn c_controller_builds_and_completes_a_short_hopper_replay() {
+    let _alone = require_process_binaries();
+    let bin_dir = zo_path().parent().unwrap().to_path_buf();
+    let lib = ["libzo_controller.so", "deps/libzo_controller.so"].iter().map(|p| bin_dir.join(p)).find(|p| p.is_file());
+    let lib = lib.unwrap_or_else(|| panic!("libzo_controller.so is not under {}: build the workspace", bin_dir.display()));
+    let dir = scratch_dir("controller_c");
+    let out = Command::new("bash")
+        .arg(repo_root().join("examples/controllers/c/build.sh"))
+        .arg(lib.parent().unwrap())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "build.sh: {}", String::from_utf8_lossy(&out.stderr));
+    let exe = lib.with_file_name("linear_hopper");
+    let path = optimize(&dir, "Hopper-v4", "time", 40);
+    for speed in ["0", "5"] {
+        let run = json_of(&replay_with(&path, exe.to_str().unwrap(), &["--speed", speed]));
+        let steps = run["steps"].as_u64().unwrap();
+        assert!(steps >= 1 && steps <= 40, "{run}");
+        assert!(run["total_reward"].as_f64().unwrap().is_finite(), "{run}");
+        assert!(run["busy_fraction"]["controller"].as_f64().is_some(), "the C controller's CPU is reported: {run}");
+    }
+    // The library refuses another contract version on its own, naming both.
+    let out = Command::new(&exe).envs(contract_env("2")).output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("zo speaks contract version 2; this controller library speaks version 1"), "{err}");
+}
+
+/// Processes still alive (not zombies) whose command line or pid names this run.
+fn survivors(session_prefix: &str, pid: Option<u32>) -> Vec<String> {
+    let mut left = vec![];
+    for entry in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Some(p) = entry.file_name().to_str().and_then(|s| s.parse::<u32>().ok()) else { continue };
+        let stat = std::fs::read_to_string(entry.path().join("stat")).unwrap_or_default();
+        let zombie = stat.rsplit_once(") ").is_some_and(|(_, rest)| rest.starts_with('Z') || rest.starts_with('X'));
+        if stat.is_empty() || zombie {
+            continue;
+        }
+        let cmdline = std::fs::read(entry.path().join("cmdline")).unwrap_or_default();
+        let cmdline = String::from_utf8_lossy(&cmdline).replace('\0', " ");
+        if cmdline.contains(session_prefix) || Some(p) == pid {
+            left.push(format!("{p}: {cmdline}"));
+        }
+    }
+    left
+}
+
+#[test]
+fn a_controller_that_breaks_the_contract_stops_the_run_naming_it() {
+    let Some(python) = reference_python_or_skip("a_controller_that_breaks_the_contract_stops_the_run_naming_it") else {
+        return;
+    };
+    let _alone = require_process_binaries();
+    let dir = scratch_dir("controller_misbehaving");
+    let path = optimize(&dir, "HalfCheetah-v4", "obs", 30);
+    // Faithful actuation holds the last action through misses: a hang shows only as silence
+    // past the limit, so that run must outlast it (200 steps at speed 1: 10 s).
+    let long = optimize(&dir, "HalfCheetah-v4", "obs", 200);
+    let script = repo_root().join("tools/tests/cli/controllers/misbehaving.py");
+    for (mode, expected) in [
+        ("exit0", "exited before the run's end (exit status: 0)"),
+        ("exit3", "exited early (exit status: 3)"),
+        ("width", "broke the contract: action 5: act_len = 7, the plant's actions are 6 wide"),
+        ("nan", "broke the contract: action 5: action[5] = NaN"),
+        ("stale", "broke the contract: action 4 after action 4: a stale sequence number"),
+        ("version", "broke the contract: speaks contract version 99; this zo speaks version 1"),
+        ("hang", "for 5.0 s: it hangs, or has stopped"),
+    ] {
+        let pidfile = dir.join(format!("{mode}.pid"));
+        let cmd = format!("'{}' '{}' '{}' {mode} 5", python.display(), script.display(), pidfile.display());
+        for actuation in ["ideal", "faithful"] {
+            if mode != "hang" && actuation == "faithful" {
+                continue;
+            }
+            // Faithful actuation is a real-time mode (lockstep is always ideal).
+            let (schedule, speed) = if actuation == "faithful" { (&long, "1") } else { (&path, "0") };
+            let mut child = Command::new(zo_path())
+                .args(["replay", "--schedule", schedule.to_str().unwrap(), "--policy", "builtin", "--speed", speed])
+                .args(["--actuation", actuation, "--controller-cmd", &cmd])
+                .stdout(std::process::Stdio::null())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap();
+            let session = format!("--session {}-", child.id());
+            let mut err = String::new();
+            std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+            let status = child.wait().unwrap();
+            let ended = Instant::now();
+            assert_eq!(status.code(), Some(1), "{mode}, {actuation}: {err}");
+            let last = err.lines().last().unwrap_or_default();
+            assert!(last.starts_with("zo: error: "), "{mode}: {err}");
+            assert!(last.contains(&format!("the controller `{cmd}`")), "{mode}: the controller is not named: {last}");
+            assert!(last.contains(expected), "{mode}: expected «{expected}» in: {last}");
+            let pid = std::fs::read_to_string(&pidfile).ok().and_then(|p| p.trim().parse().ok());
+            loop {
+                let left = survivors(&session, pid);
+                if left.is_empty() {
+                    break;
+                }
+                assert!(ended.elapsed() < Duration::from_secs(1), "{mode}: still running 1 s after zo: {left:?}");
+                std::thread::sleep(Duration::from_millis(20));
+            }
+        }
+    }
+}
+
+#[test]
+fn controller_cmd_is_checked_before_anything_starts() {
+    let dir = scratch_dir("controller_flags");
+    let path = optimize(&dir, "HalfCheetah-v4", "obs", 10);
+    for (extra, expected) in [
+        (vec!["--controller-cmd", "  "], "--controller-cmd: an empty command line"),
+        (vec!["--controller-cmd", "true", "--engine", "tract"], "--engine chooses the built-in controller's engine"),
+    ] {
+        let mut args = vec!["replay", "--schedule", path.to_str().unwrap(), "--policy", "builtin"];
+        args.extend(&extra);
+        let out = zo(&args);
+        assert_eq!(out.status.code(), Some(2), "{extra:?}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains(expected), "{}", String::from_utf8_lossy(&out.stderr));
+    }
+}
