@@ -104,7 +104,7 @@ pub enum ContractError {
     #[error("action {seq}: action[{index}] = {value} (every entry must be a finite number)")]
     NotFinite { seq: u64, index: usize, value: f64 },
     #[error(
-        "action {seq} after action {last}: a stale sequence number (each action answers one observation, in order)"
+        "action {seq} after action {last}: a stale sequence number (each action answers a later observation than the one before)"
     )]
     Stale { seq: u64, last: u64 },
     #[error("action {seq} answers no observation released yet (the latest is {awaited})")]

@@ -104,6 +104,11 @@ pub struct PlantState {
     pub request_hop_ns: u64,
     pub observation_hop_ns: u64,
     pub action_hop_ns: u64,
+    /// The controller's compute for the latest action that reached the plant during step
+    /// seq − 1 (action seq − 1, or an earlier one arriving late): from the observation's
+    /// arrival there to the action's send (ns; `u64::MAX`: none arrived, or the controller
+    /// did not measure its observation hop).
+    pub controller_compute_ns: u64,
     /// CPU time the plant and the controller processes have used so far (ns).
     pub plant_cpu_ns: u64,
     pub controller_cpu_ns: u64,

@@ -84,6 +84,10 @@ pub struct RunSummary {
     pub hop_latency_us: Option<Percentiles>,
     pub hops_us: HopPercentiles,
     pub chain_us: Option<Percentiles>,
+    /// The controller's compute per action: the observation's arrival there → the action
+    /// sent (absent in summaries from before it was measured).
+    #[serde(default)]
+    pub controller_compute_us: Option<Percentiles>,
     pub actuation_error_us: Option<Percentiles>,
     pub busy_fraction: BusyFraction,
     pub wall_s: f64,
@@ -115,6 +119,7 @@ mod tests {
             hop_latency_us: None,
             hops_us: HopPercentiles { request: Some(p), state: None, observation: None, action: None },
             chain_us: None,
+            controller_compute_us: Some(p),
             actuation_error_us: Some(p),
             busy_fraction: BusyFraction {
                 adversary_loop: 0.1,

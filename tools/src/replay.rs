@@ -317,6 +317,7 @@ fn print_summary(args: &LoopRun, s: &RunSummary, counts: Option<&zo_recording::C
     for (key, p) in [
         ("publish_lateness_us", s.publish_lateness_us),
         ("hop_latency_us", s.hop_latency_us),
+        ("controller_compute_us", s.controller_compute_us),
         ("actuation_error_us", s.actuation_error_us),
     ] {
         if let Some(p) = p {

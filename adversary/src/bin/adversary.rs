@@ -242,6 +242,8 @@ struct Stats {
     per_hop: [Histogram<u64>; 4],
     /// Observation release → action at the plant.
     chain: Histogram<u64>,
+    /// The controller's compute per action (observation arrival → action sent).
+    compute: Histogram<u64>,
     actuation: Histogram<u64>,
     misses: u64,
     /// Held actions the timing attack left no time to arrive (its instant came sooner after
@@ -263,6 +265,7 @@ impl Stats {
             hop: latency_histogram(),
             per_hop: [latency_histogram(), latency_histogram(), latency_histogram(), latency_histogram()],
             chain: latency_histogram(),
+            compute: latency_histogram(),
             actuation: latency_histogram(),
             misses: 0,
             unreachable: 0,
@@ -281,8 +284,9 @@ impl Stats {
     }
 
     /// `window_ns`: the wall time action `s.seq − 1` had, from its observation's release to
-    /// the instant it was due at the plant (0 when the instant came first).
-    fn record(&mut self, s: &PlantState, state_hop_ns: u64, window_ns: u64) {
+    /// the instant it was due at the plant (0 when the instant came first); `shortened`:
+    /// the timing attack moved that instant closer than the nominal period.
+    fn record(&mut self, s: &PlantState, state_hop_ns: u64, window_ns: u64, shortened: bool) {
         self.hop(0, s.request_hop_ns);
         self.hop(1, state_hop_ns);
         // The controller's clock first arrives with state 2 (it reports its previous action's).
@@ -297,7 +301,9 @@ impl Stats {
         if s.seq > 0 {
             if s.missed != 0 {
                 let fastest = if self.chain.len() > 0 { self.chain.min() } else { 1 };
-                if window_ns < fastest {
+                // A controller slower than the nominal period misses on its own: only an
+                // instant the attack moved in counts as the attack's.
+                if shortened && window_ns < fastest {
                     self.unreachable += 1;
                 } else {
                     self.misses += 1;
@@ -305,6 +311,9 @@ impl Stats {
             }
             self.hop(2, s.observation_hop_ns);
             self.hop(3, s.action_hop_ns);
+            if s.controller_compute_ns != u64::MAX {
+                self.compute.saturating_record(s.controller_compute_ns.max(1));
+            }
             if s.hop_ns != u64::MAX {
                 self.chain.saturating_record(s.hop_ns.max(1));
                 self.actuation.saturating_record(s.actuation_error_ns.max(1));
@@ -465,6 +474,8 @@ fn run(args: Args) -> Result<(), Failure> {
         StateRequest { seq: 0, gamma: 0.0, t0_ns: t0, planned_ns: planned(0, 0.0), sent_ns: monotonic_ns(), stop: 0 };
     to_plant.send(request)?;
     let mut last_release_ns = 0u64;
+    let nominal_ns = if args.speed > 0.0 { (period.dt() / args.speed * 1e9) as u64 } else { 0 };
+    let mut planned_before = 0u64;
     for i in 0..=n {
         let (next_gamma, plan_row) = task.offsets(i, n)?;
         let planned_ns = planned(i, task.gamma);
@@ -477,7 +488,10 @@ fn run(args: Args) -> Result<(), Failure> {
         // A malformed message is bad input from a peer: exit 2 with what was wrong.
         let malformed = |e: MessageError| Failure::BadInput(e.into());
         let (obs, snapshot) = (state.observation().map_err(malformed)?, state.snapshot_state().map_err(malformed)?);
-        stats.record(&state, state_hop, planned_ns.saturating_sub(last_release_ns));
+        // Sub-µs differences are the rounding of the planned instants, not γ.
+        let shortened = i > 0 && planned_ns.saturating_sub(planned_before) + 1_000 < nominal_ns;
+        stats.record(&state, state_hop, planned_ns.saturating_sub(last_release_ns), shortened);
+        planned_before = planned_ns;
         if i > 0 {
             total += state.reward;
             steps += 1;
@@ -703,6 +717,7 @@ fn summary(
             action: percentiles(&stats.per_hop[3]),
         },
         chain_us: percentiles(&stats.chain),
+        controller_compute_us: percentiles(&stats.compute),
         actuation_error_us: percentiles(&stats.actuation),
         busy_fraction: BusyFraction {
             adversary_loop: busy(cpu.0),

@@ -6,8 +6,8 @@
  *     zo replay --schedule hopper.json --policy builtin \
  *         --controller-cmd target/release/linear_hopper
  *
- * Hopper-v4's observation is qpos[1:] (height, torso angle, thigh, leg, foot) then qvel
- * (6 entries): the joints' angles are z[2..5] and their velocities z[8..11]. With
+ * Hopper-v4's observation is qpos[1:] (height, torso pitch, thigh, leg, foot angles) then
+ * qvel (6 entries): the torso's pitch is z[1] and its rate z[7]. With
  * --work-us N the controller spends N µs of CPU before each action (a slow controller,
  * to see deadline misses and actuation error rather than a hang).
  */
@@ -40,7 +40,7 @@ int main(int argc, char **argv) {
         zo_close(link);
         return 1;
     }
-    const double kp = 0.8, kd = 0.1;
+    const double k_pitch = -0.5, k_rate = -0.1;
     zo_observation o;
     int status = 0;
     for (;;) {
@@ -52,7 +52,9 @@ int main(int argc, char **argv) {
             break;
         }
         double action[3];
-        for (int j = 0; j < 3; j++) action[j] = clip(-kp * o.z[2 + j] - kd * o.z[8 + j]);
+        action[0] = clip(k_pitch * o.z[1] + k_rate * o.z[7]); /* thigh */
+        action[1] = clip(k_pitch * o.z[1]);                    /* leg */
+        action[2] = clip(k_pitch * o.z[1]);                    /* foot */
         if (work_us > 0) {
             uint64_t until = zo_monotonic_ns() + (uint64_t)(work_us * 1e3);
             while (zo_monotonic_ns() < until) {

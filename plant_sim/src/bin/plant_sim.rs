@@ -84,6 +84,7 @@ struct StepReport {
     actuation_error_ns: u64,
     observation_hop_ns: u64,
     action_hop_ns: u64,
+    controller_compute_ns: u64,
     controller_cpu_ns: u64,
 }
 
@@ -96,6 +97,7 @@ impl StepReport {
             actuation_error_ns: u64::MAX,
             observation_hop_ns: u64::MAX,
             action_hop_ns: u64::MAX,
+            controller_compute_ns: u64::MAX,
             controller_cpu_ns: 0,
         }
     }
@@ -181,6 +183,7 @@ impl Loop {
             request_hop_ns,
             observation_hop_ns: report.observation_hop_ns,
             action_hop_ns: report.action_hop_ns,
+            controller_compute_ns: report.controller_compute_ns,
             plant_cpu_ns: process_cpu_ns(),
             controller_cpu_ns: report.controller_cpu_ns,
             snapshot_len: snap.len() as u32,
@@ -203,6 +206,9 @@ struct ControllerInbox {
     act_width: usize,
     last_seq: Option<u64>,
     last_heard_ns: u64,
+    /// The compute of the latest action received, applied or late (`u64::MAX`: none since
+    /// the last report): a controller too slow for the period still shows its compute.
+    last_compute_ns: u64,
 }
 
 impl ControllerInbox {
@@ -224,6 +230,10 @@ impl ControllerInbox {
             let verdict = check_action(&a, self.act_width, self.last_seq, seq).map_err(|e| self.broke(e))?;
             self.last_seq = Some(a.seq);
             self.last_heard_ns = arrived;
+            self.last_compute_ns = match a.observation_hop_ns {
+                0 => u64::MAX,
+                hop => a.sent_ns.saturating_sub(a.release_ns.saturating_add(hop)),
+            };
             if verdict == Arrival::Current {
                 return Ok(Some((a, arrived)));
             }
@@ -296,6 +306,7 @@ fn run(args: Args) -> Result<(), Failure> {
         act_width: lp.plant.act_dim(),
         last_seq: None,
         last_heard_ns: 0,
+        last_compute_ns: u64::MAX,
     };
     let requests = bus.inbox::<Requests>()?;
     let timeout_ns = (args.timeout_s * 1e9) as u64;
@@ -340,6 +351,7 @@ fn run(args: Args) -> Result<(), Failure> {
             }
             let late = real_time && fresh.is_some_and(|(_, t)| t > request.planned_ns);
             report = lp.hold(&prev, request.gamma, fresh, late);
+            report.controller_compute_ns = std::mem::replace(&mut controller.last_compute_ns, u64::MAX);
         }
         // Written into shared memory before the wait: only the stamps go in after it.
         let mut state = lp.state(request.seq, &report, arrived.saturating_sub(request.sent_ns));
