@@ -14,9 +14,16 @@
 //! The deterministic forward passes (SB3's `policies.py`, `sac/policies.py`,
 //! `td3/policies.py`): PPO and A2C (`ActorCriticPolicy`): the policy MLP
 //! (`mlp_extractor.policy_net`, Tanh by default) then `action_net`, the mean of the Gaussian,
-//! clipped to the action bounds by `predict`; SAC: `actor.latent_pi` (ReLU by default), then
-//! `actor.mu`, squashed by tanh and mapped onto the bounds (`unscale_action`); TD3:
-//! `actor.mu`, an MLP ending in Tanh, mapped onto the bounds the same way.
+//! clipped to the action bounds by `predict` — or, with gSDE's `squash_output`, squashed by
+//! tanh and mapped onto the bounds (`unscale_action`); SAC: `actor.latent_pi` (ReLU by
+//! default), then `actor.mu` (with gSDE, followed by Hardtanh(±`clip_mean`)), squashed by tanh
+//! and mapped onto the bounds; TD3 and DDPG: `actor.mu`, an MLP ending in Tanh, mapped onto
+//! the bounds the same way.
+//!
+//! The algorithm comes from `data`'s `policy_class` (cross-checked with the state dict's
+//! keys), and every setting that changes the deterministic action is read from `data`
+//! (`use_sde`, `policy_kwargs`: `squash_output`, `clip_mean`, `activation_fn`, `net_arch`,
+//! `features_extractor_class`): each is reproduced, or the model is refused naming it.
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -74,6 +81,10 @@ pub struct Imported {
     pub algorithm: Algorithm,
     pub activation: Activation,
     pub normalized: bool,
+    /// The policy's hidden layer sizes (`net_arch`'s, checked against the weights).
+    pub hidden: Vec<usize>,
+    /// The settings from `data` that shaped the network (gSDE's squash, SAC's clip_mean).
+    pub notes: Vec<String>,
 }
 
 /// Imports `model` (an SB3 `.zip`), folding `vecnormalize`'s observation statistics into the
@@ -124,15 +135,18 @@ pub fn import_bytes(
     let policy = Checkpoint::from_bytes(entry("policy.pth")?, &model.join("policy.pth"))?;
     let sd = policy.state_dict(&policy.root)?;
 
-    let algorithm = algorithm_of(&sd).map_err(layout)?;
+    let settings = Settings::read(&data).map_err(layout)?;
+    let algorithm = algorithm_of(&sd, settings.class.as_ref()).map_err(layout)?;
     if sd.keys().any(|k| k.starts_with("mlp_extractor.shared_net")) {
         return Err(layout("shared actor-critic layers (SB3 < 1.8) are not supported".into()));
     }
-    let activation = activation(&data, algorithm).map_err(layout)?;
+    settings.check_extractor(&sd).map_err(layout)?;
+    let activation = settings.activation(algorithm).map_err(layout)?;
 
     let (low, high) = check_spaces(&data, env).map_err(layout)?;
 
-    let layers = policy_layers(&sd, algorithm, activation, &low, &high).map_err(layout)?;
+    let (layers, notes) = policy_layers(&sd, algorithm, activation, &settings, &low, &high).map_err(layout)?;
+    let hidden = settings.hidden_sizes(algorithm).map_err(layout)?;
 
     let normalizer = match vecnormalize {
         Some((bytes, path)) => vec_normalizer(bytes, path, env.obs_dim)?,
@@ -159,20 +173,171 @@ pub fn import_bytes(
     };
     let network = Network { pad: vec![], layers };
     let bundle = Bundle::new(meta, network)?;
-    Ok(Imported { bundle, algorithm, activation, normalized: vecnormalize.is_some() })
+    Ok(Imported { bundle, algorithm, activation, normalized: vecnormalize.is_some(), hidden, notes })
 }
 
-/// Which algorithm's actor the state dict holds, from its keys.
-fn algorithm_of(sd: &HashMap<String, Tensor>) -> Result<Algorithm, String> {
-    Ok(if sd.contains_key("mlp_extractor.policy_net.0.weight") || sd.contains_key("action_net.weight") {
-        Algorithm::ActorCritic
+/// Which algorithm's actor the state dict holds: `policy_class` names it, and the state
+/// dict's keys must agree; a model without `policy_class` is told by its keys alone.
+fn algorithm_of(sd: &HashMap<String, Tensor>, class: Option<&(String, String)>) -> Result<Algorithm, String> {
+    let by_keys = if sd.contains_key("mlp_extractor.policy_net.0.weight") || sd.contains_key("action_net.weight") {
+        Some(Algorithm::ActorCritic)
     } else if sd.contains_key("actor.latent_pi.0.weight") || sd.contains_key("actor.mu.weight") {
-        Algorithm::Sac
+        Some(Algorithm::Sac)
     } else if sd.contains_key("actor.mu.0.weight") {
-        Algorithm::Td3
+        // TD3's mu is a Sequential; so is SAC's under gSDE (Linear, Hardtanh).
+        Some(Algorithm::Td3)
     } else {
-        return Err("the state dict is none of PPO/A2C, SAC or TD3 with MlpPolicy".into());
-    })
+        None
+    };
+    let Some((module, name)) = class else {
+        return by_keys.ok_or_else(|| "the state dict is none of PPO/A2C, SAC or TD3 with MlpPolicy".to_string());
+    };
+    let algorithm = match (module.as_str(), name.as_str()) {
+        ("stable_baselines3.common.policies", "ActorCriticPolicy") => Algorithm::ActorCritic,
+        ("stable_baselines3.sac.policies", "SACPolicy") => Algorithm::Sac,
+        ("stable_baselines3.td3.policies", "TD3Policy") => Algorithm::Td3,
+        _ => {
+            return Err(format!(
+                "policy_class {module}.{name} is not supported (the MlpPolicy of PPO, A2C, SAC, TD3 and DDPG is: \
+                 ActorCriticPolicy, SACPolicy, TD3Policy)"
+            ));
+        }
+    };
+    match by_keys {
+        Some(keys) if keys == algorithm || (algorithm == Algorithm::Sac && keys == Algorithm::Td3) => Ok(algorithm),
+        Some(keys) => Err(format!("policy_class is {name} but the state dict holds a {} actor", keys.name())),
+        None => Err(format!("policy_class is {name} but the state dict has none of its actor's weights")),
+    }
+}
+
+/// What `data` says about the policy beyond its weights.
+#[derive(Debug, Default)]
+struct Settings {
+    /// `policy_class` as (module, name), when readable.
+    class: Option<(String, String)>,
+    use_sde: bool,
+    /// `policy_kwargs`, as JSON (a pickled one converted: classes become `{":class:": "m.n"}`).
+    kwargs: serde_json::Value,
+}
+
+impl Settings {
+    fn read(data: &serde_json::Value) -> Result<Settings, String> {
+        let class = match data["policy_class"].get(":serialized:").and_then(|s| s.as_str()) {
+            Some(serialized) => match unpickle_base64(serialized).map_err(|e| format!("policy_class: {e}"))? {
+                Value::Global(module, name) => Some((module, name)),
+                other => return Err(format!("policy_class is {}, not a class", other.kind())),
+            },
+            None => None,
+        };
+        let use_sde = match &data["use_sde"] {
+            serde_json::Value::Null => false,
+            v => v.as_bool().ok_or_else(|| format!("use_sde is {v}, not a boolean"))?,
+        };
+        let kwargs = &data["policy_kwargs"];
+        let kwargs = match kwargs.get(":serialized:").and_then(|s| s.as_str()) {
+            Some(serialized) => to_json(&unpickle_base64(serialized).map_err(|e| format!("policy_kwargs: {e}"))?),
+            None => kwargs.clone(),
+        };
+        Ok(Settings { class, use_sde, kwargs })
+    }
+
+    fn kwarg_bool(&self, name: &str) -> Result<Option<bool>, String> {
+        match &self.kwargs[name] {
+            serde_json::Value::Null => Ok(None),
+            v => v.as_bool().map(Some).ok_or_else(|| format!("policy_kwargs.{name} is {v}, not a boolean")),
+        }
+    }
+
+    fn class_kwarg(&self, name: &str) -> Option<String> {
+        self.kwargs[name][":class:"].as_str().map(str::to_string)
+    }
+
+    /// `activation_fn`, or the algorithm's default.
+    fn activation(&self, algorithm: Algorithm) -> Result<Activation, String> {
+        match self.class_kwarg("activation_fn").as_deref() {
+            None if self.kwargs["activation_fn"].is_null() => Ok(algorithm.default_activation()),
+            None => Err(format!("policy_kwargs.activation_fn is {}, not a class", self.kwargs["activation_fn"])),
+            Some("torch.nn.modules.activation.Tanh") => Ok(Activation::Tanh),
+            Some("torch.nn.modules.activation.ReLU") => Ok(Activation::Relu),
+            Some("torch.nn.modules.activation.Sigmoid") => Ok(Activation::Sigmoid),
+            Some(other) => Err(format!("activation_fn {other} is not supported (Tanh, ReLU, Sigmoid are)")),
+        }
+    }
+
+    /// Only MlpPolicy's FlattenExtractor (no weights) passes the observation on unchanged.
+    fn check_extractor(&self, sd: &HashMap<String, Tensor>) -> Result<(), String> {
+        const FLATTEN: &str = "stable_baselines3.common.torch_layers.FlattenExtractor";
+        match self.class_kwarg("features_extractor_class") {
+            Some(class) if class != FLATTEN => {
+                return Err(format!(
+                    "policy_kwargs.features_extractor_class = {class} is not supported (only MlpPolicy's \
+                     FlattenExtractor: its layers would sit before the policy network, which a bundle cannot hold)"
+                ));
+            }
+            None if !self.kwargs["features_extractor_class"].is_null() => {
+                return Err(format!(
+                    "policy_kwargs.features_extractor_class is {}, not a class",
+                    self.kwargs["features_extractor_class"]
+                ));
+            }
+            _ => {}
+        }
+        let mut weights: Vec<&String> = sd.keys().filter(|k| k.contains("features_extractor.")).collect();
+        weights.sort();
+        match weights.first() {
+            Some(key) => Err(format!("the features extractor has weights ({key}): only FlattenExtractor is supported")),
+            None => Ok(()),
+        }
+    }
+
+    /// The policy's hidden sizes `net_arch` declares (SB3's defaults when it is absent).
+    fn hidden_sizes(&self, algorithm: Algorithm) -> Result<Vec<usize>, String> {
+        let arch = &self.kwargs["net_arch"];
+        let list = match arch {
+            serde_json::Value::Null => {
+                return Ok(match algorithm {
+                    Algorithm::ActorCritic => vec![64, 64],
+                    Algorithm::Sac => vec![256, 256],
+                    Algorithm::Td3 => vec![400, 300],
+                });
+            }
+            serde_json::Value::Object(m) => m.get("pi").ok_or("policy_kwargs.net_arch has no `pi`")?,
+            other => other,
+        };
+        list.as_array()
+            .ok_or_else(|| format!("policy_kwargs.net_arch is {arch}, not a list of sizes"))?
+            .iter()
+            .map(|v| v.as_u64().map(|v| v as usize).ok_or_else(|| format!("policy_kwargs.net_arch entry {v} is not a size")))
+            .collect()
+    }
+}
+
+fn unpickle_base64(serialized: &str) -> Result<Value, String> {
+    let bytes = base64::engine::general_purpose::STANDARD.decode(serialized.trim()).map_err(|e| format!("bad base64: {e}"))?;
+    crate::checkpoint::unpickle(&bytes).map_err(|e| e.to_string())
+}
+
+/// A pickled value as JSON: what `data` would hold had it not needed pickling.
+fn to_json(v: &Value) -> serde_json::Value {
+    use serde_json::Value as J;
+    match v {
+        Value::None => J::Null,
+        Value::Bool(b) => J::Bool(*b),
+        Value::Int(i) => J::from(*i),
+        Value::Float(f) => serde_json::Number::from_f64(*f).map_or(J::Null, J::Number),
+        Value::Str(s) => J::String(s.clone()),
+        Value::Tuple(items) => J::Array(items.iter().map(to_json).collect()),
+        Value::List(items) => J::Array(items.borrow().iter().map(to_json).collect()),
+        Value::Dict(entries) => J::Object(
+            entries
+                .borrow()
+                .iter()
+                .map(|(k, v)| (k.as_str().map_or_else(|| k.kind(), str::to_string), to_json(v)))
+                .collect(),
+        ),
+        Value::Global(module, name) => serde_json::json!({ ":class:": format!("{module}.{name}") }),
+        other => J::String(other.kind()),
+    }
 }
 
 /// The model's spaces, from `data`'s readable fields, against the env's: its action bounds.
@@ -217,14 +382,16 @@ fn check_spaces(data: &serde_json::Value, env: &EnvInfo) -> Result<(Vec<f64>, Ve
 }
 
 /// The actor as dense layers: the hidden stack, the output layer with its squash, and for
-/// SAC and TD3 the affine map of [−1, 1] onto the action bounds.
+/// SAC, TD3 and squashed gSDE the affine map of [−1, 1] onto the action bounds; with what
+/// of `settings` shaped them.
 fn policy_layers(
     sd: &HashMap<String, Tensor>,
     algorithm: Algorithm,
     activation: Activation,
+    settings: &Settings,
     low: &[f64],
     high: &[f64],
-) -> Result<Vec<Layer>, String> {
+) -> Result<(Vec<Layer>, Vec<String>), String> {
     let tensor =
         |name: &str| -> Result<&Tensor, String> { sd.get(name).ok_or_else(|| format!("the state dict has no {name}")) };
     let dense = |prefix: &str, activation: Activation| -> Result<Layer, String> {
@@ -241,32 +408,60 @@ fn policy_layers(
         }
         Ok(layers)
     };
-    let mut layers = match algorithm {
+    let mut notes = vec![];
+    let squash_output = settings.kwarg_bool("squash_output")?.unwrap_or(false);
+    if squash_output && !(algorithm == Algorithm::ActorCritic && settings.use_sde) {
+        return Err("policy_kwargs.squash_output without use_sde (SB3 itself refuses it)".into());
+    }
+    let (hidden, mut layers) = match algorithm {
         Algorithm::ActorCritic => {
-            let mut l = sequential("mlp_extractor.policy_net", activation)?;
-            l.push(dense("action_net", Activation::Identity)?);
-            l
+            let hidden = sequential("mlp_extractor.policy_net", activation)?;
+            // gSDE's squash: the mean through tanh (SB3's TanhBijector), then onto the bounds.
+            let out = if squash_output { Activation::Tanh } else { Activation::Identity };
+            if squash_output {
+                notes.push("use_sde with squash_output: the mean through tanh, then onto the bounds".into());
+            }
+            (hidden, vec![dense("action_net", out)?])
         }
         Algorithm::Sac => {
-            let mut l = sequential("actor.latent_pi", activation)?;
-            l.push(dense("actor.mu", Activation::Tanh)?);
-            l
+            let hidden = sequential("actor.latent_pi", activation)?;
+            let clip_mean = match &settings.kwargs["clip_mean"] {
+                serde_json::Value::Null => 2.0,
+                v => v.as_f64().ok_or_else(|| format!("policy_kwargs.clip_mean is {v}, not a number"))?,
+            };
+            let out = if settings.use_sde && clip_mean > 0.0 {
+                // gSDE: mu = Sequential(Linear, Hardtanh(±clip_mean)), then tanh.
+                notes.push(format!("use_sde: the mean clipped to ±{clip_mean} (clip_mean), then tanh"));
+                let mu = dense("actor.mu.0", Activation::Identity)?;
+                let width = mu.outputs();
+                let mut l = vec![mu];
+                l.extend(hardtanh_then_tanh(width, clip_mean));
+                l
+            } else {
+                vec![dense("actor.mu", Activation::Tanh)?]
+            };
+            (hidden, out)
         }
         Algorithm::Td3 => {
             let mut l = sequential("actor.mu", activation)?;
             // The last Linear is followed by Tanh, not the hidden activation.
-            if let Some(Layer::Dense { activation: a, .. }) = l.last_mut() {
-                *a = Activation::Tanh;
-            }
-            l
+            let last = l.pop().ok_or("the policy network has no layers")?;
+            let Layer::Dense { inputs, outputs, weight, bias, .. } = last else { unreachable!("dense layers only") };
+            (l, vec![Layer::Dense { inputs, outputs, weight, bias, activation: Activation::Tanh }])
         }
     };
-    if layers.is_empty() {
-        return Err("the policy network has no layers".into());
+    let sizes: Vec<usize> = hidden.iter().map(Layer::outputs).collect();
+    let declared = settings.hidden_sizes(algorithm)?;
+    if sizes != declared {
+        return Err(format!(
+            "policy_kwargs.net_arch declares the policy's hidden layers {declared:?}, the state dict holds {sizes:?}"
+        ));
     }
-    // SAC and TD3 squash into [−1, 1] and `unscale_action` maps that onto the bounds:
+    layers.splice(0..0, hidden);
+    // Squashed actions land in [−1, 1] and `unscale_action` maps that onto the bounds:
     // low + ½(a + 1)(high − low), a diagonal affine layer (left out for [−1, 1] itself).
-    if algorithm != Algorithm::ActorCritic && (low.iter().any(|&l| l != -1.0) || high.iter().any(|&h| h != 1.0)) {
+    let squashed = algorithm != Algorithm::ActorCritic || squash_output;
+    if squashed && (low.iter().any(|&l| l != -1.0) || high.iter().any(|&h| h != 1.0)) {
         let n = low.len();
         let mut weight = vec![0.0f32; n * n];
         for i in 0..n {
@@ -275,29 +470,27 @@ fn policy_layers(
         let bias = (0..n).map(|i| (low[i] + 0.5 * (high[i] - low[i])) as f32).collect();
         layers.push(Layer::Dense { inputs: n, outputs: n, weight, bias, activation: Activation::Identity });
     }
-    Ok(layers)
+    Ok((layers, notes))
 }
 
-/// `policy_kwargs["activation_fn"]`, or the algorithm's default.
-fn activation(data: &serde_json::Value, algorithm: Algorithm) -> Result<Activation, String> {
-    let kwargs = &data["policy_kwargs"];
-    let Some(serialized) = kwargs.get(":serialized:").and_then(|s| s.as_str()) else {
-        return Ok(algorithm.default_activation());
-    };
-    let bytes = base64::engine::general_purpose::STANDARD
-        .decode(serialized.trim())
-        .map_err(|e| format!("policy_kwargs: bad base64: {e}"))?;
-    let value = crate::checkpoint::unpickle(&bytes).map_err(|e| format!("policy_kwargs: {e}"))?;
-    match value.get("activation_fn") {
-        None => Ok(algorithm.default_activation()),
-        Some(Value::Global(module, name)) => match (module.as_str(), name.as_str()) {
-            ("torch.nn.modules.activation", "Tanh") => Ok(Activation::Tanh),
-            ("torch.nn.modules.activation", "ReLU") => Ok(Activation::Relu),
-            ("torch.nn.modules.activation", "Sigmoid") => Ok(Activation::Sigmoid),
-            _ => Err(format!("activation_fn {module}.{name} is not supported (Tanh, ReLU, Sigmoid are)")),
-        },
-        Some(other) => Err(format!("activation_fn is {}, not a class", other.kind())),
+/// Hardtanh(±c) then tanh as two dense layers a bundle holds: [x + c, x − c] through ReLU,
+/// then relu(x + c) − relu(x − c) − c (= clamp(x, −c, c), to the rounding of x + c) through
+/// tanh. Bundles have no clip operation, and this keeps PGD's gradient exact (0 outside).
+fn hardtanh_then_tanh(n: usize, c: f64) -> [Layer; 2] {
+    let mut spread = vec![0.0f32; 2 * n * n];
+    let mut combine = vec![0.0f32; 2 * n * n];
+    for i in 0..n {
+        spread[i * n + i] = 1.0;
+        spread[(n + i) * n + i] = 1.0;
+        combine[i * 2 * n + i] = 1.0;
+        combine[i * 2 * n + n + i] = -1.0;
     }
+    let c32 = c as f32;
+    let shifts = (0..2 * n).map(|k| if k < n { c32 } else { -c32 }).collect();
+    [
+        Layer::Dense { inputs: n, outputs: 2 * n, weight: spread, bias: shifts, activation: Activation::Relu },
+        Layer::Dense { inputs: 2 * n, outputs: n, weight: combine, bias: vec![-c32; n], activation: Activation::Tanh },
+    ]
 }
 
 /// A space's `_shape` field.

@@ -21,13 +21,14 @@ pub fn run_sb3(args: ImportSb3Args) -> CmdResult {
         .bad_input("import failed")?;
     let bundle = &imported.bundle;
     bundle.write(&args.out).runtime("cannot write the bundle")?;
-    let hidden: Vec<usize> = bundle.network.layers.iter().rev().skip(1).rev().map(|l| l.outputs()).collect();
+    let hidden = &imported.hidden;
     if args.json {
         let out = json!({
             "bundle": args.out, "env": bundle.meta.env, "algorithm": imported.algorithm.name(),
             "activation": format!("{:?}", imported.activation).to_lowercase(), "hidden": hidden,
             "vecnormalize": imported.normalized, "inputs": bundle.network.input_width(),
             "outputs": bundle.network.output_width(), "sha256": bundle.sha256, "source": bundle.meta.source,
+            "settings": imported.notes,
         });
         say!("{out}");
     } else {
@@ -42,6 +43,9 @@ pub fn run_sb3(args: ImportSb3Args) -> CmdResult {
             bundle.network.output_width(),
             &bundle.sha256[..16]
         );
+        for note in &imported.notes {
+            say!("  {note}");
+        }
     }
     Ok(())
 }

@@ -46,6 +46,13 @@ fn imported_sb3_models_act_as_sb3_predicts() {
         ("td3", "TD3", "relu", false),
         ("ppo_vecnormalize", "PPO/A2C", "tanh", true),
         ("ppo_hopper", "PPO/A2C", "tanh", false),
+        // Settings beyond the weights (tools/dev/make_sb3_setting_fixtures.py): gSDE's mean,
+        // its tanh squash, SAC's clip_mean under gSDE, an empty SAC net_arch, DDPG.
+        ("ppo_sde", "PPO/A2C", "tanh", false),
+        ("ppo_sde_squash", "PPO/A2C", "tanh", false),
+        ("sac_sde", "SAC", "relu", false),
+        ("sac_empty_arch", "SAC", "relu", false),
+        ("ddpg", "TD3", "relu", false),
     ] {
         let (bundle_path, info) = import(&dir, name, vecnormalize);
         assert_eq!(info["algorithm"], algorithm, "{name}");
@@ -217,5 +224,63 @@ fn unsupported_or_damaged_sb3_models_are_named_for_what_they_are() {
         assert!(stderr.contains(want), "{}: stderr lacks {want:?}: {stderr}", model.display());
         assert!(stderr.matches("No such file").count() <= 1, "{}: the OS error twice: {stderr}", model.display());
         assert!(!out.exists());
+    }
+}
+
+/// `data` settings that change the deterministic action are reproduced (above) or refused
+/// with exit 2 naming the setting: a custom features extractor (SB3-made), and copies of the
+/// PPO fixture whose `data` names another policy class, declares another net_arch, or asks
+/// for a squash SB3 only makes with gSDE.
+#[test]
+fn settings_beyond_the_weights_are_refused_by_name() {
+    let dir = scratch_dir("sb3_settings");
+    let out = dir.join("never.onnx");
+    let o = out.to_str().unwrap();
+    let mut cases = vec![(
+        fixtures().join("ppo_extractor.zip"),
+        "policy_kwargs.features_extractor_class = sb3_custom_extractor.LinearExtractor is not supported",
+    )];
+    if let Some(python) = zo_tests::reference_python_or_skip("settings_beyond_the_weights_are_refused_by_name") {
+        let edit = |name: &str, change: &str| -> PathBuf {
+            let script = format!(
+                "import base64, json, sys, zipfile\n\
+                 src, dst = zipfile.ZipFile(sys.argv[1]), zipfile.ZipFile(sys.argv[2], 'w')\n\
+                 for n in src.namelist():\n\
+                 \x20   b = src.read(n)\n\
+                 \x20   if n == 'data':\n\
+                 \x20       d = json.loads(b); {change}; b = json.dumps(d).encode()\n\
+                 \x20   dst.writestr(n, b)\n\
+                 dst.close()\n"
+            );
+            let path = dir.join(format!("{name}.zip"));
+            let made = std::process::Command::new(&python)
+                .args(["-c", &script, fixtures().join("ppo.zip").to_str().unwrap(), path.to_str().unwrap()])
+                .output()
+                .unwrap();
+            assert!(made.status.success(), "{}", String::from_utf8_lossy(&made.stderr));
+            path
+        };
+        // A pickle of the global alone (protocol 2's GLOBAL opcode), as cloudpickle writes a class.
+        let cnn = "d['policy_class'][':serialized:'] = base64.b64encode(\
+                   b'\\x80\\x02cstable_baselines3.common.policies\\nActorCriticCnnPolicy\\n.').decode()";
+        cases.push((
+            edit("cnn", cnn),
+            "policy_class stable_baselines3.common.policies.ActorCriticCnnPolicy is not supported",
+        ));
+        cases.push((
+            edit("arch", "d['policy_kwargs']['net_arch'] = [64, 64]"),
+            "policy_kwargs.net_arch declares the policy's hidden layers [64, 64], the state dict holds [32, 32]",
+        ));
+        cases.push((
+            edit("squash", "d['policy_kwargs']['squash_output'] = True"),
+            "policy_kwargs.squash_output without use_sde",
+        ));
+    }
+    for (model, want) in cases {
+        let r = zo(&["import-sb3", model.to_str().unwrap(), "--env", "Hopper-v4", "--out", o]);
+        let stderr = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(2), "{}: {stderr}", model.display());
+        assert!(stderr.contains(want), "{}: stderr lacks {want:?}: {stderr}", model.display());
+        assert!(!out.exists(), "{}: a bundle was written", model.display());
     }
 }
