@@ -23,7 +23,8 @@ MUJOCO_WHL=mujoco-3.17.0-cp311-cp311-manylinux_2_27_x86_64.manylinux_2_28_x86_64
 MUJOCO_SHA=d66928d86a2d1b601bbaa4dc11db50214d17d5301bb8afd84721313b67ff0874
 GYM_WHL=gymnasium-1.4.0-py3-none-any.whl
 GYM_SHA=1cb947c59e7c72d8eabb2c2274c00cd20948e69f8452a9ef4092223be24fdf0e
-MODELS="half_cheetah.xml hopper.xml walker2d.xml ant.xml inverted_pendulum.xml inverted_double_pendulum.xml swimmer.xml reacher.xml humanoid.xml"
+# Every MJCF model the pinned gymnasium wheel ships (a spec reaches each as `gymnasium:NAME.xml`).
+MODELS="ant.xml half_cheetah.xml hopper.xml humanoid.xml humanoidstandup.xml inverted_double_pendulum.xml inverted_pendulum.xml point.xml pusher.xml pusher_v5.xml reacher.xml swimmer.xml walker2d.xml walker2d_v5.xml"
 
 die() {
   local again="bash tools/setup.sh"

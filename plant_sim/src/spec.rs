@@ -40,6 +40,10 @@ pub struct SpecFile {
     pub healthy: Vec<HealthyItem>,
     #[serde(default)]
     pub reset: ResetSpec,
+    /// The episode's length in steps when nobody asks for another (gymnasium's
+    /// `max_episode_steps`, where the TimeLimit wrapper truncates); absent: 1000.
+    #[serde(default)]
+    pub time_limit: Option<usize>,
     #[serde(default)]
     pub attack: AttackSpec,
 }
@@ -78,9 +82,29 @@ pub struct RewardItem {
     /// −ctrl_cost · Σ aᵢ².
     #[serde(default)]
     pub ctrl_cost: Option<f64>,
-    /// −weight · (q − offset)² for a scalar quantity q after the step.
+    /// −weight · Σ (q − offset)² over a quantity q after the step (one entry or many, each
+    /// clipped to ±`clip` first when given).
     #[serde(default)]
     pub square: Option<String>,
+    /// weight · q for a scalar quantity q after the step, divided by the model's timestep with
+    /// `per = "timestep"` (HumanoidStandup's `qpos[2] / timestep`).
+    #[serde(default)]
+    pub linear: Option<String>,
+    #[serde(default)]
+    pub per: Option<Per>,
+    /// A cost term (`square`, `norm`, `ctrl_cost`) is at most this much (before it is
+    /// subtracted): gymnasium's `min(cost, cap)` and `contact_cost_range`'s upper end.
+    #[serde(default)]
+    pub cap: Option<f64>,
+    /// Clip each entry of `square`'s quantity to ±clip before squaring (Ant-v5's contact
+    /// forces, clipped as its observation clips them).
+    #[serde(default)]
+    pub clip: Option<f64>,
+    /// `healthy`: pay the term only on a step that ends healthy (gymnasium v5's
+    /// `healthy_reward`, InvertedPendulum-v5's reward); `always` (the default) pays it on
+    /// every step, the unhealthy one that ends the episode included (v4's).
+    #[serde(default)]
+    pub when: Option<Paid>,
     /// −weight · ‖q‖ for a vector quantity q, `at` before or after the step.
     #[serde(default)]
     pub norm: Option<String>,
@@ -90,6 +114,19 @@ pub struct RewardItem {
     pub offset: Option<f64>,
     #[serde(default)]
     pub at: Option<When>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Per {
+    Timestep,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Paid {
+    Always,
+    Healthy,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -135,12 +172,41 @@ pub struct ResetSpec {
     /// gymnasium's Reacher) into two qpos entries, whose qvel entries are zeroed.
     #[serde(default)]
     pub goal: Option<GoalSpec>,
+    /// Entries drawn uniformly from a box after the noise, redrawn while closer than
+    /// `min_distance` to `away_from` (Pusher's object, kept off its goal).
+    #[serde(default)]
+    pub draw: Vec<DrawSpec>,
+    /// Quantities (qpos or qvel slices) set to 0 last (Pusher's object and goal velocities).
+    #[serde(default)]
+    pub zero: Vec<String>,
 }
 
 impl Default for ResetSpec {
     fn default() -> Self {
-        ResetSpec { position_noise: 0.0, velocity_noise: 0.0, velocity: NoiseKind::Uniform, goal: None }
+        ResetSpec {
+            position_noise: 0.0,
+            velocity_noise: 0.0,
+            velocity: NoiseKind::Uniform,
+            goal: None,
+            draw: vec![],
+            zero: vec![],
+        }
     }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DrawSpec {
+    /// A qpos slice, e.g. `qpos[-4:-2]`.
+    pub of: String,
+    /// The box, one bound per entry.
+    pub low: Vec<f64>,
+    pub high: Vec<f64>,
+    /// Redraw while ‖draw − away_from‖ ≤ min_distance (both given, or neither).
+    #[serde(default)]
+    pub away_from: Option<Vec<f64>>,
+    #[serde(default)]
+    pub min_distance: Option<f64>,
 }
 
 fn uniform() -> NoiseKind {
@@ -322,6 +388,20 @@ fn slice(sim: &Sim, text: &str) -> Result<Slice, String> {
     Ok(Slice { source, start, end })
 }
 
+/// Why `gymnasium:MODEL` cannot be read: not a model of the pinned wheel (the ones it has
+/// are listed), or the set-up has not unpacked them.
+fn gymnasium_missing(model: &str, path: &Path, e: &std::io::Error) -> String {
+    let mut have: Vec<String> = std::fs::read_dir(crate::models_dir())
+        .map(|d| d.flatten().map(|e| e.file_name().to_string_lossy().into_owned()).filter(|n| n.ends_with(".xml")).collect())
+        .unwrap_or_default();
+    have.sort();
+    if have.is_empty() {
+        format!("mjcf: cannot read {}: {e} (run `bash tools/setup.sh`, which unpacks gymnasium's models)", path.display())
+    } else {
+        format!("mjcf: gymnasium 1.4.0 has no model `{model}` (it has {})", have.join(", "))
+    }
+}
+
 /// A loaded spec: the file, where it is, and what it hashes to.
 #[derive(Debug, Clone)]
 pub struct LoadedSpec {
@@ -381,11 +461,10 @@ impl LoadedSpec {
             None => path.parent().unwrap_or(Path::new(".")).join(&file.mjcf),
         };
         let mjcf = std::fs::read(&mjcf_path).map_err(|e| {
-            spec_error(format!(
-                "mjcf: cannot read {}: {e}{}",
-                mjcf_path.display(),
-                if file.mjcf.starts_with("gymnasium:") { " (run `bash tools/setup.sh`)" } else { "" }
-            ))
+            spec_error(match file.mjcf.strip_prefix("gymnasium:") {
+                Some(model) => gymnasium_missing(model, &mjcf_path, &e),
+                None => format!("mjcf: cannot read {}: {e}", mjcf_path.display()),
+            })
         })?;
         let mjcf_sha256 = hex(&Sha256::digest(&mjcf));
         if let Some(want) = &file.mjcf_sha256

@@ -33,20 +33,51 @@ enum Term {
         weight: f64,
     },
     Constant(f64),
-    CtrlCost(f64),
-    /// −weight · (q − offset)², q after the step at `slot`.
+    /// −min(weight · Σ aᵢ², cap).
+    CtrlCost {
+        weight: f64,
+        cap: Option<f64>,
+    },
+    /// −min(weight · Σ (clip(q) − offset)², cap) over `len` values after the step at `slot`.
     Square {
         slot: usize,
+        len: usize,
         weight: f64,
         offset: f64,
+        clip: Option<f64>,
+        cap: Option<f64>,
     },
-    /// −weight · ‖q‖ over `len` values from `slot`.
+    /// weight · q (÷ the model's timestep with `per_timestep`), q after the step at `slot`.
+    Linear {
+        slot: usize,
+        weight: f64,
+        per_timestep: bool,
+    },
+    /// −min(weight · ‖q‖, cap) over `len` values from `slot`.
     Norm {
         slot: usize,
         len: usize,
         weight: f64,
         at: When,
+        cap: Option<f64>,
     },
+}
+
+/// A reward term and whether it is paid only on a step that ends healthy.
+#[derive(Debug, Clone)]
+struct PaidTerm {
+    term: Term,
+    healthy_only: bool,
+}
+
+/// A box draw at reset: qpos[start..end] ~ U(low, high), redrawn while within
+/// `min_distance` of `away_from`.
+#[derive(Debug, Clone)]
+struct Draw {
+    start: usize,
+    low: Vec<f64>,
+    high: Vec<f64>,
+    away: Option<(Vec<f64>, f64)>,
 }
 
 #[derive(Debug, Clone)]
@@ -95,9 +126,12 @@ pub struct SpecPlant {
     obs_dim: usize,
     /// Quantities read into `Readings::values`, and where each starts.
     value_quantities: Vec<(usize, Quantity)>,
-    terms: Vec<Term>,
+    terms: Vec<PaidTerm>,
     conditions: Vec<Condition>,
     goal: Option<(usize, usize, f64)>,
+    draws: Vec<Draw>,
+    /// Slices zeroed last at reset: (qpos?, start, end).
+    zeros: Vec<(bool, usize, usize)>,
     needs_rne: bool,
     readings: Readings,
     /// The built-in plant this spec is (`HalfCheetah-v4`, …), named as such.
@@ -151,7 +185,7 @@ impl Resolver<'_> {
         Ok(obs)
     }
 
-    fn reward_term(&mut self, i: usize, r: &crate::spec::RewardItem) -> Result<Term, PlantError> {
+    fn reward_term(&mut self, i: usize, r: &crate::spec::RewardItem) -> Result<PaidTerm, PlantError> {
         let field = |k: &str| format!("reward[{i}].{k}");
         let kinds = [
             r.forward_velocity.is_some(),
@@ -159,14 +193,33 @@ impl Resolver<'_> {
             r.ctrl_cost.is_some(),
             r.square.is_some(),
             r.norm.is_some(),
+            r.linear.is_some(),
         ];
         if kinds.iter().filter(|&&k| k).count() != 1 {
-            return Err(self
-                .err(format!("reward[{i}]: give exactly one of forward_velocity, constant, ctrl_cost, square, norm")));
+            return Err(self.err(format!(
+                "reward[{i}]: give exactly one of forward_velocity, constant, ctrl_cost, square, norm, linear"
+            )));
         }
         let weight = r.weight.unwrap_or(1.0);
         if !weight.is_finite() {
             return Err(self.err(format!("{}: {weight} is not a finite number", field("weight"))));
+        }
+        let is_cost = r.ctrl_cost.is_some() || r.square.is_some() || r.norm.is_some();
+        if let Some(cap) = r.cap
+            && (!is_cost || !(cap >= 0.0))
+        {
+            return Err(self.err(format!(
+                "{}: {cap}: a cap bounds a cost term (ctrl_cost, square, norm) and must be ≥ 0",
+                field("cap")
+            )));
+        }
+        if let Some(clip) = r.clip
+            && (r.square.is_none() || !(clip > 0.0))
+        {
+            return Err(self.err(format!("{}: {clip}: clips a square term's entries and must be > 0", field("clip"))));
+        }
+        if r.per.is_some() && r.linear.is_none() {
+            return Err(self.err(format!("{}: belongs to a linear term", field("per"))));
         }
         let scalar = |me: &Self, q: &Quantity, k: &str| -> Result<(), PlantError> {
             if q.len() != 1 {
@@ -174,23 +227,29 @@ impl Resolver<'_> {
             }
             Ok(())
         };
-        Ok(if let Some(text) = &r.forward_velocity {
+        let term = if let Some(text) = &r.forward_velocity {
             let q = self.resolve(field("forward_velocity"), text)?;
             scalar(self, &q, "forward_velocity")?;
             Term::Forward { slot: self.slot(q), weight }
         } else if let Some(c) = r.constant {
             Term::Constant(c)
         } else if let Some(w) = r.ctrl_cost {
-            Term::CtrlCost(w)
+            Term::CtrlCost { weight: w, cap: r.cap }
         } else if let Some(text) = &r.square {
             let q = self.resolve(field("square"), text)?;
-            scalar(self, &q, "square")?;
-            Term::Square { slot: self.slot(q), weight, offset: r.offset.unwrap_or(0.0) }
+            let len = q.len();
+            let offset = r.offset.unwrap_or(0.0);
+            Term::Square { slot: self.slot(q), len, weight, offset, clip: r.clip, cap: r.cap }
+        } else if let Some(text) = &r.linear {
+            let q = self.resolve(field("linear"), text)?;
+            scalar(self, &q, "linear")?;
+            Term::Linear { slot: self.slot(q), weight, per_timestep: r.per == Some(crate::spec::Per::Timestep) }
         } else {
             let q = self.resolve(field("norm"), r.norm.as_deref().unwrap_or_default())?;
             let len = q.len();
-            Term::Norm { slot: self.slot(q), len, weight, at: r.at.unwrap_or(When::After) }
-        })
+            Term::Norm { slot: self.slot(q), len, weight, at: r.at.unwrap_or(When::After), cap: r.cap }
+        };
+        Ok(PaidTerm { term, healthy_only: r.when == Some(crate::spec::Paid::Healthy) })
     }
 
     fn conditions(&mut self, items: &[crate::spec::HealthyItem]) -> Result<Vec<Condition>, PlantError> {
@@ -226,6 +285,78 @@ impl Resolver<'_> {
             return Err(self.err(format!("reset.goal.radius: {} must be > 0", g.radius)));
         }
         Ok(Some((q.a.start, q.a.end, g.radius)))
+    }
+
+    /// The reset's box draws: qpos slices, their boxes and rejection distances.
+    fn draws(&mut self, draws: &[crate::spec::DrawSpec]) -> Result<Vec<Draw>, PlantError> {
+        let mut out = vec![];
+        for (i, d) in draws.iter().enumerate() {
+            let field = |k: &str| format!("reset.draw[{i}].{k}");
+            let q = self.resolve(field("of"), &d.of)?;
+            if q.minus.is_some() || q.a.source != Source::Array(Array::Qpos) {
+                return Err(self.err(format!("{}: must name qpos entries, e.g. `qpos[-4:-2]`", field("of"))));
+            }
+            let n = q.len();
+            for (k, v) in [("low", &d.low), ("high", &d.high)] {
+                if v.len() != n {
+                    return Err(self.err(format!("{}: {} entries, `{}` has {n}", field(k), v.len(), d.of)));
+                }
+            }
+            if let Some(j) = (0..n).find(|&j| !(d.low[j].is_finite() && d.high[j].is_finite() && d.low[j] <= d.high[j])) {
+                return Err(self.err(format!(
+                    "{}: entry {j}: [{}, {}] is not a finite box",
+                    field("low"),
+                    d.low[j],
+                    d.high[j]
+                )));
+            }
+            let away = match (&d.away_from, d.min_distance) {
+                (None, None) => None,
+                (Some(p), Some(r)) if p.len() == n && r >= 0.0 && r.is_finite() => Some((p.clone(), r)),
+                (Some(p), Some(r)) => {
+                    return Err(self.err(format!(
+                        "{}: away_from has {} entries (`{}` has {n}) and min_distance {r} must be ≥ 0",
+                        field("away_from"),
+                        p.len(),
+                        d.of
+                    )));
+                }
+                _ => return Err(self.err(format!("{}: give away_from and min_distance together", field("away_from")))),
+            };
+            // A box that lies wholly within the rejection distance would never finish drawing.
+            if let Some((p, r)) = &away {
+                let farthest = (0..n)
+                    .map(|j| {
+                        let e = (d.low[j] - p[j]).abs().max((d.high[j] - p[j]).abs());
+                        e * e
+                    })
+                    .sum::<f64>()
+                    .sqrt();
+                if farthest <= *r {
+                    return Err(self.err(format!(
+                        "{}: no point of the box is farther than {r} from away_from",
+                        field("min_distance")
+                    )));
+                }
+            }
+            out.push(Draw { start: q.a.start, low: d.low.clone(), high: d.high.clone(), away });
+        }
+        Ok(out)
+    }
+
+    /// The reset's zeroed slices of qpos or qvel.
+    fn zeros(&mut self, zero: &[String]) -> Result<Vec<(bool, usize, usize)>, PlantError> {
+        let mut out = vec![];
+        for (i, text) in zero.iter().enumerate() {
+            let q = self.resolve(format!("reset.zero[{i}]"), text)?;
+            let qpos = match q.a.source {
+                Source::Array(Array::Qpos) if q.minus.is_none() => true,
+                Source::Array(Array::Qvel) if q.minus.is_none() => false,
+                _ => return Err(self.err(format!("reset.zero[{i}]: `{text}` must be a qpos or qvel slice"))),
+            };
+            out.push((qpos, q.a.start, q.a.end));
+        }
+        Ok(out)
     }
 }
 
@@ -265,6 +396,11 @@ impl SpecPlant {
         let terms = file.reward.iter().enumerate().map(|(i, term)| r.reward_term(i, term)).collect::<Result<_, _>>()?;
         let conditions = r.conditions(&file.healthy)?;
         let goal = r.goal(file.reset.goal.as_ref())?;
+        let draws = r.draws(&file.reset.draw)?;
+        let zeros = r.zeros(&file.reset.zero)?;
+        if file.time_limit == Some(0) {
+            return Err(err("time_limit: an episode needs at least one step".into()));
+        }
         for (k, v) in
             [("reset.position_noise", file.reset.position_noise), ("reset.velocity_noise", file.reset.velocity_noise)]
         {
@@ -287,6 +423,8 @@ impl SpecPlant {
             terms,
             conditions,
             goal,
+            draws,
+            zeros,
             needs_rne,
             readings,
             builtin: None,
@@ -308,6 +446,11 @@ impl SpecPlant {
         })?;
         plant.builtin = Some(env);
         Ok(plant)
+    }
+
+    /// The episode length the spec asks for (gymnasium's `max_episode_steps`), if any.
+    pub fn time_limit(&self) -> Option<usize> {
+        self.spec.file.time_limit
     }
 
     /// The built-in plant this is (`None`: a user's spec).
@@ -421,6 +564,18 @@ impl Plant for SpecPlant {
             };
             self.sim.qpos_mut()[start..end].copy_from_slice(&goal);
         }
+        for d in &self.draws {
+            let point = loop {
+                let p: Vec<f64> = d.low.iter().zip(&d.high).map(|(l, h)| rng.uniform_in(*l, *h)).collect();
+                let far = d.away.as_ref().is_none_or(|(a, r)| {
+                    p.iter().zip(a).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt() > *r
+                });
+                if far {
+                    break p;
+                }
+            };
+            self.sim.qpos_mut()[d.start..d.start + point.len()].copy_from_slice(&point);
+        }
         for v in self.sim.qvel_mut() {
             *v = match kind {
                 NoiseKind::Uniform => rng.uniform_in(-sv, sv),
@@ -429,6 +584,10 @@ impl Plant for SpecPlant {
         }
         if let Some((start, end, _)) = self.goal {
             self.sim.qvel_mut()[start..end].fill(0.0);
+        }
+        for &(qpos, start, end) in &self.zeros {
+            let values = if qpos { self.sim.qpos_mut() } else { self.sim.qvel_mut() };
+            values[start..end].fill(0.0);
         }
         self.after_reset();
     }
@@ -472,22 +631,35 @@ impl Plant for SpecPlant {
             self.readings.clone()
         };
         let after = &self.readings;
-        let value = |term: &Term| -> f64 {
-            match *term {
+        let timestep = self.sim.timestep();
+        let capped = |cost: f64, cap: Option<f64>| cap.map_or(cost, |c| cost.min(c));
+        let value = |paid: &PaidTerm| -> f64 {
+            if paid.healthy_only && !after.healthy {
+                return 0.0;
+            }
+            match paid.term {
                 Term::Forward { slot, weight } => {
                     let v = if held > 0.0 { (after.values[slot] - before.values[slot]) / held } else { 0.0 };
                     weight * v
                 }
                 Term::Constant(c) => c,
-                Term::CtrlCost(w) => -(w * action.iter().map(|a| a * a).sum::<f64>()),
-                Term::Square { slot, weight, offset } => {
-                    let d = after.values[slot] - offset;
-                    -(weight * (d * d))
+                Term::CtrlCost { weight, cap } => -capped(weight * action.iter().map(|a| a * a).sum::<f64>(), cap),
+                Term::Square { slot, len, weight, offset, clip, cap } => {
+                    let square = |v: &f64| {
+                        let d = clip.map_or(*v, |c| v.clamp(-c, c)) - offset;
+                        d * d
+                    };
+                    let sum = after.values[slot..slot + len].iter().map(square).reduce(|a, b| a + b).unwrap_or(0.0);
+                    -capped(weight * sum, cap)
                 }
-                Term::Norm { slot, len, weight, at } => {
+                Term::Linear { slot, weight, per_timestep } => {
+                    let v = after.values[slot];
+                    weight * if per_timestep { v / timestep } else { v }
+                }
+                Term::Norm { slot, len, weight, at, cap } => {
                     let from = if at == When::Before { &before.values } else { &after.values };
                     let norm = from[slot..slot + len].iter().map(|v| v * v).sum::<f64>().sqrt();
-                    -(weight * norm)
+                    -capped(weight * norm, cap)
                 }
             }
         };

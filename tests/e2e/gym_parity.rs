@@ -185,6 +185,28 @@ fn adversary_free_alternating(half: f64, steps: usize) -> Vec<f64> {
     std::iter::once(0.0).chain((1..=steps).map(|i| if i % 2 == 1 { -half } else { half })).collect()
 }
 
+/// Every task shipped as a spec, named as gymnasium names it (gymnasium 1.4 refuses to build
+/// Pusher-v4 under MuJoCo ≥ 3: its v5 is the one shipped).
+const SHIPPED_TASKS: [&str; 17] = [
+    "InvertedPendulum-v4",
+    "InvertedDoublePendulum-v4",
+    "Swimmer-v4",
+    "Reacher-v4",
+    "Humanoid-v4",
+    "HumanoidStandup-v4",
+    "HalfCheetah-v5",
+    "Hopper-v5",
+    "Walker2d-v5",
+    "Ant-v5",
+    "Humanoid-v5",
+    "HumanoidStandup-v5",
+    "InvertedPendulum-v5",
+    "InvertedDoublePendulum-v5",
+    "Swimmer-v5",
+    "Reacher-v5",
+    "Pusher-v5",
+];
+
 /// The shipped spec files of gymnasium's other MuJoCo tasks against gymnasium's own
 /// classes: the same initial states and actions give the same observations and rewards to
 /// 1e-9 and terminate at the same steps.
@@ -193,7 +215,9 @@ fn shipped_specs_match_gymnasium() {
     let Some(python) = reference_python_or_skip("shipped_specs_match_gymnasium") else {
         return;
     };
-    let names = ["InvertedPendulum-v4", "InvertedDoublePendulum-v4", "Swimmer-v4", "Reacher-v4", "Humanoid-v4"];
+    // Every gymnasium 1.4 MuJoCo task we ship as a spec but the four built-ins (their specs are
+    // held to the built-in plants, which plants_match_gymnasium holds to gymnasium).
+    let names = SHIPPED_TASKS;
     let mut cases = vec![];
     for name in names {
         let mut plant = AnyPlant::new(plant_sim::EnvRef::parse(name).unwrap()).unwrap();
