@@ -16,6 +16,9 @@ pub enum AnyPlant {
     Spec(SpecPlant),
 }
 
+/// The episode length of a plant that names none (gymnasium's MuJoCo benchmarks' 1000).
+pub const DEFAULT_EPISODE_STEPS: usize = 1000;
+
 impl AnyPlant {
     pub fn new(env: impl Into<EnvRef>) -> Result<AnyPlant, PlantError> {
         match env.into() {
@@ -30,6 +33,15 @@ impl AnyPlant {
         match self {
             AnyPlant::Dubins(_) => Some(EnvId::DubinsRejoin),
             AnyPlant::Spec(p) => p.builtin_env(),
+        }
+    }
+
+    /// How many steps an episode lasts when nobody asks for another: a spec's `time_limit`
+    /// (gymnasium's `max_episode_steps`: Reacher 50, Pusher 100), else 1000.
+    pub fn episode_steps(&self) -> usize {
+        match self {
+            AnyPlant::Spec(p) => p.time_limit().unwrap_or(DEFAULT_EPISODE_STEPS),
+            AnyPlant::Dubins(_) => DEFAULT_EPISODE_STEPS,
         }
     }
 

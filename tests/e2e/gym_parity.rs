@@ -288,3 +288,52 @@ fn shipped_specs_match_gymnasium() {
     }
     eprintln!("shipped specs vs gymnasium: {compared} steps, worst relative error {worst:e}");
 }
+
+/// Our resets against gymnasium's in distribution (the RNGs differ: ours is the project's
+/// seeded stream, gymnasium's numpy's): 400 seeded resets of every shipped task and built-in
+/// plant, each entry of [qpos, qvel] compared by a two-sample Kolmogorov-Smirnov test with
+/// as many of gymnasium's (`tools/gym_resets.py`); entries one side holds constant must be
+/// the same constant on the other. The time limit must be gymnasium's `max_episode_steps`.
+#[test]
+fn shipped_resets_and_time_limits_match_gymnasium() {
+    let Some(python) = reference_python_or_skip("shipped_resets_and_time_limits_match_gymnasium") else {
+        return;
+    };
+    const RESETS: u64 = 400;
+    // Bonferroni over ~1000 entries: a false alarm about once in 100 runs of a correct reset
+    // (the seeds are fixed, so a run's verdict never changes).
+    const MIN_P: f64 = 1e-5;
+    let builtins = ["HalfCheetah-v4", "Hopper-v4", "Walker2d-v4", "Ant-v4"];
+    let names: Vec<&str> = builtins.iter().chain(SHIPPED_TASKS.iter()).copied().collect();
+    let mut cases = vec![];
+    let mut limits = vec![];
+    for name in &names {
+        let mut plant = AnyPlant::new(plant_sim::EnvRef::parse(name).unwrap()).unwrap();
+        limits.push(plant.episode_steps());
+        let ours: Vec<Vec<f64>> = (0..RESETS)
+            .map(|seed| {
+                plant.reset_from_seed(seed);
+                let s = plant.joint_state();
+                s.qpos.iter().chain(&s.qvel).copied().collect()
+            })
+            .collect();
+        cases.push(json!({"env": name, "ours": ours}));
+    }
+    let dir = zo_tests::scratch_dir("gym_resets");
+    let (input, output) = (dir.join("cases.json"), dir.join("resets.json"));
+    std::fs::write(&input, serde_json::to_vec(&cases).unwrap()).unwrap();
+    zo_tests::run_python_tool(&python, "gym_resets.py", &[&input, &output]);
+    let results: Vec<serde_json::Value> = serde_json::from_slice(&std::fs::read(&output).unwrap()).unwrap();
+    let mut lowest = (1.0f64, "");
+    for ((name, limit), r) in names.iter().zip(&limits).zip(&results) {
+        assert_eq!(r["max_episode_steps"].as_u64(), Some(*limit as u64), "{name}: time limit");
+        assert_eq!(r["constant_mismatch"], json!([]), "{name}: entries constant on one side only: {r}");
+        let p = floats(&r["p_values"]);
+        let (j, worst) = p.iter().enumerate().fold((0, 1.0f64), |m, (j, &v)| if v < m.1 { (j, v) } else { m });
+        assert!(worst >= MIN_P, "{name}: reset entry {j} differs from gymnasium's in distribution (KS p = {worst:e})");
+        if worst < lowest.0 {
+            lowest = (worst, name);
+        }
+    }
+    eprintln!("resets of {} plants vs gymnasium: lowest KS p {:.2e} ({})", names.len(), lowest.0, lowest.1);
+}

@@ -120,9 +120,10 @@ pub struct StudyJitterArgs {
     /// Losses (percent of the clean reward) whose tolerance the table reports.
     #[arg(long, value_delimiter = ',', default_value = "10,50")]
     pub losses: Vec<f64>,
-    /// Episode length cap.
-    #[arg(long, default_value_t = 1000)]
-    pub steps: usize,
+    /// Episode length cap [default: the plant's episode length: its spec's time_limit, as
+    /// gymnasium's max_episode_steps (Reacher 50, Pusher 100), else 1000].
+    #[arg(long)]
+    pub steps: Option<usize>,
     /// Evaluation protocol: design (DESIGN §3) or paper (the authors' 0.01 s step, §3b).
     #[arg(long, default_value = "design")]
     pub protocol: Protocol,
@@ -490,9 +491,10 @@ pub struct EvalArgs {
     /// Attack budget ‖δ‖∞ ≤ ε in z units (default: the paper's ε for the env).
     #[arg(long, allow_negative_numbers = true)]
     pub eps: Option<f64>,
-    /// Episode length cap.
-    #[arg(long, default_value_t = 1000)]
-    pub steps: usize,
+    /// Episode length cap [default: the plant's episode length: its spec's time_limit, as
+    /// gymnasium's max_episode_steps (Reacher 50, Pusher 100), else 1000].
+    #[arg(long)]
+    pub steps: Option<usize>,
     #[arg(long, default_value = "design", help = PROTOCOL_HELP)]
     pub protocol: Protocol,
     /// Print one JSON object instead of a summary.
@@ -551,7 +553,7 @@ pub struct RolloutArgs {
     #[arg(long, default_value = "design", help = PROTOCOL_HELP)]
     pub protocol: Protocol,
     /// Steps to run (at most; the episode stops at termination). Default: the number of
-    /// actions, or 1000 with --random-actions or --policy.
+    /// actions, or the plant's episode length with --random-actions or --policy (its spec's time_limit, else 1000).
     #[arg(long)]
     pub steps: Option<usize>,
     /// Print one JSON object instead of a summary.
@@ -696,9 +698,10 @@ pub struct SearchFlags {
     /// Weight of the distance to the termination boundary (reward+failure+margin only).
     #[arg(long, default_value_t = 100.0)]
     pub margin_weight: f64,
-    /// Episode length.
-    #[arg(long, default_value_t = 1000)]
-    pub steps: usize,
+    /// Episode length cap [default: the plant's episode length: its spec's time_limit, as
+    /// gymnasium's max_episode_steps (Reacher 50, Pusher 100), else 1000].
+    #[arg(long)]
+    pub steps: Option<usize>,
     /// How held durations are integrated: exact or scaled (see `zo rollout --help`)
     /// [default: exact; scaled under --protocol paper for the threats that shift time, which
     /// it requires there].
@@ -865,9 +868,10 @@ pub struct LiveArgs {
     /// The episode's starting state (and the random baselines' stream).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Episode length cap.
-    #[arg(long, default_value_t = 1000)]
-    pub steps: usize,
+    /// Episode length cap [default: the plant's episode length: its spec's time_limit, as
+    /// gymnasium's max_episode_steps (Reacher 50, Pusher 100), else 1000].
+    #[arg(long)]
+    pub steps: Option<usize>,
     #[command(flatten)]
     pub real_time: RealTimeArgs,
     /// Keep the schedule the run was derived from (zo-schedule/1, `search: baseline`); for
@@ -1094,9 +1098,10 @@ pub struct TrainArgs {
     /// Hidden tanh layer widths (none: a linear policy, as in ARS).
     #[arg(long, num_args = 0.., value_delimiter = ',')]
     pub hidden: Vec<usize>,
-    /// Episode length cap.
-    #[arg(long, default_value_t = 1000)]
-    pub steps: usize,
+    /// Episode length cap [default: the plant's episode length: its spec's time_limit, as
+    /// gymnasium's max_episode_steps (Reacher 50, Pusher 100), else 1000].
+    #[arg(long)]
+    pub steps: Option<usize>,
     /// Start from this linear policy bundle (its normalizer too), lifted into the --hidden
     /// network: one tanh layer whose first units carry the linear map at a small scale, so
     /// training starts at the linear policy's behavior.

@@ -42,13 +42,14 @@ pub fn run(args: EvalArgs) -> CmdResult {
     if args.eps.is_some() && attack.eps().is_none() {
         return bad_input(format!("--eps: the attack {} has no observation budget", attack.name()));
     }
+    let steps = args.steps.unwrap_or_else(|| plant.episode_steps());
     let result = evaluate_under(
         args.protocol,
         &mut plant,
         &victim_policy(&victim, args.protocol),
         &attack,
         &args.seeds.0,
-        args.steps,
+        steps,
     );
     report(&args, &victim, attack.eps(), &result);
     Ok(())

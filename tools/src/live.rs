@@ -31,7 +31,8 @@ pub fn run(args: LiveArgs) -> CmdResult {
         Some(e) => e,
         None => crate::strongest::eps(None, &args.env, crate::eval::perturbs_observation(&args.attack))?,
     };
-    if args.steps == 0 {
+    let steps = args.steps.unwrap_or_else(|| plant.episode_steps());
+    if steps == 0 {
         return bad_input("--steps 0: the episode needs at least one step");
     }
     let attack = match crate::eval::baseline(&args.attack, eps, &plant, schedules::protocol::Protocol::Design) {
@@ -48,7 +49,7 @@ pub fn run(args: LiveArgs) -> CmdResult {
     }
     check_real_time(&args.real_time, &plant.period())?;
     let schedule =
-        baseline_schedule(&mut plant, &BundlePolicy::new(&victim), &victim.sha256, &attack, args.seed, args.steps);
+        baseline_schedule(&mut plant, &BundlePolicy::new(&victim), &victim.sha256, &attack, args.seed, steps);
     let (path, temporary) = match &args.save_schedule {
         Some(p) => (p.clone(), false),
         None => (std::env::temp_dir().join(format!("zo-live-{}.json", std::process::id())), true),
@@ -96,7 +97,8 @@ fn zero_one(args: LiveArgs) -> CmdResult {
     let mut search = Search::strongest(Protocol::Design, &args.env, args.threat, eps, args.tau, args.budget);
     search.attack.optimizer = args.optimizer.unwrap_or(search.attack.optimizer);
     search.attack.pgd.mode = args.pgd.unwrap_or(search.attack.pgd.mode);
-    let cfg = search.config(args.seed, args.steps, std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let steps = args.steps.unwrap_or_else(|| plant.episode_steps());
+    let cfg = search.config(args.seed, steps, std::thread::available_parallelism().map_or(1, |n| n.get()));
     cfg.validate().map_err(config_failure)?;
     let metric = crate::optimize::metric(&plant, &search.objective, &search.terms)?;
     if let Some(path) = &args.save_schedule {
@@ -116,7 +118,7 @@ fn zero_one(args: LiveArgs) -> CmdResult {
         bundle: victim,
         policy: args.policy,
         mode: ReplayMode::Online,
-        steps: Some(args.steps),
+        steps: Some(steps),
         threads: None,
         refinements: adversary::online::REFINEMENTS,
         refine: true,

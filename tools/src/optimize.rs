@@ -82,7 +82,7 @@ pub fn prepare(
         failure_bonus: flags.failure_bonus,
         margin_weight: flags.margin_weight,
     };
-    let cfg = search.config(seed, flags.steps, threads);
+    let cfg = search.config(seed, flags.steps.unwrap_or_else(|| plant.episode_steps()), threads);
     cfg.validate().map_err(config_failure)?;
     let metric = metric(&plant, &search.objective, &search.terms)?;
     let victim = match flags.protocol {

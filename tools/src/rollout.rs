@@ -16,7 +16,6 @@ use crate::input::{in_file, read_json};
 use crate::policy_io::load_bundle;
 
 /// Episode length when neither --steps nor an action file sets it (the benchmarks' cap).
-const DEFAULT_STEPS: usize = 1000;
 
 pub fn run(args: RolloutArgs) -> CmdResult {
     let mut plant = crate::failure::build_plant(&args.env)?;
@@ -73,12 +72,12 @@ fn policy_of(args: &RolloutArgs, plant: &AnyPlant) -> CmdResult<(Box<dyn Policy>
             (Box::new(ActionSequence::new(actions)), steps)
         }
         (None, Some(seed), _) => {
-            let steps = args.steps.unwrap_or(DEFAULT_STEPS);
+            let steps = args.steps.unwrap_or_else(|| plant.episode_steps());
             (Box::new(ActionSequence::new(random_actions(plant, steps, seed))), steps)
         }
         (None, None, Some(path)) => {
             let bundle = load_bundle(path, plant, Role::Victim)?;
-            (Box::new(BundlePolicy::new(&bundle)), args.steps.unwrap_or(DEFAULT_STEPS))
+            (Box::new(BundlePolicy::new(&bundle)), args.steps.unwrap_or_else(|| plant.episode_steps()))
         }
         (None, None, None) => unreachable!("clap requires --actions, --random-actions or --policy"),
     })

@@ -38,8 +38,12 @@ struct Curve {
     tolerance: Vec<(f64, Option<f64>)>,
 }
 
-pub fn jitter(args: StudyJitterArgs) -> CmdResult {
+pub fn jitter(mut args: StudyJitterArgs) -> CmdResult {
     let plant = crate::failure::build_plant(&args.env)?;
+    // The plant's own episode length unless --steps says otherwise, fixed here for the
+    // whole study (and written into its record).
+    let steps = args.steps.unwrap_or_else(|| plant.episode_steps());
+    args.steps = Some(steps);
     check_protocol(args.protocol, &args.env)?;
     if args.seeds.0.is_empty() {
         return bad_input("--seeds: no seeds given");
@@ -50,7 +54,7 @@ pub fn jitter(args: StudyJitterArgs) -> CmdResult {
     if let Some(l) = args.losses.iter().find(|l| !(l.is_finite() && **l > 0.0 && **l < 100.0)) {
         return bad_input(format!("--losses {l}: a loss is a percentage in (0, 100)"));
     }
-    if args.steps == 0 || args.threads == 0 {
+    if steps == 0 || args.threads == 0 {
         return bad_input("--steps and --threads must be at least 1");
     }
     let bundle = load_bundle(&args.policy, &plant, Role::Victim)?;
@@ -78,7 +82,7 @@ pub fn jitter(args: StudyJitterArgs) -> CmdResult {
         adversary::par::map_chunks(&mut plants, &jobs, |plant, _, &(shape, scale, seed)| {
             // s = 0 has no jitter to shape: the clean run.
             let shape_or_clean = shape.unwrap_or(Shape::Random);
-            let e = jitter_episode(args.protocol, plant, &victim, shape_or_clean, scale, seed, args.steps);
+            let e = jitter_episode(args.protocol, plant, &victim, shape_or_clean, scale, seed, steps);
             let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             bar.set(k, format!("{} s={scale}", shape.map_or("clean", Shape::name)));
             (e.total_reward, e.steps)
@@ -157,7 +161,7 @@ fn write_study(args: &StudyJitterArgs, title: &str, clean: &Point, curves: &[Cur
         args.env,
         args.protocol.as_str(),
         args.seeds.0.iter().map(u64::to_string).collect::<Vec<_>>().join(","),
-        args.steps,
+        args.steps.unwrap_or_default(),
         clean.mean,
         clean.std
     );
@@ -188,7 +192,7 @@ fn write_study(args: &StudyJitterArgs, title: &str, clean: &Point, curves: &[Cur
     );
     let summary = json!({
         "format": "zo-study-jitter/1", "env": args.env.name(), "policy": args.policy, "protocol": args.protocol.as_str(),
-        "seeds": args.seeds.0, "steps": args.steps, "clean": clean, "curves": curves,
+        "seeds": args.seeds.0, "steps": args.steps.unwrap_or_default(), "clean": clean, "curves": curves,
     });
     let chart = Chart::Lines {
         title: title.into(),

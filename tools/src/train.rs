@@ -193,6 +193,7 @@ pub fn run(args: TrainArgs) -> CmdResult {
     let threads = args.threads.max(1);
     let mut plants: Vec<AnyPlant> = (0..threads).map(|_| crate::failure::build_plant(env)).collect::<Result<_, _>>()?;
     let (obs, act) = (plants[0].obs_dim(), plants[0].act_dim());
+    let steps = args.steps.unwrap_or_else(|| plants[0].episode_steps());
     let shapes = shapes(obs, act, &args.hidden);
     let dim: usize = shapes.iter().map(|(i, o)| i * o + o).sum();
     let alive_bonus = alive_bonus(env);
@@ -229,7 +230,7 @@ pub fn run(args: TrainArgs) -> CmdResult {
             let params: Vec<f64> = theta.iter().zip(&deltas[k]).map(|(p, d)| p + sign * args.noise * d).collect();
             let b = bundle(env, plant, &params, &shapes, norm.clone(), String::new());
             let mut policy = BundlePolicy::new(&b);
-            run_episode(plant, &mut policy, starts[k], args.steps, alive_bonus)
+            run_episode(plant, &mut policy, starts[k], steps, alive_bonus)
         });
         let (plus, minus): (Vec<f64>, Vec<f64>) =
             (0..args.directions).map(|k| (episodes[2 * k].shaped, episodes[2 * k + 1].shaped)).unzip();
@@ -241,7 +242,7 @@ pub fn run(args: TrainArgs) -> CmdResult {
         history.push(mean_shaped);
         if args.select_every > 0 && (iter + 1) % args.select_every == 0 {
             let candidate = bundle(env, &plants[0], &theta, &shapes, stats.normalizer(), String::new());
-            let score = validation_score(&mut plants[0], &candidate, select_seeds, args.steps);
+            let score = validation_score(&mut plants[0], &candidate, select_seeds, steps);
             if best.as_ref().is_none_or(|b| score > b.0) {
                 best = Some((score, iter + 1, theta.clone(), stats.clone()));
             }
