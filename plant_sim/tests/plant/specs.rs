@@ -145,6 +145,62 @@ fn bad_specs_are_refused_naming_the_field() {
             base("observation = [{ of = \"qpos\" }]").replace("MyHopper", "hopper-v4"),
             "is a built-in plant's name",
         ),
+        // The terms and resets gymnasium's tasks need, misused.
+        (
+            "cap.toml",
+            base("observation = [{ of = \"qpos\" }]\nreward = [{ constant = 1.0, cap = 2.0 }]"),
+            "reward[0].cap: 2: a cap bounds a cost term",
+        ),
+        (
+            "clip.toml",
+            base("observation = [{ of = \"qpos\" }]\nreward = [{ ctrl_cost = 0.1, clip = 1.0 }]"),
+            "reward[0].clip: 1: clips a square term's entries",
+        ),
+        (
+            "per.toml",
+            base("observation = [{ of = \"qpos\" }]\nreward = [{ constant = 1.0, per = \"timestep\" }]"),
+            "reward[0].per: belongs to a linear term",
+        ),
+        (
+            "linear.toml",
+            base("observation = [{ of = \"qpos\" }]\nreward = [{ linear = \"qvel\" }]"),
+            "reward[0].linear: needs one entry",
+        ),
+        (
+            "when.toml",
+            base("observation = [{ of = \"qpos\" }]\nreward = [{ constant = 1.0, when = \"sometimes\" }]"),
+            "unknown variant `sometimes`",
+        ),
+        (
+            "draw.toml",
+            base("observation = [{ of = \"qpos\" }]\n[reset]\ndraw = [{ of = \"qvel[0:2]\", low = [0, 0], high = [1, 1] }]"),
+            "reset.draw[0].of: must name qpos entries",
+        ),
+        (
+            "box.toml",
+            base("observation = [{ of = \"qpos\" }]\n[reset]\ndraw = [{ of = \"qpos[0:2]\", low = [0, 0], high = [0.1, 0.1], away_from = [0, 0], min_distance = 1.0 }]"),
+            "reset.draw[0].min_distance: no point of the box is farther than 1",
+        ),
+        (
+            "width.toml",
+            base("observation = [{ of = \"qpos\" }]\n[reset]\ndraw = [{ of = \"qpos[0:2]\", low = [0], high = [1, 1] }]"),
+            "reset.draw[0].low: 1 entries, `qpos[0:2]` has 2",
+        ),
+        (
+            "zero.toml",
+            base("observation = [{ of = \"qpos\" }]\n[reset]\nzero = [\"ctrl\"]"),
+            "reset.zero[0]: `ctrl` must be a qpos or qvel slice",
+        ),
+        (
+            "limit.toml",
+            base("time_limit = 0\nobservation = [{ of = \"qpos\" }]"),
+            "time_limit: an episode needs at least one step",
+        ),
+        (
+            "gym.toml",
+            "name = \"G\"\nmjcf = \"gymnasium:pusher_v4.xml\"\nframe_skip = 1\nobservation = [{ of = \"qpos\" }]".to_string(),
+            "gymnasium 1.4.0 has no model `pusher_v4.xml` (it has ant.xml,",
+        ),
     ];
     for (file, text, want) in cases {
         let path = write(file, &text);
