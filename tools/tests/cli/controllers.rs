@@ -252,3 +252,40 @@ fn controller_cmd_is_checked_before_anything_starts() {
         assert!(String::from_utf8_lossy(&out.stderr).contains(expected), "{}", String::from_utf8_lossy(&out.stderr));
     }
 }
+
+/// The Python example's ctypes structures against the Rust payloads, field by field
+/// (iceoryx2 itself checks only their size, alignment and type name).
+#[test]
+fn the_python_structures_are_the_rust_payloads() {
+    let Some(python) = reference_python_or_skip("the_python_structures_are_the_rust_payloads") else { return };
+    let script = "import ctypes, json, sys\n\
+        sys.path.insert(0, sys.argv[1])\n\
+        import zo_contract as c\n\
+        out = {}\n\
+        for t in (c.ControllerHello, c.Observation, c.Action):\n\
+        \x20   out[t.type_name()] = [ctypes.sizeof(t), ctypes.alignment(t), [[f, getattr(t, f).offset, getattr(t, f).size] for f, _ in t._fields_]]\n\
+        print(json.dumps(out))\n";
+    let dir = repo_root().join("examples/controllers/python");
+    let out = Command::new(&python).args(["-c", script, dir.to_str().unwrap()]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let py: Value = serde_json::from_slice(&out.stdout).unwrap();
+    macro_rules! layout {
+        ($t:ty, $($field:ident),+) => {{
+            // SAFETY: all-zero bytes are a valid value of these integer/float structs.
+            let v: $t = unsafe { std::mem::zeroed() };
+            serde_json::json!([
+                std::mem::size_of::<$t>(),
+                std::mem::align_of::<$t>(),
+                [$([stringify!($field), std::mem::offset_of!($t, $field), std::mem::size_of_val(&v.$field)]),+]
+            ])
+        }};
+    }
+    use schedules::contract::ControllerHello;
+    use schedules::ipc::{Action, Observation};
+    let rust = serde_json::json!({
+        "zo::ControllerHello": layout!(ControllerHello, contract_version, obs_width, act_width, pid, name),
+        "zo::Observation": layout!(Observation, seq, stop, z_len, z, delta, release_ns, next_due_ns),
+        "zo::Action": layout!(Action, seq, act_len, action, release_ns, sent_ns, observation_hop_ns, cpu_ns),
+    });
+    assert_eq!(py, rust, "the Python structures differ from the Rust payloads");
+}
