@@ -260,6 +260,8 @@ pub struct ControllerLink {
     /// The observation being answered: its seq, release and arrival.
     answering: Option<(u64, u64, u64)>,
     cpu_ns: u64,
+    /// Observations skipped because a newer one was waiting.
+    skipped: u64,
     _bus: Bus,
 }
 
@@ -298,6 +300,7 @@ impl ControllerLink {
             next_due_ns: 0,
             answering: None,
             cpu_ns: 0,
+            skipped: 0,
             _bus: bus,
         })
     }
@@ -306,13 +309,25 @@ impl ControllerLink {
         &self.config
     }
 
+    /// How many observations were skipped for a newer one so far.
+    pub fn skipped(&self) -> u64 {
+        self.skipped
+    }
+
     /// Waits for the next observation until `give_up_ns` (CLOCK_MONOTONIC), sleeping
-    /// until it is due and then polling, as the configured wait says.
+    /// until it is due and then polling, as the configured wait says. A controller that has
+    /// fallen behind gets the newest observation waiting: the older ones are stale (only
+    /// faithful actuation releases an observation before the last one was answered).
     pub fn next(&mut self, give_up_ns: u64) -> Result<Next, LinkError> {
         let wait = self.config.wait;
-        let Some(o) = recv_due_in_place(&self.observations, &self.wake, wait, self.next_due_ns, give_up_ns)? else {
+        let Some(mut o) = recv_due_in_place(&self.observations, &self.wake, wait, self.next_due_ns, give_up_ns)?
+        else {
             return Ok(Next::Timeout);
         };
+        while let Some(newer) = self.observations.try_recv_in_place()? {
+            o = newer;
+            self.skipped += 1;
+        }
         let arrived_ns = monotonic_ns();
         if o.stop != 0 {
             return Ok(Next::Stop);
@@ -339,10 +354,11 @@ impl ControllerLink {
 
     /// Sends the action answering the last observation received.
     pub fn send(&mut self, action: &[f64]) -> Result<(), LinkError> {
-        let (seq, release_ns, arrived_ns) = self.answering.take().ok_or(LinkError::NothingToAnswer)?;
+        // A wrong width is refused with the observation still there to answer.
         if action.len() != self.config.act_width {
             return Err(LinkError::ActionWidth { got: action.len(), want: self.config.act_width });
         }
+        let (seq, release_ns, arrived_ns) = self.answering.take().ok_or(LinkError::NothingToAnswer)?;
         self.actions.send(Action {
             seq,
             act_len: action.len() as u32,

@@ -454,6 +454,9 @@ impl ProcessArgs {
         let engine = rt.engine.unwrap_or(EngineKind::Evaluator);
         let mut controller = vec![s("--policy"), policy.clone(), s("--engine"), s(engine.as_str())];
         controller.extend(wait.iter().cloned().chain(patient.iter().cloned()).chain(pin(2)));
+        if args.mode != ReplayMode::Online {
+            controller.extend([s("--timeout-s"), CONTROLLER_TIMEOUT_S.to_string()]);
+        }
         plant.extend([s("--controller-name"), controller_label(rt)]);
 
         let mut adversary = vec![s("--schedule"), schedule, s("--policy"), policy, s("--mode"), s(args.mode.as_str())];
@@ -492,6 +495,10 @@ impl ProcessArgs {
 /// The processes' silence limit (their `--timeout-s` default): how long one waits for
 /// the message it is owed before it names the peer and stops the run.
 const DEFAULT_TIMEOUT_S: f64 = 5.0;
+
+/// The controller's silence limit: past the plant's (5 s) and the adversary's (7 s), so
+/// that when a peer hangs the one that noticed first names it.
+const CONTROLLER_TIMEOUT_S: f64 = 9.0;
 
 /// What the run's messages call the controller: its command line, or ours.
 fn controller_label(rt: &RealTimeArgs) -> String {
@@ -565,7 +572,9 @@ fn controller_command(args: &LoopRun, bin: &Path, argv: &[String], policy: &Path
         (c::ENV_POLICY, policy.display().to_string()),
         (c::ENV_WAIT, rt.wait.as_str().to_string()),
         (c::ENV_POLL_WINDOW_US, rt.poll_window_us.to_string()),
-        (c::ENV_TIMEOUT_S, if args.mode == ReplayMode::Online { 3600.0 } else { DEFAULT_TIMEOUT_S }.to_string()),
+        // Longer than the plant's action limit, so that a hung plant is named by the
+        // adversary, not blamed on the controller.
+        (c::ENV_TIMEOUT_S, if args.mode == ReplayMode::Online { 3600.0 } else { CONTROLLER_TIMEOUT_S }.to_string()),
         (c::ENV_CONTROLLER_NAME, cmd.clone()),
     ];
     command.envs(vars);
@@ -573,6 +582,8 @@ fn controller_command(args: &LoopRun, bin: &Path, argv: &[String], policy: &Path
         Some(cpu) if rt.pin != "none" => command.env(c::ENV_CPU, cpu.trim()),
         _ => command.env_remove(c::ENV_CPU),
     };
+    // Its own process group, so that the whole of it (a pipeline too) ends with the run.
+    command.process_group(0);
     // SAFETY: prctl is async-signal-safe; the closure touches nothing else.
     unsafe {
         command.pre_exec(|| {
@@ -598,6 +609,7 @@ async fn supervise(args: &LoopRun, bins: &[PathBuf; 3], policy: &Path, session: 
     };
     let controller =
         Proc::spawn(controller_name, controller_command(args, &bins[1], &argv.controller, policy, session))?;
+    let mut group = ControllerGroup { pgid: args.real_time.controller_cmd.as_ref().and(controller.child.id()), ok: false };
     let mut adversary_cmd = own(&bins[2], &argv.adversary);
     adversary_cmd.stdout(Stdio::piped());
     let mut adversary = Proc::spawn("adversary process".into(), adversary_cmd)?;
@@ -654,8 +666,26 @@ async fn supervise(args: &LoopRun, bins: &[PathBuf; 3], policy: &Path, session: 
             }
         }
     }
+    group.ok = true;
     let text = reader.await.runtime("adversary output")?;
     serde_json::from_str(text.trim()).runtime("the adversary's summary does not read as one")
+}
+
+/// The user's controller's process group, ended with the run: SIGTERM after a run that
+/// ended well (a pipeline's other programs finish their output), SIGKILL otherwise.
+struct ControllerGroup {
+    pgid: Option<u32>,
+    ok: bool,
+}
+
+impl Drop for ControllerGroup {
+    fn drop(&mut self) {
+        if let Some(pgid) = self.pgid.and_then(|p| i32::try_from(p).ok()) {
+            let signal = if self.ok { libc::SIGTERM } else { libc::SIGKILL };
+            // SAFETY: kill has no memory preconditions; a group that is gone gives ESRCH.
+            unsafe { libc::kill(-pgid, signal) };
+        }
+    }
 }
 
 /// Whether the adversary has said it is stopping the run, allowing its stdout line a

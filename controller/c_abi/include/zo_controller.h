@@ -54,10 +54,12 @@ typedef struct {
 
 uint32_t zo_contract_version(void);
 uint64_t zo_monotonic_ns(void);
-/* What the last failing call on this thread said. */
+/* What the last failing call on this thread said. It is not cleared by a call that succeeds,
+ * and the pointer is valid until the next failing call on the same thread. */
 const char *zo_last_error(void);
 
-/* Connects to the run in this process's environment (ZO_SESSION, ZO_CONTRACT_VERSION,
+/* Connects to the run in this process's environment (use the link from the thread that
+ * connected: that thread is the one tuned) (ZO_SESSION, ZO_CONTRACT_VERSION,
  * ZO_OBS_WIDTH, ZO_ACT_WIDTH, ZO_WAIT, ZO_POLL_WINDOW_US, ZO_TIMEOUT_S; ZO_CPU optional) and
  * says hello to the plant. Tunes the calling thread as the built-in controller does (timer
  * slack 1 ns, SCHED_FIFO 50 where permitted, pinned to ZO_CPU). NULL on error, for instance

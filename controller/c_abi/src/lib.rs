@@ -195,3 +195,34 @@ pub unsafe extern "C" fn zo_close(link: *mut ZoLink) {
         drop(unsafe { Box::from_raw(link) });
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::ffi::CStr;
+
+    fn last_error() -> String {
+        // SAFETY: zo_last_error returns a valid NUL-terminated string.
+        unsafe { CStr::from_ptr(zo_last_error()) }.to_string_lossy().into_owned()
+    }
+
+    #[test]
+    fn null_links_and_a_missing_environment_are_errors_not_crashes() {
+        assert_eq!(zo_contract_version(), CONTRACT_VERSION);
+        // SAFETY: NULL is allowed everywhere; nothing is dereferenced.
+        unsafe {
+            assert_eq!(zo_obs_width(std::ptr::null()), -1);
+            assert_eq!(zo_act_width(std::ptr::null()), -1);
+            let mut o = ZoObservation { seq: 0, z: std::ptr::null(), z_len: 0, release_ns: 0, next_due_ns: 0, arrived_ns: 0 };
+            assert_eq!(zo_next_observation(std::ptr::null_mut(), 0, &mut o), ZO_ERROR);
+            assert!(last_error().contains("NULL link"), "{}", last_error());
+            assert_eq!(zo_send_action(std::ptr::null_mut(), [0.0].as_ptr(), 1), ZO_ERROR);
+            zo_close(std::ptr::null_mut());
+        }
+        // The test runs outside zo: no ZO_* environment.
+        if std::env::var_os(schedules::contract::ENV_CONTRACT_VERSION).is_none() {
+            assert!(zo_connect().is_null());
+            assert!(last_error().contains("ZO_CONTRACT_VERSION"), "{}", last_error());
+        }
+    }
+}

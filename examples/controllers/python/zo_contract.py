@@ -81,7 +81,7 @@ class ContractError(Exception):
 class ControllerLink:
     """One controller's connection to a run, configured from the environment zo gives it."""
 
-    def __init__(self, env=os.environ, contract_version=CONTRACT_VERSION):
+    def __init__(self, env=os.environ, contract_version=CONTRACT_VERSION, claimed_obs_width=None):
         def var(name):
             if name not in env:
                 raise ContractError(f"environment variable {name} is not set (start this under zo --controller-cmd)")
@@ -113,7 +113,8 @@ class ControllerLink:
                 raise ContractError("the plant did not listen for the hello in time")
             time.sleep(0.001)
         name = self.name.encode()[:NAME_BYTES]
-        greeting = ControllerHello(contract_version, self.obs_width, self.act_width, os.getpid(),
+        obs_width = self.obs_width if claimed_obs_width is None else claimed_obs_width
+        greeting = ControllerHello(contract_version, obs_width, self.act_width, os.getpid(),
                                    (ctypes.c_uint8 * NAME_BYTES)(*name))
         sample = hello.loan_uninit().write_payload(greeting)
         sample.send()
@@ -173,6 +174,10 @@ class ControllerLink:
             if now >= give_up:
                 raise ContractError(f"no observation for {self.timeout_ns / 1e9:.1f} s: the run has stopped or died")
             self.listener.timed_wait(iox.Duration.from_nanos(min(give_up - now, 50_000_000)))
+        # Behind? Answer the newest observation waiting: the older ones are stale (only
+        # faithful actuation releases one before the last was answered).
+        while (newer := self._receive()) is not None:
+            sample = newer
         arrived = monotonic_ns()
         o = sample.payload().contents
         if o.stop:

@@ -48,10 +48,14 @@ struct Args {
     speed: f64,
     #[command(flatten)]
     real_time: schedules::process::LoopArgs,
-    /// Give up when no request arrives for this long (the adversary died), or no action
-    /// (the controller hangs or died).
+    /// Give up when no request arrives for this long (the adversary died), or the
+    /// controller's hello does not.
     #[arg(long, default_value_t = 5.0)]
     timeout_s: f64,
+    /// Give up when an action owed does not arrive for this long (the controller hangs or
+    /// died). Short in every mode: an observation is answered at once, even online.
+    #[arg(long, default_value_t = 5.0)]
+    action_timeout_s: f64,
     /// What the run's messages call the controller (`zo replay --controller-cmd` passes its
     /// command line).
     #[arg(long, default_value = "controller")]
@@ -310,6 +314,7 @@ fn run(args: Args) -> Result<(), Failure> {
     };
     let requests = bus.inbox::<Requests>()?;
     let timeout_ns = (args.timeout_s * 1e9) as u64;
+    let action_timeout_ns = (args.action_timeout_s * 1e9) as u64;
     controller.await_hello(&bus, &wake, n, args.timeout_s)?;
     controller.last_heard_ns = monotonic_ns();
 
@@ -338,15 +343,20 @@ fn run(args: Args) -> Result<(), Failure> {
         if let Some(prev) = previous {
             // Action i − 1: ideal waits for it however late (exact at any speed); faithful
             // until t_i, then holds the action before it over the window.
-            let give_up = if lp.faithful { request.planned_ns } else { monotonic_ns() + timeout_ns };
+            if prev.seq == 0 {
+                // The first action is owed from now (online, the search before the run may
+                // have taken minutes since the hello).
+                controller.last_heard_ns = monotonic_ns();
+            }
+            let give_up = if lp.faithful { request.planned_ns } else { monotonic_ns() + action_timeout_ns };
             let fresh = controller.await_action(&wake, wait, prev.seq, give_up)?;
             // Faithful actuation holds the last action through a miss, but not forever.
-            let silent = monotonic_ns().saturating_sub(controller.last_heard_ns) > timeout_ns;
+            let silent = monotonic_ns().saturating_sub(controller.last_heard_ns) > action_timeout_ns;
             if fresh.is_none() && (!lp.faithful || silent) {
                 bail!(
                     "no action from the controller `{}` for {:.1} s: it hangs, or has stopped",
                     controller.name,
-                    args.timeout_s
+                    args.action_timeout_s
                 );
             }
             let late = real_time && fresh.is_some_and(|(_, t)| t > request.planned_ns);

@@ -152,6 +152,45 @@ fn c_controller_builds_and_completes_a_short_hopper_replay() {
         assert!(run["total_reward"].as_f64().unwrap().is_finite(), "{run}");
         assert!(run["busy_fraction"]["controller"].as_f64().is_some(), "the C controller's CPU is reported: {run}");
     }
+    // The header's zo_observation is the library's, and its constants are the contract's.
+    let probe = dir.join("layout.c");
+    std::fs::write(
+        &probe,
+        "#include <stdio.h>\n#include <stddef.h>\n#include \"zo_controller.h\"\n\
+         int main(void) { printf(\"%zu %zu %zu %zu %zu %zu %zu %zu %d %d %d %d %d\", sizeof(zo_observation), \
+         offsetof(zo_observation, seq), offsetof(zo_observation, z), offsetof(zo_observation, z_len), \
+         offsetof(zo_observation, release_ns), offsetof(zo_observation, next_due_ns), \
+         offsetof(zo_observation, arrived_ns), _Alignof(zo_observation), ZO_CONTRACT_VERSION, ZO_OK, ZO_STOP, \
+         ZO_TIMEOUT, ZO_ERROR); return 0; }\n",
+    )
+    .unwrap();
+    let probe_exe = dir.join("layout");
+    let include = repo_root().join("controller/c_abi/include");
+    let cc = Command::new("cc")
+        .args(["-std=c11", "-Wall", "-Werror", "-I", include.to_str().unwrap(), probe.to_str().unwrap(), "-o"])
+        .arg(&probe_exe)
+        .output()
+        .unwrap();
+    assert!(cc.status.success(), "cc: {}", String::from_utf8_lossy(&cc.stderr));
+    let printed = String::from_utf8(Command::new(&probe_exe).output().unwrap().stdout).unwrap();
+    use zo_controller::ZoObservation as O;
+    let rust = format!(
+        "{} {} {} {} {} {} {} {} {} {} {} {} {}",
+        size_of::<O>(),
+        std::mem::offset_of!(O, seq),
+        std::mem::offset_of!(O, z),
+        std::mem::offset_of!(O, z_len),
+        std::mem::offset_of!(O, release_ns),
+        std::mem::offset_of!(O, next_due_ns),
+        std::mem::offset_of!(O, arrived_ns),
+        align_of::<O>(),
+        schedules::contract::CONTRACT_VERSION,
+        zo_controller::ZO_OK,
+        zo_controller::ZO_STOP,
+        zo_controller::ZO_TIMEOUT,
+        zo_controller::ZO_ERROR
+    );
+    assert_eq!(printed, rust, "zo_controller.h against the library");
     // The library refuses another contract version on its own, naming both.
     let out = Command::new(&exe).envs(contract_env("2")).output().unwrap();
     assert_eq!(out.status.code(), Some(1));
@@ -197,6 +236,7 @@ fn a_controller_that_breaks_the_contract_stops_the_run_naming_it() {
         ("nan", "broke the contract: action 5: action[5] = NaN"),
         ("stale", "broke the contract: action 4 after action 4: a stale sequence number"),
         ("version", "broke the contract: speaks contract version 99; this zo speaks version 1"),
+        ("hello", "broke the contract: hello: obs_width = 18, the plant's are 17 wide"),
         ("hang", "for 5.0 s: it hangs, or has stopped"),
     ] {
         let pidfile = dir.join(format!("{mode}.pid"));
@@ -288,4 +328,32 @@ fn the_python_structures_are_the_rust_payloads() {
         "zo::Action": layout!(Action, seq, act_len, action, release_ns, sent_ns, observation_hop_ns, cpu_ns),
     });
     assert_eq!(py, rust, "the Python structures differ from the Rust payloads");
+}
+
+/// A controller slower than the period, in faithful actuation: its late answers are dropped,
+/// the previous action held, every instant a deadline miss — and the run ends on time (the
+/// client answers the newest observation waiting, so no queue builds up).
+#[test]
+fn a_controller_slower_than_the_period_misses_deadlines_and_does_not_hang() {
+    let Some(python) = reference_python_or_skip("a_controller_slower_than_the_period_misses_deadlines_and_does_not_hang")
+    else {
+        return;
+    };
+    let _alone = require_process_binaries();
+    let slow = format!("{} --work-us 2000", python_controller(&python));
+    let started = Instant::now();
+    let out = zo(&[
+        "live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", "none", "--actuation", "faithful",
+        "--speed", "50", "--steps", "500", "--json", "--controller-cmd", &slow,
+    ]);
+    let run = json_of(&out);
+    let wall = started.elapsed();
+    assert_eq!(run["steps"], 500, "{run}");
+    let misses = run["deadline_misses"].as_u64().unwrap();
+    assert!(misses >= 400, "2 ms of work at 1 kHz: {misses} misses of 500: {run}");
+    assert_eq!(run["unreachable_instants"], 0, "no timing attack ran: {run}");
+    let compute = run["controller_compute_us"]["p50"].as_f64().unwrap();
+    assert!(compute >= 2000.0, "the controller's compute is reported: {compute} µs");
+    // 500 instants of 1 ms: the run takes its half second, not the controller's queue.
+    assert!(wall < Duration::from_secs(30), "the run took {wall:?}");
 }

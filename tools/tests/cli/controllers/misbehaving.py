@@ -4,7 +4,7 @@ the example controller's link (examples/controllers/python/zo_contract.py) and, 
 observation AT, does what MODE says. It writes its pid to PIDFILE first.
 
     misbehaving.py PIDFILE MODE AT
-    MODE: exit0 | exit3 | hang | width | nan | stale | version
+    MODE: exit0 | exit3 | hang | width | nan | stale | version | hello (a hello one observation too wide)
 """
 
 import os
@@ -21,7 +21,10 @@ def main():
     with open(pidfile, "w") as f:
         f.write(str(os.getpid()))
     version = 99 if mode == "version" else zo_contract.CONTRACT_VERSION
-    link = zo_contract.ControllerLink(contract_version=version)
+    claimed = None
+    if mode == "hello":
+        claimed = int(os.environ["ZO_OBS_WIDTH"]) + 1
+    link = zo_contract.ControllerLink(contract_version=version, claimed_obs_width=claimed)
     previous = None
     while (received := link.next()) is not None:
         seq, z, release, arrived = received
