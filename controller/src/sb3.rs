@@ -61,7 +61,7 @@ impl Algorithm {
         match self {
             Algorithm::ActorCritic => "PPO/A2C",
             Algorithm::Sac => "SAC",
-            Algorithm::Td3 => "TD3",
+            Algorithm::Td3 => "TD3/DDPG",
         }
     }
 
@@ -136,7 +136,7 @@ pub fn import_bytes(
     let sd = policy.state_dict(&policy.root)?;
 
     let settings = Settings::read(&data).map_err(layout)?;
-    let algorithm = algorithm_of(&sd, settings.class.as_ref()).map_err(layout)?;
+    let algorithm = algorithm_of(&sd, settings.class.as_ref(), settings.use_sde).map_err(layout)?;
     if sd.keys().any(|k| k.starts_with("mlp_extractor.shared_net")) {
         return Err(layout("shared actor-critic layers (SB3 < 1.8) are not supported".into()));
     }
@@ -178,14 +178,19 @@ pub fn import_bytes(
 
 /// Which algorithm's actor the state dict holds: `policy_class` names it, and the state
 /// dict's keys must agree; a model without `policy_class` is told by its keys alone.
-fn algorithm_of(sd: &HashMap<String, Tensor>, class: Option<&(String, String)>) -> Result<Algorithm, String> {
+fn algorithm_of(
+    sd: &HashMap<String, Tensor>,
+    class: Option<&(String, String)>,
+    use_sde: bool,
+) -> Result<Algorithm, String> {
     let by_keys = if sd.contains_key("mlp_extractor.policy_net.0.weight") || sd.contains_key("action_net.weight") {
         Some(Algorithm::ActorCritic)
     } else if sd.contains_key("actor.latent_pi.0.weight") || sd.contains_key("actor.mu.weight") {
         Some(Algorithm::Sac)
     } else if sd.contains_key("actor.mu.0.weight") {
-        // TD3's mu is a Sequential; so is SAC's under gSDE (Linear, Hardtanh).
-        Some(Algorithm::Td3)
+        // TD3's mu is a Sequential; so is SAC's under gSDE (Linear, Hardtanh), and TD3 has no
+        // gSDE.
+        Some(if use_sde { Algorithm::Sac } else { Algorithm::Td3 })
     } else {
         None
     };
@@ -197,9 +202,16 @@ fn algorithm_of(sd: &HashMap<String, Tensor>, class: Option<&(String, String)>) 
         ("stable_baselines3.sac.policies", "SACPolicy") => Algorithm::Sac,
         ("stable_baselines3.td3.policies", "TD3Policy") => Algorithm::Td3,
         _ => {
+            let what = if name.contains("Cnn") {
+                " — a CnnPolicy, for image observations"
+            } else if name.contains("MultiInput") {
+                " — a MultiInputPolicy, for Dict observations"
+            } else {
+                ""
+            };
             return Err(format!(
-                "policy_class {module}.{name} is not supported (the MlpPolicy of PPO, A2C, SAC, TD3 and DDPG is: \
-                 ActorCriticPolicy, SACPolicy, TD3Policy)"
+                "policy_class {module}.{name} is not supported{what} (the MlpPolicy of PPO, A2C, SAC, TD3 and DDPG \
+                 is: ActorCriticPolicy, SACPolicy, TD3Policy)"
             ));
         }
     };
@@ -209,6 +221,9 @@ fn algorithm_of(sd: &HashMap<String, Tensor>, class: Option<&(String, String)>) 
         None => Err(format!("policy_class is {name} but the state dict has none of its actor's weights")),
     }
 }
+
+/// An empty `net_arch` list.
+static EMPTY: serde_json::Value = serde_json::Value::Array(Vec::new());
 
 /// What `data` says about the policy beyond its weights.
 #[derive(Debug, Default)]
@@ -301,7 +316,12 @@ impl Settings {
                     Algorithm::Td3 => vec![400, 300],
                 });
             }
-            serde_json::Value::Object(m) => m.get("pi").ok_or("policy_kwargs.net_arch has no `pi`")?,
+            // dict(pi=…, vf=…/qf=…); SB3 takes a missing `pi` as no hidden layer.
+            serde_json::Value::Object(m) => m.get("pi").unwrap_or(&EMPTY),
+            // SB3 < 1.8's [dict(pi=…, vf=…)], which SB3 2.x still reads as its first entry.
+            serde_json::Value::Array(items) if items.len() == 1 && items[0].is_object() => {
+                items[0].get("pi").unwrap_or(&EMPTY)
+            }
             other => other,
         };
         list.as_array()

@@ -11,6 +11,25 @@ pub const MODELS_DIR_VAR: &str = "ZO_MODELS_DIR";
 
 /// The folder holding the MJCF models: `$ZO_MODELS_DIR`, else the `.deps/mujoco/models`
 /// that `tools/setup.sh` filled, as seen when this crate was built.
+/// Every MJCF model of the pinned gymnasium 1.4.0 wheel, as `tools/setup.sh` unpacks them
+/// (its `MODELS`; a test keeps the two lists equal).
+pub const GYMNASIUM_MODELS: [&str; 14] = [
+    "ant.xml",
+    "half_cheetah.xml",
+    "hopper.xml",
+    "humanoid.xml",
+    "humanoidstandup.xml",
+    "inverted_double_pendulum.xml",
+    "inverted_pendulum.xml",
+    "point.xml",
+    "pusher.xml",
+    "pusher_v5.xml",
+    "reacher.xml",
+    "swimmer.xml",
+    "walker2d.xml",
+    "walker2d_v5.xml",
+];
+
 pub fn models_dir() -> PathBuf {
     match std::env::var_os(MODELS_DIR_VAR) {
         Some(dir) => PathBuf::from(dir),

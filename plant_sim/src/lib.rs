@@ -39,7 +39,7 @@ pub mod spec;
 mod spec_plant;
 
 pub use any::AnyPlant;
-pub use assets::{MODELS_DIR_VAR, model_path, models_dir};
+pub use assets::{GYMNASIUM_MODELS, MODELS_DIR_VAR, model_path, models_dir};
 pub use dubins::DubinsRejoin;
 pub use env::{BuiltinModel, EnvId, EnvRef};
 pub use error::PlantError;

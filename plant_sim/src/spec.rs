@@ -391,14 +391,10 @@ fn slice(sim: &Sim, text: &str) -> Result<Slice, String> {
 /// Why `gymnasium:MODEL` cannot be read: not a model of the pinned wheel (the ones it has
 /// are listed), or the set-up has not unpacked them.
 fn gymnasium_missing(model: &str, path: &Path, e: &std::io::Error) -> String {
-    let mut have: Vec<String> = std::fs::read_dir(crate::models_dir())
-        .map(|d| d.flatten().map(|e| e.file_name().to_string_lossy().into_owned()).filter(|n| n.ends_with(".xml")).collect())
-        .unwrap_or_default();
-    have.sort();
-    if have.is_empty() {
+    if crate::assets::GYMNASIUM_MODELS.contains(&model) {
         format!("mjcf: cannot read {}: {e} (run `bash tools/setup.sh`, which unpacks gymnasium's models)", path.display())
     } else {
-        format!("mjcf: gymnasium 1.4.0 has no model `{model}` (it has {})", have.join(", "))
+        format!("mjcf: gymnasium 1.4.0 has no model `{model}` (it has {})", crate::assets::GYMNASIUM_MODELS.join(", "))
     }
 }
 

@@ -57,7 +57,14 @@ struct Record {
     /// What the flags resolved to, as the schedule's header records it.
     optimizer: String,
     budget: usize,
+    /// The episode length the search ran to (absent in records from before it was kept,
+    /// which all ran 1000 steps).
+    #[serde(default)]
+    episode_cap: Option<usize>,
 }
+
+/// The episode length records made before `episode_cap` was kept ran to.
+const LEGACY_EPISODE_CAP: usize = 1000;
 
 const RECORD_FORMAT: &str = "zo-strength-run/1";
 
@@ -128,14 +135,23 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
 
     let mut todo = Vec::new();
     let mut records: Vec<Vec<Option<Record>>> = vec![vec![None; seeds.len()]; configs.len()];
+    // A spec's time_limit can change between runs; a record counts only for the episode
+    // length it ran to.
+    let plant_steps = crate::failure::build_plant(&args.env)?.episode_steps();
     for (k, c) in configs.iter().enumerate() {
+        let cap = c.search.steps.unwrap_or(plant_steps);
         for (j, &seed) in seeds.iter().enumerate() {
             match read_record(&record_path(&args.out, &c.label, seed)) {
-                Some(r) if r.flags == c.flags && r.policy_sha256 == prepared[k] && r.env == args.env.name() => {
+                Some(r)
+                    if r.flags == c.flags
+                        && r.policy_sha256 == prepared[k]
+                        && r.env == args.env.name()
+                        && r.episode_cap.unwrap_or(LEGACY_EPISODE_CAP) == cap =>
+                {
                     records[k][j] = Some(r)
                 }
                 Some(_) => {
-                    say!("{} seed {seed}: its flags or victim changed since it ran; running it again", c.label);
+                    say!("{} seed {seed}: its flags, victim or episode length changed since it ran; running it again", c.label);
                     todo.push((k, j));
                 }
                 None => todo.push((k, j)),
@@ -211,6 +227,7 @@ fn run_one(args: &ReportStrengthArgs, c: &Config, seed: u64, show: impl Fn(Strin
         rollouts: outcome.rollouts,
         wall_s: outcome.wall.as_secs_f64(),
         threads: outcome.threads,
+        episode_cap: Some(cfg.steps),
         optimizer: s.header.search.optimizer.clone(),
         budget: s.header.search.budget,
     };

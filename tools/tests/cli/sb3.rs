@@ -43,7 +43,7 @@ fn imported_sb3_models_act_as_sb3_predicts() {
         ("ppo", "PPO/A2C", "tanh", false),
         ("a2c", "PPO/A2C", "tanh", false),
         ("sac", "SAC", "relu", false),
-        ("td3", "TD3", "relu", false),
+        ("td3", "TD3/DDPG", "relu", false),
         ("ppo_vecnormalize", "PPO/A2C", "tanh", true),
         ("ppo_hopper", "PPO/A2C", "tanh", false),
         // Settings beyond the weights (tools/dev/make_sb3_setting_fixtures.py): gSDE's mean,
@@ -52,7 +52,7 @@ fn imported_sb3_models_act_as_sb3_predicts() {
         ("ppo_sde_squash", "PPO/A2C", "tanh", false),
         ("sac_sde", "SAC", "relu", false),
         ("sac_empty_arch", "SAC", "relu", false),
-        ("ddpg", "TD3", "relu", false),
+        ("ddpg", "TD3/DDPG", "relu", false),
     ] {
         let (bundle_path, info) = import(&dir, name, vecnormalize);
         assert_eq!(info["algorithm"], algorithm, "{name}");
@@ -275,6 +275,16 @@ fn settings_beyond_the_weights_are_refused_by_name() {
             edit("squash", "d['policy_kwargs']['squash_output'] = True"),
             "policy_kwargs.squash_output without use_sde",
         ));
+        // SB3 < 1.8's net_arch format, [dict(pi=…, vf=…)], which SB3 2.x still loads: the same
+        // bundle as the fixture's own [32, 32].
+        let legacy = edit("legacy_arch", "d['policy_kwargs']['net_arch'] = [{'pi': [32, 32], 'vf': [32, 32]}]");
+        let network = |model: &Path, name: &str| {
+            let out = dir.join(format!("{name}.onnx"));
+            let r = zo(&["import-sb3", model.to_str().unwrap(), "--env", "Hopper-v4", "--out", out.to_str().unwrap()]);
+            assert!(r.status.success(), "{name}: {}", String::from_utf8_lossy(&r.stderr));
+            Bundle::read(&out).unwrap().network
+        };
+        assert_eq!(network(&legacy, "legacy"), network(&fixtures().join("ppo.zip"), "plain"), "the legacy net_arch format");
     }
     for (model, want) in cases {
         let r = zo(&["import-sb3", model.to_str().unwrap(), "--env", "Hopper-v4", "--out", o]);

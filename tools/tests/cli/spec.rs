@@ -157,3 +157,15 @@ fn bad_specs_exit_2_naming_the_field() {
     assert_eq!(r.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("mjcf: MuJoCo could not compile"), "{stderr}");
 }
+
+/// A spec's time_limit is the episode length every command runs unless --steps says
+/// otherwise (gymnasium truncates Reacher at 50 steps and Pusher at 100).
+#[test]
+fn episodes_last_the_plants_time_limit_unless_steps_says_otherwise() {
+    for (env, want) in [("Reacher-v4", 50), ("Pusher-v5", 100), ("Swimmer-v5", 1000)] {
+        let run = ok_json(zo(&["rollout", "--env", env, "--seed", "0", "--random-actions", "1", "--json"]));
+        assert_eq!(run["steps"], want, "{env}: {run}");
+    }
+    let run = ok_json(zo(&["rollout", "--env", "Pusher-v5", "--seed", "0", "--random-actions", "1", "--steps", "7", "--json"]));
+    assert_eq!(run["steps"], 7, "{run}");
+}
