@@ -148,7 +148,7 @@ fn c_controller_builds_and_completes_a_short_hopper_replay() {
     for speed in ["0", "5"] {
         let run = json_of(&replay_with(&path, exe.to_str().unwrap(), &["--speed", speed]));
         let steps = run["steps"].as_u64().unwrap();
-        assert!(steps >= 1 && steps <= 40, "{run}");
+        assert!((1..=40).contains(&steps), "{run}");
         assert!(run["total_reward"].as_f64().unwrap().is_finite(), "{run}");
         assert!(run["busy_fraction"]["controller"].as_f64().is_some(), "the C controller's CPU is reported: {run}");
     }
