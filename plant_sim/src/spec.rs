@@ -160,12 +160,12 @@ pub struct HealthyItem {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ResetSpec {
-    /// qpos = qpos0 + U(−s, s) per entry.
+    /// qpos = qpos0 + U(−s, s) per entry: one s for all, or one per qpos entry.
     #[serde(default)]
-    pub position_noise: f64,
-    /// qvel = U(−s, s) or s·N(0, 1) per entry (`velocity`).
+    pub position_noise: NoiseScale,
+    /// qvel = U(−s, s) or s·N(0, 1) per entry (`velocity`): one s, or one per qvel entry.
     #[serde(default)]
-    pub velocity_noise: f64,
+    pub velocity_noise: NoiseScale,
     #[serde(default = "uniform")]
     pub velocity: NoiseKind,
     /// A goal drawn uniformly in the disc of `radius` (rejection from its square, as
@@ -184,12 +184,41 @@ pub struct ResetSpec {
 impl Default for ResetSpec {
     fn default() -> Self {
         ResetSpec {
-            position_noise: 0.0,
-            velocity_noise: 0.0,
+            position_noise: NoiseScale::One(0.0),
+            velocity_noise: NoiseScale::One(0.0),
             velocity: NoiseKind::Uniform,
             goal: None,
             draw: vec![],
             zero: vec![],
+        }
+    }
+}
+
+/// A reset noise's scale: one for every entry, or one per entry.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum NoiseScale {
+    One(f64),
+    PerEntry(Vec<f64>),
+}
+
+impl Default for NoiseScale {
+    fn default() -> Self {
+        NoiseScale::One(0.0)
+    }
+}
+
+impl NoiseScale {
+    /// One scale per entry of an array of `n`, or what is wrong.
+    pub fn per_entry(&self, n: usize) -> Result<Vec<f64>, String> {
+        let scales = match self {
+            NoiseScale::One(s) => vec![*s; n],
+            NoiseScale::PerEntry(v) if v.len() == n => v.clone(),
+            NoiseScale::PerEntry(v) => return Err(format!("{} entries, the model has {n}", v.len())),
+        };
+        match scales.iter().position(|s| !(s.is_finite() && *s >= 0.0)) {
+            Some(i) => Err(format!("entry {i}: {} must be a finite number ≥ 0", scales[i])),
+            None => Ok(scales),
         }
     }
 }

@@ -130,6 +130,9 @@ pub struct SpecPlant {
     conditions: Vec<Condition>,
     goal: Option<(usize, usize, f64)>,
     draws: Vec<Draw>,
+    /// The reset noise's scale for each qpos and each qvel entry.
+    position_noise: Vec<f64>,
+    velocity_noise: Vec<f64>,
     /// Slices zeroed last at reset: (qpos?, start, end).
     zeros: Vec<(bool, usize, usize)>,
     needs_rne: bool,
@@ -401,13 +404,10 @@ impl SpecPlant {
         if file.time_limit == Some(0) {
             return Err(err("time_limit: an episode needs at least one step".into()));
         }
-        for (k, v) in
-            [("reset.position_noise", file.reset.position_noise), ("reset.velocity_noise", file.reset.velocity_noise)]
-        {
-            if !(v >= 0.0 && v.is_finite()) {
-                return Err(err(format!("{k}: {v} must be a finite number ≥ 0")));
-            }
-        }
+        let position_noise =
+            file.reset.position_noise.per_entry(sim.nq()).map_err(|m| err(format!("reset.position_noise: {m}")))?;
+        let velocity_noise =
+            file.reset.velocity_noise.per_entry(sim.nv()).map_err(|m| err(format!("reset.velocity_noise: {m}")))?;
         let Resolver { needs_rne, value_quantities, slots, .. } = r;
         let readings = Readings { obs: vec![0.0; obs_dim], values: vec![0.0; slots], healthy: true };
         let mut plant = SpecPlant {
@@ -425,6 +425,8 @@ impl SpecPlant {
             goal,
             draws,
             zeros,
+            position_noise,
+            velocity_noise,
             needs_rne,
             readings,
             builtin: None,
@@ -549,11 +551,11 @@ impl Plant for SpecPlant {
     fn reset_from_seed(&mut self, seed: u64) {
         let mut rng = Rng::new(seed, Stream::ResetNoise);
         let reset = &self.spec.file.reset;
-        let (sp, sv, kind) = (reset.position_noise, reset.velocity_noise, reset.velocity);
+        let kind = reset.velocity;
         self.sim.reset_data();
         let qpos0 = self.sim.qpos0().to_vec();
-        for (q, q0) in self.sim.qpos_mut().iter_mut().zip(qpos0) {
-            *q = q0 + rng.uniform_in(-sp, sp);
+        for ((q, q0), sp) in self.sim.qpos_mut().iter_mut().zip(qpos0).zip(&self.position_noise) {
+            *q = q0 + rng.uniform_in(-sp, *sp);
         }
         if let Some((start, end, radius)) = self.goal {
             let goal = loop {
@@ -576,9 +578,9 @@ impl Plant for SpecPlant {
             };
             self.sim.qpos_mut()[d.start..d.start + point.len()].copy_from_slice(&point);
         }
-        for v in self.sim.qvel_mut() {
+        for (v, sv) in self.sim.qvel_mut().iter_mut().zip(&self.velocity_noise) {
             *v = match kind {
-                NoiseKind::Uniform => rng.uniform_in(-sv, sv),
+                NoiseKind::Uniform => rng.uniform_in(-sv, *sv),
                 NoiseKind::Normal => sv * rng.standard_normal(),
             };
         }

@@ -192,6 +192,16 @@ fn bad_specs_are_refused_naming_the_field() {
             "reset.zero[0]: `ctrl` must be a qpos or qvel slice",
         ),
         (
+            "noise.toml",
+            base("observation = [{ of = \"qpos\" }]\n[reset]\nposition_noise = [0.1, 0.2]"),
+            "reset.position_noise: 2 entries, the model has 6",
+        ),
+        (
+            "negative.toml",
+            base("observation = [{ of = \"qpos\" }]\n[reset]\nvelocity_noise = -1.0"),
+            "reset.velocity_noise: entry 0: -1 must be a finite number ≥ 0",
+        ),
+        (
             "limit.toml",
             base("time_limit = 0\nobservation = [{ of = \"qpos\" }]"),
             "time_limit: an episode needs at least one step",
@@ -232,4 +242,28 @@ fn setup_unpacks_every_gymnasium_model() {
     for model in plant_sim::GYMNASIUM_MODELS {
         assert!(plant_sim::models_dir().join(model).is_file(), "{model} is not unpacked");
     }
+}
+
+/// Per-entry reset noise: a zero scale leaves that entry at the model's pose.
+#[test]
+fn reset_noise_can_be_given_per_entry() {
+    let hopper = plant_sim::models_dir().join("hopper.xml");
+    let text = format!(
+        "name = \"MyHopper\"\nmjcf = \"{}\"\nframe_skip = 4\nobservation = [{{ of = \"qpos\" }}]\n\
+         [reset]\nposition_noise = [0, 0, 0, 0, 0, 0.1]\nvelocity_noise = 0.01",
+        hopper.display()
+    );
+    let path = write("per_entry.toml", &text);
+    let mut plant = AnyPlant::new(EnvRef::parse(path.to_str().unwrap()).unwrap()).unwrap();
+    let mut last = vec![];
+    for seed in 0..5 {
+        plant.reset_from_seed(seed);
+        let s = plant.joint_state();
+        assert_eq!(&s.qpos[..5], &[0.0, 1.25, 0.0, 0.0, 0.0], "seed {seed}: the unscaled entries moved");
+        assert!(s.qpos[5] != 0.0 && s.qpos[5].abs() <= 0.1, "seed {seed}: {}", s.qpos[5]);
+        assert!(s.qvel.iter().all(|v| v.abs() <= 0.01 && *v != 0.0), "seed {seed}: {:?}", s.qvel);
+        last.push(s.qpos[5]);
+    }
+    last.dedup();
+    assert_eq!(last.len(), 5, "each seed draws its own");
 }
