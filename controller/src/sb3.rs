@@ -327,13 +327,16 @@ impl Settings {
         list.as_array()
             .ok_or_else(|| format!("policy_kwargs.net_arch is {arch}, not a list of sizes"))?
             .iter()
-            .map(|v| v.as_u64().map(|v| v as usize).ok_or_else(|| format!("policy_kwargs.net_arch entry {v} is not a size")))
+            .map(|v| {
+                v.as_u64().map(|v| v as usize).ok_or_else(|| format!("policy_kwargs.net_arch entry {v} is not a size"))
+            })
             .collect()
     }
 }
 
 fn unpickle_base64(serialized: &str) -> Result<Value, String> {
-    let bytes = base64::engine::general_purpose::STANDARD.decode(serialized.trim()).map_err(|e| format!("bad base64: {e}"))?;
+    let bytes =
+        base64::engine::general_purpose::STANDARD.decode(serialized.trim()).map_err(|e| format!("bad base64: {e}"))?;
     crate::checkpoint::unpickle(&bytes).map_err(|e| e.to_string())
 }
 

@@ -421,7 +421,10 @@ fn slice(sim: &Sim, text: &str) -> Result<Slice, String> {
 /// are listed), or the set-up has not unpacked them.
 fn gymnasium_missing(model: &str, path: &Path, e: &std::io::Error) -> String {
     if crate::assets::GYMNASIUM_MODELS.contains(&model) {
-        format!("mjcf: cannot read {}: {e} (run `bash tools/setup.sh`, which unpacks gymnasium's models)", path.display())
+        format!(
+            "mjcf: cannot read {}: {e} (run `bash tools/setup.sh`, which unpacks gymnasium's models)",
+            path.display()
+        )
     } else {
         format!("mjcf: gymnasium 1.4.0 has no model `{model}` (it has {})", crate::assets::GYMNASIUM_MODELS.join(", "))
     }

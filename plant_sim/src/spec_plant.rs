@@ -305,7 +305,8 @@ impl Resolver<'_> {
                     return Err(self.err(format!("{}: {} entries, `{}` has {n}", field(k), v.len(), d.of)));
                 }
             }
-            if let Some(j) = (0..n).find(|&j| !(d.low[j].is_finite() && d.high[j].is_finite() && d.low[j] <= d.high[j])) {
+            if let Some(j) = (0..n).find(|&j| !(d.low[j].is_finite() && d.high[j].is_finite() && d.low[j] <= d.high[j]))
+            {
                 return Err(self.err(format!(
                     "{}: entry {j}: [{}, {}] is not a finite box",
                     field("low"),
@@ -569,9 +570,10 @@ impl Plant for SpecPlant {
         for d in &self.draws {
             let point = loop {
                 let p: Vec<f64> = d.low.iter().zip(&d.high).map(|(l, h)| rng.uniform_in(*l, *h)).collect();
-                let far = d.away.as_ref().is_none_or(|(a, r)| {
-                    p.iter().zip(a).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt() > *r
-                });
+                let far = d
+                    .away
+                    .as_ref()
+                    .is_none_or(|(a, r)| p.iter().zip(a).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt() > *r);
                 if far {
                     break p;
                 }

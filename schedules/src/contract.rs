@@ -15,8 +15,8 @@ use std::time::Duration;
 use iceoryx2::prelude::*;
 
 use crate::ipc::{
-    Action, Actions, Bus, Inbox, IpcError, MAX_ACT, MAX_OBS, Observation, Observations, Outbox, Participant,
-    Received, WaitStrategy, Wakeup, monotonic_ns, pack, process_cpu_ns, recv_due_in_place,
+    Action, Actions, Bus, Inbox, IpcError, MAX_ACT, MAX_OBS, Observation, Observations, Outbox, Participant, Received,
+    WaitStrategy, Wakeup, monotonic_ns, pack, process_cpu_ns, recv_due_in_place,
 };
 
 /// The contract's version. It changes whenever a message's layout, a service's name or
@@ -209,7 +209,9 @@ impl LinkConfig {
         let wait = match var(ENV_WAIT)?.as_str() {
             "poll" => WaitStrategy::poll(window),
             "event" => WaitStrategy::Event,
-            other => return Err(LinkError::Env { name: ENV_WAIT, problem: format!("'{other}': expected poll or event") }),
+            other => {
+                return Err(LinkError::Env { name: ENV_WAIT, problem: format!("'{other}': expected poll or event") });
+            }
         };
         let timeout_s: f64 = parsed(ENV_TIMEOUT_S)?;
         if !(timeout_s.is_finite() && timeout_s > 0.0) {
@@ -320,8 +322,7 @@ impl ControllerLink {
     /// faithful actuation releases an observation before the last one was answered).
     pub fn next(&mut self, give_up_ns: u64) -> Result<Next, LinkError> {
         let wait = self.config.wait;
-        let Some(mut o) = recv_due_in_place(&self.observations, &self.wake, wait, self.next_due_ns, give_up_ns)?
-        else {
+        let Some(mut o) = recv_due_in_place(&self.observations, &self.wake, wait, self.next_due_ns, give_up_ns)? else {
             return Ok(Next::Timeout);
         };
         while let Some(newer) = self.observations.try_recv_in_place()? {
@@ -401,7 +402,10 @@ mod tests {
         assert_eq!(e.to_string(), "action 3: act_len = 1, the plant's actions are 2 wide");
         let e = check_action(&action(3, &[0.1, f64::NAN]), 2, Some(2), 3).unwrap_err();
         assert_eq!(e.to_string(), "action 3: action[1] = NaN (every entry must be a finite number)");
-        assert!(matches!(check_action(&action(3, &[f64::INFINITY, 0.0]), 2, None, 3), Err(ContractError::NotFinite { .. })));
+        assert!(matches!(
+            check_action(&action(3, &[f64::INFINITY, 0.0]), 2, None, 3),
+            Err(ContractError::NotFinite { .. })
+        ));
         let e = check_action(&action(2, &[0.1, 0.2]), 2, Some(2), 3).unwrap_err();
         assert_eq!(e, ContractError::Stale { seq: 2, last: 2 });
         assert_eq!(
@@ -446,8 +450,11 @@ mod tests {
         for section in doc.split("\n### `").skip(1) {
             let (head, body) = section.split_once('\n').unwrap();
             let (name, rest) = head.split_once("` (").unwrap();
-            let nums: Vec<usize> =
-                rest.split(|c: char| !c.is_ascii_digit()).filter(|t| !t.is_empty()).map(|t| t.parse().unwrap()).collect();
+            let nums: Vec<usize> = rest
+                .split(|c: char| !c.is_ascii_digit())
+                .filter(|t| !t.is_empty())
+                .map(|t| t.parse().unwrap())
+                .collect();
             let rows = body
                 .lines()
                 .filter(|l| l.starts_with("| `"))

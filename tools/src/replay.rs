@@ -545,7 +545,9 @@ impl Proc {
                 anyhow::anyhow!("the {} stopped the run: {why}; the others were stopped", self.name)
             }
             _ if said.is_empty() => anyhow::anyhow!("the {} {what} ({status}); the others were stopped", self.name),
-            _ => anyhow::anyhow!("the {} {what} ({status}); the others were stopped. Its last words: {said}", self.name),
+            _ => {
+                anyhow::anyhow!("the {} {what} ({status}); the others were stopped. Its last words: {said}", self.name)
+            }
         })
     }
 }
@@ -609,7 +611,8 @@ async fn supervise(args: &LoopRun, bins: &[PathBuf; 3], policy: &Path, session: 
     };
     let controller =
         Proc::spawn(controller_name, controller_command(args, &bins[1], &argv.controller, policy, session))?;
-    let mut group = ControllerGroup { pgid: args.real_time.controller_cmd.as_ref().and(controller.child.id()), ok: false };
+    let mut group =
+        ControllerGroup { pgid: args.real_time.controller_cmd.as_ref().and(controller.child.id()), ok: false };
     let mut adversary_cmd = own(&bins[2], &argv.adversary);
     adversary_cmd.stdout(Stdio::piped());
     let mut adversary = Proc::spawn("adversary process".into(), adversary_cmd)?;

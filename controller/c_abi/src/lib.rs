@@ -213,7 +213,8 @@ mod tests {
         unsafe {
             assert_eq!(zo_obs_width(std::ptr::null()), -1);
             assert_eq!(zo_act_width(std::ptr::null()), -1);
-            let mut o = ZoObservation { seq: 0, z: std::ptr::null(), z_len: 0, release_ns: 0, next_due_ns: 0, arrived_ns: 0 };
+            let mut o =
+                ZoObservation { seq: 0, z: std::ptr::null(), z_len: 0, release_ns: 0, next_due_ns: 0, arrived_ns: 0 };
             assert_eq!(zo_next_observation(std::ptr::null_mut(), 0, &mut o), ZO_ERROR);
             assert!(last_error().contains("NULL link"), "{}", last_error());
             assert_eq!(zo_send_action(std::ptr::null_mut(), [0.0].as_ptr(), 1), ZO_ERROR);

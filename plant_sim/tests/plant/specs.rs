@@ -173,17 +173,23 @@ fn bad_specs_are_refused_naming_the_field() {
         ),
         (
             "draw.toml",
-            base("observation = [{ of = \"qpos\" }]\n[reset]\ndraw = [{ of = \"qvel[0:2]\", low = [0, 0], high = [1, 1] }]"),
+            base(
+                "observation = [{ of = \"qpos\" }]\n[reset]\ndraw = [{ of = \"qvel[0:2]\", low = [0, 0], high = [1, 1] }]",
+            ),
             "reset.draw[0].of: must name qpos entries",
         ),
         (
             "box.toml",
-            base("observation = [{ of = \"qpos\" }]\n[reset]\ndraw = [{ of = \"qpos[0:2]\", low = [0, 0], high = [0.1, 0.1], away_from = [0, 0], min_distance = 1.0 }]"),
+            base(
+                "observation = [{ of = \"qpos\" }]\n[reset]\ndraw = [{ of = \"qpos[0:2]\", low = [0, 0], high = [0.1, 0.1], away_from = [0, 0], min_distance = 1.0 }]",
+            ),
             "reset.draw[0].min_distance: no point of the box is farther than 1",
         ),
         (
             "width.toml",
-            base("observation = [{ of = \"qpos\" }]\n[reset]\ndraw = [{ of = \"qpos[0:2]\", low = [0], high = [1, 1] }]"),
+            base(
+                "observation = [{ of = \"qpos\" }]\n[reset]\ndraw = [{ of = \"qpos[0:2]\", low = [0], high = [1, 1] }]",
+            ),
             "reset.draw[0].low: 1 entries, `qpos[0:2]` has 2",
         ),
         (
@@ -208,7 +214,8 @@ fn bad_specs_are_refused_naming_the_field() {
         ),
         (
             "gym.toml",
-            "name = \"G\"\nmjcf = \"gymnasium:pusher_v4.xml\"\nframe_skip = 1\nobservation = [{ of = \"qpos\" }]".to_string(),
+            "name = \"G\"\nmjcf = \"gymnasium:pusher_v4.xml\"\nframe_skip = 1\nobservation = [{ of = \"qpos\" }]"
+                .to_string(),
             "gymnasium 1.4.0 has no model `pusher_v4.xml` (it has ant.xml,",
         ),
     ];

@@ -151,7 +151,10 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
                     records[k][j] = Some(r)
                 }
                 Some(_) => {
-                    say!("{} seed {seed}: its flags, victim or episode length changed since it ran; running it again", c.label);
+                    say!(
+                        "{} seed {seed}: its flags, victim or episode length changed since it ran; running it again",
+                        c.label
+                    );
                     todo.push((k, j));
                 }
                 None => todo.push((k, j)),

@@ -135,7 +135,8 @@ fn c_controller_builds_and_completes_a_short_hopper_replay() {
     let _alone = require_process_binaries();
     let bin_dir = zo_path().parent().unwrap().to_path_buf();
     let lib = ["libzo_controller.so", "deps/libzo_controller.so"].iter().map(|p| bin_dir.join(p)).find(|p| p.is_file());
-    let lib = lib.unwrap_or_else(|| panic!("libzo_controller.so is not under {}: build the workspace", bin_dir.display()));
+    let lib =
+        lib.unwrap_or_else(|| panic!("libzo_controller.so is not under {}: build the workspace", bin_dir.display()));
     let dir = scratch_dir("controller_c");
     let out = Command::new("bash")
         .arg(repo_root().join("examples/controllers/c/build.sh"))
@@ -335,7 +336,8 @@ fn the_python_structures_are_the_rust_payloads() {
 /// client answers the newest observation waiting, so no queue builds up).
 #[test]
 fn a_controller_slower_than_the_period_misses_deadlines_and_does_not_hang() {
-    let Some(python) = reference_python_or_skip("a_controller_slower_than_the_period_misses_deadlines_and_does_not_hang")
+    let Some(python) =
+        reference_python_or_skip("a_controller_slower_than_the_period_misses_deadlines_and_does_not_hang")
     else {
         return;
     };
@@ -343,8 +345,22 @@ fn a_controller_slower_than_the_period_misses_deadlines_and_does_not_hang() {
     let slow = format!("{} --work-us 2000", python_controller(&python));
     let started = Instant::now();
     let out = zo(&[
-        "live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", "none", "--actuation", "faithful",
-        "--speed", "50", "--steps", "500", "--json", "--controller-cmd", &slow,
+        "live",
+        "--env",
+        "HalfCheetah-v4",
+        "--policy",
+        "builtin",
+        "--attack",
+        "none",
+        "--actuation",
+        "faithful",
+        "--speed",
+        "50",
+        "--steps",
+        "500",
+        "--json",
+        "--controller-cmd",
+        &slow,
     ]);
     let run = json_of(&out);
     let wall = started.elapsed();

@@ -284,7 +284,11 @@ fn settings_beyond_the_weights_are_refused_by_name() {
             assert!(r.status.success(), "{name}: {}", String::from_utf8_lossy(&r.stderr));
             Bundle::read(&out).unwrap().network
         };
-        assert_eq!(network(&legacy, "legacy"), network(&fixtures().join("ppo.zip"), "plain"), "the legacy net_arch format");
+        assert_eq!(
+            network(&legacy, "legacy"),
+            network(&fixtures().join("ppo.zip"), "plain"),
+            "the legacy net_arch format"
+        );
     }
     for (model, want) in cases {
         let r = zo(&["import-sb3", model.to_str().unwrap(), "--env", "Hopper-v4", "--out", o]);

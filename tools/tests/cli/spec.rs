@@ -166,6 +166,17 @@ fn episodes_last_the_plants_time_limit_unless_steps_says_otherwise() {
         let run = ok_json(zo(&["rollout", "--env", env, "--seed", "0", "--random-actions", "1", "--json"]));
         assert_eq!(run["steps"], want, "{env}: {run}");
     }
-    let run = ok_json(zo(&["rollout", "--env", "Pusher-v5", "--seed", "0", "--random-actions", "1", "--steps", "7", "--json"]));
+    let run = ok_json(zo(&[
+        "rollout",
+        "--env",
+        "Pusher-v5",
+        "--seed",
+        "0",
+        "--random-actions",
+        "1",
+        "--steps",
+        "7",
+        "--json",
+    ]));
     assert_eq!(run["steps"], 7, "{run}");
 }
