@@ -73,7 +73,7 @@ fn a_study_records_every_seed_resumes_and_matches_replay() {
         changed,
     ]));
     assert!(said.contains("4 to run, 2 already done"), "{said}");
-    assert!(said.contains("sracos seed 0: its flags or victim changed"), "{said}");
+    assert!(said.contains("sracos seed 0: its flags, victim or episode length changed"), "{said}");
     assert_eq!(std::fs::read_to_string(&record).unwrap(), before, "a reused record was rewritten");
 }
 
