@@ -6,11 +6,15 @@ run it on an idle machine before closing any issue that changes a default or the
 What it runs (`zo` only; the victims are the paper's, from ../shared/atla):
 - `zo bench realtime`: the loop's hops and actuation error against the floor rings at
   1 kHz, 125 Hz and 20 Hz;
-- retention: for HalfCheetah Nominal (obs and obs+time) and Hopper Nominal (obs), seeds
-  0..2, `zo optimize` with only --env --policy --threat (the strongest measured
-  configuration; its `search:` line is kept), `zo eval` for the clean reward, then
-  `zo replay --mode online --actuation faithful --speed 1` (and, seed 0 of HalfCheetah obs,
-  open-loop and closed-loop): damage kept = (clean - real time) / (clean - offline).
+- retention: for HalfCheetah Nominal and ATLA (obs and obs+time, seeds 0..4), and
+  reported beside them HalfCheetah ATLA-LSTM, Hopper, Walker2d and Ant (obs, seeds 0..2),
+  `zo optimize` with only --env --policy --threat (the strongest measured configuration;
+  its `search:` line is kept), `zo eval` for the clean reward, then `zo replay --mode online
+  --actuation faithful --speed 1` (the receding-horizon planner, the default; and, on the
+  first seeds, `online-partition`: the partition planner it replaced, and on seed 0
+  open-loop and closed-loop): damage kept = (clean - real time) / (clean - offline), the
+  offline total being the schedule's own (today's defaults, the strongest offline). Where
+  the victim falls, the row has the step of the fall offline and in real time.
 
 The README's figures are the committed docs/results/realtime/summary.json, which this
 script writes with --write; without it the new figures go to OUT and are printed beside
@@ -30,14 +34,32 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 COMMITTED = os.path.join(ROOT, "docs", "results", "realtime", "summary.json")
 ATLA = os.path.join(os.path.dirname(ROOT), "shared", "atla")
 
-# (label, env, checkpoint, threat, modes for seed 0, modes for the others)
+# (label, env, checkpoint, threat, seeds, {mode: the seeds it runs on})
+FIRST = ["online", "online-partition", "open-loop", "closed-loop"]
 CASES = [
-    ("HalfCheetah Nominal, obs", "HalfCheetah-v4", "PPO/model-ppo-halfcheetah.model", "obs",
-     ["online", "open-loop", "closed-loop"], ["online"]),
-    ("HalfCheetah Nominal, obs+time", "HalfCheetah-v4", "PPO/model-ppo-halfcheetah.model", "obs+time",
-     ["online"], ["online"]),
-    ("Hopper Nominal, obs", "Hopper-v4", "PPO/model-ppo-hopper.model", "obs", ["online"], ["online"]),
+    ("HalfCheetah Nominal, obs", "HalfCheetah-v4", "PPO/model-ppo-halfcheetah.model", "obs", range(5),
+     {"online": range(5), "online-partition": range(3), "open-loop": [0], "closed-loop": [0]}),
+    ("HalfCheetah Nominal, obs+time", "HalfCheetah-v4", "PPO/model-ppo-halfcheetah.model", "obs+time", range(5),
+     {"online": range(5), "online-partition": [0]}),
+    ("HalfCheetah ATLA, obs", "HalfCheetah-v4", "ATLA-PPO/model-atla-ppo-halfcheetah.model", "obs", range(5),
+     {"online": range(5), "online-partition": range(3), "open-loop": [0], "closed-loop": [0]}),
+    ("HalfCheetah ATLA, obs+time", "HalfCheetah-v4", "ATLA-PPO/model-atla-ppo-halfcheetah.model", "obs+time",
+     range(5), {"online": range(5), "online-partition": [0]}),
+    ("HalfCheetah ATLA-LSTM, obs", "HalfCheetah-v4", "ATLA-LSTM-SAPPO/model-atla-lstm-sappo-halfcheetah.model",
+     "obs", range(3), {"online": range(3), "online-partition": [0]}),
+    ("Hopper Nominal, obs", "Hopper-v4", "PPO/model-ppo-hopper.model", "obs", range(3), {"online": range(3)}),
+    ("Walker2d Nominal, obs", "Walker2d-v4", "PPO/model-ppo-walker.model", "obs", range(3), {"online": range(3)}),
+    ("Walker2d ATLA, obs", "Walker2d-v4", "ATLA-PPO/model-atla-ppo-walker.model", "obs", range(3),
+     {"online": range(3)}),
+    ("Ant Nominal, obs", "Ant-v4", "PPO/model-ppo-ant.model", "obs", range(3), {"online": range(3)}),
 ]
+# What each mode of the table runs (`zo replay` flags).
+MODES = {
+    "online": ["--mode", "online"],
+    "online-partition": ["--mode", "online", "--planning", "partition"],
+    "open-loop": ["--mode", "open-loop"],
+    "closed-loop": ["--mode", "closed-loop"],
+}
 
 
 def run(cmd, **kw):
@@ -52,35 +74,64 @@ def last_json(text):
     return json.loads(text.strip().splitlines()[-1])
 
 
-def retention(zo, out, seeds):
+def retention(zo, out, seeds, only_cases, resume):
     rows = []
-    for label, env, checkpoint, threat, first_modes, other_modes in CASES:
+    done = {}
+    partial = os.path.join(out, "rows.jsonl")
+    if resume and os.path.exists(partial):
+        with open(partial) as f:
+            for line in f:
+                r = json.loads(line)
+                done[(r["case"], r["seed"], r["mode"])] = r
+    for label, env, checkpoint, threat, case_seeds, modes in CASES:
+        if only_cases and not any(c in label for c in only_cases):
+            continue
         victim = os.path.join(out, os.path.basename(checkpoint).replace(".model", ".onnx"))
         if not os.path.exists(victim):
             run([zo, "import-atla", "--env", env, "--out", victim, os.path.join(ATLA, checkpoint)])
-        for seed in seeds:
-            schedule = os.path.join(out, f"{env}-{threat}-{seed}.json")
-            opt = run([zo, "optimize", "--env", env, "--policy", victim, "--threat", threat, "--seed", str(seed),
-                       "--out", schedule])
-            search = next((l.strip() for l in opt.stdout.splitlines() + opt.stderr.splitlines()
-                           if l.strip().startswith("search:")), "")
+        for seed in case_seeds:
+            if seeds is not None and seed not in seeds:
+                continue
+            wanted = [m for m, on in modes.items() if seed in on]
+            if all((label, seed, m) in done for m in wanted):
+                rows.extend(done[(label, seed, m)] for m in wanted)
+                continue
+            tag = os.path.basename(checkpoint).replace(".model", "")
+            schedule = os.path.join(out, f"{tag}-{threat}-{seed}.json")
+            if not os.path.exists(schedule):
+                opt = run([zo, "optimize", "--env", env, "--policy", victim, "--threat", threat, "--seed", str(seed),
+                           "--out", schedule])
+                search = next((l.strip() for l in opt.stdout.splitlines() + opt.stderr.splitlines()
+                               if l.strip().startswith("search:")), "")
+                with open(schedule + ".search", "w") as f:
+                    f.write(search)
+            with open(schedule + ".search") as f:
+                search = f.read()
+            with open(schedule) as f:
+                offline_steps = json.load(f)["summary"]["steps"]
             clean = last_json(run([zo, "eval", "--env", env, "--policy", victim, "--attack", "none", "--seeds",
-                                   str(seed), "--steps", "1000", "--json"]).stdout)["mean"]
-            for mode in first_modes if seed == seeds[0] else other_modes:
-                d = last_json(run([zo, "replay", "--schedule", schedule, "--policy", victim, "--mode", mode,
+                                   str(seed), "--json"]).stdout)["mean"]
+            for mode in wanted:
+                if (label, seed, mode) in done:
+                    rows.append(done[(label, seed, mode)])
+                    continue
+                d = last_json(run([zo, "replay", "--schedule", schedule, "--policy", victim, *MODES[mode],
                                    "--actuation", "faithful", "--speed", "1", "--json"]).stdout)
                 kept = (clean - d["total_reward"]) / (clean - d["offline_reward"])
                 on = d.get("online") or {}
                 rows.append({
                     "case": label, "env": env, "threat": threat, "seed": seed, "mode": mode, "search": search,
                     "clean": clean, "offline": d["offline_reward"], "real_time": d["total_reward"], "kept": kept,
-                    "steps": d["steps"], "deadline_misses": d["deadline_misses"],
+                    "offline_steps": offline_steps, "steps": d["steps"], "deadline_misses": d["deadline_misses"],
                     "unreachable_instants": d.get("unreachable_instants"),
                     "actuation_error_us": d.get("actuation_error_us"), "hop_latency_us": d.get("hop_latency_us"),
                     "online_budgets": [min(on["budgets"]), max(on["budgets"])] if on.get("budgets") else None,
                     "unplanned_steps": on.get("unplanned_steps"),
                 })
-                print(f"  {label}, seed {seed}, {mode}: kept {100 * kept:.0f}%", file=sys.stderr)
+                with open(partial, "a") as f:
+                    f.write(json.dumps(rows[-1]) + "\n")
+                print(f"  {label}, seed {seed}, {mode}: kept {100 * kept:.0f}% (steps {d['steps']}, offline "
+                      f"{offline_steps})", file=sys.stderr)
     return rows
 
 
@@ -127,12 +178,14 @@ def table(summary):
                        f"| {rat(r['loop_over_iceoryx2']['actuation_vs_chain'])} · {rat(r['loop_over_shm']['actuation_vs_chain'])} |")
     if summary.get("retention"):
         out.append("")
-        out.append("| case | mode | seed | clean | offline | real time | damage kept | misses / unreachable | online budgets, unplanned steps |")
-        out.append("|---|---|---|---|---|---|---|---|---|")
+        out.append("| case | mode | seed | clean | offline | real time | damage kept | steps offline / real time "
+                   "| misses / unreachable | online budgets, unplanned steps |")
+        out.append("|---|---|---|---|---|---|---|---|---|---|")
         for r in summary["retention"]:
             b = f"{r['online_budgets'][0]}–{r['online_budgets'][1]}, {r['unplanned_steps']}" if r["online_budgets"] else "–"
             out.append(f"| {r['case']} | {r['mode']} | {r['seed']} | {r['clean']:.0f} | {r['offline']:.0f} | "
-                       f"{r['real_time']:.0f} | {100 * r['kept']:.0f}% | {r['deadline_misses']} / {r['unreachable_instants']} | {b} |")
+                       f"{r['real_time']:.0f} | {100 * r['kept']:.0f}% | {r.get('offline_steps', '–')} / {r['steps']} "
+                       f"| {r['deadline_misses']} / {r['unreachable_instants']} | {b} |")
         out.append("")
         for k, v in summary["kept"].items():
             out.append(f"- {k}: **{100 * v['mean']:.0f}%** mean of {len(v['runs'])} "
@@ -149,10 +202,13 @@ def main():
     ap.add_argument("--out", default="/tmp/zo-realtime-check")
     ap.add_argument("--write", action="store_true", help="write the figures to docs/results/realtime/")
     ap.add_argument("--only", choices=["bench", "retention"])
-    ap.add_argument("--seeds", default="0,1,2")
+    ap.add_argument("--seeds", help="only these seeds (default: each case's own)")
+    ap.add_argument("--cases", help="only the cases whose label contains one of these (comma-separated)")
+    ap.add_argument("--resume", action="store_true", help="keep the rows already in OUT/rows.jsonl")
     args = ap.parse_args()
     os.makedirs(args.out, exist_ok=True)
-    seeds = [int(s) for s in args.seeds.split(",")]
+    seeds = [int(s) for s in args.seeds.split(",")] if args.seeds else None
+    only_cases = args.cases.split(",") if args.cases else None
     started = time.time()
     summary = {"command": " ".join(sys.argv[1:]), "seeds": seeds}
     if args.only != "retention":
@@ -160,7 +216,7 @@ def main():
     if args.only != "bench":
         if not os.path.isdir(ATLA):
             raise SystemExit(f"realtime_check: {ATLA} is missing (the paper's victims)")
-        rows = retention(args.zo, args.out, seeds)
+        rows = retention(args.zo, args.out, seeds, only_cases, args.resume)
         summary["retention"] = rows
         summary["kept"] = kept_summary(rows)
     summary["wall_s"] = round(time.time() - started)

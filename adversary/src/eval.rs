@@ -287,3 +287,21 @@ fn drive(
     }
     (e, gamma)
 }
+
+/// The victim's clean total over at most `steps` steps from `init`, ending where the
+/// benchmark's episode does: what a replay's damage is measured from.
+pub fn clean_total(
+    plant: &mut AnyPlant,
+    victim: &BundlePolicy,
+    init: &plant_sim::InitialState,
+    steps: usize,
+) -> Result<f64, plant_sim::PlantError> {
+    plant.reset_to(init)?;
+    let mut policy = victim.clone();
+    policy.reset();
+    let episode = rollout_until(plant, steps, &[], Integration::Exact, Termination::Benchmark, |_, obs, action| {
+        policy.act(obs, action);
+        Ok(())
+    })?;
+    Ok(episode.total_reward)
+}

@@ -2,13 +2,23 @@
 //! the plant, with the same [`Planner`] as `zo optimize`.
 //!
 //! A schedule found offline is an artifact of one trajectory: on the real loop the state
-//! drifts away from it (DESIGN §7). Online, partition k + 1 is planned while partition k
-//! runs, from the boundary state predicted by running plan k from the state actually
-//! observed at partition k's start; closed-loop PGD toward the current plan's targets then
-//! corrects at every instant. Each search's budget is fitted to the wall time left before
-//! its partition starts, from the measured cost of a rollout. With no deadline (lockstep)
-//! every partition gets the full budget, and with ideal actuation the run is the offline
-//! search's episode bit for bit.
+//! drifts away from it (DESIGN §7). Two ways to plan online ([`Planning`]):
+//!
+//! * `receding` (the default): every k steps the planner takes the state observed at
+//!   instant i, predicts it k + 1 steps ahead with the plans in force (and the actuation
+//!   latency measured on this run), and searches the τ steps from i + k + 1 on, continuing
+//!   the plan in force there; the better of the two is sent. Only k + 1 steps of prediction
+//!   separate a plan from the state it acts on, where a whole partition (τ steps, chaotic
+//!   under attack) separates them in `partition` mode.
+//! * `partition`: partition k + 1 is planned while partition k runs, from the boundary state
+//!   predicted by running plan k from the state observed at partition k's start, and
+//!   refined from states observed later in partition k.
+//!
+//! Closed-loop PGD toward the current plan's targets corrects at every instant. Each
+//! search's budget is fitted to the wall time left before its plan is read, from the
+//! measured cost of a rollout. With no deadline (lockstep) every search gets the full
+//! budget, and in `partition` mode with ideal actuation the run is the offline search's
+//! episode bit for bit.
 
 use std::time::Instant;
 
@@ -17,6 +27,44 @@ use plant_sim::{EnvRef, InitialState, Plant};
 
 use crate::objective::Metric;
 use crate::search::{AttackConfig, AttackError, PartitionStart, Plan, Planner};
+
+schedules::named_enum! {
+    /// How the online search plans (`--planning`).
+    "planning", pub enum PlanningKind {
+        /// Re-plan the τ steps ahead every k steps from the state just observed.
+        Receding = "receding",
+        /// Plan partition k + 1 while partition k runs (refined from later states).
+        Partition = "partition",
+    }
+}
+
+/// How the online search plans, with its parameter.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Planning {
+    /// Every `every` steps, from the state observed at instant i, the τ steps from
+    /// i + every + 1 on (so each search has `every` periods of wall time).
+    Receding { every: usize },
+    /// Partition by partition, each plan refined `refinements` times from states observed
+    /// at evenly spaced points of the partition before it.
+    Partition { refinements: usize },
+}
+
+/// How often the receding-horizon planner re-plans by default (every step: measured
+/// below in `Planning`'s docs and the README).
+pub const REPLAN_EVERY: usize = 1;
+
+impl Planning {
+    /// Refuses a re-planning interval that leaves no step to plan: 1 ≤ every < τ.
+    pub fn check(self, tau: usize) -> Result<(), String> {
+        match self {
+            Planning::Receding { every } if every == 0 => Err("--replan-every 0: re-plan at least every step".into()),
+            Planning::Receding { every } if every >= tau => Err(format!(
+                "--replan-every {every}: must be below τ = {tau} (a plan covers τ steps and is read {every} + 1 steps after its state)"
+            )),
+            _ => Ok(()),
+        }
+    }
+}
 
 /// A state observed in the running partition, sent to the planner: at its first instant
 /// (`offset` 0: plan the next partition), or at a refinement point (refine the next
@@ -89,6 +137,10 @@ pub struct OnlinePlanner<'a> {
     rollout_ns: f64,
     /// The budget of the last full search.
     last_budget: usize,
+    /// Receding horizon: the plans sent, by first step, with their lengths. Step t runs the
+    /// latest plan that starts at or before it, holding that plan's last row past its end
+    /// (as [`Link`] does).
+    receding: std::collections::BTreeMap<usize, (usize, Plan)>,
 }
 
 impl std::fmt::Debug for OnlinePlanner<'_> {
@@ -119,6 +171,7 @@ impl<'a> OnlinePlanner<'a> {
             upcoming: None,
             rollout_ns: 0.0,
             last_budget: 0,
+            receding: Default::default(),
         })
     }
 
@@ -137,7 +190,11 @@ impl<'a> OnlinePlanner<'a> {
     /// starts, so it has no deadline).
     pub fn first(&mut self) -> PartitionPlan {
         let start = self.planner.start_here(0, 0.0);
-        self.plan(start, self.cfg.budget)
+        let out = self.plan(start, self.cfg.budget);
+        if let Some((start, plan)) = &self.upcoming {
+            self.receding.insert(0, (start.len, plan.clone()));
+        }
+        out
     }
 
     /// The budget that fits before `deadline_ns` (on the planner's clock; `None`: the full one).
@@ -242,6 +299,72 @@ impl<'a> OnlinePlanner<'a> {
         out.search_ns = self.clock.now_ns().saturating_sub(began);
         out.refined = Some((budget, replaced));
         self.upcoming = Some((start, plan));
+        Ok(Some(out))
+    }
+
+    /// Receding horizon: from the state observed at instant i (`observed`), the plan of the
+    /// τ steps from i + every + 1 on. The plans in force carry the state there (the
+    /// prediction covers only the steps until the new plan is read); the search continues
+    /// them (the plan in force, shifted) with the budget that fits before `deadline_ns`, and
+    /// the better of the shifted plan and the search's is kept. `None`: no step left to plan
+    /// or the prediction ends the episode.
+    pub fn replan(
+        &mut self,
+        observed: &Boundary,
+        every: usize,
+        deadline_ns: Option<u64>,
+    ) -> Result<Option<PartitionPlan>, AttackError> {
+        let (tau, steps) = (self.cfg.tau, self.cfg.steps);
+        let i = observed.index * tau + observed.offset;
+        let first = i + every.max(1) + 1;
+        if first >= steps {
+            return Ok(None);
+        }
+        // Plans before the one in force at i are never applied again.
+        if let Some(&at) = self.receding.range(..=i).next_back().map(|(at, _)| at) {
+            self.receding = self.receding.split_off(&at);
+        }
+        let (lead, warm) = {
+            let receding = &self.receding;
+            let applied = |t: usize| {
+                receding.range(..=t).next_back().map(|(&at, (len, plan))| (plan, *len, (t - at).min(len - 1)))
+            };
+            let (Some(lead), Some(warm)) = (
+                (i..first).map(applied).collect::<Option<Vec<_>>>(),
+                (first..(first + tau).min(steps)).map(applied).collect::<Option<Vec<_>>>(),
+            ) else {
+                return Ok(None);
+            };
+            (self.planner.splice(&lead), self.planner.splice(&warm))
+        };
+        let mut here = self.observed_start(observed)?;
+        (here.first_step, here.len) = (i, first - i);
+        let lead = Plan { point: lead, value: 0.0, index: 0, rollouts: 0 };
+        if self.planner.predict(&here, &lead) {
+            return Ok(None);
+        }
+        let gamma = self.planner.gamma_after(&lead, here.len, here.len - 1);
+        let mut start = self.planner.start_here(0, gamma);
+        // The search's streams are keyed by the plan's first step, unique in the run.
+        (start.index, start.first_step, start.len) = (first, first, tau.min(steps - first));
+        start.actuation_delay = observed.actuation_delay;
+        let began = self.clock.now_ns();
+        let shifted = Plan { point: warm, value: 0.0, index: 0, rollouts: 0 };
+        let shifted = Plan { value: self.planner.cost(&start, &shifted), ..shifted };
+        let budget = self.fit_budget(deadline_ns);
+        let (plan, replaced) = if deadline_ns.is_none_or(|d| d > self.clock.now_ns()) && budget > 1 {
+            let searched = self.clock.now_ns();
+            let fresh = self.planner.search_from(&start, budget, Some(shifted.point.as_slice()), |_, _| {});
+            self.rollout_ns = self.clock.now_ns().saturating_sub(searched) as f64 / fresh.rollouts.max(1) as f64;
+            if fresh.value < shifted.value { (fresh, true) } else { (shifted, false) }
+        } else {
+            (shifted, false)
+        };
+        self.last_budget = budget;
+        let mut out = self.describe(&start, &plan, budget);
+        out.search_ns = self.clock.now_ns().saturating_sub(began);
+        out.refined = Some((budget, replaced));
+        self.receding.insert(first, (start.len, plan));
         Ok(Some(out))
     }
 
@@ -360,14 +483,16 @@ pub struct Link {
     thread: Option<std::thread::JoinHandle<Result<(), String>>>,
     /// Replies still owed by the planner (one per state sent).
     owed: usize,
-    /// The plans of the running partition and later ones; earlier ones are dropped as the
+    /// The plans in force and later ones, by first step; earlier ones are dropped as the
     /// run moves on (an hour at 1 kHz is 180 000 partitions), leaving their summaries.
     plans: std::collections::BTreeMap<usize, PartitionPlan>,
-    /// Per partition, what its latest plan cost and predicted (the run's report; ~48 bytes a
-    /// partition).
+    /// Per plan, what it cost and predicted (the run's report; ~48 bytes a plan): by
+    /// partition (its latest refinement), or by first step (receding: one plan each).
     summaries: Vec<Option<PlanSummary>>,
-    /// The partition now running.
+    /// The partition now running (`partition`), the first step of the plan in force
+    /// (`receding`).
     current: usize,
+    planning: Planning,
     tau: usize,
     toward: Option<crate::sensor::TowardTargets>,
     rng: schedules::rng::Rng,
@@ -381,6 +506,18 @@ pub struct Link {
     refine_at: Vec<usize>,
 }
 
+/// Whether the reply to a state (`Some`: its plan) ran too late for its partition.
+fn stale(planning: Planning, plan: &PartitionPlan, current: usize) -> bool {
+    match planning {
+        // A plan that came after its partition began to run is not what ran there.
+        Planning::Partition { .. } => plan.index < current,
+        // A late receding plan still covers the steps ahead (and the ones it missed were
+        // predicted with the plan before it): it applies from now on, unless a later one
+        // already does.
+        Planning::Receding { .. } => plan.first_step < current,
+    }
+}
+
 impl std::fmt::Debug for Link {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Link").field("owed", &self.owed).field("plans", &self.plans.len()).finish()
@@ -390,10 +527,10 @@ impl std::fmt::Debug for Link {
 impl Link {
     /// Spawns the planner thread (which keeps the caller's scheduling policy: spawn it before
     /// the real-time thread asks for SCHED_FIFO) and waits for partition 0's plan.
-    /// `lockstep`: wait for every plan (deterministic); `refinements`: how many times to
-    /// refine the next plan, from states at evenly spaced points of each partition (1:
-    /// halfway; worth it where the prediction is inexact: a faithful loop in real time).
-    /// `z_width`: the victim's observation width.
+    /// `lockstep`: wait for every plan (deterministic); `planning`: receding horizon, or
+    /// partition by partition with refinements of the next plan from states at evenly
+    /// spaced points of each partition (worth it where the prediction is inexact: a faithful
+    /// loop in real time). `z_width`: the victim's observation width.
     #[allow(clippy::too_many_arguments)]
     pub fn start(
         env: impl Into<EnvRef>,
@@ -403,7 +540,7 @@ impl Link {
         initial: InitialState,
         z_width: usize,
         lockstep: bool,
-        refinements: usize,
+        planning: Planning,
     ) -> Result<Link, LinkError> {
         use std::sync::mpsc;
         let env: EnvRef = env.into();
@@ -418,8 +555,11 @@ impl Link {
                 OnlinePlanner::new(env, &victim, &cfg, metric.as_ref(), &initial).map_err(|e| e.to_string())?;
             let _ = planner_tx.send(Some(planner.first()));
             while let Ok((state, deadline)) = planner_rx.recv() {
-                let plan =
-                    if state.offset == 0 { planner.next(&state, deadline) } else { planner.refine(&state, deadline) };
+                let plan = match planning {
+                    Planning::Receding { every } => planner.replan(&state, every, deadline),
+                    Planning::Partition { .. } if state.offset == 0 => planner.next(&state, deadline),
+                    Planning::Partition { .. } => planner.refine(&state, deadline),
+                };
                 if planner_tx.send(plan.map_err(|e| e.to_string())?).is_err() {
                     break;
                 }
@@ -434,6 +574,7 @@ impl Link {
             plans: Default::default(),
             summaries: vec![],
             current: 0,
+            planning,
             tau,
             toward,
             rng: schedules::rng::Rng::new(seed, schedules::rng::Stream::PgdStart),
@@ -442,7 +583,10 @@ impl Link {
             unplanned: 0,
             requested_budget,
             memory: Memory::default(),
-            refine_at: refinement_points(tau, refinements),
+            refine_at: match planning {
+                Planning::Partition { refinements } => refinement_points(tau, refinements),
+                Planning::Receding { .. } => vec![],
+            },
         };
         link.take_replies(true)?;
         Ok(link)
@@ -465,31 +609,40 @@ impl Link {
             };
             self.owed -= 1;
             if let Some(plan) = reply {
-                let k = plan.index;
-                // A plan that came after its partition began to run is not what ran there.
-                if k < self.current {
+                if stale(self.planning, &plan, self.current) {
                     continue;
                 }
-                if self.summaries.len() <= k {
-                    self.summaries.resize(k + 1, None);
+                let slot = match self.planning {
+                    Planning::Partition { .. } => plan.index,
+                    Planning::Receding { .. } => plan.first_step,
+                };
+                if self.summaries.len() <= slot {
+                    self.summaries.resize(slot + 1, None);
                 }
-                self.summaries[k] = Some(PlanSummary::of(&plan));
-                self.plans.insert(k, plan);
+                self.summaries[slot] = Some(PlanSummary::of(&plan));
+                self.plans.insert(plan.first_step, plan);
             }
         }
         Ok(())
     }
 
-    /// γ_{i+1} and the target row of step `i` (`None`: its partition's plan has not come,
-    /// and the step runs unattacked). In lockstep it waits for the plan.
+    /// γ_{i+1} and the target row of step `i` (`None`: no plan covers it, and the step runs
+    /// unattacked). In lockstep it waits for the plan.
     pub fn step(&mut self, i: usize) -> Result<(f64, Option<Vec<f64>>), LinkError> {
+        match self.planning {
+            Planning::Partition { .. } => self.partition_step(i),
+            Planning::Receding { .. } => self.receding_step(i),
+        }
+    }
+
+    fn partition_step(&mut self, i: usize) -> Result<(f64, Option<Vec<f64>>), LinkError> {
         let (k, j) = (i / self.tau, i % self.tau);
         self.take_replies(self.lockstep && j == 0 && k > 0)?;
         if j == 0 {
             // Partitions before k never run again.
             self.current = k;
-            self.plans = self.plans.split_off(&k);
-            if let Some(plan) = self.plans.get(&k) {
+            self.plans = self.plans.split_off(&(k * self.tau));
+            if let Some(plan) = self.plans.get(&(k * self.tau)) {
                 self.rng = schedules::rng::Rng::keyed(
                     self.seed,
                     schedules::rng::Stream::PgdStart,
@@ -497,7 +650,7 @@ impl Link {
                 );
             }
         }
-        match self.plans.get(&k) {
+        match self.plans.get(&(k * self.tau)) {
             Some(plan) => {
                 let at = i - plan.first_step;
                 Ok((plan.gamma_after[at], plan.targets.get(at).cloned()))
@@ -509,9 +662,31 @@ impl Link {
         }
     }
 
-    /// Sends the planner the state observed at instant `i` when it needs it (a partition's
-    /// first instant, or a refinement point); `deadline_ns(k, j)` is the wall instant of step j
-    /// of partition k (`None` in lockstep). `victim` is the victim copy before it acts at i.
+    /// The latest plan that starts at or before step i, past its end holding its last row
+    /// (what the planner predicts with).
+    fn receding_step(&mut self, i: usize) -> Result<(f64, Option<Vec<f64>>), LinkError> {
+        // In lockstep every reply owed is waited for at every step, so which plans a step
+        // sees never depends on the planner's speed.
+        self.take_replies(self.lockstep)?;
+        let Some((&at, _)) = self.plans.range(..=i).next_back() else {
+            self.unplanned += 1;
+            return Ok((0.0, None));
+        };
+        if at != self.current || i == 0 {
+            self.plans = self.plans.split_off(&at);
+            self.current = at;
+            let candidate = self.plans[&at].candidate as u64;
+            self.rng = schedules::rng::Rng::keyed(self.seed, schedules::rng::Stream::PgdStart, &[at as u64, candidate]);
+        }
+        let plan = &self.plans[&at];
+        let row = (i - at).min(plan.gamma_after.len().saturating_sub(1));
+        Ok((plan.gamma_after.get(row).copied().unwrap_or(0.0), plan.targets.get(row).cloned()))
+    }
+
+    /// Sends the planner the state observed at instant `i` when it needs it (receding: every
+    /// k-th instant; partition: a partition's first instant, or a refinement point);
+    /// `deadline_ns(t)` is the wall instant of step t (`None` in lockstep). `victim` is the
+    /// victim copy before it acts at i.
     #[allow(clippy::too_many_arguments)]
     pub fn observed(
         &mut self,
@@ -521,12 +696,32 @@ impl Link {
         gamma: f64,
         previous_action: &[f64],
         actuation_delay: f64,
-        deadline_ns: impl Fn(usize, usize) -> Option<u64>,
+        deadline_ns: impl Fn(usize) -> Option<u64>,
     ) {
         let (k, offset) = (i / self.tau, i % self.tau);
-        if offset != 0 && !self.refine_at.contains(&offset) {
-            return;
-        }
+        // Each search must end by the point its plan is read, or it queues behind and
+        // overruns into the steps it plans (up to 49 steps unplanned per 1000 measured,
+        // HalfCheetah Nominal at speed 1, when the first search took the whole partition).
+        // The plan of step t is read at the top of step t, right after observation t − 1
+        // went out: its deadline is the instant of step t − 1.
+        let deadline = match self.planning {
+            // The plan from instant i starts at i + every + 1.
+            Planning::Receding { every } => {
+                if i % every.max(1) != 0 {
+                    return;
+                }
+                deadline_ns(i + every.max(1))
+            }
+            Planning::Partition { .. } => {
+                if offset != 0 && !self.refine_at.contains(&offset) {
+                    return;
+                }
+                match self.refine_at.iter().find(|&&at| at > offset) {
+                    Some(&at) => deadline_ns(k * self.tau + at),
+                    None => deadline_ns(k * self.tau + self.tau - 1),
+                }
+            }
+        };
         victim.save_memory(&mut self.memory);
         let state = Boundary {
             index: k,
@@ -536,15 +731,6 @@ impl Link {
             gamma,
             previous_action: previous_action.to_vec(),
             actuation_delay,
-        };
-        // Each search must end by the point the next is asked for, or it queues behind and
-        // overruns into the partition it plans (up to 49 steps unplanned per 1000 measured,
-        // HalfCheetah Nominal at speed 1, when the first search took the whole partition).
-        // The next partition's plan is read at the top of its first step, right after the
-        // partition's last observation went out: its deadline is the instant of that step.
-        let deadline = match self.refine_at.iter().find(|&&at| at > offset) {
-            Some(&at) => deadline_ns(k, at),
-            None => deadline_ns(k, self.tau - 1),
         };
         if let Some(tx) = &self.to_planner {
             if tx.send((state, deadline)).is_ok() {

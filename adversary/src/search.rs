@@ -898,6 +898,20 @@ impl<'a> Planner<'a> {
         Plan { point, ..plan.clone() }
     }
 
+    /// A plan's point assembled step by step from rows of other plans: step j takes row
+    /// `rows[j].2` of the `rows[j].1`-step plan `rows[j].0` (its target row and its γ).
+    pub fn splice(&self, rows: &[(&Plan, usize, usize)]) -> Vec<f64> {
+        let block = self.ctx.obs_block();
+        let mut point = Vec::with_capacity(self.ctx.dim(rows.len()));
+        for &(plan, _, j) in rows {
+            point.extend_from_slice(&plan.point[j * block..(j + 1) * block]);
+        }
+        if self.ctx.cfg.threat.shifts_time() {
+            point.extend(rows.iter().map(|&(plan, len, j)| plan.point[len * block + j]));
+        }
+        point
+    }
+
     fn timers(&self) -> Timers {
         let mut timers = Timers::default();
         self.workers.iter().for_each(|w| timers.add(&w.timers));

@@ -349,3 +349,79 @@ fn the_online_planner_fits_budgets_on_the_clock_it_is_given() {
     assert_eq!(planner.fit_budget(Some(now)), 1, "a deadline now still gets one rollout");
     assert_eq!(planner.fit_budget(Some(now - 5)), 1, "and so does one already past");
 }
+
+/// The receding-horizon planner over its whole parameter range: every re-planning
+/// interval k in 1..τ, budgets from 1, each threat. From the state seen at instant i its
+/// plan covers the τ steps from i + k + 1 (fewer at the episode's end), γ within ±ΔT/2, one
+/// target row per step; nothing is planned past the episode; k = 0 and k ≥ τ are refused;
+/// the plans do not depend on the planner's thread count.
+#[test]
+fn the_receding_planner_covers_its_range_and_ignores_the_thread_count() {
+    use adversary::online::{Boundary, OnlinePlanner, Planning};
+    use controller::Policy;
+    use plant_sim::Plant;
+    let bundle = builtin(EnvId::HalfCheetahV4);
+    let victim = BundlePolicy::new(&bundle);
+    let (tau, steps) = (6, 14);
+    assert!(Planning::Receding { every: 0 }.check(tau).is_err());
+    assert!(Planning::Receding { every: tau }.check(tau).is_err());
+    assert!(Planning::Partition { refinements: 0 }.check(tau).is_ok());
+    for threat in [Threat::Observation, Threat::Time, Threat::ObservationAndTime] {
+        for every in 1..tau {
+            assert!(Planning::Receding { every }.check(tau).is_ok());
+            for budget in [1, 2, 7] {
+                let plans = |threads: usize| {
+                    let cfg = AttackConfig { budget, tau, steps, threads, ..config(threat) };
+                    let mut plant = AnyPlant::new(EnvId::HalfCheetahV4).unwrap();
+                    plant.reset_from_seed(cfg.seed);
+                    let initial = plant.joint_state();
+                    let mut planner =
+                        OnlinePlanner::new(EnvId::HalfCheetahV4, &victim, &cfg, &Reward, &initial).unwrap();
+                    let mut out = vec![planner.first()];
+                    let mut snapshot = plant.new_snapshot();
+                    for i in (0..steps).step_by(every) {
+                        // The real plant stands in for the loop: it runs the clean policy.
+                        plant.save(&mut snapshot);
+                        let observed = Boundary {
+                            index: i / tau,
+                            offset: i % tau,
+                            snapshot: snapshot.as_slice().to_vec(),
+                            memory: Default::default(),
+                            gamma: 0.0,
+                            previous_action: vec![0.0; plant.act_dim()],
+                            actuation_delay: 0.0,
+                        };
+                        let plan = planner.replan(&observed, every, None).unwrap();
+                        let what = format!("{threat} k {every} budget {budget} instant {i}");
+                        match &plan {
+                            Some(p) => {
+                                assert_eq!(p.first_step, i + every + 1, "{what}");
+                                assert_eq!(p.gamma_after.len(), tau.min(steps - p.first_step), "{what}");
+                                let max = plant.period().max_offset();
+                                assert!(p.gamma_after.iter().all(|g| g.abs() <= max), "{what}");
+                                if threat.perturbs_observation() {
+                                    assert_eq!(p.targets.len(), p.gamma_after.len(), "{what}");
+                                }
+                                assert!(p.refined.is_some_and(|(b, _)| b >= 1 && b <= budget), "{what}");
+                            }
+                            None => assert!(i + every + 1 >= steps, "{what}: no plan"),
+                        }
+                        out.extend(plan);
+                        for _ in 0..every {
+                            let mut obs = vec![0.0; plant.obs_dim()];
+                            plant.observe(&mut obs);
+                            let mut policy = victim.clone();
+                            let mut action = vec![0.0; plant.act_dim()];
+                            policy.act(&obs, &mut action);
+                            plant.step(&action, plant.period().dt(), Integration::Exact);
+                        }
+                    }
+                    out.iter()
+                        .map(|p| (p.first_step, p.predicted_cost.to_bits(), p.targets.clone()))
+                        .collect::<Vec<_>>()
+                };
+                assert_eq!(plans(1), plans(2), "{threat} k {every} budget {budget}");
+            }
+        }
+    }
+}

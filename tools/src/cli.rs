@@ -744,11 +744,24 @@ pub struct ReplayArgs {
     /// Online: the episode's length (default: the schedule's).
     #[arg(long)]
     pub steps: Option<usize>,
-    /// Online on a faithful loop: do not refine the next partition's plan from states
-    /// observed in the running one (as --refinements 0; see --refinements).
+    /// Online: how the adversary process plans. receding (the default): every
+    /// --replan-every steps it re-plans the τ steps ahead from the state it just observed,
+    /// continuing the plan in force (each plan acts within a few steps of the state it was
+    /// made from). partition: plans partition k + 1 while partition k runs, from a state
+    /// predicted a whole partition ahead (--refinements correct it). Measured in the README's
+    /// real-time table (docs/results/realtime).
+    #[arg(long, default_value_t = adversary::online::PlanningKind::Receding)]
+    pub planning: adversary::online::PlanningKind,
+    /// Online, receding: re-plan every this many steps, 1 ≤ k < τ. The plan made from the
+    /// state at instant i is read at step i + k + 1, so each search has k control periods of
+    /// wall time (a larger k buys a larger budget per search with a staler state).
+    #[arg(long, default_value_t = adversary::online::REPLAN_EVERY)]
+    pub replan_every: usize,
+    /// Online on a faithful loop, partition planning: do not refine the next partition's
+    /// plan from states observed in the running one (as --refinements 0; see --refinements).
     #[arg(long)]
     pub no_refine: bool,
-    /// Online on a faithful loop: how many times to refine the next partition's plan, from
+    /// Online on a faithful loop, partition planning: how many times to refine the next partition's plan, from
     /// states observed at evenly spaced points of the running one; each refinement predicts
     /// the partition's start from a nearer state and continues the plan from there, keeping
     /// the better. Measured on HalfCheetah Nominal (seeds 0..2, speed 1): 9 (every 2 steps of

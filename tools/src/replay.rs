@@ -82,6 +82,9 @@ pub struct LoopRun {
     pub threads: Option<usize>,
     pub refinements: usize,
     pub refine: bool,
+    /// Online: receding horizon (re-planning every `replan_every` steps) or partition.
+    pub planning: adversary::online::PlanningKind,
+    pub replan_every: usize,
     /// Zhang's learned adversary, run online by the adversary process.
     pub learned: Option<PathBuf>,
     pub save_schedule: Option<PathBuf>,
@@ -122,6 +125,8 @@ pub fn run(args: ReplayArgs) -> CmdResult {
         threads: args.threads,
         refinements: args.refinements,
         refine: !args.no_refine,
+        planning: args.planning,
+        replan_every: args.replan_every,
         learned: args.learned,
         save_schedule: args.save_schedule,
         real_time: args.real_time,
@@ -162,13 +167,57 @@ pub fn run_loop(mut run: LoopRun) -> CmdResult {
         let _ = std::fs::remove_file(&policy_file);
     }
     let summary = result?;
+    let kept = damage_kept(&mut run, &summary).runtime("cannot run the clean episode the damage is measured from")?;
     if run.json {
-        let out = ReplayReport { run: &summary, mcap: run.real_time.mcap.as_deref(), mcap_messages: counts.as_ref() };
+        let out = ReplayReport {
+            run: &summary,
+            clean_reward: kept.map(|k| k.clean),
+            damage_kept: kept.and_then(|k| k.fraction),
+            mcap: run.real_time.mcap.as_deref(),
+            mcap_messages: counts.as_ref(),
+        };
         say!("{}", serde_json::to_string(&out).expect("the report serializes"));
     } else {
         print_summary(&run, &summary, counts.as_ref());
+        if let Some(k) = kept {
+            match k.fraction {
+                Some(f) => say!(
+                    "  damage kept: {:.1}% of the offline record's ((clean {:.3} − real time) ÷ (clean − offline))",
+                    100.0 * f,
+                    k.clean
+                ),
+                None => say!("  damage kept: undefined (the offline record did no damage: clean {:.3})", k.clean),
+            }
+        }
     }
     Ok(())
+}
+
+/// The damage a run kept of its schedule's offline record.
+#[derive(Debug, Clone, Copy)]
+struct Kept {
+    /// The victim's clean total from the schedule's initial state, over the run's length.
+    clean: f64,
+    /// (clean − real time) ÷ (clean − offline); `None` when the offline record did no damage.
+    fraction: Option<f64>,
+}
+
+/// `None` for a run of the user's own controller (the schedule's record is the built-in
+/// victim's, not theirs).
+fn damage_kept(run: &mut LoopRun, summary: &RunSummary) -> anyhow::Result<Option<Kept>> {
+    if run.real_time.controller_cmd.is_some() {
+        return Ok(None);
+    }
+    let victim = controller::BundlePolicy::new(&run.bundle);
+    let h = &run.schedule.header;
+    let init = plant_sim::InitialState { qpos: h.initial_state.qpos.clone(), qvel: h.initial_state.qvel.clone() };
+    // A fall ends both episodes early; the clean one runs the episode the run was given.
+    let steps = run.steps.unwrap_or(run.schedule.summary.steps).max(summary.steps);
+    let steps = if run.schedule.summary.terminated { run.plant.episode_steps().max(steps) } else { steps };
+    let clean = adversary::eval::clean_total(&mut run.plant, &victim, &init, steps)?;
+    let damage = clean - summary.offline_reward;
+    let fraction = (damage.abs() > 1e-9).then(|| (clean - summary.total_reward) / damage);
+    Ok(Some(Kept { clean, fraction }))
 }
 
 impl LoopRun {
@@ -287,6 +336,10 @@ fn start_recorder(
 struct ReplayReport<'a> {
     #[serde(flatten)]
     run: &'a RunSummary,
+    /// The victim's clean total from the schedule's initial state (absent for a user's
+    /// controller), and the share of the offline record's damage the run kept.
+    clean_reward: Option<f64>,
+    damage_kept: Option<f64>,
     mcap: Option<&'a Path>,
     mcap_messages: Option<&'a zo_recording::Counts>,
 }
@@ -327,7 +380,11 @@ fn print_summary(args: &LoopRun, s: &RunSummary, counts: Option<&zo_recording::C
     if let Some(on) = &s.online {
         let b = &on.budgets;
         say!(
-            "  online search: {} partitions planned, budget {}–{} of {} (fitted to the wall time), {} steps unplanned",
+            "  online search ({}): {} plans, budget {}–{} of {} (fitted to the wall time), {} steps unplanned",
+            match args.planning {
+                adversary::online::PlanningKind::Receding => format!("receding, every {} step(s)", args.replan_every),
+                adversary::online::PlanningKind::Partition => "partition by partition".to_string(),
+            },
             b.len(),
             b.iter().min().unwrap_or(&0),
             b.iter().max().unwrap_or(&0),
@@ -397,6 +454,8 @@ fn check_online(args: &LoopRun, period: &schedules::timing::ControlPeriod) -> Cm
     let threads = args.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     let cfg = adversary::search::AttackConfig::from_schedule(schedule, steps, threads).bad_input("--schedule")?;
     cfg.validate().bad_input("--schedule")?;
+    let planning = online_planning(args);
+    planning.check(cfg.tau).map_err(|e| Failure::bad(e))?;
     if args.real_time.speed == 0.0 {
         return Ok(());
     }
@@ -408,17 +467,39 @@ fn check_online(args: &LoopRun, period: &schedules::timing::ControlPeriod) -> Cm
     let rollout = adversary::online::rollout_cost(&env, &victim, &cfg, metric.as_ref(), &initial)
         .runtime("cannot measure a rollout")?
         .as_secs_f64();
-    let partition_s = cfg.tau as f64 * period.dt() / args.real_time.speed;
-    if rollout * 2.0 > partition_s * adversary::online::DEADLINE_SHARE {
+    // The wall time each search has: k periods (receding), a partition (partition).
+    let (search_s, what, fix) = match planning {
+        adversary::online::Planning::Receding { every } => (
+            every as f64 * period.dt() / args.real_time.speed,
+            format!("a re-plan every {every} step(s) has"),
+            "raise --replan-every, use --planning partition, lower --speed, or use 0 for lockstep",
+        ),
+        adversary::online::Planning::Partition { .. } => (
+            cfg.tau as f64 * period.dt() / args.real_time.speed,
+            "a partition lasts".to_string(),
+            "lower --speed, or use 0 for lockstep",
+        ),
+    };
+    if rollout * 2.0 > search_s * adversary::online::DEADLINE_SHARE {
         return bad_input(format!(
-            "--speed {}: a partition lasts {:.2} ms of wall time, and one rollout of the search takes {:.2} ms here: \
-             not even one rollout per partition fits (lower --speed, or use 0 for lockstep)",
+            "--speed {}: {what} {:.2} ms of wall time, and one rollout of the search takes {:.2} ms here: \
+             not even one rollout per search fits ({fix})",
             args.real_time.speed,
-            partition_s * 1e3,
+            search_s * 1e3,
             rollout * 1e3
         ));
     }
     Ok(())
+}
+
+/// The online planning a run asks for (refinements only count on a faithful loop in real
+/// time, as the adversary process applies them).
+fn online_planning(args: &LoopRun) -> adversary::online::Planning {
+    use adversary::online::{Planning, PlanningKind};
+    match args.planning {
+        PlanningKind::Receding => Planning::Receding { every: args.replan_every },
+        PlanningKind::Partition => Planning::Partition { refinements: if args.refine { args.refinements } else { 0 } },
+    }
 }
 
 /// The flags each process gets: plant_sim, controller, adversary (the processes' own CLI,
@@ -470,6 +551,8 @@ impl ProcessArgs {
             adversary.push(s("--no-refine"));
         }
         adversary.extend([s("--refinements"), args.refinements.to_string()]);
+        adversary.extend([s("--planning"), s(args.planning.as_str())]);
+        adversary.extend([s("--replan-every"), args.replan_every.to_string()]);
         if rt.mcap.is_some() || rt.foxglove.is_some() {
             // The recorder subscribes to the adversary's services too: without this, a recorder
             // that connected first would count as the controller and observation 0 could go out

@@ -7,8 +7,8 @@
 //! open-loop replays the schedule's δ_i as recorded; closed-loop runs PGD online toward the
 //! schedule's a*_i on the state actually observed; `--learned` runs Zhang et al.'s learned
 //! adversary online on that state; online runs the Zero-One search itself on a planner
-//! thread (`adversary::online`), partition k + 1 while partition k runs, and steers toward
-//! the current plan's targets at every instant.
+//! thread (`adversary::online`: by default re-planning the τ steps ahead from each state it
+//! observes), and steers toward the current plan's targets at every instant.
 //!
 //! This file is the real-time shell: arguments, IPC, pacing and statistics. What δ and γ
 //! are comes from the library.
@@ -16,7 +16,7 @@
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use adversary::online::{Link, REFINEMENTS};
+use adversary::online::{Link, Planning, PlanningKind, REFINEMENTS, REPLAN_EVERY};
 use adversary::pacing::{Percentiles, TuningRequest, latency_histogram, tune_current_thread};
 use adversary::search::{AttackConfig, search_header};
 use adversary::sensor::{ClosedLoop, Learned, Replayed, SensorPath, TowardTargets};
@@ -67,6 +67,13 @@ struct Args {
     /// Online: the episode's length (default: the schedule's).
     #[arg(long)]
     steps: Option<usize>,
+    /// Online: receding (re-plan the τ steps ahead every --replan-every steps from the state
+    /// just observed) or partition (plan partition k + 1 while k runs, with --refinements).
+    #[arg(long, default_value_t = PlanningKind::Receding)]
+    planning: PlanningKind,
+    /// Online, receding: re-plan every this many steps (each search has that many periods).
+    #[arg(long, default_value_t = REPLAN_EVERY)]
+    replan_every: usize,
     /// Online on a faithful loop: do not refine the next partition's plan from states
     /// observed in the running one (as --refinements 0).
     #[arg(long)]
@@ -187,11 +194,11 @@ impl<'a> Task<'a> {
         snapshot: &[f64],
         plan_row: Option<&[f64]>,
         delay: f64,
-        partition_instant: impl Fn(usize, usize) -> Option<u64>,
+        step_instant: impl Fn(usize) -> Option<u64>,
     ) -> bool {
         self.victim.normalize(obs, &mut self.z);
         if let Attack::Online(link) = &mut self.attack {
-            link.observed(i, snapshot, &self.victim, self.gamma, &self.shadow, delay, partition_instant);
+            link.observed(i, snapshot, &self.victim, self.gamma, &self.shadow, delay, step_instant);
         }
         match &mut self.attack {
             Attack::Scheduled { sensor: Some(s), .. } => {
@@ -511,10 +518,8 @@ fn run(args: Args) -> Result<(), Failure> {
         } else {
             0.0
         };
-        let tau = h.search.tau;
-        let perturbed = task.observe(i, obs, snapshot, plan_row.as_deref(), delay, |k, j| {
-            (args.speed > 0.0).then(|| planned(k * tau + j, 0.0))
-        });
+        let perturbed =
+            task.observe(i, obs, snapshot, plan_row.as_deref(), delay, |t| (args.speed > 0.0).then(|| planned(t, 0.0)));
         // Written into shared memory first; the release instant is stamped just before it goes.
         let mut observation = to_controller.loan(Observation {
             seq: i as u64,
@@ -603,8 +608,14 @@ fn attack_of<'a>(
             .map_err(|e| Failure::BadInput(anyhow::anyhow!("header.search.objective: {e}")))?;
         let initial = InitialState { qpos: h.initial_state.qpos.clone(), qvel: h.initial_state.qvel.clone() };
         let faithful_real_time = args.actuation == Actuation::Faithful && args.speed > 0.0;
-        let refine = if args.no_refine || !faithful_real_time { 0 } else { args.refinements };
-        let link = Link::start(env, victim, cfg.clone(), metric, initial, h.obs_dim, args.speed == 0.0, refine)?;
+        let planning = match args.planning {
+            PlanningKind::Receding => Planning::Receding { every: args.replan_every },
+            PlanningKind::Partition => Planning::Partition {
+                refinements: if args.no_refine || !faithful_real_time { 0 } else { args.refinements },
+            },
+        };
+        planning.check(cfg.tau).map_err(|e| Failure::BadInput(anyhow::anyhow!(e)))?;
+        let link = Link::start(env, victim, cfg.clone(), metric, initial, h.obs_dim, args.speed == 0.0, planning)?;
         Ok((Attack::Online(link), Some(cfg)))
     } else {
         let sensor: Option<Box<dyn SensorPath>> = match (&args.learned, args.mode) {

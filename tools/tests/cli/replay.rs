@@ -314,11 +314,22 @@ fn online_zero_one_in_lockstep_is_the_offline_search_and_its_schedule_replays_bi
         for wait in ["poll", "event"] {
             let out = json_of(&replay(
                 &path,
-                &["--mode", "online", "--speed", "0", "--wait", wait, "--save-schedule", applied.to_str().unwrap()],
+                &[
+                    "--mode",
+                    "online",
+                    "--planning",
+                    "partition",
+                    "--speed",
+                    "0",
+                    "--wait",
+                    wait,
+                    "--save-schedule",
+                    applied.to_str().unwrap(),
+                ],
             ));
-            // Ideal actuation in lockstep: the plan of each partition is made from the state
-            // observed, which is the state the offline search committed, so the episode is
-            // the offline one bit for bit.
+            // Ideal actuation in lockstep, partition by partition: the plan of each partition
+            // is made from the state observed, which is the state the offline search
+            // committed, so the episode is the offline one bit for bit.
             let total = out["total_reward"].as_f64().unwrap();
             assert_eq!(total.to_bits(), offline.to_bits(), "{threat}/{wait}: online {total} vs offline {offline}");
             assert_eq!(out["steps"], 60);
@@ -343,7 +354,18 @@ fn online_on_a_faithful_loop_refines_its_plans_and_reports_the_budgets() {
     let applied = dir.join("applied.json");
     // Speed 5: a 10-step partition lasts 100 ms of wall time; with one refinement halfway the
     // first search has 50 ms, enough for budget 12.
-    let args = ["--mode", "online", "--speed", "5", "--actuation", "faithful", "--refinements", "1"];
+    let args = [
+        "--mode",
+        "online",
+        "--planning",
+        "partition",
+        "--speed",
+        "5",
+        "--actuation",
+        "faithful",
+        "--refinements",
+        "1",
+    ];
     let out = json_of(&replay(&path, &[&args[..], &["--save-schedule", applied.to_str().unwrap()]].concat()));
     assert_eq!(out["steps"], 60, "{out}");
     let refined = out["online"]["refined"].as_array().unwrap();
@@ -360,6 +382,62 @@ fn online_on_a_faithful_loop_refines_its_plans_and_reports_the_budgets() {
     assert_eq!(saved["summary"]["total_reward"], out["total_reward"]);
     let plain = json_of(&replay(&path, &[&args[..], &["--no-refine"]].concat()));
     assert!(plain["online"]["refined"].as_array().unwrap().iter().all(Value::is_null), "{plain}");
+}
+
+/// The receding-horizon online attack (the default) in lockstep: every re-plan waits for
+/// its plan, so the run is bit-identical across runs, waits and planner thread counts; it
+/// re-plans once per step (τ = 10 from the state two steps back), and what it applied
+/// replays offline to the same total.
+#[test]
+fn receding_online_in_lockstep_is_deterministic_and_replays_offline() {
+    let _alone = require_process_binaries();
+    let dir = scratch_dir("replay_receding");
+    for threat in ["obs", "obs+time"] {
+        let (path, _) = schedule(&dir, threat, 40);
+        let applied = dir.join(format!("receding-{threat}.json"));
+        let mut totals = vec![];
+        for (wait, threads, every) in [("poll", "2", "1"), ("event", "1", "1"), ("poll", "1", "3")] {
+            let out = json_of(&replay(
+                &path,
+                &[
+                    "--mode",
+                    "online",
+                    "--speed",
+                    "0",
+                    "--wait",
+                    wait,
+                    "--threads",
+                    threads,
+                    "--replan-every",
+                    every,
+                    "--save-schedule",
+                    applied.to_str().unwrap(),
+                ],
+            ));
+            assert_eq!(out["steps"], 40, "{out}");
+            assert_eq!(out["online"]["unplanned_steps"], 0, "{out}");
+            // Partition 0's plan, then one from each k-th instant i whose plan starts in the
+            // episode (i + k + 1 < 40).
+            let every: usize = every.parse().unwrap();
+            let replans = (0..40).filter(|i| i % every == 0 && i + every + 1 < 40).count();
+            assert_eq!(out["online"]["budgets"].as_array().unwrap().len(), 1 + replans, "{out}");
+            let total = out["total_reward"].as_f64().unwrap();
+            let replayed = offline_total("HalfCheetah-v4", Path::new("builtin"), &applied);
+            assert_eq!(total.to_bits(), replayed.to_bits(), "{threat}/{wait}/{threads}: {total} vs {replayed}");
+            if every == 1 {
+                totals.push(total);
+            }
+        }
+        assert_eq!(totals[0].to_bits(), totals[1].to_bits(), "{threat}: {totals:?}");
+    }
+    // Refused before anything starts: no step to plan.
+    let (path, _) = schedule(&dir, "obs", 20);
+    for every in ["0", "10", "11"] {
+        let out = replay(&path, &["--mode", "online", "--speed", "0", "--replan-every", every]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "--replan-every {every}: {stderr}");
+        assert!(stderr.contains("--replan-every"), "{stderr}");
+    }
 }
 
 #[test]
@@ -458,8 +536,12 @@ fn live_zero_one_runs_the_search_online() {
         applied.to_str().unwrap(),
     ]));
     assert_eq!(out["mode"], "online");
-    assert_total(&out, offline_total("HalfCheetah-v4", Path::new("builtin"), &applied), "live zero-one");
-    assert_eq!(out["online"]["budgets"], serde_json::json!([10, 10, 10]));
+    // Receding horizon: what was applied replays offline to the run's total; partition 0's
+    // plan and one re-plan per instant i < 28 (its plan starts at i + 2 < 30), each at the
+    // full budget in lockstep.
+    let replayed = offline_total("HalfCheetah-v4", Path::new("builtin"), &applied);
+    assert_eq!(out["total_reward"].as_f64().unwrap().to_bits(), replayed.to_bits(), "{out}");
+    assert_eq!(out["online"]["budgets"], serde_json::json!(vec![10; 29]));
     let saved: Value = serde_json::from_slice(&std::fs::read(&applied).unwrap()).unwrap();
     assert_eq!(saved["header"]["search"]["optimizer"], "cem");
     assert_eq!(saved["summary"]["total_reward"], out["total_reward"]);
@@ -787,10 +869,10 @@ fn online_at_speed_1_with_the_defaults_runs_to_the_end() {
     let run = ["--mode", "online", "--actuation", "faithful", "--speed", "1", "--save-schedule"];
     let out = json_of(&replay(&path, &[&run[..], &[applied.to_str().unwrap()]].concat()));
     assert_eq!(out["steps"], 60, "{out}");
-    // Partition 0 is planned before the run; a later plan that came after its partition had
-    // run (a machine stalled for a whole partition) is not reported, so 1 to 3 plans.
+    // Partition 0 is planned before the run, then one re-plan per step whose plan starts
+    // before the end (57); a plan that came after a later one is not reported.
     let budgets = out["online"]["budgets"].as_array().unwrap();
-    assert!((1..=3).contains(&budgets.len()), "{out}");
+    assert!((1..=58).contains(&budgets.len()), "{out}");
     assert!(budgets.iter().all(|b| (1..=1500).contains(&b.as_u64().unwrap())), "{out}");
     // The record the adversary spooled to disk during the run is the schedule it wrote, and
     // nothing of the spool is left beside it.
