@@ -366,7 +366,7 @@ fn the_receding_planner_covers_its_range_and_ignores_the_thread_count() {
     assert!(Planning::Receding { every: 0 }.check(tau).is_err());
     assert!(Planning::Receding { every: tau }.check(tau).is_err());
     assert!(Planning::Partition { refinements: 0 }.check(tau).is_ok());
-    for threat in [Threat::Observation, Threat::Time, Threat::ObservationAndTime] {
+    for threat in [Threat::Observation, Threat::Timing, Threat::Combined] {
         for every in 1..tau {
             assert!(Planning::Receding { every }.check(tau).is_ok());
             for budget in [1, 2, 7] {

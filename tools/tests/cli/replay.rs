@@ -869,10 +869,10 @@ fn online_at_speed_1_with_the_defaults_runs_to_the_end() {
     let run = ["--mode", "online", "--actuation", "faithful", "--speed", "1", "--save-schedule"];
     let out = json_of(&replay(&path, &[&run[..], &[applied.to_str().unwrap()]].concat()));
     assert_eq!(out["steps"], 60, "{out}");
-    // Partition 0 is planned before the run, then one re-plan per step whose plan starts
-    // before the end (57); a plan that came after a later one is not reported.
+    // Partition 0 is planned before the run, then one re-plan per instant i whose plan starts
+    // before the end (i + 2 < 60: 58); a plan that came after a later one is not reported.
     let budgets = out["online"]["budgets"].as_array().unwrap();
-    assert!((1..=58).contains(&budgets.len()), "{out}");
+    assert!((1..=59).contains(&budgets.len()), "{out}");
     assert!(budgets.iter().all(|b| (1..=1500).contains(&b.as_u64().unwrap())), "{out}");
     // The record the adversary spooled to disk during the run is the schedule it wrote, and
     // nothing of the spool is left beside it.
