@@ -723,10 +723,10 @@ pub struct SearchFlags {
     action i − 1 is in and publishes the state at T0 + t_i/speed; the adversary adds δ_i to the\n\
     normalized observation and releases the controller, whose action plant_sim applies at t_i\n\
     (ideal) or at its measured arrival (faithful). open-loop + ideal reproduces the offline total\n\
-    reward bit for bit, and so does online + ideal in lockstep (--speed 0). Online, each\n\
-    partition's budget is fitted to the wall time it has (reported); a speed at which not even one\n\
-    rollout fits is refused (exit 2). If any process dies the others are stopped and zo exits 1\n\
-    naming it.")]
+    reward bit for bit, and so does online + ideal in lockstep with --planning partition. Online,\n\
+    each search's budget is fitted to the wall time it has (reported); a speed at which not even\n\
+    one rollout fits is refused (exit 2). The summary gives the damage kept: (clean − real time) ÷\n\
+    (clean − offline). If any process dies the others are stopped and zo exits 1 naming it.")]
 pub struct ReplayArgs {
     /// The schedule from `zo optimize`.
     #[arg(long, value_name = "SCHEDULE.json")]
@@ -736,9 +736,9 @@ pub struct ReplayArgs {
     pub policy: PathBuf,
     /// open-loop (replay δ_i), closed-loop (PGD online toward the schedule's a*_i) or online
     /// (the adversary process runs the Zero-One search itself with the schedule's settings,
-    /// planning each partition from the state it observes: with faithful actuation at speed 1
-    /// it kept 78% (obs) and 80% (obs+time) of the offline damage on the paper's HalfCheetah
-    /// network, against 51% for open-loop and 59% for closed-loop, README).
+    /// re-planning the τ steps ahead from each state it observes: with faithful actuation at
+    /// speed 1 it kept about all of the offline damage on the paper's HalfCheetah networks,
+    /// against about half for open-loop and closed-loop; the README's real-time table).
     #[arg(long, default_value_t = ReplayMode::OpenLoop)]
     pub mode: ReplayMode,
     /// Online: the episode's length (default: the schedule's).
@@ -861,8 +861,8 @@ pub struct LiveArgs {
     /// zero-one: the threat (obs, time or obs+time).
     #[arg(long, default_value = "obs")]
     pub threat: Threat,
-    /// zero-one: rollouts per partition (fitted down online to the wall time a partition
-    /// has; the offline reference runs the full budget).
+    /// zero-one: rollouts per partition (online, each re-plan's budget is fitted down to the
+    /// wall time it has; the offline reference runs the full budget).
     #[arg(long, default_value_t = 1500)]
     pub budget: usize,
     /// zero-one: steps per partition.

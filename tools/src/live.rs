@@ -82,8 +82,8 @@ pub fn run(args: LiveArgs) -> CmdResult {
 }
 
 /// `--attack zero-one`: the search runs once offline at the full budget (the reference the
-/// summary compares against), then online in the adversary process, which plans each
-/// partition from the state it observes on the real-time loop.
+/// summary compares against), then online in the adversary process, which re-plans the τ
+/// steps ahead from each state it observes on the real-time loop (receding horizon).
 fn zero_one(args: LiveArgs) -> CmdResult {
     use crate::strongest::Search;
     use adversary::search::optimize;
