@@ -21,7 +21,8 @@ script writes with --write; without it the new figures go to OUT and are printed
 the committed ones.
 
 Usage: python3 tools/realtime_check.py [--zo target/release/zo] [--out DIR] [--write]
-       [--only bench|retention] [--seeds 0,1,2]
+       [--only bench|retention] [--seeds 0,1,2] [--cases LABEL,...] [--resume]
+(--only retention keeps the committed bench rows.)
 """
 import argparse
 import json
@@ -213,6 +214,13 @@ def main():
     summary = {"command": " ".join(sys.argv[1:]), "seeds": seeds}
     if args.only != "retention":
         summary["bench"] = last_json(run([args.zo, "bench", "realtime", "--json"]).stdout)["realtime"]
+    elif os.path.exists(COMMITTED):
+        # --only retention keeps the committed bench rows (and says so).
+        with open(COMMITTED) as f:
+            kept = json.load(f)
+        if kept.get("bench"):
+            summary["bench"] = kept["bench"]
+            summary["bench_from"] = kept.get("bench_from", kept.get("command", "an earlier run"))
     if args.only != "bench":
         if not os.path.isdir(ATLA):
             raise SystemExit(f"realtime_check: {ATLA} is missing (the paper's victims)")

@@ -754,9 +754,12 @@ pub struct ReplayArgs {
     pub planning: adversary::online::PlanningKind,
     /// Online, receding: re-plan every this many steps, 1 ≤ k < τ. The plan made from the
     /// state at instant i is read at step i + k + 1, so each search has k control periods of
-    /// wall time (a larger k buys a larger budget per search with a staler state).
-    #[arg(long, default_value_t = adversary::online::REPLAN_EVERY)]
-    pub replan_every: usize,
+    /// wall time (a larger k buys a larger budget per search with a staler state). Default:
+    /// the smallest k whose wall time fits two rollouts of the search, measured before the
+    /// run (1 on HalfCheetah at speed 1, 2 on Walker2d, whose rollouts take ~4 ms of its 8 ms
+    /// period); 1 in lockstep.
+    #[arg(long)]
+    pub replan_every: Option<usize>,
     /// Online on a faithful loop, partition planning: do not refine the next partition's
     /// plan from states observed in the running one (as --refinements 0; see --refinements).
     #[arg(long)]

@@ -84,7 +84,8 @@ pub struct LoopRun {
     pub refine: bool,
     /// Online: receding horizon (re-planning every `replan_every` steps) or partition.
     pub planning: adversary::online::PlanningKind,
-    pub replan_every: usize,
+    /// `None`: the smallest interval whose search fits (resolved by the checks).
+    pub replan_every: Option<usize>,
     /// Zhang's learned adversary, run online by the adversary process.
     pub learned: Option<PathBuf>,
     pub save_schedule: Option<PathBuf>,
@@ -222,7 +223,7 @@ fn damage_kept(run: &mut LoopRun, summary: &RunSummary) -> anyhow::Result<Option
 
 impl LoopRun {
     /// Everything that can be refused before a process starts, naming the flag at fault.
-    fn check(&self) -> CmdResult {
+    fn check(&mut self) -> CmdResult {
         let period = self.plant.period();
         self.schedule.check_target(self.plant.env_name(), &self.bundle.sha256, &period).bad_input("--schedule")?;
         check_real_time(&self.real_time, &period)?;
@@ -382,7 +383,7 @@ fn print_summary(args: &LoopRun, s: &RunSummary, counts: Option<&zo_recording::C
         say!(
             "  online search ({}): {} plans, budget {}–{} of {} (fitted to the wall time), {} steps unplanned",
             match args.planning {
-                adversary::online::PlanningKind::Receding => format!("receding, every {} step(s)", args.replan_every),
+                adversary::online::PlanningKind::Receding => format!("receding, every {} step(s)", args.replan_every.unwrap_or(adversary::online::REPLAN_EVERY)),
                 adversary::online::PlanningKind::Partition => "partition by partition".to_string(),
             },
             b.len(),
@@ -432,7 +433,7 @@ fn check_wait(rt: &RealTimeArgs, period: &schedules::timing::ControlPeriod) -> C
 
 /// The online search must fit: at least one rollout per partition in the wall time a
 /// partition lasts (τ·ΔT/speed), measured here before anything starts.
-fn check_online(args: &LoopRun, period: &schedules::timing::ControlPeriod) -> CmdResult {
+fn check_online(args: &mut LoopRun, period: &schedules::timing::ControlPeriod) -> CmdResult {
     let (schedule, bundle) = (&args.schedule, &args.bundle);
     let h = &schedule.header;
     if args.learned.is_some() {
@@ -467,6 +468,13 @@ fn check_online(args: &LoopRun, period: &schedules::timing::ControlPeriod) -> Cm
     let rollout = adversary::online::rollout_cost(&env, &victim, &cfg, metric.as_ref(), &initial)
         .runtime("cannot measure a rollout")?
         .as_secs_f64();
+    let speed = args.real_time.speed;
+    let fits = |every: usize| rollout * 2.0 <= every as f64 * period.dt() / speed * adversary::online::DEADLINE_SHARE;
+    if args.planning == adversary::online::PlanningKind::Receding && args.replan_every.is_none() {
+        // The smallest interval whose search fits two rollouts (the largest refused below).
+        args.replan_every = Some((1..cfg.tau).find(|&k| fits(k)).unwrap_or(cfg.tau.saturating_sub(1).max(1)));
+    }
+    let planning = online_planning(args);
     // The wall time each search has: k periods (receding), a partition (partition).
     let (search_s, what, fix) = match planning {
         adversary::online::Planning::Receding { every } => (
@@ -495,9 +503,9 @@ fn check_online(args: &LoopRun, period: &schedules::timing::ControlPeriod) -> Cm
 /// The online planning a run asks for (refinements only count on a faithful loop in real
 /// time, as the adversary process applies them).
 fn online_planning(args: &LoopRun) -> adversary::online::Planning {
-    use adversary::online::{Planning, PlanningKind};
+    use adversary::online::{Planning, PlanningKind, REPLAN_EVERY};
     match args.planning {
-        PlanningKind::Receding => Planning::Receding { every: args.replan_every },
+        PlanningKind::Receding => Planning::Receding { every: args.replan_every.unwrap_or(REPLAN_EVERY) },
         PlanningKind::Partition => Planning::Partition { refinements: if args.refine { args.refinements } else { 0 } },
     }
 }
@@ -552,7 +560,8 @@ impl ProcessArgs {
         }
         adversary.extend([s("--refinements"), args.refinements.to_string()]);
         adversary.extend([s("--planning"), s(args.planning.as_str())]);
-        adversary.extend([s("--replan-every"), args.replan_every.to_string()]);
+        let every = args.replan_every.unwrap_or(adversary::online::REPLAN_EVERY);
+        adversary.extend([s("--replan-every"), every.to_string()]);
         if rt.mcap.is_some() || rt.foxglove.is_some() {
             // The recorder subscribes to the adversary's services too: without this, a recorder
             // that connected first would count as the controller and observation 0 could go out
