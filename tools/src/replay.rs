@@ -383,7 +383,8 @@ fn print_summary(args: &LoopRun, s: &RunSummary, counts: Option<&zo_recording::C
         say!(
             "  online search ({}): {} plans, budget {}–{} of {} (fitted to the wall time), {} steps unplanned",
             match args.planning {
-                adversary::online::PlanningKind::Receding => format!("receding, every {} step(s)", args.replan_every.unwrap_or(adversary::online::REPLAN_EVERY)),
+                adversary::online::PlanningKind::Receding =>
+                    format!("receding, every {} step(s)", args.replan_every.unwrap_or(adversary::online::REPLAN_EVERY)),
                 adversary::online::PlanningKind::Partition => "partition by partition".to_string(),
             },
             b.len(),
