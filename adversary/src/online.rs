@@ -49,8 +49,9 @@ pub enum Planning {
     Partition { refinements: usize },
 }
 
-/// How often the receding-horizon planner re-plans by default (every step: measured
-/// below in `Planning`'s docs and the README).
+/// How often the receding-horizon planner re-plans by default: every step (HalfCheetah
+/// ATLA, seed 0, speed 1: 122% of the offline damage kept, 117% every 2 steps;
+/// docs/realtime-online.md). `zo replay` raises it where one period fits no search.
 pub const REPLAN_EVERY: usize = 1;
 
 impl Planning {

@@ -737,8 +737,9 @@ pub struct ReplayArgs {
     /// open-loop (replay δ_i), closed-loop (PGD online toward the schedule's a*_i) or online
     /// (the adversary process runs the Zero-One search itself with the schedule's settings,
     /// re-planning the τ steps ahead from each state it observes: with faithful actuation at
-    /// speed 1 it kept about all of the offline damage on the paper's HalfCheetah networks,
-    /// against about half for open-loop and closed-loop; the README's real-time table).
+    /// speed 1 it kept 98% / 107% of the offline damage (obs, five seeds) on the paper's
+    /// HalfCheetah Nominal / ATLA networks, against 48% / 4% open-loop and 65% / 11%
+    /// closed-loop; the README's real-time table).
     #[arg(long, default_value_t = ReplayMode::OpenLoop)]
     pub mode: ReplayMode,
     /// Online: the episode's length (default: the schedule's).
