@@ -285,17 +285,7 @@ impl<'a> OnlinePlanner<'a> {
         let mut start = self.planner.start_here(next, gamma);
         start.actuation_delay = observed.actuation_delay;
         let began = self.clock.now_ns();
-        let old = Plan { value: self.planner.cost(&start, &up_plan), ..up_plan };
-        let budget = self.fit_budget(deadline_ns);
-        let (plan, replaced) = if deadline_ns.is_none_or(|d| d > self.clock.now_ns()) && budget > 1 {
-            // The search continues the plan it may replace (CEM's and CMA-ES's first generation
-            // centred on it): 80% of the offline damage kept with 9 refinements, against 73%
-            // when each refinement started afresh (HalfCheetah Nominal, seeds 0..2, README).
-            let fresh = self.planner.search_from(&start, budget, Some(old.point.as_slice()), |_, _| {});
-            if fresh.value < old.value { (fresh, true) } else { (old, false) }
-        } else {
-            (old, false)
-        };
+        let (plan, replaced, budget, _) = self.continue_plan(&start, up_plan, deadline_ns);
         let mut out = self.describe(&start, &plan, self.last_budget);
         out.search_ns = self.clock.now_ns().saturating_sub(began);
         out.refined = Some((budget, replaced));
@@ -351,22 +341,44 @@ impl<'a> OnlinePlanner<'a> {
         start.actuation_delay = observed.actuation_delay;
         let began = self.clock.now_ns();
         let shifted = Plan { point: warm, value: 0.0, index: 0, rollouts: 0 };
-        let shifted = Plan { value: self.planner.cost(&start, &shifted), ..shifted };
-        let budget = self.fit_budget(deadline_ns);
-        let (plan, replaced) = if deadline_ns.is_none_or(|d| d > self.clock.now_ns()) && budget > 1 {
-            let searched = self.clock.now_ns();
-            let fresh = self.planner.search_from(&start, budget, Some(shifted.point.as_slice()), |_, _| {});
-            self.rollout_ns = self.clock.now_ns().saturating_sub(searched) as f64 / fresh.rollouts.max(1) as f64;
-            if fresh.value < shifted.value { (fresh, true) } else { (shifted, false) }
-        } else {
-            (shifted, false)
-        };
+        let (plan, replaced, budget, rollout_ns) = self.continue_plan(&start, shifted, deadline_ns);
+        if let Some(ns) = rollout_ns {
+            self.rollout_ns = ns;
+        }
         self.last_budget = budget;
         let mut out = self.describe(&start, &plan, budget);
         out.search_ns = self.clock.now_ns().saturating_sub(began);
         out.refined = Some((budget, replaced));
         self.receding.insert(first, (start.len, plan));
         Ok(Some(out))
+    }
+
+    /// Re-scores `old` from `start`, then, when the deadline leaves room for more than one
+    /// rollout, runs a search that continues it and keeps the better. Returns the plan,
+    /// whether the search's replaced `old`, the budget that fitted, and the cost of a rollout
+    /// the search measured (ns; `None` when no search ran).
+    fn continue_plan(
+        &mut self,
+        start: &PartitionStart,
+        old: Plan,
+        deadline_ns: Option<u64>,
+    ) -> (Plan, bool, usize, Option<f64>) {
+        let old = Plan { value: self.planner.cost(start, &old), ..old };
+        let budget = self.fit_budget(deadline_ns);
+        if !(deadline_ns.is_none_or(|d| d > self.clock.now_ns()) && budget > 1) {
+            return (old, false, budget, None);
+        }
+        // The search continues the plan it may replace (CEM's and CMA-ES's first generation
+        // centred on it): 80% of the offline damage kept with 9 refinements, against 73%
+        // when each refinement started afresh (HalfCheetah Nominal, seeds 0..2, README).
+        let searched = self.clock.now_ns();
+        let fresh = self.planner.search_from(start, budget, Some(old.point.as_slice()), |_, _| {});
+        let rollout_ns = self.clock.now_ns().saturating_sub(searched) as f64 / fresh.rollouts.max(1) as f64;
+        if fresh.value < old.value {
+            (fresh, true, budget, Some(rollout_ns))
+        } else {
+            (old, false, budget, Some(rollout_ns))
+        }
     }
 
     /// The rest of partition `observed.index` from the state observed `observed.offset` steps
