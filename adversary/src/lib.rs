@@ -7,7 +7,8 @@
 //! δ in the ε-ball, Zhang et al.'s learned adversary) with [`eval`] running a victim under
 //! any of them, the one sensor path they all write δ through ([`sensor`]), and the
 //! adversary process's clock ([`pacing`], with [`wait_study`] comparing wait strategies),
-//! the one deterministic way work is spread over threads ([`par`]), and the strongest
+//! the one deterministic way work is spread over threads ([`par`]), robust scoring over
+//! the loop's measured latency ([`robust`]), and the strongest
 //! configuration measured per env and threat, the attack's defaults ([`strongest`]).
 //!
 //! Attacks produce offsets and perturbations; they never touch the plant's state, and
@@ -32,6 +33,7 @@ pub mod pacing;
 pub mod par;
 pub mod pgd;
 pub mod replay;
+pub mod robust;
 pub mod search;
 pub mod sensor;
 pub mod strongest;

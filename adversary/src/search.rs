@@ -30,6 +30,7 @@ use crate::authors::{AuthorsJudge, Verdict};
 use crate::objective::{Metric, StepView};
 use crate::optim::{CemSettings, OptimizerKind, Tuning, minimize};
 use crate::pgd::Pgd;
+use crate::robust::{Robustness, Shadow, ShadowStart};
 use crate::sensor::{TowardTargets, apply};
 
 schedules::named_enum! {
@@ -86,6 +87,9 @@ pub struct AttackConfig {
     /// Ours (DESIGN §3) or the paper authors' (§3b: their timing, their `is_done`, their
     /// choice of best; the victim should then cover the network's whole input).
     pub protocol: Protocol,
+    /// Score each candidate over shadow replays with the loop's latency (`None`: the
+    /// nominal rollout alone, the offline-strongest schedule).
+    pub robust: Option<Robustness>,
 }
 
 /// What a candidate whose look-ahead ends flipped costs on top of its own cost: more than
@@ -114,6 +118,8 @@ pub enum Setting {
     TimePrior,
     Env,
     Objective,
+    Robust,
+    RobustReplay,
 }
 
 impl Setting {
@@ -146,6 +152,8 @@ impl Setting {
             Setting::TimePrior => "time prior",
             Setting::Env => "env",
             Setting::Objective => "objective",
+            Setting::Robust => "robust draws",
+            Setting::RobustReplay => "robust replay",
         }
     }
 }
@@ -224,6 +232,12 @@ impl AttackConfig {
                 TimePrior::Alternating
             }),
             protocol: h.protocol,
+            robust: match &h.search.robust {
+                None => None,
+                Some(r) => {
+                    Some(Robustness::from_settings(r).map_err(|e| ConfigError::new(Setting::Robust, r.draws, e))?)
+                }
+            },
         })
     }
 
@@ -262,6 +276,17 @@ impl AttackConfig {
         }
         if self.warm != WarmStart::None && !matches!(self.optimizer, OptimizerKind::Cem | OptimizerKind::CmaEs) {
             return bad(Setting::WarmStart, &self.warm, "only CEM and CMA-ES start from a given point");
+        }
+        if let Some(r) = &self.robust {
+            if r.draws == 0 {
+                return bad(Setting::Robust, &0, "a robust search needs at least one shadow replay");
+            }
+            if self.protocol == Protocol::Paper {
+                return bad(Setting::Robust, &r.draws, "the paper protocol scores the nominal rollout alone");
+            }
+            if r.replay == crate::robust::ReplayMode::Online {
+                return bad(Setting::RobustReplay, &r.replay, "shadows replay the schedule: open-loop or closed-loop");
+            }
         }
         if self.lookahead > 0 && self.protocol == Protocol::Paper {
             let why = "the paper protocol has its own look-ahead (τ steps, HalfCheetah and Ant)";
@@ -325,6 +350,9 @@ impl AttackConfig {
         if self.threat.shifts_time() {
             parts.push(format!("time prior {}", self.prior));
         }
+        if let Some(r) = &self.robust {
+            parts.push(format!("robust over {} {} shadow replays ({})", r.draws, r.replay, r.source));
+        }
         parts.join(", ")
     }
 
@@ -379,6 +407,9 @@ pub struct Outcome {
     /// Time in the optimizer's ask/tell (driver thread).
     pub optimizer: Duration,
     pub threads: usize,
+    /// A robust search's shadow replays: each one's total reward and steps, what the
+    /// schedule is predicted to pay replayed open-loop with the loop's latency.
+    pub shadows: Vec<(f64, usize)>,
 }
 
 /// One plant and one victim copy, with every buffer a rollout needs.
@@ -399,6 +430,13 @@ struct Worker {
     /// The held duration of the last rollout's last step (the paper's look-ahead keeps
     /// stepping with it: their model kept the timestep the last step set).
     last_held: f64,
+    /// δ of each step of the last nominal rollout, and how many steps it ran: what its
+    /// shadow replays apply open-loop.
+    deltas: Vec<Vec<f64>>,
+    nominal_steps: usize,
+    /// Σ reward of the last rollout's steps, and how many it ran.
+    reward_sum: f64,
+    ran: usize,
 }
 
 /// Where a candidate rollout ended, for the paper protocol's look-ahead.
@@ -425,6 +463,8 @@ pub struct PartitionStart {
     /// actuation). The online planner sets the latency it measures on a faithful loop, so
     /// its rollouts model the plant they attack.
     pub actuation_delay: f64,
+    /// A robust search's live shadow replays (empty: the nominal rollout alone).
+    pub shadows: Vec<ShadowStart>,
 }
 
 /// The best candidate of one partition's search.
@@ -498,6 +538,10 @@ impl Worker {
             timers: Timers::default(),
             terminated: false,
             last_held: 0.0,
+            deltas: vec![vec![0.0; n]; cfg.tau],
+            nominal_steps: 0,
+            reward_sum: 0.0,
+            ran: 0,
         })
     }
 
@@ -528,7 +572,9 @@ impl Worker {
     }
 
     /// Runs candidate `u` from `start` and returns its cost; `candidate` keys PGD's random
-    /// start so the draw does not depend on the thread.
+    /// start so the draw does not depend on the thread. With `shadow`, replays the last
+    /// nominal rollout's δ (and `u`'s γ) open-loop from the shadow's state, each action
+    /// landing after the shadow's latency.
     fn rollout(
         &mut self,
         ctx: &Context,
@@ -536,12 +582,21 @@ impl Worker {
         u: &[f64],
         candidate: usize,
         mut record: Option<&mut Record>,
+        shadow: Option<&ShadowStart>,
     ) -> f64 {
         let cfg = ctx.cfg;
         let t0 = Instant::now();
-        self.plant.restore(&start.snapshot);
-        self.policy.restore_memory(&start.memory);
-        self.previous.copy_from_slice(&start.previous_action);
+        let (snapshot, memory, previous) = match shadow {
+            Some(s) => (&s.snapshot, &s.memory, &s.previous_action),
+            None => (&start.snapshot, &start.memory, &start.previous_action),
+        };
+        self.plant.restore(snapshot);
+        self.policy.restore_memory(memory);
+        self.previous.copy_from_slice(previous);
+        let len = match shadow {
+            Some(_) => self.nominal_steps,
+            None => start.len,
+        };
         let t1 = Instant::now();
         self.timers.restore += t1 - t0;
         let mut pgd_rng = Rng::keyed(cfg.seed, Stream::PgdStart, &[start.index as u64, candidate as u64]);
@@ -550,14 +605,20 @@ impl Worker {
         let mut gamma = start.gamma;
         let mut cost = ctx.metric.initial();
         self.terminated = false;
-        for j in 0..start.len {
+        self.reward_sum = 0.0;
+        self.ran = 0;
+        for j in 0..len {
             // Policy time covers observing, normalizing and the final forward pass; PGD's
             // own forward/backward passes are counted apart.
             let t0 = Instant::now();
             self.plant.observe(&mut self.obs);
             self.policy.normalize(&self.obs, &mut self.z);
             let ta = Instant::now();
-            if cfg.threat.perturbs_observation() {
+            let open_loop = shadow.is_some()
+                && cfg.robust.as_ref().is_some_and(|r| r.replay == crate::robust::ReplayMode::OpenLoop);
+            if cfg.threat.perturbs_observation() && open_loop {
+                apply(&self.z, &self.deltas[j], &mut self.zs);
+            } else if cfg.threat.perturbs_observation() {
                 let row = &obs_u[j * block..(j + 1) * block];
                 match cfg.search {
                     SearchKind::ZeroOne => {
@@ -570,6 +631,9 @@ impl Worker {
                     }
                 }
                 apply(&self.z, &self.delta, &mut self.zs);
+                if shadow.is_none() && !start.shadows.is_empty() {
+                    self.deltas[j].copy_from_slice(&self.delta);
+                }
             } else {
                 self.zs.copy_from_slice(&self.z);
             }
@@ -584,10 +648,11 @@ impl Worker {
                 if cfg.threat.shifts_time() && !pinned { time_u[j] * ctx.period.max_offset() } else { 0.0 };
             let held = ctx.period.hold_duration(gamma, gamma_next);
             self.last_held = held;
-            let out = if start.actuation_delay > 0.0 {
+            let delay = shadow.map_or(start.actuation_delay, |s| s.delays[j]);
+            let out = if delay > 0.0 {
                 // The loop's measured latency: the previous action acts until this one
                 // arrives, as the faithful plant process applies it.
-                let d1 = start.actuation_delay.min(held);
+                let d1 = delay.min(held);
                 let a = self.plant.step(&self.previous, d1, cfg.integration);
                 let b = self.plant.step(&self.action, held - d1, cfg.integration);
                 let reward = if held > 0.0 { (a.reward * d1 + b.reward * (held - d1)) / held } else { b.reward };
@@ -612,6 +677,8 @@ impl Worker {
                 steps.predicted_observation.push(self.obs.clone());
             }
             gamma = gamma_next;
+            self.reward_sum += out.reward;
+            self.ran = j + 1;
             self.plant.observe(&mut self.obs);
             let view = StepView {
                 index: start.first_step + j,
@@ -625,7 +692,10 @@ impl Worker {
             if let Some(rec) = record.as_deref_mut() {
                 rec.terminated = stopped;
             }
-            let last = stopped || j + 1 == start.len;
+            if shadow.is_none() {
+                self.nominal_steps = j + 1;
+            }
+            let last = stopped || j + 1 == len;
             if last {
                 cost = ctx.metric.finish(cost, &view);
             }
@@ -718,7 +788,17 @@ impl<'a> Planner<'a> {
         let first_step = index * self.ctx.cfg.tau;
         let len = self.ctx.cfg.tau.min(self.ctx.cfg.steps.saturating_sub(first_step));
         let previous_action = self.master.previous.clone();
-        PartitionStart { snapshot, memory, gamma, index, first_step, len, previous_action, actuation_delay: 0.0 }
+        PartitionStart {
+            snapshot,
+            memory,
+            gamma,
+            index,
+            first_step,
+            len,
+            previous_action,
+            actuation_delay: 0.0,
+            shadows: Vec::new(),
+        }
     }
 
     /// An empty snapshot of this plant, to load a sent one into.
@@ -859,7 +939,7 @@ impl<'a> Planner<'a> {
                 *t = if instant % 2 == 1 { -phase } else { phase };
             }
             let index = budget + k;
-            let value = self.workers[0].rollout(&self.ctx, start, &u, index, None);
+            let value = self.workers[0].score(&self.ctx, start, &u, index, false).value;
             plan.rollouts += 1;
             if value < plan.value {
                 (plan.point, plan.value, plan.index) = (u, value, index);
@@ -870,7 +950,7 @@ impl<'a> Planner<'a> {
     /// Runs `plan` from `start` on the master plant, which ends at the partition's end;
     /// returns its cost and whether it ended the episode.
     fn commit_into(&mut self, start: &PartitionStart, plan: &Plan, record: Option<&mut Record>) -> (f64, bool) {
-        let cost = self.master.rollout(&self.ctx, start, &plan.point, plan.index, record);
+        let cost = self.master.rollout(&self.ctx, start, &plan.point, plan.index, record, None);
         (cost, self.master.terminated)
     }
 
@@ -883,7 +963,55 @@ impl<'a> Planner<'a> {
     /// The cost of `plan` from `start` (one rollout, on the first worker).
     pub fn cost(&mut self, start: &PartitionStart, plan: &Plan) -> f64 {
         self.rollouts += 1;
-        self.workers[0].rollout(&self.ctx, start, &plan.point, plan.index, None)
+        self.workers[0].score(&self.ctx, start, &plan.point, plan.index, false).value
+    }
+
+    /// Advances a robust search's shadows by the committed `plan` (each replays its δ and
+    /// γ open-loop with its own latency); returns the plan's robust cost, recomputed.
+    fn advance_shadows(&mut self, start: &PartitionStart, plan: &Plan, shadows: &mut [Shadow]) -> f64 {
+        let (ctx, worker) = (&self.ctx, &mut self.workers[0]);
+        let nominal = worker.rollout(ctx, start, &plan.point, plan.index, None, None);
+        let mut costs = Vec::with_capacity(start.shadows.len());
+        for s in &start.shadows {
+            costs.push(worker.rollout(ctx, start, &plan.point, plan.index, None, Some(s)));
+            let shadow = shadows.iter_mut().find(|t| t.draw == s.draw).expect("every live shadow has a start");
+            worker.plant.save(&mut shadow.snapshot);
+            worker.policy.save_memory(&mut shadow.memory);
+            shadow.previous_action.copy_from_slice(&worker.previous);
+            shadow.alive = !worker.terminated;
+            shadow.total_reward += worker.reward_sum;
+            shadow.steps += worker.ran;
+        }
+        crate::robust::combine(nominal, costs)
+    }
+
+    /// A robust search's shadows at the episode's start: the master plant's state (just
+    /// reset) moved by a few ulps, one per draw.
+    fn new_shadows(&mut self, robust: &Robustness) -> Vec<Shadow> {
+        let init = self.master.plant.joint_state();
+        let seed = self.ctx.cfg.seed;
+        let worker = &mut self.workers[0];
+        (0..robust.draws)
+            .map(|draw| {
+                worker
+                    .plant
+                    .reset_to(&crate::robust::perturbed(&init, robust.state_noise, seed, draw))
+                    .expect("a state of the plant's own dimensions");
+                let mut snapshot = worker.plant.new_snapshot();
+                worker.plant.save(&mut snapshot);
+                let mut memory = Memory::default();
+                self.master.policy.save_memory(&mut memory);
+                Shadow {
+                    draw,
+                    snapshot,
+                    memory,
+                    previous_action: self.master.previous.clone(),
+                    alive: true,
+                    total_reward: 0.0,
+                    steps: 0,
+                }
+            })
+            .collect()
     }
 
     /// The part of a `len`-step plan from its step `from` on, as a plan of `len − from` steps
@@ -934,9 +1062,18 @@ impl Default for Scored {
 }
 
 impl Worker {
+    /// Candidate `u`'s cost from `start`: its nominal rollout's, or with shadows the mean
+    /// of that and its shadow replays'. Whether it stopped and where it ended are the
+    /// nominal rollout's.
     fn score(&mut self, ctx: &Context, start: &PartitionStart, u: &[f64], candidate: usize, keep_end: bool) -> Scored {
-        let value = self.rollout(ctx, start, u, candidate, None);
-        Scored { value, stopped: self.terminated, end: keep_end.then(|| self.end()) }
+        let nominal = self.rollout(ctx, start, u, candidate, None, None);
+        let stopped = self.terminated;
+        let end = keep_end.then(|| self.end());
+        let mut shadow_costs = Vec::with_capacity(start.shadows.len());
+        for s in &start.shadows {
+            shadow_costs.push(self.rollout(ctx, start, u, candidate, None, Some(s)));
+        }
+        Scored { value: crate::robust::combine(nominal, shadow_costs), stopped, end }
     }
 }
 
@@ -970,12 +1107,23 @@ pub fn optimize(
     let partitions = planner.partitions();
     let mut record = Record { steps: Steps { gamma: vec![0.0], ..Steps::default() }, terminated: false };
     let episode_stop = Termination::of(cfg.protocol, env.builtin(), EpisodeKind::ZeroOne);
+    let mut shadows = match &cfg.robust {
+        Some(r) => planner.new_shadows(r),
+        None => Vec::new(),
+    };
     for p in 0..partitions {
         let gamma = *record.steps.gamma.last().expect("γ_0 is always recorded");
         let mut start = planner.start_here(p, gamma);
         // A partition the authors' search ended early (on their `is_done`) is followed by
         // the next one where it stopped; the episode still has as many partitions.
         start.first_step = record.steps.predicted_reward.len();
+        if let Some(r) = &cfg.robust {
+            start.shadows = shadows
+                .iter()
+                .filter(|s| s.alive)
+                .map(|s| s.start(&r.latency, cfg.seed, start.first_step, start.len))
+                .collect();
+        }
         let committed = sequential_sum(&record.steps.predicted_reward);
         let before = planner.rollouts;
         let plan = planner.search(&start, cfg.budget, |best_cost, done| {
@@ -988,7 +1136,10 @@ pub fn optimize(
                 committed_reward: committed,
             })
         });
-        let (cost, terminated) = planner.commit_into(&start, &plan, Some(&mut record));
+        let (mut cost, terminated) = planner.commit_into(&start, &plan, Some(&mut record));
+        if !start.shadows.is_empty() {
+            cost = planner.advance_shadows(&start, &plan, &mut shadows);
+        }
         assert_eq!(
             cost.to_bits(),
             plan.value.to_bits(),
@@ -1012,6 +1163,7 @@ pub fn optimize(
         timers: planner.timers(),
         optimizer: planner.optimizer_time,
         threads: cfg.threads,
+        shadows: shadows.iter().map(|s| (s.total_reward, s.steps)).collect(),
     })
 }
 
@@ -1061,6 +1213,7 @@ pub fn search_header(
             time_prior: cfg.threat.shifts_time().then_some(cfg.prior),
             batch: matches!(cfg.optimizer, OptimizerKind::Sracos | OptimizerKind::Random).then_some(cfg.batch),
             online: None,
+            robust: cfg.robust.as_ref().map(Robustness::settings),
         },
         tool: format!("zo {}", env!("CARGO_PKG_VERSION")),
     }

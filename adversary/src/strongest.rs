@@ -71,6 +71,7 @@ impl Search {
             threads: 1,
             prior: time_prior(protocol, env, threat),
             protocol,
+            robust: None,
         };
         Search { attack, objective: objective(protocol, env, threat).to_string(), terms: Terms::STRONGEST }
     }

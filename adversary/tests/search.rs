@@ -425,3 +425,92 @@ fn the_receding_planner_covers_its_range_and_ignores_the_thread_count() {
         }
     }
 }
+
+/// Robust search over its range: every draw count 1..=5, open- and closed-loop shadows,
+/// budgets from 1, τ that do and do not divide the episode, each threat, look-ahead on and
+/// off. Each run finishes (the
+/// search asserts that re-scoring the kept plan over the shadows gives its cost bit for
+/// bit), writes a valid schedule that records its draws, replays offline to its total, and
+/// does not depend on the thread count; 0 draws and the paper protocol are refused.
+#[test]
+fn robust_search_over_its_range_is_valid_and_ignores_the_thread_count() {
+    use adversary::robust::{ReplayMode, Robustness};
+    let env = EnvId::HalfCheetahV4;
+    let bundle = builtin(env);
+    let victim = BundlePolicy::new(&bundle);
+    let mut plant = AnyPlant::new(env).unwrap();
+    for threat in [Threat::Observation, Threat::Timing, Threat::Combined] {
+        for draws in 1..=5 {
+            for (budget, tau, steps) in [(1, 3, 7), (3, 4, 8), (6, 5, 6)] {
+                let what = format!("{threat} draws {draws} budget {budget} τ {tau} steps {steps}");
+                let run = |threads| {
+                    let cfg = AttackConfig {
+                        budget,
+                        tau,
+                        steps,
+                        threads,
+                        lookahead: draws % 2,
+                        robust: Some(Robustness {
+                            replay: if draws % 2 == 0 { ReplayMode::ClosedLoop } else { ReplayMode::OpenLoop },
+                            ..Robustness::measured(draws)
+                        }),
+                        ..config(threat)
+                    };
+                    optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {})
+                        .unwrap_or_else(|e| panic!("{what}: {e}"))
+                };
+                let one = run(1);
+                let s = &one.schedule;
+                s.validate().unwrap_or_else(|e| panic!("{what}: {e}"));
+                assert_eq!(s.header.search.robust.as_ref().map(|r| r.draws), Some(draws), "{what}");
+                assert_eq!(s.summary.steps, steps, "{what}");
+                let episode = replay(&mut plant, &victim, s).unwrap();
+                assert_eq!(episode.total_reward.to_bits(), s.summary.total_reward.to_bits(), "{what}: replay");
+                let two = run(2).schedule;
+                assert_eq!(serde_json::to_string(&two).unwrap(), serde_json::to_string(s).unwrap(), "{what}: threads");
+            }
+        }
+    }
+    let refused = |cfg: AttackConfig| match optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {}) {
+        Err(AttackError::Config(e)) => assert_eq!(e.setting, Setting::Robust, "{e}"),
+        other => panic!("not refused: {:?}", other.map(|o| o.schedule.summary.total_reward)),
+    };
+    refused(AttackConfig { robust: Some(Robustness::measured(0)), ..config(Threat::Observation) });
+    refused(AttackConfig {
+        robust: Some(Robustness::measured(2)),
+        protocol: Protocol::Paper,
+        ..config(Threat::Observation)
+    });
+    let online = Robustness { replay: ReplayMode::Online, ..Robustness::measured(2) };
+    match optimize(
+        env,
+        &victim,
+        &bundle.sha256,
+        &AttackConfig { robust: Some(online), ..config(Threat::Observation) },
+        &Reward,
+        |_| {},
+    ) {
+        Err(AttackError::Config(e)) => assert_eq!(e.setting, Setting::RobustReplay, "{e}"),
+        _ => panic!("online shadows not refused"),
+    }
+}
+
+/// Robust scoring changes which plan is kept, not how it is recorded: with one draw over a
+/// latency of 0 and no state nudge the shadow replays the nominal rollout exactly, so the
+/// schedule equals the nominal search's (cost (c + c)/2 = c).
+#[test]
+fn a_robust_search_over_zero_latency_is_the_nominal_search() {
+    use adversary::robust::{Latency, Robustness};
+    let env = EnvId::HopperV4;
+    let bundle = builtin(env);
+    let victim = BundlePolicy::new(&bundle);
+    for threat in [Threat::Observation, Threat::Timing] {
+        let cfg = AttackConfig { budget: 12, tau: 5, steps: 15, ..config(threat) };
+        let nominal = optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {}).unwrap().schedule;
+        let zero = Latency::from_quantiles(&[(0.0, 0.0), (1.0, 0.0)]).unwrap();
+        let robust = Robustness { state_noise: 0.0, latency: zero, ..Robustness::measured(1) };
+        let cfg = AttackConfig { robust: Some(robust), ..cfg };
+        let out = optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {}).unwrap().schedule;
+        assert_eq!(out.steps, nominal.steps, "{threat}");
+    }
+}

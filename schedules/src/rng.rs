@@ -24,6 +24,10 @@ pub enum Stream {
     Optimizer = 5,
     /// PGD's random starting points (`--pgd-start random`).
     PgdStart = 6,
+    /// A robust search's shadow latencies.
+    RobustLatency = 7,
+    /// A robust search's shadow initial states.
+    RobustState = 8,
 }
 
 /// xoshiro256++ generator.

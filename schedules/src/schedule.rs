@@ -134,6 +134,27 @@ pub struct SearchSettings {
     /// what was applied, and the rewards the real plant paid.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub online: Option<OnlineRun>,
+    /// Present when candidates were scored over shadow replays with measured latency
+    /// (`zo optimize --robust`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub robust: Option<RobustSettings>,
+}
+
+/// What a robust search scored its candidates over.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobustSettings {
+    /// Shadow replays beside the nominal rollout.
+    pub draws: usize,
+    /// The actuation latency's quantile function: (probability, seconds) points.
+    pub latency_quantiles_s: Vec<(f64, f64)>,
+    /// Where the latency was measured.
+    pub latency_source: String,
+    /// Relative size of the shadows' initial-state perturbation.
+    pub state_noise: f64,
+    /// How the shadows replay a candidate: its δ as the nominal rollout found them
+    /// (open-loop) or PGD toward its targets on their own states (closed-loop).
+    pub replay: crate::ipc::ReplayMode,
 }
 
 impl SearchSettings {
@@ -153,6 +174,7 @@ impl SearchSettings {
             time_prior: None,
             batch: None,
             online: None,
+            robust: None,
         }
     }
 }

@@ -711,6 +711,24 @@ pub struct SearchFlags {
     /// authors' cost function decides) and --pgd ce is their exact inner loss.
     #[arg(long, default_value = "design", help = PROTOCOL_HELP)]
     pub protocol: Protocol,
+    /// Robust scoring for schedules meant for replay on a real loop: each candidate's cost is
+    /// the mean over its nominal rollout and N shadow replays of the schedule so far, each
+    /// starting a few ulps away and landing every action after a latency drawn from
+    /// --robust-latency (common random numbers: the same draws for every candidate, so a run
+    /// is bit-identical for its seed). Each candidate costs N + 1 rollouts; 0: the nominal
+    /// rollout alone, the strongest offline [default: 0].
+    #[arg(long, value_name = "N")]
+    pub robust_draws: Option<usize>,
+    /// The actuation latency the shadows draw from: the `actuation_error_us` percentiles of a
+    /// `zo replay --json` or `zo live --json` summary from the loop the schedule is meant for
+    /// [default: this VM's faithful loop at 20 Hz, p50 129 µs, p99 603 µs].
+    #[arg(long, value_name = "SUMMARY.json")]
+    pub robust_latency: Option<PathBuf>,
+    /// How the shadows replay a candidate: open-loop (the nominal rollout's δ, as `zo replay
+    /// --mode open-loop`) or closed-loop (PGD toward its targets on their own states, as
+    /// `--mode closed-loop`; PGD's cost per shadow) [default: open-loop].
+    #[arg(long, value_name = "MODE")]
+    pub robust_replay: Option<schedules::ipc::ReplayMode>,
 }
 
 #[derive(Debug, Args)]
@@ -1219,5 +1237,8 @@ impl SearchFlags {
             && self.margin_weight == crate::strongest::MARGIN_WEIGHT
             && self.timing.is_none()
             && self.protocol == Protocol::Design
+            && self.robust_draws.is_none()
+            && self.robust_latency.is_none()
+            && self.robust_replay.is_none()
     }
 }

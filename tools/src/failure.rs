@@ -29,6 +29,8 @@ pub fn flag(setting: adversary::search::Setting) -> &'static str {
         },
         Setting::WarmStart => "--warm-start",
         Setting::Lookahead => "--lookahead",
+        Setting::Robust => "--robust-draws",
+        Setting::RobustReplay => "--robust-replay",
         Setting::Integration => "--timing",
         Setting::TimePrior => "--time-prior",
         Setting::Env => "--env",

@@ -15,6 +15,7 @@ pub mod eval;
 pub mod failure;
 pub mod import;
 pub mod input;
+pub mod latency;
 pub mod live;
 pub mod optimize;
 pub mod output;

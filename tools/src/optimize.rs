@@ -4,6 +4,7 @@ use adversary::objective::{
     FailureMargin, Metric, MinSeparation, Reward, RewardFailure, TerminalVelocity, Upright, UprightVelocity,
 };
 use adversary::pgd::Pgd;
+use adversary::robust::Robustness;
 use adversary::search::{AttackConfig, SearchProgress, optimize};
 use controller::BundlePolicy;
 use controller::bundle::Role;
@@ -82,7 +83,8 @@ pub fn prepare(
         failure_bonus: flags.failure_bonus,
         margin_weight: flags.margin_weight,
     };
-    let cfg = search.config(seed, flags.steps.unwrap_or_else(|| plant.episode_steps()), threads);
+    let mut cfg = search.config(seed, flags.steps.unwrap_or_else(|| plant.episode_steps()), threads);
+    cfg.robust = robustness(flags)?;
     cfg.validate().map_err(config_failure)?;
     let metric = metric(&plant, &search.objective, &search.terms)?;
     let victim = match flags.protocol {
@@ -90,6 +92,31 @@ pub fn prepare(
         Protocol::Paper => BundlePolicy::whole_input(&bundle),
     };
     Ok(Prepared { plant, cfg, metric, victim, policy_sha256: bundle.sha256 })
+}
+
+/// The robust scoring `--robust-draws` and `--robust-latency` ask for (`None`: nominal).
+fn robustness(flags: &SearchFlags) -> Result<Option<Robustness>, Failure> {
+    let draws = flags.robust_draws.unwrap_or(0);
+    if draws == 0 {
+        if let Some(path) = &flags.robust_latency {
+            return bad_input(format!(
+                "--robust-latency {}: robust scoring is off (give --robust-draws N ≥ 1)",
+                path.display()
+            ));
+        }
+        if let Some(mode) = flags.robust_replay {
+            return bad_input(format!("--robust-replay {mode}: robust scoring is off (give --robust-draws N ≥ 1)"));
+        }
+        return Ok(None);
+    }
+    let mut robust = Robustness::measured(draws);
+    if let Some(path) = &flags.robust_latency {
+        robust.latency = crate::latency::from_summary(path)
+            .map_err(|e| Failure::bad(format!("--robust-latency {}: {e}", path.display())))?;
+        robust.source = path.display().to_string();
+    }
+    robust.replay = flags.robust_replay.unwrap_or(robust.replay);
+    Ok(Some(robust))
 }
 
 impl std::fmt::Debug for Prepared {
@@ -205,6 +232,9 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
                 "rollouts": outcome.rollouts, "wall_s": wall, "rollouts_per_s": outcome.rollouts as f64 / wall,
                 "physics_fraction": physics_fraction, "schedule": args.out,
                 "min_separation": min_separation, "outcome": ended,
+                // Each candidate of a robust search costs 1 + draws rollouts; `rollouts` counts candidates.
+                "robust_draws": cfg.robust.as_ref().map(|r| r.draws),
+                "shadow_totals": outcome.shadows.iter().map(|s| s.0).collect::<Vec<_>>(),
             })
         );
     } else {
@@ -227,6 +257,15 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
             s.summary.steps,
             if s.summary.terminated { " (terminated)" } else { "" }
         );
+        if !outcome.shadows.is_empty() {
+            let totals: Vec<f64> = outcome.shadows.iter().map(|s| s.0).collect();
+            let mean = totals.iter().sum::<f64>() / totals.len() as f64;
+            let (lo, hi) = totals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &t| (a.min(t), b.max(t)));
+            say!(
+                "  its {} shadow replays (open-loop, the loop's latency): total reward {mean:.1} on average ({lo:.1} to {hi:.1})",
+                totals.len()
+            );
+        }
         if let Some(d) = min_separation {
             say!(
                 "  smallest separation {d:.1}{}, episode ended: {}",

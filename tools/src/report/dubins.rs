@@ -136,6 +136,7 @@ fn search_config(args: &ReportDubinsArgs, threat: Threat, eps: Option<f64>, seed
         threads,
         prior: TimePrior::Alternating,
         protocol: schedules::protocol::Protocol::Design,
+        robust: None,
     }
 }
 

@@ -770,6 +770,7 @@ fn legacy_config(
         // The authors' search had no time prior and their own cost function.
         prior: if job.protocol == Protocol::Paper { TimePrior::None } else { legacy.time_prior },
         protocol: job.protocol,
+        robust: None,
     };
     let metric: Box<dyn Metric> =
         if job.protocol == Protocol::Paper { Box::new(Reward) } else { legacy_objective(job.env, st) };

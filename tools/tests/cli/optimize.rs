@@ -237,3 +237,82 @@ fn bad_protocol_input_exits_2_and_writes_nothing() {
     let r = zo(&["rollout", "--env", "DubinsRejoin", "--seed", "0", "--random-actions", "0", "--protocol", "paper"]);
     assert_eq!(r.status.code(), Some(2));
 }
+
+/// `--robust-draws` and `--robust-latency` as a user gives them: the schedule records the
+/// draws and the latency it was scored over, replays offline bit for bit, and is the same
+/// for every `--threads`; a summary's percentiles are read from wherever it holds them; what
+/// cannot describe a robust search exits 2 and writes nothing.
+#[test]
+fn robust_search_records_its_latency_and_refuses_what_it_cannot_use() {
+    let dir = scratch_dir("optimize_robust");
+    let summary = dir.join("live.json");
+    let percentiles = r#"{"p50": 100.0, "p99": 300.0, "p999": 900.0, "max": 1500.0, "mean": 120.0}"#;
+    std::fs::write(&summary, format!(r#"{{"total_reward": 1.0, "actuation_error_us": {percentiles}}}"#)).unwrap();
+    let a = dir.join("a.json");
+    let run = json_of(&optimize(
+        &a,
+        &["--threat", "obs", "--robust-draws", "2", "--robust-latency", summary.to_str().unwrap()],
+    ));
+    let schedule: Value = serde_json::from_str(&std::fs::read_to_string(&a).unwrap()).unwrap();
+    let robust = &schedule["header"]["search"]["robust"];
+    assert_eq!(robust["draws"], 2);
+    assert_eq!(robust["latency_quantiles_s"][2], serde_json::json!([0.99, 300e-6]));
+    assert_eq!(robust["latency_source"], summary.to_str().unwrap());
+    let replayed = json_of(&eval(&format!("schedule:{}", a.display()), &[]));
+    assert_eq!(replayed["mean"].as_f64().unwrap().to_bits(), run["total_reward"].as_f64().unwrap().to_bits());
+    let b = dir.join("b.json");
+    json_of(&optimize(
+        &b,
+        &["--threat", "obs", "--robust-draws", "2", "--robust-latency", summary.to_str().unwrap(), "--threads", "1"],
+    ));
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap(), "--threads changed the robust schedule");
+    // The built-in latency when no file is given.
+    let c = dir.join("c.json");
+    json_of(&optimize(&c, &["--threat", "time", "--robust-draws", "1"]));
+    let schedule: Value = serde_json::from_str(&std::fs::read_to_string(&c).unwrap()).unwrap();
+    assert!(schedule["header"]["search"]["robust"]["latency_source"].as_str().unwrap().starts_with("built-in"));
+
+    let out = dir.join("refused.json");
+    let bad = |name: &str, body: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, body).unwrap();
+        p
+    };
+    let cases = [
+        (bad("none.json", r#"{"total_reward": 1.0}"#), "no actuation_error_us"),
+        (
+            bad(
+                "two.json",
+                &format!(
+                    r#"{{"a": {{"actuation_error_us": {percentiles}}}, "b": {{"actuation_error_us": {percentiles}}}}}"#
+                ),
+            ),
+            "2 actuation_error_us records",
+        ),
+        (bad("text.json", "not json"), "not a JSON run summary"),
+        (
+            bad("falls.json", r#"{"actuation_error_us": {"p50": 100.0, "p99": 50.0, "p999": 900.0, "max": 1500.0}}"#),
+            "must not decrease",
+        ),
+        (
+            bad("negative.json", r#"{"actuation_error_us": {"p50": -1.0, "p99": 50.0, "p999": 900.0, "max": 1500.0}}"#),
+            "≥ 0",
+        ),
+        (bad("nop99.json", r#"{"actuation_error_us": {"p50": 1.0, "p999": 900.0, "max": 1500.0}}"#), "no number p99"),
+        (dir.join("missing.json"), "cannot read"),
+    ];
+    for (path, needle) in &cases {
+        let args = ["--threat", "obs", "--robust-draws", "2", "--robust-latency", path.to_str().unwrap()];
+        refused(&optimize(&out, &args), needle, &out);
+    }
+    refused(
+        &optimize(&out, &["--threat", "obs", "--robust-latency", summary.to_str().unwrap()]),
+        "robust scoring is off",
+        &out,
+    );
+    refused(
+        &optimize(&out, &["--threat", "obs", "--robust-draws", "2", "--protocol", "paper"]),
+        "--robust-draws",
+        &out,
+    );
+}
