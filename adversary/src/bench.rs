@@ -40,6 +40,9 @@ pub struct AttackBench {
     pub bare_physics_us: f64,
     /// total ÷ bare physics.
     pub ratio: f64,
+    /// Shadow replays per candidate of a robust search (0: nominal); the per-rollout figures
+    /// are then per candidate, and bare physics covers every step its rollouts simulate.
+    pub robust_draws: usize,
 }
 
 fn us(d: Duration, n: usize) -> f64 {
@@ -90,5 +93,6 @@ pub fn bench_attack(
         },
         bare_physics_us,
         ratio: total / bare_physics_us,
+        robust_draws: cfg.robust.as_ref().map_or(0, |r| r.draws),
     })
 }

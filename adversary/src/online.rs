@@ -54,6 +54,18 @@ pub enum Planning {
 /// docs/realtime-online.md). `zo replay` raises it where one period fits no search.
 pub const REPLAN_EVERY: usize = 1;
 
+/// The same for the threats that shift time, whose searches have one more dimension per
+/// step and gain more from a larger budget than they lose to a staler state: every 4 steps
+/// (HalfCheetah ATLA, obs+time, seeds 0 and 1, speed 1: 86% / 81% kept every step, 86% / 88%
+/// every 2, 92% / 93% every 3, 100% / 101% every 4, 89% / 82% every 6).
+pub const REPLAN_EVERY_TIMING: usize = 4;
+
+/// The default re-planning interval for `threat`, capped below τ.
+pub fn replan_every(threat: schedules::schedule::Threat, tau: usize) -> usize {
+    let every = if threat.shifts_time() { REPLAN_EVERY_TIMING } else { REPLAN_EVERY };
+    every.min(tau.saturating_sub(1)).max(1)
+}
+
 impl Planning {
     /// Refuses a re-planning interval that leaves no step to plan: 1 ≤ every < τ.
     pub fn check(self, tau: usize) -> Result<(), String> {

@@ -153,8 +153,14 @@ pub struct RobustSettings {
     /// Relative size of the shadows' initial-state perturbation.
     pub state_noise: f64,
     /// How the shadows replay a candidate: its δ as the nominal rollout found them
-    /// (open-loop) or PGD toward its targets on their own states (closed-loop).
+    /// (open-loop, and in records made before it was recorded) or PGD toward its targets
+    /// on their own states (closed-loop).
+    #[serde(default = "open_loop")]
     pub replay: crate::ipc::ReplayMode,
+}
+
+fn open_loop() -> crate::ipc::ReplayMode {
+    crate::ipc::ReplayMode::OpenLoop
 }
 
 impl SearchSettings {

@@ -41,13 +41,25 @@ fn attack(args: BenchAttackArgs) -> CmdResult {
         pgd: Pgd { mode: args.pgd, ..defaults.pgd },
         // The benchmark times the optimizer's own rollouts.
         prior: TimePrior::None,
+        robust: (args.robust_draws > 0).then(|| adversary::robust::Robustness {
+            replay: args.robust_replay,
+            ..adversary::robust::Robustness::measured(args.robust_draws)
+        }),
         ..defaults
     };
     cfg.validate().map_err(config_failure)?;
     if !args.json {
         eprintln!(
-            "benchmarking {} ({} partitions × {} rollouts of τ = {}, one thread)…",
-            args.env, args.partitions, args.budget, args.tau
+            "benchmarking {} ({} partitions × {} {} of τ = {}, one thread)…",
+            args.env,
+            args.partitions,
+            args.budget,
+            if args.robust_draws > 0 {
+                format!("candidates of 1 + {} {} shadow rollouts", args.robust_draws, args.robust_replay)
+            } else {
+                "rollouts".into()
+            },
+            args.tau
         );
     }
     let r = adversary::bench::bench_attack(args.env, &BundlePolicy::new(&bundle), &bundle.sha256, &cfg)
@@ -56,16 +68,18 @@ fn attack(args: BenchAttackArgs) -> CmdResult {
         say!("{}", json!({ "attack": r, "policy": policy }));
     } else {
         let c = &r.per_rollout_us;
+        let unit = if r.robust_draws > 0 { "candidate" } else { "rollout" };
         say!(
-            "{} — {}, threat {}, {} rollouts of {:.1} steps",
+            "{} — {}, threat {}, {} {unit}s of {:.1} steps{}",
             r.env,
             policy.display(),
             r.threat,
             r.rollouts,
-            r.steps_per_rollout
+            r.steps_per_rollout,
+            if r.robust_draws > 0 { format!(" (1 + {} shadow rollouts each)", r.robust_draws) } else { String::new() }
         );
         say!(
-            "  per rollout (µs): physics {:.0}, policy {:.0}, PGD {:.0}, optimizer {:.0}, restore {:.1}, other {:.0}",
+            "  per {unit} (µs): physics {:.0}, policy {:.0}, PGD {:.0}, optimizer {:.0}, restore {:.1}, other {:.0}",
             c.physics,
             c.policy,
             c.pgd,

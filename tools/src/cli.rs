@@ -716,7 +716,11 @@ pub struct SearchFlags {
     /// starting a few ulps away and landing every action after a latency drawn from
     /// --robust-latency (common random numbers: the same draws for every candidate, so a run
     /// is bit-identical for its seed). Each candidate costs N + 1 rollouts; 0: the nominal
-    /// rollout alone, the strongest offline [default: 0].
+    /// rollout alone, the strongest offline [default: 0. Measured with 4 (HalfCheetah obs,
+    /// seed 0, faithful replays at speed 1; docs/realtime-online.md): closed-loop shadows took
+    /// closed-loop replay on Nominal from 54% to 65% of the damage (within the runs' spread),
+    /// open-loop replay and the defended ATLA network did not gain, and the offline damage
+    /// fell 20–62% at ~5× the search time. For a real loop, `zo replay --mode online`].
     #[arg(long, value_name = "N")]
     pub robust_draws: Option<usize>,
     /// The actuation latency the shadows draw from: the `actuation_error_us` percentiles of a
@@ -755,9 +759,9 @@ pub struct ReplayArgs {
     /// open-loop (replay δ_i), closed-loop (PGD online toward the schedule's a*_i) or online
     /// (the adversary process runs the Zero-One search itself with the schedule's settings,
     /// re-planning the τ steps ahead from each state it observes: with faithful actuation at
-    /// speed 1 it kept 98% / 107% of the offline damage (obs, five seeds) on the paper's
-    /// HalfCheetah Nominal / ATLA networks, against 48% / 4% open-loop and 65% / 11%
-    /// closed-loop; the README's real-time table).
+    /// speed 1 it kept 98% / 107% of the offline damage (obs, five seeds; obs+time 100% /
+    /// 99%) on the paper's HalfCheetah Nominal / ATLA networks, against 48% / 4% open-loop and
+    /// 65% / 11% closed-loop; the README's real-time table).
     #[arg(long, default_value_t = ReplayMode::OpenLoop)]
     pub mode: ReplayMode,
     /// Online: the episode's length (default: the schedule's).
@@ -774,9 +778,12 @@ pub struct ReplayArgs {
     /// Online, receding: re-plan every this many steps, 1 ≤ k < τ. The plan made from the
     /// state at instant i is read at step i + k + 1, so each search has k control periods of
     /// wall time (a larger k buys a larger budget per search with a staler state). Default:
-    /// the smallest k whose wall time fits two rollouts of the search, measured before the
-    /// run (1 on HalfCheetah at speed 1, 2 on Walker2d, whose rollouts take ~4 ms of its 8 ms
-    /// period); 1 in lockstep.
+    /// the smallest k from the threat's own whose wall time fits two rollouts of the search,
+    /// measured before the run. The threat's own is 1 for obs (HalfCheetah ATLA: 122% of the
+    /// damage kept, 117% every 2 steps) and 4 for the threats that shift time (HalfCheetah
+    /// ATLA obs+time, seeds 0 and 1: 86% / 81% every step, 92% / 93% every 3, 100% / 101%
+    /// every 4, 89% / 82% every 6). So obs gets 1 on HalfCheetah at speed 1 and 2 on Walker2d,
+    /// whose rollouts take ~4 ms of its 8 ms period; in lockstep, the threat's own.
     #[arg(long)]
     pub replan_every: Option<usize>,
     /// Online on a faithful loop, partition planning: do not refine the next partition's
@@ -1071,6 +1078,13 @@ pub struct BenchAttackArgs {
     pub partitions: usize,
     #[arg(long, default_value = "targeted")]
     pub pgd: PgdMode,
+    /// Time a robust search (`zo optimize --robust-draws`): each candidate then runs its
+    /// nominal rollout and N shadow replays, and the figures are per candidate.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub robust_draws: usize,
+    /// The robust search's shadows: open-loop or closed-loop (`zo optimize --robust-replay`).
+    #[arg(long, value_name = "MODE", default_value = "open-loop")]
+    pub robust_replay: schedules::ipc::ReplayMode,
     #[arg(long)]
     pub json: bool,
 }

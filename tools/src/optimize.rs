@@ -261,8 +261,9 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
             let totals: Vec<f64> = outcome.shadows.iter().map(|s| s.0).collect();
             let mean = totals.iter().sum::<f64>() / totals.len() as f64;
             let (lo, hi) = totals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &t| (a.min(t), b.max(t)));
+            let replay = cfg.robust.as_ref().map_or(adversary::robust::ReplayMode::OpenLoop, |r| r.replay);
             say!(
-                "  its {} shadow replays (open-loop, the loop's latency): total reward {mean:.1} on average ({lo:.1} to {hi:.1})",
+                "  its {} shadow replays ({replay}, the loop's latency): total reward {mean:.1} on average ({lo:.1} to {hi:.1})",
                 totals.len()
             );
         }

@@ -351,12 +351,15 @@ fn print_summary(args: &LoopRun, s: &RunSummary, counts: Option<&zo_recording::C
         .clone()
         .unwrap_or_else(|| format!("{} replay of {} ({})", s.mode, args.schedule_path.display(), s.env));
     say!("{title}, {} actuation, speed {}:", args.real_time.actuation, args.real_time.speed);
+    // The schedule's offline total is its own victim's: a user's controller has none.
+    let offline = match &args.real_time.controller_cmd {
+        None => format!("offline {:.3}, bit-identical: {}", s.offline_reward, s.bit_identical),
+        Some(_) => "no offline total for your controller: the schedule's is its own victim's".into(),
+    };
     say!(
-        "  total reward {:.3} (offline {:.3}, bit-identical: {}) over {} steps; deadline misses {}, \
+        "  total reward {:.3} ({offline}) over {} steps; deadline misses {}, \
          instants the timing attack moved before an action could arrive {}",
         s.total_reward,
-        s.offline_reward,
-        s.bit_identical,
         s.steps,
         s.deadline_misses,
         s.unreachable_instants
@@ -383,8 +386,13 @@ fn print_summary(args: &LoopRun, s: &RunSummary, counts: Option<&zo_recording::C
         say!(
             "  online search ({}): {} plans, budget {}–{} of {} (fitted to the wall time), {} steps unplanned",
             match args.planning {
-                adversary::online::PlanningKind::Receding =>
-                    format!("receding, every {} step(s)", args.replan_every.unwrap_or(adversary::online::REPLAN_EVERY)),
+                adversary::online::PlanningKind::Receding => format!(
+                    "receding, every {} step(s)",
+                    match online_planning(args) {
+                        adversary::online::Planning::Receding { every } => every,
+                        adversary::online::Planning::Partition { .. } => 0,
+                    }
+                ),
                 adversary::online::PlanningKind::Partition => "partition by partition".to_string(),
             },
             b.len(),
@@ -472,8 +480,10 @@ fn check_online(args: &mut LoopRun, period: &schedules::timing::ControlPeriod) -
     let speed = args.real_time.speed;
     let fits = |every: usize| rollout * 2.0 <= every as f64 * period.dt() / speed * adversary::online::DEADLINE_SHARE;
     if args.planning == adversary::online::PlanningKind::Receding && args.replan_every.is_none() {
-        // The smallest interval whose search fits two rollouts (the largest refused below).
-        args.replan_every = Some((1..cfg.tau).find(|&k| fits(k)).unwrap_or(cfg.tau.saturating_sub(1).max(1)));
+        // The smallest interval from the threat's default whose search fits two rollouts
+        // (the largest refused below).
+        let floor = adversary::online::replan_every(cfg.threat, cfg.tau);
+        args.replan_every = Some((floor..cfg.tau).find(|&k| fits(k)).unwrap_or(cfg.tau.saturating_sub(1).max(1)));
     }
     let planning = online_planning(args);
     // The wall time each search has: k periods (receding), a partition (partition).
@@ -504,9 +514,11 @@ fn check_online(args: &mut LoopRun, period: &schedules::timing::ControlPeriod) -
 /// The online planning a run asks for (refinements only count on a faithful loop in real
 /// time, as the adversary process applies them).
 fn online_planning(args: &LoopRun) -> adversary::online::Planning {
-    use adversary::online::{Planning, PlanningKind, REPLAN_EVERY};
+    use adversary::online::{Planning, PlanningKind};
+    let h = &args.schedule.header;
+    let default = adversary::online::replan_every(h.threat, h.search.tau);
     match args.planning {
-        PlanningKind::Receding => Planning::Receding { every: args.replan_every.unwrap_or(REPLAN_EVERY) },
+        PlanningKind::Receding => Planning::Receding { every: args.replan_every.unwrap_or(default) },
         PlanningKind::Partition => Planning::Partition { refinements: if args.refine { args.refinements } else { 0 } },
     }
 }
@@ -561,8 +573,9 @@ impl ProcessArgs {
         }
         adversary.extend([s("--refinements"), args.refinements.to_string()]);
         adversary.extend([s("--planning"), s(args.planning.as_str())]);
-        let every = args.replan_every.unwrap_or(adversary::online::REPLAN_EVERY);
-        adversary.extend([s("--replan-every"), every.to_string()]);
+        if let adversary::online::Planning::Receding { every } = online_planning(args) {
+            adversary.extend([s("--replan-every"), every.to_string()]);
+        }
         if rt.mcap.is_some() || rt.foxglove.is_some() {
             // The recorder subscribes to the adversary's services too: without this, a recorder
             // that connected first would count as the controller and observation 0 could go out
@@ -691,10 +704,16 @@ fn controller_command(args: &LoopRun, bin: &Path, argv: &[String], policy: &Path
 }
 
 async fn supervise(args: &LoopRun, bins: &[PathBuf; 3], policy: &Path, session: &str) -> CmdResult<RunSummary> {
+    // Watched from before the first process starts, so no stop signal ends zo before it has
+    // stopped them and finished the recording.
+    let mut stops = Stops::new()?;
     let argv = ProcessArgs::new(args, policy);
     let own = |bin: &PathBuf, extra: &[String]| {
         let mut c = Command::new(bin);
         c.args(["--session", session]).args(extra);
+        // Their own process group: a terminal's Ctrl-C reaches zo alone, which stops them
+        // and finishes the recording (they still end with zo: PR_SET_PDEATHSIG).
+        c.process_group(0);
         c
     };
     let plant = Proc::spawn("plant_sim process".into(), own(&bins[0], &argv.plant))?;
@@ -726,25 +745,71 @@ async fn supervise(args: &LoopRun, bins: &[PathBuf; 3], policy: &Path, session: 
         summary
     });
     let mut procs = [plant, controller, adversary];
+    let result = run_to_the_end(&mut procs, &stopping, &mut stops).await;
+    // Every child is waited for on every path, so none outlives zo as a zombie.
+    for p in &mut procs {
+        if matches!(p.child.try_wait(), Ok(None)) {
+            let _ = p.child.start_kill();
+        }
+        let _ = tokio::time::timeout(Duration::from_secs(5), p.child.wait()).await;
+    }
+    result?;
+    group.ok = true;
+    let text = reader.await.runtime("adversary output")?;
+    serde_json::from_str(text.trim()).runtime("the adversary's summary does not read as one")
+}
+
+/// The signals that stop a run: SIGINT (Ctrl-C), SIGTERM (`kill`, `timeout`, systemd,
+/// `docker stop`) and SIGHUP (a closed terminal).
+struct Stops {
+    interrupt: tokio::signal::unix::Signal,
+    term: tokio::signal::unix::Signal,
+    hangup: tokio::signal::unix::Signal,
+}
+
+impl Stops {
+    fn new() -> CmdResult<Stops> {
+        use tokio::signal::unix::{SignalKind, signal};
+        Ok(Stops {
+            interrupt: signal(SignalKind::interrupt()).runtime("cannot watch for SIGINT")?,
+            term: signal(SignalKind::terminate()).runtime("cannot watch for SIGTERM")?,
+            hangup: signal(SignalKind::hangup()).runtime("cannot watch for SIGHUP")?,
+        })
+    }
+
+    /// The name of the first stop signal to arrive.
+    async fn next(&mut self) -> &'static str {
+        tokio::select! {
+            _ = self.interrupt.recv() => "SIGINT",
+            _ = self.term.recv() => "SIGTERM",
+            _ = self.hangup.recv() => "SIGHUP",
+        }
+    }
+}
+
+/// Waits for the run's end: the adversary's exit, with the plant and the controller done
+/// on its stop messages. A stop signal ends the run (exit 1 and, with --mcap, a finished
+/// recording); so does any process that exits otherwise.
+async fn run_to_the_end(procs: &mut [Proc; 3], stopping: &AtomicBool, stops: &mut Stops) -> CmdResult {
     let mut done = [false; 3];
     // A process that exits 0 after the adversary has said it is stopping is done (the plant
     // and the controller end on its stop messages, possibly before it has exited); any
     // other exit stops the rest (kill_on_drop).
     while !done[2] {
-        let [p, c, a] = &mut procs;
+        let [p, c, a] = &mut *procs;
         let (k, status) = tokio::select! {
             s = a.child.wait(), if !done[2] => (2, s),
             s = p.child.wait(), if !done[0] => (0, s),
             s = c.child.wait(), if !done[1] => (1, s),
-            _ = tokio::signal::ctrl_c() => {
-                return Err(Failure::Runtime(anyhow::anyhow!("interrupted; all three processes were stopped")));
+            name = stops.next() => {
+                return Err(Failure::Runtime(anyhow::anyhow!("interrupted by {name}; all three processes were stopped")));
             }
         };
         let status = status.runtime(procs[k].name.clone())?;
         if !status.success() {
             return Err(procs[k].failed(status, "exited early").await);
         }
-        if k != 2 && !stopped(&stopping).await {
+        if k != 2 && !stopped(stopping).await {
             return Err(procs[k].failed(status, "exited before the run's end").await);
         }
         done[k] = true;
@@ -762,9 +827,7 @@ async fn supervise(args: &LoopRun, bins: &[PathBuf; 3], policy: &Path, session: 
             }
         }
     }
-    group.ok = true;
-    let text = reader.await.runtime("adversary output")?;
-    serde_json::from_str(text.trim()).runtime("the adversary's summary does not read as one")
+    Ok(())
 }
 
 /// The user's controller's process group, ended with the run: SIGTERM after a run that

@@ -173,6 +173,28 @@ fn bench_plant_prints_figures_as_json() {
     assert!(row["steps_per_s"].as_f64().unwrap() > 0.0);
 }
 
+/// `zo bench attack` times a robust search per candidate: every figure finite, the bare
+/// physics floor covering the shadows' steps too (so about 1 + N times the nominal's).
+#[test]
+fn bench_attack_times_the_robust_search_per_candidate() {
+    let run = |extra: &[&str]| {
+        let mut args = vec!["bench", "attack", "--budget", "6", "--partitions", "1", "--tau", "5", "--json"];
+        args.extend(extra);
+        json_of(&zo(&args))["attack"].clone()
+    };
+    let nominal = run(&[]);
+    let robust = run(&["--robust-draws", "3", "--robust-replay", "closed-loop"]);
+    assert_eq!(nominal["robust_draws"], 0);
+    assert_eq!(robust["robust_draws"], 3);
+    for r in [&nominal, &robust] {
+        for key in ["ratio", "bare_physics_us", "steps_per_rollout"] {
+            assert!(r[key].as_f64().unwrap().is_finite() && r[key].as_f64().unwrap() > 0.0, "{key}: {r}");
+        }
+    }
+    let steps = |r: &serde_json::Value| r["steps_per_rollout"].as_f64().unwrap();
+    assert!(steps(&robust) > 3.0 * steps(&nominal), "{} vs {}", steps(&robust), steps(&nominal));
+}
+
 /// A missing or altered MJCF model is a set-up problem: exit 1, and say what to run.
 #[test]
 fn missing_or_tampered_models_say_what_to_run() {

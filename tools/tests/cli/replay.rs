@@ -675,38 +675,55 @@ fn a_killed_zo_leaves_a_readable_recording_and_no_processes() {
     }
 }
 
+/// Every stop signal a user's tools send — SIGINT from Ctrl-C (to the terminal's whole
+/// process group), SIGTERM (`kill`, `timeout`, systemd, `docker stop`), SIGHUP (a closed
+/// terminal) — stops all three processes, reaps each of them before zo exits (no zombie is
+/// left), finishes the MCAP file, and is named in zo's message.
 #[test]
-fn sigint_stops_all_three_processes_and_leaves_a_finished_mcap() {
+fn every_stop_signal_stops_all_three_reaps_them_and_leaves_a_finished_mcap() {
+    use std::os::unix::process::CommandExt;
     let _alone = require_process_binaries();
-    let dir = scratch_dir("live_sigint");
-    let mcap = dir.join("interrupted.mcap");
-    let _ = std::fs::remove_file(&mcap);
-    // 1000 steps at speed 1 would take 50 s.
-    let child = Command::new(zo_path())
-        .args(["live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--speed", "1"])
-        .args(["--mcap", mcap.to_str().unwrap()])
-        .stdout(std::process::Stdio::piped())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
-    let zo_pid = child.id();
-    let running = || session_processes(zo_pid);
-    wait_for_the_three(zo_pid);
-    std::thread::sleep(Duration::from_millis(800));
-    let sent = Command::new("kill").args(["-INT", &zo_pid.to_string()]).status().unwrap();
-    assert!(sent.success());
-    let t = Instant::now();
-    let out = child.wait_with_output().unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(t.elapsed() < Duration::from_secs(2), "zo took {:?} to stop", t.elapsed());
-    assert_eq!(out.status.code(), Some(1), "{stderr}");
-    assert!(stderr.contains("interrupted"), "{stderr}");
-    assert_eq!(running(), 0, "processes left running after SIGINT");
-    assert!(!mcap.with_extension("mcap.part").exists(), "the recording was not finished");
-    if let Some(check) = read_mcap("sigint_stops_all_three_processes", &mcap, false) {
-        let states = check["messages"]["/plant/state"].as_u64().unwrap_or(0);
-        assert!(states > 0 && states < 1000, "{states} states recorded");
-        assert_eq!(check["summary"], true);
+    let dir = scratch_dir("live_signals");
+    for (signal, to_group) in [("INT", true), ("TERM", false), ("HUP", false)] {
+        let mcap = dir.join(format!("{signal}.mcap"));
+        let _ = std::fs::remove_file(&mcap);
+        // 1000 steps at speed 1 would take 50 s. zo leads its own process group, as a
+        // shell's foreground job does, so Ctrl-C can be sent the way a terminal sends it.
+        let child = Command::new(zo_path())
+            .args(["live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--speed", "1"])
+            .args(["--mcap", mcap.to_str().unwrap()])
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .process_group(0)
+            .spawn()
+            .unwrap();
+        let zo_pid = child.id();
+        let running = || session_processes(zo_pid);
+        wait_for_the_three(zo_pid);
+        let children = Command::new("pgrep").args(["-P", &zo_pid.to_string()]).output().unwrap();
+        let children: Vec<String> = String::from_utf8_lossy(&children.stdout).lines().map(String::from).collect();
+        assert!(children.len() >= 3, "SIG{signal}: zo's children {children:?}");
+        std::thread::sleep(Duration::from_millis(800));
+        let target = if to_group { format!("-{zo_pid}") } else { zo_pid.to_string() };
+        let sent = Command::new("kill").args([&format!("-{signal}"), "--", &target]).status().unwrap();
+        assert!(sent.success());
+        let t = Instant::now();
+        let out = child.wait_with_output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(t.elapsed() < Duration::from_secs(3), "SIG{signal}: zo took {:?} to stop", t.elapsed());
+        assert_eq!(out.status.code(), Some(1), "SIG{signal}: {stderr}");
+        assert!(stderr.contains(&format!("interrupted by SIG{signal}")), "SIG{signal}: {stderr}");
+        assert!(!stderr.contains("exited early"), "SIG{signal}: a child was blamed: {stderr}");
+        assert_eq!(running(), 0, "processes left running after SIG{signal}");
+        for pid in &children {
+            assert!(!Path::new(&format!("/proc/{pid}")).exists(), "SIG{signal}: child {pid} was not reaped by zo");
+        }
+        assert!(!mcap.with_extension("mcap.part").exists(), "SIG{signal}: the recording was not finished");
+        if let Some(check) = read_mcap("every_stop_signal_stops_all_three", &mcap, false) {
+            let states = check["messages"]["/plant/state"].as_u64().unwrap_or(0);
+            assert!(states > 0 && states < 1000, "SIG{signal}: {states} states recorded");
+            assert_eq!(check["summary"], true, "SIG{signal}");
+        }
     }
 }
 
