@@ -41,8 +41,8 @@ run replay --schedule "$out/schedule-obs+time.json" --policy builtin --speed 5 -
 echo "ideal actuation (each action applied at its scheduled instant) reproduces the offline total bit for"
 echo "bit; faithful applies each action at its measured arrival, so this machine's latency acts on the plant."
 echo "== online: the adversary process runs the Zero-One search itself, re-planning the 20 steps ahead from"
-echo "   each state it observes on the faithful loop (receding horizon; each search fitted to the 10 ms"
-echo "   a step lasts at speed 5) =="
+echo "   the state it observes on the faithful loop every 4 steps (receding horizon, the default for a"
+echo "   threat that shifts time; each search fitted to the 40 ms four steps last at speed 5) =="
 run replay --schedule "$out/schedule-obs+time.json" --policy builtin --speed 5 --actuation faithful --mode online \
   --save-schedule "$out/online-applied.json"
 echo
