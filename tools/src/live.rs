@@ -18,6 +18,11 @@ use crate::replay::{LoopRun, check_real_time, run_loop};
 
 pub const ATTACKS: &str = "none, random-obs, zhang:ADVERSARY.onnx, random-jitter, alternating-jitter or zero-one";
 
+/// How fast the loop runs, in words.
+fn pace(speed: f64) -> String {
+    if speed == 0.0 { "in lockstep (speed 0)".into() } else { format!("at speed {speed}") }
+}
+
 pub fn run(args: LiveArgs) -> CmdResult {
     if args.attack == "zero-one" {
         return zero_one(args);
@@ -48,6 +53,16 @@ pub fn run(args: LiveArgs) -> CmdResult {
         check_writable("--save-schedule", path)?;
     }
     check_real_time(&args.real_time, &plant.period())?;
+    // The offline pass of a long episode takes seconds: say what is happening (stderr, so
+    // --json's stdout stays one object).
+    eprintln!(
+        "zo live: {steps} steps of {} under {} from seed {}: the episode runs offline first (it fixes the \
+         attack's offsets and δ and the reward to compare), then on the three real-time processes {}",
+        args.env,
+        args.attack,
+        args.seed,
+        pace(args.real_time.speed)
+    );
     let schedule =
         baseline_schedule(&mut plant, &BundlePolicy::new(&victim), &victim.sha256, &attack, args.seed, steps);
     let (path, temporary) = match &args.save_schedule {
@@ -108,6 +123,14 @@ fn zero_one(args: LiveArgs) -> CmdResult {
     }
     check_real_time(&args.real_time, &plant.period())?;
     let policy = BundlePolicy::new(&victim);
+    eprintln!(
+        "zo live: online Zero-One ({}) on {} from seed {}: the offline search runs first (the record \
+         the run's damage is compared with), then the search online on the three real-time processes {}",
+        args.threat,
+        args.env,
+        args.seed,
+        pace(args.real_time.speed)
+    );
     let outcome =
         optimize(&args.env, &policy, &victim.sha256, &cfg, metric.as_ref(), |_| {}).map_err(attack_failure)?;
     let path = std::env::temp_dir().join(format!("zo-live-offline-{}.json", std::process::id()));
