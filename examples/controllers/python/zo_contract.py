@@ -78,10 +78,35 @@ class ContractError(Exception):
     pass
 
 
-class ControllerLink:
-    """One controller's connection to a run, configured from the environment zo gives it."""
+PR_SET_TIMERSLACK = 29  # <linux/prctl.h>
 
-    def __init__(self, env=os.environ, contract_version=CONTRACT_VERSION, claimed_obs_width=None):
+
+def tune_current_thread(env=os.environ):
+    """Tunes the calling thread as the built-in processes tune theirs (schedules/IPC.md, "The
+    real-time thread"): 1 ns timer slack (Linux's default of 50 µs makes a sleep end up to
+    50 µs late), pinned to ZO_CPU when zo gives one, SCHED_FIFO 50 where permitted. Returns
+    whether SCHED_FIFO was granted. Threads started afterwards inherit the policy, so start
+    helper threads first."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    zero = ctypes.c_ulong(0)
+    libc.prctl(PR_SET_TIMERSLACK, ctypes.c_ulong(1), zero, zero, zero)
+    if env.get("ZO_CPU"):
+        os.sched_setaffinity(0, {int(env["ZO_CPU"])})
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+        return True
+    except PermissionError:
+        return False  # not permitted: the ordinary policy, as the built-in processes keep then
+
+
+class ControllerLink:
+    """One controller's connection to a run, configured from the environment zo gives it.
+    Like the C library's zo_connect, it tunes the thread that creates it first
+    (`tune_current_thread`; `tune=False` leaves the thread as it is)."""
+
+    def __init__(self, env=os.environ, contract_version=CONTRACT_VERSION, claimed_obs_width=None, tune=True):
+        if tune:
+            tune_current_thread(env)
         def var(name):
             if name not in env:
                 raise ContractError(f"environment variable {name} is not set (start this under zo --controller-cmd)")

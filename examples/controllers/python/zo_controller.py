@@ -123,10 +123,12 @@ def main():
     parser.add_argument("--work-us", type=float, default=0.0, help="extra CPU work per action (µs)")
     parser.add_argument("--contract-version", type=int, default=zo_contract.CONTRACT_VERSION,
                         help="the version the hello claims (to see a mismatch refused)")
+    parser.add_argument("--no-tune", action="store_true",
+                        help="leave this thread's scheduling as it is (no SCHED_FIFO 50, no 1 ns timer slack)")
     args = parser.parse_args()
     try:
         policy = Policy(args.policy or os.environ["ZO_POLICY"])
-        link = zo_contract.ControllerLink(contract_version=args.contract_version)
+        link = zo_contract.ControllerLink(contract_version=args.contract_version, tune=not args.no_tune)
         if policy.low.shape[0] != link.act_width:
             raise SystemExit(f"the bundle's actions are {policy.low.shape[0]} wide, the plant's {link.act_width}")
         while (received := link.next()) is not None:
