@@ -258,11 +258,14 @@ struct Stats {
     /// counted apart from `misses`, which are the loop's own lateness.
     unreachable: u64,
     /// CPU time of the plant and the controller over the run (their clocks at the first
-    /// report are the baseline, so start-up does not count).
+    /// report are the baseline, so start-up does not count). The controller's first report
+    /// comes with its first action, which may be late or missing: its baseline and its wall
+    /// time start there, not at state 2.
     plant_cpu_ns: u64,
     controller_cpu_ns: u64,
-    cpu_base: Option<(u64, u64)>,
+    plant_base: Option<u64>,
     wall_base_ns: u64,
+    controller_base: Option<(u64, u64)>,
 }
 
 impl Stats {
@@ -278,8 +281,9 @@ impl Stats {
             unreachable: 0,
             plant_cpu_ns: 0,
             controller_cpu_ns: 0,
-            cpu_base: None,
+            plant_base: None,
             wall_base_ns: 0,
+            controller_base: None,
         }
     }
 
@@ -296,13 +300,19 @@ impl Stats {
     fn record(&mut self, s: &PlantState, state_hop_ns: u64, window_ns: u64, shortened: bool) {
         self.hop(0, s.request_hop_ns);
         self.hop(1, state_hop_ns);
-        // The controller's clock first arrives with state 2 (it reports its previous action's).
+        // The controller's clock first arrives with state 2 at the earliest (it reports its
+        // previous action's), and only once an action has arrived (0 until then).
         if s.seq == 2 {
-            self.cpu_base = Some((s.plant_cpu_ns, s.controller_cpu_ns));
+            self.plant_base = Some(s.plant_cpu_ns);
             self.wall_base_ns = monotonic_ns();
         }
-        if let Some((p, c)) = self.cpu_base {
+        if s.seq >= 2 && self.controller_base.is_none() && s.controller_cpu_ns > 0 {
+            self.controller_base = Some((s.controller_cpu_ns, monotonic_ns()));
+        }
+        if let Some(p) = self.plant_base {
             self.plant_cpu_ns = s.plant_cpu_ns.saturating_sub(p);
+        }
+        if let Some((c, _)) = self.controller_base {
             self.controller_cpu_ns = s.controller_cpu_ns.saturating_sub(c);
         }
         if s.seq > 0 {
@@ -705,8 +715,8 @@ fn summary(
     let offline = schedule.summary.total_reward;
     let mode = if args.learned.is_some() { "learned" } else { args.mode.as_str() };
     let busy = |ns: u64| ns as f64 / wall_ns as f64;
-    let others_wall = monotonic_ns().saturating_sub(stats.wall_base_ns).max(1) as f64;
-    let busy_other = |ns: u64| (stats.wall_base_ns > 0).then(|| ns as f64 / others_wall);
+    let now = monotonic_ns();
+    let busy_since = |ns: u64, since: u64| (since > 0).then(|| ns as f64 / now.saturating_sub(since).max(1) as f64);
     RunSummary {
         env: h.env.clone(),
         mode: mode.into(),
@@ -733,8 +743,8 @@ fn summary(
         busy_fraction: BusyFraction {
             adversary_loop: busy(cpu.0),
             adversary_process: busy(cpu.1),
-            plant: busy_other(stats.plant_cpu_ns),
-            controller: busy_other(stats.controller_cpu_ns),
+            plant: busy_since(stats.plant_cpu_ns, stats.wall_base_ns),
+            controller: stats.controller_base.and_then(|(_, since)| busy_since(stats.controller_cpu_ns, since)),
         },
         wall_s: wall_ns as f64 / 1e9,
         online,

@@ -278,6 +278,43 @@ fn a_controller_that_breaks_the_contract_stops_the_run_naming_it() {
     }
 }
 
+/// A controller that does not answer its first observations (start-up, a slow import) is
+/// not charged for its start-up: its busy share counts from its first action, so it stays a
+/// fraction of a CPU (it read 1.1–11.7 "of a CPU" when the baseline was taken at state 2).
+#[test]
+fn a_controller_that_skips_its_first_answers_gets_a_true_busy_share() {
+    let Some(python) = reference_python_or_skip("a_controller_that_skips_its_first_answers_gets_a_true_busy_share")
+    else {
+        return;
+    };
+    let _alone = require_process_binaries();
+    let dir = scratch_dir("controller_skips");
+    let path = optimize(&dir, "HalfCheetah-v4", "obs", 40);
+    let script = repo_root().join("tools/tests/cli/controllers/misbehaving.py");
+    let pidfile = dir.join("skip.pid");
+    let cmd = format!("'{}' '{}' '{}' skip 3", python.display(), script.display(), pidfile.display());
+    let out = zo(&[
+        "replay",
+        "--schedule",
+        path.to_str().unwrap(),
+        "--policy",
+        "builtin",
+        "--speed",
+        "1",
+        "--actuation",
+        "faithful",
+        "--controller-cmd",
+        &cmd,
+        "--json",
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    let run: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(run["deadline_misses"].as_u64().unwrap() >= 3, "the skipped answers are misses: {run}");
+    let busy = run["busy_fraction"]["controller"].as_f64().unwrap();
+    assert!(busy > 0.0 && busy < 1.0, "controller busy share {busy}: {run}");
+}
+
 #[test]
 fn controller_cmd_is_checked_before_anything_starts() {
     let dir = scratch_dir("controller_flags");

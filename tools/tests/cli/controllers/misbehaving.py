@@ -5,6 +5,7 @@ observation AT, does what MODE says. It writes its pid to PIDFILE first.
 
     misbehaving.py PIDFILE MODE AT
     MODE: exit0 | exit3 | hang | width | nan | stale | version | hello (a hello one observation too wide)
+          | skip (no answer to the observations before AT, then a well-behaved controller)
 """
 
 import os
@@ -29,6 +30,8 @@ def main():
     while (received := link.next()) is not None:
         seq, z, release, arrived = received
         action = [0.0] * link.act_width
+        if mode == "skip" and seq < at:
+            continue
         if seq == at:
             if mode == "exit0":
                 return 0
