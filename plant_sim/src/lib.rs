@@ -47,4 +47,4 @@ pub use mujoco::mujoco_version;
 pub use plant::{InitialState, Plant, Snapshot, StepOutcome, random_actions};
 pub use protocol::{EpisodeKind, Termination, authors_done};
 pub use rollout::{Episode, rollout, rollout_until};
-pub use spec_plant::SpecPlant;
+pub use spec_plant::{MAX_ACT_WIDTH, MAX_OBS_WIDTH, SpecPlant};

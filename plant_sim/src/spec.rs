@@ -386,6 +386,9 @@ fn slice(sim: &Sim, text: &str) -> Result<Slice, String> {
     };
     let (start, end) = match index {
         None => (0, len),
+        Some(ix) if ix.trim().is_empty() => {
+            return Err(format!("`{text}`: an empty index; give an entry, `{head}[i]`, or a slice, `{head}[a:b]`"));
+        }
         Some(ix) => {
             let at = |s: &str, default: usize| -> Result<usize, String> {
                 let s = s.trim();

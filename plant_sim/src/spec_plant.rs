@@ -18,6 +18,11 @@ use crate::plant::{InitialState, Plant, Snapshot, StepOutcome};
 use crate::spec::{LoadedSpec, Map, NoiseKind, Quantity, Source, When, quantity};
 use crate::{EnvId, PlantError};
 
+/// The widest observation and action a spec plant may have: what the real-time messages
+/// carry (`schedules::ipc::MAX_OBS`, `MAX_ACT`; the plant_sim binary asserts they agree).
+pub const MAX_OBS_WIDTH: usize = 384;
+pub const MAX_ACT_WIDTH: usize = 32;
+
 #[derive(Debug, Clone)]
 struct ObsTerm {
     q: Quantity,
@@ -207,6 +212,22 @@ impl Resolver<'_> {
         if !weight.is_finite() {
             return Err(self.err(format!("{}: {weight} is not a finite number", field("weight"))));
         }
+        if let Some(c) = r.constant
+            && !c.is_finite()
+        {
+            return Err(self.err(format!("{}: {c} is not a finite number", field("constant"))));
+        }
+        if let Some(w) = r.ctrl_cost
+            && !(w.is_finite() && w >= 0.0)
+        {
+            let why = "a cost's weight must be a finite number ≥ 0 (the term is subtracted)";
+            return Err(self.err(format!("{}: {w}: {why}", field("ctrl_cost"))));
+        }
+        if let Some(o) = r.offset
+            && !o.is_finite()
+        {
+            return Err(self.err(format!("{}: {o} is not a finite number", field("offset"))));
+        }
         let is_cost = r.ctrl_cost.is_some() || r.square.is_some() || r.norm.is_some();
         if let Some(cap) = r.cap
             && (!is_cost || !(cap >= 0.0))
@@ -262,6 +283,26 @@ impl Resolver<'_> {
             if h.above.is_none() && h.below.is_none() && h.within.is_none() && !h.finite {
                 return Err(self.err(format!("healthy[{i}]: give above, below, within or finite = true")));
             }
+            // ±inf is a bound gymnasium's own ranges use (Hopper's `below = inf`); NaN is none.
+            for (k, v) in [("above", h.above), ("below", h.below), ("within", h.within)] {
+                if let Some(v) = v
+                    && v.is_nan()
+                {
+                    return Err(self.err(format!("healthy[{i}].{k}: NaN is not a bound")));
+                }
+            }
+            if let Some(w) = h.within
+                && !(w > 0.0)
+            {
+                return Err(self.err(format!("healthy[{i}].within: {w} must be > 0 (no value is within it)")));
+            }
+            if let (Some(a), Some(b)) = (h.above, h.below)
+                && !(a < b)
+            {
+                return Err(self.err(format!(
+                    "healthy[{i}]: above {a} and below {b} leave no healthy value (every episode would end at step 1)"
+                )));
+            }
             conditions.push(Condition {
                 q,
                 above: h.above,
@@ -316,15 +357,16 @@ impl Resolver<'_> {
             }
             let away = match (&d.away_from, d.min_distance) {
                 (None, None) => None,
-                (Some(p), Some(r)) if p.len() == n && r >= 0.0 && r.is_finite() => Some((p.clone(), r)),
-                (Some(p), Some(r)) => {
-                    return Err(self.err(format!(
-                        "{}: away_from has {} entries (`{}` has {n}) and min_distance {r} must be ≥ 0",
-                        field("away_from"),
-                        p.len(),
-                        d.of
-                    )));
+                (Some(_), Some(r)) if !(r.is_finite() && r >= 0.0) => {
+                    return Err(self.err(format!("{}: {r} must be a finite number ≥ 0", field("min_distance"))));
                 }
+                (Some(p), Some(_)) if p.len() != n => {
+                    return Err(self.err(format!("{}: {} entries, `{}` has {n}", field("away_from"), p.len(), d.of)));
+                }
+                (Some(p), Some(_)) if p.iter().any(|v| !v.is_finite()) => {
+                    return Err(self.err(format!("{}: {p:?} is not a finite point", field("away_from"))));
+                }
+                (Some(p), Some(r)) => Some((p.clone(), r)),
                 _ => return Err(self.err(format!("{}: give away_from and min_distance together", field("away_from")))),
             };
             // A box that lies wholly within the rejection distance would never finish drawing.
@@ -396,7 +438,18 @@ impl SpecPlant {
         }
         let mut r = Resolver { sim: &sim, path: &spec.path, needs_rne: false, value_quantities: vec![], slots: 0 };
         let obs = r.observation(&file.observation)?;
-        let obs_dim = obs.iter().map(|o| o.q.len()).sum();
+        let obs_dim: usize = obs.iter().map(|o| o.q.len()).sum();
+        if obs_dim > MAX_OBS_WIDTH {
+            return Err(err(format!(
+                "observation: {obs_dim} entries; the real-time messages carry at most {MAX_OBS_WIDTH}"
+            )));
+        }
+        if sim.nu() > MAX_ACT_WIDTH {
+            return Err(err(format!(
+                "mjcf: {} actuators; the real-time messages carry at most {MAX_ACT_WIDTH} actions",
+                sim.nu()
+            )));
+        }
         let terms = file.reward.iter().enumerate().map(|(i, term)| r.reward_term(i, term)).collect::<Result<_, _>>()?;
         let conditions = r.conditions(&file.healthy)?;
         let goal = r.goal(file.reset.goal.as_ref())?;

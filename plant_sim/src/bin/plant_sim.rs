@@ -275,6 +275,7 @@ fn run(args: Args) -> Result<(), Failure> {
     };
     plant.reset_to(&init).map_err(|e| Failure::BadInput(e.into()))?;
     let n = plant.obs_dim();
+    const _: () = assert!(plant_sim::MAX_OBS_WIDTH == MAX_OBS && plant_sim::MAX_ACT_WIDTH == MAX_ACT);
     if n > MAX_OBS {
         return Err(Failure::Runtime(anyhow::anyhow!("{env} observations are {n} wide, messages carry {MAX_OBS}")));
     }

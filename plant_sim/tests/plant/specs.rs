@@ -212,6 +212,60 @@ fn bad_specs_are_refused_naming_the_field() {
             base("time_limit = 0\nobservation = [{ of = \"qpos\" }]"),
             "time_limit: an episode needs at least one step",
         ),
+        // Values that parse but would make every reward or episode wrong.
+        (
+            "nan_cost.toml",
+            base("observation = [{ of = \"qpos\" }]\nreward = [{ ctrl_cost = nan }]"),
+            "reward[0].ctrl_cost: NaN: a cost's weight must be a finite number ≥ 0",
+        ),
+        (
+            "inf_cost.toml",
+            base("observation = [{ of = \"qpos\" }]\nreward = [{ ctrl_cost = inf }]"),
+            "reward[0].ctrl_cost: inf: a cost's weight",
+        ),
+        (
+            "negative_cost.toml",
+            base("observation = [{ of = \"qpos\" }]\nreward = [{ ctrl_cost = -0.1 }]"),
+            "reward[0].ctrl_cost: -0.1: a cost's weight must be a finite number ≥ 0",
+        ),
+        (
+            "nan_constant.toml",
+            base("observation = [{ of = \"qpos\" }]\nreward = [{ constant = nan }]"),
+            "reward[0].constant: NaN is not a finite number",
+        ),
+        (
+            "nan_offset.toml",
+            base("observation = [{ of = \"qpos\" }]\nreward = [{ square = \"qpos[0]\", offset = inf }]"),
+            "reward[0].offset: inf is not a finite number",
+        ),
+        (
+            "nan_bound.toml",
+            base("observation = [{ of = \"qpos\" }]\nhealthy = [{ of = \"qpos[1]\", above = nan }]"),
+            "healthy[0].above: NaN is not a bound",
+        ),
+        (
+            "empty_bound.toml",
+            base("observation = [{ of = \"qpos\" }]\nhealthy = [{ of = \"qpos[1]\", above = 2.0, below = 1.0 }]"),
+            "healthy[0]: above 2 and below 1 leave no healthy value",
+        ),
+        (
+            "within.toml",
+            base("observation = [{ of = \"qpos\" }]\nhealthy = [{ of = \"qpos[1]\", within = 0.0 }]"),
+            "healthy[0].within: 0 must be > 0",
+        ),
+        ("empty_index.toml", base("observation = [{ of = \"qpos[]\" }]"), "`qpos[]`: an empty index"),
+        (
+            "wide.toml",
+            base(&format!("observation = [{}]", vec!["{ of = \"qvel\" }"; 65].join(", "))),
+            "observation: 390 entries; the real-time messages carry at most 384",
+        ),
+        (
+            "min_distance.toml",
+            base(
+                "observation = [{ of = \"qpos\" }]\n[reset]\ndraw = [{ of = \"qpos[0:2]\", low = [0, 0], high = [1, 1], away_from = [0, 0], min_distance = nan }]",
+            ),
+            "reset.draw[0].min_distance: NaN must be a finite number ≥ 0",
+        ),
         (
             "gym.toml",
             "name = \"G\"\nmjcf = \"gymnasium:pusher_v4.xml\"\nframe_skip = 1\nobservation = [{ of = \"qpos\" }]"
