@@ -23,6 +23,10 @@ use crate::{EnvId, PlantError};
 pub const MAX_OBS_WIDTH: usize = 384;
 pub const MAX_ACT_WIDTH: usize = 32;
 
+/// Uniform draws a reset draw's acceptance region must be hit by at least once when the
+/// spec loads (so a reset's expected redraws stay bounded).
+const RESET_PROBE: usize = 100_000;
+
 #[derive(Debug, Clone)]
 struct ObsTerm {
     q: Quantity,
@@ -381,6 +385,29 @@ impl Resolver<'_> {
                 if farthest <= *r {
                     return Err(self.err(format!(
                         "{}: no point of the box is farther than {r} from away_from",
+                        field("min_distance")
+                    )));
+                }
+            }
+            // A sliver of acceptance (min_distance just below the farthest corner) would make
+            // every reset redraw for ever: refuse a region that a fixed probe never hits.
+            if let Some((p, r)) = &away {
+                let mut rng = Rng::new(0, Stream::ResetNoise);
+                let hits = (0..RESET_PROBE)
+                    .filter(|_| {
+                        let dist2: f64 = (0..n)
+                            .map(|j| {
+                                let x = rng.uniform_in(d.low[j], d.high[j]) - p[j];
+                                x * x
+                            })
+                            .sum();
+                        dist2.sqrt() > *r
+                    })
+                    .count();
+                if hits == 0 {
+                    return Err(self.err(format!(
+                        "{}: {r}: the part of the box farther than it from away_from is too small to draw from \
+                         (0 of {RESET_PROBE} uniform draws landed there)",
                         field("min_distance")
                     )));
                 }

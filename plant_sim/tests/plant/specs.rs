@@ -267,6 +267,14 @@ fn bad_specs_are_refused_naming_the_field() {
             "reset.draw[0].min_distance: NaN must be a finite number ≥ 0",
         ),
         (
+            // One ulp below the farthest corner's distance, √2: a sliver no draw would hit.
+            "sliver.toml",
+            base(
+                "observation = [{ of = \"qpos\" }]\n[reset]\ndraw = [{ of = \"qpos[0:2]\", low = [0, 0], high = [1, 1], away_from = [0, 0], min_distance = 1.414213562373095 }]",
+            ),
+            "is too small to draw from (0 of 100000 uniform draws landed there)",
+        ),
+        (
             "gym.toml",
             "name = \"G\"\nmjcf = \"gymnasium:pusher_v4.xml\"\nframe_skip = 1\nobservation = [{ of = \"qpos\" }]"
                 .to_string(),
