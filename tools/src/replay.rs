@@ -665,7 +665,8 @@ fn controller_command(args: &LoopRun, bin: &Path, argv: &[String], policy: &Path
     let rt = &args.real_time;
     let Some(cmd) = &rt.controller_cmd else {
         let mut command = Command::new(bin);
-        command.args(["--session", session]).args(argv);
+        // Its own process group, as the other built-in processes (see `supervise`).
+        command.args(["--session", session]).args(argv).process_group(0);
         return command;
     };
     let mut command = Command::new("/bin/sh");
