@@ -604,6 +604,9 @@ impl Worker {
         let (obs_u, time_u) = u.split_at(start.len * block);
         let mut gamma = start.gamma;
         let mut cost = ctx.metric.initial();
+        // An open-loop shadow applies the nominal rollout's δ; a closed-loop one runs PGD.
+        let replays_delta =
+            shadow.is_some() && cfg.robust.as_ref().is_some_and(|r| r.replay == crate::robust::ReplayMode::OpenLoop);
         self.terminated = false;
         self.reward_sum = 0.0;
         self.ran = 0;
@@ -614,9 +617,7 @@ impl Worker {
             self.plant.observe(&mut self.obs);
             self.policy.normalize(&self.obs, &mut self.z);
             let ta = Instant::now();
-            let open_loop = shadow.is_some()
-                && cfg.robust.as_ref().is_some_and(|r| r.replay == crate::robust::ReplayMode::OpenLoop);
-            if cfg.threat.perturbs_observation() && open_loop {
+            if cfg.threat.perturbs_observation() && replays_delta {
                 apply(&self.z, &self.deltas[j], &mut self.zs);
             } else if cfg.threat.perturbs_observation() {
                 let row = &obs_u[j * block..(j + 1) * block];
