@@ -967,11 +967,15 @@ impl<'a> Planner<'a> {
         self.workers[0].score(&self.ctx, start, &plan.point, plan.index, false).value
     }
 
-    /// Advances a robust search's shadows by the committed `plan` (each replays its δ and
-    /// γ open-loop with its own latency); returns the plan's robust cost, recomputed.
-    fn advance_shadows(&mut self, start: &PartitionStart, plan: &Plan, shadows: &mut [Shadow]) -> f64 {
+    /// Advances a robust search's shadows by the committed `plan` (each replays it with its
+    /// own latency); returns the plan's robust cost, recomputed.
+    /// `nominal`: the commit's cost; the commit's δ rows are what the shadows replay.
+    fn advance_shadows(&mut self, start: &PartitionStart, plan: &Plan, nominal: f64, shadows: &mut [Shadow]) -> f64 {
         let (ctx, worker) = (&self.ctx, &mut self.workers[0]);
-        let nominal = worker.rollout(ctx, start, &plan.point, plan.index, None, None);
+        for (row, committed) in worker.deltas.iter_mut().zip(&self.master.deltas) {
+            row.copy_from_slice(committed);
+        }
+        worker.nominal_steps = self.master.nominal_steps;
         let mut costs = Vec::with_capacity(start.shadows.len());
         for s in &start.shadows {
             costs.push(worker.rollout(ctx, start, &plan.point, plan.index, None, Some(s)));
@@ -1139,7 +1143,7 @@ pub fn optimize(
         });
         let (mut cost, terminated) = planner.commit_into(&start, &plan, Some(&mut record));
         if !start.shadows.is_empty() {
-            cost = planner.advance_shadows(&start, &plan, &mut shadows);
+            cost = planner.advance_shadows(&start, &plan, cost, &mut shadows);
         }
         assert_eq!(
             cost.to_bits(),

@@ -385,15 +385,9 @@ fn print_summary(args: &LoopRun, s: &RunSummary, counts: Option<&zo_recording::C
         let b = &on.budgets;
         say!(
             "  online search ({}): {} plans, budget {}–{} of {} (fitted to the wall time), {} steps unplanned",
-            match args.planning {
-                adversary::online::PlanningKind::Receding => format!(
-                    "receding, every {} step(s)",
-                    match online_planning(args) {
-                        adversary::online::Planning::Receding { every } => every,
-                        adversary::online::Planning::Partition { .. } => 0,
-                    }
-                ),
-                adversary::online::PlanningKind::Partition => "partition by partition".to_string(),
+            match online_planning(args) {
+                adversary::online::Planning::Receding { every } => format!("receding, every {every} step(s)"),
+                adversary::online::Planning::Partition { .. } => "partition by partition".to_string(),
             },
             b.len(),
             b.iter().min().unwrap_or(&0),
