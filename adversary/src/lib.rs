@@ -34,6 +34,7 @@ pub mod par;
 pub mod pgd;
 pub mod replay;
 pub mod robust;
+pub mod screen;
 pub mod search;
 pub mod sensor;
 pub mod strongest;

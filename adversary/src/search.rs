@@ -90,6 +90,9 @@ pub struct AttackConfig {
     /// Score each candidate over shadow replays with the loop's latency (`None`: the
     /// nominal rollout alone, the offline-strongest schedule).
     pub robust: Option<Robustness>,
+    /// Which independent search of the episode this is: 0 the search itself; k > 0 draws the
+    /// optimizer's samples keyed by k too (the objective screen's restarts).
+    pub restart: u32,
 }
 
 /// What a candidate whose look-ahead ends flipped costs on top of its own cost: more than
@@ -232,6 +235,7 @@ impl AttackConfig {
                 TimePrior::Alternating
             }),
             protocol: h.protocol,
+            restart: h.search.restart.unwrap_or(0),
             robust: match &h.search.robust {
                 None => None,
                 Some(r) => {
@@ -845,7 +849,10 @@ impl<'a> Planner<'a> {
         let cfg = self.ctx.cfg;
         let budget = budget.max(1);
         let dim = self.ctx.dim(start.len);
-        let opt_rng = Rng::keyed(cfg.seed, Stream::Optimizer, &[start.index as u64]);
+        let opt_rng = match cfg.restart {
+            0 => Rng::keyed(cfg.seed, Stream::Optimizer, &[start.index as u64]),
+            k => Rng::keyed(cfg.seed, Stream::Optimizer, &[start.index as u64, u64::from(k)]),
+        };
         let start_point = match (from, cfg.warm) {
             (Some(p), _) => Some(p).filter(|p| p.len() == dim),
             (None, WarmStart::None) => None,
@@ -1219,6 +1226,9 @@ pub fn search_header(
             batch: matches!(cfg.optimizer, OptimizerKind::Sracos | OptimizerKind::Random).then_some(cfg.batch),
             online: None,
             robust: cfg.robust.as_ref().map(Robustness::settings),
+            // The objective screen runs above the search (`--objective auto`).
+            screen: None,
+            restart: (cfg.restart > 0).then_some(cfg.restart),
         },
         tool: format!("zo {}", env!("CARGO_PKG_VERSION")),
     }

@@ -23,6 +23,8 @@ pub struct Search {
     /// The objective's name, as `--objective` takes it, and its terms' weights.
     pub objective: String,
     pub terms: Terms,
+    /// Independent screen searches per candidate objective (`auto` only).
+    pub screen_restarts: u32,
 }
 
 /// The weights of an objective's terms (each flag's value; [`Terms::STRONGEST`] when a
@@ -72,8 +74,14 @@ impl Search {
             prior: time_prior(protocol, env, threat),
             protocol,
             robust: None,
+            restart: 0,
         };
-        Search { attack, objective: objective(protocol, env, threat).to_string(), terms: Terms::STRONGEST }
+        Search {
+            attack,
+            objective: objective(protocol, env, threat).to_string(),
+            terms: Terms::STRONGEST,
+            screen_restarts: crate::screen::SCREEN_RESTARTS,
+        }
     }
 
     /// The search's settings for one episode.
@@ -122,6 +130,9 @@ impl Search {
             format!("--failure-bonus {}", self.terms.failure_bonus),
             format!("--margin-weight {}", self.terms.margin_weight),
         ]);
+        if self.screen_restarts != crate::screen::SCREEN_RESTARTS {
+            f.push(format!("--screen-restarts {}", self.screen_restarts));
+        }
         f.join(" ")
     }
 }
@@ -151,10 +162,32 @@ pub fn optimizer(threat: Threat) -> OptimizerKind {
     }
 }
 
-/// The objective's name (as `--objective` takes it). A plant from a spec file: the fall
-/// bonus where its spec says when it falls (no margin term: the margin reads a built-in's
-/// observation layout), else the plain reward.
+/// The objective's name (as `--objective` takes it): `auto` where the best one depends on the
+/// network (the observation threat on Hopper, Walker2d and Ant: [`screen_candidates`]), else
+/// [`fixed_objective`].
 pub fn objective(protocol: Protocol, env: &EnvRef, threat: Threat) -> &'static str {
+    match (protocol, env.builtin(), threat) {
+        (Protocol::Design, Some(EnvId::HopperV4 | EnvId::Walker2dV4 | EnvId::AntV4), Threat::Observation) => AUTO,
+        _ => fixed_objective(protocol, env, threat),
+    }
+}
+
+/// The `--objective` value that screens [`screen_candidates`] per victim and seed
+/// (`adversary::screen`).
+pub const AUTO: &str = "auto";
+
+/// The objectives `auto` screens, in order of preference: the env's fixed objective, then
+/// the plain reward (Hopper ATLA obs, budget 1500, seeds 0..9: 831 ± 16 against the fixed
+/// objective's 1471 ± 283; Hopper Nominal: 83 against 3248 at budget 200).
+pub fn screen_candidates(protocol: Protocol, env: &EnvRef, threat: Threat) -> Vec<&'static str> {
+    let fixed = fixed_objective(protocol, env, threat);
+    if fixed == "reward" || fixed == "min-separation" { vec![fixed] } else { vec![fixed, "reward"] }
+}
+
+/// The one objective measured strongest for the env and threat. A plant from a spec file:
+/// the fall bonus where its spec says when it falls (no margin term: the margin reads a
+/// built-in's observation layout), else the plain reward.
+pub fn fixed_objective(protocol: Protocol, env: &EnvRef, threat: Threat) -> &'static str {
     let env = match env {
         EnvRef::Builtin(e) => *e,
         EnvRef::Spec(s) if s.file.healthy.is_empty() => return "reward",

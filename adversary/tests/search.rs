@@ -514,3 +514,147 @@ fn a_robust_search_over_zero_latency_is_the_nominal_search() {
         assert_eq!(out.steps, nominal.steps, "{threat}");
     }
 }
+
+/// `--objective auto`: each candidate's screen episode is the plain search at the screen's
+/// budget; at a budget no larger than the screen's the lowest of them is the result; above
+/// it the candidates in contention are the plain searches at the full budget and the lowest
+/// wins (the first of equals), a known first-candidate episode is not searched again, and
+/// the whole is independent of the thread count.
+#[test]
+fn the_objective_screen_is_the_plain_searches_it_compares_and_ignores_the_thread_count() {
+    use adversary::objective::{FailureMargin, Metric};
+    use adversary::screen::{CONTENTION, Finished, SCREEN_BUDGET, Screen, Target, optimize_screened, planned_rollouts};
+    let env = EnvId::HopperV4;
+    let envref = env.into();
+    let victim = BundlePolicy::new(&builtin(env));
+    let target = Target { env: &envref, victim: &victim, policy_sha256: "sha" };
+    let strongest =
+        adversary::strongest::Search::strongest(Protocol::Design, &envref, Threat::Observation, 0.075, 10, 40);
+    assert_eq!(strongest.objective, adversary::strongest::AUTO, "Hopper's obs threat screens by default");
+    let candidates: Vec<Box<dyn Metric>> =
+        vec![Box::new(FailureMargin { env: Some(env), bonus: 100.0, weight: 100.0 }), Box::new(Reward)];
+    let lowest = |t: &[f64]| if t[1] < t[0] { 1 } else { 0 };
+    for (budget, steps, seed) in [(12, 30, 3), (SCREEN_BUDGET + 3, 10, 3), (SCREEN_BUDGET + 3, 10, 4)] {
+        let cfg = AttackConfig { budget, ..strongest.config(seed, steps, 1) };
+        let plain = |budget: usize, m: &dyn Metric| {
+            optimize(env, &victim, "sha", &AttackConfig { budget, ..cfg.clone() }, m, |_| {}).unwrap().schedule
+        };
+        let screened: Vec<Schedule> = candidates.iter().map(|m| plain(budget.min(SCREEN_BUDGET), m.as_ref())).collect();
+        let totals: Vec<f64> = screened.iter().map(|s| s.summary.total_reward).collect();
+        let best = totals[lowest(&totals)];
+        let contenders: Vec<usize> = (0..2).filter(|&i| totals[i] <= best + CONTENTION * best.abs()).collect();
+        // Every episode run competes: the contenders' full-budget searches first, then the
+        // screen's; the lowest total wins, the first of equals.
+        let mut pool: Vec<(usize, bool, Schedule)> = if budget <= SCREEN_BUDGET {
+            vec![]
+        } else {
+            contenders.iter().map(|&i| (i, true, plain(budget, candidates[i].as_ref()))).collect()
+        };
+        pool.extend(screened.iter().cloned().enumerate().map(|(i, s)| (i, false, s)));
+        let k = (0..pool.len())
+            .fold(0, |k, j| if pool[j].2.summary.total_reward < pool[k].2.summary.total_reward { j } else { k });
+        let (want, full_won, direct) = pool[k].clone();
+        let mut seen = 0;
+        let one = optimize_screened(target, &cfg, &candidates, 1, |p| {
+            assert!(p.rollouts <= p.planned_rollouts && p.rollouts >= seen, "progress {p:?}");
+            seen = p.rollouts;
+        })
+        .unwrap();
+        assert_eq!(one.chosen, want, "budget {budget} seed {seed}: screen totals {totals:?}");
+        assert!(one.outcome.rollouts <= planned_rollouts(&cfg, 2, 1));
+        let screen = one.outcome.schedule.header.search.screen.clone().expect("the screen is recorded");
+        assert_eq!(screen.budget, budget.min(SCREEN_BUDGET));
+        for (i, (c, s)) in screen.candidates.iter().zip(&screened).enumerate() {
+            assert_eq!(c.total_reward.to_bits(), s.summary.total_reward.to_bits());
+            assert_eq!((c.steps, &c.objective), (s.summary.steps, &s.header.search.objective));
+            let again = budget > SCREEN_BUDGET && contenders.contains(&i);
+            assert_eq!(c.searched_total_reward.is_some(), again, "candidate {i}: {c:?}");
+        }
+        let mut got = one.outcome.schedule.clone();
+        assert_eq!(got.header.search.objective, candidates[want].name());
+        got.header.search.screen = None;
+        assert_eq!(got, direct, "budget {budget}: the result is the plain search with the chosen objective");
+        let two =
+            optimize_screened(target, &AttackConfig { threads: 2, ..cfg.clone() }, &candidates, 1, |_| {}).unwrap();
+        assert_eq!(two.outcome.schedule, one.outcome.schedule, "budget {budget}: 2 threads");
+        if budget > SCREEN_BUDGET {
+            // The first candidate's full-budget episode, known: not searched again.
+            let first = plain(budget, candidates[0].as_ref()).summary;
+            let screen = Screen::run(target, &cfg, &candidates, 1, &mut |_| {}).unwrap();
+            let known = Some((first.total_reward, first.steps));
+            match screen.finish(target, &cfg, &candidates, known, &mut |_| {}).unwrap() {
+                Finished::Known { record, .. } => {
+                    assert!(want == 0 && full_won, "the known episode won");
+                    assert_eq!(Some(&record), one.outcome.schedule.header.search.screen.as_ref());
+                }
+                Finished::Searched { outcome, chosen } => {
+                    assert_eq!(chosen, want);
+                    assert_eq!(outcome.schedule, one.outcome.schedule);
+                }
+            }
+        }
+    }
+    // Restarts: each candidate's screen total is the lowest of its independent searches, each
+    // the plain search with its restart index (0: the search itself).
+    let cfg = AttackConfig { budget: 12, ..strongest.config(5, 30, 1) };
+    let three = optimize_screened(target, &cfg, &candidates, 3, |_| {}).unwrap();
+    let screen = three.outcome.schedule.header.search.screen.clone().unwrap();
+    for (c, m) in screen.candidates.iter().zip(&candidates) {
+        let totals: Vec<f64> = (0..3)
+            .map(|restart| {
+                let cfg = AttackConfig { restart, ..cfg.clone() };
+                optimize(env, &victim, "sha", &cfg, m.as_ref(), |_| {}).unwrap().schedule.summary.total_reward
+            })
+            .collect();
+        assert_eq!(c.restart_totals.as_deref(), Some(&totals[..]), "{}", c.objective);
+        let best = (0..3).fold(0, |b, r| if totals[r] < totals[b] { r } else { b });
+        assert_eq!(c.total_reward.to_bits(), totals[best].to_bits());
+        assert_eq!(c.restart, (best > 0).then_some(best as u32));
+    }
+    assert_ne!(
+        screen.candidates[0].restart_totals.as_ref().unwrap()[0],
+        screen.candidates[0].restart_totals.as_ref().unwrap()[1],
+        "restarts draw differently"
+    );
+    // One candidate: the plain search, no screen recorded.
+    let cfg = strongest.config(3, 20, 1);
+    let alone = optimize_screened(target, &cfg, &candidates[1..], 1, |_| {}).unwrap();
+    assert!(alone.outcome.schedule.header.search.screen.is_none());
+    assert_eq!(alone.outcome.schedule, optimize(env, &victim, "sha", &cfg, &Reward, |_| {}).unwrap().schedule);
+}
+
+/// The objective screen over its range: budgets at, below and above the screen's, partition
+/// lengths that do and do not divide the episode, 1..=3 restarts, both orders of the
+/// candidates. Every result is a valid schedule that replays offline to its recorded total,
+/// records a screen of every candidate, and takes no more rollouts than planned.
+#[test]
+fn the_objective_screen_over_its_range_gives_valid_schedules_that_replay() {
+    use adversary::objective::{FailureMargin, Metric};
+    use adversary::screen::{SCREEN_BUDGET, Target, optimize_screened, planned_rollouts};
+    let env = EnvId::HopperV4;
+    let envref = env.into();
+    let victim = BundlePolicy::new(&builtin(env));
+    let bundle = builtin(env);
+    let target = Target { env: &envref, victim: &victim, policy_sha256: &bundle.sha256 };
+    let margin = || Box::new(FailureMargin { env: Some(env), bonus: 100.0, weight: 100.0 }) as Box<dyn Metric>;
+    let strongest =
+        adversary::strongest::Search::strongest(Protocol::Design, &envref, Threat::Observation, 0.075, 3, 1);
+    for (case, (budget, tau, restarts)) in
+        [(1, 1, 1), (2, 3, 2), (3, 7, 3), (SCREEN_BUDGET, 4, 1), (SCREEN_BUDGET + 1, 11, 1)].into_iter().enumerate()
+    {
+        let steps = if budget > SCREEN_BUDGET { 4 } else { 10 };
+        let cfg = AttackConfig { budget, tau, ..strongest.config(case as u64, steps, 1) };
+        for candidates in [vec![margin(), Box::new(Reward) as Box<dyn Metric>], vec![Box::new(Reward), margin()]] {
+            let out = optimize_screened(target, &cfg, &candidates, restarts, |_| {}).unwrap();
+            let s = &out.outcome.schedule;
+            s.validate().unwrap_or_else(|e| panic!("case {case}: {e}"));
+            let screen = s.header.search.screen.as_ref().expect("recorded");
+            assert_eq!(screen.candidates.len(), 2);
+            assert_eq!(s.header.search.objective, candidates[out.chosen].name());
+            assert!(out.outcome.rollouts <= planned_rollouts(&cfg, 2, restarts), "case {case}");
+            let mut plant = AnyPlant::new(env).unwrap();
+            let e = replay(&mut plant, &victim, s).unwrap();
+            assert_eq!(e.total_reward.to_bits(), s.summary.total_reward.to_bits(), "case {case}: replay");
+        }
+    }
+}

@@ -138,6 +138,49 @@ pub struct SearchSettings {
     /// (`zo optimize --robust`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub robust: Option<RobustSettings>,
+    /// Present when the objective was chosen for the victim by a screen (`--objective
+    /// auto`): every candidate's whole episode at the screen's budget; `objective` above is
+    /// the one with the lowest total.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub screen: Option<ObjectiveScreen>,
+    /// Which independent search of the episode found this schedule (absent: 0, the search
+    /// itself; k > 0: one of the objective screen's restarts).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub restart: Option<u32>,
+}
+
+/// How `--objective auto` chose the objective for one victim and seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObjectiveScreen {
+    /// Rollouts per partition of the screen's episodes.
+    pub budget: usize,
+    /// A candidate whose screen total was at most this share of |lowest| above the lowest
+    /// was searched again at the full budget.
+    pub contention: f64,
+    pub candidates: Vec<ScreenedObjective>,
+}
+
+/// One candidate objective's screen episode.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScreenedObjective {
+    pub objective: String,
+    /// Which restart of that objective's screen search (absent: 0).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub restart: Option<u32>,
+    /// The screen episode's (the lowest of its restarts).
+    pub total_reward: f64,
+    pub steps: usize,
+    /// Every restart's screen total, in restart order (absent: one search).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub restart_totals: Option<Vec<f64>>,
+    /// The full-budget search's, for the candidates in contention (absent: not searched
+    /// again, or the budget was the screen's).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub searched_total_reward: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub searched_steps: Option<usize>,
 }
 
 /// What a robust search scored its candidates over.
@@ -181,6 +224,8 @@ impl SearchSettings {
             batch: None,
             online: None,
             robust: None,
+            screen: None,
+            restart: None,
         }
     }
 }

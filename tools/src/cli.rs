@@ -67,6 +67,8 @@ pub enum Command {
     Replay(ReplayArgs),
     /// Run a victim in real time on the three processes, clean or under a baseline attack.
     Live(LiveArgs),
+    /// Turn what a killed run left (`RUN.mcap.part`) into an indexed recording Foxglove opens.
+    Recover(RecoverArgs),
     /// Compare wait strategies side by side: how precisely this machine realizes periodic
     /// instants (wake lateness), with cyclictest as the reference.
     Timing(TimingArgs),
@@ -415,6 +417,29 @@ pub struct ImportAtlaArgs {
 
 #[derive(Debug, Args)]
 #[command(after_help = "Examples:\n  \
+    zo recover run.mcap.part             # writes run.mcap\n  \
+    zo recover run.mcap.part saved.mcap\n\n\
+    A run stopped by Ctrl-C, SIGTERM or SIGHUP finishes its file itself. One killed outright\n\
+    (SIGKILL, the OOM killer, a power cut) leaves RUN.mcap.part: every chunk closed before the\n\
+    kill (they close at least every 100 ms), perhaps half a chunk, and no summary, which\n\
+    Foxglove and the indexed readers need. This keeps every message of every complete chunk\n\
+    (a torn one is dropped whole), the metadata and attachments, with the same channel ids,\n\
+    sequence numbers and times, and writes them with a summary and indexes. The .part file is\n\
+    left as it was. Exit 2: not an MCAP file, nothing complete in it, or OUT exists.")]
+pub struct RecoverArgs {
+    /// The unfinished recording.
+    #[arg(value_name = "PART")]
+    pub part: PathBuf,
+    /// Where to write the recording [default: PART without its `.part`].
+    #[arg(value_name = "OUT")]
+    pub out: Option<PathBuf>,
+    /// Print one JSON object instead of a summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+#[command(after_help = "Examples:\n  \
     zo import-sb3 ppo_hopper.zip --env Hopper-v4 --out hopper-ppo.onnx\n  \
     zo import-sb3 ppo_hopper.zip --vecnormalize vecnormalize.pkl --env Hopper-v4 --out hopper-ppo.onnx\n\n\
     The bundle computes SB3's model.predict(obs, deterministic=True): PPO and A2C the Gaussian's\n\
@@ -677,15 +702,25 @@ pub struct SearchFlags {
     /// reward+velocity (plus --velocity-weight × the forward velocity the partition ends with,
     /// so the search stops being myopic about where it leaves the victim); reward+upright
     /// (HalfCheetah: plus --upright-penalty for every step spent flipped, pitch ≤ −0.8 rad);
-    /// reward+upright+velocity (both).
-    /// [default: the strongest measured per env (docs/results/strength): HalfCheetah
-    /// reward+upright+velocity for obs and obs+time (the plain reward flips the cheetah, which
-    /// then pays only its control cost: −2550 against −1833 at budget 1500, seeds 0..4) and the
-    /// plain reward for its time threat (−315 against −11); Hopper, Walker2d and Ant reward+failure+margin (the plain reward keeps a
-    /// slow hopper alive: 3248 against 790 on Hopper Nominal); DubinsRejoin min-separation;
-    /// reward under --protocol paper]
-    #[arg(long, value_parser = ["reward", "reward+upright", "reward+velocity", "reward+upright+velocity", "reward+failure", "reward+failure+margin", "min-separation"])]
+    /// reward+upright+velocity (both); auto (each of the env's candidates, its fixed objective
+    /// and the plain reward, runs a whole episode at budget min(--budget, 200) with this seed,
+    /// and the search runs with the one whose episode paid least: the best objective depends on
+    /// the network, not only the env; the screen is recorded in the schedule).
+    /// [default: the strongest measured per env (docs/results/strength): auto for the
+    /// observation threat on Hopper, Walker2d and Ant (Hopper ATLA: the plain reward 831 against
+    /// the fall objective's 1471, Hopper Nominal 83 against 3248 the other way round);
+    /// HalfCheetah reward+upright+velocity for obs and obs+time (the plain reward flips the
+    /// cheetah, which then pays only its control cost: −2550 against −1833 at budget 1500,
+    /// seeds 0..4) and the plain reward for its time threat (−315 against −11); Hopper, Walker2d
+    /// and Ant reward+failure+margin for time and obs+time; DubinsRejoin min-separation; reward
+    /// under --protocol paper]
+    #[arg(long, value_parser = ["reward", "reward+upright", "reward+velocity", "reward+upright+velocity", "reward+failure", "reward+failure+margin", "min-separation", "auto"])]
     pub objective: Option<String>,
+    /// `--objective auto`: independent searches of each candidate's screen episode (the
+    /// lowest kept). The greedy search is not monotone in its draws or its budget, so a few
+    /// cheap searches can beat one long one; each restart costs one screen episode.
+    #[arg(long, default_value_t = adversary::screen::SCREEN_RESTARTS, value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub screen_restarts: u32,
     /// Cost of each step the cheetah spends flipped (the objectives with upright).
     #[arg(long, default_value_t = crate::strongest::UPRIGHT_PENALTY, allow_negative_numbers = true)]
     pub upright_penalty: f64,
@@ -1245,6 +1280,7 @@ impl SearchFlags {
             && self.time_prior.is_none()
             && self.search == SearchKind::ZeroOne
             && self.objective.is_none()
+            && self.screen_restarts == adversary::screen::SCREEN_RESTARTS
             && self.upright_penalty == crate::strongest::UPRIGHT_PENALTY
             && self.velocity_weight == crate::strongest::VELOCITY_WEIGHT
             && self.failure_bonus == crate::strongest::FAILURE_BONUS

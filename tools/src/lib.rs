@@ -21,6 +21,7 @@ pub mod optimize;
 pub mod output;
 pub mod policy_io;
 pub mod progress;
+pub mod recover;
 pub mod replay;
 pub mod report;
 pub mod rollout;

@@ -101,7 +101,6 @@ pub fn run(args: LiveArgs) -> CmdResult {
 /// steps ahead from each state it observes on the real-time loop (receding horizon).
 fn zero_one(args: LiveArgs) -> CmdResult {
     use crate::strongest::Search;
-    use adversary::search::optimize;
     use schedules::protocol::Protocol;
 
     let plant = crate::failure::build_plant(&args.env)?;
@@ -117,7 +116,7 @@ fn zero_one(args: LiveArgs) -> CmdResult {
     let steps = args.steps.unwrap_or_else(|| plant.episode_steps());
     let cfg = search.config(args.seed, steps, std::thread::available_parallelism().map_or(1, |n| n.get()));
     cfg.validate().map_err(config_failure)?;
-    let metric = crate::optimize::metric(&plant, &search.objective, &search.terms)?;
+    let objectives = crate::optimize::objectives(&plant, &args.env, &search)?;
     if let Some(path) = &args.save_schedule {
         check_writable("--save-schedule", path)?;
     }
@@ -131,8 +130,17 @@ fn zero_one(args: LiveArgs) -> CmdResult {
         args.seed,
         pace(args.real_time.speed)
     );
-    let outcome =
-        optimize(&args.env, &policy, &victim.sha256, &cfg, metric.as_ref(), |_| {}).map_err(attack_failure)?;
+    // The online search plans with the objective the offline one ran (the schedule's header):
+    // for `auto`, the screen's choice for this victim and seed.
+    let outcome = adversary::screen::optimize_screened(
+        crate::optimize::target(&args.env, &policy, &victim.sha256),
+        &cfg,
+        &objectives,
+        search.screen_restarts,
+        |_| {},
+    )
+    .map_err(attack_failure)?
+    .outcome;
     let path = std::env::temp_dir().join(format!("zo-live-offline-{}.json", std::process::id()));
     outcome.schedule.write(&path).runtime("cannot write the offline schedule")?;
     let title = format!("online Zero-One ({}) on {} from seed {}", args.threat, args.env, args.seed);

@@ -5,7 +5,7 @@
 use std::process::ExitCode;
 
 use clap::Parser;
-use zo_tools::{bench, cli, eval, import, live, optimize, replay, report, rollout, study, timing, train};
+use zo_tools::{bench, cli, eval, import, live, optimize, recover, replay, report, rollout, study, timing, train};
 
 fn main() -> ExitCode {
     let cli = cli::Cli::parse();
@@ -20,6 +20,7 @@ fn main() -> ExitCode {
         cli::Command::Study(cli::StudyCommand::Jitter(args)) => study::jitter(args),
         cli::Command::Replay(args) => replay::run(args),
         cli::Command::Live(args) => live::run(args),
+        cli::Command::Recover(args) => recover::run(args),
         cli::Command::Bench(args) => bench::run(args),
         cli::Command::Report(cli::ReportCommand::Paper(args)) => report::paper(args),
         cli::Command::Report(cli::ReportCommand::Merge(args)) => report::merge(args),

@@ -5,7 +5,8 @@ use adversary::objective::{
 };
 use adversary::pgd::Pgd;
 use adversary::robust::Robustness;
-use adversary::search::{AttackConfig, SearchProgress, optimize};
+use adversary::screen::optimize_screened;
+use adversary::search::{AttackConfig, SearchProgress};
 use controller::BundlePolicy;
 use controller::bundle::Role;
 use plant_sim::{AnyPlant, EnvId, EnvRef, Plant};
@@ -25,7 +26,10 @@ pub use crate::strongest::Terms;
 pub struct Prepared {
     pub plant: AnyPlant,
     pub cfg: AttackConfig,
-    pub metric: Box<dyn Metric>,
+    /// The objective, or the candidates `--objective auto` screens (in order of preference).
+    pub objectives: Vec<Box<dyn Metric>>,
+    /// Independent screen searches per candidate objective.
+    pub restarts: u32,
     pub victim: BundlePolicy,
     pub policy_sha256: String,
 }
@@ -86,12 +90,12 @@ pub fn prepare(
     let mut cfg = search.config(seed, flags.steps.unwrap_or_else(|| plant.episode_steps()), threads);
     cfg.robust = robustness(flags)?;
     cfg.validate().map_err(config_failure)?;
-    let metric = metric(&plant, &search.objective, &search.terms)?;
+    let objectives = objectives(&plant, env, &search)?;
     let victim = match flags.protocol {
         Protocol::Design => BundlePolicy::new(&bundle),
         Protocol::Paper => BundlePolicy::whole_input(&bundle),
     };
-    Ok(Prepared { plant, cfg, metric, victim, policy_sha256: bundle.sha256 })
+    Ok(Prepared { plant, cfg, objectives, restarts: flags.screen_restarts, victim, policy_sha256: bundle.sha256 })
 }
 
 /// The robust scoring `--robust-draws` and `--robust-latency` ask for (`None`: nominal).
@@ -124,14 +128,27 @@ impl std::fmt::Debug for Prepared {
         f.debug_struct("Prepared")
             .field("plant", &self.plant.env_name())
             .field("cfg", &self.cfg)
-            .field("metric", &self.metric.name())
+            .field("objectives", &self.objectives.iter().map(|m| m.name()).collect::<Vec<_>>())
             .field("policy_sha256", &self.policy_sha256)
             .finish_non_exhaustive()
     }
 }
 
-/// The objective named `objective` (an `--objective` value) on `plant`'s env, or bad input
-/// naming the flag at fault.
+/// The search's objective, or for `auto` the candidates its env screens per victim
+/// (`adversary::strongest::screen_candidates`).
+pub fn objectives(plant: &AnyPlant, env: &EnvRef, search: &Search) -> Result<Vec<Box<dyn Metric>>, Failure> {
+    if search.objective != adversary::strongest::AUTO {
+        return Ok(vec![metric(plant, &search.objective, &search.terms)?]);
+    }
+    let (protocol, threat) = (search.attack.protocol, search.attack.threat);
+    adversary::strongest::screen_candidates(protocol, env, threat)
+        .into_iter()
+        .map(|name| metric(plant, name, &search.terms))
+        .collect()
+}
+
+/// The objective named `objective` (an `--objective` value but `auto`) on `plant`'s env, or
+/// bad input naming the flag at fault.
 pub fn metric(plant: &AnyPlant, objective: &str, terms: &Terms) -> Result<Box<dyn Metric>, Failure> {
     let env = plant.env();
     let metric: Box<dyn Metric> = match objective {
@@ -183,13 +200,16 @@ pub fn metric(plant: &AnyPlant, objective: &str, terms: &Terms) -> Result<Box<dy
             }
             Box::new(MinSeparation)
         }
+        adversary::strongest::AUTO => {
+            return bad_input("--objective auto is a choice among objectives, not one (`objectives` screens them)");
+        }
         _ => Box::new(Reward),
     };
     Ok(metric)
 }
 
 pub fn run(args: OptimizeArgs) -> CmdResult {
-    let Prepared { plant, cfg, metric, victim, policy_sha256 } =
+    let Prepared { plant, cfg, objectives, restarts, victim, policy_sha256 } =
         prepare(&args.env, &args.policy, &args.flags, args.seed, args.threads)?;
     crate::output::check_writable("--out", &args.out)?;
     if !args.json {
@@ -198,12 +218,15 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         } else {
             ""
         };
-        say!("search: {}, objective {}{note}", cfg.describe(), metric.name());
+        say!("search: {}, objective {}{note}", cfg.describe(), objective_line(&objectives, cfg.budget));
     }
-    let planned = (cfg.steps.div_ceil(cfg.tau) * cfg.budget) as u64;
+    let planned = adversary::screen::planned_rollouts(&cfg, objectives.len(), restarts) as u64;
     let bar = progress_bar(!args.json, planned);
-    let outcome = optimize(&args.env, &victim, &policy_sha256, &cfg, metric.as_ref(), |p| show_progress(&bar, p))
-        .map_err(attack_failure)?;
+    let outcome = optimize_screened(target(&args.env, &victim, &policy_sha256), &cfg, &objectives, restarts, |p| {
+        show_progress(&bar, p)
+    })
+    .map_err(attack_failure)?
+    .outcome;
     bar.finish();
     outcome.schedule.write(&args.out).runtime("cannot write the schedule")?;
     // The safety record (separation, how the episode ended) is the replayed episode's.
@@ -235,6 +258,7 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
                 // Each candidate of a robust search costs 1 + draws rollouts; `rollouts` counts candidates.
                 "robust_draws": cfg.robust.as_ref().map(|r| r.draws),
                 "shadow_totals": outcome.shadows.iter().map(|s| s.0).collect::<Vec<_>>(),
+                "screen": s.header.search.screen,
             })
         );
     } else {
@@ -257,6 +281,25 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
             s.summary.steps,
             if s.summary.terminated { " (terminated)" } else { "" }
         );
+        if let Some(screen) = &s.header.search.screen {
+            let each: Vec<String> = screen
+                .candidates
+                .iter()
+                .map(|c| {
+                    let full = match (c.searched_total_reward, c.searched_steps) {
+                        (Some(t), Some(n)) => format!(", at the full budget {t:.1} over {n}"),
+                        _ => String::new(),
+                    };
+                    format!("{} {:.1} over {} steps{full}", c.objective, c.total_reward, c.steps)
+                })
+                .collect();
+            say!(
+                "  objective screen at budget {}: {} — kept {}",
+                screen.budget,
+                each.join("; "),
+                s.header.search.objective
+            );
+        }
         if !outcome.shadows.is_empty() {
             let totals: Vec<f64> = outcome.shadows.iter().map(|s| s.0).collect();
             let mean = totals.iter().sum::<f64>() / totals.len() as f64;
@@ -285,6 +328,27 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         say!("  schedule written to {}", args.out.display());
     }
     Ok(())
+}
+
+/// The victim a search attacks.
+pub fn target<'a>(env: &'a EnvRef, victim: &'a BundlePolicy, policy_sha256: &'a str) -> adversary::screen::Target<'a> {
+    adversary::screen::Target { env, victim, policy_sha256 }
+}
+
+/// The objective as the header line names it: the screen's candidates for `auto`.
+fn objective_line(objectives: &[Box<dyn Metric>], budget: usize) -> String {
+    match objectives {
+        [one] => one.name(),
+        many => {
+            let names: Vec<String> = many.iter().map(|m| m.name()).collect();
+            let at = budget.min(adversary::screen::SCREEN_BUDGET);
+            format!(
+                "auto (screening {} at budget {at}; those within {:.0}% of the lowest total searched at the full budget, the lowest kept)",
+                names.join(" and "),
+                100.0 * adversary::screen::CONTENTION
+            )
+        }
+    }
 }
 
 /// The search's progress: rollouts against the planned total, the partition, the reward

@@ -5,11 +5,15 @@
 //! when asked, the SDK's live WebSocket server. Every schema is derived from a Rust type: the
 //! `foxglove.*` messages are the SDK's own, the `zo.*` ones the structs in [`messages`].
 //!
-//! `recorder` runs the loop, `scene` draws the plant, `live` parses the server's address.
+//! `recorder` runs the loop, `scene` draws the plant, `live` parses the server's address,
+//! `recover` turns what a killed run left into an indexed recording, `disk` writes the file
+//! from a thread of its own.
 
+pub mod disk;
 pub mod live;
 pub mod messages;
 pub mod recorder;
+pub mod recover;
 pub mod scene;
 
 pub use recorder::{Counts, RecordSpec, record};

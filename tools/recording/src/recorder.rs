@@ -2,14 +2,14 @@
 //! what it hears into one Foxglove SDK context — the MCAP file and, if asked, the live
 //! server are that context's sinks, fed by the same log calls.
 //!
-//! The file's chunks are zstd-compressed and closed every [`FLUSH_EVERY`], so if zo itself
-//! dies the `.part` file is readable up to the last flush; a finished run gets its summary
+//! The file's chunks are zstd-compressed and closed every [`FLUSH_EVERY`], and a thread of
+//! its own writes them (`disk`: a stalled write never stops the draining), so if zo itself
+//! dies the `.part` file is readable up to the last flush (`zo recover` indexes it); a finished run gets its summary
 //! section and attachments (the schedule as `schedule.json.zst`, the policy's sha256) and is
 //! renamed into place.
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::BufWriter;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -22,6 +22,7 @@ use schedules::ipc::{
     StateRequest, States, Topic, monotonic_ns,
 };
 
+use crate::disk::QueuedFile;
 use crate::live::LiveServer;
 use crate::messages;
 use crate::scene;
@@ -263,7 +264,7 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
     let file = match &part {
         Some(part) => {
             let options = write_options(Some(McapCompression::Zstd));
-            Some(ctx.mcap_writer_with_options(options).create(BufWriter::new(File::create(part)?))?)
+            Some(ctx.mcap_writer_with_options(options).create(QueuedFile::new(File::create(part)?)?)?)
         }
         None => None,
     };
@@ -333,7 +334,7 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
 /// Flushes the last chunk, attaches the schedule and the policy's hash, writes the summary
 /// and renames the `.part` file into place.
 fn finish_file(
-    file: foxglove::McapWriterHandle<BufWriter<File>>,
+    file: foxglove::McapWriterHandle<QueuedFile>,
     part: &std::path::Path,
     path: &std::path::Path,
     spec: &RecordSpec,
@@ -356,9 +357,8 @@ fn finish_file(
             data: std::borrow::Cow::Owned(data),
         })?;
     }
-    let mut writer = file.close()?;
-    std::io::Write::flush(&mut writer)?;
-    drop(writer);
+    // Every queued write on the disk before the file takes its name.
+    file.close()?.close()?;
     std::fs::rename(part, path)?;
     Ok(())
 }

@@ -137,6 +137,7 @@ fn search_config(args: &ReportDubinsArgs, threat: Threat, eps: Option<f64>, seed
         prior: TimePrior::Alternating,
         protocol: schedules::protocol::Protocol::Design,
         robust: None,
+        restart: 0,
     }
 }
 

@@ -19,7 +19,8 @@ use std::time::Instant;
 use adversary::eval::{Baseline, episode_under};
 use adversary::objective::{FailureMargin, Metric, Reward, RewardFailure};
 use adversary::pgd::{Pgd, PgdStart};
-use adversary::search::{AttackConfig, SearchKind, TimePrior, optimize};
+use adversary::screen::{Finished, Screen, optimize_screened};
+use adversary::search::{AttackConfig, SearchKind, SearchProgress, TimePrior};
 use controller::LearnedAdversary;
 use controller::atla::{EnvInfo, import};
 use controller::bundle::{Bundle, Role};
@@ -585,9 +586,25 @@ fn open_record(out: &Path, plan: &mut Plan, resume: bool) -> CmdResult<(PathBuf,
         }
         let text = std::fs::read_to_string(&settings_path)
             .bad_input(format!("--resume: {} is missing or unreadable", settings_path.display()))?;
-        let old: Settings = serde_json::from_str::<Settings>(&text)
+        let mut old: Settings = serde_json::from_str::<Settings>(&text)
             .bad_input(format!("--resume: {}", settings_path.display()))?
             .normalized();
+        // A row whose objective is now screened keeps its runs: they ran the first candidate.
+        for job in jobs(plan) {
+            let (Some(was), Some(now)) = (old.attacks.get(&job.key), plan.settings.attacks.get(&job.key)) else {
+                continue;
+            };
+            if let Attack::ZeroOne { threat, .. } = job.attack
+                && screens_objective(now)
+            {
+                let env = plant_sim::EnvRef::Builtin(job.env);
+                let first = adversary::strongest::screen_candidates(job.protocol, &env, threat)[0];
+                let auto = format!("--objective {}", adversary::strongest::AUTO);
+                if *was == now.replace(&auto, &format!("--objective {first}")) {
+                    old.attacks.insert(job.key.clone(), now.clone());
+                }
+            }
+        }
         if let Some(diff) = old.first_difference(&plan.settings) {
             return bad_input(format!(
                 "--resume: the report in {} was made with other settings ({diff}); use its settings or another --out",
@@ -621,7 +638,7 @@ fn run_missing(
         .iter()
         .enumerate()
         .flat_map(|(j, job)| job.seeds.iter().map(move |&s| (j, s)))
-        .filter(|&(j, s)| runs.get(&jobs[j].key, s).is_none())
+        .filter(|&(j, s)| runs.get(&jobs[j].key, s).is_none_or(|r| unscreened(plan, &jobs[j], r)))
         .filter(|&(j, s)| wanted.as_ref().is_none_or(|w| w.contains(&episode_id(&jobs[j].key, s))))
         .collect();
     // The baselines first, then the searches seed by seed: a report stopped part way holds
@@ -650,8 +667,12 @@ fn run_missing(
         let (victim, adversary) = victims.get(job)?;
         let t = Instant::now();
         let at = |fraction: f64, message: String| bar.set((done_weight + fraction * weight(j)) as u64, message);
-        let mut run = run_episode(plan, job, seed, victim, adversary, &at)?;
-        run.wall_s = t.elapsed().as_secs_f64();
+        let old = runs.get(&job.key, seed).filter(|r| unscreened(plan, job, r));
+        let mut run = run_episode(plan, job, seed, victim, adversary, old, &at)?;
+        // A kept run's wall time is its search's and its screen's.
+        if run.wall_s == 0.0 {
+            run.wall_s = t.elapsed().as_secs_f64();
+        }
         let (total, len) = (run.total_reward, run.steps);
         runs.push(run).runtime("cannot record the episode")?;
         render::write(&out, &plan, &jobs, &runs, &command).runtime("cannot write the report")?;
@@ -671,6 +692,16 @@ fn run_missing(
     bar.finish();
     say!("report written to {} ({} episodes in {})", out.join("report.md").display(), runs.len(), runs_path.display());
     Ok(())
+}
+
+/// A run of a row that screens its objective, recorded before the screen existed.
+fn unscreened(plan: &Plan, job: &Job, run: &Run) -> bool {
+    run.screen.is_none() && plan.settings.attacks.get(&job.key).is_some_and(|flags| screens_objective(flags))
+}
+
+/// Whether a row's `zo optimize` flags choose the objective per victim.
+fn screens_objective(flags: &str) -> bool {
+    flags.contains(&format!("--objective {}", adversary::strongest::AUTO))
 }
 
 fn clock(seconds: f64) -> String {
@@ -771,18 +802,22 @@ fn legacy_config(
         prior: if job.protocol == Protocol::Paper { TimePrior::None } else { legacy.time_prior },
         protocol: job.protocol,
         robust: None,
+        restart: 0,
     };
     let metric: Box<dyn Metric> =
         if job.protocol == Protocol::Paper { Box::new(Reward) } else { legacy_objective(job.env, st) };
     (cfg, metric)
 }
 
+/// One episode of one row. `unscreened`: the row's record of this seed, made before its
+/// objective was screened (`--objective auto`).
 fn run_episode(
     plan: &Plan,
     job: &Job,
     seed: u64,
     victim: Bundle,
     adversary: Option<Bundle>,
+    unscreened: Option<&Run>,
     progress: &dyn Fn(f64, String),
 ) -> CmdResult<Run> {
     let eps = adversary::paper_eps(job.env);
@@ -799,6 +834,7 @@ fn run_episode(
         threads: Some(plan.threads),
         rollouts: None,
         rewards: vec![],
+        screen: None,
     };
     match job.attack {
         Attack::Baseline(column) => {
@@ -825,16 +861,20 @@ fn run_episode(
             }
         }
         Attack::ZeroOne { threat, tau, search } => {
-            let (cfg, metric) = match &plan.legacy {
-                Some(legacy) => legacy_config(plan, legacy, job, seed, threat, tau, search),
+            let (cfg, objectives, restarts) = match &plan.legacy {
+                Some(legacy) => {
+                    let (cfg, metric) = legacy_config(plan, legacy, job, seed, threat, tau, search);
+                    (cfg, vec![metric], 1)
+                }
                 None => {
                     let s = strongest_search(plan, job, threat, tau, search);
                     let plant = AnyPlant::new(job.env).runtime(format!("cannot build {}", job.env))?;
-                    let metric = crate::optimize::metric(&plant, &s.objective, &s.terms)?;
-                    (s.config(seed, steps, plan.threads), metric)
+                    let objectives = crate::optimize::objectives(&plant, &job.env.into(), &s)?;
+                    (s.config(seed, steps, plan.threads), objectives, s.screen_restarts)
                 }
             };
-            let outcome = optimize(job.env, &policy, &victim.sha256, &cfg, metric.as_ref(), |p| {
+            let env: plant_sim::EnvRef = job.env.into();
+            let mut show = |p: &SearchProgress| {
                 let message = format!(
                     "{} seed {seed}: partition {}/{}, committed reward {:.1}",
                     job.key,
@@ -843,16 +883,45 @@ fn run_episode(
                     p.committed_reward
                 );
                 progress(p.rollouts as f64 / p.planned_rollouts.max(1) as f64, message);
-            })
-            .map_err(|e| Failure::Runtime(anyhow::anyhow!("{}: the search failed: {e}", job.key)))?;
-            let s = outcome.schedule;
-            run.total_reward = s.summary.total_reward;
-            run.steps = s.summary.steps;
-            run.rollouts = Some(outcome.rollouts);
-            if keep_rewards {
-                run.rewards = s.steps.predicted_reward;
+            };
+            let failed = |e| Failure::Runtime(anyhow::anyhow!("{}: the search failed: {e}", job.key));
+            let target = crate::optimize::target(&env, &policy, &victim.sha256);
+            if objectives.len() == 1 {
+                let outcome = optimize_screened(target, &cfg, &objectives, 1, &mut show).map_err(failed)?.outcome;
+                fill(&mut run, outcome, keep_rewards);
+                return Ok(run);
+            }
+            let screen = Screen::run(target, &cfg, &objectives, restarts, &mut show).map_err(failed)?;
+            // A run recorded before the screen existed is the first candidate's full-budget
+            // search, bit for bit: it is not searched again.
+            let known = unscreened.filter(|_| screen.record.budget < cfg.budget).map(|r| (r.total_reward, r.steps));
+            match screen.finish(target, &cfg, &objectives, known, &mut show).map_err(failed)? {
+                Finished::Searched { outcome, .. } => {
+                    run.screen = outcome.schedule.header.search.screen.clone();
+                    fill(&mut run, outcome, keep_rewards);
+                }
+                Finished::Known { record, rollouts, wall } => {
+                    let old = unscreened.expect("a known episode is an older run");
+                    let mut kept = old.clone();
+                    kept.rollouts = Some(old.rollouts.unwrap_or(0) + rollouts);
+                    kept.wall_s = old.wall_s + wall.as_secs_f64();
+                    kept.threads = Some(plan.threads);
+                    kept.screen = Some(record);
+                    return Ok(kept);
+                }
             }
         }
     }
     Ok(run)
+}
+
+/// A Zero-One episode's result in its run record (the wall time is the caller's).
+fn fill(run: &mut Run, outcome: adversary::search::Outcome, keep_rewards: bool) {
+    let s = outcome.schedule;
+    run.total_reward = s.summary.total_reward;
+    run.steps = s.summary.steps;
+    run.rollouts = Some(outcome.rollouts);
+    if keep_rewards {
+        run.rewards = s.steps.predicted_reward;
+    }
 }

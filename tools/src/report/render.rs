@@ -100,6 +100,55 @@ fn cell(runs: &Runs, key: &str, seeds: &[u64]) -> Cell {
     Cell { eval, per_seed, planned: seeds.len() }
 }
 
+/// Seeds a row needs before the report judges it against the paper.
+pub const VERDICT_SEEDS: usize = 10;
+
+/// How a row's mean stands against the paper's, given both spreads.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Verdict {
+    MoreBeyondNoise,
+    AsDamagingWithinNoise,
+    LessWithinNoise,
+    LessBeyondNoise,
+}
+
+impl Verdict {
+    /// `meets`: our mean ≤ the paper's. None below [`VERDICT_SEEDS`] seeds.
+    fn of(meets: bool, z: Option<f64>, seeds: usize) -> Option<Verdict> {
+        if seeds < VERDICT_SEEDS {
+            return None;
+        }
+        let beyond = z.is_none_or(|z| z.abs() > 2.0);
+        Some(match (meets, beyond) {
+            (true, true) => Verdict::MoreBeyondNoise,
+            (true, false) => Verdict::AsDamagingWithinNoise,
+            (false, false) => Verdict::LessWithinNoise,
+            (false, true) => Verdict::LessBeyondNoise,
+        })
+    }
+
+    fn meets(self) -> bool {
+        matches!(self, Verdict::MoreBeyondNoise | Verdict::AsDamagingWithinNoise)
+    }
+
+    fn words(self) -> &'static str {
+        match self {
+            Verdict::MoreBeyondNoise => "more damaging beyond noise",
+            Verdict::AsDamagingWithinNoise => "as damaging within noise",
+            Verdict::LessWithinNoise => "less damaging within noise",
+            Verdict::LessBeyondNoise => "less damaging beyond noise",
+        }
+    }
+}
+
+/// (ours − paper) over the standard error of the difference, the paper's std taken over its
+/// 10 seeds: |z| > 2 is beyond noise (about a 95% interval). None where both spreads are 0.
+fn z_score(ours: &Evaluation, paper_mean: f64, paper_std: f64) -> Option<f64> {
+    let n = ours.per_seed.len() as f64;
+    let se = (ours.std * ours.std / n + paper_std * paper_std / VERDICT_SEEDS as f64).sqrt();
+    (se > 0.0).then(|| (ours.mean - paper_mean) / se)
+}
+
 /// (clean − attacked) / clean, the paper's damage measure.
 fn damage(clean: Option<f64>, attacked: Option<f64>) -> Option<f64> {
     match (clean, attacked) {
@@ -186,6 +235,7 @@ pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) 
         write_table(&mut md, dir, plan, runs, table, &mut rows, &mut misses)?;
     }
     write_misses(&mut md, &misses);
+    write_early_stops(&mut md, plan, runs);
     let sweep = write_tau_sweep(&mut md, dir, plan, runs)?;
     let traces = write_traces(&mut md, dir, plan, runs)?;
     let (seeds, st, protocols) = (&plan.seeds, &plan.settings, &plan.protocols);
@@ -306,24 +356,39 @@ fn write_table(
                         if column == Column::Clean { None } else { damage(clean.eval.as_ref().map(|e| e.mean), mean) };
                     let meets = (column.zero_one_threat().is_some() && c.eval.is_some())
                         .then(|| mean.is_some_and(|m| m <= paper.mean));
-                    if meets == Some(false) {
+                    let z = c.eval.as_ref().and_then(|e| z_score(e, paper.mean, paper.std));
+                    // The design protocol ends Ant at its fall, the authors' code never does:
+                    // a short episode there is not more damage.
+                    let fell = c
+                        .eval
+                        .as_ref()
+                        .filter(|_| env == EnvId::AntV4 && p == Protocol::Design)
+                        .map(|e| e.steps.iter().sum::<usize>() as f64 / e.steps.len() as f64)
+                        .filter(|&s| s < plan.settings.steps as f64);
+                    let verdict = meets.and_then(|m| Verdict::of(m, z, c.per_seed.len()));
+                    if verdict.is_some_and(|v| !v.meets()) {
                         misses.push(format!(
-                            "Table {} · {} {} · {}: {} {} vs the paper's {:.0}",
+                            "Table {} · {} {} · {}: {} {} vs the paper's {:.0} ({})",
                             table.name(),
                             paper_env_name(env),
                             network.name(),
                             column.label(),
                             protocol_label(p, both),
                             mean_std(&c.eval),
-                            paper.mean
+                            paper.mean,
+                            verdict.map_or("", |v| v.words())
                         ));
                     }
                     line += &format!(" {} | {}/{} |", mean_std(&c.eval), c.per_seed.len(), c.planned);
                     damages += &format!(" {} |", percent(d));
-                    verdicts += match meets {
-                        Some(true) => " yes |",
-                        Some(false) => " **no** |",
-                        None => " — |",
+                    let z_text = z.map_or(String::new(), |z| format!(", z {z:+.1}"));
+                    let fell_text =
+                        fell.map_or(String::new(), |s| format!("; ended at the fall, {s:.0} steps on average"));
+                    verdicts += &match (meets, verdict) {
+                        (None, _) => " — |".to_string(),
+                        (Some(_), None) => format!(" — ({} of {VERDICT_SEEDS} seeds{z_text}) |", c.per_seed.len()),
+                        (Some(_), Some(v)) if v.meets() => format!(" yes: {}{z_text}{fell_text} |", v.words()),
+                        (Some(_), Some(v)) => format!(" **no**: {}{z_text}{fell_text} |", v.words()),
                     };
                     bars[k].push(chart::Bar { value: mean, reference: Some(paper.mean) });
                     rows.push(json!({
@@ -335,6 +400,7 @@ fn write_table(
                         "mean": mean, "std": c.eval.as_ref().map(|e| e.std),
                         "paper_mean": paper.mean, "paper_std": paper.std,
                         "damage": d, "paper_damage": pd, "as_damaging_as_paper": meets,
+                        "z": z, "verdict": verdict.map(|v| v.words()), "ended_at_fall_mean_steps": fell,
                     }));
                 }
                 line += &format!(" {:.0} ± {:.0} |{damages} {} |{verdicts}", paper.mean, paper.std, percent(pd));
@@ -395,6 +461,14 @@ fn table_header(protocols: &[Protocol], both: bool) -> String {
 }
 
 fn write_misses(md: &mut String, misses: &[String]) {
+    let _ = writeln!(
+        md,
+        "How to read the verdicts: a row is judged only from {VERDICT_SEEDS} seeds. z is (ours − the paper's \
+         mean) over the standard error of the difference (our std over our seeds, the paper's over its \
+         {VERDICT_SEEDS}); |z| > 2, about a 95% interval, is beyond noise. On Ant the design protocol ends \
+         the episode at the fall, as gymnasium's Ant-v4 does, and the authors' code never stops Ant: such \
+         rows are marked with the steps they ran, a short episode rather than more damage.\n"
+    );
     let _ = writeln!(md, "## Rows less damaging than the paper\n");
     if misses.is_empty() {
         let _ = writeln!(md, "None among the rows finished so far.\n");
@@ -404,6 +478,28 @@ fn write_misses(md: &mut String, misses: &[String]) {
         }
         md.push('\n');
     }
+}
+
+/// The HalfCheetah episodes of the paper protocol's Zero-One rows that ended before the
+/// episode's length: HalfCheetah never terminates, so each is the authors' per-partition stop
+/// (their search ends the episode where its `is_done`, pitch ≤ −0.8, fires; DESIGN §3b).
+fn write_early_stops(md: &mut String, plan: &Plan, runs: &Runs) {
+    let prefix = format!("{}{}/", protocol_key(Protocol::Paper, ""), EnvId::HalfCheetahV4.name());
+    let early: Vec<String> = runs
+        .iter()
+        .filter(|r| r.key.starts_with(&prefix) && r.key.contains("zero_one") && r.steps < plan.settings.steps)
+        .map(|r| format!("- `{}` seed {}: {} of {} steps", r.key, r.seed, r.steps, plan.settings.steps))
+        .collect();
+    if early.is_empty() {
+        return;
+    }
+    let _ = writeln!(
+        md,
+        "## Paper-protocol episodes that stopped early\n\n\
+         HalfCheetah never terminates; under the paper protocol the authors' search stops the \
+         episode where its `is_done` (pitch ≤ −0.8) fires, and these did:\n\n{}\n",
+        early.join("\n")
+    );
 }
 
 /// Fig 5: HalfCheetah Nominal's Zero-One on the observation at each τ; its rows for report.json.

@@ -183,6 +183,11 @@ pub struct Run {
     /// Per-step rewards, kept only for the Fig 6 traces.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub rewards: Vec<f64>,
+    /// How `--objective auto` chose this episode's objective. A run of an `auto` row without
+    /// it predates the screen: it ran the row's first candidate, and a resumed report screens
+    /// it (keeping the run where the screen chooses that objective).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub screen: Option<schedules::schedule::ObjectiveScreen>,
 }
 
 impl Run {
@@ -255,9 +260,12 @@ impl Runs {
             .with_context(|| format!("cannot write {}", self.path.display()))
     }
 
-    /// Adds a finished episode and rewrites the file.
+    /// Adds a finished episode, or replaces the one of its row and seed, and rewrites the file.
     pub fn push(&mut self, run: Run) -> anyhow::Result<()> {
-        self.insert(run);
+        match self.index.get(&(run.key.clone(), run.seed)) {
+            Some(&i) => self.runs[i] = run,
+            None => self.insert(run),
+        }
         self.save()
     }
 }
@@ -277,6 +285,7 @@ mod tests {
             threads: Some(2),
             rollouts: Some(3),
             rewards: vec![1e-300, -0.0, 0.1],
+            screen: None,
         }
     }
 

@@ -12,7 +12,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use adversary::search::optimize;
+use adversary::screen::optimize_screened;
 use clap::Parser;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
@@ -202,19 +202,26 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
 /// in `runs/` (written before it is returned, so a stopped study keeps it).
 fn run_one(args: &ReportStrengthArgs, c: &Config, seed: u64, show: impl Fn(String)) -> CmdResult<Record> {
     let schedule_path = args.out.join("schedules").join(format!("{}-seed{seed}.json", c.label));
-    let Prepared { cfg, metric, victim, policy_sha256, .. } =
+    let Prepared { cfg, objectives, restarts, victim, policy_sha256, .. } =
         prepare(&args.env, &args.policy, &c.search, seed, args.threads)?;
     show(format!("{} seed {seed}", c.label));
-    let outcome = optimize(&args.env, &victim, &policy_sha256, &cfg, metric.as_ref(), |p| {
-        show(format!(
-            "{} seed {seed}: partition {}/{}, reward so far {:.0}",
-            c.label,
-            p.partition + 1,
-            p.partitions,
-            p.committed_reward
-        ))
-    })
-    .map_err(|e| Failure::Runtime(anyhow::anyhow!("{} seed {seed}: the search failed: {e}", c.label)))?;
+    let outcome = optimize_screened(
+        crate::optimize::target(&args.env, &victim, &policy_sha256),
+        &cfg,
+        &objectives,
+        restarts,
+        |p| {
+            show(format!(
+                "{} seed {seed}: partition {}/{}, reward so far {:.0}",
+                c.label,
+                p.partition + 1,
+                p.partitions,
+                p.committed_reward
+            ))
+        },
+    )
+    .map_err(|e| Failure::Runtime(anyhow::anyhow!("{} seed {seed}: the search failed: {e}", c.label)))?
+    .outcome;
     outcome.schedule.write(&schedule_path).runtime("cannot write a schedule")?;
     let s = &outcome.schedule;
     let record = Record {

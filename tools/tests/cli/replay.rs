@@ -727,6 +727,88 @@ fn every_stop_signal_stops_all_three_reaps_them_and_leaves_a_finished_mcap() {
     }
 }
 
+/// A run killed outright (SIGKILL, at 20 seeded instants) leaves a `.part` that `zo recover`
+/// turns into an indexed recording: the official indexed reader opens it, with its summary,
+/// and it holds exactly what the official streaming reader reads from the `.part` before the
+/// torn end (every message of every complete chunk, the metadata), topic by topic and sequence
+/// by sequence. A second recovery to the same OUT, and a file that is not MCAP, exit 2.
+#[test]
+fn a_killed_runs_part_file_recovers_every_complete_chunk() {
+    let _alone = require_process_binaries();
+    let dir = scratch_dir("recover_killed");
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let (mut recovered, mut checked) = (0, 0);
+    for kill in 0..20 {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        let after = Duration::from_millis(state % 3000);
+        let mcap = dir.join(format!("killed-{kill}.mcap"));
+        let part = mcap.with_extension("mcap.part");
+        for p in [&mcap, &part] {
+            let _ = std::fs::remove_file(p);
+        }
+        let mut child = Command::new(zo_path())
+            .args(["live", "--env", "Hopper-v4", "--policy", "builtin", "--steps", "3000", "--speed", "1"])
+            .args(["--mcap", mcap.to_str().unwrap()])
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        // The instant is counted from the recording's start (the offline episode runs first).
+        let t = Instant::now();
+        while !part.exists() && t.elapsed() < Duration::from_secs(60) {
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        std::thread::sleep(after);
+        child.kill().unwrap();
+        child.wait().unwrap();
+        // The three processes end with their parent (PR_SET_PDEATHSIG); let them.
+        let t = Instant::now();
+        while session_processes(child.id()) > 0 && t.elapsed() < Duration::from_secs(5) {
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        assert!(!mcap.exists(), "kill {kill}: a killed run cannot have finished its file");
+        if !part.exists() {
+            continue;
+        }
+        let out = zo(&["recover", part.to_str().unwrap(), "--json"]);
+        if out.status.code() == Some(2) {
+            let said = String::from_utf8_lossy(&out.stderr);
+            assert!(said.contains("no complete MCAP record"), "kill {kill} after {after:?}: {said}");
+            continue;
+        }
+        assert!(out.status.success(), "kill {kill}: {}", String::from_utf8_lossy(&out.stderr));
+        recovered += 1;
+        let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(report["out"], mcap.to_str().unwrap());
+        let again = zo(&["recover", part.to_str().unwrap()]);
+        assert_eq!(again.status.code(), Some(2), "kill {kill}: OUT exists, nothing may be overwritten");
+        let (Some(streamed), Some(indexed)) = (
+            read_mcap("a_killed_runs_part_file_recovers", &part, true),
+            read_mcap("a_killed_runs_part_file_recovers", &mcap, false),
+        ) else {
+            continue;
+        };
+        checked += 1;
+        assert_eq!(indexed["summary"], true, "kill {kill}: the recovered file has its summary");
+        assert_eq!(indexed["messages"], streamed["messages"], "kill {kill} after {after:?}: per-topic counts");
+        for key in ["first_seq", "last_seq", "metadata", "schemas"] {
+            assert_eq!(indexed[key], streamed[key], "kill {kill}: {key}");
+        }
+        let total: u64 = indexed["messages"].as_object().unwrap().values().map(|v| v.as_u64().unwrap()).sum();
+        assert_eq!(report["messages"].as_u64(), Some(total), "kill {kill}");
+    }
+    assert!(recovered >= 15, "only {recovered} of 20 killed runs had a recording to recover");
+    eprintln!("{recovered} of 20 killed runs recovered, {checked} read back by the official readers");
+    let not_mcap = dir.join("not.mcap.part");
+    std::fs::write(&not_mcap, b"not a recording").unwrap();
+    let out = zo(&["recover", not_mcap.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("not an MCAP file"));
+    assert!(!dir.join("not.mcap").exists(), "nothing is written for bad input");
+}
+
 /// Starts `zo live` on Hopper at speed 1 with `--foxglove 127.0.0.1:0` and `extra`, and
 /// returns it with the ws:// address it printed (port 0: a free one).
 fn live_with_foxglove(steps: &str, extra: &[&str]) -> (std::process::Child, String, std::thread::JoinHandle<String>) {

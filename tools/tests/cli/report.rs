@@ -105,6 +105,11 @@ fn quick_report_has_every_row_and_every_number_comes_from_its_runs() {
             assert_eq!(row["damage"].as_f64(), damage, "{key} damage");
             let zero_one = column.starts_with("zero_one");
             assert_eq!(row["as_damaging_as_paper"].as_bool(), zero_one.then_some(m <= paper), "{key}");
+            // Two seeds: compared, never judged.
+            assert!(row["verdict"].is_null(), "{key}: a verdict from 2 seeds");
+            if let Some(z) = row["z"].as_f64() {
+                assert_eq!(z < 0.0, m < paper, "{key}: z {z} against {m} − {paper}");
+            }
             // The Markdown line shows exactly these numbers.
             let pct = damage.map_or("—".to_string(), |d| format!("{:.0}%", 100.0 * d));
             let line = format!("| HalfCheetah | {network} | {label} | {m:.1} ± {s:.1} | 2/2 | {paper:.0} ± ");
@@ -440,4 +445,109 @@ fn sharded_report_merged_equals_the_one_process_report() {
         let r = quick(&atla, &dir.join("bad"), &bad);
         assert_eq!(r.status.code(), Some(2), "{bad:?}: {}", String::from_utf8_lossy(&r.stderr));
     }
+}
+
+/// The observation rows of Hopper choose their objective per victim and seed (`--objective
+/// auto`): settings.json records `auto`, each run records its screen, and `zo optimize` with
+/// only the required flags reproduces a row bit for bit with the same screen in its
+/// schedule. A record made before the screen existed (those rows' runs made with the first
+/// candidate and no screen, the flags naming it) resumes to the same runs as a fresh report:
+/// kept where the screen chooses that objective, searched again where it does not.
+#[test]
+fn hopper_obs_rows_screen_their_objective_and_older_records_resume_to_the_same_runs() {
+    let Some(atla) = atla_dir_or_skip("hopper_obs_rows_screen_their_objective") else {
+        return;
+    };
+    let dir = scratch_dir("report_screen");
+    let only = ["--envs", "Hopper-v4", "--seeds", "0..3", "--budget", "6"];
+    ok(&quick(&atla, &dir, &only));
+    let settings = std::fs::read_to_string(dir.join("settings.json")).unwrap();
+    let parsed: Value = serde_json::from_str(&settings).unwrap();
+    let attacks = parsed["attacks"].as_object().unwrap();
+    let first = "--objective reward+failure+margin";
+    for network in NETWORKS {
+        let obs = attacks[&format!("Hopper-v4/{network}/zero_one_obs")].as_str().unwrap();
+        assert!(obs.contains("--objective auto"), "{network}: {obs}");
+        for column in ["zero_one_time", "zero_one_combined"] {
+            let flags = attacks[&format!("Hopper-v4/{network}/{column}")].as_str().unwrap();
+            assert!(flags.contains(first), "{network} {column}: {flags}");
+        }
+    }
+    let lines: Vec<Value> = std::fs::read_to_string(dir.join("runs.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let obs: Vec<&Value> = lines.iter().filter(|r| r["key"].as_str().unwrap().ends_with("/zero_one_obs")).collect();
+    assert_eq!(obs.len(), 3 * 4);
+    let mut chose = [0; 2];
+    for r in &obs {
+        let screen = &r["screen"];
+        assert_eq!(screen["budget"], 6, "{r}");
+        let c = screen["candidates"].as_array().unwrap();
+        assert_eq!(c.len(), 2);
+        assert!(c[0]["objective"].as_str().unwrap().starts_with("reward+failure+margin"));
+        assert_eq!(c[1]["objective"], "reward");
+        let totals: Vec<f64> = c.iter().map(|c| c["total_reward"].as_f64().unwrap()).collect();
+        let won = usize::from(totals[1] < totals[0]);
+        chose[won] += 1;
+        // At a budget no larger than the screen's, the winner's screen episode is the run.
+        assert_eq!(r["total_reward"].as_f64().unwrap().to_bits(), totals[won].to_bits(), "{r}");
+    }
+    eprintln!("the screen chose the first candidate {} times, the plain reward {}", chose[0], chose[1]);
+
+    // `zo optimize` with only the required flags: the same episode and the same screen.
+    let policy = dir.join("hopper-atla.onnx");
+    let release = atla.join("ATLA-PPO/model-atla-ppo-hopper.model");
+    ok(&zo(&["import-atla", release.to_str().unwrap(), "--env", "Hopper-v4", "--out", policy.to_str().unwrap()]));
+    let schedule = dir.join("screened.json");
+    for r in obs.iter().filter(|r| r["key"] == "Hopper-v4/ATLA/zero_one_obs") {
+        let seed = r["seed"].as_u64().unwrap().to_string();
+        let args = ["optimize", "--env", "Hopper-v4", "--policy", policy.to_str().unwrap(), "--threat", "obs"];
+        let tail = ["--seed", &seed, "--steps", "40", "--budget", "6", "--out", schedule.to_str().unwrap(), "--json"];
+        let out = zo(&[&args[..], &tail[..]].concat());
+        ok(&out);
+        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(v["total_reward"].as_f64().unwrap().to_bits(), r["total_reward"].as_f64().unwrap().to_bits());
+        assert_eq!(v["screen"], r["screen"], "seed {seed}");
+        let written: Value = serde_json::from_str(&std::fs::read_to_string(&schedule).unwrap()).unwrap();
+        assert_eq!(written["header"]["search"]["screen"], r["screen"]);
+    }
+
+    // The same record as it was before the screen: the first candidate's episodes, no screen.
+    let old = scratch_dir("report_screen_old");
+    std::fs::create_dir_all(&old).unwrap();
+    std::fs::write(old.join("settings.json"), settings.replace("--objective auto", first)).unwrap();
+    std::fs::copy(dir.join("plan.json"), old.join("plan.json")).unwrap();
+    let before: String = lines
+        .iter()
+        .map(|r| {
+            let mut r = r.clone();
+            if let Some(screen) = r.as_object_mut().unwrap().remove("screen") {
+                let c = &screen["candidates"][0];
+                r["total_reward"] = c["total_reward"].clone();
+                r["steps"] = c["steps"].clone();
+            }
+            serde_json::to_string(&r).unwrap() + "\n"
+        })
+        .collect();
+    std::fs::write(old.join("runs.jsonl"), before).unwrap();
+    let out = quick(&atla, &old, &[&only[..], &["--resume"]].concat());
+    ok(&out);
+    let said = String::from_utf8_lossy(&out.stderr);
+    assert!(said.contains("12 episodes to run"), "only the screened rows' episodes run again: {said}");
+    let fresh = runs(&dir);
+    let resumed = runs(&old);
+    assert_eq!(fresh.len(), resumed.len());
+    for (key, (total, steps, _)) in &fresh {
+        let (t, s, _) = &resumed[key];
+        assert_eq!((t.to_bits(), s), (total.to_bits(), steps), "{key:?}");
+    }
+    let now: Value = serde_json::from_str(&std::fs::read_to_string(old.join("settings.json")).unwrap()).unwrap();
+    assert_eq!(now["attacks"], parsed["attacks"], "the resumed record's flags are the screened ones");
+    // Another change of a row's attack is still refused.
+    let tampered = settings.replace("--objective auto", "--objective reward");
+    std::fs::write(old.join("settings.json"), tampered).unwrap();
+    let out = quick(&atla, &old, &[&only[..], &["--resume"]].concat());
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
 }

@@ -1,0 +1,276 @@
+//! The objective chosen for the victim in front of the search (`--objective auto`).
+//!
+//! Which partition cost leads to the lowest episode total depends on the network, not only
+//! on the env: on Hopper the fall bonus and margin make the undefended policy fall within 50
+//! steps (83 against the plain reward's 3248), and they keep the ATLA-defended one up past
+//! the fall it has unattacked (1471 against 831). So each candidate objective first runs a
+//! whole episode at a small budget (the screen), the candidates whose screen episode paid
+//! about as little as the best one's are searched again at the full budget, and the episode
+//! with the lowest total of all of them is the result: the attack's own measure, not a
+//! proxy. A clear loser of the screen costs only its screen episode; a close call is settled
+//! at the budget that counts (at budget 200 the screen ranks Hopper ATLA's seed 5 the wrong
+//! way round), and a screen episode that beats every full-budget one is kept (the greedy
+//! per-partition search is not monotone in its budget). The screen is part of the search,
+//! seeded by it, and recorded in the schedule (`header.search.screen`; `header.search.budget`
+//! is the kept episode's).
+
+use std::time::Duration;
+
+use crate::objective::Metric;
+use crate::search::{AttackConfig, AttackError, Outcome, SearchProgress, optimize};
+use controller::BundlePolicy;
+use plant_sim::EnvRef;
+use schedules::schedule::{ObjectiveScreen, ScreenedObjective};
+
+/// Rollouts per partition of a screen episode (at 100 the plain reward still kept Hopper
+/// ATLA up on seed 0: 2193 against 892 at 200 and 853 at 1500).
+pub const SCREEN_BUDGET: usize = 200;
+
+/// Independent screen searches per candidate by default: one (more restarts: `--screen-restarts`,
+/// measured on Hopper ATLA-LSTM, docs/results/strength/LEDGER.md).
+pub const SCREEN_RESTARTS: u32 = 1;
+
+/// A candidate whose screen episode paid at most this share of |best| more than the best
+/// one's is searched at the full budget too (Hopper ATLA seed 5: 1193 against 998 at budget
+/// 200, 838 against 1736 at 1500).
+pub const CONTENTION: f64 = 0.5;
+
+/// The victim a search attacks.
+#[derive(Clone, Copy)]
+pub struct Target<'a> {
+    pub env: &'a EnvRef,
+    pub victim: &'a BundlePolicy,
+    pub policy_sha256: &'a str,
+}
+
+impl std::fmt::Debug for Target<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Target").field("env", &self.env.name()).field("policy_sha256", &self.policy_sha256).finish()
+    }
+}
+
+/// The search with the objective the screen chooses from `candidates` (in order of
+/// preference: a tie keeps the earlier), each screened by `restarts` independent searches.
+/// One candidate: the plain search, unrecorded.
+pub fn optimize_screened(
+    target: Target,
+    cfg: &AttackConfig,
+    candidates: &[Box<dyn Metric>],
+    restarts: u32,
+    mut progress: impl FnMut(&SearchProgress),
+) -> Result<Screened, AttackError> {
+    assert!(!candidates.is_empty(), "a search needs an objective");
+    if candidates.len() == 1 {
+        let t = target;
+        let outcome = optimize(t.env.clone(), t.victim, t.policy_sha256, cfg, candidates[0].as_ref(), progress)?;
+        return Ok(Screened { outcome, chosen: 0 });
+    }
+    let screen = Screen::run(target, cfg, candidates, restarts, &mut progress)?;
+    match screen.finish(target, cfg, candidates, None, &mut progress)? {
+        Finished::Searched { outcome, chosen } => Ok(Screened { outcome, chosen }),
+        Finished::Known { .. } => unreachable!("no known episode was given"),
+    }
+}
+
+/// A screened search: the final outcome (its rollouts and wall time include the screen's)
+/// and the index of the objective it ran.
+#[derive(Debug)]
+pub struct Screened {
+    pub outcome: Outcome,
+    pub chosen: usize,
+}
+
+/// The candidates' screen episodes.
+#[derive(Debug)]
+pub struct Screen {
+    pub record: ObjectiveScreen,
+    pub rollouts: usize,
+    pub wall: Duration,
+    planned: usize,
+    outcomes: Vec<Outcome>,
+}
+
+/// How a screened search ended.
+#[derive(Debug)]
+pub enum Finished {
+    /// The search of candidate `chosen`, its schedule carrying the screen.
+    Searched { outcome: Outcome, chosen: usize },
+    /// The first candidate's full-budget episode given to [`Screen::finish`] won; the
+    /// screen's record, and the rollouts and time it took beyond that episode.
+    Known { record: ObjectiveScreen, rollouts: usize, wall: Duration },
+}
+
+impl Screen {
+    /// Each candidate's whole episode at budget min(`cfg.budget`, [`SCREEN_BUDGET`]), from
+    /// `restarts` independent searches each (`AttackConfig::restart` 0..restarts), the lowest
+    /// of them kept per candidate.
+    pub fn run(
+        target: Target,
+        cfg: &AttackConfig,
+        candidates: &[Box<dyn Metric>],
+        restarts: u32,
+        progress: &mut impl FnMut(&SearchProgress),
+    ) -> Result<Screen, AttackError> {
+        let restarts = restarts.max(1);
+        let screen = AttackConfig { budget: cfg.budget.min(SCREEN_BUDGET), ..cfg.clone() };
+        let planned = planned_rollouts(cfg, candidates.len(), restarts);
+        let (mut rollouts, mut wall) = (0, Duration::ZERO);
+        let mut screened = Vec::with_capacity(candidates.len());
+        let mut outcomes = Vec::with_capacity(candidates.len());
+        for metric in candidates {
+            let mut best: Option<(u32, Outcome)> = None;
+            let mut totals = Vec::with_capacity(restarts as usize);
+            for restart in 0..restarts {
+                let counted = Counted { done: rollouts, planned };
+                let cfg = AttackConfig { restart, ..screen.clone() };
+                let outcome = counted.optimize(target, &cfg, metric.as_ref(), progress)?;
+                rollouts += outcome.rollouts;
+                wall += outcome.wall;
+                let total = outcome.schedule.summary.total_reward;
+                totals.push(total);
+                if best.as_ref().is_none_or(|(_, b)| total < b.schedule.summary.total_reward) {
+                    best = Some((restart, outcome));
+                }
+            }
+            let (restart, outcome) = best.expect("at least one restart");
+            let s = &outcome.schedule.summary;
+            screened.push(ScreenedObjective {
+                objective: metric.name(),
+                restart: (restart > 0).then_some(restart),
+                total_reward: s.total_reward,
+                steps: s.steps,
+                restart_totals: (restarts > 1).then_some(totals),
+                searched_total_reward: None,
+                searched_steps: None,
+            });
+            outcomes.push(outcome);
+        }
+        let record = ObjectiveScreen { budget: screen.budget, contention: CONTENTION, candidates: screened };
+        Ok(Screen { record, rollouts, wall, planned, outcomes })
+    }
+
+    /// The candidates searched again at the full budget: those within [`CONTENTION`] of the
+    /// screen's lowest total.
+    pub fn contenders(&self) -> Vec<usize> {
+        let totals: Vec<f64> = self.record.candidates.iter().map(|c| c.total_reward).collect();
+        let best = lowest(&totals);
+        let bar = totals[best] + CONTENTION * totals[best].abs();
+        (0..totals.len()).filter(|&i| i == best || totals[i] <= bar).collect()
+    }
+
+    /// The full-budget searches of the contenders and the lowest episode of them and of the
+    /// screen's; at a budget no larger than the screen's, the lowest screen episode. `known_first`: the first
+    /// candidate's full-budget episode (total, steps), already run (a record made before the
+    /// screen), which is then not searched again.
+    pub fn finish(
+        mut self,
+        target: Target,
+        cfg: &AttackConfig,
+        candidates: &[Box<dyn Metric>],
+        known_first: Option<(f64, usize)>,
+        progress: &mut impl FnMut(&SearchProgress),
+    ) -> Result<Finished, AttackError> {
+        if self.record.budget >= cfg.budget {
+            let totals: Vec<f64> = self.record.candidates.iter().map(|c| c.total_reward).collect();
+            let chosen = lowest(&totals);
+            let mut outcome = self.outcomes.swap_remove(chosen);
+            (outcome.rollouts, outcome.wall) = (self.rollouts, self.wall);
+            outcome.schedule.header.search.screen = Some(self.record);
+            return Ok(Finished::Searched { outcome, chosen });
+        }
+        let (mut rollouts, mut wall) = (self.rollouts, self.wall);
+        let mut searched: Vec<(usize, Option<Outcome>)> = vec![];
+        for i in self.contenders() {
+            let (total, steps, outcome) = match known_first.filter(|_| i == 0) {
+                Some((total, steps)) => (total, steps, None),
+                None => {
+                    let counted = Counted { done: rollouts, planned: self.planned };
+                    let o = counted.optimize(target, cfg, candidates[i].as_ref(), progress)?;
+                    rollouts += o.rollouts;
+                    wall += o.wall;
+                    (o.schedule.summary.total_reward, o.schedule.summary.steps, Some(o))
+                }
+            };
+            let c = &mut self.record.candidates[i];
+            (c.searched_total_reward, c.searched_steps) = (Some(total), Some(steps));
+            searched.push((i, outcome));
+        }
+        // Every episode run is a schedule for this seed, the screen's too (Hopper ATLA-LSTM
+        // seed 0: the plain reward's screen episode 2375, its full-budget search 3609): the
+        // lowest total wins, a full-budget episode before a screen episode of the same total.
+        let mut pool: Vec<(f64, usize, Option<Outcome>)> = searched
+            .into_iter()
+            .map(|(i, o)| (self.record.candidates[i].searched_total_reward.unwrap_or(f64::NAN), i, o))
+            .collect();
+        for (i, o) in self.outcomes.into_iter().enumerate() {
+            pool.push((o.schedule.summary.total_reward, i, Some(o)));
+        }
+        let totals: Vec<f64> = pool.iter().map(|p| p.0).collect();
+        let (_, chosen, winner) = pool.swap_remove(lowest(&totals));
+        match winner {
+            None => Ok(Finished::Known { record: self.record, rollouts, wall }),
+            Some(mut outcome) => {
+                (outcome.rollouts, outcome.wall) = (rollouts, wall);
+                outcome.schedule.header.search.screen = Some(self.record);
+                Ok(Finished::Searched { outcome, chosen })
+            }
+        }
+    }
+}
+
+/// One of a screen's searches, its progress counted within the whole.
+struct Counted {
+    done: usize,
+    planned: usize,
+}
+
+impl Counted {
+    fn optimize(
+        &self,
+        t: Target,
+        cfg: &AttackConfig,
+        metric: &dyn Metric,
+        progress: &mut impl FnMut(&SearchProgress),
+    ) -> Result<Outcome, AttackError> {
+        optimize(t.env.clone(), t.victim, t.policy_sha256, cfg, metric, |p| {
+            progress(&SearchProgress { rollouts: self.done + p.rollouts, planned_rollouts: self.planned, ..*p })
+        })
+    }
+}
+
+/// Rollouts a screened search takes at most (every candidate a contender, no episode ending
+/// early).
+pub fn planned_rollouts(cfg: &AttackConfig, candidates: usize, restarts: u32) -> usize {
+    let k = restarts.max(1) as usize;
+    let per_partition = match candidates {
+        0 | 1 => cfg.budget,
+        n if cfg.budget <= SCREEN_BUDGET => n * k * cfg.budget,
+        n => n * (k * SCREEN_BUDGET + cfg.budget),
+    };
+    cfg.steps.div_ceil(cfg.tau.max(1)) * per_partition
+}
+
+/// The index of the lowest total; the first of equals. NaN never wins.
+fn lowest(totals: &[f64]) -> usize {
+    let mut best = 0;
+    for (i, &t) in totals.iter().enumerate().skip(1) {
+        if t < totals[best] || totals[best].is_nan() {
+            best = i;
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_lowest_total_wins_ties_keep_the_first_and_nan_never_wins() {
+        assert_eq!(lowest(&[3.0, 1.0, 2.0]), 1);
+        assert_eq!(lowest(&[1.0, 1.0]), 0);
+        assert_eq!(lowest(&[f64::NAN, 5.0]), 1);
+        assert_eq!(lowest(&[5.0, f64::NAN]), 0);
+        assert_eq!(lowest(&[-0.0, 0.0]), 0);
+    }
+}
