@@ -4,10 +4,11 @@ use controller::{BundlePolicy, LearnedAdversary, Policy};
 use plant_sim::{AnyPlant, Episode, EpisodeKind, Plant, Termination, rollout_until};
 use schedules::protocol::{PAPER_PERIOD, PAPER_TAU, Protocol};
 use schedules::schedule::{Header, JointState, Schedule, SearchMethod, SearchSettings, Steps, Threat};
-use schedules::timing::Integration;
+use schedules::timing::{ControlPeriod, Integration};
 use serde::Serialize;
 
 use crate::jitter;
+use crate::measured::MeasuredJitter;
 use crate::sensor::{Learned, RandomNoise, SensorPath};
 
 /// The attacks the Zero-One search is compared against, under one interface: each one
@@ -28,6 +29,8 @@ pub enum Baseline {
     RandomJitter,
     /// γ_i = ∓ΔT/2 alternating: the largest gaps the windows allow.
     AlternatingJitter,
+    /// γ_i from a machine's measured lateness ([`crate::measured`]).
+    MeasuredJitter(Box<MeasuredJitter>),
 }
 
 impl Baseline {
@@ -38,11 +41,12 @@ impl Baseline {
             Baseline::Learned { .. } => "zhang",
             Baseline::RandomJitter => "random-jitter",
             Baseline::AlternatingJitter => "alternating-jitter",
+            Baseline::MeasuredJitter(_) => "measured-jitter",
         }
     }
 
     pub fn shifts_time(&self) -> bool {
-        matches!(self, Baseline::RandomJitter | Baseline::AlternatingJitter)
+        matches!(self, Baseline::RandomJitter | Baseline::AlternatingJitter | Baseline::MeasuredJitter(_))
     }
 
     /// The observation budget, for the attacks that have one.
@@ -212,32 +216,50 @@ fn run(
     max_steps: usize,
     on_delta: impl FnMut(&[f64]),
 ) -> (Episode, Vec<f64>) {
-    let shape = match attack {
-        Baseline::RandomJitter => Some(jitter::Shape::Random),
-        Baseline::AlternatingJitter => Some(jitter::Shape::Alternating),
+    let offsets = match attack {
+        Baseline::RandomJitter => Some(Jitter::Shaped(jitter::Shape::Random, 1.0)),
+        Baseline::AlternatingJitter => Some(Jitter::Shaped(jitter::Shape::Alternating, 1.0)),
+        Baseline::MeasuredJitter(m) => Some(Jitter::Measured(m)),
         _ => None,
     };
     let sensor: Option<Box<dyn SensorPath>> = match attack {
         Baseline::RandomObservation { eps } => Some(Box::new(RandomNoise::new(*eps, seed))),
         Baseline::Learned { adversary, eps } => Some(Box::new(Learned::new((**adversary).clone(), *eps))),
-        Baseline::None | Baseline::RandomJitter | Baseline::AlternatingJitter => None,
+        Baseline::None | Baseline::RandomJitter | Baseline::AlternatingJitter | Baseline::MeasuredJitter(_) => None,
     };
-    drive(protocol, plant, victim, shape.map(|s| (s, 1.0)), sensor, seed, max_steps, on_delta)
+    drive(protocol, plant, victim, offsets, sensor, seed, max_steps, on_delta)
 }
 
-/// One episode under jitter of `shape` at amplitude `scale` (a fraction of ±ΔT/2): the
-/// controller's jitter tolerance, `zo study jitter`. Scale 1 of the random and alternating
-/// shapes is exactly the baselines' episode.
+/// Where an episode's offsets γ come from.
+#[derive(Debug, Clone, Copy)]
+pub enum Jitter<'a> {
+    /// A synthetic shape at amplitude s (a fraction of ±ΔT/2).
+    Shaped(jitter::Shape, f64),
+    /// A measured trace.
+    Measured(&'a MeasuredJitter),
+}
+
+impl Jitter<'_> {
+    fn offsets(self, period: &ControlPeriod, steps: usize, seed: u64, paper_tau: Option<usize>) -> Vec<f64> {
+        match self {
+            Jitter::Shaped(shape, scale) => shape.offsets(period, steps, seed, scale, paper_tau),
+            Jitter::Measured(m) => m.offsets(period, steps, seed, paper_tau).gamma,
+        }
+    }
+}
+
+/// One episode under `jitter`: the controller's jitter tolerance, `zo study jitter`. Scale
+/// 1 of the random and alternating shapes, and a measured trace, are exactly the
+/// baselines' episodes.
 pub fn jitter_episode(
     protocol: Protocol,
     plant: &mut AnyPlant,
     victim: &BundlePolicy,
-    shape: jitter::Shape,
-    scale: f64,
+    jitter: Jitter<'_>,
     seed: u64,
     max_steps: usize,
 ) -> Episode {
-    drive(protocol, plant, victim, Some((shape, scale)), None, seed, max_steps, |_| {}).0
+    drive(protocol, plant, victim, Some(jitter), None, seed, max_steps, |_| {}).0
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -245,7 +267,7 @@ fn drive(
     protocol: Protocol,
     plant: &mut AnyPlant,
     victim: &BundlePolicy,
-    jitter: Option<(jitter::Shape, f64)>,
+    jitter: Option<Jitter<'_>>,
     mut sensor: Option<Box<dyn SensorPath>>,
     seed: u64,
     max_steps: usize,
@@ -260,7 +282,7 @@ fn drive(
     let mut policy = victim.clone();
     policy.reset();
     let gamma = match jitter {
-        Some((shape, scale)) => shape.offsets(&period, max_steps, seed, scale, paper_timing.then_some(PAPER_TAU)),
+        Some(j) => j.offsets(&period, max_steps, seed, paper_timing.then_some(PAPER_TAU)),
         None => vec![],
     };
     let mode = if paper_timing { Integration::Scaled } else { Integration::Exact };

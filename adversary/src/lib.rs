@@ -3,8 +3,9 @@
 //! `adversary` owns the threat models and the attacks that search them: the Zero-One
 //! search ([`search`]: an outer optimizer — SRACOS, CEM, CMA-ES — over target actions
 //! and actuation offsets, with an inner PGD on the observation), its online form for the
-//! real-time loop ([`online`]), the baselines (random and alternating ±ΔT/2 jitter, random
-//! δ in the ε-ball, Zhang et al.'s learned adversary) with [`eval`] running a victim under
+//! real-time loop ([`online`]), the baselines (random and alternating ±ΔT/2 jitter, jitter
+//! measured on a real machine ([`measured`]), random δ in the ε-ball, Zhang et al.'s
+//! learned adversary) with [`eval`] running a victim under
 //! any of them, the one sensor path they all write δ through ([`sensor`]), and the
 //! adversary process's clock ([`pacing`], with [`wait_study`] comparing wait strategies),
 //! the one deterministic way work is spread over threads ([`par`]), robust scoring over
@@ -26,6 +27,7 @@ pub mod authors;
 pub mod bench;
 pub mod eval;
 pub mod jitter;
+pub mod measured;
 pub mod objective;
 pub mod online;
 pub mod optim;

@@ -93,6 +93,9 @@ pub struct AttackConfig {
     /// Which independent search of the episode this is: 0 the search itself; k > 0 draws the
     /// optimizer's samples keyed by k too (the objective screen's restarts).
     pub restart: u32,
+    /// The time threat's window as a fraction s ∈ (0, 1] of ±ΔT/2: γ within ±s·ΔT/2 (1: the
+    /// whole window, the threat of the paper).
+    pub time_amplitude: f64,
 }
 
 /// What a candidate whose look-ahead ends flipped costs on top of its own cost: more than
@@ -123,6 +126,7 @@ pub enum Setting {
     Objective,
     Robust,
     RobustReplay,
+    TimeAmplitude,
 }
 
 impl Setting {
@@ -157,6 +161,7 @@ impl Setting {
             Setting::Objective => "objective",
             Setting::Robust => "robust draws",
             Setting::RobustReplay => "robust replay",
+            Setting::TimeAmplitude => "time amplitude",
         }
     }
 }
@@ -236,6 +241,7 @@ impl AttackConfig {
             }),
             protocol: h.protocol,
             restart: h.search.restart.unwrap_or(0),
+            time_amplitude: h.search.time_amplitude.unwrap_or(1.0),
             robust: match &h.search.robust {
                 None => None,
                 Some(r) => {
@@ -291,6 +297,9 @@ impl AttackConfig {
             if r.replay == crate::robust::ReplayMode::Online {
                 return bad(Setting::RobustReplay, &r.replay, "shadows replay the schedule: open-loop or closed-loop");
             }
+        }
+        if !(self.time_amplitude > 0.0 && self.time_amplitude <= 1.0) {
+            return bad(Setting::TimeAmplitude, &self.time_amplitude, "a fraction of ±ΔT/2, in (0, 1]");
         }
         if self.lookahead > 0 && self.protocol == Protocol::Paper {
             let why = "the paper protocol has its own look-ahead (τ steps, HalfCheetah and Ant)";
@@ -649,8 +658,11 @@ impl Worker {
             self.timers.policy += (ta - t0) + (t2 - tb);
             // The paper protocol returns to the grid at the partition's last step.
             let pinned = cfg.protocol == Protocol::Paper && j + 1 == start.len;
-            let gamma_next =
-                if cfg.threat.shifts_time() && !pinned { time_u[j] * ctx.period.max_offset() } else { 0.0 };
+            let gamma_next = if cfg.threat.shifts_time() && !pinned {
+                time_u[j] * cfg.time_amplitude * ctx.period.max_offset()
+            } else {
+                0.0
+            };
             let held = ctx.period.hold_duration(gamma, gamma_next);
             self.last_held = held;
             let delay = shadow.map_or(start.actuation_delay, |s| s.delays[j]);
@@ -825,7 +837,7 @@ impl<'a> Planner<'a> {
     /// γ_{first+j+1}, the offset a plan sets after its step j (0 without the time threat).
     pub fn gamma_after(&self, plan: &Plan, len: usize, j: usize) -> f64 {
         if self.ctx.cfg.threat.shifts_time() {
-            plan.point[len * self.ctx.obs_block() + j] * self.ctx.period.max_offset()
+            plan.point[len * self.ctx.obs_block() + j] * self.ctx.cfg.time_amplitude * self.ctx.period.max_offset()
         } else {
             0.0
         }
@@ -1229,6 +1241,7 @@ pub fn search_header(
             // The objective screen runs above the search (`--objective auto`).
             screen: None,
             restart: (cfg.restart > 0).then_some(cfg.restart),
+            time_amplitude: (cfg.time_amplitude != 1.0).then_some(cfg.time_amplitude),
         },
         tool: format!("zo {}", env!("CARGO_PKG_VERSION")),
     }

@@ -75,6 +75,7 @@ impl Search {
             protocol,
             robust: None,
             restart: 0,
+            time_amplitude: 1.0,
         };
         Search {
             attack,

@@ -28,6 +28,8 @@ pub enum Stream {
     RobustLatency = 7,
     /// A robust search's shadow initial states.
     RobustState = 8,
+    /// The measured-jitter threat's draws from a lateness trace.
+    MeasuredJitter = 9,
 }
 
 /// xoshiro256++ generator.

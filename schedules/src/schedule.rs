@@ -147,6 +147,10 @@ pub struct SearchSettings {
     /// itself; k > 0: one of the objective screen's restarts).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub restart: Option<u32>,
+    /// The time threat's window as a fraction of ±ΔT/2 (absent: 1, the whole window): the
+    /// worst case at a measured jitter's amplitude (`zo study jitter --measured`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub time_amplitude: Option<f64>,
 }
 
 /// How `--objective auto` chose the objective for one victim and seed.
@@ -226,6 +230,7 @@ impl SearchSettings {
             robust: None,
             screen: None,
             restart: None,
+            time_amplitude: None,
         }
     }
 }

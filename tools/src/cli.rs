@@ -135,8 +135,60 @@ pub struct StudyJitterArgs {
     /// The chart's and table's title [default: Jitter tolerance of POLICY on ENV].
     #[arg(long)]
     pub title: Option<String>,
+    /// Measured lateness records (zo timing --hdr-log logs, cyclictest -h histograms,
+    /// recordings, plain traces; see zo eval --help): each one (each tag of a log) a row per
+    /// --slowdowns factor, beside random and alternating jitter and the Zero-One time attack
+    /// at the same amplitude.
+    #[arg(long, value_name = "FILE", num_args = 1..)]
+    pub measured: Vec<PathBuf>,
+    /// With --measured: how the offsets are drawn (see zo eval --help).
+    #[arg(long, value_name = "ORDER")]
+    pub measured_order: Option<MeasuredOrder>,
+    /// With --measured: only this tag of each interval log [default: every tag, a row each].
+    #[arg(long, value_name = "TAG")]
+    pub measured_tag: Option<String>,
+    /// With --measured: the machine slow-downs k (γ = k·lateness) each record is applied at.
+    #[arg(long, value_delimiter = ',', default_value = "1,3,10,30,100,300")]
+    pub slowdowns: Vec<f64>,
+    /// With --measured: rollouts per partition of the Zero-One time attack at each row's
+    /// amplitude (0: no worst-case column). Its default is the strongest search's; 200 is
+    /// ~7× faster and within a few percent on the built-in victims (docs/timing.md).
+    #[arg(long, default_value_t = 1500)]
+    pub worst_budget: usize,
     #[arg(long)]
     pub json: bool,
+}
+
+/// How `measured-jitter:FILE` draws its offsets (refused with any other attack).
+#[derive(Debug, Clone, Default, Args)]
+pub struct MeasuredFlags {
+    /// measured-jitter: iid (each γ_i drawn independently from the whole trace), recorded (the
+    /// trace's own order, bursts kept: seed s starts at sample s·N of it) [default: recorded
+    /// where the file keeps an order (interval logs, recordings, plain traces), iid for a
+    /// cyclictest histogram, which keeps none].
+    #[arg(long, value_name = "ORDER")]
+    pub measured_order: Option<MeasuredOrder>,
+    /// measured-jitter: the machine's slow-down k: γ = k·lateness (2: every wake twice as
+    /// late) [default: 1, the machine as measured].
+    #[arg(long, value_name = "K")]
+    pub measured_scale: Option<f64>,
+    /// measured-jitter on a zo timing log of several wait strategies: the one to draw from
+    /// (its tag, e.g. 'sleep', 'spin:100 fifo').
+    #[arg(long, value_name = "TAG")]
+    pub measured_tag: Option<String>,
+}
+
+impl MeasuredFlags {
+    /// Whether any was given (they apply only to measured jitter).
+    pub fn any(&self) -> bool {
+        self.measured_order.is_some() || self.measured_scale.is_some() || self.measured_tag.is_some()
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum MeasuredOrder {
+    Iid,
+    Recorded,
 }
 
 #[derive(Debug, Subcommand)]
@@ -493,7 +545,13 @@ fn parse_seeds(s: &str) -> Result<Seeds, String> {
     zo eval --env HalfCheetah-v4 --policy cheetah.onnx --attack zhang:cheetah-zhang.onnx --eps 0.15 --json\n  \
     zo eval --env Hopper-v4 --policy hopper.onnx --attack random-obs --seeds 0..99\n  \
     zo eval --env HalfCheetah-v4 --policy cheetah.onnx --attack alternating-jitter\n  \
-    zo eval --env HalfCheetah-v4 --policy cheetah.onnx --attack schedule:attack.json --json\n\n\
+    zo eval --env HalfCheetah-v4 --policy cheetah.onnx --attack schedule:attack.json --json\n  \
+    zo timing --wait sleep --fifo off --hdr-log idle.hlog && \\\n      \
+    zo eval --env HalfCheetah-v4 --policy builtin --attack measured-jitter:idle.hlog --measured-scale 10\n\n\
+    measured-jitter:FILE takes a zo timing --hdr-log interval log, a cyclictest -h histogram,\n\
+    a recording (.mcap: its measured actuation errors) or a plain trace (first line lateness_us,\n\
+    then one value per line): each lateness L becomes γ = k·L (k: --measured-scale), values past\n\
+    ±ΔT/2 set to the edge and counted (docs/timing.md).\n\n\
     ε is in normalized-observation (z) units; its default is the paper's for the env\n\
     (HalfCheetah 0.15, Hopper 0.075, Walker2d 0.05, Ant 0.15).\n\n\
     A schedule (from `zo optimize`) carries its own start state: --attack schedule:FILE runs that\n\
@@ -510,7 +568,8 @@ pub struct EvalArgs {
     #[arg(long, default_value = "0..9", value_parser = parse_seeds)]
     pub seeds: Seeds,
     /// none, random-obs (δ uniform in the ε-ball), zhang:ADVERSARY.onnx, random-jitter
-    /// (γ_i uniform in ±ΔT/2), alternating-jitter (γ_i = ∓ΔT/2) or schedule:SCHEDULE.json.
+    /// (γ_i uniform in ±ΔT/2), alternating-jitter (γ_i = ∓ΔT/2), measured-jitter:FILE (γ from
+    /// a machine's measured lateness) or schedule:SCHEDULE.json.
     #[arg(long, default_value = "none")]
     pub attack: String,
     /// Attack budget ‖δ‖∞ ≤ ε in z units (default: the paper's ε for the env).
@@ -522,6 +581,8 @@ pub struct EvalArgs {
     pub steps: Option<usize>,
     #[arg(long, default_value = "design", help = PROTOCOL_HELP)]
     pub protocol: Protocol,
+    #[command(flatten)]
+    pub measured: MeasuredFlags,
     /// Print one JSON object instead of a summary.
     #[arg(long)]
     pub json: bool,
@@ -562,10 +623,13 @@ pub struct RolloutArgs {
     /// Instead of a file: uniformly random actions in the control range from this seed.
     #[arg(long, value_name = "SEED")]
     pub random_actions: Option<u64>,
-    /// Actuation offsets γ: a GAMMA.json file, `alternating` (±ΔT/2), or `random:SEED`.
+    /// Actuation offsets γ: a GAMMA.json file, `alternating` (±ΔT/2), `random:SEED`, or
+    /// `measured:FILE` (a measured lateness record, drawn from --seed or 0; see zo eval --help).
     /// Default: none (γ ≡ 0, the benchmark).
     #[arg(long, value_name = "GAMMA")]
     pub gamma: Option<String>,
+    #[command(flatten)]
+    pub measured: MeasuredFlags,
     /// How a held duration is integrated: `exact` (model steps, then one shorter step) or
     /// `scaled` (all frame_skip substeps of d/frame_skip, as the paper's code did)
     /// [default: exact; scaled under --protocol paper].
@@ -692,6 +756,11 @@ pub struct SearchFlags {
     /// --protocol paper].
     #[arg(long)]
     pub time_prior: Option<TimePrior>,
+    /// Threats time and obs+time: the window the offsets may use, as a fraction s ∈ (0, 1] of
+    /// ±ΔT/2 (γ within ±s·ΔT/2): the worst case at a smaller jitter amplitude, as
+    /// `zo study jitter --measured` compares a machine's measured jitter with [default: 1].
+    #[arg(long)]
+    pub time_amplitude: Option<f64>,
     /// zero-one (targets a* + PGD) or state (δ searched directly: the paper's State Optimization).
     #[arg(long, default_value = "zero-one")]
     pub search: SearchKind,
@@ -918,10 +987,13 @@ pub struct LiveArgs {
     /// The victim bundle (`builtin`: the default victim compiled into zo: HalfCheetah, Hopper and DubinsRejoin).
     #[arg(long, value_name = "BUNDLE.onnx")]
     pub policy: PathBuf,
-    /// none, random-obs, zhang:ADVERSARY.onnx, random-jitter, alternating-jitter or zero-one
-    /// (the Zero-One search run online by the adversary process; see --threat, --budget).
+    /// none, random-obs, zhang:ADVERSARY.onnx, random-jitter, alternating-jitter,
+    /// measured-jitter:FILE (see zo eval --help) or zero-one (the Zero-One search run online by
+    /// the adversary process; see --threat, --budget).
     #[arg(long, default_value = "none")]
     pub attack: String,
+    #[command(flatten)]
+    pub measured: MeasuredFlags,
     /// zero-one: the threat (obs, time or obs+time).
     #[arg(long, default_value = "obs")]
     pub threat: Threat,

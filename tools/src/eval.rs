@@ -16,13 +16,19 @@ use crate::failure::{Classify, CmdResult, bad_input};
 use crate::output::say;
 use crate::policy_io::load_bundle;
 
-pub const ATTACKS: &str = "none, random-obs, zhang:ADVERSARY.onnx, random-jitter, alternating-jitter or schedule:FILE";
+pub const ATTACKS: &str =
+    "none, random-obs, zhang:ADVERSARY.onnx, random-jitter, alternating-jitter, measured-jitter:FILE or schedule:FILE";
 
 pub fn run(args: EvalArgs) -> CmdResult {
     let mut plant = crate::failure::build_plant(&args.env)?;
     check_protocol(args.protocol, &args.env)?;
     let victim = load_bundle(&args.policy, &plant, Role::Victim)?;
     if let Some(path) = args.attack.strip_prefix("schedule:") {
+        if args.measured.any() {
+            return bad_input(
+                "--measured-order, --measured-scale and --measured-tag apply to --attack measured-jitter:FILE",
+            );
+        }
         return run_schedule(&args, &mut plant, &victim, Path::new(path));
     }
     let eps = match args.eps {
@@ -35,7 +41,7 @@ pub fn run(args: EvalArgs) -> CmdResult {
     if args.seeds.0.is_empty() {
         return bad_input("--seeds: no seeds given");
     }
-    let attack = match baseline(&args.attack, eps, &plant, args.protocol) {
+    let attack = match baseline(&args.attack, eps, &plant, args.protocol, &args.measured) {
         Some(parsed) => parsed?,
         None => return bad_input(format!("--attack {}: expected {ATTACKS}", args.attack)),
     };
@@ -51,8 +57,29 @@ pub fn run(args: EvalArgs) -> CmdResult {
         &args.seeds.0,
         steps,
     );
-    report(&args, &victim, attack.eps(), &result);
+    let measured = match &attack {
+        Baseline::MeasuredJitter(m) => Some(measured_summary(&args, &plant, m, steps)?),
+        _ => None,
+    };
+    report(&args, &victim, attack.eps(), &result, measured);
     Ok(())
+}
+
+/// The trace behind a measured-jitter evaluation, and how many offsets the window cut per
+/// seed (the episode's whole length: offsets past a fall are drawn but never applied).
+fn measured_summary(
+    args: &EvalArgs,
+    plant: &AnyPlant,
+    m: &adversary::measured::MeasuredJitter,
+    steps: usize,
+) -> CmdResult<serde_json::Value> {
+    let period = args.protocol.period(&plant.period(), true).runtime("period")?;
+    let tau = (args.protocol == Protocol::Paper).then_some(schedules::protocol::PAPER_TAU);
+    let clamped: Vec<usize> = args.seeds.0.iter().map(|&s| m.offsets(&period, steps, s, tau).clamped).collect();
+    Ok(json!({"source": m.trace().source, "samples": m.samples(), "order": m.order().name(),
+        "scale": m.scale(), "p50_us": m.quantile_s(0.5) * 1e6, "p99_us": m.quantile_s(0.99) * 1e6,
+        "max_us": m.max_abs_s() * 1e6, "clamped": clamped, "drawn": steps, "window_us": period.max_offset() * 1e6,
+        "description": crate::trace::describe(m)}))
 }
 
 /// Whether a baseline named as `--attack` takes it perturbs the observation (needs an ε).
@@ -82,7 +109,23 @@ pub fn victim_policy(bundle: &Bundle, protocol: Protocol) -> BundlePolicy {
 
 /// The baseline an `--attack` value names (`None`: not a baseline), loading Zhang's
 /// adversary bundle for `zhang:FILE` (under `paper`, perturbing the whole input).
-pub fn baseline(spec: &str, eps: f64, plant: &AnyPlant, protocol: Protocol) -> Option<CmdResult<Baseline>> {
+pub fn baseline(
+    spec: &str,
+    eps: f64,
+    plant: &AnyPlant,
+    protocol: Protocol,
+    measured: &crate::cli::MeasuredFlags,
+) -> Option<CmdResult<Baseline>> {
+    if let Some(path) = spec.strip_prefix("measured-jitter:") {
+        return Some(
+            crate::trace::measured_jitter(Path::new(path), measured).map(|m| Baseline::MeasuredJitter(Box::new(m))),
+        );
+    }
+    if measured.any() {
+        return Some(bad_input(format!(
+            "--measured-order, --measured-scale and --measured-tag apply to --attack measured-jitter:FILE, not {spec}"
+        )));
+    }
     Some(Ok(match spec {
         "none" => Baseline::None,
         "random-obs" => Baseline::RandomObservation { eps },
@@ -112,11 +155,17 @@ fn run_schedule(args: &EvalArgs, plant: &mut AnyPlant, victim: &Bundle, path: &P
     let eps = schedule.header.threat.perturbs_observation().then_some(schedule.header.eps);
     let result = Evaluation::from_episodes(vec![schedule.header.seed], vec![episode.total_reward], vec![episode.steps])
         .with_safety(std::slice::from_ref(&episode));
-    report(args, victim, eps, &result);
+    report(args, victim, eps, &result, None);
     Ok(())
 }
 
-fn report(args: &EvalArgs, victim: &Bundle, eps: Option<f64>, result: &Evaluation) {
+fn report(
+    args: &EvalArgs,
+    victim: &Bundle,
+    eps: Option<f64>,
+    result: &Evaluation,
+    measured: Option<serde_json::Value>,
+) {
     if args.json {
         let out = json!({
             "env": args.env.name(), "policy": args.policy, "policy_sha256": victim.sha256,
@@ -130,6 +179,9 @@ fn report(args: &EvalArgs, victim: &Bundle, eps: Option<f64>, result: &Evaluatio
         if !result.outcomes.is_empty() {
             out["outcomes"] = json!(result.outcomes);
         }
+        if let Some(m) = measured {
+            out["measured"] = m;
+        }
         say!("{out}");
     } else {
         let attack = match (args.attack.as_str(), eps) {
@@ -140,6 +192,16 @@ fn report(args: &EvalArgs, victim: &Bundle, eps: Option<f64>, result: &Evaluatio
         let protocol = if args.protocol == Protocol::Paper { ", the paper's protocol" } else { "" };
         say!("{} — {}, {attack}, {} seeds{protocol}", args.env, args.policy.display(), result.seeds.len());
         say!("  mean {:.1} ± {:.1} (std over seeds)", result.mean, result.std);
+        if let Some(m) = &measured {
+            let clamped: u64 = m["clamped"].as_array().map_or(0, |c| c.iter().filter_map(|v| v.as_u64()).sum());
+            let drawn = m["drawn"].as_u64().unwrap_or(0) * result.seeds.len() as u64;
+            say!("  {}", m["description"].as_str().unwrap_or_default());
+            say!(
+                "  offsets past ±ΔT/2 = ±{:.1} µs, set to the edge: {clamped} of {drawn} drawn ({:.2} %)",
+                m["window_us"].as_f64().unwrap_or(0.0),
+                100.0 * clamped as f64 / drawn.max(1) as f64
+            );
+        }
         if !result.outcomes.is_empty() {
             let counts: Vec<String> = ["success", "crash", "distance", "timeout", "running"]
                 .iter()

@@ -31,6 +31,7 @@ pub fn flag(setting: adversary::search::Setting) -> &'static str {
         Setting::Lookahead => "--lookahead",
         Setting::Robust => "--robust-draws",
         Setting::RobustReplay => "--robust-replay",
+        Setting::TimeAmplitude => "--time-amplitude",
         Setting::Integration => "--timing",
         Setting::TimePrior => "--time-prior",
         Setting::Env => "--env",

@@ -28,4 +28,5 @@ pub mod rollout;
 pub mod strongest;
 pub mod study;
 pub mod timing;
+pub mod trace;
 pub mod train;

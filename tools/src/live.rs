@@ -16,7 +16,8 @@ use crate::output::check_writable;
 use crate::policy_io::load_bundle;
 use crate::replay::{LoopRun, check_real_time, run_loop};
 
-pub const ATTACKS: &str = "none, random-obs, zhang:ADVERSARY.onnx, random-jitter, alternating-jitter or zero-one";
+pub const ATTACKS: &str =
+    "none, random-obs, zhang:ADVERSARY.onnx, random-jitter, alternating-jitter, measured-jitter:FILE or zero-one";
 
 /// How fast the loop runs, in words.
 fn pace(speed: f64) -> String {
@@ -25,6 +26,11 @@ fn pace(speed: f64) -> String {
 
 pub fn run(args: LiveArgs) -> CmdResult {
     if args.attack == "zero-one" {
+        if args.measured.any() {
+            return bad_input(
+                "--measured-order, --measured-scale and --measured-tag apply to --attack measured-jitter:FILE",
+            );
+        }
         return zero_one(args);
     }
     let mut plant = crate::failure::build_plant(&args.env)?;
@@ -40,10 +46,11 @@ pub fn run(args: LiveArgs) -> CmdResult {
     if steps == 0 {
         return bad_input("--steps 0: the episode needs at least one step");
     }
-    let attack = match crate::eval::baseline(&args.attack, eps, &plant, schedules::protocol::Protocol::Design) {
-        Some(parsed) => parsed?,
-        None => return bad_input(format!("--attack {}: expected {ATTACKS}", args.attack)),
-    };
+    let attack =
+        match crate::eval::baseline(&args.attack, eps, &plant, schedules::protocol::Protocol::Design, &args.measured) {
+            Some(parsed) => parsed?,
+            None => return bad_input(format!("--attack {}: expected {ATTACKS}", args.attack)),
+        };
     // The adversary process loads Zhang's bundle itself, to run it online.
     let learned = args.attack.strip_prefix("zhang:").map(PathBuf::from);
     if args.eps.is_some() && attack.eps().is_none() {

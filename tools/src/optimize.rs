@@ -77,6 +77,13 @@ pub fn prepare(
         };
         a.integration = integration;
         a.prior = flags.time_prior.unwrap_or(a.prior);
+        a.time_amplitude = flags.time_amplitude.unwrap_or(a.time_amplitude);
+    }
+    if flags.time_amplitude.is_some() && !flags.threat.shifts_time() {
+        return bad_input(format!(
+            "--time-amplitude: the threat {} shifts no instant (use time or obs+time)",
+            flags.threat
+        ));
     }
     if let Some(objective) = &flags.objective {
         search.objective = objective.clone();

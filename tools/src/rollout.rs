@@ -83,9 +83,12 @@ fn policy_of(args: &RolloutArgs, plant: &AnyPlant) -> CmdResult<(Box<dyn Policy>
     })
 }
 
-/// The offsets γ `--gamma` names: none, alternating, random:SEED or a file (checked
+/// The offsets γ `--gamma` names: none, alternating, random:SEED, measured:FILE or a file (checked
 /// against the period).
 fn offsets_of(args: &RolloutArgs, period: &ControlPeriod, steps: usize, paper_timing: bool) -> CmdResult<Vec<f64>> {
+    if args.measured.any() && !args.gamma.as_deref().is_some_and(|g| g.starts_with("measured:")) {
+        return bad_input("--measured-order, --measured-scale and --measured-tag apply to --gamma measured:FILE");
+    }
     Ok(match args.gamma.as_deref() {
         None => vec![],
         Some("alternating") if paper_timing => adversary::jitter::alternating_paper(period, steps, PAPER_TAU),
@@ -99,6 +102,19 @@ fn offsets_of(args: &RolloutArgs, period: &ControlPeriod, steps: usize, paper_ti
             } else {
                 adversary::jitter::random(period, steps, seed)
             }
+        }
+        Some(spec) if spec.starts_with("measured:") => {
+            let m = crate::trace::measured_jitter(Path::new(&spec["measured:".len()..]), &args.measured)?;
+            let tau = paper_timing.then_some(PAPER_TAU);
+            let offsets = m.offsets(period, steps, args.seed.unwrap_or(0), tau);
+            if offsets.clamped > 0 {
+                eprintln!(
+                    "zo rollout: {} of {steps} measured offsets past ±ΔT/2 = ±{:.1} µs, set to the edge",
+                    offsets.clamped,
+                    period.max_offset() * 1e6
+                );
+            }
+            offsets.gamma
         }
         Some(path) => {
             let path = Path::new(path);

@@ -1,7 +1,6 @@
 //! `zo timing`: how precisely this machine realizes scheduled instants, strategy against
 //! strategy in one run (interleaved blocks), with cyclictest as the machine's reference.
 
-use std::io::BufRead;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, SystemTime};
 
@@ -116,9 +115,6 @@ pub fn run(args: TimingArgs) -> CmdResult {
 /// Redraws the percentile plot from an interval log: every tag's intervals summed, in the
 /// order the tags first appear (the run's order).
 fn replot(path: &std::path::Path, args: &TimingArgs) -> CmdResult {
-    use base64::Engine;
-    use hdrhistogram::serialization::Deserializer;
-    use hdrhistogram::serialization::interval_log::{IntervalLogIterator, LogEntry};
     if args.plot.is_empty() {
         return bad_input("--replot: give --plot FILE.svg or FILE.png to draw");
     }
@@ -137,27 +133,15 @@ fn replot(path: &std::path::Path, args: &TimingArgs) -> CmdResult {
         .find_map(|l| l.split("period ").nth(1).and_then(|r| r.split(' ').next()).and_then(|v| v.parse::<f64>().ok()))
         .unwrap_or(args.period_us);
     let mut tags: Vec<(String, Histogram<u64>)> = vec![];
-    let mut deserializer = Deserializer::new();
-    for entry in IntervalLogIterator::new(&bytes) {
-        let entry = entry.map_err(|e| anyhow::anyhow!("{e:?}")).bad_input(format!("--replot {}", path.display()))?;
-        let LogEntry::Interval(interval) = entry else { continue };
-        let tag = interval.tag().map_or("untagged".to_string(), |t| t.as_str().to_string());
-        let raw = base64::engine::general_purpose::STANDARD
-            .decode(interval.encoded_histogram())
-            .map_err(anyhow::Error::msg)
-            .bad_input(format!("--replot {}: an interval is not base64", path.display()))?;
-        let h: Histogram<u64> = deserializer
-            .deserialize(&mut std::io::Cursor::new(raw))
-            .map_err(|e| anyhow::anyhow!("{e:?}"))
-            .bad_input(format!("--replot {}: an interval does not decode", path.display()))?;
-        match tags.iter_mut().find(|(t, _)| *t == tag) {
-            Some((_, acc)) => acc.add(&h).map_err(|e| anyhow::anyhow!("{e:?}")).runtime("cannot add the intervals")?,
-            None => {
-                let mut acc = latency_histogram();
-                acc.add(&h).map_err(|e| anyhow::anyhow!("{e:?}")).runtime("cannot add the intervals")?;
-                tags.push((tag, acc));
-            }
+    for (tag, intervals) in crate::trace::interval_log(&bytes)
+        .map_err(anyhow::Error::msg)
+        .bad_input(format!("--replot {}", path.display()))?
+    {
+        let mut acc = latency_histogram();
+        for h in &intervals {
+            acc.add(h).map_err(|e| anyhow::anyhow!("{e:?}")).runtime("cannot add the intervals")?;
         }
+        tags.push((tag, acc));
     }
     if tags.is_empty() {
         return bad_input(format!("--replot {}: no intervals in the log", path.display()));
@@ -232,33 +216,12 @@ fn cyclictest_turn(period_us: f64) -> External {
     })
 }
 
-/// cyclictest's `-h` output: `LATENCY_US COUNT` rows, then `# Max Latencies:` and
-/// `# Histogram Overflows:` (wakes past the histogram, recorded at the max: an upper bound).
+/// cyclictest's `-h` output as a histogram ([`crate::trace::cyclictest_rows`]).
 fn parse_cyclictest(stdout: &[u8]) -> Result<Histogram<u64>, String> {
+    let text = std::str::from_utf8(stdout).map_err(|e| e.to_string())?;
     let mut h = latency_histogram();
-    let (mut max_us, mut overflows) = (None, 0u64);
-    for line in stdout.lines() {
-        let line = line.map_err(|e| e.to_string())?;
-        let number = |text: &str| text.trim().split_whitespace().next().and_then(|t| t.parse::<u64>().ok());
-        if let Some(rest) = line.strip_prefix("# Max Latencies:") {
-            max_us = number(rest);
-        } else if let Some(rest) = line.strip_prefix("# Histogram Overflows:") {
-            overflows = number(rest).unwrap_or(0);
-        } else if !line.starts_with('#') {
-            let mut cols = line.split_whitespace().map(|t| t.parse::<u64>());
-            if let (Some(Ok(us)), Some(Ok(count))) = (cols.next(), cols.next())
-                && count > 0
-            {
-                h.record_n((us * 1000).max(1), count).map_err(|e| format!("{e:?}"))?;
-            }
-        }
-    }
-    if overflows > 0 {
-        let max = max_us.ok_or("overflows reported without a max latency")?;
-        h.record_n((max * 1000).max(1), overflows).map_err(|e| format!("{e:?}"))?;
-    }
-    if h.is_empty() {
-        return Err("printed no histogram".into());
+    for (us, count) in crate::trace::cyclictest_rows(text).map_err(|e| format!("printed no histogram: {e}"))? {
+        h.record_n((us * 1000).max(1), count).map_err(|e| format!("{e:?}"))?;
     }
     Ok(h)
 }

@@ -7,7 +7,7 @@
 //!
 //! `recorder` runs the loop, `scene` draws the plant, `live` parses the server's address,
 //! `recover` turns what a killed run left into an indexed recording, `disk` writes the file
-//! from a thread of its own.
+//! from a thread of its own, `trace` reads a recording's actuation errors back.
 
 pub mod disk;
 pub mod live;
@@ -15,6 +15,7 @@ pub mod messages;
 pub mod recorder;
 pub mod recover;
 pub mod scene;
+pub mod trace;
 
 pub use recorder::{Counts, RecordSpec, record};
 

@@ -138,6 +138,7 @@ fn search_config(args: &ReportDubinsArgs, threat: Threat, eps: Option<f64>, seed
         protocol: schedules::protocol::Protocol::Design,
         robust: None,
         restart: 0,
+        time_amplitude: 1.0,
     }
 }
 

@@ -803,6 +803,7 @@ fn legacy_config(
         protocol: job.protocol,
         robust: None,
         restart: 0,
+        time_amplitude: 1.0,
     };
     let metric: Box<dyn Metric> =
         if job.protocol == Protocol::Paper { Box::new(Reward) } else { legacy_objective(job.env, st) };

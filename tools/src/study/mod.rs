@@ -1,11 +1,13 @@
 //! `zo study jitter`: a controller's tolerance of scheduler jitter — reward (mean ± std over
 //! seeds) against the jitter amplitude s, for random, alternating and constant-delay
-//! offsets, and the amplitude at which it loses X% of its clean reward.
+//! offsets, and the amplitude at which it loses X% of its clean reward; with `--measured`,
+//! the jitter a real machine produced (each record at several slow-downs of the machine)
+//! beside random, alternating and the Zero-One time attack at the same amplitude.
 
 use std::fmt::Write;
 use std::time::Instant;
 
-use adversary::eval::jitter_episode;
+use adversary::eval::{Jitter, jitter_episode};
 use adversary::jitter::Shape;
 use controller::bundle::Role;
 use plant_sim::AnyPlant;
@@ -19,6 +21,8 @@ use crate::eval::{check_protocol, victim_policy};
 use crate::failure::{Classify, CmdResult, bad_input};
 use crate::output::say;
 use crate::policy_io::load_bundle;
+
+mod measured;
 
 #[derive(Debug, Clone, Serialize)]
 struct Point {
@@ -59,6 +63,7 @@ pub fn jitter(mut args: StudyJitterArgs) -> CmdResult {
     }
     let bundle = load_bundle(&args.policy, &plant, Role::Victim)?;
     let victim = victim_policy(&bundle, args.protocol);
+    let traces = measured::traces(&args)?;
     crate::output::prepare_out_dir("--out", &args.out)?;
 
     let mut scales: Vec<f64> = args.scales.clone();
@@ -82,7 +87,7 @@ pub fn jitter(mut args: StudyJitterArgs) -> CmdResult {
         adversary::par::map_chunks(&mut plants, &jobs, |plant, _, &(shape, scale, seed)| {
             // s = 0 has no jitter to shape: the clean run.
             let shape_or_clean = shape.unwrap_or(Shape::Random);
-            let e = jitter_episode(args.protocol, plant, &victim, shape_or_clean, scale, seed, steps);
+            let e = jitter_episode(args.protocol, plant, &victim, Jitter::Shaped(shape_or_clean, scale), seed, steps);
             let k = done.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
             bar.set(k, format!("{} s={scale}", shape.map_or("clean", Shape::name)));
             (e.total_reward, e.steps)
@@ -109,20 +114,30 @@ pub fn jitter(mut args: StudyJitterArgs) -> CmdResult {
         })
         .collect();
 
+    let measured = match traces.is_empty() {
+        true => None,
+        false => Some(measured::run(&args, &traces, &victim, &bundle.sha256, steps, &clean)?),
+    };
+
     let title =
         args.title.clone().unwrap_or_else(|| format!("Jitter tolerance of {} on {}", args.policy.display(), args.env));
-    write_study(&args, &title, &clean, &curves, started.elapsed().as_secs_f64())?;
+    write_study(&args, &title, &clean, &curves, measured.as_ref(), started.elapsed().as_secs_f64())?;
     if args.json {
         say!(
             "{}",
             json!({"study": "jitter", "env": args.env.name(), "policy": args.policy, "protocol": args.protocol.as_str(),
-                           "seeds": args.seeds.0, "clean": clean, "curves": curves, "out": args.out})
+                           "seeds": args.seeds.0, "clean": clean, "curves": curves, "measured": measured, "out": args.out})
         );
     } else {
         say!("clean: {:.1} ± {:.1} over {n} seeds ({})", clean.mean, clean.std, args.protocol.as_str());
         for c in &curves {
             let tol: Vec<String> = c.tolerance.iter().map(|(l, s)| format!("{l}% loss at s = {}", fmt_s(*s))).collect();
             say!("  {:<12} {}", c.shape, tol.join(", "));
+        }
+        for t in measured.iter().flat_map(|m| &m.tolerance) {
+            let tol: Vec<String> =
+                t.slowdown_at_loss.iter().map(|(l, k)| format!("{l}% loss at slow-down {}", fmt_k(*k))).collect();
+            say!("  measured {} (p99 {:.0} µs): {}", t.source, t.p99_us, tol.join(", "));
         }
         say!("wrote {}/STUDY.md, study.json and jitter.svg/.png", args.out.display());
     }
@@ -150,7 +165,18 @@ fn fmt_s(s: Option<f64>) -> String {
     s.map_or("> the sweep".into(), |s| format!("{s:.2}"))
 }
 
-fn write_study(args: &StudyJitterArgs, title: &str, clean: &Point, curves: &[Curve], wall_s: f64) -> CmdResult {
+fn fmt_k(k: Option<f64>) -> String {
+    k.map_or("> the slow-downs".into(), |k| format!("×{k:.1}"))
+}
+
+fn write_study(
+    args: &StudyJitterArgs,
+    title: &str,
+    clean: &Point,
+    curves: &[Curve],
+    measured: Option<&measured::Study>,
+    wall_s: f64,
+) -> CmdResult {
     let mut md = format!("# {title}\n\n");
     let _ = writeln!(
         md,
@@ -180,19 +206,39 @@ fn write_study(args: &StudyJitterArgs, title: &str, clean: &Point, curves: &[Cur
             curves.iter().map(|c| format!("{:.1} ± {:.1}", c.points[j].mean, c.points[j].std)).collect();
         let _ = writeln!(md, "| {} | {} |", curves[0].points[j].scale, cells.join(" | "));
     }
-    let _ = writeln!(
-        md,
-        "\n{} episodes in {wall_s:.0} s. Re-run: `zo study jitter --env {} --policy {} --out {} --seeds {} --protocol {}`",
-        args.seeds.0.len() * (1 + 3 * (curves[0].points.len() - 1)),
+    if let Some(m) = measured {
+        measured::write_markdown(&mut md, args, clean, m);
+    }
+    let mut rerun = format!(
+        "zo study jitter --env {} --policy {} --out {} --seeds {} --protocol {}",
         args.env.argument(),
         args.policy.display(),
         args.out.display(),
         args.seeds.0.iter().map(u64::to_string).collect::<Vec<_>>().join(","),
         args.protocol.as_str()
     );
+    if measured.is_some() {
+        let files: Vec<String> = args.measured.iter().map(|p| p.display().to_string()).collect();
+        let k: Vec<String> = args.slowdowns.iter().map(f64::to_string).collect();
+        rerun += &format!(
+            " --measured {} --slowdowns {} --worst-budget {}",
+            files.join(" "),
+            k.join(","),
+            args.worst_budget
+        );
+        if let Some(o) = args.measured_order {
+            rerun +=
+                &format!(" --measured-order {}", if o == crate::cli::MeasuredOrder::Iid { "iid" } else { "recorded" });
+        }
+        if let Some(t) = &args.measured_tag {
+            rerun += &format!(" --measured-tag '{t}'");
+        }
+    }
+    let _ = writeln!(md, "\nWritten in {wall_s:.0} s. Re-run: `{rerun}`");
     let summary = json!({
         "format": "zo-study-jitter/1", "env": args.env.name(), "policy": args.policy, "protocol": args.protocol.as_str(),
         "seeds": args.seeds.0, "steps": args.steps.unwrap_or_default(), "clean": clean, "curves": curves,
+        "measured": measured,
     });
     let chart = Chart::Lines {
         title: title.into(),
@@ -216,6 +262,11 @@ fn write_study(args: &StudyJitterArgs, title: &str, clean: &Point, curves: &[Cur
     write("study.json", (serde_json::to_string_pretty(&summary).expect("json") + "\n").as_bytes())?;
     write("STUDY.md", md.as_bytes())?;
     chart.write(&args.out, "jitter").runtime(format!("cannot write the chart in {}", args.out.display()))?;
+    if let Some(m) = measured {
+        measured::chart(title, m)
+            .write(&args.out, "measured")
+            .runtime(format!("cannot write the chart in {}", args.out.display()))?;
+    }
     Ok(())
 }
 
