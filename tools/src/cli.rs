@@ -148,7 +148,7 @@ pub struct StudyJitterArgs {
     #[arg(long, value_name = "TAG")]
     pub measured_tag: Option<String>,
     /// With --measured: the machine slow-downs k (γ = k·lateness) each record is applied at.
-    #[arg(long, value_delimiter = ',', default_value = "1,3,10,30,100,300")]
+    #[arg(long, value_delimiter = ',', default_value = "1,3,10,30,100,300", allow_negative_numbers = true)]
     pub slowdowns: Vec<f64>,
     /// With --measured: rollouts per partition of the Zero-One time attack at each row's
     /// amplitude (0: no worst-case column). Its default is the strongest search's; 200 is
@@ -170,7 +170,7 @@ pub struct MeasuredFlags {
     pub measured_order: Option<MeasuredOrder>,
     /// measured-jitter: the machine's slow-down k: γ = k·lateness (2: every wake twice as
     /// late) [default: 1, the machine as measured].
-    #[arg(long, value_name = "K")]
+    #[arg(long, value_name = "K", allow_negative_numbers = true)]
     pub measured_scale: Option<f64>,
     /// measured-jitter on a zo timing log of several wait strategies: the one to draw from
     /// (its tag, e.g. 'sleep', 'spin:100 fifo').

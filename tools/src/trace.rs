@@ -3,7 +3,8 @@
 //! file, told apart by their content:
 //!
 //! - a `zo timing --hdr-log` interval log (`.hlog`; lateness in ns): its intervals in
-//!   order, one trace per tag (wait strategy);
+//!   order, one trace per tag (wait strategy), each value at its HdrHistogram bucket's
+//!   median (the log keeps 3 significant digits);
 //! - cyclictest's `-h` histogram (µs; summed over its threads): one histogram, no order;
 //! - a recording (`.mcap`): each step's measured actuation error, in step order;
 //! - a plain trace: a first line `lateness_ns`, `lateness_us` or `lateness_ms` (or
@@ -248,6 +249,76 @@ mod tests {
         assert!(parse(b"", "t").unwrap_err().contains("empty"));
         assert!(parse(b"hello\n1\n", "t").unwrap_err().contains("not a lateness record"));
         assert!(parse(b"lateness_s\n1\n", "t").is_err());
+    }
+
+    /// A zo-timing-like interval log of two tags, written by HdrHistogram's own writer.
+    fn interval_log_bytes() -> Vec<u8> {
+        use hdrhistogram::serialization::V2DeflateSerializer;
+        use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
+        let mut out = vec![];
+        let mut serializer = V2DeflateSerializer::new();
+        let mut builder = IntervalLogWriterBuilder::new();
+        builder.add_comment("zo timing test: lateness in ns, period 1000 us, blocks of 3 periods, interleaved");
+        let mut log = builder.begin_log_with(&mut out, &mut serializer).unwrap();
+        for (k, tag) in ["sleep", "busy", "sleep"].into_iter().enumerate() {
+            let mut h = adversary::pacing::latency_histogram();
+            for v in [1_000u64, 2_000, 1_500 + k as u64] {
+                h.record(v).unwrap();
+            }
+            let at = std::time::Duration::from_millis(3 * k as u64);
+            log.write_histogram(&h, at, std::time::Duration::from_millis(3), Tag::new(tag)).unwrap();
+        }
+        drop(log);
+        out
+    }
+
+    #[test]
+    fn an_interval_log_reads_per_tag_in_order() {
+        let t = parse(&interval_log_bytes(), "log").unwrap();
+        assert_eq!(t.iter().map(tag_of).collect::<Vec<_>>(), ["sleep", "busy"]);
+        assert_eq!(t[0].blocks.len(), 2);
+        assert_eq!(t[0].blocks[0].values, vec![(1_000, 1), (1_500, 1), (2_000, 1)]);
+        assert_eq!(t[0].blocks[1].values, vec![(1_000, 1), (1_502, 1), (2_000, 1)]);
+        assert!(t[0].ordered);
+    }
+
+    /// The reader's fuzz target: mutated logs, histograms and traces (bytes flipped, cut,
+    /// repeated, digits and signs inserted) are read or refused, never a panic.
+    #[test]
+    fn mutated_records_are_read_or_refused_never_a_panic() {
+        let seeds: Vec<Vec<u8>> = vec![
+            interval_log_bytes(),
+            b"# Histogram\n000000 000001\n000012 000007 000003\n# Max Latencies: 00012\n# Histogram Overflows: 00002\n".to_vec(),
+            b"lateness_us\n12\n0.5\n4000\n".to_vec(),
+            b"offset_ns\n-5\n7\n".to_vec(),
+        ];
+        let mut state = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            state
+        };
+        let cases = std::env::var("ZO_FUZZ_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(4000);
+        for case in 0..cases {
+            let mut bytes = seeds[case % seeds.len()].clone();
+            for _ in 0..1 + next() % 4 {
+                let at = (next() as usize) % bytes.len().max(1);
+                match next() % 6 {
+                    0 if !bytes.is_empty() => bytes[at] ^= 1 << (next() % 8),
+                    1 => bytes.truncate(at),
+                    2 => {
+                        let tail = bytes[at..].to_vec();
+                        bytes.extend_from_slice(&tail[..tail.len().min(64)]);
+                    }
+                    3 => bytes.insert(at.min(bytes.len()), b"-9\n0123456789,.e "[(next() % 17) as usize]),
+                    4 if !bytes.is_empty() => bytes[at] = (next() % 256) as u8,
+                    _ => bytes.insert(at.min(bytes.len()), b'\n'),
+                }
+            }
+            let result = std::panic::catch_unwind(|| parse(&bytes, "fuzz"));
+            assert!(result.is_ok(), "case {case}: the reader panicked on {:?}", String::from_utf8_lossy(&bytes));
+        }
     }
 
     #[test]

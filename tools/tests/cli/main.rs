@@ -7,6 +7,7 @@ mod common;
 mod commands;
 mod controllers;
 mod dubins;
+mod measured;
 mod optimize;
 mod policy;
 mod replay;
