@@ -148,11 +148,11 @@ pub struct StudyJitterArgs {
     #[arg(long, value_name = "TAG")]
     pub measured_tag: Option<String>,
     /// With --measured: the machine slow-downs k (γ = k·lateness) each record is applied at.
-    #[arg(long, value_delimiter = ',', default_value = "1,3,10,30,100,300", allow_negative_numbers = true)]
+    #[arg(long, value_delimiter = ',', default_value = "1,3,10,30,100", allow_negative_numbers = true)]
     pub slowdowns: Vec<f64>,
     /// With --measured: rollouts per partition of the Zero-One time attack at each row's
     /// amplitude (0: no worst-case column). Its default is the strongest search's; 200 is
-    /// ~7× faster and within a few percent on the built-in victims (docs/timing.md).
+    /// 6.8× faster and weaker (built-in HalfCheetah, s = 0.1, seed 0: 2030 against 1738 at 1500).
     #[arg(long, default_value_t = 1500)]
     pub worst_budget: usize,
     #[arg(long)]

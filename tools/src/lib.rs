@@ -5,7 +5,8 @@
 //!
 //! Around the commands: `cli` (the flags, clap), `failure` (how errors map to exit codes),
 //! `strongest` (the attack defaults every command shares), `chart` (SVG and PNG figures),
-//! `output` and `progress` (what a command prints).
+//! `output` and `progress` (what a command prints), `trace` (measured lateness records, read
+//! for the measured-jitter threat).
 
 pub mod bench;
 pub mod bench_realtime;

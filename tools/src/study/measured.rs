@@ -256,11 +256,12 @@ pub fn write_markdown(md: &mut String, args: &StudyJitterArgs, clean: &Point, st
     use std::fmt::Write;
     let _ = writeln!(
         md,
-        "\n## Measured jitter\n\nEach record's lateness L applied as γ = k·L at machine slow-down k \
+        "\n## Measured jitter\n\nRecords (folders in study.json): {}. Each record's lateness L applied as γ = k·L at machine slow-down k \
          (±ΔT/2 = ±{:.1} µs; offsets past it set to the edge and counted). s = min(1, k·max L / (ΔT/2)): \
          random and alternating jitter and the Zero-One time attack (γ within ±s·ΔT/2, budget {}) at \
          the same amplitude. Loss is against the clean mean {:.1}; steps is the mean episode length \
          (below {}: a fall).\n",
+        study.tolerance.iter().map(|t| format!("`{}`", t.source)).collect::<Vec<_>>().join(", "),
         study.window_us,
         study.worst_budget,
         clean.mean,
@@ -278,7 +279,7 @@ pub fn write_markdown(md: &mut String, args: &StudyJitterArgs, clean: &Point, st
         let _ = writeln!(
             md,
             "| {} | {} | {:.1} | {:.1} | {:.1} | {} |",
-            t.source,
+            short(&t.source),
             t.order,
             t.p50_us,
             t.p99_us,
@@ -299,7 +300,7 @@ pub fn write_markdown(md: &mut String, args: &StudyJitterArgs, clean: &Point, st
         let _ = writeln!(
             md,
             "| {} | {} | {:.4} | {:.2} % | {:.1} ± {:.1} | {:.1} % | {:.0} | {:.1} ± {:.1} | {:.1} ± {:.1} | {zero_one} |",
-            r.source,
+            short(&r.source),
             r.slowdown,
             r.amplitude,
             100.0 * r.clamped_fraction,
