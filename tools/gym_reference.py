@@ -6,7 +6,8 @@ test tool: the product never runs Python.
 
 Input (JSON file): [{"env": "Hopper-v4", "qpos": [...], "qvel": [...],
                      "actions": [[...], ...], "continue_after_termination": bool,
-                     "gamma": [0, g1, ...] (optional), "timing": "exact" | "scaled"}]
+                     "gamma": [0, g1, ...] (optional), "timing": "exact" | "scaled",
+                     "kwargs": {...} (optional: gymnasium.make's keyword arguments)}]
 
 With "gamma", step i holds its action for d_i = dt + g[i+1] - g[i] (DESIGN.md section 3),
 written here from the definition, independently of the Rust code:
@@ -39,6 +40,7 @@ import numpy as np
 
 def run(case):
     kwargs = {"use_contact_forces": False} if case["env"] == "Ant-v4" else {}
+    kwargs.update(case.get("kwargs") or {})
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # v4 deprecation notices
         env = gym.make(case["env"], **kwargs).unwrapped

@@ -191,7 +191,7 @@ pub fn screen_candidates(protocol: Protocol, env: &EnvRef, threat: Threat) -> Ve
 pub fn fixed_objective(protocol: Protocol, env: &EnvRef, threat: Threat) -> &'static str {
     let env = match env {
         EnvRef::Builtin(e) => *e,
-        EnvRef::Spec(s) if s.file.healthy.is_empty() => return "reward",
+        EnvRef::Spec(s) if !s.file.can_fall() => return "reward",
         EnvRef::Spec(_) => return "reward+failure",
     };
     match (protocol, env) {

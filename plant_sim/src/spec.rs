@@ -16,6 +16,10 @@ use sha2::{Digest, Sha256};
 use crate::PlantError;
 use crate::mujoco::{Array, Sim};
 
+fn yes() -> bool {
+    true
+}
+
 /// The file as written.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -38,6 +42,10 @@ pub struct SpecFile {
     /// The episode ends on the first step where any of these fails (none: it never ends).
     #[serde(default)]
     pub healthy: Vec<HealthyItem>,
+    /// false: an unhealthy step does not end the episode; `healthy` then only decides the
+    /// terms paid `when = "healthy"` (gymnasium's `terminate_when_unhealthy=False`).
+    #[serde(default = "yes")]
+    pub terminate_when_unhealthy: bool,
     #[serde(default)]
     pub reset: ResetSpec,
     /// The episode's length in steps when nobody asks for another (gymnasium's
@@ -53,12 +61,39 @@ pub struct SpecFile {
 pub struct ObservationItem {
     /// A quantity (see the guide), e.g. `qpos[1:]`, `qvel`, `body:fingertip - body:target`.
     pub of: String,
-    /// Clip every entry to ±clip (after `map`).
+    /// Clip every entry to ±clip, or to [low, high] for `clip = [low, high]` (after `map`).
     #[serde(default)]
-    pub clip: Option<f64>,
+    pub clip: Option<Clip>,
     /// `sin` or `cos` of every entry.
     #[serde(default)]
     pub map: Option<Map>,
+}
+
+impl SpecFile {
+    /// Whether an episode can end early: a `healthy` list that terminates.
+    pub fn can_fall(&self) -> bool {
+        self.terminate_when_unhealthy && !self.healthy.is_empty()
+    }
+}
+
+/// A clip: `c` (to ±c) or `[low, high]` (gymnasium's `contact_force_range`).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum Clip {
+    Symmetric(f64),
+    Range([f64; 2]),
+}
+
+impl Clip {
+    /// (low, high), or why they bound nothing.
+    pub fn bounds(self) -> Result<(f64, f64), String> {
+        match self {
+            Clip::Symmetric(c) if c > 0.0 => Ok((-c, c)),
+            Clip::Symmetric(c) => Err(format!("{c} must be > 0")),
+            Clip::Range([low, high]) if low < high => Ok((low, high)),
+            Clip::Range([low, high]) => Err(format!("[{low}, {high}]: low must be below high (and neither NaN)")),
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -96,10 +131,10 @@ pub struct RewardItem {
     /// subtracted): gymnasium's `min(cost, cap)` and `contact_cost_range`'s upper end.
     #[serde(default)]
     pub cap: Option<f64>,
-    /// Clip each entry of `square`'s quantity to ±clip before squaring (Ant-v5's contact
-    /// forces, clipped as its observation clips them).
+    /// Clip each entry of `square`'s quantity to ±clip (or [low, high]) before squaring
+    /// (Ant-v5's contact forces, clipped as its observation clips them).
     #[serde(default)]
-    pub clip: Option<f64>,
+    pub clip: Option<Clip>,
     /// `healthy`: pay the term only on a step that ends healthy (gymnasium v5's
     /// `healthy_reward`, InvertedPendulum-v5's reward); `always` (the default) pays it on
     /// every step, the unhealthy one that ends the episode included (v4's).

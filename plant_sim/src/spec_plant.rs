@@ -30,7 +30,7 @@ const RESET_PROBE: usize = 100_000;
 #[derive(Debug, Clone)]
 struct ObsTerm {
     q: Quantity,
-    clip: Option<f64>,
+    clip: Option<(f64, f64)>,
     map: Option<Map>,
 }
 
@@ -53,7 +53,7 @@ enum Term {
         len: usize,
         weight: f64,
         offset: f64,
-        clip: Option<f64>,
+        clip: Option<(f64, f64)>,
         cap: Option<f64>,
     },
     /// weight · q (÷ the model's timestep with `per_timestep`), q after the step at `slot`.
@@ -137,6 +137,8 @@ pub struct SpecPlant {
     value_quantities: Vec<(usize, Quantity)>,
     terms: Vec<PaidTerm>,
     conditions: Vec<Condition>,
+    /// Whether an unhealthy step ends the episode (`terminate_when_unhealthy`).
+    terminates: bool,
     goal: Option<(usize, usize, f64)>,
     draws: Vec<Draw>,
     /// The reset noise's scale for each qpos and each qvel entry.
@@ -187,12 +189,11 @@ impl Resolver<'_> {
         let mut obs = vec![];
         for (i, item) in items.iter().enumerate() {
             let q = self.resolve(format!("observation[{i}].of"), &item.of)?;
-            if let Some(c) = item.clip
-                && !(c > 0.0)
-            {
-                return Err(self.err(format!("observation[{i}].clip: {c} must be > 0")));
-            }
-            obs.push(ObsTerm { q, clip: item.clip, map: item.map });
+            let clip = match item.clip.map(crate::spec::Clip::bounds).transpose() {
+                Ok(c) => c,
+                Err(e) => return Err(self.err(format!("observation[{i}].clip: {e}"))),
+            };
+            obs.push(ObsTerm { q, clip, map: item.map });
         }
         Ok(obs)
     }
@@ -241,11 +242,13 @@ impl Resolver<'_> {
                 field("cap")
             )));
         }
-        if let Some(clip) = r.clip
-            && (r.square.is_none() || !(clip > 0.0))
-        {
-            return Err(self.err(format!("{}: {clip}: clips a square term's entries and must be > 0", field("clip"))));
-        }
+        let clip = match r.clip.map(crate::spec::Clip::bounds).transpose() {
+            _ if r.clip.is_some() && r.square.is_none() => {
+                return Err(self.err(format!("{}: clips a square term's entries", field("clip"))));
+            }
+            Ok(c) => c,
+            Err(e) => return Err(self.err(format!("{}: {e}", field("clip")))),
+        };
         if r.per.is_some() && r.linear.is_none() {
             return Err(self.err(format!("{}: belongs to a linear term", field("per"))));
         }
@@ -267,7 +270,7 @@ impl Resolver<'_> {
             let q = self.resolve(field("square"), text)?;
             let len = q.len();
             let offset = r.offset.unwrap_or(0.0);
-            Term::Square { slot: self.slot(q), len, weight, offset, clip: r.clip, cap: r.cap }
+            Term::Square { slot: self.slot(q), len, weight, offset, clip, cap: r.cap }
         } else if let Some(text) = &r.linear {
             let q = self.resolve(field("linear"), text)?;
             scalar(self, &q, "linear")?;
@@ -479,6 +482,12 @@ impl SpecPlant {
         }
         let terms = file.reward.iter().enumerate().map(|(i, term)| r.reward_term(i, term)).collect::<Result<_, _>>()?;
         let conditions = r.conditions(&file.healthy)?;
+        let terminates = file.terminate_when_unhealthy;
+        if !file.terminate_when_unhealthy && conditions.is_empty() {
+            return Err(err(
+                "terminate_when_unhealthy = false: no healthy list, so no step is unhealthy (remove the line)".into(),
+            ));
+        }
         let goal = r.goal(file.reset.goal.as_ref())?;
         let draws = r.draws(&file.reset.draw)?;
         let zeros = r.zeros(&file.reset.zero)?;
@@ -503,6 +512,7 @@ impl SpecPlant {
             value_quantities,
             terms,
             conditions,
+            terminates,
             goal,
             draws,
             zeros,
@@ -573,8 +583,8 @@ impl SpecPlant {
                     Some(Map::Cos) => *v = v.cos(),
                     None => {}
                 }
-                if let Some(c) = term.clip {
-                    *v = v.clamp(-c, c);
+                if let Some((low, high)) = term.clip {
+                    *v = v.clamp(low, high);
                 }
             }
         }
@@ -730,7 +740,7 @@ impl Plant for SpecPlant {
                 Term::CtrlCost { weight, cap } => -capped(weight * action.iter().map(|a| a * a).sum::<f64>(), cap),
                 Term::Square { slot, len, weight, offset, clip, cap } => {
                     let square = |v: &f64| {
-                        let d = clip.map_or(*v, |c| v.clamp(-c, c)) - offset;
+                        let d = clip.map_or(*v, |(low, high)| v.clamp(low, high)) - offset;
                         d * d
                     };
                     let sum = after.values[slot..slot + len].iter().map(square).reduce(|a, b| a + b).unwrap_or(0.0);
@@ -749,7 +759,7 @@ impl Plant for SpecPlant {
         };
         // Summed from the first term (not from 0.0, which would turn a −0.0 reward into 0.0).
         let reward = self.terms.iter().map(value).reduce(|a, b| a + b).unwrap_or(0.0);
-        let terminated = !self.conditions.is_empty() && !after.healthy;
+        let terminated = self.terminates && !self.conditions.is_empty() && !after.healthy;
         StepOutcome { reward, terminated }
     }
 

@@ -217,10 +217,45 @@ fn shipped_specs_match_gymnasium() {
     };
     // Every gymnasium 1.4 MuJoCo task we ship as a spec but the four built-ins (their specs are
     // held to the built-in plants, which plants_match_gymnasium holds to gymnasium).
-    let names = SHIPPED_TASKS;
+    let tasks: Vec<(String, &str, serde_json::Value)> =
+        SHIPPED_TASKS.iter().map(|name| (name.to_string(), *name, json!({}))).collect();
+    match_gymnasium(&python, "gym_parity_specs", &tasks);
+}
+
+/// Spec options against gymnasium's keyword arguments: `terminate_when_unhealthy = false`
+/// (Hopper-v5: the healthy reward only when healthy, no termination) and an asymmetric clip
+/// (Ant-v5's `contact_force_range`, in the observation and in the contact cost).
+#[test]
+fn spec_options_match_gymnasium_keywords() {
+    let Some(python) = reference_python_or_skip("spec_options_match_gymnasium_keywords") else {
+        return;
+    };
+    let dir = zo_tests::scratch_dir("gym_parity_spec_option_files");
+    let shipped = plant_sim::spec::shipped_dir();
+    let hopper = std::fs::read_to_string(shipped.join("hopper_v5.toml")).unwrap();
+    let hopper = hopper.replace("time_limit = 1000\n", "time_limit = 1000\nterminate_when_unhealthy = false\n");
+    assert!(hopper.contains("terminate_when_unhealthy"));
+    let ant = std::fs::read_to_string(shipped.join("ant_v5.toml")).unwrap();
+    let ant = ant.replace("clip = 1.0", "clip = [-0.5, 1.0]");
+    assert_eq!(ant.matches("clip = [-0.5, 1.0]").count(), 2, "the observation's clip and the cost's");
+    let (h, a) = (dir.join("hopper_keep_going.toml"), dir.join("ant_range.toml"));
+    std::fs::write(&h, hopper).unwrap();
+    std::fs::write(&a, ant).unwrap();
+    let tasks = vec![
+        (h.display().to_string(), "Hopper-v5", json!({"terminate_when_unhealthy": false})),
+        (a.display().to_string(), "Ant-v5", json!({"contact_force_range": [-0.5, 1.0]})),
+    ];
+    let falls = match_gymnasium(&python, "gym_parity_spec_options", &tasks);
+    assert_eq!(falls[0], 0, "Hopper-v5 with terminate_when_unhealthy=False ended an episode");
+}
+
+/// Three seeded episodes of each (our env, gymnasium's id, its keyword arguments) against
+/// gymnasium from the same states and actions: observations and rewards to 1e-9 and the
+/// same terminations. Returns, per task, the steps that terminated.
+fn match_gymnasium(python: &std::path::Path, scratch: &str, tasks: &[(String, &str, serde_json::Value)]) -> Vec<usize> {
     let mut cases = vec![];
-    for name in names {
-        let mut plant = AnyPlant::new(plant_sim::EnvRef::parse(name).unwrap()).unwrap();
+    for (k, (ours, _, _)) in tasks.iter().enumerate() {
+        let mut plant = AnyPlant::new(plant_sim::EnvRef::parse(ours).unwrap()).unwrap();
         for seed in 0..3u64 {
             plant.reset_from_seed(seed);
             let state = plant.joint_state();
@@ -233,20 +268,22 @@ fn shipped_specs_match_gymnasium() {
                         .collect()
                 })
                 .collect();
-            cases.push((name, state, actions));
+            cases.push((k, state, actions));
         }
     }
     let input = json!(
         cases
             .iter()
-            .map(|(name, s, a)| json!({"env": name, "qpos": s.qpos, "qvel": s.qvel, "actions": a,
-                                       "continue_after_termination": true}))
+            .map(|(k, s, a)| json!({"env": tasks[*k].1, "kwargs": tasks[*k].2, "qpos": s.qpos, "qvel": s.qvel,
+                                    "actions": a, "continue_after_termination": true}))
             .collect::<Vec<_>>()
     );
-    let reference = gym_reference(&python, "gym_parity_specs", &input);
+    let reference = gym_reference(python, scratch, &input);
     let mut worst = 0.0f64;
     let mut compared = 0;
-    for ((name, state, actions), want) in cases.iter().zip(&reference) {
+    let mut terminations = vec![0; tasks.len()];
+    for ((k, state, actions), want) in cases.iter().zip(&reference) {
+        let name = &tasks[*k].0;
         let mut plant = AnyPlant::new(plant_sim::EnvRef::parse(name).unwrap()).unwrap();
         plant.reset_to(state).unwrap();
         let want_obs = want["observations"].as_array().unwrap();
@@ -257,9 +294,9 @@ fn shipped_specs_match_gymnasium() {
         let check = |step: usize, obs: &[f64], worst: &mut f64| {
             let w = floats(&want_obs[step]);
             assert_eq!(w.len(), obs.len(), "{name} observation width");
-            for (k, (a, b)) in obs.iter().zip(&w).enumerate() {
+            for (j, (a, b)) in obs.iter().zip(&w).enumerate() {
                 let err = (a - b).abs() / b.abs().max(1.0);
-                assert!(err <= TOLERANCE, "{name} step {step} obs[{k}]: ours {a} gymnasium {b}");
+                assert!(err <= TOLERANCE, "{name} step {step} obs[{j}]: ours {a} gymnasium {b}");
                 *worst = worst.max(err);
             }
         };
@@ -279,14 +316,16 @@ fn shipped_specs_match_gymnasium() {
             assert!(err <= TOLERANCE, "{name} step {i} reward: ours {} gymnasium {}", out.reward, want_rewards[i]);
             worst = worst.max(err);
             assert_eq!(out.terminated, want_term[i], "{name} step {i}: termination differs");
-            if out.terminated && first.is_none() {
-                first = Some(i);
+            if out.terminated {
+                terminations[*k] += 1;
+                first.get_or_insert(i);
             }
             compared += 1;
         }
         eprintln!("{name}: first termination at {first:?}");
     }
-    eprintln!("shipped specs vs gymnasium: {compared} steps, worst relative error {worst:e}");
+    eprintln!("{scratch}: {compared} steps against gymnasium, worst relative error {worst:e}");
+    terminations
 }
 
 /// Our resets against gymnasium's in distribution (the RNGs differ: ours is the project's

@@ -101,10 +101,8 @@ pub enum StudyCommand {
     reward falls below (100 − X)% of the clean mean. Writes DIR/STUDY.md, study.json and\n\
     jitter.svg/.png (reward mean ± std against s, one line per shape).")]
 pub struct StudyJitterArgs {
-    /// Plant: a built-in (HalfCheetah-v4, Hopper-v4, Walker2d-v4, Ant-v4, DubinsRejoin), a shipped
-    /// spec (Reacher-v4, Swimmer-v4, InvertedPendulum-v4, InvertedDoublePendulum-v4,
-    /// Humanoid-v4) or a spec file, my_robot.toml (docs/spec-files.md).
-    #[arg(long, value_parser = parse_env, value_name = "ENV")]
+    /// Plant: a built-in id, a shipped spec's name or a spec file (every name: --help).
+    #[arg(long, long_help = ENV_HELP, value_parser = parse_env, value_name = "ENV")]
     pub env: EnvRef,
     /// The victim policy bundle (`builtin`: the default victim compiled into zo: HalfCheetah,
     /// Hopper and DubinsRejoin).
@@ -224,8 +222,8 @@ pub struct ReportStrengthArgs {
     /// Output folder (created if missing).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
-    /// Plant: a built-in id, a shipped spec's name or a spec file (docs/spec-files.md).
-    #[arg(long, value_parser = parse_env, value_name = "ENV", default_value = "HalfCheetah-v4")]
+    /// Plant: a built-in id, a shipped spec's name or a spec file (every name: --help).
+    #[arg(long, long_help = ENV_HELP, value_parser = parse_env, value_name = "ENV", default_value = "HalfCheetah-v4")]
     pub env: EnvRef,
     /// The victim policy bundle (`builtin`: the default victim compiled into zo).
     #[arg(long, value_name = "BUNDLE.onnx")]
@@ -517,6 +515,13 @@ pub struct ImportSb3Args {
     pub json: bool,
 }
 
+/// `--env`'s long help: every plant a name reaches (a test holds it to the shipped list).
+pub const ENV_HELP: &str = "Plant: a built-in (HalfCheetah-v4, Hopper-v4, Walker2d-v4, Ant-v4, DubinsRejoin); \
+a shipped spec: Ant-v5, HalfCheetah-v5, Hopper-v5, Walker2d-v5, Humanoid-v4, Humanoid-v5, HumanoidStandup-v4, \
+HumanoidStandup-v5, InvertedPendulum-v4, InvertedPendulum-v5, InvertedDoublePendulum-v4, InvertedDoublePendulum-v5, \
+Pusher-v5, Reacher-v4, Reacher-v5, Swimmer-v4, Swimmer-v5, or the built-ins written as specs (Ant-v4-spec, \
+HalfCheetah-v4-spec, Hopper-v4-spec, Walker2d-v4-spec); or a spec file, my_robot.toml (docs/spec-files.md).";
+
 /// `--env`: a built-in plant, a shipped spec by name, or a spec file (loaded and checked
 /// here, so a bad spec is a usage error naming its field).
 pub fn parse_env(text: &str) -> Result<EnvRef, String> {
@@ -558,8 +563,8 @@ fn parse_seeds(s: &str) -> Result<Seeds, String> {
     one episode (--seeds and --steps do not apply) and its mean is the episode's total reward,\n\
     equal bit for bit to the total_reward `zo optimize` printed.")]
 pub struct EvalArgs {
-    /// Plant: a built-in id, a shipped spec's name or a spec file (docs/spec-files.md).
-    #[arg(long, value_parser = parse_env, value_name = "ENV")]
+    /// Plant: a built-in id, a shipped spec's name or a spec file (every name: --help).
+    #[arg(long, long_help = ENV_HELP, value_parser = parse_env, value_name = "ENV")]
     pub env: EnvRef,
     /// The victim policy bundle (`builtin`: the default victim compiled into zo: HalfCheetah, Hopper and DubinsRejoin).
     #[arg(long, value_name = "BUNDLE.onnx")]
@@ -598,10 +603,8 @@ pub struct EvalArgs {
     ACTIONS.json  [[..act_dim..], ...]   one action per step, inside the actuators' control range\n  \
     GAMMA.json    [0.0, γ_1, ..., γ_N]   seconds; γ_0 = 0 and |γ_i| ≤ ΔT/2. N entries are also\n                accepted (then γ_N = 0: the episode ends on the grid).")]
 pub struct RolloutArgs {
-    /// Plant: a built-in (HalfCheetah-v4, Hopper-v4, Walker2d-v4, Ant-v4, DubinsRejoin), a shipped
-    /// spec (Reacher-v4, Swimmer-v4, InvertedPendulum-v4, InvertedDoublePendulum-v4,
-    /// Humanoid-v4) or a spec file, my_robot.toml (docs/spec-files.md).
-    #[arg(long, value_parser = parse_env, value_name = "ENV")]
+    /// Plant: a built-in id, a shipped spec's name or a spec file (every name: --help).
+    #[arg(long, long_help = ENV_HELP, value_parser = parse_env, value_name = "ENV")]
     pub env: EnvRef,
     /// Start from the benchmark's reset distribution drawn with this seed.
     #[arg(long, conflicts_with = "init", required_unless_present = "init")]
@@ -665,8 +668,8 @@ pub struct RolloutArgs {
     The schedule written to --out is validated and written atomically; the same --seed gives the\n\
     same schedule, bit for bit, for any --threads.")]
 pub struct OptimizeArgs {
-    /// Plant: a built-in id, a shipped spec's name or a spec file (docs/spec-files.md).
-    #[arg(long, value_parser = parse_env, value_name = "ENV")]
+    /// Plant: a built-in id, a shipped spec's name or a spec file (every name: --help).
+    #[arg(long, long_help = ENV_HELP, value_parser = parse_env, value_name = "ENV")]
     pub env: EnvRef,
     /// The victim policy bundle (`builtin`: the default victim compiled into zo: HalfCheetah, Hopper and DubinsRejoin).
     #[arg(long, value_name = "BUNDLE.onnx")]
@@ -981,8 +984,8 @@ pub struct RealTimeArgs {
     adversary process (as `zo replay --mode online`). With ideal actuation the real-time total\n\
     equals the offline one bit for bit (zero-one: in lockstep).")]
 pub struct LiveArgs {
-    /// Plant: a built-in id, a shipped spec's name or a spec file (docs/spec-files.md).
-    #[arg(long, value_parser = parse_env, value_name = "ENV")]
+    /// Plant: a built-in id, a shipped spec's name or a spec file (every name: --help).
+    #[arg(long, long_help = ENV_HELP, value_parser = parse_env, value_name = "ENV")]
     pub env: EnvRef,
     /// The victim bundle (`builtin`: the default victim compiled into zo: HalfCheetah, Hopper and DubinsRejoin).
     #[arg(long, value_name = "BUNDLE.onnx")]
@@ -1167,8 +1170,8 @@ pub struct BenchFloorMemberArgs {
     ratio = (wall time per rollout) ÷ (bare mj_step time for the same number of control steps);\n\
     1.0 would mean the attack costs nothing beyond the physics. Runs on one thread.")]
 pub struct BenchAttackArgs {
-    /// Plant: a built-in id, a shipped spec's name or a spec file (docs/spec-files.md).
-    #[arg(long, default_value = "HalfCheetah-v4", value_parser = parse_env, value_name = "ENV")]
+    /// Plant: a built-in id, a shipped spec's name or a spec file (every name: --help).
+    #[arg(long, long_help = ENV_HELP, default_value = "HalfCheetah-v4", value_parser = parse_env, value_name = "ENV")]
     pub env: EnvRef,
     /// The victim (default: the shipped default victim for the env).
     #[arg(long, value_name = "BUNDLE.onnx")]
@@ -1231,8 +1234,8 @@ pub struct BenchPlantArgs {
     zo train --env Hopper-v4 --seed 0 --iterations 400 --directions 8 --top 4 --step-size 0.01 --noise 0.025 --out victims/hopper.onnx\n\n\
     The same seed gives the same bundle for any --threads.")]
 pub struct TrainArgs {
-    /// Plant: a built-in id, a shipped spec's name or a spec file (docs/spec-files.md).
-    #[arg(long, value_parser = parse_env, value_name = "ENV")]
+    /// Plant: a built-in id, a shipped spec's name or a spec file (every name: --help).
+    #[arg(long, long_help = ENV_HELP, value_parser = parse_env, value_name = "ENV")]
     pub env: EnvRef,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,

@@ -288,7 +288,8 @@ mod tests {
     fn mutated_records_are_read_or_refused_never_a_panic() {
         let seeds: Vec<Vec<u8>> = vec![
             interval_log_bytes(),
-            b"# Histogram\n000000 000001\n000012 000007 000003\n# Max Latencies: 00012\n# Histogram Overflows: 00002\n".to_vec(),
+            b"# Histogram\n000000 000001\n000012 000007 000003\n# Max Latencies: 00012\n# Histogram Overflows: 00002\n"
+                .to_vec(),
             b"lateness_us\n12\n0.5\n4000\n".to_vec(),
             b"offset_ns\n-5\n7\n".to_vec(),
         ];

@@ -146,7 +146,7 @@ fn run_episode(plant: &mut AnyPlant, policy: &mut BundlePolicy, seed: u64, steps
 fn alive_bonus(env: &EnvRef) -> f64 {
     match env {
         EnvRef::Builtin(e) if matches!(e, EnvId::HopperV4 | EnvId::Walker2dV4 | EnvId::AntV4) => 1.0,
-        EnvRef::Spec(s) if !s.file.healthy.is_empty() => s.file.reward.iter().filter_map(|r| r.constant).sum(),
+        EnvRef::Spec(s) if s.file.can_fall() => s.file.reward.iter().filter_map(|r| r.constant).sum(),
         _ => 0.0,
     }
 }

@@ -154,7 +154,23 @@ fn bad_specs_are_refused_naming_the_field() {
         (
             "clip.toml",
             base("observation = [{ of = \"qpos\" }]\nreward = [{ ctrl_cost = 0.1, clip = 1.0 }]"),
-            "reward[0].clip: 1: clips a square term's entries",
+            "reward[0].clip: clips a square term's entries",
+        ),
+        (
+            "clip_range.toml",
+            base("observation = [{ of = \"qpos\", clip = [1.0, -1.0] }]"),
+            "observation[0].clip: [1, -1]: low must be below high",
+        ),
+        ("clip_zero.toml", base("observation = [{ of = \"qpos\", clip = 0.0 }]"), "observation[0].clip: 0 must be > 0"),
+        (
+            "square_clip_nan.toml",
+            base("observation = [{ of = \"qpos\" }]\nreward = [{ square = \"qpos\", clip = [nan, 1.0] }]"),
+            "reward[0].clip: [NaN, 1]: low must be below high",
+        ),
+        (
+            "keep_going.toml",
+            base("terminate_when_unhealthy = false\nobservation = [{ of = \"qpos\" }]"),
+            "terminate_when_unhealthy = false: no healthy list",
         ),
         (
             "per.toml",

@@ -180,3 +180,19 @@ fn episodes_last_the_plants_time_limit_unless_steps_says_otherwise() {
     ]));
     assert_eq!(run["steps"], 7, "{run}");
 }
+
+#[test]
+fn every_shipped_spec_is_named_in_the_help_of_every_command_that_takes_env() {
+    let names: Vec<String> = plant_sim::spec::shipped().into_iter().map(|(n, _)| n).collect();
+    assert!(names.len() >= 21, "{names:?}");
+    for command in [&["rollout"][..], &["eval"], &["optimize"], &["live"], &["study", "jitter"], &["train"]] {
+        let mut args = command.to_vec();
+        args.push("--help");
+        let out = crate::common::zo(&args);
+        assert!(out.status.success(), "{command:?}");
+        let help = String::from_utf8_lossy(&out.stdout);
+        for name in names.iter().map(String::as_str).chain(["HalfCheetah-v4", "Ant-v4", "DubinsRejoin"]) {
+            assert!(help.contains(name), "zo {} --help does not name {name}", command.join(" "));
+        }
+    }
+}
