@@ -204,6 +204,38 @@ fn logs_histograms_and_recordings_are_read() {
 
     // A real run's recording: its actuation errors, as many as the run's summary counted.
     let _alone = require_process_binaries();
+    // And the threat on the real-time processes, in lockstep: the offline episode exactly.
+    let trace = write(&dir, "trace.txt", "lateness_us\n300\n0\n1200\n40\n3999\n");
+    let live = json(&zo(&[
+        "live",
+        "--env",
+        "Hopper-v4",
+        "--policy",
+        "builtin",
+        "--steps",
+        "60",
+        "--speed",
+        "0",
+        "--attack",
+        &format!("measured-jitter:{}", trace.display()),
+        "--json",
+    ]));
+    assert_eq!(live["bit_identical"], true, "{live}");
+    let offline = json(&zo(&[
+        "eval",
+        "--env",
+        "Hopper-v4",
+        "--policy",
+        "builtin",
+        "--seeds",
+        "0",
+        "--steps",
+        "60",
+        "--attack",
+        &format!("measured-jitter:{}", trace.display()),
+        "--json",
+    ]));
+    assert_eq!(live["total_reward"], offline["per_seed"][0]);
     let mcap = dir.join("run.mcap");
     let run = json(&zo(&[
         "live",
