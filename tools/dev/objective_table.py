@@ -37,7 +37,7 @@ def mean_std(xs):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--before", default="673c233~1", help="a revision whose record predates the screen")
+    ap.add_argument("--before", default="084149b", help="a revision whose record predates the screen")
     args = ap.parse_args()
     now = load(open(RECORD).read())
     before = load(subprocess.run(["git", "show", f"{args.before}:{RECORD}"], check=True, capture_output=True, text=True).stdout)
