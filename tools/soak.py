@@ -26,6 +26,7 @@ from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
 PROCESSES = ("zo", "plant_sim", "controller", "adversary")
+SCENE_HZ = 30.0  # zo's default --scene-hz
 
 
 def children(pid):
@@ -98,8 +99,9 @@ def check_mcap(path, steps):
                 t["last_seq"] = seq
     for t in topics.values():
         t.pop("_record", None)
-    # The plant publishes its initial state too: state, request and transforms are steps + 1.
-    expected = {"/plant/state": steps + 1, "/adversary/request": steps + 1, "/plant/transforms": steps + 1,
+    # The plant publishes its initial state too: state and request are steps + 1. The robot's
+    # poses are written at display rate (zo's --scene-hz, 30 a wall second), not every step.
+    expected = {"/plant/state": steps + 1, "/adversary/request": steps + 1,
                 "/adversary/observation": steps, "/controller/action": steps, "/timing": steps}
     return {"summary": summary is not None and summary.statistics is not None, "topics": topics,
             "expected_counts": expected}
@@ -171,6 +173,10 @@ def main():
             got = m["topics"].get(topic, {}).get("count", 0)
             if got != want:
                 failures.append(f"{topic}: {got} messages, expected {want}")
+        poses = m["topics"].get("/plant/transforms", {}).get("count", 0)
+        most = int(SCENE_HZ * float(result.get("wall_s") or wall)) + 2
+        if not 1 <= poses <= most:
+            failures.append(f"/plant/transforms: {poses} messages, expected 1..{most} at {SCENE_HZ} a second")
         for topic, t in m["topics"].items():
             for k in ("seq_gaps", "seq_repeats", "record_sequence_gaps"):
                 if t[k]:

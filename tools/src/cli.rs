@@ -952,6 +952,12 @@ pub struct RealTimeArgs {
     /// a free one (printed). The same topics as the MCAP; both can be asked for at once.
     #[arg(long, value_name = "HOST:PORT", num_args = 0..=1, default_missing_value = zo_recording::live::DEFAULT_ADDR)]
     pub foxglove: Option<String>,
+    /// How often the robot's pose (`/plant/transforms`, its trails) is recorded and served, per
+    /// second of wall time: a viewer draws at display rate, and the full state of every step is
+    /// in /plant/state. 0: every step (at 1 kHz the poses were most of a recording's size).
+    /// The last pose of the run is always written.
+    #[arg(long, default_value_t = zo_recording::recorder::SCENE_HZ, value_name = "HZ", allow_negative_numbers = true)]
+    pub scene_hz: f64,
     /// How each process waits for a message it knows is due: poll (sleep until 100 µs
     /// before it, then poll shared memory, yielding between polls: measured here ~22 µs a hop
     /// p50 at speed 1 and ~5 µs in lockstep, at 0.2–0.5% of a CPU per process) or event

@@ -248,6 +248,9 @@ pub fn check_real_time(rt: &RealTimeArgs, period: &schedules::timing::ControlPer
     if !(rt.speed.is_finite() && rt.speed >= 0.0) {
         return bad_input(format!("--speed {}: must be ≥ 0 (0 = lockstep as fast as possible)", rt.speed));
     }
+    if !(rt.scene_hz.is_finite() && rt.scene_hz >= 0.0) {
+        return bad_input(format!("--scene-hz {}: a rate per second ≥ 0 (0 = every step)", rt.scene_hz));
+    }
     check_wait(rt, period)?;
     if let Some(cmd) = &rt.controller_cmd {
         if cmd.trim().is_empty() {
@@ -317,6 +320,7 @@ fn start_recorder(
         metadata,
         schedule_json: std::fs::read(&run.schedule_path).runtime("cannot read the schedule")?,
         policy_sha256: run.bundle.sha256.clone(),
+        scene_hz: run.real_time.scene_hz,
     };
     let ready = Arc::new(AtomicBool::new(false));
     let (stop2, ready2) = (stop.clone(), ready.clone());

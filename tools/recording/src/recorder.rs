@@ -44,13 +44,18 @@ pub struct RecordSpec {
     pub metadata: BTreeMap<String, String>,
     pub schedule_json: Vec<u8>,
     pub policy_sha256: String,
+    /// The poses' rate per wall second (0: every step).
+    pub scene_hz: f64,
 }
+
+/// The poses' default rate: a display's, not the loop's.
+pub const SCENE_HZ: f64 = 30.0;
 
 /// Counts per topic, returned when the recording ends.
 pub type Counts = BTreeMap<String, u64>;
 
 /// How often the file's open chunk is closed and written out: what a killed zo can lose.
-pub const FLUSH_EVERY: Duration = Duration::from_millis(100);
+pub const FLUSH_EVERY: Duration = Duration::from_secs(1);
 
 /// How long the recorder sleeps when every inbox is empty. Nothing waits on it (the inboxes
 /// hold 4096 messages, 4 s at 1 kHz), so it wakes rarely: polling every 200 µs cost 10% of a
@@ -152,6 +157,9 @@ struct Streams<'a> {
     trails: scene::Trails,
     t0: u64,
     planned: BTreeMap<u64, u64>,
+    /// When the last pose was written (monotonic ns), and the newest one held back since.
+    last_pose_ns: Option<u64>,
+    held_pose: Option<PlantPoses>,
 }
 
 impl Streams<'_> {
@@ -182,9 +190,32 @@ impl Streams<'_> {
         }
         while let Some(p) = inboxes.poses.try_recv()? {
             any = true;
-            self.poses(&p)?;
+            self.pose_at_display_rate(p)?;
         }
         Ok(any)
+    }
+
+    /// Writes a pose when a display period has passed since the last one, else holds it
+    /// back (the newest held one is written at the end: the run's last pose).
+    fn pose_at_display_rate(&mut self, p: PlantPoses) -> anyhow::Result<()> {
+        let now = monotonic_ns();
+        let period_ns = if self.spec.scene_hz > 0.0 { (1e9 / self.spec.scene_hz) as u64 } else { 0 };
+        if self.last_pose_ns.is_none_or(|last| now.saturating_sub(last) >= period_ns) {
+            self.last_pose_ns = Some(now);
+            self.held_pose = None;
+            self.poses(&p)
+        } else {
+            self.held_pose = Some(p);
+            Ok(())
+        }
+    }
+
+    /// The last pose held back, if any.
+    fn flush_held_pose(&mut self) -> anyhow::Result<()> {
+        match self.held_pose.take() {
+            Some(p) => self.poses(&p),
+            None => Ok(()),
+        }
     }
 
     fn request(&mut self, r: &StateRequest) {
@@ -290,13 +321,27 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
     }
     let clock = Clock { counts: Counts::new(), last_log: 0, epoch_offset: epoch_now - monotonic_ns() };
     let trails = scene::Trails::new(&spec.visuals, &spec.body_names);
-    let mut streams = Streams { spec: &spec, ch, clock, trails, t0: 0, planned: BTreeMap::new() };
+    let mut streams = Streams {
+        spec: &spec,
+        ch,
+        clock,
+        trails,
+        t0: 0,
+        planned: BTreeMap::new(),
+        last_pose_ns: None,
+        held_pose: None,
+    };
     // The robot, once: every entity is frame-locked to a body frame the transforms move.
     let mut look = scene::scene_update(&spec.visuals, &spec.body_names, epoch_now);
     if !spec.predicted.is_empty() {
         look.entities.extend(scene::ghost_entities(&spec.visuals, &spec.body_names, epoch_now));
     }
     streams.clock.log(&streams.ch.scene, &look);
+    // On disk at once: a run killed before its first second still leaves a file that names
+    // its run and holds the robot (`zo recover` indexes it).
+    if let Some(file) = &file {
+        file.flush()?;
+    }
     // A live client may connect at any time and streams do not replay: with a live view the
     // scene is sent again every second (to the file too: the sinks share their channels).
     let mut scene_sent = Instant::now();
@@ -321,6 +366,7 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
             std::thread::sleep(IDLE_SLEEP);
         }
     }
+    streams.flush_held_pose()?;
     if let Some(server) = &mut live {
         server.stop();
     }

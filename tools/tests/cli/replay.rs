@@ -108,7 +108,8 @@ fn replay_writes_an_mcap_the_official_reader_decodes() {
     let dir = scratch_dir("replay_mcap");
     let (path, offline) = schedule(&dir, "obs+time", 25);
     let mcap = dir.join("run.mcap");
-    let out = json_of(&replay(&path, &["--speed", "10", "--mcap", mcap.to_str().unwrap()]));
+    // Every step's pose (--scene-hz 0), so the transforms count as the states do.
+    let out = json_of(&replay(&path, &["--speed", "10", "--scene-hz", "0", "--mcap", mcap.to_str().unwrap()]));
     assert_total(&out, offline, "replay with an MCAP");
     let Some(check) = read_mcap("replay_writes_an_mcap_the_official_reader_decodes", &mcap, false) else {
         return;
@@ -1008,4 +1009,51 @@ fn bench_realtime_quick_runs_every_rate() {
     }
     let bad = zo(&["bench", "realtime", "--rates", "50"]);
     assert_eq!(bad.status.code(), Some(2), "{}", String::from_utf8_lossy(&bad.stderr));
+}
+
+#[test]
+fn poses_are_recorded_at_display_rate_and_every_state_at_every_step() {
+    let _alone = require_process_binaries();
+    let dir = scratch_dir("scene_rate");
+    let mcap = dir.join("run.mcap");
+    // 250 Hopper steps of 8 ms: 2 s of wall time, 60 poses at the default 30 a second.
+    let out = json_of(&zo(&[
+        "live",
+        "--env",
+        "Hopper-v4",
+        "--policy",
+        "builtin",
+        "--steps",
+        "250",
+        "--speed",
+        "1",
+        "--mcap",
+        mcap.to_str().unwrap(),
+        "--json",
+    ]));
+    let wall = out["wall_s"].as_f64().unwrap();
+    let Some(check) = read_mcap("poses_are_recorded_at_display_rate_and_every_state_at_every_step", &mcap, false)
+    else {
+        return;
+    };
+    let m = &check["messages"];
+    let poses = m["/plant/transforms"].as_u64().unwrap();
+    let most = (30.0 * wall) as u64 + 2;
+    assert!((wall as u64 * 10..=most).contains(&poses), "{poses} poses in {wall} s: {check}");
+    let steps = out["steps"].as_u64().unwrap();
+    assert!(m["/plant/state"].as_u64().unwrap() >= steps + 1, "{check}");
+    assert_eq!(m["/controller/action"], steps, "{check}");
+    let bad = zo(&[
+        "live",
+        "--env",
+        "Hopper-v4",
+        "--policy",
+        "builtin",
+        "--scene-hz",
+        "-1",
+        "--mcap",
+        mcap.to_str().unwrap(),
+    ]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("--scene-hz -1"));
 }
