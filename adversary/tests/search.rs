@@ -658,3 +658,41 @@ fn the_objective_screen_over_its_range_gives_valid_schedules_that_replay() {
         }
     }
 }
+
+/// The time threat's window over its range: every amplitude in (0, 1] gives a valid
+/// schedule whose offsets stay within ±s·ΔT/2 and that replays to its total, 1 is the
+/// search without it bit for bit, and an amplitude outside (0, 1] is refused by name.
+#[test]
+fn the_time_amplitude_over_its_range_bounds_the_offsets_and_replays() {
+    let env = EnvId::HalfCheetahV4;
+    let bundle = builtin(env);
+    let victim = BundlePolicy::new(&bundle);
+    for threat in [Threat::Timing, Threat::Combined] {
+        let full = optimize(env, &victim, &bundle.sha256, &config(threat), &Reward, |_| {}).unwrap();
+        for s in [1e-9, 0.01, 0.3, 0.999, 1.0] {
+            let cfg = AttackConfig { time_amplitude: s, prior: TimePrior::Alternating, ..config(threat) };
+            let out = optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {}).unwrap();
+            let schedule = &out.schedule;
+            schedule.validate().unwrap();
+            let bound = s * schedule.header.dt / 2.0;
+            assert!(schedule.steps.gamma.iter().all(|g| g.abs() <= bound * (1.0 + 1e-12)), "{threat:?} s = {s}");
+            assert!(schedule.steps.gamma.iter().any(|g| *g != 0.0), "{threat:?} s = {s}: no offset at all");
+            assert_eq!(schedule.header.search.time_amplitude, (s != 1.0).then_some(s));
+            let mut plant = AnyPlant::new(env).unwrap();
+            let e = replay(&mut plant, &victim, schedule).unwrap();
+            assert_eq!(e.total_reward.to_bits(), schedule.summary.total_reward.to_bits(), "{threat:?} s = {s}");
+            let again = AttackConfig::from_schedule(schedule, cfg.steps, 1).unwrap();
+            assert_eq!(again.time_amplitude, s);
+        }
+        let one = AttackConfig { time_amplitude: 1.0, ..config(threat) };
+        let same = optimize(env, &victim, &bundle.sha256, &one, &Reward, |_| {}).unwrap();
+        assert_eq!(same.schedule.steps.gamma, full.schedule.steps.gamma);
+    }
+    for bad in [0.0, -0.5, 1.5, f64::NAN, f64::INFINITY] {
+        let cfg = AttackConfig { time_amplitude: bad, ..config(Threat::Timing) };
+        match optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {}) {
+            Err(AttackError::Config(e)) => assert_eq!(e.setting, Setting::TimeAmplitude, "{e}"),
+            other => panic!("time amplitude {bad}: expected a configuration error, got {other:?}"),
+        }
+    }
+}
