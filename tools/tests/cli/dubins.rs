@@ -108,10 +108,11 @@ fn quick_study_lowers_separation_and_its_schedule_replays_into_an_mcap_with_both
     let check = dir.join("dubins.check.json");
     run_python_tool(&python, "mcap_check.py", &[&mcap, &check]);
     let seen: Value = serde_json::from_slice(&std::fs::read(&check).unwrap()).unwrap();
-    let steps = recorded["steps"].as_u64().unwrap();
+    // The poses go at display rate (a lockstep run lasts a moment: a few of them), and the
+    // run's last pose is always among them.
     for (frame, path) in [("lead", &traj["attacked"]["lead"]), ("wingman", &traj["attacked"]["wingman"])] {
         let f = &seen["frames"][frame];
-        assert!(f["count"].as_u64().unwrap() > steps, "{frame}: {f}");
+        assert!(f["count"].as_u64().unwrap() >= 2, "{frame}: {f}");
         let want = path.as_array().unwrap().last().unwrap();
         for k in 0..2 {
             let (got, want) = (f["last"][k].as_f64().unwrap(), want[k].as_f64().unwrap());
