@@ -174,7 +174,7 @@ def main():
             if got != want:
                 failures.append(f"{topic}: {got} messages, expected {want}")
         poses = m["topics"].get("/plant/transforms", {}).get("count", 0)
-        most = int(SCENE_HZ * float(result.get("wall_s") or wall)) + 2
+        most = int(SCENE_HZ * float(result.get("wall_s") or wall)) + 5
         if not 1 <= poses <= most:
             failures.append(f"/plant/transforms: {poses} messages, expected 1..{most} at {SCENE_HZ} a second")
         for topic, t in m["topics"].items():

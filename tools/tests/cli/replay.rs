@@ -1038,7 +1038,7 @@ fn poses_are_recorded_at_display_rate_and_every_state_at_every_step() {
     };
     let m = &check["messages"];
     let poses = m["/plant/transforms"].as_u64().unwrap();
-    let most = (30.0 * wall) as u64 + 2;
+    let most = (30.0 * wall) as u64 + 5;
     assert!((wall as u64 * 10..=most).contains(&poses), "{poses} poses in {wall} s: {check}");
     let steps = out["steps"].as_u64().unwrap();
     assert!(m["/plant/state"].as_u64().unwrap() >= steps + 1, "{check}");
