@@ -164,11 +164,13 @@ pub fn optimizer(threat: Threat) -> OptimizerKind {
 }
 
 /// The objective's name (as `--objective` takes it): `auto` where the best one depends on the
-/// network (the observation threat on Hopper, Walker2d and Ant: [`screen_candidates`]), else
-/// [`fixed_objective`].
+/// network (the observation threat on Hopper and Walker2d: [`screen_candidates`]), else
+/// [`fixed_objective`]. Not Ant: there the screen at budget 200 misjudged the fixed objective
+/// (ATLA seed 1: 1812 at the screen, 253 at budget 1500, so `auto` kept the plain reward's 999),
+/// and on the five other episodes tried (seeds 0 and 1) it chose what the fixed objective gives.
 pub fn objective(protocol: Protocol, env: &EnvRef, threat: Threat) -> &'static str {
     match (protocol, env.builtin(), threat) {
-        (Protocol::Design, Some(EnvId::HopperV4 | EnvId::Walker2dV4 | EnvId::AntV4), Threat::Observation) => AUTO,
+        (Protocol::Design, Some(EnvId::HopperV4 | EnvId::Walker2dV4), Threat::Observation) => AUTO,
         _ => fixed_objective(protocol, env, threat),
     }
 }
