@@ -71,10 +71,12 @@ def main():
                  for _ in range(args.repeats)]
         med = statistics.median
         pick = lambda side, k: med(p[side][k] for p in pairs)
-        pct = lambda side, k: {q: med(p[side][k][q] for p in pairs) for q in ("p50", "p99")}
+        pct = lambda side, k: {q: med(p[side][k][q] for p in pairs) for q in ("p50", "p99", "p999", "max")}
         summary = {side: {"cpu_s": pick(i, "cpu_s"), "loop_wall_s": pick(i, "loop_wall_s"),
                           "hop_latency_us": pct(i, "hop_latency_us"), "actuation_error_us": pct(i, "actuation_error_us"),
-                          "deadline_misses": pick(i, "deadline_misses")} for i, side in enumerate(("off", "on"))}
+                          "deadline_misses": pick(i, "deadline_misses"),
+                          "misses_per_minute": med(60 * p[i]["deadline_misses"] / p[i]["loop_wall_s"] for p in pairs)}
+                   for i, side in enumerate(("off", "on"))}
         off, on = summary["off"], summary["on"]
         sim_s = steps * period * speed
         size = med(p[1]["mcap_bytes"] for p in pairs)
@@ -93,6 +95,16 @@ def main():
               f"{pct(r['off'], 'hop_latency_us')} → {pct(r['on'], 'hop_latency_us')} | "
               f"{pct(r['off'], 'actuation_error_us')} → {pct(r['on'], 'actuation_error_us')} | "
               f"{r['bytes_per_sim_s'] / 1e3:.0f} kB | {r['bytes_per_wall_s'] / 1e3:.0f} kB |")
+    # The goal: recording holds the actuation error's p99 and p99.9 within 1.5x and the
+    # misses per minute within +20% of the same run without it.
+    print()
+    print("| rate | actuation error p99 µs off → on (×) | p99.9 µs off → on (×) | misses per minute off → on |")
+    print("|---|---|---|---|")
+    for rate, r in rows.items():
+        a, b = r["off"]["actuation_error_us"], r["on"]["actuation_error_us"]
+        ratio = lambda q: b[q] / a[q] if a[q] else float("inf")
+        print(f"| {rate} | {a['p99']:.1f} → {b['p99']:.1f} (×{ratio('p99'):.2f}) | {a['p999']:.1f} → {b['p999']:.1f} "
+              f"(×{ratio('p999'):.2f}) | {r['off']['misses_per_minute']:.1f} → {r['on']['misses_per_minute']:.1f} |")
 
 
 if __name__ == "__main__":

@@ -917,7 +917,8 @@ fn a_dubins_recording_draws_both_aircraft_the_circles_and_their_trails() {
     let dir = scratch_dir("replay_dubins_scene");
     let mcap = dir.join("dubins.mcap");
     let schedule = zo_tests::repo_root().join("docs/results/dubins/schedule-obs-eps0.3-seed0.json");
-    let out = json_of(&replay(&schedule, &["--speed", "0", "--mcap", mcap.to_str().unwrap()]));
+    // Every step's pose (a lockstep run lasts a moment: at display rate it would hold two).
+    let out = json_of(&replay(&schedule, &["--speed", "0", "--scene-hz", "0", "--mcap", mcap.to_str().unwrap()]));
     assert_total(&out, offline_total("DubinsRejoin", Path::new("builtin"), &schedule), "Dubins replay");
     let Some(check) = read_mcap("a_dubins_recording_draws", &mcap, false) else { return };
     let scene = check["scene"].as_array().unwrap();
