@@ -24,3 +24,9 @@ study HalfCheetah-v4 builtin builtin-HalfCheetah "Measured jitter: built-in Half
 study Hopper-v4 builtin builtin-Hopper "Measured jitter: built-in Hopper (125 Hz)"
 study HalfCheetah-v4 "$v/nominal.onnx" nominal-HalfCheetah "Measured jitter: paper's Nominal HalfCheetah (20 Hz)"
 study Hopper-v4 "$v/nominal-hopper.onnx" nominal-Hopper "Measured jitter: paper's Nominal Hopper (125 Hz)"
+# SCHED_OTHER beside SCHED_FIFO at 1 kHz, idle and stressed, and cyclictest's own histogram
+# (drawn i.i.d.: it keeps no order), on the one victim that feels this machine's jitter.
+"$zo" study jitter --env HalfCheetah-v4 --policy builtin --out "$out/builtin-HalfCheetah-fifo" --seeds 0..4 \
+  --scales 0.01,0.02,0.05,0.1,0.25,0.5,1 --measured "$t/idle-1khz.hlog" "$t/stress-1khz.hlog" \
+  "$t/idle-1khz-cyclictest.txt" --measured-tag sleep,sleep-fifo --worst-budget "$budget" \
+  --title "Measured jitter: built-in HalfCheetah, SCHED_OTHER and SCHED_FIFO (1 kHz records)"

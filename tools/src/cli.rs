@@ -142,9 +142,11 @@ pub struct StudyJitterArgs {
     /// With --measured: how the offsets are drawn (see zo eval --help).
     #[arg(long, value_name = "ORDER")]
     pub measured_order: Option<MeasuredOrder>,
-    /// With --measured: only this tag of each interval log [default: every tag, a row each].
-    #[arg(long, value_name = "TAG")]
-    pub measured_tag: Option<String>,
+    /// With --measured: only these tags of each interval log, comma-separated (`sleep,sleep-fifo`:
+    /// SCHED_OTHER beside SCHED_FIFO); records without tags are taken whole [default: every
+    /// tag, a row each].
+    #[arg(long, value_name = "TAG,…", value_delimiter = ',')]
+    pub measured_tag: Vec<String>,
     /// With --measured: the machine slow-downs k (γ = k·lateness) each record is applied at.
     #[arg(long, value_delimiter = ',', default_value = "1,3,10,30,100", allow_negative_numbers = true)]
     pub slowdowns: Vec<f64>,

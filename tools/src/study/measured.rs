@@ -58,7 +58,7 @@ pub struct Study {
 /// `--measured-tag`), refused before anything runs.
 pub fn traces(args: &StudyJitterArgs) -> CmdResult<Vec<LatencyTrace>> {
     if args.measured.is_empty() {
-        if args.measured_order.is_some() || args.measured_tag.is_some() {
+        if args.measured_order.is_some() || !args.measured_tag.is_empty() {
             return bad_input("--measured-order and --measured-tag apply to --measured FILE…");
         }
         return Ok(vec![]);
@@ -73,13 +73,17 @@ pub fn traces(args: &StudyJitterArgs) -> CmdResult<Vec<LatencyTrace>> {
     for path in &args.measured {
         let all =
             crate::trace::read_traces(path).map_err(|e| Failure::bad(format!("--measured {}: {e}", path.display())))?;
-        let picked: Vec<LatencyTrace> = match &args.measured_tag {
-            Some(tag) => all.into_iter().filter(|t| crate::trace::tag_of(t) == tag).collect(),
-            None => all,
+        // The tags pick among a log's strategies; a record without tags is taken whole.
+        let tagged = all.iter().any(|t| !crate::trace::tag_of(t).is_empty());
+        let picked: Vec<LatencyTrace> = match (tagged, args.measured_tag.is_empty()) {
+            (true, false) => {
+                all.into_iter().filter(|t| args.measured_tag.iter().any(|w| w == crate::trace::tag_of(t))).collect()
+            }
+            _ => all,
         };
         if picked.is_empty() {
-            let tag = args.measured_tag.as_deref().unwrap_or_default();
-            return bad_input(format!("--measured {}: no tag '{tag}' in it", path.display()));
+            let tags = args.measured_tag.join(",");
+            return bad_input(format!("--measured {}: none of the tags '{tags}' in it", path.display()));
         }
         for t in &picked {
             // Refuse an order the record cannot give before any episode runs.

@@ -230,8 +230,8 @@ fn write_study(
             rerun +=
                 &format!(" --measured-order {}", if o == crate::cli::MeasuredOrder::Iid { "iid" } else { "recorded" });
         }
-        if let Some(t) = &args.measured_tag {
-            rerun += &format!(" --measured-tag '{t}'");
+        if !args.measured_tag.is_empty() {
+            rerun += &format!(" --measured-tag '{}'", args.measured_tag.join(","));
         }
     }
     let _ = writeln!(md, "\nWritten in {wall_s:.0} s. Re-run: `{rerun}`");

@@ -176,6 +176,24 @@ fn logs_histograms_and_recordings_are_read() {
     let tagged = eval(&attack, &["--measured-tag", "sleep"]);
     assert_eq!(tagged["measured"]["samples"], 60);
     assert_eq!(tagged["measured"]["order"], "recorded");
+    // The study takes the tags asked for side by side, and a record without tags whole.
+    let plain = write(&dir, "plain.txt", "lateness_us\n10\n20\n");
+    let study = |tags: &str| {
+        zo(&[
+            "study", "jitter", "--env", "Hopper-v4", "--out", dir.join("study").to_str().unwrap(), "--seeds", "0",
+            "--scales", "1", "--steps", "30", "--slowdowns", "1", "--worst-budget", "0", "--measured",
+            hlog.to_str().unwrap(), plain.to_str().unwrap(), "--measured-tag", tags, "--json",
+        ])
+    };
+    let both = json(&study("sleep,spin100us"));
+    let sources: Vec<&str> =
+        both["measured"]["rows"].as_array().unwrap().iter().map(|r| r["source"].as_str().unwrap()).collect();
+    assert_eq!(sources.len(), 3, "{sources:?}");
+    assert!(sources[0].ends_with("#sleep") && sources[1].ends_with("#spin100us") && sources[2].ends_with("plain.txt"));
+    assert!(both["measured"]["rows"][0]["zero_one"].is_null(), "--worst-budget 0 runs no search");
+    let none = study("nope");
+    assert_eq!(none.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&none.stderr).contains("none of the tags 'nope'"));
 
     let histogram = write(
         &dir,
