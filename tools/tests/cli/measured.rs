@@ -180,9 +180,28 @@ fn logs_histograms_and_recordings_are_read() {
     let plain = write(&dir, "plain.txt", "lateness_us\n10\n20\n");
     let study = |tags: &str| {
         zo(&[
-            "study", "jitter", "--env", "Hopper-v4", "--out", dir.join("study").to_str().unwrap(), "--seeds", "0",
-            "--scales", "1", "--steps", "30", "--slowdowns", "1", "--worst-budget", "0", "--measured",
-            hlog.to_str().unwrap(), plain.to_str().unwrap(), "--measured-tag", tags, "--json",
+            "study",
+            "jitter",
+            "--env",
+            "Hopper-v4",
+            "--out",
+            dir.join("study").to_str().unwrap(),
+            "--seeds",
+            "0",
+            "--scales",
+            "1",
+            "--steps",
+            "30",
+            "--slowdowns",
+            "1",
+            "--worst-budget",
+            "0",
+            "--measured",
+            hlog.to_str().unwrap(),
+            plain.to_str().unwrap(),
+            "--measured-tag",
+            tags,
+            "--json",
         ])
     };
     let both = json(&study("sleep,spin100us"));
