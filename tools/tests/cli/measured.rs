@@ -21,6 +21,13 @@ fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     p
 }
 
+/// `zo eval` of the built-in Hopper from seed 0 with `rest`, as it exits.
+fn eval_seed_0(rest: &[&str]) -> Output {
+    let mut args = vec!["eval", "--env", "Hopper-v4", "--policy", "builtin", "--seeds", "0"];
+    args.extend(rest);
+    zo(&args)
+}
+
 fn eval(attack: &str, extra: &[&str]) -> Value {
     let mut args = vec!["eval", "--env", "Hopper-v4", "--policy", "builtin", "--attack", attack];
     args.extend(["--seeds", "0..2", "--steps", "120", "--json"]);
@@ -223,19 +230,8 @@ fn logs_histograms_and_recordings_are_read() {
     let h = eval(&format!("measured-jitter:{}", histogram.display()), &[]);
     assert_eq!(h["measured"]["order"], "iid", "a histogram keeps no order");
     assert_eq!(h["measured"]["max_us"], 200.0);
-    let out = zo(&[
-        "eval",
-        "--env",
-        "Hopper-v4",
-        "--policy",
-        "builtin",
-        "--seeds",
-        "0",
-        "--attack",
-        &format!("measured-jitter:{}", histogram.display()),
-        "--measured-order",
-        "recorded",
-    ]);
+    let out =
+        eval_seed_0(&["--attack", &format!("measured-jitter:{}", histogram.display()), "--measured-order", "recorded"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("keeps no order"));
 
@@ -258,20 +254,8 @@ fn logs_histograms_and_recordings_are_read() {
         "--json",
     ]));
     assert_eq!(live["bit_identical"], true, "{live}");
-    let offline = json(&zo(&[
-        "eval",
-        "--env",
-        "Hopper-v4",
-        "--policy",
-        "builtin",
-        "--seeds",
-        "0",
-        "--steps",
-        "60",
-        "--attack",
-        &format!("measured-jitter:{}", trace.display()),
-        "--json",
-    ]));
+    let offline =
+        json(&eval_seed_0(&["--steps", "60", "--attack", &format!("measured-jitter:{}", trace.display()), "--json"]));
     assert_eq!(live["total_reward"], offline["per_seed"][0]);
     let mcap = dir.join("run.mcap");
     let run = json(&zo(&[
@@ -337,17 +321,7 @@ fn bad_records_exit_2_naming_what_is_wrong() {
     ];
     for (name, text, says) in &cases {
         let p = write(&dir, name, text);
-        let out = zo(&[
-            "eval",
-            "--env",
-            "Hopper-v4",
-            "--policy",
-            "builtin",
-            "--seeds",
-            "0",
-            "--attack",
-            &format!("measured-jitter:{}", p.display()),
-        ]);
+        let out = eval_seed_0(&["--attack", &format!("measured-jitter:{}", p.display())]);
         let err = String::from_utf8_lossy(&out.stderr);
         assert_eq!(out.status.code(), Some(2), "{name}: {err}");
         assert!(err.contains(says) && err.contains(name), "{name}: {err}");
