@@ -30,6 +30,7 @@ use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
 
 /// The widest observation (Humanoid-v4: 376) and action (Humanoid-v4: 17) a message can
@@ -368,6 +369,7 @@ impl std::fmt::Debug for Wakeup {
 
 /// Receives `T`, sleeping on this process's wake-up event in between.
 pub struct Inbox<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
+    service: iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
     subscriber: Subscriber<ipc::Service, T, ()>,
 }
 
@@ -433,13 +435,10 @@ impl Bus {
     /// An inbox for channel `C`'s messages.
     pub fn inbox<C: Channel>(&self) -> Result<Inbox<C::Payload>, IpcError> {
         let service = C::TOPIC.as_str();
-        let subscriber = self
-            .pubsub::<C::Payload>(service)?
-            .subscriber_builder()
-            .buffer_size(SUBSCRIBER_BUFFER)
-            .create()
-            .map_err(|e| ipc_err(service)(&e))?;
-        Ok(Inbox { subscriber })
+        let factory = self.pubsub::<C::Payload>(service)?;
+        let subscriber =
+            factory.subscriber_builder().buffer_size(SUBSCRIBER_BUFFER).create().map_err(|e| ipc_err(service)(&e))?;
+        Ok(Inbox { service: factory, subscriber })
     }
 
     pub fn wakeup(&self, me: Participant) -> Result<Wakeup, IpcError> {
@@ -506,6 +505,20 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Loan<'_, T> {
 pub type Received<T> = iceoryx2::sample::Sample<ipc::Service, T, ()>;
 
 impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Inbox<T> {
+    /// How many publishers the service has (the sender has started when this is ≥ 1).
+    pub fn writers(&self) -> usize {
+        self.service.dynamic_config().number_of_publishers()
+    }
+
+    /// Connects to every publisher the service has now. A publisher's messages reach only
+    /// the subscribers connected to it before it closes: one that exits between two
+    /// receives of a subscriber that never connected to it (a short lockstep run, a stalled
+    /// recorder) loses them all. Once connected they are kept until read. (Every receive
+    /// connects too.)
+    pub fn connect(&self) -> Result<(), IpcError> {
+        self.subscriber.update_connections().map_err(|e| ipc_err("connect")(&e))
+    }
+
     /// The next message, if one is waiting (copied out).
     pub fn try_recv(&self) -> Result<Option<T>, IpcError> {
         Ok(self.try_recv_in_place()?.map(|s| *s))
@@ -569,17 +582,8 @@ crate::named_enum! {
     }
 }
 
-crate::named_enum! {
-    /// How the adversary process derives δ and γ during a replay (`--mode`).
-    "replay mode", pub enum ReplayMode {
-        /// Replay the schedule's δ_i and γ_i.
-        OpenLoop = "open-loop",
-        /// PGD online toward the schedule's a*_i on the state observed.
-        ClosedLoop = "closed-loop",
-        /// The Zero-One search run online with the schedule's settings.
-        Online = "online",
-    }
-}
+/// Where the replay modes are defined: a schedule's robust search records one, IPC or not.
+pub use crate::schedule::ReplayMode;
 
 crate::named_enum! {
     /// What runs the victim network in the controller process (`--engine`).
@@ -830,5 +834,41 @@ mod message_tests {
         let mut o: Observation = unsafe { std::mem::zeroed() };
         o.z_len = MAX_OBS as u32 + 1;
         assert!(o.perturbed().is_err() && o.perturbation().is_err());
+    }
+}
+
+#[cfg(test)]
+mod delivery_tests {
+    use super::*;
+
+    fn request(seq: u64) -> StateRequest {
+        // SAFETY: all-zero bytes are a valid value of this integer/float struct.
+        StateRequest { seq, ..unsafe { std::mem::zeroed() } }
+    }
+
+    fn received(inbox: &Inbox<StateRequest>) -> Vec<u64> {
+        std::iter::from_fn(|| inbox.try_recv().unwrap()).map(|r| r.seq).collect()
+    }
+
+    /// What the recorder's order of opening rests on (recorder.rs, `Inboxes`): a publisher
+    /// that sends and closes before a subscriber's first receive reaches it only if the
+    /// subscriber connected while the publisher was open.
+    #[test]
+    fn messages_of_a_closed_publisher_reach_only_the_inboxes_connected_to_it() {
+        let session = format!("delivery-{}", std::process::id());
+        let reader = Bus::join(&session, Participant::Recorder).unwrap();
+        let (connected, unconnected) = (reader.inbox::<Requests>().unwrap(), reader.inbox::<Requests>().unwrap());
+        {
+            let writer = Bus::join(&session, Participant::Adversary).unwrap();
+            let outbox = writer.outbox::<Requests>(Participant::Plant).unwrap();
+            assert_eq!((connected.writers(), outbox.readers()), (1, 2));
+            connected.connect().unwrap();
+            for seq in 0..3 {
+                outbox.send(request(seq)).unwrap();
+            }
+        }
+        assert_eq!(connected.writers(), 0, "the publisher closed");
+        assert_eq!(received(&connected), [0, 1, 2]);
+        assert_eq!(received(&unconnected), Vec::<u64>::new(), "iceoryx2 now delivers to late subscribers");
     }
 }

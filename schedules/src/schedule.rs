@@ -203,11 +203,23 @@ pub struct RobustSettings {
     /// (open-loop, and in records made before it was recorded) or PGD toward its targets
     /// on their own states (closed-loop).
     #[serde(default = "open_loop")]
-    pub replay: crate::ipc::ReplayMode,
+    pub replay: ReplayMode,
 }
 
-fn open_loop() -> crate::ipc::ReplayMode {
-    crate::ipc::ReplayMode::OpenLoop
+crate::named_enum! {
+    /// How the adversary process derives δ and γ during a replay (`--mode`).
+    "replay mode", pub enum ReplayMode {
+        /// Replay the schedule's δ_i and γ_i.
+        OpenLoop = "open-loop",
+        /// PGD online toward the schedule's a*_i on the state observed.
+        ClosedLoop = "closed-loop",
+        /// The Zero-One search run online with the schedule's settings.
+        Online = "online",
+    }
+}
+
+fn open_loop() -> ReplayMode {
+    ReplayMode::OpenLoop
 }
 
 impl SearchSettings {

@@ -62,6 +62,9 @@ pub const FLUSH_EVERY: Duration = Duration::from_secs(1);
 /// core at 20 Hz.
 const IDLE_SLEEP: Duration = Duration::from_millis(2);
 
+/// How long the recorder waits for every sender's publisher before it says which are missing.
+const SILENT_SENDERS_AFTER: Duration = Duration::from_secs(3);
+
 /// The largest chunk before it is closed early. The writer keeps an index entry per chunk
 /// for the summary; at most one chunk a flush keeps zo's memory flat on long runs.
 const CHUNK_SIZE: u64 = 1 << 20;
@@ -127,12 +130,21 @@ fn us(ns: u64) -> Option<f64> {
 }
 
 /// Every service of the run, as the recorder hears it.
+///
+/// A publisher's messages reach only the subscribers connected to it before it closes, and a
+/// short lockstep run can start, finish and exit while the recorder is busy (its first
+/// flush, a descheduled thread on a loaded machine). So the recorder opens its observation
+/// subscriber last, once it has connected to every other publisher of the run: the adversary
+/// starts the clock only when that subscriber exists (IPC.md, "The clock"), so nothing of the
+/// run is sent before the recorder hears every sender.
 struct Inboxes {
+    bus: Bus,
     requests: Inbox<StateRequest>,
     states: Inbox<PlantState>,
-    observations: Inbox<Observation>,
     actions: Inbox<Action>,
     poses: Inbox<PlantPoses>,
+    /// Opened by [`Inboxes::connect_senders`].
+    observations: Option<Inbox<Observation>>,
 }
 
 impl Inboxes {
@@ -141,10 +153,46 @@ impl Inboxes {
         Ok(Inboxes {
             requests: bus.inbox::<Requests>()?,
             states: bus.inbox::<States>()?,
-            observations: bus.inbox::<Observations>()?,
             actions: bus.inbox::<Actions>()?,
             poses: bus.inbox::<Poses>()?,
+            observations: None,
+            bus,
         })
+    }
+
+    /// The services still without a publisher (the adversary's requests, the plant's states
+    /// and poses, the controller's actions).
+    fn silent(&self) -> Vec<&'static str> {
+        [
+            (self.requests.writers(), Topic::Request),
+            (self.states.writers(), Topic::PlantState),
+            (self.actions.writers(), Topic::Action),
+            (self.poses.writers(), Topic::Transforms),
+        ]
+        .into_iter()
+        .filter(|(writers, _)| *writers == 0)
+        .map(|(_, topic)| topic.as_str())
+        .collect()
+    }
+
+    /// Once every sender has its publisher: connects to them all and opens the observation
+    /// subscriber, which lets the adversary start. Whether that is done.
+    fn connect_senders(&mut self) -> anyhow::Result<bool> {
+        if self.observations.is_some() {
+            return Ok(true);
+        }
+        if !self.silent().is_empty() {
+            return Ok(false);
+        }
+        self.requests.connect()?;
+        self.states.connect()?;
+        self.actions.connect()?;
+        self.poses.connect()?;
+        // The adversary opened its observation publisher before its request publisher.
+        let observations = self.bus.inbox::<Observations>()?;
+        observations.connect()?;
+        self.observations = Some(observations);
+        Ok(true)
     }
 }
 
@@ -174,7 +222,7 @@ impl Streams<'_> {
             any = true;
             self.state(&s)?;
         }
-        while let Some(o) = inboxes.observations.try_recv()? {
+        while let Some(o) = inboxes.observations.as_ref().map(|i| i.try_recv()).transpose()?.flatten() {
             any = true;
             if o.stop == 0 {
                 let (z, delta) = (o.perturbed()?.to_vec(), o.perturbation()?.to_vec());
@@ -289,7 +337,7 @@ impl Streams<'_> {
 
 /// Records until `stop` is set and the inboxes are drained.
 pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -> anyhow::Result<Counts> {
-    let inboxes = Inboxes::join(&spec.session)?;
+    let mut inboxes = Inboxes::join(&spec.session)?;
     let ctx = Context::new();
     let part = spec.path.as_ref().map(|p| p.with_extension("mcap.part"));
     let file = match &part {
@@ -346,8 +394,21 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
     // scene is sent again every second (to the file too: the sinks share their channels).
     let mut scene_sent = Instant::now();
     let mut last_flush = Instant::now();
+    let (started, mut told_silent) = (Instant::now(), false);
     loop {
         let finishing = stop.load(Ordering::SeqCst);
+        if !inboxes.connect_senders()? && !told_silent && started.elapsed() > SILENT_SENDERS_AFTER {
+            // The built-in processes open their publishers within milliseconds; a user's
+            // controller that opens its action publisher after its observation subscriber
+            // breaks IPC.md's order, and the adversary's connect limit ends the run.
+            told_silent = true;
+            eprintln!(
+                "recorder: still no publisher on {} after {:.0} s (a controller opens controller/action before \
+                 its adversary/observation subscriber: schedules/IPC.md)",
+                inboxes.silent().join(", "),
+                SILENT_SENDERS_AFTER.as_secs_f64()
+            );
+        }
         let any = streams.drain(&inboxes)?;
         if last_flush.elapsed() > FLUSH_EVERY {
             if let Some(file) = &file {
