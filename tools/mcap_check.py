@@ -15,7 +15,8 @@ OUT.json (frames: from foxglove.FrameTransforms messages; scene: from foxglove.S
 plus "fields": {topic: its message's field names}; "encodings": {topic: message encoding};
 "schedule": the schedule attachment's header and summary, decompressed if it is
 `schedule.json.zst`). With --partial
-the file may lack its summary (a run cut short), and is read as a stream.
+the file may lack its summary (a run cut short), and is read as a stream; "torn_tail_bytes" is
+then how many bytes follow its last whole record (0: the file ends at a record's end).
 """
 import json
 import sys
@@ -42,6 +43,7 @@ def main():
     validators = {}
     last_log = -1
     summary = False
+    torn_tail = None
 
     decoders, encodings = {}, {}
 
@@ -96,8 +98,12 @@ def main():
         if partial:
             from mcap.records import Channel, Message, Schema, Metadata, Attachment, Footer
             sch, chans = {}, {}
+            # Where the last whole record ended: a file cut at a record's end reads to it,
+            # and the bytes past it are a torn record.
+            read_to = 0
             try:
                 for record in StreamReader(f, skip_magic=False).records:
+                    read_to = f.tell()
                     if isinstance(record, Schema):
                         sch[record.id] = record
                     elif isinstance(record, Channel):
@@ -111,8 +117,9 @@ def main():
                         attachments.append(record.name)
                     elif isinstance(record, Footer):
                         summary = True
-            except Exception as e:  # a file cut mid-record ends the stream
+            except Exception as e:  # a file's end without a footer ends the stream
                 print(f"stream ended: {type(e).__name__}", file=sys.stderr)
+            torn_tail = f.seek(0, 2) - read_to - (8 if summary else 0)  # the closing magic
         else:
             reader = make_reader(f)
             s = reader.get_summary()
@@ -132,7 +139,8 @@ def main():
                     schedule = {"header": s.get("header"), "summary": s.get("summary")}
     json.dump({"messages": counts, "schemas": schemas, "metadata": metadata, "attachments": attachments,
                "summary": summary, "first_seq": first, "last_seq": last, "frames": frames, "scene": scene,
-               "fields": fields, "encodings": encodings, "schedule": schedule},
+               "fields": fields, "encodings": encodings, "schedule": schedule,
+               "torn_tail_bytes": torn_tail},
               open(out, "w"))
 
 

@@ -792,6 +792,8 @@ fn a_killed_runs_part_file_recovers_every_complete_chunk() {
             continue;
         };
         checked += 1;
+        // The writer writes whole records: the streaming reader ends at a record's end.
+        assert_eq!(streamed["torn_tail_bytes"], 0, "kill {kill} after {after:?}: the .part ends inside a record");
         assert_eq!(indexed["summary"], true, "kill {kill}: the recovered file has its summary");
         assert_eq!(indexed["messages"], streamed["messages"], "kill {kill} after {after:?}: per-topic counts");
         for key in ["first_seq", "last_seq", "metadata", "schemas"] {
