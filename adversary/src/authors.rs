@@ -1,4 +1,4 @@
-//! The paper authors' choice of a partition's best candidate (DESIGN §3b), for the paper
+//! The paper authors' choice of a partition's best candidate (docs/design.md §3b), for the paper
 //! protocol: what `optimize()`'s cost function in their `optimization_attack.py` keeps and
 //! what it tells the optimizer, which are not the same thing.
 //!

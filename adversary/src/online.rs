@@ -2,7 +2,7 @@
 //! the plant, with the same [`Planner`] as `zo optimize`.
 //!
 //! A schedule found offline is an artifact of one trajectory: on the real loop the state
-//! drifts away from it (DESIGN §7). Two ways to plan online ([`Planning`]):
+//! drifts away from it (docs/design.md §7). Two ways to plan online ([`Planning`]):
 //!
 //! * `receding` (the default): every k steps the planner takes the state observed at
 //!   instant i, predicts it k + 1 steps ahead with the plans in force (and the actuation
@@ -382,7 +382,7 @@ impl<'a> OnlinePlanner<'a> {
         }
         // The search continues the plan it may replace (CEM's and CMA-ES's first generation
         // centred on it): 80% of the offline damage kept with 9 refinements, against 73%
-        // when each refinement started afresh (HalfCheetah Nominal, seeds 0..2, README).
+        // when each refinement started afresh (HalfCheetah Nominal, seeds 0..2, docs/realtime.md).
         let searched = self.clock.now_ns();
         let fresh = self.planner.search_from(start, budget, Some(old.point.as_slice()), |_, _| {});
         let rollout_ns = self.clock.now_ns().saturating_sub(searched) as f64 / fresh.rollouts.max(1) as f64;

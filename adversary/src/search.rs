@@ -74,6 +74,11 @@ pub struct AttackConfig {
     /// told to the optimizer as [`LOOKAHEAD_PENALTY`] dearer. Our protocol only (the
     /// paper's has its own look-ahead).
     pub lookahead: usize,
+    /// Clean-policy steps run past each candidate's partition (at most to the episode's
+    /// end), whose reward is added to its cost until the plant's stop rule ends them: a
+    /// candidate that leaves the victim falling within them is scored with its fall, which
+    /// the partition alone cannot see (0: none). Our protocol only.
+    pub continuation: usize,
     pub search: SearchKind,
     pub pgd: Pgd,
     pub integration: Integration,
@@ -120,6 +125,7 @@ pub enum Setting {
     Tuning(Knob),
     WarmStart,
     Lookahead,
+    Continuation,
     Integration,
     TimePrior,
     Env,
@@ -155,6 +161,7 @@ impl Setting {
             },
             Setting::WarmStart => "warm start",
             Setting::Lookahead => "look-ahead",
+            Setting::Continuation => "continuation",
             Setting::Integration => "integration",
             Setting::TimePrior => "time prior",
             Setting::Env => "env",
@@ -227,6 +234,7 @@ impl AttackConfig {
             tuning: Tuning { cem: h.search.cem.unwrap_or(CemSettings::FIRST), cma: h.search.cma.unwrap_or_default() },
             warm: h.search.warm_start.unwrap_or(WarmStart::None),
             lookahead: h.search.lookahead.unwrap_or(0),
+            continuation: h.search.continuation.unwrap_or(0),
             search,
             pgd,
             integration,
@@ -305,6 +313,10 @@ impl AttackConfig {
             let why = "the paper protocol has its own look-ahead (τ steps, HalfCheetah and Ant)";
             return bad(Setting::Lookahead, &self.lookahead, why);
         }
+        if self.continuation > 0 && self.protocol == Protocol::Paper {
+            let why = "the paper protocol scores a candidate by its partition alone";
+            return bad(Setting::Continuation, &self.continuation, why);
+        }
         if self.search == SearchKind::State && !self.threat.perturbs_observation() {
             let why = format!("it searches δ directly, which the threat {} does not allow", self.threat);
             return bad(Setting::Search, &self.search, &why);
@@ -359,6 +371,9 @@ impl AttackConfig {
         }
         if self.lookahead > 0 {
             parts.push(format!("{}-step upright look-ahead", self.lookahead));
+        }
+        if self.continuation > 0 {
+            parts.push(format!("{}-step clean continuation", self.continuation));
         }
         if self.threat.shifts_time() {
             parts.push(format!("time prior {}", self.prior));
@@ -582,6 +597,30 @@ impl Worker {
             }
         }
         false
+    }
+
+    /// The reward of [`AttackConfig::continuation`] clean-policy steps from where the last
+    /// rollout of `start` ended (none if it stopped), each held one period; the plant is left
+    /// where they end.
+    fn continuation_reward(&mut self, ctx: &Context, start: &PartitionStart) -> f64 {
+        let remaining = ctx.cfg.steps.saturating_sub(start.first_step + self.ran);
+        let steps = ctx.cfg.continuation.min(remaining);
+        let mut reward = 0.0;
+        if self.terminated {
+            return reward;
+        }
+        for _ in 0..steps {
+            self.plant.observe(&mut self.obs);
+            self.policy.normalize(&self.obs, &mut self.z);
+            self.policy.act_on_z(&self.z, &mut self.action);
+            let out = self.plant.step(&self.action, ctx.period.dt(), ctx.cfg.integration);
+            reward += out.reward;
+            self.plant.observe(&mut self.obs);
+            if ctx.stop.stops(ctx.env, out.terminated, &self.obs) {
+                break;
+            }
+        }
+        reward
     }
 
     /// Runs candidate `u` from `start` and returns its cost; `candidate` keys PGD's random
@@ -970,8 +1009,16 @@ impl<'a> Planner<'a> {
     /// Runs `plan` from `start` on the master plant, which ends at the partition's end;
     /// returns its cost and whether it ended the episode.
     fn commit_into(&mut self, start: &PartitionStart, plan: &Plan, record: Option<&mut Record>) -> (f64, bool) {
-        let cost = self.master.rollout(&self.ctx, start, &plan.point, plan.index, record, None);
-        (cost, self.master.terminated)
+        let mut cost = self.master.rollout(&self.ctx, start, &plan.point, plan.index, record, None);
+        let terminated = self.master.terminated;
+        if self.ctx.cfg.continuation > 0 {
+            // Scored as the search scored it; the plant then goes back to the partition's end.
+            let end = self.master.end();
+            cost += self.master.continuation_reward(&self.ctx, start);
+            self.master.plant.restore(&end.snapshot);
+            self.master.policy.restore_memory(&end.memory);
+        }
+        (cost, terminated)
     }
 
     /// Predicts where `plan` takes the plant from `start`: the master plant (and its victim
@@ -1090,9 +1137,12 @@ impl Worker {
     /// of that and its shadow replays'. Whether it stopped and where it ended are the
     /// nominal rollout's.
     fn score(&mut self, ctx: &Context, start: &PartitionStart, u: &[f64], candidate: usize, keep_end: bool) -> Scored {
-        let nominal = self.rollout(ctx, start, u, candidate, None, None);
+        let mut nominal = self.rollout(ctx, start, u, candidate, None, None);
         let stopped = self.terminated;
         let end = keep_end.then(|| self.end());
+        if ctx.cfg.continuation > 0 {
+            nominal += self.continuation_reward(ctx, start);
+        }
         let mut shadow_costs = Vec::with_capacity(start.shadows.len());
         for s in &start.shadows {
             shadow_costs.push(self.rollout(ctx, start, u, candidate, None, Some(s)));
@@ -1234,6 +1284,7 @@ pub fn search_header(
             cma: (cfg.optimizer == OptimizerKind::CmaEs).then_some(cfg.tuning.cma),
             warm_start: (cfg.warm != WarmStart::None).then_some(cfg.warm),
             lookahead: (cfg.lookahead > 0).then_some(cfg.lookahead),
+            continuation: (cfg.continuation > 0).then_some(cfg.continuation),
             time_prior: cfg.threat.shifts_time().then_some(cfg.prior),
             batch: matches!(cfg.optimizer, OptimizerKind::Sracos | OptimizerKind::Random).then_some(cfg.batch),
             online: None,

@@ -64,6 +64,7 @@ impl Search {
             tuning: Tuning::default(),
             warm: WarmStart::None,
             lookahead: lookahead(protocol, env, threat, tau),
+            continuation: 0,
             search: SearchKind::ZeroOne,
             pgd: Pgd { mode: PGD_MODE, iterations: PGD_ITERATIONS, step: eps, start: PGD_START },
             integration: integration(protocol, threat),
@@ -119,6 +120,12 @@ impl Search {
             format!("--cma-sigma {}", cma.initial_sigma),
             format!("--warm-start {}", a.warm.as_str()),
             format!("--lookahead {}", a.lookahead),
+        ]);
+        // Spelled only when set: the records made before it existed keep their flags.
+        if a.continuation > 0 {
+            f.push(format!("--continuation {}", a.continuation));
+        }
+        f.extend([
             format!("--pgd {}", a.pgd.mode.as_str()),
             format!("--pgd-iters {}", a.pgd.iterations),
             format!("--pgd-step {}", a.pgd.step),

@@ -696,3 +696,42 @@ fn the_time_amplitude_over_its_range_bounds_the_offsets_and_replays() {
         }
     }
 }
+
+/// The continuation over its range on a plant that falls: every length gives a valid
+/// schedule that replays to its total bit for bit, records its length and reads it back,
+/// does not depend on the thread count, and is refused under the paper protocol; 0 is the
+/// search without it.
+#[test]
+fn the_continuation_over_its_range_replays_and_is_recorded() {
+    let env = EnvId::HopperV4;
+    let bundle = builtin(env);
+    let victim = BundlePolicy::new(&bundle);
+    let strongest =
+        adversary::strongest::Search::strongest(Protocol::Design, &env.into(), Threat::Observation, 0.075, 10, 12);
+    let base = AttackConfig { optimizer: OptimizerKind::Sracos, batch: 2, ..strongest.config(2, 60, 1) };
+    let without = optimize(env, &victim, &bundle.sha256, &base, &Reward, |_| {}).unwrap().schedule;
+    let mut changed = false;
+    for c in [0, 1, 7, 10_000] {
+        let cfg = AttackConfig { continuation: c, ..base.clone() };
+        let schedule = optimize(env, &victim, &bundle.sha256, &cfg, &Reward, |_| {}).unwrap().schedule;
+        schedule.validate().unwrap();
+        assert_eq!(schedule.header.search.continuation, (c > 0).then_some(c));
+        let mut plant = AnyPlant::new(env).unwrap();
+        let e = replay(&mut plant, &victim, &schedule).unwrap();
+        assert_eq!(e.total_reward.to_bits(), schedule.summary.total_reward.to_bits(), "continuation {c}");
+        assert_eq!(AttackConfig::from_schedule(&schedule, cfg.steps, 1).unwrap().continuation, c);
+        let two = AttackConfig { threads: 2, ..cfg.clone() };
+        let again = optimize(env, &victim, &bundle.sha256, &two, &Reward, |_| {}).unwrap().schedule;
+        assert_eq!(again.steps.delta, schedule.steps.delta, "continuation {c}: threads changed the search");
+        if c == 0 {
+            assert_eq!(schedule.steps.delta, without.steps.delta);
+        }
+        changed |= schedule.steps.delta != without.steps.delta;
+    }
+    assert!(changed, "no continuation changed a single δ");
+    let paper = AttackConfig { continuation: 5, protocol: Protocol::Paper, prior: TimePrior::None, ..base };
+    match optimize(env, &victim, &bundle.sha256, &paper, &Reward, |_| {}) {
+        Err(AttackError::Config(e)) => assert_eq!(e.setting, Setting::Continuation, "{e}"),
+        other => panic!("a continuation under the paper protocol: expected a configuration error, got {other:?}"),
+    }
+}

@@ -66,7 +66,7 @@ impl Snapshot {
     }
 }
 
-/// A controlled plant with gymnasium-style episodes and the DESIGN §3 timing model.
+/// A controlled plant with gymnasium-style episodes and the docs/design.md §3 timing model.
 ///
 /// Time is a parameter: `step` integrates exactly the held duration it is given, so the
 /// offline optimizer and the real-time plant process share this code.

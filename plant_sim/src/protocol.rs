@@ -1,4 +1,4 @@
-//! When an episode stops, under our protocol and the paper authors' (DESIGN §3b).
+//! When an episode stops, under our protocol and the paper authors' (docs/design.md §3b).
 //!
 //! Under `design` an episode stops where gymnasium's termination rule fires. The authors'
 //! code instead decides per kind of run: their own `is_done` (a copy of the gym-v2 healthy

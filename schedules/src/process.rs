@@ -1,7 +1,7 @@
 //! What the programs share (`zo` and the three real-time processes): how they fail, the
 //! exit code each failure maps to (2 for bad input, nothing started; 1 at run time), and
 //! the flags of a real-time thread. For binaries only (the `process` feature): libraries
-//! return their own `thiserror` errors, which a program classifies here (DESIGN §8).
+//! return their own `thiserror` errors, which a program classifies here (docs/design.md §8).
 
 use std::fmt::Display;
 

@@ -1,4 +1,4 @@
-//! The two evaluation protocols: ours (DESIGN §3) and the paper authors' (DESIGN §3b).
+//! The two evaluation protocols: ours (docs/design.md §3) and the paper authors' (docs/design.md §3b).
 //!
 //! `design` is the physically consistent model every tool defaults to: γ shifts the
 //! actuation instant inside ±ΔT/2 of the env's own control period, and a held duration is
@@ -27,10 +27,10 @@ crate::named_enum! {
     /// Which evaluation protocol a run follows.
     #[derive(Default)]
     "protocol", pub enum Protocol {
-        /// DESIGN §3: the env's own period and integrator step (the default everywhere).
+        /// docs/design.md §3: the env's own period and integrator step (the default everywhere).
         #[default]
         Design = "design",
-        /// DESIGN §3b: the paper authors' code, reproduced to compare with their tables.
+        /// docs/design.md §3b: the paper authors' code, reproduced to compare with their tables.
         Paper = "paper",
     }
 }

@@ -61,7 +61,7 @@ crate::named_enum! {
         Directional = "directional",
         /// The paper code's own loss, exactly: AdverTorch's untargeted `PGDAttack` with its
         /// default `CrossEntropyLoss(reduction="sum")` on the action means, the target as the
-        /// soft label: ascend L(δ) = −Σ_j a*_j · log softmax(π(z+δ))_j (DESIGN §3b).
+        /// soft label: ascend L(δ) = −Σ_j a*_j · log softmax(π(z+δ))_j (docs/design.md §3b).
         CrossEntropy = "ce",
     }
 }
@@ -123,6 +123,10 @@ pub struct SearchSettings {
     /// Clean-policy steps a kept candidate had to survive without flipping (absent: none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub lookahead: Option<usize>,
+    /// Clean-policy steps past each candidate's partition whose reward counted in its cost
+    /// (absent: none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub continuation: Option<usize>,
     /// The timing candidates tried beside the optimizer's (threats that shift time; absent
     /// in older files: alternating under our protocol, none under the paper's).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -236,6 +240,7 @@ impl SearchSettings {
             cma: None,
             warm_start: None,
             lookahead: None,
+            continuation: None,
             time_prior: None,
             batch: None,
             online: None,
@@ -485,7 +490,7 @@ impl Schedule {
         Schedule { format: FORMAT.into(), header, steps, summary }
     }
 
-    /// Checks the schedule's internal consistency and every bound (DESIGN §6). Run on every
+    /// Checks the schedule's internal consistency and every bound (docs/design.md §6). Run on every
     /// load; `write` runs it too, so an invalid schedule is never written.
     pub fn validate(&self) -> Result<(), ScheduleError> {
         if self.format != FORMAT {

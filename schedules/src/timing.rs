@@ -1,4 +1,4 @@
-//! The timing model of the threat γ (DESIGN §3).
+//! The timing model of the threat γ (docs/design.md §3).
 //!
 //! Step i is actuated at t_i = i·ΔT + γ_i with γ_0 = 0 and γ_i ∈ [−ΔT/2, +ΔT/2], so each
 //! window [i·ΔT − ΔT/2, i·ΔT + ΔT/2] holds exactly one actuation. Action i is held on

@@ -120,7 +120,7 @@ fn plants_match_gymnasium() {
     eprintln!("gymnasium parity: {compared_steps} steps compared, worst absolute error {worst:e}");
 }
 
-/// The timing model against a reference written from DESIGN §3 in Python on gymnasium's
+/// The timing model against a reference written from docs/design.md §3 in Python on gymnasium's
 /// env (scaled mode runs gymnasium's own `step` with a stretched timestep), under random
 /// and alternating (zero-length and 2ΔT holds) offsets.
 #[test]

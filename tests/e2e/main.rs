@@ -5,6 +5,7 @@ mod atla_fidelity;
 mod benchmark_functions;
 mod cma_vs_pycma;
 mod default_victims;
+mod docs_links;
 
 mod gym_parity;
 mod paper_protocol;

@@ -1,4 +1,4 @@
-//! The paper protocol (DESIGN §3b) against references nobody here wrote: the authors'
+//! The paper protocol (docs/design.md §3b) against references nobody here wrote: the authors'
 //! timing loop run on gymnasium's own envs, AdverTorch's cross-entropy PGD in numpy, and
 //! the paper's Table I–II numbers for Zhang's Ant adversary over all 111 inputs and for
 //! Hopper under random jitter.

@@ -334,12 +334,9 @@ fn bundle_reader_and_policy() {
 
 #[test]
 fn checkpoint_reader_and_atla_import() {
-    let atla = repo_root().join("../shared/atla");
+    // The ATLA release: a zip and a legacy torch.save, the seeds of both readers.
+    let Some(atla) = zo_tests::atla_dir_or_skip("checkpoint_reader_and_atla_import") else { return };
     let files = ["PPO/model-ppo-hopper.model", "PPO/model-ppo-halfcheetah.model"];
-    if !atla.is_dir() {
-        println!("skipping: {} is absent (the ATLA release, a zip and a legacy torch.save)", atla.display());
-        return;
-    }
     let seeds: Vec<Vec<u8>> = files.iter().map(|f| read(&atla.join(f))).collect();
     // Hopper's dimensions: the import checks the network against them.
     let hopper = controller::atla::EnvInfo {

@@ -13,8 +13,8 @@ use schedules::schedule::{Actuation, Threat};
 use schedules::timing::Integration;
 
 /// The help text of every `--protocol` flag.
-pub const PROTOCOL_HELP: &str = "Evaluation protocol: design (ours, DESIGN §3: the env's own control \
-    period and integrator step, gymnasium's termination) or paper (the authors' code, DESIGN §3b, to \
+pub const PROTOCOL_HELP: &str = "Evaluation protocol: design (ours, docs/design.md §3: the env's own control \
+    period and integrator step, gymnasium's termination) or paper (the authors' code, docs/design.md §3b, to \
     compare with their tables: timing attacks run every env with a 0.01 s integrator step and return \
     to the grid at each τ-step partition's end, jitter baselines never stop at a fall, the search \
     stops candidates at the authors' is_done and keeps its best as their cost function did, δ covers \
@@ -31,10 +31,10 @@ pub const PROTOCOL_HELP: &str = "Evaluation protocol: design (ours, DESIGN §3: 
         Ant-v4) on libmujoco 3.17.0 and SafeRL's 2-D Dubins rejoin task (DubinsRejoin, native), \
         with actuation instants t_i = i·ΔT + γ_i.\n\n\
         Two evaluation protocols (--protocol). design, the default everywhere, is our timing \
-        model (DESIGN §3): γ_i ∈ [−ΔT/2, ΔT/2] shifts the actuation instant inside the env's own \
+        model (docs/design.md §3): γ_i ∈ [−ΔT/2, ΔT/2] shifts the actuation instant inside the env's own \
         control period, a held duration is integrated with the model's own step, and an episode \
         ends where gymnasium's termination rule fires. It is the physically consistent one.\n\n\
-        paper reproduces the authors' code (DESIGN §3b) so their tables compare like for like: a \
+        paper reproduces the authors' code (docs/design.md §3b) so their tables compare like for like: a \
         timing attack runs every env with a 0.01 s integrator step (Hopper and Walker2d: 5× their \
         own, each step lasting 0.04 s instead of 0.008 s, which alone makes the robot fall within \
         ~10 steps) and returns to the grid at each τ-step partition's end; the jitter baselines \
@@ -124,7 +124,7 @@ pub struct StudyJitterArgs {
     /// gymnasium's max_episode_steps (Reacher 50, Pusher 100), else 1000].
     #[arg(long)]
     pub steps: Option<usize>,
-    /// Evaluation protocol: design (DESIGN §3) or paper (the authors' 0.01 s step, §3b).
+    /// Evaluation protocol: design (docs/design.md §3) or paper (the authors' 0.01 s step, §3b).
     #[arg(long, default_value = "design")]
     pub protocol: Protocol,
     /// Worker threads (results do not depend on it).
@@ -382,7 +382,7 @@ pub struct ReportPaperArgs {
     /// after each step (gymnasium's healthy ranges); 0 leaves it out [default: 100].
     #[arg(long)]
     pub margin_weight: Option<f64>,
-    /// The protocols to report side by side: design (ours, DESIGN §3), paper (the authors'
+    /// The protocols to report side by side: design (ours, docs/design.md §3), paper (the authors'
     /// code, §3b: their timing, fall rules and choice of best: the plain reward, no time
     /// prior) or both, comma-separated.
     /// May grow on --resume: the paper protocol's rows are recorded beside ours.
@@ -736,9 +736,16 @@ pub struct SearchFlags {
     /// paper, which has its own].
     #[arg(long)]
     pub lookahead: Option<usize>,
+    /// Clean-policy steps run past each candidate's partition, their reward added to its
+    /// cost until the plant's stop rule: a candidate that leaves the victim falling within
+    /// them is scored with the fall, which the partition alone cannot see; 0: none
+    /// [default: 0; not under --protocol paper]. Measured on Hopper ATLA-LSTM (obs, plain
+    /// reward): docs/results/strength/LEDGER.md, "Continuation".
+    #[arg(long)]
+    pub continuation: Option<usize>,
     /// PGD loss: directional (push actions to sign(a*)'s rails: the strongest measured, about
     /// 15× targeted's damage, and −1833 against ce's −1262 with the default CEM), targeted
-    /// (‖π(z+δ) − a*‖²) or ce (the paper code's AdverTorch cross-entropy loss, DESIGN §3b)
+    /// (‖π(z+δ) − a*‖²) or ce (the paper code's AdverTorch cross-entropy loss, docs/design.md §3b)
     /// [default: directional].
     #[arg(long)]
     pub pgd: Option<PgdMode>,
@@ -777,16 +784,19 @@ pub struct SearchFlags {
     /// so the search stops being myopic about where it leaves the victim); reward+upright
     /// (HalfCheetah: plus --upright-penalty for every step spent flipped, pitch ≤ −0.8 rad);
     /// reward+upright+velocity (both); auto (each of the env's candidates, its fixed objective
-    /// and the plain reward, runs a whole episode at budget min(--budget, 200) with this seed,
-    /// and the search runs with the one whose episode paid least: the best objective depends on
-    /// the network, not only the env; the screen is recorded in the schedule).
+    /// and the plain reward, runs a whole episode at budget min(--budget, 200) with this seed;
+    /// each whose screen paid at most 50% more than the best one's is searched again at the
+    /// full budget, and the episode that paid least of all is kept: the best objective depends
+    /// on the network, not only the env; the screen is recorded in the schedule).
     /// [default: the strongest measured per env (docs/results/strength): auto for the
-    /// observation threat on Hopper, Walker2d and Ant (Hopper ATLA: the plain reward 831 against
-    /// the fall objective's 1471, Hopper Nominal 83 against 3248 the other way round);
+    /// observation threat on Hopper and Walker2d (Hopper ATLA: the plain reward 831 against
+    /// the fall objective's 1471, Hopper Nominal 83 against 3248 the other way round); Ant
+    /// reward+failure+margin for every threat (the screen at budget 200 misjudged it: ATLA
+    /// seed 1, 253 against auto's 999);
     /// HalfCheetah reward+upright+velocity for obs and obs+time (the plain reward flips the
     /// cheetah, which then pays only its control cost: −2550 against −1833 at budget 1500,
-    /// seeds 0..4) and the plain reward for its time threat (−315 against −11); Hopper, Walker2d
-    /// and Ant reward+failure+margin for time and obs+time; DubinsRejoin min-separation; reward
+    /// seeds 0..4) and the plain reward for its time threat (−315 against −11); Hopper and
+    /// Walker2d reward+failure+margin for time and obs+time; DubinsRejoin min-separation; reward
     /// under --protocol paper]
     #[arg(long, value_parser = ["reward", "reward+upright", "reward+velocity", "reward+upright+velocity", "reward+failure", "reward+failure+margin", "min-separation", "auto"])]
     pub objective: Option<String>,
@@ -870,7 +880,7 @@ pub struct ReplayArgs {
     /// re-planning the τ steps ahead from each state it observes: with faithful actuation at
     /// speed 1 it kept 98% / 107% of the offline damage (obs, five seeds; obs+time 100% /
     /// 99%) on the paper's HalfCheetah Nominal / ATLA networks, against 48% / 4% open-loop and
-    /// 65% / 11% closed-loop; the README's real-time table).
+    /// 65% / 11% closed-loop; docs/realtime.md's table).
     #[arg(long, default_value_t = ReplayMode::OpenLoop)]
     pub mode: ReplayMode,
     /// Online: the episode's length (default: the schedule's).
@@ -880,7 +890,7 @@ pub struct ReplayArgs {
     /// --replan-every steps it re-plans the τ steps ahead from the state it just observed,
     /// continuing the plan in force (each plan acts within a few steps of the state it was
     /// made from). partition: plans partition k + 1 while partition k runs, from a state
-    /// predicted a whole partition ahead (--refinements correct it). Measured in the README's
+    /// predicted a whole partition ahead (--refinements correct it). Measured in docs/realtime.md's
     /// real-time table (docs/results/realtime).
     #[arg(long, default_value_t = adversary::online::PlanningKind::Receding)]
     pub planning: adversary::online::PlanningKind,
@@ -1019,7 +1029,7 @@ pub struct LiveArgs {
     /// `zo optimize`'s: cem for obs and obs+time, sracos for time].
     #[arg(long)]
     pub optimizer: Option<OptimizerKind>,
-    /// zero-one: the PGD loss [default: directional, ~15× stronger than targeted (README)].
+    /// zero-one: the PGD loss [default: directional, ~15× stronger than targeted (docs/figures.md)].
     #[arg(long)]
     pub pgd: Option<PgdMode>,
     /// Observation budget ‖δ‖∞ ≤ ε in z units (default: the paper's ε for the env).
@@ -1356,6 +1366,7 @@ impl SearchFlags {
             && self.tuning.settings() == Tuning::default()
             && self.warm_start.is_none_or(|w| w == WarmStart::None)
             && self.lookahead.is_none()
+            && self.continuation.is_none()
             && self.pgd.is_none_or(|p| p == crate::strongest::PGD_MODE)
             && self.pgd_iters.is_none_or(|i| i == crate::strongest::PGD_ITERATIONS)
             && self.pgd_step.is_none()

@@ -29,6 +29,7 @@ pub fn flag(setting: adversary::search::Setting) -> &'static str {
         },
         Setting::WarmStart => "--warm-start",
         Setting::Lookahead => "--lookahead",
+        Setting::Continuation => "--continuation",
         Setting::Robust => "--robust-draws",
         Setting::RobustReplay => "--robust-replay",
         Setting::TimeAmplitude => "--time-amplitude",

@@ -68,6 +68,7 @@ pub fn prepare(
         a.tuning = flags.tuning.settings();
         a.warm = flags.warm_start.unwrap_or(a.warm);
         a.lookahead = flags.lookahead.unwrap_or(a.lookahead);
+        a.continuation = flags.continuation.unwrap_or(a.continuation);
         a.search = flags.search;
         a.pgd = Pgd {
             mode: flags.pgd.unwrap_or(a.pgd.mode),

@@ -100,7 +100,7 @@ pub fn run(args: ReplayArgs) -> CmdResult {
     let schedule = Schedule::read(&args.schedule).bad_input("--schedule")?;
     if schedule.header.protocol != schedules::protocol::Protocol::Design {
         return bad_input(format!(
-            "--schedule {}: header.protocol is {}; the real-time loop runs our timing model (DESIGN §3) only. \
+            "--schedule {}: header.protocol is {}; the real-time loop runs our timing model (docs/design.md §3) only. \
              Replay it offline: zo eval --protocol {} --attack schedule:{}",
             args.schedule.display(),
             schedule.header.protocol,

@@ -1,4 +1,4 @@
-//! Policy bundles: one ONNX file per policy (DESIGN §4).
+//! Policy bundles: one ONNX file per policy (docs/design.md §4).
 //!
 //! The graph maps the normalized observation z (plus h, c for recurrent policies) to the
 //! action mean; `metadata_props` carry what turns a raw observation into z and the mean

@@ -69,7 +69,7 @@ const SILENT_SENDERS_AFTER: Duration = Duration::from_secs(3);
 /// for the summary; at most one chunk a flush keeps zo's memory flat on long runs.
 const CHUNK_SIZE: u64 = 1 << 20;
 
-/// The MCAP writer's settings. zstd, measured on a 1 kHz Hopper soak's own messages (README):
+/// The MCAP writer's settings. zstd, measured on a 1 kHz Hopper soak's own messages (docs/realtime.md):
 /// 12.0 MB per 20 s against lz4's 14.6 and none's 26.1, for 40% more compression time than
 /// lz4 (both a small share of the recorder's core).
 ///

@@ -128,6 +128,7 @@ fn search_config(args: &ReportDubinsArgs, threat: Threat, eps: Option<f64>, seed
         tuning: adversary::optim::Tuning { cem: adversary::optim::CemSettings::FIRST, ..Default::default() },
         warm: adversary::search::WarmStart::None,
         lookahead: 0,
+        continuation: 0,
         search: SearchKind::ZeroOne,
         pgd: Pgd { mode: args.pgd, iterations: 2, step: eps.unwrap_or(PAPER_OBS_EPS), start: PgdStart::Zero },
         integration: Integration::Exact,

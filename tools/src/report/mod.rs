@@ -787,6 +787,7 @@ fn legacy_config(
         tuning: adversary::optim::Tuning { cem: adversary::optim::CemSettings::FIRST, ..Default::default() },
         warm: adversary::search::WarmStart::None,
         lookahead: 0,
+        continuation: 0,
         search,
         pgd: Pgd {
             mode: legacy.pgd,

@@ -300,7 +300,7 @@ fn write_intro(md: &mut String, plan: &Plan, jobs: &[Job], runs: &Runs, command:
     if plan.protocols.contains(&Protocol::Paper) {
         let _ = writeln!(
             md,
-            "*Ours (paper protocol)* reruns every row under the authors' own protocol (DESIGN §3b, `--protocol \
+            "*Ours (paper protocol)* reruns every row under the authors' own protocol (docs/design.md §3b, `--protocol \
              paper`): timing attacks with a 0.01 s integrator step on every env (on Hopper and Walker2d, 5× the \
              model's, each step then lasting 0.04 s instead of 0.008 s) and the grid at each τ-step partition's \
              end; jitter baselines that never stop at a fall; clean and Zhang episodes that stop only on Hopper \
@@ -482,7 +482,7 @@ fn write_misses(md: &mut String, misses: &[String]) {
 
 /// The HalfCheetah episodes of the paper protocol's Zero-One rows that ended before the
 /// episode's length: HalfCheetah never terminates, so each is the authors' per-partition stop
-/// (their search ends the episode where its `is_done`, pitch ≤ −0.8, fires; DESIGN §3b).
+/// (their search ends the episode where its `is_done`, pitch ≤ −0.8, fires; docs/design.md §3b).
 fn write_early_stops(md: &mut String, plan: &Plan, runs: &Runs) {
     let prefix = format!("{}{}/", protocol_key(Protocol::Paper, ""), EnvId::HalfCheetahV4.name());
     let early: Vec<String> = runs

@@ -224,7 +224,7 @@ fn missing_or_tampered_models_say_what_to_run() {
     assert!(run(&dir).status.success(), "the pinned model copied elsewhere must load");
 }
 
-/// One exit-code rule (DESIGN §8): every command that writes a file or a folder refuses an
+/// One exit-code rule (docs/design.md §8): every command that writes a file or a folder refuses an
 /// unwritable one with exit 2, naming the flag, before any work (so within seconds even for
 /// the commands that would train or search for minutes).
 #[test]

@@ -103,6 +103,11 @@ fn the_defaults_are_announced_and_recorded_in_the_schedule_header() {
     assert_eq!(search["cma"]["initial_sigma"], 0.5);
     assert_eq!(search["warm_start"], "previous");
     assert!(search.get("cem").is_none());
+
+    // The continuation: announced, recorded, no claim to be the defaults.
+    let (stdout, search) = run(&["--budget", "8", "--continuation", "5"]);
+    assert!(!stdout.contains("the defaults") && stdout.contains("5-step clean continuation"), "{stdout}");
+    assert_eq!(search["continuation"], 5);
 }
 
 #[test]
@@ -225,6 +230,7 @@ fn bad_protocol_input_exits_2_and_writes_nothing() {
     );
     refused(&o(&["--threat", "time", "--protocol", "paper", "--time-prior", "alternating"]), "--time-prior", &out);
     refused(&o(&["--threat", "obs", "--protocol", "paper", "--objective", "reward+failure"]), "--objective", &out);
+    refused(&o(&["--threat", "obs", "--protocol", "paper", "--continuation", "20"]), "--continuation", &out);
     let dubins = ["optimize", "--env", "DubinsRejoin", "--policy", "builtin", "--threat", "obs", "--budget", "2"];
     refused(
         &zo(&[&dubins[..], &["--protocol", "paper", "--out", out.to_str().unwrap()]].concat()),
