@@ -86,6 +86,14 @@ impl Search {
         }
     }
 
+    /// The strongest search for the victim in front of it: what depends on the network
+    /// rather than the env (a recurrent victim's [`continuation`]).
+    pub fn for_victim(mut self, env: &EnvRef, recurrent: bool) -> Search {
+        let a = &self.attack;
+        self.attack.continuation = continuation(a.protocol, env, a.threat, a.tau, recurrent);
+        self
+    }
+
     /// The search's settings for one episode.
     pub fn config(&self, seed: u64, steps: usize, threads: usize) -> AttackConfig {
         AttackConfig { seed, steps, threads, ..self.attack.clone() }
@@ -219,6 +227,17 @@ pub fn fixed_objective(protocol: Protocol, env: &EnvRef, threat: Threat) -> &'st
 pub fn lookahead(protocol: Protocol, env: &EnvRef, threat: Threat, tau: usize) -> usize {
     match (protocol, env.builtin()) {
         (Protocol::Design, Some(EnvId::HalfCheetahV4)) if threat != Threat::Timing => tau,
+        _ => 0,
+    }
+}
+
+/// Clean-policy steps past each candidate scored with it ([`AttackConfig::continuation`]): τ
+/// for a recurrent victim under Hopper's observation threat, where the partition alone
+/// rarely sees the fall it sets up (ATLA-LSTM, seeds 0..9: the plain reward 2893 → 1999 with
+/// it; LEDGER.md, "Continuation"), else none.
+pub fn continuation(protocol: Protocol, env: &EnvRef, threat: Threat, tau: usize, recurrent: bool) -> usize {
+    match (protocol, env.builtin(), threat) {
+        (Protocol::Design, Some(EnvId::HopperV4), Threat::Observation) if recurrent => tau,
         _ => 0,
     }
 }

@@ -739,8 +739,9 @@ pub struct SearchFlags {
     /// Clean-policy steps run past each candidate's partition, their reward added to its
     /// cost until the plant's stop rule: a candidate that leaves the victim falling within
     /// them is scored with the fall, which the partition alone cannot see; 0: none
-    /// [default: 0; not under --protocol paper]. Measured on Hopper ATLA-LSTM (obs, plain
-    /// reward): docs/results/strength/LEDGER.md, "Continuation".
+    /// [default: τ for a recurrent victim under Hopper's observation threat (ATLA-LSTM, seeds
+    /// 0..9: the plain reward 2893 → 1999 with it), else 0; not under --protocol paper;
+    /// docs/results/strength/LEDGER.md, "Continuation"].
     #[arg(long)]
     pub continuation: Option<usize>,
     /// PGD loss: directional (push actions to sign(a*)'s rails: the strongest measured, about

@@ -117,7 +117,8 @@ fn zero_one(args: LiveArgs) -> CmdResult {
         return bad_input(format!("--eps: the threat {} has no observation budget (use obs or obs+time)", args.threat));
     }
     // `zo optimize`'s defaults, the strongest measured, with the two settings this command takes.
-    let mut search = Search::strongest(Protocol::Design, &args.env, args.threat, eps, args.tau, args.budget);
+    let mut search = Search::strongest(Protocol::Design, &args.env, args.threat, eps, args.tau, args.budget)
+        .for_victim(&args.env, victim.is_recurrent());
     search.attack.optimizer = args.optimizer.unwrap_or(search.attack.optimizer);
     search.attack.pgd.mode = args.pgd.unwrap_or(search.attack.pgd.mode);
     let steps = args.steps.unwrap_or_else(|| plant.episode_steps());

@@ -59,7 +59,8 @@ pub fn prepare(
         Some(chosen) => flags.protocol.integration(Some(chosen)).map_err(|e| Failure::bad(format!("--timing: {e}")))?,
         None => crate::strongest::integration(flags.protocol, flags.threat),
     };
-    let mut search = Search::strongest(flags.protocol, env, flags.threat, eps, flags.tau, flags.budget);
+    let mut search = Search::strongest(flags.protocol, env, flags.threat, eps, flags.tau, flags.budget)
+        .for_victim(env, bundle.is_recurrent());
     // Each flag given replaces the strongest's value.
     {
         let a = &mut search.attack;

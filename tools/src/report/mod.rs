@@ -541,7 +541,8 @@ pub(super) fn strongest_search(
 ) -> crate::strongest::Search {
     let eps = adversary::paper_eps(job.env);
     let env = plant_sim::EnvRef::Builtin(job.env);
-    let mut s = crate::strongest::Search::strongest(job.protocol, &env, threat, eps, tau, plan.settings.budget);
+    let mut s = crate::strongest::Search::strongest(job.protocol, &env, threat, eps, tau, plan.settings.budget)
+        .for_victim(&env, job.network == Network::AtlaLstmSa);
     s.attack.search = search;
     s
 }
