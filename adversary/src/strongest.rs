@@ -233,8 +233,8 @@ pub fn lookahead(protocol: Protocol, env: &EnvRef, threat: Threat, tau: usize) -
 
 /// Clean-policy steps past each candidate scored with it ([`AttackConfig::continuation`]): τ
 /// for a recurrent victim under Hopper's observation threat, where the partition alone
-/// rarely sees the fall it sets up (ATLA-LSTM, seeds 0..9: the plain reward 2893 → 1999 with
-/// it; LEDGER.md, "Continuation"), else none.
+/// rarely sees the fall it sets up (ATLA-LSTM, seeds 0..9: `auto` 2294 → 1409 with it, the
+/// plain reward alone 2893 → 1999; LEDGER.md, "Continuation"), else none.
 pub fn continuation(protocol: Protocol, env: &EnvRef, threat: Threat, tau: usize, recurrent: bool) -> usize {
     match (protocol, env.builtin(), threat) {
         (Protocol::Design, Some(EnvId::HopperV4), Threat::Observation) if recurrent => tau,

@@ -740,8 +740,8 @@ pub struct SearchFlags {
     /// cost until the plant's stop rule: a candidate that leaves the victim falling within
     /// them is scored with the fall, which the partition alone cannot see; 0: none
     /// [default: τ for a recurrent victim under Hopper's observation threat (ATLA-LSTM, seeds
-    /// 0..9: the plain reward 2893 → 1999 with it), else 0; not under --protocol paper;
-    /// docs/results/strength/LEDGER.md, "Continuation"].
+    /// 0..9: 2294 → 1409 with it, Zhang's learned adversary 2038), else 0; not under
+    /// --protocol paper; docs/results/strength/LEDGER.md, "Continuation"].
     #[arg(long)]
     pub continuation: Option<usize>,
     /// PGD loss: directional (push actions to sign(a*)'s rails: the strongest measured, about
@@ -813,10 +813,10 @@ pub struct SearchFlags {
     #[arg(long, default_value_t = crate::strongest::VELOCITY_WEIGHT, allow_negative_numbers = true)]
     pub velocity_weight: f64,
     /// Bonus subtracted from the cost when the plant terminates (reward+failure only).
-    #[arg(long, default_value_t = 100.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = crate::strongest::FAILURE_BONUS, allow_negative_numbers = true)]
     pub failure_bonus: f64,
     /// Weight of the distance to the termination boundary (reward+failure+margin only).
-    #[arg(long, default_value_t = 100.0)]
+    #[arg(long, default_value_t = crate::strongest::MARGIN_WEIGHT)]
     pub margin_weight: f64,
     /// Episode length cap [default: the plant's episode length: its spec's time_limit, as
     /// gymnasium's max_episode_steps (Reacher 50, Pusher 100), else 1000].
