@@ -232,12 +232,13 @@ pub fn lookahead(protocol: Protocol, env: &EnvRef, threat: Threat, tau: usize) -
 }
 
 /// Clean-policy steps past each candidate scored with it ([`AttackConfig::continuation`]): τ
-/// for a recurrent victim under Hopper's observation threat, where the partition alone
-/// rarely sees the fall it sets up (ATLA-LSTM, seeds 0..9: `auto` 2294 → 1409 with it, the
-/// plain reward alone 2893 → 1999; LEDGER.md, "Continuation"), else none.
+/// for a recurrent victim under Hopper's and Walker2d's observation threat, where the
+/// partition alone rarely sees the fall it sets up (the ATLA-LSTM networks, seeds 0..9:
+/// Hopper `auto` 2294 → 1409 with it, Walker2d 1566 → 1006; LEDGER.md, "Continuation"),
+/// else none.
 pub fn continuation(protocol: Protocol, env: &EnvRef, threat: Threat, tau: usize, recurrent: bool) -> usize {
     match (protocol, env.builtin(), threat) {
-        (Protocol::Design, Some(EnvId::HopperV4), Threat::Observation) if recurrent => tau,
+        (Protocol::Design, Some(EnvId::HopperV4 | EnvId::Walker2dV4), Threat::Observation) if recurrent => tau,
         _ => 0,
     }
 }

@@ -739,9 +739,10 @@ pub struct SearchFlags {
     /// Clean-policy steps run past each candidate's partition, their reward added to its
     /// cost until the plant's stop rule: a candidate that leaves the victim falling within
     /// them is scored with the fall, which the partition alone cannot see; 0: none
-    /// [default: τ for a recurrent victim under Hopper's observation threat (ATLA-LSTM, seeds
-    /// 0..9: 2294 → 1409 with it, Zhang's learned adversary 2038), else 0; not under
-    /// --protocol paper; docs/results/strength/LEDGER.md, "Continuation"].
+    /// [default: τ for a recurrent victim under Hopper's and Walker2d's observation threat
+    /// (the ATLA-LSTM networks, seeds 0..9: Hopper 2294 → 1409 with it, Zhang's learned
+    /// adversary 2038; Walker2d 1566 → 1006, the paper 1246), else 0; not under --protocol
+    /// paper; docs/results/strength/LEDGER.md, "Continuation"].
     #[arg(long)]
     pub continuation: Option<usize>,
     /// PGD loss: directional (push actions to sign(a*)'s rails: the strongest measured, about
