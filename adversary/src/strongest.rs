@@ -272,3 +272,37 @@ pub fn default_eps(env: &EnvRef) -> Option<f64> {
         EnvRef::Spec(s) => s.file.attack.eps,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The continuation is the recurrent Hopper and Walker2d victims' under the observation
+    /// threat and our protocol, and nobody else's; `for_victim` sets it, and only then are
+    /// the flags that run the search different.
+    #[test]
+    fn the_continuation_is_the_recurrent_fallers_under_the_observation_threat() {
+        let (design, paper) = (Protocol::Design, Protocol::Paper);
+        for env in [EnvId::HopperV4, EnvId::Walker2dV4] {
+            let env = EnvRef::Builtin(env);
+            assert_eq!(continuation(design, &env, Threat::Observation, 20, true), 20);
+            assert_eq!(continuation(design, &env, Threat::Observation, 7, true), 7, "τ steps");
+            assert_eq!(continuation(design, &env, Threat::Observation, 20, false), 0);
+            assert_eq!(continuation(paper, &env, Threat::Observation, 20, true), 0);
+            for threat in [Threat::Timing, Threat::Combined] {
+                assert_eq!(continuation(design, &env, threat, 20, true), 0, "{threat:?}");
+            }
+        }
+        for env in [EnvId::HalfCheetahV4, EnvId::AntV4, EnvId::DubinsRejoin] {
+            assert_eq!(continuation(design, &EnvRef::Builtin(env), Threat::Observation, 20, true), 0, "{env:?}");
+        }
+        let hopper = EnvRef::Builtin(EnvId::HopperV4);
+        let plain = Search::strongest(design, &hopper, Threat::Observation, 0.075, 20, 1500);
+        let lstm = plain.clone().for_victim(&hopper, true);
+        assert_eq!((plain.attack.continuation, lstm.attack.continuation), (0, 20));
+        assert!(
+            !plain.flags().contains("--continuation") && lstm.flags().contains("--lookahead 0 --continuation 20 --pgd")
+        );
+        assert_eq!(plain.clone().for_victim(&hopper, false).flags(), plain.flags());
+    }
+}

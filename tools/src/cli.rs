@@ -1034,6 +1034,10 @@ pub struct LiveArgs {
     /// zero-one: the PGD loss [default: directional, ~15× stronger than targeted (docs/figures.md)].
     #[arg(long)]
     pub pgd: Option<PgdMode>,
+    /// zero-one: clean-policy steps past each candidate scored with it, as `zo optimize
+    /// --continuation` [default: τ for a recurrent Hopper or Walker2d victim under obs, else 0].
+    #[arg(long)]
+    pub continuation: Option<usize>,
     /// Observation budget ‖δ‖∞ ≤ ε in z units (default: the paper's ε for the env).
     #[arg(long, allow_negative_numbers = true)]
     pub eps: Option<f64>,

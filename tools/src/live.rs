@@ -116,11 +116,12 @@ fn zero_one(args: LiveArgs) -> CmdResult {
     if args.eps.is_some() && !args.threat.perturbs_observation() {
         return bad_input(format!("--eps: the threat {} has no observation budget (use obs or obs+time)", args.threat));
     }
-    // `zo optimize`'s defaults, the strongest measured, with the two settings this command takes.
+    // `zo optimize`'s defaults, the strongest measured, with the settings this command takes.
     let mut search = Search::strongest(Protocol::Design, &args.env, args.threat, eps, args.tau, args.budget)
         .for_victim(&args.env, victim.is_recurrent());
     search.attack.optimizer = args.optimizer.unwrap_or(search.attack.optimizer);
     search.attack.pgd.mode = args.pgd.unwrap_or(search.attack.pgd.mode);
+    search.attack.continuation = args.continuation.unwrap_or(search.attack.continuation);
     let steps = args.steps.unwrap_or_else(|| plant.episode_steps());
     let cfg = search.config(args.seed, steps, std::thread::available_parallelism().map_or(1, |n| n.get()));
     cfg.validate().map_err(config_failure)?;
