@@ -33,6 +33,15 @@ pub fn run(args: LiveArgs) -> CmdResult {
         }
         return zero_one(args);
     }
+    // The search's settings mean nothing to a baseline: refused, not ignored.
+    let search_only = [
+        ("--optimizer", args.optimizer.is_some()),
+        ("--pgd", args.pgd.is_some()),
+        ("--continuation", args.continuation.is_some()),
+    ];
+    if let Some((flag, _)) = search_only.iter().find(|(_, given)| *given) {
+        return bad_input(format!("{flag} applies to --attack zero-one, not to --attack {}", args.attack));
+    }
     let mut plant = crate::failure::build_plant(&args.env)?;
     let victim = load_bundle(&args.policy, &plant, Role::Victim)?;
     let eps = match args.eps {

@@ -498,6 +498,13 @@ fn bad_real_time_settings_exit_2_before_starting() {
     let out = zo(&["live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", "zero-one", "--budget", "0"]);
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(String::from_utf8_lossy(&out.stderr).contains("budget"), "{}", String::from_utf8_lossy(&out.stderr));
+    // The search's settings with a baseline are refused by name.
+    for flag in [["--optimizer", "cem"], ["--pgd", "targeted"], ["--continuation", "20"]] {
+        let live = ["live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", "random-jitter"];
+        let out = zo(&[&live[..], &flag[..]].concat());
+        assert_eq!(out.status.code(), Some(2), "{flag:?}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(String::from_utf8_lossy(&out.stderr).contains(flag[0]), "{}", String::from_utf8_lossy(&out.stderr));
+    }
     // A baseline schedule has no search to run online.
     let baseline = dir.join("baseline.json");
     let live = zo(&["live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", "random-jitter"]
