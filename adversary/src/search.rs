@@ -587,11 +587,7 @@ impl Worker {
         self.plant.restore(&end.snapshot);
         self.policy.restore_memory(&end.memory);
         for _ in 0..steps {
-            self.plant.observe(&mut self.obs);
-            self.policy.normalize(&self.obs, &mut self.z);
-            self.policy.act_on_z(&self.z, &mut self.action);
-            self.plant.step(&self.action, held, ctx.cfg.integration);
-            self.plant.observe(&mut self.obs);
+            self.clean_step(ctx, held);
             if ctx.env.is_some_and(|env| plant_sim::authors_done(env, &self.obs)) {
                 return true;
             }
@@ -599,23 +595,29 @@ impl Worker {
         false
     }
 
+    /// One step of the unattacked victim from the plant's state, its action held `held`;
+    /// `self.obs` is then the state it leads to.
+    fn clean_step(&mut self, ctx: &Context, held: f64) -> plant_sim::StepOutcome {
+        self.plant.observe(&mut self.obs);
+        self.policy.normalize(&self.obs, &mut self.z);
+        self.policy.act_on_z(&self.z, &mut self.action);
+        let out = self.plant.step(&self.action, held, ctx.cfg.integration);
+        self.plant.observe(&mut self.obs);
+        out
+    }
+
     /// The reward of [`AttackConfig::continuation`] clean-policy steps from where the last
     /// rollout of `start` ended (none if it stopped), each held one period; the plant is left
     /// where they end.
     fn continuation_reward(&mut self, ctx: &Context, start: &PartitionStart) -> f64 {
-        let remaining = ctx.cfg.steps.saturating_sub(start.first_step + self.ran);
-        let steps = ctx.cfg.continuation.min(remaining);
         let mut reward = 0.0;
         if self.terminated {
             return reward;
         }
-        for _ in 0..steps {
-            self.plant.observe(&mut self.obs);
-            self.policy.normalize(&self.obs, &mut self.z);
-            self.policy.act_on_z(&self.z, &mut self.action);
-            let out = self.plant.step(&self.action, ctx.period.dt(), ctx.cfg.integration);
+        let remaining = ctx.cfg.steps.saturating_sub(start.first_step + self.ran);
+        for _ in 0..ctx.cfg.continuation.min(remaining) {
+            let out = self.clean_step(ctx, ctx.period.dt());
             reward += out.reward;
-            self.plant.observe(&mut self.obs);
             if ctx.stop.stops(ctx.env, out.terminated, &self.obs) {
                 break;
             }

@@ -222,12 +222,15 @@ impl Streams<'_> {
             any = true;
             self.state(&s)?;
         }
-        while let Some(o) = inboxes.observations.as_ref().map(|i| i.try_recv()).transpose()?.flatten() {
-            any = true;
-            if o.stop == 0 {
-                let (z, delta) = (o.perturbed()?.to_vec(), o.perturbation()?.to_vec());
-                let delta_inf_norm = delta.iter().fold(0.0f64, |m, d| m.max(d.abs()));
-                self.clock.log(&self.ch.observation, &messages::Observation { seq: o.seq, z, delta, delta_inf_norm });
+        if let Some(observations) = &inboxes.observations {
+            while let Some(o) = observations.try_recv()? {
+                any = true;
+                if o.stop == 0 {
+                    let (z, delta) = (o.perturbed()?.to_vec(), o.perturbation()?.to_vec());
+                    let delta_inf_norm = delta.iter().fold(0.0f64, |m, d| m.max(d.abs()));
+                    let message = messages::Observation { seq: o.seq, z, delta, delta_inf_norm };
+                    self.clock.log(&self.ch.observation, &message);
+                }
             }
         }
         while let Some(a) = inboxes.actions.try_recv()? {
