@@ -8,7 +8,8 @@
 //! learned adversary) with [`eval`] running a victim under
 //! any of them, the one sensor path they all write δ through ([`sensor`]), and the
 //! adversary process's clock ([`pacing`], with [`wait_study`] comparing wait strategies),
-//! the one deterministic way work is spread over threads ([`par`]), robust scoring over
+//! the one deterministic way work is spread over threads ([`par`]), the real-time adversary
+//! process itself ([`process`], with the `bin` feature), robust scoring over
 //! the loop's measured latency ([`robust`]), and the strongest
 //! configuration measured per env and threat, the attack's defaults ([`strongest`]).
 //!
@@ -34,6 +35,8 @@ pub mod optim;
 pub mod pacing;
 pub mod par;
 pub mod pgd;
+#[cfg(feature = "bin")]
+pub mod process;
 pub mod replay;
 pub mod robust;
 pub mod screen;

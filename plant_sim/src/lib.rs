@@ -11,8 +11,9 @@
 //! so an offset actuation instant γ is a plain argument, and γ ≡ 0 is the benchmark bit
 //! for bit. [`rollout`] drives a whole episode from an action source and offsets.
 //!
-//! It does not know about policies, perturbations or wall clocks: those belong to
-//! `controller`, `adversary` and the real-time processes.
+//! Its plants do not know about policies, perturbations or wall clocks: those belong to
+//! `controller`, `adversary` and the real-time loop. The one exception is the plant
+//! process's own loop ([`process`], with the `bin` feature: it serves a run over IPC).
 //!
 //! ```no_run
 //! use plant_sim::{AnyPlant, EnvId, Plant};
@@ -31,6 +32,8 @@ mod env;
 mod error;
 mod mujoco;
 mod plant;
+#[cfg(feature = "bin")]
+pub mod process;
 pub mod protocol;
 pub mod rk45;
 pub mod rollout;
