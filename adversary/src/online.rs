@@ -121,21 +121,7 @@ pub struct PartitionPlan {
     pub refined: Option<(usize, bool)>,
 }
 
-/// Where the online planner reads the time (ns): CLOCK_MONOTONIC in a run, the deadlines'
-/// clock; a test's own clock in tests.
-pub trait Clock: Send {
-    fn now_ns(&self) -> u64;
-}
-
-/// CLOCK_MONOTONIC, the clock the real-time loop's deadlines are on.
-#[derive(Debug, Default, Clone, Copy)]
-pub struct Monotonic;
-
-impl Clock for Monotonic {
-    fn now_ns(&self) -> u64 {
-        schedules::ipc::monotonic_ns()
-    }
-}
+pub use schedules::clock::{Clock, Monotonic};
 
 /// Plans partitions one after another as their starting states come in.
 pub struct OnlinePlanner<'a> {
@@ -566,6 +552,7 @@ impl Link {
         z_width: usize,
         lockstep: bool,
         planning: Planning,
+        clock: impl Clock + 'static,
     ) -> Result<Link, LinkError> {
         use std::sync::mpsc;
         let env: EnvRef = env.into();
@@ -576,8 +563,9 @@ impl Link {
         let (tau, seed, requested_budget) = (cfg.tau, cfg.seed, cfg.budget);
         let victim = victim.clone();
         let thread = std::thread::spawn(move || -> Result<(), String> {
-            let mut planner =
-                OnlinePlanner::new(env, &victim, &cfg, metric.as_ref(), &initial).map_err(|e| e.to_string())?;
+            let mut planner = OnlinePlanner::new(env, &victim, &cfg, metric.as_ref(), &initial)
+                .map_err(|e| e.to_string())?
+                .with_clock(clock);
             let _ = planner_tx.send(Some(planner.first()));
             while let Ok((state, deadline)) = planner_rx.recv() {
                 let plan = match planning {

@@ -1,8 +1,8 @@
 //! Soft real-time pacing on CLOCK_MONOTONIC: the adversary's scheduler clock.
 //!
-//! Deadlines are absolute (t_k = T0 + k·P, so errors never accumulate). Each wait sleeps
-//! with `clock_nanosleep(TIMER_ABSTIME)` until a spin margin before the deadline, then
-//! spins on the clock: the kernel's wake-up latency (tens of µs, worse under load) is paid
+//! Deadlines are absolute (t_k = T0 + k·P, so errors never accumulate). Each wait is
+//! `schedules::clock`'s: it sleeps with `clock_nanosleep(TIMER_ABSTIME)` until a spin margin
+//! before the deadline, then spins on the clock: the kernel's wake-up latency (tens of µs, worse under load) is paid
 //! inside the margin, and the last microseconds are exact. The calling thread can also be
 //! tuned: 1 ns timer slack (the default 50 µs lets the kernel batch wake-ups), pinning to
 //! one CPU, and SCHED_FIFO when the process is permitted it. [`Tuning`] says which took.
@@ -11,17 +11,8 @@ use std::time::Duration;
 
 use hdrhistogram::Histogram;
 
-pub use schedules::ipc::monotonic_ns;
-
-/// Sleeps until CLOCK_MONOTONIC reads `deadline_ns` (returns at once if it has passed).
-fn sleep_until(deadline_ns: u64) {
-    let ts = libc::timespec {
-        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
-    };
-    // SAFETY: a valid absolute timespec; EINTR just ends the sleep early (the spin covers it).
-    unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
-}
+pub use schedules::clock::monotonic_ns;
+use schedules::clock::{Poll, wait_until};
 
 pub use schedules::ipc::{Tuning, TuningRequest, tune_current_thread};
 
@@ -48,19 +39,12 @@ impl Pacer {
         self.start_ns + k * self.period_ns
     }
 
-    /// Waits for an absolute instant and returns how late the wake was (ns, ≥ 0).
+    /// Waits for an absolute instant and returns how late the wake was (ns, ≥ 0): the
+    /// loop's one wait (`schedules::clock`), with a bare spin.
     pub fn wait_until(&self, deadline_ns: u64) -> u64 {
         // A margin of a whole period or more is busy polling: never sleep.
-        if self.spin_ns < self.period_ns && deadline_ns > self.spin_ns {
-            sleep_until(deadline_ns - self.spin_ns);
-        }
-        loop {
-            let now = monotonic_ns();
-            if now >= deadline_ns {
-                return now - deadline_ns;
-            }
-            std::hint::spin_loop();
-        }
+        let margin = if self.spin_ns < self.period_ns { self.spin_ns } else { u64::MAX };
+        wait_until(deadline_ns, margin, Poll::Spin)
     }
 }
 

@@ -13,6 +13,8 @@ use std::time::Duration;
 use hdrhistogram::Histogram;
 use serde::Serialize;
 
+use schedules::clock::thread_cpu_ns;
+
 use crate::pacing::{Pacer, Percentiles, Tuning, TuningRequest, latency_histogram, monotonic_ns, tune_current_thread};
 
 /// How a periodic thread waits for its next deadline.
@@ -148,13 +150,6 @@ struct Done {
     wall_ns: u64,
     cpu_ns: u64,
     lateness_ns: Histogram<u64>,
-}
-
-fn thread_cpu_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: a valid timespec out-pointer; the clock id is a constant the kernel knows.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
 /// A thread that runs one strategy's blocks when told to.

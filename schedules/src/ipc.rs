@@ -583,6 +583,7 @@ crate::named_enum! {
 }
 
 /// Where the replay modes are defined: a schedule's robust search records one, IPC or not.
+pub use crate::clock::{monotonic_ns, process_cpu_ns, sleep_until_ns, thread_cpu_ns, wait_until_ns};
 pub use crate::schedule::ReplayMode;
 
 crate::named_enum! {
@@ -668,60 +669,6 @@ pub fn recv_due_in_place<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
         }
         wake.wait(Duration::from_nanos((give_up_ns - now).min(50_000_000)))?;
     }
-}
-
-/// Sleeps until CLOCK_MONOTONIC reads `deadline_ns` (at once if it has passed).
-pub fn sleep_until_ns(deadline_ns: u64) {
-    let ts = libc::timespec {
-        tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
-        tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
-    };
-    // SAFETY: a valid absolute timespec; EINTR just ends the sleep early.
-    unsafe { libc::clock_nanosleep(libc::CLOCK_MONOTONIC, libc::TIMER_ABSTIME, &ts, std::ptr::null_mut()) };
-}
-
-/// Waits until CLOCK_MONOTONIC reads `deadline_ns`: a sleep to `spin_ns` before it, then a
-/// spin that yields (the loop's three processes wait near the same instants on two vCPUs,
-/// and under SCHED_FIFO a spinner that never yields keeps a same-priority poller off its
-/// CPU). Returns how late it returned (ns).
-pub fn wait_until_ns(deadline_ns: u64, spin_ns: u64) -> u64 {
-    if monotonic_ns().saturating_add(spin_ns) < deadline_ns {
-        sleep_until_ns(deadline_ns - spin_ns);
-    }
-    loop {
-        let now = monotonic_ns();
-        if now >= deadline_ns {
-            return now - deadline_ns;
-        }
-        // SAFETY: sched_yield has no preconditions.
-        unsafe { libc::sched_yield() };
-    }
-}
-
-/// CPU time this process has used (all threads), ns.
-pub fn process_cpu_ns() -> u64 {
-    cpu_clock_ns(libc::CLOCK_PROCESS_CPUTIME_ID)
-}
-
-/// CPU time the calling thread has used, ns.
-pub fn thread_cpu_ns() -> u64 {
-    cpu_clock_ns(libc::CLOCK_THREAD_CPUTIME_ID)
-}
-
-fn cpu_clock_ns(clock: libc::clockid_t) -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `ts` is a valid timespec to write into.
-    unsafe { libc::clock_gettime(clock, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
-/// Nanoseconds on CLOCK_MONOTONIC, the clock every timestamp in the messages uses (the
-/// one `std::time::Instant` reads on Linux), comparable across processes.
-pub fn monotonic_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `ts` is a valid timespec to write into.
-    unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
 /// How the calling thread should be tuned for pacing.

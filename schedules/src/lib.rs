@@ -7,11 +7,12 @@
 //! tool), the two evaluation protocols (ours and the paper authors', `protocol`), the
 //! schedule file format that carries an attack from the offline search to
 //! replay (validated on load, bit-exact round trip), and, behind the `ipc` feature, the
-//! real-time processes' message types, iceoryx2 endpoints and waits (`ipc`), and the
-//! controller's side of them as a contract any program can keep (`contract`); behind
-//! `process`, what the programs share as programs (failures, exit codes, `process`).
+//! real-time loop's one clock and way to wait for an instant (`clock`), its message types,
+//! iceoryx2 endpoints and waits for messages (`ipc`), and the controller's side of them as a
+//! contract any program can keep (`contract`); behind `process`, what the programs share as
+//! programs (failures, exit codes, `process`).
 //!
-//! Apart from `ipc` it knows nothing of MuJoCo, ONNX or wall clocks: it is pure arithmetic,
+//! Apart from `clock` and `ipc` it knows nothing of MuJoCo, ONNX or wall clocks: it is pure arithmetic,
 //! so offline search and real-time replay compute identical instants.
 //!
 //! ```
@@ -23,6 +24,8 @@
 //! assert_eq!(d[1], 0.0);                             // ... then a zero-length hold
 //! ```
 
+#[cfg(feature = "ipc")]
+pub mod clock;
 #[cfg(feature = "ipc")]
 pub mod contract;
 #[cfg(feature = "ipc")]

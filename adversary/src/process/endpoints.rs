@@ -3,9 +3,10 @@
 
 use std::time::{Duration, Instant};
 
+use schedules::clock::monotonic_ns;
 use schedules::ipc::{
     Bus, Inbox, MAX_OBS, Observation, Observations, Outbox, Participant, PlantState, Received, Requests, StateRequest,
-    States, WaitStrategy, Wakeup, monotonic_ns, recv_due_in_place,
+    States, WaitStrategy, Wakeup, recv_due_in_place,
 };
 use schedules::process::Failure;
 

@@ -3,10 +3,8 @@
 
 use std::time::Duration;
 
-use schedules::ipc::{
-    MAX_OBS, MessageError, Observation, PlantState, StateRequest, WaitStrategy, monotonic_ns, pack, process_cpu_ns,
-    thread_cpu_ns,
-};
+use schedules::clock::{monotonic_ns, process_cpu_ns, thread_cpu_ns};
+use schedules::ipc::{MAX_OBS, MessageError, Observation, PlantState, StateRequest, WaitStrategy, pack};
 use schedules::process::Failure;
 use schedules::timing::ControlPeriod;
 

@@ -21,7 +21,8 @@ use std::time::Duration;
 
 use clap::Parser;
 use controller::BundlePolicy;
-use schedules::ipc::{ReplayMode, monotonic_ns};
+use schedules::clock::monotonic_ns;
+use schedules::ipc::ReplayMode;
 use schedules::process::Failure;
 use schedules::schedule::Actuation;
 use schedules::summary::RunSummary;

@@ -17,6 +17,7 @@ use super::task::Attack;
 use crate::online::{Link, Planning, PlanningKind};
 use crate::search::{AttackConfig, search_header};
 use crate::sensor::{ClosedLoop, Learned, Replayed, SensorPath, TowardTargets};
+use schedules::clock::Monotonic;
 
 /// The run's inputs, checked: the schedule, the victim, the period, the episode's length.
 pub struct Checked {
@@ -101,7 +102,8 @@ pub fn attack_of<'a>(
             },
         };
         planning.check(cfg.tau).map_err(|e| Failure::BadInput(anyhow::anyhow!(e)))?;
-        let link = Link::start(env, victim, cfg.clone(), metric, initial, h.obs_dim, args.speed == 0.0, planning)?;
+        let link =
+            Link::start(env, victim, cfg.clone(), metric, initial, h.obs_dim, args.speed == 0.0, planning, Monotonic)?;
         Ok((Attack::Online(link), Some(cfg)))
     } else {
         let sensor: Option<Box<dyn SensorPath>> = match (&args.learned, args.mode) {

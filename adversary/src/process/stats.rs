@@ -1,7 +1,8 @@
 //! The run's timing statistics (hdrhistogram, per hop and end to end) and its summary.
 
 use hdrhistogram::Histogram;
-use schedules::ipc::{PlantState, monotonic_ns};
+use schedules::clock::monotonic_ns;
+use schedules::ipc::PlantState;
 use schedules::schedule::Schedule;
 use schedules::summary::{BusyFraction, HopPercentiles, OnlineReport, RunSummary};
 

@@ -1,8 +1,9 @@
 //! The controller as the plant hears it: its hello and its actions, checked against the
 //! contract (`schedules::contract`).
 
+use schedules::clock::monotonic_ns;
 use schedules::contract::{Arrival, CONTRACT_VERSION, ContractError, Hellos, check_action, check_hello};
-use schedules::ipc::{Action, Bus, Inbox, WaitStrategy, Wakeup, monotonic_ns, recv_due};
+use schedules::ipc::{Action, Bus, Inbox, WaitStrategy, Wakeup, recv_due};
 use schedules::process::Failure;
 
 /// The controller as the plant hears it: its actions, checked against the contract

@@ -1,7 +1,8 @@
 //! The plant's side of one instant: the hold of step i integrated with the action that came
 //! (or the one held before it), and the state that reports it.
 
-use schedules::ipc::{Action, MAX_ACT, PlantState, StateRequest, pack, process_cpu_ns};
+use schedules::clock::process_cpu_ns;
+use schedules::ipc::{Action, MAX_ACT, PlantState, StateRequest, pack};
 use schedules::timing::{ControlPeriod, Integration};
 
 use crate::{AnyPlant, Plant, StepOutcome};

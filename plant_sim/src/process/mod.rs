@@ -21,10 +21,10 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Parser;
+use schedules::clock::{monotonic_ns, wait_until_ns};
 use schedules::ipc::{
     Bus, Inbox, MAX_ACT, MAX_BODIES, MAX_OBS, MAX_SNAPSHOT, Outbox, Participant, PlantPoses, PlantState, Poses,
-    Requests, StateRequest, States, TuningRequest, WaitStrategy, Wakeup, monotonic_ns, pack, recv_due,
-    tune_current_thread, wait_until_ns,
+    Requests, StateRequest, States, TuningRequest, WaitStrategy, Wakeup, pack, recv_due, tune_current_thread,
 };
 use schedules::process::Failure;
 use schedules::schedule::{Actuation, Schedule};
