@@ -46,6 +46,11 @@ impl Terms {
     };
 }
 
+/// The paper's partition length τ (Appendix B, every benchmark), the default of every command.
+pub const TAU: usize = 20;
+/// Rollouts per partition: the paper's strength runs' budget.
+pub const BUDGET: usize = 1500;
+
 /// PGD as measured strongest: two directional steps of ε from δ = 0.
 pub const PGD_MODE: PgdMode = PgdMode::Directional;
 pub const PGD_ITERATIONS: u32 = 2;

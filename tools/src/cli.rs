@@ -2,6 +2,7 @@
 
 use std::path::PathBuf;
 
+use crate::strongest;
 use adversary::optim::{CemSettings, CmaSettings, OptimizerKind, Tuning};
 use adversary::pgd::{PgdMode, PgdStart};
 use adversary::search::{SearchKind, TimePrior, WarmStart};
@@ -153,7 +154,7 @@ pub struct StudyJitterArgs {
     /// With --measured: rollouts per partition of the Zero-One time attack at each row's
     /// amplitude (0: no worst-case column). Its default is the strongest search's; 200 is
     /// 6.8× faster and weaker (built-in HalfCheetah, s = 0.1, seed 0: 2030 against 1738 at 1500).
-    #[arg(long, default_value_t = 1500)]
+    #[arg(long, default_value_t = strongest::BUDGET)]
     pub worst_budget: usize,
     #[arg(long)]
     pub json: bool,
@@ -284,7 +285,7 @@ pub struct ReportDubinsArgs {
     #[arg(long, value_delimiter = ',')]
     pub eps: Vec<f64>,
     /// Partition length τ.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = strongest::TAU)]
     pub tau: usize,
     /// Outer optimizer.
     #[arg(long, default_value = "sracos")]
@@ -345,7 +346,7 @@ pub struct ReportPaperArgs {
     #[arg(long)]
     pub budget: Option<usize>,
     /// Partition length τ of the tables' Zero-One rows.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = strongest::TAU)]
     pub tau: usize,
     /// The τ values of the Fig 5 sweep (HalfCheetah Nominal, observation threat)
     /// [default: 5,10,15,20,25,30,40].
@@ -698,17 +699,18 @@ pub struct OptimizeArgs {
 /// machine: `zo optimize`'s flags, and the syntax of a `zo report strength` configuration.
 #[derive(Debug, Clone, Args)]
 pub struct SearchFlags {
-    /// What the attacker controls: obs (δ on observations), time (actuation offsets γ) or obs+time.
+    /// What the attacker controls: obs (δ on observations), time (actuation offsets γ) or
+    /// obs+time (required for a Zero-One search).
     #[arg(long)]
-    pub threat: Threat,
+    pub threat: Option<Threat>,
     /// Observation budget ‖δ‖∞ ≤ ε in z units (default: the paper's ε for the env).
     #[arg(long, allow_negative_numbers = true)]
     pub eps: Option<f64>,
     /// Partition length τ in steps (the paper: 20 for HalfCheetah).
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = strongest::TAU)]
     pub tau: usize,
     /// Rollouts per partition (the paper's strength runs: 1500).
-    #[arg(long, default_value_t = 1500)]
+    #[arg(long, default_value_t = strongest::BUDGET)]
     pub budget: usize,
     /// Outer optimizer: sracos (ZOOpt's sequential RACOS), cem (cross-entropy, --cem-*),
     /// cma-es (separable CMA-ES, --cma-*) or random [default: the strongest measured for the
@@ -808,16 +810,16 @@ pub struct SearchFlags {
     #[arg(long, default_value_t = adversary::screen::SCREEN_RESTARTS, value_parser = clap::value_parser!(u32).range(1..=64))]
     pub screen_restarts: u32,
     /// Cost of each step the cheetah spends flipped (the objectives with upright).
-    #[arg(long, default_value_t = crate::strongest::UPRIGHT_PENALTY, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = strongest::UPRIGHT_PENALTY, allow_negative_numbers = true)]
     pub upright_penalty: f64,
     /// Steps the end velocity is assumed to last (the objectives with velocity).
-    #[arg(long, default_value_t = crate::strongest::VELOCITY_WEIGHT, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = strongest::VELOCITY_WEIGHT, allow_negative_numbers = true)]
     pub velocity_weight: f64,
     /// Bonus subtracted from the cost when the plant terminates (reward+failure only).
-    #[arg(long, default_value_t = crate::strongest::FAILURE_BONUS, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = strongest::FAILURE_BONUS, allow_negative_numbers = true)]
     pub failure_bonus: f64,
     /// Weight of the distance to the termination boundary (reward+failure+margin only).
-    #[arg(long, default_value_t = crate::strongest::MARGIN_WEIGHT)]
+    #[arg(long, default_value_t = strongest::MARGIN_WEIGHT)]
     pub margin_weight: f64,
     /// Episode length cap [default: the plant's episode length: its spec's time_limit, as
     /// gymnasium's max_episode_steps (Reacher 50, Pusher 100), else 1000].
@@ -1017,37 +1019,15 @@ pub struct LiveArgs {
     pub attack: String,
     #[command(flatten)]
     pub measured: MeasuredFlags,
-    /// zero-one: the threat (obs, time or obs+time).
-    #[arg(long, default_value = "obs")]
-    pub threat: Threat,
-    /// zero-one: rollouts per partition (online, each re-plan's budget is fitted down to the
-    /// wall time it has; the offline reference runs the full budget).
-    #[arg(long, default_value_t = 1500)]
-    pub budget: usize,
-    /// zero-one: steps per partition.
-    #[arg(long, default_value_t = 20)]
-    pub tau: usize,
-    /// zero-one: the outer optimizer [default: the strongest measured for the threat, as
-    /// `zo optimize`'s: cem for obs and obs+time, sracos for time].
-    #[arg(long)]
-    pub optimizer: Option<OptimizerKind>,
-    /// zero-one: the PGD loss [default: directional, ~15× stronger than targeted (docs/figures.md)].
-    #[arg(long)]
-    pub pgd: Option<PgdMode>,
-    /// zero-one: clean-policy steps past each candidate scored with it, as `zo optimize
-    /// --continuation` [default: τ for a recurrent Hopper or Walker2d victim under obs, else 0].
-    #[arg(long)]
-    pub continuation: Option<usize>,
-    /// Observation budget ‖δ‖∞ ≤ ε in z units (default: the paper's ε for the env).
-    #[arg(long, allow_negative_numbers = true)]
-    pub eps: Option<f64>,
+    /// zero-one: the search's settings, as `zo optimize` takes them (`--threat` required;
+    /// online, each re-plan's budget is fitted down to the wall time it has, and the offline
+    /// reference runs the full budget). The design protocol only: the real-time loop is the
+    /// real plant.
+    #[command(flatten, next_help_heading = "Zero-One search (--attack zero-one)")]
+    pub search: SearchFlags,
     /// The episode's starting state (and the random baselines' stream).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Episode length cap [default: the plant's episode length: its spec's time_limit, as
-    /// gymnasium's max_episode_steps (Reacher 50, Pusher 100), else 1000].
-    #[arg(long)]
-    pub steps: Option<usize>,
     #[command(flatten)]
     pub real_time: RealTimeArgs,
     /// Keep the schedule the run was derived from (zo-schedule/1, `search: baseline`); for
@@ -1202,7 +1182,7 @@ pub struct BenchAttackArgs {
     pub policy: Option<PathBuf>,
     #[arg(long, default_value = "obs")]
     pub threat: Threat,
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = strongest::TAU)]
     pub tau: usize,
     /// Rollouts per partition.
     #[arg(long, default_value_t = 300)]
@@ -1210,7 +1190,9 @@ pub struct BenchAttackArgs {
     /// Partitions to run (the episode is partitions × tau steps long).
     #[arg(long, default_value_t = 3)]
     pub partitions: usize,
-    #[arg(long, default_value = "targeted")]
+    /// The PGD loss [default: the strongest, directional; targeted is the cheaper inner step
+    /// the figures of docs/figures.md were first measured with].
+    #[arg(long, default_value_t = strongest::PGD_MODE)]
     pub pgd: PgdMode,
     /// Time a robust search (`zo optimize --robust-draws`): each candidate then runs its
     /// nominal rollout and N shadow replays, and the figures are per candidate.
@@ -1361,34 +1343,48 @@ impl TuningArgs {
 }
 
 impl SearchFlags {
+    /// The threat, which a Zero-One search cannot do without.
+    pub fn threat(&self) -> Result<Threat, crate::failure::Failure> {
+        self.threat.ok_or_else(|| crate::failure::Failure::bad("--threat is required: obs, time or obs+time"))
+    }
+
     /// Whether every setting of the search itself is left at its default (the episode
     /// length does not change which attack it is).
     pub fn uses_defaults(&self) -> bool {
-        self.eps.is_none()
-            && self.tau == 20
-            && self.budget == 1500
-            && self.optimizer.is_none()
-            && self.batch.is_none()
-            && self.tuning.settings() == Tuning::default()
-            && self.warm_start.is_none_or(|w| w == WarmStart::None)
-            && self.lookahead.is_none()
-            && self.continuation.is_none()
-            && self.pgd.is_none_or(|p| p == crate::strongest::PGD_MODE)
-            && self.pgd_iters.is_none_or(|i| i == crate::strongest::PGD_ITERATIONS)
-            && self.pgd_step.is_none()
-            && self.pgd_start.is_none_or(|p| p == crate::strongest::PGD_START)
-            && self.time_prior.is_none()
-            && self.search == SearchKind::ZeroOne
-            && self.objective.is_none()
-            && self.screen_restarts == adversary::screen::SCREEN_RESTARTS
-            && self.upright_penalty == crate::strongest::UPRIGHT_PENALTY
-            && self.velocity_weight == crate::strongest::VELOCITY_WEIGHT
-            && self.failure_bonus == crate::strongest::FAILURE_BONUS
-            && self.margin_weight == crate::strongest::MARGIN_WEIGHT
-            && self.timing.is_none()
-            && self.protocol == Protocol::Design
-            && self.robust_draws.is_none()
-            && self.robust_latency.is_none()
-            && self.robust_replay.is_none()
+        self.given().is_empty()
+    }
+
+    /// The flags of the search's own settings that differ from the defaults (the threat, ε
+    /// and the episode's length aside), in `--help`'s order.
+    pub fn given(&self) -> Vec<&'static str> {
+        let differs = [
+            ("--tau", self.tau != strongest::TAU),
+            ("--budget", self.budget != strongest::BUDGET),
+            ("--optimizer", self.optimizer.is_some()),
+            ("--batch", self.batch.is_some()),
+            ("--cem-* or --cma-*", self.tuning.settings() != Tuning::default()),
+            ("--warm-start", self.warm_start.is_some_and(|w| w != WarmStart::None)),
+            ("--lookahead", self.lookahead.is_some()),
+            ("--continuation", self.continuation.is_some()),
+            ("--pgd", self.pgd.is_some_and(|p| p != strongest::PGD_MODE)),
+            ("--pgd-iters", self.pgd_iters.is_some_and(|i| i != strongest::PGD_ITERATIONS)),
+            ("--pgd-step", self.pgd_step.is_some()),
+            ("--pgd-start", self.pgd_start.is_some_and(|p| p != strongest::PGD_START)),
+            ("--time-prior", self.time_prior.is_some()),
+            ("--time-amplitude", self.time_amplitude.is_some()),
+            ("--search", self.search != SearchKind::ZeroOne),
+            ("--objective", self.objective.is_some()),
+            ("--screen-restarts", self.screen_restarts != adversary::screen::SCREEN_RESTARTS),
+            ("--upright-penalty", self.upright_penalty != strongest::UPRIGHT_PENALTY),
+            ("--velocity-weight", self.velocity_weight != strongest::VELOCITY_WEIGHT),
+            ("--failure-bonus", self.failure_bonus != strongest::FAILURE_BONUS),
+            ("--margin-weight", self.margin_weight != strongest::MARGIN_WEIGHT),
+            ("--timing", self.timing.is_some()),
+            ("--protocol", self.protocol != Protocol::Design),
+            ("--robust-draws", self.robust_draws.is_some()),
+            ("--robust-latency", self.robust_latency.is_some()),
+            ("--robust-replay", self.robust_replay.is_some()),
+        ];
+        differs.into_iter().filter(|(_, d)| *d).map(|(flag, _)| flag).collect()
     }
 }

@@ -11,7 +11,7 @@ use plant_sim::Plant;
 use schedules::ipc::ReplayMode;
 
 use crate::cli::LiveArgs;
-use crate::failure::{Classify, CmdResult, attack_failure, bad_input, config_failure};
+use crate::failure::{Classify, CmdResult, attack_failure, bad_input};
 use crate::output::check_writable;
 use crate::policy_io::load_bundle;
 use crate::replay::{LoopRun, check_real_time, run_loop};
@@ -34,24 +34,20 @@ pub fn run(args: LiveArgs) -> CmdResult {
         return zero_one(args);
     }
     // The search's settings mean nothing to a baseline: refused, not ignored.
-    let search_only = [
-        ("--optimizer", args.optimizer.is_some()),
-        ("--pgd", args.pgd.is_some()),
-        ("--continuation", args.continuation.is_some()),
-    ];
-    if let Some((flag, _)) = search_only.iter().find(|(_, given)| *given) {
+    let search_only = args.search.threat.map(|_| "--threat").into_iter().chain(args.search.given()).next();
+    if let Some(flag) = search_only {
         return bad_input(format!("{flag} applies to --attack zero-one, not to --attack {}", args.attack));
     }
     let mut plant = crate::failure::build_plant(&args.env)?;
     let victim = load_bundle(&args.policy, &plant, Role::Victim)?;
-    let eps = match args.eps {
+    let eps = match args.search.eps {
         Some(e) if !(e.is_finite() && e > 0.0) => {
             return bad_input(format!("--eps {e}: the budget must be a finite number > 0"));
         }
         Some(e) => e,
         None => crate::strongest::eps(None, &args.env, crate::eval::perturbs_observation(&args.attack))?,
     };
-    let steps = args.steps.unwrap_or_else(|| plant.episode_steps());
+    let steps = args.search.steps.unwrap_or_else(|| plant.episode_steps());
     if steps == 0 {
         return bad_input("--steps 0: the episode needs at least one step");
     }
@@ -62,7 +58,7 @@ pub fn run(args: LiveArgs) -> CmdResult {
         };
     // The adversary process loads Zhang's bundle itself, to run it online.
     let learned = args.attack.strip_prefix("zhang:").map(PathBuf::from);
-    if args.eps.is_some() && attack.eps().is_none() {
+    if args.search.eps.is_some() && attack.eps().is_none() {
         return bad_input(format!("--eps: the attack {} has no observation budget", attack.name()));
     }
     if let Some(path) = &args.save_schedule {
@@ -116,34 +112,31 @@ pub fn run(args: LiveArgs) -> CmdResult {
 /// summary compares against), then online in the adversary process, which re-plans the τ
 /// steps ahead from each state it observes on the real-time loop (receding horizon).
 fn zero_one(args: LiveArgs) -> CmdResult {
-    use crate::strongest::Search;
     use schedules::protocol::Protocol;
 
-    let plant = crate::failure::build_plant(&args.env)?;
-    let victim = load_bundle(&args.policy, &plant, Role::Victim)?;
-    let eps = crate::strongest::eps(args.eps, &args.env, args.threat.perturbs_observation())?;
-    if args.eps.is_some() && !args.threat.perturbs_observation() {
-        return bad_input(format!("--eps: the threat {} has no observation budget (use obs or obs+time)", args.threat));
+    let flags = &args.search;
+    let threat = flags.threat()?;
+    // The loop runs the real plant in real time: the paper's protocol and the robust search's
+    // shadows have no online counterpart.
+    if flags.protocol != Protocol::Design {
+        return bad_input("--protocol paper: zo live runs the design protocol (the real-time loop is the real plant)");
     }
-    // `zo optimize`'s defaults, the strongest measured, with the settings this command takes.
-    let mut search = Search::strongest(Protocol::Design, &args.env, args.threat, eps, args.tau, args.budget)
-        .for_victim(&args.env, victim.is_recurrent());
-    search.attack.optimizer = args.optimizer.unwrap_or(search.attack.optimizer);
-    search.attack.pgd.mode = args.pgd.unwrap_or(search.attack.pgd.mode);
-    search.attack.continuation = args.continuation.unwrap_or(search.attack.continuation);
-    let steps = args.steps.unwrap_or_else(|| plant.episode_steps());
-    let cfg = search.config(args.seed, steps, std::thread::available_parallelism().map_or(1, |n| n.get()));
-    cfg.validate().map_err(config_failure)?;
-    let objectives = crate::optimize::objectives(&plant, &args.env, &search)?;
+    if let Some(flag) = flags.given().into_iter().find(|f| f.starts_with("--robust")) {
+        return bad_input(format!("{flag}: the online search plans without shadows (use zo optimize, then zo replay)"));
+    }
+    // `zo optimize`'s settings and checks, the strongest measured where a flag is not given.
+    let crate::optimize::Prepared { plant, cfg, objectives, restarts, victim: policy, .. } =
+        crate::optimize::prepare(&args.env, &args.policy, flags, args.seed, None)?;
+    let victim = load_bundle(&args.policy, &plant, Role::Victim)?;
+    let steps = cfg.steps;
     if let Some(path) = &args.save_schedule {
         check_writable("--save-schedule", path)?;
     }
     check_real_time(&args.real_time, &plant.period())?;
-    let policy = BundlePolicy::new(&victim);
     eprintln!(
         "zo live: online Zero-One ({}) on {} from seed {}: the offline search runs first (the record \
          the run's damage is compared with), then the search online on the three real-time processes {}",
-        args.threat,
+        threat,
         args.env,
         args.seed,
         pace(args.real_time.speed)
@@ -154,14 +147,14 @@ fn zero_one(args: LiveArgs) -> CmdResult {
         crate::optimize::target(&args.env, &policy, &victim.sha256),
         &cfg,
         &objectives,
-        search.screen_restarts,
+        restarts,
         |_| {},
     )
     .map_err(attack_failure)?
     .outcome;
     let path = std::env::temp_dir().join(format!("zo-live-offline-{}.json", std::process::id()));
     outcome.schedule.write(&path).runtime("cannot write the offline schedule")?;
-    let title = format!("online Zero-One ({}) on {} from seed {}", args.threat, args.env, args.seed);
+    let title = format!("online Zero-One ({threat}) on {} from seed {}", args.env, args.seed);
     let result = run_loop(LoopRun {
         schedule_path: path.clone(),
         schedule: outcome.schedule,

@@ -43,23 +43,21 @@ pub fn prepare(
     seed: u64,
     threads: Option<usize>,
 ) -> Result<Prepared, Failure> {
+    let threat = flags.threat()?;
     let plant = crate::failure::build_plant(env)?;
     let bundle = load_bundle(policy, &plant, Role::Victim)?;
-    let eps = crate::strongest::eps(flags.eps, env, flags.threat.perturbs_observation())?;
-    if flags.eps.is_some() && !flags.threat.perturbs_observation() {
-        return bad_input(format!(
-            "--eps: the threat {} has no observation budget (use obs or obs+time)",
-            flags.threat
-        ));
+    let eps = crate::strongest::eps(flags.eps, env, threat.perturbs_observation())?;
+    if flags.eps.is_some() && !threat.perturbs_observation() {
+        return bad_input(format!("--eps: the threat {} has no observation budget (use obs or obs+time)", threat));
     }
     let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     // The paper protocol fixes the integration only where time shifts (`cfg.validate`).
     let integration = match flags.timing {
-        Some(chosen) if !flags.threat.shifts_time() => chosen,
+        Some(chosen) if !threat.shifts_time() => chosen,
         Some(chosen) => flags.protocol.integration(Some(chosen)).map_err(|e| Failure::bad(format!("--timing: {e}")))?,
-        None => crate::strongest::integration(flags.protocol, flags.threat),
+        None => crate::strongest::integration(flags.protocol, threat),
     };
-    let mut search = Search::strongest(flags.protocol, env, flags.threat, eps, flags.tau, flags.budget)
+    let mut search = Search::strongest(flags.protocol, env, threat, eps, flags.tau, flags.budget)
         .for_victim(env, bundle.is_recurrent());
     // Each flag given replaces the strongest's value.
     {
@@ -81,11 +79,8 @@ pub fn prepare(
         a.prior = flags.time_prior.unwrap_or(a.prior);
         a.time_amplitude = flags.time_amplitude.unwrap_or(a.time_amplitude);
     }
-    if flags.time_amplitude.is_some() && !flags.threat.shifts_time() {
-        return bad_input(format!(
-            "--time-amplitude: the threat {} shifts no instant (use time or obs+time)",
-            flags.threat
-        ));
+    if flags.time_amplitude.is_some() && !threat.shifts_time() {
+        return bad_input(format!("--time-amplitude: the threat {} shifts no instant (use time or obs+time)", threat));
     }
     if let Some(objective) = &flags.objective {
         search.objective = objective.clone();
@@ -256,7 +251,7 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
             "{}",
             json!({
                 "env": args.env.name(), "policy": args.policy, "policy_sha256": policy_sha256,
-                "threat": args.flags.threat.as_str(), "protocol": args.flags.protocol.as_str(), "eps": s.header.eps, "tau": args.flags.tau, "budget": args.flags.budget,
+                "threat": s.header.threat.as_str(), "protocol": args.flags.protocol.as_str(), "eps": s.header.eps, "tau": args.flags.tau, "budget": args.flags.budget,
                 "optimizer": cfg.optimizer.as_str(), "search": args.flags.search.as_str(), "configuration": cfg.describe(),
                 "pgd": s.header.search.pgd.as_ref().map(|p| &p.mode), "objective": s.header.search.objective,
                 "seed": args.seed, "threads": outcome.threads,
@@ -272,12 +267,12 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         );
     } else {
         let budget =
-            if args.flags.threat.perturbs_observation() { format!(" (ε = {})", s.header.eps) } else { String::new() };
+            if s.header.threat.perturbs_observation() { format!(" (ε = {})", s.header.eps) } else { String::new() };
         say!(
             "{} — {}, threat {}{budget}, τ = {}, budget {} × {}, seed {}{}",
             args.env,
             args.policy.display(),
-            args.flags.threat,
+            s.header.threat,
             args.flags.tau,
             args.flags.budget,
             cfg.optimizer,

@@ -75,7 +75,7 @@ fn sweep_of(args: &ReportDubinsArgs) -> CmdResult<(Vec<u64>, usize, Vec<f64>)> {
     let quick = args.quick;
     let seeds =
         args.seeds.as_ref().map(|s| s.0.clone()).unwrap_or_else(|| if quick { vec![0, 1] } else { (0..20).collect() });
-    let budget = args.budget.unwrap_or(if quick { 10 } else { 1500 });
+    let budget = args.budget.unwrap_or(if quick { 10 } else { crate::strongest::BUDGET });
     let mut grid = if args.eps.is_empty() {
         if quick { vec![PAPER_COMBINED_EPS, PAPER_OBS_EPS] } else { DEFAULT_GRID.to_vec() }
     } else {

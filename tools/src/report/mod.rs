@@ -431,7 +431,7 @@ fn recorded_attack(out: Option<&Path>) -> CmdResult<Option<String>> {
 fn plan_of(args: &ReportPaperArgs, recorded: Option<String>) -> CmdResult<Plan> {
     let quick = args.quick;
     let seeds = args.seeds.clone().map(|s| s.0).unwrap_or_else(|| if quick { vec![0, 1] } else { (0..=9).collect() });
-    let budget = args.budget.unwrap_or(if quick { 4 } else { 1500 });
+    let budget = args.budget.unwrap_or(if quick { 4 } else { crate::strongest::BUDGET });
     let steps = args.steps.unwrap_or(if quick { 40 } else { 1000 });
     let mut envs = args.envs.clone();
     if envs.is_empty() {

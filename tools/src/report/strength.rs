@@ -260,6 +260,9 @@ fn parse_config(text: &str) -> Result<Config, String> {
         return Err(format!("{owned} is set by the study for every run (see `zo report strength --help`)"));
     }
     let search = ConfigFlags::try_parse_from(&tokens).map_err(|e| e.render().to_string().trim().to_string())?.search;
+    if search.threat.is_none() {
+        return Err("--threat is required: obs, time or obs+time".into());
+    }
     Ok(Config { label: label.into(), flags: tokens.join(" "), search })
 }
 
@@ -396,6 +399,7 @@ mod tests {
         assert!(parse_config("a/b=--threat obs").unwrap_err().contains("names files"));
         assert!(parse_config("x=--threat obs --seed 3").unwrap_err().contains("--seed is set by the study"));
         assert!(parse_config("x=--threat obs --out=f.json").unwrap_err().contains("--out"));
+        assert!(parse_config("x=--optimizer cem").unwrap_err().contains("--threat is required"));
     }
 
     #[test]

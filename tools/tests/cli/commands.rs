@@ -296,6 +296,8 @@ fn every_command_refuses_an_unwritable_output_with_exit_2_before_working() {
             "builtin",
             "--attack",
             "zero-one",
+            "--threat",
+            "obs",
             "--save-schedule",
             &format!("{u}/l.json"),
         ],

@@ -495,11 +495,28 @@ fn bad_real_time_settings_exit_2_before_starting() {
         assert_eq!(out.status.code(), Some(2), "--foxglove {addr}: {}", String::from_utf8_lossy(&out.stderr));
         assert!(String::from_utf8_lossy(&out.stderr).contains("--foxglove"));
     }
-    let out = zo(&["live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", "zero-one", "--budget", "0"]);
+    let zero_one = ["live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", "zero-one"];
+    let out = zo(&[&zero_one[..], &["--threat", "obs", "--budget", "0"]].concat());
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
     assert!(String::from_utf8_lossy(&out.stderr).contains("budget"), "{}", String::from_utf8_lossy(&out.stderr));
+    // A Zero-One search needs its threat; the online loop has no paper protocol and no shadows.
+    for (flags, named) in [
+        (&["--budget", "10"][..], "--threat is required"),
+        (&["--threat", "obs", "--protocol", "paper"][..], "--protocol paper"),
+        (&["--threat", "obs", "--robust-draws", "2"][..], "--robust-draws"),
+    ] {
+        let out = zo(&[&zero_one[..], flags].concat());
+        assert_eq!(out.status.code(), Some(2), "{flags:?}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(String::from_utf8_lossy(&out.stderr).contains(named), "{}", String::from_utf8_lossy(&out.stderr));
+    }
     // The search's settings with a baseline are refused by name.
-    for flag in [["--optimizer", "cem"], ["--pgd", "targeted"], ["--continuation", "20"]] {
+    for flag in [
+        ["--optimizer", "cem"],
+        ["--pgd", "targeted"],
+        ["--continuation", "20"],
+        ["--threat", "obs"],
+        ["--lookahead", "5"],
+    ] {
         let live = ["live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", "random-jitter"];
         let out = zo(&[&live[..], &flag[..]].concat());
         assert_eq!(out.status.code(), Some(2), "{flag:?}: {}", String::from_utf8_lossy(&out.stderr));
@@ -529,6 +546,8 @@ fn live_zero_one_runs_the_search_online() {
         "builtin",
         "--attack",
         "zero-one",
+        "--threat",
+        "obs",
         "--budget",
         "10",
         "--tau",
