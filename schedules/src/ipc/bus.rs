@@ -1,3 +1,7 @@
+//! The iceoryx2 side: the loop's participants and streams ([`Topic`], [`Channel`]), a run's
+//! [`Bus`] of services under its session, and the endpoints ([`Outbox`], [`Inbox`],
+//! [`Wakeup`]) each process holds.
+
 //! The real-time processes' messages and the iceoryx2 endpoints that carry them.
 //!
 //! Every message is `#[repr(C)]`, fixed-size and `Copy`: it lives in shared memory and is
@@ -24,202 +28,15 @@
 //! between polls so that three pollers share two vCPUs, falling back to the event after a
 //! bounded window (a hop of about a microsecond).
 
-use std::time::Duration;
-
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::port::update_connections::UpdateConnections;
 use iceoryx2::prelude::*;
+use std::time::Duration;
 
-/// The widest observation (Humanoid-v4: 376) and action (Humanoid-v4: 17) a message can
-/// carry, and the most bodies a pose message can (Humanoid-v4: 14; a robot from a spec file
-/// may have more).
-pub const MAX_OBS: usize = 384;
-pub const MAX_ACT: usize = 32;
-pub const MAX_BODIES: usize = 64;
-/// The widest simulator snapshot a [`PlantState`] carries for the online planner (a spec
-/// plant's snapshot holds its MuJoCo integration state and its cached observation:
-/// Humanoid-v4's ~590 values).
-pub const MAX_SNAPSHOT: usize = 1024;
-
-/// Adversary → plant: integrate up to instant `seq` (offset `gamma` s) and publish the state
-/// there at `planned_ns`, or stop.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("zo::StateRequest")]
-pub struct StateRequest {
-    pub seq: u64,
-    pub gamma: f64,
-    /// Wall-clock origin T0 of the run (CLOCK_MONOTONIC ns): sim time t ↔ T0 + t/speed.
-    pub t0_ns: u64,
-    /// The wall instant of t_seq (0 in lockstep: publish at once).
-    pub planned_ns: u64,
-    pub sent_ns: u64,
-    /// 1: the run is over, exit.
-    pub stop: u8,
-}
-
-/// Plant → recorder: every body's world pose at instant `seq` (for Foxglove's 3D panel).
-#[repr(C)]
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("zo::PlantPoses")]
-pub struct PlantPoses {
-    pub seq: u64,
-    pub t_sim: f64,
-    pub bodies: u32,
-    /// x, y, z per body.
-    pub pos: [f64; 3 * MAX_BODIES],
-    /// w, x, y, z (MuJoCo's order) per body.
-    pub quat: [f64; 4 * MAX_BODIES],
-}
-
-/// Plant → adversary: the state at instant `seq`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("zo::PlantState")]
-pub struct PlantState {
-    pub seq: u64,
-    /// Simulated time at which the observation was taken.
-    pub t_sim: f64,
-    /// Reward of step seq − 1 (0 for the first state).
-    pub reward: f64,
-    /// Step seq − 1 ended the episode.
-    pub terminated: u8,
-    /// Step seq − 1 had no action in time and held the one before (deadline miss).
-    pub missed: u8,
-    pub obs_len: u32,
-    pub obs: [f64; MAX_OBS],
-    pub sent_ns: u64,
-    /// How late after its planned wall instant the state went out (ns).
-    pub lateness_ns: u64,
-    /// For action seq − 1: observation release → action arrival at the plant (ns), and
-    /// arrival − its planned wall instant T0 + t_{seq−1}/speed (ns, 0 if early); both
-    /// `u64::MAX` when it never arrived.
-    pub hop_ns: u64,
-    pub actuation_error_ns: u64,
-    /// The single hops behind it (ns, `u64::MAX` when not measured): request `seq` sent →
-    /// at the plant (ahead of time, off the critical path); observation `seq − 1` released →
-    /// at the controller; action `seq − 1` sent → at the plant.
-    pub request_hop_ns: u64,
-    pub observation_hop_ns: u64,
-    pub action_hop_ns: u64,
-    /// The controller's compute for the latest action that reached the plant during step
-    /// seq − 1 (action seq − 1, or an earlier one arriving late): from the observation's
-    /// arrival there to the action's send (ns; `u64::MAX`: none arrived, or the controller
-    /// did not measure its observation hop).
-    pub controller_compute_ns: u64,
-    /// CPU time the plant and the controller processes have used so far (ns).
-    pub plant_cpu_ns: u64,
-    pub controller_cpu_ns: u64,
-    /// The plant's full simulator state at t_seq (what the online planner restores).
-    pub snapshot_len: u32,
-    pub snapshot: [f64; MAX_SNAPSHOT],
-}
-
-/// Adversary → controller: the (perturbed) normalized observation of instant `seq`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("zo::Observation")]
-pub struct Observation {
-    pub seq: u64,
-    pub stop: u8,
-    pub z_len: u32,
-    pub z: [f64; MAX_OBS],
-    /// The perturbation in it: z = z_true + delta.
-    pub delta: [f64; MAX_OBS],
-    /// When the adversary released it (CLOCK_MONOTONIC ns).
-    pub release_ns: u64,
-    /// When the next observation is due (the next instant's wall time; 0: unknown or at once).
-    pub next_due_ns: u64,
-}
-
-/// Controller → plant: the action for instant `seq`.
-#[repr(C)]
-#[derive(Debug, Clone, Copy, ZeroCopySend)]
-#[type_name("zo::Action")]
-pub struct Action {
-    pub seq: u64,
-    pub act_len: u32,
-    pub action: [f64; MAX_ACT],
-    /// When the observation it answers was released, and when it was sent.
-    pub release_ns: u64,
-    pub sent_ns: u64,
-    /// Observation release → its arrival at the controller (ns).
-    pub observation_hop_ns: u64,
-    /// CPU time the controller process had used by its previous action (ns).
-    pub cpu_ns: u64,
-}
-
-/// A message whose length field claims more entries than its array holds: what a peer of
-/// another build, or a corrupted segment, would send. Readers get this, never a panic.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{message} seq {seq}: {field} = {len} exceeds the message's capacity {capacity}")]
-pub struct MessageError {
-    pub message: &'static str,
-    pub seq: u64,
-    pub field: &'static str,
-    pub len: u64,
-    pub capacity: usize,
-}
-
-fn prefix<'a, T>(
-    message: &'static str,
-    seq: u64,
-    field: &'static str,
-    data: &'a [T],
-    len: u64,
-) -> Result<&'a [T], MessageError> {
-    data.get(..len as usize).filter(|_| len <= data.len() as u64).ok_or(MessageError {
-        message,
-        seq,
-        field,
-        len,
-        capacity: data.len(),
-    })
-}
-
-impl PlantState {
-    /// The observation's `obs_len` entries.
-    pub fn observation(&self) -> Result<&[f64], MessageError> {
-        prefix("PlantState", self.seq, "obs_len", &self.obs, self.obs_len.into())
-    }
-
-    /// The simulator snapshot's `snapshot_len` entries.
-    pub fn snapshot_state(&self) -> Result<&[f64], MessageError> {
-        prefix("PlantState", self.seq, "snapshot_len", &self.snapshot, self.snapshot_len.into())
-    }
-}
-
-impl Observation {
-    /// The perturbed observation's `z_len` entries.
-    pub fn perturbed(&self) -> Result<&[f64], MessageError> {
-        prefix("Observation", self.seq, "z_len", &self.z, self.z_len.into())
-    }
-
-    /// The perturbation's `z_len` entries.
-    pub fn perturbation(&self) -> Result<&[f64], MessageError> {
-        prefix("Observation", self.seq, "z_len", &self.delta, self.z_len.into())
-    }
-}
-
-impl Action {
-    /// The action's `act_len` entries.
-    pub fn values(&self) -> Result<&[f64], MessageError> {
-        prefix("Action", self.seq, "act_len", &self.action, self.act_len.into())
-    }
-}
-
-impl PlantPoses {
-    /// Positions (x, y, z) and orientations (w, x, y, z) of the `bodies` bodies.
-    pub fn body_poses(&self) -> Result<(&[f64], &[f64]), MessageError> {
-        let n = u64::from(self.bodies);
-        let pos = prefix("PlantPoses", self.seq, "bodies", &self.pos, n.saturating_mul(3))?;
-        let quat = prefix("PlantPoses", self.seq, "bodies", &self.quat, n.saturating_mul(4))?;
-        Ok((pos, quat))
-    }
-}
+use super::*;
 
 /// The run's participants (the three processes and the recorder); each has one inbox
 /// (wake-up event) named after it. (A bundle's `Role`, victim or adversary, is another thing.)
@@ -291,18 +108,22 @@ channel!(
     /// The adversary's requests to the plant.
     Requests: Request => StateRequest
 );
+
 channel!(
     /// The plant's states, to the adversary.
     States: PlantState => PlantState
 );
+
 channel!(
     /// The observations the adversary releases to the controller.
     Observations: Observation => Observation
 );
+
 channel!(
     /// The controller's actions, to the plant.
     Actions: Action => Action
 );
+
 channel!(
     /// The plant's body poses, to the recorder.
     Poses: Transforms => PlantPoses
@@ -555,232 +376,6 @@ impl Wakeup {
     pub fn wait(&self, timeout: Duration) -> Result<(), IpcError> {
         self.listener.timed_wait(|_| {}, timeout).map_err(|e| ipc_err("wait")(&e))?;
         Ok(())
-    }
-}
-
-/// How long before a due message the polling wait stops sleeping: the kernel's wake-up
-/// latency here is tens of µs, worse under load.
-pub const POLL_LEAD_NS: u64 = 100_000;
-
-/// How a receiver waits for a message it knows is due.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum WaitStrategy {
-    /// Block on the wake-up event: no CPU while waiting, a process wake-up per hop.
-    Event,
-    /// Sleep until `lead_ns` before the message is due, then poll the subscriber (with
-    /// `sched_yield` between polls) until `window_ns` after it is due, then block on the
-    /// event. The window bounds the CPU a late or lost message can cost.
-    Poll { lead_ns: u64, window_ns: u64 },
-}
-
-crate::named_enum! {
-    /// How a process waits for a message it knows is due (`--wait`; [`WaitStrategy`] adds
-    /// the polling parameters).
-    "wait", pub enum WaitKind {
-        Poll = "poll",
-        Event = "event",
-    }
-}
-
-/// Where the replay modes are defined: a schedule's robust search records one, IPC or not.
-pub use crate::clock::{monotonic_ns, process_cpu_ns, sleep_until_ns, thread_cpu_ns, wait_until_ns};
-pub use crate::schedule::ReplayMode;
-
-crate::named_enum! {
-    /// What runs the victim network in the controller process (`--engine`).
-    "engine", pub enum EngineKind {
-        /// The differentiable evaluator (f64, the offline arithmetic).
-        Evaluator = "evaluator",
-        /// tract, the f32 ONNX runtime.
-        Tract = "tract",
-    }
-}
-
-impl WaitStrategy {
-    /// The default polling wait: wake 100 µs early (the kernel's wake-up latency here is
-    /// tens of µs, worse under load), poll up to `window_us` past the due instant.
-    pub fn poll(window_us: f64) -> WaitStrategy {
-        WaitStrategy::Poll { lead_ns: POLL_LEAD_NS, window_ns: (window_us * 1e3) as u64 }
-    }
-
-    pub fn kind(self) -> WaitKind {
-        match self {
-            WaitStrategy::Event => WaitKind::Event,
-            WaitStrategy::Poll { .. } => WaitKind::Poll,
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        self.kind().as_str()
-    }
-}
-
-/// Waits for the next message in `inbox`, due at `due_ns` (CLOCK_MONOTONIC; 0 or a past
-/// instant: due now), giving up at `give_up_ns` (`None` then). The polling path leaves the
-/// wake-up notifications in place: call [`Wakeup::drain_now_and_then`] once per message,
-/// after the time-critical send, so they never pile up.
-pub fn recv_due<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
-    inbox: &Inbox<T>,
-    wake: &Wakeup,
-    strategy: WaitStrategy,
-    due_ns: u64,
-    give_up_ns: u64,
-) -> Result<Option<T>, IpcError> {
-    Ok(recv_due_in_place(inbox, wake, strategy, due_ns, give_up_ns)?.map(|s| *s))
-}
-
-/// [`recv_due`], the message read in place: for messages of thousands of bytes, of which
-/// the receiver reads the few its lengths name.
-pub fn recv_due_in_place<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
-    inbox: &Inbox<T>,
-    wake: &Wakeup,
-    strategy: WaitStrategy,
-    due_ns: u64,
-    give_up_ns: u64,
-) -> Result<Option<Received<T>>, IpcError> {
-    if let Some(v) = inbox.try_recv_in_place()? {
-        return Ok(Some(v));
-    }
-    if let WaitStrategy::Poll { lead_ns, window_ns } = strategy {
-        let wake_at = due_ns.saturating_sub(lead_ns).min(give_up_ns);
-        if monotonic_ns() < wake_at {
-            sleep_until_ns(wake_at);
-        }
-        let poll_until = due_ns.max(monotonic_ns()).saturating_add(window_ns).min(give_up_ns);
-        loop {
-            if let Some(v) = inbox.try_recv_in_place()? {
-                return Ok(Some(v));
-            }
-            if monotonic_ns() >= poll_until {
-                break;
-            }
-            // SAFETY: sched_yield has no preconditions.
-            unsafe { libc::sched_yield() };
-        }
-    }
-    loop {
-        wake.drain()?;
-        if let Some(v) = inbox.try_recv_in_place()? {
-            return Ok(Some(v));
-        }
-        let now = monotonic_ns();
-        if now >= give_up_ns {
-            return Ok(None);
-        }
-        wake.wait(Duration::from_nanos((give_up_ns - now).min(50_000_000)))?;
-    }
-}
-
-/// How the calling thread should be tuned for pacing.
-#[derive(Debug, Clone, Copy)]
-pub struct TuningRequest {
-    /// Sleep until this long before each deadline, then spin.
-    pub spin: Duration,
-    pub timer_slack_ns: Option<u64>,
-    /// Pin to this CPU.
-    pub cpu: Option<usize>,
-    /// SCHED_FIFO priority (1–99), if the process may use it.
-    pub fifo_priority: Option<i32>,
-}
-
-impl Default for TuningRequest {
-    fn default() -> Self {
-        TuningRequest { spin: Duration::from_micros(100), timer_slack_ns: Some(1), cpu: None, fifo_priority: Some(50) }
-    }
-}
-
-/// What [`tune_current_thread`] managed to apply.
-pub use crate::summary::ThreadTuning as Tuning;
-
-fn os_error() -> String {
-    std::io::Error::last_os_error().to_string()
-}
-
-/// Applies what it can of `request` to the calling thread; refusals are reported, not fatal
-/// (an unprivileged user cannot have SCHED_FIFO).
-pub fn tune_current_thread(request: &TuningRequest) -> Tuning {
-    let mut t = Tuning {
-        spin_us: request.spin.as_secs_f64() * 1e6,
-        timer_slack_ns: None,
-        cpu: None,
-        fifo_priority: None,
-        refused: vec![],
-    };
-    if let Some(ns) = request.timer_slack_ns {
-        // SAFETY: PR_SET_TIMERSLACK takes an unsigned long and touches only this thread.
-        if unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, ns as libc::c_ulong, 0, 0, 0) } == 0 {
-            t.timer_slack_ns = Some(ns);
-        } else {
-            t.refused.push(format!("timer slack {ns} ns: {}", os_error()));
-        }
-    }
-    if let Some(cpu) = request.cpu {
-        // SAFETY: a zeroed cpu_set_t is the empty set; CPU_SET stays within it for cpu < 1024.
-        let ok = cpu < 1024
-            && unsafe {
-                let mut set: libc::cpu_set_t = std::mem::zeroed();
-                libc::CPU_SET(cpu, &mut set);
-                libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set) == 0
-            };
-        if ok {
-            t.cpu = Some(cpu);
-        } else {
-            t.refused.push(format!("affinity to CPU {cpu}: {}", os_error()));
-        }
-    }
-    if let Some(priority) = request.fifo_priority {
-        let param = libc::sched_param { sched_priority: priority };
-        // SAFETY: a valid sched_param for the calling thread (pid 0).
-        if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0 {
-            t.fifo_priority = Some(priority);
-        } else {
-            t.refused.push(format!("SCHED_FIFO priority {priority}: {}", os_error()));
-        }
-    }
-    t
-}
-
-/// Copies `src` into a fixed message array, zero-padding the rest.
-pub fn pack<const N: usize>(src: &[f64]) -> [f64; N] {
-    let mut out = [0.0; N];
-    out[..src.len()].copy_from_slice(src);
-    out
-}
-
-#[cfg(test)]
-mod message_tests {
-    use super::*;
-
-    #[test]
-    fn length_fields_are_checked_against_the_arrays() {
-        // SAFETY: all-zero bytes are a valid value of these integer/float structs.
-        let mut s: PlantState = unsafe { std::mem::zeroed() };
-        for (len, ok) in [(0, true), (MAX_OBS as u32, true), (MAX_OBS as u32 + 1, false), (u32::MAX, false)] {
-            s.obs_len = len;
-            assert_eq!(s.observation().is_ok(), ok, "obs_len {len}");
-        }
-        s.snapshot_len = MAX_SNAPSHOT as u32 + 1;
-        let e = s.snapshot_state().unwrap_err();
-        assert_eq!(
-            e.to_string(),
-            format!(
-                "PlantState seq 0: snapshot_len = {} exceeds the message's capacity {MAX_SNAPSHOT}",
-                MAX_SNAPSHOT + 1
-            )
-        );
-        let mut a: Action = unsafe { std::mem::zeroed() };
-        a.act_len = 3;
-        assert_eq!(a.values().unwrap().len(), 3);
-        a.act_len = MAX_ACT as u32 + 1;
-        assert!(a.values().is_err());
-        let mut p: PlantPoses = unsafe { std::mem::zeroed() };
-        p.bodies = MAX_BODIES as u32;
-        assert_eq!(p.body_poses().unwrap().0.len(), 3 * MAX_BODIES);
-        p.bodies = u32::MAX;
-        assert!(p.body_poses().is_err());
-        let mut o: Observation = unsafe { std::mem::zeroed() };
-        o.z_len = MAX_OBS as u32 + 1;
-        assert!(o.perturbed().is_err() && o.perturbation().is_err());
     }
 }
 
