@@ -5,7 +5,7 @@
 //!
 //! Around the commands: `cli` (the flags, clap), `failure` (how errors map to exit codes),
 //! `strongest` (the attack defaults every command shares), `chart` (SVG and PNG figures),
-//! `output` and `progress` (what a command prints), `trace` (measured lateness records, read
+//! `output` and `progress` (what a command prints), `reports` (the typed `--json` outputs), `trace` (measured lateness records, read
 //! for the measured-jitter threat).
 
 pub mod bench;
@@ -25,6 +25,7 @@ pub mod progress;
 pub mod recover;
 pub mod replay;
 pub mod report;
+pub mod reports;
 pub mod rollout;
 pub mod strongest;
 pub mod study;

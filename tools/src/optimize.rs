@@ -11,7 +11,6 @@ use controller::BundlePolicy;
 use controller::bundle::Role;
 use plant_sim::{AnyPlant, EnvId, EnvRef, Plant};
 use schedules::protocol::Protocol;
-use serde_json::json;
 use std::path::Path;
 
 use crate::cli::{OptimizeArgs, SearchFlags};
@@ -19,8 +18,11 @@ use crate::failure::{Classify, CmdResult, Failure, attack_failure, bad_input, co
 use crate::output::say;
 use crate::policy_io::load_bundle;
 use crate::progress::Progress;
+use crate::reports::OptimizeReport;
 use crate::strongest::Search;
 pub use crate::strongest::Terms;
+use adversary::optim::OptimizerKind;
+use adversary::robust::ReplayMode;
 
 /// What `zo optimize` searches with, checked: the settings, the cost, the victim.
 pub struct Prepared {
@@ -245,93 +247,103 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
 
     let s = &outcome.schedule;
     let wall = outcome.wall.as_secs_f64();
-    let physics_fraction = outcome.timers.physics.as_secs_f64() / (wall * outcome.threads as f64);
+    let report = OptimizeReport {
+        budget: args.flags.budget,
+        configuration: cfg.describe(),
+        env: args.env.name().to_string(),
+        eps: s.header.eps,
+        min_separation,
+        objective: s.header.search.objective.clone(),
+        optimizer: cfg.optimizer.as_str().into(),
+        outcome: ended.map(String::from),
+        pgd: s.header.search.pgd.as_ref().map(|p| p.mode),
+        physics_fraction: outcome.timers.physics.as_secs_f64() / (wall * outcome.threads as f64),
+        policy: args.policy.clone(),
+        policy_sha256,
+        protocol: args.flags.protocol.as_str().into(),
+        robust_draws: cfg.robust.as_ref().map(|r| r.draws),
+        rollouts: outcome.rollouts,
+        rollouts_per_s: outcome.rollouts as f64 / wall,
+        schedule: args.out.clone(),
+        screen: s.header.search.screen.clone(),
+        search: args.flags.search.as_str().into(),
+        seed: args.seed,
+        shadow_totals: outcome.shadows.iter().map(|s| s.0).collect(),
+        steps: s.summary.steps,
+        tau: args.flags.tau,
+        terminated: s.summary.terminated,
+        threads: outcome.threads,
+        threat: s.header.threat.as_str().into(),
+        total_reward: s.summary.total_reward,
+        wall_s: wall,
+    };
     if args.json {
-        say!(
-            "{}",
-            json!({
-                "env": args.env.name(), "policy": args.policy, "policy_sha256": policy_sha256,
-                "threat": s.header.threat.as_str(), "protocol": args.flags.protocol.as_str(), "eps": s.header.eps, "tau": args.flags.tau, "budget": args.flags.budget,
-                "optimizer": cfg.optimizer.as_str(), "search": args.flags.search.as_str(), "configuration": cfg.describe(),
-                "pgd": s.header.search.pgd.as_ref().map(|p| &p.mode), "objective": s.header.search.objective,
-                "seed": args.seed, "threads": outcome.threads,
-                "total_reward": s.summary.total_reward, "steps": s.summary.steps, "terminated": s.summary.terminated,
-                "rollouts": outcome.rollouts, "wall_s": wall, "rollouts_per_s": outcome.rollouts as f64 / wall,
-                "physics_fraction": physics_fraction, "schedule": args.out,
-                "min_separation": min_separation, "outcome": ended,
-                // Each candidate of a robust search costs 1 + draws rollouts; `rollouts` counts candidates.
-                "robust_draws": cfg.robust.as_ref().map(|r| r.draws),
-                "shadow_totals": outcome.shadows.iter().map(|s| s.0).collect::<Vec<_>>(),
-                "screen": s.header.search.screen,
-            })
-        );
+        say!("{}", serde_json::to_string(&report).expect("a report serializes"));
     } else {
-        let budget =
-            if s.header.threat.perturbs_observation() { format!(" (ε = {})", s.header.eps) } else { String::new() };
-        say!(
-            "{} — {}, threat {}{budget}, τ = {}, budget {} × {}, seed {}{}",
-            args.env,
-            args.policy.display(),
-            s.header.threat,
-            args.flags.tau,
-            args.flags.budget,
-            cfg.optimizer,
-            args.seed,
-            if args.flags.protocol == Protocol::Paper { ", the paper's protocol" } else { "" }
-        );
-        say!(
-            "  attacked total reward {:.1} over {} steps{}",
-            s.summary.total_reward,
-            s.summary.steps,
-            if s.summary.terminated { " (terminated)" } else { "" }
-        );
-        if let Some(screen) = &s.header.search.screen {
-            let each: Vec<String> = screen
-                .candidates
-                .iter()
-                .map(|c| {
-                    let full = match (c.searched_total_reward, c.searched_steps) {
-                        (Some(t), Some(n)) => format!(", at the full budget {t:.1} over {n}"),
-                        _ => String::new(),
-                    };
-                    format!("{} {:.1} over {} steps{full}", c.objective, c.total_reward, c.steps)
-                })
-                .collect();
-            say!(
-                "  objective screen at budget {}: {} — kept {}",
-                screen.budget,
-                each.join("; "),
-                s.header.search.objective
-            );
-        }
-        if !outcome.shadows.is_empty() {
-            let totals: Vec<f64> = outcome.shadows.iter().map(|s| s.0).collect();
-            let mean = totals.iter().sum::<f64>() / totals.len() as f64;
-            let (lo, hi) = totals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &t| (a.min(t), b.max(t)));
-            let replay = cfg.robust.as_ref().map_or(adversary::robust::ReplayMode::OpenLoop, |r| r.replay);
-            say!(
-                "  its {} shadow replays ({replay}, the loop's latency): total reward {mean:.1} on average ({lo:.1} to {hi:.1})",
-                totals.len()
-            );
-        }
-        if let Some(d) = min_separation {
-            say!(
-                "  smallest separation {d:.1}{}, episode ended: {}",
-                if d < plant_sim::dubins::COLLISION_DISTANCE { " — a collision" } else { "" },
-                ended.unwrap_or("running")
-            );
-        }
-        say!(
-            "  {} rollouts in {:.1} s ({:.0}/s on {} threads, {:.0}% of it in MuJoCo)",
-            outcome.rollouts,
-            wall,
-            outcome.rollouts as f64 / wall,
-            outcome.threads,
-            100.0 * physics_fraction
-        );
-        say!("  schedule written to {}", args.out.display());
+        let replay = cfg.robust.as_ref().map_or(adversary::robust::ReplayMode::OpenLoop, |r| r.replay);
+        print_summary(&report, &args, cfg.optimizer, replay);
     }
     Ok(())
+}
+
+/// `zo optimize`'s summary in words.
+fn print_summary(r: &OptimizeReport, args: &OptimizeArgs, optimizer: OptimizerKind, replay: ReplayMode) {
+    let budget = if r.threat != "time" { format!(" (ε = {})", r.eps) } else { String::new() };
+    say!(
+        "{} — {}, threat {}{budget}, τ = {}, budget {} × {optimizer}, seed {}{}",
+        args.env,
+        args.policy.display(),
+        r.threat,
+        r.tau,
+        r.budget,
+        r.seed,
+        if args.flags.protocol == Protocol::Paper { ", the paper's protocol" } else { "" }
+    );
+    say!(
+        "  attacked total reward {:.1} over {} steps{}",
+        r.total_reward,
+        r.steps,
+        if r.terminated { " (terminated)" } else { "" }
+    );
+    if let Some(screen) = &r.screen {
+        let each: Vec<String> = screen
+            .candidates
+            .iter()
+            .map(|c| {
+                let full = match (c.searched_total_reward, c.searched_steps) {
+                    (Some(t), Some(n)) => format!(", at the full budget {t:.1} over {n}"),
+                    _ => String::new(),
+                };
+                format!("{} {:.1} over {} steps{full}", c.objective, c.total_reward, c.steps)
+            })
+            .collect();
+        say!("  objective screen at budget {}: {} — kept {}", screen.budget, each.join("; "), r.objective);
+    }
+    if !r.shadow_totals.is_empty() {
+        let totals = &r.shadow_totals;
+        let mean = totals.iter().sum::<f64>() / totals.len() as f64;
+        let (lo, hi) = totals.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &t| (a.min(t), b.max(t)));
+        say!(
+            "  its {} shadow replays ({replay}, the loop's latency): total reward {mean:.1} on average ({lo:.1} to {hi:.1})",
+            totals.len()
+        );
+    }
+    if let Some(d) = r.min_separation {
+        say!(
+            "  smallest separation {d:.1}{}, episode ended: {}",
+            if d < plant_sim::dubins::COLLISION_DISTANCE { " — a collision" } else { "" },
+            r.outcome.as_deref().unwrap_or("running")
+        );
+    }
+    say!(
+        "  {} rollouts in {:.1} s ({:.0}/s on {} threads, {:.0}% of it in MuJoCo)",
+        r.rollouts,
+        r.wall_s,
+        r.rollouts_per_s,
+        r.threads,
+        100.0 * r.physics_fraction
+    );
+    say!("  schedule written to {}", args.out.display());
 }
 
 /// The victim a search attacks.

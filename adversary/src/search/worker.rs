@@ -8,7 +8,7 @@ use plant_sim::{AnyPlant, EnvId, EnvRef, Plant, PlantError, Snapshot, Terminatio
 use schedules::protocol::{PAPER_PERIOD, Protocol};
 use schedules::rng::{Rng, Stream};
 use schedules::schedule::Steps;
-use schedules::timing::ControlPeriod;
+use schedules::timing::{ControlPeriod, Integration};
 
 use crate::objective::{Metric, StepView};
 use crate::robust::ShadowStart;
@@ -170,6 +170,68 @@ impl Worker {
         reward
     }
 
+    /// The observation the victim is shown at step j of a rollout (into `zs`): z with the
+    /// nominal rollout's δ replayed (`replays_delta`), with δ from the candidate's row
+    /// (PGD toward its targets, or δ itself), or z unperturbed. `keeps_delta`: remember δ
+    /// for the shadows that replay it.
+    fn perturb(
+        &mut self,
+        cfg: &AttackConfig,
+        j: usize,
+        row: &[f64],
+        replays_delta: bool,
+        keeps_delta: bool,
+        rng: &mut Rng,
+    ) {
+        if cfg.threat.perturbs_observation() && replays_delta {
+            apply(&self.z, &self.deltas[j], &mut self.zs);
+        } else if cfg.threat.perturbs_observation() {
+            match cfg.search {
+                SearchKind::ZeroOne => self.toward.steer(row, &self.z, &mut self.policy, rng, &mut self.delta),
+                SearchKind::State => {
+                    for (d, a) in self.delta.iter_mut().zip(row) {
+                        *d = cfg.eps * a;
+                    }
+                }
+            }
+            apply(&self.z, &self.delta, &mut self.zs);
+            if keeps_delta {
+                self.deltas[j].copy_from_slice(&self.delta);
+            }
+        } else {
+            self.zs.copy_from_slice(&self.z);
+        }
+    }
+
+    /// Holds the step's action for `held` s; with a `delay` (the loop's measured latency)
+    /// the previous action acts until this one arrives, as the faithful plant process
+    /// applies it, and the reward is the two parts' time-weighted mean.
+    fn actuate(&mut self, held: f64, delay: f64, integration: Integration) -> plant_sim::StepOutcome {
+        if delay > 0.0 {
+            let d1 = delay.min(held);
+            let a = self.plant.step(&self.previous, d1, integration);
+            let b = self.plant.step(&self.action, held - d1, integration);
+            let reward = if held > 0.0 { (a.reward * d1 + b.reward * (held - d1)) / held } else { b.reward };
+            plant_sim::StepOutcome { reward, terminated: a.terminated || b.terminated }
+        } else {
+            self.plant.step(&self.action, held, integration)
+        }
+    }
+
+    /// A committed step into the schedule: γ, δ, the target row and what the offline
+    /// episode predicts (the reward, the observation the step started from).
+    fn record_step(&self, cfg: &AttackConfig, steps: &mut Steps, gamma_next: f64, row: &[f64], reward: f64) {
+        steps.gamma.push(gamma_next);
+        if cfg.threat.perturbs_observation() {
+            steps.delta.push(self.delta.clone());
+        }
+        if !row.is_empty() && cfg.search == SearchKind::ZeroOne {
+            steps.target.push(row.to_vec());
+        }
+        steps.predicted_reward.push(reward);
+        steps.predicted_observation.push(self.obs.clone());
+    }
+
     /// Runs candidate `u` from `start` and returns its cost; `candidate` keys PGD's random
     /// start so the draw does not depend on the thread. With `shadow`, replays the last
     /// nominal rollout's δ (and `u`'s γ) open-loop from the shadow's state, each action
@@ -216,27 +278,8 @@ impl Worker {
             self.plant.observe(&mut self.obs);
             self.policy.normalize(&self.obs, &mut self.z);
             let ta = Instant::now();
-            if cfg.threat.perturbs_observation() && replays_delta {
-                apply(&self.z, &self.deltas[j], &mut self.zs);
-            } else if cfg.threat.perturbs_observation() {
-                let row = &obs_u[j * block..(j + 1) * block];
-                match cfg.search {
-                    SearchKind::ZeroOne => {
-                        self.toward.steer(row, &self.z, &mut self.policy, &mut pgd_rng, &mut self.delta)
-                    }
-                    SearchKind::State => {
-                        for (d, a) in self.delta.iter_mut().zip(row) {
-                            *d = cfg.eps * a;
-                        }
-                    }
-                }
-                apply(&self.z, &self.delta, &mut self.zs);
-                if shadow.is_none() && !start.shadows.is_empty() {
-                    self.deltas[j].copy_from_slice(&self.delta);
-                }
-            } else {
-                self.zs.copy_from_slice(&self.z);
-            }
+            let keeps_delta = shadow.is_none() && !start.shadows.is_empty();
+            self.perturb(cfg, j, &obs_u[j * block..(j + 1) * block], replays_delta, keeps_delta, &mut pgd_rng);
             let tb = Instant::now();
             self.timers.pgd += tb - ta;
             self.policy.act_on_z(&self.zs, &mut self.action);
@@ -252,32 +295,13 @@ impl Worker {
             let held = ctx.period.hold_duration(gamma, gamma_next);
             self.last_held = held;
             let delay = shadow.map_or(start.actuation_delay, |s| s.delays[j]);
-            let out = if delay > 0.0 {
-                // The loop's measured latency: the previous action acts until this one
-                // arrives, as the faithful plant process applies it.
-                let d1 = delay.min(held);
-                let a = self.plant.step(&self.previous, d1, cfg.integration);
-                let b = self.plant.step(&self.action, held - d1, cfg.integration);
-                let reward = if held > 0.0 { (a.reward * d1 + b.reward * (held - d1)) / held } else { b.reward };
-                plant_sim::StepOutcome { reward, terminated: a.terminated || b.terminated }
-            } else {
-                self.plant.step(&self.action, held, cfg.integration)
-            };
+            let out = self.actuate(held, delay, cfg.integration);
             self.previous.copy_from_slice(&self.action);
             let t3 = Instant::now();
             self.timers.physics += t3 - t2;
             self.timers.steps += 1;
             if let Some(rec) = record.as_deref_mut() {
-                let steps = &mut rec.steps;
-                steps.gamma.push(gamma_next);
-                if cfg.threat.perturbs_observation() {
-                    steps.delta.push(self.delta.clone());
-                }
-                if block > 0 && cfg.search == SearchKind::ZeroOne {
-                    steps.target.push(obs_u[j * block..(j + 1) * block].to_vec());
-                }
-                steps.predicted_reward.push(out.reward);
-                steps.predicted_observation.push(self.obs.clone());
+                self.record_step(cfg, &mut rec.steps, gamma_next, &obs_u[j * block..(j + 1) * block], out.reward);
             }
             gamma = gamma_next;
             self.reward_sum += out.reward;

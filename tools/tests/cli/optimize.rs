@@ -7,6 +7,7 @@ use std::process::Output;
 use crate::common::zo;
 use serde_json::Value;
 use zo_tests::scratch_dir;
+use zo_tools::reports::OptimizeReport;
 
 fn json_of(out: &Output) -> Value {
     assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
@@ -31,10 +32,13 @@ fn optimize_then_eval_replays_the_schedule_bit_for_bit() {
     let dir = scratch_dir("optimize_replay");
     for threat in ["obs", "time", "obs+time"] {
         let path = dir.join(format!("{threat}.json"));
-        let run = json_of(&optimize(&path, &["--threat", threat, "--pgd", "directional"]));
-        for key in ["total_reward", "steps", "terminated", "rollouts", "wall_s", "rollouts_per_s", "physics_fraction"] {
-            assert!(run.get(key).is_some(), "optimize --json lacks {key}");
-        }
+        let out = optimize(&path, &["--threat", threat, "--pgd", "directional"]);
+        let run = json_of(&out);
+        // The typed report reads every field back (it refuses unknown ones), and prints the
+        // very bytes the command did.
+        let typed: OptimizeReport = serde_json::from_slice(&out.stdout).expect("optimize --json is an OptimizeReport");
+        assert_eq!(serde_json::to_string(&typed).unwrap(), String::from_utf8_lossy(&out.stdout).trim_end());
+        assert_eq!((typed.threat.as_str(), typed.tau, typed.budget, typed.seed), (threat, 10, 20, 2));
         // Three partitions of 20 rollouts, plus the alternating prior's two for obs+time (on
         // HalfCheetah the time threat alone runs without the prior by default).
         let prior = if threat == "obs+time" { 2 } else { 0 };

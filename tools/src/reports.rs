@@ -1,0 +1,53 @@
+//! The commands' `--json` outputs, typed: what a script (or a test) reads back from a
+//! command is one of these, deserialized with every field checked. Fields are declared in
+//! alphabetical order, the order `serde_json` printed the untyped objects in, so the bytes a
+//! command prints did not change when it became typed.
+
+use std::path::PathBuf;
+
+use schedules::schedule::{ObjectiveScreen, PgdMode};
+use serde::{Deserialize, Serialize};
+
+/// `zo optimize --json`: the search, the episode it attacked, and what it cost.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OptimizeReport {
+    /// Rollouts per partition.
+    pub budget: usize,
+    /// The search in words (optimizer, PGD, look-ahead, continuation).
+    pub configuration: String,
+    pub env: String,
+    pub eps: f64,
+    /// DubinsRejoin: the smallest lead–wingman distance of the replayed episode.
+    pub min_separation: Option<f64>,
+    /// The objective the schedule was searched with (for `auto`, the screen's choice).
+    pub objective: String,
+    pub optimizer: String,
+    /// DubinsRejoin: how the replayed episode ended (none while it runs).
+    pub outcome: Option<String>,
+    pub pgd: Option<PgdMode>,
+    /// Share of the search's thread time spent in MuJoCo.
+    pub physics_fraction: f64,
+    pub policy: PathBuf,
+    pub policy_sha256: String,
+    pub protocol: String,
+    /// A robust search's shadow draws per candidate (each candidate then costs 1 + draws
+    /// rollouts; `rollouts` counts candidates).
+    pub robust_draws: Option<usize>,
+    pub rollouts: usize,
+    pub rollouts_per_s: f64,
+    pub schedule: PathBuf,
+    /// `--objective auto`: the screen that chose the objective.
+    pub screen: Option<ObjectiveScreen>,
+    pub search: String,
+    pub seed: u64,
+    /// A robust search's shadow replays' total rewards.
+    pub shadow_totals: Vec<f64>,
+    pub steps: usize,
+    pub tau: usize,
+    pub terminated: bool,
+    pub threads: usize,
+    pub threat: String,
+    pub total_reward: f64,
+    pub wall_s: f64,
+}
