@@ -339,6 +339,14 @@ impl Streams<'_> {
 }
 
 /// Records until `stop` is set and the inboxes are drained.
+/// Foxglove's live view on `addr`, announced on stderr.
+fn serve_live(ctx: &Arc<Context>, addr: &str) -> anyhow::Result<LiveServer> {
+    let server = LiveServer::start(ctx, addr)?;
+    let host = crate::live::parse_addr(addr).map_err(anyhow::Error::msg)?.0;
+    eprintln!("foxglove: serving ws://{host}:{} (in Foxglove: Open connection → Foxglove WebSocket)", server.port());
+    Ok(server)
+}
+
 pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -> anyhow::Result<Counts> {
     let mut inboxes = Inboxes::join(&spec.session)?;
     let ctx = Context::new();
@@ -351,18 +359,7 @@ pub fn record(spec: RecordSpec, stop: Arc<AtomicBool>, ready: Arc<AtomicBool>) -
         None => None,
     };
     let ch = Channels::new(&ctx);
-    let mut live = match &spec.live {
-        Some(addr) => {
-            let server = LiveServer::start(&ctx, addr)?;
-            let host = crate::live::parse_addr(addr).map_err(anyhow::Error::msg)?.0;
-            eprintln!(
-                "foxglove: serving ws://{host}:{} (in Foxglove: Open connection → Foxglove WebSocket)",
-                server.port()
-            );
-            Some(server)
-        }
-        None => None,
-    };
+    let mut live = spec.live.as_deref().map(|addr| serve_live(&ctx, addr)).transpose()?;
     // Subscribed, and serving if asked: the processes may start.
     ready.store(true, Ordering::SeqCst);
     let epoch_now = SystemTime::now().duration_since(UNIX_EPOCH)?.as_nanos() as u64;

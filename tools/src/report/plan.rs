@@ -251,14 +251,11 @@ pub(super) fn recorded_attack(out: Option<&Path>) -> CmdResult<Option<String>> {
 
 /// The plan `args` ask for, with the defaults (`--quick`'s and the paper's) filled in and
 /// every value checked.
-pub(super) fn plan_of(args: &ReportPaperArgs, recorded: Option<String>) -> CmdResult<Plan> {
-    let quick = args.quick;
-    let seeds = args.seeds.clone().map(|s| s.0).unwrap_or_else(|| if quick { vec![0, 1] } else { (0..=9).collect() });
-    let budget = args.budget.unwrap_or(if quick { 4 } else { crate::strongest::BUDGET });
-    let steps = args.steps.unwrap_or(if quick { 40 } else { 1000 });
+/// The report's envs, in the paper's order whatever order --envs gave (MuJoCo's only).
+fn envs_of(args: &ReportPaperArgs) -> CmdResult<Vec<EnvId>> {
     let mut envs = args.envs.clone();
     if envs.is_empty() {
-        envs = if quick { vec![EnvId::HalfCheetahV4] } else { paper::ENVS.to_vec() };
+        envs = if args.quick { vec![EnvId::HalfCheetahV4] } else { paper::ENVS.to_vec() };
     }
     if let Some(env) = envs.iter().find(|e| !e.is_mujoco()) {
         return bad_input(format!(
@@ -266,9 +263,17 @@ pub(super) fn plan_of(args: &ReportPaperArgs, recorded: Option<String>) -> CmdRe
              {env} has its own case study: `zo report dubins`"
         ));
     }
-    // The tables list envs in the paper's order, whatever order --envs gave.
     envs.sort_by_key(|e| paper::ENVS.iter().position(|p| p == e));
     envs.dedup();
+    Ok(envs)
+}
+
+pub(super) fn plan_of(args: &ReportPaperArgs, recorded: Option<String>) -> CmdResult<Plan> {
+    let quick = args.quick;
+    let seeds = args.seeds.clone().map(|s| s.0).unwrap_or_else(|| if quick { vec![0, 1] } else { (0..=9).collect() });
+    let budget = args.budget.unwrap_or(if quick { 4 } else { crate::strongest::BUDGET });
+    let steps = args.steps.unwrap_or(if quick { 40 } else { 1000 });
+    let envs = envs_of(args)?;
     let mut taus = args.taus.clone();
     if taus.is_empty() {
         taus = if quick { vec![5, 10, 20] } else { vec![5, 10, 15, 20, 25, 30, 40] };

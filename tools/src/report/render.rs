@@ -411,8 +411,19 @@ fn write_table(
             }
         }
     }
+    write_charts(md, dir, table, protocols, groups)
+}
+
+/// A table's bar chart per protocol (SVG and PNG), linked from the Markdown.
+fn write_charts(
+    md: &mut String,
+    dir: &Path,
+    table: Table,
+    protocols: &[Protocol],
+    groups: Vec<Vec<(String, Vec<chart::Bar>)>>,
+) -> anyhow::Result<()> {
     let series: Vec<&str> = table.columns().map(|c| c.label()).collect();
-    for (k, &p) in protocols.iter().enumerate() {
+    for (&p, group) in protocols.iter().zip(groups) {
         let suffix = if p == Protocol::Paper { "-paper-protocol" } else { "" };
         let stem = format!("table-{}{suffix}", table.name().to_lowercase());
         let title = if p == Protocol::Paper {
@@ -424,7 +435,7 @@ fn write_table(
             title: title.clone(),
             y_label: "total reward".into(),
             series: series.iter().map(|s| s.to_string()).collect(),
-            groups: std::mem::take(&mut groups[k]),
+            groups: group,
         };
         bars.write(dir, &stem)?;
         let _ = writeln!(md, "\n![{title}]({stem}.svg)\n");

@@ -226,6 +226,25 @@ impl Victims {
 
 /// One episode of one row. `unscreened`: the row's record of this seed, made before its
 /// objective was screened (`--objective auto`).
+/// The baseline a row's column runs (Zhang's adversary reads its whole input under the
+/// paper's protocol).
+fn baseline_of(column: Column, protocol: Protocol, adversary: Option<Bundle>, eps: f64) -> Baseline {
+    match column {
+        Column::Clean => Baseline::None,
+        Column::Zhang => {
+            let adv = adversary.expect("the Zhang row loads its adversary");
+            let adversary = match protocol {
+                Protocol::Design => LearnedAdversary::new(&adv),
+                Protocol::Paper => LearnedAdversary::whole_input(&adv),
+            };
+            Baseline::Learned { adversary: Box::new(adversary), eps }
+        }
+        Column::RandomJitter => Baseline::RandomJitter,
+        Column::AlternatingJitter => Baseline::AlternatingJitter,
+        other => unreachable!("{other:?} is searched, not a baseline"),
+    }
+}
+
 pub(super) fn run_episode(
     plan: &Plan,
     job: &Job,
@@ -253,20 +272,7 @@ pub(super) fn run_episode(
     };
     match job.attack {
         Attack::Baseline(column) => {
-            let attack = match column {
-                Column::Clean => Baseline::None,
-                Column::Zhang => {
-                    let adv = adversary.expect("the Zhang row loads its adversary");
-                    let adversary = match job.protocol {
-                        Protocol::Design => LearnedAdversary::new(&adv),
-                        Protocol::Paper => LearnedAdversary::whole_input(&adv),
-                    };
-                    Baseline::Learned { adversary: Box::new(adversary), eps }
-                }
-                Column::RandomJitter => Baseline::RandomJitter,
-                Column::AlternatingJitter => Baseline::AlternatingJitter,
-                other => unreachable!("{other:?} is searched, not a baseline"),
-            };
+            let attack = baseline_of(column, job.protocol, adversary, eps);
             let mut plant = AnyPlant::new(job.env).runtime(format!("cannot build {}", job.env))?;
             let e = episode_under(job.protocol, &mut plant, &policy, &attack, seed, steps);
             run.total_reward = e.total_reward;

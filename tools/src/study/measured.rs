@@ -174,28 +174,27 @@ pub fn run(
             }
         })
         .collect();
-    let tolerance = traces
-        .iter()
-        .map(|trace| {
-            let m = crate::trace::threat(trace.clone(), args.measured_order, 1.0).expect("checked in traces()");
-            let mut points = vec![Point { scale: 0.0, ..clean.clone() }];
-            points.extend(
-                rows.iter()
-                    .filter(|r| r.source == trace.source)
-                    .map(|r| Point { scale: r.slowdown, ..r.measured.clone() }),
-            );
-            points.sort_by(|a, b| a.scale.total_cmp(&b.scale));
-            Tolerance {
-                source: trace.source.clone(),
-                p50_us: m.quantile_s(0.5) * 1e6,
-                p99_us: m.quantile_s(0.99) * 1e6,
-                max_us: m.max_abs_s() * 1e6,
-                order: m.order().name(),
-                slowdown_at_loss: args.losses.iter().map(|&l| (l, tolerance(&points, clean.mean, l))).collect(),
-            }
-        })
-        .collect();
+    let tolerance = traces.iter().map(|trace| trace_tolerance(args, trace, &rows, clean)).collect();
     Ok(Study { window_us: half * 1e6, worst_budget: args.worst_budget, rows, tolerance })
+}
+
+/// How much slow-down a trace's measured jitter takes before the reward falls by each of
+/// `--losses` (its rows' measured points, with the clean run at slow-down 0).
+fn trace_tolerance(args: &StudyJitterArgs, trace: &LatencyTrace, rows: &[Row], clean: &Point) -> Tolerance {
+    let m = crate::trace::threat(trace.clone(), args.measured_order, 1.0).expect("checked in traces()");
+    let mut points = vec![Point { scale: 0.0, ..clean.clone() }];
+    points.extend(
+        rows.iter().filter(|r| r.source == trace.source).map(|r| Point { scale: r.slowdown, ..r.measured.clone() }),
+    );
+    points.sort_by(|a, b| a.scale.total_cmp(&b.scale));
+    Tolerance {
+        source: trace.source.clone(),
+        p50_us: m.quantile_s(0.5) * 1e6,
+        p99_us: m.quantile_s(0.99) * 1e6,
+        max_us: m.max_abs_s() * 1e6,
+        order: m.order().name(),
+        slowdown_at_loss: args.losses.iter().map(|&l| (l, tolerance(&points, clean.mean, l))).collect(),
+    }
 }
 
 /// The Zero-One time attack (the strongest search, γ within ±s·ΔT/2) per distinct

@@ -42,12 +42,8 @@ struct Curve {
     tolerance: Vec<(f64, Option<f64>)>,
 }
 
-pub fn jitter(mut args: StudyJitterArgs) -> CmdResult {
-    let plant = crate::failure::build_plant(&args.env)?;
-    // The plant's own episode length unless --steps says otherwise, fixed here for the
-    // whole study (and written into its record).
-    let steps = args.steps.unwrap_or_else(|| plant.episode_steps());
-    args.steps = Some(steps);
+/// The study's flags, checked before any episode runs.
+fn check_jitter_args(args: &StudyJitterArgs, steps: usize) -> CmdResult {
     check_protocol(args.protocol, &args.env)?;
     if args.seeds.0.is_empty() {
         return bad_input("--seeds: no seeds given");
@@ -61,6 +57,16 @@ pub fn jitter(mut args: StudyJitterArgs) -> CmdResult {
     if steps == 0 || args.threads == 0 {
         return bad_input("--steps and --threads must be at least 1");
     }
+    Ok(())
+}
+
+pub fn jitter(mut args: StudyJitterArgs) -> CmdResult {
+    let plant = crate::failure::build_plant(&args.env)?;
+    // The plant's own episode length unless --steps says otherwise, fixed here for the
+    // whole study (and written into its record).
+    let steps = args.steps.unwrap_or_else(|| plant.episode_steps());
+    args.steps = Some(steps);
+    check_jitter_args(&args, steps)?;
     let bundle = load_bundle(&args.policy, &plant, Role::Victim)?;
     let victim = victim_policy(&bundle, args.protocol);
     let traces = measured::traces(&args)?;
