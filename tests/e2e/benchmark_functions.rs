@@ -1,6 +1,6 @@
 //! The functions ZOOpt's examples minimize, at the Zero-One attack's size (dimension 120:
 //! HalfCheetah's 6 actions × τ = 20; budget 1500), shifted so the minimum (0) sits at
-//! x = 0.2 in every coordinate, inside the box [−1, 1]^dim. `tools/zoopt_reference.py`
+//! x = 0.2 in every coordinate, inside the box [−1, 1]^dim. `tests/references/zoopt_reference.py`
 //! defines the same functions for the Python references.
 
 pub const DIM: usize = 120;

@@ -6,7 +6,7 @@
 use adversary::optim::{CmaSettings, SepCmaEs, minimize};
 use schedules::rng::{Rng, Stream};
 use serde_json::json;
-use zo_tests::{floats, reference_python_or_skip, run_python_tool, scratch_dir};
+use zo_tests::{floats, reference_python_or_skip, run_reference, scratch_dir};
 
 use crate::benchmark_functions::{BUDGET, DIM, ackley, median, rastrigin, sphere};
 
@@ -24,7 +24,7 @@ fn sep_cma_es_matches_pycma_on_sphere_ackley_rastrigin() {
     let names = ["sphere", "ackley", "rastrigin"];
     let spec = json!({"functions": names, "dim": DIM, "budget": BUDGET, "sigma": SIGMA, "seeds": seeds});
     std::fs::write(&cases, spec.to_string()).unwrap();
-    run_python_tool(&python, "cma_reference.py", &[&cases, &out]);
+    run_reference(&python, "cma_reference.py", &[&cases, &out]);
     let reference: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
     assert_eq!(reference["cma"], "4.5.0");
 

@@ -331,7 +331,7 @@ fn match_gymnasium(python: &std::path::Path, scratch: &str, tasks: &[(String, &s
 /// Our resets against gymnasium's in distribution (the RNGs differ: ours is the project's
 /// seeded stream, gymnasium's numpy's): 400 seeded resets of every shipped task and built-in
 /// plant, each entry of [qpos, qvel] compared by a two-sample Kolmogorov-Smirnov test with
-/// as many of gymnasium's (`tools/gym_resets.py`); entries one side holds constant must be
+/// as many of gymnasium's (`tests/references/gym_resets.py`); entries one side holds constant must be
 /// the same constant on the other. The time limit must be gymnasium's `max_episode_steps`.
 #[test]
 fn shipped_resets_and_time_limits_match_gymnasium() {
@@ -361,7 +361,7 @@ fn shipped_resets_and_time_limits_match_gymnasium() {
     let dir = zo_tests::scratch_dir("gym_resets");
     let (input, output) = (dir.join("cases.json"), dir.join("resets.json"));
     std::fs::write(&input, serde_json::to_vec(&cases).unwrap()).unwrap();
-    zo_tests::run_python_tool(&python, "gym_resets.py", &[&input, &output]);
+    zo_tests::run_reference(&python, "gym_resets.py", &[&input, &output]);
     let results: Vec<serde_json::Value> = serde_json::from_slice(&std::fs::read(&output).unwrap()).unwrap();
     let mut lowest = (1.0f64, "");
     for ((name, limit), r) in names.iter().zip(&limits).zip(&results) {

@@ -13,7 +13,7 @@ use schedules::protocol::{PAPER_PERIOD, Protocol};
 use schedules::rng::{Rng, Stream};
 use schedules::timing::Integration;
 use serde_json::{Value, json};
-use zo_tests::{atla_dir_or_skip, floats, gym_reference, reference_python_or_skip, run_python_tool, scratch_dir};
+use zo_tests::{atla_dir_or_skip, floats, gym_reference, reference_python_or_skip, run_reference, scratch_dir};
 
 const TOLERANCE: f64 = 1e-9;
 const TAU: usize = 20;
@@ -153,7 +153,7 @@ fn cross_entropy_pgd_matches_advertorch_in_numpy() {
         spec["cases"] = json!(cases);
         let (input, output) = (dir.join("cases.json"), dir.join("reference.json"));
         std::fs::write(&input, serde_json::to_vec(&spec).unwrap()).unwrap();
-        run_python_tool(&python, "pgd_reference.py", &[&input, &output]);
+        run_reference(&python, "pgd_reference.py", &[&input, &output]);
         let reference: Value = serde_json::from_slice(&std::fs::read(&output).unwrap()).unwrap();
         let mut moved = 0;
         for (k, (d, want)) in ours.iter().zip(reference["deltas"].as_array().unwrap()).enumerate() {

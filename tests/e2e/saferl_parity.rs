@@ -1,4 +1,4 @@
-//! Our DubinsRejoin against SafeRL's own code (`tools/saferl_reference.py` runs its
+//! Our DubinsRejoin against SafeRL's own code (`tests/references/saferl_reference.py` runs its
 //! `rejoin_default.yaml` environment, observation mode `rect`, from
 //! `../shared/reference/saferl`): from the same initial states and actions, the
 //! observations and rewards must agree to 1e-9 and the statuses, the ending step and the
@@ -9,7 +9,7 @@ use plant_sim::dubins::Failure;
 use plant_sim::{DubinsRejoin, InitialState, Plant, random_actions};
 use schedules::timing::Integration;
 use serde_json::{Value, json};
-use zo_tests::{floats, reference_python_or_skip, run_python_tool, saferl_dir_or_skip, scratch_dir};
+use zo_tests::{floats, reference_python_or_skip, run_reference, saferl_dir_or_skip, scratch_dir};
 
 const TOLERANCE: f64 = 1e-9;
 
@@ -115,7 +115,7 @@ fn dubins_rejoin_matches_saferls_own_code() {
     let dir = scratch_dir("saferl_parity");
     let (cases_path, out_path) = (dir.join("cases.json"), dir.join("reference.json"));
     std::fs::write(&cases_path, serde_json::to_vec(&input).unwrap()).unwrap();
-    run_python_tool(&python, "saferl_reference.py", &[&cases_path, &out_path]);
+    run_reference(&python, "saferl_reference.py", &[&cases_path, &out_path]);
     let reference: Vec<Value> = serde_json::from_slice(&std::fs::read(&out_path).unwrap()).unwrap();
     assert_eq!(reference.len(), cases.len());
 

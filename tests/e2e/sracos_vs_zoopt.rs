@@ -12,7 +12,7 @@
 use adversary::optim::{Sracos, minimize};
 use schedules::rng::{Rng, Stream};
 use serde_json::json;
-use zo_tests::{floats, reference_python_or_skip, run_python_tool, scratch_dir};
+use zo_tests::{floats, reference_python_or_skip, run_reference, scratch_dir};
 
 use crate::benchmark_functions::{BUDGET, DIM, ackley, median, rastrigin, sphere};
 
@@ -27,7 +27,7 @@ fn sracos_matches_zoopt_on_sphere_ackley_rastrigin() {
     let names = ["sphere", "ackley", "rastrigin"];
     let spec = json!({"functions": names, "dim": DIM, "budget": BUDGET, "seeds": seeds});
     std::fs::write(&cases, spec.to_string()).unwrap();
-    run_python_tool(&python, "zoopt_reference.py", &[&cases, &out]);
+    run_reference(&python, "zoopt_reference.py", &[&cases, &out]);
     let reference: serde_json::Value = serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap();
     assert_eq!(reference["zoopt"], "0.4.2");
 

@@ -69,11 +69,11 @@ pub fn reference_python_or_skip(test: &str) -> Option<PathBuf> {
     require(test, reference_python(), "no reference venv (run `bash tools/setup.sh --venv`)")
 }
 
-/// Runs a Python tool from `tools/` with the reference interpreter; panics with its
+/// Runs a Python reference from `tests/references/` with the reference interpreter; panics with its
 /// stderr on failure.
-pub fn run_python_tool(python: &Path, script: &str, args: &[&Path]) {
+pub fn run_reference(python: &Path, script: &str, args: &[&Path]) {
     let out = Command::new(python)
-        .arg(repo_root().join("tools").join(script))
+        .arg(repo_root().join("tests").join("references").join(script))
         .args(args)
         .output()
         .unwrap_or_else(|e| panic!("cannot start {}: {e}", python.display()));
@@ -88,13 +88,13 @@ pub fn scratch_dir(name: &str) -> PathBuf {
     dir
 }
 
-/// Runs `tools/gym_reference.py` on `cases` (see its docstring) in scratch folder `name`
+/// Runs `tests/references/gym_reference.py` on `cases` (see its docstring) in scratch folder `name`
 /// and returns its per-case results, after checking it ran gymnasium 1.4.0.
 pub fn gym_reference(python: &Path, name: &str, cases: &Value) -> Vec<Value> {
     let dir = scratch_dir(name);
     let (cases_path, out_path) = (dir.join("cases.json"), dir.join("reference.json"));
     std::fs::write(&cases_path, serde_json::to_vec(cases).expect("cases serialize")).expect("write cases");
-    run_python_tool(python, "gym_reference.py", &[&cases_path, &out_path]);
+    run_reference(python, "gym_reference.py", &[&cases_path, &out_path]);
     let reference: Value = serde_json::from_slice(&std::fs::read(&out_path).expect("read reference output"))
         .expect("reference output is JSON");
     assert_eq!(reference["gymnasium"], "1.4.0", "the reference venv has another gymnasium");

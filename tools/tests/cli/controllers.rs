@@ -65,7 +65,7 @@ fn python_controller_replays_the_builtin_victim_bit_for_bit_with_a_complete_mcap
     assert_eq!(run["bit_identical"], true, "{run}");
     assert_eq!(run["steps"], 1000);
     let check_out = dir.join("python.check.json");
-    zo_tests::run_python_tool(&python, "mcap_check.py", &[&mcap, &check_out]);
+    zo_tests::run_reference(&python, "mcap_check.py", &[&mcap, &check_out]);
     let check: Value = serde_json::from_slice(&std::fs::read(&check_out).unwrap()).unwrap();
     assert_eq!(check["summary"], true, "{check}");
     for topic in ["/adversary/observation", "/controller/action", "/timing"] {

@@ -9,7 +9,7 @@ use std::process::Output;
 
 use crate::common::{alone, zo};
 use serde_json::Value;
-use zo_tests::{reference_python_or_skip, run_python_tool, scratch_dir};
+use zo_tests::{reference_python_or_skip, run_reference, scratch_dir};
 
 fn ok(out: &Output) -> String {
     assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
@@ -106,7 +106,7 @@ fn quick_study_lowers_separation_and_its_schedule_replays_into_an_mcap_with_both
     assert_eq!(replay["bit_identical"], true, "{replay}");
     let Some(python) = reference_python_or_skip("dubins mcap") else { return };
     let check = dir.join("dubins.check.json");
-    run_python_tool(&python, "mcap_check.py", &[&mcap, &check]);
+    run_reference(&python, "mcap_check.py", &[&mcap, &check]);
     let seen: Value = serde_json::from_slice(&std::fs::read(&check).unwrap()).unwrap();
     // The poses go at display rate (a lockstep run lasts a moment: a few of them), and the
     // run's last pose is always among them.

@@ -11,9 +11,9 @@ use std::time::{Duration, Instant};
 
 use crate::common::{alone, require_process_binaries, zo, zo_path};
 use serde_json::Value;
-use zo_tests::{reference_python_or_skip, run_python_tool, scratch_dir};
+use zo_tests::{reference_python_or_skip, run_reference, scratch_dir};
 
-/// The official MCAP reader's view of a file (tools/mcap_check.py), if the venv is there.
+/// The official MCAP reader's view of a file (tests/references/mcap_check.py), if the venv is there.
 fn read_mcap(test: &str, path: &Path, partial: bool) -> Option<Value> {
     let python = reference_python_or_skip(test)?;
     let out = path.with_extension("check.json");
@@ -22,7 +22,7 @@ fn read_mcap(test: &str, path: &Path, partial: bool) -> Option<Value> {
     if partial {
         args.push(&flag);
     }
-    run_python_tool(&python, "mcap_check.py", &args);
+    run_reference(&python, "mcap_check.py", &args);
     Some(serde_json::from_slice(&std::fs::read(&out).unwrap()).unwrap())
 }
 
