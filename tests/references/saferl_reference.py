@@ -4,7 +4,7 @@
 The parity tests feed our Dubins rejoin plant and this script the same cases and compare.
 This is a test tool: the product never runs Python. SafeRL is not copied here: it is
 imported from its source, at $SAFERL_ROOT (default: ../shared/reference/saferl beside the
-repository, i.e. <repo>/../shared/reference/saferl from this script's folder).
+repository, i.e. <repo>/../shared/reference/saferl, three folders up from this script: tests/references/).
 
 The environment is SafeRL's DubinsRejoin (BaseEnv) built from its
 configs/rejoin/rejoin_default.yaml, with the observation processor's mode switched from
@@ -69,7 +69,7 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SAFERL_ROOT = os.path.abspath(
-    os.environ.get("SAFERL_ROOT", os.path.join(HERE, "..", "..", "shared", "reference", "saferl")))
+    os.environ.get("SAFERL_ROOT", os.path.join(HERE, "..", "..", "..", "shared", "reference", "saferl")))
 CONFIG = os.path.join(SAFERL_ROOT, "configs", "rejoin", "rejoin_default.yaml")
 
 # Packages whose __init__ is bypassed: registered as bare package modules with __path__.
