@@ -9,12 +9,12 @@ use controller::{BundlePolicy, LearnedAdversary};
 use plant_sim::{AnyPlant, Plant};
 use schedules::protocol::Protocol;
 use schedules::schedule::Schedule;
-use serde_json::json;
 
 use crate::cli::EvalArgs;
 use crate::failure::{Classify, CmdResult, bad_input};
 use crate::output::say;
 use crate::policy_io::load_bundle;
+use crate::reports::{EvalReport, MeasuredReport};
 
 pub const ATTACKS: &str =
     "none, random-obs, zhang:ADVERSARY.onnx, random-jitter, alternating-jitter, measured-jitter:FILE or schedule:FILE";
@@ -72,14 +72,23 @@ fn measured_summary(
     plant: &AnyPlant,
     m: &adversary::measured::MeasuredJitter,
     steps: usize,
-) -> CmdResult<serde_json::Value> {
+) -> CmdResult<MeasuredReport> {
     let period = args.protocol.period(&plant.period(), true).runtime("period")?;
     let tau = (args.protocol == Protocol::Paper).then_some(schedules::protocol::PAPER_TAU);
     let clamped: Vec<usize> = args.seeds.0.iter().map(|&s| m.offsets(&period, steps, s, tau).clamped).collect();
-    Ok(json!({"source": m.trace().source, "samples": m.samples(), "order": m.order().name(),
-        "scale": m.scale(), "p50_us": m.quantile_s(0.5) * 1e6, "p99_us": m.quantile_s(0.99) * 1e6,
-        "max_us": m.max_abs_s() * 1e6, "clamped": clamped, "drawn": steps, "window_us": period.max_offset() * 1e6,
-        "description": crate::trace::describe(m)}))
+    Ok(MeasuredReport {
+        clamped,
+        description: crate::trace::describe(m),
+        drawn: steps,
+        max_us: m.max_abs_s() * 1e6,
+        order: m.order().name().into(),
+        p50_us: m.quantile_s(0.5) * 1e6,
+        p99_us: m.quantile_s(0.99) * 1e6,
+        samples: m.samples(),
+        scale: m.scale(),
+        source: m.trace().source.clone(),
+        window_us: period.max_offset() * 1e6,
+    })
 }
 
 /// Whether a baseline named as `--attack` takes it perturbs the observation (needs an ε).
@@ -159,30 +168,25 @@ fn run_schedule(args: &EvalArgs, plant: &mut AnyPlant, victim: &Bundle, path: &P
     Ok(())
 }
 
-fn report(
-    args: &EvalArgs,
-    victim: &Bundle,
-    eps: Option<f64>,
-    result: &Evaluation,
-    measured: Option<serde_json::Value>,
-) {
+fn report(args: &EvalArgs, victim: &Bundle, eps: Option<f64>, result: &Evaluation, measured: Option<MeasuredReport>) {
     if args.json {
-        let out = json!({
-            "env": args.env.name(), "policy": args.policy, "policy_sha256": victim.sha256,
-            "attack": args.attack, "protocol": args.protocol.as_str(), "eps": eps, "seeds": result.seeds, "per_seed": result.per_seed,
-            "mean": result.mean, "std": result.std, "steps": result.steps,
-        });
-        let mut out = out;
-        if !result.min_separation.is_empty() {
-            out["min_separation"] = json!(result.min_separation);
-        }
-        if !result.outcomes.is_empty() {
-            out["outcomes"] = json!(result.outcomes);
-        }
-        if let Some(m) = measured {
-            out["measured"] = m;
-        }
-        say!("{out}");
+        let out = EvalReport {
+            attack: args.attack.clone(),
+            env: args.env.name().into(),
+            eps,
+            mean: result.mean,
+            measured,
+            min_separation: (!result.min_separation.is_empty()).then(|| result.min_separation.clone()),
+            outcomes: (!result.outcomes.is_empty()).then(|| result.outcomes.iter().map(|o| o.to_string()).collect()),
+            per_seed: result.per_seed.clone(),
+            policy: args.policy.clone(),
+            policy_sha256: victim.sha256.clone(),
+            protocol: args.protocol.as_str().into(),
+            seeds: result.seeds.clone(),
+            std: result.std,
+            steps: result.steps.clone(),
+        };
+        say!("{}", serde_json::to_string(&out).expect("a report serializes"));
     } else {
         let attack = match (args.attack.as_str(), eps) {
             ("none", _) => "no attack".to_string(),
@@ -193,12 +197,12 @@ fn report(
         say!("{} — {}, {attack}, {} seeds{protocol}", args.env, args.policy.display(), result.seeds.len());
         say!("  mean {:.1} ± {:.1} (std over seeds)", result.mean, result.std);
         if let Some(m) = &measured {
-            let clamped: u64 = m["clamped"].as_array().map_or(0, |c| c.iter().filter_map(|v| v.as_u64()).sum());
-            let drawn = m["drawn"].as_u64().unwrap_or(0) * result.seeds.len() as u64;
-            say!("  {}", m["description"].as_str().unwrap_or_default());
+            let clamped: u64 = m.clamped.iter().map(|&c| c as u64).sum();
+            let drawn = m.drawn as u64 * result.seeds.len() as u64;
+            say!("  {}", m.description);
             say!(
                 "  offsets past ±ΔT/2 = ±{:.1} µs, set to the edge: {clamped} of {drawn} drawn ({:.2} %)",
-                m["window_us"].as_f64().unwrap_or(0.0),
+                m.window_us,
                 100.0 * clamped as f64 / drawn.max(1) as f64
             );
         }

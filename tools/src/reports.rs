@@ -51,3 +51,51 @@ pub struct OptimizeReport {
     pub total_reward: f64,
     pub wall_s: f64,
 }
+
+/// `zo eval --json`: a victim under a baseline or a schedule, per seed and over them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalReport {
+    pub attack: String,
+    pub env: String,
+    /// The observation budget, for the attacks that perturb observations.
+    pub eps: Option<f64>,
+    pub mean: f64,
+    /// `measured-jitter:FILE`: the trace behind the offsets.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measured: Option<MeasuredReport>,
+    /// Per seed, for plants with a separation specification.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_separation: Option<Vec<f64>>,
+    /// Per seed, for plants that name how an episode ended ("running": it did not end).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub outcomes: Option<Vec<String>>,
+    pub per_seed: Vec<f64>,
+    pub policy: PathBuf,
+    pub policy_sha256: String,
+    pub protocol: String,
+    pub seeds: Vec<u64>,
+    /// Population standard deviation over the seeds.
+    pub std: f64,
+    pub steps: Vec<usize>,
+}
+
+/// The measured lateness trace a measured-jitter evaluation replayed, and how many offsets
+/// the window cut per seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeasuredReport {
+    /// Per seed, the offsets the ±ΔT/2 window cut.
+    pub clamped: Vec<usize>,
+    pub description: String,
+    /// Offsets drawn per seed (the episode's whole length).
+    pub drawn: usize,
+    pub max_us: f64,
+    pub order: String,
+    pub p50_us: f64,
+    pub p99_us: f64,
+    pub samples: u64,
+    pub scale: f64,
+    pub source: String,
+    pub window_us: f64,
+}

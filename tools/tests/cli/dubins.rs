@@ -71,21 +71,13 @@ fn quick_study_lowers_separation_and_its_schedule_replays_into_an_mcap_with_both
     let traj = &report["trajectory"];
     let schedule = dir.join(traj["schedule"].as_str().unwrap());
     let arg = format!("schedule:{}", schedule.display());
-    let eval: Value = serde_json::from_str(&ok(&zo(&[
-        "eval",
-        "--env",
-        "DubinsRejoin",
-        "--policy",
-        "builtin",
-        "--attack",
-        &arg,
-        "--json",
-    ])))
-    .unwrap();
+    let printed = ok(&zo(&["eval", "--env", "DubinsRejoin", "--policy", "builtin", "--attack", &arg, "--json"]));
+    let eval: zo_tools::reports::EvalReport = serde_json::from_str(&printed).expect("eval --json is an EvalReport");
+    assert_eq!(serde_json::to_string(&eval).unwrap(), printed.trim_end());
     let recorded = runs_of(&report, "zero-one-obs", Some(0.3)).into_iter().find(|r| r["seed"] == 0).unwrap().clone();
-    assert_eq!(eval["per_seed"][0], recorded["total_reward"]);
-    assert_eq!(eval["min_separation"][0], recorded["min_separation"]);
-    assert_eq!(eval["outcomes"][0], recorded["outcome"]);
+    assert_eq!(eval.per_seed[0], recorded["total_reward"].as_f64().unwrap());
+    assert_eq!(eval.min_separation.as_ref().unwrap()[0], recorded["min_separation"].as_f64().unwrap());
+    assert_eq!(eval.outcomes.as_ref().unwrap()[0], recorded["outcome"].as_str().unwrap());
 
     // …and on the three processes, recorded to an MCAP the official reader decodes.
     let mcap = dir.join("dubins.mcap");

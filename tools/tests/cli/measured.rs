@@ -9,6 +9,7 @@ use std::process::Output;
 use crate::common::{alone, require_process_binaries, zo};
 use serde_json::Value;
 use zo_tests::scratch_dir;
+use zo_tools::reports::EvalReport;
 
 fn json(out: &Output) -> Value {
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
@@ -32,7 +33,12 @@ fn eval(attack: &str, extra: &[&str]) -> Value {
     let mut args = vec!["eval", "--env", "Hopper-v4", "--policy", "builtin", "--attack", attack];
     args.extend(["--seeds", "0..2", "--steps", "120", "--json"]);
     args.extend(extra);
-    json(&zo(&args))
+    let out = zo(&args);
+    let value = json(&out);
+    // The typed report reads every field back (measured ones too) to the very bytes printed.
+    let typed: EvalReport = serde_json::from_slice(&out.stdout).expect("eval --json is an EvalReport");
+    assert_eq!(serde_json::to_string(&typed).unwrap(), String::from_utf8_lossy(&out.stdout).trim_end());
+    value
 }
 
 #[test]
