@@ -2,7 +2,8 @@
 //! each rate, in one invocation. Per rate, interleaved in the same minute: the floor ring
 //! over plain shared memory, the floor ring over iceoryx2 with the loop's message types
 //! (`schedules::floor`, three `zo bench floor-member` processes), then the loop itself
-//! (`zo live`, the three real processes, faithful actuation). It prints each figure and
+//! (`zo live`'s clean run through the library, `live::clean_loop`: the three real
+//! processes, faithful actuation). It prints each figure and
 //! the ratios loop ÷ floor; the goal is ≤ 1.5 at p50 and ≤ 2 at p99 for hops, and for the
 //! loop's actuation error against the floor's chain of three hops. Figures, never pass/fail.
 
@@ -10,6 +11,7 @@ use std::process::{Command, Stdio};
 
 use adversary::pacing::Percentiles;
 use schedules::floor::{MemberSamples, Ring, Transport};
+use schedules::summary::RunSummary;
 use serde::Serialize;
 use serde_json::{Value, json};
 
@@ -79,7 +81,8 @@ pub fn realtime(args: BenchRealtimeArgs) -> CmdResult {
         }
         let shm = floor(&zo, Transport::SharedMemory, period_ns, instants)?;
         let iox = floor(&zo, Transport::Iceoryx2, period_ns, instants)?;
-        let looped = run_loop(&zo, &rate, instants)?;
+        // The loop through the library, as `zo live` runs it (its summary typed).
+        let looped = crate::live::clean_loop(rate.env, instants, rate.speed)?;
         rows.push(row(&rate, instants, &shm, &iox, &looped));
     }
     if args.json {
@@ -91,10 +94,10 @@ pub fn realtime(args: BenchRealtimeArgs) -> CmdResult {
 }
 
 /// One rate's figures and ratios.
-fn row(rate: &Rate, instants: usize, shm: &Floor, iox: &Floor, looped: &Value) -> Value {
-    let pct = |v: &Value| (v["p50"].as_f64().unwrap_or(f64::NAN), v["p99"].as_f64().unwrap_or(f64::NAN));
-    let (hop50, hop99) = pct(&looped["hop_latency_us"]);
-    let (act50, act99) = pct(&looped["actuation_error_us"]);
+fn row(rate: &Rate, instants: usize, shm: &Floor, iox: &Floor, looped: &RunSummary) -> Value {
+    let pct = |p: &Option<Percentiles>| p.as_ref().map_or((f64::NAN, f64::NAN), |p| (p.p50, p.p99));
+    let (hop50, hop99) = pct(&looped.hop_latency_us);
+    let (act50, act99) = pct(&looped.actuation_error_us);
     let ratios = |f: &Floor| {
         json!({
             "hop": [hop50 / f.hop_us.p50, hop99 / f.hop_us.p99],
@@ -104,9 +107,9 @@ fn row(rate: &Rate, instants: usize, shm: &Floor, iox: &Floor, looped: &Value) -
     json!({
         "rate_hz": rate.hz, "env": rate.env, "speed": rate.speed, "instants": instants,
         "loop": {
-            "hop_us": looped["hop_latency_us"], "actuation_error_us": looped["actuation_error_us"],
-            "hops_us": looped["hops_us"], "deadline_misses": looped["deadline_misses"],
-            "steps": looped["steps"], "busy_fraction": looped["busy_fraction"],
+            "hop_us": looped.hop_latency_us, "actuation_error_us": looped.actuation_error_us,
+            "hops_us": looped.hops_us, "deadline_misses": looped.deadline_misses,
+            "steps": looped.steps, "busy_fraction": looped.busy_fraction,
         },
         "floor_shm": shm, "floor_iceoryx2": iox,
         "loop_over_shm": ratios(shm), "loop_over_iceoryx2": ratios(iox),
@@ -199,24 +202,6 @@ fn run_ring(
         hop_us: percentiles_ns(&hops).ok_or_else(none)?,
         chain_us: percentiles_ns(&chains).ok_or_else(none)?,
     })
-}
-
-/// The loop itself: `zo live` on the rate's built-in victim, clean, faithful actuation.
-fn run_loop(zo: &std::path::Path, rate: &Rate, instants: usize) -> CmdResult<Value> {
-    let out = Command::new(zo)
-        .args(["live", "--env", rate.env, "--policy", "builtin", "--actuation", "faithful"])
-        .args(["--speed", &rate.speed.to_string(), "--steps", &instants.to_string(), "--json"])
-        .stdin(Stdio::null())
-        .output()
-        .runtime("cannot run zo live")?;
-    if !out.status.success() {
-        return Err(Failure::Runtime(anyhow::anyhow!(
-            "zo live at {} Hz failed: {}",
-            rate.hz,
-            String::from_utf8_lossy(&out.stderr).trim()
-        )));
-    }
-    serde_json::from_slice(&out.stdout).runtime("zo live's summary")
 }
 
 /// `zo bench floor-member`: one member of a floor ring (started by `zo bench realtime`).

@@ -33,6 +33,19 @@ pub fn run(args: LiveArgs) -> CmdResult {
         }
         return zero_one(args);
     }
+    let (run, temporary) = baseline_run(args)?;
+    let path = run.schedule_path.clone();
+    let result = run_loop(run);
+    if temporary {
+        let _ = std::fs::remove_file(&path);
+    }
+    result
+}
+
+/// A baseline's live run, ready for the loop: its episode run offline first (the record the
+/// real-time run is compared with), written where the processes read it. The flag says
+/// whether that file is a temporary one (no `--save-schedule`), for the caller to remove.
+pub fn baseline_run(args: LiveArgs) -> CmdResult<(LoopRun, bool)> {
     // The search's settings mean nothing to a baseline: refused, not ignored.
     let search_only = args.search.threat.map(|_| "--threat").into_iter().chain(args.search.given()).next();
     if let Some(flag) = search_only {
@@ -83,7 +96,7 @@ pub fn run(args: LiveArgs) -> CmdResult {
     };
     schedule.write(&path).runtime("cannot write the run's schedule")?;
     let title = format!("live run of {} under {} from seed {}", args.env, args.attack, args.seed);
-    let result = run_loop(LoopRun {
+    let run = LoopRun {
         schedule_path: path.clone(),
         schedule,
         plant,
@@ -101,11 +114,27 @@ pub fn run(args: LiveArgs) -> CmdResult {
         real_time: args.real_time,
         json: args.json,
         title: Some(title),
-    });
-    if temporary {
-        let _ = std::fs::remove_file(&path);
-    }
-    result
+    };
+    Ok((run, temporary))
+}
+
+/// The clean loop (no attack) of `env`'s built-in victim, `steps` instants at `speed` with
+/// faithful actuation, as `zo live` runs it: its summary, printed by nobody (`zo bench
+/// realtime`'s loop).
+pub fn clean_loop(env: &str, steps: usize, speed: f64) -> CmdResult<schedules::summary::RunSummary> {
+    let argv = ["zo", "live", "--env", env, "--policy", "builtin", "--actuation", "faithful", "--json"];
+    let (steps, speed) = (steps.to_string(), speed.to_string());
+    let argv = argv.into_iter().chain(["--steps", &steps, "--speed", &speed]);
+    let Ok(crate::cli::Cli { command: crate::cli::Command::Live(args), .. }) =
+        <crate::cli::Cli as clap::Parser>::try_parse_from(argv)
+    else {
+        return Err(crate::failure::Failure::Runtime(anyhow::anyhow!("the clean loop's settings do not parse")));
+    };
+    let (mut run, _) = baseline_run(args)?;
+    let path = run.schedule_path.clone();
+    let finished = crate::replay::execute(&mut run);
+    let _ = std::fs::remove_file(&path);
+    Ok(finished?.summary)
 }
 
 /// `--attack zero-one`: the search runs once offline at the full budget (the reference the

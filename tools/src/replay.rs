@@ -139,36 +139,7 @@ pub fn run(args: ReplayArgs) -> CmdResult {
 /// Checks `run` (exit 2 before anything starts), starts the recorder if asked for, runs
 /// the three processes to the end and prints their summary.
 pub fn run_loop(mut run: LoopRun) -> CmdResult {
-    run.check()?;
-    let bins = [binary("plant_sim")?, binary("controller")?, binary("adversary")?];
-    // A bundle given as `builtin` must reach the processes as a file.
-    let builtin = run.policy.as_os_str() == crate::policy_io::BUILTIN;
-    let policy_file = if builtin {
-        let path = std::env::temp_dir().join(format!("zo-builtin-{}.onnx", std::process::id()));
-        run.bundle.write(&path).runtime("cannot write the built-in victim for the processes")?;
-        path
-    } else {
-        run.policy.clone()
-    };
-    let session = format!("{}-{}", std::process::id(), schedules::ipc::monotonic_ns() % 1_000_000_000);
-    let stop = Arc::new(AtomicBool::new(false));
-    let recorder = start_recorder(&mut run, &session, &stop)?;
-    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().runtime("cannot start tokio")?;
-    let result = runtime.block_on(supervise(&run, &bins, &policy_file, &session));
-    stop.store(true, Ordering::SeqCst);
-    let counts = match recorder {
-        Some(h) => Some(
-            h.join()
-                .map_err(|_| Failure::Runtime(anyhow::anyhow!("the recorder panicked")))?
-                .runtime("the recorder (MCAP / Foxglove live view) failed")?,
-        ),
-        None => None,
-    };
-    if builtin {
-        let _ = std::fs::remove_file(&policy_file);
-    }
-    let summary = result?;
-    let kept = damage_kept(&mut run, &summary).runtime("cannot run the clean episode the damage is measured from")?;
+    let Finished { summary, counts, kept } = execute(&mut run)?;
     if run.json {
         let out = ReplayReport {
             run: &summary,
@@ -192,6 +163,50 @@ pub fn run_loop(mut run: LoopRun) -> CmdResult {
         }
     }
     Ok(())
+}
+
+/// A finished loop: the adversary's summary, the recorder's message counts, the damage kept.
+#[derive(Debug)]
+pub struct Finished {
+    pub summary: RunSummary,
+    pub counts: Option<zo_recording::Counts>,
+    kept: Option<Kept>,
+}
+
+/// `run_loop` without the printing: checks `run`, runs the three processes (and the
+/// recorder) to the end and returns what they measured.
+pub fn execute(run: &mut LoopRun) -> CmdResult<Finished> {
+    run.check()?;
+    let bins = [binary("plant_sim")?, binary("controller")?, binary("adversary")?];
+    // A bundle given as `builtin` must reach the processes as a file.
+    let builtin = run.policy.as_os_str() == crate::policy_io::BUILTIN;
+    let policy_file = if builtin {
+        let path = std::env::temp_dir().join(format!("zo-builtin-{}.onnx", std::process::id()));
+        run.bundle.write(&path).runtime("cannot write the built-in victim for the processes")?;
+        path
+    } else {
+        run.policy.clone()
+    };
+    let session = format!("{}-{}", std::process::id(), schedules::ipc::monotonic_ns() % 1_000_000_000);
+    let stop = Arc::new(AtomicBool::new(false));
+    let recorder = start_recorder(run, &session, &stop)?;
+    let runtime = tokio::runtime::Builder::new_current_thread().enable_all().build().runtime("cannot start tokio")?;
+    let result = runtime.block_on(supervise(&run, &bins, &policy_file, &session));
+    stop.store(true, Ordering::SeqCst);
+    let counts = match recorder {
+        Some(h) => Some(
+            h.join()
+                .map_err(|_| Failure::Runtime(anyhow::anyhow!("the recorder panicked")))?
+                .runtime("the recorder (MCAP / Foxglove live view) failed")?,
+        ),
+        None => None,
+    };
+    if builtin {
+        let _ = std::fs::remove_file(&policy_file);
+    }
+    let summary = result?;
+    let kept = damage_kept(run, &summary).runtime("cannot run the clean episode the damage is measured from")?;
+    Ok(Finished { summary, counts, kept })
 }
 
 /// The damage a run kept of its schedule's offline record.
