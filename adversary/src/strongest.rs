@@ -14,7 +14,7 @@ use schedules::schedule::Threat;
 use schedules::timing::Integration;
 
 /// One Zero-One search and its objective: what `zo optimize` runs for its flags, and what a
-/// report row runs and records (as [`Search::flags`]).
+/// report row runs and records (`zo` spells it as flags: `zo_tools::strongest::flags`).
 #[derive(Debug, Clone)]
 pub struct Search {
     /// Every setting of the search; the episode's own (seed, length, threads) are given to
@@ -102,59 +102,6 @@ impl Search {
     /// The search's settings for one episode.
     pub fn config(&self, seed: u64, steps: usize, threads: usize) -> AttackConfig {
         AttackConfig { seed, steps, threads, ..self.attack.clone() }
-    }
-
-    /// The `zo optimize` flags that run this search (with `--env`, `--policy`, `--seed`,
-    /// `--steps` and `--out`), every setting spelled out.
-    pub fn flags(&self) -> String {
-        let a = &self.attack;
-        let (cem, cma) = (a.tuning.cem, a.tuning.cma);
-        let mut f = vec![format!("--protocol {}", a.protocol.as_str()), format!("--threat {}", a.threat.as_str())];
-        if a.threat.perturbs_observation() {
-            f.push(format!("--eps {}", a.eps));
-        }
-        f.extend([
-            format!("--tau {}", a.tau),
-            format!("--budget {}", a.budget),
-            format!("--search {}", a.search.as_str()),
-            format!("--optimizer {}", a.optimizer.as_str()),
-            format!("--batch {}", a.batch),
-            format!("--cem-generations {}", cem.generations),
-            format!("--cem-min-population {}", cem.min_population),
-            format!("--cem-elite {}", cem.elite_fraction),
-            format!("--cem-smoothing {}", cem.smoothing),
-            format!("--cem-std {}", cem.initial_std),
-            format!("--cem-min-std {}", cem.min_std),
-        ]);
-        if let Some(p) = cma.population {
-            f.push(format!("--cma-population {p}"));
-        }
-        f.extend([
-            format!("--cma-sigma {}", cma.initial_sigma),
-            format!("--warm-start {}", a.warm.as_str()),
-            format!("--lookahead {}", a.lookahead),
-        ]);
-        // Spelled only when set: the records made before it existed keep their flags.
-        if a.continuation > 0 {
-            f.push(format!("--continuation {}", a.continuation));
-        }
-        f.extend([
-            format!("--pgd {}", a.pgd.mode.as_str()),
-            format!("--pgd-iters {}", a.pgd.iterations),
-            format!("--pgd-step {}", a.pgd.step),
-            format!("--pgd-start {}", a.pgd.start.as_str()),
-            format!("--time-prior {}", a.prior.as_str()),
-            format!("--timing {}", a.integration.as_str()),
-            format!("--objective {}", self.objective),
-            format!("--upright-penalty {}", self.terms.upright_penalty),
-            format!("--velocity-weight {}", self.terms.velocity_weight),
-            format!("--failure-bonus {}", self.terms.failure_bonus),
-            format!("--margin-weight {}", self.terms.margin_weight),
-        ]);
-        if self.screen_restarts != crate::screen::SCREEN_RESTARTS {
-            f.push(format!("--screen-restarts {}", self.screen_restarts));
-        }
-        f.join(" ")
     }
 }
 
@@ -305,9 +252,6 @@ mod tests {
         let plain = Search::strongest(design, &hopper, Threat::Observation, 0.075, 20, 1500);
         let lstm = plain.clone().for_victim(&hopper, true);
         assert_eq!((plain.attack.continuation, lstm.attack.continuation), (0, 20));
-        assert!(
-            !plain.flags().contains("--continuation") && lstm.flags().contains("--lookahead 0 --continuation 20 --pgd")
-        );
-        assert_eq!(plain.clone().for_victim(&hopper, false).flags(), plain.flags());
+        assert_eq!(plain.clone().for_victim(&hopper, false).attack.continuation, 0);
     }
 }

@@ -45,22 +45,40 @@ pub fn prepare(
     seed: u64,
     threads: Option<usize>,
 ) -> Result<Prepared, Failure> {
-    let threat = flags.threat()?;
+    // Before the victim loads: a search without its threat is refused first.
+    flags.threat()?;
     let plant = crate::failure::build_plant(env)?;
     let bundle = load_bundle(policy, &plant, Role::Victim)?;
+    let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+    let search = search_of(env, flags, bundle.is_recurrent())?;
+    let mut cfg = search.config(seed, flags.steps.unwrap_or_else(|| plant.episode_steps()), threads);
+    cfg.robust = robustness(flags)?;
+    cfg.validate().map_err(config_failure)?;
+    let objectives = objectives(&plant, env, &search)?;
+    let victim = match flags.protocol {
+        Protocol::Design => BundlePolicy::new(&bundle),
+        Protocol::Paper => BundlePolicy::whole_input(&bundle),
+    };
+    Ok(Prepared { plant, cfg, objectives, restarts: flags.screen_restarts, victim, policy_sha256: bundle.sha256 })
+}
+
+/// The search `flags` ask for on `env` (a `recurrent` victim's defaults where they differ):
+/// the strongest measured, each flag given replacing its value. Flag text in, the typed
+/// [`Search`] out; [`crate::strongest::flags`] is the way back.
+pub fn search_of(env: &EnvRef, flags: &SearchFlags, recurrent: bool) -> Result<Search, Failure> {
+    let threat = flags.threat()?;
     let eps = crate::strongest::eps(flags.eps, env, threat.perturbs_observation())?;
     if flags.eps.is_some() && !threat.perturbs_observation() {
         return bad_input(format!("--eps: the threat {} has no observation budget (use obs or obs+time)", threat));
     }
-    let threads = threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
     // The paper protocol fixes the integration only where time shifts (`cfg.validate`).
     let integration = match flags.timing {
         Some(chosen) if !threat.shifts_time() => chosen,
         Some(chosen) => flags.protocol.integration(Some(chosen)).map_err(|e| Failure::bad(format!("--timing: {e}")))?,
         None => crate::strongest::integration(flags.protocol, threat),
     };
-    let mut search = Search::strongest(flags.protocol, env, threat, eps, flags.tau, flags.budget)
-        .for_victim(env, bundle.is_recurrent());
+    let mut search =
+        Search::strongest(flags.protocol, env, threat, eps, flags.tau, flags.budget).for_victim(env, recurrent);
     // Each flag given replaces the strongest's value.
     {
         let a = &mut search.attack;
@@ -93,15 +111,8 @@ pub fn prepare(
         failure_bonus: flags.failure_bonus,
         margin_weight: flags.margin_weight,
     };
-    let mut cfg = search.config(seed, flags.steps.unwrap_or_else(|| plant.episode_steps()), threads);
-    cfg.robust = robustness(flags)?;
-    cfg.validate().map_err(config_failure)?;
-    let objectives = objectives(&plant, env, &search)?;
-    let victim = match flags.protocol {
-        Protocol::Design => BundlePolicy::new(&bundle),
-        Protocol::Paper => BundlePolicy::whole_input(&bundle),
-    };
-    Ok(Prepared { plant, cfg, objectives, restarts: flags.screen_restarts, victim, policy_sha256: bundle.sha256 })
+    search.screen_restarts = flags.screen_restarts;
+    Ok(search)
 }
 
 /// The robust scoring `--robust-draws` and `--robust-latency` ask for (`None`: nominal).

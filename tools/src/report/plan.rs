@@ -349,7 +349,7 @@ pub(super) fn plan_of(args: &ReportPaperArgs, recorded: Option<String>) -> CmdRe
             .iter()
             .filter_map(|job| match job.attack {
                 Attack::ZeroOne { threat, tau, search } => {
-                    Some((job.key.clone(), strongest_search(&plan, job, threat, tau, search).flags()))
+                    Some((job.key.clone(), crate::strongest::flags(&strongest_search(&plan, job, threat, tau, search))))
                 }
                 Attack::Baseline(_) => None,
             })
