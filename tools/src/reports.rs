@@ -99,3 +99,34 @@ pub struct MeasuredReport {
     pub source: String,
     pub window_us: f64,
 }
+
+/// `zo rollout --json`: one bare episode, step by step.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RolloutReport {
+    /// ΔT, the control period in seconds.
+    pub control_period_s: f64,
+    /// Integrator steps that diverged (MuJoCo's warnings), 0 on a healthy episode.
+    pub divergences: u64,
+    /// Each step's held duration (s).
+    pub durations: Vec<f64>,
+    pub env: String,
+    /// Each step's actuation instant t_i (s).
+    pub instants: Vec<f64>,
+    /// The libmujoco version the episode ran on.
+    pub mujoco: String,
+    /// The observation each step started from.
+    pub observations: Vec<Vec<f64>>,
+    pub protocol: String,
+    /// The initial joint state.
+    pub qpos0: Vec<f64>,
+    pub qvel0: Vec<f64>,
+    pub rewards: Vec<f64>,
+    /// The reset seed (none for an episode started from a given state).
+    pub seed: Option<u64>,
+    pub steps: usize,
+    pub terminated: bool,
+    /// How held durations were integrated (exact or scaled).
+    pub timing: String,
+    pub total_reward: f64,
+}

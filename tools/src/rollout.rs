@@ -8,7 +8,6 @@ use controller::{ActionSequence, BundlePolicy, Policy};
 use plant_sim::{AnyPlant, EpisodeKind, InitialState, Plant, Termination, random_actions, rollout_until};
 use schedules::protocol::{PAPER_PERIOD, PAPER_TAU, Protocol};
 use schedules::timing::{ControlPeriod, Integration};
-use serde_json::json;
 
 use crate::cli::RolloutArgs;
 use crate::failure::{Classify, CmdResult, bad_input};
@@ -135,25 +134,25 @@ fn print_episode(
     simulated_s: f64,
 ) {
     if args.json {
-        let out = json!({
-            "env": episode.env,
-            "steps": episode.steps,
-            "terminated": episode.terminated,
-            "total_reward": episode.total_reward,
-            "rewards": episode.rewards,
-            "observations": episode.observations,
-            "qpos0": episode.initial_state.qpos,
-            "qvel0": episode.initial_state.qvel,
-            "timing": timing.to_string(),
-            "protocol": args.protocol.as_str(),
-            "control_period_s": period.dt(),
-            "instants": episode.instants,
-            "durations": episode.durations,
-            "seed": args.seed,
-            "divergences": episode.divergences,
-            "mujoco": plant_sim::mujoco_version(),
-        });
-        say!("{out}");
+        let out = crate::reports::RolloutReport {
+            control_period_s: period.dt(),
+            divergences: episode.divergences,
+            durations: episode.durations.clone(),
+            env: episode.env.into(),
+            instants: episode.instants.clone(),
+            mujoco: plant_sim::mujoco_version().into(),
+            observations: episode.observations.clone(),
+            protocol: args.protocol.as_str().into(),
+            qpos0: episode.initial_state.qpos.clone(),
+            qvel0: episode.initial_state.qvel.clone(),
+            rewards: episode.rewards.clone(),
+            seed: args.seed,
+            steps: episode.steps,
+            terminated: episode.terminated,
+            timing: timing.to_string(),
+            total_reward: episode.total_reward,
+        };
+        say!("{}", serde_json::to_string(&out).expect("a report serializes"));
     } else {
         let start = match (&args.init, args.seed) {
             (Some(p), _) => format!("state from {}", p.display()),

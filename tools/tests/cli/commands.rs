@@ -7,6 +7,7 @@ use std::process::{Command, Output};
 use crate::common::zo;
 use serde_json::{Value, json};
 use zo_tests::{floats, gym_reference, reference_python_or_skip, scratch_dir};
+use zo_tools::reports::RolloutReport;
 
 fn write(dir: &Path, name: &str, content: &str) -> PathBuf {
     let p = dir.join(name);
@@ -35,40 +36,33 @@ fn rollout_json_matches_gymnasium_for_every_env() {
         let actions: Vec<Vec<f64>> =
             (0..120).map(|i| (0..*act_dim).map(|j| 0.4 * ((i * (j + 1)) as f64 * 0.1).sin()).collect()).collect();
         let path = write(&dir, &format!("actions{k}.json"), &serde_json::to_string(&actions).unwrap());
-        let out = json_of(&zo(&[
-            "rollout",
-            "--env",
-            env,
-            "--seed",
-            &k.to_string(),
-            "--actions",
-            path.to_str().unwrap(),
-            "--json",
-        ]));
-        assert_eq!(out["env"], *env);
-        assert_eq!(out["observations"].as_array().unwrap().len(), out["steps"].as_u64().unwrap() as usize + 1);
-        cases.push(json!({"env": env, "qpos": out["qpos0"], "qvel": out["qvel0"], "actions": actions}));
+        let printed =
+            zo(&["rollout", "--env", env, "--seed", &k.to_string(), "--actions", path.to_str().unwrap(), "--json"]);
+        json_of(&printed);
+        // The typed report reads every field back, to the very bytes printed.
+        let out: RolloutReport = serde_json::from_slice(&printed.stdout).expect("rollout --json is a RolloutReport");
+        assert_eq!(serde_json::to_string(&out).unwrap(), String::from_utf8_lossy(&printed.stdout).trim_end());
+        assert_eq!(out.env, *env);
+        assert_eq!(out.observations.len(), out.steps + 1);
+        cases.push(json!({"env": env, "qpos": out.qpos0, "qvel": out.qvel0, "actions": actions}));
         ours.push(out);
     }
     let reference = gym_reference(&python, "cli_rollout_reference", &json!(cases));
     for (out, want) in ours.iter().zip(&reference) {
-        let env = out["env"].as_str().unwrap();
+        let env = &out.env;
         let want_steps = want["rewards"].as_array().unwrap().len();
-        assert_eq!(out["steps"].as_u64().unwrap() as usize, want_steps, "{env}: episode length");
-        assert_eq!(
-            out["terminated"].as_bool().unwrap(),
-            *want["terminated"].as_array().unwrap().last().unwrap() == true
-        );
-        for (a, b) in floats(&out["rewards"]).iter().zip(floats(&want["rewards"])) {
+        assert_eq!(out.steps, want_steps, "{env}: episode length");
+        assert_eq!(out.terminated, *want["terminated"].as_array().unwrap().last().unwrap() == true);
+        for (a, b) in out.rewards.iter().zip(floats(&want["rewards"])) {
             assert!((a - b).abs() <= 1e-9, "{env}: reward {a} vs {b}");
         }
-        for (ra, rb) in out["observations"].as_array().unwrap().iter().zip(want["observations"].as_array().unwrap()) {
-            for (a, b) in floats(ra).iter().zip(floats(rb)) {
+        for (ra, rb) in out.observations.iter().zip(want["observations"].as_array().unwrap()) {
+            for (a, b) in ra.iter().zip(floats(rb)) {
                 assert!((a - b).abs() <= 1e-9, "{env}: observation {a} vs {b}");
             }
         }
-        let total: f64 = floats(&out["rewards"]).iter().sum();
-        assert!((total - out["total_reward"].as_f64().unwrap()).abs() < 1e-9);
+        let total: f64 = out.rewards.iter().sum();
+        assert!((total - out.total_reward).abs() < 1e-9);
     }
 }
 
