@@ -551,3 +551,37 @@ fn hopper_obs_rows_screen_their_objective_and_older_records_resume_to_the_same_r
     let out = quick(&atla, &old, &[&only[..], &["--resume"]].concat());
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
 }
+
+/// The committed budget-200 record (`docs/results/paper`, complete) regenerates its report
+/// byte for byte: a change to the renderer or the verdicts shows here, not months later in
+/// a stale committed file. Resumed in a copy, so the record itself is never touched.
+#[test]
+fn the_committed_budget_200_report_regenerates_byte_for_byte() {
+    let Some(atla) = atla_dir_or_skip("the_committed_budget_200_report_regenerates_byte_for_byte") else {
+        return;
+    };
+    let record = zo_tests::repo_root().join("docs/results/paper");
+    let copy = scratch_dir("report_budget_200");
+    for entry in std::fs::read_dir(&record).unwrap() {
+        let path = entry.unwrap().path();
+        std::fs::copy(&path, copy.join(path.file_name().unwrap())).unwrap();
+    }
+    let args = ["report", "paper", "--budget", "200", "--protocols", "design,paper", "--resume"];
+    let out = zo(&[&args[..], &["--atla", atla.to_str().unwrap(), "--out", copy.to_str().unwrap()]].concat());
+    ok(&out);
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("0 episodes to run"),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for entry in std::fs::read_dir(&record).unwrap() {
+        let name = entry.unwrap().file_name();
+        let (committed, regenerated) =
+            (std::fs::read(record.join(&name)).unwrap(), std::fs::read(copy.join(&name)).unwrap());
+        assert!(
+            committed == regenerated,
+            "{}: the regenerated file differs from the committed one",
+            name.to_string_lossy()
+        );
+    }
+}
