@@ -13,6 +13,7 @@ use crate::failure::{Classify, CmdResult, bad_input};
 use runs::{PlanRecord, SETTINGS_FORMAT, Settings};
 
 use super::*;
+use crate::strongest::SearchRecord;
 
 /// What one report covers.
 #[derive(Debug)]
@@ -349,7 +350,7 @@ pub(super) fn plan_of(args: &ReportPaperArgs, recorded: Option<String>) -> CmdRe
             .iter()
             .filter_map(|job| match job.attack {
                 Attack::ZeroOne { threat, tau, search } => {
-                    Some((job.key.clone(), crate::strongest::flags(&strongest_search(&plan, job, threat, tau, search))))
+                    Some((job.key.clone(), SearchRecord::of(&strongest_search(&plan, job, threat, tau, search))))
                 }
                 Attack::Baseline(_) => None,
             })

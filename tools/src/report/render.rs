@@ -17,7 +17,7 @@ use crate::chart::{self, Chart};
 use schedules::protocol::Protocol;
 
 /// How the Zero-One rows search: the legacy report's one configuration, or the strongest's
-/// per env and threat (each row's flags are in settings.json).
+/// per env and threat (each row's settings are in settings.json).
 fn search_description(plan: &Plan, jobs: &[Job]) -> String {
     let st = &plan.settings;
     let Some(legacy) = &plan.legacy else {
@@ -46,8 +46,8 @@ fn search_description(plan: &Plan, jobs: &[Job]) -> String {
         }
         return format!(
             "Zero-One search: each row runs `zo optimize`'s defaults for its env, threat and protocol, the \
-             strongest configuration measured (`docs/results/strength`; every row's `zo optimize` flags are in \
-             [`settings.json`](settings.json)), budget {} rollouts per partition, τ = {}, directional PGD (2 \
+             strongest configuration measured (`docs/results/strength`; every row's settings are in \
+             [`settings.json`](settings.json), as `zo optimize` runs them), budget {} rollouts per partition, τ = {}, directional PGD (2 \
              iterations, step ε), CEM with the authors' tunables and a population of at least 40:\n\n\
              | protocol | env | threat | optimizer × batch | objective | look-ahead | time prior |\n\
              |---|---|---|---|---|---|---|\n{}",

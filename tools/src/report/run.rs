@@ -19,6 +19,7 @@ use crate::progress::Progress;
 use runs::{Run, Runs, Settings};
 
 use super::*;
+use crate::strongest::SearchRecord;
 
 /// Refuses a release that lacks a checkpoint some row needs (before anything runs).
 pub(super) fn check_release(atla: &Path, jobs: &[Job]) -> CmdResult {
@@ -73,8 +74,7 @@ pub(super) fn open_record(out: &Path, plan: &mut Plan, resume: bool) -> CmdResul
             {
                 let env = plant_sim::EnvRef::Builtin(job.env);
                 let first = adversary::strongest::screen_candidates(job.protocol, &env, threat)[0];
-                let auto = format!("--objective {}", adversary::strongest::AUTO);
-                if *was == now.replace(&auto, &format!("--objective {first}")) {
+                if *was == (SearchRecord { objective: first.into(), ..now.clone() }) {
                     old.attacks.insert(job.key.clone(), now.clone());
                 }
             }
@@ -170,12 +170,12 @@ pub(super) fn run_missing(
 
 /// A run of a row that screens its objective, recorded before the screen existed.
 pub(super) fn unscreened(plan: &Plan, job: &Job, run: &Run) -> bool {
-    run.screen.is_none() && plan.settings.attacks.get(&job.key).is_some_and(|flags| screens_objective(flags))
+    run.screen.is_none() && plan.settings.attacks.get(&job.key).is_some_and(screens_objective)
 }
 
 /// Whether a row's `zo optimize` flags choose the objective per victim.
-pub(super) fn screens_objective(flags: &str) -> bool {
-    flags.contains(&format!("--objective {}", adversary::strongest::AUTO))
+pub(super) fn screens_objective(row: &SearchRecord) -> bool {
+    row.objective == adversary::strongest::AUTO
 }
 
 pub(super) fn clock(seconds: f64) -> String {

@@ -9,6 +9,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, bail};
 use serde::{Deserialize, Serialize};
 
+use crate::strongest::SearchRecord;
+
 pub const SETTINGS_FORMAT: &str = "zo-report-paper/1";
 
 /// Everything a report's episodes depend on besides the networks themselves (those are
@@ -51,11 +53,29 @@ pub struct Settings {
     /// legacy records from before the prior existed read as "none".
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub time_prior: Option<String>,
-    /// Each Zero-One row's search as the `zo optimize` flags that run it (with `--env`,
-    /// `--policy`, `--seed`, `--steps`), by row key; the strongest attack only.
-    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
-    pub attacks: BTreeMap<String, String>,
+    /// Each Zero-One row's search, typed, by row key; the strongest attack only. Records
+    /// written before kept each as the `zo optimize` flags that run it: read either way,
+    /// written typed.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty", deserialize_with = "typed_or_flags")]
+    pub attacks: BTreeMap<String, SearchRecord>,
     pub tool: String,
+}
+
+/// A row's search as written now (an object) or before (its flag text, read for the row
+/// key's env).
+fn typed_or_flags<'de, D: serde::Deserializer<'de>>(d: D) -> Result<BTreeMap<String, SearchRecord>, D::Error> {
+    let stored = BTreeMap::<String, serde_json::Value>::deserialize(d)?;
+    let read = |key: &str, value: serde_json::Value| -> Result<SearchRecord, String> {
+        match value {
+            serde_json::Value::String(flags) => {
+                let name = key.trim_start_matches("paper:").split('/').next().unwrap_or_default();
+                let env: plant_sim::EnvId = name.parse().map_err(|e| format!("row {key}: {e}"))?;
+                SearchRecord::from_flags(&env.into(), &flags).map_err(|e| format!("row {key}: {e}"))
+            }
+            other => serde_json::from_value(other).map_err(|e| format!("row {key}: {e}")),
+        }
+    };
+    stored.into_iter().map(|(k, v)| read(&k, v).map(|r| (k, r)).map_err(serde::de::Error::custom)).collect()
 }
 
 pub const STRONGEST: &str = "strongest";
@@ -88,9 +108,9 @@ impl Settings {
         if let Some(k) = keys.into_iter().find(|k| a.get(*k) != b.get(*k)) {
             return Some(format!("{k} was {}, this run asks {}", shown(a.get(k)), shown(b.get(k))));
         }
-        self.attacks.iter().find_map(|(row, flags)| match other.attacks.get(row) {
-            Some(theirs) if theirs != flags => {
-                Some(format!("the attack of {row} was `{flags}`, this run asks `{theirs}`"))
+        self.attacks.iter().find_map(|(row, ours)| match other.attacks.get(row) {
+            Some(theirs) if theirs != ours => {
+                Some(format!("the attack of {row} was `{}`, this run asks `{}`", ours.flags(), theirs.flags()))
             }
             _ => None,
         })

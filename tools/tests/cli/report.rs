@@ -10,6 +10,7 @@ use std::process::{Command, Output};
 use crate::common::zo;
 use serde_json::Value;
 use zo_tests::{atla_dir_or_skip, scratch_dir, skip};
+use zo_tools::strongest::SearchRecord;
 
 fn quick(atla: &Path, out: &Path, extra: &[&str]) -> Output {
     let mut args = vec!["report", "paper", "--quick", "--atla", atla.to_str().unwrap(), "--out", out.to_str().unwrap()];
@@ -195,7 +196,9 @@ fn quick_report_rows_are_zo_optimize_with_its_defaults() {
     for ((column, threat), protocol) in rows.iter().flat_map(|r| [(*r, "design"), (*r, "paper")]) {
         let prefix = if protocol == "paper" { "paper:" } else { "" };
         let key = format!("{prefix}HalfCheetah-v4/Nominal/{column}");
-        let flags: Vec<&str> = attacks[&key].as_str().unwrap().split_whitespace().collect();
+        let row: SearchRecord = serde_json::from_value(attacks[&key].clone()).expect("a typed row");
+        let text = row.flags();
+        let flags: Vec<&str> = text.split_whitespace().collect();
         assert!(flags.windows(2).any(|w| w == ["--threat", threat]), "{key}: {flags:?}");
         let schedule = dir.join(format!("{column}.json"));
         let base = ["optimize", "--env", "HalfCheetah-v4", "--policy", policy.to_str().unwrap(), "--seed", "1"];
@@ -464,13 +467,14 @@ fn hopper_obs_rows_screen_their_objective_and_older_records_resume_to_the_same_r
     let settings = std::fs::read_to_string(dir.join("settings.json")).unwrap();
     let parsed: Value = serde_json::from_str(&settings).unwrap();
     let attacks = parsed["attacks"].as_object().unwrap();
-    let first = "--objective reward+failure+margin";
+    let row = |key: String| -> SearchRecord { serde_json::from_value(attacks[&key].clone()).expect("a typed row") };
+    let first = "reward+failure+margin";
     for network in NETWORKS {
-        let obs = attacks[&format!("Hopper-v4/{network}/zero_one_obs")].as_str().unwrap();
-        assert!(obs.contains("--objective auto"), "{network}: {obs}");
+        let obs = row(format!("Hopper-v4/{network}/zero_one_obs"));
+        assert_eq!(obs.objective, "auto", "{network}: {obs:?}");
         for column in ["zero_one_time", "zero_one_combined"] {
-            let flags = attacks[&format!("Hopper-v4/{network}/{column}")].as_str().unwrap();
-            assert!(flags.contains(first), "{network} {column}: {flags}");
+            let other = row(format!("Hopper-v4/{network}/{column}"));
+            assert!(other.objective.starts_with(first), "{network} {column}: {other:?}");
         }
     }
     let lines: Vec<Value> = std::fs::read_to_string(dir.join("runs.jsonl"))
@@ -514,10 +518,19 @@ fn hopper_obs_rows_screen_their_objective_and_older_records_resume_to_the_same_r
         assert_eq!(written["header"]["search"]["screen"], r["screen"]);
     }
 
-    // The same record as it was before the screen: the first candidate's episodes, no screen.
+    // The same record as it was before the screen, and in the form records were written in
+    // then (each row's flags as text): the first candidate's episodes, no screen.
     let old = scratch_dir("report_screen_old");
     std::fs::create_dir_all(&old).unwrap();
-    std::fs::write(old.join("settings.json"), settings.replace("--objective auto", first)).unwrap();
+    let mut as_flags = parsed.clone();
+    for value in as_flags["attacks"].as_object_mut().unwrap().values_mut() {
+        let mut row: SearchRecord = serde_json::from_value(value.clone()).unwrap();
+        if row.objective == "auto" {
+            row.objective = first.into();
+        }
+        *value = Value::String(row.flags());
+    }
+    std::fs::write(old.join("settings.json"), serde_json::to_string_pretty(&as_flags).unwrap()).unwrap();
     std::fs::copy(dir.join("plan.json"), old.join("plan.json")).unwrap();
     let before: String = lines
         .iter()
@@ -544,9 +557,10 @@ fn hopper_obs_rows_screen_their_objective_and_older_records_resume_to_the_same_r
         assert_eq!((t.to_bits(), s), (total.to_bits(), steps), "{key:?}");
     }
     let now: Value = serde_json::from_str(&std::fs::read_to_string(old.join("settings.json")).unwrap()).unwrap();
-    assert_eq!(now["attacks"], parsed["attacks"], "the resumed record's flags are the screened ones");
+    assert_eq!(now["attacks"], parsed["attacks"], "the resumed record is written typed, with the screened rows");
     // Another change of a row's attack is still refused.
-    let tampered = settings.replace("--objective auto", "--objective reward");
+    let tampered = settings.replace("\"objective\": \"auto\"", "\"objective\": \"reward\"");
+    assert_ne!(tampered, settings);
     std::fs::write(old.join("settings.json"), tampered).unwrap();
     let out = quick(&atla, &old, &[&only[..], &["--resume"]].concat());
     assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
