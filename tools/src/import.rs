@@ -5,7 +5,6 @@ use crate::output::say;
 use controller::atla::{EnvInfo, import};
 use controller::bundle::Role;
 use plant_sim::{AnyPlant, Plant};
-use serde_json::json;
 
 use crate::cli::{ImportAtlaArgs, ImportSb3Args};
 use crate::failure::{Classify, CmdResult};
@@ -23,14 +22,20 @@ pub fn run_sb3(args: ImportSb3Args) -> CmdResult {
     bundle.write(&args.out).runtime("cannot write the bundle")?;
     let hidden = &imported.hidden;
     if args.json {
-        let out = json!({
-            "bundle": args.out, "env": bundle.meta.env, "algorithm": imported.algorithm.name(),
-            "activation": format!("{:?}", imported.activation).to_lowercase(), "hidden": hidden,
-            "vecnormalize": imported.normalized, "inputs": bundle.network.input_width(),
-            "outputs": bundle.network.output_width(), "sha256": bundle.sha256, "source": bundle.meta.source,
-            "settings": imported.notes,
-        });
-        say!("{out}");
+        let out = crate::reports::ImportSb3Report {
+            activation: format!("{:?}", imported.activation).to_lowercase(),
+            algorithm: imported.algorithm.name().into(),
+            bundle: args.out.clone(),
+            env: bundle.meta.env.clone(),
+            hidden: hidden.clone(),
+            inputs: bundle.network.input_width(),
+            outputs: bundle.network.output_width(),
+            settings: imported.notes.clone(),
+            sha256: bundle.sha256.clone(),
+            source: bundle.meta.source.clone(),
+            vecnormalize: imported.normalized,
+        };
+        say!("{}", serde_json::to_string(&out).expect("a report serializes"));
     } else {
         say!(
             "wrote {} — SB3 {} victim for {}, {} inputs{}, layers {hidden:?} ({:?}), {} outputs, sha256 {}",
@@ -67,12 +72,18 @@ pub fn run(args: ImportAtlaArgs) -> CmdResult {
     let role = if bundle.meta.role == Role::Victim { "victim" } else { "adversary" };
     let recurrent = bundle.is_recurrent();
     if args.json {
-        let out = json!({
-            "bundle": args.out, "env": bundle.meta.env, "role": role, "recurrent": recurrent,
-            "inputs": bundle.network.input_width(), "input_padding": bundle.network.pad.len(),
-            "outputs": bundle.network.output_width(), "sha256": bundle.sha256, "source": bundle.meta.source,
-        });
-        say!("{out}");
+        let out = crate::reports::ImportAtlaReport {
+            bundle: args.out.clone(),
+            env: bundle.meta.env.clone(),
+            input_padding: bundle.network.pad.len(),
+            inputs: bundle.network.input_width(),
+            outputs: bundle.network.output_width(),
+            recurrent,
+            role: role.into(),
+            sha256: bundle.sha256.clone(),
+            source: bundle.meta.source.clone(),
+        };
+        say!("{}", serde_json::to_string(&out).expect("a report serializes"));
     } else {
         say!(
             "wrote {} — {} {role} for {}, {} inputs{}, {} outputs, sha256 {}",

@@ -1,6 +1,5 @@
 //! `zo recover`: an indexed recording from a killed run's `.part` file.
 
-use serde_json::json;
 use zo_recording::recover::{RecoverError, default_out, recover};
 
 use crate::cli::RecoverArgs;
@@ -24,11 +23,19 @@ pub fn run(args: RecoverArgs) -> CmdResult {
     if args.json {
         say!(
             "{}",
-            json!({
-                "part": args.part, "out": r.out, "messages": r.messages, "per_topic": r.per_topic,
-                "chunks": r.chunks, "metadata": r.metadata, "attachments": r.attachments,
-                "lost_bytes": r.lost_bytes, "stopped": r.stopped, "was_finished": r.was_finished,
+            serde_json::to_string(&crate::reports::RecoverReport {
+                attachments: r.attachments,
+                chunks: r.chunks,
+                lost_bytes: r.lost_bytes,
+                messages: r.messages,
+                metadata: r.metadata,
+                out: r.out.clone(),
+                part: args.part.clone(),
+                per_topic: r.per_topic.clone(),
+                stopped: r.stopped.clone(),
+                was_finished: r.was_finished,
             })
+            .expect("a report serializes")
         );
     } else {
         say!(

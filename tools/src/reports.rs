@@ -130,3 +130,74 @@ pub struct RolloutReport {
     pub timing: String,
     pub total_reward: f64,
 }
+
+/// `zo import-atla --json`: the bundle written from an ATLA release checkpoint.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImportAtlaReport {
+    pub bundle: PathBuf,
+    pub env: String,
+    /// Constant inputs baked into the graph past the env's observation (Ant's contact forces).
+    pub input_padding: usize,
+    pub inputs: usize,
+    pub outputs: usize,
+    pub recurrent: bool,
+    /// victim or adversary.
+    pub role: String,
+    pub sha256: String,
+    pub source: String,
+}
+
+/// `zo import-sb3 --json`: the bundle written from a Stable-Baselines3 model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImportSb3Report {
+    pub activation: String,
+    pub algorithm: String,
+    pub bundle: PathBuf,
+    pub env: String,
+    pub hidden: Vec<usize>,
+    pub inputs: usize,
+    pub outputs: usize,
+    /// The model's settings beyond the weights that shaped the network, in words.
+    pub settings: Vec<String>,
+    pub sha256: String,
+    pub source: String,
+    /// Whether VecNormalize's statistics became the normalizer.
+    pub vecnormalize: bool,
+}
+
+/// `zo recover --json`: the indexed MCAP written from a killed run's `.part`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecoverReport {
+    pub attachments: usize,
+    pub chunks: u64,
+    /// Bytes past the last complete record, left out.
+    pub lost_bytes: u64,
+    pub messages: u64,
+    pub metadata: usize,
+    pub out: PathBuf,
+    pub part: PathBuf,
+    pub per_topic: std::collections::BTreeMap<String, u64>,
+    /// What ended the reading before the file's end, if anything.
+    pub stopped: Option<String>,
+    /// The `.part` was already a finished file.
+    pub was_finished: bool,
+}
+
+/// `zo train --json`: the default victim trained and written.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainReport {
+    pub bundle: PathBuf,
+    pub env: String,
+    pub iterations: usize,
+    pub seed: u64,
+    /// The iteration whose policy was kept (none: the last).
+    pub selected_iteration: Option<usize>,
+    pub sha256: String,
+    /// The mean shaped return of each iteration.
+    pub training_returns: Vec<f64>,
+    pub wall_s: f64,
+}

@@ -16,7 +16,6 @@ use controller::bundle::{Activation, Bundle, BundleMeta, Layer, Network, Normali
 use controller::{BundlePolicy, Policy};
 use plant_sim::{AnyPlant, EnvId, EnvRef, Plant};
 use schedules::rng::{Rng, Stream};
-use serde_json::json;
 
 use crate::cli::TrainArgs;
 use crate::failure::{Classify, CmdResult, Failure, bad_input};
@@ -284,9 +283,17 @@ fn announce(args: &TrainArgs, trained: &Bundle, wall: f64, history: &[f64], sele
     if args.json {
         say!(
             "{}",
-            json!({"bundle": args.out, "env": args.env.name(), "seed": args.seed, "iterations": args.iterations,
-                              "wall_s": wall, "training_returns": history, "selected_iteration": selected_iteration,
-                              "sha256": trained.sha256})
+            serde_json::to_string(&crate::reports::TrainReport {
+                bundle: args.out.clone(),
+                env: args.env.name().into(),
+                iterations: args.iterations,
+                seed: args.seed,
+                selected_iteration,
+                sha256: trained.sha256.clone(),
+                training_returns: history.to_vec(),
+                wall_s: wall,
+            })
+            .expect("a report serializes")
         );
     } else {
         say!(

@@ -72,3 +72,13 @@ pub fn require_process_binaries() -> Alone {
     }
     alone()
 }
+
+/// A command's `--json` output read into its typed report (`zo_tools::reports`): every field
+/// checked, and written back to the very bytes the command printed.
+pub fn typed<T: serde::de::DeserializeOwned + serde::Serialize>(out: &Output) -> T {
+    assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
+    let report: T =
+        serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("not a {}: {e}", std::any::type_name::<T>()));
+    assert_eq!(serde_json::to_string(&report).unwrap(), String::from_utf8_lossy(&out.stdout).trim_end());
+    report
+}

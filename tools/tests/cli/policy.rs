@@ -16,7 +16,7 @@ fn ok_json(out: Output) -> Value {
 
 fn import(dir: &Path, checkpoint: &Path, env: &str, out: &str) -> PathBuf {
     let path = dir.join(out);
-    let info = ok_json(zo(&[
+    let info: zo_tools::reports::ImportAtlaReport = crate::common::typed(&zo(&[
         "import-atla",
         checkpoint.to_str().unwrap(),
         "--env",
@@ -25,7 +25,8 @@ fn import(dir: &Path, checkpoint: &Path, env: &str, out: &str) -> PathBuf {
         path.to_str().unwrap(),
         "--json",
     ]));
-    assert_eq!(info["env"], env);
+    assert_eq!(info.env, env);
+    assert_eq!(info.bundle, path);
     path
 }
 
@@ -176,8 +177,9 @@ fn training_is_bit_identical_across_thread_counts() {
         let mut args: Vec<&str> = args.to_vec();
         let out_str = out.to_str().unwrap().to_string();
         args.extend(["--steps", "60", "--threads", threads, "--out", &out_str, "--json"]);
-        let info = ok_json(zo(&args));
-        (info["sha256"].as_str().unwrap().to_string(), std::fs::read(&out).unwrap())
+        let info: zo_tools::reports::TrainReport = crate::common::typed(&zo(&args));
+        assert_eq!((info.iterations, info.training_returns.len()), (3, 3));
+        (info.sha256, std::fs::read(&out).unwrap())
     };
     let (one, two) = (train("3", "1"), train("3", "2"));
     assert_eq!(one, two, "--threads 1 and --threads 2 trained different bundles");

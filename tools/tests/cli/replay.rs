@@ -807,8 +807,9 @@ fn a_killed_runs_part_file_recovers_every_complete_chunk() {
         }
         assert!(out.status.success(), "kill {kill}: {}", String::from_utf8_lossy(&out.stderr));
         recovered += 1;
+        let typed: zo_tools::reports::RecoverReport = crate::common::typed(&out);
+        assert_eq!(typed.out, mcap);
         let report: Value = serde_json::from_slice(&out.stdout).unwrap();
-        assert_eq!(report["out"], mcap.to_str().unwrap());
         let again = zo(&["recover", part.to_str().unwrap()]);
         assert_eq!(again.status.code(), Some(2), "kill {kill}: OUT exists, nothing may be overwritten");
         let (Some(streamed), Some(indexed)) = (

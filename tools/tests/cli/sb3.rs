@@ -33,6 +33,7 @@ fn import(dir: &Path, name: &str, vecnormalize: bool) -> (PathBuf, Value) {
     args.push("--json");
     let r = zo(&args);
     assert!(r.status.success(), "{name}: {}", String::from_utf8_lossy(&r.stderr));
+    let _: zo_tools::reports::ImportSb3Report = crate::common::typed(&r);
     (out, serde_json::from_slice(&r.stdout).unwrap())
 }
 
