@@ -12,6 +12,7 @@
 pub mod disk;
 pub mod live;
 pub mod messages;
+mod packed;
 pub mod recorder;
 pub mod recover;
 pub mod scene;

@@ -3,6 +3,7 @@
 //! so on: the derive names a message's package after it). Field names are the ones the
 //! Foxglove layout's message paths use (`/plant/state.reward`).
 
+pub use crate::packed::Packed;
 use foxglove::Encode;
 
 /// `/adversary/request`: the instant the adversary asked the plant for.
@@ -23,7 +24,7 @@ pub struct PlantState {
     pub reward: f64,
     pub terminated: bool,
     pub deadline_miss: bool,
-    pub observation: Vec<f64>,
+    pub observation: Packed,
     /// Absent before the first hop.
     pub hop_latency_us: Option<f64>,
     /// Absent where no action arrived.
@@ -35,8 +36,8 @@ pub struct PlantState {
 #[derive(Debug, Clone, PartialEq, Encode)]
 pub struct Observation {
     pub seq: u64,
-    pub z: Vec<f64>,
-    pub delta: Vec<f64>,
+    pub z: Packed,
+    pub delta: Packed,
     pub delta_inf_norm: f64,
 }
 
@@ -44,7 +45,7 @@ pub struct Observation {
 #[derive(Debug, Clone, PartialEq, Encode)]
 pub struct Action {
     pub seq: u64,
-    pub action: Vec<f64>,
+    pub action: Packed,
     pub compute_latency_us: f64,
 }
 

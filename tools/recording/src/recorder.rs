@@ -24,7 +24,7 @@ use schedules::ipc::{
 
 use crate::disk::QueuedFile;
 use crate::live::LiveServer;
-use crate::messages;
+use crate::messages::{self, Packed};
 use crate::scene;
 
 /// Everything the recorder needs besides the bus.
@@ -228,7 +228,8 @@ impl Streams<'_> {
                 if o.stop == 0 {
                     let (z, delta) = (o.perturbed()?.to_vec(), o.perturbation()?.to_vec());
                     let delta_inf_norm = delta.iter().fold(0.0f64, |m, d| m.max(d.abs()));
-                    let message = messages::Observation { seq: o.seq, z, delta, delta_inf_norm };
+                    let message =
+                        messages::Observation { seq: o.seq, z: Packed(z), delta: Packed(delta), delta_inf_norm };
                     self.clock.log(&self.ch.observation, &message);
                 }
             }
@@ -236,7 +237,7 @@ impl Streams<'_> {
         while let Some(a) = inboxes.actions.try_recv()? {
             any = true;
             let compute_latency_us = a.sent_ns.saturating_sub(a.release_ns) as f64 / 1e3;
-            let action = messages::Action { seq: a.seq, action: a.values()?.to_vec(), compute_latency_us };
+            let action = messages::Action { seq: a.seq, action: Packed(a.values()?.to_vec()), compute_latency_us };
             self.clock.log(&self.ch.action, &action);
         }
         while let Some(p) = inboxes.poses.try_recv()? {
@@ -287,7 +288,7 @@ impl Streams<'_> {
             reward: s.reward,
             terminated: s.terminated != 0,
             deadline_miss: s.missed != 0,
-            observation: s.observation()?.to_vec(),
+            observation: Packed(s.observation()?.to_vec()),
             hop_latency_us: us(s.hop_ns),
             actuation_error_us: us(s.actuation_error_ns),
             publish_lateness_us: s.lateness_ns as f64 / 1e3,

@@ -65,7 +65,7 @@ mod tests {
             reward: 1.25,
             terminated: false,
             deadline_miss: true,
-            observation: vec![1.0, -2.0, 3.5],
+            observation: crate::messages::Packed(vec![1.0, -2.0, 3.5]),
             hop_latency_us: Some(7.0),
             actuation_error_us: Some(123.5),
             publish_lateness_us: 9.0,
