@@ -141,12 +141,12 @@ pub fn run(args: ReplayArgs) -> CmdResult {
 pub fn run_loop(mut run: LoopRun) -> CmdResult {
     let Finished { summary, counts, kept } = execute(&mut run)?;
     if run.json {
-        let out = ReplayReport {
-            run: &summary,
+        let out = crate::reports::ReplayReport {
+            run: summary.clone(),
             clean_reward: kept.map(|k| k.clean),
             damage_kept: kept.and_then(|k| k.fraction),
-            mcap: run.real_time.mcap.as_deref(),
-            mcap_messages: counts.as_ref(),
+            mcap: run.real_time.mcap.clone(),
+            mcap_messages: counts.clone(),
         };
         say!("{}", serde_json::to_string(&out).expect("the report serializes"));
     } else {
@@ -349,19 +349,6 @@ fn start_recorder(
         return Err(Failure::Runtime(err.context("cannot start the recorder")));
     }
     Ok(Some(handle))
-}
-
-/// What `zo replay --json` prints: the adversary's summary and the recording's counts.
-#[derive(serde::Serialize)]
-struct ReplayReport<'a> {
-    #[serde(flatten)]
-    run: &'a RunSummary,
-    /// The victim's clean total from the schedule's initial state (absent for a user's
-    /// controller), and the share of the offline record's damage the run kept.
-    clean_reward: Option<f64>,
-    damage_kept: Option<f64>,
-    mcap: Option<&'a Path>,
-    mcap_messages: Option<&'a zo_recording::Counts>,
 }
 
 fn print_summary(args: &LoopRun, s: &RunSummary, counts: Option<&zo_recording::Counts>) {

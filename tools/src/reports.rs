@@ -201,3 +201,19 @@ pub struct TrainReport {
     pub training_returns: Vec<f64>,
     pub wall_s: f64,
 }
+
+/// `zo replay --json` and `zo live --json`: the adversary process's summary of the run, and
+/// what zo adds to it. (The summary's fields sit beside the others, so serde cannot refuse
+/// unknown ones here; the tests read it back to the very bytes printed instead.)
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReplayReport {
+    #[serde(flatten)]
+    pub run: schedules::summary::RunSummary,
+    /// The victim's clean total from the schedule's initial state (absent for a user's
+    /// controller), and the share of the offline record's damage the run kept.
+    pub clean_reward: Option<f64>,
+    pub damage_kept: Option<f64>,
+    /// The recording written, and its messages per topic.
+    pub mcap: Option<PathBuf>,
+    pub mcap_messages: Option<std::collections::BTreeMap<String, u64>>,
+}

@@ -27,9 +27,15 @@ fn read_mcap(test: &str, path: &Path, partial: bool) -> Option<Value> {
 }
 
 /// The replay tests measure real-time behaviour and start SCHED_FIFO processes: one at a time.
+/// A replay's or a live run's `--json`, checked as its typed report (read back to the very
+/// bytes printed), as a value.
 fn json_of(out: &Output) -> Value {
     assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).expect("one JSON object")
+    let value: Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    if value.get("total_reward").is_some() && value.get("mode").is_some() {
+        let _: zo_tools::reports::ReplayReport = crate::common::typed(out);
+    }
+    value
 }
 
 fn schedule(dir: &Path, threat: &str, steps: usize) -> (PathBuf, f64) {
