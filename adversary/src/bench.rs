@@ -6,14 +6,14 @@ use std::time::Duration;
 use controller::BundlePolicy;
 use plant_sim::bench::bare_physics_seconds;
 use plant_sim::{AnyPlant, EnvRef, InitialState};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::objective::Reward;
 use crate::replay::replay;
 use crate::search::{AttackConfig, AttackError, optimize};
 
 /// Microseconds per candidate rollout.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct RolloutCost {
     pub physics: f64,
     pub policy: f64,
@@ -25,10 +25,10 @@ pub struct RolloutCost {
     pub total: f64,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct AttackBench {
-    pub env: &'static str,
-    pub threat: &'static str,
+    pub env: String,
+    pub threat: String,
     pub tau: usize,
     pub budget: usize,
     pub partitions: usize,
@@ -75,8 +75,8 @@ pub fn bench_attack(
     let bare_per_step = passes[2] / episode.actions.len().max(1) as f64;
     let bare_physics_us = bare_per_step * 1e6 * steps_per_rollout;
     Ok(AttackBench {
-        env: plant_sim::Plant::env_name(&plant),
-        threat: cfg.threat.as_str(),
+        env: plant_sim::Plant::env_name(&plant).to_string(),
+        threat: cfg.threat.as_str().to_string(),
         tau: cfg.tau,
         budget: cfg.budget,
         partitions: cfg.steps.div_ceil(cfg.tau),

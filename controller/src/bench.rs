@@ -4,15 +4,15 @@
 
 use std::time::Instant;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::bundle::{
     Activation, Bundle, BundleError, BundleMeta, Evaluator, Layer, Network, Normalizer, Role, TractPolicy,
 };
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PolicyBench {
-    pub network: &'static str,
+    pub network: String,
     /// Median µs per call over `reps` calls, in blocks.
     pub tract_forward_us: f64,
     pub evaluator_forward_us: f64,
@@ -107,7 +107,7 @@ pub fn bench_policies(blocks: usize, reps: usize) -> Result<Vec<PolicyBench>, Bu
         let tract_forward_us = time_us(blocks, reps, |i| sink += tract.run(&inputs[i % 64]).expect("tract runs")[0]);
         std::hint::black_box(sink);
         rows.push(PolicyBench {
-            network: name,
+            network: name.to_string(),
             tract_forward_us,
             evaluator_forward_us,
             evaluator_forward_backward_us,

@@ -6,13 +6,13 @@
 
 use std::time::Instant;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::{AnyPlant, Plant, PlantError, random_actions};
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlantBench {
-    pub env: &'static str,
+    pub env: String,
     /// Control steps per second through `Plant::step_nominal` (obs and reward included).
     pub steps_per_s: f64,
     /// The same count of frame_skip × `mj_step` on a bare model, per second.
@@ -71,7 +71,7 @@ pub fn bench_plant(
     std::hint::black_box(sink);
     let n = (blocks * steps_per_block) as f64;
     Ok(PlantBench {
-        env: plant.env_name(),
+        env: plant.env_name().to_string(),
         steps_per_s: n / wrapped_s,
         raw_steps_per_s: n / raw_s,
         overhead: median(ratios) - 1.0,

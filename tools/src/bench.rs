@@ -3,7 +3,6 @@
 use crate::output::say;
 use plant_sim::EnvId;
 use plant_sim::bench::bench_plant;
-use serde_json::json;
 
 use adversary::pgd::Pgd;
 use adversary::search::{AttackConfig, TimePrior};
@@ -66,7 +65,8 @@ fn attack(args: BenchAttackArgs) -> CmdResult {
     let r = adversary::bench::bench_attack(args.env, &BundlePolicy::new(&bundle), &bundle.sha256, &cfg)
         .runtime("attack benchmark failed")?;
     if args.json {
-        say!("{}", json!({ "attack": r, "policy": policy }));
+        let report = crate::reports::BenchAttackReport { attack: r, policy: policy.to_path_buf() };
+        say!("{}", serde_json::to_string(&report).expect("a report serializes"));
     } else {
         let c = &r.per_rollout_us;
         let unit = if r.robust_draws > 0 { "candidate" } else { "rollout" };
@@ -99,7 +99,7 @@ fn policy(args: BenchPolicyArgs) -> CmdResult {
     }
     let rows = controller::bench::bench_policies(args.blocks, args.reps).runtime("policy benchmark failed")?;
     if args.json {
-        say!("{}", json!({ "policy": rows }));
+        say!("{}", serde_json::to_string(&crate::reports::BenchPolicyReport { policy: rows }).expect("serializes"));
     } else {
         say!("{:<16} {:>16} {:>18} {:>22}", "network", "tract fwd µs", "evaluator fwd µs", "evaluator fwd+bwd µs");
         for r in &rows {
@@ -129,7 +129,8 @@ fn plant(args: BenchPlantArgs) -> CmdResult {
         rows.push(bench_plant(&env, args.blocks, args.steps_per_block).runtime(format!("benchmark of {env} failed"))?);
     }
     if args.json {
-        say!("{}", json!({ "plant": rows, "mujoco": plant_sim::mujoco_version() }));
+        let report = crate::reports::BenchPlantReport { mujoco: plant_sim::mujoco_version().into(), plant: rows };
+        say!("{}", serde_json::to_string(&report).expect("a report serializes"));
     } else {
         let w = rows.iter().map(|r| r.env.len()).max().unwrap_or(0).max(16);
         say!("{:<w$} {:>12} {:>12} {:>10} {:>16}", "env", "steps/s", "raw steps/s", "overhead", "save+restore µs");

@@ -217,3 +217,26 @@ pub struct ReplayReport {
     pub mcap: Option<PathBuf>,
     pub mcap_messages: Option<std::collections::BTreeMap<String, u64>>,
 }
+
+/// `zo bench attack --json`: where a search's rollout time goes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BenchAttackReport {
+    pub attack: adversary::bench::AttackBench,
+    pub policy: PathBuf,
+}
+
+/// `zo bench policy --json`: the policy runtimes per network size.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BenchPolicyReport {
+    pub policy: Vec<controller::bench::PolicyBench>,
+}
+
+/// `zo bench plant --json`: each plant's step rate against bare MuJoCo.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BenchPlantReport {
+    pub mujoco: String,
+    pub plant: Vec<plant_sim::bench::PlantBench>,
+}

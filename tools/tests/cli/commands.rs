@@ -7,7 +7,7 @@ use std::process::{Command, Output};
 use crate::common::zo;
 use serde_json::{Value, json};
 use zo_tests::{floats, gym_reference, reference_python_or_skip, scratch_dir};
-use zo_tools::reports::RolloutReport;
+use zo_tools::reports::{BenchAttackReport, BenchPlantReport, BenchPolicyReport, RolloutReport};
 
 fn write(dir: &Path, name: &str, content: &str) -> PathBuf {
     let p = dir.join(name);
@@ -157,14 +157,41 @@ fn bad_input_exits_2_with_a_precise_message() {
 
 #[test]
 fn bench_plant_prints_figures_as_json() {
-    let out =
-        json_of(&zo(&["bench", "plant", "--env", "Hopper-v4", "--blocks", "2", "--steps-per-block", "50", "--json"]));
-    let row = &out["plant"][0];
-    assert_eq!(row["env"], "Hopper-v4");
-    for key in ["steps_per_s", "raw_steps_per_s", "overhead", "snapshot_restore_us"] {
-        assert!(row[key].as_f64().unwrap().is_finite(), "{key}");
+    let out: BenchPlantReport = crate::common::typed(&zo(&[
+        "bench",
+        "plant",
+        "--env",
+        "Hopper-v4",
+        "--blocks",
+        "2",
+        "--steps-per-block",
+        "50",
+        "--json",
+    ]));
+    let row = &out.plant[0];
+    assert_eq!(row.env, "Hopper-v4");
+    for (key, v) in [
+        ("steps_per_s", row.steps_per_s),
+        ("raw_steps_per_s", row.raw_steps_per_s),
+        ("overhead", row.overhead),
+        ("snapshot_restore_us", row.snapshot_restore_us),
+    ] {
+        assert!(v.is_finite(), "{key}");
     }
-    assert!(row["steps_per_s"].as_f64().unwrap() > 0.0);
+    assert!(row.steps_per_s > 0.0);
+    assert!(out.mujoco.starts_with('3'), "{}", out.mujoco);
+}
+
+#[test]
+fn bench_policy_prints_figures_as_json() {
+    let out: BenchPolicyReport =
+        crate::common::typed(&zo(&["bench", "policy", "--blocks", "1", "--reps", "3", "--json"]));
+    assert!(!out.policy.is_empty());
+    for row in &out.policy {
+        let times = [row.tract_forward_us, row.evaluator_forward_us, row.evaluator_forward_backward_us];
+        assert!(times.iter().all(|t| t.is_finite() && *t > 0.0), "{row:?}");
+        assert_eq!(row.reps, 3);
+    }
 }
 
 /// `zo bench attack` times a robust search per candidate: every figure finite, the bare
@@ -174,19 +201,24 @@ fn bench_attack_times_the_robust_search_per_candidate() {
     let run = |extra: &[&str]| {
         let mut args = vec!["bench", "attack", "--budget", "6", "--partitions", "1", "--tau", "5", "--json"];
         args.extend(extra);
-        json_of(&zo(&args))["attack"].clone()
+        crate::common::typed::<BenchAttackReport>(&zo(&args)).attack
     };
     let nominal = run(&[]);
     let robust = run(&["--robust-draws", "3", "--robust-replay", "closed-loop"]);
-    assert_eq!(nominal["robust_draws"], 0);
-    assert_eq!(robust["robust_draws"], 3);
+    assert_eq!((nominal.robust_draws, robust.robust_draws), (0, 3));
     for r in [&nominal, &robust] {
-        for key in ["ratio", "bare_physics_us", "steps_per_rollout"] {
-            assert!(r[key].as_f64().unwrap().is_finite() && r[key].as_f64().unwrap() > 0.0, "{key}: {r}");
+        for (key, v) in
+            [("ratio", r.ratio), ("bare_physics_us", r.bare_physics_us), ("steps_per_rollout", r.steps_per_rollout)]
+        {
+            assert!(v.is_finite() && v > 0.0, "{key}: {r:?}");
         }
     }
-    let steps = |r: &serde_json::Value| r["steps_per_rollout"].as_f64().unwrap();
-    assert!(steps(&robust) > 3.0 * steps(&nominal), "{} vs {}", steps(&robust), steps(&nominal));
+    assert!(
+        robust.steps_per_rollout > 3.0 * nominal.steps_per_rollout,
+        "{} vs {}",
+        robust.steps_per_rollout,
+        nominal.steps_per_rollout
+    );
 }
 
 /// A missing or altered MJCF model is a set-up problem: exit 1, and say what to run.
