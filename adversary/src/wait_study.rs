@@ -11,7 +11,7 @@ use std::sync::mpsc;
 use std::time::Duration;
 
 use hdrhistogram::Histogram;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use schedules::clock::thread_cpu_ns;
 
@@ -117,7 +117,8 @@ pub struct Block {
 }
 
 /// What one strategy (or external reference) did over all its blocks.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct EntryResult {
     pub label: String,
     pub periods: u64,
@@ -128,11 +129,13 @@ pub struct EntryResult {
     pub cpu_busy: Option<f64>,
     /// What the kernel granted (None: an external program).
     pub tuning: Option<Tuning>,
-    #[serde(skip)]
+    /// Kept for the plot and the interval log; a report read back has an empty one.
+    #[serde(skip, default = "latency_histogram")]
     pub lateness_ns: Histogram<u64>,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Comparison {
     pub period_us: f64,
     pub block: u64,

@@ -12,12 +12,11 @@ use std::process::{Command, Stdio};
 use adversary::pacing::Percentiles;
 use schedules::floor::{MemberSamples, Ring, Transport};
 use schedules::summary::RunSummary;
-use serde::Serialize;
-use serde_json::{Value, json};
 
 use crate::cli::{BenchFloorMemberArgs, BenchRealtimeArgs};
 use crate::failure::{Classify, CmdResult, Failure, bad_input};
 use crate::output::say;
+use crate::reports::{BenchRealtimeReport, FloorFigures as Floor, FloorRatios, LoopFigures, RealtimeRow};
 
 /// One rate: what runs the loop there (a built-in victim, at a speed that gives the rate).
 #[derive(Debug, Clone, Copy)]
@@ -41,14 +40,6 @@ fn percentiles_ns(samples: &[u64]) -> Option<Percentiles> {
     let mut h = adversary::pacing::latency_histogram();
     samples.iter().for_each(|&v| h.saturating_record(v.max(1)));
     (!samples.is_empty()).then(|| adversary::pacing::percentiles_us(&h))
-}
-
-/// A floor ring's figures.
-#[derive(Debug, Clone, Serialize)]
-struct Floor {
-    transport: &'static str,
-    hop_us: Percentiles,
-    chain_us: Percentiles,
 }
 
 pub fn realtime(args: BenchRealtimeArgs) -> CmdResult {
@@ -86,7 +77,7 @@ pub fn realtime(args: BenchRealtimeArgs) -> CmdResult {
         rows.push(row(&rate, instants, &shm, &iox, &looped));
     }
     if args.json {
-        say!("{}", json!({ "realtime": rows }));
+        say!("{}", crate::reports::sorted(&BenchRealtimeReport { realtime: rows }));
     } else {
         say!("{}", table(&rows));
     }
@@ -94,55 +85,60 @@ pub fn realtime(args: BenchRealtimeArgs) -> CmdResult {
 }
 
 /// One rate's figures and ratios.
-fn row(rate: &Rate, instants: usize, shm: &Floor, iox: &Floor, looped: &RunSummary) -> Value {
+fn row(rate: &Rate, instants: usize, shm: &Floor, iox: &Floor, looped: &RunSummary) -> RealtimeRow {
     let pct = |p: &Option<Percentiles>| p.as_ref().map_or((f64::NAN, f64::NAN), |p| (p.p50, p.p99));
     let (hop50, hop99) = pct(&looped.hop_latency_us);
     let (act50, act99) = pct(&looped.actuation_error_us);
-    let ratios = |f: &Floor| {
-        json!({
-            "hop": [hop50 / f.hop_us.p50, hop99 / f.hop_us.p99],
-            "actuation_vs_chain": [act50 / f.chain_us.p50, act99 / f.chain_us.p99],
-        })
+    // A ratio with no loop sample behind it is absent (NaN has no JSON).
+    let finite = |x: f64| x.is_finite().then_some(x);
+    let ratios = |f: &Floor| FloorRatios {
+        hop: [finite(hop50 / f.hop_us.p50), finite(hop99 / f.hop_us.p99)],
+        actuation_vs_chain: [finite(act50 / f.chain_us.p50), finite(act99 / f.chain_us.p99)],
     };
-    json!({
-        "rate_hz": rate.hz, "env": rate.env, "speed": rate.speed, "instants": instants,
-        "loop": {
-            "hop_us": looped.hop_latency_us, "actuation_error_us": looped.actuation_error_us,
-            "hops_us": looped.hops_us, "deadline_misses": looped.deadline_misses,
-            "steps": looped.steps, "busy_fraction": looped.busy_fraction,
+    RealtimeRow {
+        rate_hz: rate.hz,
+        env: rate.env.into(),
+        speed: rate.speed,
+        instants,
+        looped: LoopFigures {
+            hop_us: looped.hop_latency_us,
+            actuation_error_us: looped.actuation_error_us,
+            hops_us: looped.hops_us,
+            deadline_misses: looped.deadline_misses,
+            steps: looped.steps,
+            busy_fraction: looped.busy_fraction,
         },
-        "floor_shm": shm, "floor_iceoryx2": iox,
-        "loop_over_shm": ratios(shm), "loop_over_iceoryx2": ratios(iox),
-    })
+        floor_shm: shm.clone(),
+        floor_iceoryx2: iox.clone(),
+        loop_over_shm: ratios(shm),
+        loop_over_iceoryx2: ratios(iox),
+    }
 }
 
-fn table(rows: &[Value]) -> String {
-    let f = |v: &Value, k: &str| v[k].as_f64().map_or("–".into(), |x| format!("{x:.1}"));
-    let pair = |v: &Value| format!("{} / {}", f(v, "p50"), f(v, "p99"));
-    let ratio = |v: &Value| {
-        let r = |i: usize| v[i].as_f64().map_or("–".into(), |x| format!("{x:.2}"));
-        format!("{} / {}", r(0), r(1))
-    };
+fn table(rows: &[RealtimeRow]) -> String {
+    let one = |x: Option<f64>, digits: usize| x.map_or("–".into(), |x| format!("{x:.digits$}"));
+    let pair = |p: &Option<Percentiles>| format!("{} / {}", one(p.map(|p| p.p50), 1), one(p.map(|p| p.p99), 1));
+    let ratio = |r: &[Option<f64>; 2]| format!("{} / {}", one(r[0], 2), one(r[1], 2));
     let mut out = String::from(
         "| rate | loop hop p50 / p99 µs | floor hop iceoryx2 / shm p50 | hop ÷ iceoryx2 floor (p50 / p99) | hop ÷ shm floor | loop actuation error p50 / p99 µs | floor chain iceoryx2 / shm p50 | actuation ÷ iceoryx2 chain | actuation ÷ shm chain | misses |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         out.push_str(&format!(
-            "| {} Hz ({}, speed {}) | {} | {} / {} | {} | {} | {} | {} / {} | {} | {} | {} |\n",
-            r["rate_hz"],
-            r["env"].as_str().unwrap_or(""),
-            r["speed"],
-            pair(&r["loop"]["hop_us"]),
-            f(&r["floor_iceoryx2"]["hop_us"], "p50"),
-            f(&r["floor_shm"]["hop_us"], "p50"),
-            ratio(&r["loop_over_iceoryx2"]["hop"]),
-            ratio(&r["loop_over_shm"]["hop"]),
-            pair(&r["loop"]["actuation_error_us"]),
-            f(&r["floor_iceoryx2"]["chain_us"], "p50"),
-            f(&r["floor_shm"]["chain_us"], "p50"),
-            ratio(&r["loop_over_iceoryx2"]["actuation_vs_chain"]),
-            ratio(&r["loop_over_shm"]["actuation_vs_chain"]),
-            r["loop"]["deadline_misses"],
+            "| {} Hz ({}, speed {}) | {} | {:.1} / {:.1} | {} | {} | {} | {:.1} / {:.1} | {} | {} | {} |\n",
+            r.rate_hz,
+            r.env,
+            serde_json::Value::from(r.speed),
+            pair(&r.looped.hop_us),
+            r.floor_iceoryx2.hop_us.p50,
+            r.floor_shm.hop_us.p50,
+            ratio(&r.loop_over_iceoryx2.hop),
+            ratio(&r.loop_over_shm.hop),
+            pair(&r.looped.actuation_error_us),
+            r.floor_iceoryx2.chain_us.p50,
+            r.floor_shm.chain_us.p50,
+            ratio(&r.loop_over_iceoryx2.actuation_vs_chain),
+            ratio(&r.loop_over_shm.actuation_vs_chain),
+            r.looped.deadline_misses,
         ));
     }
     out.push_str("\nGoal: loop ÷ floor ≤ 1.5 at p50 and ≤ 2 at p99 (hops; actuation error against the floor's chain of three hops).");
@@ -198,7 +194,7 @@ fn run_ring(
     }
     let none = || Failure::Runtime(anyhow::anyhow!("the floor ring measured nothing"));
     Ok(Floor {
-        transport: transport.as_str(),
+        transport: transport.as_str().into(),
         hop_us: percentiles_ns(&hops).ok_or_else(none)?,
         chain_us: percentiles_ns(&chains).ok_or_else(none)?,
     })

@@ -1,7 +1,8 @@
 //! The commands' `--json` outputs, typed: what a script (or a test) reads back from a
 //! command is one of these, deserialized with every field checked. Fields are declared in
 //! alphabetical order, the order `serde_json` printed the untyped objects in, so the bytes a
-//! command prints did not change when it became typed.
+//! command prints did not change when it became typed. Reports that nest library structs
+//! print through [`sorted`], which gives the same key order whatever the declarations.
 
 use std::path::PathBuf;
 
@@ -239,4 +240,115 @@ pub struct BenchPolicyReport {
 pub struct BenchPlantReport {
     pub mujoco: String,
     pub plant: Vec<plant_sim::bench::PlantBench>,
+}
+
+/// A report as the untyped objects printed it: every object's keys sorted, at every depth
+/// (what `serde_json::json!` gave), so nested library structs keep their own field order.
+pub fn sorted<T: Serialize>(report: &T) -> serde_json::Value {
+    serde_json::to_value(report).expect("a report serializes")
+}
+
+/// `zo timing --json`: the wait strategies' lateness side by side, and the files written.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TimingReport {
+    pub hdr_log: Option<PathBuf>,
+    /// The background load the study ran beside, if any.
+    pub load: Option<StressLoad>,
+    pub plot: Vec<PathBuf>,
+    pub timing: adversary::wait_study::Comparison,
+}
+
+/// `stress-ng --cpu N` beside a timing study.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StressLoad {
+    pub stress_ng_cpus: usize,
+}
+
+/// `zo bench realtime --json`: per rate, the loop against the floor rings measured beside it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BenchRealtimeReport {
+    pub realtime: Vec<RealtimeRow>,
+}
+
+/// One rate of `zo bench realtime`: what ran, the floors, the loop, and loop ÷ floor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RealtimeRow {
+    pub rate_hz: u32,
+    pub env: String,
+    pub speed: f64,
+    pub instants: usize,
+    #[serde(rename = "loop")]
+    pub looped: LoopFigures,
+    pub floor_shm: FloorFigures,
+    pub floor_iceoryx2: FloorFigures,
+    pub loop_over_shm: FloorRatios,
+    pub loop_over_iceoryx2: FloorRatios,
+}
+
+/// A floor ring's hop and chain-of-three-hops percentiles.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FloorFigures {
+    pub transport: String,
+    pub hop_us: schedules::summary::Percentiles,
+    pub chain_us: schedules::summary::Percentiles,
+}
+
+/// The loop's own figures, from its run summary.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LoopFigures {
+    pub hop_us: Option<schedules::summary::Percentiles>,
+    pub actuation_error_us: Option<schedules::summary::Percentiles>,
+    pub hops_us: schedules::summary::HopPercentiles,
+    pub deadline_misses: u64,
+    pub steps: usize,
+    pub busy_fraction: schedules::summary::BusyFraction,
+}
+
+/// Loop ÷ floor as [p50, p99] (absent: the loop had no sample).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FloorRatios {
+    pub hop: [Option<f64>; 2],
+    pub actuation_vs_chain: [Option<f64>; 2],
+}
+
+/// `zo study jitter --json`: the clean episodes, each shape's curve, and the measured rows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyJitterReport {
+    /// Always "jitter".
+    pub study: String,
+    pub env: String,
+    pub policy: PathBuf,
+    pub protocol: String,
+    pub seeds: Vec<u64>,
+    pub clean: crate::study::Point,
+    pub curves: Vec<crate::study::Curve>,
+    pub measured: Option<crate::study::measured::Study>,
+    pub out: PathBuf,
+}
+
+/// The `format` of a jitter study's `study.json`.
+pub const STUDY_JITTER_FORMAT: &str = "zo-study-jitter/1";
+
+/// A jitter study's `study.json`: what `--json` prints less the output folder, plus the
+/// episode length every episode ran.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyJitterFile {
+    pub format: String,
+    pub env: String,
+    pub policy: PathBuf,
+    pub protocol: String,
+    pub seeds: Vec<u64>,
+    pub steps: usize,
+    pub clean: crate::study::Point,
+    pub curves: Vec<crate::study::Curve>,
+    pub measured: Option<crate::study::measured::Study>,
 }

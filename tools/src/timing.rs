@@ -9,7 +9,6 @@ use adversary::wait_study::{Comparison, External, Strategy, Wait, compare, perce
 use hdrhistogram::Histogram;
 use hdrhistogram::serialization::V2DeflateSerializer;
 use hdrhistogram::serialization::interval_log::{IntervalLogWriterBuilder, Tag};
-use serde_json::json;
 
 use crate::chart::{Chart, Series};
 use crate::cli::{TimingArgs, Toggle, WhenInstalled};
@@ -101,11 +100,13 @@ pub fn run(args: TimingArgs) -> CmdResult {
         chart.write_file(plot).runtime(format!("cannot write {}", plot.display()))?;
     }
     if args.json {
-        say!(
-            "{}",
-            json!({ "timing": study, "load": args.stress_cpus.map(|n| json!({"stress_ng_cpus": n})),
-                           "plot": args.plot, "hdr_log": args.hdr_log })
-        );
+        let report = crate::reports::TimingReport {
+            hdr_log: args.hdr_log.clone(),
+            load: args.stress_cpus.map(|n| crate::reports::StressLoad { stress_ng_cpus: n }),
+            plot: args.plot.clone(),
+            timing: study,
+        };
+        say!("{}", crate::reports::sorted(&report));
     } else {
         print_table(&study, args.stress_cpus);
     }

@@ -11,14 +11,15 @@ use controller::BundlePolicy;
 use plant_sim::{AnyPlant, Plant};
 use schedules::protocol::{PAPER_TAU, Protocol};
 use schedules::schedule::Threat;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::{Point, tolerance};
 use crate::cli::StudyJitterArgs;
 use crate::failure::{Classify, CmdResult, Failure, attack_failure, bad_input, config_failure};
 
 /// One record at one slow-down, and its comparisons at the same amplitude.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Row {
     pub source: String,
     pub slowdown: f64,
@@ -36,17 +37,19 @@ pub struct Row {
 
 /// Per record: the slow-down at which the measured jitter's mean first falls below each
 /// loss (interpolated; None: not within the slow-downs).
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Tolerance {
     pub source: String,
     pub p50_us: f64,
     pub p99_us: f64,
     pub max_us: f64,
-    pub order: &'static str,
+    pub order: String,
     pub slowdown_at_loss: Vec<(f64, Option<f64>)>,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Study {
     pub window_us: f64,
     pub worst_budget: usize,
@@ -192,7 +195,7 @@ fn trace_tolerance(args: &StudyJitterArgs, trace: &LatencyTrace, rows: &[Row], c
         p50_us: m.quantile_s(0.5) * 1e6,
         p99_us: m.quantile_s(0.99) * 1e6,
         max_us: m.max_abs_s() * 1e6,
-        order: m.order().name(),
+        order: m.order().name().into(),
         slowdown_at_loss: args.losses.iter().map(|&l| (l, tolerance(&points, clean.mean, l))).collect(),
     }
 }

@@ -12,8 +12,7 @@ use adversary::jitter::Shape;
 use controller::bundle::Role;
 use plant_sim::AnyPlant;
 use schedules::schedule::atomic_write;
-use serde::Serialize;
-use serde_json::json;
+use serde::{Deserialize, Serialize};
 
 use crate::chart::{Chart, Series};
 use crate::cli::StudyJitterArgs;
@@ -22,24 +21,28 @@ use crate::failure::{Classify, CmdResult, bad_input};
 use crate::output::say;
 use crate::policy_io::load_bundle;
 
-mod measured;
+pub mod measured;
 
-#[derive(Debug, Clone, Serialize)]
-struct Point {
-    scale: f64,
-    mean: f64,
-    std: f64,
-    rewards: Vec<f64>,
-    steps: Vec<usize>,
+/// One amplitude's episodes: their totals, lengths, mean and std.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Point {
+    pub scale: f64,
+    pub mean: f64,
+    pub std: f64,
+    pub rewards: Vec<f64>,
+    pub steps: Vec<usize>,
 }
 
-#[derive(Debug, Clone, Serialize)]
-struct Curve {
-    shape: &'static str,
-    points: Vec<Point>,
+/// One jitter shape over the amplitudes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Curve {
+    pub shape: String,
+    pub points: Vec<Point>,
     /// (loss %, the amplitude s at which the mean falls below (100 − loss)% of clean; None:
     /// not within the sweep).
-    tolerance: Vec<(f64, Option<f64>)>,
+    pub tolerance: Vec<(f64, Option<f64>)>,
 }
 
 /// The study's flags, checked before any episode runs.
@@ -116,7 +119,7 @@ pub fn jitter(mut args: StudyJitterArgs) -> CmdResult {
             let mut points = vec![clean.clone()];
             points.extend(positive.iter().enumerate().map(|(j, &s)| point(n * (1 + k * positive.len() + j), s)));
             let tolerance = args.losses.iter().map(|&loss| (loss, tolerance(&points, clean.mean, loss))).collect();
-            Curve { shape: shape.name(), points, tolerance }
+            Curve { shape: shape.name().into(), points, tolerance }
         })
         .collect();
 
@@ -129,11 +132,18 @@ pub fn jitter(mut args: StudyJitterArgs) -> CmdResult {
         args.title.clone().unwrap_or_else(|| format!("Jitter tolerance of {} on {}", args.policy.display(), args.env));
     write_study(&args, &title, &clean, &curves, measured.as_ref(), started.elapsed().as_secs_f64())?;
     if args.json {
-        say!(
-            "{}",
-            json!({"study": "jitter", "env": args.env.name(), "policy": args.policy, "protocol": args.protocol.as_str(),
-                           "seeds": args.seeds.0, "clean": clean, "curves": curves, "measured": measured, "out": args.out})
-        );
+        let report = crate::reports::StudyJitterReport {
+            study: "jitter".into(),
+            env: args.env.name().into(),
+            policy: args.policy.clone(),
+            protocol: args.protocol.as_str().into(),
+            seeds: args.seeds.0.clone(),
+            clean,
+            curves,
+            measured,
+            out: args.out.clone(),
+        };
+        say!("{}", crate::reports::sorted(&report));
     } else {
         say!("clean: {:.1} ± {:.1} over {n} seeds ({})", clean.mean, clean.std, args.protocol.as_str());
         for c in &curves {
@@ -205,7 +215,7 @@ fn write_study(
         let _ = writeln!(md, "| {} | {} |", c.shape, cells.join(" | "));
     }
     let _ = writeln!(md, "\n![{title}](jitter.svg)\n\n## Every amplitude\n");
-    let shapes: Vec<&str> = curves.iter().map(|c| c.shape).collect();
+    let shapes: Vec<&str> = curves.iter().map(|c| c.shape.as_str()).collect();
     let _ = writeln!(md, "| s | {} |\n|---|{}", shapes.join(" | "), "---|".repeat(shapes.len()));
     for j in 0..curves[0].points.len() {
         let cells: Vec<String> =
@@ -241,11 +251,17 @@ fn write_study(
         }
     }
     let _ = writeln!(md, "\nWritten in {wall_s:.0} s. Re-run: `{rerun}`");
-    let summary = json!({
-        "format": "zo-study-jitter/1", "env": args.env.name(), "policy": args.policy, "protocol": args.protocol.as_str(),
-        "seeds": args.seeds.0, "steps": args.steps.unwrap_or_default(), "clean": clean, "curves": curves,
-        "measured": measured,
-    });
+    let summary = crate::reports::StudyJitterFile {
+        format: crate::reports::STUDY_JITTER_FORMAT.into(),
+        env: args.env.name().into(),
+        policy: args.policy.clone(),
+        protocol: args.protocol.as_str().into(),
+        seeds: args.seeds.0.clone(),
+        steps: args.steps.unwrap_or_default(),
+        clean: clean.clone(),
+        curves: curves.to_vec(),
+        measured: measured.cloned(),
+    };
     let chart = Chart::Lines {
         title: title.into(),
         x_label: "jitter amplitude s (fraction of ±ΔT/2)".into(),
@@ -253,7 +269,7 @@ fn write_study(
         series: curves
             .iter()
             .map(|c| Series {
-                name: c.shape.into(),
+                name: c.shape.clone(),
                 points: c.points.iter().map(|p| (p.scale, p.mean)).collect(),
                 spread: c.points.iter().map(|p| p.std).collect(),
                 dashed: c.shape == "delay",
@@ -265,7 +281,8 @@ fn write_study(
     let write = |name: &str, bytes: &[u8]| {
         atomic_write(&args.out.join(name), bytes).runtime(format!("cannot write {}/{name}", args.out.display()))
     };
-    write("study.json", (serde_json::to_string_pretty(&summary).expect("json") + "\n").as_bytes())?;
+    let summary = serde_json::to_string_pretty(&crate::reports::sorted(&summary)).expect("json");
+    write("study.json", (summary + "\n").as_bytes())?;
     write("STUDY.md", md.as_bytes())?;
     chart.write(&args.out, "jitter").runtime(format!("cannot write the chart in {}", args.out.display()))?;
     if let Some(m) = measured {

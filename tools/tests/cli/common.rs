@@ -74,11 +74,24 @@ pub fn require_process_binaries() -> Alone {
 }
 
 /// A command's `--json` output read into its typed report (`zo_tools::reports`): every field
-/// checked, and written back to the very bytes the command printed.
+/// checked, and written back to the very bytes the command printed (in the report's own key
+/// order, or sorted for the reports printed through `zo_tools::reports::sorted`).
 pub fn typed<T: serde::de::DeserializeOwned + serde::Serialize>(out: &Output) -> T {
     assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
-    let report: T =
-        serde_json::from_slice(&out.stdout).unwrap_or_else(|e| panic!("not a {}: {e}", std::any::type_name::<T>()));
-    assert_eq!(serde_json::to_string(&report).unwrap(), String::from_utf8_lossy(&out.stdout).trim_end());
+    typed_text(&String::from_utf8_lossy(&out.stdout))
+}
+
+/// [`typed`] for JSON text, e.g. a file a command wrote.
+pub fn typed_text<T: serde::de::DeserializeOwned + serde::Serialize>(text: &str) -> T {
+    let report: T = serde_json::from_str(text).unwrap_or_else(|e| panic!("not a {}: {e}", std::any::type_name::<T>()));
+    let (own, sorted) = (serde_json::to_string(&report).unwrap(), zo_tools::reports::sorted(&report));
+    let printed: serde_json::Value = serde_json::from_str(text).unwrap();
+    let text = text.trim_end();
+    assert!(
+        own == text || sorted.to_string() == text || serde_json::to_string_pretty(&sorted).unwrap() == text,
+        "{} does not write back to the bytes printed",
+        std::any::type_name::<T>()
+    );
+    assert_eq!(sorted, printed);
     report
 }

@@ -109,7 +109,7 @@ fn a_constant_trace_is_the_constant_delay_row_of_the_study() {
     // Hopper: ΔT = 8 ms, so s = 0.5 is a 2 ms delay at every instant.
     let constant = write(&dir, "constant.txt", &format!("lateness_ms\n{}", "2\n".repeat(30)));
     let out = dir.join("study");
-    let study = json(&zo(&[
+    let study: zo_tools::reports::StudyJitterReport = crate::common::typed(&zo(&[
         "study",
         "jitter",
         "--env",
@@ -130,23 +130,20 @@ fn a_constant_trace_is_the_constant_delay_row_of_the_study() {
         "3",
         "--json",
     ]));
-    let delay = study["curves"].as_array().unwrap().iter().find(|c| c["shape"] == "delay").unwrap();
-    let at_half = &delay["points"].as_array().unwrap()[1];
-    assert_eq!(at_half["scale"], 0.5);
-    let rows = study["measured"]["rows"].as_array().unwrap();
+    let delay = study.curves.iter().find(|c| c.shape == "delay").unwrap();
+    let at_half = &delay.points[1];
+    assert_eq!(at_half.scale, 0.5);
+    let rows = &study.measured.as_ref().unwrap().rows;
     assert_eq!(rows.len(), 2, "one record at two slow-downs");
-    assert_eq!(rows[0]["amplitude"], 0.5);
-    assert_eq!(rows[0]["measured"]["rewards"], at_half["rewards"], "constant 2 ms ≠ the delay row at s = 0.5");
+    assert_eq!(rows[0].amplitude, 0.5);
+    assert_eq!(rows[0].measured.rewards, at_half.rewards, "constant 2 ms ≠ the delay row at s = 0.5");
     // ×3: 6 ms is past the 4 ms window: every offset at the edge, the delay row at s = 1.
-    assert_eq!(rows[1]["amplitude"], 1.0);
-    assert_eq!(rows[1]["clamped_fraction"], 1.0);
-    let at_one = &delay["points"].as_array().unwrap()[2];
-    assert_eq!(rows[1]["measured"]["rewards"], at_one["rewards"]);
+    assert_eq!((rows[1].amplitude, rows[1].clamped_fraction), (1.0, 1.0));
+    assert_eq!(rows[1].measured.rewards, delay.points[2].rewards);
     // The worst case at the same amplitude is searched, and is at least as damaging as the
     // alternating pattern it always tries.
     for r in rows {
-        let zero_one = r["zero_one"]["mean"].as_f64().unwrap();
-        assert!(zero_one <= r["alternating"]["mean"].as_f64().unwrap() + 1e-9, "{r}");
+        assert!(r.zero_one.as_ref().unwrap().mean <= r.alternating.mean + 1e-9, "{r:?}");
     }
     let md = std::fs::read_to_string(out.join("STUDY.md")).unwrap();
     assert!(md.contains("## Measured jitter") && md.contains("k at 10% loss"), "{md}");

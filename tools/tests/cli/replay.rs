@@ -1029,18 +1029,18 @@ fn online_at_speed_1_with_the_defaults_runs_to_the_end() {
 #[test]
 fn bench_realtime_quick_runs_every_rate() {
     let _alone = require_process_binaries();
-    let out = json_of(&zo(&["bench", "realtime", "--quick", "--json"]));
-    let rows = out["realtime"].as_array().unwrap();
-    assert_eq!(rows.iter().map(|r| r["rate_hz"].as_u64().unwrap()).collect::<Vec<_>>(), [1000, 125, 20]);
+    let report: zo_tools::reports::BenchRealtimeReport =
+        crate::common::typed(&zo(&["bench", "realtime", "--quick", "--json"]));
+    let rows = &report.realtime;
+    assert_eq!(rows.iter().map(|r| r.rate_hz).collect::<Vec<_>>(), [1000, 125, 20]);
     for r in rows {
-        for floor in ["floor_shm", "floor_iceoryx2"] {
-            assert!(r[floor]["hop_us"]["p50"].as_f64().unwrap() > 0.0, "{r}");
-            assert!(r[floor]["chain_us"]["p50"].as_f64().unwrap() > 0.0, "{r}");
+        assert_eq!((r.floor_shm.transport.as_str(), r.floor_iceoryx2.transport.as_str()), ("shm", "iceoryx2"));
+        for floor in [&r.floor_shm, &r.floor_iceoryx2] {
+            assert!(floor.hop_us.p50 > 0.0 && floor.chain_us.p50 > 0.0, "{r:?}");
         }
-        for ratio in ["loop_over_shm", "loop_over_iceoryx2"] {
-            for k in ["hop", "actuation_vs_chain"] {
-                assert!(r[ratio][k].as_array().unwrap().iter().all(|v| v.as_f64().is_some_and(f64::is_finite)), "{r}");
-            }
+        for ratio in [&r.loop_over_shm, &r.loop_over_iceoryx2] {
+            let all = ratio.hop.iter().chain(&ratio.actuation_vs_chain);
+            assert!(all.clone().all(|v| v.is_some_and(f64::is_finite)), "{r:?}");
         }
     }
     let bad = zo(&["bench", "realtime", "--rates", "50"]);

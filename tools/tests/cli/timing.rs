@@ -7,7 +7,9 @@ use std::process::{Command, Output};
 use serde_json::Value;
 use zo_tests::{installed, reference_python_or_skip, scratch_dir, skip};
 
-use crate::common::{alone, zo};
+use zo_tools::reports::{StressLoad, TimingReport};
+
+use crate::common::{alone, typed, zo};
 
 fn timing(args: &[&str]) -> Output {
     zo(&[&["timing"], args].concat())
@@ -35,10 +37,9 @@ fn strategies_run_interleaved_and_the_interval_log_reads_back() {
         log.to_str().unwrap(),
         "--json",
     ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
-    let entries = v["timing"]["entries"].as_array().unwrap();
-    let labels: Vec<&str> = entries.iter().map(|e| e["label"].as_str().unwrap()).collect();
+    let report: TimingReport = typed(&out);
+    let entries = &report.timing.entries;
+    let labels: Vec<&str> = entries.iter().map(|e| e.label.as_str()).collect();
     let with_cyclictest = installed("cyclictest");
     let mut want = vec!["sleep", "spin50us", "busy"];
     if with_cyclictest {
@@ -50,14 +51,14 @@ fn strategies_run_interleaved_and_the_interval_log_reads_back() {
         );
     }
     assert_eq!(labels, want);
+    assert_eq!((report.plot, report.hdr_log, report.load), (vec![plot.clone()], Some(log.clone()), None));
     for e in entries {
-        assert_eq!(e["periods"], 300, "{e}");
-        let l = &e["lateness_us"];
-        assert!(l["p50"].as_f64().unwrap() <= l["p99"].as_f64().unwrap());
-        assert!(l["p99"].as_f64().unwrap() <= l["max"].as_f64().unwrap());
+        assert_eq!(e.periods, 300, "{}", e.label);
+        let l = &e.lateness_us;
+        assert!(l.p50 <= l.p99 && l.p99 <= l.max, "{}: {l:?}", e.label);
     }
-    let busy = entries[2]["cpu_busy"].as_f64().unwrap();
-    let sleep = entries[0]["cpu_busy"].as_f64().unwrap();
+    let busy = entries[2].cpu_busy.unwrap();
+    let sleep = entries[0].cpu_busy.unwrap();
     assert!(busy > 0.5 && sleep < busy, "CPU busy: busy-poll {busy}, sleep {sleep}");
     let svg = std::fs::read_to_string(&plot).unwrap();
     for label in &want {
@@ -96,14 +97,14 @@ print(json.dumps({"blocks": blocks, "tags": {t: {"count": a.get_total_count(), "
     let got: Value = serde_json::from_slice(&read.stdout).unwrap();
     assert_eq!(got["blocks"], 3 * want.len());
     for e in entries {
-        let t = &got["tags"][e["label"].as_str().unwrap()];
-        assert_eq!(t["count"], 300, "{}", e["label"]);
+        let t = &got["tags"][&e.label];
+        assert_eq!(t["count"], 300, "{}", e.label);
         // Same histogram, so the same bucket: equal to HdrHistogram's 3 significant digits.
-        let ours = e["lateness_us"]["max"].as_f64().unwrap() * 1e3;
+        let ours = e.lateness_us.max * 1e3;
         let theirs = t["max_ns"].as_f64().unwrap();
-        assert!((ours - theirs).abs() <= 1e-3 * ours.max(1000.0), "{}: max {ours} vs {theirs}", e["label"]);
-        let (ours, theirs) = (e["lateness_us"]["p99"].as_f64().unwrap() * 1e3, t["p99_ns"].as_f64().unwrap());
-        assert!((ours - theirs).abs() <= 2e-3 * ours.max(1000.0), "{}: p99 {ours} vs {theirs}", e["label"]);
+        assert!((ours - theirs).abs() <= 1e-3 * ours.max(1000.0), "{}: max {ours} vs {theirs}", e.label);
+        let (ours, theirs) = (e.lateness_us.p99 * 1e3, t["p99_ns"].as_f64().unwrap());
+        assert!((ours - theirs).abs() <= 2e-3 * ours.max(1000.0), "{}: p99 {ours} vs {theirs}", e.label);
     }
 }
 
@@ -133,12 +134,10 @@ fn pinning_and_fifo_multiply_the_strategies_and_a_load_runs_beside() {
         "1",
         "--json",
     ]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
-    let labels: Vec<&str> =
-        v["timing"]["entries"].as_array().unwrap().iter().map(|e| e["label"].as_str().unwrap()).collect();
+    let report: TimingReport = typed(&out);
+    let labels: Vec<&str> = report.timing.entries.iter().map(|e| e.label.as_str()).collect();
     assert_eq!(labels, ["spin100us", "spin100us-cpu0", "spin100us-fifo", "spin100us-fifo-cpu0"]);
-    assert_eq!(v["load"]["stress_ng_cpus"], 1);
+    assert_eq!(report.load, Some(StressLoad { stress_ng_cpus: 1 }));
     // The load is stopped with the run: no stress-ng left behind.
     std::thread::sleep(std::time::Duration::from_millis(300));
     let left = Command::new("pgrep").args(["-x", "stress-ng"]).output().unwrap();
