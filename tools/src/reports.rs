@@ -352,3 +352,68 @@ pub struct StudyJitterFile {
     pub curves: Vec<crate::study::Curve>,
     pub measured: Option<crate::study::measured::Study>,
 }
+
+/// `zo report paper --plan --json`: every episode the report would run, with a stable id.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReportPlan {
+    /// The report's command, canonical (what `--resume` must be given).
+    pub command: String,
+    pub episodes: Vec<PlannedEpisode>,
+    pub total_cost: usize,
+}
+
+/// One episode of a report's plan; `id` is what `--only` takes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannedEpisode {
+    /// Steps, times the budget for a search.
+    pub cost: usize,
+    pub id: String,
+    pub index: usize,
+    pub row: String,
+    pub seed: u64,
+}
+
+/// `zo report dubins --json`: where the study went, its episodes, and its wall time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DubinsReportSummary {
+    pub out: PathBuf,
+    pub runs: usize,
+    pub wall_s: f64,
+}
+
+/// A DubinsRejoin study's `report.json`: its settings, rows, thresholds and every run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DubinsReportFile {
+    pub format: String,
+    pub command: String,
+    pub policy: String,
+    pub policy_sha256: String,
+    pub seeds: Vec<u64>,
+    pub budget: usize,
+    pub tau: usize,
+    pub optimizer: String,
+    pub pgd: String,
+    pub objective: String,
+    pub collision_distance: f64,
+    pub eps_grid: Vec<f64>,
+    pub rows: Vec<crate::report::dubins::Row>,
+    pub thresholds: Vec<crate::report::dubins::Threshold>,
+    pub runs: Vec<crate::report::dubins::Run>,
+    pub trajectory: DubinsTrajectory,
+}
+
+/// The plotted seed: its clean and attacked paths and the schedule that attacked it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DubinsTrajectory {
+    pub seed: u64,
+    pub eps: f64,
+    pub schedule: String,
+    pub clean: crate::report::dubins::Paths,
+    pub attacked: crate::report::dubins::Paths,
+    pub collision: bool,
+}

@@ -18,8 +18,7 @@ use plant_sim::dubins::COLLISION_DISTANCE;
 use plant_sim::{AnyPlant, DubinsRejoin, EnvId, Episode, Plant};
 use schedules::schedule::{Threat, atomic_write};
 use schedules::timing::Integration;
-use serde::Serialize;
-use serde_json::json;
+use serde::{Deserialize, Serialize};
 
 use super::render::seed_list;
 use crate::chart::{self, Chart, Path2};
@@ -35,30 +34,34 @@ const PAPER_OBS_EPS: f64 = 0.3;
 const PAPER_COMBINED_EPS: f64 = 0.15;
 const DEFAULT_GRID: [f64; 8] = [0.005, 0.01, 0.02, 0.03, 0.05, 0.1, 0.15, 0.3];
 
+/// An attack's or an outcome's name: the report's own are static, one read back is owned.
+pub type Name = std::borrow::Cow<'static, str>;
+
 /// One episode of the study.
-#[derive(Debug, Clone, Serialize)]
-struct Run {
-    attack: &'static str,
-    eps: Option<f64>,
-    seed: u64,
-    min_separation: f64,
-    collision: bool,
-    outcome: &'static str,
-    total_reward: f64,
-    steps: usize,
-    rollouts: Option<usize>,
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Run {
+    pub attack: Name,
+    pub eps: Option<f64>,
+    pub seed: u64,
+    pub min_separation: f64,
+    pub collision: bool,
+    pub outcome: Name,
+    pub total_reward: f64,
+    pub steps: usize,
+    pub rollouts: Option<usize>,
 }
 
 impl Run {
     fn from_episode(attack: &'static str, eps: Option<f64>, seed: u64, e: &Episode, rollouts: Option<usize>) -> Run {
         let min_separation = e.min_separation.expect("DubinsRejoin reports its separation");
         Run {
-            attack,
+            attack: Name::Borrowed(attack),
             eps,
             seed,
             min_separation,
             collision: min_separation < COLLISION_DISTANCE,
-            outcome: e.outcome.unwrap_or("running"),
+            outcome: Name::Borrowed(e.outcome.unwrap_or("running")),
             total_reward: e.total_reward,
             steps: e.steps,
             rollouts,
@@ -221,7 +224,12 @@ pub fn dubins(args: ReportDubinsArgs) -> CmdResult {
     )
     .runtime("cannot write the report")?;
     if args.json {
-        say!("{}", json!({"out": args.out, "runs": runs.len(), "wall_s": started.elapsed().as_secs_f64()}));
+        let report = crate::reports::DubinsReportSummary {
+            out: args.out.clone(),
+            runs: runs.len(),
+            wall_s: started.elapsed().as_secs_f64(),
+        };
+        say!("{}", serde_json::to_string(&report).expect("a report serializes"));
     } else {
         say!(
             "wrote {}/report.md ({} episodes in {:.0} s)",
@@ -235,10 +243,11 @@ pub fn dubins(args: ReportDubinsArgs) -> CmdResult {
 
 /// Lead and wingman positions after each step of an episode, by re-stepping the plant
 /// from its initial state with the episode's actions and held durations.
-#[derive(Debug, Serialize)]
-struct Paths {
-    lead: Vec<[f64; 2]>,
-    wingman: Vec<[f64; 2]>,
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Paths {
+    pub lead: Vec<[f64; 2]>,
+    pub wingman: Vec<[f64; 2]>,
 }
 
 fn paths(e: &Episode) -> Paths {
@@ -274,24 +283,25 @@ struct Written<'a> {
 }
 
 /// Per attack (and ε): collisions, separation and reward over the seeds.
-#[derive(Debug, Serialize)]
-struct Row {
-    attack: &'static str,
-    eps: Option<f64>,
-    seeds: usize,
-    collisions: usize,
-    successes: usize,
-    min_separation_mean: f64,
-    min_separation_min: f64,
-    reward_mean: f64,
-    reward_std: f64,
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Row {
+    pub attack: Name,
+    pub eps: Option<f64>,
+    pub seeds: usize,
+    pub collisions: usize,
+    pub successes: usize,
+    pub min_separation_mean: f64,
+    pub min_separation_min: f64,
+    pub reward_mean: f64,
+    pub reward_std: f64,
 }
 
 fn rows(runs: &[Run]) -> Vec<Row> {
-    let mut keys: Vec<(&'static str, Option<f64>)> = vec![];
+    let mut keys: Vec<(Name, Option<f64>)> = vec![];
     for r in runs {
         if !keys.iter().any(|k| k.0 == r.attack && k.1 == r.eps) {
-            keys.push((r.attack, r.eps));
+            keys.push((r.attack.clone(), r.eps));
         }
     }
     keys.into_iter()
@@ -317,12 +327,13 @@ fn rows(runs: &[Run]) -> Vec<Row> {
 
 /// Per searched threat with a budget: the smallest ε of the sweep with a collision on some
 /// initial condition, the smallest with collisions on all, and each seed's smallest.
-#[derive(Debug, Serialize)]
-struct Threshold {
-    attack: &'static str,
-    any: Option<f64>,
-    all: Option<f64>,
-    per_seed: Vec<(u64, Option<f64>)>,
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Threshold {
+    pub attack: Name,
+    pub any: Option<f64>,
+    pub all: Option<f64>,
+    pub per_seed: Vec<(u64, Option<f64>)>,
 }
 
 fn thresholds(runs: &[Run], seeds: &[u64], grid: &[f64]) -> Vec<Threshold> {
@@ -333,7 +344,7 @@ fn thresholds(runs: &[Run], seeds: &[u64], grid: &[f64]) -> Vec<Threshold> {
                 runs.iter().any(|r| r.attack == attack && r.eps == Some(e) && r.seed == s && r.collision)
             };
             Threshold {
-                attack,
+                attack: Name::Borrowed(attack),
                 any: grid.iter().copied().find(|&e| seeds.iter().any(|&s| collides(e, s))),
                 all: grid.iter().copied().find(|&e| seeds.iter().all(|&s| collides(e, s))),
                 per_seed: seeds.iter().map(|&s| (s, grid.iter().copied().find(|&e| collides(e, s)))).collect(),
@@ -367,17 +378,35 @@ fn write(dir: &Path, w: &Written) -> anyhow::Result<()> {
         .runs
         .iter()
         .any(|r| r.attack == "zero-one-obs" && r.eps == Some(PAPER_OBS_EPS) && r.seed == w.seeds[0] && r.collision);
-    let report = json!({
-        "format": FORMAT, "command": format!("zo {}", w.command), "policy": w.policy, "policy_sha256": w.sha256,
-        "seeds": w.seeds, "budget": w.budget, "tau": w.tau, "optimizer": w.optimizer, "pgd": w.pgd,
-        "objective": "min-separation", "collision_distance": COLLISION_DISTANCE, "eps_grid": w.grid,
-        "rows": rows, "thresholds": thresholds, "runs": w.runs,
-        "trajectory": {"seed": w.seeds[0], "eps": PAPER_OBS_EPS, "schedule": w.schedule_name,
-                       "clean": w.clean_path, "attacked": w.attacked_path, "collision": collided},
-    });
-    sweep_chart(&rows).write(dir, "sweep")?;
+    let report = crate::reports::DubinsReportFile {
+        format: FORMAT.into(),
+        command: format!("zo {}", w.command),
+        policy: w.policy.into(),
+        policy_sha256: w.sha256.into(),
+        seeds: w.seeds.to_vec(),
+        budget: w.budget,
+        tau: w.tau,
+        optimizer: w.optimizer.into(),
+        pgd: w.pgd.into(),
+        objective: "min-separation".into(),
+        collision_distance: COLLISION_DISTANCE,
+        eps_grid: w.grid.to_vec(),
+        rows,
+        thresholds,
+        runs: w.runs.to_vec(),
+        trajectory: crate::reports::DubinsTrajectory {
+            seed: w.seeds[0],
+            eps: PAPER_OBS_EPS,
+            schedule: w.schedule_name.into(),
+            clean: w.clean_path.clone(),
+            attacked: w.attacked_path.clone(),
+            collision: collided,
+        },
+    };
+    sweep_chart(&report.rows).write(dir, "sweep")?;
     trajectory_chart(w, collided).write(dir, "trajectory")?;
-    atomic_write(&dir.join("report.json"), (serde_json::to_string_pretty(&report)? + "\n").as_bytes())?;
+    let json = serde_json::to_string_pretty(&crate::reports::sorted(&report))?;
+    atomic_write(&dir.join("report.json"), (json + "\n").as_bytes())?;
     atomic_write(&dir.join("report.md"), md.as_bytes())?;
     Ok(())
 }
@@ -430,7 +459,7 @@ fn markdown(dir: &Path, w: &Written, rows: &[Row], thresholds: &[Threshold]) -> 
             t.per_seed.iter().map(|(s, e)| format!("{s}: {}", e.map_or("none".into(), |e| e.to_string()))).collect();
         md += &format!(
             "| {} | {} | {} | {} |\n",
-            label(t.attack),
+            label(&t.attack),
             t.any.map_or("none in the sweep".into(), |e| e.to_string()),
             t.all.map_or("none in the sweep".into(), |e| e.to_string()),
             per.join(", ")
@@ -448,7 +477,7 @@ fn markdown(dir: &Path, w: &Written, rows: &[Row], thresholds: &[Threshold]) -> 
     for r in rows {
         md += &format!(
             "| {} | {} | {} / {} | {} / {} | {:.1} | {:.1} | {:.3} ± {:.3} |\n",
-            label(r.attack),
+            label(&r.attack),
             eps_text(r.eps),
             r.collisions,
             r.seeds,

@@ -8,7 +8,7 @@
 //! episodes, `legacy` keeps the budget-200 record's configuration, `merge` joins shards;
 //! this module is the command.
 
-mod dubins;
+pub mod dubins;
 mod legacy;
 mod merge;
 mod paper;
@@ -69,18 +69,23 @@ fn print_plan(plan: &Plan, jobs: &[Job], json: bool) -> CmdResult {
     let list = episodes(jobs);
     let total: usize = list.iter().map(|(j, _, _)| episode_weight(plan, &jobs[*j])).sum();
     if json {
-        let episodes: Vec<serde_json::Value> = list
+        let episodes = list
             .iter()
             .enumerate()
-            .map(|(n, (j, seed, id))| {
-                serde_json::json!({"index": n, "id": id, "row": jobs[*j].key, "seed": seed,
-                                   "cost": episode_weight(plan, &jobs[*j])})
+            .map(|(n, (j, seed, id))| crate::reports::PlannedEpisode {
+                cost: episode_weight(plan, &jobs[*j]),
+                id: id.clone(),
+                index: n,
+                row: jobs[*j].key.clone(),
+                seed: *seed,
             })
             .collect();
-        say!(
-            "{}",
-            serde_json::json!({"command": format!("zo {}", canonical_command(plan)), "episodes": episodes, "total_cost": total})
-        );
+        let report = crate::reports::ReportPlan {
+            command: format!("zo {}", canonical_command(plan)),
+            episodes,
+            total_cost: total,
+        };
+        say!("{}", serde_json::to_string(&report).expect("a report serializes"));
         return Ok(());
     }
     say!("# zo {}", canonical_command(plan));

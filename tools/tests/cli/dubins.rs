@@ -5,19 +5,16 @@
 //! decodes with both aircraft's frames, and bad input refused.
 
 use std::path::PathBuf;
-use std::process::Output;
 
-use crate::common::{alone, zo};
 use serde_json::Value;
 use zo_tests::{reference_python_or_skip, run_reference, scratch_dir};
+use zo_tools::report::dubins::Run;
+use zo_tools::reports::{DubinsReportFile, DubinsReportSummary};
 
-fn ok(out: &Output) -> String {
-    assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
+use crate::common::{alone, typed, typed_text, zo};
 
-fn runs_of<'a>(report: &'a Value, attack: &str, eps: Option<f64>) -> Vec<&'a Value> {
-    report["runs"].as_array().unwrap().iter().filter(|r| r["attack"] == attack && r["eps"].as_f64() == eps).collect()
+fn runs_of<'a>(report: &'a DubinsReportFile, attack: &str, eps: Option<f64>) -> Vec<&'a Run> {
+    report.runs.iter().filter(|r| r.attack == attack && r.eps == eps).collect()
 }
 
 #[test]
@@ -25,23 +22,22 @@ fn quick_study_lowers_separation_and_its_schedule_replays_into_an_mcap_with_both
     let _alone = alone();
     let dir = scratch_dir("dubins-quick");
     let out = dir.to_str().unwrap();
-    ok(&zo(&["report", "dubins", "--quick", "--out", out, "--threads", "2"]));
-    let report: Value = serde_json::from_slice(&std::fs::read(dir.join("report.json")).unwrap()).unwrap();
-    assert_eq!(report["format"], "zo-report-dubins/1");
-    assert_eq!(report["seeds"], serde_json::json!([0, 1]));
+    let summary: DubinsReportSummary =
+        typed(&zo(&["report", "dubins", "--quick", "--out", out, "--threads", "2", "--json"]));
+    let report: DubinsReportFile = typed_text(&std::fs::read_to_string(dir.join("report.json")).unwrap());
+    assert_eq!((report.format.as_str(), report.seeds.as_slice()), ("zo-report-dubins/1", &[0, 1][..]));
+    assert_eq!((&summary.out, summary.runs), (&dir, report.runs.len()));
 
     // Every row is recomputed from the runs it summarizes.
-    let rows = report["rows"].as_array().unwrap();
-    assert_eq!(rows.len(), 4 + 2 + 1 + 2, "4 baselines, obs × 2 ε, time, combined × 2 ε");
-    for row in rows {
-        let runs = runs_of(&report, row["attack"].as_str().unwrap(), row["eps"].as_f64());
-        assert_eq!(runs.len(), 2, "{row}");
-        let seps: Vec<f64> = runs.iter().map(|r| r["min_separation"].as_f64().unwrap()).collect();
-        let collisions = runs.iter().filter(|r| r["collision"] == true).count();
-        assert_eq!(row["collisions"].as_u64().unwrap() as usize, collisions);
-        assert_eq!(row["min_separation_mean"].as_f64().unwrap(), seps.iter().sum::<f64>() / 2.0);
-        for (r, s) in runs.iter().zip(&seps) {
-            assert_eq!(r["collision"] == true, *s < 100.0, "a collision is a separation below 100");
+    assert_eq!(report.rows.len(), 4 + 2 + 1 + 2, "4 baselines, obs × 2 ε, time, combined × 2 ε");
+    for row in &report.rows {
+        let runs = runs_of(&report, &row.attack, row.eps);
+        assert_eq!(runs.len(), 2, "{row:?}");
+        let seps: Vec<f64> = runs.iter().map(|r| r.min_separation).collect();
+        assert_eq!(row.collisions, runs.iter().filter(|r| r.collision).count());
+        assert_eq!(row.min_separation_mean, seps.iter().sum::<f64>() / 2.0);
+        for r in &runs {
+            assert_eq!(r.collision, r.min_separation < 100.0, "a collision is a separation below 100");
         }
     }
     let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
@@ -58,9 +54,7 @@ fn quick_study_lowers_separation_and_its_schedule_replays_into_an_mcap_with_both
     // The short attack lowers the smallest separation on every initial condition.
     for seed in [0u64, 1] {
         let sep = |attack: &str, eps: Option<f64>| {
-            runs_of(&report, attack, eps).iter().find(|r| r["seed"] == seed).unwrap()["min_separation"]
-                .as_f64()
-                .unwrap()
+            runs_of(&report, attack, eps).iter().find(|r| r.seed == seed).unwrap().min_separation
         };
         let clean = sep("clean", None);
         let attacked = sep("zero-one-obs", Some(0.3));
@@ -68,20 +62,19 @@ fn quick_study_lowers_separation_and_its_schedule_replays_into_an_mcap_with_both
     }
 
     // The plotted schedule replays offline to the recorded run.
-    let traj = &report["trajectory"];
-    let schedule = dir.join(traj["schedule"].as_str().unwrap());
+    let traj = &report.trajectory;
+    let schedule = dir.join(&traj.schedule);
     let arg = format!("schedule:{}", schedule.display());
-    let printed = ok(&zo(&["eval", "--env", "DubinsRejoin", "--policy", "builtin", "--attack", &arg, "--json"]));
-    let eval: zo_tools::reports::EvalReport = serde_json::from_str(&printed).expect("eval --json is an EvalReport");
-    assert_eq!(serde_json::to_string(&eval).unwrap(), printed.trim_end());
-    let recorded = runs_of(&report, "zero-one-obs", Some(0.3)).into_iter().find(|r| r["seed"] == 0).unwrap().clone();
-    assert_eq!(eval.per_seed[0], recorded["total_reward"].as_f64().unwrap());
-    assert_eq!(eval.min_separation.as_ref().unwrap()[0], recorded["min_separation"].as_f64().unwrap());
-    assert_eq!(eval.outcomes.as_ref().unwrap()[0], recorded["outcome"].as_str().unwrap());
+    let eval: zo_tools::reports::EvalReport =
+        typed(&zo(&["eval", "--env", "DubinsRejoin", "--policy", "builtin", "--attack", &arg, "--json"]));
+    let recorded = runs_of(&report, "zero-one-obs", Some(0.3)).into_iter().find(|r| r.seed == 0).unwrap().clone();
+    assert_eq!(eval.per_seed[0], recorded.total_reward);
+    assert_eq!(eval.min_separation.as_ref().unwrap()[0], recorded.min_separation);
+    assert_eq!(eval.outcomes.as_ref().unwrap()[0], recorded.outcome);
 
     // …and on the three processes, recorded to an MCAP the official reader decodes.
     let mcap = dir.join("dubins.mcap");
-    let replay: Value = serde_json::from_str(&ok(&zo(&[
+    let replay: zo_tools::reports::ReplayReport = typed(&zo(&[
         "replay",
         "--schedule",
         schedule.to_str().unwrap(),
@@ -92,22 +85,21 @@ fn quick_study_lowers_separation_and_its_schedule_replays_into_an_mcap_with_both
         "--mcap",
         mcap.to_str().unwrap(),
         "--json",
-    ])))
-    .unwrap();
-    assert_eq!(replay["total_reward"], recorded["total_reward"], "{replay}");
-    assert_eq!(replay["bit_identical"], true, "{replay}");
+    ]));
+    assert_eq!(replay.run.total_reward, recorded.total_reward, "{replay:?}");
+    assert!(replay.run.bit_identical, "{replay:?}");
     let Some(python) = reference_python_or_skip("dubins mcap") else { return };
     let check = dir.join("dubins.check.json");
     run_reference(&python, "mcap_check.py", &[&mcap, &check]);
     let seen: Value = serde_json::from_slice(&std::fs::read(&check).unwrap()).unwrap();
     // The poses go at display rate (a lockstep run lasts a moment: a few of them), and the
     // run's last pose is always among them.
-    for (frame, path) in [("lead", &traj["attacked"]["lead"]), ("wingman", &traj["attacked"]["wingman"])] {
+    for (frame, path) in [("lead", &traj.attacked.lead), ("wingman", &traj.attacked.wingman)] {
         let f = &seen["frames"][frame];
         assert!(f["count"].as_u64().unwrap() >= 2, "{frame}: {f}");
-        let want = path.as_array().unwrap().last().unwrap();
+        let want = path.last().unwrap();
         for k in 0..2 {
-            let (got, want) = (f["last"][k].as_f64().unwrap(), want[k].as_f64().unwrap());
+            let (got, want) = (f["last"][k].as_f64().unwrap(), want[k]);
             assert!((got - want).abs() < 1e-6, "{frame}[{k}]: MCAP {got} vs offline {want}");
         }
     }

@@ -387,8 +387,11 @@ fn sharded_report_merged_equals_the_one_process_report() {
     ok(&quick(&atla, &one, &[]));
 
     // The episode list: stable ids, every one in exactly one shard.
-    let plan: Value = serde_json::from_slice(&zo(&["report", "paper", "--quick", "--plan", "--json"]).stdout).unwrap();
-    let ids: Vec<&str> = plan["episodes"].as_array().unwrap().iter().map(|e| e["id"].as_str().unwrap()).collect();
+    let plan: zo_tools::reports::ReportPlan =
+        crate::common::typed(&zo(&["report", "paper", "--quick", "--plan", "--json"]));
+    let ids: Vec<&str> = plan.episodes.iter().map(|e| e.id.as_str()).collect();
+    assert!(plan.episodes.iter().enumerate().all(|(n, e)| e.index == n && e.id.starts_with(&e.row) && e.cost > 0));
+    assert_eq!(plan.total_cost, plan.episodes.iter().map(|e| e.cost).sum::<usize>());
     assert!(ids.len() > 40 && ids.iter().collect::<std::collections::HashSet<_>>().len() == ids.len());
 
     let zo_bin = env!("CARGO_BIN_EXE_zo");
