@@ -417,3 +417,46 @@ pub struct DubinsTrajectory {
     pub attacked: crate::report::dubins::Paths,
     pub collision: bool,
 }
+
+/// `zo report strength --json`, and the study's `study.json`: each configuration's episodes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StrengthStudy {
+    pub format: String,
+    pub env: String,
+    pub policy: PathBuf,
+    pub seeds: Vec<u64>,
+    pub configurations: Vec<StrengthConfiguration>,
+    pub references: Vec<StrengthReference>,
+}
+
+/// One configuration of a strength study: its flags as the user wrote them, and its runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StrengthConfiguration {
+    pub label: String,
+    pub flags: String,
+    pub n: usize,
+    /// Absent while no seed has run.
+    pub mean: Option<f64>,
+    pub std: Option<f64>,
+    pub runs: Vec<StrengthRun>,
+}
+
+/// One seed of a configuration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StrengthRun {
+    pub seed: u64,
+    pub total_reward: f64,
+    pub wall_s: f64,
+    pub rollouts: usize,
+}
+
+/// A labelled reference line of the study's chart.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StrengthReference {
+    pub name: String,
+    pub value: f64,
+}

@@ -12,10 +12,10 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
+use crate::reports::{StrengthConfiguration, StrengthReference, StrengthRun, StrengthStudy};
 use adversary::screen::optimize_screened;
 use clap::Parser;
 use serde::{Deserialize, Serialize};
-use serde_json::json;
 
 use crate::chart::{Chart, Strip};
 use crate::cli::{ReportStrengthArgs, SearchFlags};
@@ -138,6 +138,8 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
     // A spec's time_limit can change between runs; a record counts only for the episode
     // length it ran to.
     let plant_steps = crate::failure::build_plant(&args.env)?.episode_steps();
+    // With --json, stdout holds the study alone: what it says as it goes goes to stderr.
+    let note = |text: String| if args.json { eprintln!("{text}") } else { say!("{text}") };
     for (k, c) in configs.iter().enumerate() {
         let cap = c.search.steps.unwrap_or(plant_steps);
         for (j, &seed) in seeds.iter().enumerate() {
@@ -151,10 +153,10 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
                     records[k][j] = Some(r)
                 }
                 Some(_) => {
-                    say!(
+                    note(format!(
                         "{} seed {seed}: its flags, victim or episode length changed since it ran; running it again",
                         c.label
-                    );
+                    ));
                     todo.push((k, j));
                 }
                 None => todo.push((k, j)),
@@ -162,14 +164,14 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
         }
     }
     let reused = configs.len() * seeds.len() - todo.len();
-    say!(
+    note(format!(
         "strength study: {} configurations × {} seeds on {} ({}), {} to run, {reused} already done",
         configs.len(),
         seeds.len(),
         args.env,
         args.policy.display(),
         todo.len()
-    );
+    ));
 
     let started = Instant::now();
     let bar = Progress::new(todo.len() as u64, "[{bar:24}] {pos}/{len} episodes  {msg}  ETA {eta}", !args.json);
@@ -186,7 +188,7 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
 
     let summary = write_up(&args, &configs, &seeds, &records, &references)?;
     if args.json {
-        say!("{summary}");
+        say!("{}", crate::reports::sorted(&summary));
     } else {
         say!(
             "wrote {}/STUDY.md, study.json and study.svg/.png ({} episodes run in {:.0} s)",
@@ -294,7 +296,7 @@ fn write_up(
     seeds: &[u64],
     records: &[Vec<Option<Record>>],
     references: &[(String, f64)],
-) -> Result<serde_json::Value, Failure> {
+) -> Result<StrengthStudy, Failure> {
     let title = args.title.clone().unwrap_or_else(|| format!("Attack strength on {}", args.env));
     let mut md = format!(
         "# {title}\n\nVictim `{}` ({}), seeds {}. Total reward over the episode (lower: a stronger attack); \
@@ -322,12 +324,23 @@ fn write_up(
                 values.len()
             );
         }
-        rows.push(json!({
-            "label": c.label, "flags": c.flags, "n": values.len(),
-            "mean": (!values.is_empty()).then_some(mean), "std": (!values.is_empty()).then_some(std),
-            "runs": recs.iter().flatten().map(|r| json!({"seed": r.seed, "total_reward": r.total_reward,
-                "wall_s": r.wall_s, "rollouts": r.rollouts})).collect::<Vec<_>>(),
-        }));
+        rows.push(StrengthConfiguration {
+            label: c.label.clone(),
+            flags: c.flags.clone(),
+            n: values.len(),
+            mean: (!values.is_empty()).then_some(mean),
+            std: (!values.is_empty()).then_some(std),
+            runs: recs
+                .iter()
+                .flatten()
+                .map(|r| StrengthRun {
+                    seed: r.seed,
+                    total_reward: r.total_reward,
+                    wall_s: r.wall_s,
+                    rollouts: r.rollouts,
+                })
+                .collect(),
+        });
         strips.push(Strip { label: c.label.clone(), values });
     }
     let _ = writeln!(md, "\n![{title}](study.svg)\n\n## Every seed\n");
@@ -368,17 +381,20 @@ fn write_up(
     );
     let chart =
         Chart::Strips { title: title.clone(), y_label: "total reward".into(), strips, references: references.to_vec() };
-    let summary = json!({
-        "format": "zo-report-strength/1", "env": args.env.name(), "policy": args.policy, "seeds": seeds,
-        "configurations": rows,
-        "references": references.iter().map(|(n, v)| json!({"name": n, "value": v})).collect::<Vec<_>>(),
-    });
+    let summary = StrengthStudy {
+        format: "zo-report-strength/1".into(),
+        env: args.env.name().into(),
+        policy: args.policy.clone(),
+        seeds: seeds.to_vec(),
+        configurations: rows,
+        references: references.iter().map(|(n, v)| StrengthReference { name: n.clone(), value: *v }).collect(),
+    };
     let write = |name: &str, bytes: &[u8]| {
         atomic_write(&args.out.join(name), bytes).runtime(format!("cannot write {}/{name}", args.out.display()))
     };
     write("STUDY.md", md.as_bytes())?;
     chart.write(&args.out, "study").runtime(format!("cannot write the chart in {}", args.out.display()))?;
-    write("study.json", serde_json::to_string_pretty(&summary).expect("json").as_bytes())?;
+    write("study.json", serde_json::to_string_pretty(&crate::reports::sorted(&summary)).expect("json").as_bytes())?;
     Ok(summary)
 }
 

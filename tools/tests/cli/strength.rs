@@ -5,9 +5,10 @@
 use std::path::Path;
 use std::process::Output;
 
-use crate::common::zo;
-use serde_json::Value;
 use zo_tests::scratch_dir;
+use zo_tools::reports::{EvalReport, StrengthReference, StrengthStudy};
+
+use crate::common::{typed, typed_text, zo};
 
 fn study(out: &Path, extra: &[&str]) -> Output {
     let mut args = vec!["report", "strength", "--policy", "builtin", "--out", out.to_str().unwrap(), "--seeds", "0..1"];
@@ -28,25 +29,22 @@ fn a_study_records_every_seed_resumes_and_matches_replay() {
     let dir = scratch_dir("strength_study");
     let said = ok(&study(&dir, &["--config", CEM, "--config", SRACOS, "--reference", "goal=-5"]));
     assert!(said.contains("4 to run, 0 already done"), "{said}");
-    let summary: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("study.json")).unwrap()).unwrap();
-    let configs = summary["configurations"].as_array().unwrap();
-    assert_eq!(configs.len(), 2);
+    let summary: StrengthStudy = typed_text(&std::fs::read_to_string(dir.join("study.json")).unwrap());
+    assert_eq!(summary.configurations.len(), 2);
+    assert_eq!(summary.references, [StrengthReference { name: "goal".into(), value: -5.0 }]);
     let table = std::fs::read_to_string(dir.join("STUDY.md")).unwrap();
-    for c in configs {
-        let runs = c["runs"].as_array().unwrap();
-        assert_eq!(runs.len(), 2);
-        let values: Vec<f64> = runs.iter().map(|r| r["total_reward"].as_f64().unwrap()).collect();
-        let mean = values.iter().sum::<f64>() / 2.0;
-        assert_eq!(c["mean"].as_f64().unwrap().to_bits(), mean.to_bits());
-        assert!(table.contains(&format!("| {} | `", c["label"].as_str().unwrap())));
-        for r in runs {
+    for c in &summary.configurations {
+        assert_eq!((c.n, c.runs.len()), (2, 2));
+        let mean = c.runs.iter().map(|r| r.total_reward).sum::<f64>() / 2.0;
+        assert_eq!(c.mean.unwrap().to_bits(), mean.to_bits());
+        assert!(table.contains(&format!("| {} | `", c.label)));
+        for r in &c.runs {
             // The record's reward is its schedule's, replayed by the evaluator.
-            let label = c["label"].as_str().unwrap();
-            let schedule = dir.join("schedules").join(format!("{label}-seed{}.json", r["seed"]));
+            let schedule = dir.join("schedules").join(format!("{}-seed{}.json", c.label, r.seed));
             let attack = format!("schedule:{}", schedule.display());
-            let e = zo(&["eval", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", &attack, "--json"]);
-            let e: Value = serde_json::from_slice(&e.stdout).expect("eval --json");
-            assert_eq!(e["mean"].as_f64().unwrap().to_bits(), r["total_reward"].as_f64().unwrap().to_bits());
+            let e: EvalReport =
+                typed(&zo(&["eval", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", &attack, "--json"]));
+            assert_eq!(e.mean.to_bits(), r.total_reward.to_bits());
         }
     }
     let chart = std::fs::read_to_string(dir.join("study.svg")).unwrap();
@@ -75,6 +73,13 @@ fn a_study_records_every_seed_resumes_and_matches_replay() {
     assert!(said.contains("4 to run, 2 already done"), "{said}");
     assert!(said.contains("sracos seed 0: its flags, victim or episode length changed"), "{said}");
     assert_eq!(std::fs::read_to_string(&record).unwrap(), before, "a reused record was rewritten");
+
+    // With every record there, `--json` prints the study.json it rewrites.
+    let all = [CEM, changed].map(|c| ["--config", c]).concat();
+    let base = ["report", "strength", "--policy", "builtin", "--out", dir.to_str().unwrap(), "--seeds", "0..2"];
+    let printed: StrengthStudy = typed(&zo(&[&base[..], &all, &["--json"]].concat()));
+    let file: StrengthStudy = typed_text(&std::fs::read_to_string(dir.join("study.json")).unwrap());
+    assert_eq!((printed.configurations.iter().map(|c| c.n).collect::<Vec<_>>(), &printed), (vec![3, 3], &file));
 }
 
 #[test]
