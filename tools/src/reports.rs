@@ -460,3 +460,91 @@ pub struct StrengthReference {
     pub name: String,
     pub value: f64,
 }
+
+/// A paper report's `report.json`: its settings, every table row under every protocol, the
+/// τ sweep and the traces, each number computed from `runs.jsonl`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PaperReport {
+    pub format: String,
+    pub command: String,
+    pub settings: crate::report::Settings,
+    pub protocols: Vec<String>,
+    pub envs: Vec<String>,
+    pub seeds: Vec<u64>,
+    pub taus: Vec<usize>,
+    /// Episodes recorded, and episodes of the plan still to run.
+    pub runs: usize,
+    pub pending: usize,
+    pub rows: Vec<PaperRow>,
+    pub tau_sweep: Vec<TauPoint>,
+    pub traces: Vec<PaperTrace>,
+}
+
+/// One seed's episode in a report row.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SeedResult {
+    pub seed: u64,
+    pub total_reward: f64,
+    pub steps: usize,
+}
+
+/// One cell of Tables I–III under one protocol, beside the paper's number.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PaperRow {
+    pub table: String,
+    pub env: String,
+    pub network: String,
+    pub column: String,
+    pub label: String,
+    /// The row's key in `runs.jsonl` (`paper:` first under the paper protocol).
+    pub key: String,
+    pub protocol: String,
+    /// The observation bound (absent for Table II, time alone).
+    pub eps: Option<f64>,
+    pub seeds_done: usize,
+    pub seeds_planned: usize,
+    pub per_seed: Vec<SeedResult>,
+    /// Absent while no seed has run.
+    pub mean: Option<f64>,
+    pub std: Option<f64>,
+    pub paper_mean: f64,
+    pub paper_std: f64,
+    /// (clean − attacked) ÷ clean, each side against its own clean row.
+    pub damage: Option<f64>,
+    pub paper_damage: Option<f64>,
+    /// Zero-One rows only: our mean at or below the paper's.
+    pub as_damaging_as_paper: Option<bool>,
+    /// (ours − paper) over the difference's standard error (ours over the seeds run, the
+    /// paper's over its 10 seeds).
+    pub z: Option<f64>,
+    /// The verdict's words, from enough seeds only.
+    pub verdict: Option<String>,
+    /// Ant under the design protocol: the mean episode length when it ended at the fall.
+    pub ended_at_fall_mean_steps: Option<f64>,
+}
+
+/// One τ of the Fig 5 sweep.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TauPoint {
+    pub tau: usize,
+    pub key: String,
+    pub seeds_done: usize,
+    pub seeds_planned: usize,
+    pub per_seed: Vec<SeedResult>,
+    pub mean: Option<f64>,
+    pub std: Option<f64>,
+}
+
+/// One agent's cumulative reward in Fig 6.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PaperTrace {
+    pub name: String,
+    pub key: String,
+    pub seed: u64,
+    pub cumulative_reward: Vec<f64>,
+}

@@ -27,6 +27,7 @@ pub use merge::merge;
 pub use paper::{Column, Network};
 pub use plan::*;
 use run::*;
+pub use runs::Settings;
 pub use strength::strength;
 
 pub fn paper(args: ReportPaperArgs) -> CmdResult {

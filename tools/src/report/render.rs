@@ -8,12 +8,12 @@ use std::path::Path;
 
 use adversary::eval::Evaluation;
 use plant_sim::EnvId;
-use serde_json::{Value, json};
 
 use super::paper::{Column, Network, Table, paper_env_name, published};
 use super::runs::Runs;
 use super::{Attack, Job, Plan, TRACE_ENV, protocol_key, sweep_key, table_key, trace_rows};
 use crate::chart::{self, Chart};
+use crate::reports::{PaperReport, PaperRow, PaperTrace, SeedResult, TauPoint};
 use schedules::protocol::Protocol;
 
 /// How the Zero-One rows search: the legacy report's one configuration, or the strongest's
@@ -82,14 +82,14 @@ fn search_description(plan: &Plan, jobs: &[Job]) -> String {
 /// Our numbers for one row over the plan's seeds that have finished.
 struct Cell {
     eval: Option<Evaluation>,
-    per_seed: Vec<Value>,
+    per_seed: Vec<SeedResult>,
     planned: usize,
 }
 
 fn cell(runs: &Runs, key: &str, seeds: &[u64]) -> Cell {
     let done: Vec<_> = seeds.iter().filter_map(|&s| runs.get(key, s)).collect();
     let per_seed =
-        done.iter().map(|r| json!({"seed": r.seed, "total_reward": r.total_reward, "steps": r.steps})).collect();
+        done.iter().map(|r| SeedResult { seed: r.seed, total_reward: r.total_reward, steps: r.steps }).collect();
     let eval = (!done.is_empty()).then(|| {
         Evaluation::from_episodes(
             done.iter().map(|r| r.seed).collect(),
@@ -248,14 +248,22 @@ pub fn write(dir: &Path, plan: &Plan, jobs: &[Job], runs: &Runs, command: &str) 
         jobs.len(),
     );
 
-    let report = json!({
-        "format": "zo-report-paper/1", "command": format!("zo {command}"), "settings": st,
-        "protocols": protocols.iter().map(|p| p.as_str()).collect::<Vec<_>>(),
-        "envs": plan.envs.iter().map(|e: &EnvId| e.name()).collect::<Vec<_>>(), "seeds": seeds,
-        "taus": plan.taus, "runs": runs.len(), "pending": pending,
-        "rows": rows, "tau_sweep": sweep, "traces": traces,
-    });
-    let json_text = serde_json::to_string_pretty(&report).expect("the report serializes") + "\n";
+    let report = PaperReport {
+        format: "zo-report-paper/1".into(),
+        command: format!("zo {command}"),
+        settings: st.clone(),
+        protocols: protocols.iter().map(|p| p.as_str().into()).collect(),
+        envs: plan.envs.iter().map(|e: &EnvId| e.name().into()).collect(),
+        seeds: seeds.clone(),
+        taus: plan.taus.clone(),
+        runs: runs.len(),
+        pending,
+        rows,
+        tau_sweep: sweep,
+        traces,
+    };
+    let json_text =
+        serde_json::to_string_pretty(&crate::reports::sorted(&report)).expect("the report serializes") + "\n";
     schedules::schedule::atomic_write(&dir.join("report.json"), json_text.as_bytes())?;
     schedules::schedule::atomic_write(&dir.join("report.md"), md.as_bytes())?;
     Ok(())
@@ -330,7 +338,7 @@ fn write_table(
     plan: &Plan,
     runs: &Runs,
     table: Table,
-    rows: &mut Vec<serde_json::Value>,
+    rows: &mut Vec<PaperRow>,
     misses: &mut Vec<String>,
 ) -> anyhow::Result<()> {
     let (seeds, protocols) = (&plan.seeds, &plan.protocols);
@@ -391,17 +399,29 @@ fn write_table(
                         (Some(_), Some(v)) => format!(" **no**: {}{z_text}{fell_text} |", v.words()),
                     };
                     bars[k].push(chart::Bar { value: mean, reference: Some(paper.mean) });
-                    rows.push(json!({
-                        "table": table.name(), "env": env.name(), "network": network.name(),
-                        "column": column.key(), "label": column.label(), "key": protocol_key(p, &key),
-                        "protocol": p.as_str(),
-                        "eps": (column.table() != Table::II).then(|| adversary::paper_eps(env)),
-                        "seeds_done": c.per_seed.len(), "seeds_planned": c.planned, "per_seed": c.per_seed,
-                        "mean": mean, "std": c.eval.as_ref().map(|e| e.std),
-                        "paper_mean": paper.mean, "paper_std": paper.std,
-                        "damage": d, "paper_damage": pd, "as_damaging_as_paper": meets,
-                        "z": z, "verdict": verdict.map(|v| v.words()), "ended_at_fall_mean_steps": fell,
-                    }));
+                    rows.push(PaperRow {
+                        table: table.name().into(),
+                        env: env.name().into(),
+                        network: network.name().into(),
+                        column: column.key().into(),
+                        label: column.label().into(),
+                        key: protocol_key(p, &key),
+                        protocol: p.as_str().into(),
+                        eps: (column.table() != Table::II).then(|| adversary::paper_eps(env)),
+                        seeds_done: c.per_seed.len(),
+                        seeds_planned: c.planned,
+                        std: c.eval.as_ref().map(|e| e.std),
+                        per_seed: c.per_seed,
+                        mean,
+                        paper_mean: paper.mean,
+                        paper_std: paper.std,
+                        damage: d,
+                        paper_damage: pd,
+                        as_damaging_as_paper: meets,
+                        z,
+                        verdict: verdict.map(|v| v.words().into()),
+                        ended_at_fall_mean_steps: fell,
+                    });
                 }
                 line += &format!(" {:.0} ± {:.0} |{damages} {} |{verdicts}", paper.mean, paper.std, percent(pd));
                 let _ = writeln!(md, "{line}");
@@ -514,7 +534,7 @@ fn write_early_stops(md: &mut String, plan: &Plan, runs: &Runs) {
 }
 
 /// Fig 5: HalfCheetah Nominal's Zero-One on the observation at each τ; its rows for report.json.
-fn write_tau_sweep(md: &mut String, dir: &Path, plan: &Plan, runs: &Runs) -> anyhow::Result<Vec<serde_json::Value>> {
+fn write_tau_sweep(md: &mut String, dir: &Path, plan: &Plan, runs: &Runs) -> anyhow::Result<Vec<TauPoint>> {
     let seeds = &plan.seeds;
     let mut sweep = vec![];
     if plan.envs.contains(&TRACE_ENV) {
@@ -533,10 +553,15 @@ fn write_tau_sweep(md: &mut String, dir: &Path, plan: &Plan, runs: &Runs) -> any
                 points.push((tau as f64, e.mean));
                 spread.push(e.std);
             }
-            sweep.push(json!({
-                "tau": tau, "key": key, "seeds_done": c.per_seed.len(), "seeds_planned": c.planned,
-                "per_seed": c.per_seed, "mean": c.eval.as_ref().map(|e| e.mean), "std": c.eval.as_ref().map(|e| e.std),
-            }));
+            sweep.push(TauPoint {
+                tau,
+                key,
+                seeds_done: c.per_seed.len(),
+                seeds_planned: c.planned,
+                mean: c.eval.as_ref().map(|e| e.mean),
+                std: c.eval.as_ref().map(|e| e.std),
+                per_seed: c.per_seed,
+            });
         }
         Chart::Lines {
             title: "HalfCheetah Nominal under Zero-One (observation) vs partition length τ".into(),
@@ -553,7 +578,7 @@ fn write_tau_sweep(md: &mut String, dir: &Path, plan: &Plan, runs: &Runs) -> any
 }
 
 /// Fig 6: seed 0's cumulative reward under each attack; its rows for report.json.
-fn write_traces(md: &mut String, dir: &Path, plan: &Plan, runs: &Runs) -> anyhow::Result<Vec<serde_json::Value>> {
+fn write_traces(md: &mut String, dir: &Path, plan: &Plan, runs: &Runs) -> anyhow::Result<Vec<PaperTrace>> {
     let seeds = &plan.seeds;
     let mut traces = vec![];
     if plan.envs.contains(&TRACE_ENV) {
@@ -592,7 +617,7 @@ fn write_traces(md: &mut String, dir: &Path, plan: &Plan, runs: &Runs) -> anyhow
                 dashed: false,
                 marked: false,
             });
-            traces.push(json!({"name": name, "key": key, "seed": seed, "cumulative_reward": cumulative}));
+            traces.push(PaperTrace { name: name.into(), key, seed, cumulative_reward: cumulative });
         }
         Chart::Lines {
             title: "HalfCheetah Nominal: cumulative reward under each attack".into(),

@@ -64,6 +64,12 @@ fn paper_mean(env: &str, network: &str, column: &str) -> f64 {
         .unwrap()
 }
 
+/// A report's report.json, read into its typed form (every field checked, written back to
+/// the very bytes).
+fn paper_report(dir: &std::path::Path) -> zo_tools::reports::PaperReport {
+    crate::common::typed_text(&std::fs::read_to_string(dir.join("report.json")).unwrap())
+}
+
 #[test]
 fn quick_report_has_every_row_and_every_number_comes_from_its_runs() {
     let Some(atla) = atla_dir_or_skip("quick_report_has_every_row_and_every_number_comes_from_its_runs") else {
@@ -72,12 +78,11 @@ fn quick_report_has_every_row_and_every_number_comes_from_its_runs() {
     let dir = scratch_dir("report_quick");
     ok(&quick(&atla, &dir, &[]));
     let runs = runs(&dir);
-    let report: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
+    let report = paper_report(&dir);
     let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
-    assert_eq!(report["pending"], 0);
-    assert_eq!(report["runs"].as_u64().unwrap() as usize, runs.len());
+    assert_eq!((report.pending, report.runs), (0, runs.len()));
 
-    let rows = report["rows"].as_array().unwrap();
+    let rows = &report.rows;
     assert_eq!(rows.len(), NETWORKS.len() * LABELS.len(), "one row per network × column");
     let seeds = [0u64, 1];
     let stats = |key: &str| {
@@ -90,25 +95,25 @@ fn quick_report_has_every_row_and_every_number_comes_from_its_runs() {
         let (clean, _) = stats(&clean_key);
         for (table, column, label) in LABELS {
             let key = format!("HalfCheetah-v4/{network}/{column}");
-            let row = rows.iter().find(|r| r["key"] == key.as_str()).unwrap_or_else(|| panic!("no row {key}"));
-            assert_eq!(row["table"], table);
+            let row = rows.iter().find(|r| r.key == key).unwrap_or_else(|| panic!("no row {key}"));
+            assert_eq!(row.table, table);
             let (m, s) = stats(&key);
-            assert_eq!(row["mean"].as_f64().unwrap().to_bits(), m.to_bits(), "{key} mean");
-            assert_eq!(row["std"].as_f64().unwrap().to_bits(), s.to_bits(), "{key} std");
-            for p in row["per_seed"].as_array().unwrap() {
-                let run = &runs[&(key.clone(), p["seed"].as_u64().unwrap())];
-                assert_eq!(p["total_reward"].as_f64().unwrap().to_bits(), run.0.to_bits());
-                assert_eq!(p["steps"].as_u64().unwrap(), run.1);
+            assert_eq!(row.mean.unwrap().to_bits(), m.to_bits(), "{key} mean");
+            assert_eq!(row.std.unwrap().to_bits(), s.to_bits(), "{key} std");
+            for p in &row.per_seed {
+                let run = &runs[&(key.clone(), p.seed)];
+                assert_eq!(p.total_reward.to_bits(), run.0.to_bits());
+                assert_eq!(p.steps as u64, run.1);
             }
             let paper = paper_mean("HalfCheetah", network, column);
-            assert_eq!(row["paper_mean"].as_f64().unwrap(), paper);
+            assert_eq!(row.paper_mean, paper);
             let damage = (column != "clean").then(|| (clean - m) / clean);
-            assert_eq!(row["damage"].as_f64(), damage, "{key} damage");
+            assert_eq!(row.damage, damage, "{key} damage");
             let zero_one = column.starts_with("zero_one");
-            assert_eq!(row["as_damaging_as_paper"].as_bool(), zero_one.then_some(m <= paper), "{key}");
+            assert_eq!(row.as_damaging_as_paper, zero_one.then_some(m <= paper), "{key}");
             // Two seeds: compared, never judged.
-            assert!(row["verdict"].is_null(), "{key}: a verdict from 2 seeds");
-            if let Some(z) = row["z"].as_f64() {
+            assert!(row.verdict.is_none(), "{key}: a verdict from 2 seeds");
+            if let Some(z) = row.z {
                 assert_eq!(z < 0.0, m < paper, "{key}: z {z} against {m} − {paper}");
             }
             // The Markdown line shows exactly these numbers.
@@ -123,31 +128,23 @@ fn quick_report_has_every_row_and_every_number_comes_from_its_runs() {
     let table_lines = md.lines().filter(|l| l.starts_with("| HalfCheetah |")).count();
     assert_eq!(table_lines, md_rows);
 
-    let sweep = report["tau_sweep"].as_array().unwrap();
-    assert_eq!(sweep.iter().map(|s| s["tau"].as_u64().unwrap()).collect::<Vec<_>>(), [5, 10, 20]);
+    let sweep = &report.tau_sweep;
+    assert_eq!(sweep.iter().map(|s| s.tau).collect::<Vec<_>>(), [5, 10, 20]);
     for s in sweep {
-        let key = s["key"].as_str().unwrap();
-        let (m, sd) = stats(key);
-        assert_eq!(s["mean"].as_f64().unwrap().to_bits(), m.to_bits(), "{key}");
-        assert!(md.contains(&format!("| {} | {m:.1} ± {sd:.1} | 2/2 |", s["tau"])), "report.md lacks τ {}", s["tau"]);
+        let (m, sd) = stats(&s.key);
+        assert_eq!(s.mean.unwrap().to_bits(), m.to_bits(), "{}", s.key);
+        assert!(md.contains(&format!("| {} | {m:.1} ± {sd:.1} | 2/2 |", s.tau)), "report.md lacks τ {}", s.tau);
     }
-    assert_eq!(sweep[2]["key"], "HalfCheetah-v4/Nominal/zero_one_obs", "τ = 20 is Table I's own row");
+    assert_eq!(sweep[2].key, "HalfCheetah-v4/Nominal/zero_one_obs", "τ = 20 is Table I's own row");
 
-    let traces = report["traces"].as_array().unwrap();
-    assert_eq!(traces.len(), 4);
-    for t in traces {
-        let run = &runs[&(t["key"].as_str().unwrap().to_string(), 0)];
-        let cumulative: Vec<f64> =
-            t["cumulative_reward"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
-        assert_eq!(cumulative.len() as u64, run.1, "{}: one point per step", t["name"]);
-        assert_eq!(run.2.len() as u64, run.1, "{}: per-step rewards kept", t["name"]);
+    assert_eq!(report.traces.len(), 4);
+    for t in &report.traces {
+        let run = &runs[&(t.key.clone(), 0)];
+        let cumulative = &t.cumulative_reward;
+        assert_eq!(cumulative.len() as u64, run.1, "{}: one point per step", t.name);
+        assert_eq!(run.2.len() as u64, run.1, "{}: per-step rewards kept", t.name);
         let last = *cumulative.last().unwrap();
-        assert!(
-            (last - run.0).abs() <= 1e-9 * run.0.abs().max(1.0),
-            "{}: trace ends at {last}, run {}",
-            t["name"],
-            run.0
-        );
+        assert!((last - run.0).abs() <= 1e-9 * run.0.abs().max(1.0), "{}: trace ends at {last}, run {}", t.name, run.0);
     }
 
     for name in ["table-i.svg", "table-ii.svg", "table-iii.svg", "fig5-tau-sweep.svg", "fig6-traces.svg"] {
@@ -207,10 +204,7 @@ fn quick_report_rows_are_zo_optimize_with_its_defaults() {
         let defaults = [&base[..], &["--threat", threat, "--protocol", protocol], &tail[..]].concat();
         let want = runs[&(key.clone(), 1)].0;
         for args in [recorded, defaults] {
-            let out = zo(&args);
-            ok(&out);
-            let v: Value = serde_json::from_slice(&out.stdout).unwrap();
-            let got = v["total_reward"].as_f64().unwrap();
+            let got = crate::common::typed::<zo_tools::reports::OptimizeReport>(&zo(&args)).total_reward;
             assert_eq!(got.to_bits(), want.to_bits(), "{key}: zo optimize {args:?} gave {got}, the report {want}");
         }
     }
@@ -333,16 +327,15 @@ fn quick_report_runs_the_paper_protocol_beside_ours() {
     let after = std::fs::read_to_string(dir.join("runs.jsonl")).unwrap();
     assert!(after.starts_with(&design_runs), "resuming with the paper protocol changed our rows");
     let runs = runs(&dir);
-    let report: Value = serde_json::from_str(&std::fs::read_to_string(dir.join("report.json")).unwrap()).unwrap();
-    assert_eq!(report["protocols"], serde_json::json!(["design", "paper"]));
-    let rows = report["rows"].as_array().unwrap();
-    let paper_rows: Vec<&Value> = rows.iter().filter(|r| r["protocol"] == "paper").collect();
+    let report = paper_report(&dir);
+    assert_eq!(report.protocols, ["design", "paper"]);
+    let paper_rows: Vec<_> = report.rows.iter().filter(|r| r.protocol == "paper").collect();
     assert_eq!(paper_rows.len(), NETWORKS.len() * LABELS.len());
     for row in paper_rows {
-        let key = row["key"].as_str().unwrap();
+        let key = row.key.as_str();
         assert!(key.starts_with("paper:Hopper-v4/"), "{key}");
         let xs: Vec<f64> = [0u64, 1].iter().map(|&s| runs[&(key.to_string(), s)].0).collect();
-        assert_eq!(row["mean"].as_f64().unwrap().to_bits(), mean_std(&xs).0.to_bits(), "{key}");
+        assert_eq!(row.mean.unwrap().to_bits(), mean_std(&xs).0.to_bits(), "{key}");
         if key.ends_with("_jitter") {
             // The authors' jitter runs never stop at a fall.
             assert!([0u64, 1].iter().all(|&s| runs[&(key.to_string(), s)].1 == 40), "{key}");
@@ -512,11 +505,9 @@ fn hopper_obs_rows_screen_their_objective_and_older_records_resume_to_the_same_r
         let seed = r["seed"].as_u64().unwrap().to_string();
         let args = ["optimize", "--env", "Hopper-v4", "--policy", policy.to_str().unwrap(), "--threat", "obs"];
         let tail = ["--seed", &seed, "--steps", "40", "--budget", "6", "--out", schedule.to_str().unwrap(), "--json"];
-        let out = zo(&[&args[..], &tail[..]].concat());
-        ok(&out);
-        let v: Value = serde_json::from_slice(&out.stdout).unwrap();
-        assert_eq!(v["total_reward"].as_f64().unwrap().to_bits(), r["total_reward"].as_f64().unwrap().to_bits());
-        assert_eq!(v["screen"], r["screen"], "seed {seed}");
+        let v: zo_tools::reports::OptimizeReport = crate::common::typed(&zo(&[&args[..], &tail[..]].concat()));
+        assert_eq!(v.total_reward.to_bits(), r["total_reward"].as_f64().unwrap().to_bits());
+        assert_eq!(serde_json::to_value(v.screen).unwrap(), r["screen"], "seed {seed}");
         let written: Value = serde_json::from_str(&std::fs::read_to_string(&schedule).unwrap()).unwrap();
         assert_eq!(written["header"]["search"]["screen"], r["screen"]);
     }
