@@ -12,6 +12,7 @@ use std::time::{Duration, Instant};
 use crate::common::{alone, require_process_binaries, zo, zo_path};
 use serde_json::Value;
 use zo_tests::{reference_python_or_skip, run_reference, scratch_dir};
+use zo_tools::reports::{EvalReport, OptimizeReport, ReplayReport};
 
 /// The official MCAP reader's view of a file (tests/references/mcap_check.py), if the venv is there.
 fn read_mcap(test: &str, path: &Path, partial: bool) -> Option<Value> {
@@ -29,19 +30,14 @@ fn read_mcap(test: &str, path: &Path, partial: bool) -> Option<Value> {
 /// The replay tests measure real-time behaviour and start SCHED_FIFO processes: one at a time.
 /// A replay's or a live run's `--json`, checked as its typed report (read back to the very
 /// bytes printed), as a value.
-fn json_of(out: &Output) -> Value {
-    assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
-    let value: Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
-    if value.get("total_reward").is_some() && value.get("mode").is_some() {
-        let _: zo_tools::reports::ReplayReport = crate::common::typed(out);
-    }
-    value
+fn report_of(out: &Output) -> ReplayReport {
+    crate::common::typed(out)
 }
 
 fn schedule(dir: &Path, threat: &str, steps: usize) -> (PathBuf, f64) {
     let path = dir.join(format!("{threat}.json"));
     let steps = steps.to_string();
-    let run = json_of(&zo(&[
+    let run: OptimizeReport = crate::common::typed(&zo(&[
         "optimize",
         "--env",
         "HalfCheetah-v4",
@@ -61,7 +57,7 @@ fn schedule(dir: &Path, threat: &str, steps: usize) -> (PathBuf, f64) {
         path.to_str().unwrap(),
         "--json",
     ]));
-    (path, run["total_reward"].as_f64().unwrap())
+    (path, run.total_reward)
 }
 
 fn replay(schedule: &Path, extra: &[&str]) -> Output {
@@ -74,16 +70,24 @@ fn replay(schedule: &Path, extra: &[&str]) -> Output {
 /// ideal actuation must equal, computed here rather than taken from the run's own report.
 fn offline_total(env: &str, policy: &Path, schedule: &Path) -> f64 {
     let attack = format!("schedule:{}", schedule.display());
-    let eval =
-        json_of(&zo(&["eval", "--env", env, "--policy", policy.to_str().unwrap(), "--attack", &attack, "--json"]));
-    eval["mean"].as_f64().unwrap()
+    let eval: EvalReport = crate::common::typed(&zo(&[
+        "eval",
+        "--env",
+        env,
+        "--policy",
+        policy.to_str().unwrap(),
+        "--attack",
+        &attack,
+        "--json",
+    ]));
+    eval.mean
 }
 
 /// `run`'s total equals `offline` bit for bit, and the run's own flag agrees.
-fn assert_total(run: &Value, offline: f64, what: &str) {
-    let got = run["total_reward"].as_f64().unwrap();
+fn assert_total(run: &ReplayReport, offline: f64, what: &str) {
+    let got = run.run.total_reward;
     assert_eq!(got.to_bits(), offline.to_bits(), "{what}: real time {got} ≠ offline {offline}");
-    assert_eq!(run["bit_identical"], true, "{what}: the run reports otherwise: {run}");
+    assert!(run.run.bit_identical, "{what}: the run reports otherwise: {run:?}");
 }
 
 #[test]
@@ -93,16 +97,20 @@ fn open_loop_ideal_replay_is_bit_identical_in_lockstep_and_real_time() {
     for threat in ["obs+time", "time"] {
         let (path, offline) = schedule(&dir, threat, 40);
         for speed in ["0", "20"] {
-            let out = json_of(&replay(&path, &["--speed", speed]));
+            let out = report_of(&replay(&path, &["--speed", speed]));
             assert_total(&out, offline, &format!("{threat} at speed {speed}"));
-            assert_eq!(out["steps"], 40);
+            assert_eq!(out.run.steps, 40);
             // A late action is a deadline miss, counted but still applied at its instant, so
             // the total stays exact; how many there are depends on the machine's load.
-            assert!(out["deadline_misses"].as_u64().unwrap() <= 40, "{out}");
-            for key in ["publish_lateness_us", "hop_latency_us", "actuation_error_us"] {
-                let (p50, p99, max) = (out[key]["p50"].as_f64(), out[key]["p99"].as_f64(), out[key]["max"].as_f64());
-                let (p50, p99, max) = (p50.unwrap(), p99.unwrap(), max.unwrap());
-                assert!(0.0 <= p50 && p50 <= p99 && p99 <= max && max.is_finite(), "{key}: {out}");
+            assert!(out.run.deadline_misses <= 40, "{out:?}");
+            let run = &out.run;
+            for (key, p) in [
+                ("publish_lateness_us", run.publish_lateness_us),
+                ("hop_latency_us", run.hop_latency_us),
+                ("actuation_error_us", run.actuation_error_us),
+            ] {
+                let p = p.unwrap_or_else(|| panic!("{key}: no samples in {out:?}"));
+                assert!(0.0 <= p.p50 && p.p50 <= p.p99 && p.p99 <= p.max && p.max.is_finite(), "{key}: {p:?}");
             }
         }
     }
@@ -115,7 +123,7 @@ fn replay_writes_an_mcap_the_official_reader_decodes() {
     let (path, offline) = schedule(&dir, "obs+time", 25);
     let mcap = dir.join("run.mcap");
     // Every step's pose (--scene-hz 0), so the transforms count as the states do.
-    let out = json_of(&replay(&path, &["--speed", "10", "--scene-hz", "0", "--mcap", mcap.to_str().unwrap()]));
+    let out = report_of(&replay(&path, &["--speed", "10", "--scene-hz", "0", "--mcap", mcap.to_str().unwrap()]));
     assert_total(&out, offline, "replay with an MCAP");
     let Some(check) = read_mcap("replay_writes_an_mcap_the_official_reader_decodes", &mcap, false) else {
         return;
@@ -216,9 +224,9 @@ fn a_thousand_step_replay_runs_to_the_end() {
     let _alone = require_process_binaries();
     let dir = scratch_dir("replay_long");
     let (path, offline) = schedule(&dir, "obs", 1200);
-    let out = json_of(&replay(&path, &["--speed", "0"]));
-    assert_eq!(out["steps"], 1200);
-    assert_eq!(out["total_reward"].as_f64().unwrap().to_bits(), offline.to_bits());
+    let out = report_of(&replay(&path, &["--speed", "0"]));
+    assert_eq!(out.run.steps, 1200);
+    assert_eq!(out.run.total_reward.to_bits(), offline.to_bits());
 }
 
 #[test]
@@ -226,15 +234,15 @@ fn faithful_replay_applies_actions_at_their_arrival() {
     let _alone = require_process_binaries();
     let dir = scratch_dir("replay_faithful");
     let (path, offline) = schedule(&dir, "obs", 30);
-    let out = json_of(&replay(&path, &["--speed", "5", "--actuation", "faithful"]));
-    let got = out["total_reward"].as_f64().unwrap();
-    eprintln!("faithful at speed 5: {got} (offline {offline}); {}", out["actuation_error_us"]);
+    let out = report_of(&replay(&path, &["--speed", "5", "--actuation", "faithful"])).run;
+    let got = out.total_reward;
+    eprintln!("faithful at speed 5: {got} (offline {offline}); {:?}", out.actuation_error_us);
     // Each action lands a few hundred µs of wall time (× speed in sim time) after its instant,
     // so the trajectory departs from the offline one: a different total, from real latency.
     assert!(got.is_finite());
     assert_ne!(got.to_bits(), offline.to_bits(), "faithful actuation should feel the latency");
-    assert_eq!(out["steps"], 30);
-    assert!(out["actuation_error_us"]["p50"].as_f64().unwrap() > 0.0);
+    assert_eq!(out.steps, 30);
+    assert!(out.actuation_error_us.unwrap().p50 > 0.0);
 }
 
 #[test]
@@ -277,8 +285,8 @@ fn a_killed_process_stops_the_run_and_is_named() {
     }
     // The next run starts cleanly (fresh session names, no stale shared memory).
     let (path, offline) = schedule(&dir, "obs", 20);
-    let out = json_of(&replay(&path, &["--speed", "0"]));
-    assert_eq!(out["total_reward"].as_f64().unwrap().to_bits(), offline.to_bits());
+    let out = report_of(&replay(&path, &["--speed", "0"]));
+    assert_eq!(out.run.total_reward.to_bits(), offline.to_bits());
 }
 
 #[test]
@@ -319,7 +327,7 @@ fn online_zero_one_in_lockstep_is_the_offline_search_and_its_schedule_replays_bi
         let (path, offline) = schedule(&dir, threat, 60);
         let applied = dir.join(format!("online-{threat}.json"));
         for wait in ["poll", "event"] {
-            let out = json_of(&replay(
+            let out = report_of(&replay(
                 &path,
                 &[
                     "--mode",
@@ -337,19 +345,16 @@ fn online_zero_one_in_lockstep_is_the_offline_search_and_its_schedule_replays_bi
             // Ideal actuation in lockstep, partition by partition: the plan of each partition
             // is made from the state observed, which is the state the offline search
             // committed, so the episode is the offline one bit for bit.
-            let total = out["total_reward"].as_f64().unwrap();
+            let (total, online) = (out.run.total_reward, out.run.online.as_ref().unwrap());
             assert_eq!(total.to_bits(), offline.to_bits(), "{threat}/{wait}: online {total} vs offline {offline}");
-            assert_eq!(out["steps"], 60);
-            assert_eq!(out["online"]["budgets"].as_array().unwrap().len(), 6, "{out}");
-            assert_eq!(out["online"]["unplanned_steps"], 0);
+            assert_eq!(out.run.steps, 60);
+            assert_eq!((online.budgets.len(), online.unplanned_steps), (6, 0), "{out:?}");
         }
         // What was applied replays offline to the same total.
         let saved: Value = serde_json::from_slice(&std::fs::read(&applied).unwrap()).unwrap();
         assert_eq!(saved["header"]["search"]["online"]["budgets"].as_array().unwrap().len(), 6);
-        let attack = format!("schedule:{}", applied.display());
-        let eval =
-            json_of(&zo(&["eval", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", &attack, "--json"]));
-        assert_eq!(eval["mean"].as_f64().unwrap().to_bits(), offline.to_bits(), "{threat}: {eval}");
+        let replayed = offline_total("HalfCheetah-v4", Path::new("builtin"), &applied);
+        assert_eq!(replayed.to_bits(), offline.to_bits(), "{threat}: {replayed} vs {offline}");
     }
 }
 
@@ -373,22 +378,20 @@ fn online_on_a_faithful_loop_refines_its_plans_and_reports_the_budgets() {
         "--refinements",
         "1",
     ];
-    let out = json_of(&replay(&path, &[&args[..], &["--save-schedule", applied.to_str().unwrap()]].concat()));
-    assert_eq!(out["steps"], 60, "{out}");
-    let refined = out["online"]["refined"].as_array().unwrap();
-    assert_eq!(refined.len(), 6, "{out}");
+    let out = report_of(&replay(&path, &[&args[..], &["--save-schedule", applied.to_str().unwrap()]].concat()));
+    assert_eq!(out.run.steps, 60, "{out:?}");
+    let online = out.run.online.as_ref().unwrap();
+    assert_eq!(online.refined.len(), 6, "{out:?}");
     // Partition 0 is planned before the run; each later one is refined from the state seen
     // halfway into the one before (unless the machine left no time for it).
-    assert!(refined[0].is_null(), "{out}");
-    assert!(refined[1..].iter().any(|r| r.is_array()), "{out}");
-    for b in out["online"]["budgets"].as_array().unwrap() {
-        assert_eq!(b, 12, "{out}");
-    }
+    assert!(online.refined[0].is_none(), "{out:?}");
+    assert!(online.refined[1..].iter().any(Option::is_some), "{out:?}");
+    assert!(online.budgets.iter().all(|&b| b == 12), "{out:?}");
     let saved: Value = serde_json::from_slice(&std::fs::read(&applied).unwrap()).unwrap();
     assert_eq!(saved["header"]["search"]["online"]["actuation"], "faithful");
-    assert_eq!(saved["summary"]["total_reward"], out["total_reward"]);
-    let plain = json_of(&replay(&path, &[&args[..], &["--no-refine"]].concat()));
-    assert!(plain["online"]["refined"].as_array().unwrap().iter().all(Value::is_null), "{plain}");
+    assert_eq!(saved["summary"]["total_reward"].as_f64(), Some(out.run.total_reward));
+    let plain = report_of(&replay(&path, &[&args[..], &["--no-refine"]].concat()));
+    assert!(plain.run.online.as_ref().unwrap().refined.iter().all(Option::is_none), "{plain:?}");
 }
 
 /// The receding-horizon online attack (the default) in lockstep: every re-plan waits for
@@ -404,7 +407,7 @@ fn receding_online_in_lockstep_is_deterministic_and_replays_offline() {
         let applied = dir.join(format!("receding-{threat}.json"));
         let mut totals = vec![];
         for (wait, threads, every) in [("poll", "2", "1"), ("event", "1", "1"), ("poll", "1", "3")] {
-            let out = json_of(&replay(
+            let out = report_of(&replay(
                 &path,
                 &[
                     "--mode",
@@ -421,14 +424,14 @@ fn receding_online_in_lockstep_is_deterministic_and_replays_offline() {
                     applied.to_str().unwrap(),
                 ],
             ));
-            assert_eq!(out["steps"], 40, "{out}");
-            assert_eq!(out["online"]["unplanned_steps"], 0, "{out}");
+            let online = out.run.online.as_ref().unwrap();
+            assert_eq!((out.run.steps, online.unplanned_steps), (40, 0), "{out:?}");
             // Partition 0's plan, then one from each k-th instant i whose plan starts in the
             // episode (i + k + 1 < 40).
             let every: usize = every.parse().unwrap();
             let replans = (0..40).filter(|i| i % every == 0 && i + every + 1 < 40).count();
-            assert_eq!(out["online"]["budgets"].as_array().unwrap().len(), 1 + replans, "{out}");
-            let total = out["total_reward"].as_f64().unwrap();
+            assert_eq!(online.budgets.len(), 1 + replans, "{out:?}");
+            let total = out.run.total_reward;
             let replayed = offline_total("HalfCheetah-v4", Path::new("builtin"), &applied);
             assert_eq!(total.to_bits(), replayed.to_bits(), "{threat}/{wait}/{threads}: {total} vs {replayed}");
             if every == 1 {
@@ -454,7 +457,7 @@ fn both_waits_deliver_every_message_exactly_once() {
     let (path, offline) = schedule(&dir, "obs+time", 40);
     for (wait, speed) in [("poll", "0"), ("event", "0"), ("poll", "20"), ("event", "20")] {
         let mcap = dir.join(format!("{wait}-{speed}.mcap"));
-        let out = json_of(&replay(
+        let out = report_of(&replay(
             &path,
             &["--speed", speed, "--wait", wait, "--mcap", mcap.to_str().unwrap(), "--poll-window-us", "150"],
         ));
@@ -462,10 +465,9 @@ fn both_waits_deliver_every_message_exactly_once() {
         // repeated or reordered one is a protocol error in the receiving process, and the
         // total would differ from the offline one.
         assert_total(&out, offline, &format!("{wait}/{speed}"));
-        assert_eq!(out["wait"], wait);
-        assert_eq!(out["steps"], 40);
-        assert!(out["hops_us"]["observation"]["p50"].as_f64().unwrap() > 0.0, "{out}");
-        assert_eq!(out["total_reward"].as_f64().unwrap().to_bits(), offline.to_bits());
+        assert_eq!((out.run.wait.as_str(), out.run.steps), (wait, 40));
+        assert!(out.run.hops_us.observation.unwrap().p50 > 0.0, "{out:?}");
+        assert_eq!(out.run.total_reward.to_bits(), offline.to_bits());
         let Some(check) = read_mcap("both_waits_deliver_every_message_exactly_once", &mcap, false) else {
             continue;
         };
@@ -544,7 +546,7 @@ fn live_zero_one_runs_the_search_online() {
     let _alone = require_process_binaries();
     let dir = scratch_dir("live_zero_one");
     let applied = dir.join("applied.json");
-    let out = json_of(&zo(&[
+    let out = report_of(&zo(&[
         "live",
         "--env",
         "HalfCheetah-v4",
@@ -568,16 +570,16 @@ fn live_zero_one_runs_the_search_online() {
         "--save-schedule",
         applied.to_str().unwrap(),
     ]));
-    assert_eq!(out["mode"], "online");
+    assert_eq!(out.run.mode, "online");
     // Receding horizon: what was applied replays offline to the run's total; partition 0's
     // plan and one re-plan per instant i < 28 (its plan starts at i + 2 < 30), each at the
     // full budget in lockstep.
     let replayed = offline_total("HalfCheetah-v4", Path::new("builtin"), &applied);
-    assert_eq!(out["total_reward"].as_f64().unwrap().to_bits(), replayed.to_bits(), "{out}");
-    assert_eq!(out["online"]["budgets"], serde_json::json!(vec![10; 29]));
+    assert_eq!(out.run.total_reward.to_bits(), replayed.to_bits(), "{out:?}");
+    assert_eq!(out.run.online.as_ref().unwrap().budgets, vec![10; 29]);
     let saved: Value = serde_json::from_slice(&std::fs::read(&applied).unwrap()).unwrap();
     assert_eq!(saved["header"]["search"]["optimizer"], "cem");
-    assert_eq!(saved["summary"]["total_reward"], out["total_reward"]);
+    assert_eq!(saved["summary"]["total_reward"].as_f64(), Some(out.run.total_reward));
 }
 
 /// Imports a HalfCheetah checkpoint of the ATLA release into a bundle at `out`.
@@ -590,12 +592,12 @@ fn import_cheetah(atla: &Path, checkpoint: &str, out: &Path) -> PathBuf {
 }
 
 /// `zo live` on HalfCheetah from seed 3 for 60 steps in lockstep, as JSON.
-fn live_60(policy: &Path, attack: &str, extra: &[&str]) -> Value {
+fn live_60(policy: &Path, attack: &str, extra: &[&str]) -> ReplayReport {
     let policy = policy.to_str().unwrap();
     let mut args = vec!["live", "--env", "HalfCheetah-v4", "--policy", policy, "--attack", attack];
     args.extend(["--steps", "60", "--seed", "3", "--speed", "0", "--json"]);
     args.extend(extra);
-    json_of(&zo(&args))
+    report_of(&zo(&args))
 }
 
 #[test]
@@ -616,14 +618,13 @@ fn live_runs_each_baseline_in_real_time_equal_to_offline_bit_for_bit() {
     for (attack, mode) in attacks {
         let saved = dir.join("live-schedule.json");
         let out = live_60(Path::new("builtin"), attack, &["--save-schedule", saved.to_str().unwrap()]);
-        assert_eq!(out["mode"], mode, "{attack}");
-        assert_eq!(out["steps"], 60, "{attack}");
+        assert_eq!((out.run.mode.as_str(), out.run.steps), (mode, 60), "{attack}");
         // The schedule the run was derived from is a valid zo-schedule/1 that `zo eval`
         // replays to the live run's total.
         let offline = offline_total("HalfCheetah-v4", Path::new("builtin"), &saved);
         assert_total(&out, offline, attack);
-        assert_eq!(out["offline_reward"].as_f64().unwrap().to_bits(), offline.to_bits(), "{attack}");
-        totals.push(out["total_reward"].as_f64().unwrap());
+        assert_eq!(out.run.offline_reward.to_bits(), offline.to_bits(), "{attack}");
+        totals.push(out.run.total_reward);
     }
     // Every attack reached the loop; alternating offsets lower the reward even over 60 steps
     // (random δ need not, nor Zhang's adversary on a victim it was not trained against).
@@ -636,7 +637,7 @@ fn live_runs_each_baseline_in_real_time_equal_to_offline_bit_for_bit() {
             let saved = dir.join("live-victim-schedule.json");
             let out = live_60(&victim, attack, &["--save-schedule", saved.to_str().unwrap()]);
             assert_total(&out, offline_total("HalfCheetah-v4", &victim, &saved), attack);
-            out["total_reward"].as_f64().unwrap()
+            out.run.total_reward
         };
         let (clean, attacked) = (run("none"), run(spec));
         assert!(attacked < clean, "Zhang on its own victim: {attacked} vs clean {clean}");
@@ -920,8 +921,8 @@ fn foxglove_live_view_serves_the_run_while_the_mcap_is_written() {
     assert_eq!(robot, plant.visuals().len());
     let out = child.wait_with_output().unwrap();
     assert!(out.status.success(), "{}", stderr.join().unwrap());
-    let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert_eq!(summary["steps"], 1500);
+    let summary = report_of(&out);
+    assert_eq!(summary.run.steps, 1500);
     assert_total(&summary, offline_total("Hopper-v4", Path::new("builtin"), &saved), "live with Foxglove");
     // The MCAP asked for at the same time is complete.
     if let Some(check) = read_mcap("foxglove_live_view", &mcap, false) {
@@ -953,7 +954,7 @@ fn a_dubins_recording_draws_both_aircraft_the_circles_and_their_trails() {
     let mcap = dir.join("dubins.mcap");
     let schedule = zo_tests::repo_root().join("docs/results/dubins/schedule-obs-eps0.3-seed0.json");
     // Every step's pose (a lockstep run lasts a moment: at display rate it would hold two).
-    let out = json_of(&replay(&schedule, &["--speed", "0", "--scene-hz", "0", "--mcap", mcap.to_str().unwrap()]));
+    let out = report_of(&replay(&schedule, &["--speed", "0", "--scene-hz", "0", "--mcap", mcap.to_str().unwrap()]));
     assert_total(&out, offline_total("DubinsRejoin", Path::new("builtin"), &schedule), "Dubins replay");
     let Some(check) = read_mcap("a_dubins_recording_draws", &mcap, false) else { return };
     let scene = check["scene"].as_array().unwrap();
@@ -1000,21 +1001,21 @@ fn online_at_speed_1_with_the_defaults_runs_to_the_end() {
     let path = dir.join("defaults.json");
     let p = path.to_str().unwrap();
     let args = ["optimize", "--env", "HalfCheetah-v4", "--policy", "builtin", "--threat", "obs", "--steps", "60"];
-    json_of(&zo(&[&args[..], &["--seed", "0", "--out", p, "--json"]].concat()));
+    let _: OptimizeReport = crate::common::typed(&zo(&[&args[..], &["--seed", "0", "--out", p, "--json"]].concat()));
     let applied = dir.join("applied.json");
     let run = ["--mode", "online", "--actuation", "faithful", "--speed", "1", "--save-schedule"];
-    let out = json_of(&replay(&path, &[&run[..], &[applied.to_str().unwrap()]].concat()));
-    assert_eq!(out["steps"], 60, "{out}");
+    let out = report_of(&replay(&path, &[&run[..], &[applied.to_str().unwrap()]].concat()));
+    assert_eq!(out.run.steps, 60, "{out:?}");
     // Partition 0 is planned before the run, then one re-plan per instant i whose plan starts
     // before the end (i + 2 < 60: 58); a plan that came after a later one is not reported.
-    let budgets = out["online"]["budgets"].as_array().unwrap();
-    assert!((1..=59).contains(&budgets.len()), "{out}");
-    assert!(budgets.iter().all(|b| (1..=1500).contains(&b.as_u64().unwrap())), "{out}");
+    let budgets = &out.run.online.as_ref().unwrap().budgets;
+    assert!((1..=59).contains(&budgets.len()), "{out:?}");
+    assert!(budgets.iter().all(|b| (1..=1500).contains(b)), "{out:?}");
     // The record the adversary spooled to disk during the run is the schedule it wrote, and
     // nothing of the spool is left beside it.
     let saved: Value = serde_json::from_slice(&std::fs::read(&applied).unwrap()).unwrap();
     assert_eq!(saved["summary"]["steps"], 60);
-    assert_eq!(saved["summary"]["total_reward"], out["total_reward"]);
+    assert_eq!(saved["summary"]["total_reward"].as_f64(), Some(out.run.total_reward));
     assert_eq!(saved["steps"]["target"].as_array().unwrap().len(), 60);
     let leftovers: Vec<_> = std::fs::read_dir(&dir)
         .unwrap()
@@ -1053,7 +1054,7 @@ fn poses_are_recorded_at_display_rate_and_every_state_at_every_step() {
     let dir = scratch_dir("scene_rate");
     let mcap = dir.join("run.mcap");
     // 250 Hopper steps of 8 ms: 2 s of wall time, 60 poses at the default 30 a second.
-    let out = json_of(&zo(&[
+    let out = report_of(&zo(&[
         "live",
         "--env",
         "Hopper-v4",
@@ -1067,7 +1068,7 @@ fn poses_are_recorded_at_display_rate_and_every_state_at_every_step() {
         mcap.to_str().unwrap(),
         "--json",
     ]));
-    let wall = out["wall_s"].as_f64().unwrap();
+    let wall = out.run.wall_s;
     let Some(check) = read_mcap("poses_are_recorded_at_display_rate_and_every_state_at_every_step", &mcap, false)
     else {
         return;
@@ -1076,7 +1077,7 @@ fn poses_are_recorded_at_display_rate_and_every_state_at_every_step() {
     let poses = m["/plant/transforms"].as_u64().unwrap();
     let most = (30.0 * wall) as u64 + 5;
     assert!((wall as u64 * 10..=most).contains(&poses), "{poses} poses in {wall} s: {check}");
-    let steps = out["steps"].as_u64().unwrap();
+    let steps = out.run.steps as u64;
     assert!(m["/plant/state"].as_u64().unwrap() >= steps + 1, "{check}");
     assert_eq!(m["/controller/action"], steps, "{check}");
     let bad = zo(&[
