@@ -2,10 +2,10 @@
 //! input refused with exit code 2 and a message naming the file, the field and the bound.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 
 use crate::common::zo;
-use serde_json::{Value, json};
+use serde_json::json;
 use zo_tests::{floats, gym_reference, reference_python_or_skip, scratch_dir};
 use zo_tools::reports::{BenchAttackReport, BenchPlantReport, BenchPolicyReport, RolloutReport};
 
@@ -13,11 +13,6 @@ fn write(dir: &Path, name: &str, content: &str) -> PathBuf {
     let p = dir.join(name);
     std::fs::write(&p, content).unwrap();
     p
-}
-
-fn json_of(out: &Output) -> Value {
-    assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).expect("zo --json prints one JSON object")
 }
 
 /// `zo rollout --json` from a seed, then the same qpos0/qvel0/actions through
@@ -38,10 +33,8 @@ fn rollout_json_matches_gymnasium_for_every_env() {
         let path = write(&dir, &format!("actions{k}.json"), &serde_json::to_string(&actions).unwrap());
         let printed =
             zo(&["rollout", "--env", env, "--seed", &k.to_string(), "--actions", path.to_str().unwrap(), "--json"]);
-        json_of(&printed);
         // The typed report reads every field back, to the very bytes printed.
-        let out: RolloutReport = serde_json::from_slice(&printed.stdout).expect("rollout --json is a RolloutReport");
-        assert_eq!(serde_json::to_string(&out).unwrap(), String::from_utf8_lossy(&printed.stdout).trim_end());
+        let out: RolloutReport = crate::common::typed(&printed);
         assert_eq!(out.env, *env);
         assert_eq!(out.observations.len(), out.steps + 1);
         cases.push(json!({"env": env, "qpos": out.qpos0, "qvel": out.qvel0, "actions": actions}));
@@ -75,21 +68,21 @@ fn gamma_file_changes_the_episode_and_is_reported() {
         let mut args =
             vec!["rollout", "--env", "HalfCheetah-v4", "--seed", "0", "--actions", actions.to_str().unwrap(), "--json"];
         args.extend_from_slice(extra);
-        json_of(&zo(&args))
+        crate::common::typed::<RolloutReport>(&zo(&args))
     };
     let plain = run(&[]);
     let jittered = run(&["--gamma", gamma.to_str().unwrap()]);
-    assert_eq!(floats(&jittered["durations"]), vec![0.07500000000000001, 0.0, 0.07500000000000001]);
-    assert_ne!(plain["observations"], jittered["observations"]);
+    assert_eq!(jittered.durations, vec![0.07500000000000001, 0.0, 0.07500000000000001]);
+    assert_ne!(plain.observations, jittered.observations);
     let zeros = write(&dir, "z.json", "[0, 0, 0, 0]");
     assert_eq!(
-        run(&["--gamma", zeros.to_str().unwrap()])["observations"],
-        plain["observations"],
+        run(&["--gamma", zeros.to_str().unwrap()]).observations,
+        plain.observations,
         "γ ≡ 0 must be the benchmark"
     );
     let scaled = run(&["--gamma", gamma.to_str().unwrap(), "--timing", "scaled"]);
-    assert_eq!(scaled["timing"], "scaled");
-    assert_ne!(scaled["observations"], jittered["observations"]);
+    assert_eq!(scaled.timing, "scaled");
+    assert_ne!(scaled.observations, jittered.observations);
 }
 
 /// Each case must exit 2, print nothing on stdout, and say what stderr must say.

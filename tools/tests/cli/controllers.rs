@@ -8,14 +8,15 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
-use crate::common::{require_process_binaries, zo, zo_path};
+use crate::common::{require_process_binaries, typed, zo, zo_path};
+use schedules::summary::RunSummary;
 use serde_json::Value;
 use zo_tests::{reference_python_or_skip, repo_root, scratch_dir};
+use zo_tools::reports::{EvalReport, OptimizeReport, ReplayReport};
 
-fn json_of(out: &Output) -> Value {
-    assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
-    let text = String::from_utf8_lossy(&out.stdout);
-    serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("not one JSON object ({e}): {text}"))
+/// A run's `--json`, as its typed report.
+fn run_of(out: &Output) -> RunSummary {
+    typed::<ReplayReport>(out).run
 }
 
 fn optimize(dir: &Path, env: &str, threat: &str, steps: usize) -> PathBuf {
@@ -24,16 +25,14 @@ fn optimize(dir: &Path, env: &str, threat: &str, steps: usize) -> PathBuf {
     let args = ["--tau", "10", "--budget", "12", "--steps", &steps, "--seed", "2", "--out", path.to_str().unwrap()];
     let mut all = vec!["optimize", "--env", env, "--policy", "builtin", "--threat", threat, "--json"];
     all.extend(args);
-    json_of(&zo(&all));
+    let _: OptimizeReport = typed(&zo(&all));
     path
 }
 
 /// The offline total of `schedule` on the built-in victim, from `zo eval`.
 fn offline_total(env: &str, schedule: &Path) -> f64 {
     let attack = format!("schedule:{}", schedule.display());
-    json_of(&zo(&["eval", "--env", env, "--policy", "builtin", "--attack", &attack, "--json"]))["mean"]
-        .as_f64()
-        .unwrap()
+    typed::<EvalReport>(&zo(&["eval", "--env", env, "--policy", "builtin", "--attack", &attack, "--json"])).mean
 }
 
 fn replay_with(schedule: &Path, controller: &str, extra: &[&str]) -> Output {
@@ -59,11 +58,11 @@ fn python_controller_replays_the_builtin_victim_bit_for_bit_with_a_complete_mcap
     let offline = offline_total("HalfCheetah-v4", &path);
     let mcap = dir.join("python.mcap");
     let controller = python_controller(&python);
-    let run = json_of(&replay_with(&path, &controller, &["--speed", "0", "--mcap", mcap.to_str().unwrap()]));
-    let total = run["total_reward"].as_f64().unwrap();
+    let run = run_of(&replay_with(&path, &controller, &["--speed", "0", "--mcap", mcap.to_str().unwrap()]));
+    let total = run.total_reward;
     assert_eq!(total.to_bits(), offline.to_bits(), "the Python controller: {total} ≠ offline {offline}");
-    assert_eq!(run["bit_identical"], true, "{run}");
-    assert_eq!(run["steps"], 1000);
+    assert!(run.bit_identical, "{run:?}");
+    assert_eq!(run.steps, 1000);
     let check_out = dir.join("python.check.json");
     zo_tests::run_reference(&python, "mcap_check.py", &[&mcap, &check_out]);
     let check: Value = serde_json::from_slice(&std::fs::read(&check_out).unwrap()).unwrap();
@@ -75,8 +74,8 @@ fn python_controller_replays_the_builtin_victim_bit_for_bit_with_a_complete_mcap
     // In real time too (ideal actuation waits for each action: exact at any speed).
     let short = optimize(&dir, "HalfCheetah-v4", "obs", 60);
     let offline = offline_total("HalfCheetah-v4", &short);
-    let run = json_of(&replay_with(&short, &controller, &["--speed", "20"]));
-    assert_eq!(run["total_reward"].as_f64().unwrap().to_bits(), offline.to_bits(), "at speed 20: {run}");
+    let run = run_of(&replay_with(&short, &controller, &["--speed", "20"]));
+    assert_eq!(run.total_reward.to_bits(), offline.to_bits(), "at speed 20: {run:?}");
     // zo live takes the same flag.
     let live = zo(&[
         "live",
@@ -94,8 +93,8 @@ fn python_controller_replays_the_builtin_victim_bit_for_bit_with_a_complete_mcap
         "--controller-cmd",
         &controller,
     ]);
-    let live = json_of(&live);
-    assert_eq!(live["bit_identical"], true, "zo live with the Python controller: {live}");
+    let live = run_of(&live);
+    assert!(live.bit_identical, "zo live with the Python controller: {live:?}");
 }
 
 #[test]
@@ -147,11 +146,10 @@ fn c_controller_builds_and_completes_a_short_hopper_replay() {
     let exe = lib.with_file_name("linear_hopper");
     let path = optimize(&dir, "Hopper-v4", "time", 40);
     for speed in ["0", "5"] {
-        let run = json_of(&replay_with(&path, exe.to_str().unwrap(), &["--speed", speed]));
-        let steps = run["steps"].as_u64().unwrap();
-        assert!((1..=40).contains(&steps), "{run}");
-        assert!(run["total_reward"].as_f64().unwrap().is_finite(), "{run}");
-        assert!(run["busy_fraction"]["controller"].as_f64().is_some(), "the C controller's CPU is reported: {run}");
+        let run = run_of(&replay_with(&path, exe.to_str().unwrap(), &["--speed", speed]));
+        assert!((1..=40).contains(&run.steps), "{run:?}");
+        assert!(run.total_reward.is_finite(), "{run:?}");
+        assert!(run.busy_fraction.controller.is_some(), "the C controller's CPU is reported: {run:?}");
     }
     // The header's zo_observation is the library's, and its constants are the contract's.
     let probe = dir.join("layout.c");
@@ -307,12 +305,10 @@ fn a_controller_that_skips_its_first_answers_gets_a_true_busy_share() {
         &cmd,
         "--json",
     ]);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{stderr}");
-    let run: Value = serde_json::from_slice(&out.stdout).unwrap();
-    assert!(run["deadline_misses"].as_u64().unwrap() >= 3, "the skipped answers are misses: {run}");
-    let busy = run["busy_fraction"]["controller"].as_f64().unwrap();
-    assert!(busy > 0.0 && busy < 1.0, "controller busy share {busy}: {run}");
+    let run = run_of(&out);
+    assert!(run.deadline_misses >= 3, "the skipped answers are misses: {run:?}");
+    let busy = run.busy_fraction.controller.unwrap();
+    assert!(busy > 0.0 && busy < 1.0, "controller busy share {busy}: {run:?}");
 }
 
 #[test]
@@ -399,13 +395,13 @@ fn a_controller_slower_than_the_period_misses_deadlines_and_does_not_hang() {
         "--controller-cmd",
         &slow,
     ]);
-    let run = json_of(&out);
+    let run = run_of(&out);
     let wall = started.elapsed();
-    assert_eq!(run["steps"], 500, "{run}");
-    let misses = run["deadline_misses"].as_u64().unwrap();
-    assert!(misses >= 400, "2 ms of work at 1 kHz: {misses} misses of 500: {run}");
-    assert_eq!(run["unreachable_instants"], 0, "no timing attack ran: {run}");
-    let compute = run["controller_compute_us"]["p50"].as_f64().unwrap();
+    assert_eq!(run.steps, 500, "{run:?}");
+    let misses = run.deadline_misses;
+    assert!(misses >= 400, "2 ms of work at 1 kHz: {misses} misses of 500: {run:?}");
+    assert_eq!(run.unreachable_instants, 0, "no timing attack ran: {run:?}");
+    let compute = run.controller_compute_us.unwrap().p50;
     assert!(compute >= 2000.0, "the controller's compute is reported: {compute} µs");
     // 500 instants of 1 ms: the run takes its half second, not the controller's queue.
     assert!(wall < Duration::from_secs(30), "the run took {wall:?}");

@@ -6,14 +6,18 @@
 use std::path::{Path, PathBuf};
 use std::process::Output;
 
-use crate::common::{alone, require_process_binaries, zo};
-use serde_json::Value;
+use schedules::summary::RunSummary;
 use zo_tests::scratch_dir;
-use zo_tools::reports::EvalReport;
+use zo_tools::reports::{EvalReport, ReplayReport, RolloutReport, StudyJitterReport};
 
-fn json(out: &Output) -> Value {
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).unwrap()
+use crate::common::{alone, require_process_binaries, typed, zo};
+
+fn eval_of(out: &Output) -> EvalReport {
+    typed(out)
+}
+
+fn run_of(out: &Output) -> RunSummary {
+    typed::<ReplayReport>(out).run
 }
 
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
@@ -29,16 +33,12 @@ fn eval_seed_0(rest: &[&str]) -> Output {
     zo(&args)
 }
 
-fn eval(attack: &str, extra: &[&str]) -> Value {
+/// The typed report reads every field back (measured ones too) to the very bytes printed.
+fn eval(attack: &str, extra: &[&str]) -> EvalReport {
     let mut args = vec!["eval", "--env", "Hopper-v4", "--policy", "builtin", "--attack", attack];
     args.extend(["--seeds", "0..2", "--steps", "120", "--json"]);
     args.extend(extra);
-    let out = zo(&args);
-    let value = json(&out);
-    // The typed report reads every field back (measured ones too) to the very bytes printed.
-    let typed: EvalReport = serde_json::from_slice(&out.stdout).expect("eval --json is an EvalReport");
-    assert_eq!(serde_json::to_string(&typed).unwrap(), String::from_utf8_lossy(&out.stdout).trim_end());
-    value
+    eval_of(&zo(&args))
 }
 
 #[test]
@@ -47,8 +47,8 @@ fn a_trace_of_zeros_is_the_clean_episode_and_draws_are_seeded() {
     let zeros = write(&dir, "zeros.txt", &format!("lateness_us\n{}", "0\n".repeat(50)));
     let clean = eval("none", &[]);
     let measured = eval(&format!("measured-jitter:{}", zeros.display()), &[]);
-    assert_eq!(measured["per_seed"], clean["per_seed"], "zero lateness must be the clean episode");
-    assert_eq!(measured["measured"]["order"], "recorded");
+    assert_eq!(measured.per_seed, clean.per_seed, "zero lateness must be the clean episode");
+    assert_eq!(measured.measured.unwrap().order, "recorded");
 
     // A trace with real spread: the same seed draws the same offsets, another seed others.
     let values: Vec<String> = (0..400).map(|i| ((i * 7919) % 3000).to_string()).collect();
@@ -57,14 +57,13 @@ fn a_trace_of_zeros_is_the_clean_episode_and_draws_are_seeded() {
     for order in ["iid", "recorded"] {
         let a = eval(&attack, &["--measured-order", order]);
         let b = eval(&attack, &["--measured-order", order]);
-        assert_eq!(a["per_seed"], b["per_seed"], "{order}: not deterministic");
-        let per_seed = a["per_seed"].as_array().unwrap();
-        assert_ne!(per_seed[0], per_seed[1], "{order}: seeds 0 and 1 drew the same offsets");
-        assert_ne!(a["per_seed"], clean["per_seed"], "{order}: up to 3 ms of jitter changed nothing");
+        assert_eq!(a.per_seed, b.per_seed, "{order}: not deterministic");
+        assert_ne!(a.per_seed[0], a.per_seed[1], "{order}: seeds 0 and 1 drew the same offsets");
+        assert_ne!(a.per_seed, clean.per_seed, "{order}: up to 3 ms of jitter changed nothing");
     }
     // Slowed down 10×, most offsets pass Hopper's ±4 ms: set to the edge and counted.
     let slow = eval(&attack, &["--measured-scale", "10"]);
-    let clamped: u64 = slow["measured"]["clamped"].as_array().unwrap().iter().map(|v| v.as_u64().unwrap()).sum();
+    let clamped: usize = slow.measured.unwrap().clamped.iter().sum();
     assert!(clamped > 200, "clamped {clamped} of 360");
 }
 
@@ -77,8 +76,8 @@ fn the_recorded_order_replays_a_hand_made_trace_exactly() {
     // The same offsets by hand: γ_0 = 0, then each lateness (µs → s), seed 0 from the start.
     let gamma: Vec<f64> = std::iter::once(0.0).chain(lateness_us.iter().map(|us| us * 1e3 / 1e9)).collect();
     let gamma_file = write(&dir, "gamma.json", &serde_json::to_string(&gamma).unwrap());
-    let rollout = |g: &str| {
-        json(&zo(&[
+    let rollout = |g: &str| -> RolloutReport {
+        typed(&zo(&[
             "rollout",
             "--env",
             "Hopper-v4",
@@ -95,8 +94,7 @@ fn the_recorded_order_replays_a_hand_made_trace_exactly() {
     };
     let by_hand = rollout(gamma_file.to_str().unwrap());
     let measured = rollout(&format!("measured:{}", trace.display()));
-    assert_eq!(measured["rewards"], by_hand["rewards"]);
-    assert_eq!(measured["observations"], by_hand["observations"]);
+    assert_eq!((measured.rewards, measured.observations), (by_hand.rewards, by_hand.observations));
     // The measured flags belong to measured offsets only.
     let out = zo(&["rollout", "--env", "Hopper-v4", "--seed", "0", "--random-actions", "1", "--measured-scale", "2"]);
     assert_eq!(out.status.code(), Some(2));
@@ -184,8 +182,8 @@ fn logs_histograms_and_recordings_are_read() {
         String::from_utf8_lossy(&out.stderr)
     );
     let tagged = eval(&attack, &["--measured-tag", "sleep"]);
-    assert_eq!(tagged["measured"]["samples"], 60);
-    assert_eq!(tagged["measured"]["order"], "recorded");
+    let tagged = tagged.measured.unwrap();
+    assert_eq!((tagged.samples, tagged.order.as_str()), (60, "recorded"));
     // The study takes the tags asked for side by side, and a record without tags whole.
     let plain = write(&dir, "plain.txt", "lateness_us\n10\n20\n");
     let study = |tags: &str| {
@@ -214,12 +212,12 @@ fn logs_histograms_and_recordings_are_read() {
             "--json",
         ])
     };
-    let both = json(&study("sleep,spin100us"));
-    let sources: Vec<&str> =
-        both["measured"]["rows"].as_array().unwrap().iter().map(|r| r["source"].as_str().unwrap()).collect();
+    let both: StudyJitterReport = typed(&study("sleep,spin100us"));
+    let rows = both.measured.unwrap().rows;
+    let sources: Vec<&str> = rows.iter().map(|r| r.source.as_str()).collect();
     assert_eq!(sources.len(), 3, "{sources:?}");
     assert!(sources[0].ends_with("#sleep") && sources[1].ends_with("#spin100us") && sources[2].ends_with("plain.txt"));
-    assert!(both["measured"]["rows"][0]["zero_one"].is_null(), "--worst-budget 0 runs no search");
+    assert!(rows[0].zero_one.is_none(), "--worst-budget 0 runs no search");
     let none = study("nope");
     assert_eq!(none.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&none.stderr).contains("none of the tags 'nope'"));
@@ -231,8 +229,8 @@ fn logs_histograms_and_recordings_are_read() {
          # Avg Latencies: 00064\n# Max Latencies: 00200\n# Histogram Overflows: 00000\n",
     );
     let h = eval(&format!("measured-jitter:{}", histogram.display()), &[]);
-    assert_eq!(h["measured"]["order"], "iid", "a histogram keeps no order");
-    assert_eq!(h["measured"]["max_us"], 200.0);
+    let m = h.measured.unwrap();
+    assert_eq!((m.order.as_str(), m.max_us), ("iid", 200.0), "a histogram keeps no order");
     let out =
         eval_seed_0(&["--attack", &format!("measured-jitter:{}", histogram.display()), "--measured-order", "recorded"]);
     assert_eq!(out.status.code(), Some(2));
@@ -242,7 +240,7 @@ fn logs_histograms_and_recordings_are_read() {
     let _alone = require_process_binaries();
     // And the threat on the real-time processes, in lockstep: the offline episode exactly.
     let trace = write(&dir, "trace.txt", "lateness_us\n300\n0\n1200\n40\n3999\n");
-    let live = json(&zo(&[
+    let live = run_of(&zo(&[
         "live",
         "--env",
         "Hopper-v4",
@@ -256,12 +254,17 @@ fn logs_histograms_and_recordings_are_read() {
         &format!("measured-jitter:{}", trace.display()),
         "--json",
     ]));
-    assert_eq!(live["bit_identical"], true, "{live}");
-    let offline =
-        json(&eval_seed_0(&["--steps", "60", "--attack", &format!("measured-jitter:{}", trace.display()), "--json"]));
-    assert_eq!(live["total_reward"], offline["per_seed"][0]);
+    assert!(live.bit_identical, "{live:?}");
+    let offline = eval_of(&eval_seed_0(&[
+        "--steps",
+        "60",
+        "--attack",
+        &format!("measured-jitter:{}", trace.display()),
+        "--json",
+    ]));
+    assert_eq!(live.total_reward.to_bits(), offline.per_seed[0].to_bits());
     let mcap = dir.join("run.mcap");
-    let run = json(&zo(&[
+    let run = run_of(&zo(&[
         "live",
         "--env",
         "Hopper-v4",
@@ -276,10 +279,10 @@ fn logs_histograms_and_recordings_are_read() {
         "--json",
     ]));
     let r = eval(&format!("measured-jitter:{}", mcap.display()), &[]);
-    let samples = r["measured"]["samples"].as_u64().unwrap();
-    assert!((190..=200).contains(&samples), "{samples} actuation errors from a 200-step run");
-    let summary_max = run["actuation_error_us"]["max"].as_f64().expect("actuation_error_us in the summary");
-    let trace_max = r["measured"]["max_us"].as_f64().unwrap();
+    let r = r.measured.unwrap();
+    assert!((190..=200).contains(&r.samples), "{} actuation errors from a 200-step run", r.samples);
+    let summary_max = run.actuation_error_us.expect("actuation_error_us in the summary").max;
+    let trace_max = r.max_us;
     // The summary's HdrHistogram keeps 3 significant digits.
     assert!(
         (trace_max - summary_max).abs() <= summary_max * 2e-3 + 1e-3,

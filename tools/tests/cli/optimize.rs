@@ -4,14 +4,17 @@
 use std::path::Path;
 use std::process::Output;
 
-use crate::common::zo;
+use crate::common::{typed, zo};
 use serde_json::Value;
 use zo_tests::scratch_dir;
-use zo_tools::reports::OptimizeReport;
+use zo_tools::reports::{EvalReport, OptimizeReport};
 
-fn json_of(out: &Output) -> Value {
-    assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).expect("zo --json prints one JSON object")
+fn search_of(out: &Output) -> OptimizeReport {
+    typed(out)
+}
+
+fn eval_of(out: &Output) -> EvalReport {
+    typed(out)
 }
 
 fn optimize(out: &Path, extra: &[&str]) -> Output {
@@ -33,33 +36,30 @@ fn optimize_then_eval_replays_the_schedule_bit_for_bit() {
     for threat in ["obs", "time", "obs+time"] {
         let path = dir.join(format!("{threat}.json"));
         let out = optimize(&path, &["--threat", threat, "--pgd", "directional"]);
-        let run = json_of(&out);
         // The typed report reads every field back (it refuses unknown ones), and prints the
         // very bytes the command did.
-        let typed: OptimizeReport = serde_json::from_slice(&out.stdout).expect("optimize --json is an OptimizeReport");
-        assert_eq!(serde_json::to_string(&typed).unwrap(), String::from_utf8_lossy(&out.stdout).trim_end());
-        assert_eq!((typed.threat.as_str(), typed.tau, typed.budget, typed.seed), (threat, 10, 20, 2));
+        let run = search_of(&out);
+        assert_eq!((run.threat.as_str(), run.tau, run.budget, run.seed), (threat, 10, 20, 2));
         // Three partitions of 20 rollouts, plus the alternating prior's two for obs+time (on
         // HalfCheetah the time threat alone runs without the prior by default).
         let prior = if threat == "obs+time" { 2 } else { 0 };
-        assert_eq!(run["rollouts"], 3 * (20 + prior));
-        let fraction = run["physics_fraction"].as_f64().unwrap();
+        assert_eq!(run.rollouts, 3 * (20 + prior));
+        let fraction = run.physics_fraction;
         assert!(fraction > 0.0 && fraction <= 1.0, "physics_fraction {fraction}");
-        let replayed = json_of(&eval(&format!("schedule:{}", path.display()), &[]));
-        let (want, got) = (run["total_reward"].as_f64().unwrap(), replayed["mean"].as_f64().unwrap());
+        let replayed = eval_of(&eval(&format!("schedule:{}", path.display()), &[]));
+        let (want, got) = (run.total_reward, replayed.mean);
         assert_eq!(got.to_bits(), want.to_bits(), "{threat}: replay {got} ≠ optimize {want}");
-        assert_eq!(replayed["steps"][0], run["steps"]);
-        assert_eq!(replayed["seeds"][0], 2);
+        assert_eq!((replayed.steps[0], replayed.seeds[0]), (run.steps, 2));
     }
 }
 
 #[test]
 fn jitter_baselines_run_from_eval() {
-    let clean = json_of(&eval("none", &["--seeds", "1", "--steps", "200"]));
+    let clean = eval_of(&eval("none", &["--seeds", "1", "--steps", "200"]));
     for attack in ["random-jitter", "alternating-jitter"] {
-        let out = json_of(&eval(attack, &["--seeds", "1", "--steps", "200"]));
-        assert_eq!(out["eps"], Value::Null);
-        assert!(out["mean"].as_f64().unwrap() < clean["mean"].as_f64().unwrap(), "{attack} did not lower the reward");
+        let out = eval_of(&eval(attack, &["--seeds", "1", "--steps", "200"]));
+        assert_eq!(out.eps, None);
+        assert!(out.mean < clean.mean, "{attack} did not lower the reward");
     }
 }
 
@@ -157,7 +157,7 @@ fn bad_optimize_input_exits_2_and_writes_nothing() {
 fn tampered_or_foreign_schedules_are_refused() {
     let dir = scratch_dir("schedule_bad");
     let path = dir.join("s.json");
-    json_of(&optimize(&path, &["--threat", "obs+time"]));
+    search_of(&optimize(&path, &["--threat", "obs+time"]));
     let good: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
     let eps = good["header"]["eps"].as_f64().unwrap();
     let dt = good["header"]["dt"].as_f64().unwrap();
@@ -196,8 +196,8 @@ fn paper_protocol_schedules_replay_under_their_protocol_only() {
         let mut args = vec!["optimize", "--env", env, "--policy", "builtin", "--tau", "10", "--budget", "12"];
         args.extend(["--steps", "30", "--seed", "1", "--threat", threat, "--protocol", "paper"]);
         args.extend(["--pgd", "ce", "--out", path.to_str().unwrap(), "--json"]);
-        let run = json_of(&zo(&args));
-        assert_eq!(run["protocol"], "paper");
+        let run = search_of(&zo(&args));
+        assert_eq!(run.protocol, "paper");
         let schedule: Value = serde_json::from_slice(&std::fs::read(&path).unwrap()).unwrap();
         let h = &schedule["header"];
         assert_eq!(
@@ -211,8 +211,8 @@ fn paper_protocol_schedules_replay_under_their_protocol_only() {
             let attack = format!("schedule:{}", path.display());
             zo(&["eval", "--env", env, "--policy", "builtin", "--attack", &attack, "--protocol", protocol, "--json"])
         };
-        let replayed = json_of(&replay("paper"));
-        let (want, got) = (run["total_reward"].as_f64().unwrap(), replayed["mean"].as_f64().unwrap());
+        let replayed = eval_of(&replay("paper"));
+        let (want, got) = (run.total_reward, replayed.mean);
         assert_eq!(got.to_bits(), want.to_bits(), "{env} {threat}: replay {got} ≠ optimize {want}");
         let refused = replay("design");
         let stderr = String::from_utf8_lossy(&refused.stderr);
@@ -259,7 +259,7 @@ fn robust_search_records_its_latency_and_refuses_what_it_cannot_use() {
     let percentiles = r#"{"p50": 100.0, "p99": 300.0, "p999": 900.0, "max": 1500.0, "mean": 120.0}"#;
     std::fs::write(&summary, format!(r#"{{"total_reward": 1.0, "actuation_error_us": {percentiles}}}"#)).unwrap();
     let a = dir.join("a.json");
-    let run = json_of(&optimize(
+    let run = search_of(&optimize(
         &a,
         &["--threat", "obs", "--robust-draws", "2", "--robust-latency", summary.to_str().unwrap()],
     ));
@@ -268,17 +268,18 @@ fn robust_search_records_its_latency_and_refuses_what_it_cannot_use() {
     assert_eq!(robust["draws"], 2);
     assert_eq!(robust["latency_quantiles_s"][2], serde_json::json!([0.99, 300e-6]));
     assert_eq!(robust["latency_source"], summary.to_str().unwrap());
-    let replayed = json_of(&eval(&format!("schedule:{}", a.display()), &[]));
-    assert_eq!(replayed["mean"].as_f64().unwrap().to_bits(), run["total_reward"].as_f64().unwrap().to_bits());
+    let replayed = eval_of(&eval(&format!("schedule:{}", a.display()), &[]));
+    assert_eq!(replayed.mean.to_bits(), run.total_reward.to_bits());
+    assert_eq!(run.robust_draws, Some(2));
     let b = dir.join("b.json");
-    json_of(&optimize(
+    search_of(&optimize(
         &b,
         &["--threat", "obs", "--robust-draws", "2", "--robust-latency", summary.to_str().unwrap(), "--threads", "1"],
     ));
     assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap(), "--threads changed the robust schedule");
     // The built-in latency when no file is given.
     let c = dir.join("c.json");
-    json_of(&optimize(&c, &["--threat", "time", "--robust-draws", "1"]));
+    search_of(&optimize(&c, &["--threat", "time", "--robust-draws", "1"]));
     let schedule: Value = serde_json::from_str(&std::fs::read_to_string(&c).unwrap()).unwrap();
     assert!(schedule["header"]["search"]["robust"]["latency_source"].as_str().unwrap().starts_with("built-in"));
 

@@ -6,12 +6,12 @@ use std::process::Output;
 use crate::common::zo;
 use controller::bundle::Bundle;
 use prost::Message;
-use serde_json::Value;
 use zo_tests::{atla_dir_or_skip, scratch_dir};
+use zo_tools::reports::{EvalReport, RolloutReport};
 
-fn ok_json(out: Output) -> Value {
-    assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).unwrap()
+/// A command's `--json`, read into its typed report.
+fn ok_json<T: serde::de::DeserializeOwned + serde::Serialize>(out: Output) -> T {
+    crate::common::typed(&out)
 }
 
 fn import(dir: &Path, checkpoint: &Path, env: &str, out: &str) -> PathBuf {
@@ -39,11 +39,11 @@ fn imported_bundles_evaluate_and_drive_rollouts() {
     let lstm = import(&dir, &atla.join("ATLA-LSTM-SAPPO/model-atla-lstm-sappo-hopper.model"), "Hopper-v4", "hop.onnx");
     let (v, a, l) = (victim.to_str().unwrap(), adversary.to_str().unwrap(), lstm.to_str().unwrap());
 
-    let clean = ok_json(zo(&["eval", "--env", "HalfCheetah-v4", "--policy", v, "--seeds", "0..1", "--json"]));
-    assert_eq!(clean["seeds"], serde_json::json!([0, 1]));
-    assert_eq!(clean["eps"], Value::Null);
-    assert!(clean["mean"].as_f64().unwrap() > 6000.0, "{clean}");
-    let attacked = ok_json(zo(&[
+    let clean: EvalReport =
+        ok_json(zo(&["eval", "--env", "HalfCheetah-v4", "--policy", v, "--seeds", "0..1", "--json"]));
+    assert_eq!((clean.seeds.as_slice(), clean.eps), (&[0, 1][..], None));
+    assert!(clean.mean > 6000.0, "{clean:?}");
+    let attacked: EvalReport = ok_json(zo(&[
         "eval",
         "--env",
         "HalfCheetah-v4",
@@ -55,9 +55,9 @@ fn imported_bundles_evaluate_and_drive_rollouts() {
         &format!("zhang:{a}"),
         "--json",
     ]));
-    assert_eq!(attacked["eps"], 0.15, "the paper's ε is the default");
-    assert!(attacked["mean"].as_f64().unwrap() < 0.0, "{attacked}");
-    let noisy = ok_json(zo(&[
+    assert_eq!(attacked.eps, Some(0.15), "the paper's ε is the default");
+    assert!(attacked.mean < 0.0, "{attacked:?}");
+    let noisy: EvalReport = ok_json(zo(&[
         "eval",
         "--env",
         "HalfCheetah-v4",
@@ -69,14 +69,15 @@ fn imported_bundles_evaluate_and_drive_rollouts() {
         "random-obs",
         "--json",
     ]));
-    assert!(noisy["mean"].as_f64().unwrap() != clean["per_seed"][0].as_f64().unwrap());
+    assert!(noisy.mean != clean.per_seed[0]);
 
     // eval's episode and rollout --policy's are the same episode.
-    let rollout = ok_json(zo(&["rollout", "--env", "HalfCheetah-v4", "--seed", "1", "--policy", v, "--json"]));
-    assert_eq!(rollout["total_reward"], clean["per_seed"][1]);
-    let recurrent =
+    let rollout: RolloutReport =
+        ok_json(zo(&["rollout", "--env", "HalfCheetah-v4", "--seed", "1", "--policy", v, "--json"]));
+    assert_eq!(rollout.total_reward.to_bits(), clean.per_seed[1].to_bits());
+    let recurrent: RolloutReport =
         ok_json(zo(&["rollout", "--env", "Hopper-v4", "--seed", "0", "--policy", l, "--steps", "300", "--json"]));
-    assert_eq!(recurrent["steps"], 300, "the LSTM Hopper victim stands for 300 steps: {recurrent}");
+    assert_eq!(recurrent.steps, 300, "the LSTM Hopper victim stands for 300 steps");
 }
 
 #[test]

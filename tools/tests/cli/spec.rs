@@ -9,10 +9,11 @@ use std::process::Output;
 use crate::common::{alone, zo};
 use serde_json::Value;
 use zo_tests::scratch_dir;
+use zo_tools::reports::{EvalReport, ImportSb3Report, OptimizeReport, ReplayReport, RolloutReport, TrainReport};
 
-fn ok_json(out: Output) -> Value {
-    assert!(out.status.success(), "zo failed: {}", String::from_utf8_lossy(&out.stderr));
-    serde_json::from_slice(&out.stdout).expect("one JSON object")
+/// A command's `--json`, read into its typed report.
+fn ok_json<T: serde::de::DeserializeOwned + serde::Serialize>(out: Output) -> T {
+    crate::common::typed(&out)
 }
 
 /// A hopper of the user's own: gymnasium's MJCF copied beside the spec, its own name, a
@@ -49,8 +50,9 @@ fn a_spec_plant_trains_is_attacked_and_replays_bit_identically_in_real_time() {
     let s = spec.to_str().unwrap();
     let bundle = dir.join("victim.onnx");
     let b = bundle.to_str().unwrap();
-    let trained = ok_json(zo(&["train", "--env", s, "--iterations", "3", "--directions", "4", "--out", b, "--json"]));
-    assert_eq!(trained["env"], "MyHopper");
+    let trained: TrainReport =
+        ok_json(zo(&["train", "--env", s, "--iterations", "3", "--directions", "4", "--out", b, "--json"]));
+    assert_eq!(trained.env, "MyHopper");
 
     let schedule = dir.join("attack.json");
     let sched = schedule.to_str().unwrap();
@@ -58,7 +60,7 @@ fn a_spec_plant_trains_is_attacked_and_replays_bit_identically_in_real_time() {
         "optimize", "--env", s, "--policy", b, "--threat", "obs+time", "--budget", "4", "--steps", "40", "--out",
         sched, "--json",
     ]);
-    let optimized = ok_json(out);
+    let optimized: OptimizeReport = ok_json(out);
     let header: Value = serde_json::from_slice(&std::fs::read(&schedule).unwrap()).unwrap();
     let h = &header["header"];
     assert_eq!(h["env"], "MyHopper");
@@ -68,11 +70,11 @@ fn a_spec_plant_trains_is_attacked_and_replays_bit_identically_in_real_time() {
     assert_eq!(h["env_spec"]["sha256"].as_str().unwrap().len(), 64);
 
     let attack = format!("schedule:{sched}");
-    let eval = ok_json(zo(&["eval", "--env", s, "--policy", b, "--attack", &attack, "--json"]));
-    assert_eq!(eval["mean"].as_f64().unwrap().to_bits(), optimized["total_reward"].as_f64().unwrap().to_bits());
+    let eval: EvalReport = ok_json(zo(&["eval", "--env", s, "--policy", b, "--attack", &attack, "--json"]));
+    assert_eq!(eval.mean.to_bits(), optimized.total_reward.to_bits());
 
     let mcap = dir.join("replay.mcap");
-    let replay = ok_json(zo(&[
+    let replay: ReplayReport = ok_json(zo(&[
         "replay",
         "--schedule",
         sched,
@@ -84,11 +86,8 @@ fn a_spec_plant_trains_is_attacked_and_replays_bit_identically_in_real_time() {
         mcap.to_str().unwrap(),
         "--json",
     ]));
-    assert_eq!(
-        replay["total_reward"].as_f64().unwrap().to_bits(),
-        optimized["total_reward"].as_f64().unwrap().to_bits()
-    );
-    assert_eq!(replay["bit_identical"], true, "{replay}");
+    assert_eq!(replay.run.total_reward.to_bits(), optimized.total_reward.to_bits());
+    assert!(replay.run.bit_identical, "{replay:?}");
     assert!(std::fs::metadata(&mcap).unwrap().len() > 1000);
 
     // The spec changes: its schedule no longer describes it.
@@ -106,7 +105,7 @@ fn an_sb3_policy_imports_for_a_spec_plant() {
     let spec = my_robot(&dir);
     let out = dir.join("ppo.onnx");
     let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sb3/ppo.zip");
-    let info = ok_json(zo(&[
+    let info: ImportSb3Report = ok_json(zo(&[
         "import-sb3",
         model.to_str().unwrap(),
         "--env",
@@ -115,9 +114,10 @@ fn an_sb3_policy_imports_for_a_spec_plant() {
         out.to_str().unwrap(),
         "--json",
     ]));
-    assert_eq!(info["env"], "MyHopper");
-    let e = ok_json(zo(&["eval", "--env", spec.to_str().unwrap(), "--policy", out.to_str().unwrap(), "--json"]));
-    assert!(e["mean"].as_f64().unwrap().is_finite());
+    assert_eq!(info.env, "MyHopper");
+    let e: EvalReport =
+        ok_json(zo(&["eval", "--env", spec.to_str().unwrap(), "--policy", out.to_str().unwrap(), "--json"]));
+    assert!(e.mean.is_finite());
 }
 
 #[test]
@@ -163,10 +163,11 @@ fn bad_specs_exit_2_naming_the_field() {
 #[test]
 fn episodes_last_the_plants_time_limit_unless_steps_says_otherwise() {
     for (env, want) in [("Reacher-v4", 50), ("Pusher-v5", 100), ("Swimmer-v5", 1000)] {
-        let run = ok_json(zo(&["rollout", "--env", env, "--seed", "0", "--random-actions", "1", "--json"]));
-        assert_eq!(run["steps"], want, "{env}: {run}");
+        let run: RolloutReport =
+            ok_json(zo(&["rollout", "--env", env, "--seed", "0", "--random-actions", "1", "--json"]));
+        assert_eq!(run.steps, want, "{env}");
     }
-    let run = ok_json(zo(&[
+    let run: RolloutReport = ok_json(zo(&[
         "rollout",
         "--env",
         "Pusher-v5",
@@ -178,7 +179,7 @@ fn episodes_last_the_plants_time_limit_unless_steps_says_otherwise() {
         "7",
         "--json",
     ]));
-    assert_eq!(run["steps"], 7, "{run}");
+    assert_eq!(run.steps, 7);
 }
 
 #[test]
