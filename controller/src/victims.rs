@@ -1,5 +1,5 @@
 //! The default victims compiled into the library (`controller/victims/*.onnx`, trained by
-//! `tools/train_default_victims.sh`), so demos and benchmarks run on a fresh machine with
+//! `tools/scripts/train_default_victims.sh`), so demos and benchmarks run on a fresh machine with
 //! no files to fetch. Command-line tools accept them as `--policy builtin`.
 
 /// The built-in victim bundle's bytes for a gymnasium env id, if one ships.

@@ -10,8 +10,8 @@ use crate::{BuiltinModel, PlantError};
 pub const MODELS_DIR_VAR: &str = "ZO_MODELS_DIR";
 
 /// The folder holding the MJCF models: `$ZO_MODELS_DIR`, else the `.deps/mujoco/models`
-/// that `tools/setup.sh` filled, as seen when this crate was built.
-/// Every MJCF model of the pinned gymnasium 1.4.0 wheel, as `tools/setup.sh` unpacks them
+/// that `tools/scripts/setup.sh` filled, as seen when this crate was built.
+/// Every MJCF model of the pinned gymnasium 1.4.0 wheel, as `tools/scripts/setup.sh` unpacks them
 /// (its `MODELS`; a test keeps the two lists equal).
 pub const GYMNASIUM_MODELS: [&str; 14] = [
     "ant.xml",

@@ -8,11 +8,11 @@ use schedules::timing::TimingError;
 pub enum PlantError {
     #[error("unknown environment '{name}' (known: {known})")]
     UnknownEnv { name: String, known: String },
-    #[error("MuJoCo model {} is missing; run `bash tools/setup.sh` to fetch it", path.display())]
+    #[error("MuJoCo model {} is missing; run `bash tools/scripts/setup.sh` to fetch it", path.display())]
     ModelMissing { path: PathBuf },
     #[error(
         "MuJoCo model {} has sha256 {got}, expected {want} (gymnasium 1.4.0's); \
-         run `rm -rf .deps && bash tools/setup.sh`", path.display()
+         run `rm -rf .deps && bash tools/scripts/setup.sh`", path.display()
     )]
     ModelChecksum { path: PathBuf, got: String, want: String },
     #[error("cannot read {}: {source}", path.display())]

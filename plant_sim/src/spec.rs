@@ -27,7 +27,7 @@ pub struct SpecFile {
     /// The plant's name: what bundles, schedules and reports record.
     pub name: String,
     /// The MJCF file, relative to the spec file; `gymnasium:NAME.xml` is one of the models
-    /// `tools/setup.sh` unpacked from the pinned gymnasium wheel.
+    /// `tools/scripts/setup.sh` unpacked from the pinned gymnasium wheel.
     pub mjcf: String,
     /// The MJCF's sha256, checked when given.
     #[serde(default)]
@@ -460,7 +460,7 @@ fn slice(sim: &Sim, text: &str) -> Result<Slice, String> {
 fn gymnasium_missing(model: &str, path: &Path, e: &std::io::Error) -> String {
     if crate::assets::GYMNASIUM_MODELS.contains(&model) {
         format!(
-            "mjcf: cannot read {}: {e} (run `bash tools/setup.sh`, which unpacks gymnasium's models)",
+            "mjcf: cannot read {}: {e} (run `bash tools/scripts/setup.sh`, which unpacks gymnasium's models)",
             path.display()
         )
     } else {

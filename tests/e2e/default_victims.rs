@@ -1,4 +1,4 @@
-//! The victims shipped in `controller/victims/` (trained by `tools/train_default_victims.sh`)
+//! The victims shipped in `controller/victims/` (trained by `tools/scripts/train_default_victims.sh`)
 //! must keep the rewards the README reports over seeds 0..9 (HalfCheetah 6001, Hopper 3205;
 //! the floors are the targets, 5000 and 2000), and tract must agree with the
 //! evaluator that produced them.

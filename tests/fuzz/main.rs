@@ -354,7 +354,7 @@ fn checkpoint_reader_and_atla_import() {
 
 #[test]
 fn sb3_import() {
-    let fixtures = repo_root().join("tools/tests/fixtures/sb3");
+    let fixtures = repo_root().join("tools/zo/tests/fixtures/sb3");
     let hopper = controller::atla::EnvInfo {
         name: "Hopper-v4".into(),
         obs_dim: 11,

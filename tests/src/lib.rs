@@ -2,7 +2,7 @@
 //! live and how a test decides between running, skipping and failing without them.
 //!
 //! References (gymnasium, zoopt, pycma, the official mcap reader) sit in the venv that
-//! `bash tools/setup.sh --venv` builds; the ATLA release and SafeRL's source in `../shared`.
+//! `bash tools/scripts/setup.sh --venv` builds; the ATLA release and SafeRL's source in `../shared`.
 //! Without one a test goes through [`skip`]: counted as skipped locally, a failure under CI,
 //! because CI must compare.
 
@@ -26,7 +26,7 @@ pub fn reference_python() -> Option<PathBuf> {
 /// release, SafeRL's source, stress-ng, cyclictest, GNU parallel) calls this instead of
 /// returning quietly. Under CI (`CI` set to anything but `false`/`0`) every reference
 /// must be present, so it panics; elsewhere it prints the reason and appends one line to
-/// the skip log, which `tools/test.sh` counts into its closing line (libtest itself would
+/// the skip log, which `tools/scripts/test.sh` counts into its closing line (libtest itself would
 /// count the test as passed). `test` starts with the test function's name (a parenthesis
 /// may say which part skipped): a test counts once however many of its parts skip.
 ///
@@ -66,7 +66,7 @@ pub fn installed(program: &str) -> bool {
 
 /// The reference venv's interpreter, or `None` after [`skip`].
 pub fn reference_python_or_skip(test: &str) -> Option<PathBuf> {
-    require(test, reference_python(), "no reference venv (run `bash tools/setup.sh --venv`)")
+    require(test, reference_python(), "no reference venv (run `bash tools/scripts/setup.sh --venv`)")
 }
 
 /// Runs a Python reference from `tests/references/` with the reference interpreter; panics with its

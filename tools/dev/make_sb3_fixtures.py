@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Make the Stable-Baselines3 test fixtures that `zo import-sb3` is tested against.
 
-What it makes, in tools/tests/fixtures/sb3/ (or --out DIR):
+What it makes, in tools/zo/tests/fixtures/sb3/ (or --out DIR):
 
   ppo.zip  a2c.zip  sac.zip  td3.zip   one tiny model per algorithm, saved with SB3's own
                                        `model.save()`: MlpPolicy, net_arch [32, 32] (SAC/TD3:
@@ -49,7 +49,7 @@ are committed, so nobody needs to run it unless the fixtures must change):
     /work/sb3-venv/bin/python tools/dev/make_sb3_fixtures.py            # train, write, verify
     /work/sb3-venv/bin/python tools/dev/make_sb3_fixtures.py --verify   # check only (numpy only)
 
-(.deps/wheels comes from tools/setup.sh.) Training all five takes about 30 s on two CPU cores;
+(.deps/wheels comes from tools/scripts/setup.sh.) Training all five takes about 30 s on two CPU cores;
 the fixtures are reproducible on the same versions but need not be bit-identical elsewhere.
 
 --tutorial: the README tutorial's "your own" SB3 controller, in docs/tutorial/ (or --out DIR):

@@ -317,10 +317,10 @@ fn bad_specs_are_refused_naming_the_field() {
     assert!(err.contains("Reacher-v4") && err.contains("NAME.toml"), "{err}");
 }
 
-/// `tools/setup.sh` unpacks exactly the models `plant_sim` knows the wheel has.
+/// `tools/scripts/setup.sh` unpacks exactly the models `plant_sim` knows the wheel has.
 #[test]
 fn setup_unpacks_every_gymnasium_model() {
-    let setup = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../tools/setup.sh")).unwrap();
+    let setup = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../tools/scripts/setup.sh")).unwrap();
     let line = setup.lines().find(|l| l.starts_with("MODELS=\"")).expect("setup.sh sets MODELS");
     let listed: Vec<&str> = line.trim_start_matches("MODELS=\"").trim_end_matches('"').split_whitespace().collect();
     assert_eq!(listed, plant_sim::GYMNASIUM_MODELS.to_vec());
