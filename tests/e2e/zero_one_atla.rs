@@ -1,7 +1,8 @@
 //! A short Zero-One attack on the paper's own HalfCheetah Nominal victim (ATLA release):
 //! every threat lowers the reward against the clean episode from the same start, and the
 //! schedule it writes replays to the same total, bit for bit. The paper-strength runs
-//! (budget 1500, 1000 steps, 10 seeds) are `tools/strength_study.sh`, too long for CI.
+//! (budget 1500, 1000 steps, 10 seeds) are `zo report paper` and `zo report strength`
+//! (docs/results/paper-1500, docs/results/strength), too long for CI.
 
 use adversary::eval::{Baseline, evaluate};
 use adversary::objective::Reward;
