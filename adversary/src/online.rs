@@ -138,7 +138,7 @@ pub struct OnlinePlanner<'a> {
     last_budget: usize,
     /// Receding horizon: the plans sent, by first step, with their lengths. Step t runs the
     /// latest plan that starts at or before it, holding that plan's last row past its end
-    /// (as [`Link`] does).
+    /// (as [`PlannerLink`] does).
     receding: std::collections::BTreeMap<usize, (usize, Plan)>,
 }
 
@@ -472,7 +472,7 @@ impl PlanSummary {
 
 /// Why the real-time side lost its planner.
 #[derive(Debug, thiserror::Error)]
-pub enum LinkError {
+pub enum PlannerLinkError {
     #[error("the online planner stopped")]
     Stopped,
     #[error("the online planner failed: {0}")]
@@ -482,13 +482,13 @@ pub enum LinkError {
 }
 
 /// What an online run's planning did (the summary's `online` part).
-pub use schedules::summary::OnlineReport as LinkReport;
+pub use schedules::summary::OnlineReport;
 
 /// The real-time side of the online search: the planner thread, the plans it has sent, and
 /// the sensor step toward the current plan's targets. It knows nothing of IPC or wall
 /// clocks: the caller passes each partition's deadline in, so a lockstep run and a real-time
 /// run share this code.
-pub struct Link {
+pub struct PlannerLink {
     to_planner: Option<std::sync::mpsc::Sender<(Boundary, Option<u64>)>>,
     from_planner: std::sync::mpsc::Receiver<Option<PartitionPlan>>,
     thread: Option<std::thread::JoinHandle<Result<(), String>>>,
@@ -529,13 +529,13 @@ fn stale(planning: Planning, plan: &PartitionPlan, current: usize) -> bool {
     }
 }
 
-impl std::fmt::Debug for Link {
+impl std::fmt::Debug for PlannerLink {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Link").field("owed", &self.owed).field("plans", &self.plans.len()).finish()
+        f.debug_struct("PlannerLink").field("owed", &self.owed).field("plans", &self.plans.len()).finish()
     }
 }
 
-impl Link {
+impl PlannerLink {
     /// Spawns the planner thread (which keeps the caller's scheduling policy: spawn it before
     /// the real-time thread asks for SCHED_FIFO) and waits for partition 0's plan.
     /// `lockstep`: wait for every plan (deterministic); `planning`: receding horizon, or
@@ -553,7 +553,7 @@ impl Link {
         lockstep: bool,
         planning: Planning,
         clock: impl Clock + 'static,
-    ) -> Result<Link, LinkError> {
+    ) -> Result<PlannerLink, PlannerLinkError> {
         use std::sync::mpsc;
         let env: EnvRef = env.into();
         let (to_planner, planner_rx) = mpsc::channel::<(Boundary, Option<u64>)>();
@@ -579,7 +579,7 @@ impl Link {
             }
             Ok(())
         });
-        let mut link = Link {
+        let mut link = PlannerLink {
             to_planner: Some(to_planner),
             from_planner,
             thread: Some(thread),
@@ -605,7 +605,7 @@ impl Link {
         Ok(link)
     }
 
-    fn take_replies(&mut self, block: bool) -> Result<(), LinkError> {
+    fn take_replies(&mut self, block: bool) -> Result<(), PlannerLinkError> {
         use std::sync::mpsc::TryRecvError;
         while self.owed > 0 {
             let reply = if block {
@@ -641,14 +641,14 @@ impl Link {
 
     /// γ_{i+1} and the target row of step `i` (`None`: no plan covers it, and the step runs
     /// unattacked). In lockstep it waits for the plan.
-    pub fn step(&mut self, i: usize) -> Result<(f64, Option<Vec<f64>>), LinkError> {
+    pub fn step(&mut self, i: usize) -> Result<(f64, Option<Vec<f64>>), PlannerLinkError> {
         match self.planning {
             Planning::Partition { .. } => self.partition_step(i),
             Planning::Receding { .. } => self.receding_step(i),
         }
     }
 
-    fn partition_step(&mut self, i: usize) -> Result<(f64, Option<Vec<f64>>), LinkError> {
+    fn partition_step(&mut self, i: usize) -> Result<(f64, Option<Vec<f64>>), PlannerLinkError> {
         let (k, j) = (i / self.tau, i % self.tau);
         self.take_replies(self.lockstep && j == 0 && k > 0)?;
         if j == 0 {
@@ -677,7 +677,7 @@ impl Link {
 
     /// The latest plan that starts at or before step i, past its end holding its last row
     /// (what the planner predicts with).
-    fn receding_step(&mut self, i: usize) -> Result<(f64, Option<Vec<f64>>), LinkError> {
+    fn receding_step(&mut self, i: usize) -> Result<(f64, Option<Vec<f64>>), PlannerLinkError> {
         // In lockstep every reply owed is waited for at every step, so which plans a step
         // sees never depends on the planner's speed.
         self.take_replies(self.lockstep)?;
@@ -770,18 +770,18 @@ impl Link {
 
     /// Why the planner thread hung up: its error or its panic's message, which a user needs
     /// more than "it stopped".
-    fn why_stopped(&mut self) -> LinkError {
+    fn why_stopped(&mut self) -> PlannerLinkError {
         match self.thread.take().map(|t| t.join()) {
-            Some(Ok(Err(e))) => LinkError::Failed(e),
-            Some(Err(panic)) => LinkError::Panicked(panic_message(panic.as_ref())),
-            _ => LinkError::Stopped,
+            Some(Ok(Err(e))) => PlannerLinkError::Failed(e),
+            Some(Err(panic)) => PlannerLinkError::Panicked(panic_message(panic.as_ref())),
+            _ => PlannerLinkError::Stopped,
         }
     }
 
     /// Stops the planner and reports what it did.
-    pub fn finish(mut self) -> Result<LinkReport, LinkError> {
+    pub fn finish(mut self) -> Result<OnlineReport, PlannerLinkError> {
         let plans: Vec<&PlanSummary> = self.summaries.iter().flatten().collect();
-        let report = LinkReport {
+        let report = OnlineReport {
             requested_budget: self.requested_budget,
             budgets: plans.iter().map(|p| p.budget).collect(),
             search_ms: plans.iter().map(|p| p.search_ns as f64 / 1e6).collect(),
@@ -791,8 +791,8 @@ impl Link {
         };
         self.to_planner = None;
         match self.thread.take().map(|t| t.join()) {
-            Some(Ok(Err(e))) => Err(LinkError::Failed(e)),
-            Some(Err(panic)) => Err(LinkError::Panicked(panic_message(panic.as_ref()))),
+            Some(Ok(Err(e))) => Err(PlannerLinkError::Failed(e)),
+            Some(Err(panic)) => Err(PlannerLinkError::Panicked(panic_message(panic.as_ref()))),
             _ => Ok(report),
         }
     }

@@ -5,7 +5,7 @@
 //! before the deadline, then spins on the clock: the kernel's wake-up latency (tens of µs, worse under load) is paid
 //! inside the margin, and the last microseconds are exact. The calling thread can also be
 //! tuned: 1 ns timer slack (the default 50 µs lets the kernel batch wake-ups), pinning to
-//! one CPU, and SCHED_FIFO when the process is permitted it. [`Tuning`] says which took.
+//! one CPU, and SCHED_FIFO when the process is permitted it. [`ThreadTuning`] says which took.
 
 use std::time::Duration;
 
@@ -14,7 +14,7 @@ use hdrhistogram::Histogram;
 pub use schedules::clock::monotonic_ns;
 use schedules::clock::{Poll, wait_until};
 
-pub use schedules::ipc::{Tuning, TuningRequest, tune_current_thread};
+pub use schedules::ipc::{ThreadTuning, TuningRequest, tune_current_thread};
 
 /// Absolute-deadline periodic waits.
 #[derive(Debug)]

@@ -15,7 +15,9 @@ use serde::{Deserialize, Serialize};
 
 use schedules::clock::thread_cpu_ns;
 
-use crate::pacing::{Pacer, Percentiles, Tuning, TuningRequest, latency_histogram, monotonic_ns, tune_current_thread};
+use crate::pacing::{
+    Pacer, Percentiles, ThreadTuning, TuningRequest, latency_histogram, monotonic_ns, tune_current_thread,
+};
 
 /// How a periodic thread waits for its next deadline.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -128,7 +130,7 @@ pub struct EntryResult {
     /// The waiting thread's CPU time over its blocks' wall time (None: an external program).
     pub cpu_busy: Option<f64>,
     /// What the kernel granted (None: an external program).
-    pub tuning: Option<Tuning>,
+    pub tuning: Option<ThreadTuning>,
     /// Kept for the plot and the interval log; a report read back has an empty one.
     #[serde(skip, default = "latency_histogram")]
     pub lateness_ns: Histogram<u64>,
@@ -159,10 +161,10 @@ struct Done {
 fn spawn_waiter(
     strategy: Strategy,
     period: Duration,
-) -> (mpsc::Sender<Turn>, mpsc::Receiver<Done>, mpsc::Receiver<Tuning>, std::thread::JoinHandle<()>) {
+) -> (mpsc::Sender<Turn>, mpsc::Receiver<Done>, mpsc::Receiver<ThreadTuning>, std::thread::JoinHandle<()>) {
     let (turn_tx, turn_rx) = mpsc::channel::<Turn>();
     let (done_tx, done_rx) = mpsc::channel::<Done>();
-    let (tuning_tx, tuning_rx) = mpsc::channel::<Tuning>();
+    let (tuning_tx, tuning_rx) = mpsc::channel::<ThreadTuning>();
     let handle = std::thread::spawn(move || {
         let request = strategy.request(period);
         let _ = tuning_tx.send(tune_current_thread(&request));

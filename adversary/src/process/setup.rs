@@ -14,7 +14,7 @@ use schedules::timing::ControlPeriod;
 
 use super::Args;
 use super::task::Attack;
-use crate::online::{Link, Planning, PlanningKind};
+use crate::online::{PlannerLink, Planning, PlanningKind};
 use crate::search::{AttackConfig, search_header};
 use crate::sensor::{ClosedLoop, Learned, Replayed, SensorPath, TowardTargets};
 use schedules::clock::Monotonic;
@@ -102,8 +102,17 @@ pub fn attack_of<'a>(
             },
         };
         planning.check(cfg.tau).map_err(|e| Failure::BadInput(anyhow::anyhow!(e)))?;
-        let link =
-            Link::start(env, victim, cfg.clone(), metric, initial, h.obs_dim, args.speed == 0.0, planning, Monotonic)?;
+        let link = PlannerLink::start(
+            env,
+            victim,
+            cfg.clone(),
+            metric,
+            initial,
+            h.obs_dim,
+            args.speed == 0.0,
+            planning,
+            Monotonic,
+        )?;
         Ok((Attack::Online(link), Some(cfg)))
     } else {
         let sensor: Option<Box<dyn SensorPath>> = match (&args.learned, args.mode) {
@@ -139,7 +148,7 @@ pub fn attack_of<'a>(
 fn save_online(
     args: &Args,
     schedule: &Schedule,
-    link: Link,
+    link: PlannerLink,
     cfg: Option<AttackConfig>,
     env: &EnvRef,
     period: &ControlPeriod,

@@ -6,7 +6,7 @@ use schedules::process::Failure;
 use schedules::schedule::Header;
 use schedules::spool::StepSpool;
 
-use crate::online::Link;
+use crate::online::PlannerLink;
 use crate::sensor::SensorPath;
 
 /// What decides δ_i and γ_{i+1}.
@@ -16,7 +16,7 @@ pub enum Attack<'a> {
         gamma: &'a [f64],
         sensor: Option<Box<dyn SensorPath + 'a>>,
     },
-    Online(Link),
+    Online(PlannerLink),
 }
 
 /// The adversary's work at each instant, apart from pacing and IPC (copper-rs's split of a

@@ -48,7 +48,7 @@ impl Default for TuningRequest {
 }
 
 /// What [`tune_current_thread`] managed to apply.
-pub use crate::summary::ThreadTuning as Tuning;
+pub use crate::summary::ThreadTuning;
 
 fn os_error() -> String {
     std::io::Error::last_os_error().to_string()
@@ -56,8 +56,8 @@ fn os_error() -> String {
 
 /// Applies what it can of `request` to the calling thread; refusals are reported, not fatal
 /// (an unprivileged user cannot have SCHED_FIFO).
-pub fn tune_current_thread(request: &TuningRequest) -> Tuning {
-    let mut t = Tuning {
+pub fn tune_current_thread(request: &TuningRequest) -> ThreadTuning {
+    let mut t = ThreadTuning {
         spin_us: request.spin.as_secs_f64() * 1e6,
         timer_slack_ns: None,
         cpu: None,

@@ -160,7 +160,7 @@ fn replot(path: &std::path::Path, args: &TimingArgs) -> CmdResult {
                 misses: 0,
                 cpu_busy: None,
                 // The external reference (cyclictest) is the one dashed line.
-                tuning: (label != "cyclictest").then(adversary::pacing::Tuning::default),
+                tuning: (label != "cyclictest").then(adversary::pacing::ThreadTuning::default),
                 label,
                 lateness_ns: h,
             })
