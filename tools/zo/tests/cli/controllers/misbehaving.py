@@ -13,7 +13,7 @@ import sys
 import time
 
 root = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(root, "..", "..", "..", "..", "examples", "controllers", "python"))
+sys.path.insert(0, os.path.join(root, "..", "..", "..", "..", "..", "examples", "controllers", "python"))
 import zo_contract  # noqa: E402
 
 
