@@ -92,10 +92,15 @@ impl Search {
     }
 
     /// The strongest search for the victim in front of it: what depends on the network
-    /// rather than the env (a recurrent victim's [`continuation`]).
-    pub fn for_victim(mut self, env: &EnvRef, recurrent: bool) -> Search {
-        let a = &self.attack;
-        self.attack.continuation = continuation(a.protocol, env, a.threat, a.tau, recurrent);
+    /// rather than the env — a falling victim's partition length ([`victim_tau`]) unless
+    /// `tau_given`, then a recurrent victim's [`continuation`].
+    pub fn for_victim(mut self, env: &EnvRef, recurrent: bool, tau_given: bool) -> Search {
+        let a = &mut self.attack;
+        if !tau_given {
+            a.tau = victim_tau(a.protocol, env, a.threat, recurrent);
+            a.lookahead = lookahead(a.protocol, env, a.threat, a.tau);
+        }
+        a.continuation = continuation(a.protocol, env, a.threat, a.tau, recurrent);
         self
     }
 
@@ -183,6 +188,32 @@ pub fn lookahead(protocol: Protocol, env: &EnvRef, threat: Threat, tau: usize) -
     }
 }
 
+/// The partition length τ when none is given: [`TAU`], but one long partition where the
+/// victim falls — Hopper's and Walker2d's observation threat, at the authors' own per-network
+/// values (`opt_attack/sim_suite/batch_sim.py`: Hopper 300–600, Walker2d 350–700). A 20-step
+/// window scores a candidate by 20 steps of reward, so it keeps the one that loses most now,
+/// not the one that makes the robot fall; a long one sees the fall and stops there
+/// (`docs/results/strength/LEDGER.md`, "Partition length"). Under the paper protocol the
+/// authors' timing attacks on Hopper and Walker2d search one partition of the whole episode
+/// (`time_sim.py`, `state_time_sim.py`: `time_horizon = 1000`).
+pub fn victim_tau(protocol: Protocol, env: &EnvRef, threat: Threat, recurrent: bool) -> usize {
+    match (protocol, env.builtin(), threat, recurrent) {
+        (Protocol::Paper, Some(EnvId::HopperV4 | EnvId::Walker2dV4), Threat::Timing | Threat::Combined, _) => {
+            PAPER_FALLER_TIMING_TAU
+        }
+        (Protocol::Design, Some(EnvId::HopperV4), Threat::Observation, false) => HOPPER_TAU,
+        (Protocol::Design, Some(EnvId::Walker2dV4), Threat::Observation, false) => WALKER_TAU,
+        _ => TAU,
+    }
+}
+
+/// [`victim_tau`]'s long partitions, for feed-forward victims (a recurrent one keeps τ = 20
+/// and the [`continuation`]).
+pub const HOPPER_TAU: usize = 300;
+pub const WALKER_TAU: usize = 350;
+/// The authors' τ for their Hopper and Walker2d timing attacks: the whole episode.
+pub const PAPER_FALLER_TIMING_TAU: usize = 1000;
+
 /// Clean-policy steps past each candidate scored with it ([`AttackConfig::continuation`]): τ
 /// for a recurrent victim under Hopper's and Walker2d's observation threat, where the
 /// partition alone rarely sees the fall it sets up (the ATLA-LSTM networks, seeds 0..9:
@@ -250,8 +281,46 @@ mod tests {
         }
         let hopper = EnvRef::Builtin(EnvId::HopperV4);
         let plain = Search::strongest(design, &hopper, Threat::Observation, 0.075, 20, 1500);
-        let lstm = plain.clone().for_victim(&hopper, true);
+        let lstm = plain.clone().for_victim(&hopper, true, true);
         assert_eq!((plain.attack.continuation, lstm.attack.continuation), (0, 20));
-        assert_eq!(plain.clone().for_victim(&hopper, false).attack.continuation, 0);
+        assert_eq!(plain.clone().for_victim(&hopper, false, true).attack.continuation, 0);
+    }
+
+    /// τ is the falling victims' long partition under the observation threat and our
+    /// protocol when none is given, and the given one otherwise; nothing else changes.
+    #[test]
+    fn a_falling_victim_gets_a_long_partition_unless_tau_is_given() {
+        let (design, paper) = (Protocol::Design, Protocol::Paper);
+        let cases = [
+            (EnvId::HopperV4, false, HOPPER_TAU),
+            (EnvId::HopperV4, true, TAU),
+            (EnvId::Walker2dV4, false, WALKER_TAU),
+            (EnvId::Walker2dV4, true, TAU),
+        ];
+        for (env, recurrent, want) in cases {
+            let env = EnvRef::Builtin(env);
+            let s = Search::strongest(design, &env, Threat::Observation, 0.05, TAU, BUDGET);
+            let picked = s.clone().for_victim(&env, recurrent, false).attack;
+            assert_eq!(picked.tau, want);
+            assert_eq!(picked.continuation, if recurrent { TAU } else { 0 });
+            assert_eq!(s.clone().for_victim(&env, recurrent, true).attack.tau, TAU, "a given τ stays");
+            assert_eq!(victim_tau(paper, &env, Threat::Observation, recurrent), TAU);
+            for threat in [Threat::Timing, Threat::Combined] {
+                assert_eq!(victim_tau(design, &env, threat, recurrent), TAU, "{threat:?}");
+                assert_eq!(victim_tau(paper, &env, threat, recurrent), PAPER_FALLER_TIMING_TAU, "{threat:?}");
+            }
+        }
+        for env in [EnvId::HalfCheetahV4, EnvId::AntV4, EnvId::DubinsRejoin] {
+            let env = EnvRef::Builtin(env);
+            for (protocol, threat) in
+                [(design, Threat::Observation), (paper, Threat::Timing), (paper, Threat::Combined)]
+            {
+                assert_eq!(victim_tau(protocol, &env, threat, false), TAU, "{env:?} {protocol:?} {threat:?}");
+            }
+            let s = Search::strongest(design, &env, Threat::Observation, 0.1, TAU, BUDGET);
+            let (picked, given) =
+                (s.clone().for_victim(&env, true, false).attack, s.for_victim(&env, true, true).attack);
+            assert_eq!((picked.tau, picked.lookahead), (given.tau, given.lookahead), "{env:?}");
+        }
     }
 }

@@ -35,7 +35,7 @@ fn attack(args: BenchAttackArgs) -> CmdResult {
     // The search `zo optimize` runs by default, on one thread, for the given partitions.
     let strongest =
         crate::strongest::Search::strongest(Protocol::Design, &args.env, args.threat, eps, args.tau, args.budget)
-            .for_victim(&args.env, bundle.is_recurrent());
+            .for_victim(&args.env, bundle.is_recurrent(), true);
     let defaults = strongest.config(0, args.tau * args.partitions, 1);
     let cfg = AttackConfig {
         pgd: Pgd { mode: args.pgd, ..defaults.pgd },

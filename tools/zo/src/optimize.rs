@@ -78,7 +78,8 @@ pub fn search_of(env: &EnvRef, flags: &SearchFlags, recurrent: bool) -> Result<S
         None => crate::strongest::integration(flags.protocol, threat),
     };
     let mut search =
-        Search::strongest(flags.protocol, env, threat, eps, flags.tau, flags.budget).for_victim(env, recurrent);
+        Search::strongest(flags.protocol, env, threat, eps, flags.tau.unwrap_or(crate::strongest::TAU), flags.budget)
+            .for_victim(env, recurrent, flags.tau.is_some());
     // Each flag given replaces the strongest's value.
     {
         let a = &mut search.attack;
@@ -281,7 +282,7 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         seed: args.seed,
         shadow_totals: outcome.shadows.iter().map(|s| s.0).collect(),
         steps: s.summary.steps,
-        tau: args.flags.tau,
+        tau: cfg.tau,
         terminated: s.summary.terminated,
         threads: outcome.threads,
         threat: s.header.threat.as_str().into(),

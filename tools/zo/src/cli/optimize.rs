@@ -64,9 +64,13 @@ pub struct SearchFlags {
     /// Observation budget ‖δ‖∞ ≤ ε in z units (default: the paper's ε for the env).
     #[arg(long, allow_negative_numbers = true)]
     pub eps: Option<f64>,
-    /// Partition length τ in steps (the paper: 20 for HalfCheetah).
-    #[arg(long, default_value_t = strongest::TAU)]
-    pub tau: usize,
+    /// Partition length τ in steps [default: 20, the paper's; under the observation threat a
+    /// long partition where a feed-forward victim falls: Hopper 300, Walker2d 350, the authors'
+    /// own values, which see the fall a 20-step window cannot
+    /// (docs/results/strength/LEDGER.md, "Partition length"); under --protocol paper, Hopper's
+    /// and Walker2d's timing attacks search the whole episode (1000), as the authors' did].
+    #[arg(long)]
+    pub tau: Option<usize>,
     /// Rollouts per partition (the paper's strength runs: 1500).
     #[arg(long, default_value_t = strongest::BUDGET)]
     pub budget: usize,
@@ -281,7 +285,7 @@ impl SearchFlags {
     /// and the episode's length aside), in `--help`'s order.
     pub fn given(&self) -> Vec<&'static str> {
         let differs = [
-            ("--tau", self.tau != strongest::TAU),
+            ("--tau", self.tau.is_some()),
             ("--budget", self.budget != strongest::BUDGET),
             ("--optimizer", self.optimizer.is_some()),
             ("--batch", self.batch.is_some()),

@@ -370,8 +370,10 @@ pub(super) fn strongest_search(
 ) -> crate::strongest::Search {
     let eps = adversary::paper_eps(job.env);
     let env = plant_sim::EnvRef::Builtin(job.env);
+    // At the default τ a row takes `zo optimize`'s τ for its victim, as it takes the rest of
+    // its defaults; any other τ (the sweep's, or the report's --tau) is given.
     let mut s = crate::strongest::Search::strongest(job.protocol, &env, threat, eps, tau, plan.settings.budget)
-        .for_victim(&env, job.network == Network::AtlaLstmSa);
+        .for_victim(&env, job.network == Network::AtlaLstmSa, tau != crate::strongest::TAU);
     s.attack.search = search;
     s
 }
