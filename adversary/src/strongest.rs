@@ -188,12 +188,14 @@ pub fn lookahead(protocol: Protocol, env: &EnvRef, threat: Threat, tau: usize) -
     }
 }
 
-/// The partition length τ when none is given: [`TAU`], but one long partition where the
-/// victim falls — Hopper's and Walker2d's observation threat, at the authors' own per-network
-/// values (`opt_attack/sim_suite/batch_sim.py`: Hopper 300–600, Walker2d 350–700). A 20-step
-/// window scores a candidate by 20 steps of reward, so it keeps the one that loses most now,
-/// not the one that makes the robot fall; a long one sees the fall and stops there
-/// (`docs/results/strength/LEDGER.md`, "Partition length"). Under the paper protocol the
+/// The partition length τ when none is given: [`TAU`], but one long partition for a
+/// feed-forward Walker2d victim under the observation threat, at the authors' own value
+/// (`opt_attack/sim_suite/batch_sim.py`: 350). A 20-step window scores a candidate by 20 steps
+/// of reward, so it keeps the one that loses most now, not the one that makes the walker fall;
+/// a long one sees the fall (Walker2d ATLA, seeds 0..9: 475 → see
+/// `docs/results/strength/LEDGER.md`, "Partition length"). Not Hopper: there 300 takes ATLA
+/// from 827 to 499 but Nominal from 83 to 146 (two seeds of ten fall at step 141, not 50),
+/// and a feed-forward bundle does not say which network it is. Under the paper protocol the
 /// authors' timing attacks on Hopper and Walker2d search one partition of the whole episode
 /// (`time_sim.py`, `state_time_sim.py`: `time_horizon = 1000`).
 pub fn victim_tau(protocol: Protocol, env: &EnvRef, threat: Threat, recurrent: bool) -> usize {
@@ -201,15 +203,13 @@ pub fn victim_tau(protocol: Protocol, env: &EnvRef, threat: Threat, recurrent: b
         (Protocol::Paper, Some(EnvId::HopperV4 | EnvId::Walker2dV4), Threat::Timing | Threat::Combined, _) => {
             PAPER_FALLER_TIMING_TAU
         }
-        (Protocol::Design, Some(EnvId::HopperV4), Threat::Observation, false) => HOPPER_TAU,
         (Protocol::Design, Some(EnvId::Walker2dV4), Threat::Observation, false) => WALKER_TAU,
         _ => TAU,
     }
 }
 
-/// [`victim_tau`]'s long partitions, for feed-forward victims (a recurrent one keeps τ = 20
-/// and the [`continuation`]).
-pub const HOPPER_TAU: usize = 300;
+/// [`victim_tau`]'s long partition for a feed-forward Walker2d victim (a recurrent one keeps
+/// τ = 20 and the [`continuation`]).
 pub const WALKER_TAU: usize = 350;
 /// The authors' τ for their Hopper and Walker2d timing attacks: the whole episode.
 pub const PAPER_FALLER_TIMING_TAU: usize = 1000;
@@ -286,13 +286,13 @@ mod tests {
         assert_eq!(plain.clone().for_victim(&hopper, false, true).attack.continuation, 0);
     }
 
-    /// τ is the falling victims' long partition under the observation threat and our
-    /// protocol when none is given, and the given one otherwise; nothing else changes.
+    /// τ is a feed-forward Walker2d victim's long partition under the observation threat and
+    /// our protocol when none is given, and the given one otherwise; nothing else changes.
     #[test]
     fn a_falling_victim_gets_a_long_partition_unless_tau_is_given() {
         let (design, paper) = (Protocol::Design, Protocol::Paper);
         let cases = [
-            (EnvId::HopperV4, false, HOPPER_TAU),
+            (EnvId::HopperV4, false, TAU),
             (EnvId::HopperV4, true, TAU),
             (EnvId::Walker2dV4, false, WALKER_TAU),
             (EnvId::Walker2dV4, true, TAU),

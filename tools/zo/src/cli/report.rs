@@ -166,8 +166,9 @@ pub struct ReportPaperArgs {
     #[arg(long)]
     pub budget: Option<usize>,
     /// Partition length τ of the tables' Zero-One rows. At the default (20) each row takes
-    /// `zo optimize`'s τ for its victim, as it takes its other defaults (Hopper's and Walker2d's
-    /// observation rows: one long partition, `zo optimize --help`); any other value is every row's.
+    /// `zo optimize`'s τ for its victim, as it takes its other defaults (`zo optimize --help`:
+    /// Walker2d's feed-forward observation rows, and the paper protocol's Hopper and Walker2d
+    /// timing rows); any other value is every row's.
     #[arg(long, default_value_t = strongest::TAU)]
     pub tau: usize,
     /// The τ values of the Fig 5 sweep (HalfCheetah Nominal, observation threat)
