@@ -186,10 +186,10 @@ mod tests {
     fn a_recurrent_victims_continuation_is_spelled_only_when_set() {
         let hopper = EnvRef::Builtin(EnvId::HopperV4);
         let plain = Search::strongest(Protocol::Design, &hopper, Threat::Observation, 0.075, 20, 1500);
-        let lstm = plain.clone().for_victim(&hopper, true);
+        let lstm = plain.clone().for_victim(&hopper, true, false);
         assert!(!flags(&plain).contains("--continuation"));
         assert!(flags(&lstm).contains("--lookahead 0 --continuation 20 --pgd"));
-        assert_eq!(flags(&plain.clone().for_victim(&hopper, false)), flags(&plain));
+        assert_eq!(flags(&plain.clone().for_victim(&hopper, false, false)), flags(&plain));
     }
 
     #[test]
