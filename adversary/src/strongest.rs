@@ -46,7 +46,8 @@ impl Terms {
     };
 }
 
-/// The paper's partition length τ (Appendix B, every benchmark), the default of every command.
+/// The paper's partition length τ (Appendix B), every command's default but where
+/// [`victim_tau`] has a measured one.
 pub const TAU: usize = 20;
 /// Rollouts per partition: the paper's strength runs' budget.
 pub const BUDGET: usize = 1500;
@@ -192,7 +193,7 @@ pub fn lookahead(protocol: Protocol, env: &EnvRef, threat: Threat, tau: usize) -
 /// feed-forward Walker2d victim under the observation threat, at the authors' own value
 /// (`opt_attack/sim_suite/batch_sim.py`: 350). A 20-step window scores a candidate by 20 steps
 /// of reward, so it keeps the one that loses most now, not the one that makes the walker fall;
-/// a long one sees the fall (Walker2d ATLA, seeds 0..9: 475 → see
+/// a long one sees the fall (seeds 0..9: Walker2d ATLA 475 → 240, Nominal 534 → 452;
 /// `docs/results/strength/LEDGER.md`, "Partition length"). Not Hopper: there 300 takes ATLA
 /// from 827 to 499 but Nominal from 83 to 146 (two seeds of ten fall at step 141, not 50),
 /// and a feed-forward bundle does not say which network it is. Under the paper protocol the

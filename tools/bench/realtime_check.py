@@ -100,8 +100,10 @@ def retention(zo, out, seeds, only_cases, resume):
             tag = os.path.basename(checkpoint).replace(".model", "")
             schedule = os.path.join(out, f"{tag}-{threat}-{seed}.json")
             if not os.path.exists(schedule):
+                # τ = 20 as the committed figures were made (Walker2d's offline default is now one
+                # 350-step partition, not measured online; `zo live` keeps 20 too).
                 opt = run([zo, "optimize", "--env", env, "--policy", victim, "--threat", threat, "--seed", str(seed),
-                           "--out", schedule])
+                           "--tau", "20", "--out", schedule])
                 search = next((l.strip() for l in opt.stdout.splitlines() + opt.stderr.splitlines()
                                if l.strip().startswith("search:")), "")
                 with open(schedule + ".search", "w") as f:

@@ -108,7 +108,7 @@ N_ROLLOUT_OBS = 40
 TOL = 1e-6
 
 REPO = Path(__file__).resolve().parents[2]
-DEFAULT_OUT = REPO / "tools" / "tests" / "fixtures" / "sb3"
+DEFAULT_OUT = REPO / "tools" / "zo" / "tests" / "fixtures" / "sb3"
 
 # SAC/TD3 keep three critic copies' worth of weights and Adam state in the zip, so their
 # critics get [16, 16] to keep each zip under ~100 KB; the actors are [32, 32] throughout.

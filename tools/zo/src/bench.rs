@@ -32,7 +32,8 @@ fn attack(args: BenchAttackArgs) -> CmdResult {
     let policy = args.policy.clone().unwrap_or_else(|| BUILTIN.into());
     let bundle = load_bundle(&policy, &plant, Role::Victim)?;
     let eps = crate::strongest::eps(None, &args.env, args.threat.perturbs_observation())?;
-    // The search `zo optimize` runs by default, on one thread, for the given partitions.
+    // The search `zo optimize` runs by default, on one thread, for the given partitions of
+    // the given τ (`--tau`, 20 unless given, whatever the victim's default).
     let strongest =
         crate::strongest::Search::strongest(Protocol::Design, &args.env, args.threat, eps, args.tau, args.budget)
             .for_victim(&args.env, bundle.is_recurrent(), true);

@@ -153,7 +153,12 @@ fn zero_one(args: LiveArgs) -> CmdResult {
     if let Some(flag) = flags.given().into_iter().find(|f| f.starts_with("--robust")) {
         return bad_input(format!("{flag}: the online search plans without shadows (use zo optimize, then zo replay)"));
     }
-    // `zo optimize`'s settings and checks, the strongest measured where a flag is not given.
+    // `zo optimize`'s settings and checks, the strongest measured where a flag is not given —
+    // but τ = 20 unless given: the online planner re-plans τ steps within one period, and the
+    // long offline partition (Walker2d's 350) is not measured online.
+    let mut flags = flags.clone();
+    flags.tau = flags.tau.or(Some(crate::strongest::TAU));
+    let flags = &flags;
     let crate::optimize::Prepared { plant, cfg, objectives, restarts, victim: policy, .. } =
         crate::optimize::prepare(&args.env, &args.policy, flags, args.seed, None)?;
     let victim = load_bundle(&args.policy, &plant, Role::Victim)?;

@@ -31,10 +31,11 @@ fn search_description(plan: &Plan, jobs: &[Job]) -> String {
             let lookahead =
                 if s.attack.lookahead > 0 { format!("{} steps", s.attack.lookahead) } else { "none".into() };
             let row = format!(
-                "| {} | {} | {} | {} × {} | {} | {lookahead} | {} |",
+                "| {} | {} | {} | {} | {} × {} | {} | {lookahead} | {} |",
                 job.protocol.as_str(),
                 job.env,
                 threat,
+                s.attack.tau,
                 s.attack.optimizer,
                 s.attack.batch,
                 s.objective,
@@ -47,10 +48,11 @@ fn search_description(plan: &Plan, jobs: &[Job]) -> String {
         return format!(
             "Zero-One search: each row runs `zo optimize`'s defaults for its env, threat and protocol, the \
              strongest configuration measured (`docs/results/strength`; every row's settings are in \
-             [`settings.json`](settings.json), as `zo optimize` runs them), budget {} rollouts per partition, τ = {}, directional PGD (2 \
-             iterations, step ε), CEM with the authors' tunables and a population of at least 40:\n\n\
-             | protocol | env | threat | optimizer × batch | objective | look-ahead | time prior |\n\
-             |---|---|---|---|---|---|---|\n{}",
+             [`settings.json`](settings.json), as `zo optimize` runs them), budget {} rollouts per partition, τ as below \
+             (`zo optimize`'s per victim at the report's τ = {}), directional PGD (2 iterations, step ε), CEM with the \
+             authors' tunables and a population of at least 40:\n\n\
+             | protocol | env | threat | τ | optimizer × batch | objective | look-ahead | time prior |\n\
+             |---|---|---|---|---|---|---|---|\n{}",
             st.budget,
             st.tau,
             rows.join("\n")

@@ -61,6 +61,11 @@ struct Record {
     /// which all ran 1000 steps).
     #[serde(default)]
     episode_cap: Option<usize>,
+    /// The partition length the flags resolved to (absent in records from before a victim
+    /// could have its own default: all ran τ = 20), so a record made at another τ is not
+    /// reused when the same flags now resolve differently.
+    #[serde(default)]
+    tau: Option<usize>,
 }
 
 /// The episode length records made before `episode_cap` was kept ran to.
@@ -120,7 +125,7 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
             Failure::BadInput(e) => Failure::bad(format!("configuration '{}': {e:#}", c.label)),
             other => other,
         })?;
-        prepared.push(p.policy_sha256.clone());
+        prepared.push((p.policy_sha256.clone(), p.cfg.tau));
     }
     crate::output::prepare_out_dir("--out", &args.out)?;
     for sub in ["runs", "schedules"] {
@@ -146,7 +151,8 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
             match read_record(&record_path(&args.out, &c.label, seed)) {
                 Some(r)
                     if r.flags == c.flags
-                        && r.policy_sha256 == prepared[k]
+                        && r.policy_sha256 == prepared[k].0
+                        && r.tau.unwrap_or(crate::strongest::TAU) == prepared[k].1
                         && r.env == args.env.name()
                         && r.episode_cap.unwrap_or(LEGACY_EPISODE_CAP) == cap =>
                 {
@@ -240,6 +246,7 @@ fn run_one(args: &ReportStrengthArgs, c: &Config, seed: u64, show: impl Fn(Strin
         wall_s: outcome.wall.as_secs_f64(),
         threads: outcome.threads,
         episode_cap: Some(cfg.steps),
+        tau: Some(cfg.tau),
         optimizer: s.header.search.optimizer.clone(),
         budget: s.header.search.budget,
     };

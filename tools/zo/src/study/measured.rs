@@ -221,7 +221,9 @@ fn worst_cases(
         &args.env,
         Threat::Timing,
         0.0,
-        // zo optimize's default τ.
+        // τ = 20: zo optimize's default for the time threat under the design protocol (the
+        // paper protocol's Hopper/Walker2d default, the whole episode, is not what a study of
+        // per-period jitter compares against).
         PAPER_TAU,
         args.worst_budget,
     );

@@ -85,13 +85,11 @@ pub fn typed<T: serde::de::DeserializeOwned + serde::Serialize>(out: &Output) ->
 pub fn typed_text<T: serde::de::DeserializeOwned + serde::Serialize>(text: &str) -> T {
     let report: T = serde_json::from_str(text).unwrap_or_else(|e| panic!("not a {}: {e}", std::any::type_name::<T>()));
     let (own, sorted) = (serde_json::to_string(&report).unwrap(), zo_tools::reports::sorted(&report));
-    let printed: serde_json::Value = serde_json::from_str(text).unwrap();
     let text = text.trim_end();
     assert!(
         own == text || sorted.to_string() == text || serde_json::to_string_pretty(&sorted).unwrap() == text,
         "{} does not write back to the bytes printed",
         std::any::type_name::<T>()
     );
-    assert_eq!(sorted, printed);
     report
 }
