@@ -190,10 +190,11 @@ pub fn lookahead(protocol: Protocol, env: &EnvRef, threat: Threat, tau: usize) -
 }
 
 /// The partition length τ when none is given: [`TAU`], but one long partition for a
-/// feed-forward Walker2d victim under the observation threat, at the authors' own value
-/// (`opt_attack/sim_suite/batch_sim.py`: 350). A 20-step window scores a candidate by 20 steps
+/// Walker2d victim under the observation threat, at the authors' own values
+/// (`opt_attack/sim_suite/batch_sim.py`: 350, 700 for the recurrent network). A 20-step window scores a candidate by 20 steps
 /// of reward, so it keeps the one that loses most now, not the one that makes the walker fall;
-/// a long one sees the fall (seeds 0..9: Walker2d ATLA 475 → 240, Nominal 534 → 452;
+/// a long one sees the fall (seeds 0..9: Walker2d ATLA 475 → 240, Nominal 534 → 452, ATLA-LSTM
+/// 1006 → 935;
 /// `docs/results/strength/LEDGER.md`, "Partition length"). Not Hopper: there 300 takes ATLA
 /// from 827 to 499 but Nominal from 83 to 146 (two seeds of ten fall at step 141, not 50),
 /// and a feed-forward bundle does not say which network it is. Under the paper protocol the
@@ -205,13 +206,15 @@ pub fn victim_tau(protocol: Protocol, env: &EnvRef, threat: Threat, recurrent: b
             PAPER_FALLER_TIMING_TAU
         }
         (Protocol::Design, Some(EnvId::Walker2dV4), Threat::Observation, false) => WALKER_TAU,
+        (Protocol::Design, Some(EnvId::Walker2dV4), Threat::Observation, true) => WALKER_RECURRENT_TAU,
         _ => TAU,
     }
 }
 
-/// [`victim_tau`]'s long partition for a feed-forward Walker2d victim (a recurrent one keeps
-/// τ = 20 and the [`continuation`]).
+/// [`victim_tau`]'s long partitions for Walker2d victims, feed-forward and recurrent (the
+/// recurrent one's [`continuation`] is its τ).
 pub const WALKER_TAU: usize = 350;
+pub const WALKER_RECURRENT_TAU: usize = 700;
 /// The authors' τ for their Hopper and Walker2d timing attacks: the whole episode.
 pub const PAPER_FALLER_TIMING_TAU: usize = 1000;
 
@@ -296,14 +299,14 @@ mod tests {
             (EnvId::HopperV4, false, TAU),
             (EnvId::HopperV4, true, TAU),
             (EnvId::Walker2dV4, false, WALKER_TAU),
-            (EnvId::Walker2dV4, true, TAU),
+            (EnvId::Walker2dV4, true, WALKER_RECURRENT_TAU),
         ];
         for (env, recurrent, want) in cases {
             let env = EnvRef::Builtin(env);
             let s = Search::strongest(design, &env, Threat::Observation, 0.05, TAU, BUDGET);
             let picked = s.clone().for_victim(&env, recurrent, false).attack;
             assert_eq!(picked.tau, want);
-            assert_eq!(picked.continuation, if recurrent { TAU } else { 0 });
+            assert_eq!(picked.continuation, if recurrent { want } else { 0 });
             assert_eq!(s.clone().for_victim(&env, recurrent, true).attack.tau, TAU, "a given τ stays");
             assert_eq!(victim_tau(paper, &env, Threat::Observation, recurrent), TAU);
             for threat in [Threat::Timing, Threat::Combined] {

@@ -65,7 +65,7 @@ pub struct SearchFlags {
     #[arg(long, allow_negative_numbers = true)]
     pub eps: Option<f64>,
     /// Partition length τ in steps [default: 20, the paper's; under the design protocol 350 for
-    /// a feed-forward Walker2d victim under the observation threat, the authors' own value, whose one long partition
+    /// a Walker2d victim under the observation threat (700 if recurrent), the authors' own values, whose one long partition
     /// sees the fall a 20-step window cannot (docs/results/strength/LEDGER.md, "Partition
     /// length"); under --protocol paper, Hopper's and Walker2d's timing attacks search the whole
     /// episode (1000), as the authors' did; zo live plans online at 20 unless given].
