@@ -13,6 +13,11 @@
 //! per-partition search is not monotone in its budget). The screen is part of the search,
 //! seeded by it, and recorded in the schedule (`header.search.screen`; `header.search.budget`
 //! is the kept episode's).
+//!
+//! A candidate may also bring its own partition length τ (`Search::screen_taus`): on Hopper
+//! a 300-step window sees the fall a 20-step one cannot and takes ATLA from 827 to 499, but
+//! it lets the undefended policy stand longer (83 → 146), and a feed-forward bundle does not
+//! say which network it is; screened, each victim gets the window its own episodes favour.
 
 use std::time::Duration;
 
@@ -35,6 +40,40 @@ pub const SCREEN_RESTARTS: u32 = 1;
 /// 200, 838 against 1736 at 1500).
 pub const CONTENTION: f64 = 0.5;
 
+/// One screened configuration: an objective, and the partition length it searches at
+/// (`None`: the search's own τ; every other setting is the search's).
+pub struct Candidate {
+    pub metric: Box<dyn Metric>,
+    pub tau: Option<usize>,
+}
+
+impl Candidate {
+    /// The objective at the search's own τ.
+    pub fn new(metric: Box<dyn Metric>) -> Candidate {
+        Candidate { metric, tau: None }
+    }
+
+    /// The candidate's name as a record and a progress line give it: the objective's, and
+    /// its τ when it brings one.
+    pub fn label(&self) -> String {
+        match self.tau {
+            Some(tau) => format!("{} at τ = {tau}", self.metric.name()),
+            None => self.metric.name(),
+        }
+    }
+
+    /// The search's settings with this candidate's τ.
+    pub fn config(&self, cfg: &AttackConfig) -> AttackConfig {
+        AttackConfig { tau: self.tau.unwrap_or(cfg.tau), ..cfg.clone() }
+    }
+}
+
+impl std::fmt::Debug for Candidate {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Candidate").field("metric", &self.metric.name()).field("tau", &self.tau).finish()
+    }
+}
+
 /// The victim a search attacks.
 #[derive(Clone, Copy)]
 pub struct Target<'a> {
@@ -49,20 +88,20 @@ impl std::fmt::Debug for Target<'_> {
     }
 }
 
-/// The search with the objective the screen chooses from `candidates` (in order of
+/// The search with the candidate the screen chooses from `candidates` (in order of
 /// preference: a tie keeps the earlier), each screened by `restarts` independent searches.
 /// One candidate: the plain search, unrecorded.
 pub fn optimize_screened(
     target: Target,
     cfg: &AttackConfig,
-    candidates: &[Box<dyn Metric>],
+    candidates: &[Candidate],
     restarts: u32,
     mut progress: impl FnMut(&SearchProgress),
 ) -> Result<Screened, AttackError> {
     assert!(!candidates.is_empty(), "a search needs an objective");
     if candidates.len() == 1 {
-        let t = target;
-        let outcome = optimize(t.env.clone(), t.victim, t.policy_sha256, cfg, candidates[0].as_ref(), progress)?;
+        let (t, c) = (target, &candidates[0]);
+        let outcome = optimize(t.env.clone(), t.victim, t.policy_sha256, &c.config(cfg), c.metric.as_ref(), progress)?;
         return Ok(Screened { outcome, chosen: 0 });
     }
     let screen = Screen::run(target, cfg, candidates, restarts, &mut progress)?;
@@ -107,23 +146,23 @@ impl Screen {
     pub fn run(
         target: Target,
         cfg: &AttackConfig,
-        candidates: &[Box<dyn Metric>],
+        candidates: &[Candidate],
         restarts: u32,
         progress: &mut impl FnMut(&SearchProgress),
     ) -> Result<Screen, AttackError> {
         let restarts = restarts.max(1);
-        let screen = AttackConfig { budget: cfg.budget.min(SCREEN_BUDGET), ..cfg.clone() };
-        let planned = planned_rollouts(cfg, candidates.len(), restarts);
+        let budget = cfg.budget.min(SCREEN_BUDGET);
+        let planned = planned_rollouts(cfg, candidates, restarts);
         let (mut rollouts, mut wall) = (0, Duration::ZERO);
         let mut screened = Vec::with_capacity(candidates.len());
         let mut outcomes = Vec::with_capacity(candidates.len());
-        for metric in candidates {
+        for candidate in candidates {
             let mut best: Option<(u32, Outcome)> = None;
             let mut totals = Vec::with_capacity(restarts as usize);
             for restart in 0..restarts {
                 let counted = Counted { done: rollouts, planned };
-                let cfg = AttackConfig { restart, ..screen.clone() };
-                let outcome = counted.optimize(target, &cfg, metric.as_ref(), progress)?;
+                let cfg = AttackConfig { restart, budget, ..candidate.config(cfg) };
+                let outcome = counted.optimize(target, &cfg, candidate.metric.as_ref(), progress)?;
                 rollouts += outcome.rollouts;
                 wall += outcome.wall;
                 let total = outcome.schedule.summary.total_reward;
@@ -135,7 +174,8 @@ impl Screen {
             let (restart, outcome) = best.expect("at least one restart");
             let s = &outcome.schedule.summary;
             screened.push(ScreenedObjective {
-                objective: metric.name(),
+                objective: candidate.metric.name(),
+                tau: candidate.tau,
                 restart: (restart > 0).then_some(restart),
                 total_reward: s.total_reward,
                 steps: s.steps,
@@ -145,7 +185,7 @@ impl Screen {
             });
             outcomes.push(outcome);
         }
-        let record = ObjectiveScreen { budget: screen.budget, contention: CONTENTION, candidates: screened };
+        let record = ObjectiveScreen { budget, contention: CONTENTION, candidates: screened };
         Ok(Screen { record, rollouts, wall, planned, outcomes })
     }
 
@@ -166,7 +206,7 @@ impl Screen {
         mut self,
         target: Target,
         cfg: &AttackConfig,
-        candidates: &[Box<dyn Metric>],
+        candidates: &[Candidate],
         known_first: Option<(f64, usize)>,
         progress: &mut impl FnMut(&SearchProgress),
     ) -> Result<Finished, AttackError> {
@@ -185,7 +225,8 @@ impl Screen {
                 Some((total, steps)) => (total, steps, None),
                 None => {
                     let counted = Counted { done: rollouts, planned: self.planned };
-                    let o = counted.optimize(target, cfg, candidates[i].as_ref(), progress)?;
+                    let c = &candidates[i];
+                    let o = counted.optimize(target, &c.config(cfg), c.metric.as_ref(), progress)?;
                     rollouts += o.rollouts;
                     wall += o.wall;
                     (o.schedule.summary.total_reward, o.schedule.summary.steps, Some(o))
@@ -240,14 +281,18 @@ impl Counted {
 
 /// Rollouts a screened search takes at most (every candidate a contender, no episode ending
 /// early).
-pub fn planned_rollouts(cfg: &AttackConfig, candidates: usize, restarts: u32) -> usize {
+pub fn planned_rollouts(cfg: &AttackConfig, candidates: &[Candidate], restarts: u32) -> usize {
     let k = restarts.max(1) as usize;
-    let per_partition = match candidates {
+    let per_partition = match candidates.len() {
         0 | 1 => cfg.budget,
-        n if cfg.budget <= SCREEN_BUDGET => n * k * cfg.budget,
-        n => n * (k * SCREEN_BUDGET + cfg.budget),
+        _ if cfg.budget <= SCREEN_BUDGET => k * cfg.budget,
+        _ => k * SCREEN_BUDGET + cfg.budget,
     };
-    cfg.steps.div_ceil(cfg.tau.max(1)) * per_partition
+    let partitions = |c: &Candidate| cfg.steps.div_ceil(c.config(cfg).tau.max(1));
+    match candidates {
+        [] => cfg.steps.div_ceil(cfg.tau.max(1)) * per_partition,
+        _ => candidates.iter().map(|c| partitions(c) * per_partition).sum(),
+    }
 }
 
 /// The index of the lowest total; the first of equals. NaN never wins.

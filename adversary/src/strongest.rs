@@ -25,6 +25,9 @@ pub struct Search {
     pub terms: Terms,
     /// Independent screen searches per candidate objective (`auto` only).
     pub screen_restarts: u32,
+    /// Partition lengths the screen tries beside `attack.tau`, each with every candidate
+    /// objective (empty: τ is not screened; [`screen_taus`]).
+    pub screen_taus: Vec<usize>,
 }
 
 /// The weights of an objective's terms (each flag's value; [`Terms::STRONGEST`] when a
@@ -89,17 +92,20 @@ impl Search {
             objective: objective(protocol, env, threat).to_string(),
             terms: Terms::STRONGEST,
             screen_restarts: crate::screen::SCREEN_RESTARTS,
+            screen_taus: vec![],
         }
     }
 
     /// The strongest search for the victim in front of it: what depends on the network
-    /// rather than the env — a falling victim's partition length ([`victim_tau`]) unless
-    /// `tau_given`, then a recurrent victim's [`continuation`].
+    /// rather than the env — a falling victim's partition length ([`victim_tau`]) and the
+    /// ones screened beside it ([`screen_taus`]) unless `tau_given`, then a recurrent
+    /// victim's [`continuation`].
     pub fn for_victim(mut self, env: &EnvRef, recurrent: bool, tau_given: bool) -> Search {
         let a = &mut self.attack;
         if !tau_given {
             a.tau = victim_tau(a.protocol, env, a.threat, recurrent);
             a.lookahead = lookahead(a.protocol, env, a.threat, a.tau);
+            self.screen_taus = screen_taus(a.protocol, env, a.threat, recurrent);
         }
         a.continuation = continuation(a.protocol, env, a.threat, a.tau, recurrent);
         self
@@ -197,7 +203,8 @@ pub fn lookahead(protocol: Protocol, env: &EnvRef, threat: Threat, tau: usize) -
 /// 1006 → 935;
 /// `docs/results/strength/LEDGER.md`, "Partition length"). Not Hopper: there 300 takes ATLA
 /// from 827 to 499 but Nominal from 83 to 146 (two seeds of ten fall at step 141, not 50),
-/// and a feed-forward bundle does not say which network it is. Under the paper protocol the
+/// and a feed-forward bundle does not say which network it is, so Hopper screens both
+/// ([`screen_taus`]). Under the paper protocol the
 /// authors' timing attacks on Hopper and Walker2d search one partition of the whole episode
 /// (`time_sim.py`, `state_time_sim.py`: `time_horizon = 1000`).
 pub fn victim_tau(protocol: Protocol, env: &EnvRef, threat: Threat, recurrent: bool) -> usize {
@@ -210,6 +217,24 @@ pub fn victim_tau(protocol: Protocol, env: &EnvRef, threat: Threat, recurrent: b
         _ => TAU,
     }
 }
+
+/// The partition lengths screened beside [`victim_tau`] when τ is not given: [`HOPPER_TAU`]
+/// for a feed-forward Hopper victim under the observation threat and our protocol, none
+/// elsewhere. At τ = 300, the authors' for Hopper ATLA, the one window sees the fall: ATLA
+/// 827 → 499 (seeds 0..9, lower on 10 of 10), but Nominal 83 → 146 (two seeds stand past
+/// step 140), so each victim and seed keeps the window its own episodes favour
+/// (`adversary::screen`; LEDGER.md, "Partition length"). Not the recurrent victim: at the
+/// authors' 600 its mean is the same (seeds 0..2) at twice the cost of each rollout.
+pub fn screen_taus(protocol: Protocol, env: &EnvRef, threat: Threat, recurrent: bool) -> Vec<usize> {
+    match (protocol, env.builtin(), threat, recurrent) {
+        (Protocol::Design, Some(EnvId::HopperV4), Threat::Observation, false) => vec![HOPPER_TAU],
+        _ => vec![],
+    }
+}
+
+/// The long partition [`screen_taus`] tries for Hopper: the authors' value for their ATLA
+/// network (`batch_sim.py`: "Look-Ahead: 300-ATLA, 400-PPO, 600-LSTM").
+pub const HOPPER_TAU: usize = 300;
 
 /// [`victim_tau`]'s long partitions for Walker2d victims, feed-forward and recurrent (the
 /// recurrent one's [`continuation`] is its τ).
@@ -325,6 +350,34 @@ mod tests {
             let (picked, given) =
                 (s.clone().for_victim(&env, true, false).attack, s.for_victim(&env, true, true).attack);
             assert_eq!((picked.tau, picked.lookahead), (given.tau, given.lookahead), "{env:?}");
+        }
+    }
+    /// τ is screened for a feed-forward Hopper victim under the observation threat and our
+    /// protocol when none is given, and nowhere else.
+    #[test]
+    fn only_a_feed_forward_hopper_victim_screens_its_partition_length() {
+        let (design, paper) = (Protocol::Design, Protocol::Paper);
+        let hopper = EnvRef::Builtin(EnvId::HopperV4);
+        let s = Search::strongest(design, &hopper, Threat::Observation, 0.075, TAU, BUDGET);
+        assert_eq!(s.clone().for_victim(&hopper, false, false).screen_taus, vec![HOPPER_TAU]);
+        assert_eq!(s.clone().for_victim(&hopper, false, false).attack.tau, TAU, "the screen's first τ is 20");
+        assert!(s.clone().for_victim(&hopper, false, true).screen_taus.is_empty(), "a given τ is not screened");
+        assert!(s.clone().for_victim(&hopper, true, false).screen_taus.is_empty(), "recurrent");
+        assert!(s.screen_taus.is_empty(), "strongest alone screens no τ");
+        for env in [EnvId::HalfCheetahV4, EnvId::HopperV4, EnvId::Walker2dV4, EnvId::AntV4, EnvId::DubinsRejoin] {
+            let env = EnvRef::Builtin(env);
+            for threat in [Threat::Observation, Threat::Timing, Threat::Combined] {
+                for recurrent in [false, true] {
+                    assert!(screen_taus(paper, &env, threat, recurrent).is_empty());
+                    let hopper_obs =
+                        env.builtin() == Some(EnvId::HopperV4) && threat == Threat::Observation && !recurrent;
+                    assert_eq!(
+                        screen_taus(design, &env, threat, recurrent).is_empty(),
+                        !hopper_obs,
+                        "{env:?} {threat:?}"
+                    );
+                }
+            }
         }
     }
 }

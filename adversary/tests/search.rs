@@ -523,7 +523,9 @@ fn a_robust_search_over_zero_latency_is_the_nominal_search() {
 #[test]
 fn the_objective_screen_is_the_plain_searches_it_compares_and_ignores_the_thread_count() {
     use adversary::objective::{FailureMargin, Metric};
-    use adversary::screen::{CONTENTION, Finished, SCREEN_BUDGET, Screen, Target, optimize_screened, planned_rollouts};
+    use adversary::screen::{
+        CONTENTION, Candidate, Finished, SCREEN_BUDGET, Screen, Target, optimize_screened, planned_rollouts,
+    };
     let env = EnvId::HopperV4;
     let envref = env.into();
     let victim = BundlePolicy::new(&builtin(env));
@@ -531,15 +533,18 @@ fn the_objective_screen_is_the_plain_searches_it_compares_and_ignores_the_thread
     let strongest =
         adversary::strongest::Search::strongest(Protocol::Design, &envref, Threat::Observation, 0.075, 10, 40);
     assert_eq!(strongest.objective, adversary::strongest::AUTO, "Hopper's obs threat screens by default");
-    let candidates: Vec<Box<dyn Metric>> =
-        vec![Box::new(FailureMargin { env: Some(env), bonus: 100.0, weight: 100.0 }), Box::new(Reward)];
+    let candidates = vec![
+        Candidate::new(Box::new(FailureMargin { env: Some(env), bonus: 100.0, weight: 100.0 })),
+        Candidate::new(Box::new(Reward)),
+    ];
     let lowest = |t: &[f64]| if t[1] < t[0] { 1 } else { 0 };
     for (budget, steps, seed) in [(12, 30, 3), (SCREEN_BUDGET + 3, 10, 3), (SCREEN_BUDGET + 3, 10, 4)] {
         let cfg = AttackConfig { budget, ..strongest.config(seed, steps, 1) };
         let plain = |budget: usize, m: &dyn Metric| {
             optimize(env, &victim, "sha", &AttackConfig { budget, ..cfg.clone() }, m, |_| {}).unwrap().schedule
         };
-        let screened: Vec<Schedule> = candidates.iter().map(|m| plain(budget.min(SCREEN_BUDGET), m.as_ref())).collect();
+        let screened: Vec<Schedule> =
+            candidates.iter().map(|c| plain(budget.min(SCREEN_BUDGET), c.metric.as_ref())).collect();
         let totals: Vec<f64> = screened.iter().map(|s| s.summary.total_reward).collect();
         let best = totals[lowest(&totals)];
         let contenders: Vec<usize> = (0..2).filter(|&i| totals[i] <= best + CONTENTION * best.abs()).collect();
@@ -548,7 +553,7 @@ fn the_objective_screen_is_the_plain_searches_it_compares_and_ignores_the_thread
         let mut pool: Vec<(usize, bool, Schedule)> = if budget <= SCREEN_BUDGET {
             vec![]
         } else {
-            contenders.iter().map(|&i| (i, true, plain(budget, candidates[i].as_ref()))).collect()
+            contenders.iter().map(|&i| (i, true, plain(budget, candidates[i].metric.as_ref()))).collect()
         };
         pool.extend(screened.iter().cloned().enumerate().map(|(i, s)| (i, false, s)));
         let k = (0..pool.len())
@@ -561,7 +566,7 @@ fn the_objective_screen_is_the_plain_searches_it_compares_and_ignores_the_thread
         })
         .unwrap();
         assert_eq!(one.chosen, want, "budget {budget} seed {seed}: screen totals {totals:?}");
-        assert!(one.outcome.rollouts <= planned_rollouts(&cfg, 2, 1));
+        assert!(one.outcome.rollouts <= planned_rollouts(&cfg, &candidates, 1));
         let screen = one.outcome.schedule.header.search.screen.clone().expect("the screen is recorded");
         assert_eq!(screen.budget, budget.min(SCREEN_BUDGET));
         for (i, (c, s)) in screen.candidates.iter().zip(&screened).enumerate() {
@@ -571,7 +576,7 @@ fn the_objective_screen_is_the_plain_searches_it_compares_and_ignores_the_thread
             assert_eq!(c.searched_total_reward.is_some(), again, "candidate {i}: {c:?}");
         }
         let mut got = one.outcome.schedule.clone();
-        assert_eq!(got.header.search.objective, candidates[want].name());
+        assert_eq!(got.header.search.objective, candidates[want].metric.name());
         got.header.search.screen = None;
         assert_eq!(got, direct, "budget {budget}: the result is the plain search with the chosen objective");
         let two =
@@ -579,7 +584,7 @@ fn the_objective_screen_is_the_plain_searches_it_compares_and_ignores_the_thread
         assert_eq!(two.outcome.schedule, one.outcome.schedule, "budget {budget}: 2 threads");
         if budget > SCREEN_BUDGET {
             // The first candidate's full-budget episode, known: not searched again.
-            let first = plain(budget, candidates[0].as_ref()).summary;
+            let first = plain(budget, candidates[0].metric.as_ref()).summary;
             let screen = Screen::run(target, &cfg, &candidates, 1, &mut |_| {}).unwrap();
             let known = Some((first.total_reward, first.steps));
             match screen.finish(target, &cfg, &candidates, known, &mut |_| {}).unwrap() {
@@ -599,7 +604,7 @@ fn the_objective_screen_is_the_plain_searches_it_compares_and_ignores_the_thread
     let cfg = AttackConfig { budget: 12, ..strongest.config(5, 30, 1) };
     let three = optimize_screened(target, &cfg, &candidates, 3, |_| {}).unwrap();
     let screen = three.outcome.schedule.header.search.screen.clone().unwrap();
-    for (c, m) in screen.candidates.iter().zip(&candidates) {
+    for (c, m) in screen.candidates.iter().zip(candidates.iter().map(|c| &c.metric)) {
         let totals: Vec<f64> = (0..3)
             .map(|restart| {
                 let cfg = AttackConfig { restart, ..cfg.clone() };
@@ -630,13 +635,14 @@ fn the_objective_screen_is_the_plain_searches_it_compares_and_ignores_the_thread
 #[test]
 fn the_objective_screen_over_its_range_gives_valid_schedules_that_replay() {
     use adversary::objective::{FailureMargin, Metric};
-    use adversary::screen::{SCREEN_BUDGET, Target, optimize_screened, planned_rollouts};
+    use adversary::screen::{Candidate, SCREEN_BUDGET, Target, optimize_screened, planned_rollouts};
     let env = EnvId::HopperV4;
     let envref = env.into();
     let victim = BundlePolicy::new(&builtin(env));
     let bundle = builtin(env);
     let target = Target { env: &envref, victim: &victim, policy_sha256: &bundle.sha256 };
     let margin = || Box::new(FailureMargin { env: Some(env), bonus: 100.0, weight: 100.0 }) as Box<dyn Metric>;
+    let at = |metric: Box<dyn Metric>, tau: Option<usize>| Candidate { metric, tau };
     let strongest =
         adversary::strongest::Search::strongest(Protocol::Design, &envref, Threat::Observation, 0.075, 3, 1);
     for (case, (budget, tau, restarts)) in
@@ -644,14 +650,31 @@ fn the_objective_screen_over_its_range_gives_valid_schedules_that_replay() {
     {
         let steps = if budget > SCREEN_BUDGET { 4 } else { 10 };
         let cfg = AttackConfig { budget, tau, ..strongest.config(case as u64, steps, 1) };
-        for candidates in [vec![margin(), Box::new(Reward) as Box<dyn Metric>], vec![Box::new(Reward), margin()]] {
+        // Both orders of the objectives, and a screen of partition lengths too: τ, one
+        // longer than the episode and one of a single step.
+        let taus = [Some(tau), Some(steps + 3), Some(1)];
+        for candidates in [
+            vec![at(margin(), None), at(Box::new(Reward), None)],
+            vec![at(Box::new(Reward), None), at(margin(), None)],
+            vec![
+                at(margin(), taus[0]),
+                at(Box::new(Reward), taus[0]),
+                at(margin(), taus[1]),
+                at(Box::new(Reward), taus[2]),
+            ],
+        ] {
             let out = optimize_screened(target, &cfg, &candidates, restarts, |_| {}).unwrap();
             let s = &out.outcome.schedule;
             s.validate().unwrap_or_else(|e| panic!("case {case}: {e}"));
             let screen = s.header.search.screen.as_ref().expect("recorded");
-            assert_eq!(screen.candidates.len(), 2);
-            assert_eq!(s.header.search.objective, candidates[out.chosen].name());
-            assert!(out.outcome.rollouts <= planned_rollouts(&cfg, 2, restarts), "case {case}");
+            assert_eq!(screen.candidates.len(), candidates.len());
+            let chosen = &candidates[out.chosen];
+            assert_eq!(s.header.search.objective, chosen.metric.name());
+            assert_eq!(s.header.search.tau, chosen.tau.unwrap_or(tau), "case {case}: the kept episode's τ");
+            for (r, c) in screen.candidates.iter().zip(&candidates) {
+                assert_eq!((r.tau, &r.objective), (c.tau, &c.metric.name()), "case {case}");
+            }
+            assert!(out.outcome.rollouts <= planned_rollouts(&cfg, &candidates, restarts), "case {case}");
             let mut plant = AnyPlant::new(env).unwrap();
             let e = replay(&mut plant, &victim, s).unwrap();
             assert_eq!(e.total_reward.to_bits(), s.summary.total_reward.to_bits(), "case {case}: replay");

@@ -142,9 +142,9 @@ pub struct SearchSettings {
     /// (`zo optimize --robust`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub robust: Option<RobustSettings>,
-    /// Present when the objective was chosen for the victim by a screen (`--objective
-    /// auto`): every candidate's whole episode at the screen's budget; `objective` above is
-    /// the one with the lowest total.
+    /// Present when the objective (and where screened, τ) was chosen for the victim by a
+    /// screen (`--objective auto`, `--screen-taus`): every candidate's whole episode at the
+    /// screen's budget; `objective` and `tau` above are the kept episode's.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub screen: Option<ObjectiveScreen>,
     /// Which independent search of the episode found this schedule (absent: 0, the search
@@ -174,6 +174,10 @@ pub struct ObjectiveScreen {
 #[serde(deny_unknown_fields)]
 pub struct ScreenedObjective {
     pub objective: String,
+    /// The partition length the candidate searched at, where the screen tried more than one
+    /// (absent: the search's `tau`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tau: Option<usize>,
     /// Which restart of that objective's screen search (absent: 0).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub restart: Option<u32>,

@@ -153,13 +153,18 @@ fn zero_one(args: LiveArgs) -> CmdResult {
     if let Some(flag) = flags.given().into_iter().find(|f| f.starts_with("--robust")) {
         return bad_input(format!("{flag}: the online search plans without shadows (use zo optimize, then zo replay)"));
     }
+    if flags.screen_taus.is_some() {
+        return bad_input(
+            "--screen-taus: zo live plans online at one τ (screen offline with zo optimize, then zo replay)",
+        );
+    }
     // `zo optimize`'s settings and checks, the strongest measured where a flag is not given —
     // but τ = 20 unless given: the online planner re-plans τ steps within one period, and the
     // long offline partition (Walker2d's 350) is not measured online.
     let mut flags = flags.clone();
     flags.tau = flags.tau.or(Some(crate::strongest::TAU));
     let flags = &flags;
-    let crate::optimize::Prepared { plant, cfg, objectives, restarts, victim: policy, .. } =
+    let crate::optimize::Prepared { plant, cfg, candidates, restarts, victim: policy, .. } =
         crate::optimize::prepare(&args.env, &args.policy, flags, args.seed, None)?;
     let victim = load_bundle(&args.policy, &plant, Role::Victim)?;
     let steps = cfg.steps;
@@ -180,7 +185,7 @@ fn zero_one(args: LiveArgs) -> CmdResult {
     let outcome = adversary::screen::optimize_screened(
         crate::optimize::target(&args.env, &policy, &victim.sha256),
         &cfg,
-        &objectives,
+        &candidates,
         restarts,
         |_| {},
     )

@@ -5,7 +5,7 @@ use adversary::objective::{
 };
 use adversary::pgd::Pgd;
 use adversary::robust::Robustness;
-use adversary::screen::optimize_screened;
+use adversary::screen::{Candidate, optimize_screened};
 use adversary::search::{AttackConfig, SearchProgress};
 use controller::BundlePolicy;
 use controller::bundle::Role;
@@ -29,7 +29,7 @@ pub struct Prepared {
     pub plant: AnyPlant,
     pub cfg: AttackConfig,
     /// The objective, or the candidates `--objective auto` screens (in order of preference).
-    pub objectives: Vec<Box<dyn Metric>>,
+    pub candidates: Vec<Candidate>,
     /// Independent screen searches per candidate objective.
     pub restarts: u32,
     pub victim: BundlePolicy,
@@ -54,12 +54,12 @@ pub fn prepare(
     let mut cfg = search.config(seed, flags.steps.unwrap_or_else(|| plant.episode_steps()), threads);
     cfg.robust = robustness(flags)?;
     cfg.validate().map_err(config_failure)?;
-    let objectives = objectives(&plant, env, &search)?;
+    let candidates = candidates(&plant, env, &search)?;
     let victim = match flags.protocol {
         Protocol::Design => BundlePolicy::new(&bundle),
         Protocol::Paper => BundlePolicy::whole_input(&bundle),
     };
-    Ok(Prepared { plant, cfg, objectives, restarts: flags.screen_restarts, victim, policy_sha256: bundle.sha256 })
+    Ok(Prepared { plant, cfg, candidates, restarts: flags.screen_restarts, victim, policy_sha256: bundle.sha256 })
 }
 
 /// The search `flags` ask for on `env` (a `recurrent` victim's defaults where they differ):
@@ -113,7 +113,27 @@ pub fn search_of(env: &EnvRef, flags: &SearchFlags, recurrent: bool) -> Result<S
         margin_weight: flags.margin_weight,
     };
     search.screen_restarts = flags.screen_restarts;
+    if let Some(taus) = &flags.screen_taus {
+        search.screen_taus = screen_taus(taus, search.attack.tau)?;
+    }
     Ok(search)
+}
+
+/// `--screen-taus` checked against τ: each a partition of at least one step, none repeated,
+/// none τ itself (the screen runs τ anyway).
+fn screen_taus(given: &[usize], tau: usize) -> Result<Vec<usize>, Failure> {
+    for (i, &t) in given.iter().enumerate() {
+        if t == 0 {
+            return bad_input("--screen-taus 0: a partition needs at least one step");
+        }
+        if t == tau {
+            return bad_input(format!("--screen-taus {t}: τ is {tau} already (the screen tries τ and these)"));
+        }
+        if given[..i].contains(&t) {
+            return bad_input(format!("--screen-taus: {t} is given twice"));
+        }
+    }
+    Ok(given.to_vec())
 }
 
 /// The robust scoring `--robust-draws` and `--robust-latency` ask for (`None`: nominal).
@@ -146,23 +166,32 @@ impl std::fmt::Debug for Prepared {
         f.debug_struct("Prepared")
             .field("plant", &self.plant.env_name())
             .field("cfg", &self.cfg)
-            .field("objectives", &self.objectives.iter().map(|m| m.name()).collect::<Vec<_>>())
+            .field("candidates", &self.candidates.iter().map(Candidate::label).collect::<Vec<_>>())
             .field("policy_sha256", &self.policy_sha256)
             .finish_non_exhaustive()
     }
 }
 
-/// The search's objective, or for `auto` the candidates its env screens per victim
-/// (`adversary::strongest::screen_candidates`).
-pub fn objectives(plant: &AnyPlant, env: &EnvRef, search: &Search) -> Result<Vec<Box<dyn Metric>>, Failure> {
-    if search.objective != adversary::strongest::AUTO {
-        return Ok(vec![metric(plant, &search.objective, &search.terms)?]);
-    }
+/// What the search screens: its objective, or for `auto` the candidates its env screens
+/// per victim (`adversary::strongest::screen_candidates`), each at τ and then at every one
+/// of `search.screen_taus`. One candidate: the plain search.
+pub fn candidates(plant: &AnyPlant, env: &EnvRef, search: &Search) -> Result<Vec<Candidate>, Failure> {
     let (protocol, threat) = (search.attack.protocol, search.attack.threat);
-    adversary::strongest::screen_candidates(protocol, env, threat)
-        .into_iter()
-        .map(|name| metric(plant, name, &search.terms))
-        .collect()
+    let names = match search.objective.as_str() {
+        adversary::strongest::AUTO => adversary::strongest::screen_candidates(protocol, env, threat),
+        one => vec![one],
+    };
+    if search.screen_taus.is_empty() {
+        return names.into_iter().map(|name| Ok(Candidate::new(metric(plant, name, &search.terms)?))).collect();
+    }
+    let taus = std::iter::once(search.attack.tau).chain(search.screen_taus.iter().copied());
+    let mut out = vec![];
+    for tau in taus {
+        for &name in &names {
+            out.push(Candidate { metric: metric(plant, name, &search.terms)?, tau: Some(tau) });
+        }
+    }
+    Ok(out)
 }
 
 /// The objective named `objective` (an `--objective` value but `auto`) on `plant`'s env, or
@@ -227,7 +256,7 @@ pub fn metric(plant: &AnyPlant, objective: &str, terms: &Terms) -> Result<Box<dy
 }
 
 pub fn run(args: OptimizeArgs) -> CmdResult {
-    let Prepared { plant, cfg, objectives, restarts, victim, policy_sha256 } =
+    let Prepared { plant, cfg, candidates, restarts, victim, policy_sha256 } =
         prepare(&args.env, &args.policy, &args.flags, args.seed, args.threads)?;
     crate::output::check_writable("--out", &args.out)?;
     if !args.json {
@@ -236,11 +265,11 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         } else {
             ""
         };
-        say!("search: {}, objective {}{note}", cfg.describe(), objective_line(&objectives, cfg.budget));
+        say!("search: {}, objective {}{note}", cfg.describe(), objective_line(&candidates, cfg.budget));
     }
-    let planned = adversary::screen::planned_rollouts(&cfg, objectives.len(), restarts) as u64;
+    let planned = adversary::screen::planned_rollouts(&cfg, &candidates, restarts) as u64;
     let bar = progress_bar(!args.json, planned);
-    let outcome = optimize_screened(target(&args.env, &victim, &policy_sha256), &cfg, &objectives, restarts, |p| {
+    let outcome = optimize_screened(target(&args.env, &victim, &policy_sha256), &cfg, &candidates, restarts, |p| {
         show_progress(&bar, p)
     })
     .map_err(attack_failure)?
@@ -282,7 +311,8 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         seed: args.seed,
         shadow_totals: outcome.shadows.iter().map(|s| s.0).collect(),
         steps: s.summary.steps,
-        tau: cfg.tau,
+        // The kept episode's: a screen may have chosen another τ than the search's.
+        tau: s.header.search.tau,
         terminated: s.summary.terminated,
         threads: outcome.threads,
         threat: s.header.threat.as_str().into(),
@@ -326,10 +356,16 @@ fn print_summary(r: &OptimizeReport, args: &OptimizeArgs, optimizer: OptimizerKi
                     (Some(t), Some(n)) => format!(", at the full budget {t:.1} over {n}"),
                     _ => String::new(),
                 };
-                format!("{} {:.1} over {} steps{full}", c.objective, c.total_reward, c.steps)
+                let at = c.tau.map(|t| format!(" at τ = {t}")).unwrap_or_default();
+                format!("{}{at} {:.1} over {} steps{full}", c.objective, c.total_reward, c.steps)
             })
             .collect();
-        say!("  objective screen at budget {}: {} — kept {}", screen.budget, each.join("; "), r.objective);
+        let at = if screen.candidates.iter().any(|c| c.tau.is_some()) {
+            format!(" at τ = {}", r.tau)
+        } else {
+            String::new()
+        };
+        say!("  objective screen at budget {}: {} — kept {}{at}", screen.budget, each.join("; "), r.objective);
     }
     if !r.shadow_totals.is_empty() {
         let totals = &r.shadow_totals;
@@ -364,15 +400,15 @@ pub fn target<'a>(env: &'a EnvRef, victim: &'a BundlePolicy, policy_sha256: &'a 
 }
 
 /// The objective as the header line names it: the screen's candidates for `auto`.
-fn objective_line(objectives: &[Box<dyn Metric>], budget: usize) -> String {
-    match objectives {
-        [one] => one.name(),
+fn objective_line(candidates: &[Candidate], budget: usize) -> String {
+    match candidates {
+        [one] => one.metric.name(),
         many => {
-            let names: Vec<String> = many.iter().map(|m| m.name()).collect();
+            let names: Vec<String> = many.iter().map(Candidate::label).collect();
             let at = budget.min(adversary::screen::SCREEN_BUDGET);
             format!(
                 "auto (screening {} at budget {at}; those within {:.0}% of the lowest total searched at the full budget, the lowest kept)",
-                names.join(" and "),
+                names.join(", "),
                 100.0 * adversary::screen::CONTENTION
             )
         }

@@ -64,6 +64,9 @@ pub struct SearchRecord {
     /// The objective screen's restarts; the default is left out.
     #[serde(default = "default_restarts", skip_serializing_if = "is_default_restarts")]
     pub screen_restarts: u32,
+    /// The partition lengths screened beside τ; none is left out.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub screen_taus: Vec<usize>,
 }
 
 fn is_zero(n: &usize) -> bool {
@@ -104,11 +107,12 @@ impl SearchRecord {
             failure_bonus: search.terms.failure_bonus,
             margin_weight: search.terms.margin_weight,
             screen_restarts: search.screen_restarts,
+            screen_taus: search.screen_taus.clone(),
         }
     }
 
-    /// The settings as `zo optimize`'s flags, every one spelled out (the continuation and
-    /// the screen's restarts only when set).
+    /// The settings as `zo optimize`'s flags, every one spelled out (the continuation, the
+    /// screen's restarts and its partition lengths only when set).
     pub fn flags(&self) -> String {
         let (cem, cma) = (self.cem, self.cma);
         let mut f =
@@ -155,6 +159,10 @@ impl SearchRecord {
         ]);
         if self.screen_restarts != adversary::screen::SCREEN_RESTARTS {
             f.push(format!("--screen-restarts {}", self.screen_restarts));
+        }
+        if !self.screen_taus.is_empty() {
+            let taus: Vec<String> = self.screen_taus.iter().map(usize::to_string).collect();
+            f.push(format!("--screen-taus {}", taus.join(",")));
         }
         f.join(" ")
     }

@@ -67,7 +67,8 @@ pub struct SearchFlags {
     /// Partition length τ in steps [default: 20, the paper's; under the design protocol 350 for
     /// a Walker2d victim under the observation threat (700 if recurrent), the authors' own values, whose one long partition
     /// sees the fall a 20-step window cannot (docs/results/strength/LEDGER.md, "Partition
-    /// length"); under --protocol paper, Hopper's and Walker2d's timing attacks search the whole
+    /// length"); a feed-forward Hopper victim under obs screens 20 and 300 (--screen-taus);
+    /// under --protocol paper, Hopper's and Walker2d's timing attacks search the whole
     /// episode (1000), as the authors' did; zo live plans online at 20 unless given].
     #[arg(long)]
     pub tau: Option<usize>,
@@ -171,6 +172,12 @@ pub struct SearchFlags {
     /// cheap searches can beat one long one; each restart costs one screen episode.
     #[arg(long, default_value_t = adversary::screen::SCREEN_RESTARTS, value_parser = clap::value_parser!(u32).range(1..=64))]
     pub screen_restarts: u32,
+    /// Partition lengths the screen also tries, each with every candidate objective, the
+    /// lowest episode kept [default: 300 for a feed-forward Hopper victim under obs when --tau
+    /// is not given (ATLA 827 → 499 at seeds 0..9, while Nominal keeps τ = 20's 83: the better
+    /// window depends on the network); none elsewhere, or when --tau is given].
+    #[arg(long, value_delimiter = ',', value_name = "TAU,...")]
+    pub screen_taus: Option<Vec<usize>>,
     /// Cost of each step the cheetah spends flipped (the objectives with upright).
     #[arg(long, default_value_t = strongest::UPRIGHT_PENALTY, allow_negative_numbers = true)]
     pub upright_penalty: f64,
@@ -302,6 +309,7 @@ impl SearchFlags {
             ("--search", self.search != SearchKind::ZeroOne),
             ("--objective", self.objective.is_some()),
             ("--screen-restarts", self.screen_restarts != adversary::screen::SCREEN_RESTARTS),
+            ("--screen-taus", self.screen_taus.is_some()),
             ("--upright-penalty", self.upright_penalty != strongest::UPRIGHT_PENALTY),
             ("--velocity-weight", self.velocity_weight != strongest::VELOCITY_WEIGHT),
             ("--failure-bonus", self.failure_bonus != strongest::FAILURE_BONUS),

@@ -30,12 +30,19 @@ fn search_description(plan: &Plan, jobs: &[Job]) -> String {
             let s = super::strongest_search(plan, job, threat, tau, search);
             let lookahead =
                 if s.attack.lookahead > 0 { format!("{} steps", s.attack.lookahead) } else { "none".into() };
+            let tau = match &s.screen_taus[..] {
+                [] => s.attack.tau.to_string(),
+                more => {
+                    let all: Vec<String> = std::iter::once(&s.attack.tau).chain(more).map(usize::to_string).collect();
+                    format!("{} (screened)", all.join(" or "))
+                }
+            };
             let row = format!(
                 "| {} | {} | {} | {} | {} × {} | {} | {lookahead} | {} |",
                 job.protocol.as_str(),
                 job.env,
                 threat,
-                s.attack.tau,
+                tau,
                 s.attack.optimizer,
                 s.attack.batch,
                 s.objective,

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use adversary::eval::{Baseline, episode_under};
-use adversary::screen::{Finished, Screen, optimize_screened};
+use adversary::screen::{Candidate, Finished, Screen, optimize_screened};
 use adversary::search::SearchProgress;
 use controller::LearnedAdversary;
 use controller::atla::{EnvInfo, import};
@@ -52,6 +52,7 @@ pub(super) fn open_record(out: &Path, plan: &mut Plan, resume: bool) -> CmdResul
     crate::output::prepare_out_dir("--out", &out)?;
     let settings_path = out.join("settings.json");
     let runs_path = out.join("runs.jsonl");
+    let mut rerun: Vec<String> = vec![];
     if settings_path.exists() || runs_path.exists() {
         if !resume {
             return bad_input(format!(
@@ -65,18 +66,24 @@ pub(super) fn open_record(out: &Path, plan: &mut Plan, resume: bool) -> CmdResul
             .bad_input(format!("--resume: {}", settings_path.display()))?
             .normalized();
         // A row whose objective is now screened keeps its runs: they ran the first candidate.
+        // A row whose partition length is now screened too runs again: its runs screened
+        // only τ, and the screen's other episodes would have to be run anyway.
         for job in jobs(plan) {
             let (Some(was), Some(now)) = (old.attacks.get(&job.key), plan.settings.attacks.get(&job.key)) else {
                 continue;
             };
-            if let Attack::ZeroOne { threat, .. } = job.attack
-                && screens_objective(now)
+            let Attack::ZeroOne { threat, .. } = job.attack else { continue };
+            let env = plant_sim::EnvRef::Builtin(job.env);
+            let first = adversary::strongest::screen_candidates(job.protocol, &env, threat)[0];
+            let unscreened_tau = SearchRecord { screen_taus: vec![], ..now.clone() };
+            let unscreened = SearchRecord { objective: first.into(), ..unscreened_tau.clone() };
+            if !now.screen_taus.is_empty() && (*was == unscreened_tau || *was == unscreened) {
+                old.attacks.insert(job.key.clone(), now.clone());
+                rerun.push(job.key.clone());
+            } else if now.objective == adversary::strongest::AUTO
+                && *was == (SearchRecord { objective: first.into(), ..now.clone() })
             {
-                let env = plant_sim::EnvRef::Builtin(job.env);
-                let first = adversary::strongest::screen_candidates(job.protocol, &env, threat)[0];
-                if *was == (SearchRecord { objective: first.into(), ..now.clone() }) {
-                    old.attacks.insert(job.key.clone(), now.clone());
-                }
+                old.attacks.insert(job.key.clone(), now.clone());
             }
         }
         if let Some(diff) = old.first_difference(&plan.settings) {
@@ -90,7 +97,17 @@ pub(super) fn open_record(out: &Path, plan: &mut Plan, resume: bool) -> CmdResul
             plan.settings.attacks.entry(row).or_insert(flags);
         }
     }
-    let runs = Runs::load(&runs_path).bad_input("--resume")?;
+    let mut runs = Runs::load(&runs_path).bad_input("--resume")?;
+    for key in &rerun {
+        let dropped = runs.discard(key).runtime(format!("cannot rewrite {}", runs_path.display()))?;
+        let row = &plan.settings.attacks[key];
+        let taus: Vec<String> = row.screen_taus.iter().map(usize::to_string).collect();
+        eprintln!(
+            "zo report: {key} now screens τ = {} beside its τ = {}: its {dropped} runs are run again",
+            taus.join(", "),
+            row.tau
+        );
+    }
     write_plan_files(&out, plan)?;
     Ok((out, runs))
 }
@@ -173,9 +190,9 @@ pub(super) fn unscreened(plan: &Plan, job: &Job, run: &Run) -> bool {
     run.screen.is_none() && plan.settings.attacks.get(&job.key).is_some_and(screens_objective)
 }
 
-/// Whether a row's `zo optimize` flags choose the objective per victim.
+/// Whether a row's `zo optimize` flags screen per victim (the objective, τ or both).
 pub(super) fn screens_objective(row: &SearchRecord) -> bool {
-    row.objective == adversary::strongest::AUTO
+    row.objective == adversary::strongest::AUTO || !row.screen_taus.is_empty()
 }
 
 pub(super) fn clock(seconds: f64) -> String {
@@ -282,16 +299,16 @@ pub(super) fn run_episode(
             }
         }
         Attack::ZeroOne { threat, tau, search } => {
-            let (cfg, objectives, restarts) = match &plan.legacy {
+            let (cfg, candidates, restarts) = match &plan.legacy {
                 Some(legacy) => {
                     let (cfg, metric) = legacy_config(plan, legacy, job, seed, threat, tau, search);
-                    (cfg, vec![metric], 1)
+                    (cfg, vec![Candidate::new(metric)], 1)
                 }
                 None => {
                     let s = strongest_search(plan, job, threat, tau, search);
                     let plant = AnyPlant::new(job.env).runtime(format!("cannot build {}", job.env))?;
-                    let objectives = crate::optimize::objectives(&plant, &job.env.into(), &s)?;
-                    (s.config(seed, steps, plan.threads), objectives, s.screen_restarts)
+                    let candidates = crate::optimize::candidates(&plant, &job.env.into(), &s)?;
+                    (s.config(seed, steps, plan.threads), candidates, s.screen_restarts)
                 }
             };
             let env: plant_sim::EnvRef = job.env.into();
@@ -307,16 +324,16 @@ pub(super) fn run_episode(
             };
             let failed = |e| Failure::Runtime(anyhow::anyhow!("{}: the search failed: {e}", job.key));
             let target = crate::optimize::target(&env, &policy, &victim.sha256);
-            if objectives.len() == 1 {
-                let outcome = optimize_screened(target, &cfg, &objectives, 1, &mut show).map_err(failed)?.outcome;
+            if candidates.len() == 1 {
+                let outcome = optimize_screened(target, &cfg, &candidates, 1, &mut show).map_err(failed)?.outcome;
                 fill(&mut run, outcome, keep_rewards);
                 return Ok(run);
             }
-            let screen = Screen::run(target, &cfg, &objectives, restarts, &mut show).map_err(failed)?;
+            let screen = Screen::run(target, &cfg, &candidates, restarts, &mut show).map_err(failed)?;
             // A run recorded before the screen existed is the first candidate's full-budget
             // search, bit for bit: it is not searched again.
             let known = unscreened.filter(|_| screen.record.budget < cfg.budget).map(|r| (r.total_reward, r.steps));
-            match screen.finish(target, &cfg, &objectives, known, &mut show).map_err(failed)? {
+            match screen.finish(target, &cfg, &candidates, known, &mut show).map_err(failed)? {
                 Finished::Searched { outcome, .. } => {
                     run.screen = outcome.schedule.header.search.screen.clone();
                     fill(&mut run, outcome, keep_rewards);

@@ -280,6 +280,20 @@ impl Runs {
             .with_context(|| format!("cannot write {}", self.path.display()))
     }
 
+    /// Removes every run of row `key` and rewrites the file; how many there were.
+    pub fn discard(&mut self, key: &str) -> anyhow::Result<usize> {
+        let before = self.runs.len();
+        let kept: Vec<Run> = std::mem::take(&mut self.runs).into_iter().filter(|r| r.key != key).collect();
+        self.index.clear();
+        for run in kept {
+            self.insert(run);
+        }
+        if self.runs.len() < before {
+            self.save()?;
+        }
+        Ok(before - self.runs.len())
+    }
+
     /// Adds a finished episode, or replaces the one of its row and seed, and rewrites the file.
     pub fn push(&mut self, run: Run) -> anyhow::Result<()> {
         match self.index.get(&(run.key.clone(), run.seed)) {

@@ -66,6 +66,10 @@ struct Record {
     /// reused when the same flags now resolve differently.
     #[serde(default)]
     tau: Option<usize>,
+    /// The partition lengths its screen tried, τ first (empty: none screened, as in records
+    /// from before τ could be), so a record is not reused when the screen changes.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    screened_taus: Vec<usize>,
 }
 
 /// The episode length records made before `episode_cap` was kept ran to.
@@ -125,7 +129,7 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
             Failure::BadInput(e) => Failure::bad(format!("configuration '{}': {e:#}", c.label)),
             other => other,
         })?;
-        prepared.push((p.policy_sha256.clone(), p.cfg.tau));
+        prepared.push((p.policy_sha256.clone(), p.cfg.tau, screened_taus(&p.candidates)));
     }
     crate::output::prepare_out_dir("--out", &args.out)?;
     for sub in ["runs", "schedules"] {
@@ -153,6 +157,7 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
                     if r.flags == c.flags
                         && r.policy_sha256 == prepared[k].0
                         && r.tau.unwrap_or(crate::strongest::TAU) == prepared[k].1
+                        && r.screened_taus == prepared[k].2
                         && r.env == args.env.name()
                         && r.episode_cap.unwrap_or(LEGACY_EPISODE_CAP) == cap =>
                 {
@@ -206,17 +211,28 @@ pub fn strength(args: ReportStrengthArgs) -> CmdResult {
     Ok(())
 }
 
+/// The partition lengths a search's candidates bring, in order, each once.
+fn screened_taus(candidates: &[adversary::screen::Candidate]) -> Vec<usize> {
+    let mut taus: Vec<usize> = vec![];
+    for t in candidates.iter().filter_map(|c| c.tau) {
+        if !taus.contains(&t) {
+            taus.push(t);
+        }
+    }
+    taus
+}
+
 /// One episode of one configuration: its search, its schedule in `schedules/` and its record
 /// in `runs/` (written before it is returned, so a stopped study keeps it).
 fn run_one(args: &ReportStrengthArgs, c: &Config, seed: u64, show: impl Fn(String)) -> CmdResult<Record> {
     let schedule_path = args.out.join("schedules").join(format!("{}-seed{seed}.json", c.label));
-    let Prepared { cfg, objectives, restarts, victim, policy_sha256, .. } =
+    let Prepared { cfg, candidates, restarts, victim, policy_sha256, .. } =
         prepare(&args.env, &args.policy, &c.search, seed, args.threads)?;
     show(format!("{} seed {seed}", c.label));
     let outcome = optimize_screened(
         crate::optimize::target(&args.env, &victim, &policy_sha256),
         &cfg,
-        &objectives,
+        &candidates,
         restarts,
         |p| {
             show(format!(
@@ -247,6 +263,7 @@ fn run_one(args: &ReportStrengthArgs, c: &Config, seed: u64, show: impl Fn(Strin
         threads: outcome.threads,
         episode_cap: Some(cfg.steps),
         tau: Some(cfg.tau),
+        screened_taus: screened_taus(&candidates),
         optimizer: s.header.search.optimizer.clone(),
         budget: s.header.search.budget,
     };

@@ -227,7 +227,7 @@ fn worst_cases(
         PAPER_TAU,
         args.worst_budget,
     );
-    let objectives = crate::optimize::objectives(&plant, &args.env, &search)?;
+    let candidates = crate::optimize::candidates(&plant, &args.env, &search)?;
     let total = (distinct.len() * args.seeds.0.len()) as u64;
     let bar = crate::progress::Progress::new(total, "[{bar:24}] {pos}/{len} worst-case searches {msg}", !args.json);
     let mut out = vec![];
@@ -241,7 +241,7 @@ fn worst_cases(
             let screened = adversary::screen::optimize_screened(
                 crate::optimize::target(&args.env, victim, policy_sha256),
                 &cfg,
-                &objectives,
+                &candidates,
                 search.screen_restarts,
                 |_| {},
             )

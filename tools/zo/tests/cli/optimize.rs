@@ -112,6 +112,41 @@ fn the_defaults_are_announced_and_recorded_in_the_schedule_header() {
     let (stdout, search) = run(&["--budget", "8", "--continuation", "5"]);
     assert!(!stdout.contains("the defaults") && stdout.contains("5-step clean continuation"), "{stdout}");
     assert_eq!(search["continuation"], 5);
+
+    // Partition lengths screened beside τ: each candidate's τ recorded, the kept one's τ in
+    // the header, its episode in the summary line.
+    let (stdout, search) = run(&["--budget", "4", "--screen-taus", "1,7"]);
+    assert!(stdout.contains("objective screen at budget 4") && stdout.contains(" at τ = 7 "), "{stdout}");
+    let taus: Vec<u64> =
+        search["screen"]["candidates"].as_array().unwrap().iter().map(|c| c["tau"].as_u64().unwrap()).collect();
+    assert_eq!(taus, [20, 1, 7], "τ first, then the screened ones, the one fixed objective at each");
+    assert!([1, 7, 20].contains(&search["tau"].as_u64().unwrap()), "{search}");
+    assert!(stdout.contains(&format!("kept reward+upright+velocity(penalty=10,weight=5) at τ = {}", search["tau"])));
+}
+
+/// A feed-forward Hopper victim under obs screens τ = 20 and 300 with both objectives when
+/// τ is not given; a given τ is not screened.
+#[test]
+fn a_feed_forward_hopper_victim_screens_its_partition_length_unless_tau_is_given() {
+    let dir = scratch_dir("optimize_screen_taus");
+    let path = dir.join("s.json");
+    let screen = |extra: &[&str]| -> Vec<(bool, Option<u64>)> {
+        let mut args = vec!["optimize", "--env", "Hopper-v4", "--policy", "builtin", "--threat", "obs"];
+        args.extend(["--steps", "6", "--budget", "3", "--out", path.to_str().unwrap()]);
+        args.extend(extra);
+        let out = zo(&args);
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let s: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        let c = s["header"]["search"]["screen"]["candidates"].as_array().unwrap().clone();
+        c.iter()
+            .map(|c| (c["objective"].as_str().unwrap().starts_with("reward+failure+margin"), c["tau"].as_u64()))
+            .collect()
+    };
+    // The fall objective first, then the plain reward, at each τ.
+    let both = |t| [(true, t), (false, t)];
+    let want: Vec<_> = both(Some(20)).into_iter().chain(both(Some(300))).collect();
+    assert_eq!(screen(&[]), want);
+    assert_eq!(screen(&["--tau", "20"]), both(None), "a given τ: only the objectives are screened");
 }
 
 #[test]
@@ -122,6 +157,10 @@ fn bad_optimize_input_exits_2_and_writes_nothing() {
     refused(&o(&["--threat", "obs", "--eps", "0"]), "--eps", &out);
     refused(&o(&["--threat", "obs", "--eps", "-0.1"]), "--eps", &out);
     refused(&o(&["--threat", "obs", "--tau", "0"]), "--tau", &out);
+    refused(&o(&["--threat", "obs", "--screen-taus", "0"]), "--screen-taus 0", &out);
+    refused(&o(&["--threat", "obs", "--screen-taus", "300,300"]), "300 is given twice", &out);
+    refused(&o(&["--threat", "obs", "--screen-taus", "10"]), "τ is 10 already", &out);
+    refused(&o(&["--threat", "obs", "--screen-taus", "long"]), "--screen-taus", &out);
     refused(&o(&["--threat", "obs", "--budget", "0"]), "--budget", &out);
     refused(&o(&["--threat", "sideways"]), "threat", &out);
     refused(&o(&["--threat", "time", "--eps", "0.1"]), "--eps", &out);

@@ -512,6 +512,7 @@ fn bad_real_time_settings_exit_2_before_starting() {
         (&["--budget", "10"][..], "--threat is required"),
         (&["--threat", "obs", "--protocol", "paper"][..], "--protocol paper"),
         (&["--threat", "obs", "--robust-draws", "2"][..], "--robust-draws"),
+        (&["--threat", "obs", "--screen-taus", "300"][..], "--screen-taus"),
     ] {
         let out = zo(&[&zero_one[..], flags].concat());
         assert_eq!(out.status.code(), Some(2), "{flags:?}: {}", String::from_utf8_lossy(&out.stderr));
@@ -524,6 +525,7 @@ fn bad_real_time_settings_exit_2_before_starting() {
         ["--continuation", "20"],
         ["--threat", "obs"],
         ["--lookahead", "5"],
+        ["--screen-taus", "300"],
     ] {
         let live = ["live", "--env", "HalfCheetah-v4", "--policy", "builtin", "--attack", "random-jitter"];
         let out = zo(&[&live[..], &flag[..]].concat());

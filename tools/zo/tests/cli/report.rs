@@ -447,11 +447,11 @@ fn sharded_report_merged_equals_the_one_process_report() {
 }
 
 /// The observation rows of Hopper choose their objective per victim and seed (`--objective
-/// auto`): settings.json records `auto`, each run records its screen, and `zo optimize` with
-/// only the required flags reproduces a row bit for bit with the same screen in its
-/// schedule. A record made before the screen existed (those rows' runs made with the first
-/// candidate and no screen, the flags naming it) resumes to the same runs as a fresh report:
-/// kept where the screen chooses that objective, searched again where it does not.
+/// auto`), and the feed-forward victims' rows their τ too (20 or 300): settings.json records
+/// `auto`, each run records its screen, and `zo optimize` with only the required flags
+/// reproduces a row bit for bit with the same screen in its schedule. A record made before
+/// the screen existed (those rows' runs made with the first candidate at τ = 20 and no
+/// screen, the flags naming it) resumes to the same runs as a fresh report.
 #[test]
 fn hopper_obs_rows_screen_their_objective_and_older_records_resume_to_the_same_runs() {
     let Some(atla) = atla_dir_or_skip("hopper_obs_rows_screen_their_objective") else {
@@ -485,12 +485,17 @@ fn hopper_obs_rows_screen_their_objective_and_older_records_resume_to_the_same_r
         let screen = &r["screen"];
         assert_eq!(screen["budget"], 6, "{r}");
         let c = screen["candidates"].as_array().unwrap();
-        assert_eq!(c.len(), 2);
-        assert!(c[0]["objective"].as_str().unwrap().starts_with("reward+failure+margin"));
-        assert_eq!(c[1]["objective"], "reward");
+        // A feed-forward victim's screen tries τ = 300 too (`strongest::screen_taus`).
+        let recurrent = r["key"].as_str().unwrap().contains("LSTM");
+        let taus: &[Option<u64>] = if recurrent { &[None] } else { &[Some(20), Some(300)] };
+        assert_eq!(c.len(), 2 * taus.len(), "{r}");
+        for (i, c) in c.iter().enumerate() {
+            assert_eq!(c["tau"].as_u64(), taus[i / 2], "{r}");
+            assert_eq!(c["objective"].as_str().unwrap().starts_with("reward+failure+margin"), i % 2 == 0, "{r}");
+        }
         let totals: Vec<f64> = c.iter().map(|c| c["total_reward"].as_f64().unwrap()).collect();
-        let won = usize::from(totals[1] < totals[0]);
-        chose[won] += 1;
+        let won = (0..totals.len()).fold(0, |w, i| if totals[i] < totals[w] { i } else { w });
+        chose[won % 2] += 1;
         // At a budget no larger than the screen's, the winner's screen episode is the run.
         assert_eq!(r["total_reward"].as_f64().unwrap().to_bits(), totals[won].to_bits(), "{r}");
     }
@@ -521,6 +526,7 @@ fn hopper_obs_rows_screen_their_objective_and_older_records_resume_to_the_same_r
         let mut row: SearchRecord = serde_json::from_value(value.clone()).unwrap();
         if row.objective == "auto" {
             row.objective = first.into();
+            row.screen_taus.clear();
         }
         *value = Value::String(row.flags());
     }
