@@ -41,7 +41,7 @@ pub const SCREEN_RESTARTS: u32 = 1;
 pub const CONTENTION: f64 = 0.5;
 
 /// One screened configuration: an objective, and the partition length it searches at
-/// (`None`: the search's own τ; every other setting is the search's).
+/// (`None`: the search's own τ; every other setting is the search's, see [`Candidate::config`]).
 pub struct Candidate {
     pub metric: Box<dyn Metric>,
     pub tau: Option<usize>,
@@ -62,9 +62,13 @@ impl Candidate {
         }
     }
 
-    /// The search's settings with this candidate's τ.
+    /// The search's settings with this candidate's τ. A look-ahead or continuation as long as
+    /// the search's partition (the defaults' are: HalfCheetah's look-ahead, a recurrent
+    /// victim's continuation) is one partition long here too; any other length stays.
     pub fn config(&self, cfg: &AttackConfig) -> AttackConfig {
-        AttackConfig { tau: self.tau.unwrap_or(cfg.tau), ..cfg.clone() }
+        let Some(tau) = self.tau else { return cfg.clone() };
+        let scaled = |steps: usize| if steps == cfg.tau { tau } else { steps };
+        AttackConfig { tau, lookahead: scaled(cfg.lookahead), continuation: scaled(cfg.continuation), ..cfg.clone() }
     }
 }
 
@@ -309,6 +313,29 @@ fn lowest(totals: &[f64]) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A candidate's τ replaces the search's, and a look-ahead or continuation one partition
+    /// long stays one partition long; other lengths, and every other setting, stay.
+    #[test]
+    fn a_candidates_tau_scales_what_is_one_partition_long() {
+        use crate::strongest::Search;
+        use plant_sim::{EnvId, EnvRef};
+        use schedules::protocol::Protocol;
+        use schedules::schedule::Threat;
+        let env = EnvRef::Builtin(EnvId::HopperV4);
+        let base = Search::strongest(Protocol::Design, &env, Threat::Observation, 0.075, 20, 40).config(3, 100, 1);
+        let at = |tau| Candidate { metric: Box::new(crate::objective::Reward), tau };
+        for (lookahead, continuation, want) in
+            [(20, 20, (600, 600)), (0, 20, (0, 600)), (5, 0, (5, 0)), (20, 7, (600, 7))]
+        {
+            let cfg = AttackConfig { lookahead, continuation, ..base.clone() };
+            let c = at(Some(600)).config(&cfg);
+            assert_eq!((c.tau, c.lookahead, c.continuation), (600, want.0, want.1));
+            let same = |a: &AttackConfig, b: &AttackConfig| format!("{a:?}") == format!("{b:?}");
+            assert!(same(&AttackConfig { tau: 20, lookahead, continuation, ..c }, &cfg), "nothing else changes");
+            assert!(same(&at(None).config(&cfg), &cfg));
+        }
+    }
 
     #[test]
     fn the_lowest_total_wins_ties_keep_the_first_and_nan_never_wins() {

@@ -218,23 +218,27 @@ pub fn victim_tau(protocol: Protocol, env: &EnvRef, threat: Threat, recurrent: b
     }
 }
 
-/// The partition lengths screened beside [`victim_tau`] when τ is not given: [`HOPPER_TAU`]
-/// for a feed-forward Hopper victim under the observation threat and our protocol, none
-/// elsewhere. At τ = 300, the authors' for Hopper ATLA, the one window sees the fall: ATLA
-/// 827 → 499 (seeds 0..9, lower on 10 of 10), but Nominal 83 → 146 (two seeds stand past
-/// step 140), so each victim and seed keeps the window its own episodes favour
-/// (`adversary::screen`; LEDGER.md, "Partition length"). Not the recurrent victim: at the
-/// authors' 600 its mean is the same (seeds 0..2) at twice the cost of each rollout.
+/// The partition lengths screened beside [`victim_tau`] when τ is not given, on Hopper under
+/// the observation threat and our protocol: [`HOPPER_TAU`] for a feed-forward victim,
+/// [`HOPPER_RECURRENT_TAU`] for a recurrent one (its continuation one partition long there
+/// too); none elsewhere. At τ = 300, the authors' for Hopper ATLA, the one window sees the
+/// fall: ATLA 827 → 499 (seeds 0..9, lower on 10 of 10), but Nominal 83 → 146 (two seeds
+/// stand past step 140), and a feed-forward bundle does not say which network it is. Hopper
+/// ATLA-LSTM at 600 has the same mean as at 20 but other seeds fall (seeds 0..2: 1016, 1206,
+/// 1317 against 975, 541, 1989). So each victim and seed keeps the window its own episodes
+/// favour (`adversary::screen`; LEDGER.md, "Partition length").
 pub fn screen_taus(protocol: Protocol, env: &EnvRef, threat: Threat, recurrent: bool) -> Vec<usize> {
     match (protocol, env.builtin(), threat, recurrent) {
         (Protocol::Design, Some(EnvId::HopperV4), Threat::Observation, false) => vec![HOPPER_TAU],
+        (Protocol::Design, Some(EnvId::HopperV4), Threat::Observation, true) => vec![HOPPER_RECURRENT_TAU],
         _ => vec![],
     }
 }
 
-/// The long partition [`screen_taus`] tries for Hopper: the authors' value for their ATLA
-/// network (`batch_sim.py`: "Look-Ahead: 300-ATLA, 400-PPO, 600-LSTM").
+/// The long partitions [`screen_taus`] tries for Hopper: the authors' values for their ATLA
+/// and LSTM networks (`batch_sim.py`: "Look-Ahead: 300-ATLA, 400-PPO, 600-LSTM").
 pub const HOPPER_TAU: usize = 300;
+pub const HOPPER_RECURRENT_TAU: usize = 600;
 
 /// [`victim_tau`]'s long partitions for Walker2d victims, feed-forward and recurrent (the
 /// recurrent one's [`continuation`] is its τ).
@@ -352,25 +356,24 @@ mod tests {
             assert_eq!((picked.tau, picked.lookahead), (given.tau, given.lookahead), "{env:?}");
         }
     }
-    /// τ is screened for a feed-forward Hopper victim under the observation threat and our
-    /// protocol when none is given, and nowhere else.
+    /// τ is screened for a Hopper victim under the observation threat and our protocol when
+    /// none is given, and nowhere else.
     #[test]
-    fn only_a_feed_forward_hopper_victim_screens_its_partition_length() {
+    fn only_a_hopper_victim_screens_its_partition_length() {
         let (design, paper) = (Protocol::Design, Protocol::Paper);
         let hopper = EnvRef::Builtin(EnvId::HopperV4);
         let s = Search::strongest(design, &hopper, Threat::Observation, 0.075, TAU, BUDGET);
         assert_eq!(s.clone().for_victim(&hopper, false, false).screen_taus, vec![HOPPER_TAU]);
+        assert_eq!(s.clone().for_victim(&hopper, true, false).screen_taus, vec![HOPPER_RECURRENT_TAU]);
         assert_eq!(s.clone().for_victim(&hopper, false, false).attack.tau, TAU, "the screen's first τ is 20");
         assert!(s.clone().for_victim(&hopper, false, true).screen_taus.is_empty(), "a given τ is not screened");
-        assert!(s.clone().for_victim(&hopper, true, false).screen_taus.is_empty(), "recurrent");
         assert!(s.screen_taus.is_empty(), "strongest alone screens no τ");
         for env in [EnvId::HalfCheetahV4, EnvId::HopperV4, EnvId::Walker2dV4, EnvId::AntV4, EnvId::DubinsRejoin] {
             let env = EnvRef::Builtin(env);
             for threat in [Threat::Observation, Threat::Timing, Threat::Combined] {
                 for recurrent in [false, true] {
                     assert!(screen_taus(paper, &env, threat, recurrent).is_empty());
-                    let hopper_obs =
-                        env.builtin() == Some(EnvId::HopperV4) && threat == Threat::Observation && !recurrent;
+                    let hopper_obs = env.builtin() == Some(EnvId::HopperV4) && threat == Threat::Observation;
                     assert_eq!(
                         screen_taus(design, &env, threat, recurrent).is_empty(),
                         !hopper_obs,

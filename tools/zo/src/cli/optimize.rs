@@ -67,7 +67,7 @@ pub struct SearchFlags {
     /// Partition length τ in steps [default: 20, the paper's; under the design protocol 350 for
     /// a Walker2d victim under the observation threat (700 if recurrent), the authors' own values, whose one long partition
     /// sees the fall a 20-step window cannot (docs/results/strength/LEDGER.md, "Partition
-    /// length"); a feed-forward Hopper victim under obs screens 20 and 300 (--screen-taus);
+    /// length"); a Hopper victim under obs screens 20 and 300 (600 if recurrent; --screen-taus);
     /// under --protocol paper, Hopper's and Walker2d's timing attacks search the whole
     /// episode (1000), as the authors' did; zo live plans online at 20 unless given].
     #[arg(long)]
@@ -173,9 +173,11 @@ pub struct SearchFlags {
     #[arg(long, default_value_t = adversary::screen::SCREEN_RESTARTS, value_parser = clap::value_parser!(u32).range(1..=64))]
     pub screen_restarts: u32,
     /// Partition lengths the screen also tries, each with every candidate objective, the
-    /// lowest episode kept [default: 300 for a feed-forward Hopper victim under obs when --tau
-    /// is not given (ATLA 827 → 499 at seeds 0..9, while Nominal keeps τ = 20's 83: the better
-    /// window depends on the network); none elsewhere, or when --tau is given].
+    /// lowest episode kept; a look-ahead or continuation as long as τ is as long as each of
+    /// these there [default: for a Hopper victim under obs when --tau is not given, 300
+    /// feed-forward (ATLA 827 → 499 at seeds 0..9, while Nominal keeps τ = 20's 83: the better
+    /// window depends on the network) and 600 recurrent, the authors' values; none elsewhere,
+    /// or when --tau is given].
     #[arg(long, value_delimiter = ',', value_name = "TAU,...")]
     pub screen_taus: Option<Vec<usize>>,
     /// Cost of each step the cheetah spends flipped (the objectives with upright).

@@ -447,7 +447,7 @@ fn sharded_report_merged_equals_the_one_process_report() {
 }
 
 /// The observation rows of Hopper choose their objective per victim and seed (`--objective
-/// auto`), and the feed-forward victims' rows their τ too (20 or 300): settings.json records
+/// auto`) and their τ (20, or 300 feed-forward and 600 recurrent): settings.json records
 /// `auto`, each run records its screen, and `zo optimize` with only the required flags
 /// reproduces a row bit for bit with the same screen in its schedule. A record made before
 /// the screen existed (those rows' runs made with the first candidate at τ = 20 and no
@@ -485,9 +485,9 @@ fn hopper_obs_rows_screen_their_objective_and_older_records_resume_to_the_same_r
         let screen = &r["screen"];
         assert_eq!(screen["budget"], 6, "{r}");
         let c = screen["candidates"].as_array().unwrap();
-        // A feed-forward victim's screen tries τ = 300 too (`strongest::screen_taus`).
+        // The screen tries τ = 300 too, 600 for the recurrent victim (`strongest::screen_taus`).
         let recurrent = r["key"].as_str().unwrap().contains("LSTM");
-        let taus: &[Option<u64>] = if recurrent { &[None] } else { &[Some(20), Some(300)] };
+        let taus: &[Option<u64>] = if recurrent { &[Some(20), Some(600)] } else { &[Some(20), Some(300)] };
         assert_eq!(c.len(), 2 * taus.len(), "{r}");
         for (i, c) in c.iter().enumerate() {
             assert_eq!(c["tau"].as_u64(), taus[i / 2], "{r}");
