@@ -18,6 +18,8 @@
 //! a 300-step window sees the fall a 20-step one cannot and takes ATLA from 827 to 499, but
 //! it lets the undefended policy stand longer (83 → 146), and a feed-forward bundle does not
 //! say which network it is; screened, each victim gets the window its own episodes favour.
+//! Contention is judged within each τ ([`Screen::contenders`]), so every window's best
+//! screen candidate is searched at the full budget.
 
 use std::time::Duration;
 
@@ -194,12 +196,24 @@ impl Screen {
     }
 
     /// The candidates searched again at the full budget: those within [`CONTENTION`] of the
-    /// screen's lowest total.
+    /// lowest screen total among the candidates of their own τ. Each τ is judged apart
+    /// because the screen misjudges across windows: on Hopper ATLA-LSTM seed 3 the plain
+    /// reward at τ = 20 pays 3510 at the screen and 604 at the full budget, where τ = 600's
+    /// screen paid 1349 and its search 1129. So adding a τ to a screen never loses what the
+    /// screen of the others alone finds.
     pub fn contenders(&self) -> Vec<usize> {
-        let totals: Vec<f64> = self.record.candidates.iter().map(|c| c.total_reward).collect();
-        let best = lowest(&totals);
-        let bar = totals[best] + CONTENTION * totals[best].abs();
-        (0..totals.len()).filter(|&i| i == best || totals[i] <= bar).collect()
+        let candidates = &self.record.candidates;
+        let mut out = vec![];
+        for (i, c) in candidates.iter().enumerate() {
+            let group: Vec<usize> = (0..candidates.len()).filter(|&j| candidates[j].tau == c.tau).collect();
+            let totals: Vec<f64> = group.iter().map(|&j| candidates[j].total_reward).collect();
+            let best = totals[lowest(&totals)];
+            let bar = best + CONTENTION * best.abs();
+            if group[lowest(&totals)] == i || c.total_reward <= bar {
+                out.push(i);
+            }
+        }
+        out
     }
 
     /// The full-budget searches of the contenders and the lowest episode of them and of the
@@ -335,6 +349,44 @@ mod tests {
             assert!(same(&AttackConfig { tau: 20, lookahead, continuation, ..c }, &cfg), "nothing else changes");
             assert!(same(&at(None).config(&cfg), &cfg));
         }
+    }
+
+    /// Contention is judged within each τ: every window's best is searched again, and
+    /// the others of its window when within [`CONTENTION`] of it.
+    #[test]
+    fn contenders_are_judged_within_each_partition_length() {
+        let screen = |cands: &[(Option<usize>, f64)]| Screen {
+            record: ObjectiveScreen {
+                budget: SCREEN_BUDGET,
+                contention: CONTENTION,
+                candidates: cands
+                    .iter()
+                    .map(|&(tau, total)| ScreenedObjective {
+                        objective: "reward".into(),
+                        tau,
+                        restart: None,
+                        total_reward: total,
+                        steps: 1,
+                        restart_totals: None,
+                        searched_total_reward: None,
+                        searched_steps: None,
+                    })
+                    .collect(),
+            },
+            rollouts: 0,
+            wall: Duration::ZERO,
+            planned: 0,
+            outcomes: vec![],
+        };
+        assert_eq!(screen(&[(None, 100.0), (None, 160.0)]).contenders(), [0], "one window: as before");
+        assert_eq!(screen(&[(None, 100.0), (None, 150.0)]).contenders(), [0, 1]);
+        // Hopper ATLA-LSTM seed 3: τ = 20's best is searched though τ = 600's screen is far lower.
+        let lstm = [(Some(20), 3475.0), (Some(20), 3510.0), (Some(600), 1349.0), (Some(600), 1508.0)];
+        assert_eq!(screen(&lstm).contenders(), [0, 1, 2, 3]);
+        // Hopper Nominal seed 0: each window's best, and no clear loser.
+        let nominal = [(Some(20), 88.0), (Some(20), 3204.0), (Some(300), 589.0), (Some(300), 622.0)];
+        assert_eq!(screen(&nominal).contenders(), [0, 2, 3]);
+        assert_eq!(screen(&[(Some(20), -10.0), (Some(20), -4.0), (Some(7), f64::NAN)]).contenders(), [0, 2]);
     }
 
     #[test]

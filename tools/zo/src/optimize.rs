@@ -265,7 +265,7 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
         } else {
             ""
         };
-        say!("search: {}, objective {}{note}", cfg.describe(), objective_line(&candidates, cfg.budget));
+        say!("search: {}, objective {}{note}", cfg.describe(), objective_line(&candidates, &cfg));
     }
     let planned = adversary::screen::planned_rollouts(&cfg, &candidates, restarts) as u64;
     let bar = progress_bar(!args.json, planned);
@@ -400,15 +400,19 @@ pub fn target<'a>(env: &'a EnvRef, victim: &'a BundlePolicy, policy_sha256: &'a 
 }
 
 /// The objective as the header line names it: the screen's candidates for `auto`.
-fn objective_line(candidates: &[Candidate], budget: usize) -> String {
+fn objective_line(candidates: &[Candidate], cfg: &AttackConfig) -> String {
     match candidates {
         [one] => one.metric.name(),
         many => {
             let names: Vec<String> = many.iter().map(Candidate::label).collect();
-            let at = budget.min(adversary::screen::SCREEN_BUDGET);
+            let at = cfg.budget.min(adversary::screen::SCREEN_BUDGET);
+            // `Candidate::config`: what is one partition long stays so at another τ.
+            let scaled = many.iter().any(|c| c.tau.is_some_and(|t| t != cfg.tau))
+                && (cfg.lookahead == cfg.tau || cfg.continuation == cfg.tau);
             format!(
-                "auto (screening {} at budget {at}; those within {:.0}% of the lowest total searched at the full budget, the lowest kept)",
+                "auto (screening {} at budget {at}{}; those within {:.0}% of the lowest total searched at the full budget, the lowest kept)",
                 names.join(", "),
+                if scaled { ", each with its look-ahead or continuation one partition long" } else { "" },
                 100.0 * adversary::screen::CONTENTION
             )
         }
