@@ -181,7 +181,8 @@ impl Screen {
             let s = &outcome.schedule.summary;
             screened.push(ScreenedObjective {
                 objective: candidate.metric.name(),
-                tau: candidate.tau,
+                // Every candidate's τ where any brings one, so the record reads on its own.
+                tau: candidates.iter().any(|c| c.tau.is_some()).then(|| candidate.config(cfg).tau),
                 restart: (restart > 0).then_some(restart),
                 total_reward: s.total_reward,
                 steps: s.steps,

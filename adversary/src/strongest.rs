@@ -23,7 +23,7 @@ pub struct Search {
     /// The objective's name, as `--objective` takes it, and its terms' weights.
     pub objective: String,
     pub terms: Terms,
-    /// Independent screen searches per candidate objective (`auto` only).
+    /// Independent screen searches per candidate (a screen's only: `auto` or `screen_taus`).
     pub screen_restarts: u32,
     /// Partition lengths the screen tries beside `attack.tau`, each with every candidate
     /// objective (empty: τ is not screened; [`screen_taus`]).

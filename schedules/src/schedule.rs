@@ -174,8 +174,8 @@ pub struct ObjectiveScreen {
 #[serde(deny_unknown_fields)]
 pub struct ScreenedObjective {
     pub objective: String,
-    /// The partition length the candidate searched at, where the screen tried more than one
-    /// (absent: the search's `tau`).
+    /// The partition length the candidate searched at, on every candidate of a screen that
+    /// tried more than one (absent: a screen of objectives alone, all at the schedule's `tau`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tau: Option<usize>,
     /// Which restart of that objective's screen search (absent: 0).

@@ -28,9 +28,10 @@ use adversary::robust::ReplayMode;
 pub struct Prepared {
     pub plant: AnyPlant,
     pub cfg: AttackConfig,
-    /// The objective, or the candidates `--objective auto` screens (in order of preference).
+    /// The objective, or the candidates the screen tries (`--objective auto`'s objectives,
+    /// each at τ and at every `--screen-taus`; in order of preference).
     pub candidates: Vec<Candidate>,
-    /// Independent screen searches per candidate objective.
+    /// Independent screen searches per candidate.
     pub restarts: u32,
     pub victim: BundlePolicy,
     pub policy_sha256: String,
@@ -248,7 +249,7 @@ pub fn metric(plant: &AnyPlant, objective: &str, terms: &Terms) -> Result<Box<dy
             Box::new(MinSeparation)
         }
         adversary::strongest::AUTO => {
-            return bad_input("--objective auto is a choice among objectives, not one (`objectives` screens them)");
+            return bad_input("--objective auto is a choice among objectives, not one (`candidates` screens them)");
         }
         _ => Box::new(Reward),
     };
@@ -269,11 +270,14 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
     }
     let planned = adversary::screen::planned_rollouts(&cfg, &candidates, restarts) as u64;
     let bar = progress_bar(!args.json, planned);
-    let outcome = optimize_screened(target(&args.env, &victim, &policy_sha256), &cfg, &candidates, restarts, |p| {
+    let screened = optimize_screened(target(&args.env, &victim, &policy_sha256), &cfg, &candidates, restarts, |p| {
         show_progress(&bar, p)
     })
-    .map_err(attack_failure)?
-    .outcome;
+    .map_err(attack_failure)?;
+    // The kept episode's settings: a screen may have kept another τ (and with it a look-ahead or
+    // continuation) than the search's own.
+    let kept = candidates[screened.chosen].config(&cfg);
+    let outcome = screened.outcome;
     bar.finish();
     outcome.schedule.write(&args.out).runtime("cannot write the schedule")?;
     // The safety record (separation, how the episode ended) is the replayed episode's.
@@ -290,7 +294,7 @@ pub fn run(args: OptimizeArgs) -> CmdResult {
     let wall = outcome.wall.as_secs_f64();
     let report = OptimizeReport {
         budget: args.flags.budget,
-        configuration: cfg.describe(),
+        configuration: kept.describe(),
         env: args.env.name().to_string(),
         eps: s.header.eps,
         min_separation,
@@ -401,22 +405,23 @@ pub fn target<'a>(env: &'a EnvRef, victim: &'a BundlePolicy, policy_sha256: &'a 
 
 /// The objective as the header line names it: the screen's candidates for `auto`.
 fn objective_line(candidates: &[Candidate], cfg: &AttackConfig) -> String {
-    match candidates {
-        [one] => one.metric.name(),
-        many => {
-            let names: Vec<String> = many.iter().map(Candidate::label).collect();
-            let at = cfg.budget.min(adversary::screen::SCREEN_BUDGET);
-            // `Candidate::config`: what is one partition long stays so at another τ.
-            let scaled = many.iter().any(|c| c.tau.is_some_and(|t| t != cfg.tau))
-                && (cfg.lookahead == cfg.tau || cfg.continuation == cfg.tau);
-            format!(
-                "auto (screening {} at budget {at}{}; those within {:.0}% of the lowest total searched at the full budget, the lowest kept)",
-                names.join(", "),
-                if scaled { ", each with its look-ahead or continuation one partition long" } else { "" },
-                100.0 * adversary::screen::CONTENTION
-            )
-        }
+    let [first, ..] = candidates else { return String::new() };
+    if candidates.len() == 1 {
+        return first.metric.name();
     }
+    let names: Vec<String> = candidates.iter().map(Candidate::label).collect();
+    let at = cfg.budget.min(adversary::screen::SCREEN_BUDGET);
+    // `Candidate::config`: what is one partition long stays so at another τ.
+    let scaled = candidates.iter().any(|c| c.tau.is_some_and(|t| t != cfg.tau))
+        && (cfg.lookahead == cfg.tau || cfg.continuation == cfg.tau);
+    let one_objective = candidates.iter().all(|c| c.metric.name() == first.metric.name());
+    format!(
+        "{} (screening {} at budget {at}{}; the best of each τ and those within {:.0}% of it searched at the full budget, the lowest kept)",
+        if one_objective { first.metric.name() } else { adversary::strongest::AUTO.to_string() },
+        names.join(", "),
+        if scaled { ", each with its look-ahead or continuation one partition long" } else { "" },
+        100.0 * adversary::screen::CONTENTION
+    )
 }
 
 /// The search's progress: rollouts against the planned total, the partition, the reward

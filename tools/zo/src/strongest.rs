@@ -197,7 +197,9 @@ mod tests {
         let lstm = plain.clone().for_victim(&hopper, true, false);
         assert!(!flags(&plain).contains("--continuation"));
         assert!(flags(&lstm).contains("--lookahead 0 --continuation 20 --pgd"));
-        assert_eq!(flags(&plain.clone().for_victim(&hopper, false, false)), flags(&plain));
+        assert_eq!(flags(&plain.clone().for_victim(&hopper, false, true)), flags(&plain));
+        // τ not given: Hopper screens the authors' long window too, spelled as its flag.
+        assert_eq!(flags(&plain.clone().for_victim(&hopper, false, false)), flags(&plain) + " --screen-taus 300");
     }
 
     #[test]

@@ -167,17 +167,18 @@ pub struct SearchFlags {
     /// under --protocol paper]
     #[arg(long, value_parser = ["reward", "reward+upright", "reward+velocity", "reward+upright+velocity", "reward+failure", "reward+failure+margin", "min-separation", "auto"])]
     pub objective: Option<String>,
-    /// `--objective auto`: independent searches of each candidate's screen episode (the
-    /// lowest kept). The greedy search is not monotone in its draws or its budget, so a few
+    /// `--objective auto` or `--screen-taus`: independent searches of each candidate's screen
+    /// episode (the lowest kept). The greedy search is not monotone in its draws or its budget, so a few
     /// cheap searches can beat one long one; each restart costs one screen episode.
     #[arg(long, default_value_t = adversary::screen::SCREEN_RESTARTS, value_parser = clap::value_parser!(u32).range(1..=64))]
     pub screen_restarts: u32,
-    /// Partition lengths the screen also tries, each with every candidate objective, the
-    /// lowest episode kept; a look-ahead or continuation as long as τ is as long as each of
-    /// these there [default: for a Hopper victim under obs when --tau is not given, 300
+    /// Partition lengths the screen tries beside τ (each different from τ and from the others),
+    /// each with every candidate objective — with a fixed --objective too — the lowest episode
+    /// kept. A look-ahead or continuation equal to τ (given or default) is set to each screened
+    /// τ there [default: for a Hopper victim under obs when --tau is not given, 300
     /// feed-forward (ATLA 827 → 499 at seeds 0..9, while Nominal keeps τ = 20's 83: the better
     /// window depends on the network) and 600 recurrent, the authors' values; none elsewhere,
-    /// or when --tau is given].
+    /// or when --tau is given: `--tau 20` turns Hopper's off; zo live refuses it].
     #[arg(long, value_delimiter = ',', value_name = "TAU,...")]
     pub screen_taus: Option<Vec<usize>>,
     /// Cost of each step the cheetah spends flipped (the objectives with upright).

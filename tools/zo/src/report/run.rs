@@ -84,6 +84,10 @@ pub(super) fn open_record(out: &Path, plan: &mut Plan, resume: bool) -> CmdResul
                 && *was == (SearchRecord { objective: first.into(), ..now.clone() })
             {
                 old.attacks.insert(job.key.clone(), now.clone());
+                // Runs of one objective screened over τ already: they never screened the others.
+                if !now.screen_taus.is_empty() {
+                    rerun.push(job.key.clone());
+                }
             }
         }
         if let Some(diff) = old.first_difference(&plan.settings) {
@@ -100,12 +104,15 @@ pub(super) fn open_record(out: &Path, plan: &mut Plan, resume: bool) -> CmdResul
     let mut runs = Runs::load(&runs_path).bad_input("--resume")?;
     for key in &rerun {
         let dropped = runs.discard(key).runtime(format!("cannot rewrite {}", runs_path.display()))?;
+        if dropped == 0 {
+            continue;
+        }
         let row = &plan.settings.attacks[key];
-        let taus: Vec<String> = row.screen_taus.iter().map(usize::to_string).collect();
+        let taus: Vec<String> = std::iter::once(&row.tau).chain(&row.screen_taus).map(usize::to_string).collect();
         eprintln!(
-            "zo report: {key} now screens τ = {} beside its τ = {}: its {dropped} runs are run again",
-            taus.join(", "),
-            row.tau
+            "zo report: {key} now screens {} at τ = {}, more than its runs did: its {dropped} runs are run again",
+            if row.objective == adversary::strongest::AUTO { "its objectives" } else { "its objective" },
+            taus.join(", ")
         );
     }
     write_plan_files(&out, plan)?;
@@ -185,7 +192,7 @@ pub(super) fn run_missing(
     Ok(())
 }
 
-/// A run of a row that screens its objective, recorded before the screen existed.
+/// A run of a row that screens (its objective, τ or both), recorded before the screen existed.
 pub(super) fn unscreened(plan: &Plan, job: &Job, run: &Run) -> bool {
     run.screen.is_none() && plan.settings.attacks.get(&job.key).is_some_and(screens_objective)
 }

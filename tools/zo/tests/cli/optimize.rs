@@ -121,6 +121,9 @@ fn the_defaults_are_announced_and_recorded_in_the_schedule_header() {
         search["screen"]["candidates"].as_array().unwrap().iter().map(|c| c["tau"].as_u64().unwrap()).collect();
     assert_eq!(taus, [20, 1, 7], "τ first, then the screened ones, the one fixed objective at each");
     assert!([1, 7, 20].contains(&search["tau"].as_u64().unwrap()), "{search}");
+    assert_eq!(search["lookahead"], search["tau"], "HalfCheetah's one-partition look-ahead scales with the kept τ");
+    let fixed = "objective reward+upright+velocity(penalty=10,weight=5) (screening reward+upright+velocity";
+    assert!(stdout.contains(fixed), "one objective over τs is named, not `auto`: {stdout}");
     assert!(stdout.contains(&format!("kept reward+upright+velocity(penalty=10,weight=5) at τ = {}", search["tau"])));
 }
 
