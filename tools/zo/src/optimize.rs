@@ -114,7 +114,7 @@ pub fn search_of(env: &EnvRef, flags: &SearchFlags, recurrent: bool) -> Result<S
         margin_weight: flags.margin_weight,
     };
     search.screen_restarts = flags.screen_restarts;
-    if let Some(taus) = &flags.screen_taus {
+    if let Some(crate::cli::ScreenTaus(taus)) = &flags.screen_taus {
         search.screen_taus = screen_taus(taus, search.attack.tau)?;
     }
     Ok(search)

@@ -110,6 +110,19 @@ pub fn parse_env(text: &str) -> Result<EnvRef, String> {
     EnvRef::parse(text).map_err(|e| e.to_string())
 }
 
+/// `--screen-taus`: the partition lengths screened beside τ, or none (`none`: no screen,
+/// where the victim's default would have one). Checked against τ in `optimize::search_of`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ScreenTaus(pub Vec<usize>);
+
+fn parse_screen_taus(s: &str) -> Result<ScreenTaus, String> {
+    if s.trim() == "none" {
+        return Ok(ScreenTaus(vec![]));
+    }
+    let bad = |p: &str| format!("'{p}' is not a partition length: give steps, A,B,C, or none");
+    s.split(',').map(|p| p.trim().parse().map_err(|_| bad(p))).collect::<Result<_, _>>().map(ScreenTaus)
+}
+
 /// A list of episode seeds.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Seeds(pub Vec<u64>);

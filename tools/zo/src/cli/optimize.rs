@@ -178,9 +178,9 @@ pub struct SearchFlags {
     /// τ there [default: for a Hopper victim under obs when --tau is not given, 300
     /// feed-forward (ATLA 827 → 499 at seeds 0..9, while Nominal keeps τ = 20's 83: the better
     /// window depends on the network) and 600 recurrent, the authors' values; none elsewhere,
-    /// or when --tau is given: `--tau 20` turns Hopper's off; zo live refuses it].
-    #[arg(long, value_delimiter = ',', value_name = "TAU,...")]
-    pub screen_taus: Option<Vec<usize>>,
+    /// or when --tau is given; `none` (or `--tau 20`) turns Hopper's off; zo live refuses it].
+    #[arg(long, value_parser = parse_screen_taus, value_name = "TAU,...|none")]
+    pub screen_taus: Option<ScreenTaus>,
     /// Cost of each step the cheetah spends flipped (the objectives with upright).
     #[arg(long, default_value_t = strongest::UPRIGHT_PENALTY, allow_negative_numbers = true)]
     pub upright_penalty: f64,

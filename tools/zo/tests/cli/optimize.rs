@@ -128,7 +128,8 @@ fn the_defaults_are_announced_and_recorded_in_the_schedule_header() {
 }
 
 /// A feed-forward Hopper victim under obs screens τ = 20 and 300 with both objectives when
-/// τ is not given; a given τ is not screened.
+/// τ is not given (with a fixed `--objective`, that one at both); a given τ or
+/// `--screen-taus none` is not screened.
 #[test]
 fn a_feed_forward_hopper_victim_screens_its_partition_length_unless_tau_is_given() {
     let dir = scratch_dir("optimize_screen_taus");
@@ -150,6 +151,9 @@ fn a_feed_forward_hopper_victim_screens_its_partition_length_unless_tau_is_given
     let want: Vec<_> = both(Some(20)).into_iter().chain(both(Some(300))).collect();
     assert_eq!(screen(&[]), want);
     assert_eq!(screen(&["--tau", "20"]), both(None), "a given τ: only the objectives are screened");
+    assert_eq!(screen(&["--screen-taus", "none"]), both(None), "`none`: τ is not screened");
+    let fixed = screen(&["--objective", "reward"]);
+    assert_eq!(fixed, [(false, Some(20)), (false, Some(300))], "a fixed objective still screens Hopper's τ");
 }
 
 #[test]
@@ -164,6 +168,7 @@ fn bad_optimize_input_exits_2_and_writes_nothing() {
     refused(&o(&["--threat", "obs", "--screen-taus", "300,300"]), "300 is given twice", &out);
     refused(&o(&["--threat", "obs", "--screen-taus", "10"]), "τ is 10 already", &out);
     refused(&o(&["--threat", "obs", "--screen-taus", "long"]), "--screen-taus", &out);
+    refused(&o(&["--threat", "obs", "--screen-taus", "300,none"]), "'none' is not a partition length", &out);
     refused(&o(&["--threat", "obs", "--budget", "0"]), "--budget", &out);
     refused(&o(&["--threat", "sideways"]), "threat", &out);
     refused(&o(&["--threat", "time", "--eps", "0.1"]), "--eps", &out);

@@ -73,6 +73,28 @@ fn a_spec_plant_trains_is_attacked_and_replays_bit_identically_in_real_time() {
     let eval: EvalReport = ok_json(zo(&["eval", "--env", s, "--policy", b, "--attack", &attack, "--json"]));
     assert_eq!(eval.mean.to_bits(), optimized.total_reward.to_bits());
 
+    // A spec plant screens no τ by default (Hopper's screen is the built-in's, measured on
+    // the paper's victims); asked to, it does, and the kept episode replays to its total.
+    let screened = dir.join("screened.json");
+    let screen = |extra: &[&str]| -> (OptimizeReport, Value) {
+        let mut args = vec!["optimize", "--env", s, "--policy", b, "--threat", "obs", "--budget", "3"];
+        args.extend(["--steps", "12", "--out", screened.to_str().unwrap(), "--json"]);
+        args.extend(extra);
+        let report: OptimizeReport = ok_json(zo(&args));
+        let file: Value = serde_json::from_slice(&std::fs::read(&screened).unwrap()).unwrap();
+        (report, file["header"]["search"].clone())
+    };
+    let (_, plain) = screen(&[]);
+    assert!(plain.get("screen").is_none(), "{plain}");
+    let (report, search) = screen(&["--screen-taus", "5"]);
+    let taus: Vec<u64> =
+        search["screen"]["candidates"].as_array().unwrap().iter().map(|c| c["tau"].as_u64().unwrap()).collect();
+    assert_eq!(taus, [20, 5], "{search}");
+    assert!([5, 20].contains(&search["tau"].as_u64().unwrap()), "{search}");
+    let attack = format!("schedule:{}", screened.display());
+    let eval: EvalReport = ok_json(zo(&["eval", "--env", s, "--policy", b, "--attack", &attack, "--json"]));
+    assert_eq!(eval.mean.to_bits(), report.total_reward.to_bits());
+
     let mcap = dir.join("replay.mcap");
     let replay: ReplayReport = ok_json(zo(&[
         "replay",

@@ -104,3 +104,28 @@ fn bad_configurations_exit_2_before_any_episode() {
     std::fs::write(&file, "# a comment\n\nok = --threat obs\nbad line\n").unwrap();
     refused(&["--configs-file", file.to_str().unwrap()], "configs.txt:4");
 }
+
+/// A Hopper configuration without `--tau` screens τ = 20 and 300, and its record keeps them: a
+/// record whose screen differs from what the same flags resolve to now (one made before the
+/// screen existed: no τs kept) runs again; the unchanged one is reused.
+#[test]
+fn a_record_is_rerun_when_the_flags_now_screen_other_partition_lengths() {
+    let dir = scratch_dir("strength_screen_taus");
+    let run = || {
+        let mut args = vec!["report", "strength", "--env", "Hopper-v4", "--policy", "builtin"];
+        args.extend(["--out", dir.to_str().unwrap(), "--seeds", "0..1"]);
+        args.extend(["--config", "auto=--threat obs --budget 3 --steps 6"]);
+        ok(&zo(&args))
+    };
+    assert!(run().contains("2 to run, 0 already done"));
+    let record = dir.join("runs/auto/seed0.json");
+    let mut r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&record).unwrap()).unwrap();
+    assert_eq!(r["screened_taus"], serde_json::json!([20, 300]), "{r}");
+    r.as_object_mut().unwrap().remove("screened_taus");
+    std::fs::write(&record, serde_json::to_string(&r).unwrap()).unwrap();
+    let said = run();
+    assert!(said.contains("1 to run, 1 already done"), "{said}");
+    assert!(said.contains("auto seed 0: its flags, victim or episode length changed"), "{said}");
+    let again: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&record).unwrap()).unwrap();
+    assert_eq!(again["screened_taus"], serde_json::json!([20, 300]));
+}
