@@ -70,6 +70,10 @@ struct Record {
     /// from before τ could be), so a record is not reused when the screen changes.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     screened_taus: Vec<usize>,
+    /// The kept episode's partition length, where τ was screened (its schedule's
+    /// `header.search.tau`); absent otherwise, and in records from before it was kept.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    kept_tau: Option<usize>,
 }
 
 /// The episode length records made before `episode_cap` was kept ran to.
@@ -264,6 +268,7 @@ fn run_one(args: &ReportStrengthArgs, c: &Config, seed: u64, show: impl Fn(Strin
         episode_cap: Some(cfg.steps),
         tau: Some(cfg.tau),
         screened_taus: screened_taus(&candidates),
+        kept_tau: candidates.iter().any(|c| c.tau.is_some()).then_some(s.header.search.tau),
         optimizer: s.header.search.optimizer.clone(),
         budget: s.header.search.budget,
     };

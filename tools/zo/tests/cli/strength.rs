@@ -121,6 +121,9 @@ fn a_record_is_rerun_when_the_flags_now_screen_other_partition_lengths() {
     let record = dir.join("runs/auto/seed0.json");
     let mut r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&record).unwrap()).unwrap();
     assert_eq!(r["screened_taus"], serde_json::json!([20, 300]), "{r}");
+    let schedule: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("schedules/auto-seed0.json")).unwrap()).unwrap();
+    assert_eq!(r["kept_tau"], schedule["header"]["search"]["tau"], "the kept episode's τ: {r}");
     r.as_object_mut().unwrap().remove("screened_taus");
     std::fs::write(&record, serde_json::to_string(&r).unwrap()).unwrap();
     let said = run();
