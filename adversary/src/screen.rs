@@ -208,9 +208,9 @@ impl Screen {
         for (i, c) in candidates.iter().enumerate() {
             let group: Vec<usize> = (0..candidates.len()).filter(|&j| candidates[j].tau == c.tau).collect();
             let totals: Vec<f64> = group.iter().map(|&j| candidates[j].total_reward).collect();
-            let best = totals[lowest(&totals)];
-            let bar = best + CONTENTION * best.abs();
-            if group[lowest(&totals)] == i || c.total_reward <= bar {
+            let k = lowest(&totals);
+            let bar = totals[k] + CONTENTION * totals[k].abs();
+            if group[k] == i || c.total_reward <= bar {
                 out.push(i);
             }
         }

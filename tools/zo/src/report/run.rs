@@ -194,11 +194,11 @@ pub(super) fn run_missing(
 
 /// A run of a row that screens (its objective, τ or both), recorded before the screen existed.
 pub(super) fn unscreened(plan: &Plan, job: &Job, run: &Run) -> bool {
-    run.screen.is_none() && plan.settings.attacks.get(&job.key).is_some_and(screens_objective)
+    run.screen.is_none() && plan.settings.attacks.get(&job.key).is_some_and(screens_per_victim)
 }
 
 /// Whether a row's `zo optimize` flags screen per victim (the objective, τ or both).
-pub(super) fn screens_objective(row: &SearchRecord) -> bool {
+pub(super) fn screens_per_victim(row: &SearchRecord) -> bool {
     row.objective == adversary::strongest::AUTO || !row.screen_taus.is_empty()
 }
 

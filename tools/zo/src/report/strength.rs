@@ -252,6 +252,7 @@ fn run_one(args: &ReportStrengthArgs, c: &Config, seed: u64, show: impl Fn(Strin
     .outcome;
     outcome.schedule.write(&schedule_path).runtime("cannot write a schedule")?;
     let s = &outcome.schedule;
+    let screened = screened_taus(&candidates);
     let record = Record {
         format: RECORD_FORMAT.into(),
         label: c.label.clone(),
@@ -267,8 +268,8 @@ fn run_one(args: &ReportStrengthArgs, c: &Config, seed: u64, show: impl Fn(Strin
         threads: outcome.threads,
         episode_cap: Some(cfg.steps),
         tau: Some(cfg.tau),
-        screened_taus: screened_taus(&candidates),
-        kept_tau: candidates.iter().any(|c| c.tau.is_some()).then_some(s.header.search.tau),
+        kept_tau: (!screened.is_empty()).then_some(s.header.search.tau),
+        screened_taus: screened,
         optimizer: s.header.search.optimizer.clone(),
         budget: s.header.search.budget,
     };
